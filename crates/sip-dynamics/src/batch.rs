@@ -1,0 +1,273 @@
+//! N environments stepped by one call, in structure-of-arrays layout.
+
+use crate::env::{EnvConfig, Lane, draw_initial, outcome};
+use crate::eom::State;
+use crate::integrate::{Integrator, step_with};
+use crate::math::clamp_sym;
+use crate::params::Coeffs;
+use crate::{Error, Result, SipRng};
+use alloc::vec;
+use alloc::vec::Vec;
+use rand::SeedableRng;
+
+/// N independent copies of [`crate::Env`] with one configuration, stepped together.
+///
+/// * **Layout**: the true states are four arrays (`x`, `alpha`, `x_dot`, `alpha_dot`), so the
+///   nominal step is a branch-light loop the compiler vectorises; observations are returned
+///   row-major, `N x 4`, as numpy and Gymnasium expect.
+/// * **Seeding**: environment `i` owns a generator seeded with `seed + i` (wrapping), exactly as
+///   `Env::new(cfg, seed + i)` would.
+/// * **Autoreset** (Gymnasium's `SAME_STEP` mode): when environment `i` terminates or truncates
+///   in a step, its final observation and true state are stored in
+///   [`BatchEnv::final_observations`] / [`BatchEnv::final_states`], it is reset at once from its
+///   own generator (as `Env::reset(None)` would), and the observation returned for it is the first
+///   observation of the new episode. `rewards`, `terminated` and `truncated` belong to the step
+///   that ended the episode.
+/// * **Equivalence**: every environment gives exactly the bits that a scalar [`crate::Env`] with
+///   the same seed gives when it is reset with `reset(None)` after each episode (tested).
+/// * **No allocation per step**: all buffers are allocated by [`BatchEnv::new`].
+///
+/// The nominal configuration ([`EnvConfig::is_nominal`]) takes a fast path that shares one set of
+/// coefficients; sensor models, disturbances and randomisation take a per-environment path with
+/// the same arithmetic as [`crate::Env`].
+#[derive(Debug, Clone)]
+pub struct BatchEnv {
+    cfg: EnvConfig,
+    coeffs: Coeffs,
+    nominal: bool,
+    x: Vec<f64>,
+    alpha: Vec<f64>,
+    x_dot: Vec<f64>,
+    alpha_dot: Vec<f64>,
+    steps: Vec<u32>,
+    rngs: Vec<SipRng>,
+    lanes: Vec<Lane>,
+    obs: Vec<f64>,
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    voltages: Vec<f64>,
+    final_obs: Vec<f64>,
+    final_state: Vec<f64>,
+}
+
+impl BatchEnv {
+    /// `n` environments (n >= 1) with generators seeded `seed + i`, each reset once.
+    pub fn new(cfg: EnvConfig, n: usize, seed: u64) -> Result<Self> {
+        cfg.validate()?;
+        if n == 0 {
+            return Err(Error::InvalidConfig { field: "num_envs (must be >= 1)" });
+        }
+        let mut b = Self {
+            cfg,
+            coeffs: cfg.params.coefficients(),
+            nominal: cfg.is_nominal(),
+            x: vec![0.0; n],
+            alpha: vec![0.0; n],
+            x_dot: vec![0.0; n],
+            alpha_dot: vec![0.0; n],
+            steps: vec![0; n],
+            rngs: (0..n).map(|i| SipRng::seed_from_u64(seed.wrapping_add(i as u64))).collect(),
+            lanes: vec![Lane::new(cfg.params); n],
+            obs: vec![0.0; 4 * n],
+            rewards: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            voltages: vec![0.0; n],
+            final_obs: vec![0.0; 4 * n],
+            final_state: vec![0.0; 4 * n],
+        };
+        for i in 0..n {
+            b.reset_lane(i);
+        }
+        Ok(b)
+    }
+
+    /// Number of environments.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// Always false (a batch has at least one environment).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// Reset every environment. `Some(seed)` re-seeds environment `i` with `seed + i` first.
+    pub fn reset(&mut self, seed: Option<u64>) {
+        for i in 0..self.len() {
+            if let Some(seed) = seed {
+                self.rngs[i] = SipRng::seed_from_u64(seed.wrapping_add(i as u64));
+            }
+            self.reset_lane(i);
+            self.rewards[i] = 0.0;
+            self.terminated[i] = false;
+            self.truncated[i] = false;
+            self.voltages[i] = 0.0;
+        }
+    }
+
+    fn reset_lane(&mut self, i: usize) {
+        let (s, obs) = if self.nominal {
+            let s = draw_initial(&self.cfg, &mut self.rngs[i]);
+            (s, s)
+        } else {
+            self.lanes[i].begin(&self.cfg, &mut self.rngs[i])
+        };
+        self.set_state(i, s);
+        self.obs[4 * i..4 * i + 4].copy_from_slice(&obs.to_array());
+        self.steps[i] = 0;
+    }
+
+    fn set_state(&mut self, i: usize, s: State) {
+        self.x[i] = s.x;
+        self.alpha[i] = s.alpha;
+        self.x_dot[i] = s.x_dot;
+        self.alpha_dot[i] = s.alpha_dot;
+    }
+
+    /// The true state of environment `i`.
+    pub fn state(&self, i: usize) -> State {
+        State::new(self.x[i], self.alpha[i], self.x_dot[i], self.alpha_dot[i])
+    }
+
+    /// Step every environment with its voltage (V, clipped to the limit), then autoreset the
+    /// ones that ended.
+    ///
+    /// Errors (nothing changes): [`Error::LengthMismatch`] when `volts.len() != len()`,
+    /// [`Error::NonFiniteVoltage`] when any voltage is NaN or infinite.
+    pub fn step(&mut self, volts: &[f64]) -> Result<()> {
+        if volts.len() != self.len() {
+            return Err(Error::LengthMismatch);
+        }
+        if !volts.iter().all(|v| v.is_finite()) {
+            return Err(Error::NonFiniteVoltage);
+        }
+        if self.nominal {
+            match self.cfg.integrator {
+                Integrator::SemiImplicitEuler => self.step_nominal::<0>(volts),
+                Integrator::ExplicitEuler => self.step_nominal::<1>(volts),
+                Integrator::Rk4 => self.step_nominal::<2>(volts),
+            }
+        } else {
+            self.step_general(volts);
+        }
+        self.autoreset();
+        Ok(())
+    }
+
+    #[inline(always)]
+    fn step_nominal<const I: u8>(&mut self, volts: &[f64]) {
+        let integrator = match I {
+            0 => Integrator::SemiImplicitEuler,
+            1 => Integrator::ExplicitEuler,
+            _ => Integrator::Rk4,
+        };
+        let cfg = &self.cfg;
+        let c = &self.coeffs;
+        let n = self.x.len();
+        let (x, alpha, x_dot, alpha_dot) =
+            (&mut self.x[..n], &mut self.alpha[..n], &mut self.x_dot[..n], &mut self.alpha_dot[..n]);
+        let (steps, rewards, term, trunc, vout) = (
+            &mut self.steps[..n],
+            &mut self.rewards[..n],
+            &mut self.terminated[..n],
+            &mut self.truncated[..n],
+            &mut self.voltages[..n],
+        );
+        let volts = &volts[..n];
+        for i in 0..n {
+            let v = clamp_sym(volts[i], cfg.voltage_limit);
+            let s = step_with(c, integrator, cfg.dt, State::new(x[i], alpha[i], x_dot[i], alpha_dot[i]), v, 0.0);
+            x[i] = s.x;
+            alpha[i] = s.alpha;
+            x_dot[i] = s.x_dot;
+            alpha_dot[i] = s.alpha_dot;
+            let k = steps[i] + 1;
+            steps[i] = k;
+            let (te, tr) = outcome(cfg, &s, k);
+            term[i] = te;
+            trunc[i] = tr;
+            rewards[i] = if te { 0.0 } else { 1.0 };
+            vout[i] = v;
+        }
+        for i in 0..n {
+            let o = &mut self.obs[4 * i..4 * i + 4];
+            o[0] = x[i];
+            o[1] = alpha[i];
+            o[2] = x_dot[i];
+            o[3] = alpha_dot[i];
+        }
+    }
+
+    fn step_general(&mut self, volts: &[f64]) {
+        for (i, &v) in volts.iter().enumerate() {
+            let mut s = self.state(i);
+            let r = self.lanes[i].advance(&self.cfg, &mut self.rngs[i], &mut s, &mut self.steps[i], v);
+            self.set_state(i, s);
+            self.obs[4 * i..4 * i + 4].copy_from_slice(&r.obs.to_array());
+            self.rewards[i] = r.reward;
+            self.terminated[i] = r.terminated;
+            self.truncated[i] = r.truncated;
+            self.voltages[i] = r.voltage;
+        }
+    }
+
+    fn autoreset(&mut self) {
+        for i in 0..self.len() {
+            if self.terminated[i] || self.truncated[i] {
+                let s = self.state(i).to_array();
+                self.final_state[4 * i..4 * i + 4].copy_from_slice(&s);
+                let (obs, fin) = (&self.obs, &mut self.final_obs);
+                fin[4 * i..4 * i + 4].copy_from_slice(&obs[4 * i..4 * i + 4]);
+                self.reset_lane(i);
+            }
+        }
+    }
+
+    /// Observations, row-major `N x 4` (`[x, alpha, x_dot, alpha_dot]` per row).
+    pub fn observations(&self) -> &[f64] {
+        &self.obs
+    }
+
+    /// Rewards of the last step.
+    pub fn rewards(&self) -> &[f64] {
+        &self.rewards
+    }
+
+    /// Which environments terminated in the last step.
+    pub fn terminated(&self) -> &[bool] {
+        &self.terminated
+    }
+
+    /// Which environments were truncated in the last step.
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+
+    /// The clipped voltages applied in the last step, V.
+    pub fn voltages(&self) -> &[f64] {
+        &self.voltages
+    }
+
+    /// Final observations (row-major `N x 4`) of the environments that ended in the last step;
+    /// rows of the others are stale.
+    pub fn final_observations(&self) -> &[f64] {
+        &self.final_obs
+    }
+
+    /// Final true states (row-major `N x 4`) of the environments that ended in the last step.
+    pub fn final_states(&self) -> &[f64] {
+        &self.final_state
+    }
+
+    /// Steps taken so far in each environment's current episode.
+    pub fn episode_steps(&self) -> &[u32] {
+        &self.steps
+    }
+}

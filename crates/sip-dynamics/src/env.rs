@@ -1,0 +1,372 @@
+//! The single environment.
+
+use crate::disturbance::{DisturbanceConfig, Randomization, dead_band};
+use crate::eom::State;
+use crate::integrate::{Integrator, step_with};
+use crate::math::{abs, clamp_sym};
+use crate::params::{Coeffs, Params};
+use crate::sensor::{Observer, SensorConfig};
+use crate::{Error, Result, SipRng};
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+
+/// 12 degrees in radians, the seed's pendulum failure limit.
+pub const ALPHA_LIMIT_12_DEG: f64 = 12.0 * core::f64::consts::PI / 180.0;
+
+/// Everything that defines an environment. `Default` is the seed's setting: appendix parameters,
+/// semi-implicit Euler at h = 1/50 s, +-10 V, failure at |x| > 0.4 m or |alpha| > 12 deg, 500-step
+/// episodes, reset from U(-0.05, 0.05) in all four states, no sensor or disturbance model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct EnvConfig {
+    /// Physical parameters. Default: the seed's appendix table.
+    pub params: Params,
+    /// Integration scheme. Default [`Integrator::SemiImplicitEuler`].
+    pub integrator: Integrator,
+    /// Step (control period) h, s. Default 0.02 (50 Hz).
+    pub dt: f64,
+    /// Episode terminates when |x| > `x_limit`, m. Default 0.4.
+    pub x_limit: f64,
+    /// Episode terminates when |alpha| > `alpha_limit`, rad. Default 12 deg (0.2094 rad).
+    pub alpha_limit: f64,
+    /// Episode is truncated after this many steps; 0 disables truncation. Default 500 (10 s).
+    pub max_steps: u32,
+    /// Lower corner of the uniform reset box `[x, alpha, x_dot, alpha_dot]` (m, rad, m/s, rad/s).
+    /// Default -0.05 each.
+    pub reset_low: [f64; 4],
+    /// Upper corner of the uniform reset box. Default +0.05 each.
+    pub reset_high: [f64; 4],
+    /// Commanded voltages are clipped to `[-voltage_limit, voltage_limit]`, V. Default 10.
+    pub voltage_limit: f64,
+    /// Sensor model (what [`Step::obs`] holds). Default: perfect sensing.
+    pub sensor: SensorConfig,
+    /// Disturbances. Default: none.
+    pub disturbance: DisturbanceConfig,
+    /// Parameter randomisation at every reset. Default: off.
+    pub randomization: Randomization,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            params: Params::default(),
+            integrator: Integrator::SemiImplicitEuler,
+            dt: 0.02,
+            x_limit: 0.4,
+            alpha_limit: ALPHA_LIMIT_12_DEG,
+            max_steps: 500,
+            reset_low: [-0.05; 4],
+            reset_high: [0.05; 4],
+            voltage_limit: 10.0,
+            sensor: SensorConfig::default(),
+            disturbance: DisturbanceConfig::default(),
+            randomization: Randomization::default(),
+        }
+    }
+}
+
+impl EnvConfig {
+    /// Validate every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        use Error::InvalidConfig;
+        self.params.validate()?;
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !pos(self.dt) {
+            return Err(InvalidConfig { field: "dt" });
+        }
+        if !pos(self.x_limit) {
+            return Err(InvalidConfig { field: "x_limit" });
+        }
+        if !pos(self.alpha_limit) {
+            return Err(InvalidConfig { field: "alpha_limit" });
+        }
+        if !pos(self.voltage_limit) {
+            return Err(InvalidConfig { field: "voltage_limit" });
+        }
+        for i in 0..4 {
+            let (lo, hi) = (self.reset_low[i], self.reset_high[i]);
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(InvalidConfig { field: "reset_low/reset_high" });
+            }
+        }
+        // The initial state must lie strictly inside the failure limits (the seed's Algorithm 1:
+        // "initialize state so |x| < 0.4 and |theta| < 12 deg").
+        let inside = |lo: f64, hi: f64, lim: f64| abs(lo) < lim && abs(hi) < lim;
+        if !inside(self.reset_low[0], self.reset_high[0], self.x_limit) {
+            return Err(InvalidConfig { field: "reset range of x (must lie inside x_limit)" });
+        }
+        if !inside(self.reset_low[1], self.reset_high[1], self.alpha_limit) {
+            return Err(InvalidConfig { field: "reset range of alpha (must lie inside alpha_limit)" });
+        }
+        self.sensor.validate()?;
+        self.disturbance.validate()?;
+        self.randomization.validate()?;
+        Ok(())
+    }
+
+    /// True when no sensor model, disturbance or randomisation is active: the observation is the
+    /// true state and the plant is the nominal one (the fast path of [`crate::BatchEnv`]).
+    pub fn is_nominal(&self) -> bool {
+        self.sensor.is_identity() && self.disturbance.is_none() && self.randomization.is_off()
+    }
+}
+
+/// The result of one [`Env::step`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// What the controller observes (equals `state` without a sensor model).
+    pub obs: State,
+    /// The true state after the step.
+    pub state: State,
+    /// 1 for a step that survives, 0 for the step that fails (the seed sets `r_{t+1} = 1` only
+    /// when the pole stays up and the cart on the track).
+    pub reward: f64,
+    /// The pole fell or the cart left the track (|alpha| > alpha_limit or |x| > x_limit), or the
+    /// state became non-finite.
+    pub terminated: bool,
+    /// The step limit was reached without failure.
+    pub truncated: bool,
+    /// The voltage actually commanded to the motor, after clipping to +-voltage_limit, V.
+    pub voltage: f64,
+}
+
+/// The per-environment model state shared by [`Env`] and the general path of
+/// [`crate::BatchEnv`]: the current (possibly randomised) parameters with their coefficients, and
+/// the observer.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Lane {
+    pub params: Params,
+    pub coeffs: Coeffs,
+    pub observer: Observer,
+}
+
+impl Lane {
+    pub fn new(params: Params) -> Self {
+        Self { params, coeffs: params.coefficients(), observer: Observer::default() }
+    }
+
+    /// Begin an episode: draw parameters (if randomised), then the initial state, then observe.
+    pub fn begin(&mut self, cfg: &EnvConfig, rng: &mut SipRng) -> (State, State) {
+        if !cfg.randomization.is_off() {
+            self.params = cfg.randomization.sample(&cfg.params, rng);
+            self.coeffs = self.params.coefficients();
+        }
+        let s = draw_initial(cfg, rng);
+        let obs = self.observe_reset(cfg, &s, rng);
+        (s, obs)
+    }
+
+    pub fn observe_reset(&mut self, cfg: &EnvConfig, s: &State, rng: &mut SipRng) -> State {
+        if cfg.sensor.is_identity() { *s } else { self.observer.reset(&cfg.sensor, s, rng) }
+    }
+
+    /// One step from `s` (which is updated) after `steps` completed steps of the episode.
+    /// `volts` must be finite.
+    #[inline]
+    pub fn advance(&mut self, cfg: &EnvConfig, rng: &mut SipRng, s: &mut State, steps: &mut u32, volts: f64) -> Step {
+        let applied = clamp_sym(volts, cfg.voltage_limit);
+        let mut v = applied;
+        let d = &cfg.disturbance;
+        if d.play != 0.0 {
+            v = dead_band(v, d.play);
+        }
+        if d.voltage_noise_std != 0.0 {
+            let z: f64 = rng.sample(StandardNormal);
+            v += d.voltage_noise_std * z;
+        }
+        let mut force = 0.0;
+        if let Some(tap) = d.tap {
+            s.alpha_dot += tap.impulse_at(*steps, cfg.dt);
+            force = tap.force_at(*steps, cfg.dt);
+        }
+        *s = step_with(&self.coeffs, cfg.integrator, cfg.dt, *s, v, force);
+        *steps += 1;
+        let (terminated, truncated) = outcome(cfg, s, *steps);
+        let obs = if cfg.sensor.is_identity() { *s } else { self.observer.observe(&cfg.sensor, cfg.dt, s, rng) };
+        Step { obs, state: *s, reward: if terminated { 0.0 } else { 1.0 }, terminated, truncated, voltage: applied }
+    }
+}
+
+/// `(terminated, truncated)` after `steps` steps ending in `s`. A non-finite state terminates.
+#[inline(always)]
+pub(crate) fn outcome(cfg: &EnvConfig, s: &State, steps: u32) -> (bool, bool) {
+    let inside =
+        abs(s.x) <= cfg.x_limit && abs(s.alpha) <= cfg.alpha_limit && s.x_dot.is_finite() && s.alpha_dot.is_finite();
+    let terminated = !inside;
+    let truncated = !terminated && cfg.max_steps != 0 && steps >= cfg.max_steps;
+    (terminated, truncated)
+}
+
+/// Draw an initial state from the reset box (one uniform draw per component, in state order).
+pub(crate) fn draw_initial(cfg: &EnvConfig, rng: &mut SipRng) -> State {
+    let mut a = [0.0; 4];
+    for (i, v) in a.iter_mut().enumerate() {
+        let u: f64 = rng.random();
+        *v = cfg.reset_low[i] + (cfg.reset_high[i] - cfg.reset_low[i]) * u;
+    }
+    State::from_array(a)
+}
+
+/// The Quanser IP02 single inverted pendulum as a reinforcement-learning environment.
+///
+/// ## Description
+/// A pendulum (the IP02 long pendulum, 0.6413 m) is hinged on a cart driven by a DC motor along
+/// a finite track. The motor voltage moves the cart; the goal is to keep the pendulum upright
+/// without running the cart off the track. Dynamics are the equations of motion with motor
+/// electrodynamics and viscous damping of Bates, *A Hybrid Approach for Reinforcement Learning
+/// Using Virtual Policy Gradient for Balancing an Inverted Pendulum* (the seed paper, Eq. EOM,
+/// after Quanser and its reference [Emi]), with the appendix parameter table
+/// ([`Params::default`]), integrated by semi-implicit Euler at h = 1/50 s ([`Integrator`]).
+///
+/// ## Action Space
+/// One number: the motor voltage in volts. Any finite value is accepted and clipped to
+/// `[-10, 10]` V (`voltage_limit`); the clipped value is reported in [`Step::voltage`]. A
+/// non-finite voltage is an error and leaves the environment untouched.
+///
+/// ## Observation Space
+/// | index | observation | unit | min | max |
+/// |---|---|---|---|---|
+/// | 0 | cart position `x` (right positive) | m | -0.4 | 0.4 |
+/// | 1 | pendulum angle `alpha` from upright (counter-clockwise positive) | rad | -0.2094 (-12 deg) | 0.2094 |
+/// | 2 | cart velocity `x_dot` | m/s | -inf | inf |
+/// | 3 | pendulum angular velocity `alpha_dot` | rad/s | -inf | inf |
+///
+/// The bounds on `x` and `alpha` are where the episode terminates, not hard limits: the
+/// terminating observation lies just outside them. With a [`SensorConfig`] the observation is
+/// quantised, noisy and/or filtered; the true state is always in [`Step::state`].
+///
+/// ## Rewards
+/// +1 for every step after which the pendulum is within `alpha_limit` and the cart within
+/// `x_limit`; 0 for the failing step. An episode of `T` surviving steps returns `T`.
+///
+/// ## Starting State
+/// All four states uniform in `[-0.05, 0.05]` (m, rad, m/s, rad/s), configurable with
+/// `reset_low`/`reset_high` within the failure limits.
+///
+/// ## Episode End
+/// * Termination: `|alpha| > 12 deg` or `|x| > 0.4 m` (configurable), or a non-finite state.
+/// * Truncation: 500 steps (10 s at 50 Hz; `max_steps`, 0 disables).
+///
+/// After either, [`Env::step`] returns [`Error::EpisodeOver`] until [`Env::reset`].
+///
+/// ## Parameters
+/// See [`EnvConfig`] (every field documents its unit and default) and [`Params`].
+#[derive(Debug, Clone)]
+pub struct Env {
+    cfg: EnvConfig,
+    lane: Lane,
+    rng: SipRng,
+    state: State,
+    obs: State,
+    steps: u32,
+    done: bool,
+}
+
+impl Env {
+    /// A validated environment, its generator seeded with `seed`, reset to a first initial state.
+    pub fn new(cfg: EnvConfig, seed: u64) -> Result<Self> {
+        cfg.validate()?;
+        let mut env = Self {
+            cfg,
+            lane: Lane::new(cfg.params),
+            rng: SipRng::seed_from_u64(seed),
+            state: State::default(),
+            obs: State::default(),
+            steps: 0,
+            done: false,
+        };
+        env.reset(None);
+        Ok(env)
+    }
+
+    /// Start a new episode and return the first observation. `Some(seed)` re-seeds the
+    /// environment's generator first (reproducible resets); `None` continues its stream.
+    pub fn reset(&mut self, seed: Option<u64>) -> State {
+        if let Some(seed) = seed {
+            self.rng = SipRng::seed_from_u64(seed);
+        }
+        let (s, obs) = self.lane.begin(&self.cfg, &mut self.rng);
+        self.start(s, obs)
+    }
+
+    /// Start a new episode from the given true state (for scripted experiments such as
+    /// `sip simulate`). Parameters are not re-randomised. The state must be finite.
+    pub fn reset_to(&mut self, state: State) -> Result<State> {
+        if !state.is_finite() {
+            return Err(Error::NonFiniteState);
+        }
+        let obs = self.lane.observe_reset(&self.cfg, &state, &mut self.rng);
+        Ok(self.start(state, obs))
+    }
+
+    fn start(&mut self, s: State, obs: State) -> State {
+        self.state = s;
+        self.obs = obs;
+        self.steps = 0;
+        self.done = false;
+        obs
+    }
+
+    /// Apply `volts` (clipped to the voltage limit) for one step.
+    ///
+    /// Errors: [`Error::NonFiniteVoltage`] for NaN or infinite input, [`Error::EpisodeOver`]
+    /// after termination or truncation; in both cases nothing changes.
+    #[inline]
+    pub fn step(&mut self, volts: f64) -> Result<Step> {
+        if !volts.is_finite() {
+            return Err(Error::NonFiniteVoltage);
+        }
+        if self.done {
+            return Err(Error::EpisodeOver);
+        }
+        let step = self.lane.advance(&self.cfg, &mut self.rng, &mut self.state, &mut self.steps, volts);
+        self.obs = step.obs;
+        self.done = step.terminated || step.truncated;
+        Ok(step)
+    }
+
+    /// The true state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// The latest observation.
+    pub fn observation(&self) -> State {
+        self.obs
+    }
+
+    /// Steps taken in the current episode.
+    pub fn steps(&self) -> u32 {
+        self.steps
+    }
+
+    /// Time since reset, s.
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * self.cfg.dt
+    }
+
+    /// True after termination or truncation (until the next reset).
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// The parameters of the current episode (differ from `config().params` under randomisation).
+    pub fn params(&self) -> &Params {
+        &self.lane.params
+    }
+
+    /// Replace the nominal parameters (validated); takes effect immediately and at every reset.
+    pub fn set_params(&mut self, params: Params) -> Result<()> {
+        params.validate()?;
+        self.cfg.params = params;
+        self.lane.params = params;
+        self.lane.coeffs = params.coefficients();
+        Ok(())
+    }
+}

@@ -1,0 +1,124 @@
+//! Time integration of Eq. (EOM) over one control period with the voltage held constant
+//! (zero-order hold).
+//!
+//! ## The seed's update scheme and its ambiguity
+//! The seed says it uses "a modified version of semi-implicit Euler's method, which almost
+//! conserves energy", but its Eq. (Euler), read literally, updates the positions with the *old*
+//! velocities (`x_{t+1} = x_t + h x_dot_t`): that is explicit (forward) Euler, which gains energy
+//! and drifts. Gymnasium's CartPole `"semi-implicit euler"` updates the velocities first and the
+//! positions from the *new* velocities: the symplectic scheme with the energy behaviour the seed
+//! describes. sip defaults to the symplectic reading ([`Integrator::SemiImplicitEuler`]), offers
+//! the literal reading ([`Integrator::ExplicitEuler`]) and classical RK4 as an accurate
+//! reference ([`Integrator::Rk4`]).
+//!
+//! ## Measured energy behaviour (frictionless plant, no voltage, `tests/physics.rs`)
+//! * RK4 at h = 2 ms conserves [`crate::energy`] to ~3e-10 J over 100k steps.
+//! * Semi-implicit Euler at h = 20 ms stays in a bounded band: it never gains more than ~5 % of
+//!   the swing energy. It is exactly symplectic only for a constant mass matrix; with the IP02's
+//!   angle-dependent cart-pendulum coupling (and the velocity-dependent `alpha_dot^2` terms) it
+//!   slowly *dissipates*: a 0.8 rad swing about the hanging position loses most of its swing
+//!   energy over 100k steps (2000 s), a 0.1 rad swing about a third. Over one 10 s episode the
+//!   band is ~12 % of the swing energy.
+//! * Explicit Euler gains energy without bound (hundreds of joules over the same run).
+
+use crate::eom::{State, accel_with};
+use crate::params::Coeffs;
+
+/// Integration scheme for one step of length `h`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum Integrator {
+    /// Symplectic (semi-implicit) Euler, the default: `v' = v + h a(s)`, then `p' = p + h v'`.
+    #[default]
+    SemiImplicitEuler,
+    /// The seed's Eq. (Euler) read literally: `v' = v + h a(s)`, `p' = p + h v`.
+    ExplicitEuler,
+    /// Classical fourth-order Runge-Kutta (voltage and force held over the step).
+    Rk4,
+}
+
+impl Integrator {
+    /// All schemes, in declaration order.
+    pub const ALL: [Integrator; 3] = [Self::SemiImplicitEuler, Self::ExplicitEuler, Self::Rk4];
+
+    /// The command-line and file name: `semi-implicit`, `explicit` or `rk4`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::SemiImplicitEuler => "semi-implicit",
+            Self::ExplicitEuler => "explicit",
+            Self::Rk4 => "rk4",
+        }
+    }
+
+    /// Parse [`Integrator::name`] (also accepts `symplectic` and `euler`).
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "semi-implicit" | "semi-implicit-euler" | "symplectic" => Some(Self::SemiImplicitEuler),
+            "explicit" | "explicit-euler" | "euler" => Some(Self::ExplicitEuler),
+            "rk4" => Some(Self::Rk4),
+            _ => None,
+        }
+    }
+}
+
+impl core::fmt::Display for Integrator {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Advance `s` by one step of `h` seconds with voltage `volts` (V) and external cart force
+/// `force` (N) held constant.
+#[inline(always)]
+pub fn step_with(c: &Coeffs, integrator: Integrator, h: f64, s: State, volts: f64, force: f64) -> State {
+    match integrator {
+        Integrator::SemiImplicitEuler => {
+            let (xdd, add) = accel_with(c, s.x_dot, s.alpha, s.alpha_dot, volts, force);
+            let x_dot = s.x_dot + h * xdd;
+            let alpha_dot = s.alpha_dot + h * add;
+            State { x: s.x + h * x_dot, alpha: s.alpha + h * alpha_dot, x_dot, alpha_dot }
+        }
+        Integrator::ExplicitEuler => {
+            let (xdd, add) = accel_with(c, s.x_dot, s.alpha, s.alpha_dot, volts, force);
+            State {
+                x: s.x + h * s.x_dot,
+                alpha: s.alpha + h * s.alpha_dot,
+                x_dot: s.x_dot + h * xdd,
+                alpha_dot: s.alpha_dot + h * add,
+            }
+        }
+        Integrator::Rk4 => rk4(c, h, s, volts, force),
+    }
+}
+
+#[inline(always)]
+fn deriv(c: &Coeffs, s: &State, volts: f64, force: f64) -> State {
+    let (xdd, add) = accel_with(c, s.x_dot, s.alpha, s.alpha_dot, volts, force);
+    State { x: s.x_dot, alpha: s.alpha_dot, x_dot: xdd, alpha_dot: add }
+}
+
+#[inline(always)]
+fn axpy(s: &State, h: f64, d: &State) -> State {
+    State {
+        x: s.x + h * d.x,
+        alpha: s.alpha + h * d.alpha,
+        x_dot: s.x_dot + h * d.x_dot,
+        alpha_dot: s.alpha_dot + h * d.alpha_dot,
+    }
+}
+
+#[inline(always)]
+fn rk4(c: &Coeffs, h: f64, s: State, volts: f64, force: f64) -> State {
+    let k1 = deriv(c, &s, volts, force);
+    let k2 = deriv(c, &axpy(&s, 0.5 * h, &k1), volts, force);
+    let k3 = deriv(c, &axpy(&s, 0.5 * h, &k2), volts, force);
+    let k4 = deriv(c, &axpy(&s, h, &k3), volts, force);
+    let w = h / 6.0;
+    State {
+        x: s.x + w * (k1.x + 2.0 * k2.x + 2.0 * k3.x + k4.x),
+        alpha: s.alpha + w * (k1.alpha + 2.0 * k2.alpha + 2.0 * k3.alpha + k4.alpha),
+        x_dot: s.x_dot + w * (k1.x_dot + 2.0 * k2.x_dot + 2.0 * k3.x_dot + k4.x_dot),
+        alpha_dot: s.alpha_dot + w * (k1.alpha_dot + 2.0 * k2.alpha_dot + 2.0 * k3.alpha_dot + k4.alpha_dot),
+    }
+}

@@ -1,0 +1,102 @@
+//! # sip-dynamics: the Quanser IP02 single inverted pendulum
+//!
+//! The plant of the seed paper (Bates, *A Hybrid Approach for Reinforcement Learning Using
+//! Virtual Policy Gradient for Balancing an Inverted Pendulum*): a cart driven by a DC motor on
+//! a track, carrying the long pendulum, with motor electrodynamics and viscous damping.
+//!
+//! * [`Params`]: the appendix table (units and defaults on every field); derived groups are
+//!   methods.
+//! * [`accelerations`] / [`accel_with`]: Eq. (EOM) exactly; [`linearize`]: `(A, B)` at upright;
+//!   [`energy`]: the conserved quantity of the frictionless plant.
+//! * [`Integrator`]: semi-implicit (symplectic) Euler (default), explicit Euler (the seed's
+//!   Eq. (Euler) read literally) and RK4. See the [`integrate`] module for the ambiguity.
+//! * [`Env`]: one environment with Gymnasium semantics (documented in Gymnasium's sections);
+//!   [`BatchEnv`]: N of them in structure-of-arrays layout (feature `alloc`).
+//! * [`sensor`]: noise, encoder quantisation, derivative-filter velocity estimates;
+//!   [`disturbance`]: taps, motor play, voltage noise, parameter randomisation.
+//!
+//! `#![no_std]`; the default `std` feature only adds `std::error::Error`-based conveniences
+//! through `core::error::Error`. Math without std comes from `libm` and the portable
+//! [`math::sin_cos`], so results are the same bits on every platform.
+//!
+//! ## Conventions
+//! State `[x, alpha, x_dot, alpha_dot]` in m, rad, m/s, rad/s; `x` right positive, `alpha`
+//! counter-clockwise positive from upright; voltage in V, time in s.
+#![no_std]
+#![warn(missing_docs)]
+
+#[cfg(feature = "alloc")]
+extern crate alloc;
+#[cfg(feature = "std")]
+extern crate std;
+
+#[cfg(feature = "alloc")]
+mod batch;
+pub mod disturbance;
+mod env;
+mod eom;
+pub mod integrate;
+pub mod math;
+mod params;
+#[cfg(feature = "alloc")]
+pub mod rollout;
+pub mod sensor;
+
+#[cfg(feature = "alloc")]
+pub use batch::BatchEnv;
+pub use disturbance::{DisturbanceConfig, Randomization, Tap};
+pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, Step};
+pub use eom::{State, accel_with, accelerations, derivative, energy, linearize};
+pub use integrate::{Integrator, step_with};
+pub use params::{Coeffs, PARAM_NAMES, Params};
+pub use sensor::{SensorConfig, VelocityEstimate};
+
+/// The seedable, portable generator every environment owns (PCG XSL RR 128/64).
+pub type SipRng = rand_pcg::Pcg64;
+
+/// Errors of this crate. Every variant leaves the environment unchanged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Error {
+    /// A physical parameter is non-finite or out of range; names the field.
+    InvalidParameter {
+        /// The field's name (see [`PARAM_NAMES`]).
+        field: &'static str,
+    },
+    /// An environment setting is invalid; names the setting.
+    InvalidConfig {
+        /// The setting's name.
+        field: &'static str,
+    },
+    /// No parameter has that name.
+    UnknownParameter,
+    /// A voltage was NaN or infinite.
+    NonFiniteVoltage,
+    /// A state was NaN or infinite.
+    NonFiniteState,
+    /// The episode has ended (terminated or truncated); call `reset`.
+    EpisodeOver,
+    /// A batch input has the wrong length.
+    LengthMismatch,
+}
+
+impl core::fmt::Display for Error {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Error::InvalidParameter { field } => {
+                write!(f, "invalid parameter `{field}`: must be finite and positive (damping and km may be 0)")
+            }
+            Error::InvalidConfig { field } => write!(f, "invalid environment setting `{field}`"),
+            Error::UnknownParameter => f.write_str("unknown parameter name"),
+            Error::NonFiniteVoltage => f.write_str("voltage must be finite (got NaN or infinity)"),
+            Error::NonFiniteState => f.write_str("state must be finite"),
+            Error::EpisodeOver => f.write_str("the episode has ended; call reset() first"),
+            Error::LengthMismatch => f.write_str("input length does not match the number of environments"),
+        }
+    }
+}
+
+impl core::error::Error for Error {}
+
+/// Result with this crate's [`Error`].
+pub type Result<T> = core::result::Result<T, Error>;

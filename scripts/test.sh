@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# The test command (README "Quick start"): installs what it needs on a fresh machine and runs
+# every Rust and Python test.
+#
+#   Rust:   cargo test --workspace (all crates except the Python binding), plus the no_std builds
+#   Python: a virtual environment in .venv with maturin, numpy, gymnasium, pytest (and the
+#           test-only packages in crates/sip-py/requirements-test.txt), the sip_py package built
+#           and installed from crates/sip-py, then pytest on its suite.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== Rust tests"
+cargo test --workspace --locked
+
+echo "== no_std builds"
+for crate in $(scripts/no-std-crates.sh); do
+  cargo build --locked -p "$crate" --no-default-features
+done
+
+if [ -d crates/sip-py ]; then
+  echo "== Python tests"
+  PY=${PYTHON:-python3}
+  if [ ! -x .venv/bin/python ]; then
+    "$PY" -m venv .venv
+  fi
+  .venv/bin/python -m pip install --quiet --upgrade pip
+  .venv/bin/python -m pip install --quiet -r crates/sip-py/requirements-test.txt
+  .venv/bin/python -m pip install --quiet --force-reinstall --no-deps ./crates/sip-py
+  (cd crates/sip-py && ../../.venv/bin/python -m pytest -q tests)
+fi
