@@ -161,8 +161,38 @@ impl BatchEnv {
         Ok(())
     }
 
-    #[inline(always)]
+    /// The nominal step, dispatched at run time to the widest vector unit available (the same
+    /// IEEE arithmetic in every version: Rust never contracts `a * b + c` into a fused
+    /// multiply-add, so wider vectors change the speed, not the bits).
     fn step_nominal<const I: u8>(&mut self, volts: &[f64]) {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        {
+            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512dq") {
+                // SAFETY: the CPU supports the features `kernel_avx512` is compiled for.
+                return unsafe { self.kernel_avx512::<I>(volts) };
+            }
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports the features `kernel_avx2` is compiled for.
+                return unsafe { self.kernel_avx2::<I>(volts) };
+            }
+        }
+        self.kernel::<I>(volts)
+    }
+
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx512cd,avx2,avx,fma,bmi1,bmi2,lzcnt,popcnt")]
+    unsafe fn kernel_avx512<const I: u8>(&mut self, volts: &[f64]) {
+        self.kernel::<I>(volts)
+    }
+
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,lzcnt,popcnt")]
+    unsafe fn kernel_avx2<const I: u8>(&mut self, volts: &[f64]) {
+        self.kernel::<I>(volts)
+    }
+
+    #[inline(always)]
+    fn kernel<const I: u8>(&mut self, volts: &[f64]) {
         let integrator = match I {
             0 => Integrator::SemiImplicitEuler,
             1 => Integrator::ExplicitEuler,

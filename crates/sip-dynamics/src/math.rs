@@ -70,8 +70,9 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     // Quadrant n mod 4: 0 -> (s, c), 1 -> (c, -s), 2 -> (-s, -c), 3 -> (-c, s).
     let swap = q & 1 != 0;
     let (s1, c1) = if swap { (c, -s) } else { (s, c) };
-    let flip = if q & 2 != 0 { -1.0 } else { 1.0 };
-    (s1 * flip, c1 * flip)
+    // Negate both for quadrants 2 and 3 by flipping the sign bit (exact, cheaper than a multiply).
+    let sign = (q & 2) << 62;
+    (f64::from_bits(s1.to_bits() ^ sign), f64::from_bits(c1.to_bits() ^ sign))
 }
 
 /// `|x|` without relying on `std` (clears the sign bit).
