@@ -1,7 +1,7 @@
 //! Plant throughput: `Env::step` latency and `BatchEnv::step` env-steps/s.
 //!
-//! Targets (issue 2): `Env::step` <= 30 ns; `BatchEnv::step` >= 100M env-steps/s on one core at
-//! >= 1024 envs. Both run the default (nominal) configuration with episode ends and resets
+//! Targets (issue 2): `Env::step` at most 30 ns; `BatchEnv::step` at least 100M env-steps/s on
+//! one core from 1024 envs up. Both run the default (nominal) configuration with episode ends and resets
 //! included, as training sees them.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};

@@ -18,6 +18,34 @@ pub struct Cli {
 pub enum Command {
     /// Open-loop rollout of the plant: prints CSV `step,t,x,alpha,x_dot,alpha_dot,voltage`.
     Simulate(SimulateArgs),
+    /// Evaluate a policy on one observation, or write a freshly initialised policy.
+    Policy(PolicyArgs),
+}
+
+/// `sip policy`.
+#[derive(Debug, Args)]
+pub struct PolicyArgs {
+    /// Weight file (sip-policy JSON): read with `--obs`, written with `--init`.
+    #[arg(long, value_name = "FILE")]
+    pub weights: String,
+    /// Print `{"mean": M, "std": S}` (V) of the f32 inference path for this observation.
+    #[arg(long, value_name = "X,ALPHA,XDOT,ALPHADOT", allow_hyphen_values = true, conflicts_with = "init")]
+    pub obs: Option<String>,
+    /// Write a freshly initialised policy seeded with SEED.
+    #[arg(long, value_name = "SEED")]
+    pub init: Option<u64>,
+    /// Hidden units of the fresh policy.
+    #[arg(long, default_value_t = 64, requires = "init")]
+    pub hidden: usize,
+    /// Initialisation scheme of the fresh policy.
+    #[arg(long, default_value = "glorot", value_parser = ["glorot", "pytorch"], requires = "init")]
+    pub init_scheme: String,
+    /// Mean output scale of the fresh policy, V (1 = the seed's raw output).
+    #[arg(long, default_value_t = 1.0, requires = "init")]
+    pub mean_scale: f64,
+    /// Std output scale of the fresh policy, V (1 = the seed's raw output).
+    #[arg(long, default_value_t = 1.0, requires = "init")]
+    pub std_scale: f64,
 }
 
 /// `sip simulate`.

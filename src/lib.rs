@@ -2,6 +2,7 @@
 //! validated configurations that the library crates consume. Libraries never see clap.
 
 pub mod cli;
+pub mod policy;
 pub mod simulate;
 
 use std::fmt;
@@ -62,5 +63,6 @@ pub fn parse_floats<const N: usize>(flag: &str, s: &str) -> CmdResult<[f64; N]> 
 pub fn run(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
     match cli.command {
         cli::Command::Simulate(args) => simulate::run(args, out),
+        cli::Command::Policy(args) => policy::run(args, out),
     }
 }

@@ -1,0 +1,346 @@
+//! The training path (feature `train`): an f64 copy of the network with cached forward passes,
+//! the exact gradient of the VPG loss by manual backprop over a whole episode, and Adam.
+//!
+//! ## The loss
+//! For an episode of `T` steps with observations `s_t`, sampled (unclipped) actions `a_t`,
+//! per-step weights `w_t` (the normalised discounted returns) and entropy coefficient `eps`:
+//! ```text
+//! L = - sum_t w_t log pi(a_t | s_t) - eps * sum_t H(pi(. | s_t))
+//! log pi(a | s) = -(a - mu)^2 / (2 sigma^2) - ln sigma - ln(2 pi) / 2
+//! H = ln(sigma sqrt(2 pi e))
+//! ```
+//! The seed writes `L = -R . a~ + eps H`; minimising that would *lower* the entropy, the opposite
+//! of its stated purpose ("to prevent the standard deviation from getting too small"), so the
+//! bonus enters with a minus sign here: a positive `eps` raises exploration.
+
+use crate::init::InitScheme;
+use crate::{Error, Policy, Scaling, softplus_f64};
+use rand::Rng;
+
+const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
+
+/// The network in f64 with its parameters in one flat vector `theta`:
+/// `W1` (H x 4, row-major) at `[0, 4H)`, `b1` at `[4H, 5H)`, `W2` (2 x H, row-major) at
+/// `[5H, 7H)`, `b2` at `[7H, 7H + 2)`. Gradients use the same layout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainPolicy {
+    hidden: usize,
+    /// All parameters, in the layout above.
+    pub theta: Vec<f64>,
+    /// Scaling settings.
+    pub scaling: Scaling,
+}
+
+/// Reusable buffers for [`TrainPolicy::loss_and_grad`] (no allocation once grown).
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
+    s: Vec<[f64; 4]>,
+    z1: Vec<f64>,
+    out: Vec<[f64; 2]>,
+    d_out: Vec<[f64; 2]>,
+}
+
+/// Summary of one loss evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LossStats {
+    /// The loss `L`.
+    pub loss: f64,
+    /// Mean of `mu_t` over the episode, V.
+    pub mean_mu: f64,
+    /// Mean of `sigma_t` over the episode, V.
+    pub mean_sigma: f64,
+}
+
+impl TrainPolicy {
+    /// A freshly initialised network with `hidden` units.
+    pub fn init<R: Rng + ?Sized>(hidden: usize, scheme: InitScheme, scaling: Scaling, rng: &mut R) -> Self {
+        let h = hidden;
+        let mut theta = vec![0.0; 7 * h + 2];
+        let mut uniform = |bound: f64, out: &mut [f64]| {
+            for v in out {
+                let u: f64 = rng.random();
+                *v = bound * (2.0 * u - 1.0);
+            }
+        };
+        let (wb1, bb1) = scheme.bounds(4, h);
+        let (wb2, bb2) = scheme.bounds(h, 2);
+        uniform(wb1, &mut theta[0..4 * h]);
+        uniform(bb1, &mut theta[4 * h..5 * h]);
+        uniform(wb2, &mut theta[5 * h..7 * h]);
+        uniform(bb2, &mut theta[7 * h..7 * h + 2]);
+        Self { hidden, theta, scaling }
+    }
+
+    /// A network from explicit parts (`w1`: H rows of 4, `w2`: 2 rows of H). Errors if the
+    /// shapes disagree or a value is non-finite.
+    pub fn from_parts(
+        w1: &[[f64; 4]],
+        b1: &[f64],
+        w2: [&[f64]; 2],
+        b2: [f64; 2],
+        scaling: Scaling,
+    ) -> Result<Self, Error> {
+        let h = w1.len();
+        if h == 0 || b1.len() != h || w2[0].len() != h || w2[1].len() != h {
+            return Err(Error::HiddenSizeMismatch);
+        }
+        let mut theta = Vec::with_capacity(7 * h + 2);
+        theta.extend(w1.iter().flatten());
+        theta.extend_from_slice(b1);
+        theta.extend_from_slice(w2[0]);
+        theta.extend_from_slice(w2[1]);
+        theta.extend_from_slice(&b2);
+        if !theta.iter().all(|v| v.is_finite()) || !scaling.is_valid() {
+            return Err(Error::InvalidWeights);
+        }
+        Ok(Self { hidden: h, theta, scaling })
+    }
+
+    /// Hidden units.
+    pub fn hidden(&self) -> usize {
+        self.hidden
+    }
+    /// Number of parameters, `7 H + 2`.
+    pub fn num_params(&self) -> usize {
+        self.theta.len()
+    }
+    /// `W1`, row-major H x 4.
+    pub fn w1(&self) -> &[f64] {
+        &self.theta[..4 * self.hidden]
+    }
+    /// `b1`.
+    pub fn b1(&self) -> &[f64] {
+        &self.theta[4 * self.hidden..5 * self.hidden]
+    }
+    /// `W2`, row-major 2 x H.
+    pub fn w2(&self) -> &[f64] {
+        &self.theta[5 * self.hidden..7 * self.hidden]
+    }
+    /// `b2`.
+    pub fn b2(&self) -> [f64; 2] {
+        [self.theta[7 * self.hidden], self.theta[7 * self.hidden + 1]]
+    }
+
+    fn scale_obs(&self, obs: &[f64; 4]) -> [f64; 4] {
+        let k = &self.scaling.obs_scale;
+        [obs[0] * k[0], obs[1] * k[1], obs[2] * k[2], obs[3] * k[3]]
+    }
+
+    /// Raw outputs for one observation (f64).
+    pub fn raw_outputs(&self, obs: &[f64; 4]) -> [f64; 2] {
+        let h = self.hidden;
+        let s = self.scale_obs(obs);
+        let (w1, b1, w2) = (self.w1(), self.b1(), self.w2());
+        let (mut o0, mut o1) = (0.0, 0.0);
+        for j in 0..h {
+            let w = &w1[4 * j..4 * j + 4];
+            let z = b1[j] + w[0] * s[0] + w[1] * s[1] + w[2] * s[2] + w[3] * s[3];
+            let a = if z > 0.0 { z } else { 0.0 };
+            o0 += w2[j] * a;
+            o1 += w2[h + j] * a;
+        }
+        let b2 = self.b2();
+        [o0 + b2[0], o1 + b2[1]]
+    }
+
+    /// `(mu, sigma)` for one observation, V.
+    pub fn distribution(&self, obs: &[f64; 4]) -> (f64, f64) {
+        let o = self.raw_outputs(obs);
+        self.head(o)
+    }
+
+    #[inline]
+    fn head(&self, o: [f64; 2]) -> (f64, f64) {
+        (o[0] * self.scaling.mean_scale, softplus_f64(o[1]) * self.scaling.std_scale + self.scaling.std_floor)
+    }
+
+    /// The loss `L` of the module docs for one episode and its gradient with respect to every
+    /// parameter (written into `grad`, layout of `theta`). Batched over the episode: one forward
+    /// pass caching the pre-activations `Z1 = S W1^T + b1` (T x H) and outputs, then one
+    /// backward pass.
+    ///
+    /// `obs`, `actions` and `weights` must have the same length, and `grad` the length of
+    /// `theta` (else [`Error::HiddenSizeMismatch`]); all inputs must be finite.
+    pub fn loss_and_grad(
+        &self,
+        obs: &[[f64; 4]],
+        actions: &[f64],
+        weights: &[f64],
+        entropy_coef: f64,
+        grad: &mut [f64],
+        ws: &mut Workspace,
+    ) -> Result<LossStats, Error> {
+        let t_len = obs.len();
+        let h = self.hidden;
+        if actions.len() != t_len || weights.len() != t_len || grad.len() != self.theta.len() {
+            return Err(Error::HiddenSizeMismatch);
+        }
+        let finite = |v: &f64| v.is_finite();
+        let all_finite = obs.iter().flatten().all(finite)
+            && actions.iter().all(finite)
+            && weights.iter().all(finite)
+            && entropy_coef.is_finite();
+        if !all_finite {
+            return Err(Error::NonFiniteInput);
+        }
+        let (w1, b1, w2) = (self.w1(), self.b1(), self.w2());
+        let b2 = self.b2();
+        ws.s.clear();
+        ws.s.extend(obs.iter().map(|o| self.scale_obs(o)));
+        ws.z1.clear();
+        ws.z1.resize(t_len * h, 0.0);
+        ws.out.clear();
+        ws.out.resize(t_len, [0.0; 2]);
+        ws.d_out.clear();
+        ws.d_out.resize(t_len, [0.0; 2]);
+
+        // Forward: Z1 = S W1^T + b1, A1 = relu(Z1), O = A1 W2^T + b2.
+        for t in 0..t_len {
+            let s = ws.s[t];
+            let z = &mut ws.z1[t * h..(t + 1) * h];
+            let (mut o0, mut o1) = (0.0, 0.0);
+            for j in 0..h {
+                let w = &w1[4 * j..4 * j + 4];
+                let zj = b1[j] + w[0] * s[0] + w[1] * s[1] + w[2] * s[2] + w[3] * s[3];
+                z[j] = zj;
+                let a = if zj > 0.0 { zj } else { 0.0 };
+                o0 += w2[j] * a;
+                o1 += w2[h + j] * a;
+            }
+            ws.out[t] = [o0 + b2[0], o1 + b2[1]];
+        }
+
+        // Loss and dL/dO per step.
+        let (ms, ss) = (self.scaling.mean_scale, self.scaling.std_scale);
+        let (mut loss, mut sum_mu, mut sum_sigma) = (0.0, 0.0, 0.0);
+        for t in 0..t_len {
+            let o = ws.out[t];
+            let (mu, sigma) = self.head(o);
+            let diff = actions[t] - mu;
+            let inv_s = 1.0 / sigma;
+            let zsc = diff * inv_s;
+            let ln_s = libm::log(sigma);
+            let logp = -0.5 * zsc * zsc - ln_s - HALF_LN_2PI;
+            let entropy = ln_s + HALF_LN_2PI + 0.5;
+            loss += -weights[t] * logp - entropy_coef * entropy;
+            sum_mu += mu;
+            sum_sigma += sigma;
+            // dlogp/dmu = diff / sigma^2; dlogp/dsigma = diff^2 / sigma^3 - 1 / sigma; dH/dsigma = 1/sigma.
+            let dmu = -weights[t] * zsc * inv_s;
+            let dsigma = -weights[t] * (zsc * zsc - 1.0) * inv_s - entropy_coef * inv_s;
+            let sig = 1.0 / (1.0 + libm::exp(-o[1])); // d softplus / dz
+            ws.d_out[t] = [dmu * ms, dsigma * ss * sig];
+        }
+
+        // Backward.
+        grad.iter_mut().for_each(|g| *g = 0.0);
+        let (gw1, rest) = grad.split_at_mut(4 * h);
+        let (gb1, rest) = rest.split_at_mut(h);
+        let (gw2, gb2) = rest.split_at_mut(2 * h);
+        for t in 0..t_len {
+            let d = ws.d_out[t];
+            let s = ws.s[t];
+            gb2[0] += d[0];
+            gb2[1] += d[1];
+            let z = &ws.z1[t * h..(t + 1) * h];
+            for j in 0..h {
+                let zj = z[j];
+                let a = if zj > 0.0 { zj } else { 0.0 };
+                gw2[j] += d[0] * a;
+                gw2[h + j] += d[1] * a;
+                // dZ1 = (dO W2) .* relu'(Z1); relu'(0) taken as 0.
+                let dz = if zj > 0.0 { d[0] * w2[j] + d[1] * w2[h + j] } else { 0.0 };
+                gb1[j] += dz;
+                let g = &mut gw1[4 * j..4 * j + 4];
+                g[0] += dz * s[0];
+                g[1] += dz * s[1];
+                g[2] += dz * s[2];
+                g[3] += dz * s[3];
+            }
+        }
+        let n = t_len.max(1) as f64;
+        Ok(LossStats { loss, mean_mu: sum_mu / n, mean_sigma: sum_sigma / n })
+    }
+
+    /// The f32 inference policy with the same weights (rounded to f32). Errors with
+    /// [`Error::HiddenSizeMismatch`] unless `H == hidden()`.
+    pub fn to_policy<const H: usize>(&self) -> Result<Policy<H>, Error> {
+        if H != self.hidden {
+            return Err(Error::HiddenSizeMismatch);
+        }
+        let mut w1 = [[0.0f32; 4]; H];
+        let mut b1 = [0.0f32; H];
+        let mut w2 = [[0.0f32; H]; 2];
+        for j in 0..H {
+            for (i, w) in w1[j].iter_mut().enumerate() {
+                *w = self.w1()[4 * j + i] as f32;
+            }
+            b1[j] = self.b1()[j] as f32;
+            w2[0][j] = self.w2()[j] as f32;
+            w2[1][j] = self.w2()[H + j] as f32;
+        }
+        let b2 = self.b2();
+        Policy::from_parts(w1, b1, w2, [b2[0] as f32, b2[1] as f32], self.scaling)
+    }
+}
+
+/// Adam (Kingma & Ba), as in Keras and PyTorch:
+/// `m = b1 m + (1 - b1) g`, `v = b2 v + (1 - b2) g^2`,
+/// `theta -= lr * (m / (1 - b1^t)) / (sqrt(v / (1 - b2^t)) + eps)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Adam {
+    /// Learning rate. Default 0.01 (the seed's).
+    pub lr: f64,
+    /// First-moment decay. Default 0.9.
+    pub beta1: f64,
+    /// Second-moment decay. Default 0.999.
+    pub beta2: f64,
+    /// Denominator epsilon. Default 1e-8.
+    pub eps: f64,
+    m: Vec<f64>,
+    v: Vec<f64>,
+    t: u64,
+}
+
+impl Adam {
+    /// Adam for `n` parameters with the given learning rate and the default betas and epsilon.
+    pub fn new(n: usize, lr: f64) -> Self {
+        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.t
+    }
+
+    /// Forget the moments (e.g. after re-initialising the network).
+    pub fn reset(&mut self) {
+        self.m.iter_mut().for_each(|x| *x = 0.0);
+        self.v.iter_mut().for_each(|x| *x = 0.0);
+        self.t = 0;
+    }
+
+    /// One update of `theta` with gradient `grad` (lengths must equal `n`; else
+    /// [`Error::HiddenSizeMismatch`]; a non-finite gradient is rejected with
+    /// [`Error::NonFiniteInput`] and nothing changes).
+    pub fn step(&mut self, theta: &mut [f64], grad: &[f64]) -> Result<(), Error> {
+        if theta.len() != self.m.len() || grad.len() != self.m.len() {
+            return Err(Error::HiddenSizeMismatch);
+        }
+        if !grad.iter().all(|g| g.is_finite()) {
+            return Err(Error::NonFiniteInput);
+        }
+        self.t += 1;
+        let bc1 = 1.0 - libm::pow(self.beta1, self.t as f64);
+        let bc2 = 1.0 - libm::pow(self.beta2, self.t as f64);
+        for i in 0..theta.len() {
+            let g = grad[i];
+            self.m[i] = self.beta1 * self.m[i] + (1.0 - self.beta1) * g;
+            self.v[i] = self.beta2 * self.v[i] + (1.0 - self.beta2) * g * g;
+            let mhat = self.m[i] / bc1;
+            let vhat = self.v[i] / bc2;
+            theta[i] -= self.lr * mhat / (libm::sqrt(vhat) + self.eps);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,48 @@
+//! The inference path allocates nothing: a counting global allocator sees zero allocations
+//! across many calls of `mean_action`, `distribution` and `sample`.
+
+use rand::SeedableRng;
+use sip_policy::{Policy, Scaling};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn inference_makes_no_heap_allocation() {
+    let mut w1 = [[0.0f32; 4]; 64];
+    for (j, r) in w1.iter_mut().enumerate() {
+        *r = [0.1 * j as f32 - 3.0, 0.5, -0.25, 0.01 * j as f32];
+    }
+    let p = Policy::<64>::from_parts(w1, [0.1; 64], [[0.05; 64], [-0.02; 64]], [0.0, 0.1], Scaling::output_volts(10.0))
+        .unwrap();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
+    let before = ALLOCS.load(Ordering::SeqCst);
+    let mut acc = 0.0f32;
+    for i in 0..100_000 {
+        let x = i as f32 * 1e-5;
+        let obs = [x, -x, 2.0 * x, 0.5];
+        acc += p.mean_action(obs);
+        let (m, s) = p.distribution(obs);
+        acc += m + s;
+        acc += p.sample(obs, &mut rng);
+        acc += p.try_mean_action(obs).unwrap_or(0.0);
+    }
+    let after = ALLOCS.load(Ordering::SeqCst);
+    assert!(acc.is_finite());
+    assert_eq!(after - before, 0, "inference allocated {} times", after - before);
+}

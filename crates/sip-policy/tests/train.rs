@@ -1,0 +1,192 @@
+//! The training path: gradients against finite differences and an independent numpy
+//! implementation, Adam against hand-computed steps.
+#![cfg(feature = "train")]
+
+use rand::SeedableRng;
+use sip_policy::train::{Adam, TrainPolicy, Workspace};
+use sip_policy::{InitScheme, Scaling};
+
+fn golden_policy() -> TrainPolicy {
+    let w1 = [[0.5, -1.2, 0.3, 0.8], [-0.7, 2.0, -0.4, 0.1], [0.9, 0.6, 1.1, -1.5]];
+    let scaling = Scaling { obs_scale: [2.0, 1.0, 0.5, 1.0], mean_scale: 10.0, std_scale: 10.0, std_floor: 1e-3 };
+    TrainPolicy::from_parts(&w1, &[0.1, -0.2, 0.05], [&[1.3, -0.8, 0.6], &[-0.4, 0.7, 0.2]], [0.02, -0.3], scaling)
+        .unwrap()
+}
+
+const OBS: [[f64; 4]; 4] =
+    [[0.01, 0.02, -0.03, 0.04], [0.1, -0.05, 0.2, 0.3], [-0.2, 0.1, 0.05, -0.4], [0.3, 0.15, -0.1, 0.6]];
+const ACTIONS: [f64; 4] = [0.5, -2.0, 3.0, -1.0];
+const WEIGHTS: [f64; 4] = [1.2, 0.4, -0.3, -1.3];
+const EPS: f64 = 0.05;
+
+// Produced by tests/golden/make_golden.py (numpy, float64), an independent matrix-form
+// implementation of the same loss; see the script's docstring.
+const GOLDEN_LOSS: f64 = -3.058701984823432;
+#[rustfmt::skip]
+const GOLDEN_GRAD: [f64; 23] = [
+    // gW1 (3 x 4, row-major)
+    -5.647851721360692, -1.6582039383378624, 0.7592393536831571, -5.390658225754325,
+    0.11578770169952322, -0.028946925424880806, -0.0072367313562202015, 0.11578770169952322,
+    -0.011421596616233773, 0.014580269443126487, -0.005734828870472813, -0.002041700384979339,
+    // gb1
+    -7.437689383733034, -0.28946925424880804, 0.5209985436814423,
+    // gW2 (2 x 3)
+    -3.5755840160216756, 0.03739342511475719, 0.06312527619768293,
+    2.535864066796372, -0.052375983407742986, -0.08301137501661617,
+    // gb2
+    -4.266805810832221, 3.9709975522552434,
+];
+
+fn first_far<'a>(got: &'a [f64], want: &'a [f64], tol: f64) -> Option<(usize, f64, f64)> {
+    got.iter()
+        .zip(want)
+        .enumerate()
+        .find(|(_, (g, w))| (*g - *w).abs() > tol * w.abs().max(1e-8))
+        .map(|(i, (g, w))| (i, *g, *w))
+}
+
+#[test]
+fn golden_loss_and_gradient_from_numpy() {
+    let p = golden_policy();
+    let mut grad = vec![0.0; p.num_params()];
+    let stats = p.loss_and_grad(&OBS, &ACTIONS, &WEIGHTS, EPS, &mut grad, &mut Workspace::default()).unwrap();
+    assert!((stats.loss - GOLDEN_LOSS).abs() < 1e-12, "loss {} vs {GOLDEN_LOSS}", stats.loss);
+    if let Some((i, g, w)) = first_far(&grad, &GOLDEN_GRAD, 1e-12) {
+        panic!("gradient[{i}] = {g} vs numpy {w}");
+    }
+}
+
+/// Central finite differences of the loss in f64 against the analytic gradient, for every
+/// parameter of a realistic network (H = 64, episode of 50 steps), each group reported.
+#[test]
+fn gradient_matches_finite_differences_for_every_group() {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+    for (scaling, eps) in [(Scaling::paper(), 0.0), (Scaling::output_volts(10.0), 0.02)] {
+        let p = TrainPolicy::init(64, InitScheme::Glorot, scaling, &mut rng);
+        let t_len = 50;
+        let obs: Vec<[f64; 4]> = (0..t_len)
+            .map(|t| {
+                let x = t as f64 * 0.1;
+                [0.05 * x.sin(), 0.08 * (1.3 * x).cos(), 0.3 * (0.7 * x).sin(), 0.9 * (0.4 * x).cos()]
+            })
+            .collect();
+        let actions: Vec<f64> = (0..t_len).map(|t| 2.0 * (t as f64 * 0.37).sin()).collect();
+        let weights: Vec<f64> = (0..t_len).map(|t| 1.5 - 3.0 * t as f64 / t_len as f64).collect();
+        let mut ws = Workspace::default();
+        let mut grad = vec![0.0; p.num_params()];
+        p.loss_and_grad(&obs, &actions, &weights, eps, &mut grad, &mut ws).unwrap();
+        let loss_at = |theta: &[f64]| {
+            let mut q = p.clone();
+            q.theta.copy_from_slice(theta);
+            let mut g = vec![0.0; q.num_params()];
+            q.loss_and_grad(&obs, &actions, &weights, eps, &mut g, &mut Workspace::default()).unwrap().loss
+        };
+        let h = p.hidden();
+        let groups = [("W1", 0..4 * h), ("b1", 4 * h..5 * h), ("W2", 5 * h..7 * h), ("b2", 7 * h..7 * h + 2)];
+        for (name, range) in groups {
+            let mut worst = (0.0f64, 0usize);
+            let mut checked = 0;
+            for i in range {
+                let step = 1e-6 * p.theta[i].abs().max(1.0);
+                let mut tp = p.theta.clone();
+                tp[i] += step;
+                let mut tm = p.theta.clone();
+                tm[i] -= step;
+                let fd = (loss_at(&tp) - loss_at(&tm)) / (2.0 * step);
+                // Skip kinks: a hidden unit whose pre-activation crosses 0 within the step.
+                let scale = fd.abs().max(grad[i].abs());
+                if scale < 1e-7 {
+                    continue;
+                }
+                let rel = (fd - grad[i]).abs() / scale;
+                checked += 1;
+                if rel > worst.0 {
+                    worst = (rel, i);
+                }
+            }
+            assert!(checked > 0, "{name}: nothing checked");
+            assert!(
+                worst.0 < 1e-5,
+                "{name}: relative error {:e} at theta[{}] (grad {})",
+                worst.0,
+                worst.1,
+                grad[worst.1]
+            );
+        }
+    }
+}
+
+#[test]
+fn entropy_bonus_raises_sigma() {
+    // With zero return weights only the entropy term acts: a gradient step must increase sigma.
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+    let mut p = TrainPolicy::init(16, InitScheme::Glorot, Scaling::paper(), &mut rng);
+    let obs = [[0.01, 0.02, 0.0, 0.0]; 5];
+    let before = p.distribution(&obs[0]).1;
+    let mut grad = vec![0.0; p.num_params()];
+    p.loss_and_grad(&obs, &[0.0; 5], &[0.0; 5], 0.1, &mut grad, &mut Workspace::default()).unwrap();
+    let mut adam = Adam::new(p.num_params(), 0.01);
+    adam.step(&mut p.theta, &grad).unwrap();
+    assert!(p.distribution(&obs[0]).1 > before);
+}
+
+#[test]
+fn bad_inputs_are_rejected() {
+    let p = golden_policy();
+    let mut grad = vec![0.0; p.num_params()];
+    let mut ws = Workspace::default();
+    assert!(p.loss_and_grad(&OBS, &ACTIONS[..3], &WEIGHTS, 0.0, &mut grad, &mut ws).is_err());
+    let mut bad = OBS;
+    bad[2][1] = f64::NAN;
+    assert_eq!(
+        p.loss_and_grad(&bad, &ACTIONS, &WEIGHTS, 0.0, &mut grad, &mut ws),
+        Err(sip_policy::Error::NonFiniteInput)
+    );
+    assert!(p.loss_and_grad(&OBS, &ACTIONS, &WEIGHTS, 0.0, &mut grad[..5], &mut ws).is_err());
+    let mut adam = Adam::new(p.num_params(), 0.01);
+    let mut theta = p.theta.clone();
+    let mut g = vec![0.0; p.num_params()];
+    g[0] = f64::INFINITY;
+    assert!(adam.step(&mut theta, &g).is_err());
+    assert_eq!(theta, p.theta);
+    assert_eq!(adam.steps(), 0);
+}
+
+#[test]
+fn adam_matches_hand_computed_steps() {
+    // One parameter, gradients 1.0 then -2.0 then 0.5, lr 0.01, betas 0.9/0.999, eps 1e-8.
+    // Step 1: m = 0.1, v = 0.001; mhat = 1, vhat = 1 -> theta = 1 - 0.01 * 1/(1+1e-8).
+    // Step 2: m = 0.09 - 0.2 = -0.11, v = 0.000999 + 0.004 = 0.004999;
+    //         mhat = -0.11/0.19, vhat = 0.004999/0.001999.
+    // Step 3: m = -0.099 + 0.05 = -0.049, v = 0.004994001 + 0.00025 = 0.005244001;
+    //         mhat = -0.049/0.271, vhat = 0.005244001/0.002997001.
+    let mut adam = Adam::new(1, 0.01);
+    let mut theta = [1.0];
+    let mut expect = 1.0;
+    adam.step(&mut theta, &[1.0]).unwrap();
+    expect -= 0.01 * 1.0 / (1.0 + 1e-8);
+    assert!((theta[0] - expect).abs() < 1e-15, "{} vs {expect}", theta[0]);
+    adam.step(&mut theta, &[-2.0]).unwrap();
+    expect -= 0.01 * (-0.11 / 0.19) / ((0.004999f64 / 0.001999).sqrt() + 1e-8);
+    assert!((theta[0] - expect).abs() < 1e-14, "{} vs {expect}", theta[0]);
+    adam.step(&mut theta, &[0.5]).unwrap();
+    expect -= 0.01 * (-0.049 / 0.271) / ((0.005244001f64 / 0.002997001).sqrt() + 1e-8);
+    assert!((theta[0] - expect).abs() < 1e-14, "{} vs {expect}", theta[0]);
+    assert_eq!(adam.steps(), 3);
+}
+
+#[test]
+fn init_schemes_respect_their_bounds_and_are_seeded() {
+    let mk = |scheme, seed| TrainPolicy::init(64, scheme, Scaling::paper(), &mut rand_pcg::Pcg64::seed_from_u64(seed));
+    let g = mk(InitScheme::Glorot, 5);
+    assert_eq!(g, mk(InitScheme::Glorot, 5));
+    assert_ne!(g, mk(InitScheme::Glorot, 6));
+    let l1 = (6.0f64 / 68.0).sqrt();
+    let l2 = (6.0f64 / 66.0).sqrt();
+    assert!(g.w1().iter().all(|w| w.abs() <= l1) && g.w1().iter().any(|w| w.abs() > 0.9 * l1));
+    assert!(g.w2().iter().all(|w| w.abs() <= l2));
+    assert!(g.b1().iter().all(|b| *b == 0.0) && g.b2() == [0.0, 0.0]);
+    let t = mk(InitScheme::Pytorch, 5);
+    assert!(t.w1().iter().all(|w| w.abs() <= 0.5) && t.b1().iter().any(|b| *b != 0.0));
+    assert!(t.w2().iter().all(|w| w.abs() <= 0.125));
+}
