@@ -20,6 +20,10 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// Evaluate a policy on one observation, or write a freshly initialised policy.
     Policy(PolicyArgs),
+    /// Train a policy with Vanilla Policy Gradient (the seed's Algorithm 1).
+    Train(TrainArgs),
+    /// The seed's hyperparameter study: lr x gamma x seeds, in parallel.
+    Sweep(SweepArgs),
 }
 
 /// `sip policy`.
@@ -70,4 +74,111 @@ pub struct SimulateArgs {
     /// Keep going after the pendulum falls or the cart leaves the track.
     #[arg(long)]
     pub no_termination: bool,
+}
+
+/// `sip train` / `train`: every training setting as a flag (overrides `--config`, which
+/// overrides `--preset`).
+#[derive(Debug, Args, Default)]
+pub struct TrainArgs {
+    /// Starting point: `default` (sip's tuned settings) or `paper` (the seed's literal reading).
+    #[arg(long, value_parser = ["default", "paper"])]
+    pub preset: Option<String>,
+    /// TOML file with any of the settings below (snake_case names, as in the run's config.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<String>,
+    /// Output directory (default `runs/seed-<SEED>`).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Run seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Trial cap (restarts included).
+    #[arg(long)]
+    pub max_trials: Option<u32>,
+    /// Steps of the trial that counts as success.
+    #[arg(long)]
+    pub success_steps: Option<u32>,
+    /// Adam learning rate.
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Discount factor.
+    #[arg(long)]
+    pub gamma: Option<f64>,
+    /// Entropy bonus coefficient (>= 0; raises the std).
+    #[arg(long)]
+    pub entropy_coef: Option<f64>,
+    /// Epsilon of the return normalisation.
+    #[arg(long)]
+    pub norm_eps: Option<f64>,
+    /// Reward of the failing step.
+    #[arg(long, allow_hyphen_values = true)]
+    pub failure_reward: Option<f64>,
+    /// Hidden units.
+    #[arg(long)]
+    pub hidden: Option<usize>,
+    /// Initialisation: glorot or pytorch.
+    #[arg(long, value_parser = ["glorot", "pytorch"])]
+    pub init: Option<String>,
+    /// Observation scale `K1,K2,K3,K4`.
+    #[arg(long, value_name = "K1,K2,K3,K4", allow_hyphen_values = true)]
+    pub obs_scale: Option<String>,
+    /// Mean output scale, V.
+    #[arg(long)]
+    pub mean_scale: Option<f64>,
+    /// Std output scale, V.
+    #[arg(long)]
+    pub std_scale: Option<f64>,
+    /// Std floor, V.
+    #[arg(long)]
+    pub std_floor: Option<f64>,
+    /// Restart after this many trials without a new longest episode (0 = never).
+    #[arg(long)]
+    pub restart_after: Option<u32>,
+    /// Polishing trials after success (0 = none).
+    #[arg(long)]
+    pub polish_trials: Option<u32>,
+    /// Polishing learning rate.
+    #[arg(long)]
+    pub polish_lr: Option<f64>,
+    /// Initial-state box, lower corner `X,ALPHA,XDOT,ALPHADOT`.
+    #[arg(long, allow_hyphen_values = true)]
+    pub reset_low: Option<String>,
+    /// Initial-state box, upper corner.
+    #[arg(long, allow_hyphen_values = true)]
+    pub reset_high: Option<String>,
+    /// Integrator: semi-implicit, explicit or rk4.
+    #[arg(long, value_parser = ["semi-implicit", "explicit", "rk4"])]
+    pub integrator: Option<String>,
+    /// Episodes of the balance test after training.
+    #[arg(long)]
+    pub eval_episodes: Option<u32>,
+    /// Length of each balance-test episode, s.
+    #[arg(long)]
+    pub eval_seconds: Option<f64>,
+    /// Tap of the tap test, rad/s.
+    #[arg(long, allow_hyphen_values = true)]
+    pub tap_alpha_dot: Option<f64>,
+}
+
+/// `sip sweep`.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Learning rates, comma-separated.
+    #[arg(long, default_value = "0.001,0.003,0.01,0.03")]
+    pub lrs: String,
+    /// Discount factors, comma-separated.
+    #[arg(long, default_value = "0.9,0.95,0.99,0.995")]
+    pub gammas: String,
+    /// Seeds per cell (seed, seed+1, ...).
+    #[arg(long, default_value_t = 20)]
+    pub seeds: u32,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Every other training setting.
+    #[command(flatten)]
+    pub train: TrainArgs,
 }

@@ -4,6 +4,7 @@
 pub mod cli;
 pub mod policy;
 pub mod simulate;
+pub mod train;
 
 use std::fmt;
 
@@ -14,6 +15,8 @@ pub enum Failure {
     Usage(anyhow::Error),
     /// The command ran and failed (exit status 1).
     Runtime(anyhow::Error),
+    /// Stopped by Ctrl-C after writing what it had (exit status 130).
+    Interrupted,
 }
 
 impl Failure {
@@ -22,6 +25,7 @@ impl Failure {
         match self {
             Failure::Usage(_) => 2,
             Failure::Runtime(_) => 1,
+            Failure::Interrupted => 130,
         }
     }
 }
@@ -30,6 +34,7 @@ impl fmt::Display for Failure {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Failure::Usage(e) | Failure::Runtime(e) => write!(f, "{e:#}"),
+            Failure::Interrupted => f.write_str("interrupted"),
         }
     }
 }
@@ -64,5 +69,7 @@ pub fn run(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
     match cli.command {
         cli::Command::Simulate(args) => simulate::run(args, out),
         cli::Command::Policy(args) => policy::run(args, out),
+        cli::Command::Train(args) => train::run(args, out),
+        cli::Command::Sweep(args) => train::sweep(args, out),
     }
 }
