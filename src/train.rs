@@ -95,7 +95,7 @@ pub fn run(args: TrainArgs, out: &mut dyn Write) -> CmdResult {
     );
     let start = Instant::now();
     let (mut best, mut steps) = (0u32, 0u64);
-    let trainer = Trainer::new(&cfg).map_err(|e| usage(e))?;
+    let trainer = Trainer::new(&cfg).map_err(usage)?;
     let outcome = trainer
         .run(&stop, &mut |r| {
             best = best.max(r.length);
@@ -145,8 +145,12 @@ pub fn run(args: TrainArgs, out: &mut dyn Write) -> CmdResult {
     let toml_text = toml::to_string(&cfg).map_err(runtime)?;
     write_file(&dir, "config.toml", toml_text.as_bytes()).map_err(runtime)?;
     write_file(&dir, "training.csv", &training_csv(&outcome.history).map_err(runtime)?).map_err(runtime)?;
-    write_file(&dir, "learning_curve.svg", learning_curve_svg(&outcome.history, cfg.success_steps).map_err(runtime)?.as_bytes())
-        .map_err(runtime)?;
+    write_file(
+        &dir,
+        "learning_curve.svg",
+        learning_curve_svg(&outcome.history, cfg.success_steps).map_err(runtime)?.as_bytes(),
+    )
+    .map_err(runtime)?;
     if let Some((plain, tapped)) = &traces {
         let svg = rollout_svg(&[("unperturbed", plain), ("tap at 10 s", tapped)]).map_err(runtime)?;
         write_file(&dir, "rollout.svg", svg.as_bytes()).map_err(runtime)?;
@@ -162,15 +166,29 @@ pub fn run(args: TrainArgs, out: &mut dyn Write) -> CmdResult {
         format!("no success within {} trials (best {} steps)", cfg.max_trials, outcome.best_length)
     };
     let w = |out: &mut dyn Write, s: String| writeln!(out, "{s}").map_err(runtime);
-    w(out, format!("{verdict}: {} steps in {:.2} s ({:.2}M steps/s)", outcome.steps, outcome.wall_seconds,
-        outcome.steps as f64 / outcome.wall_seconds.max(1e-9) / 1e6))?;
+    w(
+        out,
+        format!(
+            "{verdict}: {} steps in {:.2} s ({:.2}M steps/s)",
+            outcome.steps,
+            outcome.wall_seconds,
+            outcome.steps as f64 / outcome.wall_seconds.max(1e-9) / 1e6
+        ),
+    )?;
     if let Some(e) = summary.get("evaluation") {
         let b = &e["balance"];
-        w(out, format!(
-            "balance test: {}/{} episodes balanced {} s (mean {:.1} s); tap test ({} rad/s at 10 s): {}",
-            b["survived"], b["episodes"], cfg.eval_seconds, b["mean_seconds"].as_f64().unwrap_or(0.0),
-            cfg.tap_alpha_dot, if e["tap"]["survived"] == true { "recovered" } else { "fell" }
-        ))?;
+        w(
+            out,
+            format!(
+                "balance test: {}/{} episodes balanced {} s (mean {:.1} s); tap test ({} rad/s at 10 s): {}",
+                b["survived"],
+                b["episodes"],
+                cfg.eval_seconds,
+                b["mean_seconds"].as_f64().unwrap_or(0.0),
+                cfg.tap_alpha_dot,
+                if e["tap"]["survived"] == true { "recovered" } else { "fell" }
+            ),
+        )?;
     }
     w(out, format!("wrote {}", dir.display()))?;
     if outcome.interrupted {
@@ -188,7 +206,11 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
     let parse_list = |flag: &str, s: &str| -> CmdResult<Vec<f64>> {
         s.split(',')
             .map(|p| {
-                p.trim().parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| usage(format!("{flag}: `{p}` is not a number")))
+                p.trim()
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| usage(format!("{flag}: `{p}` is not a number")))
             })
             .collect()
     };
@@ -205,11 +227,14 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
     std::fs::create_dir_all(&dir).map_err(|e| usage(format!("--out: {}: {e}", dir.display())))?;
     let total = (cfg.lrs.len() * cfg.gammas.len()) as u64 * cfg.seeds as u64;
     let bar = if args.train.quiet { ProgressBar::hidden() } else { ProgressBar::new(total) };
-    bar.set_style(ProgressStyle::with_template("{elapsed_precise} [{bar:30}] run {pos}/{len} eta {eta}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] run {pos}/{len} eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
     bar.enable_steady_tick(Duration::from_millis(500));
     let stop = AtomicBool::new(false);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads.unwrap_or(0)).build().map_err(runtime)?;
-    let results = pool.install(|| run_sweep(&cfg, &stop, &|_| bar.inc(1))).map_err(|e| usage(e))?;
+    let results = pool.install(|| run_sweep(&cfg, &stop, &|_| bar.inc(1))).map_err(usage)?;
     bar.finish_and_clear();
     let (cells, overall) = summarise(&cfg, &results);
     write_file(&dir, "sweep.csv", &sip_train::sweep::csv(&results).map_err(runtime)?).map_err(runtime)?;

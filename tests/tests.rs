@@ -1,1 +1,3 @@
-mod x {}
+//! Integration tests of the `sip` and `train` binaries (one test binary).
+
+mod cli;

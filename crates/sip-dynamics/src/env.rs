@@ -216,7 +216,7 @@ pub(crate) fn draw_initial(cfg: &EnvConfig, rng: &mut SipRng) -> State {
 /// without running the cart off the track. Dynamics are the equations of motion with motor
 /// electrodynamics and viscous damping of Bates, *A Hybrid Approach for Reinforcement Learning
 /// Using Virtual Policy Gradient for Balancing an Inverted Pendulum* (the seed paper, Eq. EOM,
-/// after Quanser and its reference [Emi]), with the appendix parameter table
+/// after Quanser and its reference \[Emi\]), with the appendix parameter table
 /// ([`Params::default`]), integrated by semi-implicit Euler at h = 1/50 s ([`Integrator`]).
 ///
 /// ## Action Space

@@ -19,7 +19,7 @@
 //!   [`Policy::mean_action`] for deployment, [`Policy::distribution`], [`Policy::sample`].
 //! * `train` feature: [`train::TrainPolicy`] (f64) with forward passes that cache activations,
 //!   the exact gradient of the VPG loss by manual backprop over a whole episode, and [`train::Adam`].
-//! * `std` feature: [`file`]: the versioned JSON weight file, atomic saves.
+//! * `std` feature: [`file`](mod@file): the versioned JSON weight file, atomic saves.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![warn(missing_docs)]
 

@@ -40,7 +40,8 @@ pub struct TrainConfig {
     pub success_steps: u32,
     /// Adam learning rate. Default 0.01 (the seed's).
     pub lr: f64,
-    /// Discount factor gamma of the returns. Default 0.99.
+    /// Discount factor gamma of the returns. Default 0.95 (from `sip sweep`; the paper preset
+    /// keeps it).
     pub gamma: f64,
     /// Entropy bonus coefficient eps (a positive value raises the std). Default 0.
     pub entropy_coef: f64,
@@ -62,7 +63,8 @@ pub struct TrainConfig {
     /// Floor added to the std, V. Default 1e-3.
     pub std_floor: f64,
     /// Restart rule: re-initialise the network (and Adam) after this many trials without a new
-    /// longest episode; 0 disables. Trials and steps count every restart. Default 0.
+    /// longest episode; 0 disables. Trials and steps count every restart. Default 200 (the
+    /// seed's remark on unlucky initialisations; chosen with `sip sweep`); the paper preset: 0.
     pub restart_after: u32,
     /// Extra trials after success at `polish_lr` (the seed's optional polishing); 0 disables.
     /// Default 0.
@@ -97,7 +99,7 @@ impl TrainConfig {
             max_trials: 5000,
             success_steps: 500,
             lr: 0.01,
-            gamma: 0.99,
+            gamma: 0.95,
             entropy_coef: 0.0,
             norm_eps: 1e-8,
             failure_reward: 0.0,
@@ -107,7 +109,7 @@ impl TrainConfig {
             mean_scale: 10.0,
             std_scale: 10.0,
             std_floor: 1e-3,
-            restart_after: 0,
+            restart_after: 200,
             polish_trials: 0,
             polish_lr: 0.001,
             reset_low: [-0.05; 4],

@@ -1,8 +1,8 @@
 //! Evaluating a controller on the plant: balance time from fresh initial states, the tap test,
 //! and traces for the seed's figure layout.
 
-use serde::Serialize;
 use crate::Error;
+use serde::Serialize;
 use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, State, Tap};
 
 /// One sample of a closed-loop trace, in the seed's figure units.
@@ -52,7 +52,12 @@ pub struct TapReport {
 
 /// Run `ctrl` (observation -> volts) for at most `steps` steps from the environment's current
 /// state; returns the steps survived. A non-finite command counts as a failure.
-pub fn run_episode<C: FnMut(&State) -> f64>(env: &mut Env, ctrl: &mut C, steps: u32, mut on_step: impl FnMut(&Env, f64)) -> u32 {
+pub fn run_episode<C: FnMut(&State) -> f64>(
+    env: &mut Env,
+    ctrl: &mut C,
+    steps: u32,
+    mut on_step: impl FnMut(&Env, f64),
+) -> u32 {
     let mut obs = env.observation();
     for k in 0..steps {
         let v = ctrl(&obs);

@@ -13,7 +13,7 @@ pub mod sweep;
 pub mod vpg;
 
 pub use config::{Preset, TrainConfig};
-pub use vpg::{Outcome, TrialRecord, Trainer, train};
+pub use vpg::{Outcome, Trainer, TrialRecord, train};
 
 /// Errors of the trainer.
 #[derive(Debug, thiserror::Error)]

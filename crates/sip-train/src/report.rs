@@ -67,7 +67,8 @@ pub fn rollout_svg(rows: &[(&str, &[TracePoint])]) -> Result<String, Error> {
         for (r, (title, tr)) in rows.iter().enumerate() {
             let t_end = tr.last().map(|p| p.t).unwrap_or(1.0).max(1e-3);
             for (c, (name, get)) in panels.iter().enumerate() {
-                let (lo, hi) = tr.iter().map(get).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+                let (lo, hi) =
+                    tr.iter().map(get).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
                 let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (-1.0, 1.0) };
                 let pad = 0.05 * (hi - lo);
                 let mut chart = ChartBuilder::on(&cells[r * 4 + c])

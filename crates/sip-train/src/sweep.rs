@@ -2,9 +2,9 @@
 //! parallel (rayon). Each run is single-threaded and seeded, so every cell's result is the same
 //! whatever the thread count.
 
+use crate::Error;
 use crate::config::TrainConfig;
 use crate::vpg::train;
-use crate::Error;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -25,7 +25,12 @@ pub struct SweepConfig {
 
 impl Default for SweepConfig {
     fn default() -> Self {
-        Self { lrs: vec![0.001, 0.003, 0.01, 0.03], gammas: vec![0.9, 0.95, 0.99, 0.995], seeds: 20, base: TrainConfig::default() }
+        Self {
+            lrs: vec![0.001, 0.003, 0.01, 0.03],
+            gammas: vec![0.9, 0.95, 0.99, 0.995],
+            seeds: 20,
+            base: TrainConfig::default(),
+        }
     }
 }
 
@@ -90,7 +95,11 @@ pub struct Overall {
 pub const POOR_CELL_RULE: f64 = 0.8;
 
 /// Run the grid. `on_done` is called after each run (from worker threads).
-pub fn run_sweep(cfg: &SweepConfig, stop: &AtomicBool, on_done: &(dyn Fn(&RunResult) + Sync)) -> Result<Vec<RunResult>, Error> {
+pub fn run_sweep(
+    cfg: &SweepConfig,
+    stop: &AtomicBool,
+    on_done: &(dyn Fn(&RunResult) + Sync),
+) -> Result<Vec<RunResult>, Error> {
     if cfg.lrs.is_empty() || cfg.gammas.is_empty() || cfg.seeds == 0 {
         return Err(Error::Config { field: "sweep", problem: "needs at least one lr, one gamma and one seed".into() });
     }

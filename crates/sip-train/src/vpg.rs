@@ -120,10 +120,8 @@ impl Trainer {
         cfg.validate()?;
         let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, 1));
         let policy = TrainPolicy::init(cfg.hidden, cfg.init, cfg.scaling(), &mut init_rng);
-        let env = Env::new(cfg.env_config(), derive_seed(cfg.seed, 2)).map_err(|e| Error::Config {
-            field: "environment",
-            problem: e.to_string(),
-        })?;
+        let env = Env::new(cfg.env_config(), derive_seed(cfg.seed, 2))
+            .map_err(|e| Error::Config { field: "environment", problem: e.to_string() })?;
         let n = policy.num_params();
         Ok(Self {
             cfg: cfg.clone(),
@@ -191,7 +189,10 @@ impl Trainer {
     /// themselves.
     pub fn update_from(&mut self, obs: &[[f64; 4]], actions: &[f64], failed: bool) -> Result<f64, Error> {
         if obs.len() != actions.len() {
-            return Err(Error::Config { field: "episode", problem: "observations and actions differ in length".into() });
+            return Err(Error::Config {
+                field: "episode",
+                problem: "observations and actions differ in length".into(),
+            });
         }
         self.obs.clear();
         self.obs.extend_from_slice(obs);

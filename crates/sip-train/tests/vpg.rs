@@ -1,0 +1,137 @@
+//! The trainer: returns, one update against an independent computation, a short successful
+//! run, determinism, sweeps independent of the thread count, bad settings.
+
+use sip_dynamics::EnvConfig;
+use sip_policy::file::Weights;
+use sip_train::eval::balance_test;
+use sip_train::sweep::{SweepConfig, run_sweep};
+use sip_train::vpg::normalised_returns;
+use sip_train::{TrainConfig, Trainer, train};
+use std::sync::atomic::AtomicBool;
+
+#[test]
+fn normalised_returns_by_hand() {
+    let cfg = TrainConfig { gamma: 0.9, failure_reward: 0.0, ..Default::default() };
+    let mut w = Vec::new();
+    normalised_returns(3, true, &cfg, &mut w);
+    // Rewards [1, 1, 0]: R = [1 + 0.9, 1, 0] = [1.9, 1, 0]; mean 0.9666..., population std
+    // sqrt(((0.9333)^2 + (0.0333)^2 + (0.9666)^2) / 3) = 0.77602...
+    let r = [1.9, 1.0, 0.0];
+    let mean = 2.9 / 3.0;
+    let std = (r.iter().map(|x: &f64| (x - mean).powi(2)).sum::<f64>() / 3.0).sqrt();
+    assert!((std - 0.776_029_781_4).abs() < 1e-9);
+    for t in 0..3 {
+        assert!((w[t] - (r[t] - mean) / (std + 1e-8)).abs() < 1e-12, "{w:?}");
+    }
+    // A success (no failing step): all ones, R_t = (1 - g^(T-t)) / (1 - g).
+    normalised_returns(2, false, &cfg, &mut w);
+    assert!((w[0] - 1.0).abs() < 1e-7 && (w[1] + 1.0).abs() < 1e-7, "{w:?}");
+    // One step: std 0, weight 0 (no update direction), not NaN.
+    normalised_returns(1, true, &cfg, &mut w);
+    assert_eq!(w, vec![0.0]);
+    // Gymnasium-style failure reward changes the last return.
+    let cfg1 = TrainConfig { failure_reward: 1.0, ..cfg };
+    normalised_returns(3, true, &cfg1, &mut w);
+    let r1 = [1.0 + 0.9 + 0.81, 1.9, 1.0];
+    let m1 = r1.iter().sum::<f64>() / 3.0;
+    assert!(
+        (w[2] - (1.0 - m1) / ((r1.iter().map(|x| (x - m1).powi(2)).sum::<f64>() / 3.0).sqrt() + 1e-8)).abs() < 1e-12
+    );
+}
+
+#[test]
+fn one_update_matches_an_independent_computation() {
+    let cfg = TrainConfig { hidden: 8, gamma: 0.9, seed: 4, ..Default::default() };
+    let mut trainer = Trainer::new(&cfg).unwrap();
+    let before = trainer.policy().clone();
+    let obs = [[0.01, 0.02, -0.01, 0.05], [0.015, 0.03, 0.02, 0.2], [0.02, 0.06, 0.05, 0.6]];
+    let actions = [1.5, -0.7, 4.0];
+    trainer.update_from(&obs, &actions, true).unwrap();
+    // Independently: the weights of the hand computation above, the gradient of the (separately
+    // validated) loss, and Adam's first step theta - lr * g / (|g| + eps) (m_hat = g, v_hat = g^2).
+    let r = [1.9, 1.0, 0.0];
+    let mean = 2.9 / 3.0;
+    let std = (r.iter().map(|x: &f64| (x - mean).powi(2)).sum::<f64>() / 3.0).sqrt();
+    let w: Vec<f64> = r.iter().map(|x| (x - mean) / (std + 1e-8)).collect();
+    let mut g = vec![0.0; before.num_params()];
+    before.loss_and_grad(&obs, &actions, &w, 0.0, &mut g, &mut Default::default()).unwrap();
+    let after = &trainer.policy().theta;
+    for i in 0..g.len() {
+        let expect = before.theta[i] - 0.01 * g[i] / (g[i].abs() + 1e-8);
+        assert!((after[i] - expect).abs() < 1e-15, "theta[{i}]: {} vs {expect}", after[i]);
+    }
+}
+
+#[test]
+fn short_run_succeeds_and_its_policy_balances_from_fresh_states() {
+    let cfg = TrainConfig { seed: 0, eval_seconds: 10.0, ..Default::default() };
+    let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert!(out.success, "seed 0 should succeed (best {} steps in {} trials)", out.best_length, out.trials);
+    assert_eq!(out.history.last().unwrap().length, 500);
+    assert_eq!(out.steps, out.history.iter().map(|h| h.length as u64).sum::<u64>());
+    let p = Weights::from_train(&out.policy).to_policy::<64>().unwrap();
+    let mut ctrl = |s: &sip_dynamics::State| p.mean_action(s.to_array().map(|v| v as f32)) as f64;
+    let report = balance_test(&mut ctrl, &EnvConfig::default(), 20, 10.0, 12345).unwrap();
+    assert_eq!(report.survived, 20, "{report:?}");
+}
+
+#[test]
+fn same_seed_same_bits_and_other_seed_differs() {
+    let cfg = TrainConfig { seed: 3, max_trials: 300, ..Default::default() };
+    let run = |c: &TrainConfig| {
+        Weights::from_train(&train(c, &AtomicBool::new(false), &mut |_| {}).unwrap().policy).to_json()
+    };
+    assert_eq!(run(&cfg), run(&cfg));
+    assert_ne!(run(&cfg), run(&TrainConfig { seed: 4, ..cfg.clone() }));
+}
+
+#[test]
+fn trial_cap_is_a_clean_failure_and_restarts_are_counted() {
+    let cfg = TrainConfig { seed: 1, max_trials: 60, lr: 1e-6, restart_after: 20, ..Default::default() };
+    let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert!(!out.success);
+    assert_eq!(out.trials, 60);
+    assert_eq!(out.history.len(), 60);
+    assert!(out.restarts >= 1, "restarts {}", out.restarts);
+    assert_eq!(out.history.iter().filter(|h| h.restarted).count() as u32, out.restarts);
+    // Stopping before the first trial leaves an interrupted, empty run.
+    let out = train(&cfg, &AtomicBool::new(true), &mut |_| {}).unwrap();
+    assert!(out.interrupted && !out.success && out.trials == 0);
+}
+
+#[test]
+fn sweep_results_do_not_depend_on_the_thread_count() {
+    let cfg = SweepConfig {
+        lrs: vec![0.01, 0.03],
+        gammas: vec![0.95, 0.99],
+        seeds: 3,
+        base: TrainConfig { max_trials: 400, ..Default::default() },
+    };
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let mut r = pool.install(|| run_sweep(&cfg, &AtomicBool::new(false), &|_| {})).unwrap();
+        r.iter_mut().for_each(|x| x.wall_seconds = 0.0);
+        r
+    };
+    let one = run(1);
+    assert_eq!(one.len(), 12);
+    assert_eq!(one, run(2));
+}
+
+#[test]
+fn bad_settings_name_the_field() {
+    let field = |c: TrainConfig| match c.validate() {
+        Err(sip_train::Error::Config { field, .. }) => field,
+        other => panic!("expected an error, got {other:?}"),
+    };
+    let d = TrainConfig::default;
+    assert_eq!(field(TrainConfig { lr: 0.0, ..d() }), "lr");
+    assert_eq!(field(TrainConfig { gamma: 1.5, ..d() }), "gamma");
+    assert_eq!(field(TrainConfig { gamma: f64::NAN, ..d() }), "gamma");
+    assert_eq!(field(TrainConfig { hidden: 7, ..d() }), "hidden");
+    assert_eq!(field(TrainConfig { max_trials: 0, ..d() }), "max_trials");
+    assert_eq!(field(TrainConfig { entropy_coef: -1.0, ..d() }), "entropy_coef");
+    assert_eq!(field(TrainConfig { std_scale: 0.0, ..d() }), "std_scale");
+    assert_eq!(field(TrainConfig { reset_high: [0.5, 0.0, 0.0, 0.0], ..d() }), "reset_low/reset_high");
+    assert!(Trainer::new(&TrainConfig { lr: -1.0, ..d() }).is_err());
+}

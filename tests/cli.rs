@@ -1,0 +1,201 @@
+use std::io::Write;
+use std::process::{Command, Output, Stdio};
+
+fn sip(args: &[&str], stdin: &str) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sip"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(stdin.as_bytes()).unwrap();
+    child.wait_with_output().unwrap()
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn cli_definition_is_consistent() {
+    use clap::CommandFactory;
+    sip::cli::Cli::command().debug_assert();
+}
+
+#[test]
+fn simulate_prints_the_documented_csv() {
+    let out = sip(&["simulate", "--initial", "0,0.05,0,0", "--voltages", "-"], "1.5\n\n# comment\n-20\n0\n");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let s = text(&out.stdout);
+    let lines: Vec<&str> = s.lines().collect();
+    assert_eq!(lines[0], "step,t,x,alpha,x_dot,alpha_dot,voltage");
+    assert_eq!(lines.len(), 5);
+    assert_eq!(lines[1], "0,0.0,0.0,0.05,0.0,0.0,0.0");
+    assert!(lines[2].starts_with("1,0.02,") && lines[2].ends_with(",1.5"), "{}", lines[2]);
+    assert!(lines[3].ends_with(",-10.0"), "clipped: {}", lines[3]);
+    // The same numbers as the library rollout, bit for bit.
+    let traj = sip_dynamics::rollout::trajectory(
+        sip_dynamics::State::new(0.0, 0.05, 0.0, 0.0),
+        &[1.5, -20.0, 0.0],
+        sip_dynamics::Integrator::SemiImplicitEuler,
+        0.02,
+        true,
+    )
+    .unwrap();
+    for (k, st) in traj.iter().enumerate() {
+        let f: Vec<f64> = lines[k + 1].split(',').skip(2).take(4).map(|v| v.parse().unwrap()).collect();
+        assert_eq!(f, st.to_array().to_vec(), "row {k}");
+    }
+}
+
+#[test]
+fn simulate_stops_at_the_terminating_step_unless_told_not_to() {
+    let out = sip(&["simulate", "--initial", "0,0.1,0,0", "--steps", "200"], "");
+    let rows = text(&out.stdout).lines().count() - 1;
+    assert!(rows < 100, "should fall within 2 s: {rows} rows");
+    let last: Vec<f64> = text(&out.stdout).lines().last().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    assert!(last[3].abs() > 12f64.to_radians());
+    let out =
+        sip(&["simulate", "--initial", "0,0.1,0,0", "--steps", "200", "--no-termination", "--integrator", "rk4"], "");
+    assert_eq!(text(&out.stdout).lines().count(), 202);
+}
+
+#[test]
+fn simulate_bad_input_names_the_line_and_prints_nothing() {
+    for (input, line) in [("1\n2\nabc\n", "line 3"), ("0.5\nNaN\n", "line 2"), ("inf\n", "line 1")] {
+        let out = sip(&["simulate", "--initial", "0,0,0,0", "--voltages", "-"], input);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(out.stdout.is_empty(), "printed {:?}", text(&out.stdout));
+        assert!(text(&out.stderr).contains(line), "{}", text(&out.stderr));
+    }
+    let out = sip(&["simulate", "--initial", "0,0,0", "--steps", "3"], "");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("--initial"));
+    let out = sip(&["simulate", "--initial", "0,0,0,0", "--steps", "3", "--dt", "-1"], "");
+    assert_eq!(out.status.code(), Some(2));
+    let out = sip(&["simulate", "--initial", "0,0,0,0", "--voltages", "/nonexistent/v.txt"], "");
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn policy_init_then_query() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("p.json");
+    let p = path.to_str().unwrap();
+    let out = sip(&["policy", "--weights", p, "--init", "7", "--hidden", "32"], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let out = sip(&["policy", "--weights", p, "--obs", "0,0.05,0,-0.1"], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(text(&out.stdout).trim()).unwrap();
+    let w = sip_policy::file::Weights::load(&path).unwrap();
+    let (m, s) = w.distribution_f32([0.0, 0.05, 0.0, -0.1]).unwrap();
+    assert_eq!(v["mean"].as_f64().unwrap(), m as f64);
+    assert_eq!(v["std"].as_f64().unwrap(), s as f64);
+    std::fs::write(&path, "{\"format\": \"sip-policy\", \"version\": 9}").unwrap();
+    let out = sip(&["policy", "--weights", p, "--obs", "0,0,0,0"], "");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("version"), "{}", text(&out.stderr));
+}
+
+#[test]
+fn train_writes_the_run_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["--quiet", "--seed", "0", "--out", d, "--eval-seconds", "10", "--eval-episodes", "5"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}{}", text(&out.stdout), text(&out.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["success"], true);
+    assert_eq!(summary["seed"], 0);
+    assert!(summary["trials"].as_u64().unwrap() > 0 && summary["steps"].as_u64().unwrap() > 0);
+    assert!(summary["wall_seconds"].as_f64().unwrap() > 0.0);
+    assert_eq!(summary["evaluation"]["balance"]["survived"], 5);
+    sip_policy::file::Weights::load(dir.path().join("policy.json")).unwrap();
+    let cfg: sip_train::TrainConfig =
+        toml::from_str(&std::fs::read_to_string(dir.path().join("config.toml")).unwrap()).unwrap();
+    assert_eq!(cfg, sip_train::TrainConfig { eval_seconds: 10.0, eval_episodes: 5, ..Default::default() });
+    let csv = std::fs::read_to_string(dir.path().join("training.csv")).unwrap();
+    assert!(csv.starts_with("trial,length,mean_abs_v,mean_std,loss,restarted\n"));
+    assert_eq!(csv.lines().count() as u64, summary["trials"].as_u64().unwrap() + 1);
+    for f in ["learning_curve.svg", "rollout.svg"] {
+        assert!(std::fs::read_to_string(dir.path().join(f)).unwrap().contains("<svg"));
+    }
+    // Same seed and config: bit-identical policy.json.
+    let dir2 = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args([
+            "--quiet",
+            "--config",
+            dir.path().join("config.toml").to_str().unwrap(),
+            "--out",
+            dir2.path().to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert_eq!(
+        std::fs::read(dir.path().join("policy.json")).unwrap(),
+        std::fs::read(dir2.path().join("policy.json")).unwrap()
+    );
+}
+
+#[test]
+fn train_bad_flags_and_config_files_name_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_train")).args(args).output().unwrap();
+    for (args, needle) in [
+        (vec!["--lr", "0"], "--lr"),
+        (vec!["--gamma", "2"], "--gamma"),
+        (vec!["--hidden", "7"], "--hidden"),
+        (vec!["--reset-high", "0.5,0,0,0"], "--reset-low/--reset-high"),
+        (vec!["--obs-scale", "1,2"], "--obs-scale"),
+        (vec!["--preset", "nope"], "preset"),
+    ] {
+        let out = run(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
+    }
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "lr = 0.01\nlearning_rate = 3\n").unwrap();
+    let out = run(&["--config", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("learning_rate"), "{}", text(&out.stderr));
+    std::fs::write(&bad, "lr = \"fast\"\n").unwrap();
+    let out = run(&["--config", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::write(&bad, "gamma = 1.5\n").unwrap();
+    let out = run(&["--config", bad.to_str().unwrap()]);
+    assert!(text(&out.stderr).contains("gamma"), "{}", text(&out.stderr));
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_writes_the_best_policy_and_an_incomplete_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    // A learning rate too small to succeed and a huge cap: only Ctrl-C ends it.
+    let child = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["--quiet", "--lr", "1e-9", "--restart-after", "0", "--max-trials", "100000000", "--out"])
+        .arg(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let status = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", text(&out.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["complete"], false);
+    assert_eq!(summary["interrupted"], true);
+    assert_eq!(summary["success"], false);
+    assert!(summary["trials"].as_u64().unwrap() > 0);
+    sip_policy::file::Weights::load(dir.path().join("policy.json")).unwrap();
+    let csv = std::fs::read_to_string(dir.path().join("training.csv")).unwrap();
+    assert_eq!(csv.lines().count() as u64, summary["trials"].as_u64().unwrap() + 1);
+}
