@@ -1,0 +1,40 @@
+//! Policy costs: `mean_action` latency (target at most 100 ns, issue 3) and forward + backward
+//! over a 500-step episode (reported per step).
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use rand::SeedableRng;
+use sip_policy::train::{TrainPolicy, Workspace};
+use sip_policy::{InitScheme, Policy, Scaling};
+use std::hint::black_box;
+
+fn policy(c: &mut Criterion) {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
+    let t = TrainPolicy::init(64, InitScheme::Pytorch, Scaling::output_volts(10.0), &mut rng);
+    let p: Policy<64> = t.to_policy().unwrap();
+    let mut g = c.benchmark_group("policy");
+    let mut k = 0u32;
+    g.bench_function("mean_action_h64", |b| {
+        b.iter(|| {
+            k = k.wrapping_add(1);
+            let x = (k & 255) as f32 * 1e-3;
+            p.mean_action(black_box([x, -x, 0.5 * x, 0.1]))
+        })
+    });
+    g.bench_function("distribution_h64", |b| b.iter(|| p.distribution(black_box([0.01, 0.02, -0.1, 0.3]))));
+    let obs: Vec<[f64; 4]> = (0..500).map(|i| {
+        let x = i as f64 * 0.01;
+        [0.05 * x.sin(), 0.05 * x.cos(), 0.2 * x.sin(), 0.3 * x.cos()]
+    }).collect();
+    let actions: Vec<f64> = (0..500).map(|i| (i as f64 * 0.3).sin()).collect();
+    let weights: Vec<f64> = (0..500).map(|i| 1.0 - i as f64 / 250.0).collect();
+    let mut grad = vec![0.0; t.num_params()];
+    let mut ws = Workspace::default();
+    g.throughput(Throughput::Elements(500));
+    g.bench_function("forward_backward_500_steps", |b| {
+        b.iter(|| t.loss_and_grad(black_box(&obs), &actions, &weights, 0.0, &mut grad, &mut ws).unwrap().loss)
+    });
+    g.finish();
+}
+
+criterion_group!(benches, policy);
+criterion_main!(benches);
