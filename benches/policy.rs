@@ -21,10 +21,12 @@ fn policy(c: &mut Criterion) {
         })
     });
     g.bench_function("distribution_h64", |b| b.iter(|| p.distribution(black_box([0.01, 0.02, -0.1, 0.3]))));
-    let obs: Vec<[f64; 4]> = (0..500).map(|i| {
-        let x = i as f64 * 0.01;
-        [0.05 * x.sin(), 0.05 * x.cos(), 0.2 * x.sin(), 0.3 * x.cos()]
-    }).collect();
+    let obs: Vec<[f64; 4]> = (0..500)
+        .map(|i| {
+            let x = i as f64 * 0.01;
+            [0.05 * x.sin(), 0.05 * x.cos(), 0.2 * x.sin(), 0.3 * x.cos()]
+        })
+        .collect();
     let actions: Vec<f64> = (0..500).map(|i| (i as f64 * 0.3).sin()).collect();
     let weights: Vec<f64> = (0..500).map(|i| 1.0 - i as f64 / 250.0).collect();
     let mut grad = vec![0.0; t.num_params()];

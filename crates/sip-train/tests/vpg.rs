@@ -135,3 +135,16 @@ fn bad_settings_name_the_field() {
     assert_eq!(field(TrainConfig { reset_high: [0.5, 0.0, 0.0, 0.0], ..d() }), "reset_low/reset_high");
     assert!(Trainer::new(&TrainConfig { lr: -1.0, ..d() }).is_err());
 }
+
+#[test]
+fn polishing_runs_extra_trials_after_success_without_changing_the_count() {
+    let base = TrainConfig { seed: 0, ..Default::default() };
+    let plain = train(&base, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    let cfg = TrainConfig { polish_trials: 5, polish_lr: 1e-3, ..base };
+    let polished = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert!(plain.success && polished.success);
+    assert_eq!(polished.trials, plain.trials);
+    assert_eq!(polished.history.len() as u32, plain.trials + 5);
+    assert!(polished.steps > plain.steps);
+    assert_ne!(polished.policy, plain.policy, "polishing must update the policy");
+}
