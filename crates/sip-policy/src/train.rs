@@ -265,22 +265,7 @@ impl TrainPolicy {
     /// The f32 inference policy with the same weights (rounded to f32). Errors with
     /// [`Error::HiddenSizeMismatch`] unless `H == hidden()`.
     pub fn to_policy<const H: usize>(&self) -> Result<Policy<H>, Error> {
-        if H != self.hidden {
-            return Err(Error::HiddenSizeMismatch);
-        }
-        let mut w1 = [[0.0f32; 4]; H];
-        let mut b1 = [0.0f32; H];
-        let mut w2 = [[0.0f32; H]; 2];
-        for j in 0..H {
-            for (i, w) in w1[j].iter_mut().enumerate() {
-                *w = self.w1()[4 * j + i] as f32;
-            }
-            b1[j] = self.b1()[j] as f32;
-            w2[0][j] = self.w2()[j] as f32;
-            w2[1][j] = self.w2()[H + j] as f32;
-        }
-        let b2 = self.b2();
-        Policy::from_parts(w1, b1, w2, [b2[0] as f32, b2[1] as f32], self.scaling)
+        crate::file::Weights::from_train(self).to_policy()
     }
 }
 
