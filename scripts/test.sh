@@ -9,8 +9,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+
 echo "== Rust tests"
-cargo test --workspace --locked
+cargo test --workspace --locked 2>&1 | tee "$log"
 
 echo "== no_std builds"
 for crate in $(scripts/no-std-crates.sh); do
@@ -26,5 +29,10 @@ if [ -d crates/sip-py ]; then
   .venv/bin/python -m pip install --quiet --upgrade pip
   .venv/bin/python -m pip install --quiet -r crates/sip-py/requirements-test.txt
   .venv/bin/python -m pip install --quiet --force-reinstall --no-deps ./crates/sip-py
-  (cd crates/sip-py && ../../.venv/bin/python -m pytest -q tests)
+  (cd crates/sip-py && ../../.venv/bin/python -m pytest -q tests) 2>&1 | tee -a "$log"
 fi
+
+# One closing line over every runner: the sum of cargo's and pytest's counts.
+passed=$(grep -Eo '[0-9]+ passed' "$log" | awk '{s += $1} END {print s + 0}')
+failed=$(grep -Eo '[0-9]+ failed' "$log" | awk '{s += $1} END {print s + 0}')
+echo "total: ${passed:-0} passed, ${failed:-0} failed"
