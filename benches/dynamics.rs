@@ -10,10 +10,10 @@ use std::hint::black_box;
 
 fn env_step(c: &mut Criterion) {
     let mut g = c.benchmark_group("env_step");
+    let mut k = 0u32;
     for integrator in [Integrator::SemiImplicitEuler, Integrator::Rk4] {
         let cfg = EnvConfig { integrator, ..Default::default() };
         let mut env = Env::new(cfg, 0).unwrap();
-        let mut k = 0u32;
         g.throughput(Throughput::Elements(1));
         g.bench_function(integrator.name(), |b| {
             b.iter(|| {
@@ -26,6 +26,16 @@ fn env_step(c: &mut Criterion) {
             })
         });
     }
+    // The step alone: no episode ends (limits out of reach), so no resets in the loop.
+    let cfg = EnvConfig { x_limit: 1e300, alpha_limit: 1e300, max_steps: 0, ..Default::default() };
+    let mut env = Env::new(cfg, 0).unwrap();
+    g.bench_function("semi-implicit_step_only", |b| {
+        b.iter(|| {
+            k = k.wrapping_add(1);
+            let v = if k & 8 == 0 { 1.5 } else { -1.5 };
+            env.step(black_box(v)).map(|s| s.state.x).unwrap_or(0.0)
+        })
+    });
     g.finish();
 }
 
