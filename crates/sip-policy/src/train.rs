@@ -126,15 +126,22 @@ impl TrainPolicy {
         [obs[0] * k[0], obs[1] * k[1], obs[2] * k[2], obs[3] * k[3]]
     }
 
+    /// `z_j = b1_j + W1_j . s` of hidden unit `j` for a scaled observation `s` (shared by the
+    /// single-observation and the episode forward passes).
+    #[inline(always)]
+    fn pre_activation(&self, j: usize, s: &[f64; 4]) -> f64 {
+        let w = &self.theta[4 * j..4 * j + 4];
+        self.theta[4 * self.hidden + j] + w[0] * s[0] + w[1] * s[1] + w[2] * s[2] + w[3] * s[3]
+    }
+
     /// Raw outputs for one observation (f64).
     pub fn raw_outputs(&self, obs: &[f64; 4]) -> [f64; 2] {
         let h = self.hidden;
         let s = self.scale_obs(obs);
-        let (w1, b1, w2) = (self.w1(), self.b1(), self.w2());
+        let w2 = self.w2();
         let (mut o0, mut o1) = (0.0, 0.0);
         for j in 0..h {
-            let w = &w1[4 * j..4 * j + 4];
-            let z = b1[j] + w[0] * s[0] + w[1] * s[1] + w[2] * s[2] + w[3] * s[3];
+            let z = self.pre_activation(j, &s);
             let a = if z > 0.0 { z } else { 0.0 };
             o0 += w2[j] * a;
             o1 += w2[h + j] * a;
@@ -183,7 +190,7 @@ impl TrainPolicy {
         if !all_finite {
             return Err(Error::NonFiniteInput);
         }
-        let (w1, b1, w2) = (self.w1(), self.b1(), self.w2());
+        let w2 = self.w2();
         let b2 = self.b2();
         ws.s.clear();
         ws.s.extend(obs.iter().map(|o| self.scale_obs(o)));
@@ -200,8 +207,7 @@ impl TrainPolicy {
             let z = &mut ws.z1[t * h..(t + 1) * h];
             let (mut o0, mut o1) = (0.0, 0.0);
             for j in 0..h {
-                let w = &w1[4 * j..4 * j + 4];
-                let zj = b1[j] + w[0] * s[0] + w[1] * s[1] + w[2] * s[2] + w[3] * s[3];
+                let zj = self.pre_activation(j, &s);
                 z[j] = zj;
                 let a = if zj > 0.0 { zj } else { 0.0 };
                 o0 += w2[j] * a;
