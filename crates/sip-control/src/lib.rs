@@ -1,0 +1,92 @@
+//! # sip-control: controllers for the IP02 pendulum behind one interface
+//!
+//! The seed's literature review names PID, LQR and SDRE as the controllers that balance real
+//! pendulums; this crate puts them beside the trained policy behind one trait, [`Controller`]
+//! (observation -> volts, once per sample), which the evaluation (`sip eval`) and the real-time
+//! loop (`sip deploy`) drive.
+//!
+//! * [`Lqr`]: `u = -K s` from the linearisation of the seed's Eq. (EOM) ([`sip_dynamics::linearize`]),
+//!   continuous-time (CARE) or discrete-time at the sample period (DARE on the zero-order-hold
+//!   model); solvers in [`riccati`].
+//! * [`Pid`]: PID on the pendulum angle with a PD outer loop on the cart position, filtered
+//!   derivatives and anti-windup.
+//! * [`Sdre`]: the state-dependent Riccati equation controller on an exact state-dependent
+//!   factorisation of Eq. (EOM), one CARE per call.
+//! * [`PolicyController`]: the trained Gaussian policy's mean action (no-alloc f32 inference).
+//!
+//! Every controller here is `no_std` and allocation-free. Commands are *not* saturated by the
+//! controllers (except the PID, whose anti-windup needs to know its limit): the plant (the
+//! simulator's `[-10, 10]` V clip) or the safety layer of the real-time loop does that.
+#![no_std]
+#![warn(missing_docs)]
+
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
+pub mod lqr;
+pub mod pid;
+pub mod riccati;
+pub mod sdre;
+
+pub use lqr::{Lqr, LqrDesign, LqrSolution, LqrWeights};
+pub use pid::{Pid, PidGains};
+pub use riccati::RiccatiError;
+pub use sdre::Sdre;
+
+/// A feedback controller: one voltage command per sample from the observation
+/// `[x (m), alpha (rad), x_dot (m/s), alpha_dot (rad/s)]` (the same order and units as
+/// [`sip_dynamics::State`]).
+///
+/// Implementations are called at a fixed sample period chosen when they are built (the PID's
+/// filters and integrator depend on it); [`Controller::reset`] clears internal state before a new
+/// episode. A controller may return a non-finite number for a non-finite observation; callers
+/// (the simulator, the safety layer) treat that as a fault.
+pub trait Controller {
+    /// The voltage command (V) for this sample.
+    fn control(&mut self, obs: &[f64; 4]) -> f64;
+
+    /// Forget integrator and filter state (call before each episode).
+    fn reset(&mut self) {}
+}
+
+/// Closures `FnMut(&[f64; 4]) -> f64` are controllers without internal state to reset.
+impl<F: FnMut(&[f64; 4]) -> f64> Controller for F {
+    fn control(&mut self, obs: &[f64; 4]) -> f64 {
+        self(obs)
+    }
+}
+
+#[cfg(feature = "alloc")]
+impl Controller for alloc::boxed::Box<dyn Controller + Send> {
+    fn control(&mut self, obs: &[f64; 4]) -> f64 {
+        (**self).control(obs)
+    }
+    fn reset(&mut self) {
+        (**self).reset()
+    }
+}
+
+/// The trained policy as a controller: the mean action of the Gaussian (deterministic), as the
+/// seed deploys it, computed by the no-alloc f32 inference of [`sip_policy::Policy`].
+#[derive(Debug, Clone)]
+pub struct PolicyController<const H: usize> {
+    policy: sip_policy::Policy<H>,
+}
+
+impl<const H: usize> PolicyController<H> {
+    /// Wrap a policy.
+    pub fn new(policy: sip_policy::Policy<H>) -> Self {
+        Self { policy }
+    }
+
+    /// The wrapped policy.
+    pub fn policy(&self) -> &sip_policy::Policy<H> {
+        &self.policy
+    }
+}
+
+impl<const H: usize> Controller for PolicyController<H> {
+    fn control(&mut self, obs: &[f64; 4]) -> f64 {
+        self.policy.mean_action(obs.map(|v| v as f32)) as f64
+    }
+}

@@ -1,0 +1,117 @@
+//! Linear-quadratic regulator about the upright equilibrium.
+
+use crate::Controller;
+use crate::riccati::{self, RiccatiError};
+use nalgebra::{Complex, Matrix4, Vector4};
+use sip_dynamics::{Params, linearize};
+
+/// Diagonal LQR weights for the state `[x, alpha, x_dot, alpha_dot]` and the voltage input.
+///
+/// Units: `q` in 1/m^2, 1/rad^2, s^2/m^2, s^2/rad^2 (cost per unit of each state squared) and `r`
+/// in 1/V^2, so the cost is `int (s^T Q s + R V^2) dt`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LqrWeights {
+    /// Diagonal of `Q`, each `>= 0`.
+    pub q: [f64; 4],
+    /// `R > 0`.
+    pub r: f64,
+}
+
+impl LqrWeights {
+    /// Quanser's weights for the IP02 with the long pendulum in the weighted-cart configuration,
+    /// "automatic" mode of their course files: `Q = diag(0.75, 4, 0, 0)`, `R = 3e-4`. The default.
+    pub const QUANSER: Self = Self { q: [0.75, 4.0, 0.0, 0.0], r: 3e-4 };
+    /// Quanser's "manual" weights: `Q = diag(35, 350, 0.1, 0.1)`, `R = 0.02`.
+    pub const QUANSER_MANUAL: Self = Self { q: [35.0, 350.0, 0.1, 0.1], r: 0.02 };
+
+    /// `Q` as a matrix.
+    pub fn q_matrix(&self) -> Matrix4<f64> {
+        Matrix4::from_diagonal(&Vector4::from(self.q))
+    }
+}
+
+impl Default for LqrWeights {
+    fn default() -> Self {
+        Self::QUANSER
+    }
+}
+
+/// Continuous-time or sampled design.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LqrDesign {
+    /// CARE on `(A, B)`: the classical design, `K = R^-1 B^T X`.
+    Continuous,
+    /// DARE on the zero-order-hold model at sample period `dt` (s): the optimal gain for a
+    /// controller that holds its command over each sample, `K = (R + B_d^T X B_d)^-1 B_d^T X A_d`.
+    Discrete {
+        /// Sample period, s (the plant's h = 0.02 s in the seed).
+        dt: f64,
+    },
+}
+
+/// A designed LQR: the gain and what it was designed from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LqrSolution {
+    /// The gain `K` (V per unit state), `u = -K s`.
+    pub k: [f64; 4],
+    /// The Riccati solution `X`.
+    pub x: Matrix4<f64>,
+    /// Eigenvalues of the closed loop: of `A - B K` (1/s) for [`LqrDesign::Continuous`], of
+    /// `A_d - B_d K` (dimensionless, inside the unit circle) for [`LqrDesign::Discrete`].
+    pub closed_loop_eigenvalues: [Complex<f64>; 4],
+    /// The design.
+    pub design: LqrDesign,
+}
+
+/// Design an LQR for `params` linearised at the upright equilibrium.
+pub fn design(params: &Params, weights: &LqrWeights, design: LqrDesign) -> Result<LqrSolution, RiccatiError> {
+    let (a, b) = linearize(params);
+    let q = weights.q_matrix();
+    match design {
+        LqrDesign::Continuous => {
+            let x = riccati::care(&a, &b, &q, weights.r)?;
+            let k = b.transpose() * x / weights.r;
+            let cl = a - b * k;
+            Ok(LqrSolution { k: [k[0], k[1], k[2], k[3]], x, closed_loop_eigenvalues: riccati::eigenvalues(&cl), design })
+        }
+        LqrDesign::Discrete { dt } => {
+            if !(dt.is_finite() && dt > 0.0) {
+                return Err(RiccatiError::NonFiniteModel);
+            }
+            let (ad, bd) = riccati::zoh(&a, &b, dt);
+            let x = riccati::dare(&ad, &bd, &q, weights.r)?;
+            let k = riccati::dlqr_gain(&ad, &bd, &x, weights.r);
+            let cl = ad - bd * k.transpose();
+            Ok(LqrSolution { k: [k[0], k[1], k[2], k[3]], x, closed_loop_eigenvalues: riccati::eigenvalues(&cl), design })
+        }
+    }
+}
+
+/// State feedback `u = -K s`, unsaturated (the plant clips).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lqr {
+    k: [f64; 4],
+}
+
+impl Lqr {
+    /// A controller with a given gain.
+    pub fn from_gain(k: [f64; 4]) -> Self {
+        Self { k }
+    }
+
+    /// Design for `params` (see [`design`]).
+    pub fn new(params: &Params, weights: &LqrWeights, how: LqrDesign) -> Result<Self, RiccatiError> {
+        Ok(Self::from_gain(design(params, weights, how)?.k))
+    }
+
+    /// The gain `K`.
+    pub fn gain(&self) -> [f64; 4] {
+        self.k
+    }
+}
+
+impl Controller for Lqr {
+    fn control(&mut self, s: &[f64; 4]) -> f64 {
+        -(self.k[0] * s[0] + self.k[1] * s[1] + self.k[2] * s[2] + self.k[3] * s[3])
+    }
+}
