@@ -24,6 +24,57 @@ pub enum Command {
     Train(TrainArgs),
     /// The seed's hyperparameter study: lr x gamma x seeds, in parallel.
     Sweep(SweepArgs),
+    /// Design an LQR for the linearised plant: prints `{"K": [...], "closed_loop_eigenvalues": [...]}`.
+    Lqr(LqrArgs),
+    /// Evaluate a policy or a classical controller on the scenarios (table + JSON).
+    Eval(EvalArgs),
+}
+
+/// `sip lqr`.
+#[derive(Debug, Args)]
+pub struct LqrArgs {
+    /// Diagonal of Q for `[x, alpha, x_dot, alpha_dot]` (Quanser's weights by default).
+    #[arg(long, value_name = "Q1,Q2,Q3,Q4", default_value = "0.75,4,0,0", allow_hyphen_values = true)]
+    pub q: String,
+    /// R, the weight on the voltage (1/V^2).
+    #[arg(long, value_name = "R", default_value_t = 3e-4, allow_hyphen_values = true)]
+    pub r: f64,
+    /// Design for the sampled plant (DARE on the zero-order-hold model at `--dt`) instead of CARE.
+    #[arg(long)]
+    pub discrete: bool,
+    /// Sample period of the discrete design, s.
+    #[arg(long, default_value_t = 0.02, value_name = "H", requires = "discrete")]
+    pub dt: f64,
+}
+
+/// `sip eval`.
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("ctrl").required(true).args(["weights", "controller"])))]
+pub struct EvalArgs {
+    /// Weight file of a trained policy (its mean action is the controller).
+    #[arg(long, value_name = "FILE")]
+    pub weights: Option<String>,
+    /// A classical controller: `lqr` (discrete LQR at h, Quanser's weights), `pid`, `sdre`.
+    #[arg(long, value_name = "NAME")]
+    pub controller: Option<String>,
+    /// Scenario to run (repeatable): nominal, long, tap, noise, play, mismatch, region. Default all.
+    #[arg(long = "scenario", value_name = "NAME")]
+    pub scenarios: Vec<String>,
+    /// Episodes per scenario.
+    #[arg(long, default_value_t = 20, value_name = "N")]
+    pub episodes: u32,
+    /// Seed of the initial states and noise.
+    #[arg(long, default_value_t = 0, value_name = "S")]
+    pub seed: u64,
+    /// Pendulum tap of the `tap` scenario, rad/s.
+    #[arg(long, default_value_t = 0.5, value_name = "RAD_S", allow_hyphen_values = true)]
+    pub tap: f64,
+    /// Write the report as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<String>,
+    /// Write one episode per scenario as `<scenario>.svg` (the seed's figure layout) into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<String>,
 }
 
 /// `sip policy`.

@@ -2,6 +2,7 @@
 //! validated configurations that the library crates consume. Libraries never see clap.
 
 pub mod cli;
+pub mod control;
 pub mod policy;
 pub mod simulate;
 pub mod train;
@@ -71,5 +72,7 @@ pub fn run(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
         cli::Command::Policy(args) => policy::run(args, out),
         cli::Command::Train(args) => train::run(args, out),
         cli::Command::Sweep(args) => train::sweep(args, out),
+        cli::Command::Lqr(args) => control::lqr(args, out),
+        cli::Command::Eval(args) => control::eval(args, out),
     }
 }

@@ -1,3 +1,4 @@
 //! Integration tests of the `sip` and `train` binaries (one test binary).
 
 mod cli;
+mod eval;

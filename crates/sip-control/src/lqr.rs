@@ -72,7 +72,12 @@ pub fn design(params: &Params, weights: &LqrWeights, design: LqrDesign) -> Resul
             let x = riccati::care(&a, &b, &q, weights.r)?;
             let k = b.transpose() * x / weights.r;
             let cl = a - b * k;
-            Ok(LqrSolution { k: [k[0], k[1], k[2], k[3]], x, closed_loop_eigenvalues: riccati::eigenvalues(&cl), design })
+            Ok(LqrSolution {
+                k: [k[0], k[1], k[2], k[3]],
+                x,
+                closed_loop_eigenvalues: riccati::eigenvalues(&cl),
+                design,
+            })
         }
         LqrDesign::Discrete { dt } => {
             if !(dt.is_finite() && dt > 0.0) {
@@ -82,7 +87,12 @@ pub fn design(params: &Params, weights: &LqrWeights, design: LqrDesign) -> Resul
             let x = riccati::dare(&ad, &bd, &q, weights.r)?;
             let k = riccati::dlqr_gain(&ad, &bd, &x, weights.r);
             let cl = ad - bd * k.transpose();
-            Ok(LqrSolution { k: [k[0], k[1], k[2], k[3]], x, closed_loop_eigenvalues: riccati::eigenvalues(&cl), design })
+            Ok(LqrSolution {
+                k: [k[0], k[1], k[2], k[3]],
+                x,
+                closed_loop_eigenvalues: riccati::eigenvalues(&cl),
+                design,
+            })
         }
     }
 }

@@ -50,14 +50,24 @@ pub struct PidGains {
 
 impl Default for PidGains {
     fn default() -> Self {
-        Self { kp_a: 150.0, ki_a: 10.0, kd_a: 24.0, kp_x: 0.27, kd_x: 0.28, cutoff_rad_s: 50.0, u_max: 10.0, i_max: 0.5 }
+        Self {
+            kp_a: 150.0,
+            ki_a: 10.0,
+            kd_a: 24.0,
+            kp_x: 0.27,
+            kd_x: 0.28,
+            cutoff_rad_s: 50.0,
+            u_max: 10.0,
+            i_max: 0.5,
+        }
     }
 }
 
 impl PidGains {
     /// `Err(field)` when a gain is non-finite or a limit is not positive.
     pub fn validate(&self) -> Result<(), &'static str> {
-        let gains = [("kp_a", self.kp_a), ("ki_a", self.ki_a), ("kd_a", self.kd_a), ("kp_x", self.kp_x), ("kd_x", self.kd_x)];
+        let gains =
+            [("kp_a", self.kp_a), ("ki_a", self.ki_a), ("kd_a", self.kd_a), ("kp_x", self.kp_x), ("kd_x", self.kd_x)];
         for (name, v) in gains {
             if !v.is_finite() {
                 return Err(name);

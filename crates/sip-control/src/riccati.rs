@@ -140,7 +140,7 @@ pub fn care(a: &Matrix4<f64>, b: &Vector4<f64>, q: &Matrix4<f64>, r: f64) -> Res
     check_solution(&x)?;
     let k = b.transpose() * x / r;
     let cl = a - b * k;
-    if eigenvalues(&cl).iter().any(|l| !(l.re < 0.0)) {
+    if eigenvalues(&cl).iter().any(|l| l.re.is_nan() || l.re >= 0.0) {
         return Err(RiccatiError::NoStabilisingSolution);
     }
     Ok(x)
@@ -179,7 +179,10 @@ pub fn dare(a: &Matrix4<f64>, b: &Vector4<f64>, q: &Matrix4<f64>, r: f64) -> Res
     check_solution(&x)?;
     let k = dlqr_gain(a, b, &x, r);
     let cl = a - b * k.transpose();
-    if eigenvalues(&cl).iter().any(|l| !(libm::hypot(l.re, l.im) < 1.0)) {
+    if eigenvalues(&cl).iter().any(|l| {
+        let m = libm::hypot(l.re, l.im);
+        m.is_nan() || m >= 1.0
+    }) {
         return Err(RiccatiError::NoStabilisingSolution);
     }
     Ok(x)

@@ -102,7 +102,10 @@ fn bad_weights_get_clear_errors() {
             assert_eq!(lqr::design(&p, &LqrWeights { q: [1.0; 4], r }, how), Err(RiccatiError::SingularR));
         }
         assert_eq!(lqr::design(&p, &LqrWeights { q: [1.0, -1.0, 0.0, 0.0], r: 1.0 }, how), Err(RiccatiError::InvalidQ));
-        assert_eq!(lqr::design(&p, &LqrWeights { q: [1.0, f64::NAN, 0.0, 0.0], r: 1.0 }, how), Err(RiccatiError::InvalidQ));
+        assert_eq!(
+            lqr::design(&p, &LqrWeights { q: [1.0, f64::NAN, 0.0, 0.0], r: 1.0 }, how),
+            Err(RiccatiError::InvalidQ)
+        );
         // Q = 0 and Q1 = 0 leave the cart-position integrator (eigenvalue 0 / 1) unpenalised.
         for q in [[0.0; 4], [0.0, 4.0, 1.0, 1.0]] {
             let e = lqr::design(&p, &LqrWeights { q, r: 1e-3 }, how);
@@ -113,7 +116,10 @@ fn bad_weights_get_clear_errors() {
     // A plant the input cannot move (no motor) is not stabilisable.
     let dead = Params { kt: 0.0, ..p };
     assert_eq!(lqr::design(&dead, &LqrWeights::QUANSER, c), Err(RiccatiError::NoStabilisingSolution));
-    assert_eq!(lqr::design(&p, &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.0 }), Err(RiccatiError::NonFiniteModel));
+    assert_eq!(
+        lqr::design(&p, &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.0 }),
+        Err(RiccatiError::NonFiniteModel)
+    );
 }
 
 #[test]
@@ -176,7 +182,8 @@ fn lqr_balances_the_whole_reset_distribution_and_recovers_the_tap() {
     }
     // The tap: +0.5 rad/s on the pendulum 10 s in; balanced for 20 s and back near upright.
     let tap = Tap::Pendulum { time: 10.0, delta_alpha_dot: 0.5 };
-    let cfg = EnvConfig { disturbance: DisturbanceConfig { tap: Some(tap), ..Default::default() }, ..Default::default() };
+    let cfg =
+        EnvConfig { disturbance: DisturbanceConfig { tap: Some(tap), ..Default::default() }, ..Default::default() };
     let s = survivals(&mut ctrl, cfg, 20, 1000, 3);
     assert!(s.iter().all(|n| *n == 1000), "{s:?}");
 }
@@ -208,7 +215,12 @@ fn sdre_factorisation_is_exact_and_reduces_to_lqr_at_upright() {
     let c = p.coefficients();
     let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
     for _ in 0..1000 {
-        let s = [rng.random_range(-0.4..0.4), rng.random_range(-1.5..1.5), rng.random_range(-2.0..2.0), rng.random_range(-6.0..6.0)];
+        let s = [
+            rng.random_range(-0.4..0.4),
+            rng.random_range(-1.5..1.5),
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-6.0..6.0),
+        ];
         let v = rng.random_range(-10.0..10.0);
         let (a, b) = factorisation(&c, &s);
         let f = a * Vector4::from(s) + b * v;

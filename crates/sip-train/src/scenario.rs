@@ -1,0 +1,403 @@
+//! The evaluation scenarios of `sip eval`: one controller, the same seeded episodes, the
+//! statistics a control engineer compares controllers by.
+//!
+//! | scenario | what changes from the nominal plant | episode |
+//! |---|---|---|
+//! | `nominal` | nothing; initial state from the reset box U(-0.05, 0.05)^4 | 10 s |
+//! | `long` | nothing (the seed's real-rig trial lasted over 5 minutes) | 300 s |
+//! | `tap` | a pendulum tap (`alpha_dot` jumps by `tap_alpha_dot`, default 0.5 rad/s) at 10 s | 20 s |
+//! | `noise` | encoder quantisation, Gaussian position noise (default 0.5 mm, 2 mrad) and velocities from Quanser's 50 rad/s derivative filter (Tustin) | 30 s |
+//! | `play` | motor play as a voltage dead-band (default 0.5 V half-width) | 30 s |
+//! | `mismatch` | the plant's pole length and cart mass off (default `lp` x 0.8, `M` x 0.6 = the cart without its extra weight); controllers keep their nominal design | 30 s |
+//! | `region` | initial angle swept at rest, then initial angular rate swept at upright (both signs) | 10 s each |
+//!
+//! Statistics pool every step of every episode (the true state, not the observation):
+//! survival rate, mean survival time, max |alpha|, RMS x, RMS and max |V| of the applied voltage,
+//! the fraction of steps whose command reached the voltage limit, and for `tap` the settling
+//! time: from the tap until |alpha| last leaves a band of `settle_band_deg` (default 1 deg).
+//! For `region`: the largest |alpha_0| (with zero rate) and |alpha_dot_0| (at zero angle) such
+//! that every grid point up to it balances for 10 s.
+
+use crate::Error;
+use crate::eval::TracePoint;
+use serde::Serialize;
+use sip_control::Controller;
+use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, SensorConfig, State, Tap};
+
+/// One evaluation scenario (see the [module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Scenario {
+    /// 10 s from the reset distribution.
+    Nominal,
+    /// 5 minutes from the reset distribution.
+    Long,
+    /// A pendulum tap 10 s in.
+    Tap,
+    /// Sensor noise, quantisation and filtered velocity estimates.
+    Noise,
+    /// Motor play.
+    Play,
+    /// Pole length and cart mass off.
+    Mismatch,
+    /// Region-of-attraction sweep.
+    Region,
+}
+
+impl Scenario {
+    /// Every scenario, in table order.
+    pub const ALL: [Scenario; 7] = [
+        Scenario::Nominal,
+        Scenario::Long,
+        Scenario::Tap,
+        Scenario::Noise,
+        Scenario::Play,
+        Scenario::Mismatch,
+        Scenario::Region,
+    ];
+
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scenario::Nominal => "nominal",
+            Scenario::Long => "long",
+            Scenario::Tap => "tap",
+            Scenario::Noise => "noise",
+            Scenario::Play => "play",
+            Scenario::Mismatch => "mismatch",
+            Scenario::Region => "region",
+        }
+    }
+
+    /// Inverse of [`Scenario::name`].
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// Episode length, s.
+    pub fn seconds(self) -> f64 {
+        match self {
+            Scenario::Nominal | Scenario::Region => 10.0,
+            Scenario::Long => 300.0,
+            Scenario::Tap => 20.0,
+            Scenario::Noise | Scenario::Play | Scenario::Mismatch => 30.0,
+        }
+    }
+}
+
+/// Scenario settings. `Default` gives the values in the [module docs](self).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ScenarioSettings {
+    /// Episodes per scenario (not used by `region`, which runs its grid). Default 20.
+    pub episodes: u32,
+    /// Seed of the initial states and noise; episode `i` of every scenario uses the same stream.
+    pub seed: u64,
+    /// Pendulum tap, rad/s (the jump in `alpha_dot`). Default 0.5.
+    pub tap_alpha_dot: f64,
+    /// Time of the tap, s. Default 10.
+    pub tap_time: f64,
+    /// Settling band after the tap, deg. Default 1.
+    pub settle_band_deg: f64,
+    /// Position noise standard deviations `[x (m), alpha (rad)]` of `noise`. Default [5e-4, 2e-3].
+    pub noise_std: [f64; 2],
+    /// Motor play (dead-band half-width), V. Default 0.5.
+    pub play_volts: f64,
+    /// Factor on the pole length `lp` in `mismatch`. Default 0.8.
+    pub mismatch_lp: f64,
+    /// Factor on the cart mass `M` in `mismatch`. Default 0.6.
+    pub mismatch_m: f64,
+}
+
+impl Default for ScenarioSettings {
+    fn default() -> Self {
+        Self {
+            episodes: 20,
+            seed: 0,
+            tap_alpha_dot: 0.5,
+            tap_time: 10.0,
+            settle_band_deg: 1.0,
+            noise_std: [5e-4, 2e-3],
+            play_volts: 0.5,
+            mismatch_lp: 0.8,
+            mismatch_m: 0.6,
+        }
+    }
+}
+
+impl ScenarioSettings {
+    /// Check every setting; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |field: &'static str, problem: &str| Err(Error::Config { field, problem: problem.into() });
+        if self.episodes == 0 {
+            return bad("episodes", "must be at least 1");
+        }
+        if !self.tap_alpha_dot.is_finite() {
+            return bad("tap", "must be finite");
+        }
+        if !(self.tap_time.is_finite() && self.tap_time >= 0.0 && self.tap_time < Scenario::Tap.seconds()) {
+            return bad("tap_time", "must be in [0, 20) s");
+        }
+        if !(self.settle_band_deg.is_finite() && self.settle_band_deg > 0.0) {
+            return bad("settle_band_deg", "must be finite and > 0");
+        }
+        if !self.noise_std.iter().all(|s| s.is_finite() && *s >= 0.0) {
+            return bad("noise_std", "must be finite and >= 0");
+        }
+        if !(self.play_volts.is_finite() && self.play_volts >= 0.0) {
+            return bad("play", "must be finite and >= 0");
+        }
+        for (f, v) in [("mismatch_lp", self.mismatch_lp), ("mismatch_m", self.mismatch_m)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(f, "must be finite and > 0");
+            }
+        }
+        Ok(())
+    }
+
+    /// The environment of `scenario` built on `base` (no truncation: episodes run to
+    /// [`Scenario::seconds`]).
+    pub fn env_config(&self, base: &EnvConfig, scenario: Scenario) -> EnvConfig {
+        let mut cfg = EnvConfig { max_steps: 0, ..*base };
+        match scenario {
+            Scenario::Nominal | Scenario::Long | Scenario::Region => {}
+            Scenario::Tap => {
+                let tap = Tap::Pendulum { time: self.tap_time, delta_alpha_dot: self.tap_alpha_dot };
+                cfg.disturbance = DisturbanceConfig { tap: Some(tap), ..cfg.disturbance };
+            }
+            Scenario::Noise => cfg.sensor = SensorConfig::realistic(self.noise_std),
+            Scenario::Play => cfg.disturbance.play = self.play_volts,
+            Scenario::Mismatch => {
+                cfg.params.lp *= self.mismatch_lp;
+                cfg.params.m *= self.mismatch_m;
+            }
+        }
+        cfg
+    }
+}
+
+/// Largest recovered initial conditions of the `region` scenario.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RegionReport {
+    /// Largest |alpha_0| (deg, zero initial rate) up to which every grid point balances 10 s.
+    pub max_alpha0_deg: f64,
+    /// Grid step of the angle sweep, deg.
+    pub alpha_step_deg: f64,
+    /// Largest |alpha_dot_0| (rad/s, upright start) up to which every grid point balances 10 s.
+    pub max_alpha_dot0_rad_s: f64,
+    /// Grid step of the rate sweep, rad/s.
+    pub alpha_dot_step_rad_s: f64,
+}
+
+/// Statistics of one scenario.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScenarioReport {
+    /// Scenario name.
+    pub scenario: &'static str,
+    /// Episodes run.
+    pub episodes: u32,
+    /// Episode length, s.
+    pub seconds: f64,
+    /// Episodes that balanced for the full length.
+    pub survived: u32,
+    /// `survived / episodes`.
+    pub survival_rate: f64,
+    /// Mean time balanced, s.
+    pub mean_survival_s: f64,
+    /// Largest |alpha| of the true state over all steps, deg.
+    pub max_abs_alpha_deg: f64,
+    /// RMS cart position over all steps, m.
+    pub rms_x_m: f64,
+    /// RMS applied voltage, V.
+    pub rms_volts: f64,
+    /// Largest |applied voltage|, V.
+    pub max_abs_volts: f64,
+    /// Fraction of steps whose command reached the voltage limit.
+    pub saturated_fraction: f64,
+    /// `tap`: mean settling time after the tap over the episodes that settled, s.
+    pub settle_s: Option<f64>,
+    /// `tap`: episodes that settled back into the band.
+    pub settled: Option<u32>,
+    /// `region`: the recovered region.
+    pub region: Option<RegionReport>,
+}
+
+#[derive(Default)]
+struct Pool {
+    episodes: u32,
+    survived: u32,
+    survival_s: f64,
+    steps: u64,
+    saturated: u64,
+    max_alpha: f64,
+    sum_x2: f64,
+    sum_v2: f64,
+    max_v: f64,
+    settle_sum: f64,
+    settled: u32,
+}
+
+fn run_one<C: Controller + ?Sized>(
+    ctrl: &mut C,
+    env: &mut Env,
+    initial: Option<State>,
+    steps: u32,
+    settle: Option<(f64, f64)>,
+    pool: &mut Pool,
+    mut trace: Option<&mut Vec<TracePoint>>,
+) -> bool {
+    ctrl.reset();
+    let mut obs = match initial {
+        Some(s) => env.reset_to(s).unwrap_or(s),
+        None => env.reset(None),
+    };
+    let limit = env.config().voltage_limit;
+    let dt = env.config().dt;
+    let point = |s: State, t: f64, v: f64| TracePoint {
+        t,
+        x_mm: s.x * 1e3,
+        x_dot_mm_s: s.x_dot * 1e3,
+        alpha_deg: s.alpha.to_degrees(),
+        volts: v,
+    };
+    if let Some(tr) = trace.as_deref_mut() {
+        tr.clear();
+        tr.push(point(env.state(), 0.0, 0.0));
+    }
+    let mut last_outside: Option<f64> = None;
+    let mut survived_steps = steps;
+    for k in 0..steps {
+        let cmd = ctrl.control(&obs.to_array());
+        let Ok(step) = env.step(cmd) else {
+            survived_steps = k;
+            break;
+        };
+        let s = step.state;
+        pool.steps += 1;
+        pool.saturated += u64::from(cmd.abs() >= limit);
+        pool.max_alpha = pool.max_alpha.max(s.alpha.abs());
+        pool.sum_x2 += s.x * s.x;
+        pool.sum_v2 += step.voltage * step.voltage;
+        pool.max_v = pool.max_v.max(step.voltage.abs());
+        let t = (k + 1) as f64 * dt;
+        if let Some((tap_t, band)) = settle {
+            if t >= tap_t && s.alpha.abs() > band {
+                last_outside = Some(t);
+            }
+        }
+        if let Some(tr) = trace.as_deref_mut() {
+            tr.push(point(s, t, step.voltage));
+        }
+        if step.terminated {
+            survived_steps = k;
+            break;
+        }
+        obs = step.obs;
+    }
+    let survived = survived_steps == steps;
+    pool.episodes += 1;
+    pool.survived += u32::from(survived);
+    pool.survival_s += survived_steps as f64 * dt;
+    let settle_s = match (settle, survived) {
+        (Some((tap_t, _)), true) => {
+            let end = steps as f64 * dt;
+            match last_outside {
+                // Still outside the band at the end: not settled.
+                Some(t) if t >= end - 0.5 * dt => None,
+                Some(t) => Some(t - tap_t),
+                None => Some(0.0),
+            }
+        }
+        _ => None,
+    };
+    if let Some(s) = settle_s {
+        pool.settle_sum += s;
+        pool.settled += 1;
+    }
+    survived
+}
+
+fn finish(scenario: Scenario, pool: &Pool, region: Option<RegionReport>) -> ScenarioReport {
+    let n = pool.steps.max(1) as f64;
+    let tap = scenario == Scenario::Tap;
+    ScenarioReport {
+        scenario: scenario.name(),
+        episodes: pool.episodes,
+        seconds: scenario.seconds(),
+        survived: pool.survived,
+        survival_rate: pool.survived as f64 / pool.episodes.max(1) as f64,
+        mean_survival_s: pool.survival_s / pool.episodes.max(1) as f64,
+        max_abs_alpha_deg: pool.max_alpha.to_degrees(),
+        rms_x_m: (pool.sum_x2 / n).sqrt(),
+        rms_volts: (pool.sum_v2 / n).sqrt(),
+        max_abs_volts: pool.max_v,
+        saturated_fraction: pool.saturated as f64 / n,
+        settle_s: (tap && pool.settled > 0).then(|| pool.settle_sum / pool.settled as f64),
+        settled: tap.then_some(pool.settled),
+        region,
+    }
+}
+
+/// Angle grid step of the region sweep, deg.
+pub const REGION_ALPHA_STEP_DEG: f64 = 0.5;
+/// Rate grid step of the region sweep, rad/s.
+pub const REGION_RATE_STEP: f64 = 0.05;
+/// Largest rate tried, rad/s.
+pub const REGION_RATE_MAX: f64 = 5.0;
+
+/// Run one scenario of `ctrl` on `base` (the nominal environment: parameters, integrator, h,
+/// limits, reset box). With `trace`, the first episode's trajectory (or, for `region`, the
+/// largest recovered angle) is recorded in the seed's figure units.
+pub fn run_scenario<C: Controller + ?Sized>(
+    ctrl: &mut C,
+    base: &EnvConfig,
+    scenario: Scenario,
+    settings: &ScenarioSettings,
+    mut trace: Option<&mut Vec<TracePoint>>,
+) -> Result<ScenarioReport, Error> {
+    settings.validate()?;
+    let cfg = settings.env_config(base, scenario);
+    let mut env =
+        Env::new(cfg, settings.seed).map_err(|e| Error::Config { field: "environment", problem: e.to_string() })?;
+    let steps = (scenario.seconds() / cfg.dt).round() as u32;
+    let mut pool = Pool::default();
+    if scenario == Scenario::Region {
+        let limit_deg = cfg.alpha_limit.to_degrees();
+        let mut sweep = |make: &dyn Fn(f64) -> State, step: f64, max: f64, pool: &mut Pool| {
+            let mut best = 0.0;
+            let mut k = 1;
+            while k as f64 * step <= max + 1e-9 {
+                let v = k as f64 * step;
+                let ok = [v, -v].into_iter().all(|v| run_one(ctrl, &mut env, Some(make(v)), steps, None, pool, None));
+                if !ok {
+                    break;
+                }
+                best = v;
+                k += 1;
+            }
+            best
+        };
+        let alpha_max = (limit_deg / REGION_ALPHA_STEP_DEG).ceil() * REGION_ALPHA_STEP_DEG - REGION_ALPHA_STEP_DEG;
+        let a0 =
+            sweep(&|d: f64| State::new(0.0, d.to_radians(), 0.0, 0.0), REGION_ALPHA_STEP_DEG, alpha_max, &mut pool);
+        let r0 = sweep(&|r: f64| State::new(0.0, 0.0, 0.0, r), REGION_RATE_STEP, REGION_RATE_MAX, &mut pool);
+        if let Some(tr) = trace.as_deref_mut() {
+            let mut p = Pool::default();
+            run_one(ctrl, &mut env, Some(State::new(0.0, a0.to_radians(), 0.0, 0.0)), steps, None, &mut p, Some(tr));
+        }
+        let region = RegionReport {
+            max_alpha0_deg: a0,
+            alpha_step_deg: REGION_ALPHA_STEP_DEG,
+            max_alpha_dot0_rad_s: r0,
+            alpha_dot_step_rad_s: REGION_RATE_STEP,
+        };
+        return Ok(finish(scenario, &pool, Some(region)));
+    }
+    let settle = (scenario == Scenario::Tap).then(|| (settings.tap_time, settings.settle_band_deg.to_radians()));
+    for i in 0..settings.episodes {
+        // Episode i of every scenario starts from the same draw (common random numbers).
+        env.reset(Some(settings.seed.wrapping_add(i as u64)));
+        let initial = env.state();
+        let tr = if i == 0 { trace.as_deref_mut() } else { None };
+        run_one(ctrl, &mut env, Some(initial), steps, settle, &mut pool, tr);
+    }
+    Ok(finish(scenario, &pool, None))
+}
