@@ -13,7 +13,8 @@ log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 
 echo "== Rust tests"
-cargo test --workspace --locked 2>&1 | tee "$log"
+# sip-py is a Python extension module: its tests are the pytest suite below.
+cargo test --workspace --exclude sip-py --locked 2>&1 | tee "$log"
 
 echo "== no_std builds"
 for crate in $(scripts/no-std-crates.sh); do
@@ -29,7 +30,8 @@ if [ -d crates/sip-py ]; then
   .venv/bin/python -m pip install --quiet --upgrade pip
   .venv/bin/python -m pip install --quiet -r crates/sip-py/requirements-test.txt
   .venv/bin/python -m pip install --quiet --force-reinstall --no-deps ./crates/sip-py
-  (cd crates/sip-py && ../../.venv/bin/python -m pytest -q tests) 2>&1 | tee -a "$log"
+  # The suite compares against the `sip` binary that `cargo test` built above.
+  (cd crates/sip-py && SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q tests) 2>&1 | tee -a "$log"
 fi
 
 # One closing line over every runner: the sum of cargo's and pytest's counts.

@@ -1,0 +1,46 @@
+"""sip_py: the Quanser IP02 single inverted pendulum for Python.
+
+* `SipEnv` — a `gymnasium.Env` with the seed paper's plant (also `gymnasium.make("sip_py/QuanserSIP-v0")`).
+* `SipVectorEnv` — a `gymnasium.vector.VectorEnv` backed by the Rust `BatchEnv`.
+* `simulate` — open-loop rollouts, the same numbers as `sip simulate`.
+* `Policy` — weight files (`sip-policy` JSON) with the f32 no-alloc inference.
+* `train` — the Rust VPG trainer (the `train` binary's settings and defaults).
+* `errors` — `SipError` and its subclasses.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+from . import errors
+from ._native import __version__
+from .env import PARAM_NAMES, SipEnv, SipVectorEnv, env_config
+from .errors import ConfigError, EpisodeOverError, SipError, TrainingError, WeightFileError
+from .policy import Policy, simulate, train
+
+__all__ = [
+    "SipEnv",
+    "SipVectorEnv",
+    "Policy",
+    "simulate",
+    "train",
+    "env_config",
+    "PARAM_NAMES",
+    "errors",
+    "SipError",
+    "ConfigError",
+    "WeightFileError",
+    "TrainingError",
+    "EpisodeOverError",
+    "__version__",
+]
+
+ENV_ID = "sip_py/QuanserSIP-v0"
+
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(
+        id=ENV_ID,
+        entry_point="sip_py.env:SipEnv",
+        vector_entry_point="sip_py.env:SipVectorEnv",
+        max_episode_steps=500,
+    )

@@ -1,0 +1,316 @@
+"""Gymnasium environments on the IP02 plant: `SipEnv` (one environment) and `SipVectorEnv`
+(n environments stepped together by the Rust `BatchEnv`)."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any, Mapping, Optional, Sequence, Tuple
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import _native
+from .errors import ConfigError
+
+__all__ = ["SipEnv", "SipVectorEnv", "env_config"]
+
+_DEFAULTS: dict[str, Any] = json.loads(_native.default_env_config())
+PARAM_NAMES: Tuple[str, ...] = tuple(_native.param_names())
+
+
+def _floats(name: str, value: Any, n: int) -> list[float]:
+    try:
+        out = [float(v) for v in value]
+    except TypeError:
+        raise ConfigError(f"`{name}` must be a sequence of {n} numbers") from None
+    if len(out) != n:
+        raise ConfigError(f"`{name}` must have {n} entries, got {len(out)}")
+    return out
+
+
+def env_config(
+    *,
+    params: Optional[Mapping[str, float]] = None,
+    integrator: str = "semi-implicit",
+    dt: float = 0.02,
+    x_limit: float = 0.4,
+    alpha_limit: float = math.radians(12.0),
+    max_steps: int = 500,
+    reset_low: Sequence[float] = (-0.05,) * 4,
+    reset_high: Sequence[float] = (0.05,) * 4,
+    voltage_limit: float = 10.0,
+    sensor_noise: Sequence[float] = (0.0,) * 4,
+    quantize: bool = False,
+    velocity_filter: Optional[float] = None,
+    tap: Optional[Mapping[str, Any]] = None,
+    play: float = 0.0,
+    voltage_noise_std: float = 0.0,
+    randomize: Optional[Mapping[str, Tuple[float, float]]] = None,
+) -> dict[str, Any]:
+    """The environment configuration (the serde form of `sip_dynamics::EnvConfig`) for the
+    keywords of `SipEnv`; the Rust side validates every value and names the bad one."""
+    cfg = json.loads(json.dumps(_DEFAULTS))
+    for k, v in dict(params or {}).items():
+        if k not in PARAM_NAMES:
+            raise ConfigError(f"unknown parameter `{k}` (known: {', '.join(PARAM_NAMES)})")
+        cfg["params"][k] = float(v)
+    cfg["integrator"] = str(integrator)
+    cfg["dt"] = float(dt)
+    cfg["x_limit"] = float(x_limit)
+    cfg["alpha_limit"] = float(alpha_limit)
+    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 0:
+        raise ConfigError("`max_steps` must be a non-negative integer (0 = no time limit)")
+    cfg["max_steps"] = int(max_steps)
+    cfg["reset_low"] = _floats("reset_low", reset_low, 4)
+    cfg["reset_high"] = _floats("reset_high", reset_high, 4)
+    cfg["voltage_limit"] = float(voltage_limit)
+    cfg["sensor"]["noise_std"] = _floats("sensor_noise", sensor_noise, 4)
+    cfg["sensor"]["quantize"] = bool(quantize)
+    if velocity_filter is None:
+        cfg["sensor"]["velocity"] = {"kind": "true"}
+    else:
+        cfg["sensor"]["velocity"] = {"kind": "filtered", "cutoff_rad_s": float(velocity_filter)}
+    cfg["disturbance"]["tap"] = None if tap is None else dict(tap)
+    cfg["disturbance"]["play"] = float(play)
+    cfg["disturbance"]["voltage_noise_std"] = float(voltage_noise_std)
+    factors = [[1.0, 1.0] for _ in PARAM_NAMES]
+    for k, rng in dict(randomize or {}).items():
+        if k not in PARAM_NAMES:
+            raise ConfigError(f"randomize: unknown parameter `{k}` (known: {', '.join(PARAM_NAMES)})")
+        lo, hi = _floats(f"randomize[{k!r}]", rng, 2)
+        factors[PARAM_NAMES.index(k)] = [lo, hi]
+    cfg["randomization"] = {"factors": factors}
+    return cfg
+
+
+def _finite_json(cfg: Mapping[str, Any]) -> str:
+    try:
+        return json.dumps(cfg, allow_nan=False)
+    except ValueError:
+        raise ConfigError("every setting must be finite (got NaN or infinity)") from None
+
+
+def _check_seed(seed: Any) -> Optional[int]:
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
+    if not 0 <= int(seed) < 2**64:
+        raise ValueError(f"seed must be in [0, 2**64), got {seed}")
+    return int(seed)
+
+
+def _spaces(cfg: Mapping[str, Any], normalized: bool) -> Tuple[spaces.Box, spaces.Box]:
+    big = np.finfo(np.float64).max
+    x2, a2 = 2.0 * cfg["x_limit"], 2.0 * cfg["alpha_limit"]
+    obs = spaces.Box(
+        low=np.array([-x2, -a2, -big, -big]), high=np.array([x2, a2, big, big]), shape=(4,), dtype=np.float64
+    )
+    lim = 1.0 if normalized else cfg["voltage_limit"]
+    act = spaces.Box(low=-lim, high=lim, shape=(1,), dtype=np.float64)
+    return obs, act
+
+
+def _sensing(cfg: Mapping[str, Any]) -> bool:
+    s = cfg["sensor"]
+    return any(v != 0.0 for v in s["noise_std"]) or s["quantize"] or s["velocity"]["kind"] != "true"
+
+
+class SipEnv(gym.Env):
+    """The Quanser IP02 cart with the long single pendulum, balancing task of the seed paper.
+
+    ## Description
+    A cart on a 0.814 m track, driven by a DC motor through a gearbox and pinion, carries a
+    0.64 m pendulum; the task is to keep the pendulum upright. The dynamics are the seed
+    paper's Eq. (EOM) with motor electrodynamics and viscous damping, integrated by
+    semi-implicit Euler at h = 1/50 s (the Rust crate `sip-dynamics`).
+
+    ## Action space
+    `Box(-10, 10, (1,), float64)`: the motor voltage in volts (clipped to `voltage_limit`). With
+    `normalized_actions=True`, `Box(-1, 1, (1,), float64)`, scaled by `voltage_limit`.
+
+    ## Observation space
+    `Box(4,) float64`: `[x (m), alpha (rad), x_dot (m/s), alpha_dot (rad/s)]`, `alpha` from
+    upright, counter-clockwise positive. Bounds: `+-2 x_limit`, `+-2 alpha_limit`, and the
+    largest float64 for the velocities (as CartPole does). With sensor models on, the observation is what the sensors report and
+    `info["state"]` carries the true state.
+
+    ## Rewards
+    +1 for every step that survives, 0 on the failing step (the seed's `r = 1` while surviving).
+
+    ## Starting state
+    All four states uniform in `[reset_low, reset_high]` (default U(-0.05, 0.05)), as CartPole.
+    `reset(options={"state": s})` starts from a given true state instead.
+
+    ## Episode end
+    Terminated when `|x| > x_limit` (0.4 m) or `|alpha| > alpha_limit` (12 deg). Truncated after
+    `max_steps` steps (500 = 10 s; 0 disables). `gymnasium.make("sip_py/QuanserSIP-v0")` adds
+    Gymnasium's `TimeLimit` at 500 steps as well (pass `max_episode_steps` to change it).
+
+    ## Arguments
+    `render_mode`: `None` or `"rgb_array"`. Dynamics keywords (all optional): `params` (dict of
+    parameter overrides, see `sip_py.PARAM_NAMES`), `integrator` (`"semi-implicit"`,
+    `"explicit"`, `"rk4"`), `dt` (s), `x_limit` (m), `alpha_limit` (rad), `max_steps`,
+    `reset_low`/`reset_high` (4 values), `voltage_limit` (V), `sensor_noise` (4 standard
+    deviations), `quantize` (encoder counts), `velocity_filter` (cutoff rad/s of a Tustin
+    derivative filter, or None for true velocities), `tap` (e.g.
+    `{"kind": "pendulum", "time": 10.0, "delta_alpha_dot": 0.5}` or
+    `{"kind": "cart", "time": 5.0, "force": 2.0, "duration": 0.1}`), `play` (dead-band, V),
+    `voltage_noise_std` (V), `randomize` (dict name -> (lo, hi) factors drawn at each reset),
+    `normalized_actions`.
+
+    ## Rendering
+    `render()` returns a 400 x 600 x 3 uint8 image drawn to scale: the track (grey) with the
+    failure limits (red marks), the cart (dark box), the pole at its full length (0.66 m) and
+    true angle (positive alpha leans left), and a bar at the bottom showing the applied voltage
+    as a fraction of the limit (blue to the right, orange to the left).
+
+    ## Seeding
+    `reset(seed=s)` seeds the native generator with `s` itself, so a Python episode equals the
+    Rust `Env::new(config, s)` episode bit for bit; `reset()` without a seed continues the
+    stream (the first unseeded reset draws a native seed from `self.np_random`).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, render_mode: Optional[str] = None, *, normalized_actions: bool = False, **dynamics: Any):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.config = env_config(**dynamics)
+        self.normalized_actions = bool(normalized_actions)
+        scale = self.config["voltage_limit"] if self.normalized_actions else 1.0
+        self._native = _native.NativeEnv(_finite_json(self.config), 0, scale)
+        self.observation_space, self.action_space = _spaces(self.config, self.normalized_actions)
+        self._sensing = _sensing(self.config)
+        self._seeded = False
+        self._volts = 0.0
+
+    @property
+    def native(self) -> _native.NativeEnv:
+        """The native environment (the raw fast path: `native.step_volts(v)`)."""
+        return self._native
+
+    @property
+    def state(self) -> np.ndarray:
+        """The true state `[x, alpha, x_dot, alpha_dot]`."""
+        return self._native.state
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
+        seed = _check_seed(seed)
+        super().reset(seed=seed)
+        if seed is None and not self._seeded:
+            seed = int(self.np_random.integers(0, 2**63))
+        self._seeded = True
+        obs = self._native.reset(seed)
+        if options and options.get("state") is not None:
+            obs = self._native.reset_to(options["state"])
+        self._volts = 0.0
+        info: dict[str, Any] = {"state": self._native.state} if self._sensing else {}
+        return obs, info
+
+    def step(self, action: Any):
+        obs, reward, terminated, truncated, volts = self._native.step(action)
+        self._volts = volts
+        info: dict[str, Any] = {"voltage": volts}
+        if self._sensing:
+            info["state"] = self._native.state
+        return obs, reward, terminated, truncated, info
+
+    def render(self) -> Optional[np.ndarray]:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; create the env with render_mode='rgb_array'")
+            return None
+        return self._native.render_rgb(600, 400, self._volts)
+
+
+class SipVectorEnv(VectorEnv):
+    """`num_envs` IP02 environments stepped together by the Rust `BatchEnv` (the GIL released
+    while it steps). Same keywords as `SipEnv` (no rendering).
+
+    Autoreset mode `SAME_STEP` (declared in `metadata["autoreset_mode"]`): a sub-environment that
+    terminates or truncates is reset within the same `step`; the returned observation is the new
+    episode's first, and `info["final_obs"]` (object array, set where `info["_final_obs"]`) and
+    `info["final_info"]` hold the last ones, exactly as `SyncVectorEnv` of `SipEnv`s in that mode.
+    `reset(seed=s)` seeds sub-environment `i` with `s + i`. `max_episode_steps` (what
+    `gymnasium.make_vec` passes) sets the truncation horizon, like `max_steps`.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int,
+        *,
+        normalized_actions: bool = False,
+        max_episode_steps: Optional[int] = None,
+        **dynamics: Any,
+    ):
+        if max_episode_steps is not None:
+            # `gymnasium.make_vec` passes the registered time limit: it is the vector env's own.
+            dynamics["max_steps"] = max_episode_steps
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        self.config = env_config(**dynamics)
+        self.normalized_actions = bool(normalized_actions)
+        scale = self.config["voltage_limit"] if self.normalized_actions else 1.0
+        self._native = _native.NativeVectorEnv(_finite_json(self.config), self.num_envs, 0, scale)
+        self.single_observation_space, self.single_action_space = _spaces(self.config, self.normalized_actions)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+        self._sensing = _sensing(self.config)
+        self._seeded = False
+        self._all = np.ones(self.num_envs, dtype=np.bool_)
+
+    @property
+    def native(self) -> _native.NativeVectorEnv:
+        """The native batch (its `step` takes a float64 array and returns tuples)."""
+        return self._native
+
+    @property
+    def states(self) -> np.ndarray:
+        """True states, shape (num_envs, 4)."""
+        return self._native.states
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
+        if isinstance(seed, (list, tuple)):
+            raise TypeError("SipVectorEnv.reset takes one int seed (sub-environment i gets seed + i)")
+        seed = _check_seed(seed)
+        super().reset(seed=seed)
+        if seed is None and not self._seeded:
+            seed = int(self.np_random.integers(0, 2**63))
+        self._seeded = True
+        obs = self._native.reset(seed)
+        info: dict[str, Any] = {"state": self._native.states, "_state": self._all.copy()} if self._sensing else {}
+        return obs, info
+
+    def step(self, actions: Any):
+        a = np.asarray(actions)
+        if a.dtype.kind not in "fiu":
+            raise TypeError(f"actions dtype must be real, got {a.dtype}")
+        if a.dtype != np.float64:
+            a = a.astype(np.float64)
+        obs, rewards, terminated, truncated, volts, ended = self._native.step(a, self._sensing)
+        info: dict[str, Any]
+        if ended is None:
+            info = {"voltage": volts, "_voltage": self._all.copy()}
+            if self._sensing:
+                info["state"], info["_state"] = self._native.states, self._all.copy()
+            return obs, rewards, terminated, truncated, info
+        done, alive, final_obs, volts_alive, volts_final, final_states = ended
+        # As SyncVectorEnv in SAME_STEP mode: an ended lane's info is its reset info (no voltage).
+        info = {"voltage": volts_alive, "_voltage": alive}
+        if self._sensing:
+            info["state"], info["_state"] = self._native.states, self._all.copy()
+        final_info: dict[str, Any] = {"voltage": volts_final, "_voltage": done}
+        if self._sensing:
+            final_info["state"], final_info["_state"] = final_states, done
+        info["final_obs"], info["_final_obs"] = final_obs, done
+        info["final_info"], info["_final_info"] = final_info, done.copy()
+        return obs, rewards, terminated, truncated, info

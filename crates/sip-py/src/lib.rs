@@ -1,0 +1,457 @@
+//! The native half of the `sip_py` Python package (`sip_py._native`).
+//!
+//! The Python half (`python/sip_py`) holds the Gymnasium classes, which subclass
+//! `gymnasium.Env` / `gymnasium.vector.VectorEnv` around the native objects here, and the
+//! exception tree, which this module raises through `errors()`. Every method that does real work
+//! (vector steps, rollouts, batched inference, training) releases the GIL. No panic reaches
+//! Python: inputs are checked before they reach the Rust crates, whose own errors are values.
+
+use numpy::{
+    PyArray1, PyArray2, PyArray3, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
+    PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyList, PyTuple};
+use serde_json::Value;
+use sip_dynamics::{BatchEnv, Env, EnvConfig, Integrator, State};
+
+mod policy;
+mod render;
+
+/// Raise one of the exceptions defined in `sip_py.errors`.
+pub(crate) fn errors(py: Python<'_>, name: &str, msg: impl Into<String>) -> PyErr {
+    let msg = msg.into();
+    match py.import("sip_py.errors").and_then(|m| m.getattr(name)).and_then(|cls| cls.call1((msg.clone(),))) {
+        Ok(obj) => PyErr::from_value(obj),
+        Err(_) => PyValueError::new_err(msg),
+    }
+}
+
+/// Map the command-line integrator names to the configuration's names, in place.
+fn normalise_integrator(v: &mut Value) -> Result<(), String> {
+    if let Some(Value::String(name)) = v.get("integrator") {
+        let integ = Integrator::from_name(name)
+            .or_else(|| {
+                Integrator::ALL
+                    .into_iter()
+                    .find(|i| serde_json::to_value(i).ok().as_ref() == Some(&Value::String(name.clone())))
+            })
+            .ok_or_else(|| format!("unknown integrator `{name}` (expected semi-implicit, explicit or rk4)"))?;
+        v["integrator"] = serde_json::to_value(integ).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Parse and validate an environment configuration given as JSON (the serde form of
+/// [`EnvConfig`]; missing fields take their defaults).
+fn env_config(py: Python<'_>, json: &str) -> PyResult<EnvConfig> {
+    let mut v: Value =
+        serde_json::from_str(json).map_err(|e| errors(py, "ConfigError", format!("configuration: {e}")))?;
+    normalise_integrator(&mut v).map_err(|e| errors(py, "ConfigError", e))?;
+    let cfg: EnvConfig =
+        serde_json::from_value(v).map_err(|e| errors(py, "ConfigError", format!("configuration: {e}")))?;
+    cfg.validate().map_err(|e| errors(py, "ConfigError", e.to_string()))?;
+    Ok(cfg)
+}
+
+fn check_scale(py: Python<'_>, action_scale: f64) -> PyResult<()> {
+    if action_scale.is_finite() && action_scale > 0.0 {
+        Ok(())
+    } else {
+        Err(errors(py, "ConfigError", "action_scale must be finite and > 0"))
+    }
+}
+
+/// The one action value of a shape-(1,) action: a numpy array of a real dtype, or a list/tuple
+/// of one number. Wrong shapes are `ValueError`, wrong types `TypeError`, NaN/inf `ValueError`.
+fn action_value(a: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let v = if let Ok(arr) = a.cast::<PyArray1<f64>>() {
+        if arr.len() != 1 {
+            return Err(PyValueError::new_err(format!("action must have shape (1,), got ({},)", arr.len())));
+        }
+        arr.get_owned(0).unwrap_or(f64::NAN)
+    } else if let Ok(arr) = a.cast::<PyUntypedArray>() {
+        let kind = arr.dtype().kind();
+        if !matches!(kind, b'f' | b'i' | b'u') {
+            return Err(PyTypeError::new_err(format!("action dtype must be real, got {}", arr.dtype())));
+        }
+        if arr.shape() != [1] {
+            return Err(PyValueError::new_err(format!("action must have shape (1,), got {:?}", arr.shape())));
+        }
+        arr.call_method1("item", (0,))?.extract::<f64>()?
+    } else if let Ok(seq) = a
+        .cast::<PyList>()
+        .map(|l| l.as_sequence().clone())
+        .or_else(|_| a.cast::<PyTuple>().map(|t| t.as_sequence().clone()))
+    {
+        if seq.len()? != 1 {
+            return Err(PyValueError::new_err(format!(
+                "action must have shape (1,), got a sequence of {}",
+                seq.len()?
+            )));
+        }
+        let item = seq.get_item(0)?;
+        if item.is_instance_of::<pyo3::types::PyBool>() {
+            return Err(PyTypeError::new_err("action must be a real number, got bool"));
+        }
+        item.extract::<f64>().map_err(|_| {
+            PyTypeError::new_err(format!(
+                "action must be a real number, got {}",
+                item.get_type().name().map(|n| n.to_string()).unwrap_or_default()
+            ))
+        })?
+    } else if a.is_instance_of::<pyo3::types::PyFloat>() || a.is_instance_of::<pyo3::types::PyInt>() {
+        return Err(PyValueError::new_err("action must have shape (1,): wrap the number, e.g. np.array([v])"));
+    } else {
+        return Err(PyTypeError::new_err(format!(
+            "action must be a numpy array of shape (1,), got {}",
+            a.get_type().name().map(|n| n.to_string()).unwrap_or_default()
+        )));
+    };
+    if !v.is_finite() {
+        return Err(PyValueError::new_err("action must be finite (got NaN or infinity)"));
+    }
+    Ok(v)
+}
+
+fn state_array<'py>(py: Python<'py>, s: &State) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, &s.to_array())
+}
+
+fn finite_state(py: Python<'_>, a: &Bound<'_, PyAny>, what: &str) -> PyResult<State> {
+    let v: Vec<f64> = real_vector(a, what)?;
+    if v.len() != 4 {
+        return Err(PyValueError::new_err(format!("{what} must have shape (4,), got ({},)", v.len())));
+    }
+    let s = State::new(v[0], v[1], v[2], v[3]);
+    if !s.is_finite() {
+        let _ = py;
+        return Err(PyValueError::new_err(format!("{what} must be finite")));
+    }
+    Ok(s)
+}
+
+/// A 1-D sequence of real numbers (numpy arrays of a real dtype, lists, tuples).
+fn real_vector(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {
+    if let Ok(arr) = a.cast::<PyUntypedArray>() {
+        if !matches!(arr.dtype().kind(), b'f' | b'i' | b'u') {
+            return Err(PyTypeError::new_err(format!("{what}: dtype must be real, got {}", arr.dtype())));
+        }
+        if arr.ndim() != 1 {
+            return Err(PyValueError::new_err(format!("{what} must be 1-D, got shape {:?}", arr.shape())));
+        }
+        return arr.call_method0("tolist")?.extract::<Vec<f64>>();
+    }
+    a.extract::<Vec<f64>>().map_err(|_| PyTypeError::new_err(format!("{what} must be a sequence of real numbers")))
+}
+
+/// `(obs, reward, terminated, truncated, volts)` of one step.
+type EnvStep<'py> = (Bound<'py, PyArray1<f64>>, f64, bool, bool, f64);
+
+/// One environment (`sip_dynamics::Env`), the native core of `sip_py.SipEnv`.
+#[pyclass(module = "sip_py._native")]
+pub struct NativeEnv {
+    env: Env,
+    action_scale: f64,
+}
+
+#[pymethods]
+impl NativeEnv {
+    /// `NativeEnv(config_json, seed, action_scale=1.0)`: the action is multiplied by
+    /// `action_scale` to give volts.
+    #[new]
+    #[pyo3(signature = (config_json, seed, action_scale = 1.0))]
+    fn new(py: Python<'_>, config_json: &str, seed: u64, action_scale: f64) -> PyResult<Self> {
+        check_scale(py, action_scale)?;
+        let cfg = env_config(py, config_json)?;
+        let env = Env::new(cfg, seed).map_err(|e| errors(py, "ConfigError", e.to_string()))?;
+        Ok(Self { env, action_scale })
+    }
+
+    /// Reset (reseeding the generator when `seed` is given); returns the observation.
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> Bound<'py, PyArray1<f64>> {
+        let obs = self.env.reset(seed);
+        state_array(py, &obs)
+    }
+
+    /// Start from a given true state; returns the observation.
+    fn reset_to<'py>(&mut self, py: Python<'py>, state: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let s = finite_state(py, state, "state")?;
+        let obs = self.env.reset_to(s).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(state_array(py, &obs))
+    }
+
+    /// One step with a shape-(1,) action: `(obs, reward, terminated, truncated, volts)`.
+    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<EnvStep<'py>> {
+        let a = action_value(action)?;
+        self.step_volts(py, a * self.action_scale)
+    }
+
+    /// One step with a plain number of volts (the raw fast path).
+    fn step_volts<'py>(&mut self, py: Python<'py>, volts: f64) -> PyResult<EnvStep<'py>> {
+        let s = self.env.step(volts).map_err(|e| match e {
+            sip_dynamics::Error::EpisodeOver => errors(py, "EpisodeOverError", e.to_string()),
+            _ => PyValueError::new_err(e.to_string()),
+        })?;
+        Ok((state_array(py, &s.obs), s.reward, s.terminated, s.truncated, s.voltage))
+    }
+
+    /// The true state `[x, alpha, x_dot, alpha_dot]`.
+    #[getter]
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        state_array(py, &self.env.state())
+    }
+
+    /// Steps since reset.
+    #[getter]
+    fn steps(&self) -> u32 {
+        self.env.steps()
+    }
+
+    /// Time since reset, s.
+    #[getter]
+    fn time(&self) -> f64 {
+        self.env.time()
+    }
+
+    /// The effective configuration as JSON.
+    fn config_json(&self) -> String {
+        serde_json::to_string(self.env.config()).unwrap_or_default()
+    }
+
+    /// An RGB image (height x width x 3, uint8) of the cart and pole at the true state.
+    #[pyo3(signature = (width = 600, height = 400, volts = 0.0))]
+    fn render_rgb<'py>(
+        &self,
+        py: Python<'py>,
+        width: usize,
+        height: usize,
+        volts: f64,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
+            return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
+        }
+        let cfg = self.env.config();
+        let img = render::draw(&self.env.state(), cfg.x_limit, cfg.params.lp, volts / cfg.voltage_limit, width, height);
+        PyArray1::from_vec(py, img).reshape([height, width, 3])
+    }
+}
+
+/// `n` environments stepped together (`sip_dynamics::BatchEnv`, SAME_STEP autoreset, lane `i`
+/// seeded `seed + i`), the native core of `sip_py.SipVectorEnv`.
+#[pyclass(module = "sip_py._native")]
+pub struct NativeVectorEnv {
+    env: BatchEnv,
+    action_scale: f64,
+    scratch: Vec<f64>,
+}
+
+/// What a vector step returns where some lane ended: the pieces of Gymnasium's SAME_STEP
+/// info, built here so that Python only assembles the dict.
+type Ended<'py> = (
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<Py<PyAny>>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Option<Bound<'py, PyArray2<f64>>>,
+);
+
+type VecStep<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<f64>>,
+    Option<Ended<'py>>,
+);
+
+#[pymethods]
+impl NativeVectorEnv {
+    /// `NativeVectorEnv(config_json, num_envs, seed, action_scale=1.0)`.
+    #[new]
+    #[pyo3(signature = (config_json, num_envs, seed, action_scale = 1.0))]
+    fn new(py: Python<'_>, config_json: &str, num_envs: usize, seed: u64, action_scale: f64) -> PyResult<Self> {
+        check_scale(py, action_scale)?;
+        let cfg = env_config(py, config_json)?;
+        if num_envs == 0 || num_envs > 1 << 24 {
+            return Err(errors(py, "ConfigError", "num_envs must be between 1 and 16777216"));
+        }
+        let env = BatchEnv::new(cfg, num_envs, seed).map_err(|e| errors(py, "ConfigError", e.to_string()))?;
+        Ok(Self { env, action_scale, scratch: vec![0.0; num_envs] })
+    }
+
+    /// Number of environments.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.env.len()
+    }
+
+    /// Reset every lane (lane `i` reseeded with `seed + i` when `seed` is given); returns the
+    /// observations, shape (n, 4).
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let env = &mut self.env;
+        py.detach(|| env.reset(seed));
+        PyArray1::from_slice(py, self.env.observations()).reshape([self.env.len(), 4])
+    }
+
+    /// Step every lane with float64 actions of shape (n, 1) or (n,). Returns `(obs, rewards,
+    /// terminated, truncated, volts, ended)`; `ended` is `None` unless a lane ended, else
+    /// `(done, alive, final_obs, volts_alive, volts_final, final_states)`: the masks, an object
+    /// array holding each ended lane's last observation (None elsewhere), the voltages split by
+    /// the masks (0 elsewhere), and the last true states (only with `with_final_states`).
+    #[pyo3(signature = (actions, with_final_states = false))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArrayDyn<'py, f64>,
+        with_final_states: bool,
+    ) -> PyResult<VecStep<'py>> {
+        let n = self.env.len();
+        let shape = actions.shape();
+        if !(shape == [n, 1] || shape == [n]) {
+            return Err(PyValueError::new_err(format!("actions must have shape ({n}, 1) or ({n},), got {shape:?}")));
+        }
+        let scale = self.action_scale;
+        match actions.as_slice() {
+            Ok(a) => self.scratch.iter_mut().zip(a).for_each(|(d, s)| *d = s * scale),
+            Err(_) => self.scratch.iter_mut().zip(actions.as_array().iter()).for_each(|(d, s)| *d = s * scale),
+        }
+        if !self.scratch.iter().all(|v| v.is_finite()) {
+            return Err(PyValueError::new_err("actions must be finite (got NaN or infinity)"));
+        }
+        let (env, scratch) = (&mut self.env, &self.scratch);
+        py.detach(|| env.step(scratch)).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let e = &self.env;
+        let obs = PyArray1::from_slice(py, e.observations()).reshape([n, 4])?;
+        let volts = e.voltages();
+        let done: Vec<bool> = e.terminated().iter().zip(e.truncated()).map(|(a, b)| *a || *b).collect();
+        let ended = if done.iter().any(|d| *d) {
+            let fo = e.final_observations();
+            let none = py.None();
+            let objects: Vec<Py<PyAny>> = (0..n)
+                .map(|i| {
+                    if done[i] {
+                        PyArray1::from_slice(py, &fo[4 * i..4 * i + 4]).into_any().unbind()
+                    } else {
+                        none.clone_ref(py)
+                    }
+                })
+                .collect();
+            let alive: Vec<bool> = done.iter().map(|d| !d).collect();
+            let v_alive: Vec<f64> = volts.iter().zip(&done).map(|(v, d)| if *d { 0.0 } else { *v }).collect();
+            let v_final: Vec<f64> = volts.iter().zip(&done).map(|(v, d)| if *d { *v } else { 0.0 }).collect();
+            let fs = if with_final_states {
+                let v: Vec<f64> = e
+                    .final_states()
+                    .chunks_exact(4)
+                    .zip(&done)
+                    .flat_map(|(s, d)| if *d { [s[0], s[1], s[2], s[3]] } else { [0.0; 4] })
+                    .collect();
+                Some(PyArray1::from_vec(py, v).reshape([n, 4])?)
+            } else {
+                None
+            };
+            Some((
+                PyArray1::from_vec(py, done),
+                PyArray1::from_vec(py, alive),
+                PyArray1::from_vec(py, objects),
+                PyArray1::from_vec(py, v_alive),
+                PyArray1::from_vec(py, v_final),
+                fs,
+            ))
+        } else {
+            None
+        };
+        Ok((
+            obs,
+            PyArray1::from_slice(py, e.rewards()),
+            PyArray1::from_slice(py, e.terminated()),
+            PyArray1::from_slice(py, e.truncated()),
+            PyArray1::from_slice(py, volts),
+            ended,
+        ))
+    }
+
+    /// True states, shape (n, 4).
+    #[getter]
+    fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let v: Vec<f64> = (0..self.env.len()).flat_map(|i| self.env.state(i).to_array()).collect();
+        PyArray1::from_vec(py, v).reshape([self.env.len(), 4])
+    }
+
+    /// The effective configuration as JSON.
+    fn config_json(&self) -> String {
+        serde_json::to_string(self.env.config()).unwrap_or_default()
+    }
+}
+
+/// Open-loop rollout: the (N+1, 4) trajectory from `initial` under `voltages`, exactly the
+/// numbers of `sip simulate` (default parameters).
+#[pyfunction]
+#[pyo3(signature = (initial, voltages, integrator = "semi-implicit", dt = 0.02, terminate = false))]
+fn simulate<'py>(
+    py: Python<'py>,
+    initial: &Bound<'py, PyAny>,
+    voltages: &Bound<'py, PyAny>,
+    integrator: &str,
+    dt: f64,
+    terminate: bool,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let s = finite_state(py, initial, "initial")?;
+    let volts = real_vector(voltages, "voltages")?;
+    if let Some(i) = volts.iter().position(|v| !v.is_finite()) {
+        return Err(PyValueError::new_err(format!("voltages[{i}] is not finite")));
+    }
+    let integ = Integrator::from_name(integrator).ok_or_else(|| {
+        errors(
+            py,
+            "ConfigError",
+            format!("unknown integrator `{integrator}` (expected semi-implicit, explicit or rk4)"),
+        )
+    })?;
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(errors(py, "ConfigError", "dt must be finite and > 0"));
+    }
+    let traj = py
+        .detach(|| sip_dynamics::rollout::trajectory(s, &volts, integ, dt, terminate))
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let flat: Vec<f64> = traj.iter().flat_map(|s| s.to_array()).collect();
+    PyArray1::from_vec(py, flat).reshape([traj.len(), 4])
+}
+
+/// The default environment configuration as JSON (the schema `NativeEnv` accepts).
+#[pyfunction]
+fn default_env_config() -> String {
+    serde_json::to_string(&EnvConfig::default()).unwrap_or_default()
+}
+
+/// The default training settings as JSON (the settings `train` accepts).
+#[pyfunction]
+fn default_train_config() -> String {
+    serde_json::to_string(&sip_train::TrainConfig::default()).unwrap_or_default()
+}
+
+/// The parameter names, in the order of `Randomization.factors`.
+#[pyfunction]
+fn param_names() -> Vec<&'static str> {
+    sip_dynamics::PARAM_NAMES.to_vec()
+}
+
+/// The Python module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<NativeEnv>()?;
+    m.add_class::<NativeVectorEnv>()?;
+    m.add_class::<policy::Policy>()?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(policy::train, m)?)?;
+    m.add_function(wrap_pyfunction!(default_env_config, m)?)?;
+    m.add_function(wrap_pyfunction!(default_train_config, m)?)?;
+    m.add_function(wrap_pyfunction!(param_names, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,252 @@
+//! `sip_py.Policy` (a weight file with f32 no-alloc inference) and `sip_py.train`.
+
+use crate::errors;
+use numpy::{PyArray1, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyFloat;
+use serde_json::{Value, json};
+use sip_policy::file::{RUNTIME_HIDDEN_SIZES, Weights, with_policy};
+use sip_train::{Preset, TrainConfig};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+type Dist = Box<dyn Fn([f32; 4]) -> (f32, f32) + Send + Sync>;
+
+/// A trained (or fresh) Gaussian policy: the weight file and its f32 inference.
+#[pyclass(module = "sip_py._native", frozen)]
+pub struct Policy {
+    weights: Weights,
+    dist: Dist,
+}
+
+impl Policy {
+    pub(crate) fn from_weights(py: Python<'_>, weights: Weights) -> PyResult<Self> {
+        let dist =
+            with_policy!(&weights, p => Box::new(move |o: [f32; 4]| p.distribution(o)) as Dist).map_err(|_| {
+                errors(
+                    py,
+                    "WeightFileError",
+                    format!("hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}", weights.hidden()),
+                )
+            })?;
+        Ok(Self { weights, dist })
+    }
+
+    /// The observations as a float64 array of shape (4,) or (N, 4).
+    fn observations<'py>(py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let arr = match obs.cast::<PyArrayDyn<f64>>() {
+            Ok(a) => a.clone(),
+            Err(_) => {
+                if let Ok(u) = obs.cast::<PyUntypedArray>() {
+                    if !matches!(u.dtype().kind(), b'f' | b'i' | b'u') {
+                        return Err(PyTypeError::new_err(format!("observation dtype must be real, got {}", u.dtype())));
+                    }
+                }
+                let np = py.import("numpy")?;
+                let a = np.call_method1("asarray", (obs, "float64"))?;
+                a.cast_into::<PyArrayDyn<f64>>().map_err(|_| PyTypeError::new_err("observation must be numeric"))?
+            }
+        };
+        let shape = arr.shape().to_vec();
+        if !(shape == [4] || (shape.len() == 2 && shape[1] == 4)) {
+            return Err(PyValueError::new_err(format!("observation must have shape (4,) or (N, 4), got {shape:?}")));
+        }
+        Ok(arr)
+    }
+
+    fn run<'py>(
+        &self,
+        py: Python<'py>,
+        obs: &Bound<'py, PyAny>,
+        both: bool,
+    ) -> PyResult<(Py<PyAny>, Option<Py<PyAny>>)> {
+        let arr = Self::observations(py, obs)?;
+        let single = arr.ndim() == 1;
+        let flat: Vec<f64> = match arr.to_vec() {
+            Ok(v) => v,
+            Err(_) => arr.readonly().as_array().iter().copied().collect(),
+        };
+        if let Some(i) = flat.iter().position(|v| !v.is_finite()) {
+            return Err(PyValueError::new_err(format!("observation must be finite (element {i} is {})", flat[i])));
+        }
+        let dist = &self.dist;
+        let (means, stds): (Vec<f64>, Vec<f64>) = py.detach(|| {
+            flat.chunks_exact(4)
+                .map(|c| {
+                    let (m, s) = dist([c[0] as f32, c[1] as f32, c[2] as f32, c[3] as f32]);
+                    (m as f64, s as f64)
+                })
+                .unzip()
+        });
+        if single {
+            let m = PyFloat::new(py, means[0]).into_any().unbind();
+            let s = both.then(|| PyFloat::new(py, stds[0]).into_any().unbind());
+            Ok((m, s))
+        } else {
+            let m = PyArray1::from_vec(py, means).into_any().unbind();
+            let s = both.then(|| PyArray1::from_vec(py, stds).into_any().unbind());
+            Ok((m, s))
+        }
+    }
+}
+
+#[pymethods]
+impl Policy {
+    /// Load a weight file (`sip-policy` JSON). Raises `WeightFileError` naming the problem.
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let w = Weights::load(&path).map_err(|e| errors(py, "WeightFileError", format!("{}: {e}", path.display())))?;
+        Self::from_weights(py, w)
+    }
+
+    /// Parse the JSON text of a weight file.
+    #[staticmethod]
+    fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
+        let w = Weights::from_json(text).map_err(|e| errors(py, "WeightFileError", e.to_string()))?;
+        Self::from_weights(py, w)
+    }
+
+    /// The weight file as JSON text.
+    fn to_json(&self) -> String {
+        self.weights.to_json()
+    }
+
+    /// Write the weight file (atomically: a temporary file renamed into place).
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        self.weights.save(&path).map_err(|e| errors(py, "WeightFileError", format!("{}: {e}", path.display())))
+    }
+
+    /// Hidden units H.
+    #[getter]
+    fn hidden(&self) -> usize {
+        self.weights.hidden()
+    }
+
+    /// Output and input scaling as a dict (`obs_scale`, `mean_scale`, `std_scale`, `std_floor`).
+    #[getter]
+    fn scaling_json(&self) -> String {
+        let s = self.weights.scaling;
+        json!({"obs_scale": s.obs_scale, "mean_scale": s.mean_scale, "std_scale": s.std_scale, "std_floor": s.std_floor})
+            .to_string()
+    }
+
+    /// The file's metadata as JSON text.
+    #[getter]
+    fn metadata_json(&self) -> String {
+        Value::Object(self.weights.metadata.clone()).to_string()
+    }
+
+    /// The deterministic action (V): a float for an observation of shape (4,), an array of
+    /// shape (N,) for (N, 4).
+    fn mean_action(&self, py: Python<'_>, obs: &Bound<'_, PyAny>) -> PyResult<Py<PyAny>> {
+        Ok(self.run(py, obs, false)?.0)
+    }
+
+    /// `(mean, std)` of the Gaussian (V): floats for shape (4,), arrays for (N, 4).
+    fn distribution(&self, py: Python<'_>, obs: &Bound<'_, PyAny>) -> PyResult<(Py<PyAny>, Py<PyAny>)> {
+        let (m, s) = self.run(py, obs, true)?;
+        Ok((m, s.unwrap_or_else(|| py.None())))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Policy(hidden={}, mean_scale={}, std_scale={})",
+            self.weights.hidden(),
+            self.weights.scaling.mean_scale,
+            self.weights.scaling.std_scale
+        )
+    }
+}
+
+/// Merge `settings` (a JSON object, optionally with `preset`) over the preset's configuration,
+/// naming the first unknown or ill-typed setting.
+fn train_config(settings: &str) -> Result<TrainConfig, String> {
+    let mut obj = match serde_json::from_str::<Value>(settings) {
+        Ok(Value::Object(m)) => m,
+        Ok(_) => return Err("settings must be a mapping".into()),
+        Err(e) => return Err(format!("settings: {e}")),
+    };
+    let preset = match obj.remove("preset") {
+        None | Some(Value::Null) => Preset::Default,
+        Some(Value::String(s)) => {
+            Preset::from_name(&s).ok_or_else(|| format!("unknown preset `{s}` (expected default or paper)"))?
+        }
+        Some(v) => return Err(format!("preset must be a string, got {v}")),
+    };
+    let mut base = serde_json::to_value(TrainConfig::preset(preset)).map_err(|e| e.to_string())?;
+    let known: Vec<String> = base.as_object().map(|m| m.keys().cloned().collect()).unwrap_or_default();
+    for (k, mut v) in obj {
+        if !known.contains(&k) {
+            return Err(format!("unknown setting `{k}` (known: preset, {})", known.join(", ")));
+        }
+        if k == "integrator" {
+            if let Value::String(name) = &v {
+                if let Some(i) = sip_dynamics::Integrator::from_name(name) {
+                    v = serde_json::to_value(i).map_err(|e| e.to_string())?;
+                }
+            }
+        }
+        let mut trial = base.clone();
+        trial[&k] = v;
+        serde_json::from_value::<TrainConfig>(trial.clone()).map_err(|e| format!("setting `{k}`: {e}"))?;
+        base = trial;
+    }
+    let cfg: TrainConfig = serde_json::from_value(base).map_err(|e| e.to_string())?;
+    cfg.validate().map_err(|e| e.to_string())?;
+    Ok(cfg)
+}
+
+/// Train with VPG (the settings and defaults of the `train` binary) with the GIL released.
+/// Returns `(summary_json, policy)`. Ctrl-C stops training and raises `KeyboardInterrupt`.
+#[pyfunction]
+pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> {
+    let cfg = train_config(settings_json).map_err(|e| errors(py, "ConfigError", e))?;
+    let stop = AtomicBool::new(false);
+    let mut signal: Option<PyErr> = None;
+    let outcome = py.detach(|| {
+        let mut k = 0u32;
+        sip_train::train(&cfg, &stop, &mut |_| {
+            k += 1;
+            if k % 16 == 0 {
+                if let Err(e) = Python::attach(|py| py.check_signals()) {
+                    signal = Some(e);
+                    stop.store(true, Ordering::Relaxed);
+                }
+            }
+        })
+    });
+    if let Some(e) = signal {
+        return Err(e);
+    }
+    let out = outcome.map_err(|e| match e {
+        sip_train::Error::Config { .. } => errors(py, "ConfigError", e.to_string()),
+        _ => errors(py, "TrainingError", e.to_string()),
+    })?;
+    let mut weights = Weights::from_train(&out.policy);
+    weights.metadata.insert(
+        "training".into(),
+        json!({"success": out.success, "trials": out.trials, "seed": cfg.seed, "tool": concat!("sip_py ", env!("CARGO_PKG_VERSION"))}),
+    );
+    let h = &out.history;
+    let summary = json!({
+        "success": out.success,
+        "interrupted": out.interrupted,
+        "trials": out.trials,
+        "steps": out.steps,
+        "restarts": out.restarts,
+        "best_length": out.best_length,
+        "wall_seconds": out.wall_seconds,
+        "steps_per_second": out.steps as f64 / out.wall_seconds.max(1e-12),
+        "config": cfg,
+        "history": {
+            "trial": h.iter().map(|r| r.trial).collect::<Vec<_>>(),
+            "length": h.iter().map(|r| r.length).collect::<Vec<_>>(),
+            "mean_abs_v": h.iter().map(|r| r.mean_abs_v).collect::<Vec<_>>(),
+            "mean_std": h.iter().map(|r| r.mean_std).collect::<Vec<_>>(),
+            "loss": h.iter().map(|r| r.loss).collect::<Vec<_>>(),
+            "restarted": h.iter().map(|r| r.restarted).collect::<Vec<_>>(),
+        },
+    });
+    Ok((summary.to_string(), Policy::from_weights(py, weights)?))
+}

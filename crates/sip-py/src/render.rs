@@ -1,0 +1,90 @@
+//! A small software rasteriser for `render_mode="rgb_array"`: the track, its limits, the cart,
+//! the pole and a voltage bar, in the style of Gymnasium's CartPole.
+
+use sip_dynamics::State;
+
+const BG: [u8; 3] = [255, 255, 255];
+const TRACK: [u8; 3] = [80, 80, 80];
+const LIMIT: [u8; 3] = [200, 40, 40];
+const CART: [u8; 3] = [40, 40, 40];
+const POLE: [u8; 3] = [202, 152, 101];
+const AXLE: [u8; 3] = [129, 132, 203];
+const VOLT_POS: [u8; 3] = [40, 120, 200];
+const VOLT_NEG: [u8; 3] = [220, 120, 40];
+
+struct Canvas {
+    w: usize,
+    h: usize,
+    px: Vec<u8>,
+}
+
+impl Canvas {
+    fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
+            let i = 3 * (y as usize * self.w + x as usize);
+            self.px[i..i + 3].copy_from_slice(&c);
+        }
+    }
+
+    fn rect(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, c: [u8; 3]) {
+        let (xa, xb) = (x0.min(x1).round() as i64, x0.max(x1).round() as i64);
+        let (ya, yb) = (y0.min(y1).round() as i64, y0.max(y1).round() as i64);
+        for y in ya..=yb {
+            for x in xa..=xb {
+                self.put(x, y, c);
+            }
+        }
+    }
+
+    /// A thick segment: every pixel within `r` of the segment.
+    fn segment(&mut self, (x0, y0): (f64, f64), (x1, y1): (f64, f64), r: f64, c: [u8; 3]) {
+        let (dx, dy) = (x1 - x0, y1 - y0);
+        let len2 = (dx * dx + dy * dy).max(1e-12);
+        let (xa, xb) = ((x0.min(x1) - r).floor() as i64, (x0.max(x1) + r).ceil() as i64);
+        let (ya, yb) = ((y0.min(y1) - r).floor() as i64, (y0.max(y1) + r).ceil() as i64);
+        for y in ya..=yb {
+            for x in xa..=xb {
+                let (px, py) = (x as f64 - x0, y as f64 - y0);
+                let t = ((px * dx + py * dy) / len2).clamp(0.0, 1.0);
+                let (ex, ey) = (px - t * dx, py - t * dy);
+                if ex * ex + ey * ey <= r * r {
+                    self.put(x, y, c);
+                }
+            }
+        }
+    }
+}
+
+/// Draw the plant at `s` into an RGB buffer (row-major, `height x width x 3`).
+///
+/// Drawn to scale (one metre is the same number of pixels both ways): at most `+-1.25 x_limit`
+/// of track fills the width, and the pole's full length `2 lp` fits above the track. The red
+/// marks are the failure limits `+-x_limit`. The pole is drawn at the true angle (counter-clockwise positive, so a positive `alpha` leans left). The bar at the
+/// bottom shows the applied voltage as a fraction `volts_frac` of the limit (blue right,
+/// orange left).
+pub fn draw(s: &State, x_limit: f64, lp: f64, volts_frac: f64, width: usize, height: usize) -> Vec<u8> {
+    let mut cv = Canvas { w: width, h: height, px: [BG].repeat(width * height).concat() };
+    let (w, h) = (width as f64, height as f64);
+    let scale = (w / (2.5 * x_limit)).min(0.6 * h / (2.0 * lp));
+    let track_y = 0.75 * h;
+    let to_px = |x: f64| w / 2.0 + x * scale;
+    cv.rect(0.0, track_y, w, track_y + 1.0, TRACK);
+    for sign in [-1.0, 1.0] {
+        let xl = to_px(sign * x_limit);
+        cv.rect(xl - 1.0, track_y - 0.08 * h, xl + 1.0, track_y + 0.04 * h, LIMIT);
+    }
+    let cx = if s.x.is_finite() { to_px(s.x) } else { w / 2.0 };
+    let (cw, ch) = (0.1 * w, 0.06 * h);
+    cv.rect(cx - cw / 2.0, track_y - ch, cx + cw / 2.0, track_y, CART);
+    let pivot = (cx, track_y - ch);
+    let len = 2.0 * lp * scale;
+    let a = if s.alpha.is_finite() { s.alpha } else { 0.0 };
+    let tip = (pivot.0 - len * a.sin(), pivot.1 - len * a.cos());
+    cv.segment(pivot, tip, (0.012 * w).max(1.5), POLE);
+    cv.segment(pivot, pivot, (0.008 * w).max(1.5), AXLE);
+    let f = if volts_frac.is_finite() { volts_frac.clamp(-1.0, 1.0) } else { 0.0 };
+    let bar_y = 0.9 * h;
+    cv.rect(w / 2.0, bar_y, w / 2.0 + f * 0.4 * w, bar_y + 0.02 * h, if f >= 0.0 { VOLT_POS } else { VOLT_NEG });
+    cv.rect(w / 2.0, bar_y - 0.01 * h, w / 2.0, bar_y + 0.03 * h, TRACK);
+    cv.px
+}

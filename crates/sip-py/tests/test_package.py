@@ -1,0 +1,45 @@
+"""The package itself: stubs checked against the built module, the README example, errors."""
+
+import pathlib
+import re
+import subprocess
+import sys
+
+import sip_py
+from sip_py import errors
+
+ROOT = pathlib.Path(__file__).resolve().parents[3]
+
+
+def test_stubs_match_the_native_module():
+    res = subprocess.run(
+        [sys.executable, "-m", "mypy.stubtest", "sip_py._native", "--ignore-missing-stub"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_package_type_checks():
+    pkg = pathlib.Path(sip_py.__file__).parent
+    assert (pkg / "py.typed").exists() and (pkg / "_native.pyi").exists()
+    res = subprocess.run(
+        [sys.executable, "-m", "mypy", "--ignore-missing-imports", "-p", "sip_py"], capture_output=True, text=True, timeout=600
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_readme_python_example_runs():
+    readme = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
+    assert blocks, "the README has a python example"
+    for code in blocks:
+        exec(compile(code, "README.md", "exec"), {})
+
+
+def test_exception_tree():
+    assert issubclass(errors.ConfigError, errors.SipError) and issubclass(errors.ConfigError, ValueError)
+    assert issubclass(errors.WeightFileError, OSError)
+    assert issubclass(errors.TrainingError, RuntimeError) and issubclass(errors.EpisodeOverError, errors.SipError)
+    assert sip_py.__version__ == "0.1.0"

@@ -1,0 +1,109 @@
+"""Policies and training from Python: the Rust inference and trainer, files, bad input."""
+
+import json
+
+import numpy as np
+import pytest
+
+import sip_py
+from sip_py import ConfigError, Policy, SipEnv, WeightFileError
+
+
+@pytest.fixture(scope="module")
+def trained():
+    return sip_py.train(seed=0)
+
+
+def test_train_matches_the_rust_trainer(trained, sip_cli, tmp_path):
+    assert trained["success"] and trained["trials"] > 0
+    assert trained["history"]["length"].shape == (trained["trials"],)
+    assert trained["history"]["length"][-1] == 500
+    res = sip_cli("train", "--seed", "0", "--out", str(tmp_path / "run"), "--eval-episodes", "1", "--eval-seconds", "1")
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["trials"] == trained["trials"]
+    rust = Policy.load(tmp_path / "run" / "policy.json")
+    obs = np.random.default_rng(0).uniform(-0.05, 0.05, size=(100, 4))
+    assert np.array_equal(rust.mean_action(obs), trained["policy"].mean_action(obs))
+
+
+def test_trained_policy_balances_the_python_env(trained):
+    p = trained["policy"]
+    env = SipEnv()
+    obs, _ = env.reset(seed=123)
+    for _ in range(500):
+        obs, r, term, trunc, _ = env.step(np.array([p.mean_action(obs)]))
+        assert not term
+    assert trunc
+
+
+def test_policy_round_trip_and_batched_inference(trained, tmp_path):
+    p = trained["policy"]
+    path = tmp_path / "p.json"
+    p.save(path)
+    q = Policy.load(path)
+    assert q.to_json() == p.to_json()
+    assert q.hidden == 64 and q.scaling["mean_scale"] == 10.0
+    assert q.metadata["training"]["success"] is True
+    obs = np.random.default_rng(1).normal(size=(50, 4)) * 0.05
+    batch_m, batch_s = q.distribution(obs)
+    for i in range(50):
+        m, s = q.distribution(obs[i])
+        assert isinstance(m, float) and m == batch_m[i] and s == batch_s[i]
+    assert np.array_equal(q.mean_action(obs.astype(np.float32)), q.mean_action(obs.astype(np.float32).astype(np.float64)))
+    assert q.mean_action([0.0, 0.0, 0.0, 0.0]) == q(np.zeros(4))
+    assert Policy.from_json(q.to_json()).to_json() == q.to_json()
+
+
+@pytest.mark.parametrize(
+    "obs, exc",
+    [
+        (np.zeros(3), ValueError),
+        (np.zeros((2, 5)), ValueError),
+        (np.zeros((2, 2, 4)), ValueError),
+        (np.array([0.0, np.nan, 0.0, 0.0]), ValueError),
+        (np.full((3, 4), np.inf), ValueError),
+        (np.array(["a", "b", "c", "d"]), TypeError),
+        ("abcd", ValueError),
+    ],
+)
+def test_bad_observations(trained, obs, exc):
+    with pytest.raises(exc):
+        trained["policy"].mean_action(obs)
+
+
+def test_bad_weight_files(tmp_path):
+    with pytest.raises(WeightFileError, match="nonexistent") as e:
+        Policy.load(tmp_path / "nonexistent.json")
+    assert isinstance(e.value, OSError)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(WeightFileError):
+        Policy.load(bad)
+    good = json.loads(sip_py.train(seed=0, max_trials=1)["policy"].to_json())
+    good["b1"] = good["b1"][:3]
+    bad.write_text(json.dumps(good))
+    with pytest.raises(WeightFileError, match="b1|w1|hidden"):
+        Policy.load(bad)
+    with pytest.raises(WeightFileError):
+        sip_py.train(seed=0, max_trials=1)["policy"].save(tmp_path / "no" / "such" / "dir" / "p.json")
+
+
+def test_train_settings_errors_name_the_setting():
+    with pytest.raises(ConfigError, match="colour"):
+        sip_py.train(colour="red")
+    with pytest.raises(ConfigError, match="lr"):
+        sip_py.train(lr=-1.0)
+    with pytest.raises(ConfigError, match="gamma"):
+        sip_py.train(gamma="high")
+    with pytest.raises(ConfigError, match="preset"):
+        sip_py.train(preset="fastest")
+    with pytest.raises(ConfigError):
+        sip_py.train(lr=float("nan"))
+
+
+def test_train_preset_and_integrator_names():
+    out = sip_py.train(preset="paper", seed=3, max_trials=5, integrator="rk4")
+    assert out["config"]["mean_scale"] == 1.0 and out["config"]["integrator"] == "rk4"
+    assert out["trials"] == 5 and not out["success"]
+    assert sip_py.policy.default_train_settings()["lr"] == 0.01
