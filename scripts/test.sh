@@ -2,7 +2,8 @@
 # The test command (README "Quick start"): installs what it needs on a fresh machine and runs
 # every Rust and Python test.
 #
-#   Rust:   cargo test --workspace (all crates except the Python binding), plus the no_std builds
+#   Rust:   cargo test --workspace (all crates except the Python binding), plus the no_std builds;
+#           GNU Octave from Debian's packages (when root) so that the MATLAB export is run
 #   Python: a virtual environment in .venv with maturin, numpy, gymnasium, pytest (and the
 #           test-only packages in crates/sip-py/requirements-test.txt), the sip_py package built
 #           and installed from crates/sip-py, then pytest on its suite.
@@ -11,6 +12,21 @@ cd "$(dirname "$0")/.."
 
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
+
+echo "== GNU Octave (the MATLAB export is run in it by the tests)"
+if ! command -v octave-cli >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends octave) \
+      >/dev/null 2>&1 || echo "could not install octave from Debian's packages"
+  else
+    echo "octave-cli is not installed and this user cannot install it"
+  fi
+fi
+if command -v octave-cli >/dev/null 2>&1; then
+  export SIP_REQUIRE_OCTAVE=1
+else
+  echo "NOTE: without GNU Octave the MATLAB export test reports that it did not run"
+fi
 
 echo "== Rust tests"
 # sip-py is a Python extension module: its tests are the pytest suite below.

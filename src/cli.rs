@@ -28,6 +28,22 @@ pub enum Command {
     Lqr(LqrArgs),
     /// Evaluate a policy or a classical controller on the scenarios (table + JSON).
     Eval(EvalArgs),
+    /// Export a policy for MATLAB/Simulink, C or Rust firmware, ONNX, or as CSV matrices.
+    Export(ExportArgs),
+}
+
+/// `sip export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// Weight file (sip-policy JSON).
+    #[arg(long, value_name = "FILE")]
+    pub weights: String,
+    /// matlab, c, rust, onnx, csv or all (repeatable).
+    #[arg(long = "format", value_name = "FORMAT", required = true)]
+    pub formats: Vec<String>,
+    /// Output directory (created if missing; files are written atomically).
+    #[arg(long, value_name = "DIR")]
+    pub out: String,
 }
 
 /// `sip lqr`.

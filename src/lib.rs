@@ -3,6 +3,7 @@
 
 pub mod cli;
 pub mod control;
+pub mod export;
 pub mod policy;
 pub mod simulate;
 pub mod train;
@@ -74,5 +75,6 @@ pub fn run(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
         cli::Command::Sweep(args) => train::sweep(args, out),
         cli::Command::Lqr(args) => control::lqr(args, out),
         cli::Command::Eval(args) => control::eval(args, out),
+        cli::Command::Export(args) => export::run(args, out),
     }
 }

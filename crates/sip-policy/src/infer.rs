@@ -68,6 +68,25 @@ impl<const H: usize> Policy<H> {
         })
     }
 
+    /// A policy built at compile time from f32 constants, e.g. those of the Rust module that
+    /// `sip export --format rust` generates: `static POLICY: Policy<64> = Policy::from_const_parts(...)`.
+    /// The scaling is given as f32 (as [`Policy::from_parts`] stores it). Nothing is checked here
+    /// (a `const fn` cannot return the error); the generator writes only validated, finite
+    /// values. Use [`Policy::from_parts`] for values read at run time.
+    #[allow(clippy::too_many_arguments)]
+    pub const fn from_const_parts(
+        w1: [[f32; 4]; H],
+        b1: [f32; H],
+        w2: [[f32; H]; 2],
+        b2: [f32; 2],
+        obs_scale: [f32; 4],
+        mean_scale: f32,
+        std_scale: f32,
+        std_floor: f32,
+    ) -> Self {
+        Self { w1, b1, w2, b2, obs_scale, mean_scale, std_scale, std_floor }
+    }
+
     /// First-layer weights, `H x 4`.
     pub fn w1(&self) -> &[[f32; 4]; H] {
         &self.w1

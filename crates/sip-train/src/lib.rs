@@ -4,11 +4,14 @@
 //! * [`vpg`]: the seed's Algorithm 1 ([`Trainer`], [`train`]).
 //! * [`eval`]: balance time from fresh initial states, the tap test, traces.
 //! * [`scenario`]: the scenarios of `sip eval` (nominal, long, tap, noise, play, mismatch, region).
+//! * [`export`]: `sip export` (MATLAB, C, Rust, ONNX, CSV).
 //! * [`report`]: the run directory (policy, config, CSV, summary, plots).
 //! * [`sweep`]: the seed's grid over learning rates and discount factors, in parallel.
 
 pub mod config;
 pub mod eval;
+pub mod export;
+pub mod onnx;
 pub mod report;
 pub mod scenario;
 pub mod sweep;

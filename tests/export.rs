@@ -1,0 +1,249 @@
+//! `sip export`: every format checked against the Rust inference, not just written.
+
+use crate::cli::{sip, text};
+use rand::{Rng, SeedableRng};
+use sip_policy::file::Weights;
+use std::path::Path;
+use std::process::Command;
+
+const FIXTURE: &str = "tests/fixtures/policy_h16.json";
+
+/// The generated Rust module of the fixture, compiled into this test binary.
+mod generated {
+    include!("fixtures/sip_policy_weights_h16.rs");
+}
+
+fn observations(n: usize) -> Vec<[f32; 4]> {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(42);
+    (0..n)
+        .map(|_| {
+            [
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-0.25..0.25),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-3.0..3.0),
+            ]
+        })
+        .collect()
+}
+
+fn reference(path: &str, obs: &[[f32; 4]]) -> Vec<(f32, f32)> {
+    let w = Weights::load(path).unwrap();
+    obs.iter().map(|o| w.distribution_f32(*o).unwrap()).collect()
+}
+
+fn export(path: &str, format: &str, dir: &Path) {
+    let out = sip(&["export", "--weights", path, "--format", format, "--out", dir.to_str().unwrap()], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-5 * (1.0 + b.abs())
+}
+
+fn obs_file(dir: &Path, obs: &[[f32; 4]]) -> std::path::PathBuf {
+    let p = dir.join("obs.txt");
+    let s: String = obs.iter().map(|o| format!("{:?} {:?} {:?} {:?}\n", o[0], o[1], o[2], o[3])).collect();
+    std::fs::write(&p, s).unwrap();
+    p
+}
+
+fn parse_pairs(s: &str) -> Vec<(f64, f64)> {
+    s.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            (v[0], v[1])
+        })
+        .collect()
+}
+
+#[test]
+fn generated_rust_module_is_current_and_bit_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    export(FIXTURE, "rust", dir.path());
+    let fresh = std::fs::read_to_string(dir.path().join("sip_policy_weights.rs")).unwrap();
+    let committed = std::fs::read_to_string("tests/fixtures/sip_policy_weights_h16.rs").unwrap();
+    assert_eq!(fresh, committed, "regenerate tests/fixtures/sip_policy_weights_h16.rs with `sip export --format rust`");
+    let w = Weights::load(FIXTURE).unwrap();
+    let p = w.to_policy::<16>().unwrap();
+    assert_eq!(generated::HIDDEN, 16);
+    assert_eq!(generated::POLICY, p);
+    for o in observations(1000) {
+        assert_eq!(generated::POLICY.distribution(o), p.distribution(o));
+    }
+}
+
+#[test]
+fn c_export_compiles_and_matches_the_rust_inference() {
+    let dir = tempfile::tempdir().unwrap();
+    export(FIXTURE, "c", dir.path());
+    let harness = r#"
+#include <stdio.h>
+#include "sip_policy.h"
+int main(int argc, char **argv) {
+    FILE *f = fopen(argv[1], "r");
+    float s[4], m, sd;
+    (void)argc;
+    if (!f) return 2;
+    while (fscanf(f, "%f %f %f %f", &s[0], &s[1], &s[2], &s[3]) == 4) {
+        sip_policy_distribution(s, &m, &sd);
+        if (m != sip_policy_mean_action(s)) return 3;
+        printf("%.9g %.9g\n", m, sd);
+    }
+    fclose(f);
+    return 0;
+}
+"#;
+    std::fs::write(dir.path().join("main.c"), harness).unwrap();
+    let exe = dir.path().join("policy");
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let out = Command::new(&cc)
+        .args(["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-o"])
+        .arg(&exe)
+        .arg(dir.path().join("main.c"))
+        .arg(dir.path().join("sip_policy.c"))
+        .arg(format!("-I{}", dir.path().display()))
+        .arg("-lm")
+        .output()
+        .expect("a C compiler (cc) is needed for this test");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let obs = observations(1000);
+    let run = Command::new(&exe).arg(obs_file(dir.path(), &obs)).output().unwrap();
+    assert!(run.status.success());
+    let got = parse_pairs(&text(&run.stdout));
+    let want = reference(FIXTURE, &obs);
+    assert_eq!(got.len(), 1000);
+    for (i, ((gm, gs), (wm, ws))) in got.iter().zip(&want).enumerate() {
+        assert!(close(*gm, *wm as f64) && close(*gs, *ws as f64), "obs {i}: C ({gm}, {gs}) vs Rust ({wm}, {ws})");
+    }
+}
+
+fn octave() -> Option<&'static str> {
+    ["octave-cli", "octave"]
+        .into_iter()
+        .find(|o| Command::new(o).arg("--version").output().map(|r| r.status.success()).unwrap_or(false))
+}
+
+#[test]
+fn matlab_export_runs_in_octave_and_the_mat_file_reads_back() {
+    let Some(oct) = octave() else {
+        assert!(
+            std::env::var_os("SIP_REQUIRE_OCTAVE").is_none(),
+            "SIP_REQUIRE_OCTAVE is set but GNU Octave is not installed"
+        );
+        eprintln!(
+            "NOT RUN: GNU Octave (octave-cli) is not installed, so the MATLAB export was not executed here \
+             (scripts/test.sh installs it from Debian's packages when it can)"
+        );
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    export(FIXTURE, "matlab", dir.path());
+    let obs = observations(1000);
+    let obs_path = obs_file(dir.path(), &obs);
+    let script = format!(
+        "S = load('{}'); load('{}'); \
+         for k = 1:rows(S), [m, s] = sip_policy(S(k, :)'); u = sip_policy_action(S(k, :)'); \
+         if u ~= m, exit(3); end; printf('%.12g %.12g\\n', m, s); end; \
+         printf('MAT %d %d %d %d %.17g %.17g %d\\n', rows(W1), columns(W1), rows(W2), columns(W2), W1(2, 3), b2(2), hidden);",
+        obs_path.display(),
+        dir.path().join("sip_policy.mat").display()
+    );
+    let run =
+        Command::new(oct).args(["--no-gui", "--quiet", "--eval", &script]).current_dir(dir.path()).output().unwrap();
+    assert!(run.status.success(), "{}\n{}", text(&run.stdout), text(&run.stderr));
+    let stdout = text(&run.stdout);
+    let (mat, rows): (Vec<&str>, Vec<&str>) = stdout.lines().partition(|l| l.starts_with("MAT "));
+    let got = parse_pairs(&rows.join("\n"));
+    let want = reference(FIXTURE, &obs);
+    assert_eq!(got.len(), 1000);
+    for (i, ((gm, gs), (wm, ws))) in got.iter().zip(&want).enumerate() {
+        assert!(close(*gm, *wm as f64) && close(*gs, *ws as f64), "obs {i}: Octave ({gm}, {gs}) vs Rust ({wm}, {ws})");
+    }
+    let w = Weights::load(FIXTURE).unwrap();
+    let f: Vec<&str> = mat[0].split_whitespace().collect();
+    assert_eq!(&f[1..5], ["16", "4", "2", "16"]);
+    assert_eq!(f[5].parse::<f64>().unwrap(), w.w1[1][2]);
+    assert_eq!(f[6].parse::<f64>().unwrap(), w.b2[1]);
+    assert_eq!(f[7], "16");
+}
+
+#[test]
+fn csv_export_reads_back_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    export(FIXTURE, "csv", dir.path());
+    let w = Weights::load(FIXTURE).unwrap();
+    let read = |name: &str| -> Vec<Vec<f64>> {
+        let mut rd = csv::ReaderBuilder::new().has_headers(false).from_path(dir.path().join(name)).unwrap();
+        rd.records().map(|r| r.unwrap().iter().map(|v| v.parse().unwrap()).collect()).collect()
+    };
+    assert_eq!(read("W1.csv"), w.w1.iter().map(|r| r.to_vec()).collect::<Vec<_>>());
+    assert_eq!(read("b1.csv"), w.b1.iter().map(|v| vec![*v]).collect::<Vec<_>>());
+    assert_eq!(read("W2.csv"), w.w2.to_vec());
+    assert_eq!(read("b2.csv"), vec![vec![w.b2[0]], vec![w.b2[1]]]);
+    let sc = std::fs::read_to_string(dir.path().join("scaling.csv")).unwrap();
+    assert!(sc.contains("mean_scale,10.0"), "{sc}");
+}
+
+#[test]
+fn export_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, "{\"W1\": []}").unwrap();
+    let blocker = dir.path().join("a-file");
+    std::fs::write(&blocker, "x").unwrap();
+    let out_dir = dir.path().join("out");
+    let o = out_dir.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["export", "--weights", bad.to_str().unwrap(), "--format", "c", "--out", o], "--weights"),
+        (vec!["export", "--weights", "/nonexistent.json", "--format", "c", "--out", o], "--weights"),
+        (vec!["export", "--weights", FIXTURE, "--format", "simulink", "--out", o], "unknown `simulink`"),
+        (
+            vec!["export", "--weights", FIXTURE, "--format", "c", "--out", blocker.join("sub").to_str().unwrap()],
+            "--out",
+        ),
+        (vec!["export", "--weights", FIXTURE, "--out", o], "--format"),
+    ] {
+        let r = sip(&args, "");
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {}", text(&r.stderr));
+        assert!(text(&r.stderr).contains(needle), "{args:?}: {}", text(&r.stderr));
+    }
+    assert!(!out_dir.exists(), "nothing written on bad input");
+    // A read-only directory (when not running as root, which ignores permissions).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let ro = dir.path().join("ro");
+        std::fs::create_dir(&ro).unwrap();
+        std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
+        if std::fs::write(ro.join("probe"), "x").is_err() {
+            let r = sip(&["export", "--weights", FIXTURE, "--format", "onnx", "--out", ro.to_str().unwrap()], "");
+            assert_eq!(r.status.code(), Some(2));
+            assert!(text(&r.stderr).contains("--out"));
+        }
+    }
+}
+
+#[test]
+fn all_formats_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = sip(&["export", "--weights", FIXTURE, "--format", "all", "--out", dir.path().to_str().unwrap()], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let names: Vec<String> =
+        std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    for f in [
+        "sip_policy.m",
+        "sip_policy_action.m",
+        "sip_policy.mat",
+        "sip_policy.h",
+        "sip_policy.c",
+        "sip_policy_weights.rs",
+        "sip_policy.onnx",
+        "W1.csv",
+    ] {
+        assert!(names.iter().any(|n| n == f), "{f} missing from {names:?}");
+    }
+    assert_eq!(text(&out.stdout).lines().count(), 12);
+    assert!(!names.iter().any(|n| n.starts_with(".sip-tmp")), "no temporary files left: {names:?}");
+}
