@@ -1,0 +1,92 @@
+//! From encoder counts to the controller's observation `[x, alpha, x_dot, alpha_dot]`.
+//!
+//! Positions are counts times the encoder resolution (defaults: the IP02's 22.7485 um/count
+//! cart encoder and 4096 counts/rev pendulum encoder, zero at the track centre and upright).
+//! Velocities come from the derivative filter `wc s / (s + wc)` (default wc = 50 rad/s, Quanser's
+//! choice) discretised by Tustin at the loop period; unlike the zero-order-hold form, which
+//! overstates velocity by ~58 % at 50 Hz, Tustin keeps unit gain at low frequency. When samples
+//! were dropped (a gap in `seq`) the filter treats the gap as one longer step: it is re-derived
+//! for that step's length, so velocities stay unbiased.
+
+use crate::plant::Sample;
+use sip_dynamics::sensor::{CART_M_PER_COUNT, PENDULUM_RAD_PER_COUNT};
+
+/// Encoder resolutions and the velocity filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorConfig {
+    /// Cart, m/count.
+    pub cart_m_per_count: f64,
+    /// Pendulum, rad/count.
+    pub pendulum_rad_per_count: f64,
+    /// Derivative filter cutoff, rad/s.
+    pub cutoff_rad_s: f64,
+    /// Loop period, s.
+    pub period_s: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            cart_m_per_count: CART_M_PER_COUNT,
+            pendulum_rad_per_count: PENDULUM_RAD_PER_COUNT,
+            cutoff_rad_s: 50.0,
+            period_s: 0.02,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Deriv {
+    prev_in: f64,
+    prev_out: f64,
+}
+
+impl Deriv {
+    fn update(&mut self, u: f64, wc: f64, h: f64) -> f64 {
+        let den = 2.0 + wc * h;
+        let y = (2.0 - wc * h) / den * self.prev_out + 2.0 * wc / den * (u - self.prev_in);
+        self.prev_in = u;
+        self.prev_out = y;
+        y
+    }
+}
+
+/// The state estimator of the loop.
+#[derive(Debug, Clone)]
+pub struct Estimator {
+    cfg: EstimatorConfig,
+    last_seq: Option<u32>,
+    dx: Deriv,
+    da: Deriv,
+}
+
+impl Estimator {
+    /// A fresh estimator.
+    pub fn new(cfg: EstimatorConfig) -> Self {
+        Self { cfg, last_seq: None, dx: Deriv::default(), da: Deriv::default() }
+    }
+
+    /// Positions of a sample, `(x m, alpha rad)`.
+    pub fn positions(&self, s: &Sample) -> (f64, f64) {
+        (s.cart_counts as f64 * self.cfg.cart_m_per_count, s.pendulum_counts as f64 * self.cfg.pendulum_rad_per_count)
+    }
+
+    /// The observation for a new sample. The first sample starts the filters from rest.
+    pub fn update(&mut self, s: &Sample) -> [f64; 4] {
+        let (x, a) = self.positions(s);
+        let steps = match self.last_seq {
+            None => {
+                self.dx = Deriv { prev_in: x, prev_out: 0.0 };
+                self.da = Deriv { prev_in: a, prev_out: 0.0 };
+                0
+            }
+            Some(l) => s.seq.wrapping_sub(l).max(1),
+        };
+        self.last_seq = Some(s.seq);
+        if steps == 0 {
+            return [x, a, 0.0, 0.0];
+        }
+        let h = self.cfg.period_s * steps as f64;
+        [x, a, self.dx.update(x, self.cfg.cutoff_rad_s, h), self.da.update(a, self.cfg.cutoff_rad_s, h)]
+    }
+}

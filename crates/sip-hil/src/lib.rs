@@ -1,0 +1,38 @@
+//! # sip-hil: the path from a trained policy to the pendulum rig
+//!
+//! * [`plant`]: the [`Plant`] trait (embedded-hal style: associated error with a kind,
+//!   blocking calls, blanket `&mut T` impl) and [`Clock`].
+//! * [`protocol`]: the wire format `0x00 || COBS(postcard(message) || CRC16) || 0x00` and a
+//!   fixed-buffer [`Decoder`] whose every outcome is a value.
+//! * [`safety`]: NaN guard, saturation, slew limit, cart and pendulum limits with latched stop.
+//! * [`estimate`]: encoder counts to positions; Tustin derivative filter for velocities.
+//! * [`control_loop`]: the loop, generic over plant, controller and clock (feature `alloc`).
+//! * [`sim`]: the simulated device and [`SimPlant`] (virtual time).
+//! * [`serial`]: [`SerialPlant`] over any `embedded-io` byte stream.
+//! * [`rig`]: the virtual rig over a real serial port or pty (feature `std`).
+//!
+//! The traits, protocol, safety layer, estimator and the plants are `no_std` and allocation
+//! free; the loop's latency statistics need `alloc`; the rig needs `std`. The wire format is
+//! written down in `docs/protocol.md`.
+#![cfg_attr(not(feature = "std"), no_std)]
+#![warn(missing_docs)]
+
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
+#[cfg(feature = "alloc")]
+pub mod control_loop;
+pub mod estimate;
+pub mod plant;
+pub mod protocol;
+#[cfg(feature = "std")]
+pub mod rig;
+pub mod safety;
+pub mod serial;
+pub mod sim;
+
+pub use plant::{Clock, ErrorKind, Plant, Sample};
+pub use protocol::{Decoder, Event, Message};
+pub use safety::{Safety, SafetyConfig, StopReason};
+pub use serial::{SerialConfig, SerialPlant};
+pub use sim::{Device, DeviceConfig, SimPlant};

@@ -1,0 +1,269 @@
+//! The wire protocol between the host (`sip deploy`) and the device (the rig, real or
+//! virtual). Layout in `docs/protocol.md`.
+//!
+//! A frame on the wire is `0x00 || COBS(payload || crc16_le(payload)) || 0x00`, where the
+//! payload is one [`Message`] in postcard (varint integers, zig-zag for signed, IEEE-754
+//! little-endian floats, the enum variant as a varint index) and the CRC is CRC-16/CCITT-FALSE
+//! (`CRC_16_IBM_3740`: polynomial 0x1021, initial value 0xFFFF, no reflection, no final XOR).
+//! COBS removes every zero byte from the frame body, so a zero always delimits frames and a
+//! decoder resynchronises at the next zero after garbage or a truncated frame.
+
+use crc::{CRC_16_IBM_3740, Crc};
+use serde::{Deserialize, Serialize};
+
+/// Protocol version carried in [`Hello`]; bumped on any incompatible change.
+pub const PROTOCOL_VERSION: u16 = 1;
+
+/// Largest payload (postcard bytes) any message encodes to.
+pub const MAX_PAYLOAD: usize = 24;
+/// Largest frame on the wire: two delimiters, COBS overhead and the CRC.
+pub const MAX_FRAME: usize = cobs::max_encoding_length(MAX_PAYLOAD + 2) + 2;
+
+const CRC: Crc<u16> = Crc::<u16>::new(&CRC_16_IBM_3740);
+
+/// Status flags of a [`SensorFrame`].
+pub mod status {
+    /// The device is armed (commands drive the motor).
+    pub const ARMED: u8 = 0x01;
+    /// The device watchdog has zeroed the motor (no fresh command in time).
+    pub const WATCHDOG: u8 = 0x02;
+    /// An end-of-track limit switch is pressed.
+    pub const LIMIT_SWITCH: u8 = 0x04;
+    /// The previous command arrived after its sample period had ended.
+    pub const LATE_COMMAND: u8 = 0x08;
+}
+
+/// Version and sampling information, exchanged first in both directions.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Hello {
+    /// [`PROTOCOL_VERSION`] of the sender.
+    pub version: u16,
+    /// Sample rate, Hz (the device's; the host sends the rate it expects, or 0).
+    pub rate_hz: u32,
+    /// Cart encoder resolution, m/count (0 from the host).
+    pub cart_m_per_count: f32,
+    /// Pendulum encoder resolution, rad/count (0 from the host).
+    pub pendulum_rad_per_count: f32,
+}
+
+/// One sensor sample, device to host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SensorFrame {
+    /// Sample number since arming, from 0; wraps at 2^32.
+    pub seq: u32,
+    /// Device time of the sample, us since arming (wraps after ~71 minutes).
+    pub time_us: u32,
+    /// Cart encoder, counts (0 at the track centre).
+    pub cart: i32,
+    /// Pendulum encoder, counts (0 upright; counter-clockwise positive).
+    pub pendulum: i32,
+    /// [`status`] flags.
+    pub status: u8,
+}
+
+/// A voltage command for one sample, host to device.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CommandFrame {
+    /// The `seq` of the sample this command answers.
+    pub seq: u32,
+    /// Motor voltage, V.
+    pub volts: f32,
+}
+
+/// Why a device reports a fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum FaultCode {
+    /// No fresh command within the watchdog timeout: the motor was set to 0 V.
+    Watchdog,
+    /// An end-of-track limit switch was hit.
+    LimitSwitch,
+    /// The device received something it cannot act on.
+    Protocol,
+    /// A device-side failure.
+    Internal,
+}
+
+/// A fault report, device to host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Fault {
+    /// What happened.
+    pub code: FaultCode,
+    /// The sample at which it happened.
+    pub seq: u32,
+}
+
+/// Every message of the protocol. The variant index is the first payload byte.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Message {
+    /// 0: version handshake (both directions).
+    Hello(Hello),
+    /// 1: host asks the device to start sampling and accepting commands.
+    Arm,
+    /// 2: host asks for a safe stop (0 V, disarm); the device stops streaming.
+    Stop,
+    /// 3: a sensor sample (device to host).
+    Sensor(SensorFrame),
+    /// 4: a voltage command (host to device).
+    Command(CommandFrame),
+    /// 5: a fault report (device to host).
+    Fault(Fault),
+}
+
+/// Encoding failed: the output buffer is too small (use [`MAX_FRAME`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BufferTooSmall;
+
+/// Encode `msg` as one delimited frame into `out`; returns the number of bytes written.
+pub fn encode(msg: &Message, out: &mut [u8]) -> Result<usize, BufferTooSmall> {
+    let mut raw = [0u8; MAX_PAYLOAD + 2];
+    let n = postcard::to_slice(msg, &mut raw[..MAX_PAYLOAD]).map_err(|_| BufferTooSmall)?.len();
+    let crc = CRC.checksum(&raw[..n]);
+    raw[n..n + 2].copy_from_slice(&crc.to_le_bytes());
+    let body = n + 2;
+    if out.len() < cobs::max_encoding_length(body) + 2 {
+        return Err(BufferTooSmall);
+    }
+    out[0] = 0;
+    let m = cobs::encode(&raw[..body], &mut out[1..]);
+    out[1 + m] = 0;
+    Ok(m + 2)
+}
+
+/// A frame encoded into a fixed buffer.
+#[derive(Clone, Copy)]
+pub struct Frame {
+    buf: [u8; MAX_FRAME],
+    len: usize,
+}
+
+impl Frame {
+    /// Encode `msg` (every [`Message`] fits in [`MAX_FRAME`]).
+    pub fn new(msg: &Message) -> Self {
+        let mut buf = [0u8; MAX_FRAME];
+        let len = encode(msg, &mut buf).unwrap_or(0);
+        Self { buf, len }
+    }
+
+    /// The wire bytes.
+    pub fn as_bytes(&self) -> &[u8] {
+        &self.buf[..self.len]
+    }
+}
+
+/// One outcome of feeding bytes to a [`Decoder`]. Every outcome is a value; the decoder never
+/// panics and is ready for the next frame after each.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// A valid frame.
+    Frame(Message),
+    /// A frame whose CRC did not match (a corrupted frame); dropped.
+    CrcError,
+    /// More bytes than the buffer holds before a delimiter; skipped to the next delimiter.
+    Overflow,
+    /// Bytes between delimiters that are not a frame (bad COBS, too short, or a payload that is
+    /// not a message): garbage, skipped.
+    Garbage,
+}
+
+/// Counters of a [`Decoder`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DecoderStats {
+    /// Valid frames decoded.
+    pub frames: u64,
+    /// Frames dropped for a CRC mismatch.
+    pub crc_errors: u64,
+    /// Times the decoder discarded garbage or an overlong run and resynchronised on the next
+    /// delimiter.
+    pub resyncs: u64,
+}
+
+/// A fixed-buffer frame accumulator: feed it bytes in any chunking; it emits one [`Event`] per
+/// delimited run. `N` bounds the encoded frame body (default [`MAX_FRAME`]).
+#[derive(Debug, Clone)]
+pub struct Decoder<const N: usize = MAX_FRAME> {
+    buf: [u8; N],
+    len: usize,
+    overflow: bool,
+    stats: DecoderStats,
+}
+
+impl<const N: usize> Default for Decoder<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const N: usize> Decoder<N> {
+    /// An empty decoder.
+    pub const fn new() -> Self {
+        Self { buf: [0; N], len: 0, overflow: false, stats: DecoderStats { frames: 0, crc_errors: 0, resyncs: 0 } }
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> DecoderStats {
+        self.stats
+    }
+
+    /// Drop any partial frame (e.g. after reopening the link).
+    pub fn clear(&mut self) {
+        self.len = 0;
+        self.overflow = false;
+    }
+
+    /// Feed one byte.
+    pub fn feed(&mut self, byte: u8) -> Option<Event> {
+        if byte != 0 {
+            if self.len < N {
+                self.buf[self.len] = byte;
+                self.len += 1;
+            } else {
+                self.overflow = true;
+            }
+            return None;
+        }
+        let (len, overflow) = (self.len, self.overflow);
+        self.len = 0;
+        self.overflow = false;
+        if overflow {
+            self.stats.resyncs += 1;
+            return Some(Event::Overflow);
+        }
+        if len == 0 {
+            return None; // two delimiters in a row: the gap between frames
+        }
+        let ev = Self::decode(&mut self.buf[..len]);
+        match ev {
+            Event::Frame(_) => self.stats.frames += 1,
+            Event::CrcError => self.stats.crc_errors += 1,
+            Event::Overflow | Event::Garbage => self.stats.resyncs += 1,
+        }
+        Some(ev)
+    }
+
+    fn decode(body: &mut [u8]) -> Event {
+        let Ok(n) = cobs::decode_in_place(body) else {
+            return Event::Garbage;
+        };
+        if n < 3 {
+            return Event::Garbage;
+        }
+        let (payload, crc) = body[..n].split_at(n - 2);
+        if CRC.checksum(payload).to_le_bytes() != [crc[0], crc[1]] {
+            return Event::CrcError;
+        }
+        match postcard::take_from_bytes::<Message>(payload) {
+            Ok((m, rest)) if rest.is_empty() => Event::Frame(m),
+            _ => Event::Garbage,
+        }
+    }
+
+    /// Feed a slice; calls `on_event` for each outcome, in order.
+    pub fn push(&mut self, bytes: &[u8], mut on_event: impl FnMut(Event)) {
+        for &b in bytes {
+            if let Some(e) = self.feed(b) {
+                on_event(e);
+            }
+        }
+    }
+}

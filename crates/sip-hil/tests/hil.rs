@@ -1,0 +1,320 @@
+//! The loop with the simulated plant in virtual time, the safety layer, the estimator, and the
+//! serial plant against a scripted device on byte buffers.
+
+use sip_control::{Lqr, LqrDesign, LqrWeights};
+use sip_dynamics::{Params, State};
+use sip_hil::control_loop::{LoopConfig, Outcome, run};
+use sip_hil::estimate::{Estimator, EstimatorConfig};
+use sip_hil::plant::{Clock, ErrorKind, Plant, Sample};
+use sip_hil::protocol::{CommandFrame, Frame, Hello, Message, PROTOCOL_VERSION, SensorFrame};
+use sip_hil::{DeviceConfig, Safety, SafetyConfig, SerialConfig, SerialPlant, SimPlant, StopReason};
+use std::cell::Cell;
+
+struct VirtualClock(Cell<u64>);
+impl Clock for VirtualClock {
+    fn now_us(&self) -> u64 {
+        let t = self.0.get() + 10;
+        self.0.set(t);
+        t
+    }
+}
+
+fn lqr() -> Lqr {
+    Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.02 }).unwrap()
+}
+
+fn sim(initial: State) -> SimPlant {
+    SimPlant::new(DeviceConfig { initial, ..DeviceConfig::default() }).unwrap()
+}
+
+#[test]
+fn lqr_balances_the_simulated_plant_through_the_loop() {
+    let mut plant = sim(State::new(0.0, 0.03, 0.0, 0.0));
+    let mut rows = 0;
+    let r = run(&mut plant, &mut lqr(), &LoopConfig::default(), &VirtualClock(Cell::new(0)), || false, |_| rows += 1);
+    assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
+    assert_eq!((r.steps, rows), (500, 500));
+    assert!(r.max_abs_alpha_deg < 2.0 && r.max_abs_x_m < 0.05, "{r:?}");
+    assert_eq!((r.deadline_misses, r.stale_frames, r.dropped_frames, r.non_finite_commands), (0, 0, 0, 0));
+    // The loop left the plant stopped; the true state is near upright.
+    assert!(plant.device().state().alpha.abs() < 0.01);
+    assert_eq!(plant.device().watchdog_trips(), 0);
+}
+
+#[test]
+fn limits_latch_a_safe_stop() {
+    // No control: the pendulum falls past 20 deg.
+    let r = run(
+        &mut sim(State::new(0.0, 0.05, 0.0, 0.0)),
+        &mut |_: &[f64; 4]| 0.0,
+        &LoopConfig::default(),
+        &VirtualClock(Cell::new(0)),
+        || false,
+        |_| {},
+    );
+    assert_eq!((r.outcome, r.reason), (Outcome::Stopped, Some(StopReason::PendulumLimit)));
+    assert!(r.steps < 100 && r.max_abs_alpha_deg > 20.0);
+    // The cart heading for its soft limit.
+    let cfg =
+        LoopConfig { safety: SafetyConfig { cart_limit_m: 0.1, ..SafetyConfig::default() }, ..LoopConfig::default() };
+    let r =
+        run(&mut sim(State::new(0.08, 0.0, 0.6, 0.0)), &mut lqr(), &cfg, &VirtualClock(Cell::new(0)), || false, |_| {});
+    assert_eq!((r.outcome, r.reason), (Outcome::Stopped, Some(StopReason::CartLimit)), "{r:?}");
+    // An operator interrupt.
+    let mut n = 0;
+    let r = run(
+        &mut sim(State::default()),
+        &mut lqr(),
+        &LoopConfig::default(),
+        &VirtualClock(Cell::new(0)),
+        || {
+            n += 1;
+            n > 10
+        },
+        |_| {},
+    );
+    assert_eq!((r.outcome, r.reason, r.steps), (Outcome::Stopped, Some(StopReason::Interrupted), 10));
+}
+
+#[test]
+fn non_finite_commands_become_zero_volts() {
+    let mut k = 0;
+    let mut ctrl = lqr();
+    let mut c = |o: &[f64; 4]| {
+        k += 1;
+        if k % 50 == 0 { f64::NAN } else { sip_control::Controller::control(&mut ctrl, o) }
+    };
+    let mut volts = Vec::new();
+    let r = run(
+        &mut sim(State::new(0.0, 0.02, 0.0, 0.0)),
+        &mut c,
+        &LoopConfig::default(),
+        &VirtualClock(Cell::new(0)),
+        || false,
+        |row| volts.push((row.requested, row.volts)),
+    );
+    assert_eq!(r.outcome, Outcome::Completed);
+    assert_eq!(r.non_finite_commands, 10);
+    assert!(volts.iter().filter(|(req, _)| req.is_nan()).all(|(_, v)| *v == 0.0));
+}
+
+#[test]
+fn safety_layer_by_itself() {
+    let mut s = Safety::new(SafetyConfig { max_volts: 6.0, slew_v_per_s: 100.0, ..SafetyConfig::default() });
+    // Slew: at most 100 V/s * 0.02 s = 2 V per sample.
+    assert_eq!(s.filter(5.0, 0.02), 2.0);
+    assert_eq!(s.filter(5.0, 0.02), 4.0);
+    assert_eq!(s.filter(50.0, 0.02), 6.0); // saturated at 6 V
+    assert_eq!(s.filter(f64::NAN, 0.02), 0.0);
+    assert_eq!(s.filter(f64::INFINITY, 0.02), 0.0);
+    assert_eq!(s.non_finite(), 2);
+    assert_eq!(s.filter(-1.0, 0.02), -1.0);
+    assert_eq!(s.check_state(0.29, 0.3), None);
+    assert_eq!(s.check_state(0.31, 0.0), Some(StopReason::CartLimit));
+    // Latched: 0 V whatever the controller asks, and the first reason stays.
+    assert_eq!(s.check_state(0.0, 0.0), Some(StopReason::CartLimit));
+    assert_eq!(s.filter(3.0, 0.02), 0.0);
+    let mut s = Safety::new(SafetyConfig::default());
+    assert_eq!(s.check_state(0.0, 21f64.to_radians()), Some(StopReason::PendulumLimit));
+    let mut s = Safety::new(SafetyConfig::default());
+    assert_eq!(s.check_state(f64::NAN, 0.0), Some(StopReason::PendulumLimit));
+    assert!(SafetyConfig { max_volts: 12.0, ..SafetyConfig::default() }.validate().is_err());
+    assert!(SafetyConfig { slew_v_per_s: 0.0, ..SafetyConfig::default() }.validate().is_err());
+}
+
+#[test]
+fn estimator_positions_and_filtered_velocities() {
+    let cfg = EstimatorConfig::default();
+    let mut e = Estimator::new(cfg);
+    // A ramp of 0.1 m/s on the cart (counts) and 1 rad/s on the pendulum.
+    let mut obs = [0.0; 4];
+    for k in 0..300u32 {
+        let t = k as f64 * 0.02;
+        let s = Sample {
+            seq: k,
+            cart_counts: (0.1 * t / cfg.cart_m_per_count).round() as i32,
+            pendulum_counts: (1.0 * t / cfg.pendulum_rad_per_count).round() as i32,
+            ..Sample::default()
+        };
+        obs = e.update(&s);
+    }
+    assert!((obs[2] - 0.1).abs() < 2e-3 && (obs[3] - 1.0).abs() < 2e-2, "{obs:?}");
+    assert!((obs[0] - 0.1 * 299.0 * 0.02).abs() < 1e-4);
+    // A gap in seq is one longer step: the velocity estimate stays unbiased.
+    let last = Sample {
+        seq: 305,
+        cart_counts: (0.1 * 305.0 * 0.02 / cfg.cart_m_per_count).round() as i32,
+        pendulum_counts: (305.0 * 0.02 / cfg.pendulum_rad_per_count).round() as i32,
+        ..Sample::default()
+    };
+    let o = e.update(&last);
+    assert!((o[2] - 0.1).abs() < 5e-3, "{o:?}");
+}
+
+#[test]
+fn device_watchdog_zeroes_the_motor_when_commands_stop() {
+    let mut p = sim(State::default());
+    p.read_sample().unwrap();
+    p.write_command(0, 3.0).unwrap();
+    let mut zeroed_at = None;
+    for k in 1..20 {
+        p.read_sample().unwrap();
+        if p.device().watchdog_tripped() && zeroed_at.is_none() {
+            zeroed_at = Some(k);
+        }
+        if k < 3 {
+            assert_eq!(p.device().volts(), 3.0, "held until the watchdog fires");
+        }
+    }
+    // The command of sample 0 is held for 0.1 s (5 steps at 50 Hz); the step into sample 6 is
+    // the first at 0 V.
+    assert_eq!(zeroed_at, Some(6));
+    assert_eq!(p.device().volts(), 0.0);
+    assert_eq!(p.device().watchdog_trips(), 1);
+}
+
+/// A scripted device on byte buffers: reads hand out `rx` in chunks, then time out.
+struct Wire {
+    rx: Vec<u8>,
+    pos: usize,
+    chunk: usize,
+    tx: Vec<u8>,
+    eof: bool,
+}
+
+#[derive(Debug)]
+struct WireErr(embedded_io::ErrorKind);
+impl std::fmt::Display for WireErr {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.0)
+    }
+}
+impl std::error::Error for WireErr {}
+impl embedded_io::Error for WireErr {
+    fn kind(&self) -> embedded_io::ErrorKind {
+        self.0
+    }
+}
+impl embedded_io::ErrorType for Wire {
+    type Error = WireErr;
+}
+impl embedded_io::Read for Wire {
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, WireErr> {
+        if self.pos >= self.rx.len() {
+            return if self.eof { Ok(0) } else { Err(WireErr(embedded_io::ErrorKind::TimedOut)) };
+        }
+        let n = self.chunk.min(buf.len()).min(self.rx.len() - self.pos);
+        buf[..n].copy_from_slice(&self.rx[self.pos..self.pos + n]);
+        self.pos += n;
+        Ok(n)
+    }
+}
+impl embedded_io::Write for Wire {
+    fn write(&mut self, buf: &[u8]) -> Result<usize, WireErr> {
+        self.tx.extend_from_slice(buf);
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> Result<(), WireErr> {
+        Ok(())
+    }
+}
+
+fn sensor(seq: u32) -> Vec<u8> {
+    Frame::new(&Message::Sensor(SensorFrame { seq, time_us: seq * 20_000, cart: 10, pendulum: -3, status: 1 }))
+        .as_bytes()
+        .to_vec()
+}
+
+fn device_hello() -> Vec<u8> {
+    Frame::new(&Message::Hello(Hello {
+        version: PROTOCOL_VERSION,
+        rate_hz: 50,
+        cart_m_per_count: 2.27485e-5,
+        pendulum_rad_per_count: 1.534e-3,
+    }))
+    .as_bytes()
+    .to_vec()
+}
+
+#[test]
+fn serial_plant_handshakes_reads_through_garbage_and_writes_pinned_commands() {
+    let mut rx = device_hello();
+    rx.extend(sensor(0));
+    rx.extend([0x13, 0x37, 0x00, 0xff, 0x00]); // line noise: two garbage runs
+    rx.extend(sensor(1));
+    let wire = Wire { rx, pos: 0, chunk: 3, tx: Vec::new(), eof: false };
+    let mut p =
+        SerialPlant::new(wire, VirtualClock(Cell::new(0)), SerialConfig { rate_hz: 50, ..SerialConfig::default() });
+    let hello = p.connect().unwrap();
+    assert_eq!(hello.rate_hz, 50);
+    let s0 = p.read_sample().unwrap();
+    assert_eq!((s0.seq, s0.cart_counts, s0.pendulum_counts), (0, 10, -3));
+    p.write_command(0, 1.5).unwrap();
+    let s1 = p.read_sample().unwrap();
+    assert_eq!(s1.seq, 1);
+    assert_eq!(p.decoder_stats().resyncs, 2);
+    // No more frames: a timeout (the clock advances 10 us per reading, the timeout is 100 ms).
+    let e = p.read_sample().unwrap_err();
+    assert_eq!(sip_hil::plant::Error::kind(&e), ErrorKind::Timeout);
+    p.safe_stop().unwrap();
+    // What the host sent, byte for byte: hello, arm, the command, stop.
+    let expected: Vec<u8> = [
+        Message::Hello(Hello {
+            version: PROTOCOL_VERSION,
+            rate_hz: 50,
+            cart_m_per_count: 0.0,
+            pendulum_rad_per_count: 0.0,
+        }),
+        Message::Arm,
+        Message::Command(CommandFrame { seq: 0, volts: 1.5 }),
+        Message::Stop,
+    ]
+    .iter()
+    .flat_map(|m| Frame::new(m).as_bytes().to_vec())
+    .collect();
+    assert_eq!(p.into_inner().tx, expected);
+}
+
+#[test]
+fn serial_plant_keeps_the_newest_sample_and_reports_link_loss_and_faults() {
+    // Three samples already waiting: the host gets the newest, the older two count as skipped.
+    let mut rx = device_hello();
+    for s in 0..3 {
+        rx.extend(sensor(s));
+    }
+    let wire = Wire { rx, pos: 0, chunk: 4096, tx: Vec::new(), eof: true };
+    let mut p = SerialPlant::new(wire, VirtualClock(Cell::new(0)), SerialConfig::default());
+    p.connect().unwrap();
+    assert_eq!(p.read_sample().unwrap().seq, 2);
+    assert_eq!(p.skipped_samples(), 2);
+    // Then the stream ends: link lost.
+    assert_eq!(sip_hil::plant::Error::kind(&p.read_sample().unwrap_err()), ErrorKind::LinkLost);
+    // A device fault report ends the run with DeviceFault.
+    let mut rx = device_hello();
+    rx.extend(
+        Frame::new(&Message::Fault(sip_hil::protocol::Fault { code: sip_hil::protocol::FaultCode::Watchdog, seq: 7 }))
+            .as_bytes(),
+    );
+    let mut p = SerialPlant::new(
+        Wire { rx, pos: 0, chunk: 7, tx: Vec::new(), eof: false },
+        VirtualClock(Cell::new(0)),
+        SerialConfig::default(),
+    );
+    p.connect().unwrap();
+    assert_eq!(sip_hil::plant::Error::kind(&p.read_sample().unwrap_err()), ErrorKind::DeviceFault);
+    assert_eq!(p.last_fault().unwrap().seq, 7);
+    // A device that never answers the hello.
+    let mut p = SerialPlant::new(
+        Wire { rx: vec![], pos: 0, chunk: 1, tx: Vec::new(), eof: false },
+        VirtualClock(Cell::new(0)),
+        SerialConfig { handshake_timeout_us: 1000, ..SerialConfig::default() },
+    );
+    assert_eq!(sip_hil::plant::Error::kind(&p.connect().unwrap_err()), ErrorKind::Timeout);
+    // A wrong rate.
+    let mut p = SerialPlant::new(
+        Wire { rx: device_hello(), pos: 0, chunk: 64, tx: Vec::new(), eof: false },
+        VirtualClock(Cell::new(0)),
+        SerialConfig { rate_hz: 1000, ..SerialConfig::default() },
+    );
+    assert_eq!(sip_hil::plant::Error::kind(&p.connect().unwrap_err()), ErrorKind::Protocol);
+}
