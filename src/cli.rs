@@ -30,6 +30,127 @@ pub enum Command {
     Eval(EvalArgs),
     /// Export a policy for MATLAB/Simulink, C or Rust firmware, ONNX, or as CSV matrices.
     Export(ExportArgs),
+    /// Run a policy or controller on a rig over a serial port (real-time loop, safety layer).
+    Deploy(DeployArgs),
+    /// Emulate the rig: the simulated plant behind the serial protocol, on a pty or a port.
+    Rig(RigArgs),
+}
+
+/// `sip deploy`.
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("ctrl").required(true).args(["weights", "controller"])))]
+pub struct DeployArgs {
+    /// Serial port of the rig (e.g. /dev/ttyUSB0, or the `PTY` path `sip rig --pty` prints).
+    #[arg(long, value_name = "PATH")]
+    pub port: String,
+    /// Weight file of a trained policy (mean action).
+    #[arg(long, value_name = "FILE")]
+    pub weights: Option<String>,
+    /// A classical controller: lqr, pid, sdre.
+    #[arg(long, value_name = "NAME")]
+    pub controller: Option<String>,
+    /// Loop rate, Hz (must match the device's).
+    #[arg(long, default_value_t = 50, value_name = "HZ")]
+    pub rate: u32,
+    /// Run length, s.
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    pub duration: f64,
+    /// Write every sample as CSV to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<String>,
+    /// Saturation, V (at most 10).
+    #[arg(long, default_value_t = 10.0, value_name = "V")]
+    pub max_volts: f64,
+    /// Slew-rate limit, V/s.
+    #[arg(long, default_value_t = 500.0, value_name = "V_PER_S")]
+    pub slew: f64,
+    /// Cart soft limit, m.
+    #[arg(long, default_value_t = 0.30, value_name = "M")]
+    pub cart_limit: f64,
+    /// Pendulum limit, deg.
+    #[arg(long, default_value_t = 20.0, value_name = "DEG")]
+    pub pendulum_limit: f64,
+    /// Safe stop when no sensor frame arrives for this long, ms.
+    #[arg(long, default_value_t = 100, value_name = "MS")]
+    pub sensor_timeout_ms: u64,
+    /// Velocity filter cutoff, rad/s.
+    #[arg(long, default_value_t = 50.0, value_name = "RAD_S")]
+    pub cutoff: f64,
+    /// Baud rate (ignored by ptys and USB CDC devices).
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
+}
+
+/// `sip rig`.
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("link").required(true).args(["pty", "port"])))]
+pub struct RigArgs {
+    /// Create a pseudo-terminal pair and print `PTY <path>` as the first line.
+    #[arg(long)]
+    pub pty: bool,
+    /// Serve on this serial port instead.
+    #[arg(long, value_name = "PATH")]
+    pub port: Option<String>,
+    /// Sample rate, Hz.
+    #[arg(long, default_value_t = 50, value_name = "HZ")]
+    pub rate: u32,
+    /// Sample on the wall clock at absolute deadlines (the default).
+    #[arg(long, conflicts_with = "fast")]
+    pub realtime: bool,
+    /// Lock-step: the next sample as soon as the command for the current one arrives.
+    #[arg(long)]
+    pub fast: bool,
+    /// Longest run after arming, s.
+    #[arg(long, default_value_t = 60.0, value_name = "S")]
+    pub duration: f64,
+    /// Device watchdog: 0 V after this long without a fresh command, ms.
+    #[arg(long, default_value_t = 100, value_name = "MS")]
+    pub watchdog_ms: u64,
+    /// Initial state `X,ALPHA,XDOT,ALPHADOT` (m, rad, m/s, rad/s).
+    #[arg(long, default_value = "0,0.02,0,0", value_name = "X,ALPHA,XDOT,ALPHADOT", allow_hyphen_values = true)]
+    pub initial: String,
+    /// A pendulum tap: the jump in alpha_dot, rad/s (at `--tap-time`).
+    #[arg(long, value_name = "RAD_S", allow_hyphen_values = true)]
+    pub tap: Option<f64>,
+    /// Time of the tap after arming, s.
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    pub tap_time: f64,
+    /// Encoder noise before quantisation: `CART_M,PENDULUM_RAD` standard deviations.
+    #[arg(long, value_name = "CART_M,PENDULUM_RAD")]
+    pub noise: Option<String>,
+    /// Motor play (dead-band half-width), V.
+    #[arg(long, default_value_t = 0.0, value_name = "V")]
+    pub play: f64,
+    /// Seed of noise and disturbances.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Fault injection: do not send every Nth sensor frame.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub drop_every: u32,
+    /// Fault injection: corrupt a byte of every Nth sensor frame.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub corrupt_every: u32,
+    /// Fault injection: delay every Nth sensor frame by `--delay-ms`.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub delay_every: u32,
+    /// The injected delay, ms.
+    #[arg(long, default_value_t = 0, value_name = "MS")]
+    pub delay_ms: u64,
+    /// Fault injection: stop sending sensor frames after S seconds (link stays up).
+    #[arg(long, value_name = "S")]
+    pub silent_after: Option<f64>,
+    /// Fault injection: hang up the link after S seconds.
+    #[arg(long, value_name = "S")]
+    pub hangup_after: Option<f64>,
+    /// How long to wait for the host to connect and arm, s.
+    #[arg(long, default_value_t = 30.0, value_name = "S")]
+    pub connect_timeout: f64,
+    /// Write the true state at every sample as CSV to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<String>,
+    /// Baud rate of `--port`.
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
 }
 
 /// `sip export`.

@@ -4,6 +4,7 @@
 pub mod cli;
 pub mod control;
 pub mod export;
+pub mod hil;
 pub mod policy;
 pub mod simulate;
 pub mod train;
@@ -76,5 +77,7 @@ pub fn run(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
         cli::Command::Lqr(args) => control::lqr(args, out),
         cli::Command::Eval(args) => control::eval(args, out),
         cli::Command::Export(args) => export::run(args, out),
+        cli::Command::Deploy(args) => hil::deploy(args, out),
+        cli::Command::Rig(args) => hil::rig(args, out),
     }
 }

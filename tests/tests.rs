@@ -3,3 +3,4 @@
 mod cli;
 mod eval;
 mod export;
+mod hil;

@@ -54,9 +54,8 @@ impl LoopConfig {
         if !(e.cutoff_rad_s.is_finite() && e.cutoff_rad_s > 0.0) {
             return Err("cutoff_rad_s (must be > 0)");
         }
-        if !(e.cart_m_per_count.is_finite() && e.cart_m_per_count > 0.0)
-            || !(e.pendulum_rad_per_count.is_finite() && e.pendulum_rad_per_count > 0.0)
-        {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !(positive(e.cart_m_per_count) && positive(e.pendulum_rad_per_count)) {
             return Err("encoder resolution (must be > 0)");
         }
         self.safety.validate()
@@ -103,7 +102,7 @@ impl Latency {
             return Self::default();
         }
         samples.sort_unstable();
-        let rank = |p: f64| samples[((p * samples.len() as f64).ceil() as usize).clamp(1, samples.len()) - 1];
+        let rank = |p: f64| samples[(libm::ceil(p * samples.len() as f64) as usize).clamp(1, samples.len()) - 1];
         Self { p50: rank(0.50), p99: rank(0.99), max: samples[samples.len() - 1] }
     }
 }

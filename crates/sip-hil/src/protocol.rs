@@ -253,7 +253,7 @@ impl<const N: usize> Decoder<N> {
             return Event::CrcError;
         }
         match postcard::take_from_bytes::<Message>(payload) {
-            Ok((m, rest)) if rest.is_empty() => Event::Frame(m),
+            Ok((m, [])) => Event::Frame(m),
             _ => Event::Garbage,
         }
     }

@@ -272,6 +272,8 @@ pub fn run_rig<L: Link>(link: &mut L, cfg: &RigConfig, mut log: impl FnMut(&RigL
         }
         let nth = |every: u32| every > 0 && (k + 1) % every as u64 == 0;
         let silent = f.silent_after_s.is_some_and(|s| t_dev >= s);
+        // In lock-step, a sample the host cannot have received gets no answer: do not wait.
+        let unanswerable = silent || nth(f.drop_every) || nth(f.corrupt_every);
         if !silent && !nth(f.drop_every) {
             let frame = Frame::new(&sensor(&sample));
             if nth(f.delay_every) && f.delay_ms > 0 {
@@ -297,7 +299,7 @@ pub fn run_rig<L: Link>(link: &mut L, cfg: &RigConfig, mut log: impl FnMut(&RigL
         // Receive commands until the next sample is due (real time) or the answer arrives (fast).
         let until = if cfg.realtime {
             t0 + Duration::from_secs_f64((k + 1) as f64 * period)
-        } else if host_gone || silent {
+        } else if host_gone || unanswerable {
             Instant::now() + Duration::from_millis(2)
         } else {
             Instant::now() + Duration::from_secs(1)
@@ -326,7 +328,7 @@ pub fn run_rig<L: Link>(link: &mut L, cfg: &RigConfig, mut log: impl FnMut(&RigL
         });
         report.commands += applied;
         report.late_commands += late;
-        if !cfg.realtime {
+        if !cfg.realtime && !unanswerable {
             host_gone = !answered;
         }
         if stopped {

@@ -63,9 +63,8 @@ impl Device {
     pub fn new(cfg: DeviceConfig) -> Result<Self, sip_dynamics::Error> {
         let env_cfg =
             EnvConfig { x_limit: TRACK_END_M, alpha_limit: 1e6, max_steps: 0, sensor: Default::default(), ..cfg.env };
-        if !(cfg.watchdog_s.is_finite() && cfg.watchdog_s > 0.0)
-            || !cfg.position_noise.iter().all(|v| v.is_finite() && *v >= 0.0)
-        {
+        let noise_ok = cfg.position_noise.iter().all(|v| v.is_finite() && *v >= 0.0);
+        if !(cfg.watchdog_s.is_finite() && cfg.watchdog_s > 0.0 && noise_ok) {
             return Err(sip_dynamics::Error::InvalidConfig { field: "device" });
         }
         let mut env = Env::new(env_cfg, cfg.seed)?;

@@ -1,0 +1,181 @@
+//! `sip rig` + `sip deploy` end to end over a real pseudo-terminal, with faults.
+
+use crate::cli::{sip, text};
+use std::io::{BufRead, BufReader, Read};
+use std::process::{Child, Command, Stdio};
+
+struct Rig {
+    child: Child,
+    pty: String,
+    stdout: BufReader<std::process::ChildStdout>,
+}
+
+fn rig(args: &[&str]) -> Rig {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sip"))
+        .arg("rig")
+        .arg("--pty")
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    stdout.read_line(&mut line).unwrap();
+    let pty = line.trim().strip_prefix("PTY ").unwrap_or_else(|| panic!("first line `{line}`")).to_string();
+    Rig { child, pty, stdout }
+}
+
+impl Rig {
+    /// Wait for the rig to end; its last stdout line (the JSON summary).
+    fn finish(mut self) -> serde_json::Value {
+        let mut rest = String::new();
+        self.stdout.read_to_string(&mut rest).unwrap();
+        let status = self.child.wait().unwrap();
+        assert!(status.success(), "rig failed: {rest}");
+        serde_json::from_str(rest.lines().last().unwrap()).unwrap()
+    }
+}
+
+fn deploy(pty: &str, args: &[&str]) -> (Option<i32>, serde_json::Value, String) {
+    let mut a = vec!["deploy", "--port", pty];
+    a.extend_from_slice(args);
+    let out = sip(&a, "");
+    let stdout = text(&out.stdout);
+    let last = stdout.lines().last().unwrap_or_else(|| panic!("no output; stderr: {}", text(&out.stderr)));
+    (out.status.code(), serde_json::from_str(last).unwrap(), text(&out.stderr))
+}
+
+fn trained_policy(dir: &std::path::Path) -> String {
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let out = sip_train::train(&sip_train::TrainConfig::default(), &stop, &mut |_| {}).unwrap();
+    assert!(out.success);
+    let path = dir.join("policy.json");
+    sip_policy::file::Weights::from_train(&out.policy).save(&path).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+#[test]
+fn trained_policy_balances_the_virtual_rig_for_10_s() {
+    let dir = tempfile::tempdir().unwrap();
+    let policy = trained_policy(dir.path());
+    let log = dir.path().join("deploy.csv");
+    let r = rig(&["--fast", "--duration", "20", "--log", dir.path().join("rig.csv").to_str().unwrap()]);
+    let (code, s, err) = deploy(&r.pty, &["--weights", &policy, "--duration", "10", "--log", log.to_str().unwrap()]);
+    assert_eq!(code, Some(0), "{s} {err}");
+    assert_eq!(s["outcome"], "completed");
+    assert_eq!(s["steps"], 500);
+    assert_eq!((s["crc_errors"].as_u64(), s["resyncs"].as_u64()), (Some(0), Some(0)));
+    assert!(s["max_abs_alpha_deg"].as_f64().unwrap() < 5.0, "{s}");
+    for k in ["deadline_misses", "reason", "max_abs_x_m"] {
+        assert!(s.get(k).is_some(), "{k} missing from {s}");
+    }
+    let lat = &s["loop_latency_us"];
+    assert!(
+        lat["p50"].as_u64().unwrap() <= lat["p99"].as_u64().unwrap()
+            && lat["p99"].as_u64().unwrap() <= lat["max"].as_u64().unwrap()
+    );
+    let rs = r.finish();
+    assert_eq!(rs["outcome"], "stopped by host");
+    assert_eq!(rs["commands"], 500);
+    // The rig's true state agrees: the pole stayed up.
+    assert!(rs["max_abs_alpha_deg"].as_f64().unwrap() < 5.0);
+    let rows = std::fs::read_to_string(&log).unwrap();
+    assert_eq!(rows.lines().count(), 501);
+    assert!(rows.starts_with("t_s,seq,device_time_us,cart_counts,pendulum_counts,x,alpha"));
+    assert!(std::fs::read_to_string(dir.path().join("rig.csv")).unwrap().lines().count() > 500);
+}
+
+#[test]
+fn real_time_at_50_hz_with_lqr() {
+    let r = rig(&["--duration", "4"]);
+    let (code, s, err) = deploy(&r.pty, &["--controller", "lqr", "--duration", "2"]);
+    assert_eq!(code, Some(0), "{s} {err}");
+    assert_eq!((s["outcome"].as_str(), s["steps"].as_u64()), (Some("completed"), Some(100)));
+    let rs = r.finish();
+    assert_eq!(rs["realtime"], true);
+    assert_eq!(rs["watchdog_trips"], 0);
+}
+
+#[test]
+fn corrupted_and_dropped_frames_are_survived() {
+    let r = rig(&["--fast", "--corrupt-every", "7", "--drop-every", "11", "--duration", "30"]);
+    let (code, s, err) = deploy(&r.pty, &["--controller", "lqr", "--duration", "10"]);
+    assert_eq!(code, Some(0), "{s} {err}");
+    assert_eq!(s["outcome"], "completed");
+    assert!(s["crc_errors"].as_u64().unwrap() + s["resyncs"].as_u64().unwrap() > 10, "{s}");
+    assert!(s["dropped_frames"].as_u64().unwrap() > 10, "{s}");
+    assert!(s["max_abs_alpha_deg"].as_f64().unwrap() < 5.0);
+    r.finish();
+}
+
+#[test]
+fn a_hang_up_stops_the_host_safely() {
+    let r = rig(&["--hangup-after", "0.5"]);
+    let (code, s, err) = deploy(&r.pty, &["--controller", "lqr", "--duration", "5"]);
+    assert_ne!(code, Some(0));
+    assert_eq!((s["outcome"].as_str(), s["reason"].as_str()), (Some("fault"), Some("link lost")), "{s}");
+    assert!(err.contains("link lost"));
+    assert_eq!(r.finish()["outcome"], "hung up");
+}
+
+#[test]
+fn a_silent_device_stops_the_host_safely() {
+    let r = rig(&["--silent-after", "0.5", "--duration", "3"]);
+    let (code, s, _) = deploy(&r.pty, &["--controller", "lqr", "--duration", "5"]);
+    assert_ne!(code, Some(0));
+    assert_eq!((s["outcome"].as_str(), s["reason"].as_str()), (Some("fault"), Some("sensor timeout")), "{s}");
+    let steps = s["steps"].as_u64().unwrap();
+    assert!((20..=30).contains(&steps), "{steps}");
+    assert_eq!(r.finish()["outcome"], "stopped by host", "the host's stop reached the rig");
+}
+
+#[test]
+fn the_cart_soft_limit_latches_a_stop() {
+    let r = rig(&["--fast", "--initial", "0.05,0,0.6,0"]);
+    let (code, s, _) = deploy(&r.pty, &["--controller", "lqr", "--duration", "5", "--cart-limit", "0.08"]);
+    assert_ne!(code, Some(0));
+    assert_eq!((s["outcome"].as_str(), s["reason"].as_str()), (Some("stopped"), Some("cart soft limit")), "{s}");
+    let rs = r.finish();
+    assert_eq!(rs["final_volts"], 0.0);
+}
+
+#[test]
+fn a_killed_host_trips_the_rig_watchdog() {
+    let r = rig(&["--duration", "2", "--watchdog-ms", "100"]);
+    let mut host = Command::new(env!("CARGO_BIN_EXE_sip"))
+        .args(["deploy", "--port", &r.pty, "--controller", "lqr", "--duration", "10"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    host.kill().unwrap();
+    host.wait().unwrap();
+    let rs = r.finish();
+    assert_eq!(rs["watchdog_trips"], 1, "{rs}");
+    let t = rs["first_watchdog_s"].as_f64().unwrap();
+    assert!(t > 0.3 && t < 1.5, "{rs}");
+    assert_eq!(rs["final_volts"], 0.0);
+}
+
+#[test]
+fn bad_input_to_deploy_and_rig() {
+    let (code, _, _) = {
+        let out = sip(&["deploy", "--port", "/nonexistent/tty", "--controller", "lqr"], "");
+        (out.status.code(), (), text(&out.stderr))
+    };
+    assert_eq!(code, Some(2));
+    for (args, needle) in [
+        (vec!["deploy", "--port", "/dev/null", "--controller", "mpc"], "unknown `mpc`"),
+        (vec!["deploy", "--port", "/dev/null", "--controller", "lqr", "--max-volts", "12"], "max_volts"),
+        (vec!["deploy", "--port", "/dev/null"], "required"),
+        (vec!["rig", "--pty", "--rate", "0"], "--rate"),
+        (vec!["rig", "--pty", "--initial", "1,2"], "--initial"),
+        (vec!["rig"], "required"),
+    ] {
+        let out = sip(&args, "");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
+    }
+}
