@@ -179,3 +179,13 @@ fn bad_input_to_deploy_and_rig() {
         assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
     }
 }
+
+#[test]
+fn real_time_at_500_hz() {
+    let r = rig(&["--rate", "500", "--duration", "3"]);
+    let (code, s, err) = deploy(&r.pty, &["--controller", "lqr", "--rate", "500", "--duration", "1"]);
+    assert_eq!(code, Some(0), "{s} {err}");
+    assert_eq!((s["outcome"].as_str(), s["steps"].as_u64()), (Some("completed"), Some(500)));
+    assert!(s["max_abs_alpha_deg"].as_f64().unwrap() < 5.0);
+    assert_eq!(r.finish()["rate_hz"], 500);
+}

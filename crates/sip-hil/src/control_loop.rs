@@ -9,8 +9,10 @@
 //! plant.write_command(sample.seq, volts)
 //! ```
 //!
-//! Each sample's deadline is its arrival plus one period (the next sample): a command sent
-//! later is a deadline miss. Loop latency is arrival to command written (p50, p99, max). A
+//! Deadlines are absolute, on the device's time line: the first sample fixes the offset between
+//! host and device clocks, and sample `k` (device time `t_k`) must be answered by
+//! `offset + t_k + period`, when the next sample is taken. A command sent later is a deadline
+//! miss, so a host that falls behind little by little is caught, not just a slow iteration. Loop latency is arrival to command written (p50, p99, max). A
 //! sample whose `seq` is not newer than the last is stale (not answered); a gap in `seq` counts
 //! the samples dropped on the way. The loop ends `completed` after `duration_s`, `stopped`
 //! when the safety layer latched a stop, or `fault` when the plant failed (timeout, link loss,
@@ -116,7 +118,7 @@ pub struct Report {
     pub reason: Option<StopReason>,
     /// Commands sent.
     pub steps: u64,
-    /// Commands sent more than one period after their sample arrived.
+    /// Commands sent after their absolute deadline (the next sample's time).
     pub deadline_misses: u64,
     /// Samples not newer than the previous one (not answered).
     pub stale_frames: u64,
@@ -189,6 +191,7 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
         latency: Latency::default(),
     };
     let mut last_seq: Option<u32> = None;
+    let mut offset_us: Option<i128> = None;
     while report.steps < n_steps {
         if interrupted() {
             report.outcome = Outcome::Stopped;
@@ -213,6 +216,8 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
             report.dropped_frames += (ahead - 1) as u64;
         }
         last_seq = Some(sample.seq);
+        let offset = *offset_us.get_or_insert(arrival as i128 - sample.device_time_us as i128);
+        let deadline = offset + sample.device_time_us as i128 + period_us as i128;
         let obs = est.update(&sample);
         report.max_abs_x_m = report.max_abs_x_m.max(obs[0].abs());
         report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(obs[1].abs().to_degrees());
@@ -232,7 +237,7 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
         let done = clock.now_us();
         let latency = done.saturating_sub(arrival);
         latencies.push(latency);
-        if latency > period_us {
+        if done as i128 > deadline {
             report.deadline_misses += 1;
         }
         report.steps += 1;

@@ -318,3 +318,39 @@ fn serial_plant_keeps_the_newest_sample_and_reports_link_loss_and_faults() {
     );
     assert_eq!(sip_hil::plant::Error::kind(&p.connect().unwrap_err()), ErrorKind::Protocol);
 }
+
+/// A clock that advances `step` us per reading: a host that needs `2 step` us per iteration.
+struct SlowClock(Cell<u64>, u64);
+impl Clock for SlowClock {
+    fn now_us(&self) -> u64 {
+        let t = self.0.get() + self.1;
+        self.0.set(t);
+        t
+    }
+}
+
+#[test]
+fn deadlines_are_absolute_on_the_device_time_line() {
+    // 2 x 9 ms per iteration: each one is within its 20 ms period, never a miss.
+    let r = run(
+        &mut sim(State::new(0.0, 0.02, 0.0, 0.0)),
+        &mut lqr(),
+        &LoopConfig::default(),
+        &SlowClock(Cell::new(0), 9_000),
+        || false,
+        |_| {},
+    );
+    assert_eq!((r.outcome, r.deadline_misses), (Outcome::Completed, 0));
+    // 2 x 11 ms: each iteration alone is only 2 ms over, but the host falls further behind the
+    // device every sample, so every deadline after the first few is missed.
+    let r = run(
+        &mut sim(State::new(0.0, 0.02, 0.0, 0.0)),
+        &mut lqr(),
+        &LoopConfig::default(),
+        &SlowClock(Cell::new(0), 11_000),
+        || false,
+        |_| {},
+    );
+    assert!(r.deadline_misses > 490, "{r:?}");
+    assert_eq!(r.latency.p50, 11_000);
+}
