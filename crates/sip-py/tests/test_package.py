@@ -13,7 +13,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[3]
 
 def test_stubs_match_the_native_module():
     res = subprocess.run(
-        [sys.executable, "-m", "mypy.stubtest", "sip_py._native", "--ignore-missing-stub"],
+        [sys.executable, "-m", "mypy.stubtest", "sip_py"],  # the package and its native module
         capture_output=True,
         text=True,
         timeout=600,

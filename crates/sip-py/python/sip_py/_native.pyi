@@ -5,6 +5,18 @@ from typing import Any, Optional, Tuple, final
 import numpy as np
 import numpy.typing as npt
 
+__all__ = [
+    "NativeEnv",
+    "NativeVectorEnv",
+    "Policy",
+    "simulate",
+    "train",
+    "default_env_config",
+    "default_train_config",
+    "param_names",
+    "__version__",
+]
+
 __version__: str
 
 @final
