@@ -70,6 +70,9 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
         estimator: EstimatorConfig { cutoff_rad_s: args.cutoff, ..EstimatorConfig::default() },
     };
     cfg.validate().map_err(|f| usage(format!("invalid setting: {f}")))?;
+    if args.duration > 1e7 {
+        return Err(usage("--duration: at most 1e7 s"));
+    }
     if args.sensor_timeout_ms == 0 {
         return Err(usage("--sensor-timeout-ms: must be > 0"));
     }
@@ -205,8 +208,23 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     let positive = |flag: &str, v: f64| {
         if v.is_finite() && v > 0.0 { Ok(v) } else { Err(usage(format!("{flag}: must be finite and > 0"))) }
     };
-    positive("--duration", args.duration)?;
-    positive("--connect-timeout", args.connect_timeout)?;
+    // Bounded so that every time computed from them fits a `Duration`.
+    let bounded = |flag: &str, v: f64, max: f64| {
+        positive(flag, v)?;
+        if v <= max { Ok(v) } else { Err(usage(format!("{flag}: at most {max} s"))) }
+    };
+    bounded("--duration", args.duration, 1e7)?;
+    bounded("--connect-timeout", args.connect_timeout, 1e6)?;
+    for (flag, v) in [("--silent-after", args.silent_after), ("--hangup-after", args.hangup_after)] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(usage(format!("{flag}: must be finite and >= 0")));
+            }
+        }
+    }
+    if args.delay_ms > 60_000 {
+        return Err(usage("--delay-ms: at most 60000"));
+    }
     if args.watchdog_ms == 0 {
         return Err(usage("--watchdog-ms: must be > 0"));
     }

@@ -21,7 +21,6 @@
 use crate::estimate::{Estimator, EstimatorConfig};
 use crate::plant::{Clock, Error as _, ErrorKind, Plant, Sample};
 use crate::safety::{Safety, SafetyConfig, StopReason};
-use alloc::vec::Vec;
 use sip_control::Controller;
 
 /// Settings of the loop.
@@ -95,6 +94,58 @@ pub struct Latency {
     pub p99: u64,
     /// Largest.
     pub max: u64,
+}
+
+/// A latency histogram with 1 us buckets up to 100 ms (above that, only the count and the
+/// maximum are kept): bounded memory for runs of any length, exact percentiles below 100 ms.
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram {
+    buckets: Vec<u32>,
+    count: u64,
+    max: u64,
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl LatencyHistogram {
+    /// Buckets of 1 us: 0 ..= 100 000 us.
+    pub const RANGE_US: u64 = 100_000;
+
+    /// An empty histogram.
+    pub fn new() -> Self {
+        Self { buckets: alloc::vec![0; Self::RANGE_US as usize + 1], count: 0, max: 0 }
+    }
+
+    /// Record one latency, us.
+    pub fn record(&mut self, us: u64) {
+        let i = us.min(Self::RANGE_US) as usize;
+        self.buckets[i] = self.buckets[i].saturating_add(1);
+        self.count += 1;
+        self.max = self.max.max(us);
+    }
+
+    /// Nearest-rank percentiles (a percentile beyond 100 ms reads as the maximum).
+    pub fn latency(&self) -> Latency {
+        if self.count == 0 {
+            return Latency::default();
+        }
+        let rank = |p: f64| {
+            let want = libm::ceil(p * self.count as f64).max(1.0) as u64;
+            let mut seen = 0u64;
+            for (us, n) in self.buckets.iter().enumerate() {
+                seen += *n as u64;
+                if seen >= want {
+                    return if us as u64 == Self::RANGE_US { self.max } else { us as u64 };
+                }
+            }
+            self.max
+        };
+        Latency { p50: rank(0.50), p99: rank(0.99), max: self.max }
+    }
 }
 
 impl Latency {
@@ -177,7 +228,7 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
     let mut safety = Safety::new(cfg.safety);
     controller.reset();
     let start = clock.now_us();
-    let mut latencies: Vec<u64> = Vec::with_capacity(n_steps.min(1 << 22) as usize);
+    let mut latencies = LatencyHistogram::new();
     let mut report = Report {
         outcome: Outcome::Completed,
         reason: None,
@@ -236,7 +287,7 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
         }
         let done = clock.now_us();
         let latency = done.saturating_sub(arrival);
-        latencies.push(latency);
+        latencies.record(latency);
         if done as i128 > deadline {
             report.deadline_misses += 1;
         }
@@ -252,6 +303,6 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
     }
     let _ = plant.safe_stop();
     report.non_finite_commands = safety.non_finite();
-    report.latency = Latency::of(&mut latencies);
+    report.latency = latencies.latency();
     report
 }

@@ -182,6 +182,10 @@ fn sensor(s: &Sample) -> Message {
 
 /// Run the rig on `link` until the duration ends, the host stops it, or a hang-up is injected.
 pub fn run_rig<L: Link>(link: &mut L, cfg: &RigConfig, mut log: impl FnMut(&RigLogRow)) -> Result<RigReport, RigError> {
+    let ok = |v: f64, max: f64| v.is_finite() && v > 0.0 && v <= max;
+    if !ok(cfg.duration_s, 1e7) || !ok(cfg.connect_timeout_s, 1e6) {
+        return Err(RigError::Config("duration_s must be in (0, 1e7] s and connect_timeout_s in (0, 1e6] s".into()));
+    }
     let mut dev = Device::new(cfg.device).map_err(|e| RigError::Config(e.to_string()))?;
     let period = dev.period();
     let rate_hz = (1.0 / period).round() as u32;

@@ -354,3 +354,18 @@ fn deadlines_are_absolute_on_the_device_time_line() {
     assert!(r.deadline_misses > 490, "{r:?}");
     assert_eq!(r.latency.p50, 11_000);
 }
+
+#[test]
+fn latency_histogram_matches_sorted_percentiles() {
+    use sip_hil::control_loop::{Latency, LatencyHistogram};
+    let mut h = LatencyHistogram::new();
+    let mut v: Vec<u64> = (0..10_000u64).map(|i| (i * 7919) % 3000 + if i % 500 == 0 { 250_000 } else { 0 }).collect();
+    for x in &v {
+        h.record(*x);
+    }
+    let exact = Latency::of(&mut v);
+    let got = h.latency();
+    assert_eq!(got, exact);
+    assert!(got.max > 250_000 && got.p99 < 3000, "{got:?}");
+    assert_eq!(LatencyHistogram::new().latency(), Latency::default());
+}
