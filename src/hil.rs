@@ -29,14 +29,7 @@ struct AtomicCsv {
 impl AtomicCsv {
     fn create(path: &str, flag: &str, header: &[&str]) -> CmdResult<Self> {
         let p = Path::new(path);
-        let dir = match p.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => std::path::PathBuf::from("."),
-        };
-        let tmp = tempfile::Builder::new()
-            .prefix(".sip-tmp-")
-            .tempfile_in(&dir)
-            .map_err(|e| usage(format!("{flag} {path}: {e}")))?;
+        let tmp = sip_policy::file::temp_file_beside(p).map_err(|e| usage(format!("{flag} {path}: {e}")))?;
         let mut writer = csv::Writer::from_writer(tmp);
         writer.write_record(header).map_err(runtime)?;
         Ok(Self { writer, path: p.to_path_buf() })

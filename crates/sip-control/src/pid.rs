@@ -26,6 +26,7 @@
 //! reset distribution.
 
 use crate::Controller;
+use sip_dynamics::sensor::{TustinDerivative, tustin_derivative};
 
 /// PID gains and settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -82,50 +83,16 @@ impl PidGains {
     }
 }
 
-/// Tustin-discretised derivative filter `wc s / (s + wc)`.
-#[derive(Debug, Clone, Copy)]
-struct Derivative {
-    a: f64,
-    b: f64,
-    prev_in: f64,
-    prev_out: f64,
-    primed: bool,
-}
-
-impl Derivative {
-    fn new(cutoff: f64, h: f64) -> Self {
-        // y_k = a y_{k-1} + b (u_k - u_{k-1}),  a = (2 - wc h)/(2 + wc h),  b = 2 wc/(2 + wc h)
-        let den = 2.0 + cutoff * h;
-        Self { a: (2.0 - cutoff * h) / den, b: 2.0 * cutoff / den, prev_in: 0.0, prev_out: 0.0, primed: false }
-    }
-
-    fn update(&mut self, u: f64) -> f64 {
-        if !self.primed {
-            // Start from rest at the first sample (no step into the filter).
-            self.prev_in = u;
-            self.primed = true;
-        }
-        let y = self.a * self.prev_out + self.b * (u - self.prev_in);
-        self.prev_in = u;
-        self.prev_out = y;
-        y
-    }
-
-    fn reset(&mut self) {
-        self.prev_in = 0.0;
-        self.prev_out = 0.0;
-        self.primed = false;
-    }
-}
-
 /// The cascaded PID controller (see the [module docs](self)).
 #[derive(Debug, Clone)]
 pub struct Pid {
     g: PidGains,
     h: f64,
     integral: f64,
-    dx: Derivative,
-    da: Derivative,
+    /// Tustin coefficients of the derivative filters at the sample period.
+    coeffs: (f64, f64),
+    dx: TustinDerivative,
+    da: TustinDerivative,
 }
 
 impl Pid {
@@ -135,8 +102,8 @@ impl Pid {
         if !(dt.is_finite() && dt > 0.0) {
             return Err("dt");
         }
-        let d = Derivative::new(gains.cutoff_rad_s, dt);
-        Ok(Self { g: gains, h: dt, integral: 0.0, dx: d, da: d })
+        let coeffs = tustin_derivative(gains.cutoff_rad_s, dt);
+        Ok(Self { g: gains, h: dt, integral: 0.0, coeffs, dx: TustinDerivative::new(), da: TustinDerivative::new() })
     }
 
     /// The gains.
@@ -157,8 +124,8 @@ impl Controller for Pid {
             return f64::NAN;
         }
         let g = &self.g;
-        let x_dot = self.dx.update(x);
-        let alpha_dot = self.da.update(alpha);
+        let x_dot = self.dx.update_with(x, self.coeffs);
+        let alpha_dot = self.da.update_with(alpha, self.coeffs);
         let alpha_ref = g.kp_x * x + g.kd_x * x_dot;
         let e = alpha_ref - alpha;
         let candidate = (self.integral + e * self.h).clamp(-g.i_max, g.i_max);
@@ -173,7 +140,7 @@ impl Controller for Pid {
 
     fn reset(&mut self) {
         self.integral = 0.0;
-        self.dx.reset();
-        self.da.reset();
+        self.dx = TustinDerivative::new();
+        self.da = TustinDerivative::new();
     }
 }

@@ -59,12 +59,18 @@ impl Sdre {
     /// An SDRE controller for `params` with weights `weights` (Quanser's LQR weights by
     /// default). Fails when the CARE has no stabilising solution at the upright equilibrium.
     pub fn new(params: &Params, weights: &LqrWeights) -> Result<Self, RiccatiError> {
-        let c = params.coefficients();
-        let q = weights.q_matrix();
-        let (a, b) = factorisation(&c, &[0.0; 4]);
-        let x = riccati::care(&a, &b, &q, weights.r)?;
-        let k = (b.transpose() * x / weights.r).transpose();
-        Ok(Self { c, q, r: weights.r, fallback_k: k, last_k: k, fallbacks: 0 })
+        let zero = Vector4::zeros();
+        let mut s = Self {
+            c: params.coefficients(),
+            q: weights.q_matrix(),
+            r: weights.r,
+            fallback_k: zero,
+            last_k: zero,
+            fallbacks: 0,
+        };
+        s.fallback_k = Vector4::from(s.gain_at(&[0.0; 4])?);
+        s.last_k = s.fallback_k;
+        Ok(s)
     }
 
     /// The gain `K(s)` at a state (solving the CARE there).

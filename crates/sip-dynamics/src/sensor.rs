@@ -115,6 +115,38 @@ pub fn tustin_derivative(cutoff_rad_s: f64, h: f64) -> (f64, f64) {
     ((k - cutoff_rad_s) / (k + cutoff_rad_s), cutoff_rad_s * k / (k + cutoff_rad_s))
 }
 
+/// One Tustin derivative filter `wc s / (s + wc)` on a scalar signal:
+/// `y_k = a y_{k-1} + b (u_k - u_{k-1})` with `(a, b)` from [`tustin_derivative`]. It starts at
+/// rest on its first input (output 0, no step into the filter).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TustinDerivative {
+    prev: Option<(f64, f64)>,
+}
+
+impl TustinDerivative {
+    /// A filter that has seen nothing yet.
+    pub const fn new() -> Self {
+        Self { prev: None }
+    }
+
+    /// The next output for input `u`, with precomputed coefficients `(a, b)`.
+    #[inline]
+    pub fn update_with(&mut self, u: f64, (a, b): (f64, f64)) -> f64 {
+        let y = match self.prev {
+            Some((u_prev, y_prev)) => a * y_prev + b * (u - u_prev),
+            None => 0.0,
+        };
+        self.prev = Some((u, y));
+        y
+    }
+
+    /// The next output for input `u` after a step of `h` seconds, cutoff `cutoff_rad_s`.
+    #[inline]
+    pub fn update(&mut self, u: f64, cutoff_rad_s: f64, h: f64) -> f64 {
+        self.update_with(u, tustin_derivative(cutoff_rad_s, h))
+    }
+}
+
 /// Position `p` rounded to a whole number of counts of size `res`.
 #[inline]
 pub fn quantize(p: f64, res: f64) -> f64 {

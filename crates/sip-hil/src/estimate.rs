@@ -9,7 +9,7 @@
 //! for that step's length, so velocities stay unbiased.
 
 use crate::plant::Sample;
-use sip_dynamics::sensor::{CART_M_PER_COUNT, PENDULUM_RAD_PER_COUNT};
+use sip_dynamics::sensor::{CART_M_PER_COUNT, PENDULUM_RAD_PER_COUNT, TustinDerivative};
 
 /// Encoder resolutions and the velocity filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,35 +35,19 @@ impl Default for EstimatorConfig {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default)]
-struct Deriv {
-    prev_in: f64,
-    prev_out: f64,
-}
-
-impl Deriv {
-    fn update(&mut self, u: f64, wc: f64, h: f64) -> f64 {
-        let den = 2.0 + wc * h;
-        let y = (2.0 - wc * h) / den * self.prev_out + 2.0 * wc / den * (u - self.prev_in);
-        self.prev_in = u;
-        self.prev_out = y;
-        y
-    }
-}
-
 /// The state estimator of the loop.
 #[derive(Debug, Clone)]
 pub struct Estimator {
     cfg: EstimatorConfig,
     last_seq: Option<u32>,
-    dx: Deriv,
-    da: Deriv,
+    dx: TustinDerivative,
+    da: TustinDerivative,
 }
 
 impl Estimator {
     /// A fresh estimator.
     pub fn new(cfg: EstimatorConfig) -> Self {
-        Self { cfg, last_seq: None, dx: Deriv::default(), da: Deriv::default() }
+        Self { cfg, last_seq: None, dx: TustinDerivative::new(), da: TustinDerivative::new() }
     }
 
     /// Positions of a sample, `(x m, alpha rad)`.
@@ -74,18 +58,9 @@ impl Estimator {
     /// The observation for a new sample. The first sample starts the filters from rest.
     pub fn update(&mut self, s: &Sample) -> [f64; 4] {
         let (x, a) = self.positions(s);
-        let steps = match self.last_seq {
-            None => {
-                self.dx = Deriv { prev_in: x, prev_out: 0.0 };
-                self.da = Deriv { prev_in: a, prev_out: 0.0 };
-                0
-            }
-            Some(l) => s.seq.wrapping_sub(l).max(1),
-        };
+        // The first sample starts the filters from rest (their output is 0 then).
+        let steps = self.last_seq.map_or(1, |l| s.seq.wrapping_sub(l).max(1));
         self.last_seq = Some(s.seq);
-        if steps == 0 {
-            return [x, a, 0.0, 0.0];
-        }
         let h = self.cfg.period_s * steps as f64;
         [x, a, self.dx.update(x, self.cfg.cutoff_rad_s, h), self.da.update(a, self.cfg.cutoff_rad_s, h)]
     }

@@ -61,6 +61,31 @@ pub struct SensorFrame {
     pub status: u8,
 }
 
+impl From<SensorFrame> for crate::plant::Sample {
+    fn from(s: SensorFrame) -> Self {
+        Self {
+            seq: s.seq,
+            device_time_us: s.time_us as u64,
+            cart_counts: s.cart,
+            pendulum_counts: s.pendulum,
+            status: s.status,
+        }
+    }
+}
+
+impl From<&crate::plant::Sample> for SensorFrame {
+    /// The wire form of a sample (device time wraps at 2^32 us).
+    fn from(s: &crate::plant::Sample) -> Self {
+        Self {
+            seq: s.seq,
+            time_us: s.device_time_us as u32,
+            cart: s.cart_counts,
+            pendulum: s.pendulum_counts,
+            status: s.status,
+        }
+    }
+}
+
 /// A voltage command for one sample, host to device.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CommandFrame {
@@ -133,8 +158,8 @@ pub fn encode(msg: &Message, out: &mut [u8]) -> Result<usize, BufferTooSmall> {
 /// A frame encoded into a fixed buffer.
 #[derive(Clone, Copy)]
 pub struct Frame {
-    buf: [u8; MAX_FRAME],
-    len: usize,
+    pub(crate) buf: [u8; MAX_FRAME],
+    pub(crate) len: usize,
 }
 
 impl Frame {

@@ -170,16 +170,6 @@ impl<L: Link> Io<'_, L> {
     }
 }
 
-fn sensor(s: &Sample) -> Message {
-    Message::Sensor(SensorFrame {
-        seq: s.seq,
-        time_us: s.device_time_us as u32,
-        cart: s.cart_counts,
-        pendulum: s.pendulum_counts,
-        status: s.status,
-    })
-}
-
 /// Run the rig on `link` until the duration ends, the host stops it, or a hang-up is injected.
 pub fn run_rig<L: Link>(link: &mut L, cfg: &RigConfig, mut log: impl FnMut(&RigLogRow)) -> Result<RigReport, RigError> {
     let ok = |v: f64, max: f64| v.is_finite() && v > 0.0 && v <= max;
@@ -279,22 +269,19 @@ pub fn run_rig<L: Link>(link: &mut L, cfg: &RigConfig, mut log: impl FnMut(&RigL
         // In lock-step, a sample the host cannot have received gets no answer: do not wait.
         let unanswerable = silent || nth(f.drop_every) || nth(f.corrupt_every);
         if !silent && !nth(f.drop_every) {
-            let frame = Frame::new(&sensor(&sample));
+            let mut frame = Frame::new(&Message::Sensor(SensorFrame::from(&sample)));
             if nth(f.delay_every) && f.delay_ms > 0 {
                 std::thread::sleep(Duration::from_millis(f.delay_ms));
             }
-            let mut bytes = [0u8; crate::protocol::MAX_FRAME];
-            let n = frame.as_bytes().len();
-            bytes[..n].copy_from_slice(frame.as_bytes());
             if nth(f.corrupt_every) {
                 // Flip bits in the middle of the frame body (never into a delimiter).
-                let i = n / 2;
-                bytes[i] ^= 0x5a;
-                if bytes[i] == 0 {
-                    bytes[i] = 0x01;
+                let i = frame.len / 2;
+                frame.buf[i] ^= 0x5a;
+                if frame.buf[i] == 0 {
+                    frame.buf[i] = 0x01;
                 }
             }
-            io.send(&bytes[..n]);
+            io.send(frame.as_bytes());
         }
         if io.lost {
             report.outcome = "link lost";

@@ -207,13 +207,7 @@ impl<T: Read + Write, K: Clock> Plant for SerialPlant<T, K> {
                     if got.is_some() {
                         self.skipped += 1;
                     }
-                    got = Some(Sample {
-                        seq: s.seq,
-                        device_time_us: s.time_us as u64,
-                        cart_counts: s.cart,
-                        pendulum_counts: s.pendulum,
-                        status: s.status,
-                    });
+                    got = Some(Sample::from(s));
                 }
                 Message::Fault(f) => {
                     self.last_fault = Some(f);

@@ -272,12 +272,10 @@ impl Weights {
     }
 }
 
-/// Write `bytes` to `path` atomically: a temporary file in the same directory, flushed and
-/// synced, then renamed over `path`. On error nothing at `path` changes. The file gets the
-/// usual `0644` mode (less the umask) on Unix, not the temporary file's private `0600`.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
-    use std::io::Write;
-    let io = |source| FileError::Io { path: path.to_path_buf(), source };
+/// A temporary file in the directory of `path` (so that `persist(path)` is an atomic rename),
+/// with mode `0644` less the umask on Unix. The building block of [`write_atomic`], and of
+/// files written as a stream and renamed into place at the end.
+pub fn temp_file_beside(path: &Path) -> std::io::Result<tempfile::NamedTempFile> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
@@ -289,7 +287,16 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
         use std::os::unix::fs::PermissionsExt;
         builder.permissions(std::fs::Permissions::from_mode(0o644));
     }
-    let mut tmp = builder.tempfile_in(&dir).map_err(io)?;
+    builder.tempfile_in(&dir)
+}
+
+/// Write `bytes` to `path` atomically: a temporary file in the same directory, flushed and
+/// synced, then renamed over `path`. On error nothing at `path` changes. The file gets the
+/// usual `0644` mode (less the umask) on Unix, not the temporary file's private `0600`.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
+    use std::io::Write;
+    let io = |source| FileError::Io { path: path.to_path_buf(), source };
+    let mut tmp = temp_file_beside(path).map_err(io)?;
     tmp.write_all(bytes).map_err(io)?;
     tmp.as_file().sync_all().map_err(io)?;
     tmp.persist(path).map_err(|e| io(e.error))?;

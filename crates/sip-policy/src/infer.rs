@@ -56,16 +56,16 @@ impl<const H: usize> Policy<H> {
         if !finite || !scaling.is_valid() {
             return Err(Error::InvalidWeights);
         }
-        Ok(Self {
+        Ok(Self::from_const_parts(
             w1,
             b1,
             w2,
             b2,
-            obs_scale: scaling.obs_scale.map(|v| v as f32),
-            mean_scale: scaling.mean_scale as f32,
-            std_scale: scaling.std_scale as f32,
-            std_floor: scaling.std_floor as f32,
-        })
+            scaling.obs_scale.map(|v| v as f32),
+            scaling.mean_scale as f32,
+            scaling.std_scale as f32,
+            scaling.std_floor as f32,
+        ))
     }
 
     /// A policy built at compile time from f32 constants, e.g. those of the Rust module that

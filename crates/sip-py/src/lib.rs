@@ -63,6 +63,16 @@ fn check_scale(py: Python<'_>, action_scale: f64) -> PyResult<()> {
     }
 }
 
+/// `TypeError` unless the array's dtype is real (float, signed or unsigned integer; bool and
+/// complex are not).
+pub(crate) fn require_real(arr: &Bound<'_, PyUntypedArray>, what: &str) -> PyResult<()> {
+    if matches!(arr.dtype().kind(), b'f' | b'i' | b'u') {
+        Ok(())
+    } else {
+        Err(PyTypeError::new_err(format!("{what} dtype must be real, got {}", arr.dtype())))
+    }
+}
+
 /// The one action value of a shape-(1,) action: a numpy array of a real dtype, or a list/tuple
 /// of one number. Wrong shapes are `ValueError`, wrong types `TypeError`, NaN/inf `ValueError`.
 fn action_value(a: &Bound<'_, PyAny>) -> PyResult<f64> {
@@ -72,10 +82,7 @@ fn action_value(a: &Bound<'_, PyAny>) -> PyResult<f64> {
         }
         arr.get_owned(0).unwrap_or(f64::NAN)
     } else if let Ok(arr) = a.cast::<PyUntypedArray>() {
-        let kind = arr.dtype().kind();
-        if !matches!(kind, b'f' | b'i' | b'u') {
-            return Err(PyTypeError::new_err(format!("action dtype must be real, got {}", arr.dtype())));
-        }
+        require_real(arr, "action")?;
         if arr.shape() != [1] {
             return Err(PyValueError::new_err(format!("action must have shape (1,), got {:?}", arr.shape())));
         }
@@ -119,14 +126,13 @@ fn state_array<'py>(py: Python<'py>, s: &State) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, &s.to_array())
 }
 
-fn finite_state(py: Python<'_>, a: &Bound<'_, PyAny>, what: &str) -> PyResult<State> {
+fn finite_state(a: &Bound<'_, PyAny>, what: &str) -> PyResult<State> {
     let v: Vec<f64> = real_vector(a, what)?;
     if v.len() != 4 {
         return Err(PyValueError::new_err(format!("{what} must have shape (4,), got ({},)", v.len())));
     }
     let s = State::new(v[0], v[1], v[2], v[3]);
     if !s.is_finite() {
-        let _ = py;
         return Err(PyValueError::new_err(format!("{what} must be finite")));
     }
     Ok(s)
@@ -135,9 +141,7 @@ fn finite_state(py: Python<'_>, a: &Bound<'_, PyAny>, what: &str) -> PyResult<St
 /// A 1-D sequence of real numbers (numpy arrays of a real dtype, lists, tuples).
 fn real_vector(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {
     if let Ok(arr) = a.cast::<PyUntypedArray>() {
-        if !matches!(arr.dtype().kind(), b'f' | b'i' | b'u') {
-            return Err(PyTypeError::new_err(format!("{what}: dtype must be real, got {}", arr.dtype())));
-        }
+        require_real(arr, what)?;
         if arr.ndim() != 1 {
             return Err(PyValueError::new_err(format!("{what} must be 1-D, got shape {:?}", arr.shape())));
         }
@@ -178,7 +182,7 @@ impl NativeEnv {
 
     /// Start from a given true state; returns the observation.
     fn reset_to<'py>(&mut self, py: Python<'py>, state: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let s = finite_state(py, state, "state")?;
+        let s = finite_state(state, "state")?;
         let obs = self.env.reset_to(s).map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(state_array(py, &obs))
     }
@@ -401,7 +405,7 @@ fn simulate<'py>(
     dt: f64,
     terminate: bool,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let s = finite_state(py, initial, "initial")?;
+    let s = finite_state(initial, "initial")?;
     let volts = real_vector(voltages, "voltages")?;
     if let Some(i) = volts.iter().position(|v| !v.is_finite()) {
         return Err(PyValueError::new_err(format!("voltages[{i}] is not finite")));

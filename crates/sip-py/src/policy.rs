@@ -1,7 +1,7 @@
 //! `sip_py.Policy` (a weight file with f32 no-alloc inference) and `sip_py.train`.
 
 use crate::errors;
-use numpy::{PyArray1, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyFloat;
@@ -39,9 +39,7 @@ impl Policy {
             Ok(a) => a.clone(),
             Err(_) => {
                 if let Ok(u) = obs.cast::<PyUntypedArray>() {
-                    if !matches!(u.dtype().kind(), b'f' | b'i' | b'u') {
-                        return Err(PyTypeError::new_err(format!("observation dtype must be real, got {}", u.dtype())));
-                    }
+                    crate::require_real(u, "observation")?;
                 }
                 let np = py.import("numpy")?;
                 let a = np.call_method1("asarray", (obs, "float64"))?;

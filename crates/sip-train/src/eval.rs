@@ -20,6 +20,13 @@ pub struct TracePoint {
     pub volts: f64,
 }
 
+impl TracePoint {
+    /// The point of state `s` at time `t` (s) with `volts` applied.
+    pub fn new(s: State, t: f64, volts: f64) -> Self {
+        Self { t, x_mm: s.x * 1e3, x_dot_mm_s: s.x_dot * 1e3, alpha_deg: s.alpha.to_degrees(), volts }
+    }
+}
+
 /// Balance test result.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BalanceReport {
@@ -119,15 +126,8 @@ pub fn trace<C: FnMut(&State) -> f64>(
     let mut env = eval_env(base, tap, 0)?;
     let mut out = Vec::with_capacity(steps as usize + 1);
     env.reset_to(initial).map_err(|e| Error::Config { field: "initial state", problem: e.to_string() })?;
-    let point = |s: State, t: f64, v: f64| TracePoint {
-        t,
-        x_mm: s.x * 1e3,
-        x_dot_mm_s: s.x_dot * 1e3,
-        alpha_deg: s.alpha.to_degrees(),
-        volts: v,
-    };
-    out.push(point(initial, 0.0, 0.0));
-    let survived = run_episode(&mut env, ctrl, steps, |e, v| out.push(point(e.state(), e.time(), v)));
+    out.push(TracePoint::new(initial, 0.0, 0.0));
+    let survived = run_episode(&mut env, ctrl, steps, |e, v| out.push(TracePoint::new(e.state(), e.time(), v)));
     Ok((out, survived))
 }
 

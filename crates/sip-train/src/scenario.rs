@@ -251,16 +251,9 @@ fn run_one<C: Controller + ?Sized>(
     };
     let limit = env.config().voltage_limit;
     let dt = env.config().dt;
-    let point = |s: State, t: f64, v: f64| TracePoint {
-        t,
-        x_mm: s.x * 1e3,
-        x_dot_mm_s: s.x_dot * 1e3,
-        alpha_deg: s.alpha.to_degrees(),
-        volts: v,
-    };
     if let Some(tr) = trace.as_deref_mut() {
         tr.clear();
-        tr.push(point(env.state(), 0.0, 0.0));
+        tr.push(TracePoint::new(env.state(), 0.0, 0.0));
     }
     let mut last_outside: Option<f64> = None;
     let mut survived_steps = steps;
@@ -284,7 +277,7 @@ fn run_one<C: Controller + ?Sized>(
             }
         }
         if let Some(tr) = trace.as_deref_mut() {
-            tr.push(point(s, t, step.voltage));
+            tr.push(TracePoint::new(s, t, step.voltage));
         }
         if step.terminated {
             survived_steps = k;

@@ -120,7 +120,34 @@ def _sensing(cfg: Mapping[str, Any]) -> bool:
     return any(v != 0.0 for v in s["noise_std"]) or s["quantize"] or s["velocity"]["kind"] != "true"
 
 
-class SipEnv(gym.Env):
+class _Common:
+    """What `SipEnv` and `SipVectorEnv` share: the configuration, its action scale and
+    spaces, and how a Gymnasium seed becomes the native one."""
+
+    config: dict[str, Any]
+    normalized_actions: bool
+    _sensing: bool
+    _seeded: bool
+
+    def _configure(self, normalized_actions: bool, dynamics: dict[str, Any]) -> Tuple[str, float]:
+        """Validate the keywords; returns the configuration JSON and the action scale."""
+        self.config = env_config(**dynamics)
+        self.normalized_actions = bool(normalized_actions)
+        self._sensing = _sensing(self.config)
+        self._seeded = False
+        scale = self.config["voltage_limit"] if self.normalized_actions else 1.0
+        return _finite_json(self.config), scale
+
+    def _native_seed(self, seed: Optional[int], np_random: np.random.Generator) -> Optional[int]:
+        """The native seed for a reset (after `super().reset(seed=seed)`): the Gymnasium seed
+        itself; on the first unseeded reset one drawn from `np_random`; else None (continue)."""
+        if seed is None and not self._seeded:
+            seed = int(np_random.integers(0, 2**63))
+        self._seeded = True
+        return seed
+
+
+class SipEnv(_Common, gym.Env):
     """The Quanser IP02 cart with the long single pendulum, balancing task of the seed paper.
 
     ## Description
@@ -181,13 +208,9 @@ class SipEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
-        self.config = env_config(**dynamics)
-        self.normalized_actions = bool(normalized_actions)
-        scale = self.config["voltage_limit"] if self.normalized_actions else 1.0
-        self._native = _native.NativeEnv(_finite_json(self.config), 0, scale)
+        config_json, scale = self._configure(normalized_actions, dynamics)
+        self._native = _native.NativeEnv(config_json, 0, scale)
         self.observation_space, self.action_space = _spaces(self.config, self.normalized_actions)
-        self._sensing = _sensing(self.config)
-        self._seeded = False
         self._volts = 0.0
 
     @property
@@ -203,10 +226,7 @@ class SipEnv(gym.Env):
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
         seed = _check_seed(seed)
         super().reset(seed=seed)
-        if seed is None and not self._seeded:
-            seed = int(self.np_random.integers(0, 2**63))
-        self._seeded = True
-        obs = self._native.reset(seed)
+        obs = self._native.reset(self._native_seed(seed, self.np_random))
         if options and options.get("state") is not None:
             obs = self._native.reset_to(options["state"])
         self._volts = 0.0
@@ -228,7 +248,7 @@ class SipEnv(gym.Env):
         return self._native.render_rgb(600, 400, self._volts)
 
 
-class SipVectorEnv(VectorEnv):
+class SipVectorEnv(_Common, VectorEnv):
     """`num_envs` IP02 environments stepped together by the Rust `BatchEnv` (the GIL released
     while it steps). Same keywords as `SipEnv` (no rendering).
 
@@ -256,16 +276,12 @@ class SipVectorEnv(VectorEnv):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = int(num_envs)
-        self.config = env_config(**dynamics)
-        self.normalized_actions = bool(normalized_actions)
-        scale = self.config["voltage_limit"] if self.normalized_actions else 1.0
-        self._native = _native.NativeVectorEnv(_finite_json(self.config), self.num_envs, 0, scale)
+        config_json, scale = self._configure(normalized_actions, dynamics)
+        self._native = _native.NativeVectorEnv(config_json, self.num_envs, 0, scale)
         self.single_observation_space, self.single_action_space = _spaces(self.config, self.normalized_actions)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None
-        self._sensing = _sensing(self.config)
-        self._seeded = False
         self._all = np.ones(self.num_envs, dtype=np.bool_)
 
     @property
@@ -283,10 +299,7 @@ class SipVectorEnv(VectorEnv):
             raise TypeError("SipVectorEnv.reset takes one int seed (sub-environment i gets seed + i)")
         seed = _check_seed(seed)
         super().reset(seed=seed)
-        if seed is None and not self._seeded:
-            seed = int(self.np_random.integers(0, 2**63))
-        self._seeded = True
-        obs = self._native.reset(seed)
+        obs = self._native.reset(self._native_seed(seed, self.np_random))
         info: dict[str, Any] = {"state": self._native.states, "_state": self._all.copy()} if self._sensing else {}
         return obs, info
 
@@ -300,14 +313,14 @@ class SipVectorEnv(VectorEnv):
         info: dict[str, Any]
         if ended is None:
             info = {"voltage": volts, "_voltage": self._all.copy()}
-            if self._sensing:
-                info["state"], info["_state"] = self._native.states, self._all.copy()
-            return obs, rewards, terminated, truncated, info
-        done, alive, final_obs, volts_alive, volts_final, final_states = ended
-        # As SyncVectorEnv in SAME_STEP mode: an ended lane's info is its reset info (no voltage).
-        info = {"voltage": volts_alive, "_voltage": alive}
+        else:
+            # As SyncVectorEnv in SAME_STEP mode: an ended lane's info is its reset info (no voltage).
+            info = {"voltage": ended[3], "_voltage": ended[1]}
         if self._sensing:
             info["state"], info["_state"] = self._native.states, self._all.copy()
+        if ended is None:
+            return obs, rewards, terminated, truncated, info
+        done, _, final_obs, _, volts_final, final_states = ended
         final_info: dict[str, Any] = {"voltage": volts_final, "_voltage": done}
         if self._sensing:
             final_info["state"], final_info["_state"] = final_states, done
