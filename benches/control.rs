@@ -5,7 +5,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, PolicyController, Sdre};
 use sip_dynamics::{EnvConfig, Params};
 use sip_policy::Policy;
-use sip_train::scenario::{Scenario, ScenarioSettings, run_scenario};
+use sip_train::evaluate::{Scenario, ScenarioSettings, run_scenario};
 use std::hint::black_box;
 
 fn observations() -> Vec<[f64; 4]> {
@@ -58,16 +58,16 @@ fn controllers(c: &mut Criterion) {
     let base = EnvConfig::default();
     g.bench_function("lqr", |b| {
         let mut c = lqr;
-        b.iter(|| run_scenario(&mut c, &base, Scenario::Nominal, &set, None).unwrap())
+        b.iter(|| run_scenario(&mut c, &base, Scenario::Nominal, &set, None, &|| false).unwrap())
     });
     g.bench_function("policy_h64", |b| {
         let mut c = policy();
-        b.iter(|| run_scenario(&mut c, &base, Scenario::Nominal, &set, None).unwrap())
+        b.iter(|| run_scenario(&mut c, &base, Scenario::Nominal, &set, None, &|| false).unwrap())
     });
     g.sample_size(10);
     g.bench_function("sdre", |b| {
         let mut c = Sdre::new(&p, &LqrWeights::QUANSER).unwrap();
-        b.iter(|| run_scenario(&mut c, &base, Scenario::Nominal, &set, None).unwrap())
+        b.iter(|| run_scenario(&mut c, &base, Scenario::Nominal, &set, None, &|| false).unwrap())
     });
     g.finish();
 }

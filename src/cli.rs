@@ -1,7 +1,71 @@
 //! Command-line arguments (clap derive). Each subcommand's arguments are converted into a
-//! validated configuration before anything runs.
+//! validated configuration before anything runs. Names (integrators, presets, scenarios,
+//! controllers, export formats) are parsed into the library's enums here, at the edge, by
+//! [`named`] parsers that list every accepted value in `--help`.
 
+use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
+use sip_dynamics::Integrator;
+use sip_policy::InitScheme;
+use sip_train::Preset;
+use sip_train::evaluate::{Classical, Scenario};
+use sip_train::export::Format;
+
+/// A parser for a library enum from its names: `all` lists the values, `name` gives each one's
+/// spelling (the one used in files and in Python too).
+pub fn named<T: Copy + Send + Sync + 'static>(
+    all: &'static [T],
+    name: fn(T) -> &'static str,
+) -> impl TypedValueParser<Value = T> {
+    PossibleValuesParser::new(all.iter().map(move |v| name(*v))).try_map(move |s: String| {
+        all.iter().copied().find(|v| name(*v) == s).ok_or_else(|| format!("unknown value `{s}`"))
+    })
+}
+
+fn integrators() -> impl TypedValueParser<Value = Integrator> {
+    named(&Integrator::ALL, Integrator::name)
+}
+
+fn presets() -> impl TypedValueParser<Value = Preset> {
+    named(&Preset::ALL, Preset::name)
+}
+
+fn init_schemes() -> impl TypedValueParser<Value = InitScheme> {
+    named(&InitScheme::ALL, InitScheme::name)
+}
+
+fn scenarios() -> impl TypedValueParser<Value = Scenario> {
+    named(&Scenario::ALL, Scenario::name)
+}
+
+fn classical() -> impl TypedValueParser<Value = Classical> {
+    named(&Classical::ALL, Classical::name)
+}
+
+/// An export format, or every one (`all`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FormatChoice {
+    /// One format.
+    One(Format),
+    /// `all`.
+    All,
+}
+
+const FORMAT_CHOICES: [FormatChoice; 6] = [
+    FormatChoice::One(Format::Matlab),
+    FormatChoice::One(Format::C),
+    FormatChoice::One(Format::Rust),
+    FormatChoice::One(Format::Onnx),
+    FormatChoice::One(Format::Csv),
+    FormatChoice::All,
+];
+
+fn formats() -> impl TypedValueParser<Value = FormatChoice> {
+    named(&FORMAT_CHOICES, |c| match c {
+        FormatChoice::One(f) => f.name(),
+        FormatChoice::All => "all",
+    })
+}
 
 /// sip: train, evaluate and deploy neural policies for the Quanser IP02 single inverted
 /// pendulum.
@@ -20,9 +84,9 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// Evaluate a policy on one observation, or write a freshly initialised policy.
     Policy(PolicyArgs),
-    /// Train a policy with Vanilla Policy Gradient (the seed's Algorithm 1).
-    Train(TrainArgs),
-    /// The seed's hyperparameter study: lr x gamma x seeds, in parallel.
+    /// Train a policy with Vanilla Policy Gradient (the paper's Algorithm 1).
+    Train(TrainCommand),
+    /// The paper's hyperparameter study: lr x gamma x seeds, in parallel.
     Sweep(SweepArgs),
     /// Design an LQR for the linearised plant: prints `{"K": [...], "closed_loop_eigenvalues": [...]}`.
     Lqr(LqrArgs),
@@ -36,26 +100,35 @@ pub enum Command {
     Rig(RigArgs),
 }
 
+/// The controller of `sip eval` and `sip deploy`: a weight file's policy or a classical one.
+#[derive(Debug, Args)]
+#[group(required = true, multiple = false)]
+pub struct ControllerArgs {
+    /// Weight file of a trained policy (its mean action is the controller).
+    #[arg(long, value_name = "FILE")]
+    pub weights: Option<String>,
+    /// A classical controller: `lqr` (discrete LQR at the sample period, Quanser's weights),
+    /// `pid`, `sdre`.
+    #[arg(long, value_name = "NAME", value_parser = classical())]
+    pub controller: Option<Classical>,
+}
+
 /// `sip deploy`.
 #[derive(Debug, Args)]
-#[command(group(clap::ArgGroup::new("ctrl").required(true).args(["weights", "controller"])))]
 pub struct DeployArgs {
     /// Serial port of the rig (e.g. /dev/ttyUSB0, or the `PTY` path `sip rig --pty` prints).
     #[arg(long, value_name = "PATH")]
     pub port: String,
-    /// Weight file of a trained policy (mean action).
-    #[arg(long, value_name = "FILE")]
-    pub weights: Option<String>,
-    /// A classical controller: lqr, pid, sdre.
-    #[arg(long, value_name = "NAME")]
-    pub controller: Option<String>,
+    /// The controller.
+    #[command(flatten)]
+    pub controller: ControllerArgs,
     /// Loop rate, Hz (must match the device's).
     #[arg(long, default_value_t = 50, value_name = "HZ")]
     pub rate: u32,
-    /// Run length, s.
+    /// Run length in device time, s.
     #[arg(long, default_value_t = 10.0, value_name = "S")]
     pub duration: f64,
-    /// Write every sample as CSV to FILE.
+    /// Write every sample as CSV to FILE (`-` for stdout).
     #[arg(long, value_name = "FILE")]
     pub log: Option<String>,
     /// Saturation, V (at most 10).
@@ -70,10 +143,10 @@ pub struct DeployArgs {
     /// Pendulum limit, deg.
     #[arg(long, default_value_t = 20.0, value_name = "DEG")]
     pub pendulum_limit: f64,
-    /// Safe stop when no sensor frame arrives for this long, ms.
+    /// Safe stop when no fresh sensor sample arrives for this long, ms (at most 60000).
     #[arg(long, default_value_t = 100, value_name = "MS")]
     pub sensor_timeout_ms: u64,
-    /// Velocity filter cutoff, rad/s.
+    /// Velocity filter cutoff, rad/s (below the Nyquist limit pi * rate).
     #[arg(long, default_value_t = 50.0, value_name = "RAD_S")]
     pub cutoff: f64,
     /// Baud rate (ignored by ptys and USB CDC devices).
@@ -103,7 +176,7 @@ pub struct RigArgs {
     /// Longest run after arming, s.
     #[arg(long, default_value_t = 60.0, value_name = "S")]
     pub duration: f64,
-    /// Device watchdog: 0 V after this long without a fresh command, ms.
+    /// Device watchdog: 0 V after this long without a fresh command, ms (at least one sample).
     #[arg(long, default_value_t = 100, value_name = "MS")]
     pub watchdog_ms: u64,
     /// Initial state `X,ALPHA,XDOT,ALPHADOT` (m, rad, m/s, rad/s).
@@ -113,13 +186,13 @@ pub struct RigArgs {
     #[arg(long, value_name = "RAD_S", allow_hyphen_values = true)]
     pub tap: Option<f64>,
     /// Time of the tap after arming, s.
-    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    #[arg(long, default_value_t = 10.0, value_name = "S", allow_hyphen_values = true)]
     pub tap_time: f64,
     /// Encoder noise before quantisation: `CART_M,PENDULUM_RAD` standard deviations.
     #[arg(long, value_name = "CART_M,PENDULUM_RAD")]
     pub noise: Option<String>,
     /// Motor play (dead-band half-width), V.
-    #[arg(long, default_value_t = 0.0, value_name = "V")]
+    #[arg(long, default_value_t = 0.0, value_name = "V", allow_hyphen_values = true)]
     pub play: f64,
     /// Seed of noise and disturbances.
     #[arg(long, default_value_t = 0)]
@@ -137,15 +210,15 @@ pub struct RigArgs {
     #[arg(long, default_value_t = 0, value_name = "MS")]
     pub delay_ms: u64,
     /// Fault injection: stop sending sensor frames after S seconds (link stays up).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub silent_after: Option<f64>,
     /// Fault injection: hang up the link after S seconds.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub hangup_after: Option<f64>,
     /// How long to wait for the host to connect and arm, s.
     #[arg(long, default_value_t = 30.0, value_name = "S")]
     pub connect_timeout: f64,
-    /// Write the true state at every sample as CSV to FILE.
+    /// Write the true state at every sample as CSV to FILE (`-` for stdout).
     #[arg(long, value_name = "FILE")]
     pub log: Option<String>,
     /// Baud rate of `--port`.
@@ -160,9 +233,9 @@ pub struct ExportArgs {
     #[arg(long, value_name = "FILE")]
     pub weights: String,
     /// matlab, c, rust, onnx, csv or all (repeatable).
-    #[arg(long = "format", value_name = "FORMAT", required = true)]
-    pub formats: Vec<String>,
-    /// Output directory (created if missing; files are written atomically).
+    #[arg(long = "format", value_name = "FORMAT", required = true, value_parser = formats())]
+    pub formats: Vec<FormatChoice>,
+    /// Output directory (created if missing; each file is written atomically).
     #[arg(long, value_name = "DIR")]
     pub out: String,
 }
@@ -186,17 +259,13 @@ pub struct LqrArgs {
 
 /// `sip eval`.
 #[derive(Debug, Args)]
-#[command(group(clap::ArgGroup::new("ctrl").required(true).args(["weights", "controller"])))]
 pub struct EvalArgs {
-    /// Weight file of a trained policy (its mean action is the controller).
-    #[arg(long, value_name = "FILE")]
-    pub weights: Option<String>,
-    /// A classical controller: `lqr` (discrete LQR at h, Quanser's weights), `pid`, `sdre`.
-    #[arg(long, value_name = "NAME")]
-    pub controller: Option<String>,
-    /// Scenario to run (repeatable): nominal, long, tap, noise, play, mismatch, region. Default all.
-    #[arg(long = "scenario", value_name = "NAME")]
-    pub scenarios: Vec<String>,
+    /// The controller.
+    #[command(flatten)]
+    pub controller: ControllerArgs,
+    /// Scenario to run (repeatable). Default all.
+    #[arg(long = "scenario", value_name = "NAME", value_parser = scenarios())]
+    pub scenarios: Vec<Scenario>,
     /// Episodes per scenario.
     #[arg(long, default_value_t = 20, value_name = "N")]
     pub episodes: u32,
@@ -206,10 +275,10 @@ pub struct EvalArgs {
     /// Pendulum tap of the `tap` scenario, rad/s.
     #[arg(long, default_value_t = 0.5, value_name = "RAD_S", allow_hyphen_values = true)]
     pub tap: f64,
-    /// Write the report as JSON to FILE.
+    /// Write the report as JSON to FILE (`-` for stdout).
     #[arg(long, value_name = "FILE")]
     pub json: Option<String>,
-    /// Write one episode per scenario as `<scenario>.svg` (the seed's figure layout) into DIR.
+    /// Write one episode per scenario as `<scenario>.svg` (the paper's figure layout) into DIR.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<String>,
 }
@@ -230,12 +299,12 @@ pub struct PolicyArgs {
     #[arg(long, default_value_t = 64, requires = "init")]
     pub hidden: usize,
     /// Initialisation scheme of the fresh policy.
-    #[arg(long, default_value = "glorot", value_parser = ["glorot", "pytorch"], requires = "init")]
-    pub init_scheme: String,
-    /// Mean output scale of the fresh policy, V (1 = the seed's raw output).
+    #[arg(long, default_value = "glorot", value_parser = init_schemes(), requires = "init")]
+    pub init_scheme: InitScheme,
+    /// Mean output scale of the fresh policy, V (1 = the paper's raw output).
     #[arg(long, default_value_t = 1.0, requires = "init")]
     pub mean_scale: f64,
-    /// Std output scale of the fresh policy, V (1 = the seed's raw output).
+    /// Std output scale of the fresh policy, V (1 = the paper's raw output).
     #[arg(long, default_value_t = 1.0, requires = "init")]
     pub std_scale: f64,
 }
@@ -254,32 +323,26 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "N")]
     pub steps: Option<u64>,
     /// Integration scheme.
-    #[arg(long, default_value = "semi-implicit", value_parser = ["semi-implicit", "explicit", "rk4"])]
-    pub integrator: String,
-    /// Step size h, s.
-    #[arg(long, default_value_t = 0.02, value_name = "H")]
+    #[arg(long, default_value = "semi-implicit", value_parser = integrators())]
+    pub integrator: Integrator,
+    /// Step size h, s (at most 1).
+    #[arg(long, default_value_t = 0.02, value_name = "H", allow_hyphen_values = true)]
     pub dt: f64,
     /// Keep going after the pendulum falls or the cart leaves the track.
     #[arg(long)]
     pub no_termination: bool,
 }
 
-/// `sip train` / `train`: every training setting as a flag (overrides `--config`, which
-/// overrides `--preset`).
+/// The training settings as flags (override `--config`, which overrides `--preset`). Shared by
+/// `sip train`, the `train` binary and `sip sweep`.
 #[derive(Debug, Args, Default)]
 pub struct TrainArgs {
-    /// Starting point: `default` (sip's tuned settings) or `paper` (the seed's literal reading).
-    #[arg(long, value_parser = ["default", "paper"])]
-    pub preset: Option<String>,
+    /// Starting point: `default` (sip's tuned settings) or `paper` (the paper's literal reading).
+    #[arg(long, value_parser = presets())]
+    pub preset: Option<Preset>,
     /// TOML file with any of the settings below (snake_case names, as in the run's config.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<String>,
-    /// Output directory (default `runs/seed-<SEED>`).
-    #[arg(long, value_name = "DIR")]
-    pub out: Option<String>,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
     /// Run seed.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -307,9 +370,9 @@ pub struct TrainArgs {
     /// Hidden units.
     #[arg(long)]
     pub hidden: Option<usize>,
-    /// Initialisation: glorot or pytorch.
-    #[arg(long, value_parser = ["glorot", "pytorch"])]
-    pub init: Option<String>,
+    /// Initialisation scheme.
+    #[arg(long, value_parser = init_schemes())]
+    pub init: Option<InitScheme>,
     /// Observation scale `K1,K2,K3,K4`.
     #[arg(long, value_name = "K1,K2,K3,K4", allow_hyphen_values = true)]
     pub obs_scale: Option<String>,
@@ -337,9 +400,9 @@ pub struct TrainArgs {
     /// Initial-state box, upper corner.
     #[arg(long, allow_hyphen_values = true)]
     pub reset_high: Option<String>,
-    /// Integrator: semi-implicit, explicit or rk4.
-    #[arg(long, value_parser = ["semi-implicit", "explicit", "rk4"])]
-    pub integrator: Option<String>,
+    /// Integration scheme of the plant.
+    #[arg(long, value_parser = integrators())]
+    pub integrator: Option<Integrator>,
     /// Episodes of the balance test after training.
     #[arg(long)]
     pub eval_episodes: Option<u32>,
@@ -351,13 +414,27 @@ pub struct TrainArgs {
     pub tap_alpha_dot: Option<f64>,
 }
 
+/// `sip train` / `train`.
+#[derive(Debug, Args, Default)]
+pub struct TrainCommand {
+    /// Output directory (default `runs/seed-<SEED>`); replaced as a whole when the run ends.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// The settings.
+    #[command(flatten)]
+    pub settings: TrainArgs,
+}
+
 /// `sip sweep`.
 #[derive(Debug, Args)]
 pub struct SweepArgs {
-    /// Learning rates, comma-separated.
+    /// Learning rates, comma-separated (instead of `--lr`).
     #[arg(long, default_value = "0.001,0.003,0.01,0.03")]
     pub lrs: String,
-    /// Discount factors, comma-separated.
+    /// Discount factors, comma-separated (instead of `--gamma`).
     #[arg(long, default_value = "0.9,0.95,0.99,0.995")]
     pub gammas: String,
     /// Seeds per cell (seed, seed+1, ...).
@@ -366,7 +443,14 @@ pub struct SweepArgs {
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Every other training setting.
+    /// Output directory (default `runs/sweep`); replaced as a whole when the sweep ends.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Every other training setting (`--lr`, `--gamma` and the post-training test flags do not
+    /// apply to a sweep).
     #[command(flatten)]
     pub train: TrainArgs,
 }

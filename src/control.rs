@@ -1,43 +1,31 @@
 //! `sip lqr` and `sip eval`: the classical controllers and the evaluation scenarios.
 
-use crate::cli::{EvalArgs, LqrArgs};
-use crate::{CmdResult, Failure, parse_floats, usage};
+use crate::cli::{ControllerArgs, EvalArgs, LqrArgs};
+use crate::{CmdResult, Flag, parse_floats, signals, usage};
 use serde_json::json;
-use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, PolicyController, Sdre, lqr};
+use sip_control::{LqrDesign, LqrWeights, lqr};
 use sip_dynamics::{EnvConfig, Params};
-use sip_policy::file::{RUNTIME_HIDDEN_SIZES, Weights, with_policy};
+use sip_policy::file::Weights;
+use sip_train::evaluate::{
+    BoxedController, Scenario, ScenarioReport, ScenarioSettings, policy_controller, run_scenario,
+};
+use sip_train::output::{self, PendingFile};
 use sip_train::report::rollout_svg;
-use sip_train::scenario::{Scenario, ScenarioReport, ScenarioSettings, run_scenario};
 use std::io::Write;
-use std::path::Path;
+use std::sync::atomic::Ordering;
 use std::time::Instant;
 
-/// The names `--controller` accepts.
-pub const CONTROLLERS: [&str; 3] = ["lqr", "pid", "sdre"];
-
-/// A boxed controller.
-pub type BoxedController = Box<dyn Controller + Send>;
-
-/// Build a classical controller by name for `params` at sample period `dt`: `lqr` (DARE on the
-/// zero-order-hold model at `dt`, Quanser's weights), `pid` (default gains), `sdre` (Quanser's
-/// weights).
-pub fn classical(name: &str, params: &Params, dt: f64) -> CmdResult<BoxedController> {
-    let design_err = |e: sip_control::RiccatiError| Failure::Runtime(anyhow::anyhow!("{name}: {e}"));
-    Ok(match name {
-        "lqr" => Box::new(Lqr::new(params, &LqrWeights::QUANSER, LqrDesign::Discrete { dt }).map_err(design_err)?),
-        "pid" => Box::new(
-            Pid::new(PidGains::default(), dt).map_err(|f| Failure::Runtime(anyhow::anyhow!("pid: invalid `{f}`")))?,
-        ),
-        "sdre" => Box::new(Sdre::new(params, &LqrWeights::QUANSER).map_err(design_err)?),
-        _ => return Err(usage(format!("--controller: unknown `{name}` (expected one of {})", CONTROLLERS.join(", ")))),
-    })
-}
-
-/// The trained policy of a weight file as a controller (mean action, f32 inference).
-pub fn policy_controller(path: &str) -> CmdResult<BoxedController> {
-    let w = Weights::load(path).map_err(|e| usage(format!("--weights: {e}")))?;
-    with_policy!(&w, p => Box::new(PolicyController::new(p)) as BoxedController)
-        .map_err(|_| usage(format!("--weights: hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}", w.hidden())))
+/// The controller of `--weights FILE` or `--controller NAME`, sampled every `dt` seconds, and
+/// its label for reports.
+pub fn controller(args: &ControllerArgs, params: &Params, dt: f64) -> CmdResult<(BoxedController, String)> {
+    match (&args.weights, args.controller) {
+        (Some(path), None) => {
+            let w = Weights::load(path).flag("--weights")?;
+            Ok((policy_controller(&w).flag("--weights")?, format!("policy {path}")))
+        }
+        (None, Some(c)) => Ok((c.build(params, dt, &LqrWeights::QUANSER)?, c.name().to_string())),
+        _ => Err(usage("give exactly one of --weights FILE or --controller NAME")),
+    }
 }
 
 /// Run `sip lqr`.
@@ -64,7 +52,8 @@ pub fn lqr(args: LqrArgs, out: &mut dyn Write) -> CmdResult {
         "q": q,
         "r": args.r,
     });
-    writeln!(out, "{line}").map_err(|e| Failure::Runtime(e.into()))
+    writeln!(out, "{line}")?;
+    Ok(())
 }
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
@@ -101,60 +90,59 @@ pub fn table(reports: &[ScenarioReport]) -> String {
 /// Run `sip eval`.
 pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let base = EnvConfig::default();
-    let scenarios: Vec<Scenario> = if args.scenarios.is_empty() {
-        Scenario::ALL.to_vec()
-    } else {
-        let mut v = Vec::new();
-        for name in &args.scenarios {
-            let s = Scenario::from_name(name).ok_or_else(|| {
-                let all: Vec<&str> = Scenario::ALL.iter().map(|s| s.name()).collect();
-                usage(format!("--scenario: unknown `{name}` (expected one of {})", all.join(", ")))
-            })?;
-            if !v.contains(&s) {
-                v.push(s);
-            }
+    let mut scenarios: Vec<Scenario> = Vec::new();
+    for s in if args.scenarios.is_empty() { Scenario::ALL.to_vec() } else { args.scenarios.clone() } {
+        if !scenarios.contains(&s) {
+            scenarios.push(s);
         }
-        v
-    };
+    }
     let settings =
         ScenarioSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
-    settings.validate().map_err(|e| usage(format!("--episodes/--tap: {e}")))?;
-    let (mut ctrl, label) = match (&args.weights, &args.controller) {
-        (Some(path), None) => (policy_controller(path)?, format!("policy {path}")),
-        (None, Some(name)) => (classical(name, &base.params, base.dt)?, name.clone()),
-        _ => return Err(usage("give exactly one of --weights FILE or --controller NAME")),
+    settings.validate().flag("--episodes/--tap")?;
+    let (mut ctrl, label) = controller(&args.controller, &base.params, base.dt)?;
+    // Destinations are checked before the work starts.
+    let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
+    let plot_dir = match &args.plot {
+        Some(d) => {
+            std::fs::create_dir_all(d).flag(&format!("--plot {d}"))?;
+            Some(std::path::PathBuf::from(d))
+        }
+        None => None,
     };
-    if let Some(dir) = &args.plot {
-        std::fs::create_dir_all(dir).map_err(|e| Failure::Runtime(anyhow::anyhow!("--plot {dir}: {e}")))?;
-    }
+    let stop = signals::stop_flag();
+    let interrupted = || stop.load(Ordering::SeqCst);
     let started = Instant::now();
     let mut reports = Vec::new();
     let mut trace = Vec::new();
     for s in &scenarios {
-        let tr = args.plot.as_ref().map(|_| &mut trace);
-        let r = run_scenario(&mut ctrl, &base, *s, &settings, tr).map_err(|e| Failure::Runtime(e.into()))?;
-        if let Some(dir) = &args.plot {
-            let svg = rollout_svg(&[(s.name(), &trace)]).map_err(|e| Failure::Runtime(e.into()))?;
-            sip_train::report::write_file(Path::new(dir), &format!("{}.svg", s.name()), svg.as_bytes())
-                .map_err(|e| Failure::Runtime(e.into()))?;
+        let tr = plot_dir.as_ref().map(|_| &mut trace);
+        let r = run_scenario(&mut *ctrl, &base, *s, &settings, tr, &interrupted)?;
+        if let Some(dir) = &plot_dir {
+            output::write(dir.join(format!("{}.svg", s.name())), rollout_svg(&[(s.name(), &trace)])?.as_bytes())?;
         }
+        let complete = r.complete;
         reports.push(r);
+        if !complete {
+            break;
+        }
     }
     let secs = started.elapsed().as_secs_f64();
     let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
-    let io = |e: std::io::Error| Failure::Runtime(e.into());
-    writeln!(out, "controller: {label}; seed {}; {episodes} episodes in {secs:.2} s", args.seed).map_err(io)?;
-    write!(out, "{}", table(&reports)).map_err(io)?;
-    if let Some(path) = &args.json {
+    writeln!(out, "controller: {label}; seed {}; {episodes} episodes in {secs:.2} s", args.seed)?;
+    write!(out, "{}", table(&reports))?;
+    let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
+    if let Some(f) = json_file {
         let doc = json!({
             "controller": label,
             "settings": settings,
             "scenarios": reports,
+            "complete": complete,
             "wall_seconds": secs,
         });
-        let text = serde_json::to_string_pretty(&doc).map_err(|e| Failure::Runtime(e.into()))? + "\n";
-        sip_policy::file::write_atomic(Path::new(path), text.as_bytes())
-            .map_err(|e| Failure::Runtime(anyhow::anyhow!("--json {path}: {e}")))?;
+        f.write((serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
+    }
+    if !complete {
+        return Err(crate::Failure::Interrupted);
     }
     Ok(())
 }

@@ -1,11 +1,16 @@
 //! The `sip` command-line tool: argument parsing (clap) and the conversion of flags into the
 //! validated configurations that the library crates consume. Libraries never see clap.
+//!
+//! Errors take one path: every library error converts into a [`Failure`] (so `?` works at the
+//! edge), with the exit status decided by what kind of error it is (bad input: 2; a failed run:
+//! 1); [`Flag::flag`] prefixes the flag a bad value came from.
 
 pub mod cli;
 pub mod control;
 pub mod export;
 pub mod hil;
 pub mod policy;
+pub mod signals;
 pub mod simulate;
 pub mod train;
 
@@ -14,11 +19,11 @@ use std::fmt;
 /// A command's failure, carrying the process exit status.
 #[derive(Debug)]
 pub enum Failure {
-    /// Bad input: flags, files, numbers (exit status 2).
+    /// Bad input: flags, files, numbers, destinations (exit status 2).
     Usage(anyhow::Error),
     /// The command ran and failed (exit status 1).
     Runtime(anyhow::Error),
-    /// Stopped by Ctrl-C after writing what it had (exit status 130).
+    /// Stopped by a signal (SIGINT, SIGTERM, SIGHUP) after writing what it had (exit status 130).
     Interrupted,
 }
 
@@ -42,9 +47,60 @@ impl fmt::Display for Failure {
     }
 }
 
-/// Shorthand for a usage error with a message.
+/// A usage error (exit status 2) with a message.
 pub fn usage(msg: impl fmt::Display) -> Failure {
     Failure::Usage(anyhow::anyhow!("{msg}"))
+}
+
+/// A runtime error (exit status 1) with a message.
+pub fn runtime(msg: impl fmt::Display) -> Failure {
+    Failure::Runtime(anyhow::anyhow!("{msg}"))
+}
+
+impl From<sip_train::Error> for Failure {
+    fn from(e: sip_train::Error) -> Self {
+        use sip_train::Error as E;
+        match e {
+            E::Config { .. } | E::Dynamics(_) | E::Weights(_) | E::Output { .. } => Failure::Usage(e.into()),
+            _ => Failure::Runtime(e.into()),
+        }
+    }
+}
+
+impl From<sip_policy::file::FileError> for Failure {
+    fn from(e: sip_policy::file::FileError) -> Self {
+        Failure::Usage(e.into())
+    }
+}
+
+impl From<sip_dynamics::Error> for Failure {
+    fn from(e: sip_dynamics::Error) -> Self {
+        Failure::Usage(e.into())
+    }
+}
+
+impl From<std::io::Error> for Failure {
+    fn from(e: std::io::Error) -> Self {
+        Failure::Runtime(e.into())
+    }
+}
+
+impl From<serde_json::Error> for Failure {
+    fn from(e: serde_json::Error) -> Self {
+        Failure::Runtime(e.into())
+    }
+}
+
+/// Name the flag a bad value came from: `--weights: field W1[3][2]: ...` (exit status 2).
+pub trait Flag<T> {
+    /// A usage error prefixed with `flag`.
+    fn flag(self, flag: &str) -> CmdResult<T>;
+}
+
+impl<T, E: fmt::Display> Flag<T> for Result<T, E> {
+    fn flag(self, flag: &str) -> CmdResult<T> {
+        self.map_err(|e| usage(format!("{flag}: {e}")))
+    }
 }
 
 /// Result of a command.
@@ -65,6 +121,19 @@ pub fn parse_floats<const N: usize>(flag: &str, s: &str) -> CmdResult<[f64; N]> 
         out[i] = v;
     }
     Ok(out)
+}
+
+/// Parse a comma-separated list of finite numbers (at least one) for flag `flag`.
+pub fn parse_list(flag: &str, s: &str) -> CmdResult<Vec<f64>> {
+    s.split(',')
+        .map(|p| {
+            let p = p.trim();
+            p.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| usage(format!("{flag}: `{p}` is not a number")))
+        })
+        .collect()
 }
 
 /// Run the parsed command line, writing results to `out`.

@@ -1,11 +1,12 @@
 //! `sip policy`: query a weight file, or write a fresh one.
 
 use crate::cli::PolicyArgs;
-use crate::{CmdResult, Failure, parse_floats, usage};
+use crate::{CmdResult, Flag, parse_floats, usage};
 use rand::SeedableRng;
+use sip_policy::Scaling;
 use sip_policy::file::{RUNTIME_HIDDEN_SIZES, Weights};
 use sip_policy::train::TrainPolicy;
-use sip_policy::{InitScheme, Scaling};
+use sip_train::output;
 use std::io::Write;
 
 /// Run `sip policy`.
@@ -13,28 +14,32 @@ pub fn run(args: PolicyArgs, out: &mut dyn Write) -> CmdResult {
     match (&args.obs, args.init) {
         (Some(obs), None) => {
             let obs = parse_floats::<4>("--obs", obs)?;
-            let w = Weights::load(&args.weights).map_err(|e| usage(format!("--weights: {e}")))?;
+            if obs.iter().any(|v| !(*v as f32).is_finite()) {
+                return Err(usage("--obs: beyond the f32 range of the inference"));
+            }
+            let w = Weights::load(&args.weights).flag("--weights")?;
             let (mean, std) = w.distribution_f32(obs.map(|v| v as f32)).map_err(|_| {
                 usage(format!("--weights: hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}", w.hidden()))
             })?;
             let line = serde_json::json!({"mean": mean as f64, "std": std as f64});
-            writeln!(out, "{line}").map_err(|e| Failure::Runtime(e.into()))
+            writeln!(out, "{line}")?;
+            Ok(())
         }
         (None, Some(seed)) => {
             if !RUNTIME_HIDDEN_SIZES.contains(&args.hidden) {
                 return Err(usage(format!("--hidden: must be one of {RUNTIME_HIDDEN_SIZES:?}")));
             }
-            let scheme = InitScheme::from_name(&args.init_scheme)
-                .ok_or_else(|| usage(format!("--init-scheme: unknown `{}`", args.init_scheme)))?;
             let scaling = Scaling { mean_scale: args.mean_scale, std_scale: args.std_scale, ..Scaling::paper() };
             if !scaling.is_valid() {
                 return Err(usage("--mean-scale/--std-scale: must be finite and > 0"));
             }
+            let file = output::PendingFile::new(&args.weights).flag("--weights")?;
             let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-            let p = TrainPolicy::init(args.hidden, scheme, scaling, &mut rng);
+            let p = TrainPolicy::init(args.hidden, args.init_scheme, scaling, &mut rng);
             let mut w = Weights::from_train(&p);
-            w.metadata.insert("init".into(), serde_json::json!({"seed": seed, "scheme": scheme.name()}));
-            w.save(&args.weights).map_err(|e| Failure::Runtime(e.into()))
+            w.metadata.insert("init".into(), serde_json::json!({"seed": seed, "scheme": args.init_scheme.name()}));
+            file.write(w.to_json().as_bytes())?;
+            Ok(())
         }
         _ => Err(usage("give exactly one of --obs X,ALPHA,XDOT,ALPHADOT or --init SEED")),
     }

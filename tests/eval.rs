@@ -105,8 +105,8 @@ fn eval_of_a_policy_file_and_bad_input() {
     std::fs::write(dir.path().join("bad.json"), "{\"w1\": 3}").unwrap();
     let bad = dir.path().join("bad.json");
     for (args, needle) in [
-        (vec!["eval", "--controller", "mpc"], "unknown `mpc`"),
-        (vec!["eval", "--controller", "lqr", "--scenario", "windy"], "unknown `windy`"),
+        (vec!["eval", "--controller", "mpc"], "invalid value 'mpc'"),
+        (vec!["eval", "--controller", "lqr", "--scenario", "windy"], "invalid value 'windy'"),
         (vec!["eval", "--controller", "lqr", "--episodes", "0"], "episodes"),
         (vec!["eval", "--weights", "/nonexistent/p.json"], "--weights"),
         (vec!["eval", "--weights", bad.to_str().unwrap()], "--weights"),

@@ -198,7 +198,7 @@ fn export_bad_input() {
     for (args, needle) in [
         (vec!["export", "--weights", bad.to_str().unwrap(), "--format", "c", "--out", o], "--weights"),
         (vec!["export", "--weights", "/nonexistent.json", "--format", "c", "--out", o], "--weights"),
-        (vec!["export", "--weights", FIXTURE, "--format", "simulink", "--out", o], "unknown `simulink`"),
+        (vec!["export", "--weights", FIXTURE, "--format", "simulink", "--out", o], "invalid value 'simulink'"),
         (
             vec!["export", "--weights", FIXTURE, "--format", "c", "--out", blocker.join("sub").to_str().unwrap()],
             "--out",

@@ -51,7 +51,7 @@ fn trained_policy(dir: &std::path::Path) -> String {
     let out = sip_train::train(&sip_train::TrainConfig::default(), &stop, &mut |_| {}).unwrap();
     assert!(out.success);
     let path = dir.join("policy.json");
-    sip_policy::file::Weights::from_train(&out.policy).save(&path).unwrap();
+    std::fs::write(&path, sip_policy::file::Weights::from_train(&out.policy).to_json()).unwrap();
     path.to_str().unwrap().to_string()
 }
 
@@ -76,7 +76,7 @@ fn trained_policy_balances_the_virtual_rig_for_10_s() {
             && lat["p99"].as_u64().unwrap() <= lat["max"].as_u64().unwrap()
     );
     let rs = r.finish();
-    assert_eq!(rs["outcome"], "stopped by host");
+    assert_eq!(rs["outcome"], "stopped_by_host");
     assert_eq!(rs["commands"], 500);
     // The rig's true state agrees: the pole stayed up.
     assert!(rs["max_abs_alpha_deg"].as_f64().unwrap() < 5.0);
@@ -115,9 +115,9 @@ fn a_hang_up_stops_the_host_safely() {
     let r = rig(&["--hangup-after", "0.5"]);
     let (code, s, err) = deploy(&r.pty, &["--controller", "lqr", "--duration", "5", "--sensor-timeout-ms", "1000"]);
     assert_ne!(code, Some(0));
-    assert_eq!((s["outcome"].as_str(), s["reason"].as_str()), (Some("fault"), Some("link lost")), "{s}");
-    assert!(err.contains("link lost"));
-    assert_eq!(r.finish()["outcome"], "hung up");
+    assert_eq!((s["outcome"].as_str(), s["reason"].as_str()), (Some("fault"), Some("link_lost")), "{s}");
+    assert!(err.contains("link to the device was lost"));
+    assert_eq!(r.finish()["outcome"], "hung_up");
 }
 
 #[test]
@@ -125,10 +125,10 @@ fn a_silent_device_stops_the_host_safely() {
     let r = rig(&["--silent-after", "0.5", "--duration", "3"]);
     let (code, s, _) = deploy(&r.pty, &["--controller", "lqr", "--duration", "5"]);
     assert_ne!(code, Some(0));
-    assert_eq!((s["outcome"].as_str(), s["reason"].as_str()), (Some("fault"), Some("sensor timeout")), "{s}");
+    assert_eq!((s["outcome"].as_str(), s["reason"].as_str()), (Some("fault"), Some("sensor_timeout")), "{s}");
     let steps = s["steps"].as_u64().unwrap();
     assert!((20..=30).contains(&steps), "{steps}");
-    assert_eq!(r.finish()["outcome"], "stopped by host", "the host's stop reached the rig");
+    assert_eq!(r.finish()["outcome"], "stopped_by_host", "the host's stop reached the rig");
 }
 
 #[test]
@@ -136,7 +136,7 @@ fn the_cart_soft_limit_latches_a_stop() {
     let r = rig(&["--fast", "--initial", "0.05,0,0.6,0"]);
     let (code, s, _) = deploy(&r.pty, &["--controller", "lqr", "--duration", "5", "--cart-limit", "0.08"]);
     assert_ne!(code, Some(0));
-    assert_eq!((s["outcome"].as_str(), s["reason"].as_str()), (Some("stopped"), Some("cart soft limit")), "{s}");
+    assert_eq!((s["outcome"].as_str(), s["reason"].as_str()), (Some("stopped"), Some("cart_limit")), "{s}");
     let rs = r.finish();
     assert_eq!(rs["final_volts"], 0.0);
 }
@@ -168,7 +168,7 @@ fn bad_input_to_deploy_and_rig() {
     };
     assert_eq!(code, Some(2));
     for (args, needle) in [
-        (vec!["deploy", "--port", "/dev/null", "--controller", "mpc"], "unknown `mpc`"),
+        (vec!["deploy", "--port", "/dev/null", "--controller", "mpc"], "invalid value 'mpc'"),
         (vec!["deploy", "--port", "/dev/null", "--controller", "lqr", "--max-volts", "12"], "max_volts"),
         (vec!["deploy", "--port", "/dev/null"], "required"),
         (vec!["rig", "--pty", "--rate", "0"], "--rate"),

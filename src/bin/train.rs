@@ -1,13 +1,13 @@
 //! `train`: the same as `sip train` (the project's main job).
 use clap::Parser;
 
-/// Train a policy that balances the IP02 pendulum (Vanilla Policy Gradient, the seed's
+/// Train a policy that balances the IP02 pendulum (Vanilla Policy Gradient, the paper's
 /// Algorithm 1). Same flags as `sip train`.
 #[derive(Debug, Parser)]
 #[command(name = "train", version, about)]
 struct Args {
     #[command(flatten)]
-    train: sip::cli::TrainArgs,
+    train: sip::cli::TrainCommand,
 }
 
 fn main() {

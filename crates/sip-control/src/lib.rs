@@ -1,11 +1,11 @@
 //! # sip-control: controllers for the IP02 pendulum behind one interface
 //!
-//! The seed's literature review names PID, LQR and SDRE as the controllers that balance real
+//! The paper's literature review names PID, LQR and SDRE as the controllers that balance real
 //! pendulums; this crate puts them beside the trained policy behind one trait, [`Controller`]
 //! (observation -> volts, once per sample), which the evaluation (`sip eval`) and the real-time
 //! loop (`sip deploy`) drive.
 //!
-//! * [`Lqr`]: `u = -K s` from the linearisation of the seed's Eq. (EOM) ([`sip_dynamics::linearize`]),
+//! * [`Lqr`]: `u = -K s` from the linearisation of the paper's Eq. (EOM) ([`sip_dynamics::linearize`]),
 //!   continuous-time (CARE) or discrete-time at the sample period (DARE on the zero-order-hold
 //!   model); solvers in [`riccati`].
 //! * [`Pid`]: PID on the pendulum angle with a PD outer loop on the cart position, filtered

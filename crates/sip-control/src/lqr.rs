@@ -44,7 +44,7 @@ pub enum LqrDesign {
     /// DARE on the zero-order-hold model at sample period `dt` (s): the optimal gain for a
     /// controller that holds its command over each sample, `K = (R + B_d^T X B_d)^-1 B_d^T X A_d`.
     Discrete {
-        /// Sample period, s (the plant's h = 0.02 s in the seed).
+        /// Sample period, s (the plant's h = 0.02 s in the paper).
         dt: f64,
     },
 }

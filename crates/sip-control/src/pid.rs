@@ -6,7 +6,7 @@
 //! inner (PID on the angle): e = alpha_ref - alpha
 //!                           u = kp_a e + ki_a int(e) - kd_a alpha_dot_f
 //! ```
-//! With the seed's signs (`alpha` counter-clockwise positive, positive volts push the cart to
+//! With the paper's signs (`alpha` counter-clockwise positive, positive volts push the cart to
 //! `+x`) a pendulum leaning to `+alpha` is caught by driving the cart to `-x`, hence
 //! `u = -kp_a alpha + ...`; all default gains are positive. To bring the cart back to the centre
 //! the pendulum must first lean towards it, so the outer loop sets the angle the inner loop
@@ -14,7 +14,8 @@
 //! derivative kick from the outer loop) and both derivatives are
 //! computed from the **positions only**, as a rig's PID would from its encoders: the filtered
 //! derivative `wc s / (s + wc)` discretised by Tustin at the sample period (unit gain at low
-//! frequency; the zero-order-hold form overstates velocity by ~58 % at 50 Hz, REFERENCE.md).
+//! frequency; the zero-order-hold form overstates velocity by ~58 % at 50 Hz; see
+//! `docs/reference.md`).
 //!
 //! Anti-windup by conditional integration: the integrator holds while the unsaturated command is
 //! beyond `u_max` and the error would drive it further out, and it is clamped to

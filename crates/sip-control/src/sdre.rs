@@ -1,6 +1,6 @@
 //! State-dependent Riccati equation (SDRE) control.
 //!
-//! Eq. (EOM) of the seed is written exactly as `s_dot = A(s) s + B(s) V` with
+//! Eq. (EOM) of the paper is written exactly as `s_dot = A(s) s + B(s) V` with
 //! ```text
 //! A(s) = [[0, 0,                      1,              0                                  ],
 //!         [0, 0,                      0,              1                                  ],
@@ -13,7 +13,7 @@
 //! factorisation is not unique (the `a_dot^2` terms could be split differently); this one keeps
 //! `A(s)` bounded on the whole admissible range.
 //!
-//! The seed notes that SDRE is expensive: one 8x8 matrix-sign iteration per sample (see the
+//! The paper notes that SDRE is expensive: one 8x8 matrix-sign iteration per sample (see the
 //! benchmarks for the cost per call). Where the CARE has no stabilising solution at some state,
 //! the controller keeps the last good gain (the fallback is counted).
 

@@ -10,7 +10,7 @@ use crate::{Error, Result};
 #[cfg_attr(feature = "serde", serde(rename_all = "kebab-case", tag = "kind"))]
 pub enum Tap {
     /// An impulse on the pendulum: its angular velocity jumps by `delta_alpha_dot` (rad/s) at the
-    /// start of the step that begins at `time` (s, rounded to the nearest step). The seed's
+    /// start of the step that begins at `time` (s, rounded to the nearest step). The paper's
     /// "gentle tap" is of the order of 0.5-1 rad/s.
     Pendulum {
         /// Time after reset, s.

@@ -10,17 +10,17 @@ use crate::{Error, Result, SipRng};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 
-/// 12 degrees in radians, the seed's pendulum failure limit.
+/// 12 degrees in radians, the paper's pendulum failure limit.
 pub const ALPHA_LIMIT_12_DEG: f64 = 12.0 * core::f64::consts::PI / 180.0;
 
-/// Everything that defines an environment. `Default` is the seed's setting: appendix parameters,
+/// Everything that defines an environment. `Default` is the paper's setting: appendix parameters,
 /// semi-implicit Euler at h = 1/50 s, +-10 V, failure at |x| > 0.4 m or |alpha| > 12 deg, 500-step
 /// episodes, reset from U(-0.05, 0.05) in all four states, no sensor or disturbance model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct EnvConfig {
-    /// Physical parameters. Default: the seed's appendix table.
+    /// Physical parameters. Default: the paper's appendix table.
     pub params: Params,
     /// Integration scheme. Default [`Integrator::SemiImplicitEuler`].
     pub integrator: Integrator,
@@ -90,7 +90,7 @@ impl EnvConfig {
                 return Err(InvalidConfig { field: "reset_low/reset_high" });
             }
         }
-        // The initial state must lie strictly inside the failure limits (the seed's Algorithm 1:
+        // The initial state must lie strictly inside the failure limits (the paper's Algorithm 1:
         // "initialize state so |x| < 0.4 and |theta| < 12 deg").
         let inside = |lo: f64, hi: f64, lim: f64| abs(lo) < lim && abs(hi) < lim;
         if !inside(self.reset_low[0], self.reset_high[0], self.x_limit) {
@@ -119,7 +119,7 @@ pub struct Step {
     pub obs: State,
     /// The true state after the step.
     pub state: State,
-    /// 1 for a step that survives, 0 for the step that fails (the seed sets `r_{t+1} = 1` only
+    /// 1 for a step that survives, 0 for the step that fails (the paper sets `r_{t+1} = 1` only
     /// when the pole stays up and the cart on the track).
     pub reward: f64,
     /// The pole fell or the cart left the track (|alpha| > alpha_limit or |x| > x_limit), or the
@@ -215,7 +215,7 @@ pub(crate) fn draw_initial(cfg: &EnvConfig, rng: &mut SipRng) -> State {
 /// a finite track. The motor voltage moves the cart; the goal is to keep the pendulum upright
 /// without running the cart off the track. Dynamics are the equations of motion with motor
 /// electrodynamics and viscous damping of Bates, *A Hybrid Approach for Reinforcement Learning
-/// Using Virtual Policy Gradient for Balancing an Inverted Pendulum* (the seed paper, Eq. EOM,
+/// Using Virtual Policy Gradient for Balancing an Inverted Pendulum* (the paper, Eq. EOM,
 /// after Quanser and its reference \[Emi\]), with the appendix parameter table
 /// ([`Params::default`]), integrated by semi-implicit Euler at h = 1/50 s ([`Integrator`]).
 ///

@@ -1,4 +1,4 @@
-//! The seed's equations of motion (Eq. EOM), their linearisation at the upright equilibrium and
+//! The paper's equations of motion (Eq. EOM), their linearisation at the upright equilibrium and
 //! the energy of the frictionless plant.
 
 use crate::math::sin_cos;
@@ -61,7 +61,7 @@ impl From<State> for [f64; 4] {
     }
 }
 
-/// Accelerations `(x_ddot, alpha_ddot)` of the seed's Eq. (EOM) from the precomputed
+/// Accelerations `(x_ddot, alpha_ddot)` of the paper's Eq. (EOM) from the precomputed
 /// coefficients, with motor voltage `volts` (V) and an external horizontal force on the cart
 /// `force` (N, zero except during a cart tap).
 ///
@@ -86,7 +86,7 @@ pub fn accel_with(c: &Coeffs, x_dot: f64, alpha: f64, alpha_dot: f64, volts: f64
     (xdd, add)
 }
 
-/// Accelerations `(x_ddot [m/s^2], alpha_ddot [rad/s^2])` of the seed's Eq. (EOM) at `state`
+/// Accelerations `(x_ddot [m/s^2], alpha_ddot [rad/s^2])` of the paper's Eq. (EOM) at `state`
 /// with motor voltage `volts` (V, not clipped here). Convenience form that derives the
 /// coefficients from `params` on each call; hot loops use [`accel_with`].
 pub fn accelerations(params: &Params, state: &State, volts: f64) -> (f64, f64) {

@@ -1,12 +1,12 @@
 //! Time integration of Eq. (EOM) over one control period with the voltage held constant
 //! (zero-order hold).
 //!
-//! ## The seed's update scheme and its ambiguity
-//! The seed says it uses "a modified version of semi-implicit Euler's method, which almost
+//! ## The paper's update scheme and its ambiguity
+//! The paper says it uses "a modified version of semi-implicit Euler's method, which almost
 //! conserves energy", but its Eq. (Euler), read literally, updates the positions with the *old*
 //! velocities (`x_{t+1} = x_t + h x_dot_t`): that is explicit (forward) Euler, which gains energy
 //! and drifts. Gymnasium's CartPole `"semi-implicit euler"` updates the velocities first and the
-//! positions from the *new* velocities: the symplectic scheme with the energy behaviour the seed
+//! positions from the *new* velocities: the symplectic scheme with the energy behaviour the paper
 //! describes. sip defaults to the symplectic reading ([`Integrator::SemiImplicitEuler`]), offers
 //! the literal reading ([`Integrator::ExplicitEuler`]) and classical RK4 as an accurate
 //! reference ([`Integrator::Rk4`]).
@@ -27,14 +27,16 @@ use crate::params::Coeffs;
 /// Integration scheme for one step of length `h`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
 pub enum Integrator {
     /// Symplectic (semi-implicit) Euler, the default: `v' = v + h a(s)`, then `p' = p + h v'`.
     #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "semi-implicit", alias = "semi-implicit-euler"))]
     SemiImplicitEuler,
-    /// The seed's Eq. (Euler) read literally: `v' = v + h a(s)`, `p' = p + h v`.
+    /// The paper's Eq. (Euler) read literally: `v' = v + h a(s)`, `p' = p + h v`.
+    #[cfg_attr(feature = "serde", serde(rename = "explicit", alias = "explicit-euler"))]
     ExplicitEuler,
     /// Classical fourth-order Runge-Kutta (voltage and force held over the step).
+    #[cfg_attr(feature = "serde", serde(rename = "rk4"))]
     Rk4,
 }
 
@@ -42,7 +44,9 @@ impl Integrator {
     /// All schemes, in declaration order.
     pub const ALL: [Integrator; 3] = [Self::SemiImplicitEuler, Self::ExplicitEuler, Self::Rk4];
 
-    /// The command-line and file name: `semi-implicit`, `explicit` or `rk4`.
+    /// The one name of the scheme on the command line, in files (TOML, JSON) and in Python:
+    /// `semi-implicit`, `explicit` or `rk4`. (Files written before this spelling, with
+    /// `semi-implicit-euler` or `explicit-euler`, still read.)
     pub const fn name(self) -> &'static str {
         match self {
             Self::SemiImplicitEuler => "semi-implicit",
@@ -51,14 +55,9 @@ impl Integrator {
         }
     }
 
-    /// Parse [`Integrator::name`] (also accepts `symplectic` and `euler`).
+    /// Inverse of [`Integrator::name`].
     pub fn from_name(s: &str) -> Option<Self> {
-        match s {
-            "semi-implicit" | "semi-implicit-euler" | "symplectic" => Some(Self::SemiImplicitEuler),
-            "explicit" | "explicit-euler" | "euler" => Some(Self::ExplicitEuler),
-            "rk4" => Some(Self::Rk4),
-            _ => None,
-        }
+        Self::ALL.into_iter().find(|i| i.name() == s)
     }
 }
 

@@ -1,6 +1,6 @@
 //! # sip-dynamics: the Quanser IP02 single inverted pendulum
 //!
-//! The plant of the seed paper (Bates, *A Hybrid Approach for Reinforcement Learning Using
+//! The plant of the paper (Bates, *A Hybrid Approach for Reinforcement Learning Using
 //! Virtual Policy Gradient for Balancing an Inverted Pendulum*): a cart driven by a DC motor on
 //! a track, carrying the long pendulum, with motor electrodynamics and viscous damping.
 //!
@@ -8,7 +8,7 @@
 //!   methods.
 //! * [`accelerations`] / [`accel_with`]: Eq. (EOM) exactly; [`linearize`]: `(A, B)` at upright;
 //!   [`energy`]: the conserved quantity of the frictionless plant.
-//! * [`Integrator`]: semi-implicit (symplectic) Euler (default), explicit Euler (the seed's
+//! * [`Integrator`]: semi-implicit (symplectic) Euler (default), explicit Euler (the paper's
 //!   Eq. (Euler) read literally) and RK4. See the [`integrate`] module for the ambiguity.
 //! * [`Env`]: one environment with Gymnasium semantics (documented in Gymnasium's sections);
 //!   [`BatchEnv`]: N of them in structure-of-arrays layout (feature `alloc`).

@@ -1,6 +1,6 @@
 //! Physical parameters of the Quanser IP02 cart with the long single pendulum.
 //!
-//! Values are the seed paper's appendix table ("Model parameter values used in Equation (EOM)",
+//! Values are the paper's appendix table ("Model parameter values used in Equation (EOM)",
 //! Bates, *A Hybrid Approach for Reinforcement Learning Using Virtual Policy Gradient for
 //! Balancing an Inverted Pendulum*), for the *weighted cart* configuration (M = 0.94 kg is the
 //! 0.57 kg cart plus its 0.37 kg extra weight; Beq = 5.4 belongs to that configuration).
@@ -13,7 +13,7 @@ use crate::{Error, Result};
 
 /// The primitive physical parameters of the plant (SI units throughout).
 ///
-/// `Default` is the seed's appendix table.
+/// `Default` is the paper's appendix table.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
@@ -28,12 +28,12 @@ pub struct Params {
     pub g: f64,
     /// `I_p`: pendulum moment of inertia about its centre of gravity, kg m^2. Default 8.539e-3.
     ///
-    /// Informational: the seed's equations of motion model the rod as uniform (inertia
+    /// Informational: the paper's equations of motion model the rod as uniform (inertia
     /// `4/3 M_p l_p^2` about the pivot) and do not use this value.
     pub ip: f64,
     /// `J_p`: pendulum moment of inertia about its hinge, kg m^2. Default 3.344e-2.
     ///
-    /// Informational, like [`Params::ip`]: not used by the seed's equations of motion.
+    /// Informational, like [`Params::ip`]: not used by the paper's equations of motion.
     pub jp: f64,
     /// `J_m`: rotor moment of inertia, kg m^2. Default 3.90e-7.
     pub jm: f64,
@@ -82,8 +82,8 @@ impl Default for Params {
 pub const PARAM_NAMES: [&str; 14] = ["bp", "beq", "g", "ip", "jp", "jm", "kg", "kt", "km", "lp", "m", "mp", "rm", "r"];
 
 impl Params {
-    /// The seed's appendix table (same as `Default`).
-    pub fn seed_paper() -> Self {
+    /// The paper's appendix table (same as `Default`).
+    pub fn paper() -> Self {
         Self::default()
     }
 
@@ -228,7 +228,7 @@ impl Params {
     }
 }
 
-/// Numerators of the seed's equations of motion, one coefficient per term, each still to be
+/// Numerators of the paper's equations of motion, one coefficient per term, each still to be
 /// divided by `D(alpha) = d0 + d_sin2 sin^2(alpha)`. Computed by [`Params::coefficients`]; never
 /// edit these by hand (edit the [`Params`] and recompute).
 ///

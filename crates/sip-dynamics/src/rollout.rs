@@ -20,25 +20,37 @@ pub struct Row {
     pub voltage: f64,
 }
 
+/// How a rollout ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum End {
+    /// Every voltage was applied.
+    Complete,
+    /// The pendulum fell or the cart left the track (with termination on) in the last row's step.
+    Terminated,
+    /// The state overflowed to a non-finite value in step `.0` (1-based); that step produced
+    /// no row.
+    NonFinite(u32),
+}
+
 /// Apply `volts` open-loop from `initial` with the given scheme and step, on the nominal plant
 /// of `base` (its parameters, limits and voltage limit; its reset box, sensor and disturbance
-/// models are not used).
+/// models are not used), handing each row to `on_row` as it is computed (constant memory
+/// however long the rollout).
 ///
-/// Returns `volts.len() + 1` rows, or fewer when `terminate` is set and the pendulum falls or
-/// the cart leaves the track: the rollout then ends with the terminating step. A state that
-/// becomes non-finite also ends it. Errors: a non-finite initial state or voltage (the index of
-/// the first bad voltage is in `Err((index, error))`) or an invalid configuration.
-pub fn simulate(
+/// Row 0 is the initial state; then one row per voltage, until the voltages run out, or, with
+/// `terminate`, the pendulum falls or the cart leaves the track (the rollout ends with the
+/// terminating step), or the state stops being finite. Errors: a non-finite initial state or
+/// voltage (the index of the bad voltage is in `Err((index, error))`, found when it is reached)
+/// or an invalid configuration.
+pub fn simulate_with(
     base: &EnvConfig,
     integrator: Integrator,
     dt: f64,
     initial: State,
-    volts: &[f64],
+    volts: impl IntoIterator<Item = f64>,
     terminate: bool,
-) -> core::result::Result<Vec<Row>, (Option<usize>, Error)> {
-    if let Some(i) = volts.iter().position(|v| !v.is_finite()) {
-        return Err((Some(i), Error::NonFiniteVoltage));
-    }
+    mut on_row: impl FnMut(&Row),
+) -> core::result::Result<End, (Option<usize>, Error)> {
     let mut cfg = EnvConfig {
         integrator,
         dt,
@@ -57,16 +69,36 @@ pub fn simulate(
     cfg.reset_high = [0.0; 4];
     let mut env = Env::new(cfg, 0).map_err(|e| (None, e))?;
     env.reset_to(initial).map_err(|e| (None, e))?;
-    let mut rows = Vec::with_capacity(volts.len() + 1);
-    rows.push(Row { step: 0, t: 0.0, state: initial, voltage: 0.0 });
-    for (k, &v) in volts.iter().enumerate() {
+    on_row(&Row { step: 0, t: 0.0, state: initial, voltage: 0.0 });
+    for (k, v) in volts.into_iter().enumerate() {
         let s = env.step(v).map_err(|e| (Some(k), e))?;
         let step = (k + 1) as u32;
-        rows.push(Row { step, t: step as f64 * dt, state: s.state, voltage: s.voltage });
+        if !s.state.is_finite() {
+            return Ok(End::NonFinite(step));
+        }
+        on_row(&Row { step, t: step as f64 * dt, state: s.state, voltage: s.voltage });
         if s.terminated {
-            break;
+            return Ok(End::Terminated);
         }
     }
+    Ok(End::Complete)
+}
+
+/// [`simulate_with`], collecting the rows (a rollout whose state overflowed ends with the last
+/// finite row).
+pub fn simulate(
+    base: &EnvConfig,
+    integrator: Integrator,
+    dt: f64,
+    initial: State,
+    volts: &[f64],
+    terminate: bool,
+) -> core::result::Result<Vec<Row>, (Option<usize>, Error)> {
+    if let Some(i) = volts.iter().position(|v| !v.is_finite()) {
+        return Err((Some(i), Error::NonFiniteVoltage));
+    }
+    let mut rows = Vec::with_capacity(volts.len() + 1);
+    simulate_with(base, integrator, dt, initial, volts.iter().copied(), terminate, |r| rows.push(*r))?;
     Ok(rows)
 }
 

@@ -1,9 +1,9 @@
-//! Physics checks against independent references: a literal transcription of the seed's
+//! Physics checks against independent references: a literal transcription of the paper's
 //! equations, hand-computed magnitudes, finite differences, symmetry and energy behaviour.
 
 use sip_dynamics::*;
 
-/// The seed's Eq. (EOM) transcribed term by term from the LaTeX, with `libm` trigonometry: an
+/// The paper's Eq. (EOM) transcribed term by term from the LaTeX, with `libm` trigonometry: an
 /// implementation independent of the folded coefficients in `Params::coefficients`.
 fn seed_eom(p: &Params, s: &State, v: f64) -> (f64, f64) {
     let (a, ad, xd) = (s.alpha, s.alpha_dot, s.x_dot);
@@ -51,7 +51,7 @@ fn eom_matches_literal_transcription_of_the_seed() {
 
 #[test]
 fn eom_hand_computed_values() {
-    // Computed by hand from the appendix table (see REFERENCE.md's sanity magnitudes):
+    // Computed by hand from the appendix table (the sanity magnitudes of `docs/reference.md`):
     // D(0) = 4*0.94*r^2 + 0.23*r^2 + 4*3.9e-7*3.71^2 = 1.8235877e-4 kg m^2.
     let p = Params::default();
     close(p.d0(), 1.823_587_7e-4, 1e-6, "D(0)");
@@ -175,7 +175,7 @@ fn energy_rk4_conserves_semi_implicit_bounded_explicit_drifts() {
     assert!(episode < 0.15 * scale, "semi-implicit energy band over 500 steps: {episode:e} J");
     assert!(si.iter().all(|e| e.is_finite() && *e >= -Params::frictionless().mp * 9.8 * 0.3302 - 1e-12));
 
-    // Explicit Euler (the seed's equation read literally) drifts: it gains energy steadily.
+    // Explicit Euler (the paper's equation read literally) drifts: it gains energy steadily.
     let (e0, ex) = energy_series(Integrator::ExplicitEuler, 0.02, n);
     let gain = |k: usize| ex[k] - e0;
     assert!(gain(n / 10) > 10.0 * scale, "explicit Euler gained only {:e} J", gain(n / 10));

@@ -3,6 +3,7 @@
 //!
 //! ```text
 //! sample = plant.read_sample()          // blocks: the device's clock paces the loop
+//! (fresh?, consistent?)                 // stale, reset or jumping samples: see below
 //! obs    = estimator.update(sample)     // counts -> positions, Tustin derivative filter
 //! safety.check_state(obs)               // cart / pendulum limits -> latched safe stop
 //! volts  = safety.filter(controller.control(obs))   // NaN -> 0, saturation, slew
@@ -12,63 +13,95 @@
 //! Deadlines are absolute, on the device's time line: the first sample fixes the offset between
 //! host and device clocks, and sample `k` (device time `t_k`) must be answered by
 //! `offset + t_k + period`, when the next sample is taken. A command sent later is a deadline
-//! miss, so a host that falls behind little by little is caught, not just a slow iteration. Loop latency is arrival to command written (p50, p99, max). A
-//! sample whose `seq` is not newer than the last is stale (not answered); a gap in `seq` counts
-//! the samples dropped on the way. The loop ends `completed` after `duration_s`, `stopped`
-//! when the safety layer latched a stop, or `fault` when the plant failed (timeout, link loss,
-//! device fault); the plant is stopped safely (0 V) in every case.
+//! miss, so a host that falls behind little by little is caught, not just a slow iteration.
+//! Loop latency is arrival to command written (p50, p99, max).
+//!
+//! What a sample must be to be answered:
+//! * **fresh**: its `seq` is newer than the last answered one (modulo 2^32). A sample that is not
+//!   (repeated, or from a reset sequence) is stale: counted, not answered, and it does not reset
+//!   the sensor timeout: no fresh sample for `sensor_timeout_s` of host time stops the run
+//!   (`stale_samples`), however many stale frames arrive.
+//! * **consistent**: its device time advanced by its `seq` advance times the period (within half
+//!   a period or 0.5 ms). A clock that steps back or jumps, or a sequence that jumps, stops the run
+//!   (`device_clock`). A gap in `seq` counts the samples dropped on the way; a gap longer than the
+//!   sensor timeout stops the run (`sensor_timeout`).
+//!
+//! The run length is device time: the loop ends `completed` when the samples answered span
+//! `duration_s` (so dropped frames do not lengthen it and a device cannot end it early by
+//! sending samples faster than its clock says), `stopped` when the safety layer latched a stop
+//! (a limit, or an interrupt), or `fault` when the plant failed (timeout, stale samples, device
+//! clock, link loss, device fault); the plant is stopped safely (0 V) in every case.
 
 use crate::estimate::{Estimator, EstimatorConfig};
-use crate::plant::{Clock, Error as _, ErrorKind, Plant, Sample};
+use crate::plant::{Clock, Error as _, ErrorKind, LinkStats, Plant, Sample};
+use crate::protocol::status;
 use crate::safety::{Safety, SafetyConfig, StopReason};
+use crate::{InvalidSetting, check};
 use sip_control::Controller;
 
 /// Settings of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LoopConfig {
-    /// Loop rate, Hz (the device's sample rate).
-    pub rate_hz: f64,
-    /// Run length, s (`completed` after `rate_hz * duration_s` commands).
+    /// Loop rate, Hz: the device's sample rate (the plant's handshake checks it). Default 50.
+    pub rate_hz: u32,
+    /// Run length in device time, s. Default 10; at most 1e7.
     pub duration_s: f64,
+    /// No fresh sample for this long (host time) stops the run safely, s. Default 0.1; at least
+    /// two sample periods, at most 60.
+    pub sensor_timeout_s: f64,
     /// Safety limits.
     pub safety: SafetyConfig,
-    /// Encoders and velocity filter (its `period_s` is set from `rate_hz`).
+    /// Encoders and velocity filter.
     pub estimator: EstimatorConfig,
 }
 
 impl Default for LoopConfig {
     fn default() -> Self {
-        Self { rate_hz: 50.0, duration_s: 10.0, safety: SafetyConfig::default(), estimator: EstimatorConfig::default() }
+        Self {
+            rate_hz: 50,
+            duration_s: 10.0,
+            sensor_timeout_s: 0.1,
+            safety: SafetyConfig::default(),
+            estimator: EstimatorConfig::default(),
+        }
     }
 }
 
 impl LoopConfig {
-    /// `Err(field)` for an invalid setting.
-    pub fn validate(&self) -> Result<(), &'static str> {
-        if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 20_000.0) {
-            return Err("rate_hz (must be in (0, 20000])");
-        }
-        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
-            return Err("duration_s (must be > 0)");
-        }
+    /// Sample period, s.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.rate_hz as f64
+    }
+
+    /// Check every setting; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        check((1..=20_000).contains(&self.rate_hz), "rate_hz", "must be in 1..=20000 Hz")?;
+        let d = self.duration_s;
+        check(d.is_finite() && d > 0.0 && d <= 1e7, "duration_s", "must be in (0, 1e7] s")?;
+        let t = self.sensor_timeout_s;
+        check(t.is_finite() && t <= 60.0, "sensor_timeout_s", "must be at most 60 s")?;
+        check(t >= 2.0 * self.period_s(), "sensor_timeout_s", "must be at least two sample periods")?;
         let e = &self.estimator;
-        if !(e.cutoff_rad_s.is_finite() && e.cutoff_rad_s > 0.0) {
-            return Err("cutoff_rad_s (must be > 0)");
-        }
+        let nyquist = core::f64::consts::PI * self.rate_hz as f64;
+        check(
+            e.cutoff_rad_s.is_finite() && e.cutoff_rad_s > 0.0 && e.cutoff_rad_s < nyquist,
+            "estimator.cutoff_rad_s",
+            "must be > 0 and below the Nyquist limit pi * rate_hz rad/s",
+        )?;
         let positive = |v: f64| v.is_finite() && v > 0.0;
-        if !(positive(e.cart_m_per_count) && positive(e.pendulum_rad_per_count)) {
-            return Err("encoder resolution (must be > 0)");
-        }
+        check(positive(e.cart_m_per_count), "estimator.cart_m_per_count", "must be finite and > 0")?;
+        check(positive(e.pendulum_rad_per_count), "estimator.pendulum_rad_per_count", "must be finite and > 0")?;
         self.safety.validate()
     }
 }
 
 /// How the run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Outcome {
     /// The full duration ran.
     Completed,
-    /// The safety layer stopped the motor (a limit).
+    /// The safety layer stopped the motor (a limit, or an interrupt).
     Stopped,
     /// The plant or the link failed.
     Fault,
@@ -76,7 +109,7 @@ pub enum Outcome {
 
 impl Outcome {
     /// `completed`, `stopped` or `fault`.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Outcome::Completed => "completed",
             Outcome::Stopped => "stopped",
@@ -86,7 +119,7 @@ impl Outcome {
 }
 
 /// Latency percentiles, us.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub struct Latency {
     /// Median.
     pub p50: u64,
@@ -100,7 +133,7 @@ pub struct Latency {
 /// maximum are kept): bounded memory for runs of any length, exact percentiles below 100 ms.
 #[derive(Debug, Clone)]
 pub struct LatencyHistogram {
-    buckets: Vec<u32>,
+    buckets: alloc::vec::Vec<u32>,
     count: u64,
     max: u64,
 }
@@ -160,29 +193,72 @@ impl Latency {
     }
 }
 
-/// What the loop reports.
-#[derive(Debug, Clone, PartialEq)]
+/// What the loop reports (the JSON summary of `sip deploy`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Report {
     /// How it ended.
     pub outcome: Outcome,
     /// Why it stopped (none when completed).
     pub reason: Option<StopReason>,
-    /// Commands sent.
+    /// Commands sent (samples answered).
     pub steps: u64,
+    /// Device time spanned by the samples answered, s.
+    pub device_seconds: f64,
     /// Commands sent after their absolute deadline (the next sample's time).
     pub deadline_misses: u64,
-    /// Samples not newer than the previous one (not answered).
+    /// Samples not answered because they were not fresh, or skipped on purpose by the plant
+    /// because a newer one was waiting.
     pub stale_frames: u64,
-    /// Samples missing from the sequence.
+    /// Samples missing from the sequence (lost on the way).
     pub dropped_frames: u64,
+    /// Frames dropped for a CRC mismatch.
+    pub crc_errors: u64,
+    /// Garbage or overlong runs skipped by the decoder.
+    pub resyncs: u64,
     /// Commands replaced by 0 V for being non-finite.
     pub non_finite_commands: u64,
+    /// Commands saturated by the safety layer.
+    pub saturated_commands: u64,
+    /// Commands changed by the slew limit.
+    pub slew_limited_commands: u64,
+    /// Samples flagged `LATE_COMMAND` by the device (a command of ours arrived too late).
+    pub late_commands: u64,
+    /// Samples flagged `DEVICE_OVERRUN` by the device (the device itself stalled).
+    pub device_overruns: u64,
     /// Largest |alpha| estimated, deg.
     pub max_abs_alpha_deg: f64,
     /// Largest |x| estimated, m.
     pub max_abs_x_m: f64,
+    /// RMS of the voltage sent, V.
+    pub rms_volts: f64,
     /// Loop latency, us.
+    #[serde(rename = "loop_latency_us")]
     pub latency: Latency,
+}
+
+impl Report {
+    fn new() -> Self {
+        Self {
+            outcome: Outcome::Completed,
+            reason: None,
+            steps: 0,
+            device_seconds: 0.0,
+            deadline_misses: 0,
+            stale_frames: 0,
+            dropped_frames: 0,
+            crc_errors: 0,
+            resyncs: 0,
+            non_finite_commands: 0,
+            saturated_commands: 0,
+            slew_limited_commands: 0,
+            late_commands: 0,
+            device_overruns: 0,
+            max_abs_alpha_deg: 0.0,
+            max_abs_x_m: 0.0,
+            rms_volts: 0.0,
+            latency: Latency::default(),
+        }
+    }
 }
 
 /// One logged sample.
@@ -202,6 +278,48 @@ pub struct LogRow {
     pub latency_us: u64,
 }
 
+impl LogRow {
+    /// The CSV header of `sip deploy --log`, in the order of [`LogRow::record`].
+    pub const HEADER: [&'static str; 13] = [
+        "t_s",
+        "seq",
+        "device_time_us",
+        "cart_counts",
+        "pendulum_counts",
+        "x",
+        "alpha",
+        "x_dot",
+        "alpha_dot",
+        "requested_v",
+        "command_v",
+        "status",
+        "latency_us",
+    ];
+
+    /// The row's CSV fields (numbers as Rust's `Display` writes them: exact round trip).
+    #[cfg(feature = "alloc")]
+    pub fn record(&self) -> [alloc::string::String; 13] {
+        use alloc::format;
+        use alloc::string::ToString;
+        let s = &self.sample;
+        [
+            format!("{:.6}", self.t_s),
+            s.seq.to_string(),
+            s.device_time_us.to_string(),
+            s.cart_counts.to_string(),
+            s.pendulum_counts.to_string(),
+            self.obs[0].to_string(),
+            self.obs[1].to_string(),
+            self.obs[2].to_string(),
+            self.obs[3].to_string(),
+            self.requested.to_string(),
+            self.volts.to_string(),
+            s.status.to_string(),
+            self.latency_us.to_string(),
+        ]
+    }
+}
+
 fn reason_of(kind: ErrorKind) -> StopReason {
     match kind {
         ErrorKind::Timeout => StopReason::SensorTimeout,
@@ -209,6 +327,13 @@ fn reason_of(kind: ErrorKind) -> StopReason {
         ErrorKind::DeviceFault => StopReason::DeviceFault,
         _ => StopReason::Protocol,
     }
+}
+
+/// The last answered sample, for the freshness and clock checks.
+#[derive(Debug, Clone, Copy)]
+struct Last {
+    seq: u32,
+    time_us: u64,
 }
 
 /// Run the loop until the duration ends, a limit trips, the plant fails, or `interrupted()`
@@ -221,68 +346,81 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
     mut interrupted: impl FnMut() -> bool,
     mut on_sample: impl FnMut(&LogRow),
 ) -> Report {
-    let period = 1.0 / cfg.rate_hz;
-    let period_us = (period * 1e6) as u64;
-    let n_steps = libm::round(cfg.duration_s * cfg.rate_hz) as u64;
-    let mut est = Estimator::new(EstimatorConfig { period_s: period, ..cfg.estimator });
+    let period = cfg.period_s();
+    let period_us = 1e6 * period;
+    let timeout_us = (cfg.sensor_timeout_s * 1e6) as u64;
+    // Consistency of device time with seq: within half a period, or 0.5 ms at high rates.
+    let tolerance_us = (0.5 * period_us).max(500.0);
+    let n_samples = libm::round(cfg.duration_s * cfg.rate_hz as f64).max(1.0);
+    let mut est = Estimator::new(cfg.estimator, period);
     let mut safety = Safety::new(cfg.safety);
     controller.reset();
     let start = clock.now_us();
     let mut latencies = LatencyHistogram::new();
-    let mut report = Report {
-        outcome: Outcome::Completed,
-        reason: None,
-        steps: 0,
-        deadline_misses: 0,
-        stale_frames: 0,
-        dropped_frames: 0,
-        non_finite_commands: 0,
-        max_abs_alpha_deg: 0.0,
-        max_abs_x_m: 0.0,
-        latency: Latency::default(),
-    };
-    let mut last_seq: Option<u32> = None;
-    let mut offset_us: Option<i128> = None;
-    while report.steps < n_steps {
+    let mut report = Report::new();
+    let mut first: Option<(u64, i128)> = None; // (device time of the first sample, host - device offset)
+    let mut last: Option<Last> = None;
+    let mut last_fresh_us = start;
+    let mut sum_v2 = 0.0;
+    let mut fault = false;
+    loop {
         if interrupted() {
-            report.outcome = Outcome::Stopped;
-            report.reason = Some(StopReason::Interrupted);
+            safety.trip(StopReason::Interrupted);
             break;
         }
         let sample = match plant.read_sample() {
             Ok(s) => s,
             Err(e) => {
-                report.outcome = Outcome::Fault;
-                report.reason = Some(reason_of(e.kind()));
+                safety.trip(reason_of(e.kind()));
+                fault = true;
                 break;
             }
         };
         let arrival = clock.now_us();
-        if let Some(l) = last_seq {
-            let ahead = sample.seq.wrapping_sub(l);
+        if let Some(l) = last {
+            let ahead = sample.seq.wrapping_sub(l.seq);
             if ahead == 0 || ahead > u32::MAX / 2 {
                 report.stale_frames += 1;
+                if arrival.saturating_sub(last_fresh_us) > timeout_us {
+                    safety.trip(StopReason::StaleSamples);
+                    fault = true;
+                    break;
+                }
                 continue;
+            }
+            let dt = sample.device_time_us as f64 - l.time_us as f64;
+            if (dt - ahead as f64 * period_us).abs() > tolerance_us {
+                safety.trip(StopReason::DeviceClock);
+                fault = true;
+                break;
+            }
+            if dt > timeout_us as f64 + tolerance_us {
+                // The device itself says nothing reached us for longer than the timeout.
+                safety.trip(StopReason::SensorTimeout);
+                fault = true;
+                break;
             }
             report.dropped_frames += (ahead - 1) as u64;
         }
-        last_seq = Some(sample.seq);
-        let offset = *offset_us.get_or_insert(arrival as i128 - sample.device_time_us as i128);
+        last = Some(Last { seq: sample.seq, time_us: sample.device_time_us });
+        last_fresh_us = arrival;
+        let (t0, offset) =
+            *first.get_or_insert((sample.device_time_us, arrival as i128 - sample.device_time_us as i128));
         let deadline = offset + sample.device_time_us as i128 + period_us as i128;
+        report.late_commands += u64::from(sample.status & status::LATE_COMMAND != 0);
+        report.device_overruns += u64::from(sample.status & status::DEVICE_OVERRUN != 0);
         let obs = est.update(&sample);
         report.max_abs_x_m = report.max_abs_x_m.max(obs[0].abs());
         report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(obs[1].abs().to_degrees());
         let requested = if safety.check_state(obs[0], obs[1]).is_some() { 0.0 } else { controller.control(&obs) };
         let volts = safety.filter(requested, period);
-        if let Some(r) = safety.latched() {
-            report.outcome = Outcome::Stopped;
-            report.reason = Some(r);
+        if safety.latched().is_some() {
             let _ = plant.write_command(sample.seq, 0.0);
             break;
         }
         if let Err(e) = plant.write_command(sample.seq, volts) {
-            report.outcome = Outcome::Fault;
-            report.reason = Some(reason_of(e.kind()));
+            safety.trip(reason_of(e.kind()));
+            fault = true;
             break;
         }
         let done = clock.now_us();
@@ -292,6 +430,9 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
             report.deadline_misses += 1;
         }
         report.steps += 1;
+        sum_v2 += (volts as f64) * (volts as f64);
+        let index = libm::round(sample.device_time_us.saturating_sub(t0) as f64 / period_us);
+        report.device_seconds = (index + 1.0) * period;
         on_sample(&LogRow {
             t_s: (arrival.saturating_sub(start)) as f64 * 1e-6,
             sample,
@@ -300,9 +441,27 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
             volts,
             latency_us: latency,
         });
+        if index + 1.0 >= n_samples {
+            break;
+        }
     }
     let _ = plant.safe_stop();
+    report.reason = safety.latched();
+    report.outcome = match report.reason {
+        None => Outcome::Completed,
+        Some(_) if fault => Outcome::Fault,
+        Some(_) => Outcome::Stopped,
+    };
+    let link: LinkStats = plant.link_stats();
+    report.crc_errors = link.crc_errors;
+    report.resyncs = link.resyncs;
+    // Samples the plant skipped on purpose show as gaps to the loop: they are stale, not lost.
+    report.stale_frames += link.skipped_samples;
+    report.dropped_frames = report.dropped_frames.saturating_sub(link.skipped_samples);
     report.non_finite_commands = safety.non_finite();
+    report.saturated_commands = safety.saturated();
+    report.slew_limited_commands = safety.slew_limited();
+    report.rms_volts = if report.steps > 0 { libm::sqrt(sum_v2 / report.steps as f64) } else { 0.0 };
     report.latency = latencies.latency();
     report
 }

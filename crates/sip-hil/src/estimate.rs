@@ -11,27 +11,22 @@
 use crate::plant::Sample;
 use sip_dynamics::sensor::{CART_M_PER_COUNT, PENDULUM_RAD_PER_COUNT, TustinDerivative};
 
-/// Encoder resolutions and the velocity filter.
+/// Encoder resolutions and the velocity filter (the sample period is the loop's, given to
+/// [`Estimator::new`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EstimatorConfig {
-    /// Cart, m/count.
+    /// Cart, m/count. Default 22.7485e-6 (the IP02's).
     pub cart_m_per_count: f64,
-    /// Pendulum, rad/count.
+    /// Pendulum, rad/count. Default 2 pi / 4096.
     pub pendulum_rad_per_count: f64,
-    /// Derivative filter cutoff, rad/s.
+    /// Derivative filter cutoff, rad/s. Default 50 (Quanser's); must lie below the Nyquist
+    /// limit `pi * rate`.
     pub cutoff_rad_s: f64,
-    /// Loop period, s.
-    pub period_s: f64,
 }
 
 impl Default for EstimatorConfig {
     fn default() -> Self {
-        Self {
-            cart_m_per_count: CART_M_PER_COUNT,
-            pendulum_rad_per_count: PENDULUM_RAD_PER_COUNT,
-            cutoff_rad_s: 50.0,
-            period_s: 0.02,
-        }
+        Self { cart_m_per_count: CART_M_PER_COUNT, pendulum_rad_per_count: PENDULUM_RAD_PER_COUNT, cutoff_rad_s: 50.0 }
     }
 }
 
@@ -39,15 +34,16 @@ impl Default for EstimatorConfig {
 #[derive(Debug, Clone)]
 pub struct Estimator {
     cfg: EstimatorConfig,
+    period_s: f64,
     last_seq: Option<u32>,
     dx: TustinDerivative,
     da: TustinDerivative,
 }
 
 impl Estimator {
-    /// A fresh estimator.
-    pub fn new(cfg: EstimatorConfig) -> Self {
-        Self { cfg, last_seq: None, dx: TustinDerivative::new(), da: TustinDerivative::new() }
+    /// A fresh estimator for samples `period_s` seconds apart.
+    pub fn new(cfg: EstimatorConfig, period_s: f64) -> Self {
+        Self { cfg, period_s, last_seq: None, dx: TustinDerivative::new(), da: TustinDerivative::new() }
     }
 
     /// Positions of a sample, `(x m, alpha rad)`.
@@ -61,7 +57,7 @@ impl Estimator {
         // The first sample starts the filters from rest (their output is 0 then).
         let steps = self.last_seq.map_or(1, |l| s.seq.wrapping_sub(l).max(1));
         self.last_seq = Some(s.seq);
-        let h = self.cfg.period_s * steps as f64;
+        let h = self.period_s * steps as f64;
         [x, a, self.dx.update(x, self.cfg.cutoff_rad_s, h), self.da.update(a, self.cfg.cutoff_rad_s, h)]
     }
 }

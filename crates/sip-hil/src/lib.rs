@@ -31,8 +31,31 @@ pub mod safety;
 pub mod serial;
 pub mod sim;
 
-pub use plant::{Clock, ErrorKind, Plant, Sample};
-pub use protocol::{Decoder, Event, Message};
+pub use plant::{Clock, ErrorKind, LinkStats, Plant, Sample};
+pub use protocol::{Decoder, Event, FrameReader, Message};
 pub use safety::{Safety, SafetyConfig, StopReason};
 pub use serial::{SerialConfig, SerialPlant};
 pub use sim::{Device, DeviceConfig, SimPlant};
+
+/// A setting of this crate's configurations is out of range: names the field (as in the
+/// struct) and the rule it breaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InvalidSetting {
+    /// The field, e.g. `sensor_timeout_s` or `safety.max_volts`.
+    pub field: &'static str,
+    /// The rule, e.g. `must be in (0, 60] s`.
+    pub problem: &'static str,
+}
+
+impl core::fmt::Display for InvalidSetting {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "`{}` {}", self.field, self.problem)
+    }
+}
+
+impl core::error::Error for InvalidSetting {}
+
+/// `Err(InvalidSetting)` unless `ok`.
+pub(crate) fn check(ok: bool, field: &'static str, problem: &'static str) -> Result<(), InvalidSetting> {
+    if ok { Ok(()) } else { Err(InvalidSetting { field, problem }) }
+}

@@ -46,7 +46,8 @@ impl<T: ErrorType + ?Sized> ErrorType for &mut T {
 pub struct Sample {
     /// Sample number since arming.
     pub seq: u32,
-    /// Device time, us since arming.
+    /// Device time, us since arming. The wire carries 32 bits (it wraps after 71.6 minutes);
+    /// plants unwrap it, so this count keeps growing for runs of any length.
     pub device_time_us: u64,
     /// Cart encoder, counts (0 at the track centre, right positive).
     pub cart_counts: i32,
@@ -54,6 +55,18 @@ pub struct Sample {
     pub pendulum_counts: i32,
     /// Status flags ([`crate::protocol::status`]).
     pub status: u8,
+}
+
+/// Counters of the link between the host and the device (zero for an in-process plant).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct LinkStats {
+    /// Frames dropped for a CRC mismatch.
+    pub crc_errors: u64,
+    /// Garbage or overlong runs skipped while resynchronising.
+    pub resyncs: u64,
+    /// Samples the plant skipped on purpose because a newer one was already waiting (the host
+    /// fell behind); they are not lost on the way.
+    pub skipped_samples: u64,
 }
 
 /// A pendulum rig: sensor samples in, voltage commands out.
@@ -69,6 +82,11 @@ pub trait Plant: ErrorType {
 
     /// Stop safely: 0 V and disarm. Must be callable at any time, also after an error.
     fn safe_stop(&mut self) -> Result<(), Self::Error>;
+
+    /// The link's counters so far.
+    fn link_stats(&self) -> LinkStats {
+        LinkStats::default()
+    }
 }
 
 impl<T: Plant + ?Sized> Plant for &mut T {
@@ -80,6 +98,9 @@ impl<T: Plant + ?Sized> Plant for &mut T {
     }
     fn safe_stop(&mut self) -> Result<(), Self::Error> {
         (**self).safe_stop()
+    }
+    fn link_stats(&self) -> LinkStats {
+        (**self).link_stats()
     }
 }
 

@@ -29,8 +29,13 @@ pub mod status {
     pub const WATCHDOG: u8 = 0x02;
     /// An end-of-track limit switch is pressed.
     pub const LIMIT_SWITCH: u8 = 0x04;
-    /// The previous command arrived after its sample period had ended.
+    /// A command arrived after its sample period had ended (it was ignored); set in the next
+    /// sample only.
     pub const LATE_COMMAND: u8 = 0x08;
+    /// The device itself missed sample deadlines (it was stalled) before this sample: the samples
+    /// in between were never sent, and the watchdog gave the host a fresh window. Tells a
+    /// device's own overrun apart from a silent host. Set in the first sample after the stall.
+    pub const DEVICE_OVERRUN: u8 = 0x10;
 }
 
 /// Version and sampling information, exchanged first in both directions.
@@ -192,7 +197,7 @@ pub enum Event {
 }
 
 /// Counters of a [`Decoder`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 pub struct DecoderStats {
     /// Valid frames decoded.
     pub frames: u64,
@@ -228,12 +233,6 @@ impl<const N: usize> Decoder<N> {
     /// The counters.
     pub fn stats(&self) -> DecoderStats {
         self.stats
-    }
-
-    /// Drop any partial frame (e.g. after reopening the link).
-    pub fn clear(&mut self) {
-        self.len = 0;
-        self.overflow = false;
     }
 
     /// Feed one byte.
@@ -290,5 +289,75 @@ impl<const N: usize> Decoder<N> {
                 on_event(e);
             }
         }
+    }
+}
+
+/// A [`Decoder`] with a receive buffer: bytes come in by [`FrameReader::refill`] (one read of
+/// whatever transport the caller has) and leave as events by [`FrameReader::next_event`]. The
+/// one frame reader of both ends of the link: the host's `SerialPlant` and the virtual rig.
+#[derive(Debug, Clone)]
+pub struct FrameReader<const B: usize = 512> {
+    dec: Decoder,
+    buf: [u8; B],
+    pos: usize,
+    len: usize,
+}
+
+impl<const B: usize> Default for FrameReader<B> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const B: usize> FrameReader<B> {
+    /// An empty reader.
+    pub const fn new() -> Self {
+        Self { dec: Decoder::new(), buf: [0; B], pos: 0, len: 0 }
+    }
+
+    /// The next decoded event from the bytes already received, if any.
+    pub fn next_event(&mut self) -> Option<Event> {
+        while self.pos < self.len {
+            let b = self.buf[self.pos];
+            self.pos += 1;
+            if let Some(e) = self.dec.feed(b) {
+                return Some(e);
+            }
+        }
+        None
+    }
+
+    /// The next valid frame from the bytes already received (CRC errors and garbage are
+    /// counted by the decoder and skipped).
+    pub fn next_frame(&mut self) -> Option<Message> {
+        while let Some(e) = self.next_event() {
+            if let Event::Frame(m) = e {
+                return Some(m);
+            }
+        }
+        None
+    }
+
+    /// True when every received byte has been decoded.
+    pub fn is_drained(&self) -> bool {
+        self.pos >= self.len
+    }
+
+    /// Receive more bytes with one call of `read` (which fills a buffer and returns how many
+    /// bytes it wrote). Only call it when drained; bytes not yet decoded would be lost otherwise,
+    /// so a reader that is not drained returns `Ok(0)` without reading.
+    pub fn refill<E>(&mut self, read: impl FnOnce(&mut [u8]) -> Result<usize, E>) -> Result<usize, E> {
+        if !self.is_drained() {
+            return Ok(0);
+        }
+        let n = read(&mut self.buf)?.min(B);
+        self.pos = 0;
+        self.len = n;
+        Ok(n)
+    }
+
+    /// The decoder's counters.
+    pub fn stats(&self) -> DecoderStats {
+        self.dec.stats()
     }
 }

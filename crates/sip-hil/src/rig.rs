@@ -1,15 +1,30 @@
 //! The virtual rig (`sip rig`): a [`Device`] behind the wire protocol, sampling on its own
-//! clock. Real time: samples at absolute deadlines `t0 + k / rate` (no drift; a late wake-up
-//! does not shift later samples), commands applied from the step after the sample they answer,
-//! a device-side watchdog. Fast: lock-step, the next sample as soon as the command for the
-//! current one arrives (virtual time, for tests). Fault injection: dropped, corrupted, delayed
-//! frames; a silent device; a hang-up.
+//! clock.
+//!
+//! A session has three parts: the *handshake* (the host's hello is answered with the device's,
+//! then the host arms), then per sample *emit* (take the sample, apply fault injection, send it)
+//! and *collect* (receive commands until the next sample is due). The [`Pacing`] decides when
+//! that is:
+//!
+//! * [`Pacing::RealTime`]: samples at absolute deadlines `t0 + k / rate` (no drift; a late wake-up
+//!   does not shift later samples). A rig that wakes a whole period or more late (it was stalled:
+//!   descheduled, suspended) does not send the backlog: it runs the plant on through the missed
+//!   samples, sends the current one with the `DEVICE_OVERRUN` status bit, and gives the host a
+//!   fresh watchdog window, so its own stall is reported as an overrun and not blamed on the host.
+//! * [`Pacing::LockStep`]: the next sample as soon as the command for the current one arrives
+//!   (virtual time, for tests).
+//!
+//! Commands apply from the step after the sample they answer; a command for an older sample is
+//! late (ignored, flagged in the next sample). A device-side watchdog zeroes the motor when no
+//! fresh command arrives in time. Fault injection: dropped, corrupted, delayed frames; a silent
+//! device; a hang-up.
 
 use crate::plant::Sample;
 use crate::protocol::{
-    Decoder, DecoderStats, Event, Fault, FaultCode, Frame, Hello, Message, PROTOCOL_VERSION, SensorFrame,
+    DecoderStats, Fault, FaultCode, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION, SensorFrame,
 };
-use crate::sim::{Device, DeviceConfig};
+use crate::sim::{CommandOutcome, Device, DeviceConfig};
+use crate::{InvalidSetting, check};
 use sip_dynamics::State;
 use sip_dynamics::sensor::{CART_M_PER_COUNT, PENDULUM_RAD_PER_COUNT};
 use std::io::{ErrorKind, Read, Write};
@@ -36,7 +51,7 @@ pub struct Faults {
     pub corrupt_every: u32,
     /// Delay every Nth sensor frame by `delay_ms` (0: off).
     pub delay_every: u32,
-    /// The delay, ms.
+    /// The delay, ms (at most 60 000).
     pub delay_ms: u64,
     /// Stop sending sensor frames after this long, s (the link stays up).
     pub silent_after_s: Option<f64>,
@@ -44,19 +59,78 @@ pub struct Faults {
     pub hangup_after_s: Option<f64>,
 }
 
+/// When the rig takes its samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pacing {
+    /// On the wall clock at absolute deadlines (the default).
+    RealTime,
+    /// Lock-step: the next sample as soon as the command for the current one arrives.
+    LockStep,
+}
+
 /// Settings of the virtual rig.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigConfig {
     /// The simulated device (its `env.dt` is the sample period).
     pub device: DeviceConfig,
-    /// Real time (absolute deadlines) or lock-step.
-    pub realtime: bool,
-    /// Longest run after arming, s.
+    /// Real time or lock-step.
+    pub pacing: Pacing,
+    /// Longest run after arming, s (at most 1e7).
     pub duration_s: f64,
-    /// How long to wait for the host's hello and arm, s.
+    /// How long to wait for the host's hello and arm, s (at most 1e6).
     pub connect_timeout_s: f64,
     /// Fault injection.
     pub faults: Faults,
+}
+
+impl RigConfig {
+    /// Check every setting (the device's too); the error names the first bad one.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let ok = |v: f64, max: f64| v.is_finite() && v > 0.0 && v <= max;
+        check(ok(self.duration_s, 1e7), "duration_s", "must be in (0, 1e7] s")?;
+        check(ok(self.connect_timeout_s, 1e6), "connect_timeout_s", "must be in (0, 1e6] s")?;
+        let f = &self.faults;
+        check(f.delay_ms <= 60_000, "faults.delay_ms", "must be at most 60000 ms")?;
+        let at = |v: Option<f64>| v.is_none_or(|v| v.is_finite() && (0.0..=1e7).contains(&v));
+        check(at(f.silent_after_s), "faults.silent_after_s", "must be in [0, 1e7] s")?;
+        check(at(f.hangup_after_s), "faults.hangup_after_s", "must be in [0, 1e7] s")?;
+        let dt = self.device.env.dt;
+        check(dt.is_finite() && dt > 0.0 && dt <= 1.0, "device.env.dt", "must be in (0, 1] s")?;
+        let w = self.device.watchdog_s;
+        check(
+            w.is_finite() && w >= dt && w <= 60.0,
+            "device.watchdog_s",
+            "must be at least one sample and at most 60 s",
+        )?;
+        let noise = self.device.position_noise;
+        check(noise.iter().all(|v| v.is_finite() && *v >= 0.0), "device.position_noise", "must be finite and >= 0")?;
+        check(self.device.initial.is_finite(), "device.initial", "must be finite")?;
+        Device::new(self.device).map(|_| ()).map_err(|e| {
+            let field = match e {
+                sip_dynamics::Error::InvalidConfig { field } | sip_dynamics::Error::InvalidParameter { field } => field,
+                _ => "device.env",
+            };
+            InvalidSetting { field, problem: "is out of range" }
+        })
+    }
+}
+
+/// How a rig session ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RigOutcome {
+    /// The duration ran out.
+    Completed,
+    /// The host sent `Stop`.
+    StoppedByHost,
+    /// The rig hung up (fault injection).
+    HungUp,
+    /// Writing to the host failed.
+    LinkLost,
+    /// No hello and arm from the host within the connect timeout.
+    HostSilent,
+    /// Stopped by a signal (SIGINT, SIGTERM, SIGHUP): the motor was set to 0 V.
+    Interrupted,
 }
 
 /// One row of the rig's log: the true state at each sample.
@@ -74,13 +148,35 @@ pub struct RigLogRow {
     pub sample: Sample,
 }
 
-/// What the rig reports.
-#[derive(Debug, Clone, PartialEq)]
+impl RigLogRow {
+    /// The CSV header of `sip rig --log`, in the order of [`RigLogRow::record`].
+    pub const HEADER: [&'static str; 10] =
+        ["t_s", "seq", "x", "alpha", "x_dot", "alpha_dot", "volts", "cart_counts", "pendulum_counts", "status"];
+
+    /// The row's CSV fields.
+    pub fn record(&self) -> [String; 10] {
+        let s = self.state;
+        [
+            format!("{:.6}", self.t_s),
+            self.seq.to_string(),
+            s.x.to_string(),
+            s.alpha.to_string(),
+            s.x_dot.to_string(),
+            s.alpha_dot.to_string(),
+            self.volts.to_string(),
+            self.sample.cart_counts.to_string(),
+            self.sample.pendulum_counts.to_string(),
+            self.sample.status.to_string(),
+        ]
+    }
+}
+
+/// What the rig reports (the JSON summary of `sip rig`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RigReport {
-    /// `completed` (duration), `stopped by host`, `hung up` (fault injection), `host silent`
-    /// (no hello/arm in time).
-    pub outcome: &'static str,
-    /// Samples taken.
+    /// How the session ended.
+    pub outcome: RigOutcome,
+    /// Samples taken and sent (or dropped by fault injection).
     pub samples: u64,
     /// Commands applied.
     pub commands: u64,
@@ -90,7 +186,12 @@ pub struct RigReport {
     pub watchdog_trips: u32,
     /// Device time of the first watchdog trip, s.
     pub first_watchdog_s: Option<f64>,
+    /// Times the rig itself woke a period or more late (real time): its own overruns.
+    pub overruns: u64,
+    /// Samples skipped by those overruns (never sent).
+    pub overrun_samples: u64,
     /// Decoder counters of what the host sent.
+    #[serde(flatten)]
     pub decoder: DecoderStats,
     /// Largest true |alpha| while armed, deg.
     pub max_abs_alpha_deg: f64,
@@ -105,8 +206,8 @@ pub struct RigReport {
 /// Why the rig could not run.
 #[derive(Debug)]
 pub enum RigError {
-    /// The device settings are invalid.
-    Config(String),
+    /// A setting is invalid.
+    Config(InvalidSetting),
     /// The host spoke an incompatible protocol version.
     Version(u16),
 }
@@ -122,10 +223,10 @@ impl std::fmt::Display for RigError {
 
 impl std::error::Error for RigError {}
 
+/// The rig's end of the link: the frame reader and the transport.
 struct Io<'a, L: Link> {
     link: &'a mut L,
-    dec: Decoder,
-    buf: [u8; 512],
+    rx: FrameReader,
     lost: bool,
 }
 
@@ -136,69 +237,55 @@ impl<L: Link> Io<'_, L> {
         }
     }
 
-    /// Read until `until` (or one timeout slice if `until` is None), handing every message to `f`;
-    /// stops early when `f` returns true.
+    fn send_msg(&mut self, msg: &Message) {
+        self.send(Frame::new(msg).as_bytes());
+    }
+
+    /// Read until the instant `until`, handing every decoded message to `f`; returns true as
+    /// soon as `f` returns true (the messages after it in the same read are still handed over),
+    /// false when `until` passes or the link is lost.
     fn receive(&mut self, until: Instant, mut f: impl FnMut(Message) -> bool) -> bool {
         loop {
+            let mut stop = false;
+            while let Some(m) = self.rx.next_frame() {
+                stop |= f(m);
+            }
+            if stop {
+                return true;
+            }
             let now = Instant::now();
             if now >= until || self.lost {
                 return false;
             }
             self.link.set_read_timeout((until - now).min(Duration::from_millis(5)));
-            match self.link.read(&mut self.buf) {
-                Ok(0) => {
-                    std::thread::sleep(Duration::from_millis(1));
-                }
-                Ok(n) => {
-                    let mut stop = false;
-                    for &b in &self.buf[..n] {
-                        if let Some(Event::Frame(m)) = self.dec.feed(b) {
-                            stop |= f(m);
-                        }
-                    }
-                    if stop {
-                        return true;
-                    }
-                }
+            let link = &mut *self.link;
+            match self.rx.refill(|buf| link.read(buf)) {
+                Ok(0) => std::thread::sleep(Duration::from_millis(1)),
+                Ok(_) => {}
                 Err(e) if matches!(e.kind(), ErrorKind::TimedOut | ErrorKind::WouldBlock | ErrorKind::Interrupted) => {}
-                Err(_) => {
-                    // EIO on a pty master: no host has the port open right now; keep waiting.
-                    std::thread::sleep(Duration::from_millis(1));
-                }
+                // EIO on a pty master: no host has the port open right now; keep waiting.
+                Err(_) => std::thread::sleep(Duration::from_millis(1)),
             }
         }
     }
 }
 
-/// Run the rig on `link` until the duration ends, the host stops it, or a hang-up is injected.
-pub fn run_rig<L: Link>(link: &mut L, cfg: &RigConfig, mut log: impl FnMut(&RigLogRow)) -> Result<RigReport, RigError> {
-    let ok = |v: f64, max: f64| v.is_finite() && v > 0.0 && v <= max;
-    if !ok(cfg.duration_s, 1e7) || !ok(cfg.connect_timeout_s, 1e6) {
-        return Err(RigError::Config("duration_s must be in (0, 1e7] s and connect_timeout_s in (0, 1e6] s".into()));
-    }
-    let mut dev = Device::new(cfg.device).map_err(|e| RigError::Config(e.to_string()))?;
-    let period = dev.period();
-    let rate_hz = (1.0 / period).round() as u32;
-    let mut io = Io { link, dec: Decoder::new(), buf: [0; 512], lost: false };
-    let mut report = RigReport {
-        outcome: "completed",
-        samples: 0,
-        commands: 0,
-        late_commands: 0,
-        watchdog_trips: 0,
-        first_watchdog_s: None,
-        decoder: DecoderStats::default(),
-        max_abs_alpha_deg: 0.0,
-        max_abs_x_m: 0.0,
-        final_volts: 0.0,
-        max_wake_late_us: 0,
-    };
-    // Handshake: hello, then arm.
-    let connect_deadline = Instant::now() + Duration::from_secs_f64(cfg.connect_timeout_s);
-    let mut version = None;
+/// Wait for the host's hello (answered with the device's) and its arm, until `deadline`.
+/// `Ok(false)`: the host stayed silent (or `interrupted()` became true).
+fn handshake<L: Link>(
+    io: &mut Io<'_, L>,
+    rate_hz: u32,
+    deadline: Instant,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<bool, RigError> {
     let mut armed = false;
     while !armed {
-        let got = io.receive(connect_deadline, |m| match m {
+        if interrupted() {
+            return Ok(false);
+        }
+        let until = deadline.min(Instant::now() + Duration::from_millis(100));
+        let mut version = None;
+        let got = io.receive(until, |m| match m {
             Message::Hello(h) => {
                 version = Some(h.version);
                 true
@@ -210,50 +297,157 @@ pub fn run_rig<L: Link>(link: &mut L, cfg: &RigConfig, mut log: impl FnMut(&RigL
             _ => false,
         });
         if !got {
-            report.outcome = "host silent";
-            report.decoder = io.dec.stats();
-            return Ok(report);
+            if Instant::now() >= deadline {
+                return Ok(false);
+            }
+            continue;
         }
-        if let Some(v) = version.take() {
+        if let Some(v) = version {
             if v != PROTOCOL_VERSION {
-                io.send(Frame::new(&Message::Fault(Fault { code: FaultCode::Protocol, seq: 0 })).as_bytes());
+                io.send_msg(&Message::Fault(Fault { code: FaultCode::Protocol, seq: 0 }));
                 return Err(RigError::Version(v));
             }
-            let hello = Hello {
+            io.send_msg(&Message::Hello(Hello {
                 version: PROTOCOL_VERSION,
                 rate_hz,
                 cart_m_per_count: CART_M_PER_COUNT as f32,
                 pendulum_rad_per_count: PENDULUM_RAD_PER_COUNT as f32,
-            };
-            io.send(Frame::new(&Message::Hello(hello)).as_bytes());
+            }));
         }
+    }
+    Ok(true)
+}
+
+/// Whether the host can answer sample `k` (fault injection may keep it from arriving).
+fn emit<L: Link>(io: &mut Io<'_, L>, sample: &Sample, k: u64, t_dev: f64, f: &Faults) -> bool {
+    let nth = |every: u32| every > 0 && (k + 1) % every as u64 == 0;
+    let silent = f.silent_after_s.is_some_and(|s| t_dev >= s);
+    if silent || nth(f.drop_every) {
+        return false;
+    }
+    let mut frame = Frame::new(&Message::Sensor(SensorFrame::from(sample)));
+    if nth(f.delay_every) && f.delay_ms > 0 {
+        std::thread::sleep(Duration::from_millis(f.delay_ms));
+    }
+    let corrupt = nth(f.corrupt_every);
+    if corrupt {
+        // Flip bits in the middle of the frame body (never into a delimiter).
+        let i = frame.len / 2;
+        frame.buf[i] ^= 0x5a;
+        if frame.buf[i] == 0 {
+            frame.buf[i] = 0x01;
+        }
+    }
+    io.send(frame.as_bytes());
+    !corrupt
+}
+
+/// What the host sent while the rig waited for the next sample.
+#[derive(Debug, Default)]
+struct Collected {
+    stopped: bool,
+    answered: bool,
+    applied: u64,
+}
+
+/// Receive until `until`: commands go to the device, `Stop` ends the session; in lock-step the
+/// answer to the current sample ends the wait.
+fn collect<L: Link>(io: &mut Io<'_, L>, dev: &mut Device, until: Instant, pacing: Pacing) -> Collected {
+    let mut c = Collected::default();
+    let seq = dev.seq();
+    io.receive(until, |m| match m {
+        Message::Command(cmd) => {
+            let answered = cmd.seq == seq;
+            c.answered |= answered;
+            c.applied += u64::from(dev.command(cmd.seq, cmd.volts) == CommandOutcome::Applied);
+            answered && pacing == Pacing::LockStep
+        }
+        Message::Stop => {
+            c.stopped = true;
+            true
+        }
+        _ => false,
+    });
+    c
+}
+
+/// Run the rig on `link` until the duration ends, the host stops it, a hang-up is injected, or
+/// `interrupted()` returns true (checked every sample; the motor is set to 0 V).
+pub fn run_rig<L: Link>(
+    link: &mut L,
+    cfg: &RigConfig,
+    interrupted: &dyn Fn() -> bool,
+    mut log: impl FnMut(&RigLogRow),
+) -> Result<RigReport, RigError> {
+    cfg.validate().map_err(RigError::Config)?;
+    let mut dev = Device::new(cfg.device).map_err(|_| {
+        RigError::Config(InvalidSetting { field: "device", problem: "is not a valid device configuration" })
+    })?;
+    let period = dev.period();
+    let rate_hz = (1.0 / period).round() as u32;
+    let mut io = Io { link, rx: FrameReader::new(), lost: false };
+    let mut report = RigReport {
+        outcome: RigOutcome::Completed,
+        samples: 0,
+        commands: 0,
+        late_commands: 0,
+        watchdog_trips: 0,
+        first_watchdog_s: None,
+        overruns: 0,
+        overrun_samples: 0,
+        decoder: DecoderStats::default(),
+        max_abs_alpha_deg: 0.0,
+        max_abs_x_m: 0.0,
+        final_volts: 0.0,
+        max_wake_late_us: 0,
+    };
+    let connect_deadline = Instant::now() + Duration::from_secs_f64(cfg.connect_timeout_s);
+    if !handshake(&mut io, rate_hz, connect_deadline, interrupted)? {
+        report.outcome = if interrupted() { RigOutcome::Interrupted } else { RigOutcome::HostSilent };
+        report.decoder = io.rx.stats();
+        return Ok(report);
     }
     dev.arm();
     let t0 = Instant::now();
     let n_max = (cfg.duration_s / period).round() as u64;
     let f = cfg.faults;
     let mut host_gone = false;
-    for k in 0..=n_max {
-        let t_dev = k as f64 * period;
-        let deadline = t0 + Duration::from_secs_f64(t_dev);
-        if cfg.realtime {
+    let mut k: u64 = 0;
+    loop {
+        if interrupted() {
+            dev.disarm();
+            report.outcome = RigOutcome::Interrupted;
+            break;
+        }
+        if cfg.pacing == Pacing::RealTime {
+            let deadline = t0 + Duration::from_secs_f64(k as f64 * period);
             let now = Instant::now();
             if now < deadline {
                 std::thread::sleep(deadline - now);
             }
-            report.max_wake_late_us =
-                report.max_wake_late_us.max(Instant::now().saturating_duration_since(deadline).as_micros() as u64);
+            let late = Instant::now().saturating_duration_since(deadline);
+            let missed = (late.as_secs_f64() / period).floor() as u64;
+            if k > 0 && missed > 0 {
+                // Stalled: skip to the sample that is due now (never past the end).
+                let missed = missed.min(n_max.saturating_sub(k));
+                dev.overrun(missed as u32);
+                k += missed;
+                report.overruns += 1;
+                report.overrun_samples += missed;
+            }
+            let deadline = t0 + Duration::from_secs_f64(k as f64 * period);
+            let late_us = Instant::now().saturating_duration_since(deadline).as_micros() as u64;
+            report.max_wake_late_us = report.max_wake_late_us.max(late_us);
         }
+        let t_dev = k as f64 * period;
         if k > 0 && dev.advance() {
             report.watchdog_trips += 1;
             report.first_watchdog_s.get_or_insert(t_dev);
-            io.send(Frame::new(&Message::Fault(Fault { code: FaultCode::Watchdog, seq: dev.seq() })).as_bytes());
+            io.send_msg(&Message::Fault(Fault { code: FaultCode::Watchdog, seq: dev.seq() }));
         }
-        if let Some(h) = f.hangup_after_s {
-            if t_dev >= h {
-                report.outcome = "hung up";
-                break;
-            }
+        if f.hangup_after_s.is_some_and(|h| t_dev >= h) {
+            report.outcome = RigOutcome::HungUp;
+            break;
         }
         let sample = dev.sample();
         let st = dev.state();
@@ -261,74 +455,34 @@ pub fn run_rig<L: Link>(link: &mut L, cfg: &RigConfig, mut log: impl FnMut(&RigL
         report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(st.alpha.abs().to_degrees());
         report.max_abs_x_m = report.max_abs_x_m.max(st.x.abs());
         log(&RigLogRow { t_s: t_dev, seq: sample.seq, state: st, volts: dev.volts(), sample });
-        if k == n_max {
+        if k >= n_max {
             break;
         }
-        let nth = |every: u32| every > 0 && (k + 1) % every as u64 == 0;
-        let silent = f.silent_after_s.is_some_and(|s| t_dev >= s);
-        // In lock-step, a sample the host cannot have received gets no answer: do not wait.
-        let unanswerable = silent || nth(f.drop_every) || nth(f.corrupt_every);
-        if !silent && !nth(f.drop_every) {
-            let mut frame = Frame::new(&Message::Sensor(SensorFrame::from(&sample)));
-            if nth(f.delay_every) && f.delay_ms > 0 {
-                std::thread::sleep(Duration::from_millis(f.delay_ms));
-            }
-            if nth(f.corrupt_every) {
-                // Flip bits in the middle of the frame body (never into a delimiter).
-                let i = frame.len / 2;
-                frame.buf[i] ^= 0x5a;
-                if frame.buf[i] == 0 {
-                    frame.buf[i] = 0x01;
-                }
-            }
-            io.send(frame.as_bytes());
-        }
+        let answerable = emit(&mut io, &sample, k, t_dev, &f);
         if io.lost {
-            report.outcome = "link lost";
+            report.outcome = RigOutcome::LinkLost;
             break;
         }
-        // Receive commands until the next sample is due (real time) or the answer arrives (fast).
-        let until = if cfg.realtime {
-            t0 + Duration::from_secs_f64((k + 1) as f64 * period)
-        } else if host_gone || unanswerable {
-            Instant::now() + Duration::from_millis(2)
-        } else {
-            Instant::now() + Duration::from_secs(1)
+        let until = match cfg.pacing {
+            Pacing::RealTime => t0 + Duration::from_secs_f64((k + 1) as f64 * period),
+            // In lock-step, a sample the host cannot have received gets no answer: do not wait.
+            Pacing::LockStep if host_gone || !answerable => Instant::now() + Duration::from_millis(2),
+            Pacing::LockStep => Instant::now() + Duration::from_secs(1),
         };
-        let seq = dev.seq();
-        let mut stopped = false;
-        let mut answered = false;
-        let mut late = 0u64;
-        let mut applied = 0u64;
-        io.receive(until, |m| match m {
-            Message::Command(c) => {
-                if c.seq == seq {
-                    applied += u64::from(dev.command(c.seq, c.volts, false));
-                    answered = true;
-                    !cfg.realtime
-                } else {
-                    late += 1;
-                    false
-                }
-            }
-            Message::Stop => {
-                stopped = true;
-                true
-            }
-            _ => false,
-        });
-        report.commands += applied;
-        report.late_commands += late;
-        if !cfg.realtime && !unanswerable {
-            host_gone = !answered;
+        let c = collect(&mut io, &mut dev, until, cfg.pacing);
+        report.commands += c.applied;
+        if cfg.pacing == Pacing::LockStep && answerable {
+            host_gone = !c.answered;
         }
-        if stopped {
+        if c.stopped {
             dev.disarm();
-            report.outcome = "stopped by host";
+            report.outcome = RigOutcome::StoppedByHost;
             break;
         }
+        k += 1;
     }
-    report.decoder = io.dec.stats();
+    report.late_commands = dev.late_commands();
+    report.decoder = io.rx.stats();
     report.final_volts = dev.volts();
     Ok(report)
 }

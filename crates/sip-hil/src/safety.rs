@@ -8,8 +8,9 @@
 //!
 //! Latched safe stops: the estimated cart position beyond `+-cart_limit_m` (default 0.30 m,
 //! Quanser's lab limit, inside the 0.407 m track ends) or the pendulum beyond
-//! `+-pendulum_limit_rad` (default 20 deg). Sensor timeouts and link loss are detected by the
-//! loop and the plant and stop the same way.
+//! `+-pendulum_limit_rad` (default 20 deg). Sensor timeouts, stale samples, an inconsistent
+//! device clock, link loss and interrupts are detected by the loop and the plant and latched
+//! here the same way ([`Safety::trip`]), so that one place holds why the motor was stopped.
 
 /// Limits of the safety layer. `Default` gives the values in the [module docs](self).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,56 +32,92 @@ impl Default for SafetyConfig {
 }
 
 impl SafetyConfig {
-    /// `Err(field)` for an invalid limit.
-    pub fn validate(&self) -> Result<(), &'static str> {
-        if !(self.max_volts.is_finite() && self.max_volts > 0.0 && self.max_volts <= 10.0) {
-            return Err("max_volts (must be in (0, 10] V)");
-        }
-        if !(self.slew_v_per_s.is_finite() && self.slew_v_per_s > 0.0) {
-            return Err("slew_v_per_s (must be > 0)");
-        }
-        if !(self.cart_limit_m.is_finite() && self.cart_limit_m > 0.0) {
-            return Err("cart_limit_m (must be > 0)");
-        }
-        if !(self.pendulum_limit_rad.is_finite() && self.pendulum_limit_rad > 0.0) {
-            return Err("pendulum_limit_rad (must be > 0)");
-        }
-        Ok(())
+    /// Check every limit; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), crate::InvalidSetting> {
+        use crate::check;
+        let m = self.max_volts;
+        check(m.is_finite() && m > 0.0 && m <= 10.0, "safety.max_volts", "must be in (0, 10] V")?;
+        let s = self.slew_v_per_s;
+        check(s.is_finite() && s > 0.0, "safety.slew_v_per_s", "must be finite and > 0 V/s")?;
+        let c = self.cart_limit_m;
+        check(
+            c.is_finite() && c > 0.0 && c <= 0.407,
+            "safety.cart_limit_m",
+            "must be in (0, 0.407] m (the track ends)",
+        )?;
+        let p = self.pendulum_limit_rad;
+        check(
+            p.is_finite() && p > 0.0 && p <= core::f64::consts::PI,
+            "safety.pendulum_limit_rad",
+            "must be in (0, pi] rad",
+        )
     }
 }
 
 /// Why the loop stopped the motor.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum StopReason {
     /// The cart passed its soft limit.
     CartLimit,
     /// The pendulum passed its limit.
     PendulumLimit,
-    /// No fresh sensor frame within the timeout.
+    /// No sensor frame within the timeout (a silent device).
     SensorTimeout,
+    /// Frames kept coming but none was fresh (a repeated or reset sequence number) within the
+    /// sensor timeout.
+    StaleSamples,
+    /// The device's time stamps disagree with its sequence numbers (a clock that jumped or
+    /// stepped back, or a sequence that jumped).
+    DeviceClock,
     /// The link to the device was lost.
     LinkLost,
     /// The device reported a fault.
     DeviceFault,
     /// The device spoke out of protocol.
     Protocol,
-    /// The operator interrupted the run.
+    /// The operator interrupted the run (SIGINT, SIGTERM or SIGHUP).
     Interrupted,
 }
 
 impl StopReason {
-    /// A short machine-readable name.
-    pub fn name(self) -> &'static str {
+    /// The machine-readable name (as in the JSON summary): `cart_limit`, `pendulum_limit`,
+    /// `sensor_timeout`, `stale_samples`, `device_clock`, `link_lost`, `device_fault`,
+    /// `protocol`, `interrupted`.
+    pub const fn name(self) -> &'static str {
         match self {
-            StopReason::CartLimit => "cart soft limit",
-            StopReason::PendulumLimit => "pendulum limit",
-            StopReason::SensorTimeout => "sensor timeout",
-            StopReason::LinkLost => "link lost",
-            StopReason::DeviceFault => "device fault",
-            StopReason::Protocol => "protocol error",
+            StopReason::CartLimit => "cart_limit",
+            StopReason::PendulumLimit => "pendulum_limit",
+            StopReason::SensorTimeout => "sensor_timeout",
+            StopReason::StaleSamples => "stale_samples",
+            StopReason::DeviceClock => "device_clock",
+            StopReason::LinkLost => "link_lost",
+            StopReason::DeviceFault => "device_fault",
+            StopReason::Protocol => "protocol",
             StopReason::Interrupted => "interrupted",
         }
+    }
+
+    /// A short description for people.
+    pub const fn describe(self) -> &'static str {
+        match self {
+            StopReason::CartLimit => "the cart passed its soft limit",
+            StopReason::PendulumLimit => "the pendulum passed its limit",
+            StopReason::SensorTimeout => "no sensor frame within the timeout",
+            StopReason::StaleSamples => "no fresh sample within the timeout (repeated or reset sequence numbers)",
+            StopReason::DeviceClock => "the device clock or sequence jumped",
+            StopReason::LinkLost => "the link to the device was lost",
+            StopReason::DeviceFault => "the device reported a fault",
+            StopReason::Protocol => "the device spoke out of protocol",
+            StopReason::Interrupted => "interrupted by a signal",
+        }
+    }
+}
+
+impl core::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.describe())
     }
 }
 
@@ -161,12 +198,12 @@ impl Safety {
         self.non_finite
     }
 
-    /// Commands saturated.
+    /// Commands saturated to `+-max_volts`.
     pub fn saturated(&self) -> u64 {
         self.saturated
     }
 
-    /// Commands slew-limited.
+    /// Commands changed by the slew limit.
     pub fn slew_limited(&self) -> u64 {
         self.slew_limited
     }

@@ -8,24 +8,33 @@
 //! 1 ms timeout): that is how the plant notices a silent device. End of stream, a broken pipe or
 //! any other I/O error is a lost link.
 
-use crate::plant::{Clock, Error, ErrorKind, ErrorType, Plant, Sample};
-use crate::protocol::{CommandFrame, Decoder, DecoderStats, Event, Frame, Hello, Message, PROTOCOL_VERSION};
+use crate::plant::{Clock, Error, ErrorKind, ErrorType, LinkStats, Plant, Sample};
+use crate::protocol::{CommandFrame, DecoderStats, Event, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION};
+use crate::{InvalidSetting, check};
 use embedded_io::{Error as _, ErrorKind as IoKind, Read, Write};
 
 /// Timeouts of a [`SerialPlant`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SerialConfig {
-    /// No sensor frame for this long ends the run (`Timeout`), us. Default 100 ms.
+    /// No sensor frame at all for this long ends a read (`Timeout`), us. Default 100 ms. (The
+    /// loop's own `sensor_timeout_s` also counts frames that arrive but are not fresh.)
     pub sensor_timeout_us: u64,
-    /// The device must answer the hello and start streaming within this, us. Default 2 s.
+    /// The device must answer the hello within this, us. Default 3 s.
     pub handshake_timeout_us: u64,
-    /// The rate the host expects, Hz (0: accept the device's).
-    pub rate_hz: u32,
 }
 
 impl Default for SerialConfig {
     fn default() -> Self {
-        Self { sensor_timeout_us: 100_000, handshake_timeout_us: 2_000_000, rate_hz: 0 }
+        Self { sensor_timeout_us: 100_000, handshake_timeout_us: 3_000_000 }
+    }
+}
+
+impl SerialConfig {
+    /// Both timeouts in (0, 60 s].
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let ok = |us: u64| us > 0 && us <= 60_000_000;
+        check(ok(self.sensor_timeout_us), "sensor_timeout_us", "must be in (0, 60 s]")?;
+        check(ok(self.handshake_timeout_us), "handshake_timeout_us", "must be in (0, 60 s]")
     }
 }
 
@@ -55,34 +64,25 @@ const fn err(kind: ErrorKind, what: &'static str) -> SerialError {
 }
 
 /// The plant over a framed serial link.
+///
+/// The wire's 32-bit device time (it wraps after 71.6 minutes) is unwrapped here: each sample's
+/// time is the previous one plus the signed 32-bit difference, so [`Sample::device_time_us`]
+/// keeps growing across wraps while a clock that steps back still shows as stepping back.
 pub struct SerialPlant<T, K> {
     io: T,
     clock: K,
     cfg: SerialConfig,
-    dec: Decoder,
-    rx: [u8; 512],
-    pos: usize,
-    len: usize,
+    rx: FrameReader,
     device: Option<Hello>,
     skipped: u64,
     last_fault: Option<crate::protocol::Fault>,
+    time: Option<(u32, i64)>,
 }
 
 impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
     /// Wrap a byte stream; call [`SerialPlant::connect`] before the loop.
     pub fn new(io: T, clock: K, cfg: SerialConfig) -> Self {
-        Self {
-            io,
-            clock,
-            cfg,
-            dec: Decoder::new(),
-            rx: [0; 512],
-            pos: 0,
-            len: 0,
-            device: None,
-            skipped: 0,
-            last_fault: None,
-        }
+        Self { io, clock, cfg, rx: FrameReader::new(), device: None, skipped: 0, last_fault: None, time: None }
     }
 
     /// Give back the byte stream.
@@ -92,7 +92,7 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
 
     /// Decoder counters (frames, CRC errors, resyncs).
     pub fn decoder_stats(&self) -> DecoderStats {
-        self.dec.stats()
+        self.rx.stats()
     }
 
     /// Sensor frames skipped because a newer one was already waiting (the host fell behind).
@@ -116,47 +116,41 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
         self.io.flush().map_err(|_| err(ErrorKind::LinkLost, "link lost (flush failed)"))
     }
 
-    /// The next event from bytes already received, if any.
-    fn buffered_event(&mut self) -> Option<Event> {
-        while self.pos < self.len {
-            let b = self.rx[self.pos];
-            self.pos += 1;
-            if let Some(e) = self.dec.feed(b) {
-                return Some(e);
-            }
-        }
-        None
-    }
-
     /// The next valid frame, reading until `deadline_us` (then `Timeout`).
     fn next_frame(&mut self, deadline_us: u64, timeout_what: &'static str) -> Result<Message, SerialError> {
         loop {
-            while let Some(e) = self.buffered_event() {
-                if let Event::Frame(m) = e {
-                    return Ok(m);
-                }
+            if let Some(m) = self.rx.next_frame() {
+                return Ok(m);
             }
             if self.clock.now_us() > deadline_us {
                 return Err(err(ErrorKind::Timeout, timeout_what));
             }
-            match self.io.read(&mut self.rx) {
+            let io = &mut self.io;
+            match self.rx.refill(|buf| io.read(buf)) {
                 Ok(0) => return Err(err(ErrorKind::LinkLost, "link lost (end of stream)")),
-                Ok(n) => {
-                    self.pos = 0;
-                    self.len = n;
-                }
+                Ok(_) => {}
                 Err(e) if matches!(e.kind(), IoKind::TimedOut | IoKind::Interrupted) => {}
                 Err(_) => return Err(err(ErrorKind::LinkLost, "link lost (read failed)")),
             }
         }
     }
 
-    /// Handshake: send hello, wait for the device's hello (same protocol version, and the
-    /// expected rate if one was set), then arm.
-    pub fn connect(&mut self) -> Result<Hello, SerialError> {
+    /// The unwrapped device time of a sensor frame's 32-bit `time_us`.
+    fn unwrap_time(&mut self, raw: u32) -> u64 {
+        let t = match self.time {
+            None => raw as i64,
+            Some((last_raw, last)) => last + raw.wrapping_sub(last_raw) as i32 as i64,
+        };
+        self.time = Some((raw, t));
+        t.max(0) as u64
+    }
+
+    /// Handshake: send hello, wait for the device's hello (same protocol version, and the rate
+    /// `expected_rate_hz` unless it is 0), then arm.
+    pub fn connect(&mut self, expected_rate_hz: u32) -> Result<Hello, SerialError> {
         self.send(&Message::Hello(Hello {
             version: PROTOCOL_VERSION,
-            rate_hz: self.cfg.rate_hz,
+            rate_hz: expected_rate_hz,
             cart_m_per_count: 0.0,
             pendulum_rad_per_count: 0.0,
         }))?;
@@ -174,8 +168,8 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
         if hello.version != PROTOCOL_VERSION {
             return Err(err(ErrorKind::Protocol, "protocol version mismatch"));
         }
-        if self.cfg.rate_hz != 0 && hello.rate_hz != self.cfg.rate_hz {
-            return Err(err(ErrorKind::Protocol, "device sample rate differs from --rate"));
+        if expected_rate_hz != 0 && hello.rate_hz != expected_rate_hz {
+            return Err(err(ErrorKind::Protocol, "the device's sample rate differs from the expected rate"));
         }
         self.device = Some(hello);
         self.send(&Message::Arm)?;
@@ -194,7 +188,7 @@ impl<T: Read + Write, K: Clock> Plant for SerialPlant<T, K> {
         loop {
             let msg = if got.is_some() {
                 // Drain what is already here without blocking: keep the newest sample.
-                match self.buffered_event() {
+                match self.rx.next_event() {
                     Some(Event::Frame(m)) => m,
                     Some(_) => continue,
                     None => break,
@@ -207,7 +201,9 @@ impl<T: Read + Write, K: Clock> Plant for SerialPlant<T, K> {
                     if got.is_some() {
                         self.skipped += 1;
                     }
-                    got = Some(Sample::from(s));
+                    let mut sample = Sample::from(s);
+                    sample.device_time_us = self.unwrap_time(s.time_us);
+                    got = Some(sample);
                 }
                 Message::Fault(f) => {
                     self.last_fault = Some(f);
@@ -226,5 +222,10 @@ impl<T: Read + Write, K: Clock> Plant for SerialPlant<T, K> {
 
     fn safe_stop(&mut self) -> Result<(), SerialError> {
         self.send(&Message::Stop)
+    }
+
+    fn link_stats(&self) -> LinkStats {
+        let d = self.rx.stats();
+        LinkStats { crc_errors: d.crc_errors, resyncs: d.resyncs, skipped_samples: self.skipped }
     }
 }

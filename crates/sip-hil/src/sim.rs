@@ -12,6 +12,18 @@ use sip_dynamics::{Env, EnvConfig, SipRng, State};
 /// Half-length of the IP02 track from the centre to the end stops, m (usable travel 0.814 m).
 pub const TRACK_END_M: f64 = 0.407;
 
+/// What a device made of a command frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandOutcome {
+    /// It answers the current sample: applied from the end of that sample's period.
+    Applied,
+    /// It answers an earlier sample, whose period has ended: ignored, and the next sample
+    /// carries the `LATE_COMMAND` status bit.
+    Late,
+    /// Not armed, a non-finite voltage, or a `seq` from the future: ignored.
+    Ignored,
+}
+
 /// Settings of a simulated device.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DeviceConfig {
@@ -54,6 +66,8 @@ pub struct Device {
     watchdog_tripped: bool,
     watchdog_trips: u32,
     late: bool,
+    late_commands: u64,
+    overrun: bool,
     at_end_stop: bool,
     armed: bool,
 }
@@ -63,9 +77,14 @@ impl Device {
     pub fn new(cfg: DeviceConfig) -> Result<Self, sip_dynamics::Error> {
         let env_cfg =
             EnvConfig { x_limit: TRACK_END_M, alpha_limit: 1e6, max_steps: 0, sensor: Default::default(), ..cfg.env };
-        let noise_ok = cfg.position_noise.iter().all(|v| v.is_finite() && *v >= 0.0);
-        if !(cfg.watchdog_s.is_finite() && cfg.watchdog_s > 0.0 && noise_ok) {
-            return Err(sip_dynamics::Error::InvalidConfig { field: "device" });
+        if !cfg.position_noise.iter().all(|v| v.is_finite() && *v >= 0.0) {
+            return Err(sip_dynamics::Error::InvalidConfig { field: "position_noise (must be finite and >= 0)" });
+        }
+        // A watchdog shorter than one sample would zero every command before it could act.
+        if !(cfg.watchdog_s.is_finite() && cfg.watchdog_s >= cfg.env.dt && cfg.watchdog_s <= 60.0) {
+            return Err(sip_dynamics::Error::InvalidConfig {
+                field: "watchdog_s (must be at least one sample period and at most 60 s)",
+            });
         }
         let mut env = Env::new(env_cfg, cfg.seed)?;
         env.reset_to(cfg.initial)?;
@@ -80,6 +99,8 @@ impl Device {
             watchdog_tripped: false,
             watchdog_trips: 0,
             late: false,
+            late_commands: 0,
+            overrun: false,
             at_end_stop: false,
             armed: false,
         })
@@ -132,18 +153,49 @@ impl Device {
         self.at_end_stop
     }
 
-    /// A command for sample `seq` arrived. Returns false (and ignores it) unless it answers the
-    /// current sample; `late` marks one that arrived after its period ended.
-    pub fn command(&mut self, seq: u32, volts: f32, late: bool) -> bool {
-        if !self.armed || seq != self.seq || !volts.is_finite() {
-            return false;
+    /// Commands that arrived after their sample's period had ended.
+    pub fn late_commands(&self) -> u64 {
+        self.late_commands
+    }
+
+    /// A command for sample `seq` arrived (while the current sample is [`Device::seq`]).
+    pub fn command(&mut self, seq: u32, volts: f32) -> CommandOutcome {
+        if !self.armed || !volts.is_finite() {
+            return CommandOutcome::Ignored;
+        }
+        let behind = self.seq.wrapping_sub(seq);
+        if behind != 0 {
+            if behind <= u32::MAX / 2 {
+                self.late = true;
+                self.late_commands += 1;
+                return CommandOutcome::Late;
+            }
+            return CommandOutcome::Ignored;
         }
         self.volts = (volts as f64).clamp(-10.0, 10.0);
         self.fresh = true;
-        self.late = late;
         self.last_command_step = Some(self.seq);
         self.watchdog_tripped = false;
-        true
+        CommandOutcome::Applied
+    }
+
+    /// The device stalled (it missed its sample deadlines) for `missed` samples: the plant runs
+    /// on through them with the command in force (or the watchdog's 0 V), none of them is sent,
+    /// and the next sample carries `DEVICE_OVERRUN`. The host could not answer samples it never
+    /// got, so the watchdog's window starts afresh: the device's own stall is not blamed on the
+    /// host.
+    pub fn overrun(&mut self, missed: u32) {
+        for _ in 0..missed {
+            // A stalled board runs no watchdog: the command in force stays in force.
+            self.fresh = true;
+            self.advance();
+        }
+        if missed > 0 {
+            self.overrun = true;
+            if self.armed {
+                self.last_command_step = Some(self.seq);
+            }
+        }
     }
 
     /// Advance one sample period with the command in force, then take the next sample. Returns
@@ -151,7 +203,7 @@ impl Device {
     pub fn advance(&mut self) -> bool {
         let mut tripped_now = false;
         if self.armed {
-            let since = self.last_command_step.map_or(u32::MAX, |s| self.seq - s);
+            let since = self.last_command_step.map_or(u32::MAX, |s| self.seq.wrapping_sub(s));
             if !self.fresh && since as f64 * self.period() >= self.cfg.watchdog_s - 1e-9 {
                 if !self.watchdog_tripped {
                     self.watchdog_trips += 1;
@@ -192,8 +244,11 @@ impl Device {
         if self.at_end_stop {
             flags |= status::LIMIT_SWITCH;
         }
-        if self.late {
+        if core::mem::take(&mut self.late) {
             flags |= status::LATE_COMMAND;
+        }
+        if core::mem::take(&mut self.overrun) {
+            flags |= status::DEVICE_OVERRUN;
         }
         Sample {
             seq: self.seq,
@@ -245,7 +300,7 @@ impl Plant for SimPlant {
     }
 
     fn write_command(&mut self, seq: u32, volts: f32) -> Result<(), ErrorKind> {
-        self.device.command(seq, volts, false);
+        self.device.command(seq, volts);
         Ok(())
     }
 

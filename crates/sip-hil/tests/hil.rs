@@ -125,7 +125,7 @@ fn safety_layer_by_itself() {
 #[test]
 fn estimator_positions_and_filtered_velocities() {
     let cfg = EstimatorConfig::default();
-    let mut e = Estimator::new(cfg);
+    let mut e = Estimator::new(cfg, 0.02);
     // A ramp of 0.1 m/s on the cart (counts) and 1 rad/s on the pendulum.
     let mut obs = [0.0; 4];
     for k in 0..300u32 {
@@ -243,9 +243,8 @@ fn serial_plant_handshakes_reads_through_garbage_and_writes_pinned_commands() {
     rx.extend([0x13, 0x37, 0x00, 0xff, 0x00]); // line noise: two garbage runs
     rx.extend(sensor(1));
     let wire = Wire { rx, pos: 0, chunk: 3, tx: Vec::new(), eof: false };
-    let mut p =
-        SerialPlant::new(wire, VirtualClock(Cell::new(0)), SerialConfig { rate_hz: 50, ..SerialConfig::default() });
-    let hello = p.connect().unwrap();
+    let mut p = SerialPlant::new(wire, VirtualClock(Cell::new(0)), SerialConfig::default());
+    let hello = p.connect(50).unwrap();
     assert_eq!(hello.rate_hz, 50);
     let s0 = p.read_sample().unwrap();
     assert_eq!((s0.seq, s0.cart_counts, s0.pendulum_counts), (0, 10, -3));
@@ -284,7 +283,7 @@ fn serial_plant_keeps_the_newest_sample_and_reports_link_loss_and_faults() {
     }
     let wire = Wire { rx, pos: 0, chunk: 4096, tx: Vec::new(), eof: true };
     let mut p = SerialPlant::new(wire, VirtualClock(Cell::new(0)), SerialConfig::default());
-    p.connect().unwrap();
+    p.connect(0).unwrap();
     assert_eq!(p.read_sample().unwrap().seq, 2);
     assert_eq!(p.skipped_samples(), 2);
     // Then the stream ends: link lost.
@@ -300,7 +299,7 @@ fn serial_plant_keeps_the_newest_sample_and_reports_link_loss_and_faults() {
         VirtualClock(Cell::new(0)),
         SerialConfig::default(),
     );
-    p.connect().unwrap();
+    p.connect(0).unwrap();
     assert_eq!(sip_hil::plant::Error::kind(&p.read_sample().unwrap_err()), ErrorKind::DeviceFault);
     assert_eq!(p.last_fault().unwrap().seq, 7);
     // A device that never answers the hello.
@@ -309,14 +308,14 @@ fn serial_plant_keeps_the_newest_sample_and_reports_link_loss_and_faults() {
         VirtualClock(Cell::new(0)),
         SerialConfig { handshake_timeout_us: 1000, ..SerialConfig::default() },
     );
-    assert_eq!(sip_hil::plant::Error::kind(&p.connect().unwrap_err()), ErrorKind::Timeout);
+    assert_eq!(sip_hil::plant::Error::kind(&p.connect(0).unwrap_err()), ErrorKind::Timeout);
     // A wrong rate.
     let mut p = SerialPlant::new(
         Wire { rx: device_hello(), pos: 0, chunk: 64, tx: Vec::new(), eof: false },
         VirtualClock(Cell::new(0)),
-        SerialConfig { rate_hz: 1000, ..SerialConfig::default() },
+        SerialConfig::default(),
     );
-    assert_eq!(sip_hil::plant::Error::kind(&p.connect().unwrap_err()), ErrorKind::Protocol);
+    assert_eq!(sip_hil::plant::Error::kind(&p.connect(1000).unwrap_err()), ErrorKind::Protocol);
 }
 
 /// A clock that advances `step` us per reading: a host that needs `2 step` us per iteration.
@@ -368,4 +367,139 @@ fn latency_histogram_matches_sorted_percentiles() {
     assert_eq!(got, exact);
     assert!(got.max > 250_000 && got.p99 < 3000, "{got:?}");
     assert_eq!(LatencyHistogram::new().latency(), Latency::default());
+}
+
+/// A scripted device: hello, then the given sensor frames (seq, time_us) in order.
+fn fake_device(frames: &[(u32, u32)], clock_step_us: u64) -> SerialPlant<Wire, SlowClock> {
+    let mut rx = device_hello();
+    for &(seq, time_us) in frames {
+        let f = SensorFrame { seq, time_us, cart: 0, pendulum: 0, status: 1 };
+        rx.extend(Frame::new(&Message::Sensor(f)).as_bytes());
+    }
+    // One byte per read: no frame is ever waiting behind another, so none is skipped on purpose.
+    let wire = Wire { rx, pos: 0, chunk: 1, tx: Vec::new(), eof: false };
+    let mut p = SerialPlant::new(wire, SlowClock(Cell::new(0), clock_step_us), SerialConfig::default());
+    p.connect(50).unwrap();
+    p
+}
+
+fn run_fake(p: &mut SerialPlant<Wire, SlowClock>, duration_s: f64) -> sip_hil::control_loop::Report {
+    let clock = SlowClock(Cell::new(0), 1_000);
+    let cfg = LoopConfig { duration_s, ..LoopConfig::default() };
+    run(p, &mut |_: &[f64; 4]| 0.0, &cfg, &clock, || false, |_| {})
+}
+
+/// Issue 13: a device that repeats its sequence number ran 18 s on `--duration 3` without a
+/// command; stale samples now count towards the sensor timeout.
+#[test]
+fn a_device_that_repeats_its_sequence_number_is_stopped_by_the_sensor_timeout() {
+    let frames: Vec<(u32, u32)> = (0..2000).map(|_| (7, 140_000)).collect();
+    let mut p = fake_device(&frames, 1_000);
+    let r = run_fake(&mut p, 3.0);
+    assert_eq!((r.outcome, r.reason), (Outcome::Fault, Some(StopReason::StaleSamples)), "{r:?}");
+    assert_eq!(r.steps, 1, "only the first sample is answered");
+    // 1 ms of host time per frame: the 100 ms timeout ends it after about 100 stale frames.
+    assert!((40..=120).contains(&r.stale_frames), "{r:?}");
+}
+
+/// Issue 13: a device that resets `seq` reported `completed` after 1 s with no commands.
+#[test]
+fn a_device_that_resets_its_sequence_number_is_stopped() {
+    let frames: Vec<(u32, u32)> = (0..2000u32).map(|i| (i % 10, (i % 10) * 20_000)).collect();
+    let mut p = fake_device(&frames, 1_000);
+    let r = run_fake(&mut p, 3.0);
+    assert_eq!(r.outcome, Outcome::Fault, "{r:?}");
+    assert_eq!(r.reason, Some(StopReason::StaleSamples), "{r:?}");
+    assert!(r.steps <= 10, "{r:?}");
+}
+
+/// Issue 13: the wire's 32-bit time wraps after 71.6 minutes; the host unwraps it (no deadline
+/// misses, the run completes on device time), and a clock that steps back is caught.
+#[test]
+fn device_time_is_unwrapped_and_a_clock_that_steps_back_is_caught() {
+    let start = u32::MAX - 50_000; // wraps between samples 2 and 3
+    let frames: Vec<(u32, u32)> = (0..400u32).map(|i| (i, start.wrapping_add(i * 20_000))).collect();
+    let mut p = fake_device(&frames, 10);
+    let clock = VirtualClock(Cell::new(0));
+    let cfg = LoopConfig { duration_s: 3.0, ..LoopConfig::default() };
+    let mut times = Vec::new();
+    let r = run(&mut p, &mut |_: &[f64; 4]| 0.0, &cfg, &clock, || false, |row| times.push(row.sample.device_time_us));
+    assert_eq!((r.outcome, r.steps, r.deadline_misses), (Outcome::Completed, 150, 0), "{r:?}");
+    assert!(times.windows(2).all(|w| w[1] == w[0] + 20_000), "unwrapped and monotonic");
+    assert!(times[10] > u32::MAX as u64);
+    // A clock that steps back one second at sample 50.
+    let frames: Vec<(u32, u32)> =
+        (0..400u32).map(|i| (i, if i < 50 { i * 20_000 } else { i * 20_000 - 1_000_000 })).collect();
+    let mut p = fake_device(&frames, 10);
+    let r = run(&mut p, &mut |_: &[f64; 4]| 0.0, &cfg, &VirtualClock(Cell::new(0)), || false, |_| {});
+    assert_eq!((r.outcome, r.reason, r.steps), (Outcome::Fault, Some(StopReason::DeviceClock), 50), "{r:?}");
+    // A sequence that jumps ahead of the clock.
+    let frames: Vec<(u32, u32)> = (0..400u32).map(|i| (if i < 20 { i } else { i + 1000 }, i * 20_000)).collect();
+    let mut p = fake_device(&frames, 10);
+    let r = run(&mut p, &mut |_: &[f64; 4]| 0.0, &cfg, &VirtualClock(Cell::new(0)), || false, |_| {});
+    assert_eq!((r.outcome, r.reason, r.steps), (Outcome::Fault, Some(StopReason::DeviceClock), 20), "{r:?}");
+    // A consistent gap longer than the sensor timeout (2 s of samples lost).
+    let frames: Vec<(u32, u32)> =
+        (0..400u32).map(|i| if i < 30 { (i, i * 20_000) } else { (i + 100, (i + 100) * 20_000) }).collect();
+    let mut p = fake_device(&frames, 10);
+    let r = run(&mut p, &mut |_: &[f64; 4]| 0.0, &cfg, &VirtualClock(Cell::new(0)), || false, |_| {});
+    assert_eq!((r.outcome, r.reason, r.steps), (Outcome::Fault, Some(StopReason::SensorTimeout), 30), "{r:?}");
+}
+
+/// The protocol's late-command status bit is raised (once) for a command that came after its
+/// sample's period, and the device's own stall is flagged as an overrun, not a silent host.
+#[test]
+fn late_commands_and_device_overruns_are_flagged_on_the_wire() {
+    use sip_hil::protocol::status;
+    use sip_hil::sim::{CommandOutcome, Device};
+    let mut d = Device::new(DeviceConfig::default()).unwrap();
+    d.arm();
+    assert_eq!(d.command(0, 1.0), CommandOutcome::Applied);
+    d.advance();
+    assert_eq!(d.sample().status & status::LATE_COMMAND, 0);
+    assert_eq!(d.command(0, 2.0), CommandOutcome::Late, "the answer to sample 0 arrives during sample 1");
+    assert_eq!(d.command(7, 2.0), CommandOutcome::Ignored, "a seq from the future");
+    assert_eq!(d.volts(), 1.0, "a late command changes nothing");
+    assert_ne!(d.sample().status & status::LATE_COMMAND, 0);
+    assert_eq!(d.sample().status & status::LATE_COMMAND, 0, "reported once");
+    assert_eq!(d.late_commands(), 1);
+    // A stall of 20 samples (0.4 s, four times the watchdog): not the host's fault.
+    assert_eq!(d.command(1, 1.0), CommandOutcome::Applied);
+    d.overrun(20);
+    assert_eq!(d.seq(), 21);
+    assert_eq!((d.watchdog_trips(), d.watchdog_tripped()), (0, false));
+    let flags = d.sample().status;
+    assert_ne!(flags & status::DEVICE_OVERRUN, 0);
+    assert_eq!(d.sample().status & status::DEVICE_OVERRUN, 0, "reported once");
+    // The host gets a fresh watchdog window from the overrun on: 0.1 s = 5 samples.
+    for _ in 0..5 {
+        assert!(!d.advance());
+    }
+    assert!(d.advance(), "the sixth sample without a command after the stall trips it");
+    // A watchdog shorter than one sample is refused.
+    let bad = DeviceConfig { watchdog_s: 0.01, ..DeviceConfig::default() };
+    assert!(Device::new(bad).is_err());
+}
+
+#[test]
+fn loop_settings_are_bounded_and_named() {
+    let d = LoopConfig::default;
+    for (cfg, field) in [
+        (LoopConfig { rate_hz: 0, ..d() }, "rate_hz"),
+        (LoopConfig { duration_s: 1e8, ..d() }, "duration_s"),
+        (LoopConfig { sensor_timeout_s: 1e19, ..d() }, "sensor_timeout_s"),
+        (LoopConfig { sensor_timeout_s: 0.01, ..d() }, "sensor_timeout_s"),
+        (
+            LoopConfig { estimator: EstimatorConfig { cutoff_rad_s: 200.0, ..Default::default() }, ..d() },
+            "estimator.cutoff_rad_s",
+        ),
+    ] {
+        assert_eq!(cfg.validate().unwrap_err().field, field);
+    }
+    d().validate().unwrap();
+    // 50 rad/s is below the Nyquist limit at 50 Hz (157 rad/s) and 200 rad/s is above it; at
+    // 500 Hz both are fine.
+    LoopConfig { rate_hz: 500, estimator: EstimatorConfig { cutoff_rad_s: 200.0, ..Default::default() }, ..d() }
+        .validate()
+        .unwrap();
 }

@@ -13,16 +13,23 @@
 //! `mean = out[0] * mean_scale`, `std = softplus(out[1]) * std_scale + std_floor`, with
 //! `s = [x, alpha, x_dot, alpha_dot]` in m, rad, m/s, rad/s and mean/std in volts. Numbers are
 //! written in shortest round-trip form (f64). Loading checks every field and names the one that
-//! is wrong; saving is atomic (a temporary file in the same directory, then a rename).
+//! is wrong, including numbers that are finite in f64 but beyond the f32 range of the inference;
+//! files larger than [`MAX_FILE_BYTES`] are refused without being read whole. This module only
+//! produces and parses text: writing files (atomically, or to a stream) is the job of
+//! `sip_train::output`.
 
 use crate::{Policy, Scaling};
 use serde_json::{Map, Value, json};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 /// The `format` string.
 pub const FORMAT: &str = "sip-policy";
 /// The current `version`.
 pub const VERSION: u64 = 1;
+
+/// Largest weight file [`Weights::load`] reads, bytes (16 MiB; an H = 256 policy is ~60 kB).
+pub const MAX_FILE_BYTES: u64 = 16 << 20;
 
 /// Errors reading or writing a weight file.
 #[derive(Debug, thiserror::Error)]
@@ -69,9 +76,20 @@ pub struct Weights {
     pub metadata: Map<String, Value>,
 }
 
+/// A number that the f32 inference can represent: finite, and within `+-f32::MAX` (a value
+/// beyond it would become infinite when the weights are rounded to f32).
 fn number(v: &Value, field: &str) -> Result<f64, FileError> {
     let x = v.as_f64().ok_or_else(|| field_err(field, "expected a number"))?;
-    if x.is_finite() { Ok(x) } else { Err(field_err(field, "not a finite number")) }
+    if !x.is_finite() {
+        return Err(field_err(field, "not a finite number"));
+    }
+    if !(x as f32).is_finite() {
+        return Err(field_err(
+            field,
+            format!("{x:e} is beyond the f32 range of the inference (|v| <= {:e})", f32::MAX),
+        ));
+    }
+    Ok(x)
 }
 
 fn vector(v: &Value, field: &str, len: usize) -> Result<Vec<f64>, FileError> {
@@ -171,22 +189,26 @@ impl Weights {
         s
     }
 
-    /// Read and validate a weight file.
+    /// Read and validate a weight file (at most [`MAX_FILE_BYTES`]; a larger file or an endless
+    /// stream such as `/dev/zero` is refused after reading that much).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, FileError> {
         let path = path.as_ref();
-        let text =
-            std::fs::read_to_string(path).map_err(|source| FileError::Io { path: path.to_path_buf(), source })?;
+        let io = |source| FileError::Io { path: path.to_path_buf(), source };
+        let mut bytes = Vec::new();
+        std::fs::File::open(path).and_then(|f| f.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes)).map_err(io)?;
+        if bytes.len() as u64 > MAX_FILE_BYTES {
+            return Err(io(std::io::Error::other(format!(
+                "larger than {} MiB: not a weight file",
+                MAX_FILE_BYTES >> 20
+            ))));
+        }
+        let text = String::from_utf8(bytes).map_err(|_| io(std::io::Error::other("not UTF-8 text")))?;
         Self::from_json(&text).map_err(|e| match e {
             FileError::Field { field, problem } => {
                 FileError::Field { field, problem: format!("{problem} (in {})", path.display()) }
             }
             other => other,
         })
-    }
-
-    /// Write the file atomically.
-    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), FileError> {
-        write_atomic(path.as_ref(), self.to_json().as_bytes())
     }
 
     /// The f32 inference policy (weights rounded to f32). Errors unless `H == hidden()`.
@@ -270,35 +292,4 @@ impl Weights {
     pub fn to_train(&self) -> Result<crate::train::TrainPolicy, crate::Error> {
         crate::train::TrainPolicy::from_parts(&self.w1, &self.b1, [&self.w2[0], &self.w2[1]], self.b2, self.scaling)
     }
-}
-
-/// A temporary file in the directory of `path` (so that `persist(path)` is an atomic rename),
-/// with mode `0644` less the umask on Unix. The building block of [`write_atomic`], and of
-/// files written as a stream and renamed into place at the end.
-pub fn temp_file_beside(path: &Path) -> std::io::Result<tempfile::NamedTempFile> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(".sip-tmp-");
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o644));
-    }
-    builder.tempfile_in(&dir)
-}
-
-/// Write `bytes` to `path` atomically: a temporary file in the same directory, flushed and
-/// synced, then renamed over `path`. On error nothing at `path` changes. The file gets the
-/// usual `0644` mode (less the umask) on Unix, not the temporary file's private `0600`.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
-    use std::io::Write;
-    let io = |source| FileError::Io { path: path.to_path_buf(), source };
-    let mut tmp = temp_file_beside(path).map_err(io)?;
-    tmp.write_all(bytes).map_err(io)?;
-    tmp.as_file().sync_all().map_err(io)?;
-    tmp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
 }

@@ -4,7 +4,7 @@ use crate::{Error, Scaling};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
-/// The seed's hidden layer size.
+/// The paper's hidden layer size.
 pub const DEFAULT_HIDDEN: usize = 64;
 
 /// Lanes of the partial sums in the output layer. The sum order is fixed (lane `l` accumulates

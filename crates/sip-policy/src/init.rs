@@ -6,7 +6,7 @@
 #[cfg_attr(feature = "std", serde(rename_all = "kebab-case"))]
 pub enum InitScheme {
     /// Keras' default (`glorot_uniform`, zero biases): `W ~ U(-l, l)`,
-    /// `l = sqrt(6 / (fan_in + fan_out))`. The seed's network was built in Keras. Default.
+    /// `l = sqrt(6 / (fan_in + fan_out))`. The paper's network was built in Keras. Default.
     #[default]
     Glorot,
     /// PyTorch's `nn.Linear` default: `W, b ~ U(-1/sqrt(fan_in), 1/sqrt(fan_in))`.
@@ -14,7 +14,10 @@ pub enum InitScheme {
 }
 
 impl InitScheme {
-    /// `glorot` or `pytorch`.
+    /// Every scheme.
+    pub const ALL: [InitScheme; 2] = [InitScheme::Glorot, InitScheme::Pytorch];
+
+    /// `glorot` or `pytorch` (the one spelling, on the command line, in files and in Python).
     pub const fn name(self) -> &'static str {
         match self {
             InitScheme::Glorot => "glorot",
@@ -22,13 +25,9 @@ impl InitScheme {
         }
     }
 
-    /// Parse [`InitScheme::name`].
+    /// Inverse of [`InitScheme::name`].
     pub fn from_name(s: &str) -> Option<Self> {
-        match s {
-            "glorot" | "glorot-uniform" | "keras" => Some(Self::Glorot),
-            "pytorch" | "torch" => Some(Self::Pytorch),
-            _ => None,
-        }
+        Self::ALL.into_iter().find(|i| i.name() == s)
     }
 
     /// `(weight bound, bias bound)` for a layer with the given fan-in and fan-out.

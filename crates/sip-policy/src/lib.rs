@@ -1,7 +1,7 @@
-//! # sip-policy: the seed's Gaussian MLP policy
+//! # sip-policy: the paper's Gaussian MLP policy
 //!
-//! The network of the seed's *Training* section: input `s = [x, alpha, x_dot, alpha_dot]`, one
-//! hidden layer of `H` ReLU units (64 in the seed; 32 also balances), two outputs: the mean of a
+//! The network of the paper's *Training* section: input `s = [x, alpha, x_dot, alpha_dot]`, one
+//! hidden layer of `H` ReLU units (64 in the paper; 32 also balances), two outputs: the mean of a
 //! normal distribution over the motor voltage (linear) and its standard deviation (softplus).
 //!
 //! With the scaling settings of [`Scaling`] (all saved in the weight file, never hidden):
@@ -73,7 +73,7 @@ pub struct Scaling {
 }
 
 impl Scaling {
-    /// The seed's literal network: raw inputs and outputs (and the 1e-3 V std floor).
+    /// The paper's literal network: raw inputs and outputs (and the 1e-3 V std floor).
     pub const fn paper() -> Self {
         Self { obs_scale: [1.0; 4], mean_scale: 1.0, std_scale: 1.0, std_floor: 1e-3 }
     }

@@ -9,7 +9,7 @@
 //! log pi(a | s) = -(a - mu)^2 / (2 sigma^2) - ln sigma - ln(2 pi) / 2
 //! H = ln(sigma sqrt(2 pi e))
 //! ```
-//! The seed writes `L = -R . a~ + eps H`; minimising that would *lower* the entropy, the opposite
+//! The paper writes `L = -R . a~ + eps H`; minimising that would *lower* the entropy, the opposite
 //! of its stated purpose ("to prevent the standard deviation from getting too small"), so the
 //! bonus enters with a minus sign here: a positive `eps` raises exploration.
 
@@ -271,7 +271,28 @@ impl TrainPolicy {
     /// The f32 inference policy with the same weights (rounded to f32). Errors with
     /// [`Error::HiddenSizeMismatch`] unless `H == hidden()`.
     pub fn to_policy<const H: usize>(&self) -> Result<Policy<H>, Error> {
-        crate::file::Weights::from_train(self).to_policy()
+        if self.hidden != H {
+            return Err(Error::HiddenSizeMismatch);
+        }
+        let f = |v: &f64| *v as f32;
+        let mut w1 = [[0.0f32; 4]; H];
+        for (row, src) in w1.iter_mut().zip(self.w1().chunks_exact(4)) {
+            *row = [f(&src[0]), f(&src[1]), f(&src[2]), f(&src[3])];
+        }
+        let mut b1 = [0.0f32; H];
+        b1.iter_mut().zip(self.b1()).for_each(|(d, s)| *d = f(s));
+        let mut w2 = [[0.0f32; H]; 2];
+        let (w2_0, w2_1) = self.w2().split_at(H);
+        w2[0].iter_mut().zip(w2_0).for_each(|(d, s)| *d = f(s));
+        w2[1].iter_mut().zip(w2_1).for_each(|(d, s)| *d = f(s));
+        let b2 = self.b2();
+        Policy::from_parts(w1, b1, w2, [f(&b2[0]), f(&b2[1])], self.scaling)
+    }
+
+    /// True when every parameter is representable by the f32 inference (finite after rounding
+    /// to f32): what a diverging run must keep to be deployable.
+    pub fn is_f32_finite(&self) -> bool {
+        self.theta.iter().all(|v| (*v as f32).is_finite())
     }
 }
 
@@ -280,7 +301,7 @@ impl TrainPolicy {
 /// `theta -= lr * (m / (1 - b1^t)) / (sqrt(v / (1 - b2^t)) + eps)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Adam {
-    /// Learning rate. Default 0.01 (the seed's).
+    /// Learning rate. Default 0.01 (the paper's).
     pub lr: f64,
     /// First-moment decay. Default 0.9.
     pub beta1: f64,

@@ -1,17 +1,25 @@
 //! The inference path allocates nothing: a counting global allocator sees zero allocations
-//! across many calls of `mean_action`, `distribution` and `sample`.
+//! across many calls of `mean_action`, `distribution` and `sample`. Only allocations made on the
+//! test's own thread count (the test harness allocates on its threads while a test runs).
 
 use rand::SeedableRng;
 use sip_policy::{Policy, Scaling};
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        if COUNTING.try_with(Cell::get).unwrap_or(false) {
+            ALLOCS.fetch_add(1, Ordering::SeqCst);
+        }
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -31,6 +39,7 @@ fn inference_makes_no_heap_allocation() {
     let p = Policy::<64>::from_parts(w1, [0.1; 64], [[0.05; 64], [-0.02; 64]], [0.0, 0.1], Scaling::output_volts(10.0))
         .unwrap();
     let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
+    COUNTING.with(|c| c.set(true));
     let before = ALLOCS.load(Ordering::SeqCst);
     let mut acc = 0.0f32;
     for i in 0..100_000 {
@@ -43,6 +52,7 @@ fn inference_makes_no_heap_allocation() {
         acc += p.try_mean_action(obs).unwrap_or(0.0);
     }
     let after = ALLOCS.load(Ordering::SeqCst);
+    COUNTING.with(|c| c.set(false));
     assert!(acc.is_finite());
     assert_eq!(after - before, 0, "inference allocated {} times", after - before);
 }

@@ -2,9 +2,12 @@
 //!
 //! The Python half (`python/sip_py`) holds the Gymnasium classes, which subclass
 //! `gymnasium.Env` / `gymnasium.vector.VectorEnv` around the native objects here, and the
-//! exception tree, which this module raises through `errors()`. Every method that does real work
-//! (vector steps, rollouts, batched inference, training) releases the GIL. No panic reaches
-//! Python: inputs are checked before they reach the Rust crates, whose own errors are values.
+//! exception tree (`sip_py.errors`), whose classes this module declares with
+//! `import_exception!` (they are Python classes because `ConfigError` is both a `SipError` and a
+//! `ValueError`; the module imports them when it is loaded, so raising one cannot fail later).
+//! Every method that does real work (vector steps, rollouts, batched inference, training)
+//! releases the GIL. No panic reaches Python: inputs are checked before they reach the Rust
+//! crates, whose own errors are values.
 
 use numpy::{
     PyArray1, PyArray2, PyArray3, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
@@ -13,53 +16,29 @@ use numpy::{
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
-use serde_json::Value;
 use sip_dynamics::{BatchEnv, Env, EnvConfig, Integrator, State};
 
 mod policy;
 mod render;
 
-/// Raise one of the exceptions defined in `sip_py.errors`.
-pub(crate) fn errors(py: Python<'_>, name: &str, msg: impl Into<String>) -> PyErr {
-    let msg = msg.into();
-    match py.import("sip_py.errors").and_then(|m| m.getattr(name)).and_then(|cls| cls.call1((msg.clone(),))) {
-        Ok(obj) => PyErr::from_value(obj),
-        Err(_) => PyValueError::new_err(msg),
-    }
-}
-
-/// Map the command-line integrator names to the configuration's names, in place.
-fn normalise_integrator(v: &mut Value) -> Result<(), String> {
-    if let Some(Value::String(name)) = v.get("integrator") {
-        let integ = Integrator::from_name(name)
-            .or_else(|| {
-                Integrator::ALL
-                    .into_iter()
-                    .find(|i| serde_json::to_value(i).ok().as_ref() == Some(&Value::String(name.clone())))
-            })
-            .ok_or_else(|| format!("unknown integrator `{name}` (expected semi-implicit, explicit or rk4)"))?;
-        v["integrator"] = serde_json::to_value(integ).map_err(|e| e.to_string())?;
-    }
-    Ok(())
-}
+pyo3::import_exception!(sip_py.errors, ConfigError);
+pyo3::import_exception!(sip_py.errors, WeightFileError);
+pyo3::import_exception!(sip_py.errors, TrainingError);
+pyo3::import_exception!(sip_py.errors, EpisodeOverError);
 
 /// Parse and validate an environment configuration given as JSON (the serde form of
 /// [`EnvConfig`]; missing fields take their defaults).
-fn env_config(py: Python<'_>, json: &str) -> PyResult<EnvConfig> {
-    let mut v: Value =
-        serde_json::from_str(json).map_err(|e| errors(py, "ConfigError", format!("configuration: {e}")))?;
-    normalise_integrator(&mut v).map_err(|e| errors(py, "ConfigError", e))?;
-    let cfg: EnvConfig =
-        serde_json::from_value(v).map_err(|e| errors(py, "ConfigError", format!("configuration: {e}")))?;
-    cfg.validate().map_err(|e| errors(py, "ConfigError", e.to_string()))?;
+fn env_config(json: &str) -> PyResult<EnvConfig> {
+    let cfg: EnvConfig = serde_json::from_str(json).map_err(|e| ConfigError::new_err(format!("configuration: {e}")))?;
+    cfg.validate().map_err(|e| ConfigError::new_err(e.to_string()))?;
     Ok(cfg)
 }
 
-fn check_scale(py: Python<'_>, action_scale: f64) -> PyResult<()> {
+fn check_scale(action_scale: f64) -> PyResult<()> {
     if action_scale.is_finite() && action_scale > 0.0 {
         Ok(())
     } else {
-        Err(errors(py, "ConfigError", "action_scale must be finite and > 0"))
+        Err(ConfigError::new_err("action_scale must be finite and > 0"))
     }
 }
 
@@ -166,10 +145,10 @@ impl NativeEnv {
     /// `action_scale` to give volts.
     #[new]
     #[pyo3(signature = (config_json, seed, action_scale = 1.0))]
-    fn new(py: Python<'_>, config_json: &str, seed: u64, action_scale: f64) -> PyResult<Self> {
-        check_scale(py, action_scale)?;
-        let cfg = env_config(py, config_json)?;
-        let env = Env::new(cfg, seed).map_err(|e| errors(py, "ConfigError", e.to_string()))?;
+    fn new(config_json: &str, seed: u64, action_scale: f64) -> PyResult<Self> {
+        check_scale(action_scale)?;
+        let cfg = env_config(config_json)?;
+        let env = Env::new(cfg, seed).map_err(|e| ConfigError::new_err(e.to_string()))?;
         Ok(Self { env, action_scale })
     }
 
@@ -196,7 +175,7 @@ impl NativeEnv {
     /// One step with a plain number of volts (the raw fast path).
     fn step_volts<'py>(&mut self, py: Python<'py>, volts: f64) -> PyResult<EnvStep<'py>> {
         let s = self.env.step(volts).map_err(|e| match e {
-            sip_dynamics::Error::EpisodeOver => errors(py, "EpisodeOverError", e.to_string()),
+            sip_dynamics::Error::EpisodeOver => EpisodeOverError::new_err(e.to_string()),
             _ => PyValueError::new_err(e.to_string()),
         })?;
         Ok((state_array(py, &s.obs), s.reward, s.terminated, s.truncated, s.voltage))
@@ -277,13 +256,13 @@ impl NativeVectorEnv {
     /// `NativeVectorEnv(config_json, num_envs, seed, action_scale=1.0)`.
     #[new]
     #[pyo3(signature = (config_json, num_envs, seed, action_scale = 1.0))]
-    fn new(py: Python<'_>, config_json: &str, num_envs: usize, seed: u64, action_scale: f64) -> PyResult<Self> {
-        check_scale(py, action_scale)?;
-        let cfg = env_config(py, config_json)?;
+    fn new(config_json: &str, num_envs: usize, seed: u64, action_scale: f64) -> PyResult<Self> {
+        check_scale(action_scale)?;
+        let cfg = env_config(config_json)?;
         if num_envs == 0 || num_envs > 1 << 24 {
-            return Err(errors(py, "ConfigError", "num_envs must be between 1 and 16777216"));
+            return Err(ConfigError::new_err("num_envs must be between 1 and 16777216"));
         }
-        let env = BatchEnv::new(cfg, num_envs, seed).map_err(|e| errors(py, "ConfigError", e.to_string()))?;
+        let env = BatchEnv::new(cfg, num_envs, seed).map_err(|e| ConfigError::new_err(e.to_string()))?;
         Ok(Self { env, action_scale, scratch: vec![0.0; num_envs] })
     }
 
@@ -411,14 +390,10 @@ fn simulate<'py>(
         return Err(PyValueError::new_err(format!("voltages[{i}] is not finite")));
     }
     let integ = Integrator::from_name(integrator).ok_or_else(|| {
-        errors(
-            py,
-            "ConfigError",
-            format!("unknown integrator `{integrator}` (expected semi-implicit, explicit or rk4)"),
-        )
+        ConfigError::new_err(format!("unknown integrator `{integrator}` (expected semi-implicit, explicit or rk4)"))
     })?;
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(errors(py, "ConfigError", "dt must be finite and > 0"));
+    if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
+        return Err(ConfigError::new_err("dt must be in (0, 1] s"));
     }
     let traj = py
         .detach(|| sip_dynamics::rollout::trajectory(s, &volts, integ, dt, terminate))
@@ -448,6 +423,9 @@ fn param_names() -> Vec<&'static str> {
 /// The Python module.
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // The exception classes live in `sip_py.errors`: import them now, so that a broken package
+    // fails here with an ImportError rather than when an error is raised.
+    m.py().import("sip_py.errors")?;
     m.add_class::<NativeEnv>()?;
     m.add_class::<NativeVectorEnv>()?;
     m.add_class::<policy::Policy>()?;

@@ -1,6 +1,6 @@
 //! `sip_py.Policy` (a weight file with f32 no-alloc inference) and `sip_py.train`.
 
-use crate::errors;
+use crate::{ConfigError, TrainingError, WeightFileError};
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -21,14 +21,13 @@ pub struct Policy {
 }
 
 impl Policy {
-    pub(crate) fn from_weights(py: Python<'_>, weights: Weights) -> PyResult<Self> {
+    pub(crate) fn from_weights(weights: Weights) -> PyResult<Self> {
         let dist =
             with_policy!(&weights, p => Box::new(move |o: [f32; 4]| p.distribution(o)) as Dist).map_err(|_| {
-                errors(
-                    py,
-                    "WeightFileError",
-                    format!("hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}", weights.hidden()),
-                )
+                WeightFileError::new_err(format!(
+                    "hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}",
+                    weights.hidden()
+                ))
             })?;
         Ok(Self { weights, dist })
     }
@@ -93,16 +92,16 @@ impl Policy {
 impl Policy {
     /// Load a weight file (`sip-policy` JSON). Raises `WeightFileError` naming the problem.
     #[staticmethod]
-    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
-        let w = Weights::load(&path).map_err(|e| errors(py, "WeightFileError", format!("{}: {e}", path.display())))?;
-        Self::from_weights(py, w)
+    fn load(path: PathBuf) -> PyResult<Self> {
+        let w = Weights::load(&path).map_err(|e| WeightFileError::new_err(format!("{}: {e}", path.display())))?;
+        Self::from_weights(w)
     }
 
     /// Parse the JSON text of a weight file.
     #[staticmethod]
-    fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
-        let w = Weights::from_json(text).map_err(|e| errors(py, "WeightFileError", e.to_string()))?;
-        Self::from_weights(py, w)
+    fn from_json(text: &str) -> PyResult<Self> {
+        let w = Weights::from_json(text).map_err(|e| WeightFileError::new_err(e.to_string()))?;
+        Self::from_weights(w)
     }
 
     /// The weight file as JSON text.
@@ -110,9 +109,11 @@ impl Policy {
         self.weights.to_json()
     }
 
-    /// Write the weight file (atomically: a temporary file renamed into place).
-    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
-        self.weights.save(&path).map_err(|e| errors(py, "WeightFileError", format!("{}: {e}", path.display())))
+    /// Write the weight file (atomically for a regular file: a temporary file renamed into
+    /// place; through a symbolic link to its target; in place for a device or FIFO).
+    fn save(&self, path: PathBuf) -> PyResult<()> {
+        sip_train::output::write(&path, self.weights.to_json().as_bytes())
+            .map_err(|e| WeightFileError::new_err(e.to_string()))
     }
 
     /// Hidden units H.
@@ -157,8 +158,8 @@ impl Policy {
     }
 }
 
-/// Merge `settings` (a JSON object, optionally with `preset`) over the preset's configuration,
-/// naming the first unknown or ill-typed setting.
+/// The settings (a JSON object of `TrainConfig` keys, optionally with `preset`) laid over the
+/// preset by [`TrainConfig::with_overrides`], the same merge as `train --config`.
 fn train_config(settings: &str) -> Result<TrainConfig, String> {
     let mut obj = match serde_json::from_str::<Value>(settings) {
         Ok(Value::Object(m)) => m,
@@ -167,39 +168,20 @@ fn train_config(settings: &str) -> Result<TrainConfig, String> {
     };
     let preset = match obj.remove("preset") {
         None | Some(Value::Null) => Preset::Default,
-        Some(Value::String(s)) => {
-            Preset::from_name(&s).ok_or_else(|| format!("unknown preset `{s}` (expected default or paper)"))?
-        }
+        Some(Value::String(s)) => Preset::from_name(&s).ok_or_else(|| {
+            let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
+            format!("unknown preset `{s}` (expected {})", names.join(" or "))
+        })?,
         Some(v) => return Err(format!("preset must be a string, got {v}")),
     };
-    let mut base = serde_json::to_value(TrainConfig::preset(preset)).map_err(|e| e.to_string())?;
-    let known: Vec<String> = base.as_object().map(|m| m.keys().cloned().collect()).unwrap_or_default();
-    for (k, mut v) in obj {
-        if !known.contains(&k) {
-            return Err(format!("unknown setting `{k}` (known: preset, {})", known.join(", ")));
-        }
-        if k == "integrator" {
-            if let Value::String(name) = &v {
-                if let Some(i) = sip_dynamics::Integrator::from_name(name) {
-                    v = serde_json::to_value(i).map_err(|e| e.to_string())?;
-                }
-            }
-        }
-        let mut trial = base.clone();
-        trial[&k] = v;
-        serde_json::from_value::<TrainConfig>(trial.clone()).map_err(|e| format!("setting `{k}`: {e}"))?;
-        base = trial;
-    }
-    let cfg: TrainConfig = serde_json::from_value(base).map_err(|e| e.to_string())?;
-    cfg.validate().map_err(|e| e.to_string())?;
-    Ok(cfg)
+    TrainConfig::preset(preset).with_overrides(&obj).map_err(|e| e.to_string())
 }
 
 /// Train with VPG (the settings and defaults of the `train` binary) with the GIL released.
 /// Returns `(summary_json, policy)`. Ctrl-C stops training and raises `KeyboardInterrupt`.
 #[pyfunction]
 pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> {
-    let cfg = train_config(settings_json).map_err(|e| errors(py, "ConfigError", e))?;
+    let cfg = train_config(settings_json).map_err(ConfigError::new_err)?;
     let stop = AtomicBool::new(false);
     let mut signal: Option<PyErr> = None;
     let outcome = py.detach(|| {
@@ -218,8 +200,8 @@ pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> 
         return Err(e);
     }
     let out = outcome.map_err(|e| match e {
-        sip_train::Error::Config { .. } => errors(py, "ConfigError", e.to_string()),
-        _ => errors(py, "TrainingError", e.to_string()),
+        sip_train::Error::Config { .. } | sip_train::Error::Dynamics(_) => ConfigError::new_err(e.to_string()),
+        _ => TrainingError::new_err(e.to_string()),
     })?;
     let mut weights = Weights::from_train(&out.policy);
     weights.metadata.insert(
@@ -229,6 +211,7 @@ pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> 
     let h = &out.history;
     let summary = json!({
         "success": out.success,
+        "outcome": out.stop.name(),
         "interrupted": out.interrupted,
         "trials": out.trials,
         "steps": out.steps,
@@ -246,5 +229,5 @@ pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> 
             "restarted": h.iter().map(|r| r.restarted).collect::<Vec<_>>(),
         },
     });
-    Ok((summary.to_string(), Policy::from_weights(py, weights)?))
+    Ok((summary.to_string(), Policy::from_weights(weights)?))
 }

@@ -58,10 +58,11 @@ impl Canvas {
 /// Draw the plant at `s` into an RGB buffer (row-major, `height x width x 3`).
 ///
 /// Drawn to scale (one metre is the same number of pixels both ways): at most `+-1.25 x_limit`
-/// of track fills the width, and the pole's full length `2 lp` fits above the track. The red
-/// marks are the failure limits `+-x_limit`. The pole is drawn at the true angle (counter-clockwise positive, so a positive `alpha` leans left). The bar at the
-/// bottom shows the applied voltage as a fraction `volts_frac` of the limit (blue right,
-/// orange left).
+/// of track fills the width, and the pole, drawn as the uniform rod of the equations of motion
+/// (length `2 lp`: 0.66 m for the default `lp`; the real rod is 0.6413 m), fits above the track.
+/// The red marks are the failure limits `+-x_limit`. The pole is drawn at the true angle
+/// (counter-clockwise positive, so a positive `alpha` leans left). The bar at the bottom shows
+/// the applied voltage as a fraction `volts_frac` of the limit (blue right, orange left).
 pub fn draw(s: &State, x_limit: f64, lp: f64, volts_frac: f64, width: usize, height: usize) -> Vec<u8> {
     let mut cv = Canvas { w: width, h: height, px: [BG].repeat(width * height).concat() };
     let (w, h) = (width as f64, height as f64);

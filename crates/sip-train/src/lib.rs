@@ -1,43 +1,77 @@
-//! # sip-train: Vanilla Policy Gradient for the IP02 pendulum
+//! # sip-train: training, evaluation and export of IP02 policies
 //!
-//! * [`config`]: [`TrainConfig`], every setting the seed leaves open, with presets.
-//! * [`vpg`]: the seed's Algorithm 1 ([`Trainer`], [`train`]).
-//! * [`eval`]: balance time from fresh initial states, the tap test, traces.
-//! * [`scenario`]: the scenarios of `sip eval` (nominal, long, tap, noise, play, mismatch, region).
-//! * [`export`]: `sip export` (MATLAB, C, Rust, ONNX, CSV).
-//! * [`report`]: the run directory (policy, config, CSV, summary, plots).
-//! * [`sweep`]: the seed's grid over learning rates and discount factors, in parallel.
+//! The crate is laid out by purpose:
+//!
+//! * [`train`](mod@train): how a policy is trained: [`TrainConfig`] (every setting the paper leaves open,
+//!   with presets), [`train::vpg`] (the paper's Algorithm 1, Vanilla Policy Gradient) and
+//!   [`train::sweep`] (the paper's grid over learning rates and discount factors).
+//! * [`evaluate`]: how a controller is judged: one episode runner over `&mut dyn Controller`
+//!   ([`evaluate::runner`]) and the named scenarios of `sip eval` ([`evaluate::scenario`]), of
+//!   which the post-training balance and tap tests are two.
+//! * [`export`]: the policy as files for other tools, one module per format (MATLAB, C, Rust,
+//!   ONNX, CSV); every exporter returns bytes.
+//! * [`report`]: what a run directory holds beside the policy: `training.csv` and the plots.
+//! * [`output`]: the one place where bytes become files: atomic writes, streams, symbolic
+//!   links, CSV logs written while a command runs, and run directories that appear as a whole.
 
-pub mod config;
-pub mod eval;
+pub mod evaluate;
 pub mod export;
-pub mod onnx;
+pub mod output;
 pub mod report;
-pub mod scenario;
-pub mod sweep;
-pub mod vpg;
+pub mod train;
 
-pub use config::{Preset, TrainConfig};
-pub use vpg::{Outcome, Trainer, TrialRecord, train};
+pub use train::config::{Preset, TrainConfig};
+pub use train::vpg::{Outcome, StopCause, Trainer, TrialRecord, train};
 
-/// Errors of the trainer.
+use std::path::PathBuf;
+
+/// Errors of this crate. Each names what was wrong and where.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
-    /// A setting is invalid; names it.
+    /// A setting is invalid; names it by its configuration-file key.
     #[error("invalid setting `{field}`: {problem}")]
     Config {
-        /// The setting.
-        field: &'static str,
+        /// The setting (e.g. `lr`, `randomize.lp`).
+        field: String,
         /// What is wrong.
         problem: String,
     },
-    /// The network produced a non-finite action or gradient.
-    #[error("training diverged at trial {trial} (non-finite action or gradient)")]
-    Diverged {
-        /// The trial.
-        trial: u32,
+    /// The plant refused a configuration or a state.
+    #[error("environment: {0}")]
+    Dynamics(#[from] sip_dynamics::Error),
+    /// A weight file could not be used.
+    #[error(transparent)]
+    Weights(#[from] sip_policy::file::FileError),
+    /// Reading or writing a file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
     },
-    /// Writing an output failed.
-    #[error("{0}")]
-    Io(String),
+    /// A destination cannot be written as asked (a directory where a file was expected, a
+    /// directory of someone else's files, ...).
+    #[error("{}: {problem}", path.display())]
+    Output {
+        /// The path as given.
+        path: PathBuf,
+        /// What is wrong.
+        problem: String,
+    },
+    /// Encoding CSV failed.
+    #[error("CSV: {0}")]
+    Csv(#[from] csv::Error),
+    /// Drawing a plot failed.
+    #[error("plot: {0}")]
+    Plot(String),
+}
+
+impl Error {
+    /// A [`Error::Config`] for `field`.
+    pub fn config(field: impl Into<String>, problem: impl Into<String>) -> Self {
+        Self::Config { field: field.into(), problem: problem.into() }
+    }
 }

@@ -1,29 +1,23 @@
-//! The run directory: `policy.json`, `config.toml`, `training.csv`, `summary.json` and plots,
-//! every file written atomically.
+//! What a run directory holds beside the policy, as bytes: `training.csv` and the SVG plots
+//! (the learning curve, and rollouts in the paper's four-panel figure layout). Writing them is
+//! [`crate::output`]'s job.
 
 use crate::Error;
-use crate::eval::TracePoint;
-use crate::vpg::TrialRecord;
+use crate::evaluate::runner::TracePoint;
+use crate::train::vpg::TrialRecord;
 use plotters::prelude::*;
-use sip_policy::file::write_atomic;
-use std::path::Path;
-
-/// Write `bytes` atomically to `dir/name`.
-pub fn write_file(dir: &Path, name: &str, bytes: &[u8]) -> Result<(), Error> {
-    write_atomic(&dir.join(name), bytes).map_err(|e| Error::Io(e.to_string()))
-}
 
 /// `training.csv`: `trial,length,mean_abs_v,mean_std,loss,restarted`.
 pub fn training_csv(history: &[TrialRecord]) -> Result<Vec<u8>, Error> {
     let mut w = csv::Writer::from_writer(Vec::new());
     for h in history {
-        w.serialize(h).map_err(|e| Error::Io(e.to_string()))?;
+        w.serialize(h)?;
     }
-    w.into_inner().map_err(|e| Error::Io(e.to_string()))
+    w.into_inner().map_err(|e| Error::Csv(e.into_error().into()))
 }
 
 fn plot_err<E: std::fmt::Display>(e: E) -> Error {
-    Error::Io(format!("plot: {e}"))
+    Error::Plot(e.to_string())
 }
 
 /// The learning curve (episode length per trial) as SVG.
@@ -49,7 +43,7 @@ pub fn learning_curve_svg(history: &[TrialRecord], success_steps: u32) -> Result
     Ok(svg)
 }
 
-/// The seed's figure layout: position (mm), velocity (mm/s), angle (deg) and voltage (V) over
+/// The paper's figure layout: position (mm), velocity (mm/s), angle (deg) and voltage (V) over
 /// time, one row per trace (e.g. unperturbed, and with a tap 10 s in).
 pub fn rollout_svg(rows: &[(&str, &[TracePoint])]) -> Result<String, Error> {
     let mut svg = String::new();

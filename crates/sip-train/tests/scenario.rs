@@ -2,14 +2,14 @@
 
 use sip_control::{Controller, Lqr, LqrDesign, LqrWeights};
 use sip_dynamics::{EnvConfig, Params};
-use sip_train::scenario::{Scenario, ScenarioSettings, run_scenario};
+use sip_train::evaluate::{Scenario, ScenarioReport, ScenarioSettings, run_scenario};
 
 fn lqr() -> Lqr {
     Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.02 }).unwrap()
 }
 
-fn run<C: Controller>(c: &mut C, s: Scenario, settings: &ScenarioSettings) -> sip_train::scenario::ScenarioReport {
-    run_scenario(c, &EnvConfig::default(), s, settings, None).unwrap()
+fn run<C: Controller>(c: &mut C, s: Scenario, settings: &ScenarioSettings) -> ScenarioReport {
+    run_scenario(c, &EnvConfig::default(), s, settings, None, &|| false).unwrap()
 }
 
 fn zero() -> impl FnMut(&[f64; 4]) -> f64 {
@@ -105,8 +105,8 @@ fn sensor_noise_reaches_the_controller_but_not_the_statistics() {
 fn region_of_attraction() {
     let set = ScenarioSettings::default();
     let r = run(&mut lqr(), Scenario::Region, &set).region.unwrap();
-    // REFERENCE.md: with +-10 V an LQR recovers any angle inside +-12 deg from rest; the real
-    // limit is the initial rate, about 1.4-1.7 rad/s.
+    // docs/reference.md (the IP02's LQR): with +-10 V an LQR recovers any angle inside +-12 deg
+    // from rest; the real limit is the initial rate, about 1.4-1.7 rad/s.
     assert!(r.max_alpha0_deg >= 11.5, "{r:?}");
     assert!((1.4..=1.7).contains(&r.max_alpha_dot0_rad_s), "{r:?}");
     let z = run(&mut zero(), Scenario::Region, &set).region.unwrap();
@@ -122,10 +122,30 @@ fn bad_settings_are_named() {
         (ScenarioSettings { play_volts: -1.0, ..Default::default() }, "play"),
         (ScenarioSettings { mismatch_lp: 0.0, ..Default::default() }, "mismatch_lp"),
     ] {
-        let e = run_scenario(c, &EnvConfig::default(), Scenario::Nominal, &set, None).unwrap_err();
+        let e = run_scenario(c, &EnvConfig::default(), Scenario::Nominal, &set, None, &|| false).unwrap_err();
         assert!(e.to_string().contains(field), "{e}");
     }
     assert_eq!(Scenario::from_name("tap"), Some(Scenario::Tap));
     assert_eq!(Scenario::from_name("nope"), None);
     assert!(Scenario::ALL.iter().all(|s| Scenario::from_name(s.name()) == Some(*s)));
+}
+
+#[test]
+fn an_interrupted_scenario_says_so_and_counts_only_what_ran() {
+    let mut calls = 0u32;
+    let stop = std::cell::Cell::new(false);
+    let mut c = |o: &[f64; 4]| {
+        calls += 1;
+        if calls == 1200 {
+            stop.set(true);
+        }
+        lqr().control(o)
+    };
+    let r =
+        run_scenario(&mut c, &EnvConfig::default(), Scenario::Long, &ScenarioSettings::default(), None, &|| stop.get())
+            .unwrap();
+    assert!(!r.complete);
+    assert_eq!(r.episodes, 0, "the one episode in progress was cut short and is not counted: {r:?}");
+    let r = run(&mut lqr(), Scenario::Nominal, &ScenarioSettings::default());
+    assert!(r.complete);
 }

@@ -3,10 +3,10 @@
 
 use sip_dynamics::EnvConfig;
 use sip_policy::file::Weights;
-use sip_train::eval::balance_test;
-use sip_train::sweep::{SweepConfig, run_sweep};
-use sip_train::vpg::normalised_returns;
-use sip_train::{TrainConfig, Trainer, train};
+use sip_train::evaluate::{ScenarioSpec, Start, policy_controller, run_spec};
+use sip_train::train::sweep::{SweepConfig, run_sweep};
+use sip_train::train::vpg::normalised_returns;
+use sip_train::{StopCause, TrainConfig, Trainer, train};
 use std::sync::atomic::AtomicBool;
 
 #[test]
@@ -69,9 +69,16 @@ fn short_run_succeeds_and_its_policy_balances_from_fresh_states() {
     assert!(out.success, "seed 0 should succeed (best {} steps in {} trials)", out.best_length, out.trials);
     assert_eq!(out.history.last().unwrap().length, 500);
     assert_eq!(out.steps, out.history.iter().map(|h| h.length as u64).sum::<u64>());
-    let p = Weights::from_train(&out.policy).to_policy::<64>().unwrap();
-    let mut ctrl = |s: &sip_dynamics::State| p.mean_action(s.to_array().map(|v| v as f32)) as f64;
-    let report = balance_test(&mut ctrl, &EnvConfig::default(), 20, 10.0, 12345).unwrap();
+    let mut ctrl = policy_controller(&Weights::from_train(&out.policy)).unwrap();
+    let spec = ScenarioSpec {
+        name: "balance".into(),
+        env: EnvConfig::default(),
+        episodes: 20,
+        seconds: 10.0,
+        start: Start::Draw { seed: 12345 },
+        settle: None,
+    };
+    let report = run_spec(&mut *ctrl, &spec, None, &|| false).unwrap();
     assert_eq!(report.survived, 20, "{report:?}");
 }
 
@@ -109,7 +116,7 @@ fn sweep_results_do_not_depend_on_the_thread_count() {
     };
     let run = |threads| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        let mut r = pool.install(|| run_sweep(&cfg, &AtomicBool::new(false), &|_| {})).unwrap();
+        let mut r = pool.install(|| run_sweep(&cfg, &AtomicBool::new(false), &|_| {})).unwrap().runs;
         r.iter_mut().for_each(|x| x.wall_seconds = 0.0);
         r
     };
@@ -147,4 +154,55 @@ fn polishing_runs_extra_trials_after_success_without_changing_the_count() {
     assert_eq!(polished.history.len() as u32, plain.trials + 5);
     assert!(polished.steps > plain.steps);
     assert_ne!(polished.policy, plain.policy, "polishing must update the policy");
+}
+
+/// Issue 13: one diverging run aborted the whole sweep and wrote nothing; it is now a row with
+/// its outcome, and a training run that diverges keeps its best finite policy.
+#[test]
+fn a_diverging_run_is_a_row_and_keeps_its_best_finite_policy() {
+    let cfg = TrainConfig { lr: 1e300, max_trials: 200, ..Default::default() };
+    let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert!(matches!(out.stop, StopCause::Diverged { .. }), "{:?}", out.stop);
+    assert!(out.policy.is_f32_finite());
+    Weights::from_train(&out.policy).to_policy::<64>().unwrap();
+    let sweep = SweepConfig {
+        lrs: vec![0.01, 1e300],
+        gammas: vec![0.95],
+        seeds: 2,
+        base: TrainConfig { max_trials: 300, ..Default::default() },
+    };
+    let r = run_sweep(&sweep, &AtomicBool::new(false), &|_| {}).unwrap();
+    assert!(!r.interrupted);
+    assert_eq!(r.runs.len(), 4);
+    assert!(r.runs[2..].iter().all(|x| x.outcome == "diverged" && !x.success), "{:?}", r.runs);
+    // A stopped sweep keeps what finished (here: nothing started) and says so.
+    let r = run_sweep(&sweep, &AtomicBool::new(true), &|_| {}).unwrap();
+    assert!(r.interrupted && r.runs.is_empty() && r.planned == 4);
+    // A grid too large to hold is refused before anything runs.
+    let huge = SweepConfig { seeds: u32::MAX, ..sweep };
+    assert!(matches!(huge.validate(), Err(sip_train::Error::Config { .. })));
+}
+
+#[test]
+fn overrides_name_the_key_and_seeds_beyond_i64_survive_a_toml_round_trip() {
+    let base = TrainConfig::default();
+    let mut m = serde_json::Map::new();
+    m.insert("lr".into(), serde_json::json!(0.02));
+    m.insert("integrator".into(), serde_json::json!("rk4"));
+    let cfg = base.with_overrides(&m).unwrap();
+    assert_eq!((cfg.lr, cfg.integrator), (0.02, sip_dynamics::Integrator::Rk4));
+    m.insert("learning_rate".into(), serde_json::json!(3));
+    let e = base.with_overrides(&m).unwrap_err();
+    assert!(matches!(&e, sip_train::Error::Config { field, .. } if field == "learning_rate"), "{e}");
+    let mut m = serde_json::Map::new();
+    m.insert("gamma".into(), serde_json::json!("high"));
+    let e = base.with_overrides(&m).unwrap_err();
+    assert!(matches!(&e, sip_train::Error::Config { field, .. } if field == "gamma"), "{e}");
+    // The one spelling of the integrator, also in files; the old spelling still reads.
+    let text = toml::to_string(&TrainConfig { seed: u64::MAX, ..Default::default() }).unwrap();
+    assert!(text.contains("integrator = \"semi-implicit\""), "{text}");
+    let back: TrainConfig = toml::from_str(&text).unwrap();
+    assert_eq!(back.seed, u64::MAX);
+    let old: TrainConfig = toml::from_str("integrator = \"semi-implicit-euler\"\nseed = 3\n").unwrap();
+    assert_eq!((old.integrator, old.seed), (sip_dynamics::Integrator::SemiImplicitEuler, 3));
 }

@@ -1,6 +1,6 @@
 """Independent LQR reference values for sip-control's tests, computed once with SciPy.
 
-The linear model is *not* taken from the Rust code: the seed's Eq. (EOM) is written out here
+The linear model is *not* taken from the Rust code: the paper's Eq. (EOM) is written out here
 again from the paper and linearised at the upright equilibrium by complex-step differentiation
 (exact to rounding). The Riccati equations are solved by SciPy (`solve_continuous_are`,
 `solve_discrete_are`, Schur-vector methods), the zero-order-hold model by `cont2discrete`.
@@ -15,7 +15,7 @@ import scipy
 import scipy.linalg as la
 from scipy.signal import cont2discrete
 
-# Seed paper, appendix table (weighted cart, long pendulum).
+# The paper, appendix table (weighted cart, long pendulum).
 P = dict(Bp=0.0024, Beq=5.4, g=9.8, Jm=3.90e-7, Kg=3.71, Kt=0.00767, Km=0.00767,
          lp=0.3302, M=0.94, Mp=0.230, Rm=2.6, r=6.35e-3)
 

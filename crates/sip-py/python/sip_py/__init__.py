@@ -1,6 +1,6 @@
 """sip_py: the Quanser IP02 single inverted pendulum for Python.
 
-* `SipEnv` — a `gymnasium.Env` with the seed paper's plant (also `gymnasium.make("sip_py/QuanserSIP-v0")`).
+* `SipEnv` — a `gymnasium.Env` with the paper's plant (also `gymnasium.make("sip_py/QuanserSIP-v0")`).
 * `SipVectorEnv` — a `gymnasium.vector.VectorEnv` backed by the Rust `BatchEnv`.
 * `simulate` — open-loop rollouts, the same numbers as `sip simulate`.
 * `Policy` — weight files (`sip-policy` JSON) with the f32 no-alloc inference.

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import json
-import math
 from typing import Any, Mapping, Optional, Sequence, Tuple
 
 import gymnasium as gym
@@ -18,6 +17,7 @@ from .errors import ConfigError
 
 __all__ = ["SipEnv", "SipVectorEnv", "env_config"]
 
+# The native defaults, the one source of every default below.
 _DEFAULTS: dict[str, Any] = json.loads(_native.default_env_config())
 PARAM_NAMES: Tuple[str, ...] = tuple(_native.param_names())
 
@@ -35,55 +35,65 @@ def _floats(name: str, value: Any, n: int) -> list[float]:
 def env_config(
     *,
     params: Optional[Mapping[str, float]] = None,
-    integrator: str = "semi-implicit",
-    dt: float = 0.02,
-    x_limit: float = 0.4,
-    alpha_limit: float = math.radians(12.0),
-    max_steps: int = 500,
-    reset_low: Sequence[float] = (-0.05,) * 4,
-    reset_high: Sequence[float] = (0.05,) * 4,
-    voltage_limit: float = 10.0,
-    sensor_noise: Sequence[float] = (0.0,) * 4,
-    quantize: bool = False,
+    integrator: Optional[str] = None,
+    dt: Optional[float] = None,
+    x_limit: Optional[float] = None,
+    alpha_limit: Optional[float] = None,
+    max_steps: Optional[int] = None,
+    reset_low: Optional[Sequence[float]] = None,
+    reset_high: Optional[Sequence[float]] = None,
+    voltage_limit: Optional[float] = None,
+    sensor_noise: Optional[Sequence[float]] = None,
+    quantize: Optional[bool] = None,
     velocity_filter: Optional[float] = None,
     tap: Optional[Mapping[str, Any]] = None,
-    play: float = 0.0,
-    voltage_noise_std: float = 0.0,
+    play: Optional[float] = None,
+    voltage_noise_std: Optional[float] = None,
     randomize: Optional[Mapping[str, Tuple[float, float]]] = None,
 ) -> dict[str, Any]:
     """The environment configuration (the serde form of `sip_dynamics::EnvConfig`) for the
-    keywords of `SipEnv`; the Rust side validates every value and names the bad one."""
+    keywords of `SipEnv`. A keyword left out (or None) keeps the native default, read from the
+    Rust crate itself (`sip_py._native.default_env_config()`), so the two can never disagree;
+    `velocity_filter=None` means true velocities and `tap=None` no tap. The Rust side validates
+    every value and names the bad one."""
     cfg = json.loads(json.dumps(_DEFAULTS))
     for k, v in dict(params or {}).items():
         if k not in PARAM_NAMES:
             raise ConfigError(f"unknown parameter `{k}` (known: {', '.join(PARAM_NAMES)})")
         cfg["params"][k] = float(v)
-    cfg["integrator"] = str(integrator)
-    cfg["dt"] = float(dt)
-    cfg["x_limit"] = float(x_limit)
-    cfg["alpha_limit"] = float(alpha_limit)
-    if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 0:
-        raise ConfigError("`max_steps` must be a non-negative integer (0 = no time limit)")
-    cfg["max_steps"] = int(max_steps)
-    cfg["reset_low"] = _floats("reset_low", reset_low, 4)
-    cfg["reset_high"] = _floats("reset_high", reset_high, 4)
-    cfg["voltage_limit"] = float(voltage_limit)
-    cfg["sensor"]["noise_std"] = _floats("sensor_noise", sensor_noise, 4)
-    cfg["sensor"]["quantize"] = bool(quantize)
-    if velocity_filter is None:
-        cfg["sensor"]["velocity"] = {"kind": "true"}
-    else:
+    if integrator is not None:
+        cfg["integrator"] = str(integrator)
+    numbers: dict[str, Optional[float]] = {"dt": dt, "x_limit": x_limit, "alpha_limit": alpha_limit}
+    numbers["voltage_limit"] = voltage_limit
+    for key, number in numbers.items():
+        if number is not None:
+            cfg[key] = float(number)
+    if max_steps is not None:
+        if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 0:
+            raise ConfigError("`max_steps` must be a non-negative integer (0 = no time limit)")
+        cfg["max_steps"] = int(max_steps)
+    if reset_low is not None:
+        cfg["reset_low"] = _floats("reset_low", reset_low, 4)
+    if reset_high is not None:
+        cfg["reset_high"] = _floats("reset_high", reset_high, 4)
+    if sensor_noise is not None:
+        cfg["sensor"]["noise_std"] = _floats("sensor_noise", sensor_noise, 4)
+    if quantize is not None:
+        cfg["sensor"]["quantize"] = bool(quantize)
+    if velocity_filter is not None:
         cfg["sensor"]["velocity"] = {"kind": "filtered", "cutoff_rad_s": float(velocity_filter)}
-    cfg["disturbance"]["tap"] = None if tap is None else dict(tap)
-    cfg["disturbance"]["play"] = float(play)
-    cfg["disturbance"]["voltage_noise_std"] = float(voltage_noise_std)
-    factors = [[1.0, 1.0] for _ in PARAM_NAMES]
+    if tap is not None:
+        cfg["disturbance"]["tap"] = dict(tap)
+    if play is not None:
+        cfg["disturbance"]["play"] = float(play)
+    if voltage_noise_std is not None:
+        cfg["disturbance"]["voltage_noise_std"] = float(voltage_noise_std)
+    factors = cfg["randomization"]["factors"]
     for k, rng in dict(randomize or {}).items():
         if k not in PARAM_NAMES:
             raise ConfigError(f"randomize: unknown parameter `{k}` (known: {', '.join(PARAM_NAMES)})")
         lo, hi = _floats(f"randomize[{k!r}]", rng, 2)
         factors[PARAM_NAMES.index(k)] = [lo, hi]
-    cfg["randomization"] = {"factors": factors}
     return cfg
 
 
@@ -148,11 +158,11 @@ class _Common:
 
 
 class SipEnv(_Common, gym.Env):
-    """The Quanser IP02 cart with the long single pendulum, balancing task of the seed paper.
+    """The Quanser IP02 cart with the long single pendulum, balancing task of the paper.
 
     ## Description
     A cart on a 0.814 m track, driven by a DC motor through a gearbox and pinion, carries a
-    0.64 m pendulum; the task is to keep the pendulum upright. The dynamics are the seed
+    0.64 m pendulum; the task is to keep the pendulum upright. The dynamics are the
     paper's Eq. (EOM) with motor electrodynamics and viscous damping, integrated by
     semi-implicit Euler at h = 1/50 s (the Rust crate `sip-dynamics`).
 
@@ -167,7 +177,7 @@ class SipEnv(_Common, gym.Env):
     `info["state"]` carries the true state.
 
     ## Rewards
-    +1 for every step that survives, 0 on the failing step (the seed's `r = 1` while surviving).
+    +1 for every step that survives, 0 on the failing step (the paper's `r = 1` while surviving).
 
     ## Starting state
     All four states uniform in `[reset_low, reset_high]` (default U(-0.05, 0.05)), as CartPole.
@@ -192,8 +202,9 @@ class SipEnv(_Common, gym.Env):
 
     ## Rendering
     `render()` returns a 400 x 600 x 3 uint8 image drawn to scale: the track (grey) with the
-    failure limits (red marks), the cart (dark box), the pole at its full length (0.66 m) and
-    true angle (positive alpha leans left), and a bar at the bottom showing the applied voltage
+    failure limits (red marks), the cart (dark box), the pole as the equations of motion model
+    it (a uniform rod of length 2 l_p = 0.66 m; the real rod is 0.6413 m) at its true angle
+    (positive alpha leans left), and a bar at the bottom showing the applied voltage
     as a fraction of the limit (blue to the right, orange to the left).
 
     ## Seeding

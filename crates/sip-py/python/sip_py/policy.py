@@ -91,11 +91,11 @@ def _jsonable(v: Any) -> Any:
 
 
 def train(**settings: Any) -> dict[str, Any]:
-    """Train a policy with the Rust VPG trainer (the seed's Algorithm 1), the GIL released.
+    """Train a policy with the Rust VPG trainer (the paper's Algorithm 1), the GIL released.
 
     Keywords are the `train` binary's settings (`seed`, `lr`, `gamma`, `entropy_coef`,
     `max_trials`, `hidden`, `mean_scale`, ...; see `default_train_settings()`), plus
-    `preset="paper"` for the seed's raw-output setting. Returns the summary: `success`,
+    `preset="paper"` for the paper's raw-output setting. Returns the summary: `success`,
     `trials`, `steps`, `restarts`, `best_length`, `wall_seconds`, `steps_per_second`, `config`,
     `history` (numpy arrays per trial) and `policy` (a `Policy`). Ctrl-C raises
     `KeyboardInterrupt`.

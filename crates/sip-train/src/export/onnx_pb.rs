@@ -1,7 +1,7 @@
 //! The subset of the ONNX protobuf schema (`onnx/onnx.proto`, IR version 7) that a policy
 //! export needs, as prost messages. Field numbers and types are the schema's; `oneof` fields
 //! are written as optional fields with the same numbers, which is the same wire encoding.
-#![allow(missing_docs)]
+#![allow(missing_docs)] // the schema documents these messages; field names are ONNX's
 
 /// `TensorProto.DataType.FLOAT`.
 pub const FLOAT: i32 = 1;

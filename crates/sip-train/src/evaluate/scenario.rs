@@ -4,12 +4,17 @@
 //! | scenario | what changes from the nominal plant | episode |
 //! |---|---|---|
 //! | `nominal` | nothing; initial state from the reset box U(-0.05, 0.05)^4 | 10 s |
-//! | `long` | nothing (the seed's real-rig trial lasted over 5 minutes) | 300 s |
+//! | `long` | nothing (the paper's real-rig trial lasted over 5 minutes) | 300 s |
 //! | `tap` | a pendulum tap (`alpha_dot` jumps by `tap_alpha_dot`, default 0.5 rad/s) at 10 s | 20 s |
-//! | `noise` | encoder quantisation, Gaussian position noise (default 0.5 mm, 2 mrad) and velocities from Quanser's 50 rad/s derivative filter (Tustin) | 30 s |
+//! | `noise` | quantised encoders, noise 0.5 mm / 2 mrad, velocities by the 50 rad/s Tustin filter | 30 s |
 //! | `play` | motor play as a voltage dead-band (default 0.5 V half-width) | 30 s |
-//! | `mismatch` | the plant's pole length and cart mass off (default `lp` x 0.8, `M` x 0.6 = the cart without its extra weight); controllers keep their nominal design | 30 s |
+//! | `mismatch` | pole length `lp` x 0.8, cart mass `M` x 0.6 (no extra weight); designs stay nominal | 30 s |
 //! | `region` | initial angle swept at rest, then initial angular rate swept at upright (both signs) | 10 s each |
+//!
+//! Every episode scenario is a [`ScenarioSpec`] (an environment, a number of episodes, their
+//! length and where they start), run by [`run_spec`] through the one episode runner
+//! ([`super::runner::run_episode`]); the post-training balance and tap tests of `train` are specs
+//! too.
 //!
 //! Statistics pool every step of every episode (the true state, not the observation):
 //! survival rate, mean survival time, max |alpha|, RMS x, RMS and max |V| of the applied voltage,
@@ -19,7 +24,7 @@
 //! that every grid point up to it balances for 10 s.
 
 use crate::Error;
-use crate::eval::TracePoint;
+use crate::evaluate::runner::{EpisodeEnd, StepRecord, TracePoint, run_episode};
 use serde::Serialize;
 use sip_control::Controller;
 use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, SensorConfig, State, Tap};
@@ -56,7 +61,7 @@ impl Scenario {
     ];
 
     /// The name used on the command line and in reports.
-    pub fn name(self) -> &'static str {
+    pub const fn name(self) -> &'static str {
         match self {
             Scenario::Nominal => "nominal",
             Scenario::Long => "long",
@@ -126,7 +131,7 @@ impl Default for ScenarioSettings {
 impl ScenarioSettings {
     /// Check every setting; the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
-        let bad = |field: &'static str, problem: &str| Err(Error::Config { field, problem: problem.into() });
+        let bad = |field: &str, problem: &str| Err(Error::config(field, problem));
         if self.episodes == 0 {
             return bad("episodes", "must be at least 1");
         }
@@ -172,6 +177,70 @@ impl ScenarioSettings {
         }
         cfg
     }
+
+    /// The episode scenario `scenario` as a spec (`None` for `region`, which is a grid).
+    pub fn spec(&self, base: &EnvConfig, scenario: Scenario) -> Option<ScenarioSpec> {
+        if scenario == Scenario::Region {
+            return None;
+        }
+        let settle =
+            (scenario == Scenario::Tap).then_some(Settle { time: self.tap_time, band_deg: self.settle_band_deg });
+        Some(ScenarioSpec {
+            name: scenario.name().to_string(),
+            env: self.env_config(base, scenario),
+            episodes: self.episodes,
+            seconds: scenario.seconds(),
+            start: Start::Draw { seed: self.seed },
+            settle,
+        })
+    }
+}
+
+/// Where the episodes of a spec start.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Start {
+    /// Episode `i` starts from the environment's reset distribution with its generator seeded
+    /// `seed + i` (common random numbers: episode `i` starts alike in every spec with the same
+    /// seed and reset box).
+    Draw {
+        /// The seed of episode 0.
+        seed: u64,
+    },
+    /// Every episode starts from this true state (the generator seeded `seed + i` for noise).
+    Fixed {
+        /// The state.
+        state: State,
+        /// The seed of episode 0's noise.
+        seed: u64,
+    },
+}
+
+/// The settling-time statistic after a tap.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Settle {
+    /// Time of the tap, s.
+    pub time: f64,
+    /// The band |alpha| must stay inside, deg.
+    pub band_deg: f64,
+}
+
+/// An episode scenario in general form: what `sip eval`'s named scenarios and `train`'s
+/// post-training tests are.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioSpec {
+    /// Name in reports.
+    pub name: String,
+    /// The environment (its `max_steps` is ignored: episodes last `seconds`).
+    pub env: EnvConfig,
+    /// Episodes.
+    pub episodes: u32,
+    /// Episode length, s.
+    pub seconds: f64,
+    /// Where episodes start.
+    pub start: Start,
+    /// The settling statistic, if any.
+    pub settle: Option<Settle>,
 }
 
 /// Largest recovered initial conditions of the `region` scenario.
@@ -191,7 +260,7 @@ pub struct RegionReport {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ScenarioReport {
     /// Scenario name.
-    pub scenario: &'static str,
+    pub scenario: String,
     /// Episodes run.
     pub episodes: u32,
     /// Episode length, s.
@@ -218,6 +287,8 @@ pub struct ScenarioReport {
     pub settled: Option<u32>,
     /// `region`: the recovered region.
     pub region: Option<RegionReport>,
+    /// False when the evaluation was interrupted: the figures cover the episodes run so far.
+    pub complete: bool,
 }
 
 #[derive(Default)]
@@ -233,63 +304,58 @@ struct Pool {
     max_v: f64,
     settle_sum: f64,
     settled: u32,
+    interrupted: bool,
 }
 
-fn run_one<C: Controller + ?Sized>(
-    ctrl: &mut C,
+/// Run one episode through the runner, pooling its statistics; `Ok(true)` when it survived.
+#[allow(clippy::too_many_arguments)]
+fn pooled_episode(
+    ctrl: &mut dyn Controller,
     env: &mut Env,
-    initial: Option<State>,
+    initial: State,
     steps: u32,
-    settle: Option<(f64, f64)>,
+    settle: Option<Settle>,
     pool: &mut Pool,
     mut trace: Option<&mut Vec<TracePoint>>,
-) -> bool {
-    ctrl.reset();
-    let mut obs = match initial {
-        Some(s) => env.reset_to(s).unwrap_or(s),
-        None => env.reset(None),
-    };
+    interrupted: &dyn Fn() -> bool,
+) -> Result<bool, Error> {
     let limit = env.config().voltage_limit;
     let dt = env.config().dt;
+    let band = settle.map(|s| (s.time, s.band_deg.to_radians()));
+    let mut last_outside: Option<f64> = None;
     if let Some(tr) = trace.as_deref_mut() {
         tr.clear();
-        tr.push(TracePoint::new(env.state(), 0.0, 0.0));
     }
-    let mut last_outside: Option<f64> = None;
-    let mut survived_steps = steps;
-    for k in 0..steps {
-        let cmd = ctrl.control(&obs.to_array());
-        let Ok(step) = env.step(cmd) else {
-            survived_steps = k;
-            break;
-        };
-        let s = step.state;
+    let end = run_episode(ctrl, env, Some(initial), steps, interrupted, &mut |r: &StepRecord| {
+        if let Some(tr) = trace.as_deref_mut() {
+            tr.push(TracePoint::new(r.state, r.t, r.voltage));
+        }
+        if r.step == 0 {
+            return;
+        }
+        let s = r.state;
         pool.steps += 1;
-        pool.saturated += u64::from(cmd.abs() >= limit);
+        pool.saturated += u64::from(r.command.abs() >= limit);
         pool.max_alpha = pool.max_alpha.max(s.alpha.abs());
         pool.sum_x2 += s.x * s.x;
-        pool.sum_v2 += step.voltage * step.voltage;
-        pool.max_v = pool.max_v.max(step.voltage.abs());
-        let t = (k + 1) as f64 * dt;
-        if let Some((tap_t, band)) = settle {
-            if t >= tap_t && s.alpha.abs() > band {
-                last_outside = Some(t);
+        pool.sum_v2 += r.voltage * r.voltage;
+        pool.max_v = pool.max_v.max(r.voltage.abs());
+        if let Some((tap_t, band)) = band {
+            if r.t >= tap_t && s.alpha.abs() > band {
+                last_outside = Some(r.t);
             }
         }
-        if let Some(tr) = trace.as_deref_mut() {
-            tr.push(TracePoint::new(s, t, step.voltage));
-        }
-        if step.terminated {
-            survived_steps = k;
-            break;
-        }
-        obs = step.obs;
+    })?;
+    if let EpisodeEnd::Interrupted(_) = end {
+        pool.interrupted = true;
+        return Ok(false);
     }
-    let survived = survived_steps == steps;
+    let survived_steps = end.survived_steps(steps);
+    let survived = end == EpisodeEnd::Survived;
     pool.episodes += 1;
     pool.survived += u32::from(survived);
     pool.survival_s += survived_steps as f64 * dt;
-    let settle_s = match (settle, survived) {
+    let settle_s = match (band, survived) {
         (Some((tap_t, _)), true) => {
             let end = steps as f64 * dt;
             match last_outside {
@@ -305,16 +371,15 @@ fn run_one<C: Controller + ?Sized>(
         pool.settle_sum += s;
         pool.settled += 1;
     }
-    survived
+    Ok(survived)
 }
 
-fn finish(scenario: Scenario, pool: &Pool, region: Option<RegionReport>) -> ScenarioReport {
+fn finish(name: &str, seconds: f64, settle: bool, pool: &Pool, region: Option<RegionReport>) -> ScenarioReport {
     let n = pool.steps.max(1) as f64;
-    let tap = scenario == Scenario::Tap;
     ScenarioReport {
-        scenario: scenario.name(),
+        scenario: name.to_string(),
         episodes: pool.episodes,
-        seconds: scenario.seconds(),
+        seconds,
         survived: pool.survived,
         survival_rate: pool.survived as f64 / pool.episodes.max(1) as f64,
         mean_survival_s: pool.survival_s / pool.episodes.max(1) as f64,
@@ -323,10 +388,50 @@ fn finish(scenario: Scenario, pool: &Pool, region: Option<RegionReport>) -> Scen
         rms_volts: (pool.sum_v2 / n).sqrt(),
         max_abs_volts: pool.max_v,
         saturated_fraction: pool.saturated as f64 / n,
-        settle_s: (tap && pool.settled > 0).then(|| pool.settle_sum / pool.settled as f64),
-        settled: tap.then_some(pool.settled),
+        settle_s: (settle && pool.settled > 0).then(|| pool.settle_sum / pool.settled as f64),
+        settled: settle.then_some(pool.settled),
         region,
+        complete: !pool.interrupted,
     }
+}
+
+fn steps_of(seconds: f64, dt: f64) -> u32 {
+    (seconds / dt).round().clamp(0.0, u32::MAX as f64) as u32
+}
+
+/// Run a spec: every episode through the runner, statistics pooled. With `trace`, the first
+/// episode's trajectory is recorded in the paper's figure units.
+pub fn run_spec(
+    ctrl: &mut dyn Controller,
+    spec: &ScenarioSpec,
+    mut trace: Option<&mut Vec<TracePoint>>,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<ScenarioReport, Error> {
+    if spec.episodes == 0 {
+        return Err(Error::config("episodes", "must be at least 1"));
+    }
+    if !(spec.seconds.is_finite() && spec.seconds > 0.0) {
+        return Err(Error::config("seconds", "must be finite and > 0"));
+    }
+    let cfg = EnvConfig { max_steps: 0, ..spec.env };
+    let (seed, fixed) = match spec.start {
+        Start::Draw { seed } => (seed, None),
+        Start::Fixed { state, seed } => (seed, Some(state)),
+    };
+    let mut env = Env::new(cfg, seed)?;
+    let steps = steps_of(spec.seconds, cfg.dt);
+    let mut pool = Pool::default();
+    for i in 0..spec.episodes {
+        // Episode i of every spec with this seed starts from the same draw.
+        env.reset(Some(seed.wrapping_add(i as u64)));
+        let initial = fixed.unwrap_or_else(|| env.state());
+        let tr = if i == 0 { trace.as_deref_mut() } else { None };
+        pooled_episode(ctrl, &mut env, initial, steps, spec.settle, &mut pool, tr, interrupted)?;
+        if pool.interrupted {
+            break;
+        }
+    }
+    Ok(finish(&spec.name, spec.seconds, spec.settle.is_some(), &pool, None))
 }
 
 /// Angle grid step of the region sweep, deg.
@@ -336,61 +441,63 @@ pub const REGION_RATE_STEP: f64 = 0.05;
 /// Largest rate tried, rad/s.
 pub const REGION_RATE_MAX: f64 = 5.0;
 
-/// Run one scenario of `ctrl` on `base` (the nominal environment: parameters, integrator, h,
-/// limits, reset box). With `trace`, the first episode's trajectory (or, for `region`, the
-/// largest recovered angle) is recorded in the seed's figure units.
-pub fn run_scenario<C: Controller + ?Sized>(
-    ctrl: &mut C,
+fn run_region(
+    ctrl: &mut dyn Controller,
+    cfg: &EnvConfig,
+    seed: u64,
+    trace: Option<&mut Vec<TracePoint>>,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<ScenarioReport, Error> {
+    let mut env = Env::new(*cfg, seed)?;
+    let steps = steps_of(Scenario::Region.seconds(), cfg.dt);
+    let mut pool = Pool::default();
+    let limit_deg = cfg.alpha_limit.to_degrees();
+    let mut sweep = |make: &dyn Fn(f64) -> State, step: f64, max: f64, pool: &mut Pool| -> Result<f64, Error> {
+        let mut best = 0.0;
+        let mut k = 1;
+        while k as f64 * step <= max + 1e-9 {
+            let v = k as f64 * step;
+            for s in [v, -v] {
+                if !pooled_episode(ctrl, &mut env, make(s), steps, None, pool, None, interrupted)? {
+                    return Ok(best);
+                }
+            }
+            best = v;
+            k += 1;
+        }
+        Ok(best)
+    };
+    let alpha_max = (limit_deg / REGION_ALPHA_STEP_DEG).ceil() * REGION_ALPHA_STEP_DEG - REGION_ALPHA_STEP_DEG;
+    let a0 = sweep(&|d: f64| State::new(0.0, d.to_radians(), 0.0, 0.0), REGION_ALPHA_STEP_DEG, alpha_max, &mut pool)?;
+    let r0 = sweep(&|r: f64| State::new(0.0, 0.0, 0.0, r), REGION_RATE_STEP, REGION_RATE_MAX, &mut pool)?;
+    if let Some(tr) = trace {
+        let mut p = Pool::default();
+        let start = State::new(0.0, a0.to_radians(), 0.0, 0.0);
+        pooled_episode(ctrl, &mut env, start, steps, None, &mut p, Some(tr), interrupted)?;
+    }
+    let region = RegionReport {
+        max_alpha0_deg: a0,
+        alpha_step_deg: REGION_ALPHA_STEP_DEG,
+        max_alpha_dot0_rad_s: r0,
+        alpha_dot_step_rad_s: REGION_RATE_STEP,
+    };
+    Ok(finish(Scenario::Region.name(), Scenario::Region.seconds(), false, &pool, Some(region)))
+}
+
+/// Run one named scenario of `ctrl` on `base` (the nominal environment: parameters,
+/// integrator, h, limits, reset box). With `trace`, the first episode's trajectory (or, for
+/// `region`, the largest recovered angle) is recorded in the paper's figure units.
+pub fn run_scenario(
+    ctrl: &mut dyn Controller,
     base: &EnvConfig,
     scenario: Scenario,
     settings: &ScenarioSettings,
-    mut trace: Option<&mut Vec<TracePoint>>,
+    trace: Option<&mut Vec<TracePoint>>,
+    interrupted: &dyn Fn() -> bool,
 ) -> Result<ScenarioReport, Error> {
     settings.validate()?;
-    let cfg = settings.env_config(base, scenario);
-    let mut env =
-        Env::new(cfg, settings.seed).map_err(|e| Error::Config { field: "environment", problem: e.to_string() })?;
-    let steps = (scenario.seconds() / cfg.dt).round() as u32;
-    let mut pool = Pool::default();
-    if scenario == Scenario::Region {
-        let limit_deg = cfg.alpha_limit.to_degrees();
-        let mut sweep = |make: &dyn Fn(f64) -> State, step: f64, max: f64, pool: &mut Pool| {
-            let mut best = 0.0;
-            let mut k = 1;
-            while k as f64 * step <= max + 1e-9 {
-                let v = k as f64 * step;
-                let ok = [v, -v].into_iter().all(|v| run_one(ctrl, &mut env, Some(make(v)), steps, None, pool, None));
-                if !ok {
-                    break;
-                }
-                best = v;
-                k += 1;
-            }
-            best
-        };
-        let alpha_max = (limit_deg / REGION_ALPHA_STEP_DEG).ceil() * REGION_ALPHA_STEP_DEG - REGION_ALPHA_STEP_DEG;
-        let a0 =
-            sweep(&|d: f64| State::new(0.0, d.to_radians(), 0.0, 0.0), REGION_ALPHA_STEP_DEG, alpha_max, &mut pool);
-        let r0 = sweep(&|r: f64| State::new(0.0, 0.0, 0.0, r), REGION_RATE_STEP, REGION_RATE_MAX, &mut pool);
-        if let Some(tr) = trace.as_deref_mut() {
-            let mut p = Pool::default();
-            run_one(ctrl, &mut env, Some(State::new(0.0, a0.to_radians(), 0.0, 0.0)), steps, None, &mut p, Some(tr));
-        }
-        let region = RegionReport {
-            max_alpha0_deg: a0,
-            alpha_step_deg: REGION_ALPHA_STEP_DEG,
-            max_alpha_dot0_rad_s: r0,
-            alpha_dot_step_rad_s: REGION_RATE_STEP,
-        };
-        return Ok(finish(scenario, &pool, Some(region)));
+    match settings.spec(base, scenario) {
+        Some(spec) => run_spec(ctrl, &spec, trace, interrupted),
+        None => run_region(ctrl, &settings.env_config(base, scenario), settings.seed, trace, interrupted),
     }
-    let settle = (scenario == Scenario::Tap).then(|| (settings.tap_time, settings.settle_band_deg.to_radians()));
-    for i in 0..settings.episodes {
-        // Episode i of every scenario starts from the same draw (common random numbers).
-        env.reset(Some(settings.seed.wrapping_add(i as u64)));
-        let initial = env.state();
-        let tr = if i == 0 { trace.as_deref_mut() } else { None };
-        run_one(ctrl, &mut env, Some(initial), steps, settle, &mut pool, tr);
-    }
-    Ok(finish(scenario, &pool, None))
 }

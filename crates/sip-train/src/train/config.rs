@@ -1,28 +1,69 @@
-//! Training settings: every choice the seed leaves open is an explicit, documented field.
+//! Training settings: every choice the paper leaves open is an explicit, documented field, and
+//! [`TrainConfig::with_overrides`] is the one way settings from a file or from Python keywords
+//! are laid over a preset.
 
+use crate::Error;
 use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
 use sip_dynamics::{EnvConfig, Integrator};
 use sip_policy::{InitScheme, Scaling};
 
 /// Named starting points for [`TrainConfig`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Preset {
-    /// sip's defaults: the seed's algorithm with output scaling in units of 10 V and the
+    /// sip's defaults: the paper's algorithm with output scaling in units of 10 V and the
     /// discount factor and restart rule chosen from `sip sweep` (see the README).
     Default,
-    /// The seed's literal reading: raw network outputs (mean and std in volts straight from the
+    /// The paper's literal reading: raw network outputs (mean and std in volts straight from the
     /// network, std starting near softplus(0) = 0.69 V), lr 0.01, no restarts.
     Paper,
 }
 
 impl Preset {
-    /// Parse `default` or `paper`.
-    pub fn from_name(s: &str) -> Option<Self> {
-        match s {
-            "default" => Some(Self::Default),
-            "paper" => Some(Self::Paper),
-            _ => None,
+    /// Every preset.
+    pub const ALL: [Preset; 2] = [Preset::Default, Preset::Paper];
+
+    /// The name on the command line, in files and in Python: `default` or `paper`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Preset::Default => "default",
+            Preset::Paper => "paper",
         }
+    }
+
+    /// Inverse of [`Preset::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == s)
+    }
+}
+
+/// The run seed in files: TOML integers are signed 64-bit, so a seed of 2^63 or more is written
+/// as a string of digits (and read back from either form), keeping every `config.toml` rerunnable.
+mod seed_serde {
+    use serde::{Deserializer, Serializer, de};
+
+    pub fn serialize<S: Serializer>(seed: &u64, s: S) -> Result<S::Ok, S::Error> {
+        if *seed <= i64::MAX as u64 { s.serialize_u64(*seed) } else { s.serialize_str(&seed.to_string()) }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+        struct V;
+        impl de::Visitor<'_> for V {
+            type Value = u64;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("an integer in [0, 2^64) (or a string of its digits)")
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<u64, E> {
+                Ok(v)
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<u64, E> {
+                u64::try_from(v).map_err(|_| E::custom("the seed must not be negative"))
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<u64, E> {
+                v.parse().map_err(|_| E::custom(format!("`{v}` is not an integer in [0, 2^64)")))
+            }
+        }
+        d.deserialize_any(V)
     }
 }
 
@@ -32,13 +73,14 @@ impl Preset {
 pub struct TrainConfig {
     /// Seed of the run: network initialisation, initial states and action noise all derive from
     /// it. Default 0.
+    #[serde(with = "seed_serde")]
     pub seed: u64,
     /// Trial cap, restarts included; reaching it is a reported failure. Default 5000.
     pub max_trials: u32,
     /// Training is finished at the first trial that survives this many steps. Default 500
-    /// (10 s at 50 Hz, the seed's criterion).
+    /// (10 s at 50 Hz, the paper's criterion).
     pub success_steps: u32,
-    /// Adam learning rate. Default 0.01 (the seed's).
+    /// Adam learning rate. Default 0.01 (the paper's).
     pub lr: f64,
     /// Discount factor gamma of the returns. Default 0.95 (from `sip sweep`; the paper preset
     /// keeps it).
@@ -47,7 +89,7 @@ pub struct TrainConfig {
     pub entropy_coef: f64,
     /// Epsilon added to the std when normalising returns. Default 1e-8.
     pub norm_eps: f64,
-    /// Reward of the failing step (the seed rewards only surviving steps: 0; Gymnasium's
+    /// Reward of the failing step (the paper rewards only surviving steps: 0; Gymnasium's
     /// CartPole gives 1). Default 0.
     pub failure_reward: f64,
     /// Hidden units. Default 64.
@@ -64,9 +106,9 @@ pub struct TrainConfig {
     pub std_floor: f64,
     /// Restart rule: re-initialise the network (and Adam) after this many trials without a new
     /// longest episode; 0 disables. Trials and steps count every restart. Default 200 (the
-    /// seed's remark on unlucky initialisations; chosen with `sip sweep`); the paper preset: 0.
+    /// paper's remark on unlucky initialisations; chosen with `sip sweep`); the paper preset: 0.
     pub restart_after: u32,
-    /// Extra trials after success at `polish_lr` (the seed's optional polishing); 0 disables.
+    /// Extra trials after success at `polish_lr` (the paper's optional polishing); 0 disables.
     /// Default 0.
     pub polish_trials: u32,
     /// Learning rate of the polishing trials. Default 0.001.
@@ -135,7 +177,7 @@ impl TrainConfig {
         }
     }
 
-    /// The training environment: the seed's plant with this reset box and integrator, episodes
+    /// The training environment: the paper's plant with this reset box and integrator, episodes
     /// truncated at `success_steps`.
     pub fn env_config(&self) -> EnvConfig {
         EnvConfig {
@@ -147,9 +189,38 @@ impl TrainConfig {
         }
     }
 
+    /// `self` with `overrides` laid over it: each key is a setting (its name in `config.toml`),
+    /// each value its new value. The one merge behind `train --config FILE` (TOML, converted to
+    /// JSON values) and `sip_py.train(**keywords)`. An unknown key or a value of the wrong type
+    /// is an error naming the key; the result is validated.
+    pub fn with_overrides(&self, overrides: &Map<String, Value>) -> Result<Self, Error> {
+        let mut merged = serde_json::to_value(self).map_err(|e| Error::config("(settings)", e.to_string()))?;
+        let Some(base) = merged.as_object_mut() else {
+            return Err(Error::config("(settings)", "internal: settings are not a table"));
+        };
+        for (key, value) in overrides {
+            if !base.contains_key(key) {
+                let known: Vec<&str> = base.keys().map(String::as_str).collect();
+                return Err(Error::config(key.clone(), format!("unknown setting (known: {})", known.join(", "))));
+            }
+            let before = base.insert(key.clone(), value.clone());
+            // Check this key alone, so that a type error names it.
+            if let Err(e) = serde_json::from_value::<TrainConfig>(Value::Object(base.clone())) {
+                if let Some(v) = before {
+                    base.insert(key.clone(), v);
+                }
+                return Err(Error::config(key.clone(), e.to_string()));
+            }
+        }
+        let cfg: TrainConfig =
+            serde_json::from_value(merged).map_err(|e| Error::config("(settings)", e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
     /// Check every field; the error names the first bad one (by its config-file name).
-    pub fn validate(&self) -> Result<(), crate::Error> {
-        let bad = |field: &'static str, why: &str| Err(crate::Error::Config { field, problem: why.to_string() });
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |field: &str, why: &str| Err(Error::config(field, why));
         let finite_pos = |v: f64| v.is_finite() && v > 0.0;
         if self.max_trials == 0 {
             return bad("max_trials", "must be >= 1");
@@ -199,9 +270,11 @@ impl TrainConfig {
         if !self.tap_alpha_dot.is_finite() {
             return bad("tap_alpha_dot", "must be finite");
         }
-        self.env_config().validate().map_err(|e| crate::Error::Config {
-            field: "reset_low/reset_high",
-            problem: format!("{e} (the initial state must lie inside |x| < 0.4 m, |alpha| < 12 deg)"),
+        self.env_config().validate().map_err(|e| {
+            Error::config(
+                "reset_low/reset_high",
+                format!("{e} (the initial state must lie inside |x| < 0.4 m, |alpha| < 12 deg)"),
+            )
         })
     }
 }

@@ -1,4 +1,4 @@
-//! Vanilla Policy Gradient, the seed's Algorithm 1.
+//! Vanilla Policy Gradient, the paper's Algorithm 1.
 //!
 //! Each trial: reset; sample `a_t ~ N(mu(s_t), sigma(s_t))`; clip to +-10 V for the plant only
 //! (the log-likelihood uses the unclipped sample); step; until the pendulum falls, the cart
@@ -7,9 +7,13 @@
 //! one), normalised to zero mean and unit std (`(R - mean) / (std + norm_eps)`), the loss of
 //! `sip_policy::train` with those weights and the entropy coefficient, and one Adam step.
 //! Training is finished at the first trial of `success_steps` steps.
+//!
+//! A run that diverges (a non-finite action, gradient or loss, or weights beyond the f32 range
+//! of the deployed inference) is not an error: it ends with [`StopCause::Diverged`] and keeps
+//! the best policy it had while it was still finite.
 
 use crate::Error;
-use crate::config::TrainConfig;
+use crate::train::config::TrainConfig;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use sip_dynamics::{Env, SipRng};
@@ -34,12 +38,45 @@ pub struct TrialRecord {
     pub restarted: bool,
 }
 
+/// Why a training run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum StopCause {
+    /// A trial reached `success_steps`.
+    Success,
+    /// The trial cap was reached without success.
+    TrialCap,
+    /// The network produced a non-finite action, loss or gradient, or left the f32 range, in
+    /// this trial; the best finite policy before it is kept.
+    Diverged {
+        /// The trial (1-based) that diverged.
+        trial: u32,
+    },
+    /// Stopped early by the caller (a signal).
+    Interrupted,
+}
+
+impl StopCause {
+    /// `success`, `trial_cap`, `diverged` or `interrupted`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            StopCause::Success => "success",
+            StopCause::TrialCap => "trial_cap",
+            StopCause::Diverged { .. } => "diverged",
+            StopCause::Interrupted => "interrupted",
+        }
+    }
+}
+
 /// The result of a training run.
 #[derive(Debug, Clone)]
 pub struct Outcome {
-    /// A trial reached `success_steps`.
+    /// Why the run ended.
+    pub stop: StopCause,
+    /// A trial reached `success_steps` (`stop` is [`StopCause::Success`], or polishing after it
+    /// was interrupted or diverged).
     pub success: bool,
-    /// Stopped early by the caller (Ctrl-C).
+    /// Stopped early by the caller (a signal).
     pub interrupted: bool,
     /// Trials run until success or the cap (restarts included, polishing not).
     pub trials: u32,
@@ -114,14 +151,17 @@ struct Rollout {
     mean_std: f64,
 }
 
+/// The network left the finite (f32) range: the run diverged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Divergence;
+
 impl Trainer {
     /// A trainer for a validated configuration.
     pub fn new(cfg: &TrainConfig) -> Result<Self, Error> {
         cfg.validate()?;
         let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, 1));
         let policy = TrainPolicy::init(cfg.hidden, cfg.init, cfg.scaling(), &mut init_rng);
-        let env = Env::new(cfg.env_config(), derive_seed(cfg.seed, 2))
-            .map_err(|e| Error::Config { field: "environment", problem: e.to_string() })?;
+        let env = Env::new(cfg.env_config(), derive_seed(cfg.seed, 2))?;
         let n = policy.num_params();
         Ok(Self {
             cfg: cfg.clone(),
@@ -143,7 +183,7 @@ impl Trainer {
         &self.policy
     }
 
-    fn rollout(&mut self) -> Result<Rollout, Error> {
+    fn rollout(&mut self) -> Result<Rollout, Divergence> {
         self.obs.clear();
         self.actions.clear();
         let mut s = self.env.reset(None);
@@ -154,12 +194,13 @@ impl Trainer {
             let z: f64 = StandardNormal.sample(&mut self.action_rng);
             let a = mu + sigma * z;
             if !a.is_finite() {
-                return Err(Error::Diverged { trial: 0 });
+                return Err(Divergence);
             }
             self.obs.push(o);
             self.actions.push(a);
             sum_std += sigma;
-            let step = self.env.step(a).map_err(|e| Error::Config { field: "environment", problem: e.to_string() })?;
+            // The action is finite and the episode is running: the only errors `step` has.
+            let step = self.env.step(a).map_err(|_| Divergence)?;
             sum_v += step.voltage.abs();
             s = step.obs;
             if step.terminated || step.truncated {
@@ -174,13 +215,23 @@ impl Trainer {
         }
     }
 
-    fn update(&mut self, failed: bool) -> Result<f64, Error> {
+    /// One update; a non-finite loss or gradient, or weights that leave the f32 range, leave the
+    /// policy as it was and report the divergence.
+    fn update(&mut self, failed: bool) -> Result<f64, Divergence> {
         normalised_returns(self.obs.len(), failed, &self.cfg, &mut self.weights);
         let stats = self
             .policy
             .loss_and_grad(&self.obs, &self.actions, &self.weights, self.cfg.entropy_coef, &mut self.grad, &mut self.ws)
-            .map_err(|_| Error::Diverged { trial: 0 })?;
-        self.adam.step(&mut self.policy.theta, &self.grad).map_err(|_| Error::Diverged { trial: 0 })?;
+            .map_err(|_| Divergence)?;
+        if !stats.loss.is_finite() {
+            return Err(Divergence);
+        }
+        let before = self.policy.theta.clone();
+        self.adam.step(&mut self.policy.theta, &self.grad).map_err(|_| Divergence)?;
+        if !self.policy.is_f32_finite() {
+            self.policy.theta = before;
+            return Err(Divergence);
+        }
         Ok(stats.loss)
     }
 
@@ -189,16 +240,13 @@ impl Trainer {
     /// themselves.
     pub fn update_from(&mut self, obs: &[[f64; 4]], actions: &[f64], failed: bool) -> Result<f64, Error> {
         if obs.len() != actions.len() {
-            return Err(Error::Config {
-                field: "episode",
-                problem: "observations and actions differ in length".into(),
-            });
+            return Err(Error::config("episode", "observations and actions differ in length"));
         }
         self.obs.clear();
         self.obs.extend_from_slice(obs);
         self.actions.clear();
         self.actions.extend_from_slice(actions);
-        self.update(failed)
+        self.update(failed).map_err(|_| Error::config("episode", "the update diverged (non-finite loss or gradient)"))
     }
 
     /// Run training until success, the trial cap, or `stop` is set. `on_trial` sees every trial.
@@ -208,12 +256,11 @@ impl Trainer {
         let mut history = Vec::new();
         let (mut steps, mut restarts, mut best_length, mut since_best) = (0u64, 0u32, 0u32, 0u32);
         let mut best_policy = self.policy.clone();
-        let mut success = false;
-        let mut interrupted = false;
+        let mut cause = StopCause::TrialCap;
         let mut restart_next = false;
         for trial in 1..=cfg.max_trials {
             if stop.load(Ordering::Relaxed) {
-                interrupted = true;
+                cause = StopCause::Interrupted;
                 break;
             }
             if restart_next {
@@ -223,7 +270,10 @@ impl Trainer {
                 since_best = 0;
             }
             let before = self.policy.clone();
-            let r = self.rollout().map_err(|_| Error::Diverged { trial })?;
+            let Ok(r) = self.rollout() else {
+                cause = StopCause::Diverged { trial };
+                break;
+            };
             steps += r.length as u64;
             if r.length > best_length {
                 best_length = r.length;
@@ -244,28 +294,40 @@ impl Trainer {
             if !r.failed {
                 on_trial(&rec);
                 history.push(rec);
-                success = true;
+                cause = StopCause::Success;
                 break;
             }
-            rec.loss = self.update(true).map_err(|_| Error::Diverged { trial })?;
+            let update = self.update(true);
+            rec.loss = update.unwrap_or(f64::NAN);
             on_trial(&rec);
             history.push(rec);
+            if update.is_err() {
+                cause = StopCause::Diverged { trial };
+                break;
+            }
             if cfg.restart_after > 0 && since_best >= cfg.restart_after {
                 restart_next = true;
             }
         }
         let trials = history.len() as u32;
+        let success = cause == StopCause::Success;
         let mut policy = if success { self.policy.clone() } else { best_policy };
         if success && cfg.polish_trials > 0 {
             self.adam.lr = cfg.polish_lr;
             for k in 1..=cfg.polish_trials {
                 if stop.load(Ordering::Relaxed) {
-                    interrupted = true;
+                    cause = StopCause::Interrupted;
                     break;
                 }
-                let r = self.rollout().map_err(|_| Error::Diverged { trial: trials + k })?;
+                let Ok(r) = self.rollout() else {
+                    cause = StopCause::Diverged { trial: trials + k };
+                    break;
+                };
                 steps += r.length as u64;
-                let loss = self.update(r.failed).map_err(|_| Error::Diverged { trial: trials + k })?;
+                let Ok(loss) = self.update(r.failed) else {
+                    cause = StopCause::Diverged { trial: trials + k };
+                    break;
+                };
                 let rec = TrialRecord {
                     trial: trials + k,
                     length: r.length,
@@ -277,11 +339,15 @@ impl Trainer {
                 on_trial(&rec);
                 history.push(rec);
             }
-            policy = self.policy.clone();
+            // Polished only when every polishing trial ran; else the policy that succeeded.
+            if cause == StopCause::Success {
+                policy = self.policy.clone();
+            }
         }
         Ok(Outcome {
+            stop: cause,
             success,
-            interrupted,
+            interrupted: cause == StopCause::Interrupted,
             trials,
             steps,
             restarts,

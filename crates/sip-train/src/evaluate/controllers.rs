@@ -1,0 +1,61 @@
+//! The controllers an evaluation or a deployment can run, built by name: the trained policy of
+//! a weight file, and the classical baselines of `sip-control`.
+
+use crate::Error;
+use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, PolicyController, Sdre};
+use sip_dynamics::Params;
+use sip_policy::file::{RUNTIME_HIDDEN_SIZES, Weights, with_policy};
+
+/// A boxed controller, as the runner and the real-time loop take it.
+pub type BoxedController = Box<dyn Controller + Send>;
+
+/// The classical baselines by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Classical {
+    /// The discrete LQR (DARE on the zero-order-hold model at the sample period).
+    Lqr,
+    /// The cascaded PID with its default gains.
+    Pid,
+    /// The SDRE controller.
+    Sdre,
+}
+
+impl Classical {
+    /// Every baseline.
+    pub const ALL: [Classical; 3] = [Classical::Lqr, Classical::Pid, Classical::Sdre];
+
+    /// `lqr`, `pid` or `sdre`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Classical::Lqr => "lqr",
+            Classical::Pid => "pid",
+            Classical::Sdre => "sdre",
+        }
+    }
+
+    /// Inverse of [`Classical::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.name() == s)
+    }
+
+    /// The controller for `params` sampled every `dt` seconds; LQR and SDRE use `weights`
+    /// (Quanser's by default).
+    pub fn build(self, params: &Params, dt: f64, weights: &LqrWeights) -> Result<BoxedController, Error> {
+        let design = |e: sip_control::RiccatiError| Error::config(self.name(), e.to_string());
+        Ok(match self {
+            Classical::Lqr => Box::new(Lqr::new(params, weights, LqrDesign::Discrete { dt }).map_err(design)?),
+            Classical::Pid => {
+                Box::new(Pid::new(PidGains::default(), dt).map_err(|f| Error::config("pid", format!("invalid `{f}`")))?)
+            }
+            Classical::Sdre => Box::new(Sdre::new(params, weights).map_err(design)?),
+        })
+    }
+}
+
+/// The trained policy of a weight file as a controller: its mean action, by the f32 no-alloc
+/// inference, for any hidden size in [`RUNTIME_HIDDEN_SIZES`].
+pub fn policy_controller(weights: &Weights) -> Result<BoxedController, Error> {
+    with_policy!(weights, p => Box::new(PolicyController::new(p)) as BoxedController).map_err(|_| {
+        Error::config("hidden", format!("hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}", weights.hidden()))
+    })
+}

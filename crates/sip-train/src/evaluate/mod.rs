@@ -1,0 +1,16 @@
+//! How a controller is judged.
+//!
+//! * [`runner`]: one closed-loop episode of any [`sip_control::Controller`] on an environment,
+//!   the one loop behind every evaluation, with a per-step hook for statistics and traces.
+//! * [`scenario`]: named scenarios (`sip eval`'s table: nominal, long, tap, noise, play,
+//!   mismatch, region) and [`scenario::ScenarioSpec`], the general form the post-training
+//!   balance and tap tests also take.
+//! * [`controllers`]: the controllers by name: a weight file's policy, LQR, PID, SDRE.
+
+pub mod controllers;
+pub mod runner;
+pub mod scenario;
+
+pub use controllers::{BoxedController, Classical, policy_controller};
+pub use runner::{EpisodeEnd, StepRecord, TracePoint, run_episode};
+pub use scenario::{Scenario, ScenarioReport, ScenarioSettings, ScenarioSpec, Start, run_scenario, run_spec};

@@ -1,0 +1,98 @@
+//! ONNX: `sip_policy.onnx`, opset 13 (Mul, Gemm, Relu, Gemm, Slice, Softplus, Mul, Add), input
+//! `obs` [N, 4], outputs `mean`, `std` [N, 1], written with prost from the messages of
+//! [`super::onnx_pb`].
+
+use super::header_line;
+use super::onnx_pb as pb;
+use prost::Message;
+use sip_policy::file::Weights;
+
+fn tensor_f32(name: &str, dims: &[i64], data: impl IntoIterator<Item = f64>) -> pb::TensorProto {
+    let raw: Vec<u8> = data.into_iter().flat_map(|v| (v as f32).to_le_bytes()).collect();
+    pb::TensorProto { dims: dims.to_vec(), data_type: pb::FLOAT, name: name.into(), raw_data: raw }
+}
+
+fn tensor_i64(name: &str, data: &[i64]) -> pb::TensorProto {
+    let raw: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    pb::TensorProto { dims: vec![data.len() as i64], data_type: pb::INT64, name: name.into(), raw_data: raw }
+}
+
+fn node(op: &str, inputs: &[&str], output: &str, attrs: Vec<pb::AttributeProto>) -> pb::NodeProto {
+    pb::NodeProto {
+        input: inputs.iter().map(|s| s.to_string()).collect(),
+        output: vec![output.into()],
+        name: format!("{op}_{output}"),
+        op_type: op.into(),
+        attribute: attrs,
+    }
+}
+
+fn value_info(name: &str, cols: i64) -> pb::ValueInfoProto {
+    let dims = vec![
+        pb::Dimension { dim_value: None, dim_param: Some("N".into()) },
+        pb::Dimension { dim_value: Some(cols), dim_param: None },
+    ];
+    pb::ValueInfoProto {
+        name: name.into(),
+        r#type: Some(pb::TypeProto {
+            tensor_type: Some(pb::TypeProtoTensor {
+                elem_type: pb::FLOAT,
+                shape: Some(pb::TensorShapeProto { dim: dims }),
+            }),
+        }),
+    }
+}
+
+pub(super) fn model(w: &Weights, source: &str) -> Vec<u8> {
+    let h = w.hidden() as i64;
+    let s = w.scaling;
+    let trans_b = || vec![pb::AttributeProto { name: "transB".into(), i: 1, r#type: pb::ATTR_INT }];
+    let initializer = vec![
+        tensor_f32("obs_scale", &[4], s.obs_scale),
+        tensor_f32("W1", &[h, 4], w.w1.iter().flatten().copied()),
+        tensor_f32("b1", &[h], w.b1.iter().copied()),
+        tensor_f32("W2", &[2, h], w.w2.iter().flatten().copied()),
+        tensor_f32("b2", &[2], w.b2),
+        tensor_f32("mean_scale", &[], [s.mean_scale]),
+        tensor_f32("std_scale", &[], [s.std_scale]),
+        tensor_f32("std_floor", &[], [s.std_floor]),
+        tensor_i64("zero", &[0]),
+        tensor_i64("one", &[1]),
+        tensor_i64("two", &[2]),
+    ];
+    let nodes = vec![
+        node("Mul", &["obs", "obs_scale"], "x", vec![]),
+        node("Gemm", &["x", "W1", "b1"], "pre", trans_b()),
+        node("Relu", &["pre"], "hidden", vec![]),
+        node("Gemm", &["hidden", "W2", "b2"], "z", trans_b()),
+        node("Slice", &["z", "zero", "one", "one"], "z_mean", vec![]),
+        node("Slice", &["z", "one", "two", "one"], "z_std", vec![]),
+        node("Mul", &["z_mean", "mean_scale"], "mean", vec![]),
+        node("Softplus", &["z_std"], "softplus", vec![]),
+        node("Mul", &["softplus", "std_scale"], "std_scaled", vec![]),
+        node("Add", &["std_scaled", "std_floor"], "std", vec![]),
+    ];
+    let model = pb::ModelProto {
+        ir_version: 7,
+        producer_name: "sip".into(),
+        producer_version: env!("CARGO_PKG_VERSION").into(),
+        domain: "org.sip".into(),
+        model_version: 1,
+        doc_string: format!(
+            "Gaussian policy for the Quanser IP02 single inverted pendulum (4-{h}-2 MLP). Input obs [N, 4]: x (m), \
+             alpha (rad), x_dot (m/s), alpha_dot (rad/s). Outputs mean and std [N, 1], V. {}",
+            header_line(source)
+        ),
+        graph: Some(pb::GraphProto {
+            node: nodes,
+            name: "sip_policy".into(),
+            initializer,
+            doc_string: String::new(),
+            input: vec![value_info("obs", 4)],
+            output: vec![value_info("mean", 1), value_info("std", 1)],
+        }),
+        opset_import: vec![pb::OperatorSetIdProto { domain: String::new(), version: 13 }],
+        metadata_props: vec![pb::StringStringEntryProto { key: "hidden".into(), value: h.to_string() }],
+    };
+    model.encode_to_vec()
+}
