@@ -440,7 +440,7 @@ pub struct SweepArgs {
     /// Seeds per cell (seed, seed+1, ...).
     #[arg(long, default_value_t = 20)]
     pub seeds: u32,
-    /// Worker threads (default: all cores). Results do not depend on it.
+    /// Worker threads, 1 to 1024 (default: all cores). Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
     /// Output directory (default `runs/sweep`); replaced as a whole when the sweep ends.

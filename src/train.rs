@@ -225,6 +225,9 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
             return Err(usage(format!("{flag}: {why}")));
         }
     }
+    if args.threads.is_some_and(|n| !(1..=1024).contains(&n)) {
+        return Err(usage("--threads: must be in 1..=1024 (leave it out for all cores)"));
+    }
     let base = resolve(&args.train)?;
     let cfg = SweepConfig {
         lrs: parse_list("--lrs", &args.lrs)?,

@@ -4,3 +4,4 @@ mod cli;
 mod eval;
 mod export;
 mod hil;
+mod reliability;

@@ -56,7 +56,7 @@ impl BatchEnv {
     pub fn new(cfg: EnvConfig, n: usize, seed: u64) -> Result<Self> {
         cfg.validate()?;
         if n == 0 {
-            return Err(Error::InvalidConfig { field: "num_envs (must be >= 1)" });
+            return Err(Error::config("num_envs", "must be >= 1"));
         }
         let mut b = Self {
             cfg,

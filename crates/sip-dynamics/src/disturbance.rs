@@ -76,10 +76,10 @@ impl DisturbanceConfig {
 
     pub(crate) fn validate(&self) -> Result<()> {
         if !(self.play.is_finite() && self.play >= 0.0) {
-            return Err(Error::InvalidConfig { field: "disturbance.play" });
+            return Err(Error::config("disturbance.play", "must be finite and >= 0 V"));
         }
         if !(self.voltage_noise_std.is_finite() && self.voltage_noise_std >= 0.0) {
-            return Err(Error::InvalidConfig { field: "disturbance.voltage_noise_std" });
+            return Err(Error::config("disturbance.voltage_noise_std", "must be finite and >= 0 V"));
         }
         let tap_ok = match self.tap {
             Some(Tap::Pendulum { time, delta_alpha_dot }) => {
@@ -91,7 +91,10 @@ impl DisturbanceConfig {
             None => true,
         };
         if !tap_ok {
-            return Err(Error::InvalidConfig { field: "disturbance.tap" });
+            return Err(Error::config(
+                "disturbance.tap",
+                "time must be finite and >= 0, magnitudes finite, a duration > 0",
+            ));
         }
         Ok(())
     }
@@ -142,7 +145,7 @@ impl Randomization {
     pub(crate) fn validate(&self) -> Result<()> {
         for &(lo, hi) in &self.factors {
             if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
-                return Err(Error::InvalidConfig { field: "randomization.factors" });
+                return Err(Error::config("randomization.factors", "each range must be finite with 0 < lo <= hi"));
             }
         }
         Ok(())

@@ -24,7 +24,7 @@ pub struct EnvConfig {
     pub params: Params,
     /// Integration scheme. Default [`Integrator::SemiImplicitEuler`].
     pub integrator: Integrator,
-    /// Step (control period) h, s. Default 0.02 (50 Hz).
+    /// Step (control period) h, s. Default 0.02 (50 Hz); at most 1.
     pub dt: f64,
     /// Episode terminates when |x| > `x_limit`, m. Default 0.4.
     pub x_limit: f64,
@@ -69,37 +69,36 @@ impl Default for EnvConfig {
 impl EnvConfig {
     /// Validate every field; the error names the first bad one.
     pub fn validate(&self) -> Result<()> {
-        use Error::InvalidConfig;
         self.params.validate()?;
         let pos = |v: f64| v.is_finite() && v > 0.0;
-        if !pos(self.dt) {
-            return Err(InvalidConfig { field: "dt" });
+        if !(pos(self.dt) && self.dt <= 1.0) {
+            return Err(Error::config("dt", "must be in (0, 1] s"));
         }
         if !pos(self.x_limit) {
-            return Err(InvalidConfig { field: "x_limit" });
+            return Err(Error::config("x_limit", "must be finite and > 0 m"));
         }
         if !pos(self.alpha_limit) {
-            return Err(InvalidConfig { field: "alpha_limit" });
+            return Err(Error::config("alpha_limit", "must be finite and > 0 rad"));
         }
         if !pos(self.voltage_limit) {
-            return Err(InvalidConfig { field: "voltage_limit" });
+            return Err(Error::config("voltage_limit", "must be finite and > 0 V"));
         }
         for i in 0..4 {
             let (lo, hi) = (self.reset_low[i], self.reset_high[i]);
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(InvalidConfig { field: "reset_low/reset_high" });
+                return Err(Error::config("reset_low/reset_high", "must be finite with low <= high"));
             }
         }
         // The initial state must lie strictly inside the failure limits (the paper's Algorithm 1:
         // "initialize state so |x| < 0.4 and |theta| < 12 deg").
         let inside = |lo: f64, hi: f64, lim: f64| abs(lo) < lim && abs(hi) < lim;
         if !inside(self.reset_low[0], self.reset_high[0], self.x_limit) {
-            return Err(InvalidConfig { field: "reset range of x (must lie inside x_limit)" });
+            return Err(Error::config("reset_low/reset_high", "the reset range of x must lie inside x_limit"));
         }
         if !inside(self.reset_low[1], self.reset_high[1], self.alpha_limit) {
-            return Err(InvalidConfig { field: "reset range of alpha (must lie inside alpha_limit)" });
+            return Err(Error::config("reset_low/reset_high", "the reset range of alpha must lie inside alpha_limit"));
         }
-        self.sensor.validate()?;
+        self.sensor.validate(self.dt)?;
         self.disturbance.validate()?;
         self.randomization.validate()?;
         Ok(())

@@ -63,10 +63,12 @@ pub enum Error {
         /// The field's name (see [`PARAM_NAMES`]).
         field: &'static str,
     },
-    /// An environment setting is invalid; names the setting.
+    /// An environment setting is invalid; names the setting and the rule it breaks.
     InvalidConfig {
-        /// The setting's name.
+        /// The setting's name (its path in [`EnvConfig`], e.g. `sensor.noise_std`).
         field: &'static str,
+        /// The rule, e.g. `must be in [0, 1e3]`.
+        problem: &'static str,
     },
     /// No parameter has that name.
     UnknownParameter,
@@ -86,7 +88,7 @@ impl core::fmt::Display for Error {
             Error::InvalidParameter { field } => {
                 write!(f, "invalid parameter `{field}`: must be finite and positive (damping and km may be 0)")
             }
-            Error::InvalidConfig { field } => write!(f, "invalid environment setting `{field}`"),
+            Error::InvalidConfig { field, problem } => write!(f, "invalid environment setting `{field}`: {problem}"),
             Error::UnknownParameter => f.write_str("unknown parameter name"),
             Error::NonFiniteVoltage => f.write_str("voltage must be finite (got NaN or infinity)"),
             Error::NonFiniteState => f.write_str("state must be finite"),
@@ -97,6 +99,13 @@ impl core::fmt::Display for Error {
 }
 
 impl core::error::Error for Error {}
+
+impl Error {
+    /// An [`Error::InvalidConfig`].
+    pub const fn config(field: &'static str, problem: &'static str) -> Self {
+        Error::InvalidConfig { field, problem }
+    }
+}
 
 /// Result with this crate's [`Error`].
 pub type Result<T> = core::result::Result<T, Error>;

@@ -141,7 +141,9 @@ impl Params {
     }
 
     /// Check every field: all must be finite; damping coefficients `bp`, `beq` and the back-EMF
-    /// constant `km` must be >= 0; every other field must be > 0.
+    /// constant `km` must be >= 0; every other field must be > 0; and the coefficients of the
+    /// equations of motion computed from them must be finite (values like 1e308 pass the first
+    /// test and overflow there).
     ///
     /// The error names the first offending field.
     pub fn validate(&self) -> Result<()> {
@@ -151,6 +153,12 @@ impl Params {
             if !ok {
                 return Err(Error::InvalidParameter { field: name });
             }
+        }
+        let c = self.coefficients();
+        let all =
+            [c.d0, c.d_sin2, c.x_bp, c.x_a2, c.x_xd, c.x_g, c.x_v, c.x_f, c.a_ad, c.a_a2, c.a_xd, c.a_g, c.a_v, c.a_f];
+        if !(all.iter().all(|v| v.is_finite()) && c.d0 > 0.0) {
+            return Err(Error::InvalidParameter { field: "params (the equations' coefficients overflow)" });
         }
         Ok(())
     }

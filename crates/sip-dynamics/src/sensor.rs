@@ -89,20 +89,25 @@ impl SensorConfig {
         }
     }
 
-    pub(crate) fn validate(&self) -> crate::Result<()> {
-        use crate::Error::InvalidConfig;
-        if !self.noise_std.iter().all(|s| s.is_finite() && *s >= 0.0) {
-            return Err(InvalidConfig { field: "sensor.noise_std" });
+    /// Check the settings for a sensor sampled every `dt` seconds: noise in [0, 1e3], positive
+    /// resolutions, and a filter corner below the Nyquist limit `pi / dt` (above it the Tustin
+    /// filter rings and its estimates are meaningless).
+    pub(crate) fn validate(&self, dt: f64) -> crate::Result<()> {
+        if !self.noise_std.iter().all(|s| s.is_finite() && *s >= 0.0 && *s <= 1e3) {
+            return Err(crate::Error::config("sensor.noise_std", "must be in [0, 1e3]"));
         }
         if !(self.cart_m_per_count.is_finite() && self.cart_m_per_count > 0.0) {
-            return Err(InvalidConfig { field: "sensor.cart_m_per_count" });
+            return Err(crate::Error::config("sensor.cart_m_per_count", "must be finite and > 0"));
         }
         if !(self.pendulum_rad_per_count.is_finite() && self.pendulum_rad_per_count > 0.0) {
-            return Err(InvalidConfig { field: "sensor.pendulum_rad_per_count" });
+            return Err(crate::Error::config("sensor.pendulum_rad_per_count", "must be finite and > 0"));
         }
         if let VelocityEstimate::Filtered { cutoff_rad_s } = self.velocity {
-            if !(cutoff_rad_s.is_finite() && cutoff_rad_s > 0.0) {
-                return Err(InvalidConfig { field: "sensor.velocity.cutoff_rad_s" });
+            if !(cutoff_rad_s.is_finite() && cutoff_rad_s > 0.0 && cutoff_rad_s < core::f64::consts::PI / dt) {
+                return Err(crate::Error::config(
+                    "sensor.velocity.cutoff_rad_s",
+                    "must be > 0 and below the Nyquist limit pi/dt rad/s",
+                ));
             }
         }
         Ok(())

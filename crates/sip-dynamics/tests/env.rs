@@ -117,11 +117,11 @@ fn invalid_params_and_config_name_the_field() {
     Params::frictionless().validate().unwrap();
     assert_eq!(Params::default().set("nope", 1.0), Err(Error::UnknownParameter));
     let bad = |cfg: EnvConfig| Env::new(cfg, 0).unwrap_err();
-    assert_eq!(bad(EnvConfig { dt: 0.0, ..Default::default() }), Error::InvalidConfig { field: "dt" });
-    assert_eq!(
+    assert!(matches!(bad(EnvConfig { dt: 0.0, ..Default::default() }), Error::InvalidConfig { field: "dt", .. }));
+    assert!(matches!(
         bad(EnvConfig { voltage_limit: f64::NAN, ..Default::default() }),
-        Error::InvalidConfig { field: "voltage_limit" }
-    );
+        Error::InvalidConfig { field: "voltage_limit", .. }
+    ));
     assert!(matches!(
         bad(EnvConfig { reset_high: [0.5, 0.0, 0.0, 0.0], ..Default::default() }),
         Error::InvalidConfig { .. }
@@ -132,7 +132,7 @@ fn invalid_params_and_config_name_the_field() {
     ));
     let mut cfg = EnvConfig::default();
     cfg.sensor.noise_std[1] = -1.0;
-    assert_eq!(bad(cfg), Error::InvalidConfig { field: "sensor.noise_std" });
+    assert!(matches!(bad(cfg), Error::InvalidConfig { field: "sensor.noise_std", .. }));
     let mut env = Env::new(EnvConfig::default(), 0).unwrap();
     assert_eq!(env.reset_to(State::new(f64::NAN, 0.0, 0.0, 0.0)), Err(Error::NonFiniteState));
     assert!(BatchEnv::new(EnvConfig::default(), 0, 0).is_err());

@@ -107,7 +107,9 @@ impl RigConfig {
         check(self.device.initial.is_finite(), "device.initial", "must be finite")?;
         Device::new(self.device).map(|_| ()).map_err(|e| {
             let field = match e {
-                sip_dynamics::Error::InvalidConfig { field } | sip_dynamics::Error::InvalidParameter { field } => field,
+                sip_dynamics::Error::InvalidConfig { field, .. } | sip_dynamics::Error::InvalidParameter { field } => {
+                    field
+                }
                 _ => "device.env",
             };
             InvalidSetting { field, problem: "is out of range" }

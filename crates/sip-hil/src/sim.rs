@@ -78,13 +78,14 @@ impl Device {
         let env_cfg =
             EnvConfig { x_limit: TRACK_END_M, alpha_limit: 1e6, max_steps: 0, sensor: Default::default(), ..cfg.env };
         if !cfg.position_noise.iter().all(|v| v.is_finite() && *v >= 0.0) {
-            return Err(sip_dynamics::Error::InvalidConfig { field: "position_noise (must be finite and >= 0)" });
+            return Err(sip_dynamics::Error::config("position_noise", "must be finite and >= 0"));
         }
         // A watchdog shorter than one sample would zero every command before it could act.
         if !(cfg.watchdog_s.is_finite() && cfg.watchdog_s >= cfg.env.dt && cfg.watchdog_s <= 60.0) {
-            return Err(sip_dynamics::Error::InvalidConfig {
-                field: "watchdog_s (must be at least one sample period and at most 60 s)",
-            });
+            return Err(sip_dynamics::Error::config(
+                "watchdog_s",
+                "must be at least one sample period and at most 60 s",
+            ));
         }
         let mut env = Env::new(env_cfg, cfg.seed)?;
         env.reset_to(cfg.initial)?;

@@ -13,7 +13,7 @@ use numpy::{
     PyArray1, PyArray2, PyArray3, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
     PyUntypedArrayMethods,
 };
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
 use sip_dynamics::{BatchEnv, Env, EnvConfig, Integrator, State};
@@ -275,10 +275,16 @@ impl NativeVectorEnv {
     /// Reset every lane (lane `i` reseeded with `seed + i` when `seed` is given); returns the
     /// observations, shape (n, 4).
     #[pyo3(signature = (seed = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let env = &mut self.env;
+    fn reset<'py>(slf: &Bound<'py, Self>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let py = slf.py();
+        let mut this = exclusive(slf)?;
+        let n = this.env.len();
+        if seed.is_some_and(|s| s.checked_add(n as u64 - 1).is_none()) {
+            return Err(PyValueError::new_err(format!("seed must be at most 2**64 - {n} (lane i gets seed + i)")));
+        }
+        let env = &mut this.env;
         py.detach(|| env.reset(seed));
-        PyArray1::from_slice(py, self.env.observations()).reshape([self.env.len(), 4])
+        PyArray1::from_slice(py, this.env.observations()).reshape([n, 4])
     }
 
     /// Step every lane with float64 actions of shape (n, 1) or (n,). Returns `(obs, rewards,
@@ -288,27 +294,29 @@ impl NativeVectorEnv {
     /// the masks (0 elsewhere), and the last true states (only with `with_final_states`).
     #[pyo3(signature = (actions, with_final_states = false))]
     fn step<'py>(
-        &mut self,
-        py: Python<'py>,
+        slf: &Bound<'py, Self>,
         actions: PyReadonlyArrayDyn<'py, f64>,
         with_final_states: bool,
     ) -> PyResult<VecStep<'py>> {
-        let n = self.env.len();
+        let py = slf.py();
+        let mut this = exclusive(slf)?;
+        let this = &mut *this;
+        let n = this.env.len();
         let shape = actions.shape();
         if !(shape == [n, 1] || shape == [n]) {
             return Err(PyValueError::new_err(format!("actions must have shape ({n}, 1) or ({n},), got {shape:?}")));
         }
-        let scale = self.action_scale;
+        let scale = this.action_scale;
         match actions.as_slice() {
-            Ok(a) => self.scratch.iter_mut().zip(a).for_each(|(d, s)| *d = s * scale),
-            Err(_) => self.scratch.iter_mut().zip(actions.as_array().iter()).for_each(|(d, s)| *d = s * scale),
+            Ok(a) => this.scratch.iter_mut().zip(a).for_each(|(d, s)| *d = s * scale),
+            Err(_) => this.scratch.iter_mut().zip(actions.as_array().iter()).for_each(|(d, s)| *d = s * scale),
         }
-        if !self.scratch.iter().all(|v| v.is_finite()) {
+        if !this.scratch.iter().all(|v| v.is_finite()) {
             return Err(PyValueError::new_err("actions must be finite (got NaN or infinity)"));
         }
-        let (env, scratch) = (&mut self.env, &self.scratch);
+        let (env, scratch) = (&mut this.env, &this.scratch);
         py.detach(|| env.step(scratch)).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        let e = &self.env;
+        let e = &this.env;
         let obs = PyArray1::from_slice(py, e.observations()).reshape([n, 4])?;
         let volts = e.voltages();
         let done: Vec<bool> = e.terminated().iter().zip(e.truncated()).map(|(a, b)| *a || *b).collect();
@@ -370,6 +378,18 @@ impl NativeVectorEnv {
     fn config_json(&self) -> String {
         serde_json::to_string(self.env.config()).unwrap_or_default()
     }
+}
+
+/// Exclusive use of a vector env for one call. Its calls release the GIL, so a second thread
+/// calling into the same env meanwhile would race it; PyO3's own "Already borrowed" says nothing
+/// useful, this does.
+fn exclusive<'py>(slf: &Bound<'py, NativeVectorEnv>) -> PyResult<PyRefMut<'py, NativeVectorEnv>> {
+    slf.try_borrow_mut().map_err(|_| {
+        PyRuntimeError::new_err(
+            "this SipVectorEnv is in use by another thread; a vector env is not shared between threads: \
+             give each thread its own env (or guard it with a lock)",
+        )
+    })
 }
 
 /// Open-loop rollout: the (N+1, 4) trajectory from `initial` under `voltages`, exactly the

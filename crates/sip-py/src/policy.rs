@@ -67,6 +67,13 @@ impl Policy {
         if let Some(i) = flat.iter().position(|v| !v.is_finite()) {
             return Err(PyValueError::new_err(format!("observation must be finite (element {i} is {})", flat[i])));
         }
+        // The inference is f32: a value beyond its range would become infinite there.
+        if let Some(i) = flat.iter().position(|v| !(*v as f32).is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "observation element {i} is {:e}, beyond the f32 range of the inference",
+                flat[i]
+            )));
+        }
         let dist = &self.dist;
         let (means, stds): (Vec<f64>, Vec<f64>) = py.detach(|| {
             flat.chunks_exact(4)

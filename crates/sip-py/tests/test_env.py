@@ -280,3 +280,68 @@ def test_make_vec_uses_the_native_vector_env():
     assert isinstance(envs, SipVectorEnv) and envs.num_envs == 3
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (3, 4)
+
+
+# Issue 13: each of these was a NaN, a silent no-op or a confusing error; now a clear one.
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [
+        ({"velocity_filter": 1e308}, "Nyquist"),
+        ({"velocity_filter": 200.0}, "Nyquist"),  # above pi / 0.02 = 157 rad/s
+        ({"sensor_noise": (1e308, 0, 0, 0)}, "noise_std"),
+        ({"params": {"r": 1e308}}, "overflow"),
+        ({"dt": 5.0}, "dt"),
+    ],
+)
+def test_settings_that_gave_nan_observations_are_refused(kwargs, needle):
+    with pytest.raises(sip_py.ConfigError, match=needle):
+        sip_py.SipEnv(**kwargs)
+
+
+def test_reset_options_must_be_a_dict_with_known_keys():
+    env = sip_py.SipEnv()
+    with pytest.raises(TypeError, match="options"):
+        env.reset(options="x")
+    with pytest.raises(TypeError, match="options"):
+        env.reset(options=[])
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(options={"sate": [0, 0, 0, 0]})
+    obs, _ = env.reset(options={"state": [0.0, 0.01, 0.0, 0.0]})
+    assert obs[1] == 0.01
+    venv = sip_py.SipVectorEnv(2)
+    with pytest.raises(TypeError, match="options"):
+        venv.reset(options="x")
+
+
+def test_vector_seed_that_would_wrap_is_refused():
+    venv = sip_py.SipVectorEnv(3)
+    with pytest.raises(ValueError, match="2\\*\\*64"):
+        venv.reset(seed=2**64 - 1)
+    venv.reset(seed=2**64 - 3)  # the largest that fits: lanes get 2**64 - 3, - 2, - 1
+    a, _ = venv.reset(seed=2**64 - 3)
+    b, _ = venv.reset(seed=2**64 - 3)
+    assert (a == b).all()
+
+
+def test_sharing_a_vector_env_across_threads_is_a_clear_error():
+    import threading
+
+    venv = sip_py.SipVectorEnv(200_000)
+    venv.reset(seed=0)
+    errors: list[BaseException] = []
+    actions = np.zeros((200_000, 1))
+
+    def work():
+        try:
+            for _ in range(20):
+                venv.step(actions)
+        except RuntimeError as e:
+            errors.append(e)
+
+    threads = [threading.Thread(target=work) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors, "four threads stepping one env at once must collide"
+    assert all("another thread" in str(e) for e in errors), errors

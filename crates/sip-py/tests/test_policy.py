@@ -107,3 +107,11 @@ def test_train_preset_and_integrator_names():
     assert out["config"]["mean_scale"] == 1.0 and out["config"]["integrator"] == "rk4"
     assert out["trials"] == 5 and not out["success"]
     assert sip_py.policy.default_train_settings()["lr"] == 0.01
+
+
+def test_observations_beyond_f32_are_refused(trained):
+    p = trained["policy"]
+    with pytest.raises(ValueError, match="f32"):
+        p.mean_action([0.0, 1e308, 0.0, 0.0])
+    with pytest.raises(ValueError, match="f32"):
+        p.distribution(np.array([[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1e39, 0.0]]))

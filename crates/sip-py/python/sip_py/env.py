@@ -114,6 +114,17 @@ def _check_seed(seed: Any) -> Optional[int]:
     return int(seed)
 
 
+def _check_options(options: Any, allowed: Tuple[str, ...]) -> dict[str, Any]:
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+    unknown = [k for k in options if k not in allowed]
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown} (known: {', '.join(allowed) or 'none'})")
+    return dict(options)
+
+
 def _spaces(cfg: Mapping[str, Any], normalized: bool) -> Tuple[spaces.Box, spaces.Box]:
     big = np.finfo(np.float64).max
     x2, a2 = 2.0 * cfg["x_limit"], 2.0 * cfg["alpha_limit"]
@@ -236,10 +247,11 @@ class SipEnv(_Common, gym.Env):
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
         seed = _check_seed(seed)
+        opts = _check_options(options, ("state",))
         super().reset(seed=seed)
         obs = self._native.reset(self._native_seed(seed, self.np_random))
-        if options and options.get("state") is not None:
-            obs = self._native.reset_to(options["state"])
+        if opts.get("state") is not None:
+            obs = self._native.reset_to(opts["state"])
         self._volts = 0.0
         info: dict[str, Any] = {"state": self._native.state} if self._sensing else {}
         return obs, info
@@ -309,6 +321,11 @@ class SipVectorEnv(_Common, VectorEnv):
         if isinstance(seed, (list, tuple)):
             raise TypeError("SipVectorEnv.reset takes one int seed (sub-environment i gets seed + i)")
         seed = _check_seed(seed)
+        if seed is not None and seed + self.num_envs - 1 >= 2**64:
+            raise ValueError(
+                f"seed must be at most 2**64 - num_envs = {2**64 - self.num_envs} (sub-environment i gets seed + i)"
+            )
+        _check_options(options, ())
         super().reset(seed=seed)
         obs = self._native.reset(self._native_seed(seed, self.np_random))
         info: dict[str, Any] = {"state": self._native.states, "_state": self._all.copy()} if self._sensing else {}

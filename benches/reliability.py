@@ -1,0 +1,138 @@
+#!/usr/bin/env python3
+"""Bad-input audit of the `sip` and `train` binaries (the README's reliability table).
+
+Every numeric and path flag of every subcommand is given hostile values (NaN, infinities, huge
+and negative numbers, the largest u64, text, empty strings, devices, directories, FIFOs,
+endless streams); each run must end by itself within the time limit with exit status 0, 1 or 2
+(never a panic, exit 101, or a signal), and a run that fails must say why on stderr. Exit 2
+is a refusal of bad input (nothing was done), exit 1 a run that went ahead and failed (e.g. the
+trial cap of a deliberately short training run). Prints one line per class of input and the totals.
+
+    cargo build --release && python3 benches/reliability.py [--bin target/release]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+HOSTILE = ["nan", "inf", "-inf", "-1", "0", "1e308", "-1e308", "18446744073709551615", "abc", "", "1e-320"]
+
+
+def cases(tmp: str) -> list[tuple[str, list[str]]]:
+    policy = os.path.join(tmp, "p.json")
+    fifo = os.path.join(tmp, "fifo")
+    out: list[tuple[str, list[str]]] = []
+    numeric = {
+        "simulate": (["simulate", "--initial", "0,0.05,0,0", "--steps", "20"], ["--dt", "--steps"]),
+        "train": (["train", "--quiet", "--max-trials", "3", "--eval-episodes", "1", "--eval-seconds", "0.1", "--out", os.path.join(tmp, "run")],
+                  ["--lr", "--gamma", "--entropy-coef", "--norm-eps", "--failure-reward", "--hidden", "--mean-scale",
+                   "--std-scale", "--std-floor", "--restart-after", "--polish-trials", "--polish-lr", "--eval-episodes",
+                   "--eval-seconds", "--tap-alpha-dot", "--seed", "--max-trials", "--success-steps"]),
+        "sweep": (["sweep", "--quiet", "--lrs", "0.01", "--gammas", "0.95", "--seeds", "1", "--max-trials", "3", "--out", os.path.join(tmp, "sweep")],
+                  ["--seeds", "--threads", "--lrs", "--gammas"]),
+        "eval": (["eval", "--controller", "lqr", "--scenario", "nominal", "--episodes", "1"], ["--episodes", "--seed", "--tap"]),
+        "lqr": (["lqr"], ["--r", "--q", "--dt"]),
+        "policy": (["policy", "--weights", policy, "--obs", "0,0,0,0"], ["--obs"]),
+        "deploy": (["deploy", "--port", "/nonexistent/tty", "--controller", "lqr"],
+                   ["--rate", "--duration", "--max-volts", "--slew", "--cart-limit", "--pendulum-limit",
+                    "--sensor-timeout-ms", "--cutoff", "--baud"]),
+        "rig": (["rig", "--pty", "--connect-timeout", "0.2", "--duration", "0.5"],
+                ["--rate", "--duration", "--watchdog-ms", "--tap", "--tap-time", "--play", "--seed", "--drop-every",
+                 "--corrupt-every", "--delay-every", "--delay-ms", "--silent-after", "--hangup-after",
+                 "--connect-timeout"]),
+    }
+    for name, (base, flags) in numeric.items():
+        for flag, value in itertools.product(flags, HOSTILE):
+            if flag == "--lqr" and name == "lqr":
+                continue
+            if name == "lqr" and flag == "--dt":
+                out.append((f"{name} numbers", base + ["--discrete", flag, value]))
+            else:
+                out.append((f"{name} numbers", base + [flag, value]))
+    # Vectors with the wrong length or hostile entries.
+    for value in ["1,2", "1,2,3,4,5", "nan,0,0,0", "1e308,0,0,0", "0,0,0,", ",,,"]:
+        out.append(("state vectors", ["simulate", "--initial", value, "--steps", "3"]))
+        out.append(("state vectors", ["policy", "--weights", policy, "--obs", value]))
+        out.append(("state vectors", ["rig", "--pty", "--connect-timeout", "0.2", "--initial", value]))
+        out.append(("state vectors", ["lqr", "--q", value]))
+    # Files: missing, directories, devices, endless streams, FIFOs without a writer, garbage.
+    garbage = os.path.join(tmp, "garbage.json")
+    with open(garbage, "w") as f:
+        f.write('{"format": "sip-policy", "version": 1, "hidden": 64, "W1": "x"}')
+    big = os.path.join(tmp, "big.json")
+    with open(big, "w") as f:
+        f.write("[" * 100000)
+    for path in ["/nonexistent/p.json", tmp, "/dev/zero", "/dev/null", garbage, big]:
+        out.append(("weight files", ["policy", "--weights", path, "--obs", "0,0,0,0"]))
+        out.append(("weight files", ["eval", "--weights", path, "--episodes", "1", "--scenario", "nominal"]))
+        out.append(("weight files", ["export", "--weights", path, "--format", "all", "--out", os.path.join(tmp, "x")]))
+        out.append(("weight files", ["deploy", "--weights", path, "--port", "/nonexistent"]))
+        out.append(("config files", ["train", "--config", path, "--out", os.path.join(tmp, "c")]))
+        out.append(("voltage files", ["simulate", "--initial", "0,0,0,0", "--voltages", path]))
+    for path in [tmp, "/proc/self/nope/x", os.path.join(garbage, "sub"), "/dev/full"]:
+        out.append(("destinations", ["eval", "--controller", "lqr", "--episodes", "1", "--scenario", "nominal", "--json", path]))
+        out.append(("destinations", ["policy", "--weights", path, "--init", "1"]))
+        out.append(("destinations", ["train", "--quiet", "--out", path]))
+        out.append(("destinations", ["deploy", "--port", "/nonexistent", "--controller", "lqr", "--log", path]))
+        out.append(("destinations", ["export", "--weights", policy, "--format", "c", "--out", path]))
+    # Names.
+    for bad in ["", "LQR", "mpc", "../../etc/passwd", "nominal\n"]:
+        out.append(("names", ["eval", "--controller", bad]))
+        out.append(("names", ["eval", "--controller", "lqr", "--scenario", bad]))
+        out.append(("names", ["export", "--weights", policy, "--format", bad, "--out", tmp]))
+        out.append(("names", ["simulate", "--initial", "0,0,0,0", "--steps", "1", "--integrator", bad]))
+        out.append(("names", ["train", "--preset", bad]))
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--bin", default="target/release")
+    ap.add_argument("--timeout", type=float, default=20.0)
+    args = ap.parse_args()
+    sip = os.path.join(args.bin, "sip")
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run([sip, "policy", "--weights", os.path.join(tmp, "p.json"), "--init", "1"], check=True)
+        os.mkfifo(os.path.join(tmp, "fifo"))
+        results: dict[str, dict[str, int]] = {}
+        bad: list[str] = []
+        started = time.time()
+        for group, argv in cases(tmp):
+            r = results.setdefault(group, {"tried": 0, "ok": 0, "failed": 0, "error": 0, "panic": 0, "hang": 0})
+            r["tried"] += 1
+            try:
+                p = subprocess.run([sip, *argv], capture_output=True, timeout=args.timeout, stdin=subprocess.DEVNULL)
+            except subprocess.TimeoutExpired:
+                r["hang"] += 1
+                bad.append(f"hang: {argv}")
+                continue
+            err = p.stderr.decode(errors="replace")
+            if p.returncode == 101 or "panicked" in err or p.returncode < 0:
+                r["panic"] += 1
+                bad.append(f"panic ({p.returncode}): {argv}\n{err}")
+            elif p.returncode == 0:
+                r["ok"] += 1
+            else:
+                r["error" if p.returncode == 2 else "failed"] += 1
+                if not err.strip():
+                    bad.append(f"silent failure ({p.returncode}): {argv}")
+    keys = ["tried", "ok", "failed", "error", "panic", "hang"]
+    total = {k: sum(r[k] for r in results.values()) for k in keys}
+    print("| inputs | tried | ran (exit 0) | ran and failed (exit 1) | refused (exit 2) | panics | hangs |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for group, r in list(results.items()) + [("**all**", total)]:
+        print(f"| {group} | " + " | ".join(str(r[k]) for k in keys) + " |")
+    print(f"\n{time.time() - started:.1f} s")
+    for b in bad:
+        print(b, file=sys.stderr)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

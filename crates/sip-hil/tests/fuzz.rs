@@ -1,0 +1,181 @@
+//! Property tests over arbitrary byte streams into both ends of the link: the frame reader, the
+//! device end (the virtual rig's handling of what a host sends) and the host end (the serial
+//! plant's sample reader). Nothing may panic; every counter stays consistent; the device's
+//! output stays a finite voltage within +-10 V.
+//!
+//! The quick versions run in the test command. The long fuzz runs are `#[ignore]`d and take
+//! their case count from `SIP_FUZZ_CASES` (default one million):
+//!
+//! ```text
+//! SIP_FUZZ_CASES=10000000 cargo test --release -p sip-hil --test fuzz -- --ignored
+//! ```
+
+use proptest::prelude::*;
+use sip_hil::plant::{Clock, Plant};
+use sip_hil::protocol::{CommandFrame, Event, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION, SensorFrame};
+use sip_hil::sim::{CommandOutcome, Device};
+use sip_hil::{DeviceConfig, SerialConfig, SerialPlant};
+use std::cell::Cell;
+
+fn long_cases() -> u32 {
+    std::env::var("SIP_FUZZ_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(1_000_000)
+}
+
+/// Bytes: arbitrary, with valid frames mixed in so that the deeper paths are reached.
+fn stream() -> impl Strategy<Value = Vec<u8>> {
+    let frame = prop_oneof![
+        (any::<u32>(), any::<f32>()).prop_map(|(seq, volts)| Message::Command(CommandFrame { seq, volts })),
+        Just(Message::Arm),
+        Just(Message::Stop),
+        (any::<u32>(), any::<u32>(), any::<i32>(), any::<i32>(), any::<u8>()).prop_map(|(seq, t, c, p, s)| {
+            Message::Sensor(SensorFrame { seq, time_us: t, cart: c, pendulum: p, status: s })
+        }),
+    ]
+    .prop_map(|m| Frame::new(&m).as_bytes().to_vec());
+    let piece = prop_oneof![proptest::collection::vec(any::<u8>(), 0..40), frame];
+    proptest::collection::vec(piece, 0..60).prop_map(|v| v.concat())
+}
+
+/// The device end: what the virtual rig does with a host's bytes. Returns the number of events.
+fn device_end(bytes: &[u8], chunk: usize) -> Result<u64, TestCaseError> {
+    let mut dev = Device::new(DeviceConfig::default()).unwrap();
+    let mut rx = FrameReader::<64>::new();
+    let mut events = 0u64;
+    let mut pos = 0;
+    while pos < bytes.len() {
+        let n = chunk.min(bytes.len() - pos);
+        rx.refill(|buf| -> Result<usize, ()> {
+            let n = n.min(buf.len());
+            buf[..n].copy_from_slice(&bytes[pos..pos + n]);
+            Ok(n)
+        })
+        .unwrap();
+        pos += n.min(64);
+        while let Some(e) = rx.next_event() {
+            events += 1;
+            if let Event::Frame(m) = e {
+                match m {
+                    Message::Arm => dev.arm(),
+                    Message::Stop => dev.disarm(),
+                    Message::Command(c) => {
+                        let o = dev.command(c.seq, c.volts);
+                        prop_assert!(o != CommandOutcome::Applied || c.seq == dev.seq());
+                    }
+                    _ => {}
+                }
+                dev.advance();
+                let _ = dev.sample();
+            }
+            let v = dev.volts();
+            prop_assert!(v.is_finite() && v.abs() <= 10.0, "{v}");
+        }
+    }
+    let s = rx.stats();
+    prop_assert_eq!(s.frames + s.crc_errors + s.resyncs, events);
+    Ok(events)
+}
+
+struct Bytes {
+    data: Vec<u8>,
+    pos: usize,
+    chunk: usize,
+}
+
+#[derive(Debug)]
+struct E;
+impl core::fmt::Display for E {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("timed out")
+    }
+}
+impl core::error::Error for E {}
+impl embedded_io::Error for E {
+    fn kind(&self) -> embedded_io::ErrorKind {
+        embedded_io::ErrorKind::TimedOut
+    }
+}
+impl embedded_io::ErrorType for Bytes {
+    type Error = E;
+}
+impl embedded_io::Read for Bytes {
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, E> {
+        if self.pos >= self.data.len() {
+            return Err(E);
+        }
+        let n = self.chunk.min(buf.len()).min(self.data.len() - self.pos);
+        buf[..n].copy_from_slice(&self.data[self.pos..self.pos + n]);
+        self.pos += n;
+        Ok(n)
+    }
+}
+impl embedded_io::Write for Bytes {
+    fn write(&mut self, buf: &[u8]) -> Result<usize, E> {
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> Result<(), E> {
+        Ok(())
+    }
+}
+
+struct Ticks(Cell<u64>);
+impl Clock for Ticks {
+    fn now_us(&self) -> u64 {
+        let t = self.0.get() + 1000;
+        self.0.set(t);
+        t
+    }
+}
+
+/// The host end: the serial plant reading samples from a device's arbitrary bytes.
+fn host_end(bytes: &[u8], chunk: usize) -> Result<(), TestCaseError> {
+    let hello = Frame::new(&Message::Hello(Hello {
+        version: PROTOCOL_VERSION,
+        rate_hz: 50,
+        cart_m_per_count: 2e-5,
+        pendulum_rad_per_count: 1e-3,
+    }));
+    let mut data = hello.as_bytes().to_vec();
+    data.extend_from_slice(bytes);
+    let mut p = SerialPlant::new(Bytes { data, pos: 0, chunk }, Ticks(Cell::new(0)), SerialConfig::default());
+    p.connect(0).map_err(|e| TestCaseError::fail(format!("{e:?}")))?;
+    // Until the bytes run out (then a timeout) or the device faults or stops: never a panic.
+    for _ in 0..10_000 {
+        if p.read_sample().is_err() {
+            break;
+        }
+    }
+    let l = p.link_stats();
+    let d = p.decoder_stats();
+    prop_assert_eq!((l.crc_errors, l.resyncs), (d.crc_errors, d.resyncs));
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+
+    #[test]
+    fn the_device_end_takes_any_bytes(bytes in stream(), chunk in 1usize..100) {
+        device_end(&bytes, chunk)?;
+    }
+
+    #[test]
+    fn the_host_end_takes_any_bytes(bytes in stream(), chunk in 1usize..100) {
+        host_end(&bytes, chunk)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: long_cases(), ..ProptestConfig::default() })]
+
+    #[test]
+    #[ignore = "long fuzz run: SIP_FUZZ_CASES=N cargo test --release -p sip-hil --test fuzz -- --ignored"]
+    fn fuzz_the_device_end(bytes in stream(), chunk in 1usize..100) {
+        device_end(&bytes, chunk)?;
+    }
+
+    #[test]
+    #[ignore = "long fuzz run: SIP_FUZZ_CASES=N cargo test --release -p sip-hil --test fuzz -- --ignored"]
+    fn fuzz_the_host_end(bytes in stream(), chunk in 1usize..100) {
+        host_end(&bytes, chunk)?;
+    }
+}
