@@ -7,9 +7,9 @@ use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
 use sip_dynamics::Integrator;
 use sip_policy::InitScheme;
-use sip_train::Preset;
 use sip_train::evaluate::{Classical, Scenario};
 use sip_train::export::Format;
+use sip_train::{Algo, Preset};
 
 /// A parser for a library enum from its names: `all` lists the values, `name` gives each one's
 /// spelling (the one used in files and in Python too).
@@ -24,6 +24,10 @@ pub fn named<T: Copy + Send + Sync + 'static>(
 
 fn integrators() -> impl TypedValueParser<Value = Integrator> {
     named(&Integrator::ALL, Integrator::name)
+}
+
+fn algos() -> impl TypedValueParser<Value = Algo> {
+    named(&Algo::ALL, Algo::name)
 }
 
 fn presets() -> impl TypedValueParser<Value = Preset> {
@@ -334,84 +338,204 @@ pub struct SimulateArgs {
 }
 
 /// The training settings as flags (override `--config`, which overrides `--preset`). Shared by
-/// `sip train`, the `train` binary and `sip sweep`.
+/// `sip train`, the `train` binary and `sip sweep`. Each flag sets the `config.toml` setting
+/// named in its help.
 #[derive(Debug, Args, Default)]
 pub struct TrainArgs {
-    /// Starting point: `default` (sip's tuned settings) or `paper` (the paper's literal reading).
+    /// Starting point: `default` (the robust recipe), `nominal` (the previous default: the
+    /// nominal plant, the one-trial criterion) or `paper` (the paper's literal reading).
     #[arg(long, value_parser = presets())]
     pub preset: Option<Preset>,
-    /// TOML file with any of the settings below (snake_case names, as in the run's config.toml).
+    /// TOML file with any of the settings (snake_case names and tables, as in a run's config.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<String>,
-    /// Run seed.
+    /// The algorithm: vpg, ppo or ars (`algo`).
+    #[arg(long, value_parser = algos())]
+    pub algo: Option<Algo>,
+    /// Run seed (`seed`).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Trial cap (restarts included).
+    /// Trial cap, restarts included (`max_trials`).
     #[arg(long)]
     pub max_trials: Option<u32>,
-    /// Steps of the trial that counts as success.
+    /// Length of a training episode, steps (`success_steps`).
     #[arg(long)]
     pub success_steps: Option<u32>,
-    /// Adam learning rate.
+    /// Learning rate of the algorithm (`vpg.lr`).
     #[arg(long)]
     pub lr: Option<f64>,
-    /// Discount factor.
+    /// Discount factor (`vpg.gamma`).
     #[arg(long)]
     pub gamma: Option<f64>,
-    /// Entropy bonus coefficient (>= 0; raises the std).
+    /// Entropy bonus coefficient, >= 0, raises the std (`vpg.entropy_coef`).
     #[arg(long)]
     pub entropy_coef: Option<f64>,
-    /// Epsilon of the return normalisation.
+    /// Epsilon of the return normalisation (`vpg.norm_eps`).
     #[arg(long)]
     pub norm_eps: Option<f64>,
-    /// Reward of the failing step.
-    #[arg(long, allow_hyphen_values = true)]
-    pub failure_reward: Option<f64>,
-    /// Hidden units.
+    /// Episodes per VPG update (`vpg.batch_episodes`).
     #[arg(long)]
-    pub hidden: Option<usize>,
-    /// Initialisation scheme.
-    #[arg(long, value_parser = init_schemes())]
-    pub init: Option<InitScheme>,
-    /// Observation scale `K1,K2,K3,K4`.
-    #[arg(long, value_name = "K1,K2,K3,K4", allow_hyphen_values = true)]
-    pub obs_scale: Option<String>,
-    /// Mean output scale, V.
-    #[arg(long)]
-    pub mean_scale: Option<f64>,
-    /// Std output scale, V.
-    #[arg(long)]
-    pub std_scale: Option<f64>,
-    /// Std floor, V.
-    #[arg(long)]
-    pub std_floor: Option<f64>,
-    /// Restart after this many trials without a new longest episode (0 = never).
+    pub batch_episodes: Option<u32>,
+    /// VPG's return normalisation: `episode` (the paper's) or `batch` (`vpg.normalize`).
+    #[arg(long, value_parser = ["episode", "batch"])]
+    pub normalize: Option<String>,
+    /// Restart after this many trials without progress, 0 = never (`vpg.restart_after`).
     #[arg(long)]
     pub restart_after: Option<u32>,
-    /// Polishing trials after success (0 = none).
+    /// Polishing trials after success, 0 = none (`vpg.polish_trials`).
     #[arg(long)]
     pub polish_trials: Option<u32>,
-    /// Polishing learning rate.
+    /// Polishing learning rate (`vpg.polish_lr`).
     #[arg(long)]
     pub polish_lr: Option<f64>,
-    /// Initial-state box, lower corner `X,ALPHA,XDOT,ALPHADOT`.
-    #[arg(long, allow_hyphen_values = true)]
-    pub reset_low: Option<String>,
-    /// Initial-state box, upper corner.
-    #[arg(long, allow_hyphen_values = true)]
-    pub reset_high: Option<String>,
-    /// Integration scheme of the plant.
+    /// Hidden units (`hidden`).
+    #[arg(long)]
+    pub hidden: Option<usize>,
+    /// Initialisation scheme (`init`).
+    #[arg(long, value_parser = init_schemes())]
+    pub init: Option<InitScheme>,
+    /// Observation scale `K1,K2,K3,K4` (`obs_scale`).
+    #[arg(long, value_name = "K1,K2,K3,K4", allow_hyphen_values = true)]
+    pub obs_scale: Option<String>,
+    /// Mean output scale, V (`mean_scale`).
+    #[arg(long)]
+    pub mean_scale: Option<f64>,
+    /// Std output scale, V (`std_scale`).
+    #[arg(long)]
+    pub std_scale: Option<f64>,
+    /// Std floor, V (`std_floor`).
+    #[arg(long)]
+    pub std_floor: Option<f64>,
+    /// A physical parameter of the nominal plant, `NAME=VALUE` in SI units, repeatable
+    /// (`params.NAME`; e.g. `--param m=0.57 --param beq=4.3` for the cart without its weight).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub params: Vec<String>,
+    /// Step (control period), s (`dt`).
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Integration scheme of the plant (`integrator`).
     #[arg(long, value_parser = integrators())]
     pub integrator: Option<Integrator>,
-    /// Episodes of the balance test after training.
+    /// Initial-state box, lower corner `X,ALPHA,XDOT,ALPHADOT` (`reset_low`).
+    #[arg(long, allow_hyphen_values = true)]
+    pub reset_low: Option<String>,
+    /// Initial-state box, upper corner (`reset_high`).
+    #[arg(long, allow_hyphen_values = true)]
+    pub reset_high: Option<String>,
+    /// Grow the reset box from a fifth to all of it over this many trials (`curriculum_trials`).
+    #[arg(long)]
+    pub curriculum_trials: Option<u32>,
+    /// Per-episode range of a parameter's factor, `NAME=LO,HI`, repeatable; `km_kt` draws the
+    /// motor constants together (`randomize.NAME`).
+    #[arg(long = "randomize", value_name = "NAME=LO,HI")]
+    pub randomize: Vec<String>,
+    /// No randomisation of the plant at all (clears `[randomize]` before `--randomize`).
+    #[arg(long)]
+    pub no_randomize: bool,
+    /// Quantise the observed positions to encoder counts: true or false (`sensing.quantize`).
+    #[arg(long, value_name = "BOOL")]
+    pub quantize: Option<bool>,
+    /// Velocities from the derivative filter with this corner, rad/s; 0 = true velocities
+    /// (`sensing.velocity_filter_rad_s`).
+    #[arg(long, value_name = "RAD_S")]
+    pub velocity_filter: Option<f64>,
+    /// Position noise `X_M,ALPHA_RAD` (`sensing.noise`).
+    #[arg(long, value_name = "X_M,ALPHA_RAD", allow_hyphen_values = true)]
+    pub sensor_noise: Option<String>,
+    /// Actuation delay, whole samples (`actuation.delay_steps`).
+    #[arg(long, value_name = "N")]
+    pub delay: Option<u32>,
+    /// Motor play per episode from `U(LO, HI)`, V (`actuation.play_volts`).
+    #[arg(long, value_name = "LO,HI", allow_hyphen_values = true)]
+    pub play: Option<String>,
+    /// Voltage noise, V (`actuation.voltage_noise_std`).
+    #[arg(long, value_name = "V")]
+    pub voltage_noise: Option<f64>,
+    /// Random taps per second (`taps.rate_hz`).
+    #[arg(long, value_name = "HZ")]
+    pub tap_rate: Option<f64>,
+    /// Largest random tap, rad/s (`taps.max_alpha_dot`).
+    #[arg(long, value_name = "RAD_S")]
+    pub tap_max: Option<f64>,
+    /// Reward of a surviving step (`reward.alive`).
+    #[arg(long)]
+    pub reward_alive: Option<f64>,
+    /// Reward of the failing step (`reward.failure`).
+    #[arg(long, allow_hyphen_values = true)]
+    pub failure_reward: Option<f64>,
+    /// Penalty weight of (x / x_limit)^2 (`reward.x`).
+    #[arg(long)]
+    pub reward_x: Option<f64>,
+    /// Penalty weight of x_dot^2 (`reward.x_dot`).
+    #[arg(long)]
+    pub reward_x_dot: Option<f64>,
+    /// Penalty weight of (alpha / alpha_limit)^2 (`reward.alpha`).
+    #[arg(long)]
+    pub reward_alpha: Option<f64>,
+    /// Penalty weight of alpha_dot^2 (`reward.alpha_dot`).
+    #[arg(long)]
+    pub reward_alpha_dot: Option<f64>,
+    /// Penalty weight of (V / voltage_limit)^2 (`reward.volts`).
+    #[arg(long)]
+    pub reward_volts: Option<f64>,
+    /// Validation episodes of the gate; 0 = the paper's one-trial criterion (`gate.episodes`).
+    #[arg(long)]
+    pub gate_episodes: Option<u32>,
+    /// Length of each validation episode, s (`gate.seconds`).
+    #[arg(long)]
+    pub gate_seconds: Option<f64>,
+    /// Fraction of validation episodes that must survive (`gate.min_survival`).
+    #[arg(long)]
+    pub gate_min_survival: Option<f64>,
+    /// Fewest trials between two validations (`gate.every`).
+    #[arg(long)]
+    pub gate_every: Option<u32>,
+    /// Largest RMS cart position of a validation, m; 0 = no check (`gate.max_rms_x_m`).
+    #[arg(long, value_name = "M")]
+    pub gate_max_rms_x: Option<f64>,
+    /// Episodes of the balance test after training (`eval_episodes`).
     #[arg(long)]
     pub eval_episodes: Option<u32>,
-    /// Length of each balance-test episode, s.
+    /// Length of each balance-test episode, s (`eval_seconds`).
     #[arg(long)]
     pub eval_seconds: Option<f64>,
-    /// Tap of the tap test, rad/s.
+    /// Tap of the tap test, rad/s (`tap_alpha_dot`).
     #[arg(long, allow_hyphen_values = true)]
     pub tap_alpha_dot: Option<f64>,
+    /// PPO: clip range of the ratio (`ppo.clip`).
+    #[arg(long)]
+    pub clip: Option<f64>,
+    /// PPO: GAE's lambda (`ppo.gae_lambda`).
+    #[arg(long)]
+    pub gae_lambda: Option<f64>,
+    /// PPO: passes over each rollout (`ppo.epochs`).
+    #[arg(long)]
+    pub epochs: Option<u32>,
+    /// PPO: minibatches per pass (`ppo.minibatches`).
+    #[arg(long)]
+    pub minibatches: Option<u32>,
+    /// PPO: parallel environments (`ppo.n_envs`).
+    #[arg(long)]
+    pub n_envs: Option<u32>,
+    /// PPO: steps per environment per rollout (`ppo.rollout_steps`).
+    #[arg(long)]
+    pub rollout_steps: Option<u32>,
+    /// ARS: the policy searched, linear or mlp (`ars.policy`).
+    #[arg(long, value_parser = ["linear", "mlp"])]
+    pub ars_policy: Option<String>,
+    /// ARS: directions per iteration (`ars.directions`).
+    #[arg(long)]
+    pub directions: Option<u32>,
+    /// ARS: best directions used (`ars.top`).
+    #[arg(long)]
+    pub top: Option<u32>,
+    /// ARS: exploration noise (`ars.noise`).
+    #[arg(long)]
+    pub noise: Option<f64>,
+    /// Any setting by its `config.toml` path, `PATH=VALUE` with the value in TOML (strings bare or
+    /// quoted), repeatable; e.g. `--set ppo.max_grad_norm=1.0 --set vpg.normalize=batch`.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    pub set: Vec<String>,
 }
 
 /// `sip train` / `train`.

@@ -87,6 +87,33 @@ pub fn table(reports: &[ScenarioReport]) -> String {
     s
 }
 
+/// The share of episodes every episode scenario must survive for the verdict "fit for the rig".
+pub const FIT_SURVIVAL: f64 = 0.99;
+
+/// The one-line verdict on a controller: fit for the rig when it survives at least 99 % of the
+/// episodes of every episode scenario that ran (`region` is a sweep, not counted).
+pub fn verdict(reports: &[ScenarioReport]) -> String {
+    let episodic: Vec<&ScenarioReport> = reports.iter().filter(|r| r.region.is_none() && r.episodes > 0).collect();
+    let Some(worst) = episodic.iter().min_by(|a, b| a.survival_rate.total_cmp(&b.survival_rate)) else {
+        return "verdict: no episode scenario ran".into();
+    };
+    let below: Vec<String> = episodic
+        .iter()
+        .filter(|r| r.survival_rate < FIT_SURVIVAL)
+        .map(|r| format!("{} {:.0} %", r.scenario, 100.0 * r.survival_rate))
+        .collect();
+    if below.is_empty() {
+        format!(
+            "verdict: fit for the rig (at least {:.0} % survival in every scenario; worst {} at {:.1} %)",
+            100.0 * FIT_SURVIVAL,
+            worst.scenario,
+            100.0 * worst.survival_rate
+        )
+    } else {
+        format!("verdict: not fit for the rig (below {:.0} % survival: {})", 100.0 * FIT_SURVIVAL, below.join(", "))
+    }
+}
+
 /// Run `sip eval`.
 pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let base = EnvConfig::default();
@@ -130,6 +157,7 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
     writeln!(out, "controller: {label}; seed {}; {episodes} episodes in {secs:.2} s", args.seed)?;
     write!(out, "{}", table(&reports))?;
+    writeln!(out, "{}", verdict(&reports))?;
     let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
     if let Some(f) = json_file {
         let doc = json!({
@@ -138,6 +166,7 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
             "scenarios": reports,
             "complete": complete,
             "wall_seconds": secs,
+            "verdict": verdict(&reports),
         });
         f.write((serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
     }

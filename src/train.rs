@@ -12,7 +12,7 @@ use sip_train::output::{RunDir, read_text};
 use sip_train::report::{learning_curve_svg, rollout_svg, training_csv};
 use sip_train::train::sweep::{SweepConfig, markdown, run_sweep, summarise};
 use sip_train::train::vpg::derive_seed;
-use sip_train::{StopCause, TrainConfig, Trainer};
+use sip_train::{StopCause, TrainConfig};
 use std::io::Write;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -23,13 +23,58 @@ pub const PLOT_INITIAL: State = State::new(0.0, 0.02, 0.0, 0.0);
 /// Largest `--config` file read, bytes.
 const MAX_CONFIG_BYTES: u64 = 1 << 20;
 
-/// The flag of a configuration key (`reset_low/reset_high` -> `--reset-low/--reset-high`).
-fn flag_of(field: &str) -> String {
-    field.split('/').map(|f| format!("--{}", f.replace('_', "-"))).collect::<Vec<_>>().join("/")
+/// Settings given as flags, with the flag each came from (errors name the flag).
+#[derive(Default)]
+struct Flags {
+    map: serde_json::Map<String, serde_json::Value>,
+    names: Vec<(String, String)>,
 }
 
-/// Resolve `--preset`, then `--config`, then the individual flags into a validated config.
-/// Errors name the flag (or the config-file key).
+impl Flags {
+    /// Set the setting at `path` (`a.b` for a table) from `flag`, when given.
+    fn set<T: serde::Serialize>(&mut self, flag: &str, path: &str, value: Option<T>) -> CmdResult {
+        let Some(v) = value else { return Ok(()) };
+        let v = serde_json::to_value(v).map_err(|e| usage(format!("{flag}: {e}")))?;
+        let mut parts: Vec<&str> = path.split('.').collect();
+        let last = parts.pop().unwrap_or(path);
+        let mut m = &mut self.map;
+        for p in parts {
+            let e = m.entry(p).or_insert_with(|| serde_json::Value::Object(Default::default()));
+            m = match e {
+                serde_json::Value::Object(o) => o,
+                _ => return Err(usage(format!("{flag}: {path} is not a table"))),
+            };
+        }
+        m.insert(last.to_string(), v);
+        self.names.push((path.to_string(), flag.to_string()));
+        Ok(())
+    }
+
+    /// The flag that set `field` (a setting path; `a/b` for two), or the setting's own name as
+    /// a flag.
+    fn flag_of(&self, field: &str) -> String {
+        let set_by = |f: &str| {
+            self.names
+                .iter()
+                .find(|(p, _)| p == f || f.starts_with(&format!("{p}.")) || p.starts_with(&format!("{f}.")))
+                .map(|(_, fl)| fl.clone())
+        };
+        field.split('/').find_map(set_by).unwrap_or_else(|| {
+            field.split('/').map(|f| format!("--{}", f.replace(['_', '.'], "-"))).collect::<Vec<_>>().join("/")
+        })
+    }
+}
+
+/// `NAME=VALUE` of a repeatable flag.
+fn name_value<'a>(flag: &str, s: &'a str) -> CmdResult<(&'a str, &'a str)> {
+    s.split_once('=')
+        .map(|(n, v)| (n.trim(), v.trim()))
+        .ok_or_else(|| usage(format!("{flag}: expected NAME=VALUE, got `{s}`")))
+}
+
+/// Resolve `--preset`, then `--config`, then the individual flags into a validated config:
+/// the file and the flags both go through [`TrainConfig::with_overrides`]. Errors name the flag
+/// (or the config-file key).
 pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
     let mut cfg = TrainConfig::preset(args.preset.unwrap_or(sip_train::Preset::Default));
     if let Some(path) = &args.config {
@@ -41,26 +86,101 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
         };
         cfg = cfg.with_overrides(&overrides).map_err(|e| usage(format!("--config: {path}: {e}")))?;
     }
-    macro_rules! set {
-        ($($f:ident),*) => { $( if let Some(v) = args.$f { cfg.$f = v; } )* };
+    if let Some(a) = args.algo {
+        let mut m = serde_json::Map::new();
+        m.insert("algo".into(), serde_json::json!(a.name()));
+        cfg = cfg.with_overrides(&m).map_err(|e| usage(format!("--algo: {e}")))?;
     }
-    set!(seed, max_trials, success_steps, lr, gamma, entropy_coef, norm_eps, failure_reward, hidden, mean_scale);
-    set!(std_scale, std_floor, restart_after, polish_trials, polish_lr, eval_episodes, eval_seconds, tap_alpha_dot);
-    set!(init, integrator);
-    if let Some(s) = &args.obs_scale {
-        cfg.obs_scale = parse_floats::<4>("--obs-scale", s)?;
+    let algo = cfg.algo.name();
+    let mut f = Flags::default();
+    f.set("--seed", "seed", args.seed)?;
+    f.set("--max-trials", "max_trials", args.max_trials)?;
+    f.set("--success-steps", "success_steps", args.success_steps)?;
+    f.set("--lr", cfg.lr_path(), args.lr)?;
+    match cfg.gamma_path() {
+        Some(path) => f.set("--gamma", path, args.gamma)?,
+        None if args.gamma.is_some() => return Err(usage(format!("--gamma: algo {algo} does not discount"))),
+        None => {}
     }
-    if let Some(s) = &args.reset_low {
-        cfg.reset_low = parse_floats::<4>("--reset-low", s)?;
+    f.set("--entropy-coef", "vpg.entropy_coef", args.entropy_coef)?;
+    f.set("--norm-eps", "vpg.norm_eps", args.norm_eps)?;
+    f.set("--batch-episodes", "vpg.batch_episodes", args.batch_episodes)?;
+    f.set("--normalize", "vpg.normalize", args.normalize.as_deref())?;
+    f.set("--restart-after", "vpg.restart_after", args.restart_after)?;
+    f.set("--polish-trials", "vpg.polish_trials", args.polish_trials)?;
+    f.set("--polish-lr", "vpg.polish_lr", args.polish_lr)?;
+    f.set("--hidden", "hidden", args.hidden)?;
+    f.set("--init", "init", args.init.map(|i| i.name()))?;
+    f.set("--mean-scale", "mean_scale", args.mean_scale)?;
+    f.set("--std-scale", "std_scale", args.std_scale)?;
+    f.set("--std-floor", "std_floor", args.std_floor)?;
+    f.set("--dt", "dt", args.dt)?;
+    f.set("--integrator", "integrator", args.integrator.map(|i| i.name()))?;
+    f.set("--curriculum-trials", "curriculum_trials", args.curriculum_trials)?;
+    f.set("--quantize", "sensing.quantize", args.quantize)?;
+    f.set("--velocity-filter", "sensing.velocity_filter_rad_s", args.velocity_filter)?;
+    f.set("--delay", "actuation.delay_steps", args.delay)?;
+    f.set("--voltage-noise", "actuation.voltage_noise_std", args.voltage_noise)?;
+    f.set("--tap-rate", "taps.rate_hz", args.tap_rate)?;
+    f.set("--tap-max", "taps.max_alpha_dot", args.tap_max)?;
+    f.set("--reward-alive", "reward.alive", args.reward_alive)?;
+    f.set("--failure-reward", "reward.failure", args.failure_reward)?;
+    f.set("--reward-x", "reward.x", args.reward_x)?;
+    f.set("--reward-x-dot", "reward.x_dot", args.reward_x_dot)?;
+    f.set("--reward-alpha", "reward.alpha", args.reward_alpha)?;
+    f.set("--reward-alpha-dot", "reward.alpha_dot", args.reward_alpha_dot)?;
+    f.set("--reward-volts", "reward.volts", args.reward_volts)?;
+    f.set("--gate-episodes", "gate.episodes", args.gate_episodes)?;
+    f.set("--gate-seconds", "gate.seconds", args.gate_seconds)?;
+    f.set("--gate-min-survival", "gate.min_survival", args.gate_min_survival)?;
+    f.set("--gate-every", "gate.every", args.gate_every)?;
+    f.set("--gate-max-rms-x", "gate.max_rms_x_m", args.gate_max_rms_x)?;
+    f.set("--eval-episodes", "eval_episodes", args.eval_episodes)?;
+    f.set("--eval-seconds", "eval_seconds", args.eval_seconds)?;
+    f.set("--tap-alpha-dot", "tap_alpha_dot", args.tap_alpha_dot)?;
+    f.set("--clip", "ppo.clip", args.clip)?;
+    f.set("--gae-lambda", "ppo.gae_lambda", args.gae_lambda)?;
+    f.set("--epochs", "ppo.epochs", args.epochs)?;
+    f.set("--minibatches", "ppo.minibatches", args.minibatches)?;
+    f.set("--n-envs", "ppo.n_envs", args.n_envs)?;
+    f.set("--rollout-steps", "ppo.rollout_steps", args.rollout_steps)?;
+    f.set("--ars-policy", "ars.policy", args.ars_policy.as_deref())?;
+    f.set("--directions", "ars.directions", args.directions)?;
+    f.set("--top", "ars.top", args.top)?;
+    f.set("--noise", "ars.noise", args.noise)?;
+    for kv in &args.set {
+        let (path, text) = name_value("--set", kv)?;
+        // A TOML value (`1.0`, `true`, `[0.9, 1.1]`, `"mlp"`), or a bare word as a string.
+        let value = toml::from_str::<toml::Table>(&format!("v = {text}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .map(|v| serde_json::to_value(v).unwrap_or(serde_json::Value::Null))
+            .unwrap_or_else(|| serde_json::Value::String(text.to_string()));
+        f.set("--set", path, Some(value))?;
     }
-    if let Some(s) = &args.reset_high {
-        cfg.reset_high = parse_floats::<4>("--reset-high", s)?;
+    let vec4 = |flag: &str, s: &Option<String>| s.as_ref().map(|s| parse_floats::<4>(flag, s)).transpose();
+    f.set("--obs-scale", "obs_scale", vec4("--obs-scale", &args.obs_scale)?)?;
+    f.set("--reset-low", "reset_low", vec4("--reset-low", &args.reset_low)?)?;
+    f.set("--reset-high", "reset_high", vec4("--reset-high", &args.reset_high)?)?;
+    let pair = |flag: &str, s: &Option<String>| s.as_ref().map(|s| parse_floats::<2>(flag, s)).transpose();
+    f.set("--sensor-noise", "sensing.noise", pair("--sensor-noise", &args.sensor_noise)?)?;
+    f.set("--play", "actuation.play_volts", pair("--play", &args.play)?)?;
+    for p in &args.params {
+        let (name, value) = name_value("--param", p)?;
+        let v: f64 = value.parse().map_err(|_| usage(format!("--param {name}: `{value}` is not a number")))?;
+        f.set("--param", &format!("params.{name}"), Some(v))?;
     }
-    cfg.validate().map_err(|e| match e {
-        sip_train::Error::Config { field, problem } => usage(format!("{}: {problem}", flag_of(&field))),
+    if args.no_randomize {
+        cfg.randomize = sip_train::train::conditions::RandomizeConfig::default();
+    }
+    for r in &args.randomize {
+        let (name, value) = name_value("--randomize", r)?;
+        f.set("--randomize", &format!("randomize.{name}"), Some(parse_floats::<2>("--randomize", value)?))?;
+    }
+    cfg.with_overrides(&f.map).map_err(|e| match e {
+        sip_train::Error::Config { field, problem } => usage(format!("{}: `{field}` {problem}", f.flag_of(&field))),
         other => Failure::from(other),
-    })?;
-    Ok(cfg)
+    })
 }
 
 fn progress(quiet: bool, len: u64, template: &str) -> ProgressBar {
@@ -80,7 +200,7 @@ struct Evaluation {
 
 fn evaluate(cfg: &TrainConfig, weights: &Weights, interrupted: &dyn Fn() -> bool) -> CmdResult<Option<Evaluation>> {
     let mut ctrl = policy_controller(weights)?;
-    let env = cfg.env_config();
+    let env = cfg.nominal_env();
     let balance = ScenarioSpec {
         name: "balance".into(),
         env,
@@ -88,6 +208,7 @@ fn evaluate(cfg: &TrainConfig, weights: &Weights, interrupted: &dyn Fn() -> bool
         seconds: cfg.eval_seconds,
         start: Start::Draw { seed: derive_seed(cfg.seed, 99) },
         settle: None,
+        plants: None,
     };
     let tapped = Tap::Pendulum { time: 10.0, delta_alpha_dot: cfg.tap_alpha_dot };
     let tap = ScenarioSpec {
@@ -97,6 +218,7 @@ fn evaluate(cfg: &TrainConfig, weights: &Weights, interrupted: &dyn Fn() -> bool
         seconds: 20.0,
         start: Start::Fixed { state: PLOT_INITIAL, seed: 0 },
         settle: Some(Settle { time: 10.0, band_deg: 1.0 }),
+        plants: None,
     };
     let plain = ScenarioSpec { name: "unperturbed".into(), settle: None, env, ..tap.clone() };
     let (mut tr_plain, mut tr_tap) = (Vec::new(), Vec::new());
@@ -120,14 +242,17 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     let stop = signals::stop_flag();
     let bar = progress(args.quiet, cfg.max_trials as u64, "{elapsed_precise} [{bar:30}] trial {pos}/{len} {msg}");
     let start = Instant::now();
-    let (mut best, mut steps) = (0u32, 0u64);
-    let trainer = Trainer::new(&cfg)?;
-    let outcome = trainer.run(&stop, &mut |r| {
+    let (mut best, mut steps, mut gate) = (0u32, 0u64, String::new());
+    let gate_n = cfg.gate.episodes;
+    let outcome = sip_train::train(&cfg, &stop, &mut |r| {
         best = best.max(r.length);
         steps += r.length as u64;
+        if let Some(g) = r.gate {
+            gate = format!(" | gate {g}/{gate_n}");
+        }
         let rate = steps as f64 / start.elapsed().as_secs_f64().max(1e-9);
         bar.set_position(r.trial as u64);
-        bar.set_message(format!("last {} best {} | {:.2}M steps/s", r.length, best, rate / 1e6));
+        bar.set_message(format!("last {} best {}{gate} | {:.2}M steps/s", r.length, best, rate / 1e6));
     })?;
     bar.finish_and_clear();
 
@@ -151,6 +276,8 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
         "wall_seconds": outcome.wall_seconds,
         "steps_per_second": outcome.steps as f64 / outcome.wall_seconds.max(1e-9),
         "seed": cfg.seed,
+        "algo": cfg.algo.name(),
+        "gate": outcome.gate,
     });
     if let StopCause::Diverged { trial } = outcome.stop {
         summary["diverged_at_trial"] = json!(trial);
@@ -161,6 +288,9 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
 
     // Every file goes into the staging directory; the run appears as a whole at commit.
     run_dir.write("policy.json", weights.to_json().as_bytes())?;
+    if let Some((value, mean, std)) = &outcome.value {
+        run_dir.write("value.json", value.to_json(*mean, *std).as_bytes())?;
+    }
     run_dir.write("config.toml", toml::to_string(&cfg).map_err(runtime)?.as_bytes())?;
     run_dir.write("training.csv", &training_csv(&outcome.history)?)?;
     run_dir.write("learning_curve.svg", learning_curve_svg(&outcome.history, cfg.success_steps)?.as_bytes())?;
@@ -175,8 +305,16 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
 
     let verdict = match outcome.stop {
         _ if stopped => "interrupted".to_string(),
+        StopCause::Success if outcome.gate.enabled => format!(
+            "passed the gate ({}/{} episodes of {} s under the training conditions) after {} trials",
+            outcome.gate.last_survived, outcome.gate.episodes, outcome.gate.seconds, outcome.trials
+        ),
         StopCause::Success => format!("success after {} trials", outcome.trials),
         StopCause::Diverged { trial } => format!("diverged at trial {trial} (kept the best finite policy)"),
+        _ if outcome.gate.enabled => format!(
+            "the gate did not pass within {} trials (best validation {}/{})",
+            cfg.max_trials, outcome.gate.best_survived, outcome.gate.episodes
+        ),
         _ => format!("no success within {} trials (best {} steps)", cfg.max_trials, outcome.best_length),
     };
     writeln!(
@@ -236,7 +374,15 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
         base,
     };
     cfg.validate().map_err(|e| match e {
-        sip_train::Error::Config { field, problem } => usage(format!("{}: {problem}", flag_of(&field))),
+        sip_train::Error::Config { field, problem } => {
+            let flag = match field.as_str() {
+                "lrs" => "--lrs".to_string(),
+                "gammas" => "--gammas".to_string(),
+                "seeds" => "--seeds".to_string(),
+                other => format!("--{}", other.replace('_', "-")),
+            };
+            usage(format!("{flag}: {problem}"))
+        }
         other => Failure::from(other),
     })?;
     let run_dir = RunDir::create(args.out.as_deref().unwrap_or("runs/sweep"), "sweep.csv").flag("--out")?;

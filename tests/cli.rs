@@ -118,8 +118,9 @@ fn train_writes_the_run_directory() {
     let cfg: sip_train::TrainConfig =
         toml::from_str(&std::fs::read_to_string(dir.path().join("config.toml")).unwrap()).unwrap();
     assert_eq!(cfg, sip_train::TrainConfig { eval_seconds: 10.0, eval_episodes: 5, ..Default::default() });
+    assert_eq!(summary["gate"]["passed"], true, "the default trains until the gate passes: {summary}");
     let csv = std::fs::read_to_string(dir.path().join("training.csv")).unwrap();
-    assert!(csv.starts_with("trial,length,mean_abs_v,mean_std,loss,restarted\n"));
+    assert!(csv.starts_with("trial,length,mean_abs_v,mean_std,loss,restarted,return,gate\n"), "{csv:.80}");
     assert_eq!(csv.lines().count() as u64, summary["trials"].as_u64().unwrap() + 1);
     for f in ["learning_curve.svg", "rollout.svg"] {
         assert!(std::fs::read_to_string(dir.path().join(f)).unwrap().contains("<svg"));
@@ -151,7 +152,21 @@ fn train_bad_flags_and_config_files_name_the_problem() {
         (vec!["--lr", "0"], "--lr"),
         (vec!["--gamma", "2"], "--gamma"),
         (vec!["--hidden", "7"], "--hidden"),
-        (vec!["--reset-high", "0.5,0,0,0"], "--reset-low/--reset-high"),
+        (vec!["--reset-high", "0.5,0,0,0"], "--reset-high"),
+        (vec!["--algo", "ars", "--batch-episodes", "4"], "belongs to algo vpg"),
+        (vec!["--algo", "ars", "--gamma", "0.9"], "does not discount"),
+        (vec!["--algo", "sgd"], "invalid value 'sgd'"),
+        (vec!["--set", "ppo.gae_lambda=1.5", "--algo", "ppo"], "gae_lambda"),
+        (vec!["--set", "ppo.minibatches=3", "--algo", "ppo"], "divide"),
+        (vec!["--set", "ppo.clip=0", "--algo", "ppo"], "clip"),
+        (vec!["--set", "ars.top=9"], "ars.top"),
+        (vec!["--randomize", "lp=1.2,0.8"], "randomize.lp"),
+        (vec!["--play", "-1,1"], "play_volts"),
+        (vec!["--delay", "1.5"], "--delay"),
+        (vec!["--gate-min-survival", "0"], "gate.min_survival"),
+        (vec!["--gate-seconds", "1e9"], "gate.seconds"),
+        (vec!["--param", "lp=-1"], "params.lp"),
+        (vec!["--param", "colour=3"], "params.colour"),
         (vec!["--obs-scale", "1,2"], "--obs-scale"),
         (vec!["--preset", "nope"], "preset"),
     ] {
@@ -167,7 +182,7 @@ fn train_bad_flags_and_config_files_name_the_problem() {
     std::fs::write(&bad, "lr = \"fast\"\n").unwrap();
     let out = run(&["--config", bad.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
-    std::fs::write(&bad, "gamma = 1.5\n").unwrap();
+    std::fs::write(&bad, "algo = \"vpg\"\ngamma = 1.5\n").unwrap();
     let out = run(&["--config", bad.to_str().unwrap()]);
     assert!(text(&out.stderr).contains("gamma"), "{}", text(&out.stderr));
 }
@@ -178,7 +193,8 @@ fn ctrl_c_writes_the_best_policy_and_an_incomplete_summary() {
     let dir = tempfile::tempdir().unwrap();
     // A learning rate too small to succeed and a huge cap: only Ctrl-C ends it.
     let child = Command::new(env!("CARGO_BIN_EXE_train"))
-        .args(["--quiet", "--lr", "1e-9", "--restart-after", "0", "--max-trials", "100000000", "--out"])
+        .args(["--quiet", "--preset", "nominal", "--lr", "1e-9", "--restart-after", "0", "--max-trials", "100000000"])
+        .arg("--out")
         .arg(dir.path())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -102,8 +102,12 @@ fn training_keeps_its_results_on_sigterm_and_sighup_and_replaces_the_old_run_who
         assert!(out.status.success(), "{}", text(&out.stderr));
         assert!(run.join("rollout.svg").is_file());
         // ... then one that cannot succeed, stopped by the signal.
-        let child =
-            train_cmd(&["--lr", "1e-9", "--restart-after", "0", "--max-trials", "100000000"], &run).spawn().unwrap();
+        let child = train_cmd(
+            &["--preset", "nominal", "--lr", "1e-9", "--restart-after", "0", "--max-trials", "100000000"],
+            &run,
+        )
+        .spawn()
+        .unwrap();
         std::thread::sleep(Duration::from_millis(1500));
         kill(&child, signal);
         let out = child.wait_with_output().unwrap();
@@ -124,8 +128,9 @@ fn training_keeps_its_results_on_sigterm_and_sighup_and_replaces_the_old_run_who
 fn a_signal_during_the_post_training_evaluation_stops_it() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
-    // Training succeeds in well under a second; the evaluation would take hours.
-    let child = train_cmd(&["--eval-seconds", "86400", "--eval-episodes", "20"], &run).spawn().unwrap();
+    // Training (the nominal preset) succeeds in well under a second; the evaluation would take hours.
+    let child =
+        train_cmd(&["--preset", "nominal", "--eval-seconds", "86400", "--eval-episodes", "20"], &run).spawn().unwrap();
     std::thread::sleep(Duration::from_millis(2500));
     let t = Instant::now();
     kill(&child, "INT");
@@ -147,14 +152,31 @@ fn a_sweep_keeps_finished_runs_on_a_signal_and_a_diverging_run_is_a_row() {
     let dir = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("sweep");
     let o = out_dir.to_str().unwrap();
-    let r = sip(&["sweep", "--quiet", "--lrs", "0.01,1e300", "--gammas", "0.95", "--seeds", "2", "--out", o], "");
+    let r = sip(
+        &[
+            "sweep",
+            "--quiet",
+            "--preset",
+            "nominal",
+            "--lrs",
+            "0.01,1e300",
+            "--gammas",
+            "0.95",
+            "--seeds",
+            "2",
+            "--out",
+            o,
+        ],
+        "",
+    );
     assert!(r.status.success(), "{}", text(&r.stderr));
     let csv = std::fs::read_to_string(out_dir.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5, "{csv}");
     assert_eq!(csv.lines().filter(|l| l.contains(",diverged,")).count(), 2, "{csv}");
     // Runs at lr 0.01 finish; runs at lr 1e-9 never do. Stopped, the finished ones are kept.
     let child = Command::new(env!("CARGO_BIN_EXE_sip"))
-        .args(["sweep", "--quiet", "--lrs", "0.01,1e-9", "--gammas", "0.95", "--seeds", "2", "--threads", "2"])
+        .args(["sweep", "--quiet", "--preset", "nominal", "--lrs", "0.01,1e-9", "--gammas", "0.95", "--seeds", "2"])
+        .args(["--threads", "2"])
         .args(["--restart-after", "0", "--max-trials", "100000000", "--out", o])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

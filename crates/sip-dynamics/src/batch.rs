@@ -68,7 +68,7 @@ impl BatchEnv {
             alpha_dot: vec![0.0; n],
             steps: vec![0; n],
             rngs: (0..n).map(|i| SipRng::seed_from_u64(seed.wrapping_add(i as u64))).collect(),
-            lanes: vec![Lane::new(cfg.params); n],
+            lanes: vec![Lane::new(&cfg); n],
             obs: vec![0.0; 4 * n],
             rewards: vec![0.0; n],
             terminated: vec![false; n],
@@ -129,6 +129,11 @@ impl BatchEnv {
         self.alpha[i] = s.alpha;
         self.x_dot[i] = s.x_dot;
         self.alpha_dot[i] = s.alpha_dot;
+    }
+
+    /// The parameters of environment `i`'s current episode (its own draw under randomisation).
+    pub fn params(&self, i: usize) -> &crate::Params {
+        &self.lanes[i].params
     }
 
     /// The true state of environment `i`.

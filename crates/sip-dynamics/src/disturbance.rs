@@ -1,5 +1,6 @@
-//! Disturbance models: taps, motor play, voltage noise and parameter randomisation.
-//! All are off by default; the random ones draw from the environment's seeded generator.
+//! Disturbance models: taps (scheduled or random), motor play, voltage noise and the
+//! per-episode randomisation of the plant (domain randomisation). All are off by default; the
+//! random ones draw from the environment's seeded generator.
 
 use crate::params::{PARAM_NAMES, Params};
 use crate::{Error, Result};
@@ -53,13 +54,43 @@ impl Tap {
     }
 }
 
+/// Taps at random times: in each step, with probability `rate_hz * dt`, the pendulum's angular
+/// velocity jumps by a value uniform in `[-max_delta_alpha_dot, max_delta_alpha_dot]` (a
+/// Poisson process of gentle taps, as a person touching the rig would give).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct RandomTaps {
+    /// Mean number of taps per second, 1/s (e.g. 0.25: one every 4 s on average).
+    pub rate_hz: f64,
+    /// Largest jump of `alpha_dot`, rad/s (the paper's "gentle tap" is of the order of 0.5).
+    pub max_delta_alpha_dot: f64,
+}
+
+impl RandomTaps {
+    /// The jump of `alpha_dot` in one step of `dt` seconds (0 without a tap). Draws one uniform
+    /// number per step, and one more when a tap happens.
+    #[inline]
+    pub fn draw<R: rand::Rng>(&self, dt: f64, rng: &mut R) -> f64 {
+        let u: f64 = rng.random();
+        if u < self.rate_hz * dt {
+            let v: f64 = rng.random();
+            self.max_delta_alpha_dot * (2.0 * v - 1.0)
+        } else {
+            0.0
+        }
+    }
+}
+
 /// Disturbances applied to the plant. `Default` is none.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct DisturbanceConfig {
-    /// An optional tap. Default none.
+    /// An optional tap at a set time. Default none.
     pub tap: Option<Tap>,
+    /// Taps at random times. Default none.
+    pub random_taps: Option<RandomTaps>,
     /// Motor play, modelled as a dead-band of half-width `play` volts on the voltage-to-force
     /// path: the motor sees `sign(V) max(|V| - play, 0)`. Default 0 (off).
     pub play: f64,
@@ -71,10 +102,10 @@ pub struct DisturbanceConfig {
 impl DisturbanceConfig {
     /// True when no disturbance is active.
     pub fn is_none(&self) -> bool {
-        self.tap.is_none() && self.play == 0.0 && self.voltage_noise_std == 0.0
+        self.tap.is_none() && self.random_taps.is_none() && self.play == 0.0 && self.voltage_noise_std == 0.0
     }
 
-    pub(crate) fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self, dt: f64) -> Result<()> {
         if !(self.play.is_finite() && self.play >= 0.0) {
             return Err(Error::config("disturbance.play", "must be finite and >= 0 V"));
         }
@@ -96,6 +127,15 @@ impl DisturbanceConfig {
                 "time must be finite and >= 0, magnitudes finite, a duration > 0",
             ));
         }
+        if let Some(t) = self.random_taps {
+            if !(t.rate_hz.is_finite() && t.rate_hz >= 0.0 && t.rate_hz * dt <= 1.0) {
+                return Err(Error::config("disturbance.random_taps.rate_hz", "must be in [0, 1/dt] per second"));
+            }
+            let m = t.max_delta_alpha_dot;
+            if !(m.is_finite() && (0.0..=100.0).contains(&m)) {
+                return Err(Error::config("disturbance.random_taps.max_delta_alpha_dot", "must be in [0, 100] rad/s"));
+            }
+        }
         Ok(())
     }
 }
@@ -112,26 +152,34 @@ pub fn dead_band(v: f64, play: f64) -> f64 {
     }
 }
 
-/// Parameter randomisation (domain randomisation): at every reset each parameter is the nominal
-/// value times a factor drawn from `U(lo, hi)`, independently per parameter. `Default` is all
-/// factors `(1, 1)`: off.
+/// Per-episode randomisation of the plant (domain randomisation): at every reset each parameter
+/// is the nominal value times a factor drawn from `U(lo, hi)`, and the motor play (when its range
+/// is set) is drawn from `U(lo, hi)` V. `Default` is off: all factors `(1, 1)`, no play range.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default))]
 pub struct Randomization {
     /// `(lo, hi)` multiplicative factor per parameter, in [`PARAM_NAMES`] order.
     pub factors: [(f64, f64); 14],
+    /// Draw one factor for the torque constant `kt` and use it for the back-EMF constant `km`
+    /// too (they are one constant of the motor in SI units; `km`'s own range is then unused).
+    /// Default false.
+    pub link_km_kt: bool,
+    /// `(lo, hi)` range of the episode's motor play (dead-band half-width), V; it replaces
+    /// `disturbance.play` when `hi > 0`. Default `(0, 0)`: the play is `disturbance.play`.
+    pub play_volts: (f64, f64),
 }
 
 impl Default for Randomization {
     fn default() -> Self {
-        Self { factors: [(1.0, 1.0); 14] }
+        Self { factors: [(1.0, 1.0); 14], link_km_kt: false, play_volts: (0.0, 0.0) }
     }
 }
 
 impl Randomization {
-    /// True when every factor range is `(1, 1)`.
+    /// True when nothing is randomised.
     pub fn is_off(&self) -> bool {
-        self.factors.iter().all(|&(lo, hi)| lo == 1.0 && hi == 1.0)
+        self.factors.iter().all(|&(lo, hi)| lo == 1.0 && hi == 1.0) && self.play_volts.1 == 0.0
     }
 
     /// Randomise the parameter `name` by a factor in `[lo, hi]`.
@@ -141,26 +189,55 @@ impl Randomization {
         Ok(self)
     }
 
-    /// Every factor finite, `0 < lo <= hi`.
+    /// Every factor finite with `0 < lo <= hi`; the play range finite with `0 <= lo <= hi`.
     pub(crate) fn validate(&self) -> Result<()> {
         for &(lo, hi) in &self.factors {
             if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
                 return Err(Error::config("randomization.factors", "each range must be finite with 0 < lo <= hi"));
             }
         }
+        let (lo, hi) = self.play_volts;
+        if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi) {
+            return Err(Error::config("randomization.play_volts", "must be finite with 0 <= lo <= hi V"));
+        }
         Ok(())
     }
 
     /// Draw a parameter set around `nominal` (one uniform draw per randomised parameter, in
-    /// [`PARAM_NAMES`] order; fixed parameters draw nothing).
+    /// [`PARAM_NAMES`] order; fixed parameters draw nothing; with `link_km_kt`, `km` takes
+    /// `kt`'s factor and draws nothing).
     pub fn sample<R: rand::Rng>(&self, nominal: &Params, rng: &mut R) -> Params {
         let mut a = nominal.as_array();
-        for (v, &(lo, hi)) in a.iter_mut().zip(&self.factors) {
+        let (kt, km) = (7, 8);
+        let mut kt_factor = 1.0;
+        for (i, (v, &(lo, hi))) in a.iter_mut().zip(&self.factors).enumerate() {
+            if self.link_km_kt && i == km {
+                *v *= kt_factor;
+                continue;
+            }
             if lo != 1.0 || hi != 1.0 {
                 let u: f64 = rng.random();
-                *v *= lo + (hi - lo) * u;
+                let f = lo + (hi - lo) * u;
+                *v *= f;
+                if i == kt {
+                    kt_factor = f;
+                }
             }
         }
         Params::from_array(a)
+    }
+
+    /// One episode's draw: the parameters (as [`Randomization::sample`]), then the play (one
+    /// more uniform draw when its range is set; otherwise `nominal_play`).
+    pub fn sample_episode<R: rand::Rng>(&self, nominal: &Params, nominal_play: f64, rng: &mut R) -> (Params, f64) {
+        let params = self.sample(nominal, rng);
+        let (lo, hi) = self.play_volts;
+        let play = if hi > 0.0 {
+            let u: f64 = rng.random();
+            lo + (hi - lo) * u
+        } else {
+            nominal_play
+        };
+        (params, play)
     }
 }

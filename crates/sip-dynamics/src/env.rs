@@ -13,6 +13,9 @@ use rand_distr::StandardNormal;
 /// 12 degrees in radians, the paper's pendulum failure limit.
 pub const ALPHA_LIMIT_12_DEG: f64 = 12.0 * core::f64::consts::PI / 180.0;
 
+/// The longest actuation delay an environment models, samples.
+pub const MAX_ACTION_DELAY: u32 = 8;
+
 /// Everything that defines an environment. `Default` is the paper's setting: appendix parameters,
 /// semi-implicit Euler at h = 1/50 s, +-10 V, failure at |x| > 0.4 m or |alpha| > 12 deg, 500-step
 /// episodes, reset from U(-0.05, 0.05) in all four states, no sensor or disturbance model.
@@ -39,6 +42,11 @@ pub struct EnvConfig {
     pub reset_high: [f64; 4],
     /// Commanded voltages are clipped to `[-voltage_limit, voltage_limit]`, V. Default 10.
     pub voltage_limit: f64,
+    /// Actuation delay in whole samples: the command given at step `k` drives the motor during
+    /// step `k + action_delay` (a digital controller whose computation takes a sample). The
+    /// commands of the first `action_delay` steps of an episode are 0 V. Default 0; at most
+    /// [`MAX_ACTION_DELAY`].
+    pub action_delay: u32,
     /// Sensor model (what [`Step::obs`] holds). Default: perfect sensing.
     pub sensor: SensorConfig,
     /// Disturbances. Default: none.
@@ -59,6 +67,7 @@ impl Default for EnvConfig {
             reset_low: [-0.05; 4],
             reset_high: [0.05; 4],
             voltage_limit: 10.0,
+            action_delay: 0,
             sensor: SensorConfig::default(),
             disturbance: DisturbanceConfig::default(),
             randomization: Randomization::default(),
@@ -83,6 +92,9 @@ impl EnvConfig {
         if !pos(self.voltage_limit) {
             return Err(Error::config("voltage_limit", "must be finite and > 0 V"));
         }
+        if self.action_delay > MAX_ACTION_DELAY {
+            return Err(Error::config("action_delay", "must be at most 8 samples"));
+        }
         for i in 0..4 {
             let (lo, hi) = (self.reset_low[i], self.reset_high[i]);
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
@@ -99,7 +111,7 @@ impl EnvConfig {
             return Err(Error::config("reset_low/reset_high", "the reset range of alpha must lie inside alpha_limit"));
         }
         self.sensor.validate(self.dt)?;
-        self.disturbance.validate()?;
+        self.disturbance.validate(self.dt)?;
         self.randomization.validate()?;
         Ok(())
     }
@@ -107,7 +119,7 @@ impl EnvConfig {
     /// True when no sensor model, disturbance or randomisation is active: the observation is the
     /// true state and the plant is the nominal one (the fast path of [`crate::BatchEnv`]).
     pub fn is_nominal(&self) -> bool {
-        self.sensor.is_identity() && self.disturbance.is_none() && self.randomization.is_off()
+        self.sensor.is_identity() && self.disturbance.is_none() && self.randomization.is_off() && self.action_delay == 0
     }
 }
 
@@ -126,37 +138,57 @@ pub struct Step {
     pub terminated: bool,
     /// The step limit was reached without failure.
     pub truncated: bool,
-    /// The voltage actually commanded to the motor, after clipping to +-voltage_limit, V.
+    /// The voltage commanded to the motor during this step, V: clipped to +-voltage_limit,
+    /// and with an actuation delay the command of `action_delay` steps ago (before the motor's
+    /// play and voltage noise, which act inside the motor).
     pub voltage: f64,
 }
 
 /// The per-environment model state shared by [`Env`] and the general path of
-/// [`crate::BatchEnv`]: the current (possibly randomised) parameters with their coefficients, and
-/// the observer.
+/// [`crate::BatchEnv`]: the current (possibly randomised) parameters with their coefficients,
+/// the episode's motor play, the pending commands of the actuation delay, and the observer.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Lane {
     pub params: Params,
     pub coeffs: Coeffs,
+    pub play: f64,
     pub observer: Observer,
+    pending: [f64; MAX_ACTION_DELAY as usize],
+    head: usize,
 }
 
 impl Lane {
-    pub fn new(params: Params) -> Self {
-        Self { params, coeffs: params.coefficients(), observer: Observer::default() }
+    pub fn new(cfg: &EnvConfig) -> Self {
+        let params = cfg.params;
+        Self {
+            params,
+            coeffs: params.coefficients(),
+            play: cfg.disturbance.play,
+            observer: Observer::default(),
+            pending: [0.0; MAX_ACTION_DELAY as usize],
+            head: 0,
+        }
     }
 
-    /// Begin an episode: draw parameters (if randomised), then the initial state, then observe.
+    /// Begin an episode: draw parameters and play (if randomised), then the initial state, then
+    /// observe.
     pub fn begin(&mut self, cfg: &EnvConfig, rng: &mut SipRng) -> (State, State) {
         if !cfg.randomization.is_off() {
-            self.params = cfg.randomization.sample(&cfg.params, rng);
+            let (params, play) = cfg.randomization.sample_episode(&cfg.params, cfg.disturbance.play, rng);
+            self.params = params;
             self.coeffs = self.params.coefficients();
+            self.play = play;
         }
         let s = draw_initial(cfg, rng);
         let obs = self.observe_reset(cfg, &s, rng);
         (s, obs)
     }
 
+    /// Start an episode at the true state `s` (the parameters stay): the delay line empties,
+    /// the observer starts afresh.
     pub fn observe_reset(&mut self, cfg: &EnvConfig, s: &State, rng: &mut SipRng) -> State {
+        self.pending = [0.0; MAX_ACTION_DELAY as usize];
+        self.head = 0;
         if cfg.sensor.is_identity() { *s } else { self.observer.reset(&cfg.sensor, s, rng) }
     }
 
@@ -164,11 +196,20 @@ impl Lane {
     /// `volts` must be finite.
     #[inline]
     pub fn advance(&mut self, cfg: &EnvConfig, rng: &mut SipRng, s: &mut State, steps: &mut u32, volts: f64) -> Step {
-        let applied = clamp_sym(volts, cfg.voltage_limit);
+        let commanded = clamp_sym(volts, cfg.voltage_limit);
+        let applied = if cfg.action_delay == 0 {
+            commanded
+        } else {
+            // A ring of `action_delay` pending commands: take the oldest, queue the new one.
+            let out = self.pending[self.head];
+            self.pending[self.head] = commanded;
+            self.head = (self.head + 1) % cfg.action_delay as usize;
+            out
+        };
         let mut v = applied;
         let d = &cfg.disturbance;
-        if d.play != 0.0 {
-            v = dead_band(v, d.play);
+        if self.play != 0.0 {
+            v = dead_band(v, self.play);
         }
         if d.voltage_noise_std != 0.0 {
             let z: f64 = rng.sample(StandardNormal);
@@ -178,6 +219,9 @@ impl Lane {
         if let Some(tap) = d.tap {
             s.alpha_dot += tap.impulse_at(*steps, cfg.dt);
             force = tap.force_at(*steps, cfg.dt);
+        }
+        if let Some(taps) = d.random_taps {
+            s.alpha_dot += taps.draw(cfg.dt, rng);
         }
         *s = step_with(&self.coeffs, cfg.integrator, cfg.dt, *s, v, force);
         *steps += 1;
@@ -268,7 +312,7 @@ impl Env {
         cfg.validate()?;
         let mut env = Self {
             cfg,
-            lane: Lane::new(cfg.params),
+            lane: Lane::new(&cfg),
             rng: SipRng::seed_from_u64(seed),
             state: State::default(),
             obs: State::default(),
@@ -367,5 +411,11 @@ impl Env {
         self.lane.params = params;
         self.lane.coeffs = params.coefficients();
         Ok(())
+    }
+
+    /// The motor play (dead-band half-width) of the current episode, V (drawn at reset when the
+    /// play is randomised).
+    pub fn play(&self) -> f64 {
+        self.lane.play
     }
 }

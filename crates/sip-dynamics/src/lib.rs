@@ -44,8 +44,8 @@ pub mod sensor;
 
 #[cfg(feature = "alloc")]
 pub use batch::BatchEnv;
-pub use disturbance::{DisturbanceConfig, Randomization, Tap};
-pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, Step};
+pub use disturbance::{DisturbanceConfig, RandomTaps, Randomization, Tap};
+pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, MAX_ACTION_DELAY, Step};
 pub use eom::{State, accel_with, accelerations, derivative, energy, linearize};
 pub use integrate::{Integrator, step_with};
 pub use params::{Coeffs, PARAM_NAMES, Params};

@@ -186,6 +186,7 @@ fn batch_env_is_bit_equal_to_scalar_envs_with_models() {
     cfg.sensor.noise_std[2] = 0.01;
     cfg.disturbance = DisturbanceConfig {
         tap: Some(Tap::Pendulum { time: 0.2, delta_alpha_dot: 0.4 }),
+        random_taps: None,
         play: 0.3,
         voltage_noise_std: 0.2,
     };
@@ -194,6 +195,87 @@ fn batch_env_is_bit_equal_to_scalar_envs_with_models() {
     cfg.disturbance.tap = Some(Tap::Cart { time: 0.1, force: 3.0, duration: 0.06 });
     cfg.sensor.velocity = VelocityEstimate::True;
     check_batch_matches_scalar(cfg, 5, 300);
+    // The rig's imperfections for robust training: a delay line, random taps, per-episode play
+    // and linked motor constants.
+    cfg.action_delay = 2;
+    cfg.disturbance.random_taps = Some(RandomTaps { rate_hz: 2.0, max_delta_alpha_dot: 0.6 });
+    cfg.randomization.play_volts = (0.0, 1.0);
+    cfg.randomization = cfg.randomization.with("kt", 0.8, 1.2).unwrap();
+    cfg.randomization.link_km_kt = true;
+    cfg.sensor = SensorConfig::realistic([0.0, 0.0]);
+    check_batch_matches_scalar(cfg, 5, 300);
+}
+
+#[test]
+fn the_delay_line_applies_each_command_whole_samples_later() {
+    let base = EnvConfig { reset_low: [0.0; 4], reset_high: [0.0; 4], ..Default::default() };
+    let volts = [3.0, -2.0, 7.5, 15.0, 0.5, -1.0, 2.0];
+    for delay in [0u32, 1, 3] {
+        let mut env = Env::new(EnvConfig { action_delay: delay, ..base }, 0).unwrap();
+        let mut reference = Env::new(base, 0).unwrap();
+        for (k, &v) in volts.iter().enumerate() {
+            let s = env.step(v).unwrap();
+            // The motor gets the command of `delay` steps ago (0 V before the first), clipped.
+            let expect = if k < delay as usize { 0.0 } else { volts[k - delay as usize].clamp(-10.0, 10.0) };
+            assert_eq!(s.voltage, expect, "delay {delay}, step {k}");
+            assert_eq!(s.state, reference.step(expect).unwrap().state, "same plant as the undelayed voltage");
+        }
+        // A reset empties the delay line.
+        env.reset_to(State::default()).unwrap();
+        assert_eq!(env.step(9.0).unwrap().voltage, if delay == 0 { 9.0 } else { 0.0 });
+    }
+    assert!(Env::new(EnvConfig { action_delay: MAX_ACTION_DELAY + 1, ..base }, 0).is_err());
+}
+
+#[test]
+fn random_taps_arrive_at_their_rate_and_within_their_bound() {
+    use rand::SeedableRng;
+    let taps = RandomTaps { rate_hz: 0.25, max_delta_alpha_dot: 0.8 };
+    let mut rng = SipRng::seed_from_u64(3);
+    let n = 200_000;
+    let jumps: Vec<f64> = (0..n).map(|_| taps.draw(0.02, &mut rng)).filter(|v| *v != 0.0).collect();
+    // Expected 0.25 * 0.02 * 200000 = 1000 taps; Poisson sd ~32.
+    assert!((880..=1120).contains(&jumps.len()), "{}", jumps.len());
+    assert!(jumps.iter().all(|v| v.abs() <= 0.8));
+    let mean_abs = jumps.iter().map(|v| v.abs()).sum::<f64>() / jumps.len() as f64;
+    assert!((mean_abs - 0.4).abs() < 0.03, "uniform in [-0.8, 0.8]: mean |v| 0.4, got {mean_abs}");
+    let bad = |t: RandomTaps| {
+        let cfg = EnvConfig {
+            disturbance: DisturbanceConfig { random_taps: Some(t), ..Default::default() },
+            ..Default::default()
+        };
+        Env::new(cfg, 0).is_err()
+    };
+    assert!(bad(RandomTaps { rate_hz: -1.0, max_delta_alpha_dot: 0.5 }));
+    assert!(bad(RandomTaps { rate_hz: 100.0, max_delta_alpha_dot: 0.5 }));
+    assert!(bad(RandomTaps { rate_hz: 1.0, max_delta_alpha_dot: f64::NAN }));
+}
+
+#[test]
+fn linked_motor_constants_and_episode_play_are_drawn_per_episode() {
+    use rand::SeedableRng;
+    let r = Randomization { link_km_kt: true, play_volts: (0.2, 0.9), ..Randomization::default() }
+        .with("kt", 0.7, 1.3)
+        .unwrap()
+        .with("km", 5.0, 6.0) // unused when linked
+        .unwrap();
+    let nominal = Params::default();
+    let mut rng = SipRng::seed_from_u64(1);
+    for _ in 0..200 {
+        let (p, play) = r.sample_episode(&nominal, 0.0, &mut rng);
+        let f = p.kt / nominal.kt;
+        assert!((0.7..=1.3).contains(&f));
+        assert_eq!(p.km / nominal.km, f, "km moves with kt");
+        assert!((0.2..=0.9).contains(&play));
+    }
+    // The episode's draw is what the environment runs.
+    let cfg = EnvConfig { randomization: r, ..Default::default() };
+    let mut env = Env::new(cfg, 4).unwrap();
+    let mut twin = SipRng::seed_from_u64(4);
+    let (p, play) = r.sample_episode(&nominal, 0.0, &mut twin);
+    assert_eq!((*env.params(), env.play()), (p, play));
+    env.reset(None);
+    assert_ne!(env.play(), play, "a new episode draws again");
 }
 
 #[test]

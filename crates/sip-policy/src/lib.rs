@@ -29,6 +29,8 @@ mod infer;
 mod init;
 #[cfg(feature = "train")]
 pub mod train;
+#[cfg(feature = "train")]
+pub mod value;
 
 pub use infer::{DEFAULT_HIDDEN, Policy, softplus, softplus_f64};
 pub use init::InitScheme;

@@ -19,6 +19,13 @@ use rand::Rng;
 
 const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 
+/// `log N(a; mu, sigma)`, the log-likelihood every training path uses.
+#[inline]
+pub fn gaussian_log_prob(a: f64, mu: f64, sigma: f64) -> f64 {
+    let z = (a - mu) / sigma;
+    -0.5 * z * z - libm::log(sigma) - HALF_LN_2PI
+}
+
 /// The network in f64 with its parameters in one flat vector `theta`:
 /// `W1` (H x 4, row-major) at `[0, 4H)`, `b1` at `[4H, 5H)`, `W2` (2 x H, row-major) at
 /// `[5H, 7H)`, `b2` at `[7H, 7H + 2)`. Gradients use the same layout.
@@ -38,6 +45,19 @@ pub struct Workspace {
     z1: Vec<f64>,
     out: Vec<[f64; 2]>,
     d_out: Vec<[f64; 2]>,
+}
+
+/// Summary of one PPO loss evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PpoStats {
+    /// The loss `L` (surrogate and entropy bonus).
+    pub loss: f64,
+    /// Mean entropy of the action distribution, nats.
+    pub entropy: f64,
+    /// Mean of `logp_old - logp`: an estimate of the KL divergence from the old policy.
+    pub approx_kl: f64,
+    /// Fraction of steps where the clipped term was the minimum (no gradient).
+    pub clip_fraction: f64,
 }
 
 /// Summary of one loss evaluation.
@@ -161,35 +181,11 @@ impl TrainPolicy {
         (o[0] * self.scaling.mean_scale, softplus_f64(o[1]) * self.scaling.std_scale + self.scaling.std_floor)
     }
 
-    /// The loss `L` of the module docs for one episode and its gradient with respect to every
-    /// parameter (written into `grad`, layout of `theta`). Batched over the episode: one forward
-    /// pass caching the pre-activations `Z1 = S W1^T + b1` (T x H) and outputs, then one
-    /// backward pass.
-    ///
-    /// `obs`, `actions` and `weights` must have the same length, and `grad` the length of
-    /// `theta` (else [`Error::HiddenSizeMismatch`]); all inputs must be finite.
-    pub fn loss_and_grad(
-        &self,
-        obs: &[[f64; 4]],
-        actions: &[f64],
-        weights: &[f64],
-        entropy_coef: f64,
-        grad: &mut [f64],
-        ws: &mut Workspace,
-    ) -> Result<LossStats, Error> {
+    /// Forward pass over a batch, caching what the backward pass needs: the scaled observations
+    /// `S`, the pre-activations `Z1 = S W1^T + b1` (T x H) and the outputs `O = relu(Z1) W2^T + b2`.
+    fn forward(&self, obs: &[[f64; 4]], ws: &mut Workspace) {
         let t_len = obs.len();
         let h = self.hidden;
-        if actions.len() != t_len || weights.len() != t_len || grad.len() != self.theta.len() {
-            return Err(Error::HiddenSizeMismatch);
-        }
-        let finite = |v: &f64| v.is_finite();
-        let all_finite = obs.iter().flatten().all(finite)
-            && actions.iter().all(finite)
-            && weights.iter().all(finite)
-            && entropy_coef.is_finite();
-        if !all_finite {
-            return Err(Error::NonFiniteInput);
-        }
         let w2 = self.w2();
         let b2 = self.b2();
         ws.s.clear();
@@ -200,8 +196,6 @@ impl TrainPolicy {
         ws.out.resize(t_len, [0.0; 2]);
         ws.d_out.clear();
         ws.d_out.resize(t_len, [0.0; 2]);
-
-        // Forward: Z1 = S W1^T + b1, A1 = relu(Z1), O = A1 W2^T + b2.
         for t in 0..t_len {
             let s = ws.s[t];
             let z = &mut ws.z1[t * h..(t + 1) * h];
@@ -215,30 +209,33 @@ impl TrainPolicy {
             }
             ws.out[t] = [o0 + b2[0], o1 + b2[1]];
         }
+    }
 
-        // Loss and dL/dO per step.
+    /// `dL/dO` of step `t` for the loss `-w log pi(a | s) - eps H`, given the step's outputs:
+    /// through the head `mean = mean_scale o0`, `std = std_scale softplus(o1) + std_floor`.
+    /// Returns the step's `(logp, entropy, mu, sigma)` too.
+    #[inline]
+    fn head_grad(&self, o: [f64; 2], action: f64, w: f64, eps: f64) -> ([f64; 2], [f64; 4]) {
         let (ms, ss) = (self.scaling.mean_scale, self.scaling.std_scale);
-        let (mut loss, mut sum_mu, mut sum_sigma) = (0.0, 0.0, 0.0);
-        for t in 0..t_len {
-            let o = ws.out[t];
-            let (mu, sigma) = self.head(o);
-            let diff = actions[t] - mu;
-            let inv_s = 1.0 / sigma;
-            let zsc = diff * inv_s;
-            let ln_s = libm::log(sigma);
-            let logp = -0.5 * zsc * zsc - ln_s - HALF_LN_2PI;
-            let entropy = ln_s + HALF_LN_2PI + 0.5;
-            loss += -weights[t] * logp - entropy_coef * entropy;
-            sum_mu += mu;
-            sum_sigma += sigma;
-            // dlogp/dmu = diff / sigma^2; dlogp/dsigma = diff^2 / sigma^3 - 1 / sigma; dH/dsigma = 1/sigma.
-            let dmu = -weights[t] * zsc * inv_s;
-            let dsigma = -weights[t] * (zsc * zsc - 1.0) * inv_s - entropy_coef * inv_s;
-            let sig = 1.0 / (1.0 + libm::exp(-o[1])); // d softplus / dz
-            ws.d_out[t] = [dmu * ms, dsigma * ss * sig];
-        }
+        let (mu, sigma) = self.head(o);
+        let diff = action - mu;
+        let inv_s = 1.0 / sigma;
+        let zsc = diff * inv_s;
+        let ln_s = libm::log(sigma);
+        let logp = -0.5 * zsc * zsc - ln_s - HALF_LN_2PI;
+        let entropy = ln_s + HALF_LN_2PI + 0.5;
+        // dlogp/dmu = diff / sigma^2; dlogp/dsigma = diff^2 / sigma^3 - 1 / sigma; dH/dsigma = 1/sigma.
+        let dmu = -w * zsc * inv_s;
+        let dsigma = -w * (zsc * zsc - 1.0) * inv_s - eps * inv_s;
+        let sig = 1.0 / (1.0 + libm::exp(-o[1])); // d softplus / dz
+        ([dmu * ms, dsigma * ss * sig], [logp, entropy, mu, sigma])
+    }
 
-        // Backward.
+    /// Backward pass from `ws.d_out` (`dL/dO` per step) into `grad` (layout of `theta`).
+    fn backward(&self, ws: &Workspace, grad: &mut [f64]) {
+        let t_len = ws.s.len();
+        let h = self.hidden;
+        let w2 = self.w2();
         grad.iter_mut().for_each(|g| *g = 0.0);
         let (gw1, rest) = grad.split_at_mut(4 * h);
         let (gb1, rest) = rest.split_at_mut(h);
@@ -264,8 +261,109 @@ impl TrainPolicy {
                 g[3] += dz * s[3];
             }
         }
+    }
+
+    /// The loss `L` of the module docs for one episode and its gradient with respect to every
+    /// parameter (written into `grad`, layout of `theta`). Batched over the episode: one forward
+    /// pass caching the pre-activations `Z1 = S W1^T + b1` (T x H) and outputs, then one
+    /// backward pass.
+    ///
+    /// `obs`, `actions` and `weights` must have the same length, and `grad` the length of
+    /// `theta` (else [`Error::HiddenSizeMismatch`]); all inputs must be finite.
+    pub fn loss_and_grad(
+        &self,
+        obs: &[[f64; 4]],
+        actions: &[f64],
+        weights: &[f64],
+        entropy_coef: f64,
+        grad: &mut [f64],
+        ws: &mut Workspace,
+    ) -> Result<LossStats, Error> {
+        let t_len = obs.len();
+        if actions.len() != t_len || weights.len() != t_len || grad.len() != self.theta.len() {
+            return Err(Error::HiddenSizeMismatch);
+        }
+        let finite = |v: &f64| v.is_finite();
+        let all_finite = obs.iter().flatten().all(finite)
+            && actions.iter().all(finite)
+            && weights.iter().all(finite)
+            && entropy_coef.is_finite();
+        if !all_finite {
+            return Err(Error::NonFiniteInput);
+        }
+        self.forward(obs, ws);
+        let (mut loss, mut sum_mu, mut sum_sigma) = (0.0, 0.0, 0.0);
+        for t in 0..t_len {
+            let (d, [logp, entropy, mu, sigma]) = self.head_grad(ws.out[t], actions[t], weights[t], entropy_coef);
+            loss += -weights[t] * logp - entropy_coef * entropy;
+            sum_mu += mu;
+            sum_sigma += sigma;
+            ws.d_out[t] = d;
+        }
+        self.backward(ws, grad);
         let n = t_len.max(1) as f64;
         Ok(LossStats { loss, mean_mu: sum_mu / n, mean_sigma: sum_sigma / n })
+    }
+
+    /// `log pi(a_t | s_t)` of every step of a batch, into `out` (resized).
+    pub fn log_probs(&self, obs: &[[f64; 4]], actions: &[f64], out: &mut Vec<f64>) {
+        out.clear();
+        out.extend(obs.iter().zip(actions).map(|(o, &a)| {
+            let (mu, sigma) = self.distribution(o);
+            gaussian_log_prob(a, mu, sigma)
+        }));
+    }
+
+    /// PPO's clipped surrogate loss (Schulman et al. 2017) over a minibatch and its gradient:
+    ///
+    /// ```text
+    /// r_t = exp(log pi(a_t | s_t) - logp_old_t)
+    /// L   = -(1/N) sum_t min(r_t A_t, clip(r_t, 1 - clip, 1 + clip) A_t) - eps (1/N) sum_t H_t
+    /// ```
+    ///
+    /// The gradient of the surrogate is `A_t r_t grad log pi` where the unclipped term is the
+    /// minimum (`r_t A_t <= clip(r_t) A_t`) and 0 where the clipped one is: the VPG loss's
+    /// backward pass with per-step weights `A_t r_t [active] / N`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn ppo_loss_and_grad(
+        &self,
+        obs: &[[f64; 4]],
+        actions: &[f64],
+        logp_old: &[f64],
+        advantages: &[f64],
+        clip: f64,
+        entropy_coef: f64,
+        grad: &mut [f64],
+        ws: &mut Workspace,
+    ) -> Result<PpoStats, Error> {
+        let n = obs.len();
+        if actions.len() != n || logp_old.len() != n || advantages.len() != n || grad.len() != self.theta.len() {
+            return Err(Error::HiddenSizeMismatch);
+        }
+        self.forward(obs, ws);
+        let inv_n = 1.0 / n.max(1) as f64;
+        let eps = entropy_coef * inv_n;
+        let mut stats = PpoStats::default();
+        for t in 0..n {
+            // Weight 0 first: the logp and entropy of the current policy.
+            let (_, [logp, ..]) = self.head_grad(ws.out[t], actions[t], 0.0, 0.0);
+            let ratio = libm::exp(logp - logp_old[t]);
+            let a = advantages[t];
+            let clipped = ratio.clamp(1.0 - clip, 1.0 + clip);
+            let active = ratio * a <= clipped * a;
+            let w = if active { a * ratio * inv_n } else { 0.0 };
+            let (d, [_, entropy, ..]) = self.head_grad(ws.out[t], actions[t], w, eps);
+            ws.d_out[t] = d;
+            stats.loss -= (ratio * a).min(clipped * a) * inv_n + eps * entropy;
+            stats.entropy += entropy * inv_n;
+            stats.approx_kl += (logp_old[t] - logp) * inv_n;
+            stats.clip_fraction += if active { 0.0 } else { inv_n };
+        }
+        if !stats.loss.is_finite() {
+            return Err(Error::NonFiniteInput);
+        }
+        self.backward(ws, grad);
+        Ok(stats)
     }
 
     /// The f32 inference policy with the same weights (rounded to f32). Errors with

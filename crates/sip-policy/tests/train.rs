@@ -190,3 +190,128 @@ fn init_schemes_respect_their_bounds_and_are_seeded() {
     assert!(t.w1().iter().all(|w| w.abs() <= 0.5) && t.b1().iter().any(|b| *b != 0.0));
     assert!(t.w2().iter().all(|w| w.abs() <= 0.125));
 }
+
+// Produced by tests/golden/make_ppo_golden.py (numpy, float64): PPO's clipped surrogate with
+// two of the four steps clipped, and the value network's squared error.
+const PPO_LOGP_OLD: [f64; 4] = [-2.2, -3.9, -2.6, -2.4];
+const PPO_ADV: [f64; 4] = [1.2, -0.4, 0.9, -1.3];
+const PPO_GOLDEN_LOSS: f64 = -0.05857168814692974;
+#[rustfmt::skip]
+const PPO_GOLDEN_GRAD: [f64; 23] = [
+    0.0016338185557643584, 0.0010715227333166096, -0.0007033826801284914, 0.0027040762622246592,
+    -0.05971418964595883, 0.014928547411489707, 0.003732136852872427, -0.05971418964595883,
+    0.015239607331892217, -0.0018662306178359122, -0.002021494626568692, 0.01679454430400193,
+    0.05112774422733833, 0.14928547411489707, 0.043535172706029426,
+    0.009307785035033708, -0.021336571774306416, -0.034732783812743695,
+    0.0137600447979164, 0.024666288038544554, 0.040984383028603404,
+    -0.010760786758323149, 0.24594784901075792,
+];
+const VALUE_GOLDEN_LOSS: f64 = 0.61491327375;
+#[rustfmt::skip]
+const VALUE_GOLDEN_GRAD: [f64; 13] = [
+    0.021452725, -0.00717955, 0.033650574999999995, 0.05669964999999999,
+    -0.10439000000000001, 0.052195000000000005, 0.026097500000000003, -0.20878000000000002,
+    0.06557249999999998, 0.52195, 0.036720424999999994, -0.08541000000000001,
+    -0.3808250000000001,
+];
+
+fn golden_value() -> sip_policy::value::ValueNet {
+    #[rustfmt::skip]
+    let theta = vec![0.3, -0.5, 0.2, 0.1, -0.6, 0.4, 0.8, -0.2, 0.05, -0.1, 0.7, -1.1, 0.3];
+    sip_policy::value::ValueNet::from_theta(2, theta).unwrap()
+}
+
+#[test]
+fn ppo_and_value_golden_loss_and_gradient_from_numpy() {
+    let p = golden_policy();
+    let mut grad = vec![0.0; p.num_params()];
+    let s = p
+        .ppo_loss_and_grad(&OBS, &ACTIONS, &PPO_LOGP_OLD, &PPO_ADV, 0.2, 0.01, &mut grad, &mut Workspace::default())
+        .unwrap();
+    assert!((s.loss - PPO_GOLDEN_LOSS).abs() < 1e-14, "loss {} vs {PPO_GOLDEN_LOSS}", s.loss);
+    assert_eq!(s.clip_fraction, 0.5, "two of four steps clipped");
+    if let Some((i, g, w)) = first_far(&grad, &PPO_GOLDEN_GRAD, 1e-11) {
+        panic!("PPO gradient[{i}] = {g} vs numpy {w}");
+    }
+    let v = golden_value();
+    let targets = [1.0, -0.5, 2.0, 0.25];
+    let mut g = vec![0.0; v.num_params()];
+    let loss = v.loss_and_grad(&OBS, &targets, &mut g, &mut Default::default()).unwrap();
+    assert!((loss - VALUE_GOLDEN_LOSS).abs() < 1e-14, "value loss {loss}");
+    if let Some((i, g, w)) = first_far(&g, &VALUE_GOLDEN_GRAD, 1e-11) {
+        panic!("value gradient[{i}] = {g} vs numpy {w}");
+    }
+}
+
+/// Central finite differences of the PPO loss and the value loss against the analytic
+/// gradients (H = 32, 40 steps; ratios spread across the clip range so that both branches are
+/// taken; steps close to a clip boundary, where the loss has a kink, are nudged away from it).
+#[test]
+fn ppo_and_value_gradients_match_finite_differences() {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+    let p = TrainPolicy::init(32, InitScheme::Glorot, Scaling::output_volts(10.0), &mut rng);
+    let n = 40;
+    let obs: Vec<[f64; 4]> = (0..n)
+        .map(|t| {
+            let x = t as f64 * 0.13;
+            [0.05 * x.sin(), 0.08 * (1.7 * x).cos(), 0.3 * (0.5 * x).sin(), 0.9 * (0.3 * x).cos()]
+        })
+        .collect();
+    let actions: Vec<f64> = (0..n).map(|t| 3.0 * (t as f64 * 0.41).sin()).collect();
+    let mut logp_now = Vec::new();
+    p.log_probs(&obs, &actions, &mut logp_now);
+    // Old log-probabilities that put the ratios between 0.6 and 1.4 (away from 0.8 and 1.2).
+    let logp_old: Vec<f64> = logp_now
+        .iter()
+        .enumerate()
+        .map(|(t, l)| {
+            let mut r: f64 = 0.6 + 0.8 * ((t * 7) % 20) as f64 / 19.0;
+            if (r - 0.8).abs() < 0.03 || (r - 1.2).abs() < 0.03 {
+                r += 0.07;
+            }
+            l - r.ln()
+        })
+        .collect();
+    let adv: Vec<f64> = (0..n).map(|t| (t as f64 * 0.9).cos() * 1.5).collect();
+    let mut grad = vec![0.0; p.num_params()];
+    let mut ws = Workspace::default();
+    let stats = p.ppo_loss_and_grad(&obs, &actions, &logp_old, &adv, 0.2, 0.01, &mut grad, &mut ws).unwrap();
+    assert!(stats.clip_fraction > 0.1 && stats.clip_fraction < 0.9, "{stats:?}");
+    let loss_at = |theta: &[f64]| {
+        let mut q = p.clone();
+        q.theta.copy_from_slice(theta);
+        let mut g = vec![0.0; q.num_params()];
+        q.ppo_loss_and_grad(&obs, &actions, &logp_old, &adv, 0.2, 0.01, &mut g, &mut Workspace::default()).unwrap().loss
+    };
+    for i in 0..p.num_params() {
+        let h = 1e-6 * (1.0 + p.theta[i].abs());
+        let (mut up, mut dn) = (p.theta.clone(), p.theta.clone());
+        up[i] += h;
+        dn[i] -= h;
+        let fd = (loss_at(&up) - loss_at(&dn)) / (2.0 * h);
+        let err = (fd - grad[i]).abs() / (fd.abs() + grad[i].abs()).max(1e-6);
+        assert!(err < 1e-5, "PPO theta[{i}]: analytic {} vs finite difference {fd}", grad[i]);
+    }
+    let v = sip_policy::value::ValueNet::init(16, InitScheme::Pytorch, &mut rng);
+    let mut v = v.clone();
+    v.theta.iter_mut().enumerate().for_each(|(i, t)| *t += 0.01 * (i as f64).sin()); // nonzero output layer
+    let targets: Vec<f64> = (0..n).map(|t| (t as f64 * 0.2).sin()).collect();
+    let mut g = vec![0.0; v.num_params()];
+    v.loss_and_grad(&obs, &targets, &mut g, &mut Default::default()).unwrap();
+    for (i, &gi) in g.iter().enumerate() {
+        let h = 1e-6 * (1.0 + v.theta[i].abs());
+        let at = |d: f64| {
+            let mut q = v.clone();
+            q.theta[i] += d;
+            q.loss_and_grad(&obs, &targets, &mut vec![0.0; q.num_params()], &mut Default::default()).unwrap()
+        };
+        let fd = (at(h) - at(-h)) / (2.0 * h);
+        // Relative error, with a floor: the FD noise of a loss of order 1 is about 1e-10.
+        let err = (fd - gi).abs() / (fd.abs() + gi.abs()).max(1e-4);
+        assert!(err < 1e-6, "value theta[{i}]: analytic {gi} vs finite difference {fd}");
+    }
+    // The file round-trips exactly.
+    let text = v.to_json([0.1, 0.2, 0.3, 0.4], [1.0, 2.0, 3.0, 4.0]);
+    let (back, m, s) = sip_policy::value::ValueNet::from_json(&text).unwrap();
+    assert_eq!((back, m, s), (v, [0.1, 0.2, 0.3, 0.4], [1.0, 2.0, 3.0, 4.0]));
+}

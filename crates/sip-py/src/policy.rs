@@ -219,6 +219,8 @@ pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> 
     let summary = json!({
         "success": out.success,
         "outcome": out.stop.name(),
+        "algo": cfg.algo.name(),
+        "gate": out.gate,
         "interrupted": out.interrupted,
         "trials": out.trials,
         "steps": out.steps,

@@ -258,6 +258,39 @@ def test_vector_env_equals_n_single_envs_including_autoreset():
     assert ends > 10  # both terminations and truncations happened
 
 
+@pytest.mark.parametrize("rig", [False, True])
+def test_vector_env_with_the_rigs_imperfections_equals_single_envs(rig):
+    """Per-environment plant draws, delay, play, taps and sensing in the native batch: each
+    sub-environment is exactly the single env with its seed."""
+    n, seed = 5, 3
+    kw = dict(sip_py.rig_conditions(), max_steps=60) if rig else dict(max_steps=60)
+    vec = SipVectorEnv(n, **kw)
+    ref = SyncVectorEnv([lambda: SipEnv(**kw) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
+    o1, _ = vec.reset(seed=seed)
+    o2, _ = ref.reset(seed=seed)
+    assert o1.tobytes() == o2.tobytes()
+    rng = np.random.default_rng(1)
+    for _ in range(150):
+        a = rng.uniform(-8, 8, size=(n, 1))
+        r1, r2 = vec.step(a), ref.step(a)
+        for x, y in zip(r1[:4], r2[:4]):
+            assert x.tobytes() == y.tobytes()
+
+
+def test_rig_conditions_are_validated_and_named():
+    with pytest.raises(ConfigError, match="action_delay"):
+        SipEnv(action_delay=1.5)
+    with pytest.raises(ConfigError, match="random_taps"):
+        SipEnv(random_taps={"rate": 1.0})
+    with pytest.raises(ConfigError, match="play_volts"):
+        SipEnv(randomize_play=(1.0, 0.5))
+    with pytest.raises(ConfigError, match="action_delay"):
+        SipEnv(action_delay=20)
+    env = SipEnv(**sip_py.rig_conditions())
+    env.reset(seed=0)
+    assert env.config["action_delay"] == 1 and env.config["randomization"]["link_km_kt"]
+
+
 def test_vector_env_bad_input():
     vec = SipVectorEnv(4)
     vec.reset(seed=0)

@@ -15,9 +15,10 @@ def trained():
 
 
 def test_train_matches_the_rust_trainer(trained, sip_cli, tmp_path):
-    assert trained["success"] and trained["trials"] > 0
+    assert trained["success"] and trained["trials"] > 0 and trained["gate"]["passed"]
+    assert trained["algo"] == "ars", "the robust default"
     assert trained["history"]["length"].shape == (trained["trials"],)
-    assert trained["history"]["length"][-1] == 500
+    assert trained["history"]["length"].max() == 500
     res = sip_cli("train", "--seed", "0", "--out", str(tmp_path / "run"), "--eval-episodes", "1", "--eval-seconds", "1")
     assert res.returncode == 0, res.stderr
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
@@ -106,7 +107,19 @@ def test_train_preset_and_integrator_names():
     out = sip_py.train(preset="paper", seed=3, max_trials=5, integrator="rk4")
     assert out["config"]["mean_scale"] == 1.0 and out["config"]["integrator"] == "rk4"
     assert out["trials"] == 5 and not out["success"]
-    assert sip_py.policy.default_train_settings()["lr"] == 0.01
+    assert sip_py.policy.default_train_settings()["algo"] == "ars"
+
+
+def test_train_any_algorithm_under_any_conditions_from_keywords():
+    out = sip_py.train(algo="ppo", preset="nominal", seed=1, gate={"episodes": 5}, max_trials=30_000)
+    assert out["success"] and out["gate"]["passed"] and out["algo"] == "ppo"
+    out = sip_py.train(preset="nominal", algo="vpg", vpg={"batch_episodes": 2}, randomize={"lp": [0.95, 1.05]}, max_trials=50)
+    assert out["config"]["vpg"]["batch_episodes"] == 2 and out["config"]["randomize"]["lp"] == [0.95, 1.05]
+    assert out["config"]["randomize"]["m"] == [1.0, 1.0], "a table merges key by key"
+    with pytest.raises(ConfigError, match="ppo.clip"):
+        sip_py.train(algo="ppo", ppo={"clip": 2.0})
+    with pytest.raises(ConfigError, match="belongs to algo ppo"):
+        sip_py.train(ppo={"epochs": 3})
 
 
 def test_observations_beyond_f32_are_refused(trained):

@@ -20,8 +20,9 @@ pub mod output;
 pub mod report;
 pub mod train;
 
-pub use train::config::{Preset, TrainConfig};
-pub use train::vpg::{Outcome, StopCause, Trainer, TrialRecord, train};
+pub use train::config::{Algo, Preset, TrainConfig};
+pub use train::vpg::Trainer;
+pub use train::{Outcome, StopCause, TrialRecord, train};
 
 use std::path::PathBuf;
 

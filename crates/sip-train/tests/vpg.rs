@@ -4,14 +4,27 @@
 use sip_dynamics::EnvConfig;
 use sip_policy::file::Weights;
 use sip_train::evaluate::{ScenarioSpec, Start, policy_controller, run_spec};
+use sip_train::train::config::VpgConfig;
 use sip_train::train::sweep::{SweepConfig, run_sweep};
 use sip_train::train::vpg::normalised_returns;
-use sip_train::{StopCause, TrainConfig, Trainer, train};
+use sip_train::{Preset, StopCause, TrainConfig, Trainer, train};
+
+/// The paper's VPG as sip tuned it (the `nominal` preset): the nominal plant, the one-trial
+/// criterion. These tests are about the algorithm; the robust default has its own.
+fn nominal() -> TrainConfig {
+    TrainConfig::preset(Preset::Nominal)
+}
+
+fn with_vpg(f: impl FnOnce(&mut VpgConfig)) -> TrainConfig {
+    let mut c = nominal();
+    f(&mut c.vpg);
+    c
+}
 use std::sync::atomic::AtomicBool;
 
 #[test]
 fn normalised_returns_by_hand() {
-    let cfg = TrainConfig { gamma: 0.9, failure_reward: 0.0, ..Default::default() };
+    let cfg = with_vpg(|v| v.gamma = 0.9);
     let mut w = Vec::new();
     normalised_returns(3, true, &cfg, &mut w);
     // Rewards [1, 1, 0]: R = [1 + 0.9, 1, 0] = [1.9, 1, 0]; mean 0.9666..., population std
@@ -30,7 +43,8 @@ fn normalised_returns_by_hand() {
     normalised_returns(1, true, &cfg, &mut w);
     assert_eq!(w, vec![0.0]);
     // Gymnasium-style failure reward changes the last return.
-    let cfg1 = TrainConfig { failure_reward: 1.0, ..cfg };
+    let mut cfg1 = cfg.clone();
+    cfg1.reward.failure = 1.0;
     normalised_returns(3, true, &cfg1, &mut w);
     let r1 = [1.0 + 0.9 + 0.81, 1.9, 1.0];
     let m1 = r1.iter().sum::<f64>() / 3.0;
@@ -41,7 +55,7 @@ fn normalised_returns_by_hand() {
 
 #[test]
 fn one_update_matches_an_independent_computation() {
-    let cfg = TrainConfig { hidden: 8, gamma: 0.9, seed: 4, ..Default::default() };
+    let cfg = TrainConfig { hidden: 8, seed: 4, ..with_vpg(|v| v.gamma = 0.9) };
     let mut trainer = Trainer::new(&cfg).unwrap();
     let before = trainer.policy().clone();
     let obs = [[0.01, 0.02, -0.01, 0.05], [0.015, 0.03, 0.02, 0.2], [0.02, 0.06, 0.05, 0.6]];
@@ -64,7 +78,7 @@ fn one_update_matches_an_independent_computation() {
 
 #[test]
 fn short_run_succeeds_and_its_policy_balances_from_fresh_states() {
-    let cfg = TrainConfig { seed: 0, eval_seconds: 10.0, ..Default::default() };
+    let cfg = TrainConfig { seed: 0, eval_seconds: 10.0, ..nominal() };
     let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(out.success, "seed 0 should succeed (best {} steps in {} trials)", out.best_length, out.trials);
     assert_eq!(out.history.last().unwrap().length, 500);
@@ -77,6 +91,7 @@ fn short_run_succeeds_and_its_policy_balances_from_fresh_states() {
         seconds: 10.0,
         start: Start::Draw { seed: 12345 },
         settle: None,
+        plants: None,
     };
     let report = run_spec(&mut *ctrl, &spec, None, &|| false).unwrap();
     assert_eq!(report.survived, 20, "{report:?}");
@@ -84,7 +99,7 @@ fn short_run_succeeds_and_its_policy_balances_from_fresh_states() {
 
 #[test]
 fn same_seed_same_bits_and_other_seed_differs() {
-    let cfg = TrainConfig { seed: 3, max_trials: 300, ..Default::default() };
+    let cfg = TrainConfig { seed: 3, max_trials: 300, ..nominal() };
     let run = |c: &TrainConfig| {
         Weights::from_train(&train(c, &AtomicBool::new(false), &mut |_| {}).unwrap().policy).to_json()
     };
@@ -94,7 +109,14 @@ fn same_seed_same_bits_and_other_seed_differs() {
 
 #[test]
 fn trial_cap_is_a_clean_failure_and_restarts_are_counted() {
-    let cfg = TrainConfig { seed: 1, max_trials: 60, lr: 1e-6, restart_after: 20, ..Default::default() };
+    let cfg = TrainConfig {
+        seed: 1,
+        max_trials: 60,
+        ..with_vpg(|v| {
+            v.lr = 1e-6;
+            v.restart_after = 20;
+        })
+    };
     let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(!out.success);
     assert_eq!(out.trials, 60);
@@ -112,7 +134,7 @@ fn sweep_results_do_not_depend_on_the_thread_count() {
         lrs: vec![0.01, 0.03],
         gammas: vec![0.95, 0.99],
         seeds: 3,
-        base: TrainConfig { max_trials: 400, ..Default::default() },
+        base: TrainConfig { max_trials: 400, ..nominal() },
     };
     let run = |threads| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
@@ -132,22 +154,24 @@ fn bad_settings_name_the_field() {
         other => panic!("expected an error, got {other:?}"),
     };
     let d = TrainConfig::default;
-    assert_eq!(field(TrainConfig { lr: 0.0, ..d() }), "lr");
-    assert_eq!(field(TrainConfig { gamma: 1.5, ..d() }), "gamma");
-    assert_eq!(field(TrainConfig { gamma: f64::NAN, ..d() }), "gamma");
+    assert_eq!(field(with_vpg(|v| v.lr = 0.0)), "vpg.lr");
+    assert_eq!(field(with_vpg(|v| v.gamma = 1.5)), "vpg.gamma");
+    assert_eq!(field(with_vpg(|v| v.gamma = f64::NAN)), "vpg.gamma");
     assert_eq!(field(TrainConfig { hidden: 7, ..d() }), "hidden");
     assert_eq!(field(TrainConfig { max_trials: 0, ..d() }), "max_trials");
-    assert_eq!(field(TrainConfig { entropy_coef: -1.0, ..d() }), "entropy_coef");
+    assert_eq!(field(with_vpg(|v| v.entropy_coef = -1.0)), "vpg.entropy_coef");
     assert_eq!(field(TrainConfig { std_scale: 0.0, ..d() }), "std_scale");
     assert_eq!(field(TrainConfig { reset_high: [0.5, 0.0, 0.0, 0.0], ..d() }), "reset_low/reset_high");
-    assert!(Trainer::new(&TrainConfig { lr: -1.0, ..d() }).is_err());
+    assert!(Trainer::new(&with_vpg(|v| v.lr = -1.0)).is_err());
 }
 
 #[test]
 fn polishing_runs_extra_trials_after_success_without_changing_the_count() {
-    let base = TrainConfig { seed: 0, ..Default::default() };
+    let base = TrainConfig { seed: 0, ..nominal() };
     let plain = train(&base, &AtomicBool::new(false), &mut |_| {}).unwrap();
-    let cfg = TrainConfig { polish_trials: 5, polish_lr: 1e-3, ..base };
+    let mut cfg = base.clone();
+    cfg.vpg.polish_trials = 5;
+    cfg.vpg.polish_lr = 1e-3;
     let polished = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(plain.success && polished.success);
     assert_eq!(polished.trials, plain.trials);
@@ -160,7 +184,7 @@ fn polishing_runs_extra_trials_after_success_without_changing_the_count() {
 /// its outcome, and a training run that diverges keeps its best finite policy.
 #[test]
 fn a_diverging_run_is_a_row_and_keeps_its_best_finite_policy() {
-    let cfg = TrainConfig { lr: 1e300, max_trials: 200, ..Default::default() };
+    let cfg = TrainConfig { max_trials: 200, ..with_vpg(|v| v.lr = 1e300) };
     let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(matches!(out.stop, StopCause::Diverged { .. }), "{:?}", out.stop);
     assert!(out.policy.is_f32_finite());
@@ -169,7 +193,7 @@ fn a_diverging_run_is_a_row_and_keeps_its_best_finite_policy() {
         lrs: vec![0.01, 1e300],
         gammas: vec![0.95],
         seeds: 2,
-        base: TrainConfig { max_trials: 300, ..Default::default() },
+        base: TrainConfig { max_trials: 300, ..nominal() },
     };
     let r = run_sweep(&sweep, &AtomicBool::new(false), &|_| {}).unwrap();
     assert!(!r.interrupted);
@@ -185,19 +209,25 @@ fn a_diverging_run_is_a_row_and_keeps_its_best_finite_policy() {
 
 #[test]
 fn overrides_name_the_key_and_seeds_beyond_i64_survive_a_toml_round_trip() {
-    let base = TrainConfig::default();
+    let base = nominal();
     let mut m = serde_json::Map::new();
-    m.insert("lr".into(), serde_json::json!(0.02));
+    m.insert("lr".into(), serde_json::json!(0.02)); // a key of files written before [vpg]
     m.insert("integrator".into(), serde_json::json!("rk4"));
+    m.insert("randomize".into(), serde_json::json!({"lp": [0.9, 1.1]})); // merges into the table
     let cfg = base.with_overrides(&m).unwrap();
-    assert_eq!((cfg.lr, cfg.integrator), (0.02, sip_dynamics::Integrator::Rk4));
+    assert_eq!((cfg.vpg.lr, cfg.integrator), (0.02, sip_dynamics::Integrator::Rk4));
+    // A VPG setting when another algorithm runs is an error naming the table.
+    let e = TrainConfig::default().with_overrides(&m).unwrap_err();
+    assert!(matches!(&e, sip_train::Error::Config { field, .. } if field == "vpg.lr"), "{e}");
+    assert_eq!(cfg.randomize.lp, [0.9, 1.1]);
+    assert_eq!(cfg.randomize.m, base.randomize.m, "the rest of the table stays");
     m.insert("learning_rate".into(), serde_json::json!(3));
     let e = base.with_overrides(&m).unwrap_err();
     assert!(matches!(&e, sip_train::Error::Config { field, .. } if field == "learning_rate"), "{e}");
     let mut m = serde_json::Map::new();
     m.insert("gamma".into(), serde_json::json!("high"));
     let e = base.with_overrides(&m).unwrap_err();
-    assert!(matches!(&e, sip_train::Error::Config { field, .. } if field == "gamma"), "{e}");
+    assert!(matches!(&e, sip_train::Error::Config { field, .. } if field == "vpg.gamma"), "{e}");
     // The one spelling of the integrator, also in files; the old spelling still reads.
     let text = toml::to_string(&TrainConfig { seed: u64::MAX, ..Default::default() }).unwrap();
     assert!(text.contains("integrator = \"semi-implicit\""), "{text}");

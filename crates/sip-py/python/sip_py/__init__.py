@@ -14,7 +14,7 @@ import gymnasium
 
 from . import errors
 from ._native import __version__
-from .env import PARAM_NAMES, SipEnv, SipVectorEnv, env_config
+from .env import PARAM_NAMES, SipEnv, SipVectorEnv, env_config, rig_conditions
 from .errors import ConfigError, EpisodeOverError, SipError, TrainingError, WeightFileError
 from .policy import Policy, simulate, train
 
@@ -25,6 +25,7 @@ __all__ = [
     "simulate",
     "train",
     "env_config",
+    "rig_conditions",
     "PARAM_NAMES",
     "errors",
     "SipError",

@@ -15,7 +15,7 @@ from gymnasium.vector.utils import batch_space
 from . import _native
 from .errors import ConfigError
 
-__all__ = ["SipEnv", "SipVectorEnv", "env_config"]
+__all__ = ["SipEnv", "SipVectorEnv", "env_config", "rig_conditions"]
 
 # The native defaults, the one source of every default below.
 _DEFAULTS: dict[str, Any] = json.loads(_native.default_env_config())
@@ -50,6 +50,9 @@ def env_config(
     play: Optional[float] = None,
     voltage_noise_std: Optional[float] = None,
     randomize: Optional[Mapping[str, Tuple[float, float]]] = None,
+    randomize_play: Optional[Tuple[float, float]] = None,
+    action_delay: Optional[int] = None,
+    random_taps: Optional[Mapping[str, float]] = None,
 ) -> dict[str, Any]:
     """The environment configuration (the serde form of `sip_dynamics::EnvConfig`) for the
     keywords of `SipEnv`. A keyword left out (or None) keeps the native default, read from the
@@ -90,11 +93,44 @@ def env_config(
         cfg["disturbance"]["voltage_noise_std"] = float(voltage_noise_std)
     factors = cfg["randomization"]["factors"]
     for k, rng in dict(randomize or {}).items():
-        if k not in PARAM_NAMES:
-            raise ConfigError(f"randomize: unknown parameter `{k}` (known: {', '.join(PARAM_NAMES)})")
         lo, hi = _floats(f"randomize[{k!r}]", rng, 2)
+        if k == "km_kt":
+            # One draw for the motor's torque and back-EMF constants together.
+            factors[PARAM_NAMES.index("kt")] = [lo, hi]
+            cfg["randomization"]["link_km_kt"] = True
+            continue
+        if k not in PARAM_NAMES:
+            raise ConfigError(f"randomize: unknown parameter `{k}` (known: km_kt, {', '.join(PARAM_NAMES)})")
         factors[PARAM_NAMES.index(k)] = [lo, hi]
+    if randomize_play is not None:
+        cfg["randomization"]["play_volts"] = _floats("randomize_play", randomize_play, 2)
+    if action_delay is not None:
+        if isinstance(action_delay, bool) or int(action_delay) != action_delay or action_delay < 0:
+            raise ConfigError("`action_delay` must be a whole number of samples >= 0")
+        cfg["action_delay"] = int(action_delay)
+    if random_taps is not None:
+        t = dict(random_taps)
+        unknown = set(t) - {"rate_hz", "max_delta_alpha_dot"}
+        if unknown:
+            raise ConfigError(f"random_taps: unknown key(s) {sorted(unknown)} (known: rate_hz, max_delta_alpha_dot)")
+        cfg["disturbance"]["random_taps"] = {k: float(v) for k, v in t.items()}
     return cfg
+
+
+def rig_conditions(uncertainty: float = 0.3) -> dict[str, Any]:
+    """The keywords of the robust default's training conditions, for `SipEnv(**...)` or
+    `SipVectorEnv(n, **...)`: every uncertain parameter within `1 +- uncertainty`, encoder
+    quantisation and the 50 rad/s velocity filter, one sample of actuation delay, motor play
+    drawn per episode from U(0, 1) V, and random taps of up to 0.8 rad/s every 4 s on average."""
+    r = (1.0 - uncertainty, 1.0 + uncertainty)
+    return {
+        "randomize": {name: r for name in ("bp", "beq", "jm", "lp", "m", "mp", "rm", "km_kt")},
+        "quantize": True,
+        "velocity_filter": 50.0,
+        "action_delay": 1,
+        "randomize_play": (0.0, 1.0),
+        "random_taps": {"rate_hz": 0.25, "max_delta_alpha_dot": 0.8},
+    }
 
 
 def _finite_json(cfg: Mapping[str, Any]) -> str:
@@ -208,8 +244,11 @@ class SipEnv(_Common, gym.Env):
     derivative filter, or None for true velocities), `tap` (e.g.
     `{"kind": "pendulum", "time": 10.0, "delta_alpha_dot": 0.5}` or
     `{"kind": "cart", "time": 5.0, "force": 2.0, "duration": 0.1}`), `play` (dead-band, V),
-    `voltage_noise_std` (V), `randomize` (dict name -> (lo, hi) factors drawn at each reset),
-    `normalized_actions`.
+    `voltage_noise_std` (V), `randomize` (dict name -> (lo, hi) factors drawn at each reset;
+    `km_kt` draws the motor constants together), `randomize_play` ((lo, hi) V of motor play drawn
+    at each reset), `action_delay` (whole samples), `random_taps`
+    (`{"rate_hz": 0.25, "max_delta_alpha_dot": 0.8}`), `normalized_actions`.
+    `sip_py.rig_conditions()` gives the keywords of the robust default's training conditions.
 
     ## Rendering
     `render()` returns a 400 x 600 x 3 uint8 image drawn to scale: the track (grey) with the

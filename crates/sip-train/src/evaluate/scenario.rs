@@ -7,8 +7,12 @@
 //! | `long` | nothing (the paper's real-rig trial lasted over 5 minutes) | 300 s |
 //! | `tap` | a pendulum tap (`alpha_dot` jumps by `tap_alpha_dot`, default 0.5 rad/s) at 10 s | 20 s |
 //! | `noise` | quantised encoders, noise 0.5 mm / 2 mrad, velocities by the 50 rad/s Tustin filter | 30 s |
+//! | `delay` | the command lands one sample late (a digital controller's computation time) | 30 s |
 //! | `play` | motor play as a voltage dead-band (default 0.5 V half-width) | 30 s |
+//! | `play-1v` | motor play of 1 V | 30 s |
 //! | `mismatch` | pole length `lp` x 0.8, cart mass `M` x 0.6 (no extra weight); designs stay nominal | 30 s |
+//! | `plants` | every uncertain parameter drawn per episode within +-30 % (their own seed stream) | 30 s |
+//! | `rig` | all at once: `noise`'s encoders and filter (no extra noise), `delay`, `plants` at +-20 %, 0.5 V play, random taps of up to 0.5 rad/s every 4 s on average | 30 s |
 //! | `region` | initial angle swept at rest, then initial angular rate swept at upright (both signs) | 10 s each |
 //!
 //! Every episode scenario is a [`ScenarioSpec`] (an environment, a number of episodes, their
@@ -25,9 +29,15 @@
 
 use crate::Error;
 use crate::evaluate::runner::{EpisodeEnd, StepRecord, TracePoint, run_episode};
+use crate::train::conditions::RandomizeConfig;
+use crate::train::vpg::derive_seed;
+use rand::SeedableRng;
 use serde::Serialize;
 use sip_control::Controller;
-use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, SensorConfig, State, Tap};
+use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, RandomTaps, Randomization, SensorConfig, SipRng, State, Tap};
+
+/// The stream tag of the `plants` and `rig` scenarios' parameter draws.
+pub const PLANTS_STREAM: u64 = 4242;
 
 /// One evaluation scenario (see the [module docs](self)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -40,23 +50,35 @@ pub enum Scenario {
     Tap,
     /// Sensor noise, quantisation and filtered velocity estimates.
     Noise,
+    /// One sample of actuation delay.
+    Delay,
     /// Motor play.
     Play,
+    /// Motor play of 1 V.
+    Play1V,
     /// Pole length and cart mass off.
     Mismatch,
+    /// A distribution of plants.
+    Plants,
+    /// The rig's imperfections together.
+    Rig,
     /// Region-of-attraction sweep.
     Region,
 }
 
 impl Scenario {
     /// Every scenario, in table order.
-    pub const ALL: [Scenario; 7] = [
+    pub const ALL: [Scenario; 11] = [
         Scenario::Nominal,
         Scenario::Long,
         Scenario::Tap,
         Scenario::Noise,
+        Scenario::Delay,
         Scenario::Play,
+        Scenario::Play1V,
         Scenario::Mismatch,
+        Scenario::Plants,
+        Scenario::Rig,
         Scenario::Region,
     ];
 
@@ -67,8 +89,12 @@ impl Scenario {
             Scenario::Long => "long",
             Scenario::Tap => "tap",
             Scenario::Noise => "noise",
+            Scenario::Delay => "delay",
             Scenario::Play => "play",
+            Scenario::Play1V => "play-1v",
             Scenario::Mismatch => "mismatch",
+            Scenario::Plants => "plants",
+            Scenario::Rig => "rig",
             Scenario::Region => "region",
         }
     }
@@ -84,7 +110,13 @@ impl Scenario {
             Scenario::Nominal | Scenario::Region => 10.0,
             Scenario::Long => 300.0,
             Scenario::Tap => 20.0,
-            Scenario::Noise | Scenario::Play | Scenario::Mismatch => 30.0,
+            Scenario::Noise
+            | Scenario::Delay
+            | Scenario::Play
+            | Scenario::Play1V
+            | Scenario::Mismatch
+            | Scenario::Plants
+            | Scenario::Rig => 30.0,
         }
     }
 }
@@ -110,6 +142,19 @@ pub struct ScenarioSettings {
     pub mismatch_lp: f64,
     /// Factor on the cart mass `M` in `mismatch`. Default 0.6.
     pub mismatch_m: f64,
+    /// Actuation delay of `delay` and `rig`, samples. Default 1.
+    pub delay_steps: u32,
+    /// Motor play of `play-1v`, V. Default 1.
+    pub play_strong_volts: f64,
+    /// Half-width of the parameter ranges of `plants` (every uncertain parameter within
+    /// `1 +- plants_fraction`). Default 0.3.
+    pub plants_fraction: f64,
+    /// Half-width of the parameter ranges of `rig`. Default 0.2.
+    pub rig_plants_fraction: f64,
+    /// Random taps of `rig`: mean rate, 1/s. Default 0.25.
+    pub rig_tap_rate_hz: f64,
+    /// Random taps of `rig`: largest jump of `alpha_dot`, rad/s. Default 0.5.
+    pub rig_tap_max: f64,
 }
 
 impl Default for ScenarioSettings {
@@ -124,6 +169,12 @@ impl Default for ScenarioSettings {
             play_volts: 0.5,
             mismatch_lp: 0.8,
             mismatch_m: 0.6,
+            delay_steps: 1,
+            play_strong_volts: 1.0,
+            plants_fraction: 0.3,
+            rig_plants_fraction: 0.2,
+            rig_tap_rate_hz: 0.25,
+            rig_tap_max: 0.5,
         }
     }
 }
@@ -155,6 +206,23 @@ impl ScenarioSettings {
                 return bad(f, "must be finite and > 0");
             }
         }
+        if self.delay_steps > sip_dynamics::MAX_ACTION_DELAY {
+            return bad("delay_steps", "must be at most 8");
+        }
+        if !(self.play_strong_volts.is_finite() && self.play_strong_volts >= 0.0) {
+            return bad("play_strong_volts", "must be finite and >= 0");
+        }
+        for (f, v) in [("plants_fraction", self.plants_fraction), ("rig_plants_fraction", self.rig_plants_fraction)] {
+            if !(v.is_finite() && (0.0..1.0).contains(&v)) {
+                return bad(f, "must be in [0, 1)");
+            }
+        }
+        if !(self.rig_tap_rate_hz.is_finite() && self.rig_tap_rate_hz >= 0.0 && self.rig_tap_rate_hz <= 50.0) {
+            return bad("rig_tap_rate_hz", "must be in [0, 50] per second");
+        }
+        if !(self.rig_tap_max.is_finite() && self.rig_tap_max >= 0.0 && self.rig_tap_max <= 100.0) {
+            return bad("rig_tap_max", "must be in [0, 100] rad/s");
+        }
         Ok(())
     }
 
@@ -169,10 +237,21 @@ impl ScenarioSettings {
                 cfg.disturbance = DisturbanceConfig { tap: Some(tap), ..cfg.disturbance };
             }
             Scenario::Noise => cfg.sensor = SensorConfig::realistic(self.noise_std),
+            Scenario::Delay => cfg.action_delay = self.delay_steps,
             Scenario::Play => cfg.disturbance.play = self.play_volts,
+            Scenario::Play1V => cfg.disturbance.play = self.play_strong_volts,
             Scenario::Mismatch => {
                 cfg.params.lp *= self.mismatch_lp;
                 cfg.params.m *= self.mismatch_m;
+            }
+            // The plants are drawn per episode by the spec (their own seed stream).
+            Scenario::Plants => {}
+            Scenario::Rig => {
+                cfg.sensor = SensorConfig::realistic([0.0, 0.0]);
+                cfg.action_delay = self.delay_steps;
+                cfg.disturbance.play = self.play_volts;
+                cfg.disturbance.random_taps =
+                    Some(RandomTaps { rate_hz: self.rig_tap_rate_hz, max_delta_alpha_dot: self.rig_tap_max });
             }
         }
         cfg
@@ -185,6 +264,15 @@ impl ScenarioSettings {
         }
         let settle =
             (scenario == Scenario::Tap).then_some(Settle { time: self.tap_time, band_deg: self.settle_band_deg });
+        let plants = match scenario {
+            Scenario::Plants => Some(self.plants_fraction),
+            Scenario::Rig => Some(self.rig_plants_fraction),
+            _ => None,
+        }
+        .map(|f| Plants {
+            randomization: RandomizeConfig::uncertain(f).randomization([0.0, 0.0]),
+            seed: derive_seed(self.seed, PLANTS_STREAM),
+        });
         Some(ScenarioSpec {
             name: scenario.name().to_string(),
             env: self.env_config(base, scenario),
@@ -192,7 +280,27 @@ impl ScenarioSettings {
             seconds: scenario.seconds(),
             start: Start::Draw { seed: self.seed },
             settle,
+            plants,
         })
+    }
+}
+
+/// Episodes on a distribution of plants: episode `i` runs on parameters drawn around the
+/// spec's nominal ones by `randomization`, from a generator seeded `seed + i` (a stream of its
+/// own: the initial states stay those of every other spec with the same seed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plants {
+    /// The parameter ranges.
+    pub randomization: Randomization,
+    /// The seed of episode 0's draw.
+    pub seed: u64,
+}
+
+impl Plants {
+    /// The parameters of episode `i` around `nominal`.
+    pub fn draw(&self, nominal: &sip_dynamics::Params, i: u32) -> sip_dynamics::Params {
+        let mut rng = SipRng::seed_from_u64(self.seed.wrapping_add(i as u64));
+        self.randomization.sample(nominal, &mut rng)
     }
 }
 
@@ -241,6 +349,8 @@ pub struct ScenarioSpec {
     pub start: Start,
     /// The settling statistic, if any.
     pub settle: Option<Settle>,
+    /// A distribution of plants, if any.
+    pub plants: Option<Plants>,
 }
 
 /// Largest recovered initial conditions of the `region` scenario.
@@ -422,6 +532,9 @@ pub fn run_spec(
     let steps = steps_of(spec.seconds, cfg.dt);
     let mut pool = Pool::default();
     for i in 0..spec.episodes {
+        if let Some(plants) = &spec.plants {
+            env.set_params(plants.draw(&cfg.params, i))?;
+        }
         // Episode i of every spec with this seed starts from the same draw.
         env.reset(Some(seed.wrapping_add(i as u64)));
         let initial = fixed.unwrap_or_else(|| env.state());

@@ -1,32 +1,55 @@
 //! Training settings: every choice the paper leaves open is an explicit, documented field, and
 //! [`TrainConfig::with_overrides`] is the one way settings from a file or from Python keywords
 //! are laid over a preset.
+//!
+//! The settings in a `config.toml`:
+//!
+//! * top level: the run (`seed`, `algo`, `max_trials`), the network (`hidden`, `init`,
+//!   `obs_scale`, `mean_scale`, `std_scale`, `std_floor`), the task (`dt`, `integrator`,
+//!   `success_steps`, `reset_low`, `reset_high`, `curriculum_trials`) and the post-training tests
+//!   (`eval_episodes`, `eval_seconds`, `tap_alpha_dot`);
+//! * `[params]`: the nominal plant, every physical parameter (a lab with another pendulum, or the
+//!   cart without its extra weight, trains for its own rig);
+//! * `[randomize]`, `[sensing]`, `[actuation]`, `[taps]`: the rig's imperfections
+//!   ([`super::conditions`]);
+//! * `[reward]`, `[gate]`: the physically based reward and the success gate;
+//! * `[vpg]`, `[ppo]`: each algorithm's own settings (only the table of `algo` may be set; the
+//!   other's keys in a file or as flags are an error).
 
 use crate::Error;
+use crate::train::conditions::{
+    ActuationConfig, GateConfig, Limits, RandomizeConfig, RewardConfig, SensingConfig, TapsConfig,
+};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
-use sip_dynamics::{EnvConfig, Integrator};
+use sip_dynamics::{DisturbanceConfig, EnvConfig, Integrator, Params};
 use sip_policy::{InitScheme, Scaling};
 
 /// Named starting points for [`TrainConfig`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Preset {
-    /// sip's defaults: the paper's algorithm with output scaling in units of 10 V and the
-    /// discount factor and restart rule chosen from `sip sweep` (see the README).
+    /// The robust recipe (sip's default): trained against the rig's imperfections with a
+    /// physically based reward until a validation under those imperfections passes.
     Default,
+    /// The previous default: the paper's VPG with output scaling in units of 10 V, the discount
+    /// factor and restart rule chosen from `sip sweep`, on the nominal plant, to the paper's
+    /// one-trial criterion. Its figures (the README's sweep table) stay reproducible.
+    Nominal,
     /// The paper's literal reading: raw network outputs (mean and std in volts straight from the
-    /// network, std starting near softplus(0) = 0.69 V), lr 0.01, no restarts.
+    /// network, std starting near softplus(0) = 0.69 V), lr 0.01, no restarts, nominal plant,
+    /// survival reward, the one-trial criterion.
     Paper,
 }
 
 impl Preset {
     /// Every preset.
-    pub const ALL: [Preset; 2] = [Preset::Default, Preset::Paper];
+    pub const ALL: [Preset; 3] = [Preset::Default, Preset::Nominal, Preset::Paper];
 
-    /// The name on the command line, in files and in Python: `default` or `paper`.
+    /// The name on the command line, in files and in Python: `default`, `nominal` or `paper`.
     pub const fn name(self) -> &'static str {
         match self {
             Preset::Default => "default",
+            Preset::Nominal => "nominal",
             Preset::Paper => "paper",
         }
     }
@@ -34,6 +57,272 @@ impl Preset {
     /// Inverse of [`Preset::name`].
     pub fn from_name(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|p| p.name() == s)
+    }
+}
+
+/// The training algorithm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Algo {
+    /// Vanilla Policy Gradient, the paper's Algorithm 1 (settings in `[vpg]`).
+    #[default]
+    Vpg,
+    /// Proximal Policy Optimization with Generalized Advantage Estimation (settings in `[ppo]`).
+    Ppo,
+    /// Augmented Random Search, V2-t (settings in `[ars]`).
+    Ars,
+}
+
+impl Algo {
+    /// Every algorithm.
+    pub const ALL: [Algo; 3] = [Algo::Vpg, Algo::Ppo, Algo::Ars];
+
+    /// `vpg`, `ppo` or `ars`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Algo::Vpg => "vpg",
+            Algo::Ppo => "ppo",
+            Algo::Ars => "ars",
+        }
+    }
+
+    /// Inverse of [`Algo::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|a| a.name() == s)
+    }
+}
+
+/// How VPG weighs each step of an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Normalize {
+    /// The paper's: each episode's discounted returns normalised to zero mean and unit std on
+    /// their own.
+    #[default]
+    Episode,
+    /// The returns of the whole batch of episodes normalised together (REINFORCE with the
+    /// batch mean as baseline): episodes that did better weigh more.
+    Batch,
+}
+
+/// Vanilla Policy Gradient's own settings (`[vpg]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VpgConfig {
+    /// Adam learning rate. Default 0.01 (the paper's).
+    pub lr: f64,
+    /// Discount factor gamma of the returns. Default 0.95 (from `sip sweep`).
+    pub gamma: f64,
+    /// Entropy bonus coefficient eps (a positive value raises the std). Default 0.
+    pub entropy_coef: f64,
+    /// Epsilon added to the std when normalising returns. Default 1e-8.
+    pub norm_eps: f64,
+    /// Episodes per update. Default 1 (the paper's).
+    pub batch_episodes: u32,
+    /// How returns are normalised. Default `episode` (the paper's).
+    pub normalize: Normalize,
+    /// Restart rule: re-initialise the network (and Adam) after this many trials without
+    /// progress (a new longest episode, or a better gate result); 0 disables. Trials and steps
+    /// count every restart. Default 200 (the paper's remark on unlucky initialisations).
+    pub restart_after: u32,
+    /// Extra trials after success at `polish_lr` (the paper's optional polishing); 0 disables.
+    /// Default 0.
+    pub polish_trials: u32,
+    /// Learning rate of the polishing trials. Default 0.001.
+    pub polish_lr: f64,
+}
+
+impl Default for VpgConfig {
+    fn default() -> Self {
+        Self {
+            lr: 0.01,
+            gamma: 0.95,
+            entropy_coef: 0.0,
+            norm_eps: 1e-8,
+            batch_episodes: 1,
+            normalize: Normalize::Episode,
+            restart_after: 200,
+            polish_trials: 0,
+            polish_lr: 0.001,
+        }
+    }
+}
+
+/// How PPO's learning rate changes over training.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LrSchedule {
+    /// The same learning rate throughout.
+    #[default]
+    Constant,
+    /// Linearly down to a tenth of it over `anneal_steps` environment steps, then constant.
+    Linear,
+}
+
+/// PPO's own settings (`[ppo]`): Schulman et al. 2017 (clipped surrogate) with GAE (Schulman et
+/// al. 2016), a separate value network, minibatch Adam epochs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Adam learning rate of both networks. Default 1e-3.
+    pub lr: f64,
+    /// The learning-rate schedule. Default constant.
+    pub lr_schedule: LrSchedule,
+    /// Environment steps of the linear schedule. Default 1e6.
+    pub anneal_steps: u64,
+    /// Discount factor. Default 0.99.
+    pub gamma: f64,
+    /// GAE's lambda, in [0, 1]. Default 0.95.
+    pub gae_lambda: f64,
+    /// Clip range of the probability ratio, in (0, 1). Default 0.2.
+    pub clip: f64,
+    /// Entropy bonus coefficient, >= 0. Default 0.
+    pub entropy_coef: f64,
+    /// Parallel environments of a rollout. Default 16.
+    pub n_envs: u32,
+    /// Steps per environment per rollout. Default 128.
+    pub rollout_steps: u32,
+    /// Passes over each rollout. Default 4.
+    pub epochs: u32,
+    /// Minibatches per pass; must divide `n_envs * rollout_steps`. Default 4.
+    pub minibatches: u32,
+    /// Largest global gradient norm of each network (clipped above it); 0 disables. Default 0.5.
+    pub max_grad_norm: f64,
+    /// Normalise advantages to zero mean and unit std within each minibatch. Default true.
+    pub normalize_advantages: bool,
+    /// Normalise observations by their running mean and std (folded into the saved policy's
+    /// `obs_scale` and first-layer biases, so inference stays one function). Default true.
+    pub normalize_observations: bool,
+    /// Hidden units of the value network. Default 64.
+    pub value_hidden: usize,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            lr: 1e-3,
+            lr_schedule: LrSchedule::Constant,
+            anneal_steps: 1_000_000,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            entropy_coef: 0.0,
+            n_envs: 16,
+            rollout_steps: 128,
+            epochs: 4,
+            minibatches: 4,
+            max_grad_norm: 0.5,
+            normalize_advantages: true,
+            normalize_observations: true,
+            value_hidden: 64,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Samples per rollout.
+    pub fn batch(&self) -> u64 {
+        self.n_envs as u64 * self.rollout_steps as u64
+    }
+
+    /// Check every setting; the error names it.
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |f: &str, p: &str| Err(Error::config(format!("ppo.{f}"), p));
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad("lr", "must be a finite number > 0");
+        }
+        if self.anneal_steps == 0 {
+            return bad("anneal_steps", "must be >= 1");
+        }
+        if !(self.gamma.is_finite() && self.gamma > 0.0 && self.gamma <= 1.0) {
+            return bad("gamma", "must be in (0, 1]");
+        }
+        if !(self.gae_lambda.is_finite() && (0.0..=1.0).contains(&self.gae_lambda)) {
+            return bad("gae_lambda", "must be in [0, 1]");
+        }
+        if !(self.clip.is_finite() && self.clip > 0.0 && self.clip < 1.0) {
+            return bad("clip", "must be in (0, 1)");
+        }
+        if !(self.entropy_coef.is_finite() && self.entropy_coef >= 0.0) {
+            return bad("entropy_coef", "must be a finite number >= 0");
+        }
+        if !(1..=4096).contains(&self.n_envs) {
+            return bad("n_envs", "must be in 1..=4096");
+        }
+        if !(1..=100_000).contains(&self.rollout_steps) {
+            return bad("rollout_steps", "must be in 1..=100000");
+        }
+        if !(1..=100).contains(&self.epochs) {
+            return bad("epochs", "must be in 1..=100");
+        }
+        if self.minibatches == 0 || self.batch() % self.minibatches as u64 != 0 {
+            return bad("minibatches", "must be >= 1 and divide n_envs * rollout_steps");
+        }
+        if self.batch() > 4_000_000 {
+            return bad("rollout_steps", "n_envs * rollout_steps must be at most 4e6");
+        }
+        if !(self.max_grad_norm.is_finite() && self.max_grad_norm >= 0.0) {
+            return bad("max_grad_norm", "must be a finite number >= 0");
+        }
+        if !(1..=1024).contains(&self.value_hidden) {
+            return bad("value_hidden", "must be in 1..=1024");
+        }
+        Ok(())
+    }
+}
+
+/// The policy ARS searches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArsPolicy {
+    /// `u = mean_scale (m . (s - mu) / sigma + c)`: five numbers, saved as an exact 4-8-2 network.
+    #[default]
+    Linear,
+    /// The 4-H-2 network's mean output (its `hidden` units).
+    Mlp,
+}
+
+/// ARS's own settings (`[ars]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArsConfig {
+    /// The policy searched. Default linear.
+    pub policy: ArsPolicy,
+    /// Directions per iteration (each tried with both signs). Default 8.
+    pub directions: u32,
+    /// Best directions the update uses, at most `directions`. Default 4.
+    pub top: u32,
+    /// Step size alpha. Default 0.02.
+    pub step: f64,
+    /// Exploration noise nu of the perturbations. Default 0.03.
+    pub noise: f64,
+    /// Normalise states by the running mean and std of those visited (V2). Default true.
+    pub normalize_states: bool,
+}
+
+impl Default for ArsConfig {
+    fn default() -> Self {
+        Self { policy: ArsPolicy::Linear, directions: 8, top: 4, step: 0.02, noise: 0.03, normalize_states: true }
+    }
+}
+
+impl ArsConfig {
+    /// Check every setting; the error names it.
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |f: &str, p: &str| Err(Error::config(format!("ars.{f}"), p));
+        if !(1..=1024).contains(&self.directions) {
+            return bad("directions", "must be in 1..=1024");
+        }
+        if !(1..=self.directions).contains(&self.top) {
+            return bad("top", "must be in 1..=directions");
+        }
+        if !(self.step.is_finite() && self.step > 0.0) {
+            return bad("step", "must be a finite number > 0");
+        }
+        if !(self.noise.is_finite() && self.noise > 0.0) {
+            return bad("noise", "must be a finite number > 0");
+        }
+        Ok(())
     }
 }
 
@@ -71,27 +360,18 @@ mod seed_serde {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
-    /// Seed of the run: network initialisation, initial states and action noise all derive from
-    /// it. Default 0.
+    /// Seed of the run: network initialisation, plants, initial states, noise and the gate's
+    /// episodes all derive from it. Default 0.
     #[serde(with = "seed_serde")]
     pub seed: u64,
-    /// Trial cap, restarts included; reaching it is a reported failure. Default 5000.
+    /// The algorithm. Default `vpg`.
+    pub algo: Algo,
+    /// Trial cap (training episodes, restarts included); reaching it is a reported failure.
+    /// Default 5000.
     pub max_trials: u32,
-    /// Training is finished at the first trial that survives this many steps. Default 500
-    /// (10 s at 50 Hz, the paper's criterion).
+    /// Training episodes are truncated after this many steps; with the paper's criterion
+    /// (`gate.episodes = 0`) the first that lasts them ends training. Default 500 (10 s).
     pub success_steps: u32,
-    /// Adam learning rate. Default 0.01 (the paper's).
-    pub lr: f64,
-    /// Discount factor gamma of the returns. Default 0.95 (from `sip sweep`; the paper preset
-    /// keeps it).
-    pub gamma: f64,
-    /// Entropy bonus coefficient eps (a positive value raises the std). Default 0.
-    pub entropy_coef: f64,
-    /// Epsilon added to the std when normalising returns. Default 1e-8.
-    pub norm_eps: f64,
-    /// Reward of the failing step (the paper rewards only surviving steps: 0; Gymnasium's
-    /// CartPole gives 1). Default 0.
-    pub failure_reward: f64,
     /// Hidden units. Default 64.
     pub hidden: usize,
     /// Weight initialisation. Default Glorot uniform (Keras).
@@ -104,21 +384,37 @@ pub struct TrainConfig {
     pub std_scale: f64,
     /// Floor added to the std, V. Default 1e-3.
     pub std_floor: f64,
-    /// Restart rule: re-initialise the network (and Adam) after this many trials without a new
-    /// longest episode; 0 disables. Trials and steps count every restart. Default 200 (the
-    /// paper's remark on unlucky initialisations; chosen with `sip sweep`); the paper preset: 0.
-    pub restart_after: u32,
-    /// Extra trials after success at `polish_lr` (the paper's optional polishing); 0 disables.
-    /// Default 0.
-    pub polish_trials: u32,
-    /// Learning rate of the polishing trials. Default 0.001.
-    pub polish_lr: f64,
+    /// The nominal plant: every physical parameter (`[params]`). Default the paper's table.
+    pub params: Params,
+    /// Step (control period) h, s. Default 0.02 (50 Hz).
+    pub dt: f64,
+    /// Integration scheme of the plant. Default semi-implicit Euler.
+    pub integrator: Integrator,
     /// Lower corner of the initial-state box (m, rad, m/s, rad/s). Default -0.05 each.
     pub reset_low: [f64; 4],
     /// Upper corner of the initial-state box. Default 0.05 each.
     pub reset_high: [f64; 4],
-    /// Integration scheme of the plant. Default semi-implicit Euler.
-    pub integrator: Integrator,
+    /// Curriculum of initial states: over this many trials the reset box grows linearly from a
+    /// fifth of its size to all of it; 0 disables (the full box from the start). Default 0.
+    pub curriculum_trials: u32,
+    /// Domain randomisation of the plant (`[randomize]`). Default off.
+    pub randomize: RandomizeConfig,
+    /// The observation model (`[sensing]`). Default perfect sensing.
+    pub sensing: SensingConfig,
+    /// Delay, play and voltage noise (`[actuation]`). Default none.
+    pub actuation: ActuationConfig,
+    /// Random taps during training (`[taps]`). Default none.
+    pub taps: TapsConfig,
+    /// The reward (`[reward]`). Default the paper's survival reward.
+    pub reward: RewardConfig,
+    /// The success gate (`[gate]`). Default the paper's one-trial criterion.
+    pub gate: GateConfig,
+    /// VPG's settings (`[vpg]`).
+    pub vpg: VpgConfig,
+    /// PPO's settings (`[ppo]`).
+    pub ppo: PpoConfig,
+    /// ARS's settings (`[ars]`).
+    pub ars: ArsConfig,
     /// Episodes of the post-training balance test. Default 20.
     pub eval_episodes: u32,
     /// Length of each balance-test episode, s. Default 300 (5 minutes).
@@ -133,38 +429,161 @@ impl Default for TrainConfig {
     }
 }
 
+/// Settings of files written before the `[vpg]` and `[reward]` tables: they still read.
+const LEGACY_KEYS: [(&str, &str, &str); 8] = [
+    ("lr", "vpg", "lr"),
+    ("gamma", "vpg", "gamma"),
+    ("entropy_coef", "vpg", "entropy_coef"),
+    ("norm_eps", "vpg", "norm_eps"),
+    ("restart_after", "vpg", "restart_after"),
+    ("polish_trials", "vpg", "polish_trials"),
+    ("polish_lr", "vpg", "polish_lr"),
+    ("failure_reward", "reward", "failure"),
+];
+
+/// The leaves of `over` as (dotted path, value): tables of settings are walked into, so that
+/// a partial table (`[randomize] lp = ...`, `[params] m = ...`) sets only what it names.
+fn leaves(over: &Map<String, Value>, base: &Map<String, Value>, path: &str, out: &mut Vec<(String, Value)>) {
+    for (key, value) in over {
+        let name = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };
+        match (base.get(key), value) {
+            (Some(Value::Object(b)), Value::Object(o)) => leaves(o, b, &name, out),
+            _ => out.push((name, value.clone())),
+        }
+    }
+}
+
+/// Set the setting at dotted `path` in `root`; an unknown key is an error naming the path.
+fn set_path(root: &mut Map<String, Value>, path: &str, value: Value) -> Result<(), Error> {
+    let mut table = root;
+    let mut parts = path.split('.').peekable();
+    while let Some(key) = parts.next() {
+        let known = || table.keys().map(String::as_str).collect::<Vec<_>>().join(", ");
+        if !table.contains_key(key) {
+            return Err(Error::config(path, format!("unknown setting (known here: {})", known())));
+        }
+        if parts.peek().is_none() {
+            table.insert(key.to_string(), value);
+            return Ok(());
+        }
+        table = match table.get_mut(key) {
+            Some(Value::Object(t)) => t,
+            _ => return Err(Error::config(path, "is not a table")),
+        };
+    }
+    Ok(())
+}
+
 impl TrainConfig {
     /// The settings of a preset.
     pub fn preset(p: Preset) -> Self {
-        let base = Self {
+        let nominal = Self {
             seed: 0,
+            algo: Algo::Vpg,
             max_trials: 5000,
             success_steps: 500,
-            lr: 0.01,
-            gamma: 0.95,
-            entropy_coef: 0.0,
-            norm_eps: 1e-8,
-            failure_reward: 0.0,
             hidden: 64,
             init: InitScheme::Glorot,
             obs_scale: [1.0; 4],
             mean_scale: 10.0,
             std_scale: 10.0,
             std_floor: 1e-3,
-            restart_after: 200,
-            polish_trials: 0,
-            polish_lr: 0.001,
+            params: Params::default(),
+            dt: 0.02,
+            integrator: Integrator::SemiImplicitEuler,
             reset_low: [-0.05; 4],
             reset_high: [0.05; 4],
-            integrator: Integrator::SemiImplicitEuler,
+            curriculum_trials: 0,
+            randomize: RandomizeConfig::default(),
+            sensing: SensingConfig::default(),
+            actuation: ActuationConfig::default(),
+            taps: TapsConfig::default(),
+            reward: RewardConfig::default(),
+            gate: GateConfig::default(),
+            vpg: VpgConfig::default(),
+            ppo: PpoConfig::default(),
+            ars: ArsConfig::default(),
             eval_episodes: 20,
             eval_seconds: 300.0,
             tap_alpha_dot: 0.5,
         };
         match p {
-            Preset::Default => base,
-            Preset::Paper => Self { mean_scale: 1.0, std_scale: 1.0, restart_after: 0, ..base },
+            Preset::Nominal => nominal,
+            Preset::Paper => Self {
+                mean_scale: 1.0,
+                std_scale: 1.0,
+                vpg: VpgConfig { restart_after: 0, ..VpgConfig::default() },
+                ..nominal
+            },
+            Preset::Default => Self::robust(nominal),
         }
+    }
+
+    /// The robust recipe on top of `base` (see the README's "Trained for the rig"): ARS on the
+    /// 4-64-2 network's mean, against every imperfection at once (parameters +-30 %, encoders
+    /// and the 50 rad/s filter, one sample of delay, up to 1 V of play, random taps), with a
+    /// physically based reward, until 30 fresh 30-second validations all survive with the cart
+    /// within 40 mm RMS. Chosen by measurement (README); `[vpg]` and `[ppo]` hold the robust
+    /// settings measured best for those algorithms.
+    fn robust(base: Self) -> Self {
+        Self {
+            algo: Algo::Ars,
+            ars: ArsConfig { policy: ArsPolicy::Mlp, ..ArsConfig::default() },
+            randomize: RandomizeConfig::uncertain(0.3),
+            sensing: SensingConfig::rig(),
+            actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 1.0], voltage_noise_std: 0.0 },
+            taps: TapsConfig { rate_hz: 0.25, max_alpha_dot: 0.8 },
+            reward: RewardConfig { x: 0.9, volts: 0.05, ..RewardConfig::default() },
+            gate: GateConfig { episodes: 30, seconds: 30.0, min_survival: 1.0, every: 1, max_rms_x_m: 0.04 },
+            vpg: VpgConfig {
+                lr: 3e-3,
+                gamma: 0.99,
+                batch_episodes: 8,
+                normalize: Normalize::Batch,
+                restart_after: 0,
+                ..VpgConfig::default()
+            },
+            std_scale: 3.0,
+            max_trials: 40_000,
+            ..base
+        }
+    }
+
+    /// The active algorithm's learning rate (ARS: its step size).
+    pub fn lr(&self) -> f64 {
+        match self.algo {
+            Algo::Vpg => self.vpg.lr,
+            Algo::Ppo => self.ppo.lr,
+            Algo::Ars => self.ars.step,
+        }
+    }
+
+    /// The active algorithm's discount factor (ARS: 1, it does not discount).
+    pub fn gamma(&self) -> f64 {
+        match self.algo {
+            Algo::Vpg => self.vpg.gamma,
+            Algo::Ppo => self.ppo.gamma,
+            // ARS maximises the undiscounted return.
+            Algo::Ars => 1.0,
+        }
+    }
+
+    /// `self` with the active algorithm's learning rate and discount factor set (a cell of
+    /// `sip sweep`).
+    pub fn with_lr_gamma(&self, lr: f64, gamma: f64) -> Self {
+        let mut c = self.clone();
+        match c.algo {
+            Algo::Vpg => {
+                c.vpg.lr = lr;
+                c.vpg.gamma = gamma;
+            }
+            Algo::Ppo => {
+                c.ppo.lr = lr;
+                c.ppo.gamma = gamma;
+            }
+            Algo::Ars => c.ars.step = lr,
+        }
+        c
     }
 
     /// The policy's scaling settings.
@@ -177,11 +596,14 @@ impl TrainConfig {
         }
     }
 
-    /// The training environment: the paper's plant with this reset box and integrator, episodes
-    /// truncated at `success_steps`.
-    pub fn env_config(&self) -> EnvConfig {
+    /// The nominal environment: the plant of `[params]` at `dt` with this reset box and
+    /// integrator, episodes truncated at `success_steps`, none of the imperfections (the
+    /// post-training tests and `sip eval` start from it).
+    pub fn nominal_env(&self) -> EnvConfig {
         EnvConfig {
+            params: self.params,
             integrator: self.integrator,
+            dt: self.dt,
             max_steps: self.success_steps,
             reset_low: self.reset_low,
             reset_high: self.reset_high,
@@ -189,33 +611,97 @@ impl TrainConfig {
         }
     }
 
+    /// The training environment: [`TrainConfig::nominal_env`] with the rig's imperfections of
+    /// `[randomize]`, `[sensing]`, `[actuation]` and `[taps]` (what the gate validates under too).
+    pub fn env_config(&self) -> EnvConfig {
+        EnvConfig {
+            action_delay: self.actuation.delay_steps,
+            sensor: self.sensing.sensor(),
+            disturbance: DisturbanceConfig {
+                random_taps: self.taps.random_taps(),
+                voltage_noise_std: self.actuation.voltage_noise_std,
+                ..DisturbanceConfig::default()
+            },
+            randomization: self.randomize.randomization(self.actuation.play_volts),
+            ..self.nominal_env()
+        }
+    }
+
+    /// The normalisers of the reward.
+    pub fn limits(&self) -> Limits {
+        let e = self.nominal_env();
+        Limits { x: e.x_limit, alpha: e.alpha_limit, volts: e.voltage_limit }
+    }
+
+    /// True when the plant is trained without any of the rig's imperfections.
+    pub fn is_nominal(&self) -> bool {
+        self.env_config().is_nominal()
+    }
+
     /// `self` with `overrides` laid over it: each key is a setting (its name in `config.toml`),
-    /// each value its new value. The one merge behind `train --config FILE` (TOML, converted to
-    /// JSON values) and `sip_py.train(**keywords)`. An unknown key or a value of the wrong type
-    /// is an error naming the key; the result is validated.
+    /// each value its new value; a table (e.g. `randomize`, `params`) merges key by key. The one
+    /// merge behind `train --config FILE` (TOML, converted to JSON values) and
+    /// `sip_py.train(**keywords)`. An unknown key or a value of the wrong type is an error naming
+    /// the key; the result is validated. The top-level VPG keys of files written before the
+    /// `[vpg]` table (`lr`, `gamma`, ...) and `failure_reward` still read.
     pub fn with_overrides(&self, overrides: &Map<String, Value>) -> Result<Self, Error> {
+        let mut over = overrides.clone();
+        for (old, table, key) in LEGACY_KEYS {
+            if let Some(v) = over.remove(old) {
+                let t = over.entry(table).or_insert_with(|| Value::Object(Map::new()));
+                if let Value::Object(t) = t {
+                    t.entry(key).or_insert(v);
+                }
+            }
+        }
         let mut merged = serde_json::to_value(self).map_err(|e| Error::config("(settings)", e.to_string()))?;
         let Some(base) = merged.as_object_mut() else {
             return Err(Error::config("(settings)", "internal: settings are not a table"));
         };
-        for (key, value) in overrides {
-            if !base.contains_key(key) {
-                let known: Vec<&str> = base.keys().map(String::as_str).collect();
-                return Err(Error::config(key.clone(), format!("unknown setting (known: {})", known.join(", "))));
-            }
-            let before = base.insert(key.clone(), value.clone());
-            // Check this key alone, so that a type error names it.
+        let mut todo = Vec::new();
+        leaves(&over, base, "", &mut todo);
+        let paths: Vec<String> = todo.iter().map(|(p, _)| p.clone()).collect();
+        // Setting by setting, so that a value of the wrong type is named by its path.
+        for (path, value) in todo {
+            set_path(base, &path, value)?;
             if let Err(e) = serde_json::from_value::<TrainConfig>(Value::Object(base.clone())) {
-                if let Some(v) = before {
-                    base.insert(key.clone(), v);
-                }
-                return Err(Error::config(key.clone(), e.to_string()));
+                return Err(Error::config(path, e.to_string()));
             }
         }
         let cfg: TrainConfig =
             serde_json::from_value(merged).map_err(|e| Error::config("(settings)", e.to_string()))?;
+        // An algorithm's own table may only change when that algorithm runs.
+        let changed =
+            [(Algo::Vpg, cfg.vpg != self.vpg), (Algo::Ppo, cfg.ppo != self.ppo), (Algo::Ars, cfg.ars != self.ars)];
+        if let Some((other, _)) = changed.iter().find(|(a, c)| *c && *a != cfg.algo) {
+            let table = other.name();
+            let field = paths.iter().find(|p| p.starts_with(&format!("{table}."))).cloned().unwrap_or(table.into());
+            return Err(Error::config(
+                field,
+                format!("belongs to algo {table}, but this run's algo is {}", cfg.algo.name()),
+            ));
+        }
         cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// The path of the active algorithm's learning rate (`vpg.lr`, `ppo.lr`; ARS: `ars.step`).
+    pub fn lr_path(&self) -> &'static str {
+        match self.algo {
+            Algo::Vpg => "vpg.lr",
+            Algo::Ppo => "ppo.lr",
+            Algo::Ars => "ars.step",
+        }
+    }
+
+    /// The path of the active algorithm's discount factor (`None` for ARS, which does not
+    /// discount).
+    pub fn gamma_path(&self) -> Option<&'static str> {
+        match self.algo {
+            Algo::Vpg => Some("vpg.gamma"),
+            Algo::Ppo => Some("ppo.gamma"),
+            Algo::Ars => None,
+        }
     }
 
     /// Check every field; the error names the first bad one (by its config-file name).
@@ -228,20 +714,24 @@ impl TrainConfig {
         if self.success_steps == 0 {
             return bad("success_steps", "must be >= 1");
         }
-        if !finite_pos(self.lr) {
-            return bad("lr", "must be a finite number > 0");
+        let v = &self.vpg;
+        if !finite_pos(v.lr) {
+            return bad("vpg.lr", "must be a finite number > 0");
         }
-        if !(self.gamma.is_finite() && self.gamma > 0.0 && self.gamma <= 1.0) {
-            return bad("gamma", "must be in (0, 1]");
+        if !(v.gamma.is_finite() && v.gamma > 0.0 && v.gamma <= 1.0) {
+            return bad("vpg.gamma", "must be in (0, 1]");
         }
-        if !(self.entropy_coef.is_finite() && self.entropy_coef >= 0.0) {
-            return bad("entropy_coef", "must be a finite number >= 0");
+        if !(v.entropy_coef.is_finite() && v.entropy_coef >= 0.0) {
+            return bad("vpg.entropy_coef", "must be a finite number >= 0");
         }
-        if !finite_pos(self.norm_eps) {
-            return bad("norm_eps", "must be a finite number > 0");
+        if !finite_pos(v.norm_eps) {
+            return bad("vpg.norm_eps", "must be a finite number > 0");
         }
-        if !self.failure_reward.is_finite() {
-            return bad("failure_reward", "must be finite");
+        if !(1..=1024).contains(&v.batch_episodes) {
+            return bad("vpg.batch_episodes", "must be in 1..=1024");
+        }
+        if !finite_pos(v.polish_lr) {
+            return bad("vpg.polish_lr", "must be a finite number > 0");
         }
         if !sip_policy::file::RUNTIME_HIDDEN_SIZES.contains(&self.hidden) {
             return bad("hidden", &format!("must be one of {:?}", sip_policy::file::RUNTIME_HIDDEN_SIZES));
@@ -258,9 +748,6 @@ impl TrainConfig {
         if !(self.std_floor.is_finite() && self.std_floor >= 0.0) {
             return bad("std_floor", "must be a finite number >= 0");
         }
-        if !finite_pos(self.polish_lr) {
-            return bad("polish_lr", "must be a finite number > 0");
-        }
         if self.eval_episodes == 0 {
             return bad("eval_episodes", "must be >= 1");
         }
@@ -270,11 +757,46 @@ impl TrainConfig {
         if !self.tap_alpha_dot.is_finite() {
             return bad("tap_alpha_dot", "must be finite");
         }
-        self.env_config().validate().map_err(|e| {
-            Error::config(
-                "reset_low/reset_high",
-                format!("{e} (the initial state must lie inside |x| < 0.4 m, |alpha| < 12 deg)"),
-            )
+        self.ppo.validate()?;
+        self.ars.validate()?;
+        self.randomize.validate()?;
+        self.reward.validate()?;
+        self.gate.validate()?;
+        let [lo, hi] = self.actuation.play_volts;
+        if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi && hi <= 10.0) {
+            return bad("actuation.play_volts", "must be [lo, hi] with 0 <= lo <= hi <= 10 V");
+        }
+        let n = self.sensing.noise;
+        if !n.iter().all(|v| v.is_finite() && *v >= 0.0) {
+            return bad("sensing.noise", "must be finite and >= 0");
+        }
+        let wc = self.sensing.velocity_filter_rad_s;
+        if !(wc.is_finite() && wc >= 0.0) {
+            return bad("sensing.velocity_filter_rad_s", "must be finite and >= 0 (0: true velocities)");
+        }
+        let t = self.taps;
+        if !(t.rate_hz.is_finite() && t.rate_hz >= 0.0 && t.max_alpha_dot.is_finite() && t.max_alpha_dot >= 0.0) {
+            return bad("taps", "rate_hz and max_alpha_dot must be finite and >= 0");
+        }
+        // The plant itself: parameters, dt, the reset box inside the failure limits, delay,
+        // sensing, taps; the environment names the field in its own terms.
+        self.env_config().validate().map_err(|e| match e {
+            sip_dynamics::Error::InvalidParameter { field } => Error::config(format!("params.{field}"), e.to_string()),
+            sip_dynamics::Error::InvalidConfig { field, problem } => {
+                let name = match field {
+                    "action_delay" => "actuation.delay_steps",
+                    "sensor.velocity.cutoff_rad_s" => "sensing.velocity_filter_rad_s",
+                    "sensor.noise_std" => "sensing.noise",
+                    "disturbance.voltage_noise_std" => "actuation.voltage_noise_std",
+                    f if f.starts_with("disturbance.random_taps") => "taps",
+                    "randomization.play_volts" => "actuation.play_volts",
+                    f if f.starts_with("randomization") => "randomize",
+                    "reset_low/reset_high" => "reset_low/reset_high",
+                    other => other,
+                };
+                Error::config(name, problem)
+            }
+            other => Error::config("(plant)", other.to_string()),
         })
     }
 }

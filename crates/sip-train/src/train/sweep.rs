@@ -8,7 +8,7 @@
 
 use crate::Error;
 use crate::train::config::TrainConfig;
-use crate::train::vpg::train;
+use crate::train::run::train;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -134,11 +134,12 @@ impl SweepConfig {
         if self.runs() > MAX_RUNS {
             return Err(Error::config("seeds", format!("the grid has {} runs; at most {MAX_RUNS}", self.runs())));
         }
+        let (lr0, gamma0) = (self.base.lr(), self.base.gamma());
         for &lr in &self.lrs {
-            TrainConfig { lr, ..self.base.clone() }.validate().map_err(|e| rename(e, "lrs"))?;
+            self.base.with_lr_gamma(lr, gamma0).validate().map_err(|e| rename(e, "lrs"))?;
         }
         for &gamma in &self.gammas {
-            TrainConfig { gamma, ..self.base.clone() }.validate().map_err(|e| rename(e, "gammas"))?;
+            self.base.with_lr_gamma(lr0, gamma).validate().map_err(|e| rename(e, "gammas"))?;
         }
         self.base.validate()
     }
@@ -149,7 +150,7 @@ impl SweepConfig {
         let per_lr = self.gammas.len() as u64 * seeds;
         let lr = self.lrs[(i / per_lr) as usize];
         let gamma = self.gammas[((i % per_lr) / seeds) as usize];
-        TrainConfig { lr, gamma, seed: self.base.seed.wrapping_add(i % seeds), ..self.base.clone() }
+        TrainConfig { seed: self.base.seed.wrapping_add(i % seeds), ..self.base.with_lr_gamma(lr, gamma) }
     }
 }
 
@@ -185,8 +186,8 @@ pub fn run_sweep(
                 return Ok(None);
             }
             let r = RunResult {
-                lr: c.lr,
-                gamma: c.gamma,
+                lr: c.lr(),
+                gamma: c.gamma(),
                 seed: c.seed,
                 outcome: out.stop.name(),
                 success: out.success,
@@ -270,8 +271,13 @@ pub fn markdown(cfg: &SweepConfig, results: &SweepResults, cells: &[CellStats], 
     let b = &cfg.base;
     let _ = writeln!(
         s,
-        "# Sweep: lr x gamma x {} seeds (trial cap {}, mean/std scale {}/{} V, restart_after {})\n",
-        cfg.seeds, b.max_trials, b.mean_scale, b.std_scale, b.restart_after
+        "# Sweep: lr x gamma x {} seeds ({}, trial cap {}, mean/std scale {}/{} V, restart_after {})\n",
+        cfg.seeds,
+        b.algo.name(),
+        b.max_trials,
+        b.mean_scale,
+        b.std_scale,
+        b.vpg.restart_after
     );
     if results.interrupted {
         let _ = writeln!(
