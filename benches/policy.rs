@@ -1,9 +1,11 @@
-//! Policy costs: `mean_action` latency (target at most 100 ns, issue 3) and forward + backward
-//! over a 500-step episode (reported per step).
+//! Policy costs: `mean_action` latency (target at most 100 ns, issue 3), forward + backward
+//! over a 500-step episode (reported per step), and PPO's two minibatch gradients (the clipped
+//! surrogate of the policy and the value network's squared error, 512 samples).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::SeedableRng;
 use sip_policy::train::{TrainPolicy, Workspace};
+use sip_policy::value::{ValueNet, ValueWorkspace};
 use sip_policy::{InitScheme, Policy, Scaling};
 use std::hint::black_box;
 
@@ -34,6 +36,23 @@ fn policy(c: &mut Criterion) {
     g.throughput(Throughput::Elements(500));
     g.bench_function("forward_backward_500_steps", |b| {
         b.iter(|| t.loss_and_grad(black_box(&obs), &actions, &weights, 0.0, &mut grad, &mut ws).unwrap().loss)
+    });
+    let n = 512;
+    let obs: Vec<[f64; 4]> = obs.iter().cycle().take(n).copied().collect();
+    let actions: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).sin()).collect();
+    let logp_old: Vec<f64> = (0..n).map(|i| -1.0 - 0.1 * (i as f64 * 0.7).cos()).collect();
+    let adv: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).sin()).collect();
+    g.throughput(Throughput::Elements(n as u64));
+    g.bench_function("ppo_surrogate_grad_512", |b| {
+        b.iter(|| {
+            t.ppo_loss_and_grad(black_box(&obs), &actions, &logp_old, &adv, 0.2, 0.0, &mut grad, &mut ws).unwrap()
+        })
+    });
+    let v = ValueNet::init(64, InitScheme::Pytorch, &mut rng);
+    let mut vgrad = vec![0.0; v.num_params()];
+    let mut vws = ValueWorkspace::default();
+    g.bench_function("value_grad_512", |b| {
+        b.iter(|| v.loss_and_grad(black_box(&obs), &adv, &mut vgrad, &mut vws).unwrap())
     });
     g.finish();
 }

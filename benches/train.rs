@@ -1,21 +1,46 @@
-//! Training throughput on one thread, everything included (sampling, plant, forward, backward,
-//! Adam): target at least 1M env-steps/s (issue 4). Each iteration is a whole training run of the
-//! default configuration (seed 0, to success); throughput counts its environment steps.
+//! Training throughput, everything included (sampling, plant, forward, backward, Adam, the
+//! gate's validation episodes). Each iteration is a whole training run to success; throughput
+//! counts its environment steps.
+//!
+//! - `vpg`: the paper's task (`--preset nominal`), one thread: target at least 1M env-steps/s
+//!   (issue 4).
+//! - `ppo`: PPO (rollout + GAE + minibatch epochs) on the paper's task, 1 and 2 threads: the
+//!   issue-15 target is 5M env-steps/s on one core.
+//! - `ars`: the robust default (ARS on the network, every imperfection, the gate), 1 and 2
+//!   threads.
+//!
+//! Results do not depend on the thread count (tested), so the scaling rows time the same work.
 
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use sip_train::{TrainConfig, train};
+use criterion::{BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main, measurement::WallTime};
+use sip_train::{Algo, Preset, TrainConfig, train};
 use std::sync::atomic::AtomicBool;
 
+fn run(cfg: &TrainConfig) -> u64 {
+    let out = train(cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert!(out.success, "the benchmarked run must succeed");
+    out.steps + out.gate.steps
+}
+
+fn bench(g: &mut BenchmarkGroup<'_, WallTime>, name: &str, cfg: &TrainConfig, threads: usize) {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let steps = pool.install(|| run(cfg));
+    g.throughput(Throughput::Elements(steps));
+    g.bench_function(format!("{name}_{threads}_threads_{steps}_steps"), |b| b.iter(|| pool.install(|| run(cfg))));
+}
+
 fn training(c: &mut Criterion) {
+    let nominal = TrainConfig::preset(Preset::Nominal);
     let mut g = c.benchmark_group("train");
     g.sample_size(20);
     for seed in [0u64, 5] {
-        let cfg = TrainConfig { seed, ..Default::default() };
-        let steps = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap().steps;
-        g.throughput(Throughput::Elements(steps));
-        g.bench_function(format!("default_seed_{seed}_{steps}_steps"), |b| {
-            b.iter(|| train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap().trials)
-        });
+        bench(&mut g, &format!("vpg_nominal_seed_{seed}"), &TrainConfig { seed, ..nominal.clone() }, 1);
+    }
+    g.sample_size(10);
+    for threads in [1, 2] {
+        bench(&mut g, "ppo_nominal_seed_0", &TrainConfig { algo: Algo::Ppo, ..nominal.clone() }, threads);
+    }
+    for threads in [1, 2] {
+        bench(&mut g, "ars_default_seed_0", &TrainConfig::default(), threads);
     }
     g.finish();
 }

@@ -340,7 +340,7 @@ pub struct SimulateArgs {
 /// The training settings as flags (override `--config`, which overrides `--preset`). Shared by
 /// `sip train`, the `train` binary and `sip sweep`. Each flag sets the `config.toml` setting
 /// named in its help.
-#[derive(Debug, Args, Default)]
+#[derive(Debug, Clone, Args, Default)]
 pub struct TrainArgs {
     /// Starting point: `default` (the robust recipe), `nominal` (the previous default: the
     /// nominal plant, the one-trial criterion) or `paper` (the paper's literal reading).
@@ -555,12 +555,19 @@ pub struct TrainCommand {
 /// `sip sweep`.
 #[derive(Debug, Args)]
 pub struct SweepArgs {
-    /// Learning rates, comma-separated (instead of `--lr`).
-    #[arg(long, default_value = "0.001,0.003,0.01,0.03")]
-    pub lrs: String,
-    /// Discount factors, comma-separated (instead of `--gamma`).
-    #[arg(long, default_value = "0.9,0.95,0.99,0.995")]
-    pub gammas: String,
+    /// Algorithms, comma-separated, each with its own grid (default: `--algo`'s, from the
+    /// preset when not given).
+    #[arg(long, value_parser = algos(), value_delimiter = ',')]
+    pub algos: Vec<Algo>,
+    /// Learning rates (ARS: step sizes), comma-separated, for every algorithm; `paper` is
+    /// 0.001,0.003,0.01,0.03; `own` is each algorithm's setting. Default: `paper` for a sweep of
+    /// VPG alone, `own` otherwise.
+    #[arg(long)]
+    pub lrs: Option<String>,
+    /// Discount factors, comma-separated, for every algorithm that discounts (not ARS); `paper`
+    /// is 0.9,0.95,0.99,0.995; `own` is each algorithm's setting. Default as for `--lrs`.
+    #[arg(long)]
+    pub gammas: Option<String>,
     /// Seeds per cell (seed, seed+1, ...).
     #[arg(long, default_value_t = 20)]
     pub seeds: u32,
@@ -573,8 +580,9 @@ pub struct SweepArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
-    /// Every other training setting (`--lr`, `--gamma` and the post-training test flags do not
-    /// apply to a sweep).
+    /// Every other training setting; the preset defaults to `nominal` (the paper's task and
+    /// criterion) here. `--lr`, `--gamma` and the post-training test flags do not apply to a
+    /// sweep.
     #[command(flatten)]
     pub train: TrainArgs,
 }

@@ -10,9 +10,9 @@ use sip_train::evaluate::scenario::Settle;
 use sip_train::evaluate::{ScenarioReport, ScenarioSpec, Start, TracePoint, policy_controller, run_spec};
 use sip_train::output::{RunDir, read_text};
 use sip_train::report::{learning_curve_svg, rollout_svg, training_csv};
-use sip_train::train::sweep::{SweepConfig, markdown, run_sweep, summarise};
+use sip_train::train::sweep::{PAPER_GAMMAS, PAPER_LRS, SweepConfig, markdown, run_sweep, summarise};
 use sip_train::train::vpg::derive_seed;
-use sip_train::{StopCause, TrainConfig};
+use sip_train::{Algo, StopCause, TrainConfig};
 use std::io::Write;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -366,16 +366,36 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
     if args.threads.is_some_and(|n| !(1..=1024).contains(&n)) {
         return Err(usage("--threads: must be in 1..=1024 (leave it out for all cores)"));
     }
-    let base = resolve(&args.train)?;
+    if t.algo.is_some() && !args.algos.is_empty() {
+        return Err(usage("--algo: a sweep takes its algorithms from --algos (give one or the other)"));
+    }
+    // A sweep studies the paper's task unless told otherwise.
+    let preset = Some(t.preset.unwrap_or(sip_train::Preset::Nominal));
+    let base = resolve(&TrainArgs { preset, ..args.train.clone() })?;
+    let algos = if args.algos.is_empty() { vec![base.algo] } else { args.algos.clone() };
+    let paper_default = algos == [Algo::Vpg];
+    let axis = |flag: &str, given: &Option<String>, paper: &[f64]| -> CmdResult<Option<Vec<f64>>> {
+        match given.as_deref().map(str::trim) {
+            None if paper_default => Ok(Some(paper.to_vec())),
+            None | Some("own") => Ok(None),
+            Some("paper") => Ok(Some(paper.to_vec())),
+            Some(list) => parse_list(flag, list).map(Some),
+        }
+    };
     let cfg = SweepConfig {
-        lrs: parse_list("--lrs", &args.lrs)?,
-        gammas: parse_list("--gammas", &args.gammas)?,
+        lrs: axis("--lrs", &args.lrs, &PAPER_LRS)?,
+        gammas: axis("--gammas", &args.gammas, &PAPER_GAMMAS)?,
+        algos,
         seeds: args.seeds,
         base,
     };
+    if cfg.gammas.is_some() && args.gammas.is_some() && cfg.algos == [Algo::Ars] {
+        return Err(usage("--gammas: ARS does not discount"));
+    }
     cfg.validate().map_err(|e| match e {
         sip_train::Error::Config { field, problem } => {
             let flag = match field.as_str() {
+                "algos" => "--algos".to_string(),
                 "lrs" => "--lrs".to_string(),
                 "gammas" => "--gammas".to_string(),
                 "seeds" => "--seeds".to_string(),
@@ -392,9 +412,9 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads.unwrap_or(0)).build().map_err(runtime)?;
     let results = pool.install(|| run_sweep(&cfg, &stop, &|_| bar.inc(1)))?;
     bar.finish_and_clear();
-    let (cells, overall) = summarise(&cfg, &results.runs);
+    let (cells, algos) = summarise(&cfg, &results.runs);
     run_dir.write("sweep.csv", &sip_train::train::sweep::csv(&results.runs)?)?;
-    let md = markdown(&cfg, &results, &cells, &overall);
+    let md = markdown(&cfg, &results, &cells, &algos);
     run_dir.write("sweep.md", md.as_bytes())?;
     let dir = run_dir.target().to_path_buf();
     run_dir.commit()?;

@@ -216,3 +216,35 @@ fn ctrl_c_writes_the_best_policy_and_an_incomplete_summary() {
     let csv = std::fs::read_to_string(dir.path().join("training.csv")).unwrap();
     assert_eq!(csv.lines().count() as u64, summary["trials"].as_u64().unwrap() + 1);
 }
+
+#[test]
+fn sweep_over_algorithms_reports_each_and_bad_lists_name_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let o = out.to_str().unwrap();
+    let r = sip(&["sweep", "--quiet", "--algos", "vpg,ars", "--seeds", "3", "--threads", "2", "--out", o], "");
+    assert!(r.status.success(), "{}", text(&r.stderr));
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert!(rows[0].starts_with("algo,lr,gamma,seed,outcome,success,trials,steps"), "{csv}");
+    // Two algorithms, each at its own settings (not the paper's VPG grid): 3 + 3 rows.
+    assert_eq!(rows.len(), 7, "{csv}");
+    assert!(rows[1..4].iter().all(|r| r.starts_with("vpg,0.01,0.95,")), "{csv}");
+    assert!(rows[4..].iter().all(|r| r.starts_with("ars,0.1,,")), "{csv}");
+    let md = std::fs::read_to_string(out.join("sweep.md")).unwrap();
+    assert!(md.contains("| figure | the paper | vpg | ars |"), "{md}");
+    assert!(md.contains("p90/median"), "{md}");
+    for (args, needle) in [
+        (vec!["sweep", "--algos", "vpg,sgd"], "invalid value 'sgd'"),
+        (vec!["sweep", "--algos", "ars,ars"], "--algos"),
+        (vec!["sweep", "--algo", "ppo", "--algos", "vpg"], "--algo"),
+        (vec!["sweep", "--algos", "ars", "--gammas", "0.9"], "does not discount"),
+        (vec!["sweep", "--algos", "ppo", "--lrs", "fast"], "--lrs"),
+        (vec!["sweep", "--algos", "ppo", "--set", "ppo.gae_lambda=2"], "gae_lambda"),
+    ] {
+        let r = sip(&args, "");
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {}", text(&r.stderr));
+        assert!(text(&r.stderr).contains(needle), "{args:?}: {}", text(&r.stderr));
+        assert!(r.stdout.is_empty(), "{args:?}");
+    }
+}

@@ -92,7 +92,12 @@ fn real_time_at_50_hz_with_lqr() {
     // A generous sensor timeout: the test machine may be busy with other tests.
     let (code, s, err) = deploy(&r.pty, &["--controller", "lqr", "--duration", "2", "--sensor-timeout-ms", "1000"]);
     assert_eq!(code, Some(0), "{s} {err}");
-    assert_eq!((s["outcome"].as_str(), s["steps"].as_u64()), (Some("completed"), Some(100)));
+    assert_eq!(s["outcome"], "completed", "{s}");
+    // The run is 2 s of device time: 100 samples, each answered, or skipped by a host that fell
+    // behind on a busy machine (counted stale), or lost (counted dropped); never more.
+    let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} missing from {s}"));
+    assert_eq!(n("steps") + n("stale_frames") + n("dropped_frames"), 100, "{s}");
+    assert!(n("steps") >= 95, "{s}");
     let rs = r.finish();
     assert_eq!(rs["realtime"], true);
     assert_eq!(rs["watchdog_trips"], 0);

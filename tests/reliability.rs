@@ -191,7 +191,7 @@ fn a_sweep_keeps_finished_runs_on_a_signal_and_a_diverging_run_is_a_row() {
     let csv = std::fs::read_to_string(out_dir.join("sweep.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().skip(1).collect();
     assert!(!rows.is_empty() && rows.len() < 4, "{csv}");
-    assert!(rows.iter().all(|r| r.starts_with("0.01,") && r.contains(",success,")), "{csv}");
+    assert!(rows.iter().all(|r| r.starts_with("vpg,0.01,") && r.contains(",success,")), "{csv}");
 }
 
 /// Issue 13.6: unbounded reads and buffers.

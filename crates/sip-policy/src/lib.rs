@@ -28,6 +28,8 @@ pub mod file;
 mod infer;
 mod init;
 #[cfg(feature = "train")]
+mod kernel;
+#[cfg(feature = "train")]
 pub mod train;
 #[cfg(feature = "train")]
 pub mod value;

@@ -14,6 +14,7 @@
 //! bonus enters with a minus sign here: a positive `eps` raises exploration.
 
 use crate::init::InitScheme;
+use crate::kernel::{Layer, backward2, forward2};
 use crate::{Error, Policy, Scaling, softplus_f64};
 use rand::Rng;
 
@@ -42,9 +43,33 @@ pub struct TrainPolicy {
 #[derive(Debug, Clone, Default)]
 pub struct Workspace {
     s: Vec<[f64; 4]>,
-    z1: Vec<f64>,
     out: Vec<[f64; 2]>,
     d_out: Vec<[f64; 2]>,
+}
+
+/// The head's terms at one step ([`TrainPolicy::head_terms`]).
+struct Head {
+    logp: f64,
+    entropy: f64,
+    mu: f64,
+    sigma: f64,
+    zsc: f64,
+    inv_s: f64,
+    sig: f64,
+    ms: f64,
+    ss: f64,
+}
+
+impl Head {
+    /// `dL/dO` for the loss `-w log pi - eps H`:
+    /// `dlogp/dmu = diff / sigma^2`, `dlogp/dsigma = diff^2 / sigma^3 - 1 / sigma`,
+    /// `dH/dsigma = 1 / sigma`.
+    #[inline]
+    fn grad(&self, w: f64, eps: f64) -> [f64; 2] {
+        let dmu = -w * self.zsc * self.inv_s;
+        let dsigma = -w * (self.zsc * self.zsc - 1.0) * self.inv_s - eps * self.inv_s;
+        [dmu * self.ms, dsigma * self.ss * self.sig]
+    }
 }
 
 /// Summary of one PPO loss evaluation.
@@ -190,24 +215,14 @@ impl TrainPolicy {
         let b2 = self.b2();
         ws.s.clear();
         ws.s.extend(obs.iter().map(|o| self.scale_obs(o)));
-        ws.z1.clear();
-        ws.z1.resize(t_len * h, 0.0);
         ws.out.clear();
         ws.out.resize(t_len, [0.0; 2]);
         ws.d_out.clear();
         ws.d_out.resize(t_len, [0.0; 2]);
-        for t in 0..t_len {
-            let s = ws.s[t];
-            let z = &mut ws.z1[t * h..(t + 1) * h];
-            let (mut o0, mut o1) = (0.0, 0.0);
-            for j in 0..h {
-                let zj = self.pre_activation(j, &s);
-                z[j] = zj;
-                let a = if zj > 0.0 { zj } else { 0.0 };
-                o0 += w2[j] * a;
-                o1 += w2[h + j] * a;
-            }
-            ws.out[t] = [o0 + b2[0], o1 + b2[1]];
+        let layer = Layer { w1: self.w1(), b1: self.b1() };
+        forward2(layer, &ws.s, [&w2[..h], &w2[h..]], &mut ws.out);
+        for o in &mut ws.out {
+            *o = [o[0] + b2[0], o[1] + b2[1]];
         }
     }
 
@@ -216,51 +231,52 @@ impl TrainPolicy {
     /// Returns the step's `(logp, entropy, mu, sigma)` too.
     #[inline]
     fn head_grad(&self, o: [f64; 2], action: f64, w: f64, eps: f64) -> ([f64; 2], [f64; 4]) {
-        let (ms, ss) = (self.scaling.mean_scale, self.scaling.std_scale);
+        let h = self.head_terms(o, action);
+        (h.grad(w, eps), [h.logp, h.entropy, h.mu, h.sigma])
+    }
+
+    /// Everything of the head at one step that does not depend on the step's weight.
+    #[inline]
+    fn head_terms(&self, o: [f64; 2], action: f64) -> Head {
         let (mu, sigma) = self.head(o);
         let diff = action - mu;
         let inv_s = 1.0 / sigma;
         let zsc = diff * inv_s;
         let ln_s = libm::log(sigma);
-        let logp = -0.5 * zsc * zsc - ln_s - HALF_LN_2PI;
-        let entropy = ln_s + HALF_LN_2PI + 0.5;
-        // dlogp/dmu = diff / sigma^2; dlogp/dsigma = diff^2 / sigma^3 - 1 / sigma; dH/dsigma = 1/sigma.
-        let dmu = -w * zsc * inv_s;
-        let dsigma = -w * (zsc * zsc - 1.0) * inv_s - eps * inv_s;
-        let sig = 1.0 / (1.0 + libm::exp(-o[1])); // d softplus / dz
-        ([dmu * ms, dsigma * ss * sig], [logp, entropy, mu, sigma])
+        Head {
+            logp: -0.5 * zsc * zsc - ln_s - HALF_LN_2PI,
+            entropy: ln_s + HALF_LN_2PI + 0.5,
+            mu,
+            sigma,
+            zsc,
+            inv_s,
+            // d softplus / dz
+            sig: 1.0 / (1.0 + libm::exp(-o[1])),
+            ms: self.scaling.mean_scale,
+            ss: self.scaling.std_scale,
+        }
     }
 
     /// Backward pass from `ws.d_out` (`dL/dO` per step) into `grad` (layout of `theta`).
-    fn backward(&self, ws: &Workspace, grad: &mut [f64]) {
-        let t_len = ws.s.len();
+    fn backward(&self, ws: &mut Workspace, grad: &mut [f64]) {
         let h = self.hidden;
         let w2 = self.w2();
-        grad.iter_mut().for_each(|g| *g = 0.0);
         let (gw1, rest) = grad.split_at_mut(4 * h);
         let (gb1, rest) = rest.split_at_mut(h);
         let (gw2, gb2) = rest.split_at_mut(2 * h);
-        for t in 0..t_len {
-            let d = ws.d_out[t];
-            let s = ws.s[t];
-            gb2[0] += d[0];
-            gb2[1] += d[1];
-            let z = &ws.z1[t * h..(t + 1) * h];
-            for j in 0..h {
-                let zj = z[j];
-                let a = if zj > 0.0 { zj } else { 0.0 };
-                gw2[j] += d[0] * a;
-                gw2[h + j] += d[1] * a;
-                // dZ1 = (dO W2) .* relu'(Z1); relu'(0) taken as 0.
-                let dz = if zj > 0.0 { d[0] * w2[j] + d[1] * w2[h + j] } else { 0.0 };
-                gb1[j] += dz;
-                let g = &mut gw1[4 * j..4 * j + 4];
-                g[0] += dz * s[0];
-                g[1] += dz * s[1];
-                g[2] += dz * s[2];
-                g[3] += dz * s[3];
-            }
-        }
+        let (gw2a, gw2b) = gw2.split_at_mut(h);
+        let mut b2 = [0.0; 2];
+        backward2(
+            Layer { w1: self.w1(), b1: self.b1() },
+            &ws.s,
+            &ws.d_out,
+            [&w2[..h], &w2[h..]],
+            gw1,
+            gb1,
+            [gw2a, gw2b],
+            &mut b2,
+        );
+        gb2[..2].copy_from_slice(&b2);
     }
 
     /// The loss `L` of the module docs for one episode and its gradient with respect to every
@@ -345,15 +361,14 @@ impl TrainPolicy {
         let eps = entropy_coef * inv_n;
         let mut stats = PpoStats::default();
         for t in 0..n {
-            // Weight 0 first: the logp and entropy of the current policy.
-            let (_, [logp, ..]) = self.head_grad(ws.out[t], actions[t], 0.0, 0.0);
+            let head = self.head_terms(ws.out[t], actions[t]);
+            let (logp, entropy) = (head.logp, head.entropy);
             let ratio = libm::exp(logp - logp_old[t]);
             let a = advantages[t];
             let clipped = ratio.clamp(1.0 - clip, 1.0 + clip);
             let active = ratio * a <= clipped * a;
             let w = if active { a * ratio * inv_n } else { 0.0 };
-            let (d, [_, entropy, ..]) = self.head_grad(ws.out[t], actions[t], w, eps);
-            ws.d_out[t] = d;
+            ws.d_out[t] = head.grad(w, eps);
             stats.loss -= (ratio * a).min(clipped * a) * inv_n + eps * entropy;
             stats.entropy += entropy * inv_n;
             stats.approx_kl += (logp_old[t] - logp) * inv_n;

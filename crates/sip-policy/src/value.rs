@@ -8,6 +8,7 @@
 
 use crate::Error;
 use crate::init::InitScheme;
+use crate::kernel::{Layer, backward1, forward1};
 use rand::Rng;
 
 /// The value network.
@@ -21,7 +22,7 @@ pub struct ValueNet {
 /// Reusable buffers of [`ValueNet::loss_and_grad`].
 #[derive(Debug, Clone, Default)]
 pub struct ValueWorkspace {
-    a: Vec<f64>,
+    d: Vec<[f64; 1]>,
 }
 
 impl ValueNet {
@@ -77,6 +78,18 @@ impl ValueNet {
         v
     }
 
+    /// `V(s)` of a batch, into `out` (resized to `obs.len()`): the same bits as
+    /// [`ValueNet::value`] of each, many samples side by side.
+    pub fn values(&self, obs: &[[f64; 4]], out: &mut Vec<f64>, ws: &mut ValueWorkspace) {
+        let h = self.hidden;
+        let t = &self.theta;
+        ws.d.clear();
+        ws.d.resize(obs.len(), [0.0]);
+        forward1(Layer { w1: &t[..4 * h], b1: &t[4 * h..5 * h] }, obs, &t[5 * h..6 * h], t[6 * h], &mut ws.d);
+        out.clear();
+        out.extend(ws.d.iter().map(|d| d[0]));
+    }
+
     /// `L = (1/N) sum_t 1/2 (V(s_t) - R_t)^2` and its gradient (into `grad`, layout of `theta`).
     pub fn loss_and_grad(
         &self,
@@ -90,38 +103,25 @@ impl ValueNet {
         if targets.len() != n || grad.len() != self.theta.len() {
             return Err(Error::HiddenSizeMismatch);
         }
-        grad.iter_mut().for_each(|g| *g = 0.0);
-        ws.a.resize(h, 0.0);
         let inv_n = 1.0 / n.max(1) as f64;
+        let t = &self.theta;
+        let layer = Layer { w1: &t[..4 * h], b1: &t[4 * h..5 * h] };
+        let w2 = &t[5 * h..6 * h];
+        ws.d.clear();
+        ws.d.resize(n, [0.0]);
         let mut loss = 0.0;
-        let w2 = &self.theta[5 * h..6 * h];
-        for (s, &r) in obs.iter().zip(targets) {
-            let mut v = self.theta[6 * h];
-            for (j, (slot, w)) in ws.a.iter_mut().zip(w2).enumerate() {
-                let a = self.unit(j, s);
-                *slot = a;
-                v += w * a;
-            }
-            let e = v - r;
+        forward1(layer, obs, w2, t[6 * h], &mut ws.d);
+        for (d, r) in ws.d.iter_mut().zip(targets) {
+            let e = d[0] - r;
             loss += 0.5 * e * e * inv_n;
-            let dv = e * inv_n;
-            let (gw1, rest) = grad.split_at_mut(4 * h);
-            let (gb1, rest) = rest.split_at_mut(h);
-            let (gw2, gb2) = rest.split_at_mut(h);
-            gb2[0] += dv;
-            for j in 0..h {
-                let a = ws.a[j];
-                gw2[j] += dv * a;
-                // relu'(z) = 1 where the unit is active (a > 0), 0 elsewhere.
-                let dz = if a > 0.0 { dv * w2[j] } else { 0.0 };
-                gb1[j] += dz;
-                let g = &mut gw1[4 * j..4 * j + 4];
-                g[0] += dz * s[0];
-                g[1] += dz * s[1];
-                g[2] += dz * s[2];
-                g[3] += dz * s[3];
-            }
+            *d = [e * inv_n];
         }
+        let (gw1, rest) = grad.split_at_mut(4 * h);
+        let (gb1, rest) = rest.split_at_mut(h);
+        let (gw2, gb2) = rest.split_at_mut(h);
+        let mut b2 = [0.0];
+        backward1(layer, obs, &ws.d, w2, gw1, gb1, gw2, &mut b2);
+        gb2[0] = b2[0];
         if !loss.is_finite() {
             return Err(Error::NonFiniteInput);
         }

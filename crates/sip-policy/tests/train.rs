@@ -315,3 +315,121 @@ fn ppo_and_value_gradients_match_finite_differences() {
     let (back, m, s) = sip_policy::value::ValueNet::from_json(&text).unwrap();
     assert_eq!((back, m, s), (v, [0.1, 0.2, 0.3, 0.4], [1.0, 2.0, 3.0, 4.0]));
 }
+
+/// The batched kernels (samples side by side in the forward pass, blocks of hidden units in the
+/// backward pass, compiled for the widest vector unit) keep the bits of the one-sample loops
+/// they replaced, for every batch and hidden size, tails included. The reference below is those
+/// loops, written out again.
+#[test]
+fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
+    use rand::Rng;
+    use sip_policy::train::Workspace;
+    use sip_policy::value::{ValueNet, ValueWorkspace};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(42);
+    for h in [1usize, 8, 16, 17, 40, 64] {
+        let p = TrainPolicy::init(h, InitScheme::Glorot, Scaling::output_volts(10.0), &mut rng);
+        let v = ValueNet::init(h, InitScheme::Glorot, &mut rng);
+        let mut v = v.clone();
+        v.theta.iter_mut().for_each(|t| *t += rng.random_range(-0.3..0.3)); // nonzero output layer
+        for n in [1usize, 7, 31, 32, 33, 65, 100] {
+            let obs: Vec<[f64; 4]> = (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-0.3..0.3))).collect();
+            let actions: Vec<f64> = (0..n).map(|_| rng.random_range(-5.0..5.0)).collect();
+            let weights: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            // Policy: the reference forward and backward of the VPG loss.
+            let (w1, b1, w2) = (&p.theta[..4 * h], &p.theta[4 * h..5 * h], &p.theta[5 * h..7 * h]);
+            let b2 = &p.theta[7 * h..];
+            let mut want = vec![0.0; p.num_params()];
+            let mut z1 = vec![0.0; n * h];
+            let mut outs = vec![[0.0; 2]; n];
+            let k = p.scaling.obs_scale;
+            let s: Vec<[f64; 4]> = obs.iter().map(|o| [o[0] * k[0], o[1] * k[1], o[2] * k[2], o[3] * k[3]]).collect();
+            for t in 0..n {
+                let (mut o0, mut o1) = (0.0, 0.0);
+                for j in 0..h {
+                    let w = &w1[4 * j..4 * j + 4];
+                    let z = b1[j] + w[0] * s[t][0] + w[1] * s[t][1] + w[2] * s[t][2] + w[3] * s[t][3];
+                    z1[t * h + j] = z;
+                    let a = if z > 0.0 { z } else { 0.0 };
+                    o0 += w2[j] * a;
+                    o1 += w2[h + j] * a;
+                }
+                outs[t] = [o0 + b2[0], o1 + b2[1]];
+            }
+            let d_out: Vec<[f64; 2]> = (0..n)
+                .map(|t| {
+                    // dL/dO for L = -w log pi (eps = 0), as the module docs derive it.
+                    let (ms, ss) = (p.scaling.mean_scale, p.scaling.std_scale);
+                    let o = outs[t];
+                    let mu = o[0] * ms;
+                    let sigma = sip_policy::softplus_f64(o[1]) * ss + p.scaling.std_floor;
+                    let inv_s = 1.0 / sigma;
+                    let zsc = (actions[t] - mu) * inv_s;
+                    let dmu = -weights[t] * zsc * inv_s;
+                    let dsigma = -weights[t] * (zsc * zsc - 1.0) * inv_s - 0.0 * inv_s;
+                    let sig = 1.0 / (1.0 + libm::exp(-o[1]));
+                    [dmu * ms, dsigma * ss * sig]
+                })
+                .collect();
+            {
+                let (gw1, rest) = want.split_at_mut(4 * h);
+                let (gb1, rest) = rest.split_at_mut(h);
+                let (gw2, gb2) = rest.split_at_mut(2 * h);
+                for t in 0..n {
+                    let d = d_out[t];
+                    gb2[0] += d[0];
+                    gb2[1] += d[1];
+                    for j in 0..h {
+                        let z = z1[t * h + j];
+                        let a = if z > 0.0 { z } else { 0.0 };
+                        gw2[j] += d[0] * a;
+                        gw2[h + j] += d[1] * a;
+                        let dz = if z > 0.0 { d[0] * w2[j] + d[1] * w2[h + j] } else { 0.0 };
+                        gb1[j] += dz;
+                        for i in 0..4 {
+                            gw1[4 * j + i] += dz * s[t][i];
+                        }
+                    }
+                }
+            }
+            let mut got = vec![0.0; p.num_params()];
+            p.loss_and_grad(&obs, &actions, &weights, 0.0, &mut got, &mut Workspace::default()).unwrap();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "policy, h {h}, n {n}");
+            // Value network: values and the squared-error gradient.
+            let mut vals = Vec::new();
+            v.values(&obs, &mut vals, &mut ValueWorkspace::default());
+            assert_eq!(bits(&vals), bits(&obs.iter().map(|o| v.value(o)).collect::<Vec<_>>()), "values, h {h}, n {n}");
+            let targets = &weights;
+            let (vw1, vb1, vw2) = (&v.theta[..4 * h], &v.theta[4 * h..5 * h], &v.theta[5 * h..6 * h]);
+            let mut want = vec![0.0; v.num_params()];
+            let mut want_loss = 0.0;
+            let inv_n = 1.0 / n as f64;
+            for (o, r) in obs.iter().zip(targets) {
+                let mut val = v.theta[6 * h];
+                let mut acts = vec![0.0; h];
+                for j in 0..h {
+                    let w = &vw1[4 * j..4 * j + 4];
+                    let z = vb1[j] + w[0] * o[0] + w[1] * o[1] + w[2] * o[2] + w[3] * o[3];
+                    acts[j] = if z > 0.0 { z } else { 0.0 };
+                    val += vw2[j] * acts[j];
+                }
+                let e = val - r;
+                want_loss += 0.5 * e * e * inv_n;
+                let dv = e * inv_n;
+                want[6 * h] += dv;
+                for j in 0..h {
+                    want[5 * h + j] += dv * acts[j];
+                    let dz = if acts[j] > 0.0 { dv * vw2[j] } else { 0.0 };
+                    want[4 * h + j] += dz;
+                    for i in 0..4 {
+                        want[4 * j + i] += dz * o[i];
+                    }
+                }
+            }
+            let mut got = vec![0.0; v.num_params()];
+            let loss = v.loss_and_grad(&obs, targets, &mut got, &mut ValueWorkspace::default()).unwrap();
+            assert_eq!(loss.to_bits(), want_loss.to_bits(), "value loss, h {h}, n {n}");
+            assert_eq!(bits(&got), bits(&want), "value gradient, h {h}, n {n}");
+        }
+    }
+}

@@ -132,3 +132,74 @@ fn folding_the_normalisation_is_exact_and_a_linear_policy_is_an_exact_network() 
         assert!((got - linear).abs() < 1e-4 * (1.0 + linear.abs()), "{got} vs {linear}");
     }
 }
+
+#[test]
+fn a_sweep_over_algorithms_gives_each_its_grid_and_the_same_bits_whatever_the_thread_count() {
+    use sip_train::train::sweep::{SweepConfig, run_sweep, summarise};
+    let base = TrainConfig { max_trials: 120, ..TrainConfig::preset(Preset::Nominal) };
+    let cfg = SweepConfig {
+        algos: vec![Algo::Vpg, Algo::Ppo, Algo::Ars],
+        lrs: None,
+        gammas: Some(vec![0.95, 0.99]),
+        seeds: 2,
+        base: base.clone(),
+    };
+    // VPG and PPO: one lr (their own) x two gammas; ARS: one step size, no gamma axis.
+    assert_eq!(cfg.runs(), (2 + 2 + 1) * 2);
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let mut r = pool.install(|| run_sweep(&cfg, &AtomicBool::new(false), &|_| {})).unwrap();
+        r.runs.iter_mut().for_each(|x| x.wall_seconds = 0.0);
+        r
+    };
+    let one = run(1);
+    assert_eq!(one, run(2));
+    let algos: Vec<&str> = one.runs.iter().map(|r| r.algo).collect();
+    assert_eq!(algos, ["vpg", "vpg", "vpg", "vpg", "ppo", "ppo", "ppo", "ppo", "ars", "ars"]);
+    assert_eq!((one.runs[0].lr, one.runs[0].gamma), (base.vpg.lr, Some(0.95)));
+    assert_eq!((one.runs[6].lr, one.runs[6].gamma), (base.ppo.lr, Some(0.99)));
+    assert_eq!((one.runs[9].lr, one.runs[9].gamma, one.runs[9].seed), (base.ars.step, None, base.seed + 1));
+    // Each row is the run `sip train` would make with the same settings.
+    let mut ars = TrainConfig { algo: Algo::Ars, seed: base.seed + 1, ..base.clone() };
+    ars.ars.step = base.ars.step;
+    let alone = train(&ars, &AtomicBool::new(false), &mut |_| {}).unwrap();
+    assert_eq!(
+        (alone.trials, alone.steps, alone.success),
+        (one.runs[9].trials, one.runs[9].steps, one.runs[9].success)
+    );
+    let (cells, stats) = summarise(&cfg, &one.runs);
+    assert_eq!(cells.len(), 5);
+    assert_eq!(stats.iter().map(|s| (s.algo, s.runs)).collect::<Vec<_>>(), [("vpg", 4), ("ppo", 4), ("ars", 2)]);
+    // Duplicate or missing algorithms name the setting.
+    for algos in [vec![], vec![Algo::Ars, Algo::Ars]] {
+        let bad = SweepConfig { algos, ..cfg.clone() };
+        assert!(matches!(bad.validate(), Err(sip_train::Error::Config { field, .. }) if field == "algos"));
+    }
+}
+
+#[test]
+fn sweep_spreads_are_median_nearest_rank_p90_and_worst_of_the_successful_runs() {
+    use sip_train::train::sweep::{RunResult, SweepConfig, summarise};
+    let cfg = SweepConfig { algos: vec![Algo::Ars], lrs: None, gammas: None, seeds: 11, ..SweepConfig::default() };
+    let row = |i: u32, success: bool| RunResult {
+        algo: "ars",
+        lr: cfg.base.ars.step,
+        gamma: None,
+        seed: i as u64,
+        outcome: if success { "success" } else { "trial_cap" },
+        success,
+        trials: 10 * i,
+        steps: 100 * i as u64,
+        restarts: 0,
+        wall_seconds: i as f64,
+    };
+    // Ten successes with 10..100 trials, and one failure at the cap that must not count.
+    let rows: Vec<RunResult> = (1..=10).map(|i| row(i, true)).chain([row(1000, false)]).collect();
+    let (cells, stats) = summarise(&cfg, &rows);
+    let a = &stats[0];
+    assert_eq!((a.trials.median, a.trials.p90, a.trials.worst), (55.0, 90.0, 100.0));
+    assert_eq!((a.steps.median, a.steps.p90), (550.0, 900.0));
+    assert!((a.steps.ratio() - 900.0 / 550.0).abs() < 1e-12);
+    assert!((a.overall.success_rate - 10.0 / 11.0).abs() < 1e-12);
+    assert_eq!((a.overall.best_trials, cells[0].runs), (10, 11));
+}

@@ -131,10 +131,11 @@ fn trial_cap_is_a_clean_failure_and_restarts_are_counted() {
 #[test]
 fn sweep_results_do_not_depend_on_the_thread_count() {
     let cfg = SweepConfig {
-        lrs: vec![0.01, 0.03],
-        gammas: vec![0.95, 0.99],
+        lrs: Some(vec![0.01, 0.03]),
+        gammas: Some(vec![0.95, 0.99]),
         seeds: 3,
         base: TrainConfig { max_trials: 400, ..nominal() },
+        ..SweepConfig::default()
     };
     let run = |threads| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
@@ -190,10 +191,11 @@ fn a_diverging_run_is_a_row_and_keeps_its_best_finite_policy() {
     assert!(out.policy.is_f32_finite());
     Weights::from_train(&out.policy).to_policy::<64>().unwrap();
     let sweep = SweepConfig {
-        lrs: vec![0.01, 1e300],
-        gammas: vec![0.95],
+        lrs: Some(vec![0.01, 1e300]),
+        gammas: Some(vec![0.95]),
         seeds: 2,
         base: TrainConfig { max_trials: 300, ..nominal() },
+        ..SweepConfig::default()
     };
     let r = run_sweep(&sweep, &AtomicBool::new(false), &|_| {}).unwrap();
     assert!(!r.interrupted);

@@ -3,7 +3,7 @@
 //! [`super::conditions`].
 //!
 //! The policy is deterministic: the mean action, either linear in the normalised state
-//! (`u = mean_scale (m . (s - mu) / sigma + c)`) or the 4-H-2 network's mean output. Each
+//! (`u = mean_scale m . (s - mu) / sigma`, no bias, as in the ARS paper) or the 4-H-2 network's mean output. Each
 //! iteration:
 //! 1. `directions` perturbations `delta_k ~ N(0, I)` of the parameters; each direction is tried
 //!    as `theta + noise delta_k` and `theta - noise delta_k` on the same episode (the same plant
@@ -11,7 +11,9 @@
 //! 2. the `top` directions by `max(r+, r-)` are kept, and
 //!    `theta += step / (top sigma_R) sum_k (r+_k - r-_k) delta_k`, with `sigma_R` the std of the
 //!    `2 top` returns used;
-//! 3. (V2) the running mean and std of every state visited update the normalisation.
+//! 3. (V2) the running std of every state visited updates the normalisation `sigma` (before the
+//!    first update: the reset distribution's std); `mu` is the running mean only with
+//!    `center_states` (the ARS paper's choice), else the origin, the plant's symmetry point.
 //!
 //! The gate ([`super::gate`]) validates `theta` after an iteration in which at least three
 //! quarters of the episodes survived. A linear policy is saved as the 4-8-2 network that
@@ -48,8 +50,8 @@ fn inv_softplus(y: f64) -> f64 {
 /// The parameters ARS searches and how they become a policy.
 #[derive(Debug, Clone)]
 enum Params {
-    /// `u = mean_scale (m . n + c)` on the normalised state `n`: `[m0, m1, m2, m3, c]`.
-    Linear([f64; 5]),
+    /// `u = mean_scale m . n` on the normalised state `n`.
+    Linear([f64; 4]),
     /// The network's mean path (`W1`, `b1`, `W2` row 0, `b2[0]`) inside a [`TrainPolicy`].
     Mlp(TrainPolicy),
 }
@@ -61,7 +63,7 @@ fn mlp_indices(h: usize) -> impl Iterator<Item = usize> {
 impl Params {
     fn len(&self) -> usize {
         match self {
-            Params::Linear(_) => 5,
+            Params::Linear(_) => 4,
             Params::Mlp(p) => 6 * p.hidden() + 1,
         }
     }
@@ -95,7 +97,7 @@ impl Params {
     #[inline]
     fn action(&self, n: &[f64; 4], mean_scale: f64) -> f64 {
         match self {
-            Params::Linear(m) => mean_scale * (m[0] * n[0] + m[1] * n[1] + m[2] * n[2] + m[3] * n[3] + m[4]),
+            Params::Linear(m) => mean_scale * (m[0] * n[0] + m[1] * n[1] + m[2] * n[2] + m[3] * n[3]),
             Params::Mlp(p) => p.distribution(n).0,
         }
     }
@@ -114,12 +116,9 @@ impl Params {
             Params::Linear(m) => {
                 let h = LINEAR_HIDDEN;
                 let mut w1 = vec![[0.0; 4]; h];
-                let mut b1 = vec![0.0; h];
-                let k = [m[0], m[1], m[2], m[3]];
-                w1[0] = k;
-                w1[1] = k.map(|v| -v);
-                b1[0] = m[4];
-                b1[1] = -m[4];
+                let b1 = vec![0.0; h];
+                w1[0] = *m;
+                w1[1] = m.map(|v| -v);
                 let mut w2 = [vec![0.0; h], vec![0.0; h]];
                 w2[0][0] = 1.0;
                 w2[0][1] = -1.0;
@@ -195,7 +194,7 @@ impl Trainer {
         let a = cfg.ars;
         let params = match a.policy {
             // ARS starts linear policies at zero.
-            ArsPolicy::Linear => Params::Linear([0.0; 5]),
+            ArsPolicy::Linear => Params::Linear([0.0; 4]),
             ArsPolicy::Mlp => {
                 let mut init = SipRng::seed_from_u64(derive_seed(cfg.seed, 1));
                 let scaling = Scaling { obs_scale: [1.0; 4], ..cfg.scaling() };
@@ -212,11 +211,18 @@ impl Trainer {
     }
 
     fn normalisation(&self) -> ([f64; 4], [f64; 4]) {
-        if self.a.normalize_states && self.obs_norm_ready() {
+        if !self.a.normalize_states {
+            return ([0.0; 4], [1.0; 4]);
+        }
+        let (mean, std) = if self.obs_norm_ready() {
             (self.obs_norm.mean(), self.obs_norm.std())
         } else {
-            ([0.0; 4], [1.0; 4])
-        }
+            // Before any state is seen: the reset distribution's (uniform) mean and std.
+            let (lo, hi) = (self.cfg.reset_low, self.cfg.reset_high);
+            let std = core::array::from_fn(|i| if hi[i] > lo[i] { (hi[i] - lo[i]) / 12f64.sqrt() } else { 1.0 });
+            (core::array::from_fn(|i| 0.5 * (lo[i] + hi[i])), std)
+        };
+        (if self.a.center_states { mean } else { [0.0; 4] }, std)
     }
 
     fn obs_norm_ready(&self) -> bool {

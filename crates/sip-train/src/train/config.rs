@@ -286,23 +286,38 @@ pub enum ArsPolicy {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArsConfig {
-    /// The policy searched. Default linear.
+    /// The policy searched. Default linear (the default preset: mlp).
     pub policy: ArsPolicy,
-    /// Directions per iteration (each tried with both signs). Default 8.
+    /// Directions per iteration (each tried with both signs). Default 1 (the default preset: 8).
     pub directions: u32,
-    /// Best directions the update uses, at most `directions`. Default 4.
+    /// Best directions the update uses, at most `directions`. Default 1 (the default preset: 4).
     pub top: u32,
-    /// Step size alpha. Default 0.02.
+    /// Step size alpha. Default 0.1 (the default preset: 0.02).
     pub step: f64,
-    /// Exploration noise nu of the perturbations. Default 0.03.
+    /// Exploration noise nu of the perturbations. Default 0.3 (the default preset: 0.03).
     pub noise: f64,
-    /// Normalise states by the running mean and std of those visited (V2). Default true.
+    /// Normalise states by the running std of those visited (V2); before the first iteration,
+    /// by the std of the reset distribution. Default true.
     pub normalize_states: bool,
+    /// Also subtract the running mean of the visited states (the ARS paper's V2). Default false:
+    /// the plant is symmetric about upright, so the true mean is the origin, and the mean of the
+    /// first few failing episodes only biases the policy (on the paper's criterion, centring
+    /// raised the median from 22 to over 50 trials; README "Beyond VPG").
+    pub center_states: bool,
 }
 
 impl Default for ArsConfig {
     fn default() -> Self {
-        Self { policy: ArsPolicy::Linear, directions: 8, top: 4, step: 0.02, noise: 0.03, normalize_states: true }
+        // Chosen on the paper's criterion over seeds 0-99 and checked on 100-199 (README).
+        Self {
+            policy: ArsPolicy::Linear,
+            directions: 1,
+            top: 1,
+            step: 0.1,
+            noise: 0.3,
+            normalize_states: true,
+            center_states: false,
+        }
     }
 }
 
@@ -528,7 +543,14 @@ impl TrainConfig {
     fn robust(base: Self) -> Self {
         Self {
             algo: Algo::Ars,
-            ars: ArsConfig { policy: ArsPolicy::Mlp, ..ArsConfig::default() },
+            ars: ArsConfig {
+                policy: ArsPolicy::Mlp,
+                directions: 8,
+                top: 4,
+                step: 0.02,
+                noise: 0.03,
+                ..ArsConfig::default()
+            },
             randomize: RandomizeConfig::uncertain(0.3),
             sensing: SensingConfig::rig(),
             actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 1.0], voltage_noise_std: 0.0 },

@@ -14,7 +14,8 @@
 //!    ([`sip_policy::train::TrainPolicy::ppo_loss_and_grad`]) and the value loss's
 //!    ([`sip_policy::value::ValueNet::loss_and_grad`]) each clipped to `max_grad_norm`, and one
 //!    Adam step on each network.
-//! 4. **Gate** after a rollout in which no episode failed (see [`super::gate`]): the rollout's
+//! 4. **Gate** after a rollout in which at least one episode ended and at most a quarter of
+//!    those failed (as for ARS; see [`super::gate`]): the rollout's
 //!    policy, with the observation normalisation folded into its `obs_scale` and first-layer
 //!    biases, validated by the deployed f32 inference.
 //!
@@ -136,6 +137,14 @@ struct Lane {
     // The value that continues the return after this step: V(next obs) if the episode goes on
     // or was truncated, 0 if it terminated.
     next_value: Vec<f64>,
+    // Steps whose next observation is not the next step's (a truncated episode's last, or the
+    // rollout's last), with that observation, normalised.
+    boot: Vec<(usize, [f64; 4])>,
+    // 1: the episode failed on this step.
+    failed: Vec<bool>,
+    scratch: Vec<[f64; 4]>,
+    boot_values: Vec<f64>,
+    value_ws: ValueWorkspace,
     ended: Vec<Ended>,
     diverged: bool,
 }
@@ -171,6 +180,8 @@ impl Lane {
         self.norm.clear();
         self.done.clear();
         self.ended.clear();
+        self.boot.clear();
+        self.failed.clear();
         for k in 0..steps {
             let n = normalise(&self.obs, norm);
             let (mu, sigma) = policy.distribution(&n);
@@ -181,7 +192,6 @@ impl Lane {
                 return;
             }
             self.logp.push(gaussian_log_prob(a, mu, sigma));
-            self.values.push(value.value(&n));
             self.raw.push(self.obs);
             self.norm.push(n);
             self.actions.push(a);
@@ -197,10 +207,13 @@ impl Lane {
             self.ep_std += sigma;
             let ended = step.terminated || step.truncated;
             self.done.push(ended);
+            self.failed.push(step.terminated);
             // Bootstrap from the observation after the step (the final one of a truncated
-            // episode), unless the episode failed.
-            let next = if step.terminated { 0.0 } else { value.value(&normalise(&step.obs.to_array(), norm)) };
-            self.next_value.push(next);
+            // episode), unless the episode failed: the next step's value where that step
+            // continues the episode, else evaluated below.
+            if !step.terminated && (step.truncated || k + 1 == steps) {
+                self.boot.push((k as usize, normalise(&step.obs.to_array(), norm)));
+            }
             if ended {
                 let n = self.ep_len.max(1) as f64;
                 self.ended.push(Ended {
@@ -219,6 +232,22 @@ impl Lane {
             } else {
                 self.obs = step.obs.to_array();
             }
+        }
+        // The values, in one batch (they do not steer the rollout).
+        value.values(&self.norm, &mut self.values, &mut self.value_ws);
+        self.scratch.clear();
+        self.scratch.extend(self.boot.iter().map(|b| b.1));
+        value.values(&self.scratch, &mut self.boot_values, &mut self.value_ws);
+        let mut boot = self.boot.iter().map(|b| b.0).zip(&self.boot_values).peekable();
+        for k in 0..self.values.len() {
+            let next = if self.failed[k] {
+                0.0
+            } else if let Some((_, v)) = boot.next_if(|b| b.0 == k) {
+                *v
+            } else {
+                self.values[k + 1]
+            };
+            self.next_value.push(next);
         }
     }
 }
@@ -303,6 +332,11 @@ impl Trainer {
                     rewards: Vec::new(),
                     done: Vec::new(),
                     next_value: Vec::new(),
+                    boot: Vec::new(),
+                    failed: Vec::new(),
+                    scratch: Vec::new(),
+                    boot_values: Vec::new(),
+                    value_ws: ValueWorkspace::default(),
                     ended: Vec::new(),
                     diverged: false,
                 })
@@ -439,7 +473,8 @@ impl Trainer {
             let mut ended: Vec<(u32, usize, Ended)> =
                 self.lanes.iter().enumerate().flat_map(|(i, l)| l.ended.iter().map(move |e| (e.step, i, *e))).collect();
             ended.sort_by_key(|(step, lane, _)| (*step, *lane));
-            let all_survived = ended.iter().all(|(_, _, e)| !e.failed);
+            let failed_n = ended.iter().filter(|(_, _, e)| e.failed).count();
+            let mostly_survived = 4 * failed_n <= ended.len();
             let first = history.len();
             for (_, _, e) in &ended {
                 if history.len() as u32 >= cfg.max_trials {
@@ -481,7 +516,7 @@ impl Trainer {
             };
             history[first..].iter_mut().for_each(|r| r.loss = loss);
             let trial = history.len() as u32;
-            if all_survived && !ended.is_empty() && gate.due(trial) {
+            if mostly_survived && !ended.is_empty() && gate.due(trial) {
                 match gate.attempt(&rollout_policy, trial, &interrupted)? {
                     Verdict::Passed => {
                         if let Some(r) = history.last_mut() {

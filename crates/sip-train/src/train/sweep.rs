@@ -1,37 +1,48 @@
-//! The paper's hyperparameter study: a grid over learning rates x discount factors x seeds, run in
-//! parallel (rayon). Each run is single-threaded and seeded, so every cell's result is the same
-//! whatever the thread count.
+//! The paper's hyperparameter study, and the same study across algorithms: for each algorithm,
+//! a grid over learning rates x discount factors x seeds, run in parallel (rayon). Each run is
+//! single-threaded and seeded, so every cell's result is the same whatever the thread count.
 //!
 //! Runs are generated one at a time as workers take them (the grid is never built in memory),
 //! a run that diverges is a row with its outcome, and a sweep that is stopped keeps every run
 //! that finished.
 
 use crate::Error;
-use crate::train::config::TrainConfig;
+use crate::train::config::{Algo, TrainConfig};
 use crate::train::run::train;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+/// The paper's learning rates.
+pub const PAPER_LRS: [f64; 4] = [0.001, 0.003, 0.01, 0.03];
+/// The paper's discount factors.
+pub const PAPER_GAMMAS: [f64; 4] = [0.9, 0.95, 0.99, 0.995];
+
 /// The grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SweepConfig {
-    /// Learning rates. Default {0.001, 0.003, 0.01, 0.03}.
-    pub lrs: Vec<f64>,
-    /// Discount factors. Default {0.9, 0.95, 0.99, 0.995}.
-    pub gammas: Vec<f64>,
+    /// Algorithms, each with its own grid, run in this order. Default `[vpg]`.
+    pub algos: Vec<Algo>,
+    /// Learning rates (ARS: step sizes) for every algorithm; `None`: each algorithm's own
+    /// setting in `base` (one value). Default the paper's {0.001, 0.003, 0.01, 0.03}.
+    pub lrs: Option<Vec<f64>>,
+    /// Discount factors for every algorithm that discounts (ARS does not: its gamma axis is
+    /// dropped); `None`: each algorithm's own setting. Default the paper's
+    /// {0.9, 0.95, 0.99, 0.995}.
+    pub gammas: Option<Vec<f64>>,
     /// Seeds per cell: `base.seed + i` for `i < seeds`. Default 20.
     pub seeds: u32,
-    /// Every other setting (the trial cap included).
+    /// Every other setting (the trial cap included); `base.algo` is replaced by each of `algos`.
     pub base: TrainConfig,
 }
 
 impl Default for SweepConfig {
     fn default() -> Self {
         Self {
-            lrs: vec![0.001, 0.003, 0.01, 0.03],
-            gammas: vec![0.9, 0.95, 0.99, 0.995],
+            algos: vec![Algo::Vpg],
+            lrs: Some(PAPER_LRS.to_vec()),
+            gammas: Some(PAPER_GAMMAS.to_vec()),
             seeds: 20,
             base: TrainConfig::default(),
         }
@@ -41,33 +52,37 @@ impl Default for SweepConfig {
 /// One run of the grid (a row of `sweep.csv`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunResult {
-    /// Learning rate.
+    /// Algorithm.
+    pub algo: &'static str,
+    /// Learning rate (ARS: step size).
     pub lr: f64,
-    /// Discount factor.
-    pub gamma: f64,
+    /// Discount factor (empty for ARS, which does not discount).
+    pub gamma: Option<f64>,
     /// Seed.
     pub seed: u64,
     /// How the run ended: `success`, `trial_cap` or `diverged`.
     pub outcome: &'static str,
-    /// Reached 500 steps within the cap.
+    /// Met the success criterion within the cap.
     pub success: bool,
-    /// Trials to success (or the cap).
+    /// Trials (episodes, over every parallel environment) to success, or to the cap.
     pub trials: u32,
-    /// Environment steps.
+    /// Environment steps (the gate's validation episodes included).
     pub steps: u64,
-    /// Restarts.
+    /// Restarts (VPG).
     pub restarts: u32,
     /// Wall time, s.
     pub wall_seconds: f64,
 }
 
-/// Statistics of one (lr, gamma) cell.
+/// Statistics of one (algo, lr, gamma) cell.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CellStats {
+    /// Algorithm.
+    pub algo: &'static str,
     /// Learning rate.
     pub lr: f64,
-    /// Discount factor.
-    pub gamma: f64,
+    /// Discount factor (`None` for ARS).
+    pub gamma: Option<f64>,
     /// Runs.
     pub runs: u32,
     /// Fraction of runs that succeeded.
@@ -82,7 +97,7 @@ pub struct CellStats {
     pub wall_seconds: f64,
 }
 
-/// The paper's summary figures.
+/// The paper's summary figures, over one algorithm's runs.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Overall {
     /// Fraction of all runs that succeeded (the paper: 91 %).
@@ -99,14 +114,60 @@ pub struct Overall {
     pub diverged: u32,
 }
 
-/// The largest grid a sweep runs (lrs x gammas x seeds): memory for the results stays below
-/// about 100 MB.
+/// Median, 90th percentile and worst of a figure over the successful runs (NaN when none).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    /// Median.
+    pub median: f64,
+    /// 90th percentile (nearest rank).
+    pub p90: f64,
+    /// Largest.
+    pub worst: f64,
+}
+
+impl Spread {
+    fn of(v: &[f64]) -> Self {
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        let p90 = match s.len() {
+            0 => f64::NAN,
+            n => s[(9 * n).div_ceil(10) - 1],
+        };
+        Self { median: median(&s), p90, worst: s.last().copied().unwrap_or(f64::NAN) }
+    }
+
+    /// `p90 / median`: the spread the paper complains of (NaN when undefined).
+    pub fn ratio(&self) -> f64 {
+        self.p90 / self.median
+    }
+}
+
+/// One algorithm's figures: the paper's, and the distribution to success of trials,
+/// environment steps and wall seconds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AlgoStats {
+    /// Algorithm.
+    pub algo: &'static str,
+    /// Runs.
+    pub runs: u32,
+    /// The paper's figures.
+    pub overall: Overall,
+    /// Trials to success.
+    pub trials: Spread,
+    /// Environment steps to success.
+    pub steps: Spread,
+    /// Wall seconds to success (one thread per run).
+    pub wall_seconds: Spread,
+}
+
+/// The largest grid a sweep runs (every algorithm's lrs x gammas x seeds together): memory for
+/// the results stays below about 100 MB.
 pub const MAX_RUNS: u64 = 1_000_000;
 
 /// What a sweep produced.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SweepResults {
-    /// Every finished run, in grid order (lr, then gamma, then seed).
+    /// Every finished run, in grid order (algorithm, lr, gamma, then seed).
     pub runs: Vec<RunResult>,
     /// Runs in the grid.
     pub planned: u64,
@@ -114,18 +175,50 @@ pub struct SweepResults {
     pub interrupted: bool,
 }
 
+/// One algorithm's cells.
+#[derive(Debug, Clone, PartialEq)]
+struct Grid {
+    base: TrainConfig,
+    lrs: Vec<f64>,
+    gammas: Vec<Option<f64>>,
+}
+
+impl Grid {
+    fn cells(&self) -> u64 {
+        self.lrs.len() as u64 * self.gammas.len() as u64
+    }
+}
+
 impl SweepConfig {
+    /// `algo`'s grid: the base settings with `algo` set, its learning rates and discount
+    /// factors.
+    fn grid(&self, algo: Algo) -> Grid {
+        let base = TrainConfig { algo, ..self.base.clone() };
+        let lrs = self.lrs.clone().unwrap_or_else(|| vec![base.lr()]);
+        let gammas = match base.gamma_path() {
+            None => vec![None],
+            Some(_) => self.gammas.clone().unwrap_or_else(|| vec![base.gamma()]).into_iter().map(Some).collect(),
+        };
+        Grid { base, lrs, gammas }
+    }
+
     /// Runs in the grid.
     pub fn runs(&self) -> u64 {
-        self.lrs.len() as u64 * self.gammas.len() as u64 * self.seeds as u64
+        self.algos.iter().map(|&a| self.grid(a).cells()).sum::<u64>().saturating_mul(self.seeds as u64)
     }
 
     /// Check the grid and every cell's settings; errors name the setting.
     pub fn validate(&self) -> Result<(), Error> {
-        if self.lrs.is_empty() {
+        if self.algos.is_empty() {
+            return Err(Error::config("algos", "needs at least one algorithm"));
+        }
+        if let Some((i, a)) = self.algos.iter().enumerate().find(|(i, a)| self.algos[..*i].contains(a)) {
+            return Err(Error::config("algos", format!("{} is listed twice (entry {})", a.name(), i + 1)));
+        }
+        if self.lrs.as_ref().is_some_and(|v| v.is_empty()) {
             return Err(Error::config("lrs", "needs at least one learning rate"));
         }
-        if self.gammas.is_empty() {
+        if self.gammas.as_ref().is_some_and(|v| v.is_empty()) {
             return Err(Error::config("gammas", "needs at least one discount factor"));
         }
         if self.seeds == 0 {
@@ -134,23 +227,36 @@ impl SweepConfig {
         if self.runs() > MAX_RUNS {
             return Err(Error::config("seeds", format!("the grid has {} runs; at most {MAX_RUNS}", self.runs())));
         }
-        let (lr0, gamma0) = (self.base.lr(), self.base.gamma());
-        for &lr in &self.lrs {
-            self.base.with_lr_gamma(lr, gamma0).validate().map_err(|e| rename(e, "lrs"))?;
+        for &algo in &self.algos {
+            let g = self.grid(algo);
+            g.base.validate()?;
+            let (lr0, gamma0) = (g.base.lr(), g.base.gamma());
+            for &lr in &g.lrs {
+                g.base.with_lr_gamma(lr, gamma0).validate().map_err(|e| rename(e, "lrs"))?;
+            }
+            for gamma in g.gammas.iter().flatten() {
+                g.base.with_lr_gamma(lr0, *gamma).validate().map_err(|e| rename(e, "gammas"))?;
+            }
         }
-        for &gamma in &self.gammas {
-            self.base.with_lr_gamma(lr0, gamma).validate().map_err(|e| rename(e, "gammas"))?;
-        }
-        self.base.validate()
+        Ok(())
     }
 
-    /// The settings of run `i` of the grid (lr-major, then gamma, then seed).
-    pub fn job(&self, i: u64) -> TrainConfig {
+    /// The settings of run `i` of the grid (algorithm-major, then lr, gamma and seed).
+    pub fn job(&self, mut i: u64) -> TrainConfig {
         let seeds = self.seeds as u64;
-        let per_lr = self.gammas.len() as u64 * seeds;
-        let lr = self.lrs[(i / per_lr) as usize];
-        let gamma = self.gammas[((i % per_lr) / seeds) as usize];
-        TrainConfig { seed: self.base.seed.wrapping_add(i % seeds), ..self.base.with_lr_gamma(lr, gamma) }
+        for &algo in &self.algos {
+            let g = self.grid(algo);
+            let n = g.cells() * seeds;
+            if i < n {
+                let per_lr = g.gammas.len() as u64 * seeds;
+                let lr = g.lrs[(i / per_lr) as usize];
+                let gamma = g.gammas[((i % per_lr) / seeds) as usize].unwrap_or_else(|| g.base.gamma());
+                return TrainConfig { seed: g.base.seed.wrapping_add(i % seeds), ..g.base.with_lr_gamma(lr, gamma) };
+            }
+            i -= n;
+        }
+        // Only for i >= runs(), which run_sweep never asks for.
+        self.base.clone()
     }
 }
 
@@ -186,13 +292,14 @@ pub fn run_sweep(
                 return Ok(None);
             }
             let r = RunResult {
+                algo: c.algo.name(),
                 lr: c.lr(),
-                gamma: c.gamma(),
+                gamma: c.gamma_path().map(|_| c.gamma()),
                 seed: c.seed,
                 outcome: out.stop.name(),
                 success: out.success,
                 trials: out.trials,
-                steps: out.steps,
+                steps: out.steps + out.gate.steps,
                 restarts: out.restarts,
                 wall_seconds: out.wall_seconds,
             };
@@ -219,41 +326,59 @@ fn median(v: &[f64]) -> f64 {
     if n % 2 == 1 { s[n / 2] } else { 0.5 * (s[n / 2 - 1] + s[n / 2]) }
 }
 
-/// Per-cell statistics (grid order) and the overall figures.
-pub fn summarise(cfg: &SweepConfig, results: &[RunResult]) -> (Vec<CellStats>, Overall) {
+/// Per-cell statistics (grid order) and each algorithm's figures.
+pub fn summarise(cfg: &SweepConfig, results: &[RunResult]) -> (Vec<CellStats>, Vec<AlgoStats>) {
     let mut cells = Vec::new();
-    for &lr in &cfg.lrs {
-        for &gamma in &cfg.gammas {
-            let runs: Vec<&RunResult> = results.iter().filter(|r| r.lr == lr && r.gamma == gamma).collect();
-            let ok: Vec<f64> = runs.iter().filter(|r| r.success).map(|r| r.trials as f64).collect();
-            cells.push(CellStats {
-                lr,
-                gamma,
-                runs: runs.len() as u32,
-                success_rate: ok.len() as f64 / runs.len().max(1) as f64,
-                mean_trials: mean(&ok),
-                median_trials: median(&ok),
-                best_trials: runs.iter().filter(|r| r.success).map(|r| r.trials).min().unwrap_or(0),
-                wall_seconds: runs.iter().map(|r| r.wall_seconds).sum(),
-            });
+    let mut algos = Vec::new();
+    for &algo in &cfg.algos {
+        let g = cfg.grid(algo);
+        let name = algo.name();
+        let first = cells.len();
+        for &lr in &g.lrs {
+            for &gamma in &g.gammas {
+                let runs: Vec<&RunResult> =
+                    results.iter().filter(|r| r.algo == name && r.lr == lr && r.gamma == gamma).collect();
+                let ok: Vec<f64> = runs.iter().filter(|r| r.success).map(|r| r.trials as f64).collect();
+                cells.push(CellStats {
+                    algo: name,
+                    lr,
+                    gamma,
+                    runs: runs.len() as u32,
+                    success_rate: ok.len() as f64 / runs.len().max(1) as f64,
+                    mean_trials: mean(&ok),
+                    median_trials: median(&ok),
+                    best_trials: runs.iter().filter(|r| r.success).map(|r| r.trials).min().unwrap_or(0),
+                    wall_seconds: runs.iter().map(|r| r.wall_seconds).sum(),
+                });
+            }
         }
+        let mine = &cells[first..];
+        let runs: Vec<&RunResult> = results.iter().filter(|r| r.algo == name).collect();
+        let ok: Vec<&RunResult> = runs.iter().copied().filter(|r| r.success).collect();
+        let trials: Vec<f64> = ok.iter().map(|r| r.trials as f64).collect();
+        let good: Vec<f64> = ok
+            .iter()
+            .filter(|r| mine.iter().any(|c| c.lr == r.lr && c.gamma == r.gamma && c.success_rate >= POOR_CELL_RULE))
+            .map(|r| r.trials as f64)
+            .collect();
+        let overall = Overall {
+            success_rate: ok.len() as f64 / runs.len().max(1) as f64,
+            mean_trials: mean(&trials),
+            mean_trials_good_cells: mean(&good),
+            best_trials: ok.iter().map(|r| r.trials).min().unwrap_or(0),
+            poor_cells: mine.iter().filter(|c| c.success_rate < POOR_CELL_RULE).count() as u32,
+            diverged: runs.iter().filter(|r| r.outcome == "diverged").count() as u32,
+        };
+        algos.push(AlgoStats {
+            algo: name,
+            runs: runs.len() as u32,
+            overall,
+            trials: Spread::of(&trials),
+            steps: Spread::of(&ok.iter().map(|r| r.steps as f64).collect::<Vec<_>>()),
+            wall_seconds: Spread::of(&ok.iter().map(|r| r.wall_seconds).collect::<Vec<_>>()),
+        });
     }
-    let ok: Vec<f64> = results.iter().filter(|r| r.success).map(|r| r.trials as f64).collect();
-    let good: Vec<f64> = results
-        .iter()
-        .filter(|r| r.success)
-        .filter(|r| cells.iter().any(|c| c.lr == r.lr && c.gamma == r.gamma && c.success_rate >= POOR_CELL_RULE))
-        .map(|r| r.trials as f64)
-        .collect();
-    let overall = Overall {
-        success_rate: ok.len() as f64 / results.len().max(1) as f64,
-        mean_trials: mean(&ok),
-        mean_trials_good_cells: mean(&good),
-        best_trials: results.iter().filter(|r| r.success).map(|r| r.trials).min().unwrap_or(0),
-        poor_cells: cells.iter().filter(|c| c.success_rate < POOR_CELL_RULE).count() as u32,
-        diverged: results.iter().filter(|r| r.outcome == "diverged").count() as u32,
-    };
-    (cells, overall)
+    (cells, algos)
 }
 
 /// `sweep.csv`.
@@ -265,19 +390,23 @@ pub fn csv(results: &[RunResult]) -> Result<Vec<u8>, Error> {
     w.into_inner().map_err(|e| Error::Csv(e.into_error().into()))
 }
 
-/// `sweep.md`: the per-cell table and the overall figures beside the paper's.
-pub fn markdown(cfg: &SweepConfig, results: &SweepResults, cells: &[CellStats], o: &Overall) -> String {
+/// `sweep.md`: the per-cell table, each algorithm's spread to success, and the paper's figures
+/// beside each algorithm's.
+pub fn markdown(cfg: &SweepConfig, results: &SweepResults, cells: &[CellStats], algos: &[AlgoStats]) -> String {
     let mut s = String::new();
     let b = &cfg.base;
+    let names: Vec<&str> = cfg.algos.iter().map(|a| a.name()).collect();
     let _ = writeln!(
         s,
-        "# Sweep: lr x gamma x {} seeds ({}, trial cap {}, mean/std scale {}/{} V, restart_after {})\n",
+        "# Sweep: {} x lr x gamma x {} seeds (trial cap {}, success: {})\n",
+        names.join(", "),
         cfg.seeds,
-        b.algo.name(),
         b.max_trials,
-        b.mean_scale,
-        b.std_scale,
-        b.vpg.restart_after
+        if !b.gate.is_paper() {
+            format!("the gate, {} episodes of {} s", b.gate.episodes, b.gate.seconds)
+        } else {
+            format!("the first {}-step episode", b.success_steps)
+        }
     );
     if results.interrupted {
         let _ = writeln!(
@@ -287,15 +416,16 @@ pub fn markdown(cfg: &SweepConfig, results: &SweepResults, cells: &[CellStats], 
             results.planned
         );
     }
-    let _ = writeln!(s, "| lr | gamma | success | mean trials | median trials | best | wall (s) |");
-    let _ = writeln!(s, "|---:|---:|---:|---:|---:|---:|---:|");
     let f = |v: f64| if v.is_nan() { "-".to_string() } else { format!("{v:.0}") };
+    let _ = writeln!(s, "| algo | lr | gamma | success | mean trials | median trials | best | wall (s) |");
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|");
     for c in cells {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.0} % | {} | {} | {} | {:.1} |",
+            "| {} | {} | {} | {:.0} % | {} | {} | {} | {:.1} |",
+            c.algo,
             c.lr,
-            c.gamma,
+            c.gamma.map_or("-".to_string(), |g| g.to_string()),
             100.0 * c.success_rate,
             f(c.mean_trials),
             f(c.median_trials),
@@ -303,19 +433,60 @@ pub fn markdown(cfg: &SweepConfig, results: &SweepResults, cells: &[CellStats], 
             c.wall_seconds
         );
     }
-    let _ = writeln!(s, "\n| figure | this sweep | the paper |\n|---|---:|---:|");
-    let _ = writeln!(s, "| runs reaching 10 s | {:.0} % | 91 % |", 100.0 * o.success_rate);
-    let _ = writeln!(s, "| mean trials (successful runs) | {} | 807 |", f(o.mean_trials));
-    let _ = writeln!(
-        s,
-        "| mean trials, poor cells dropped ({} cells with < {:.0} % success) | {} | 355 |",
-        o.poor_cells,
-        100.0 * POOR_CELL_RULE,
-        f(o.mean_trials_good_cells)
-    );
-    let _ = writeln!(s, "| best run (trials) | {} | 54 |", o.best_trials);
-    if o.diverged > 0 {
-        let _ = writeln!(s, "| runs that diverged | {} | - |", o.diverged);
+    let _ = writeln!(s, "\nTo success, over the successful runs (median / p90 / worst; p90/median of env-steps):\n");
+    let _ = writeln!(s, "| algo | success | trials | env-steps | p90/median | wall |");
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|");
+    let g = |v: f64| match v {
+        v if v.is_nan() => "-".to_string(),
+        v if v < 0.1 => format!("{:.2} ms", 1e3 * v),
+        v => format!("{v:.2} s"),
+    };
+    for a in algos {
+        let _ = writeln!(
+            s,
+            "| {} | {:.0} % of {} | {} / {} / {} | {} / {} / {} | {} | {} / {} / {} |",
+            a.algo,
+            100.0 * a.overall.success_rate,
+            a.runs,
+            f(a.trials.median),
+            f(a.trials.p90),
+            f(a.trials.worst),
+            f(a.steps.median),
+            f(a.steps.p90),
+            f(a.steps.worst),
+            if a.steps.ratio().is_nan() { "-".to_string() } else { format!("{:.2}", a.steps.ratio()) },
+            g(a.wall_seconds.median),
+            g(a.wall_seconds.p90),
+            g(a.wall_seconds.worst),
+        );
+    }
+    let _ = write!(s, "\n| figure | the paper |");
+    for a in algos {
+        let _ = write!(s, " {} |", a.algo);
+    }
+    let _ = write!(s, "\n|---|---:|");
+    for _ in algos {
+        let _ = write!(s, "---:|");
+    }
+    let _ = writeln!(s);
+    let row = |s: &mut String, label: &str, paper: &str, v: &dyn Fn(&AlgoStats) -> String| {
+        let _ = write!(s, "| {label} | {paper} |");
+        for a in algos {
+            let _ = write!(s, " {} |", v(a));
+        }
+        let _ = writeln!(s);
+    };
+    row(&mut s, "runs succeeding", "91 %", &|a| format!("{:.0} %", 100.0 * a.overall.success_rate));
+    row(&mut s, "mean trials (successful runs)", "807", &|a| f(a.overall.mean_trials));
+    row(&mut s, &format!("mean trials, poor cells (< {:.0} % success) dropped", 100.0 * POOR_CELL_RULE), "355", &|a| {
+        format!("{} ({} poor)", f(a.overall.mean_trials_good_cells), a.overall.poor_cells)
+    });
+    row(&mut s, "median trials", "-", &|a| f(a.trials.median));
+    row(&mut s, "best run (trials)", "54", &|a| {
+        if a.overall.best_trials > 0 { a.overall.best_trials.to_string() } else { "-".into() }
+    });
+    if algos.iter().any(|a| a.overall.diverged > 0) {
+        row(&mut s, "runs that diverged", "-", &|a| a.overall.diverged.to_string());
     }
     s
 }
