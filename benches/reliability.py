@@ -34,6 +34,13 @@ def cases(tmp: str) -> list[tuple[str, list[str]]]:
                   ["--lr", "--gamma", "--entropy-coef", "--norm-eps", "--failure-reward", "--hidden", "--mean-scale",
                    "--std-scale", "--std-floor", "--restart-after", "--polish-trials", "--polish-lr", "--eval-episodes",
                    "--eval-seconds", "--tap-alpha-dot", "--seed", "--max-trials", "--success-steps"]),
+        "train conditions": (["train", "--quiet", "--max-trials", "3", "--eval-episodes", "1", "--eval-seconds", "0.1", "--out", os.path.join(tmp, "run")],
+                  ["--dt", "--curriculum-trials", "--velocity-filter", "--delay", "--voltage-noise", "--tap-rate", "--tap-max",
+                   "--reward-alive", "--reward-x", "--reward-x-dot", "--reward-alpha", "--reward-alpha-dot", "--reward-volts",
+                   "--gate-episodes", "--gate-seconds", "--gate-min-survival", "--gate-every", "--gate-max-rms-x",
+                   "--batch-episodes", "--directions", "--top", "--noise"]),
+        "train ppo": (["train", "--quiet", "--algo", "ppo", "--max-trials", "3", "--eval-episodes", "1", "--eval-seconds", "0.1", "--out", os.path.join(tmp, "run")],
+                  ["--lr", "--gamma", "--clip", "--gae-lambda", "--epochs", "--minibatches", "--n-envs", "--rollout-steps"]),
         "sweep": (["sweep", "--quiet", "--lrs", "0.01", "--gammas", "0.95", "--seeds", "1", "--max-trials", "3", "--out", os.path.join(tmp, "sweep")],
                   ["--seeds", "--threads", "--lrs", "--gammas"]),
         "eval": (["eval", "--controller", "lqr", "--scenario", "nominal", "--episodes", "1"], ["--episodes", "--seed", "--tap"]),
@@ -88,6 +95,17 @@ def cases(tmp: str) -> list[tuple[str, list[str]]]:
         out.append(("names", ["export", "--weights", policy, "--format", bad, "--out", tmp]))
         out.append(("names", ["simulate", "--initial", "0,0,0,0", "--steps", "1", "--integrator", bad]))
         out.append(("names", ["train", "--preset", bad]))
+        out.append(("names", ["train", "--algo", bad]))
+        out.append(("names", ["sweep", "--algos", f"vpg,{bad}", "--seeds", "1", "--max-trials", "3", "--out", os.path.join(tmp, "r2")]))
+        out.append(("names", ["train", "--set", f"{bad}=1", "--max-trials", "3", "--out", os.path.join(tmp, "r2")]))
+        out.append(("names", ["train", "--randomize", f"{bad}=0.9,1.1", "--max-trials", "3", "--out", os.path.join(tmp, "r2")]))
+    # Ranges and NAME=VALUE lists.
+    for value in ["1.2,0.8", "-1,1", "nan,1", "1", "1,2,3", "0.5,inf", ""]:
+        out.append(("ranges", ["train", "--quiet", "--max-trials", "3", "--randomize", f"lp={value}", "--out", os.path.join(tmp, "r2")]))
+        out.append(("ranges", ["train", "--quiet", "--max-trials", "3", "--play", value, "--out", os.path.join(tmp, "r2")]))
+        out.append(("ranges", ["train", "--quiet", "--max-trials", "3", "--sensor-noise", value, "--out", os.path.join(tmp, "r2")]))
+        out.append(("ranges", ["train", "--quiet", "--max-trials", "3", "--param", f"lp={value}", "--out", os.path.join(tmp, "r2")]))
+        out.append(("ranges", ["train", "--quiet", "--max-trials", "3", "--set", f"ars.step={value}", "--out", os.path.join(tmp, "r2")]))
     return out
 
 

@@ -266,6 +266,9 @@ fn out_of_range_flags_are_errors_naming_the_flag() {
         (vec!["simulate", "--initial", "0,0,0,0", "--steps", "3", "--dt", "1e308"], "--dt"),
         (vec!["sweep", "--lr", "0.5", "--lrs", "0.01"], "--lrs"),
         (vec!["sweep", "--eval-episodes", "3"], "--eval-episodes"),
+        // A subnormal dt made the gate's 30 s episodes endless (found by benches/reliability.py).
+        (vec!["train", "--dt", "1e-320", "--out", "/nonexistent/x"], "--dt"),
+        (vec!["train", "--dt", "1e-6", "--gate-seconds", "3600", "--out", "/nonexistent/x"], "gate.seconds"),
     ] {
         let r = sip(&args, "");
         assert_eq!(r.status.code(), Some(2), "{args:?}: {}", text(&r.stderr));

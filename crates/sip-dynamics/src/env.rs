@@ -75,13 +75,17 @@ impl Default for EnvConfig {
     }
 }
 
+/// The smallest sample period, s (1 MHz): below it episodes of any useful length need more
+/// steps than a run can take.
+pub const MIN_DT: f64 = 1e-6;
+
 impl EnvConfig {
     /// Validate every field; the error names the first bad one.
     pub fn validate(&self) -> Result<()> {
         self.params.validate()?;
         let pos = |v: f64| v.is_finite() && v > 0.0;
-        if !(pos(self.dt) && self.dt <= 1.0) {
-            return Err(Error::config("dt", "must be in (0, 1] s"));
+        if !(self.dt.is_finite() && (MIN_DT..=1.0).contains(&self.dt)) {
+            return Err(Error::config("dt", "must be in [1e-6, 1] s"));
         }
         if !pos(self.x_limit) {
             return Err(Error::config("x_limit", "must be finite and > 0 m"));

@@ -91,14 +91,16 @@ def _jsonable(v: Any) -> Any:
 
 
 def train(**settings: Any) -> dict[str, Any]:
-    """Train a policy with the Rust VPG trainer (the paper's Algorithm 1), the GIL released.
+    """Train a policy with the Rust trainer, the GIL released.
 
-    Keywords are the `train` binary's settings (`seed`, `lr`, `gamma`, `entropy_coef`,
-    `max_trials`, `hidden`, `mean_scale`, ...; see `default_train_settings()`), plus
-    `preset="paper"` for the paper's raw-output setting. Returns the summary: `success`,
-    `trials`, `steps`, `restarts`, `best_length`, `wall_seconds`, `steps_per_second`, `config`,
-    `history` (numpy arrays per trial) and `policy` (a `Policy`). Ctrl-C raises
-    `KeyboardInterrupt`.
+    Keywords are the `config.toml` settings of `train` (`seed`, `algo` = "vpg", "ppo" or "ars",
+    `max_trials`, `hidden`, tables as dicts: `vpg={"lr": 0.01}`, `randomize={"lp": (0.8, 1.2)}`,
+    `gate={"episodes": 30}`, ...; the flat VPG names `lr`, `gamma`, ... of earlier files too;
+    see `default_train_settings()`), plus `preset` = "default" (the robust recipe, the default),
+    "nominal" (VPG, the paper's one-trial criterion on the nominal plant) or "paper". Returns the
+    summary: `algo`, `success`, `trials`, `steps`, `restarts`, `best_length`, `wall_seconds`,
+    `steps_per_second`, `gate`, `config`, `history` (numpy arrays per trial) and `policy` (a
+    `Policy`). Ctrl-C raises `KeyboardInterrupt`.
     """
     try:
         text = json.dumps(settings, default=_jsonable, allow_nan=False)

@@ -445,6 +445,10 @@ impl Default for TrainConfig {
 }
 
 /// Settings of files written before the `[vpg]` and `[reward]` tables: they still read.
+/// The longest episode the gate or the post-training test may ask for, in steps (about 20 days
+/// of plant time at 50 Hz; minutes of compute).
+pub const MAX_EPISODE_STEPS: f64 = 1e8;
+
 const LEGACY_KEYS: [(&str, &str, &str); 8] = [
     ("lr", "vpg", "lr"),
     ("gamma", "vpg", "gamma"),
@@ -819,6 +823,16 @@ impl TrainConfig {
                 Error::config(name, problem)
             }
             other => Error::config("(plant)", other.to_string()),
-        })
+        })?;
+        // Episodes a run can finish: the gate's and the post-training test's, in steps of dt.
+        for (field, seconds) in [("gate.seconds", self.gate.seconds), ("eval_seconds", self.eval_seconds)] {
+            if seconds / self.dt > MAX_EPISODE_STEPS {
+                return bad(
+                    field,
+                    &format!("{seconds} s at dt = {:e} s is more than {MAX_EPISODE_STEPS:e} steps an episode", self.dt),
+                );
+            }
+        }
+        Ok(())
     }
 }
