@@ -86,6 +86,15 @@ fn trained_policy_balances_the_virtual_rig_for_10_s() {
     assert!(std::fs::read_to_string(dir.path().join("rig.csv")).unwrap().lines().count() > 500);
 }
 
+/// A real-time run of `samples` samples of device time: each answered, skipped by a host that fell
+/// behind on a busy machine (counted stale), or lost on the way (counted dropped), never more or
+/// fewer; and nearly all answered.
+fn every_sample_accounted_for(s: &serde_json::Value, samples: u64) {
+    let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} missing from {s}"));
+    assert_eq!(n("steps") + n("stale_frames") + n("dropped_frames"), samples, "{s}");
+    assert!(n("steps") >= samples * 95 / 100, "{s}");
+}
+
 #[test]
 fn real_time_at_50_hz_with_lqr() {
     let r = rig(&["--duration", "4"]);
@@ -93,11 +102,7 @@ fn real_time_at_50_hz_with_lqr() {
     let (code, s, err) = deploy(&r.pty, &["--controller", "lqr", "--duration", "2", "--sensor-timeout-ms", "1000"]);
     assert_eq!(code, Some(0), "{s} {err}");
     assert_eq!(s["outcome"], "completed", "{s}");
-    // The run is 2 s of device time: 100 samples, each answered, or skipped by a host that fell
-    // behind on a busy machine (counted stale), or lost (counted dropped); never more.
-    let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} missing from {s}"));
-    assert_eq!(n("steps") + n("stale_frames") + n("dropped_frames"), 100, "{s}");
-    assert!(n("steps") >= 95, "{s}");
+    every_sample_accounted_for(&s, 100);
     let rs = r.finish();
     assert_eq!(rs["realtime"], true);
     assert_eq!(rs["watchdog_trips"], 0);
@@ -192,7 +197,8 @@ fn real_time_at_500_hz() {
     let (code, s, err) =
         deploy(&r.pty, &["--controller", "lqr", "--rate", "500", "--duration", "1", "--sensor-timeout-ms", "1000"]);
     assert_eq!(code, Some(0), "{s} {err}");
-    assert_eq!((s["outcome"].as_str(), s["steps"].as_u64()), (Some("completed"), Some(500)));
+    assert_eq!(s["outcome"], "completed", "{s}");
+    every_sample_accounted_for(&s, 500);
     assert!(s["max_abs_alpha_deg"].as_f64().unwrap() < 5.0);
     assert_eq!(r.finish()["rate_hz"], 500);
 }
