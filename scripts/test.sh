@@ -46,8 +46,9 @@ if [ -d crates/sip-py ]; then
   .venv/bin/python -m pip install --quiet --upgrade pip
   .venv/bin/python -m pip install --quiet -r crates/sip-py/requirements-test.txt
   .venv/bin/python -m pip install --quiet --force-reinstall --no-deps ./crates/sip-py
-  # The suite compares against the `sip` binary that `cargo test` built above.
-  (cd crates/sip-py && SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q tests) 2>&1 | tee -a "$log"
+  # The suite compares against the `sip` binary that `cargo test` built above; Ray is installed
+  # (requirements-test.txt), so its tests must run.
+  (cd crates/sip-py && SIP_REQUIRE_RAY=1 SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q tests) 2>&1 | tee -a "$log"
 fi
 
 # One closing line over every runner: the sum of cargo's and pytest's counts.

@@ -10,7 +10,7 @@ use sip_train::evaluate::scenario::Settle;
 use sip_train::evaluate::{ScenarioReport, ScenarioSpec, Start, TracePoint, policy_controller, run_spec};
 use sip_train::output::{RunDir, read_text};
 use sip_train::report::{learning_curve_svg, rollout_svg, training_csv};
-use sip_train::train::sweep::{PAPER_GAMMAS, PAPER_LRS, SweepConfig, markdown, run_sweep, summarise};
+use sip_train::train::sweep::{Axis, PAPER_GAMMAS, PAPER_LRS, SweepConfig, markdown, run_sweep, summarise};
 use sip_train::train::vpg::derive_seed;
 use sip_train::{Algo, StopCause, TrainConfig};
 use std::io::Write;
@@ -373,14 +373,14 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
     let preset = Some(t.preset.unwrap_or(sip_train::Preset::Nominal));
     let base = resolve(&TrainArgs { preset, ..args.train.clone() })?;
     let algos = if args.algos.is_empty() { vec![base.algo] } else { args.algos.clone() };
-    let paper_default = algos == [Algo::Vpg];
     let axis = |flag: &str, given: &Option<String>, paper: &[f64]| -> CmdResult<Option<Vec<f64>>> {
-        match given.as_deref().map(str::trim) {
-            None if paper_default => Ok(Some(paper.to_vec())),
-            None | Some("own") => Ok(None),
-            Some("paper") => Ok(Some(paper.to_vec())),
-            Some(list) => parse_list(flag, list).map(Some),
-        }
+        let given = match given.as_deref().map(str::trim) {
+            None => None,
+            Some("own") => Some(Axis::Own),
+            Some("paper") => Some(Axis::Paper),
+            Some(list) => Some(Axis::List(parse_list(flag, list)?)),
+        };
+        Ok(Axis::resolve(given, paper, &algos))
     };
     let cfg = SweepConfig {
         lrs: axis("--lrs", &args.lrs, &PAPER_LRS)?,

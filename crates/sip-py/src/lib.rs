@@ -20,6 +20,7 @@ use sip_dynamics::{BatchEnv, Env, EnvConfig, Integrator, State};
 
 mod policy;
 mod render;
+mod sweep;
 
 pyo3::import_exception!(sip_py.errors, ConfigError);
 pyo3::import_exception!(sip_py.errors, WeightFileError);
@@ -451,6 +452,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<policy::Policy>()?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(policy::train, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_runs, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_run, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_check, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_report, m)?)?;
     m.add_function(wrap_pyfunction!(default_env_config, m)?)?;
     m.add_function(wrap_pyfunction!(default_train_config, m)?)?;
     m.add_function(wrap_pyfunction!(param_names, m)?)?;

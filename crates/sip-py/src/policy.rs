@@ -167,7 +167,7 @@ impl Policy {
 
 /// The settings (a JSON object of `TrainConfig` keys, optionally with `preset`) laid over the
 /// preset by [`TrainConfig::with_overrides`], the same merge as `train --config`.
-fn train_config(settings: &str) -> Result<TrainConfig, String> {
+pub(crate) fn train_config(settings: &str) -> Result<TrainConfig, String> {
     let mut obj = match serde_json::from_str::<Value>(settings) {
         Ok(Value::Object(m)) => m,
         Ok(_) => return Err("settings must be a mapping".into()),
@@ -189,32 +189,8 @@ fn train_config(settings: &str) -> Result<TrainConfig, String> {
 #[pyfunction]
 pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> {
     let cfg = train_config(settings_json).map_err(ConfigError::new_err)?;
-    let stop = AtomicBool::new(false);
-    let mut signal: Option<PyErr> = None;
-    let outcome = py.detach(|| {
-        let mut k = 0u32;
-        sip_train::train(&cfg, &stop, &mut |_| {
-            k += 1;
-            if k % 16 == 0 {
-                if let Err(e) = Python::attach(|py| py.check_signals()) {
-                    signal = Some(e);
-                    stop.store(true, Ordering::Relaxed);
-                }
-            }
-        })
-    });
-    if let Some(e) = signal {
-        return Err(e);
-    }
-    let out = outcome.map_err(|e| match e {
-        sip_train::Error::Config { .. } | sip_train::Error::Dynamics(_) => ConfigError::new_err(e.to_string()),
-        _ => TrainingError::new_err(e.to_string()),
-    })?;
-    let mut weights = Weights::from_train(&out.policy);
-    weights.metadata.insert(
-        "training".into(),
-        json!({"success": out.success, "trials": out.trials, "seed": cfg.seed, "tool": concat!("sip_py ", env!("CARGO_PKG_VERSION"))}),
-    );
+    let out = run_training(py, &cfg)?;
+    let weights = trained_weights(&cfg, &out);
     let h = &out.history;
     let summary = json!({
         "success": out.success,
@@ -239,4 +215,41 @@ pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> 
         },
     });
     Ok((summary.to_string(), Policy::from_weights(weights)?))
+}
+
+/// Train `cfg` with the GIL released, checking for signals every 16 trials (Ctrl-C stops
+/// training and raises `KeyboardInterrupt`).
+pub(crate) fn run_training(py: Python<'_>, cfg: &TrainConfig) -> PyResult<sip_train::Outcome> {
+    let stop = AtomicBool::new(false);
+    let mut signal: Option<PyErr> = None;
+    let outcome = py.detach(|| {
+        let mut k = 0u32;
+        sip_train::train(cfg, &stop, &mut |_| {
+            k += 1;
+            if k % 16 == 0 {
+                if let Err(e) = Python::attach(|py| py.check_signals()) {
+                    signal = Some(e);
+                    stop.store(true, Ordering::Relaxed);
+                }
+            }
+        })
+    });
+    if let Some(e) = signal {
+        return Err(e);
+    }
+    let out = outcome.map_err(|e| match e {
+        sip_train::Error::Config { .. } | sip_train::Error::Dynamics(_) => ConfigError::new_err(e.to_string()),
+        _ => TrainingError::new_err(e.to_string()),
+    })?;
+    Ok(out)
+}
+
+/// The weight file of a finished run, with its training metadata.
+pub(crate) fn trained_weights(cfg: &TrainConfig, out: &sip_train::Outcome) -> Weights {
+    let mut weights = Weights::from_train(&out.policy);
+    weights.metadata.insert(
+        "training".into(),
+        json!({"success": out.success, "trials": out.trials, "seed": cfg.seed, "tool": concat!("sip_py ", env!("CARGO_PKG_VERSION"))}),
+    );
+    weights
 }

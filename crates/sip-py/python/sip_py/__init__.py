@@ -4,7 +4,8 @@
 * `SipVectorEnv` — a `gymnasium.vector.VectorEnv` backed by the Rust `BatchEnv`.
 * `simulate` — open-loop rollouts, the same numbers as `sip simulate`.
 * `Policy` — weight files (`sip-policy` JSON) with the f32 no-alloc inference.
-* `train` — the Rust VPG trainer (the `train` binary's settings and defaults).
+* `train` — the Rust trainer (VPG, PPO, ARS; the `train` binary's settings and defaults).
+* `sweep` — `sip sweep`'s study on Ray Tune, locally or on a cluster (the `ray` extra).
 * `errors` — `SipError` and its subclasses.
 """
 
@@ -17,6 +18,7 @@ from ._native import __version__
 from .env import PARAM_NAMES, SipEnv, SipVectorEnv, env_config, rig_conditions
 from .errors import ConfigError, EpisodeOverError, SipError, TrainingError, WeightFileError
 from .policy import Policy, simulate, train
+from .sweep import sweep
 
 __all__ = [
     "SipEnv",
@@ -24,6 +26,7 @@ __all__ = [
     "Policy",
     "simulate",
     "train",
+    "sweep",
     "env_config",
     "rig_conditions",
     "PARAM_NAMES",

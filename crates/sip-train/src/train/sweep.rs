@@ -8,7 +8,7 @@
 
 use crate::Error;
 use crate::train::config::{Algo, TrainConfig};
-use crate::train::run::train;
+use crate::train::run::{Outcome, train};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -72,6 +72,75 @@ pub struct RunResult {
     pub restarts: u32,
     /// Wall time, s.
     pub wall_seconds: f64,
+}
+
+impl RunResult {
+    /// The row of the run of `cfg` that ended with `out` (the same row whoever ran it: `sip
+    /// sweep`, or a sweep on a cluster through `sip_py`).
+    pub fn of(cfg: &TrainConfig, out: &Outcome) -> Self {
+        Self {
+            algo: cfg.algo.name(),
+            lr: cfg.lr(),
+            gamma: cfg.gamma_path().map(|_| cfg.gamma()),
+            seed: cfg.seed,
+            outcome: out.stop.name(),
+            success: out.success,
+            trials: out.trials,
+            steps: out.steps + out.gate.steps,
+            restarts: out.restarts,
+            wall_seconds: out.wall_seconds,
+        }
+    }
+
+    /// A row read back from its JSON form (as [`serde`] writes it); `None` when a field is
+    /// missing, has the wrong type, or names an unknown algorithm or outcome.
+    pub fn from_json(v: &serde_json::Value) -> Option<Self> {
+        let algo = Algo::from_name(v.get("algo")?.as_str()?)?.name();
+        let outcome = ["success", "trial_cap", "diverged", "interrupted"]
+            .into_iter()
+            .find(|o| Some(*o) == v.get("outcome").and_then(|o| o.as_str()))?;
+        let gamma = match v.get("gamma")? {
+            serde_json::Value::Null => None,
+            g => Some(g.as_f64()?),
+        };
+        Some(Self {
+            algo,
+            lr: v.get("lr")?.as_f64()?,
+            gamma,
+            seed: v.get("seed")?.as_u64()?,
+            outcome,
+            success: v.get("success")?.as_bool()?,
+            trials: u32::try_from(v.get("trials")?.as_u64()?).ok()?,
+            steps: v.get("steps")?.as_u64()?,
+            restarts: u32::try_from(v.get("restarts")?.as_u64()?).ok()?,
+            wall_seconds: v.get("wall_seconds")?.as_f64()?,
+        })
+    }
+}
+
+/// How a sweep's learning rates or discount factors are given: the paper's grid, each
+/// algorithm's own setting, or a list.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Axis {
+    /// The paper's values.
+    Paper,
+    /// Each algorithm's own setting.
+    Own,
+    /// These values.
+    List(Vec<f64>),
+}
+
+impl Axis {
+    /// The axis of [`SweepConfig`]: `None` (not given) is the paper's grid for a sweep of VPG
+    /// alone and each algorithm's own setting otherwise (`sip sweep`'s default).
+    pub fn resolve(given: Option<Axis>, paper: &[f64], algos: &[Algo]) -> Option<Vec<f64>> {
+        match given {
+            None if algos == [Algo::Vpg] => Some(paper.to_vec()),
+            None | Some(Axis::Own) => None,
+            Some(Axis::Paper) => Some(paper.to_vec()),
+            Some(Axis::List(v)) => Some(v),
+        }
+    }
 }
 
 /// Statistics of one (algo, lr, gamma) cell.
@@ -260,6 +329,26 @@ impl SweepConfig {
     }
 }
 
+impl SweepConfig {
+    /// The index in the grid of the run `r` is the row of (its algorithm, lr, gamma and seed),
+    /// the inverse of [`SweepConfig::job`]; `None` when the grid has no such run.
+    pub fn job_index(&self, r: &RunResult) -> Option<u64> {
+        let seeds = self.seeds as u64;
+        let mut offset = 0;
+        for &algo in &self.algos {
+            let g = self.grid(algo);
+            if algo.name() == r.algo {
+                let l = g.lrs.iter().position(|&x| x == r.lr)? as u64;
+                let k = g.gammas.iter().position(|&x| x == r.gamma)? as u64;
+                let s = r.seed.wrapping_sub(g.base.seed);
+                return (s < seeds).then(|| offset + (l * g.gammas.len() as u64 + k) * seeds + s);
+            }
+            offset += g.cells() * seeds;
+        }
+        None
+    }
+}
+
 fn rename(e: Error, list: &str) -> Error {
     match e {
         Error::Config { problem, .. } => Error::config(list, problem),
@@ -291,18 +380,7 @@ pub fn run_sweep(
             if out.interrupted {
                 return Ok(None);
             }
-            let r = RunResult {
-                algo: c.algo.name(),
-                lr: c.lr(),
-                gamma: c.gamma_path().map(|_| c.gamma()),
-                seed: c.seed,
-                outcome: out.stop.name(),
-                success: out.success,
-                trials: out.trials,
-                steps: out.steps + out.gate.steps,
-                restarts: out.restarts,
-                wall_seconds: out.wall_seconds,
-            };
+            let r = RunResult::of(&c, &out);
             on_done(&r);
             Ok(Some(r))
         })
