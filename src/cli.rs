@@ -5,7 +5,7 @@
 
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
-use sip_dynamics::Integrator;
+use sip_dynamics::{Integrator, Task};
 use sip_policy::InitScheme;
 use sip_train::evaluate::{Classical, Scenario};
 use sip_train::export::Format;
@@ -24,6 +24,10 @@ pub fn named<T: Copy + Send + Sync + 'static>(
 
 fn integrators() -> impl TypedValueParser<Value = Integrator> {
     named(&Integrator::ALL, Integrator::name)
+}
+
+fn tasks() -> impl TypedValueParser<Value = Task> {
+    named(&Task::ALL, Task::name)
 }
 
 fn algos() -> impl TypedValueParser<Value = Algo> {
@@ -112,7 +116,7 @@ pub struct ControllerArgs {
     #[arg(long, value_name = "FILE")]
     pub weights: Option<String>,
     /// A classical controller: `lqr` (discrete LQR at the sample period, Quanser's weights),
-    /// `pid`, `sdre`.
+    /// `pid`, `sdre`, `swingup` (energy swing-up with the LQR's catch).
     #[arg(long, value_name = "NAME", value_parser = classical())]
     pub controller: Option<Classical>,
 }
@@ -267,6 +271,10 @@ pub struct EvalArgs {
     /// The controller.
     #[command(flatten)]
     pub controller: ControllerArgs,
+    /// The task: `balance` (from near upright) or `swingup` (from near hanging, 15 s episodes;
+    /// scenarios nominal, noise, delay, plants within +-10 %, play).
+    #[arg(long, default_value = "balance", value_parser = tasks())]
+    pub task: Task,
     /// Scenario to run (repeatable). Default all.
     #[arg(long = "scenario", value_name = "NAME", value_parser = scenarios())]
     pub scenarios: Vec<Scenario>,

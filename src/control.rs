@@ -4,7 +4,7 @@ use crate::cli::{ControllerArgs, EvalArgs, LqrArgs};
 use crate::{CmdResult, Flag, parse_floats, signals, usage};
 use serde_json::json;
 use sip_control::{LqrDesign, LqrWeights, lqr};
-use sip_dynamics::{EnvConfig, Params};
+use sip_dynamics::{EnvConfig, Params, Task};
 use sip_policy::file::Weights;
 use sip_train::evaluate::{
     BoxedController, Scenario, ScenarioReport, ScenarioSettings, policy_controller, run_scenario,
@@ -87,6 +87,44 @@ pub fn table(reports: &[ScenarioReport]) -> String {
     s
 }
 
+/// The swing-up table: success (within 10 deg of upright for the last 3 s, on the track), time to
+/// upright, the cart's largest excursion, voltage.
+pub fn swing_table(reports: &[ScenarioReport]) -> String {
+    let mut s = String::from(
+        "| scenario | episodes | success | time to upright, median / max (s) | max abs x (mm) | RMS V | saturated |\n|---|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in reports {
+        let Some(u) = &r.swingup else { continue };
+        s += &format!(
+            "| {} | {} | {:.0} % | {} / {} | {:.0} | {:.2} | {:.1} % |\n",
+            r.scenario,
+            r.episodes,
+            100.0 * u.success_rate,
+            fmt_opt(u.median_time_to_upright_s, 2),
+            fmt_opt(u.max_time_to_upright_s, 2),
+            1e3 * u.max_abs_x_m,
+            r.rms_volts,
+            100.0 * r.saturated_fraction
+        );
+    }
+    s
+}
+
+/// The swing-up verdict: the scenarios where fewer than all episodes succeeded.
+pub fn swing_verdict(reports: &[ScenarioReport]) -> String {
+    let below: Vec<String> = reports
+        .iter()
+        .filter_map(|r| r.swingup.map(|u| (r, u)))
+        .filter(|(_, u)| u.success_rate < 1.0)
+        .map(|(r, u)| format!("{} {:.0} %", r.scenario, 100.0 * u.success_rate))
+        .collect();
+    if below.is_empty() {
+        "verdict: swings up and balances in every episode of every scenario".into()
+    } else {
+        format!("verdict: swing-up failed in some episodes ({})", below.join(", "))
+    }
+}
+
 /// The share of episodes every episode scenario must survive for the verdict "fit for the rig".
 pub const FIT_SURVIVAL: f64 = 0.99;
 
@@ -116,12 +154,28 @@ pub fn verdict(reports: &[ScenarioReport]) -> String {
 
 /// Run `sip eval`.
 pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
-    let base = EnvConfig::default();
+    let swing = args.task == Task::SwingUp;
+    let base = if swing { EnvConfig::swing_up() } else { EnvConfig::default() };
+    let all: &[Scenario] = if swing { &Scenario::SWING_UP } else { &Scenario::ALL };
     let mut scenarios: Vec<Scenario> = Vec::new();
-    for s in if args.scenarios.is_empty() { Scenario::ALL.to_vec() } else { args.scenarios.clone() } {
+    for s in if args.scenarios.is_empty() { all.to_vec() } else { args.scenarios.clone() } {
+        if !all.contains(&s) {
+            let names: Vec<&str> = all.iter().map(|s| s.name()).collect();
+            return Err(usage(format!(
+                "--scenario: {} is not a swing-up scenario (those are {})",
+                s.name(),
+                names.join(", ")
+            )));
+        }
         if !scenarios.contains(&s) {
             scenarios.push(s);
         }
+    }
+    if swing && args.controller.weights.is_some() {
+        return Err(usage(
+            "--weights: a sip-policy weight file (format version 1) is a balance policy: it sees \
+             [x, alpha, x_dot, alpha_dot] near upright and cannot swing up; use --controller swingup",
+        ));
     }
     let settings =
         ScenarioSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
@@ -155,18 +209,29 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     }
     let secs = started.elapsed().as_secs_f64();
     let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
-    writeln!(out, "controller: {label}; seed {}; {episodes} episodes in {secs:.2} s", args.seed)?;
-    write!(out, "{}", table(&reports))?;
-    writeln!(out, "{}", verdict(&reports))?;
+    writeln!(
+        out,
+        "controller: {label}; task {}; seed {}; {episodes} episodes in {secs:.2} s",
+        args.task.name(),
+        args.seed
+    )?;
+    if swing {
+        write!(out, "{}", swing_table(&reports))?;
+    } else {
+        write!(out, "{}", table(&reports))?;
+    }
+    let verdict = if swing { swing_verdict(&reports) } else { verdict(&reports) };
+    writeln!(out, "{verdict}")?;
     let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
     if let Some(f) = json_file {
         let doc = json!({
             "controller": label,
             "settings": settings,
+            "task": args.task.name(),
             "scenarios": reports,
             "complete": complete,
             "wall_seconds": secs,
-            "verdict": verdict(&reports),
+            "verdict": verdict,
         });
         f.write((serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
     }

@@ -118,3 +118,40 @@ fn eval_of_a_policy_file_and_bad_input() {
         assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
     }
 }
+
+/// Issue 16: `sip eval --task swingup` with the energy controller, and the refusals.
+#[test]
+fn swing_up_evaluation_reports_success_time_to_upright_and_cart_excursion() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("swing.json");
+    let r = sip(
+        &["eval", "--task", "swingup", "--controller", "swingup", "--episodes", "10", "--json", json.to_str().unwrap()],
+        "",
+    );
+    assert!(r.status.success(), "{}", text(&r.stderr));
+    let out = text(&r.stdout);
+    assert!(out.contains("time to upright"), "{out}");
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(doc["task"], "swingup");
+    let names: Vec<&str> =
+        doc["scenarios"].as_array().unwrap().iter().map(|s| s["scenario"].as_str().unwrap()).collect();
+    assert_eq!(names, ["nominal", "noise", "delay", "plants", "play"]);
+    let nominal = &doc["scenarios"][0]["swingup"];
+    assert_eq!(nominal["success_rate"], 1.0, "{nominal}");
+    assert!(nominal["max_abs_x_m"].as_f64().unwrap() <= 0.35, "{nominal}");
+    assert!(nominal["median_time_to_upright_s"].as_f64().unwrap() < 5.0, "{nominal}");
+    // The balance LQR alone cannot swing up: success 0, reported as such.
+    let r = sip(&["eval", "--task", "swingup", "--controller", "lqr", "--scenario", "nominal", "--episodes", "3"], "");
+    assert!(r.status.success());
+    assert!(text(&r.stdout).contains("| nominal | 3 | 0 % |"), "{}", text(&r.stdout));
+    for (args, needle) in [
+        (vec!["eval", "--task", "swingup", "--weights", "tests/fixtures/policy_h16.json"], "balance policy"),
+        (vec!["eval", "--task", "swingup", "--controller", "swingup", "--scenario", "tap"], "not a swing-up scenario"),
+        (vec!["eval", "--task", "cartwheel", "--controller", "lqr"], "invalid value 'cartwheel'"),
+    ] {
+        let r = sip(&args, "");
+        assert_eq!(r.status.code(), Some(2), "{args:?}");
+        assert!(text(&r.stderr).contains(needle), "{args:?}: {}", text(&r.stderr));
+        assert!(r.stdout.is_empty());
+    }
+}

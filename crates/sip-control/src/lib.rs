@@ -27,11 +27,13 @@ pub mod lqr;
 pub mod pid;
 pub mod riccati;
 pub mod sdre;
+pub mod swingup;
 
 pub use lqr::{Lqr, LqrDesign, LqrSolution, LqrWeights};
 pub use pid::{Pid, PidGains};
 pub use riccati::RiccatiError;
 pub use sdre::Sdre;
+pub use swingup::{SwingUp, SwingUpGains};
 
 /// A feedback controller: one voltage command per sample from the observation
 /// `[x (m), alpha (rad), x_dot (m/s), alpha_dot (rad/s)]` (the same order and units as

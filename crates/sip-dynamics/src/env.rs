@@ -16,6 +16,44 @@ pub const ALPHA_LIMIT_12_DEG: f64 = 12.0 * core::f64::consts::PI / 180.0;
 /// The longest actuation delay an environment models, samples.
 pub const MAX_ACTION_DELAY: u32 = 8;
 
+/// What an episode asks of the controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum Task {
+    /// Keep the pendulum upright (the paper's task): start near upright, fail beyond
+    /// `alpha_limit` or off the track; reward 1 per surviving step.
+    #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "balance"))]
+    Balance,
+    /// Swing the pendulum up from hanging and balance it (the self-erecting pendulum): start
+    /// near hanging (`alpha = pi` plus the reset box's `alpha`), no angle limit (`alpha` is not
+    /// wrapped), fail only off the track; reward `(1 + cos alpha) / 2` per surviving step (1
+    /// upright, 0 hanging), 0 for the failing step.
+    #[cfg_attr(feature = "serde", serde(rename = "swingup"))]
+    SwingUp,
+}
+
+impl Task {
+    /// Every task.
+    pub const ALL: [Task; 2] = [Task::Balance, Task::SwingUp];
+
+    /// `balance` or `swingup`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Task::Balance => "balance",
+            Task::SwingUp => "swingup",
+        }
+    }
+
+    /// Inverse of [`Task::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.name() == s)
+    }
+}
+
+/// The swing-up episode length, steps (15 s at 50 Hz).
+pub const SWING_UP_STEPS: u32 = 750;
+
 /// Everything that defines an environment. `Default` is the paper's setting: appendix parameters,
 /// semi-implicit Euler at h = 1/50 s, +-10 V, failure at |x| > 0.4 m or |alpha| > 12 deg, 500-step
 /// episodes, reset from U(-0.05, 0.05) in all four states, no sensor or disturbance model.
@@ -53,6 +91,8 @@ pub struct EnvConfig {
     pub disturbance: DisturbanceConfig,
     /// Parameter randomisation at every reset. Default: off.
     pub randomization: Randomization,
+    /// The task. Default [`Task::Balance`]; [`EnvConfig::swing_up`] is the swing-up setting.
+    pub task: Task,
 }
 
 impl Default for EnvConfig {
@@ -71,6 +111,7 @@ impl Default for EnvConfig {
             sensor: SensorConfig::default(),
             disturbance: DisturbanceConfig::default(),
             randomization: Randomization::default(),
+            task: Task::Balance,
         }
     }
 }
@@ -80,6 +121,13 @@ impl Default for EnvConfig {
 pub const MIN_DT: f64 = 1e-6;
 
 impl EnvConfig {
+    /// The swing-up task on the paper's plant: [`Task::SwingUp`], 15 s episodes
+    /// ([`SWING_UP_STEPS`]), the default reset box (so `alpha` starts within 0.05 rad of
+    /// hanging, the other states within 0.05 of rest at the centre).
+    pub fn swing_up() -> Self {
+        Self { task: Task::SwingUp, max_steps: SWING_UP_STEPS, ..Self::default() }
+    }
+
     /// Validate every field; the error names the first bad one.
     pub fn validate(&self) -> Result<()> {
         self.params.validate()?;
@@ -111,8 +159,20 @@ impl EnvConfig {
         if !inside(self.reset_low[0], self.reset_high[0], self.x_limit) {
             return Err(Error::config("reset_low/reset_high", "the reset range of x must lie inside x_limit"));
         }
-        if !inside(self.reset_low[1], self.reset_high[1], self.alpha_limit) {
-            return Err(Error::config("reset_low/reset_high", "the reset range of alpha must lie inside alpha_limit"));
+        match self.task {
+            Task::Balance if !inside(self.reset_low[1], self.reset_high[1], self.alpha_limit) => {
+                return Err(Error::config(
+                    "reset_low/reset_high",
+                    "the reset range of alpha must lie inside alpha_limit",
+                ));
+            }
+            Task::SwingUp if !inside(self.reset_low[1], self.reset_high[1], core::f64::consts::FRAC_PI_2) => {
+                return Err(Error::config(
+                    "reset_low/reset_high",
+                    "the swing-up reset range of alpha (an offset from hanging) must lie inside +-pi/2",
+                ));
+            }
+            _ => {}
         }
         self.sensor.validate(self.dt)?;
         self.disturbance.validate(self.dt)?;
@@ -123,7 +183,11 @@ impl EnvConfig {
     /// True when no sensor model, disturbance or randomisation is active: the observation is the
     /// true state and the plant is the nominal one (the fast path of [`crate::BatchEnv`]).
     pub fn is_nominal(&self) -> bool {
-        self.sensor.is_identity() && self.disturbance.is_none() && self.randomization.is_off() && self.action_delay == 0
+        self.sensor.is_identity()
+            && self.disturbance.is_none()
+            && self.randomization.is_off()
+            && self.action_delay == 0
+            && self.task == Task::Balance
     }
 }
 
@@ -231,15 +295,23 @@ impl Lane {
         *steps += 1;
         let (terminated, truncated) = outcome(cfg, s, *steps);
         let obs = if cfg.sensor.is_identity() { *s } else { self.observer.observe(&cfg.sensor, cfg.dt, s, rng) };
-        Step { obs, state: *s, reward: if terminated { 0.0 } else { 1.0 }, terminated, truncated, voltage: applied }
+        let reward = match (terminated, cfg.task) {
+            (true, _) => 0.0,
+            (false, Task::Balance) => 1.0,
+            (false, Task::SwingUp) => 0.5 * (1.0 + crate::math::sin_cos(s.alpha).1),
+        };
+        Step { obs, state: *s, reward, terminated, truncated, voltage: applied }
     }
 }
 
 /// `(terminated, truncated)` after `steps` steps ending in `s`. A non-finite state terminates.
 #[inline(always)]
 pub(crate) fn outcome(cfg: &EnvConfig, s: &State, steps: u32) -> (bool, bool) {
-    let inside =
-        abs(s.x) <= cfg.x_limit && abs(s.alpha) <= cfg.alpha_limit && s.x_dot.is_finite() && s.alpha_dot.is_finite();
+    let angle_ok = match cfg.task {
+        Task::Balance => abs(s.alpha) <= cfg.alpha_limit,
+        Task::SwingUp => s.alpha.is_finite(),
+    };
+    let inside = abs(s.x) <= cfg.x_limit && angle_ok && s.x_dot.is_finite() && s.alpha_dot.is_finite();
     let terminated = !inside;
     let truncated = !terminated && cfg.max_steps != 0 && steps >= cfg.max_steps;
     (terminated, truncated)
@@ -251,6 +323,9 @@ pub(crate) fn draw_initial(cfg: &EnvConfig, rng: &mut SipRng) -> State {
     for (i, v) in a.iter_mut().enumerate() {
         let u: f64 = rng.random();
         *v = cfg.reset_low[i] + (cfg.reset_high[i] - cfg.reset_low[i]) * u;
+    }
+    if cfg.task == Task::SwingUp {
+        a[1] += core::f64::consts::PI;
     }
     State::from_array(a)
 }
@@ -294,6 +369,12 @@ pub(crate) fn draw_initial(cfg: &EnvConfig, rng: &mut SipRng) -> State {
 /// ## Episode End
 /// * Termination: `|alpha| > 12 deg` or `|x| > 0.4 m` (configurable), or a non-finite state.
 /// * Truncation: 500 steps (10 s at 50 Hz; `max_steps`, 0 disables).
+///
+/// ## Swing-up ([`Task::SwingUp`], [`EnvConfig::swing_up`])
+/// The episode starts near hanging (`alpha = pi` plus the reset box's `alpha`), `alpha` is not
+/// wrapped (it counts whole turns) and has no limit; the cart's limit stays. Reward
+/// `(1 + cos alpha) / 2` per surviving step (1 upright, 0 hanging), 0 for the step that leaves
+/// the track; 750-step (15 s) episodes.
 ///
 /// After either, [`Env::step`] returns [`Error::EpisodeOver`] until [`Env::reset`].
 ///

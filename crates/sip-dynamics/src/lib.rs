@@ -45,7 +45,7 @@ pub mod sensor;
 #[cfg(feature = "alloc")]
 pub use batch::BatchEnv;
 pub use disturbance::{DisturbanceConfig, RandomTaps, Randomization, Tap};
-pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, MAX_ACTION_DELAY, Step};
+pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, MAX_ACTION_DELAY, SWING_UP_STEPS, Step, Task};
 pub use eom::{State, accel_with, accelerations, derivative, energy, linearize};
 pub use integrate::{Integrator, step_with};
 pub use params::{Coeffs, PARAM_NAMES, Params};

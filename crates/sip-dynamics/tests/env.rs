@@ -428,3 +428,60 @@ fn sensor_noise_is_seeded() {
     assert_ne!(s.obs, s.state);
     assert!((s.obs.x - s.state.x).abs() < 6e-3);
 }
+
+/// The swing-up task (issue 16): a hanging start, no angle limit, the upright reward, the cart
+/// limit kept, and BatchEnv still bit-equal to Env.
+#[test]
+fn the_swing_up_task_starts_hanging_has_no_angle_limit_and_pays_for_upright() {
+    use sip_dynamics::Task;
+    let cfg = EnvConfig::swing_up();
+    assert_eq!((cfg.task, cfg.max_steps), (Task::SwingUp, 750));
+    for seed in 0..20 {
+        let mut env = Env::new(cfg, seed).unwrap();
+        let s = env.state();
+        assert!((s.alpha - std::f64::consts::PI).abs() <= 0.05 && s.x.abs() <= 0.05, "{s:?}");
+        // Hanging is stable: with no input the episode runs its 750 steps, earning almost nothing.
+        let mut total = 0.0;
+        for k in 0..750 {
+            let st = env.step(0.0).unwrap();
+            assert!(!st.terminated, "seed {seed} step {k}");
+            assert_eq!(st.truncated, k == 749);
+            assert!((st.reward - 0.5 * (1.0 + st.state.alpha.cos())).abs() < 1e-15);
+            total += st.reward;
+        }
+        assert!(total < 1.0, "hanging earns about nothing: {total}");
+    }
+    // Upright, the reward is 1; the angle may pass any value (a full turn) without terminating.
+    let mut env = Env::new(cfg, 0).unwrap();
+    env.reset_to(State::new(0.0, 0.0, 0.0, 0.0)).unwrap();
+    assert_eq!(env.step(0.0).unwrap().reward, 1.0);
+    env.reset_to(State::new(0.0, 0.0, 0.0, 12.0)).unwrap();
+    let mut max_alpha: f64 = 0.0;
+    for _ in 0..100 {
+        let st = env.step(0.0).unwrap();
+        assert!(!st.terminated);
+        max_alpha = max_alpha.max(st.state.alpha.abs());
+    }
+    assert!(max_alpha > 2.0 * std::f64::consts::PI, "the angle is not wrapped: {max_alpha}");
+    // The cart's limit stays.
+    env.reset_to(State::new(0.39, std::f64::consts::PI, 1.0, 0.0)).unwrap();
+    assert!((0..10).any(|_| env.step(0.0).map(|s| s.terminated).unwrap_or(true)));
+    // Balance is unchanged: the same seed gives the same episode as before the task existed.
+    let mut a = Env::new(EnvConfig::default(), 3).unwrap();
+    let mut b = Env::new(EnvConfig { task: Task::Balance, ..Default::default() }, 3).unwrap();
+    assert_eq!(a.step(1.0).unwrap(), b.step(1.0).unwrap());
+    // An alpha reset range beyond +-pi/2 of hanging is refused.
+    let wide = EnvConfig { reset_low: [0.0, -2.0, 0.0, 0.0], reset_high: [0.0; 4], ..cfg };
+    assert!(matches!(Env::new(wide, 0).err(), Some(Error::InvalidConfig { field: "reset_low/reset_high", .. })));
+}
+
+#[test]
+fn batch_env_is_bit_equal_to_scalar_envs_on_the_swing_up_task() {
+    let cfg = EnvConfig { max_steps: 120, ..EnvConfig::swing_up() };
+    check_batch_matches_scalar(cfg, 6, 400);
+    let mut rig = cfg;
+    rig.sensor = SensorConfig::realistic([0.0, 0.0]);
+    rig.action_delay = 1;
+    rig.randomization = Randomization::default().with("lp", 0.9, 1.1).unwrap();
+    check_batch_matches_scalar(rig, 4, 300);
+}

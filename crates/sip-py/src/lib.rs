@@ -218,7 +218,16 @@ impl NativeEnv {
             return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
         }
         let cfg = self.env.config();
-        let img = render::draw(&self.env.state(), cfg.x_limit, cfg.params.lp, volts / cfg.voltage_limit, width, height);
+        let full_circle = cfg.task == sip_dynamics::Task::SwingUp;
+        let img = render::draw(
+            &self.env.state(),
+            cfg.x_limit,
+            cfg.params.lp,
+            volts / cfg.voltage_limit,
+            full_circle,
+            width,
+            height,
+        );
         PyArray1::from_vec(py, img).reshape([height, width, 3])
     }
 }

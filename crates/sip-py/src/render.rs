@@ -62,12 +62,22 @@ impl Canvas {
 /// (length `2 lp`: 0.66 m for the default `lp`; the real rod is 0.6413 m), fits above the track.
 /// The red marks are the failure limits `+-x_limit`. The pole is drawn at the true angle
 /// (counter-clockwise positive, so a positive `alpha` leans left). The bar at the bottom shows
-/// the applied voltage as a fraction `volts_frac` of the limit (blue right, orange left).
-pub fn draw(s: &State, x_limit: f64, lp: f64, volts_frac: f64, width: usize, height: usize) -> Vec<u8> {
+/// the applied voltage as a fraction `volts_frac` of the limit (blue right, orange left). With
+/// `full_circle` (the swing-up task) the track runs through the middle and the pole fits both
+/// above and below it, so a hanging pole is drawn whole.
+pub fn draw(
+    s: &State,
+    x_limit: f64,
+    lp: f64,
+    volts_frac: f64,
+    full_circle: bool,
+    width: usize,
+    height: usize,
+) -> Vec<u8> {
     let mut cv = Canvas { w: width, h: height, px: [BG].repeat(width * height).concat() };
     let (w, h) = (width as f64, height as f64);
-    let scale = (w / (2.5 * x_limit)).min(0.6 * h / (2.0 * lp));
-    let track_y = 0.75 * h;
+    let (room, track_y) = if full_circle { (0.36 * h, 0.45 * h) } else { (0.6 * h, 0.75 * h) };
+    let scale = (w / (2.5 * x_limit)).min(room / (2.0 * lp));
     let to_px = |x: f64| w / 2.0 + x * scale;
     cv.rect(0.0, track_y, w, track_y + 1.0, TRACK);
     for sign in [-1.0, 1.0] {

@@ -378,3 +378,37 @@ def test_sharing_a_vector_env_across_threads_is_a_clear_error():
         t.join()
     assert errors, "four threads stepping one env at once must collide"
     assert all("another thread" in str(e) for e in errors), errors
+
+
+def test_swing_up_env_starts_hanging_runs_15_s_and_draws_the_whole_circle():
+    env = gym.make("sip_py/QuanserSIPSwingUp-v0", render_mode="rgb_array")
+    obs, _ = env.reset(seed=3)
+    assert abs(obs[1] - np.pi) <= 0.05
+    assert env.observation_space.contains(obs)
+    total, steps = 0.0, 0
+    while True:
+        obs, r, terminated, truncated, _ = env.step(np.array([0.0]))
+        total += r
+        steps += 1
+        assert not terminated
+        if truncated:
+            break
+    assert steps == 750 and total < 1.0  # hanging earns about nothing
+    # The hanging pole is drawn whole: pole colour well below the track, nothing clipped.
+    env.reset(seed=0, options={"state": [0.0, np.pi, 0.0, 0.0]})
+    img = env.render()
+    pole = np.all(img == (202, 152, 101), axis=-1)
+    rows = np.nonzero(pole.any(axis=1))[0]
+    # (From the pivot above the track down to the tip, which ends above the voltage bar.)
+    assert 0.7 * 400 < rows.max() < 360, (rows.min(), rows.max())
+    # The angle is not bounded in swing-up: a full turn stays inside the observation space.
+    u = sip_py.SipEnv(task="swingup")
+    o, _ = u.reset(options={"state": [0.0, 7.0, 0.0, 0.0]})
+    assert u.observation_space.contains(o)
+    with pytest.raises(sip_py.ConfigError, match="task"):
+        sip_py.SipEnv(task="cartwheel")
+    # The vector env takes the task too, with per-env hanging starts.
+    envs = gym.make_vec("sip_py/QuanserSIPSwingUp-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    o, _ = envs.reset(seed=0)
+    assert np.all(np.abs(o[:, 1] - np.pi) <= 0.05)
+    check_env(sip_py.SipEnv(task="swingup"))

@@ -40,6 +40,7 @@ __all__ = [
 ]
 
 ENV_ID = "sip_py/QuanserSIP-v0"
+SWING_UP_ENV_ID = "sip_py/QuanserSIPSwingUp-v0"
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(
@@ -47,4 +48,12 @@ if ENV_ID not in gymnasium.registry:
         entry_point="sip_py.env:SipEnv",
         vector_entry_point="sip_py.env:SipVectorEnv",
         max_episode_steps=500,
+    )
+if SWING_UP_ENV_ID not in gymnasium.registry:
+    gymnasium.register(
+        id=SWING_UP_ENV_ID,
+        entry_point="sip_py.env:SipEnv",
+        vector_entry_point="sip_py.env:SipVectorEnv",
+        max_episode_steps=750,
+        kwargs={"task": "swingup"},
     )

@@ -20,6 +20,8 @@ __all__ = ["SipEnv", "SipVectorEnv", "env_config", "rig_conditions"]
 # The native defaults, the one source of every default below.
 _DEFAULTS: dict[str, Any] = json.loads(_native.default_env_config())
 PARAM_NAMES: Tuple[str, ...] = tuple(_native.param_names())
+#: Steps of a swing-up episode (15 s at 50 Hz).
+SWING_UP_STEPS = 750
 
 
 def _floats(name: str, value: Any, n: int) -> list[float]:
@@ -53,6 +55,7 @@ def env_config(
     randomize_play: Optional[Tuple[float, float]] = None,
     action_delay: Optional[int] = None,
     random_taps: Optional[Mapping[str, float]] = None,
+    task: Optional[str] = None,
 ) -> dict[str, Any]:
     """The environment configuration (the serde form of `sip_dynamics::EnvConfig`) for the
     keywords of `SipEnv`. A keyword left out (or None) keeps the native default, read from the
@@ -60,6 +63,12 @@ def env_config(
     `velocity_filter=None` means true velocities and `tap=None` no tap. The Rust side validates
     every value and names the bad one."""
     cfg = json.loads(json.dumps(_DEFAULTS))
+    if task is not None:
+        if task not in ("balance", "swingup"):
+            raise ConfigError(f"task must be 'balance' or 'swingup', got {task!r}")
+        cfg["task"] = task
+        if task == "swingup":
+            cfg["max_steps"] = SWING_UP_STEPS
     for k, v in dict(params or {}).items():
         if k not in PARAM_NAMES:
             raise ConfigError(f"unknown parameter `{k}` (known: {', '.join(PARAM_NAMES)})")
@@ -163,7 +172,9 @@ def _check_options(options: Any, allowed: Tuple[str, ...]) -> dict[str, Any]:
 
 def _spaces(cfg: Mapping[str, Any], normalized: bool) -> Tuple[spaces.Box, spaces.Box]:
     big = np.finfo(np.float64).max
-    x2, a2 = 2.0 * cfg["x_limit"], 2.0 * cfg["alpha_limit"]
+    x2 = 2.0 * cfg["x_limit"]
+    # Swing-up: the angle is not wrapped and has no limit.
+    a2 = big if cfg.get("task") == "swingup" else 2.0 * cfg["alpha_limit"]
     obs = spaces.Box(
         low=np.array([-x2, -a2, -big, -big]), high=np.array([x2, a2, big, big]), shape=(4,), dtype=np.float64
     )
@@ -223,17 +234,25 @@ class SipEnv(_Common, gym.Env):
     largest float64 for the velocities (as CartPole does). With sensor models on, the observation is what the sensors report and
     `info["state"]` carries the true state.
 
+    With `task="swingup"` (`gymnasium.make("sip_py/QuanserSIPSwingUp-v0")`) `alpha` is not
+    wrapped (it counts whole turns) and has no bound.
+
     ## Rewards
     +1 for every step that survives, 0 on the failing step (the paper's `r = 1` while surviving).
+    Swing-up: `(1 + cos alpha) / 2` for every step that survives (1 upright, 0 hanging), 0 on
+    the step that leaves the track.
 
     ## Starting state
-    All four states uniform in `[reset_low, reset_high]` (default U(-0.05, 0.05)), as CartPole.
+    All four states uniform in `[reset_low, reset_high]` (default U(-0.05, 0.05)), as CartPole;
+    swing-up: the same box around hanging (`alpha = pi` plus the box's `alpha`).
     `reset(options={"state": s})` starts from a given true state instead.
 
     ## Episode end
     Terminated when `|x| > x_limit` (0.4 m) or `|alpha| > alpha_limit` (12 deg). Truncated after
     `max_steps` steps (500 = 10 s; 0 disables). `gymnasium.make("sip_py/QuanserSIP-v0")` adds
     Gymnasium's `TimeLimit` at 500 steps as well (pass `max_episode_steps` to change it).
+    Swing-up: terminated only when `|x| > x_limit`; truncated after 750 steps (15 s), and
+    `sip_py/QuanserSIPSwingUp-v0` has a 750-step `TimeLimit`.
 
     ## Arguments
     `render_mode`: `None` or `"rgb_array"`. Dynamics keywords (all optional): `params` (dict of
@@ -247,7 +266,8 @@ class SipEnv(_Common, gym.Env):
     `voltage_noise_std` (V), `randomize` (dict name -> (lo, hi) factors drawn at each reset;
     `km_kt` draws the motor constants together), `randomize_play` ((lo, hi) V of motor play drawn
     at each reset), `action_delay` (whole samples), `random_taps`
-    (`{"rate_hz": 0.25, "max_delta_alpha_dot": 0.8}`), `normalized_actions`.
+    (`{"rate_hz": 0.25, "max_delta_alpha_dot": 0.8}`), `task` (`"balance"`, the default, or
+    `"swingup"`, which also sets `max_steps` to 750 unless given), `normalized_actions`.
     `sip_py.rig_conditions()` gives the keywords of the robust default's training conditions.
 
     ## Rendering
@@ -255,7 +275,8 @@ class SipEnv(_Common, gym.Env):
     failure limits (red marks), the cart (dark box), the pole as the equations of motion model
     it (a uniform rod of length 2 l_p = 0.66 m; the real rod is 0.6413 m) at its true angle
     (positive alpha leans left), and a bar at the bottom showing the applied voltage
-    as a fraction of the limit (blue to the right, orange to the left).
+    as a fraction of the limit (blue to the right, orange to the left). Swing-up draws the track
+    through the middle so that the pole's whole circle fits.
 
     ## Seeding
     `reset(seed=s)` seeds the native generator with `s` itself, so a Python episode equals the

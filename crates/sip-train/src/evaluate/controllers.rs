@@ -2,7 +2,9 @@
 //! a weight file, and the classical baselines of `sip-control`.
 
 use crate::Error;
-use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, PolicyController, Sdre};
+use sip_control::{
+    Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, PolicyController, Sdre, SwingUp, SwingUpGains,
+};
 use sip_dynamics::Params;
 use sip_policy::file::{RUNTIME_HIDDEN_SIZES, Weights, with_policy};
 
@@ -18,18 +20,21 @@ pub enum Classical {
     Pid,
     /// The SDRE controller.
     Sdre,
+    /// The energy swing-up with the discrete LQR's catch (the self-erecting pendulum).
+    SwingUp,
 }
 
 impl Classical {
     /// Every baseline.
-    pub const ALL: [Classical; 3] = [Classical::Lqr, Classical::Pid, Classical::Sdre];
+    pub const ALL: [Classical; 4] = [Classical::Lqr, Classical::Pid, Classical::Sdre, Classical::SwingUp];
 
-    /// `lqr`, `pid` or `sdre`.
+    /// `lqr`, `pid`, `sdre` or `swingup`.
     pub const fn name(self) -> &'static str {
         match self {
             Classical::Lqr => "lqr",
             Classical::Pid => "pid",
             Classical::Sdre => "sdre",
+            Classical::SwingUp => "swingup",
         }
     }
 
@@ -48,6 +53,10 @@ impl Classical {
                 Box::new(Pid::new(PidGains::default(), dt).map_err(|f| Error::config("pid", format!("invalid `{f}`")))?)
             }
             Classical::Sdre => Box::new(Sdre::new(params, weights).map_err(design)?),
+            Classical::SwingUp => {
+                let lqr = Lqr::new(params, weights, LqrDesign::Discrete { dt }).map_err(design)?;
+                Box::new(SwingUp::new(params, lqr, SwingUpGains::default()))
+            }
         })
     }
 }

@@ -34,7 +34,9 @@ use crate::train::vpg::derive_seed;
 use rand::SeedableRng;
 use serde::Serialize;
 use sip_control::Controller;
-use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, RandomTaps, Randomization, SensorConfig, SipRng, State, Tap};
+use sip_dynamics::{
+    DisturbanceConfig, Env, EnvConfig, RandomTaps, Randomization, SensorConfig, SipRng, State, Tap, Task,
+};
 
 /// The stream tag of the `plants` and `rig` scenarios' parameter draws.
 pub const PLANTS_STREAM: u64 = 4242;
@@ -81,6 +83,11 @@ impl Scenario {
         Scenario::Rig,
         Scenario::Region,
     ];
+
+    /// The scenarios of the swing-up task (15 s episodes from near hanging; `plants` within
+    /// [`SWING_UP_PLANTS_FRACTION`]).
+    pub const SWING_UP: [Scenario; 5] =
+        [Scenario::Nominal, Scenario::Noise, Scenario::Delay, Scenario::Plants, Scenario::Play];
 
     /// The name used on the command line and in reports.
     pub const fn name(self) -> &'static str {
@@ -265,6 +272,7 @@ impl ScenarioSettings {
         let settle =
             (scenario == Scenario::Tap).then_some(Settle { time: self.tap_time, band_deg: self.settle_band_deg });
         let plants = match scenario {
+            Scenario::Plants if base.task == Task::SwingUp => Some(SWING_UP_PLANTS_FRACTION),
             Scenario::Plants => Some(self.plants_fraction),
             Scenario::Rig => Some(self.rig_plants_fraction),
             _ => None,
@@ -277,7 +285,7 @@ impl ScenarioSettings {
             name: scenario.name().to_string(),
             env: self.env_config(base, scenario),
             episodes: self.episodes,
-            seconds: scenario.seconds(),
+            seconds: if base.task == Task::SwingUp { SWING_UP_SECONDS } else { scenario.seconds() },
             start: Start::Draw { seed: self.seed },
             settle,
             plants,
@@ -397,8 +405,43 @@ pub struct ScenarioReport {
     pub settled: Option<u32>,
     /// `region`: the recovered region.
     pub region: Option<RegionReport>,
+    /// Swing-up episodes: success and time to upright.
+    pub swingup: Option<SwingUpReport>,
     /// False when the evaluation was interrupted: the figures cover the episodes run so far.
     pub complete: bool,
+}
+
+/// The parameter spread of the swing-up `plants` scenario (every uncertain parameter within
+/// `1 +- 0.1`).
+pub const SWING_UP_PLANTS_FRACTION: f64 = 0.1;
+
+/// The episode length of every swing-up scenario, s.
+pub const SWING_UP_SECONDS: f64 = 15.0;
+/// A swing-up succeeds when the pendulum stays within this angle of upright, deg, ...
+pub const SWING_UP_BAND_DEG: f64 = 10.0;
+/// ... for the last this many seconds of the episode, without leaving the track.
+pub const SWING_UP_HOLD_S: f64 = 3.0;
+
+/// Swing-up statistics of a scenario (the angle wrapped to (-pi, pi]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SwingUpReport {
+    /// Episodes that ended within [`SWING_UP_BAND_DEG`] of upright for the last
+    /// [`SWING_UP_HOLD_S`] s, on the track.
+    pub succeeded: u32,
+    /// `succeeded / episodes`.
+    pub success_rate: f64,
+    /// Median over the successful episodes of the time after which the pendulum stayed within
+    /// the band, s.
+    pub median_time_to_upright_s: Option<f64>,
+    /// The longest such time, s.
+    pub max_time_to_upright_s: Option<f64>,
+    /// Largest |x| over every step of every episode, m.
+    pub max_abs_x_m: f64,
+}
+
+/// `alpha` wrapped to `(-pi, pi]`.
+fn wrap_angle(alpha: f64) -> f64 {
+    sip_control::swingup::wrap_angle(alpha)
 }
 
 #[derive(Default)]
@@ -415,6 +458,10 @@ struct Pool {
     settle_sum: f64,
     settled: u32,
     interrupted: bool,
+    swing_reported: bool,
+    swing_success: u32,
+    swing_times: Vec<f64>,
+    max_x: f64,
 }
 
 /// Run one episode through the runner, pooling its statistics; `Ok(true)` when it survived.
@@ -433,6 +480,10 @@ fn pooled_episode(
     let dt = env.config().dt;
     let band = settle.map(|s| (s.time, s.band_deg.to_radians()));
     let mut last_outside: Option<f64> = None;
+    let swing = env.config().task == Task::SwingUp;
+    pool.swing_reported |= swing;
+    // Swing-up: the last time the pendulum was further than SWING_UP_BAND_DEG from upright.
+    let mut last_far = 0.0;
     if let Some(tr) = trace.as_deref_mut() {
         tr.clear();
     }
@@ -446,7 +497,12 @@ fn pooled_episode(
         let s = r.state;
         pool.steps += 1;
         pool.saturated += u64::from(r.command.abs() >= limit);
-        pool.max_alpha = pool.max_alpha.max(s.alpha.abs());
+        let alpha = if swing { wrap_angle(s.alpha) } else { s.alpha };
+        pool.max_alpha = pool.max_alpha.max(alpha.abs());
+        pool.max_x = pool.max_x.max(s.x.abs());
+        if swing && alpha.abs() > SWING_UP_BAND_DEG.to_radians() {
+            last_far = r.t;
+        }
         pool.sum_x2 += s.x * s.x;
         pool.sum_v2 += r.voltage * r.voltage;
         pool.max_v = pool.max_v.max(r.voltage.abs());
@@ -481,6 +537,10 @@ fn pooled_episode(
         pool.settle_sum += s;
         pool.settled += 1;
     }
+    if swing && survived && last_far <= steps as f64 * dt - SWING_UP_HOLD_S + 0.5 * dt {
+        pool.swing_success += 1;
+        pool.swing_times.push(last_far);
+    }
     Ok(survived)
 }
 
@@ -501,6 +561,17 @@ fn finish(name: &str, seconds: f64, settle: bool, pool: &Pool, region: Option<Re
         settle_s: (settle && pool.settled > 0).then(|| pool.settle_sum / pool.settled as f64),
         settled: settle.then_some(pool.settled),
         region,
+        swingup: pool.swing_reported.then(|| {
+            let mut t = pool.swing_times.clone();
+            t.sort_by(f64::total_cmp);
+            SwingUpReport {
+                succeeded: pool.swing_success,
+                success_rate: pool.swing_success as f64 / pool.episodes.max(1) as f64,
+                median_time_to_upright_s: (!t.is_empty()).then(|| t[t.len() / 2]),
+                max_time_to_upright_s: t.last().copied(),
+                max_abs_x_m: pool.max_x,
+            }
+        }),
         complete: !pool.interrupted,
     }
 }
