@@ -145,12 +145,20 @@ pub struct DeployArgs {
     /// Slew-rate limit, V/s.
     #[arg(long, default_value_t = 500.0, value_name = "V_PER_S")]
     pub slew: f64,
-    /// Cart soft limit, m.
-    #[arg(long, default_value_t = 0.30, value_name = "M")]
-    pub cart_limit: f64,
-    /// Pendulum limit, deg.
+    /// Cart soft limit, m (default 0.30; 0.36 for `--task swingup`).
+    #[arg(long, value_name = "M")]
+    pub cart_limit: Option<f64>,
+    /// Pendulum limit, deg (none for `--task swingup`).
     #[arg(long, default_value_t = 20.0, value_name = "DEG")]
     pub pendulum_limit: f64,
+    /// The task: `balance` (the device armed upright) or `swingup` (armed hanging: the
+    /// pendulum encoder reads 0 hanging; no pendulum limit; the cart within `--cart-limit` and
+    /// `--cart-speed-limit`).
+    #[arg(long, default_value = "balance", value_parser = tasks())]
+    pub task: Task,
+    /// Swing-up: the cart's speed limit, m/s.
+    #[arg(long, default_value_t = 2.0, value_name = "M_PER_S")]
+    pub cart_speed_limit: f64,
     /// Safe stop when no fresh sensor sample arrives for this long, ms (at most 60000).
     #[arg(long, default_value_t = 100, value_name = "MS")]
     pub sensor_timeout_ms: u64,
@@ -187,9 +195,14 @@ pub struct RigArgs {
     /// Device watchdog: 0 V after this long without a fresh command, ms (at least one sample).
     #[arg(long, default_value_t = 100, value_name = "MS")]
     pub watchdog_ms: u64,
-    /// Initial state `X,ALPHA,XDOT,ALPHADOT` (m, rad, m/s, rad/s).
-    #[arg(long, default_value = "0,0.02,0,0", value_name = "X,ALPHA,XDOT,ALPHADOT", allow_hyphen_values = true)]
-    pub initial: String,
+    /// Initial state `X,ALPHA,XDOT,ALPHADOT` (m, rad from upright, m/s, rad/s); default
+    /// `0,0.02,0,0`, or `0,3.1216,0,0` (1 deg from hanging) for `--task swingup`.
+    #[arg(long, value_name = "X,ALPHA,XDOT,ALPHADOT", allow_hyphen_values = true)]
+    pub initial: Option<String>,
+    /// The task: `balance` (armed upright) or `swingup` (armed hanging: the pendulum encoder
+    /// reads 0 hanging, as a real device armed there does).
+    #[arg(long, default_value = "balance", value_parser = tasks())]
+    pub task: Task,
     /// A pendulum tap: the jump in alpha_dot, rad/s (at `--tap-time`).
     #[arg(long, value_name = "RAD_S", allow_hyphen_values = true)]
     pub tap: Option<f64>,

@@ -5,7 +5,7 @@ use crate::cli::{DeployArgs, RigArgs};
 use crate::control::controller;
 use crate::{CmdResult, Failure, Flag, parse_floats, runtime, signals, usage};
 use serde_json::json;
-use sip_dynamics::{DisturbanceConfig, EnvConfig, Params, State, Tap};
+use sip_dynamics::{DisturbanceConfig, EnvConfig, Params, State, Tap, Task};
 use sip_hil::control_loop::{LogRow, LoopConfig, Outcome, run as run_loop};
 use sip_hil::estimate::EstimatorConfig;
 use sip_hil::plant::StdClock;
@@ -27,6 +27,7 @@ fn flag_of(field: &str) -> &'static str {
         "safety.slew_v_per_s" => "--slew",
         "safety.cart_limit_m" => "--cart-limit",
         "safety.pendulum_limit_rad" => "--pendulum-limit",
+        "safety.cart_speed_limit_m_s" => "--cart-speed-limit",
         "connect_timeout_s" => "--connect-timeout",
         "faults.delay_ms" => "--delay-ms",
         "faults.silent_after_s" => "--silent-after",
@@ -47,6 +48,7 @@ fn setting(e: InvalidSetting) -> Failure {
 /// Run `sip deploy`. The last stdout line is the JSON summary; exit status 0 for `completed`,
 /// 130 when stopped by a signal, 1 otherwise.
 pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
+    let swing = args.task == Task::SwingUp;
     let cfg = LoopConfig {
         rate_hz: args.rate,
         duration_s: args.duration,
@@ -54,10 +56,16 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
         safety: SafetyConfig {
             max_volts: args.max_volts,
             slew_v_per_s: args.slew,
-            cart_limit_m: args.cart_limit,
+            cart_limit_m: args.cart_limit.unwrap_or(if swing { SafetyConfig::swing_up().cart_limit_m } else { 0.30 }),
             pendulum_limit_rad: args.pendulum_limit.to_radians(),
+            swing_up: swing,
+            cart_speed_limit_m_s: args.cart_speed_limit,
         },
-        estimator: EstimatorConfig { cutoff_rad_s: args.cutoff, ..EstimatorConfig::default() },
+        estimator: EstimatorConfig {
+            cutoff_rad_s: args.cutoff,
+            pendulum_zero_rad: if swing { std::f64::consts::PI } else { 0.0 },
+            ..EstimatorConfig::default()
+        },
     };
     cfg.validate().map_err(setting)?;
     let serial_cfg = SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() };
@@ -119,7 +127,12 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     if !(1..=20_000).contains(&args.rate) {
         return Err(usage("--rate: must be in 1..=20000 Hz"));
     }
-    let initial = State::from_array(parse_floats::<4>("--initial", &args.initial)?);
+    let swing = args.task == Task::SwingUp;
+    let initial = match &args.initial {
+        Some(s) => State::from_array(parse_floats::<4>("--initial", s)?),
+        None if swing => State::new(0.0, std::f64::consts::PI - 1f64.to_radians(), 0.0, 0.0),
+        None => State::new(0.0, 0.02, 0.0, 0.0),
+    };
     let noise = match &args.noise {
         Some(s) => parse_floats::<2>("--noise", s)?,
         None => [0.0; 2],
@@ -144,6 +157,7 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             position_noise: noise,
             watchdog_s: args.watchdog_ms as f64 / 1000.0,
             seed: args.seed,
+            pendulum_zero_rad: if swing { std::f64::consts::PI } else { 0.0 },
         },
         pacing: if args.fast { Pacing::LockStep } else { Pacing::RealTime },
         duration_s: args.duration,

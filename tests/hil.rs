@@ -202,3 +202,37 @@ fn real_time_at_500_hz() {
     assert!(s["max_abs_alpha_deg"].as_f64().unwrap() < 5.0);
     assert_eq!(r.finish()["rate_hz"], 500);
 }
+
+/// Issue 16: the self-erecting pendulum on the virtual rig, end to end over a pty: the device
+/// armed hanging (its pendulum encoder reads 0 there), the host in swing-up mode with the energy
+/// controller.
+#[test]
+fn the_energy_controller_swings_the_virtual_rig_up_from_hanging() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("deploy.csv");
+    let r = rig(&["--fast", "--task", "swingup", "--duration", "20"]);
+    let (code, s, err) = deploy(
+        &r.pty,
+        &["--task", "swingup", "--controller", "swingup", "--duration", "10", "--log", log.to_str().unwrap()],
+    );
+    assert_eq!(code, Some(0), "{s} {err}");
+    assert_eq!((s["outcome"].as_str(), s["steps"].as_u64()), (Some("completed"), Some(500)), "{s}");
+    assert!(s["max_abs_x_m"].as_f64().unwrap() <= 0.35, "{s}");
+    let rows = std::fs::read_to_string(&log).unwrap();
+    let header: Vec<&str> = rows.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "alpha").unwrap();
+    let alphas: Vec<f64> = rows.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect();
+    // Started hanging (the host adds pi to the encoder's zero) ...
+    assert!((alphas[0] - std::f64::consts::PI).abs() < 0.03, "{}", alphas[0]);
+    // ... and upright (within 10 deg, whole turns allowed) for the last 3 s.
+    for a in &alphas[alphas.len() - 150..] {
+        assert!(sip_control::swingup::wrap_angle(*a).abs() < 10f64.to_radians(), "alpha {a}");
+    }
+    assert_eq!(r.finish()["outcome"], "stopped_by_host");
+    // Balance mode would have latched a stop at 20 deg straight away.
+    let r = rig(&["--fast", "--task", "swingup", "--duration", "5"]);
+    let (code, s, _) = deploy(&r.pty, &["--controller", "swingup", "--duration", "2"]);
+    assert_ne!(code, Some(0));
+    assert_eq!(s["reason"], "pendulum_limit", "{s}");
+    r.finish();
+}

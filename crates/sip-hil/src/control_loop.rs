@@ -91,6 +91,7 @@ impl LoopConfig {
         let positive = |v: f64| v.is_finite() && v > 0.0;
         check(positive(e.cart_m_per_count), "estimator.cart_m_per_count", "must be finite and > 0")?;
         check(positive(e.pendulum_rad_per_count), "estimator.pendulum_rad_per_count", "must be finite and > 0")?;
+        check(e.pendulum_zero_rad.is_finite(), "estimator.pendulum_zero_rad", "must be finite")?;
         self.safety.validate()
     }
 }
@@ -412,7 +413,8 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
         let obs = est.update(&sample);
         report.max_abs_x_m = report.max_abs_x_m.max(obs[0].abs());
         report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(obs[1].abs().to_degrees());
-        let requested = if safety.check_state(obs[0], obs[1]).is_some() { 0.0 } else { controller.control(&obs) };
+        let stopped = safety.check_state(obs[0], obs[1]).or_else(|| safety.check_speed(obs[2]));
+        let requested = if stopped.is_some() { 0.0 } else { controller.control(&obs) };
         let volts = safety.filter(requested, period);
         if safety.latched().is_some() {
             let _ = plant.write_command(sample.seq, 0.0);

@@ -22,11 +22,19 @@ pub struct EstimatorConfig {
     /// Derivative filter cutoff, rad/s. Default 50 (Quanser's); must lie below the Nyquist
     /// limit `pi * rate`.
     pub cutoff_rad_s: f64,
+    /// The angle (from upright) at which the pendulum encoder reads 0, rad: where the device
+    /// was armed. Default 0 (armed upright, for balancing); pi for the swing-up (armed hanging).
+    pub pendulum_zero_rad: f64,
 }
 
 impl Default for EstimatorConfig {
     fn default() -> Self {
-        Self { cart_m_per_count: CART_M_PER_COUNT, pendulum_rad_per_count: PENDULUM_RAD_PER_COUNT, cutoff_rad_s: 50.0 }
+        Self {
+            cart_m_per_count: CART_M_PER_COUNT,
+            pendulum_rad_per_count: PENDULUM_RAD_PER_COUNT,
+            cutoff_rad_s: 50.0,
+            pendulum_zero_rad: 0.0,
+        }
     }
 }
 
@@ -48,7 +56,10 @@ impl Estimator {
 
     /// Positions of a sample, `(x m, alpha rad)`.
     pub fn positions(&self, s: &Sample) -> (f64, f64) {
-        (s.cart_counts as f64 * self.cfg.cart_m_per_count, s.pendulum_counts as f64 * self.cfg.pendulum_rad_per_count)
+        (
+            s.cart_counts as f64 * self.cfg.cart_m_per_count,
+            s.pendulum_counts as f64 * self.cfg.pendulum_rad_per_count + self.cfg.pendulum_zero_rad,
+        )
     }
 
     /// The observation for a new sample. The first sample starts the filters from rest.

@@ -23,11 +23,31 @@ pub struct SafetyConfig {
     pub cart_limit_m: f64,
     /// Pendulum limit, rad.
     pub pendulum_limit_rad: f64,
+    /// Swing-up mode: no pendulum limit (the pendulum swings through every angle), and the cart
+    /// speed limit applies. Default false.
+    pub swing_up: bool,
+    /// Swing-up mode: the cart's speed limit, m/s (`0 < v <= 5`). Default 2.
+    pub cart_speed_limit_m_s: f64,
 }
 
 impl Default for SafetyConfig {
     fn default() -> Self {
-        Self { max_volts: 10.0, slew_v_per_s: 500.0, cart_limit_m: 0.30, pendulum_limit_rad: 20f64.to_radians() }
+        Self {
+            max_volts: 10.0,
+            slew_v_per_s: 500.0,
+            cart_limit_m: 0.30,
+            pendulum_limit_rad: 20f64.to_radians(),
+            swing_up: false,
+            cart_speed_limit_m_s: 2.0,
+        }
+    }
+}
+
+impl SafetyConfig {
+    /// The swing-up setting: no pendulum limit, the cart within 0.36 m (the swing-up uses more
+    /// of the track than balancing; the end stops are at 0.407 m) and 2 m/s.
+    pub fn swing_up() -> Self {
+        Self { swing_up: true, cart_limit_m: 0.36, ..Self::default() }
     }
 }
 
@@ -50,7 +70,9 @@ impl SafetyConfig {
             p.is_finite() && p > 0.0 && p <= core::f64::consts::PI,
             "safety.pendulum_limit_rad",
             "must be in (0, pi] rad",
-        )
+        )?;
+        let v = self.cart_speed_limit_m_s;
+        check(v.is_finite() && v > 0.0 && v <= 5.0, "safety.cart_speed_limit_m_s", "must be in (0, 5] m/s")
     }
 }
 
@@ -63,6 +85,8 @@ pub enum StopReason {
     CartLimit,
     /// The pendulum passed its limit.
     PendulumLimit,
+    /// The cart moved faster than its speed limit (swing-up mode).
+    CartSpeed,
     /// No sensor frame within the timeout (a silent device).
     SensorTimeout,
     /// Frames kept coming but none was fresh (a repeated or reset sequence number) within the
@@ -83,12 +107,13 @@ pub enum StopReason {
 
 impl StopReason {
     /// The machine-readable name (as in the JSON summary): `cart_limit`, `pendulum_limit`,
-    /// `sensor_timeout`, `stale_samples`, `device_clock`, `link_lost`, `device_fault`,
+    /// `cart_speed`, `sensor_timeout`, `stale_samples`, `device_clock`, `link_lost`, `device_fault`,
     /// `protocol`, `interrupted`.
     pub const fn name(self) -> &'static str {
         match self {
             StopReason::CartLimit => "cart_limit",
             StopReason::PendulumLimit => "pendulum_limit",
+            StopReason::CartSpeed => "cart_speed",
             StopReason::SensorTimeout => "sensor_timeout",
             StopReason::StaleSamples => "stale_samples",
             StopReason::DeviceClock => "device_clock",
@@ -104,6 +129,7 @@ impl StopReason {
         match self {
             StopReason::CartLimit => "the cart passed its soft limit",
             StopReason::PendulumLimit => "the pendulum passed its limit",
+            StopReason::CartSpeed => "the cart moved faster than its speed limit",
             StopReason::SensorTimeout => "no sensor frame within the timeout",
             StopReason::StaleSamples => "no fresh sample within the timeout (repeated or reset sequence numbers)",
             StopReason::DeviceClock => "the device clock or sequence jumped",
@@ -147,11 +173,22 @@ impl Safety {
     /// non-finite position also stops, as the pendulum limit).
     pub fn check_state(&mut self, x: f64, alpha: f64) -> Option<StopReason> {
         if self.latched.is_none() {
-            if !(x.is_finite() && alpha.is_finite()) || alpha.abs() > self.cfg.pendulum_limit_rad {
+            let beyond = !self.cfg.swing_up && alpha.abs() > self.cfg.pendulum_limit_rad;
+            if !(x.is_finite() && alpha.is_finite()) || beyond {
                 self.latched = Some(StopReason::PendulumLimit);
             } else if x.abs() > self.cfg.cart_limit_m {
                 self.latched = Some(StopReason::CartLimit);
             }
+        }
+        self.latched
+    }
+
+    /// In swing-up mode, check the estimated cart velocity against its limit; latches and
+    /// returns a stop when it is passed (or not finite). Outside swing-up mode, the latched stop.
+    pub fn check_speed(&mut self, x_dot: f64) -> Option<StopReason> {
+        let too_fast = !x_dot.is_finite() || x_dot.abs() > self.cfg.cart_speed_limit_m_s;
+        if self.latched.is_none() && self.cfg.swing_up && too_fast {
+            self.latched = Some(StopReason::CartSpeed);
         }
         self.latched
     }

@@ -39,6 +39,9 @@ pub struct DeviceConfig {
     pub watchdog_s: f64,
     /// Seed of the disturbances and noise.
     pub seed: u64,
+    /// The angle (from upright) at which the pendulum encoder reads 0, rad: the pose the device
+    /// was armed in. Default 0 (upright); pi for a swing-up from hanging.
+    pub pendulum_zero_rad: f64,
 }
 
 impl Default for DeviceConfig {
@@ -49,6 +52,7 @@ impl Default for DeviceConfig {
             position_noise: [0.0; 2],
             watchdog_s: 0.1,
             seed: 0,
+            pendulum_zero_rad: 0.0,
         }
     }
 }
@@ -255,7 +259,7 @@ impl Device {
             seq: self.seq,
             device_time_us: libm::round(self.seq as f64 * self.period() * 1e6) as u64,
             cart_counts: libm::round(x / CART_M_PER_COUNT) as i32,
-            pendulum_counts: libm::round(a / PENDULUM_RAD_PER_COUNT) as i32,
+            pendulum_counts: libm::round((a - self.cfg.pendulum_zero_rad) / PENDULUM_RAD_PER_COUNT) as i32,
             status: flags,
         }
     }

@@ -118,6 +118,20 @@ fn safety_layer_by_itself() {
     assert_eq!(s.check_state(0.0, 21f64.to_radians()), Some(StopReason::PendulumLimit));
     let mut s = Safety::new(SafetyConfig::default());
     assert_eq!(s.check_state(f64::NAN, 0.0), Some(StopReason::PendulumLimit));
+    // Swing-up mode: no pendulum limit, the cart's position and speed limits.
+    let mut s = Safety::new(SafetyConfig::swing_up());
+    assert_eq!(s.check_state(0.35, 3.0), None);
+    assert_eq!(s.check_state(0.0, -20.0), None);
+    assert_eq!(s.check_speed(1.9), None);
+    assert_eq!(s.check_speed(2.1), Some(StopReason::CartSpeed));
+    assert_eq!(s.filter(3.0, 0.02), 0.0);
+    let mut s = Safety::new(SafetyConfig::swing_up());
+    assert_eq!(s.check_state(0.37, 0.0), Some(StopReason::CartLimit));
+    let mut s = Safety::new(SafetyConfig::swing_up());
+    assert_eq!(s.check_speed(f64::NAN), Some(StopReason::CartSpeed));
+    // Outside swing-up mode the speed is not checked.
+    assert_eq!(Safety::new(SafetyConfig::default()).check_speed(9.0), None);
+    assert!(SafetyConfig { cart_speed_limit_m_s: 0.0, ..SafetyConfig::swing_up() }.validate().is_err());
     assert!(SafetyConfig { max_volts: 12.0, ..SafetyConfig::default() }.validate().is_err());
     assert!(SafetyConfig { slew_v_per_s: 0.0, ..SafetyConfig::default() }.validate().is_err());
 }
