@@ -179,3 +179,15 @@ def test_an_interrupted_sweep_keeps_what_finished_and_resumes_without_rerunning_
     runs = finished()
     assert all(runs.count(j) == 1 for j in done), f"finished runs ran again: {runs}"
     assert "Interrupted" not in (out / "sweep.md").read_text()
+
+
+def test_without_ray_the_sweep_says_how_to_install_it(monkeypatch, tmp_path):
+    # `import ray` fails when sys.modules maps it to None, as if it were not installed.
+    monkeypatch.setitem(sys.modules, "ray", None)
+    with pytest.raises(ImportError, match=r'pip install "sip_py\[ray\]"'):
+        sweep(algos="vpg", seeds=1, out=str(tmp_path / "x"))
+    assert not (tmp_path / "x").exists()
+    r = subprocess.run([sys.executable, "-c", "import sys; sys.modules['ray'] = None; "
+                        "from sip_py.sweep import main; sys.exit(main(['--seeds', '1']))"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "pip install" in r.stderr, r.stderr
