@@ -4,13 +4,14 @@ use crate::cli::{sip, text};
 use std::io::{BufRead, BufReader, Read};
 use std::process::{Child, Command, Stdio};
 
-struct Rig {
-    child: Child,
-    pty: String,
+/// A `sip rig --pty` child, its pty path read from its first line.
+pub(crate) struct Rig {
+    pub(crate) child: Child,
+    pub(crate) pty: String,
     stdout: BufReader<std::process::ChildStdout>,
 }
 
-fn rig(args: &[&str]) -> Rig {
+pub(crate) fn rig(args: &[&str]) -> Rig {
     let mut child = Command::new(env!("CARGO_BIN_EXE_sip"))
         .arg("rig")
         .arg("--pty")
@@ -28,7 +29,7 @@ fn rig(args: &[&str]) -> Rig {
 
 impl Rig {
     /// Wait for the rig to end; its last stdout line (the JSON summary).
-    fn finish(mut self) -> serde_json::Value {
+    pub(crate) fn finish(mut self) -> serde_json::Value {
         let mut rest = String::new();
         self.stdout.read_to_string(&mut rest).unwrap();
         let status = self.child.wait().unwrap();

@@ -3,7 +3,7 @@
 //! Signals are sent with the shell's builtin `kill`; devices are the virtual rig over a pty.
 
 use crate::cli::{sip, text};
-use std::io::{BufRead, BufReader, Read};
+use crate::hil::rig;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -325,37 +325,6 @@ fn bad_destinations_are_found_before_the_work_starts() {
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
     assert!(text(&out.stdout).is_empty(), "refused before training");
     assert!(t.elapsed() < Duration::from_secs(10));
-}
-
-struct Rig {
-    child: Child,
-    pty: String,
-    stdout: BufReader<std::process::ChildStdout>,
-}
-
-fn rig(args: &[&str]) -> Rig {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_sip"))
-        .arg("rig")
-        .arg("--pty")
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    stdout.read_line(&mut line).unwrap();
-    let pty = line.trim().strip_prefix("PTY ").unwrap_or_else(|| panic!("first line `{line}`")).to_string();
-    Rig { child, pty, stdout }
-}
-
-impl Rig {
-    fn finish(mut self) -> serde_json::Value {
-        let mut rest = String::new();
-        self.stdout.read_to_string(&mut rest).unwrap();
-        self.child.wait().unwrap();
-        serde_json::from_str(rest.lines().last().unwrap_or("null")).unwrap()
-    }
 }
 
 fn deploy_child(pty: &str, extra: &[&str]) -> Child {

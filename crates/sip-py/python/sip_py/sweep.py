@@ -90,7 +90,7 @@ def _jsonable(v: Any) -> Any:
 
 
 def _run(plan_json: str, job: int, assignment: Mapping[str, Any], keep_policy: bool) -> dict[str, Any]:
-    """One run on the worker: the row, the assignment, the node, and the policy if kept."""
+    """One run on the worker: the row, the assignment, the node it ran on, and the policy if kept."""
     import ray
 
     row_json, policy = _native.sweep_run(plan_json, job, json.dumps(_nest(assignment)))
@@ -98,14 +98,18 @@ def _run(plan_json: str, job: int, assignment: Mapping[str, Any], keep_policy: b
     row["job"] = job
     row["space"] = dict(assignment)
     row["node"] = ray.get_runtime_context().get_node_id() if ray.is_initialized() else None
-    row["pid"] = os.getpid()
     if keep_policy:
         row["policy"] = policy.to_json()
     return row
 
 
+def _assignment(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The searched settings of a trial's config, by their paths."""
+    return {k[len("space:"):]: _jsonable(v) for k, v in config.items() if k.startswith("space:")}
+
+
 def _grid_trial(config: Mapping[str, Any]) -> dict[str, Any]:
-    assignment = {k[len("space:"):]: _jsonable(v) for k, v in config.items() if k.startswith("space:")}
+    assignment = _assignment(config)
     k = int(config["runs_per_trial"])
     first = int(config["chunk"]) * k
     rows = []
@@ -117,7 +121,7 @@ def _grid_trial(config: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _sample_trial(config: Mapping[str, Any]) -> dict[str, Any]:
-    assignment = {k[len("space:"):]: _jsonable(v) for k, v in config.items() if k.startswith("space:")}
+    assignment = _assignment(config)
     rows = []
     for job in range(int(config["runs"])):
         _mark(config, "started", job, assignment)

@@ -34,6 +34,7 @@ use crate::train::vpg::derive_seed;
 use rand::SeedableRng;
 use serde::Serialize;
 use sip_control::Controller;
+use sip_control::swingup::wrap_angle;
 use sip_dynamics::{
     DisturbanceConfig, Env, EnvConfig, RandomTaps, Randomization, SensorConfig, SipRng, State, Tap, Task,
 };
@@ -437,11 +438,6 @@ pub struct SwingUpReport {
     pub max_time_to_upright_s: Option<f64>,
     /// Largest |x| over every step of every episode, m.
     pub max_abs_x_m: f64,
-}
-
-/// `alpha` wrapped to `(-pi, pi]`.
-fn wrap_angle(alpha: f64) -> f64 {
-    sip_control::swingup::wrap_angle(alpha)
 }
 
 #[derive(Default)]

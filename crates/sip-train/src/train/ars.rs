@@ -23,7 +23,7 @@
 use crate::Error;
 use crate::train::conditions::Limits;
 use crate::train::config::{ArsConfig, ArsPolicy, TrainConfig};
-use crate::train::gate::{Gate, Verdict};
+use crate::train::gate::{Fallback, Gate, Verdict, worth_validating};
 use crate::train::ppo::{ObsNorm, fold_normalisation};
 use crate::train::run::{Outcome, StopCause, TrialRecord, derive_seed};
 use rand::SeedableRng;
@@ -241,10 +241,10 @@ impl Trainer {
         let scaling = cfg.scaling();
         let mut history: Vec<TrialRecord> = Vec::new();
         let (mut steps, mut best_length) = (0u64, 0u32);
-        let Some(mut best_policy) = self.params.deployable(([0.0; 4], [1.0; 4]), scaling) else {
+        let Some(initial) = self.params.deployable(([0.0; 4], [1.0; 4]), scaling) else {
             return Err(Error::config("ars", "the initial policy is not finite"));
         };
-        let mut best_gate: Option<u32> = None;
+        let mut fallback = Fallback::new(initial);
         let mut cause = StopCause::TrialCap;
         let mut kept: Option<TrainPolicy> = None;
         let episode_base = derive_seed(cfg.seed, 2);
@@ -268,27 +268,20 @@ impl Trainer {
                 .par_iter()
                 .zip(&seeds)
                 .map(|(d, &seed)| {
-                    let plus = episode(
-                        &env_cfg,
-                        seed,
-                        &params.perturbed(d, a.noise),
-                        norm,
-                        cfg.mean_scale,
-                        &cfg.reward,
-                        &limits,
-                        keep,
-                    )?;
-                    let minus = episode(
-                        &env_cfg,
-                        seed,
-                        &params.perturbed(d, -a.noise),
-                        norm,
-                        cfg.mean_scale,
-                        &cfg.reward,
-                        &limits,
-                        keep,
-                    )?;
-                    Some((plus, minus))
+                    // Both signs on the same episode (common random numbers).
+                    let run = |k: f64| {
+                        episode(
+                            &env_cfg,
+                            seed,
+                            &params.perturbed(d, k),
+                            norm,
+                            cfg.mean_scale,
+                            &cfg.reward,
+                            &limits,
+                            keep,
+                        )
+                    };
+                    Some((run(a.noise)?, run(-a.noise)?))
                 })
                 .collect();
             let Some(results) = results.into_iter().collect::<Option<Vec<_>>>() else {
@@ -317,11 +310,7 @@ impl Trainer {
                     let this = || params.perturbed(&deltas[k], sign * a.noise).deployable(norm, scaling);
                     if e.length > best_length {
                         best_length = e.length;
-                        if best_gate.is_none() {
-                            if let Some(p) = this() {
-                                best_policy = p;
-                            }
-                        }
+                        fallback.longest(this);
                     }
                     if !gate.enabled() && !e.failed {
                         // The paper's criterion: the first episode that lasts `success_steps`.
@@ -369,7 +358,7 @@ impl Trainer {
             }
             let trial = history.len() as u32;
             let total = 2 * results.len();
-            if 4 * survived >= 3 * total && gate.due(trial) {
+            if worth_validating(total - survived, total) && gate.due(trial) {
                 let Some(policy) = self.params.deployable(self.normalisation(), scaling) else {
                     cause = StopCause::Diverged { trial };
                     break;
@@ -388,10 +377,7 @@ impl Trainer {
                         if let Some(r) = history.last_mut() {
                             r.gate = Some(survived);
                         }
-                        if best_gate.is_none_or(|b| survived > b) {
-                            best_gate = Some(survived);
-                            best_policy = policy;
-                        }
+                        fallback.validated(survived, &policy);
                     }
                     Verdict::Interrupted => {
                         history[first..].iter().for_each(&mut *on_trial);
@@ -411,7 +397,7 @@ impl Trainer {
             restarts: 0,
             best_length,
             wall_seconds: start.elapsed().as_secs_f64(),
-            policy: kept.unwrap_or(best_policy),
+            policy: kept.unwrap_or_else(|| fallback.into_policy()),
             gate: gate.report(),
             history,
             value: None,

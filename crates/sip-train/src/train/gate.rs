@@ -159,3 +159,52 @@ impl Gate {
         }
     }
 }
+
+/// Is a validation worth running after a batch of `total` training episodes of which `failed`
+/// failed? At least one ended and at most a quarter failed (PPO and ARS; VPG validates only
+/// batches in which every episode survived).
+pub(crate) fn worth_validating(failed: usize, total: usize) -> bool {
+    total > 0 && 4 * failed <= total
+}
+
+/// The policy a run keeps when it does not pass its gate: the one that survived the most
+/// validation episodes, or, before any validation ran, the latest that set a new longest
+/// training episode. One for VPG, PPO and ARS alike.
+#[derive(Debug, Clone)]
+pub(crate) struct Fallback {
+    policy: TrainPolicy,
+    validated: Option<u32>,
+}
+
+impl Fallback {
+    /// Start from `policy` (the initial one).
+    pub fn new(policy: TrainPolicy) -> Self {
+        Self { policy, validated: None }
+    }
+
+    /// A training episode set a new longest length with the policy `make` builds: kept unless a
+    /// validation already chose one (`make` is not called then; `None` keeps the previous).
+    pub fn longest(&mut self, make: impl FnOnce() -> Option<TrainPolicy>) {
+        if self.validated.is_none() {
+            if let Some(p) = make() {
+                self.policy = p;
+            }
+        }
+    }
+
+    /// A validation of `policy` failed with `survived` survivors: kept when no validation
+    /// survived more. True when it was kept.
+    pub fn validated(&mut self, survived: u32, policy: &TrainPolicy) -> bool {
+        let better = self.validated.is_none_or(|b| survived > b);
+        if better {
+            self.validated = Some(survived);
+            self.policy.clone_from(policy);
+        }
+        better
+    }
+
+    /// The kept policy.
+    pub fn into_policy(self) -> TrainPolicy {
+        self.policy
+    }
+}

@@ -26,7 +26,7 @@
 use crate::Error;
 use crate::train::conditions::Limits;
 use crate::train::config::{LrSchedule, PpoConfig, TrainConfig};
-use crate::train::gate::{Gate, Verdict};
+use crate::train::gate::{Fallback, Gate, Verdict, worth_validating};
 use crate::train::run::{Outcome, StopCause, TrialRecord, derive_seed};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
@@ -451,8 +451,7 @@ impl Trainer {
         let interrupted = || stop.load(Ordering::Relaxed);
         let mut history: Vec<TrialRecord> = Vec::new();
         let (mut steps, mut best_length) = (0u64, 0u32);
-        let mut best_policy = self.deployable(IDENTITY);
-        let mut best_gate: Option<u32> = None;
+        let mut fallback = Fallback::new(self.deployable(IDENTITY));
         let mut cause = StopCause::TrialCap;
         let mut kept: Option<TrainPolicy> = None;
         'training: while (history.len() as u32) < cfg.max_trials {
@@ -474,7 +473,7 @@ impl Trainer {
                 self.lanes.iter().enumerate().flat_map(|(i, l)| l.ended.iter().map(move |e| (e.step, i, *e))).collect();
             ended.sort_by_key(|(step, lane, _)| (*step, *lane));
             let failed_n = ended.iter().filter(|(_, _, e)| e.failed).count();
-            let mostly_survived = 4 * failed_n <= ended.len();
+            let validate = worth_validating(failed_n, ended.len());
             let first = history.len();
             for (_, _, e) in &ended {
                 if history.len() as u32 >= cfg.max_trials {
@@ -492,9 +491,7 @@ impl Trainer {
                 };
                 if e.length > best_length {
                     best_length = e.length;
-                    if best_gate.is_none() {
-                        best_policy.clone_from(&rollout_policy);
-                    }
+                    fallback.longest(|| Some(rollout_policy.clone()));
                 }
                 history.push(rec);
                 if !gate.enabled() && !e.failed {
@@ -516,7 +513,7 @@ impl Trainer {
             };
             history[first..].iter_mut().for_each(|r| r.loss = loss);
             let trial = history.len() as u32;
-            if mostly_survived && !ended.is_empty() && gate.due(trial) {
+            if validate && gate.due(trial) {
                 match gate.attempt(&rollout_policy, trial, &interrupted)? {
                     Verdict::Passed => {
                         if let Some(r) = history.last_mut() {
@@ -531,10 +528,7 @@ impl Trainer {
                         if let Some(r) = history.last_mut() {
                             r.gate = Some(survived);
                         }
-                        if best_gate.is_none_or(|b| survived > b) {
-                            best_gate = Some(survived);
-                            best_policy.clone_from(&rollout_policy);
-                        }
+                        fallback.validated(survived, &rollout_policy);
                     }
                     Verdict::Interrupted => {
                         cause = StopCause::Interrupted;
@@ -546,7 +540,7 @@ impl Trainer {
             history[first..].iter().for_each(&mut *on_trial);
         }
         let success = cause == StopCause::Success;
-        let policy = kept.unwrap_or(best_policy);
+        let policy = kept.unwrap_or_else(|| fallback.into_policy());
         let norm = self.normalisation();
         Ok(Outcome {
             stop: cause,

@@ -20,7 +20,7 @@
 use crate::Error;
 use crate::train::conditions::Limits;
 use crate::train::config::{Normalize, TrainConfig};
-use crate::train::gate::{Gate, Verdict};
+use crate::train::gate::{Fallback, Gate, Verdict};
 pub use crate::train::run::{Outcome, StopCause, TrialRecord, derive_seed};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -281,8 +281,7 @@ impl Trainer {
         let interrupted = || stop.load(Ordering::Relaxed);
         let mut history = Vec::new();
         let (mut steps, mut restarts, mut best_length, mut since_best) = (0u64, 0u32, 0u32, 0u32);
-        let mut best_policy = self.policy.clone();
-        let mut best_gate: Option<u32> = None;
+        let mut fallback = Fallback::new(self.policy.clone());
         let mut cause = StopCause::TrialCap;
         let mut restart_next = false;
         // The policy the current batch is collected with (what the gate validates).
@@ -315,9 +314,7 @@ impl Trainer {
             let mut progress = length > best_length;
             if progress {
                 best_length = length;
-                if best_gate.is_none() {
-                    best_policy.clone_from(&batch_policy);
-                }
+                fallback.longest(|| Some(batch_policy.clone()));
             }
             let n = length.max(1) as f64;
             let mut rec = TrialRecord {
@@ -359,11 +356,7 @@ impl Trainer {
                         }
                         Verdict::Failed { survived } => {
                             rec.gate = Some(survived);
-                            if best_gate.is_none_or(|b| survived > b) {
-                                best_gate = Some(survived);
-                                best_policy.clone_from(&batch_policy);
-                                progress = true;
-                            }
+                            progress |= fallback.validated(survived, &batch_policy);
                         }
                         Verdict::Interrupted => {
                             on_trial(&rec);
@@ -387,7 +380,7 @@ impl Trainer {
         }
         let trials = history.len() as u32;
         let success = cause == StopCause::Success;
-        let mut policy = if success { self.policy.clone() } else { best_policy };
+        let mut policy = if success { self.policy.clone() } else { fallback.into_policy() };
         if success && cfg.vpg.polish_trials > 0 {
             self.adam.lr = cfg.vpg.polish_lr;
             self.filled = 0;
