@@ -159,25 +159,36 @@ def test_an_interrupted_sweep_keeps_what_finished_and_resumes_without_rerunning_
     env = dict(os.environ)
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    def finished() -> list[int]:
-        lines = journal.read_text().splitlines() if journal.exists() else []
-        return [json.loads(line)["job"] for line in lines if json.loads(line)["event"] == "finished"]
 
-    while time.time() < deadline and len(finished()) < 2:
+    def events(kind: str) -> list[int]:
+        lines = journal.read_text().splitlines() if journal.exists() else []
+        return [json.loads(line)["job"] for line in lines if json.loads(line)["event"] == kind]
+
+    while time.time() < deadline and len(events("finished")) < 2:
         time.sleep(0.1)
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err[-2000:]
     first = list(csv.DictReader(io.StringIO((out / "sweep.csv").read_text())))
-    assert 2 <= len(first) < 6
+    # The driver may stop before the result of the run that just ended reaches it: what counts as
+    # finished is what the report holds (at least the first run, fewer than all six).
+    assert 1 <= len(first) < 6
     assert "Interrupted" in (out / "sweep.md").read_text()
-    done = set(finished())
+    kept = {int(r["seed"]) for r in first}  # one algorithm, lr and gamma: the job is the seed
+    before = len(events("started"))
     p = subprocess.run(cmd + ["--resume"], env=env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     rows = list(csv.DictReader(io.StringIO((out / "sweep.csv").read_text())))
     assert sorted(int(r["seed"]) for r in rows) == list(range(6))
-    runs = finished()
-    assert all(runs.count(j) == 1 for j in done), f"finished runs ran again: {runs}"
+    rerun = events("started")[before:]
+    assert not kept & set(rerun), f"finished runs ran again: kept {sorted(kept)}, resumed {rerun}"
+    assert set(rerun) == set(range(6)) - kept
+    # A run that was in flight when the driver stopped ran again, to the same result.
+    by_seed = {int(r["seed"]): r for r in rows}
+    timing = {"wall_seconds", "trial_seconds"}
+    for r in first:
+        assert {k: v for k, v in r.items() if k not in timing} == {
+            k: v for k, v in by_seed[int(r["seed"])].items() if k not in timing}
     assert "Interrupted" not in (out / "sweep.md").read_text()
 
 

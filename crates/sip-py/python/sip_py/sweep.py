@@ -24,8 +24,10 @@ bit-identical to the one `train` or `sip sweep` gives for the same settings and 
 
 Interrupted (SIGINT, SIGTERM or SIGHUP), the sweep writes what finished (`sweep.md` says so) and
 exits with status 130 from the command line; `resume=True` (`--resume`) continues from Tune's
-experiment directory (`<out>-ray/` unless `storage` says otherwise): finished trials are not run
-again. A trial whose worker died is retried up to `max_failures` times.
+experiment directory (`<out>-ray/` unless `storage` says otherwise): the trials in the report are
+not run again; a trial whose result had not reached the driver when it stopped runs again, to
+the same bits (same seed, same settings). A trial whose worker died is retried up to
+`max_failures` times.
 """
 
 from __future__ import annotations
