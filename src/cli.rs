@@ -195,6 +195,12 @@ pub struct RigArgs {
     /// Device watchdog: 0 V after this long without a fresh command, ms (at least one sample).
     #[arg(long, default_value_t = 100, value_name = "MS")]
     pub watchdog_ms: u64,
+    /// The firmware's own latched cart limit, m (at most 0.407, the track ends).
+    #[arg(long, default_value_t = 0.38, value_name = "M")]
+    pub device_cart_limit: f64,
+    /// The firmware's own latched pendulum limit, deg from upright (off for `--task swingup`).
+    #[arg(long, default_value_t = 30.0, value_name = "DEG")]
+    pub device_angle_limit: f64,
     /// Initial state `X,ALPHA,XDOT,ALPHADOT` (m, rad from upright, m/s, rad/s); default
     /// `0,0.02,0,0`, or `0,3.1216,0,0` (1 deg from hanging) for `--task swingup`.
     #[arg(long, value_name = "X,ALPHA,XDOT,ALPHADOT", allow_hyphen_values = true)]

@@ -6,11 +6,13 @@ use crate::control::controller;
 use crate::{CmdResult, Failure, Flag, parse_floats, runtime, signals, usage};
 use serde_json::json;
 use sip_dynamics::{DisturbanceConfig, EnvConfig, Params, State, Tap, Task};
+use sip_firmware::rig::{Faults, Pacing, RigConfig, RigLogRow, run_rig};
+use sip_firmware::sim::DeviceConfig;
+use sip_firmware::{CoreConfig, Mode};
 use sip_hil::control_loop::{LogRow, LoopConfig, Outcome, run as run_loop};
 use sip_hil::estimate::EstimatorConfig;
 use sip_hil::plant::StdClock;
-use sip_hil::rig::{Faults, Pacing, RigConfig, RigLogRow, run_rig};
-use sip_hil::{DeviceConfig, InvalidSetting, SafetyConfig, SerialConfig, SerialPlant, StopReason};
+use sip_hil::{InvalidSetting, SafetyConfig, SerialConfig, SerialPlant, StopReason};
 use sip_train::output::CsvLog;
 use std::io::Write;
 use std::sync::atomic::Ordering;
@@ -19,7 +21,7 @@ use std::time::Duration;
 /// The flag behind a field of `sip-hil`'s configurations (or of the plant's, for the rig).
 fn flag_of(field: &str) -> &'static str {
     match field {
-        "rate_hz" | "device.env.dt" | "dt" => "--rate",
+        "rate_hz" | "device.firmware.rate_hz" | "device.env.dt" | "dt" => "--rate",
         "duration_s" => "--duration",
         "sensor_timeout_s" | "sensor_timeout_us" => "--sensor-timeout-ms",
         "estimator.cutoff_rad_s" => "--cutoff",
@@ -32,7 +34,9 @@ fn flag_of(field: &str) -> &'static str {
         "faults.delay_ms" => "--delay-ms",
         "faults.silent_after_s" => "--silent-after",
         "faults.hangup_after_s" => "--hangup-after",
-        "device.watchdog_s" => "--watchdog-ms",
+        "device.firmware.watchdog_s" => "--watchdog-ms",
+        "device.firmware.cart_limit_m" => "--device-cart-limit",
+        "device.firmware.angle_limit_rad" => "--device-angle-limit",
         "device.position_noise" => "--noise",
         "device.initial" => "--initial",
         "disturbance.tap" => "--tap/--tap-time",
@@ -155,9 +159,19 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             env,
             initial,
             position_noise: noise,
-            watchdog_s: args.watchdog_ms as f64 / 1000.0,
             seed: args.seed,
-            pendulum_zero_rad: if swing { std::f64::consts::PI } else { 0.0 },
+            pwm: Default::default(),
+            firmware: CoreConfig {
+                rate_hz: args.rate,
+                watchdog_s: args.watchdog_ms as f64 / 1000.0,
+                encoders: EstimatorConfig {
+                    pendulum_zero_rad: if swing { std::f64::consts::PI } else { 0.0 },
+                    ..EstimatorConfig::default()
+                },
+                cart_limit_m: args.device_cart_limit,
+                angle_limit_rad: if swing { None } else { Some(args.device_angle_limit.to_radians()) },
+                mode: Mode::Link,
+            },
         },
         pacing: if args.fast { Pacing::LockStep } else { Pacing::RealTime },
         duration_s: args.duration,
@@ -189,19 +203,20 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         (port, None)
     };
     let stop = signals::stop_flag();
-    let report = run_rig(&mut link, &cfg, &|| stop.load(Ordering::SeqCst), |r: &RigLogRow| {
-        if let Some(l) = log.as_mut() {
-            l.row(r.record());
-        }
-    })
-    .map_err(runtime)?;
+    let report =
+        run_rig(&mut link, &cfg, sip_firmware::core::HostControls, &|| stop.load(Ordering::SeqCst), |r: &RigLogRow| {
+            if let Some(l) = log.as_mut() {
+                l.row(r.record());
+            }
+        })
+        .map_err(runtime)?;
     drop(link);
     let logged = log.map(|l| l.finish().flag("--log")).transpose();
     let mut v = serde_json::to_value(&report)?;
     merge(&mut v, &json!({"rate_hz": args.rate, "realtime": !args.fast}));
     writeln!(out, "{v}")?;
     logged?;
-    if report.outcome == sip_hil::rig::RigOutcome::Interrupted {
+    if report.outcome == sip_firmware::rig::RigOutcome::Interrupted {
         return Err(Failure::Interrupted);
     }
     Ok(())

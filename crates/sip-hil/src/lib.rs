@@ -7,13 +7,15 @@
 //! * [`safety`]: NaN guard, saturation, slew limit, cart and pendulum limits with latched stop.
 //! * [`estimate`]: encoder counts to positions; Tustin derivative filter for velocities.
 //! * [`control_loop`]: the loop, generic over plant, controller and clock (feature `alloc`).
-//! * [`sim`]: the simulated device and [`SimPlant`] (virtual time).
 //! * [`serial`]: [`SerialPlant`] over any `embedded-io` byte stream.
-//! * [`rig`]: the virtual rig over a real serial port or pty (feature `std`).
 //!
-//! The traits, protocol, safety layer, estimator and the plants are `no_std` and allocation
-//! free; the loop's latency statistics need `alloc`; the rig needs `std`. The wire format is
-//! written down in `docs/protocol.md`.
+//! The device end of the link (the firmware, the simulated board, the in-process `SimPlant`
+//! and the virtual rig `sip rig`) is the `sip-firmware` crate, which builds on this one's
+//! protocol, estimator and safety layer.
+//!
+//! The traits, protocol, safety layer, estimator and the serial plant are `no_std` and
+//! allocation free; the loop's latency statistics need `alloc`. The wire format is written down
+//! in `docs/protocol.md`.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![warn(missing_docs)]
 
@@ -25,17 +27,13 @@ pub mod control_loop;
 pub mod estimate;
 pub mod plant;
 pub mod protocol;
-#[cfg(feature = "std")]
-pub mod rig;
 pub mod safety;
 pub mod serial;
-pub mod sim;
 
 pub use plant::{Clock, ErrorKind, LinkStats, Plant, Sample};
 pub use protocol::{Decoder, Event, FrameReader, Message};
 pub use safety::{Safety, SafetyConfig, StopReason};
 pub use serial::{SerialConfig, SerialPlant};
-pub use sim::{Device, DeviceConfig, SimPlant};
 
 /// A setting of this crate's configurations is out of range: names the field (as in the
 /// struct) and the rule it breaks.

@@ -14,8 +14,9 @@ use serde::{Deserialize, Serialize};
 /// Protocol version carried in [`Hello`]; bumped on any incompatible change.
 pub const PROTOCOL_VERSION: u16 = 1;
 
-/// Largest payload (postcard bytes) any message encodes to.
-pub const MAX_PAYLOAD: usize = 24;
+/// Largest payload (postcard bytes) any message encodes to (a [`Telemetry`] frame with every
+/// varint at its longest).
+pub const MAX_PAYLOAD: usize = 26;
 /// Largest frame on the wire: two delimiters, COBS overhead and the CRC.
 pub const MAX_FRAME: usize = cobs::max_encoding_length(MAX_PAYLOAD + 2) + 2;
 
@@ -36,6 +37,9 @@ pub mod status {
     /// in between were never sent, and the watchdog gave the host a fresh window. Tells a
     /// device's own overrun apart from a silent host. Set in the first sample after the stall.
     pub const DEVICE_OVERRUN: u8 = 0x10;
+    /// The device's own latched limit (cart travel, pendulum angle, end-of-track switch, or a
+    /// peripheral failure) holds the motor at 0 V until the host sends `Stop` and `Arm` again.
+    pub const LATCHED: u8 = 0x20;
 }
 
 /// Version and sampling information, exchanged first in both directions.
@@ -110,8 +114,11 @@ pub enum FaultCode {
     LimitSwitch,
     /// The device received something it cannot act on.
     Protocol,
-    /// A device-side failure.
+    /// A device-side failure (a peripheral that failed to act).
     Internal,
+    /// The device's own latched cart or pendulum limit was passed: the motor is at 0 V until
+    /// `Stop` and `Arm`.
+    SoftLimit,
 }
 
 /// A fault report, device to host.
@@ -121,6 +128,24 @@ pub struct Fault {
     pub code: FaultCode,
     /// The sample at which it happened.
     pub seq: u32,
+}
+
+/// One sample of a device running its own controller (standalone mode), device to host: the
+/// sensor sample and the voltage the device's controller and safety layer chose for it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Telemetry {
+    /// Sample number since arming.
+    pub seq: u32,
+    /// Device time of the sample, us since arming (wraps after ~71 minutes).
+    pub time_us: u32,
+    /// Cart encoder, counts.
+    pub cart: i32,
+    /// Pendulum encoder, counts.
+    pub pendulum: i32,
+    /// The voltage applied from this sample on, V.
+    pub volts: f32,
+    /// [`status`] flags.
+    pub status: u8,
 }
 
 /// Every message of the protocol. The variant index is the first payload byte.
@@ -138,6 +163,8 @@ pub enum Message {
     Command(CommandFrame),
     /// 5: a fault report (device to host).
     Fault(Fault),
+    /// 6: a standalone device's sample and its own command (device to host).
+    Telemetry(Telemetry),
 }
 
 /// Encoding failed: the output buffer is too small (use [`MAX_FRAME`]).

@@ -1,7 +1,6 @@
-//! Property tests over arbitrary byte streams into both ends of the link: the frame reader, the
-//! device end (the virtual rig's handling of what a host sends) and the host end (the serial
-//! plant's sample reader). Nothing may panic; every counter stays consistent; the device's
-//! output stays a finite voltage within +-10 V.
+//! Property tests over arbitrary byte streams into the host end of the link (the serial plant's
+//! sample reader): nothing may panic and every counter stays consistent. The device end's are
+//! in `sip-firmware`'s tests.
 //!
 //! The quick versions run in the test command. The long fuzz runs are `#[ignore]`d and take
 //! their case count from `SIP_FUZZ_CASES` (default one million):
@@ -12,9 +11,8 @@
 
 use proptest::prelude::*;
 use sip_hil::plant::{Clock, Plant};
-use sip_hil::protocol::{CommandFrame, Event, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION, SensorFrame};
-use sip_hil::sim::{CommandOutcome, Device};
-use sip_hil::{DeviceConfig, SerialConfig, SerialPlant};
+use sip_hil::protocol::{CommandFrame, Frame, Hello, Message, PROTOCOL_VERSION, SensorFrame};
+use sip_hil::{SerialConfig, SerialPlant};
 use std::cell::Cell;
 
 fn long_cases() -> u32 {
@@ -34,45 +32,6 @@ fn stream() -> impl Strategy<Value = Vec<u8>> {
     .prop_map(|m| Frame::new(&m).as_bytes().to_vec());
     let piece = prop_oneof![proptest::collection::vec(any::<u8>(), 0..40), frame];
     proptest::collection::vec(piece, 0..60).prop_map(|v| v.concat())
-}
-
-/// The device end: what the virtual rig does with a host's bytes. Returns the number of events.
-fn device_end(bytes: &[u8], chunk: usize) -> Result<u64, TestCaseError> {
-    let mut dev = Device::new(DeviceConfig::default()).unwrap();
-    let mut rx = FrameReader::<64>::new();
-    let mut events = 0u64;
-    let mut pos = 0;
-    while pos < bytes.len() {
-        let n = chunk.min(bytes.len() - pos);
-        rx.refill(|buf| -> Result<usize, ()> {
-            let n = n.min(buf.len());
-            buf[..n].copy_from_slice(&bytes[pos..pos + n]);
-            Ok(n)
-        })
-        .unwrap();
-        pos += n.min(64);
-        while let Some(e) = rx.next_event() {
-            events += 1;
-            if let Event::Frame(m) = e {
-                match m {
-                    Message::Arm => dev.arm(),
-                    Message::Stop => dev.disarm(),
-                    Message::Command(c) => {
-                        let o = dev.command(c.seq, c.volts);
-                        prop_assert!(o != CommandOutcome::Applied || c.seq == dev.seq());
-                    }
-                    _ => {}
-                }
-                dev.advance();
-                let _ = dev.sample();
-            }
-            let v = dev.volts();
-            prop_assert!(v.is_finite() && v.abs() <= 10.0, "{v}");
-        }
-    }
-    let s = rx.stats();
-    prop_assert_eq!(s.frames + s.crc_errors + s.resyncs, events);
-    Ok(events)
 }
 
 struct Bytes {
@@ -154,11 +113,6 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
 
     #[test]
-    fn the_device_end_takes_any_bytes(bytes in stream(), chunk in 1usize..100) {
-        device_end(&bytes, chunk)?;
-    }
-
-    #[test]
     fn the_host_end_takes_any_bytes(bytes in stream(), chunk in 1usize..100) {
         host_end(&bytes, chunk)?;
     }
@@ -166,12 +120,6 @@ proptest! {
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: long_cases(), ..ProptestConfig::default() })]
-
-    #[test]
-    #[ignore = "long fuzz run: SIP_FUZZ_CASES=N cargo test --release -p sip-hil --test fuzz -- --ignored"]
-    fn fuzz_the_device_end(bytes in stream(), chunk in 1usize..100) {
-        device_end(&bytes, chunk)?;
-    }
 
     #[test]
     #[ignore = "long fuzz run: SIP_FUZZ_CASES=N cargo test --release -p sip-hil --test fuzz -- --ignored"]

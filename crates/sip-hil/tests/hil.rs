@@ -1,13 +1,14 @@
-//! The loop with the simulated plant in virtual time, the safety layer, the estimator, and the
+//! The loop with the simulated plant (the firmware on the simulated board) in virtual time, the safety layer, the estimator, and the
 //! serial plant against a scripted device on byte buffers.
 
 use sip_control::{Lqr, LqrDesign, LqrWeights};
 use sip_dynamics::{Params, State};
+use sip_firmware::sim::{DeviceConfig, SimPlant};
 use sip_hil::control_loop::{LoopConfig, Outcome, run};
 use sip_hil::estimate::{Estimator, EstimatorConfig};
 use sip_hil::plant::{Clock, ErrorKind, Plant, Sample};
 use sip_hil::protocol::{CommandFrame, Frame, Hello, Message, PROTOCOL_VERSION, SensorFrame};
-use sip_hil::{DeviceConfig, Safety, SafetyConfig, SerialConfig, SerialPlant, SimPlant, StopReason};
+use sip_hil::{Safety, SafetyConfig, SerialConfig, SerialPlant, StopReason};
 use std::cell::Cell;
 
 struct VirtualClock(Cell<u64>);
@@ -173,11 +174,12 @@ fn device_watchdog_zeroes_the_motor_when_commands_stop() {
     let mut zeroed_at = None;
     for k in 1..20 {
         p.read_sample().unwrap();
-        if p.device().watchdog_tripped() && zeroed_at.is_none() {
+        if p.device().core().watchdog_tripped() && zeroed_at.is_none() {
             zeroed_at = Some(k);
         }
         if k < 3 {
-            assert_eq!(p.device().volts(), 3.0, "held until the watchdog fires");
+            // The simulated bridge applies the command to within one PWM step (12 V / 4200).
+            assert!((p.device().volts() - 3.0).abs() < 12.0 / 4200.0, "held until the watchdog fires");
         }
     }
     // The command of sample 0 is held for 0.1 s (5 steps at 50 Hz); the step into sample 6 is
@@ -458,41 +460,6 @@ fn device_time_is_unwrapped_and_a_clock_that_steps_back_is_caught() {
     let mut p = fake_device(&frames, 10);
     let r = run(&mut p, &mut |_: &[f64; 4]| 0.0, &cfg, &VirtualClock(Cell::new(0)), || false, |_| {});
     assert_eq!((r.outcome, r.reason, r.steps), (Outcome::Fault, Some(StopReason::SensorTimeout), 30), "{r:?}");
-}
-
-/// The protocol's late-command status bit is raised (once) for a command that came after its
-/// sample's period, and the device's own stall is flagged as an overrun, not a silent host.
-#[test]
-fn late_commands_and_device_overruns_are_flagged_on_the_wire() {
-    use sip_hil::protocol::status;
-    use sip_hil::sim::{CommandOutcome, Device};
-    let mut d = Device::new(DeviceConfig::default()).unwrap();
-    d.arm();
-    assert_eq!(d.command(0, 1.0), CommandOutcome::Applied);
-    d.advance();
-    assert_eq!(d.sample().status & status::LATE_COMMAND, 0);
-    assert_eq!(d.command(0, 2.0), CommandOutcome::Late, "the answer to sample 0 arrives during sample 1");
-    assert_eq!(d.command(7, 2.0), CommandOutcome::Ignored, "a seq from the future");
-    assert_eq!(d.volts(), 1.0, "a late command changes nothing");
-    assert_ne!(d.sample().status & status::LATE_COMMAND, 0);
-    assert_eq!(d.sample().status & status::LATE_COMMAND, 0, "reported once");
-    assert_eq!(d.late_commands(), 1);
-    // A stall of 20 samples (0.4 s, four times the watchdog): not the host's fault.
-    assert_eq!(d.command(1, 1.0), CommandOutcome::Applied);
-    d.overrun(20);
-    assert_eq!(d.seq(), 21);
-    assert_eq!((d.watchdog_trips(), d.watchdog_tripped()), (0, false));
-    let flags = d.sample().status;
-    assert_ne!(flags & status::DEVICE_OVERRUN, 0);
-    assert_eq!(d.sample().status & status::DEVICE_OVERRUN, 0, "reported once");
-    // The host gets a fresh watchdog window from the overrun on: 0.1 s = 5 samples.
-    for _ in 0..5 {
-        assert!(!d.advance());
-    }
-    assert!(d.advance(), "the sixth sample without a command after the stall trips it");
-    // A watchdog shorter than one sample is refused.
-    let bad = DeviceConfig { watchdog_s: 0.01, ..DeviceConfig::default() };
-    assert!(Device::new(bad).is_err());
 }
 
 #[test]

@@ -4,7 +4,8 @@
 
 use proptest::prelude::*;
 use sip_hil::protocol::{
-    CommandFrame, Decoder, Event, Fault, FaultCode, Frame, Hello, MAX_FRAME, Message, SensorFrame, status,
+    CommandFrame, Decoder, Event, Fault, FaultCode, Frame, Hello, MAX_FRAME, MAX_PAYLOAD, Message, SensorFrame,
+    Telemetry, status,
 };
 
 fn hex(s: &str) -> Vec<u8> {
@@ -61,10 +62,21 @@ fn every_message_round_trips_within_the_size_bound() {
         }),
         Message::Command(CommandFrame { seq: u32::MAX, volts: -10.0 }),
         Message::Fault(Fault { code: FaultCode::Internal, seq: u32::MAX }),
+        Message::Fault(Fault { code: FaultCode::SoftLimit, seq: u32::MAX }),
+        Message::Telemetry(Telemetry {
+            seq: u32::MAX,
+            time_us: u32::MAX,
+            cart: i32::MIN,
+            pendulum: i32::MIN,
+            volts: f32::MIN,
+            status: 0xff,
+        }),
     ];
     for m in extremes {
         let f = Frame::new(&m);
         assert!(f.as_bytes().len() <= MAX_FRAME && f.as_bytes().len() > 4, "{m:?}");
+        let payload = postcard::to_allocvec(&m).unwrap();
+        assert!(payload.len() <= MAX_PAYLOAD, "{m:?}: {} bytes", payload.len());
         assert_eq!(f.as_bytes().iter().filter(|b| **b == 0).count(), 2, "only the delimiters are zero");
         let (ev, d) = decode_all(f.as_bytes());
         assert_eq!(ev, vec![Event::Frame(m)]);

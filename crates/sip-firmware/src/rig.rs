@@ -1,5 +1,5 @@
-//! The virtual rig (`sip rig`): a [`Device`] behind the wire protocol, sampling on its own
-//! clock.
+//! The virtual rig (`sip rig`): the firmware on the simulated board ([`Device`]) behind the
+//! wire protocol, sampling on its own clock.
 //!
 //! A session has three parts: the *handshake* (the host's hello is answered with the device's,
 //! then the host arms), then per sample *emit* (take the sample, apply fault injection, send it)
@@ -14,19 +14,18 @@
 //! * [`Pacing::LockStep`]: the next sample as soon as the command for the current one arrives
 //!   (virtual time, for tests).
 //!
-//! Commands apply from the step after the sample they answer; a command for an older sample is
-//! late (ignored, flagged in the next sample). A device-side watchdog zeroes the motor when no
-//! fresh command arrives in time. Fault injection: dropped, corrupted, delayed frames; a silent
-//! device; a hang-up.
+//! Everything the device does with what the host sends (commands, the watchdog, late commands,
+//! the latched limits, standalone control) is the firmware core's ([`crate::core`]); the rig adds
+//! the clock, the serial port and fault injection: dropped, corrupted, delayed sensor frames; a
+//! silent device; a hang-up.
 
-use crate::plant::Sample;
-use crate::protocol::{
-    DecoderStats, Fault, FaultCode, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION, SensorFrame,
-};
-use crate::sim::{CommandOutcome, Device, DeviceConfig};
-use crate::{InvalidSetting, check};
+use crate::core::{CommandOutcome, Tick};
+use crate::sim::{Device, DeviceConfig, sample_of};
+use sip_control::Controller;
 use sip_dynamics::State;
-use sip_dynamics::sensor::{CART_M_PER_COUNT, PENDULUM_RAD_PER_COUNT};
+use sip_hil::InvalidSetting;
+use sip_hil::plant::Sample;
+use sip_hil::protocol::{DecoderStats, FaultCode, Frame, FrameReader, Message, PROTOCOL_VERSION};
 use std::io::{ErrorKind, Read, Write};
 use std::time::{Duration, Instant};
 
@@ -86,6 +85,9 @@ pub struct RigConfig {
 impl RigConfig {
     /// Check every setting (the device's too); the error names the first bad one.
     pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let check = |ok: bool, field: &'static str, problem: &'static str| {
+            if ok { Ok(()) } else { Err(InvalidSetting { field, problem }) }
+        };
         let ok = |v: f64, max: f64| v.is_finite() && v > 0.0 && v <= max;
         check(ok(self.duration_s, 1e7), "duration_s", "must be in (0, 1e7] s")?;
         check(ok(self.connect_timeout_s, 1e6), "connect_timeout_s", "must be in (0, 1e6] s")?;
@@ -94,26 +96,32 @@ impl RigConfig {
         let at = |v: Option<f64>| v.is_none_or(|v| v.is_finite() && (0.0..=1e7).contains(&v));
         check(at(f.silent_after_s), "faults.silent_after_s", "must be in [0, 1e7] s")?;
         check(at(f.hangup_after_s), "faults.hangup_after_s", "must be in [0, 1e7] s")?;
-        let dt = self.device.env.dt;
-        check(dt.is_finite() && dt > 0.0 && dt <= 1.0, "device.env.dt", "must be in (0, 1] s")?;
-        let w = self.device.watchdog_s;
-        check(
-            w.is_finite() && w >= dt && w <= 60.0,
-            "device.watchdog_s",
-            "must be at least one sample and at most 60 s",
-        )?;
+        self.device.firmware.validate().map_err(|e| InvalidSetting { field: device_field(e.field), ..e })?;
         let noise = self.device.position_noise;
         check(noise.iter().all(|v| v.is_finite() && *v >= 0.0), "device.position_noise", "must be finite and >= 0")?;
         check(self.device.initial.is_finite(), "device.initial", "must be finite")?;
+        self.device.pwm.validate().map_err(|_| InvalidSetting { field: "device.pwm", problem: "is out of range" })?;
         Device::new(self.device).map(|_| ()).map_err(|e| {
             let field = match e {
-                sip_dynamics::Error::InvalidConfig { field, .. } | sip_dynamics::Error::InvalidParameter { field } => {
-                    field
-                }
+                crate::sim::DeviceError::Plant(
+                    sip_dynamics::Error::InvalidConfig { field, .. } | sip_dynamics::Error::InvalidParameter { field },
+                ) => field,
                 _ => "device.env",
             };
             InvalidSetting { field, problem: "is out of range" }
         })
+    }
+}
+
+/// The rig's name of a firmware setting.
+fn device_field(field: &'static str) -> &'static str {
+    match field {
+        "rate_hz" => "device.firmware.rate_hz",
+        "watchdog_s" => "device.firmware.watchdog_s",
+        "cart_limit_m" => "device.firmware.cart_limit_m",
+        "angle_limit_rad" => "device.firmware.angle_limit_rad",
+        f if f.starts_with("safety.") => f,
+        _ => "device.firmware",
     }
 }
 
@@ -192,6 +200,8 @@ pub struct RigReport {
     pub overruns: u64,
     /// Samples skipped by those overruns (never sent).
     pub overrun_samples: u64,
+    /// The firmware's latched fault at the end (`LimitSwitch`, `SoftLimit`, `Internal`), if any.
+    pub latched: Option<String>,
     /// Decoder counters of what the host sent.
     #[serde(flatten)]
     pub decoder: DecoderStats,
@@ -272,75 +282,70 @@ impl<L: Link> Io<'_, L> {
     }
 }
 
-/// Wait for the host's hello (answered with the device's) and its arm, until `deadline`.
+/// Wait for the host's hello (answered by the firmware) and its arm, until `deadline`.
 /// `Ok(false)`: the host stayed silent (or `interrupted()` became true).
-fn handshake<L: Link>(
+fn handshake<L: Link, C: Controller>(
     io: &mut Io<'_, L>,
-    rate_hz: u32,
+    dev: &mut Device<C>,
     deadline: Instant,
     interrupted: &dyn Fn() -> bool,
 ) -> Result<bool, RigError> {
-    let mut armed = false;
-    while !armed {
+    while !dev.core().is_armed() {
         if interrupted() {
             return Ok(false);
         }
         let until = deadline.min(Instant::now() + Duration::from_millis(100));
         let mut version = None;
-        let got = io.receive(until, |m| match m {
-            Message::Hello(h) => {
+        let mut replies = Vec::new();
+        let got = io.receive(until, |m| {
+            let hello = matches!(m, Message::Hello(_));
+            if let Message::Hello(h) = m {
                 version = Some(h.version);
-                true
             }
-            Message::Arm => {
-                armed = true;
-                true
-            }
-            _ => false,
+            let arm = matches!(m, Message::Arm);
+            let (reply, fault) = dev.on_message(m);
+            replies.extend(fault.map(Message::Fault).into_iter().chain(reply));
+            hello || arm
         });
-        if !got {
-            if Instant::now() >= deadline {
-                return Ok(false);
-            }
-            continue;
+        for r in &replies {
+            io.send_msg(r);
         }
-        if let Some(v) = version {
-            if v != PROTOCOL_VERSION {
-                io.send_msg(&Message::Fault(Fault { code: FaultCode::Protocol, seq: 0 }));
-                return Err(RigError::Version(v));
-            }
-            io.send_msg(&Message::Hello(Hello {
-                version: PROTOCOL_VERSION,
-                rate_hz,
-                cart_m_per_count: CART_M_PER_COUNT as f32,
-                pendulum_rad_per_count: PENDULUM_RAD_PER_COUNT as f32,
-            }));
+        if let Some(v) = version.filter(|v| *v != PROTOCOL_VERSION) {
+            return Err(RigError::Version(v));
+        }
+        if !got && Instant::now() >= deadline {
+            return Ok(false);
         }
     }
     Ok(true)
 }
 
-/// Whether the host can answer sample `k` (fault injection may keep it from arriving).
-fn emit<L: Link>(io: &mut Io<'_, L>, sample: &Sample, k: u64, t_dev: f64, f: &Faults) -> bool {
+/// Send what a sample produced (a fault first, then the sample, subject to fault injection);
+/// returns whether the host can answer sample `k`.
+fn emit<L: Link>(io: &mut Io<'_, L>, tick: &Tick, k: u64, t_dev: f64, f: &Faults) -> bool {
+    if let Some(fault) = tick.fault {
+        io.send_msg(&Message::Fault(fault));
+    }
     let nth = |every: u32| every > 0 && (k + 1) % every as u64 == 0;
     let silent = f.silent_after_s.is_some_and(|s| t_dev >= s);
     if silent || nth(f.drop_every) {
         return false;
     }
-    let mut frame = Frame::new(&Message::Sensor(SensorFrame::from(sample)));
+    let frame = Frame::new(&tick.sample);
     if nth(f.delay_every) && f.delay_ms > 0 {
         std::thread::sleep(Duration::from_millis(f.delay_ms));
     }
+    let mut bytes = frame.as_bytes().to_vec();
     let corrupt = nth(f.corrupt_every);
     if corrupt {
         // Flip bits in the middle of the frame body (never into a delimiter).
-        let i = frame.len / 2;
-        frame.buf[i] ^= 0x5a;
-        if frame.buf[i] == 0 {
-            frame.buf[i] = 0x01;
+        let i = bytes.len() / 2;
+        bytes[i] ^= 0x5a;
+        if bytes[i] == 0 {
+            bytes[i] = 0x01;
         }
     }
-    io.send(frame.as_bytes());
+    io.send(&bytes);
     !corrupt
 }
 
@@ -352,11 +357,17 @@ struct Collected {
     applied: u64,
 }
 
-/// Receive until `until`: commands go to the device, `Stop` ends the session; in lock-step the
-/// answer to the current sample ends the wait.
-fn collect<L: Link>(io: &mut Io<'_, L>, dev: &mut Device, until: Instant, pacing: Pacing) -> Collected {
+/// Receive until `until`: every frame goes to the firmware (commands, `Stop`, a repeated
+/// hello); in lock-step the answer to the current sample ends the wait.
+fn collect<L: Link, C: Controller>(
+    io: &mut Io<'_, L>,
+    dev: &mut Device<C>,
+    until: Instant,
+    pacing: Pacing,
+) -> Collected {
     let mut c = Collected::default();
     let seq = dev.seq();
+    let mut replies = Vec::new();
     io.receive(until, |m| match m {
         Message::Command(cmd) => {
             let answered = cmd.seq == seq;
@@ -365,28 +376,37 @@ fn collect<L: Link>(io: &mut Io<'_, L>, dev: &mut Device, until: Instant, pacing
             answered && pacing == Pacing::LockStep
         }
         Message::Stop => {
+            dev.disarm();
             c.stopped = true;
             true
         }
-        _ => false,
+        m => {
+            let (reply, fault) = dev.on_message(m);
+            replies.extend(fault.map(Message::Fault).into_iter().chain(reply));
+            false
+        }
     });
+    for r in &replies {
+        io.send_msg(r);
+    }
     c
 }
 
 /// Run the rig on `link` until the duration ends, the host stops it, a hang-up is injected, or
-/// `interrupted()` returns true (checked every sample; the motor is set to 0 V).
-pub fn run_rig<L: Link>(
+/// `interrupted()` returns true (checked every sample; the motor is set to 0 V). In standalone
+/// mode (`cfg.device.firmware.mode`) the firmware runs `controller`; in link mode it is unused.
+pub fn run_rig<L: Link, C: Controller>(
     link: &mut L,
     cfg: &RigConfig,
+    controller: C,
     interrupted: &dyn Fn() -> bool,
     mut log: impl FnMut(&RigLogRow),
 ) -> Result<RigReport, RigError> {
     cfg.validate().map_err(RigError::Config)?;
-    let mut dev = Device::new(cfg.device).map_err(|_| {
+    let mut dev = Device::with_controller(cfg.device, controller).map_err(|_| {
         RigError::Config(InvalidSetting { field: "device", problem: "is not a valid device configuration" })
     })?;
     let period = dev.period();
-    let rate_hz = (1.0 / period).round() as u32;
     let mut io = Io { link, rx: FrameReader::new(), lost: false };
     let mut report = RigReport {
         outcome: RigOutcome::Completed,
@@ -397,6 +417,7 @@ pub fn run_rig<L: Link>(
         first_watchdog_s: None,
         overruns: 0,
         overrun_samples: 0,
+        latched: None,
         decoder: DecoderStats::default(),
         max_abs_alpha_deg: 0.0,
         max_abs_x_m: 0.0,
@@ -404,12 +425,11 @@ pub fn run_rig<L: Link>(
         max_wake_late_us: 0,
     };
     let connect_deadline = Instant::now() + Duration::from_secs_f64(cfg.connect_timeout_s);
-    if !handshake(&mut io, rate_hz, connect_deadline, interrupted)? {
+    if !handshake(&mut io, &mut dev, connect_deadline, interrupted)? {
         report.outcome = if interrupted() { RigOutcome::Interrupted } else { RigOutcome::HostSilent };
         report.decoder = io.rx.stats();
         return Ok(report);
     }
-    dev.arm();
     let t0 = Instant::now();
     let n_max = (cfg.duration_s / period).round() as u64;
     let f = cfg.faults;
@@ -442,16 +462,20 @@ pub fn run_rig<L: Link>(
             report.max_wake_late_us = report.max_wake_late_us.max(late_us);
         }
         let t_dev = k as f64 * period;
-        if k > 0 && dev.advance() {
-            report.watchdog_trips += 1;
-            report.first_watchdog_s.get_or_insert(t_dev);
-            io.send_msg(&Message::Fault(Fault { code: FaultCode::Watchdog, seq: dev.seq() }));
+        if k > 0 {
+            if let Some(fault) = dev.advance() {
+                if fault.code == FaultCode::Watchdog {
+                    report.first_watchdog_s.get_or_insert(t_dev);
+                }
+                io.send_msg(&Message::Fault(fault));
+            }
         }
         if f.hangup_after_s.is_some_and(|h| t_dev >= h) {
             report.outcome = RigOutcome::HungUp;
             break;
         }
-        let sample = dev.sample();
+        let tick = dev.sample();
+        let sample = sample_of(&tick.sample).unwrap_or_default();
         let st = dev.state();
         report.samples += 1;
         report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(st.alpha.abs().to_degrees());
@@ -460,30 +484,33 @@ pub fn run_rig<L: Link>(
         if k >= n_max {
             break;
         }
-        let answerable = emit(&mut io, &sample, k, t_dev, &f);
+        let answerable = emit(&mut io, &tick, k, t_dev, &f);
         if io.lost {
             report.outcome = RigOutcome::LinkLost;
             break;
         }
+        let standalone = matches!(cfg.device.firmware.mode, crate::core::Mode::Standalone(_));
         let until = match cfg.pacing {
             Pacing::RealTime => t0 + Duration::from_secs_f64((k + 1) as f64 * period),
-            // In lock-step, a sample the host cannot have received gets no answer: do not wait.
-            Pacing::LockStep if host_gone || !answerable => Instant::now() + Duration::from_millis(2),
+            // In lock-step, a sample the host cannot have received (or need not answer: the
+            // device controls itself) gets no answer: do not wait.
+            Pacing::LockStep if host_gone || !answerable || standalone => Instant::now() + Duration::from_millis(2),
             Pacing::LockStep => Instant::now() + Duration::from_secs(1),
         };
         let c = collect(&mut io, &mut dev, until, cfg.pacing);
         report.commands += c.applied;
-        if cfg.pacing == Pacing::LockStep && answerable {
+        if cfg.pacing == Pacing::LockStep && answerable && !standalone {
             host_gone = !c.answered;
         }
         if c.stopped {
-            dev.disarm();
             report.outcome = RigOutcome::StoppedByHost;
             break;
         }
         k += 1;
     }
+    report.watchdog_trips = dev.watchdog_trips();
     report.late_commands = dev.late_commands();
+    report.latched = dev.core().latched().map(|c| format!("{c:?}"));
     report.decoder = io.rx.stats();
     report.final_volts = dev.volts();
     Ok(report)

@@ -1,0 +1,527 @@
+//! The device's logic, free of any peripheral or transport: messages in, messages out, the
+//! voltage in force.
+//!
+//! Per sample period the board calls, in order: [`Core::end_period`] (the watchdog; the sample
+//! counter moves on), [`Core::take_sample`] (encoders and limit switch in, the frame to send
+//! out, the motor driven), and between samples [`Core::on_message`] for every frame the host
+//! sent. Two modes:
+//!
+//! * **Link** (`sip deploy` on the host): the host runs the controller. Each `Command { seq,
+//!   volts }` answering the current sample is applied at once (clamped to +-10 V); one for an
+//!   older sample is late (ignored, the `LATE_COMMAND` bit in the next sample); without a fresh
+//!   command for `watchdog_s` the motor goes to 0 V (`WATCHDOG` bit, one `Fault { Watchdog }`
+//!   per trip) until the next command.
+//! * **Standalone**: the device runs its own controller at the sample rate, through the same
+//!   estimator and safety layer as the host loop (`sip-hil`), and streams `Telemetry` frames
+//!   (the sample and its voltage) for `sip monitor` to record. Commands are ignored.
+//!
+//! In both modes the device holds latched limits of its own, whatever the host does: the cart
+//! beyond `cart_limit_m`, the pendulum beyond `angle_limit_rad` (off for the swing-up), the
+//! end-of-track switch, an encoder count beyond 32 bits, a motor driver that fails. Each sets
+//! 0 V, the `LATCHED` bit from then on and one `Fault` frame; only `Stop` then `Arm` clears it.
+//! Every input is handled as a value: a frame that is not for the device, a command after
+//! `Stop`, a flood of commands: each is a counter, never a panic.
+
+use crate::hal::Board;
+use sip_control::Controller;
+use sip_hil::estimate::{Estimator, EstimatorConfig};
+use sip_hil::plant::Sample;
+use sip_hil::protocol::{Fault, FaultCode, Hello, Message, PROTOCOL_VERSION, SensorFrame, Telemetry, status};
+use sip_hil::{Safety, SafetyConfig};
+
+/// The voltage range of the IP02's motor, V.
+pub const MAX_VOLTS: f32 = 10.0;
+
+/// Who runs the controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mode {
+    /// The host, over the link.
+    Link,
+    /// The device itself, with this safety layer in front of the motor.
+    Standalone(SafetyConfig),
+}
+
+/// Settings of the device.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoreConfig {
+    /// Sample rate, Hz (`1..=20_000`). Default 50 (the paper's h = 1/50 s).
+    pub rate_hz: u32,
+    /// 0 V after this long without a fresh command (link mode), s; at least one sample period
+    /// and at most 60 s. Default 0.1.
+    pub watchdog_s: f64,
+    /// Encoder resolutions and, in standalone mode, the velocity filter (the IP02's by
+    /// default: 22.7485 um/count, 2 pi/4096 rad/count, 50 rad/s). `pendulum_zero_rad`: the
+    /// angle at which the pendulum encoder reads 0 (0 armed upright, pi hanging).
+    pub encoders: EstimatorConfig,
+    /// The device's latched cart limit, m (`0 < v <= 0.407`, the track ends). Default 0.38.
+    pub cart_limit_m: f64,
+    /// The device's latched pendulum limit from upright, rad (`0 < v <= pi`), or `None` (the
+    /// swing-up). Default 30 deg: wider than the host's 20 deg, so the host's safety layer acts
+    /// first and this one catches a host that does not.
+    pub angle_limit_rad: Option<f64>,
+    /// Link or standalone.
+    pub mode: Mode,
+}
+
+impl Default for CoreConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 50,
+            watchdog_s: 0.1,
+            encoders: EstimatorConfig::default(),
+            cart_limit_m: 0.38,
+            angle_limit_rad: Some(30f64.to_radians()),
+            mode: Mode::Link,
+        }
+    }
+}
+
+/// A [`CoreConfig`] setting is out of range: the field and the rule.
+pub type InvalidSetting = sip_hil::InvalidSetting;
+
+impl CoreConfig {
+    /// Check every setting; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
+        let bad = |field, problem| Err(InvalidSetting { field, problem });
+        if !(1..=20_000).contains(&self.rate_hz) {
+            return bad("rate_hz", "must be in 1..=20000 Hz");
+        }
+        let w = self.watchdog_s;
+        if !(w.is_finite() && w >= self.period_s() && w <= 60.0) {
+            return bad("watchdog_s", "must be at least one sample period and at most 60 s");
+        }
+        let e = &self.encoders;
+        let res_ok = |r: f64| r.is_finite() && r > 0.0 && r < 1.0;
+        if !res_ok(e.cart_m_per_count) {
+            return bad("encoders.cart_m_per_count", "must be in (0, 1) m/count");
+        }
+        if !res_ok(e.pendulum_rad_per_count) {
+            return bad("encoders.pendulum_rad_per_count", "must be in (0, 1) rad/count");
+        }
+        if !e.pendulum_zero_rad.is_finite() {
+            return bad("encoders.pendulum_zero_rad", "must be finite");
+        }
+        let nyquist = core::f64::consts::PI * self.rate_hz as f64;
+        if !(e.cutoff_rad_s.is_finite() && e.cutoff_rad_s > 0.0 && e.cutoff_rad_s < nyquist) {
+            return bad("encoders.cutoff_rad_s", "must be in (0, pi * rate) rad/s");
+        }
+        let c = self.cart_limit_m;
+        if !(c.is_finite() && c > 0.0 && c <= 0.407) {
+            return bad("cart_limit_m", "must be in (0, 0.407] m (the track ends)");
+        }
+        if let Some(a) = self.angle_limit_rad {
+            if !(a.is_finite() && a > 0.0 && a <= core::f64::consts::PI) {
+                return bad("angle_limit_rad", "must be in (0, pi] rad");
+            }
+        }
+        if let Mode::Standalone(s) = &self.mode {
+            s.validate()?;
+        }
+        Ok(())
+    }
+
+    /// The sample period, s.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.rate_hz.max(1) as f64
+    }
+}
+
+/// What the device made of a command frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandOutcome {
+    /// It answers the current sample: applied.
+    Applied,
+    /// It answers an earlier sample, whose period has ended: ignored, and the next sample
+    /// carries the `LATE_COMMAND` bit.
+    Late,
+    /// Not armed, latched, standalone, a non-finite voltage, or a `seq` from the future:
+    /// ignored.
+    Ignored,
+}
+
+/// The device's counters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counters {
+    /// Samples taken while armed.
+    pub samples: u64,
+    /// Commands applied.
+    pub commands: u64,
+    /// Commands that answered an earlier sample.
+    pub late_commands: u64,
+    /// Further commands for a sample already answered (the last one is in force).
+    pub repeated_commands: u64,
+    /// Commands ignored: not armed (a command after `Stop`), latched, standalone, non-finite,
+    /// or from the future.
+    pub ignored_commands: u64,
+    /// Frames the device cannot act on (a device-to-host message, a hello of another version).
+    pub protocol_errors: u64,
+    /// Times the watchdog zeroed the motor.
+    pub watchdog_trips: u32,
+    /// Times a latched limit stopped the motor.
+    pub latches: u32,
+    /// Times the device missed its sample deadlines.
+    pub overruns: u64,
+}
+
+/// The frames one sample produces, in order: an optional fault, then the sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tick {
+    /// A fault that latched on this sample.
+    pub fault: Option<Fault>,
+    /// `Sensor` (link mode) or `Telemetry` (standalone).
+    pub sample: Message,
+}
+
+/// A controller for link mode, where the host controls: always 0 V (it is never called).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct HostControls;
+
+impl Controller for HostControls {
+    fn control(&mut self, _: &[f64; 4]) -> f64 {
+        0.0
+    }
+}
+
+/// The device.
+#[derive(Debug, Clone)]
+pub struct Core<C = HostControls> {
+    cfg: CoreConfig,
+    controller: C,
+    estimator: Estimator,
+    safety: Safety,
+    armed: bool,
+    seq: u32,
+    volts: f32,
+    fresh: bool,
+    last_answered: u32,
+    watchdog: bool,
+    late: bool,
+    overrun: bool,
+    latched: Option<FaultCode>,
+    counters: Counters,
+}
+
+impl Core<HostControls> {
+    /// A link-mode device (the host controls); the settings must be valid.
+    pub fn link(cfg: CoreConfig) -> Result<Self, InvalidSetting> {
+        Self::new(CoreConfig { mode: Mode::Link, ..cfg }, HostControls)
+    }
+}
+
+impl<C: Controller> Core<C> {
+    /// A device, disarmed; `controller` runs in standalone mode.
+    pub fn new(cfg: CoreConfig, controller: C) -> Result<Self, InvalidSetting> {
+        cfg.validate()?;
+        let safety = match cfg.mode {
+            Mode::Standalone(s) => s,
+            Mode::Link => SafetyConfig::default(),
+        };
+        Ok(Self {
+            cfg,
+            controller,
+            estimator: Estimator::new(cfg.encoders, cfg.period_s()),
+            safety: Safety::new(safety),
+            armed: false,
+            seq: 0,
+            volts: 0.0,
+            fresh: false,
+            last_answered: 0,
+            watchdog: false,
+            late: false,
+            overrun: false,
+            latched: None,
+            counters: Counters::default(),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &CoreConfig {
+        &self.cfg
+    }
+
+    /// The current sample number.
+    pub fn seq(&self) -> u32 {
+        self.seq
+    }
+
+    /// Armed: sampling, and the motor follows the commands (or the device's controller).
+    pub fn is_armed(&self) -> bool {
+        self.armed
+    }
+
+    /// The voltage in force, V.
+    pub fn volts(&self) -> f32 {
+        self.volts
+    }
+
+    /// The watchdog holds the motor at 0 V.
+    pub fn watchdog_tripped(&self) -> bool {
+        self.watchdog
+    }
+
+    /// The latched fault holding the motor at 0 V, if any.
+    pub fn latched(&self) -> Option<FaultCode> {
+        self.latched
+    }
+
+    /// The counters.
+    pub fn counters(&self) -> &Counters {
+        &self.counters
+    }
+
+    /// The device's hello (its rate and encoder resolutions).
+    pub fn hello(&self) -> Hello {
+        Hello {
+            version: PROTOCOL_VERSION,
+            rate_hz: self.cfg.rate_hz,
+            cart_m_per_count: self.cfg.encoders.cart_m_per_count as f32,
+            pendulum_rad_per_count: self.cfg.encoders.pendulum_rad_per_count as f32,
+        }
+    }
+
+    /// Start sampling from `seq` 0, latches cleared, the controller reset. Arming an armed
+    /// device changes nothing.
+    pub fn arm(&mut self) {
+        if self.armed {
+            return;
+        }
+        self.armed = true;
+        self.seq = 0;
+        self.last_answered = 0;
+        self.fresh = false;
+        self.watchdog = false;
+        self.late = false;
+        self.overrun = false;
+        self.latched = None;
+        self.volts = 0.0;
+        self.controller.reset();
+        self.estimator = Estimator::new(self.cfg.encoders, self.cfg.period_s());
+        self.safety = Safety::new(*self.safety.config());
+    }
+
+    /// Stop: 0 V, disarmed.
+    pub fn disarm(&mut self) {
+        self.armed = false;
+        self.volts = 0.0;
+    }
+
+    /// Act on a frame from the host; returns the frame to answer with, if any. A `Command`
+    /// changes [`Core::volts`]: the board drives the motor with it (see [`Core::on_message_driving`]).
+    pub fn on_message(&mut self, msg: Message) -> Option<Message> {
+        match msg {
+            Message::Hello(h) if h.version == PROTOCOL_VERSION => Some(Message::Hello(self.hello())),
+            Message::Hello(_) => {
+                self.counters.protocol_errors += 1;
+                Some(Message::Fault(Fault { code: FaultCode::Protocol, seq: self.seq }))
+            }
+            Message::Arm => {
+                self.arm();
+                None
+            }
+            Message::Stop => {
+                self.disarm();
+                None
+            }
+            Message::Command(c) => {
+                self.command(c.seq, c.volts);
+                None
+            }
+            Message::Sensor(_) | Message::Fault(_) | Message::Telemetry(_) => {
+                self.counters.protocol_errors += 1;
+                None
+            }
+        }
+    }
+
+    /// [`Core::on_message`], then the motor driven at the voltage in force (a driver that
+    /// fails latches the device); returns the answer and, when the driver failed, the fault.
+    pub fn on_message_driving(&mut self, msg: Message, board: &mut impl Board) -> (Option<Message>, Option<Fault>) {
+        let reply = self.on_message(msg);
+        let fault = self.drive(board);
+        (reply, fault)
+    }
+
+    /// A command for sample `seq` arrived (while the current sample is [`Core::seq`]).
+    pub fn command(&mut self, seq: u32, volts: f32) -> CommandOutcome {
+        if !self.armed || self.latched.is_some() || !volts.is_finite() || matches!(self.cfg.mode, Mode::Standalone(_)) {
+            self.counters.ignored_commands += 1;
+            return CommandOutcome::Ignored;
+        }
+        let behind = self.seq.wrapping_sub(seq);
+        if behind != 0 {
+            if behind <= u32::MAX / 2 {
+                self.late = true;
+                self.counters.late_commands += 1;
+                return CommandOutcome::Late;
+            }
+            self.counters.ignored_commands += 1;
+            return CommandOutcome::Ignored;
+        }
+        if self.fresh {
+            self.counters.repeated_commands += 1;
+        } else {
+            self.counters.commands += 1;
+        }
+        self.volts = volts.clamp(-MAX_VOLTS, MAX_VOLTS);
+        self.fresh = true;
+        self.last_answered = seq;
+        self.watchdog = false;
+        CommandOutcome::Applied
+    }
+
+    /// The end of the current sample period: the watchdog (link mode) decides the voltage of
+    /// the next period, and the sample number moves on. Returns the watchdog's fault when it
+    /// tripped now.
+    pub fn end_period(&mut self) -> Option<Fault> {
+        let mut tripped = false;
+        if !self.armed || self.latched.is_some() {
+            self.volts = 0.0;
+        } else if self.cfg.mode == Mode::Link {
+            let since = self.seq.wrapping_sub(self.last_answered);
+            if !self.fresh && since as f64 * self.cfg.period_s() >= self.cfg.watchdog_s - 1e-9 {
+                if !self.watchdog {
+                    self.counters.watchdog_trips += 1;
+                    tripped = true;
+                }
+                self.watchdog = true;
+                self.volts = 0.0;
+            }
+        }
+        self.fresh = false;
+        self.seq = self.seq.wrapping_add(1);
+        tripped.then_some(Fault { code: FaultCode::Watchdog, seq: self.seq })
+    }
+
+    /// The device missed its deadlines for `missed` samples (it was stalled): they were never
+    /// taken, the command in force stays in force through them (a stalled board runs no
+    /// watchdog), the next sample carries `DEVICE_OVERRUN`, and the watchdog's window starts
+    /// afresh: the device's own stall is not blamed on the host. The board steps through them
+    /// with [`Core::end_period_stalled`].
+    pub fn overrun(&mut self) {
+        self.overrun = true;
+        self.counters.overruns += 1;
+        if self.armed {
+            self.last_answered = self.seq;
+        }
+    }
+
+    /// One missed sample of a stall: the sample number moves on, the command stays in force.
+    pub fn end_period_stalled(&mut self) {
+        self.fresh = true;
+        let _ = self.end_period();
+    }
+
+    fn latch(&mut self, code: FaultCode) -> Option<Fault> {
+        self.volts = 0.0;
+        if self.latched.is_some() {
+            return None;
+        }
+        self.latched = Some(code);
+        self.counters.latches += 1;
+        Some(Fault { code, seq: self.seq })
+    }
+
+    /// Drive the motor at the voltage in force; a driver that fails latches `Internal`.
+    pub fn drive(&mut self, board: &mut impl Board) -> Option<Fault> {
+        if board.drive(self.volts).is_ok() {
+            return None;
+        }
+        let f = self.latch(FaultCode::Internal);
+        let _ = board.drive(0.0);
+        f
+    }
+
+    /// Take the sample: the encoders and the limit switch from `board`; the latched limits;
+    /// in standalone mode the controller; the motor driven. Returns what to send.
+    pub fn take_sample(&mut self, board: &mut impl Board) -> Tick {
+        let (cart, pendulum, overflow) = board.positions();
+        let switch = board.limit_switch();
+        let mut tick = self.sample(cart, pendulum, switch, overflow);
+        if let Some(f) = self.drive(board) {
+            tick.fault = tick.fault.or(Some(f));
+            if let Message::Telemetry(t) = &mut tick.sample {
+                t.volts = 0.0;
+                t.status |= status::LATCHED;
+            } else if let Message::Sensor(s) = &mut tick.sample {
+                s.status |= status::LATCHED;
+            }
+        }
+        tick
+    }
+
+    /// The sample of counts `cart` and `pendulum` with the limit switch `switch` (and
+    /// `overflow`: a count beyond 32 bits): the latched limits, then in standalone mode the
+    /// controller. The voltage for the next period is [`Core::volts`] afterwards.
+    pub fn sample(&mut self, cart: i32, pendulum: i32, switch: bool, overflow: bool) -> Tick {
+        let mut fault = None;
+        let raw = Sample {
+            seq: self.seq,
+            device_time_us: libm::round(self.seq as f64 * 1e6 / self.cfg.rate_hz as f64) as u64,
+            cart_counts: cart,
+            pendulum_counts: pendulum,
+            status: 0,
+        };
+        if self.armed {
+            self.counters.samples += 1;
+            let (x, a) = self.estimator.positions(&raw);
+            let from_upright = libm::fabs(sip_control::swingup::wrap_angle(a));
+            let angle_out = self.cfg.angle_limit_rad.is_some_and(|l| from_upright > l);
+            let code = if switch {
+                Some(FaultCode::LimitSwitch)
+            } else if overflow {
+                Some(FaultCode::Internal)
+            } else if libm::fabs(x) > self.cfg.cart_limit_m || angle_out {
+                Some(FaultCode::SoftLimit)
+            } else {
+                None
+            };
+            if let Some(code) = code {
+                fault = self.latch(code);
+            }
+            if let Mode::Standalone(_) = self.cfg.mode {
+                let obs = self.estimator.update(&raw);
+                let stop = self.safety.check_state(obs[0], obs[1]).or(self.safety.check_speed(obs[2]));
+                let cmd = self.controller.control(&obs);
+                let v = self.safety.filter(cmd, self.cfg.period_s());
+                if stop.is_some() {
+                    fault = fault.or(self.latch(FaultCode::SoftLimit));
+                }
+                if self.latched.is_none() {
+                    self.volts = v;
+                }
+            }
+        }
+        let mut flags = 0;
+        if self.armed {
+            flags |= status::ARMED;
+        }
+        if self.watchdog {
+            flags |= status::WATCHDOG;
+        }
+        if switch {
+            flags |= status::LIMIT_SWITCH;
+        }
+        if core::mem::take(&mut self.late) {
+            flags |= status::LATE_COMMAND;
+        }
+        if core::mem::take(&mut self.overrun) {
+            flags |= status::DEVICE_OVERRUN;
+        }
+        if self.latched.is_some() {
+            flags |= status::LATCHED;
+        }
+        let time_us = raw.device_time_us as u32;
+        let sample = match self.cfg.mode {
+            Mode::Link => Message::Sensor(SensorFrame { seq: self.seq, time_us, cart, pendulum, status: flags }),
+            Mode::Standalone(_) => Message::Telemetry(Telemetry {
+                seq: self.seq,
+                time_us,
+                cart,
+                pendulum,
+                volts: self.volts,
+                status: flags,
+            }),
+        };
+        Tick { fault, sample }
+    }
+}

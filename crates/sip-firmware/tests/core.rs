@@ -1,0 +1,304 @@
+//! The firmware core on the simulated board: commands, the watchdog, late commands and stalls,
+//! the latched limits, a failing driver, the wire's golden bytes, and standalone control
+//! checked against the host loop.
+
+use sip_control::{Lqr, LqrDesign, LqrWeights, PolicyController};
+use sip_dynamics::{Params, State};
+use sip_firmware::core::{CommandOutcome, Core, CoreConfig, HostControls, Mode};
+use sip_firmware::sim::{Device, DeviceConfig, SimPlant, sample_of};
+use sip_hil::SafetyConfig;
+use sip_hil::control_loop::{LoopConfig, run};
+use sip_hil::plant::Clock;
+use sip_hil::protocol::{CommandFrame, FaultCode, Frame, Hello, Message, PROTOCOL_VERSION, status};
+use std::cell::Cell;
+
+fn status_of(m: &Message) -> u8 {
+    sample_of(m).unwrap().status
+}
+
+fn armed(cfg: DeviceConfig) -> Device {
+    let mut d = Device::new(cfg).unwrap();
+    d.arm();
+    d
+}
+
+fn lqr() -> Lqr {
+    Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.02 }).unwrap()
+}
+
+/// The protocol's late-command status bit is raised (once) for a command that came after its
+/// sample's period, and the device's own stall is flagged as an overrun, not a silent host.
+#[test]
+fn late_commands_and_device_overruns_are_flagged_on_the_wire() {
+    let mut d = armed(DeviceConfig::default());
+    assert_eq!(d.command(0, 1.0), CommandOutcome::Applied);
+    d.advance();
+    assert_eq!(status_of(&d.sample().sample) & status::LATE_COMMAND, 0);
+    assert_eq!(d.command(0, 2.0), CommandOutcome::Late, "the answer to sample 0 arrives during sample 1");
+    assert_eq!(d.command(7, 2.0), CommandOutcome::Ignored, "a seq from the future");
+    assert_eq!(d.core().volts(), 1.0, "a late command changes nothing");
+    assert_ne!(status_of(&d.sample().sample) & status::LATE_COMMAND, 0);
+    assert_eq!(status_of(&d.sample().sample) & status::LATE_COMMAND, 0, "reported once");
+    assert_eq!(d.late_commands(), 1);
+    // A stall of 20 samples (0.4 s, four times the watchdog): not the host's fault.
+    assert_eq!(d.command(1, 1.0), CommandOutcome::Applied);
+    d.overrun(20);
+    assert_eq!(d.seq(), 21);
+    assert_eq!((d.watchdog_trips(), d.core().watchdog_tripped()), (0, false));
+    assert_ne!(status_of(&d.sample().sample) & status::DEVICE_OVERRUN, 0);
+    assert_eq!(status_of(&d.sample().sample) & status::DEVICE_OVERRUN, 0, "reported once");
+    // The host gets a fresh watchdog window from the overrun on: 0.1 s = 5 samples.
+    for _ in 0..5 {
+        assert_eq!(d.advance(), None);
+    }
+    let f = d.advance().expect("the sixth sample without a command after the stall trips it");
+    assert_eq!((f.code, f.seq), (FaultCode::Watchdog, 27));
+    assert_ne!(status_of(&d.sample().sample) & status::WATCHDOG, 0);
+    assert_eq!(d.advance(), None, "one fault frame per trip");
+    // The next command clears it.
+    assert_eq!(d.command(d.seq(), 0.5), CommandOutcome::Applied);
+    assert_eq!(status_of(&d.sample().sample) & status::WATCHDOG, 0);
+    // A watchdog shorter than one sample is refused, by name.
+    let bad = DeviceConfig { firmware: CoreConfig { watchdog_s: 0.01, ..CoreConfig::default() }, ..Default::default() };
+    assert!(matches!(Device::new(bad), Err(sip_firmware::sim::DeviceError::Firmware(e)) if e.field == "watchdog_s"));
+}
+
+#[test]
+fn commands_after_stop_floods_and_foreign_frames_are_counted_not_obeyed() {
+    let mut d = armed(DeviceConfig::default());
+    // A flood: 100 commands for the same sample; the last is in force.
+    for i in 0..100 {
+        assert_eq!(d.command(0, i as f32 / 10.0), CommandOutcome::Applied);
+    }
+    assert_eq!(d.core().volts(), 9.9);
+    assert_eq!((d.core().counters().commands, d.core().counters().repeated_commands), (1, 99));
+    assert_eq!(d.command(0, f32::NAN), CommandOutcome::Ignored);
+    assert_eq!(d.command(0, 1e9), CommandOutcome::Applied);
+    assert_eq!(d.core().volts(), 10.0, "clamped to the motor's +-10 V");
+    // Frames only a device sends, from the host: counted, ignored.
+    let sensor =
+        Message::Sensor(sip_hil::protocol::SensorFrame { seq: 0, time_us: 0, cart: 0, pendulum: 0, status: 0 });
+    assert_eq!(d.on_message(sensor), (None, None));
+    assert_eq!(d.core().counters().protocol_errors, 1);
+    // A hello of another version gets a protocol fault.
+    let (reply, _) = d.on_message(Message::Hello(Hello {
+        version: 99,
+        rate_hz: 0,
+        cart_m_per_count: 0.0,
+        pendulum_rad_per_count: 0.0,
+    }));
+    assert!(matches!(reply, Some(Message::Fault(f)) if f.code == FaultCode::Protocol));
+    // Stop: 0 V; a command after it is ignored.
+    d.on_message(Message::Stop);
+    assert_eq!(d.volts(), 0.0);
+    assert_eq!(d.command(0, 5.0), CommandOutcome::Ignored);
+    assert_eq!(d.volts(), 0.0);
+    assert_eq!(status_of(&d.sample().sample) & status::ARMED, 0);
+}
+
+#[test]
+fn the_latched_limits_hold_zero_volts_until_stop_and_arm() {
+    // The pendulum passes the device's 30 deg limit while the host keeps commanding.
+    let mut d = armed(DeviceConfig { initial: State::new(0.0, 0.4, 0.0, 0.0), ..Default::default() });
+    let mut faults = vec![];
+    for _ in 0..100 {
+        let t = d.sample();
+        faults.extend(t.fault);
+        d.command(d.seq(), 2.0);
+        faults.extend(d.advance());
+    }
+    assert_eq!(faults.len(), 1, "{faults:?}");
+    assert_eq!(faults[0].code, FaultCode::SoftLimit);
+    assert_eq!(d.core().latched(), Some(FaultCode::SoftLimit));
+    assert_eq!(d.volts(), 0.0, "no command moves the motor while latched");
+    assert_ne!(status_of(&d.sample().sample) & status::LATCHED, 0);
+    assert!(d.state().alpha.abs() > 30f64.to_radians());
+    // Arming again without a stop changes nothing; stop and arm clear it (and seq restarts).
+    d.on_message(Message::Arm);
+    assert_eq!(d.core().latched(), Some(FaultCode::SoftLimit));
+    d.on_message(Message::Stop);
+    d.on_message(Message::Arm);
+    assert_eq!((d.core().latched(), d.seq()), (None, 0));
+
+    // The swing-up has no angle limit; the cart limit still holds.
+    let swing = CoreConfig { angle_limit_rad: None, cart_limit_m: 0.2, ..CoreConfig::default() };
+    let mut d = armed(DeviceConfig { initial: State::new(0.0, 3.0, 0.0, 0.0), firmware: swing, ..Default::default() });
+    let mut codes = vec![];
+    for _ in 0..200 {
+        codes.extend(d.sample().fault.map(|f| f.code));
+        d.command(d.seq(), 6.0);
+        codes.extend(d.advance().map(|f| f.code));
+    }
+    assert_eq!(codes, vec![FaultCode::SoftLimit], "the cart, not the hanging pendulum");
+    assert!(d.state().x > 0.2);
+}
+
+#[test]
+fn the_end_of_track_switch_and_a_failing_driver_latch_the_device() {
+    // Full voltage with no limit of the device's own before the end stop: the switch trips.
+    let open = CoreConfig { cart_limit_m: 0.407, angle_limit_rad: None, ..CoreConfig::default() };
+    let mut d = armed(DeviceConfig { firmware: open, ..Default::default() });
+    let mut codes = vec![];
+    for _ in 0..300 {
+        codes.extend(d.sample().fault.map(|f| f.code));
+        d.command(d.seq(), 10.0);
+        codes.extend(d.advance().map(|f| f.code));
+    }
+    assert!(d.at_end_stop());
+    assert_eq!(codes, vec![FaultCode::LimitSwitch]);
+    assert_ne!(status_of(&d.sample().sample) & (status::LIMIT_SWITCH | status::LATCHED), 0);
+    // A PWM driver that stops answering: Internal, 0 V.
+    let mut d = armed(DeviceConfig::default());
+    d.board_mut().motor.pwm.fail = true;
+    d.command(0, 3.0);
+    assert_eq!(d.core().latched(), Some(FaultCode::Internal));
+    assert_eq!(d.volts(), 0.0);
+    let t = d.sample();
+    assert_ne!(status_of(&t.sample) & status::LATCHED, 0);
+}
+
+/// The golden bytes of `docs/protocol.md` come out of the firmware itself.
+#[test]
+fn the_firmware_sends_the_protocols_golden_bytes() {
+    let hex =
+        |s: &str| (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect::<Vec<_>>();
+    let mut core = Core::link(CoreConfig::default()).unwrap();
+    let hello = Message::Hello(Hello {
+        version: PROTOCOL_VERSION,
+        rate_hz: 0,
+        cart_m_per_count: 0.0,
+        pendulum_rad_per_count: 0.0,
+    });
+    let reply = core.on_message(hello).unwrap();
+    assert_eq!(Frame::new(&reply).as_bytes(), hex("00010d013208d4be37db0fc93a90a600"));
+    core.on_message(Message::Arm);
+    for k in 0..1234 {
+        core.command(k, 0.0);
+        core.end_period();
+    }
+    let t = core.sample(-4396, 17, false, false);
+    assert_eq!(Frame::new(&t.sample).as_bytes(), hex("000e03d209c0ace20bd74422014f8a00"));
+    assert_eq!(
+        Frame::new(&Message::Command(CommandFrame { seq: 5, volts: 1.5 })).as_bytes(),
+        hex("0003040501 05c03f0efa00".replace(' ', "").as_str())
+    );
+}
+
+struct VirtualClock(Cell<u64>);
+impl Clock for VirtualClock {
+    fn now_us(&self) -> u64 {
+        let t = self.0.get() + 10;
+        self.0.set(t);
+        t
+    }
+}
+
+/// Standalone, the board runs the controller through the same estimator and safety layer as
+/// the host loop: from the same start, its telemetry is the host loop's log, bit for bit.
+fn standalone_equals_the_host_loop<C: sip_control::Controller + Clone>(ctrl: C, initial: State, seconds: f64) {
+    let safety = SafetyConfig::default();
+    let fw = CoreConfig { mode: Mode::Standalone(safety), ..CoreConfig::default() };
+    let mut dev =
+        Device::with_controller(DeviceConfig { initial, firmware: fw, ..Default::default() }, ctrl.clone()).unwrap();
+    dev.arm();
+    let n = (seconds * 50.0) as usize;
+    let mut board = vec![];
+    for k in 0..n {
+        if k > 0 {
+            dev.advance();
+        }
+        let t = dev.sample();
+        let Message::Telemetry(tm) = t.sample else { panic!("{t:?}") };
+        board.push((tm.cart, tm.pendulum, tm.volts, dev.state()));
+        if dev.core().latched().is_some() {
+            break;
+        }
+    }
+    let mut plant = SimPlant::new(DeviceConfig { initial, ..Default::default() }).unwrap();
+    let cfg = LoopConfig { duration_s: seconds, safety, ..LoopConfig::default() };
+    let mut host = vec![];
+    let mut c = ctrl;
+    run(
+        &mut plant,
+        &mut c,
+        &cfg,
+        &VirtualClock(Cell::new(0)),
+        || false,
+        |r| {
+            host.push((r.sample.cart_counts, r.sample.pendulum_counts, r.volts));
+        },
+    );
+    let m = board.len().min(host.len());
+    assert!(m >= n.min(board.len()) - 1 && m > 10, "{} board, {} host samples", board.len(), host.len());
+    for k in 0..m - 1 {
+        assert_eq!(
+            (board[k].0, board[k].1, board[k].2.to_bits()),
+            (host[k].0, host[k].1, host[k].2.to_bits()),
+            "sample {k}"
+        );
+    }
+}
+
+#[test]
+fn standalone_lqr_balances_with_the_host_loops_exact_commands() {
+    standalone_equals_the_host_loop(lqr(), State::new(0.0, 0.05, 0.0, 0.0), 10.0);
+    // And it balances: 10 s, the pendulum within 3 deg, no latch.
+    let fw = CoreConfig { mode: Mode::Standalone(SafetyConfig::default()), ..CoreConfig::default() };
+    let mut dev = Device::with_controller(DeviceConfig { firmware: fw, ..Default::default() }, lqr()).unwrap();
+    dev.arm();
+    let mut worst = 0f64;
+    for _ in 0..500 {
+        dev.advance();
+        let _ = dev.sample();
+        worst = worst.max(dev.state().alpha.abs());
+    }
+    assert!(worst < 3f64.to_radians() && dev.core().latched().is_none(), "{worst}");
+}
+
+#[test]
+fn standalone_runs_the_exported_policy_const() {
+    mod exported {
+        include!("../../../tests/fixtures/sip_policy_weights_h16.rs");
+    }
+    let file =
+        sip_policy::file::Weights::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/policy_h16.json"))
+            .unwrap();
+    let from_file: sip_policy::Policy<16> = file.to_policy().unwrap();
+    // The const export and the weight file are the same policy, bit for bit.
+    let obs = [0.01f32, 0.02, -0.1, 0.3];
+    assert_eq!(exported::POLICY.mean_action(obs).to_bits(), from_file.mean_action(obs).to_bits());
+    standalone_equals_the_host_loop(
+        PolicyController::new(exported::POLICY.clone()),
+        State::new(0.0, 0.02, 0.0, 0.0),
+        2.0,
+    );
+}
+
+#[test]
+fn link_mode_ignores_a_controller_and_standalone_ignores_commands() {
+    let fw = CoreConfig { mode: Mode::Standalone(SafetyConfig::default()), ..CoreConfig::default() };
+    let mut core = Core::new(fw, lqr()).unwrap();
+    core.arm();
+    assert_eq!(core.command(0, 3.0), CommandOutcome::Ignored);
+    let mut link = Core::<HostControls>::link(fw).unwrap();
+    assert_eq!(link.config().mode, Mode::Link);
+    link.arm();
+    assert_eq!(link.command(0, 3.0), CommandOutcome::Applied);
+}
+
+#[test]
+fn every_firmware_setting_is_checked_by_name() {
+    let d = CoreConfig::default;
+    for (cfg, field) in [
+        (CoreConfig { rate_hz: 0, ..d() }, "rate_hz"),
+        (CoreConfig { watchdog_s: f64::NAN, ..d() }, "watchdog_s"),
+        (CoreConfig { cart_limit_m: 0.5, ..d() }, "cart_limit_m"),
+        (CoreConfig { angle_limit_rad: Some(-1.0), ..d() }, "angle_limit_rad"),
+        (
+            CoreConfig { mode: Mode::Standalone(SafetyConfig { max_volts: 20.0, ..Default::default() }), ..d() },
+            "safety.max_volts",
+        ),
+    ] {
+        assert_eq!(cfg.validate().unwrap_err().field, field);
+    }
+}
