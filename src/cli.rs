@@ -104,8 +104,41 @@ pub enum Command {
     Export(ExportArgs),
     /// Run a policy or controller on a rig over a serial port (real-time loop, safety layer).
     Deploy(DeployArgs),
-    /// Emulate the rig: the simulated plant behind the serial protocol, on a pty or a port.
+    /// Emulate the rig: the firmware on a simulated board (plant, encoders, PWM) behind the
+    /// serial protocol, on a pty or a port.
     Rig(RigArgs),
+    /// Record a device that runs its own controller (firmware standalone mode): arm it, log its
+    /// telemetry, stop it.
+    Monitor(MonitorArgs),
+}
+
+/// `sip monitor`.
+#[derive(Debug, Args)]
+pub struct MonitorArgs {
+    /// Serial port of the device (or the `PTY` path `sip rig --pty --standalone` prints).
+    #[arg(long, value_name = "PATH")]
+    pub port: String,
+    /// The device's sample rate, Hz (checked against its hello).
+    #[arg(long, default_value_t = 50, value_name = "HZ")]
+    pub rate: u32,
+    /// Session length in device time, s.
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    pub duration: f64,
+    /// Write every frame as CSV to FILE (`-` for stdout).
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<String>,
+    /// Draw position, velocity, angle and voltage over time as SVG to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<String>,
+    /// The task the device runs: `balance` or `swingup` (the pendulum encoder reads 0 hanging).
+    #[arg(long, default_value = "balance", value_parser = tasks())]
+    pub task: Task,
+    /// Stop when no telemetry arrives for this long, ms (at most 60000).
+    #[arg(long, default_value_t = 100, value_name = "MS")]
+    pub sensor_timeout_ms: u64,
+    /// Baud rate (ignored by ptys and USB CDC devices).
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
 }
 
 /// The controller of `sip eval` and `sip deploy`: a weight file's policy or a classical one.
@@ -245,6 +278,13 @@ pub struct RigArgs {
     /// How long to wait for the host to connect and arm, s.
     #[arg(long, default_value_t = 30.0, value_name = "S")]
     pub connect_timeout: f64,
+    /// Standalone mode: the firmware runs this classical controller itself (`lqr`, `pid`,
+    /// `sdre`, `swingup`) and streams telemetry (`sip monitor` records it).
+    #[arg(long, value_name = "NAME", value_parser = classical(), conflicts_with = "standalone_weights")]
+    pub standalone: Option<Classical>,
+    /// Standalone mode with a trained policy (a weight file) as the firmware's controller.
+    #[arg(long, value_name = "FILE")]
+    pub standalone_weights: Option<String>,
     /// Write the true state at every sample as CSV to FILE (`-` for stdout).
     #[arg(long, value_name = "FILE")]
     pub log: Option<String>,

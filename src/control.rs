@@ -18,10 +18,20 @@ use std::time::Instant;
 /// The controller of `--weights FILE` or `--controller NAME`, sampled every `dt` seconds, and
 /// its label for reports.
 pub fn controller(args: &ControllerArgs, params: &Params, dt: f64) -> CmdResult<(BoxedController, String)> {
+    controller_from(args, params, dt, "--weights")
+}
+
+/// [`controller`], naming the weight file's flag `weights_flag` in its errors.
+pub fn controller_from(
+    args: &ControllerArgs,
+    params: &Params,
+    dt: f64,
+    weights_flag: &'static str,
+) -> CmdResult<(BoxedController, String)> {
     match (&args.weights, args.controller) {
         (Some(path), None) => {
-            let w = Weights::load(path).flag("--weights")?;
-            Ok((policy_controller(&w).flag("--weights")?, format!("policy {path}")))
+            let w = Weights::load(path).flag(weights_flag)?;
+            Ok((policy_controller(&w).flag(weights_flag)?, format!("policy {path}")))
         }
         (None, Some(c)) => Ok((c.build(params, dt, &LqrWeights::QUANSER)?, c.name().to_string())),
         _ => Err(usage("give exactly one of --weights FILE or --controller NAME")),

@@ -1,8 +1,8 @@
 //! `sip deploy` (the host loop on a serial port) and `sip rig` (the virtual rig): flags into
 //! `sip-hil`'s validated configurations, the run, and the report as JSON.
 
-use crate::cli::{DeployArgs, RigArgs};
-use crate::control::controller;
+use crate::cli::{ControllerArgs, DeployArgs, MonitorArgs, RigArgs};
+use crate::control::{controller, controller_from};
 use crate::{CmdResult, Failure, Flag, parse_floats, runtime, signals, usage};
 use serde_json::json;
 use sip_dynamics::{DisturbanceConfig, EnvConfig, Params, State, Tap, Task};
@@ -11,8 +11,10 @@ use sip_firmware::sim::DeviceConfig;
 use sip_firmware::{CoreConfig, Mode};
 use sip_hil::control_loop::{LogRow, LoopConfig, Outcome, run as run_loop};
 use sip_hil::estimate::EstimatorConfig;
+use sip_hil::monitor::{MonitorConfig, MonitorOutcome, MonitorRow, run_monitor};
 use sip_hil::plant::StdClock;
 use sip_hil::{InvalidSetting, SafetyConfig, SerialConfig, SerialPlant, StopReason};
+use sip_train::evaluate::TracePoint;
 use sip_train::output::CsvLog;
 use std::io::Write;
 use std::sync::atomic::Ordering;
@@ -154,7 +156,7 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         disturbance: DisturbanceConfig { tap, play: args.play, ..DisturbanceConfig::default() },
         ..EnvConfig::default()
     };
-    let cfg = RigConfig {
+    let mut cfg = RigConfig {
         device: DeviceConfig {
             env,
             initial,
@@ -185,6 +187,14 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             hangup_after_s: args.hangup_after,
         },
     };
+    let standalone = ControllerArgs { weights: args.standalone_weights.clone(), controller: args.standalone };
+    let ctrl = if standalone.weights.is_some() || standalone.controller.is_some() {
+        let safety = if swing { SafetyConfig::swing_up() } else { SafetyConfig::default() };
+        cfg.device.firmware.mode = Mode::Standalone(safety);
+        Some(controller_from(&standalone, &Params::default(), 1.0 / args.rate as f64, "--standalone-weights")?.0)
+    } else {
+        None
+    };
     // Every setting and the log's destination are checked before anything is opened.
     cfg.validate().map_err(setting)?;
     let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &RigLogRow::HEADER).flag("--log")).transpose()?;
@@ -203,13 +213,17 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         (port, None)
     };
     let stop = signals::stop_flag();
-    let report =
-        run_rig(&mut link, &cfg, sip_firmware::core::HostControls, &|| stop.load(Ordering::SeqCst), |r: &RigLogRow| {
-            if let Some(l) = log.as_mut() {
-                l.row(r.record());
-            }
-        })
-        .map_err(runtime)?;
+    let interrupted = || stop.load(Ordering::SeqCst);
+    let write_log = |r: &RigLogRow| {
+        if let Some(l) = log.as_mut() {
+            l.row(r.record());
+        }
+    };
+    let report = match ctrl {
+        Some(c) => run_rig(&mut link, &cfg, c, &interrupted, write_log),
+        None => run_rig(&mut link, &cfg, sip_firmware::core::HostControls, &interrupted, write_log),
+    }
+    .map_err(runtime)?;
     drop(link);
     let logged = log.map(|l| l.finish().flag("--log")).transpose();
     let mut v = serde_json::to_value(&report)?;
@@ -220,4 +234,66 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         return Err(Failure::Interrupted);
     }
     Ok(())
+}
+
+/// Run `sip monitor`. The last stdout line is the JSON summary; exit status 0 for `completed`,
+/// 130 when stopped by a signal, 1 otherwise.
+pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
+    let swing = args.task == Task::SwingUp;
+    let cfg = MonitorConfig {
+        rate_hz: args.rate,
+        duration_s: args.duration,
+        estimator: EstimatorConfig {
+            pendulum_zero_rad: if swing { std::f64::consts::PI } else { 0.0 },
+            ..EstimatorConfig::default()
+        },
+    };
+    cfg.validate().map_err(setting)?;
+    let serial_cfg = SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() };
+    serial_cfg.validate().map_err(setting)?;
+    let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &MonitorRow::HEADER).flag("--log")).transpose()?;
+    let plot = args.plot.as_ref().map(|p| sip_train::output::PendingFile::new(p).flag("--plot")).transpose()?;
+    let port = serialport::new(&args.port, args.baud)
+        .timeout(Duration::from_millis(1))
+        .open_native()
+        .map_err(|e| usage(format!("--port {}: {e}", args.port)))?;
+    let stop = signals::stop_flag();
+    let mut plant = SerialPlant::new(embedded_io_adapters::std::FromStd::new(port), StdClock::default(), serial_cfg);
+    if let Err(e) = plant.connect(args.rate) {
+        let _ = sip_hil::Plant::safe_stop(&mut plant);
+        writeln!(out, "{}", json!({"outcome": "fault", "reason": "handshake", "detail": e.what, "samples": 0}))?;
+        return Err(runtime(format!("handshake with {} failed: {}", args.port, e.what)));
+    }
+    let mut trace = Vec::new();
+    let report = run_monitor(
+        &mut plant,
+        &cfg,
+        || stop.load(Ordering::SeqCst),
+        |r: &MonitorRow| {
+            if let Some(l) = log.as_mut() {
+                l.row(r.record());
+            }
+            if plot.is_some() {
+                let state = State::from_array(r.obs);
+                trace.push(TracePoint::new(state, r.t_s, r.telemetry.volts as f64));
+            }
+        },
+    );
+    let logged = log.map(|l| l.finish().flag("--log")).transpose();
+    let plotted = plot
+        .map(|f| {
+            let svg = sip_train::report::rollout_svg(&[("device", &trace)]).flag("--plot")?;
+            f.write(svg.as_bytes()).flag("--plot")
+        })
+        .transpose();
+    let mut v = serde_json::to_value(&report)?;
+    merge(&mut v, &json!({"rate_hz": args.rate, "duration_s": args.duration}));
+    writeln!(out, "{v}")?;
+    logged?;
+    plotted?;
+    match report.outcome {
+        MonitorOutcome::Completed => Ok(()),
+        MonitorOutcome::Interrupted => Err(Failure::Interrupted),
+        o => Err(runtime(format!("{o:?}: {}", report.detail))),
+    }
 }

@@ -148,5 +148,6 @@ pub fn run(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
         cli::Command::Export(args) => export::run(args, out),
         cli::Command::Deploy(args) => hil::deploy(args, out),
         cli::Command::Rig(args) => hil::rig(args, out),
+        cli::Command::Monitor(args) => hil::monitor(args, out),
     }
 }

@@ -185,6 +185,13 @@ fn bad_input_to_deploy_and_rig() {
         (vec!["rig", "--pty", "--rate", "0"], "--rate"),
         (vec!["rig", "--pty", "--initial", "1,2"], "--initial"),
         (vec!["rig"], "required"),
+        (vec!["rig", "--pty", "--device-cart-limit", "0.5"], "--device-cart-limit"),
+        (vec!["rig", "--pty", "--device-angle-limit", "nan"], "--device-angle-limit"),
+        (vec!["rig", "--pty", "--standalone-weights", "/nonexistent"], "--standalone-weights"),
+        (vec!["rig", "--pty", "--standalone", "lqr", "--standalone-weights", "x"], "cannot be used with"),
+        (vec!["monitor", "--port", "/nonexistent/tty"], "--port"),
+        (vec!["monitor", "--port", "/dev/null", "--duration", "0"], "--duration"),
+        (vec!["monitor", "--port", "/dev/null", "--sensor-timeout-ms", "0"], "--sensor-timeout-ms"),
     ] {
         let out = sip(&args, "");
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -236,4 +243,55 @@ fn the_energy_controller_swings_the_virtual_rig_up_from_hanging() {
     assert_ne!(code, Some(0));
     assert_eq!(s["reason"], "pendulum_limit", "{s}");
     r.finish();
+}
+
+fn monitor(pty: &str, args: &[&str]) -> (Option<i32>, serde_json::Value, String) {
+    let mut a = vec!["monitor", "--port", pty];
+    a.extend_from_slice(args);
+    let out = sip(&a, "");
+    let stdout = text(&out.stdout);
+    let last = stdout.lines().last().unwrap_or_else(|| panic!("no output; stderr: {}", text(&out.stderr)));
+    (out.status.code(), serde_json::from_str(last).unwrap(), text(&out.stderr))
+}
+
+/// Standalone mode: the firmware runs the trained policy itself on the simulated board, and
+/// `sip monitor` records its telemetry (CSV and the four-panel plot) through a tap.
+#[test]
+fn the_firmware_balances_with_the_trained_policy_on_board_and_the_host_records_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let policy = trained_policy(dir.path());
+    let r = rig(&["--standalone-weights", &policy, "--duration", "20", "--tap", "0.4", "--tap-time", "1"]);
+    let log = dir.path().join("monitor.csv");
+    let plot = dir.path().join("monitor.svg");
+    let (code, s, err) =
+        monitor(&r.pty, &["--duration", "4", "--log", log.to_str().unwrap(), "--plot", plot.to_str().unwrap()]);
+    assert_eq!(code, Some(0), "{s} {err}");
+    assert_eq!((s["outcome"].as_str(), s["samples"].as_u64()), (Some("completed"), Some(201)), "{s}");
+    assert_eq!(s["missing_samples"], 0);
+    assert!(s["max_abs_alpha_deg"].as_f64().unwrap() < 8.0 && s["latched"] == false, "{s}");
+    let rows = std::fs::read_to_string(&log).unwrap();
+    assert_eq!(rows.lines().count(), 202, "header and 201 frames");
+    let volts: Vec<f64> = rows.lines().skip(1).map(|l| l.split(',').nth(6).unwrap().parse().unwrap()).collect();
+    assert!(volts.iter().any(|v| v.abs() > 0.05), "the board's own controller drove the motor");
+    assert!(std::fs::read_to_string(&plot).unwrap().contains("angle (deg)"));
+    let rs = r.finish();
+    assert_eq!((rs["outcome"].as_str(), rs["commands"].as_u64()), (Some("stopped_by_host"), Some(0)), "{rs}");
+}
+
+/// The firmware's own latched limit stops the board's controller; `monitor` reports the
+/// device's fault; a link-mode device is refused by `monitor` (it sends sensor frames).
+#[test]
+fn the_device_limit_latches_standalone_and_monitor_refuses_a_link_mode_device() {
+    // LQR from 0.25 m off centre with a 0.2 m device limit.
+    let r = rig(&["--standalone", "lqr", "--initial", "0.25,0,0,0", "--device-cart-limit", "0.2", "--duration", "10"]);
+    let (code, s, _) = monitor(&r.pty, &["--duration", "3"]);
+    assert_eq!(code, Some(1));
+    assert_eq!(s["outcome"], "device_fault", "{s}");
+    assert_eq!(s["device_fault"]["code"], "SoftLimit", "{s}");
+    let rs = r.finish();
+    assert_eq!(rs["latched"], "SoftLimit", "{rs}");
+    let r = rig(&["--fast", "--duration", "5"]);
+    let (code, s, _) = monitor(&r.pty, &["--duration", "1"]);
+    assert_eq!((code, s["outcome"].as_str()), (Some(1), Some("protocol")), "{s}");
+    let _ = r.finish();
 }

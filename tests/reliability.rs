@@ -364,6 +364,36 @@ fn deploy_stops_safely_on_sigterm_and_sighup_and_keeps_its_log() {
     }
 }
 
+/// `sip monitor` takes the same safe stop on every terminating signal: `Stop` sent (the board's
+/// own controller goes to 0 V), the summary printed, the whole log in place.
+#[cfg(unix)]
+#[test]
+fn monitor_stops_a_standalone_board_safely_on_every_signal() {
+    let dir = tempfile::tempdir().unwrap();
+    for signal in ["TERM", "HUP", "INT"] {
+        let r = rig(&["--standalone", "lqr", "--duration", "20"]);
+        let log = dir.path().join(format!("monitor-{signal}.csv"));
+        let host = Command::new(env!("CARGO_BIN_EXE_sip"))
+            .args(["monitor", "--port", &r.pty, "--duration", "15", "--log", log.to_str().unwrap()])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(1200));
+        kill(&host, signal);
+        let out = host.wait_with_output().unwrap();
+        assert_eq!(out.status.code(), Some(130), "SIG{signal}: {}", text(&out.stderr));
+        let s: serde_json::Value = serde_json::from_str(text(&out.stdout).lines().last().unwrap()).unwrap();
+        assert_eq!(s["outcome"], "interrupted", "{s}");
+        let rows = std::fs::read_to_string(&log).unwrap().lines().count() as u64;
+        assert_eq!(rows, s["samples"].as_u64().unwrap() + 1, "the whole log, in place");
+        let rs = r.finish();
+        assert_eq!(rs["outcome"], "stopped_by_host", "SIG{signal}: {rs}");
+        assert_eq!(rs["final_volts"], 0.0);
+        no_temporaries(dir.path());
+    }
+}
+
 /// Issue 13.12: after a stall longer than its watchdog the rig sent its backlog without waiting
 /// and blamed the host ("device fault: Watchdog"). It now reports its own overrun.
 #[cfg(unix)]

@@ -8,6 +8,7 @@
 //! * [`estimate`]: encoder counts to positions; Tustin derivative filter for velocities.
 //! * [`control_loop`]: the loop, generic over plant, controller and clock (feature `alloc`).
 //! * [`serial`]: [`SerialPlant`] over any `embedded-io` byte stream.
+//! * [`monitor`]: record a device that runs its own controller (`sip monitor`).
 //!
 //! The device end of the link (the firmware, the simulated board, the in-process `SimPlant`
 //! and the virtual rig `sip rig`) is the `sip-firmware` crate, which builds on this one's
@@ -25,6 +26,7 @@ extern crate alloc;
 #[cfg(feature = "alloc")]
 pub mod control_loop;
 pub mod estimate;
+pub mod monitor;
 pub mod plant;
 pub mod protocol;
 pub mod safety;

@@ -9,7 +9,9 @@
 //! any other I/O error is a lost link.
 
 use crate::plant::{Clock, Error, ErrorKind, ErrorType, LinkStats, Plant, Sample};
-use crate::protocol::{CommandFrame, DecoderStats, Event, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION};
+use crate::protocol::{
+    CommandFrame, DecoderStats, Event, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION, Telemetry,
+};
 use crate::{InvalidSetting, check};
 use embedded_io::{Error as _, ErrorKind as IoKind, Read, Write};
 
@@ -174,6 +176,38 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
         self.device = Some(hello);
         self.send(&Message::Arm)?;
         Ok(hello)
+    }
+}
+
+impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
+    /// The next telemetry frame of a device running its own controller (standalone mode),
+    /// waiting up to the sensor timeout. Its `time_us` is unwrapped like a sample's (the
+    /// returned frame keeps the wire's 32 bits; [`SerialPlant::device_time_us`] has the whole
+    /// count). A device in link mode (sensor frames) is a `Protocol` error.
+    pub fn read_telemetry(&mut self) -> Result<Telemetry, SerialError> {
+        let deadline = self.clock.now_us() + self.cfg.sensor_timeout_us;
+        loop {
+            match self.next_frame(deadline, "no telemetry within the timeout")? {
+                Message::Telemetry(t) => {
+                    self.unwrap_time(t.time_us);
+                    return Ok(t);
+                }
+                Message::Sensor(_) => {
+                    return Err(err(ErrorKind::Protocol, "the device sends sensor frames: it is in link mode"));
+                }
+                Message::Fault(f) => {
+                    self.last_fault = Some(f);
+                    return Err(err(ErrorKind::DeviceFault, "the device reported a fault"));
+                }
+                Message::Stop => return Err(err(ErrorKind::LinkLost, "the device stopped")),
+                _ => {}
+            }
+        }
+    }
+
+    /// The unwrapped device time of the last sample or telemetry frame, us.
+    pub fn device_time_us(&self) -> Option<u64> {
+        self.time.map(|(_, t)| t.max(0) as u64)
     }
 }
 
