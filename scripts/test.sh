@@ -36,6 +36,14 @@ echo "== no_std builds"
 for crate in $(scripts/no-std-crates.sh); do
   cargo build --locked -p "$crate" --no-default-features
 done
+# The example board (outside the workspace) needs the Cortex-M4F target; build it where that is
+# installed (`rustup target add thumbv7em-none-eabihf`).
+if rustup target list --installed 2>/dev/null | grep -qx thumbv7em-none-eabihf; then
+  echo "== firmware for the STM32F411 example board"
+  (cd examples/firmware-stm32f411 && cargo build --locked --release && cargo build --locked --release --features standalone)
+else
+  echo "NOTE: the thumbv7em-none-eabihf target is not installed: the example board's firmware was not built"
+fi
 
 if [ -d crates/sip-py ]; then
   echo "== Python tests"
