@@ -76,13 +76,16 @@ def main() -> None:
     rows.append(("NativeEnv.step_volts (raw native)", native_single(sip, n1) * 1e6, "us/step", "<= 0.5 us"))
     cp = CartPoleEnv()
     rows.append(("Gymnasium CartPole-v1 step", single(cp, 1, n1) * 1e6, "us/step", "(~5 us)"))
+    from gymnasium.vector import AutoresetMode
+
     for n in (1024, 4096):
-        v = sip_py.SipVectorEnv(n)
-        t = vector(v, np.zeros((n, 1)), nv)
-        rows.append((f"SipVectorEnv.step, {n} envs", n / t / 1e6, "M env-steps/s", ">= 50M at 4096" if n == 4096 else ""))
+        for mode, target in ((AutoresetMode.NEXT_STEP, ">= 100M at 4096"), (AutoresetMode.SAME_STEP, "")):
+            v = sip_py.SipVectorEnv(n, autoreset_mode=mode)
+            t = vector(v, np.zeros((n, 1)), nv)
+            rows.append((f"SipVectorEnv.step, {n} envs, {mode.name}", n / t / 1e6, "M env-steps/s", target if n == 4096 else ""))
         c = CartPoleVectorEnv(num_envs=n)
         t = vector(c, np.ones(n, dtype=np.int64), nv)
-        rows.append((f"Gymnasium CartPoleVectorEnv.step, {n} envs", n / t / 1e6, "M env-steps/s", "(~22M at 4096)" if n == 4096 else ""))
+        rows.append((f"Gymnasium CartPoleVectorEnv.step, {n} envs", n / t / 1e6, "M env-steps/s", "(NEXT_STEP)" if n == 4096 else ""))
     print(f"sip_py {sip_py.__version__}, gymnasium {gym.__version__}, numpy {np.__version__}")
     print("| what | measured | unit | target |")
     print("|---|---:|---|---|")

@@ -31,6 +31,7 @@ use rand::SeedableRng;
 /// coefficients; sensor models, disturbances and randomisation take a per-environment path with
 /// the same arithmetic as [`crate::Env`].
 #[derive(Debug, Clone)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct BatchEnv {
     cfg: EnvConfig,
     coeffs: Coeffs,
@@ -49,6 +50,8 @@ pub struct BatchEnv {
     voltages: Vec<f64>,
     final_obs: Vec<f64>,
     final_state: Vec<f64>,
+    autoreset: Autoreset,
+    ended: Vec<bool>,
 }
 
 impl BatchEnv {
@@ -76,6 +79,8 @@ impl BatchEnv {
             voltages: vec![0.0; n],
             final_obs: vec![0.0; 4 * n],
             final_state: vec![0.0; 4 * n],
+            autoreset: Autoreset::SameStep,
+            ended: vec![false; n],
         };
         for i in 0..n {
             b.reset_lane(i);
@@ -86,6 +91,40 @@ impl BatchEnv {
     /// Number of environments.
     pub fn len(&self) -> usize {
         self.x.len()
+    }
+
+    /// Check a batch rebuilt from its serde form (a pickle): a valid configuration, at least one
+    /// environment, every per-environment array of the same length, finite states, and the
+    /// nominal fast path only for a nominal configuration. A batch built by [`BatchEnv::new`]
+    /// always passes.
+    pub fn check_restored(&self) -> Result<()> {
+        self.cfg.validate()?;
+        let n = self.x.len();
+        let lens = [
+            self.alpha.len(),
+            self.x_dot.len(),
+            self.alpha_dot.len(),
+            self.steps.len(),
+            self.rngs.len(),
+            self.lanes.len(),
+            self.rewards.len(),
+            self.terminated.len(),
+            self.truncated.len(),
+            self.voltages.len(),
+            self.ended.len(),
+        ];
+        let quads = [self.obs.len(), self.final_obs.len(), self.final_state.len()];
+        if n == 0 || lens.iter().any(|&l| l != n) || quads.iter().any(|&l| l != 4 * n) {
+            return Err(Error::config("num_envs", "the restored arrays disagree in length"));
+        }
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !(finite(&self.x) && finite(&self.alpha) && finite(&self.x_dot) && finite(&self.alpha_dot)) {
+            return Err(Error::config("state", "must be finite"));
+        }
+        if self.nominal != self.cfg.is_nominal() || self.coeffs != self.cfg.params.coefficients() {
+            return Err(Error::config("params", "the restored coefficients disagree with the parameters"));
+        }
+        Ok(())
     }
 
     /// Always false (a batch has at least one environment).
@@ -101,15 +140,49 @@ impl BatchEnv {
     /// Reset every environment. `Some(seed)` re-seeds environment `i` with `seed + i` first.
     pub fn reset(&mut self, seed: Option<u64>) {
         for i in 0..self.len() {
-            if let Some(seed) = seed {
-                self.rngs[i] = SipRng::seed_from_u64(seed.wrapping_add(i as u64));
-            }
-            self.reset_lane(i);
-            self.rewards[i] = 0.0;
-            self.terminated[i] = false;
-            self.truncated[i] = false;
-            self.voltages[i] = 0.0;
+            self.reset_one(i, seed);
         }
+    }
+
+    /// Reset the environments where `mask` is true (environment `i` reseeded with `seed + i`
+    /// when `seed` is given); the others keep their episodes. Errors:
+    /// [`Error::LengthMismatch`] when `mask.len() != len()`.
+    pub fn reset_lanes(&mut self, mask: &[bool], seed: Option<u64>) -> Result<()> {
+        if mask.len() != self.len() {
+            return Err(Error::LengthMismatch);
+        }
+        for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
+            self.reset_one(i, seed);
+        }
+        Ok(())
+    }
+
+    fn reset_one(&mut self, i: usize, seed: Option<u64>) {
+        if let Some(seed) = seed {
+            self.rngs[i] = SipRng::seed_from_u64(seed.wrapping_add(i as u64));
+        }
+        self.reset_lane(i);
+        self.rewards[i] = 0.0;
+        self.terminated[i] = false;
+        self.truncated[i] = false;
+        self.voltages[i] = 0.0;
+        self.ended[i] = false;
+    }
+
+    /// The autoreset mode (default [`Autoreset::SameStep`]).
+    pub fn autoreset_mode(&self) -> Autoreset {
+        self.autoreset
+    }
+
+    /// Set the autoreset mode; environments that ended and wait for a reset keep waiting.
+    pub fn set_autoreset_mode(&mut self, mode: Autoreset) {
+        self.autoreset = mode;
+    }
+
+    /// The environments whose episode ended and that wait for a reset (`NextStep`: at the next
+    /// step; `Disabled`: at [`BatchEnv::reset_lanes`]). Always false in `SameStep`.
+    pub fn ended(&self) -> &[bool] {
+        &self.ended
     }
 
     fn reset_lane(&mut self, i: usize) {
@@ -153,7 +226,12 @@ impl BatchEnv {
         if !volts.iter().all(|v| v.is_finite()) {
             return Err(Error::NonFiniteVoltage);
         }
+        if self.autoreset == Autoreset::Disabled && self.ended.iter().any(|e| *e) {
+            return Err(Error::EpisodeOver);
+        }
         if self.nominal {
+            // The kernels step every lane; a lane that waits for its reset is reset below, and
+            // the nominal path draws nothing from its generator while stepping.
             match self.cfg.integrator {
                 Integrator::SemiImplicitEuler => self.step_nominal::<0>(volts),
                 Integrator::ExplicitEuler => self.step_nominal::<1>(volts),
@@ -162,7 +240,23 @@ impl BatchEnv {
         } else {
             self.step_general(volts);
         }
-        self.autoreset();
+        match self.autoreset {
+            Autoreset::SameStep => self.autoreset(),
+            Autoreset::NextStep => {
+                for i in 0..self.len() {
+                    if self.ended[i] {
+                        self.reset_one(i, None);
+                    } else {
+                        self.ended[i] = self.terminated[i] || self.truncated[i];
+                    }
+                }
+            }
+            Autoreset::Disabled => {
+                for i in 0..self.len() {
+                    self.ended[i] = self.terminated[i] || self.truncated[i];
+                }
+            }
+        }
         Ok(())
     }
 
@@ -242,6 +336,10 @@ impl BatchEnv {
 
     fn step_general(&mut self, volts: &[f64]) {
         for (i, &v) in volts.iter().enumerate() {
+            if self.ended[i] {
+                // Waiting for its reset (NextStep): not stepped, its generator untouched.
+                continue;
+            }
             let mut s = self.state(i);
             let r = self.lanes[i].advance(&self.cfg, &mut self.rngs[i], &mut s, &mut self.steps[i], v);
             self.set_state(i, s);
@@ -305,4 +403,22 @@ impl BatchEnv {
     pub fn episode_steps(&self) -> &[u32] {
         &self.steps
     }
+}
+
+/// What [`BatchEnv::step`] does with an environment whose episode ended (Gymnasium's
+/// autoreset modes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum Autoreset {
+    /// Reset it within the step that ended it; the last observation and state are kept in
+    /// [`BatchEnv::final_observations`] / [`BatchEnv::final_states`] (Gymnasium `SAME_STEP`).
+    /// The default.
+    #[default]
+    SameStep,
+    /// The next step resets it instead of stepping it: that step returns its first observation,
+    /// reward 0 and neither flag (Gymnasium `NEXT_STEP`).
+    NextStep,
+    /// Never: an ended environment waits for [`BatchEnv::reset_lanes`]; stepping the batch while
+    /// one waits is [`Error::EpisodeOver`] (Gymnasium `DISABLED`).
+    Disabled,
 }

@@ -216,6 +216,7 @@ pub struct Step {
 /// [`crate::BatchEnv`]: the current (possibly randomised) parameters with their coefficients,
 /// the episode's motor play, the pending commands of the actuation delay, and the observer.
 #[derive(Debug, Clone, Copy)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub(crate) struct Lane {
     pub params: Params,
     pub coeffs: Coeffs,
@@ -381,6 +382,7 @@ pub(crate) fn draw_initial(cfg: &EnvConfig, rng: &mut SipRng) -> State {
 /// ## Parameters
 /// See [`EnvConfig`] (every field documents its unit and default) and [`Params`].
 #[derive(Debug, Clone)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Env {
     cfg: EnvConfig,
     lane: Lane,

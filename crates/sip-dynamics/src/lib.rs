@@ -43,7 +43,7 @@ pub mod rollout;
 pub mod sensor;
 
 #[cfg(feature = "alloc")]
-pub use batch::BatchEnv;
+pub use batch::{Autoreset, BatchEnv};
 pub use disturbance::{DisturbanceConfig, RandomTaps, Randomization, Tap};
 pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, MAX_ACTION_DELAY, SWING_UP_STEPS, Step, Task};
 pub use eom::{State, accel_with, accelerations, derivative, energy, linearize};

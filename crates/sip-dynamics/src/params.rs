@@ -249,6 +249,7 @@ impl Params {
 /// `F` is an external horizontal force on the cart (N), zero except during a cart tap; it enters
 /// exactly as the motor force `K_g K_t V / (R_m r)` does.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Coeffs {
     /// `D(0)`, kg m^2.
     pub d0: f64,

@@ -124,6 +124,7 @@ pub fn tustin_derivative(cutoff_rad_s: f64, h: f64) -> (f64, f64) {
 /// `y_k = a y_{k-1} + b (u_k - u_{k-1})` with `(a, b)` from [`tustin_derivative`]. It starts at
 /// rest on its first input (output 0, no step into the filter).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct TustinDerivative {
     prev: Option<(f64, f64)>,
 }
@@ -160,6 +161,7 @@ pub fn quantize(p: f64, res: f64) -> f64 {
 
 /// The running state of a sensor model (previous measurement, filter outputs).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Observer {
     prev: [f64; 2],
     vel: [f64; 2],

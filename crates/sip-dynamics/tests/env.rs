@@ -485,3 +485,65 @@ fn batch_env_is_bit_equal_to_scalar_envs_on_the_swing_up_task() {
     rig.randomization = Randomization::default().with("lp", 0.9, 1.1).unwrap();
     check_batch_matches_scalar(rig, 4, 300);
 }
+
+/// Gymnasium's NEXT_STEP: the step after an episode ends resets that environment instead of
+/// stepping it (its first observation, reward 0, neither flag), bit for bit as scalar `Env`s
+/// reset at that moment; DISABLED: an ended environment waits for `reset_lanes`, and stepping
+/// the batch meanwhile is refused without a change.
+#[test]
+fn next_step_and_disabled_autoreset_match_scalar_envs() {
+    use sip_dynamics::Autoreset;
+    let mut models = EnvConfig { max_steps: 70, ..Default::default() };
+    models.sensor = SensorConfig::realistic([1e-4, 2e-4]);
+    models.disturbance.voltage_noise_std = 0.2;
+    models.randomization = Randomization::default().with("lp", 0.9, 1.1).unwrap();
+    for cfg in [EnvConfig { max_steps: 50, ..Default::default() }, models] {
+        let n = 6;
+        let mut batch = BatchEnv::new(cfg, n, 7).unwrap();
+        batch.set_autoreset_mode(Autoreset::NextStep);
+        let mut envs: Vec<Env> = (0..n).map(|i| Env::new(cfg, 7 + i as u64).unwrap()).collect();
+        let mut waiting = vec![false; n];
+        let mut resets = 0;
+        for k in 0..400 {
+            let volts: Vec<f64> = (0..n).map(|i| volts_for(k, i)).collect();
+            batch.step(&volts).unwrap();
+            for (i, env) in envs.iter_mut().enumerate() {
+                let ctx = format!("step {k}, env {i}");
+                let (obs, reward, term, trunc) = if waiting[i] {
+                    resets += 1;
+                    waiting[i] = false;
+                    (env.reset(None), 0.0, false, false)
+                } else {
+                    let s = env.step(volts[i]).unwrap();
+                    waiting[i] = s.terminated || s.truncated;
+                    (s.obs, s.reward, s.terminated, s.truncated)
+                };
+                let row: Vec<u64> = batch.observations()[4 * i..4 * i + 4].iter().map(|v| v.to_bits()).collect();
+                assert_eq!(row, obs.to_array().map(f64::to_bits).to_vec(), "{ctx}");
+                assert_eq!(
+                    (batch.rewards()[i], batch.terminated()[i], batch.truncated()[i]),
+                    (reward, term, trunc),
+                    "{ctx}"
+                );
+                assert_eq!(batch.ended()[i], waiting[i], "{ctx}");
+            }
+        }
+        assert!(resets > n, "{resets} resets");
+    }
+    // DISABLED.
+    let cfg = EnvConfig { max_steps: 5, ..Default::default() };
+    let mut batch = BatchEnv::new(cfg, 3, 1).unwrap();
+    batch.set_autoreset_mode(Autoreset::Disabled);
+    for _ in 0..5 {
+        batch.step(&[0.0; 3]).unwrap();
+    }
+    assert_eq!(batch.ended(), &[true; 3]);
+    let before = batch.observations().to_vec();
+    assert_eq!(batch.step(&[0.0; 3]), Err(sip_dynamics::Error::EpisodeOver));
+    assert_eq!(batch.observations(), &before[..], "a refused step changes nothing");
+    assert!(batch.reset_lanes(&[true], None).is_err());
+    batch.reset_lanes(&[true, true, true], Some(9)).unwrap();
+    let fresh = BatchEnv::new(cfg, 3, 9).unwrap();
+    assert_eq!(batch.observations(), fresh.observations(), "reset_lanes with seed s: lane i gets s + i");
+    batch.step(&[0.0; 3]).unwrap();
+}

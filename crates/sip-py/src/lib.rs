@@ -16,7 +16,7 @@ use numpy::{
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
-use sip_dynamics::{BatchEnv, Env, EnvConfig, Integrator, State};
+use sip_dynamics::{Autoreset, BatchEnv, Env, EnvConfig, Integrator, State};
 
 mod policy;
 mod render;
@@ -130,6 +130,53 @@ fn real_vector(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {
     a.extract::<Vec<f64>>().map_err(|_| PyTypeError::new_err(format!("{what} must be a sequence of real numbers")))
 }
 
+/// The pickled form of a native environment: `{"format", "version", "action_scale", "env"}`
+/// (`env`: the whole simulation, generator included, in serde form). Restoring validates the
+/// configuration and the state; a blob of another format or version is a clear `ValueError`.
+const STATE_VERSION: u32 = 1;
+
+#[derive(serde::Serialize)]
+struct Blob<'a, T> {
+    format: &'a str,
+    version: u32,
+    action_scale: f64,
+    env: &'a T,
+}
+
+#[derive(serde::Deserialize)]
+struct Header {
+    format: String,
+    version: u64,
+}
+
+#[derive(serde::Deserialize)]
+struct OwnedBlob<T> {
+    action_scale: f64,
+    env: T,
+}
+
+fn state_blob<T: serde::Serialize>(format: &str, action_scale: f64, env: &T) -> PyResult<String> {
+    let blob = Blob { format, version: STATE_VERSION, action_scale, env };
+    serde_json::to_string(&blob).map_err(|e| PyRuntimeError::new_err(format!("pickling failed: {e}")))
+}
+
+fn from_blob<T: serde::de::DeserializeOwned>(format: &str, blob: &str) -> PyResult<(T, f64)> {
+    let bad = |why: String| PyValueError::new_err(format!("cannot unpickle {format}: {why}"));
+    let h: Header = serde_json::from_str(blob).map_err(|e| bad(e.to_string()))?;
+    if h.format != format {
+        return Err(bad(format!("not a {format} state (format {:?})", h.format)));
+    }
+    if h.version != STATE_VERSION as u64 {
+        return Err(bad(format!(
+            "state version {}; this sip_py reads version {STATE_VERSION} (pickled by another sip_py version)",
+            h.version
+        )));
+    }
+    let b: OwnedBlob<T> = serde_json::from_str(blob).map_err(|e| bad(e.to_string()))?;
+    check_scale(b.action_scale)?;
+    Ok((b.env, b.action_scale))
+}
+
 /// `(obs, reward, terminated, truncated, volts)` of one step.
 type EnvStep<'py> = (Bound<'py, PyArray1<f64>>, f64, bool, bool, f64);
 
@@ -150,6 +197,25 @@ impl NativeEnv {
         check_scale(action_scale)?;
         let cfg = env_config(config_json)?;
         let env = Env::new(cfg, seed).map_err(|e| ConfigError::new_err(e.to_string()))?;
+        Ok(Self { env, action_scale })
+    }
+
+    /// Pickle support: the whole simulation (state, generator, step count, delay line,
+    /// drawn parameters), so that a restored copy continues bit for bit.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let this = slf.borrow();
+        let blob = state_blob("sip_py.NativeEnv", this.action_scale, &this.env)?;
+        Ok((slf.get_type().getattr("_restore")?, (blob,)))
+    }
+
+    /// Rebuild from `__reduce__`'s state.
+    #[staticmethod]
+    fn _restore(blob: &str) -> PyResult<Self> {
+        let (env, action_scale): (Env, f64) = from_blob("sip_py.NativeEnv", blob)?;
+        env.config().validate().map_err(|e| PyValueError::new_err(format!("cannot unpickle: {e}")))?;
+        if !env.state().is_finite() {
+            return Err(PyValueError::new_err("cannot unpickle: the state is not finite"));
+        }
         Ok(Self { env, action_scale })
     }
 
@@ -282,6 +348,100 @@ impl NativeVectorEnv {
         self.env.len()
     }
 
+    /// An RGB frame (height, width, 3) of lane `lane`, drawn as `NativeEnv.render_rgb` does,
+    /// with its last voltage.
+    #[pyo3(signature = (lane, width = 600, height = 400))]
+    fn render_rgb<'py>(
+        &self,
+        py: Python<'py>,
+        lane: usize,
+        width: usize,
+        height: usize,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
+            return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
+        }
+        if lane >= self.env.len() {
+            return Err(PyValueError::new_err(format!("lane must be below {}", self.env.len())));
+        }
+        let cfg = self.env.config();
+        let full_circle = cfg.task == sip_dynamics::Task::SwingUp;
+        let volts = self.env.voltages()[lane] / cfg.voltage_limit;
+        let img = render::draw(&self.env.state(lane), cfg.x_limit, cfg.params.lp, volts, full_circle, width, height);
+        PyArray1::from_vec(py, img).reshape([height, width, 3])
+    }
+
+    /// The autoreset mode: `"same_step"`, `"next_step"` or `"disabled"`.
+    #[getter]
+    fn autoreset(&self) -> &'static str {
+        match self.env.autoreset_mode() {
+            Autoreset::SameStep => "same_step",
+            Autoreset::NextStep => "next_step",
+            Autoreset::Disabled => "disabled",
+        }
+    }
+
+    /// Set the autoreset mode (`"same_step"`, `"next_step"`, `"disabled"`).
+    #[setter]
+    fn set_autoreset(&mut self, mode: &str) -> PyResult<()> {
+        let m = match mode {
+            "same_step" => Autoreset::SameStep,
+            "next_step" => Autoreset::NextStep,
+            "disabled" => Autoreset::Disabled,
+            _ => {
+                return Err(ConfigError::new_err(format!(
+                    "autoreset must be 'same_step', 'next_step' or 'disabled', got {mode:?}"
+                )));
+            }
+        };
+        self.env.set_autoreset_mode(m);
+        Ok(())
+    }
+
+    /// The lanes whose episode ended and that wait for a reset (next_step: at the next step;
+    /// disabled: at `reset_lanes`).
+    #[getter]
+    fn ended<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        PyArray1::from_slice(py, self.env.ended())
+    }
+
+    /// Reset the lanes where `mask` (bool array of shape (n,)) is true, lane `i` reseeded with
+    /// `seed + i` when `seed` is given; returns every lane's observation, shape (n, 4).
+    #[pyo3(signature = (mask, seed = None))]
+    fn reset_lanes<'py>(
+        slf: &Bound<'py, Self>,
+        mask: numpy::PyReadonlyArray1<'py, bool>,
+        seed: Option<u64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let py = slf.py();
+        let mut this = exclusive(slf)?;
+        let n = this.env.len();
+        if seed.is_some_and(|s| s.checked_add(n as u64 - 1).is_none()) {
+            return Err(PyValueError::new_err(format!("seed must be at most 2**64 - {n} (lane i gets seed + i)")));
+        }
+        let m: Vec<bool> = mask.as_array().iter().copied().collect();
+        this.env
+            .reset_lanes(&m, seed)
+            .map_err(|_| PyValueError::new_err(format!("reset_mask must have shape ({n},)")))?;
+        PyArray1::from_slice(py, this.env.observations()).reshape([n, 4])
+    }
+
+    /// Pickle support: every lane's simulation and generator.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let this = exclusive(slf)?;
+        let blob = state_blob("sip_py.NativeVectorEnv", this.action_scale, &this.env)?;
+        Ok((slf.get_type().getattr("_restore")?, (blob,)))
+    }
+
+    /// Rebuild from `__reduce__`'s state.
+    #[staticmethod]
+    fn _restore(blob: &str) -> PyResult<Self> {
+        let (env, action_scale): (BatchEnv, f64) = from_blob("sip_py.NativeVectorEnv", blob)?;
+        env.check_restored().map_err(|e| PyValueError::new_err(format!("cannot unpickle: {e}")))?;
+        let n = env.len();
+        Ok(Self { env, action_scale, scratch: vec![0.0; n] })
+    }
+
     /// Reset every lane (lane `i` reseeded with `seed + i` when `seed` is given); returns the
     /// observations, shape (n, 4).
     #[pyo3(signature = (seed = None))]
@@ -325,12 +485,18 @@ impl NativeVectorEnv {
             return Err(PyValueError::new_err("actions must be finite (got NaN or infinity)"));
         }
         let (env, scratch) = (&mut this.env, &this.scratch);
-        py.detach(|| env.step(scratch)).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        py.detach(|| env.step(scratch)).map_err(|e| match e {
+            sip_dynamics::Error::EpisodeOver => EpisodeOverError::new_err(
+                "a sub-environment's episode has ended and autoreset is disabled: reset it first \
+                 (reset(options={\"reset_mask\": ...}))",
+            ),
+            _ => PyValueError::new_err(e.to_string()),
+        })?;
         let e = &this.env;
         let obs = PyArray1::from_slice(py, e.observations()).reshape([n, 4])?;
         let volts = e.voltages();
         let done: Vec<bool> = e.terminated().iter().zip(e.truncated()).map(|(a, b)| *a || *b).collect();
-        let ended = if done.iter().any(|d| *d) {
+        let ended = if e.autoreset_mode() == Autoreset::SameStep && done.iter().any(|d| *d) {
             let fo = e.final_observations();
             let none = py.None();
             let objects: Vec<Py<PyAny>> = (0..n)

@@ -116,6 +116,11 @@ impl Policy {
         self.weights.to_json()
     }
 
+    /// Pickle support: the weight file's JSON (a restored copy infers bit for bit the same).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        Ok((slf.get_type().getattr("from_json")?, (slf.get().weights.to_json(),)))
+    }
+
     /// Write the weight file (atomically for a regular file: a temporary file renamed into
     /// place; through a symbolic link to its target; in place for a device or FIFO).
     fn save(&self, path: PathBuf) -> PyResult<()> {

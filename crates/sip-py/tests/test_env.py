@@ -224,18 +224,32 @@ def test_unknown_keyword_is_a_type_error():
         SipEnv(colour="red")
 
 
-def test_vector_env_equals_n_single_envs_including_autoreset():
+def _same_info(f1: dict, f2: dict, path: str = "info") -> None:
+    assert set(f1) == set(f2), (path, set(f1), set(f2))
+    for k, v in f2.items():
+        if k == "final_obs":
+            for i in np.flatnonzero(f2["_final_obs"]):
+                assert f1[k][i].tobytes() == v[i].tobytes(), (path, k, i)
+        elif isinstance(v, dict):
+            _same_info(f1[k], v, f"{path}[{k}]")
+        else:
+            assert np.array_equal(f1[k], v), (path, k)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED])
+def test_vector_env_equals_n_single_envs_in_every_autoreset_mode(mode):
     n, seed = 6, 11
     kw = dict(sensor_noise=(1e-3, 1e-3, 0, 0), max_steps=40)
-    vec = SipVectorEnv(n, **kw)
-    ref = SyncVectorEnv([lambda: SipEnv(**kw) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
-    assert vec.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    vec = SipVectorEnv(n, autoreset_mode=mode, **kw)
+    ref = SyncVectorEnv([lambda: SipEnv(**kw) for _ in range(n)], autoreset_mode=mode)
+    assert vec.metadata["autoreset_mode"] == mode
+    assert SipVectorEnv(2).metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP, "Gymnasium 1.x's default"
     assert vec.single_action_space == ref.single_action_space
     assert vec.action_space.shape == (n, 1) and vec.observation_space.shape == (n, 4)
     o1, i1 = vec.reset(seed=seed)
     o2, i2 = ref.reset(seed=seed)
     assert o1.tobytes() == o2.tobytes()
-    assert np.array_equal(i1["state"], i2["state"])
+    _same_info(i1, i2)
     rng = np.random.default_rng(0)
     ends = 0
     for _ in range(200):
@@ -244,18 +258,30 @@ def test_vector_env_equals_n_single_envs_including_autoreset():
         r2 = ref.step(a)
         for x, y in zip(r1[:4], r2[:4]):
             assert x.tobytes() == y.tobytes()
-        f1, f2 = r1[4], r2[4]
-        assert set(f1) == set(f2), (set(f1), set(f2))
-        for k in ["voltage", "_voltage", "state", "_state"]:
-            assert np.array_equal(f1[k], f2[k]), k
-        if "final_obs" in f2:
-            ends += int(f2["_final_obs"].sum())
-            assert np.array_equal(f1["_final_obs"], f2["_final_obs"])
-            for i in np.flatnonzero(f2["_final_obs"]):
-                assert f1["final_obs"][i].tobytes() == f2["final_obs"][i].tobytes()
-            for k in ["voltage", "_voltage", "state", "_state"]:
-                assert np.array_equal(f1["final_info"][k], f2["final_info"][k]), k
+        _same_info(r1[4], r2[4])
+        done = r2[2] | r2[3]
+        ends += int(done.sum())
+        if mode is AutoresetMode.DISABLED and done.any():
+            if ends < 8:
+                # Stepping while a sub-environment waits for its reset is refused, nothing lost.
+                with pytest.raises(sip_py.EpisodeOverError, match="reset_mask"):
+                    vec.step(a)
+            o1, i1 = vec.reset(options={"reset_mask": done})
+            o2, i2 = ref.reset(options={"reset_mask": done})
+            assert o1.tobytes() == o2.tobytes()
+            _same_info(i1, i2)
     assert ends > 10  # both terminations and truncations happened
+
+
+def test_reset_mask_is_checked():
+    v = SipVectorEnv(3, autoreset_mode=AutoresetMode.DISABLED)
+    v.reset(seed=0)
+    for bad, err in [([True, False, True], TypeError), (np.ones(2, bool), ValueError),
+                     (np.ones(3, int), TypeError), (np.zeros(3, bool), ValueError)]:
+        with pytest.raises(err):
+            v.reset(options={"reset_mask": bad})
+    with pytest.raises(ConfigError, match="autoreset_mode"):
+        SipVectorEnv(2, autoreset_mode="sometimes")
 
 
 @pytest.mark.parametrize("rig", [False, True])
@@ -264,7 +290,7 @@ def test_vector_env_with_the_rigs_imperfections_equals_single_envs(rig):
     sub-environment is exactly the single env with its seed."""
     n, seed = 5, 3
     kw = dict(sip_py.rig_conditions(), max_steps=60) if rig else dict(max_steps=60)
-    vec = SipVectorEnv(n, **kw)
+    vec = SipVectorEnv(n, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
     ref = SyncVectorEnv([lambda: SipEnv(**kw) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
     o1, _ = vec.reset(seed=seed)
     o2, _ = ref.reset(seed=seed)

@@ -13,7 +13,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[3]
 
 def test_stubs_match_the_native_module():
     res = subprocess.run(
-        [sys.executable, "-m", "mypy.stubtest", "sip_py"],  # the package and its native module
+        # the package and its native module (sip_py.sb3 needs stable-baselines3 to import)
+        [sys.executable, "-m", "mypy.stubtest", "sip_py", "--allowlist", str(pathlib.Path(__file__).parent / "stubtest_allowlist.txt"), "--ignore-unused-allowlist"],
         capture_output=True,
         text=True,
         timeout=600,

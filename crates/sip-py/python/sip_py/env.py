@@ -170,16 +170,32 @@ def _check_options(options: Any, allowed: Tuple[str, ...]) -> dict[str, Any]:
     return dict(options)
 
 
-def _spaces(cfg: Mapping[str, Any], normalized: bool) -> Tuple[spaces.Box, spaces.Box]:
-    big = np.finfo(np.float64).max
+def _dtype(dtype: Any) -> Any:
+    try:
+        d = np.dtype(dtype)
+    except TypeError:
+        raise ConfigError(f"dtype must be np.float64 or np.float32, got {dtype!r}") from None
+    if d == np.float64:
+        return np.float64
+    if d == np.float32:
+        return np.float32
+    raise ConfigError(f"dtype must be np.float64 or np.float32, got {dtype!r}")
+
+
+def _spaces(cfg: Mapping[str, Any], normalized: bool, dtype: Any = np.float64) -> Tuple[spaces.Box, spaces.Box]:
+    big = float(np.finfo(dtype).max)
     x2 = 2.0 * cfg["x_limit"]
     # Swing-up: the angle is not wrapped and has no limit.
     a2 = big if cfg.get("task") == "swingup" else 2.0 * cfg["alpha_limit"]
+    a2 = min(a2, big)
     obs = spaces.Box(
-        low=np.array([-x2, -a2, -big, -big]), high=np.array([x2, a2, big, big]), shape=(4,), dtype=np.float64
+        low=np.array([-x2, -a2, -big, -big], dtype=dtype),
+        high=np.array([x2, a2, big, big], dtype=dtype),
+        shape=(4,),
+        dtype=dtype,
     )
     lim = 1.0 if normalized else cfg["voltage_limit"]
-    act = spaces.Box(low=-lim, high=lim, shape=(1,), dtype=np.float64)
+    act = spaces.Box(low=-lim, high=lim, shape=(1,), dtype=dtype)
     return obs, act
 
 
@@ -267,7 +283,9 @@ class SipEnv(_Common, gym.Env):
     `km_kt` draws the motor constants together), `randomize_play` ((lo, hi) V of motor play drawn
     at each reset), `action_delay` (whole samples), `random_taps`
     (`{"rate_hz": 0.25, "max_delta_alpha_dot": 0.8}`), `task` (`"balance"`, the default, or
-    `"swingup"`, which also sets `max_steps` to 750 unless given), `normalized_actions`.
+    `"swingup"`, which also sets `max_steps` to 750 unless given), `normalized_actions`,
+    `dtype` (`np.float64`, the default, or `np.float32`: the spaces and observations in single
+    precision, as Stable-Baselines3 prefers; the simulation stays float64).
     `sip_py.rig_conditions()` gives the keywords of the robust default's training conditions.
 
     ## Rendering
@@ -282,17 +300,30 @@ class SipEnv(_Common, gym.Env):
     `reset(seed=s)` seeds the native generator with `s` itself, so a Python episode equals the
     Rust `Env::new(config, s)` episode bit for bit; `reset()` without a seed continues the
     stream (the first unseeded reset draws a native seed from `self.np_random`).
+
+    ## Pickling
+    `pickle`, `cloudpickle` and `copy.deepcopy` copy the whole simulation (state, generator,
+    step count, delay line, the episode's drawn parameters): a restored copy continues bit for
+    bit. A state pickled by another `sip_py` version is refused with a clear error.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
-    def __init__(self, render_mode: Optional[str] = None, *, normalized_actions: bool = False, **dynamics: Any):
+    def __init__(
+        self,
+        render_mode: Optional[str] = None,
+        *,
+        normalized_actions: bool = False,
+        dtype: Any = np.float64,
+        **dynamics: Any,
+    ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
+        self._dtype = _dtype(dtype)
         config_json, scale = self._configure(normalized_actions, dynamics)
         self._native = _native.NativeEnv(config_json, 0, scale)
-        self.observation_space, self.action_space = _spaces(self.config, self.normalized_actions)
+        self.observation_space, self.action_space = _spaces(self.config, self.normalized_actions, self._dtype)
         self._volts = 0.0
 
     @property
@@ -314,7 +345,7 @@ class SipEnv(_Common, gym.Env):
             obs = self._native.reset_to(opts["state"])
         self._volts = 0.0
         info: dict[str, Any] = {"state": self._native.state} if self._sensing else {}
-        return obs, info
+        return (obs if self._dtype is np.float64 else obs.astype(self._dtype)), info
 
     def step(self, action: Any):
         obs, reward, terminated, truncated, volts = self._native.step(action)
@@ -322,6 +353,8 @@ class SipEnv(_Common, gym.Env):
         info: dict[str, Any] = {"voltage": volts}
         if self._sensing:
             info["state"] = self._native.state
+        if self._dtype is not np.float64:
+            obs = obs.astype(self._dtype)
         return obs, reward, terminated, truncated, info
 
     def render(self) -> Optional[np.ndarray]:
@@ -331,26 +364,61 @@ class SipEnv(_Common, gym.Env):
         return self._native.render_rgb(600, 400, self._volts)
 
 
+_MODES = {
+    AutoresetMode.NEXT_STEP: "next_step",
+    AutoresetMode.SAME_STEP: "same_step",
+    AutoresetMode.DISABLED: "disabled",
+}
+
+
+def _autoreset_mode(mode: Any) -> AutoresetMode:
+    if isinstance(mode, str):
+        try:
+            mode = AutoresetMode(mode)
+        except ValueError:
+            pass
+    if mode not in _MODES:
+        raise ConfigError(
+            f"autoreset_mode must be an AutoresetMode (NEXT_STEP, SAME_STEP, DISABLED), got {mode!r}"
+        )
+    return mode
+
+
 class SipVectorEnv(_Common, VectorEnv):
     """`num_envs` IP02 environments stepped together by the Rust `BatchEnv` (the GIL released
-    while it steps). Same keywords as `SipEnv` (no rendering).
+    while it steps). Same keywords as `SipEnv` (no rendering), plus `autoreset_mode`.
 
-    Autoreset mode `SAME_STEP` (declared in `metadata["autoreset_mode"]`): a sub-environment that
-    terminates or truncates is reset within the same `step`; the returned observation is the new
-    episode's first, and `info["final_obs"]` (object array, set where `info["_final_obs"]`) and
-    `info["final_info"]` hold the last ones, exactly as `SyncVectorEnv` of `SipEnv`s in that mode.
+    ## Autoreset
+    `autoreset_mode` (declared in `metadata["autoreset_mode"]`), each mode identical to
+    `gymnasium.vector.SyncVectorEnv` of `SipEnv`s in that mode (tested):
+
+    * `AutoresetMode.NEXT_STEP` (the default, as Gymnasium 1.x's): a sub-environment that
+      terminates or truncates is reset by the next `step`, which returns its first observation,
+      reward 0 and neither flag (and no `voltage` for it in `info`). Nothing is built per ended
+      episode, so this is the fast mode.
+    * `AutoresetMode.SAME_STEP`: reset within the same `step`; the returned observation is the
+      new episode's first, and `info["final_obs"]` (object array, set where
+      `info["_final_obs"]`) and `info["final_info"]` hold the last ones.
+    * `AutoresetMode.DISABLED`: never; `reset(options={"reset_mask": mask})` resets the
+      sub-environments where the bool array `mask` is true, and stepping while one has ended
+      raises `EpisodeOverError`.
+
     `reset(seed=s)` seeds sub-environment `i` with `s + i`. `max_episode_steps` (what
-    `gymnasium.make_vec` passes) sets the truncation horizon, like `max_steps`.
+    `gymnasium.make_vec` passes) sets the truncation horizon, like `max_steps`. `dtype`:
+    `np.float64` (default) or `np.float32` for the spaces and observations.
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
         num_envs: int,
         *,
+        render_mode: Optional[str] = None,
         normalized_actions: bool = False,
         max_episode_steps: Optional[int] = None,
+        autoreset_mode: Any = AutoresetMode.NEXT_STEP,
+        dtype: Any = np.float64,
         **dynamics: Any,
     ):
         if max_episode_steps is not None:
@@ -359,13 +427,22 @@ class SipVectorEnv(_Common, VectorEnv):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = int(num_envs)
+        self._mode = _autoreset_mode(autoreset_mode)
+        self.metadata = {**type(self).metadata, "autoreset_mode": self._mode}
+        self._dtype = _dtype(dtype)
         config_json, scale = self._configure(normalized_actions, dynamics)
         self._native = _native.NativeVectorEnv(config_json, self.num_envs, 0, scale)
-        self.single_observation_space, self.single_action_space = _spaces(self.config, self.normalized_actions)
+        self._native.autoreset = _MODES[self._mode]
+        self.single_observation_space, self.single_action_space = _spaces(
+            self.config, self.normalized_actions, self._dtype
+        )
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.render_mode = None
+        if render_mode is not None and render_mode != "rgb_array":
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
         self._all = np.ones(self.num_envs, dtype=np.bool_)
+        self._waiting = np.zeros(self.num_envs, dtype=np.bool_)
 
     @property
     def native(self) -> _native.NativeVectorEnv:
@@ -377,6 +454,17 @@ class SipVectorEnv(_Common, VectorEnv):
         """True states, shape (num_envs, 4)."""
         return self._native.states
 
+    def render(self) -> Optional[Tuple[np.ndarray, ...]]:
+        """With `render_mode="rgb_array"`, one 400 x 600 x 3 frame per sub-environment (as
+        `SyncVectorEnv` returns them), drawn like `SipEnv.render()`."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; create the env with render_mode='rgb_array'")
+            return None
+        return tuple(self._native.render_rgb(i, 600, 400) for i in range(self.num_envs))
+
+    def _obs(self, obs: np.ndarray) -> np.ndarray:
+        return obs if self._dtype is np.float64 else obs.astype(self._dtype)
+
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
         if isinstance(seed, (list, tuple)):
             raise TypeError("SipVectorEnv.reset takes one int seed (sub-environment i gets seed + i)")
@@ -385,11 +473,33 @@ class SipVectorEnv(_Common, VectorEnv):
             raise ValueError(
                 f"seed must be at most 2**64 - num_envs = {2**64 - self.num_envs} (sub-environment i gets seed + i)"
             )
-        _check_options(options, ())
+        opts = _check_options(options, ("reset_mask",))
+        mask = opts.get("reset_mask")
+        if mask is not None:
+            if not isinstance(mask, np.ndarray):
+                raise TypeError(f"options['reset_mask'] must be a numpy array, got {type(mask).__name__}")
+            if mask.shape != (self.num_envs,):
+                raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},), got {mask.shape}")
+            if mask.dtype != np.bool_:
+                raise TypeError(f"options['reset_mask'] must have dtype bool, got {mask.dtype}")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] must be true somewhere")
         super().reset(seed=seed)
-        obs = self._native.reset(self._native_seed(seed, self.np_random))
-        info: dict[str, Any] = {"state": self._native.states, "_state": self._all.copy()} if self._sensing else {}
-        return obs, info
+        native_seed = self._native_seed(seed, self.np_random)
+        if mask is None:
+            obs = self._native.reset(native_seed)
+            self._waiting[:] = False
+            done = self._all
+        else:
+            obs = self._native.reset_lanes(mask, native_seed)
+            self._waiting[mask] = False
+            done = mask.copy()
+        info: dict[str, Any] = {}
+        if self._sensing:
+            # As SyncVectorEnv: the info of the sub-environments reset now, zeros elsewhere.
+            states = self._native.states
+            info = {"state": np.where(done[:, None], states, 0.0), "_state": done.copy()}
+        return self._obs(obs), info
 
     def step(self, actions: Any):
         a = np.asarray(actions)
@@ -399,7 +509,11 @@ class SipVectorEnv(_Common, VectorEnv):
             a = a.astype(np.float64)
         obs, rewards, terminated, truncated, volts, ended = self._native.step(a, self._sensing)
         info: dict[str, Any]
-        if ended is None:
+        if self._mode is AutoresetMode.NEXT_STEP:
+            # A lane reset by this step has its reset info (no voltage), as in SyncVectorEnv.
+            info = {"voltage": volts, "_voltage": ~self._waiting}
+            self._waiting = terminated | truncated
+        elif ended is None:
             info = {"voltage": volts, "_voltage": self._all.copy()}
         else:
             # As SyncVectorEnv in SAME_STEP mode: an ended lane's info is its reset info (no voltage).
@@ -407,11 +521,16 @@ class SipVectorEnv(_Common, VectorEnv):
         if self._sensing:
             info["state"], info["_state"] = self._native.states, self._all.copy()
         if ended is None:
-            return obs, rewards, terminated, truncated, info
+            return self._obs(obs), rewards, terminated, truncated, info
         done, _, final_obs, _, volts_final, final_states = ended
         final_info: dict[str, Any] = {"voltage": volts_final, "_voltage": done}
         if self._sensing:
             final_info["state"], final_info["_state"] = final_states, done
+        if self._dtype is not np.float64:
+            cast = np.empty(self.num_envs, dtype=object)
+            for i, o in enumerate(final_obs):
+                cast[i] = None if o is None else o.astype(self._dtype)
+            final_obs = cast
         info["final_obs"], info["_final_obs"] = final_obs, done
         info["final_info"], info["_final_info"] = final_info, done.copy()
-        return obs, rewards, terminated, truncated, info
+        return self._obs(obs), rewards, terminated, truncated, info

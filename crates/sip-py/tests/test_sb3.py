@@ -1,0 +1,69 @@
+"""`sip_py.sb3.SipVecEnv` against Stable-Baselines3 itself: the same transitions as SB3's
+`DummyVecEnv` of `SipEnv`s, bit for bit, and PPO learning on it. SB3 brings PyTorch (several GB),
+so the test command does not install it; these tests run where it is installed (set
+`SIP_REQUIRE_SB3=1` to make its absence a failure). Without it, the import explains itself."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+sb3 = pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed") if not os.environ.get(
+    "SIP_REQUIRE_SB3"
+) else __import__("stable_baselines3")
+
+
+def test_without_sb3_the_import_says_how_to_install_it():
+    r = subprocess.run([sys.executable, "-c", "import sys; sys.modules['stable_baselines3'] = None; import sip_py.sb3"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "pip install stable-baselines3" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("kw", [{"max_steps": 40}, {"max_steps": 60, "quantize": True, "velocity_filter": 50.0}])
+def test_sipvecenv_equals_dummyvecenv_of_sipenvs(kw):
+    from stable_baselines3.common.env_checker import check_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sip_py import SipEnv
+    from sip_py.sb3 import SipVecEnv
+
+    n = 5
+    fast = SipVecEnv(n, **kw)
+    ref = DummyVecEnv([lambda: SipEnv(normalized_actions=True, dtype=np.float32, **kw) for _ in range(n)])
+    check_env(SipEnv(normalized_actions=True, dtype=np.float32), warn=True)
+    assert fast.observation_space == ref.observation_space and fast.action_space == ref.action_space
+    fast.seed(7)
+    ref.seed(7)
+    assert fast.reset().tobytes() == ref.reset().tobytes()
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(300):
+        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        o1, r1, d1, i1 = fast.step(a)
+        o2, r2, d2, i2 = ref.step(a)
+        assert o1.tobytes() == o2.tobytes() and r1.tobytes() == r2.tobytes() and (d1 == d2).all()
+        ends += int(d2.sum())
+        for x, y in zip(i1, i2):
+            assert set(x) == set(y), (x, y)
+            for k in y:
+                assert np.array_equal(x[k], y[k]), k
+    assert ends > 10
+
+
+def test_ppo_learns_to_balance_on_the_native_batch():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from sip_py import SipEnv
+    from sip_py.sb3 import SipVecEnv
+
+    # SB3's defaults (n_steps 2048, batch 64, 10 epochs) on 4 native sub-environments.
+    model = PPO("MlpPolicy", SipVecEnv(4), seed=0, verbose=0)
+    model.learn(100_000)
+    # Held out: fresh seeds, a single env, the deterministic policy.
+    env = SipEnv(normalized_actions=True, dtype=np.float32)
+    env.reset(seed=10_000)
+    mean, _ = evaluate_policy(model, env, n_eval_episodes=10, deterministic=True)
+    assert mean == 500, mean
