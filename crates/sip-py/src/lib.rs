@@ -18,6 +18,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
 use sip_dynamics::{Autoreset, BatchEnv, Env, EnvConfig, Integrator, State};
 
+mod control;
 mod policy;
 mod render;
 mod sweep;
@@ -625,6 +626,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<NativeEnv>()?;
     m.add_class::<NativeVectorEnv>()?;
     m.add_class::<policy::Policy>()?;
+    m.add_class::<control::NativeController>()?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(policy::train, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::sweep_runs, m)?)?;

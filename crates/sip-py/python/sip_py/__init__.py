@@ -5,6 +5,8 @@
 * `simulate` — open-loop rollouts, the same numbers as `sip simulate`.
 * `Policy` — weight files (`sip-policy` JSON) with the f32 no-alloc inference.
 * `train` — the Rust trainer (VPG, PPO, ARS; the `train` binary's settings and defaults).
+* `Controller` — LQR, PID, SDRE and the energy swing-up (the Rust `sip-control`).
+* `sip_py.sb3.SipVecEnv` — Stable-Baselines3's `VecEnv` over the native batch (needs SB3).
 * `sweep` — `sip sweep`'s study on Ray Tune, locally or on a cluster (the `ray` extra).
 * `errors` — `SipError` and its subclasses.
 """
@@ -15,6 +17,7 @@ import gymnasium
 
 from . import errors
 from ._native import __version__
+from .control import Controller
 from .env import PARAM_NAMES, SipEnv, SipVectorEnv, env_config, rig_conditions
 from .errors import ConfigError, EpisodeOverError, SipError, TrainingError, WeightFileError
 from .policy import Policy, simulate, train
@@ -24,6 +27,7 @@ __all__ = [
     "SipEnv",
     "SipVectorEnv",
     "Policy",
+    "Controller",
     "simulate",
     "train",
     "sweep",
@@ -48,6 +52,9 @@ if ENV_ID not in gymnasium.registry:
         entry_point="sip_py.env:SipEnv",
         vector_entry_point="sip_py.env:SipVectorEnv",
         max_episode_steps=500,
+        # The time limit is Gymnasium's TimeLimit (as CartPole's), so that
+        # `make(..., max_episode_steps=N)` lengthens episodes by itself.
+        kwargs={"max_steps": 0},
     )
 if SWING_UP_ENV_ID not in gymnasium.registry:
     gymnasium.register(
@@ -55,5 +62,5 @@ if SWING_UP_ENV_ID not in gymnasium.registry:
         entry_point="sip_py.env:SipEnv",
         vector_entry_point="sip_py.env:SipVectorEnv",
         max_episode_steps=750,
-        kwargs={"task": "swingup"},
+        kwargs={"task": "swingup", "max_steps": 0},
     )

@@ -1,6 +1,6 @@
 """Stubs of the native module `sip_py._native` (Rust, PyO3); checked by mypy's stubtest."""
 
-from typing import Any, Optional, Tuple, final
+from typing import Any, Optional, Sequence, Tuple, final
 
 import numpy as np
 import numpy.typing as npt
@@ -8,6 +8,7 @@ import numpy.typing as npt
 __all__ = [
     "NativeEnv",
     "NativeVectorEnv",
+    "NativeController",
     "Policy",
     "simulate",
     "train",
@@ -99,6 +100,16 @@ class Policy:
     def mean_action(self, obs: Any) -> Any: ...
     def distribution(self, obs: Any) -> Tuple[Any, Any]: ...
     def __reduce__(self) -> Tuple[Any, Tuple[str]]: ...
+
+@final
+class NativeController:
+    def __new__(cls, name: str, params_json: str, dt: float, q: Sequence[float], r: float) -> "NativeController": ...
+    def control(self, obs: Sequence[float]) -> float: ...
+    def reset(self) -> None: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def gain(self) -> Optional[Tuple[float, float, float, float]]: ...
 
 def simulate(
     initial: Any, voltages: Any, integrator: str = "semi-implicit", dt: float = 0.02, terminate: bool = False

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Union
+from typing import Any, Optional, Union
 
 import numpy as np
 
@@ -74,6 +74,28 @@ class Policy:
     def distribution(self, obs: Any) -> Any:
         """`(mean, std)` in volts: floats for shape (4,), (N,) arrays for (N, 4)."""
         return self._p.distribution(obs)
+
+    def sample(self, obs: Any, rng: Optional[np.random.Generator] = None) -> Any:
+        """A draw `mean + std * z`, `z ~ N(0, 1)` from `rng` (numpy's default generator when
+        None), V: a float for shape (4,), an (N,) array for (N, 4). Not clipped."""
+        mean, std = self._p.distribution(obs)
+        g = rng if rng is not None else np.random.default_rng()
+        z = g.standard_normal(np.shape(mean))
+        return float(mean + std * z) if np.ndim(mean) == 0 else np.asarray(mean) + np.asarray(std) * z
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Stable-Baselines3's `predict`: actions of shape (1,) for an observation of shape (4,)
+        or (N, 1) for (N, 4), in volts (the mean, or a draw with `deterministic=False`), and no
+        recurrent state."""
+        a = self.mean_action(observation) if deterministic else self.sample(observation)
+        out = np.asarray(a, dtype=np.float64).reshape(-1, 1)
+        return (out[0] if np.ndim(a) == 0 else out), None
 
     def __call__(self, obs: Any) -> Any:
         return self._p.mean_action(obs)
