@@ -141,17 +141,25 @@ pub struct MonitorArgs {
     pub baud: u32,
 }
 
-/// The controller of `sip eval` and `sip deploy`: a weight file's policy or a classical one.
-#[derive(Debug, Args)]
-#[group(required = true, multiple = false)]
+/// The controller(s) of `sip eval` and `sip deploy`: weight files' policies and classical ones.
+#[derive(Debug, Args, Default)]
 pub struct ControllerArgs {
-    /// Weight file of a trained policy (its mean action is the controller).
-    #[arg(long, value_name = "FILE")]
-    pub weights: Option<String>,
-    /// A classical controller: `lqr` (discrete LQR at the sample period, Quanser's weights),
-    /// `pid`, `sdre`, `swingup` (energy swing-up with the LQR's catch).
-    #[arg(long, value_name = "NAME", value_parser = classical())]
-    pub controller: Option<Classical>,
+    /// Weight file of a trained policy (its mean action is the controller). `sip eval` takes
+    /// several (repeat the flag) and compares them.
+    #[arg(long = "weights", value_name = "FILE")]
+    pub weights: Vec<String>,
+    /// A classical controller: `lqr` (discrete LQR at the sample period, Quanser's weights or
+    /// `--q`/`--r`), `pid`, `sdre`, `swingup` (energy swing-up with the LQR's catch). `sip eval`
+    /// takes several (repeat the flag).
+    #[arg(long = "controller", value_name = "NAME", value_parser = classical())]
+    pub controller: Vec<Classical>,
+    /// LQR weights `Q` (diagonal: x, alpha, x_dot, alpha_dot) for `lqr`, `sdre` and the
+    /// swing-up's catch, as in `sip lqr`; default Quanser's `0.75,4,0,0`.
+    #[arg(long, value_name = "QX,QA,QXD,QAD")]
+    pub q: Option<String>,
+    /// LQR weight `R` on the voltage; default Quanser's 3e-4.
+    #[arg(long, value_name = "R")]
+    pub r: Option<f64>,
 }
 
 /// `sip deploy`.

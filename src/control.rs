@@ -15,8 +15,53 @@ use std::io::Write;
 use std::sync::atomic::Ordering;
 use std::time::Instant;
 
-/// The controller of `--weights FILE` or `--controller NAME`, sampled every `dt` seconds, and
-/// its label for reports.
+/// The LQR weights of `--q`/`--r` (Quanser's where absent).
+pub fn lqr_weights(args: &ControllerArgs) -> CmdResult<LqrWeights> {
+    let mut w = LqrWeights::QUANSER;
+    if let Some(q) = &args.q {
+        w.q = parse_floats::<4>("--q", q)?;
+        if w.q.iter().any(|v| *v < 0.0) {
+            return Err(usage("--q: weights must be >= 0"));
+        }
+    }
+    if let Some(r) = args.r {
+        if !(r.is_finite() && r > 0.0) {
+            return Err(usage("--r: must be finite and > 0 (R = 0 makes the Riccati equation singular)"));
+        }
+        w.r = r;
+    }
+    Ok(w)
+}
+
+/// Every controller of `--weights FILE`... and `--controller NAME`... (at least one), sampled
+/// every `dt` seconds, with its label for reports. `weights_flag` names the weight files' flag
+/// in errors.
+pub fn controllers_from(
+    args: &ControllerArgs,
+    params: &Params,
+    dt: f64,
+    weights_flag: &'static str,
+) -> CmdResult<Vec<(BoxedController, String)>> {
+    if args.weights.is_empty() && args.controller.is_empty() {
+        return Err(usage(format!("give {weights_flag} FILE or --controller NAME")));
+    }
+    let weights = lqr_weights(args)?;
+    let custom = args.q.is_some() || args.r.is_some();
+    let mut out = Vec::new();
+    for c in &args.controller {
+        let label =
+            if custom { format!("{} (Q {:?}, R {})", c.name(), weights.q, weights.r) } else { c.name().to_string() };
+        out.push((c.build(params, dt, &weights)?, label));
+    }
+    for path in &args.weights {
+        let w = Weights::load(path).flag(weights_flag)?;
+        out.push((policy_controller(&w).flag(weights_flag)?, format!("policy {path}")));
+    }
+    Ok(out)
+}
+
+/// The one controller of `--weights FILE` or `--controller NAME`, sampled every `dt` seconds,
+/// and its label for reports.
 pub fn controller(args: &ControllerArgs, params: &Params, dt: f64) -> CmdResult<(BoxedController, String)> {
     controller_from(args, params, dt, "--weights")
 }
@@ -28,14 +73,10 @@ pub fn controller_from(
     dt: f64,
     weights_flag: &'static str,
 ) -> CmdResult<(BoxedController, String)> {
-    match (&args.weights, args.controller) {
-        (Some(path), None) => {
-            let w = Weights::load(path).flag(weights_flag)?;
-            Ok((policy_controller(&w).flag(weights_flag)?, format!("policy {path}")))
-        }
-        (None, Some(c)) => Ok((c.build(params, dt, &LqrWeights::QUANSER)?, c.name().to_string())),
-        _ => Err(usage("give exactly one of --weights FILE or --controller NAME")),
+    if args.weights.len() + args.controller.len() != 1 {
+        return Err(usage(format!("give exactly one of {weights_flag} FILE or --controller NAME")));
     }
+    Ok(controllers_from(args, params, dt, weights_flag)?.remove(0))
 }
 
 /// Run `sip lqr`.
@@ -181,7 +222,7 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
             scenarios.push(s);
         }
     }
-    if swing && args.controller.weights.is_some() {
+    if swing && !args.controller.weights.is_empty() {
         return Err(usage(
             "--weights: a sip-policy weight file (format version 1) is a balance policy: it sees \
              [x, alpha, x_dot, alpha_dot] near upright and cannot swing up; use --controller swingup",
@@ -190,7 +231,7 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let settings =
         ScenarioSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
     settings.validate().flag("--episodes/--tap")?;
-    let (mut ctrl, label) = controller(&args.controller, &base.params, base.dt)?;
+    let mut ctrls = controllers_from(&args.controller, &base.params, base.dt, "--weights")?;
     // Destinations are checked before the work starts.
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
     let plot_dir = match &args.plot {
@@ -202,51 +243,96 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     };
     let stop = signals::stop_flag();
     let interrupted = || stop.load(Ordering::SeqCst);
-    let started = Instant::now();
-    let mut reports = Vec::new();
-    let mut trace = Vec::new();
-    for s in &scenarios {
-        let tr = plot_dir.as_ref().map(|_| &mut trace);
-        let r = run_scenario(&mut *ctrl, &base, *s, &settings, tr, &interrupted)?;
-        if let Some(dir) = &plot_dir {
-            output::write(dir.join(format!("{}.svg", s.name())), rollout_svg(&[(s.name(), &trace)])?.as_bytes())?;
+    let mut docs = Vec::new();
+    let mut traces: Vec<Vec<Vec<sip_train::evaluate::TracePoint>>> = vec![Vec::new(); scenarios.len()];
+    let mut all_complete = true;
+    let mut summary: Vec<(String, Vec<ScenarioReport>)> = Vec::new();
+    for (ctrl, label) in ctrls.iter_mut() {
+        let started = Instant::now();
+        let mut reports = Vec::new();
+        for (k, s) in scenarios.iter().enumerate() {
+            let mut trace = Vec::new();
+            let tr = plot_dir.as_ref().map(|_| &mut trace);
+            let r = run_scenario(&mut **ctrl, &base, *s, &settings, tr, &interrupted)?;
+            traces[k].push(trace);
+            let complete = r.complete;
+            reports.push(r);
+            if !complete {
+                break;
+            }
         }
-        let complete = r.complete;
-        reports.push(r);
-        if !complete {
-            break;
+        let secs = started.elapsed().as_secs_f64();
+        let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
+        writeln!(
+            out,
+            "controller: {label}; task {}; seed {}; {episodes} episodes in {secs:.2} s",
+            args.task.name(),
+            args.seed
+        )?;
+        if swing {
+            write!(out, "{}", swing_table(&reports))?;
+        } else {
+            write!(out, "{}", table(&reports))?;
         }
-    }
-    let secs = started.elapsed().as_secs_f64();
-    let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
-    writeln!(
-        out,
-        "controller: {label}; task {}; seed {}; {episodes} episodes in {secs:.2} s",
-        args.task.name(),
-        args.seed
-    )?;
-    if swing {
-        write!(out, "{}", swing_table(&reports))?;
-    } else {
-        write!(out, "{}", table(&reports))?;
-    }
-    let verdict = if swing { swing_verdict(&reports) } else { verdict(&reports) };
-    writeln!(out, "{verdict}")?;
-    let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
-    if let Some(f) = json_file {
-        let doc = json!({
-            "controller": label,
+        let verdict = if swing { swing_verdict(&reports) } else { verdict(&reports) };
+        writeln!(out, "{verdict}")?;
+        let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
+        all_complete &= complete;
+        docs.push(json!({
+            "controller": label.clone(),
             "settings": settings,
             "task": args.task.name(),
             "scenarios": reports,
             "complete": complete,
             "wall_seconds": secs,
             "verdict": verdict,
-        });
+        }));
+        summary.push((label.clone(), reports));
+        if !complete {
+            break;
+        }
+    }
+    if summary.len() > 1 {
+        write!(out, "\n{}", comparison(&summary, &scenarios))?;
+    }
+    if let Some(dir) = &plot_dir {
+        // One figure per scenario: a row of the four panels per controller, named.
+        for (k, s) in scenarios.iter().enumerate() {
+            let rows: Vec<(&str, &[sip_train::evaluate::TracePoint])> =
+                summary.iter().zip(&traces[k]).map(|((label, _), t)| (label.as_str(), t.as_slice())).collect();
+            if !rows.is_empty() {
+                output::write(dir.join(format!("{}.svg", s.name())), rollout_svg(&rows)?.as_bytes())?;
+            }
+        }
+    }
+    if let Some(f) = json_file {
+        // One controller: its report (as before); several: `{"controllers": [report, ...]}`.
+        let doc = if docs.len() == 1 { docs.remove(0) } else { json!({ "controllers": docs }) };
         f.write((serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
     }
-    if !complete {
+    if !all_complete {
         return Err(crate::Failure::Interrupted);
     }
     Ok(())
+}
+
+/// The controllers side by side: survival per scenario, one row per controller.
+fn comparison(rows: &[(String, Vec<ScenarioReport>)], scenarios: &[Scenario]) -> String {
+    let mut s = String::from("| controller |");
+    for sc in scenarios {
+        s.push_str(&format!(" {} |", sc.name()));
+    }
+    s.push_str("\n|---|");
+    for _ in scenarios {
+        s.push_str("---:|");
+    }
+    s.push('\n');
+    for (label, reports) in rows {
+        s.push_str(&format!("| {label} |"));
+        for r in reports {
+            s.push_str(&format!(" {:.0} % |", 100.0 * r.survival_rate));
+        }
+        s.push('\n');
+    }
+    s
 }

@@ -187,8 +187,12 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             hangup_after_s: args.hangup_after,
         },
     };
-    let standalone = ControllerArgs { weights: args.standalone_weights.clone(), controller: args.standalone };
-    let ctrl = if standalone.weights.is_some() || standalone.controller.is_some() {
+    let standalone = ControllerArgs {
+        weights: args.standalone_weights.iter().cloned().collect(),
+        controller: args.standalone.into_iter().collect(),
+        ..ControllerArgs::default()
+    };
+    let ctrl = if !(standalone.weights.is_empty() && standalone.controller.is_empty()) {
         let safety = if swing { SafetyConfig::swing_up() } else { SafetyConfig::default() };
         cfg.device.firmware.mode = Mode::Standalone(safety);
         Some(controller_from(&standalone, &Params::default(), 1.0 / args.rate as f64, "--standalone-weights")?.0)

@@ -110,8 +110,9 @@ fn eval_of_a_policy_file_and_bad_input() {
         (vec!["eval", "--controller", "lqr", "--episodes", "0"], "episodes"),
         (vec!["eval", "--weights", "/nonexistent/p.json"], "--weights"),
         (vec!["eval", "--weights", bad.to_str().unwrap()], "--weights"),
-        (vec!["eval"], "required"),
-        (vec!["eval", "--controller", "lqr", "--weights", w.to_str().unwrap()], "cannot be used"),
+        (vec!["eval"], "give --weights FILE or --controller NAME"),
+        (vec!["eval", "--controller", "lqr", "--q", "1,2"], "--q"),
+        (vec!["eval", "--controller", "lqr", "--r", "0"], "--r"),
     ] {
         let out = sip(&args, "");
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -154,4 +155,62 @@ fn swing_up_evaluation_reports_success_time_to_upright_and_cart_excursion() {
         assert!(text(&r.stderr).contains(needle), "{args:?}: {}", text(&r.stderr));
         assert!(r.stdout.is_empty());
     }
+}
+
+/// Several controllers in one call: one report each, a comparison table, one figure per
+/// scenario with a row per controller, `{"controllers": [...]}` in the JSON; custom LQR weights
+/// change the LQR and name themselves.
+#[test]
+fn eval_compares_several_controllers_in_one_call() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("eval.json");
+    let plots = dir.path().join("plots");
+    let out = sip(
+        &[
+            "eval",
+            "--controller",
+            "lqr",
+            "--controller",
+            "pid",
+            "--controller",
+            "sdre",
+            "--q",
+            "10,40,0,0",
+            "--r",
+            "0.001",
+            "--scenario",
+            "nominal",
+            "--scenario",
+            "tap",
+            "--episodes",
+            "4",
+            "--json",
+            json.to_str().unwrap(),
+            "--plot",
+            plots.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert_eq!(stdout.matches("controller: ").count(), 3, "{stdout}");
+    assert!(stdout.contains("| controller | nominal | tap |"), "{stdout}");
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let c = doc["controllers"].as_array().unwrap();
+    assert_eq!(c.len(), 3);
+    assert_eq!(c[0]["controller"], "lqr (Q [10.0, 40.0, 0.0, 0.0], R 0.001)");
+    // The custom weights (for every LQR-based controller of the call) move the LQR.
+    let default_lqr =
+        sip(&["eval", "--controller", "lqr", "--scenario", "nominal", "--episodes", "4", "--json", "-"], "");
+    let t = text(&default_lqr.stdout);
+    let d: serde_json::Value = serde_json::from_str(&t[t.find('{').unwrap()..]).unwrap();
+    let rms = |v: &serde_json::Value| v["scenarios"][0]["rms_x_m"].as_f64().unwrap();
+    assert_ne!(rms(&c[0]), rms(&d));
+    let svg = std::fs::read_to_string(plots.join("tap.svg")).unwrap();
+    assert!(svg.contains("pid") && svg.matches("angle (deg)").count() == 3, "a row per controller");
+    // One controller keeps the single report shape.
+    let out = sip(&["eval", "--controller", "lqr", "--scenario", "nominal", "--episodes", "2", "--json", "-"], "");
+    let text_out = text(&out.stdout);
+    let doc: serde_json::Value = serde_json::from_str(&text_out[text_out.find('{').unwrap()..]).unwrap();
+    assert_eq!(doc["controller"], "lqr");
 }

@@ -181,7 +181,8 @@ fn bad_input_to_deploy_and_rig() {
     for (args, needle) in [
         (vec!["deploy", "--port", "/dev/null", "--controller", "mpc"], "invalid value 'mpc'"),
         (vec!["deploy", "--port", "/dev/null", "--controller", "lqr", "--max-volts", "12"], "max_volts"),
-        (vec!["deploy", "--port", "/dev/null"], "required"),
+        (vec!["deploy", "--port", "/dev/null"], "give exactly one of --weights FILE or --controller NAME"),
+        (vec!["deploy", "--port", "/dev/null", "--controller", "lqr", "--controller", "pid"], "exactly one"),
         (vec!["rig", "--pty", "--rate", "0"], "--rate"),
         (vec!["rig", "--pty", "--initial", "1,2"], "--initial"),
         (vec!["rig"], "required"),

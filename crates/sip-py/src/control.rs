@@ -42,7 +42,9 @@ impl NativeController {
         let weights = LqrWeights { q, r };
         let inner = c.build(&params, dt, &weights).map_err(|e| ConfigError::new_err(e.to_string()))?;
         let gain = match c {
-            Classical::Lqr | Classical::SwingUp => Lqr::new(&params, &weights, LqrDesign::Discrete { dt }).ok().map(|l| l.gain()),
+            Classical::Lqr | Classical::SwingUp => {
+                Lqr::new(&params, &weights, LqrDesign::Discrete { dt }).ok().map(|l| l.gain())
+            }
             _ => None,
         };
         Ok(Self { inner: std::sync::Mutex::new(inner), name: c.name(), gain })
