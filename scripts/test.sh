@@ -53,7 +53,17 @@ if [ -d crates/sip-py ]; then
   fi
   .venv/bin/python -m pip install --quiet --upgrade pip
   .venv/bin/python -m pip install --quiet -r crates/sip-py/requirements-test.txt
-  .venv/bin/python -m pip install --quiet --force-reinstall --no-deps ./crates/sip-py
+  # One abi3 wheel (every CPython >= 3.9), installed into .venv for the suite and into a fresh
+  # virtual environment, with no Rust toolchain on PATH, for the smoke test.
+  rm -rf target/wheels
+  .venv/bin/python -m maturin build --quiet --release -m crates/sip-py/Cargo.toml -o target/wheels
+  wheel=$(ls target/wheels/sip_py-*-abi3-*.whl)
+  .venv/bin/python -m pip install --quiet --force-reinstall --no-deps "$wheel"
+  echo "== the wheel in a fresh environment without Rust"
+  rm -rf target/wheel-venv
+  "$PY" -m venv target/wheel-venv
+  env PATH=/usr/bin:/bin target/wheel-venv/bin/python -m pip install --quiet "$wheel"
+  env PATH=/usr/bin:/bin target/wheel-venv/bin/python crates/sip-py/tests/smoke.py | tee -a "$log"
   # The suite compares against the `sip` binary that `cargo test` built above; Ray is installed
   # (requirements-test.txt), so its tests must run.
   (cd crates/sip-py && SIP_REQUIRE_RAY=1 SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q tests) 2>&1 | tee -a "$log"

@@ -10,9 +10,12 @@ import sys
 import numpy as np
 import pytest
 
-sb3 = pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed") if not os.environ.get(
-    "SIP_REQUIRE_SB3"
-) else __import__("stable_baselines3")
+
+def _need_sb3():
+    if os.environ.get("SIP_REQUIRE_SB3"):
+        __import__("stable_baselines3")
+    else:
+        pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed (it brings PyTorch)")
 
 
 def test_without_sb3_the_import_says_how_to_install_it():
@@ -23,6 +26,7 @@ def test_without_sb3_the_import_says_how_to_install_it():
 
 @pytest.mark.parametrize("kw", [{"max_steps": 40}, {"max_steps": 60, "quantize": True, "velocity_filter": 50.0}])
 def test_sipvecenv_equals_dummyvecenv_of_sipenvs(kw):
+    _need_sb3()
     from stable_baselines3.common.env_checker import check_env
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -53,6 +57,7 @@ def test_sipvecenv_equals_dummyvecenv_of_sipenvs(kw):
 
 
 def test_ppo_learns_to_balance_on_the_native_batch():
+    _need_sb3()
     from stable_baselines3 import PPO
     from stable_baselines3.common.evaluation import evaluate_policy
 
