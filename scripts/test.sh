@@ -67,6 +67,8 @@ if [ -d crates/sip-py ]; then
   # The suite compares against the `sip` binary that `cargo test` built above; Ray is installed
   # (requirements-test.txt), so its tests must run.
   (cd crates/sip-py && SIP_REQUIRE_RAY=1 SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q tests) 2>&1 | tee -a "$log"
+  echo "== documentation site (mkdocs --strict: a broken link or API reference fails)"
+  NO_MKDOCS_2_WARNING=1 .venv/bin/mkdocs build --strict --quiet
 fi
 
 # One closing line over every runner: the sum of cargo's and pytest's counts.
