@@ -13,14 +13,24 @@ cd "$(dirname "$0")/.."
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 
-echo "== GNU Octave (the MATLAB export is run in it by the tests)"
-if ! command -v octave-cli >/dev/null 2>&1; then
+echo "== GNU Octave (the MATLAB export is run in it) and Xvfb (a real window for render_mode=human)"
+missing=""
+command -v octave-cli >/dev/null 2>&1 || missing="$missing octave"
+command -v Xvfb >/dev/null 2>&1 || missing="$missing xvfb"
+if [ -n "$missing" ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
-    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends octave) \
-      >/dev/null 2>&1 || echo "could not install octave from Debian's packages"
+    # shellcheck disable=SC2086
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $missing) \
+      >/dev/null 2>&1 || echo "could not install$missing from Debian's packages"
   else
-    echo "octave-cli is not installed and this user cannot install it"
+    echo "not installed and this user cannot install them:$missing"
   fi
+fi
+if command -v Xvfb >/dev/null 2>&1; then
+  # pygame and moviepy come with requirements-test.txt: the rendering tests must run.
+  export SIP_REQUIRE_RENDER=1
+else
+  echo "NOTE: without Xvfb the human-mode rendering test reports that it did not run"
 fi
 if command -v octave-cli >/dev/null 2>&1; then
   export SIP_REQUIRE_OCTAVE=1

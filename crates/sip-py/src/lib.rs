@@ -178,6 +178,11 @@ fn from_blob<T: serde::de::DeserializeOwned>(format: &str, blob: &str) -> PyResu
     Ok((b.env, b.action_scale))
 }
 
+/// The frame's overlay: time since reset, the angle from upright and the voltage.
+fn overlay_text(t: f64, alpha: f64, volts: f64) -> String {
+    format!("t {t:6.2} s   alpha {:+7.2} deg   V {volts:+6.2}", alpha.to_degrees())
+}
+
 /// `(obs, reward, terminated, truncated, volts)` of one step.
 type EnvStep<'py> = (Bound<'py, PyArray1<f64>>, f64, bool, bool, f64);
 
@@ -286,14 +291,17 @@ impl NativeEnv {
         }
         let cfg = self.env.config();
         let full_circle = cfg.task == sip_dynamics::Task::SwingUp;
+        let st = self.env.state();
+        let label = overlay_text(self.env.time(), st.alpha, volts);
         let img = render::draw(
-            &self.env.state(),
+            &st,
             cfg.x_limit,
             cfg.params.lp,
             volts / cfg.voltage_limit,
             full_circle,
             width,
             height,
+            Some(&label),
         );
         PyArray1::from_vec(py, img).reshape([height, width, 3])
     }
@@ -367,8 +375,20 @@ impl NativeVectorEnv {
         }
         let cfg = self.env.config();
         let full_circle = cfg.task == sip_dynamics::Task::SwingUp;
-        let volts = self.env.voltages()[lane] / cfg.voltage_limit;
-        let img = render::draw(&self.env.state(lane), cfg.x_limit, cfg.params.lp, volts, full_circle, width, height);
+        let volts = self.env.voltages()[lane];
+        let st = self.env.state(lane);
+        let t = self.env.episode_steps()[lane] as f64 * cfg.dt;
+        let label = overlay_text(t, st.alpha, volts);
+        let img = render::draw(
+            &st,
+            cfg.x_limit,
+            cfg.params.lp,
+            volts / cfg.voltage_limit,
+            full_circle,
+            width,
+            height,
+            Some(&label),
+        );
         PyArray1::from_vec(py, img).reshape([height, width, 3])
     }
 

@@ -11,6 +11,39 @@ const POLE: [u8; 3] = [202, 152, 101];
 const AXLE: [u8; 3] = [129, 132, 203];
 const VOLT_POS: [u8; 3] = [40, 120, 200];
 const VOLT_NEG: [u8; 3] = [220, 120, 40];
+const TEXT: [u8; 3] = [30, 30, 30];
+
+/// A 5 x 7 bitmap font for the overlay: each glyph is 7 rows of 5 bits (most significant bit
+/// leftmost). Characters without a glyph draw as a space.
+fn glyph(c: char) -> [u8; 7] {
+    match c {
+        '0' => [0x0e, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0e],
+        '1' => [0x04, 0x0c, 0x04, 0x04, 0x04, 0x04, 0x0e],
+        '2' => [0x0e, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1f],
+        '3' => [0x1f, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0e],
+        '4' => [0x02, 0x06, 0x0a, 0x12, 0x1f, 0x02, 0x02],
+        '5' => [0x1f, 0x10, 0x1e, 0x01, 0x01, 0x11, 0x0e],
+        '6' => [0x06, 0x08, 0x10, 0x1e, 0x11, 0x11, 0x0e],
+        '7' => [0x1f, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08],
+        '8' => [0x0e, 0x11, 0x11, 0x0e, 0x11, 0x11, 0x0e],
+        '9' => [0x0e, 0x11, 0x11, 0x0f, 0x01, 0x02, 0x0c],
+        '.' => [0x00, 0x00, 0x00, 0x00, 0x00, 0x0c, 0x0c],
+        '-' => [0x00, 0x00, 0x00, 0x1f, 0x00, 0x00, 0x00],
+        '+' => [0x00, 0x04, 0x04, 0x1f, 0x04, 0x04, 0x00],
+        '=' => [0x00, 0x00, 0x1f, 0x00, 0x1f, 0x00, 0x00],
+        't' => [0x08, 0x08, 0x1c, 0x08, 0x08, 0x09, 0x06],
+        's' => [0x00, 0x00, 0x0e, 0x10, 0x0e, 0x01, 0x1e],
+        'a' => [0x00, 0x00, 0x0e, 0x01, 0x0f, 0x11, 0x0f],
+        'l' => [0x0c, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0e],
+        'p' => [0x00, 0x00, 0x1e, 0x11, 0x1e, 0x10, 0x10],
+        'h' => [0x10, 0x10, 0x16, 0x19, 0x11, 0x11, 0x11],
+        'd' => [0x01, 0x01, 0x0d, 0x13, 0x11, 0x11, 0x0f],
+        'e' => [0x00, 0x00, 0x0e, 0x11, 0x1f, 0x10, 0x0e],
+        'g' => [0x00, 0x0f, 0x11, 0x11, 0x0f, 0x01, 0x0e],
+        'V' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x0a, 0x04],
+        _ => [0; 7],
+    }
+}
 
 struct Canvas {
     w: usize,
@@ -32,6 +65,26 @@ impl Canvas {
         for y in ya..=yb {
             for x in xa..=xb {
                 self.put(x, y, c);
+            }
+        }
+    }
+
+    /// `text` in the bitmap font, its top-left corner at (`x`, `y`), each font pixel `k` pixels.
+    fn text(&mut self, x: f64, y: f64, k: usize, text: &str) {
+        let k = k.max(1) as i64;
+        let (x0, y0) = (x.round() as i64, y.round() as i64);
+        for (i, c) in text.chars().enumerate() {
+            for (row, bits) in glyph(c).iter().enumerate() {
+                for col in 0..5 {
+                    if bits & (0x10 >> col) != 0 {
+                        for dy in 0..k {
+                            for dx in 0..k {
+                                let px = x0 + (i as i64 * 6 + col) * k + dx;
+                                self.put(px, y0 + row as i64 * k + dy, TEXT);
+                            }
+                        }
+                    }
+                }
             }
         }
     }
@@ -64,7 +117,9 @@ impl Canvas {
 /// (counter-clockwise positive, so a positive `alpha` leans left). The bar at the bottom shows
 /// the applied voltage as a fraction `volts_frac` of the limit (blue right, orange left). With
 /// `full_circle` (the swing-up task) the track runs through the middle and the pole fits both
-/// above and below it, so a hanging pole is drawn whole.
+/// above and below it, so a hanging pole is drawn whole. `overlay`, when given, is written in the
+/// top-left corner (time, angle, voltage).
+#[allow(clippy::too_many_arguments)]
 pub fn draw(
     s: &State,
     x_limit: f64,
@@ -73,6 +128,7 @@ pub fn draw(
     full_circle: bool,
     width: usize,
     height: usize,
+    overlay: Option<&str>,
 ) -> Vec<u8> {
     let mut cv = Canvas { w: width, h: height, px: [BG].repeat(width * height).concat() };
     let (w, h) = (width as f64, height as f64);
@@ -97,5 +153,8 @@ pub fn draw(
     let bar_y = 0.9 * h;
     cv.rect(w / 2.0, bar_y, w / 2.0 + f * 0.4 * w, bar_y + 0.02 * h, if f >= 0.0 { VOLT_POS } else { VOLT_NEG });
     cv.rect(w / 2.0, bar_y - 0.01 * h, w / 2.0, bar_y + 0.03 * h, TRACK);
+    if let Some(t) = overlay {
+        cv.text(0.02 * w, 0.02 * h, (height / 200).max(1), t);
+    }
     cv.px
 }

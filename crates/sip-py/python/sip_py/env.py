@@ -271,7 +271,7 @@ class SipEnv(_Common, gym.Env):
     `sip_py/QuanserSIPSwingUp-v0` has a 750-step `TimeLimit`.
 
     ## Arguments
-    `render_mode`: `None` or `"rgb_array"`. Dynamics keywords (all optional): `params` (dict of
+    `render_mode`: `None`, `"human"` or `"rgb_array"`. Dynamics keywords (all optional): `params` (dict of
     parameter overrides, see `sip_py.PARAM_NAMES`), `integrator` (`"semi-implicit"`,
     `"explicit"`, `"rk4"`), `dt` (s), `x_limit` (m), `alpha_limit` (rad), `max_steps`,
     `reset_low`/`reset_high` (4 values), `voltage_limit` (V), `sensor_noise` (4 standard
@@ -289,7 +289,10 @@ class SipEnv(_Common, gym.Env):
     `sip_py.rig_conditions()` gives the keywords of the robust default's training conditions.
 
     ## Rendering
-    `render()` returns a 400 x 600 x 3 uint8 image drawn to scale: the track (grey) with the
+    `render_mode="human"` shows each step in a pygame window at the plant's real time (50 fps;
+    needs `pip install "sip_py[render]"`). `render_mode="rgb_array"`: `render()` returns a
+    400 x 600 x 3 uint8 image drawn to scale, with the time, angle and voltage written in its
+    top-left corner: the track (grey) with the
     failure limits (red marks), the cart (dark box), the pole as the equations of motion model
     it (a uniform rod of length 2 l_p = 0.66 m; the real rod is 0.6413 m) at its true angle
     (positive alpha leans left), and a bar at the bottom showing the applied voltage
@@ -307,7 +310,7 @@ class SipEnv(_Common, gym.Env):
     bit. A state pickled by another `sip_py` version is refused with a clear error.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
@@ -318,8 +321,9 @@ class SipEnv(_Common, gym.Env):
         **dynamics: Any,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ConfigError(f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
+        self._window: Any = None
         self._dtype = _dtype(dtype)
         config_json, scale = self._configure(normalized_actions, dynamics)
         self._native = _native.NativeEnv(config_json, 0, scale)
@@ -345,6 +349,8 @@ class SipEnv(_Common, gym.Env):
             obs = self._native.reset_to(opts["state"])
         self._volts = 0.0
         info: dict[str, Any] = {"state": self._native.state} if self._sensing else {}
+        if self.render_mode == "human":
+            self.render()
         return (obs if self._dtype is np.float64 else obs.astype(self._dtype)), info
 
     def step(self, action: Any):
@@ -355,13 +361,50 @@ class SipEnv(_Common, gym.Env):
             info["state"] = self._native.state
         if self._dtype is not np.float64:
             obs = obs.astype(self._dtype)
+        if self.render_mode == "human":
+            self.render()
         return obs, reward, terminated, truncated, info
 
     def render(self) -> Optional[np.ndarray]:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; create the env with render_mode='rgb_array'")
             return None
-        return self._native.render_rgb(600, 400, self._volts)
+        frame = self._native.render_rgb(600, 400, self._volts)
+        if self.render_mode == "rgb_array":
+            return frame
+        self._show(frame)
+        return None
+
+    def _show(self, frame: np.ndarray) -> None:
+        """Human mode: the frame in a pygame window, at `metadata["render_fps"]` (the plant's
+        real time)."""
+        try:
+            import pygame
+        except ImportError:
+            raise ImportError('render_mode="human" needs pygame: pip install "sip_py[render]"') from None
+        if self._window is None:
+            pygame.display.init()
+            pygame.display.set_caption("sip: Quanser IP02 single inverted pendulum")
+            self._window = (pygame.display.set_mode((frame.shape[1], frame.shape[0])), pygame.time.Clock())
+        screen, clock = self._window
+        pygame.event.pump()
+        screen.blit(pygame.surfarray.make_surface(frame.swapaxes(0, 1)), (0, 0))
+        pygame.display.flip()
+        clock.tick(self.metadata["render_fps"])
+
+    def close(self) -> None:
+        if self._window is not None:
+            import pygame
+
+            pygame.display.quit()
+            self._window = None
+        super().close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # A window does not travel: a restored copy opens its own on its first render.
+        state = self.__dict__.copy()
+        state["_window"] = None
+        return state
 
 
 _MODES = {
