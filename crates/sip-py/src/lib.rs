@@ -272,6 +272,18 @@ impl NativeEnv {
         self.env.time()
     }
 
+    /// The plant parameters of the current episode as JSON (drawn per episode under
+    /// randomisation).
+    fn episode_params_json(&self) -> String {
+        serde_json::to_string(self.env.params()).unwrap_or_default()
+    }
+
+    /// Whether parameters are drawn per episode.
+    #[getter]
+    fn randomized(&self) -> bool {
+        !self.env.config().randomization.is_off()
+    }
+
     /// The effective configuration as JSON.
     fn config_json(&self) -> String {
         serde_json::to_string(self.env.config()).unwrap_or_default()

@@ -438,3 +438,18 @@ def test_swing_up_env_starts_hanging_runs_15_s_and_draws_the_whole_circle():
     o, _ = envs.reset(seed=0)
     assert np.all(np.abs(o[:, 1] - np.pi) <= 0.05)
     check_env(sip_py.SipEnv(task="swingup"))
+
+
+def test_the_drawn_plant_of_each_episode_is_in_the_reset_info():
+    env = SipEnv(randomize={"lp": (0.8, 1.2), "mp": (0.9, 1.1)})
+    nominal = sip_py.env_config()["params"]
+    draws = []
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        p = info["params"]
+        assert 0.8 * nominal["lp"] <= p["lp"] <= 1.2 * nominal["lp"]
+        assert 0.9 * nominal["mp"] <= p["mp"] <= 1.1 * nominal["mp"]
+        assert p["rm"] == nominal["rm"]
+        draws.append(p["lp"])
+    assert len(set(draws)) == 5
+    assert "params" not in SipEnv().reset(seed=0)[1]

@@ -44,3 +44,16 @@ def test_exception_tree():
     assert issubclass(errors.WeightFileError, OSError)
     assert issubclass(errors.TrainingError, RuntimeError) and issubclass(errors.EpisodeOverError, errors.SipError)
     assert sip_py.__version__ == "0.1.0"
+
+
+def test_a_misspelt_dynamics_keyword_is_a_type_error_for_mypy(tmp_path):
+    src = tmp_path / "user.py"
+    src.write_text(
+        "import sip_py\n"
+        "ok = sip_py.SipEnv(quantize=True, velocity_filter=50.0, randomize={'lp': (0.8, 1.2)})\n"
+        "rig = sip_py.SipVectorEnv(8, **sip_py.rig_conditions())\n"
+        "bad = sip_py.SipEnv(quantise=True)\n"
+    )
+    res = subprocess.run([sys.executable, "-m", "mypy", str(src)], capture_output=True, text=True, timeout=600)
+    errors = [line for line in res.stdout.splitlines() if ": error:" in line]
+    assert len(errors) == 1 and "user.py:4" in errors[0] and '"quantise"' in errors[0], res.stdout

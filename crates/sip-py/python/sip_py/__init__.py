@@ -18,7 +18,7 @@ import gymnasium
 from . import errors
 from ._native import __version__
 from .control import Controller
-from .env import PARAM_NAMES, SipEnv, SipVectorEnv, env_config, rig_conditions
+from .env import PARAM_NAMES, Dynamics, SipEnv, SipVectorEnv, env_config, rig_conditions
 from .errors import ConfigError, EpisodeOverError, SipError, TrainingError, WeightFileError
 from .policy import Policy, simulate, train
 from .sweep import sweep
@@ -31,6 +31,7 @@ __all__ = [
     "simulate",
     "train",
     "sweep",
+    "Dynamics",
     "env_config",
     "rig_conditions",
     "PARAM_NAMES",

@@ -4,24 +4,52 @@
 from __future__ import annotations
 
 import json
-from typing import Any, Mapping, Optional, Sequence, Tuple
+from typing import Any, Mapping, Optional, Sequence, Tuple, TypedDict
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from typing_extensions import Unpack
 
 from . import _native
 from .errors import ConfigError
 
-__all__ = ["SipEnv", "SipVectorEnv", "env_config", "rig_conditions"]
+__all__ = ["SipEnv", "SipVectorEnv", "Dynamics", "env_config", "rig_conditions"]
 
 # The native defaults, the one source of every default below.
 _DEFAULTS: dict[str, Any] = json.loads(_native.default_env_config())
 PARAM_NAMES: Tuple[str, ...] = tuple(_native.param_names())
 #: Steps of a swing-up episode (15 s at 50 Hz).
 SWING_UP_STEPS = 750
+
+
+class Dynamics(TypedDict, total=False):
+    """The dynamics keywords of `SipEnv` and `SipVectorEnv` (those of `env_config`), typed so
+    that a misspelt keyword is a type error (mypy, pyright) as well as a `TypeError` at run
+    time."""
+
+    params: Mapping[str, float]
+    integrator: str
+    dt: float
+    x_limit: float
+    alpha_limit: float
+    max_steps: int
+    reset_low: Sequence[float]
+    reset_high: Sequence[float]
+    voltage_limit: float
+    sensor_noise: Sequence[float]
+    quantize: bool
+    velocity_filter: Optional[float]
+    tap: Optional[Mapping[str, Any]]
+    play: float
+    voltage_noise_std: float
+    randomize: Mapping[str, Tuple[float, float]]
+    randomize_play: Tuple[float, float]
+    action_delay: int
+    random_taps: Mapping[str, float]
+    task: str
 
 
 def _floats(name: str, value: Any, n: int) -> list[float]:
@@ -126,7 +154,7 @@ def env_config(
     return cfg
 
 
-def rig_conditions(uncertainty: float = 0.3) -> dict[str, Any]:
+def rig_conditions(uncertainty: float = 0.3) -> Dynamics:
     """The keywords of the robust default's training conditions, for `SipEnv(**...)` or
     `SipVectorEnv(n, **...)`: every uncertain parameter within `1 +- uncertainty`, encoder
     quantisation and the 50 rad/s velocity filter, one sample of actuation delay, motor play
@@ -213,7 +241,7 @@ class _Common:
     _sensing: bool
     _seeded: bool
 
-    def _configure(self, normalized_actions: bool, dynamics: dict[str, Any]) -> Tuple[str, float]:
+    def _configure(self, normalized_actions: bool, dynamics: Mapping[str, Any]) -> Tuple[str, float]:
         """Validate the keywords; returns the configuration JSON and the action scale."""
         self.config = env_config(**dynamics)
         self.normalized_actions = bool(normalized_actions)
@@ -261,7 +289,8 @@ class SipEnv(_Common, gym.Env):
     ## Starting state
     All four states uniform in `[reset_low, reset_high]` (default U(-0.05, 0.05)), as CartPole;
     swing-up: the same box around hanging (`alpha = pi` plus the box's `alpha`).
-    `reset(options={"state": s})` starts from a given true state instead.
+    `reset(options={"state": s})` starts from a given true state instead. Under `randomize=...`
+    the reset's `info["params"]` holds the parameters drawn for the episode.
 
     ## Episode end
     Terminated when `|x| > x_limit` (0.4 m) or `|alpha| > alpha_limit` (12 deg). Truncated after
@@ -318,7 +347,7 @@ class SipEnv(_Common, gym.Env):
         *,
         normalized_actions: bool = False,
         dtype: Any = np.float64,
-        **dynamics: Any,
+        **dynamics: Unpack[Dynamics],
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
@@ -349,6 +378,9 @@ class SipEnv(_Common, gym.Env):
             obs = self._native.reset_to(opts["state"])
         self._volts = 0.0
         info: dict[str, Any] = {"state": self._native.state} if self._sensing else {}
+        if self._native.randomized:
+            # This episode's drawn plant (`randomize=`): the physical parameters it runs with.
+            info["params"] = json.loads(self._native.episode_params_json())
         if self.render_mode == "human":
             self.render()
         return (obs if self._dtype is np.float64 else obs.astype(self._dtype)), info
@@ -462,7 +494,7 @@ class SipVectorEnv(_Common, VectorEnv):
         max_episode_steps: Optional[int] = None,
         autoreset_mode: Any = AutoresetMode.NEXT_STEP,
         dtype: Any = np.float64,
-        **dynamics: Any,
+        **dynamics: Unpack[Dynamics],
     ):
         if max_episode_steps is not None:
             # `gymnasium.make_vec` passes the registered time limit: it is the vector env's own.
