@@ -110,6 +110,23 @@ pub enum Command {
     /// Record a device that runs its own controller (firmware standalone mode): arm it, log its
     /// telemetry, stop it.
     Monitor(MonitorArgs),
+    /// Draw a log (`sip deploy --log`, `sip monitor --log`, `sip rig --log`) in the paper's
+    /// four-panel layout as SVG.
+    Plot(PlotArgs),
+}
+
+/// `sip plot`.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// The CSV log (its header names the columns `t_s`, `x`, `alpha`, `x_dot`, `volts`).
+    #[arg(long, value_name = "FILE")]
+    pub log: String,
+    /// Write the SVG to FILE (`-` for stdout).
+    #[arg(long, value_name = "FILE")]
+    pub out: String,
+    /// The figure's title (default: the log's file name).
+    #[arg(long, value_name = "TEXT")]
+    pub title: Option<String>,
 }
 
 /// `sip monitor`.
@@ -206,6 +223,16 @@ pub struct DeployArgs {
     /// Velocity filter cutoff, rad/s (below the Nyquist limit pi * rate).
     #[arg(long, default_value_t = 50.0, value_name = "RAD_S")]
     pub cutoff: f64,
+    /// Run the loop at this SCHED_FIFO real-time priority (1-99) where the system permits it
+    /// (root, CAP_SYS_NICE or an rtprio limit); a warning and normal scheduling where not.
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub rt_priority: Option<u8>,
+    /// Pin the loop to this CPU (0-based).
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
+    /// The live status line on stderr: `auto` (when stderr is a terminal), `always`, `never`.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "always", "never"])]
+    pub status: String,
     /// Baud rate (ignored by ptys and USB CDC devices).
     #[arg(long, default_value_t = 115_200)]
     pub baud: u32,
@@ -286,6 +313,10 @@ pub struct RigArgs {
     /// How long to wait for the host to connect and arm, s.
     #[arg(long, default_value_t = 30.0, value_name = "S")]
     pub connect_timeout: f64,
+    /// Keep serving: after a session ends, wait for the next host (until a signal); one JSON
+    /// summary line per session.
+    #[arg(long)]
+    pub serve: bool,
     /// Standalone mode: the firmware runs this classical controller itself (`lqr`, `pid`,
     /// `sdre`, `swingup`) and streams telemetry (`sip monitor` records it).
     #[arg(long, value_name = "NAME", value_parser = classical(), conflicts_with = "standalone_weights")]

@@ -1,7 +1,7 @@
 //! `sip deploy` (the host loop on a serial port) and `sip rig` (the virtual rig): flags into
 //! `sip-hil`'s validated configurations, the run, and the report as JSON.
 
-use crate::cli::{ControllerArgs, DeployArgs, MonitorArgs, RigArgs};
+use crate::cli::{ControllerArgs, DeployArgs, MonitorArgs, PlotArgs, RigArgs};
 use crate::control::{controller, controller_from};
 use crate::{CmdResult, Failure, Flag, parse_floats, runtime, signals, usage};
 use serde_json::json;
@@ -83,10 +83,34 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
         .timeout(Duration::from_millis(1))
         .open_native()
         .map_err(|e| usage(format!("--port {}: {e}", args.port)))?;
+    if let Some(cpu) = args.cpu {
+        crate::rt::pin(cpu).map_err(|e| usage(format!("--cpu: {e}")))?;
+    }
+    let rt_priority = match args.rt_priority {
+        Some(p) => match crate::rt::fifo(p) {
+            Ok(()) => Some(p),
+            Err(e) => {
+                eprintln!("warning: --rt-priority: {e}");
+                None
+            }
+        },
+        None => None,
+    };
+    let show_status = match args.status.as_str() {
+        "always" => true,
+        "never" => false,
+        _ => std::io::IsTerminal::is_terminal(&std::io::stderr()),
+    };
     let stop = signals::stop_flag();
     let clock = StdClock::default();
     let mut plant = SerialPlant::new(embedded_io_adapters::std::FromStd::new(port), clock, serial_cfg);
-    let header = json!({"controller": label, "rate_hz": args.rate, "duration_s": args.duration});
+    let header = json!({
+        "controller": label,
+        "rate_hz": args.rate,
+        "duration_s": args.duration,
+        "rt_priority": rt_priority.filter(|_| crate::rt::is_fifo()),
+        "cpu": args.cpu,
+    });
     if let Err(e) = plant.connect(args.rate) {
         let _ = sip_hil::Plant::safe_stop(&mut plant);
         let mut v = json!({"outcome": "fault", "reason": "handshake", "detail": e.what, "steps": 0});
@@ -104,8 +128,21 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
             if let Some(l) = log.as_mut() {
                 l.row(r.record());
             }
+            // The live status line, five times a second.
+            if show_status && u64::from(r.sample.seq) % u64::from((args.rate / 5).max(1)) == 0 {
+                eprint!(
+                    "\r  t {:7.2} s   alpha {:+7.2} deg   V {:+6.2}   misses {}   ",
+                    r.t_s,
+                    r.obs[1].to_degrees(),
+                    r.volts,
+                    r.deadline_misses
+                );
+            }
         },
     );
+    if show_status {
+        eprintln!();
+    }
     let mut v = serde_json::to_value(&report)?;
     merge(&mut v, &header);
     if let (Some(StopReason::DeviceFault), Some(f)) = (report.reason, plant.last_fault()) {
@@ -192,6 +229,7 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         controller: args.standalone.into_iter().collect(),
         ..ControllerArgs::default()
     };
+    // Built once here to check the flags before anything opens; each session builds its own.
     let ctrl = if !(standalone.weights.is_empty() && standalone.controller.is_empty()) {
         let safety = if swing { SafetyConfig::swing_up() } else { SafetyConfig::default() };
         cfg.device.firmware.mode = Mode::Standalone(safety);
@@ -218,23 +256,44 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     };
     let stop = signals::stop_flag();
     let interrupted = || stop.load(Ordering::SeqCst);
-    let write_log = |r: &RigLogRow| {
-        if let Some(l) = log.as_mut() {
-            l.row(r.record());
+    let mut session = 0u64;
+    let outcome = loop {
+        session += 1;
+        let write_log = |r: &RigLogRow| {
+            if let Some(l) = log.as_mut() {
+                l.row(r.record());
+            }
+        };
+        let report = match &ctrl {
+            Some(_) => {
+                // Each session's board starts afresh: its own controller, from the same settings.
+                let c =
+                    controller_from(&standalone, &Params::default(), 1.0 / args.rate as f64, "--standalone-weights")?.0;
+                run_rig(&mut link, &cfg, c, &interrupted, write_log)
+            }
+            None => run_rig(&mut link, &cfg, sip_firmware::core::HostControls, &interrupted, write_log),
+        }
+        .map_err(runtime)?;
+        let mut v = serde_json::to_value(&report)?;
+        merge(&mut v, &json!({"rate_hz": args.rate, "realtime": !args.fast}));
+        if args.serve {
+            merge(&mut v, &json!({"session": session}));
+        }
+        use sip_firmware::rig::RigOutcome;
+        let again = args.serve
+            && matches!(report.outcome, RigOutcome::StoppedByHost | RigOutcome::HostSilent | RigOutcome::Completed);
+        if !(args.serve && report.outcome == RigOutcome::HostSilent) {
+            writeln!(out, "{v}")?;
+            out.flush()?;
+        }
+        if !again {
+            break report.outcome;
         }
     };
-    let report = match ctrl {
-        Some(c) => run_rig(&mut link, &cfg, c, &interrupted, write_log),
-        None => run_rig(&mut link, &cfg, sip_firmware::core::HostControls, &interrupted, write_log),
-    }
-    .map_err(runtime)?;
     drop(link);
     let logged = log.map(|l| l.finish().flag("--log")).transpose();
-    let mut v = serde_json::to_value(&report)?;
-    merge(&mut v, &json!({"rate_hz": args.rate, "realtime": !args.fast}));
-    writeln!(out, "{v}")?;
     logged?;
-    if report.outcome == sip_firmware::rig::RigOutcome::Interrupted {
+    if outcome == sip_firmware::rig::RigOutcome::Interrupted {
         return Err(Failure::Interrupted);
     }
     Ok(())
@@ -300,4 +359,45 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
         MonitorOutcome::Interrupted => Err(Failure::Interrupted),
         o => Err(runtime(format!("{o:?}: {}", report.detail))),
     }
+}
+
+/// Run `sip plot`: a CSV log drawn in the paper's four-panel layout.
+pub fn plot(args: PlotArgs, out: &mut dyn Write) -> CmdResult {
+    let dest = sip_train::output::PendingFile::new(&args.out).flag("--out")?;
+    let text = sip_train::output::read_text(&args.log, 1 << 30).flag("--log")?;
+    let mut rd = csv::Reader::from_reader(text.as_bytes());
+    let header = rd.headers().map_err(|e| usage(format!("--log {}: {e}", args.log)))?.clone();
+    let col = |name: &str| {
+        header.iter().position(|h| h == name).ok_or_else(|| {
+            usage(format!("--log {}: no `{name}` column (a deploy, monitor or rig log has one)", args.log))
+        })
+    };
+    // The voltage: `command_v` in a deploy log, `volts` in monitor and rig logs.
+    let v = match header.iter().position(|h| h == "command_v") {
+        Some(j) => j,
+        None => col("volts")?,
+    };
+    let (t, x, a, xd) = (col("t_s")?, col("x")?, col("alpha")?, col("x_dot")?);
+    let mut trace = Vec::new();
+    for (i, rec) in rd.records().enumerate() {
+        let rec = rec.map_err(|e| usage(format!("--log {}: row {}: {e}", args.log, i + 2)))?;
+        let num = |j: usize| -> CmdResult<f64> {
+            let f = rec.get(j).unwrap_or("");
+            f.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                usage(format!("--log {}: row {}: `{f}` in `{}` is not a finite number", args.log, i + 2, &header[j]))
+            })
+        };
+        let state = State::new(num(x)?, num(a)?, num(xd)?, 0.0);
+        trace.push(TracePoint::new(state, num(t)?, num(v)?));
+    }
+    if trace.is_empty() {
+        return Err(usage(format!("--log {}: no rows", args.log)));
+    }
+    let title = args.title.clone().unwrap_or_else(|| args.log.clone());
+    let svg = sip_train::report::rollout_svg(&[(title.as_str(), &trace)]).flag("--out")?;
+    dest.write(svg.as_bytes()).flag("--out")?;
+    if args.out != "-" {
+        writeln!(out, "{}", json!({"rows": trace.len(), "out": args.out}))?;
+    }
+    Ok(())
 }

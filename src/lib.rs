@@ -10,6 +10,7 @@ pub mod control;
 pub mod export;
 pub mod hil;
 pub mod policy;
+pub mod rt;
 pub mod signals;
 pub mod simulate;
 pub mod train;
@@ -149,5 +150,6 @@ pub fn run(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
         cli::Command::Deploy(args) => hil::deploy(args, out),
         cli::Command::Rig(args) => hil::rig(args, out),
         cli::Command::Monitor(args) => hil::monitor(args, out),
+        cli::Command::Plot(args) => hil::plot(args, out),
     }
 }

@@ -8,7 +8,7 @@ use std::process::{Child, Command, Stdio};
 pub(crate) struct Rig {
     pub(crate) child: Child,
     pub(crate) pty: String,
-    stdout: BufReader<std::process::ChildStdout>,
+    pub(crate) stdout: BufReader<std::process::ChildStdout>,
 }
 
 pub(crate) fn rig(args: &[&str]) -> Rig {
@@ -295,4 +295,51 @@ fn the_device_limit_latches_standalone_and_monitor_refuses_a_link_mode_device() 
     let (code, s, _) = monitor(&r.pty, &["--duration", "1"]);
     assert_eq!((code, s["outcome"].as_str()), (Some(1), Some("protocol")), "{s}");
     let _ = r.finish();
+}
+
+/// `sip rig --serve` keeps serving: two hosts one after the other, a summary line each, then a
+/// signal ends it; `sip deploy`'s real-time options and status line; `sip plot` draws the log.
+#[test]
+fn the_rig_serves_session_after_session_and_deploy_takes_its_realtime_options() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut r = rig(&["--fast", "--serve", "--duration", "30"]);
+    let log = dir.path().join("deploy.csv");
+    for k in 0..2 {
+        let mut args = vec!["--controller", "lqr", "--duration", "1", "--status", "always", "--rt-priority", "10"];
+        if k == 0 {
+            args.extend(["--cpu", "0", "--log", log.to_str().unwrap()]);
+        }
+        let (code, s, err) = deploy(&r.pty, &args);
+        assert_eq!((code, s["outcome"].as_str()), (Some(0), Some("completed")), "{s} {err}");
+        assert!(err.contains("misses 0"), "the status line: {err}");
+        // SCHED_FIFO where this system permits it, else a warning that says why.
+        assert!(s["rt_priority"] == 10 || err.contains("SCHED_FIFO priority 10"), "{s} {err}");
+        let mut line = String::new();
+        r.stdout.read_line(&mut line).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+        assert_eq!((v["session"].as_u64(), v["outcome"].as_str()), (Some(k + 1), Some("stopped_by_host")), "{v}");
+    }
+    crate::reliability::kill(&r.child, "TERM");
+    let status = r.child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    // The log of the first session, drawn.
+    let svg = dir.path().join("deploy.svg");
+    let out = sip(&["plot", "--log", log.to_str().unwrap(), "--out", svg.to_str().unwrap()], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("\"rows\":50"), "{}", text(&out.stdout));
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("angle (deg)"));
+    for (args, needle) in [
+        (vec!["plot", "--log", "/nonexistent.csv", "--out", "x.svg"], "--log"),
+        (vec!["deploy", "--port", "/dev/null", "--controller", "lqr", "--rt-priority", "0"], "--rt-priority"),
+        (vec!["deploy", "--port", "/dev/null", "--controller", "lqr", "--status", "loud"], "--status"),
+    ] {
+        let o = sip(&args, "");
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(text(&o.stderr).contains(needle), "{args:?}: {}", text(&o.stderr));
+    }
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "t_s,x,alpha,x_dot,volts\n0,0,nan,0,0\n").unwrap();
+    let o = sip(&["plot", "--log", bad.to_str().unwrap(), "--out", dir.path().join("b.svg").to_str().unwrap()], "");
+    assert!(o.status.code() == Some(2) && text(&o.stderr).contains("row 2"), "{}", text(&o.stderr));
+    assert!(!dir.path().join("b.svg").exists(), "nothing written for a bad log");
 }

@@ -277,6 +277,8 @@ pub struct LogRow {
     pub volts: f32,
     /// Arrival to command written, us.
     pub latency_us: u64,
+    /// Deadline misses so far (for a live status display; not a CSV column).
+    pub deadline_misses: u64,
 }
 
 impl LogRow {
@@ -442,6 +444,7 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
             requested,
             volts,
             latency_us: latency,
+            deadline_misses: report.deadline_misses,
         });
         if index + 1.0 >= n_samples {
             break;
