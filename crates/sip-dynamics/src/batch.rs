@@ -169,6 +169,28 @@ impl BatchEnv {
         self.ended[i] = false;
     }
 
+    /// Start environment `i`'s episode at the true state `s` instead of its drawn one (after a
+    /// reset: the episode's parameters stay), as [`crate::Env::reset_to`] does. Errors:
+    /// [`Error::LengthMismatch`] for `i >= len()`, [`Error::NonFiniteState`]; nothing changes.
+    pub fn reset_lane_to(&mut self, i: usize, s: State) -> Result<()> {
+        if i >= self.len() {
+            return Err(Error::LengthMismatch);
+        }
+        if !s.is_finite() {
+            return Err(Error::NonFiniteState);
+        }
+        let obs = if self.nominal { s } else { self.lanes[i].observe_reset(&self.cfg, &s, &mut self.rngs[i]) };
+        self.set_state(i, s);
+        self.obs[4 * i..4 * i + 4].copy_from_slice(&obs.to_array());
+        self.steps[i] = 0;
+        self.rewards[i] = 0.0;
+        self.terminated[i] = false;
+        self.truncated[i] = false;
+        self.voltages[i] = 0.0;
+        self.ended[i] = false;
+        Ok(())
+    }
+
     /// The autoreset mode (default [`Autoreset::SameStep`]).
     pub fn autoreset_mode(&self) -> Autoreset {
         self.autoreset

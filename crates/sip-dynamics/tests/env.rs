@@ -547,3 +547,31 @@ fn next_step_and_disabled_autoreset_match_scalar_envs() {
     assert_eq!(batch.observations(), fresh.observations(), "reset_lanes with seed s: lane i gets s + i");
     batch.step(&[0.0; 3]).unwrap();
 }
+
+#[test]
+fn batch_reset_lane_to_equals_env_reset_to_and_refuses_bad_input() {
+    let mut cfg = EnvConfig { max_steps: 50, ..Default::default() };
+    cfg.sensor = SensorConfig::realistic([1e-4, 2e-4]);
+    let s = State::new(0.05, -0.03, 0.1, 0.2);
+    let mut batch = BatchEnv::new(cfg, 3, 5).unwrap();
+    let mut env = Env::new(cfg, 6).unwrap();
+    batch.reset_lane_to(1, s).unwrap();
+    let obs = env.reset_to(s).unwrap();
+    let row = |b: &BatchEnv| b.observations()[4..8].iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(row(&batch), obs.to_array().map(f64::to_bits).to_vec());
+    for k in 0..40 {
+        batch.step(&[0.0, volts_for(k, 1), 0.0]).unwrap();
+        let e = env.step(volts_for(k, 1)).unwrap();
+        if e.terminated || e.truncated {
+            let fin: Vec<u64> = batch.final_observations()[4..8].iter().map(|v| v.to_bits()).collect();
+            assert_eq!(fin, e.obs.to_array().map(f64::to_bits).to_vec(), "step {k}");
+            assert!(k > 2, "the episode ran from the given state");
+            break;
+        }
+        assert_eq!(row(&batch), e.obs.to_array().map(f64::to_bits).to_vec(), "step {k}");
+    }
+    let before = batch.observations().to_vec();
+    assert_eq!(batch.reset_lane_to(3, s), Err(sip_dynamics::Error::LengthMismatch));
+    assert_eq!(batch.reset_lane_to(0, State::new(f64::NAN, 0.0, 0.0, 0.0)), Err(sip_dynamics::Error::NonFiniteState));
+    assert_eq!(batch.observations(), &before[..]);
+}

@@ -459,6 +459,31 @@ impl NativeVectorEnv {
         PyArray1::from_slice(py, this.env.observations()).reshape([n, 4])
     }
 
+    /// Start the lanes where `mask` is true at the true states `states` (shape (n, 4)); returns
+    /// every lane's observation, shape (n, 4).
+    fn set_states<'py>(
+        slf: &Bound<'py, Self>,
+        states: numpy::PyReadonlyArray2<'py, f64>,
+        mask: numpy::PyReadonlyArray1<'py, bool>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let py = slf.py();
+        let mut this = exclusive(slf)?;
+        let n = this.env.len();
+        let st = states.as_array();
+        let m = mask.as_array();
+        if st.shape() != [n, 4] || m.len() != n {
+            return Err(PyValueError::new_err(format!("options['state'] must have shape (4,) or ({n}, 4)")));
+        }
+        if !st.iter().all(|v| v.is_finite()) {
+            return Err(PyValueError::new_err("options['state'] must be finite"));
+        }
+        for i in (0..n).filter(|&i| m[i]) {
+            let s = State::new(st[[i, 0]], st[[i, 1]], st[[i, 2]], st[[i, 3]]);
+            this.env.reset_lane_to(i, s).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        }
+        PyArray1::from_slice(py, this.env.observations()).reshape([n, 4])
+    }
+
     /// Pickle support: every lane's simulation and generator.
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
         let this = exclusive(slf)?;

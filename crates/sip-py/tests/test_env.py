@@ -453,3 +453,25 @@ def test_the_drawn_plant_of_each_episode_is_in_the_reset_info():
         draws.append(p["lp"])
     assert len(set(draws)) == 5
     assert "params" not in SipEnv().reset(seed=0)[1]
+
+
+@pytest.mark.parametrize("kw", [{}, {"quantize": True, "velocity_filter": 50.0, "randomize": {"lp": (0.9, 1.1)}}])
+def test_vector_reset_with_a_state_equals_sync_vector_env(kw):
+    n, s0 = 4, np.array([0.05, -0.03, 0.1, 0.2])
+    vec = SipVectorEnv(n, **kw)
+    ref = SyncVectorEnv([lambda: SipEnv(**kw) for _ in range(n)])
+    o1, _ = vec.reset(seed=2, options={"state": s0})
+    o2, _ = ref.reset(seed=2, options={"state": s0})
+    assert o1.tobytes() == o2.tobytes()
+    assert np.array_equal(vec.states, np.tile(s0, (n, 1)))
+    for _ in range(30):
+        a = np.full((n, 1), 0.7)
+        r1, r2 = vec.step(a), ref.step(a)
+        assert r1[0].tobytes() == r2[0].tobytes()
+    each = np.arange(16.0).reshape(4, 4) * 0.01
+    vec.reset(seed=0, options={"state": each})
+    assert np.array_equal(vec.states, each)
+    with pytest.raises(ValueError, match="shape"):
+        vec.reset(options={"state": np.zeros((3, 4))})
+    with pytest.raises(ValueError, match="finite"):
+        vec.reset(options={"state": [0.0, np.nan, 0.0, 0.0]})

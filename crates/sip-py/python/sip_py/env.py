@@ -478,6 +478,8 @@ class SipVectorEnv(_Common, VectorEnv):
       sub-environments where the bool array `mask` is true, and stepping while one has ended
       raises `EpisodeOverError`.
 
+    `reset(options={"state": s})` starts every reset sub-environment at the true state `s`
+    (shape (4,), or (num_envs, 4) for one each), as `SipEnv` does.
     `reset(seed=s)` seeds sub-environment `i` with `s + i`. `max_episode_steps` (what
     `gymnasium.make_vec` passes) sets the truncation horizon, like `max_steps`. `dtype`:
     `np.float64` (default) or `np.float32` for the spaces and observations.
@@ -548,7 +550,7 @@ class SipVectorEnv(_Common, VectorEnv):
             raise ValueError(
                 f"seed must be at most 2**64 - num_envs = {2**64 - self.num_envs} (sub-environment i gets seed + i)"
             )
-        opts = _check_options(options, ("reset_mask",))
+        opts = _check_options(options, ("reset_mask", "state"))
         mask = opts.get("reset_mask")
         if mask is not None:
             if not isinstance(mask, np.ndarray):
@@ -569,6 +571,11 @@ class SipVectorEnv(_Common, VectorEnv):
             obs = self._native.reset_lanes(mask, native_seed)
             self._waiting[mask] = False
             done = mask.copy()
+        if opts.get("state") is not None:
+            states = np.asarray(opts["state"], dtype=np.float64)
+            if states.shape == (4,):
+                states = np.broadcast_to(states, (self.num_envs, 4))
+            obs = self._native.set_states(np.ascontiguousarray(states), np.ascontiguousarray(done))
         info: dict[str, Any] = {}
         if self._sensing:
             # As SyncVectorEnv: the info of the sub-environments reset now, zeros elsewhere.
