@@ -304,6 +304,16 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
                 output::write(dir.join(format!("{}.svg", s.name())), rollout_svg(&rows)?.as_bytes())?;
             }
         }
+        // The recovered region as a map over its grid, a panel per controller.
+        let maps: Vec<(&str, &sip_train::evaluate::RegionMap)> = summary
+            .iter()
+            .filter_map(|(label, reports)| {
+                reports.iter().find_map(|r| r.region.as_ref()).map(|g| (label.as_str(), &g.map))
+            })
+            .collect();
+        if !maps.is_empty() {
+            output::write(dir.join("region_map.svg"), sip_train::report::region_svg(&maps)?.as_bytes())?;
+        }
     }
     if let Some(f) = json_file {
         // One controller: its report (as before); several: `{"controllers": [report, ...]}`.

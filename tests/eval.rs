@@ -214,3 +214,37 @@ fn eval_compares_several_controllers_in_one_call() {
     let doc: serde_json::Value = serde_json::from_str(&text_out[text_out.find('{').unwrap()..]).unwrap();
     assert_eq!(doc["controller"], "lqr");
 }
+
+/// The `region` scenario maps the recovered region over a grid of initial angles and rates:
+/// in the JSON, and as `region_map.svg` (a panel per controller) with `--plot`.
+#[test]
+fn the_recovered_region_is_mapped_over_its_grid() {
+    let dir = tempfile::tempdir().unwrap();
+    let plots = dir.path().join("plots");
+    let json = dir.path().join("r.json");
+    let out = sip(
+        &[
+            "eval",
+            "--controller",
+            "lqr",
+            "--scenario",
+            "region",
+            "--plot",
+            plots.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let map = &doc["scenarios"][0]["region"]["map"];
+    let (a, r) = (map["alpha0_deg"].as_array().unwrap(), map["alpha_dot0_rad_s"].as_array().unwrap());
+    let rec = map["recovered"].as_array().unwrap();
+    assert_eq!((a.len(), r.len()), (23, 21));
+    assert!(rec.iter().all(|row| row.as_array().unwrap().len() == a.len()) && rec.len() == r.len());
+    // Upright at rest is recovered, the corners (11 deg leaning with 2.5 rad/s more) are not.
+    assert_eq!(rec[10][11], true);
+    assert_eq!(rec[20][22], false);
+    assert!(std::fs::read_to_string(plots.join("region_map.svg")).unwrap().contains("recovered region: lqr"));
+}

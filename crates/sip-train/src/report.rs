@@ -3,6 +3,7 @@
 //! [`crate::output`]'s job.
 
 use crate::Error;
+use crate::evaluate::RegionMap;
 use crate::evaluate::runner::TracePoint;
 use crate::train::vpg::TrialRecord;
 use plotters::prelude::*;
@@ -20,23 +21,78 @@ fn plot_err<E: std::fmt::Display>(e: E) -> Error {
     Error::Plot(e.to_string())
 }
 
-/// The learning curve (episode length per trial) as SVG.
+/// The learning curve (episode length per trial) as SVG: restarts of the network marked by red
+/// vertical lines, the gate's validations (survivors) as green points on the right-hand axis.
 pub fn learning_curve_svg(history: &[TrialRecord], success_steps: u32) -> Result<String, Error> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (900, 450)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
         let n = history.len().max(2) as f64;
+        let top = history.iter().map(|h| h.length).max().unwrap_or(0).max(success_steps) as f64 * 1.05;
+        let has_gate = history.iter().any(|h| h.gate.is_some());
+        let gates = history.iter().filter_map(|h| h.gate).max().unwrap_or(0).max(1) as f64;
         let mut chart = ChartBuilder::on(&root)
             .caption("Learning curve", ("sans-serif", 20))
             .margin(15)
             .x_label_area_size(40)
-            .y_label_area_size(55)
-            .build_cartesian_2d(1.0..n, 0.0..(success_steps as f64 * 1.05))
+            .y_label_area_size(60)
+            .right_y_label_area_size(if has_gate { 60 } else { 0 })
+            .build_cartesian_2d(1.0..n, 0.0..top)
+            .map_err(plot_err)?
+            .set_secondary_coord(1.0..n, 0.0..gates * 1.05);
+        chart
+            .configure_mesh()
+            .x_desc("trial")
+            .y_desc("episode length (steps)")
+            .x_labels(10)
+            .y_labels(8)
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .draw()
             .map_err(plot_err)?;
-        chart.configure_mesh().x_desc("trial").y_desc("episode length (steps)").draw().map_err(plot_err)?;
+        if has_gate {
+            chart
+                .configure_secondary_axes()
+                .y_desc("gate survivors")
+                .y_labels((gates as usize + 1).min(6))
+                .y_label_formatter(&|v| format!("{v:.0}"))
+                .draw()
+                .map_err(plot_err)?;
+        }
+        for h in history.iter().filter(|h| h.restarted) {
+            let t = h.trial as f64;
+            chart.draw_series(LineSeries::new([(t, 0.0), (t, top)], RED.mix(0.6))).map_err(plot_err)?;
+        }
         chart
             .draw_series(LineSeries::new(history.iter().map(|h| (h.trial as f64, h.length as f64)), &BLUE))
+            .map_err(plot_err)?
+            .label("episode length")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        if has_gate {
+            chart
+                .draw_secondary_series(
+                    history
+                        .iter()
+                        .filter_map(|h| h.gate.map(|g| Circle::new((h.trial as f64, g as f64), 3, GREEN.filled()))),
+                )
+                .map_err(plot_err)?
+                .label("gate survivors")
+                .legend(|(x, y)| Circle::new((x + 10, y), 3, GREEN.filled()));
+        }
+        if history.iter().any(|h| h.restarted) {
+            chart
+                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                .map_err(plot_err)?
+                .label("restart")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
             .map_err(plot_err)?;
         root.present().map_err(plot_err)?;
     }
@@ -75,6 +131,53 @@ pub fn rollout_svg(rows: &[(&str, &[TracePoint])]) -> Result<String, Error> {
                 chart.configure_mesh().x_desc("t (s)").draw().map_err(plot_err)?;
                 chart.draw_series(LineSeries::new(tr.iter().map(|p| (p.t, get(p))), &RED)).map_err(plot_err)?;
             }
+        }
+        root.present().map_err(plot_err)?;
+    }
+    Ok(svg)
+}
+
+/// The recovered region as maps, one panel per named row: initial angle (deg) across, initial
+/// rate (rad/s) up; green where the start balanced for the whole episode, red where it fell.
+pub fn region_svg(rows: &[(&str, &RegionMap)]) -> Result<String, Error> {
+    let mut svg = String::new();
+    {
+        let n = rows.len().max(1);
+        let root = SVGBackend::with_string(&mut svg, (420 * n as u32, 400)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        for (panel, (name, map)) in root.split_evenly((1, n)).iter().zip(rows) {
+            let half = |v: &[f64]| {
+                let step = if v.len() > 1 { (v[1] - v[0]).abs() } else { 1.0 };
+                let (lo, hi) = (v.first().copied().unwrap_or(0.0), v.last().copied().unwrap_or(0.0));
+                (lo - step / 2.0, hi + step / 2.0, step / 2.0)
+            };
+            let (a0, a1, ha) = half(&map.alpha0_deg);
+            let (r0, r1, hr) = half(&map.alpha_dot0_rad_s);
+            let mut chart = ChartBuilder::on(panel)
+                .caption(format!("recovered region: {name}"), ("sans-serif", 15))
+                .margin(10)
+                .x_label_area_size(35)
+                .y_label_area_size(45)
+                .build_cartesian_2d(a0..a1, r0..r1)
+                .map_err(plot_err)?;
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_desc("initial angle (deg)")
+                .y_desc("initial rate (rad/s)")
+                .x_labels(7)
+                .y_labels(7)
+                .x_label_formatter(&|v| format!("{v:.0}"))
+                .y_label_formatter(&|v| format!("{v:.1}"))
+                .draw()
+                .map_err(plot_err)?;
+            let cells = map.alpha_dot0_rad_s.iter().zip(&map.recovered).flat_map(|(&r, row)| {
+                map.alpha0_deg.iter().zip(row).map(move |(&a, &ok)| {
+                    let c = if ok { RGBColor(60, 170, 90) } else { RGBColor(210, 70, 60) };
+                    Rectangle::new([(a - ha, r - hr), (a + ha, r + hr)], c.filled())
+                })
+            });
+            chart.draw_series(cells).map_err(plot_err)?;
         }
         root.present().map_err(plot_err)?;
     }

@@ -238,3 +238,29 @@ fn overrides_name_the_key_and_seeds_beyond_i64_survive_a_toml_round_trip() {
     let old: TrainConfig = toml::from_str("integrator = \"semi-implicit-euler\"\nseed = 3\n").unwrap();
     assert_eq!((old.integrator, old.seed), (sip_dynamics::Integrator::SemiImplicitEuler, 3));
 }
+
+/// The learning curve marks the network's restarts and the gate's validations, with tidy
+/// integer ticks.
+#[test]
+fn the_learning_curve_marks_restarts_and_gate_validations() {
+    use sip_train::TrialRecord;
+    let rec = |trial: u32, length: u32, restarted: bool, gate: Option<u32>| TrialRecord {
+        trial,
+        length,
+        mean_abs_v: 1.0,
+        mean_std: 1.0,
+        loss: 0.0,
+        restarted,
+        ret: length as f64,
+        gate,
+    };
+    let history: Vec<TrialRecord> =
+        (1..=50).map(|t| rec(t, 10 * t, t == 20, if t % 10 == 0 { Some(t / 10) } else { None })).collect();
+    let svg = sip_train::report::learning_curve_svg(&history, 500).unwrap();
+    assert!(svg.contains("\nrestart\n") && svg.contains("\ngate survivors\n"), "legend entries");
+    assert_eq!(svg.matches("<circle").count(), 5 + 1, "five validations and the legend's marker");
+    let plain: Vec<TrialRecord> = (1..=50).map(|t| rec(t, 10 * t, false, None)).collect();
+    let svg = sip_train::report::learning_curve_svg(&plain, 500).unwrap();
+    assert!(!svg.contains("restart") && !svg.contains("gate survivors"));
+    assert!(!svg.contains(".5\n</text>"), "integer ticks only");
+}

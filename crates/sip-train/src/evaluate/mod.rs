@@ -13,4 +13,6 @@ pub mod scenario;
 
 pub use controllers::{BoxedController, Classical, policy_controller};
 pub use runner::{EpisodeEnd, StepRecord, TracePoint, run_episode};
-pub use scenario::{Scenario, ScenarioReport, ScenarioSettings, ScenarioSpec, Start, run_scenario, run_spec};
+pub use scenario::{
+    RegionMap, Scenario, ScenarioReport, ScenarioSettings, ScenarioSpec, Start, run_scenario, run_spec,
+};

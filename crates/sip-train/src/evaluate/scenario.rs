@@ -373,6 +373,21 @@ pub struct RegionReport {
     pub max_alpha_dot0_rad_s: f64,
     /// Grid step of the rate sweep, rad/s.
     pub alpha_dot_step_rad_s: f64,
+    /// The recovered region as a map: every combination of an initial angle and an initial
+    /// rate (cart at rest at the centre), balanced for 10 s or not.
+    pub map: RegionMap,
+}
+
+/// A map of the recovered region over a grid of initial angles and rates.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RegionMap {
+    /// Initial angles, deg (columns).
+    pub alpha0_deg: Vec<f64>,
+    /// Initial rates, rad/s (rows).
+    pub alpha_dot0_rad_s: Vec<f64>,
+    /// `recovered[row][col]`: the start (`alpha0_deg[col]`, `alpha_dot0_rad_s[row]`) balanced
+    /// for the whole episode.
+    pub recovered: Vec<Vec<bool>>,
 }
 
 /// Statistics of one scenario.
@@ -616,6 +631,12 @@ pub fn run_spec(
 
 /// Angle grid step of the region sweep, deg.
 pub const REGION_ALPHA_STEP_DEG: f64 = 0.5;
+/// Angle step of the region map, deg (up to the failure angle).
+pub const REGION_MAP_ALPHA_STEP_DEG: f64 = 1.0;
+/// Rate step of the region map, rad/s (up to `REGION_MAP_RATE_MAX`).
+pub const REGION_MAP_RATE_STEP: f64 = 0.25;
+/// Largest rate of the region map, rad/s.
+pub const REGION_MAP_RATE_MAX: f64 = 2.5;
 /// Rate grid step of the region sweep, rad/s.
 pub const REGION_RATE_STEP: f64 = 0.05;
 /// Largest rate tried, rad/s.
@@ -655,11 +676,29 @@ fn run_region(
         let start = State::new(0.0, a0.to_radians(), 0.0, 0.0);
         pooled_episode(ctrl, &mut env, start, steps, None, &mut p, Some(tr), interrupted)?;
     }
+    // The map: its episodes do not enter the scenario's statistics.
+    let grid = |step: f64, max: f64| {
+        let k = (max / step + 1e-9).floor() as i64;
+        (-k..=k).map(|i| i as f64 * step).collect::<Vec<f64>>()
+    };
+    let alphas = grid(REGION_MAP_ALPHA_STEP_DEG, alpha_max);
+    let rates = grid(REGION_MAP_RATE_STEP, REGION_MAP_RATE_MAX);
+    let mut recovered = Vec::with_capacity(rates.len());
+    let mut scratch = Pool::default();
+    for &r in &rates {
+        let mut row = Vec::with_capacity(alphas.len());
+        for &a in &alphas {
+            let start = State::new(0.0, a.to_radians(), 0.0, r);
+            row.push(pooled_episode(ctrl, &mut env, start, steps, None, &mut scratch, None, interrupted)?);
+        }
+        recovered.push(row);
+    }
     let region = RegionReport {
         max_alpha0_deg: a0,
         alpha_step_deg: REGION_ALPHA_STEP_DEG,
         max_alpha_dot0_rad_s: r0,
         alpha_dot_step_rad_s: REGION_RATE_STEP,
+        map: RegionMap { alpha0_deg: alphas, alpha_dot0_rad_s: rates, recovered },
     };
     Ok(finish(Scenario::Region.name(), Scenario::Region.seconds(), false, &pool, Some(region)))
 }
