@@ -43,16 +43,19 @@ def cases(tmp: str) -> list[tuple[str, list[str]]]:
                   ["--lr", "--gamma", "--clip", "--gae-lambda", "--epochs", "--minibatches", "--n-envs", "--rollout-steps"]),
         "sweep": (["sweep", "--quiet", "--lrs", "0.01", "--gammas", "0.95", "--seeds", "1", "--max-trials", "3", "--out", os.path.join(tmp, "sweep")],
                   ["--seeds", "--threads", "--lrs", "--gammas"]),
-        "eval": (["eval", "--controller", "lqr", "--scenario", "nominal", "--episodes", "1"], ["--episodes", "--seed", "--tap"]),
+        "eval": (["eval", "--controller", "lqr", "--scenario", "nominal", "--episodes", "1"], ["--episodes", "--seed", "--tap", "--r", "--q"]),
         "lqr": (["lqr"], ["--r", "--q", "--dt"]),
         "policy": (["policy", "--weights", policy, "--obs", "0,0,0,0"], ["--obs"]),
         "deploy": (["deploy", "--port", "/nonexistent/tty", "--controller", "lqr"],
                    ["--rate", "--duration", "--max-volts", "--slew", "--cart-limit", "--pendulum-limit",
-                    "--sensor-timeout-ms", "--cutoff", "--baud"]),
+                    "--sensor-timeout-ms", "--cutoff", "--baud", "--rt-priority", "--cpu", "--q", "--r"]),
+        "monitor": (["monitor", "--port", "/nonexistent/tty"], ["--rate", "--duration", "--sensor-timeout-ms", "--baud"]),
         "rig": (["rig", "--pty", "--connect-timeout", "0.2", "--duration", "0.5"],
                 ["--rate", "--duration", "--watchdog-ms", "--tap", "--tap-time", "--play", "--seed", "--drop-every",
                  "--corrupt-every", "--delay-every", "--delay-ms", "--silent-after", "--hangup-after",
-                 "--connect-timeout"]),
+                 "--connect-timeout", "--device-cart-limit", "--device-angle-limit"]),
+        "rig standalone": (["rig", "--pty", "--standalone", "lqr", "--connect-timeout", "0.2", "--duration", "0.5"],
+                           ["--rate", "--device-cart-limit", "--device-angle-limit", "--watchdog-ms"]),
     }
     for name, (base, flags) in numeric.items():
         for flag, value in itertools.product(flags, HOSTILE):
@@ -80,6 +83,8 @@ def cases(tmp: str) -> list[tuple[str, list[str]]]:
         out.append(("weight files", ["eval", "--weights", path, "--episodes", "1", "--scenario", "nominal"]))
         out.append(("weight files", ["export", "--weights", path, "--format", "all", "--out", os.path.join(tmp, "x")]))
         out.append(("weight files", ["deploy", "--weights", path, "--port", "/nonexistent"]))
+        out.append(("weight files", ["rig", "--pty", "--standalone-weights", path, "--connect-timeout", "0.2"]))
+        out.append(("logs", ["plot", "--log", path, "--out", os.path.join(tmp, "plot.svg")]))
         out.append(("config files", ["train", "--config", path, "--out", os.path.join(tmp, "c")]))
         out.append(("voltage files", ["simulate", "--initial", "0,0,0,0", "--voltages", path]))
     for path in [tmp, "/proc/self/nope/x", os.path.join(garbage, "sub"), "/dev/full"]:
@@ -88,6 +93,7 @@ def cases(tmp: str) -> list[tuple[str, list[str]]]:
         out.append(("destinations", ["train", "--quiet", "--out", path]))
         out.append(("destinations", ["deploy", "--port", "/nonexistent", "--controller", "lqr", "--log", path]))
         out.append(("destinations", ["export", "--weights", policy, "--format", "c", "--out", path]))
+        out.append(("destinations", ["monitor", "--port", "/nonexistent", "--log", path]))
     # Names.
     for bad in ["", "LQR", "mpc", "../../etc/passwd", "nominal\n"]:
         out.append(("names", ["eval", "--controller", bad]))
