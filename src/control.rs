@@ -5,9 +5,9 @@ use crate::{CmdResult, Flag, parse_floats, signals, usage};
 use serde_json::json;
 use sip_control::{LqrDesign, LqrWeights, lqr};
 use sip_dynamics::{EnvConfig, Params, Task};
-use sip_policy::file::Weights;
+use sip_policy::file::AnyWeights;
 use sip_train::evaluate::{
-    BoxedController, Scenario, ScenarioReport, ScenarioSettings, policy_controller, run_scenario,
+    BoxedController, Scenario, ScenarioReport, ScenarioSettings, any_policy_controller, run_scenario,
 };
 use sip_train::output::{self, PendingFile};
 use sip_train::report::rollout_svg;
@@ -54,8 +54,8 @@ pub fn controllers_from(
         out.push((c.build(params, dt, &weights)?, label));
     }
     for path in &args.weights {
-        let w = Weights::load(path).flag(weights_flag)?;
-        out.push((policy_controller(&w).flag(weights_flag)?, format!("policy {path}")));
+        let w = AnyWeights::load(path).flag(weights_flag)?;
+        out.push((any_policy_controller(&w).flag(weights_flag)?, format!("policy {path}")));
     }
     Ok(out)
 }
@@ -222,11 +222,20 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
             scenarios.push(s);
         }
     }
-    if swing && !args.controller.weights.is_empty() {
-        return Err(usage(
-            "--weights: a sip-policy weight file (format version 1) is a balance policy: it sees \
-             [x, alpha, x_dot, alpha_dot] near upright and cannot swing up; use --controller swingup",
-        ));
+    if swing {
+        for path in &args.controller.weights {
+            let full_circle = matches!(
+                AnyWeights::load(path).flag("--weights")?,
+                AnyWeights::V2(ref n) if n.inputs == sip_policy::net::InputLayout::SinCos
+            );
+            if !full_circle {
+                return Err(usage(format!(
+                    "--weights {path}: a policy that sees [x, alpha, x_dot, alpha_dot] (format version 1, \
+                     or version 2 with inputs \"state\") is a balance policy and cannot swing up; a swing-up \
+                     policy sees the sin/cos layout (version 2, inputs \"sin_cos\"), or use --controller swingup"
+                )));
+            }
+        }
     }
     let settings =
         ScenarioSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };

@@ -4,7 +4,7 @@ use crate::cli::PolicyArgs;
 use crate::{CmdResult, Flag, parse_floats, usage};
 use rand::SeedableRng;
 use sip_policy::Scaling;
-use sip_policy::file::{RUNTIME_HIDDEN_SIZES, Weights};
+use sip_policy::file::{AnyWeights, RUNTIME_HIDDEN_SIZES, Weights};
 use sip_policy::train::TrainPolicy;
 use sip_train::output;
 use std::io::Write;
@@ -17,10 +17,18 @@ pub fn run(args: PolicyArgs, out: &mut dyn Write) -> CmdResult {
             if obs.iter().any(|v| !(*v as f32).is_finite()) {
                 return Err(usage("--obs: beyond the f32 range of the inference"));
             }
-            let w = Weights::load(&args.weights).flag("--weights")?;
-            let (mean, std) = w.distribution_f32(obs.map(|v| v as f32)).map_err(|_| {
-                usage(format!("--weights: hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}", w.hidden()))
-            })?;
+            let (mean, std) = match AnyWeights::load(&args.weights).flag("--weights")? {
+                AnyWeights::V1(w) => w.distribution_f32(obs.map(|v| v as f32)).map_err(|_| {
+                    usage(format!("--weights: hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}", w.hidden()))
+                })?,
+                AnyWeights::V2(n) => {
+                    let f = n.to_f32();
+                    f.as_ref().check().map_err(|e| usage(format!("--weights: layers: {e}")))?;
+                    // The deeper network takes the observation in f64 (its features are computed
+                    // from it); the same rounding to f32 as version 1 first.
+                    f.as_ref().distribution(obs.map(|v| v as f32 as f64))
+                }
+            };
             let line = serde_json::json!({"mean": mean as f64, "std": std as f64});
             writeln!(out, "{line}")?;
             Ok(())

@@ -7,10 +7,17 @@ use std::path::Path;
 use std::process::Command;
 
 const FIXTURE: &str = "tests/fixtures/policy_h16.json";
+/// A version-2 weight file: a 5-16-8-2 network (tanh, relu) on the sin/cos input layout.
+const DEEP: &str = "tests/fixtures/policy_deep.json";
 
 /// The generated Rust module of the fixture, compiled into this test binary.
 mod generated {
     include!("fixtures/sip_policy_weights_h16.rs");
+}
+
+/// The generated Rust module of the version-2 fixture.
+mod generated_deep {
+    include!("fixtures/sip_policy_weights_deep.rs");
 }
 
 fn observations(n: usize) -> Vec<[f32; 4]> {
@@ -28,8 +35,24 @@ fn observations(n: usize) -> Vec<[f32; 4]> {
 }
 
 fn reference(path: &str, obs: &[[f32; 4]]) -> Vec<(f32, f32)> {
-    let w = Weights::load(path).unwrap();
-    obs.iter().map(|o| w.distribution_f32(*o).unwrap()).collect()
+    match sip_policy::file::AnyWeights::load(path).unwrap() {
+        sip_policy::file::AnyWeights::V1(w) => obs.iter().map(|o| w.distribution_f32(*o).unwrap()).collect(),
+        sip_policy::file::AnyWeights::V2(n) => {
+            let f = n.to_f32();
+            obs.iter().map(|o| f.as_ref().distribution(o.map(|v| v as f64))).collect()
+        }
+    }
+}
+
+/// Observations for `path`: the balance range, or the whole circle for a sin/cos network.
+fn observations_for(path: &str, n: usize) -> Vec<[f32; 4]> {
+    let mut obs = observations(n);
+    if path == DEEP {
+        for (k, o) in obs.iter_mut().enumerate() {
+            o[1] *= 12.5 * (1.0 + (k % 3) as f32); // up to about +-9.4 rad: every turn of the circle
+        }
+    }
+    obs
 }
 
 fn export(path: &str, format: &str, dir: &Path) {
@@ -76,8 +99,14 @@ fn generated_rust_module_is_current_and_bit_identical() {
 
 #[test]
 fn c_export_compiles_and_matches_the_rust_inference() {
+    for path in [FIXTURE, DEEP] {
+        c_export_matches(path);
+    }
+}
+
+fn c_export_matches(path: &str) {
     let dir = tempfile::tempdir().unwrap();
-    export(FIXTURE, "c", dir.path());
+    export(path, "c", dir.path());
     let harness = r#"
 #include <stdio.h>
 #include "sip_policy.h"
@@ -108,14 +137,17 @@ int main(int argc, char **argv) {
         .output()
         .expect("a C compiler (cc) is needed for this test");
     assert!(out.status.success(), "{}", text(&out.stderr));
-    let obs = observations(1000);
+    let obs = observations_for(path, 1000);
     let run = Command::new(&exe).arg(obs_file(dir.path(), &obs)).output().unwrap();
     assert!(run.status.success());
     let got = parse_pairs(&text(&run.stdout));
-    let want = reference(FIXTURE, &obs);
+    let want = reference(path, &obs);
     assert_eq!(got.len(), 1000);
     for (i, ((gm, gs), (wm, ws))) in got.iter().zip(&want).enumerate() {
-        assert!(close(*gm, *wm as f64) && close(*gs, *ws as f64), "obs {i}: C ({gm}, {gs}) vs Rust ({wm}, {ws})");
+        assert!(
+            close(*gm, *wm as f64) && close(*gs, *ws as f64),
+            "{path} obs {i}: C ({gm}, {gs}) vs Rust ({wm}, {ws})"
+        );
     }
 }
 
@@ -138,15 +170,25 @@ fn matlab_export_runs_in_octave_and_the_mat_file_reads_back() {
         );
         return;
     };
+    for path in [FIXTURE, DEEP] {
+        octave_matches(oct, path);
+    }
+}
+
+fn octave_matches(oct: &str, path: &str) {
     let dir = tempfile::tempdir().unwrap();
-    export(FIXTURE, "matlab", dir.path());
-    let obs = observations(1000);
+    export(path, "matlab", dir.path());
+    let obs = observations_for(path, 1000);
     let obs_path = obs_file(dir.path(), &obs);
+    let mat_probe = if path == DEEP {
+        "printf('MAT %d %d %d %d %.17g %.17g %d\\n', rows(W1), columns(W1), rows(W3), columns(W3), W1(2, 3), b3(2), layers);"
+    } else {
+        "printf('MAT %d %d %d %d %.17g %.17g %d\\n', rows(W1), columns(W1), rows(W2), columns(W2), W1(2, 3), b2(2), hidden);"
+    };
     let script = format!(
         "S = load('{}'); load('{}'); \
          for k = 1:rows(S), [m, s] = sip_policy(S(k, :)'); u = sip_policy_action(S(k, :)'); \
-         if u ~= m, exit(3); end; printf('%.12g %.12g\\n', m, s); end; \
-         printf('MAT %d %d %d %d %.17g %.17g %d\\n', rows(W1), columns(W1), rows(W2), columns(W2), W1(2, 3), b2(2), hidden);",
+         if u ~= m, exit(3); end; printf('%.12g %.12g\\n', m, s); end; {mat_probe}",
         obs_path.display(),
         dir.path().join("sip_policy.mat").display()
     );
@@ -156,17 +198,62 @@ fn matlab_export_runs_in_octave_and_the_mat_file_reads_back() {
     let stdout = text(&run.stdout);
     let (mat, rows): (Vec<&str>, Vec<&str>) = stdout.lines().partition(|l| l.starts_with("MAT "));
     let got = parse_pairs(&rows.join("\n"));
-    let want = reference(FIXTURE, &obs);
+    let want = reference(path, &obs);
     assert_eq!(got.len(), 1000);
     for (i, ((gm, gs), (wm, ws))) in got.iter().zip(&want).enumerate() {
-        assert!(close(*gm, *wm as f64) && close(*gs, *ws as f64), "obs {i}: Octave ({gm}, {gs}) vs Rust ({wm}, {ws})");
+        assert!(
+            close(*gm, *wm as f64) && close(*gs, *ws as f64),
+            "{path} obs {i}: Octave ({gm}, {gs}) vs Rust ({wm}, {ws})"
+        );
     }
-    let w = Weights::load(FIXTURE).unwrap();
     let f: Vec<&str> = mat[0].split_whitespace().collect();
-    assert_eq!(&f[1..5], ["16", "4", "2", "16"]);
-    assert_eq!(f[5].parse::<f64>().unwrap(), w.w1[1][2]);
-    assert_eq!(f[6].parse::<f64>().unwrap(), w.b2[1]);
-    assert_eq!(f[7], "16");
+    if path == DEEP {
+        let n = sip_policy::net::Network::from_json(&std::fs::read_to_string(DEEP).unwrap()).unwrap();
+        assert_eq!(&f[1..5], ["16", "5", "2", "8"]);
+        assert_eq!(f[5].parse::<f64>().unwrap(), n.layers[0].w[1][2]);
+        assert_eq!(f[6].parse::<f64>().unwrap(), n.layers[2].b[1]);
+        assert_eq!(f[7], "3");
+    } else {
+        let w = Weights::load(FIXTURE).unwrap();
+        assert_eq!(&f[1..5], ["16", "4", "2", "16"]);
+        assert_eq!(f[5].parse::<f64>().unwrap(), w.w1[1][2]);
+        assert_eq!(f[6].parse::<f64>().unwrap(), w.b2[1]);
+        assert_eq!(f[7], "16");
+    }
+}
+
+/// A version-2 network's Rust module: current, and bit-identical to loading the weight file;
+/// its CSV files read back exactly.
+#[test]
+fn the_deeper_networks_rust_module_is_current_and_bit_identical_and_its_csv_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    export(DEEP, "rust", dir.path());
+    let fresh = std::fs::read_to_string(dir.path().join("sip_policy_weights.rs")).unwrap();
+    let committed = std::fs::read_to_string("tests/fixtures/sip_policy_weights_deep.rs").unwrap();
+    assert_eq!(
+        fresh, committed,
+        "regenerate tests/fixtures/sip_policy_weights_deep.rs with `sip export --format rust`"
+    );
+    let n = sip_policy::net::Network::from_json(&std::fs::read_to_string(DEEP).unwrap()).unwrap();
+    let f = n.to_f32();
+    generated_deep::POLICY.check().unwrap();
+    for o in observations_for(DEEP, 1000) {
+        let s = o.map(|v| v as f64);
+        let (a, b) = (generated_deep::POLICY.distribution(s), f.as_ref().distribution(s));
+        assert_eq!((a.0.to_bits(), a.1.to_bits()), (b.0.to_bits(), b.1.to_bits()));
+    }
+    export(DEEP, "csv", dir.path());
+    let read = |name: &str| -> Vec<Vec<f64>> {
+        let mut rd = csv::ReaderBuilder::new().has_headers(false).from_path(dir.path().join(name)).unwrap();
+        rd.records().map(|r| r.unwrap().iter().map(|v| v.parse().unwrap()).collect()).collect()
+    };
+    for (l, layer) in n.layers.iter().enumerate() {
+        assert_eq!(read(&format!("W{}.csv", l + 1)), layer.w);
+        assert_eq!(read(&format!("b{}.csv", l + 1)), layer.b.iter().map(|v| vec![*v]).collect::<Vec<_>>());
+    }
+    let table = std::fs::read_to_string(dir.path().join("layers.csv")).unwrap();
+    assert_eq!(table, "layer,inputs,outputs,activation\n1,5,16,tanh\n2,16,8,relu\n3,8,2,identity\n");
+    assert!(std::fs::read_to_string(dir.path().join("scaling.csv")).unwrap().contains("inputs,sin_cos"));
 }
 
 #[test]

@@ -92,3 +92,32 @@ impl<const H: usize> Controller for PolicyController<H> {
         self.policy.mean_action(obs.map(|v| v as f32)) as f64
     }
 }
+
+/// A deeper policy (weight file version 2, [`sip_policy::net`]) as a controller: its mean
+/// action by the no-alloc f32 inference over borrowed weights (a firmware's `static` arrays).
+#[derive(Debug, Clone, Copy)]
+pub struct NetController<'a> {
+    net: sip_policy::net::NetRef<'a>,
+}
+
+impl<'a> NetController<'a> {
+    /// Wrap a network; `Err(InvalidWeights)` unless it passes [`sip_policy::net::NetRef::check`].
+    pub fn new(net: sip_policy::net::NetRef<'a>) -> Result<Self, sip_policy::Error> {
+        net.check()?;
+        Ok(Self { net })
+    }
+}
+
+impl Controller for NetController<'_> {
+    fn control(&mut self, obs: &[f64; 4]) -> f64 {
+        self.net.mean_action(*obs) as f64
+    }
+}
+
+/// The owned f32 weights of a version-2 network are a controller too (its mean action).
+#[cfg(feature = "std")]
+impl Controller for sip_policy::net::NetF32 {
+    fn control(&mut self, obs: &[f64; 4]) -> f64 {
+        self.as_ref().mean_action(*obs) as f64
+    }
+}

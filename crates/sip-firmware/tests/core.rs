@@ -195,7 +195,12 @@ impl Clock for VirtualClock {
 
 /// Standalone, the board runs the controller through the same estimator and safety layer as
 /// the host loop: from the same start, its telemetry is the host loop's log, bit for bit.
-fn standalone_equals_the_host_loop<C: sip_control::Controller + Clone>(ctrl: C, initial: State, seconds: f64) {
+fn standalone_equals_the_host_loop<C: sip_control::Controller + Clone>(
+    ctrl: C,
+    initial: State,
+    seconds: f64,
+    min: usize,
+) {
     let safety = SafetyConfig::default();
     let fw = CoreConfig { mode: Mode::Standalone(safety), ..CoreConfig::default() };
     let mut dev =
@@ -229,7 +234,7 @@ fn standalone_equals_the_host_loop<C: sip_control::Controller + Clone>(ctrl: C, 
         },
     );
     let m = board.len().min(host.len());
-    assert!(m >= n.min(board.len()) - 1 && m > 10, "{} board, {} host samples", board.len(), host.len());
+    assert!(m >= n.min(board.len()) - 1 && m > min, "{} board, {} host samples", board.len(), host.len());
     for k in 0..m - 1 {
         assert_eq!(
             (board[k].0, board[k].1, board[k].2.to_bits()),
@@ -241,7 +246,7 @@ fn standalone_equals_the_host_loop<C: sip_control::Controller + Clone>(ctrl: C, 
 
 #[test]
 fn standalone_lqr_balances_with_the_host_loops_exact_commands() {
-    standalone_equals_the_host_loop(lqr(), State::new(0.0, 0.05, 0.0, 0.0), 10.0);
+    standalone_equals_the_host_loop(lqr(), State::new(0.0, 0.05, 0.0, 0.0), 10.0, 10);
     // And it balances: 10 s, the pendulum within 3 deg, no latch.
     let fw = CoreConfig { mode: Mode::Standalone(SafetyConfig::default()), ..CoreConfig::default() };
     let mut dev = Device::with_controller(DeviceConfig { firmware: fw, ..Default::default() }, lqr()).unwrap();
@@ -271,6 +276,7 @@ fn standalone_runs_the_exported_policy_const() {
         PolicyController::new(exported::POLICY.clone()),
         State::new(0.0, 0.02, 0.0, 0.0),
         2.0,
+        10,
     );
 }
 
@@ -301,4 +307,16 @@ fn every_firmware_setting_is_checked_by_name() {
     ] {
         assert_eq!(cfg.validate().unwrap_err().field, field);
     }
+}
+
+/// A deeper network (weight file version 2) runs on the board from its Rust export (`static`
+/// arrays behind a `NetRef`), through the same estimator and safety layer as the host.
+#[test]
+fn standalone_runs_a_deeper_networks_rust_export() {
+    mod deep {
+        include!("../../../tests/fixtures/sip_policy_weights_deep.rs");
+    }
+    // Random weights: it drives the pendulum over within a few samples, every one equal.
+    let c = sip_control::NetController::new(deep::POLICY).unwrap();
+    standalone_equals_the_host_loop(c, State::new(0.0, 0.02, 0.0, 0.0), 1.0, 5);
 }

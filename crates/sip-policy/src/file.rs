@@ -31,6 +31,72 @@ pub const VERSION: u64 = 1;
 /// Largest weight file [`Weights::load`] reads, bytes (16 MiB; an H = 256 policy is ~60 kB).
 pub const MAX_FILE_BYTES: u64 = 16 << 20;
 
+/// Read at most [`MAX_FILE_BYTES`] of UTF-8 text.
+fn read_limited(path: &Path) -> Result<String, FileError> {
+    let io = |source| FileError::Io { path: path.to_path_buf(), source };
+    let mut bytes = Vec::new();
+    std::fs::File::open(path).and_then(|f| f.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes)).map_err(io)?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(io(std::io::Error::other(format!("larger than {} MiB: not a weight file", MAX_FILE_BYTES >> 20))));
+    }
+    String::from_utf8(bytes).map_err(|_| io(std::io::Error::other("not UTF-8 text")))
+}
+
+/// A field error with the file named.
+fn in_file(e: FileError, path: &Path) -> FileError {
+    match e {
+        FileError::Field { field, problem } => {
+            FileError::Field { field, problem: format!("{problem} (in {})", path.display()) }
+        }
+        other => other,
+    }
+}
+
+/// A weight file of either version: version 1 (the paper's 4-H-2 network, [`Weights`]) or
+/// version 2 (a deeper network with declared layers, activations and input layout,
+/// [`crate::net::Network`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnyWeights {
+    /// Version 1.
+    V1(Weights),
+    /// Version 2.
+    V2(crate::net::Network),
+}
+
+impl AnyWeights {
+    /// Parse either version (by its `version` field).
+    pub fn from_json(text: &str) -> Result<Self, FileError> {
+        let v: Value = serde_json::from_str(text)?;
+        match v.get("version").and_then(|x| x.as_u64()) {
+            Some(2) => Ok(Self::V2(crate::net::Network::from_json(text)?)),
+            _ => Ok(Self::V1(Weights::from_json(text)?)),
+        }
+    }
+
+    /// Read either version (at most [`MAX_FILE_BYTES`]).
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, FileError> {
+        let path = path.as_ref();
+        let text = read_limited(path)?;
+        Self::from_json(&text).map_err(|e| in_file(e, path))
+    }
+
+    /// The JSON text.
+    pub fn to_json(&self) -> String {
+        match self {
+            Self::V1(w) => w.to_json(),
+            Self::V2(n) => n.to_json(),
+        }
+    }
+
+    /// The network as version 2 (a version-1 file converted).
+    pub fn network(&self) -> crate::net::Network {
+        match self {
+            Self::V1(w) => crate::net::Network::from_v1(w),
+            Self::V2(n) => n.clone(),
+        }
+    }
+}
+
 /// Errors reading or writing a weight file.
 #[derive(Debug, thiserror::Error)]
 pub enum FileError {
@@ -127,7 +193,13 @@ impl Weights {
         match get("version")?.as_u64() {
             Some(VERSION) => {}
             Some(other) => {
-                return Err(field_err("version", format!("unsupported version {other} (this build reads {VERSION})")));
+                return Err(field_err(
+                    "version",
+                    format!(
+                        "unsupported version {other} here (this reads version {VERSION}; version 2, a deeper network, \
+                         is read by `sip eval`, `sip deploy` and sip_py)"
+                    ),
+                ));
             }
             None => return Err(field_err("version", "expected an integer")),
         }
@@ -193,22 +265,8 @@ impl Weights {
     /// stream such as `/dev/zero` is refused after reading that much).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, FileError> {
         let path = path.as_ref();
-        let io = |source| FileError::Io { path: path.to_path_buf(), source };
-        let mut bytes = Vec::new();
-        std::fs::File::open(path).and_then(|f| f.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes)).map_err(io)?;
-        if bytes.len() as u64 > MAX_FILE_BYTES {
-            return Err(io(std::io::Error::other(format!(
-                "larger than {} MiB: not a weight file",
-                MAX_FILE_BYTES >> 20
-            ))));
-        }
-        let text = String::from_utf8(bytes).map_err(|_| io(std::io::Error::other("not UTF-8 text")))?;
-        Self::from_json(&text).map_err(|e| match e {
-            FileError::Field { field, problem } => {
-                FileError::Field { field, problem: format!("{problem} (in {})", path.display()) }
-            }
-            other => other,
-        })
+        let text = read_limited(path)?;
+        Self::from_json(&text).map_err(|e| in_file(e, path))
     }
 
     /// The f32 inference policy (weights rounded to f32). Errors unless `H == hidden()`.

@@ -20,6 +20,8 @@
 //! * `train` feature: [`train::TrainPolicy`] (f64) with forward passes that cache activations,
 //!   the exact gradient of the VPG loss by manual backprop over a whole episode, and [`train::Adam`].
 //! * `std` feature: [`file`](mod@file): the versioned JSON weight file, atomic saves.
+//! * [`net`]: deeper networks (weight file version 2): any depth, declared activations and input
+//!   layout, no-alloc f32 inference ([`net::NetRef`]).
 #![cfg_attr(not(feature = "std"), no_std)]
 #![warn(missing_docs)]
 
@@ -29,6 +31,7 @@ mod infer;
 mod init;
 #[cfg(feature = "train")]
 mod kernel;
+pub mod net;
 #[cfg(feature = "train")]
 pub mod train;
 #[cfg(feature = "train")]

@@ -6,30 +6,53 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyFloat;
 use serde_json::{Value, json};
-use sip_policy::file::{RUNTIME_HIDDEN_SIZES, Weights, with_policy};
+use sip_policy::file::{AnyWeights, RUNTIME_HIDDEN_SIZES, Weights, with_policy};
 use sip_train::{Preset, TrainConfig};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 type Dist = Box<dyn Fn([f32; 4]) -> (f32, f32) + Send + Sync>;
 
-/// A trained (or fresh) Gaussian policy: the weight file and its f32 inference.
+/// A trained (or fresh) Gaussian policy: the weight file (version 1, or a deeper version 2
+/// network) and its f32 inference.
 #[pyclass(module = "sip_py._native", frozen)]
 pub struct Policy {
-    weights: Weights,
+    weights: AnyWeights,
     dist: Dist,
 }
 
 impl Policy {
     pub(crate) fn from_weights(weights: Weights) -> PyResult<Self> {
-        let dist =
-            with_policy!(&weights, p => Box::new(move |o: [f32; 4]| p.distribution(o)) as Dist).map_err(|_| {
-                WeightFileError::new_err(format!(
-                    "hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}",
-                    weights.hidden()
-                ))
-            })?;
+        Self::from_any(AnyWeights::V1(weights))
+    }
+
+    pub(crate) fn from_any(weights: AnyWeights) -> PyResult<Self> {
+        let dist = match &weights {
+            AnyWeights::V1(w) => {
+                with_policy!(w, p => Box::new(move |o: [f32; 4]| p.distribution(o)) as Dist).map_err(|_| {
+                    WeightFileError::new_err(format!(
+                        "hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}",
+                        w.hidden()
+                    ))
+                })?
+            }
+            AnyWeights::V2(n) => {
+                let f = n.to_f32();
+                f.as_ref().check().map_err(|e| WeightFileError::new_err(format!("layers: {e}")))?;
+                Box::new(move |o: [f32; 4]| f.as_ref().distribution(o.map(|v| v as f64))) as Dist
+            }
+        };
         Ok(Self { weights, dist })
+    }
+
+    fn scaling(&self) -> (Vec<f64>, f64, f64, f64) {
+        match &self.weights {
+            AnyWeights::V1(w) => {
+                let s = w.scaling;
+                (s.obs_scale.to_vec(), s.mean_scale, s.std_scale, s.std_floor)
+            }
+            AnyWeights::V2(n) => (n.obs_scale.clone(), n.mean_scale, n.std_scale, n.std_floor),
+        }
     }
 
     /// The observations as a float64 array of shape (4,) or (N, 4).
@@ -100,15 +123,15 @@ impl Policy {
     /// Load a weight file (`sip-policy` JSON). Raises `WeightFileError` naming the problem.
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
-        let w = Weights::load(&path).map_err(|e| WeightFileError::new_err(format!("{}: {e}", path.display())))?;
-        Self::from_weights(w)
+        let w = AnyWeights::load(&path).map_err(|e| WeightFileError::new_err(format!("{}: {e}", path.display())))?;
+        Self::from_any(w)
     }
 
     /// Parse the JSON text of a weight file.
     #[staticmethod]
     fn from_json(text: &str) -> PyResult<Self> {
-        let w = Weights::from_json(text).map_err(|e| WeightFileError::new_err(e.to_string()))?;
-        Self::from_weights(w)
+        let w = AnyWeights::from_json(text).map_err(|e| WeightFileError::new_err(e.to_string()))?;
+        Self::from_any(w)
     }
 
     /// The weight file as JSON text.
@@ -128,24 +151,45 @@ impl Policy {
             .map_err(|e| WeightFileError::new_err(e.to_string()))
     }
 
-    /// Hidden units H.
+    /// Hidden units H (version 2: the first hidden layer's width).
     #[getter]
     fn hidden(&self) -> usize {
-        self.weights.hidden()
+        match &self.weights {
+            AnyWeights::V1(w) => w.hidden(),
+            AnyWeights::V2(n) => n.widths()[1],
+        }
+    }
+
+    /// The weight file's format version (1, or 2 for a deeper network).
+    #[getter]
+    fn version(&self) -> u32 {
+        match self.weights {
+            AnyWeights::V1(_) => 1,
+            AnyWeights::V2(_) => 2,
+        }
+    }
+
+    /// Layer widths, inputs first (version 1: `[4, H, 2]`).
+    #[getter]
+    fn widths(&self) -> Vec<usize> {
+        self.weights.network().widths()
     }
 
     /// Output and input scaling as a dict (`obs_scale`, `mean_scale`, `std_scale`, `std_floor`).
     #[getter]
     fn scaling_json(&self) -> String {
-        let s = self.weights.scaling;
-        json!({"obs_scale": s.obs_scale, "mean_scale": s.mean_scale, "std_scale": s.std_scale, "std_floor": s.std_floor})
-            .to_string()
+        let (obs, m, sd, floor) = self.scaling();
+        json!({"obs_scale": obs, "mean_scale": m, "std_scale": sd, "std_floor": floor}).to_string()
     }
 
     /// The file's metadata as JSON text.
     #[getter]
     fn metadata_json(&self) -> String {
-        Value::Object(self.weights.metadata.clone()).to_string()
+        let meta = match &self.weights {
+            AnyWeights::V1(w) => w.metadata.clone(),
+            AnyWeights::V2(n) => n.metadata.clone(),
+        };
+        Value::Object(meta).to_string()
     }
 
     /// The deterministic action (V): a float for an observation of shape (4,), an array of
@@ -161,12 +205,13 @@ impl Policy {
     }
 
     fn __repr__(&self) -> String {
-        format!(
-            "Policy(hidden={}, mean_scale={}, std_scale={})",
-            self.weights.hidden(),
-            self.weights.scaling.mean_scale,
-            self.weights.scaling.std_scale
-        )
+        let (_, m, sd, _) = self.scaling();
+        match &self.weights {
+            AnyWeights::V1(w) => format!("Policy(hidden={}, mean_scale={m}, std_scale={sd})", w.hidden()),
+            AnyWeights::V2(n) => {
+                format!("Policy(version=2, inputs={}, widths={:?}, mean_scale={m})", n.inputs.name(), n.widths())
+            }
+        }
     }
 }
 

@@ -13,12 +13,15 @@ import sip_py
 from conftest import ROOT
 
 FIXTURE = ROOT / "tests" / "fixtures" / "policy_h16.json"
+DEEP = ROOT / "tests" / "fixtures" / "policy_deep.json"
 
 
-@pytest.fixture(scope="module", params=["fixture", "trained"])
+@pytest.fixture(scope="module", params=["fixture", "trained", "deep"])
 def weights(request, tmp_path_factory):
     if request.param == "fixture":
         return FIXTURE
+    if request.param == "deep":
+        return DEEP
     path = tmp_path_factory.mktemp("trained") / "policy.json"
     sip_py.train(seed=0)["policy"].save(path)
     return path
@@ -40,6 +43,13 @@ def test_mat_file_reads_back_with_equal_arrays(sip_cli, weights, tmp_path):
     export(sip_cli, weights, "matlab", tmp_path)
     mat = scipy.io.loadmat(tmp_path / "sip_policy.mat")
     w = json.loads(weights.read_text())
+    if w["version"] == 2:
+        for i, layer in enumerate(w["layers"], 1):
+            assert np.array_equal(mat[f"W{i}"], np.array(layer["W"]))
+            assert np.array_equal(mat[f"b{i}"].ravel(), np.array(layer["b"]))
+        assert mat["layers"].item() == len(w["layers"])
+        assert np.array_equal(mat["obs_scale"].ravel(), np.array(w["obs_scale"]))
+        return
     h = len(w["b1"])
     assert mat["W1"].shape == (h, 4) and np.array_equal(mat["W1"], np.array(w["W1"]))
     assert np.array_equal(mat["b1"].ravel(), np.array(w["b1"]))
@@ -57,9 +67,16 @@ def test_onnx_model_passes_the_checker_and_matches_rust(sip_cli, weights, tmp_pa
     path = tmp_path / "sip_policy.onnx"
     model = onnx.load(path)
     onnx.checker.check_model(model, full_check=True)
-    assert [n.op_type for n in model.graph.node][:4] == ["Mul", "Gemm", "Relu", "Gemm"]
+    ops = [n.op_type for n in model.graph.node]
+    if weights == DEEP:
+        assert ops[:7] == ["Slice", "Slice", "Slice", "Sin", "Cos", "Concat", "Mul"], ops
+        assert ops.count("Tanh") == 1 and ops.count("Relu") == 1 and ops.count("Gemm") == 3
+    else:
+        assert ops[:4] == ["Mul", "Gemm", "Relu", "Gemm"]
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     obs = observations()
+    if weights == DEEP:
+        obs[:, 1] *= 30.0  # the whole circle, several turns
     mean, std = sess.run(["mean", "std"], {"obs": obs})
     assert mean.shape == (1000, 1) and std.shape == (1000, 1)
     rm, rs = sip_py.Policy.load(weights).distribution(obs)

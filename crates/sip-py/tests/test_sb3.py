@@ -61,6 +61,7 @@ def test_ppo_learns_to_balance_on_the_native_batch():
     from stable_baselines3 import PPO
     from stable_baselines3.common.evaluation import evaluate_policy
 
+    import sip_py
     from sip_py import SipEnv
     from sip_py.sb3 import SipVecEnv
 
@@ -72,3 +73,17 @@ def test_ppo_learns_to_balance_on_the_native_batch():
     env.reset(seed=10_000)
     mean, _ = evaluate_policy(model, env, n_eval_episodes=10, deterministic=True)
     assert mean == 500, mean
+    # The trained SB3 policy as a sip weight file (version 2): SB3's deterministic action,
+    # and it reaches `sip eval` (which the rig's `sip deploy` shares).
+    p = sip_py.Policy.from_sb3(model)
+    obs = np.random.default_rng(1).normal(0, 0.05, (256, 4)).astype(np.float32)
+    sb3_actions, _ = model.predict(obs, deterministic=True)
+    ours = np.clip(p.mean_action(obs.astype(np.float64)) / 10.0, -1, 1)
+    assert np.allclose(ours, sb3_actions.reshape(-1), atol=1e-4), np.abs(ours - sb3_actions.reshape(-1)).max()
+    sip = os.environ.get("SIP_BIN")
+    if sip:
+        path = os.path.join(os.environ.get("TMPDIR", "/tmp"), "sb3_policy.json")
+        p.save(path)
+        r = subprocess.run([sip, "eval", "--weights", path, "--scenario", "nominal", "--episodes", "10"],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0 and "| nominal | 10 | 100 %" in r.stdout, r.stdout + r.stderr

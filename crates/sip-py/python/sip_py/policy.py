@@ -41,8 +41,76 @@ class Policy:
 
     @classmethod
     def from_json(cls, text: str) -> "Policy":
-        """Parse weight-file JSON text."""
+        """Parse weight-file JSON text (version 1, or version 2: a deeper network)."""
         return cls(_native.Policy.from_json(text))
+
+    @classmethod
+    def from_sb3(cls, model: Any, *, voltage_limit: float = 10.0) -> "Policy":
+        """A Stable-Baselines3 `MlpPolicy` (PPO, A2C: any depth, tanh or ReLU) as a sip policy:
+        a version-2 weight file whose mean is SB3's deterministic action, so that `sip eval`,
+        `sip deploy` and the firmware run it. The SB3 policy must see `SipEnv`'s observation
+        `[x, alpha, x_dot, alpha_dot]` (a `FlattenExtractor`, no `VecNormalize`) and output one
+        voltage action; with normalised actions (`Box(-1, 1)`) the mean is scaled by
+        `voltage_limit` (10 V), with volts (`Box(-10, 10)`) it is taken as is. SB3's
+        state-independent `log_std` becomes the std output's bias."""
+        pol = getattr(model, "policy", model)
+        extractor = type(getattr(pol, "features_extractor", None)).__name__
+        if extractor != "FlattenExtractor":
+            raise ConfigError(f"from_sb3: the features extractor must be FlattenExtractor, got {extractor}")
+        if getattr(pol, "use_sde", False) or getattr(pol, "squash_output", False):
+            raise ConfigError("from_sb3: gSDE and squashed outputs are not supported (a Gaussian MlpPolicy is)")
+
+        def arr(t: Any) -> np.ndarray:
+            if hasattr(t, "detach"):
+                t = t.detach().cpu().numpy()
+            return np.asarray(t, dtype=np.float64)
+
+        layers: list[dict[str, Any]] = []
+        pending: Optional[dict[str, Any]] = None
+        for m in pol.mlp_extractor.policy_net:
+            kind = type(m).__name__
+            if kind == "Linear":
+                if pending is not None:
+                    layers.append({**pending, "activation": "identity"})
+                pending = {"W": arr(m.weight).tolist(), "b": arr(m.bias).tolist()}
+            elif kind in ("Tanh", "ReLU") and pending is not None:
+                layers.append({**pending, "activation": kind.lower()})
+                pending = None
+            else:
+                raise ConfigError(f"from_sb3: unsupported layer {kind} in the policy network (Linear, Tanh, ReLU are)")
+        if pending is not None:
+            layers.append({**pending, "activation": "identity"})
+        head_w, head_b = arr(pol.action_net.weight), arr(pol.action_net.bias)
+        if head_w.shape[0] != 1:
+            raise ConfigError(f"from_sb3: the action must be one voltage, got {head_w.shape[0]} outputs")
+        n_in = len(layers[-1]["b"]) if layers else head_w.shape[1]
+        first_in = len(layers[0]["W"][0]) if layers else head_w.shape[1]
+        if first_in != 4:
+            raise ConfigError(f"from_sb3: the observation must be SipEnv's 4 numbers, got {first_in}")
+        high = float(np.asarray(pol.action_space.high).reshape(-1)[0])
+        if not (np.isfinite(high) and high > 0):
+            raise ConfigError(f"from_sb3: the action space must be a bounded Box, got high={high}")
+        mean_scale = float(voltage_limit) / high
+        floor = 1e-3
+        std_v = float(np.exp(arr(pol.log_std).reshape(-1)[0])) * mean_scale
+        b_std = float(np.log(np.expm1(max(std_v - floor, 1e-6))))
+        layers.append({"W": [head_w[0].tolist(), [0.0] * n_in], "b": [float(head_b[0]), b_std], "activation": "identity"})
+        doc = {
+            "format": "sip-policy", "version": 2, "inputs": "state", "layers": layers,
+            "obs_scale": [1.0, 1.0, 1.0, 1.0], "mean_scale": mean_scale, "std_scale": 1.0, "std_floor": floor,
+            "metadata": {"source": "stable-baselines3", "class": type(model).__name__, "sb3_action_high": high},
+        }
+        return cls.from_json(json.dumps(doc))
+
+    @property
+    def version(self) -> int:
+        """The weight file's format version: 1 (the paper's 4-H-2 network) or 2 (deeper)."""
+        return self._p.version
+
+    @property
+    def widths(self) -> list[int]:
+        """Layer widths, inputs first (version 1: `[4, H, 2]`)."""
+        return list(self._p.widths)
 
     def to_json(self) -> str:
         """The weight file as JSON text."""

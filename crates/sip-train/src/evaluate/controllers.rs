@@ -61,6 +61,19 @@ impl Classical {
     }
 }
 
+/// A weight file of either version as a controller: version 1 through
+/// [`policy_controller`], version 2 (a deeper network) by its f32 inference.
+pub fn any_policy_controller(weights: &sip_policy::file::AnyWeights) -> Result<BoxedController, Error> {
+    match weights {
+        sip_policy::file::AnyWeights::V1(w) => policy_controller(w),
+        sip_policy::file::AnyWeights::V2(n) => {
+            let f = n.to_f32();
+            f.as_ref().check().map_err(|e| Error::config("layers", e.to_string()))?;
+            Ok(Box::new(f))
+        }
+    }
+}
+
 /// The trained policy of a weight file as a controller: its mean action, by the f32 no-alloc
 /// inference, for any hidden size in [`RUNTIME_HIDDEN_SIZES`].
 pub fn policy_controller(weights: &Weights) -> Result<BoxedController, Error> {

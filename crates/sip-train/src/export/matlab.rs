@@ -64,6 +64,25 @@ pub(super) fn action(w: &Weights) -> String {
 pub fn mat5(w: &Weights) -> Vec<u8> {
     let h = w.hidden();
     let s = w.scaling;
+    // Column-major data of each variable.
+    let w1: Vec<f64> = (0..4).flat_map(|c| w.w1.iter().map(move |r| r[c])).collect();
+    let w2: Vec<f64> = (0..h).flat_map(|c| [w.w2[0][c], w.w2[1][c]]).collect();
+    let vars: [(&str, usize, usize, &[f64]); 9] = [
+        ("W1", h, 4, &w1),
+        ("b1", h, 1, &w.b1),
+        ("W2", 2, h, &w2),
+        ("b2", 2, 1, &w.b2),
+        ("obs_scale", 1, 4, &s.obs_scale),
+        ("mean_scale", 1, 1, &[s.mean_scale]),
+        ("std_scale", 1, 1, &[s.std_scale]),
+        ("std_floor", 1, 1, &[s.std_floor]),
+        ("hidden", 1, 1, &[h as f64]),
+    ];
+    mat5_vars(&vars)
+}
+
+/// A MATLAB level-5 MAT-file of the named double matrices `(name, rows, cols, column-major data)`.
+pub fn mat5_vars(vars: &[(&str, usize, usize, &[f64])]) -> Vec<u8> {
     let mut out = Vec::new();
     let mut text = format!("MATLAB 5.0 MAT-file, Platform: sip {}, Created by: sip export", env!("CARGO_PKG_VERSION"));
     text.truncate(116);
@@ -73,22 +92,8 @@ pub fn mat5(w: &Weights) -> Vec<u8> {
     out.extend_from_slice(&[0u8; 8]); // subsystem data offset: none
     out.extend_from_slice(&0x0100u16.to_le_bytes());
     out.extend_from_slice(b"IM");
-    // Column-major data of each variable.
-    let w1: Vec<f64> = (0..4).flat_map(|c| w.w1.iter().map(move |r| r[c])).collect();
-    let w2: Vec<f64> = (0..h).flat_map(|c| [w.w2[0][c], w.w2[1][c]]).collect();
-    let vars: [(&str, usize, usize, Vec<f64>); 9] = [
-        ("W1", h, 4, w1),
-        ("b1", h, 1, w.b1.clone()),
-        ("W2", 2, h, w2),
-        ("b2", 2, 1, w.b2.to_vec()),
-        ("obs_scale", 1, 4, s.obs_scale.to_vec()),
-        ("mean_scale", 1, 1, vec![s.mean_scale]),
-        ("std_scale", 1, 1, vec![s.std_scale]),
-        ("std_floor", 1, 1, vec![s.std_floor]),
-        ("hidden", 1, 1, vec![h as f64]),
-    ];
     for (name, rows, cols, data) in vars {
-        mat5_matrix(&mut out, name, rows, cols, &data);
+        mat5_matrix(&mut out, name, *rows, *cols, data);
     }
     out
 }

@@ -11,19 +11,22 @@
 //! | `onnx` | `sip_policy.onnx` (opset 13; input `obs` [N, 4], outputs `mean`, `std` [N, 1]) | float |
 //! | `csv` | `W1.csv` (H x 4), `b1.csv`, `W2.csv` (2 x H), `b2.csv`, `scaling.csv` | double |
 //!
-//! Each format's module documents its files in full.
+//! Each format's module documents its files in full. Version-2 weight files (deeper networks)
+//! export to the same formats through [`export_any`]: every layer with its activation, the input
+//! layout computed by the exported code.
 
 use crate::Error;
 use sip_policy::file::Weights;
 
 mod c;
 mod csv;
+mod deep;
 mod matlab;
 mod onnx;
 pub mod onnx_pb;
 mod rust;
 
-pub use matlab::mat5;
+pub use matlab::{mat5, mat5_vars};
 
 /// An export format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -87,6 +90,16 @@ pub fn export(w: &Weights, format: Format, source: &str) -> Result<Vec<ExportFil
         Format::Onnx => vec![ExportFile { name: "sip_policy.onnx", bytes: onnx::model(w, source) }],
         Format::Csv => csv::files(w)?,
     })
+}
+
+/// Export a weight file of either version: version 1 by [`export`], version 2 (a deeper
+/// network: any depth, declared activations and input layout) by the same formats' general
+/// form (documented in each file).
+pub fn export_any(w: &sip_policy::file::AnyWeights, format: Format, source: &str) -> Result<Vec<ExportFile>, Error> {
+    match w {
+        sip_policy::file::AnyWeights::V1(w) => export(w, format, source),
+        sip_policy::file::AnyWeights::V2(n) => deep::export(n, format, source),
+    }
 }
 
 /// The comment line every generated file starts with.

@@ -7,17 +7,17 @@ use super::onnx_pb as pb;
 use prost::Message;
 use sip_policy::file::Weights;
 
-fn tensor_f32(name: &str, dims: &[i64], data: impl IntoIterator<Item = f64>) -> pb::TensorProto {
+pub(super) fn tensor_f32(name: &str, dims: &[i64], data: impl IntoIterator<Item = f64>) -> pb::TensorProto {
     let raw: Vec<u8> = data.into_iter().flat_map(|v| (v as f32).to_le_bytes()).collect();
     pb::TensorProto { dims: dims.to_vec(), data_type: pb::FLOAT, name: name.into(), raw_data: raw }
 }
 
-fn tensor_i64(name: &str, data: &[i64]) -> pb::TensorProto {
+pub(super) fn tensor_i64(name: &str, data: &[i64]) -> pb::TensorProto {
     let raw: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
     pb::TensorProto { dims: vec![data.len() as i64], data_type: pb::INT64, name: name.into(), raw_data: raw }
 }
 
-fn node(op: &str, inputs: &[&str], output: &str, attrs: Vec<pb::AttributeProto>) -> pb::NodeProto {
+pub(super) fn node(op: &str, inputs: &[&str], output: &str, attrs: Vec<pb::AttributeProto>) -> pb::NodeProto {
     pb::NodeProto {
         input: inputs.iter().map(|s| s.to_string()).collect(),
         output: vec![output.into()],
@@ -27,7 +27,7 @@ fn node(op: &str, inputs: &[&str], output: &str, attrs: Vec<pb::AttributeProto>)
     }
 }
 
-fn value_info(name: &str, cols: i64) -> pb::ValueInfoProto {
+pub(super) fn value_info(name: &str, cols: i64) -> pb::ValueInfoProto {
     let dims = vec![
         pb::Dimension { dim_value: None, dim_param: Some("N".into()) },
         pb::Dimension { dim_value: Some(cols), dim_param: None },

@@ -1,0 +1,107 @@
+//! Weight file version 2: deeper networks with declared activations and input layout.
+
+use sip_policy::file::{AnyWeights, Weights};
+use sip_policy::net::{Activation, InputLayout, Network};
+
+fn tanh_net() -> Network {
+    let text = r#"{"format": "sip-policy", "version": 2, "inputs": "sin_cos",
+      "layers": [
+        {"W": [[0.1, -0.2, 0.3, 0.05, -0.1], [0.2, 0.1, -0.3, 0.4, 0.02], [-0.5, 0.3, 0.1, -0.2, 0.2]], "b": [0.01, -0.02, 0.03], "activation": "tanh"},
+        {"W": [[0.3, -0.1, 0.2], [0.1, 0.4, -0.2]], "b": [0.0, 0.1], "activation": "relu"},
+        {"W": [[1.5, -0.7], [0.2, 0.3]], "b": [0.05, -1.0], "activation": "identity"}],
+      "obs_scale": [1, 1, 1, 0.5, 0.2], "mean_scale": 10.0, "std_scale": 1.0, "std_floor": 0.001}"#;
+    Network::from_json(text).unwrap()
+}
+
+/// The same network evaluated independently, in f64, with plain loops.
+fn reference(n: &Network, s: [f64; 4]) -> (f64, f64) {
+    let mut h: Vec<f64> = match n.inputs {
+        InputLayout::State => s.to_vec(),
+        InputLayout::SinCos => vec![s[0], s[1].sin(), s[1].cos(), s[2], s[3]],
+    };
+    for (v, k) in h.iter_mut().zip(&n.obs_scale) {
+        *v *= k;
+    }
+    for l in &n.layers {
+        h =
+            l.w.iter()
+                .zip(&l.b)
+                .map(|(row, b)| {
+                    let z = b + row.iter().zip(&h).map(|(w, x)| w * x).sum::<f64>();
+                    match l.activation {
+                        Activation::Relu => z.max(0.0),
+                        Activation::Tanh => z.tanh(),
+                        Activation::Identity => z,
+                    }
+                })
+                .collect();
+    }
+    (h[0] * n.mean_scale, sip_policy::softplus_f64(h[1]) * n.std_scale + n.std_floor)
+}
+
+#[test]
+fn a_deeper_network_infers_as_an_independent_f64_evaluation() {
+    let n = tanh_net();
+    let f = n.to_f32();
+    let r = f.as_ref();
+    r.check().unwrap();
+    for k in 0..200 {
+        let t = k as f64 * 0.37;
+        let s = [0.2 * t.sin(), 3.0 * (0.7 * t).cos() + t, 0.5 * t.cos(), 2.0 * (1.3 * t).sin()];
+        let (m, sd) = r.distribution(s);
+        let (mr, sr) = reference(&n, s);
+        assert!((m as f64 - mr).abs() < 1e-5 * (1.0 + mr.abs()), "{s:?}: {m} vs {mr}");
+        assert!((sd as f64 - sr).abs() < 1e-5 * (1.0 + sr.abs()));
+        assert_eq!(r.mean_action(s), m);
+    }
+    // The sin/cos layout sees the angle modulo a turn.
+    let s = [0.1, 0.3, 0.0, 0.0];
+    let turned = [0.1, 0.3 + 2.0 * std::f64::consts::PI, 0.0, 0.0];
+    assert!((r.mean_action(s) - r.mean_action(turned)).abs() < 1e-5);
+}
+
+#[test]
+fn a_version_1_file_converts_and_infers_the_same() {
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/policy_h16.json")).unwrap();
+    let v1 = Weights::from_json(&text).unwrap();
+    let p: sip_policy::Policy<16> = v1.to_policy().unwrap();
+    let net = Network::from_v1(&v1);
+    let f = net.to_f32();
+    for k in 0..100 {
+        let t = k as f64 * 0.1;
+        let s = [0.1 * t.sin(), 0.2 * t.cos(), t.sin(), -t.cos()];
+        let a = p.mean_action(s.map(|v| v as f32));
+        let b = f.as_ref().mean_action(s);
+        assert!((a - b).abs() <= 1e-5 * (1.0 + a.abs()), "{a} vs {b}");
+    }
+    assert!(matches!(AnyWeights::from_json(&text).unwrap(), AnyWeights::V1(_)));
+    let v2 = AnyWeights::from_json(&net.to_json()).unwrap();
+    assert_eq!(v2, AnyWeights::V2(net.clone()), "version 2 round-trips through its JSON");
+    assert!(Weights::from_json(&net.to_json()).unwrap_err().to_string().contains("version 2"));
+}
+
+#[test]
+fn bad_version_2_files_name_their_field() {
+    let good = tanh_net().to_json();
+    let v: serde_json::Value = serde_json::from_str(&good).unwrap();
+    let with = |f: &dyn Fn(&mut serde_json::Value)| {
+        let mut w = v.clone();
+        f(&mut w);
+        Network::from_json(&w.to_string()).unwrap_err().to_string()
+    };
+    assert!(with(&|w| w["inputs"] = "polar".into()).contains("`inputs`"));
+    assert!(with(&|w| w["layers"][0]["activation"] = "swish".into()).contains("layers[0].activation"));
+    assert!(with(&|w| w["layers"][2]["activation"] = "tanh".into()).contains("layers[2].activation"));
+    assert!(with(&|w| w["layers"][1]["W"][0] = serde_json::json!([1.0])).contains("layers[1].W[0]"));
+    assert!(with(&|w| w["layers"][2]["b"] = serde_json::json!([0.0, 0.0, 0.0])).contains("2 outputs"));
+    assert!(with(&|w| w["layers"][0]["b"][1] = serde_json::json!(1e300)).contains("f32 range"));
+    assert!(with(&|w| w["obs_scale"] = serde_json::json!([1, 1, 1, 1])).contains("obs_scale"));
+    assert!(with(&|w| w["mean_scale"] = serde_json::json!(0)).contains("mean_scale"));
+    assert!(with(&|w| w["layers"] = serde_json::json!([])).contains("layers"));
+    // A network that fails the no-alloc check is refused there too.
+    let mut f = tanh_net().to_f32();
+    f.weights.pop();
+    assert!(f.as_ref().check().is_err());
+    let _ = f.as_ref().mean_action([0.0; 4]); // and evaluating it anyway does not panic
+}
