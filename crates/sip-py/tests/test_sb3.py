@@ -87,3 +87,17 @@ def test_ppo_learns_to_balance_on_the_native_batch():
         r = subprocess.run([sip, "eval", "--weights", path, "--scenario", "nominal", "--episodes", "10"],
                            capture_output=True, text=True, timeout=300)
         assert r.returncode == 0 and "| nominal | 10 | 100 %" in r.stdout, r.stdout + r.stderr
+
+
+def test_the_sb3_example_runs(tmp_path):
+    _need_sb3()
+    sip = os.environ.get("SIP_BIN")
+    if not sip:
+        pytest.skip("SIP_BIN not set")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    env = dict(os.environ, SIP_EXAMPLE_QUICK="1", SIP_EXAMPLE_OUT=str(tmp_path), SIP=sip)
+    r = subprocess.run([sys.executable, os.path.join(root, "examples", "python", "sb3_to_rig.py")],
+                       capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "widths [4, 64, 64, 2]" in r.stdout and "| controller | nominal | rig |" in r.stdout, r.stdout
+    assert (tmp_path / "export" / "sip_policy.onnx").exists()
