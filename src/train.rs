@@ -338,6 +338,14 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
         )?;
     }
     writeln!(out, "wrote {}", dir.display())?;
+    if !args.quiet && !stopped {
+        // Where the quick start goes next: the `sip` command (on stderr: stdout stays the record).
+        eprintln!(
+            "next: sip eval --weights {p}   (then sip export / sip rig + sip deploy; `cargo install --path .` puts \
+             `sip` on the PATH, or use `cargo run --release --bin sip -- eval --weights {p}`)",
+            p = dir.join("policy.json").display()
+        );
+    }
     if stopped {
         return Err(Failure::Interrupted);
     }
