@@ -161,14 +161,10 @@ pub fn run_monitor<T: Read + Write, K: Clock>(
             r.missing_samples += u64::from(t.seq.wrapping_sub(l).saturating_sub(1));
         }
         last_seq = Some(t.seq);
-        let t_s = plant.device_time_us().unwrap_or(0) as f64 * 1e-6;
-        let sample = Sample {
-            seq: t.seq,
-            device_time_us: plant.device_time_us().unwrap_or(0),
-            cart_counts: t.cart,
-            pendulum_counts: t.pendulum,
-            status: t.status,
-        };
+        let device_time_us = plant.device_time_us().unwrap_or(0);
+        let t_s = device_time_us as f64 * 1e-6;
+        let sample =
+            Sample { seq: t.seq, device_time_us, cart_counts: t.cart, pendulum_counts: t.pendulum, status: t.status };
         let obs = est.update(&sample);
         r.samples += 1;
         r.device_time_s = t_s;

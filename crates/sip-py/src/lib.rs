@@ -178,9 +178,33 @@ fn from_blob<T: serde::de::DeserializeOwned>(format: &str, blob: &str) -> PyResu
     Ok((b.env, b.action_scale))
 }
 
-/// The frame's overlay: time since reset, the angle from upright and the voltage.
-fn overlay_text(t: f64, alpha: f64, volts: f64) -> String {
-    format!("t {t:6.2} s   alpha {:+7.2} deg   V {volts:+6.2}", alpha.to_degrees())
+/// An RGB frame (height, width, 3) of the plant at `s`, `t` seconds into its episode with
+/// `volts` applied, overlaid with the time, angle and voltage (`render_mode="rgb_array"`).
+fn frame<'py>(
+    py: Python<'py>,
+    cfg: &EnvConfig,
+    s: &State,
+    t: f64,
+    volts: f64,
+    width: usize,
+    height: usize,
+) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
+        return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
+    }
+    let label = format!("t {t:6.2} s   alpha {:+7.2} deg   V {volts:+6.2}", s.alpha.to_degrees());
+    let full_circle = cfg.task == sip_dynamics::Task::SwingUp;
+    let img = render::draw(
+        s,
+        cfg.x_limit,
+        cfg.params.lp,
+        volts / cfg.voltage_limit,
+        full_circle,
+        width,
+        height,
+        Some(&label),
+    );
+    PyArray1::from_vec(py, img).reshape([height, width, 3])
 }
 
 /// `(obs, reward, terminated, truncated, volts)` of one step.
@@ -298,29 +322,12 @@ impl NativeEnv {
         height: usize,
         volts: f64,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
-            return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
-        }
-        let cfg = self.env.config();
-        let full_circle = cfg.task == sip_dynamics::Task::SwingUp;
-        let st = self.env.state();
-        let label = overlay_text(self.env.time(), st.alpha, volts);
-        let img = render::draw(
-            &st,
-            cfg.x_limit,
-            cfg.params.lp,
-            volts / cfg.voltage_limit,
-            full_circle,
-            width,
-            height,
-            Some(&label),
-        );
-        PyArray1::from_vec(py, img).reshape([height, width, 3])
+        frame(py, self.env.config(), &self.env.state(), self.env.time(), volts, width, height)
     }
 }
 
-/// `n` environments stepped together (`sip_dynamics::BatchEnv`, SAME_STEP autoreset, lane `i`
-/// seeded `seed + i`), the native core of `sip_py.SipVectorEnv`.
+/// `n` environments stepped together (`sip_dynamics::BatchEnv`, in any of Gymnasium's autoreset
+/// modes, lane `i` seeded `seed + i`), the native core of `sip_py.SipVectorEnv`.
 #[pyclass(module = "sip_py._native")]
 pub struct NativeVectorEnv {
     env: BatchEnv,
@@ -379,29 +386,12 @@ impl NativeVectorEnv {
         width: usize,
         height: usize,
     ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
-            return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
-        }
         if lane >= self.env.len() {
             return Err(PyValueError::new_err(format!("lane must be below {}", self.env.len())));
         }
         let cfg = self.env.config();
-        let full_circle = cfg.task == sip_dynamics::Task::SwingUp;
-        let volts = self.env.voltages()[lane];
-        let st = self.env.state(lane);
         let t = self.env.episode_steps()[lane] as f64 * cfg.dt;
-        let label = overlay_text(t, st.alpha, volts);
-        let img = render::draw(
-            &st,
-            cfg.x_limit,
-            cfg.params.lp,
-            volts / cfg.voltage_limit,
-            full_circle,
-            width,
-            height,
-            Some(&label),
-        );
-        PyArray1::from_vec(py, img).reshape([height, width, 3])
+        frame(py, cfg, &self.env.state(lane), t, self.env.voltages()[lane], width, height)
     }
 
     /// The autoreset mode: `"same_step"`, `"next_step"` or `"disabled"`.
@@ -553,8 +543,10 @@ impl NativeVectorEnv {
         let e = &this.env;
         let obs = PyArray1::from_slice(py, e.observations()).reshape([n, 4])?;
         let volts = e.voltages();
-        let done: Vec<bool> = e.terminated().iter().zip(e.truncated()).map(|(a, b)| *a || *b).collect();
-        let ended = if e.autoreset_mode() == Autoreset::SameStep && done.iter().any(|d| *d) {
+        // Only SAME_STEP builds the final observations (the other modes leave ended lanes be).
+        let any_done = e.terminated().iter().zip(e.truncated()).any(|(a, b)| *a || *b);
+        let ended = if e.autoreset_mode() == Autoreset::SameStep && any_done {
+            let done: Vec<bool> = e.terminated().iter().zip(e.truncated()).map(|(a, b)| *a || *b).collect();
             let fo = e.final_observations();
             let none = py.None();
             let objects: Vec<Py<PyAny>> = (0..n)

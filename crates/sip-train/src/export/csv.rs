@@ -5,7 +5,7 @@ use super::ExportFile;
 use crate::Error;
 use sip_policy::file::Weights;
 
-fn csv_matrix(rows: impl IntoIterator<Item = Vec<f64>>) -> Result<Vec<u8>, Error> {
+pub(super) fn csv_matrix(rows: impl IntoIterator<Item = Vec<f64>>) -> Result<Vec<u8>, Error> {
     let mut wr = ::csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
     for r in rows {
         wr.write_record(r.iter().map(|v| format!("{v:?}")))?;

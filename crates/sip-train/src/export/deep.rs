@@ -14,35 +14,22 @@
 use super::onnx_pb as pb;
 use super::{ExportFile, Format, header_line};
 use crate::Error;
-use prost::Message;
 use sip_policy::net::{Activation, InputLayout, Network};
 use std::fmt::Write as _;
 
-fn f32_c(v: f64) -> String {
-    format!("{:?}f", v as f32)
-}
+use super::c::f32_lit as f32_c;
 
 fn c_files(n: &Network, source: &str) -> Vec<ExportFile> {
     let widths = n.widths();
     let layers = n.layers.len();
     let join = |v: Vec<String>| v.join(", ");
-    let header = format!(
-        "/* {} */\n\
-         /* Gaussian policy for the Quanser IP02 single inverted pendulum: {} MLP ({}), inputs `{}`.\n\
-          * Argument s = {{x (m), alpha (rad), x_dot (m/s), alpha_dot (rad/s)}}; outputs in volts.\n\
-          * C99, no allocation, no libc beyond math.h. */\n\
-         #ifndef SIP_POLICY_H\n#define SIP_POLICY_H\n\n\
-         #ifdef __cplusplus\nextern \"C\" {{\n#endif\n\n\
-         /* The deterministic action: the mean of the Gaussian, V (not clipped: saturate at +-10 V). */\n\
-         float sip_policy_mean_action(const float s[4]);\n\n\
-         /* Mean and standard deviation of the Gaussian, V. */\n\
-         void sip_policy_distribution(const float s[4], float *mean, float *std_dev);\n\n\
-         #ifdef __cplusplus\n}}\n#endif\n\n#endif /* SIP_POLICY_H */\n",
-        header_line(source),
+    let what = format!(
+        "{} MLP ({}), inputs `{}`",
         widths.iter().map(|w| w.to_string()).collect::<Vec<_>>().join("-"),
         n.layers.iter().map(|l| l.activation.name()).collect::<Vec<_>>().join(", "),
         n.inputs.name()
     );
+    let header = super::c::header_text(source, &what, "expf, log1pf, tanhf, sinf, cosf", "");
     let max_w = widths.iter().copied().max().unwrap_or(1);
     let mut o = format!("/* {} */\n#include \"sip_policy.h\"\n\n#include <math.h>\n\n", header_line(source));
     let _ = writeln!(o, "#define LAYERS {layers}\n#define MAX_WIDTH {max_w}\n");
@@ -98,13 +85,8 @@ fn c_files(n: &Network, source: &str) -> Vec<ExportFile> {
           \x20           b[j] = acc;\n        }\n\
           \x20       for (j = 0; j < n_out; j++) {\n            a[j] = b[j];\n        }\n\
           \x20       wi += n_in * n_out;\n        bi += n_out;\n    }\n\
-          \x20   out[0] = a[0];\n    out[1] = a[1];\n}\n\n\
-          static float softplus(float z)\n{\n    return (z > 0.0f ? z : 0.0f) + log1pf(expf(-fabsf(z)));\n}\n\n\
-          float sip_policy_mean_action(const float s[4])\n{\n    float out[2];\n    raw_outputs(s, out);\n\
-          \x20   return MEAN_SCALE * out[0];\n}\n\n\
-          void sip_policy_distribution(const float s[4], float *mean, float *std_dev)\n{\n    float out[2];\n\
-          \x20   raw_outputs(s, out);\n    *mean = MEAN_SCALE * out[0];\n\
-          \x20   *std_dev = STD_SCALE * softplus(out[1]) + STD_FLOOR;\n}\n";
+          \x20   out[0] = a[0];\n    out[1] = a[1];\n}\n\n";
+    o += super::c::PUBLIC_FUNCTIONS;
     vec![
         ExportFile { name: "sip_policy.h", bytes: header.into_bytes() },
         ExportFile { name: "sip_policy.c", bytes: o.into_bytes() },
@@ -185,7 +167,7 @@ fn rust_file(n: &Network, source: &str) -> ExportFile {
 }
 
 fn m_row(v: &[f64]) -> String {
-    v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(" ")
+    super::matlab::m_row(v.iter().copied())
 }
 
 fn matlab_files(n: &Network, source: &str) -> Vec<ExportFile> {
@@ -257,13 +239,7 @@ fn matlab_files(n: &Network, source: &str) -> Vec<ExportFile> {
 }
 
 fn csv_files(n: &Network) -> Result<Vec<ExportFile>, Error> {
-    let matrix = |rows: &mut dyn Iterator<Item = Vec<f64>>| -> Result<Vec<u8>, Error> {
-        let mut wr = ::csv::WriterBuilder::new().has_headers(false).from_writer(Vec::new());
-        for r in rows {
-            wr.write_record(r.iter().map(|v| format!("{v:?}")))?;
-        }
-        wr.into_inner().map_err(|e| Error::Csv(e.into_error().into()))
-    };
+    use super::csv::csv_matrix as matrix;
     // File names must be 'static: at most MAX_LAYERS layers.
     const W: [&str; 8] = ["W1.csv", "W2.csv", "W3.csv", "W4.csv", "W5.csv", "W6.csv", "W7.csv", "W8.csv"];
     const B: [&str; 8] = ["b1.csv", "b2.csv", "b3.csv", "b4.csv", "b5.csv", "b6.csv", "b7.csv", "b8.csv"];
@@ -272,8 +248,8 @@ fn csv_files(n: &Network) -> Result<Vec<ExportFile>, Error> {
     table.write_record(["layer", "inputs", "outputs", "activation"])?;
     for (l, layer) in n.layers.iter().enumerate() {
         let name_w = W.get(l).ok_or_else(|| Error::config("layers", "more than 8 layers"))?;
-        out.push(ExportFile { name: name_w, bytes: matrix(&mut layer.w.iter().cloned())? });
-        out.push(ExportFile { name: B[l], bytes: matrix(&mut layer.b.iter().map(|v| vec![*v]))? });
+        out.push(ExportFile { name: name_w, bytes: matrix(layer.w.iter().cloned())? });
+        out.push(ExportFile { name: B[l], bytes: matrix(layer.b.iter().map(|v| vec![*v]))? });
         let cols = layer.w.first().map_or(0, |r| r.len());
         table.write_record([
             (l + 1).to_string(),
@@ -298,18 +274,9 @@ fn csv_files(n: &Network) -> Result<Vec<ExportFile>, Error> {
 }
 
 fn onnx_file(n: &Network, source: &str) -> ExportFile {
-    use super::onnx::{node, tensor_f32, tensor_i64, value_info};
-    let trans_b = || vec![pb::AttributeProto { name: "transB".into(), i: 1, r#type: pb::ATTR_INT }];
-    let mut init = vec![
-        tensor_f32("obs_scale", &[n.obs_scale.len() as i64], n.obs_scale.iter().copied()),
-        tensor_f32("mean_scale", &[], [n.mean_scale]),
-        tensor_f32("std_scale", &[], [n.std_scale]),
-        tensor_f32("std_floor", &[], [n.std_floor]),
-        tensor_i64("zero", &[0]),
-        tensor_i64("one", &[1]),
-        tensor_i64("two", &[2]),
-        tensor_i64("four", &[4]),
-    ];
+    use super::onnx::{head_initializers, head_nodes, model_bytes, node, tensor_f32, tensor_i64, trans_b};
+    let mut init = head_initializers(&n.obs_scale, n.mean_scale, n.std_scale, n.std_floor);
+    init.push(tensor_i64("four", &[4]));
     let mut nodes = Vec::new();
     match n.inputs {
         InputLayout::State => nodes.push(node("Mul", &["obs", "obs_scale"], "h0", vec![])),
@@ -342,39 +309,15 @@ fn onnx_file(n: &Network, source: &str) -> ExportFile {
             }
         }
     }
-    nodes.extend([
-        node("Slice", &["z", "zero", "one", "one"], "z_mean", vec![]),
-        node("Slice", &["z", "one", "two", "one"], "z_std", vec![]),
-        node("Mul", &["z_mean", "mean_scale"], "mean", vec![]),
-        node("Softplus", &["z_std"], "softplus", vec![]),
-        node("Mul", &["softplus", "std_scale"], "std_scaled", vec![]),
-        node("Add", &["std_scaled", "std_floor"], "std", vec![]),
-    ]);
+    nodes.extend(head_nodes());
     let widths = n.widths().iter().map(|w| w.to_string()).collect::<Vec<_>>().join("-");
-    let model = pb::ModelProto {
-        ir_version: 7,
-        producer_name: "sip".into(),
-        producer_version: env!("CARGO_PKG_VERSION").into(),
-        domain: "org.sip".into(),
-        model_version: 2,
-        doc_string: format!(
-            "Gaussian policy for the Quanser IP02 single inverted pendulum ({widths} MLP, inputs `{}` from obs [N, 4] = x, \
-             alpha, x_dot, alpha_dot). Outputs mean and std [N, 1], V. {}",
-            n.inputs.name(),
-            header_line(source)
-        ),
-        graph: Some(pb::GraphProto {
-            node: nodes,
-            name: "sip_policy".into(),
-            initializer: init,
-            doc_string: String::new(),
-            input: vec![value_info("obs", 4)],
-            output: vec![value_info("mean", 1), value_info("std", 1)],
-        }),
-        opset_import: vec![pb::OperatorSetIdProto { domain: String::new(), version: 13 }],
-        metadata_props: vec![pb::StringStringEntryProto { key: "widths".into(), value: widths }],
-    };
-    ExportFile { name: "sip_policy.onnx", bytes: model.encode_to_vec() }
+    let doc = format!(
+        "Gaussian policy for the Quanser IP02 single inverted pendulum ({widths} MLP, inputs `{}` from obs [N, 4] = x, \
+         alpha, x_dot, alpha_dot). Outputs mean and std [N, 1], V. {}",
+        n.inputs.name(),
+        header_line(source)
+    );
+    ExportFile { name: "sip_policy.onnx", bytes: model_bytes(nodes, init, doc, 2, ("widths", widths)) }
 }
 
 /// Export the version-2 network `n` in `format`.

@@ -5,7 +5,7 @@ use super::header_line;
 use sip_policy::file::Weights;
 use std::fmt::Write as _;
 
-fn m_row(v: impl IntoIterator<Item = f64>) -> String {
+pub(super) fn m_row(v: impl IntoIterator<Item = f64>) -> String {
     v.into_iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(" ")
 }
 

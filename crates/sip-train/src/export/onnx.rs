@@ -43,46 +43,58 @@ pub(super) fn value_info(name: &str, cols: i64) -> pb::ValueInfoProto {
     }
 }
 
-pub(super) fn model(w: &Weights, source: &str) -> Vec<u8> {
-    let h = w.hidden() as i64;
-    let s = w.scaling;
-    let trans_b = || vec![pb::AttributeProto { name: "transB".into(), i: 1, r#type: pb::ATTR_INT }];
-    let initializer = vec![
-        tensor_f32("obs_scale", &[4], s.obs_scale),
-        tensor_f32("W1", &[h, 4], w.w1.iter().flatten().copied()),
-        tensor_f32("b1", &[h], w.b1.iter().copied()),
-        tensor_f32("W2", &[2, h], w.w2.iter().flatten().copied()),
-        tensor_f32("b2", &[2], w.b2),
-        tensor_f32("mean_scale", &[], [s.mean_scale]),
-        tensor_f32("std_scale", &[], [s.std_scale]),
-        tensor_f32("std_floor", &[], [s.std_floor]),
+/// The Gaussian head's constants: the scales and the slice indices (beside `obs_scale`, whose
+/// length is the input's).
+pub(super) fn head_initializers(
+    obs_scale: &[f64],
+    mean_scale: f64,
+    std_scale: f64,
+    std_floor: f64,
+) -> Vec<pb::TensorProto> {
+    vec![
+        tensor_f32("obs_scale", &[obs_scale.len() as i64], obs_scale.iter().copied()),
+        tensor_f32("mean_scale", &[], [mean_scale]),
+        tensor_f32("std_scale", &[], [std_scale]),
+        tensor_f32("std_floor", &[], [std_floor]),
         tensor_i64("zero", &[0]),
         tensor_i64("one", &[1]),
         tensor_i64("two", &[2]),
-    ];
-    let nodes = vec![
-        node("Mul", &["obs", "obs_scale"], "x", vec![]),
-        node("Gemm", &["x", "W1", "b1"], "pre", trans_b()),
-        node("Relu", &["pre"], "hidden", vec![]),
-        node("Gemm", &["hidden", "W2", "b2"], "z", trans_b()),
+    ]
+}
+
+/// The Gaussian head from the last layer's output `z` [N, 2]: `mean = mean_scale z[:, 0]`,
+/// `std = std_scale softplus(z[:, 1]) + std_floor`.
+pub(super) fn head_nodes() -> Vec<pb::NodeProto> {
+    vec![
         node("Slice", &["z", "zero", "one", "one"], "z_mean", vec![]),
         node("Slice", &["z", "one", "two", "one"], "z_std", vec![]),
         node("Mul", &["z_mean", "mean_scale"], "mean", vec![]),
         node("Softplus", &["z_std"], "softplus", vec![]),
         node("Mul", &["softplus", "std_scale"], "std_scaled", vec![]),
         node("Add", &["std_scaled", "std_floor"], "std", vec![]),
-    ];
+    ]
+}
+
+/// The `transB` attribute of a Gemm with row-major `out x in` weights.
+pub(super) fn trans_b() -> Vec<pb::AttributeProto> {
+    vec![pb::AttributeProto { name: "transB".into(), i: 1, r#type: pb::ATTR_INT }]
+}
+
+/// The model: input `obs` [N, 4], outputs `mean` and `std` [N, 1], opset 13.
+pub(super) fn model_bytes(
+    nodes: Vec<pb::NodeProto>,
+    initializer: Vec<pb::TensorProto>,
+    doc_string: String,
+    model_version: i64,
+    metadata: (&str, String),
+) -> Vec<u8> {
     let model = pb::ModelProto {
         ir_version: 7,
         producer_name: "sip".into(),
         producer_version: env!("CARGO_PKG_VERSION").into(),
         domain: "org.sip".into(),
-        model_version: 1,
-        doc_string: format!(
-            "Gaussian policy for the Quanser IP02 single inverted pendulum (4-{h}-2 MLP). Input obs [N, 4]: x (m), \
-             alpha (rad), x_dot (m/s), alpha_dot (rad/s). Outputs mean and std [N, 1], V. {}",
-            header_line(source)
-        ),
+        model_version,
+        doc_string,
         graph: Some(pb::GraphProto {
             node: nodes,
             name: "sip_policy".into(),
@@ -92,7 +104,35 @@ pub(super) fn model(w: &Weights, source: &str) -> Vec<u8> {
             output: vec![value_info("mean", 1), value_info("std", 1)],
         }),
         opset_import: vec![pb::OperatorSetIdProto { domain: String::new(), version: 13 }],
-        metadata_props: vec![pb::StringStringEntryProto { key: "hidden".into(), value: h.to_string() }],
+        metadata_props: vec![pb::StringStringEntryProto { key: metadata.0.into(), value: metadata.1 }],
     };
     model.encode_to_vec()
+}
+
+pub(super) fn model(w: &Weights, source: &str) -> Vec<u8> {
+    let h = w.hidden() as i64;
+    let s = w.scaling;
+    let mut initializer = head_initializers(&s.obs_scale, s.mean_scale, s.std_scale, s.std_floor);
+    initializer.splice(
+        1..1,
+        [
+            tensor_f32("W1", &[h, 4], w.w1.iter().flatten().copied()),
+            tensor_f32("b1", &[h], w.b1.iter().copied()),
+            tensor_f32("W2", &[2, h], w.w2.iter().flatten().copied()),
+            tensor_f32("b2", &[2], w.b2),
+        ],
+    );
+    let mut nodes = vec![
+        node("Mul", &["obs", "obs_scale"], "x", vec![]),
+        node("Gemm", &["x", "W1", "b1"], "pre", trans_b()),
+        node("Relu", &["pre"], "hidden", vec![]),
+        node("Gemm", &["hidden", "W2", "b2"], "z", trans_b()),
+    ];
+    nodes.extend(head_nodes());
+    let doc = format!(
+        "Gaussian policy for the Quanser IP02 single inverted pendulum (4-{h}-2 MLP). Input obs [N, 4]: x (m), \
+         alpha (rad), x_dot (m/s), alpha_dot (rad/s). Outputs mean and std [N, 1], V. {}",
+        header_line(source)
+    );
+    model_bytes(nodes, initializer, doc, 1, ("hidden", h.to_string()))
 }

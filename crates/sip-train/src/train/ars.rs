@@ -23,7 +23,7 @@
 use crate::Error;
 use crate::train::conditions::Limits;
 use crate::train::config::{ArsConfig, ArsPolicy, TrainConfig};
-use crate::train::gate::{Fallback, Gate, Verdict, worth_validating};
+use crate::train::gate::{Fallback, Gate, worth_validating};
 use crate::train::ppo::{ObsNorm, fold_normalisation};
 use crate::train::run::{Outcome, StopCause, TrialRecord, derive_seed};
 use rand::SeedableRng;
@@ -363,27 +363,14 @@ impl Trainer {
                     cause = StopCause::Diverged { trial };
                     break;
                 };
-                match gate.attempt(&policy, trial, &interrupted)? {
-                    Verdict::Passed => {
-                        if let Some(r) = history.last_mut() {
-                            r.gate = Some(gate.report().last_survived);
-                        }
-                        history[first..].iter().for_each(&mut *on_trial);
+                let verdict = gate.attempt(&policy, trial, &interrupted)?;
+                if let Some(end) = fallback.settle(verdict, &gate, &mut history[first..], &policy) {
+                    history[first..].iter().for_each(&mut *on_trial);
+                    if end == StopCause::Success {
                         kept = Some(policy);
-                        cause = StopCause::Success;
-                        break;
                     }
-                    Verdict::Failed { survived } => {
-                        if let Some(r) = history.last_mut() {
-                            r.gate = Some(survived);
-                        }
-                        fallback.validated(survived, &policy);
-                    }
-                    Verdict::Interrupted => {
-                        history[first..].iter().for_each(&mut *on_trial);
-                        cause = StopCause::Interrupted;
-                        break;
-                    }
+                    cause = end;
+                    break;
                 }
             }
             history[first..].iter().for_each(&mut *on_trial);

@@ -207,4 +207,34 @@ impl Fallback {
     pub fn into_policy(self) -> TrainPolicy {
         self.policy
     }
+
+    /// The gate's `verdict` on `policy` after the trials `batch` (PPO's rollout, ARS's
+    /// directions): its survivors recorded on the batch's last trial, a failed validation
+    /// offered to the fallback. `Some(cause)` when training ends here (`Success` or
+    /// `Interrupted`); the caller then keeps `policy` on success.
+    pub fn settle(
+        &mut self,
+        verdict: Verdict,
+        gate: &Gate,
+        batch: &mut [crate::train::run::TrialRecord],
+        policy: &TrainPolicy,
+    ) -> Option<crate::train::run::StopCause> {
+        use crate::train::run::StopCause;
+        match verdict {
+            Verdict::Passed => {
+                if let Some(r) = batch.last_mut() {
+                    r.gate = Some(gate.report().last_survived);
+                }
+                Some(StopCause::Success)
+            }
+            Verdict::Failed { survived } => {
+                if let Some(r) = batch.last_mut() {
+                    r.gate = Some(survived);
+                }
+                self.validated(survived, policy);
+                None
+            }
+            Verdict::Interrupted => Some(StopCause::Interrupted),
+        }
+    }
 }

@@ -26,7 +26,7 @@
 use crate::Error;
 use crate::train::conditions::Limits;
 use crate::train::config::{LrSchedule, PpoConfig, TrainConfig};
-use crate::train::gate::{Fallback, Gate, Verdict, worth_validating};
+use crate::train::gate::{Fallback, Gate, worth_validating};
 use crate::train::run::{Outcome, StopCause, TrialRecord, derive_seed};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
@@ -514,27 +514,14 @@ impl Trainer {
             history[first..].iter_mut().for_each(|r| r.loss = loss);
             let trial = history.len() as u32;
             if validate && gate.due(trial) {
-                match gate.attempt(&rollout_policy, trial, &interrupted)? {
-                    Verdict::Passed => {
-                        if let Some(r) = history.last_mut() {
-                            r.gate = Some(gate.report().last_survived);
-                        }
-                        history[first..].iter().for_each(&mut *on_trial);
+                let verdict = gate.attempt(&rollout_policy, trial, &interrupted)?;
+                if let Some(end) = fallback.settle(verdict, &gate, &mut history[first..], &rollout_policy) {
+                    history[first..].iter().for_each(&mut *on_trial);
+                    if end == StopCause::Success {
                         kept = Some(rollout_policy);
-                        cause = StopCause::Success;
-                        break;
                     }
-                    Verdict::Failed { survived } => {
-                        if let Some(r) = history.last_mut() {
-                            r.gate = Some(survived);
-                        }
-                        fallback.validated(survived, &rollout_policy);
-                    }
-                    Verdict::Interrupted => {
-                        cause = StopCause::Interrupted;
-                        history[first..].iter().for_each(&mut *on_trial);
-                        break;
-                    }
+                    cause = end;
+                    break;
                 }
             }
             history[first..].iter().for_each(&mut *on_trial);
