@@ -1,6 +1,8 @@
 //! Policy costs: `mean_action` latency (target at most 100 ns, issue 3), forward + backward
 //! over a 500-step episode (reported per step), and PPO's two minibatch gradients (the clipped
-//! surrogate of the policy and the value network's squared error, 512 samples).
+//! surrogate of the policy and the value network's squared error, 512 samples); the swing-up's
+//! 5-64-64-2 network (`sip_policy::mlp`): its PPO minibatch gradient (128 samples) in f64 and
+//! f32, and the product at its heart, `matrixmultiply` against plain loops.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::SeedableRng;
@@ -53,6 +55,76 @@ fn policy(c: &mut Criterion) {
     let mut vws = ValueWorkspace::default();
     g.bench_function("value_grad_512", |b| {
         b.iter(|| v.loss_and_grad(black_box(&obs), &adv, &mut vgrad, &mut vws).unwrap())
+    });
+    g.finish();
+    mlp(c);
+}
+
+/// The swing-up's network: the minibatch gradient in both scalars, and the dense product by
+/// `matrixmultiply` beside the loops it replaces.
+fn mlp(c: &mut Criterion) {
+    use sip_policy::mlp::{GaussianHead, Mlp, MlpWorkspace, Scalar};
+    use sip_policy::net::Activation;
+    fn grad<T: Scalar>(g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>, name: &str) {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+        let m: Mlp<T> = Mlp::init(&[5, 64, 64, 2], Activation::Relu, InitScheme::Pytorch, 0.01, &mut rng).unwrap();
+        let n = 128;
+        let x: Vec<T> = (0..n * 5).map(|i| T::from_f64((i as f64 * 0.37).sin())).collect();
+        let actions: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).sin()).collect();
+        let logp_old: Vec<f64> = (0..n).map(|i| -1.0 - 0.1 * (i as f64 * 0.7).cos()).collect();
+        let adv: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).sin()).collect();
+        let head = GaussianHead { mean_scale: 10.0, std_scale: 3.0, std_floor: 0.05 };
+        let mut gr = vec![T::ZERO; m.num_params()];
+        let mut ws = MlpWorkspace::default();
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                m.ppo_loss_and_grad(head, black_box(&x), &actions, &logp_old, &adv, 0.2, 0.0, &mut gr, &mut ws).unwrap()
+            })
+        });
+    }
+    let mut g = c.benchmark_group("mlp");
+    grad::<f64>(&mut g, "swingup_ppo_grad_128_f64");
+    grad::<f32>(&mut g, "swingup_ppo_grad_128_f32");
+    // C (128 x 64) = A (128 x 64) B^T, B 64 x 64 row-major: a hidden layer's forward product.
+    let (n, k, o) = (128usize, 64usize, 64usize);
+    let a: Vec<f64> = (0..n * k).map(|i| (i as f64 * 0.1).sin()).collect();
+    let w: Vec<f64> = (0..o * k).map(|i| (i as f64 * 0.2).cos()).collect();
+    let mut out = vec![0.0; n * o];
+    g.throughput(Throughput::Elements((n * k * o) as u64));
+    g.bench_function("gemm_128x64x64_matrixmultiply", |b| {
+        b.iter(|| {
+            // SAFETY: every operand's n x k, k x o and n x o elements lie inside its vector.
+            unsafe {
+                matrixmultiply::dgemm(
+                    n,
+                    k,
+                    o,
+                    1.0,
+                    a.as_ptr(),
+                    k as isize,
+                    1,
+                    w.as_ptr(),
+                    1,
+                    k as isize,
+                    0.0,
+                    out.as_mut_ptr(),
+                    o as isize,
+                    1,
+                );
+            }
+            black_box(out[0])
+        })
+    });
+    g.bench_function("gemm_128x64x64_loops", |b| {
+        b.iter(|| {
+            for (row, x) in out.chunks_exact_mut(o).zip(a.chunks_exact(k)) {
+                for (y, wr) in row.iter_mut().zip(w.chunks_exact(k)) {
+                    *y = wr.iter().zip(x).map(|(p, q)| p * q).sum();
+                }
+            }
+            black_box(out[0])
+        })
     });
     g.finish();
 }

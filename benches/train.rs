@@ -9,6 +9,10 @@
 //! - `ars`: the robust default (ARS on the network, every imperfection, the gate), 1 and 2
 //!   threads.
 //!
+//! - `swingup`: the learned swing-up's PPO (`--task swingup`: the f32 5-64-64-2 network, the
+//!   rollout, GAE, 5 epochs of 32 minibatches and the gate) over its first 500 episodes, one
+//!   thread; the whole run to the gate is timed by `train --task swingup` (README).
+//!
 //! Results do not depend on the thread count (tested), so the scaling rows time the same work.
 
 use criterion::{BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main, measurement::WallTime};
@@ -42,6 +46,18 @@ fn training(c: &mut Criterion) {
     for threads in [1, 2] {
         bench(&mut g, "ars_default_seed_0", &TrainConfig::default(), threads);
     }
+    g.finish();
+    let swing = TrainConfig { max_trials: 500, ..TrainConfig::preset(Preset::SwingUp) };
+    let out =
+        sip_train::train::swingup::Trainer::new(&swing).unwrap().run(&AtomicBool::new(false), &mut |_| {}).unwrap();
+    let mut g = c.benchmark_group("swingup");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(out.steps + out.gate.steps));
+    g.bench_function(format!("ppo_500_episodes_{}_steps", out.steps + out.gate.steps), |b| {
+        b.iter(|| {
+            sip_train::train::swingup::Trainer::new(&swing).unwrap().run(&AtomicBool::new(false), &mut |_| {}).unwrap()
+        })
+    });
     g.finish();
 }
 

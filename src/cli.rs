@@ -449,9 +449,14 @@ pub struct SimulateArgs {
 #[derive(Debug, Clone, Args, Default)]
 pub struct TrainArgs {
     /// Starting point: `default` (the robust recipe), `nominal` (the previous default: the
-    /// nominal plant, the one-trial criterion) or `paper` (the paper's literal reading).
+    /// nominal plant, the one-trial criterion), `paper` (the paper's literal reading) or
+    /// `swingup` (the learned swing-up; the default with `--task swingup`).
     #[arg(long, value_parser = presets())]
     pub preset: Option<Preset>,
+    /// The task: `balance` (the paper's) or `swingup` (PPO on a full-angle network, from near
+    /// hanging; `task`).
+    #[arg(long, value_parser = tasks())]
+    pub task: Option<Task>,
     /// TOML file with any of the settings (snake_case names and tables, as in a run's config.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<String>,

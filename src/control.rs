@@ -40,6 +40,7 @@ pub fn controllers_from(
     args: &ControllerArgs,
     params: &Params,
     dt: f64,
+    task: Task,
     weights_flag: &'static str,
 ) -> CmdResult<Vec<(BoxedController, String)>> {
     if args.weights.is_empty() && args.controller.is_empty() {
@@ -55,15 +56,47 @@ pub fn controllers_from(
     }
     for path in &args.weights {
         let w = AnyWeights::load(path).flag(weights_flag)?;
+        check_task(&w, task).map_err(|why| usage(format!("{weights_flag} {path}: {why}")))?;
         out.push((any_policy_controller(&w).flag(weights_flag)?, format!("policy {path}")));
     }
     Ok(out)
 }
 
-/// The one controller of `--weights FILE` or `--controller NAME`, sampled every `dt` seconds,
-/// and its label for reports.
-pub fn controller(args: &ControllerArgs, params: &Params, dt: f64) -> CmdResult<(BoxedController, String)> {
-    controller_from(args, params, dt, "--weights")
+/// The task a weight file was trained for, from its metadata (`"task"`, written by `sip train`):
+/// `None` when the file does not say (files from elsewhere, or from before the swing-up).
+fn trained_task(w: &AnyWeights) -> Option<Task> {
+    let meta = match w {
+        AnyWeights::V1(w) => &w.metadata,
+        AnyWeights::V2(n) => &n.metadata,
+    };
+    meta.get("task").and_then(|t| t.as_str()).and_then(Task::from_name)
+}
+
+/// Whether a policy can run `task`: a swing-up needs the full angle (the sin/cos layout of
+/// version 2), and a policy trained for one task is refused for the other.
+pub fn check_task(w: &AnyWeights, task: Task) -> Result<(), String> {
+    let full_circle = matches!(w, AnyWeights::V2(n) if n.inputs == sip_policy::net::InputLayout::SinCos);
+    match (task, trained_task(w)) {
+        (Task::SwingUp, _) if !full_circle => {
+            Err("a policy that sees [x, alpha, x_dot, alpha_dot] (format version 1, \
+             or version 2 with inputs \"state\") is a balance policy and cannot swing up; a swing-up policy sees the \
+             sin/cos layout (version 2, inputs \"sin_cos\"), or use --controller swingup"
+                .into())
+        }
+        (Task::Balance, Some(Task::SwingUp)) => Err("this policy was trained for the swing-up (its metadata says \
+             task \"swingup\"): run it with --task swingup, or train a balance policy"
+            .into()),
+        (Task::SwingUp, Some(Task::Balance)) => Err("this policy was trained to balance (its metadata says task \
+             \"balance\"): run it with --task balance, or train one with `sip train --task swingup`"
+            .into()),
+        _ => Ok(()),
+    }
+}
+
+/// The one controller of `--weights FILE` or `--controller NAME` for `task`, sampled every `dt`
+/// seconds, and its label for reports.
+pub fn controller(args: &ControllerArgs, params: &Params, dt: f64, task: Task) -> CmdResult<(BoxedController, String)> {
+    controller_from(args, params, dt, task, "--weights")
 }
 
 /// [`controller`], naming the weight file's flag `weights_flag` in its errors.
@@ -71,12 +104,13 @@ pub fn controller_from(
     args: &ControllerArgs,
     params: &Params,
     dt: f64,
+    task: Task,
     weights_flag: &'static str,
 ) -> CmdResult<(BoxedController, String)> {
     if args.weights.len() + args.controller.len() != 1 {
         return Err(usage(format!("give exactly one of {weights_flag} FILE or --controller NAME")));
     }
-    Ok(controllers_from(args, params, dt, weights_flag)?.remove(0))
+    Ok(controllers_from(args, params, dt, task, weights_flag)?.remove(0))
 }
 
 /// Run `sip lqr`.
@@ -222,25 +256,10 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
             scenarios.push(s);
         }
     }
-    if swing {
-        for path in &args.controller.weights {
-            let full_circle = matches!(
-                AnyWeights::load(path).flag("--weights")?,
-                AnyWeights::V2(ref n) if n.inputs == sip_policy::net::InputLayout::SinCos
-            );
-            if !full_circle {
-                return Err(usage(format!(
-                    "--weights {path}: a policy that sees [x, alpha, x_dot, alpha_dot] (format version 1, \
-                     or version 2 with inputs \"state\") is a balance policy and cannot swing up; a swing-up \
-                     policy sees the sin/cos layout (version 2, inputs \"sin_cos\"), or use --controller swingup"
-                )));
-            }
-        }
-    }
     let settings =
         ScenarioSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
     settings.validate().flag("--episodes/--tap")?;
-    let mut ctrls = controllers_from(&args.controller, &base.params, base.dt, "--weights")?;
+    let mut ctrls = controllers_from(&args.controller, &base.params, base.dt, args.task, "--weights")?;
     // Destinations are checked before the work starts.
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
     let plot_dir = match &args.plot {

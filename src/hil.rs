@@ -76,7 +76,7 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
     cfg.validate().map_err(setting)?;
     let serial_cfg = SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() };
     serial_cfg.validate().map_err(setting)?;
-    let (mut ctrl, label) = controller(&args.controller, &Params::default(), cfg.period_s())?;
+    let (mut ctrl, label) = controller(&args.controller, &Params::default(), cfg.period_s(), args.task)?;
     // The log's destination is checked (and its temporary file created) before the port opens.
     let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &LogRow::HEADER).flag("--log")).transpose()?;
     let port = serialport::new(&args.port, args.baud)
@@ -233,7 +233,16 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     let ctrl = if !(standalone.weights.is_empty() && standalone.controller.is_empty()) {
         let safety = if swing { SafetyConfig::swing_up() } else { SafetyConfig::default() };
         cfg.device.firmware.mode = Mode::Standalone(safety);
-        Some(controller_from(&standalone, &Params::default(), 1.0 / args.rate as f64, "--standalone-weights")?.0)
+        Some(
+            controller_from(
+                &standalone,
+                &Params::default(),
+                1.0 / args.rate as f64,
+                args.task,
+                "--standalone-weights",
+            )?
+            .0,
+        )
     } else {
         None
     };
@@ -267,8 +276,14 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         let report = match &ctrl {
             Some(_) => {
                 // Each session's board starts afresh: its own controller, from the same settings.
-                let c =
-                    controller_from(&standalone, &Params::default(), 1.0 / args.rate as f64, "--standalone-weights")?.0;
+                let c = controller_from(
+                    &standalone,
+                    &Params::default(),
+                    1.0 / args.rate as f64,
+                    args.task,
+                    "--standalone-weights",
+                )?
+                .0;
                 run_rig(&mut link, &cfg, c, &interrupted, write_log)
             }
             None => run_rig(&mut link, &cfg, sip_firmware::core::HostControls, &interrupted, write_log),

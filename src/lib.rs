@@ -13,6 +13,7 @@ pub mod policy;
 pub mod rt;
 pub mod signals;
 pub mod simulate;
+pub mod swing;
 pub mod train;
 
 use std::fmt;

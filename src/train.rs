@@ -4,7 +4,7 @@ use crate::cli::{SweepArgs, TrainArgs, TrainCommand};
 use crate::{CmdResult, Failure, Flag, parse_floats, parse_list, runtime, signals, usage};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
-use sip_dynamics::{DisturbanceConfig, State, Tap};
+use sip_dynamics::{DisturbanceConfig, State, Tap, Task};
 use sip_policy::file::Weights;
 use sip_train::evaluate::scenario::Settle;
 use sip_train::evaluate::{ScenarioReport, ScenarioSpec, Start, TracePoint, policy_controller, run_spec};
@@ -76,7 +76,9 @@ fn name_value<'a>(flag: &str, s: &'a str) -> CmdResult<(&'a str, &'a str)> {
 /// the file and the flags both go through [`TrainConfig::with_overrides`]. Errors name the flag
 /// (or the config-file key).
 pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
-    let mut cfg = TrainConfig::preset(args.preset.unwrap_or(sip_train::Preset::Default));
+    let default_preset =
+        if args.task == Some(Task::SwingUp) { sip_train::Preset::SwingUp } else { sip_train::Preset::Default };
+    let mut cfg = TrainConfig::preset(args.preset.unwrap_or(default_preset));
     if let Some(path) = &args.config {
         let text = read_text(path, MAX_CONFIG_BYTES).flag("--config")?;
         let table: toml::Table = toml::from_str(&text).map_err(|e| usage(format!("--config: {path}: {e}")))?;
@@ -85,6 +87,36 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
             _ => return Err(usage(format!("--config: {path}: not a table of settings"))),
         };
         cfg = cfg.with_overrides(&overrides).map_err(|e| usage(format!("--config: {path}: {e}")))?;
+    }
+    if let Some(t) = args.task {
+        let mut m = serde_json::Map::new();
+        m.insert("task".into(), serde_json::json!(t.name()));
+        cfg = cfg.with_overrides(&m).map_err(|e| usage(format!("--task: {e}")))?;
+    }
+    if cfg.task == Task::SwingUp {
+        for (given, flag, why) in [
+            (
+                args.hidden.is_some(),
+                "--hidden",
+                "the swing-up's layer widths are `swingup.hidden` (--set swingup.hidden=[64,64])",
+            ),
+            (
+                args.obs_scale.is_some(),
+                "--obs-scale",
+                "the swing-up's feature scales are `swingup.obs_scale` (five values)",
+            ),
+            (
+                args.curriculum_trials.is_some(),
+                "--curriculum-trials",
+                "the swing-up starts near hanging (see swingup.spread_starts)",
+            ),
+            (args.eval_seconds.is_some(), "--eval-seconds", "the swing-up's evaluation episodes last 15 s"),
+            (args.tap_alpha_dot.is_some(), "--tap-alpha-dot", "the swing-up's evaluation has no tap test"),
+        ] {
+            if given {
+                return Err(usage(format!("{flag}: not a swing-up setting: {why}")));
+            }
+        }
     }
     if let Some(a) = args.algo {
         let mut m = serde_json::Map::new();
@@ -183,7 +215,8 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
     })
 }
 
-fn progress(quiet: bool, len: u64, template: &str) -> ProgressBar {
+/// A progress bar (hidden with `quiet`).
+pub(crate) fn progress(quiet: bool, len: u64, template: &str) -> ProgressBar {
     let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(len) };
     bar.set_style(
         ProgressStyle::with_template(template).unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "),
@@ -236,6 +269,9 @@ fn evaluate(cfg: &TrainConfig, weights: &Weights, interrupted: &dyn Fn() -> bool
 /// incomplete are written in every case).
 pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     let cfg = resolve(&args.settings)?;
+    if cfg.task == Task::SwingUp {
+        return crate::swing::run(cfg, &args, out);
+    }
     let out_dir = args.out.clone().unwrap_or_else(|| format!("runs/seed-{}", cfg.seed));
     // The destination is checked (and staged) before any work is done.
     let run_dir = RunDir::create(&out_dir, "summary.json").flag("--out")?;

@@ -187,6 +187,58 @@ fn train_bad_flags_and_config_files_name_the_problem() {
     assert!(text(&out.stderr).contains("gamma"), "{}", text(&out.stderr));
 }
 
+/// Issue 16: `train --task swingup` writes a version-2 run directory (a short run that stops
+/// at its episode cap: exit 1, everything written), and the settings it refuses.
+#[test]
+fn train_task_swingup_writes_a_full_angle_run_and_refuses_what_does_not_apply() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().join("run");
+    let out = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["--quiet", "--task", "swingup", "--max-trials", "8", "--n-envs", "4", "--rollout-steps", "200"])
+        .args([
+            "--set",
+            "ppo.minibatches=4",
+            "--gate-episodes",
+            "2",
+            "--eval-episodes",
+            "2",
+            "--out",
+            d.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}{}", text(&out.stdout), text(&out.stderr));
+    assert!(text(&out.stdout).contains("held-out evaluation"), "{}", text(&out.stdout));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+    assert_eq!((summary["task"].as_str(), summary["outcome"].as_str()), (Some("swingup"), Some("trial_cap")));
+    assert_eq!(summary["evaluation"].as_array().unwrap().len(), 5);
+    let w = sip_policy::file::AnyWeights::load(d.join("policy.json")).unwrap();
+    let sip_policy::file::AnyWeights::V2(net) = w else { panic!("a version-2 file") };
+    assert_eq!((net.inputs, net.widths()), (sip_policy::net::InputLayout::SinCos, vec![5, 64, 64, 2]));
+    assert_eq!(net.metadata["task"], "swingup");
+    let cfg: sip_train::TrainConfig = toml::from_str(&std::fs::read_to_string(d.join("config.toml")).unwrap()).unwrap();
+    assert_eq!(cfg.task, sip_dynamics::Task::SwingUp);
+    for f in ["value.json", "training.csv", "learning_curve.svg", "rollout.svg"] {
+        assert!(d.join(f).exists(), "{f}");
+    }
+    let run = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_train")).args(args).output().unwrap();
+    for (args, needle) in [
+        (vec!["--task", "swingup", "--algo", "vpg"], "trained by ppo"),
+        (vec!["--task", "swingup", "--hidden", "32"], "swingup.hidden"),
+        (vec!["--task", "swingup", "--obs-scale", "1,1,1,1"], "swingup.obs_scale"),
+        (vec!["--task", "swingup", "--reward-alpha", "1"], "reward.alpha"),
+        (vec!["--task", "swingup", "--gate-episodes", "0"], "gate.episodes"),
+        (vec!["--task", "swingup", "--set", "swingup.track_m=0.5"], "swingup.track_m"),
+        (vec!["--set", "swingup.hidden=[8]"], "belongs to task swingup"),
+        (vec!["--task", "cartwheel"], "invalid value 'cartwheel'"),
+    ] {
+        let out = run(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", text(&out.stderr));
+        assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
+    }
+}
+
 #[cfg(unix)]
 #[test]
 fn ctrl_c_writes_the_best_policy_and_an_incomplete_summary() {

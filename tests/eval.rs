@@ -248,3 +248,33 @@ fn the_recovered_region_is_mapped_over_its_grid() {
     assert_eq!(rec[20][22], false);
     assert!(std::fs::read_to_string(plots.join("region_map.svg")).unwrap().contains("recovered region: lqr"));
 }
+
+/// Issue 16: the learned swing-up policy (the fixture is `train --task swingup --seed 0`'s
+/// policy.json): `sip eval --task swingup` swings up held-out starts with it, and a policy
+/// trained for one task is refused for the other.
+#[test]
+fn the_learned_swing_up_policy_swings_up_in_eval_and_is_refused_for_balance() {
+    let fixture = "tests/fixtures/policy_swingup.json";
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("swing.json");
+    let r = sip(
+        &["eval", "--task", "swingup", "--weights", fixture, "--episodes", "20", "--json", json.to_str().unwrap()],
+        "",
+    );
+    assert!(r.status.success(), "{}", text(&r.stderr));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    // Every scenario (nominal, noise, delay, plants +-10 %, play): at least 95 % of 20 held-out starts.
+    for s in doc["scenarios"].as_array().unwrap() {
+        let u = &s["swingup"];
+        assert!(u["success_rate"].as_f64().unwrap() >= 0.95, "{}: {u}", s["scenario"]);
+        assert!(u["max_abs_x_m"].as_f64().unwrap() < 0.35, "{}: {u}", s["scenario"]);
+    }
+    for (args, needle) in [
+        (vec!["eval", "--weights", fixture], "trained for the swing-up"),
+        (vec!["rig", "--standalone-weights", fixture, "--pty", "--duration", "1"], "trained for the swing-up"),
+    ] {
+        let r = sip(&args, "");
+        assert_eq!(r.status.code(), Some(2), "{args:?}");
+        assert!(text(&r.stderr).contains(needle), "{args:?}: {}", text(&r.stderr));
+    }
+}

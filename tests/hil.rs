@@ -212,6 +212,19 @@ fn real_time_at_500_hz() {
     assert_eq!(r.finish()["rate_hz"], 500);
 }
 
+/// The host's log of a swing-up: it started hanging (the host adds pi to the encoder's zero)
+/// and ended upright (within 10 deg, whole turns allowed) for its last 3 s.
+fn assert_swung_up(log: &std::path::Path) {
+    let rows = std::fs::read_to_string(log).unwrap();
+    let header: Vec<&str> = rows.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "alpha").unwrap();
+    let alphas: Vec<f64> = rows.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect();
+    assert!((alphas[0] - std::f64::consts::PI).abs() < 0.03, "{}", alphas[0]);
+    for a in &alphas[alphas.len() - 150..] {
+        assert!(sip_control::swingup::wrap_angle(*a).abs() < 10f64.to_radians(), "alpha {a}");
+    }
+}
+
 /// Issue 16: the self-erecting pendulum on the virtual rig, end to end over a pty: the device
 /// armed hanging (its pendulum encoder reads 0 there), the host in swing-up mode with the energy
 /// controller.
@@ -227,16 +240,7 @@ fn the_energy_controller_swings_the_virtual_rig_up_from_hanging() {
     assert_eq!(code, Some(0), "{s} {err}");
     assert_eq!((s["outcome"].as_str(), s["steps"].as_u64()), (Some("completed"), Some(500)), "{s}");
     assert!(s["max_abs_x_m"].as_f64().unwrap() <= 0.35, "{s}");
-    let rows = std::fs::read_to_string(&log).unwrap();
-    let header: Vec<&str> = rows.lines().next().unwrap().split(',').collect();
-    let col = header.iter().position(|h| *h == "alpha").unwrap();
-    let alphas: Vec<f64> = rows.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse().unwrap()).collect();
-    // Started hanging (the host adds pi to the encoder's zero) ...
-    assert!((alphas[0] - std::f64::consts::PI).abs() < 0.03, "{}", alphas[0]);
-    // ... and upright (within 10 deg, whole turns allowed) for the last 3 s.
-    for a in &alphas[alphas.len() - 150..] {
-        assert!(sip_control::swingup::wrap_angle(*a).abs() < 10f64.to_radians(), "alpha {a}");
-    }
+    assert_swung_up(&log);
     assert_eq!(r.finish()["outcome"], "stopped_by_host");
     // Balance mode would have latched a stop at 20 deg straight away.
     let r = rig(&["--fast", "--task", "swingup", "--duration", "5"]);
@@ -244,6 +248,26 @@ fn the_energy_controller_swings_the_virtual_rig_up_from_hanging() {
     assert_ne!(code, Some(0));
     assert_eq!(s["reason"], "pendulum_limit", "{s}");
     r.finish();
+}
+
+/// Issue 16: the learned swing-up policy (a version-2 network of the full angle, the fixture of
+/// `train --task swingup --seed 0`) swings the virtual rig up over the pty, through the host's
+/// estimator and the safety layer's swing-up mode, inside the cart's soft limit.
+#[test]
+fn the_learned_policy_swings_the_virtual_rig_up_from_hanging() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("deploy.csv");
+    let r = rig(&["--fast", "--task", "swingup", "--duration", "20"]);
+    let weights = "tests/fixtures/policy_swingup.json";
+    let (code, s, err) = deploy(
+        &r.pty,
+        &["--task", "swingup", "--weights", weights, "--duration", "10", "--log", log.to_str().unwrap()],
+    );
+    assert_eq!(code, Some(0), "{s} {err}");
+    assert_eq!((s["outcome"].as_str(), s["steps"].as_u64()), (Some("completed"), Some(500)), "{s}");
+    assert!(s["max_abs_x_m"].as_f64().unwrap() <= 0.33, "{s}");
+    assert_swung_up(&log);
+    assert_eq!(r.finish()["outcome"], "stopped_by_host");
 }
 
 fn monitor(pty: &str, args: &[&str]) -> (Option<i32>, serde_json::Value, String) {

@@ -57,6 +57,49 @@ widest! {
     }
 }
 
+/// Adam's decays, bias corrections, step size and epsilon for one step.
+#[derive(Clone, Copy)]
+pub struct AdamStep {
+    pub(crate) beta1: f64,
+    pub(crate) beta2: f64,
+    pub(crate) bc1: f64,
+    pub(crate) bc2: f64,
+    pub(crate) lr: f64,
+    pub(crate) eps: f64,
+}
+
+widest! {
+    /// Adam's update of every parameter, element by element (the formula of
+    /// [`crate::train::Adam::step`]); the square root and the divisions are exactly rounded at
+    /// every vector width, so the bits do not depend on the build.
+    pub(crate) fn adam_update(theta: &mut [f64], grad: &[f64], m: &mut [f64], v: &mut [f64], a: AdamStep) {
+        for (((t, g), m), v) in theta.iter_mut().zip(grad).zip(m.iter_mut()).zip(v.iter_mut()) {
+            let g = *g;
+            *m = a.beta1 * *m + (1.0 - a.beta1) * g;
+            *v = a.beta2 * *v + (1.0 - a.beta2) * g * g;
+            let mhat = *m / a.bc1;
+            let vhat = *v / a.bc2;
+            *t -= a.lr * mhat / (vhat.sqrt() + a.eps);
+        }
+    }
+}
+
+widest! {
+    /// [`adam_update`] in f32 (the step's constants rounded to f32).
+    pub(crate) fn adam_update_f32(theta: &mut [f32], grad: &[f32], m: &mut [f32], v: &mut [f32], a: AdamStep) {
+        let (b1, b2, bc1, bc2, lr, eps) =
+            (a.beta1 as f32, a.beta2 as f32, a.bc1 as f32, a.bc2 as f32, a.lr as f32, a.eps as f32);
+        for (((t, g), m), v) in theta.iter_mut().zip(grad).zip(m.iter_mut()).zip(v.iter_mut()) {
+            let g = *g;
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            let mhat = *m / bc1;
+            let vhat = *v / bc2;
+            *t -= lr * mhat / (vhat.sqrt() + eps);
+        }
+    }
+}
+
 widest! {
     /// [`Layer::forward`] of the value network (one output, sums from `b2`).
     pub(crate) fn forward1(layer: Layer<'_>, s: &[[f64; 4]], w2: &[f64], b2: f64, out: &mut [[f64; 1]]) {

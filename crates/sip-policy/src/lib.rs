@@ -20,6 +20,8 @@
 //! * `train` feature: [`train::TrainPolicy`] (f64) with forward passes that cache activations,
 //!   the exact gradient of the VPG loss by manual backprop over a whole episode, and [`train::Adam`].
 //! * `std` feature: [`file`](mod@file): the versioned JSON weight file, atomic saves.
+//! * `train` feature: [`mlp::Mlp`], the training path of the deeper networks (any depth, batched
+//!   on `matrixmultiply`), with PPO's loss for a Gaussian head and a value network's.
 //! * [`net`]: deeper networks (weight file version 2): any depth, declared activations and input
 //!   layout, no-alloc f32 inference ([`net::NetRef`]).
 #![cfg_attr(not(feature = "std"), no_std)]
@@ -31,6 +33,8 @@ mod infer;
 mod init;
 #[cfg(feature = "train")]
 mod kernel;
+#[cfg(feature = "train")]
+pub mod mlp;
 pub mod net;
 #[cfg(feature = "train")]
 pub mod train;

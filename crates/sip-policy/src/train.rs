@@ -14,7 +14,8 @@
 //! bonus enters with a minus sign here: a positive `eps` raises exploration.
 
 use crate::init::InitScheme;
-use crate::kernel::{Layer, backward2, forward2};
+use crate::kernel::{AdamStep, Layer, backward2, forward2};
+use crate::mlp::Scalar;
 use crate::{Error, Policy, Scaling, softplus_f64};
 use rand::Rng;
 
@@ -25,6 +26,35 @@ const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 pub fn gaussian_log_prob(a: f64, mu: f64, sigma: f64) -> f64 {
     let z = (a - mu) / sigma;
     -0.5 * z * z - libm::log(sigma) - HALF_LN_2PI
+}
+
+/// `(mean, std)` of the Gaussian head for the last layer's outputs `o`:
+/// `mean = mean_scale o0`, `std = std_scale softplus(o1) + std_floor` (V).
+#[inline]
+pub(crate) fn head(scaling: &Scaling, o: [f64; 2]) -> (f64, f64) {
+    (o[0] * scaling.mean_scale, softplus_f64(o[1]) * scaling.std_scale + scaling.std_floor)
+}
+
+/// Everything of the head at one step that does not depend on the step's weight.
+#[inline]
+pub(crate) fn head_terms(scaling: &Scaling, o: [f64; 2], action: f64) -> Head {
+    let (mu, sigma) = head(scaling, o);
+    let diff = action - mu;
+    let inv_s = 1.0 / sigma;
+    let zsc = diff * inv_s;
+    let ln_s = libm::log(sigma);
+    Head {
+        logp: -0.5 * zsc * zsc - ln_s - HALF_LN_2PI,
+        entropy: ln_s + HALF_LN_2PI + 0.5,
+        mu,
+        sigma,
+        zsc,
+        inv_s,
+        // d softplus / dz
+        sig: 1.0 / (1.0 + libm::exp(-o[1])),
+        ms: scaling.mean_scale,
+        ss: scaling.std_scale,
+    }
 }
 
 /// The network in f64 with its parameters in one flat vector `theta`:
@@ -47,12 +77,12 @@ pub struct Workspace {
     d_out: Vec<[f64; 2]>,
 }
 
-/// The head's terms at one step ([`TrainPolicy::head_terms`]).
-struct Head {
-    logp: f64,
-    entropy: f64,
-    mu: f64,
-    sigma: f64,
+/// The head's terms at one step ([`head_terms`]).
+pub(crate) struct Head {
+    pub(crate) logp: f64,
+    pub(crate) entropy: f64,
+    pub(crate) mu: f64,
+    pub(crate) sigma: f64,
     zsc: f64,
     inv_s: f64,
     sig: f64,
@@ -65,7 +95,7 @@ impl Head {
     /// `dlogp/dmu = diff / sigma^2`, `dlogp/dsigma = diff^2 / sigma^3 - 1 / sigma`,
     /// `dH/dsigma = 1 / sigma`.
     #[inline]
-    fn grad(&self, w: f64, eps: f64) -> [f64; 2] {
+    pub(crate) fn grad(&self, w: f64, eps: f64) -> [f64; 2] {
         let dmu = -w * self.zsc * self.inv_s;
         let dsigma = -w * (self.zsc * self.zsc - 1.0) * self.inv_s - eps * self.inv_s;
         [dmu * self.ms, dsigma * self.ss * self.sig]
@@ -203,7 +233,7 @@ impl TrainPolicy {
 
     #[inline]
     fn head(&self, o: [f64; 2]) -> (f64, f64) {
-        (o[0] * self.scaling.mean_scale, softplus_f64(o[1]) * self.scaling.std_scale + self.scaling.std_floor)
+        head(&self.scaling, o)
     }
 
     /// Forward pass over a batch, caching what the backward pass needs: the scaled observations
@@ -238,23 +268,7 @@ impl TrainPolicy {
     /// Everything of the head at one step that does not depend on the step's weight.
     #[inline]
     fn head_terms(&self, o: [f64; 2], action: f64) -> Head {
-        let (mu, sigma) = self.head(o);
-        let diff = action - mu;
-        let inv_s = 1.0 / sigma;
-        let zsc = diff * inv_s;
-        let ln_s = libm::log(sigma);
-        Head {
-            logp: -0.5 * zsc * zsc - ln_s - HALF_LN_2PI,
-            entropy: ln_s + HALF_LN_2PI + 0.5,
-            mu,
-            sigma,
-            zsc,
-            inv_s,
-            // d softplus / dz
-            sig: 1.0 / (1.0 + libm::exp(-o[1])),
-            ms: self.scaling.mean_scale,
-            ss: self.scaling.std_scale,
-        }
+        head_terms(&self.scaling, o, action)
     }
 
     /// Backward pass from `ws.d_out` (`dL/dO` per step) into `grad` (layout of `theta`).
@@ -413,7 +427,7 @@ impl TrainPolicy {
 /// `m = b1 m + (1 - b1) g`, `v = b2 v + (1 - b2) g^2`,
 /// `theta -= lr * (m / (1 - b1^t)) / (sqrt(v / (1 - b2^t)) + eps)`.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Adam {
+pub struct Adam<T: Scalar = f64> {
     /// Learning rate. Default 0.01 (the paper's).
     pub lr: f64,
     /// First-moment decay. Default 0.9.
@@ -422,15 +436,15 @@ pub struct Adam {
     pub beta2: f64,
     /// Denominator epsilon. Default 1e-8.
     pub eps: f64,
-    m: Vec<f64>,
-    v: Vec<f64>,
+    m: Vec<T>,
+    v: Vec<T>,
     t: u64,
 }
 
-impl Adam {
+impl<T: Scalar> Adam<T> {
     /// Adam for `n` parameters with the given learning rate and the default betas and epsilon.
     pub fn new(n: usize, lr: f64) -> Self {
-        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
+        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, m: vec![T::ZERO; n], v: vec![T::ZERO; n], t: 0 }
     }
 
     /// Steps taken.
@@ -440,15 +454,15 @@ impl Adam {
 
     /// Forget the moments (e.g. after re-initialising the network).
     pub fn reset(&mut self) {
-        self.m.iter_mut().for_each(|x| *x = 0.0);
-        self.v.iter_mut().for_each(|x| *x = 0.0);
+        self.m.iter_mut().for_each(|x| *x = T::ZERO);
+        self.v.iter_mut().for_each(|x| *x = T::ZERO);
         self.t = 0;
     }
 
     /// One update of `theta` with gradient `grad` (lengths must equal `n`; else
     /// [`Error::HiddenSizeMismatch`]; a non-finite gradient is rejected with
     /// [`Error::NonFiniteInput`] and nothing changes).
-    pub fn step(&mut self, theta: &mut [f64], grad: &[f64]) -> Result<(), Error> {
+    pub fn step(&mut self, theta: &mut [T], grad: &[T]) -> Result<(), Error> {
         if theta.len() != self.m.len() || grad.len() != self.m.len() {
             return Err(Error::HiddenSizeMismatch);
         }
@@ -458,14 +472,8 @@ impl Adam {
         self.t += 1;
         let bc1 = 1.0 - libm::pow(self.beta1, self.t as f64);
         let bc2 = 1.0 - libm::pow(self.beta2, self.t as f64);
-        for i in 0..theta.len() {
-            let g = grad[i];
-            self.m[i] = self.beta1 * self.m[i] + (1.0 - self.beta1) * g;
-            self.v[i] = self.beta2 * self.v[i] + (1.0 - self.beta2) * g * g;
-            let mhat = self.m[i] / bc1;
-            let vhat = self.v[i] / bc2;
-            theta[i] -= self.lr * mhat / (libm::sqrt(vhat) + self.eps);
-        }
+        let step = AdamStep { beta1: self.beta1, beta2: self.beta2, bc1, bc2, lr: self.lr, eps: self.eps };
+        T::adam(theta, grad, &mut self.m, &mut self.v, step);
         Ok(())
     }
 }

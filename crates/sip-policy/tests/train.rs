@@ -161,7 +161,7 @@ fn adam_matches_hand_computed_steps() {
     // Step 3: m = -0.099 + 0.05 = -0.049, v = 0.004994001 + 0.00025 = 0.005244001;
     //         mhat = -0.049/0.271, vhat = 0.005244001/0.002997001.
     let mut adam = Adam::new(1, 0.01);
-    let mut theta = [1.0];
+    let mut theta = [1.0f64];
     let mut expect = 1.0;
     adam.step(&mut theta, &[1.0]).unwrap();
     expect -= 0.01 * 1.0 / (1.0 + 1e-8);

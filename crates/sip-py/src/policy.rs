@@ -234,15 +234,19 @@ pub(crate) fn train_config(settings: &str) -> Result<TrainConfig, String> {
     TrainConfig::preset(preset).with_overrides(&obj).map_err(|e| e.to_string())
 }
 
-/// Train with VPG (the settings and defaults of the `train` binary) with the GIL released.
-/// Returns `(summary_json, policy)`. Ctrl-C stops training and raises `KeyboardInterrupt`.
+/// Train with the settings and defaults of the `train` binary, the GIL released (the
+/// swing-up, `task = "swingup"`, by its own trainer). Returns `(summary_json, policy)`. Ctrl-C
+/// stops training and raises `KeyboardInterrupt`.
 #[pyfunction]
 pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> {
     let cfg = train_config(settings_json).map_err(ConfigError::new_err)?;
+    if cfg.task == sip_dynamics::Task::SwingUp {
+        return train_swing_up(py, &cfg);
+    }
     let out = run_training(py, &cfg)?;
     let weights = trained_weights(&cfg, &out);
-    let h = &out.history;
     let summary = json!({
+        "task": cfg.task.name(),
         "success": out.success,
         "outcome": out.stop.name(),
         "algo": cfg.algo.name(),
@@ -255,26 +259,71 @@ pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> 
         "wall_seconds": out.wall_seconds,
         "steps_per_second": out.steps as f64 / out.wall_seconds.max(1e-12),
         "config": cfg,
-        "history": {
-            "trial": h.iter().map(|r| r.trial).collect::<Vec<_>>(),
-            "length": h.iter().map(|r| r.length).collect::<Vec<_>>(),
-            "mean_abs_v": h.iter().map(|r| r.mean_abs_v).collect::<Vec<_>>(),
-            "mean_std": h.iter().map(|r| r.mean_std).collect::<Vec<_>>(),
-            "loss": h.iter().map(|r| r.loss).collect::<Vec<_>>(),
-            "restarted": h.iter().map(|r| r.restarted).collect::<Vec<_>>(),
-        },
+        "history": history_json(&out.history),
     });
     Ok((summary.to_string(), Policy::from_weights(weights)?))
+}
+
+/// The per-trial columns of a run's history.
+fn history_json(h: &[sip_train::TrialRecord]) -> serde_json::Value {
+    json!({
+        "trial": h.iter().map(|r| r.trial).collect::<Vec<_>>(),
+        "length": h.iter().map(|r| r.length).collect::<Vec<_>>(),
+        "mean_abs_v": h.iter().map(|r| r.mean_abs_v).collect::<Vec<_>>(),
+        "mean_std": h.iter().map(|r| r.mean_std).collect::<Vec<_>>(),
+        "loss": h.iter().map(|r| r.loss).collect::<Vec<_>>(),
+        "restarted": h.iter().map(|r| r.restarted).collect::<Vec<_>>(),
+        "return": h.iter().map(|r| r.ret).collect::<Vec<_>>(),
+    })
+}
+
+/// The learned swing-up: a version-2 policy of the full angle.
+fn train_swing_up(py: Python<'_>, cfg: &TrainConfig) -> PyResult<(String, Policy)> {
+    let out = detached(py, |stop, on_trial| sip_train::train::swingup::Trainer::new(cfg)?.run(stop, on_trial))?;
+    let mut net = out.policy.clone();
+    net.metadata.insert("task".into(), json!("swingup"));
+    net.metadata.insert(
+        "training".into(),
+        json!({"success": out.success, "trials": out.trials, "seed": cfg.seed, "algo": "ppo",
+               "tool": concat!("sip_py ", env!("CARGO_PKG_VERSION"))}),
+    );
+    let summary = json!({
+        "task": "swingup",
+        "success": out.success,
+        "outcome": out.stop.name(),
+        "algo": cfg.algo.name(),
+        "gate": out.gate,
+        "interrupted": out.interrupted,
+        "trials": out.trials,
+        "iterations": out.iterations,
+        "steps": out.steps,
+        "restarts": 0,
+        "best_length": out.history.iter().map(|r| r.length).max().unwrap_or(0),
+        "wall_seconds": out.wall_seconds,
+        "steps_per_second": out.steps as f64 / out.wall_seconds.max(1e-12),
+        "config": cfg,
+        "history": history_json(&out.history),
+    });
+    Ok((summary.to_string(), Policy::from_any(AnyWeights::V2(net))?))
 }
 
 /// Train `cfg` with the GIL released, checking for signals every 16 trials (Ctrl-C stops
 /// training and raises `KeyboardInterrupt`).
 pub(crate) fn run_training(py: Python<'_>, cfg: &TrainConfig) -> PyResult<sip_train::Outcome> {
+    detached(py, |stop, on_trial| sip_train::train(cfg, stop, on_trial))
+}
+
+/// Run a trainer with the GIL released, checking for signals every 16 trials (Ctrl-C sets the
+/// trainer's stop flag and raises `KeyboardInterrupt`); its errors as Python exceptions.
+fn detached<T: Send>(
+    py: Python<'_>,
+    run: impl FnOnce(&AtomicBool, &mut dyn FnMut(&sip_train::TrialRecord)) -> Result<T, sip_train::Error> + Send,
+) -> PyResult<T> {
     let stop = AtomicBool::new(false);
     let mut signal: Option<PyErr> = None;
     let outcome = py.detach(|| {
         let mut k = 0u32;
-        sip_train::train(cfg, &stop, &mut |_| {
+        run(&stop, &mut |_| {
             k += 1;
             if k % 16 == 0 {
                 if let Err(e) = Python::attach(|py| py.check_signals()) {
@@ -287,11 +336,10 @@ pub(crate) fn run_training(py: Python<'_>, cfg: &TrainConfig) -> PyResult<sip_tr
     if let Some(e) = signal {
         return Err(e);
     }
-    let out = outcome.map_err(|e| match e {
+    outcome.map_err(|e| match e {
         sip_train::Error::Config { .. } | sip_train::Error::Dynamics(_) => ConfigError::new_err(e.to_string()),
         _ => TrainingError::new_err(e.to_string()),
-    })?;
-    Ok(out)
+    })
 }
 
 /// The weight file of a finished run, with its training metadata.

@@ -128,3 +128,28 @@ def test_observations_beyond_f32_are_refused(trained):
         p.mean_action([0.0, 1e308, 0.0, 0.0])
     with pytest.raises(ValueError, match="f32"):
         p.distribution(np.array([[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1e39, 0.0]]))
+
+
+def test_train_the_swing_up_returns_a_full_angle_policy_that_the_swing_up_env_runs():
+    # A short run (it stops at its episode cap): the shape of the result, not the learning
+    # (the Rust tests check that the default run learns, on held-out starts).
+    out = sip_py.train(
+        preset="swingup",
+        seed=2,
+        max_trials=8,
+        ppo={"n_envs": 4, "rollout_steps": 200, "minibatches": 4},
+        gate={"episodes": 2},
+    )
+    assert out["task"] == "swingup" and not out["success"] and out["outcome"] == "trial_cap"
+    assert out["trials"] == 8 and len(out["history"]["return"]) == 8
+    pol = out["policy"]
+    assert pol.version == 2 and pol.widths == [5, 64, 64, 2] and pol.metadata["task"] == "swingup"
+    env = sip_py.SipEnv(task="swingup")
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        action, _ = pol.predict(obs)
+        obs, *_ = env.step(action)
+    with pytest.raises(ConfigError, match="trained by ppo"):
+        sip_py.train(task="swingup", algo="vpg")
+    with pytest.raises(ConfigError, match="swingup.hidden"):
+        sip_py.train(preset="swingup", swingup={"hidden": [0]})

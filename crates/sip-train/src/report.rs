@@ -24,12 +24,40 @@ fn plot_err<E: std::fmt::Display>(e: E) -> Error {
 /// The learning curve (episode length per trial) as SVG: restarts of the network marked by red
 /// vertical lines, the gate's validations (survivors) as green points on the right-hand axis.
 pub fn learning_curve_svg(history: &[TrialRecord], success_steps: u32) -> Result<String, Error> {
+    let top = history.iter().map(|h| h.length).max().unwrap_or(0).max(success_steps) as f64 * 1.05;
+    let curve = Curve { y_desc: "episode length (steps)", label: "episode length", gate_desc: "gate survivors" };
+    curve_svg(history, &curve, &|h| h.length as f64, 0.0..top)
+}
+
+/// The swing-up's learning curve (the return of each training episode) as SVG, the gate's
+/// validations (successful swing-ups) as green points on the right-hand axis.
+pub fn return_curve_svg(history: &[TrialRecord]) -> Result<String, Error> {
+    let (lo, hi) = history.iter().fold((0.0f64, 1.0f64), |(lo, hi), h| (lo.min(h.ret), hi.max(h.ret)));
+    let pad = 0.05 * (hi - lo);
+    let curve = Curve { y_desc: "episode return", label: "episode return", gate_desc: "gate swing-ups" };
+    curve_svg(history, &curve, &|h| h.ret, lo - pad..hi + pad)
+}
+
+/// The words of a learning curve.
+struct Curve {
+    y_desc: &'static str,
+    label: &'static str,
+    gate_desc: &'static str,
+}
+
+/// A learning curve of `y` per trial over `range`, with restarts and the gate's validations.
+fn curve_svg(
+    history: &[TrialRecord],
+    curve: &Curve,
+    y: &dyn Fn(&TrialRecord) -> f64,
+    range: std::ops::Range<f64>,
+) -> Result<String, Error> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (900, 450)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
         let n = history.len().max(2) as f64;
-        let top = history.iter().map(|h| h.length).max().unwrap_or(0).max(success_steps) as f64 * 1.05;
+        let (bottom, top) = (range.start, range.end);
         let has_gate = history.iter().any(|h| h.gate.is_some());
         let gates = history.iter().filter_map(|h| h.gate).max().unwrap_or(0).max(1) as f64;
         let mut chart = ChartBuilder::on(&root)
@@ -38,13 +66,13 @@ pub fn learning_curve_svg(history: &[TrialRecord], success_steps: u32) -> Result
             .x_label_area_size(40)
             .y_label_area_size(60)
             .right_y_label_area_size(if has_gate { 60 } else { 0 })
-            .build_cartesian_2d(1.0..n, 0.0..top)
+            .build_cartesian_2d(1.0..n, range)
             .map_err(plot_err)?
             .set_secondary_coord(1.0..n, 0.0..gates * 1.05);
         chart
             .configure_mesh()
             .x_desc("trial")
-            .y_desc("episode length (steps)")
+            .y_desc(curve.y_desc)
             .x_labels(10)
             .y_labels(8)
             .x_label_formatter(&|v| format!("{v:.0}"))
@@ -54,7 +82,7 @@ pub fn learning_curve_svg(history: &[TrialRecord], success_steps: u32) -> Result
         if has_gate {
             chart
                 .configure_secondary_axes()
-                .y_desc("gate survivors")
+                .y_desc(curve.gate_desc)
                 .y_labels((gates as usize + 1).min(6))
                 .y_label_formatter(&|v| format!("{v:.0}"))
                 .draw()
@@ -62,12 +90,12 @@ pub fn learning_curve_svg(history: &[TrialRecord], success_steps: u32) -> Result
         }
         for h in history.iter().filter(|h| h.restarted) {
             let t = h.trial as f64;
-            chart.draw_series(LineSeries::new([(t, 0.0), (t, top)], RED.mix(0.6))).map_err(plot_err)?;
+            chart.draw_series(LineSeries::new([(t, bottom), (t, top)], RED.mix(0.6))).map_err(plot_err)?;
         }
         chart
-            .draw_series(LineSeries::new(history.iter().map(|h| (h.trial as f64, h.length as f64)), &BLUE))
+            .draw_series(LineSeries::new(history.iter().map(|h| (h.trial as f64, y(h))), &BLUE))
             .map_err(plot_err)?
-            .label("episode length")
+            .label(curve.label)
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
         if has_gate {
             chart
@@ -77,7 +105,7 @@ pub fn learning_curve_svg(history: &[TrialRecord], success_steps: u32) -> Result
                         .filter_map(|h| h.gate.map(|g| Circle::new((h.trial as f64, g as f64), 3, GREEN.filled()))),
                 )
                 .map_err(plot_err)?
-                .label("gate survivors")
+                .label(curve.gate_desc)
                 .legend(|(x, y)| Circle::new((x + 10, y), 3, GREEN.filled()));
         }
         if history.iter().any(|h| h.restarted) {

@@ -187,10 +187,12 @@ def train(**settings: Any) -> dict[str, Any]:
     `max_trials`, `hidden`, tables as dicts: `vpg={"lr": 0.01}`, `randomize={"lp": (0.8, 1.2)}`,
     `gate={"episodes": 30}`, ...; the flat VPG names `lr`, `gamma`, ... of earlier files too;
     see `default_train_settings()`), plus `preset` = "default" (the robust recipe, the default),
-    "nominal" (VPG, the paper's one-trial criterion on the nominal plant) or "paper". Returns the
-    summary: `algo`, `success`, `trials`, `steps`, `restarts`, `best_length`, `wall_seconds`,
-    `steps_per_second`, `gate`, `config`, `history` (numpy arrays per trial) and `policy` (a
-    `Policy`). Ctrl-C raises `KeyboardInterrupt`.
+    "nominal" (VPG, the paper's one-trial criterion on the nominal plant), "paper" or "swingup"
+    (the learned swing-up: `task="swingup"`, PPO on a full-angle version-2 network, the
+    `swingup={...}` table). Returns the summary: `task`, `algo`, `success`, `trials`, `steps`,
+    `restarts`, `best_length`, `wall_seconds`, `steps_per_second`, `gate`, `config`, `history`
+    (numpy arrays per trial, the episode `return` among them) and `policy` (a `Policy`).
+    Ctrl-C raises `KeyboardInterrupt`.
     """
     try:
         text = json.dumps(settings, default=_jsonable, allow_nan=False)

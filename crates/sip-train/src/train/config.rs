@@ -20,9 +20,10 @@ use crate::Error;
 use crate::train::conditions::{
     ActuationConfig, GateConfig, Limits, RandomizeConfig, RewardConfig, SensingConfig, TapsConfig,
 };
+use crate::train::swingup::SwingUpConfig;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
-use sip_dynamics::{DisturbanceConfig, EnvConfig, Integrator, Params};
+use sip_dynamics::{DisturbanceConfig, EnvConfig, Integrator, Params, Task};
 use sip_policy::{InitScheme, Scaling};
 
 /// Named starting points for [`TrainConfig`].
@@ -39,18 +40,24 @@ pub enum Preset {
     /// network, std starting near softplus(0) = 0.69 V), lr 0.01, no restarts, nominal plant,
     /// survival reward, the one-trial criterion.
     Paper,
+    /// The learned swing-up (`task = "swingup"`): PPO on a 5-64-64-2 ReLU network of the full
+    /// angle, 15 s episodes from near hanging under the rig's imperfections, until 100 fresh
+    /// swing-ups all succeed. Chosen by measurement (README, "Swing-up").
+    SwingUp,
 }
 
 impl Preset {
     /// Every preset.
-    pub const ALL: [Preset; 3] = [Preset::Default, Preset::Nominal, Preset::Paper];
+    pub const ALL: [Preset; 4] = [Preset::Default, Preset::Nominal, Preset::Paper, Preset::SwingUp];
 
-    /// The name on the command line, in files and in Python: `default`, `nominal` or `paper`.
+    /// The name on the command line, in files and in Python: `default`, `nominal`, `paper` or
+    /// `swingup`.
     pub const fn name(self) -> &'static str {
         match self {
             Preset::Default => "default",
             Preset::Nominal => "nominal",
             Preset::Paper => "paper",
+            Preset::SwingUp => "swingup",
         }
     }
 
@@ -220,6 +227,14 @@ impl Default for PpoConfig {
 }
 
 impl PpoConfig {
+    /// The learning rate after `steps` environment steps (the schedule of `lr_schedule`).
+    pub fn lr_at(&self, steps: u64) -> f64 {
+        match self.lr_schedule {
+            LrSchedule::Constant => self.lr,
+            LrSchedule::Linear => self.lr * (1.0 - steps as f64 / self.anneal_steps as f64).max(0.1),
+        }
+    }
+
     /// Samples per rollout.
     pub fn batch(&self) -> u64 {
         self.n_envs as u64 * self.rollout_steps as u64
@@ -430,6 +445,11 @@ pub struct TrainConfig {
     pub ppo: PpoConfig,
     /// ARS's settings (`[ars]`).
     pub ars: ArsConfig,
+    /// The task trained: `balance` (the paper's) or `swingup` (PPO on a full-angle network,
+    /// the settings of `[swingup]`). Default `balance`.
+    pub task: Task,
+    /// The swing-up's network and starts (used when `task = "swingup"`).
+    pub swingup: SwingUpConfig,
     /// Episodes of the post-training balance test. Default 20.
     pub eval_episodes: u32,
     /// Length of each balance-test episode, s. Default 300 (5 minutes).
@@ -522,6 +542,8 @@ impl TrainConfig {
             vpg: VpgConfig::default(),
             ppo: PpoConfig::default(),
             ars: ArsConfig::default(),
+            task: Task::Balance,
+            swingup: SwingUpConfig::default(),
             eval_episodes: 20,
             eval_seconds: 300.0,
             tap_alpha_dot: 0.5,
@@ -535,6 +557,49 @@ impl TrainConfig {
                 ..nominal
             },
             Preset::Default => Self::robust(nominal),
+            Preset::SwingUp => Self::swing_up(nominal),
+        }
+    }
+
+    /// The learned swing-up's recipe on top of `base` (README, "Swing-up"): PPO with GAE on the
+    /// 5-64-64-2 ReLU network of `[swingup]`, 32 environments of 15 s episodes from near
+    /// hanging under the rig's imperfections (plants within +-10 %, encoder counts with
+    /// position noise and the 50 rad/s velocity filter, one sample of delay, up to 0.6 V of
+    /// motor play; measurement and delay paired in turn with exact ones) on a 0.32 m track, the upright reward with small penalties on the cart's position and the voltage
+    /// and one for leaving the track, a long horizon (gamma 0.995), 5 epochs of 32
+    /// minibatches, until 100 fresh near-hanging starts under those conditions all swing up.
+    fn swing_up(base: Self) -> Self {
+        Self {
+            task: Task::SwingUp,
+            algo: Algo::Ppo,
+            success_steps: sip_dynamics::SWING_UP_STEPS,
+            max_trials: 20_000,
+            mean_scale: 10.0,
+            std_scale: 3.0,
+            std_floor: 0.05,
+            randomize: RandomizeConfig::uncertain(0.1),
+            sensing: SensingConfig { noise: [5e-4, 2e-3], ..SensingConfig::rig() },
+            actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 0.6], voltage_noise_std: 0.0 },
+            reward: RewardConfig { alive: 1.0, failure: -1.0, x: 0.1, volts: 0.05, ..RewardConfig::default() },
+            gate: GateConfig { episodes: 100, seconds: 15.0, min_survival: 1.0, every: 1, max_rms_x_m: 0.0 },
+            ppo: PpoConfig {
+                lr: 3e-4,
+                lr_schedule: LrSchedule::Constant,
+                gamma: 0.995,
+                gae_lambda: 0.95,
+                clip: 0.2,
+                entropy_coef: 0.0,
+                n_envs: 32,
+                rollout_steps: 128,
+                epochs: 5,
+                minibatches: 32,
+                max_grad_norm: 0.5,
+                normalize_advantages: true,
+                normalize_observations: false,
+                ..PpoConfig::default()
+            },
+            eval_episodes: 50,
+            ..base
         }
     }
 
@@ -627,6 +692,7 @@ impl TrainConfig {
     /// post-training tests and `sip eval` start from it).
     pub fn nominal_env(&self) -> EnvConfig {
         EnvConfig {
+            task: self.task,
             params: self.params,
             integrator: self.integrator,
             dt: self.dt,
@@ -707,6 +773,10 @@ impl TrainConfig {
                 format!("belongs to algo {table}, but this run's algo is {}", cfg.algo.name()),
             ));
         }
+        if cfg.swingup != self.swingup && cfg.task != Task::SwingUp {
+            let field = paths.iter().find(|p| p.starts_with("swingup")).cloned().unwrap_or("swingup".into());
+            return Err(Error::config(field, "belongs to task swingup, but this run's task is balance"));
+        }
         cfg.validate()?;
         Ok(cfg)
     }
@@ -785,6 +855,30 @@ impl TrainConfig {
         }
         self.ppo.validate()?;
         self.ars.validate()?;
+        if self.task == Task::SwingUp {
+            self.swingup.validate()?;
+            if self.algo != Algo::Ppo {
+                return bad("algo", "the swing-up is trained by ppo (task = \"swingup\" needs algo = \"ppo\")");
+            }
+            if self.reward.alpha != 0.0 {
+                return bad("reward.alpha", "has no meaning for the swing-up (its reward pays (1 + cos alpha) / 2)");
+            }
+            if self.ppo.normalize_observations {
+                return bad(
+                    "ppo.normalize_observations",
+                    "is not used by the swing-up (its features are scaled by swingup.obs_scale)",
+                );
+            }
+            if self.gate.episodes == 0 {
+                return bad("gate.episodes", "must be >= 1 for the swing-up (it has no one-trial criterion)");
+            }
+            if self.gate.seconds < 3.0 {
+                return bad("gate.seconds", "must be >= 3 s for the swing-up (success is judged on the last 3 s)");
+            }
+            if self.gate.max_rms_x_m != 0.0 {
+                return bad("gate.max_rms_x_m", "is not used by the swing-up (set 0)");
+            }
+        }
         self.randomize.validate()?;
         self.reward.validate()?;
         self.gate.validate()?;

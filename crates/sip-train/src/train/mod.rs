@@ -10,6 +10,7 @@
 //! * [`vpg`]: Vanilla Policy Gradient, the paper's Algorithm 1.
 //! * [`ppo`]: Proximal Policy Optimization with GAE, on parallel environments.
 //! * [`ars`]: Augmented Random Search (V2-t) on linear and MLP policies.
+//! * [`swingup`]: the learned swing-up, PPO on a full-angle version-2 network.
 //! * [`sweep`]: the paper's study over learning rates and discount factors, in parallel.
 
 pub mod ars;
@@ -19,6 +20,7 @@ pub mod gate;
 pub mod ppo;
 pub mod run;
 pub mod sweep;
+pub mod swingup;
 pub mod vpg;
 
 pub use run::{Outcome, StopCause, TrialRecord, derive_seed, train};

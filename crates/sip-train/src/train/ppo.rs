@@ -25,7 +25,7 @@
 
 use crate::Error;
 use crate::train::conditions::Limits;
-use crate::train::config::{LrSchedule, PpoConfig, TrainConfig};
+use crate::train::config::{PpoConfig, TrainConfig};
 use crate::train::gate::{Fallback, Gate, worth_validating};
 use crate::train::run::{Outcome, StopCause, TrialRecord, derive_seed};
 use rand::{Rng, SeedableRng};
@@ -33,6 +33,7 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use sip_dynamics::{Env, SipRng};
 use sip_policy::Scaling;
+use sip_policy::mlp::Scalar;
 use sip_policy::train::{Adam, TrainPolicy, Workspace, gaussian_log_prob};
 use sip_policy::value::{ValueNet, ValueWorkspace};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -257,29 +258,46 @@ struct Reward {
     limits: Limits,
 }
 
-/// GAE advantages and returns of one lane, appended to `adv` and `ret`.
-fn gae(lane: &Lane, gamma: f64, lambda: f64, adv: &mut Vec<f64>, ret: &mut Vec<f64>) {
-    let n = lane.rewards.len();
+/// One environment's rollout as GAE needs it: per step the reward, `V(s_t)`, the value that
+/// continues the return after the step (0 after a failure) and whether the episode ended.
+pub(crate) struct Trajectory<'a> {
+    pub(crate) rewards: &'a [f64],
+    pub(crate) values: &'a [f64],
+    pub(crate) next_value: &'a [f64],
+    pub(crate) done: &'a [bool],
+}
+
+/// GAE advantages and returns of one environment's rollout, appended to `adv` and `ret`.
+pub(crate) fn gae(tr: Trajectory<'_>, gamma: f64, lambda: f64, adv: &mut Vec<f64>, ret: &mut Vec<f64>) {
+    let n = tr.rewards.len();
     let start = adv.len();
     adv.resize(start + n, 0.0);
     ret.resize(start + n, 0.0);
     let mut next_adv = 0.0;
     for t in (0..n).rev() {
-        let delta = lane.rewards[t] + gamma * lane.next_value[t] - lane.values[t];
+        let delta = tr.rewards[t] + gamma * tr.next_value[t] - tr.values[t];
         // The advantage does not carry across the end of an episode.
-        let carry = if lane.done[t] { 0.0 } else { gamma * lambda * next_adv };
+        let carry = if tr.done[t] { 0.0 } else { gamma * lambda * next_adv };
         let a = delta + carry;
         adv[start + t] = a;
-        ret[start + t] = a + lane.values[t];
+        ret[start + t] = a + tr.values[t];
         next_adv = a;
     }
 }
 
-/// Clip `g` to global norm `max` (0: no clip); returns the norm before.
-fn clip_norm(g: &mut [f64], max: f64) -> f64 {
-    let norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+/// Shuffle `idx` in place (Fisher-Yates with the run's own generator).
+pub(crate) fn shuffle(idx: &mut [usize], rng: &mut SipRng) {
+    for i in (1..idx.len()).rev() {
+        let j = rng.random_range(0..=i);
+        idx.swap(i, j);
+    }
+}
+
+/// Clip `g` to global norm `max` (0: no clip; the norm summed in f64); returns the norm before.
+pub(crate) fn clip_norm<T: Scalar>(g: &mut [T], max: f64) -> f64 {
+    let norm = g.iter().map(|v| v.to_f64() * v.to_f64()).sum::<f64>().sqrt();
     if max > 0.0 && norm > max {
-        let k = max / norm;
+        let k = T::from_f64(max / norm);
         g.iter_mut().for_each(|v| *v *= k);
     }
     norm
@@ -382,16 +400,19 @@ impl Trainer {
             obs.extend_from_slice(&lane.norm);
             actions.extend_from_slice(&lane.actions);
             logp.extend_from_slice(&lane.logp);
-            gae(lane, p.gamma, p.gae_lambda, &mut adv, &mut ret);
+            let tr = Trajectory {
+                rewards: &lane.rewards,
+                values: &lane.values,
+                next_value: &lane.next_value,
+                done: &lane.done,
+            };
+            gae(tr, p.gamma, p.gae_lambda, &mut adv, &mut ret);
         }
         let n = obs.len();
         if n == 0 {
             return Ok(0.0);
         }
-        let lr = match p.lr_schedule {
-            LrSchedule::Constant => p.lr,
-            LrSchedule::Linear => p.lr * (1.0 - steps_so_far as f64 / p.anneal_steps as f64).max(0.1),
-        };
+        let lr = p.lr_at(steps_so_far);
         self.adam_pi.lr = lr;
         self.adam_v.lr = lr;
         let mb = n / p.minibatches as usize;
@@ -404,10 +425,7 @@ impl Trainer {
         let mut last_loss = 0.0;
         for _ in 0..p.epochs {
             // Fisher-Yates with the run's own generator.
-            for i in (1..n).rev() {
-                let j = self.shuffle_rng.random_range(0..=i);
-                idx.swap(i, j);
-            }
+            shuffle(&mut idx, &mut self.shuffle_rng);
             for chunk in idx.chunks_exact(mb) {
                 m_obs.clear();
                 m_act.clear();

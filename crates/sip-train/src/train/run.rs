@@ -102,7 +102,14 @@ pub fn derive_seed(seed: u64, tag: u64) -> u64 {
 
 /// Train with `cfg` by its algorithm until its gate passes, the trial cap, or `stop` is set.
 /// `on_trial` sees every trial.
+/// The swing-up (`task = "swingup"`) trains a deeper network: [`crate::train::swingup::Trainer`].
 pub fn train(cfg: &TrainConfig, stop: &AtomicBool, on_trial: &mut dyn FnMut(&TrialRecord)) -> Result<Outcome, Error> {
+    if cfg.task != sip_dynamics::Task::Balance {
+        return Err(Error::config(
+            "task",
+            "the swing-up trains a version-2 network: use train::swingup::Trainer (`sip train --task swingup`)",
+        ));
+    }
     match cfg.algo {
         Algo::Vpg => crate::train::vpg::Trainer::new(cfg)?.run(stop, on_trial),
         Algo::Ppo => crate::train::ppo::Trainer::new(cfg)?.run(stop, on_trial),
