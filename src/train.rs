@@ -410,6 +410,11 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
     if args.threads.is_some_and(|n| !(1..=1024).contains(&n)) {
         return Err(usage("--threads: must be in 1..=1024 (leave it out for all cores)"));
     }
+    if t.task == Some(Task::SwingUp) || t.preset == Some(sip_train::Preset::SwingUp) {
+        return Err(usage(
+            "--task: a sweep studies the balance task (the swing-up trains one run at a time: sip train --task swingup)",
+        ));
+    }
     if t.algo.is_some() && !args.algos.is_empty() {
         return Err(usage("--algo: a sweep takes its algorithms from --algos (give one or the other)"));
     }

@@ -237,6 +237,9 @@ fn train_task_swingup_writes_a_full_angle_run_and_refuses_what_does_not_apply() 
         assert_eq!(out.status.code(), Some(2), "{args:?}: {}", text(&out.stderr));
         assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
     }
+    let out = sip(&["sweep", "--task", "swingup", "--seeds", "1", "--out", d.to_str().unwrap()], "");
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("studies the balance task"), "{}", text(&out.stderr));
 }
 
 #[cfg(unix)]

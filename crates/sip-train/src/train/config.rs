@@ -573,7 +573,7 @@ impl TrainConfig {
             task: Task::SwingUp,
             algo: Algo::Ppo,
             success_steps: sip_dynamics::SWING_UP_STEPS,
-            max_trials: 20_000,
+            max_trials: 40_000,
             mean_scale: 10.0,
             std_scale: 3.0,
             std_floor: 0.05,

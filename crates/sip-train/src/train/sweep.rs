@@ -278,6 +278,12 @@ impl SweepConfig {
 
     /// Check the grid and every cell's settings; errors name the setting.
     pub fn validate(&self) -> Result<(), Error> {
+        if self.base.task != sip_dynamics::Task::Balance {
+            return Err(Error::config(
+                "task",
+                "a sweep studies the balance task (the swing-up trains one run at a time: `sip train --task swingup`)",
+            ));
+        }
         if self.algos.is_empty() {
             return Err(Error::config("algos", "needs at least one algorithm"));
         }
