@@ -1,6 +1,7 @@
 """Policies and training from Python: the Rust inference and trainer, files, bad input."""
 
 import json
+import pathlib
 
 import numpy as np
 import pytest
@@ -153,3 +154,28 @@ def test_train_the_swing_up_returns_a_full_angle_policy_that_the_swing_up_env_ru
         sip_py.train(task="swingup", algo="vpg")
     with pytest.raises(ConfigError, match="swingup.hidden"):
         sip_py.train(preset="swingup", swingup={"hidden": [0]})
+
+
+def test_the_learned_swing_up_policy_swings_up_the_gymnasium_environment():
+    # The repository's fixture is `train --task swingup --seed 0`'s policy.json.
+    import gymnasium as gym
+
+    root = pathlib.Path(__file__).resolve().parents[3]
+    pol = sip_py.Policy.load(root / "tests" / "fixtures" / "policy_swingup.json")
+    assert pol.version == 2 and pol.metadata["task"] == "swingup"
+    env = gym.make("sip_py/QuanserSIPSwingUp-v0")
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        assert abs(abs(obs[1]) - np.pi) < 0.1, "starts near hanging"
+        angles, xs = [], []
+        for _ in range(750):
+            action, _ = pol.predict(obs)
+            obs, _, terminated, truncated, _ = env.step(action)
+            angles.append(obs[1])
+            xs.append(obs[0])
+            assert not terminated
+            if truncated:
+                break
+        wrapped = (np.asarray(angles[-150:]) + np.pi) % (2 * np.pi) - np.pi
+        assert np.max(np.abs(wrapped)) < np.radians(10), seed
+        assert np.max(np.abs(xs)) < 0.35
