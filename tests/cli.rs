@@ -272,6 +272,35 @@ fn ctrl_c_writes_the_best_policy_and_an_incomplete_summary() {
     assert_eq!(csv.lines().count() as u64, summary["trials"].as_u64().unwrap() + 1);
 }
 
+/// SIGTERM and SIGHUP stop the swing-up's training as Ctrl-C does: exit 130, the run directory
+/// written whole (the best policy so far, a summary marked incomplete).
+#[cfg(unix)]
+#[test]
+fn signals_stop_the_swing_up_training_with_its_results_kept() {
+    for signal in ["TERM", "HUP"] {
+        let dir = tempfile::tempdir().unwrap();
+        let child = Command::new(env!("CARGO_BIN_EXE_train"))
+            .args(["--quiet", "--task", "swingup", "--max-trials", "100000000", "--out"])
+            .arg(dir.path())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(2500));
+        let status = Command::new("sh").args(["-c", &format!("kill -{signal} {}", child.id())]).status().unwrap();
+        assert!(status.success());
+        let out = child.wait_with_output().unwrap();
+        assert_eq!(out.status.code(), Some(130), "{signal}: {}", text(&out.stderr));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+        assert_eq!((summary["complete"].as_bool(), summary["interrupted"].as_bool()), (Some(false), Some(true)));
+        assert_eq!(summary["task"], "swingup");
+        sip_policy::file::AnyWeights::load(dir.path().join("policy.json")).unwrap();
+        let csv = std::fs::read_to_string(dir.path().join("training.csv")).unwrap();
+        assert_eq!(csv.lines().count() as u64, summary["trials"].as_u64().unwrap() + 1);
+    }
+}
+
 #[test]
 fn sweep_over_algorithms_reports_each_and_bad_lists_name_the_flag() {
     let dir = tempfile::tempdir().unwrap();
