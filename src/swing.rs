@@ -3,8 +3,8 @@
 
 use crate::cli::TrainCommand;
 use crate::control::{swing_table, swing_verdict};
-use crate::train::progress;
-use crate::{CmdResult, Failure, Flag, runtime, signals};
+use crate::train::{exit_status, progress};
+use crate::{CmdResult, Flag, runtime, signals};
 use serde_json::json;
 use sip_train::evaluate::{Scenario, ScenarioReport, ScenarioSettings, TracePoint, run_scenario};
 use sip_train::output::RunDir;
@@ -60,13 +60,7 @@ pub fn run(cfg: TrainConfig, args: &TrainCommand, out: &mut dyn Write) -> CmdRes
     })?;
     bar.finish_and_clear();
 
-    let mut net = outcome.policy.clone();
-    net.metadata.insert("task".into(), json!("swingup"));
-    net.metadata.insert(
-        "training".into(),
-        json!({"success": outcome.success, "trials": outcome.trials, "seed": cfg.seed, "algo": "ppo",
-               "tool": concat!("sip ", env!("CARGO_PKG_VERSION"))}),
-    );
+    let net = outcome.weight_file(cfg.seed, concat!("sip ", env!("CARGO_PKG_VERSION")));
     let interrupted = || stop.load(Ordering::SeqCst);
     let evaluation = if outcome.interrupted { None } else { evaluate(&cfg, &net, &interrupted)? };
     let stopped = outcome.interrupted || interrupted();
@@ -136,12 +130,5 @@ pub fn run(cfg: TrainConfig, args: &TrainCommand, out: &mut dyn Write) -> CmdRes
             p = dir.join("policy.json").display()
         );
     }
-    if stopped {
-        return Err(Failure::Interrupted);
-    }
-    match outcome.stop {
-        StopCause::Success => Ok(()),
-        StopCause::Diverged { trial } => Err(runtime(format!("training diverged at episode {trial}"))),
-        _ => Err(runtime("episode cap reached without passing the gate")),
-    }
+    exit_status(stopped, outcome.stop, "episode", "episode cap reached without passing the gate")
 }

@@ -382,13 +382,19 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
             p = dir.join("policy.json").display()
         );
     }
+    exit_status(stopped, outcome.stop, "trial", "trial cap reached without success")
+}
+
+/// A training command's exit: 130 when stopped by a signal, 0 on success, 1 when training
+/// diverged (at the `unit`, trial or episode, it names) or hit its cap (`at_cap`).
+pub(crate) fn exit_status(stopped: bool, stop: StopCause, unit: &str, at_cap: &str) -> CmdResult {
     if stopped {
         return Err(Failure::Interrupted);
     }
-    match outcome.stop {
+    match stop {
         StopCause::Success => Ok(()),
-        StopCause::Diverged { trial } => Err(runtime(format!("training diverged at trial {trial}"))),
-        _ => Err(runtime("trial cap reached without success")),
+        StopCause::Diverged { trial } => Err(runtime(format!("training diverged at {unit} {trial}"))),
+        _ => Err(runtime(at_cap)),
     }
 }
 

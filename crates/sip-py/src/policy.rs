@@ -280,13 +280,7 @@ fn history_json(h: &[sip_train::TrialRecord]) -> serde_json::Value {
 /// The learned swing-up: a version-2 policy of the full angle.
 fn train_swing_up(py: Python<'_>, cfg: &TrainConfig) -> PyResult<(String, Policy)> {
     let out = detached(py, |stop, on_trial| sip_train::train::swingup::Trainer::new(cfg)?.run(stop, on_trial))?;
-    let mut net = out.policy.clone();
-    net.metadata.insert("task".into(), json!("swingup"));
-    net.metadata.insert(
-        "training".into(),
-        json!({"success": out.success, "trials": out.trials, "seed": cfg.seed, "algo": "ppo",
-               "tool": concat!("sip_py ", env!("CARGO_PKG_VERSION"))}),
-    );
+    let net = out.weight_file(cfg.seed, concat!("sip_py ", env!("CARGO_PKG_VERSION")));
     let summary = json!({
         "task": "swingup",
         "success": out.success,

@@ -285,8 +285,60 @@ pub(crate) fn gae(tr: Trajectory<'_>, gamma: f64, lambda: f64, adv: &mut Vec<f64
     }
 }
 
+/// The rollout's per-step columns that PPO's minibatches draw from (observations stay with the
+/// caller, in its own form).
+#[derive(Default)]
+pub(crate) struct Columns {
+    pub(crate) actions: Vec<f64>,
+    pub(crate) logp: Vec<f64>,
+    pub(crate) adv: Vec<f64>,
+    pub(crate) ret: Vec<f64>,
+}
+
+impl Columns {
+    fn clear(&mut self) {
+        self.actions.clear();
+        self.logp.clear();
+        self.adv.clear();
+        self.ret.clear();
+    }
+}
+
+/// PPO's update schedule: `epochs` passes, each over a fresh shuffle of the rollout's `n` steps
+/// in `minibatches` minibatches; `step` gets each minibatch's indices and its columns (the
+/// advantages normalised per minibatch when `normalize_advantages`). Stops at `step`'s first
+/// error.
+pub(crate) fn for_each_minibatch(
+    all: &Columns,
+    p: &PpoConfig,
+    rng: &mut SipRng,
+    mut step: impl FnMut(&[usize], &Columns) -> Result<(), ()>,
+) -> Result<(), ()> {
+    let n = all.actions.len();
+    let mb = (n / p.minibatches as usize).max(1);
+    let mut idx: Vec<usize> = (0..n).collect();
+    let mut m = Columns::default();
+    for _ in 0..p.epochs {
+        shuffle(&mut idx, rng);
+        for chunk in idx.chunks_exact(mb) {
+            m.clear();
+            for &i in chunk {
+                m.actions.push(all.actions[i]);
+                m.logp.push(all.logp[i]);
+                m.adv.push(all.adv[i]);
+                m.ret.push(all.ret[i]);
+            }
+            if p.normalize_advantages {
+                crate::train::vpg::normalise(&mut m.adv, 1e-8);
+            }
+            step(chunk, &m)?;
+        }
+    }
+    Ok(())
+}
+
 /// Shuffle `idx` in place (Fisher-Yates with the run's own generator).
-pub(crate) fn shuffle(idx: &mut [usize], rng: &mut SipRng) {
+fn shuffle(idx: &mut [usize], rng: &mut SipRng) {
     for i in (1..idx.len()).rev() {
         let j = rng.random_range(0..=i);
         idx.swap(i, j);
@@ -394,66 +446,46 @@ impl Trainer {
     /// One update over the rollout; `Err` when it diverged.
     fn update(&mut self, steps_so_far: u64) -> Result<f64, ()> {
         let p = self.p;
-        let (mut obs, mut actions, mut logp, mut adv, mut ret) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut obs = Vec::new();
+        let mut all = Columns::default();
         for lane in &self.lanes {
             obs.extend_from_slice(&lane.norm);
-            actions.extend_from_slice(&lane.actions);
-            logp.extend_from_slice(&lane.logp);
+            all.actions.extend_from_slice(&lane.actions);
+            all.logp.extend_from_slice(&lane.logp);
             let tr = Trajectory {
                 rewards: &lane.rewards,
                 values: &lane.values,
                 next_value: &lane.next_value,
                 done: &lane.done,
             };
-            gae(tr, p.gamma, p.gae_lambda, &mut adv, &mut ret);
+            gae(tr, p.gamma, p.gae_lambda, &mut all.adv, &mut all.ret);
         }
-        let n = obs.len();
-        if n == 0 {
+        if obs.is_empty() {
             return Ok(0.0);
         }
         let lr = p.lr_at(steps_so_far);
         self.adam_pi.lr = lr;
         self.adam_v.lr = lr;
-        let mb = n / p.minibatches as usize;
-        let mut idx: Vec<usize> = (0..n).collect();
         let (mut ws, mut vws) = (Workspace::default(), ValueWorkspace::default());
         let mut g_pi = vec![0.0; self.policy.num_params()];
         let mut g_v = vec![0.0; self.value.num_params()];
-        let (mut m_obs, mut m_act, mut m_logp, mut m_adv, mut m_ret) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut m_obs = Vec::new();
         let mut last_loss = 0.0;
-        for _ in 0..p.epochs {
-            // Fisher-Yates with the run's own generator.
-            shuffle(&mut idx, &mut self.shuffle_rng);
-            for chunk in idx.chunks_exact(mb) {
-                m_obs.clear();
-                m_act.clear();
-                m_logp.clear();
-                m_adv.clear();
-                m_ret.clear();
-                for &i in chunk {
-                    m_obs.push(obs[i]);
-                    m_act.push(actions[i]);
-                    m_logp.push(logp[i]);
-                    m_adv.push(adv[i]);
-                    m_ret.push(ret[i]);
-                }
-                if p.normalize_advantages {
-                    crate::train::vpg::normalise(&mut m_adv, 1e-8);
-                }
-                let s = self
-                    .policy
-                    .ppo_loss_and_grad(&m_obs, &m_act, &m_logp, &m_adv, p.clip, p.entropy_coef, &mut g_pi, &mut ws)
-                    .map_err(|_| ())?;
-                let vl = self.value.loss_and_grad(&m_obs, &m_ret, &mut g_v, &mut vws).map_err(|_| ())?;
-                clip_norm(&mut g_pi, p.max_grad_norm);
-                clip_norm(&mut g_v, p.max_grad_norm);
-                self.adam_pi.step(&mut self.policy.theta, &g_pi).map_err(|_| ())?;
-                self.adam_v.step(&mut self.value.theta, &g_v).map_err(|_| ())?;
-                last_loss = s.loss + vl;
-            }
-        }
+        for_each_minibatch(&all, &p, &mut self.shuffle_rng, |chunk, m| {
+            m_obs.clear();
+            m_obs.extend(chunk.iter().map(|&i| obs[i]));
+            let s = self
+                .policy
+                .ppo_loss_and_grad(&m_obs, &m.actions, &m.logp, &m.adv, p.clip, p.entropy_coef, &mut g_pi, &mut ws)
+                .map_err(|_| ())?;
+            let vl = self.value.loss_and_grad(&m_obs, &m.ret, &mut g_v, &mut vws).map_err(|_| ())?;
+            clip_norm(&mut g_pi, p.max_grad_norm);
+            clip_norm(&mut g_v, p.max_grad_norm);
+            self.adam_pi.step(&mut self.policy.theta, &g_pi).map_err(|_| ())?;
+            self.adam_v.step(&mut self.value.theta, &g_v).map_err(|_| ())?;
+            last_loss = s.loss + vl;
+            Ok(())
+        })?;
         if !self.policy.is_f32_finite() || !self.value.theta.iter().all(|v| v.is_finite()) {
             return Err(());
         }

@@ -35,7 +35,7 @@ use crate::evaluate::scenario::{ScenarioSpec, Start, run_spec};
 use crate::train::conditions::RewardConfig;
 use crate::train::config::{PpoConfig, TrainConfig};
 use crate::train::gate::{GATE_STREAM, GateReport};
-use crate::train::ppo::{Trajectory, clip_norm, gae, shuffle};
+use crate::train::ppo::{Columns, Trajectory, clip_norm, for_each_minibatch, gae};
 use crate::train::run::{StopCause, TrialRecord, derive_seed};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
@@ -256,6 +256,21 @@ pub struct SwingUpOutcome {
     pub history: Vec<TrialRecord>,
 }
 
+impl SwingUpOutcome {
+    /// The policy as saved: its metadata say the task (`"task": "swingup"`, what `sip eval`,
+    /// `sip deploy` and `sip rig` check) and the training (`success`, `trials`, the run's
+    /// `seed`, `algo`, and `tool`, the program that trained it).
+    pub fn weight_file(&self, seed: u64, tool: &str) -> Network {
+        let mut net = self.policy.clone();
+        net.metadata.insert("task".into(), serde_json::json!("swingup"));
+        net.metadata.insert(
+            "training".into(),
+            serde_json::json!({"success": self.success, "trials": self.trials, "seed": seed, "algo": "ppo", "tool": tool}),
+        );
+        net
+    }
+}
+
 /// The swing-up PPO trainer.
 pub struct Trainer {
     cfg: TrainConfig,
@@ -427,74 +442,57 @@ impl Trainer {
     /// One update over the rollout; the last minibatch's loss, `Err` when it diverged.
     fn update(&mut self, steps_so_far: u64) -> Result<f64, ()> {
         let p = self.p;
-        let (mut feats, mut actions, mut logp, mut adv, mut ret) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut feats = Vec::new();
+        let mut all = Columns::default();
         for lane in &self.lanes {
             feats.extend_from_slice(&lane.feats);
-            actions.extend_from_slice(&lane.actions);
-            logp.extend_from_slice(&lane.logp);
+            all.actions.extend_from_slice(&lane.actions);
+            all.logp.extend_from_slice(&lane.logp);
             let tr = Trajectory {
                 rewards: &lane.rewards,
                 values: &lane.values,
                 next_value: &lane.next_value,
                 done: &lane.done,
             };
-            gae(tr, p.gamma, p.gae_lambda, &mut adv, &mut ret);
+            gae(tr, p.gamma, p.gae_lambda, &mut all.adv, &mut all.ret);
         }
-        let n = actions.len();
-        if n == 0 {
+        if all.actions.is_empty() {
             return Ok(0.0);
         }
         let lr = p.lr_at(steps_so_far);
         self.adam_pi.lr = lr;
         self.adam_v.lr = lr;
-        let mb = (n / p.minibatches as usize).max(1);
-        let mut idx: Vec<usize> = (0..n).collect();
         let mut g_pi = vec![0.0 as F; self.policy.num_params()];
         let mut g_v = vec![0.0 as F; self.value.num_params()];
-        let (mut m_feats, mut m_act, mut m_logp, mut m_adv, mut m_ret) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut m_feats = Vec::new();
         let mut last = 0.0;
-        for _ in 0..p.epochs {
-            shuffle(&mut idx, &mut self.shuffle_rng);
-            for chunk in idx.chunks_exact(mb) {
-                m_feats.clear();
-                m_act.clear();
-                m_logp.clear();
-                m_adv.clear();
-                m_ret.clear();
-                for &i in chunk {
-                    m_feats.extend_from_slice(&feats[i * FEATURES..(i + 1) * FEATURES]);
-                    m_act.push(actions[i]);
-                    m_logp.push(logp[i]);
-                    m_adv.push(adv[i]);
-                    m_ret.push(ret[i]);
-                }
-                if p.normalize_advantages {
-                    crate::train::vpg::normalise(&mut m_adv, 1e-8);
-                }
-                let s = self
-                    .policy
-                    .ppo_loss_and_grad(
-                        self.head,
-                        &m_feats,
-                        &m_act,
-                        &m_logp,
-                        &m_adv,
-                        p.clip,
-                        p.entropy_coef,
-                        &mut g_pi,
-                        &mut self.ws,
-                    )
-                    .map_err(|_| ())?;
-                let vl = self.value.value_loss_and_grad(&m_feats, &m_ret, &mut g_v, &mut self.ws).map_err(|_| ())?;
-                clip_norm(&mut g_pi, p.max_grad_norm);
-                clip_norm(&mut g_v, p.max_grad_norm);
-                self.adam_pi.step(&mut self.policy.theta, &g_pi).map_err(|_| ())?;
-                self.adam_v.step(&mut self.value.theta, &g_v).map_err(|_| ())?;
-                last = s.loss + vl;
+        for_each_minibatch(&all, &p, &mut self.shuffle_rng, |chunk, m| {
+            m_feats.clear();
+            for &i in chunk {
+                m_feats.extend_from_slice(&feats[i * FEATURES..(i + 1) * FEATURES]);
             }
-        }
+            let (policy, ws) = (&self.policy, &mut self.ws);
+            let s = policy
+                .ppo_loss_and_grad(
+                    self.head,
+                    &m_feats,
+                    &m.actions,
+                    &m.logp,
+                    &m.adv,
+                    p.clip,
+                    p.entropy_coef,
+                    &mut g_pi,
+                    ws,
+                )
+                .map_err(|_| ())?;
+            let vl = self.value.value_loss_and_grad(&m_feats, &m.ret, &mut g_v, &mut self.ws).map_err(|_| ())?;
+            clip_norm(&mut g_pi, p.max_grad_norm);
+            clip_norm(&mut g_v, p.max_grad_norm);
+            self.adam_pi.step(&mut self.policy.theta, &g_pi).map_err(|_| ())?;
+            self.adam_v.step(&mut self.value.theta, &g_v).map_err(|_| ())?;
+            last = s.loss + vl;
+            Ok(())
+        })?;
         let f32_ok = self.policy.theta.iter().all(|v| v.is_finite());
         if !f32_ok || !self.value.theta.iter().all(|v| v.is_finite()) {
             return Err(());
