@@ -426,7 +426,13 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
     }
     // A sweep studies the paper's task unless told otherwise.
     let preset = Some(t.preset.unwrap_or(sip_train::Preset::Nominal));
-    let base = resolve(&TrainArgs { preset, ..args.train.clone() })?;
+    // Every algorithm of the sweep takes the same settings, so each must accept them (a
+    // `[vpg]` flag in a sweep of `--algos vpg` is that run's own setting; in `--algos vpg,ppo`
+    // it is an error naming ppo, as in `sip_py.sweep`).
+    let base = resolve(&TrainArgs { preset, algo: args.algos.first().copied(), ..args.train.clone() })?;
+    for &algo in args.algos.iter().skip(1) {
+        resolve(&TrainArgs { preset, algo: Some(algo), ..args.train.clone() })?;
+    }
     let algos = if args.algos.is_empty() { vec![base.algo] } else { args.algos.clone() };
     let axis = |flag: &str, given: &Option<String>, paper: &[f64]| -> CmdResult<Option<Vec<f64>>> {
         let given = match given.as_deref().map(str::trim) {

@@ -325,10 +325,33 @@ fn sweep_over_algorithms_reports_each_and_bad_lists_name_the_flag() {
         (vec!["sweep", "--algos", "ars", "--gammas", "0.9"], "does not discount"),
         (vec!["sweep", "--algos", "ppo", "--lrs", "fast"], "--lrs"),
         (vec!["sweep", "--algos", "ppo", "--set", "ppo.gae_lambda=2"], "gae_lambda"),
+        // Every algorithm of a sweep runs with the same settings, so each must own them.
+        (vec!["sweep", "--preset", "default", "--algos", "vpg,ppo", "--restart-after", "5"], "algo is ppo"),
     ] {
         let r = sip(&args, "");
         assert_eq!(r.status.code(), Some(2), "{args:?}: {}", text(&r.stderr));
         assert!(text(&r.stderr).contains(needle), "{args:?}: {}", text(&r.stderr));
         assert!(r.stdout.is_empty(), "{args:?}");
     }
+}
+
+#[test]
+fn a_sweep_of_one_algorithm_takes_that_algorithms_own_settings_whatever_the_presets_algo() {
+    // The default preset trains ARS; a sweep of `--algos vpg` on it takes `[vpg]` flags.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let o = out.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["sweep", "--quiet", "--preset", "default", "--algos", "vpg", "--lrs", "own"];
+        args.extend(["--gammas", "own", "--seeds", "1", "--max-trials", "24", "--out", o]);
+        args.extend(extra);
+        let r = sip(&args, "");
+        assert!(r.status.success(), "{extra:?}: {}", text(&r.stderr));
+        let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+        let row: Vec<String> = csv.lines().nth(1).unwrap().split(',').map(String::from).collect();
+        assert_eq!(row[0], "vpg", "{csv}");
+        row[8].parse::<u32>().unwrap()
+    };
+    assert_eq!(run(&[]), 0, "the default preset's VPG never restarts");
+    assert!(run(&["--restart-after", "3"]) > 0, "--restart-after reached the run");
 }

@@ -3,7 +3,9 @@
 //! The crate is laid out by purpose:
 //!
 //! * [`train`](mod@train): how a policy is trained: [`TrainConfig`] (every setting the paper leaves open,
-//!   with presets), [`train::vpg`] (the paper's Algorithm 1, Vanilla Policy Gradient) and
+//!   with presets), the rig's imperfections and the reward ([`train::conditions`]), the success
+//!   gate ([`train::gate`]), the algorithms ([`train::vpg`], the paper's Algorithm 1;
+//!   [`train::ppo`]; [`train::ars`]), the learned swing-up ([`train::swingup`]) and
 //!   [`train::sweep`] (the paper's grid over learning rates and discount factors).
 //! * [`evaluate`]: how a controller is judged: one episode runner over `&mut dyn Controller`
 //!   ([`evaluate::runner`]) and the named scenarios of `sip eval` ([`evaluate::scenario`]), of

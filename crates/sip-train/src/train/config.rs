@@ -130,7 +130,8 @@ pub struct VpgConfig {
     pub normalize: Normalize,
     /// Restart rule: re-initialise the network (and Adam) after this many trials without
     /// progress (a new longest episode, or a better gate result); 0 disables. Trials and steps
-    /// count every restart. Default 200 (the paper's remark on unlucky initialisations).
+    /// count every restart. Default 200 (the paper's remark on unlucky initialisations; the
+    /// default preset: 10 000).
     pub restart_after: u32,
     /// Extra trials after success at `polish_lr` (the paper's optional polishing); 0 disables.
     /// Default 0.
@@ -394,10 +395,10 @@ pub struct TrainConfig {
     /// episodes all derive from it. Default 0.
     #[serde(with = "seed_serde")]
     pub seed: u64,
-    /// The algorithm. Default `vpg`.
+    /// The algorithm. Default `vpg` (the default preset: `ars`).
     pub algo: Algo,
     /// Trial cap (training episodes, restarts included); reaching it is a reported failure.
-    /// Default 5000.
+    /// Default 5000 (the default preset: 400 000; the swing-up's: 40 000).
     pub max_trials: u32,
     /// Training episodes are truncated after this many steps; with the paper's criterion
     /// (`gate.episodes = 0`) the first that lasts them ends training. Default 500 (10 s).
@@ -608,7 +609,12 @@ impl TrainConfig {
     /// and the 50 rad/s filter, one sample of delay, up to 1 V of play, random taps), with a
     /// physically based reward, until 30 fresh 30-second validations all survive with the cart
     /// within 40 mm RMS. Chosen by measurement (README); `[vpg]` and `[ppo]` hold the robust
-    /// settings measured best for those algorithms.
+    /// settings measured best for those algorithms. The cap of 400 000 trials is what PPO
+    /// needs here (its trials are every episode of 16 environments, most of them short while
+    /// it learns; the slowest of seeds 0-19 passed after 333 456); VPG restarts after 10 000
+    /// trials without progress (a new longest episode or a validation with more survivors),
+    /// which frees the runs whose policy collapsed into short episodes (5 of seeds 0-19
+    /// without it).
     fn robust(base: Self) -> Self {
         Self {
             algo: Algo::Ars,
@@ -631,11 +637,11 @@ impl TrainConfig {
                 gamma: 0.99,
                 batch_episodes: 8,
                 normalize: Normalize::Batch,
-                restart_after: 0,
+                restart_after: 10_000,
                 ..VpgConfig::default()
             },
             std_scale: 3.0,
-            max_trials: 40_000,
+            max_trials: 400_000,
             ..base
         }
     }
