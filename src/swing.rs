@@ -110,13 +110,7 @@ pub fn run(cfg: TrainConfig, args: &TrainCommand, out: &mut dyn Write) -> CmdRes
             cfg.max_trials, g.best_survived, g.episodes
         ),
     };
-    writeln!(
-        out,
-        "{verdict}: {} steps in {:.2} s ({:.2}M steps/s)",
-        outcome.steps,
-        outcome.wall_seconds,
-        outcome.steps as f64 / outcome.wall_seconds.max(1e-9) / 1e6
-    )?;
+    crate::train::verdict_line(out, &verdict, outcome.steps, outcome.wall_seconds)?;
     if let Some((reports, _)) = &evaluation {
         writeln!(out, "held-out evaluation ({} near-hanging starts per scenario):", cfg.eval_episodes)?;
         write!(out, "{}", swing_table(reports))?;

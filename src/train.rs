@@ -215,6 +215,16 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
     })
 }
 
+/// A training run's closing line: its verdict, steps, seconds and throughput (both tasks).
+pub(crate) fn verdict_line(
+    out: &mut dyn std::io::Write,
+    verdict: &str,
+    steps: u64,
+    seconds: f64,
+) -> std::io::Result<()> {
+    writeln!(out, "{verdict}: {steps} steps in {seconds:.2} s ({:.2}M steps/s)", steps as f64 / seconds.max(1e-9) / 1e6)
+}
+
 /// A progress bar (hidden with `quiet`).
 pub(crate) fn progress(quiet: bool, len: u64, template: &str) -> ProgressBar {
     let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(len) };
@@ -353,13 +363,7 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
         ),
         _ => format!("no success within {} trials (best {} steps)", cfg.max_trials, outcome.best_length),
     };
-    writeln!(
-        out,
-        "{verdict}: {} steps in {:.2} s ({:.2}M steps/s)",
-        outcome.steps,
-        outcome.wall_seconds,
-        outcome.steps as f64 / outcome.wall_seconds.max(1e-9) / 1e6
-    )?;
+    verdict_line(out, &verdict, outcome.steps, outcome.wall_seconds)?;
     if let Some(e) = &evaluation {
         let b = &e.balance;
         writeln!(

@@ -296,6 +296,14 @@ pub(crate) struct Columns {
 }
 
 impl Columns {
+    /// Append one environment's rollout: its actions and log-likelihoods, and the advantages and
+    /// returns of its trajectory by GAE with `p`'s gamma and lambda.
+    pub(crate) fn push_lane(&mut self, actions: &[f64], logp: &[f64], tr: Trajectory<'_>, p: &PpoConfig) {
+        self.actions.extend_from_slice(actions);
+        self.logp.extend_from_slice(logp);
+        gae(tr, p.gamma, p.gae_lambda, &mut self.adv, &mut self.ret);
+    }
+
     fn clear(&mut self) {
         self.actions.clear();
         self.logp.clear();
@@ -450,15 +458,13 @@ impl Trainer {
         let mut all = Columns::default();
         for lane in &self.lanes {
             obs.extend_from_slice(&lane.norm);
-            all.actions.extend_from_slice(&lane.actions);
-            all.logp.extend_from_slice(&lane.logp);
             let tr = Trajectory {
                 rewards: &lane.rewards,
                 values: &lane.values,
                 next_value: &lane.next_value,
                 done: &lane.done,
             };
-            gae(tr, p.gamma, p.gae_lambda, &mut all.adv, &mut all.ret);
+            all.push_lane(&lane.actions, &lane.logp, tr, &p);
         }
         if obs.is_empty() {
             return Ok(0.0);

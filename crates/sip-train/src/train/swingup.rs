@@ -35,7 +35,7 @@ use crate::evaluate::scenario::{ScenarioSpec, Start, run_spec};
 use crate::train::conditions::RewardConfig;
 use crate::train::config::{PpoConfig, TrainConfig};
 use crate::train::gate::{GATE_STREAM, GateReport};
-use crate::train::ppo::{Columns, Trajectory, clip_norm, for_each_minibatch, gae};
+use crate::train::ppo::{Columns, Trajectory, clip_norm, for_each_minibatch};
 use crate::train::run::{StopCause, TrialRecord, derive_seed};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
@@ -446,15 +446,13 @@ impl Trainer {
         let mut all = Columns::default();
         for lane in &self.lanes {
             feats.extend_from_slice(&lane.feats);
-            all.actions.extend_from_slice(&lane.actions);
-            all.logp.extend_from_slice(&lane.logp);
             let tr = Trajectory {
                 rewards: &lane.rewards,
                 values: &lane.values,
                 next_value: &lane.next_value,
                 done: &lane.done,
             };
-            gae(tr, p.gamma, p.gae_lambda, &mut all.adv, &mut all.ret);
+            all.push_lane(&lane.actions, &lane.logp, tr, &p);
         }
         if all.actions.is_empty() {
             return Ok(0.0);
