@@ -1,17 +1,31 @@
 #!/usr/bin/env bash
 # The test command (README "Quick start"): installs what it needs on a fresh machine and runs
-# every Rust and Python test.
+# every Rust and Python test. Every suite runs whatever an earlier one did; the last line is
+# always `total: N passed, N failed, N skipped` (over every runner), and the exit status is 0
+# only when nothing failed.
 #
-#   Rust:   cargo test --workspace (all crates except the Python binding), plus the no_std builds;
-#           GNU Octave from Debian's packages (when root) so that the MATLAB export is run
+#   Rust:   cargo test --workspace (all crates except the Python binding, every test binary
+#           even after a failure), plus the no_std builds; GNU Octave and Xvfb from Debian's
+#           packages (when root) so that the MATLAB export and the render window are exercised
 #   Python: a virtual environment in .venv with maturin, numpy, gymnasium, pytest (and the
 #           test-only packages in crates/sip-py/requirements-test.txt), the sip_py package built
-#           and installed from crates/sip-py, then pytest on its suite.
-set -euo pipefail
+#           and installed from crates/sip-py, then pytest on its suite; the documentation site.
+set -uo pipefail
 cd "$(dirname "$0")/.."
 
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
+# Steps that are not test runners (installs, builds) and failed: each counts as one failure.
+broken=0
+step() {
+  # step NAME CMD...: run CMD; a failure is counted and reported, and the run goes on.
+  local name=$1
+  shift
+  if ! "$@"; then
+    echo "FAILED step: $name"
+    broken=$((broken + 1))
+  fi
+}
 
 echo "== GNU Octave (the MATLAB export is run in it) and Xvfb (a real window for render_mode=human)"
 missing=""
@@ -39,49 +53,73 @@ else
 fi
 
 echo "== Rust tests"
-# sip-py is a Python extension module: its tests are the pytest suite below.
-cargo test --workspace --exclude sip-py --locked 2>&1 | tee "$log"
+# sip-py is a Python extension module: its tests are the pytest suite below. --no-fail-fast:
+# every test binary runs even when an earlier one failed.
+cargo test --workspace --exclude sip-py --locked --no-fail-fast 2>&1 | tee -a "$log"
+rust_status=${PIPESTATUS[0]}
+if [ "$rust_status" != 0 ] && ! grep -qE '^test result: FAILED' "$log"; then
+  # cargo failed without a failing test (a build error): count it.
+  echo "FAILED step: cargo test (exit $rust_status)"
+  broken=$((broken + 1))
+fi
 
 echo "== no_std builds"
 for crate in $(scripts/no-std-crates.sh); do
-  cargo build --locked -p "$crate" --no-default-features
+  step "no_std build of $crate" cargo build --locked -p "$crate" --no-default-features
 done
 # The example board (outside the workspace) needs the Cortex-M4F target; build it where that is
 # installed (`rustup target add thumbv7em-none-eabihf`).
 if rustup target list --installed 2>/dev/null | grep -qx thumbv7em-none-eabihf; then
   echo "== firmware for the STM32F411 example board"
-  (cd examples/firmware-stm32f411 && cargo build --locked --release && cargo build --locked --release --features standalone)
+  step "example board firmware" sh -c 'cd examples/firmware-stm32f411 && cargo build --locked --release && cargo build --locked --release --features standalone'
 else
   echo "NOTE: the thumbv7em-none-eabihf target is not installed: the example board's firmware was not built"
 fi
 
-if [ -d crates/sip-py ]; then
-  echo "== Python tests"
-  PY=${PYTHON:-python3}
+python_suite() {
+  local PY=${PYTHON:-python3}
   if [ ! -x .venv/bin/python ]; then
-    "$PY" -m venv .venv
+    "$PY" -m venv .venv || return 1
   fi
-  .venv/bin/python -m pip install --quiet --upgrade pip
-  .venv/bin/python -m pip install --quiet -r crates/sip-py/requirements-test.txt
+  .venv/bin/python -m pip install --quiet --upgrade pip || return 1
+  .venv/bin/python -m pip install --quiet -r crates/sip-py/requirements-test.txt || return 1
   # One abi3 wheel (every CPython >= 3.9), installed into .venv for the suite and into a fresh
   # virtual environment, with no Rust toolchain on PATH, for the smoke test.
   rm -rf target/wheels
-  .venv/bin/python -m maturin build --quiet --release -m crates/sip-py/Cargo.toml -o target/wheels
-  wheel=$(ls target/wheels/sip_py-*-abi3-*.whl)
-  .venv/bin/python -m pip install --quiet --force-reinstall --no-deps "$wheel"
+  .venv/bin/python -m maturin build --quiet --release -m crates/sip-py/Cargo.toml -o target/wheels || return 1
+  local wheel
+  wheel=$(ls target/wheels/sip_py-*-abi3-*.whl) || return 1
+  .venv/bin/python -m pip install --quiet --force-reinstall --no-deps "$wheel" || return 1
   echo "== the wheel in a fresh environment without Rust"
   rm -rf target/wheel-venv
-  "$PY" -m venv target/wheel-venv
-  env PATH=/usr/bin:/bin target/wheel-venv/bin/python -m pip install --quiet "$wheel"
+  "$PY" -m venv target/wheel-venv || return 1
+  env PATH=/usr/bin:/bin target/wheel-venv/bin/python -m pip install --quiet "$wheel" || return 1
   env PATH=/usr/bin:/bin target/wheel-venv/bin/python crates/sip-py/tests/smoke.py | tee -a "$log"
+  [ "${PIPESTATUS[0]}" = 0 ] || echo "FAILED step: wheel smoke test" | tee -a "$log"
   # The suite compares against the `sip` binary that `cargo test` built above; Ray is installed
   # (requirements-test.txt), so its tests must run.
-  (cd crates/sip-py && SIP_REQUIRE_RAY=1 SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q tests) 2>&1 | tee -a "$log"
+  (cd crates/sip-py && SIP_REQUIRE_RAY=1 SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q -rs tests) 2>&1 | tee -a "$log"
+  local py_status=${PIPESTATUS[0]}
+  if [ "$py_status" != 0 ] && ! grep -qE '[0-9]+ failed' "$log"; then
+    echo "FAILED step: pytest (exit $py_status)" | tee -a "$log"
+  fi
   echo "== documentation site (mkdocs --strict: a broken link or API reference fails)"
-  NO_MKDOCS_2_WARNING=1 .venv/bin/mkdocs build --strict --quiet
+  NO_MKDOCS_2_WARNING=1 .venv/bin/mkdocs build --strict --quiet || { echo "FAILED step: mkdocs" | tee -a "$log"; }
+  return 0
+}
+
+if [ -d crates/sip-py ]; then
+  echo "== Python tests"
+  step "Python environment and suite" python_suite
 fi
 
-# One closing line over every runner: the sum of cargo's and pytest's counts.
-passed=$(grep -Eo '[0-9]+ passed' "$log" | awk '{s += $1} END {print s + 0}')
-failed=$(grep -Eo '[0-9]+ failed' "$log" | awk '{s += $1} END {print s + 0}')
-echo "total: ${passed:-0} passed, ${failed:-0} failed"
+# One closing line over every runner: the sum of cargo's and pytest's counts, and the steps
+# that failed outside them.
+count() { grep -Eo "[0-9]+ $1" "$log" | awk '{s += $1} END {print s + 0}'; }
+passed=$(count passed)
+failed=$(count failed)
+skipped=$(( $(count ignored) + $(count skipped) ))
+steps=$(( broken + $(grep -c '^FAILED step' "$log") ))
+failed=$((failed + steps))
+echo "total: ${passed} passed, ${failed} failed, ${skipped} skipped"
+[ "$failed" = 0 ]

@@ -90,7 +90,7 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
         Some(p) => match crate::rt::fifo(p) {
             Ok(()) => Some(p),
             Err(e) => {
-                eprintln!("warning: --rt-priority: {e}");
+                crate::note!("warning: --rt-priority: {e}");
                 None
             }
         },
@@ -113,7 +113,8 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
     });
     if let Err(e) = plant.connect(args.rate) {
         let _ = sip_hil::Plant::safe_stop(&mut plant);
-        let mut v = json!({"outcome": "fault", "reason": "handshake", "detail": e.what, "steps": 0});
+        let mut v = json!({"outcome": "fault", "reason": "handshake", "detail": e.what, "steps": 0,
+            "stop": plant.stop_report()});
         merge(&mut v, &header);
         writeln!(out, "{v}")?;
         return Err(runtime(format!("handshake with {} failed: {}", args.port, e.what)));
@@ -130,7 +131,7 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
             }
             // The live status line, five times a second.
             if show_status && u64::from(r.sample.seq) % u64::from((args.rate / 5).max(1)) == 0 {
-                eprint!(
+                crate::status!(
                     "\r  t {:7.2} s   alpha {:+7.2} deg   V {:+6.2}   misses {}   ",
                     r.t_s,
                     r.obs[1].to_degrees(),
@@ -141,10 +142,12 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
         },
     );
     if show_status {
-        eprintln!();
+        crate::note!();
     }
     let mut v = serde_json::to_value(&report)?;
     merge(&mut v, &header);
+    // The loop ends with the safe stop (0 V, then Stop); whether the device acknowledged it.
+    v["stop"] = json!(plant.stop_report());
     if let (Some(StopReason::DeviceFault), Some(f)) = (report.reason, plant.last_fault()) {
         v["device_fault"] = json!({"code": format!("{:?}", f.code), "seq": f.seq});
     }
@@ -365,7 +368,7 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
         })
         .transpose();
     let mut v = serde_json::to_value(&report)?;
-    merge(&mut v, &json!({"rate_hz": args.rate, "duration_s": args.duration}));
+    merge(&mut v, &json!({"rate_hz": args.rate, "duration_s": args.duration, "stop": plant.stop_report()}));
     writeln!(out, "{v}")?;
     logged?;
     plotted?;

@@ -14,6 +14,7 @@ pub mod rt;
 pub mod signals;
 pub mod simulate;
 pub mod swing;
+pub mod term;
 pub mod train;
 
 use std::fmt;
@@ -138,8 +139,40 @@ pub fn parse_list(flag: &str, s: &str) -> CmdResult<Vec<f64>> {
         .collect()
 }
 
+/// End the process with the exit status of `result`: its error on standard error, and standard
+/// output flushed first (output that could not be written is a failure, exit status 1, unless
+/// the command already failed or was stopped).
+pub fn exit(result: CmdResult, out: &mut term::Lenient<impl std::io::Write>) -> ! {
+    use std::io::Write as _;
+    let flushed = out.flush();
+    let code = match (result, flushed) {
+        (Ok(()), Ok(())) => 0,
+        (Ok(()), Err(e)) => {
+            note!("error: {e}");
+            1
+        }
+        (Err(e), _) => {
+            note!("error: {e}");
+            e.exit_code()
+        }
+    };
+    std::process::exit(code)
+}
+
 /// Run the parsed command line, writing results to `out`.
+///
+/// A command that fails only because its output could not be written after a stop signal
+/// (a terminal that hung up) ends as stopped by the signal (exit status 130), not as a failure.
 pub fn run(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
+    let result = dispatch(cli, out);
+    match result {
+        Err(Failure::Runtime(_)) if signals::raised() => Err(Failure::Interrupted),
+        other => other,
+    }
+}
+
+/// The command's own function.
+fn dispatch(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
     match cli.command {
         cli::Command::Simulate(args) => simulate::run(args, out),
         cli::Command::Policy(args) => policy::run(args, out),

@@ -22,3 +22,9 @@ pub fn stop_flag() -> Arc<AtomicBool> {
     flag.store(false, Ordering::SeqCst);
     flag
 }
+
+/// True when a stop signal arrived since the last [`stop_flag`] (false before any command
+/// asked for the flag).
+pub fn raised() -> bool {
+    FLAG.get().is_some_and(|f| f.load(Ordering::SeqCst))
+}

@@ -7,7 +7,7 @@ use crate::train::{exit_status, progress};
 use crate::{CmdResult, Flag, runtime, signals};
 use serde_json::json;
 use sip_train::evaluate::{Scenario, ScenarioReport, ScenarioSettings, TracePoint, run_scenario};
-use sip_train::output::RunDir;
+use sip_train::output::{RunDir, RunKind};
 use sip_train::report::{return_curve_svg, rollout_svg, training_csv};
 use sip_train::train::swingup::{Trainer, value_json};
 use sip_train::{StopCause, TrainConfig};
@@ -43,7 +43,7 @@ fn evaluate(
 /// for `sip train`.
 pub fn run(cfg: TrainConfig, args: &TrainCommand, out: &mut dyn Write) -> CmdResult {
     let out_dir = args.out.clone().unwrap_or_else(|| format!("runs/swingup-seed-{}", cfg.seed));
-    let run_dir = RunDir::create(&out_dir, "summary.json").flag("--out")?;
+    let run_dir = RunDir::create(&out_dir, RunKind::Train).flag("--out")?;
     let stop = signals::stop_flag();
     let bar = progress(args.quiet, cfg.max_trials as u64, "{elapsed_precise} [{bar:30}] episode {pos}/{len} {msg}");
     let start = Instant::now();
@@ -118,7 +118,7 @@ pub fn run(cfg: TrainConfig, args: &TrainCommand, out: &mut dyn Write) -> CmdRes
     }
     writeln!(out, "wrote {}", dir.display())?;
     if !args.quiet && !stopped {
-        eprintln!(
+        crate::note!(
             "next: sip eval --task swingup --weights {p}   (then sip export / sip rig --task swingup + sip deploy \
              --task swingup)",
             p = dir.join("policy.json").display()

@@ -8,7 +8,7 @@ use sip_dynamics::{DisturbanceConfig, State, Tap, Task};
 use sip_policy::file::Weights;
 use sip_train::evaluate::scenario::Settle;
 use sip_train::evaluate::{ScenarioReport, ScenarioSpec, Start, TracePoint, policy_controller, run_spec};
-use sip_train::output::{RunDir, read_text};
+use sip_train::output::{RunDir, RunKind, read_text};
 use sip_train::report::{learning_curve_svg, rollout_svg, training_csv};
 use sip_train::train::sweep::{Axis, PAPER_GAMMAS, PAPER_LRS, SweepConfig, markdown, run_sweep, summarise};
 use sip_train::train::vpg::derive_seed;
@@ -284,7 +284,7 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     }
     let out_dir = args.out.clone().unwrap_or_else(|| format!("runs/seed-{}", cfg.seed));
     // The destination is checked (and staged) before any work is done.
-    let run_dir = RunDir::create(&out_dir, "summary.json").flag("--out")?;
+    let run_dir = RunDir::create(&out_dir, RunKind::Train).flag("--out")?;
     let stop = signals::stop_flag();
     let bar = progress(args.quiet, cfg.max_trials as u64, "{elapsed_precise} [{bar:30}] trial {pos}/{len} {msg}");
     let start = Instant::now();
@@ -380,7 +380,7 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     writeln!(out, "wrote {}", dir.display())?;
     if !args.quiet && !stopped {
         // Where the quick start goes next: the `sip` command (on stderr: stdout stays the record).
-        eprintln!(
+        crate::note!(
             "next: sip eval --weights {p}   (then sip export / sip rig + sip deploy; `cargo install --path .` puts \
              `sip` on the PATH, or use `cargo run --release --bin sip -- eval --weights {p}`)",
             p = dir.join("policy.json").display()
@@ -470,7 +470,7 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
         }
         other => Failure::from(other),
     })?;
-    let run_dir = RunDir::create(args.out.as_deref().unwrap_or("runs/sweep"), "sweep.csv").flag("--out")?;
+    let run_dir = RunDir::create(args.out.as_deref().unwrap_or("runs/sweep"), RunKind::Sweep).flag("--out")?;
     let stop = signals::stop_flag();
     let bar = progress(args.quiet, cfg.runs(), "{elapsed_precise} [{bar:30}] run {pos}/{len} eta {eta}");
     bar.enable_steady_tick(Duration::from_millis(500));

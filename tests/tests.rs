@@ -4,4 +4,5 @@ mod cli;
 mod eval;
 mod export;
 mod hil;
+mod regression;
 mod reliability;

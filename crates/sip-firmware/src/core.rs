@@ -8,9 +8,11 @@
 //!
 //! * **Link** (`sip deploy` on the host): the host runs the controller. Each `Command { seq,
 //!   volts }` answering the current sample is applied at once (clamped to +-10 V); one for an
-//!   older sample is late (ignored, the `LATE_COMMAND` bit in the next sample); without a fresh
-//!   command for `watchdog_s` the motor goes to 0 V (`WATCHDOG` bit, one `Fault { Watchdog }`
-//!   per trip) until the next command.
+//!   older sample is late (ignored, the `LATE_COMMAND` bit in the next sample), except that a
+//!   late command of exactly 0 V still sets the motor to 0 V (stopping is never too late: the
+//!   host's safe stop is a 0 V command, then `Stop`); without a fresh command for `watchdog_s`
+//!   the motor goes to 0 V (`WATCHDOG` bit, one `Fault { Watchdog }` per trip) until the next
+//!   command.
 //! * **Standalone**: the device runs its own controller at the sample rate, through the same
 //!   estimator and safety layer as the host loop (`sip-hil`), and streams `Telemetry` frames
 //!   (the sample and its voltage) for `sip monitor` to record. Commands are ignored.
@@ -320,7 +322,8 @@ impl<C: Controller> Core<C> {
             }
             Message::Stop => {
                 self.disarm();
-                None
+                // The acknowledgement: the host knows the motor is off and the device disarmed.
+                Some(Message::Stop)
             }
             Message::Command(c) => {
                 self.command(c.seq, c.volts);
@@ -352,6 +355,10 @@ impl<C: Controller> Core<C> {
             if behind <= u32::MAX / 2 {
                 self.late = true;
                 self.counters.late_commands += 1;
+                if volts == 0.0 {
+                    // Stopping is never too late; the watchdog's window stays as it was.
+                    self.volts = 0.0;
+                }
                 return CommandOutcome::Late;
             }
             self.counters.ignored_commands += 1;

@@ -211,6 +211,9 @@ pub struct RigReport {
     pub max_abs_x_m: f64,
     /// Voltage applied at the end, V.
     pub final_volts: f64,
+    /// The voltage of the last command the host sent before `Stop` (a safe stop sends 0 V
+    /// first), V; none when no command came.
+    pub last_command_volts: Option<f32>,
     /// Largest lateness of a sample behind its absolute deadline, us (real time).
     pub max_wake_late_us: u64,
 }
@@ -355,6 +358,7 @@ struct Collected {
     stopped: bool,
     answered: bool,
     applied: u64,
+    last_volts: Option<f32>,
 }
 
 /// Receive until `until`: every frame goes to the firmware (commands, `Stop`, a repeated
@@ -370,13 +374,15 @@ fn collect<L: Link, C: Controller>(
     let mut replies = Vec::new();
     io.receive(until, |m| match m {
         Message::Command(cmd) => {
+            c.last_volts = Some(cmd.volts);
             let answered = cmd.seq == seq;
             c.answered |= answered;
             c.applied += u64::from(dev.command(cmd.seq, cmd.volts) == CommandOutcome::Applied);
             answered && pacing == Pacing::LockStep
         }
         Message::Stop => {
-            dev.disarm();
+            let (reply, fault) = dev.on_message(Message::Stop);
+            replies.extend(fault.map(Message::Fault).into_iter().chain(reply));
             c.stopped = true;
             true
         }
@@ -422,6 +428,7 @@ pub fn run_rig<L: Link, C: Controller>(
         max_abs_alpha_deg: 0.0,
         max_abs_x_m: 0.0,
         final_volts: 0.0,
+        last_command_volts: None,
         max_wake_late_us: 0,
     };
     let connect_deadline = Instant::now() + Duration::from_secs_f64(cfg.connect_timeout_s);
@@ -499,6 +506,7 @@ pub fn run_rig<L: Link, C: Controller>(
         };
         let c = collect(&mut io, &mut dev, until, cfg.pacing);
         report.commands += c.applied;
+        report.last_command_volts = c.last_volts.or(report.last_command_volts);
         if cfg.pacing == Pacing::LockStep && answerable && !standalone {
             host_gone = !c.answered;
         }

@@ -63,6 +63,24 @@ fn late_commands_and_device_overruns_are_flagged_on_the_wire() {
     assert!(matches!(Device::new(bad), Err(sip_firmware::sim::DeviceError::Firmware(e)) if e.field == "watchdog_s"));
 }
 
+/// Issue 25.3: the host's safe stop is 0 V, then `Stop`. A 0 V command is applied even when
+/// it is late (stopping is never too late), and the device acknowledges `Stop` with its own.
+#[test]
+fn a_late_zero_volt_command_still_stops_the_motor_and_stop_is_acknowledged() {
+    let mut d = armed(DeviceConfig::default());
+    assert_eq!(d.command(0, 3.0), CommandOutcome::Applied);
+    d.advance();
+    d.advance();
+    assert_eq!(d.command(0, 2.0), CommandOutcome::Late);
+    assert_eq!(d.core().volts(), 3.0, "a late command of another voltage changes nothing");
+    assert_eq!(d.command(0, 0.0), CommandOutcome::Late, "counted late ...");
+    assert_eq!(d.core().volts(), 0.0, "... and still 0 V");
+    assert_eq!(d.late_commands(), 2);
+    let (reply, fault) = d.on_message(Message::Stop);
+    assert_eq!((reply, fault), (Some(Message::Stop), None), "Stop is acknowledged");
+    assert!(!d.core().is_armed());
+}
+
 #[test]
 fn commands_after_stop_floods_and_foreign_frames_are_counted_not_obeyed() {
     let mut d = armed(DeviceConfig::default());

@@ -35,7 +35,7 @@ pub mod serial;
 pub use plant::{Clock, ErrorKind, LinkStats, Plant, Sample};
 pub use protocol::{Decoder, Event, FrameReader, Message};
 pub use safety::{Safety, SafetyConfig, StopReason};
-pub use serial::{SerialConfig, SerialPlant};
+pub use serial::{SerialConfig, SerialPlant, StopReport};
 
 /// A setting of this crate's configurations is out of range: names the field (as in the
 /// struct) and the rule it breaks.

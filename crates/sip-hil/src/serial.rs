@@ -23,21 +23,35 @@ pub struct SerialConfig {
     pub sensor_timeout_us: u64,
     /// The device must answer the hello within this, us. Default 3 s.
     pub handshake_timeout_us: u64,
+    /// After `Stop`, how long the host waits for the device's acknowledgement (its own `Stop`
+    /// frame), us. Default 500 ms (a USB-serial adapter's latency both ways, and a busy host, with a margin).
+    pub stop_ack_timeout_us: u64,
 }
 
 impl Default for SerialConfig {
     fn default() -> Self {
-        Self { sensor_timeout_us: 100_000, handshake_timeout_us: 3_000_000 }
+        Self { sensor_timeout_us: 100_000, handshake_timeout_us: 3_000_000, stop_ack_timeout_us: 500_000 }
     }
 }
 
 impl SerialConfig {
-    /// Both timeouts in (0, 60 s].
+    /// Every timeout in (0, 60 s].
     pub fn validate(&self) -> Result<(), InvalidSetting> {
         let ok = |us: u64| us > 0 && us <= 60_000_000;
         check(ok(self.sensor_timeout_us), "sensor_timeout_us", "must be in (0, 60 s]")?;
-        check(ok(self.handshake_timeout_us), "handshake_timeout_us", "must be in (0, 60 s]")
+        check(ok(self.handshake_timeout_us), "handshake_timeout_us", "must be in (0, 60 s]")?;
+        check(ok(self.stop_ack_timeout_us), "stop_ack_timeout_us", "must be in (0, 60 s]")
     }
+}
+
+/// How the last safe stop went (see [`SerialPlant::safe_stop`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct StopReport {
+    /// The 0 V command and the `Stop` frame were both written to the link.
+    pub sent: bool,
+    /// The device acknowledged the `Stop` with its own `Stop` frame within
+    /// [`SerialConfig::stop_ack_timeout_us`].
+    pub acknowledged: bool,
 }
 
 /// A [`SerialPlant`] error: its kind and what happened.
@@ -70,8 +84,14 @@ const fn err(kind: ErrorKind, what: &'static str) -> SerialError {
 /// The wire's 32-bit device time (it wraps after 71.6 minutes) is unwrapped here: each sample's
 /// time is the previous one plus the signed 32-bit difference, so [`Sample::device_time_us`]
 /// keeps growing across wraps while a clock that steps back still shows as stepping back.
-pub struct SerialPlant<T, K> {
-    io: T,
+///
+/// Stopping: [`Plant::safe_stop`] sends a 0 V command and then `Stop`, and waits for the
+/// device's acknowledgement ([`SerialPlant::stop_report`]). A plant dropped after
+/// [`SerialPlant::connect`] without a safe stop (an early return, a panic that unwinds) stops
+/// the device the same way first.
+pub struct SerialPlant<T: Read + Write, K: Clock> {
+    // `None` only after `into_inner`.
+    io: Option<T>,
     clock: K,
     cfg: SerialConfig,
     rx: FrameReader,
@@ -79,17 +99,43 @@ pub struct SerialPlant<T, K> {
     skipped: u64,
     last_fault: Option<crate::protocol::Fault>,
     time: Option<(u32, i64)>,
+    last_seq: Option<u32>,
+    // Armed by `connect` and not stopped since.
+    running: bool,
+    stop: StopReport,
 }
 
 impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
     /// Wrap a byte stream; call [`SerialPlant::connect`] before the loop.
     pub fn new(io: T, clock: K, cfg: SerialConfig) -> Self {
-        Self { io, clock, cfg, rx: FrameReader::new(), device: None, skipped: 0, last_fault: None, time: None }
+        Self {
+            io: Some(io),
+            clock,
+            cfg,
+            rx: FrameReader::new(),
+            device: None,
+            skipped: 0,
+            last_fault: None,
+            time: None,
+            last_seq: None,
+            running: false,
+            stop: StopReport::default(),
+        }
     }
 
-    /// Give back the byte stream.
-    pub fn into_inner(self) -> T {
-        self.io
+    /// Give back the byte stream (without stopping the device).
+    pub fn into_inner(mut self) -> T {
+        self.running = false;
+        match self.io.take() {
+            Some(io) => io,
+            // `io` is only taken here, by value: unreachable.
+            None => unreachable!("SerialPlant::into_inner called twice"),
+        }
+    }
+
+    /// How the last [`Plant::safe_stop`] went (all false before one).
+    pub fn stop_report(&self) -> StopReport {
+        self.stop
     }
 
     /// Decoder counters (frames, CRC errors, resyncs).
@@ -114,8 +160,9 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
 
     fn send(&mut self, msg: &Message) -> Result<(), SerialError> {
         let f = Frame::new(msg);
-        self.io.write_all(f.as_bytes()).map_err(|_| err(ErrorKind::LinkLost, "link lost (write failed)"))?;
-        self.io.flush().map_err(|_| err(ErrorKind::LinkLost, "link lost (flush failed)"))
+        let io = self.io.as_mut().ok_or(err(ErrorKind::LinkLost, "link lost (the stream was taken)"))?;
+        io.write_all(f.as_bytes()).map_err(|_| err(ErrorKind::LinkLost, "link lost (write failed)"))?;
+        io.flush().map_err(|_| err(ErrorKind::LinkLost, "link lost (flush failed)"))
     }
 
     /// The next valid frame, reading until `deadline_us` (then `Timeout`).
@@ -127,7 +174,9 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
             if self.clock.now_us() > deadline_us {
                 return Err(err(ErrorKind::Timeout, timeout_what));
             }
-            let io = &mut self.io;
+            let Some(io) = self.io.as_mut() else {
+                return Err(err(ErrorKind::LinkLost, "link lost (the stream was taken)"));
+            };
             match self.rx.refill(|buf| io.read(buf)) {
                 Ok(0) => return Err(err(ErrorKind::LinkLost, "link lost (end of stream)")),
                 Ok(_) => {}
@@ -174,8 +223,31 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
             return Err(err(ErrorKind::Protocol, "the device's sample rate differs from the expected rate"));
         }
         self.device = Some(hello);
+        self.running = true;
         self.send(&Message::Arm)?;
         Ok(hello)
+    }
+
+    /// Wait up to the acknowledgement timeout for the device's `Stop` (other frames, such as
+    /// the samples still on their way, are passed over).
+    fn await_stop_ack(&mut self) -> bool {
+        let deadline = self.clock.now_us().saturating_add(self.cfg.stop_ack_timeout_us);
+        loop {
+            match self.next_frame(deadline, "no stop acknowledgement") {
+                Ok(Message::Stop) => return true,
+                Ok(Message::Fault(f)) => self.last_fault = Some(f),
+                Ok(_) => {}
+                Err(_) => return false,
+            }
+        }
+    }
+}
+
+impl<T: Read + Write, K: Clock> Drop for SerialPlant<T, K> {
+    fn drop(&mut self) {
+        if self.running {
+            let _ = Plant::safe_stop(self);
+        }
     }
 }
 
@@ -189,6 +261,7 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
         loop {
             match self.next_frame(deadline, "no telemetry within the timeout")? {
                 Message::Telemetry(t) => {
+                    self.last_seq = Some(t.seq);
                     self.unwrap_time(t.time_us);
                     return Ok(t);
                 }
@@ -235,6 +308,7 @@ impl<T: Read + Write, K: Clock> Plant for SerialPlant<T, K> {
                     if got.is_some() {
                         self.skipped += 1;
                     }
+                    self.last_seq = Some(s.seq);
                     let mut sample = Sample::from(s);
                     sample.device_time_us = self.unwrap_time(s.time_us);
                     got = Some(sample);
@@ -254,8 +328,18 @@ impl<T: Read + Write, K: Clock> Plant for SerialPlant<T, K> {
         self.send(&Message::Command(CommandFrame { seq, volts }))
     }
 
+    /// 0 V (a command for the newest sample seen: a device applies a 0 V command whatever
+    /// sample it answers), then `Stop`, then up to [`SerialConfig::stop_ack_timeout_us`] for the
+    /// device's acknowledgement. Both frames are sent even when the first write fails.
     fn safe_stop(&mut self) -> Result<(), SerialError> {
-        self.send(&Message::Stop)
+        self.running = false;
+        let seq = self.last_seq.unwrap_or(0);
+        let zero = self.send(&Message::Command(CommandFrame { seq, volts: 0.0 }));
+        let stop = self.send(&Message::Stop);
+        let sent = zero.is_ok() && stop.is_ok();
+        let acknowledged = sent && self.await_stop_ack();
+        self.stop = StopReport { sent, acknowledged };
+        zero.and(stop)
     }
 
     fn link_stats(&self) -> LinkStats {

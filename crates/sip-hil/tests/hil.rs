@@ -272,7 +272,10 @@ fn serial_plant_handshakes_reads_through_garbage_and_writes_pinned_commands() {
     let e = p.read_sample().unwrap_err();
     assert_eq!(sip_hil::plant::Error::kind(&e), ErrorKind::Timeout);
     p.safe_stop().unwrap();
-    // What the host sent, byte for byte: hello, arm, the command, stop.
+    // No device answered the Stop (the wire holds no more frames).
+    assert_eq!(p.stop_report(), sip_hil::StopReport { sent: true, acknowledged: false });
+    // What the host sent, byte for byte: hello, arm, the command, 0 V for the newest sample
+    // seen, stop.
     let expected: Vec<u8> = [
         Message::Hello(Hello {
             version: PROTOCOL_VERSION,
@@ -282,6 +285,7 @@ fn serial_plant_handshakes_reads_through_garbage_and_writes_pinned_commands() {
         }),
         Message::Arm,
         Message::Command(CommandFrame { seq: 0, volts: 1.5 }),
+        Message::Command(CommandFrame { seq: 1, volts: 0.0 }),
         Message::Stop,
     ]
     .iter()

@@ -25,9 +25,16 @@
 //! [`RunDir::commit`] (on Linux `renameat2(RENAME_EXCHANGE)`, elsewhere two renames with a moment
 //! in which no directory is there). Readers see one whole run or none, two runs into the same
 //! directory never mix, and a run that is stopped before it commits leaves the old directory as
-//! it was. An existing directory is only replaced when it is empty or holds the run's marker file
-//! (`summary.json` for a training run, `sweep.csv` for a sweep), so that `--out .` can never
-//! delete a user's files.
+//! it was.
+//!
+//! A directory is a sip run only when sip marked it so: every run directory holds the marker
+//! `.sip-run.json` (`{"format": "sip-run", "version": 1, "tool": ..., "kind": "train" | "sweep",
+//! "files": [...]}`), which names the files sip wrote there. An existing directory is replaced
+//! only when it is empty or marked (or, from before the marker, holds nothing but the files an
+//! earlier sip run of the same kind writes); and nothing sip did not write is ever deleted: a
+//! user's `plots/` or notes inside an earlier run move into the new run as they are, and a
+//! directory of someone else's files is refused before any work (`--out .` never deletes
+//! anything).
 
 use crate::Error;
 use std::fs;
@@ -291,6 +298,52 @@ impl CsvLog {
     }
 }
 
+/// The file that marks a directory as a sip run (see the [module docs](self)).
+pub const RUN_MARKER: &str = ".sip-run.json";
+
+/// The `format` of [`RUN_MARKER`].
+const RUN_FORMAT: &str = "sip-run";
+
+/// What a run directory holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunKind {
+    /// A training run (`train`, `sip train`): the policy, its configuration, the logs, plots
+    /// and summary.
+    Train,
+    /// A sweep (`sip sweep`): `sweep.csv` and `sweep.md`.
+    Sweep,
+}
+
+impl RunKind {
+    /// `train` or `sweep`, as the marker says.
+    pub const fn name(self) -> &'static str {
+        match self {
+            RunKind::Train => "train",
+            RunKind::Sweep => "sweep",
+        }
+    }
+
+    /// The files a run of this kind wrote before the marker existed: a directory of only these
+    /// (the key file among them) is an earlier run.
+    fn legacy_files(self) -> (&'static str, &'static [&'static str]) {
+        match self {
+            RunKind::Train => (
+                "summary.json",
+                &[
+                    "summary.json",
+                    "policy.json",
+                    "value.json",
+                    "config.toml",
+                    "training.csv",
+                    "learning_curve.svg",
+                    "rollout.svg",
+                ],
+            ),
+            RunKind::Sweep => ("sweep.csv", &["sweep.csv", "sweep.md"]),
+        }
+    }
+}
+
 /// A run directory built in a hidden staging directory and put in place as a whole by
 /// [`RunDir::commit`] (see the [module docs](self)). Dropped without `commit` (an error, a
 /// panic), the staging directory is removed and the target is left as it was.
@@ -298,7 +351,8 @@ impl CsvLog {
 pub struct RunDir {
     target: PathBuf,
     stage: PathBuf,
-    marker: &'static str,
+    kind: RunKind,
+    written: std::cell::RefCell<Vec<String>>,
     committed: bool,
 }
 
@@ -331,30 +385,98 @@ fn remove_stale_stages(target: &Path) {
     let _ = target;
 }
 
-fn replaceable(dir: &Path, marker: &str) -> Result<bool, Error> {
-    let mut entries = fs::read_dir(dir).map_err(io_err(dir))?;
-    Ok(entries.next().is_none() || dir.join(marker).is_file())
+/// What an existing directory is, to a run of `kind`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Existing {
+    /// Empty: nothing to keep.
+    Empty,
+    /// A run of `kind`: the files sip wrote there (to be replaced), and the entries it did not
+    /// write (to be kept).
+    Run { ours: Vec<String>, foreign: Vec<String> },
+    /// Not a run of `kind` (why).
+    Foreign(String),
+}
+
+/// The names listed in the marker of `dir`, when it is a sip run of `kind`.
+fn marked_files(dir: &Path, kind: RunKind) -> Result<Option<Vec<String>>, String> {
+    let text = match fs::read_to_string(dir.join(RUN_MARKER)) {
+        Ok(t) => t,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(format!("its {RUN_MARKER} cannot be read ({e})")),
+    };
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|_| format!("its {RUN_MARKER} is not a sip run marker"))?;
+    if v["format"] != RUN_FORMAT {
+        return Err(format!("its {RUN_MARKER} is not a sip run marker"));
+    }
+    if v["kind"] != kind.name() {
+        return Err(format!("it is a sip {} run, not a {} run", v["kind"].as_str().unwrap_or("?"), kind.name()));
+    }
+    let files = v["files"].as_array().ok_or_else(|| format!("its {RUN_MARKER} lists no files"))?;
+    Ok(Some(files.iter().filter_map(|f| f.as_str()).filter(|f| is_plain_name(f)).map(str::to_string).collect()))
+}
+
+/// A file name without a directory part (what a marker may list).
+fn is_plain_name(name: &str) -> bool {
+    !name.is_empty() && name != "." && name != ".." && !name.contains('/') && !name.contains('\\')
+}
+
+fn examine(dir: &Path, kind: RunKind) -> Result<Existing, Error> {
+    let names: Vec<String> = fs::read_dir(dir)
+        .map_err(io_err(dir))?
+        .map(|e| e.map(|e| e.file_name().to_string_lossy().into_owned()))
+        .collect::<Result<_, _>>()
+        .map_err(io_err(dir))?;
+    if names.is_empty() {
+        return Ok(Existing::Empty);
+    }
+    let ours = match marked_files(dir, kind) {
+        Err(why) => return Ok(Existing::Foreign(why)),
+        Ok(Some(mut files)) => {
+            files.push(RUN_MARKER.to_string());
+            files
+        }
+        Ok(None) => {
+            let (key, legacy) = kind.legacy_files();
+            if !(names.iter().any(|n| n == key) && names.iter().all(|n| legacy.contains(&n.as_str()))) {
+                return Ok(Existing::Foreign(format!("it was not made by sip (no {RUN_MARKER})")));
+            }
+            legacy.iter().map(|s| s.to_string()).collect()
+        }
+    };
+    let (ours, foreign): (Vec<String>, Vec<String>) = names.into_iter().partition(|n| ours.contains(n));
+    Ok(Existing::Run { ours, foreign })
 }
 
 impl RunDir {
-    /// Stage a run for the directory `path` (created with its parents if missing). An existing
-    /// `path` must be a directory that is empty or holds `marker` (the file every run of this
-    /// kind writes), else the error names it and nothing is touched.
-    pub fn create(path: impl AsRef<Path>, marker: &'static str) -> Result<Self, Error> {
+    /// Stage a run of `kind` for the directory `path` (created with its parents if missing). An
+    /// existing `path` must be a directory that is empty or an earlier run of this kind (see the
+    /// [module docs](self)), else the error names it and nothing is touched.
+    pub fn create(path: impl AsRef<Path>, kind: RunKind) -> Result<Self, Error> {
         let path = path.as_ref();
         if path.as_os_str().is_empty() {
             return Err(out_err(path, "empty path"));
         }
         let target = follow_links(path)?;
         match fs::metadata(&target) {
-            Ok(m) if m.is_dir() => {
-                if !replaceable(&target, marker)? {
+            Ok(m) if m.is_dir() => match examine(&target, kind)? {
+                Existing::Foreign(why) => {
                     return Err(out_err(
                         path,
-                        format!("exists and is not an earlier run (not empty, no {marker}); refusing to replace it"),
+                        format!("exists and is not an earlier run: {why}; refusing to replace it (give another --out)"),
                     ));
                 }
-            }
+                Existing::Run { foreign, .. } => {
+                    let names = kind.legacy_files().1;
+                    if let Some(n) = foreign.iter().find(|n| names.contains(&n.as_str())) {
+                        return Err(out_err(
+                            path,
+                            format!("holds a {n} that sip did not write, and a run writes one; refusing to replace it"),
+                        ));
+                    }
+                }
+                Existing::Empty => {}
+            },
             Ok(_) => return Err(out_err(path, "exists and is not a directory")),
             Err(e) if e.kind() == io::ErrorKind::NotFound => {}
             Err(e) => return Err(io_err(path)(e)),
@@ -374,7 +496,7 @@ impl RunDir {
             // is what `mkdir` gives; the umask is not known here, so use the common 0755).
             let _ = fs::set_permissions(&stage, fs::Permissions::from_mode(0o755));
         }
-        Ok(Self { target, stage, marker, committed: false })
+        Ok(Self { target, stage, kind, written: Default::default(), committed: false })
     }
 
     /// The final directory.
@@ -387,28 +509,57 @@ impl RunDir {
         &self.stage
     }
 
-    /// Write `bytes` as `name` inside the staging directory (synced).
+    /// Write `bytes` as `name` (a plain file name) inside the staging directory (synced).
     pub fn write(&self, name: &str, bytes: &[u8]) -> Result<(), Error> {
+        if !is_plain_name(name) || name == RUN_MARKER {
+            return Err(out_err(&self.stage.join(name), "internal: not a plain file name of a run"));
+        }
         let p = self.stage.join(name);
         let mut f = fs::File::create(&p).map_err(io_err(&p))?;
-        f.write_all(bytes).and_then(|_| f.sync_all()).map_err(io_err(&p))
+        f.write_all(bytes).and_then(|_| f.sync_all()).map_err(io_err(&p))?;
+        let mut w = self.written.borrow_mut();
+        if !w.iter().any(|n| n == name) {
+            w.push(name.to_string());
+        }
+        Ok(())
     }
 
-    /// Put the staged directory in place of the target in one step; the old run (if any) is
-    /// removed afterwards.
+    /// Put the staged directory in place of the target in one step: the marker is written, the
+    /// entries of an earlier run that sip did not write move into the new run, and the earlier
+    /// run's own files are removed afterwards.
     pub fn commit(mut self) -> Result<(), Error> {
+        let marker = serde_json::json!({
+            "format": RUN_FORMAT,
+            "version": 1,
+            "tool": concat!("sip ", env!("CARGO_PKG_VERSION")),
+            "kind": self.kind.name(),
+            "files": *self.written.borrow(),
+        });
+        let p = self.stage.join(RUN_MARKER);
+        let text = serde_json::to_string_pretty(&marker).unwrap_or_default() + "\n";
+        fs::write(&p, text).map_err(io_err(&p))?;
         if let Ok(d) = fs::File::open(&self.stage) {
             let _ = d.sync_all();
         }
         match fs::rename(&self.stage, &self.target) {
             Ok(()) => {}
-            Err(e) if self.target.is_dir() => {
+            Err(_) if self.target.is_dir() => {
                 // The target exists (an earlier run, or a run that committed meanwhile).
-                if !replaceable(&self.target, self.marker)? {
-                    return Err(out_err(&self.target, "was filled by something else meanwhile; not replaced"));
+                let foreign = match examine(&self.target, self.kind)? {
+                    Existing::Empty => Vec::new(),
+                    Existing::Run { foreign, .. } => foreign,
+                    Existing::Foreign(why) => {
+                        return Err(out_err(&self.target, format!("was filled meanwhile ({why}); not replaced")));
+                    }
+                };
+                self.keep_foreign(&self.target, &self.stage, &foreign)?;
+                if let Err(e) = self.swap_in() {
+                    // Nothing was swapped: the user's entries go back where they were.
+                    for n in &foreign {
+                        let _ = fs::rename(self.stage.join(n), self.target.join(n));
+                    }
+                    return Err(e);
                 }
-                let _ = e;
-                self.swap_in()?;
             }
             Err(e) => return Err(io_err(&self.target)(e)),
         }
@@ -416,14 +567,32 @@ impl RunDir {
         Ok(())
     }
 
-    /// Replace the existing target by the stage; afterwards `self.stage` holds the old run.
+    /// Move the entries `names` (what sip did not write) from `from` into `to`, keeping their
+    /// names; one that clashes with a file of the new run is refused (nothing moved).
+    fn keep_foreign(&self, from: &Path, to: &Path, names: &[String]) -> Result<(), Error> {
+        if let Some(clash) = names.iter().find(|n| to.join(n.as_str()).exists()) {
+            return Err(out_err(
+                &from.join(clash),
+                "was not written by sip and the new run writes a file of that name; not replaced",
+            ));
+        }
+        for n in names {
+            fs::rename(from.join(n), to.join(n)).map_err(io_err(&from.join(n)))?;
+        }
+        Ok(())
+    }
+
+    /// Replace the existing target by the stage. Afterwards the old run (at `self.stage`) is
+    /// removed: its files that sip wrote go, anything else that appeared there meanwhile moves
+    /// into the new run.
     fn swap_in(&mut self) -> Result<(), Error> {
         #[cfg(target_os = "linux")]
         {
             use rustix::fs::{CWD, RenameFlags, renameat_with};
             match renameat_with(CWD, &self.stage, CWD, &self.target, RenameFlags::EXCHANGE) {
                 Ok(()) => {
-                    let _ = fs::remove_dir_all(&self.stage);
+                    let old = self.stage.clone();
+                    self.retire(&old);
                     return Ok(());
                 }
                 // Filesystems without RENAME_EXCHANGE: fall back to two renames.
@@ -434,8 +603,26 @@ impl RunDir {
         let old = self.stage.with_extension("old");
         fs::rename(&self.target, &old).map_err(io_err(&self.target))?;
         fs::rename(&self.stage, &self.target).map_err(io_err(&self.target))?;
-        let _ = fs::remove_dir_all(&old);
+        self.retire(&old);
         Ok(())
+    }
+
+    /// Remove the earlier run swapped out to `old`: the files sip wrote; whatever else is there
+    /// moves into the new run (or, on a clash, stays in `old`, which is then kept).
+    fn retire(&self, old: &Path) {
+        let foreign = match examine(old, self.kind) {
+            Ok(Existing::Run { ours, foreign }) => {
+                for n in &ours {
+                    let p = old.join(n);
+                    let _ = if p.is_dir() { fs::remove_dir_all(&p) } else { fs::remove_file(&p) };
+                }
+                foreign
+            }
+            _ => return,
+        };
+        if foreign.is_empty() || self.keep_foreign(old, &self.target, &foreign).is_ok() {
+            let _ = fs::remove_dir(old);
+        }
     }
 }
 
@@ -488,7 +675,7 @@ mod tests {
     fn a_run_directory_appears_whole_and_never_replaces_foreign_files() {
         let d = tempfile::tempdir().unwrap();
         let run = d.path().join("runs/seed-0");
-        let r = RunDir::create(&run, "summary.json").unwrap();
+        let r = RunDir::create(&run, RunKind::Train).unwrap();
         r.write("policy.json", b"{}").unwrap();
         assert!(!run.exists(), "nothing visible before commit");
         r.write("summary.json", b"{}").unwrap();
@@ -496,13 +683,13 @@ mod tests {
         assert!(run.join("policy.json").is_file());
         // A second run replaces the first as a whole: the old file that the new run does not
         // write is gone.
-        let r = RunDir::create(&run, "summary.json").unwrap();
+        let r = RunDir::create(&run, RunKind::Train).unwrap();
         r.write("summary.json", b"{\"second\": true}").unwrap();
         r.commit().unwrap();
         assert!(!run.join("policy.json").exists());
         assert_eq!(fs::read(run.join("summary.json")).unwrap(), b"{\"second\": true}");
         // An abandoned run leaves the old one untouched and no staging directory behind.
-        let r = RunDir::create(&run, "summary.json").unwrap();
+        let r = RunDir::create(&run, RunKind::Train).unwrap();
         r.write("summary.json", b"third").unwrap();
         drop(r);
         assert_eq!(fs::read(run.join("summary.json")).unwrap(), b"{\"second\": true}");
@@ -512,7 +699,79 @@ mod tests {
         let home = d.path().join("home");
         fs::create_dir(&home).unwrap();
         fs::write(home.join("thesis.tex"), b"precious").unwrap();
-        assert!(matches!(RunDir::create(&home, "summary.json"), Err(Error::Output { .. })));
+        assert!(matches!(RunDir::create(&home, RunKind::Train), Err(Error::Output { .. })));
         assert_eq!(fs::read(home.join("thesis.tex")).unwrap(), b"precious");
+    }
+
+    /// Issue 26, item 2: a directory is a run only when sip marked it so, and nothing sip did
+    /// not write is deleted.
+    #[test]
+    fn a_users_summary_json_is_not_a_run_and_a_users_files_in_a_run_survive_a_rerun() {
+        let d = tempfile::tempdir().unwrap();
+        // A folder with the user's own summary.json, data.csv and src/: refused, untouched.
+        let mine = d.path().join("mine");
+        fs::create_dir_all(mine.join("src")).unwrap();
+        fs::write(mine.join("summary.json"), b"{\"mine\": 1}").unwrap();
+        fs::write(mine.join("data.csv"), b"1,2").unwrap();
+        let e = RunDir::create(&mine, RunKind::Train).unwrap_err().to_string();
+        assert!(e.contains("not made by sip"), "{e}");
+        assert_eq!(fs::read(mine.join("summary.json")).unwrap(), b"{\"mine\": 1}");
+        assert!(mine.join("src").is_dir() && mine.join("data.csv").is_file());
+        // A run, then the user's plots/ and export/ inside it, then a rerun: kept as they are.
+        let run = d.path().join("run");
+        let r = RunDir::create(&run, RunKind::Train).unwrap();
+        r.write("summary.json", b"one").unwrap();
+        r.write("rollout.svg", b"<svg/>").unwrap();
+        r.commit().unwrap();
+        let marker: serde_json::Value =
+            serde_json::from_str(&fs::read_to_string(run.join(RUN_MARKER)).unwrap()).unwrap();
+        assert_eq!((marker["format"].as_str(), marker["kind"].as_str()), (Some("sip-run"), Some("train")));
+        fs::create_dir_all(run.join("plots")).unwrap();
+        fs::write(run.join("plots/mine.png"), b"png").unwrap();
+        fs::create_dir_all(run.join("export")).unwrap();
+        fs::write(run.join("notes.txt"), b"notes").unwrap();
+        let r = RunDir::create(&run, RunKind::Train).unwrap();
+        r.write("summary.json", b"two").unwrap();
+        r.commit().unwrap();
+        assert_eq!(fs::read(run.join("summary.json")).unwrap(), b"two");
+        assert!(!run.join("rollout.svg").exists(), "the earlier run's own file goes");
+        assert_eq!(fs::read(run.join("plots/mine.png")).unwrap(), b"png");
+        assert!(run.join("export").is_dir());
+        assert_eq!(fs::read(run.join("notes.txt")).unwrap(), b"notes");
+        let left: Vec<_> = fs::read_dir(d.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left.len(), 2, "no staging directory left: {left:?}");
+        // A user's file whose name the new run writes is not overwritten.
+        fs::remove_file(run.join("notes.txt")).unwrap();
+        fs::write(run.join("policy.json"), b"the user's").unwrap();
+        let e = RunDir::create(&run, RunKind::Train).unwrap_err().to_string();
+        assert!(e.contains("policy.json that sip did not write"), "{e}");
+        assert_eq!(fs::read(run.join("policy.json")).unwrap(), b"the user's");
+        assert_eq!(fs::read(run.join("plots/mine.png")).unwrap(), b"png");
+        // A sweep is not a training run.
+        let sw = d.path().join("sweep");
+        let r = RunDir::create(&sw, RunKind::Sweep).unwrap();
+        r.write("sweep.csv", b"a").unwrap();
+        r.commit().unwrap();
+        assert!(RunDir::create(&sw, RunKind::Train).unwrap_err().to_string().contains("not a train run"));
+    }
+
+    #[test]
+    fn a_run_from_before_the_marker_is_recognised_by_its_files_alone() {
+        let d = tempfile::tempdir().unwrap();
+        let run = d.path().join("old");
+        fs::create_dir(&run).unwrap();
+        for f in ["summary.json", "policy.json", "config.toml", "training.csv"] {
+            fs::write(run.join(f), b"old").unwrap();
+        }
+        let r = RunDir::create(&run, RunKind::Train).unwrap();
+        r.write("summary.json", b"new").unwrap();
+        r.commit().unwrap();
+        assert_eq!(fs::read(run.join("summary.json")).unwrap(), b"new");
+        assert!(!run.join("policy.json").exists());
+        // With anything else in it, it is not recognised.
+        fs::create_dir(d.path().join("other")).unwrap();
+        fs::write(d.path().join("other/summary.json"), b"x").unwrap();
+        fs::write(d.path().join("other/data.csv"), b"x").unwrap();
+        assert!(RunDir::create(d.path().join("other"), RunKind::Train).is_err());
     }
 }

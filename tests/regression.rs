@@ -1,0 +1,197 @@
+//! Regression tests named by the issue and item they guard (issue 26: "What it says must be
+//! true"; issue 25: the wire protocol as a contract).
+
+use crate::cli::{sip, text};
+use crate::hil::rig;
+use crate::reliability::kill;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn summary(stdout: &[u8]) -> serde_json::Value {
+    let t = text(stdout);
+    serde_json::from_str(t.lines().last().unwrap_or_else(|| panic!("no summary line in `{t}`"))).unwrap()
+}
+
+/// What every safe stop must show at the rig: the host sent 0 V, then `Stop`.
+fn stopped_with_zero_volts(rs: &serde_json::Value) {
+    assert_eq!(rs["outcome"], "stopped_by_host", "the host sent Stop: {rs}");
+    assert_eq!(rs["last_command_volts"], 0.0, "the last command before Stop was 0 V: {rs}");
+    assert_eq!(rs["final_volts"], 0.0, "{rs}");
+}
+
+/// Issue 26.1: the live status line was written with `eprint!`, which panics when standard
+/// error fails: `2>/dev/full` or a pipe whose reader has gone killed the loop without a Stop.
+/// Issue 25.3: a completed run ended with Stop and no 0 V before it; the summary now says
+/// whether the device acknowledged the stop.
+#[cfg(unix)]
+#[test]
+fn issue_26_1_deploy_survives_a_failing_stderr_and_stops_with_zero_volts() {
+    for stderr in ["full", "closed pipe"] {
+        let r = rig(&["--fast", "--duration", "20"]);
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_sip"));
+        cmd.args(["deploy", "--port", &r.pty, "--controller", "lqr", "--duration", "4", "--status", "always"]);
+        cmd.stdout(Stdio::piped());
+        match stderr {
+            "full" => cmd.stderr(std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap()),
+            _ => cmd.stderr(Stdio::piped()),
+        };
+        let mut child = cmd.spawn().unwrap();
+        drop(child.stderr.take());
+        let out = child.wait_with_output().unwrap();
+        assert_eq!(out.status.code(), Some(0), "stderr {stderr}: {}", text(&out.stdout));
+        let s = summary(&out.stdout);
+        assert_eq!(s["outcome"], "completed", "{s}");
+        assert_eq!((s["stop"]["sent"].as_bool(), s["stop"]["acknowledged"].as_bool()), (Some(true), Some(true)));
+        stopped_with_zero_volts(&r.finish());
+    }
+}
+
+/// A child of its own session with the slave of a fresh pseudo-terminal as its controlling
+/// terminal and standard streams (as in an SSH session); the master's fd is returned.
+#[cfg(target_os = "linux")]
+fn on_a_terminal(cmd: &mut Command) -> (std::process::Child, std::fs::File) {
+    use std::os::fd::{FromRawFd, RawFd};
+    use std::os::unix::process::CommandExt;
+    let (mut master, mut slave): (RawFd, RawFd) = (-1, -1);
+    // SAFETY: openpty writes two fds into the given locations; the other arguments may be null.
+    let rc =
+        unsafe { libc::openpty(&mut master, &mut slave, std::ptr::null_mut(), std::ptr::null(), std::ptr::null()) };
+    assert_eq!(rc, 0, "openpty");
+    // SAFETY: in the child between fork and exec, only async-signal-safe calls: a new session,
+    // the slave as its controlling terminal and standard streams.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::setsid() < 0 || libc::ioctl(slave, libc::TIOCSCTTY, 0) < 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            for fd in 0..3 {
+                libc::dup2(slave, fd);
+            }
+            libc::close(master);
+            Ok(())
+        });
+    }
+    let child = cmd.spawn().unwrap();
+    // SAFETY: both fds are ours; the slave is closed here (the child holds its copies).
+    unsafe { libc::close(slave) };
+    (child, unsafe { std::fs::File::from_raw_fd(master) })
+}
+
+/// Issue 26.1: a terminal hang-up (an SSH session dropping) made deploy exit 101 with no Stop
+/// frame: the hang-up's SIGHUP now takes the safe stop, and the writes to the vanished terminal
+/// fail without harm.
+#[cfg(target_os = "linux")]
+#[test]
+fn issue_26_1_a_terminal_hangup_is_a_safe_stop() {
+    use std::io::Read;
+    let r = rig(&["--duration", "30"]);
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_sip"));
+    cmd.args(["deploy", "--port", &r.pty, "--controller", "lqr", "--duration", "20", "--status", "always"]);
+    cmd.args(["--sensor-timeout-ms", "1000"]);
+    let (mut child, mut master) = on_a_terminal(&mut cmd);
+    // The status line on the terminal says the loop runs.
+    let mut seen = Vec::new();
+    let mut buf = [0u8; 256];
+    while !String::from_utf8_lossy(&seen).contains("alpha") {
+        let n = master.read(&mut buf).unwrap();
+        assert!(n > 0, "the terminal closed before the loop ran");
+        seen.extend_from_slice(&buf[..n]);
+    }
+    drop(master);
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "stopped by the hang-up, not a panic (101)");
+    stopped_with_zero_volts(&r.finish());
+}
+
+/// Issue 26.1: the same panic made `train` and `eval` exit 101 on a hang-up, and `eval --json`
+/// never wrote its file: stdout that fails no longer stops a command before its files.
+#[cfg(unix)]
+#[test]
+fn issue_26_1_eval_writes_its_json_when_stdout_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("eval.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_sip"))
+        .args(["eval", "--controller", "lqr", "--scenario", "nominal", "--episodes", "2"])
+        .args(["--json", json.to_str().unwrap()])
+        .stdout(std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "lost output is a failure: {}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("standard output"), "{}", text(&out.stderr));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(doc["scenarios"][0]["episodes"], 2);
+}
+
+fn train(out: &Path) -> std::process::Output {
+    sip(
+        &[
+            "train",
+            "--quiet",
+            "--preset",
+            "nominal",
+            "--eval-episodes",
+            "1",
+            "--eval-seconds",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "",
+    )
+}
+
+/// Issue 26.2: `train --out` replaced any directory holding a file called `summary.json`, and a
+/// rerun into a run directory deleted the `plots/` a user had put there.
+#[test]
+fn issue_26_2_only_a_marked_run_is_replaced_and_a_users_files_survive() {
+    let dir = tempfile::tempdir().unwrap();
+    let mine = dir.path().join("mine");
+    std::fs::create_dir_all(mine.join("src")).unwrap();
+    std::fs::write(mine.join("summary.json"), "{}").unwrap();
+    std::fs::write(mine.join("data.csv"), "1").unwrap();
+    let out = train(&mine);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("not made by sip"), "{}", text(&out.stderr));
+    assert_eq!(std::fs::read_to_string(mine.join("summary.json")).unwrap(), "{}");
+    assert!(mine.join("src").is_dir() && mine.join("data.csv").is_file());
+
+    let run = dir.path().join("run");
+    assert_eq!(train(&run).status.code(), Some(0));
+    assert!(run.join(".sip-run.json").is_file());
+    std::fs::create_dir(run.join("plots")).unwrap();
+    std::fs::write(run.join("plots/figure.png"), "png").unwrap();
+    assert_eq!(train(&run).status.code(), Some(0));
+    assert_eq!(std::fs::read_to_string(run.join("plots/figure.png")).unwrap(), "png");
+    assert!(run.join("policy.json").is_file());
+}
+
+/// Issue 25.3: every stop path sends 0 V before Stop: completion (above), a signal, the safety
+/// layer's limit.
+#[cfg(unix)]
+#[test]
+fn issue_25_3_every_stop_path_sends_zero_volts_before_stop() {
+    // A signal.
+    let r = rig(&["--duration", "20"]);
+    let host = Command::new(env!("CARGO_BIN_EXE_sip"))
+        .args(["deploy", "--port", &r.pty, "--controller", "lqr", "--duration", "15", "--sensor-timeout-ms", "1000"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    kill(&host, "TERM");
+    let out = host.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130));
+    assert_eq!(summary(&out.stdout)["stop"]["acknowledged"], true);
+    stopped_with_zero_volts(&r.finish());
+    // The safety layer: a cart limit the pendulum's first push crosses.
+    let r = rig(&["--fast", "--duration", "20"]);
+    let out =
+        sip(&["deploy", "--port", &r.pty, "--controller", "pid", "--duration", "10", "--cart-limit", "0.001"], "");
+    let s = summary(&out.stdout);
+    assert_eq!((s["outcome"].as_str(), s["reason"].as_str()), (Some("stopped"), Some("cart_limit")), "{s}");
+    assert_eq!(s["stop"]["acknowledged"], true);
+    stopped_with_zero_volts(&r.finish());
+}
