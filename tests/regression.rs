@@ -195,3 +195,31 @@ fn issue_25_3_every_stop_path_sends_zero_volts_before_stop() {
     assert_eq!(s["stop"]["acknowledged"], true);
     stopped_with_zero_volts(&r.finish());
 }
+
+/// Issue 26.1: `train` exited 101 on a terminal hang-up (its closing messages panicked on the
+/// gone terminal); it now stops as on SIGHUP with its run directory written.
+#[cfg(target_os = "linux")]
+#[test]
+fn issue_26_1_training_on_a_terminal_that_hangs_up_keeps_its_run() {
+    use std::io::Read;
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_train"));
+    // A gate no policy passes: training runs until it is stopped.
+    cmd.args(["--gate-max-rms-x", "0.00001", "--out", run.to_str().unwrap()]);
+    let (mut child, mut master) = on_a_terminal(&mut cmd);
+    let mut buf = [0u8; 512];
+    let mut seen = Vec::new();
+    // The progress bar on the terminal says training runs.
+    while !String::from_utf8_lossy(&seen).contains("trial") {
+        let n = master.read(&mut buf).unwrap();
+        assert!(n > 0, "the terminal closed before training ran");
+        seen.extend_from_slice(&buf[..n]);
+    }
+    drop(master);
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "stopped by the hang-up, not a panic (101)");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["complete"], false);
+    assert!(run.join("policy.json").is_file());
+}
