@@ -2,9 +2,8 @@
 //! throughput (nominal 10 s episodes per second), issue 7.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, PolicyController, Sdre};
+use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, Sdre};
 use sip_dynamics::{EnvConfig, Params};
-use sip_policy::Policy;
 use sip_train::evaluate::{Scenario, ScenarioSettings, run_scenario};
 use std::hint::black_box;
 
@@ -34,12 +33,11 @@ fn per_call<C: Controller>(
 
 /// A policy trained with the default settings (seed 0), so that eval episodes run their full
 /// length as a deployed policy's would.
-fn policy() -> PolicyController<64> {
+fn policy() -> sip_policy::file::NetF32 {
     let stop = std::sync::atomic::AtomicBool::new(false);
     let out = sip_train::train(&sip_train::TrainConfig::default(), &stop, &mut |_| {}).unwrap();
     assert!(out.success);
-    let p: Policy<64> = out.policy.to_policy().unwrap();
-    PolicyController::new(p)
+    out.policy.to_f32()
 }
 
 fn controllers(c: &mut Criterion) {

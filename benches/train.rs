@@ -48,15 +48,12 @@ fn training(c: &mut Criterion) {
     }
     g.finish();
     let swing = TrainConfig { max_trials: 500, ..TrainConfig::preset(Preset::SwingUp) };
-    let out =
-        sip_train::train::swingup::Trainer::new(&swing).unwrap().run(&AtomicBool::new(false), &mut |_| {}).unwrap();
+    let out = sip_train::train(&swing, &AtomicBool::new(false), &mut |_| {}).unwrap();
     let mut g = c.benchmark_group("swingup");
     g.sample_size(10);
     g.throughput(Throughput::Elements(out.steps + out.gate.steps));
     g.bench_function(format!("ppo_500_episodes_{}_steps", out.steps + out.gate.steps), |b| {
-        b.iter(|| {
-            sip_train::train::swingup::Trainer::new(&swing).unwrap().run(&AtomicBool::new(false), &mut |_| {}).unwrap()
-        })
+        b.iter(|| sip_train::train(&swing, &AtomicBool::new(false), &mut |_| {}).unwrap())
     });
     g.finish();
 }

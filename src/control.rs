@@ -5,9 +5,10 @@ use crate::{CmdResult, Flag, parse_floats, signals, usage};
 use serde_json::json;
 use sip_control::{LqrDesign, LqrWeights, lqr};
 use sip_dynamics::{EnvConfig, Params, Task};
-use sip_policy::file::AnyWeights;
+use sip_policy::file::Network;
+use sip_train::evaluate::verdict::{comparison, swing_table, swing_verdict, table, verdict};
 use sip_train::evaluate::{
-    BoxedController, Scenario, ScenarioReport, ScenarioSettings, any_policy_controller, run_scenario,
+    BoxedController, Scenario, ScenarioReport, ScenarioSettings, policy_controller, run_scenario,
 };
 use sip_train::output::{self, PendingFile};
 use sip_train::report::rollout_svg;
@@ -55,32 +56,28 @@ pub fn controllers_from(
         out.push((c.build(params, dt, &weights)?, label));
     }
     for path in &args.weights {
-        let w = AnyWeights::load(path).flag(weights_flag)?;
+        let w = Network::load(path).flag(weights_flag)?;
         check_task(&w, task).map_err(|why| usage(format!("{weights_flag} {path}: {why}")))?;
-        out.push((any_policy_controller(&w).flag(weights_flag)?, format!("policy {path}")));
+        out.push((policy_controller(&w).flag(weights_flag)?, format!("policy {path}")));
     }
     Ok(out)
 }
 
-/// The task a weight file was trained for, from its metadata (`"task"`, written by `sip train`):
-/// `None` when the file does not say (files from elsewhere, or from before the swing-up).
-fn trained_task(w: &AnyWeights) -> Option<Task> {
-    let meta = match w {
-        AnyWeights::V1(w) => &w.metadata,
-        AnyWeights::V2(n) => &n.metadata,
-    };
-    meta.get("task").and_then(|t| t.as_str()).and_then(Task::from_name)
+/// The task a weight file was trained for (its `task`, or the `"task"` of the metadata that
+/// files from before the field carry): `None` when the file does not say (files from
+/// elsewhere, or from before the swing-up).
+fn trained_task(w: &Network) -> Option<Task> {
+    w.task.as_deref().or_else(|| w.metadata.get("task").and_then(|t| t.as_str())).and_then(Task::from_name)
 }
 
 /// Whether a policy can run `task`: a swing-up needs the full angle (the sin/cos layout of
 /// version 2), and a policy trained for one task is refused for the other.
-pub fn check_task(w: &AnyWeights, task: Task) -> Result<(), String> {
-    let full_circle = matches!(w, AnyWeights::V2(n) if n.inputs == sip_policy::net::InputLayout::SinCos);
+pub fn check_task(w: &Network, task: Task) -> Result<(), String> {
+    let full_circle = w.inputs == sip_policy::net::InputLayout::SinCos;
     match (task, trained_task(w)) {
         (Task::SwingUp, _) if !full_circle => {
-            Err("a policy that sees [x, alpha, x_dot, alpha_dot] (format version 1, \
-             or version 2 with inputs \"state\") is a balance policy and cannot swing up; a swing-up policy sees the \
-             sin/cos layout (version 2, inputs \"sin_cos\"), or use --controller swingup"
+            Err("a policy that sees [x, alpha, x_dot, alpha_dot] (inputs \"state\") is a balance policy and \
+             cannot swing up; a swing-up policy sees the sin/cos layout (inputs \"sin_cos\"), or use --controller swingup"
                 .into())
         }
         (Task::Balance, Some(Task::SwingUp)) => Err("this policy was trained for the swing-up (its metadata says \
@@ -141,107 +138,11 @@ pub fn lqr(args: LqrArgs, out: &mut dyn Write) -> CmdResult {
     Ok(())
 }
 
-fn fmt_opt(v: Option<f64>, digits: usize) -> String {
-    v.map_or("-".into(), |v| format!("{v:.digits$}"))
-}
-
-/// The report as a Markdown table.
-pub fn table(reports: &[ScenarioReport]) -> String {
-    let mut s = String::from(
-        "| scenario | episodes | survival | mean survival (s) | max abs alpha (deg) | RMS x (mm) | RMS V | max V | saturated | settle after tap (s) | region |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
-    );
-    for r in reports {
-        let region = r.region.as_ref().map_or("-".into(), |g| {
-            format!("alpha0 {:.1} deg, alpha_dot0 {:.2} rad/s", g.max_alpha0_deg, g.max_alpha_dot0_rad_s)
-        });
-        s += &format!(
-            "| {} | {} | {:.0} % | {:.1} | {:.2} | {:.1} | {:.2} | {:.2} | {:.1} % | {} | {} |\n",
-            r.scenario,
-            r.episodes,
-            100.0 * r.survival_rate,
-            r.mean_survival_s,
-            r.max_abs_alpha_deg,
-            1e3 * r.rms_x_m,
-            r.rms_volts,
-            r.max_abs_volts,
-            100.0 * r.saturated_fraction,
-            fmt_opt(r.settle_s, 2),
-            region
-        );
-    }
-    s
-}
-
-/// The swing-up table: success (within 10 deg of upright for the last 3 s, on the track), time to
-/// upright, the cart's largest excursion, voltage.
-pub fn swing_table(reports: &[ScenarioReport]) -> String {
-    let mut s = String::from(
-        "| scenario | episodes | success | time to upright, median / max (s) | max abs x (mm) | RMS V | saturated |\n|---|---:|---:|---:|---:|---:|---:|\n",
-    );
-    for r in reports {
-        let Some(u) = &r.swingup else { continue };
-        s += &format!(
-            "| {} | {} | {:.0} % | {} / {} | {:.0} | {:.2} | {:.1} % |\n",
-            r.scenario,
-            r.episodes,
-            100.0 * u.success_rate,
-            fmt_opt(u.median_time_to_upright_s, 2),
-            fmt_opt(u.max_time_to_upright_s, 2),
-            1e3 * u.max_abs_x_m,
-            r.rms_volts,
-            100.0 * r.saturated_fraction
-        );
-    }
-    s
-}
-
-/// The swing-up verdict: the scenarios where fewer than all episodes succeeded.
-pub fn swing_verdict(reports: &[ScenarioReport]) -> String {
-    let below: Vec<String> = reports
-        .iter()
-        .filter_map(|r| r.swingup.map(|u| (r, u)))
-        .filter(|(_, u)| u.success_rate < 1.0)
-        .map(|(r, u)| format!("{} {:.0} %", r.scenario, 100.0 * u.success_rate))
-        .collect();
-    if below.is_empty() {
-        "verdict: swings up and balances in every episode of every scenario".into()
-    } else {
-        format!("verdict: swing-up failed in some episodes ({})", below.join(", "))
-    }
-}
-
-/// The share of episodes every episode scenario must survive for the verdict "fit for the rig".
-pub const FIT_SURVIVAL: f64 = 0.99;
-
-/// The one-line verdict on a controller: fit for the rig when it survives at least 99 % of the
-/// episodes of every episode scenario that ran (`region` is a sweep, not counted).
-pub fn verdict(reports: &[ScenarioReport]) -> String {
-    let episodic: Vec<&ScenarioReport> = reports.iter().filter(|r| r.region.is_none() && r.episodes > 0).collect();
-    let Some(worst) = episodic.iter().min_by(|a, b| a.survival_rate.total_cmp(&b.survival_rate)) else {
-        return "verdict: no episode scenario ran".into();
-    };
-    let below: Vec<String> = episodic
-        .iter()
-        .filter(|r| r.survival_rate < FIT_SURVIVAL)
-        .map(|r| format!("{} {:.0} %", r.scenario, 100.0 * r.survival_rate))
-        .collect();
-    if below.is_empty() {
-        format!(
-            "verdict: fit for the rig (at least {:.0} % survival in every scenario; worst {} at {:.1} %)",
-            100.0 * FIT_SURVIVAL,
-            worst.scenario,
-            100.0 * worst.survival_rate
-        )
-    } else {
-        format!("verdict: not fit for the rig (below {:.0} % survival: {})", 100.0 * FIT_SURVIVAL, below.join(", "))
-    }
-}
-
 /// Run `sip eval`.
 pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let swing = args.task == Task::SwingUp;
     let base = if swing { EnvConfig::swing_up() } else { EnvConfig::default() };
-    let all: &[Scenario] = if swing { &Scenario::SWING_UP } else { &Scenario::ALL };
+    let all: &[Scenario] = sip_train::task::spec(args.task).scenarios();
     let mut scenarios: Vec<Scenario> = Vec::new();
     for s in if args.scenarios.is_empty() { all.to_vec() } else { args.scenarios.clone() } {
         if !all.contains(&s) {
@@ -352,25 +253,4 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         return Err(crate::Failure::Interrupted);
     }
     Ok(())
-}
-
-/// The controllers side by side: survival per scenario, one row per controller.
-fn comparison(rows: &[(String, Vec<ScenarioReport>)], scenarios: &[Scenario]) -> String {
-    let mut s = String::from("| controller |");
-    for sc in scenarios {
-        s.push_str(&format!(" {} |", sc.name()));
-    }
-    s.push_str("\n|---|");
-    for _ in scenarios {
-        s.push_str("---:|");
-    }
-    s.push('\n');
-    for (label, reports) in rows {
-        s.push_str(&format!("| {label} |"));
-        for r in reports {
-            s.push_str(&format!(" {:.0} % |", 100.0 * r.survival_rate));
-        }
-        s.push('\n');
-    }
-    s
 }

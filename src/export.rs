@@ -2,8 +2,8 @@
 
 use crate::cli::{ExportArgs, FormatChoice};
 use crate::{CmdResult, Flag};
-use sip_policy::file::AnyWeights;
-use sip_train::export::{Format, export_any};
+use sip_policy::file::Network;
+use sip_train::export::{Format, export};
 use sip_train::output;
 use std::io::Write;
 use std::path::Path;
@@ -22,11 +22,11 @@ pub fn run(args: ExportArgs, out: &mut dyn Write) -> CmdResult {
             }
         }
     }
-    let w = AnyWeights::load(&args.weights).flag("--weights")?;
+    let n = Network::load(&args.weights).flag("--weights")?;
     // Build every file before writing any: a failure leaves the directory as it was.
     let mut files = Vec::new();
     for f in formats {
-        files.extend(export_any(&w, f, &args.weights)?);
+        files.extend(export(&n, f, &args.weights)?);
     }
     let dir = Path::new(&args.out);
     std::fs::create_dir_all(dir).flag(&format!("--out {}", dir.display()))?;

@@ -308,6 +308,11 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             break report.outcome;
         }
     };
+    // The host reads the acknowledgement of its Stop from the pseudo-terminal's buffer, which
+    // the kernel discards when this end closes: give it a moment first.
+    if outcome == sip_firmware::rig::RigOutcome::StoppedByHost {
+        std::thread::sleep(Duration::from_millis(200));
+    }
     drop(link);
     let logged = log.map(|l| l.finish().flag("--log")).transpose();
     logged?;

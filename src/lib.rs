@@ -13,7 +13,6 @@ pub mod policy;
 pub mod rt;
 pub mod signals;
 pub mod simulate;
-pub mod swing;
 pub mod term;
 pub mod train;
 

@@ -71,10 +71,10 @@ impl<W: Write> Write for Lenient<W> {
     }
 
     fn flush(&mut self) -> io::Result<()> {
-        if self.lost.is_none() {
-            if let Err(e) = self.inner.flush() {
-                self.lost = Some(e);
-            }
+        if self.lost.is_none()
+            && let Err(e) = self.inner.flush()
+        {
+            self.lost = Some(e);
         }
         match &self.lost {
             None => Ok(()),

@@ -3,22 +3,13 @@
 use crate::cli::{SweepArgs, TrainArgs, TrainCommand};
 use crate::{CmdResult, Failure, Flag, parse_floats, parse_list, runtime, signals, usage};
 use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::json;
-use sip_dynamics::{DisturbanceConfig, State, Tap, Task};
-use sip_policy::file::Weights;
-use sip_train::evaluate::scenario::Settle;
-use sip_train::evaluate::{ScenarioReport, ScenarioSpec, Start, TracePoint, policy_controller, run_spec};
+use sip_dynamics::Task;
 use sip_train::output::{RunDir, RunKind, read_text};
-use sip_train::report::{learning_curve_svg, rollout_svg, training_csv};
 use sip_train::train::sweep::{Axis, PAPER_GAMMAS, PAPER_LRS, SweepConfig, markdown, run_sweep, summarise};
-use sip_train::train::vpg::derive_seed;
-use sip_train::{Algo, StopCause, TrainConfig};
+use sip_train::{Algo, StopCause, TrainConfig, report, task};
 use std::io::Write;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
-
-/// The initial state of the rollout plots: a 0.02 rad (1.1 deg) tilt at rest.
-pub const PLOT_INITIAL: State = State::new(0.0, 0.02, 0.0, 0.0);
 
 /// Largest `--config` file read, bytes.
 const MAX_CONFIG_BYTES: u64 = 1 << 20;
@@ -215,16 +206,6 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
     })
 }
 
-/// A training run's closing line: its verdict, steps, seconds and throughput (both tasks).
-pub(crate) fn verdict_line(
-    out: &mut dyn std::io::Write,
-    verdict: &str,
-    steps: u64,
-    seconds: f64,
-) -> std::io::Result<()> {
-    writeln!(out, "{verdict}: {steps} steps in {seconds:.2} s ({:.2}M steps/s)", steps as f64 / seconds.max(1e-9) / 1e6)
-}
-
 /// A progress bar (hidden with `quiet`).
 pub(crate) fn progress(quiet: bool, len: u64, template: &str) -> ProgressBar {
     let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(len) };
@@ -234,62 +215,26 @@ pub(crate) fn progress(quiet: bool, len: u64, template: &str) -> ProgressBar {
     bar
 }
 
-/// The post-training tests: balance from fresh states, the tap test, and the unperturbed trace.
-struct Evaluation {
-    balance: ScenarioReport,
-    tap: ScenarioReport,
-    traces: (Vec<TracePoint>, Vec<TracePoint>),
-}
-
-fn evaluate(cfg: &TrainConfig, weights: &Weights, interrupted: &dyn Fn() -> bool) -> CmdResult<Option<Evaluation>> {
-    let mut ctrl = policy_controller(weights)?;
-    let env = cfg.nominal_env();
-    let balance = ScenarioSpec {
-        name: "balance".into(),
-        env,
-        episodes: cfg.eval_episodes,
-        seconds: cfg.eval_seconds,
-        start: Start::Draw { seed: derive_seed(cfg.seed, 99) },
-        settle: None,
-        plants: None,
-    };
-    let tapped = Tap::Pendulum { time: 10.0, delta_alpha_dot: cfg.tap_alpha_dot };
-    let tap = ScenarioSpec {
-        name: "tap".into(),
-        env: sip_dynamics::EnvConfig { disturbance: DisturbanceConfig { tap: Some(tapped), ..env.disturbance }, ..env },
-        episodes: 1,
-        seconds: 20.0,
-        start: Start::Fixed { state: PLOT_INITIAL, seed: 0 },
-        settle: Some(Settle { time: 10.0, band_deg: 1.0 }),
-        plants: None,
-    };
-    let plain = ScenarioSpec { name: "unperturbed".into(), settle: None, env, ..tap.clone() };
-    let (mut tr_plain, mut tr_tap) = (Vec::new(), Vec::new());
-    let balance = run_spec(&mut *ctrl, &balance, None, interrupted)?;
-    let tap = run_spec(&mut *ctrl, &tap, Some(&mut tr_tap), interrupted)?;
-    let plain_report = run_spec(&mut *ctrl, &plain, Some(&mut tr_plain), interrupted)?;
-    if !(balance.complete && tap.complete && plain_report.complete) {
-        return Ok(None);
-    }
-    Ok(Some(Evaluation { balance, tap, traces: (tr_plain, tr_tap) }))
-}
-
-/// Run `sip train`. Exit status: 0 on success, 1 when the trial cap is reached or training
-/// diverged, 130 after SIGINT, SIGTERM or SIGHUP (the best policy so far and a summary marked
-/// incomplete are written in every case).
+/// Run `sip train` (every task and algorithm). Exit status: 0 on success, 1 when the trial cap
+/// is reached or training diverged, 130 after SIGINT, SIGTERM or SIGHUP (the best policy so far
+/// and a summary marked incomplete are written in every case).
 pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     let cfg = resolve(&args.settings)?;
-    if cfg.task == Task::SwingUp {
-        return crate::swing::run(cfg, &args, out);
-    }
-    let out_dir = args.out.clone().unwrap_or_else(|| format!("runs/seed-{}", cfg.seed));
+    let spec = task::spec(cfg.task);
+    let out_dir = args.out.clone().unwrap_or_else(|| spec.default_run_dir(cfg.seed));
     // The destination is checked (and staged) before any work is done.
     let run_dir = RunDir::create(&out_dir, RunKind::Train).flag("--out")?;
     let stop = signals::stop_flag();
-    let bar = progress(args.quiet, cfg.max_trials as u64, "{elapsed_precise} [{bar:30}] trial {pos}/{len} {msg}");
+    let noun = spec.trial_noun();
+    let bar = progress(
+        args.quiet,
+        cfg.max_trials as u64,
+        &format!("{{elapsed_precise}} [{{bar:30}}] {noun} {{pos}}/{{len}} {{msg}}"),
+    );
     let start = Instant::now();
     let (mut best, mut steps, mut gate) = (0u32, 0u64, String::new());
     let gate_n = cfg.gate.episodes;
+    let swing = cfg.task == Task::SwingUp;
     let outcome = sip_train::train(&cfg, &stop, &mut |r| {
         best = best.max(r.length);
         steps += r.length as u64;
@@ -298,95 +243,39 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
         }
         let rate = steps as f64 / start.elapsed().as_secs_f64().max(1e-9);
         bar.set_position(r.trial as u64);
-        bar.set_message(format!("last {} best {}{gate} | {:.2}M steps/s", r.length, best, rate / 1e6));
+        let what = if swing { format!("return {:.0}", r.ret) } else { format!("last {} best {}", r.length, best) };
+        bar.set_message(format!("{what}{gate} | {:.2}M steps/s", rate / 1e6));
     })?;
     bar.finish_and_clear();
 
-    let mut weights = Weights::from_train(&outcome.policy);
-    weights.metadata.insert(
-        "training".into(),
-        json!({"success": outcome.success, "trials": outcome.trials, "seed": cfg.seed, "tool": concat!("sip ", env!("CARGO_PKG_VERSION"))}),
-    );
+    let net = report::weight_file(&cfg, &outcome, concat!("sip ", env!("CARGO_PKG_VERSION")));
     let interrupted = || stop.load(Ordering::SeqCst);
-    let evaluation = if outcome.interrupted { None } else { evaluate(&cfg, &weights, &interrupted)? };
+    let evaluation = if outcome.interrupted { None } else { spec.evaluate(&cfg, &net, &interrupted)? };
     let stopped = outcome.interrupted || interrupted();
-    let mut summary = json!({
-        "success": outcome.success,
-        "outcome": outcome.stop.name(),
-        "complete": !stopped,
-        "interrupted": stopped,
-        "trials": outcome.trials,
-        "steps": outcome.steps,
-        "restarts": outcome.restarts,
-        "best_length": outcome.best_length,
-        "wall_seconds": outcome.wall_seconds,
-        "steps_per_second": outcome.steps as f64 / outcome.wall_seconds.max(1e-9),
-        "seed": cfg.seed,
-        "algo": cfg.algo.name(),
-        "gate": outcome.gate,
-    });
-    if let StopCause::Diverged { trial } = outcome.stop {
-        summary["diverged_at_trial"] = json!(trial);
-    }
-    if let Some(e) = &evaluation {
-        summary["evaluation"] = json!({"balance": e.balance, "tap": e.tap});
-    }
-
     // Every file goes into the staging directory; the run appears as a whole at commit.
-    run_dir.write("policy.json", weights.to_json().as_bytes())?;
-    if let Some((value, mean, std)) = &outcome.value {
-        run_dir.write("value.json", value.to_json(*mean, *std).as_bytes())?;
-    }
-    run_dir.write("config.toml", toml::to_string(&cfg).map_err(runtime)?.as_bytes())?;
-    run_dir.write("training.csv", &training_csv(&outcome.history)?)?;
-    run_dir.write("learning_curve.svg", learning_curve_svg(&outcome.history, cfg.success_steps)?.as_bytes())?;
-    if let Some(e) = &evaluation {
-        let (plain, tapped) = &e.traces;
-        let svg = rollout_svg(&[("unperturbed", plain), ("tap at 10 s", tapped)])?;
-        run_dir.write("rollout.svg", svg.as_bytes())?;
-    }
-    run_dir.write("summary.json", (serde_json::to_string_pretty(&summary)? + "\n").as_bytes())?;
+    report::write_run(&run_dir, &cfg, &outcome, &net, evaluation.as_ref(), stopped)?;
     let dir = run_dir.target().to_path_buf();
     run_dir.commit()?;
 
-    let verdict = match outcome.stop {
-        _ if stopped => "interrupted".to_string(),
-        StopCause::Success if outcome.gate.enabled => format!(
-            "passed the gate ({}/{} episodes of {} s under the training conditions) after {} trials",
-            outcome.gate.last_survived, outcome.gate.episodes, outcome.gate.seconds, outcome.trials
-        ),
-        StopCause::Success => format!("success after {} trials", outcome.trials),
-        StopCause::Diverged { trial } => format!("diverged at trial {trial} (kept the best finite policy)"),
-        _ if outcome.gate.enabled => format!(
-            "the gate did not pass within {} trials (best validation {}/{})",
-            cfg.max_trials, outcome.gate.best_survived, outcome.gate.episodes
-        ),
-        _ => format!("no success within {} trials (best {} steps)", cfg.max_trials, outcome.best_length),
-    };
-    verdict_line(out, &verdict, outcome.steps, outcome.wall_seconds)?;
+    let verdict = report::verdict(&cfg, &outcome, stopped);
+    writeln!(out, "{}", report::closing_line(&verdict, outcome.steps, outcome.wall_seconds))?;
     if let Some(e) = &evaluation {
-        let b = &e.balance;
-        writeln!(
-            out,
-            "balance test: {}/{} episodes balanced {} s (mean {:.1} s); tap test ({} rad/s at 10 s): {}",
-            b.survived,
-            b.episodes,
-            cfg.eval_seconds,
-            b.mean_survival_s,
-            cfg.tap_alpha_dot,
-            if e.tap.survived == 1 { "recovered" } else { "fell" }
-        )?;
+        for line in &e.lines {
+            writeln!(out, "{line}")?;
+        }
     }
     writeln!(out, "wrote {}", dir.display())?;
     if !args.quiet && !stopped {
         // Where the quick start goes next: the `sip` command (on stderr: stdout stays the record).
+        let task_flag = if swing { " --task swingup" } else { "" };
         crate::note!(
-            "next: sip eval --weights {p}   (then sip export / sip rig + sip deploy; `cargo install --path .` puts \
-             `sip` on the PATH, or use `cargo run --release --bin sip -- eval --weights {p}`)",
+            "next: sip eval{task_flag} --weights {p}   (then sip export / sip rig{task_flag} + sip deploy{task_flag}; \
+             `cargo install --path .` puts `sip` on the PATH, or use `cargo run --release --bin sip -- eval{task_flag} \
+             --weights {p}`)",
             p = dir.join("policy.json").display()
         );
     }
-    exit_status(stopped, outcome.stop, "trial", "trial cap reached without success")
+    exit_status(stopped, outcome.stop, noun, &format!("{noun} cap reached without success"))
 }
 
 /// A training command's exit: 130 when stopped by a signal, 0 on success, 1 when training

@@ -88,8 +88,8 @@ fn policy_init_then_query() {
     let out = sip(&["policy", "--weights", p, "--obs", "0,0.05,0,-0.1"], "");
     assert!(out.status.success(), "{}", text(&out.stderr));
     let v: serde_json::Value = serde_json::from_str(text(&out.stdout).trim()).unwrap();
-    let w = sip_policy::file::Weights::load(&path).unwrap();
-    let (m, s) = w.distribution_f32([0.0, 0.05, 0.0, -0.1]).unwrap();
+    let w = sip_policy::file::Network::load(&path).unwrap().to_f32();
+    let (m, s) = w.as_ref().distribution(&[0.0, 0.05, 0.0, -0.1]);
     assert_eq!(v["mean"].as_f64().unwrap(), m as f64);
     assert_eq!(v["std"].as_f64().unwrap(), s as f64);
     std::fs::write(&path, "{\"format\": \"sip-policy\", \"version\": 9}").unwrap();
@@ -114,7 +114,7 @@ fn train_writes_the_run_directory() {
     assert!(summary["trials"].as_u64().unwrap() > 0 && summary["steps"].as_u64().unwrap() > 0);
     assert!(summary["wall_seconds"].as_f64().unwrap() > 0.0);
     assert_eq!(summary["evaluation"]["balance"]["survived"], 5);
-    sip_policy::file::Weights::load(dir.path().join("policy.json")).unwrap();
+    sip_policy::file::Network::load(dir.path().join("policy.json")).unwrap();
     let cfg: sip_train::TrainConfig =
         toml::from_str(&std::fs::read_to_string(dir.path().join("config.toml")).unwrap()).unwrap();
     assert_eq!(cfg, sip_train::TrainConfig { eval_seconds: 10.0, eval_episodes: 5, ..Default::default() });
@@ -151,7 +151,7 @@ fn train_bad_flags_and_config_files_name_the_problem() {
     for (args, needle) in [
         (vec!["--lr", "0"], "--lr"),
         (vec!["--gamma", "2"], "--gamma"),
-        (vec!["--hidden", "7"], "--hidden"),
+        (vec!["--hidden", "300"], "--hidden"),
         (vec!["--reset-high", "0.5,0,0,0"], "--reset-high"),
         (vec!["--algo", "ars", "--batch-episodes", "4"], "belongs to algo vpg"),
         (vec!["--algo", "ars", "--gamma", "0.9"], "does not discount"),
@@ -213,10 +213,9 @@ fn train_task_swingup_writes_a_full_angle_run_and_refuses_what_does_not_apply() 
         serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
     assert_eq!((summary["task"].as_str(), summary["outcome"].as_str()), (Some("swingup"), Some("trial_cap")));
     assert_eq!(summary["evaluation"].as_array().unwrap().len(), 5);
-    let w = sip_policy::file::AnyWeights::load(d.join("policy.json")).unwrap();
-    let sip_policy::file::AnyWeights::V2(net) = w else { panic!("a version-2 file") };
+    let net = sip_policy::file::Network::load(d.join("policy.json")).unwrap();
     assert_eq!((net.inputs, net.widths()), (sip_policy::net::InputLayout::SinCos, vec![5, 64, 64, 2]));
-    assert_eq!(net.metadata["task"], "swingup");
+    assert_eq!((net.task.as_deref(), net.sample_period_s), (Some("swingup"), Some(0.02)));
     let cfg: sip_train::TrainConfig = toml::from_str(&std::fs::read_to_string(d.join("config.toml")).unwrap()).unwrap();
     assert_eq!(cfg.task, sip_dynamics::Task::SwingUp);
     for f in ["value.json", "training.csv", "learning_curve.svg", "rollout.svg"] {
@@ -267,7 +266,7 @@ fn ctrl_c_writes_the_best_policy_and_an_incomplete_summary() {
     assert_eq!(summary["interrupted"], true);
     assert_eq!(summary["success"], false);
     assert!(summary["trials"].as_u64().unwrap() > 0);
-    sip_policy::file::Weights::load(dir.path().join("policy.json")).unwrap();
+    sip_policy::file::Network::load(dir.path().join("policy.json")).unwrap();
     let csv = std::fs::read_to_string(dir.path().join("training.csv")).unwrap();
     assert_eq!(csv.lines().count() as u64, summary["trials"].as_u64().unwrap() + 1);
 }
@@ -295,7 +294,7 @@ fn signals_stop_the_swing_up_training_with_its_results_kept() {
             serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
         assert_eq!((summary["complete"].as_bool(), summary["interrupted"].as_bool()), (Some(false), Some(true)));
         assert_eq!(summary["task"], "swingup");
-        sip_policy::file::AnyWeights::load(dir.path().join("policy.json")).unwrap();
+        sip_policy::file::Network::load(dir.path().join("policy.json")).unwrap();
         let csv = std::fs::read_to_string(dir.path().join("training.csv")).unwrap();
         assert_eq!(csv.lines().count() as u64, summary["trials"].as_u64().unwrap() + 1);
     }

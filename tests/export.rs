@@ -2,7 +2,6 @@
 
 use crate::cli::{sip, text};
 use rand::{Rng, SeedableRng};
-use sip_policy::file::Weights;
 use std::path::Path;
 use std::process::Command;
 
@@ -35,13 +34,8 @@ fn observations(n: usize) -> Vec<[f32; 4]> {
 }
 
 fn reference(path: &str, obs: &[[f32; 4]]) -> Vec<(f32, f32)> {
-    match sip_policy::file::AnyWeights::load(path).unwrap() {
-        sip_policy::file::AnyWeights::V1(w) => obs.iter().map(|o| w.distribution_f32(*o).unwrap()).collect(),
-        sip_policy::file::AnyWeights::V2(n) => {
-            let f = n.to_f32();
-            obs.iter().map(|o| f.as_ref().distribution(o.map(|v| v as f64))).collect()
-        }
-    }
+    let f = sip_policy::file::Network::load(path).unwrap().to_f32();
+    obs.iter().map(|o| f.as_ref().distribution(&o.map(|v| v as f64))).collect()
 }
 
 /// Observations for `path`: the balance range, or the whole circle for a sin/cos network.
@@ -88,12 +82,13 @@ fn generated_rust_module_is_current_and_bit_identical() {
     let fresh = std::fs::read_to_string(dir.path().join("sip_policy_weights.rs")).unwrap();
     let committed = std::fs::read_to_string("tests/fixtures/sip_policy_weights_h16.rs").unwrap();
     assert_eq!(fresh, committed, "regenerate tests/fixtures/sip_policy_weights_h16.rs with `sip export --format rust`");
-    let w = Weights::load(FIXTURE).unwrap();
-    let p = w.to_policy::<16>().unwrap();
-    assert_eq!(generated::HIDDEN, 16);
-    assert_eq!(generated::POLICY, p);
+    let f = sip_policy::file::Network::load(FIXTURE).unwrap().to_f32();
+    assert_eq!(generated::WIDTHS, [4, 16, 2]);
+    generated::POLICY.check().unwrap();
     for o in observations(1000) {
-        assert_eq!(generated::POLICY.distribution(o), p.distribution(o));
+        let s = o.map(|v| v as f64);
+        let (a, b) = (generated::POLICY.distribution(&s), f.as_ref().distribution(&s));
+        assert_eq!((a.0.to_bits(), a.1.to_bits()), (b.0.to_bits(), b.1.to_bits()));
     }
 }
 
@@ -183,7 +178,7 @@ fn octave_matches(oct: &str, path: &str) {
     let mat_probe = if path == DEEP {
         "printf('MAT %d %d %d %d %.17g %.17g %d\\n', rows(W1), columns(W1), rows(W3), columns(W3), W1(2, 3), b3(2), layers);"
     } else {
-        "printf('MAT %d %d %d %d %.17g %.17g %d\\n', rows(W1), columns(W1), rows(W2), columns(W2), W1(2, 3), b2(2), hidden);"
+        "printf('MAT %d %d %d %d %.17g %.17g %d\\n', rows(W1), columns(W1), rows(W2), columns(W2), W1(2, 3), b2(2), layers);"
     };
     let script = format!(
         "S = load('{}'); load('{}'); \
@@ -208,17 +203,17 @@ fn octave_matches(oct: &str, path: &str) {
     }
     let f: Vec<&str> = mat[0].split_whitespace().collect();
     if path == DEEP {
-        let n = sip_policy::net::Network::from_json(&std::fs::read_to_string(DEEP).unwrap()).unwrap();
+        let n = sip_policy::file::Network::from_json(&std::fs::read_to_string(DEEP).unwrap()).unwrap();
         assert_eq!(&f[1..5], ["16", "5", "2", "8"]);
         assert_eq!(f[5].parse::<f64>().unwrap(), n.layers[0].w[1][2]);
         assert_eq!(f[6].parse::<f64>().unwrap(), n.layers[2].b[1]);
         assert_eq!(f[7], "3");
     } else {
-        let w = Weights::load(FIXTURE).unwrap();
+        let n = sip_policy::file::Network::load(FIXTURE).unwrap();
         assert_eq!(&f[1..5], ["16", "4", "2", "16"]);
-        assert_eq!(f[5].parse::<f64>().unwrap(), w.w1[1][2]);
-        assert_eq!(f[6].parse::<f64>().unwrap(), w.b2[1]);
-        assert_eq!(f[7], "16");
+        assert_eq!(f[5].parse::<f64>().unwrap(), n.layers[0].w[1][2]);
+        assert_eq!(f[6].parse::<f64>().unwrap(), n.layers[1].b[1]);
+        assert_eq!(f[7], "2");
     }
 }
 
@@ -234,12 +229,12 @@ fn the_deeper_networks_rust_module_is_current_and_bit_identical_and_its_csv_read
         fresh, committed,
         "regenerate tests/fixtures/sip_policy_weights_deep.rs with `sip export --format rust`"
     );
-    let n = sip_policy::net::Network::from_json(&std::fs::read_to_string(DEEP).unwrap()).unwrap();
+    let n = sip_policy::file::Network::from_json(&std::fs::read_to_string(DEEP).unwrap()).unwrap();
     let f = n.to_f32();
     generated_deep::POLICY.check().unwrap();
     for o in observations_for(DEEP, 1000) {
         let s = o.map(|v| v as f64);
-        let (a, b) = (generated_deep::POLICY.distribution(s), f.as_ref().distribution(s));
+        let (a, b) = (generated_deep::POLICY.distribution(&s), f.as_ref().distribution(&s));
         assert_eq!((a.0.to_bits(), a.1.to_bits()), (b.0.to_bits(), b.1.to_bits()));
     }
     export(DEEP, "csv", dir.path());
@@ -260,15 +255,15 @@ fn the_deeper_networks_rust_module_is_current_and_bit_identical_and_its_csv_read
 fn csv_export_reads_back_exactly() {
     let dir = tempfile::tempdir().unwrap();
     export(FIXTURE, "csv", dir.path());
-    let w = Weights::load(FIXTURE).unwrap();
+    let n = sip_policy::file::Network::load(FIXTURE).unwrap();
     let read = |name: &str| -> Vec<Vec<f64>> {
         let mut rd = csv::ReaderBuilder::new().has_headers(false).from_path(dir.path().join(name)).unwrap();
         rd.records().map(|r| r.unwrap().iter().map(|v| v.parse().unwrap()).collect()).collect()
     };
-    assert_eq!(read("W1.csv"), w.w1.iter().map(|r| r.to_vec()).collect::<Vec<_>>());
-    assert_eq!(read("b1.csv"), w.b1.iter().map(|v| vec![*v]).collect::<Vec<_>>());
-    assert_eq!(read("W2.csv"), w.w2.to_vec());
-    assert_eq!(read("b2.csv"), vec![vec![w.b2[0]], vec![w.b2[1]]]);
+    assert_eq!(read("W1.csv"), n.layers[0].w);
+    assert_eq!(read("b1.csv"), n.layers[0].b.iter().map(|v| vec![*v]).collect::<Vec<_>>());
+    assert_eq!(read("W2.csv"), n.layers[1].w);
+    assert_eq!(read("b2.csv"), n.layers[1].b.iter().map(|v| vec![*v]).collect::<Vec<_>>());
     let sc = std::fs::read_to_string(dir.path().join("scaling.csv")).unwrap();
     assert!(sc.contains("mean_scale,10.0"), "{sc}");
 }
@@ -331,6 +326,6 @@ fn all_formats_at_once() {
     ] {
         assert!(names.iter().any(|n| n == f), "{f} missing from {names:?}");
     }
-    assert_eq!(text(&out.stdout).lines().count(), 12);
+    assert_eq!(text(&out.stdout).lines().count(), 13);
     assert!(!names.iter().any(|n| n.starts_with(".sip-tmp")), "no temporary files left: {names:?}");
 }

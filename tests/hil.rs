@@ -52,7 +52,7 @@ fn trained_policy(dir: &std::path::Path) -> String {
     let out = sip_train::train(&sip_train::TrainConfig::default(), &stop, &mut |_| {}).unwrap();
     assert!(out.success);
     let path = dir.join("policy.json");
-    std::fs::write(&path, sip_policy::file::Weights::from_train(&out.policy).to_json()).unwrap();
+    std::fs::write(&path, out.policy.to_json()).unwrap();
     path.to_str().unwrap().to_string()
 }
 
@@ -78,7 +78,9 @@ fn trained_policy_balances_the_virtual_rig_for_10_s() {
     );
     let rs = r.finish();
     assert_eq!(rs["outcome"], "stopped_by_host");
-    assert_eq!(rs["commands"], 500);
+    // 500 answers, and the safe stop's 0 V when it reached the rig while sample 499 was current.
+    assert!(matches!(rs["commands"].as_u64(), Some(500 | 501)), "{rs}");
+    assert_eq!(rs["last_command_volts"], 0.0);
     // The rig's true state agrees: the pole stayed up.
     assert!(rs["max_abs_alpha_deg"].as_f64().unwrap() < 5.0);
     let rows = std::fs::read_to_string(&log).unwrap();

@@ -219,7 +219,8 @@ fn issue_26_1_training_on_a_terminal_that_hangs_up_keeps_its_run() {
     drop(master);
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(130), "stopped by the hang-up, not a panic (101)");
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["complete"], false);
     assert!(run.join("policy.json").is_file());
 }

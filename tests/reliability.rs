@@ -74,7 +74,7 @@ fn output_paths_write_through_devices_fifos_and_symlinks_instead_of_replacing_th
     let out = sip(&["policy", "--weights", plink.to_str().unwrap(), "--init", "3"], "");
     assert!(out.status.success(), "{}", text(&out.stderr));
     assert!(file_type(&plink).is_symlink());
-    sip_policy::file::Weights::load(&target).unwrap();
+    sip_policy::file::Network::load(&target).unwrap();
     // A directory given where a file belongs is refused, and nothing is written.
     let out = sip(&["policy", "--weights", d.to_str().unwrap(), "--init", "3"], "");
     assert_eq!(out.status.code(), Some(2));
@@ -116,7 +116,7 @@ fn training_keeps_its_results_on_sigterm_and_sighup_and_replaces_the_old_run_who
             serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
         assert_eq!((summary["complete"].as_bool(), summary["interrupted"].as_bool()), (Some(false), Some(true)));
         assert!(summary["trials"].as_u64().unwrap() > 0);
-        sip_policy::file::Weights::load(run.join("policy.json")).unwrap();
+        sip_policy::file::Network::load(run.join("policy.json")).unwrap();
         assert!(!run.join("rollout.svg").exists(), "SIG{signal}: the old run's plot must not survive");
         no_temporaries(dir.path());
     }
@@ -142,7 +142,7 @@ fn a_signal_during_the_post_training_evaluation_stops_it() {
     assert_eq!(summary["success"], true);
     assert_eq!(summary["interrupted"], true);
     assert!(summary.get("evaluation").is_none(), "{summary}");
-    sip_policy::file::Weights::load(run.join("policy.json")).unwrap();
+    sip_policy::file::Network::load(run.join("policy.json")).unwrap();
 }
 
 /// Issue 13.5: `sip sweep` installed no handler and lost everything; a diverging run aborted it.
@@ -294,7 +294,7 @@ fn concurrent_runs_into_one_directory_never_mix() {
             serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
         let cfg: sip_train::TrainConfig =
             toml::from_str(&std::fs::read_to_string(run.join("config.toml")).unwrap()).unwrap();
-        let w = sip_policy::file::Weights::load(run.join("policy.json")).unwrap();
+        let w = sip_policy::file::Network::load(run.join("policy.json")).unwrap();
         let seed = summary["seed"].as_u64().unwrap();
         assert_eq!(cfg.seed, seed);
         assert_eq!(w.metadata["training"]["seed"].as_u64(), Some(seed));

@@ -12,7 +12,8 @@
 //!   derivatives and anti-windup.
 //! * [`Sdre`]: the state-dependent Riccati equation controller on an exact state-dependent
 //!   factorisation of Eq. (EOM), one CARE per call.
-//! * [`PolicyController`]: the trained Gaussian policy's mean action (no-alloc f32 inference).
+//! * [`NetController`]: a trained policy's mean action (the no-alloc f32 inference of
+//!   `sip_policy::net`, over borrowed weights; with `std`, `sip_policy::file::NetF32` is one too).
 //!
 //! Every controller here is `no_std` and allocation-free. Commands are *not* saturated by the
 //! controllers (except the PID, whose anti-windup needs to know its limit): the plant (the
@@ -68,33 +69,9 @@ impl Controller for alloc::boxed::Box<dyn Controller + Send> {
     }
 }
 
-/// The trained policy as a controller: the mean action of the Gaussian (deterministic), as the
-/// seed deploys it, computed by the no-alloc f32 inference of [`sip_policy::Policy`].
-#[derive(Debug, Clone)]
-pub struct PolicyController<const H: usize> {
-    policy: sip_policy::Policy<H>,
-}
-
-impl<const H: usize> PolicyController<H> {
-    /// Wrap a policy.
-    pub fn new(policy: sip_policy::Policy<H>) -> Self {
-        Self { policy }
-    }
-
-    /// The wrapped policy.
-    pub fn policy(&self) -> &sip_policy::Policy<H> {
-        &self.policy
-    }
-}
-
-impl<const H: usize> Controller for PolicyController<H> {
-    fn control(&mut self, obs: &[f64; 4]) -> f64 {
-        self.policy.mean_action(obs.map(|v| v as f32)) as f64
-    }
-}
-
-/// A deeper policy (weight file version 2, [`sip_policy::net`]) as a controller: its mean
-/// action by the no-alloc f32 inference over borrowed weights (a firmware's `static` arrays).
+/// A trained policy as a controller: the mean action of its Gaussian (deterministic), as the
+/// paper deploys it, by the no-alloc f32 inference over borrowed weights (a firmware's `static`
+/// arrays, [`sip_policy::net::NetRef`]).
 #[derive(Debug, Clone, Copy)]
 pub struct NetController<'a> {
     net: sip_policy::net::NetRef<'a>,
@@ -110,14 +87,14 @@ impl<'a> NetController<'a> {
 
 impl Controller for NetController<'_> {
     fn control(&mut self, obs: &[f64; 4]) -> f64 {
-        self.net.mean_action(*obs) as f64
+        self.net.mean_action(obs) as f64
     }
 }
 
-/// The owned f32 weights of a version-2 network are a controller too (its mean action).
+/// The owned f32 weights of a policy are a controller too (its mean action).
 #[cfg(feature = "std")]
-impl Controller for sip_policy::net::NetF32 {
+impl Controller for sip_policy::file::NetF32 {
     fn control(&mut self, obs: &[f64; 4]) -> f64 {
-        self.as_ref().mean_action(*obs) as f64
+        self.as_ref().mean_action(obs) as f64
     }
 }

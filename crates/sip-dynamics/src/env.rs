@@ -6,6 +6,7 @@ use crate::integrate::{Integrator, step_with};
 use crate::math::{abs, clamp_sym};
 use crate::params::{Coeffs, Params};
 use crate::sensor::{Observer, SensorConfig};
+use crate::task::{Limits, RewardWeights, SWING_UP_STEPS, Task};
 use crate::{Error, Result, SipRng};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -15,44 +16,6 @@ pub const ALPHA_LIMIT_12_DEG: f64 = 12.0 * core::f64::consts::PI / 180.0;
 
 /// The longest actuation delay an environment models, samples.
 pub const MAX_ACTION_DELAY: u32 = 8;
-
-/// What an episode asks of the controller.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-pub enum Task {
-    /// Keep the pendulum upright (the paper's task): start near upright, fail beyond
-    /// `alpha_limit` or off the track; reward 1 per surviving step.
-    #[default]
-    #[cfg_attr(feature = "serde", serde(rename = "balance"))]
-    Balance,
-    /// Swing the pendulum up from hanging and balance it (the self-erecting pendulum): start
-    /// near hanging (`alpha = pi` plus the reset box's `alpha`), no angle limit (`alpha` is not
-    /// wrapped), fail only off the track; reward `(1 + cos alpha) / 2` per surviving step (1
-    /// upright, 0 hanging), 0 for the failing step.
-    #[cfg_attr(feature = "serde", serde(rename = "swingup"))]
-    SwingUp,
-}
-
-impl Task {
-    /// Every task.
-    pub const ALL: [Task; 2] = [Task::Balance, Task::SwingUp];
-
-    /// `balance` or `swingup`.
-    pub const fn name(self) -> &'static str {
-        match self {
-            Task::Balance => "balance",
-            Task::SwingUp => "swingup",
-        }
-    }
-
-    /// Inverse of [`Task::name`].
-    pub fn from_name(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|t| t.name() == s)
-    }
-}
-
-/// The swing-up episode length, steps (15 s at 50 Hz).
-pub const SWING_UP_STEPS: u32 = 750;
 
 /// Everything that defines an environment. `Default` is the paper's setting: appendix parameters,
 /// semi-implicit Euler at h = 1/50 s, +-10 V, failure at |x| > 0.4 m or |alpha| > 12 deg, 500-step
@@ -91,6 +54,8 @@ pub struct EnvConfig {
     pub disturbance: DisturbanceConfig,
     /// Parameter randomisation at every reset. Default: off.
     pub randomization: Randomization,
+    /// The reward's weights ([`Task::reward`]). Default the paper's: 1 per surviving step.
+    pub reward: RewardWeights,
     /// The task. Default [`Task::Balance`]; [`EnvConfig::swing_up`] is the swing-up setting.
     pub task: Task,
 }
@@ -111,6 +76,7 @@ impl Default for EnvConfig {
             sensor: SensorConfig::default(),
             disturbance: DisturbanceConfig::default(),
             randomization: Randomization::default(),
+            reward: RewardWeights::default(),
             task: Task::Balance,
         }
     }
@@ -177,7 +143,14 @@ impl EnvConfig {
         self.sensor.validate(self.dt)?;
         self.disturbance.validate(self.dt)?;
         self.randomization.validate()?;
+        self.reward.validate()?;
         Ok(())
+    }
+
+    /// The limits of the task's episodes and of the reward.
+    #[inline]
+    pub fn limits(&self) -> Limits {
+        Limits { x: self.x_limit, alpha: self.alpha_limit, volts: self.voltage_limit }
     }
 
     /// True when no sensor model, disturbance or randomisation is active: the observation is the
@@ -188,6 +161,7 @@ impl EnvConfig {
             && self.randomization.is_off()
             && self.action_delay == 0
             && self.task == Task::Balance
+            && self.reward == RewardWeights::default()
     }
 }
 
@@ -296,11 +270,7 @@ impl Lane {
         *steps += 1;
         let (terminated, truncated) = outcome(cfg, s, *steps);
         let obs = if cfg.sensor.is_identity() { *s } else { self.observer.observe(&cfg.sensor, cfg.dt, s, rng) };
-        let reward = match (terminated, cfg.task) {
-            (true, _) => 0.0,
-            (false, Task::Balance) => 1.0,
-            (false, Task::SwingUp) => 0.5 * (1.0 + crate::math::sin_cos(s.alpha).1),
-        };
+        let reward = cfg.task.reward(&cfg.reward, s, applied, terminated, &cfg.limits());
         Step { obs, state: *s, reward, terminated, truncated, voltage: applied }
     }
 }
@@ -308,27 +278,15 @@ impl Lane {
 /// `(terminated, truncated)` after `steps` steps ending in `s`. A non-finite state terminates.
 #[inline(always)]
 pub(crate) fn outcome(cfg: &EnvConfig, s: &State, steps: u32) -> (bool, bool) {
-    let angle_ok = match cfg.task {
-        Task::Balance => abs(s.alpha) <= cfg.alpha_limit,
-        Task::SwingUp => s.alpha.is_finite(),
-    };
-    let inside = abs(s.x) <= cfg.x_limit && angle_ok && s.x_dot.is_finite() && s.alpha_dot.is_finite();
-    let terminated = !inside;
+    let terminated = cfg.task.terminated(s, &cfg.limits());
     let truncated = !terminated && cfg.max_steps != 0 && steps >= cfg.max_steps;
     (terminated, truncated)
 }
 
-/// Draw an initial state from the reset box (one uniform draw per component, in state order).
+/// Draw an initial state of `cfg`'s task from its reset box.
+#[inline]
 pub(crate) fn draw_initial(cfg: &EnvConfig, rng: &mut SipRng) -> State {
-    let mut a = [0.0; 4];
-    for (i, v) in a.iter_mut().enumerate() {
-        let u: f64 = rng.random();
-        *v = cfg.reset_low[i] + (cfg.reset_high[i] - cfg.reset_low[i]) * u;
-    }
-    if cfg.task == Task::SwingUp {
-        a[1] += core::f64::consts::PI;
-    }
-    State::from_array(a)
+    cfg.task.draw_initial(&cfg.reset_low, &cfg.reset_high, rng)
 }
 
 /// The Quanser IP02 single inverted pendulum as a reinforcement-learning environment.

@@ -12,6 +12,7 @@
 //!   Eq. (Euler) read literally) and RK4. See the [`integrate`] module for the ambiguity.
 //! * [`Env`]: one environment with Gymnasium semantics (documented in Gymnasium's sections);
 //!   [`BatchEnv`]: N of them in structure-of-arrays layout (feature `alloc`).
+//! * [`Task`]: where an episode starts, when it ends, what a step earns ([`RewardWeights`]).
 //! * [`sensor`]: noise, encoder quantisation, derivative-filter velocity estimates;
 //!   [`disturbance`]: taps, motor play, voltage noise, parameter randomisation.
 //!
@@ -41,15 +42,17 @@ mod params;
 #[cfg(feature = "alloc")]
 pub mod rollout;
 pub mod sensor;
+mod task;
 
 #[cfg(feature = "alloc")]
 pub use batch::{Autoreset, BatchEnv};
 pub use disturbance::{DisturbanceConfig, RandomTaps, Randomization, Tap};
-pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, MAX_ACTION_DELAY, SWING_UP_STEPS, Step, Task};
+pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, MAX_ACTION_DELAY, Step};
 pub use eom::{State, accel_with, accelerations, derivative, energy, linearize};
 pub use integrate::{Integrator, step_with};
 pub use params::{Coeffs, PARAM_NAMES, Params};
 pub use sensor::{SensorConfig, VelocityEstimate};
+pub use task::{Limits, RewardWeights, SWING_UP_STEPS, Task};
 
 /// The seedable, portable generator every environment owns (PCG XSL RR 128/64).
 pub type SipRng = rand_pcg::Pcg64;

@@ -102,13 +102,13 @@ impl SensorConfig {
         if !(self.pendulum_rad_per_count.is_finite() && self.pendulum_rad_per_count > 0.0) {
             return Err(crate::Error::config("sensor.pendulum_rad_per_count", "must be finite and > 0"));
         }
-        if let VelocityEstimate::Filtered { cutoff_rad_s } = self.velocity {
-            if !(cutoff_rad_s.is_finite() && cutoff_rad_s > 0.0 && cutoff_rad_s < core::f64::consts::PI / dt) {
-                return Err(crate::Error::config(
-                    "sensor.velocity.cutoff_rad_s",
-                    "must be > 0 and below the Nyquist limit pi/dt rad/s",
-                ));
-            }
+        if let VelocityEstimate::Filtered { cutoff_rad_s } = self.velocity
+            && !(cutoff_rad_s.is_finite() && cutoff_rad_s > 0.0 && cutoff_rad_s < core::f64::consts::PI / dt)
+        {
+            return Err(crate::Error::config(
+                "sensor.velocity.cutoff_rad_s",
+                "must be > 0 and below the Nyquist limit pi/dt rad/s",
+            ));
         }
         Ok(())
     }

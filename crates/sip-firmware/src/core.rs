@@ -26,10 +26,10 @@
 
 use crate::hal::Board;
 use sip_control::Controller;
-use sip_hil::estimate::{Estimator, EstimatorConfig};
-use sip_hil::plant::Sample;
-use sip_hil::protocol::{Fault, FaultCode, Hello, Message, PROTOCOL_VERSION, SensorFrame, Telemetry, status};
-use sip_hil::{Safety, SafetyConfig};
+use sip_link::estimate::{Estimator, EstimatorConfig};
+use sip_link::plant::Sample;
+use sip_link::protocol::{Fault, FaultCode, Hello, Message, PROTOCOL_VERSION, SensorFrame, Telemetry, status};
+use sip_link::{Safety, SafetyConfig};
 
 /// The voltage range of the IP02's motor, V.
 pub const MAX_VOLTS: f32 = 10.0;
@@ -79,7 +79,7 @@ impl Default for CoreConfig {
 }
 
 /// A [`CoreConfig`] setting is out of range: the field and the rule.
-pub type InvalidSetting = sip_hil::InvalidSetting;
+pub type InvalidSetting = sip_link::InvalidSetting;
 
 impl CoreConfig {
     /// Check every setting; the error names the first bad one.
@@ -111,10 +111,10 @@ impl CoreConfig {
         if !(c.is_finite() && c > 0.0 && c <= 0.407) {
             return bad("cart_limit_m", "must be in (0, 0.407] m (the track ends)");
         }
-        if let Some(a) = self.angle_limit_rad {
-            if !(a.is_finite() && a > 0.0 && a <= core::f64::consts::PI) {
-                return bad("angle_limit_rad", "must be in (0, pi] rad");
-            }
+        if let Some(a) = self.angle_limit_rad
+            && !(a.is_finite() && a > 0.0 && a <= core::f64::consts::PI)
+        {
+            return bad("angle_limit_rad", "must be in (0, pi] rad");
         }
         if let Mode::Standalone(s) = &self.mode {
             s.validate()?;

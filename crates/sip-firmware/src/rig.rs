@@ -23,9 +23,9 @@ use crate::core::{CommandOutcome, Tick};
 use crate::sim::{Device, DeviceConfig, sample_of};
 use sip_control::Controller;
 use sip_dynamics::State;
-use sip_hil::InvalidSetting;
-use sip_hil::plant::Sample;
-use sip_hil::protocol::{DecoderStats, FaultCode, Frame, FrameReader, Message, PROTOCOL_VERSION};
+use sip_link::InvalidSetting;
+use sip_link::plant::Sample;
+use sip_link::protocol::{DecoderStats, FaultCode, Frame, FrameReader, Message, PROTOCOL_VERSION};
 use std::io::{ErrorKind, Read, Write};
 use std::time::{Duration, Instant};
 
@@ -329,7 +329,7 @@ fn emit<L: Link>(io: &mut Io<'_, L>, tick: &Tick, k: u64, t_dev: f64, f: &Faults
     if let Some(fault) = tick.fault {
         io.send_msg(&Message::Fault(fault));
     }
-    let nth = |every: u32| every > 0 && (k + 1) % every as u64 == 0;
+    let nth = |every: u32| every > 0 && (k + 1).is_multiple_of(every as u64);
     let silent = f.silent_after_s.is_some_and(|s| t_dev >= s);
     if silent || nth(f.drop_every) {
         return false;
@@ -469,13 +469,13 @@ pub fn run_rig<L: Link, C: Controller>(
             report.max_wake_late_us = report.max_wake_late_us.max(late_us);
         }
         let t_dev = k as f64 * period;
-        if k > 0 {
-            if let Some(fault) = dev.advance() {
-                if fault.code == FaultCode::Watchdog {
-                    report.first_watchdog_s.get_or_insert(t_dev);
-                }
-                io.send_msg(&Message::Fault(fault));
+        if k > 0
+            && let Some(fault) = dev.advance()
+        {
+            if fault.code == FaultCode::Watchdog {
+                report.first_watchdog_s.get_or_insert(t_dev);
             }
+            io.send_msg(&Message::Fault(fault));
         }
         if f.hangup_after_s.is_some_and(|h| t_dev >= h) {
             report.outcome = RigOutcome::HungUp;

@@ -11,7 +11,7 @@ use crate::core::{Core, Tick};
 use crate::hal::{Board, Monotonic};
 use embedded_io::{Read, ReadReady, Write};
 use sip_control::Controller;
-use sip_hil::protocol::{Frame, FrameReader, Message};
+use sip_link::protocol::{Frame, FrameReader, Message};
 
 /// Counters of the serial link, device side.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -60,7 +60,7 @@ impl<B: Board, S: Read + ReadReady + Write, K: Monotonic, C: Controller> Firmwar
     }
 
     /// The decoder's counters of what the host sent.
-    pub fn decoder_stats(&self) -> sip_hil::protocol::DecoderStats {
+    pub fn decoder_stats(&self) -> sip_link::protocol::DecoderStats {
         self.rx.stats()
     }
 

@@ -13,8 +13,8 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use sip_control::Controller;
 use sip_dynamics::{Env, EnvConfig, SipRng, State};
-use sip_hil::plant::{ErrorKind, ErrorType, Plant, Sample};
-use sip_hil::protocol::{Fault, Message};
+use sip_link::plant::{ErrorKind, ErrorType, Plant, Sample};
+use sip_link::protocol::{Fault, Message};
 
 /// Half-length of the IP02 track from the centre to the end stops, m (usable travel 0.814 m).
 pub const TRACK_END_M: f64 = 0.407;
@@ -147,7 +147,7 @@ impl DeviceConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub enum DeviceError {
     /// A firmware setting (the field and the rule).
-    Firmware(sip_hil::InvalidSetting),
+    Firmware(sip_link::InvalidSetting),
     /// The PWM mapping.
     Pwm(crate::hal::BadPwm),
     /// The plant's settings or the noise.

@@ -2,7 +2,7 @@
 //! the latched limits, a failing driver, the wire's golden bytes, and standalone control
 //! checked against the host loop.
 
-use sip_control::{Lqr, LqrDesign, LqrWeights, PolicyController};
+use sip_control::{Lqr, LqrDesign, LqrWeights, NetController};
 use sip_dynamics::{Params, State};
 use sip_firmware::core::{CommandOutcome, Core, CoreConfig, HostControls, Mode};
 use sip_firmware::sim::{Device, DeviceConfig, SimPlant, sample_of};
@@ -284,14 +284,14 @@ fn standalone_runs_the_exported_policy_const() {
         include!("../../../tests/fixtures/sip_policy_weights_h16.rs");
     }
     let file =
-        sip_policy::file::Weights::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/policy_h16.json"))
-            .unwrap();
-    let from_file: sip_policy::Policy<16> = file.to_policy().unwrap();
+        sip_policy::file::Network::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/policy_h16.json"))
+            .unwrap()
+            .to_f32();
     // The const export and the weight file are the same policy, bit for bit.
-    let obs = [0.01f32, 0.02, -0.1, 0.3];
-    assert_eq!(exported::POLICY.mean_action(obs).to_bits(), from_file.mean_action(obs).to_bits());
+    let obs = [0.01, 0.02, -0.1, 0.3];
+    assert_eq!(exported::POLICY.mean_action(&obs).to_bits(), file.as_ref().mean_action(&obs).to_bits());
     standalone_equals_the_host_loop(
-        PolicyController::new(exported::POLICY.clone()),
+        NetController::new(exported::POLICY).unwrap(),
         State::new(0.0, 0.02, 0.0, 0.0),
         2.0,
         10,

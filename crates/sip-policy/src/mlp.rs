@@ -1,6 +1,7 @@
-//! The training path of version-2 networks (feature `train`): a dense network of any depth in
-//! f64, trained by batched forward and backward passes, with the PPO loss of the Gaussian head
-//! and the squared-error loss of a value network.
+//! The training path (feature `train`): a dense network of any depth in f32 or f64, trained
+//! by batched forward and backward passes. The one training network of every algorithm and
+//! task: the policy's ([`crate::gaussian::GaussianPolicy`] puts the Gaussian head and the input
+//! layout on it) and a value network's.
 //!
 //! ```text
 //! h_0 = x                        (n x widths[0], the features already scaled)
@@ -9,21 +10,29 @@
 //! Layout of `theta`: layer after layer, `W_l` then `b_l` (the order of [`Mlp::to_dense`] and of
 //! the weight file's `layers`).
 //!
-//! The network is generic over its [`Scalar`]: `f64` (the gradient checks) or `f32` (what the
-//! swing-up trains in: twice the vector width, and the weights it saves are exactly those the
-//! f32 inference runs). The products run on `matrixmultiply`'s `dgemm`/`sgemm` (the kernels
-//! `ndarray` uses: packed, cache blocked, vectorised for the CPU at run time, single-threaded
-//! here, so the same inputs give the same bits on one machine whatever the thread count of the
-//! caller). The backward pass is the exact gradient (checked against central finite
-//! differences in the tests); the Gaussian head's terms are computed in f64 either way.
+//! The network is generic over its [`Scalar`]: `f64` or `f32` (twice the vector width, and the
+//! weights it saves are exactly those the f32 inference runs).
 //!
-//! The Gaussian head is the version-1 policy's, on the last layer's two outputs `o`:
-//! `mean = mean_scale o0`, `std = std_scale softplus(o1) + std_floor` (V).
+//! ## Kernels and the order of the sums
+//! * The shallow networks `4-H-k` (one ReLU hidden layer, `k` = 1 or 2 outputs) in f64 run on
+//!   dedicated register-blocked kernels (`kernel`), many samples side by side: a hidden unit's
+//!   pre-activation is summed from its bias, input after input; an output from 0, unit after
+//!   unit, with its bias added last; gradients accumulate sample after sample. These are the
+//!   sums of the paper's network as sip trained it from the start, so its results keep their
+//!   bits.
+//! * Every other network runs its products on `matrixmultiply`'s `dgemm`/`sgemm` (packed, cache
+//!   blocked, vectorised for the CPU at run time, single-threaded here).
+//! * One sample at a time ([`Mlp::forward_one`], the rollouts of VPG and ARS) sums as the
+//!   shallow kernels do, at any depth: hidden units from the bias, the outputs from 0 with the
+//!   bias last.
+//!
+//! The backward pass is the exact gradient (checked against central finite differences in the
+//! tests).
 
+use crate::file::Dense;
 use crate::kernel::{AdamStep, adam_update, adam_update_f32};
-use crate::net::{Activation, Dense, MAX_LAYERS, MAX_WIDTH};
-use crate::train::{PpoStats, head, head_terms};
-use crate::{Error, InitScheme, Scaling};
+use crate::net::{Activation, InputLayout, MAX_LAYERS, MAX_WIDTH};
+use crate::{Error, InitScheme};
 use core::fmt::Debug;
 use core::ops::{Add, AddAssign, Mul, MulAssign, Sub};
 use rand::Rng;
@@ -56,8 +65,32 @@ pub(crate) mod sealed {
             rsc: isize,
             csc: isize,
         );
-        /// Adam's element-wise update in this type ([`crate::train::Adam::step`]).
+        /// Adam's element-wise update in this type ([`crate::optim::Adam::step`]).
         fn adam(theta: &mut [Self], grad: &[Self], m: &mut [Self], v: &mut [Self], step: AdamStep);
+        /// The shallow kernels' forward pass (`x`: `n` rows of 4, `out`: `n` rows of `k`, sums
+        /// from 0 without the output bias); `false` where this type has none (then gemm runs).
+        fn shallow_forward(
+            _w1: &[Self],
+            _b1: &[Self],
+            _w2: &[Self],
+            _k: usize,
+            _x: &[Self],
+            _out: &mut [Self],
+        ) -> bool {
+            false
+        }
+        /// The shallow kernels' backward pass into `grad` (the layout of `theta`).
+        fn shallow_backward(
+            _w1: &[Self],
+            _b1: &[Self],
+            _w2: &[Self],
+            _k: usize,
+            _x: &[Self],
+            _d: &[Self],
+            _grad: &mut [Self],
+        ) -> bool {
+            false
+        }
     }
 }
 
@@ -94,7 +127,19 @@ pub trait Scalar:
 /// `Scalar` and its kernels for one type: `$gemm` is matrixmultiply's product, `$tanh` libm's,
 /// `$adam` the Adam kernel of that type.
 macro_rules! scalar {
-    ($t:ty, $gemm:path, $tanh:path, $adam:path) => {
+    ($t:ty, $gemm:path, $tanh:path, $adam:path, $shallow:ident) => {
+        scalar!($t, $gemm, $tanh, $adam;
+            fn shallow_forward(w1: &[Self], b1: &[Self], w2: &[Self], k: usize, x: &[Self], out: &mut [Self]) -> bool {
+                $shallow::forward(w1, b1, w2, k, x, out)
+            }
+            fn shallow_backward(
+                w1: &[Self], b1: &[Self], w2: &[Self], k: usize, x: &[Self], d: &[Self], grad: &mut [Self],
+            ) -> bool {
+                $shallow::backward(w1, b1, w2, k, x, d, grad)
+            }
+        );
+    };
+    ($t:ty, $gemm:path, $tanh:path, $adam:path $(; $($extra:item)*)?) => {
         impl Scalar for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -134,12 +179,54 @@ macro_rules! scalar {
             fn adam(theta: &mut [Self], grad: &[Self], m: &mut [Self], v: &mut [Self], step: AdamStep) {
                 $adam(theta, grad, m, v, step)
             }
+            $($($extra)*)?
         }
     };
 }
 
-scalar!(f64, matrixmultiply::dgemm, libm::tanh, adam_update);
+scalar!(f64, matrixmultiply::dgemm, libm::tanh, adam_update, shallow);
 scalar!(f32, matrixmultiply::sgemm, libm::tanhf, adam_update_f32);
+
+/// The f64 shallow kernels behind [`sealed::Sealed::shallow_forward`] and its backward.
+mod shallow {
+    use crate::kernel::{Layer, backward1, backward2, forward1, forward2};
+
+    pub fn forward(w1: &[f64], b1: &[f64], w2: &[f64], k: usize, x: &[f64], out: &mut [f64]) -> bool {
+        let h = b1.len();
+        let layer = Layer { w1, b1 };
+        let (s, _) = x.as_chunks::<4>();
+        match k {
+            2 => forward2(layer, s, [&w2[..h], &w2[h..2 * h]], out.as_chunks_mut::<2>().0),
+            1 => forward1(layer, s, &w2[..h], 0.0, out.as_chunks_mut::<1>().0),
+            _ => return false,
+        }
+        true
+    }
+
+    pub fn backward(w1: &[f64], b1: &[f64], w2: &[f64], k: usize, x: &[f64], d: &[f64], grad: &mut [f64]) -> bool {
+        let h = b1.len();
+        let layer = Layer { w1, b1 };
+        let (s, _) = x.as_chunks::<4>();
+        let (gw1, rest) = grad.split_at_mut(4 * h);
+        let (gb1, rest) = rest.split_at_mut(h);
+        let (gw2, gb2) = rest.split_at_mut(k * h);
+        match k {
+            2 => {
+                let (a, b) = gw2.split_at_mut(h);
+                let mut g = [0.0; 2];
+                backward2(layer, s, d.as_chunks::<2>().0, [&w2[..h], &w2[h..2 * h]], gw1, gb1, [a, b], &mut g);
+                gb2[..2].copy_from_slice(&g);
+            }
+            1 => {
+                let mut g = [0.0; 1];
+                backward1(layer, s, d.as_chunks::<1>().0, &w2[..h], gw1, gb1, gw2, &mut g);
+                gb2[0] = g[0];
+            }
+            _ => return false,
+        }
+        true
+    }
+}
 
 /// A dense network in `T` (f64 by default) with its parameters in one flat vector.
 #[derive(Debug, Clone, PartialEq)]
@@ -161,36 +248,16 @@ pub struct MlpWorkspace<T: Scalar = f64> {
     n: usize,
 }
 
+impl<T: Scalar> MlpWorkspace<T> {
+    /// The buffer of `dL/d(outputs)` the losses build.
+    pub(crate) fn d_out(&mut self) -> &mut Vec<T> {
+        &mut self.d_out
+    }
+}
+
 impl<T: Scalar> Default for MlpWorkspace<T> {
     fn default() -> Self {
         Self { acts: Vec::new(), delta: Vec::new(), prev: Vec::new(), d_out: Vec::new(), n: 0 }
-    }
-}
-
-/// The head's settings: `mean_scale`, `std_scale` and `std_floor` (V), as in the weight file.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GaussianHead {
-    /// Multiplies the first output to give the mean, V (> 0).
-    pub mean_scale: f64,
-    /// Multiplies `softplus(o1)` to give the standard deviation, V (> 0).
-    pub std_scale: f64,
-    /// Added to the standard deviation, V (>= 0).
-    pub std_floor: f64,
-}
-
-impl GaussianHead {
-    fn scaling(self) -> Scaling {
-        Scaling {
-            obs_scale: [1.0; 4],
-            mean_scale: self.mean_scale,
-            std_scale: self.std_scale,
-            std_floor: self.std_floor,
-        }
-    }
-
-    /// `(mean, std)` of the action for the last layer's outputs `o`, V.
-    pub fn distribution(self, o: [f64; 2]) -> (f64, f64) {
-        head(&self.scaling(), o)
     }
 }
 
@@ -290,6 +357,82 @@ impl<T: Scalar> Mlp<T> {
         widths.windows(2).map(|p| p[0] * p[1] + p[1]).sum()
     }
 
+    /// The network of inputs `x` that computes what this one computes on `x - shift`: the first
+    /// layer's biases `b <- b - W shift` (in f64, summed input after input).
+    pub fn fold_input_shift(&self, shift: &[f64]) -> Self {
+        let (n, o) = (self.widths[0], self.widths[1]);
+        let mut out = self.clone();
+        for j in 0..o {
+            let row = &self.theta[j * n..(j + 1) * n];
+            let d = row.iter().zip(shift).map(|(w, s)| w.to_f64() * s).reduce(|a, b| a + b).unwrap_or(0.0);
+            let b = &mut out.theta[n * o + j];
+            *b = T::from_f64(b.to_f64() - d);
+        }
+        out
+    }
+
+    /// `Some(k)` for a shallow `4-H-k` ReLU network (module docs): its outputs.
+    fn shallow(&self) -> Option<usize> {
+        let w = &self.widths;
+        (w.len() == 3 && w[0] == 4 && self.activations == [Activation::Relu, Activation::Identity]).then_some(w[2])
+    }
+
+    /// The outputs of one sample `x` (the features already scaled) into `out[..outputs()]`, with
+    /// the sums of the module docs (hidden units from the bias, the outputs from 0 with the bias
+    /// last). `HiddenSizeMismatch` unless the lengths agree.
+    pub fn forward_one(&self, x: &[T], out: &mut [T]) -> Result<(), Error> {
+        if x.len() != self.inputs() || out.len() < self.outputs() {
+            return Err(Error::HiddenSizeMismatch);
+        }
+        if let Some(k @ 1..=2) = self.shallow() {
+            // The same sums, fused: no buffers (the hot loop of VPG's and ARS's rollouts).
+            let h = self.widths[1];
+            let t = &self.theta;
+            let (w1, b1, w2, b2) = (&t[..4 * h], &t[4 * h..5 * h], &t[5 * h..5 * h + k * h], &t[5 * h + k * h..]);
+            let mut acc = [T::ZERO; 2];
+            for j in 0..h {
+                let w = &w1[4 * j..4 * j + 4];
+                let z = b1[j] + w[0] * x[0] + w[1] * x[1] + w[2] * x[2] + w[3] * x[3];
+                let a = if z > T::ZERO { z } else { T::ZERO };
+                for (c, acc) in acc[..k].iter_mut().enumerate() {
+                    *acc += w2[c * h + j] * a;
+                }
+            }
+            for c in 0..k {
+                out[c] = acc[c] + b2[c];
+            }
+            return Ok(());
+        }
+        let mut a = [T::ZERO; MAX_WIDTH];
+        let mut b = [T::ZERO; MAX_WIDTH];
+        a[..x.len()].copy_from_slice(x);
+        let layers = self.activations.len();
+        let mut at = 0;
+        for (l, &act) in self.activations.iter().enumerate() {
+            let (i, o) = (self.widths[l], self.widths[l + 1]);
+            let (w, bias) = (&self.theta[at..at + i * o], &self.theta[at + i * o..at + i * o + o]);
+            at += i * o + o;
+            for ((y, row), b0) in b[..o].iter_mut().zip(w.chunks_exact(i)).zip(bias) {
+                *y = if l + 1 == layers {
+                    let mut acc = T::ZERO;
+                    for (w, x) in row.iter().zip(&a[..i]) {
+                        acc += *w * *x;
+                    }
+                    activate(act, acc + *b0)
+                } else {
+                    let mut acc = *b0;
+                    for (w, x) in row.iter().zip(&a[..i]) {
+                        acc += *w * *x;
+                    }
+                    activate(act, acc)
+                };
+            }
+            core::mem::swap(&mut a, &mut b);
+        }
+        out[..self.outputs()].copy_from_slice(&a[..self.outputs()]);
+        Ok(())
+    }
+
     /// A fresh network: hidden layers of `hidden` activation, an identity output layer. Weights
     /// are drawn by `scheme` (biases too where the scheme draws them); the output layer's are
     /// then multiplied by `output_gain` (0.01 for a policy, so that the first actions are near 0
@@ -369,7 +512,7 @@ impl<T: Scalar> Mlp<T> {
     /// `x.len()` is a multiple of the inputs; `NonFiniteInput` for a non-finite input.
     pub fn forward<'w>(&self, x: &[T], ws: &'w mut MlpWorkspace<T>) -> Result<&'w [T], Error> {
         let n_in = self.inputs();
-        if x.len() % n_in != 0 {
+        if !x.len().is_multiple_of(n_in) {
             return Err(Error::HiddenSizeMismatch);
         }
         if !x.iter().all(|v| v.is_finite()) {
@@ -380,6 +523,24 @@ impl<T: Scalar> Mlp<T> {
         ws.acts.resize_with(self.widths.len(), Vec::new);
         ws.acts[0].clear();
         ws.acts[0].extend_from_slice(x);
+        if let Some(k) = self.shallow() {
+            // The shallow kernels (module docs): inputs and outputs are all the backward pass needs.
+            let h = self.widths[1];
+            let t = &self.theta;
+            let (w1, b1, w2, b2) = (&t[..4 * h], &t[4 * h..5 * h], &t[5 * h..5 * h + k * h], &t[5 * h + k * h..]);
+            let (head, tail) = ws.acts.split_at_mut(2);
+            let out = &mut tail[0];
+            out.clear();
+            out.resize(n * k, T::ZERO);
+            if T::shallow_forward(w1, b1, w2, k, &head[0], out) {
+                for row in out.chunks_exact_mut(k) {
+                    for (o, b) in row.iter_mut().zip(b2) {
+                        *o += *b;
+                    }
+                }
+                return Ok(&ws.acts[2]);
+            }
+        }
         let mut at = 0;
         for (l, &act) in self.activations.iter().enumerate() {
             let (i, o) = (self.widths[l], self.widths[l + 1]);
@@ -407,6 +568,14 @@ impl<T: Scalar> Mlp<T> {
         let n = ws.n;
         if grad.len() != self.theta.len() || d_out.len() != n * self.outputs() || ws.acts.len() != self.widths.len() {
             return Err(Error::HiddenSizeMismatch);
+        }
+        if let Some(k) = self.shallow() {
+            let h = self.widths[1];
+            let t = &self.theta;
+            if T::shallow_backward(&t[..4 * h], &t[4 * h..5 * h], &t[5 * h..5 * h + k * h], k, &ws.acts[0], d_out, grad)
+            {
+                return Ok(());
+            }
         }
         ws.delta.clear();
         ws.delta.extend_from_slice(d_out);
@@ -455,52 +624,6 @@ impl<T: Scalar> Mlp<T> {
         Ok(())
     }
 
-    /// PPO's clipped surrogate loss with an entropy bonus over a minibatch, for a policy of two
-    /// outputs under `head` (the formula of [`crate::train::TrainPolicy::ppo_loss_and_grad`]),
-    /// and its gradient into `grad`. `obs` holds `n` rows of features; `actions`, `logp_old`
-    /// and `advantages` `n` values each (the head's terms in f64).
-    #[allow(clippy::too_many_arguments)]
-    pub fn ppo_loss_and_grad(
-        &self,
-        head: GaussianHead,
-        obs: &[T],
-        actions: &[f64],
-        logp_old: &[f64],
-        advantages: &[f64],
-        clip: f64,
-        entropy_coef: f64,
-        grad: &mut [T],
-        ws: &mut MlpWorkspace<T>,
-    ) -> Result<PpoStats, Error> {
-        let n = actions.len();
-        if self.outputs() != 2 || obs.len() != n * self.inputs() || logp_old.len() != n || advantages.len() != n {
-            return Err(Error::HiddenSizeMismatch);
-        }
-        let scaling = head.scaling();
-        let mut d_out = core::mem::take(&mut ws.d_out);
-        d_out.clear();
-        let out = self.forward(obs, ws)?;
-        let inv_n = 1.0 / n.max(1) as f64;
-        let eps = entropy_coef * inv_n;
-        let mut stats = PpoStats::default();
-        for (t, o) in out.chunks_exact(2).enumerate() {
-            let h = head_terms(&scaling, [o[0].to_f64(), o[1].to_f64()], actions[t]);
-            let ratio = libm::exp(h.logp - logp_old[t]);
-            let a = advantages[t];
-            let clipped = ratio.clamp(1.0 - clip, 1.0 + clip);
-            let active = ratio * a <= clipped * a;
-            let w = if active { a * ratio * inv_n } else { 0.0 };
-            d_out.extend(h.grad(w, eps).map(T::from_f64));
-            stats.loss -= (ratio * a).min(clipped * a) * inv_n + eps * h.entropy;
-            stats.entropy += h.entropy * inv_n;
-            stats.approx_kl += (logp_old[t] - h.logp) * inv_n;
-            stats.clip_fraction += if active { 0.0 } else { inv_n };
-        }
-        let result = if stats.loss.is_finite() { self.backward(&d_out, ws, grad) } else { Err(Error::NonFiniteInput) };
-        ws.d_out = d_out;
-        result.map(|()| stats)
-    }
-
     /// The value loss `L = (1/N) sum_t 1/2 (V(s_t) - R_t)^2` of a one-output network over a
     /// batch, and its gradient into `grad`.
     pub fn value_loss_and_grad(
@@ -530,10 +653,74 @@ impl<T: Scalar> Mlp<T> {
     }
 }
 
+/// The `format` of a value-network file.
+pub const VALUE_FORMAT: &str = "sip-value";
+
+impl<T: Scalar> Mlp<T> {
+    /// The JSON text of a value network (`format: "sip-value"`, version 2): its layers as in a
+    /// weight file, on the features of `inputs` scaled by `obs_scale` (any observation
+    /// normalisation it was trained with folded in); one output, the value. Saved beside a
+    /// run's policy; not needed to deploy it.
+    pub fn value_json(&self, inputs: InputLayout, obs_scale: &[f64]) -> String {
+        let layers: Vec<serde_json::Value> = self
+            .to_dense()
+            .iter()
+            .map(|l| serde_json::json!({"W": l.w, "b": l.b, "activation": l.activation.name()}))
+            .collect();
+        let v = serde_json::json!({
+            "format": VALUE_FORMAT,
+            "version": 2,
+            "inputs": inputs.name(),
+            "obs_scale": obs_scale,
+            "layers": layers,
+        });
+        serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
+    }
+}
+
+impl Mlp<f64> {
+    /// Parse [`Mlp::value_json`]: the network, its input layout and feature scales.
+    pub fn from_value_json(text: &str) -> Result<(Self, InputLayout, Vec<f64>), crate::file::FileError> {
+        use crate::file::FileError;
+        let bad = |f: &str, p: &str| FileError::Field { field: f.into(), problem: p.into() };
+        let v = crate::file::parse_strict(text)?;
+        if v["format"] != VALUE_FORMAT || v["version"] != 2 {
+            return Err(bad("format", "expected a sip-value file of version 2"));
+        }
+        let inputs = v["inputs"].as_str().and_then(InputLayout::from_name).ok_or_else(|| bad("inputs", "unknown"))?;
+        let nums = |x: &serde_json::Value, f: &str| -> Result<Vec<f64>, FileError> {
+            x.as_array()
+                .ok_or_else(|| bad(f, "expected an array"))?
+                .iter()
+                .map(|y| y.as_f64().filter(|v| v.is_finite()).ok_or_else(|| bad(f, "expected finite numbers")))
+                .collect()
+        };
+        let obs_scale = nums(&v["obs_scale"], "obs_scale")?;
+        let mut widths = vec![inputs.len()];
+        let (mut acts, mut theta) = (Vec::new(), Vec::new());
+        for (l, layer) in v["layers"].as_array().ok_or_else(|| bad("layers", "expected an array"))?.iter().enumerate() {
+            let f = format!("layers[{l}]");
+            for row in layer["W"].as_array().ok_or_else(|| bad(&f, "expected W"))? {
+                theta.extend(nums(row, &f)?);
+            }
+            let b = nums(&layer["b"], &f)?;
+            widths.push(b.len());
+            theta.extend(b);
+            acts.push(
+                layer["activation"].as_str().and_then(Activation::from_name).ok_or_else(|| bad(&f, "activation"))?,
+            );
+        }
+        let net = Self::new(widths, acts, theta).map_err(|e| bad("layers", &e.to_string()))?;
+        Ok((net, inputs, obs_scale))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::{Adam, gaussian_log_prob};
+    use crate::gaussian::{GaussianPolicy, gaussian_log_prob};
+    use crate::net::GaussianHead;
+    use crate::optim::Adam;
     use rand::SeedableRng;
     use rand_pcg::Pcg64Mcg;
 
@@ -616,24 +803,16 @@ mod tests {
                     gaussian_log_prob(a, mu, s) + if t % 3 == 0 { 0.5 } else { 0.01 * t as f64 }
                 })
                 .collect();
+            let pol = |m: &Mlp| GaussianPolicy::new(m.clone(), InputLayout::SinCos, vec![1.0; 5], head).unwrap();
             let loss = |m: &Mlp| {
                 let mut g = vec![0.0; m.num_params()];
-                m.ppo_loss_and_grad(
-                    head,
-                    &x,
-                    &actions,
-                    &logp_old,
-                    &adv,
-                    0.2,
-                    0.01,
-                    &mut g,
-                    &mut MlpWorkspace::default(),
-                )
-                .unwrap()
-                .loss
+                pol(m)
+                    .ppo_loss_and_grad(&x, &actions, &logp_old, &adv, 0.2, 0.01, &mut g, &mut MlpWorkspace::default())
+                    .unwrap()
+                    .loss
             };
             let mut grad = vec![0.0; m.num_params()];
-            let s = m.ppo_loss_and_grad(head, &x, &actions, &logp_old, &adv, 0.2, 0.01, &mut grad, &mut ws).unwrap();
+            let s = pol(&m).ppo_loss_and_grad(&x, &actions, &logp_old, &adv, 0.2, 0.01, &mut grad, &mut ws).unwrap();
             assert!(s.clip_fraction > 0.0 && s.clip_fraction < 1.0, "both branches present: {}", s.clip_fraction);
             check_gradient(&m, &grad, &loss);
         }
@@ -672,11 +851,13 @@ mod tests {
         let adv: Vec<f64> = (0..n).map(|i| (i as f64 * 0.3).cos()).collect();
         let logp: Vec<f64> = vec![-2.0; n];
         let (mut g32, mut g64) = (vec![0.0f32; m.num_params()], vec![0.0f64; m.num_params()]);
-        let s32 = m32
-            .ppo_loss_and_grad(head, &x32, &actions, &logp, &adv, 0.2, 0.0, &mut g32, &mut MlpWorkspace::default())
+        let p32 = GaussianPolicy::new(m32.clone(), InputLayout::SinCos, vec![1.0; 5], head).unwrap();
+        let p64 = GaussianPolicy::new(m64.clone(), InputLayout::SinCos, vec![1.0; 5], head).unwrap();
+        let s32 = p32
+            .ppo_loss_and_grad(&x32, &actions, &logp, &adv, 0.2, 0.0, &mut g32, &mut MlpWorkspace::default())
             .unwrap();
-        let s64 = m64
-            .ppo_loss_and_grad(head, &x64, &actions, &logp, &adv, 0.2, 0.0, &mut g64, &mut MlpWorkspace::default())
+        let s64 = p64
+            .ppo_loss_and_grad(&x64, &actions, &logp, &adv, 0.2, 0.0, &mut g64, &mut MlpWorkspace::default())
             .unwrap();
         assert!((s32.loss - s64.loss).abs() < 1e-4 * (1.0 + s64.loss.abs()), "{} vs {}", s32.loss, s64.loss);
         let scale = g64.iter().fold(0.0f64, |a, v| a.max(v.abs()));

@@ -1,23 +1,26 @@
-//! Deeper policies: weight file version 2. Any number of dense layers (up to [`MAX_LAYERS`],
-//! each at most [`MAX_WIDTH`] wide) with declared activations, and a declared input layout, so
-//! that a policy trained elsewhere (Stable-Baselines3's two-layer tanh `MlpPolicy`) or one that
-//! sees the full angle (the swing-up) runs here.
+//! The one inference of every policy: a dense network of any depth (up to [`MAX_LAYERS`]
+//! layers, each at most [`MAX_WIDTH`] wide) with declared activations and a declared input
+//! layout, then the Gaussian head; f32, `no_std`, no allocation, over borrowed weights (a
+//! firmware keeps them in `static` arrays).
 //!
 //! ```text
-//! f      = features(s) .* obs_scale         the input layout's features of s = [x, alpha, x_dot, alpha_dot]
+//! f      = features(s) .* obs_scale         the input layout's features of the state s
 //! h_l    = act_l(W_l h_{l-1} + b_l)         l = 1..L, h_0 = f; the last layer has 2 outputs
 //! mean   = h_L[0] * mean_scale              (V)
-//! std    = softplus(h_L[1]) * std_scale + std_floor   (V)
+//! std    = softplus(h_L[1]) * std_scale + std_floor   (V), softplus(z) = ln(1 + e^z)
 //! ```
 //!
-//! Input layouts ([`InputLayout`]): `state` = `[x, alpha, x_dot, alpha_dot]` (version 1's),
-//! `sin_cos` = `[x, sin alpha, cos alpha, x_dot, alpha_dot]` (continuous over the whole circle,
-//! for the swing-up).
+//! Input layouts ([`InputLayout`]): `state` = `[x, alpha, x_dot, alpha_dot]`, `sin_cos` =
+//! `[x, sin alpha, cos alpha, x_dot, alpha_dot]` (continuous over the whole circle, for the
+//! swing-up).
 //!
-//! [`NetRef`] is the no_std, allocation-free f32 inference over borrowed slices (a firmware keeps
-//! the weights in `static` arrays); with `std`, [`Network`] is the f64 weight file (parsed and
-//! validated field by field, version 1 files convert with [`Network::from_v1`]) and [`NetF32`]
-//! owns the rounded weights behind a [`NetRef`].
+//! ## The order of the sums
+//! Every number is the same on every machine: Rust never contracts `a * b + c` into a fused
+//! multiply-add, and the order of each sum is fixed. A unit of a layer with fewer than
+//! [`LANES`] inputs sums from its bias, input after input: `((b + w0 x0) + w1 x1) + ...`. A unit
+//! of a wider layer sums its products in [`LANES`] partial sums (lane `l` takes inputs `l`,
+//! `l + 8`, ...), adds them by a fixed pairwise tree and then the bias, so the loop vectorises.
+//! (The paper's 4-H-2 network thus gives the bits of the earlier `Policy<H>` inference.)
 
 use crate::Error;
 
@@ -25,6 +28,22 @@ use crate::Error;
 pub const MAX_WIDTH: usize = 256;
 /// Most layers (hidden and output) the inference runs.
 pub const MAX_LAYERS: usize = 8;
+/// Partial sums of a unit with [`LANES`] or more inputs (see the module docs).
+pub const LANES: usize = 8;
+
+/// `ln(1 + e^z)`, computed stably as `max(z, 0) + ln(1 + e^-|z|)`.
+#[inline]
+pub fn softplus(z: f32) -> f32 {
+    let a = if z < 0.0 { -z } else { z };
+    (if z > 0.0 { z } else { 0.0 }) + libm::log1pf(libm::expf(-a))
+}
+
+/// f64 [`softplus`].
+#[inline]
+pub fn softplus_f64(z: f64) -> f64 {
+    let a = if z < 0.0 { -z } else { z };
+    (if z > 0.0 { z } else { 0.0 }) + libm::log1p(libm::exp(-a))
+}
 
 /// A layer's activation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -38,6 +57,9 @@ pub enum Activation {
 }
 
 impl Activation {
+    /// Every activation.
+    pub const ALL: [Activation; 3] = [Activation::Relu, Activation::Tanh, Activation::Identity];
+
     /// `relu`, `tanh` or `identity`.
     pub const fn name(self) -> &'static str {
         match self {
@@ -49,10 +71,10 @@ impl Activation {
 
     /// Inverse of [`Activation::name`].
     pub fn from_name(s: &str) -> Option<Self> {
-        [Activation::Relu, Activation::Tanh, Activation::Identity].into_iter().find(|a| a.name() == s)
+        Self::ALL.into_iter().find(|a| a.name() == s)
     }
 
-    #[inline]
+    #[inline(always)]
     fn apply(self, v: f32) -> f32 {
         match self {
             Activation::Relu => {
@@ -68,16 +90,19 @@ impl Activation {
     }
 }
 
-/// What the network sees of the state.
+/// What the network sees of the state `[x, alpha, x_dot, alpha_dot]`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum InputLayout {
-    /// `[x, alpha, x_dot, alpha_dot]` (m, rad, m/s, rad/s), as version 1.
+    /// `[x, alpha, x_dot, alpha_dot]` (m, rad, m/s, rad/s): the paper's.
     State,
     /// `[x, sin alpha, cos alpha, x_dot, alpha_dot]`: continuous over the whole circle.
     SinCos,
 }
 
 impl InputLayout {
+    /// Every layout.
+    pub const ALL: [InputLayout; 2] = [InputLayout::State, InputLayout::SinCos];
+
     /// `state` or `sin_cos`.
     pub const fn name(self) -> &'static str {
         match self {
@@ -88,7 +113,7 @@ impl InputLayout {
 
     /// Inverse of [`InputLayout::name`].
     pub fn from_name(s: &str) -> Option<Self> {
-        [InputLayout::State, InputLayout::SinCos].into_iter().find(|l| l.name() == s)
+        Self::ALL.into_iter().find(|l| l.name() == s)
     }
 
     /// Number of features.
@@ -104,27 +129,78 @@ impl InputLayout {
         false
     }
 
-    /// The features of `s = [x, alpha, x_dot, alpha_dot]` into `out[..len()]`.
-    pub fn features(self, s: [f64; 4], out: &mut [f32]) {
+    /// The features of the state `s = [x, alpha, x_dot, alpha_dot]` in f64 (the angle's sine
+    /// and cosine by `libm`, the same bits everywhere), into `out[..len()]`.
+    #[inline]
+    pub fn features_f64(self, s: &[f64; 4], out: &mut [f64]) {
         match self {
-            InputLayout::State => {
-                for (o, v) in out.iter_mut().zip(s) {
-                    *o = v as f32;
-                }
-            }
+            InputLayout::State => out[..4].copy_from_slice(s),
             InputLayout::SinCos => {
-                let f = [s[0], libm::sin(s[1]), libm::cos(s[1]), s[2], s[3]];
-                for (o, v) in out.iter_mut().zip(f) {
-                    *o = v as f32;
-                }
+                out[..5].copy_from_slice(&[s[0], libm::sin(s[1]), libm::cos(s[1]), s[2], s[3]]);
             }
         }
+    }
+
+    /// [`InputLayout::features_f64`] rounded to f32, into `out[..len()]`.
+    #[inline]
+    pub fn features(self, s: &[f64; 4], out: &mut [f32]) {
+        let mut f = [0.0f64; 5];
+        self.features_f64(s, &mut f);
+        for (o, v) in out.iter_mut().zip(&f[..self.len()]) {
+            *o = *v as f32;
+        }
+    }
+}
+
+/// The Gaussian head's settings (saved in the weight file): the mean and standard deviation of
+/// the action from the last layer's two outputs `o`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaussianHead {
+    /// Multiplies `o0` to give the mean, V (> 0). The paper's network: 1.
+    pub mean_scale: f64,
+    /// Multiplies `softplus(o1)` to give the standard deviation, V (> 0). The paper's: 1.
+    pub std_scale: f64,
+    /// Added to the standard deviation so that it never reaches 0, V (>= 0). Default 1e-3.
+    pub std_floor: f64,
+}
+
+impl GaussianHead {
+    /// The paper's literal network: raw outputs (and the 1e-3 V std floor).
+    pub const PAPER: GaussianHead = GaussianHead { mean_scale: 1.0, std_scale: 1.0, std_floor: 1e-3 };
+
+    /// Outputs in units of `volts` (e.g. 10 V: mean and std scaled by the voltage limit).
+    pub const fn volts(volts: f64) -> Self {
+        Self { mean_scale: volts, std_scale: volts, std_floor: 1e-3 }
+    }
+
+    /// Scales finite and > 0, the floor finite and >= 0.
+    pub fn is_valid(&self) -> bool {
+        self.mean_scale.is_finite()
+            && self.mean_scale > 0.0
+            && self.std_scale.is_finite()
+            && self.std_scale > 0.0
+            && self.std_floor.is_finite()
+            && self.std_floor >= 0.0
+    }
+
+    /// `(mean, std)` for the outputs `o`, V (f64).
+    #[inline]
+    pub fn distribution(&self, o: [f64; 2]) -> (f64, f64) {
+        (o[0] * self.mean_scale, softplus_f64(o[1]) * self.std_scale + self.std_floor)
+    }
+}
+
+impl Default for GaussianHead {
+    fn default() -> Self {
+        Self::PAPER
     }
 }
 
 /// A network over borrowed f32 slices: layer `l` maps `widths[l]` to `widths[l + 1]` units;
 /// `weights` holds every layer's matrix row-major (`widths[l + 1]` rows of `widths[l]`), one
 /// after the other, and `biases` every layer's bias. No allocation; [`NetRef::check`] first.
+///
+/// A `NetRef<'static>` can be a `static` (what `sip export --format rust` writes).
 #[derive(Debug, Clone, Copy)]
 pub struct NetRef<'a> {
     /// The input layout (`widths[0]` is its length).
@@ -145,6 +221,37 @@ pub struct NetRef<'a> {
     pub std_scale: f32,
     /// Std floor, V.
     pub std_floor: f32,
+}
+
+/// `((a0 + a4) + (a2 + a6)) + ((a1 + a5) + (a3 + a7))`.
+#[inline(always)]
+fn tree_sum(a: &[f32; LANES]) -> f32 {
+    ((a[0] + a[4]) + (a[2] + a[6])) + ((a[1] + a[5]) + (a[3] + a[7]))
+}
+
+/// One unit's pre-activation: `b + w . x` in the order of the module docs.
+#[inline(always)]
+fn unit(b: f32, w: &[f32], x: &[f32]) -> f32 {
+    if w.len() < LANES {
+        let mut acc = b;
+        for (w, x) in w.iter().zip(x) {
+            acc += w * x;
+        }
+        acc
+    } else {
+        let mut acc = [0.0f32; LANES];
+        let (wc, wr) = w.as_chunks::<LANES>();
+        let (xc, xr) = x[..w.len()].as_chunks::<LANES>();
+        for (w, x) in wc.iter().zip(xc) {
+            for l in 0..LANES {
+                acc[l] += w[l] * x[l];
+            }
+        }
+        for (l, (w, x)) in wr.iter().zip(xr).enumerate() {
+            acc[l] += w * x;
+        }
+        b + tree_sum(&acc)
+    }
 }
 
 impl NetRef<'_> {
@@ -178,11 +285,11 @@ impl NetRef<'_> {
     }
 
     /// The last layer's two outputs for the state `s` (the network must pass [`NetRef::check`];
-    /// otherwise the result is unspecified but no panic occurs).
-    pub fn raw_outputs(&self, s: [f64; 4]) -> [f32; 2] {
+    /// otherwise the result is unspecified, NaN where a slice is short, but no panic occurs).
+    pub fn raw_outputs(&self, s: &[f64; 4]) -> [f32; 2] {
         let mut a = [0.0f32; MAX_WIDTH];
         let mut b = [0.0f32; MAX_WIDTH];
-        let n0 = self.widths.first().copied().unwrap_or(0).min(MAX_WIDTH);
+        let n0 = self.inputs.len();
         self.inputs.features(s, &mut a[..n0]);
         for (v, k) in a[..n0].iter_mut().zip(self.obs_scale) {
             *v *= *k;
@@ -190,16 +297,15 @@ impl NetRef<'_> {
         let (mut wi, mut bi) = (0usize, 0usize);
         for (l, act) in self.activations.iter().enumerate() {
             let (n_in, n_out) = match (self.widths.get(l), self.widths.get(l + 1)) {
-                (Some(&i), Some(&o)) if i <= MAX_WIDTH && o <= MAX_WIDTH => (i, o),
+                (Some(&i), Some(&o)) if (1..=MAX_WIDTH).contains(&i) && o <= MAX_WIDTH => (i, o),
                 _ => return [f32::NAN; 2],
             };
-            for (j, out) in b[..n_out].iter_mut().enumerate() {
-                let row = self.weights.get(wi + j * n_in..wi + (j + 1) * n_in).unwrap_or(&[]);
-                let mut acc = self.biases.get(bi + j).copied().unwrap_or(f32::NAN);
-                for (w, x) in row.iter().zip(&a[..n_in]) {
-                    acc += w * x;
-                }
-                *out = act.apply(acc);
+            let (Some(w), Some(bias)) = (self.weights.get(wi..wi + n_in * n_out), self.biases.get(bi..bi + n_out))
+            else {
+                return [f32::NAN; 2];
+            };
+            for ((out, row), b0) in b[..n_out].iter_mut().zip(w.chunks_exact(n_in)).zip(bias) {
+                *out = act.apply(unit(*b0, row, &a[..n_in]));
             }
             wi += n_in * n_out;
             bi += n_out;
@@ -208,268 +314,34 @@ impl NetRef<'_> {
         [a[0], a[1]]
     }
 
-    /// The deterministic action (the mean), V.
-    pub fn mean_action(&self, s: [f64; 4]) -> f32 {
+    /// The deterministic action for deployment: the mean, V (not clipped; the plant or the
+    /// safety layer clips). A non-finite state gives NaN; [`NetRef::try_mean_action`] errs.
+    #[inline]
+    pub fn mean_action(&self, s: &[f64; 4]) -> f32 {
         self.raw_outputs(s)[0] * self.mean_scale
     }
 
+    /// [`NetRef::mean_action`], rejecting a non-finite state.
+    pub fn try_mean_action(&self, s: &[f64; 4]) -> Result<f32, Error> {
+        if s.iter().all(|v| v.is_finite()) { Ok(self.mean_action(s)) } else { Err(Error::NonFiniteInput) }
+    }
+
     /// `(mean, std)` of the action distribution, V.
-    pub fn distribution(&self, s: [f64; 4]) -> (f32, f32) {
+    #[inline]
+    pub fn distribution(&self, s: &[f64; 4]) -> (f32, f32) {
         let o = self.raw_outputs(s);
-        (o[0] * self.mean_scale, crate::softplus(o[1]) * self.std_scale + self.std_floor)
-    }
-}
-
-#[cfg(feature = "std")]
-pub use file::{Dense, NetF32, Network};
-
-#[cfg(feature = "std")]
-mod file {
-    use super::{Activation, InputLayout, MAX_LAYERS, MAX_WIDTH, NetRef};
-    use crate::file::{FORMAT, FileError, Weights};
-    use serde_json::{Map, Value, json};
-
-    /// The version of the deeper weight file.
-    pub const VERSION_2: u64 = 2;
-
-    /// One dense layer (f64, as in the file).
-    #[derive(Debug, Clone, PartialEq)]
-    pub struct Dense {
-        /// Rows of inputs: `out x in`.
-        pub w: Vec<Vec<f64>>,
-        /// `out` biases.
-        pub b: Vec<f64>,
-        /// Activation.
-        pub activation: Activation,
+        (o[0] * self.mean_scale, softplus(o[1]) * self.std_scale + self.std_floor)
     }
 
-    /// A version-2 weight file:
-    ///
-    /// ```json
-    /// {"format": "sip-policy", "version": 2, "inputs": "state" | "sin_cos",
-    ///  "layers": [{"W": [[...]], "b": [...], "activation": "tanh"}, ..., {"W": [[...], [...]], "b": [m, s], "activation": "identity"}],
-    ///  "obs_scale": [...], "mean_scale": 10.0, "std_scale": 1.0, "std_floor": 0.001, "metadata": {...}}
-    /// ```
-    #[derive(Debug, Clone, PartialEq)]
-    pub struct Network {
-        /// Input layout.
-        pub inputs: InputLayout,
-        /// Layers, first to last (2 outputs, identity).
-        pub layers: Vec<Dense>,
-        /// Multiplies each feature.
-        pub obs_scale: Vec<f64>,
-        /// Mean scale, V (> 0).
-        pub mean_scale: f64,
-        /// Std scale, V (> 0).
-        pub std_scale: f64,
-        /// Std floor, V (>= 0).
-        pub std_floor: f64,
-        /// Free-form metadata.
-        pub metadata: Map<String, Value>,
+    /// [`NetRef::distribution`], rejecting a non-finite state.
+    pub fn try_distribution(&self, s: &[f64; 4]) -> Result<(f32, f32), Error> {
+        if s.iter().all(|v| v.is_finite()) { Ok(self.distribution(s)) } else { Err(Error::NonFiniteInput) }
     }
 
-    fn err(field: impl Into<String>, problem: impl Into<String>) -> FileError {
-        FileError::Field { field: field.into(), problem: problem.into() }
-    }
-
-    fn number(v: &Value, field: &str) -> Result<f64, FileError> {
-        let x = v.as_f64().ok_or_else(|| err(field, "expected a number"))?;
-        if !x.is_finite() {
-            return Err(err(field, "not a finite number"));
-        }
-        if !(x as f32).is_finite() {
-            return Err(err(field, format!("{x:e} is beyond the f32 range of the inference")));
-        }
-        Ok(x)
-    }
-
-    fn vector(v: &Value, field: &str, len: usize) -> Result<Vec<f64>, FileError> {
-        let a = v.as_array().ok_or_else(|| err(field, "expected an array"))?;
-        if a.len() != len {
-            return Err(err(field, format!("expected {len} numbers, got {}", a.len())));
-        }
-        a.iter().enumerate().map(|(i, x)| number(x, &format!("{field}[{i}]"))).collect()
-    }
-
-    impl Network {
-        /// The version-1 policy as a version-2 network (one ReLU hidden layer, the state
-        /// layout).
-        pub fn from_v1(w: &Weights) -> Self {
-            Self {
-                inputs: InputLayout::State,
-                layers: vec![
-                    Dense {
-                        w: w.w1.iter().map(|r| r.to_vec()).collect(),
-                        b: w.b1.clone(),
-                        activation: Activation::Relu,
-                    },
-                    Dense { w: w.w2.to_vec(), b: w.b2.to_vec(), activation: Activation::Identity },
-                ],
-                obs_scale: w.scaling.obs_scale.to_vec(),
-                mean_scale: w.scaling.mean_scale,
-                std_scale: w.scaling.std_scale,
-                std_floor: w.scaling.std_floor,
-                metadata: w.metadata.clone(),
-            }
-        }
-
-        /// Layer widths, inputs first.
-        pub fn widths(&self) -> Vec<usize> {
-            let mut w = vec![self.inputs.len()];
-            w.extend(self.layers.iter().map(|l| l.b.len()));
-            w
-        }
-
-        /// Parse and validate version-2 JSON text; every error names its field.
-        pub fn from_json(text: &str) -> Result<Self, FileError> {
-            let v: Value = serde_json::from_str(text)?;
-            let o = v.as_object().ok_or_else(|| err("(top level)", "expected a JSON object"))?;
-            let get = |k: &str| o.get(k).ok_or_else(|| err(k, "missing"));
-            if get("format")?.as_str() != Some(FORMAT) {
-                return Err(err("format", format!("expected \"{FORMAT}\"")));
-            }
-            if get("version")?.as_u64() != Some(VERSION_2) {
-                return Err(err("version", format!("expected {VERSION_2} (a deeper network)")));
-            }
-            let inputs = get("inputs")?
-                .as_str()
-                .and_then(InputLayout::from_name)
-                .ok_or_else(|| err("inputs", "expected \"state\" or \"sin_cos\""))?;
-            let layers_v = get("layers")?.as_array().ok_or_else(|| err("layers", "expected an array"))?;
-            if layers_v.is_empty() || layers_v.len() > MAX_LAYERS {
-                return Err(err("layers", format!("expected 1 to {MAX_LAYERS} layers, got {}", layers_v.len())));
-            }
-            let mut n_in = inputs.len();
-            let mut layers = Vec::with_capacity(layers_v.len());
-            for (l, lv) in layers_v.iter().enumerate() {
-                let f = |k: &str| format!("layers[{l}].{k}");
-                let lo = lv.as_object().ok_or_else(|| err(format!("layers[{l}]"), "expected an object"))?;
-                let b_v = lo.get("b").ok_or_else(|| err(f("b"), "missing"))?;
-                let n_out = b_v.as_array().map(|a| a.len()).ok_or_else(|| err(f("b"), "expected an array"))?;
-                if !(1..=MAX_WIDTH).contains(&n_out) {
-                    return Err(err(f("b"), format!("expected 1 to {MAX_WIDTH} units, got {n_out}")));
-                }
-                let last = l + 1 == layers_v.len();
-                if last && n_out != 2 {
-                    return Err(err(f("b"), format!("the last layer has 2 outputs (mean, std), got {n_out}")));
-                }
-                let b = vector(b_v, &f("b"), n_out)?;
-                let w_v = lo.get("W").ok_or_else(|| err(f("W"), "missing"))?;
-                let rows = w_v.as_array().ok_or_else(|| err(f("W"), "expected an array of rows"))?;
-                if rows.len() != n_out {
-                    return Err(err(f("W"), format!("expected {n_out} rows, got {}", rows.len())));
-                }
-                let w = rows
-                    .iter()
-                    .enumerate()
-                    .map(|(i, r)| vector(r, &format!("layers[{l}].W[{i}]"), n_in))
-                    .collect::<Result<Vec<_>, _>>()?;
-                let activation = lo
-                    .get("activation")
-                    .and_then(|a| a.as_str())
-                    .and_then(Activation::from_name)
-                    .ok_or_else(|| err(f("activation"), "expected \"relu\", \"tanh\" or \"identity\""))?;
-                if last && activation != Activation::Identity {
-                    return Err(err(f("activation"), "the last layer's is \"identity\""));
-                }
-                layers.push(Dense { w, b, activation });
-                n_in = n_out;
-            }
-            let obs_scale = vector(get("obs_scale")?, "obs_scale", inputs.len())?;
-            let mean_scale = number(get("mean_scale")?, "mean_scale")?;
-            let std_scale = number(get("std_scale")?, "std_scale")?;
-            let std_floor = number(get("std_floor")?, "std_floor")?;
-            if mean_scale <= 0.0 {
-                return Err(err("mean_scale", "must be > 0"));
-            }
-            if std_scale <= 0.0 {
-                return Err(err("std_scale", "must be > 0"));
-            }
-            if std_floor < 0.0 {
-                return Err(err("std_floor", "must be >= 0"));
-            }
-            let metadata = match o.get("metadata") {
-                None | Some(Value::Null) => Map::new(),
-                Some(Value::Object(m)) => m.clone(),
-                Some(_) => return Err(err("metadata", "expected an object")),
-            };
-            Ok(Self { inputs, layers, obs_scale, mean_scale, std_scale, std_floor, metadata })
-        }
-
-        /// The JSON text (pretty-printed, shortest round-trip numbers).
-        pub fn to_json(&self) -> String {
-            let layers: Vec<Value> =
-                self.layers.iter().map(|l| json!({"W": l.w, "b": l.b, "activation": l.activation.name()})).collect();
-            let v = json!({
-                "format": FORMAT,
-                "version": VERSION_2,
-                "inputs": self.inputs.name(),
-                "layers": layers,
-                "obs_scale": self.obs_scale,
-                "mean_scale": self.mean_scale,
-                "std_scale": self.std_scale,
-                "std_floor": self.std_floor,
-                "metadata": self.metadata,
-            });
-            let mut s = serde_json::to_string_pretty(&v).unwrap_or_default();
-            s.push('\n');
-            s
-        }
-
-        /// The f32 inference network (weights rounded to f32).
-        pub fn to_f32(&self) -> NetF32 {
-            let f = |v: &[f64]| v.iter().map(|x| *x as f32).collect::<Vec<f32>>();
-            NetF32 {
-                inputs: self.inputs,
-                widths: self.widths(),
-                activations: self.layers.iter().map(|l| l.activation).collect(),
-                weights: self.layers.iter().flat_map(|l| l.w.iter().flatten().map(|x| *x as f32)).collect(),
-                biases: self.layers.iter().flat_map(|l| l.b.iter().map(|x| *x as f32)).collect(),
-                obs_scale: f(&self.obs_scale),
-                mean_scale: self.mean_scale as f32,
-                std_scale: self.std_scale as f32,
-                std_floor: self.std_floor as f32,
-            }
-        }
-    }
-
-    /// A version-2 network's f32 weights, owned; [`NetF32::as_ref`] runs them.
-    #[derive(Debug, Clone, PartialEq)]
-    pub struct NetF32 {
-        /// Input layout.
-        pub inputs: InputLayout,
-        /// Layer widths, inputs first.
-        pub widths: Vec<usize>,
-        /// Activations, one per layer.
-        pub activations: Vec<Activation>,
-        /// Weights, layer after layer, row-major.
-        pub weights: Vec<f32>,
-        /// Biases, layer after layer.
-        pub biases: Vec<f32>,
-        /// Feature scales.
-        pub obs_scale: Vec<f32>,
-        /// Mean scale, V.
-        pub mean_scale: f32,
-        /// Std scale, V.
-        pub std_scale: f32,
-        /// Std floor, V.
-        pub std_floor: f32,
-    }
-
-    impl NetF32 {
-        /// The borrowed inference view.
-        pub fn as_ref(&self) -> NetRef<'_> {
-            NetRef {
-                inputs: self.inputs,
-                widths: &self.widths,
-                activations: &self.activations,
-                weights: &self.weights,
-                biases: &self.biases,
-                obs_scale: &self.obs_scale,
-                mean_scale: self.mean_scale,
-                std_scale: self.std_scale,
-                std_floor: self.std_floor,
-            }
-        }
+    /// A sample `mean + std * z`, `z ~ N(0, 1)` from `rng`, V (not clipped).
+    pub fn sample<R: rand::Rng + ?Sized>(&self, s: &[f64; 4], rng: &mut R) -> f32 {
+        let (m, sd) = self.distribution(s);
+        let z: f32 = rng.sample(rand_distr::StandardNormal);
+        m + sd * z
     }
 }

@@ -1,7 +1,7 @@
 //! Weight file version 2: deeper networks with declared activations and input layout.
 
-use sip_policy::file::{AnyWeights, Weights};
-use sip_policy::net::{Activation, InputLayout, Network};
+use sip_policy::file::Network;
+use sip_policy::net::{Activation, InputLayout};
 
 fn tanh_net() -> Network {
     let text = r#"{"format": "sip-policy", "version": 2, "inputs": "sin_cos",
@@ -36,7 +36,7 @@ fn reference(n: &Network, s: [f64; 4]) -> (f64, f64) {
                 })
                 .collect();
     }
-    (h[0] * n.mean_scale, sip_policy::softplus_f64(h[1]) * n.std_scale + n.std_floor)
+    (h[0] * n.head.mean_scale, sip_policy::softplus_f64(h[1]) * n.head.std_scale + n.head.std_floor)
 }
 
 #[test]
@@ -48,37 +48,16 @@ fn a_deeper_network_infers_as_an_independent_f64_evaluation() {
     for k in 0..200 {
         let t = k as f64 * 0.37;
         let s = [0.2 * t.sin(), 3.0 * (0.7 * t).cos() + t, 0.5 * t.cos(), 2.0 * (1.3 * t).sin()];
-        let (m, sd) = r.distribution(s);
+        let (m, sd) = r.distribution(&s);
         let (mr, sr) = reference(&n, s);
         assert!((m as f64 - mr).abs() < 1e-5 * (1.0 + mr.abs()), "{s:?}: {m} vs {mr}");
         assert!((sd as f64 - sr).abs() < 1e-5 * (1.0 + sr.abs()));
-        assert_eq!(r.mean_action(s), m);
+        assert_eq!(r.mean_action(&s), m);
     }
     // The sin/cos layout sees the angle modulo a turn.
     let s = [0.1, 0.3, 0.0, 0.0];
     let turned = [0.1, 0.3 + 2.0 * std::f64::consts::PI, 0.0, 0.0];
-    assert!((r.mean_action(s) - r.mean_action(turned)).abs() < 1e-5);
-}
-
-#[test]
-fn a_version_1_file_converts_and_infers_the_same() {
-    let text =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/policy_h16.json")).unwrap();
-    let v1 = Weights::from_json(&text).unwrap();
-    let p: sip_policy::Policy<16> = v1.to_policy().unwrap();
-    let net = Network::from_v1(&v1);
-    let f = net.to_f32();
-    for k in 0..100 {
-        let t = k as f64 * 0.1;
-        let s = [0.1 * t.sin(), 0.2 * t.cos(), t.sin(), -t.cos()];
-        let a = p.mean_action(s.map(|v| v as f32));
-        let b = f.as_ref().mean_action(s);
-        assert!((a - b).abs() <= 1e-5 * (1.0 + a.abs()), "{a} vs {b}");
-    }
-    assert!(matches!(AnyWeights::from_json(&text).unwrap(), AnyWeights::V1(_)));
-    let v2 = AnyWeights::from_json(&net.to_json()).unwrap();
-    assert_eq!(v2, AnyWeights::V2(net.clone()), "version 2 round-trips through its JSON");
-    assert!(Weights::from_json(&net.to_json()).unwrap_err().to_string().contains("version 2"));
+    assert!((r.mean_action(&s) - r.mean_action(&turned)).abs() < 1e-5);
 }
 
 #[test]
@@ -103,5 +82,5 @@ fn bad_version_2_files_name_their_field() {
     let mut f = tanh_net().to_f32();
     f.weights.pop();
     assert!(f.as_ref().check().is_err());
-    let _ = f.as_ref().mean_action([0.0; 4]); // and evaluating it anyway does not panic
+    let _ = f.as_ref().mean_action(&[0.0; 4]); // and evaluating it anyway does not panic
 }

@@ -3,7 +3,7 @@
 //! test's own thread count (the test harness allocates on its threads while a test runs).
 
 use rand::SeedableRng;
-use sip_policy::{Policy, Scaling};
+use sip_policy::net::{Activation, InputLayout, NetRef};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -32,24 +32,32 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn inference_makes_no_heap_allocation() {
-    let mut w1 = [[0.0f32; 4]; 64];
-    for (j, r) in w1.iter_mut().enumerate() {
-        *r = [0.1 * j as f32 - 3.0, 0.5, -0.25, 0.01 * j as f32];
-    }
-    let p = Policy::<64>::from_parts(w1, [0.1; 64], [[0.05; 64], [-0.02; 64]], [0.0, 0.1], Scaling::output_volts(10.0))
-        .unwrap();
+    let weights: Vec<f32> = (0..5 * 64 + 64 * 64 + 64 * 2).map(|i| ((i as f32) * 0.37).sin() * 0.1).collect();
+    let biases: Vec<f32> = (0..64 + 64 + 2).map(|i| (i as f32 * 0.11).cos() * 0.05).collect();
+    let p = NetRef {
+        inputs: InputLayout::SinCos,
+        widths: &[5, 64, 64, 2],
+        activations: &[Activation::Relu, Activation::Tanh, Activation::Identity],
+        weights: &weights,
+        biases: &biases,
+        obs_scale: &[1.0, 1.0, 1.0, 0.5, 0.1],
+        mean_scale: 10.0,
+        std_scale: 10.0,
+        std_floor: 1e-3,
+    };
+    p.check().unwrap();
     let mut rng = rand_pcg::Pcg64::seed_from_u64(0);
     COUNTING.with(|c| c.set(true));
     let before = ALLOCS.load(Ordering::SeqCst);
     let mut acc = 0.0f32;
     for i in 0..100_000 {
         let x = i as f32 * 1e-5;
-        let obs = [x, -x, 2.0 * x, 0.5];
-        acc += p.mean_action(obs);
-        let (m, s) = p.distribution(obs);
+        let obs = [x as f64, -x as f64, 2.0 * x as f64, 0.5];
+        acc += p.mean_action(&obs);
+        let (m, s) = p.distribution(&obs);
         acc += m + s;
-        acc += p.sample(obs, &mut rng);
-        acc += p.try_mean_action(obs).unwrap_or(0.0);
+        acc += p.sample(&obs, &mut rng);
+        acc += p.try_mean_action(&obs).unwrap_or(0.0);
     }
     let after = ALLOCS.load(Ordering::SeqCst);
     COUNTING.with(|c| c.set(false));

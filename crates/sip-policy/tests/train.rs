@@ -3,14 +3,48 @@
 #![cfg(feature = "train")]
 
 use rand::SeedableRng;
-use sip_policy::train::{Adam, TrainPolicy, Workspace};
-use sip_policy::{InitScheme, Scaling};
+use sip_policy::InitScheme;
+use sip_policy::file::Dense;
+use sip_policy::gaussian::GaussianPolicy;
+use sip_policy::mlp::{Mlp, MlpWorkspace};
+use sip_policy::net::{Activation, GaussianHead, InputLayout};
+use sip_policy::optim::Adam;
 
-fn golden_policy() -> TrainPolicy {
-    let w1 = [[0.5, -1.2, 0.3, 0.8], [-0.7, 2.0, -0.4, 0.1], [0.9, 0.6, 1.1, -1.5]];
-    let scaling = Scaling { obs_scale: [2.0, 1.0, 0.5, 1.0], mean_scale: 10.0, std_scale: 10.0, std_floor: 1e-3 };
-    TrainPolicy::from_parts(&w1, &[0.1, -0.2, 0.05], [&[1.3, -0.8, 0.6], &[-0.4, 0.7, 0.2]], [0.02, -0.3], scaling)
-        .unwrap()
+type Workspace = MlpWorkspace<f64>;
+
+fn golden_policy() -> GaussianPolicy {
+    let layers = [
+        Dense {
+            w: vec![vec![0.5, -1.2, 0.3, 0.8], vec![-0.7, 2.0, -0.4, 0.1], vec![0.9, 0.6, 1.1, -1.5]],
+            b: vec![0.1, -0.2, 0.05],
+            activation: Activation::Relu,
+        },
+        Dense {
+            w: vec![vec![1.3, -0.8, 0.6], vec![-0.4, 0.7, 0.2]],
+            b: vec![0.02, -0.3],
+            activation: Activation::Identity,
+        },
+    ];
+    let head = GaussianHead { mean_scale: 10.0, std_scale: 10.0, std_floor: 1e-3 };
+    GaussianPolicy::from_layers(InputLayout::State, &layers, vec![2.0, 1.0, 0.5, 1.0], head).unwrap()
+}
+
+/// A fresh 4-`h`-2 ReLU policy (the paper's shape) on the state layout.
+fn fresh(h: usize, scheme: InitScheme, head: GaussianHead, rng: &mut rand_pcg::Pcg64) -> GaussianPolicy {
+    GaussianPolicy::init(InputLayout::State, &[h], Activation::Relu, scheme, 1.0, vec![1.0; 4], head, rng).unwrap()
+}
+
+/// The scaled features of every state, row after row.
+fn feats(p: &GaussianPolicy, obs: &[[f64; 4]]) -> Vec<f64> {
+    let mut f = Vec::new();
+    for o in obs {
+        p.features(o, &mut f);
+    }
+    f
+}
+
+fn value_net(h: usize, rng: &mut rand_pcg::Pcg64) -> Mlp {
+    Mlp::init(&[4, h, 1], Activation::Relu, InitScheme::Pytorch, 1.0, rng).unwrap()
 }
 
 const OBS: [[f64; 4]; 4] =
@@ -48,8 +82,9 @@ fn first_far<'a>(got: &'a [f64], want: &'a [f64], tol: f64) -> Option<(usize, f6
 #[test]
 fn golden_loss_and_gradient_from_numpy() {
     let p = golden_policy();
-    let mut grad = vec![0.0; p.num_params()];
-    let stats = p.loss_and_grad(&OBS, &ACTIONS, &WEIGHTS, EPS, &mut grad, &mut Workspace::default()).unwrap();
+    let mut grad = vec![0.0; p.net.num_params()];
+    let stats =
+        p.vpg_loss_and_grad(&feats(&p, &OBS), &ACTIONS, &WEIGHTS, EPS, &mut grad, &mut Workspace::default()).unwrap();
     assert!((stats.loss - GOLDEN_LOSS).abs() < 1e-12, "loss {} vs {GOLDEN_LOSS}", stats.loss);
     if let Some((i, g, w)) = first_far(&grad, &GOLDEN_GRAD, 1e-12) {
         panic!("gradient[{i}] = {g} vs numpy {w}");
@@ -61,8 +96,8 @@ fn golden_loss_and_gradient_from_numpy() {
 #[test]
 fn gradient_matches_finite_differences_for_every_group() {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
-    for (scaling, eps) in [(Scaling::paper(), 0.0), (Scaling::output_volts(10.0), 0.02)] {
-        let p = TrainPolicy::init(64, InitScheme::Glorot, scaling, &mut rng);
+    for (head, eps) in [(GaussianHead::PAPER, 0.0), (GaussianHead::volts(10.0), 0.02)] {
+        let p = fresh(64, InitScheme::Glorot, head, &mut rng);
         let t_len = 50;
         let obs: Vec<[f64; 4]> = (0..t_len)
             .map(|t| {
@@ -73,24 +108,25 @@ fn gradient_matches_finite_differences_for_every_group() {
         let actions: Vec<f64> = (0..t_len).map(|t| 2.0 * (t as f64 * 0.37).sin()).collect();
         let weights: Vec<f64> = (0..t_len).map(|t| 1.5 - 3.0 * t as f64 / t_len as f64).collect();
         let mut ws = Workspace::default();
-        let mut grad = vec![0.0; p.num_params()];
-        p.loss_and_grad(&obs, &actions, &weights, eps, &mut grad, &mut ws).unwrap();
+        let mut grad = vec![0.0; p.net.num_params()];
+        let f = feats(&p, &obs);
+        p.vpg_loss_and_grad(&f, &actions, &weights, eps, &mut grad, &mut ws).unwrap();
         let loss_at = |theta: &[f64]| {
             let mut q = p.clone();
-            q.theta.copy_from_slice(theta);
-            let mut g = vec![0.0; q.num_params()];
-            q.loss_and_grad(&obs, &actions, &weights, eps, &mut g, &mut Workspace::default()).unwrap().loss
+            q.net.theta.copy_from_slice(theta);
+            let mut g = vec![0.0; q.net.num_params()];
+            q.vpg_loss_and_grad(&f, &actions, &weights, eps, &mut g, &mut Workspace::default()).unwrap().loss
         };
-        let h = p.hidden();
+        let h = 64;
         let groups = [("W1", 0..4 * h), ("b1", 4 * h..5 * h), ("W2", 5 * h..7 * h), ("b2", 7 * h..7 * h + 2)];
         for (name, range) in groups {
             let mut worst = (0.0f64, 0usize);
             let mut checked = 0;
             for i in range {
-                let step = 1e-6 * p.theta[i].abs().max(1.0);
-                let mut tp = p.theta.clone();
+                let step = 1e-6 * p.net.theta[i].abs().max(1.0);
+                let mut tp = p.net.theta.clone();
                 tp[i] += step;
-                let mut tm = p.theta.clone();
+                let mut tm = p.net.theta.clone();
                 tm[i] -= step;
                 let fd = (loss_at(&tp) - loss_at(&tm)) / (2.0 * step);
                 // Skip kinks: a hidden unit whose pre-activation crosses 0 within the step.
@@ -120,35 +156,37 @@ fn gradient_matches_finite_differences_for_every_group() {
 fn entropy_bonus_raises_sigma() {
     // With zero return weights only the entropy term acts: a gradient step must increase sigma.
     let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
-    let mut p = TrainPolicy::init(16, InitScheme::Glorot, Scaling::paper(), &mut rng);
+    let mut p = fresh(16, InitScheme::Glorot, GaussianHead::PAPER, &mut rng);
     let obs = [[0.01, 0.02, 0.0, 0.0]; 5];
-    let before = p.distribution(&obs[0]).1;
-    let mut grad = vec![0.0; p.num_params()];
-    p.loss_and_grad(&obs, &[0.0; 5], &[0.0; 5], 0.1, &mut grad, &mut Workspace::default()).unwrap();
-    let mut adam = Adam::new(p.num_params(), 0.01);
-    adam.step(&mut p.theta, &grad).unwrap();
-    assert!(p.distribution(&obs[0]).1 > before);
+    let f = feats(&p, &obs);
+    let before = p.distribution(&f[..4]).unwrap().1;
+    let mut grad = vec![0.0; p.net.num_params()];
+    p.vpg_loss_and_grad(&f, &[0.0; 5], &[0.0; 5], 0.1, &mut grad, &mut Workspace::default()).unwrap();
+    let mut adam = Adam::new(p.net.num_params(), 0.01);
+    adam.step(&mut p.net.theta, &grad).unwrap();
+    assert!(p.distribution(&f[..4]).unwrap().1 > before);
 }
 
 #[test]
 fn bad_inputs_are_rejected() {
     let p = golden_policy();
-    let mut grad = vec![0.0; p.num_params()];
+    let mut grad = vec![0.0; p.net.num_params()];
     let mut ws = Workspace::default();
-    assert!(p.loss_and_grad(&OBS, &ACTIONS[..3], &WEIGHTS, 0.0, &mut grad, &mut ws).is_err());
+    let f = feats(&p, &OBS);
+    assert!(p.vpg_loss_and_grad(&f, &ACTIONS[..3], &WEIGHTS, 0.0, &mut grad, &mut ws).is_err());
     let mut bad = OBS;
     bad[2][1] = f64::NAN;
     assert_eq!(
-        p.loss_and_grad(&bad, &ACTIONS, &WEIGHTS, 0.0, &mut grad, &mut ws),
+        p.vpg_loss_and_grad(&feats(&p, &bad), &ACTIONS, &WEIGHTS, 0.0, &mut grad, &mut ws),
         Err(sip_policy::Error::NonFiniteInput)
     );
-    assert!(p.loss_and_grad(&OBS, &ACTIONS, &WEIGHTS, 0.0, &mut grad[..5], &mut ws).is_err());
-    let mut adam = Adam::new(p.num_params(), 0.01);
-    let mut theta = p.theta.clone();
-    let mut g = vec![0.0; p.num_params()];
+    assert!(p.vpg_loss_and_grad(&f, &ACTIONS, &WEIGHTS, 0.0, &mut grad[..5], &mut ws).is_err());
+    let mut adam = Adam::new(p.net.num_params(), 0.01);
+    let mut theta = p.net.theta.clone();
+    let mut g = vec![0.0; p.net.num_params()];
     g[0] = f64::INFINITY;
     assert!(adam.step(&mut theta, &g).is_err());
-    assert_eq!(theta, p.theta);
+    assert_eq!(theta, p.net.theta);
     assert_eq!(adam.steps(), 0);
 }
 
@@ -177,18 +215,21 @@ fn adam_matches_hand_computed_steps() {
 
 #[test]
 fn init_schemes_respect_their_bounds_and_are_seeded() {
-    let mk = |scheme, seed| TrainPolicy::init(64, scheme, Scaling::paper(), &mut rand_pcg::Pcg64::seed_from_u64(seed));
+    let mk = |scheme, seed| fresh(64, scheme, GaussianHead::PAPER, &mut rand_pcg::Pcg64::seed_from_u64(seed));
     let g = mk(InitScheme::Glorot, 5);
     assert_eq!(g, mk(InitScheme::Glorot, 5));
     assert_ne!(g, mk(InitScheme::Glorot, 6));
     let l1 = (6.0f64 / 68.0).sqrt();
     let l2 = (6.0f64 / 66.0).sqrt();
-    assert!(g.w1().iter().all(|w| w.abs() <= l1) && g.w1().iter().any(|w| w.abs() > 0.9 * l1));
-    assert!(g.w2().iter().all(|w| w.abs() <= l2));
-    assert!(g.b1().iter().all(|b| *b == 0.0) && g.b2() == [0.0, 0.0]);
-    let t = mk(InitScheme::Pytorch, 5);
-    assert!(t.w1().iter().all(|w| w.abs() <= 0.5) && t.b1().iter().any(|b| *b != 0.0));
-    assert!(t.w2().iter().all(|w| w.abs() <= 0.125));
+    let t = &g.net.theta;
+    let (w1, b1, w2, b2) = (&t[..256], &t[256..320], &t[320..448], &t[448..]);
+    assert!(w1.iter().all(|w| w.abs() <= l1) && w1.iter().any(|w| w.abs() > 0.9 * l1));
+    assert!(w2.iter().all(|w| w.abs() <= l2));
+    assert!(b1.iter().all(|b| *b == 0.0) && b2 == [0.0, 0.0]);
+    let p = mk(InitScheme::Pytorch, 5);
+    let t = &p.net.theta;
+    assert!(t[..256].iter().all(|w| w.abs() <= 0.5) && t[256..320].iter().any(|b| *b != 0.0));
+    assert!(t[320..448].iter().all(|w| w.abs() <= 0.125));
 }
 
 // Produced by tests/golden/make_ppo_golden.py (numpy, float64): PPO's clipped surrogate with
@@ -215,18 +256,27 @@ const VALUE_GOLDEN_GRAD: [f64; 13] = [
     -0.3808250000000001,
 ];
 
-fn golden_value() -> sip_policy::value::ValueNet {
+fn golden_value() -> Mlp {
     #[rustfmt::skip]
     let theta = vec![0.3, -0.5, 0.2, 0.1, -0.6, 0.4, 0.8, -0.2, 0.05, -0.1, 0.7, -1.1, 0.3];
-    sip_policy::value::ValueNet::from_theta(2, theta).unwrap()
+    Mlp::new(vec![4, 2, 1], vec![Activation::Relu, Activation::Identity], theta).unwrap()
 }
 
 #[test]
 fn ppo_and_value_golden_loss_and_gradient_from_numpy() {
     let p = golden_policy();
-    let mut grad = vec![0.0; p.num_params()];
+    let mut grad = vec![0.0; p.net.num_params()];
     let s = p
-        .ppo_loss_and_grad(&OBS, &ACTIONS, &PPO_LOGP_OLD, &PPO_ADV, 0.2, 0.01, &mut grad, &mut Workspace::default())
+        .ppo_loss_and_grad(
+            &feats(&p, &OBS),
+            &ACTIONS,
+            &PPO_LOGP_OLD,
+            &PPO_ADV,
+            0.2,
+            0.01,
+            &mut grad,
+            &mut Workspace::default(),
+        )
         .unwrap();
     assert!((s.loss - PPO_GOLDEN_LOSS).abs() < 1e-14, "loss {} vs {PPO_GOLDEN_LOSS}", s.loss);
     assert_eq!(s.clip_fraction, 0.5, "two of four steps clipped");
@@ -236,7 +286,7 @@ fn ppo_and_value_golden_loss_and_gradient_from_numpy() {
     let v = golden_value();
     let targets = [1.0, -0.5, 2.0, 0.25];
     let mut g = vec![0.0; v.num_params()];
-    let loss = v.loss_and_grad(&OBS, &targets, &mut g, &mut Default::default()).unwrap();
+    let loss = v.value_loss_and_grad(OBS.as_flattened(), &targets, &mut g, &mut Default::default()).unwrap();
     assert!((loss - VALUE_GOLDEN_LOSS).abs() < 1e-14, "value loss {loss}");
     if let Some((i, g, w)) = first_far(&g, &VALUE_GOLDEN_GRAD, 1e-11) {
         panic!("value gradient[{i}] = {g} vs numpy {w}");
@@ -249,7 +299,7 @@ fn ppo_and_value_golden_loss_and_gradient_from_numpy() {
 #[test]
 fn ppo_and_value_gradients_match_finite_differences() {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
-    let p = TrainPolicy::init(32, InitScheme::Glorot, Scaling::output_volts(10.0), &mut rng);
+    let p = fresh(32, InitScheme::Glorot, GaussianHead::volts(10.0), &mut rng);
     let n = 40;
     let obs: Vec<[f64; 4]> = (0..n)
         .map(|t| {
@@ -258,8 +308,15 @@ fn ppo_and_value_gradients_match_finite_differences() {
         })
         .collect();
     let actions: Vec<f64> = (0..n).map(|t| 3.0 * (t as f64 * 0.41).sin()).collect();
-    let mut logp_now = Vec::new();
-    p.log_probs(&obs, &actions, &mut logp_now);
+    let f = feats(&p, &obs);
+    let logp_now: Vec<f64> = f
+        .chunks_exact(4)
+        .zip(&actions)
+        .map(|(x, &a)| {
+            let (mu, sigma) = p.distribution(x).unwrap();
+            sip_policy::gaussian::gaussian_log_prob(a, mu, sigma)
+        })
+        .collect();
     // Old log-probabilities that put the ratios between 0.6 and 1.4 (away from 0.8 and 1.2).
     let logp_old: Vec<f64> = logp_now
         .iter()
@@ -273,37 +330,37 @@ fn ppo_and_value_gradients_match_finite_differences() {
         })
         .collect();
     let adv: Vec<f64> = (0..n).map(|t| (t as f64 * 0.9).cos() * 1.5).collect();
-    let mut grad = vec![0.0; p.num_params()];
+    let mut grad = vec![0.0; p.net.num_params()];
     let mut ws = Workspace::default();
-    let stats = p.ppo_loss_and_grad(&obs, &actions, &logp_old, &adv, 0.2, 0.01, &mut grad, &mut ws).unwrap();
+    let stats = p.ppo_loss_and_grad(&f, &actions, &logp_old, &adv, 0.2, 0.01, &mut grad, &mut ws).unwrap();
     assert!(stats.clip_fraction > 0.1 && stats.clip_fraction < 0.9, "{stats:?}");
     let loss_at = |theta: &[f64]| {
         let mut q = p.clone();
-        q.theta.copy_from_slice(theta);
-        let mut g = vec![0.0; q.num_params()];
-        q.ppo_loss_and_grad(&obs, &actions, &logp_old, &adv, 0.2, 0.01, &mut g, &mut Workspace::default()).unwrap().loss
+        q.net.theta.copy_from_slice(theta);
+        let mut g = vec![0.0; q.net.num_params()];
+        q.ppo_loss_and_grad(&f, &actions, &logp_old, &adv, 0.2, 0.01, &mut g, &mut Workspace::default()).unwrap().loss
     };
-    for i in 0..p.num_params() {
-        let h = 1e-6 * (1.0 + p.theta[i].abs());
-        let (mut up, mut dn) = (p.theta.clone(), p.theta.clone());
+    for i in 0..p.net.num_params() {
+        let h = 1e-6 * (1.0 + p.net.theta[i].abs());
+        let (mut up, mut dn) = (p.net.theta.clone(), p.net.theta.clone());
         up[i] += h;
         dn[i] -= h;
         let fd = (loss_at(&up) - loss_at(&dn)) / (2.0 * h);
         let err = (fd - grad[i]).abs() / (fd.abs() + grad[i].abs()).max(1e-6);
         assert!(err < 1e-5, "PPO theta[{i}]: analytic {} vs finite difference {fd}", grad[i]);
     }
-    let v = sip_policy::value::ValueNet::init(16, InitScheme::Pytorch, &mut rng);
-    let mut v = v.clone();
-    v.theta.iter_mut().enumerate().for_each(|(i, t)| *t += 0.01 * (i as f64).sin()); // nonzero output layer
+    let mut v = value_net(16, &mut rng);
+    v.theta.iter_mut().enumerate().for_each(|(i, t)| *t += 0.01 * (i as f64).sin());
     let targets: Vec<f64> = (0..n).map(|t| (t as f64 * 0.2).sin()).collect();
+    let flat = obs.as_flattened();
     let mut g = vec![0.0; v.num_params()];
-    v.loss_and_grad(&obs, &targets, &mut g, &mut Default::default()).unwrap();
+    v.value_loss_and_grad(flat, &targets, &mut g, &mut Default::default()).unwrap();
     for (i, &gi) in g.iter().enumerate() {
         let h = 1e-6 * (1.0 + v.theta[i].abs());
         let at = |d: f64| {
             let mut q = v.clone();
             q.theta[i] += d;
-            q.loss_and_grad(&obs, &targets, &mut vec![0.0; q.num_params()], &mut Default::default()).unwrap()
+            q.value_loss_and_grad(flat, &targets, &mut vec![0.0; q.num_params()], &mut Default::default()).unwrap()
         };
         let fd = (at(h) - at(-h)) / (2.0 * h);
         // Relative error, with a floor: the FD noise of a loss of order 1 is about 1e-10.
@@ -311,38 +368,35 @@ fn ppo_and_value_gradients_match_finite_differences() {
         assert!(err < 1e-6, "value theta[{i}]: analytic {gi} vs finite difference {fd}");
     }
     // The file round-trips exactly.
-    let text = v.to_json([0.1, 0.2, 0.3, 0.4], [1.0, 2.0, 3.0, 4.0]);
-    let (back, m, s) = sip_policy::value::ValueNet::from_json(&text).unwrap();
-    assert_eq!((back, m, s), (v, [0.1, 0.2, 0.3, 0.4], [1.0, 2.0, 3.0, 4.0]));
+    let text = v.value_json(InputLayout::State, &[0.1, 0.2, 0.3, 0.4]);
+    let (back, inputs, scale) = Mlp::from_value_json(&text).unwrap();
+    assert_eq!((back, inputs, scale), (v, InputLayout::State, vec![0.1, 0.2, 0.3, 0.4]));
 }
 
 /// The batched kernels (samples side by side in the forward pass, blocks of hidden units in the
 /// backward pass, compiled for the widest vector unit) keep the bits of the one-sample loops
 /// they replaced, for every batch and hidden size, tails included. The reference below is those
-/// loops, written out again.
+/// loops, written out again: a hidden unit from its bias, an output from 0 with its bias last.
 #[test]
 fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
     use rand::Rng;
-    use sip_policy::train::Workspace;
-    use sip_policy::value::{ValueNet, ValueWorkspace};
     let mut rng = rand_pcg::Pcg64::seed_from_u64(42);
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     for h in [1usize, 8, 16, 17, 40, 64] {
-        let p = TrainPolicy::init(h, InitScheme::Glorot, Scaling::output_volts(10.0), &mut rng);
-        let v = ValueNet::init(h, InitScheme::Glorot, &mut rng);
-        let mut v = v.clone();
-        v.theta.iter_mut().for_each(|t| *t += rng.random_range(-0.3..0.3)); // nonzero output layer
+        let p = fresh(h, InitScheme::Glorot, GaussianHead::volts(10.0), &mut rng);
+        let mut v = value_net(h, &mut rng);
+        v.theta.iter_mut().for_each(|t| *t += rng.random_range(-0.3..0.3));
         for n in [1usize, 7, 31, 32, 33, 65, 100] {
             let obs: Vec<[f64; 4]> = (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-0.3..0.3))).collect();
             let actions: Vec<f64> = (0..n).map(|_| rng.random_range(-5.0..5.0)).collect();
             let weights: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
             // Policy: the reference forward and backward of the VPG loss.
-            let (w1, b1, w2) = (&p.theta[..4 * h], &p.theta[4 * h..5 * h], &p.theta[5 * h..7 * h]);
-            let b2 = &p.theta[7 * h..];
-            let mut want = vec![0.0; p.num_params()];
+            let t = &p.net.theta;
+            let (w1, b1, w2, b2) = (&t[..4 * h], &t[4 * h..5 * h], &t[5 * h..7 * h], &t[7 * h..]);
+            let mut want = vec![0.0; p.net.num_params()];
             let mut z1 = vec![0.0; n * h];
             let mut outs = vec![[0.0; 2]; n];
-            let k = p.scaling.obs_scale;
-            let s: Vec<[f64; 4]> = obs.iter().map(|o| [o[0] * k[0], o[1] * k[1], o[2] * k[2], o[3] * k[3]]).collect();
+            let s = obs.clone();
             for t in 0..n {
                 let (mut o0, mut o1) = (0.0, 0.0);
                 for j in 0..h {
@@ -354,14 +408,18 @@ fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
                     o1 += w2[h + j] * a;
                 }
                 outs[t] = [o0 + b2[0], o1 + b2[1]];
+                // One sample at a time gives the same bits.
+                let mut one = [0.0; 2];
+                p.net.forward_one(&s[t], &mut one).unwrap();
+                assert_eq!(bits(&one), bits(&outs[t]), "forward_one, h {h}");
             }
             let d_out: Vec<[f64; 2]> = (0..n)
                 .map(|t| {
                     // dL/dO for L = -w log pi (eps = 0), as the module docs derive it.
-                    let (ms, ss) = (p.scaling.mean_scale, p.scaling.std_scale);
+                    let (ms, ss) = (p.head.mean_scale, p.head.std_scale);
                     let o = outs[t];
                     let mu = o[0] * ms;
-                    let sigma = sip_policy::softplus_f64(o[1]) * ss + p.scaling.std_floor;
+                    let sigma = sip_policy::softplus_f64(o[1]) * ss + p.head.std_floor;
                     let inv_s = 1.0 / sigma;
                     let zsc = (actions[t] - mu) * inv_s;
                     let dmu = -weights[t] * zsc * inv_s;
@@ -391,21 +449,29 @@ fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
                     }
                 }
             }
-            let mut got = vec![0.0; p.num_params()];
-            p.loss_and_grad(&obs, &actions, &weights, 0.0, &mut got, &mut Workspace::default()).unwrap();
-            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let mut got = vec![0.0; p.net.num_params()];
+            p.vpg_loss_and_grad(s.as_flattened(), &actions, &weights, 0.0, &mut got, &mut Workspace::default())
+                .unwrap();
             assert_eq!(bits(&got), bits(&want), "policy, h {h}, n {n}");
             // Value network: values and the squared-error gradient.
             let mut vals = Vec::new();
-            v.values(&obs, &mut vals, &mut ValueWorkspace::default());
-            assert_eq!(bits(&vals), bits(&obs.iter().map(|o| v.value(o)).collect::<Vec<_>>()), "values, h {h}, n {n}");
+            v.predict(obs.as_flattened(), &mut vals, &mut Workspace::default()).unwrap();
+            let ones: Vec<f64> = obs
+                .iter()
+                .map(|o| {
+                    let mut y = [0.0];
+                    v.forward_one(o, &mut y).unwrap();
+                    y[0]
+                })
+                .collect();
+            assert_eq!(bits(&vals), bits(&ones), "values, h {h}, n {n}");
             let targets = &weights;
             let (vw1, vb1, vw2) = (&v.theta[..4 * h], &v.theta[4 * h..5 * h], &v.theta[5 * h..6 * h]);
             let mut want = vec![0.0; v.num_params()];
             let mut want_loss = 0.0;
             let inv_n = 1.0 / n as f64;
             for (o, r) in obs.iter().zip(targets) {
-                let mut val = v.theta[6 * h];
+                let mut val = 0.0;
                 let mut acts = vec![0.0; h];
                 for j in 0..h {
                     let w = &vw1[4 * j..4 * j + 4];
@@ -413,6 +479,7 @@ fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
                     acts[j] = if z > 0.0 { z } else { 0.0 };
                     val += vw2[j] * acts[j];
                 }
+                let val = val + v.theta[6 * h];
                 let e = val - r;
                 want_loss += 0.5 * e * e * inv_n;
                 let dv = e * inv_n;
@@ -427,7 +494,7 @@ fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
                 }
             }
             let mut got = vec![0.0; v.num_params()];
-            let loss = v.loss_and_grad(&obs, targets, &mut got, &mut ValueWorkspace::default()).unwrap();
+            let loss = v.value_loss_and_grad(obs.as_flattened(), targets, &mut got, &mut Workspace::default()).unwrap();
             assert_eq!(loss.to_bits(), want_loss.to_bits(), "value loss, h {h}, n {n}");
             assert_eq!(bits(&got), bits(&want), "value gradient, h {h}, n {n}");
         }

@@ -6,53 +6,29 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyFloat;
 use serde_json::{Value, json};
-use sip_policy::file::{AnyWeights, RUNTIME_HIDDEN_SIZES, Weights, with_policy};
+use sip_policy::file::{NetF32, Network};
 use sip_train::{Preset, TrainConfig};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-type Dist = Box<dyn Fn([f32; 4]) -> (f32, f32) + Send + Sync>;
-
-/// A trained (or fresh) Gaussian policy: the weight file (version 1, or a deeper version 2
-/// network) and its f32 inference.
+/// A trained (or fresh) Gaussian policy: the weight file (the one model; a version-1 file is
+/// converted on loading) and its f32 inference.
 #[pyclass(module = "sip_py._native", frozen)]
 pub struct Policy {
-    weights: AnyWeights,
-    dist: Dist,
+    net: Network,
+    f32: NetF32,
 }
 
 impl Policy {
-    pub(crate) fn from_weights(weights: Weights) -> PyResult<Self> {
-        Self::from_any(AnyWeights::V1(weights))
-    }
-
-    pub(crate) fn from_any(weights: AnyWeights) -> PyResult<Self> {
-        let dist = match &weights {
-            AnyWeights::V1(w) => {
-                with_policy!(w, p => Box::new(move |o: [f32; 4]| p.distribution(o)) as Dist).map_err(|_| {
-                    WeightFileError::new_err(format!(
-                        "hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}",
-                        w.hidden()
-                    ))
-                })?
-            }
-            AnyWeights::V2(n) => {
-                let f = n.to_f32();
-                f.as_ref().check().map_err(|e| WeightFileError::new_err(format!("layers: {e}")))?;
-                Box::new(move |o: [f32; 4]| f.as_ref().distribution(o.map(|v| v as f64))) as Dist
-            }
-        };
-        Ok(Self { weights, dist })
+    pub(crate) fn from_network(net: Network) -> PyResult<Self> {
+        let f32 = net.to_f32();
+        f32.as_ref().check().map_err(|e| WeightFileError::new_err(format!("layers: {e}")))?;
+        Ok(Self { net, f32 })
     }
 
     fn scaling(&self) -> (Vec<f64>, f64, f64, f64) {
-        match &self.weights {
-            AnyWeights::V1(w) => {
-                let s = w.scaling;
-                (s.obs_scale.to_vec(), s.mean_scale, s.std_scale, s.std_floor)
-            }
-            AnyWeights::V2(n) => (n.obs_scale.clone(), n.mean_scale, n.std_scale, n.std_floor),
-        }
+        let h = self.net.head;
+        (self.net.obs_scale.clone(), h.mean_scale, h.std_scale, h.std_floor)
     }
 
     /// The observations as a float64 array of shape (4,) or (N, 4).
@@ -97,11 +73,17 @@ impl Policy {
                 flat[i]
             )));
         }
-        let dist = &self.dist;
+        let net = self.f32.as_ref();
         let (means, stds): (Vec<f64>, Vec<f64>) = py.detach(|| {
             flat.chunks_exact(4)
                 .map(|c| {
-                    let (m, s) = dist([c[0] as f32, c[1] as f32, c[2] as f32, c[3] as f32]);
+                    // The observation rounded to f32, as the deployed loop sees it.
+                    let (m, s) = net.distribution(&[
+                        c[0] as f32 as f64,
+                        c[1] as f32 as f64,
+                        c[2] as f32 as f64,
+                        c[3] as f32 as f64,
+                    ]);
                     (m as f64, s as f64)
                 })
                 .unzip()
@@ -123,56 +105,69 @@ impl Policy {
     /// Load a weight file (`sip-policy` JSON). Raises `WeightFileError` naming the problem.
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
-        let w = AnyWeights::load(&path).map_err(|e| WeightFileError::new_err(format!("{}: {e}", path.display())))?;
-        Self::from_any(w)
+        let w = Network::load(&path).map_err(|e| WeightFileError::new_err(format!("{}: {e}", path.display())))?;
+        Self::from_network(w)
     }
 
     /// Parse the JSON text of a weight file.
     #[staticmethod]
     fn from_json(text: &str) -> PyResult<Self> {
-        let w = AnyWeights::from_json(text).map_err(|e| WeightFileError::new_err(e.to_string()))?;
-        Self::from_any(w)
+        let w = Network::from_json(text).map_err(|e| WeightFileError::new_err(e.to_string()))?;
+        Self::from_network(w)
     }
 
     /// The weight file as JSON text.
     fn to_json(&self) -> String {
-        self.weights.to_json()
+        self.net.to_json()
     }
 
     /// Pickle support: the weight file's JSON (a restored copy infers bit for bit the same).
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
-        Ok((slf.get_type().getattr("from_json")?, (slf.get().weights.to_json(),)))
+        Ok((slf.get_type().getattr("from_json")?, (slf.get().net.to_json(),)))
     }
 
     /// Write the weight file (atomically for a regular file: a temporary file renamed into
     /// place; through a symbolic link to its target; in place for a device or FIFO).
     fn save(&self, path: PathBuf) -> PyResult<()> {
-        sip_train::output::write(&path, self.weights.to_json().as_bytes())
+        sip_train::output::write(&path, self.net.to_json().as_bytes())
             .map_err(|e| WeightFileError::new_err(e.to_string()))
     }
 
-    /// Hidden units H (version 2: the first hidden layer's width).
+    /// Hidden units H: the first hidden layer's width.
     #[getter]
     fn hidden(&self) -> usize {
-        match &self.weights {
-            AnyWeights::V1(w) => w.hidden(),
-            AnyWeights::V2(n) => n.widths()[1],
-        }
+        self.net.widths()[1]
     }
 
-    /// The weight file's format version (1, or 2 for a deeper network).
+    /// The weight file's format version as this policy is written (2; a version-1 file is
+    /// converted on loading).
     #[getter]
     fn version(&self) -> u32 {
-        match self.weights {
-            AnyWeights::V1(_) => 1,
-            AnyWeights::V2(_) => 2,
-        }
+        sip_policy::file::VERSION as u32
     }
 
-    /// Layer widths, inputs first (version 1: `[4, H, 2]`).
+    /// Layer widths, inputs first (the paper's network: `[4, 64, 2]`).
     #[getter]
     fn widths(&self) -> Vec<usize> {
-        self.weights.network().widths()
+        self.net.widths()
+    }
+
+    /// The input layout: `state` or `sin_cos`.
+    #[getter]
+    fn inputs(&self) -> &'static str {
+        self.net.inputs.name()
+    }
+
+    /// The task it was trained for (`balance`, `swingup`), or None when the file does not say.
+    #[getter]
+    fn task(&self) -> Option<String> {
+        self.net.task.clone().or_else(|| self.net.metadata.get("task").and_then(|t| t.as_str()).map(str::to_string))
+    }
+
+    /// The control period it was trained at, s, or None when the file does not say.
+    #[getter]
+    fn sample_period_s(&self) -> Option<f64> {
+        self.net.sample_period_s
     }
 
     /// Output and input scaling as a dict (`obs_scale`, `mean_scale`, `std_scale`, `std_floor`).
@@ -185,11 +180,7 @@ impl Policy {
     /// The file's metadata as JSON text.
     #[getter]
     fn metadata_json(&self) -> String {
-        let meta = match &self.weights {
-            AnyWeights::V1(w) => w.metadata.clone(),
-            AnyWeights::V2(n) => n.metadata.clone(),
-        };
-        Value::Object(meta).to_string()
+        Value::Object(self.net.metadata.clone()).to_string()
     }
 
     /// The deterministic action (V): a float for an observation of shape (4,), an array of
@@ -206,12 +197,11 @@ impl Policy {
 
     fn __repr__(&self) -> String {
         let (_, m, sd, _) = self.scaling();
-        match &self.weights {
-            AnyWeights::V1(w) => format!("Policy(hidden={}, mean_scale={m}, std_scale={sd})", w.hidden()),
-            AnyWeights::V2(n) => {
-                format!("Policy(version=2, inputs={}, widths={:?}, mean_scale={m})", n.inputs.name(), n.widths())
-            }
-        }
+        format!(
+            "Policy(inputs={}, widths={:?}, mean_scale={m}, std_scale={sd})",
+            self.net.inputs.name(),
+            self.net.widths()
+        )
     }
 }
 
@@ -234,34 +224,20 @@ pub(crate) fn train_config(settings: &str) -> Result<TrainConfig, String> {
     TrainConfig::preset(preset).with_overrides(&obj).map_err(|e| e.to_string())
 }
 
-/// Train with the settings and defaults of the `train` binary, the GIL released (the
-/// swing-up, `task = "swingup"`, by its own trainer). Returns `(summary_json, policy)`. Ctrl-C
-/// stops training and raises `KeyboardInterrupt`.
+/// Train with the settings and defaults of the `train` binary, the GIL released (every task
+/// and algorithm through the one loop). Returns `(summary_json, policy)`: the run's
+/// `summary.json` (as `sip train` writes it, without the post-training evaluation) with the
+/// resolved `config` and the `history` added. Ctrl-C stops training and raises
+/// `KeyboardInterrupt`.
 #[pyfunction]
 pub fn train(py: Python<'_>, settings_json: &str) -> PyResult<(String, Policy)> {
     let cfg = train_config(settings_json).map_err(ConfigError::new_err)?;
-    if cfg.task == sip_dynamics::Task::SwingUp {
-        return train_swing_up(py, &cfg);
-    }
     let out = run_training(py, &cfg)?;
-    let weights = trained_weights(&cfg, &out);
-    let summary = json!({
-        "task": cfg.task.name(),
-        "success": out.success,
-        "outcome": out.stop.name(),
-        "algo": cfg.algo.name(),
-        "gate": out.gate,
-        "interrupted": out.interrupted,
-        "trials": out.trials,
-        "steps": out.steps,
-        "restarts": out.restarts,
-        "best_length": out.best_length,
-        "wall_seconds": out.wall_seconds,
-        "steps_per_second": out.steps as f64 / out.wall_seconds.max(1e-12),
-        "config": cfg,
-        "history": history_json(&out.history),
-    });
-    Ok((summary.to_string(), Policy::from_weights(weights)?))
+    let net = trained_weights(&cfg, &out);
+    let mut summary = sip_train::report::summary(&cfg, &out, None, out.interrupted);
+    summary["config"] = json!(cfg);
+    summary["history"] = history_json(&out.history);
+    Ok((summary.to_string(), Policy::from_network(net)?))
 }
 
 /// The per-trial columns of a run's history.
@@ -275,30 +251,6 @@ fn history_json(h: &[sip_train::TrialRecord]) -> serde_json::Value {
         "restarted": h.iter().map(|r| r.restarted).collect::<Vec<_>>(),
         "return": h.iter().map(|r| r.ret).collect::<Vec<_>>(),
     })
-}
-
-/// The learned swing-up: a version-2 policy of the full angle.
-fn train_swing_up(py: Python<'_>, cfg: &TrainConfig) -> PyResult<(String, Policy)> {
-    let out = detached(py, |stop, on_trial| sip_train::train::swingup::Trainer::new(cfg)?.run(stop, on_trial))?;
-    let net = out.weight_file(cfg.seed, concat!("sip_py ", env!("CARGO_PKG_VERSION")));
-    let summary = json!({
-        "task": "swingup",
-        "success": out.success,
-        "outcome": out.stop.name(),
-        "algo": cfg.algo.name(),
-        "gate": out.gate,
-        "interrupted": out.interrupted,
-        "trials": out.trials,
-        "iterations": out.iterations,
-        "steps": out.steps,
-        "restarts": 0,
-        "best_length": out.history.iter().map(|r| r.length).max().unwrap_or(0),
-        "wall_seconds": out.wall_seconds,
-        "steps_per_second": out.steps as f64 / out.wall_seconds.max(1e-12),
-        "config": cfg,
-        "history": history_json(&out.history),
-    });
-    Ok((summary.to_string(), Policy::from_any(AnyWeights::V2(net))?))
 }
 
 /// Train `cfg` with the GIL released, checking for signals every 16 trials (Ctrl-C stops
@@ -319,11 +271,11 @@ fn detached<T: Send>(
         let mut k = 0u32;
         run(&stop, &mut |_| {
             k += 1;
-            if k % 16 == 0 {
-                if let Err(e) = Python::attach(|py| py.check_signals()) {
-                    signal = Some(e);
-                    stop.store(true, Ordering::Relaxed);
-                }
+            if k.is_multiple_of(16)
+                && let Err(e) = Python::attach(|py| py.check_signals())
+            {
+                signal = Some(e);
+                stop.store(true, Ordering::Relaxed);
             }
         })
     });
@@ -337,11 +289,6 @@ fn detached<T: Send>(
 }
 
 /// The weight file of a finished run, with its training metadata.
-pub(crate) fn trained_weights(cfg: &TrainConfig, out: &sip_train::Outcome) -> Weights {
-    let mut weights = Weights::from_train(&out.policy);
-    weights.metadata.insert(
-        "training".into(),
-        json!({"success": out.success, "trials": out.trials, "seed": cfg.seed, "tool": concat!("sip_py ", env!("CARGO_PKG_VERSION"))}),
-    );
-    weights
+pub(crate) fn trained_weights(cfg: &TrainConfig, out: &sip_train::Outcome) -> Network {
+    sip_train::report::weight_file(cfg, out, concat!("sip_py ", env!("CARGO_PKG_VERSION")))
 }

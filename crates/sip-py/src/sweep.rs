@@ -112,7 +112,7 @@ pub fn sweep_run(py: Python<'_>, plan_json: &str, index: u64, overrides_json: &s
     }
     let out = run_training(py, &job)?;
     let row = serde_json::to_string(&RunResult::of(&job, &out)).map_err(|e| ConfigError::new_err(e.to_string()))?;
-    Ok((row, Policy::from_weights(trained_weights(&job, &out))?))
+    Ok((row, Policy::from_network(trained_weights(&job, &out))?))
 }
 
 /// `(sweep.csv, sweep.md)` of the plan for the finished rows (a JSON list of rows as

@@ -3,10 +3,12 @@
 //! The crate is laid out by purpose:
 //!
 //! * [`train`](mod@train): how a policy is trained: [`TrainConfig`] (every setting the paper leaves open,
-//!   with presets), the rig's imperfections and the reward ([`train::conditions`]), the success
-//!   gate ([`train::gate`]), the algorithms ([`train::vpg`], the paper's Algorithm 1;
-//!   [`train::ppo`]; [`train::ars`]), the learned swing-up ([`train::swingup`]) and
+//!   with presets), the rig's imperfections ([`train::conditions`]), the one loop
+//!   ([`train::run`]) with the success gate ([`train::gate`]) and the algorithms as its leaves
+//!   ([`train::vpg`], the paper's Algorithm 1; [`train::ppo`]; [`train::ars`]), and
 //!   [`train::sweep`] (the paper's grid over learning rates and discount factors).
+//! * [`task`]: a task's training side in one file each: [`task::balance`] (the paper's) and
+//!   [`task::swingup`].
 //! * [`evaluate`]: how a controller is judged: one episode runner over `&mut dyn Controller`
 //!   ([`evaluate::runner`]) and the named scenarios of `sip eval` ([`evaluate::scenario`]), of
 //!   which the post-training balance and tap tests are two.
@@ -20,10 +22,10 @@ pub mod evaluate;
 pub mod export;
 pub mod output;
 pub mod report;
+pub mod task;
 pub mod train;
 
 pub use train::config::{Algo, Preset, TrainConfig};
-pub use train::vpg::Trainer;
 pub use train::{Outcome, StopCause, TrialRecord, train};
 
 use std::path::PathBuf;

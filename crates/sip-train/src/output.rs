@@ -285,10 +285,10 @@ impl CsvLog {
             return Err(out_err(&path, format!("writing the log: {e}")));
         }
         let sink = writer.into_inner().map_err(|e| io_err(&path)(io::Error::other(e.error().to_string())))?;
-        if let Sink::File(f) = &sink {
-            if tmp.is_some() {
-                f.sync_all().map_err(io_err(&path))?;
-            }
+        if let Sink::File(f) = &sink
+            && tmp.is_some()
+        {
+            f.sync_all().map_err(io_err(&path))?;
         }
         drop(sink);
         if let Some((tmp_path, target)) = tmp {
@@ -374,10 +374,10 @@ fn remove_stale_stages(target: &Path) {
             let name = e.file_name().to_string_lossy().into_owned();
             let Some(rest) = name.strip_prefix(&prefix) else { continue };
             let pid = rest.split('-').next().and_then(|p| p.parse::<u32>().ok());
-            if let Some(pid) = pid {
-                if !Path::new(&format!("/proc/{pid}")).exists() {
-                    let _ = fs::remove_dir_all(e.path());
-                }
+            if let Some(pid) = pid
+                && !Path::new(&format!("/proc/{pid}")).exists()
+            {
+                let _ = fs::remove_dir_all(e.path());
             }
         }
     }

@@ -2,12 +2,11 @@
 //! folded in, a linear policy as a network), and learning claims checked on held-out episodes.
 
 use sip_dynamics::EnvConfig;
-use sip_policy::file::Weights;
-use sip_policy::train::TrainPolicy;
-use sip_policy::{InitScheme, Scaling};
+use sip_policy::InitScheme;
+use sip_policy::gaussian::GaussianPolicy;
+use sip_policy::net::{Activation, GaussianHead, InputLayout};
 use sip_train::evaluate::{ScenarioSettings, ScenarioSpec, Start, policy_controller, run_scenario, run_spec};
 use sip_train::train::config::{ArsPolicy, TrainConfig};
-use sip_train::train::ppo::{ObsNorm, fold_normalisation};
 use sip_train::{Algo, Preset, train};
 use std::sync::atomic::AtomicBool;
 
@@ -18,8 +17,8 @@ fn on(threads: usize, cfg: &TrainConfig) -> sip_train::Outcome {
 
 /// Held-out balance: `episodes` fresh episodes (a seed far from training's streams) of
 /// `seconds` on `env`, by the deployed f32 inference.
-fn held_out(policy: &TrainPolicy, env: EnvConfig, episodes: u32, seconds: f64) -> u32 {
-    let mut c = policy_controller(&Weights::from_train(policy)).unwrap();
+fn held_out(policy: &sip_policy::file::Network, env: EnvConfig, episodes: u32, seconds: f64) -> u32 {
+    let mut c = policy_controller(policy).unwrap();
     let spec = ScenarioSpec {
         name: "held-out".into(),
         env,
@@ -72,7 +71,7 @@ fn ars_learns_linear_and_network_policies_that_balance_held_out_episodes() {
         assert!(out.success && out.gate.passed, "{policy:?}: {:?}", out.stop);
         assert_eq!(held_out(&out.policy, EnvConfig::default(), 20, 30.0), 20, "{policy:?}");
         if policy == ArsPolicy::Linear {
-            assert_eq!(out.policy.hidden(), sip_train::train::ars::LINEAR_HIDDEN);
+            assert_eq!(out.policy.widths(), [4, sip_train::train::ars::LINEAR_HIDDEN, 2]);
         }
     }
 }
@@ -83,7 +82,7 @@ fn ars_learns_linear_and_network_policies_that_balance_held_out_episodes() {
 fn the_default_policy_survives_held_out_rig_episodes() {
     let out = train(&TrainConfig { seed: 7, ..TrainConfig::default() }, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(out.success && out.gate.passed, "{:?}", out.stop);
-    let mut c = policy_controller(&Weights::from_train(&out.policy)).unwrap();
+    let mut c = policy_controller(&out.policy).unwrap();
     let settings = ScenarioSettings { episodes: 20, seed: 31337, ..Default::default() };
     for s in [sip_train::evaluate::Scenario::Rig, sip_train::evaluate::Scenario::Play1V] {
         let r = run_scenario(&mut *c, &EnvConfig::default(), s, &settings, None, &|| false).unwrap();
@@ -95,40 +94,42 @@ fn the_default_policy_survives_held_out_rig_episodes() {
 fn folding_the_normalisation_is_exact_and_a_linear_policy_is_an_exact_network() {
     use rand::SeedableRng;
     let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
-    let p = TrainPolicy::init(32, InitScheme::Glorot, Scaling::output_volts(10.0), &mut rng);
+    let p = GaussianPolicy::init(
+        InputLayout::State,
+        &[32],
+        Activation::Relu,
+        InitScheme::Glorot,
+        1.0,
+        vec![1.0; 4],
+        GaussianHead::volts(10.0),
+        &mut rng,
+    )
+    .unwrap();
     let (mean, std) = ([0.01, -0.02, 0.1, 0.3], [0.05, 0.02, 0.2, 0.8]);
-    let f = fold_normalisation(&p, mean, std);
+    let f = p.fold_normalisation(&mean, &std);
+    let dist = |p: &GaussianPolicy, s: &[f64; 4]| {
+        let mut x = [0.0; 4];
+        p.features_into(s, &mut x);
+        p.distribution(&x).unwrap()
+    };
     for k in 0..50 {
         let s = [0.01 * k as f64, -0.003 * k as f64, 0.02, (k as f64 * 0.3).sin()];
         let n: [f64; 4] = std::array::from_fn(|i| (s[i] - mean[i]) / std[i]);
-        let (a, b) = (p.distribution(&n), f.distribution(&s));
+        let (a, b) = (dist(&p, &n), dist(&f, &s));
         assert!((a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12, "{a:?} {b:?}");
-    }
-    // The running normalisation equals the direct computation over all batches.
-    let batches: Vec<Vec<[f64; 4]>> =
-        (0..5).map(|b| (0..(10 + b)).map(|i| [i as f64, (i * b) as f64 * 0.1, 1.0, -(b as f64)]).collect()).collect();
-    let mut norm = ObsNorm::default();
-    batches.iter().for_each(|b| norm.update(b));
-    let all: Vec<[f64; 4]> = batches.concat();
-    for i in 0..4 {
-        let m = all.iter().map(|o| o[i]).sum::<f64>() / all.len() as f64;
-        let v = all.iter().map(|o| (o[i] - m).powi(2)).sum::<f64>() / all.len() as f64;
-        assert!((norm.mean()[i] - m).abs() < 1e-12);
-        assert!((norm.std()[i] - v.sqrt().max(1e-6)).abs() < 1e-12);
     }
     // A linear ARS policy, saved: the f32 network's mean is the linear law.
     let mut cfg = TrainConfig { algo: Algo::Ars, max_trials: 64, ..TrainConfig::preset(Preset::Nominal) };
     cfg.gate.episodes = 0;
     let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
-    let w = Weights::from_train(&out.policy);
-    let net: sip_policy::Policy<8> = w.to_policy().unwrap();
-    let (w1, b1) = (out.policy.w1(), out.policy.b1());
-    let k = out.policy.scaling.obs_scale;
+    let net = out.policy.to_f32();
+    let (w1, b1) = (&out.policy.layers[0].w[0], &out.policy.layers[0].b);
+    let k = &out.policy.obs_scale;
     for j in 0..50 {
         let s = [0.002 * j as f64, 0.01 * (j as f64).cos(), -0.05, 0.1 * (j as f64).sin()];
         let z: f64 = (0..4).map(|i| w1[i] * s[i] * k[i]).sum::<f64>() + b1[0];
-        let linear = z * out.policy.scaling.mean_scale;
-        let got = net.mean_action(s.map(|v| v as f32)) as f64;
+        let linear = z * out.policy.head.mean_scale;
+        let got = net.as_ref().mean_action(&s.map(|v| v as f32 as f64)) as f64;
         assert!((got - linear).abs() < 1e-4 * (1.0 + linear.abs()), "{got} vs {linear}");
     }
 }

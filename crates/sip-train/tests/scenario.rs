@@ -83,7 +83,7 @@ fn settling_time_after_the_tap() {
         let mut n = 0u32;
         move |o: &[f64; 4]| {
             n += 1;
-            k.control(o) + if n % 2 == 0 { 3.0 } else { -3.0 }
+            k.control(o) + if n.is_multiple_of(2) { 3.0 } else { -3.0 }
         }
     };
     let r = run(&mut noisy, Scenario::Tap, &narrow);

@@ -4,15 +4,15 @@
 
 use serde_json::json;
 use sip_dynamics::{EnvConfig, Task};
-use sip_policy::mlp::{GaussianHead, Mlp, MlpWorkspace};
-use sip_policy::net::{InputLayout, Network};
+use sip_policy::file::Network;
+use sip_policy::mlp::{Mlp, MlpWorkspace};
+use sip_policy::net::InputLayout;
 use sip_train::evaluate::{Scenario, ScenarioSettings, run_scenario};
-use sip_train::train::swingup::{SwingUpOutcome, Trainer, value_json};
-use sip_train::{Error, Preset, TrainConfig, train};
+use sip_train::{Error, Outcome, Preset, TrainConfig, train};
 use std::sync::atomic::AtomicBool;
 
-fn run(cfg: &TrainConfig) -> SwingUpOutcome {
-    Trainer::new(cfg).unwrap().run(&AtomicBool::new(false), &mut |_| {}).unwrap()
+fn run(cfg: &TrainConfig) -> Outcome {
+    train(cfg, &AtomicBool::new(false), &mut |_| {}).unwrap()
 }
 
 /// A short run: few environments, short rollouts, a small budget.
@@ -57,7 +57,7 @@ fn the_saved_policy_is_a_sin_cos_network_whose_inference_is_the_trained_network(
     }
     let acts = net.layers.iter().map(|l| l.activation).collect();
     let mlp = Mlp::new(net.widths(), acts, theta).unwrap();
-    let head = GaussianHead { mean_scale: net.mean_scale, std_scale: net.std_scale, std_floor: net.std_floor };
+    let head = net.head;
     let f = net.to_f32();
     let mut ws = MlpWorkspace::default();
     for s in [[0.1f64, 3.0, -0.2, 1.5], [-0.3, -7.0, 0.4, -6.0], [0.0, 0.05, 0.0, 0.0]] {
@@ -65,11 +65,11 @@ fn the_saved_policy_is_a_sin_cos_network_whose_inference_is_the_trained_network(
             [s[0], s[1].sin(), s[1].cos(), s[2], s[3]].iter().zip(&net.obs_scale).map(|(v, k)| v * k).collect();
         let o = mlp.forward(&feats, &mut ws).unwrap().to_vec();
         let (mu, _) = head.distribution([o[0], o[1]]);
-        let m32 = f.as_ref().mean_action(s) as f64;
+        let m32 = f.as_ref().mean_action(&s) as f64;
         assert!((mu - m32).abs() < 1e-4 * (1.0 + mu.abs()), "{mu} vs {m32} at {s:?}");
     }
     // The value network's file names its layout and holds every layer.
-    let v: serde_json::Value = serde_json::from_str(&value_json(&out.value, &cfg)).unwrap();
+    let v: serde_json::Value = serde_json::from_str(out.value.as_deref().unwrap()).unwrap();
     assert_eq!((v["format"].as_str(), v["inputs"].as_str()), (Some("sip-value"), Some("sin_cos")));
     assert_eq!(v["layers"].as_array().unwrap().len(), 3);
 }
@@ -96,10 +96,10 @@ fn settings_that_do_not_belong_to_the_swing_up_are_refused_by_name() {
         Err(Error::Config { field, .. }) => assert_eq!(field, "swingup.hidden"),
         other => panic!("{other:?}"),
     }
-    // The balance trainers refuse the swing-up, and the swing-up trainer refuses balance.
-    let stop = AtomicBool::new(false);
-    assert!(matches!(train(&base, &stop, &mut |_| {}), Err(Error::Config { ref field, .. }) if field == "task"));
-    assert!(Trainer::new(&TrainConfig::default()).is_err());
+    // The swing-up's own settings in a balance run are refused by name (above); a swing-up
+    // configuration runs through the same loop as every other.
+    let short = TrainConfig { max_trials: 2, ..short() };
+    assert!(train(&short, &AtomicBool::new(false), &mut |_| {}).is_ok());
 }
 
 /// The learning claim: the default swing-up run passes its gate, and its policy then swings up

@@ -2,12 +2,12 @@
 //! run, determinism, sweeps independent of the thread count, bad settings.
 
 use sip_dynamics::EnvConfig;
-use sip_policy::file::Weights;
 use sip_train::evaluate::{ScenarioSpec, Start, policy_controller, run_spec};
 use sip_train::train::config::VpgConfig;
 use sip_train::train::sweep::{SweepConfig, run_sweep};
+use sip_train::train::vpg::Vpg;
 use sip_train::train::vpg::normalised_returns;
-use sip_train::{Preset, StopCause, TrainConfig, Trainer, train};
+use sip_train::{Preset, StopCause, TrainConfig, train};
 
 /// The paper's VPG as sip tuned it (the `nominal` preset): the nominal plant, the one-trial
 /// criterion. These tests are about the algorithm; the robust default has its own.
@@ -56,7 +56,7 @@ fn normalised_returns_by_hand() {
 #[test]
 fn one_update_matches_an_independent_computation() {
     let cfg = TrainConfig { hidden: 8, seed: 4, ..with_vpg(|v| v.gamma = 0.9) };
-    let mut trainer = Trainer::new(&cfg).unwrap();
+    let mut trainer = Vpg::new(&cfg, sip_train::task::spec(cfg.task)).unwrap();
     let before = trainer.policy().clone();
     let obs = [[0.01, 0.02, -0.01, 0.05], [0.015, 0.03, 0.02, 0.2], [0.02, 0.06, 0.05, 0.6]];
     let actions = [1.5, -0.7, 4.0];
@@ -67,11 +67,13 @@ fn one_update_matches_an_independent_computation() {
     let mean = 2.9 / 3.0;
     let std = (r.iter().map(|x: &f64| (x - mean).powi(2)).sum::<f64>() / 3.0).sqrt();
     let w: Vec<f64> = r.iter().map(|x| (x - mean) / (std + 1e-8)).collect();
-    let mut g = vec![0.0; before.num_params()];
-    before.loss_and_grad(&obs, &actions, &w, 0.0, &mut g, &mut Default::default()).unwrap();
-    let after = &trainer.policy().theta;
+    let mut g: Vec<f64> = vec![0.0; before.net.num_params()];
+    let mut f = Vec::new();
+    obs.iter().for_each(|o| before.features(o, &mut f));
+    before.vpg_loss_and_grad(&f, &actions, &w, 0.0, &mut g, &mut Default::default()).unwrap();
+    let after = &trainer.policy().net.theta;
     for i in 0..g.len() {
-        let expect = before.theta[i] - 0.01 * g[i] / (g[i].abs() + 1e-8);
+        let expect: f64 = before.net.theta[i] - 0.01 * g[i] / (g[i].abs() + 1e-8);
         assert!((after[i] - expect).abs() < 1e-15, "theta[{i}]: {} vs {expect}", after[i]);
     }
 }
@@ -83,7 +85,7 @@ fn short_run_succeeds_and_its_policy_balances_from_fresh_states() {
     assert!(out.success, "seed 0 should succeed (best {} steps in {} trials)", out.best_length, out.trials);
     assert_eq!(out.history.last().unwrap().length, 500);
     assert_eq!(out.steps, out.history.iter().map(|h| h.length as u64).sum::<u64>());
-    let mut ctrl = policy_controller(&Weights::from_train(&out.policy)).unwrap();
+    let mut ctrl = policy_controller(&out.policy).unwrap();
     let spec = ScenarioSpec {
         name: "balance".into(),
         env: EnvConfig::default(),
@@ -100,9 +102,7 @@ fn short_run_succeeds_and_its_policy_balances_from_fresh_states() {
 #[test]
 fn same_seed_same_bits_and_other_seed_differs() {
     let cfg = TrainConfig { seed: 3, max_trials: 300, ..nominal() };
-    let run = |c: &TrainConfig| {
-        Weights::from_train(&train(c, &AtomicBool::new(false), &mut |_| {}).unwrap().policy).to_json()
-    };
+    let run = |c: &TrainConfig| train(c, &AtomicBool::new(false), &mut |_| {}).unwrap().policy.to_json();
     assert_eq!(run(&cfg), run(&cfg));
     assert_ne!(run(&cfg), run(&TrainConfig { seed: 4, ..cfg.clone() }));
 }
@@ -158,12 +158,12 @@ fn bad_settings_name_the_field() {
     assert_eq!(field(with_vpg(|v| v.lr = 0.0)), "vpg.lr");
     assert_eq!(field(with_vpg(|v| v.gamma = 1.5)), "vpg.gamma");
     assert_eq!(field(with_vpg(|v| v.gamma = f64::NAN)), "vpg.gamma");
-    assert_eq!(field(TrainConfig { hidden: 7, ..d() }), "hidden");
+    assert_eq!(field(TrainConfig { hidden: 300, ..d() }), "hidden");
     assert_eq!(field(TrainConfig { max_trials: 0, ..d() }), "max_trials");
     assert_eq!(field(with_vpg(|v| v.entropy_coef = -1.0)), "vpg.entropy_coef");
     assert_eq!(field(TrainConfig { std_scale: 0.0, ..d() }), "std_scale");
     assert_eq!(field(TrainConfig { reset_high: [0.5, 0.0, 0.0, 0.0], ..d() }), "reset_low/reset_high");
-    assert!(Trainer::new(&with_vpg(|v| v.lr = -1.0)).is_err());
+    assert!(Vpg::new(&with_vpg(|v| v.lr = -1.0), sip_train::task::spec(sip_dynamics::Task::Balance)).is_err());
 }
 
 #[test]
@@ -188,8 +188,7 @@ fn a_diverging_run_is_a_row_and_keeps_its_best_finite_policy() {
     let cfg = TrainConfig { max_trials: 200, ..with_vpg(|v| v.lr = 1e300) };
     let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(matches!(out.stop, StopCause::Diverged { .. }), "{:?}", out.stop);
-    assert!(out.policy.is_f32_finite());
-    Weights::from_train(&out.policy).to_policy::<64>().unwrap();
+    out.policy.to_f32().as_ref().check().unwrap();
     let sweep = SweepConfig {
         lrs: Some(vec![0.01, 1e300]),
         gammas: Some(vec![0.95]),

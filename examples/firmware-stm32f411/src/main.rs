@@ -188,8 +188,8 @@ fn main() -> ! {
     let core = Core::link(CoreConfig::default()).unwrap();
     #[cfg(feature = "standalone")]
     let core = Core::new(
-        CoreConfig { mode: Mode::Standalone(sip_hil::SafetyConfig::default()), ..CoreConfig::default() },
-        sip_control::PolicyController::new(policy::POLICY.clone()),
+        CoreConfig { mode: Mode::Standalone(sip_link::SafetyConfig::default()), ..CoreConfig::default() },
+        sip_control::NetController::new(policy::POLICY).unwrap(),
     )
     .unwrap();
 

@@ -26,8 +26,10 @@ def simulate(
 
 
 class Policy:
-    """A Gaussian MLP policy (4-H-2, ReLU; mean and softplus std), loaded from or saved to the
-    `sip-policy` JSON weight file; inference is the Rust f32 no-alloc path."""
+    """A Gaussian MLP policy (the paper's 4-64-2 ReLU network, or any depth with declared
+    activations and input layout; mean and softplus std), loaded from or saved to the
+    `sip-policy` JSON weight file (version 2; version-1 files are converted on loading);
+    inference is the Rust f32 no-alloc path that is deployed."""
 
     __slots__ = ("_p",)
 
@@ -41,13 +43,13 @@ class Policy:
 
     @classmethod
     def from_json(cls, text: str) -> "Policy":
-        """Parse weight-file JSON text (version 1, or version 2: a deeper network)."""
+        """Parse weight-file JSON text (version 2, or a version-1 file of the 4-H-2 network)."""
         return cls(_native.Policy.from_json(text))
 
     @classmethod
     def from_sb3(cls, model: Any, *, voltage_limit: float = 10.0) -> "Policy":
         """A Stable-Baselines3 `MlpPolicy` (PPO, A2C: any depth, tanh or ReLU) as a sip policy:
-        a version-2 weight file whose mean is SB3's deterministic action, so that `sip eval`,
+        a weight file whose mean is SB3's deterministic action, so that `sip eval`,
         `sip deploy` and the firmware run it. The SB3 policy must see `SipEnv`'s observation
         `[x, alpha, x_dot, alpha_dot]` (a `FlattenExtractor`, no `VecNormalize`) and output one
         voltage action; with normalised actions (`Box(-1, 1)`) the mean is scaled by
@@ -104,13 +106,31 @@ class Policy:
 
     @property
     def version(self) -> int:
-        """The weight file's format version: 1 (the paper's 4-H-2 network) or 2 (deeper)."""
+        """The weight file's format version as this policy is written: 2 (a version-1 file is
+        converted on loading)."""
         return self._p.version
 
     @property
     def widths(self) -> list[int]:
-        """Layer widths, inputs first (version 1: `[4, H, 2]`)."""
+        """Layer widths, inputs first (the paper's network: `[4, 64, 2]`)."""
         return list(self._p.widths)
+
+    @property
+    def inputs(self) -> str:
+        """The input layout: `"state"` (`[x, alpha, x_dot, alpha_dot]`) or `"sin_cos"`
+        (`[x, sin alpha, cos alpha, x_dot, alpha_dot]`)."""
+        return self._p.inputs
+
+    @property
+    def task(self) -> Optional[str]:
+        """The task it was trained for (`"balance"`, `"swingup"`), or None when the file does
+        not say."""
+        return self._p.task
+
+    @property
+    def sample_period_s(self) -> Optional[float]:
+        """The control period it was trained at, s, or None when the file does not say."""
+        return self._p.sample_period_s
 
     def to_json(self) -> str:
         """The weight file as JSON text."""
@@ -122,7 +142,7 @@ class Policy:
 
     @property
     def hidden(self) -> int:
-        """Hidden units H."""
+        """Hidden units H (the first hidden layer's width)."""
         return self._p.hidden
 
     @property

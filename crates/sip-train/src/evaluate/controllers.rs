@@ -2,11 +2,9 @@
 //! a weight file, and the classical baselines of `sip-control`.
 
 use crate::Error;
-use sip_control::{
-    Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, PolicyController, Sdre, SwingUp, SwingUpGains,
-};
+use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, Sdre, SwingUp, SwingUpGains};
 use sip_dynamics::Params;
-use sip_policy::file::{RUNTIME_HIDDEN_SIZES, Weights, with_policy};
+use sip_policy::file::Network;
 
 /// A boxed controller, as the runner and the real-time loop take it.
 pub type BoxedController = Box<dyn Controller + Send>;
@@ -61,23 +59,10 @@ impl Classical {
     }
 }
 
-/// A weight file of either version as a controller: version 1 through
-/// [`policy_controller`], version 2 (a deeper network) by its f32 inference.
-pub fn any_policy_controller(weights: &sip_policy::file::AnyWeights) -> Result<BoxedController, Error> {
-    match weights {
-        sip_policy::file::AnyWeights::V1(w) => policy_controller(w),
-        sip_policy::file::AnyWeights::V2(n) => {
-            let f = n.to_f32();
-            f.as_ref().check().map_err(|e| Error::config("layers", e.to_string()))?;
-            Ok(Box::new(f))
-        }
-    }
-}
-
 /// The trained policy of a weight file as a controller: its mean action, by the f32 no-alloc
-/// inference, for any hidden size in [`RUNTIME_HIDDEN_SIZES`].
-pub fn policy_controller(weights: &Weights) -> Result<BoxedController, Error> {
-    with_policy!(weights, p => Box::new(PolicyController::new(p)) as BoxedController).map_err(|_| {
-        Error::config("hidden", format!("hidden size {} is not one of {RUNTIME_HIDDEN_SIZES:?}", weights.hidden()))
-    })
+/// inference that is deployed.
+pub fn policy_controller(net: &Network) -> Result<BoxedController, Error> {
+    let f = net.to_f32();
+    f.as_ref().check().map_err(|e| Error::config("layers", e.to_string()))?;
+    Ok(Box::new(f))
 }

@@ -29,8 +29,8 @@
 
 use crate::Error;
 use crate::evaluate::runner::{EpisodeEnd, StepRecord, TracePoint, run_episode};
+use crate::train::common::derive_seed;
 use crate::train::conditions::RandomizeConfig;
-use crate::train::vpg::derive_seed;
 use rand::SeedableRng;
 use serde::Serialize;
 use sip_control::Controller;
@@ -517,10 +517,11 @@ fn pooled_episode(
         pool.sum_x2 += s.x * s.x;
         pool.sum_v2 += r.voltage * r.voltage;
         pool.max_v = pool.max_v.max(r.voltage.abs());
-        if let Some((tap_t, band)) = band {
-            if r.t >= tap_t && s.alpha.abs() > band {
-                last_outside = Some(r.t);
-            }
+        if let Some((tap_t, band)) = band
+            && r.t >= tap_t
+            && s.alpha.abs() > band
+        {
+            last_outside = Some(r.t);
         }
     })?;
     if let EpisodeEnd::Interrupted(_) = end {

@@ -1,8 +1,13 @@
-//! C99: `sip_policy.h` and `sip_policy.c`, `static const float` weights, no allocation, nothing
-//! beyond `math.h`.
+//! C99: `sip_policy.h` and `sip_policy.c`: flat `static const float` arrays of every layer, one
+//! loop over the layers (the input layout's features computed from the state), no allocation,
+//! nothing beyond `math.h`. The sums run in the order of the Rust inference (`sip_policy::net`):
+//! compiled as ISO C (`-std=c99`, no contraction into fused multiply-adds) the outputs are the
+//! Rust inference's bits.
 
+use super::ExportFile;
 use super::header_line;
-use sip_policy::file::Weights;
+use sip_policy::file::Network;
+use sip_policy::net::{Activation, InputLayout};
 use std::fmt::Write as _;
 
 pub(super) fn f32_lit(v: f64) -> String {
@@ -10,11 +15,6 @@ pub(super) fn f32_lit(v: f64) -> String {
     let s = format!("{x:?}");
     // `{:?}` always gives a decimal point or an exponent, both valid C float literals.
     format!("{s}f")
-}
-
-pub(super) fn header(w: &Weights, source: &str) -> String {
-    let h = w.hidden();
-    header_text(source, &format!("4-{h}-2 MLP, ReLU"), "expf, log1pf", &format!("#define SIP_POLICY_HIDDEN {h}\n\n"))
 }
 
 /// `sip_policy.h` for a network described by `what` that calls the `math.h` functions `math`,
@@ -48,37 +48,85 @@ pub(super) const PUBLIC_FUNCTIONS: &str = "static float softplus(float z)\n{\n\
     \x20   raw_outputs(s, out);\n    *mean = MEAN_SCALE * out[0];\n\
     \x20   *std_dev = STD_SCALE * softplus(out[1]) + STD_FLOOR;\n}\n";
 
-pub(super) fn source(w: &Weights, source: &str) -> String {
-    let h = w.hidden();
-    let s = w.scaling;
-    let row = |v: &[f64]| v.iter().map(|x| f32_lit(*x)).collect::<Vec<_>>().join(", ");
+/// `sip_policy.h` and `sip_policy.c` of `n`.
+pub(super) fn files(n: &Network, source: &str) -> Vec<ExportFile> {
+    let widths = n.widths();
+    let layers = n.layers.len();
+    let join = |v: Vec<String>| v.join(", ");
+    let what = format!(
+        "{} MLP ({}), inputs `{}`",
+        widths.iter().map(|w| w.to_string()).collect::<Vec<_>>().join("-"),
+        n.layers.iter().map(|l| l.activation.name()).collect::<Vec<_>>().join(", "),
+        n.inputs.name()
+    );
+    let header = header_text(source, &what, "expf, log1pf, tanhf, sinf, cosf", "");
+    let max_w = widths.iter().copied().max().unwrap_or(1);
     let mut o = format!("/* {} */\n#include \"sip_policy.h\"\n\n#include <math.h>\n\n", header_line(source));
-    let _ = writeln!(o, "static const float W1[{h}][4] = {{");
-    for r in &w.w1 {
-        let _ = writeln!(o, "    {{{}}},", row(r));
-    }
-    let _ = writeln!(o, "}};\nstatic const float B1[{h}] = {{{}}};", row(&w.b1));
-    let _ = writeln!(o, "static const float W2[2][{h}] = {{");
-    for r in &w.w2 {
-        let _ = writeln!(o, "    {{{}}},", row(r));
-    }
-    let _ = writeln!(o, "}};\nstatic const float B2[2] = {{{}}};", row(&w.b2));
-    let _ = writeln!(o, "static const float OBS_SCALE[4] = {{{}}};", row(&s.obs_scale));
+    let _ = writeln!(o, "#define LAYERS {layers}\n#define MAX_WIDTH {max_w}\n#define LANES 8\n");
+    let _ = writeln!(
+        o,
+        "static const int WIDTHS[LAYERS + 1] = {{{}}};",
+        join(widths.iter().map(|w| w.to_string()).collect())
+    );
+    let act = |a: Activation| match a {
+        Activation::Relu => "1",
+        Activation::Tanh => "2",
+        Activation::Identity => "0",
+    };
+    let _ = writeln!(
+        o,
+        "/* 0 identity, 1 relu, 2 tanh */\nstatic const int ACTIVATIONS[LAYERS] = {{{}}};",
+        join(n.layers.iter().map(|l| act(l.activation).to_string()).collect())
+    );
+    let weights: Vec<String> = n.layers.iter().flat_map(|l| l.w.iter().flatten().map(|x| f32_lit(*x))).collect();
+    let biases: Vec<String> = n.layers.iter().flat_map(|l| l.b.iter().map(|x| f32_lit(*x))).collect();
+    let _ = writeln!(o, "static const float WEIGHTS[{}] = {{{}}};", weights.len(), join(weights));
+    let _ = writeln!(o, "static const float BIASES[{}] = {{{}}};", biases.len(), join(biases));
+    let _ = writeln!(
+        o,
+        "static const float OBS_SCALE[{}] = {{{}}};",
+        n.obs_scale.len(),
+        join(n.obs_scale.iter().map(|x| f32_lit(*x)).collect())
+    );
     let _ = writeln!(
         o,
         "static const float MEAN_SCALE = {};\nstatic const float STD_SCALE = {};\nstatic const float STD_FLOOR = {};\n",
-        f32_lit(s.mean_scale),
-        f32_lit(s.std_scale),
-        f32_lit(s.std_floor)
+        f32_lit(n.head.mean_scale),
+        f32_lit(n.head.std_scale),
+        f32_lit(n.head.std_floor)
     );
+    let features = match n.inputs {
+        InputLayout::State => "    a[0] = s[0];\n    a[1] = s[1];\n    a[2] = s[2];\n    a[3] = s[3];\n",
+        InputLayout::SinCos => {
+            "    a[0] = s[0];\n    a[1] = sinf(s[1]);\n    a[2] = cosf(s[1]);\n    a[3] = s[2];\n    a[4] = s[3];\n"
+        }
+    };
     o += "static void raw_outputs(const float s[4], float out[2])\n{\n\
-          \x20   float x[4];\n    int i, j;\n\
-          \x20   for (i = 0; i < 4; i++) {\n        x[i] = s[i] * OBS_SCALE[i];\n    }\n\
-          \x20   out[0] = B2[0];\n    out[1] = B2[1];\n\
-          \x20   for (j = 0; j < SIP_POLICY_HIDDEN; j++) {\n\
-          \x20       float a = B1[j] + W1[j][0] * x[0] + W1[j][1] * x[1] + W1[j][2] * x[2] + W1[j][3] * x[3];\n\
-          \x20       if (a < 0.0f) {\n            a = 0.0f;\n        }\n\
-          \x20       out[0] += W2[0][j] * a;\n        out[1] += W2[1][j] * a;\n    }\n}\n\n";
+          \x20   float a[MAX_WIDTH], b[MAX_WIDTH];\n    int l, i, j, wi = 0, bi = 0;\n";
+    o += features;
+    o += "    for (i = 0; i < WIDTHS[0]; i++) {\n        a[i] *= OBS_SCALE[i];\n    }\n\
+          \x20   for (l = 0; l < LAYERS; l++) {\n\
+          \x20       int n_in = WIDTHS[l], n_out = WIDTHS[l + 1];\n\
+          \x20       for (j = 0; j < n_out; j++) {\n\
+          \x20           const float *w = &WEIGHTS[wi + j * n_in];\n\
+          \x20           float acc = BIASES[bi + j];\n\
+          \x20           if (n_in < LANES) {\n\
+          \x20               for (i = 0; i < n_in; i++) {\n                    acc += w[i] * a[i];\n                }\n\
+          \x20           } else {\n\
+          \x20               /* LANES partial sums, a fixed tree, then the bias: the Rust inference's order. */\n\
+          \x20               float p[LANES] = {0.0f};\n\
+          \x20               for (i = 0; i < n_in; i++) {\n                    p[i % LANES] += w[i] * a[i];\n                }\n\
+          \x20               acc += ((p[0] + p[4]) + (p[2] + p[6])) + ((p[1] + p[5]) + (p[3] + p[7]));\n\
+          \x20           }\n\
+          \x20           if (ACTIVATIONS[l] == 1) {\n                acc = acc > 0.0f ? acc : 0.0f;\n\
+          \x20           } else if (ACTIVATIONS[l] == 2) {\n                acc = tanhf(acc);\n            }\n\
+          \x20           b[j] = acc;\n        }\n\
+          \x20       for (j = 0; j < n_out; j++) {\n            a[j] = b[j];\n        }\n\
+          \x20       wi += n_in * n_out;\n        bi += n_out;\n    }\n\
+          \x20   out[0] = a[0];\n    out[1] = a[1];\n}\n\n";
     o += PUBLIC_FUNCTIONS;
-    o
+    vec![
+        ExportFile { name: "sip_policy.h", bytes: header.into_bytes() },
+        ExportFile { name: "sip_policy.c", bytes: o.into_bytes() },
+    ]
 }

@@ -1,59 +1,16 @@
-//! MATLAB/Octave: `sip_policy.m` (`[mean, std] = sip_policy(s)`, weights embedded, double
-//! precision), `sip_policy_action.m` (the mean) and a MATLAB level-5 `.mat` file.
+//! MATLAB/Octave: `sip_policy.m` (`[mean, std] = sip_policy(s)`, every layer's `W{l}`, `b{l}`
+//! embedded, double precision; works in a Simulink MATLAB Function block),
+//! `sip_policy_action.m` (the mean) and a MATLAB level-5 `.mat` file (`W1..WL`, `b1..bL`,
+//! `obs_scale`, the scales, `layers`).
 
+use super::ExportFile;
 use super::header_line;
-use sip_policy::file::Weights;
+use sip_policy::file::Network;
+use sip_policy::net::{Activation, InputLayout};
 use std::fmt::Write as _;
 
 pub(super) fn m_row(v: impl IntoIterator<Item = f64>) -> String {
     v.into_iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(" ")
-}
-
-pub(super) fn function(w: &Weights, source: &str) -> String {
-    let h = w.hidden();
-    let s = w.scaling;
-    let mut o = String::new();
-    let _ = writeln!(o, "function [mu, sigma] = sip_policy(s)");
-    let _ = writeln!(o, "%SIP_POLICY Gaussian policy for the Quanser IP02 single inverted pendulum.");
-    let _ = writeln!(o, "%   [MEAN, STD] = SIP_POLICY(S) for the state S = [x; alpha; x_dot; alpha_dot]");
-    let _ = writeln!(o, "%   (m, rad, m/s, rad/s; alpha from upright, counter-clockwise positive) returns the");
-    let _ = writeln!(o, "%   mean and standard deviation of the motor voltage (V). The deterministic action is");
-    let _ = writeln!(o, "%   the mean (SIP_POLICY_ACTION); clip it to +-10 V in the model.");
-    let _ = writeln!(o, "%   Network: 4-{h}-2 MLP, ReLU; mean = mean_scale*z(1),");
-    let _ = writeln!(o, "%   std = std_scale*softplus(z(2)) + std_floor. Works in a Simulink MATLAB Function block.");
-    let _ = writeln!(o, "%   {}", header_line(source));
-    let _ = writeln!(o, "W1 = [ ...  % {h} x 4");
-    for r in &w.w1 {
-        let _ = writeln!(o, "  {};", m_row(r.iter().copied()));
-    }
-    let _ = writeln!(o, "];");
-    let _ = writeln!(o, "b1 = [{}].';  % {h} x 1", m_row(w.b1.iter().copied()));
-    let _ = writeln!(o, "W2 = [ ...  % 2 x {h}");
-    for r in &w.w2 {
-        let _ = writeln!(o, "  {};", m_row(r.iter().copied()));
-    }
-    let _ = writeln!(o, "];");
-    let _ = writeln!(o, "b2 = [{}].';", m_row(w.b2));
-    let _ = writeln!(o, "obs_scale = [{}].';", m_row(s.obs_scale));
-    let _ = writeln!(o, "x = s(:) .* obs_scale;");
-    let _ = writeln!(o, "h = max(W1 * x + b1, 0);");
-    let _ = writeln!(o, "z = W2 * h + b2;");
-    let _ = writeln!(o, "mu = {:?} * z(1);", s.mean_scale);
-    let _ = writeln!(o, "sigma = {:?} * (max(z(2), 0) + log1p(exp(-abs(z(2))))) + {:?};", s.std_scale, s.std_floor);
-    let _ = writeln!(o, "end");
-    o
-}
-
-pub(super) fn action(w: &Weights) -> String {
-    format!(
-        "function u = sip_policy_action(s)\n\
-         %SIP_POLICY_ACTION Deterministic action (V) of the exported policy: the mean of SIP_POLICY.\n\
-         %   U = SIP_POLICY_ACTION(S), S = [x; alpha; x_dot; alpha_dot]. Not clipped (saturate at +-10 V).\n\
-         %   Hidden units: {}.\n\
-         [u, ~] = sip_policy(s);\n\
-         end\n",
-        w.hidden()
-    )
 }
 
 /// A MATLAB level-5 MAT-file (the documented format of MathWorks' "MAT-File Format", 2019):
@@ -61,27 +18,8 @@ pub(super) fn action(w: &Weights) -> String {
 /// little-endian), then one uncompressed `miMATRIX` element per variable: array flags
 /// (`mxDOUBLE_CLASS`), dimensions (`miINT32`), name (`miINT8`), real part (`miDOUBLE`,
 /// column-major), each sub-element padded to 8 bytes.
-pub fn mat5(w: &Weights) -> Vec<u8> {
-    let h = w.hidden();
-    let s = w.scaling;
-    // Column-major data of each variable.
-    let w1: Vec<f64> = (0..4).flat_map(|c| w.w1.iter().map(move |r| r[c])).collect();
-    let w2: Vec<f64> = (0..h).flat_map(|c| [w.w2[0][c], w.w2[1][c]]).collect();
-    let vars: [(&str, usize, usize, &[f64]); 9] = [
-        ("W1", h, 4, &w1),
-        ("b1", h, 1, &w.b1),
-        ("W2", 2, h, &w2),
-        ("b2", 2, 1, &w.b2),
-        ("obs_scale", 1, 4, &s.obs_scale),
-        ("mean_scale", 1, 1, &[s.mean_scale]),
-        ("std_scale", 1, 1, &[s.std_scale]),
-        ("std_floor", 1, 1, &[s.std_floor]),
-        ("hidden", 1, 1, &[h as f64]),
-    ];
-    mat5_vars(&vars)
-}
-
-/// A MATLAB level-5 MAT-file of the named double matrices `(name, rows, cols, column-major data)`.
+///
+/// The variables are the named double matrices `(name, rows, cols, column-major data)`.
 pub fn mat5_vars(vars: &[(&str, usize, usize, &[f64])]) -> Vec<u8> {
     let mut out = Vec::new();
     let mut text = format!("MATLAB 5.0 MAT-file, Platform: sip {}, Created by: sip export", env!("CARGO_PKG_VERSION"));
@@ -99,7 +37,7 @@ pub fn mat5_vars(vars: &[(&str, usize, usize, &[f64])]) -> Vec<u8> {
 }
 
 fn pad8(v: &mut Vec<u8>) {
-    while v.len() % 8 != 0 {
+    while !v.len().is_multiple_of(8) {
         v.push(0);
     }
 }
@@ -132,4 +70,81 @@ fn mat5_matrix(out: &mut Vec<u8>, name: &str, rows: usize, cols: usize, data: &[
     }
     tag(out, MI_MATRIX, body.len());
     out.extend_from_slice(&body);
+}
+
+fn m_row_of(v: &[f64]) -> String {
+    m_row(v.iter().copied())
+}
+
+/// `sip_policy.m`, `sip_policy_action.m` and `sip_policy.mat` of `n`.
+pub(super) fn files(n: &Network, source: &str) -> Vec<ExportFile> {
+    let mut o = String::new();
+    let _ = writeln!(o, "function [mu, sigma] = sip_policy(s)");
+    let _ =
+        writeln!(o, "%SIP_POLICY Gaussian policy for the Quanser IP02 single inverted pendulum (a deeper network).");
+    let _ = writeln!(o, "%   [MEAN, STD] = SIP_POLICY(S) for S = [x; alpha; x_dot; alpha_dot] (m, rad, m/s, rad/s)");
+    let _ = writeln!(
+        o,
+        "%   returns the mean and standard deviation of the motor voltage (V); inputs `{}`.",
+        n.inputs.name()
+    );
+    let _ = writeln!(
+        o,
+        "%   Layers: {}. {}",
+        n.layers.iter().map(|l| l.activation.name()).collect::<Vec<_>>().join(", "),
+        header_line(source)
+    );
+    let _ = writeln!(o, "s = s(:);");
+    match n.inputs {
+        InputLayout::State => {
+            let _ = writeln!(o, "h = s;");
+        }
+        InputLayout::SinCos => {
+            let _ = writeln!(o, "h = [s(1); sin(s(2)); cos(s(2)); s(3); s(4)];");
+        }
+    }
+    let _ = writeln!(o, "h = h .* [{}].';", m_row_of(&n.obs_scale));
+    for (l, layer) in n.layers.iter().enumerate() {
+        let _ = writeln!(o, "W{} = [ ...", l + 1);
+        for r in &layer.w {
+            let _ = writeln!(o, "  {};", m_row_of(r));
+        }
+        let _ = writeln!(o, "];\nb{} = [{}].';", l + 1, m_row_of(&layer.b));
+        let z = format!("W{} * h + b{}", l + 1, l + 1);
+        let _ = match layer.activation {
+            Activation::Relu => writeln!(o, "h = max({z}, 0);"),
+            Activation::Tanh => writeln!(o, "h = tanh({z});"),
+            Activation::Identity => writeln!(o, "h = {z};"),
+        };
+    }
+    let _ = writeln!(o, "mu = {:?} * h(1);", n.head.mean_scale);
+    let _ = writeln!(
+        o,
+        "sigma = {:?} * (max(h(2), 0) + log1p(exp(-abs(h(2))))) + {:?};",
+        n.head.std_scale, n.head.std_floor
+    );
+    let _ = writeln!(o, "end");
+    let action = "function u = sip_policy_action(s)\n\
+                  %SIP_POLICY_ACTION Deterministic action (V) of the exported policy: the mean of SIP_POLICY.\n\
+                  [u, ~] = sip_policy(s);\nend\n"
+        .to_string();
+    let mut vars: Vec<(String, usize, usize, Vec<f64>)> = Vec::new();
+    for (l, layer) in n.layers.iter().enumerate() {
+        let (rows, cols) = (layer.w.len(), layer.w.first().map_or(0, |r| r.len()));
+        let col_major: Vec<f64> = (0..cols).flat_map(|c| layer.w.iter().map(move |r| r[c])).collect();
+        vars.push((format!("W{}", l + 1), rows, cols, col_major));
+        vars.push((format!("b{}", l + 1), layer.b.len(), 1, layer.b.clone()));
+    }
+    vars.push(("obs_scale".into(), 1, n.obs_scale.len(), n.obs_scale.clone()));
+    vars.push(("mean_scale".into(), 1, 1, vec![n.head.mean_scale]));
+    vars.push(("std_scale".into(), 1, 1, vec![n.head.std_scale]));
+    vars.push(("std_floor".into(), 1, 1, vec![n.head.std_floor]));
+    vars.push(("layers".into(), 1, 1, vec![n.layers.len() as f64]));
+    let refs: Vec<(&str, usize, usize, &[f64])> =
+        vars.iter().map(|(a, r, c, d)| (a.as_str(), *r, *c, d.as_slice())).collect();
+    vec![
+        ExportFile { name: "sip_policy.m", bytes: o.into_bytes() },
+        ExportFile { name: "sip_policy_action.m", bytes: action.into_bytes() },
+        ExportFile { name: "sip_policy.mat", bytes: mat5_vars(&refs) },
+    ]
 }

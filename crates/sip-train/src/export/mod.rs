@@ -1,32 +1,30 @@
 //! `sip export`: a trained policy as files for MATLAB/Simulink, C firmware, Rust firmware,
-//! ONNX runtimes and spreadsheets. Each export computes what the Rust inference computes:
-//! `mean = mean_scale * out[0]`, `std = std_scale * softplus(out[1]) + std_floor` with
-//! `out = W2 relu(W1 (s .* obs_scale) + b1) + b2`.
+//! ONNX runtimes and spreadsheets. Each export computes what the Rust inference
+//! (`sip_policy::net`) computes, for any network of the one model: every layer with its
+//! activation, the input layout's features computed by the exported code from the state
+//! `[x, alpha, x_dot, alpha_dot]`, then the Gaussian head.
 //!
 //! | format | files | precision |
 //! |---|---|---|
-//! | `matlab` | `sip_policy.m`, `sip_policy_action.m`, `sip_policy.mat` (MATLAB v5) | double |
-//! | `c` | `sip_policy.h`, `sip_policy.c` (C99, `static const float` arrays, `math.h` only) | float |
-//! | `rust` | `sip_policy_weights.rs` (`const` arrays, `static POLICY: sip_policy::Policy<H>`) | f32, bit-identical |
+//! | `matlab` | `sip_policy.m` (`W{l}`, `b{l}` per layer), `sip_policy_action.m`, `sip_policy.mat` (MATLAB v5) | double |
+//! | `c` | `sip_policy.h`, `sip_policy.c` (C99, flat `static const float` arrays, one loop over the layers, `math.h` only) | float, the Rust inference's bits |
+//! | `rust` | `sip_policy_weights.rs` (`static` arrays, `POLICY: sip_policy::net::NetRef<'static>`) | f32, bit-identical |
 //! | `onnx` | `sip_policy.onnx` (opset 13; input `obs` [N, 4], outputs `mean`, `std` [N, 1]) | float |
-//! | `csv` | `W1.csv` (H x 4), `b1.csv`, `W2.csv` (2 x H), `b2.csv`, `scaling.csv` | double |
+//! | `csv` | `W{l}.csv`, `b{l}.csv` per layer, `layers.csv`, `scaling.csv` | double |
 //!
-//! Each format's module documents its files in full. Version-2 weight files (deeper networks)
-//! export to the same formats through [`export_any`]: every layer with its activation, the input
-//! layout computed by the exported code.
+//! Each format's module documents its files in full.
 
 use crate::Error;
-use sip_policy::file::Weights;
+use sip_policy::file::Network;
 
 mod c;
 mod csv;
-mod deep;
 mod matlab;
 mod onnx;
 pub mod onnx_pb;
 mod rust;
 
-pub use matlab::{mat5, mat5_vars};
+pub use matlab::mat5_vars;
 
 /// An export format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,33 +71,16 @@ pub struct ExportFile {
     pub bytes: Vec<u8>,
 }
 
-/// Export `w` in `format`. `source` (e.g. the weight file's path) is recorded in comments.
-pub fn export(w: &Weights, format: Format, source: &str) -> Result<Vec<ExportFile>, Error> {
-    if !w.scaling.is_valid() {
-        return Err(Error::config("weights", "invalid scaling"));
-    }
-    let file = |name, text: String| ExportFile { name, bytes: text.into_bytes() };
+/// Export `n` in `format`. `source` (e.g. the weight file's path) is recorded in comments.
+pub fn export(n: &Network, format: Format, source: &str) -> Result<Vec<ExportFile>, Error> {
+    n.to_f32().as_ref().check().map_err(|e| Error::config("layers", e.to_string()))?;
     Ok(match format {
-        Format::Matlab => vec![
-            file("sip_policy.m", matlab::function(w, source)),
-            file("sip_policy_action.m", matlab::action(w)),
-            ExportFile { name: "sip_policy.mat", bytes: mat5(w) },
-        ],
-        Format::C => vec![file("sip_policy.h", c::header(w, source)), file("sip_policy.c", c::source(w, source))],
-        Format::Rust => vec![file("sip_policy_weights.rs", rust::module(w, source))],
-        Format::Onnx => vec![ExportFile { name: "sip_policy.onnx", bytes: onnx::model(w, source) }],
-        Format::Csv => csv::files(w)?,
+        Format::Matlab => matlab::files(n, source),
+        Format::C => c::files(n, source),
+        Format::Rust => vec![rust::file(n, source)],
+        Format::Onnx => vec![onnx::file(n, source)],
+        Format::Csv => csv::files(n)?,
     })
-}
-
-/// Export a weight file of either version: version 1 by [`export`], version 2 (a deeper
-/// network: any depth, declared activations and input layout) by the same formats' general
-/// form (documented in each file).
-pub fn export_any(w: &sip_policy::file::AnyWeights, format: Format, source: &str) -> Result<Vec<ExportFile>, Error> {
-    match w {
-        sip_policy::file::AnyWeights::V1(w) => export(w, format, source),
-        sip_policy::file::AnyWeights::V2(n) => deep::export(n, format, source),
-    }
 }
 
 /// The comment line every generated file starts with.

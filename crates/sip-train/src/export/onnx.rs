@@ -1,11 +1,14 @@
-//! ONNX: `sip_policy.onnx`, opset 13 (Mul, Gemm, Relu, Gemm, Slice, Softplus, Mul, Add), input
-//! `obs` [N, 4], outputs `mean`, `std` [N, 1], written with prost from the messages of
-//! [`super::onnx_pb`].
+//! ONNX: `sip_policy.onnx`, opset 13 (the input layout's features by Slice, Sin, Cos and
+//! Concat, Mul by the feature scales, then Gemm and Relu/Tanh per layer, the head by Slice,
+//! Softplus, Mul, Add), input `obs` [N, 4], outputs `mean`, `std` [N, 1], written with prost
+//! from the messages of [`super::onnx_pb`].
 
+use super::ExportFile;
 use super::header_line;
 use super::onnx_pb as pb;
 use prost::Message;
-use sip_policy::file::Weights;
+use sip_policy::file::Network;
+use sip_policy::net::{Activation, InputLayout};
 
 pub(super) fn tensor_f32(name: &str, dims: &[i64], data: impl IntoIterator<Item = f64>) -> pb::TensorProto {
     let raw: Vec<u8> = data.into_iter().flat_map(|v| (v as f32).to_le_bytes()).collect();
@@ -109,30 +112,49 @@ pub(super) fn model_bytes(
     model.encode_to_vec()
 }
 
-pub(super) fn model(w: &Weights, source: &str) -> Vec<u8> {
-    let h = w.hidden() as i64;
-    let s = w.scaling;
-    let mut initializer = head_initializers(&s.obs_scale, s.mean_scale, s.std_scale, s.std_floor);
-    initializer.splice(
-        1..1,
-        [
-            tensor_f32("W1", &[h, 4], w.w1.iter().flatten().copied()),
-            tensor_f32("b1", &[h], w.b1.iter().copied()),
-            tensor_f32("W2", &[2, h], w.w2.iter().flatten().copied()),
-            tensor_f32("b2", &[2], w.b2),
-        ],
-    );
-    let mut nodes = vec![
-        node("Mul", &["obs", "obs_scale"], "x", vec![]),
-        node("Gemm", &["x", "W1", "b1"], "pre", trans_b()),
-        node("Relu", &["pre"], "hidden", vec![]),
-        node("Gemm", &["hidden", "W2", "b2"], "z", trans_b()),
-    ];
+/// `sip_policy.onnx` of `n`.
+pub(super) fn file(n: &Network, source: &str) -> ExportFile {
+    let mut init = head_initializers(&n.obs_scale, n.head.mean_scale, n.head.std_scale, n.head.std_floor);
+    init.push(tensor_i64("four", &[4]));
+    let mut nodes = Vec::new();
+    match n.inputs {
+        InputLayout::State => nodes.push(node("Mul", &["obs", "obs_scale"], "h0", vec![])),
+        InputLayout::SinCos => {
+            nodes.push(node("Slice", &["obs", "zero", "one", "one"], "f_x", vec![]));
+            nodes.push(node("Slice", &["obs", "one", "two", "one"], "f_alpha", vec![]));
+            nodes.push(node("Slice", &["obs", "two", "four", "one"], "f_rates", vec![]));
+            nodes.push(node("Sin", &["f_alpha"], "f_sin", vec![]));
+            nodes.push(node("Cos", &["f_alpha"], "f_cos", vec![]));
+            let axis = vec![pb::AttributeProto { name: "axis".into(), i: 1, r#type: pb::ATTR_INT }];
+            nodes.push(node("Concat", &["f_x", "f_sin", "f_cos", "f_rates"], "features", axis));
+            nodes.push(node("Mul", &["features", "obs_scale"], "h0", vec![]));
+        }
+    }
+    for (l, layer) in n.layers.iter().enumerate() {
+        let (rows, cols) = (layer.w.len() as i64, layer.w.first().map_or(0, |r| r.len()) as i64);
+        let (wn, bn) = (format!("W{}", l + 1), format!("b{}", l + 1));
+        init.push(tensor_f32(&wn, &[rows, cols], layer.w.iter().flatten().copied()));
+        init.push(tensor_f32(&bn, &[rows], layer.b.iter().copied()));
+        let (input, pre, out) = (format!("h{l}"), format!("z{}", l + 1), format!("h{}", l + 1));
+        let last = l + 1 == n.layers.len();
+        match layer.activation {
+            Activation::Identity => {
+                nodes.push(node("Gemm", &[&input, &wn, &bn], if last { "z" } else { &out }, trans_b()))
+            }
+            a => {
+                nodes.push(node("Gemm", &[&input, &wn, &bn], &pre, trans_b()));
+                let op = if a == Activation::Relu { "Relu" } else { "Tanh" };
+                nodes.push(node(op, &[&pre], &out, vec![]));
+            }
+        }
+    }
     nodes.extend(head_nodes());
+    let widths = n.widths().iter().map(|w| w.to_string()).collect::<Vec<_>>().join("-");
     let doc = format!(
-        "Gaussian policy for the Quanser IP02 single inverted pendulum (4-{h}-2 MLP). Input obs [N, 4]: x (m), \
-         alpha (rad), x_dot (m/s), alpha_dot (rad/s). Outputs mean and std [N, 1], V. {}",
+        "Gaussian policy for the Quanser IP02 single inverted pendulum ({widths} MLP, inputs `{}` from obs [N, 4] = x, \
+         alpha, x_dot, alpha_dot). Outputs mean and std [N, 1], V. {}",
+        n.inputs.name(),
         header_line(source)
     );
-    model_bytes(nodes, initializer, doc, 1, ("hidden", h.to_string()))
+    ExportFile { name: "sip_policy.onnx", bytes: model_bytes(nodes, init, doc, 2, ("widths", widths)) }
 }

@@ -1,40 +1,82 @@
-//! Rust: `sip_policy_weights.rs`, `const` arrays and a `static POLICY: sip_policy::Policy<H>`
-//! built at compile time, bit-identical to loading the weight file.
+//! Rust: `sip_policy_weights.rs`, `static` arrays of every layer and `POLICY:
+//! sip_policy::net::NetRef<'static>` for the no_std inference (a firmware `include!`s it),
+//! bit-identical to loading the weight file.
 
-use super::header_line;
-use sip_policy::file::Weights;
+use super::{ExportFile, header_line};
+use sip_policy::file::Network;
+use sip_policy::net::{Activation, InputLayout};
 use std::fmt::Write as _;
 
-pub(super) fn module(w: &Weights, source: &str) -> String {
-    let h = w.hidden();
-    let s = w.scaling;
+/// `sip_policy_weights.rs` of `n`.
+pub(super) fn file(n: &Network, source: &str) -> ExportFile {
     let lit = |v: f64| format!("{:?}", v as f32);
-    let row = |v: &[f64]| v.iter().map(|x| lit(*x)).collect::<Vec<_>>().join(", ");
+    let list = |v: Vec<String>| v.join(", ");
+    let widths = n.widths();
     let mut o = String::new();
     let _ = writeln!(o, "// {}", header_line(source));
-    let _ = writeln!(o, "// The f32 weights of a 4-{h}-2 Gaussian policy for the no_std `sip_policy::Policy`;");
-    let _ = writeln!(o, "// `include!` this file (or make it a module) in a crate that depends on sip-policy.");
-    let _ =
-        writeln!(o, "// `POLICY.mean_action(obs)` is the deployed action, bit-identical to loading the weight file.\n");
-    let _ = writeln!(o, "/// Hidden units.\npub const HIDDEN: usize = {h};");
-    let _ = writeln!(o, "/// First-layer weights, HIDDEN x 4.\npub const W1: [[f32; 4]; HIDDEN] = [");
-    for r in &w.w1 {
-        let _ = writeln!(o, "    [{}],", row(r));
-    }
-    let _ = writeln!(o, "];\n/// First-layer biases.\npub const B1: [f32; HIDDEN] = [{}];", row(&w.b1));
-    let _ = writeln!(o, "/// Output-layer weights, 2 x HIDDEN.\npub const W2: [[f32; HIDDEN]; 2] = [");
-    for r in &w.w2 {
-        let _ = writeln!(o, "    [{}],", row(r));
-    }
-    let _ = writeln!(o, "];\n/// Output-layer biases.\npub const B2: [f32; 2] = [{}];", row(&w.b2));
-    let _ = writeln!(o, "/// Observation scaling.\npub const OBS_SCALE: [f32; 4] = [{}];", row(&s.obs_scale));
-    let _ = writeln!(o, "/// Mean output scale, V.\npub const MEAN_SCALE: f32 = {};", lit(s.mean_scale));
-    let _ = writeln!(o, "/// Std output scale, V.\npub const STD_SCALE: f32 = {};", lit(s.std_scale));
-    let _ = writeln!(o, "/// Std floor, V.\npub const STD_FLOOR: f32 = {};", lit(s.std_floor));
     let _ = writeln!(
         o,
-        "/// The policy, built at compile time.\npub static POLICY: sip_policy::Policy<HIDDEN> =\n    \
-         sip_policy::Policy::from_const_parts(W1, B1, W2, B2, OBS_SCALE, MEAN_SCALE, STD_SCALE, STD_FLOOR);"
+        "// The f32 weights of a {} network for the no_std",
+        list(widths.iter().map(|w| w.to_string()).collect()).replace(", ", "-")
     );
-    o
+    let _ = writeln!(o, "// `sip_policy::net::NetRef`; `include!` this file in a crate that depends on sip-policy.");
+    let _ = writeln!(
+        o,
+        "// `POLICY.mean_action(state)` is the deployed action, bit-identical to loading the weight file.\n"
+    );
+    let _ = writeln!(
+        o,
+        "/// Layer widths, inputs first.\npub static WIDTHS: [usize; {}] = [{}];",
+        widths.len(),
+        list(widths.iter().map(|w| w.to_string()).collect())
+    );
+    let acts: Vec<String> = n
+        .layers
+        .iter()
+        .map(|l| {
+            format!(
+                "sip_policy::net::Activation::{}",
+                match l.activation {
+                    Activation::Relu => "Relu",
+                    Activation::Tanh => "Tanh",
+                    Activation::Identity => "Identity",
+                }
+            )
+        })
+        .collect();
+    let _ = writeln!(
+        o,
+        "/// Activations, one per layer.\npub static ACTIVATIONS: [sip_policy::net::Activation; {}] = [{}];",
+        acts.len(),
+        list(acts)
+    );
+    let w: Vec<String> = n.layers.iter().flat_map(|l| l.w.iter().flatten().map(|x| lit(*x))).collect();
+    let b: Vec<String> = n.layers.iter().flat_map(|l| l.b.iter().map(|x| lit(*x))).collect();
+    let _ = writeln!(
+        o,
+        "/// Weights, layer after layer, row-major.\npub static WEIGHTS: [f32; {}] = [{}];",
+        w.len(),
+        list(w)
+    );
+    let _ = writeln!(o, "/// Biases, layer after layer.\npub static BIASES: [f32; {}] = [{}];", b.len(), list(b));
+    let _ = writeln!(
+        o,
+        "/// Feature scales.\npub static OBS_SCALE: [f32; {}] = [{}];",
+        n.obs_scale.len(),
+        list(n.obs_scale.iter().map(|x| lit(*x)).collect())
+    );
+    let layout = match n.inputs {
+        InputLayout::State => "State",
+        InputLayout::SinCos => "SinCos",
+    };
+    let _ = writeln!(
+        o,
+        "/// The policy (check it once with `POLICY.check()`).\npub static POLICY: sip_policy::net::NetRef<'static> = sip_policy::net::NetRef {{\n    \
+         inputs: sip_policy::net::InputLayout::{layout},\n    widths: &WIDTHS,\n    activations: &ACTIVATIONS,\n    \
+         weights: &WEIGHTS,\n    biases: &BIASES,\n    obs_scale: &OBS_SCALE,\n    mean_scale: {},\n    std_scale: {},\n    std_floor: {},\n}};",
+        lit(n.head.mean_scale),
+        lit(n.head.std_scale),
+        lit(n.head.std_floor)
+    );
+    ExportFile { name: "sip_policy_weights.rs", bytes: o.into_bytes() }
 }

@@ -1,6 +1,5 @@
 //! Augmented Random Search, V2-t (Mania, Guy and Recht 2018, "Simple random search provides a
-//! competitive approach to reinforcement learning"), under the training conditions of
-//! [`super::conditions`].
+//! competitive approach to reinforcement learning"), a leaf of the one loop ([`super::run`]).
 //!
 //! The policy is deterministic: the mean action, either linear in the normalised state
 //! (`u = mean_scale m . (s - mu) / sigma`, no bias, as in the ARS paper) or the 4-H-2 network's mean output. Each
@@ -21,19 +20,18 @@
 //! units unused), so every exporter and the deploy loop take it unchanged.
 
 use crate::Error;
-use crate::train::conditions::Limits;
+use crate::task::TaskSpec;
+use crate::train::common::{ObsNorm, derive_seed, stream, worth_validating};
 use crate::train::config::{ArsConfig, ArsPolicy, TrainConfig};
-use crate::train::gate::{Fallback, Gate, worth_validating};
-use crate::train::ppo::{ObsNorm, fold_normalisation};
-use crate::train::run::{Outcome, StopCause, TrialRecord, derive_seed};
+use crate::train::learner::{Batch, Diverged, Episode, Learner};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use sip_dynamics::{Env, EnvConfig, SipRng};
-use sip_policy::Scaling;
-use sip_policy::train::TrainPolicy;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use sip_policy::GaussianHead;
+use sip_policy::file::{Dense, Network};
+use sip_policy::gaussian::GaussianPolicy;
+use sip_policy::net::{Activation, InputLayout};
 
 /// Hidden units of the network a linear policy is saved as.
 pub const LINEAR_HIDDEN: usize = 8;
@@ -52,8 +50,13 @@ fn inv_softplus(y: f64) -> f64 {
 enum Params {
     /// `u = mean_scale m . n` on the normalised state `n`.
     Linear([f64; 4]),
-    /// The network's mean path (`W1`, `b1`, `W2` row 0, `b2[0]`) inside a [`TrainPolicy`].
-    Mlp(TrainPolicy),
+    /// The network's mean path (`W1`, `b1`, `W2` row 0, `b2[0]`) inside a [`GaussianPolicy`].
+    Mlp(GaussianPolicy),
+}
+
+/// The hidden units of the 4-H-2 network.
+fn hidden(p: &GaussianPolicy) -> usize {
+    p.net.widths()[1]
 }
 
 fn mlp_indices(h: usize) -> impl Iterator<Item = usize> {
@@ -64,7 +67,7 @@ impl Params {
     fn len(&self) -> usize {
         match self {
             Params::Linear(_) => 4,
-            Params::Mlp(p) => 6 * p.hidden() + 1,
+            Params::Mlp(p) => 6 * hidden(p) + 1,
         }
     }
 
@@ -73,8 +76,8 @@ impl Params {
             Params::Linear(m) => Params::Linear(std::array::from_fn(|i| m[i] + k * delta[i])),
             Params::Mlp(p) => {
                 let mut q = p.clone();
-                for (d, i) in delta.iter().zip(mlp_indices(p.hidden())) {
-                    q.theta[i] += k * d;
+                for (d, i) in delta.iter().zip(mlp_indices(hidden(p))) {
+                    q.net.theta[i] += k * d;
                 }
                 Params::Mlp(q)
             }
@@ -85,9 +88,9 @@ impl Params {
         match self {
             Params::Linear(m) => m.iter_mut().zip(g).for_each(|(m, g)| *m += g),
             Params::Mlp(p) => {
-                let h = p.hidden();
+                let h = hidden(p);
                 for (d, i) in g.iter().zip(mlp_indices(h)) {
-                    p.theta[i] += d;
+                    p.net.theta[i] += d;
                 }
             }
         }
@@ -98,7 +101,11 @@ impl Params {
     fn action(&self, n: &[f64; 4], mean_scale: f64) -> f64 {
         match self {
             Params::Linear(m) => mean_scale * (m[0] * n[0] + m[1] * n[1] + m[2] * n[2] + m[3] * n[3]),
-            Params::Mlp(p) => p.distribution(n).0,
+            Params::Mlp(p) => {
+                let mut f = [0.0; 4];
+                p.features_into(n, &mut f);
+                p.distribution(&f).map_or(f64::NAN, |d| d.0)
+            }
         }
     }
 
@@ -111,102 +118,123 @@ impl Params {
 
     /// The policy of raw observations that computes this one exactly (normalisation folded);
     /// `None` when a parameter is not finite.
-    fn deployable(&self, norm: ([f64; 4], [f64; 4]), scaling: Scaling) -> Option<TrainPolicy> {
-        match self {
+    fn deployable(&self, norm: ([f64; 4], [f64; 4]), head: GaussianHead) -> Option<GaussianPolicy> {
+        let p = match self {
             Params::Linear(m) => {
                 let h = LINEAR_HIDDEN;
-                let mut w1 = vec![[0.0; 4]; h];
-                let b1 = vec![0.0; h];
-                w1[0] = *m;
-                w1[1] = m.map(|v| -v);
-                let mut w2 = [vec![0.0; h], vec![0.0; h]];
+                let mut w1 = vec![vec![0.0; 4]; h];
+                w1[0] = m.to_vec();
+                w1[1] = m.map(|v| -v).to_vec();
+                let mut w2 = vec![vec![0.0; h], vec![0.0; h]];
                 w2[0][0] = 1.0;
                 w2[0][1] = -1.0;
-                let b2 = [0.0, inv_softplus((SAVED_STD - scaling.std_floor).max(1e-3) / scaling.std_scale)];
-                let s = Scaling { obs_scale: [1.0; 4], ..scaling };
-                let p = TrainPolicy::from_parts(&w1, &b1, [&w2[0], &w2[1]], b2, s).ok()?;
-                let f = fold_normalisation(&p, norm.0, norm.1);
-                f.is_f32_finite().then_some(f)
+                let b2 = vec![0.0, inv_softplus((SAVED_STD - head.std_floor).max(1e-3) / head.std_scale)];
+                let layers = [
+                    Dense { w: w1, b: vec![0.0; h], activation: Activation::Relu },
+                    Dense { w: w2, b: b2, activation: Activation::Identity },
+                ];
+                &GaussianPolicy::from_layers(InputLayout::State, &layers, vec![1.0; 4], head).ok()?
             }
-            Params::Mlp(p) => {
-                let f = fold_normalisation(p, norm.0, norm.1);
-                f.is_f32_finite().then_some(f)
-            }
-        }
+            Params::Mlp(p) => p,
+        };
+        let f = p.fold_normalisation(&norm.0, &norm.1);
+        f.is_f32_finite().then_some(f)
     }
 }
 
-/// One episode of a deterministic policy: its return, length, whether it failed, and the raw
-/// observations it saw (for the normalisation).
-struct Episode {
-    ret: f64,
-    length: u32,
-    failed: bool,
-    abs_v: f64,
-    states: Vec<[f64; 4]>,
+/// One episode of a deterministic policy: its summary and the raw observations it saw (for
+/// the normalisation).
+struct Run {
+    episode: Episode,
+    states: Vec<f64>,
 }
 
+/// One episode of `params` from the environment seeded `seed`.
 #[allow(clippy::too_many_arguments)]
 fn episode(
+    cfg: &TrainConfig,
+    task: &dyn TaskSpec,
     env_cfg: &EnvConfig,
     seed: u64,
+    trial: u32,
     params: &Params,
     norm: ([f64; 4], [f64; 4]),
-    mean_scale: f64,
-    reward: &crate::train::conditions::RewardConfig,
-    limits: &Limits,
     keep_states: bool,
-) -> Option<Episode> {
+) -> Option<Run> {
     let mut env = Env::new(*env_cfg, seed).ok()?;
-    let mut o = env.observation().to_array();
+    let mut rng = SipRng::seed_from_u64(seed);
+    let obs = env.observation();
+    let mut o = task.start(cfg, &mut env, obs, &mut rng, trial).ok()?.to_array();
     let (mut ret, mut abs_v) = (0.0, 0.0);
     let mut states = Vec::new();
     loop {
         if keep_states {
-            states.push(o);
+            states.extend_from_slice(&o);
         }
         let n: [f64; 4] = std::array::from_fn(|i| (o[i] - norm.0[i]) / norm.1[i]);
-        let a = params.action(&n, mean_scale);
+        let a = params.action(&n, cfg.mean_scale);
         let step = env.step(a).ok()?;
-        ret += reward.of(&step.state, step.voltage, step.terminated, limits);
+        ret += env_cfg.task.reward(&cfg.reward, &step.state, step.voltage, step.terminated, &env_cfg.limits());
         abs_v += step.voltage.abs();
         o = step.obs.to_array();
         if step.terminated || step.truncated {
             let length = env.steps();
-            return Some(Episode { ret, length, failed: step.terminated, abs_v: abs_v / length.max(1) as f64, states });
+            let episode = Episode {
+                length,
+                failed: step.terminated,
+                ret,
+                mean_abs_v: abs_v / length.max(1) as f64,
+                mean_std: 0.0,
+            };
+            return Some(Run { episode, states });
         }
     }
 }
 
-/// The ARS trainer.
-pub struct Trainer {
+/// The ARS learner.
+pub struct Ars {
     cfg: TrainConfig,
+    task: &'static dyn TaskSpec,
     a: ArsConfig,
+    env_cfg: EnvConfig,
     params: Params,
     obs_norm: ObsNorm,
     rng: SipRng,
+    iteration: u64,
+    // The last iteration: its directions, the normalisation it ran with, its episodes.
+    deltas: Vec<Vec<f64>>,
+    norm: ([f64; 4], [f64; 4]),
+    results: Vec<(Run, Run)>,
 }
 
-impl Trainer {
-    /// A trainer for a validated configuration.
-    pub fn new(cfg: &TrainConfig) -> Result<Self, Error> {
+impl Ars {
+    /// A learner for a validated configuration.
+    pub fn new(cfg: &TrainConfig, task: &'static dyn TaskSpec) -> Result<Self, Error> {
         cfg.validate()?;
         let a = cfg.ars;
         let params = match a.policy {
             // ARS starts linear policies at zero.
             ArsPolicy::Linear => Params::Linear([0.0; 4]),
             ArsPolicy::Mlp => {
-                let mut init = SipRng::seed_from_u64(derive_seed(cfg.seed, 1));
-                let scaling = Scaling { obs_scale: [1.0; 4], ..cfg.scaling() };
-                Params::Mlp(TrainPolicy::init(cfg.hidden, cfg.init, scaling, &mut init))
+                let mut init = SipRng::seed_from_u64(derive_seed(cfg.seed, stream::INIT));
+                // ARS normalises the states itself: the network sees them unscaled.
+                let mut p: GaussianPolicy = crate::task::policy(task, cfg, &mut init)?;
+                p.obs_scale = vec![1.0; 4];
+                Params::Mlp(p)
             }
         };
         Ok(Self {
             cfg: cfg.clone(),
+            task,
             a,
+            env_cfg: task.training_env(cfg, 0),
             params,
-            obs_norm: ObsNorm::default(),
-            rng: SipRng::seed_from_u64(derive_seed(cfg.seed, 6)),
+            obs_norm: ObsNorm::new(4),
+            rng: SipRng::seed_from_u64(derive_seed(cfg.seed, stream::DIRECTIONS)),
+            iteration: 0,
+            deltas: Vec::new(),
+            norm: ([0.0; 4], [1.0; 4]),
+            results: Vec::new(),
         })
     }
 
@@ -215,7 +243,8 @@ impl Trainer {
             return ([0.0; 4], [1.0; 4]);
         }
         let (mean, std) = if self.obs_norm_ready() {
-            (self.obs_norm.mean(), self.obs_norm.std())
+            let (m, s) = (self.obs_norm.mean(), self.obs_norm.std());
+            (std::array::from_fn(|i| m[i]), std::array::from_fn(|i| s[i]))
         } else {
             // Before any state is seen: the reset distribution's (uniform) mean and std.
             let (lo, hi) = (self.cfg.reset_low, self.cfg.reset_high);
@@ -228,166 +257,92 @@ impl Trainer {
     fn obs_norm_ready(&self) -> bool {
         self.obs_norm.std().iter().all(|s| *s > 1e-6) && self.obs_norm.mean().iter().all(|m| m.is_finite())
     }
+}
 
-    /// Run training until the gate passes, the trial cap, or `stop` is set.
-    pub fn run(mut self, stop: &AtomicBool, on_trial: &mut dyn FnMut(&TrialRecord)) -> Result<Outcome, Error> {
-        let start = Instant::now();
-        let cfg = self.cfg.clone();
+impl Learner for Ars {
+    fn initial_policy(&self) -> Result<Network, Error> {
+        self.params
+            .deployable(([0.0; 4], [1.0; 4]), self.cfg.head())
+            .map(|p| p.to_network())
+            .ok_or_else(|| Error::config("ars", "the initial policy is not finite"))
+    }
+
+    fn collect(&mut self, trial: u32) -> Result<Batch, Diverged> {
         let a = self.a;
-        let env_cfg = cfg.env_config();
-        let limits = cfg.limits();
-        let mut gate = Gate::new(&cfg);
-        let interrupted = || stop.load(Ordering::Relaxed);
-        let scaling = cfg.scaling();
-        let mut history: Vec<TrialRecord> = Vec::new();
-        let (mut steps, mut best_length) = (0u64, 0u32);
-        let Some(initial) = self.params.deployable(([0.0; 4], [1.0; 4]), scaling) else {
-            return Err(Error::config("ars", "the initial policy is not finite"));
-        };
-        let mut fallback = Fallback::new(initial);
-        let mut cause = StopCause::TrialCap;
-        let mut kept: Option<TrainPolicy> = None;
-        let episode_base = derive_seed(cfg.seed, 2);
-        let mut iteration: u64 = 0;
-        'training: while (history.len() as u32) < cfg.max_trials {
-            if interrupted() {
-                cause = StopCause::Interrupted;
-                break;
+        self.norm = self.normalisation();
+        let n = self.params.len();
+        self.deltas =
+            (0..a.directions).map(|_| (0..n).map(|_| StandardNormal.sample(&mut self.rng)).collect()).collect();
+        let base = derive_seed(self.cfg.seed, stream::ENVS);
+        let seeds: Vec<u64> =
+            (0..a.directions as u64).map(|k| base.wrapping_add(self.iteration * a.directions as u64 + k)).collect();
+        self.iteration += 1;
+        let (cfg, task, env_cfg, params, norm) = (&self.cfg, self.task, &self.env_cfg, &self.params, self.norm);
+        let keep = a.normalize_states;
+        let results: Vec<Option<(Run, Run)>> = self
+            .deltas
+            .par_iter()
+            .zip(&seeds)
+            .map(|(d, &seed)| {
+                // Both signs on the same episode (common random numbers).
+                let run = |k: f64| episode(cfg, task, env_cfg, seed, trial, &params.perturbed(d, k), norm, keep);
+                Some((run(a.noise)?, run(-a.noise)?))
+            })
+            .collect();
+        self.results = results.into_iter().collect::<Option<Vec<_>>>().ok_or(Diverged)?;
+        let episodes = self.results.iter().flat_map(|(p, m)| [p.episode, m.episode]).collect();
+        Ok(Batch { episodes, env_steps: None })
+    }
+
+    fn episode_policy(&self, i: usize) -> Option<Network> {
+        let sign = if i.is_multiple_of(2) { 1.0 } else { -1.0 };
+        let d = self.deltas.get(i / 2)?;
+        self.params.perturbed(d, sign * self.a.noise).deployable(self.norm, self.cfg.head()).map(|p| p.to_network())
+    }
+
+    fn update(&mut self, _steps: u64) -> Result<Option<f64>, Diverged> {
+        let a = self.a;
+        let results = &self.results;
+        // The update from the top directions.
+        let mut order: Vec<usize> = (0..results.len()).collect();
+        order.sort_by(|&i, &j| {
+            let si = results[i].0.episode.ret.max(results[i].1.episode.ret);
+            let sj = results[j].0.episode.ret.max(results[j].1.episode.ret);
+            sj.total_cmp(&si).then(i.cmp(&j))
+        });
+        let top = &order[..a.top as usize];
+        let used: Vec<f64> = top.iter().flat_map(|&k| [results[k].0.episode.ret, results[k].1.episode.ret]).collect();
+        let mean = used.iter().sum::<f64>() / used.len() as f64;
+        let sd = (used.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / used.len() as f64).sqrt();
+        if sd > 1e-12 {
+            let mut g = vec![0.0; self.params.len()];
+            for &k in top {
+                let diff = results[k].0.episode.ret - results[k].1.episode.ret;
+                g.iter_mut().zip(&self.deltas[k]).for_each(|(g, d)| *g += diff * d);
             }
-            let norm = self.normalisation();
-            let n = self.params.len();
-            let deltas: Vec<Vec<f64>> =
-                (0..a.directions).map(|_| (0..n).map(|_| StandardNormal.sample(&mut self.rng)).collect()).collect();
-            let seeds: Vec<u64> = (0..a.directions as u64)
-                .map(|k| episode_base.wrapping_add(iteration * a.directions as u64 + k))
-                .collect();
-            iteration += 1;
-            let params = &self.params;
-            let keep = a.normalize_states;
-            let results: Vec<Option<(Episode, Episode)>> = deltas
-                .par_iter()
-                .zip(&seeds)
-                .map(|(d, &seed)| {
-                    // Both signs on the same episode (common random numbers).
-                    let run = |k: f64| {
-                        episode(
-                            &env_cfg,
-                            seed,
-                            &params.perturbed(d, k),
-                            norm,
-                            cfg.mean_scale,
-                            &cfg.reward,
-                            &limits,
-                            keep,
-                        )
-                    };
-                    Some((run(a.noise)?, run(-a.noise)?))
-                })
-                .collect();
-            let Some(results) = results.into_iter().collect::<Option<Vec<_>>>() else {
-                cause = StopCause::Diverged { trial: history.len() as u32 + 1 };
-                break;
-            };
-            let first = history.len();
-            let mut survived = 0usize;
-            for (k, (p, m)) in results.iter().enumerate() {
-                for (sign, e) in [(1.0, p), (-1.0, m)] {
-                    if history.len() as u32 >= cfg.max_trials {
-                        break;
-                    }
-                    steps += e.length as u64;
-                    survived += usize::from(!e.failed);
-                    history.push(TrialRecord {
-                        trial: history.len() as u32 + 1,
-                        length: e.length,
-                        mean_abs_v: e.abs_v,
-                        mean_std: 0.0,
-                        loss: 0.0,
-                        restarted: false,
-                        ret: e.ret,
-                        gate: None,
-                    });
-                    let this = || params.perturbed(&deltas[k], sign * a.noise).deployable(norm, scaling);
-                    if e.length > best_length {
-                        best_length = e.length;
-                        fallback.longest(this);
-                    }
-                    if !gate.enabled() && !e.failed {
-                        // The paper's criterion: the first episode that lasts `success_steps`.
-                        kept = this();
-                        history[first..].iter().for_each(&mut *on_trial);
-                        cause = if kept.is_some() {
-                            StopCause::Success
-                        } else {
-                            StopCause::Diverged { trial: history.len() as u32 }
-                        };
-                        break 'training;
-                    }
-                }
-            }
-            // The update from the top directions.
-            let mut order: Vec<usize> = (0..results.len()).collect();
-            order.sort_by(|&i, &j| {
-                let si = results[i].0.ret.max(results[i].1.ret);
-                let sj = results[j].0.ret.max(results[j].1.ret);
-                sj.total_cmp(&si).then(i.cmp(&j))
-            });
-            let top = &order[..a.top as usize];
-            let used: Vec<f64> = top.iter().flat_map(|&k| [results[k].0.ret, results[k].1.ret]).collect();
-            let mean = used.iter().sum::<f64>() / used.len() as f64;
-            let sd = (used.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / used.len() as f64).sqrt();
-            if sd > 1e-12 {
-                let mut g = vec![0.0; n];
-                for &k in top {
-                    let diff = results[k].0.ret - results[k].1.ret;
-                    g.iter_mut().zip(&deltas[k]).for_each(|(g, d)| *g += diff * d);
-                }
-                let scale = a.step / (a.top as f64 * sd);
-                g.iter_mut().for_each(|v| *v *= scale);
-                self.params.step(&g);
-            }
-            if !self.params.is_finite() {
-                cause = StopCause::Diverged { trial: history.len() as u32 };
-                break;
-            }
-            if a.normalize_states {
-                for (p, m) in &results {
-                    self.obs_norm.update(&p.states);
-                    self.obs_norm.update(&m.states);
-                }
-            }
-            let trial = history.len() as u32;
-            let total = 2 * results.len();
-            if worth_validating(total - survived, total) && gate.due(trial) {
-                let Some(policy) = self.params.deployable(self.normalisation(), scaling) else {
-                    cause = StopCause::Diverged { trial };
-                    break;
-                };
-                let verdict = gate.attempt(&policy, trial, &interrupted)?;
-                if let Some(end) = fallback.settle(verdict, &gate, &mut history[first..], &policy) {
-                    history[first..].iter().for_each(&mut *on_trial);
-                    if end == StopCause::Success {
-                        kept = Some(policy);
-                    }
-                    cause = end;
-                    break;
-                }
-            }
-            history[first..].iter().for_each(&mut *on_trial);
+            let scale = a.step / (a.top as f64 * sd);
+            g.iter_mut().for_each(|v| *v *= scale);
+            self.params.step(&g);
         }
-        Ok(Outcome {
-            stop: cause,
-            success: cause == StopCause::Success,
-            interrupted: cause == StopCause::Interrupted,
-            trials: history.len() as u32,
-            steps,
-            restarts: 0,
-            best_length,
-            wall_seconds: start.elapsed().as_secs_f64(),
-            policy: kept.unwrap_or_else(|| fallback.into_policy()),
-            gate: gate.report(),
-            history,
-            value: None,
-        })
+        if !self.params.is_finite() {
+            return Err(Diverged);
+        }
+        if a.normalize_states {
+            for (p, m) in &self.results {
+                self.obs_norm.update(&p.states);
+                self.obs_norm.update(&m.states);
+            }
+        }
+        Ok(None)
+    }
+
+    fn candidate(&self, recorded: usize) -> Result<Option<Network>, Diverged> {
+        let total = 2 * self.results.len();
+        let episodes = self.results.iter().flat_map(|(p, m)| [&p.episode, &m.episode]);
+        let survived = episodes.take(recorded).filter(|e| !e.failed).count();
+        if !worth_validating(total - survived, total) {
+            return Ok(None);
+        }
+        self.params.deployable(self.normalisation(), self.cfg.head()).map(|p| Some(p.to_network())).ok_or(Diverged)
     }
 }

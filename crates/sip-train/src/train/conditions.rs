@@ -1,13 +1,14 @@
 //! The conditions a policy trains under: the rig's imperfections (a distribution of plants,
-//! the observation model, the actuation delay, motor play, voltage noise, random taps), the
-//! physically based reward, and the success gate. Every setting is a TOML table of
-//! `config.toml` (`[randomize]`, `[sensing]`, `[actuation]`, `[taps]`, `[reward]`, `[gate]`),
+//! the observation model, the actuation delay, motor play, voltage noise, random taps) and the
+//! success gate (the reward's weights are the plant's own [`sip_dynamics::RewardWeights`]).
+//! Every setting is a TOML table of `config.toml` (`[randomize]`, `[sensing]`, `[actuation]`,
+//! `[taps]`, `[gate]`),
 //! a flag of `train`/`sip train`/`sip sweep`, and a keyword of `sip_py.train`; all are off in
 //! `--preset paper`.
 
 use crate::Error;
 use serde::{Deserialize, Serialize};
-use sip_dynamics::{PARAM_NAMES, RandomTaps, Randomization, SensorConfig, State, VelocityEstimate};
+use sip_dynamics::{PARAM_NAMES, RandomTaps, Randomization, SensorConfig, VelocityEstimate};
 
 /// Per-episode multiplicative ranges `[lo, hi]` of the physical parameters (domain
 /// randomisation): at every training reset each parameter is its nominal value times a factor
@@ -206,97 +207,6 @@ impl TapsConfig {
         (self.rate_hz > 0.0 && self.max_alpha_dot > 0.0)
             .then_some(RandomTaps { rate_hz: self.rate_hz, max_delta_alpha_dot: self.max_alpha_dot })
     }
-}
-
-/// The physically based reward (the paper's future work) on top of the survival reward. For a
-/// step that survives, with the true state after it and the voltage applied during it:
-///
-/// ```text
-/// r = alive - x (x / x_limit)^2 - x_dot (x_dot / 1 m/s)^2 - alpha (alpha / alpha_limit)^2
-///           - alpha_dot (alpha_dot / 1 rad/s)^2 - volts (V / voltage_limit)^2
-/// ```
-///
-/// and `failure` for the step that fails. The paper's reward is `alive = 1`, every penalty 0,
-/// `failure = 0`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RewardConfig {
-    /// Reward of a surviving step. Default 1.
-    pub alive: f64,
-    /// Reward of the failing step. Default 0 (the paper's; Gymnasium's CartPole gives 1).
-    pub failure: f64,
-    /// Weight of the squared cart position (per x_limit). Default 0.
-    pub x: f64,
-    /// Weight of the squared cart velocity (per m/s). Default 0.
-    pub x_dot: f64,
-    /// Weight of the squared angle (per alpha_limit). Default 0.
-    pub alpha: f64,
-    /// Weight of the squared angular velocity (per rad/s). Default 0.
-    pub alpha_dot: f64,
-    /// Weight of the squared voltage (per voltage limit). Default 0.
-    pub volts: f64,
-}
-
-impl Default for RewardConfig {
-    fn default() -> Self {
-        Self { alive: 1.0, failure: 0.0, x: 0.0, x_dot: 0.0, alpha: 0.0, alpha_dot: 0.0, volts: 0.0 }
-    }
-}
-
-impl RewardConfig {
-    /// True when this is the paper's survival reward (1 per surviving step).
-    pub fn is_survival(&self) -> bool {
-        let p = [self.x, self.x_dot, self.alpha, self.alpha_dot, self.volts];
-        self.alive == 1.0 && p.iter().all(|w| *w == 0.0)
-    }
-
-    /// Every weight finite and >= 0, `alive` > 0, `failure` finite.
-    pub fn validate(&self) -> Result<(), Error> {
-        if !(self.alive.is_finite() && self.alive > 0.0) {
-            return Err(Error::config("reward.alive", "must be finite and > 0"));
-        }
-        if !self.failure.is_finite() {
-            return Err(Error::config("reward.failure", "must be finite"));
-        }
-        for (name, w) in [
-            ("x", self.x),
-            ("x_dot", self.x_dot),
-            ("alpha", self.alpha),
-            ("alpha_dot", self.alpha_dot),
-            ("volts", self.volts),
-        ] {
-            if !(w.is_finite() && w >= 0.0) {
-                return Err(Error::config(format!("reward.{name}"), "must be finite and >= 0"));
-            }
-        }
-        Ok(())
-    }
-
-    /// The reward of one step (see the type's docs).
-    #[inline]
-    pub fn of(&self, s: &State, volts: f64, failed: bool, limits: &Limits) -> f64 {
-        if failed {
-            return self.failure;
-        }
-        let sq = |v: f64| v * v;
-        self.alive
-            - self.x * sq(s.x / limits.x)
-            - self.x_dot * sq(s.x_dot)
-            - self.alpha * sq(s.alpha / limits.alpha)
-            - self.alpha_dot * sq(s.alpha_dot)
-            - self.volts * sq(volts / limits.volts)
-    }
-}
-
-/// The normalisers of the reward: the failure limits and the voltage limit.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Limits {
-    /// Cart limit, m.
-    pub x: f64,
-    /// Angle limit, rad.
-    pub alpha: f64,
-    /// Voltage limit, V.
-    pub volts: f64,
 }
 
 /// When training counts as done. With `episodes = 0`: the paper's criterion, the first training

@@ -17,14 +17,11 @@
 //!   other's keys in a file or as flags are an error).
 
 use crate::Error;
-use crate::train::conditions::{
-    ActuationConfig, GateConfig, Limits, RandomizeConfig, RewardConfig, SensingConfig, TapsConfig,
-};
-use crate::train::swingup::SwingUpConfig;
+use crate::train::conditions::{ActuationConfig, GateConfig, RandomizeConfig, SensingConfig, TapsConfig};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
-use sip_dynamics::{DisturbanceConfig, EnvConfig, Integrator, Params, Task};
-use sip_policy::{InitScheme, Scaling};
+use sip_dynamics::{DisturbanceConfig, EnvConfig, Integrator, Params, RewardWeights, Task};
+use sip_policy::{GaussianHead, InitScheme};
 
 /// Named starting points for [`TrainConfig`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -271,7 +268,7 @@ impl PpoConfig {
         if !(1..=100).contains(&self.epochs) {
             return bad("epochs", "must be in 1..=100");
         }
-        if self.minibatches == 0 || self.batch() % self.minibatches as u64 != 0 {
+        if self.minibatches == 0 || !self.batch().is_multiple_of(self.minibatches as u64) {
             return bad("minibatches", "must be >= 1 and divide n_envs * rollout_steps");
         }
         if self.batch() > 4_000_000 {
@@ -437,7 +434,7 @@ pub struct TrainConfig {
     /// Random taps during training (`[taps]`). Default none.
     pub taps: TapsConfig,
     /// The reward (`[reward]`). Default the paper's survival reward.
-    pub reward: RewardConfig,
+    pub reward: RewardWeights,
     /// The success gate (`[gate]`). Default the paper's one-trial criterion.
     pub gate: GateConfig,
     /// VPG's settings (`[vpg]`).
@@ -538,7 +535,7 @@ impl TrainConfig {
             sensing: SensingConfig::default(),
             actuation: ActuationConfig::default(),
             taps: TapsConfig::default(),
-            reward: RewardConfig::default(),
+            reward: RewardWeights::default(),
             gate: GateConfig::default(),
             vpg: VpgConfig::default(),
             ppo: PpoConfig::default(),
@@ -581,7 +578,7 @@ impl TrainConfig {
             randomize: RandomizeConfig::uncertain(0.1),
             sensing: SensingConfig { noise: [5e-4, 2e-3], ..SensingConfig::rig() },
             actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 0.6], voltage_noise_std: 0.0 },
-            reward: RewardConfig { alive: 1.0, failure: -1.0, x: 0.1, volts: 0.05, ..RewardConfig::default() },
+            reward: RewardWeights { alive: 1.0, failure: -1.0, x: 0.1, volts: 0.05, ..RewardWeights::default() },
             gate: GateConfig { episodes: 100, seconds: 15.0, min_survival: 1.0, every: 1, max_rms_x_m: 0.0 },
             ppo: PpoConfig {
                 lr: 3e-4,
@@ -630,7 +627,7 @@ impl TrainConfig {
             sensing: SensingConfig::rig(),
             actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 1.0], voltage_noise_std: 0.0 },
             taps: TapsConfig { rate_hz: 0.25, max_alpha_dot: 0.8 },
-            reward: RewardConfig { x: 0.9, volts: 0.05, ..RewardConfig::default() },
+            reward: RewardWeights { x: 0.9, volts: 0.05, ..RewardWeights::default() },
             gate: GateConfig { episodes: 30, seconds: 30.0, min_survival: 1.0, every: 1, max_rms_x_m: 0.04 },
             vpg: VpgConfig {
                 lr: 3e-3,
@@ -683,14 +680,9 @@ impl TrainConfig {
         c
     }
 
-    /// The policy's scaling settings.
-    pub fn scaling(&self) -> Scaling {
-        Scaling {
-            obs_scale: self.obs_scale,
-            mean_scale: self.mean_scale,
-            std_scale: self.std_scale,
-            std_floor: self.std_floor,
-        }
+    /// The policy's Gaussian head (`mean_scale`, `std_scale`, `std_floor`).
+    pub fn head(&self) -> GaussianHead {
+        GaussianHead { mean_scale: self.mean_scale, std_scale: self.std_scale, std_floor: self.std_floor }
     }
 
     /// The nominal environment: the plant of `[params]` at `dt` with this reset box and
@@ -721,14 +713,9 @@ impl TrainConfig {
                 ..DisturbanceConfig::default()
             },
             randomization: self.randomize.randomization(self.actuation.play_volts),
+            reward: self.reward,
             ..self.nominal_env()
         }
-    }
-
-    /// The normalisers of the reward.
-    pub fn limits(&self) -> Limits {
-        let e = self.nominal_env();
-        Limits { x: e.x_limit, alpha: e.alpha_limit, volts: e.voltage_limit }
     }
 
     /// True when the plant is trained without any of the rig's imperfections.
@@ -835,8 +822,8 @@ impl TrainConfig {
         if !finite_pos(v.polish_lr) {
             return bad("vpg.polish_lr", "must be a finite number > 0");
         }
-        if !sip_policy::file::RUNTIME_HIDDEN_SIZES.contains(&self.hidden) {
-            return bad("hidden", &format!("must be one of {:?}", sip_policy::file::RUNTIME_HIDDEN_SIZES));
+        if !(1..=sip_policy::net::MAX_WIDTH).contains(&self.hidden) {
+            return bad("hidden", &format!("must be in 1..={} units", sip_policy::net::MAX_WIDTH));
         }
         if !self.obs_scale.iter().all(|v| v.is_finite()) {
             return bad("obs_scale", "must be finite");
@@ -886,7 +873,6 @@ impl TrainConfig {
             }
         }
         self.randomize.validate()?;
-        self.reward.validate()?;
         self.gate.validate()?;
         let [lo, hi] = self.actuation.play_volts;
         if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi && hi <= 10.0) {
@@ -932,6 +918,97 @@ impl TrainConfig {
                     &format!("{seconds} s at dt = {:e} s is more than {MAX_EPISODE_STEPS:e} steps an episode", self.dt),
                 );
             }
+        }
+        Ok(())
+    }
+}
+
+/// The hidden layers' activation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HiddenActivation {
+    /// `tanh` (smooth, as SB3's `MlpPolicy`; about three times slower to train here).
+    Tanh,
+    /// `max(0, v)` (the default).
+    Relu,
+}
+
+impl HiddenActivation {
+    pub fn activation(self) -> sip_policy::net::Activation {
+        match self {
+            HiddenActivation::Tanh => sip_policy::net::Activation::Tanh,
+            HiddenActivation::Relu => sip_policy::net::Activation::Relu,
+        }
+    }
+}
+
+/// The swing-up's own settings (`[swingup]`). `Default` is the setting chosen by measurement
+/// (README, "Swing-up").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwingUpConfig {
+    /// Hidden layer widths of the policy and of the value network, units (1 to 7 layers, each
+    /// 1..=256). Default `[64, 64]`.
+    pub hidden: Vec<usize>,
+    /// Hidden activation, `relu` or `tanh`. Default `relu`.
+    pub activation: HiddenActivation,
+    /// Multiplies each feature `[x, sin alpha, cos alpha, x_dot, alpha_dot]` before the first
+    /// layer (the weight file's `obs_scale`): 1/m, 1, 1, s/m, s/rad. Default
+    /// `[2.5, 1, 1, 0.5, 0.1]` (each feature of order 1 over a swing).
+    pub obs_scale: [f64; 5],
+    /// Fraction of training episodes that start from a random point of the circle (angle
+    /// uniform, `alpha_dot` within +-2 rad/s, the cart within +-0.1 m at rest) instead of near
+    /// hanging (a common curriculum). The gate and every evaluation start near hanging. Default
+    /// 0: measured, half the episodes from the circle kept the policy from ever learning to
+    /// start the swing from rest (0 of 20 gate swing-ups after 2.2 M steps, against 20 of 20
+    /// after 1.5 M without).
+    pub spread_starts: f64,
+    /// Half-length of the track in training and in the gate, m: leaving it ends the episode as
+    /// a failure. Shorter than the plant's 0.4 m so that the policy keeps inside the rig's
+    /// swing-up soft limit (0.36 m, `sip deploy --task swingup`) with a margin; every
+    /// evaluation judges it on the full track. Default 0.32.
+    pub track_m: f64,
+    /// The environments (and the gate's episodes) cycle through the four pairings of the
+    /// measurement (`[sensing]`'s, or the exact state) and the actuation delay
+    /// (`[actuation]`'s, or none): the policy learns to swing up under each, so that it comes
+    /// to rely neither on the filter's lag nor on the delay. Default true.
+    pub mixed_sensing: bool,
+}
+
+impl Default for SwingUpConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![64, 64],
+            activation: HiddenActivation::Relu,
+            obs_scale: [2.5, 1.0, 1.0, 0.5, 0.1],
+            spread_starts: 0.0,
+            track_m: 0.32,
+            mixed_sensing: true,
+        }
+    }
+}
+
+impl SwingUpConfig {
+    /// Check the settings; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), Error> {
+        let max_hidden = sip_policy::net::MAX_LAYERS - 1;
+        if self.hidden.is_empty() || self.hidden.len() > max_hidden {
+            return Err(Error::config("swingup.hidden", format!("must list 1 to {max_hidden} layer widths")));
+        }
+        if !self.hidden.iter().all(|w| (1..=sip_policy::net::MAX_WIDTH).contains(w)) {
+            return Err(Error::config(
+                "swingup.hidden",
+                format!("every width must be in 1..={}", sip_policy::net::MAX_WIDTH),
+            ));
+        }
+        if !self.obs_scale.iter().all(|v| v.is_finite()) {
+            return Err(Error::config("swingup.obs_scale", "must be finite"));
+        }
+        if !(self.spread_starts.is_finite() && (0.0..=1.0).contains(&self.spread_starts)) {
+            return Err(Error::config("swingup.spread_starts", "must be in [0, 1]"));
+        }
+        if !(self.track_m.is_finite() && self.track_m > 0.1 && self.track_m <= 0.4) {
+            return Err(Error::config("swingup.track_m", "must be in (0.1, 0.4] m"));
         }
         Ok(())
     }

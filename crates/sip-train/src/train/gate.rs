@@ -1,19 +1,17 @@
 //! The success gate: "trained" means the policy's mean action, run by the same f32 inference
 //! that is deployed, passes a validation of fresh episodes under the training conditions (see
-//! [`GateConfig`]). Every algorithm uses this one gate.
+//! [`GateConfig`]), each judged by its task's [`Success`](crate::task::Success). Every
+//! algorithm and task uses this one gate.
 
 use crate::Error;
 use crate::evaluate::{EpisodeEnd, policy_controller, run_episode};
+use crate::task::{SuccessTracker, TaskSpec};
+use crate::train::common::{derive_seed, stream};
 use crate::train::conditions::GateConfig;
 use crate::train::config::TrainConfig;
-use crate::train::vpg::derive_seed;
 use serde::Serialize;
-use sip_dynamics::{Env, EnvConfig};
-use sip_policy::file::Weights;
-use sip_policy::train::TrainPolicy;
-
-/// The stream tag of the gate's episodes (disjoint from training's and from `sip eval`'s).
-pub const GATE_STREAM: u64 = 77;
+use sip_dynamics::Env;
+use sip_policy::file::Network;
 
 /// What the gate did during a run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -28,11 +26,11 @@ pub struct GateReport {
     pub episodes: u32,
     /// Length of each, s.
     pub seconds: f64,
-    /// Survivors needed.
+    /// Successful episodes needed.
     pub needed: u32,
-    /// Survivors of the last validation.
+    /// Successful episodes of the last validation.
     pub last_survived: u32,
-    /// Most survivors of any validation.
+    /// Most successful episodes of any validation.
     pub best_survived: u32,
     /// RMS cart position of the last validation, m.
     pub last_rms_x_m: f64,
@@ -43,10 +41,10 @@ pub struct GateReport {
 }
 
 /// The gate of one run.
-#[derive(Debug, Clone)]
 pub struct Gate {
     cfg: GateConfig,
-    env: EnvConfig,
+    train: TrainConfig,
+    task: &'static dyn TaskSpec,
     steps_per_episode: u32,
     base_seed: u64,
     last_trial: Option<u32>,
@@ -56,12 +54,12 @@ pub struct Gate {
 /// One validation's result.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Verdict {
-    /// Enough episodes survived.
+    /// Enough episodes succeeded.
     Passed,
-    /// Too many fell (the validation stops as soon as it cannot pass), or the cart wandered
+    /// Too many failed (the validation stops as soon as it cannot pass), or the cart wandered
     /// too far.
     Failed {
-        /// Survivors.
+        /// Successful episodes.
         survived: u32,
     },
     /// Interrupted by the caller.
@@ -69,15 +67,15 @@ pub enum Verdict {
 }
 
 impl Gate {
-    /// The gate of `cfg` (its `[gate]` table, under the training conditions).
-    pub fn new(cfg: &TrainConfig) -> Self {
-        let env = EnvConfig { max_steps: 0, ..cfg.env_config() };
+    /// The gate of `cfg` (its `[gate]` table, under the training conditions of its task).
+    pub fn new(cfg: &TrainConfig, task: &'static dyn TaskSpec) -> Self {
         let g = cfg.gate;
         Self {
             cfg: g,
             steps_per_episode: (g.seconds / cfg.dt).round().max(1.0) as u32,
-            env,
-            base_seed: derive_seed(cfg.seed, GATE_STREAM),
+            train: cfg.clone(),
+            task,
+            base_seed: derive_seed(cfg.seed, stream::GATE),
             last_trial: None,
             report: GateReport {
                 enabled: !g.is_paper(),
@@ -110,38 +108,42 @@ impl Gate {
         self.report
     }
 
-    /// Validate `policy` after trial `trial`: fresh episodes (never seen by training, nor by an
-    /// earlier validation) of the training conditions, the mean action by the f32 inference.
-    pub fn attempt(
-        &mut self,
-        policy: &TrainPolicy,
-        trial: u32,
-        interrupted: &dyn Fn() -> bool,
-    ) -> Result<Verdict, Error> {
+    /// Validate the policy `net` after trial `trial`: fresh episodes (never seen by training,
+    /// nor by an earlier validation) of the training conditions, episode `i` in the task's
+    /// environment `i`, the mean action by the f32 inference. The validation stops as soon as
+    /// it cannot pass.
+    pub fn attempt(&mut self, net: &Network, trial: u32, interrupted: &dyn Fn() -> bool) -> Result<Verdict, Error> {
         self.last_trial = Some(trial);
-        let mut ctrl = policy_controller(&Weights::from_train(policy))?;
+        let mut ctrl = policy_controller(net)?;
         let n = self.cfg.episodes;
         let start = self.base_seed.wrapping_add(self.report.attempts as u64 * n as u64);
         self.report.attempts += 1;
-        let mut env = Env::new(self.env, start)?;
         let needed = self.report.needed;
+        let steps = self.steps_per_episode;
         let (mut survived, mut failed) = (0u32, 0u32);
         let (mut sum_x2, mut count) = (0.0, 0u64);
         for i in 0..n {
-            env.reset(Some(start.wrapping_add(i as u64)));
+            let seed = start.wrapping_add(i as u64);
+            let env_cfg = self.task.gate_env(&self.train, i);
+            let mut env = Env::new(env_cfg, seed)?;
+            env.reset(Some(seed));
             let initial = env.state();
-            let end =
-                run_episode(&mut *ctrl, &mut env, Some(initial), self.steps_per_episode, interrupted, &mut |r| {
-                    if r.step > 0 {
-                        sum_x2 += r.state.x * r.state.x;
-                        count += 1;
-                    }
-                })?;
-            self.report.steps += end.survived_steps(self.steps_per_episode) as u64;
-            match end {
-                EpisodeEnd::Survived => survived += 1,
-                EpisodeEnd::Failed(_) => failed += 1,
-                EpisodeEnd::Interrupted(_) => return Ok(Verdict::Interrupted),
+            let mut judge = SuccessTracker::new(self.task.success());
+            let end = run_episode(&mut *ctrl, &mut env, Some(initial), steps, interrupted, &mut |r| {
+                if r.step > 0 {
+                    sum_x2 += r.state.x * r.state.x;
+                    count += 1;
+                    judge.observe(r.t, r.state.alpha);
+                }
+            })?;
+            self.report.steps += end.survived_steps(steps) as u64;
+            if let EpisodeEnd::Interrupted(_) = end {
+                return Ok(Verdict::Interrupted);
+            }
+            if judge.succeeded(end, steps, env_cfg.dt) {
+                survived += 1;
+            } else {
+                failed += 1;
             }
             if n - failed < needed {
                 break;
@@ -156,85 +158,6 @@ impl Gate {
             Ok(Verdict::Passed)
         } else {
             Ok(Verdict::Failed { survived })
-        }
-    }
-}
-
-/// Is a validation worth running after a batch of `total` training episodes of which `failed`
-/// failed? At least one ended and at most a quarter failed (PPO and ARS; VPG validates only
-/// batches in which every episode survived).
-pub(crate) fn worth_validating(failed: usize, total: usize) -> bool {
-    total > 0 && 4 * failed <= total
-}
-
-/// The policy a run keeps when it does not pass its gate: the one that survived the most
-/// validation episodes, or, before any validation ran, the latest that set a new longest
-/// training episode. One for VPG, PPO and ARS alike.
-#[derive(Debug, Clone)]
-pub(crate) struct Fallback {
-    policy: TrainPolicy,
-    validated: Option<u32>,
-}
-
-impl Fallback {
-    /// Start from `policy` (the initial one).
-    pub fn new(policy: TrainPolicy) -> Self {
-        Self { policy, validated: None }
-    }
-
-    /// A training episode set a new longest length with the policy `make` builds: kept unless a
-    /// validation already chose one (`make` is not called then; `None` keeps the previous).
-    pub fn longest(&mut self, make: impl FnOnce() -> Option<TrainPolicy>) {
-        if self.validated.is_none() {
-            if let Some(p) = make() {
-                self.policy = p;
-            }
-        }
-    }
-
-    /// A validation of `policy` failed with `survived` survivors: kept when no validation
-    /// survived more. True when it was kept.
-    pub fn validated(&mut self, survived: u32, policy: &TrainPolicy) -> bool {
-        let better = self.validated.is_none_or(|b| survived > b);
-        if better {
-            self.validated = Some(survived);
-            self.policy.clone_from(policy);
-        }
-        better
-    }
-
-    /// The kept policy.
-    pub fn into_policy(self) -> TrainPolicy {
-        self.policy
-    }
-
-    /// The gate's `verdict` on `policy` after the trials `batch` (PPO's rollout, ARS's
-    /// directions): its survivors recorded on the batch's last trial, a failed validation
-    /// offered to the fallback. `Some(cause)` when training ends here (`Success` or
-    /// `Interrupted`); the caller then keeps `policy` on success.
-    pub fn settle(
-        &mut self,
-        verdict: Verdict,
-        gate: &Gate,
-        batch: &mut [crate::train::run::TrialRecord],
-        policy: &TrainPolicy,
-    ) -> Option<crate::train::run::StopCause> {
-        use crate::train::run::StopCause;
-        match verdict {
-            Verdict::Passed => {
-                if let Some(r) = batch.last_mut() {
-                    r.gate = Some(gate.report().last_survived);
-                }
-                Some(StopCause::Success)
-            }
-            Verdict::Failed { survived } => {
-                if let Some(r) = batch.last_mut() {
-                    r.gate = Some(survived);
-                }
-                self.validated(survived, policy);
-                None
-            }
-            Verdict::Interrupted => Some(StopCause::Interrupted),
         }
     }
 }

@@ -1,463 +1,329 @@
 //! Proximal Policy Optimization (Schulman et al. 2017) with Generalized Advantage Estimation
-//! (Schulman et al. 2016), under the training conditions of [`super::conditions`].
+//! (Schulman et al. 2016), a leaf of the one loop ([`super::run`]), for every task: the same
+//! PPO trains the balance (f64) and the swing-up (f32, [`crate::task::Precision`]).
 //!
 //! Each iteration:
-//! 1. **Rollout**: `n_envs` environments (each its own plant draws, generator and action noise)
-//!    run `rollout_steps` steps with the current policy, in parallel (rayon): observations
-//!    normalised by running statistics frozen for the rollout, actions sampled from the Gaussian
-//!    policy, values of the value network, rewards of `[reward]`. An episode that is truncated
-//!    (at `success_steps`) is bootstrapped with the value of its last observation.
-//! 2. **Advantages** by GAE(lambda): `delta_t = r_t + gamma V(s_{t+1}) - V(s_t)`,
-//!    `A_t = delta_t + gamma lambda A_{t+1}` within an episode; returns `A_t + V(s_t)`.
+//! 1. **Rollout**: `n_envs` environments (environment `i` is the task's training environment
+//!    `i`: each its own plant draws, generator and action noise) step side by side for
+//!    `rollout_steps` steps; the policy runs once per step on the whole batch. The features of
+//!    the task's input layout are normalised by running statistics frozen for the rollout
+//!    (`normalize_observations`), then scaled; actions are sampled from the Gaussian policy,
+//!    values come from the value network, rewards are the task's. An episode that is truncated
+//!    (at `success_steps`) and the rollout's last step are bootstrapped with the value of the
+//!    next observation.
+//! 2. **Advantages** by GAE(lambda) within each episode; returns `A + V`.
 //! 3. **Update**: `epochs` passes over the rollout in `minibatches` shuffled minibatches; per
 //!    minibatch the advantages are normalised, the clipped surrogate's gradient
-//!    ([`sip_policy::train::TrainPolicy::ppo_loss_and_grad`]) and the value loss's
-//!    ([`sip_policy::value::ValueNet::loss_and_grad`]) each clipped to `max_grad_norm`, and one
+//!    ([`sip_policy::gaussian::GaussianPolicy::ppo_loss_and_grad`]) and the value loss's
+//!    ([`sip_policy::mlp::Mlp::value_loss_and_grad`]) each clipped to `max_grad_norm`, and one
 //!    Adam step on each network.
-//! 4. **Gate** after a rollout in which at least one episode ended and at most a quarter of
-//!    those failed (as for ARS; see [`super::gate`]): the rollout's
-//!    policy, with the observation normalisation folded into its `obs_scale` and first-layer
-//!    biases, validated by the deployed f32 inference.
+//! 4. **Gate** after a rollout the task finds worth validating: the rollout's policy, with the
+//!    observation normalisation folded into its feature scales and first-layer biases,
+//!    validated by the deployed f32 inference.
 //!
 //! Trials are episodes, counted over all environments in the order they end (step, then
-//! environment). Everything is seeded per environment and the update runs in a fixed order, so
-//! the result does not depend on the thread count.
+//! environment). The rollout runs on one thread in a fixed order and every generator is seeded
+//! from the run's seed, so a seed and a configuration give the same bits whatever the thread
+//! count.
 
 use crate::Error;
-use crate::train::conditions::Limits;
+use crate::task::TaskSpec;
+use crate::train::common::{Columns, ObsNorm, Trajectory, clip_norm, derive_seed, for_each_minibatch, stream};
 use crate::train::config::{PpoConfig, TrainConfig};
-use crate::train::gate::{Fallback, Gate, worth_validating};
-use crate::train::run::{Outcome, StopCause, TrialRecord, derive_seed};
-use rand::{Rng, SeedableRng};
+use crate::train::learner::{Batch, Diverged, Episode, Learner};
+use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
-use rayon::prelude::*;
-use sip_dynamics::{Env, SipRng};
-use sip_policy::Scaling;
-use sip_policy::mlp::Scalar;
-use sip_policy::train::{Adam, TrainPolicy, Workspace, gaussian_log_prob};
-use sip_policy::value::{ValueNet, ValueWorkspace};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use sip_dynamics::{Env, EnvConfig, SipRng, State};
+use sip_policy::file::Network;
+use sip_policy::gaussian::{GaussianPolicy, gaussian_log_prob};
+use sip_policy::mlp::{Mlp, MlpWorkspace, Scalar};
+use sip_policy::net::MAX_WIDTH;
+use sip_policy::optim::Adam;
 
-/// Running mean and variance of the observations (Chan et al.'s parallel update, merged in a
-/// fixed order).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ObsNorm {
-    count: f64,
-    mean: [f64; 4],
-    m2: [f64; 4],
-}
-
-impl Default for ObsNorm {
-    fn default() -> Self {
-        Self { count: 0.0, mean: [0.0; 4], m2: [0.0; 4] }
-    }
-}
-
-impl ObsNorm {
-    /// Add a batch of observations.
-    pub fn update(&mut self, batch: &[[f64; 4]]) {
-        if batch.is_empty() {
-            return;
-        }
-        let n = batch.len() as f64;
-        let mut mean = [0.0; 4];
-        for o in batch {
-            for i in 0..4 {
-                mean[i] += o[i];
-            }
-        }
-        mean.iter_mut().for_each(|m| *m /= n);
-        let mut m2 = [0.0; 4];
-        for o in batch {
-            for i in 0..4 {
-                m2[i] += (o[i] - mean[i]) * (o[i] - mean[i]);
-            }
-        }
-        let total = self.count + n;
-        for i in 0..4 {
-            let d = mean[i] - self.mean[i];
-            self.mean[i] += d * n / total;
-            self.m2[i] += m2[i] + d * d * self.count * n / total;
-        }
-        self.count = total;
-    }
-
-    /// The mean.
-    pub fn mean(&self) -> [f64; 4] {
-        self.mean
-    }
-
-    /// The standard deviation (at least 1e-6 of the unit, so that a constant component is not
-    /// divided by zero).
-    pub fn std(&self) -> [f64; 4] {
-        let c = self.count.max(1.0);
-        self.m2.map(|m| (m / c).sqrt().max(1e-6))
-    }
-}
-
-/// The identity normalisation (observations as they are).
-const IDENTITY: ([f64; 4], [f64; 4]) = ([0.0; 4], [1.0; 4]);
-
-/// `policy` (trained on `(s - mean) / std`) as a network of raw observations: `obs_scale = 1/std`
-/// and `b1 <- b1 - W1 (mean / std)`, exact in f64; the saved and deployed form.
-pub fn fold_normalisation(policy: &TrainPolicy, mean: [f64; 4], std: [f64; 4]) -> TrainPolicy {
-    let h = policy.hidden();
-    let k = policy.scaling.obs_scale;
-    // The network computes W1 (n .* k) + b1 with n = (s - mean) / std.
-    let scale: [f64; 4] = std::array::from_fn(|i| k[i] / std[i]);
-    let shift: [f64; 4] = std::array::from_fn(|i| mean[i] * scale[i]);
-    let mut out = policy.clone();
-    for j in 0..h {
-        let w = &policy.w1()[4 * j..4 * j + 4];
-        out.theta[4 * h + j] -= w[0] * shift[0] + w[1] * shift[1] + w[2] * shift[2] + w[3] * shift[3];
-    }
-    out.scaling = Scaling { obs_scale: scale, ..policy.scaling };
-    out
-}
-
-/// One environment of the rollout: its plant, action noise, the episode in progress and its
-/// slice of the rollout buffers.
-struct Lane {
+/// One environment of the rollout and its slice of the buffers.
+struct Lane<T: Scalar> {
     env: Env,
+    env_cfg: EnvConfig,
     rng: SipRng,
-    obs: [f64; 4],
+    obs: State,
     ep_len: u32,
     ep_ret: f64,
     ep_abs_v: f64,
     ep_std: f64,
-    // Rollout buffers (one entry per step).
-    raw: Vec<[f64; 4]>,
-    norm: Vec<[f64; 4]>,
+    // Per step: the network's input (features, normalised and scaled), the action and its
+    // log-likelihood, the reward, whether the episode ended or failed there.
+    feats: Vec<T>,
+    raw: Vec<f64>,
     actions: Vec<f64>,
     logp: Vec<f64>,
-    values: Vec<f64>,
     rewards: Vec<f64>,
-    // 1: the episode ended after this step (terminated or truncated).
     done: Vec<bool>,
-    // The value that continues the return after this step: V(next obs) if the episode goes on
-    // or was truncated, 0 if it terminated.
-    next_value: Vec<f64>,
-    // Steps whose next observation is not the next step's (a truncated episode's last, or the
-    // rollout's last), with that observation, normalised.
-    boot: Vec<(usize, [f64; 4])>,
-    // 1: the episode failed on this step.
     failed: Vec<bool>,
-    scratch: Vec<[f64; 4]>,
-    boot_values: Vec<f64>,
-    value_ws: ValueWorkspace,
-    ended: Vec<Ended>,
-    diverged: bool,
+    // (step, the network's input for the observation after it) where the next step does not
+    // continue the episode.
+    boot: Vec<(usize, Vec<T>)>,
+    values: Vec<f64>,
+    next_value: Vec<f64>,
 }
 
-/// An episode that ended in a rollout.
-#[derive(Debug, Clone, Copy)]
-struct Ended {
-    step: u32,
-    length: u32,
-    ret: f64,
-    abs_v: f64,
-    std: f64,
-    failed: bool,
-}
-
-fn normalise(o: &[f64; 4], (mean, std): ([f64; 4], [f64; 4])) -> [f64; 4] {
-    std::array::from_fn(|i| (o[i] - mean[i]) / std[i])
-}
-
-impl Lane {
-    fn rollout(
-        &mut self,
-        steps: u32,
-        policy: &TrainPolicy,
-        value: &ValueNet,
-        norm: ([f64; 4], [f64; 4]),
-        reward: &Reward,
-    ) {
-        for v in [&mut self.logp, &mut self.values, &mut self.rewards, &mut self.next_value, &mut self.actions] {
-            v.clear();
-        }
-        self.raw.clear();
-        self.norm.clear();
-        self.done.clear();
-        self.ended.clear();
-        self.boot.clear();
-        self.failed.clear();
-        for k in 0..steps {
-            let n = normalise(&self.obs, norm);
-            let (mu, sigma) = policy.distribution(&n);
-            let z: f64 = StandardNormal.sample(&mut self.rng);
-            let a = mu + sigma * z;
-            if !a.is_finite() {
-                self.diverged = true;
-                return;
-            }
-            self.logp.push(gaussian_log_prob(a, mu, sigma));
-            self.raw.push(self.obs);
-            self.norm.push(n);
-            self.actions.push(a);
-            let Ok(step) = self.env.step(a) else {
-                self.diverged = true;
-                return;
-            };
-            let r = reward.cfg.of(&step.state, step.voltage, step.terminated, &reward.limits);
-            self.rewards.push(r);
-            self.ep_len += 1;
-            self.ep_ret += r;
-            self.ep_abs_v += step.voltage.abs();
-            self.ep_std += sigma;
-            let ended = step.terminated || step.truncated;
-            self.done.push(ended);
-            self.failed.push(step.terminated);
-            // Bootstrap from the observation after the step (the final one of a truncated
-            // episode), unless the episode failed: the next step's value where that step
-            // continues the episode, else evaluated below.
-            if !step.terminated && (step.truncated || k + 1 == steps) {
-                self.boot.push((k as usize, normalise(&step.obs.to_array(), norm)));
-            }
-            if ended {
-                let n = self.ep_len.max(1) as f64;
-                self.ended.push(Ended {
-                    step: k,
-                    length: self.ep_len,
-                    ret: self.ep_ret,
-                    abs_v: self.ep_abs_v / n,
-                    std: self.ep_std / n,
-                    failed: step.terminated,
-                });
-                self.ep_len = 0;
-                self.ep_ret = 0.0;
-                self.ep_abs_v = 0.0;
-                self.ep_std = 0.0;
-                self.obs = self.env.reset(None).to_array();
-            } else {
-                self.obs = step.obs.to_array();
-            }
-        }
-        // The values, in one batch (they do not steer the rollout).
-        value.values(&self.norm, &mut self.values, &mut self.value_ws);
-        self.scratch.clear();
-        self.scratch.extend(self.boot.iter().map(|b| b.1));
-        value.values(&self.scratch, &mut self.boot_values, &mut self.value_ws);
-        let mut boot = self.boot.iter().map(|b| b.0).zip(&self.boot_values).peekable();
-        for k in 0..self.values.len() {
-            let next = if self.failed[k] {
-                0.0
-            } else if let Some((_, v)) = boot.next_if(|b| b.0 == k) {
-                *v
-            } else {
-                self.values[k + 1]
-            };
-            self.next_value.push(next);
-        }
-    }
-}
-
-struct Reward {
-    cfg: crate::train::conditions::RewardConfig,
-    limits: Limits,
-}
-
-/// One environment's rollout as GAE needs it: per step the reward, `V(s_t)`, the value that
-/// continues the return after the step (0 after a failure) and whether the episode ended.
-pub(crate) struct Trajectory<'a> {
-    pub(crate) rewards: &'a [f64],
-    pub(crate) values: &'a [f64],
-    pub(crate) next_value: &'a [f64],
-    pub(crate) done: &'a [bool],
-}
-
-/// GAE advantages and returns of one environment's rollout, appended to `adv` and `ret`.
-pub(crate) fn gae(tr: Trajectory<'_>, gamma: f64, lambda: f64, adv: &mut Vec<f64>, ret: &mut Vec<f64>) {
-    let n = tr.rewards.len();
-    let start = adv.len();
-    adv.resize(start + n, 0.0);
-    ret.resize(start + n, 0.0);
-    let mut next_adv = 0.0;
-    for t in (0..n).rev() {
-        let delta = tr.rewards[t] + gamma * tr.next_value[t] - tr.values[t];
-        // The advantage does not carry across the end of an episode.
-        let carry = if tr.done[t] { 0.0 } else { gamma * lambda * next_adv };
-        let a = delta + carry;
-        adv[start + t] = a;
-        ret[start + t] = a + tr.values[t];
-        next_adv = a;
-    }
-}
-
-/// The rollout's per-step columns that PPO's minibatches draw from (observations stay with the
-/// caller, in its own form).
-#[derive(Default)]
-pub(crate) struct Columns {
-    pub(crate) actions: Vec<f64>,
-    pub(crate) logp: Vec<f64>,
-    pub(crate) adv: Vec<f64>,
-    pub(crate) ret: Vec<f64>,
-}
-
-impl Columns {
-    /// Append one environment's rollout: its actions and log-likelihoods, and the advantages and
-    /// returns of its trajectory by GAE with `p`'s gamma and lambda.
-    pub(crate) fn push_lane(&mut self, actions: &[f64], logp: &[f64], tr: Trajectory<'_>, p: &PpoConfig) {
-        self.actions.extend_from_slice(actions);
-        self.logp.extend_from_slice(logp);
-        gae(tr, p.gamma, p.gae_lambda, &mut self.adv, &mut self.ret);
-    }
-
+impl<T: Scalar> Lane<T> {
     fn clear(&mut self) {
+        self.feats.clear();
+        self.raw.clear();
         self.actions.clear();
         self.logp.clear();
-        self.adv.clear();
-        self.ret.clear();
+        self.rewards.clear();
+        self.done.clear();
+        self.failed.clear();
+        self.boot.clear();
+        self.values.clear();
+        self.next_value.clear();
     }
 }
 
-/// PPO's update schedule: `epochs` passes, each over a fresh shuffle of the rollout's `n` steps
-/// in `minibatches` minibatches; `step` gets each minibatch's indices and its columns (the
-/// advantages normalised per minibatch when `normalize_advantages`). Stops at `step`'s first
-/// error.
-pub(crate) fn for_each_minibatch(
-    all: &Columns,
-    p: &PpoConfig,
-    rng: &mut SipRng,
-    mut step: impl FnMut(&[usize], &Columns) -> Result<(), ()>,
-) -> Result<(), ()> {
-    let n = all.actions.len();
-    let mb = (n / p.minibatches as usize).max(1);
-    let mut idx: Vec<usize> = (0..n).collect();
-    let mut m = Columns::default();
-    for _ in 0..p.epochs {
-        shuffle(&mut idx, rng);
-        for chunk in idx.chunks_exact(mb) {
-            m.clear();
-            for &i in chunk {
-                m.actions.push(all.actions[i]);
-                m.logp.push(all.logp[i]);
-                m.adv.push(all.adv[i]);
-                m.ret.push(all.ret[i]);
-            }
-            if p.normalize_advantages {
-                crate::train::vpg::normalise(&mut m.adv, 1e-8);
-            }
-            step(chunk, &m)?;
-        }
-    }
-    Ok(())
+/// An episode that ended in a rollout, in the order it ended.
+struct Ended {
+    step: usize,
+    lane: usize,
+    episode: Episode,
 }
 
-/// Shuffle `idx` in place (Fisher-Yates with the run's own generator).
-fn shuffle(idx: &mut [usize], rng: &mut SipRng) {
-    for i in (1..idx.len()).rev() {
-        let j = rng.random_range(0..=i);
-        idx.swap(i, j);
-    }
+/// The running normalisation of the features, frozen for a rollout: `(f - mean) / std`.
+#[derive(Debug, Clone)]
+struct Norm {
+    mean: Vec<f64>,
+    std: Vec<f64>,
 }
 
-/// Clip `g` to global norm `max` (0: no clip; the norm summed in f64); returns the norm before.
-pub(crate) fn clip_norm<T: Scalar>(g: &mut [T], max: f64) -> f64 {
-    let norm = g.iter().map(|v| v.to_f64() * v.to_f64()).sum::<f64>().sqrt();
-    if max > 0.0 && norm > max {
-        let k = T::from_f64(max / norm);
-        g.iter_mut().for_each(|v| *v *= k);
-    }
-    norm
-}
-
-/// The PPO trainer.
-pub struct Trainer {
+/// The PPO learner in scalar `T`.
+pub struct Ppo<T: Scalar> {
     cfg: TrainConfig,
+    task: &'static dyn TaskSpec,
     p: PpoConfig,
-    policy: TrainPolicy,
-    value: ValueNet,
-    adam_pi: Adam,
-    adam_v: Adam,
-    lanes: Vec<Lane>,
+    policy: GaussianPolicy<T>,
+    value: Mlp<T>,
+    adam_pi: Adam<T>,
+    adam_v: Adam<T>,
+    lanes: Vec<Lane<T>>,
     obs_norm: ObsNorm,
     shuffle_rng: SipRng,
-    reward: Reward,
+    ws: MlpWorkspace<T>,
+    // The last rollout: its normalisation and its policy as deployed.
+    norm: Norm,
+    rollout_policy: Option<Network>,
+    worth: bool,
 }
 
-impl Trainer {
-    /// A trainer for a validated configuration.
-    pub fn new(cfg: &TrainConfig) -> Result<Self, Error> {
+impl<T: Scalar> Ppo<T> {
+    /// A learner for a validated configuration.
+    pub fn new(cfg: &TrainConfig, task: &'static dyn TaskSpec) -> Result<Self, Error> {
         cfg.validate()?;
         let p = cfg.ppo;
-        let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, 1));
-        // With normalised observations the network sees (s - mean) / std: no extra scaling.
-        let scaling =
-            if p.normalize_observations { Scaling { obs_scale: [1.0; 4], ..cfg.scaling() } } else { cfg.scaling() };
-        let policy = TrainPolicy::init(cfg.hidden, cfg.init, scaling, &mut init_rng);
-        let value = ValueNet::init(p.value_hidden, cfg.init, &mut init_rng);
-        let env_cfg = cfg.env_config();
-        let env_seed = derive_seed(cfg.seed, 2);
-        let lanes = (0..p.n_envs)
-            .map(|i| {
-                let mut env = Env::new(env_cfg, env_seed.wrapping_add(i as u64))?;
-                let obs = env.reset(None).to_array();
-                Ok(Lane {
-                    env,
-                    rng: SipRng::seed_from_u64(derive_seed(derive_seed(cfg.seed, 3), i as u64)),
-                    obs,
-                    ep_len: 0,
-                    ep_ret: 0.0,
-                    ep_abs_v: 0.0,
-                    ep_std: 0.0,
-                    raw: Vec::new(),
-                    norm: Vec::new(),
-                    actions: Vec::new(),
-                    logp: Vec::new(),
-                    values: Vec::new(),
-                    rewards: Vec::new(),
-                    done: Vec::new(),
-                    next_value: Vec::new(),
-                    boot: Vec::new(),
-                    failed: Vec::new(),
-                    scratch: Vec::new(),
-                    boot_values: Vec::new(),
-                    value_ws: ValueWorkspace::default(),
-                    ended: Vec::new(),
-                    diverged: false,
-                })
-            })
-            .collect::<Result<Vec<_>, sip_dynamics::Error>>()?;
+        let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, stream::INIT));
+        let policy: GaussianPolicy<T> = crate::task::policy(task, cfg, &mut init_rng)?;
+        let v = task.value_shape(cfg);
+        let mut widths = vec![task.inputs().len()];
+        widths.extend_from_slice(&v.hidden);
+        widths.push(1);
+        let value = Mlp::init(&widths, v.activation, cfg.init, v.output_gain, &mut init_rng)
+            .map_err(|e| Error::config("ppo.value_hidden", e.to_string()))?;
+        let env_seed = derive_seed(cfg.seed, stream::ENVS);
+        let mut lanes = Vec::with_capacity(p.n_envs as usize);
+        for i in 0..p.n_envs {
+            let env_cfg = task.training_env(cfg, i);
+            let mut env = Env::new(env_cfg, env_seed.wrapping_add(i as u64))?;
+            let mut rng = SipRng::seed_from_u64(derive_seed(derive_seed(cfg.seed, stream::ACTIONS), i as u64));
+            let obs = env.observation();
+            let obs = task.start(cfg, &mut env, obs, &mut rng, 1)?;
+            lanes.push(Lane {
+                env,
+                env_cfg,
+                rng,
+                obs,
+                ep_len: 0,
+                ep_ret: 0.0,
+                ep_abs_v: 0.0,
+                ep_std: 0.0,
+                feats: Vec::new(),
+                raw: Vec::new(),
+                actions: Vec::new(),
+                logp: Vec::new(),
+                rewards: Vec::new(),
+                done: Vec::new(),
+                failed: Vec::new(),
+                boot: Vec::new(),
+                values: Vec::new(),
+                next_value: Vec::new(),
+            });
+        }
+        let n = task.inputs().len();
         Ok(Self {
             p,
-            adam_pi: Adam::new(policy.num_params(), p.lr),
+            adam_pi: Adam::new(policy.net.num_params(), p.lr),
             adam_v: Adam::new(value.num_params(), p.lr),
             policy,
             value,
             lanes,
-            obs_norm: ObsNorm::default(),
-            shuffle_rng: SipRng::seed_from_u64(derive_seed(cfg.seed, 5)),
-            reward: Reward { cfg: cfg.reward, limits: cfg.limits() },
+            obs_norm: ObsNorm::new(n),
+            shuffle_rng: SipRng::seed_from_u64(derive_seed(cfg.seed, stream::SHUFFLE)),
+            ws: MlpWorkspace::default(),
+            norm: Norm { mean: vec![0.0; n], std: vec![1.0; n] },
+            rollout_policy: None,
+            worth: false,
             cfg: cfg.clone(),
+            task,
         })
     }
 
-    fn normalisation(&self) -> ([f64; 4], [f64; 4]) {
-        if self.p.normalize_observations && self.obs_norm.count > 0.0 {
-            (self.obs_norm.mean(), self.obs_norm.std())
+    fn normalisation(&self) -> Norm {
+        let n = self.task.inputs().len();
+        if self.p.normalize_observations && self.obs_norm.count() > 0.0 {
+            Norm { mean: self.obs_norm.mean(), std: self.obs_norm.std() }
         } else {
-            IDENTITY
+            Norm { mean: vec![0.0; n], std: vec![1.0; n] }
         }
     }
 
-    /// The policy as saved and deployed: raw observations in, normalisation folded in.
-    fn deployable(&self, norm: ([f64; 4], [f64; 4])) -> TrainPolicy {
-        if self.p.normalize_observations {
-            fold_normalisation(&self.policy, norm.0, norm.1)
-        } else {
-            self.policy.clone()
+    /// The network's input for the state `s`: the layout's features (into `raw`, for the
+    /// running statistics), normalised by `norm`, scaled by the policy's feature scales.
+    fn input(&self, s: &State, norm: &Norm, raw: &mut Vec<f64>, out: &mut Vec<T>) {
+        let mut f = [0.0f64; MAX_WIDTH];
+        let n = self.policy.inputs.len();
+        self.policy.inputs.features_f64(&s.to_array(), &mut f);
+        raw.extend_from_slice(&f[..n]);
+        for (((v, m), sd), k) in f[..n].iter().zip(&norm.mean).zip(&norm.std).zip(&self.policy.obs_scale) {
+            out.push(T::from_f64((v - m) / sd * k));
         }
     }
 
-    /// One update over the rollout; `Err` when it diverged.
-    fn update(&mut self, steps_so_far: u64) -> Result<f64, ()> {
+    /// The policy as saved and deployed: the layout's features in, the normalisation folded.
+    fn deployable(&self, norm: &Norm) -> Network {
+        self.policy.fold_normalisation(&norm.mean, &norm.std).to_network()
+    }
+
+    /// One rollout of every lane; the episodes that ended, in the order they ended.
+    fn rollout(&mut self, trial: u32) -> Result<Vec<Ended>, Diverged> {
+        let norm = self.norm.clone();
+        let n = self.lanes.len();
+        let inputs = self.policy.inputs.len();
+        let mut batch: Vec<T> = Vec::with_capacity(n * inputs);
+        let mut scratch = Vec::new();
+        let mut ended = Vec::new();
+        let mut lanes = std::mem::take(&mut self.lanes);
+        lanes.iter_mut().for_each(Lane::clear);
+        let steps = self.p.rollout_steps as usize;
+        let mut result = Ok(());
+        'rollout: for k in 0..steps {
+            batch.clear();
+            for lane in &mut lanes {
+                let at = batch.len();
+                self.input(&lane.obs, &norm, &mut lane.raw, &mut batch);
+                lane.feats.extend_from_slice(&batch[at..]);
+            }
+            let Ok(out) = self.policy.net.forward(&batch, &mut self.ws) else {
+                result = Err(Diverged);
+                break;
+            };
+            let out: Vec<f64> = out.iter().map(|v| v.to_f64()).collect();
+            for (i, lane) in lanes.iter_mut().enumerate() {
+                let (mu, sigma) = self.policy.head.distribution([out[2 * i], out[2 * i + 1]]);
+                let z: f64 = StandardNormal.sample(&mut lane.rng);
+                let a = mu + sigma * z;
+                if !a.is_finite() {
+                    result = Err(Diverged);
+                    break 'rollout;
+                }
+                lane.actions.push(a);
+                lane.logp.push(gaussian_log_prob(a, mu, sigma));
+                let Ok(step) = lane.env.step(a) else {
+                    result = Err(Diverged);
+                    break 'rollout;
+                };
+                let c = &lane.env_cfg;
+                let r = c.task.reward(&self.cfg.reward, &step.state, step.voltage, step.terminated, &c.limits());
+                lane.rewards.push(r);
+                lane.ep_len += 1;
+                lane.ep_ret += r;
+                lane.ep_abs_v += step.voltage.abs();
+                lane.ep_std += sigma;
+                let over = step.terminated || step.truncated;
+                lane.done.push(over);
+                lane.failed.push(step.terminated);
+                // Bootstrap from the observation after the step (the final one of a truncated
+                // episode), unless the episode failed: the next step's value where that step
+                // continues the episode, else evaluated below.
+                if !step.terminated && (step.truncated || k + 1 == steps) {
+                    let mut f = Vec::with_capacity(inputs);
+                    scratch.clear();
+                    self.input(&step.obs, &norm, &mut scratch, &mut f);
+                    lane.boot.push((k, f));
+                }
+                if over {
+                    let len = lane.ep_len.max(1) as f64;
+                    let episode = Episode {
+                        length: lane.ep_len,
+                        failed: step.terminated,
+                        ret: lane.ep_ret,
+                        mean_abs_v: lane.ep_abs_v / len,
+                        mean_std: lane.ep_std / len,
+                    };
+                    ended.push(Ended { step: k, lane: i, episode });
+                    (lane.ep_len, lane.ep_ret, lane.ep_abs_v, lane.ep_std) = (0, 0.0, 0.0, 0.0);
+                    let reset = lane.env.reset(None);
+                    let started = self.task.start(&self.cfg, &mut lane.env, reset, &mut lane.rng, trial);
+                    let Ok(obs) = started else {
+                        result = Err(Diverged);
+                        break 'rollout;
+                    };
+                    lane.obs = obs;
+                } else {
+                    lane.obs = step.obs;
+                }
+            }
+        }
+        if result.is_ok() {
+            result = self.values(&mut lanes);
+        }
+        self.lanes = lanes;
+        result?;
+        ended.sort_by_key(|e| (e.step, e.lane));
+        Ok(ended)
+    }
+
+    /// The values of every step of the rollout and of the bootstrapped observations (they do
+    /// not steer the rollout, so they are computed in one batch per lane afterwards).
+    fn values(&mut self, lanes: &mut [Lane<T>]) -> Result<(), Diverged> {
+        let mut vals = Vec::new();
+        let mut boot_feats = Vec::new();
+        for lane in lanes {
+            self.value.predict(&lane.feats, &mut vals, &mut self.ws).map_err(|_| Diverged)?;
+            lane.values.extend(vals.iter().map(|v| v.to_f64()));
+            boot_feats.clear();
+            lane.boot.iter().for_each(|b| boot_feats.extend_from_slice(&b.1));
+            self.value.predict(&boot_feats, &mut vals, &mut self.ws).map_err(|_| Diverged)?;
+            let mut boot = lane.boot.iter().map(|b| b.0).zip(&vals).peekable();
+            for k in 0..lane.values.len() {
+                let next = if lane.failed[k] {
+                    0.0
+                } else if let Some((_, v)) = boot.next_if(|b| b.0 == k) {
+                    v.to_f64()
+                } else {
+                    lane.values[k + 1]
+                };
+                lane.next_value.push(next);
+            }
+        }
+        Ok(())
+    }
+
+    /// One update over the rollout; the last minibatch's loss.
+    fn learn(&mut self, steps_so_far: u64) -> Result<f64, ()> {
         let p = self.p;
-        let mut obs = Vec::new();
+        let inputs = self.policy.inputs.len();
+        let mut feats = Vec::new();
         let mut all = Columns::default();
         for lane in &self.lanes {
-            obs.extend_from_slice(&lane.norm);
+            feats.extend_from_slice(&lane.feats);
             let tr = Trajectory {
                 rewards: &lane.rewards,
                 values: &lane.values,
@@ -466,138 +332,87 @@ impl Trainer {
             };
             all.push_lane(&lane.actions, &lane.logp, tr, &p);
         }
-        if obs.is_empty() {
+        if all.actions.is_empty() {
             return Ok(0.0);
         }
         let lr = p.lr_at(steps_so_far);
         self.adam_pi.lr = lr;
         self.adam_v.lr = lr;
-        let (mut ws, mut vws) = (Workspace::default(), ValueWorkspace::default());
-        let mut g_pi = vec![0.0; self.policy.num_params()];
-        let mut g_v = vec![0.0; self.value.num_params()];
-        let mut m_obs = Vec::new();
-        let mut last_loss = 0.0;
+        let mut g_pi = vec![T::ZERO; self.policy.net.num_params()];
+        let mut g_v = vec![T::ZERO; self.value.num_params()];
+        let mut m_feats = Vec::new();
+        let mut last = 0.0;
         for_each_minibatch(&all, &p, &mut self.shuffle_rng, |chunk, m| {
-            m_obs.clear();
-            m_obs.extend(chunk.iter().map(|&i| obs[i]));
+            m_feats.clear();
+            for &i in chunk {
+                m_feats.extend_from_slice(&feats[i * inputs..(i + 1) * inputs]);
+            }
             let s = self
                 .policy
-                .ppo_loss_and_grad(&m_obs, &m.actions, &m.logp, &m.adv, p.clip, p.entropy_coef, &mut g_pi, &mut ws)
+                .ppo_loss_and_grad(
+                    &m_feats,
+                    &m.actions,
+                    &m.logp,
+                    &m.adv,
+                    p.clip,
+                    p.entropy_coef,
+                    &mut g_pi,
+                    &mut self.ws,
+                )
                 .map_err(|_| ())?;
-            let vl = self.value.loss_and_grad(&m_obs, &m.ret, &mut g_v, &mut vws).map_err(|_| ())?;
+            let vl = self.value.value_loss_and_grad(&m_feats, &m.ret, &mut g_v, &mut self.ws).map_err(|_| ())?;
             clip_norm(&mut g_pi, p.max_grad_norm);
             clip_norm(&mut g_v, p.max_grad_norm);
-            self.adam_pi.step(&mut self.policy.theta, &g_pi).map_err(|_| ())?;
+            self.adam_pi.step(&mut self.policy.net.theta, &g_pi).map_err(|_| ())?;
             self.adam_v.step(&mut self.value.theta, &g_v).map_err(|_| ())?;
-            last_loss = s.loss + vl;
+            last = s.loss + vl;
             Ok(())
         })?;
         if !self.policy.is_f32_finite() || !self.value.theta.iter().all(|v| v.is_finite()) {
             return Err(());
         }
-        Ok(last_loss)
+        Ok(last)
+    }
+}
+
+impl<T: Scalar> Learner for Ppo<T> {
+    fn initial_policy(&self) -> Result<Network, Error> {
+        Ok(self.deployable(&self.normalisation()))
     }
 
-    /// Run training until the gate passes, the trial cap, or `stop` is set.
-    pub fn run(mut self, stop: &AtomicBool, on_trial: &mut dyn FnMut(&TrialRecord)) -> Result<Outcome, Error> {
-        let start = Instant::now();
-        let cfg = self.cfg.clone();
-        let p = self.p;
-        let mut gate = Gate::new(&cfg);
-        let interrupted = || stop.load(Ordering::Relaxed);
-        let mut history: Vec<TrialRecord> = Vec::new();
-        let (mut steps, mut best_length) = (0u64, 0u32);
-        let mut fallback = Fallback::new(self.deployable(IDENTITY));
-        let mut cause = StopCause::TrialCap;
-        let mut kept: Option<TrainPolicy> = None;
-        'training: while (history.len() as u32) < cfg.max_trials {
-            if interrupted() {
-                cause = StopCause::Interrupted;
-                break;
+    fn collect(&mut self, trial: u32) -> Result<Batch, Diverged> {
+        self.norm = self.normalisation();
+        let ended = self.rollout(trial)?;
+        self.rollout_policy = Some(self.deployable(&self.norm));
+        let failed = ended.iter().filter(|e| e.episode.failed).count();
+        self.worth = self.task.worth_validating(failed, ended.len());
+        let env_steps = self.lanes.iter().map(|l| l.rewards.len() as u64).sum();
+        Ok(Batch { episodes: ended.into_iter().map(|e| e.episode).collect(), env_steps: Some(env_steps) })
+    }
+
+    fn episode_policy(&self, _: usize) -> Option<Network> {
+        self.rollout_policy.clone()
+    }
+
+    fn update(&mut self, steps: u64) -> Result<Option<f64>, Diverged> {
+        if self.p.normalize_observations {
+            for l in &self.lanes {
+                self.obs_norm.update(&l.raw);
             }
-            let norm = self.normalisation();
-            let (policy, value, reward) = (&self.policy, &self.value, &self.reward);
-            self.lanes.par_iter_mut().for_each(|l| l.rollout(p.rollout_steps, policy, value, norm, reward));
-            let rollout_policy = self.deployable(norm);
-            if self.lanes.iter().any(|l| l.diverged) {
-                cause = StopCause::Diverged { trial: history.len() as u32 + 1 };
-                break;
-            }
-            steps += self.lanes.iter().map(|l| l.rewards.len() as u64).sum::<u64>();
-            // The episodes that ended, in the order they ended (step, then environment).
-            let mut ended: Vec<(u32, usize, Ended)> =
-                self.lanes.iter().enumerate().flat_map(|(i, l)| l.ended.iter().map(move |e| (e.step, i, *e))).collect();
-            ended.sort_by_key(|(step, lane, _)| (*step, *lane));
-            let failed_n = ended.iter().filter(|(_, _, e)| e.failed).count();
-            let validate = worth_validating(failed_n, ended.len());
-            let first = history.len();
-            for (_, _, e) in &ended {
-                if history.len() as u32 >= cfg.max_trials {
-                    break;
-                }
-                let rec = TrialRecord {
-                    trial: history.len() as u32 + 1,
-                    length: e.length,
-                    mean_abs_v: e.abs_v,
-                    mean_std: e.std,
-                    loss: 0.0,
-                    restarted: false,
-                    ret: e.ret,
-                    gate: None,
-                };
-                if e.length > best_length {
-                    best_length = e.length;
-                    fallback.longest(|| Some(rollout_policy.clone()));
-                }
-                history.push(rec);
-                if !gate.enabled() && !e.failed {
-                    // The paper's criterion: the first episode that lasts `success_steps`.
-                    history[first..].iter().for_each(&mut *on_trial);
-                    kept = Some(rollout_policy);
-                    cause = StopCause::Success;
-                    break 'training;
-                }
-            }
-            if self.p.normalize_observations {
-                for l in &self.lanes {
-                    self.obs_norm.update(&l.raw);
-                }
-            }
-            let Ok(loss) = self.update(steps) else {
-                cause = StopCause::Diverged { trial: history.len() as u32 };
-                break;
-            };
-            history[first..].iter_mut().for_each(|r| r.loss = loss);
-            let trial = history.len() as u32;
-            if validate && gate.due(trial) {
-                let verdict = gate.attempt(&rollout_policy, trial, &interrupted)?;
-                if let Some(end) = fallback.settle(verdict, &gate, &mut history[first..], &rollout_policy) {
-                    history[first..].iter().for_each(&mut *on_trial);
-                    if end == StopCause::Success {
-                        kept = Some(rollout_policy);
-                    }
-                    cause = end;
-                    break;
-                }
-            }
-            history[first..].iter().for_each(&mut *on_trial);
         }
-        let success = cause == StopCause::Success;
-        let policy = kept.unwrap_or_else(|| fallback.into_policy());
+        self.learn(steps).map(Some).map_err(|()| Diverged)
+    }
+
+    fn candidate(&self, _recorded: usize) -> Result<Option<Network>, Diverged> {
+        Ok(if self.worth { self.rollout_policy.clone() } else { None })
+    }
+
+    fn value_file(&self) -> Option<String> {
+        // The value network sees the policy's input: fold the normalisation in as for it.
         let norm = self.normalisation();
-        Ok(Outcome {
-            stop: cause,
-            success,
-            interrupted: cause == StopCause::Interrupted,
-            trials: history.len() as u32,
-            steps,
-            restarts: 0,
-            best_length,
-            wall_seconds: start.elapsed().as_secs_f64(),
-            policy,
-            gate: gate.report(),
-            history,
-            value: Some((self.value, norm.0, norm.1)),
-        })
+        let n = self.policy.inputs.len();
+        let scale: Vec<f64> = (0..n).map(|i| self.policy.obs_scale[i] / norm.std[i]).collect();
+        let shift: Vec<f64> = (0..n).map(|i| norm.mean[i] * scale[i]).collect();
+        Some(self.value.fold_input_shift(&shift).value_json(self.policy.inputs, &scale))
     }
 }

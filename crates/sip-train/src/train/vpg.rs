@@ -1,59 +1,34 @@
-//! Vanilla Policy Gradient, the paper's Algorithm 1, under the training conditions of
-//! [`super::conditions`].
+//! Vanilla Policy Gradient, the paper's Algorithm 1, a leaf of the one loop ([`super::run`]).
 //!
-//! Each trial: reset (a fresh plant draw under domain randomisation); sample
-//! `a_t ~ N(mu(o_t), sigma(o_t))` from the observation `o_t`; clip to +-10 V for the plant only
-//! (the log-likelihood uses the unclipped sample); step; until the pendulum falls, the cart leaves
-//! the track, or `success_steps` steps pass. Every `batch_episodes` trials (1 in the paper):
-//! discounted returns `R_t = sum_k gamma^k r_{t+k}` of the rewards of `[reward]`, normalised to zero
-//! mean and unit std per episode (the paper's) or over the batch (`normalize = "batch"`), the loss
-//! of `sip_policy::train` with those weights and the entropy coefficient (summed over the batch's
-//! episodes and divided by their number), and one Adam step.
+//! Each trial: reset (a fresh plant draw under domain randomisation; the task's start);
+//! sample `a_t ~ N(mu(o_t), sigma(o_t))` from the observation `o_t`; clip to +-10 V for the
+//! plant only (the log-likelihood uses the unclipped sample); step; until the episode ends.
+//! Every `batch_episodes` trials (1 in the paper): discounted returns
+//! `R_t = sum_k gamma^k r_{t+k}` of the task's rewards, normalised to zero mean and unit std
+//! per episode (the paper's) or over the batch (`normalize = "batch"`), the VPG loss of
+//! [`sip_policy::gaussian`] with those weights and the entropy coefficient (summed over the
+//! batch's episodes and divided by their number), and one Adam step.
 //!
-//! Training is finished by the gate ([`super::gate`]): the paper's criterion is the first trial
-//! that lasts `success_steps`; the robust one a validation under the training conditions.
+//! The gate validates the policy that collected a batch in which every episode survived. The
+//! restart rule re-initialises the network after `restart_after` trials without progress;
+//! polishing runs `polish_trials` more trials at `polish_lr` after success.
 //!
 //! A run that diverges (a non-finite action, gradient or loss, or weights beyond the f32 range
-//! of the deployed inference) is not an error: it ends with [`StopCause::Diverged`] and keeps
-//! the best policy it had while it was still finite.
+//! of the deployed inference) ends with `Diverged` and keeps the best policy it had while it
+//! was still finite.
 
 use crate::Error;
-use crate::train::conditions::Limits;
+use crate::task::TaskSpec;
+use crate::train::common::{derive_seed, discounted_returns, normalise, stream};
 use crate::train::config::{Normalize, TrainConfig};
-use crate::train::gate::{Fallback, Gate, Verdict};
-pub use crate::train::run::{Outcome, StopCause, TrialRecord, derive_seed};
+use crate::train::learner::{Batch, Diverged, Episode, Learner};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
-use sip_dynamics::{Env, SipRng, State};
-use sip_policy::train::{Adam, TrainPolicy, Workspace};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
-
-/// Discounted returns `R_t = r_t + gamma R_{t+1}` of `rewards`, into `out` (resized).
-pub fn discounted_returns(rewards: &[f64], gamma: f64, out: &mut Vec<f64>) {
-    out.clear();
-    out.resize(rewards.len(), 0.0);
-    let mut acc = 0.0;
-    for t in (0..rewards.len()).rev() {
-        acc = rewards[t] + gamma * acc;
-        out[t] = acc;
-    }
-}
-
-/// Normalise `v` in place to zero mean and unit (population) std: `(v - mean) / (std + eps)`.
-/// An empty or constant vector gives zeros.
-pub fn normalise(v: &mut [f64], eps: f64) {
-    if v.is_empty() {
-        return;
-    }
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    let var = v.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / n;
-    let denom = var.sqrt() + eps;
-    for r in v.iter_mut() {
-        *r = (*r - mean) / denom;
-    }
-}
+use sip_dynamics::{Env, EnvConfig, SipRng};
+use sip_policy::file::Network;
+use sip_policy::gaussian::GaussianPolicy;
+use sip_policy::mlp::MlpWorkspace;
+use sip_policy::optim::Adam;
 
 /// The paper's per-episode weights: discounted returns of a trial of `len` steps under the
 /// survival reward (`failed`: its last step failed and earns `reward.failure`), normalised.
@@ -68,8 +43,9 @@ pub fn normalised_returns(len: usize, failed: bool, cfg: &TrainConfig, out: &mut
 
 /// One episode of a batch.
 #[derive(Debug, Clone, Default)]
-struct Episode {
-    obs: Vec<[f64; 4]>,
+struct Steps {
+    // The scaled features of every step, row after row.
+    features: Vec<f64>,
     actions: Vec<f64>,
     rewards: Vec<f64>,
     failed: bool,
@@ -77,9 +53,9 @@ struct Episode {
     sum_std: f64,
 }
 
-impl Episode {
+impl Steps {
     fn clear(&mut self) {
-        self.obs.clear();
+        self.features.clear();
         self.actions.clear();
         self.rewards.clear();
         self.failed = false;
@@ -88,103 +64,100 @@ impl Episode {
     }
 
     fn len(&self) -> usize {
-        self.obs.len()
+        self.actions.len()
     }
 }
 
-/// The VPG trainer: owns the environment, the policy, the optimiser and all buffers (no
+/// The VPG learner: owns the environment, the policy, the optimiser and all buffers (no
 /// allocation per step once the buffers have grown to a batch's length).
-pub struct Trainer {
+pub struct Vpg {
     cfg: TrainConfig,
-    limits: Limits,
+    task: &'static dyn TaskSpec,
+    env_cfg: EnvConfig,
     env: Env,
-    policy: TrainPolicy,
+    policy: GaussianPolicy,
     adam: Adam,
     init_rng: SipRng,
     action_rng: SipRng,
-    ws: Workspace,
+    ws: MlpWorkspace,
     grad: Vec<f64>,
     acc: Vec<f64>,
-    batch: Vec<Episode>,
+    batch: Vec<Steps>,
     filled: usize,
     weights: Vec<f64>,
     returns: Vec<f64>,
+    // The policy the current batch is collected with (what the gate validates).
+    batch_policy: GaussianPolicy,
+    batch_survived: bool,
+    updated: bool,
 }
 
-/// The network left the finite (f32) range: the run diverged.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Divergence;
-
-impl Trainer {
-    /// A trainer for a validated configuration.
-    pub fn new(cfg: &TrainConfig) -> Result<Self, Error> {
+impl Vpg {
+    /// A learner for a validated configuration.
+    pub fn new(cfg: &TrainConfig, task: &'static dyn TaskSpec) -> Result<Self, Error> {
         cfg.validate()?;
-        let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, 1));
-        let policy = TrainPolicy::init(cfg.hidden, cfg.init, cfg.scaling(), &mut init_rng);
-        let env = Env::new(cfg.env_config(), derive_seed(cfg.seed, 2))?;
-        let n = policy.num_params();
+        let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, stream::INIT));
+        let policy = crate::task::policy(task, cfg, &mut init_rng)?;
+        let env_cfg = task.training_env(cfg, 0);
+        let env = Env::new(env_cfg, derive_seed(cfg.seed, stream::ENVS))?;
+        let n = policy.net.num_params();
         Ok(Self {
-            limits: cfg.limits(),
             cfg: cfg.clone(),
+            task,
+            env_cfg,
             env,
             adam: Adam::new(n, cfg.vpg.lr),
+            batch_policy: policy.clone(),
             policy,
             init_rng,
-            action_rng: SipRng::seed_from_u64(derive_seed(cfg.seed, 3)),
-            ws: Workspace::default(),
+            action_rng: SipRng::seed_from_u64(derive_seed(cfg.seed, stream::ACTIONS)),
+            ws: MlpWorkspace::default(),
             grad: vec![0.0; n],
             acc: vec![0.0; n],
-            batch: vec![Episode::default(); cfg.vpg.batch_episodes as usize],
+            batch: vec![Steps::default(); cfg.vpg.batch_episodes as usize],
             filled: 0,
             weights: Vec::new(),
             returns: Vec::new(),
+            batch_survived: true,
+            updated: false,
         })
     }
 
     /// The current policy.
-    pub fn policy(&self) -> &TrainPolicy {
+    pub fn policy(&self) -> &GaussianPolicy {
         &self.policy
     }
 
-    /// The episode's start: the environment's reset, with the curriculum's smaller box early on.
-    fn start(&mut self, trial: u32) -> State {
-        let obs = self.env.reset(None);
-        let c = self.cfg.curriculum_trials;
-        if c == 0 {
-            return obs;
-        }
-        let scale = 0.2 + 0.8 * (trial as f64 / c as f64).min(1.0);
-        let (lo, hi) = (self.cfg.reset_low, self.cfg.reset_high);
-        let s = self.env.state().to_array();
-        let shrunk = std::array::from_fn(|i| {
-            let centre = 0.5 * (lo[i] + hi[i]);
-            centre + (s[i] - centre) * scale
-        });
-        // The plant drawn by the reset stays; only the initial state moves towards the centre.
-        self.env.reset_to(State::from_array(shrunk)).unwrap_or(obs)
-    }
-
     /// One episode into the next slot of the batch.
-    fn rollout(&mut self, trial: u32) -> Result<usize, Divergence> {
-        let mut o = self.start(trial);
+    fn rollout(&mut self, trial: u32) -> Result<usize, Diverged> {
+        let reset = self.env.reset(None);
+        let mut o =
+            self.task.start(&self.cfg, &mut self.env, reset, &mut self.action_rng, trial).map_err(|_| Diverged)?;
         let slot = self.filled;
         let ep = &mut self.batch[slot];
         ep.clear();
         loop {
-            let ob = o.to_array();
-            let (mu, sigma) = self.policy.distribution(&ob);
+            let at = ep.features.len();
+            self.policy.features(&o.to_array(), &mut ep.features);
+            let (mu, sigma) = self.policy.distribution(&ep.features[at..]).map_err(|_| Diverged)?;
             let z: f64 = StandardNormal.sample(&mut self.action_rng);
             let a = mu + sigma * z;
             if !a.is_finite() {
-                return Err(Divergence);
+                return Err(Diverged);
             }
-            ep.obs.push(ob);
             ep.actions.push(a);
             ep.sum_std += sigma;
             // The action is finite and the episode is running: the only errors `step` has.
-            let step = self.env.step(a).map_err(|_| Divergence)?;
+            let step = self.env.step(a).map_err(|_| Diverged)?;
             ep.sum_v += step.voltage.abs();
-            ep.rewards.push(self.cfg.reward.of(&step.state, step.voltage, step.terminated, &self.limits));
+            let cfg = &self.env_cfg;
+            ep.rewards.push(cfg.task.reward(
+                &self.cfg.reward,
+                &step.state,
+                step.voltage,
+                step.terminated,
+                &cfg.limits(),
+            ));
             o = step.obs;
             if step.terminated || step.truncated {
                 ep.failed = step.terminated;
@@ -213,7 +186,7 @@ impl Trainer {
 
     /// One update from the filled batch (which it empties); a non-finite loss or gradient, or
     /// weights that leave the f32 range, leave the policy as it was and report the divergence.
-    fn update(&mut self) -> Result<f64, Divergence> {
+    fn step(&mut self) -> Result<f64, Diverged> {
         self.batch_weights();
         let n = self.filled;
         self.filled = 0;
@@ -225,8 +198,8 @@ impl Trainer {
             at += ep.len();
             let stats = self
                 .policy
-                .loss_and_grad(&ep.obs, &ep.actions, w, entropy, &mut self.grad, &mut self.ws)
-                .map_err(|_| Divergence)?;
+                .vpg_loss_and_grad(&ep.features, &ep.actions, w, entropy, &mut self.grad, &mut self.ws)
+                .map_err(|_| Diverged)?;
             loss += stats.loss;
             if n > 1 {
                 if k == 0 {
@@ -241,18 +214,18 @@ impl Trainer {
             loss *= inv;
         }
         if !loss.is_finite() {
-            return Err(Divergence);
+            return Err(Diverged);
         }
-        let before = self.policy.theta.clone();
-        self.adam.step(&mut self.policy.theta, &self.grad).map_err(|_| Divergence)?;
+        let before = self.policy.net.theta.clone();
+        self.adam.step(&mut self.policy.net.theta, &self.grad).map_err(|_| Diverged)?;
         if !self.policy.is_f32_finite() {
-            self.policy.theta = before;
-            return Err(Divergence);
+            self.policy.net.theta = before;
+            return Err(Diverged);
         }
         Ok(loss)
     }
 
-    /// One VPG update from an explicit episode (observations, unclipped actions) that failed
+    /// One VPG update from an explicit episode (states, unclipped actions) that failed
     /// (`failed`) or not, under the survival reward; returns the loss. Used by tests and by
     /// callers that collect episodes themselves.
     pub fn update_from(&mut self, obs: &[[f64; 4]], actions: &[f64], failed: bool) -> Result<f64, Error> {
@@ -261,7 +234,9 @@ impl Trainer {
         }
         let ep = &mut self.batch[0];
         ep.clear();
-        ep.obs.extend_from_slice(obs);
+        for o in obs {
+            self.policy.features(o, &mut ep.features);
+        }
         ep.actions.extend_from_slice(actions);
         ep.rewards.resize(obs.len(), self.cfg.reward.alive);
         if failed && !obs.is_empty() {
@@ -269,171 +244,74 @@ impl Trainer {
         }
         ep.failed = failed;
         self.filled = 1;
-        self.update().map_err(|_| Error::config("episode", "the update diverged (non-finite loss or gradient)"))
+        self.step().map_err(|_| Error::config("episode", "the update diverged (non-finite loss or gradient)"))
+    }
+}
+
+impl Learner for Vpg {
+    fn initial_policy(&self) -> Result<Network, Error> {
+        Ok(self.policy.to_network())
     }
 
-    /// Run training until the gate passes, the trial cap, or `stop` is set. `on_trial` sees
-    /// every trial.
-    pub fn run(mut self, stop: &AtomicBool, on_trial: &mut dyn FnMut(&TrialRecord)) -> Result<Outcome, Error> {
-        let start = Instant::now();
-        let cfg = self.cfg.clone();
-        let mut gate = Gate::new(&cfg);
-        let interrupted = || stop.load(Ordering::Relaxed);
-        let mut history = Vec::new();
-        let (mut steps, mut restarts, mut best_length, mut since_best) = (0u64, 0u32, 0u32, 0u32);
-        let mut fallback = Fallback::new(self.policy.clone());
-        let mut cause = StopCause::TrialCap;
-        let mut restart_next = false;
-        // The policy the current batch is collected with (what the gate validates).
-        let mut batch_policy = self.policy.clone();
-        let mut batch_survived = true;
-        for trial in 1..=cfg.max_trials {
-            if interrupted() {
-                cause = StopCause::Interrupted;
-                break;
-            }
-            if restart_next {
-                self.policy = TrainPolicy::init(cfg.hidden, cfg.init, cfg.scaling(), &mut self.init_rng);
-                self.adam.reset();
-                self.filled = 0;
-                restarts += 1;
-                since_best = 0;
-            }
-            if self.filled == 0 {
-                batch_policy.clone_from(&self.policy);
-                batch_survived = true;
-            }
-            let Ok(slot) = self.rollout(trial) else {
-                cause = StopCause::Diverged { trial };
-                break;
-            };
-            let ep = &self.batch[slot];
-            let length = ep.len() as u32;
-            steps += length as u64;
-            batch_survived &= !ep.failed;
-            let mut progress = length > best_length;
-            if progress {
-                best_length = length;
-                fallback.longest(|| Some(batch_policy.clone()));
-            }
-            let n = length.max(1) as f64;
-            let mut rec = TrialRecord {
-                trial,
-                length,
-                mean_abs_v: ep.sum_v / n,
-                mean_std: ep.sum_std / n,
-                loss: 0.0,
-                restarted: restart_next,
-                ret: ep.rewards.iter().sum(),
-                gate: None,
-            };
-            restart_next = false;
-            if !gate.enabled() && !ep.failed {
-                // The paper's criterion: this trial lasted `success_steps`.
-                on_trial(&rec);
-                history.push(rec);
-                cause = StopCause::Success;
-                break;
-            }
-            if self.filled == self.batch.len() {
-                let update = self.update();
-                rec.loss = update.unwrap_or(f64::NAN);
-                if update.is_err() {
-                    on_trial(&rec);
-                    history.push(rec);
-                    cause = StopCause::Diverged { trial };
-                    break;
-                }
-                if batch_survived && gate.due(trial) {
-                    match gate.attempt(&batch_policy, trial, &interrupted)? {
-                        Verdict::Passed => {
-                            rec.gate = Some(gate.report().last_survived);
-                            on_trial(&rec);
-                            history.push(rec);
-                            self.policy.clone_from(&batch_policy);
-                            cause = StopCause::Success;
-                            break;
-                        }
-                        Verdict::Failed { survived } => {
-                            rec.gate = Some(survived);
-                            progress |= fallback.validated(survived, &batch_policy);
-                        }
-                        Verdict::Interrupted => {
-                            on_trial(&rec);
-                            history.push(rec);
-                            cause = StopCause::Interrupted;
-                            break;
-                        }
-                    }
-                }
-            }
-            on_trial(&rec);
-            history.push(rec);
-            if progress {
-                since_best = 0;
-            } else {
-                since_best += 1;
-            }
-            if cfg.vpg.restart_after > 0 && since_best >= cfg.vpg.restart_after {
-                restart_next = true;
-            }
+    fn collect(&mut self, trial: u32) -> Result<Batch, Diverged> {
+        if self.filled == 0 {
+            self.batch_policy.clone_from(&self.policy);
+            self.batch_survived = true;
         }
-        let trials = history.len() as u32;
-        let success = cause == StopCause::Success;
-        let mut policy = if success { self.policy.clone() } else { fallback.into_policy() };
-        if success && cfg.vpg.polish_trials > 0 {
-            self.adam.lr = cfg.vpg.polish_lr;
-            self.filled = 0;
-            for k in 1..=cfg.vpg.polish_trials {
-                if interrupted() {
-                    cause = StopCause::Interrupted;
-                    break;
-                }
-                let Ok(slot) = self.rollout(trials + k) else {
-                    cause = StopCause::Diverged { trial: trials + k };
-                    break;
-                };
-                let ep = &self.batch[slot];
-                let n = ep.len().max(1) as f64;
-                let mut rec = TrialRecord {
-                    trial: trials + k,
-                    length: ep.len() as u32,
-                    mean_abs_v: ep.sum_v / n,
-                    mean_std: ep.sum_std / n,
-                    loss: 0.0,
-                    restarted: false,
-                    ret: ep.rewards.iter().sum(),
-                    gate: None,
-                };
-                steps += ep.len() as u64;
-                if self.filled == self.batch.len() {
-                    let Ok(loss) = self.update() else {
-                        cause = StopCause::Diverged { trial: trials + k };
-                        break;
-                    };
-                    rec.loss = loss;
-                }
-                on_trial(&rec);
-                history.push(rec);
-            }
-            // Polished only when every polishing trial ran; else the policy that succeeded.
-            if cause == StopCause::Success {
-                policy = self.policy.clone();
-            }
+        self.updated = false;
+        let slot = self.rollout(trial)?;
+        let ep = &self.batch[slot];
+        let length = ep.len() as u32;
+        self.batch_survived &= !ep.failed;
+        let n = length.max(1) as f64;
+        let episode = Episode {
+            length,
+            failed: ep.failed,
+            ret: ep.rewards.iter().sum(),
+            mean_abs_v: ep.sum_v / n,
+            mean_std: ep.sum_std / n,
+        };
+        Ok(Batch { episodes: vec![episode], env_steps: None })
+    }
+
+    fn episode_policy(&self, _: usize) -> Option<Network> {
+        Some(self.batch_policy.to_network())
+    }
+
+    fn update(&mut self, _steps: u64) -> Result<Option<f64>, Diverged> {
+        if self.filled < self.batch.len() {
+            return Ok(None);
         }
-        Ok(Outcome {
-            stop: cause,
-            success,
-            interrupted: cause == StopCause::Interrupted,
-            trials,
-            steps,
-            restarts,
-            best_length,
-            wall_seconds: start.elapsed().as_secs_f64(),
-            policy,
-            gate: gate.report(),
-            history,
-            value: None,
-        })
+        self.updated = true;
+        self.step().map(Some)
+    }
+
+    fn candidate(&self, _recorded: usize) -> Result<Option<Network>, Diverged> {
+        Ok((self.updated && self.batch_survived).then(|| self.batch_policy.to_network()))
+    }
+
+    fn passed(&mut self) {
+        self.policy.clone_from(&self.batch_policy);
+    }
+
+    fn restart_after(&self) -> u32 {
+        self.cfg.vpg.restart_after
+    }
+
+    fn restart(&mut self) -> Result<(), Error> {
+        self.policy = crate::task::policy(self.task, &self.cfg, &mut self.init_rng)?;
+        self.adam.reset();
+        self.filled = 0;
+        Ok(())
+    }
+
+    fn begin_polish(&mut self) -> u32 {
+        self.adam.lr = self.cfg.vpg.polish_lr;
+        self.filled = 0;
+        self.cfg.vpg.polish_trials
+    }
+
+    fn current_policy(&self) -> Option<Network> {
+        Some(self.policy.to_network())
     }
 }

@@ -1,7 +1,7 @@
 //! The hardware adapter trait, in the embedded-hal style: an associated error type whose
 //! [`Error::kind`] tells generic code what happened, blocking calls, and a blanket impl for
 //! `&mut T`. Two implementations ship: `sip_firmware::sim::SimPlant` (in-process, virtual time) and
-//! [`crate::serial::SerialPlant`] (any byte stream speaking the [protocol](crate::protocol)).
+//! `sip_hil::SerialPlant` (any byte stream speaking the [protocol](crate::protocol)).
 
 /// What kind of failure a [`Plant`] reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,11 +1,10 @@
-//! What a run directory holds beside the policy, as bytes: `training.csv` and the SVG plots
-//! (the learning curve, and rollouts in the paper's four-panel figure layout). Writing them is
-//! [`crate::output`]'s job.
+//! The figures as SVG: the learning curves, rollouts in the paper's four-panel figure layout,
+//! the map of the recovered region; and `training.csv`.
 
 use crate::Error;
 use crate::evaluate::RegionMap;
 use crate::evaluate::runner::TracePoint;
-use crate::train::vpg::TrialRecord;
+use crate::train::record::TrialRecord;
 use plotters::prelude::*;
 
 /// `training.csv`: `trial,length,mean_abs_v,mean_std,loss,restarted`.

@@ -3,7 +3,7 @@
 //! arbitrary bytes.
 
 use proptest::prelude::*;
-use sip_hil::protocol::{
+use sip_link::protocol::{
     CommandFrame, Decoder, Event, Fault, FaultCode, Frame, Hello, MAX_FRAME, MAX_PAYLOAD, Message, SensorFrame,
     Telemetry, status,
 };

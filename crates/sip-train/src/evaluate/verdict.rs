@@ -1,0 +1,122 @@
+//! What the evaluation's reports say, as a person reads them: the tables of `sip eval` (the
+//! balance's and the swing-up's), the comparison of several controllers, and the one-line
+//! verdicts.
+
+use crate::evaluate::{Scenario, ScenarioReport};
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+/// The report as a Markdown table.
+pub fn table(reports: &[ScenarioReport]) -> String {
+    let mut s = String::from(
+        "| scenario | episodes | survival | mean survival (s) | max abs alpha (deg) | RMS x (mm) | RMS V | max V | saturated | settle after tap (s) | region |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n",
+    );
+    for r in reports {
+        let region = r.region.as_ref().map_or("-".into(), |g| {
+            format!("alpha0 {:.1} deg, alpha_dot0 {:.2} rad/s", g.max_alpha0_deg, g.max_alpha_dot0_rad_s)
+        });
+        s += &format!(
+            "| {} | {} | {:.0} % | {:.1} | {:.2} | {:.1} | {:.2} | {:.2} | {:.1} % | {} | {} |\n",
+            r.scenario,
+            r.episodes,
+            100.0 * r.survival_rate,
+            r.mean_survival_s,
+            r.max_abs_alpha_deg,
+            1e3 * r.rms_x_m,
+            r.rms_volts,
+            r.max_abs_volts,
+            100.0 * r.saturated_fraction,
+            fmt_opt(r.settle_s, 2),
+            region
+        );
+    }
+    s
+}
+
+/// The swing-up table: success (within 10 deg of upright for the last 3 s, on the track), time to
+/// upright, the cart's largest excursion, voltage.
+pub fn swing_table(reports: &[ScenarioReport]) -> String {
+    let mut s = String::from(
+        "| scenario | episodes | success | time to upright, median / max (s) | max abs x (mm) | RMS V | saturated |\n|---|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in reports {
+        let Some(u) = &r.swingup else { continue };
+        s += &format!(
+            "| {} | {} | {:.0} % | {} / {} | {:.0} | {:.2} | {:.1} % |\n",
+            r.scenario,
+            r.episodes,
+            100.0 * u.success_rate,
+            fmt_opt(u.median_time_to_upright_s, 2),
+            fmt_opt(u.max_time_to_upright_s, 2),
+            1e3 * u.max_abs_x_m,
+            r.rms_volts,
+            100.0 * r.saturated_fraction
+        );
+    }
+    s
+}
+
+/// The swing-up verdict: the scenarios where fewer than all episodes succeeded.
+pub fn swing_verdict(reports: &[ScenarioReport]) -> String {
+    let below: Vec<String> = reports
+        .iter()
+        .filter_map(|r| r.swingup.map(|u| (r, u)))
+        .filter(|(_, u)| u.success_rate < 1.0)
+        .map(|(r, u)| format!("{} {:.0} %", r.scenario, 100.0 * u.success_rate))
+        .collect();
+    if below.is_empty() {
+        "verdict: swings up and balances in every episode of every scenario".into()
+    } else {
+        format!("verdict: swing-up failed in some episodes ({})", below.join(", "))
+    }
+}
+
+/// The share of episodes every episode scenario must survive for the verdict "fit for the rig".
+pub const FIT_SURVIVAL: f64 = 0.99;
+
+/// The one-line verdict on a controller: fit for the rig when it survives at least 99 % of the
+/// episodes of every episode scenario that ran (`region` is a sweep, not counted).
+pub fn verdict(reports: &[ScenarioReport]) -> String {
+    let episodic: Vec<&ScenarioReport> = reports.iter().filter(|r| r.region.is_none() && r.episodes > 0).collect();
+    let Some(worst) = episodic.iter().min_by(|a, b| a.survival_rate.total_cmp(&b.survival_rate)) else {
+        return "verdict: no episode scenario ran".into();
+    };
+    let below: Vec<String> = episodic
+        .iter()
+        .filter(|r| r.survival_rate < FIT_SURVIVAL)
+        .map(|r| format!("{} {:.0} %", r.scenario, 100.0 * r.survival_rate))
+        .collect();
+    if below.is_empty() {
+        format!(
+            "verdict: fit for the rig (at least {:.0} % survival in every scenario; worst {} at {:.1} %)",
+            100.0 * FIT_SURVIVAL,
+            worst.scenario,
+            100.0 * worst.survival_rate
+        )
+    } else {
+        format!("verdict: not fit for the rig (below {:.0} % survival: {})", 100.0 * FIT_SURVIVAL, below.join(", "))
+    }
+}
+
+/// The controllers side by side: survival per scenario, one row per controller.
+pub fn comparison(rows: &[(String, Vec<ScenarioReport>)], scenarios: &[Scenario]) -> String {
+    let mut s = String::from("| controller |");
+    for sc in scenarios {
+        s.push_str(&format!(" {} |", sc.name()));
+    }
+    s.push_str("\n|---|");
+    for _ in scenarios {
+        s.push_str("---:|");
+    }
+    s.push('\n');
+    for (label, reports) in rows {
+        s.push_str(&format!("| {label} |"));
+        for r in reports {
+            s.push_str(&format!(" {:.0} % |", 100.0 * r.survival_rate));
+        }
+        s.push('\n');
+    }
+    s
+}

@@ -1,0 +1,206 @@
+//! A task, the training's side of it, in one file per task: what its policies see and how big
+//! they are, the environments training and the gate run (the rig's imperfections of the
+//! configuration, and the task's own variants), where a training episode starts, when a
+//! validation episode is a success, the held-out scenarios of `sip eval`, and the evaluation
+//! after training. The dynamics' side (where an episode starts, when it ends, what a step
+//! earns) is [`sip_dynamics::Task`].
+//!
+//! * [`balance`]: the paper's task, keep the pendulum upright.
+//! * [`swingup`]: swing the pendulum up from hanging and balance it.
+//!
+//! Every loop, gate, report and exporter takes a task through [`TaskSpec`]: a new task is a
+//! file here and a variant of [`sip_dynamics::Task`].
+
+pub mod balance;
+pub mod swingup;
+
+use crate::Error;
+use crate::evaluate::{EpisodeEnd, Scenario, ScenarioReport, TracePoint};
+use crate::train::config::TrainConfig;
+use crate::train::record::TrialRecord;
+use sip_dynamics::{Env, EnvConfig, SipRng, State, Task};
+use sip_policy::file::Network;
+use sip_policy::net::{Activation, InputLayout};
+
+/// The shape of a network a task trains: its hidden layers, their activation, the gain on the
+/// output layer's initial weights (1: as drawn; 0.01: first actions near 0 V; 0: a value
+/// network that starts at 0), and the feature scales.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetShape {
+    /// Hidden layer widths, first to last.
+    pub hidden: Vec<usize>,
+    /// The hidden layers' activation.
+    pub activation: Activation,
+    /// Multiplies the output layer's initial weights.
+    pub output_gain: f64,
+}
+
+/// The scalar PPO trains a task's networks in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Precision {
+    /// f32 (twice the vector width; the saved weights are the inference's).
+    F32,
+    /// f64.
+    F64,
+}
+
+/// When a validation episode is a success.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Success {
+    /// It survived its whole length.
+    Survived,
+    /// It survived, and the pendulum stayed within `band_deg` of upright (the angle wrapped to
+    /// (-pi, pi]) for the last `hold_s` seconds.
+    HeldUpright {
+        /// The band around upright, deg.
+        band_deg: f64,
+        /// How long the pendulum must stay in it at the end, s.
+        hold_s: f64,
+    },
+}
+
+/// Follows one episode for its [`Success`]: fed every step's time and angle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SuccessTracker {
+    rule: Success,
+    last_outside: f64,
+}
+
+impl SuccessTracker {
+    /// A tracker of `rule` for an episode starting now.
+    pub fn new(rule: Success) -> Self {
+        Self { rule, last_outside: 0.0 }
+    }
+
+    /// The state at time `t` (s) after the start.
+    #[inline]
+    pub fn observe(&mut self, t: f64, alpha: f64) {
+        if let Success::HeldUpright { band_deg, .. } = self.rule
+            && sip_control::swingup::wrap_angle(alpha).abs() > band_deg.to_radians()
+        {
+            self.last_outside = t;
+        }
+    }
+
+    /// The time after which the pendulum stayed in the band, s (0 for [`Success::Survived`]).
+    pub fn time_to_upright(&self) -> f64 {
+        self.last_outside
+    }
+
+    /// The verdict on an episode of `steps` steps of `dt` that ended as `end`.
+    pub fn succeeded(&self, end: EpisodeEnd, steps: u32, dt: f64) -> bool {
+        if end != EpisodeEnd::Survived {
+            return false;
+        }
+        match self.rule {
+            Success::Survived => true,
+            Success::HeldUpright { hold_s, .. } => self.last_outside <= steps as f64 * dt - hold_s + 0.5 * dt,
+        }
+    }
+}
+
+/// The evaluation after training: the reports (as JSON for `summary.json`), the lines that
+/// say what they mean, and the traces of the rollout figure.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// `summary.json`'s `evaluation`.
+    pub json: serde_json::Value,
+    /// The reports, scenario by scenario.
+    pub reports: Vec<ScenarioReport>,
+    /// What the evaluation says, line by line (printed after training).
+    pub lines: Vec<String>,
+    /// The rollout figure's rows: a title and a trace each.
+    pub traces: Vec<(String, Vec<TracePoint>)>,
+}
+
+/// The training's side of a task (the [module docs](self)).
+pub trait TaskSpec: Sync {
+    /// The task of the dynamics.
+    fn task(&self) -> Task;
+
+    /// What its policies see of the state.
+    fn inputs(&self) -> InputLayout;
+
+    /// The feature scales of its policies (one per feature of [`TaskSpec::inputs`]).
+    fn obs_scale(&self, cfg: &TrainConfig) -> Vec<f64>;
+
+    /// The policy network of `cfg` (two outputs).
+    fn policy_shape(&self, cfg: &TrainConfig) -> NetShape;
+
+    /// An actor-critic algorithm's value network (one output).
+    fn value_shape(&self, cfg: &TrainConfig) -> NetShape;
+
+    /// The scalar PPO trains in.
+    fn precision(&self) -> Precision;
+
+    /// Training environment `k` (a lane of a vectorised algorithm, or an episode): the
+    /// configuration's training conditions and the task's own variants.
+    fn training_env(&self, cfg: &TrainConfig, k: u32) -> EnvConfig;
+
+    /// The gate's episode `k`: the training conditions (and variants), without truncation.
+    fn gate_env(&self, cfg: &TrainConfig, k: u32) -> EnvConfig {
+        EnvConfig { max_steps: 0, ..self.training_env(cfg, k) }
+    }
+
+    /// A training episode's start after `env`'s reset gave `obs` (training trial `trial`,
+    /// 1-based; `rng` is the caller's own stream): a curriculum or another start moves it. The
+    /// environment's parameters stay.
+    fn start(&self, cfg: &TrainConfig, env: &mut Env, obs: State, rng: &mut SipRng, trial: u32)
+    -> Result<State, Error>;
+
+    /// When a validation episode succeeds.
+    fn success(&self) -> Success;
+
+    /// Is a validation worth running after a batch of `total` episodes of which `failed`
+    /// failed?
+    fn worth_validating(&self, failed: usize, total: usize) -> bool;
+
+    /// The scenarios of `sip eval` for this task.
+    fn scenarios(&self) -> &'static [Scenario];
+
+    /// The run directory of a seed when `--out` is not given.
+    fn default_run_dir(&self, seed: u64) -> String;
+
+    /// What a training episode is called in messages (`trial`, `episode`).
+    fn trial_noun(&self) -> &'static str;
+
+    /// The learning curve of a run.
+    fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error>;
+
+    /// The evaluation after training of the policy `net` (`None` when interrupted).
+    fn evaluate(
+        &self,
+        cfg: &TrainConfig,
+        net: &Network,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<Option<Evaluation>, Error>;
+}
+
+/// A fresh policy of `task`: its network shape, input layout and feature scales, the
+/// configuration's initialisation and head, drawn from `rng`.
+pub fn policy<T: sip_policy::mlp::Scalar, R: rand::Rng + ?Sized>(
+    task: &dyn TaskSpec,
+    cfg: &TrainConfig,
+    rng: &mut R,
+) -> Result<sip_policy::gaussian::GaussianPolicy<T>, Error> {
+    let shape = task.policy_shape(cfg);
+    sip_policy::gaussian::GaussianPolicy::init(
+        task.inputs(),
+        &shape.hidden,
+        shape.activation,
+        cfg.init,
+        shape.output_gain,
+        task.obs_scale(cfg),
+        cfg.head(),
+        rng,
+    )
+    .map_err(|e| Error::config("hidden", e.to_string()))
+}
+
+/// The training's side of `task`.
+pub fn spec(task: Task) -> &'static dyn TaskSpec {
+    match task {
+        Task::Balance => &balance::Balance,
+        Task::SwingUp => &swingup::SwingUp,
+    }
+}

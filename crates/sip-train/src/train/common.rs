@@ -1,0 +1,277 @@
+//! What the algorithms share, in one place: seed streams, returns and their normalisation,
+//! running observation statistics, GAE and PPO's minibatch schedule, gradient clipping, and
+//! when a batch is worth validating.
+
+use crate::train::config::PpoConfig;
+use rand::Rng;
+use sip_dynamics::SipRng;
+use sip_policy::mlp::Scalar;
+
+/// A generator seed derived from the run seed and a stream tag (SplitMix64 finaliser).
+pub fn derive_seed(seed: u64, tag: u64) -> u64 {
+    let mut z = seed ^ tag.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The seed streams of a run (tags of [`derive_seed`]); each generator draws from its own.
+pub mod stream {
+    /// Network initialisation (and VPG's restarts).
+    pub const INIT: u64 = 1;
+    /// The training environments (plants, initial states, disturbances).
+    pub const ENVS: u64 = 2;
+    /// Action noise.
+    pub const ACTIONS: u64 = 3;
+    /// PPO's minibatch shuffles.
+    pub const SHUFFLE: u64 = 5;
+    /// ARS's perturbation directions.
+    pub const DIRECTIONS: u64 = 6;
+    /// The gate's validation episodes (disjoint from training's and from `sip eval`'s).
+    pub const GATE: u64 = 77;
+    /// The post-training balance test's initial states.
+    pub const EVALUATION: u64 = 99;
+}
+
+/// Discounted returns `R_t = r_t + gamma R_{t+1}` of `rewards`, into `out` (resized).
+pub fn discounted_returns(rewards: &[f64], gamma: f64, out: &mut Vec<f64>) {
+    out.clear();
+    out.resize(rewards.len(), 0.0);
+    let mut acc = 0.0;
+    for t in (0..rewards.len()).rev() {
+        acc = rewards[t] + gamma * acc;
+        out[t] = acc;
+    }
+}
+
+/// Normalise `v` in place to zero mean and unit (population) std: `(v - mean) / (std + eps)`.
+/// An empty or constant vector gives zeros.
+pub fn normalise(v: &mut [f64], eps: f64) {
+    if v.is_empty() {
+        return;
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / n;
+    let denom = var.sqrt() + eps;
+    for r in v.iter_mut() {
+        *r = (*r - mean) / denom;
+    }
+}
+
+/// Running mean and variance of observation vectors (Chan et al.'s parallel update, merged in
+/// a fixed order), of any dimension.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObsNorm {
+    count: f64,
+    mean: Vec<f64>,
+    m2: Vec<f64>,
+}
+
+impl ObsNorm {
+    /// Statistics of `dim`-dimensional observations, none seen yet.
+    pub fn new(dim: usize) -> Self {
+        Self { count: 0.0, mean: vec![0.0; dim], m2: vec![0.0; dim] }
+    }
+
+    /// Observations seen.
+    pub fn count(&self) -> f64 {
+        self.count
+    }
+
+    /// Add a batch of observations (`rows` of the dimension, one after the other).
+    pub fn update(&mut self, rows: &[f64]) {
+        let d = self.mean.len();
+        if rows.len() < d || d == 0 {
+            return;
+        }
+        let batch = rows.chunks_exact(d);
+        let n = batch.len() as f64;
+        let mut mean = vec![0.0; d];
+        for o in batch.clone() {
+            for i in 0..d {
+                mean[i] += o[i];
+            }
+        }
+        mean.iter_mut().for_each(|m| *m /= n);
+        let mut m2 = vec![0.0; d];
+        for o in batch {
+            for i in 0..d {
+                m2[i] += (o[i] - mean[i]) * (o[i] - mean[i]);
+            }
+        }
+        let total = self.count + n;
+        for i in 0..d {
+            let dm = mean[i] - self.mean[i];
+            self.mean[i] += dm * n / total;
+            self.m2[i] += m2[i] + dm * dm * self.count * n / total;
+        }
+        self.count = total;
+    }
+
+    /// The mean.
+    pub fn mean(&self) -> Vec<f64> {
+        self.mean.clone()
+    }
+
+    /// The standard deviation (at least 1e-6 of the unit, so that a constant component is not
+    /// divided by zero).
+    pub fn std(&self) -> Vec<f64> {
+        let c = self.count.max(1.0);
+        self.m2.iter().map(|m| (m / c).sqrt().max(1e-6)).collect()
+    }
+}
+
+/// One environment's rollout as GAE needs it: per step the reward, `V(s_t)`, the value that
+/// continues the return after the step (0 after a failure) and whether the episode ended.
+pub(crate) struct Trajectory<'a> {
+    pub(crate) rewards: &'a [f64],
+    pub(crate) values: &'a [f64],
+    pub(crate) next_value: &'a [f64],
+    pub(crate) done: &'a [bool],
+}
+
+/// GAE advantages and returns of one environment's rollout, appended to `adv` and `ret`:
+/// `delta_t = r_t + gamma V' - V(s_t)`, `A_t = delta_t + gamma lambda A_{t+1}` within an
+/// episode, returns `A_t + V(s_t)`.
+pub(crate) fn gae(tr: Trajectory<'_>, gamma: f64, lambda: f64, adv: &mut Vec<f64>, ret: &mut Vec<f64>) {
+    let n = tr.rewards.len();
+    let start = adv.len();
+    adv.resize(start + n, 0.0);
+    ret.resize(start + n, 0.0);
+    let mut next_adv = 0.0;
+    for t in (0..n).rev() {
+        let delta = tr.rewards[t] + gamma * tr.next_value[t] - tr.values[t];
+        // The advantage does not carry across the end of an episode.
+        let carry = if tr.done[t] { 0.0 } else { gamma * lambda * next_adv };
+        let a = delta + carry;
+        adv[start + t] = a;
+        ret[start + t] = a + tr.values[t];
+        next_adv = a;
+    }
+}
+
+/// The rollout's per-step columns that PPO's minibatches draw from (the features stay with the
+/// caller).
+#[derive(Default)]
+pub(crate) struct Columns {
+    pub(crate) actions: Vec<f64>,
+    pub(crate) logp: Vec<f64>,
+    pub(crate) adv: Vec<f64>,
+    pub(crate) ret: Vec<f64>,
+}
+
+impl Columns {
+    /// Append one environment's rollout: its actions and log-likelihoods, and the advantages and
+    /// returns of its trajectory by GAE with `p`'s gamma and lambda.
+    pub(crate) fn push_lane(&mut self, actions: &[f64], logp: &[f64], tr: Trajectory<'_>, p: &PpoConfig) {
+        self.actions.extend_from_slice(actions);
+        self.logp.extend_from_slice(logp);
+        gae(tr, p.gamma, p.gae_lambda, &mut self.adv, &mut self.ret);
+    }
+
+    fn clear(&mut self) {
+        self.actions.clear();
+        self.logp.clear();
+        self.adv.clear();
+        self.ret.clear();
+    }
+}
+
+/// PPO's update schedule: `epochs` passes, each over a fresh shuffle of the rollout's `n` steps
+/// in `minibatches` minibatches; `step` gets each minibatch's indices and its columns (the
+/// advantages normalised per minibatch when `normalize_advantages`). Stops at `step`'s first
+/// error.
+pub(crate) fn for_each_minibatch(
+    all: &Columns,
+    p: &PpoConfig,
+    rng: &mut SipRng,
+    mut step: impl FnMut(&[usize], &Columns) -> Result<(), ()>,
+) -> Result<(), ()> {
+    let n = all.actions.len();
+    let mb = (n / p.minibatches as usize).max(1);
+    let mut idx: Vec<usize> = (0..n).collect();
+    let mut m = Columns::default();
+    for _ in 0..p.epochs {
+        shuffle(&mut idx, rng);
+        for chunk in idx.chunks_exact(mb) {
+            m.clear();
+            for &i in chunk {
+                m.actions.push(all.actions[i]);
+                m.logp.push(all.logp[i]);
+                m.adv.push(all.adv[i]);
+                m.ret.push(all.ret[i]);
+            }
+            if p.normalize_advantages {
+                normalise(&mut m.adv, 1e-8);
+            }
+            step(chunk, &m)?;
+        }
+    }
+    Ok(())
+}
+
+/// Shuffle `idx` in place (Fisher-Yates with the run's own generator).
+fn shuffle(idx: &mut [usize], rng: &mut SipRng) {
+    for i in (1..idx.len()).rev() {
+        let j = rng.random_range(0..=i);
+        idx.swap(i, j);
+    }
+}
+
+/// Clip `g` to global norm `max` (0: no clip; the norm summed in f64); returns the norm before.
+pub(crate) fn clip_norm<T: Scalar>(g: &mut [T], max: f64) -> f64 {
+    let norm = g.iter().map(|v| v.to_f64() * v.to_f64()).sum::<f64>().sqrt();
+    if max > 0.0 && norm > max {
+        let k = T::from_f64(max / norm);
+        g.iter_mut().for_each(|v| *v *= k);
+    }
+    norm
+}
+
+/// Is a validation worth running after a batch of `total` training episodes of which `failed`
+/// failed? At least one ended and at most a quarter failed.
+pub(crate) fn worth_validating(failed: usize, total: usize) -> bool {
+    total > 0 && 4 * failed <= total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_running_statistics_equal_the_direct_computation_over_all_batches() {
+        let batches: Vec<Vec<f64>> = (0..5)
+            .map(|b| (0..(10 + b)).flat_map(|i| [i as f64, (i * b) as f64 * 0.1, 1.0, -(b as f64)]).collect())
+            .collect();
+        let mut norm = ObsNorm::new(4);
+        batches.iter().for_each(|b| norm.update(b));
+        let all: Vec<f64> = batches.concat();
+        let rows = all.len() / 4;
+        for i in 0..4 {
+            let m = (0..rows).map(|r| all[4 * r + i]).sum::<f64>() / rows as f64;
+            let v = (0..rows).map(|r| (all[4 * r + i] - m).powi(2)).sum::<f64>() / rows as f64;
+            assert!((norm.mean()[i] - m).abs() < 1e-12);
+            assert!((norm.std()[i] - v.sqrt().max(1e-6)).abs() < 1e-12);
+        }
+        assert_eq!(norm.count(), rows as f64);
+    }
+
+    #[test]
+    fn gae_with_lambda_one_is_the_discounted_return_and_stops_at_episode_ends() {
+        let rewards = [1.0, 2.0, 3.0, 4.0];
+        let values = [0.0; 4];
+        let next = [0.0; 4];
+        let done = [false, true, false, false];
+        let (mut adv, mut ret) = (Vec::new(), Vec::new());
+        gae(
+            Trajectory { rewards: &rewards, values: &values, next_value: &next, done: &done },
+            0.5,
+            1.0,
+            &mut adv,
+            &mut ret,
+        );
+        assert_eq!(adv, vec![1.0 + 0.5 * 2.0, 2.0, 3.0 + 0.5 * 4.0, 4.0]);
+        assert_eq!(ret, adv);
+    }
+}
