@@ -12,11 +12,20 @@ theme:
     - content.code.copy
 nav:
   - Home: index.md
-  - Figures: figures.md
-  - Training: training.md
+  - The model: model.md
+  - Trained for the rig: robust.md
+  - Training runs: runs.md
+  - "Training: the algorithms": training.md
+  - Beyond VPG: beyond.md
+  - Baselines and the swing-up: baselines.md
+  - Python: python.md
   - Python API: api.md
+  - Deployment: deploy.md
   - Firmware: firmware.md
   - Wire protocol: protocol.md
+  - The weight file: weights.md
+  - Benchmarks and reliability: benchmarks.md
+  - Figures: figures.md
   - Facts about the rig: reference.md
 markdown_extensions:
   - tables

@@ -3,7 +3,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, Sdre};
-use sip_dynamics::{EnvConfig, Params};
+use sip_dynamics::{EnvConfig, Params, SamplePeriod};
 use sip_train::evaluate::{Scenario, ScenarioSettings, run_scenario};
 use std::hint::black_box;
 
@@ -42,10 +42,10 @@ fn policy() -> sip_policy::file::NetF32 {
 
 fn controllers(c: &mut Criterion) {
     let p = Params::default();
-    let lqr = Lqr::new(&p, &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.02 }).unwrap();
+    let lqr = Lqr::new(&p, &LqrWeights::QUANSER, LqrDesign::Discrete { dt: SamplePeriod::PAPER }).unwrap();
     let mut g = c.benchmark_group("controller_call");
     per_call(&mut g, "lqr", lqr);
-    per_call(&mut g, "pid", Pid::new(PidGains::default(), 0.02).unwrap());
+    per_call(&mut g, "pid", Pid::new(PidGains::default(), SamplePeriod::PAPER).unwrap());
     per_call(&mut g, "sdre", Sdre::new(&p, &LqrWeights::QUANSER).unwrap());
     per_call(&mut g, "policy_h64", policy());
     g.finish();

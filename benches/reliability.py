@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Bad-input audit of the `sip` and `train` binaries (the README's reliability table).
+"""Bad-input audit of the `sip` and `train` binaries (the reliability table of docs/benchmarks.md).
 
 Every numeric and path flag of every subcommand is given hostile values (NaN, infinities, huge
 and negative numbers, the largest u64, text, empty strings, devices, directories, FIFOs,

@@ -11,7 +11,7 @@
 //!
 //! - `swingup`: the learned swing-up's PPO (`--task swingup`: the f32 5-64-64-2 network, the
 //!   rollout, GAE, 5 epochs of 32 minibatches and the gate) over its first 500 episodes, one
-//!   thread; the whole run to the gate is timed by `train --task swingup` (README).
+//!   thread; the whole run to the gate is timed by `train --task swingup` (docs/baselines.md).
 //!
 //! Results do not depend on the thread count (tested), so the scaling rows time the same work.
 

@@ -5,10 +5,11 @@
 
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
-use sip_dynamics::{Integrator, Task};
+use sip_dynamics::{Integrator, SamplePeriod, Task};
 use sip_policy::InitScheme;
 use sip_train::evaluate::{Classical, Scenario};
 use sip_train::export::Format;
+use sip_train::train::settings::{Form, SETTINGS, Setting};
 use sip_train::{Algo, Preset};
 
 /// A parser for a library enum from its names: `all` lists the values, `name` gives each one's
@@ -136,7 +137,7 @@ pub struct MonitorArgs {
     #[arg(long, value_name = "PATH")]
     pub port: String,
     /// The device's sample rate, Hz (checked against its hello).
-    #[arg(long, default_value_t = 50, value_name = "HZ")]
+    #[arg(long, default_value_t = SamplePeriod::PAPER_HZ, value_name = "HZ")]
     pub rate: u32,
     /// Session length in device time, s.
     #[arg(long, default_value_t = 10.0, value_name = "S")]
@@ -177,6 +178,11 @@ pub struct ControllerArgs {
     /// LQR weight `R` on the voltage; default Quanser's 3e-4.
     #[arg(long, value_name = "R")]
     pub r: Option<f64>,
+    /// Run a policy whose weight file records another sample period than this run's (a
+    /// warning instead of the refusal): a policy is a discrete-time controller, fit for the
+    /// period it was trained at only.
+    #[arg(long)]
+    pub allow_rate_mismatch: bool,
 }
 
 /// `sip deploy`.
@@ -189,7 +195,7 @@ pub struct DeployArgs {
     #[command(flatten)]
     pub controller: ControllerArgs,
     /// Loop rate, Hz (must match the device's).
-    #[arg(long, default_value_t = 50, value_name = "HZ")]
+    #[arg(long, default_value_t = SamplePeriod::PAPER_HZ, value_name = "HZ")]
     pub rate: u32,
     /// Run length in device time, s.
     #[arg(long, default_value_t = 10.0, value_name = "S")]
@@ -220,6 +226,14 @@ pub struct DeployArgs {
     /// Safe stop when no fresh sensor sample arrives for this long, ms (at most 60000).
     #[arg(long, default_value_t = 100, value_name = "MS")]
     pub sensor_timeout_ms: u64,
+    /// Safe stop (`frame_loss`) when more than N of the last 64 sensor frames never arrived
+    /// (0-64; 64: no budget).
+    #[arg(long, default_value_t = 16, value_name = "N")]
+    pub loss_budget: u32,
+    /// Safe stop (`deadline_misses`) when more than N of the last 64 commands missed their
+    /// deadline (0-64; 64: no budget).
+    #[arg(long, default_value_t = 16, value_name = "N")]
+    pub deadline_budget: u32,
     /// Velocity filter cutoff, rad/s (below the Nyquist limit pi * rate).
     #[arg(long, default_value_t = 50.0, value_name = "RAD_S")]
     pub cutoff: f64,
@@ -249,7 +263,7 @@ pub struct RigArgs {
     #[arg(long, value_name = "PATH")]
     pub port: Option<String>,
     /// Sample rate, Hz.
-    #[arg(long, default_value_t = 50, value_name = "HZ")]
+    #[arg(long, default_value_t = SamplePeriod::PAPER_HZ, value_name = "HZ")]
     pub rate: u32,
     /// Sample on the wall clock at absolute deadlines (the default).
     #[arg(long, conflicts_with = "fast")]
@@ -289,6 +303,20 @@ pub struct RigArgs {
     /// Motor play (dead-band half-width), V.
     #[arg(long, default_value_t = 0.0, value_name = "V", allow_hyphen_values = true)]
     pub play: f64,
+    /// The plant the rig simulates: a plant file (`sip identify` writes one; any of the
+    /// parameters, friction included, and the offsets). Default the paper's table.
+    #[arg(long, value_name = "FILE")]
+    pub plant: Option<String>,
+    /// A physical parameter of the simulated plant, `NAME=VALUE` in SI units, repeatable, after
+    /// `--plant` (e.g. `--param lp=0.1685 --param m=0.57 --param fc=0.8`).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub params: Vec<String>,
+    /// The pendulum encoder's offset, rad (it reads the angle plus this), after `--plant`.
+    #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
+    pub alpha_offset: Option<f64>,
+    /// The amplifier's bias, V (the motor sees the command plus this), after `--plant`.
+    #[arg(long, value_name = "V", allow_hyphen_values = true)]
+    pub bias: Option<f64>,
     /// Seed of noise and disturbances.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -359,7 +387,7 @@ pub struct LqrArgs {
     #[arg(long)]
     pub discrete: bool,
     /// Sample period of the discrete design, s.
-    #[arg(long, default_value_t = 0.02, value_name = "H", requires = "discrete")]
+    #[arg(long, default_value_t = SamplePeriod::PAPER.seconds(), value_name = "H", requires = "discrete")]
     pub dt: f64,
 }
 
@@ -385,6 +413,10 @@ pub struct EvalArgs {
     /// Pendulum tap of the `tap` scenario, rad/s.
     #[arg(long, default_value_t = 0.5, value_name = "RAD_S", allow_hyphen_values = true)]
     pub tap: f64,
+    /// Sample period of the plant and the controllers, s (a policy must have been trained at
+    /// it).
+    #[arg(long, default_value_t = SamplePeriod::PAPER.seconds(), value_name = "S")]
+    pub dt: f64,
     /// Write the report as JSON to FILE (`-` for stdout).
     #[arg(long, value_name = "FILE")]
     pub json: Option<String>,
@@ -436,11 +468,52 @@ pub struct SimulateArgs {
     #[arg(long, default_value = "semi-implicit", value_parser = integrators())]
     pub integrator: Integrator,
     /// Step size h, s (at most 1).
-    #[arg(long, default_value_t = 0.02, value_name = "H", allow_hyphen_values = true)]
+    #[arg(long, default_value_t = SamplePeriod::PAPER.seconds(), value_name = "H", allow_hyphen_values = true)]
     pub dt: f64,
     /// Keep going after the pendulum falls or the cart leaves the track.
     #[arg(long)]
     pub no_termination: bool,
+}
+
+/// The flags of [`SETTINGS`], as given: each setting with its text, in table order.
+#[derive(Debug, Clone, Default)]
+pub struct SettingFlags(pub Vec<(&'static Setting, String)>);
+
+impl SettingFlags {
+    /// The text given for the flag `flag`, if any.
+    pub fn get(&self, flag: &str) -> Option<&str> {
+        self.0.iter().find(|(s, _)| s.flag == flag).map(|(_, v)| v.as_str())
+    }
+}
+
+impl clap::FromArgMatches for SettingFlags {
+    fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
+        Ok(Self(SETTINGS.iter().filter_map(|s| m.get_one::<String>(s.flag).map(|v| (s, v.clone()))).collect()))
+    }
+    fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
+        *self = Self::from_arg_matches(m)?;
+        Ok(())
+    }
+}
+
+impl Args for SettingFlags {
+    fn augment_args(cmd: clap::Command) -> clap::Command {
+        SETTINGS.iter().fold(cmd, |cmd, s| {
+            let arg = clap::Arg::new(s.flag).long(s.flag).value_name(s.value_name).help(format!(
+                "{} (`{}`)",
+                s.help,
+                s.key_help()
+            ));
+            cmd.arg(match s.form {
+                Form::Word(words) => arg.value_parser(PossibleValuesParser::new(words())),
+                Form::Floats(_) => arg.allow_hyphen_values(true),
+                Form::Value => arg.allow_negative_numbers(true),
+            })
+        })
+    }
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        Self::augment_args(cmd)
+    }
 }
 
 /// The training settings as flags (override `--config`, which overrides `--preset`). Shared by
@@ -463,79 +536,13 @@ pub struct TrainArgs {
     /// The algorithm: vpg, ppo or ars (`algo`).
     #[arg(long, value_parser = algos())]
     pub algo: Option<Algo>,
-    /// Run seed (`seed`).
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Trial cap, restarts included (`max_trials`).
-    #[arg(long)]
-    pub max_trials: Option<u32>,
-    /// Length of a training episode, steps (`success_steps`).
-    #[arg(long)]
-    pub success_steps: Option<u32>,
-    /// Learning rate of the algorithm (`vpg.lr`).
-    #[arg(long)]
-    pub lr: Option<f64>,
-    /// Discount factor (`vpg.gamma`).
-    #[arg(long)]
-    pub gamma: Option<f64>,
-    /// Entropy bonus coefficient, >= 0, raises the std (`vpg.entropy_coef`).
-    #[arg(long)]
-    pub entropy_coef: Option<f64>,
-    /// Epsilon of the return normalisation (`vpg.norm_eps`).
-    #[arg(long)]
-    pub norm_eps: Option<f64>,
-    /// Episodes per VPG update (`vpg.batch_episodes`).
-    #[arg(long)]
-    pub batch_episodes: Option<u32>,
-    /// VPG's return normalisation: `episode` (the paper's) or `batch` (`vpg.normalize`).
-    #[arg(long, value_parser = ["episode", "batch"])]
-    pub normalize: Option<String>,
-    /// Restart after this many trials without progress, 0 = never (`vpg.restart_after`).
-    #[arg(long)]
-    pub restart_after: Option<u32>,
-    /// Polishing trials after success, 0 = none (`vpg.polish_trials`).
-    #[arg(long)]
-    pub polish_trials: Option<u32>,
-    /// Polishing learning rate (`vpg.polish_lr`).
-    #[arg(long)]
-    pub polish_lr: Option<f64>,
-    /// Hidden units (`hidden`).
-    #[arg(long)]
-    pub hidden: Option<usize>,
-    /// Initialisation scheme (`init`).
-    #[arg(long, value_parser = init_schemes())]
-    pub init: Option<InitScheme>,
-    /// Observation scale `K1,K2,K3,K4` (`obs_scale`).
-    #[arg(long, value_name = "K1,K2,K3,K4", allow_hyphen_values = true)]
-    pub obs_scale: Option<String>,
-    /// Mean output scale, V (`mean_scale`).
-    #[arg(long)]
-    pub mean_scale: Option<f64>,
-    /// Std output scale, V (`std_scale`).
-    #[arg(long)]
-    pub std_scale: Option<f64>,
-    /// Std floor, V (`std_floor`).
-    #[arg(long)]
-    pub std_floor: Option<f64>,
+    /// The settings with a flag of their own (`sip_train::train::settings::SETTINGS`).
+    #[command(flatten)]
+    pub settings: SettingFlags,
     /// A physical parameter of the nominal plant, `NAME=VALUE` in SI units, repeatable
     /// (`params.NAME`; e.g. `--param m=0.57 --param beq=4.3` for the cart without its weight).
     #[arg(long = "param", value_name = "NAME=VALUE")]
     pub params: Vec<String>,
-    /// Step (control period), s (`dt`).
-    #[arg(long)]
-    pub dt: Option<f64>,
-    /// Integration scheme of the plant (`integrator`).
-    #[arg(long, value_parser = integrators())]
-    pub integrator: Option<Integrator>,
-    /// Initial-state box, lower corner `X,ALPHA,XDOT,ALPHADOT` (`reset_low`).
-    #[arg(long, allow_hyphen_values = true)]
-    pub reset_low: Option<String>,
-    /// Initial-state box, upper corner (`reset_high`).
-    #[arg(long, allow_hyphen_values = true)]
-    pub reset_high: Option<String>,
-    /// Grow the reset box from a fifth to all of it over this many trials (`curriculum_trials`).
-    #[arg(long)]
-    pub curriculum_trials: Option<u32>,
     /// Per-episode range of a parameter's factor, `NAME=LO,HI`, repeatable; `km_kt` draws the
     /// motor constants together (`randomize.NAME`).
     #[arg(long = "randomize", value_name = "NAME=LO,HI")]
@@ -543,106 +550,6 @@ pub struct TrainArgs {
     /// No randomisation of the plant at all (clears `[randomize]` before `--randomize`).
     #[arg(long)]
     pub no_randomize: bool,
-    /// Quantise the observed positions to encoder counts: true or false (`sensing.quantize`).
-    #[arg(long, value_name = "BOOL")]
-    pub quantize: Option<bool>,
-    /// Velocities from the derivative filter with this corner, rad/s; 0 = true velocities
-    /// (`sensing.velocity_filter_rad_s`).
-    #[arg(long, value_name = "RAD_S")]
-    pub velocity_filter: Option<f64>,
-    /// Position noise `X_M,ALPHA_RAD` (`sensing.noise`).
-    #[arg(long, value_name = "X_M,ALPHA_RAD", allow_hyphen_values = true)]
-    pub sensor_noise: Option<String>,
-    /// Actuation delay, whole samples (`actuation.delay_steps`).
-    #[arg(long, value_name = "N")]
-    pub delay: Option<u32>,
-    /// Motor play per episode from `U(LO, HI)`, V (`actuation.play_volts`).
-    #[arg(long, value_name = "LO,HI", allow_hyphen_values = true)]
-    pub play: Option<String>,
-    /// Voltage noise, V (`actuation.voltage_noise_std`).
-    #[arg(long, value_name = "V")]
-    pub voltage_noise: Option<f64>,
-    /// Random taps per second (`taps.rate_hz`).
-    #[arg(long, value_name = "HZ")]
-    pub tap_rate: Option<f64>,
-    /// Largest random tap, rad/s (`taps.max_alpha_dot`).
-    #[arg(long, value_name = "RAD_S")]
-    pub tap_max: Option<f64>,
-    /// Reward of a surviving step (`reward.alive`).
-    #[arg(long)]
-    pub reward_alive: Option<f64>,
-    /// Reward of the failing step (`reward.failure`).
-    #[arg(long, allow_hyphen_values = true)]
-    pub failure_reward: Option<f64>,
-    /// Penalty weight of (x / x_limit)^2 (`reward.x`).
-    #[arg(long)]
-    pub reward_x: Option<f64>,
-    /// Penalty weight of x_dot^2 (`reward.x_dot`).
-    #[arg(long)]
-    pub reward_x_dot: Option<f64>,
-    /// Penalty weight of (alpha / alpha_limit)^2 (`reward.alpha`).
-    #[arg(long)]
-    pub reward_alpha: Option<f64>,
-    /// Penalty weight of alpha_dot^2 (`reward.alpha_dot`).
-    #[arg(long)]
-    pub reward_alpha_dot: Option<f64>,
-    /// Penalty weight of (V / voltage_limit)^2 (`reward.volts`).
-    #[arg(long)]
-    pub reward_volts: Option<f64>,
-    /// Validation episodes of the gate; 0 = the paper's one-trial criterion (`gate.episodes`).
-    #[arg(long)]
-    pub gate_episodes: Option<u32>,
-    /// Length of each validation episode, s (`gate.seconds`).
-    #[arg(long)]
-    pub gate_seconds: Option<f64>,
-    /// Fraction of validation episodes that must survive (`gate.min_survival`).
-    #[arg(long)]
-    pub gate_min_survival: Option<f64>,
-    /// Fewest trials between two validations (`gate.every`).
-    #[arg(long)]
-    pub gate_every: Option<u32>,
-    /// Largest RMS cart position of a validation, m; 0 = no check (`gate.max_rms_x_m`).
-    #[arg(long, value_name = "M")]
-    pub gate_max_rms_x: Option<f64>,
-    /// Episodes of the balance test after training (`eval_episodes`).
-    #[arg(long)]
-    pub eval_episodes: Option<u32>,
-    /// Length of each balance-test episode, s (`eval_seconds`).
-    #[arg(long)]
-    pub eval_seconds: Option<f64>,
-    /// Tap of the tap test, rad/s (`tap_alpha_dot`).
-    #[arg(long, allow_hyphen_values = true)]
-    pub tap_alpha_dot: Option<f64>,
-    /// PPO: clip range of the ratio (`ppo.clip`).
-    #[arg(long)]
-    pub clip: Option<f64>,
-    /// PPO: GAE's lambda (`ppo.gae_lambda`).
-    #[arg(long)]
-    pub gae_lambda: Option<f64>,
-    /// PPO: passes over each rollout (`ppo.epochs`).
-    #[arg(long)]
-    pub epochs: Option<u32>,
-    /// PPO: minibatches per pass (`ppo.minibatches`).
-    #[arg(long)]
-    pub minibatches: Option<u32>,
-    /// PPO: parallel environments (`ppo.n_envs`).
-    #[arg(long)]
-    pub n_envs: Option<u32>,
-    /// PPO: steps per environment per rollout (`ppo.rollout_steps`).
-    #[arg(long)]
-    pub rollout_steps: Option<u32>,
-    /// ARS: the policy searched, linear or mlp (`ars.policy`).
-    #[arg(long, value_parser = ["linear", "mlp"])]
-    pub ars_policy: Option<String>,
-    /// ARS: directions per iteration (`ars.directions`).
-    #[arg(long)]
-    pub directions: Option<u32>,
-    /// ARS: best directions used (`ars.top`).
-    #[arg(long)]
-    pub top: Option<u32>,
-    /// ARS: exploration noise (`ars.noise`).
-    #[arg(long)]
-    pub noise: Option<f64>,
     /// Any setting by its `config.toml` path, `PATH=VALUE` with the value in TOML (strings bare or
     /// quoted), repeatable; e.g. `--set ppo.max_grad_norm=1.0 --set vpg.normalize=batch`.
     #[arg(long = "set", value_name = "PATH=VALUE")]

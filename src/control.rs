@@ -1,10 +1,10 @@
 //! `sip lqr` and `sip eval`: the classical controllers and the evaluation scenarios.
 
 use crate::cli::{ControllerArgs, EvalArgs, LqrArgs};
-use crate::{CmdResult, Flag, parse_floats, signals, usage};
+use crate::{CmdResult, Flag, parse_floats, period, signals, usage};
 use serde_json::json;
 use sip_control::{LqrDesign, LqrWeights, lqr};
-use sip_dynamics::{EnvConfig, Params, Task};
+use sip_dynamics::{EnvConfig, Params, SamplePeriod, Task};
 use sip_policy::file::Network;
 use sip_train::evaluate::verdict::{comparison, swing_table, swing_verdict, table, verdict};
 use sip_train::evaluate::{
@@ -40,7 +40,7 @@ pub fn lqr_weights(args: &ControllerArgs) -> CmdResult<LqrWeights> {
 pub fn controllers_from(
     args: &ControllerArgs,
     params: &Params,
-    dt: f64,
+    dt: SamplePeriod,
     task: Task,
     weights_flag: &'static str,
 ) -> CmdResult<Vec<(BoxedController, String)>> {
@@ -58,6 +58,12 @@ pub fn controllers_from(
     for path in &args.weights {
         let w = Network::load(path).flag(weights_flag)?;
         check_task(&w, task).map_err(|why| usage(format!("{weights_flag} {path}: {why}")))?;
+        if let Err(why) = check_rate(&w, dt) {
+            if !args.allow_rate_mismatch {
+                return Err(usage(format!("{weights_flag} {path}: {why}; --allow-rate-mismatch runs it anyway")));
+            }
+            crate::note!("warning: {weights_flag} {path}: {why}");
+        }
         out.push((policy_controller(&w).flag(weights_flag)?, format!("policy {path}")));
     }
     Ok(out)
@@ -90,9 +96,26 @@ pub fn check_task(w: &Network, task: Task) -> Result<(), String> {
     }
 }
 
+/// Whether a policy runs at the period it was trained at (files that do not record a period,
+/// from before the field or from elsewhere, are taken at their word: any period).
+pub fn check_rate(w: &Network, dt: SamplePeriod) -> Result<(), String> {
+    match w.sample_period_s.map(SamplePeriod::from_seconds) {
+        Some(Ok(trained)) if !trained.agrees(dt) => {
+            Err(format!("the policy was trained at a sample period of {trained}, this run's is {dt}"))
+        }
+        Some(Err(_)) => Err(format!("its sample_period_s {:?} is not a period in [1e-6, 1] s", w.sample_period_s)),
+        _ => Ok(()),
+    }
+}
+
 /// The one controller of `--weights FILE` or `--controller NAME` for `task`, sampled every `dt`
 /// seconds, and its label for reports.
-pub fn controller(args: &ControllerArgs, params: &Params, dt: f64, task: Task) -> CmdResult<(BoxedController, String)> {
+pub fn controller(
+    args: &ControllerArgs,
+    params: &Params,
+    dt: SamplePeriod,
+    task: Task,
+) -> CmdResult<(BoxedController, String)> {
     controller_from(args, params, dt, task, "--weights")
 }
 
@@ -100,7 +123,7 @@ pub fn controller(args: &ControllerArgs, params: &Params, dt: f64, task: Task) -
 pub fn controller_from(
     args: &ControllerArgs,
     params: &Params,
-    dt: f64,
+    dt: SamplePeriod,
     task: Task,
     weights_flag: &'static str,
 ) -> CmdResult<(BoxedController, String)> {
@@ -119,10 +142,8 @@ pub fn lqr(args: LqrArgs, out: &mut dyn Write) -> CmdResult {
     if !(args.r.is_finite() && args.r > 0.0) {
         return Err(usage("--r: must be finite and > 0 (R = 0 makes the Riccati equation singular)"));
     }
-    if !(args.dt.is_finite() && args.dt > 0.0) {
-        return Err(usage("--dt: must be finite and > 0"));
-    }
-    let design = if args.discrete { LqrDesign::Discrete { dt: args.dt } } else { LqrDesign::Continuous };
+    let design =
+        if args.discrete { LqrDesign::Discrete { dt: period("--dt", args.dt)? } } else { LqrDesign::Continuous };
     let sol = lqr::design(&Params::default(), &LqrWeights { q, r: args.r }, design)
         .map_err(|e| usage(format!("--q/--r: {e}")))?;
     let eig: Vec<[f64; 2]> = sol.closed_loop_eigenvalues.iter().map(|l| [l.re, l.im]).collect();
@@ -141,7 +162,8 @@ pub fn lqr(args: LqrArgs, out: &mut dyn Write) -> CmdResult {
 /// Run `sip eval`.
 pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let swing = args.task == Task::SwingUp;
-    let base = if swing { EnvConfig::swing_up() } else { EnvConfig::default() };
+    let base =
+        EnvConfig { dt: period("--dt", args.dt)?, ..if swing { EnvConfig::swing_up() } else { EnvConfig::default() } };
     let all: &[Scenario] = sip_train::task::spec(args.task).scenarios();
     let mut scenarios: Vec<Scenario> = Vec::new();
     for s in if args.scenarios.is_empty() { all.to_vec() } else { args.scenarios.clone() } {

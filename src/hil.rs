@@ -38,12 +38,27 @@ fn flag_of(field: &str) -> &'static str {
         "faults.hangup_after_s" => "--hangup-after",
         "device.firmware.watchdog_s" => "--watchdog-ms",
         "device.firmware.cart_limit_m" => "--device-cart-limit",
+        "max_lost_of_64" => "--loss-budget",
+        "max_missed_of_64" => "--deadline-budget",
         "device.firmware.angle_limit_rad" => "--device-angle-limit",
         "device.position_noise" => "--noise",
         "device.initial" => "--initial",
         "disturbance.tap" => "--tap/--tap-time",
         "disturbance.play" => "--play",
         _ => "invalid setting",
+    }
+}
+
+/// The encoder resolutions a device announced in its `Hello` (m and rad per count), or why they
+/// cannot be used: each must be finite and in (0, 1e-2] (a cart count of at most 1 cm, a
+/// pendulum of at least 629 counts per turn).
+fn resolution_of(h: &sip_hil::protocol::Hello) -> Result<(f64, f64), String> {
+    let (c, p) = (h.cart_m_per_count as f64, h.pendulum_rad_per_count as f64);
+    let ok = |v: f64| v.is_finite() && v > 0.0 && v <= 1e-2;
+    if ok(c) && ok(p) {
+        Ok((c, p))
+    } else {
+        Err(format!("the device announced encoder resolutions of {c} m and {p} rad per count, which no IP02 has"))
     }
 }
 
@@ -72,11 +87,13 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
             pendulum_zero_rad: if swing { std::f64::consts::PI } else { 0.0 },
             ..EstimatorConfig::default()
         },
+        max_lost_of_64: args.loss_budget,
+        max_missed_of_64: args.deadline_budget,
     };
     cfg.validate().map_err(setting)?;
     let serial_cfg = SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() };
     serial_cfg.validate().map_err(setting)?;
-    let (mut ctrl, label) = controller(&args.controller, &Params::default(), cfg.period_s(), args.task)?;
+    let (mut ctrl, label) = controller(&args.controller, &Params::default(), cfg.period(), args.task)?;
     // The log's destination is checked (and its temporary file created) before the port opens.
     let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &LogRow::HEADER).flag("--log")).transpose()?;
     let port = serialport::new(&args.port, args.baud)
@@ -111,14 +128,27 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
         "rt_priority": rt_priority.filter(|_| crate::rt::is_fifo()),
         "cpu": args.cpu,
     });
-    if let Err(e) = plant.connect(args.rate) {
-        let _ = sip_hil::Plant::safe_stop(&mut plant);
-        let mut v = json!({"outcome": "fault", "reason": "handshake", "detail": e.what, "steps": 0,
-            "stop": plant.stop_report()});
-        merge(&mut v, &header);
-        writeln!(out, "{v}")?;
-        return Err(runtime(format!("handshake with {} failed: {}", args.port, e.what)));
-    }
+    // The device's own encoder resolutions, as it announced them: never assumed.
+    let resolution = plant.connect(args.rate).map_err(|e| e.what.to_string()).and_then(|h| resolution_of(&h));
+    let (cart_m_per_count, pendulum_rad_per_count) = match resolution {
+        Ok(r) => r,
+        Err(what) => {
+            let _ = sip_hil::Plant::safe_stop(&mut plant);
+            let mut v = json!({"outcome": "fault", "reason": "handshake", "detail": what, "steps": 0,
+                "stop": plant.stop_report()});
+            merge(&mut v, &header);
+            writeln!(out, "{v}")?;
+            return Err(runtime(format!("handshake with {} failed: {what}", args.port)));
+        }
+    };
+    let cfg =
+        LoopConfig { estimator: EstimatorConfig { cart_m_per_count, pendulum_rad_per_count, ..cfg.estimator }, ..cfg };
+    let mut header = header;
+    merge(
+        &mut header,
+        &json!({"resolution": {"cart_m_per_count": cart_m_per_count, "pendulum_rad_per_count": pendulum_rad_per_count,
+            "from": "device"}}),
+    );
     let report = run_loop(
         &mut plant,
         &mut ctrl,
@@ -191,8 +221,15 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     if !(args.tap_time.is_finite() && args.tap_time >= 0.0) {
         return Err(usage("--tap-time: must be finite and >= 0 s"));
     }
+    let (params, offsets) = crate::plant_of("--plant", args.plant.as_deref(), &args.params)?;
+    let offsets = sip_train::plant::Offsets {
+        alpha_rad: args.alpha_offset.unwrap_or(offsets.alpha_rad),
+        volts: args.bias.unwrap_or(offsets.volts),
+    };
+    offsets.validate().map_err(|e| usage(format!("--alpha-offset/--bias: {e}")))?;
     let env = EnvConfig {
-        dt: 1.0 / args.rate as f64,
+        params,
+        dt: crate::period_of_rate("--rate", args.rate)?,
         disturbance: DisturbanceConfig { tap, play: args.play, ..DisturbanceConfig::default() },
         ..EnvConfig::default()
     };
@@ -214,6 +251,8 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
                 angle_limit_rad: if swing { None } else { Some(args.device_angle_limit.to_radians()) },
                 mode: Mode::Link,
             },
+            alpha_offset_rad: offsets.alpha_rad,
+            volts_bias: offsets.volts,
         },
         pacing: if args.fast { Pacing::LockStep } else { Pacing::RealTime },
         duration_s: args.duration,
@@ -240,7 +279,7 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             controller_from(
                 &standalone,
                 &Params::default(),
-                1.0 / args.rate as f64,
+                crate::period_of_rate("--rate", args.rate)?,
                 args.task,
                 "--standalone-weights",
             )?
@@ -282,7 +321,7 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
                 let c = controller_from(
                     &standalone,
                     &Params::default(),
-                    1.0 / args.rate as f64,
+                    crate::period_of_rate("--rate", args.rate)?,
                     args.task,
                     "--standalone-weights",
                 )?
@@ -345,11 +384,20 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
         .map_err(|e| usage(format!("--port {}: {e}", args.port)))?;
     let stop = signals::stop_flag();
     let mut plant = SerialPlant::new(embedded_io_adapters::std::FromStd::new(port), StdClock::default(), serial_cfg);
-    if let Err(e) = plant.connect(args.rate) {
-        let _ = sip_hil::Plant::safe_stop(&mut plant);
-        writeln!(out, "{}", json!({"outcome": "fault", "reason": "handshake", "detail": e.what, "samples": 0}))?;
-        return Err(runtime(format!("handshake with {} failed: {}", args.port, e.what)));
-    }
+    let (cart_m_per_count, pendulum_rad_per_count) =
+        match plant.connect(args.rate).map_err(|e| e.what.to_string()).and_then(|h| resolution_of(&h)) {
+            Ok(r) => r,
+            Err(what) => {
+                let _ = sip_hil::Plant::safe_stop(&mut plant);
+                writeln!(out, "{}", json!({"outcome": "fault", "reason": "handshake", "detail": what, "samples": 0}))?;
+                return Err(runtime(format!("handshake with {} failed: {what}", args.port)));
+            }
+        };
+    // The device's own resolutions, as it announced them.
+    let cfg = MonitorConfig {
+        estimator: EstimatorConfig { cart_m_per_count, pendulum_rad_per_count, ..cfg.estimator },
+        ..cfg
+    };
     let mut trace = Vec::new();
     let report = run_monitor(
         &mut plant,

@@ -108,6 +108,44 @@ impl<T, E: fmt::Display> Flag<T> for Result<T, E> {
 /// Result of a command.
 pub type CmdResult<T = ()> = Result<T, Failure>;
 
+/// The plant of `--plant FILE` (flag `flag`; the paper's without one) with the `--param
+/// NAME=VALUE` overrides, validated, and the file's offsets.
+pub fn plant_of(
+    flag: &str,
+    file: Option<&str>,
+    overrides: &[String],
+) -> CmdResult<(sip_dynamics::Params, sip_train::plant::Offsets)> {
+    let (mut params, offsets) = match file {
+        Some(path) => {
+            let p = sip_train::plant::PlantFile::load(path).map_err(|e| usage(format!("{flag}: {e}")))?;
+            (p.params, p.offsets)
+        }
+        None => Default::default(),
+    };
+    for kv in overrides {
+        let (name, value) =
+            kv.split_once('=').ok_or_else(|| usage(format!("--param: expected NAME=VALUE, got `{kv}`")))?;
+        let v: f64 = value.trim().parse().map_err(|_| usage(format!("--param {name}: `{value}` is not a number")))?;
+        params.set(name.trim(), v).map_err(|_| {
+            usage(format!("--param: unknown parameter `{name}` (those are {})", sip_dynamics::PARAM_NAMES.join(", ")))
+        })?;
+    }
+    params.validate().map_err(|e| usage(format!("--param: {e}")))?;
+    Ok((params, offsets))
+}
+
+/// The sample period of `seconds` given by flag `flag`.
+pub fn period(flag: &str, seconds: f64) -> CmdResult<sip_dynamics::SamplePeriod> {
+    sip_dynamics::SamplePeriod::from_seconds(seconds)
+        .map_err(|_| usage(format!("{flag}: must be in [1e-6, 1] s, got {seconds}")))
+}
+
+/// The sample period of a rate of `hz` given by flag `flag`.
+pub fn period_of_rate(flag: &str, hz: u32) -> CmdResult<sip_dynamics::SamplePeriod> {
+    sip_dynamics::SamplePeriod::from_hz(hz as f64)
+        .map_err(|_| usage(format!("{flag}: must be in 1..=1000000 Hz, got {hz}")))
+}
+
 /// Parse a comma-separated list of exactly `N` finite numbers for flag `flag`.
 pub fn parse_floats<const N: usize>(flag: &str, s: &str) -> CmdResult<[f64; N]> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();

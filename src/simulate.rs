@@ -39,7 +39,7 @@ pub struct SimulateConfig {
     /// Scheme.
     pub integrator: Integrator,
     /// Step, s.
-    pub dt: f64,
+    pub dt: sip_dynamics::SamplePeriod,
     /// Stop at the terminating step.
     pub terminate: bool,
 }
@@ -90,9 +90,7 @@ impl SimulateConfig {
         if initial.to_array().iter().any(|v| v.abs() > MAX_INITIAL) {
             return Err(usage(format!("--initial: each component must be within +-{MAX_INITIAL:e}")));
         }
-        if !(args.dt.is_finite() && args.dt > 0.0 && args.dt <= 1.0) {
-            return Err(usage(format!("--dt: must be in (0, 1] s, got {}", args.dt)));
-        }
+        let dt = crate::period("--dt", args.dt)?;
         let volts = match (&args.voltages, args.steps) {
             (None, None) => return Err(usage("give --voltages FILE|- or --steps N")),
             (None, Some(n)) => {
@@ -104,11 +102,12 @@ impl SimulateConfig {
             (Some(path), limit) => Voltages::Listed(if path == "-" {
                 parse_voltages(stdin, limit)?
             } else {
+                sip_train::output::check_input(std::path::Path::new(path)).flag(&format!("voltages: {path}"))?;
                 let mut f = std::fs::File::open(path).flag(&format!("voltages: {path}"))?;
                 parse_voltages(&mut f, limit)?
             }),
         };
-        Ok(Self { initial, volts, integrator: args.integrator, dt: args.dt, terminate: !args.no_termination })
+        Ok(Self { initial, volts, integrator: args.integrator, dt, terminate: !args.no_termination })
     }
 }
 

@@ -5,6 +5,7 @@ use crate::{CmdResult, Failure, Flag, parse_floats, parse_list, runtime, signals
 use indicatif::{ProgressBar, ProgressStyle};
 use sip_dynamics::Task;
 use sip_train::output::{RunDir, RunKind, read_text};
+use sip_train::train::settings;
 use sip_train::train::sweep::{Axis, PAPER_GAMMAS, PAPER_LRS, SweepConfig, markdown, run_sweep, summarise};
 use sip_train::{Algo, StopCause, TrainConfig, report, task};
 use std::io::Write;
@@ -26,17 +27,7 @@ impl Flags {
     fn set<T: serde::Serialize>(&mut self, flag: &str, path: &str, value: Option<T>) -> CmdResult {
         let Some(v) = value else { return Ok(()) };
         let v = serde_json::to_value(v).map_err(|e| usage(format!("{flag}: {e}")))?;
-        let mut parts: Vec<&str> = path.split('.').collect();
-        let last = parts.pop().unwrap_or(path);
-        let mut m = &mut self.map;
-        for p in parts {
-            let e = m.entry(p).or_insert_with(|| serde_json::Value::Object(Default::default()));
-            m = match e {
-                serde_json::Value::Object(o) => o,
-                _ => return Err(usage(format!("{flag}: {path} is not a table"))),
-            };
-        }
-        m.insert(last.to_string(), v);
+        settings::insert(&mut self.map, path, v).map_err(|e| usage(format!("{flag}: {e}")))?;
         self.names.push((path.to_string(), flag.to_string()));
         Ok(())
     }
@@ -85,27 +76,9 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
         cfg = cfg.with_overrides(&m).map_err(|e| usage(format!("--task: {e}")))?;
     }
     if cfg.task == Task::SwingUp {
-        for (given, flag, why) in [
-            (
-                args.hidden.is_some(),
-                "--hidden",
-                "the swing-up's layer widths are `swingup.hidden` (--set swingup.hidden=[64,64])",
-            ),
-            (
-                args.obs_scale.is_some(),
-                "--obs-scale",
-                "the swing-up's feature scales are `swingup.obs_scale` (five values)",
-            ),
-            (
-                args.curriculum_trials.is_some(),
-                "--curriculum-trials",
-                "the swing-up starts near hanging (see swingup.spread_starts)",
-            ),
-            (args.eval_seconds.is_some(), "--eval-seconds", "the swing-up's evaluation episodes last 15 s"),
-            (args.tap_alpha_dot.is_some(), "--tap-alpha-dot", "the swing-up's evaluation has no tap test"),
-        ] {
-            if given {
-                return Err(usage(format!("{flag}: not a swing-up setting: {why}")));
+        for (s, _) in &args.settings.0 {
+            if let Some(why) = s.not_swingup {
+                return Err(usage(format!("{}: not a swing-up setting: {why}", s.long())));
             }
         }
     }
@@ -114,80 +87,15 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
         m.insert("algo".into(), serde_json::json!(a.name()));
         cfg = cfg.with_overrides(&m).map_err(|e| usage(format!("--algo: {e}")))?;
     }
-    let algo = cfg.algo.name();
     let mut f = Flags::default();
-    f.set("--seed", "seed", args.seed)?;
-    f.set("--max-trials", "max_trials", args.max_trials)?;
-    f.set("--success-steps", "success_steps", args.success_steps)?;
-    f.set("--lr", cfg.lr_path(), args.lr)?;
-    match cfg.gamma_path() {
-        Some(path) => f.set("--gamma", path, args.gamma)?,
-        None if args.gamma.is_some() => return Err(usage(format!("--gamma: algo {algo} does not discount"))),
-        None => {}
+    for (s, text) in &args.settings.0 {
+        let path = s.key(&cfg).map_err(usage)?;
+        f.set(&s.long(), path, Some(s.value(text).map_err(usage)?))?;
     }
-    f.set("--entropy-coef", "vpg.entropy_coef", args.entropy_coef)?;
-    f.set("--norm-eps", "vpg.norm_eps", args.norm_eps)?;
-    f.set("--batch-episodes", "vpg.batch_episodes", args.batch_episodes)?;
-    f.set("--normalize", "vpg.normalize", args.normalize.as_deref())?;
-    f.set("--restart-after", "vpg.restart_after", args.restart_after)?;
-    f.set("--polish-trials", "vpg.polish_trials", args.polish_trials)?;
-    f.set("--polish-lr", "vpg.polish_lr", args.polish_lr)?;
-    f.set("--hidden", "hidden", args.hidden)?;
-    f.set("--init", "init", args.init.map(|i| i.name()))?;
-    f.set("--mean-scale", "mean_scale", args.mean_scale)?;
-    f.set("--std-scale", "std_scale", args.std_scale)?;
-    f.set("--std-floor", "std_floor", args.std_floor)?;
-    f.set("--dt", "dt", args.dt)?;
-    f.set("--integrator", "integrator", args.integrator.map(|i| i.name()))?;
-    f.set("--curriculum-trials", "curriculum_trials", args.curriculum_trials)?;
-    f.set("--quantize", "sensing.quantize", args.quantize)?;
-    f.set("--velocity-filter", "sensing.velocity_filter_rad_s", args.velocity_filter)?;
-    f.set("--delay", "actuation.delay_steps", args.delay)?;
-    f.set("--voltage-noise", "actuation.voltage_noise_std", args.voltage_noise)?;
-    f.set("--tap-rate", "taps.rate_hz", args.tap_rate)?;
-    f.set("--tap-max", "taps.max_alpha_dot", args.tap_max)?;
-    f.set("--reward-alive", "reward.alive", args.reward_alive)?;
-    f.set("--failure-reward", "reward.failure", args.failure_reward)?;
-    f.set("--reward-x", "reward.x", args.reward_x)?;
-    f.set("--reward-x-dot", "reward.x_dot", args.reward_x_dot)?;
-    f.set("--reward-alpha", "reward.alpha", args.reward_alpha)?;
-    f.set("--reward-alpha-dot", "reward.alpha_dot", args.reward_alpha_dot)?;
-    f.set("--reward-volts", "reward.volts", args.reward_volts)?;
-    f.set("--gate-episodes", "gate.episodes", args.gate_episodes)?;
-    f.set("--gate-seconds", "gate.seconds", args.gate_seconds)?;
-    f.set("--gate-min-survival", "gate.min_survival", args.gate_min_survival)?;
-    f.set("--gate-every", "gate.every", args.gate_every)?;
-    f.set("--gate-max-rms-x", "gate.max_rms_x_m", args.gate_max_rms_x)?;
-    f.set("--eval-episodes", "eval_episodes", args.eval_episodes)?;
-    f.set("--eval-seconds", "eval_seconds", args.eval_seconds)?;
-    f.set("--tap-alpha-dot", "tap_alpha_dot", args.tap_alpha_dot)?;
-    f.set("--clip", "ppo.clip", args.clip)?;
-    f.set("--gae-lambda", "ppo.gae_lambda", args.gae_lambda)?;
-    f.set("--epochs", "ppo.epochs", args.epochs)?;
-    f.set("--minibatches", "ppo.minibatches", args.minibatches)?;
-    f.set("--n-envs", "ppo.n_envs", args.n_envs)?;
-    f.set("--rollout-steps", "ppo.rollout_steps", args.rollout_steps)?;
-    f.set("--ars-policy", "ars.policy", args.ars_policy.as_deref())?;
-    f.set("--directions", "ars.directions", args.directions)?;
-    f.set("--top", "ars.top", args.top)?;
-    f.set("--noise", "ars.noise", args.noise)?;
     for kv in &args.set {
         let (path, text) = name_value("--set", kv)?;
-        // A TOML value (`1.0`, `true`, `[0.9, 1.1]`, `"mlp"`), or a bare word as a string.
-        let value = toml::from_str::<toml::Table>(&format!("v = {text}"))
-            .ok()
-            .and_then(|mut t| t.remove("v"))
-            .map(|v| serde_json::to_value(v).unwrap_or(serde_json::Value::Null))
-            .unwrap_or_else(|| serde_json::Value::String(text.to_string()));
-        f.set("--set", path, Some(value))?;
+        f.set("--set", path, Some(settings::scalar(text)))?;
     }
-    let vec4 = |flag: &str, s: &Option<String>| s.as_ref().map(|s| parse_floats::<4>(flag, s)).transpose();
-    f.set("--obs-scale", "obs_scale", vec4("--obs-scale", &args.obs_scale)?)?;
-    f.set("--reset-low", "reset_low", vec4("--reset-low", &args.reset_low)?)?;
-    f.set("--reset-high", "reset_high", vec4("--reset-high", &args.reset_high)?)?;
-    let pair = |flag: &str, s: &Option<String>| s.as_ref().map(|s| parse_floats::<2>(flag, s)).transpose();
-    f.set("--sensor-noise", "sensing.noise", pair("--sensor-noise", &args.sensor_noise)?)?;
-    f.set("--play", "actuation.play_volts", pair("--play", &args.play)?)?;
     for p in &args.params {
         let (name, value) = name_value("--param", p)?;
         let v: f64 = value.parse().map_err(|_| usage(format!("--param {name}: `{value}` is not a number")))?;
@@ -295,15 +203,9 @@ pub(crate) fn exit_status(stopped: bool, stop: StopCause, unit: &str, at_cap: &s
 /// was stopped (the finished runs are written).
 pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
     let t = &args.train;
-    for (set, flag, why) in [
-        (t.lr.is_some(), "--lr", "a sweep takes its learning rates from --lrs"),
-        (t.gamma.is_some(), "--gamma", "a sweep takes its discount factors from --gammas"),
-        (t.eval_episodes.is_some(), "--eval-episodes", "a sweep runs no post-training evaluation"),
-        (t.eval_seconds.is_some(), "--eval-seconds", "a sweep runs no post-training evaluation"),
-        (t.tap_alpha_dot.is_some(), "--tap-alpha-dot", "a sweep runs no post-training evaluation"),
-    ] {
-        if set {
-            return Err(usage(format!("{flag}: {why}")));
+    for (s, _) in &t.settings.0 {
+        if let Some(why) = s.not_sweep {
+            return Err(usage(format!("{}: {why}", s.long())));
         }
     }
     if args.threads.is_some_and(|n| !(1..=1024).contains(&n)) {

@@ -39,7 +39,7 @@ fn simulate_prints_the_documented_csv() {
         sip_dynamics::State::new(0.0, 0.05, 0.0, 0.0),
         &[1.5, -20.0, 0.0],
         sip_dynamics::Integrator::SemiImplicitEuler,
-        0.02,
+        sip_dynamics::SamplePeriod::PAPER,
         true,
     )
     .unwrap();

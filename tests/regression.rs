@@ -224,3 +224,62 @@ fn issue_26_1_training_on_a_terminal_that_hangs_up_keeps_its_run() {
     assert_eq!(s["complete"], false);
     assert!(run.join("policy.json").is_file());
 }
+
+/// Issue 25.1: when a command applies. The document said "from the end of that sample's
+/// period", the firmware applied it on arrival and `sip rig` effectively with no delay; the
+/// training models one sample. Now all say one sample: the delay measured through the virtual
+/// device (the firmware core and simulated board `sip rig` serves, in the host's own loop)
+/// equals the delay the default training models, step for step.
+#[test]
+fn issue_25_1_the_delay_through_the_virtual_rig_is_the_delay_the_policy_was_trained_for() {
+    use sip_dynamics::{Env, EnvConfig, State};
+    use sip_firmware::sim::{DeviceConfig, SimPlant};
+    use sip_hil::control_loop::{LoopConfig, run};
+    use sip_hil::plant::Clock;
+    struct Lockstep(std::cell::Cell<u64>);
+    impl Clock for Lockstep {
+        fn now_us(&self) -> u64 {
+            let t = self.0.get() + 1;
+            self.0.set(t);
+            t
+        }
+    }
+    /// 0 V, then 3 V from sample 10 on.
+    struct Step(u32);
+    impl sip_control::Controller for Step {
+        fn control(&mut self, _: &[f64; 4]) -> f64 {
+            self.0 += 1;
+            if self.0 > 10 { 3.0 } else { 0.0 }
+        }
+        fn reset(&mut self) {
+            self.0 = 0;
+        }
+    }
+    let hanging = State::new(0.0, std::f64::consts::PI, 0.0, 0.0);
+    let device = DeviceConfig {
+        initial: hanging,
+        firmware: sip_firmware::CoreConfig { angle_limit_rad: None, ..Default::default() },
+        ..Default::default()
+    };
+    let mut plant = SimPlant::new(device).unwrap();
+    let safety = sip_hil::SafetyConfig::swing_up();
+    let cfg = LoopConfig { duration_s: 0.5, safety, ..LoopConfig::default() };
+    let mut counts = Vec::new();
+    run(&mut plant, &mut Step(0), &cfg, &Lockstep(Default::default()), || false, |r| counts.push(r.sample.cart_counts));
+    let moved_on_rig = counts.iter().position(|c| *c != 0).expect("the cart moves");
+    // The training's model: the default preset's delay line, the same voltages.
+    let delay = sip_train::TrainConfig::preset(sip_train::Preset::Default).actuation.delay_steps;
+    let mut env =
+        Env::new(EnvConfig { action_delay: delay, x_limit: 1.0, alpha_limit: 10.0, ..Default::default() }, 0).unwrap();
+    env.reset_to(hanging).unwrap();
+    let mut moved_in_training = None;
+    for k in 0..25 {
+        let s = env.step(if k >= 10 { 3.0 } else { 0.0 }).unwrap();
+        if moved_in_training.is_none() && s.state.x.abs() > 22.7485e-6 / 2.0 {
+            moved_in_training = Some(k + 1);
+        }
+    }
+    assert_eq!(delay, 1);
+    assert_eq!(Some(moved_on_rig), moved_in_training, "rig counts {counts:?}");
+    assert_eq!(moved_on_rig, 12, "the answer to sample 10 moves the cart by sample 12");
+}

@@ -25,60 +25,71 @@ fn no_temporaries(dir: &Path) {
 
 const EVAL: [&str; 6] = ["eval", "--controller", "lqr", "--scenario", "nominal", "--episodes"];
 
-/// Issue 13.1: `--json ./devnull` replaced a device node with a 766-byte regular file.
+/// Issue 13.1 (`--json ./devnull` replaced a device node with a regular file) and issue 26.4
+/// (a FIFO without a reader or writer held a command forever): outputs are written whole, as
+/// files, never through a symbolic link nor into a device or FIFO, and inputs are read only from
+/// regular files; each refusal names the path, exits 2, and leaves the path as it was.
 #[cfg(unix)]
 #[test]
-fn output_paths_write_through_devices_fifos_and_symlinks_instead_of_replacing_them() {
+fn outputs_and_inputs_are_files_never_links_devices_or_fifos() {
     use std::os::unix::fs::FileTypeExt;
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    // A symbolic link to the system's null device: written through, both stay what they are.
+    let refused = |args: &[&str], what: &str| {
+        let start = Instant::now();
+        let out = sip(args, "");
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", text(&out.stderr));
+        assert!(text(&out.stderr).contains(what), "{args:?}: {}", text(&out.stderr));
+        assert!(start.elapsed() < Duration::from_secs(60), "{args:?} took {:?}", start.elapsed());
+    };
+    // A symbolic link to the system's null device, and the null device itself.
     let link = d.join("devnull-link");
     std::os::unix::fs::symlink("/dev/null", &link).unwrap();
     let mut args = EVAL.to_vec();
     args.extend(["1", "--json", link.to_str().unwrap()]);
-    let out = sip(&args, "");
-    assert!(out.status.success(), "{}", text(&out.stderr));
+    refused(&args, "symbolic link");
     assert!(file_type(&link).is_symlink());
+    let mut args = EVAL.to_vec();
+    args.extend(["1", "--json", "/dev/null"]);
+    refused(&args, "device, FIFO");
     assert!(file_type(Path::new("/dev/null")).is_char_device());
     // The issue's own reproduction, a device node made in the directory (needs root).
     let node = d.join("devnull");
     if Command::new("mknod").arg(&node).args(["c", "1", "3"]).status().is_ok_and(|s| s.success()) {
         let mut args = EVAL.to_vec();
         args.extend(["1", "--json", node.to_str().unwrap()]);
-        assert!(sip(&args, "").status.success());
+        refused(&args, "device, FIFO");
         assert!(file_type(&node).is_char_device(), "the device node stays a device node");
     }
-    // A FIFO: written in place for the reader at the other end.
+    // A FIFO with nobody at the other end, as an output and as every kind of input.
     let fifo = d.join("fifo");
     assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
-    let reader = {
-        let fifo = fifo.clone();
-        std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
-    };
+    let f = fifo.to_str().unwrap();
     let mut args = EVAL.to_vec();
-    args.extend(["1", "--json", fifo.to_str().unwrap()]);
-    assert!(sip(&args, "").status.success());
-    let doc: serde_json::Value = serde_json::from_str(&reader.join().unwrap()).unwrap();
-    assert_eq!(doc["scenarios"][0]["scenario"], "nominal");
-    assert!(file_type(&fifo).is_fifo());
+    args.extend(["1", "--json", f]);
+    refused(&args, "device, FIFO");
+    refused(&["eval", "--weights", f, "--episodes", "1"], "not a regular file");
+    refused(&["policy", "--weights", f, "--obs", "0,0,0,0"], "not a regular file");
+    refused(&["train", "--config", f, "--out", d.join("r").to_str().unwrap()], "not a regular file");
+    refused(&["simulate", "--initial", "0,0,0,0", "--voltages", f], "not a regular file");
+    refused(&["rig", "--pty", "--plant", f], "not a regular file");
+    refused(&["deploy", "--port", "/dev/null", "--controller", "lqr", "--log", f], "device, FIFO");
+    assert!(file_type(&fifo).is_fifo(), "the FIFO stays a FIFO");
     // `-` is standard output.
     let mut args = EVAL.to_vec();
     args.extend(["1", "--json", "-"]);
     let out = sip(&args, "");
     assert!(text(&out.stdout).contains("\"scenarios\""), "{}", text(&out.stdout));
-    // A symbolic link to a regular file (dangling at first): the target is written, atomically.
+    // A symbolic link to a regular file: refused, the target untouched.
     let target = d.join("policy-target.json");
+    std::fs::write(&target, b"mine").unwrap();
     let plink = d.join("policy.json");
     std::os::unix::fs::symlink("policy-target.json", &plink).unwrap();
-    let out = sip(&["policy", "--weights", plink.to_str().unwrap(), "--init", "3"], "");
-    assert!(out.status.success(), "{}", text(&out.stderr));
+    refused(&["policy", "--weights", plink.to_str().unwrap(), "--init", "3"], "symbolic link");
     assert!(file_type(&plink).is_symlink());
-    sip_policy::file::Network::load(&target).unwrap();
+    assert_eq!(std::fs::read(&target).unwrap(), b"mine");
     // A directory given where a file belongs is refused, and nothing is written.
-    let out = sip(&["policy", "--weights", d.to_str().unwrap(), "--init", "3"], "");
-    assert_eq!(out.status.code(), Some(2));
-    assert!(text(&out.stderr).contains("directory"), "{}", text(&out.stderr));
+    refused(&["policy", "--weights", d.to_str().unwrap(), "--init", "3"], "directory");
     no_temporaries(d);
 }
 
@@ -201,11 +212,25 @@ fn endless_inputs_and_huge_grids_are_refused_and_long_rollouts_stream() {
     let t = Instant::now();
     let r = sip(&["policy", "--weights", "/dev/zero", "--obs", "0,0,0,0"], "");
     assert_eq!(r.status.code(), Some(2));
-    assert!(text(&r.stderr).contains("MiB"), "{}", text(&r.stderr));
-    let r = sip(&["simulate", "--initial", "0,0,0,0", "--voltages", "/dev/zero"], "");
+    assert!(text(&r.stderr).contains("not a regular file"), "{}", text(&r.stderr));
+    let huge = tempfile::NamedTempFile::new().unwrap();
+    huge.as_file().set_len(1 << 30).unwrap(); // sparse
+    let r = sip(&["policy", "--weights", huge.path().to_str().unwrap(), "--obs", "0,0,0,0"], "");
     assert_eq!(r.status.code(), Some(2));
-    assert!(text(&r.stderr).contains("longer than"), "{}", text(&r.stderr));
-    assert!(r.stdout.is_empty());
+    assert!(text(&r.stderr).contains("MiB"), "{}", text(&r.stderr));
+    // An endless stream on standard input is read up to the cap.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sip"))
+        .args(["simulate", "--initial", "0,0,0,0", "--voltages", "-"])
+        .stdin(std::fs::File::open("/dev/zero").unwrap())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let status = child.wait().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(2));
+    assert!(err.contains("longer than"), "{err}");
     let r = sip(&["sweep", "--seeds", "4294967295", "--max-trials", "1", "--out", "/nonexistent/x"], "");
     assert_eq!(r.status.code(), Some(2));
     assert!(text(&r.stderr).contains("--seeds"), "{}", text(&r.stderr));

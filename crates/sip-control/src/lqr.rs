@@ -3,7 +3,7 @@
 use crate::Controller;
 use crate::riccati::{self, RiccatiError};
 use nalgebra::{Complex, Matrix4, Vector4};
-use sip_dynamics::{Params, linearize};
+use sip_dynamics::{Params, SamplePeriod, linearize};
 
 /// Diagonal LQR weights for the state `[x, alpha, x_dot, alpha_dot]` and the voltage input.
 ///
@@ -44,8 +44,8 @@ pub enum LqrDesign {
     /// DARE on the zero-order-hold model at sample period `dt` (s): the optimal gain for a
     /// controller that holds its command over each sample, `K = (R + B_d^T X B_d)^-1 B_d^T X A_d`.
     Discrete {
-        /// Sample period, s (the plant's h = 0.02 s in the paper).
-        dt: f64,
+        /// Sample period (the plant's h = 1/50 s in the paper).
+        dt: SamplePeriod,
     },
 }
 
@@ -80,10 +80,7 @@ pub fn design(params: &Params, weights: &LqrWeights, design: LqrDesign) -> Resul
             })
         }
         LqrDesign::Discrete { dt } => {
-            if !(dt.is_finite() && dt > 0.0) {
-                return Err(RiccatiError::NonFiniteModel);
-            }
-            let (ad, bd) = riccati::zoh(&a, &b, dt);
+            let (ad, bd) = riccati::zoh(&a, &b, dt.seconds());
             let x = riccati::dare(&ad, &bd, &q, weights.r)?;
             let k = riccati::dlqr_gain(&ad, &bd, &x, weights.r);
             let cl = ad - bd * k.transpose();

@@ -27,6 +27,7 @@
 //! reset distribution.
 
 use crate::Controller;
+use sip_dynamics::SamplePeriod;
 use sip_dynamics::sensor::{TustinDerivative, tustin_derivative};
 
 /// PID gains and settings.
@@ -97,12 +98,10 @@ pub struct Pid {
 }
 
 impl Pid {
-    /// A PID running at sample period `dt` (s). `Err(field)` names an invalid gain or `"dt"`.
-    pub fn new(gains: PidGains, dt: f64) -> Result<Self, &'static str> {
+    /// A PID running at sample period `dt`. `Err(field)` names an invalid gain.
+    pub fn new(gains: PidGains, dt: SamplePeriod) -> Result<Self, &'static str> {
         gains.validate()?;
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err("dt");
-        }
+        let dt = dt.seconds();
         let coeffs = tustin_derivative(gains.cutoff_rad_s, dt);
         Ok(Self { g: gains, h: dt, integral: 0.0, coeffs, dx: TustinDerivative::new(), da: TustinDerivative::new() })
     }

@@ -23,8 +23,8 @@
 use crate::{Controller, Lqr};
 use sip_dynamics::{Params, linearize};
 
-/// Settings of [`SwingUp`]. `Default` is the setting tuned for the paper's plant (README
-/// "Swing-up").
+/// Settings of [`SwingUp`]. `Default` is the setting tuned for the paper's plant
+/// (docs/baselines.md).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SwingUpGains {
     /// Energy gain `mu`, (m/s^2) per joule. Default 150 (the pump saturates until the energy is

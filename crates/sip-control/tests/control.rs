@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use sip_control::riccati::{self, RiccatiError};
 use sip_control::sdre::factorisation;
 use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, Sdre, lqr};
-use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, Params, State, Tap, derivative, linearize};
+use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, Params, SamplePeriod, State, Tap, derivative, linearize};
 
 fn golden() -> serde_json::Value {
     serde_json::from_str(include_str!("golden/lqr.json")).unwrap()
@@ -53,7 +53,7 @@ fn lqr_gains_match_scipy_for_both_quanser_weight_sets() {
         let w = LqrWeights { q: [q[0], q[1], q[2], q[3]], r: case["r"].as_f64().unwrap() };
         let name = case["name"].as_str().unwrap();
         let c = lqr::design(&Params::default(), &w, LqrDesign::Continuous).unwrap();
-        let d = lqr::design(&Params::default(), &w, LqrDesign::Discrete { dt: 0.02 }).unwrap();
+        let d = lqr::design(&Params::default(), &w, LqrDesign::Discrete { dt: SamplePeriod::PAPER }).unwrap();
         for (i, (kc, kd)) in vec_of(&case["k_continuous"]).iter().zip(vec_of(&case["k_discrete"])).enumerate() {
             assert!(close(c.k[i], *kc, 1e-8), "{name} continuous K[{i}] {} vs {kc}", c.k[i]);
             assert!(close(d.k[i], kd, 1e-8), "{name} discrete K[{i}] {} vs {kd}", d.k[i]);
@@ -95,7 +95,7 @@ fn riccati_solutions_satisfy_their_equations() {
 fn bad_weights_get_clear_errors() {
     let p = Params::default();
     let c = LqrDesign::Continuous;
-    let d = LqrDesign::Discrete { dt: 0.02 };
+    let d = LqrDesign::Discrete { dt: SamplePeriod::PAPER };
     for how in [c, d] {
         // R = 0 is singular; negative or NaN R too.
         for r in [0.0, -1.0, f64::NAN] {
@@ -116,10 +116,6 @@ fn bad_weights_get_clear_errors() {
     // A plant the input cannot move (no motor) is not stabilisable.
     let dead = Params { kt: 0.0, ..p };
     assert_eq!(lqr::design(&dead, &LqrWeights::QUANSER, c), Err(RiccatiError::NoStabilisingSolution));
-    assert_eq!(
-        lqr::design(&p, &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.0 }),
-        Err(RiccatiError::NonFiniteModel)
-    );
 }
 
 #[test]
@@ -158,7 +154,7 @@ fn survivals<C: Controller>(ctrl: &mut C, cfg: EnvConfig, episodes: u32, steps: 
 }
 
 fn dlqr() -> Lqr {
-    Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.02 }).unwrap()
+    Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: SamplePeriod::PAPER }).unwrap()
 }
 
 #[test]
@@ -200,7 +196,7 @@ fn a_zero_controller_falls_within_a_second() {
 
 #[test]
 fn pid_and_sdre_balance_the_nominal_plant() {
-    let mut pid = Pid::new(PidGains::default(), 0.02).unwrap();
+    let mut pid = Pid::new(PidGains::default(), SamplePeriod::PAPER).unwrap();
     let s = survivals(&mut pid, EnvConfig::default(), 100, 500, 11);
     assert!(s.iter().all(|n| *n == 500), "PID {s:?}");
     let mut sdre = Sdre::new(&Params::default(), &LqrWeights::QUANSER).unwrap();
@@ -245,7 +241,7 @@ fn sdre_factorisation_is_exact_and_reduces_to_lqr_at_upright() {
 fn pid_derivative_filter_has_unit_gain_and_the_integrator_does_not_wind_up() {
     // Only the outer-loop derivative acts: alpha = 0, x a ramp of slope 0.1 m/s.
     let g = PidGains { kp_a: 1.0, ki_a: 0.0, kd_a: 0.0, kp_x: 0.0, kd_x: 1.0, ..PidGains::default() };
-    let mut pid = Pid::new(g, 0.02).unwrap();
+    let mut pid = Pid::new(g, SamplePeriod::PAPER).unwrap();
     let mut u = 0.0;
     for k in 0..200 {
         u = pid.control(&[0.1 * k as f64 * 0.02, 0.0, 0.0, 0.0]);
@@ -255,13 +251,13 @@ fn pid_derivative_filter_has_unit_gain_and_the_integrator_does_not_wind_up() {
 
     // A constant error that saturates the output: the integrator holds instead of winding up.
     let g = PidGains { kp_a: 100.0, ki_a: 50.0, kd_a: 0.0, kp_x: 0.0, kd_x: 0.0, ..PidGains::default() };
-    let mut pid = Pid::new(g, 0.02).unwrap();
+    let mut pid = Pid::new(g, SamplePeriod::PAPER).unwrap();
     for _ in 0..500 {
         assert_eq!(pid.control(&[0.0, -0.2, 0.0, 0.0]), 10.0);
     }
     assert!(pid.integral().abs() < 1e-12, "wound up to {}", pid.integral());
     // Unsaturated, it integrates, and is clamped at i_max.
-    let mut pid = Pid::new(PidGains { ki_a: 1.0, ..g }, 0.02).unwrap();
+    let mut pid = Pid::new(PidGains { ki_a: 1.0, ..g }, SamplePeriod::PAPER).unwrap();
     for _ in 0..5000 {
         assert!(pid.control(&[0.0, -0.01, 0.0, 0.0]) < 10.0);
     }
@@ -269,6 +265,5 @@ fn pid_derivative_filter_has_unit_gain_and_the_integrator_does_not_wind_up() {
     pid.reset();
     assert_eq!(pid.integral(), 0.0);
     assert!(pid.control(&[f64::INFINITY, 0.0, 0.0, 0.0]).is_nan());
-    assert_eq!(Pid::new(PidGains { u_max: 0.0, ..PidGains::default() }, 0.02).unwrap_err(), "u_max");
-    assert_eq!(Pid::new(PidGains::default(), f64::NAN).unwrap_err(), "dt");
+    assert_eq!(Pid::new(PidGains { u_max: 0.0, ..PidGains::default() }, SamplePeriod::PAPER).unwrap_err(), "u_max");
 }

@@ -5,11 +5,11 @@
 use sip_control::lqr::{LqrDesign, LqrWeights};
 use sip_control::swingup::{Mode, wrap_angle};
 use sip_control::{Controller, Lqr, SwingUp, SwingUpGains};
-use sip_dynamics::{Env, EnvConfig, Params, State, energy};
+use sip_dynamics::{Env, EnvConfig, Params, SamplePeriod, State, energy};
 use std::f64::consts::PI;
 
 fn controller(params: &Params) -> SwingUp {
-    let lqr = Lqr::new(params, &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.02 }).unwrap();
+    let lqr = Lqr::new(params, &LqrWeights::QUANSER, LqrDesign::Discrete { dt: SamplePeriod::PAPER }).unwrap();
     SwingUp::new(params, lqr, SwingUpGains::default())
 }
 

@@ -334,7 +334,8 @@ impl BatchEnv {
         let volts = &volts[..n];
         for i in 0..n {
             let v = clamp_sym(volts[i], cfg.voltage_limit);
-            let s = step_with(c, integrator, cfg.dt, State::new(x[i], alpha[i], x_dot[i], alpha_dot[i]), v, 0.0);
+            let s =
+                step_with(c, integrator, cfg.dt.seconds(), State::new(x[i], alpha[i], x_dot[i], alpha_dot[i]), v, 0.0);
             x[i] = s.x;
             alpha[i] = s.alpha;
             x_dot[i] = s.x_dot;

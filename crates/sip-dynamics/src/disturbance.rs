@@ -2,7 +2,7 @@
 //! per-episode randomisation of the plant (domain randomisation). All are off by default; the
 //! random ones draw from the environment's seeded generator.
 
-use crate::params::{PARAM_NAMES, Params};
+use crate::params::{N_PARAMS, PARAM_NAMES, Params};
 use crate::{Error, Result};
 
 /// A tap: a short disturbance at a chosen time after reset.
@@ -160,7 +160,7 @@ pub fn dead_band(v: f64, play: f64) -> f64 {
 #[cfg_attr(feature = "serde", serde(default))]
 pub struct Randomization {
     /// `(lo, hi)` multiplicative factor per parameter, in [`PARAM_NAMES`] order.
-    pub factors: [(f64, f64); 14],
+    pub factors: [(f64, f64); N_PARAMS],
     /// Draw one factor for the torque constant `kt` and use it for the back-EMF constant `km`
     /// too (they are one constant of the motor in SI units; `km`'s own range is then unused).
     /// Default false.
@@ -172,7 +172,7 @@ pub struct Randomization {
 
 impl Default for Randomization {
     fn default() -> Self {
-        Self { factors: [(1.0, 1.0); 14], link_km_kt: false, play_volts: (0.0, 0.0) }
+        Self { factors: [(1.0, 1.0); N_PARAMS], link_km_kt: false, play_volts: (0.0, 0.0) }
     }
 }
 

@@ -2,9 +2,10 @@
 
 use crate::disturbance::{DisturbanceConfig, Randomization, dead_band};
 use crate::eom::State;
-use crate::integrate::{Integrator, step_with};
+use crate::integrate::{Integrator, step};
 use crate::math::{abs, clamp_sym};
 use crate::params::{Coeffs, Params};
+use crate::period::SamplePeriod;
 use crate::sensor::{Observer, SensorConfig};
 use crate::task::{Limits, RewardWeights, SWING_UP_STEPS, Task};
 use crate::{Error, Result, SipRng};
@@ -28,8 +29,9 @@ pub struct EnvConfig {
     pub params: Params,
     /// Integration scheme. Default [`Integrator::SemiImplicitEuler`].
     pub integrator: Integrator,
-    /// Step (control period) h, s. Default 0.02 (50 Hz); at most 1.
-    pub dt: f64,
+    /// Step (control period) h, s (a number of seconds in files). Default the paper's 1/50 s;
+    /// in [1e-6, 1] s.
+    pub dt: SamplePeriod,
     /// Episode terminates when |x| > `x_limit`, m. Default 0.4.
     pub x_limit: f64,
     /// Episode terminates when |alpha| > `alpha_limit`, rad. Default 12 deg (0.2094 rad).
@@ -65,7 +67,7 @@ impl Default for EnvConfig {
         Self {
             params: Params::default(),
             integrator: Integrator::SemiImplicitEuler,
-            dt: 0.02,
+            dt: SamplePeriod::PAPER,
             x_limit: 0.4,
             alpha_limit: ALPHA_LIMIT_12_DEG,
             max_steps: 500,
@@ -82,10 +84,6 @@ impl Default for EnvConfig {
     }
 }
 
-/// The smallest sample period, s (1 MHz): below it episodes of any useful length need more
-/// steps than a run can take.
-pub const MIN_DT: f64 = 1e-6;
-
 impl EnvConfig {
     /// The swing-up task on the paper's plant: [`Task::SwingUp`], 15 s episodes
     /// ([`SWING_UP_STEPS`]), the default reset box (so `alpha` starts within 0.05 rad of
@@ -98,9 +96,6 @@ impl EnvConfig {
     pub fn validate(&self) -> Result<()> {
         self.params.validate()?;
         let pos = |v: f64| v.is_finite() && v > 0.0;
-        if !(self.dt.is_finite() && (MIN_DT..=1.0).contains(&self.dt)) {
-            return Err(Error::config("dt", "must be in [1e-6, 1] s"));
-        }
         if !pos(self.x_limit) {
             return Err(Error::config("x_limit", "must be finite and > 0 m"));
         }
@@ -140,8 +135,8 @@ impl EnvConfig {
             }
             _ => {}
         }
-        self.sensor.validate(self.dt)?;
-        self.disturbance.validate(self.dt)?;
+        self.sensor.validate(self.dt.seconds())?;
+        self.disturbance.validate(self.dt.seconds())?;
         self.randomization.validate()?;
         self.reward.validate()?;
         Ok(())
@@ -153,10 +148,12 @@ impl EnvConfig {
         Limits { x: self.x_limit, alpha: self.alpha_limit, volts: self.voltage_limit }
     }
 
-    /// True when no sensor model, disturbance or randomisation is active: the observation is the
-    /// true state and the plant is the nominal one (the fast path of [`crate::BatchEnv`]).
+    /// True when no sensor model, disturbance, randomisation or dry friction is active: the
+    /// observation is the true state and the plant is the nominal one with smooth dynamics (the
+    /// fast path of [`crate::BatchEnv`]).
     pub fn is_nominal(&self) -> bool {
-        self.sensor.is_identity()
+        !self.params.has_dry_friction()
+            && self.sensor.is_identity()
             && self.disturbance.is_none()
             && self.randomization.is_off()
             && self.action_delay == 0
@@ -260,16 +257,17 @@ impl Lane {
         }
         let mut force = 0.0;
         if let Some(tap) = d.tap {
-            s.alpha_dot += tap.impulse_at(*steps, cfg.dt);
-            force = tap.force_at(*steps, cfg.dt);
+            s.alpha_dot += tap.impulse_at(*steps, cfg.dt.seconds());
+            force = tap.force_at(*steps, cfg.dt.seconds());
         }
         if let Some(taps) = d.random_taps {
-            s.alpha_dot += taps.draw(cfg.dt, rng);
+            s.alpha_dot += taps.draw(cfg.dt.seconds(), rng);
         }
-        *s = step_with(&self.coeffs, cfg.integrator, cfg.dt, *s, v, force);
+        *s = step(&self.coeffs, cfg.integrator, cfg.dt.seconds(), *s, v, force);
         *steps += 1;
         let (terminated, truncated) = outcome(cfg, s, *steps);
-        let obs = if cfg.sensor.is_identity() { *s } else { self.observer.observe(&cfg.sensor, cfg.dt, s, rng) };
+        let obs =
+            if cfg.sensor.is_identity() { *s } else { self.observer.observe(&cfg.sensor, cfg.dt.seconds(), s, rng) };
         let reward = cfg.task.reward(&cfg.reward, s, applied, terminated, &cfg.limits());
         Step { obs, state: *s, reward, terminated, truncated, voltage: applied }
     }
@@ -431,7 +429,7 @@ impl Env {
 
     /// Time since reset, s.
     pub fn time(&self) -> f64 {
-        self.steps as f64 * self.cfg.dt
+        self.steps as f64 * self.cfg.dt.seconds()
     }
 
     /// True after termination or truncation (until the next reset).

@@ -39,6 +39,7 @@ mod eom;
 pub mod integrate;
 pub mod math;
 mod params;
+mod period;
 #[cfg(feature = "alloc")]
 pub mod rollout;
 pub mod sensor;
@@ -49,8 +50,9 @@ pub use batch::{Autoreset, BatchEnv};
 pub use disturbance::{DisturbanceConfig, RandomTaps, Randomization, Tap};
 pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, MAX_ACTION_DELAY, Step};
 pub use eom::{State, accel_with, accelerations, derivative, energy, linearize};
-pub use integrate::{Integrator, step_with};
-pub use params::{Coeffs, PARAM_NAMES, Params};
+pub use integrate::{Integrator, step, step_with};
+pub use params::{Coeffs, N_PARAMS, PARAM_NAMES, Params};
+pub use period::SamplePeriod;
 pub use sensor::{SensorConfig, VelocityEstimate};
 pub use task::{Limits, RewardWeights, SWING_UP_STEPS, Task};
 

@@ -55,6 +55,17 @@ pub struct Params {
     pub rm: f64,
     /// `r_mp`: motor pinion radius, m. Default 6.35e-3.
     pub r: f64,
+    /// `F_c`: Coulomb (dry) friction force on the cart, N, opposing its motion. Default 0 (the
+    /// paper's plant, viscous friction only). Must be >= 0. The motor's stall force is
+    /// [`Params::force_per_volt`] (1.72 N/V by default), so 0.86 N is "0.5 V of friction".
+    pub fc: f64,
+    /// `F_s`: static friction (stiction) of the cart at rest, N: the force it takes to start the
+    /// cart moving. Default 0, which means `F_c` (no stiction beyond the Coulomb level). Must be
+    /// 0 or >= `fc`.
+    pub fs: f64,
+    /// `tau_c`: Coulomb friction torque at the pendulum pivot, N m, opposing its rotation.
+    /// Default 0. Must be >= 0.
+    pub tc: f64,
 }
 
 impl Default for Params {
@@ -74,12 +85,19 @@ impl Default for Params {
             mp: 0.230,
             rm: 2.6,
             r: 6.35e-3,
+            fc: 0.0,
+            fs: 0.0,
+            tc: 0.0,
         }
     }
 }
 
+/// The number of parameters.
+pub const N_PARAMS: usize = 17;
+
 /// Names of the parameters, in table order, for validation messages, randomisation and files.
-pub const PARAM_NAMES: [&str; 14] = ["bp", "beq", "g", "ip", "jp", "jm", "kg", "kt", "km", "lp", "m", "mp", "rm", "r"];
+pub const PARAM_NAMES: [&str; N_PARAMS] =
+    ["bp", "beq", "g", "ip", "jp", "jm", "kg", "kt", "km", "lp", "m", "mp", "rm", "r", "fc", "fs", "tc"];
 
 impl Params {
     /// The paper's appendix table (same as `Default`).
@@ -113,15 +131,15 @@ impl Params {
     }
 
     /// All parameters in [`PARAM_NAMES`] order.
-    pub fn as_array(&self) -> [f64; 14] {
+    pub fn as_array(&self) -> [f64; N_PARAMS] {
         [
             self.bp, self.beq, self.g, self.ip, self.jp, self.jm, self.kg, self.kt, self.km, self.lp, self.m, self.mp,
-            self.rm, self.r,
+            self.rm, self.r, self.fc, self.fs, self.tc,
         ]
     }
 
     /// Inverse of [`Params::as_array`].
-    pub fn from_array(a: [f64; 14]) -> Self {
+    pub fn from_array(a: [f64; N_PARAMS]) -> Self {
         Self {
             bp: a[0],
             beq: a[1],
@@ -137,26 +155,35 @@ impl Params {
             mp: a[11],
             rm: a[12],
             r: a[13],
+            fc: a[14],
+            fs: a[15],
+            tc: a[16],
         }
     }
 
-    /// Check every field: all must be finite; damping coefficients `bp`, `beq` and the back-EMF
-    /// constant `km` must be >= 0; every other field must be > 0; and the coefficients of the
+    /// Check every field: all must be finite; damping coefficients `bp`, `beq`, the back-EMF
+    /// constant `km` and the friction levels `fc`, `fs`, `tc` must be >= 0 (`fs` 0 or at least
+    /// `fc`); every other field must be > 0; and the coefficients of the
     /// equations of motion computed from them must be finite (values like 1e308 pass the first
     /// test and overflow there).
     ///
     /// The error names the first offending field.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in PARAM_NAMES.iter().zip(self.as_array()) {
-            let may_be_zero = matches!(*name, "bp" | "beq" | "km");
+            let may_be_zero = matches!(*name, "bp" | "beq" | "km" | "fc" | "fs" | "tc");
             let ok = v.is_finite() && if may_be_zero { v >= 0.0 } else { v > 0.0 };
             if !ok {
                 return Err(Error::InvalidParameter { field: name });
             }
         }
+        if self.fs != 0.0 && self.fs < self.fc {
+            return Err(Error::InvalidParameter { field: "fs" });
+        }
         let c = self.coefficients();
-        let all =
-            [c.d0, c.d_sin2, c.x_bp, c.x_a2, c.x_xd, c.x_g, c.x_v, c.x_f, c.a_ad, c.a_a2, c.a_xd, c.a_g, c.a_v, c.a_f];
+        let all = [
+            c.d0, c.d_sin2, c.x_bp, c.x_a2, c.x_xd, c.x_g, c.x_v, c.x_f, c.a_ad, c.a_a2, c.a_xd, c.a_g, c.a_v, c.a_f,
+            c.a_t,
+        ];
         if !(all.iter().all(|v| v.is_finite()) && c.d0 > 0.0) {
             return Err(Error::InvalidParameter { field: "params (the equations' coefficients overflow)" });
         }
@@ -202,6 +229,12 @@ impl Params {
         self.kg * self.kt / (self.rm * self.r)
     }
 
+    /// Whether any dry friction (Coulomb or stiction) is modelled.
+    #[inline(always)]
+    pub fn has_dry_friction(&self) -> bool {
+        self.fc > 0.0 || self.fs > 0.0 || self.tc > 0.0
+    }
+
     /// Total translating mass of the Lagrangian, `M + M_p + J_m K_g^2 / r^2`, kg (rotor inertia
     /// reflected through the gearbox and pinion).
     #[inline(always)]
@@ -232,6 +265,10 @@ impl Params {
             a_g: 3.0 * ig * self.g / lp,
             a_v: 3.0 * r * self.kg * self.kt / (self.rm * lp),
             a_f: 3.0 * r2 / lp,
+            a_t: 3.0 * ig / (self.mp * lp * lp),
+            fc: self.fc,
+            fs: self.fs.max(self.fc),
+            tc: self.tc,
         }
     }
 }
@@ -247,7 +284,10 @@ impl Params {
 ///               + a_v cos(a) V + a_f cos(a) F] / D
 /// ```
 /// `F` is an external horizontal force on the cart (N), zero except during a cart tap; it enters
-/// exactly as the motor force `K_g K_t V / (R_m r)` does.
+/// exactly as the motor force `K_g K_t V / (R_m r)` does. A torque `tau` at the pivot (N m) adds
+/// `a_f cos(a) tau` to the first numerator and `a_t tau` to the second (the inverse mass matrix
+/// is symmetric: the cart force's effect on `alpha` equals the torque's on `x`); the dry
+/// friction `fc`, `fs`, `tc` enters through these two channels (see [`crate::integrate`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Coeffs {
@@ -279,4 +319,12 @@ pub struct Coeffs {
     pub a_v: f64,
     /// `3 r^2 / l_p` (external cart force).
     pub a_f: f64,
+    /// `3 (M r^2 + M_p r^2 + J_m K_g^2) / (M_p l_p^2)` (a torque at the pivot).
+    pub a_t: f64,
+    /// Cart Coulomb friction force, N (`Params::fc`).
+    pub fc: f64,
+    /// Cart friction at rest, N: `max(Params::fs, Params::fc)`.
+    pub fs: f64,
+    /// Pivot Coulomb friction torque, N m (`Params::tc`).
+    pub tc: f64,
 }

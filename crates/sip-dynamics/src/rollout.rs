@@ -3,6 +3,7 @@
 use crate::env::{Env, EnvConfig};
 use crate::eom::State;
 use crate::integrate::Integrator;
+use crate::period::SamplePeriod;
 use crate::{Error, Result};
 use alloc::vec::Vec;
 
@@ -45,7 +46,7 @@ pub enum End {
 pub fn simulate_with(
     base: &EnvConfig,
     integrator: Integrator,
-    dt: f64,
+    dt: SamplePeriod,
     initial: State,
     volts: impl IntoIterator<Item = f64>,
     terminate: bool,
@@ -76,7 +77,7 @@ pub fn simulate_with(
         if !s.state.is_finite() {
             return Ok(End::NonFinite(step));
         }
-        on_row(&Row { step, t: step as f64 * dt, state: s.state, voltage: s.voltage });
+        on_row(&Row { step, t: step as f64 * dt.seconds(), state: s.state, voltage: s.voltage });
         if s.terminated {
             return Ok(End::Terminated);
         }
@@ -89,7 +90,7 @@ pub fn simulate_with(
 pub fn simulate(
     base: &EnvConfig,
     integrator: Integrator,
-    dt: f64,
+    dt: SamplePeriod,
     initial: State,
     volts: &[f64],
     terminate: bool,
@@ -107,7 +108,7 @@ pub fn trajectory(
     initial: State,
     volts: &[f64],
     integrator: Integrator,
-    dt: f64,
+    dt: SamplePeriod,
     terminate: bool,
 ) -> Result<Vec<State>> {
     simulate(&EnvConfig::default(), integrator, dt, initial, volts, terminate)

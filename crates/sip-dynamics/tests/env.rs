@@ -117,7 +117,8 @@ fn invalid_params_and_config_name_the_field() {
     Params::frictionless().validate().unwrap();
     assert_eq!(Params::default().set("nope", 1.0), Err(Error::UnknownParameter));
     let bad = |cfg: EnvConfig| Env::new(cfg, 0).unwrap_err();
-    assert!(matches!(bad(EnvConfig { dt: 0.0, ..Default::default() }), Error::InvalidConfig { field: "dt", .. }));
+    // A period outside [1e-6, 1] s cannot be made, so no environment can run at one.
+    assert!(matches!(SamplePeriod::from_seconds(0.0), Err(Error::InvalidConfig { field: "dt", .. })));
     assert!(matches!(
         bad(EnvConfig { voltage_limit: f64::NAN, ..Default::default() }),
         Error::InvalidConfig { field: "voltage_limit", .. }
@@ -177,6 +178,20 @@ fn batch_env_is_bit_equal_to_scalar_envs_nominal() {
     for integrator in Integrator::ALL {
         check_batch_matches_scalar(EnvConfig { integrator, max_steps: 60, ..Default::default() }, 7, 400);
     }
+}
+
+#[test]
+fn batch_env_is_bit_equal_to_scalar_envs_with_dry_friction() {
+    let params = Params { fc: 0.9, fs: 1.2, tc: 0.002, ..Params::default() };
+    for integrator in Integrator::ALL {
+        let cfg = EnvConfig { params, integrator, max_steps: 60, ..Default::default() };
+        assert!(!cfg.is_nominal(), "dry friction leaves the smooth fast path");
+        check_batch_matches_scalar(cfg, 7, 400);
+    }
+    // Friction drawn per episode.
+    let mut cfg = EnvConfig { params, max_steps: 60, ..Default::default() };
+    cfg.randomization = Randomization::default().with("fc", 0.5, 1.5).unwrap().with("tc", 0.0001, 2.0).unwrap();
+    check_batch_matches_scalar(cfg, 5, 300);
 }
 
 #[test]

@@ -251,3 +251,114 @@ fn golden_rollout_digest() {
 }
 
 const GOLDEN: [u64; 3] = [0x3bb5_283e_c504_7687, 0xbda1_a656_17a6_a1eb, 0x5941_7430_ff8c_6701];
+
+// ---- Dry friction ----------------------------------------------------------------------
+
+/// The hanging pendulum at rest over a cart at rest.
+const HANGING: State = State::new(0.0, core::f64::consts::PI, 0.0, 0.0);
+
+fn run_steps(p: &Params, integ: Integrator, h: f64, s0: State, volts: f64, n: usize) -> Vec<State> {
+    let c = p.coefficients();
+    let mut s = s0;
+    let mut out = vec![s];
+    for _ in 0..n {
+        s = step(&c, integ, h, s, volts, 0.0);
+        out.push(s);
+    }
+    out
+}
+
+#[test]
+fn without_dry_friction_the_step_is_the_smooth_step_bit_for_bit() {
+    let p = Params::default();
+    assert!(!p.has_dry_friction());
+    let c = p.coefficients();
+    let s = State::new(0.05, 0.1, -0.2, 0.3);
+    for integ in Integrator::ALL {
+        for v in [-10.0, 0.0, 3.3] {
+            let a = step(&c, integ, 0.02, s, v, 0.5);
+            let b = step_with(&c, integ, 0.02, s, v, 0.5);
+            assert_eq!(a.to_array().map(f64::to_bits), b.to_array().map(f64::to_bits), "{integ}");
+        }
+    }
+}
+
+#[test]
+fn a_cart_pushed_below_its_stiction_stays_exactly_at_rest_with_every_scheme() {
+    // 1 V pushes with 1.72 N; stiction 2 N holds it, Coulomb 1 N alone would not.
+    let p = Params { fc: 1.0, fs: 2.0, ..Params::default() };
+    assert!(p.force_per_volt() * 1.0 < 2.0 && p.force_per_volt() > 1.0);
+    for integ in Integrator::ALL {
+        for volts in [1.0, -1.0, 0.5] {
+            let traj = run_steps(&p, integ, 0.02, HANGING, volts, 500);
+            assert!(traj.iter().all(|s| s.x == 0.0 && s.x_dot == 0.0), "{integ} {volts} V");
+        }
+        // The same push on a cart already sliding keeps it sliding (kinetic 1 N < 1.72 N): it
+        // speeds up to where the viscous friction takes the rest, (1.72 - 1) N / 13.1 N s/m.
+        let moving = State { x_dot: 0.01, ..HANGING };
+        let traj = run_steps(&p, integ, 0.02, moving, 1.0, 200);
+        assert!(traj.iter().all(|s| s.x_dot > 0.0), "{integ}: the push beats the kinetic friction");
+        assert!(traj.last().unwrap().x_dot > 0.04, "{integ}: {:?}", traj.last());
+        // Above the stiction it breaks away.
+        let traj = run_steps(&p, integ, 0.02, HANGING, 1.5, 50);
+        assert!(traj.last().unwrap().x > 1e-3, "{integ}: 2.6 N breaks a 2 N stiction");
+    }
+}
+
+#[test]
+fn a_sliding_cart_comes_to_rest_without_chattering() {
+    // No viscous friction or back-EMF: only Coulomb friction stops the cart.
+    let p = Params { fc: 1.0, beq: 0.0, km: 0.0, bp: 0.0, ..Params::default() };
+    for integ in Integrator::ALL {
+        let traj = run_steps(&p, integ, 0.02, State { x_dot: 0.3, ..HANGING }, 0.0, 500);
+        let stop = traj.iter().position(|s| s.x_dot == 0.0).expect("the cart stops");
+        // Stopped within a few steps of the time the friction takes off a frictionless
+        // cart's momentum (the swinging pendulum it set going moves the time a little).
+        let t_stop = stop as f64 * 0.02;
+        let t_ideal = 0.3 * p.translating_mass() / 1.0;
+        assert!((t_stop - t_ideal).abs() < 0.25 * t_ideal, "{integ}: stopped at {t_stop} s, ideal {t_ideal}");
+        // It never slides backwards through zero on a scheme that does not pump the pendulum
+        // up (explicit Euler gains energy, and its growing swing pulls the cart back).
+        if integ != Integrator::ExplicitEuler {
+            assert!(traj[..stop + 50].iter().all(|s| s.x_dot >= 0.0), "{integ}: the cart chattered");
+        }
+        // The swinging pendulum can pull it off again, but it never jitters about zero step by
+        // step: no two consecutive sign changes of the velocity.
+        let signs: Vec<i8> = traj.iter().map(|s| (s.x_dot > 0.0) as i8 - (s.x_dot < 0.0) as i8).collect();
+        let flips = signs.windows(3).filter(|w| w[0] != 0 && w[1] == 0 && w[2] == -w[0]).count();
+        assert_eq!(flips, 0, "{integ}");
+    }
+}
+
+#[test]
+fn dry_friction_dissipates_exactly_the_work_it_does() {
+    // Independent check: with only dry friction (no viscous terms, no back-EMF, no voltage),
+    // the energy lost equals fc * (distance slid) + tc * (angle turned), integrated along a
+    // fine RK4 trajectory.
+    let p = Params { fc: 0.4, tc: 0.002, beq: 0.0, km: 0.0, bp: 0.0, ..Params::default() };
+    let h = 1e-4;
+    let c = p.coefficients();
+    let mut s = State::new(0.0, 2.5, 0.4, 1.0);
+    let e0 = energy(&p, &s);
+    let mut work = 0.0;
+    for _ in 0..30_000 {
+        let n = step(&c, Integrator::Rk4, h, s, 0.0, 0.0);
+        work += p.fc * (n.x - s.x).abs() + p.tc * (n.alpha - s.alpha).abs();
+        s = n;
+    }
+    let lost = e0 - energy(&p, &s);
+    assert!(lost > 0.05, "it dissipates: {lost} J");
+    close(lost, work, 0.02, "energy lost vs friction work");
+}
+
+#[test]
+fn friction_parameters_are_validated() {
+    assert!(Params { fc: -1.0, ..Params::default() }.validate().is_err());
+    assert!(Params { tc: f64::NAN, ..Params::default() }.validate().is_err());
+    assert_eq!(
+        Params { fc: 1.0, fs: 0.5, ..Params::default() }.validate(),
+        Err(Error::InvalidParameter { field: "fs" })
+    );
+    Params { fc: 1.0, fs: 0.0, ..Params::default() }.validate().unwrap();
+    Params { fc: 1.0, fs: 1.5, tc: 0.01, ..Params::default() }.validate().unwrap();
+}

@@ -7,15 +7,20 @@
 //! sent. Two modes:
 //!
 //! * **Link** (`sip deploy` on the host): the host runs the controller. Each `Command { seq,
-//!   volts }` answering the current sample is applied at once (clamped to +-10 V); one for an
-//!   older sample is late (ignored, the `LATE_COMMAND` bit in the next sample), except that a
-//!   late command of exactly 0 V still sets the motor to 0 V (stopping is never too late: the
-//!   host's safe stop is a 0 V command, then `Stop`); without a fresh command for `watchdog_s`
-//!   the motor goes to 0 V (`WATCHDOG` bit, one `Fault { Watchdog }` per trip) until the next
-//!   command.
+//!   volts }` answering the current sample is held (clamped to +-10 V) and applied at the end
+//!   of that sample's period, when the next sample is taken: the voltage over period `k + 1` is
+//!   the answer to sample `k`, one whole sample of delay whatever the host's latency within the
+//!   period (the delay the training's `actuation.delay_steps = 1` models). A repeat for the same
+//!   sample replaces the held answer. One for an older sample is late (ignored, the
+//!   `LATE_COMMAND` bit in the next sample). A command of exactly 0 V applies at once, late or
+//!   not (stopping is never too late: the host's safe stop is a 0 V command, then `Stop`);
+//!   without a fresh command for `watchdog_s` the motor goes to 0 V (`WATCHDOG` bit, one
+//!   `Fault { Watchdog }` per trip) until the next command.
 //! * **Standalone**: the device runs its own controller at the sample rate, through the same
 //!   estimator and safety layer as the host loop (`sip-hil`), and streams `Telemetry` frames
-//!   (the sample and its voltage) for `sip monitor` to record. Commands are ignored.
+//!   (the sample and its voltage) for `sip monitor` to record. Commands are ignored. Its
+//!   controller's answer to sample `k` applies at the end of the period too, so a policy sees the
+//!   same one sample of delay whichever side runs it.
 //!
 //! In both modes the device holds latched limits of its own, whatever the host does: the cart
 //! beyond `cart_limit_m`, the pendulum beyond `angle_limit_rad` (off for the swing-up), the
@@ -26,6 +31,7 @@
 
 use crate::hal::Board;
 use sip_control::Controller;
+use sip_dynamics::SamplePeriod;
 use sip_link::estimate::{Estimator, EstimatorConfig};
 use sip_link::plant::Sample;
 use sip_link::protocol::{Fault, FaultCode, Hello, Message, PROTOCOL_VERSION, SensorFrame, Telemetry, status};
@@ -68,7 +74,7 @@ pub struct CoreConfig {
 impl Default for CoreConfig {
     fn default() -> Self {
         Self {
-            rate_hz: 50,
+            rate_hz: SamplePeriod::PAPER_HZ,
             watchdog_s: 0.1,
             encoders: EstimatorConfig::default(),
             cart_limit_m: 0.38,
@@ -122,9 +128,14 @@ impl CoreConfig {
         Ok(())
     }
 
+    /// The sample period (`1 / rate_hz`).
+    pub fn period(&self) -> SamplePeriod {
+        SamplePeriod::from_hz(self.rate_hz.max(1) as f64).unwrap_or_default()
+    }
+
     /// The sample period, s.
     pub fn period_s(&self) -> f64 {
-        1.0 / self.rate_hz.max(1) as f64
+        self.period().seconds()
     }
 }
 
@@ -194,6 +205,7 @@ pub struct Core<C = HostControls> {
     armed: bool,
     seq: u32,
     volts: f32,
+    held: Option<f32>,
     fresh: bool,
     last_answered: u32,
     watchdog: bool,
@@ -226,6 +238,7 @@ impl<C: Controller> Core<C> {
             armed: false,
             seq: 0,
             volts: 0.0,
+            held: None,
             fresh: false,
             last_answered: 0,
             watchdog: false,
@@ -296,6 +309,7 @@ impl<C: Controller> Core<C> {
         self.overrun = false;
         self.latched = None;
         self.volts = 0.0;
+        self.held = None;
         self.controller.reset();
         self.estimator = Estimator::new(self.cfg.encoders, self.cfg.period_s());
         self.safety = Safety::new(*self.safety.config());
@@ -305,6 +319,7 @@ impl<C: Controller> Core<C> {
     pub fn disarm(&mut self) {
         self.armed = false;
         self.volts = 0.0;
+        self.held = None;
     }
 
     /// Act on a frame from the host; returns the frame to answer with, if any. A `Command`
@@ -369,7 +384,12 @@ impl<C: Controller> Core<C> {
         } else {
             self.counters.commands += 1;
         }
-        self.volts = volts.clamp(-MAX_VOLTS, MAX_VOLTS);
+        let v = volts.clamp(-MAX_VOLTS, MAX_VOLTS);
+        if v == 0.0 {
+            // Stopping is never too late, nor held.
+            self.volts = 0.0;
+        }
+        self.held = Some(v);
         self.fresh = true;
         self.last_answered = seq;
         self.watchdog = false;
@@ -381,8 +401,13 @@ impl<C: Controller> Core<C> {
     /// tripped now.
     pub fn end_period(&mut self) -> Option<Fault> {
         let mut tripped = false;
+        let held = self.held.take();
         if !self.armed || self.latched.is_some() {
             self.volts = 0.0;
+        } else if let Some(v) = held {
+            // The answer to the sample whose period ends (the host's, or in standalone mode the
+            // device's own controller's): in force for the next period.
+            self.volts = v;
         } else if self.cfg.mode == Mode::Link {
             let since = self.seq.wrapping_sub(self.last_answered);
             if !self.fresh && since as f64 * self.cfg.period_s() >= self.cfg.watchdog_s - 1e-9 {
@@ -494,7 +519,8 @@ impl<C: Controller> Core<C> {
                     fault = fault.or(self.latch(FaultCode::SoftLimit));
                 }
                 if self.latched.is_none() {
-                    self.volts = v;
+                    // Applied at the end of the period, as a host's command is.
+                    self.held = Some(v as f32);
                 }
             }
         }
@@ -525,7 +551,8 @@ impl<C: Controller> Core<C> {
                 time_us,
                 cart,
                 pendulum,
-                volts: self.volts,
+                // The controller's answer to this sample (in force from the next).
+                volts: if self.latched.is_some() { 0.0 } else { self.held.unwrap_or(self.volts) },
                 status: flags,
             }),
         };

@@ -116,6 +116,11 @@ pub struct DeviceConfig {
     /// The firmware's settings: rate, watchdog, encoders (`pendulum_zero_rad`: where the
     /// pendulum encoder reads 0, pi for a swing-up from hanging), latched limits, mode.
     pub firmware: CoreConfig,
+    /// The pendulum encoder's mounting error, rad: it reads the angle plus this (a rig whose
+    /// upright is not where its encoder says). Default 0.
+    pub alpha_offset_rad: f64,
+    /// The amplifier's bias, V: the motor sees the commanded voltage plus this. Default 0.
+    pub volts_bias: f64,
 }
 
 impl Default for DeviceConfig {
@@ -127,6 +132,8 @@ impl Default for DeviceConfig {
             seed: 0,
             pwm: PwmConfig::default(),
             firmware: CoreConfig::default(),
+            alpha_offset_rad: 0.0,
+            volts_bias: 0.0,
         }
     }
 }
@@ -136,7 +143,7 @@ impl DeviceConfig {
     pub fn at_rate(rate_hz: u32) -> Self {
         let d = Self::default();
         Self {
-            env: EnvConfig { dt: 1.0 / rate_hz.max(1) as f64, ..d.env },
+            env: EnvConfig { dt: CoreConfig { rate_hz, ..d.firmware }.period(), ..d.env },
             firmware: CoreConfig { rate_hz, ..d.firmware },
             ..d
         }
@@ -199,8 +206,17 @@ impl<C: Controller> Device<C> {
         if !cfg.position_noise.iter().all(|v| v.is_finite() && *v >= 0.0) {
             return Err(DeviceError::Plant(sip_dynamics::Error::config("position_noise", "must be finite and >= 0")));
         }
+        if !(cfg.alpha_offset_rad.is_finite() && cfg.alpha_offset_rad.abs() <= 0.2) {
+            return Err(DeviceError::Plant(sip_dynamics::Error::config(
+                "alpha_offset_rad",
+                "must be within +-0.2 rad",
+            )));
+        }
+        if !(cfg.volts_bias.is_finite() && cfg.volts_bias.abs() <= 2.0) {
+            return Err(DeviceError::Plant(sip_dynamics::Error::config("volts_bias", "must be within +-2 V")));
+        }
         let env_cfg = EnvConfig {
-            dt: fw.period_s(),
+            dt: fw.period(),
             x_limit: TRACK_END_M,
             alpha_limit: 1e6,
             max_steps: 0,
@@ -292,7 +308,7 @@ impl<C: Controller> Device<C> {
 
     fn step_plant(&mut self) {
         if !self.at_end_stop {
-            let v = self.volts();
+            let v = self.volts() + self.cfg.volts_bias;
             match self.env.step(v) {
                 Ok(s) if s.terminated => self.at_end_stop = true,
                 Ok(_) => {}
@@ -307,21 +323,23 @@ impl<C: Controller> Device<C> {
     /// carries `DEVICE_OVERRUN`.
     pub fn overrun(&mut self, missed: u32) {
         for _ in 0..missed {
-            self.core.end_period_stalled();
             self.step_plant();
+            self.core.end_period_stalled();
+            let _ = self.core.drive(&mut self.board);
         }
         if missed > 0 {
             self.core.overrun();
         }
     }
 
-    /// Advance one sample period: the firmware's watchdog decides the voltage, the plant steps
-    /// with what the bridge applies, and the sample number moves on. Returns the watchdog's
-    /// fault when it tripped on this step (or a driver fault).
+    /// Advance one sample period: the plant steps through the period that ends with what the
+    /// bridge applied over it, then the firmware ends the period (the answer to its sample
+    /// comes into force, or the watchdog's 0 V) and the sample number moves on. Returns the
+    /// watchdog's fault when it tripped on this step (or a driver fault).
     pub fn advance(&mut self) -> Option<Fault> {
+        self.step_plant();
         let f = self.core.end_period();
         let d = self.core.drive(&mut self.board);
-        self.step_plant();
         f.or(d)
     }
 
@@ -332,7 +350,7 @@ impl<C: Controller> Device<C> {
         let mut noise =
             |sd: f64| if sd > 0.0 { Normal::new(0.0, sd).map(|d| d.sample(&mut self.rng)).unwrap_or(0.0) } else { 0.0 };
         let x = s.x + noise(self.cfg.position_noise[0]);
-        let a = s.alpha + noise(self.cfg.position_noise[1]);
+        let a = s.alpha + self.cfg.alpha_offset_rad + noise(self.cfg.position_noise[1]);
         let enc = self.cfg.firmware.encoders;
         self.board.cart.hw.raw = counts(x, enc.cart_m_per_count);
         self.board.pendulum.hw.raw = counts(a - enc.pendulum_zero_rad, enc.pendulum_rad_per_count);

@@ -3,7 +3,7 @@
 //! checked against the host loop.
 
 use sip_control::{Lqr, LqrDesign, LqrWeights, NetController};
-use sip_dynamics::{Params, State};
+use sip_dynamics::{Params, SamplePeriod, State};
 use sip_firmware::core::{CommandOutcome, Core, CoreConfig, HostControls, Mode};
 use sip_firmware::sim::{Device, DeviceConfig, SimPlant, sample_of};
 use sip_hil::SafetyConfig;
@@ -23,7 +23,7 @@ fn armed(cfg: DeviceConfig) -> Device {
 }
 
 fn lqr() -> Lqr {
-    Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.02 }).unwrap()
+    Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: SamplePeriod::PAPER }).unwrap()
 }
 
 /// The protocol's late-command status bit is raised (once) for a command that came after its
@@ -84,14 +84,18 @@ fn a_late_zero_volt_command_still_stops_the_motor_and_stop_is_acknowledged() {
 #[test]
 fn commands_after_stop_floods_and_foreign_frames_are_counted_not_obeyed() {
     let mut d = armed(DeviceConfig::default());
-    // A flood: 100 commands for the same sample; the last is in force.
+    // A flood: 100 commands for the same sample; the last is held and comes into force at the
+    // end of the period.
     for i in 0..100 {
         assert_eq!(d.command(0, i as f32 / 10.0), CommandOutcome::Applied);
     }
+    assert_eq!(d.core().volts(), 0.0, "nothing applies before the period ends");
+    d.advance();
     assert_eq!(d.core().volts(), 9.9);
     assert_eq!((d.core().counters().commands, d.core().counters().repeated_commands), (1, 99));
-    assert_eq!(d.command(0, f32::NAN), CommandOutcome::Ignored);
-    assert_eq!(d.command(0, 1e9), CommandOutcome::Applied);
+    assert_eq!(d.command(1, f32::NAN), CommandOutcome::Ignored);
+    assert_eq!(d.command(1, 1e9), CommandOutcome::Applied);
+    d.advance();
     assert_eq!(d.core().volts(), 10.0, "clamped to the motor's +-10 V");
     // Frames only a device sends, from the host: counted, ignored.
     let sensor =

@@ -38,6 +38,7 @@ use crate::protocol::status;
 use crate::safety::{Safety, SafetyConfig, StopReason};
 use crate::{InvalidSetting, check};
 use sip_control::Controller;
+use sip_dynamics::SamplePeriod;
 
 /// Settings of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,24 +54,38 @@ pub struct LoopConfig {
     pub safety: SafetyConfig,
     /// Encoders and velocity filter.
     pub estimator: EstimatorConfig,
+    /// The loss budget: the run stops (`frame_loss`) when more than this many of the last 64
+    /// samples never arrived. Default 16 (a quarter); 0 to 64 (64: no budget).
+    pub max_lost_of_64: u32,
+    /// The deadline budget: the run stops (`deadline_misses`) when more than this many of the
+    /// last 64 commands were written after their deadline. Default 16; 0 to 64 (64: none).
+    pub max_missed_of_64: u32,
 }
 
 impl Default for LoopConfig {
     fn default() -> Self {
         Self {
-            rate_hz: 50,
+            rate_hz: SamplePeriod::PAPER_HZ,
             duration_s: 10.0,
             sensor_timeout_s: 0.1,
             safety: SafetyConfig::default(),
             estimator: EstimatorConfig::default(),
+            max_lost_of_64: 16,
+            max_missed_of_64: 16,
         }
     }
 }
 
 impl LoopConfig {
+    /// The sample period (`1 / rate_hz`; the paper's where the rate is 0, which `validate`
+    /// refuses).
+    pub fn period(&self) -> SamplePeriod {
+        SamplePeriod::from_hz(self.rate_hz as f64).unwrap_or_default()
+    }
+
     /// Sample period, s.
     pub fn period_s(&self) -> f64 {
-        1.0 / self.rate_hz as f64
+        self.period().seconds()
     }
 
     /// Check every setting; the error names the first bad one.
@@ -92,6 +107,8 @@ impl LoopConfig {
         check(positive(e.cart_m_per_count), "estimator.cart_m_per_count", "must be finite and > 0")?;
         check(positive(e.pendulum_rad_per_count), "estimator.pendulum_rad_per_count", "must be finite and > 0")?;
         check(e.pendulum_zero_rad.is_finite(), "estimator.pendulum_zero_rad", "must be finite")?;
+        check(self.max_lost_of_64 <= 64, "max_lost_of_64", "must be in 0..=64")?;
+        check(self.max_missed_of_64 <= 64, "max_missed_of_64", "must be in 0..=64")?;
         self.safety.validate()
     }
 }
@@ -332,6 +349,24 @@ fn reason_of(kind: ErrorKind) -> StopReason {
     }
 }
 
+/// The last 64 sample slots, a bit each.
+#[derive(Debug, Clone, Copy, Default)]
+struct Window(u64);
+
+impl Window {
+    fn push(&mut self, set: bool) {
+        self.0 = (self.0 << 1) | u64::from(set);
+    }
+    fn push_many(&mut self, set: bool, n: u32) {
+        for _ in 0..n.min(64) {
+            self.push(set);
+        }
+    }
+    fn count(&self) -> u32 {
+        self.0.count_ones()
+    }
+}
+
 /// The last answered sample, for the freshness and clock checks.
 #[derive(Debug, Clone, Copy)]
 struct Last {
@@ -366,6 +401,9 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
     let mut last_fresh_us = start;
     let mut sum_v2 = 0.0;
     let mut fault = false;
+    // The last 64 sample slots: a bit per slot, set when the sample was lost (or its command
+    // missed its deadline).
+    let (mut lost, mut missed) = (Window::default(), Window::default());
     loop {
         if interrupted() {
             safety.trip(StopReason::Interrupted);
@@ -404,7 +442,38 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
                 break;
             }
             report.dropped_frames += (ahead - 1) as u64;
+            // A gap the device's own stall left is not the link's loss.
+            lost.push_many(sample.status & status::DEVICE_OVERRUN == 0, ahead - 1);
         }
+        lost.push(false);
+        if lost.count() > cfg.max_lost_of_64 {
+            safety.trip(StopReason::FrameLoss);
+            fault = true;
+            break;
+        }
+        // What the device says of itself is believed: a device that is not armed, whose
+        // watchdog or latched limit holds the motor, or whose end-of-track switch is closed
+        // ends the run with that reason.
+        let said = [
+            (sample.status & status::ARMED == 0, StopReason::DeviceNotArmed),
+            (sample.status & status::LATCHED != 0, StopReason::DeviceLatched),
+            (sample.status & status::LIMIT_SWITCH != 0, StopReason::LimitSwitch),
+            (sample.status & status::WATCHDOG != 0, StopReason::DeviceWatchdog),
+        ];
+        if let Some((_, reason)) = said.iter().find(|(s, _)| *s) {
+            safety.trip(*reason);
+            fault = true;
+            break;
+        }
+        // Samples lost since the last one: the cart and pendulum may have moved that long at
+        // the speeds they had, and the limits are judged with that margin.
+        // (A device that stalled says so, and held its voltage: its gap is not the link's.)
+        let gap_s = match last {
+            Some(l) if sample.status & status::DEVICE_OVERRUN == 0 => {
+                sample.seq.wrapping_sub(l.seq).saturating_sub(1) as f64 * period
+            }
+            _ => 0.0,
+        };
         last = Some(Last { seq: sample.seq, time_us: sample.device_time_us });
         last_fresh_us = arrival;
         let (t0, offset) =
@@ -415,7 +484,9 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
         let obs = est.update(&sample);
         report.max_abs_x_m = report.max_abs_x_m.max(obs[0].abs());
         report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(obs[1].abs().to_degrees());
-        let stopped = safety.check_state(obs[0], obs[1]).or_else(|| safety.check_speed(obs[2]));
+        let stopped = safety.check_state(obs[0], obs[1]).or_else(|| safety.check_speed(obs[2])).or_else(|| {
+            (gap_s > 0.0).then(|| safety.check_state(obs[0] + obs[2] * gap_s, obs[1] + obs[3] * gap_s)).flatten()
+        });
         let requested = if stopped.is_some() { 0.0 } else { controller.control(&obs) };
         let volts = safety.filter(requested, period);
         if safety.latched().is_some() {
@@ -430,8 +501,14 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
         let done = clock.now_us();
         let latency = done.saturating_sub(arrival);
         latencies.record(latency);
-        if done as i128 > deadline {
-            report.deadline_misses += 1;
+        let late = done as i128 > deadline;
+        report.deadline_misses += u64::from(late);
+        missed.push(late);
+        if missed.count() > cfg.max_missed_of_64 {
+            safety.trip(StopReason::DeadlineMisses);
+            fault = true;
+            let _ = plant.write_command(sample.seq, 0.0);
+            break;
         }
         report.steps += 1;
         sum_v2 += (volts as f64) * (volts as f64);

@@ -10,6 +10,9 @@ use crate::serial::SerialPlant;
 use crate::{InvalidSetting, check};
 use embedded_io::{Read, Write};
 
+/// Half the IP02's track, m: a cart reported beyond it is not on the rig.
+const TRACK_HALF_M: f64 = 0.5;
+
 /// Settings of a monitor session.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MonitorConfig {
@@ -44,6 +47,13 @@ pub enum MonitorOutcome {
     LinkLost,
     /// The device spoke out of protocol (e.g. it is in link mode).
     Protocol,
+    /// Frames kept coming but none advanced the sample number within the sensor timeout.
+    StaleTelemetry,
+    /// The device said what cannot be: a voltage that is not a number or beyond +-10 V, a cart
+    /// off the track.
+    Implausible,
+    /// The device's latched limit holds its motor at 0 V (it says so in its status).
+    Latched,
     /// Stopped by a signal.
     Interrupted,
 }
@@ -138,6 +148,7 @@ pub fn run_monitor<T: Read + Write, K: Clock>(
     };
     let mut sum_sq = 0.0;
     let mut last_seq: Option<u32> = None;
+    let mut last_fresh_us = plant.now_us();
     loop {
         if interrupted() {
             (r.outcome, r.detail) = (MonitorOutcome::Interrupted, "interrupted by a signal");
@@ -158,14 +169,36 @@ pub fn run_monitor<T: Read + Write, K: Clock>(
             }
         };
         if let Some(l) = last_seq {
-            r.missing_samples += u64::from(t.seq.wrapping_sub(l).saturating_sub(1));
+            let ahead = t.seq.wrapping_sub(l);
+            if ahead == 0 || ahead > u32::MAX / 2 {
+                // Not a new sample: the device repeats itself, or its count went back.
+                if plant.now_us().saturating_sub(last_fresh_us) > plant.sensor_timeout_us() {
+                    (r.outcome, r.detail) = (
+                        MonitorOutcome::StaleTelemetry,
+                        "no new sample within the timeout (the sample number stopped)",
+                    );
+                    break;
+                }
+                continue;
+            }
+            r.missing_samples += u64::from(ahead - 1);
         }
         last_seq = Some(t.seq);
+        last_fresh_us = plant.now_us();
         let device_time_us = plant.device_time_us().unwrap_or(0);
         let t_s = device_time_us as f64 * 1e-6;
         let sample =
             Sample { seq: t.seq, device_time_us, cart_counts: t.cart, pendulum_counts: t.pendulum, status: t.status };
         let obs = est.update(&sample);
+        if !(t.volts.is_finite() && libm::fabsf(t.volts) <= 10.5) {
+            (r.outcome, r.detail) =
+                (MonitorOutcome::Implausible, "the device reported a voltage beyond +-10 V or not a number");
+            break;
+        }
+        if !(obs[0].is_finite() && libm::fabs(obs[0]) <= TRACK_HALF_M) {
+            (r.outcome, r.detail) = (MonitorOutcome::Implausible, "the device reported the cart off the track");
+            break;
+        }
         r.samples += 1;
         r.device_time_s = t_s;
         let from_upright = libm::fabs(libm::remainder(obs[1], 2.0 * core::f64::consts::PI));
@@ -175,6 +208,10 @@ pub fn run_monitor<T: Read + Write, K: Clock>(
         r.saturated += u64::from(libm::fabsf(t.volts) >= 9.999);
         r.latched = t.status & status::LATCHED != 0;
         log(&MonitorRow { t_s, telemetry: t, obs });
+        if r.latched {
+            (r.outcome, r.detail) = (MonitorOutcome::Latched, "the device's latched limit holds the motor at 0 V");
+            break;
+        }
         if t_s >= cfg.duration_s - 0.5 / cfg.rate_hz.max(1) as f64 {
             break;
         }

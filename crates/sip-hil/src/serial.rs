@@ -168,8 +168,17 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
     /// The next valid frame, reading until `deadline_us` (then `Timeout`).
     fn next_frame(&mut self, deadline_us: u64, timeout_what: &'static str) -> Result<Message, SerialError> {
         loop {
-            if let Some(m) = self.rx.next_frame() {
-                return Ok(m);
+            while let Some(e) = self.rx.next_event() {
+                match e {
+                    Event::Frame(m) => return Ok(m),
+                    Event::UnknownFault(_) => {
+                        return Err(err(
+                            ErrorKind::DeviceFault,
+                            "the device reported a fault of a code this host does not know",
+                        ));
+                    }
+                    Event::CrcError | Event::Overflow | Event::Garbage => {}
+                }
             }
             if self.clock.now_us() > deadline_us {
                 return Err(err(ErrorKind::Timeout, timeout_what));
@@ -221,6 +230,12 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
         }
         if expected_rate_hz != 0 && hello.rate_hz != expected_rate_hz {
             return Err(err(ErrorKind::Protocol, "the device's sample rate differs from the expected rate"));
+        }
+        // The host reads the encoders at the device's resolutions: they must be ones an IP02 can
+        // have (at most 1 cm and 0.01 rad per count), or the host would misread every angle.
+        let usable = |v: f32| v.is_finite() && v > 0.0 && v <= 1e-2;
+        if !(usable(hello.cart_m_per_count) && usable(hello.pendulum_rad_per_count)) {
+            return Err(err(ErrorKind::Protocol, "the device announced no usable encoder resolution"));
         }
         self.device = Some(hello);
         self.running = true;
@@ -276,6 +291,16 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
                 _ => {}
             }
         }
+    }
+
+    /// The host's clock, us.
+    pub fn now_us(&self) -> u64 {
+        self.clock.now_us()
+    }
+
+    /// The sensor timeout, us.
+    pub fn sensor_timeout_us(&self) -> u64 {
+        self.cfg.sensor_timeout_us
     }
 
     /// The unwrapped device time of the last sample or telemetry frame, us.

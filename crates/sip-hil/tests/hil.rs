@@ -2,7 +2,7 @@
 //! serial plant against a scripted device on byte buffers.
 
 use sip_control::{Lqr, LqrDesign, LqrWeights};
-use sip_dynamics::{Params, State};
+use sip_dynamics::{Params, SamplePeriod, State};
 use sip_firmware::sim::{DeviceConfig, SimPlant};
 use sip_hil::control_loop::{LoopConfig, Outcome, run};
 use sip_hil::estimate::{Estimator, EstimatorConfig};
@@ -21,7 +21,7 @@ impl Clock for VirtualClock {
 }
 
 fn lqr() -> Lqr {
-    Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.02 }).unwrap()
+    Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: SamplePeriod::PAPER }).unwrap()
 }
 
 fn sim(initial: State) -> SimPlant {
@@ -361,7 +361,19 @@ fn deadlines_are_absolute_on_the_device_time_line() {
     );
     assert_eq!((r.outcome, r.deadline_misses), (Outcome::Completed, 0));
     // 2 x 11 ms: each iteration alone is only 2 ms over, but the host falls further behind the
-    // device every sample, so every deadline after the first few is missed.
+    // device every sample, so every deadline after the first few is missed (counted here, with
+    // the deadline budget off) ...
+    let r = run(
+        &mut sim(State::new(0.0, 0.02, 0.0, 0.0)),
+        &mut lqr(),
+        &LoopConfig { max_missed_of_64: 64, ..LoopConfig::default() },
+        &SlowClock(Cell::new(0), 11_000),
+        || false,
+        |_| {},
+    );
+    assert!(r.deadline_misses > 490, "{r:?}");
+    assert_eq!(r.latency.p50, 11_000);
+    // ... and with the default budget (16 of the last 64) the run stops safely at the 17th.
     let r = run(
         &mut sim(State::new(0.0, 0.02, 0.0, 0.0)),
         &mut lqr(),
@@ -370,8 +382,11 @@ fn deadlines_are_absolute_on_the_device_time_line() {
         || false,
         |_| {},
     );
-    assert!(r.deadline_misses > 490, "{r:?}");
-    assert_eq!(r.latency.p50, 11_000);
+    assert_eq!(
+        (r.outcome, r.reason, r.deadline_misses),
+        (Outcome::Fault, Some(StopReason::DeadlineMisses), 17),
+        "{r:?}"
+    );
 }
 
 #[test]

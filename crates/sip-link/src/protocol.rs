@@ -104,6 +104,9 @@ pub struct CommandFrame {
     pub volts: f32,
 }
 
+/// The wire index of `Message::Fault`.
+const FAULT_TAG: u8 = 5;
+
 /// Why a device reports a fault.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[non_exhaustive]
@@ -221,6 +224,9 @@ pub enum Event {
     /// Bytes between delimiters that are not a frame (bad COBS, too short, or a payload that is
     /// not a message): garbage, skipped.
     Garbage,
+    /// A frame with a valid CRC that is a `Fault` of a code this side does not know (a newer
+    /// device): a fault all the same, never garbage.
+    UnknownFault(u8),
 }
 
 /// Counters of a [`Decoder`].
@@ -288,6 +294,7 @@ impl<const N: usize> Decoder<N> {
             Event::Frame(_) => self.stats.frames += 1,
             Event::CrcError => self.stats.crc_errors += 1,
             Event::Overflow | Event::Garbage => self.stats.resyncs += 1,
+            Event::UnknownFault(_) => self.stats.frames += 1,
         }
         Some(ev)
     }
@@ -305,6 +312,8 @@ impl<const N: usize> Decoder<N> {
         }
         match postcard::take_from_bytes::<Message>(payload) {
             Ok((m, [])) => Event::Frame(m),
+            // `Fault` is variant 5; its code the next varint.
+            _ if payload.len() >= 2 && payload[0] == FAULT_TAG => Event::UnknownFault(payload[1]),
             _ => Event::Garbage,
         }
     }

@@ -103,12 +103,26 @@ pub enum StopReason {
     Protocol,
     /// The operator interrupted the run (SIGINT, SIGTERM or SIGHUP).
     Interrupted,
+    /// A sample said the device is not armed (it reset, or disarmed itself).
+    DeviceNotArmed,
+    /// A sample said the device's watchdog holds the motor at 0 V (the host's commands did not
+    /// arrive in time).
+    DeviceWatchdog,
+    /// A sample said the end-of-track limit switch is closed.
+    LimitSwitch,
+    /// A sample said the device's own latched limit holds the motor at 0 V.
+    DeviceLatched,
+    /// More sensor frames were lost than the loop's loss budget allows.
+    FrameLoss,
+    /// More commands missed their deadline than the loop's deadline budget allows.
+    DeadlineMisses,
 }
 
 impl StopReason {
     /// The machine-readable name (as in the JSON summary): `cart_limit`, `pendulum_limit`,
     /// `cart_speed`, `sensor_timeout`, `stale_samples`, `device_clock`, `link_lost`, `device_fault`,
-    /// `protocol`, `interrupted`.
+    /// `protocol`, `interrupted`, `device_not_armed`, `device_watchdog`, `limit_switch`,
+    /// `device_latched`, `frame_loss`, `deadline_misses`.
     pub const fn name(self) -> &'static str {
         match self {
             StopReason::CartLimit => "cart_limit",
@@ -121,6 +135,12 @@ impl StopReason {
             StopReason::DeviceFault => "device_fault",
             StopReason::Protocol => "protocol",
             StopReason::Interrupted => "interrupted",
+            StopReason::DeviceNotArmed => "device_not_armed",
+            StopReason::DeviceWatchdog => "device_watchdog",
+            StopReason::LimitSwitch => "limit_switch",
+            StopReason::DeviceLatched => "device_latched",
+            StopReason::FrameLoss => "frame_loss",
+            StopReason::DeadlineMisses => "deadline_misses",
         }
     }
 
@@ -137,6 +157,12 @@ impl StopReason {
             StopReason::DeviceFault => "the device reported a fault",
             StopReason::Protocol => "the device spoke out of protocol",
             StopReason::Interrupted => "interrupted by a signal",
+            StopReason::DeviceNotArmed => "the device said it is not armed",
+            StopReason::DeviceWatchdog => "the device's watchdog holds the motor at 0 V",
+            StopReason::LimitSwitch => "the device's end-of-track switch is closed",
+            StopReason::DeviceLatched => "the device's own latched limit holds the motor at 0 V",
+            StopReason::FrameLoss => "more sensor frames were lost than the loss budget allows",
+            StopReason::DeadlineMisses => "more commands missed their deadline than the deadline budget allows",
         }
     }
 }

@@ -73,6 +73,12 @@ fn err(field: impl Into<String>, problem: impl Into<String>) -> FileError {
 /// as `/dev/zero` is refused after reading that much).
 pub fn read_limited(path: &Path, max: u64) -> Result<String, FileError> {
     let io = |source| FileError::Io { path: path.to_path_buf(), source };
+    // Only a regular file: a FIFO without a writer would block the reader forever.
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => {}
+        Ok(_) => return Err(io(std::io::Error::other("not a regular file (a directory, FIFO or device)"))),
+        Err(e) => return Err(io(e)),
+    }
     let mut bytes = Vec::new();
     std::fs::File::open(path).and_then(|f| f.take(max + 1).read_to_end(&mut bytes)).map_err(io)?;
     if bytes.len() as u64 > max {

@@ -243,11 +243,17 @@ fn issue_26_5_duplicate_keys_foreign_keys_and_overflowing_outputs_are_refused() 
     check(&v2, &|v| v["task"] = 7.into(), "task");
 }
 
-/// Issue 13 (unbounded memory): an endless stream is refused after MAX_FILE_BYTES, not read whole.
+/// Issue 13 (unbounded memory) and 26.4 (a FIFO blocks): a stream or device is refused before
+/// it is read, and a regular file larger than MAX_FILE_BYTES after that much, not read whole.
 #[cfg(unix)]
 #[test]
 fn an_endless_weight_file_is_refused_after_the_size_cap() {
     let err = Network::load("/dev/zero").unwrap_err();
     assert!(matches!(err, FileError::Io { .. }), "{err:?}");
+    assert!(err.to_string().contains("not a regular file"), "{err}");
+    let d = std::env::temp_dir().join(format!("sip-huge-{}.json", std::process::id()));
+    std::fs::File::create(&d).unwrap().set_len(1 << 30).unwrap(); // sparse: 1 GiB of zeros
+    let err = Network::load(&d).unwrap_err();
+    let _ = std::fs::remove_file(&d);
     assert!(err.to_string().contains("larger than"), "{err}");
 }

@@ -5,7 +5,7 @@ use crate::ConfigError;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use sip_control::{Lqr, LqrDesign, LqrWeights};
-use sip_dynamics::Params;
+use sip_dynamics::{Params, SamplePeriod};
 use sip_train::evaluate::{BoxedController, Classical};
 
 /// A classical controller: `control(obs) -> volts`.
@@ -30,9 +30,7 @@ impl NativeController {
         let params: Params =
             serde_json::from_str(params_json).map_err(|e| ConfigError::new_err(format!("params: {e}")))?;
         params.validate().map_err(|e| ConfigError::new_err(e.to_string()))?;
-        if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
-            return Err(ConfigError::new_err("dt must be in (0, 1] s"));
-        }
+        let dt = SamplePeriod::from_seconds(dt).map_err(|_| ConfigError::new_err("dt must be in [1e-6, 1] s"))?;
         if !q.iter().all(|v| v.is_finite() && *v >= 0.0) {
             return Err(ConfigError::new_err("q must be 4 finite weights >= 0"));
         }

@@ -16,7 +16,7 @@ use numpy::{
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
-use sip_dynamics::{Autoreset, BatchEnv, Env, EnvConfig, Integrator, State};
+use sip_dynamics::{Autoreset, BatchEnv, Env, EnvConfig, Integrator, SamplePeriod, State};
 
 mod control;
 mod policy;
@@ -390,7 +390,7 @@ impl NativeVectorEnv {
             return Err(PyValueError::new_err(format!("lane must be below {}", self.env.len())));
         }
         let cfg = self.env.config();
-        let t = self.env.episode_steps()[lane] as f64 * cfg.dt;
+        let t = self.env.episode_steps()[lane] as f64 * cfg.dt.seconds();
         frame(py, cfg, &self.env.state(lane), t, self.env.voltages()[lane], width, height)
     }
 
@@ -638,9 +638,7 @@ fn simulate<'py>(
     let integ = Integrator::from_name(integrator).ok_or_else(|| {
         ConfigError::new_err(format!("unknown integrator `{integrator}` (expected semi-implicit, explicit or rk4)"))
     })?;
-    if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
-        return Err(ConfigError::new_err("dt must be in (0, 1] s"));
-    }
+    let dt = SamplePeriod::from_seconds(dt).map_err(|_| ConfigError::new_err("dt must be in [1e-6, 1] s"))?;
     let traj = py
         .detach(|| sip_dynamics::rollout::trajectory(s, &volts, integ, dt, terminate))
         .map_err(|e| PyValueError::new_err(e.to_string()))?;

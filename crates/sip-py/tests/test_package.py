@@ -31,12 +31,12 @@ def test_package_type_checks():
     assert res.returncode == 0, res.stdout + res.stderr
 
 
-def test_readme_python_example_runs():
-    readme = (ROOT / "README.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", readme, flags=re.S)
-    assert blocks, "the README has a python example"
-    for code in blocks:
-        exec(compile(code, "README.md", "exec"), {})
+def test_readme_and_manual_python_examples_run():
+    for page in ("README.md", "docs/python.md"):
+        blocks = re.findall(r"```python\n(.*?)```", (ROOT / page).read_text(), flags=re.S)
+        assert blocks, f"{page} has a python example"
+        for code in blocks:
+            exec(compile(code, page, "exec"), {})
 
 
 def test_exception_tree():

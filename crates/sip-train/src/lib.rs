@@ -20,7 +20,9 @@
 
 pub mod evaluate;
 pub mod export;
+pub mod identify;
 pub mod output;
+pub mod plant;
 pub mod report;
 pub mod task;
 pub mod train;
@@ -72,6 +74,10 @@ pub enum Error {
     /// Drawing a plot failed.
     #[error("plot: {0}")]
     Plot(String),
+    /// The data do not determine what was asked of them (identification): a reported failure,
+    /// not bad input.
+    #[error("{0}")]
+    Undetermined(String),
 }
 
 impl Error {

@@ -6,15 +6,20 @@
 //! | the path | how it is written |
 //! |---|---|
 //! | `-` | standard output, directly |
-//! | an existing character device or FIFO (`/dev/null`, a pipe, a tty) | written in place, never replaced |
-//! | a symbolic link (dangling or not, up to 40 deep) | its final target is written as below; the link stays |
 //! | a regular file, or a name that does not exist yet | atomically: a temporary file beside it, then a rename |
-//! | a directory, block device or socket | refused with an error naming the path |
+//! | a symbolic link, a device, a FIFO, a socket or a directory | refused with an error naming the path |
 //!
 //! An atomically replaced file keeps its permissions; a new one gets `0644` less the umask.
 //!
-//! A reader of a regular file therefore sees the whole old file or the whole new one. Streams
-//! cannot be atomic; they are written in one go at the end.
+//! A reader therefore sees the whole old file or the whole new one, never a part. Nothing is
+//! written through a symbolic link (the link's target is not what the user named, and a link
+//! planted in a shared directory would redirect a write), nor into a device or FIFO (it cannot
+//! be written whole, and a FIFO without a reader would hold the run forever): give the real path,
+//! or `-` for standard output.
+//!
+//! Inputs (weight files, configurations, plant files, voltage lists) are read only from regular
+//! files (or `-`, standard input, where a command takes it): a FIFO without a writer would hold
+//! the command forever.
 //!
 //! [`PendingFile`] and [`CsvLog`] are created *before* the work starts (they resolve the path
 //! and, for regular files, create the temporary file at once), so a bad destination is found
@@ -46,10 +51,7 @@ use std::path::{Path, PathBuf};
 pub enum Target {
     /// `-`: standard output.
     Stdout,
-    /// An existing character device or FIFO, written in place.
-    Stream(PathBuf),
-    /// A regular file (existing or not) at this final path (symbolic links followed); written
-    /// atomically.
+    /// A regular file (existing or not); written atomically.
     File(PathBuf),
 }
 
@@ -61,19 +63,25 @@ fn io_err(path: &Path) -> impl FnOnce(io::Error) -> Error + '_ {
     move |source| Error::Io { path: path.to_path_buf(), source }
 }
 
-/// Follow symbolic links from `path` to the final name (which need not exist).
-fn follow_links(path: &Path) -> Result<PathBuf, Error> {
-    let mut p = path.to_path_buf();
-    for _ in 0..40 {
-        match fs::symlink_metadata(&p) {
-            Ok(m) if m.file_type().is_symlink() => {
-                let t = fs::read_link(&p).map_err(io_err(&p))?;
-                p = if t.is_absolute() { t } else { p.parent().unwrap_or(Path::new("")).join(t) };
-            }
-            _ => return Ok(p),
+/// `path` itself when it is not a symbolic link (it need not exist).
+fn not_a_link(path: &Path) -> Result<PathBuf, Error> {
+    match fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => {
+            Err(out_err(path, "is a symbolic link: sip never writes through one (give the path it points to)"))
         }
+        _ => Ok(path.to_path_buf()),
     }
-    Err(out_err(path, "too many levels of symbolic links"))
+}
+
+/// Check that the input `path` is a regular file (following links, as readers do), before it
+/// is opened: a FIFO or a device would block or stream forever.
+pub fn check_input(path: &Path) -> Result<(), Error> {
+    match fs::metadata(path) {
+        Ok(m) if m.is_file() => Ok(()),
+        Ok(m) if m.is_dir() => Err(out_err(path, "is a directory, not a file")),
+        Ok(_) => Err(out_err(path, "is not a regular file (a FIFO, device or socket): sip reads inputs from files")),
+        Err(e) => Err(io_err(path)(e)),
+    }
 }
 
 /// What `path` is and how it will be written (see the [module docs](self)).
@@ -84,7 +92,7 @@ pub fn resolve(path: &Path) -> Result<Target, Error> {
     if path.as_os_str().is_empty() {
         return Err(out_err(path, "empty path"));
     }
-    let p = follow_links(path)?;
+    let p = not_a_link(path)?;
     match fs::metadata(&p) {
         Ok(m) => {
             let ft = m.file_type();
@@ -94,14 +102,10 @@ pub fn resolve(path: &Path) -> Result<Target, Error> {
             if ft.is_dir() {
                 return Err(out_err(path, "is a directory (give a file name)"));
             }
-            #[cfg(unix)]
-            {
-                use std::os::unix::fs::FileTypeExt;
-                if ft.is_char_device() || ft.is_fifo() {
-                    return Ok(Target::Stream(p));
-                }
-            }
-            Err(out_err(path, "is not a regular file, character device or FIFO"))
+            Err(out_err(
+                path,
+                "is a device, FIFO or socket: sip writes files whole and never into one (give a file, or - for standard output)",
+            ))
         }
         Err(e) if e.kind() == io::ErrorKind::NotFound => {
             if p.file_name().is_none() || path.to_string_lossy().ends_with('/') {
@@ -137,11 +141,6 @@ fn temp_beside(path: &Path) -> io::Result<tempfile::NamedTempFile> {
         builder.permissions(fs::Permissions::from_mode(mode));
     }
     builder.tempfile_in(parent_dir(path))
-}
-
-fn open_stream(p: &Path) -> io::Result<fs::File> {
-    // Never create or truncate: the device or FIFO exists and stays what it is.
-    fs::OpenOptions::new().write(true).open(p)
 }
 
 /// A file to be written once the work is done, resolved (and for regular files its temporary
@@ -180,7 +179,6 @@ impl PendingFile {
                 let mut o = io::stdout().lock();
                 o.write_all(bytes).and_then(|_| o.flush()).map_err(io)
             }
-            (Target::Stream(p), _) => open_stream(&p).and_then(|mut f| f.write_all(bytes)).map_err(io),
             (Target::File(p), Some(mut t)) => {
                 t.write_all(bytes).and_then(|_| t.as_file().sync_all()).map_err(io_err(&path))?;
                 t.persist(&p).map_err(|e| io_err(&path)(e.error))?;
@@ -201,6 +199,7 @@ pub fn write(path: impl AsRef<Path>, bytes: &[u8]) -> Result<(), Error> {
 pub fn read_text(path: impl AsRef<Path>, max_bytes: u64) -> Result<String, Error> {
     use std::io::Read;
     let path = path.as_ref();
+    check_input(path)?;
     let mut bytes = Vec::new();
     fs::File::open(path).and_then(|f| f.take(max_bytes + 1).read_to_end(&mut bytes)).map_err(io_err(path))?;
     if bytes.len() as u64 > max_bytes {
@@ -248,7 +247,6 @@ impl CsvLog {
         let path = path.as_ref();
         let (sink, tmp) = match resolve(path)? {
             Target::Stdout => (Sink::Stdout(io::stdout()), None),
-            Target::Stream(p) => (Sink::File(open_stream(&p).map_err(io_err(path))?), None),
             Target::File(p) => {
                 let (file, tmp_path) = temp_beside(&p).map_err(io_err(path))?.into_parts();
                 (Sink::File(file), Some((tmp_path, p)))
@@ -399,11 +397,11 @@ enum Existing {
 
 /// The names listed in the marker of `dir`, when it is a sip run of `kind`.
 fn marked_files(dir: &Path, kind: RunKind) -> Result<Option<Vec<String>>, String> {
-    let text = match fs::read_to_string(dir.join(RUN_MARKER)) {
-        Ok(t) => t,
-        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(format!("its {RUN_MARKER} cannot be read ({e})")),
-    };
+    let marker = dir.join(RUN_MARKER);
+    if fs::symlink_metadata(&marker).is_err() {
+        return Ok(None);
+    }
+    let text = read_text(&marker, 1 << 20).map_err(|e| format!("its {RUN_MARKER} cannot be read ({e})"))?;
     let v: serde_json::Value =
         serde_json::from_str(&text).map_err(|_| format!("its {RUN_MARKER} is not a sip run marker"))?;
     if v["format"] != RUN_FORMAT {
@@ -457,7 +455,7 @@ impl RunDir {
         if path.as_os_str().is_empty() {
             return Err(out_err(path, "empty path"));
         }
-        let target = follow_links(path)?;
+        let target = not_a_link(path)?;
         match fs::metadata(&target) {
             Ok(m) if m.is_dir() => match examine(&target, kind)? {
                 Existing::Foreign(why) => {
@@ -657,16 +655,23 @@ mod tests {
 
     #[cfg(unix)]
     #[test]
-    fn symlinks_are_written_through_and_devices_in_place() {
+    fn symlinks_devices_and_fifos_are_refused_and_left_as_they_are() {
         let d = tempfile::tempdir().unwrap();
         let real = d.path().join("real.txt");
+        fs::write(&real, b"mine").unwrap();
         let link = d.path().join("link.txt");
         std::os::unix::fs::symlink("real.txt", &link).unwrap();
-        write(&link, b"via link").unwrap();
+        let e = write(&link, b"via link").unwrap_err().to_string();
+        assert!(e.contains("symbolic link"), "{e}");
         assert!(fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "the link stays a link");
-        assert_eq!(fs::read(&real).unwrap(), b"via link");
-        assert_eq!(resolve(Path::new("/dev/null")).unwrap(), Target::Stream("/dev/null".into()));
-        write("/dev/null", b"discarded").unwrap();
+        assert_eq!(fs::read(&real).unwrap(), b"mine", "nothing written through it");
+        let e = write("/dev/null", b"discarded").unwrap_err().to_string();
+        assert!(e.contains("device, FIFO"), "{e}");
+        let fifo = d.path().join("fifo");
+        assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+        assert!(write(&fifo, b"x").is_err() && CsvLog::create(&fifo, &["a"]).is_err(), "never blocks on a FIFO");
+        let e = read_text(&fifo, 10).unwrap_err().to_string();
+        assert!(e.contains("not a regular file"), "{e}");
         assert!(matches!(resolve(d.path()), Err(Error::Output { .. })));
         assert!(matches!(resolve(&d.path().join("missing/x.json")), Err(Error::Output { .. })));
     }

@@ -1,11 +1,11 @@
 //! The scenarios of `sip eval`, each statistic on a case with a known answer.
 
 use sip_control::{Controller, Lqr, LqrDesign, LqrWeights};
-use sip_dynamics::{EnvConfig, Params};
+use sip_dynamics::{EnvConfig, Params, SamplePeriod};
 use sip_train::evaluate::{Scenario, ScenarioReport, ScenarioSettings, run_scenario};
 
 fn lqr() -> Lqr {
-    Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: 0.02 }).unwrap()
+    Lqr::new(&Params::default(), &LqrWeights::QUANSER, LqrDesign::Discrete { dt: SamplePeriod::PAPER }).unwrap()
 }
 
 fn run<C: Controller>(c: &mut C, s: Scenario, settings: &ScenarioSettings) -> ScenarioReport {

@@ -220,8 +220,8 @@ fn overrides_name_the_key_and_seeds_beyond_i64_survive_a_toml_round_trip() {
     // A VPG setting when another algorithm runs is an error naming the table.
     let e = TrainConfig::default().with_overrides(&m).unwrap_err();
     assert!(matches!(&e, sip_train::Error::Config { field, .. } if field == "vpg.lr"), "{e}");
-    assert_eq!(cfg.randomize.lp, [0.9, 1.1]);
-    assert_eq!(cfg.randomize.m, base.randomize.m, "the rest of the table stays");
+    assert_eq!(cfg.randomize.get("lp"), [0.9, 1.1]);
+    assert_eq!(cfg.randomize.get("m"), base.randomize.get("m"), "the rest of the table stays");
     m.insert("learning_rate".into(), serde_json::json!(3));
     let e = base.with_overrides(&m).unwrap_err();
     assert!(matches!(&e, sip_train::Error::Config { field, .. } if field == "learning_rate"), "{e}");

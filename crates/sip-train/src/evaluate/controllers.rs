@@ -3,7 +3,7 @@
 
 use crate::Error;
 use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, Sdre, SwingUp, SwingUpGains};
-use sip_dynamics::Params;
+use sip_dynamics::{Params, SamplePeriod};
 use sip_policy::file::Network;
 
 /// A boxed controller, as the runner and the real-time loop take it.
@@ -43,7 +43,7 @@ impl Classical {
 
     /// The controller for `params` sampled every `dt` seconds; LQR and SDRE use `weights`
     /// (Quanser's by default).
-    pub fn build(self, params: &Params, dt: f64, weights: &LqrWeights) -> Result<BoxedController, Error> {
+    pub fn build(self, params: &Params, dt: SamplePeriod, weights: &LqrWeights) -> Result<BoxedController, Error> {
         let design = |e: sip_control::RiccatiError| Error::config(self.name(), e.to_string());
         Ok(match self {
             Classical::Lqr => Box::new(Lqr::new(params, weights, LqrDesign::Discrete { dt }).map_err(design)?),

@@ -77,7 +77,13 @@ pub fn run_episode(
         let Ok(step) = env.step(command) else {
             return Ok(EpisodeEnd::Failed(k));
         };
-        on_step(&StepRecord { step: k + 1, t: (k + 1) as f64 * dt, state: step.state, command, voltage: step.voltage });
+        on_step(&StepRecord {
+            step: k + 1,
+            t: (k + 1) as f64 * dt.seconds(),
+            state: step.state,
+            command,
+            voltage: step.voltage,
+        });
         if step.terminated {
             return Ok(EpisodeEnd::Failed(k));
         }

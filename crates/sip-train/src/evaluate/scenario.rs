@@ -488,7 +488,7 @@ fn pooled_episode(
     interrupted: &dyn Fn() -> bool,
 ) -> Result<bool, Error> {
     let limit = env.config().voltage_limit;
-    let dt = env.config().dt;
+    let dt = env.config().dt.seconds();
     let band = settle.map(|s| (s.time, s.band_deg.to_radians()));
     let mut last_outside: Option<f64> = None;
     let swing = env.config().task == Task::SwingUp;
@@ -588,10 +588,6 @@ fn finish(name: &str, seconds: f64, settle: bool, pool: &Pool, region: Option<Re
     }
 }
 
-fn steps_of(seconds: f64, dt: f64) -> u32 {
-    (seconds / dt).round().clamp(0.0, u32::MAX as f64) as u32
-}
-
 /// Run a spec: every episode through the runner, statistics pooled. With `trace`, the first
 /// episode's trajectory is recorded in the paper's figure units.
 pub fn run_spec(
@@ -612,7 +608,7 @@ pub fn run_spec(
         Start::Fixed { state, seed } => (seed, Some(state)),
     };
     let mut env = Env::new(cfg, seed)?;
-    let steps = steps_of(spec.seconds, cfg.dt);
+    let steps = cfg.dt.steps(spec.seconds);
     let mut pool = Pool::default();
     for i in 0..spec.episodes {
         if let Some(plants) = &spec.plants {
@@ -651,7 +647,7 @@ fn run_region(
     interrupted: &dyn Fn() -> bool,
 ) -> Result<ScenarioReport, Error> {
     let mut env = Env::new(*cfg, seed)?;
-    let steps = steps_of(Scenario::Region.seconds(), cfg.dt);
+    let steps = cfg.dt.steps(Scenario::Region.seconds());
     let mut pool = Pool::default();
     let limit_deg = cfg.alpha_limit.to_degrees();
     let mut sweep = |make: &dyn Fn(f64) -> State, step: f64, max: f64, pool: &mut Pool| -> Result<f64, Error> {

@@ -32,7 +32,7 @@ use sip_policy::file::Network;
 pub fn weight_file(cfg: &TrainConfig, outcome: &Outcome, tool: &str) -> Network {
     let mut net = outcome.policy.clone();
     net.task = Some(cfg.task.name().into());
-    net.sample_period_s = Some(cfg.dt);
+    net.sample_period_s = Some(cfg.dt.seconds());
     net.metadata.insert(
         "training".into(),
         json!({"success": outcome.success, "trials": outcome.trials, "seed": cfg.seed,

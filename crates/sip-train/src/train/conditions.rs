@@ -9,101 +9,59 @@
 use crate::Error;
 use serde::{Deserialize, Serialize};
 use sip_dynamics::{PARAM_NAMES, RandomTaps, Randomization, SensorConfig, VelocityEstimate};
+use std::collections::BTreeMap;
 
 /// Per-episode multiplicative ranges `[lo, hi]` of the physical parameters (domain
-/// randomisation): at every training reset each parameter is its nominal value times a factor
-/// drawn from `U(lo, hi)`, from the run's seed. `[1, 1]` (the default) keeps a parameter fixed.
-/// `km_kt` draws one factor for the torque and back-EMF constants together (one constant of the
-/// motor); it excludes setting `km` or `kt` on their own.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-#[allow(missing_docs)] // each field is the parameter of the same name in `sip_dynamics::Params`
-pub struct RandomizeConfig {
-    pub bp: [f64; 2],
-    pub beq: [f64; 2],
-    pub g: [f64; 2],
-    pub ip: [f64; 2],
-    pub jp: [f64; 2],
-    pub jm: [f64; 2],
-    pub kg: [f64; 2],
-    pub kt: [f64; 2],
-    pub km: [f64; 2],
-    pub lp: [f64; 2],
-    pub m: [f64; 2],
-    pub mp: [f64; 2],
-    pub rm: [f64; 2],
-    pub r: [f64; 2],
-    /// `km` and `kt` together (one draw).
-    pub km_kt: [f64; 2],
-}
+/// randomisation), by the parameter's name in `sip_dynamics::PARAM_NAMES` (`[randomize] lp =
+/// [0.7, 1.3]`): at every training reset each listed parameter is its nominal value times a
+/// factor drawn from `U(lo, hi)`, from the run's seed; a parameter not listed (or `[1, 1]`)
+/// stays fixed. `km_kt` draws one factor for the torque and back-EMF constants together (one
+/// constant of the motor); it excludes setting `km` or `kt` on their own. Default: nothing
+/// randomised.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct RandomizeConfig(pub BTreeMap<String, [f64; 2]>);
 
 const FIXED: [f64; 2] = [1.0, 1.0];
 
-impl Default for RandomizeConfig {
-    fn default() -> Self {
-        Self {
-            bp: FIXED,
-            beq: FIXED,
-            g: FIXED,
-            ip: FIXED,
-            jp: FIXED,
-            jm: FIXED,
-            kg: FIXED,
-            kt: FIXED,
-            km: FIXED,
-            lp: FIXED,
-            m: FIXED,
-            mp: FIXED,
-            rm: FIXED,
-            r: FIXED,
-            km_kt: FIXED,
-        }
-    }
-}
+/// The motor constants drawn as one.
+pub const KM_KT: &str = "km_kt";
 
 impl RandomizeConfig {
     /// Every parameter whose uncertainty matters on a real IP02 by `+-fraction`: the pendulum
     /// (`lp`, `mp`, `bp`), the cart (`m`, `beq`), the motor (`km_kt`, `rm`, `jm`). Gravity, the
     /// gearbox ratio and the pinion radius are known exactly; `ip`, `jp` are not used by the
-    /// equations of motion.
+    /// equations of motion; dry friction is 0 on the paper's plant.
     pub fn uncertain(fraction: f64) -> Self {
         let r = [1.0 - fraction, 1.0 + fraction];
-        Self { bp: r, beq: r, jm: r, lp: r, m: r, mp: r, rm: r, km_kt: r, ..Self::default() }
+        Self(["bp", "beq", "jm", "lp", "m", "mp", "rm", KM_KT].iter().map(|n| (n.to_string(), r)).collect())
     }
 
-    fn ranges(&self) -> [(&'static str, [f64; 2]); 15] {
-        [
-            ("bp", self.bp),
-            ("beq", self.beq),
-            ("g", self.g),
-            ("ip", self.ip),
-            ("jp", self.jp),
-            ("jm", self.jm),
-            ("kg", self.kg),
-            ("kt", self.kt),
-            ("km", self.km),
-            ("lp", self.lp),
-            ("m", self.m),
-            ("mp", self.mp),
-            ("rm", self.rm),
-            ("r", self.r),
-            ("km_kt", self.km_kt),
-        ]
+    /// The range of `name` (`[1, 1]` when it is not randomised).
+    pub fn get(&self, name: &str) -> [f64; 2] {
+        self.0.get(name).copied().unwrap_or(FIXED)
     }
 
     /// True when nothing is randomised.
     pub fn is_off(&self) -> bool {
-        self.ranges().iter().all(|(_, r)| *r == FIXED)
+        self.0.values().all(|r| *r == FIXED)
     }
 
-    /// Check every range: finite, `0 < lo <= hi`; `km_kt` not together with `km` or `kt`.
+    /// Check every range: a parameter's name (or `km_kt`), finite, `0 < lo <= hi <= 100`;
+    /// `km_kt` not together with `km` or `kt`.
     pub fn validate(&self) -> Result<(), Error> {
-        for (name, [lo, hi]) in self.ranges() {
+        for (name, &[lo, hi]) in &self.0 {
+            if name != KM_KT && !PARAM_NAMES.contains(&name.as_str()) {
+                return Err(Error::config(
+                    format!("randomize.{name}"),
+                    format!("is not a parameter (those are {}, and km_kt)", PARAM_NAMES.join(", ")),
+                ));
+            }
             if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi && hi <= 100.0) {
                 return Err(Error::config(format!("randomize.{name}"), "must be [lo, hi] with 0 < lo <= hi <= 100"));
             }
         }
-        if self.km_kt != FIXED && (self.km != FIXED || self.kt != FIXED) {
+        if self.get(KM_KT) != FIXED && (self.get("km") != FIXED || self.get("kt") != FIXED) {
             return Err(Error::config("randomize.km_kt", "set km_kt, or km and kt on their own, not both"));
         }
         Ok(())
@@ -112,14 +70,14 @@ impl RandomizeConfig {
     /// The plant's randomisation (with the episode play range of `actuation`).
     pub fn randomization(&self, play_volts: [f64; 2]) -> Randomization {
         let mut r = Randomization { play_volts: (play_volts[0], play_volts[1]), ..Randomization::default() };
-        for (name, [lo, hi]) in self.ranges() {
-            if let Some(i) = PARAM_NAMES.iter().position(|n| *n == name) {
-                r.factors[i] = (lo, hi);
-            }
+        for (i, name) in PARAM_NAMES.iter().enumerate() {
+            let [lo, hi] = self.get(name);
+            r.factors[i] = (lo, hi);
         }
-        if self.km_kt != FIXED {
+        let km_kt = self.get(KM_KT);
+        if km_kt != FIXED {
             let kt = PARAM_NAMES.iter().position(|n| *n == "kt").unwrap_or(7);
-            r.factors[kt] = (self.km_kt[0], self.km_kt[1]);
+            r.factors[kt] = (km_kt[0], km_kt[1]);
             r.link_km_kt = true;
         }
         r
@@ -231,11 +189,16 @@ pub struct GateConfig {
     pub every: u32,
     /// Largest RMS cart position over the validation, m; 0 disables the check. Default 0.
     pub max_rms_x_m: f64,
+    /// Further validations, each of fresh episodes, that a policy that passed must pass too
+    /// before it counts as trained: a run tries many policies, and one that fails a few
+    /// episodes in a hundred passes a single validation now and then by luck. Default 0 (the
+    /// swing-up preset: 1).
+    pub confirm: u32,
 }
 
 impl Default for GateConfig {
     fn default() -> Self {
-        Self { episodes: 0, seconds: 30.0, min_survival: 1.0, every: 1, max_rms_x_m: 0.0 }
+        Self { episodes: 0, seconds: 30.0, min_survival: 1.0, every: 1, max_rms_x_m: 0.0, confirm: 0 }
     }
 }
 
@@ -258,6 +221,9 @@ impl GateConfig {
         }
         if self.every == 0 {
             return Err(Error::config("gate.every", "must be >= 1"));
+        }
+        if self.confirm > 10 {
+            return Err(Error::config("gate.confirm", "must be at most 10"));
         }
         if !(self.max_rms_x_m.is_finite() && (0.0..=0.4).contains(&self.max_rms_x_m)) {
             return Err(Error::config("gate.max_rms_x_m", "must be in [0, 0.4] m (0: no check)"));

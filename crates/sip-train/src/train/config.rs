@@ -20,7 +20,7 @@ use crate::Error;
 use crate::train::conditions::{ActuationConfig, GateConfig, RandomizeConfig, SensingConfig, TapsConfig};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
-use sip_dynamics::{DisturbanceConfig, EnvConfig, Integrator, Params, RewardWeights, Task};
+use sip_dynamics::{DisturbanceConfig, EnvConfig, Integrator, Params, RewardWeights, SamplePeriod, Task};
 use sip_policy::{GaussianHead, InitScheme};
 
 /// Named starting points for [`TrainConfig`].
@@ -31,7 +31,7 @@ pub enum Preset {
     Default,
     /// The previous default: the paper's VPG with output scaling in units of 10 V, the discount
     /// factor and restart rule chosen from `sip sweep`, on the nominal plant, to the paper's
-    /// one-trial criterion. Its figures (the README's sweep table) stay reproducible.
+    /// one-trial criterion. Its figures (docs/runs.md, the sweep table) stay reproducible.
     Nominal,
     /// The paper's literal reading: raw network outputs (mean and std in volts straight from the
     /// network, std starting near softplus(0) = 0.69 V), lr 0.01, no restarts, nominal plant,
@@ -39,7 +39,7 @@ pub enum Preset {
     Paper,
     /// The learned swing-up (`task = "swingup"`): PPO on a 5-64-64-2 ReLU network of the full
     /// angle, 15 s episodes from near hanging under the rig's imperfections, until 100 fresh
-    /// swing-ups all succeed. Chosen by measurement (README, "Swing-up").
+    /// swing-ups all succeed. Chosen by measurement (docs/baselines.md).
     SwingUp,
 }
 
@@ -200,6 +200,10 @@ pub struct PpoConfig {
     pub normalize_observations: bool,
     /// Hidden units of the value network. Default 64.
     pub value_hidden: usize,
+    /// Restart (fresh networks, optimisers and statistics) after this many trials without
+    /// progress (no longer episode, no better validation), 0 = never. Default 0 (the robust
+    /// preset: 100 000, which frees a run whose policy collapsed into short episodes).
+    pub restart_after: u32,
 }
 
 impl Default for PpoConfig {
@@ -220,6 +224,7 @@ impl Default for PpoConfig {
             normalize_advantages: true,
             normalize_observations: true,
             value_hidden: 64,
+            restart_after: 0,
         }
     }
 }
@@ -315,13 +320,13 @@ pub struct ArsConfig {
     /// Also subtract the running mean of the visited states (the ARS paper's V2). Default false:
     /// the plant is symmetric about upright, so the true mean is the origin, and the mean of the
     /// first few failing episodes only biases the policy (on the paper's criterion, centring
-    /// raised the median from 22 to over 50 trials; README "Beyond VPG").
+    /// raised the median from 22 to over 50 trials; docs/beyond.md).
     pub center_states: bool,
 }
 
 impl Default for ArsConfig {
     fn default() -> Self {
-        // Chosen on the paper's criterion over seeds 0-99 and checked on 100-199 (README).
+        // Chosen on the paper's criterion over seeds 0-99 and checked on 100-199 (docs/runs.md).
         Self {
             policy: ArsPolicy::Linear,
             directions: 1,
@@ -414,8 +419,8 @@ pub struct TrainConfig {
     pub std_floor: f64,
     /// The nominal plant: every physical parameter (`[params]`). Default the paper's table.
     pub params: Params,
-    /// Step (control period) h, s. Default 0.02 (50 Hz).
-    pub dt: f64,
+    /// Step (control period) h, s, in [1e-6, 1]. Default the paper's 1/50 s (50 Hz).
+    pub dt: SamplePeriod,
     /// Integration scheme of the plant. Default semi-implicit Euler.
     pub integrator: Integrator,
     /// Lower corner of the initial-state box (m, rad, m/s, rad/s). Default -0.05 each.
@@ -494,11 +499,17 @@ fn leaves(over: &Map<String, Value>, base: &Map<String, Value>, path: &str, out:
 fn set_path(root: &mut Map<String, Value>, path: &str, value: Value) -> Result<(), Error> {
     let mut table = root;
     let mut parts = path.split('.').peekable();
+    // `[randomize]` is a table by parameter name: a key it does not list yet is added (and
+    // checked by name when the settings are validated).
+    let open = |prefix: &str| prefix == "randomize";
+    let mut prefix = String::new();
     while let Some(key) = parts.next() {
         let known = || table.keys().map(String::as_str).collect::<Vec<_>>().join(", ");
-        if !table.contains_key(key) {
+        let added = open(&prefix) && parts.peek().is_none();
+        if !(table.contains_key(key) || added) {
             return Err(Error::config(path, format!("unknown setting (known here: {})", known())));
         }
+        prefix = if prefix.is_empty() { key.to_string() } else { format!("{prefix}.{key}") };
         if parts.peek().is_none() {
             table.insert(key.to_string(), value);
             return Ok(());
@@ -526,7 +537,7 @@ impl TrainConfig {
             std_scale: 10.0,
             std_floor: 1e-3,
             params: Params::default(),
-            dt: 0.02,
+            dt: SamplePeriod::PAPER,
             integrator: Integrator::SemiImplicitEuler,
             reset_low: [-0.05; 4],
             reset_high: [0.05; 4],
@@ -559,7 +570,7 @@ impl TrainConfig {
         }
     }
 
-    /// The learned swing-up's recipe on top of `base` (README, "Swing-up"): PPO with GAE on the
+    /// The learned swing-up's recipe on top of `base` (docs/baselines.md): PPO with GAE on the
     /// 5-64-64-2 ReLU network of `[swingup]`, 32 environments of 15 s episodes from near
     /// hanging under the rig's imperfections (plants within +-10 %, encoder counts with
     /// position noise and the 50 rad/s velocity filter, one sample of delay, up to 0.6 V of
@@ -579,7 +590,14 @@ impl TrainConfig {
             sensing: SensingConfig { noise: [5e-4, 2e-3], ..SensingConfig::rig() },
             actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 0.6], voltage_noise_std: 0.0 },
             reward: RewardWeights { alive: 1.0, failure: -1.0, x: 0.1, volts: 0.05, ..RewardWeights::default() },
-            gate: GateConfig { episodes: 100, seconds: 15.0, min_survival: 1.0, every: 1, max_rms_x_m: 0.0 },
+            gate: GateConfig {
+                episodes: 100,
+                seconds: 15.0,
+                min_survival: 1.0,
+                every: 1,
+                max_rms_x_m: 0.0,
+                confirm: 1,
+            },
             ppo: PpoConfig {
                 lr: 3e-4,
                 lr_schedule: LrSchedule::Constant,
@@ -601,17 +619,17 @@ impl TrainConfig {
         }
     }
 
-    /// The robust recipe on top of `base` (see the README's "Trained for the rig"): ARS on the
+    /// The robust recipe on top of `base` (docs/robust.md): ARS on the
     /// 4-64-2 network's mean, against every imperfection at once (parameters +-30 %, encoders
     /// and the 50 rad/s filter, one sample of delay, up to 1 V of play, random taps), with a
     /// physically based reward, until 30 fresh 30-second validations all survive with the cart
-    /// within 40 mm RMS. Chosen by measurement (README); `[vpg]` and `[ppo]` hold the robust
+    /// within 40 mm RMS. Chosen by measurement (docs/robust.md); `[vpg]` and `[ppo]` hold the robust
     /// settings measured best for those algorithms. The cap of 400 000 trials is what PPO
     /// needs here (its trials are every episode of 16 environments, most of them short while
     /// it learns; the slowest of seeds 0-19 passed after 333 456); VPG restarts after 10 000
     /// trials without progress (a new longest episode or a validation with more survivors),
     /// which frees the runs whose policy collapsed into short episodes (5 of seeds 0-19
-    /// without it).
+    /// without it), and PPO after 100 000 (2 of seeds 0-19 collapsed without it).
     fn robust(base: Self) -> Self {
         Self {
             algo: Algo::Ars,
@@ -628,7 +646,14 @@ impl TrainConfig {
             actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 1.0], voltage_noise_std: 0.0 },
             taps: TapsConfig { rate_hz: 0.25, max_alpha_dot: 0.8 },
             reward: RewardWeights { x: 0.9, volts: 0.05, ..RewardWeights::default() },
-            gate: GateConfig { episodes: 30, seconds: 30.0, min_survival: 1.0, every: 1, max_rms_x_m: 0.04 },
+            gate: GateConfig {
+                episodes: 30,
+                seconds: 30.0,
+                min_survival: 1.0,
+                every: 1,
+                max_rms_x_m: 0.04,
+                confirm: 0,
+            },
             vpg: VpgConfig {
                 lr: 3e-3,
                 gamma: 0.99,
@@ -637,6 +662,7 @@ impl TrainConfig {
                 restart_after: 10_000,
                 ..VpgConfig::default()
             },
+            ppo: PpoConfig { restart_after: 100_000, ..base.ppo },
             std_scale: 3.0,
             max_trials: 400_000,
             ..base
@@ -912,10 +938,13 @@ impl TrainConfig {
         })?;
         // Episodes a run can finish: the gate's and the post-training test's, in steps of dt.
         for (field, seconds) in [("gate.seconds", self.gate.seconds), ("eval_seconds", self.eval_seconds)] {
-            if seconds / self.dt > MAX_EPISODE_STEPS {
+            if seconds / self.dt.seconds() > MAX_EPISODE_STEPS {
                 return bad(
                     field,
-                    &format!("{seconds} s at dt = {:e} s is more than {MAX_EPISODE_STEPS:e} steps an episode", self.dt),
+                    &format!(
+                        "{seconds} s at dt = {:e} s is more than {MAX_EPISODE_STEPS:e} steps an episode",
+                        self.dt.seconds()
+                    ),
                 );
             }
         }
@@ -943,7 +972,7 @@ impl HiddenActivation {
 }
 
 /// The swing-up's own settings (`[swingup]`). `Default` is the setting chosen by measurement
-/// (README, "Swing-up").
+/// (docs/baselines.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SwingUpConfig {

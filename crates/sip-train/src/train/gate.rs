@@ -72,7 +72,7 @@ impl Gate {
         let g = cfg.gate;
         Self {
             cfg: g,
-            steps_per_episode: (g.seconds / cfg.dt).round().max(1.0) as u32,
+            steps_per_episode: cfg.dt.steps(g.seconds).max(1),
             train: cfg.clone(),
             task,
             base_seed: derive_seed(cfg.seed, stream::GATE),
@@ -110,11 +110,29 @@ impl Gate {
 
     /// Validate the policy `net` after trial `trial`: fresh episodes (never seen by training,
     /// nor by an earlier validation) of the training conditions, episode `i` in the task's
-    /// environment `i`, the mean action by the f32 inference. The validation stops as soon as
-    /// it cannot pass.
+    /// environment `i`, the mean action by the f32 inference. A validation stops as soon as it
+    /// cannot pass.
+    /// A pass counts only when the `confirm` further validations pass as well.
     pub fn attempt(&mut self, net: &Network, trial: u32, interrupted: &dyn Fn() -> bool) -> Result<Verdict, Error> {
         self.last_trial = Some(trial);
         let mut ctrl = policy_controller(net)?;
+        let mut verdict = self.validate(&mut *ctrl, interrupted)?;
+        for _ in 0..self.cfg.confirm {
+            if verdict != Verdict::Passed {
+                break;
+            }
+            verdict = self.validate(&mut *ctrl, interrupted)?;
+        }
+        self.report.passed = verdict == Verdict::Passed;
+        Ok(verdict)
+    }
+
+    /// One validation of `ctrl` on fresh episodes.
+    fn validate(
+        &mut self,
+        ctrl: &mut dyn sip_control::Controller,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<Verdict, Error> {
         let n = self.cfg.episodes;
         let start = self.base_seed.wrapping_add(self.report.attempts as u64 * n as u64);
         self.report.attempts += 1;
@@ -129,7 +147,7 @@ impl Gate {
             env.reset(Some(seed));
             let initial = env.state();
             let mut judge = SuccessTracker::new(self.task.success());
-            let end = run_episode(&mut *ctrl, &mut env, Some(initial), steps, interrupted, &mut |r| {
+            let end = run_episode(ctrl, &mut env, Some(initial), steps, interrupted, &mut |r| {
                 if r.step > 0 {
                     sum_x2 += r.state.x * r.state.x;
                     count += 1;
@@ -140,7 +158,7 @@ impl Gate {
             if let EpisodeEnd::Interrupted(_) = end {
                 return Ok(Verdict::Interrupted);
             }
-            if judge.succeeded(end, steps, env_cfg.dt) {
+            if judge.succeeded(end, steps, env_cfg.dt.seconds()) {
                 survived += 1;
             } else {
                 failed += 1;
@@ -153,11 +171,6 @@ impl Gate {
         self.report.best_survived = self.report.best_survived.max(survived);
         self.report.last_rms_x_m = (sum_x2 / count.max(1) as f64).sqrt();
         let regulated = self.cfg.max_rms_x_m == 0.0 || self.report.last_rms_x_m <= self.cfg.max_rms_x_m;
-        if survived >= needed && regulated {
-            self.report.passed = true;
-            Ok(Verdict::Passed)
-        } else {
-            Ok(Verdict::Failed { survived })
-        }
+        if survived >= needed && regulated { Ok(Verdict::Passed) } else { Ok(Verdict::Failed { survived }) }
     }
 }

@@ -21,6 +21,7 @@ pub mod learner;
 pub mod ppo;
 pub mod record;
 pub mod run;
+pub mod settings;
 pub mod sweep;
 pub mod vpg;
 

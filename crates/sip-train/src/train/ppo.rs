@@ -112,6 +112,8 @@ pub struct Ppo<T: Scalar> {
     norm: Norm,
     rollout_policy: Option<Network>,
     worth: bool,
+    // The stream of the networks, continued by each restart.
+    init_rng: SipRng,
 }
 
 impl<T: Scalar> Ppo<T> {
@@ -120,13 +122,7 @@ impl<T: Scalar> Ppo<T> {
         cfg.validate()?;
         let p = cfg.ppo;
         let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, stream::INIT));
-        let policy: GaussianPolicy<T> = crate::task::policy(task, cfg, &mut init_rng)?;
-        let v = task.value_shape(cfg);
-        let mut widths = vec![task.inputs().len()];
-        widths.extend_from_slice(&v.hidden);
-        widths.push(1);
-        let value = Mlp::init(&widths, v.activation, cfg.init, v.output_gain, &mut init_rng)
-            .map_err(|e| Error::config("ppo.value_hidden", e.to_string()))?;
+        let (policy, value) = Self::networks(cfg, task, &mut init_rng)?;
         let env_seed = derive_seed(cfg.seed, stream::ENVS);
         let mut lanes = Vec::with_capacity(p.n_envs as usize);
         for i in 0..p.n_envs {
@@ -170,9 +166,26 @@ impl<T: Scalar> Ppo<T> {
             norm: Norm { mean: vec![0.0; n], std: vec![1.0; n] },
             rollout_policy: None,
             worth: false,
+            init_rng,
             cfg: cfg.clone(),
             task,
         })
+    }
+
+    /// A fresh policy and value network, drawn from `rng`.
+    fn networks(
+        cfg: &TrainConfig,
+        task: &'static dyn TaskSpec,
+        rng: &mut SipRng,
+    ) -> Result<(GaussianPolicy<T>, Mlp<T>), Error> {
+        let policy: GaussianPolicy<T> = crate::task::policy(task, cfg, rng)?;
+        let v = task.value_shape(cfg);
+        let mut widths = vec![task.inputs().len()];
+        widths.extend_from_slice(&v.hidden);
+        widths.push(1);
+        let value = Mlp::init(&widths, v.activation, cfg.init, v.output_gain, rng)
+            .map_err(|e| Error::config("ppo.value_hidden", e.to_string()))?;
+        Ok((policy, value))
     }
 
     fn normalisation(&self) -> Norm {
@@ -405,6 +418,20 @@ impl<T: Scalar> Learner for Ppo<T> {
 
     fn candidate(&self, _recorded: usize) -> Result<Option<Network>, Diverged> {
         Ok(if self.worth { self.rollout_policy.clone() } else { None })
+    }
+
+    fn restart_after(&self) -> u32 {
+        self.p.restart_after
+    }
+
+    fn restart(&mut self) -> Result<(), Error> {
+        // Fresh networks, optimisers and statistics; the environments run on.
+        let fresh = Self::networks(&self.cfg, self.task, &mut self.init_rng)?;
+        (self.policy, self.value) = fresh;
+        self.adam_pi = Adam::new(self.policy.net.num_params(), self.p.lr);
+        self.adam_v = Adam::new(self.value.num_params(), self.p.lr);
+        self.obs_norm = ObsNorm::new(self.task.inputs().len());
+        Ok(())
     }
 
     fn value_file(&self) -> Option<String> {

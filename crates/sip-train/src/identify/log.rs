@@ -1,0 +1,162 @@
+//! Reading a rig's log (`sip deploy --log`, `sip excite`) for identification: the positions the
+//! host read (`x`, `alpha`, from the raw counts at the device's resolutions), the voltage it
+//! sent (`command_v`) and the device's clock (`seq`, `device_time_us`).
+
+use crate::Error;
+use crate::output::read_text;
+use sip_dynamics::SamplePeriod;
+
+/// Largest log read, bytes (a 50 Hz log of several hours).
+pub const MAX_LOG_BYTES: u64 = 256 << 20;
+
+/// The columns identification needs.
+pub const COLUMNS: [&str; 5] = ["seq", "device_time_us", "x", "alpha", "command_v"];
+
+/// One log, as identification reads it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigLog {
+    /// Where it came from.
+    pub path: String,
+    /// The device's sample period (from its time stamps).
+    pub period: SamplePeriod,
+    /// Cart position per sample, m.
+    pub x: Vec<f64>,
+    /// Pendulum angle from upright per sample, rad (about pi while it hangs).
+    pub alpha: Vec<f64>,
+    /// The voltage sent in answer to each sample, V.
+    pub volts: Vec<f64>,
+}
+
+fn bad(path: &str, line: usize, problem: impl Into<String>) -> Error {
+    Error::config(format!("{path}: line {line}"), problem.into())
+}
+
+impl RigLog {
+    /// Read and check the log at `path`: a header with the [`COLUMNS`] (others are ignored),
+    /// at least 100 rows of finite numbers, consecutive `seq` (a gap is an error naming its
+    /// line), evenly spaced device time (within 1 %), and a voltage that is not saturated
+    /// throughout.
+    pub fn load(path: &str) -> Result<Self, Error> {
+        let text = read_text(path, MAX_LOG_BYTES)?;
+        Self::parse(path, &text)
+    }
+
+    /// [`RigLog::load`] of the text of a log.
+    pub fn parse(path: &str, text: &str) -> Result<Self, Error> {
+        let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(text.as_bytes());
+        let header = rdr.headers().map_err(|e| bad(path, 1, format!("not a CSV log: {e}")))?.clone();
+        let mut idx = [0usize; 5];
+        for (i, name) in COLUMNS.iter().enumerate() {
+            idx[i] = header.iter().position(|h| h == *name).ok_or_else(|| {
+                bad(
+                    path,
+                    1,
+                    format!(
+                        "no `{name}` column (a log of `sip deploy --log` or `sip excite` has {})",
+                        COLUMNS.join(", ")
+                    ),
+                )
+            })?;
+        }
+        let (mut seq, mut time) = (Vec::new(), Vec::new());
+        let (mut x, mut alpha, mut volts) = (Vec::new(), Vec::new(), Vec::new());
+        for (row, rec) in rdr.records().enumerate() {
+            let line = row + 2;
+            let rec = rec.map_err(|e| bad(path, line, e.to_string()))?;
+            let num = |i: usize, what: &str| -> Result<f64, Error> {
+                let s = rec.get(idx[i]).unwrap_or("");
+                s.trim()
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| bad(path, line, format!("`{what}` is `{s}`, not a finite number")))
+            };
+            let s = num(0, "seq")?;
+            if let Some(&prev) = seq.last()
+                && s != prev + 1.0
+            {
+                return Err(bad(
+                    path,
+                    line,
+                    format!("sample {s} follows sample {prev}: the log has a gap (identification needs every sample)"),
+                ));
+            }
+            seq.push(s);
+            time.push(num(1, "device_time_us")?);
+            x.push(num(2, "x")?);
+            alpha.push(num(3, "alpha")?);
+            volts.push(num(4, "command_v")?);
+        }
+        let n = seq.len();
+        if n < 100 {
+            return Err(bad(path, n + 1, format!("{n} samples: identification needs at least 100 (2 s at 50 Hz)")));
+        }
+        let span_us = time[n - 1] - time[0];
+        let period_s = span_us * 1e-6 / (n - 1) as f64;
+        let period = SamplePeriod::from_seconds(period_s)
+            .map_err(|_| bad(path, 2, format!("its device time gives a sample period of {period_s} s")))?;
+        for k in 1..n {
+            let d = (time[k] - time[k - 1]) * 1e-6;
+            if (d - period_s).abs() > 0.01 * period_s + 2e-6 {
+                return Err(bad(
+                    path,
+                    k + 2,
+                    format!("device time steps by {d} s where the log's period is {period_s} s"),
+                ));
+            }
+        }
+        let saturated = volts.iter().filter(|v| v.abs() >= 9.99).count();
+        if saturated * 10 >= n * 9 {
+            return Err(bad(
+                path,
+                2,
+                "the voltage is saturated in 90 % of the samples or more: it tells nothing of the plant",
+            ));
+        }
+        Ok(Self { path: path.to_string(), period, x, alpha, volts })
+    }
+
+    /// Samples.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// True when there are no samples (never, for a loaded log).
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn log(rows: usize, f: impl Fn(usize) -> String) -> String {
+        let mut s = String::from("t_s,seq,device_time_us,x,alpha,command_v\n");
+        for k in 0..rows {
+            s.push_str(&f(k));
+            s.push('\n');
+        }
+        s
+    }
+
+    #[test]
+    fn logs_are_read_and_bad_ones_refused_naming_the_line() {
+        let good = log(200, |k| format!("0,{k},{},0.001,3.14,0.5", k * 20_000));
+        let l = RigLog::parse("a.csv", &good).unwrap();
+        assert_eq!(l.len(), 200);
+        assert!(l.period.agrees(SamplePeriod::PAPER));
+        let cases = [
+            (log(200, |k| format!("0,{k},{},0.001,3.14", k * 20_000)).replace(",command_v", ""), "command_v"),
+            (log(50, |k| format!("0,{k},{},0,3.14,0.5", k * 20_000)), "at least 100"),
+            (log(200, |k| format!("0,{},{},0,3.14,0.5", if k > 99 { k + 1 } else { k }, k * 20_000)), "line 102"),
+            (log(200, |k| format!("0,{k},{},0,nan,0.5", k * 20_000)), "not a finite number"),
+            (log(200, |k| format!("0,{k},{},0,3.14,10", k * 20_000)), "saturated"),
+            (log(200, |k| format!("0,{k},{},0,3.14,1", k * 20_000 + if k == 150 { 5000 } else { 0 })), "line 152"),
+        ];
+        for (text, what) in cases {
+            let e = RigLog::parse("a.csv", &text).unwrap_err().to_string();
+            assert!(e.contains(what) && e.contains("a.csv"), "{what}: {e}");
+        }
+    }
+}

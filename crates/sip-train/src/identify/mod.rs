@@ -1,0 +1,577 @@
+//! System identification: the plant of a user's rig from its own logs (`sip identify`).
+//!
+//! * [`excite`]: the experiments (`sip excite`), a controller the host's loop runs.
+//! * [`log`]: reading the logs.
+//! * [`fit`] (this module): the parameters the data determine, by nonlinear least squares over
+//!   simulated trajectories (output error over short windows, each window's initial velocities
+//!   estimated with the rest), with the Levenberg-Marquardt solver of the `levenberg-marquardt`
+//!   crate; standard errors from the Jacobian at the optimum.
+//!
+//! ## What the data determine
+//! Divided through by the translating mass `m_t = M + M_p + J_m K_g^2 / r^2` and by `M_p l_p`,
+//! the paper's equations of motion (with the dry friction of sip's model) read
+//! ```text
+//! x_ddot + rho l_p (cos(a) a_ddot - sin(a) a_dot^2) = A (V + bias) - B x_dot - F_c/m_t sgn(x_dot)
+//! 4/3 l_p a_ddot + cos(a) x_ddot - g sin(a)          = -beta a_dot - tau_c/(M_p l_p) sgn(a_dot)
+//! ```
+//! with `rho = M_p / m_t`, `A = K_g K_t / (R_m r m_t)` (acceleration per volt),
+//! `B = (B_eq + K_g^2 K_t K_m / (R_m r^2)) / m_t` and `beta = B_p / (M_p l_p)`. Trajectories
+//! depend on the parameters only through these [`GROUPS`] (and `g`, taken as known): a common
+//! scale of every mass and force, and how `m_t`, `A` and `B` split into the motor's, the
+//! gearbox's and the cart's constants, are not identifiable from any motion. `sip identify`
+//! therefore fits the groups and writes a plant that realises them: the paper's `g`, `r`, `K_g`,
+//! `K_t`, `K_m`, `J_m` and translating mass, and `M_p`, `M`, `R_m`, `B_eq`, `l_p`, `B_p`, `F_c`,
+//! `tau_c` set from the groups. Every trajectory of that plant is the rig's.
+
+pub mod excite;
+pub mod log;
+
+pub use log::RigLog;
+
+use crate::Error;
+use crate::plant::{Estimate, Fit, Offsets, PlantFile};
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
+use nalgebra::{DMatrix, DVector, Dyn, Owned};
+use rayon::prelude::*;
+use sip_dynamics::{Integrator, Params, State, step};
+use std::collections::BTreeMap;
+
+/// The identifiable groups, in the fit's order, with their units.
+pub const GROUPS: [(&str, &str); 9] = [
+    ("lp", "m: pendulum pivot to centre of mass"),
+    ("rho", "M_p / m_t"),
+    ("accel_per_volt", "m/s^2 per V: K_g K_t / (R_m r m_t)"),
+    ("damping", "1/s: (B_eq + K_g^2 K_t K_m / (R_m r^2)) / m_t"),
+    ("beta", "1/s m: B_p / (M_p l_p)"),
+    ("cart_friction", "m/s^2: F_c / m_t"),
+    ("pivot_friction", "m/s^2: tau_c / (M_p l_p)"),
+    ("alpha_offset", "rad: what the pendulum encoder reads beyond the angle"),
+    ("bias", "V: what the amplifier adds to every command"),
+];
+
+/// The groups' values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Groups {
+    /// `l_p`, m.
+    pub lp: f64,
+    /// `M_p / m_t`.
+    pub rho: f64,
+    /// `A`, m/s^2 per V.
+    pub accel_per_volt: f64,
+    /// `B`, 1/s.
+    pub damping: f64,
+    /// `B_p / (M_p l_p)`, m/s.
+    pub beta: f64,
+    /// `F_c / m_t`, m/s^2.
+    pub cart_friction: f64,
+    /// `tau_c / (M_p l_p)`, m/s^2.
+    pub pivot_friction: f64,
+    /// The encoder's offset, rad.
+    pub alpha_offset: f64,
+    /// The amplifier's bias, V.
+    pub bias: f64,
+}
+
+impl Groups {
+    /// The groups of a plant and its offsets.
+    pub fn of(p: &Params, o: &Offsets) -> Self {
+        let mt = p.translating_mass();
+        let emf = p.kg * p.kg * p.kt * p.km / (p.rm * p.r * p.r);
+        Self {
+            lp: p.lp,
+            rho: p.mp / mt,
+            accel_per_volt: p.force_per_volt() / mt,
+            damping: (p.beq + emf) / mt,
+            beta: p.bp / (p.mp * p.lp),
+            cart_friction: p.fc / mt,
+            pivot_friction: p.tc / (p.mp * p.lp),
+            alpha_offset: o.alpha_rad,
+            bias: o.volts,
+        }
+    }
+
+    /// As an array in [`GROUPS`] order.
+    pub fn to_array(&self) -> [f64; 9] {
+        [
+            self.lp,
+            self.rho,
+            self.accel_per_volt,
+            self.damping,
+            self.beta,
+            self.cart_friction,
+            self.pivot_friction,
+            self.alpha_offset,
+            self.bias,
+        ]
+    }
+
+    /// A plant that realises the groups: `prior`'s `g`, `r`, `K_g`, `K_t`, `K_m`, `J_m` and
+    /// translating mass; the rest from the groups. Errors when no plant with positive masses
+    /// and non-negative damping has them (a fit gone wrong).
+    pub fn realise(&self, prior: &Params) -> Result<(Params, Offsets), Error> {
+        let mt = prior.translating_mass();
+        let rotor = prior.jm * prior.kg * prior.kg / (prior.r * prior.r);
+        let mp = self.rho * mt;
+        let m = mt - mp - rotor;
+        // K_g K_t / (R_m r) = A m_t.
+        let rm = prior.kg * prior.kt / (prior.r * self.accel_per_volt * mt);
+        let emf = prior.kg * prior.kg * prior.kt * prior.km / (rm * prior.r * prior.r);
+        let beq = self.damping * mt - emf;
+        let p = Params {
+            lp: self.lp,
+            mp,
+            m,
+            rm,
+            beq: beq.max(0.0),
+            bp: (self.beta * mp * self.lp).max(0.0),
+            fc: self.cart_friction.max(0.0) * mt,
+            fs: 0.0,
+            tc: self.pivot_friction.max(0.0) * mp * self.lp,
+            ..*prior
+        };
+        if !(m > 0.0 && mp > 0.0) {
+            return Err(Error::config("rho", format!("{} leaves no mass for the cart", self.rho)));
+        }
+        if beq < -0.05 * emf {
+            return Err(Error::config(
+                "damping",
+                format!("{} 1/s is less than the back-EMF of the fitted motor alone", self.damping),
+            ));
+        }
+        p.validate()?;
+        let o = Offsets { alpha_rad: self.alpha_offset, volts: self.bias };
+        o.validate()?;
+        Ok((p, o))
+    }
+}
+
+/// Settings of a fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitConfig {
+    /// Samples per window of output error. Default 25 (0.5 s at 50 Hz): long enough for the
+    /// dynamics to show, short enough that a wrong initial guess does not run away.
+    pub window: usize,
+    /// Standard deviation of a cart reading, m (one encoder count by default).
+    pub sigma_x_m: f64,
+    /// Standard deviation of a pendulum reading, rad (one count by default).
+    pub sigma_alpha_rad: f64,
+    /// A group whose relative standard error exceeds this is not determined. Default 0.1.
+    pub max_relative_error: f64,
+    /// The delay of a command, whole samples (the protocol's: 1).
+    pub delay_samples: usize,
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        Self {
+            window: 25,
+            sigma_x_m: 22.7485e-6,
+            sigma_alpha_rad: 2.0 * core::f64::consts::PI / 4096.0,
+            max_relative_error: 0.1,
+            delay_samples: 1,
+        }
+    }
+}
+
+/// One window of a log: its samples `start..start + len`.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    log: usize,
+    start: usize,
+    len: usize,
+}
+
+/// The least-squares problem: globals (log-scaled positive groups, friction as squares, the
+/// offsets), then each window's initial velocities.
+struct Problem<'a> {
+    logs: &'a [RigLog],
+    windows: Vec<Window>,
+    prior: Params,
+    cfg: FitConfig,
+    x: DVector<f64>,
+}
+
+/// Globals in the parameter vector.
+const NG: usize = 9;
+
+impl Problem<'_> {
+    fn groups(&self, x: &DVector<f64>) -> Groups {
+        Groups {
+            lp: x[0].exp(),
+            rho: x[1].exp(),
+            accel_per_volt: x[2].exp(),
+            damping: x[3].exp(),
+            beta: x[4].exp(),
+            cart_friction: x[5] * x[5],
+            pivot_friction: x[6] * x[6],
+            alpha_offset: x[7],
+            bias: x[8],
+        }
+    }
+
+    fn plant(&self, x: &DVector<f64>) -> Option<(Params, Offsets)> {
+        self.groups(x).realise(&self.prior).ok()
+    }
+
+    /// The residuals of window `w` under parameters `x` into `out` (2 per sample after the
+    /// first: cart, pendulum, each over its sigma).
+    fn window_residuals(&self, x: &DVector<f64>, plant: &(Params, Offsets), w: usize, out: &mut [f64]) {
+        let win = self.windows[w];
+        let log = &self.logs[win.log];
+        let (p, o) = plant;
+        let c = p.coefficients();
+        let h = log.period.seconds();
+        let k0 = win.start;
+        let mut s = State::new(log.x[k0], log.alpha[k0] - o.alpha_rad, x[NG + 2 * w], x[NG + 2 * w + 1]);
+        let d = self.cfg.delay_samples;
+        for (i, k) in (k0..k0 + win.len - 1).enumerate() {
+            // Over period k the voltage in force is the answer to sample k - delay.
+            let v = if k >= d { log.volts[k - d] } else { 0.0 };
+            let v = (v + o.volts).clamp(-10.0, 10.0);
+            s = step(&c, Integrator::SemiImplicitEuler, h, s, v, 0.0);
+            out[2 * i] = (s.x - log.x[k + 1]) / self.cfg.sigma_x_m;
+            out[2 * i + 1] = (s.alpha + o.alpha_rad - log.alpha[k + 1]) / self.cfg.sigma_alpha_rad;
+        }
+    }
+
+    fn rows(&self) -> usize {
+        self.windows.iter().map(|w| 2 * (w.len - 1)).sum()
+    }
+
+    fn offsets(&self) -> Vec<usize> {
+        let mut at = 0;
+        self.windows
+            .iter()
+            .map(|w| {
+                let o = at;
+                at += 2 * (w.len - 1);
+                o
+            })
+            .collect()
+    }
+
+    fn residuals_at(&self, x: &DVector<f64>) -> Option<DVector<f64>> {
+        let plant = self.plant(x)?;
+        let mut r = vec![0.0; self.rows()];
+        let offs = self.offsets();
+        let chunks = split(&mut r, &offs, &self.windows);
+        chunks.into_par_iter().enumerate().for_each(|(w, out)| self.window_residuals(x, &plant, w, out));
+        r.iter().all(|v| v.is_finite()).then(|| DVector::from_vec(r))
+    }
+}
+
+/// `buf` cut into each window's rows.
+fn split<'b>(buf: &'b mut [f64], offs: &[usize], windows: &[Window]) -> Vec<&'b mut [f64]> {
+    let mut out = Vec::with_capacity(windows.len());
+    let mut rest = buf;
+    let mut at = 0;
+    for (w, &o) in windows.iter().zip(offs) {
+        let (_, tail) = rest.split_at_mut(o - at);
+        let (mine, tail) = tail.split_at_mut(2 * (w.len - 1));
+        out.push(mine);
+        rest = tail;
+        at = o + 2 * (w.len - 1);
+    }
+    out
+}
+
+impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, Dyn>;
+    type ParameterStorage = Owned<f64, Dyn>;
+
+    fn set_params(&mut self, x: &DVector<f64>) {
+        self.x.copy_from(x);
+    }
+
+    fn params(&self) -> DVector<f64> {
+        self.x.clone()
+    }
+
+    fn residuals(&self) -> Option<DVector<f64>> {
+        self.residuals_at(&self.x)
+    }
+
+    fn jacobian(&self) -> Option<DMatrix<f64>> {
+        // Forward differences; a window's velocities move only its own rows.
+        let x = &self.x;
+        let base = self.residuals_at(x)?;
+        let (m, n) = (base.len(), x.len());
+        let mut j = DMatrix::zeros(m, n);
+        let step_of = |v: f64| 1e-6 * v.abs().max(1e-3);
+        let cols: Vec<Option<DVector<f64>>> = (0..NG)
+            .into_par_iter()
+            .map(|i| {
+                let mut xp = x.clone();
+                let hstep = step_of(x[i]);
+                xp[i] += hstep;
+                self.residuals_at(&xp).map(|r| (r - &base) / hstep)
+            })
+            .collect();
+        for (i, c) in cols.into_iter().enumerate() {
+            j.set_column(i, &c?);
+        }
+        let plant = self.plant(x)?;
+        let offs = self.offsets();
+        let blocks: Vec<(usize, usize, Vec<f64>)> = (0..self.windows.len())
+            .into_par_iter()
+            .flat_map_iter(|w| {
+                let rows = 2 * (self.windows[w].len - 1);
+                (0..2).map(move |v| (w, v, rows))
+            })
+            .map(|(w, v, rows)| {
+                let col = NG + 2 * w + v;
+                let mut xp = x.clone();
+                let hstep = step_of(x[col]);
+                xp[col] += hstep;
+                let mut out = vec![0.0; rows];
+                self.window_residuals(&xp, &plant, w, &mut out);
+                let o = offs[w];
+                let d: Vec<f64> = out.iter().zip(base.rows(o, rows).iter()).map(|(a, b)| (a - b) / hstep).collect();
+                (col, o, d)
+            })
+            .collect();
+        for (col, o, d) in blocks {
+            for (r, v) in d.into_iter().enumerate() {
+                j[(o + r, col)] = v;
+            }
+        }
+        Some(j)
+    }
+}
+
+/// The initial velocities of a window from the measured positions (a central difference over
+/// two samples each side).
+fn velocity_guess(v: &[f64], k: usize, h: f64) -> f64 {
+    let lo = k.saturating_sub(2);
+    let hi = (k + 2).min(v.len() - 1);
+    if hi > lo { (v[hi] - v[lo]) / ((hi - lo) as f64 * h) } else { 0.0 }
+}
+
+/// The result of a fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identified {
+    /// The plant realising the groups.
+    pub params: Params,
+    /// The offsets.
+    pub offsets: Offsets,
+    /// Each group with its standard error.
+    pub groups: Vec<(&'static str, Estimate)>,
+    /// RMS residual: cart (m) and pendulum (rad).
+    pub residual_rms: [f64; 2],
+    /// Groups the data did not determine (relative error above the bound).
+    pub undetermined: Vec<&'static str>,
+    /// Samples fitted.
+    pub samples: u64,
+    /// The solver's iterations (residual evaluations).
+    pub evaluations: usize,
+}
+
+/// The experiment that determines a group (for the message when it is missing).
+pub fn experiment_for(group: &str) -> &'static str {
+    match group {
+        "lp" | "beta" | "pivot_friction" | "alpha_offset" => {
+            "a free swing of the pendulum (sip excite, its pump and hold: --swing-seconds)"
+        }
+        _ => "a cart excitation with the pendulum hanging (sip excite: --cart-seconds)",
+    }
+}
+
+/// The groups a plant file must have determined to be written.
+pub const ESSENTIAL: [&str; 5] = ["lp", "rho", "accel_per_volt", "damping", "beta"];
+
+/// Fit the groups to `logs`, starting from `prior` (the paper's plant, or the last fit).
+pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identified, Error> {
+    if logs.is_empty() {
+        return Err(Error::config("--log", "give at least one log"));
+    }
+    if !(4..=500).contains(&cfg.window) {
+        return Err(Error::config("window", "must be 4 to 500 samples"));
+    }
+    let period = logs[0].period;
+    if let Some(l) = logs.iter().find(|l| !l.period.agrees(period)) {
+        return Err(Error::config(
+            l.path.clone(),
+            format!("recorded at {}, where {} was recorded at {period}: fit logs of one rate", l.period, logs[0].path),
+        ));
+    }
+    let mut windows = Vec::new();
+    let mut x0 = Vec::new();
+    for (li, l) in logs.iter().enumerate() {
+        let h = l.period.seconds();
+        let mut start = cfg.delay_samples.max(2);
+        while start + cfg.window <= l.len() {
+            windows.push(Window { log: li, start, len: cfg.window });
+            x0.push(velocity_guess(&l.x, start, h));
+            x0.push(velocity_guess(&l.alpha, start, h));
+            start += cfg.window - 1;
+        }
+    }
+    let g0 = Groups::of(prior, &Offsets::default());
+    let mut x = vec![
+        g0.lp.ln(),
+        g0.rho.ln(),
+        g0.accel_per_volt.ln(),
+        g0.damping.ln(),
+        g0.beta.max(1e-6).ln(),
+        0.3,
+        0.05,
+        0.0,
+        0.0,
+    ];
+    x.extend(x0);
+    let mut problem = Problem { logs, windows, prior: *prior, cfg: *cfg, x: DVector::from_vec(x) };
+    if problem.residuals().is_none() {
+        return Err(Error::config("--log", "the prior plant cannot simulate these logs"));
+    }
+    let (solved, report) = LevenbergMarquardt::new().with_patience(200).minimize(problem);
+    problem = solved;
+    let r = problem.residuals().ok_or_else(|| Error::config("--log", "the fit diverged"))?;
+    let j = problem.jacobian().ok_or_else(|| Error::config("--log", "the fit diverged"))?;
+    let (m, n) = (r.len(), problem.x.len());
+    let dof = (m.saturating_sub(n)).max(1) as f64;
+    let s2 = r.norm_squared() / dof;
+    let jtj = j.transpose() * &j;
+    let cov = jtj.clone().try_inverse().unwrap_or_else(|| DMatrix::from_element(n, n, f64::INFINITY)) * s2;
+    let g = problem.groups(&problem.x);
+    let vals = g.to_array();
+    let mut groups = Vec::new();
+    let mut undetermined = Vec::new();
+    for (i, (name, _)) in GROUPS.iter().enumerate() {
+        let var = cov[(i, i)].max(0.0);
+        // Log-scaled groups: se(g) = g se(ln g); squares: se(u^2) = 2 |u| se(u).
+        let se = match i {
+            0..=4 => vals[i] * var.sqrt(),
+            5 | 6 => 2.0 * problem.x[i].abs() * var.sqrt(),
+            _ => var.sqrt(),
+        };
+        let se = if se.is_finite() { se } else { f64::INFINITY };
+        let determined = match i {
+            0..=4 => se <= cfg.max_relative_error * vals[i].abs(),
+            // Friction: determined to a tenth of a volt's worth of force, or to 10 %.
+            5 => se <= (0.1 * g.accel_per_volt).max(cfg.max_relative_error * vals[i]),
+            6 => se <= 0.02 * 9.8 * 0.01 + cfg.max_relative_error * vals[i],
+            7 => se <= 1e-3,
+            _ => se <= 0.02,
+        };
+        if !determined {
+            undetermined.push(*name);
+        }
+        groups.push((*name, Estimate { value: vals[i], std_error: se }));
+    }
+    let (params, offsets) = g.realise(prior)?;
+    let samples = problem.windows.iter().map(|w| w.len as u64).sum();
+    let (mut sx, mut sa) = (0.0, 0.0);
+    for pair in r.as_slice().chunks_exact(2) {
+        sx += pair[0] * pair[0];
+        sa += pair[1] * pair[1];
+    }
+    let half = (m / 2).max(1) as f64;
+    let residual_rms = [(sx / half).sqrt() * cfg.sigma_x_m, (sa / half).sqrt() * cfg.sigma_alpha_rad];
+    Ok(Identified {
+        params,
+        offsets,
+        groups,
+        residual_rms,
+        undetermined,
+        samples,
+        evaluations: report.number_of_evaluations,
+    })
+}
+
+impl Identified {
+    /// The plant file of the fit (`logs` named in it); an error when an [`ESSENTIAL`] group is
+    /// not determined, naming it and the experiment that would determine it.
+    pub fn plant_file(&self, logs: &[String]) -> Result<PlantFile, Error> {
+        let missing: Vec<&str> = self.undetermined.iter().copied().filter(|g| ESSENTIAL.contains(g)).collect();
+        if !missing.is_empty() {
+            let why: Vec<String> = missing.iter().map(|g| format!("{g} (from {})", experiment_for(g))).collect();
+            return Err(Error::Undetermined(format!("the logs do not determine {}", why.join("; "))));
+        }
+        let rel = |name: &str| {
+            self.groups.iter().find(|(n, _)| *n == name).map(|(_, e)| e.std_error / e.value.abs().max(1e-12))
+        };
+        let mut relative_std_error = BTreeMap::new();
+        // Each parameter the fit set, with the relative error of the group that sets it.
+        for (param, group) in
+            [("lp", "lp"), ("mp", "rho"), ("rm", "accel_per_volt"), ("beq", "damping"), ("bp", "beta")]
+        {
+            if let Some(r) = rel(group) {
+                relative_std_error.insert(param.to_string(), r);
+            }
+        }
+        let mut p = PlantFile::new(self.params, self.offsets);
+        p.fit = Some(Fit {
+            logs: logs.to_vec(),
+            samples: self.samples,
+            estimates: self.groups.iter().map(|(n, e)| (n.to_string(), *e)).collect(),
+            residual_rms: self.residual_rms,
+            undetermined: self.undetermined.iter().map(|s| s.to_string()).collect(),
+            relative_std_error,
+        });
+        Ok(p)
+    }
+}
+
+/// Measured against simulated, window by window, for the figure: `(t, x, x_sim, alpha,
+/// alpha_sim)` per sample of the first log.
+pub fn compare(log: &RigLog, params: &Params, offsets: &Offsets, window: usize, delay: usize) -> Vec<[f64; 5]> {
+    let c = params.coefficients();
+    let h = log.period.seconds();
+    let mut out = Vec::with_capacity(log.len());
+    let mut start = delay.max(2);
+    while start + window <= log.len() {
+        let mut s = State::new(
+            log.x[start],
+            log.alpha[start] - offsets.alpha_rad,
+            velocity_guess(&log.x, start, h),
+            velocity_guess(&log.alpha, start, h),
+        );
+        for k in start..start + window - 1 {
+            let v = if k >= delay { log.volts[k - delay] } else { 0.0 };
+            s = step(&c, Integrator::SemiImplicitEuler, h, s, (v + offsets.volts).clamp(-10.0, 10.0), 0.0);
+            out.push([(k + 1) as f64 * h, log.x[k + 1], s.x, log.alpha[k + 1], s.alpha + offsets.alpha_rad]);
+        }
+        start += window - 1;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn groups_realise_a_plant_with_the_same_groups() {
+        let truth = Params {
+            lp: 0.17,
+            mp: 0.127,
+            m: 0.57,
+            beq: 4.3,
+            rm: 2.9,
+            bp: 0.003,
+            fc: 0.5,
+            tc: 0.001,
+            ..Params::default()
+        };
+        let o = Offsets { alpha_rad: 0.01, volts: 0.2 };
+        let g = Groups::of(&truth, &o);
+        let (p, o2) = g.realise(&Params::default()).unwrap();
+        let g2 = Groups::of(&p, &o2);
+        for (a, b) in g.to_array().iter().zip(g2.to_array()) {
+            assert!((a - b).abs() <= 1e-12 * a.abs().max(1e-9), "{a} {b}");
+        }
+        // Same groups, same trajectories: the two plants are one to any experiment.
+        let (c1, c2) = (truth.coefficients(), p.coefficients());
+        let mut s1 = State::new(0.01, 3.0, 0.1, -0.5);
+        let mut s2 = s1;
+        for k in 0..500 {
+            let v = 3.0 * libm::sin(0.1 * k as f64);
+            s1 = step(&c1, Integrator::SemiImplicitEuler, 0.02, s1, v, 0.0);
+            s2 = step(&c2, Integrator::SemiImplicitEuler, 0.02, s2, v, 0.0);
+        }
+        for (a, b) in s1.to_array().iter().zip(s2.to_array()) {
+            assert!((a - b).abs() < 1e-9, "{s1:?} {s2:?}");
+        }
+    }
+}
