@@ -14,6 +14,7 @@ nav:
   - Home: index.md
   - The model: model.md
   - Trained for the rig: robust.md
+  - "Identification and bring-up": identification.md
   - Training runs: runs.md
   - "Training: the algorithms": training.md
   - Beyond VPG: beyond.md

@@ -93,7 +93,9 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// Evaluate a policy on one observation, or write a freshly initialised policy.
     Policy(PolicyArgs),
-    /// Train a policy with Vanilla Policy Gradient (the paper's Algorithm 1).
+    /// Train a policy: by default the robust recipe (ARS against the rig's imperfections, until
+    /// a fresh validation passes); VPG (the paper's Algorithm 1) or PPO with `--algo`; the
+    /// swing-up with `--task swingup`.
     Train(TrainCommand),
     /// The paper's hyperparameter study: lr x gamma x seeds, in parallel.
     Sweep(SweepArgs),
@@ -114,6 +116,99 @@ pub enum Command {
     /// Draw a log (`sip deploy --log`, `sip monitor --log`, `sip rig --log`) in the paper's
     /// four-panel layout as SVG.
     Plot(PlotArgs),
+    /// Run the identification experiments on a rig (pendulum hanging): a multisine on the cart,
+    /// then a free swing; log every sample for `sip identify`.
+    Excite(ExciteArgs),
+    /// Fit the plant to a rig's logs: the parameters the data determine, with standard errors;
+    /// writes a plant file for `train --plant`, `sip eval --plant`, `sip rig --plant`.
+    Identify(IdentifyArgs),
+    /// A new rig's whole path: excite, identify, train for the fitted plant, evaluate beside the
+    /// LQR designed on it, and a report; resumable.
+    Bringup(BringupArgs),
+}
+
+/// `sip excite`.
+#[derive(Debug, Args)]
+pub struct ExciteArgs {
+    /// Serial port of the rig, armed with the pendulum hanging at rest.
+    #[arg(long, value_name = "PATH")]
+    pub port: String,
+    /// The log to write (CSV, as `sip deploy --log`).
+    #[arg(long, value_name = "FILE")]
+    pub log: String,
+    /// Loop rate, Hz (must match the device's).
+    #[arg(long, default_value_t = SamplePeriod::PAPER_HZ, value_name = "HZ")]
+    pub rate: u32,
+    /// Length of the cart experiment (multisine, pendulum hanging), s.
+    #[arg(long, default_value_t = 20.0, value_name = "S")]
+    pub cart_seconds: f64,
+    /// Length of the pump and free swing, s.
+    #[arg(long, default_value_t = 20.0, value_name = "S")]
+    pub swing_seconds: f64,
+    /// Peak of the multisine, V (at most 6).
+    #[arg(long, default_value_t = 2.5, value_name = "V")]
+    pub amplitude: f64,
+    /// Band of the multisine, `LO,HI` Hz.
+    #[arg(long, default_value = "0.5,8", value_name = "LO,HI")]
+    pub band: String,
+    /// Half-width of the box the position loop keeps the cart in, m.
+    #[arg(long, default_value_t = 0.12, value_name = "M")]
+    pub box_m: f64,
+    /// The swing the pump aims at, deg from hanging.
+    #[arg(long, default_value_t = 25.0, value_name = "DEG")]
+    pub swing_deg: f64,
+    /// The safety layer's cart limit, m.
+    #[arg(long, default_value_t = 0.3, value_name = "M")]
+    pub cart_limit: f64,
+    /// Safe stop when no fresh sensor sample arrives for this long, ms.
+    #[arg(long, default_value_t = 100, value_name = "MS")]
+    pub sensor_timeout_ms: u64,
+    /// Baud rate (ignored by ptys and USB CDC devices).
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
+}
+
+/// `sip identify`.
+#[derive(Debug, Args)]
+pub struct IdentifyArgs {
+    /// A log to fit (`sip excite --log`, `sip deploy --log`), repeatable.
+    #[arg(long = "log", value_name = "FILE", required = true)]
+    pub logs: Vec<String>,
+    /// The plant file to write.
+    #[arg(long, value_name = "FILE")]
+    pub out: String,
+    /// The plant to start from (a plant file; default the paper's table).
+    #[arg(long, value_name = "FILE")]
+    pub prior: Option<String>,
+    /// Samples per window of output error (1 s at 50 Hz).
+    #[arg(long, default_value_t = 50, value_name = "N")]
+    pub window: usize,
+    /// Measured against simulated, as SVG.
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<String>,
+}
+
+/// `sip bringup`.
+#[derive(Debug, Args)]
+pub struct BringupArgs {
+    /// Serial port of the rig, armed with the pendulum hanging at rest.
+    #[arg(long, value_name = "PATH")]
+    pub port: String,
+    /// The bring-up's directory: every step's files; an interrupted bring-up resumes there.
+    #[arg(long, value_name = "DIR")]
+    pub out: String,
+    /// Loop rate, Hz.
+    #[arg(long, default_value_t = SamplePeriod::PAPER_HZ, value_name = "HZ")]
+    pub rate: u32,
+    /// Training seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Episodes per evaluation scenario.
+    #[arg(long, default_value_t = 20, value_name = "N")]
+    pub episodes: u32,
+    /// Baud rate.
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
 }
 
 /// `sip plot`.
@@ -183,6 +278,10 @@ pub struct ControllerArgs {
     /// period it was trained at only.
     #[arg(long)]
     pub allow_rate_mismatch: bool,
+    /// Design the classical controllers on this plant file instead of the plant they run on
+    /// (an LQR designed on a fit, evaluated on the rig's true plant).
+    #[arg(long, value_name = "FILE")]
+    pub design_plant: Option<String>,
 }
 
 /// `sip deploy`.
@@ -250,6 +349,11 @@ pub struct DeployArgs {
     /// Baud rate (ignored by ptys and USB CDC devices).
     #[arg(long, default_value_t = 115_200)]
     pub baud: u32,
+    /// The rig's plant file (`sip identify`): its pendulum encoder offset is taken off every
+    /// reading and its amplifier bias off every command, and `--controller lqr` is designed on
+    /// its parameters.
+    #[arg(long, value_name = "FILE")]
+    pub plant: Option<String>,
 }
 
 /// `sip rig`.
@@ -397,6 +501,10 @@ pub struct EvalArgs {
     /// The controller.
     #[command(flatten)]
     pub controller: ControllerArgs,
+    /// Evaluate on a rig's plant file (`sip identify`; the scenarios' nominal plant, and the
+    /// plant `--controller lqr` is designed on). Default the paper's table.
+    #[arg(long, value_name = "FILE")]
+    pub plant: Option<String>,
     /// The task: `balance` (from near upright) or `swingup` (from near hanging, 15 s episodes;
     /// scenarios nominal, noise, delay, plants within +-10 %, play).
     #[arg(long, default_value = "balance", value_parser = tasks())]
@@ -533,6 +641,11 @@ pub struct TrainArgs {
     /// TOML file with any of the settings (snake_case names and tables, as in a run's config.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<String>,
+    /// Train around a rig's plant file (`sip identify`): its parameters are the nominal plant,
+    /// each fitted one drawn within +-max(3 standard errors, 5 %) (applied after `--config`,
+    /// before the other flags).
+    #[arg(long, value_name = "FILE")]
+    pub plant: Option<String>,
     /// The algorithm: vpg, ppo or ars (`algo`).
     #[arg(long, value_parser = algos())]
     pub algo: Option<Algo>,

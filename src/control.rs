@@ -16,6 +16,11 @@ use std::io::Write;
 use std::sync::atomic::Ordering;
 use std::time::Instant;
 
+/// The smallest LQR weight `R` accepted, 1/V^2.
+pub const MIN_R: f64 = 1e-9;
+/// The largest LQR weight `R` accepted, 1/V^2.
+pub const MAX_R: f64 = 1e9;
+
 /// The LQR weights of `--q`/`--r` (Quanser's where absent).
 pub fn lqr_weights(args: &ControllerArgs) -> CmdResult<LqrWeights> {
     let mut w = LqrWeights::QUANSER;
@@ -26,8 +31,10 @@ pub fn lqr_weights(args: &ControllerArgs) -> CmdResult<LqrWeights> {
         }
     }
     if let Some(r) = args.r {
-        if !(r.is_finite() && r > 0.0) {
-            return Err(usage("--r: must be finite and > 0 (R = 0 makes the Riccati equation singular)"));
+        if !(r.is_finite() && (MIN_R..=MAX_R).contains(&r)) {
+            return Err(usage(format!(
+                "--r: must be in [{MIN_R:e}, {MAX_R:e}] 1/V^2 (outside it the Riccati equation is too ill-conditioned to solve)"
+            )));
         }
         w.r = r;
     }
@@ -48,6 +55,11 @@ pub fn controllers_from(
         return Err(usage(format!("give {weights_flag} FILE or --controller NAME")));
     }
     let weights = lqr_weights(args)?;
+    let design = match &args.design_plant {
+        Some(_) => crate::plant_of("--design-plant", args.design_plant.as_deref(), &[])?.0,
+        None => *params,
+    };
+    let params = &design;
     let custom = args.q.is_some() || args.r.is_some();
     let mut out = Vec::new();
     for c in &args.controller {
@@ -64,7 +76,14 @@ pub fn controllers_from(
             }
             crate::note!("warning: {weights_flag} {path}: {why}");
         }
-        out.push((policy_controller(&w).flag(weights_flag)?, format!("policy {path}")));
+        // A policy whose training stopped before its gate passed says so in every report.
+        let failed = w.metadata.get("training").and_then(|t| t.get("success")).and_then(|s| s.as_bool()) == Some(false);
+        let label = if failed {
+            format!("policy {path} (its training did not pass its gate)")
+        } else {
+            format!("policy {path}")
+        };
+        out.push((policy_controller(&w).flag(weights_flag)?, label));
     }
     Ok(out)
 }
@@ -139,8 +158,11 @@ pub fn lqr(args: LqrArgs, out: &mut dyn Write) -> CmdResult {
     if q.iter().any(|v| *v < 0.0) {
         return Err(usage("--q: weights must be >= 0"));
     }
-    if !(args.r.is_finite() && args.r > 0.0) {
-        return Err(usage("--r: must be finite and > 0 (R = 0 makes the Riccati equation singular)"));
+    if !(args.r.is_finite() && (MIN_R..=MAX_R).contains(&args.r)) {
+        return Err(usage(format!(
+            "--r: must be in [{MIN_R:e}, {MAX_R:e}] 1/V^2 (R = 0 makes the Riccati equation singular, and R outside \
+             this range makes it too ill-conditioned to solve in double precision)"
+        )));
     }
     let design =
         if args.discrete { LqrDesign::Discrete { dt: period("--dt", args.dt)? } } else { LqrDesign::Continuous };
@@ -162,8 +184,12 @@ pub fn lqr(args: LqrArgs, out: &mut dyn Write) -> CmdResult {
 /// Run `sip eval`.
 pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let swing = args.task == Task::SwingUp;
-    let base =
-        EnvConfig { dt: period("--dt", args.dt)?, ..if swing { EnvConfig::swing_up() } else { EnvConfig::default() } };
+    let (params, _) = crate::plant_of("--plant", args.plant.as_deref(), &[])?;
+    let base = EnvConfig {
+        dt: period("--dt", args.dt)?,
+        params,
+        ..if swing { EnvConfig::swing_up() } else { EnvConfig::default() }
+    };
     let all: &[Scenario] = sip_train::task::spec(args.task).scenarios();
     let mut scenarios: Vec<Scenario> = Vec::new();
     for s in if args.scenarios.is_empty() { all.to_vec() } else { args.scenarios.clone() } {

@@ -29,10 +29,8 @@ pub fn run(args: ExportArgs, out: &mut dyn Write) -> CmdResult {
         files.extend(export(&n, f, &args.weights)?);
     }
     let dir = Path::new(&args.out);
-    std::fs::create_dir_all(dir).flag(&format!("--out {}", dir.display()))?;
-    for f in &files {
-        let path = dir.join(f.name);
-        output::write(&path, &f.bytes).flag("--out")?;
+    let named: Vec<(String, Vec<u8>)> = files.into_iter().map(|f| (f.name.to_string(), f.bytes)).collect();
+    for path in output::write_export(dir, &named).flag("--out")? {
         writeln!(out, "{}", path.display())?;
     }
     Ok(())

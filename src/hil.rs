@@ -69,6 +69,15 @@ fn setting(e: InvalidSetting) -> Failure {
 /// Run `sip deploy`. The last stdout line is the JSON summary; exit status 0 for `completed`,
 /// 130 when stopped by a signal, 1 otherwise.
 pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
+    deploy_with(args, None, out)
+}
+
+/// [`deploy`], with `custom` (a controller and its label) in place of the one the flags name.
+pub(crate) fn deploy_with(
+    args: DeployArgs,
+    custom: Option<(sip_train::evaluate::BoxedController, String)>,
+    out: &mut dyn Write,
+) -> CmdResult {
     let swing = args.task == Task::SwingUp;
     let cfg = LoopConfig {
         rate_hz: args.rate,
@@ -91,9 +100,52 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
         max_missed_of_64: args.deadline_budget,
     };
     cfg.validate().map_err(setting)?;
+    SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() }
+        .validate()
+        .map_err(setting)?;
+    let (params, offsets) = crate::plant_of("--plant", args.plant.as_deref(), &[])?;
+    let (ctrl, label) = match custom {
+        Some(c) => c,
+        None => controller(&args.controller, &params, cfg.period(), args.task)?,
+    };
+    // The rig's own offsets, when its plant file has them: the encoder's taken off every
+    // reading, the amplifier's bias off every command.
+    let cfg = LoopConfig {
+        estimator: EstimatorConfig {
+            pendulum_zero_rad: cfg.estimator.pendulum_zero_rad - offsets.alpha_rad,
+            ..cfg.estimator
+        },
+        ..cfg
+    };
+    let mut ctrl = Unbiased { inner: ctrl, bias: offsets.volts };
+    drive(&args, &mut ctrl, label, cfg, out)
+}
+
+/// A controller whose commands have the amplifier's bias taken off.
+struct Unbiased<C> {
+    inner: C,
+    bias: f64,
+}
+
+impl<C: sip_control::Controller> sip_control::Controller for Unbiased<C> {
+    fn control(&mut self, obs: &[f64; 4]) -> f64 {
+        self.inner.control(obs) - self.bias
+    }
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+}
+
+/// The real-time loop of `args` with `ctrl` over the serial port: the handshake, the loop, the
+/// safe stop, the log and the summary line.
+fn drive(
+    args: &DeployArgs,
+    ctrl: &mut dyn sip_control::Controller,
+    label: String,
+    cfg: LoopConfig,
+    out: &mut dyn Write,
+) -> CmdResult {
     let serial_cfg = SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() };
-    serial_cfg.validate().map_err(setting)?;
-    let (mut ctrl, label) = controller(&args.controller, &Params::default(), cfg.period(), args.task)?;
     // The log's destination is checked (and its temporary file created) before the port opens.
     let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &LogRow::HEADER).flag("--log")).transpose()?;
     let port = serialport::new(&args.port, args.baud)
@@ -151,7 +203,7 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
     );
     let report = run_loop(
         &mut plant,
-        &mut ctrl,
+        ctrl,
         &cfg,
         &clock,
         || stop.load(Ordering::SeqCst),
@@ -181,8 +233,10 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
     if let (Some(StopReason::DeviceFault), Some(f)) = (report.reason, plant.last_fault()) {
         v["device_fault"] = json!({"code": format!("{:?}", f.code), "seq": f.seq});
     }
-    // The summary is printed even when the log cannot be finished; then the log's error.
-    let logged = log.map(|l| l.finish().flag("--log")).transpose();
+    // The summary is printed even when the log cannot be finished (a full disk); then the
+    // log's error, as a failure of the run (exit 1), not of its flags.
+    let logged =
+        log.map(|l| l.finish().map_err(|e| runtime(format!("--log: the log could not be written: {e}")))).transpose();
     writeln!(out, "{v}")?;
     logged?;
     match (report.outcome, report.reason) {

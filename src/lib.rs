@@ -9,6 +9,7 @@ pub mod cli;
 pub mod control;
 pub mod export;
 pub mod hil;
+pub mod identify;
 pub mod policy;
 pub mod rt;
 pub mod signals;
@@ -222,5 +223,8 @@ fn dispatch(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
         cli::Command::Rig(args) => hil::rig(args, out),
         cli::Command::Monitor(args) => hil::monitor(args, out),
         cli::Command::Plot(args) => hil::plot(args, out),
+        cli::Command::Excite(args) => identify::excite(args, out),
+        cli::Command::Identify(args) => identify::identify(args, out),
+        cli::Command::Bringup(args) => identify::bringup(args, out),
     }
 }

@@ -47,12 +47,13 @@ pub struct SimulateConfig {
 /// Parse voltages, one per line, reading at most `limit` of them; the error names the 1-based
 /// line number.
 pub fn parse_voltages(input: &mut dyn Read, limit: Option<u64>) -> CmdResult<Vec<f64>> {
-    let limit = limit.unwrap_or(MAX_VOLTAGES);
     let mut reader = BufReader::new(input);
     let mut out = Vec::new();
     let mut line = Vec::new();
     for number in 1u64.. {
-        if out.len() as u64 >= limit {
+        // With --steps, the first that many; without, every voltage (more than the cap is an
+        // error below, never a silent stop).
+        if limit.is_some_and(|l| out.len() as u64 >= l) {
             break;
         }
         line.clear();

@@ -70,6 +70,10 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
         };
         cfg = cfg.with_overrides(&overrides).map_err(|e| usage(format!("--config: {path}: {e}")))?;
     }
+    if let Some(path) = &args.plant {
+        let plant = sip_train::plant::PlantFile::load(path).flag("--plant")?;
+        cfg = plant.training(&cfg);
+    }
     if let Some(t) = args.task {
         let mut m = serde_json::Map::new();
         m.insert("task".into(), serde_json::json!(t.name()));

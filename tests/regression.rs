@@ -283,3 +283,70 @@ fn issue_25_1_the_delay_through_the_virtual_rig_is_the_delay_the_policy_was_trai
     assert_eq!(Some(moved_on_rig), moved_in_training, "rig counts {counts:?}");
     assert_eq!(moved_on_rig, 12, "the answer to sample 10 moves the cart by sample 12");
 }
+
+/// Issue 26.7: an export into a directory of an earlier one left its stale files (a deeper
+/// network's `W3.csv` beside a shallower one's), and two exports at once mixed. Now the
+/// directory's manifest names what the last export wrote, the files it no longer writes go,
+/// and nothing else in the directory is touched.
+#[test]
+fn issue_26_7_an_export_removes_its_own_stale_files_and_nothing_else() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("notes.txt"), b"mine").unwrap();
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let export = |weights: &str| {
+        let out = sip(
+            &[
+                "export",
+                "--weights",
+                fixtures.join(weights).to_str().unwrap(),
+                "--format",
+                "csv",
+                "--out",
+                d.to_str().unwrap(),
+            ],
+            "",
+        );
+        assert!(out.status.success(), "{}", text(&out.stderr));
+    };
+    export("policy_deep.json");
+    assert!(d.join("W3.csv").is_file(), "the deep fixture has three layers");
+    export("policy_h16.json");
+    assert!(!d.join("W3.csv").exists(), "the stale layer is gone");
+    assert!(d.join("W2.csv").is_file() && d.join("layers.csv").is_file());
+    assert_eq!(std::fs::read(d.join("notes.txt")).unwrap(), b"mine", "the user's file stays");
+    // Two exports at once: the directory ends as one export wrote it, not a mix.
+    let a = std::thread::spawn({
+        let f = fixtures.clone();
+        let d = d.to_path_buf();
+        move || {
+            sip(
+                &[
+                    "export",
+                    "--weights",
+                    f.join("policy_deep.json").to_str().unwrap(),
+                    "--format",
+                    "csv",
+                    "--out",
+                    d.to_str().unwrap(),
+                ],
+                "",
+            )
+        }
+    });
+    let b = sip(
+        &[
+            "export",
+            "--weights",
+            fixtures.join("policy_h16.json").to_str().unwrap(),
+            "--format",
+            "csv",
+            "--out",
+            d.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(a.join().unwrap().status.success() && b.status.success());
+    let layers = std::fs::read_to_string(d.join("layers.csv")).unwrap();
+    assert_eq!(d.join("W3.csv").exists(), layers.lines().count() == 4, "{layers}");
+}

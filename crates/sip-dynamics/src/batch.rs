@@ -124,6 +124,9 @@ impl BatchEnv {
         if self.nominal != self.cfg.is_nominal() || self.coeffs != self.cfg.params.coefficients() {
             return Err(Error::config("params", "the restored coefficients disagree with the parameters"));
         }
+        for lane in &self.lanes {
+            lane.check_restored(&self.cfg)?;
+        }
         Ok(())
     }
 

@@ -97,12 +97,20 @@ pub struct DisturbanceConfig {
     /// Standard deviation of Gaussian noise added to the motor voltage after the dead-band, V.
     /// Default 0 (off).
     pub voltage_noise_std: f64,
+    /// A jittered sample period: each step lasts `dt (1 + j u)` with `u` uniform in [-1, 1]
+    /// (drawn per step), while the controller and its filter assume `dt` (a loop that is not
+    /// real-time, or a device clock that wanders). A fraction in [0, 0.5]; default 0 (off).
+    pub period_jitter: f64,
 }
 
 impl DisturbanceConfig {
     /// True when no disturbance is active.
     pub fn is_none(&self) -> bool {
-        self.tap.is_none() && self.random_taps.is_none() && self.play == 0.0 && self.voltage_noise_std == 0.0
+        self.tap.is_none()
+            && self.random_taps.is_none()
+            && self.play == 0.0
+            && self.voltage_noise_std == 0.0
+            && self.period_jitter == 0.0
     }
 
     pub(crate) fn validate(&self, dt: f64) -> Result<()> {
@@ -111,6 +119,9 @@ impl DisturbanceConfig {
         }
         if !(self.voltage_noise_std.is_finite() && self.voltage_noise_std >= 0.0) {
             return Err(Error::config("disturbance.voltage_noise_std", "must be finite and >= 0 V"));
+        }
+        if !(self.period_jitter.is_finite() && (0.0..=0.5).contains(&self.period_jitter)) {
+            return Err(Error::config("disturbance.period_jitter", "must be in [0, 0.5] (a fraction of the period)"));
         }
         let tap_ok = match self.tap {
             Some(Tap::Pendulum { time, delta_alpha_dot }) => {

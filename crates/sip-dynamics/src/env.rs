@@ -210,6 +210,22 @@ impl Lane {
         }
     }
 
+    /// Check a lane restored from outside (a pickle): its delay line's position within the
+    /// line, its parameters valid and its coefficients theirs, finite play and pending commands.
+    pub fn check_restored(&self, cfg: &EnvConfig) -> Result<()> {
+        if self.head >= (cfg.action_delay as usize).max(1) {
+            return Err(Error::config("action_delay", "the restored delay line's position is past its length"));
+        }
+        self.params.validate()?;
+        if self.coeffs != self.params.coefficients() {
+            return Err(Error::config("params", "the restored coefficients disagree with the parameters"));
+        }
+        if !(self.play.is_finite() && self.play >= 0.0 && self.pending.iter().all(|v| v.is_finite())) {
+            return Err(Error::config("play", "the restored play or pending commands are not finite"));
+        }
+        Ok(())
+    }
+
     /// Begin an episode: draw parameters and play (if randomised), then the initial state, then
     /// observe.
     pub fn begin(&mut self, cfg: &EnvConfig, rng: &mut SipRng) -> (State, State) {
@@ -263,7 +279,12 @@ impl Lane {
         if let Some(taps) = d.random_taps {
             s.alpha_dot += taps.draw(cfg.dt.seconds(), rng);
         }
-        *s = step(&self.coeffs, cfg.integrator, cfg.dt.seconds(), *s, v, force);
+        let h = if d.period_jitter > 0.0 {
+            cfg.dt.seconds() * (1.0 + d.period_jitter * (2.0 * rng.random::<f64>() - 1.0))
+        } else {
+            cfg.dt.seconds()
+        };
+        *s = step(&self.coeffs, cfg.integrator, h, *s, v, force);
         *steps += 1;
         let (terminated, truncated) = outcome(cfg, s, *steps);
         let obs =
@@ -350,6 +371,16 @@ pub struct Env {
 }
 
 impl Env {
+    /// Check an environment restored from outside (a pickle, a file): the configuration, the
+    /// state, and the per-episode model state (the delay line, the drawn parameters).
+    pub fn check_restored(&self) -> Result<()> {
+        self.cfg.validate()?;
+        if !(self.state.is_finite() && self.obs.is_finite()) {
+            return Err(Error::config("state", "must be finite"));
+        }
+        self.lane.check_restored(&self.cfg)
+    }
+
     /// A validated environment, its generator seeded with `seed`, reset to a first initial state.
     pub fn new(cfg: EnvConfig, seed: u64) -> Result<Self> {
         cfg.validate()?;

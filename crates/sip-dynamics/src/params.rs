@@ -105,6 +105,24 @@ impl Params {
         Self::default()
     }
 
+    /// The IP02 family Quanser ships: the long (24 in) and the medium (12 in) pendulum, each on
+    /// the cart with and without its 0.37 kg weight, by name. The first is the paper's table.
+    /// *Source:* Quanser's `config_sp` (`PEND_TYPE` `'LONG_24IN'`, `'MEDIUM_12IN'`: the
+    /// medium pendulum 0.127 kg, 0.1778 m to its centre of gravity, full length 0.3365 m) and
+    /// `config_ip02` (`IP02_LOAD_TYPE` `'WEIGHT'`, `'NO_LOAD'`: the cart 0.94 or 0.57 kg,
+    /// `B_eq` 5.4 or 4.3) of the `SETUP_IP02_SIP` lab files.
+    pub fn ip02_family() -> [(&'static str, Params); 4] {
+        let long = Self::default();
+        let medium = Self { mp: 0.127, lp: 0.1778, ..long };
+        let bare = |p: Self| Self { m: 0.57, beq: 4.3, ..p };
+        [
+            ("long pendulum, weighted cart", long),
+            ("long pendulum, cart alone", bare(long)),
+            ("medium pendulum, weighted cart", medium),
+            ("medium pendulum, cart alone", bare(medium)),
+        ]
+    }
+
     /// The frictionless plant of the energy test: `B_p = B_eq = 0` and no back-EMF (`K_m = 0`).
     /// Its [`crate::energy`] is conserved by the exact flow when no voltage is applied.
     pub fn frictionless() -> Self {

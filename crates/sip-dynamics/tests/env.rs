@@ -204,6 +204,7 @@ fn batch_env_is_bit_equal_to_scalar_envs_with_models() {
         random_taps: None,
         play: 0.3,
         voltage_noise_std: 0.2,
+        period_jitter: 0.1,
     };
     cfg.randomization = Randomization::default().with("lp", 0.9, 1.1).unwrap().with("m", 0.8, 1.2).unwrap();
     check_batch_matches_scalar(cfg, 5, 300);

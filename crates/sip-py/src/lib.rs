@@ -242,9 +242,10 @@ impl NativeEnv {
     #[staticmethod]
     fn _restore(blob: &str) -> PyResult<Self> {
         let (env, action_scale): (Env, f64) = from_blob("sip_py.NativeEnv", blob)?;
-        env.config().validate().map_err(|e| PyValueError::new_err(format!("cannot unpickle: {e}")))?;
-        if !env.state().is_finite() {
-            return Err(PyValueError::new_err("cannot unpickle: the state is not finite"));
+        // A tampered pickle is refused here, never a panic in `step` later.
+        env.check_restored().map_err(|e| PyValueError::new_err(format!("cannot unpickle: {e}")))?;
+        if !(action_scale.is_finite() && action_scale > 0.0) {
+            return Err(PyValueError::new_err("cannot unpickle: the action scale is not finite and > 0"));
         }
         Ok(Self { env, action_scale })
     }
@@ -363,8 +364,9 @@ impl NativeVectorEnv {
     fn new(config_json: &str, num_envs: usize, seed: u64, action_scale: f64) -> PyResult<Self> {
         check_scale(action_scale)?;
         let cfg = env_config(config_json)?;
-        if num_envs == 0 || num_envs > 1 << 24 {
-            return Err(ConfigError::new_err("num_envs must be between 1 and 16777216"));
+        // About 1 KB per environment: the cap keeps a typo from aborting the interpreter.
+        if num_envs == 0 || num_envs > MAX_VECTOR_ENVS {
+            return Err(ConfigError::new_err(format!("num_envs must be between 1 and {MAX_VECTOR_ENVS}")));
         }
         let env = BatchEnv::new(cfg, num_envs, seed).map_err(|e| ConfigError::new_err(e.to_string()))?;
         Ok(Self { env, action_scale, scratch: vec![0.0; num_envs] })
@@ -618,6 +620,12 @@ fn exclusive<'py>(slf: &Bound<'py, NativeVectorEnv>) -> PyResult<PyRefMut<'py, N
     })
 }
 
+/// Environments of one `SipVectorEnv`, at most (about 1 KB each).
+pub const MAX_VECTOR_ENVS: usize = 1 << 20;
+
+/// Voltages of one `simulate` call, at most (as `sip simulate` reads).
+pub const MAX_SIMULATE: usize = 10_000_000;
+
 /// Open-loop rollout: the (N+1, 4) trajectory from `initial` under `voltages`, exactly the
 /// numbers of `sip simulate` (default parameters).
 #[pyfunction]
@@ -632,6 +640,12 @@ fn simulate<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let s = finite_state(initial, "initial")?;
     let volts = real_vector(voltages, "voltages")?;
+    if volts.len() > MAX_SIMULATE {
+        return Err(PyValueError::new_err(format!(
+            "at most {MAX_SIMULATE} voltages per call (got {}), as `sip simulate`",
+            volts.len()
+        )));
+    }
     if let Some(i) = volts.iter().position(|v| !v.is_finite()) {
         return Err(PyValueError::new_err(format!("voltages[{i}] is not finite")));
     }

@@ -1,5 +1,9 @@
 //! `sip_py.Policy` (a weight file with f32 no-alloc inference) and `sip_py.train`.
 
+/// Observations per call of `Policy.mean_action` and `Policy.distribution`, at most (10 million:
+/// 320 MB of input and output together).
+pub const MAX_ROWS: usize = 10_000_000;
+
 use crate::{ConfigError, TrainingError, WeightFileError};
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -59,6 +63,13 @@ impl Policy {
     ) -> PyResult<(Py<PyAny>, Option<Py<PyAny>>)> {
         let arr = Self::observations(py, obs)?;
         let single = arr.ndim() == 1;
+        // A documented cap instead of an allocation the interpreter cannot survive.
+        if arr.len() / 4 > MAX_ROWS {
+            return Err(PyValueError::new_err(format!(
+                "at most {MAX_ROWS} observations per call (got {}): split the batch",
+                arr.len() / 4
+            )));
+        }
         let flat: Vec<f64> = match arr.to_vec() {
             Ok(v) => v,
             Err(_) => arr.readonly().as_array().iter().copied().collect(),
@@ -213,7 +224,10 @@ pub(crate) fn train_config(settings: &str) -> Result<TrainConfig, String> {
         Ok(_) => return Err("settings must be a mapping".into()),
         Err(e) => return Err(format!("settings: {e}")),
     };
+    let swing = obj.get("task").and_then(Value::as_str) == Some("swingup");
     let preset = match obj.remove("preset") {
+        // As `train --task swingup`: the swing-up's own preset unless one is named.
+        None | Some(Value::Null) if swing => Preset::SwingUp,
         None | Some(Value::Null) => Preset::Default,
         Some(Value::String(s)) => Preset::from_name(&s).ok_or_else(|| {
             let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
@@ -221,7 +235,27 @@ pub(crate) fn train_config(settings: &str) -> Result<TrainConfig, String> {
         })?,
         Some(v) => return Err(format!("preset must be a string, got {v}")),
     };
-    TrainConfig::preset(preset).with_overrides(&obj).map_err(|e| e.to_string())
+    let mut base = TrainConfig::preset(preset);
+    // `plant="plant.toml"`: train around a rig's plant file, as `train --plant`.
+    match obj.remove("plant") {
+        None | Some(Value::Null) => {}
+        Some(Value::String(path)) => {
+            base = sip_train::plant::PlantFile::load(&path).map_err(|e| format!("plant: {e}"))?.training(&base);
+        }
+        Some(v) => return Err(format!("plant must be the path of a plant file, got {v}")),
+    }
+    let cfg = base.with_overrides(&obj).map_err(|e| e.to_string())?;
+    // What the CLI refuses for the swing-up, refused here too (by the same table).
+    if cfg.task == sip_dynamics::Task::SwingUp {
+        for s in sip_train::train::settings::SETTINGS {
+            if let (Some(why), sip_train::train::settings::Target::Key(key)) = (s.not_swingup, s.target) {
+                if obj.contains_key(key) {
+                    return Err(format!("`{key}` is not a swing-up setting: {why}"));
+                }
+            }
+        }
+    }
+    Ok(cfg)
 }
 
 /// Train with the settings and defaults of the `train` binary, the GIL released (every task

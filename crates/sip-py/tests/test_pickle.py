@@ -92,6 +92,26 @@ def test_a_state_of_another_version_or_garbage_is_refused_clearly():
         vfn(vblob.replace('"x":[', '"x":[0.0,', 1))  # one lane more in x than elsewhere
 
 
+def test_a_tampered_pickle_is_refused_when_loaded_never_a_panic_in_step():
+    # Issue 26.6: a delay line's position past its length made `step()` raise a Rust
+    # PanicException, which `except Exception` does not catch. The restored state is checked.
+    import json
+
+    env = SipEnv(action_delay=2)
+    env.reset(seed=0)
+    fn, (blob,) = env.native.__reduce__()
+    doc = json.loads(blob)
+    lane = doc["env"][0]["lane"] if isinstance(doc["env"], list) else doc["env"]["lane"]
+    lane["head"] = 99
+    with pytest.raises(ValueError, match="delay line"):
+        fn(json.dumps(doc))
+    vfn, (vblob,) = SipVectorEnv(2, action_delay=2).native.__reduce__()
+    vdoc = json.loads(vblob)
+    vdoc["env"]["lanes"][1]["head"] = 7
+    with pytest.raises(ValueError, match="delay line"):
+        vfn(json.dumps(vdoc))
+
+
 def test_float32_spaces_and_observations():
     env = SipEnv(dtype=np.float32)
     assert env.observation_space.dtype == np.float32 and env.action_space.dtype == np.float32

@@ -156,6 +156,25 @@ def test_train_the_swing_up_returns_a_full_angle_policy_that_the_swing_up_env_ru
         sip_py.train(preset="swingup", swingup={"hidden": [0]})
 
 
+def test_train_takes_the_swing_up_and_plant_files_as_the_cli_does(tmp_path):
+    # Issue 26.12: `task="swingup"` alone takes the swing-up's preset (as `train --task
+    # swingup` does; no complaint about an `algo` the user never set) ...
+    out = sip_py.train(
+        task="swingup", seed=2, max_trials=4, ppo={"n_envs": 4, "rollout_steps": 200, "minibatches": 4}, gate={"episodes": 2}
+    )
+    assert out["algo"] == "ppo" and out["task"] == "swingup"
+    # ... and a balance setting is refused, as the CLI refuses `--hidden` for the swing-up.
+    with pytest.raises(ConfigError, match="not a swing-up setting"):
+        sip_py.train(preset="swingup", hidden=32)
+    # Issue 27.4: a rig's plant file, as `train --plant`.
+    plant = tmp_path / "plant.toml"
+    plant.write_text('format = "sip-plant"\nversion = 1\n[params]\nlp = 0.1778\nmp = 0.127\nfc = 0.5\n')
+    out = sip_py.train(plant=str(plant), max_trials=20)
+    assert out["config"]["params"]["lp"] == 0.1778 and out["config"]["params"]["fc"] == 0.5
+    with pytest.raises(ConfigError, match="plant"):
+        sip_py.train(plant=str(tmp_path / "missing.toml"))
+
+
 def test_the_learned_swing_up_policy_swings_up_the_gymnasium_environment():
     # The repository's fixture is `train --task swingup --seed 0`'s policy.json.
     import gymnasium as gym

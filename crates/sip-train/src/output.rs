@@ -395,6 +395,70 @@ enum Existing {
     Foreign(String),
 }
 
+/// The manifest of an export directory: the files the last `sip export` wrote there.
+pub const EXPORT_MANIFEST: &str = ".sip-export.json";
+
+/// Write `files` (name, bytes) into the export directory `dir` (created if missing), each
+/// atomically, under an exclusive lock of the directory's manifest (two exports into one
+/// directory never mix), and remove the files the previous export wrote there that this one
+/// does not (a deeper network's `W3.csv` beside a shallower one's): only the files the manifest
+/// names, never anything else in the directory. Returns the paths written.
+pub fn write_export(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<Vec<PathBuf>, Error> {
+    if fs::symlink_metadata(dir).is_ok_and(|m| m.file_type().is_symlink()) {
+        return Err(out_err(dir, "is a symbolic link: sip never writes through one"));
+    }
+    fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let lock_path = dir.join(".sip-export.lock");
+    let lock =
+        fs::OpenOptions::new().create(true).truncate(false).write(true).open(&lock_path).map_err(io_err(&lock_path))?;
+    lock.lock().map_err(io_err(&lock_path))?;
+    let manifest = dir.join(EXPORT_MANIFEST);
+    let previous: Vec<String> = match fs::symlink_metadata(&manifest) {
+        Ok(_) => read_text(&manifest, 1 << 20)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| {
+                v["files"].as_array().map(|a| a.iter().filter_map(|f| f.as_str().map(String::from)).collect())
+            })
+            .unwrap_or_default(),
+        Err(_) => Vec::new(),
+    };
+    let mut written = Vec::new();
+    for (name, bytes) in files {
+        let path = dir.join(name);
+        write(&path, bytes)?;
+        written.push(path);
+    }
+    for old in previous.iter().filter(|o| !files.iter().any(|(n, _)| n == *o)) {
+        // Only plain names the manifest lists, and only regular files.
+        let p = dir.join(old);
+        if !old.contains('/') && fs::symlink_metadata(&p).is_ok_and(|m| m.is_file()) {
+            let _ = fs::remove_file(&p);
+        }
+    }
+    let names: Vec<&str> = files.iter().map(|(n, _)| n.as_str()).collect();
+    let doc = serde_json::json!({"format": "sip-export", "version": 1, "files": names});
+    write(&manifest, (doc.to_string() + "\n").as_bytes())?;
+    drop(lock);
+    Ok(written)
+}
+
+/// Remove the training run directory `dir`, when (and only when) sip marked it as one: a
+/// directory of anything else is left as it is (an error says so).
+pub fn remove_run(dir: &Path) -> Result<(), Error> {
+    match fs::symlink_metadata(dir) {
+        Ok(m) if m.is_dir() => {}
+        Ok(_) => return Err(out_err(dir, "is not a directory")),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io_err(dir)(e)),
+    }
+    match marked_files(dir, RunKind::Train) {
+        Ok(Some(_)) => fs::remove_dir_all(dir).map_err(io_err(dir)),
+        Ok(None) => Err(out_err(dir, "is not a sip run: left as it is")),
+        Err(why) => Err(out_err(dir, why)),
+    }
+}
+
 /// The names listed in the marker of `dir`, when it is a sip run of `kind`.
 fn marked_files(dir: &Path, kind: RunKind) -> Result<Option<Vec<String>>, String> {
     let marker = dir.join(RUN_MARKER);

@@ -45,6 +45,7 @@ class Dynamics(TypedDict, total=False):
     tap: Optional[Mapping[str, Any]]
     play: float
     voltage_noise_std: float
+    period_jitter: float
     randomize: Mapping[str, Tuple[float, float]]
     randomize_play: Tuple[float, float]
     action_delay: int
@@ -79,6 +80,7 @@ def env_config(
     tap: Optional[Mapping[str, Any]] = None,
     play: Optional[float] = None,
     voltage_noise_std: Optional[float] = None,
+    period_jitter: Optional[float] = None,
     randomize: Optional[Mapping[str, Tuple[float, float]]] = None,
     randomize_play: Optional[Tuple[float, float]] = None,
     action_delay: Optional[int] = None,
@@ -128,6 +130,8 @@ def env_config(
         cfg["disturbance"]["play"] = float(play)
     if voltage_noise_std is not None:
         cfg["disturbance"]["voltage_noise_std"] = float(voltage_noise_std)
+    if period_jitter is not None:
+        cfg["disturbance"]["period_jitter"] = float(period_jitter)
     factors = cfg["randomization"]["factors"]
     for k, rng in dict(randomize or {}).items():
         lo, hi = _floats(f"randomize[{k!r}]", rng, 2)
@@ -308,7 +312,8 @@ class SipEnv(_Common, gym.Env):
     derivative filter, or None for true velocities), `tap` (e.g.
     `{"kind": "pendulum", "time": 10.0, "delta_alpha_dot": 0.5}` or
     `{"kind": "cart", "time": 5.0, "force": 2.0, "duration": 0.1}`), `play` (dead-band, V),
-    `voltage_noise_std` (V), `randomize` (dict name -> (lo, hi) factors drawn at each reset;
+    `voltage_noise_std` (V), `period_jitter` (a fraction: each step lasts `dt (1 + j u)`, `u`
+    uniform in [-1, 1], the agent assuming `dt`), `randomize` (dict name -> (lo, hi) factors drawn at each reset;
     `km_kt` draws the motor constants together), `randomize_play` ((lo, hi) V of motor play drawn
     at each reset), `action_delay` (whole samples), `random_taps`
     (`{"rate_hz": 0.25, "max_delta_alpha_dot": 0.8}`), `task` (`"balance"`, the default, or

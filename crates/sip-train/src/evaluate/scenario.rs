@@ -13,6 +13,8 @@
 //! | `mismatch` | pole length `lp` x 0.8, cart mass `M` x 0.6 (no extra weight); designs stay nominal | 30 s |
 //! | `plants` | every uncertain parameter drawn per episode within +-30 % (their own seed stream) | 30 s |
 //! | `rig` | all at once: `noise`'s encoders and filter (no extra noise), `delay`, `plants` at +-20 %, 0.5 V play, random taps of up to 0.5 rad/s every 4 s on average | 30 s |
+//! | `full` | every imperfection at the default training's full magnitude at once: the encoders and filter, one sample of delay, `plants` at +-30 %, 1 V of play in every episode, random taps of up to 0.8 rad/s every 4 s on average, and a sample period jittered by +-10 % | 30 s |
+//! | `family` | Quanser's four IP02 configurations (the long and the medium pendulum, the cart with and without its weight), episode `i` on member `i mod 4`, under the encoders, the filter and one sample of delay; the nominal plant ignored | 30 s |
 //! | `region` | initial angle swept at rest, then initial angular rate swept at upright (both signs) | 10 s each |
 //!
 //! Every episode scenario is a [`ScenarioSpec`] (an environment, a number of episodes, their
@@ -65,13 +67,17 @@ pub enum Scenario {
     Plants,
     /// The rig's imperfections together.
     Rig,
+    /// Every imperfection at the training's full magnitude.
+    Full,
+    /// The IP02 family.
+    Family,
     /// Region-of-attraction sweep.
     Region,
 }
 
 impl Scenario {
     /// Every scenario, in table order.
-    pub const ALL: [Scenario; 11] = [
+    pub const ALL: [Scenario; 13] = [
         Scenario::Nominal,
         Scenario::Long,
         Scenario::Tap,
@@ -82,8 +88,16 @@ impl Scenario {
         Scenario::Mismatch,
         Scenario::Plants,
         Scenario::Rig,
+        Scenario::Full,
+        Scenario::Family,
         Scenario::Region,
     ];
+
+    /// The scenarios the verdict "fit for the rig" judges (`full` and `family` are reported
+    /// beside it: harder than the rig a policy is deployed on, or another plant).
+    pub const fn in_verdict(self) -> bool {
+        !matches!(self, Scenario::Full | Scenario::Family | Scenario::Region)
+    }
 
     /// The scenarios of the swing-up task (15 s episodes from near hanging; `plants` within
     /// [`SWING_UP_PLANTS_FRACTION`]).
@@ -103,6 +117,8 @@ impl Scenario {
             Scenario::Mismatch => "mismatch",
             Scenario::Plants => "plants",
             Scenario::Rig => "rig",
+            Scenario::Full => "full",
+            Scenario::Family => "family",
             Scenario::Region => "region",
         }
     }
@@ -124,7 +140,9 @@ impl Scenario {
             | Scenario::Play1V
             | Scenario::Mismatch
             | Scenario::Plants
-            | Scenario::Rig => 30.0,
+            | Scenario::Rig
+            | Scenario::Full
+            | Scenario::Family => 30.0,
         }
     }
 }
@@ -261,6 +279,18 @@ impl ScenarioSettings {
                 cfg.disturbance.random_taps =
                     Some(RandomTaps { rate_hz: self.rig_tap_rate_hz, max_delta_alpha_dot: self.rig_tap_max });
             }
+            Scenario::Full => {
+                cfg.sensor = SensorConfig::realistic([0.0, 0.0]);
+                cfg.action_delay = self.delay_steps;
+                cfg.disturbance.play = FULL_PLAY_VOLTS;
+                cfg.disturbance.period_jitter = FULL_PERIOD_JITTER;
+                cfg.disturbance.random_taps =
+                    Some(RandomTaps { rate_hz: self.rig_tap_rate_hz, max_delta_alpha_dot: FULL_TAP_MAX });
+            }
+            Scenario::Family => {
+                cfg.sensor = SensorConfig::realistic([0.0, 0.0]);
+                cfg.action_delay = self.delay_steps;
+            }
         }
         cfg
     }
@@ -274,13 +304,21 @@ impl ScenarioSettings {
             (scenario == Scenario::Tap).then_some(Settle { time: self.tap_time, band_deg: self.settle_band_deg });
         let plants = match scenario {
             Scenario::Plants if base.task == Task::SwingUp => Some(SWING_UP_PLANTS_FRACTION),
-            Scenario::Plants => Some(self.plants_fraction),
+            Scenario::Plants | Scenario::Full => Some(self.plants_fraction),
             Scenario::Rig => Some(self.rig_plants_fraction),
             _ => None,
         }
         .map(|f| Plants {
             randomization: RandomizeConfig::uncertain(f).randomization([0.0, 0.0]),
             seed: derive_seed(self.seed, PLANTS_STREAM),
+            cycle: None,
+        })
+        .or_else(|| {
+            (scenario == Scenario::Family).then(|| Plants {
+                randomization: Randomization::default(),
+                seed: 0,
+                cycle: Some(sip_dynamics::Params::ip02_family().map(|(_, p)| p)),
+            })
         });
         Some(ScenarioSpec {
             name: scenario.name().to_string(),
@@ -296,18 +334,32 @@ impl ScenarioSettings {
 
 /// Episodes on a distribution of plants: episode `i` runs on parameters drawn around the
 /// spec's nominal ones by `randomization`, from a generator seeded `seed + i` (a stream of its
-/// own: the initial states stay those of every other spec with the same seed).
+/// own: the initial states stay those of every other spec with the same seed); or, with
+/// `cycle`, on the plants of the cycle in turn.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Plants {
     /// The parameter ranges.
     pub randomization: Randomization,
     /// The seed of episode 0's draw.
     pub seed: u64,
+    /// Plants taken in turn instead of drawn (the `family` scenario).
+    pub cycle: Option<[sip_dynamics::Params; 4]>,
 }
+
+/// The motor play of the `full` scenario, V: the default training's largest.
+pub const FULL_PLAY_VOLTS: f64 = 1.0;
+/// The largest random tap of the `full` scenario, rad/s: the default training's.
+pub const FULL_TAP_MAX: f64 = 0.8;
+/// The jitter of the `full` scenario's sample period (a fraction): a host loop that is not
+/// real-time, 10 % either way.
+pub const FULL_PERIOD_JITTER: f64 = 0.1;
 
 impl Plants {
     /// The parameters of episode `i` around `nominal`.
     pub fn draw(&self, nominal: &sip_dynamics::Params, i: u32) -> sip_dynamics::Params {
+        if let Some(c) = self.cycle {
+            return c[i as usize % c.len()];
+        }
         let mut rng = SipRng::seed_from_u64(self.seed.wrapping_add(i as u64));
         self.randomization.sample(nominal, &mut rng)
     }

@@ -76,27 +76,53 @@ pub fn swing_verdict(reports: &[ScenarioReport]) -> String {
 /// The share of episodes every episode scenario must survive for the verdict "fit for the rig".
 pub const FIT_SURVIVAL: f64 = 0.99;
 
-/// The one-line verdict on a controller: fit for the rig when it survives at least 99 % of the
-/// episodes of every episode scenario that ran (`region` is a sweep, not counted).
+/// The cart's largest RMS position for the verdict "fit for the rig", m: the default training
+/// gate's criterion (`gate.max_rms_x_m`), judged on the `rig` scenario (the rig's
+/// imperfections, as the gate's validations have them), or on `nominal` when `rig` did not run.
+pub const FIT_RMS_X_M: f64 = 0.04;
+
+/// The one-line verdict on a controller: the criteria of the training gate, on held-out
+/// episodes. Fit for the rig when it survives at least 99 % of the episodes of every scenario
+/// of the verdict ([`Scenario::in_verdict`]; `region`, `full` and `family` are reported beside
+/// it) and keeps the cart within [`FIT_RMS_X_M`] RMS on `rig` (or `nominal`).
 pub fn verdict(reports: &[ScenarioReport]) -> String {
-    let episodic: Vec<&ScenarioReport> = reports.iter().filter(|r| r.region.is_none() && r.episodes > 0).collect();
+    let judged = |r: &&ScenarioReport| {
+        r.region.is_none() && r.episodes > 0 && Scenario::from_name(&r.scenario).is_none_or(|s| s.in_verdict())
+    };
+    let episodic: Vec<&ScenarioReport> = reports.iter().filter(judged).collect();
     let Some(worst) = episodic.iter().min_by(|a, b| a.survival_rate.total_cmp(&b.survival_rate)) else {
-        return "verdict: no episode scenario ran".into();
+        return "verdict: no scenario of the verdict ran".into();
     };
     let below: Vec<String> = episodic
         .iter()
         .filter(|r| r.survival_rate < FIT_SURVIVAL)
         .map(|r| format!("{} {:.0} %", r.scenario, 100.0 * r.survival_rate))
         .collect();
-    if below.is_empty() {
+    let rms =
+        episodic.iter().find(|r| r.scenario == "rig").or_else(|| episodic.iter().find(|r| r.scenario == "nominal"));
+    let wanders = rms.filter(|r| r.rms_x_m > FIT_RMS_X_M);
+    if below.is_empty() && wanders.is_none() {
+        let rms_part = rms.map_or(String::new(), |r| format!("; cart {:.1} mm RMS on {}", 1e3 * r.rms_x_m, r.scenario));
         format!(
-            "verdict: fit for the rig (at least {:.0} % survival in every scenario; worst {} at {:.1} %)",
+            "verdict: fit for the rig (at least {:.0} % survival in every scenario; worst {} at {:.1} %{rms_part})",
             100.0 * FIT_SURVIVAL,
             worst.scenario,
             100.0 * worst.survival_rate
         )
     } else {
-        format!("verdict: not fit for the rig (below {:.0} % survival: {})", 100.0 * FIT_SURVIVAL, below.join(", "))
+        let mut why = Vec::new();
+        if !below.is_empty() {
+            why.push(format!("below {:.0} % survival: {}", 100.0 * FIT_SURVIVAL, below.join(", ")));
+        }
+        if let Some(r) = wanders {
+            why.push(format!(
+                "the cart wanders {:.1} mm RMS on {} (the gate's limit: {:.0} mm)",
+                1e3 * r.rms_x_m,
+                r.scenario,
+                1e3 * FIT_RMS_X_M
+            ));
+        }
+        format!("verdict: not fit for the rig ({})", why.join("; "))
     }
 }
 

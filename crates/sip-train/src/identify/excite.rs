@@ -167,7 +167,7 @@ impl Controller for Excite {
                     return hold(40.0, 6.0, x);
                 }
                 // Push the cart against the bob's motion: energy into the swing.
-                let pump = 1.5 * libm::tanh(5.0 * alpha_dot * libm::cos(from_hanging));
+                let pump = -1.5 * libm::tanh(5.0 * alpha_dot * libm::cos(from_hanging));
                 pump + hold(10.0, 1.0, 0.0)
             }
             2 => hold(40.0, 6.0, self.hold_at),

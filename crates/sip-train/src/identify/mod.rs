@@ -110,34 +110,37 @@ impl Groups {
     /// and non-negative damping has them (a fit gone wrong).
     pub fn realise(&self, prior: &Params) -> Result<(Params, Offsets), Error> {
         let mt = prior.translating_mass();
-        let rotor = prior.jm * prior.kg * prior.kg / (prior.r * prior.r);
+        let r2 = prior.r * prior.r;
         let mp = self.rho * mt;
+        // The rotor's share, less where the pendulum leaves too little for a cart of at least
+        // 1 % of the translating mass.
+        let rotor = (prior.jm * prior.kg * prior.kg / r2).min(mt - mp - 0.01 * mt);
         let m = mt - mp - rotor;
+        if !(self.rho > 0.0 && self.rho < 0.98 && rotor > 0.0) {
+            return Err(Error::config("rho", format!("{} leaves no mass for the cart", self.rho)));
+        }
+        let jm = rotor * r2 / (prior.kg * prior.kg);
         // K_g K_t / (R_m r) = A m_t.
         let rm = prior.kg * prior.kt / (prior.r * self.accel_per_volt * mt);
-        let emf = prior.kg * prior.kg * prior.kt * prior.km / (rm * prior.r * prior.r);
-        let beq = self.damping * mt - emf;
+        let c = self.damping * mt;
+        let emf = prior.kg * prior.kg * prior.kt * prior.km / (rm * r2);
+        // The damping beyond the back-EMF is viscous friction; less than the back-EMF alone
+        // is a weaker motor constant (K_m) with no viscous friction.
+        let (beq, km) = if c >= emf { (c - emf, prior.km) } else { (0.0, prior.km * c / emf) };
         let p = Params {
             lp: self.lp,
             mp,
             m,
+            jm,
             rm,
-            beq: beq.max(0.0),
+            beq,
+            km,
             bp: (self.beta * mp * self.lp).max(0.0),
             fc: self.cart_friction.max(0.0) * mt,
             fs: 0.0,
             tc: self.pivot_friction.max(0.0) * mp * self.lp,
             ..*prior
         };
-        if !(m > 0.0 && mp > 0.0) {
-            return Err(Error::config("rho", format!("{} leaves no mass for the cart", self.rho)));
-        }
-        if beq < -0.05 * emf {
-            return Err(Error::config(
-                "damping",
-                format!("{} 1/s is less than the back-EMF of the fitted motor alone", self.damping),
-            ));
-        }
         p.validate()?;
         let o = Offsets { alpha_rad: self.alpha_offset, volts: self.bias };
         o.validate()?;
@@ -148,8 +151,10 @@ impl Groups {
 /// Settings of a fit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FitConfig {
-    /// Samples per window of output error. Default 25 (0.5 s at 50 Hz): long enough for the
-    /// dynamics to show, short enough that a wrong initial guess does not run away.
+    /// Samples per window of output error. Default 50 (1 s at 50 Hz): long enough for the
+    /// coupling and the pendulum's damping to show (with 25, the fit from the paper's plant
+    /// stopped in a worse minimum, the pendulum's damping 40 % off), short enough that a wrong
+    /// starting guess does not run away (with 100 it did).
     pub window: usize,
     /// Standard deviation of a cart reading, m (one encoder count by default).
     pub sigma_x_m: f64,
@@ -164,7 +169,7 @@ pub struct FitConfig {
 impl Default for FitConfig {
     fn default() -> Self {
         Self {
-            window: 25,
+            window: 50,
             sigma_x_m: 22.7485e-6,
             sigma_alpha_rad: 2.0 * core::f64::consts::PI / 4096.0,
             max_relative_error: 0.1,
@@ -193,6 +198,12 @@ struct Problem<'a> {
 
 /// Globals in the parameter vector.
 const NG: usize = 9;
+
+/// The residual of a sample that cannot be simulated (in sigmas).
+const FAR: f64 = 1e8;
+
+/// The fit's starts: the prior's pendulum length times these.
+const START_LP_FACTORS: [f64; 3] = [1.0, 0.6, 1.5];
 
 impl Problem<'_> {
     fn groups(&self, x: &DVector<f64>) -> Groups {
@@ -250,13 +261,22 @@ impl Problem<'_> {
             .collect()
     }
 
+    /// The residuals at `x`; a point no plant realises, or where a simulation overflows, has
+    /// residuals of [`FAR`] (the solver then steps back instead of stopping).
     fn residuals_at(&self, x: &DVector<f64>) -> Option<DVector<f64>> {
-        let plant = self.plant(x)?;
+        let Some(plant) = self.plant(x) else {
+            return Some(DVector::from_element(self.rows(), FAR));
+        };
         let mut r = vec![0.0; self.rows()];
         let offs = self.offsets();
         let chunks = split(&mut r, &offs, &self.windows);
         chunks.into_par_iter().enumerate().for_each(|(w, out)| self.window_residuals(x, &plant, w, out));
-        r.iter().all(|v| v.is_finite()).then(|| DVector::from_vec(r))
+        for v in &mut r {
+            if !v.is_finite() || v.abs() > FAR {
+                *v = FAR;
+            }
+        }
+        Some(DVector::from_vec(r))
     }
 }
 
@@ -377,8 +397,10 @@ pub fn experiment_for(group: &str) -> &'static str {
     }
 }
 
-/// The groups a plant file must have determined to be written.
-pub const ESSENTIAL: [&str; 5] = ["lp", "rho", "accel_per_volt", "damping", "beta"];
+/// The groups a plant file must have determined to be written. The pivot's damping `beta` is
+/// not among them: it barely changes a balance and a short free swing may not pin it (the
+/// prior's `B_p` is kept, and trained over +-50 %, when it is not determined).
+pub const ESSENTIAL: [&str; 4] = ["lp", "rho", "accel_per_volt", "damping"];
 
 /// Fit the groups to `logs`, starting from `prior` (the paper's plant, or the last fit).
 pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identified, Error> {
@@ -408,31 +430,59 @@ pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identifie
         }
     }
     let g0 = Groups::of(prior, &Offsets::default());
-    let mut x = vec![
-        g0.lp.ln(),
-        g0.rho.ln(),
-        g0.accel_per_volt.ln(),
-        g0.damping.ln(),
-        g0.beta.max(1e-6).ln(),
-        0.3,
-        0.05,
-        0.0,
-        0.0,
-    ];
-    x.extend(x0);
-    let mut problem = Problem { logs, windows, prior: *prior, cfg: *cfg, x: DVector::from_vec(x) };
-    if problem.residuals().is_none() {
-        return Err(Error::config("--log", "the prior plant cannot simulate these logs"));
+    // Output error has local minima: the fit starts from the prior and from pendulums a third
+    // shorter and longer (the pendulum's frequency is what a wrong start gets most wrong), and
+    // keeps the best.
+    let mut best: Option<(f64, Problem<'_>, usize)> = None;
+    let mut evaluations = 0;
+    for lp_factor in START_LP_FACTORS {
+        let mut x = vec![
+            (g0.lp * lp_factor).ln(),
+            g0.rho.ln(),
+            g0.accel_per_volt.ln(),
+            g0.damping.ln(),
+            g0.beta.max(1e-6).ln(),
+            0.3,
+            0.05,
+            0.0,
+            0.0,
+        ];
+        x.extend_from_slice(&x0);
+        let start = Problem { logs, windows: windows.clone(), prior: *prior, cfg: *cfg, x: DVector::from_vec(x) };
+        let (solved, report) =
+            LevenbergMarquardt::new().with_patience(400).with_ftol(1e-14).with_xtol(1e-14).minimize(start);
+        evaluations += report.number_of_evaluations;
+        let objective = report.objective_function;
+        if objective.is_finite() && best.as_ref().is_none_or(|(o, _, _)| objective < *o) {
+            best = Some((objective, solved, report.number_of_evaluations));
+        }
     }
-    let (solved, report) = LevenbergMarquardt::new().with_patience(200).minimize(problem);
-    problem = solved;
+    let Some((_, problem, _)) = best else {
+        return Err(Error::config("--log", "the fit diverged from every start"));
+    };
     let r = problem.residuals().ok_or_else(|| Error::config("--log", "the fit diverged"))?;
-    let j = problem.jacobian().ok_or_else(|| Error::config("--log", "the fit diverged"))?;
+    let mut j = problem.jacobian().ok_or_else(|| Error::config("--log", "the fit diverged"))?;
+    // The friction columns in the groups' own units (the square's derivative vanishes at 0,
+    // which would make a frictionless fit look undetermined).
+    for i in [5, 6] {
+        let g = problem.x[i] * problem.x[i];
+        let d = (1e-3 * g).max(1e-4);
+        let mut xp = problem.x.clone();
+        xp[i] = (g + d).sqrt();
+        let rp = problem.residuals_at(&xp).ok_or_else(|| Error::config("--log", "the fit diverged"))?;
+        j.set_column(i, &((rp - &r) / d));
+    }
     let (m, n) = (r.len(), problem.x.len());
     let dof = (m.saturating_sub(n)).max(1) as f64;
     let s2 = r.norm_squared() / dof;
     let jtj = j.transpose() * &j;
-    let cov = jtj.clone().try_inverse().unwrap_or_else(|| DMatrix::from_element(n, n, f64::INFINITY)) * s2;
+    let cov = match jtj.clone().try_inverse() {
+        Some(inv) => inv * s2,
+        // Rank-deficient: the directions the data do not see get an infinite variance below.
+        None => {
+            jtj.pseudo_inverse(1e-12).map(|p| p * s2).unwrap_or_else(|_| DMatrix::from_element(n, n, f64::INFINITY))
+        }
+    };
     let g = problem.groups(&problem.x);
     let vals = g.to_array();
     let mut groups = Vec::new();
@@ -440,12 +490,12 @@ pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identifie
     for (i, (name, _)) in GROUPS.iter().enumerate() {
         let var = cov[(i, i)].max(0.0);
         // Log-scaled groups: se(g) = g se(ln g); squares: se(u^2) = 2 |u| se(u).
+        let seen = j.column(i).norm() > 0.0;
         let se = match i {
             0..=4 => vals[i] * var.sqrt(),
-            5 | 6 => 2.0 * problem.x[i].abs() * var.sqrt(),
             _ => var.sqrt(),
         };
-        let se = if se.is_finite() { se } else { f64::INFINITY };
+        let se = if se.is_finite() && seen { se } else { f64::INFINITY };
         let determined = match i {
             0..=4 => se <= cfg.max_relative_error * vals[i].abs(),
             // Friction: determined to a tenth of a volt's worth of force, or to 10 %.
@@ -459,6 +509,26 @@ pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identifie
         }
         groups.push((*name, Estimate { value: vals[i], std_error: se }));
     }
+    // A group the data did not determine keeps the prior's value (beta, the frictions).
+    let mut g = g;
+    for name in &undetermined {
+        match *name {
+            "beta" => g.beta = g0.beta,
+            "cart_friction" => g.cart_friction = g0.cart_friction,
+            "pivot_friction" => g.pivot_friction = g0.pivot_friction,
+            _ => {}
+        }
+    }
+    // A group the data did not determine keeps the prior's value (beta, the frictions).
+    let mut g = g;
+    for name in &undetermined {
+        match *name {
+            "beta" => g.beta = g0.beta,
+            "cart_friction" => g.cart_friction = g0.cart_friction,
+            "pivot_friction" => g.pivot_friction = g0.pivot_friction,
+            _ => {}
+        }
+    }
     let (params, offsets) = g.realise(prior)?;
     let samples = problem.windows.iter().map(|w| w.len as u64).sum();
     let (mut sx, mut sa) = (0.0, 0.0);
@@ -468,15 +538,7 @@ pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identifie
     }
     let half = (m / 2).max(1) as f64;
     let residual_rms = [(sx / half).sqrt() * cfg.sigma_x_m, (sa / half).sqrt() * cfg.sigma_alpha_rad];
-    Ok(Identified {
-        params,
-        offsets,
-        groups,
-        residual_rms,
-        undetermined,
-        samples,
-        evaluations: report.number_of_evaluations,
-    })
+    Ok(Identified { params, offsets, groups, residual_rms, undetermined, samples, evaluations })
 }
 
 impl Identified {
@@ -497,7 +559,9 @@ impl Identified {
             [("lp", "lp"), ("mp", "rho"), ("rm", "accel_per_volt"), ("beq", "damping"), ("bp", "beta")]
         {
             if let Some(r) = rel(group) {
-                relative_std_error.insert(param.to_string(), r);
+                // An undetermined group's parameter is trained over the widest range.
+                let r = if self.undetermined.contains(&group) { f64::INFINITY } else { r };
+                relative_std_error.insert(param.to_string(), r.min(1.0));
             }
         }
         let mut p = PlantFile::new(self.params, self.offsets);
@@ -540,6 +604,75 @@ pub fn compare(log: &RigLog, params: &Params, offsets: &Offsets, window: usize, 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A log of `truth` under the experiments, simulated as the device does it: the answer to
+    /// sample k in force over period k + 1, positions quantised to encoder counts.
+    pub(crate) fn simulated_log(truth: &Params, o: &Offsets, seconds: f64) -> RigLog {
+        use crate::identify::excite::{Excite, ExciteConfig};
+        use sip_control::Controller;
+        let h = 0.02;
+        let n = (seconds / h) as usize;
+        let cfg = ExciteConfig { cart_s: seconds / 2.0, swing_s: seconds / 2.0, ..ExciteConfig::default() };
+        let mut ex = Excite::new(cfg);
+        let c = truth.coefficients();
+        let mut s = State::new(0.0, core::f64::consts::PI, 0.0, 0.0);
+        let (mut xs, mut als, mut vs) = (Vec::new(), Vec::new(), Vec::new());
+        let q = |v: f64, r: f64| (v / r).round() * r;
+        let (rx, ra) = (22.7485e-6, 2.0 * core::f64::consts::PI / 4096.0);
+        let mut applied = 0.0;
+        let (mut px, mut pa) = (0.0, core::f64::consts::PI + o.alpha_rad);
+        for _ in 0..n {
+            let (mx, ma) = (q(s.x, rx), q(s.alpha + o.alpha_rad, ra));
+            let obs = [mx, ma, (mx - px) / h, (ma - pa) / h];
+            (px, pa) = (mx, ma);
+            let cmd = ex.control(&obs).clamp(-10.0, 10.0);
+            xs.push(mx);
+            als.push(ma);
+            vs.push(cmd);
+            s = step(&c, Integrator::SemiImplicitEuler, h, s, (applied + o.volts).clamp(-10.0, 10.0), 0.0);
+            applied = cmd;
+        }
+        RigLog { path: "simulated".into(), period: sip_dynamics::SamplePeriod::PAPER, x: xs, alpha: als, volts: vs }
+    }
+
+    #[test]
+    fn the_fit_recovers_a_simulated_plant() {
+        let truth = Params { lp: 0.28, mp: 0.2, m: 0.7, beq: 4.8, rm: 2.9, bp: 0.003, fc: 0.6, ..Params::default() };
+        recovers(truth, Offsets { alpha_rad: 0.01, volts: 0.15 });
+        // Motor constants, rotor and friction all off the prior (a plant of the bring-up study).
+        let truth = Params {
+            bp: 0.0018735,
+            beq: 6.5257,
+            jm: 4.5172e-7,
+            kt: 0.0089987,
+            km: 0.0089987,
+            lp: 0.28167,
+            m: 0.93743,
+            mp: 0.22303,
+            rm: 2.8365,
+            fc: 0.08699,
+            ..Params::default()
+        };
+        recovers(truth, Offsets { alpha_rad: -0.016464, volts: 0.20146 });
+    }
+
+    fn recovers(truth: Params, o: Offsets) {
+        let log = simulated_log(&truth, &o, 40.0);
+        let r = fit(&[log], &Params::default(), &FitConfig::default()).unwrap();
+        let want = Groups::of(&truth, &o).to_array();
+        for ((name, e), w) in r.groups.iter().zip(want) {
+            eprintln!("{name}: {} +- {} (true {w})", e.value, e.std_error);
+        }
+        for ((name, e), w) in r.groups.iter().zip(want) {
+            let tol = match *name {
+                "alpha_offset" => 0.1f64.to_radians(),
+                "bias" => 0.05,
+                "pivot_friction" => 0.01,
+                _ => 0.05 * w.abs(),
+            };
+            assert!((e.value - w).abs() <= tol, "{name}: {} against {w}", e.value);
+        }
+    }
 
     #[test]
     fn groups_realise_a_plant_with_the_same_groups() {

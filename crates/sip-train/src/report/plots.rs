@@ -210,3 +210,52 @@ pub fn region_svg(rows: &[(&str, &RegionMap)]) -> Result<String, Error> {
     }
     Ok(svg)
 }
+
+/// The identification's figure: measured (black) against simulated (red) over the fit's
+/// windows, `rows` of `[t, x, x_sim, alpha, alpha_sim]`; cart in mm, pendulum in degrees from
+/// hanging. At most 4000 points per line are drawn (evenly thinned).
+pub fn identify_svg(rows: &[[f64; 5]]) -> Result<String, Error> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1400, 700)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let cells = root.split_evenly((2, 1));
+        let every = rows.len().div_ceil(4000).max(1);
+        let thin: Vec<&[f64; 5]> = rows.iter().step_by(every).collect();
+        let t_end = rows.last().map(|r| r[0]).unwrap_or(1.0).max(1e-3);
+        let hang = |a: f64| (a - std::f64::consts::PI).to_degrees();
+        type Get = fn(&[f64; 5]) -> (f64, f64);
+        let panels: [(&str, Get); 2] = [
+            ("cart position (mm): measured (black), simulated (red)", |r| (1e3 * r[1], 1e3 * r[2])),
+            ("pendulum from hanging (deg): measured (black), simulated (red)", |r| (r[3], r[4])),
+        ];
+        for (i, (name, get)) in panels.iter().enumerate() {
+            let conv = |v: f64| if i == 1 { hang(v) } else { v };
+            let vals: Vec<(f64, f64, f64)> = thin
+                .iter()
+                .map(|r| {
+                    let (m, s) = get(r);
+                    (r[0], conv(m), conv(s))
+                })
+                .collect();
+            let (lo, hi) = vals
+                .iter()
+                .flat_map(|v| [v.1, v.2])
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+            let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (-1.0, 1.0) };
+            let pad = 0.05 * (hi - lo);
+            let mut chart = ChartBuilder::on(&cells[i])
+                .caption(*name, ("sans-serif", 16))
+                .margin(10)
+                .x_label_area_size(30)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+                .map_err(plot_err)?;
+            chart.configure_mesh().x_desc("t (s)").draw().map_err(plot_err)?;
+            chart.draw_series(LineSeries::new(vals.iter().map(|v| (v.0, v.1)), &BLACK)).map_err(plot_err)?;
+            chart.draw_series(LineSeries::new(vals.iter().map(|v| (v.0, v.2)), &RED)).map_err(plot_err)?;
+        }
+        root.present().map_err(plot_err)?;
+    }
+    Ok(svg)
+}

@@ -135,11 +135,14 @@ pub struct ActuationConfig {
     pub play_volts: [f64; 2],
     /// Gaussian noise on the motor voltage, V. Default 0.
     pub voltage_noise_std: f64,
+    /// A jittered sample period: each step `dt (1 + j u)`, `u` uniform in [-1, 1], the policy
+    /// assuming `dt`. A fraction in [0, 0.5]. Default 0.
+    pub period_jitter: f64,
 }
 
 impl Default for ActuationConfig {
     fn default() -> Self {
-        Self { delay_steps: 0, play_volts: [0.0; 2], voltage_noise_std: 0.0 }
+        Self { delay_steps: 0, play_volts: [0.0; 2], voltage_noise_std: 0.0, period_jitter: 0.0 }
     }
 }
 

@@ -41,11 +41,15 @@ pub enum Preset {
     /// angle, 15 s episodes from near hanging under the rig's imperfections, until 100 fresh
     /// swing-ups all succeed. Chosen by measurement (docs/baselines.md).
     SwingUp,
+    /// One policy for the IP02 family: the robust recipe with the randomisation widened to
+    /// cover Quanser's long and medium pendulums and the cart with and without its weight
+    /// (`lp`, `mp` down to half, `m` to 0.55, `B_eq` to 0.75 of the paper's).
+    Family,
 }
 
 impl Preset {
     /// Every preset.
-    pub const ALL: [Preset; 4] = [Preset::Default, Preset::Nominal, Preset::Paper, Preset::SwingUp];
+    pub const ALL: [Preset; 5] = [Preset::Default, Preset::Nominal, Preset::Paper, Preset::SwingUp, Preset::Family];
 
     /// The name on the command line, in files and in Python: `default`, `nominal`, `paper` or
     /// `swingup`.
@@ -55,6 +59,7 @@ impl Preset {
             Preset::Nominal => "nominal",
             Preset::Paper => "paper",
             Preset::SwingUp => "swingup",
+            Preset::Family => "family",
         }
     }
 
@@ -359,6 +364,13 @@ impl ArsConfig {
     }
 }
 
+/// The `family` preset's parameter ranges (factors of the paper's table): the medium pendulum
+/// is 0.54 of the long one's `l_p` and 0.55 of its `M_p`, the cart alone 0.61 of the weighted
+/// cart's mass and 0.80 of its `B_eq` (Quanser's `config_sp`, `config_ip02`); each range
+/// reaches a little beyond. The other parameters keep the robust recipe's +-30 %.
+pub const FAMILY_RANGES: [(&str, [f64; 2]); 4] =
+    [("lp", [0.5, 1.1]), ("mp", [0.5, 1.1]), ("m", [0.55, 1.1]), ("beq", [0.75, 1.1])];
+
 /// The run seed in files: TOML integers are signed 64-bit, so a seed of 2^63 or more is written
 /// as a string of digits (and read back from either form), keeping every `config.toml` rerunnable.
 mod seed_serde {
@@ -567,6 +579,13 @@ impl TrainConfig {
             },
             Preset::Default => Self::robust(nominal),
             Preset::SwingUp => Self::swing_up(nominal),
+            Preset::Family => {
+                let mut cfg = Self::robust(nominal);
+                for (name, range) in FAMILY_RANGES {
+                    cfg.randomize.0.insert(name.to_string(), range);
+                }
+                cfg
+            }
         }
     }
 
@@ -588,7 +607,7 @@ impl TrainConfig {
             std_floor: 0.05,
             randomize: RandomizeConfig::uncertain(0.1),
             sensing: SensingConfig { noise: [5e-4, 2e-3], ..SensingConfig::rig() },
-            actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 0.6], voltage_noise_std: 0.0 },
+            actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 0.6], ..ActuationConfig::default() },
             reward: RewardWeights { alive: 1.0, failure: -1.0, x: 0.1, volts: 0.05, ..RewardWeights::default() },
             gate: GateConfig {
                 episodes: 100,
@@ -643,7 +662,7 @@ impl TrainConfig {
             },
             randomize: RandomizeConfig::uncertain(0.3),
             sensing: SensingConfig::rig(),
-            actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 1.0], voltage_noise_std: 0.0 },
+            actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 1.0], ..ActuationConfig::default() },
             taps: TapsConfig { rate_hz: 0.25, max_alpha_dot: 0.8 },
             reward: RewardWeights { x: 0.9, volts: 0.05, ..RewardWeights::default() },
             gate: GateConfig {
@@ -736,6 +755,7 @@ impl TrainConfig {
             disturbance: DisturbanceConfig {
                 random_taps: self.taps.random_taps(),
                 voltage_noise_std: self.actuation.voltage_noise_std,
+                period_jitter: self.actuation.period_jitter,
                 ..DisturbanceConfig::default()
             },
             randomization: self.randomize.randomization(self.actuation.play_volts),
@@ -851,8 +871,8 @@ impl TrainConfig {
         if !(1..=sip_policy::net::MAX_WIDTH).contains(&self.hidden) {
             return bad("hidden", &format!("must be in 1..={} units", sip_policy::net::MAX_WIDTH));
         }
-        if !self.obs_scale.iter().all(|v| v.is_finite()) {
-            return bad("obs_scale", "must be finite");
+        if !self.obs_scale.iter().all(|v| v.is_finite() && *v > 0.0 && *v <= 1e6) {
+            return bad("obs_scale", "each must be in (0, 1e6] (a 0 would blind the network to a feature)");
         }
         if !finite_pos(self.mean_scale) {
             return bad("mean_scale", "must be a finite number > 0");
@@ -926,6 +946,7 @@ impl TrainConfig {
                     "sensor.velocity.cutoff_rad_s" => "sensing.velocity_filter_rad_s",
                     "sensor.noise_std" => "sensing.noise",
                     "disturbance.voltage_noise_std" => "actuation.voltage_noise_std",
+                    "disturbance.period_jitter" => "actuation.period_jitter",
                     f if f.starts_with("disturbance.random_taps") => "taps",
                     "randomization.play_volts" => "actuation.play_volts",
                     f if f.starts_with("randomization") => "randomize",
@@ -1030,8 +1051,11 @@ impl SwingUpConfig {
                 format!("every width must be in 1..={}", sip_policy::net::MAX_WIDTH),
             ));
         }
-        if !self.obs_scale.iter().all(|v| v.is_finite()) {
-            return Err(Error::config("swingup.obs_scale", "must be finite"));
+        if !self.obs_scale.iter().all(|v| v.is_finite() && *v > 0.0 && *v <= 1e6) {
+            return Err(Error::config(
+                "swingup.obs_scale",
+                "each must be in (0, 1e6] (a 0 would blind the network to a feature)",
+            ));
         }
         if !(self.spread_starts.is_finite() && (0.0..=1.0).contains(&self.spread_starts)) {
             return Err(Error::config("swingup.spread_starts", "must be in [0, 1]"));

@@ -211,6 +211,7 @@ pub const SETTINGS: &[Setting] = &[
     s("delay", "actuation.delay_steps", "N", "Actuation delay, whole samples"),
     s("play", "actuation.play_volts", "LO,HI", "Motor play per episode from U(LO, HI), V").form(Form::Floats(2)),
     s("voltage-noise", "actuation.voltage_noise_std", "V", "Voltage noise (std), V"),
+    s("period-jitter", "actuation.period_jitter", "F", "Jittered sample period: each step dt (1 + F u), u in [-1, 1]"),
     s("tap-rate", "taps.rate_hz", "HZ", "Random taps per second"),
     s("tap-max", "taps.max_alpha_dot", "RAD_S", "Largest random tap, rad/s"),
     s("reward-alive", "reward.alive", "R", "Reward of a surviving step"),
