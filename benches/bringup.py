@@ -27,7 +27,7 @@ import sys
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SIP = os.path.join(ROOT, "target", "release", "sip")
+SIP = os.environ.get("SIP_BIN") or os.path.join(ROOT, "target", "release", "sip")
 
 PAPER = dict(bp=0.0024, beq=5.4, g=9.8, jm=3.90e-7, kg=3.71, kt=0.00767, km=0.00767, lp=0.3302, m=0.94,
              mp=0.230, rm=2.6, r=6.35e-3)

@@ -94,6 +94,64 @@ def cases(tmp: str) -> list[tuple[str, list[str]]]:
         out.append(("destinations", ["deploy", "--port", "/nonexistent", "--controller", "lqr", "--log", path]))
         out.append(("destinations", ["export", "--weights", policy, "--format", "c", "--out", path]))
         out.append(("destinations", ["monitor", "--port", "/nonexistent", "--log", path]))
+    # FIFOs without a writer or reader, given for real to every input and output (issue 26.4).
+    for argv in [
+        ["policy", "--weights", fifo, "--obs", "0,0,0,0"],
+        ["eval", "--weights", fifo, "--episodes", "1", "--scenario", "nominal"],
+        ["eval", "--controller", "lqr", "--episodes", "1", "--scenario", "nominal", "--json", fifo],
+        ["train", "--config", fifo, "--out", os.path.join(tmp, "f")],
+        ["train", "--plant", fifo, "--out", os.path.join(tmp, "f")],
+        ["simulate", "--initial", "0,0,0,0", "--voltages", fifo],
+        ["deploy", "--port", "/nonexistent", "--controller", "lqr", "--log", fifo],
+        ["rig", "--pty", "--plant", fifo, "--connect-timeout", "0.2"],
+        ["identify", "--log", fifo, "--out", os.path.join(tmp, "plant.toml")],
+        ["export", "--weights", fifo, "--format", "c", "--out", os.path.join(tmp, "x")],
+    ]:
+        out.append(("FIFOs", argv))
+    # Weight files that would change what reaches the motor without a word (issue 26.5).
+    good = open(policy).read()
+    for name, text in [
+        ("dup", good.replace('"mean_scale":', '"mean_scale": 10.0, "mean_scale":', 1)),
+        ("v1-fields", good.replace('"format"', '"hidden": 64, "format"', 1)),
+        ("overflow", good.replace('"mean_scale": 1.0', '"mean_scale": 3e38', 1)),
+        ("foreign", good.replace('"format"', '"gain": 2.0, "format"', 1)),
+    ]:
+        path = os.path.join(tmp, f"{name}.json")
+        with open(path, "w") as f:
+            f.write(text)
+        out.append(("tampered weights", ["policy", "--weights", path, "--obs", "0,0,0,0"]))
+        out.append(("tampered weights", ["eval", "--weights", path, "--episodes", "1", "--scenario", "nominal"]))
+    # Plant files and logs of the identification (issue 27).
+    plants = {
+        "negative": '[params]\nlp = -1.0\n',
+        "unknown": '[params]\nlq = 1.0\n',
+        "offset": '[offsets]\nvolts = 5.0\n',
+        "noformat": '',
+    }
+    for name, body in plants.items():
+        path = os.path.join(tmp, f"{name}.toml")
+        with open(path, "w") as f:
+            f.write(('format = "sip-plant"\nversion = 1\n' if name != "noformat" else "") + body)
+        out.append(("plant files", ["train", "--plant", path, "--max-trials", "3", "--out", os.path.join(tmp, "pl")]))
+        out.append(("plant files", ["eval", "--plant", path, "--controller", "lqr", "--episodes", "1", "--scenario", "nominal"]))
+        out.append(("plant files", ["rig", "--pty", "--plant", path, "--connect-timeout", "0.2"]))
+    header = "t_s,seq,device_time_us,cart_counts,pendulum_counts,x,alpha,x_dot,alpha_dot,requested_v,command_v,status,latency_us\n"
+    logs = {
+        "short": header + "".join(f"0,{k},{k * 20000},0,0,0,3.14,0,0,0,0,1,1\n" for k in range(10)),
+        "gap": header + "".join(f"0,{k if k < 100 else k + 1},{k * 20000},0,0,0,3.14,0,0,0,1,1,1\n" for k in range(200)),
+        "saturated": header + "".join(f"0,{k},{k * 20000},0,0,0,3.14,0,0,0,10,1,1\n" for k in range(200)),
+        "columns": "t_s,seq,x\n0,0,0\n",
+        "nan": header + "".join(f"0,{k},{k * 20000},0,0,nan,3.14,0,0,0,1,1,1\n" for k in range(200)),
+        "still": header + "".join(f"0,{k},{k * 20000},0,0,0,3.14,0,0,0,0,1,1\n" for k in range(300)),
+    }
+    for name, body in logs.items():
+        path = os.path.join(tmp, f"{name}.csv")
+        with open(path, "w") as f:
+            f.write(body)
+        out.append(("identification logs", ["identify", "--log", path, "--out", os.path.join(tmp, "fit.toml")]))
+    for flag in ["--amplitude", "--cart-seconds", "--swing-seconds", "--box-m", "--swing-deg", "--band"]:
+        for value in ["nan", "-1", "1e308", "abc"]:
+            out.append(("excite numbers", ["excite", "--port", "/nonexistent", "--log", os.path.join(tmp, "e.csv"), flag, value]))
     # Names.
     for bad in ["", "LQR", "mpc", "../../etc/passwd", "nominal\n"]:
         out.append(("names", ["eval", "--controller", bad]))

@@ -6,6 +6,7 @@
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
 use sip_dynamics::{Integrator, SamplePeriod, Task};
+use sip_firmware::rig::Break;
 use sip_policy::InitScheme;
 use sip_train::evaluate::{Classical, Scenario};
 use sip_train::export::Format;
@@ -113,6 +114,11 @@ pub enum Command {
     /// Record a device that runs its own controller (firmware standalone mode): arm it, log its
     /// telemetry, stop it.
     Monitor(MonitorArgs),
+    /// Check a device against the protocol's contract (handshake, version, resolution,
+    /// sampling, late, future and non-finite commands, the watchdog, Stop, the latched
+    /// limits), the pendulum hanging and the cart centred: each item pass or fail with what was
+    /// seen. Exit 0 when every item passes, 1 otherwise.
+    CheckDevice(CheckDeviceArgs),
     /// Draw a log (`sip deploy --log`, `sip monitor --log`, `sip rig --log`) in the paper's
     /// four-panel layout as SVG.
     Plot(PlotArgs),
@@ -142,8 +148,9 @@ pub struct ExciteArgs {
     /// Length of the cart experiment (multisine, pendulum hanging), s.
     #[arg(long, default_value_t = 20.0, value_name = "S")]
     pub cart_seconds: f64,
-    /// Length of the pump and free swing, s.
-    #[arg(long, default_value_t = 20.0, value_name = "S")]
+    /// Length of the pump and free swing, s (the free swing's decay is what determines the
+    /// pivot's damping).
+    #[arg(long, default_value_t = 30.0, value_name = "S")]
     pub swing_seconds: f64,
     /// Peak of the multisine, V (at most 6).
     #[arg(long, default_value_t = 2.5, value_name = "V")]
@@ -223,6 +230,34 @@ pub struct PlotArgs {
     /// The figure's title (default: the log's file name).
     #[arg(long, value_name = "TEXT")]
     pub title: Option<String>,
+}
+
+/// `sip check-device`.
+#[derive(Debug, Args)]
+pub struct CheckDeviceArgs {
+    /// Serial port of the device (or the `PTY` path `sip rig --pty --serve --task swingup`
+    /// prints).
+    #[arg(long, value_name = "PATH")]
+    pub port: String,
+    /// The sample rate the device must announce, Hz (0: any).
+    #[arg(long, default_value_t = SamplePeriod::PAPER_HZ, value_name = "HZ")]
+    pub rate: u32,
+    /// The device's watchdog window, ms.
+    #[arg(long, default_value_t = 100, value_name = "MS")]
+    pub watchdog_ms: u64,
+    /// The voltage that moves the cart to the device's limit (`latch`), and of the commands the
+    /// device must ignore, V (at most 3).
+    #[arg(long, default_value_t = 1.5, value_name = "V")]
+    pub test_volts: f32,
+    /// How long the cart may take to reach the device's limit, s.
+    #[arg(long, default_value_t = 15.0, value_name = "S")]
+    pub latch_timeout: f64,
+    /// Write the items as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<String>,
+    /// Baud rate (ignored by ptys and USB CDC devices).
+    #[arg(long, default_value_t = 115_200)]
+    pub baud: u32,
 }
 
 /// `sip monitor`.
@@ -449,6 +484,11 @@ pub struct RigArgs {
     /// summary line per session.
     #[arg(long)]
     pub serve: bool,
+    /// A deliberately broken board, which breaks one rule of the protocol's contract (for
+    /// trying `sip check-device`, which fails the item of the same name): `version`, `late`,
+    /// `future`, `non-finite`, `watchdog`, `stop`, `latch`, `clock`.
+    #[arg(long = "break", value_name = "NAME", value_parser = named(&Break::ALL, Break::name))]
+    pub broken: Option<Break>,
     /// Standalone mode: the firmware runs this classical controller itself (`lqr`, `pid`,
     /// `sdre`, `swingup`) and streams telemetry (`sip monitor` records it).
     #[arg(long, value_name = "NAME", value_parser = classical(), conflicts_with = "standalone_weights")]

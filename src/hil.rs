@@ -1,7 +1,7 @@
 //! `sip deploy` (the host loop on a serial port) and `sip rig` (the virtual rig): flags into
 //! `sip-hil`'s validated configurations, the run, and the report as JSON.
 
-use crate::cli::{ControllerArgs, DeployArgs, MonitorArgs, PlotArgs, RigArgs};
+use crate::cli::{CheckDeviceArgs, ControllerArgs, DeployArgs, MonitorArgs, PlotArgs, RigArgs};
 use crate::control::{controller, controller_from};
 use crate::{CmdResult, Failure, Flag, parse_floats, runtime, signals, usage};
 use serde_json::json;
@@ -45,6 +45,9 @@ fn flag_of(field: &str) -> &'static str {
         "device.initial" => "--initial",
         "disturbance.tap" => "--tap/--tap-time",
         "disturbance.play" => "--play",
+        "test_volts" => "--test-volts",
+        "watchdog_s" => "--watchdog-ms",
+        "latch_timeout_s" => "--latch-timeout",
         _ => "invalid setting",
     }
 }
@@ -318,6 +321,7 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             delay_ms: args.delay_ms,
             silent_after_s: args.silent_after,
             hangup_after_s: args.hangup_after,
+            broken: args.broken,
         },
     };
     let standalone = ControllerArgs {
@@ -486,6 +490,52 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
     }
 }
 
+/// Run `sip check-device`: every item of the conformance check as a table, the JSON with
+/// `--json`; exit status 0 when every item passes, 130 when stopped by a signal (after 0 V and
+/// Stop), 1 otherwise.
+pub fn check_device(args: CheckDeviceArgs, out: &mut dyn Write) -> CmdResult {
+    use sip_hil::conformance::{CheckConfig, check_device as run_check};
+    let cfg = CheckConfig {
+        rate_hz: args.rate,
+        watchdog_s: args.watchdog_ms as f64 / 1e3,
+        test_volts: args.test_volts,
+        latch_timeout_s: args.latch_timeout,
+        ..CheckConfig::default()
+    };
+    cfg.validate().map_err(setting)?;
+    let json_file = args.json.as_ref().map(|p| sip_train::output::PendingFile::new(p).flag("--json")).transpose()?;
+    let port = serialport::new(&args.port, args.baud)
+        .timeout(Duration::from_millis(1))
+        .open_native()
+        .map_err(|e| usage(format!("--port {}: {e}", args.port)))?;
+    let stop = signals::stop_flag();
+    let report = run_check(embedded_io_adapters::std::FromStd::new(port), &StdClock::default(), &cfg, &|| {
+        stop.load(Ordering::SeqCst)
+    });
+    writeln!(out, "| item | result | seen |\n|---|---|---|")?;
+    for i in &report.items {
+        writeln!(out, "| {} | {} | {} |", i.name, if i.passed { "pass" } else { "FAIL" }, i.seen)?;
+    }
+    let passed = report.items.iter().filter(|i| i.passed).count();
+    writeln!(
+        out,
+        "{passed} of {} items pass; the last 0 V and Stop {}",
+        report.items.len(),
+        if report.stop_acknowledged { "were acknowledged" } else { "were NOT acknowledged" }
+    )?;
+    if let Some(f) = json_file {
+        f.write((serde_json::to_string_pretty(&report)? + "\n").as_bytes()).flag("--json")?;
+    }
+    if report.interrupted {
+        Err(Failure::Interrupted)
+    } else if report.passed() {
+        Ok(())
+    } else {
+        let failed: Vec<&str> = report.items.iter().filter(|i| !i.passed).map(|i| i.name).collect();
+        Err(runtime(format!("the device failed {}", failed.join(", "))))
+    }
+}
+
 /// Run `sip plot`: a CSV log drawn in the paper's four-panel layout.
 pub fn plot(args: PlotArgs, out: &mut dyn Write) -> CmdResult {
     let dest = sip_train::output::PendingFile::new(&args.out).flag("--out")?;
@@ -518,11 +568,22 @@ pub fn plot(args: PlotArgs, out: &mut dyn Write) -> CmdResult {
     if trace.is_empty() {
         return Err(usage(format!("--log {}: no rows", args.log)));
     }
-    let title = args.title.clone().unwrap_or_else(|| args.log.clone());
+    // A deploy log holds what the host knew: the encoders' positions and its filtered
+    // velocities, not the true state (a rig log's `x`, `alpha` are the simulation's own).
+    let deploy_log = header.iter().any(|h| h == "command_v");
+    let title = args
+        .title
+        .clone()
+        .unwrap_or_else(|| if deploy_log { format!("{} (the host's estimates)", args.log) } else { args.log.clone() });
     let svg = sip_train::report::rollout_svg(&[(title.as_str(), &trace)]).flag("--out")?;
     dest.write(svg.as_bytes()).flag("--out")?;
     if args.out != "-" {
-        writeln!(out, "{}", json!({"rows": trace.len(), "out": args.out}))?;
+        let what = if deploy_log {
+            "the host's estimates (encoder positions, filtered velocities)"
+        } else {
+            "the log's state"
+        };
+        writeln!(out, "{}", json!({"rows": trace.len(), "out": args.out, "drawn": what}))?;
     }
     Ok(())
 }

@@ -140,13 +140,20 @@ pub const FIT_SURVIVAL: f64 = 0.99;
 pub const BRINGUP_GATE_RMS_X_M: f64 = 0.03;
 
 /// The training candidates of a bring-up, in order: `(gate cart limit m, trial cap)`, seed `k`
-/// for candidate `k`. Three at the bring-up's gate with a short cap (those that pass need a few
-/// thousand trials), then, only when none of those passed, two at the recipe's own gate and cap.
-pub const CANDIDATES: [(f64, u32); 5] = [
-    (BRINGUP_GATE_RMS_X_M, 30_000),
-    (BRINGUP_GATE_RMS_X_M, 30_000),
-    (BRINGUP_GATE_RMS_X_M, 30_000),
-    (0.04, 400_000),
+/// for candidate `k`; the first whose policy keeps the cart as close as the fitted LQR ends
+/// the search, else the closest is kept. Which seed gives a close cart varies more than which
+/// gate: on `examples/plants/rig-with-friction.toml` (the medium pendulum with cart friction)
+/// candidates kept 15.7-45 mm against the LQR's 20.0 mm, at 20 and at 30 mm alike. So: several
+/// short candidates, the bring-up's gate and a tight one of 20 mm in turn, each capped at
+/// 10 000 trials (those that pass need a few thousand; one that cannot stops within about 5 s),
+/// then the recipe's own gate and cap when none passed.
+pub const CANDIDATES: [(f64, u32); 7] = [
+    (BRINGUP_GATE_RMS_X_M, 10_000),
+    (0.02, 10_000),
+    (BRINGUP_GATE_RMS_X_M, 10_000),
+    (0.02, 10_000),
+    (BRINGUP_GATE_RMS_X_M, 10_000),
+    (0.02, 10_000),
     (0.04, 400_000),
 ];
 
@@ -184,7 +191,7 @@ pub fn bringup(args: crate::cli::BringupArgs, out: &mut dyn Write) -> CmdResult 
             log: partial.clone(),
             rate: args.rate,
             cart_seconds: 20.0,
-            swing_seconds: 20.0,
+            swing_seconds: 30.0,
             amplitude: 2.5,
             band: "0.5,8".into(),
             box_m: 0.12,

@@ -222,6 +222,7 @@ fn dispatch(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
         cli::Command::Deploy(args) => hil::deploy(args, out),
         cli::Command::Rig(args) => hil::rig(args, out),
         cli::Command::Monitor(args) => hil::monitor(args, out),
+        cli::Command::CheckDevice(args) => hil::check_device(args, out),
         cli::Command::Plot(args) => hil::plot(args, out),
         cli::Command::Excite(args) => identify::excite(args, out),
         cli::Command::Identify(args) => identify::identify(args, out),

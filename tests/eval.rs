@@ -194,7 +194,10 @@ fn eval_compares_several_controllers_in_one_call() {
     assert!(out.status.success(), "{}", text(&out.stderr));
     let stdout = text(&out.stdout);
     assert_eq!(stdout.matches("controller: ").count(), 3, "{stdout}");
-    assert!(stdout.contains("| controller | nominal | tap |"), "{stdout}");
+    assert!(
+        stdout.contains("| controller | nominal: success / RMS x (mm) / RMS V / saturated | tap: success"),
+        "{stdout}"
+    );
     let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let c = doc["controllers"].as_array().unwrap();
     assert_eq!(c.len(), 3);
@@ -207,7 +210,7 @@ fn eval_compares_several_controllers_in_one_call() {
     let rms = |v: &serde_json::Value| v["scenarios"][0]["rms_x_m"].as_f64().unwrap();
     assert_ne!(rms(&c[0]), rms(&d));
     let svg = std::fs::read_to_string(plots.join("tap.svg")).unwrap();
-    assert!(svg.contains("pid") && svg.matches("angle (deg)").count() == 3, "a row per controller");
+    assert!(svg.contains("pid") && svg.matches("angle from upright (deg)").count() == 3, "a row per controller");
     // One controller keeps the single report shape.
     let out = sip(&["eval", "--controller", "lqr", "--scenario", "nominal", "--episodes", "2", "--json", "-"], "");
     let text_out = text(&out.stdout);

@@ -300,7 +300,7 @@ fn the_firmware_balances_with_the_trained_policy_on_board_and_the_host_records_i
     assert_eq!(rows.lines().count(), 202, "header and 201 frames");
     let volts: Vec<f64> = rows.lines().skip(1).map(|l| l.split(',').nth(6).unwrap().parse().unwrap()).collect();
     assert!(volts.iter().any(|v| v.abs() > 0.05), "the board's own controller drove the motor");
-    assert!(std::fs::read_to_string(&plot).unwrap().contains("angle (deg)"));
+    assert!(std::fs::read_to_string(&plot).unwrap().contains("angle from upright (deg)"));
     let rs = r.finish();
     assert_eq!((rs["outcome"].as_str(), rs["commands"].as_u64()), (Some("stopped_by_host"), Some(0)), "{rs}");
 }
@@ -353,7 +353,7 @@ fn the_rig_serves_session_after_session_and_deploy_takes_its_realtime_options() 
     let out = sip(&["plot", "--log", log.to_str().unwrap(), "--out", svg.to_str().unwrap()], "");
     assert!(out.status.success(), "{}", text(&out.stderr));
     assert!(text(&out.stdout).contains("\"rows\":50"), "{}", text(&out.stdout));
-    assert!(std::fs::read_to_string(&svg).unwrap().contains("angle (deg)"));
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("angle from upright (deg)"));
     for (args, needle) in [
         (vec!["plot", "--log", "/nonexistent.csv", "--out", "x.svg"], "--log"),
         (vec!["deploy", "--port", "/dev/null", "--controller", "lqr", "--rt-priority", "0"], "--rt-priority"),
@@ -368,4 +368,56 @@ fn the_rig_serves_session_after_session_and_deploy_takes_its_realtime_options() 
     let o = sip(&["plot", "--log", bad.to_str().unwrap(), "--out", dir.path().join("b.svg").to_str().unwrap()], "");
     assert!(o.status.code() == Some(2) && text(&o.stderr).contains("row 2"), "{}", text(&o.stderr));
     assert!(!dir.path().join("b.svg").exists(), "nothing written for a bad log");
+}
+
+/// Issue 25.6: `sip check-device` against the virtual rig passes every item, and against each
+/// deliberately broken board fails the item that board breaks. Each board and its check run
+/// side by side (real time: the watchdog and the clock are what is checked); a check takes
+/// about 5 s.
+#[cfg(unix)]
+#[test]
+fn check_device_passes_the_virtual_rig_and_fails_each_broken_board_on_its_item() {
+    let boards: Vec<Option<&str>> =
+        std::iter::once(None).chain(sip_firmware::rig::Break::ALL.iter().map(|b| Some(b.name()))).collect();
+    let runs: Vec<_> = boards
+        .iter()
+        .map(|b| {
+            let b = *b;
+            std::thread::spawn(move || {
+                let mut args = vec!["--serve", "--task", "swingup", "--duration", "120"];
+                if let Some(name) = b {
+                    args.extend(["--break", name]);
+                }
+                let mut r = rig(&args);
+                let dir = tempfile::tempdir().unwrap();
+                let json = dir.path().join("check.json");
+                let out = sip(&["check-device", "--port", &r.pty, "--json", json.to_str().unwrap()], "");
+                let _ = r.child.kill();
+                let _ = r.child.wait();
+                let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+                (b, out, doc)
+            })
+        })
+        .collect();
+    for run in runs {
+        let (board, out, doc) = run.join().unwrap();
+        let stdout = text(&out.stdout);
+        let items = doc["items"].as_array().unwrap();
+        assert_eq!(items.len(), sip_hil::conformance::ITEMS.len(), "{stdout}");
+        let failed: Vec<&str> =
+            items.iter().filter(|i| !i["passed"].as_bool().unwrap()).map(|i| i["name"].as_str().unwrap()).collect();
+        match board {
+            None => {
+                assert_eq!(out.status.code(), Some(0), "{stdout}{}", text(&out.stderr));
+                assert!(failed.is_empty(), "{stdout}");
+                assert!(doc["stop_acknowledged"].as_bool().unwrap(), "{stdout}");
+            }
+            Some(name) => {
+                assert_eq!(out.status.code(), Some(1), "--break {name}: {stdout}");
+                assert!(failed.contains(&name), "--break {name} must fail `{name}`: {stdout}");
+                assert!(!failed.contains(&"handshake"), "--break {name}: {stdout}");
+                assert!(text(&out.stderr).contains(name), "--break {name}: {}", text(&out.stderr));
+            }
+        }
+    }
 }

@@ -350,3 +350,88 @@ fn issue_26_7_an_export_removes_its_own_stale_files_and_nothing_else() {
     let layers = std::fs::read_to_string(d.join("layers.csv")).unwrap();
     assert_eq!(d.join("W3.csv").exists(), layers.lines().count() == 4, "{layers}");
 }
+
+/// Issue 27: a new rig's whole path on the virtual rig, told a plant that `sip` is not (the
+/// medium pendulum on the cart without its weight, Coulomb friction, an encoder offset and an
+/// amplifier bias): `sip bringup` excites it, identifies it, trains for it and says the policy is
+/// fit for it; the identified groups are the plant's; a second run resumes (every step done).
+/// The rig is lock-step (`--fast`): the test is about the path, not the clock.
+#[cfg(unix)]
+#[test]
+fn issue_27_bringup_identifies_a_rig_sip_was_not_told_and_trains_a_policy_fit_for_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let plant = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/plants/rig-with-friction.toml");
+    let r = rig(&["--fast", "--task", "swingup", "--plant", plant.to_str().unwrap(), "--duration", "120"]);
+    let out = dir.path().join("bringup");
+    let run = sip(&["bringup", "--port", &r.pty, "--out", out.to_str().unwrap()], "");
+    let stdout = text(&run.stdout);
+    assert_eq!(run.status.code(), Some(0), "{stdout}{}", text(&run.stderr));
+    assert!(stdout.contains("fit for this rig"), "{stdout}");
+    for f in ["excite.csv", "plant.toml", "identify.svg", "train/policy.json", "eval.json", "report.md"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    // The fitted groups are the true plant's (medium pendulum 0.1778 m, cart friction, offsets).
+    let fit = sip_train::plant::PlantFile::load(out.join("plant.toml").to_str().unwrap()).unwrap();
+    let truth = sip_train::plant::PlantFile::load(plant.to_str().unwrap()).unwrap();
+    let (g, t) = (
+        sip_train::identify::Groups::of(&fit.params, &fit.offsets),
+        sip_train::identify::Groups::of(&truth.params, &truth.offsets),
+    );
+    for (name, (a, b)) in ["lp", "rho", "accel_per_volt", "damping"].iter().zip([
+        (g.lp, t.lp),
+        (g.rho, t.rho),
+        (g.accel_per_volt, t.accel_per_volt),
+        (g.damping, t.damping),
+    ]) {
+        assert!((a - b).abs() <= 0.05 * b, "{name}: {a} against {b}");
+    }
+    assert!((g.cart_friction - t.cart_friction).abs() <= 0.05 * t.cart_friction, "{g:?} {t:?}");
+    assert!((g.alpha_offset - t.alpha_offset).abs() <= 0.1f64.to_radians());
+    assert!((g.bias - t.bias).abs() <= 0.05);
+    // Resumed: nothing left to do but the report.
+    let again = sip(&["bringup", "--port", "/dev/null", "--out", out.to_str().unwrap()], "");
+    assert_eq!(again.status.code(), Some(0), "{}", text(&again.stderr));
+    assert!(!text(&again.stdout).contains("bring-up 1/5"), "the experiments were not rerun");
+    let mut child = r.child;
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// Issue 27, bad input: a log with a gap, one without the needed columns, and logs that do not
+/// determine the plant (a cart at rest) get a clear error naming the file and line (exit 2), or
+/// no plant file and the experiment that would supply what is missing (exit 1).
+#[test]
+fn issue_27_identify_refuses_bad_logs_and_writes_no_plant_from_data_that_do_not_determine_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let log = |name: &str, rows: usize, f: &dyn Fn(usize) -> String| {
+        let mut s = String::from(
+            "t_s,seq,device_time_us,cart_counts,pendulum_counts,x,alpha,x_dot,alpha_dot,requested_v,command_v,status,latency_us\n",
+        );
+        for k in 0..rows {
+            s.push_str(&f(k));
+            s.push('\n');
+        }
+        let p = d.join(name);
+        std::fs::write(&p, s).unwrap();
+        p.to_string_lossy().into_owned()
+    };
+    let row = |k: usize| format!("0,{k},{},0,0,0,3.14159,0,0,0,0,1,10", k * 20_000);
+    let gap = log("gap.csv", 300, &|k| row(if k >= 150 { k + 3 } else { k }));
+    let out = d.join("plant.toml");
+    let o = out.to_str().unwrap();
+    let r = sip(&["identify", "--log", &gap, "--out", o], "");
+    assert_eq!(r.status.code(), Some(2));
+    assert!(text(&r.stderr).contains("gap.csv: line 152"), "{}", text(&r.stderr));
+    let cols = d.join("monitor.csv");
+    std::fs::write(&cols, "t_s,seq,x,alpha,x_dot,alpha_dot,volts\n0,0,0,0,0,0,0\n").unwrap();
+    let r = sip(&["identify", "--log", cols.to_str().unwrap(), "--out", o], "");
+    assert_eq!(r.status.code(), Some(2));
+    assert!(text(&r.stderr).contains("no `device_time_us` column"), "{}", text(&r.stderr));
+    let still = log("still.csv", 500, &row);
+    let r = sip(&["identify", "--log", &still, "--out", o], "");
+    assert_eq!(r.status.code(), Some(1), "{}", text(&r.stdout));
+    assert!(text(&r.stderr).contains("do not determine"), "{}", text(&r.stderr));
+    assert!(text(&r.stderr).contains("cart excitation"), "{}", text(&r.stderr));
+    assert!(!out.exists(), "no plant file from data that do not determine it");
+}

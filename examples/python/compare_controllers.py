@@ -3,9 +3,13 @@
     python examples/python/compare_controllers.py [policy.json]
 
 Without a weight file, a policy is trained first (the robust default; `SIP_EXAMPLE_QUICK=1`
-trains the nominal preset instead). Each controller runs the same seeded starts with the rig's
-imperfections (encoder counts and the velocity filter, one sample of delay, plants within
-+-30 %, motor play, random taps).
+trains the nominal preset instead). Each controller runs the same seeded starts with every
+imperfection of the default *training* at once (`sip_py.rig_conditions()`: encoder counts and
+the velocity filter, one sample of delay, plants within +-30 %, motor play drawn up to 1 V, random
+taps of up to 0.8 rad/s). That is harsher than `sip eval`'s `rig` scenario (plants within +-20 %,
+0.5 V of play, taps up to 0.5 rad/s) and close to its `full` scenario, so every controller loses
+a few episodes here that it keeps there: the table compares controllers under the worst the
+training covers, not the rig a policy is deployed on.
 """
 
 import os

@@ -36,4 +36,9 @@ def survival(env_kwargs, episodes, seed0):
 episodes = 5 if quick else 50
 print(f"held-out nominal episodes survived: {survival({}, episodes, 10_000):.0%}")
 print(f"held-out episodes under the rig's imperfections: {survival(sip_py.rig_conditions(), episodes, 20_000):.0%}")
-policy.save(os.environ.get("SIP_EXAMPLE_OUT", "policy.json"))
+# Saved beside the run directories `train` writes (not into the current directory), or where
+# SIP_EXAMPLE_OUT says.
+out = os.environ.get("SIP_EXAMPLE_OUT", os.path.join("runs", "python-example", "policy.json"))
+os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+policy.save(out)
+print(f"wrote {out}")

@@ -82,7 +82,7 @@ impl Default for SamplePeriod {
 impl TryFrom<f64> for SamplePeriod {
     type Error = &'static str;
     fn try_from(s: f64) -> core::result::Result<Self, &'static str> {
-        Self::from_seconds(s).map_err(|_| "a sample period must be in [1e-6, 1] s")
+        Self::from_seconds(s).map_err(|_| "`dt`: a sample period must be in [1e-6, 1] s")
     }
 }
 

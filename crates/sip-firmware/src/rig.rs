@@ -25,7 +25,9 @@ use sip_control::Controller;
 use sip_dynamics::State;
 use sip_link::InvalidSetting;
 use sip_link::plant::Sample;
-use sip_link::protocol::{DecoderStats, FaultCode, Frame, FrameReader, Message, PROTOCOL_VERSION};
+use sip_link::protocol::{
+    CommandFrame, DecoderStats, FaultCode, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION, status,
+};
 use std::io::{ErrorKind, Read, Write};
 use std::time::{Duration, Instant};
 
@@ -56,6 +58,59 @@ pub struct Faults {
     pub silent_after_s: Option<f64>,
     /// Close the link after this long, s.
     pub hangup_after_s: Option<f64>,
+    /// A deliberately broken board: one rule of the protocol's contract it breaks (for
+    /// `sip check-device`, which must fail the item that checks it).
+    pub broken: Option<Break>,
+}
+
+/// A rule of the contract (`docs/protocol.md`) that a broken board breaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Break {
+    /// Answers a `Hello` of any version with its own.
+    Version,
+    /// Never sets the `LATE_COMMAND` bit.
+    Late,
+    /// Takes a command for a future `seq` as the answer to the current sample.
+    Future,
+    /// Takes a non-finite command as 0 V (a fresh command).
+    NonFinite,
+    /// The watchdog never trips: the board repeats the last command itself.
+    Watchdog,
+    /// Ignores `Stop` (no acknowledgement, the samples go on).
+    Stop,
+    /// Latches its limits silently: no `LATCHED` or limit-switch bit, no `Fault`.
+    Latch,
+    /// Its clock runs slow: a sample every 1.25 periods of the rate it announces.
+    Clock,
+}
+
+impl Break {
+    /// Every broken board.
+    pub const ALL: [Break; 8] = [
+        Break::Version,
+        Break::Late,
+        Break::Future,
+        Break::NonFinite,
+        Break::Watchdog,
+        Break::Stop,
+        Break::Latch,
+        Break::Clock,
+    ];
+
+    /// Its name (`sip rig --break NAME`), which is also the name of the `sip check-device` item
+    /// it fails.
+    pub fn name(self) -> &'static str {
+        match self {
+            Break::Version => "version",
+            Break::Late => "late",
+            Break::Future => "future",
+            Break::NonFinite => "non-finite",
+            Break::Watchdog => "watchdog",
+            Break::Stop => "stop",
+            Break::Latch => "latch",
+            Break::Clock => "clock",
+        }
+    }
 }
 
 /// When the rig takes its samples.
@@ -223,15 +278,12 @@ pub struct RigReport {
 pub enum RigError {
     /// A setting is invalid.
     Config(InvalidSetting),
-    /// The host spoke an incompatible protocol version.
-    Version(u16),
 }
 
 impl std::fmt::Display for RigError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             RigError::Config(s) => write!(f, "invalid rig settings: {s}"),
-            RigError::Version(v) => write!(f, "host protocol version {v}, rig speaks {PROTOCOL_VERSION}"),
         }
     }
 }
@@ -292,29 +344,25 @@ fn handshake<L: Link, C: Controller>(
     dev: &mut Device<C>,
     deadline: Instant,
     interrupted: &dyn Fn() -> bool,
+    broken: Option<Break>,
 ) -> Result<bool, RigError> {
     while !dev.core().is_armed() {
         if interrupted() {
             return Ok(false);
         }
         let until = deadline.min(Instant::now() + Duration::from_millis(100));
-        let mut version = None;
         let mut replies = Vec::new();
         let got = io.receive(until, |m| {
             let hello = matches!(m, Message::Hello(_));
-            if let Message::Hello(h) = m {
-                version = Some(h.version);
-            }
             let arm = matches!(m, Message::Arm);
-            let (reply, fault) = dev.on_message(m);
+            // A hello of another version gets `Fault { Protocol }` and the device stays
+            // disarmed, waiting for one it speaks.
+            let (reply, fault) = dev.on_message(broken_in(m, broken, dev.seq()));
             replies.extend(fault.map(Message::Fault).into_iter().chain(reply));
             hello || arm
         });
         for r in &replies {
             io.send_msg(r);
-        }
-        if let Some(v) = version.filter(|v| *v != PROTOCOL_VERSION) {
-            return Err(RigError::Version(v));
         }
         if !got && Instant::now() >= deadline {
             return Ok(false);
@@ -326,7 +374,17 @@ fn handshake<L: Link, C: Controller>(
 /// Send what a sample produced (a fault first, then the sample, subject to fault injection);
 /// returns whether the host can answer sample `k`.
 fn emit<L: Link>(io: &mut Io<'_, L>, tick: &Tick, k: u64, t_dev: f64, f: &Faults) -> bool {
-    if let Some(fault) = tick.fault {
+    let mut tick = *tick;
+    if let Message::Sensor(s) = &mut tick.sample {
+        match f.broken {
+            Some(Break::Late) => s.status &= !status::LATE_COMMAND,
+            Some(Break::Latch) => s.status &= !(status::LATCHED | status::LIMIT_SWITCH),
+            _ => {}
+        }
+    }
+    if let Some(fault) = tick.fault
+        && !(f.broken == Some(Break::Latch) && matches!(fault.code, FaultCode::SoftLimit | FaultCode::LimitSwitch))
+    {
         io.send_msg(&Message::Fault(fault));
     }
     let nth = |every: u32| every > 0 && (k + 1).is_multiple_of(every as u64);
@@ -368,11 +426,14 @@ fn collect<L: Link, C: Controller>(
     dev: &mut Device<C>,
     until: Instant,
     pacing: Pacing,
+    broken: Option<Break>,
 ) -> Collected {
     let mut c = Collected::default();
     let seq = dev.seq();
     let mut replies = Vec::new();
-    io.receive(until, |m| match m {
+    io.receive(until, |m| match broken_in(m, broken, seq) {
+        // A board that ignores Stop.
+        Message::Stop if broken == Some(Break::Stop) => false,
         Message::Command(cmd) => {
             c.last_volts = Some(cmd.volts);
             let answered = cmd.seq == seq;
@@ -395,7 +456,25 @@ fn collect<L: Link, C: Controller>(
     for r in &replies {
         io.send_msg(r);
     }
+    if broken == Some(Break::Watchdog) && !c.answered && !c.stopped {
+        // A board whose watchdog never trips: it answers for the host.
+        dev.command(seq, dev.volts() as f32);
+    }
     c
+}
+
+/// What a broken board makes of a frame from the host (the current sample is `seq`).
+fn broken_in(m: Message, broken: Option<Break>, seq: u32) -> Message {
+    match (broken, m) {
+        (Some(Break::Version), Message::Hello(h)) => Message::Hello(Hello { version: PROTOCOL_VERSION, ..h }),
+        (Some(Break::Future), Message::Command(c)) if c.seq.wrapping_sub(seq) <= u32::MAX / 2 => {
+            Message::Command(CommandFrame { seq, ..c })
+        }
+        (Some(Break::NonFinite), Message::Command(c)) if !c.volts.is_finite() => {
+            Message::Command(CommandFrame { volts: 0.0, ..c })
+        }
+        (_, m) => m,
+    }
 }
 
 /// Run the rig on `link` until the duration ends, the host stops it, a hang-up is injected, or
@@ -413,6 +492,8 @@ pub fn run_rig<L: Link, C: Controller>(
         RigError::Config(InvalidSetting { field: "device", problem: "is not a valid device configuration" })
     })?;
     let period = dev.period();
+    // A board with a slow clock samples at 1.25 periods of the rate it announces.
+    let wall_period = if cfg.faults.broken == Some(Break::Clock) { 1.25 * period } else { period };
     let mut io = Io { link, rx: FrameReader::new(), lost: false };
     let mut report = RigReport {
         outcome: RigOutcome::Completed,
@@ -432,7 +513,7 @@ pub fn run_rig<L: Link, C: Controller>(
         max_wake_late_us: 0,
     };
     let connect_deadline = Instant::now() + Duration::from_secs_f64(cfg.connect_timeout_s);
-    if !handshake(&mut io, &mut dev, connect_deadline, interrupted)? {
+    if !handshake(&mut io, &mut dev, connect_deadline, interrupted, cfg.faults.broken)? {
         report.outcome = if interrupted() { RigOutcome::Interrupted } else { RigOutcome::HostSilent };
         report.decoder = io.rx.stats();
         return Ok(report);
@@ -449,13 +530,13 @@ pub fn run_rig<L: Link, C: Controller>(
             break;
         }
         if cfg.pacing == Pacing::RealTime {
-            let deadline = t0 + Duration::from_secs_f64(k as f64 * period);
+            let deadline = t0 + Duration::from_secs_f64(k as f64 * wall_period);
             let now = Instant::now();
             if now < deadline {
                 std::thread::sleep(deadline - now);
             }
             let late = Instant::now().saturating_duration_since(deadline);
-            let missed = (late.as_secs_f64() / period).floor() as u64;
+            let missed = (late.as_secs_f64() / wall_period).floor() as u64;
             if k > 0 && missed > 0 {
                 // Stalled: skip to the sample that is due now (never past the end).
                 let missed = missed.min(n_max.saturating_sub(k));
@@ -464,7 +545,7 @@ pub fn run_rig<L: Link, C: Controller>(
                 report.overruns += 1;
                 report.overrun_samples += missed;
             }
-            let deadline = t0 + Duration::from_secs_f64(k as f64 * period);
+            let deadline = t0 + Duration::from_secs_f64(k as f64 * wall_period);
             let late_us = Instant::now().saturating_duration_since(deadline).as_micros() as u64;
             report.max_wake_late_us = report.max_wake_late_us.max(late_us);
         }
@@ -498,13 +579,13 @@ pub fn run_rig<L: Link, C: Controller>(
         }
         let standalone = matches!(cfg.device.firmware.mode, crate::core::Mode::Standalone(_));
         let until = match cfg.pacing {
-            Pacing::RealTime => t0 + Duration::from_secs_f64((k + 1) as f64 * period),
+            Pacing::RealTime => t0 + Duration::from_secs_f64((k + 1) as f64 * wall_period),
             // In lock-step, a sample the host cannot have received (or need not answer: the
             // device controls itself) gets no answer: do not wait.
             Pacing::LockStep if host_gone || !answerable || standalone => Instant::now() + Duration::from_millis(2),
             Pacing::LockStep => Instant::now() + Duration::from_secs(1),
         };
-        let c = collect(&mut io, &mut dev, until, cfg.pacing);
+        let c = collect(&mut io, &mut dev, until, cfg.pacing, f.broken);
         report.commands += c.applied;
         report.last_command_volts = c.last_volts.or(report.last_command_volts);
         if cfg.pacing == Pacing::LockStep && answerable && !standalone {

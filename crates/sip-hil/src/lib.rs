@@ -3,6 +3,8 @@
 //! * [`control_loop`]: the loop, generic over plant, controller and clock (feature `alloc`).
 //! * [`serial`]: [`SerialPlant`] over any `embedded-io` byte stream.
 //! * [`monitor`]: record a device that runs its own controller (`sip monitor`).
+//! * [`conformance`]: does a device keep the protocol's contract (`sip check-device`; feature
+//!   `alloc`).
 //!
 //! What the host and the device share (the wire protocol, the sample type and the `Plant`
 //! trait, the estimator and the safety layer) is the `sip-link` crate, re-exported here as the
@@ -18,6 +20,8 @@
 #[cfg(feature = "alloc")]
 extern crate alloc;
 
+#[cfg(feature = "alloc")]
+pub mod conformance;
 #[cfg(feature = "alloc")]
 pub mod control_loop;
 pub mod monitor;

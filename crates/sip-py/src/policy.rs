@@ -116,7 +116,11 @@ impl Policy {
     /// Load a weight file (`sip-policy` JSON). Raises `WeightFileError` naming the problem.
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
-        let w = Network::load(&path).map_err(|e| WeightFileError::new_err(format!("{}: {e}", path.display())))?;
+        let w = Network::load(&path).map_err(|e| {
+            // Name the file once (a field's error already does).
+            let (shown, msg) = (path.display().to_string(), e.to_string());
+            WeightFileError::new_err(if msg.contains(&shown) { msg } else { format!("{shown}: {msg}") })
+        })?;
         Self::from_network(w)
     }
 
@@ -248,10 +252,10 @@ pub(crate) fn train_config(settings: &str) -> Result<TrainConfig, String> {
     // What the CLI refuses for the swing-up, refused here too (by the same table).
     if cfg.task == sip_dynamics::Task::SwingUp {
         for s in sip_train::train::settings::SETTINGS {
-            if let (Some(why), sip_train::train::settings::Target::Key(key)) = (s.not_swingup, s.target) {
-                if obj.contains_key(key) {
-                    return Err(format!("`{key}` is not a swing-up setting: {why}"));
-                }
+            if let (Some(why), sip_train::train::settings::Target::Key(key)) = (s.not_swingup, s.target)
+                && obj.contains_key(key)
+            {
+                return Err(format!("`{key}` is not a swing-up setting: {why}"));
             }
         }
     }

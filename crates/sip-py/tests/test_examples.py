@@ -23,7 +23,8 @@ def run(cmd, tmp_path, **env):
 def test_train_and_evaluate(tmp_path):
     out = run([sys.executable, EXAMPLES / "python" / "train_and_evaluate.py"], tmp_path)
     assert "success=True" in out and "held-out nominal episodes survived: 100%" in out, out
-    assert (tmp_path / "policy.json").exists()
+    # Issue 26.12: beside the run directories, not into the current directory.
+    assert (tmp_path / "runs" / "python-example" / "policy.json").exists() and not (tmp_path / "policy.json").exists()
 
 
 def test_compare_controllers(tmp_path):
@@ -55,7 +56,7 @@ def test_octave_uses_the_matlab_export(tmp_path):
             pytest.fail("SIP_REQUIRE_OCTAVE is set but octave-cli or SIP_BIN is missing")
         pytest.skip("GNU Octave is not installed")
     run([sys.executable, EXAMPLES / "python" / "train_and_evaluate.py"], tmp_path)
-    subprocess.run([sip, "export", "--weights", "policy.json", "--format", "matlab", "--out", "export"],
+    subprocess.run([sip, "export", "--weights", "runs/python-example/policy.json", "--format", "matlab", "--out", "export"],
                    cwd=tmp_path, check=True, capture_output=True)
     out = run([octave, "--no-gui", "-p", str(tmp_path / "export"), str(EXAMPLES / "octave" / "use_export.m")], tmp_path)
     assert "largest |alpha| over 10 s" in out, out

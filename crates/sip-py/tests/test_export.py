@@ -59,7 +59,8 @@ def test_mat_file_reads_back_with_equal_arrays(sip_cli, weights, tmp_path):
     assert np.array_equal(mat["obs_scale"].ravel(), np.array(s["obs_scale"]))
     for k in ["mean_scale", "std_scale", "std_floor"]:
         assert mat[k].item() == s[k]
-    assert mat["hidden"].item() == h
+    # A version-1 file is the two-layer network of version 2: one exporter for both.
+    assert mat["layers"].item() == 2
 
 
 def test_onnx_model_passes_the_checker_and_matches_rust(sip_cli, weights, tmp_path):

@@ -140,3 +140,20 @@ def test_the_vector_env_renders_every_sub_environment():
     single = SipEnv(render_mode="rgb_array")
     single.reset(seed=0)
     assert np.array_equal(frames[0], single.render())
+
+
+def test_allocations_beyond_memory_are_refused_with_a_documented_cap():
+    # Issue 26.6: `simulate` of 5e7 voltages, `SipVectorEnv(2**24)` and a 5e7-row `mean_action`
+    # aborted the interpreter. Each now names its cap (the inputs are views: nothing is copied).
+    with pytest.raises(sip_py.ConfigError, match="num_envs must be between 1 and 1048576"):
+        SipVectorEnv(2**21)
+    many = np.broadcast_to(np.zeros(1), (10_000_001,))
+    with pytest.raises(ValueError, match="at most 10000000 voltages"):
+        sip_py.simulate([0.0, 0.0, 0.0, 0.0], many)
+    import pathlib
+
+    root = pathlib.Path(__file__).resolve().parents[3]
+    pol = sip_py.Policy.load(root / "tests" / "fixtures" / "policy_h16.json")
+    rows = np.broadcast_to(np.zeros(4), (10_000_001, 4))
+    with pytest.raises(ValueError, match="at most 10000000 observations"):
+        pol.mean_action(rows)

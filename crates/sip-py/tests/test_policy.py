@@ -83,10 +83,11 @@ def test_bad_weight_files(tmp_path):
     with pytest.raises(WeightFileError):
         Policy.load(bad)
     good = json.loads(sip_py.train(seed=0, max_trials=1)["policy"].to_json())
-    good["b1"] = good["b1"][:3]
+    good["layers"][0]["b"] = good["layers"][0]["b"][:3]
     bad.write_text(json.dumps(good))
-    with pytest.raises(WeightFileError, match="b1|w1|hidden"):
+    with pytest.raises(WeightFileError, match=r"layers\[0\]") as e:
         Policy.load(bad)
+    assert str(e.value).count(str(bad)) == 1, "the file is named once"
     with pytest.raises(WeightFileError):
         sip_py.train(seed=0, max_trials=1)["policy"].save(tmp_path / "no" / "such" / "dir" / "p.json")
 
@@ -116,7 +117,9 @@ def test_train_any_algorithm_under_any_conditions_from_keywords():
     assert out["success"] and out["gate"]["passed"] and out["algo"] == "ppo"
     out = sip_py.train(preset="nominal", algo="vpg", vpg={"batch_episodes": 2}, randomize={"lp": [0.95, 1.05]}, max_trials=50)
     assert out["config"]["vpg"]["batch_episodes"] == 2 and out["config"]["randomize"]["lp"] == [0.95, 1.05]
-    assert out["config"]["randomize"]["m"] == [1.0, 1.0], "a table merges key by key"
+    # A table merges key by key: the robust preset's other ranges stay beside the one given.
+    out = sip_py.train(algo="vpg", randomize={"lp": [0.95, 1.05]}, max_trials=3)
+    assert out["config"]["randomize"]["lp"] == [0.95, 1.05] and out["config"]["randomize"]["m"] == [0.7, 1.3]
     with pytest.raises(ConfigError, match="ppo.clip"):
         sip_py.train(algo="ppo", ppo={"clip": 2.0})
     with pytest.raises(ConfigError, match="belongs to algo ppo"):
@@ -144,7 +147,7 @@ def test_train_the_swing_up_returns_a_full_angle_policy_that_the_swing_up_env_ru
     assert out["task"] == "swingup" and not out["success"] and out["outcome"] == "trial_cap"
     assert out["trials"] == 8 and len(out["history"]["return"]) == 8
     pol = out["policy"]
-    assert pol.version == 2 and pol.widths == [5, 64, 64, 2] and pol.metadata["task"] == "swingup"
+    assert pol.version == 2 and pol.widths == [5, 64, 64, 2] and pol.task == "swingup"
     env = sip_py.SipEnv(task="swingup")
     obs, _ = env.reset(seed=0)
     for _ in range(5):
@@ -181,7 +184,7 @@ def test_the_learned_swing_up_policy_swings_up_the_gymnasium_environment():
 
     root = pathlib.Path(__file__).resolve().parents[3]
     pol = sip_py.Policy.load(root / "tests" / "fixtures" / "policy_swingup.json")
-    assert pol.version == 2 and pol.metadata["task"] == "swingup"
+    assert pol.version == 2 and pol.task == "swingup"
     env = gym.make("sip_py/QuanserSIPSwingUp-v0")
     for seed in range(3):
         obs, _ = env.reset(seed=seed)

@@ -99,5 +99,5 @@ def test_the_sb3_example_runs(tmp_path):
     r = subprocess.run([sys.executable, os.path.join(root, "examples", "python", "sb3_to_rig.py")],
                        capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    assert "widths [4, 64, 64, 2]" in r.stdout and "| controller | nominal | rig |" in r.stdout, r.stdout
+    assert "widths [4, 64, 64, 2]" in r.stdout and "| controller | nominal: success / RMS x (mm) / RMS V / saturated | rig: success" in r.stdout, r.stdout
     assert (tmp_path / "export" / "sip_policy.onnx").exists()

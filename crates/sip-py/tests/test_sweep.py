@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - the test command installs it
 import sip_py
 from sip_py import sweep
 
-WEIGHTS = ("W1", "b1", "W2", "b2", "obs_scale", "mean_scale", "std_scale", "std_floor", "hidden")
+WEIGHTS = ("layers", "inputs", "obs_scale", "mean_scale", "std_scale", "std_floor", "task", "sample_period_s")
 
 
 def rows_without_wall(text: str) -> list[dict]:

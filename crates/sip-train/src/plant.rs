@@ -141,6 +141,38 @@ impl PlantFile {
     }
 }
 
+/// The smallest half-width of a fitted parameter's randomisation (a fraction): a fit's
+/// standard error says how well the logs pinned it, not how much the rig drifts from day to
+/// day (temperature, wear, a re-mounted pendulum).
+pub const RANDOMIZE_FLOOR: f64 = 0.05;
+
+/// How many standard errors the randomisation spans each side.
+pub const RANDOMIZE_SIGMAS: f64 = 3.0;
+
+impl PlantFile {
+    /// `base` trained around this plant (`train --plant`): its parameters are the nominal
+    /// plant; each parameter the fit set is drawn per episode within `+-max(3 standard errors,
+    /// 5 %)` of it (the rest of `base`'s randomisation is dropped: the fitted groups already say
+    /// what the dynamics are); a plant file without a fit keeps `base`'s randomisation. The
+    /// rig's other imperfections (encoders, delay, play, taps) stay as `base` has them.
+    pub fn training(&self, base: &crate::TrainConfig) -> crate::TrainConfig {
+        let mut cfg = base.clone();
+        cfg.params = self.params;
+        if let Some(fit) = &self.fit {
+            let mut r = BTreeMap::new();
+            for (name, rel) in &fit.relative_std_error {
+                let half = (RANDOMIZE_SIGMAS * rel).clamp(RANDOMIZE_FLOOR, 0.5);
+                r.insert(name.clone(), [1.0 - half, 1.0 + half]);
+            }
+            if self.params.fc > 0.0 {
+                r.insert("fc".into(), [1.0 - 2.0 * RANDOMIZE_FLOOR, 1.0 + 2.0 * RANDOMIZE_FLOOR]);
+            }
+            cfg.randomize = crate::train::conditions::RandomizeConfig(r);
+        }
+        cfg
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -165,37 +197,5 @@ mod tests {
             let e = PlantFile::from_toml(bad).unwrap_err().to_string();
             assert!(e.contains(field), "{bad}: {e}");
         }
-    }
-}
-
-/// The smallest half-width of a fitted parameter's randomisation (a fraction): a fit's
-/// standard error says how well the logs pinned it, not how much the rig drifts from day to
-/// day (temperature, wear, a re-mounted pendulum).
-pub const RANDOMIZE_FLOOR: f64 = 0.05;
-
-/// How many standard errors the randomisation spans each side.
-pub const RANDOMIZE_SIGMAS: f64 = 3.0;
-
-impl PlantFile {
-    /// `base` trained around this plant (`train --plant`): its parameters are the nominal
-    /// plant; each parameter the fit set is drawn per episode within `+-max(3 standard errors,
-    /// 5 %)` of it (the rest of `base`'s randomisation is dropped: the fitted groups already say
-    /// what the dynamics are); a plant file without a fit keeps `base`'s randomisation. The
-    /// rig's other imperfections (encoders, delay, play, taps) stay as `base` has them.
-    pub fn training(&self, base: &crate::TrainConfig) -> crate::TrainConfig {
-        let mut cfg = base.clone();
-        cfg.params = self.params;
-        if let Some(fit) = &self.fit {
-            let mut r = BTreeMap::new();
-            for (name, rel) in &fit.relative_std_error {
-                let half = (RANDOMIZE_SIGMAS * rel).max(RANDOMIZE_FLOOR).min(0.5);
-                r.insert(name.clone(), [1.0 - half, 1.0 + half]);
-            }
-            if self.params.fc > 0.0 {
-                r.insert("fc".into(), [1.0 - 2.0 * RANDOMIZE_FLOOR, 1.0 + 2.0 * RANDOMIZE_FLOOR]);
-            }
-            cfg.randomize = crate::train::conditions::RandomizeConfig(r);
-        }
-        cfg
     }
 }

@@ -255,11 +255,42 @@ fn the_learning_curve_marks_restarts_and_gate_validations() {
     };
     let history: Vec<TrialRecord> =
         (1..=50).map(|t| rec(t, 10 * t, t == 20, if t % 10 == 0 { Some(t / 10) } else { None })).collect();
-    let svg = sip_train::report::learning_curve_svg(&history, 500).unwrap();
+    let svg = sip_train::report::learning_curve_svg(&history, 500, Some(4)).unwrap();
     assert!(svg.contains("\nrestart\n") && svg.contains("\ngate survivors\n"), "legend entries");
+    assert!(svg.contains("\ngate passes at 4\n") && svg.contains("\nsuccess: 500\n"), "the pass marks");
+    assert!(svg.contains("\nmoving average of 5 trials\n"), "the moving average");
     assert_eq!(svg.matches("<circle").count(), 5 + 1, "five validations and the legend's marker");
     let plain: Vec<TrialRecord> = (1..=50).map(|t| rec(t, 10 * t, false, None)).collect();
-    let svg = sip_train::report::learning_curve_svg(&plain, 500).unwrap();
-    assert!(!svg.contains("restart") && !svg.contains("gate survivors"));
+    let svg = sip_train::report::learning_curve_svg(&plain, 500, None).unwrap();
+    assert!(!svg.contains("restart") && !svg.contains("gate survivors") && !svg.contains("gate passes"));
     assert!(!svg.contains(".5\n</text>"), "integer ticks only");
+    // A long run stays a small file, and its peaks survive the thinning.
+    let long: Vec<TrialRecord> =
+        (1..=200_000).map(|t| rec(t, if t == 123_457 { 5000 } else { 10 + t % 7 }, false, None)).collect();
+    let svg = sip_train::report::learning_curve_svg(&long, 500, None).unwrap();
+    assert!(svg.len() < 400_000, "{} bytes", svg.len());
+    assert!(svg.contains("moving average of 500 trials"));
+}
+
+/// Issue 26.13: a rollout figure shares its axes across rows, never prints `-0` on a tick,
+/// names the angle from upright, and stays small for a long episode.
+#[test]
+fn rollout_figures_share_axes_and_stay_small() {
+    use sip_train::evaluate::TracePoint;
+    let trace = |amp: f64, n: usize| -> Vec<TracePoint> {
+        (0..n)
+            .map(|k| {
+                let t = k as f64 * 0.02;
+                TracePoint::new(sip_dynamics::State::new(amp * (t).sin(), 0.01 * t.cos(), 0.0, 0.0), t, -0.001 * amp)
+            })
+            .collect()
+    };
+    let (a, b) = (trace(0.01, 15_000), trace(0.05, 15_000));
+    let svg = sip_train::report::rollout_svg(&[("small", &a), ("large", &b)]).unwrap();
+    assert!(svg.len() < 1_000_000, "{} bytes for two 300-s rows", svg.len());
+    assert!(!svg.contains(">-0<") && !svg.contains("\n-0\n") && !svg.contains("-0.0\n"), "no negative zero ticks");
+    assert!(svg.contains("angle from upright (deg)"));
+    // Shared position axis: the small row's panel is labelled to the large row's 50 mm.
+    let ticks_50 = svg.matches("\n50\n").count() + svg.matches("\n50.0\n").count();
+    assert!(ticks_50 >= 2, "both rows' position panels reach 50 mm: {ticks_50}");
 }

@@ -66,12 +66,35 @@ pub fn swing_verdict(reports: &[ScenarioReport]) -> String {
         .filter(|(_, u)| u.success_rate < 1.0)
         .map(|(r, u)| format!("{} {:.0} %", r.scenario, 100.0 * u.success_rate))
         .collect();
+    // The documented target: 95 % on the nominal plant and on plants within +-10 %.
+    let short: Vec<String> = reports
+        .iter()
+        .filter(|r| r.scenario == "nominal" || r.scenario == "plants")
+        .filter_map(|r| r.swingup.map(|u| (r, u)))
+        .filter(|(_, u)| u.success_rate < SWING_UP_TARGET)
+        .map(|(r, u)| format!("{} {:.0} %", r.scenario, 100.0 * u.success_rate))
+        .collect();
     if below.is_empty() {
         "verdict: swings up and balances in every episode of every scenario".into()
+    } else if short.is_empty() {
+        format!(
+            "verdict: meets the swing-up target (at least {:.0} % on nominal and plants); below 100 %: {}",
+            100.0 * SWING_UP_TARGET,
+            below.join(", ")
+        )
     } else {
-        format!("verdict: swing-up failed in some episodes ({})", below.join(", "))
+        format!(
+            "verdict: below the swing-up target of {:.0} % ({}); below 100 %: {}",
+            100.0 * SWING_UP_TARGET,
+            short.join(", "),
+            below.join(", ")
+        )
     }
 }
+
+/// The swing-up's target: the share of held-out starts on the nominal plant and on plants within
+/// +-10 % that must swing up and balance.
+pub const SWING_UP_TARGET: f64 = 0.95;
 
 /// The share of episodes every episode scenario must survive for the verdict "fit for the rig".
 pub const FIT_SURVIVAL: f64 = 0.99;
@@ -126,11 +149,14 @@ pub fn verdict(reports: &[ScenarioReport]) -> String {
     }
 }
 
-/// The controllers side by side: survival per scenario, one row per controller.
+/// The controllers side by side, one row per controller: per scenario the success (the share
+/// of episodes that survived; for a swing-up, that swung up and balanced: staying on the track
+/// is not a swing-up), then the figures that tell controllers apart (RMS cart position, RMS
+/// voltage, the share of saturated commands).
 pub fn comparison(rows: &[(String, Vec<ScenarioReport>)], scenarios: &[Scenario]) -> String {
     let mut s = String::from("| controller |");
     for sc in scenarios {
-        s.push_str(&format!(" {} |", sc.name()));
+        s.push_str(&format!(" {}: success / RMS x (mm) / RMS V / saturated |", sc.name()));
     }
     s.push_str("\n|---|");
     for _ in scenarios {
@@ -140,7 +166,18 @@ pub fn comparison(rows: &[(String, Vec<ScenarioReport>)], scenarios: &[Scenario]
     for (label, reports) in rows {
         s.push_str(&format!("| {label} |"));
         for r in reports {
-            s.push_str(&format!(" {:.0} % |", 100.0 * r.survival_rate));
+            let success = r.swingup.map_or(r.survival_rate, |u| u.success_rate);
+            if r.region.is_some() {
+                s.push_str(&format!(" {:.0} % |", 100.0 * success));
+            } else {
+                s.push_str(&format!(
+                    " {:.0} % / {:.1} / {:.2} / {:.1} % |",
+                    100.0 * success,
+                    1e3 * r.rms_x_m,
+                    r.rms_volts,
+                    100.0 * r.saturated_fraction
+                ));
+            }
         }
         s.push('\n');
     }

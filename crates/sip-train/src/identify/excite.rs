@@ -22,7 +22,8 @@ pub struct ExciteConfig {
     pub rate_hz: f64,
     /// Length of the cart experiment, s. Default 20.
     pub cart_s: f64,
-    /// Length of the pump and free swing, s. Default 20.
+    /// Length of the pump and free swing, s. Default 30 (with 20, the pivot's damping was
+    /// undetermined for a third of the plants of the bring-up study).
     pub swing_s: f64,
     /// Peak of the multisine, V. Default 2.5.
     pub amplitude_v: f64,
@@ -39,7 +40,7 @@ impl Default for ExciteConfig {
         Self {
             rate_hz: 50.0,
             cart_s: 20.0,
-            swing_s: 20.0,
+            swing_s: 30.0,
             amplitude_v: 2.5,
             band_hz: [0.5, 8.0],
             box_m: 0.12,

@@ -519,16 +519,6 @@ pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identifie
             _ => {}
         }
     }
-    // A group the data did not determine keeps the prior's value (beta, the frictions).
-    let mut g = g;
-    for name in &undetermined {
-        match *name {
-            "beta" => g.beta = g0.beta,
-            "cart_friction" => g.cart_friction = g0.cart_friction,
-            "pivot_friction" => g.pivot_friction = g0.pivot_friction,
-            _ => {}
-        }
-    }
     let (params, offsets) = g.realise(prior)?;
     let samples = problem.windows.iter().map(|w| w.len as u64).sum();
     let (mut sx, mut sa) = (0.0, 0.0);

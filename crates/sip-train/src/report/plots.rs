@@ -20,28 +20,125 @@ fn plot_err<E: std::fmt::Display>(e: E) -> Error {
     Error::Plot(e.to_string())
 }
 
-/// The learning curve (episode length per trial) as SVG: restarts of the network marked by red
-/// vertical lines, the gate's validations (survivors) as green points on the right-hand axis.
-pub fn learning_curve_svg(history: &[TrialRecord], success_steps: u32) -> Result<String, Error> {
+/// The learning curve (episode length per trial) as SVG: each trial faint, its moving average
+/// bold, the paper's success length (`success_steps`) as a dashed line; restarts of the network
+/// marked by red vertical lines, the gate's validations (survivors) as green points on the
+/// right-hand axis with the number it needs (`gate_needed`) dashed.
+pub fn learning_curve_svg(
+    history: &[TrialRecord],
+    success_steps: u32,
+    gate_needed: Option<u32>,
+) -> Result<String, Error> {
     let top = history.iter().map(|h| h.length).max().unwrap_or(0).max(success_steps) as f64 * 1.05;
-    let curve = Curve { y_desc: "episode length (steps)", label: "episode length", gate_desc: "gate survivors" };
+    let curve = Curve {
+        y_desc: "episode length (steps)",
+        label: "episode length",
+        gate_desc: "gate survivors",
+        target: Some((success_steps as f64, "success")),
+        gate_needed,
+    };
     curve_svg(history, &curve, &|h| h.length as f64, 0.0..top)
 }
 
 /// The swing-up's learning curve (the return of each training episode) as SVG, the gate's
-/// validations (successful swing-ups) as green points on the right-hand axis.
-pub fn return_curve_svg(history: &[TrialRecord]) -> Result<String, Error> {
+/// validations (successful swing-ups) as green points on the right-hand axis with the number
+/// it needs (`gate_needed`) dashed.
+pub fn return_curve_svg(history: &[TrialRecord], gate_needed: Option<u32>) -> Result<String, Error> {
     let (lo, hi) = history.iter().fold((0.0f64, 1.0f64), |(lo, hi), h| (lo.min(h.ret), hi.max(h.ret)));
     let pad = 0.05 * (hi - lo);
-    let curve = Curve { y_desc: "episode return", label: "episode return", gate_desc: "gate swing-ups" };
+    let curve = Curve {
+        y_desc: "episode return",
+        label: "episode return",
+        gate_desc: "gate swing-ups",
+        target: None,
+        gate_needed,
+    };
     curve_svg(history, &curve, &|h| h.ret, lo - pad..hi + pad)
 }
 
-/// The words of a learning curve.
+/// The words and lines of a learning curve.
 struct Curve {
     y_desc: &'static str,
     label: &'static str,
     gate_desc: &'static str,
+    /// A horizontal line on the main axis and its name.
+    target: Option<(f64, &'static str)>,
+    /// The validations' pass mark on the right-hand axis.
+    gate_needed: Option<u32>,
+}
+
+/// Most points one line of a figure draws: a longer line is thinned to each bucket's first,
+/// lowest and highest points (peaks survive), which keeps a figure of a long run to tens of
+/// kilobytes.
+const MAX_POINTS: usize = 1500;
+
+/// `pts` thinned to about [`MAX_POINTS`]: per bucket the first, the lowest and the highest
+/// point by `y`, in order.
+fn thin<P: Copy>(pts: &[P], y: impl Fn(&P) -> f64) -> Vec<P> {
+    if pts.len() <= MAX_POINTS {
+        return pts.to_vec();
+    }
+    let bucket = pts.len().div_ceil(MAX_POINTS / 3);
+    let mut out = Vec::with_capacity(MAX_POINTS + 3);
+    for chunk in pts.chunks(bucket) {
+        let (mut lo, mut hi) = (0, 0);
+        for (i, p) in chunk.iter().enumerate() {
+            if y(p) < y(&chunk[lo]) {
+                lo = i;
+            }
+            if y(p) > y(&chunk[hi]) {
+                hi = i;
+            }
+        }
+        let mut idx = [0, lo.min(hi), lo.max(hi)];
+        idx.sort_unstable();
+        let mut last = usize::MAX;
+        for i in idx {
+            if i != last {
+                out.push(chunk[i]);
+                last = i;
+            }
+        }
+    }
+    if let Some(p) = pts.last() {
+        out.push(*p);
+    }
+    out
+}
+
+/// A tick label with `digits` decimals, never `-0`.
+fn tick(v: f64, digits: usize) -> String {
+    let s = format!("{v:.digits$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
+        _ => s,
+    }
+}
+
+/// The decimals that tell ticks apart over a span.
+fn digits_for(span: f64) -> usize {
+    match span {
+        s if s >= 20.0 => 0,
+        s if s >= 2.0 => 1,
+        s if s >= 0.2 => 2,
+        _ => 3,
+    }
+}
+
+/// The centred moving average of `v` over `w` points (fewer at the ends).
+fn moving_average(v: &[f64], w: usize) -> Vec<f64> {
+    let half = w / 2;
+    let mut prefix = Vec::with_capacity(v.len() + 1);
+    prefix.push(0.0);
+    for x in v {
+        prefix.push(prefix.last().copied().unwrap_or(0.0) + x);
+    }
+    (0..v.len())
+        .map(|i| {
+            let (a, b) = (i.saturating_sub(half), (i + half + 1).min(v.len()));
+            (prefix[b] - prefix[a]) / (b - a) as f64
+        })
+        .collect()
 }
 
 /// A learning curve of `y` per trial over `range`, with restarts and the gate's validations.
@@ -68,14 +165,15 @@ fn curve_svg(
             .build_cartesian_2d(1.0..n, range)
             .map_err(plot_err)?
             .set_secondary_coord(1.0..n, 0.0..gates * 1.05);
+        let y_digits = digits_for(top - bottom);
         chart
             .configure_mesh()
             .x_desc("trial")
             .y_desc(curve.y_desc)
             .x_labels(10)
             .y_labels(8)
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
+            .x_label_formatter(&|v| tick(*v, 0))
+            .y_label_formatter(&|v| tick(*v, y_digits))
             .draw()
             .map_err(plot_err)?;
         if has_gate {
@@ -83,7 +181,7 @@ fn curve_svg(
                 .configure_secondary_axes()
                 .y_desc(curve.gate_desc)
                 .y_labels((gates as usize + 1).min(6))
-                .y_label_formatter(&|v| format!("{v:.0}"))
+                .y_label_formatter(&|v| tick(*v, 0))
                 .draw()
                 .map_err(plot_err)?;
         }
@@ -91,11 +189,38 @@ fn curve_svg(
             let t = h.trial as f64;
             chart.draw_series(LineSeries::new([(t, bottom), (t, top)], RED.mix(0.6))).map_err(plot_err)?;
         }
+        let raw: Vec<(f64, f64)> = history.iter().map(|h| (h.trial as f64, y(h))).collect();
+        let faint = BLUE.mix(0.25);
         chart
-            .draw_series(LineSeries::new(history.iter().map(|h| (h.trial as f64, y(h))), &BLUE))
+            .draw_series(LineSeries::new(thin(&raw, |p| p.1), faint))
             .map_err(plot_err)?
             .label(curve.label)
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], faint));
+        let w = (history.len() / 50).clamp(5, 500);
+        if history.len() > w {
+            let ys: Vec<f64> = raw.iter().map(|p| p.1).collect();
+            let avg: Vec<(f64, f64)> = raw.iter().zip(moving_average(&ys, w)).map(|(p, a)| (p.0, a)).collect();
+            chart
+                .draw_series(LineSeries::new(thin(&avg, |p| p.1), BLUE.stroke_width(2)))
+                .map_err(plot_err)?
+                .label(format!("moving average of {w} trials"))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
+        }
+        if let Some((level, name)) = curve.target {
+            chart
+                .draw_series(DashedLineSeries::new([(1.0, level), (n, level)], 6, 4, BLACK.into()))
+                .map_err(plot_err)?
+                .label(format!("{name}: {level:.0}"))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        }
+        if let (true, Some(need)) = (has_gate, curve.gate_needed) {
+            let need = need as f64;
+            chart
+                .draw_secondary_series(DashedLineSeries::new([(1.0, need), (n, need)], 6, 4, GREEN.into()))
+                .map_err(plot_err)?
+                .label(format!("gate passes at {need:.0}"))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
+        }
         if has_gate {
             chart
                 .draw_secondary_series(
@@ -138,25 +263,46 @@ pub fn rollout_svg(rows: &[(&str, &[TracePoint])]) -> Result<String, Error> {
         let panels: [(&str, Getter); 4] = [
             ("position (mm)", |p| p.x_mm),
             ("velocity (mm/s)", |p| p.x_dot_mm_s),
-            ("angle (deg)", |p| p.alpha_deg),
+            ("angle from upright (deg)", |p| p.alpha_deg),
             ("voltage (V)", |p| p.volts),
         ];
-        for (r, (title, tr)) in rows.iter().enumerate() {
-            let t_end = tr.last().map(|p| p.t).unwrap_or(1.0).max(1e-3);
-            for (c, (name, get)) in panels.iter().enumerate() {
-                let (lo, hi) =
-                    tr.iter().map(get).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+        // One time axis and one range per panel across the rows, so that rows (controllers,
+        // or a run with and without a tap) compare at a glance.
+        let t_end = rows.iter().filter_map(|(_, tr)| tr.last().map(|p| p.t)).fold(1e-3, f64::max);
+        let ranges: Vec<(f64, f64)> = panels
+            .iter()
+            .map(|(_, get)| {
+                let (lo, hi) = rows
+                    .iter()
+                    .flat_map(|(_, tr)| tr.iter().map(get))
+                    .filter(|v| v.is_finite())
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
                 let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (-1.0, 1.0) };
                 let pad = 0.05 * (hi - lo);
+                (lo - pad, hi + pad)
+            })
+            .collect();
+        let t_digits = digits_for(t_end);
+        for (r, (title, tr)) in rows.iter().enumerate() {
+            for (c, (name, get)) in panels.iter().enumerate() {
+                let (lo, hi) = ranges[c];
+                let digits = digits_for(hi - lo);
                 let mut chart = ChartBuilder::on(&cells[r * 4 + c])
                     .caption(format!("{title}: {name}"), ("sans-serif", 15))
                     .margin(10)
                     .x_label_area_size(30)
-                    .y_label_area_size(50)
-                    .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+                    .y_label_area_size(55)
+                    .build_cartesian_2d(0.0..t_end, lo..hi)
                     .map_err(plot_err)?;
-                chart.configure_mesh().x_desc("t (s)").draw().map_err(plot_err)?;
-                chart.draw_series(LineSeries::new(tr.iter().map(|p| (p.t, get(p))), &RED)).map_err(plot_err)?;
+                chart
+                    .configure_mesh()
+                    .x_desc("t (s)")
+                    .x_label_formatter(&|v| tick(*v, t_digits))
+                    .y_label_formatter(&|v| tick(*v, digits))
+                    .draw()
+                    .map_err(plot_err)?;
+                let line: Vec<(f64, f64)> = tr.iter().map(|p| (p.t, get(p))).collect();
+                chart.draw_series(LineSeries::new(thin(&line, |p| p.1), &RED)).map_err(plot_err)?;
             }
         }
         root.present().map_err(plot_err)?;
@@ -194,17 +340,33 @@ pub fn region_svg(rows: &[(&str, &RegionMap)]) -> Result<String, Error> {
                 .y_desc("initial rate (rad/s)")
                 .x_labels(7)
                 .y_labels(7)
-                .x_label_formatter(&|v| format!("{v:.0}"))
-                .y_label_formatter(&|v| format!("{v:.1}"))
+                .x_label_formatter(&|v| tick(*v, 0))
+                .y_label_formatter(&|v| tick(*v, 1))
                 .draw()
                 .map_err(plot_err)?;
+            const KEPT: RGBColor = RGBColor(60, 170, 90);
+            const FELL: RGBColor = RGBColor(210, 70, 60);
             let cells = map.alpha_dot0_rad_s.iter().zip(&map.recovered).flat_map(|(&r, row)| {
                 map.alpha0_deg.iter().zip(row).map(move |(&a, &ok)| {
-                    let c = if ok { RGBColor(60, 170, 90) } else { RGBColor(210, 70, 60) };
+                    let c = if ok { KEPT } else { FELL };
                     Rectangle::new([(a - ha, r - hr), (a + ha, r + hr)], c.filled())
                 })
             });
             chart.draw_series(cells).map_err(plot_err)?;
+            for (name, c) in [("balanced the whole episode", KEPT), ("fell", FELL)] {
+                chart
+                    .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())
+                    .map_err(plot_err)?
+                    .label(name)
+                    .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], c.filled()));
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .position(SeriesLabelPosition::UpperRight)
+                .draw()
+                .map_err(plot_err)?;
         }
         root.present().map_err(plot_err)?;
     }

@@ -94,7 +94,7 @@ impl TaskSpec for Balance {
     }
 
     fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error> {
-        crate::report::plots::learning_curve_svg(history, cfg.success_steps)
+        crate::report::plots::learning_curve_svg(history, cfg.success_steps, super::gate_needed(cfg))
     }
 
     fn evaluate(

@@ -197,6 +197,11 @@ pub fn policy<T: sip_policy::mlp::Scalar, R: rand::Rng + ?Sized>(
     .map_err(|e| Error::config("hidden", e.to_string()))
 }
 
+/// The number of the gate's validation episodes that must succeed, where the run has a gate.
+pub fn gate_needed(cfg: &TrainConfig) -> Option<u32> {
+    (cfg.gate.episodes > 0).then(|| cfg.gate.needed())
+}
+
 /// The training's side of `task`.
 pub fn spec(task: Task) -> &'static dyn TaskSpec {
     match task {

@@ -90,8 +90,8 @@ impl TaskSpec for SwingUp {
         "episode"
     }
 
-    fn learning_curve_svg(&self, _: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error> {
-        crate::report::plots::return_curve_svg(history)
+    fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error> {
+        crate::report::plots::return_curve_svg(history, super::gate_needed(cfg))
     }
 
     /// Every swing-up scenario of `sip eval --task swingup`, from the same starts (`sip eval`'s
