@@ -89,12 +89,16 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default=os.path.join(ROOT, "target", "bringup"))
     ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--only", default="", help="comma-separated plant indices to run (default: all)")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     rng = random.Random(a.seed)
     rows = []
+    only = {int(v) for v in a.only.split(",") if v.strip()}
     for i in range(a.plants):
         p, alpha, bias = draw(rng)
+        if only and i not in only:
+            continue
         d = os.path.join(a.out, f"plant-{i}")
         subprocess.run(["rm", "-rf", d], check=True)
         os.makedirs(d)

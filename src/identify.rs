@@ -139,22 +139,28 @@ pub const FIT_SURVIVAL: f64 = 0.99;
 /// LQR's 17.7); 25 mm did not pass within the cap.
 pub const BRINGUP_GATE_RMS_X_M: f64 = 0.03;
 
-/// The training candidates of a bring-up, in order: `(gate cart limit m, trial cap)`, seed `k`
-/// for candidate `k`; the first whose policy keeps the cart as close as the fitted LQR ends
-/// the search, else the closest is kept. Which seed gives a close cart varies more than which
-/// gate: on `examples/plants/rig-with-friction.toml` (the medium pendulum with cart friction)
-/// candidates kept 15.7-45 mm against the LQR's 20.0 mm, at 20 and at 30 mm alike. So: several
-/// short candidates, the bring-up's gate and a tight one of 20 mm in turn, each capped at
-/// 10 000 trials (those that pass need a few thousand; one that cannot stops within about 5 s),
-/// then the recipe's own gate and cap when none passed.
-pub const CANDIDATES: [(f64, u32); 7] = [
-    (BRINGUP_GATE_RMS_X_M, 10_000),
-    (0.02, 10_000),
-    (BRINGUP_GATE_RMS_X_M, 10_000),
-    (0.02, 10_000),
-    (BRINGUP_GATE_RMS_X_M, 10_000),
-    (0.02, 10_000),
-    (0.04, 400_000),
+/// The training candidates of a bring-up, in order: `(gate cart limit m, its ratio to the
+/// fitted LQR's RMS x, trial cap)`, seed `k` for candidate `k`. A candidate's gate is the larger
+/// of its limit and its ratio times the cart RMS that the LQR designed on the fit keeps on the
+/// fitted plant's `rig` scenario: a plant on which the LQR itself keeps the cart 33 mm out (a
+/// long, heavy pendulum with 0.9 N of cart friction, in the bring-up study) gets gates it can
+/// pass, the rest the fixed limits. The first whose policy keeps the cart as close as that LQR
+/// ends the search, else the closest survivor is kept. First the robust recipe's own gate
+/// (40 mm RMS under the training conditions), which passes within seconds; then, where its
+/// policy keeps the cart farther out than the LQR (on some fitted plants 10-30 % farther), short
+/// candidates alternately at 30 and 20 mm, each capped at 10 000 trials (those that pass need a
+/// few thousand; one that cannot stops within about 5 s). Which seed gives a close cart varies
+/// more than which gate does: on `examples/plants/rig-with-friction.toml` (the medium pendulum
+/// with cart friction) candidates kept 13.3-45.3 mm against the LQR's 20.0 mm, at 20 and at
+/// 30 mm alike.
+pub const CANDIDATES: [(f64, f64, u32); 7] = [
+    (0.04, 1.3, 40_000),
+    (BRINGUP_GATE_RMS_X_M, 1.0, 10_000),
+    (0.02, 0.75, 10_000),
+    (BRINGUP_GATE_RMS_X_M, 1.0, 10_000),
+    (0.02, 0.75, 10_000),
+    (BRINGUP_GATE_RMS_X_M, 1.0, 10_000),
+    (0.02, 0.75, 10_000),
 ];
 
 /// Run `sip bringup`: in `--out`, each step once (a step whose file is there is done: an
@@ -244,11 +250,8 @@ pub fn bringup(args: crate::cli::BringupArgs, out: &mut dyn Write) -> CmdResult 
         let mut lqr = Classical::Lqr.build(&plant.params, base.dt, &sip_control::LqrWeights::QUANSER)?;
         let lqr_rms = run_scenario(&mut *lqr, &base, rig, &select, None, &interrupted)?.rms_x_m;
         let mut best: Option<(f64, String)> = None;
-        for (k, &(gate, cap)) in CANDIDATES.iter().enumerate() {
-            // The recipe's own gate only when no tighter candidate passed.
-            if gate > BRINGUP_GATE_RMS_X_M && best.is_some() {
-                break;
-            }
+        for (k, &(limit, ratio, cap)) in CANDIDATES.iter().enumerate() {
+            let gate = limit.max(ratio * lqr_rms).min(0.2);
             let name = format!(".candidate-{k}");
             let seed = args.seed.wrapping_add(k as u64);
             let mut settings = TrainArgs { plant: Some(path("plant.toml")), ..TrainArgs::default() };
@@ -262,14 +265,18 @@ pub fn bringup(args: crate::cli::BringupArgs, out: &mut dyn Write) -> CmdResult 
                 Ok(()) => {}
                 Err(Failure::Interrupted) => return Err(Failure::Interrupted),
                 // A candidate that did not pass its gate is not kept.
-                Err(Failure::Runtime(_)) => continue,
+                Err(Failure::Runtime(_)) => {
+                    writeln!(out, "candidate {k} (seed {seed}, gate {:.1} mm): did not pass its gate", 1e3 * gate)?;
+                    continue;
+                }
                 Err(e) => return Err(e),
             }
             let net = sip_policy::file::Network::load(dir.join(&name).join("policy.json")).flag("--out")?;
             let r = run_scenario(&mut *policy_controller(&net)?, &base, rig, &select, None, &interrupted)?;
             writeln!(
                 out,
-                "candidate {k} (seed {seed}): {:.0} % survival, cart {:.1} mm RMS on the fitted rig scenario (the LQR: {:.1} mm)",
+                "candidate {k} (seed {seed}, gate {:.1} mm): {:.0} % survival, cart {:.1} mm RMS on the fitted rig scenario (the LQR: {:.1} mm)",
+                1e3 * gate,
                 100.0 * r.survival_rate,
                 1e3 * r.rms_x_m,
                 1e3 * lqr_rms

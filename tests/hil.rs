@@ -421,3 +421,18 @@ fn check_device_passes_the_virtual_rig_and_fails_each_broken_board_on_its_item()
         }
     }
 }
+
+/// `sip check-device` on a port where nothing answers: every item fails with the reason, the
+/// closing 0 V and Stop are reported as not acknowledged, exit 1.
+#[cfg(unix)]
+#[test]
+fn check_device_on_a_silent_port_fails_every_item_and_says_why() {
+    let (_master, slave) = serialport::TTYPort::pair().unwrap();
+    let name = serialport::SerialPort::name(&slave).unwrap();
+    let out = sip(&["check-device", "--port", &name], "");
+    let stdout = text(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{stdout}");
+    assert!(stdout.contains("| handshake | FAIL | not run: no hello within 1 s |"), "{stdout}");
+    assert!(stdout.contains("| latch | FAIL | not run: no hello within 1 s |"), "{stdout}");
+    assert!(stdout.contains("0 of 12 items pass; the last 0 V and Stop were NOT acknowledged"), "{stdout}");
+}

@@ -136,10 +136,9 @@ struct Dev<'a, T: Read + Write, K: Clock> {
     clock: &'a K,
     rx: FrameReader,
     interrupted: &'a dyn Fn() -> bool,
-    /// Faults received since the last `take_faults`.
+    /// Faults received (an item clears the list before it starts).
     faults: Vec<Fault>,
-    /// `Stop` frames received since the last `take_stops`.
-    stops: u32,
+    /// Hellos received (likewise).
     hellos: Vec<Hello>,
     /// Frames whose fault code this host does not know.
     unknown_faults: u32,
@@ -161,18 +160,17 @@ impl<T: Read + Write, K: Clock> Dev<'_, T, K> {
         self.send(&Message::Command(CommandFrame { seq, volts }))
     }
 
-    /// The next frame before `deadline_us` (`Ok(None)` when it passes). Faults, hellos and
-    /// `Stop`s are recorded as they pass.
+    /// The next frame before `deadline_us` (`Ok(None)` when it passes). Faults and hellos are
+    /// recorded as they pass.
     fn next(&mut self, deadline_us: u64) -> Result<Option<Message>, Abort> {
         loop {
             while let Some(e) = self.rx.next_event() {
                 match e {
                     Event::Frame(m) => {
-                        match m {
-                            Message::Fault(f) => self.faults.push(f),
-                            Message::Hello(h) => self.hellos.push(h),
-                            Message::Stop => self.stops += 1,
-                            _ => {}
+                        if let Message::Fault(f) = m {
+                            self.faults.push(f);
+                        } else if let Message::Hello(h) = m {
+                            self.hellos.push(h);
                         }
                         return Ok(Some(m));
                     }
@@ -230,7 +228,6 @@ impl<T: Read + Write, K: Clock> Dev<'_, T, K> {
         if self.command(seq, 0.0).and_then(|_| self.send(&Message::Stop)).is_err() {
             return false;
         }
-        self.stops = 0;
         let deadline = self.clock.now_us().saturating_add(timeout_us);
         loop {
             match self.next(deadline) {
@@ -257,7 +254,6 @@ pub fn check_device<T: Read + Write, K: Clock>(
         rx: FrameReader::new(),
         interrupted,
         faults: Vec::new(),
-        stops: 0,
         hellos: Vec::new(),
         unknown_faults: 0,
         last_seq: 0,
@@ -539,7 +535,6 @@ fn run_items<T: Read + Write, K: Clock>(
     let a = dev.must_sample(reply_us, "stop")?;
     dev.command(a.s.seq, 0.0)?;
     dev.send(&Message::Stop)?;
-    dev.stops = 0;
     let deadline = now(dev) + reply_us;
     let mut acked = false;
     while let Some(m) = dev.next(deadline)? {

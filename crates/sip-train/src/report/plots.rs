@@ -70,7 +70,7 @@ struct Curve {
 /// Most points one line of a figure draws: a longer line is thinned to each bucket's first,
 /// lowest and highest points (peaks survive), which keeps a figure of a long run to tens of
 /// kilobytes.
-const MAX_POINTS: usize = 1500;
+const MAX_POINTS: usize = 900;
 
 /// `pts` thinned to about [`MAX_POINTS`]: per bucket the first, the lowest and the highest
 /// point by `y`, in order.
@@ -251,8 +251,10 @@ fn curve_svg(
     Ok(svg)
 }
 
-/// The paper's figure layout: position (mm), velocity (mm/s), angle (deg) and voltage (V) over
-/// time, one row per trace (e.g. unperturbed, and with a tap 10 s in).
+/// The paper's figure layout: position (mm), velocity (mm/s), angle from upright (deg; unwrapped,
+/// shifted by whole turns so that the upright a trace ends at reads 0) and voltage (V) over
+/// time, one row per trace (e.g. unperturbed, and with a tap 10 s in), every row on the same
+/// axes; lines thinned to [`MAX_POINTS`].
 pub fn rollout_svg(rows: &[(&str, &[TracePoint])]) -> Result<String, Error> {
     let mut svg = String::new();
     {
@@ -266,15 +268,30 @@ pub fn rollout_svg(rows: &[(&str, &[TracePoint])]) -> Result<String, Error> {
             ("angle from upright (deg)", |p| p.alpha_deg),
             ("voltage (V)", |p| p.volts),
         ];
+        // The angle unwrapped, shifted by whole turns so that the upright an episode ends at
+        // reads 0 (a swing-up that came up through a full turn reads 0, not 360).
+        let lines: Vec<Vec<Vec<(f64, f64)>>> = rows
+            .iter()
+            .map(|(_, tr)| {
+                let turns = tr.last().map_or(0.0, |p| (p.alpha_deg / 360.0).round() * 360.0);
+                panels
+                    .iter()
+                    .enumerate()
+                    .map(|(c, (_, get))| {
+                        let shift = if c == 2 { turns } else { 0.0 };
+                        tr.iter().map(|p| (p.t, get(p) - shift)).collect()
+                    })
+                    .collect()
+            })
+            .collect();
         // One time axis and one range per panel across the rows, so that rows (controllers,
         // or a run with and without a tap) compare at a glance.
         let t_end = rows.iter().filter_map(|(_, tr)| tr.last().map(|p| p.t)).fold(1e-3, f64::max);
-        let ranges: Vec<(f64, f64)> = panels
-            .iter()
-            .map(|(_, get)| {
-                let (lo, hi) = rows
+        let ranges: Vec<(f64, f64)> = (0..panels.len())
+            .map(|c| {
+                let (lo, hi) = lines
                     .iter()
-                    .flat_map(|(_, tr)| tr.iter().map(get))
+                    .flat_map(|row| row[c].iter().map(|p| p.1))
                     .filter(|v| v.is_finite())
                     .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
                 let (lo, hi) = if lo.is_finite() && hi > lo { (lo, hi) } else { (-1.0, 1.0) };
@@ -283,8 +300,8 @@ pub fn rollout_svg(rows: &[(&str, &[TracePoint])]) -> Result<String, Error> {
             })
             .collect();
         let t_digits = digits_for(t_end);
-        for (r, (title, tr)) in rows.iter().enumerate() {
-            for (c, (name, get)) in panels.iter().enumerate() {
+        for (r, (title, _)) in rows.iter().enumerate() {
+            for (c, (name, _)) in panels.iter().enumerate() {
                 let (lo, hi) = ranges[c];
                 let digits = digits_for(hi - lo);
                 let mut chart = ChartBuilder::on(&cells[r * 4 + c])
@@ -301,8 +318,7 @@ pub fn rollout_svg(rows: &[(&str, &[TracePoint])]) -> Result<String, Error> {
                     .y_label_formatter(&|v| tick(*v, digits))
                     .draw()
                     .map_err(plot_err)?;
-                let line: Vec<(f64, f64)> = tr.iter().map(|p| (p.t, get(p))).collect();
-                chart.draw_series(LineSeries::new(thin(&line, |p| p.1), &RED)).map_err(plot_err)?;
+                chart.draw_series(LineSeries::new(thin(&lines[r][c], |p| p.1), &RED)).map_err(plot_err)?;
             }
         }
         root.present().map_err(plot_err)?;
