@@ -254,7 +254,7 @@ fn curve_svg(
 /// The paper's figure layout: position (mm), velocity (mm/s), angle from upright (deg; unwrapped,
 /// shifted by whole turns so that the upright a trace ends at reads 0) and voltage (V) over
 /// time, one row per trace (e.g. unperturbed, and with a tap 10 s in), every row on the same
-/// axes; lines thinned to [`MAX_POINTS`].
+/// axes; each line thinned to at most about 900 points (each bucket keeps its extremes).
 pub fn rollout_svg(rows: &[(&str, &[TracePoint])]) -> Result<String, Error> {
     let mut svg = String::new();
     {
