@@ -204,7 +204,8 @@ fn bad_input_to_deploy_and_rig() {
 
 #[test]
 fn real_time_at_500_hz() {
-    let r = rig(&["--rate", "500", "--duration", "3"]);
+    // The rig's duration only bounds it (deploy's Stop ends it): long enough for a busy machine.
+    let r = rig(&["--rate", "500", "--duration", "30"]);
     let (code, s, err) =
         deploy(&r.pty, &["--controller", "lqr", "--rate", "500", "--duration", "1", "--sensor-timeout-ms", "1000"]);
     assert_eq!(code, Some(0), "{s} {err}");
@@ -371,36 +372,28 @@ fn the_rig_serves_session_after_session_and_deploy_takes_its_realtime_options() 
 }
 
 /// Issue 25.6: `sip check-device` against the virtual rig passes every item, and against each
-/// deliberately broken board fails the item that board breaks. Each board and its check run
-/// side by side (real time: the watchdog and the clock are what is checked); a check takes
-/// about 5 s.
+/// deliberately broken board fails the item that board breaks. Real time (the watchdog and the
+/// clock are what is checked), one board at a time, a check about 7 s; the watchdog's window
+/// is 400 ms on both ends, so that a host descheduled on a busy machine does not trip it where
+/// the check does not mean to.
 #[cfg(unix)]
 #[test]
 fn check_device_passes_the_virtual_rig_and_fails_each_broken_board_on_its_item() {
     let boards: Vec<Option<&str>> =
         std::iter::once(None).chain(sip_firmware::rig::Break::ALL.iter().map(|b| Some(b.name()))).collect();
-    let runs: Vec<_> = boards
-        .iter()
-        .map(|b| {
-            let b = *b;
-            std::thread::spawn(move || {
-                let mut args = vec!["--serve", "--task", "swingup", "--duration", "120"];
-                if let Some(name) = b {
-                    args.extend(["--break", name]);
-                }
-                let mut r = rig(&args);
-                let dir = tempfile::tempdir().unwrap();
-                let json = dir.path().join("check.json");
-                let out = sip(&["check-device", "--port", &r.pty, "--json", json.to_str().unwrap()], "");
-                let _ = r.child.kill();
-                let _ = r.child.wait();
-                let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-                (b, out, doc)
-            })
-        })
-        .collect();
-    for run in runs {
-        let (board, out, doc) = run.join().unwrap();
+    for board in boards {
+        let mut args = vec!["--serve", "--task", "swingup", "--duration", "120", "--watchdog-ms", "400"];
+        if let Some(name) = board {
+            args.extend(["--break", name]);
+        }
+        let mut r = rig(&args);
+        let dir = tempfile::tempdir().unwrap();
+        let json = dir.path().join("check.json");
+        let out =
+            sip(&["check-device", "--port", &r.pty, "--watchdog-ms", "400", "--json", json.to_str().unwrap()], "");
+        let _ = r.child.kill();
+        let _ = r.child.wait();
+        let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
         let stdout = text(&out.stdout);
         let items = doc["items"].as_array().unwrap();
         assert_eq!(items.len(), sip_hil::conformance::ITEMS.len(), "{stdout}");

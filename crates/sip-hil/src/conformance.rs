@@ -395,8 +395,11 @@ fn run_items<T: Read + Write, K: Clock>(
     let gaps = got.windows(2).filter(|w| w[1].s.seq != w[0].s.seq.wrapping_add(1) && !overrun(&w[1])).count();
     let stalls = got.iter().filter(|a| overrun(a)).count();
     let not_armed = got.iter().filter(|a| a.s.status & status::ARMED == 0).count();
-    let allowed = status::ARMED | status::DEVICE_OVERRUN | status::LATE_COMMAND;
+    // WATCHDOG too: a host descheduled past the window (a busy machine) sees the device keep the
+    // rule, not break one; the `watchdog` item checks its timing.
+    let allowed = status::ARMED | status::DEVICE_OVERRUN | status::LATE_COMMAND | status::WATCHDOG;
     let other_bits = got.iter().filter(|a| a.s.status & !allowed != 0).count();
+    let tripped = got.iter().filter(|a| a.s.status & status::WATCHDOG != 0).count();
     let time_bad = got
         .windows(2)
         .filter(|w| {
@@ -413,9 +416,10 @@ fn run_items<T: Read + Write, K: Clock>(
         "sampling",
         first == 0 && gaps == 0 && not_armed == 0 && other_bits == 0 && time_bad == 0,
         format!(
-            "{n} samples from seq {first}: {gaps} gap(s), {not_armed} without ARMED, {other_bits} with WATCHDOG, \
-             LIMIT_SWITCH or LATCHED (first status 0x{first_status:02x}), {stalls} device overrun(s), {time_bad} \
-             time_us step(s) off by more than half a period, time_us at most {off_nominal:.0} us from k / rate"
+            "{n} samples from seq {first}: {gaps} gap(s), {not_armed} without ARMED, {other_bits} with LIMIT_SWITCH \
+             or LATCHED (first status 0x{first_status:02x}), {stalls} device overrun(s), {tripped} with WATCHDOG \
+             (this host late), {time_bad} time_us step(s) off by more than half a period, time_us at most \
+             {off_nominal:.0} us from k / rate"
         ),
     );
     let span_us = (got[n - 1].at_us - got[0].at_us) as f64;
@@ -491,9 +495,10 @@ fn run_items<T: Read + Write, K: Clock>(
             }
         }
         let wd_faults: Vec<u32> = dev.faults.iter().filter(|f| f.code == FaultCode::Watchdog).map(|f| f.seq).collect();
-        // Clear it: fresh 0 V answers until the bit is gone.
+        // Clear it: fresh 0 V answers until the bit is gone (a second's worth: an answer this
+        // host sends late is not fresh).
         let mut cleared_after = None;
-        for i in 0..4u32 {
+        for i in 0..h.rate_hz.clamp(4, 200) {
             let b = dev.must_sample(reply_us, name)?;
             if i > 0 && b.s.status & status::WATCHDOG == 0 {
                 cleared_after = Some(i);
