@@ -65,6 +65,15 @@ fn resolution_of(h: &sip_hil::protocol::Hello) -> Result<(f64, f64), String> {
     }
 }
 
+/// A serial port opened for the real-time loop: reads time out after 1 ms (how silence is
+/// noticed); an error names `--port`.
+fn open_port(path: &str, baud: u32) -> CmdResult<serialport::TTYPort> {
+    serialport::new(path, baud)
+        .timeout(Duration::from_millis(1))
+        .open_native()
+        .map_err(|e| usage(format!("--port {path}: {e}")))
+}
+
 fn setting(e: InvalidSetting) -> Failure {
     usage(format!("{}: {e}", flag_of(e.field)))
 }
@@ -151,10 +160,7 @@ fn drive(
     let serial_cfg = SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() };
     // The log's destination is checked (and its temporary file created) before the port opens.
     let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &LogRow::HEADER).flag("--log")).transpose()?;
-    let port = serialport::new(&args.port, args.baud)
-        .timeout(Duration::from_millis(1))
-        .open_native()
-        .map_err(|e| usage(format!("--port {}: {e}", args.port)))?;
+    let port = open_port(&args.port, args.baud)?;
     if let Some(cpu) = args.cpu {
         crate::rt::pin(cpu).map_err(|e| usage(format!("--cpu: {e}")))?;
     }
@@ -357,10 +363,7 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         (master, Some(slave))
     } else {
         let path = args.port.clone().unwrap_or_default();
-        let port = serialport::new(&path, args.baud)
-            .timeout(Duration::from_millis(1))
-            .open_native()
-            .map_err(|e| usage(format!("--port {path}: {e}")))?;
+        let port = open_port(&path, args.baud)?;
         (port, None)
     };
     let stop = signals::stop_flag();
@@ -436,10 +439,7 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
     serial_cfg.validate().map_err(setting)?;
     let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &MonitorRow::HEADER).flag("--log")).transpose()?;
     let plot = args.plot.as_ref().map(|p| sip_train::output::PendingFile::new(p).flag("--plot")).transpose()?;
-    let port = serialport::new(&args.port, args.baud)
-        .timeout(Duration::from_millis(1))
-        .open_native()
-        .map_err(|e| usage(format!("--port {}: {e}", args.port)))?;
+    let port = open_port(&args.port, args.baud)?;
     let stop = signals::stop_flag();
     let mut plant = SerialPlant::new(embedded_io_adapters::std::FromStd::new(port), StdClock::default(), serial_cfg);
     let (cart_m_per_count, pendulum_rad_per_count) =
@@ -504,10 +504,7 @@ pub fn check_device(args: CheckDeviceArgs, out: &mut dyn Write) -> CmdResult {
     };
     cfg.validate().map_err(setting)?;
     let json_file = args.json.as_ref().map(|p| sip_train::output::PendingFile::new(p).flag("--json")).transpose()?;
-    let port = serialport::new(&args.port, args.baud)
-        .timeout(Duration::from_millis(1))
-        .open_native()
-        .map_err(|e| usage(format!("--port {}: {e}", args.port)))?;
+    let port = open_port(&args.port, args.baud)?;
     let stop = signals::stop_flag();
     let report = run_check(embedded_io_adapters::std::FromStd::new(port), &StdClock::default(), &cfg, &|| {
         stop.load(Ordering::SeqCst)
