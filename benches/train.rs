@@ -41,7 +41,7 @@ fn training(c: &mut Criterion) {
     }
     g.sample_size(10);
     for threads in [1, 2] {
-        bench(&mut g, "ppo_nominal_seed_0", &TrainConfig { algo: Algo::Ppo, ..nominal.clone() }, threads);
+        bench(&mut g, "ppo_nominal_seed_0", &nominal.with_algo(Algo::Ppo), threads);
     }
     for threads in [1, 2] {
         bench(&mut g, "ars_default_seed_0", &TrainConfig::default(), threads);

@@ -225,14 +225,15 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
     }
     // A sweep studies the paper's task unless told otherwise.
     let preset = Some(t.preset.unwrap_or(sip_train::Preset::Nominal));
-    // Every algorithm of the sweep takes the same settings, so each must accept them (a
-    // `[vpg]` flag in a sweep of `--algos vpg` is that run's own setting; in `--algos vpg,ppo`
-    // it is an error naming ppo, as in `sip_py.sweep`).
+    // Every algorithm of the sweep takes the same settings, each over the preset's settings of
+    // that algorithm, so each must accept them (a VPG flag in a sweep of `--algos vpg` is that
+    // run's own setting; in `--algos vpg,ppo` it is an error naming ppo, as in `sip_py.sweep`).
     let base = resolve(&TrainArgs { preset, algo: args.algos.first().copied(), ..args.train.clone() })?;
+    let mut algos = vec![base.algo];
     for &algo in args.algos.iter().skip(1) {
-        resolve(&TrainArgs { preset, algo: Some(algo), ..args.train.clone() })?;
+        algos.push(resolve(&TrainArgs { preset, algo: Some(algo), ..args.train.clone() })?.algo);
     }
-    let algos = if args.algos.is_empty() { vec![base.algo] } else { args.algos.clone() };
+    let names: Vec<Algo> = algos.iter().map(|a| a.algo()).collect();
     let axis = |flag: &str, given: &Option<String>, paper: &[f64]| -> CmdResult<Option<Vec<f64>>> {
         let given = match given.as_deref().map(str::trim) {
             None => None,
@@ -240,7 +241,7 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
             Some("paper") => Some(Axis::Paper),
             Some(list) => Some(Axis::List(parse_list(flag, list)?)),
         };
-        Ok(Axis::resolve(given, paper, &algos))
+        Ok(Axis::resolve(given, paper, &names))
     };
     let cfg = SweepConfig {
         lrs: axis("--lrs", &args.lrs, &PAPER_LRS)?,
@@ -249,7 +250,7 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
         seeds: args.seeds,
         base,
     };
-    if cfg.gammas.is_some() && args.gammas.is_some() && cfg.algos == [Algo::Ars] {
+    if cfg.gammas.is_some() && args.gammas.is_some() && names == [Algo::Ars] {
         return Err(usage("--gammas: ARS does not discount"));
     }
     cfg.validate().map_err(|e| match e {

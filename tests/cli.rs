@@ -153,13 +153,16 @@ fn train_bad_flags_and_config_files_name_the_problem() {
         (vec!["--gamma", "2"], "--gamma"),
         (vec!["--hidden", "300"], "--hidden"),
         (vec!["--reset-high", "0.5,0,0,0"], "--reset-high"),
-        (vec!["--algo", "ars", "--batch-episodes", "4"], "belongs to algo vpg"),
+        (vec!["--algo", "ars", "--batch-episodes", "4"], "--batch-episodes: not a setting of ars"),
+        (vec!["--algo", "ars", "--set", "vpg.lr=0.1"], "belongs to algo vpg"),
+        (vec!["--set", "algo.clip=0.1"], "algo.clip` is not a setting of ars"),
         (vec!["--algo", "ars", "--gamma", "0.9"], "does not discount"),
         (vec!["--algo", "sgd"], "invalid value 'sgd'"),
         (vec!["--set", "ppo.gae_lambda=1.5", "--algo", "ppo"], "gae_lambda"),
         (vec!["--set", "ppo.minibatches=3", "--algo", "ppo"], "divide"),
         (vec!["--set", "ppo.clip=0", "--algo", "ppo"], "clip"),
-        (vec!["--set", "ars.top=9"], "ars.top"),
+        (vec!["--set", "ars.top=9"], "algo.top"),
+        (vec!["--set", "algo.top=9"], "algo.top"),
         (vec!["--randomize", "lp=1.2,0.8"], "randomize.lp"),
         (vec!["--play", "-1,1"], "play_volts"),
         (vec!["--delay", "1.5"], "--delay"),
@@ -175,7 +178,7 @@ fn train_bad_flags_and_config_files_name_the_problem() {
         assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
     }
     let bad = dir.path().join("bad.toml");
-    std::fs::write(&bad, "lr = 0.01\nlearning_rate = 3\n").unwrap();
+    std::fs::write(&bad, "seed = 1\nlearning_rate = 3\n").unwrap();
     let out = run(&["--config", bad.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("learning_rate"), "{}", text(&out.stderr));
@@ -325,7 +328,7 @@ fn sweep_over_algorithms_reports_each_and_bad_lists_name_the_flag() {
         (vec!["sweep", "--algos", "ppo", "--lrs", "fast"], "--lrs"),
         (vec!["sweep", "--algos", "ppo", "--set", "ppo.gae_lambda=2"], "gae_lambda"),
         // Every algorithm of a sweep runs with the same settings, so each must own them.
-        (vec!["sweep", "--preset", "default", "--algos", "vpg,ppo", "--restart-after", "5"], "algo is ppo"),
+        (vec!["sweep", "--preset", "default", "--algos", "vpg,ppo", "--batch-episodes", "4"], "not a setting of ppo"),
     ] {
         let r = sip(&args, "");
         assert_eq!(r.status.code(), Some(2), "{args:?}: {}", text(&r.stderr));

@@ -45,9 +45,9 @@ fn plan(json: &str) -> Result<SweepConfig, String> {
         Some(other) => return Err(format!("settings: expected a mapping, got {other}")),
     };
     settings.entry("preset").or_insert_with(|| Value::String("nominal".into()));
-    let base = train_config(&Value::Object(settings).to_string())?;
-    let algos = match obj.get("algos") {
-        None | Some(Value::Null) => vec![base.algo],
+    let base = train_config(&Value::Object(settings.clone()).to_string())?;
+    let names: Vec<Algo> = match obj.get("algos") {
+        None | Some(Value::Null) => vec![base.algo.algo()],
         Some(Value::Array(a)) => a
             .iter()
             .map(|x| {
@@ -57,13 +57,27 @@ fn plan(json: &str) -> Result<SweepConfig, String> {
             .collect::<Result<_, _>>()?,
         Some(other) => return Err(format!("algos: expected a list of names, got {other}")),
     };
+    // Each algorithm takes the settings over the preset's settings of it (as `sip sweep` does).
+    let mut algos = Vec::with_capacity(names.len());
+    for algo in &names {
+        let mut own = settings.clone();
+        match own.get_mut("algo") {
+            Some(Value::Object(t)) => {
+                t.insert("name".into(), Value::String(algo.name().into()));
+            }
+            _ => {
+                own.insert("algo".into(), Value::String(algo.name().into()));
+            }
+        }
+        algos.push(train_config(&Value::Object(own).to_string())?.algo);
+    }
     let seeds = match obj.get("seeds") {
         None | Some(Value::Null) => 20,
         Some(v) => v.as_u64().and_then(|n| u32::try_from(n).ok()).ok_or("seeds: expected an integer in 1..=2^32-1")?,
     };
     let cfg = SweepConfig {
-        lrs: Axis::resolve(axis(obj.get("lrs"), "lrs")?, &PAPER_LRS, &algos),
-        gammas: Axis::resolve(axis(obj.get("gammas"), "gammas")?, &PAPER_GAMMAS, &algos),
+        lrs: Axis::resolve(axis(obj.get("lrs"), "lrs")?, &PAPER_LRS, &names),
+        gammas: Axis::resolve(axis(obj.get("gammas"), "gammas")?, &PAPER_GAMMAS, &names),
         algos,
         seeds,
         base,

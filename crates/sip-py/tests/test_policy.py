@@ -109,19 +109,24 @@ def test_train_preset_and_integrator_names():
     out = sip_py.train(preset="paper", seed=3, max_trials=5, integrator="rk4")
     assert out["config"]["mean_scale"] == 1.0 and out["config"]["integrator"] == "rk4"
     assert out["trials"] == 5 and not out["success"]
-    assert sip_py.policy.default_train_settings()["algo"] == "ars"
+    assert sip_py.policy.default_train_settings()["algo"]["name"] == "ars"
 
 
 def test_train_any_algorithm_under_any_conditions_from_keywords():
     out = sip_py.train(algo="ppo", preset="nominal", seed=1, gate={"episodes": 5}, max_trials=30_000)
     assert out["success"] and out["gate"]["passed"] and out["algo"] == "ppo"
-    out = sip_py.train(preset="nominal", algo="vpg", vpg={"batch_episodes": 2}, randomize={"lp": [0.95, 1.05]}, max_trials=50)
-    assert out["config"]["vpg"]["batch_episodes"] == 2 and out["config"]["randomize"]["lp"] == [0.95, 1.05]
+    out = sip_py.train(preset="nominal", algo={"name": "vpg", "batch_episodes": 2}, randomize={"lp": [0.95, 1.05]}, max_trials=50)
+    assert out["config"]["algo"]["batch_episodes"] == 2 and out["config"]["randomize"]["lp"] == [0.95, 1.05]
+    # The earlier form: a table named after the run's algorithm.
+    out = sip_py.train(preset="nominal", algo="vpg", vpg={"batch_episodes": 3}, max_trials=5)
+    assert out["config"]["algo"] == {**out["config"]["algo"], "name": "vpg", "batch_episodes": 3}
     # A table merges key by key: the robust preset's other ranges stay beside the one given.
     out = sip_py.train(algo="vpg", randomize={"lp": [0.95, 1.05]}, max_trials=3)
     assert out["config"]["randomize"]["lp"] == [0.95, 1.05] and out["config"]["randomize"]["m"] == [0.7, 1.3]
-    with pytest.raises(ConfigError, match="ppo.clip"):
-        sip_py.train(algo="ppo", ppo={"clip": 2.0})
+    with pytest.raises(ConfigError, match="algo.clip"):
+        sip_py.train(algo={"name": "ppo", "clip": 2.0})
+    with pytest.raises(ConfigError, match="algo.clip.*not a setting of vpg"):
+        sip_py.train(preset="nominal", algo={"clip": 0.1})
     with pytest.raises(ConfigError, match="belongs to algo ppo"):
         sip_py.train(ppo={"epochs": 3})
 

@@ -73,9 +73,9 @@ def test_a_local_sweep_gives_sip_sweeps_rows_and_trains_policies_bit_for_bit(tmp
 def test_a_searched_setting_is_a_column_and_bad_settings_are_refused_before_anything_runs(tmp_path, local_ray):
     out = tmp_path / "s"
     r = sweep(algos="vpg", lrs="own", gammas="own", seeds=2, out=str(out),
-                        space={"vpg.batch_episodes": [1, 2]})
+                        space={"algo.batch_episodes": [1, 2]})
     header, *body = (out / "sweep.csv").read_text().splitlines()
-    assert header.endswith(",vpg.batch_episodes") and len(body) == 4
+    assert header.endswith(",algo.batch_episodes") and len(body) == 4
     assert sorted(line.rsplit(",", 1)[1] for line in body) == ["1", "1", "2", "2"]
     assert "By the searched settings" in r["md"]
     with pytest.raises(sip_py.ConfigError, match="batch_episodes"):
@@ -83,7 +83,7 @@ def test_a_searched_setting_is_a_column_and_bad_settings_are_refused_before_anyt
     with pytest.raises(sip_py.ConfigError, match="algos"):
         sweep(algos=["vpg", "sgd"], seeds=1, out=str(tmp_path / "bad"))
     with pytest.raises(sip_py.ConfigError, match="axis of the grid"):
-        sweep(algos="vpg", seeds=1, out=str(tmp_path / "bad"), space={"vpg.lr": [0.1]})
+        sweep(algos="vpg", seeds=1, out=str(tmp_path / "bad"), space={"algo.lr": [0.1]})
     with pytest.raises(sip_py.ConfigError, match="search"):
         sweep(algos="vpg", seeds=1, out=str(tmp_path / "bad"), search="bayes")
     assert not (tmp_path / "bad").exists()

@@ -27,7 +27,7 @@ pub mod report;
 pub mod task;
 pub mod train;
 
-pub use train::config::{Algo, Preset, TrainConfig};
+pub use train::config::{Algo, AlgoConfig, Preset, TrainConfig};
 pub use train::{Outcome, StopCause, TrialRecord, train};
 
 use std::path::PathBuf;

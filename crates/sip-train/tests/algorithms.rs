@@ -1,12 +1,13 @@
 //! PPO and ARS: determinism whatever the thread count, the exact saved forms (normalisation
 //! folded in, a linear policy as a network), and learning claims checked on held-out episodes.
 
+use serde_json::json;
 use sip_dynamics::EnvConfig;
 use sip_policy::InitScheme;
 use sip_policy::gaussian::GaussianPolicy;
 use sip_policy::net::{Activation, GaussianHead, InputLayout};
 use sip_train::evaluate::{ScenarioSettings, ScenarioSpec, Start, policy_controller, run_scenario, run_spec};
-use sip_train::train::config::{ArsPolicy, TrainConfig};
+use sip_train::train::config::{AlgoConfig, ArsConfig, ArsPolicy, TrainConfig};
 use sip_train::{Algo, Preset, train};
 use std::sync::atomic::AtomicBool;
 
@@ -34,7 +35,7 @@ fn held_out(policy: &sip_policy::file::Network, env: EnvConfig, episodes: u32, s
 #[test]
 fn ppo_and_ars_give_the_same_bits_whatever_the_thread_count() {
     for algo in [Algo::Ppo, Algo::Ars] {
-        let cfg = TrainConfig { algo, max_trials: 300, seed: 5, ..TrainConfig::preset(Preset::Nominal) };
+        let cfg = TrainConfig { max_trials: 300, seed: 5, ..TrainConfig::preset(Preset::Nominal).with_algo(algo) };
         let (a, b) = (on(1, &cfg), on(2, &cfg));
         assert_eq!(a.policy, b.policy, "{algo:?}");
         assert_eq!(a.history, b.history, "{algo:?}");
@@ -51,7 +52,8 @@ fn ppo_learns_the_nominal_task_and_its_policy_balances_held_out_episodes() {
     // With the paper's one-trial criterion a policy may last 10 s and drift off later; a short
     // validation (10 episodes of 30 s) makes "learned" mean something, and the held-out check
     // below uses other episodes.
-    let mut cfg = TrainConfig { algo: Algo::Ppo, seed: 1, max_trials: 40_000, ..TrainConfig::preset(Preset::Nominal) };
+    let mut cfg =
+        TrainConfig { seed: 1, max_trials: 40_000, ..TrainConfig::preset(Preset::Nominal).with_algo(Algo::Ppo) };
     cfg.gate.episodes = 10;
     let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(out.success && out.gate.passed, "{:?} after {} trials", out.stop, out.trials);
@@ -63,9 +65,13 @@ fn ppo_learns_the_nominal_task_and_its_policy_balances_held_out_episodes() {
 #[test]
 fn ars_learns_linear_and_network_policies_that_balance_held_out_episodes() {
     for policy in [ArsPolicy::Linear, ArsPolicy::Mlp] {
-        let mut cfg =
-            TrainConfig { algo: Algo::Ars, seed: 3, max_trials: 20_000, ..TrainConfig::preset(Preset::Nominal) };
-        cfg.ars.policy = policy;
+        let ars = ArsConfig { policy, ..ArsConfig::default() };
+        let mut cfg = TrainConfig {
+            algo: AlgoConfig::Ars(ars),
+            seed: 3,
+            max_trials: 20_000,
+            ..TrainConfig::preset(Preset::Nominal)
+        };
         cfg.gate.episodes = 10; // a short validation instead of the one-trial criterion
         let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
         assert!(out.success && out.gate.passed, "{policy:?}: {:?}", out.stop);
@@ -119,7 +125,7 @@ fn folding_the_normalisation_is_exact_and_a_linear_policy_is_an_exact_network() 
         assert!((a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12, "{a:?} {b:?}");
     }
     // A linear ARS policy, saved: the f32 network's mean is the linear law.
-    let mut cfg = TrainConfig { algo: Algo::Ars, max_trials: 64, ..TrainConfig::preset(Preset::Nominal) };
+    let mut cfg = TrainConfig { max_trials: 64, ..TrainConfig::preset(Preset::Nominal).with_algo(Algo::Ars) };
     cfg.gate.episodes = 0;
     let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     let net = out.policy.to_f32();
@@ -139,7 +145,7 @@ fn a_sweep_over_algorithms_gives_each_its_grid_and_the_same_bits_whatever_the_th
     use sip_train::train::sweep::{SweepConfig, run_sweep, summarise};
     let base = TrainConfig { max_trials: 120, ..TrainConfig::preset(Preset::Nominal) };
     let cfg = SweepConfig {
-        algos: vec![Algo::Vpg, Algo::Ppo, Algo::Ars],
+        algos: Algo::ALL.map(|a| base.with_algo(a).algo).to_vec(),
         lrs: None,
         gammas: Some(vec![0.95, 0.99]),
         seeds: 2,
@@ -157,12 +163,12 @@ fn a_sweep_over_algorithms_gives_each_its_grid_and_the_same_bits_whatever_the_th
     assert_eq!(one, run(2));
     let algos: Vec<&str> = one.runs.iter().map(|r| r.algo).collect();
     assert_eq!(algos, ["vpg", "vpg", "vpg", "vpg", "ppo", "ppo", "ppo", "ppo", "ars", "ars"]);
-    assert_eq!((one.runs[0].lr, one.runs[0].gamma), (base.vpg.lr, Some(0.95)));
-    assert_eq!((one.runs[6].lr, one.runs[6].gamma), (base.ppo.lr, Some(0.99)));
-    assert_eq!((one.runs[9].lr, one.runs[9].gamma, one.runs[9].seed), (base.ars.step, None, base.seed + 1));
+    let lr = |a: Algo| base.with_algo(a).lr();
+    assert_eq!((one.runs[0].lr, one.runs[0].gamma), (lr(Algo::Vpg), Some(0.95)));
+    assert_eq!((one.runs[6].lr, one.runs[6].gamma), (lr(Algo::Ppo), Some(0.99)));
+    assert_eq!((one.runs[9].lr, one.runs[9].gamma, one.runs[9].seed), (lr(Algo::Ars), None, base.seed + 1));
     // Each row is the run `sip train` would make with the same settings.
-    let mut ars = TrainConfig { algo: Algo::Ars, seed: base.seed + 1, ..base.clone() };
-    ars.ars.step = base.ars.step;
+    let ars = TrainConfig { seed: base.seed + 1, ..base.with_algo(Algo::Ars) };
     let alone = train(&ars, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert_eq!(
         (alone.trials, alone.steps, alone.success),
@@ -172,7 +178,9 @@ fn a_sweep_over_algorithms_gives_each_its_grid_and_the_same_bits_whatever_the_th
     assert_eq!(cells.len(), 5);
     assert_eq!(stats.iter().map(|s| (s.algo, s.runs)).collect::<Vec<_>>(), [("vpg", 4), ("ppo", 4), ("ars", 2)]);
     // Duplicate or missing algorithms name the setting.
-    for algos in [vec![], vec![Algo::Ars, Algo::Ars]] {
+    let ars = base.with_algo(Algo::Ars).algo;
+    let other_ars = AlgoConfig::Ars(ArsConfig { directions: 4, ..ArsConfig::default() });
+    for algos in [vec![], vec![ars, other_ars]] {
         let bad = SweepConfig { algos, ..cfg.clone() };
         assert!(matches!(bad.validate(), Err(sip_train::Error::Config { field, .. }) if field == "algos"));
     }
@@ -181,10 +189,11 @@ fn a_sweep_over_algorithms_gives_each_its_grid_and_the_same_bits_whatever_the_th
 #[test]
 fn sweep_spreads_are_median_nearest_rank_p90_and_worst_of_the_successful_runs() {
     use sip_train::train::sweep::{RunResult, SweepConfig, summarise};
-    let cfg = SweepConfig { algos: vec![Algo::Ars], lrs: None, gammas: None, seeds: 11, ..SweepConfig::default() };
+    let ars = Preset::Default.algo(Algo::Ars);
+    let cfg = SweepConfig { algos: vec![ars], lrs: None, gammas: None, seeds: 11, ..SweepConfig::default() };
     let row = |i: u32, success: bool| RunResult {
         algo: "ars",
-        lr: cfg.base.ars.step,
+        lr: cfg.base.with_algo(Algo::Ars).lr(),
         gamma: None,
         seed: i as u64,
         outcome: if success { "success" } else { "trial_cap" },
@@ -203,4 +212,53 @@ fn sweep_spreads_are_median_nearest_rank_p90_and_worst_of_the_successful_runs() 
     assert!((a.steps.ratio() - 900.0 / 550.0).abs() < 1e-12);
     assert!((a.overall.success_rate - 10.0 / 11.0).abs() < 1e-12);
     assert_eq!((a.overall.best_trials, cells[0].runs), (10, 11));
+}
+
+/// Issue 24.4: the algorithm and its settings are one tagged table, `[algo]` with `name`; a key
+/// of another algorithm is refused by the table itself, a change of algorithm takes the
+/// preset's settings of the new one, and files of the earlier form still read.
+#[test]
+fn the_algorithm_is_one_tagged_table_and_files_of_the_earlier_form_still_read() {
+    let over = |cfg: &TrainConfig, v: serde_json::Value| cfg.with_overrides(v.as_object().unwrap());
+    let field = |r: Result<TrainConfig, sip_train::Error>| match r {
+        Err(sip_train::Error::Config { field, problem }) => format!("{field}: {problem}"),
+        other => panic!("expected an error, got {other:?}"),
+    };
+    for preset in Preset::ALL {
+        let cfg = TrainConfig::preset(preset);
+        let text = toml::to_string(&cfg).unwrap();
+        assert!(text.contains(&format!("[algo]\nname = \"{}\"\n", cfg.algo.name())), "{text}");
+        assert!(!text.contains("[vpg]") && !text.contains("[ppo]") && !text.contains("[ars]"));
+        // What a run writes reads back to the same settings.
+        let table: toml::Table = toml::from_str(&text).unwrap();
+        let back = over(&cfg, serde_json::to_value(table).unwrap()).unwrap();
+        assert_eq!(back, cfg, "{}", preset.name());
+    }
+    let robust = TrainConfig::default();
+    // A change of algorithm takes the preset's settings of it (the robust PPO restarts).
+    let ppo = over(&robust, json!({"algo": {"name": "ppo", "clip": 0.1}})).unwrap();
+    let AlgoConfig::Ppo(p) = ppo.algo else { panic!("{:?}", ppo.algo) };
+    assert_eq!((p.clip, p.restart_after), (0.1, 100_000));
+    assert_eq!(over(&robust, json!({"algo": "ppo"})).unwrap(), robust.with_algo(Algo::Ppo));
+    // The run's algorithm keeps its own settings; a key of another one is named.
+    let tuned = over(&ppo, json!({"algo": {"epochs": 7}})).unwrap();
+    assert!(matches!(tuned.algo, AlgoConfig::Ppo(q) if q.epochs == 7 && q.clip == 0.1));
+    assert!(field(over(&robust, json!({"algo": {"clip": 0.1}}))).starts_with("algo.clip: is not a setting of ars"));
+    assert!(field(over(&robust, json!({"algo": {"name": "sgd"}}))).starts_with("algo.name: must be vpg, ppo or ars"));
+    assert!(field(over(&robust, json!({"algo": 3}))).starts_with("algo: must be a table"));
+    assert!(field(over(&robust, json!({"algo": {"name": "vpg", "lr": "fast"}}))).starts_with("algo.lr: invalid type"));
+    // The earlier form: a table named after the run's algorithm sets its keys, one of another
+    // algorithm is an error naming it, and a whole file as sip wrote it reads.
+    let a = over(&robust, json!({"ars": {"directions": 16, "top": 2}})).unwrap();
+    assert!(matches!(a.algo, AlgoConfig::Ars(s) if s.directions == 16 && s.top == 2 && s.step == 0.02));
+    let e = field(over(&robust, json!({"ppo": {"clip": 0.1}})));
+    assert_eq!(e, "ppo.clip: belongs to algo ppo, but this run's algo is ars");
+    let old = json!({
+        "algo": "ppo",
+        "vpg": {"lr": 0.5},
+        "ppo": {"n_envs": 8, "minibatches": 2},
+        "ars": {"directions": 3, "top": 1},
+    });
+    let read = over(&TrainConfig::preset(Preset::Nominal), old).unwrap();
+    assert!(matches!(read.algo, AlgoConfig::Ppo(q) if q.n_envs == 8 && q.minibatches == 2 && q.restart_after == 0));
 }

@@ -18,9 +18,8 @@ fn run(cfg: &TrainConfig) -> Outcome {
 /// A short run: few environments, short rollouts, a small budget.
 fn short() -> TrainConfig {
     let mut cfg = TrainConfig { seed: 3, max_trials: 12, ..TrainConfig::preset(Preset::SwingUp) };
-    cfg.ppo.n_envs = 4;
-    cfg.ppo.rollout_steps = 200;
-    cfg.ppo.minibatches = 4;
+    let sip_train::AlgoConfig::Ppo(ppo) = &mut cfg.algo else { panic!("the swing-up runs ppo") };
+    (ppo.n_envs, ppo.rollout_steps, ppo.minibatches) = (4, 200, 4);
     cfg.gate.episodes = 2;
     cfg.swingup.hidden = vec![16, 16];
     cfg
@@ -89,7 +88,9 @@ fn settings_that_do_not_belong_to_the_swing_up_are_refused_by_name() {
     assert_eq!(field(json!({"swingup": {"hidden": [64, 300]}})), "swingup.hidden");
     assert_eq!(field(json!({"swingup": {"spread_starts": 1.5}})), "swingup.spread_starts");
     assert_eq!(field(json!({"swingup": {"activation": "sigmoid"}})), "swingup.activation");
-    assert_eq!(field(json!({"ppo": {"normalize_observations": true}})), "ppo.normalize_observations");
+    assert_eq!(field(json!({"algo": {"normalize_observations": true}})), "algo.normalize_observations");
+    assert_eq!(field(json!({"ppo": {"normalize_observations": true}})), "algo.normalize_observations");
+    assert_eq!(field(json!({"algo": {"directions": 2}})), "algo.directions");
     assert_eq!(field(json!({"task": "pirouette"})), "task");
     // A `[swingup]` table in a balance run is named too.
     match TrainConfig::default().with_overrides(json!({"swingup": {"hidden": [8]}}).as_object().unwrap()) {

@@ -3,7 +3,7 @@
 
 use sip_dynamics::EnvConfig;
 use sip_train::evaluate::{ScenarioSpec, Start, policy_controller, run_spec};
-use sip_train::train::config::VpgConfig;
+use sip_train::train::config::{AlgoConfig, VpgConfig};
 use sip_train::train::sweep::{SweepConfig, run_sweep};
 use sip_train::train::vpg::Vpg;
 use sip_train::train::vpg::normalised_returns;
@@ -15,9 +15,18 @@ fn nominal() -> TrainConfig {
     TrainConfig::preset(Preset::Nominal)
 }
 
+fn vpg(c: &TrainConfig) -> VpgConfig {
+    match c.algo {
+        AlgoConfig::Vpg(v) => v,
+        other => panic!("not vpg: {other:?}"),
+    }
+}
+
 fn with_vpg(f: impl FnOnce(&mut VpgConfig)) -> TrainConfig {
     let mut c = nominal();
-    f(&mut c.vpg);
+    let mut v = vpg(&c);
+    f(&mut v);
+    c.algo = AlgoConfig::Vpg(v);
     c
 }
 use std::sync::atomic::AtomicBool;
@@ -26,7 +35,7 @@ use std::sync::atomic::AtomicBool;
 fn normalised_returns_by_hand() {
     let cfg = with_vpg(|v| v.gamma = 0.9);
     let mut w = Vec::new();
-    normalised_returns(3, true, &cfg, &mut w);
+    normalised_returns(3, true, &cfg.reward, &vpg(&cfg), &mut w);
     // Rewards [1, 1, 0]: R = [1 + 0.9, 1, 0] = [1.9, 1, 0]; mean 0.9666..., population std
     // sqrt(((0.9333)^2 + (0.0333)^2 + (0.9666)^2) / 3) = 0.77602...
     let r = [1.9, 1.0, 0.0];
@@ -37,15 +46,15 @@ fn normalised_returns_by_hand() {
         assert!((w[t] - (r[t] - mean) / (std + 1e-8)).abs() < 1e-12, "{w:?}");
     }
     // A success (no failing step): all ones, R_t = (1 - g^(T-t)) / (1 - g).
-    normalised_returns(2, false, &cfg, &mut w);
+    normalised_returns(2, false, &cfg.reward, &vpg(&cfg), &mut w);
     assert!((w[0] - 1.0).abs() < 1e-7 && (w[1] + 1.0).abs() < 1e-7, "{w:?}");
     // One step: std 0, weight 0 (no update direction), not NaN.
-    normalised_returns(1, true, &cfg, &mut w);
+    normalised_returns(1, true, &cfg.reward, &vpg(&cfg), &mut w);
     assert_eq!(w, vec![0.0]);
     // Gymnasium-style failure reward changes the last return.
     let mut cfg1 = cfg.clone();
     cfg1.reward.failure = 1.0;
-    normalised_returns(3, true, &cfg1, &mut w);
+    normalised_returns(3, true, &cfg1.reward, &vpg(&cfg1), &mut w);
     let r1 = [1.0 + 0.9 + 0.81, 1.9, 1.0];
     let m1 = r1.iter().sum::<f64>() / 3.0;
     assert!(
@@ -56,7 +65,7 @@ fn normalised_returns_by_hand() {
 #[test]
 fn one_update_matches_an_independent_computation() {
     let cfg = TrainConfig { hidden: 8, seed: 4, ..with_vpg(|v| v.gamma = 0.9) };
-    let mut trainer = Vpg::new(&cfg, sip_train::task::spec(cfg.task)).unwrap();
+    let mut trainer = Vpg::new(&cfg, vpg(&cfg), sip_train::task::spec(cfg.task)).unwrap();
     let before = trainer.policy().clone();
     let obs = [[0.01, 0.02, -0.01, 0.05], [0.015, 0.03, 0.02, 0.2], [0.02, 0.06, 0.05, 0.6]];
     let actions = [1.5, -0.7, 4.0];
@@ -155,24 +164,26 @@ fn bad_settings_name_the_field() {
         other => panic!("expected an error, got {other:?}"),
     };
     let d = TrainConfig::default;
-    assert_eq!(field(with_vpg(|v| v.lr = 0.0)), "vpg.lr");
-    assert_eq!(field(with_vpg(|v| v.gamma = 1.5)), "vpg.gamma");
-    assert_eq!(field(with_vpg(|v| v.gamma = f64::NAN)), "vpg.gamma");
+    assert_eq!(field(with_vpg(|v| v.lr = 0.0)), "algo.lr");
+    assert_eq!(field(with_vpg(|v| v.gamma = 1.5)), "algo.gamma");
+    assert_eq!(field(with_vpg(|v| v.gamma = f64::NAN)), "algo.gamma");
     assert_eq!(field(TrainConfig { hidden: 300, ..d() }), "hidden");
     assert_eq!(field(TrainConfig { max_trials: 0, ..d() }), "max_trials");
-    assert_eq!(field(with_vpg(|v| v.entropy_coef = -1.0)), "vpg.entropy_coef");
+    assert_eq!(field(with_vpg(|v| v.entropy_coef = -1.0)), "algo.entropy_coef");
     assert_eq!(field(TrainConfig { std_scale: 0.0, ..d() }), "std_scale");
     assert_eq!(field(TrainConfig { reset_high: [0.5, 0.0, 0.0, 0.0], ..d() }), "reset_low/reset_high");
-    assert!(Vpg::new(&with_vpg(|v| v.lr = -1.0), sip_train::task::spec(sip_dynamics::Task::Balance)).is_err());
+    let bad = VpgConfig { lr: -1.0, ..VpgConfig::default() };
+    assert!(Vpg::new(&nominal(), bad, sip_train::task::spec(sip_dynamics::Task::Balance)).is_err());
 }
 
 #[test]
 fn polishing_runs_extra_trials_after_success_without_changing_the_count() {
     let base = TrainConfig { seed: 0, ..nominal() };
     let plain = train(&base, &AtomicBool::new(false), &mut |_| {}).unwrap();
-    let mut cfg = base.clone();
-    cfg.vpg.polish_trials = 5;
-    cfg.vpg.polish_lr = 1e-3;
+    let cfg = TrainConfig {
+        algo: AlgoConfig::Vpg(VpgConfig { polish_trials: 5, polish_lr: 1e-3, ..vpg(&base) }),
+        ..base.clone()
+    };
     let polished = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(plain.success && polished.success);
     assert_eq!(polished.trials, plain.trials);
@@ -216,7 +227,7 @@ fn overrides_name_the_key_and_seeds_beyond_i64_survive_a_toml_round_trip() {
     m.insert("integrator".into(), serde_json::json!("rk4"));
     m.insert("randomize".into(), serde_json::json!({"lp": [0.9, 1.1]})); // merges into the table
     let cfg = base.with_overrides(&m).unwrap();
-    assert_eq!((cfg.vpg.lr, cfg.integrator), (0.02, sip_dynamics::Integrator::Rk4));
+    assert_eq!((vpg(&cfg).lr, cfg.integrator), (0.02, sip_dynamics::Integrator::Rk4));
     // A VPG setting when another algorithm runs is an error naming the table.
     let e = TrainConfig::default().with_overrides(&m).unwrap_err();
     assert!(matches!(&e, sip_train::Error::Config { field, .. } if field == "vpg.lr"), "{e}");

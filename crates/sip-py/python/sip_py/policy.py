@@ -203,10 +203,11 @@ def _jsonable(v: Any) -> Any:
 def train(**settings: Any) -> dict[str, Any]:
     """Train a policy with the Rust trainer, the GIL released.
 
-    Keywords are the `config.toml` settings of `train` (`seed`, `algo` = "vpg", "ppo" or "ars",
-    `max_trials`, `hidden`, tables as dicts: `vpg={"lr": 0.01}`, `randomize={"lp": (0.8, 1.2)}`,
-    `gate={"episodes": 30}`, ...; the flat VPG names `lr`, `gamma`, ... of earlier files too;
-    see `default_train_settings()`), plus `preset` = "default" (the robust recipe, the default),
+    Keywords are the `config.toml` settings of `train` (`seed`, `max_trials`, `hidden`, tables as
+    dicts: `algo={"name": "ppo", "clip": 0.1}` (or only the name, `algo="ppo"`, which takes the
+    preset's settings of that algorithm), `randomize={"lp": (0.8, 1.2)}`, `gate={"episodes": 30}`,
+    ...; the forms of earlier files too: a table named after the run's algorithm, `ppo={...}`,
+    and the flat VPG names `lr`, `gamma`, ...; see `default_train_settings()`), plus `preset` = "default" (the robust recipe, the default),
     "nominal" (VPG, the paper's one-trial criterion on the nominal plant), "paper" or "swingup"
     (the learned swing-up: `task="swingup"`, PPO on a full-angle version-2 network, the
     `swingup={...}` table). Returns the summary: `task`, `algo`, `success`, `trials`, `steps`,

@@ -12,7 +12,7 @@ Each trial calls the native trainer (the GIL released) on one run of the grid: t
 order are `sip sweep`'s, and so is every row (the same code builds them), so a run's policy is
 bit-identical to the one `train` or `sip sweep` gives for the same settings and seed.
 
-`space` adds settings to search, by their `config.toml` path (`"vpg.batch_episodes"`,
+`space` adds settings to search, by their `config.toml` path (`"algo.batch_episodes"`,
 `"randomize.lp"`, ...):
 
 * `search="grid"`: each value a list; the study is the grid of the jobs times the lists, one trial
@@ -70,7 +70,7 @@ def _plan(algos, lrs, gammas, seeds, settings) -> dict[str, Any]:
 
 
 def _nest(overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """`{"vpg.lr": 0.1}` -> `{"vpg": {"lr": 0.1}}` (the form `TrainConfig` overrides take)."""
+    """`{"algo.lr": 0.1}` -> `{"algo": {"lr": 0.1}}` (the form `TrainConfig` overrides take)."""
     out: dict[str, Any] = {}
     for path, value in overrides.items():
         parts = path.split(".")
@@ -237,7 +237,7 @@ def sweep(
         raise ConfigError(f"search={search!r} needs a space of settings to draw")
     plan = _plan(algos, lrs, gammas, seeds, settings)
     plan_json = json.dumps(plan, default=_jsonable, allow_nan=False)
-    axes = {"vpg.lr", "vpg.gamma", "ppo.lr", "ppo.gamma", "ars.step", "lr", "gamma"}
+    axes = {"algo.lr", "algo.gamma", "algo.step", "vpg.lr", "vpg.gamma", "ppo.lr", "ppo.gamma", "ars.step", "lr", "gamma"}
     if axes & set(space):
         raise ConfigError(f"space: {sorted(axes & set(space))[0]} is an axis of the grid: give it as lrs= or gammas=")
     runs, cap = _native.sweep_runs(plan_json)

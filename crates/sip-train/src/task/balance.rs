@@ -45,8 +45,8 @@ impl TaskSpec for Balance {
         NetShape { hidden: vec![cfg.hidden], activation: Activation::Relu, output_gain: 1.0 }
     }
 
-    fn value_shape(&self, cfg: &TrainConfig) -> NetShape {
-        NetShape { hidden: vec![cfg.ppo.value_hidden], activation: Activation::Relu, output_gain: 0.0 }
+    fn value_shape(&self, _: &TrainConfig, value_hidden: usize) -> NetShape {
+        NetShape { hidden: vec![value_hidden], activation: Activation::Relu, output_gain: 0.0 }
     }
 
     fn precision(&self) -> Precision {

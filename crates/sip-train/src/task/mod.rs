@@ -127,8 +127,9 @@ pub trait TaskSpec: Sync {
     /// The policy network of `cfg` (two outputs).
     fn policy_shape(&self, cfg: &TrainConfig) -> NetShape;
 
-    /// An actor-critic algorithm's value network (one output).
-    fn value_shape(&self, cfg: &TrainConfig) -> NetShape;
+    /// An actor-critic algorithm's value network (one output), `value_hidden` the algorithm's
+    /// own width setting (a task may use its own layers instead).
+    fn value_shape(&self, cfg: &TrainConfig, value_hidden: usize) -> NetShape;
 
     /// The scalar PPO trains in.
     fn precision(&self) -> Precision;

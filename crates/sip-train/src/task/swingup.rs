@@ -42,7 +42,7 @@ impl TaskSpec for SwingUp {
         NetShape { hidden: s.hidden.clone(), activation: s.activation.activation(), output_gain: 0.01 }
     }
 
-    fn value_shape(&self, cfg: &TrainConfig) -> NetShape {
+    fn value_shape(&self, cfg: &TrainConfig, _: usize) -> NetShape {
         let s = &cfg.swingup;
         NetShape { hidden: s.hidden.clone(), activation: s.activation.activation(), output_gain: 1.0 }
     }

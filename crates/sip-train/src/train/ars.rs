@@ -209,9 +209,9 @@ pub struct Ars {
 
 impl Ars {
     /// A learner for a validated configuration.
-    pub fn new(cfg: &TrainConfig, task: &'static dyn TaskSpec) -> Result<Self, Error> {
+    pub fn new(cfg: &TrainConfig, a: ArsConfig, task: &'static dyn TaskSpec) -> Result<Self, Error> {
         cfg.validate()?;
-        let a = cfg.ars;
+        a.validate()?;
         let params = match a.policy {
             // ARS starts linear policies at zero.
             ArsPolicy::Linear => Params::Linear([0.0; 4]),

@@ -13,8 +13,10 @@
 //! * `[randomize]`, `[sensing]`, `[actuation]`, `[taps]`: the rig's imperfections
 //!   ([`super::conditions`]);
 //! * `[reward]`, `[gate]`: the physically based reward and the success gate;
-//! * `[vpg]`, `[ppo]`: each algorithm's own settings (only the table of `algo` may be set; the
-//!   other's keys in a file or as flags are an error).
+//! * `[algo]`: the algorithm and its own settings, one tagged table ([`AlgoConfig`]: `name =
+//!   "vpg"`, `"ppo"` or `"ars"` and that algorithm's keys; another algorithm's key is an error
+//!   of the table itself). Files of the earlier form (`algo = "ppo"` and a `[vpg]`, `[ppo]`,
+//!   `[ars]` table each) still read.
 
 use crate::Error;
 use crate::train::conditions::{ActuationConfig, GateConfig, RandomizeConfig, SensingConfig, TapsConfig};
@@ -24,10 +26,11 @@ use sip_dynamics::{DisturbanceConfig, EnvConfig, Integrator, Params, RewardWeigh
 use sip_policy::{GaussianHead, InitScheme};
 
 /// Named starting points for [`TrainConfig`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Preset {
     /// The robust recipe (sip's default): trained against the rig's imperfections with a
     /// physically based reward until a validation under those imperfections passes.
+    #[default]
     Default,
     /// The previous default: the paper's VPG with output scaling in units of 10 V, the discount
     /// factor and restart rule chosen from `sip sweep`, on the nominal plant, to the paper's
@@ -67,18 +70,66 @@ impl Preset {
     pub fn from_name(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|p| p.name() == s)
     }
+
+    /// The preset's settings of each algorithm: what `--algo` (or `algo = "NAME"`) switches to.
+    /// The robust presets (`default`, `family`) hold the settings measured best there for each
+    /// algorithm (docs/robust.md): VPG batches of 8 episodes normalised together with a restart
+    /// after 10 000 trials without progress, PPO a restart after 100 000 (2 of seeds 0-19
+    /// collapsed without it), ARS on the 4-64-2 network's mean; the swing-up's PPO is its own
+    /// (docs/baselines.md); `paper` is VPG without restarts.
+    pub fn algo(self, algo: Algo) -> AlgoConfig {
+        match (self, algo) {
+            (Preset::Default | Preset::Family, Algo::Vpg) => AlgoConfig::Vpg(VpgConfig {
+                lr: 3e-3,
+                gamma: 0.99,
+                batch_episodes: 8,
+                normalize: Normalize::Batch,
+                restart_after: 10_000,
+                ..VpgConfig::default()
+            }),
+            (Preset::Default | Preset::Family, Algo::Ppo) => {
+                AlgoConfig::Ppo(PpoConfig { restart_after: 100_000, ..PpoConfig::default() })
+            }
+            (Preset::Default | Preset::Family, Algo::Ars) => AlgoConfig::Ars(ArsConfig {
+                policy: ArsPolicy::Mlp,
+                directions: 8,
+                top: 4,
+                step: 0.02,
+                noise: 0.03,
+                ..ArsConfig::default()
+            }),
+            (Preset::Paper, Algo::Vpg) => AlgoConfig::Vpg(VpgConfig { restart_after: 0, ..VpgConfig::default() }),
+            (Preset::SwingUp, Algo::Ppo) => AlgoConfig::Ppo(PpoConfig {
+                lr: 3e-4,
+                lr_schedule: LrSchedule::Constant,
+                gamma: 0.995,
+                gae_lambda: 0.95,
+                clip: 0.2,
+                entropy_coef: 0.0,
+                n_envs: 32,
+                rollout_steps: 128,
+                epochs: 5,
+                minibatches: 32,
+                max_grad_norm: 0.5,
+                normalize_advantages: true,
+                normalize_observations: false,
+                ..PpoConfig::default()
+            }),
+            (_, a) => AlgoConfig::defaults(a),
+        }
+    }
 }
 
 /// The training algorithm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Algo {
-    /// Vanilla Policy Gradient, the paper's Algorithm 1 (settings in `[vpg]`).
+    /// Vanilla Policy Gradient, the paper's Algorithm 1 ([`VpgConfig`]).
     #[default]
     Vpg,
-    /// Proximal Policy Optimization with Generalized Advantage Estimation (settings in `[ppo]`).
+    /// Proximal Policy Optimization with Generalized Advantage Estimation ([`PpoConfig`]).
     Ppo,
-    /// Augmented Random Search, V2-t (settings in `[ars]`).
+    /// Augmented Random Search, V2-t ([`ArsConfig`]).
     Ars,
 }
 
@@ -114,7 +165,7 @@ pub enum Normalize {
     Batch,
 }
 
-/// Vanilla Policy Gradient's own settings (`[vpg]`).
+/// Vanilla Policy Gradient's own settings (`[algo]` with `name = "vpg"`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VpgConfig {
@@ -158,6 +209,33 @@ impl Default for VpgConfig {
     }
 }
 
+impl VpgConfig {
+    /// Check every setting; the error names it.
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |f: &str, p: &str| Err(Error::config(format!("algo.{f}"), p));
+        let finite_pos = |v: f64| v.is_finite() && v > 0.0;
+        if !finite_pos(self.lr) {
+            return bad("lr", "must be a finite number > 0");
+        }
+        if !(self.gamma.is_finite() && self.gamma > 0.0 && self.gamma <= 1.0) {
+            return bad("gamma", "must be in (0, 1]");
+        }
+        if !(self.entropy_coef.is_finite() && self.entropy_coef >= 0.0) {
+            return bad("entropy_coef", "must be a finite number >= 0");
+        }
+        if !finite_pos(self.norm_eps) {
+            return bad("norm_eps", "must be a finite number > 0");
+        }
+        if !(1..=1024).contains(&self.batch_episodes) {
+            return bad("batch_episodes", "must be in 1..=1024");
+        }
+        if !finite_pos(self.polish_lr) {
+            return bad("polish_lr", "must be a finite number > 0");
+        }
+        Ok(())
+    }
+}
+
 /// How PPO's learning rate changes over training.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -169,7 +247,7 @@ pub enum LrSchedule {
     Linear,
 }
 
-/// PPO's own settings (`[ppo]`): Schulman et al. 2017 (clipped surrogate) with GAE (Schulman et
+/// PPO's own settings (`[algo]` with `name = "ppo"`): Schulman et al. 2017 (clipped surrogate) with GAE (Schulman et
 /// al. 2016), a separate value network, minibatch Adam epochs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -250,7 +328,7 @@ impl PpoConfig {
 
     /// Check every setting; the error names it.
     pub fn validate(&self) -> Result<(), Error> {
-        let bad = |f: &str, p: &str| Err(Error::config(format!("ppo.{f}"), p));
+        let bad = |f: &str, p: &str| Err(Error::config(format!("algo.{f}"), p));
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return bad("lr", "must be a finite number > 0");
         }
@@ -305,7 +383,7 @@ pub enum ArsPolicy {
     Mlp,
 }
 
-/// ARS's own settings (`[ars]`).
+/// ARS's own settings (`[algo]` with `name = "ars"`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArsConfig {
@@ -347,7 +425,7 @@ impl Default for ArsConfig {
 impl ArsConfig {
     /// Check every setting; the error names it.
     pub fn validate(&self) -> Result<(), Error> {
-        let bad = |f: &str, p: &str| Err(Error::config(format!("ars.{f}"), p));
+        let bad = |f: &str, p: &str| Err(Error::config(format!("algo.{f}"), p));
         if !(1..=1024).contains(&self.directions) {
             return bad("directions", "must be in 1..=1024");
         }
@@ -361,6 +439,109 @@ impl ArsConfig {
             return bad("noise", "must be a finite number > 0");
         }
         Ok(())
+    }
+}
+
+/// The algorithm of a run and its own settings: one tagged table, `[algo]` with `name` and that
+/// algorithm's keys (a key of another algorithm is an unknown key of the table).
+///
+/// ```toml
+/// [algo]
+/// name = "ppo"
+/// lr = 3e-4
+/// n_envs = 32
+/// ```
+///
+/// Files written before this table (`algo = "ppo"` at the top level with a `[vpg]`, `[ppo]`
+/// and `[ars]` table) still read: [`TrainConfig::with_overrides`] takes the table of the named
+/// algorithm.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "name", rename_all = "snake_case")]
+pub enum AlgoConfig {
+    /// Vanilla Policy Gradient.
+    Vpg(VpgConfig),
+    /// PPO with GAE.
+    Ppo(PpoConfig),
+    /// Augmented Random Search.
+    Ars(ArsConfig),
+}
+
+impl Default for AlgoConfig {
+    fn default() -> Self {
+        AlgoConfig::Vpg(VpgConfig::default())
+    }
+}
+
+impl AlgoConfig {
+    /// The algorithm's default settings.
+    pub fn defaults(algo: Algo) -> Self {
+        match algo {
+            Algo::Vpg => AlgoConfig::Vpg(VpgConfig::default()),
+            Algo::Ppo => AlgoConfig::Ppo(PpoConfig::default()),
+            Algo::Ars => AlgoConfig::Ars(ArsConfig::default()),
+        }
+    }
+
+    /// Which algorithm.
+    pub const fn algo(&self) -> Algo {
+        match self {
+            AlgoConfig::Vpg(_) => Algo::Vpg,
+            AlgoConfig::Ppo(_) => Algo::Ppo,
+            AlgoConfig::Ars(_) => Algo::Ars,
+        }
+    }
+
+    /// `vpg`, `ppo` or `ars`.
+    pub const fn name(&self) -> &'static str {
+        self.algo().name()
+    }
+
+    /// The learning rate (ARS: its step size).
+    pub fn lr(&self) -> f64 {
+        match self {
+            AlgoConfig::Vpg(v) => v.lr,
+            AlgoConfig::Ppo(p) => p.lr,
+            AlgoConfig::Ars(a) => a.step,
+        }
+    }
+
+    /// The discount factor (ARS: 1, it maximises the undiscounted return).
+    pub fn gamma(&self) -> f64 {
+        match self {
+            AlgoConfig::Vpg(v) => v.gamma,
+            AlgoConfig::Ppo(p) => p.gamma,
+            AlgoConfig::Ars(_) => 1.0,
+        }
+    }
+
+    /// The key of the learning rate in the table (`lr`; ARS: `step`).
+    pub const fn lr_key(&self) -> &'static str {
+        match self {
+            AlgoConfig::Ars(_) => "step",
+            _ => "lr",
+        }
+    }
+
+    /// Whether the algorithm discounts (`gamma` is one of its keys).
+    pub const fn discounts(&self) -> bool {
+        !matches!(self, AlgoConfig::Ars(_))
+    }
+
+    /// Check every setting; the error names it (`algo.KEY`).
+    pub fn validate(&self) -> Result<(), Error> {
+        match self {
+            AlgoConfig::Vpg(v) => v.validate(),
+            AlgoConfig::Ppo(p) => p.validate(),
+            AlgoConfig::Ars(a) => a.validate(),
+        }
+    }
+
+    /// The keys of the table (without `name`).
+    pub fn keys(&self) -> Vec<String> {
+        match serde_json::to_value(self) {
+            Ok(Value::Object(m)) => m.into_iter().map(|(k, _)| k).filter(|k| k != "name").collect(),
+            _ => Vec::new(),
+        }
     }
 }
 
@@ -409,8 +590,9 @@ pub struct TrainConfig {
     /// episodes all derive from it. Default 0.
     #[serde(with = "seed_serde")]
     pub seed: u64,
-    /// The algorithm. Default `vpg` (the default preset: `ars`).
-    pub algo: Algo,
+    /// The algorithm and its settings (`[algo]`, tagged by `name`). Default VPG with the
+    /// paper's settings (the default preset: ARS; [`Preset::algo`]).
+    pub algo: AlgoConfig,
     /// Trial cap (training episodes, restarts included); reaching it is a reported failure.
     /// Default 5000 (the default preset: 400 000; the swing-up's: 40 000).
     pub max_trials: u32,
@@ -454,12 +636,6 @@ pub struct TrainConfig {
     pub reward: RewardWeights,
     /// The success gate (`[gate]`). Default the paper's one-trial criterion.
     pub gate: GateConfig,
-    /// VPG's settings (`[vpg]`).
-    pub vpg: VpgConfig,
-    /// PPO's settings (`[ppo]`).
-    pub ppo: PpoConfig,
-    /// ARS's settings (`[ars]`).
-    pub ars: ArsConfig,
     /// The task trained: `balance` (the paper's) or `swingup` (PPO on a full-angle network,
     /// the settings of `[swingup]`). Default `balance`.
     pub task: Task,
@@ -471,6 +647,10 @@ pub struct TrainConfig {
     pub eval_seconds: f64,
     /// Angular-velocity jump of the tap test at 10 s, rad/s. Default 0.5.
     pub tap_alpha_dot: f64,
+    /// The preset these settings were laid over (not written to files): a change of algorithm
+    /// (`algo = "NAME"`, `--algo`, a sweep's `algos`) takes that algorithm's settings from it.
+    #[serde(skip)]
+    pub preset: Preset,
 }
 
 impl Default for TrainConfig {
@@ -479,11 +659,11 @@ impl Default for TrainConfig {
     }
 }
 
-/// Settings of files written before the `[vpg]` and `[reward]` tables: they still read.
 /// The longest episode the gate or the post-training test may ask for, in steps (about 20 days
 /// of plant time at 50 Hz; minutes of compute).
 pub const MAX_EPISODE_STEPS: f64 = 1e8;
 
+/// Settings of files written before the `[vpg]` and `[reward]` tables: they still read.
 const LEGACY_KEYS: [(&str, &str, &str); 8] = [
     ("lr", "vpg", "lr"),
     ("gamma", "vpg", "gamma"),
@@ -539,7 +719,7 @@ impl TrainConfig {
     pub fn preset(p: Preset) -> Self {
         let nominal = Self {
             seed: 0,
-            algo: Algo::Vpg,
+            algo: p.algo(Algo::Vpg),
             max_trials: 5000,
             success_steps: 500,
             hidden: 64,
@@ -560,23 +740,16 @@ impl TrainConfig {
             taps: TapsConfig::default(),
             reward: RewardWeights::default(),
             gate: GateConfig::default(),
-            vpg: VpgConfig::default(),
-            ppo: PpoConfig::default(),
-            ars: ArsConfig::default(),
             task: Task::Balance,
             swingup: SwingUpConfig::default(),
             eval_episodes: 20,
             eval_seconds: 300.0,
             tap_alpha_dot: 0.5,
+            preset: p,
         };
         match p {
             Preset::Nominal => nominal,
-            Preset::Paper => Self {
-                mean_scale: 1.0,
-                std_scale: 1.0,
-                vpg: VpgConfig { restart_after: 0, ..VpgConfig::default() },
-                ..nominal
-            },
+            Preset::Paper => Self { mean_scale: 1.0, std_scale: 1.0, ..nominal },
             Preset::Default => Self::robust(nominal),
             Preset::SwingUp => Self::swing_up(nominal),
             Preset::Family => {
@@ -599,7 +772,7 @@ impl TrainConfig {
     fn swing_up(base: Self) -> Self {
         Self {
             task: Task::SwingUp,
-            algo: Algo::Ppo,
+            algo: base.preset.algo(Algo::Ppo),
             success_steps: sip_dynamics::SWING_UP_STEPS,
             max_trials: 40_000,
             mean_scale: 10.0,
@@ -617,22 +790,6 @@ impl TrainConfig {
                 max_rms_x_m: 0.0,
                 confirm: 1,
             },
-            ppo: PpoConfig {
-                lr: 3e-4,
-                lr_schedule: LrSchedule::Constant,
-                gamma: 0.995,
-                gae_lambda: 0.95,
-                clip: 0.2,
-                entropy_coef: 0.0,
-                n_envs: 32,
-                rollout_steps: 128,
-                epochs: 5,
-                minibatches: 32,
-                max_grad_norm: 0.5,
-                normalize_advantages: true,
-                normalize_observations: false,
-                ..PpoConfig::default()
-            },
             eval_episodes: 50,
             ..base
         }
@@ -642,8 +799,8 @@ impl TrainConfig {
     /// 4-64-2 network's mean, against every imperfection at once (parameters +-30 %, encoders
     /// and the 50 rad/s filter, one sample of delay, up to 1 V of play, random taps), with a
     /// physically based reward, until 30 fresh 30-second validations all survive with the cart
-    /// within 40 mm RMS. Chosen by measurement (docs/robust.md); `[vpg]` and `[ppo]` hold the robust
-    /// settings measured best for those algorithms. The cap of 400 000 trials is what PPO
+    /// within 40 mm RMS. Chosen by measurement (docs/robust.md); [`Preset::algo`] holds the
+    /// robust settings measured best for the other algorithms. The cap of 400 000 trials is what PPO
     /// needs here (its trials are every episode of 16 environments, most of them short while
     /// it learns; the slowest of seeds 0-19 passed after 333 456); VPG restarts after 10 000
     /// trials without progress (a new longest episode or a validation with more survivors),
@@ -651,15 +808,7 @@ impl TrainConfig {
     /// without it), and PPO after 100 000 (2 of seeds 0-19 collapsed without it).
     fn robust(base: Self) -> Self {
         Self {
-            algo: Algo::Ars,
-            ars: ArsConfig {
-                policy: ArsPolicy::Mlp,
-                directions: 8,
-                top: 4,
-                step: 0.02,
-                noise: 0.03,
-                ..ArsConfig::default()
-            },
+            algo: base.preset.algo(Algo::Ars),
             randomize: RandomizeConfig::uncertain(0.3),
             sensing: SensingConfig::rig(),
             actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 1.0], ..ActuationConfig::default() },
@@ -673,15 +822,6 @@ impl TrainConfig {
                 max_rms_x_m: 0.04,
                 confirm: 0,
             },
-            vpg: VpgConfig {
-                lr: 3e-3,
-                gamma: 0.99,
-                batch_episodes: 8,
-                normalize: Normalize::Batch,
-                restart_after: 10_000,
-                ..VpgConfig::default()
-            },
-            ppo: PpoConfig { restart_after: 100_000, ..base.ppo },
             std_scale: 3.0,
             max_trials: 400_000,
             ..base
@@ -690,39 +830,42 @@ impl TrainConfig {
 
     /// The active algorithm's learning rate (ARS: its step size).
     pub fn lr(&self) -> f64 {
-        match self.algo {
-            Algo::Vpg => self.vpg.lr,
-            Algo::Ppo => self.ppo.lr,
-            Algo::Ars => self.ars.step,
-        }
+        self.algo.lr()
     }
 
     /// The active algorithm's discount factor (ARS: 1, it does not discount).
     pub fn gamma(&self) -> f64 {
-        match self.algo {
-            Algo::Vpg => self.vpg.gamma,
-            Algo::Ppo => self.ppo.gamma,
-            // ARS maximises the undiscounted return.
-            Algo::Ars => 1.0,
-        }
+        self.algo.gamma()
     }
 
     /// `self` with the active algorithm's learning rate and discount factor set (a cell of
     /// `sip sweep`).
     pub fn with_lr_gamma(&self, lr: f64, gamma: f64) -> Self {
         let mut c = self.clone();
-        match c.algo {
-            Algo::Vpg => {
-                c.vpg.lr = lr;
-                c.vpg.gamma = gamma;
-            }
-            Algo::Ppo => {
-                c.ppo.lr = lr;
-                c.ppo.gamma = gamma;
-            }
-            Algo::Ars => c.ars.step = lr,
+        match &mut c.algo {
+            AlgoConfig::Vpg(v) => (v.lr, v.gamma) = (lr, gamma),
+            AlgoConfig::Ppo(p) => (p.lr, p.gamma) = (lr, gamma),
+            AlgoConfig::Ars(a) => a.step = lr,
         }
         c
+    }
+
+    /// `self` run by `algo`: unchanged if it is the run's algorithm already, else with the
+    /// preset's settings of `algo` ([`Preset::algo`]).
+    pub fn with_algo(&self, algo: Algo) -> Self {
+        let mut c = self.clone();
+        if c.algo.algo() != algo {
+            c.algo = c.preset.algo(algo);
+        }
+        c
+    }
+
+    /// The settings of PPO when it is the run's algorithm.
+    pub fn ppo(&self) -> Option<&PpoConfig> {
+        match &self.algo {
+            AlgoConfig::Ppo(p) => Some(p),
+            _ => None,
+        }
     }
 
     /// The policy's Gaussian head (`mean_scale`, `std_scale`, `std_floor`).
@@ -774,7 +917,8 @@ impl TrainConfig {
     /// merge behind `train --config FILE` (TOML, converted to JSON values) and
     /// `sip_py.train(**keywords)`. An unknown key or a value of the wrong type is an error naming
     /// the key; the result is validated. The top-level VPG keys of files written before the
-    /// `[vpg]` table (`lr`, `gamma`, ...) and `failure_reward` still read.
+    /// `[vpg]` table (`lr`, `gamma`, ...) and `failure_reward` still read, and so do the tables
+    /// of the form before `[algo]` (see [`AlgoConfig`]).
     pub fn with_overrides(&self, overrides: &Map<String, Value>) -> Result<Self, Error> {
         let mut over = overrides.clone();
         for (old, table, key) in LEGACY_KEYS {
@@ -785,10 +929,12 @@ impl TrainConfig {
                 }
             }
         }
+        let algo = self.algo_override(&mut over)?;
         let mut merged = serde_json::to_value(self).map_err(|e| Error::config("(settings)", e.to_string()))?;
         let Some(base) = merged.as_object_mut() else {
             return Err(Error::config("(settings)", "internal: settings are not a table"));
         };
+        base.insert("algo".into(), serde_json::to_value(algo).map_err(|e| Error::config("algo", e.to_string()))?);
         let mut todo = Vec::new();
         leaves(&over, base, "", &mut todo);
         let paths: Vec<String> = todo.iter().map(|(p, _)| p.clone()).collect();
@@ -799,19 +945,9 @@ impl TrainConfig {
                 return Err(Error::config(path, e.to_string()));
             }
         }
-        let cfg: TrainConfig =
+        let mut cfg: TrainConfig =
             serde_json::from_value(merged).map_err(|e| Error::config("(settings)", e.to_string()))?;
-        // An algorithm's own table may only change when that algorithm runs.
-        let changed =
-            [(Algo::Vpg, cfg.vpg != self.vpg), (Algo::Ppo, cfg.ppo != self.ppo), (Algo::Ars, cfg.ars != self.ars)];
-        if let Some((other, _)) = changed.iter().find(|(a, c)| *c && *a != cfg.algo) {
-            let table = other.name();
-            let field = paths.iter().find(|p| p.starts_with(&format!("{table}."))).cloned().unwrap_or(table.into());
-            return Err(Error::config(
-                field,
-                format!("belongs to algo {table}, but this run's algo is {}", cfg.algo.name()),
-            ));
-        }
+        cfg.preset = self.preset;
         if cfg.swingup != self.swingup && cfg.task != Task::SwingUp {
             let field = paths.iter().find(|p| p.starts_with("swingup")).cloned().unwrap_or("swingup".into());
             return Err(Error::config(field, "belongs to task swingup, but this run's task is balance"));
@@ -820,23 +956,81 @@ impl TrainConfig {
         Ok(cfg)
     }
 
-    /// The path of the active algorithm's learning rate (`vpg.lr`, `ppo.lr`; ARS: `ars.step`).
-    pub fn lr_path(&self) -> &'static str {
-        match self.algo {
-            Algo::Vpg => "vpg.lr",
-            Algo::Ppo => "ppo.lr",
-            Algo::Ars => "ars.step",
+    /// The `[algo]` table that `over` asks for, taken out of `over`: `algo` as a table (its
+    /// `name`, or the run's algorithm, and keys of that algorithm) or as a bare name. A change
+    /// of algorithm starts from the preset's settings of the new one ([`Preset::algo`]); the
+    /// run's algorithm keeps its own. The form before `[algo]` reads too: `algo = "NAME"` with a
+    /// table named after an algorithm (`[ppo]`, the `ppo={...}` keyword of `sip_py`, `--set
+    /// ppo.clip=0.1`) sets that algorithm's keys when it is the run's; a table of another
+    /// algorithm is an error, except in a file that has all three (as sip wrote them, where the
+    /// others had no effect and are ignored).
+    fn algo_override(&self, over: &mut Map<String, Value>) -> Result<AlgoConfig, Error> {
+        let algo_named = |field: &str, v: &Value| match v.as_str().and_then(Algo::from_name) {
+            Some(a) => Ok(a),
+            None => Err(Error::config(field, format!("must be vpg, ppo or ars, not {v}"))),
+        };
+        let (algo, table) = match over.remove("algo") {
+            None => (self.algo.algo(), Map::new()),
+            Some(Value::Object(mut t)) => match t.remove("name") {
+                None => (self.algo.algo(), t),
+                Some(n) => (algo_named("algo.name", &n)?, t),
+            },
+            Some(v @ Value::String(_)) => (algo_named("algo", &v)?, Map::new()),
+            Some(v) => return Err(Error::config("algo", format!("must be a table or an algorithm's name, not {v}"))),
+        };
+        let mut legacy = Vec::new();
+        for a in Algo::ALL {
+            match over.remove(a.name()) {
+                None => {}
+                Some(Value::Object(t)) => legacy.push((a, t)),
+                Some(_) => return Err(Error::config(a.name(), "is not a table")),
+            }
         }
+        let start = if algo == self.algo.algo() { self.algo } else { self.preset.algo(algo) };
+        let Ok(Value::Object(mut out)) = serde_json::to_value(start) else {
+            return Err(Error::config("algo", "internal: the settings are not a table"));
+        };
+        let whole_old_file = legacy.len() == Algo::ALL.len();
+        let named = legacy.into_iter().map(|(a, t)| (a.name().to_string(), a, t));
+        for (prefix, a, t) in named.chain([("algo".to_string(), algo, table)]) {
+            if a != algo {
+                if whole_old_file {
+                    continue;
+                }
+                let key = t.keys().next().map_or(prefix.clone(), |k| format!("{prefix}.{k}"));
+                return Err(Error::config(
+                    key,
+                    format!("belongs to algo {}, but this run's algo is {}", a.name(), algo.name()),
+                ));
+            }
+            for (k, v) in t {
+                let field = format!("{prefix}.{k}");
+                if k == "name" || !out.contains_key(&k) {
+                    return Err(Error::config(
+                        field,
+                        format!("is not a setting of {} (its settings: {})", algo.name(), start.keys().join(", ")),
+                    ));
+                }
+                let mut trial = out.clone();
+                trial.insert(k.clone(), v.clone());
+                if let Err(e) = serde_json::from_value::<AlgoConfig>(Value::Object(trial)) {
+                    return Err(Error::config(field, e.to_string()));
+                }
+                out.insert(k, v);
+            }
+        }
+        serde_json::from_value(Value::Object(out)).map_err(|e| Error::config("algo", e.to_string()))
+    }
+
+    /// The path of the active algorithm's learning rate (`algo.lr`; ARS: `algo.step`).
+    pub fn lr_path(&self) -> &'static str {
+        if self.algo.discounts() { "algo.lr" } else { "algo.step" }
     }
 
     /// The path of the active algorithm's discount factor (`None` for ARS, which does not
     /// discount).
     pub fn gamma_path(&self) -> Option<&'static str> {
-        match self.algo {
-            Algo::Vpg => Some("vpg.gamma"),
-            Algo::Ppo => Some("ppo.gamma"),
-            Algo::Ars => None,
-        }
+        self.algo.discounts().then_some("algo.gamma")
     }
 
     /// Check every field; the error names the first bad one (by its config-file name).
@@ -848,25 +1042,6 @@ impl TrainConfig {
         }
         if self.success_steps == 0 {
             return bad("success_steps", "must be >= 1");
-        }
-        let v = &self.vpg;
-        if !finite_pos(v.lr) {
-            return bad("vpg.lr", "must be a finite number > 0");
-        }
-        if !(v.gamma.is_finite() && v.gamma > 0.0 && v.gamma <= 1.0) {
-            return bad("vpg.gamma", "must be in (0, 1]");
-        }
-        if !(v.entropy_coef.is_finite() && v.entropy_coef >= 0.0) {
-            return bad("vpg.entropy_coef", "must be a finite number >= 0");
-        }
-        if !finite_pos(v.norm_eps) {
-            return bad("vpg.norm_eps", "must be a finite number > 0");
-        }
-        if !(1..=1024).contains(&v.batch_episodes) {
-            return bad("vpg.batch_episodes", "must be in 1..=1024");
-        }
-        if !finite_pos(v.polish_lr) {
-            return bad("vpg.polish_lr", "must be a finite number > 0");
         }
         if !(1..=sip_policy::net::MAX_WIDTH).contains(&self.hidden) {
             return bad("hidden", &format!("must be in 1..={} units", sip_policy::net::MAX_WIDTH));
@@ -892,19 +1067,18 @@ impl TrainConfig {
         if !self.tap_alpha_dot.is_finite() {
             return bad("tap_alpha_dot", "must be finite");
         }
-        self.ppo.validate()?;
-        self.ars.validate()?;
+        self.algo.validate()?;
         if self.task == Task::SwingUp {
             self.swingup.validate()?;
-            if self.algo != Algo::Ppo {
+            let Some(ppo) = self.ppo() else {
                 return bad("algo", "the swing-up is trained by ppo (task = \"swingup\" needs algo = \"ppo\")");
-            }
+            };
             if self.reward.alpha != 0.0 {
                 return bad("reward.alpha", "has no meaning for the swing-up (its reward pays (1 + cos alpha) / 2)");
             }
-            if self.ppo.normalize_observations {
+            if ppo.normalize_observations {
                 return bad(
-                    "ppo.normalize_observations",
+                    "algo.normalize_observations",
                     "is not used by the swing-up (its features are scaled by swingup.obs_scale)",
                 );
             }

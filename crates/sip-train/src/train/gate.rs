@@ -111,7 +111,8 @@ impl Gate {
     /// Validate the policy `net` after trial `trial`: fresh episodes (never seen by training,
     /// nor by an earlier validation) of the training conditions, episode `i` in the task's
     /// environment `i`, the mean action by the f32 inference. A validation stops as soon as it
-    /// cannot pass.
+    /// cannot pass: too few successes left, or a cart whose RMS position can no longer come
+    /// within `max_rms_x_m` once no more successes than the best validation's are possible.
     /// A pass counts only when the `confirm` further validations pass as well.
     pub fn attempt(&mut self, net: &Network, trial: u32, interrupted: &dyn Fn() -> bool) -> Result<Verdict, Error> {
         self.last_trial = Some(trial);
@@ -164,6 +165,17 @@ impl Gate {
                 failed += 1;
             }
             if n - failed < needed {
+                break;
+            }
+            // The RMS is over every step of every episode, at most `n * steps` of them: once the
+            // sum of squares exceeds `max_rms^2 * n * steps` the validation cannot pass. It stops
+            // there only when its successes can no longer beat the best validation's either, so
+            // that what the loop learns from it (progress, the fallback policy) is what the whole
+            // validation would have told: the same policies train and pass, with fewer steps.
+            let cap = self.cfg.max_rms_x_m;
+            let left = n - 1 - i;
+            if cap > 0.0 && sum_x2 > cap * cap * n as f64 * steps as f64 && survived + left <= self.report.best_survived
+            {
                 break;
             }
         }

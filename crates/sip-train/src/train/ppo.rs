@@ -118,11 +118,11 @@ pub struct Ppo<T: Scalar> {
 
 impl<T: Scalar> Ppo<T> {
     /// A learner for a validated configuration.
-    pub fn new(cfg: &TrainConfig, task: &'static dyn TaskSpec) -> Result<Self, Error> {
+    pub fn new(cfg: &TrainConfig, p: PpoConfig, task: &'static dyn TaskSpec) -> Result<Self, Error> {
         cfg.validate()?;
-        let p = cfg.ppo;
+        p.validate()?;
         let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, stream::INIT));
-        let (policy, value) = Self::networks(cfg, task, &mut init_rng)?;
+        let (policy, value) = Self::networks(cfg, &p, task, &mut init_rng)?;
         let env_seed = derive_seed(cfg.seed, stream::ENVS);
         let mut lanes = Vec::with_capacity(p.n_envs as usize);
         for i in 0..p.n_envs {
@@ -175,16 +175,17 @@ impl<T: Scalar> Ppo<T> {
     /// A fresh policy and value network, drawn from `rng`.
     fn networks(
         cfg: &TrainConfig,
+        p: &PpoConfig,
         task: &'static dyn TaskSpec,
         rng: &mut SipRng,
     ) -> Result<(GaussianPolicy<T>, Mlp<T>), Error> {
         let policy: GaussianPolicy<T> = crate::task::policy(task, cfg, rng)?;
-        let v = task.value_shape(cfg);
+        let v = task.value_shape(cfg, p.value_hidden);
         let mut widths = vec![task.inputs().len()];
         widths.extend_from_slice(&v.hidden);
         widths.push(1);
         let value = Mlp::init(&widths, v.activation, cfg.init, v.output_gain, rng)
-            .map_err(|e| Error::config("ppo.value_hidden", e.to_string()))?;
+            .map_err(|e| Error::config("algo.value_hidden", e.to_string()))?;
         Ok((policy, value))
     }
 
@@ -426,7 +427,7 @@ impl<T: Scalar> Learner for Ppo<T> {
 
     fn restart(&mut self) -> Result<(), Error> {
         // Fresh networks, optimisers and statistics; the environments run on.
-        let fresh = Self::networks(&self.cfg, self.task, &mut self.init_rng)?;
+        let fresh = Self::networks(&self.cfg, &self.p, self.task, &mut self.init_rng)?;
         (self.policy, self.value) = fresh;
         self.adam_pi = Adam::new(self.policy.net.num_params(), self.p.lr);
         self.adam_v = Adam::new(self.value.num_params(), self.p.lr);

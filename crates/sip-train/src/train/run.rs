@@ -20,7 +20,7 @@
 
 use crate::Error;
 use crate::task::{self, Precision, TaskSpec};
-use crate::train::config::{Algo, TrainConfig};
+use crate::train::config::{AlgoConfig, TrainConfig};
 use crate::train::gate::{Gate, GateReport, Verdict};
 use crate::train::learner::{Diverged, Learner};
 pub use crate::train::record::{StopCause, TrialRecord};
@@ -70,11 +70,11 @@ pub fn train(cfg: &TrainConfig, stop: &AtomicBool, on_trial: &mut dyn FnMut(&Tri
     cfg.validate()?;
     let task = task::spec(cfg.task);
     match cfg.algo {
-        Algo::Vpg => run(cfg, task, crate::train::vpg::Vpg::new(cfg, task)?, stop, on_trial),
-        Algo::Ars => run(cfg, task, crate::train::ars::Ars::new(cfg, task)?, stop, on_trial),
-        Algo::Ppo => match task.precision() {
-            Precision::F64 => run(cfg, task, crate::train::ppo::Ppo::<f64>::new(cfg, task)?, stop, on_trial),
-            Precision::F32 => run(cfg, task, crate::train::ppo::Ppo::<f32>::new(cfg, task)?, stop, on_trial),
+        AlgoConfig::Vpg(v) => run(cfg, task, crate::train::vpg::Vpg::new(cfg, v, task)?, stop, on_trial),
+        AlgoConfig::Ars(a) => run(cfg, task, crate::train::ars::Ars::new(cfg, a, task)?, stop, on_trial),
+        AlgoConfig::Ppo(p) => match task.precision() {
+            Precision::F64 => run(cfg, task, crate::train::ppo::Ppo::<f64>::new(cfg, p, task)?, stop, on_trial),
+            Precision::F32 => run(cfg, task, crate::train::ppo::Ppo::<f32>::new(cfg, p, task)?, stop, on_trial),
         },
     }
 }

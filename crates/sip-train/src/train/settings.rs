@@ -12,10 +12,9 @@ use serde_json::{Map, Value};
 pub enum Target {
     /// A `config.toml` key (`a.b` for key `b` of table `a`).
     Key(&'static str),
-    /// The learning rate of the run's algorithm (`vpg.lr`, `ppo.lr` or `ars.step`).
+    /// The learning rate of the run's algorithm (`algo.lr`; ARS: `algo.step`).
     AlgoLr,
-    /// The discount factor of the run's algorithm (`vpg.gamma`, `ppo.gamma`; ARS does not
-    /// discount).
+    /// The discount factor of the run's algorithm (`algo.gamma`; ARS does not discount).
     AlgoGamma,
 }
 
@@ -76,10 +75,16 @@ impl Setting {
         format!("--{}", self.flag)
     }
 
-    /// The key it sets in `cfg` (which fixes the algorithm), or an error naming the flag.
+    /// The key it sets in `cfg` (which fixes the algorithm), or an error naming the flag (a
+    /// key of `[algo]` that the run's algorithm does not have).
     pub fn key(&self, cfg: &TrainConfig) -> Result<&'static str, String> {
         match self.target {
-            Target::Key(k) => Ok(k),
+            Target::Key(k) => match k.strip_prefix("algo.") {
+                Some(own) if !cfg.algo.keys().iter().any(|key| key == own) => {
+                    Err(format!("{}: not a setting of {}, this run's algo", self.long(), cfg.algo.name()))
+                }
+                _ => Ok(k),
+            },
             Target::AlgoLr => Ok(cfg.lr_path()),
             Target::AlgoGamma => {
                 cfg.gamma_path().ok_or_else(|| format!("{}: algo {} does not discount", self.long(), cfg.algo.name()))
@@ -91,8 +96,8 @@ impl Setting {
     pub fn key_help(&self) -> &'static str {
         match self.target {
             Target::Key(k) => k,
-            Target::AlgoLr => "vpg.lr, ppo.lr or ars.step",
-            Target::AlgoGamma => "vpg.gamma or ppo.gamma",
+            Target::AlgoLr => "algo.lr (ARS: algo.step)",
+            Target::AlgoGamma => "algo.gamma",
         }
     }
 
@@ -176,14 +181,14 @@ pub const SETTINGS: &[Setting] = &[
     s("gamma", "", "GAMMA", "Discount factor of the algorithm")
         .target(Target::AlgoGamma)
         .not_sweep("a sweep takes its discount factors from --gammas"),
-    s("entropy-coef", "vpg.entropy_coef", "C", "VPG: entropy bonus coefficient, >= 0, raises the std"),
-    s("norm-eps", "vpg.norm_eps", "EPS", "VPG: epsilon of the return normalisation"),
-    s("batch-episodes", "vpg.batch_episodes", "N", "VPG: episodes per update"),
-    s("normalize", "vpg.normalize", "HOW", "VPG: return normalisation, per `episode` (the paper's) or `batch`")
+    s("entropy-coef", "algo.entropy_coef", "C", "VPG, PPO: entropy bonus coefficient, >= 0, raises the std"),
+    s("norm-eps", "algo.norm_eps", "EPS", "VPG: epsilon of the return normalisation"),
+    s("batch-episodes", "algo.batch_episodes", "N", "VPG: episodes per update"),
+    s("normalize", "algo.normalize", "HOW", "VPG: return normalisation, per `episode` (the paper's) or `batch`")
         .form(Form::Word(normalize_words)),
-    s("restart-after", "vpg.restart_after", "N", "VPG: restart after N trials without progress, 0 = never"),
-    s("polish-trials", "vpg.polish_trials", "N", "VPG: polishing trials after success, 0 = none"),
-    s("polish-lr", "vpg.polish_lr", "LR", "VPG: polishing learning rate"),
+    s("restart-after", "algo.restart_after", "N", "VPG, PPO: restart after N trials without progress, 0 = never"),
+    s("polish-trials", "algo.polish_trials", "N", "VPG: polishing trials after success, 0 = none"),
+    s("polish-lr", "algo.polish_lr", "LR", "VPG: polishing learning rate"),
     s("hidden", "hidden", "N", "Hidden units")
         .not_swingup("the swing-up's layer widths are `swingup.hidden` (--set swingup.hidden=[64,64])"),
     s("init", "init", "SCHEME", "Initialisation scheme of the network").form(Form::Word(init_words)),
@@ -234,16 +239,17 @@ pub const SETTINGS: &[Setting] = &[
     s("tap-alpha-dot", "tap_alpha_dot", "RAD_S", "Tap of the tap test, rad/s")
         .not_swingup("the swing-up's evaluation has no tap test")
         .not_sweep(NO_EVAL),
-    s("clip", "ppo.clip", "EPS", "PPO: clip range of the ratio"),
-    s("gae-lambda", "ppo.gae_lambda", "LAMBDA", "PPO: GAE's lambda"),
-    s("epochs", "ppo.epochs", "N", "PPO: passes over each rollout"),
-    s("minibatches", "ppo.minibatches", "N", "PPO: minibatches per pass"),
-    s("n-envs", "ppo.n_envs", "N", "PPO: parallel environments"),
-    s("rollout-steps", "ppo.rollout_steps", "N", "PPO: steps per environment per rollout"),
-    s("ars-policy", "ars.policy", "KIND", "ARS: the policy searched, linear or mlp").form(Form::Word(ars_policy_words)),
-    s("directions", "ars.directions", "N", "ARS: directions per iteration"),
-    s("top", "ars.top", "N", "ARS: best directions used"),
-    s("noise", "ars.noise", "SIGMA", "ARS: exploration noise"),
+    s("clip", "algo.clip", "EPS", "PPO: clip range of the ratio"),
+    s("gae-lambda", "algo.gae_lambda", "LAMBDA", "PPO: GAE's lambda"),
+    s("epochs", "algo.epochs", "N", "PPO: passes over each rollout"),
+    s("minibatches", "algo.minibatches", "N", "PPO: minibatches per pass"),
+    s("n-envs", "algo.n_envs", "N", "PPO: parallel environments"),
+    s("rollout-steps", "algo.rollout_steps", "N", "PPO: steps per environment per rollout"),
+    s("ars-policy", "algo.policy", "KIND", "ARS: the policy searched, linear or mlp")
+        .form(Form::Word(ars_policy_words)),
+    s("directions", "algo.directions", "N", "ARS: directions per iteration"),
+    s("top", "algo.top", "N", "ARS: best directions used"),
+    s("noise", "algo.noise", "SIGMA", "ARS: exploration noise"),
 ];
 
 #[cfg(test)]
@@ -253,29 +259,42 @@ mod tests {
 
     #[test]
     fn every_setting_sets_a_key_the_config_has_under_its_type() {
-        // VPG discounts, so every setting has a key.
-        let cfg = TrainConfig::preset(Preset::Nominal);
+        let nominal = TrainConfig::preset(Preset::Nominal);
         let mut flags = std::collections::HashSet::new();
         for s in SETTINGS {
             assert!(flags.insert(s.flag), "--{} twice", s.flag);
-            let key = s.key(&cfg).unwrap();
-            let mut cur = serde_json::to_value(&cfg).unwrap();
-            for part in key.split('.') {
-                cur = cur.get(part).unwrap_or_else(|| panic!("--{}: no key {key}", s.flag)).clone();
+            let mut applies = 0;
+            for algo in crate::Algo::ALL {
+                let cfg = nominal.with_algo(algo);
+                let Ok(key) = s.key(&cfg) else {
+                    // Only a key of another algorithm's table (or ARS's missing gamma) is refused.
+                    assert!(matches!(s.target, Target::AlgoGamma) || s.key_help().starts_with("algo."));
+                    continue;
+                };
+                applies += 1;
+                let mut cur = serde_json::to_value(&cfg).unwrap();
+                for part in key.split('.') {
+                    cur = cur.get(part).unwrap_or_else(|| panic!("--{}: no key {key}", s.flag)).clone();
+                }
+                // The current value, written as a user would, reads back to the same config.
+                let text = match &cur {
+                    Value::Array(a) => a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","),
+                    Value::String(w) => w.clone(),
+                    other => other.to_string(),
+                };
+                let mut m = Map::new();
+                insert(&mut m, key, s.value(&text).unwrap()).unwrap();
+                assert_eq!(cfg.with_overrides(&m).unwrap(), cfg, "--{} {text} ({})", s.flag, algo.name());
+                if let Form::Word(words) = s.form {
+                    assert!(words().contains(&text.as_str()), "--{}: `{text}` not among its words", s.flag);
+                }
             }
-            // The current value, written as a user would, reads back to the same config.
-            let text = match &cur {
-                Value::Array(a) => a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","),
-                Value::String(w) => w.clone(),
-                other => other.to_string(),
-            };
-            let mut m = Map::new();
-            insert(&mut m, key, s.value(&text).unwrap()).unwrap();
-            assert_eq!(cfg.with_overrides(&m).unwrap(), cfg, "--{} {text}", s.flag);
-            if let Form::Word(words) = s.form {
-                assert!(words().contains(&text.as_str()), "--{}: `{text}` not among its words", s.flag);
-            }
+            assert!(applies > 0, "--{} applies to no algorithm", s.flag);
         }
+        // A flag of another algorithm's table is refused, naming the flag and the algorithm.
+        let clip = SETTINGS.iter().find(|s| s.flag == "clip").unwrap();
+        assert_eq!(clip.key(&nominal).unwrap_err(), "--clip: not a setting of vpg, this run's algo");
+        assert_eq!(clip.key(&nominal.with_algo(crate::Algo::Ppo)), Ok("algo.clip"));
     }
 
     #[test]

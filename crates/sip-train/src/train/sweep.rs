@@ -7,7 +7,7 @@
 //! that finished.
 
 use crate::Error;
-use crate::train::config::{Algo, TrainConfig};
+use crate::train::config::{Algo, AlgoConfig, Preset, TrainConfig};
 use crate::train::run::{Outcome, train};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -22,8 +22,9 @@ pub const PAPER_GAMMAS: [f64; 4] = [0.9, 0.95, 0.99, 0.995];
 /// The grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SweepConfig {
-    /// Algorithms, each with its own grid, run in this order. Default `[vpg]`.
-    pub algos: Vec<Algo>,
+    /// Algorithms with their settings, each with its own grid, run in this order (each
+    /// algorithm at most once). Default `[vpg]` with the default preset's settings.
+    pub algos: Vec<AlgoConfig>,
     /// Learning rates (ARS: step sizes) for every algorithm; `None`: each algorithm's own
     /// setting in `base` (one value). Default the paper's {0.001, 0.003, 0.01, 0.03}.
     pub lrs: Option<Vec<f64>>,
@@ -33,14 +34,15 @@ pub struct SweepConfig {
     pub gammas: Option<Vec<f64>>,
     /// Seeds per cell: `base.seed + i` for `i < seeds`. Default 20.
     pub seeds: u32,
-    /// Every other setting (the trial cap included); `base.algo` is replaced by each of `algos`.
+    /// Every other setting (the trial cap included); `base.algo` is replaced by each of
+    /// `algos`.
     pub base: TrainConfig,
 }
 
 impl Default for SweepConfig {
     fn default() -> Self {
         Self {
-            algos: vec![Algo::Vpg],
+            algos: vec![Preset::Default.algo(Algo::Vpg)],
             lrs: Some(PAPER_LRS.to_vec()),
             gammas: Some(PAPER_GAMMAS.to_vec()),
             seeds: 20,
@@ -261,8 +263,8 @@ impl Grid {
 impl SweepConfig {
     /// `algo`'s grid: the base settings with `algo` set, its learning rates and discount
     /// factors.
-    fn grid(&self, algo: Algo) -> Grid {
-        let base = TrainConfig { algo, ..self.base.clone() };
+    fn grid(&self, algo: &AlgoConfig) -> Grid {
+        let base = TrainConfig { algo: *algo, ..self.base.clone() };
         let lrs = self.lrs.clone().unwrap_or_else(|| vec![base.lr()]);
         let gammas = match base.gamma_path() {
             None => vec![None],
@@ -273,7 +275,7 @@ impl SweepConfig {
 
     /// Runs in the grid.
     pub fn runs(&self) -> u64 {
-        self.algos.iter().map(|&a| self.grid(a).cells()).sum::<u64>().saturating_mul(self.seeds as u64)
+        self.algos.iter().map(|a| self.grid(a).cells()).sum::<u64>().saturating_mul(self.seeds as u64)
     }
 
     /// Check the grid and every cell's settings; errors name the setting.
@@ -287,7 +289,8 @@ impl SweepConfig {
         if self.algos.is_empty() {
             return Err(Error::config("algos", "needs at least one algorithm"));
         }
-        if let Some((i, a)) = self.algos.iter().enumerate().find(|(i, a)| self.algos[..*i].contains(a)) {
+        let named = |k: usize| self.algos[k].algo();
+        if let Some((i, a)) = self.algos.iter().enumerate().find(|(i, a)| (0..*i).any(|k| named(k) == a.algo())) {
             return Err(Error::config("algos", format!("{} is listed twice (entry {})", a.name(), i + 1)));
         }
         if self.lrs.as_ref().is_some_and(|v| v.is_empty()) {
@@ -302,7 +305,7 @@ impl SweepConfig {
         if self.runs() > MAX_RUNS {
             return Err(Error::config("seeds", format!("the grid has {} runs; at most {MAX_RUNS}", self.runs())));
         }
-        for &algo in &self.algos {
+        for algo in &self.algos {
             let g = self.grid(algo);
             g.base.validate()?;
             let (lr0, gamma0) = (g.base.lr(), g.base.gamma());
@@ -319,7 +322,7 @@ impl SweepConfig {
     /// The settings of run `i` of the grid (algorithm-major, then lr, gamma and seed).
     pub fn job(&self, mut i: u64) -> TrainConfig {
         let seeds = self.seeds as u64;
-        for &algo in &self.algos {
+        for algo in &self.algos {
             let g = self.grid(algo);
             let n = g.cells() * seeds;
             if i < n {
@@ -341,7 +344,7 @@ impl SweepConfig {
     pub fn job_index(&self, r: &RunResult) -> Option<u64> {
         let seeds = self.seeds as u64;
         let mut offset = 0;
-        for &algo in &self.algos {
+        for algo in &self.algos {
             let g = self.grid(algo);
             if algo.name() == r.algo {
                 let l = g.lrs.iter().position(|&x| x == r.lr)? as u64;
@@ -414,7 +417,7 @@ fn median(v: &[f64]) -> f64 {
 pub fn summarise(cfg: &SweepConfig, results: &[RunResult]) -> (Vec<CellStats>, Vec<AlgoStats>) {
     let mut cells = Vec::new();
     let mut algos = Vec::new();
-    for &algo in &cfg.algos {
+    for algo in &cfg.algos {
         let g = cfg.grid(algo);
         let name = algo.name();
         let first = cells.len();

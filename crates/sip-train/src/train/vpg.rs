@@ -20,25 +20,26 @@
 use crate::Error;
 use crate::task::TaskSpec;
 use crate::train::common::{derive_seed, discounted_returns, normalise, stream};
-use crate::train::config::{Normalize, TrainConfig};
+use crate::train::config::{Normalize, TrainConfig, VpgConfig};
 use crate::train::learner::{Batch, Diverged, Episode, Learner};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
-use sip_dynamics::{Env, EnvConfig, SipRng};
+use sip_dynamics::{Env, EnvConfig, RewardWeights, SipRng};
 use sip_policy::file::Network;
 use sip_policy::gaussian::GaussianPolicy;
 use sip_policy::mlp::MlpWorkspace;
 use sip_policy::optim::Adam;
 
 /// The paper's per-episode weights: discounted returns of a trial of `len` steps under the
-/// survival reward (`failed`: its last step failed and earns `reward.failure`), normalised.
-pub fn normalised_returns(len: usize, failed: bool, cfg: &TrainConfig, out: &mut Vec<f64>) {
-    let mut rewards = vec![cfg.reward.alive; len];
+/// survival reward (`failed`: its last step failed and earns `reward.failure`), normalised
+/// with the settings `v`.
+pub fn normalised_returns(len: usize, failed: bool, reward: &RewardWeights, v: &VpgConfig, out: &mut Vec<f64>) {
+    let mut rewards = vec![reward.alive; len];
     if failed && len > 0 {
-        rewards[len - 1] = cfg.reward.failure;
+        rewards[len - 1] = reward.failure;
     }
-    discounted_returns(&rewards, cfg.vpg.gamma, out);
-    normalise(out, cfg.vpg.norm_eps);
+    discounted_returns(&rewards, v.gamma, out);
+    normalise(out, v.norm_eps);
 }
 
 /// One episode of a batch.
@@ -72,6 +73,7 @@ impl Steps {
 /// allocation per step once the buffers have grown to a batch's length).
 pub struct Vpg {
     cfg: TrainConfig,
+    v: VpgConfig,
     task: &'static dyn TaskSpec,
     env_cfg: EnvConfig,
     env: Env,
@@ -94,8 +96,9 @@ pub struct Vpg {
 
 impl Vpg {
     /// A learner for a validated configuration.
-    pub fn new(cfg: &TrainConfig, task: &'static dyn TaskSpec) -> Result<Self, Error> {
+    pub fn new(cfg: &TrainConfig, v: VpgConfig, task: &'static dyn TaskSpec) -> Result<Self, Error> {
         cfg.validate()?;
+        v.validate()?;
         let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, stream::INIT));
         let policy = crate::task::policy(task, cfg, &mut init_rng)?;
         let env_cfg = task.training_env(cfg, 0);
@@ -103,10 +106,11 @@ impl Vpg {
         let n = policy.net.num_params();
         Ok(Self {
             cfg: cfg.clone(),
+            v,
             task,
             env_cfg,
             env,
-            adam: Adam::new(n, cfg.vpg.lr),
+            adam: Adam::new(n, v.lr),
             batch_policy: policy.clone(),
             policy,
             init_rng,
@@ -114,7 +118,7 @@ impl Vpg {
             ws: MlpWorkspace::default(),
             grad: vec![0.0; n],
             acc: vec![0.0; n],
-            batch: vec![Steps::default(); cfg.vpg.batch_episodes as usize],
+            batch: vec![Steps::default(); v.batch_episodes as usize],
             filled: 0,
             weights: Vec::new(),
             returns: Vec::new(),
@@ -171,15 +175,15 @@ impl Vpg {
     /// episode).
     fn batch_weights(&mut self) {
         self.weights.clear();
-        let (gamma, eps) = (self.cfg.vpg.gamma, self.cfg.vpg.norm_eps);
+        let (gamma, eps) = (self.v.gamma, self.v.norm_eps);
         for ep in &self.batch[..self.filled] {
             discounted_returns(&ep.rewards, gamma, &mut self.returns);
-            if self.cfg.vpg.normalize == Normalize::Episode {
+            if self.v.normalize == Normalize::Episode {
                 normalise(&mut self.returns, eps);
             }
             self.weights.extend_from_slice(&self.returns);
         }
-        if self.cfg.vpg.normalize == Normalize::Batch {
+        if self.v.normalize == Normalize::Batch {
             normalise(&mut self.weights, eps);
         }
     }
@@ -190,7 +194,7 @@ impl Vpg {
         self.batch_weights();
         let n = self.filled;
         self.filled = 0;
-        let entropy = self.cfg.vpg.entropy_coef;
+        let entropy = self.v.entropy_coef;
         let (mut loss, mut at) = (0.0, 0);
         for k in 0..n {
             let ep = &self.batch[k];
@@ -295,7 +299,7 @@ impl Learner for Vpg {
     }
 
     fn restart_after(&self) -> u32 {
-        self.cfg.vpg.restart_after
+        self.v.restart_after
     }
 
     fn restart(&mut self) -> Result<(), Error> {
@@ -306,9 +310,9 @@ impl Learner for Vpg {
     }
 
     fn begin_polish(&mut self) -> u32 {
-        self.adam.lr = self.cfg.vpg.polish_lr;
+        self.adam.lr = self.v.polish_lr;
         self.filled = 0;
-        self.cfg.vpg.polish_trials
+        self.v.polish_trials
     }
 
     fn current_policy(&self) -> Option<Network> {
