@@ -853,11 +853,13 @@ impl TrainConfig {
     /// `self` run by `algo`: unchanged if it is the run's algorithm already, else with the
     /// preset's settings of `algo` ([`Preset::algo`]).
     pub fn with_algo(&self, algo: Algo) -> Self {
-        let mut c = self.clone();
-        if c.algo.algo() != algo {
-            c.algo = c.preset.algo(algo);
-        }
-        c
+        Self { algo: self.algo_for(algo), ..self.clone() }
+    }
+
+    /// The settings `algo` runs with here: the run's own if it is the run's algorithm, else the
+    /// preset's ([`Preset::algo`]).
+    fn algo_for(&self, algo: Algo) -> AlgoConfig {
+        if self.algo.algo() == algo { self.algo } else { self.preset.algo(algo) }
     }
 
     /// The settings of PPO when it is the run's algorithm.
@@ -986,7 +988,7 @@ impl TrainConfig {
                 Some(_) => return Err(Error::config(a.name(), "is not a table")),
             }
         }
-        let start = if algo == self.algo.algo() { self.algo } else { self.preset.algo(algo) };
+        let start = self.algo_for(algo);
         let Ok(Value::Object(mut out)) = serde_json::to_value(start) else {
             return Err(Error::config("algo", "internal: the settings are not a table"));
         };
