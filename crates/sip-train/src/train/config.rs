@@ -514,14 +514,6 @@ impl AlgoConfig {
         }
     }
 
-    /// The key of the learning rate in the table (`lr`; ARS: `step`).
-    pub const fn lr_key(&self) -> &'static str {
-        match self {
-            AlgoConfig::Ars(_) => "step",
-            _ => "lr",
-        }
-    }
-
     /// Whether the algorithm discounts (`gamma` is one of its keys).
     pub const fn discounts(&self) -> bool {
         !matches!(self, AlgoConfig::Ars(_))
@@ -1026,7 +1018,10 @@ impl TrainConfig {
 
     /// The path of the active algorithm's learning rate (`algo.lr`; ARS: `algo.step`).
     pub fn lr_path(&self) -> &'static str {
-        if self.algo.discounts() { "algo.lr" } else { "algo.step" }
+        match self.algo {
+            AlgoConfig::Ars(_) => "algo.step",
+            AlgoConfig::Vpg(_) | AlgoConfig::Ppo(_) => "algo.lr",
+        }
     }
 
     /// The path of the active algorithm's discount factor (`None` for ARS, which does not
