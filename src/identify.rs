@@ -159,8 +159,9 @@ pub const SELECT_EPISODES: u32 = 3;
 /// pass, the rest the fixed limits. The first whose policy keeps the cart within
 /// [`SELECT_MARGIN`] of that LQR's RMS ends the search, else the closest survivor is kept.
 /// First the robust recipe's own gate (40 mm RMS under the training conditions), which passes
-/// within seconds (and again, with the next seed, while no candidate has survived); then, where its
-/// policy keeps the cart farther out than the LQR (on some fitted plants 10-30 % farther), short
+/// within seconds (and again, with the next seed, while no candidate has survived or the closest
+/// is within the margin but lost an episode); then, where the closest survivor keeps the cart
+/// beyond the margin (on some fitted plants 10-30 % farther than the LQR), short
 /// candidates alternately at 30 and 20 mm, each capped at 10 000 trials (those that pass need a
 /// few thousand; one that cannot stops within about 5 s). Which seed gives a close cart varies
 /// more than which gate does: on `examples/plants/rig-with-friction.toml` (the medium pendulum
@@ -268,11 +269,16 @@ pub fn bringup(args: crate::cli::BringupArgs, out: &mut dyn Write) -> CmdResult 
         let lqr_rms = run_scenario(&mut *lqr, &base, rig, &select, None, &interrupted)?.rms_x_m;
         let mut best: Option<((u8, f64), String)> = None;
         for (k, &planned) in CANDIDATES.iter().enumerate() {
-            // While no candidate has survived, the next is the recipe's own again, with the next
-            // seed: on a hard plant (a long, heavy pendulum with 1 N of cart friction) the
-            // tighter gates did not pass within their caps, and survival comes first.
-            let survivor = best.as_ref().is_some_and(|((tier, _), _)| *tier < 3);
-            let (limit, ratio, cap) = if k > 0 && !survivor { CANDIDATES[0] } else { planned };
+            // A tighter gate only where the cart is what is wrong: where the closest candidate
+            // so far survived (at least 99 %) but kept the cart beyond the margin. Otherwise the
+            // next is the recipe's own again, with the next seed: while none has survived (on a
+            // hard plant, a long, heavy pendulum with 1 N of cart friction, the tighter gates did
+            // not pass within their caps, and survival comes first), and where one is close
+            // enough but lost an episode (in the bring-up study, four plants whose first
+            // candidate was well within the margin at 99 % spent six tighter candidates failing
+            // their caps, up to 104 s per plant).
+            let too_far = best.as_ref().is_some_and(|((tier, rms), _)| *tier < 3 && *rms > SELECT_MARGIN * lqr_rms);
+            let (limit, ratio, cap) = if k > 0 && !too_far { CANDIDATES[0] } else { planned };
             let gate = limit.max(ratio * lqr_rms).min(0.2);
             let name = format!(".candidate-{k}");
             let seed = args.seed.wrapping_add(k as u64);
@@ -297,9 +303,10 @@ pub fn bringup(args: crate::cli::BringupArgs, out: &mut dyn Write) -> CmdResult 
             let r = run_scenario(&mut *policy_controller(&net)?, &base, rig, &select, None, &interrupted)?;
             writeln!(
                 out,
-                "candidate {k} (seed {seed}, gate {:.1} mm): {:.0} % survival, cart {:.1} mm RMS on the fitted rig scenario (the LQR: {:.1} mm)",
+                "candidate {k} (seed {seed}, gate {:.1} mm): survived {}/{} episodes, cart {:.1} mm RMS on the fitted rig scenario (the LQR: {:.1} mm)",
                 1e3 * gate,
-                100.0 * r.survival_rate,
+                r.survived,
+                r.episodes,
                 1e3 * r.rms_x_m,
                 1e3 * lqr_rms
             )?;

@@ -64,7 +64,7 @@ fn ppo_learns_the_nominal_task_and_its_policy_balances_held_out_episodes() {
 
 #[test]
 fn ars_learns_linear_and_network_policies_that_balance_held_out_episodes() {
-    for policy in [ArsPolicy::Linear, ArsPolicy::Mlp] {
+    for policy in [ArsPolicy::Linear, ArsPolicy::Mlp, ArsPolicy::OddMlp] {
         let ars = ArsConfig { policy, ..ArsConfig::default() };
         let mut cfg = TrainConfig {
             algo: AlgoConfig::Ars(ars),
@@ -88,11 +88,36 @@ fn ars_learns_linear_and_network_policies_that_balance_held_out_episodes() {
 fn the_default_policy_survives_held_out_rig_episodes() {
     let out = train(&TrainConfig { seed: 7, ..TrainConfig::default() }, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(out.success && out.gate.passed, "{:?}", out.stop);
+    // Odd, as the plant is: the mirrored state gets the mirrored voltage, and the origin none
+    // (up to the f32 rounding of the pairs' sums in another order).
+    let f32_net = out.policy.to_f32();
+    let net = f32_net.as_ref();
+    for k in 0..200 {
+        let t = k as f64 * 0.37;
+        let s = [0.1 * t.sin(), 0.15 * (1.3 * t).cos(), 0.8 * (0.7 * t).sin(), 2.0 * (2.1 * t).cos()];
+        let (u, m) = (net.mean_action(&s), net.mean_action(&s.map(|v| -v)));
+        assert!((u + m).abs() <= 1e-4 * u.abs().max(1.0), "{s:?}: {u} and {m}");
+    }
+    assert!(net.mean_action(&[0.0; 4]).abs() <= 1e-5, "a voltage at the origin");
     let mut c = policy_controller(&out.policy).unwrap();
     let settings = ScenarioSettings { episodes: 20, seed: 31337, ..Default::default() };
     for s in [sip_train::evaluate::Scenario::Rig, sip_train::evaluate::Scenario::Play1V] {
         let r = run_scenario(&mut *c, &EnvConfig::default(), s, &settings, None, &|| false).unwrap();
         assert_eq!(r.survived, 20, "{s:?}: {r:?}");
+    }
+}
+
+#[test]
+fn an_odd_policy_is_refused_where_it_cannot_be_odd() {
+    let odd = AlgoConfig::Ars(ArsConfig { policy: ArsPolicy::OddMlp, ..ArsConfig::default() });
+    let base = TrainConfig { algo: odd, max_trials: 10, ..TrainConfig::preset(Preset::Nominal) };
+    let centred = AlgoConfig::Ars(ArsConfig { policy: ArsPolicy::OddMlp, center_states: true, ..ArsConfig::default() });
+    for (cfg, names) in [
+        (TrainConfig { hidden: 63, ..base.clone() }, "hidden"),
+        (TrainConfig { algo: centred, ..base.clone() }, "center_states"),
+    ] {
+        let Err(e) = train(&cfg, &AtomicBool::new(false), &mut |_| {}) else { panic!("{names}: not refused") };
+        assert!(e.to_string().contains(names), "{e}");
     }
 }
 

@@ -322,6 +322,37 @@ fn split<'b>(buf: &'b mut [f64], offs: &[usize], windows: &[Window]) -> Vec<&'b 
     out
 }
 
+/// How much the residuals' serial correlation inflates the variance of what they estimate: the
+/// integrated autocorrelation time `tau = 1 + 2 sum_k rho_k` of the residuals (each channel
+/// within each window: rows `2 i` and `2 i + 1` of a window are sample `i`'s cart and
+/// pendulum; the lags pooled over windows and channels), summed over the initial positive
+/// sequence of lags (up to the first `rho_k <= 0`, at most [`MAX_LAG`]): the effective number
+/// of independent residuals is their count over `tau`. Quantisation residuals of slow motions
+/// are strongly correlated (a reading stays on one count for several samples), which a
+/// likelihood-ratio test that counts them as independent takes for evidence. At least 1.
+fn correlation_inflation(r: &DVector<f64>, offs: &[usize], windows: &[Window]) -> f64 {
+    let rows: Vec<&[f64]> = windows.iter().zip(offs).map(|(w, &o)| &r.as_slice()[o..o + 2 * (w.len - 1)]).collect();
+    let lagged = |k: usize| -> f64 {
+        rows.iter().map(|w| w.iter().zip(w.iter().skip(2 * k)).map(|(a, b)| a * b).sum::<f64>()).sum()
+    };
+    let zero = lagged(0);
+    if !(zero.is_finite() && zero > 0.0) {
+        return 1.0;
+    }
+    let mut tau = 1.0;
+    for k in 1..=MAX_LAG {
+        let rho = lagged(k) / zero;
+        if !(rho.is_finite() && rho > 0.0) {
+            break;
+        }
+        tau += 2.0 * rho;
+    }
+    tau
+}
+
+/// The longest lag (samples) of [`correlation_inflation`]'s sum.
+const MAX_LAG: usize = 100;
+
 /// One window's initial velocities alone, the globals held (see [`Problem::reseed`]).
 struct WindowProblem<'p, 'a> {
     problem: &'p Problem<'a>,
@@ -626,8 +657,12 @@ pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identifie
     // friction got 0.001 m/s^2 of it and its `beta` 8 % low). The fit without it is kept unless
     // the friction lowers the sum of squares by more than a likelihood-ratio test at 0.1 %
     // allows one parameter by chance (chi-square of one degree of freedom above 10.83, in units
-    // of the residual variance).
+    // of the residual variance times the residuals' correlation time: quantised readings are
+    // correlated along a window, and counted as independent they made the test keep a friction
+    // that was not there on five of the study's 20 frictionless plants).
     if problem.x[6] != 0.0 {
+        let inflation =
+            problem.residuals().map_or(1.0, |r| correlation_inflation(&r, &problem.offsets(), &problem.windows));
         let mut without = problem.clone();
         without.pivot_friction = false;
         without.x[6] = 0.0;
@@ -635,7 +670,7 @@ pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identifie
         evaluations += report.number_of_evaluations;
         let dof = rows.saturating_sub(problem.x.len()).max(1) as f64;
         let variance = 2.0 * objective / dof;
-        let gain = 2.0 * (report.objective_function - objective) / variance;
+        let gain = 2.0 * (report.objective_function - objective) / variance / inflation;
         if report.objective_function.is_finite() && gain <= PIVOT_FRICTION_CHI2 {
             problem = solved;
         }
@@ -657,7 +692,10 @@ pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identifie
     }
     let (m, n) = (r.len(), problem.x.len());
     let dof = (m.saturating_sub(n)).max(1) as f64;
-    let s2 = r.norm_squared() / dof;
+    // The residual variance, inflated by the residuals' serial correlation: the count of
+    // independent residuals is theirs over `tau` (the standard errors of independent ones would
+    // be `sqrt(tau)` too small).
+    let s2 = r.norm_squared() / dof * correlation_inflation(&r, &problem.offsets(), &problem.windows);
     let jtj = j.transpose() * &j;
     let cov = match jtj.clone().try_inverse() {
         Some(inv) => inv * s2,
@@ -875,6 +913,12 @@ mod tests {
                 _ => 0.05 * w.abs(),
             };
             assert!((e.value - w).abs() <= tol, "{name}: {} against {w}", e.value);
+            // A plant without pivot friction is fitted without it: the likelihood-ratio test,
+            // with the residuals' correlation counted, finds no need for it (counted as
+            // independent, the first plant's statistic was 36, above the 10.83 of 0.1 %).
+            if *name == "pivot_friction" && w == 0.0 {
+                assert_eq!(e.value, 0.0, "a pivot friction the plant does not have");
+            }
         }
     }
 

@@ -2,7 +2,9 @@
 //! competitive approach to reinforcement learning"), a leaf of the one loop ([`super::run`]).
 //!
 //! The policy is deterministic: the mean action, either linear in the normalised state
-//! (`u = mean_scale m . (s - mu) / sigma`, no bias, as in the ARS paper) or the 4-H-2 network's mean output. Each
+//! (`u = mean_scale m . (s - mu) / sigma`, no bias, as in the ARS paper), the 4-H-2 network's mean
+//! output, or that network made odd (`mean(-s) = -mean(s)`, the plant's symmetry: mirrored pairs
+//! of units, [`ArsPolicy::OddMlp`], the default recipe's). Each
 //! iteration:
 //! 1. `directions` perturbations `delta_k ~ N(0, I)` of the parameters; each direction is tried
 //!    as `theta + noise delta_k` and `theta - noise delta_k` on the same episode (the same plant
@@ -50,8 +52,10 @@ fn inv_softplus(y: f64) -> f64 {
 enum Params {
     /// `u = mean_scale m . n` on the normalised state `n`.
     Linear([f64; 4]),
-    /// The network's mean path (`W1`, `b1`, `W2` row 0, `b2[0]`) inside a [`GaussianPolicy`].
-    Mlp(GaussianPolicy),
+    /// The network's mean path (`W1`, `b1`, `W2` row 0, `b2[0]`) inside a [`GaussianPolicy`];
+    /// with `odd`, only its first half of hidden units is searched and the second half mirrors
+    /// it ([`mirror`]).
+    Mlp { p: GaussianPolicy, odd: bool },
 }
 
 /// The hidden units of the 4-H-2 network.
@@ -59,27 +63,57 @@ fn hidden(p: &GaussianPolicy) -> usize {
     p.net.widths()[1]
 }
 
-fn mlp_indices(h: usize) -> impl Iterator<Item = usize> {
-    (0..5 * h).chain(5 * h..6 * h).chain(std::iter::once(7 * h))
+/// The indices of `theta` ARS searches (its layout: `W1` H x 4 row-major, `b1`, `W2` 2 x H,
+/// `b2`): the mean path, or with `odd` the first `H/2` units' rows of `W1`, biases and output
+/// weights (the rest follows by [`mirror`]).
+fn mlp_indices(h: usize, odd: bool) -> Vec<usize> {
+    if odd {
+        let k = h / 2;
+        (0..4 * k).chain(4 * h..4 * h + k).chain(5 * h..5 * h + k).collect()
+    } else {
+        (0..6 * h).chain(std::iter::once(7 * h)).collect()
+    }
+}
+
+/// Make the mean path odd: unit `k + j` (`k = H/2`) is unit `j` with its input weights and its
+/// output weight negated and the same bias, and the output bias is 0, so that each pair adds
+/// `v (relu(w.s + b) - relu(-w.s + b))`, an odd function of `s`, and the mean is
+/// `mean(-s) = -mean(s)`: the plant's own symmetry (the EOM are odd in `(x, alpha, V)`), which a
+/// free network breaks with a voltage bias and a cart that sits off centre.
+fn mirror(p: &mut GaussianPolicy) {
+    let h = hidden(p);
+    let k = h / 2;
+    let t = &mut p.net.theta;
+    for j in 0..k {
+        for i in 0..4 {
+            t[4 * (k + j) + i] = -t[4 * j + i];
+        }
+        t[4 * h + k + j] = t[4 * h + j];
+        t[5 * h + k + j] = -t[5 * h + j];
+    }
+    t[7 * h] = 0.0;
 }
 
 impl Params {
     fn len(&self) -> usize {
         match self {
             Params::Linear(_) => 4,
-            Params::Mlp(p) => 6 * hidden(p) + 1,
+            Params::Mlp { p, odd } => mlp_indices(hidden(p), *odd).len(),
         }
     }
 
     fn perturbed(&self, delta: &[f64], k: f64) -> Params {
         match self {
             Params::Linear(m) => Params::Linear(std::array::from_fn(|i| m[i] + k * delta[i])),
-            Params::Mlp(p) => {
+            Params::Mlp { p, odd } => {
                 let mut q = p.clone();
-                for (d, i) in delta.iter().zip(mlp_indices(hidden(p))) {
+                for (d, i) in delta.iter().zip(mlp_indices(hidden(p), *odd)) {
                     q.net.theta[i] += k * d;
                 }
-                Params::Mlp(q)
+                if *odd {
+                    mirror(&mut q);
+                }
+                Params::Mlp { p: q, odd: *odd }
             }
         }
     }
@@ -87,10 +121,12 @@ impl Params {
     fn step(&mut self, g: &[f64]) {
         match self {
             Params::Linear(m) => m.iter_mut().zip(g).for_each(|(m, g)| *m += g),
-            Params::Mlp(p) => {
-                let h = hidden(p);
-                for (d, i) in g.iter().zip(mlp_indices(h)) {
+            Params::Mlp { p, odd } => {
+                for (d, i) in g.iter().zip(mlp_indices(hidden(p), *odd)) {
                     p.net.theta[i] += d;
+                }
+                if *odd {
+                    mirror(p);
                 }
             }
         }
@@ -101,7 +137,7 @@ impl Params {
     fn action(&self, n: &[f64; 4], mean_scale: f64) -> f64 {
         match self {
             Params::Linear(m) => mean_scale * (m[0] * n[0] + m[1] * n[1] + m[2] * n[2] + m[3] * n[3]),
-            Params::Mlp(p) => {
+            Params::Mlp { p, .. } => {
                 let mut f = [0.0; 4];
                 p.features_into(n, &mut f);
                 p.distribution(&f).map_or(f64::NAN, |d| d.0)
@@ -112,7 +148,7 @@ impl Params {
     fn is_finite(&self) -> bool {
         match self {
             Params::Linear(m) => m.iter().all(|v| v.is_finite() && (*v as f32).is_finite()),
-            Params::Mlp(p) => p.is_f32_finite(),
+            Params::Mlp { p, .. } => p.is_f32_finite(),
         }
     }
 
@@ -135,7 +171,7 @@ impl Params {
                 ];
                 &GaussianPolicy::from_layers(InputLayout::State, &layers, vec![1.0; 4], head).ok()?
             }
-            Params::Mlp(p) => p,
+            Params::Mlp { p, .. } => p,
         };
         let f = p.fold_normalisation(&norm.0, &norm.1);
         f.is_f32_finite().then_some(f)
@@ -215,12 +251,35 @@ impl Ars {
         let params = match a.policy {
             // ARS starts linear policies at zero.
             ArsPolicy::Linear => Params::Linear([0.0; 4]),
-            ArsPolicy::Mlp => {
+            ArsPolicy::Mlp | ArsPolicy::OddMlp => {
                 let mut init = SipRng::seed_from_u64(derive_seed(cfg.seed, stream::INIT));
                 // ARS normalises the states itself: the network sees them unscaled.
                 let mut p: GaussianPolicy = crate::task::policy(task, cfg, &mut init)?;
                 p.obs_scale = vec![1.0; 4];
-                Params::Mlp(p)
+                let odd = a.policy == ArsPolicy::OddMlp;
+                if odd {
+                    let shape = task.policy_shape(cfg);
+                    if shape.hidden.len() != 1 || !shape.hidden[0].is_multiple_of(2) {
+                        return Err(Error::config(
+                            "hidden",
+                            "algo.policy = \"odd_mlp\" needs one hidden layer of an even width (its units come in pairs)",
+                        ));
+                    }
+                    if task.inputs() != InputLayout::State {
+                        return Err(Error::config(
+                            "algo.policy",
+                            "\"odd_mlp\" needs the state input layout (a task whose inputs are odd in the state)",
+                        ));
+                    }
+                    if a.center_states {
+                        return Err(Error::config(
+                            "algo.center_states",
+                            "must be false with policy = \"odd_mlp\" (a centre other than the origin breaks the symmetry)",
+                        ));
+                    }
+                    mirror(&mut p);
+                }
+                Params::Mlp { p, odd }
             }
         };
         Ok(Self {

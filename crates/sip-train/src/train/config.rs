@@ -75,7 +75,8 @@ impl Preset {
     /// The robust presets (`default`, `family`) hold the settings measured best there for each
     /// algorithm (docs/robust.md): VPG batches of 8 episodes normalised together with a restart
     /// after 10 000 trials without progress, PPO a restart after 100 000 (2 of seeds 0-19
-    /// collapsed without it), ARS on the 4-64-2 network's mean; the swing-up's PPO is its own
+    /// collapsed without it), ARS on the 4-64-2 network's mean made odd (its 32 mirrored pairs of
+    /// units, [`ArsPolicy::OddMlp`]); the swing-up's PPO is its own
     /// (docs/baselines.md); `paper` is VPG without restarts.
     pub fn algo(self, algo: Algo) -> AlgoConfig {
         match (self, algo) {
@@ -91,7 +92,7 @@ impl Preset {
                 AlgoConfig::Ppo(PpoConfig { restart_after: 100_000, ..PpoConfig::default() })
             }
             (Preset::Default | Preset::Family, Algo::Ars) => AlgoConfig::Ars(ArsConfig {
-                policy: ArsPolicy::Mlp,
+                policy: ArsPolicy::OddMlp,
                 directions: 8,
                 top: 4,
                 step: 0.02,
@@ -381,13 +382,18 @@ pub enum ArsPolicy {
     Linear,
     /// The 4-H-2 network's mean output (its `hidden` units).
     Mlp,
+    /// The 4-H-2 network's mean output made odd, `mean(-s) = -mean(s)` (the plant's symmetry):
+    /// `H/2` pairs of ReLU units, each pair one unit and its mirror image (input and output
+    /// weights negated, the same bias), no output bias. Half the parameters of `mlp`, saved as
+    /// the same network (docs/robust.md).
+    OddMlp,
 }
 
 /// ARS's own settings (`[algo]` with `name = "ars"`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArsConfig {
-    /// The policy searched. Default linear (the default preset: mlp).
+    /// The policy searched. Default linear (the default preset: odd_mlp).
     pub policy: ArsPolicy,
     /// Directions per iteration (each tried with both signs). Default 1 (the default preset: 8).
     pub directions: u32,

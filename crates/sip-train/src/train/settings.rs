@@ -158,7 +158,7 @@ fn normalize_words() -> Vec<&'static str> {
     vec!["episode", "batch"]
 }
 fn ars_policy_words() -> Vec<&'static str> {
-    vec!["linear", "mlp"]
+    vec!["linear", "mlp", "odd_mlp"]
 }
 fn init_words() -> Vec<&'static str> {
     sip_policy::InitScheme::ALL.iter().map(|i| i.name()).collect()
