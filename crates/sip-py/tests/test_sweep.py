@@ -176,7 +176,9 @@ def test_an_interrupted_sweep_keeps_what_finished_and_resumes_without_rerunning_
     assert "Interrupted" in (out / "sweep.md").read_text()
     kept = {int(r["seed"]) for r in first}  # one algorithm, lr and gamma: the job is the seed
     before = len(events("started"))
-    p = subprocess.run(cmd + ["--resume"], env=env, capture_output=True, text=True, timeout=300)
+    # A guard against a hang, not a timing claim: the four or five runs left, one CPU, run to their
+    # trial cap one after another, and with every core busy they took more than 300 s.
+    p = subprocess.run(cmd + ["--resume"], env=env, capture_output=True, text=True, timeout=1500)
     assert p.returncode == 0, p.stderr[-2000:]
     rows = list(csv.DictReader(io.StringIO((out / "sweep.csv").read_text())))
     assert sorted(int(r["seed"]) for r in rows) == list(range(6))
