@@ -330,8 +330,9 @@ fn split<'b>(buf: &'b mut [f64], offs: &[usize], windows: &[Window]) -> Vec<&'b 
 /// of independent residuals is their count over `tau`. Quantisation residuals of slow motions
 /// are strongly correlated (a reading stays on one count for several samples), which a
 /// likelihood-ratio test that counts them as independent takes for evidence. At least 1.
-fn correlation_inflation(r: &DVector<f64>, offs: &[usize], windows: &[Window]) -> f64 {
-    let rows: Vec<&[f64]> = windows.iter().zip(offs).map(|(w, &o)| &r.as_slice()[o..o + 2 * (w.len - 1)]).collect();
+fn correlation_inflation(problem: &Problem<'_>, r: &DVector<f64>) -> f64 {
+    let rows: Vec<&[f64]> =
+        problem.windows.iter().zip(problem.offsets()).map(|(w, o)| &r.as_slice()[o..o + 2 * (w.len - 1)]).collect();
     let lagged = |k: usize| -> f64 {
         rows.iter().map(|w| w.iter().zip(w.iter().skip(2 * k)).map(|(a, b)| a * b).sum::<f64>()).sum()
     };
@@ -661,8 +662,7 @@ pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identifie
     // correlated along a window, and counted as independent they made the test keep a friction
     // that was not there on five of the study's 20 frictionless plants).
     if problem.x[6] != 0.0 {
-        let inflation =
-            problem.residuals().map_or(1.0, |r| correlation_inflation(&r, &problem.offsets(), &problem.windows));
+        let inflation = problem.residuals().map_or(1.0, |r| correlation_inflation(&problem, &r));
         let mut without = problem.clone();
         without.pivot_friction = false;
         without.x[6] = 0.0;
@@ -695,7 +695,7 @@ pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identifie
     // The residual variance, inflated by the residuals' serial correlation: the count of
     // independent residuals is theirs over `tau` (the standard errors of independent ones would
     // be `sqrt(tau)` too small).
-    let s2 = r.norm_squared() / dof * correlation_inflation(&r, &problem.offsets(), &problem.windows);
+    let s2 = r.norm_squared() / dof * correlation_inflation(&problem, &r);
     let jtj = j.transpose() * &j;
     let cov = match jtj.clone().try_inverse() {
         Some(inv) => inv * s2,

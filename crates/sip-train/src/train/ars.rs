@@ -98,7 +98,8 @@ impl Params {
     fn len(&self) -> usize {
         match self {
             Params::Linear(_) => 4,
-            Params::Mlp { p, odd } => mlp_indices(hidden(p), *odd).len(),
+            Params::Mlp { p, odd: true } => 3 * hidden(p),
+            Params::Mlp { p, odd: false } => 6 * hidden(p) + 1,
         }
     }
 
