@@ -107,6 +107,41 @@ fn the_default_policy_survives_held_out_rig_episodes() {
     }
 }
 
+/// PPO's validations on the robust gate take at most their share of the run's env-steps (one
+/// validation and its confirmations past it at most: the share is checked before each), the
+/// candidates turned away are counted, and without a share the same run validates more.
+#[test]
+fn ppo_validations_keep_within_their_share_of_the_env_steps() {
+    let run = |share: f64| {
+        let mut cfg = TrainConfig { seed: 0, max_trials: 6000, ..TrainConfig::default().with_algo(Algo::Ppo) };
+        let AlgoConfig::Ppo(p) = &mut cfg.algo else { unreachable!() };
+        p.validation_share = share;
+        let one = cfg.gate.episodes as u64 * cfg.dt.steps(cfg.gate.seconds) as u64 * (1 + cfg.gate.confirm) as u64;
+        (train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap(), one)
+    };
+    let (free, _) = run(0.0);
+    let free_share = free.gate.steps as f64 / (free.steps + free.gate.steps) as f64;
+    assert_eq!(free.gate.skipped, 0);
+    assert!(free_share > 0.2, "without a share the validations took {free_share:.3} (the test needs more)");
+    let (held, one) = run(0.1);
+    let total = (held.steps + held.gate.steps) as f64;
+    assert!(held.gate.steps as f64 <= 0.1 * total + one as f64, "{} of {total}", held.gate.steps);
+    assert!(
+        held.gate.skipped > 0 && held.gate.attempts < free.gate.attempts,
+        "{:?} against {:?}",
+        held.gate,
+        free.gate
+    );
+    // A share of all the steps or more, or not a number, is refused, naming the setting.
+    for bad in [1.0, -0.1, f64::NAN] {
+        let mut cfg = TrainConfig::default().with_algo(Algo::Ppo);
+        let AlgoConfig::Ppo(p) = &mut cfg.algo else { unreachable!() };
+        p.validation_share = bad;
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("algo.validation_share"), "{bad}: {e}");
+    }
+}
+
 #[test]
 fn an_odd_policy_is_refused_where_it_cannot_be_odd() {
     let odd = AlgoConfig::Ars(ArsConfig { policy: ArsPolicy::OddMlp, ..ArsConfig::default() });

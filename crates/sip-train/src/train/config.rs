@@ -75,8 +75,9 @@ impl Preset {
     /// The robust presets (`default`, `family`) hold the settings measured best there for each
     /// algorithm (docs/robust.md): VPG batches of 8 episodes normalised together with a restart
     /// after 10 000 trials without progress, PPO a restart after 100 000 (2 of seeds 0-19
-    /// collapsed without it), ARS on the 4-64-2 network's mean made odd (its 32 mirrored pairs of
-    /// units, [`ArsPolicy::OddMlp`]); the swing-up's PPO is its own
+    /// collapsed without it), an entropy bonus of 0.01 and its validations held to a third of
+    /// the env-steps (docs/beyond.md), ARS on the 4-64-2 network's mean made odd (its 32
+    /// mirrored pairs of units, [`ArsPolicy::OddMlp`]); the swing-up's PPO is its own
     /// (docs/baselines.md); `paper` is VPG without restarts.
     pub fn algo(self, algo: Algo) -> AlgoConfig {
         match (self, algo) {
@@ -88,9 +89,12 @@ impl Preset {
                 restart_after: 10_000,
                 ..VpgConfig::default()
             }),
-            (Preset::Default | Preset::Family, Algo::Ppo) => {
-                AlgoConfig::Ppo(PpoConfig { restart_after: 100_000, ..PpoConfig::default() })
-            }
+            (Preset::Default | Preset::Family, Algo::Ppo) => AlgoConfig::Ppo(PpoConfig {
+                entropy_coef: 0.01,
+                restart_after: 100_000,
+                validation_share: 1.0 / 3.0,
+                ..PpoConfig::default()
+            }),
             (Preset::Default | Preset::Family, Algo::Ars) => AlgoConfig::Ars(ArsConfig {
                 policy: ArsPolicy::OddMlp,
                 directions: 8,
@@ -288,6 +292,10 @@ pub struct PpoConfig {
     /// progress (no longer episode, no better validation), 0 = never. Default 0 (the robust
     /// preset: 100 000, which frees a run whose policy collapsed into short episodes).
     pub restart_after: u32,
+    /// The largest share of the run's environment steps (training and validations) that the
+    /// gate's validations may take: a rollout is not validated while they hold more, in
+    /// [0, 1), 0 = no limit. Default 0 (the robust presets: 1/3).
+    pub validation_share: f64,
 }
 
 impl Default for PpoConfig {
@@ -309,6 +317,7 @@ impl Default for PpoConfig {
             normalize_observations: true,
             value_hidden: 64,
             restart_after: 0,
+            validation_share: 0.0,
         }
     }
 }
@@ -368,6 +377,9 @@ impl PpoConfig {
         }
         if !(1..=1024).contains(&self.value_hidden) {
             return bad("value_hidden", "must be in 1..=1024");
+        }
+        if !(self.validation_share.is_finite() && (0.0..1.0).contains(&self.validation_share)) {
+            return bad("validation_share", "must be in [0, 1)");
         }
         Ok(())
     }

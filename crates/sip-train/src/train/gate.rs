@@ -38,6 +38,9 @@ pub struct GateReport {
     pub max_rms_x_m: f64,
     /// Environment steps the validations ran.
     pub steps: u64,
+    /// Candidates not validated because the validations held more than the learner's share
+    /// of the env-steps (`algo.validation_share`).
+    pub skipped: u32,
 }
 
 /// The gate of one run.
@@ -89,6 +92,7 @@ impl Gate {
                 last_rms_x_m: 0.0,
                 max_rms_x_m: g.max_rms_x_m,
                 steps: 0,
+                skipped: 0,
             },
         }
     }
@@ -101,6 +105,19 @@ impl Gate {
     /// May a validation run after trial `trial` (at most one every `every` trials)?
     pub fn due(&self, trial: u32) -> bool {
         self.enabled() && self.last_trial.is_none_or(|t| trial >= t.saturating_add(self.cfg.every))
+    }
+
+    /// May a candidate be validated after `train_steps` environment steps of training, when
+    /// the validations may take at most `share` of all the run's steps (0: no limit)? Counts the
+    /// candidates it turns away. The share is checked before a validation, so one validation
+    /// (and its confirmations) may take the validations past it.
+    pub fn within_share(&mut self, train_steps: u64, share: f64) -> bool {
+        let gate = self.report.steps as f64;
+        let within = share <= 0.0 || gate <= share * (gate + train_steps as f64);
+        if !within {
+            self.report.skipped += 1;
+        }
+        within
     }
 
     /// The report so far.

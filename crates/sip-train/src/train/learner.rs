@@ -53,6 +53,13 @@ pub trait Learner {
     /// worth validating; `recorded` of its episodes entered the history.
     fn candidate(&self, recorded: usize) -> Result<Option<Network>, Diverged>;
 
+    /// The largest share of the run's environment steps (training and validations) that the
+    /// gate's validations may take: a candidate is not validated while they hold more. 0: no
+    /// limit.
+    fn validation_share(&self) -> f64 {
+        0.0
+    }
+
     /// The gate passed with the last candidate: continue (polish) from it.
     fn passed(&mut self) {}
 

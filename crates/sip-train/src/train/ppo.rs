@@ -425,6 +425,10 @@ impl<T: Scalar> Learner for Ppo<T> {
         self.p.restart_after
     }
 
+    fn validation_share(&self) -> f64 {
+        self.p.validation_share
+    }
+
     fn restart(&mut self) -> Result<(), Error> {
         // Fresh networks, optimisers and statistics; the environments run on.
         let fresh = Self::networks(&self.cfg, &self.p, self.task, &mut self.init_rng)?;

@@ -10,7 +10,8 @@
 //!     record each episode that ended            a trial: TrialRecord, the longest so far kept as fallback
 //!     the paper's criterion: the first episode that lasts `success_steps` ends training
 //!     learner.update()
-//!     gate: validate learner.candidate() when it is due and the batch is worth it
+//!     gate: validate learner.candidate() when it is due, the batch is worth it and the
+//!           validations hold no more than the learner's share of the env-steps
 //! polish after success (the learner's own extra trials, VPG)
 //! ```
 //!
@@ -167,7 +168,9 @@ fn run<L: Learner>(
                 cause = StopCause::Diverged { trial };
                 break;
             };
-            if let Some(policy) = candidate {
+            if let Some(policy) = candidate
+                && gate.within_share(steps, learner.validation_share())
+            {
                 let verdict = gate.attempt(&policy, trial, &interrupted)?;
                 if let Some(end) = fallback.settle(verdict, &gate, &mut history[first..], &policy, &mut progress) {
                     history[first..].iter().for_each(&mut *on_trial);

@@ -245,6 +245,12 @@ pub const SETTINGS: &[Setting] = &[
     s("minibatches", "algo.minibatches", "N", "PPO: minibatches per pass"),
     s("n-envs", "algo.n_envs", "N", "PPO: parallel environments"),
     s("rollout-steps", "algo.rollout_steps", "N", "PPO: steps per environment per rollout"),
+    s(
+        "validation-share",
+        "algo.validation_share",
+        "F",
+        "PPO: the largest share of the run's env-steps the gate's validations may take; 0 = no limit",
+    ),
     s("ars-policy", "algo.policy", "KIND", "ARS: the policy searched, linear or mlp")
         .form(Form::Word(ars_policy_words)),
     s("directions", "algo.directions", "N", "ARS: directions per iteration"),
