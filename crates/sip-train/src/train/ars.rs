@@ -64,15 +64,13 @@ fn hidden(p: &GaussianPolicy) -> usize {
 }
 
 /// The indices of `theta` ARS searches (its layout: `W1` H x 4 row-major, `b1`, `W2` 2 x H,
-/// `b2`): the mean path, or with `odd` the first `H/2` units' rows of `W1`, biases and output
-/// weights (the rest follows by [`mirror`]).
-fn mlp_indices(h: usize, odd: bool) -> Vec<usize> {
-    if odd {
-        let k = h / 2;
-        (0..4 * k).chain(4 * h..4 * h + k).chain(5 * h..5 * h + k).collect()
-    } else {
-        (0..6 * h).chain(std::iter::once(7 * h)).collect()
-    }
+/// `b2`): the mean path (`W1`, `b1`, the mean row of `W2`, its bias), or with `odd` the first
+/// `H/2` units' rows of `W1`, biases and output weights (the rest follows by [`mirror`]).
+fn mlp_indices(h: usize, odd: bool) -> impl Iterator<Item = usize> {
+    let k = h / 2;
+    let [a, b, c] =
+        if odd { [0..4 * k, 4 * h..4 * h + k, 5 * h..5 * h + k] } else { [0..5 * h, 5 * h..6 * h, 7 * h..7 * h + 1] };
+    a.chain(b).chain(c)
 }
 
 /// Make the mean path odd: unit `k + j` (`k = H/2`) is unit `j` with its input weights and its

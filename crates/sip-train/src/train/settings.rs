@@ -251,7 +251,7 @@ pub const SETTINGS: &[Setting] = &[
         "F",
         "PPO: the largest share of the run's env-steps the gate's validations may take; 0 = no limit",
     ),
-    s("ars-policy", "algo.policy", "KIND", "ARS: the policy searched, linear or mlp")
+    s("ars-policy", "algo.policy", "KIND", "ARS: the policy searched, linear, mlp or odd_mlp")
         .form(Form::Word(ars_policy_words)),
     s("directions", "algo.directions", "N", "ARS: directions per iteration"),
     s("top", "algo.top", "N", "ARS: best directions used"),
