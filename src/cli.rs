@@ -552,6 +552,13 @@ pub struct EvalArgs {
     /// scenarios nominal, noise, delay, plants within +-10 %, play).
     #[arg(long, default_value = "balance", value_parser = tasks())]
     pub task: Task,
+    /// Evaluate on the double pendulum (two links on the IP02's cart; its default plant, two
+    /// of whose parameters are assumptions: docs/double.md): `--controller lqr` only (its
+    /// weights `--q` take six values, x, alpha1, alpha2 and their rates; default
+    /// `10,100,100,1,1,1` and `--r 0.1`), scenarios nominal, tap, noise, delay, play,
+    /// mismatch, plants, rig, region. A single-pendulum policy or plant file is refused.
+    #[arg(long)]
+    pub double: bool,
     /// Scenario to run (repeatable). Default all.
     #[arg(long = "scenario", value_name = "NAME", value_parser = scenarios())]
     pub scenarios: Vec<Scenario>,

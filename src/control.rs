@@ -23,9 +23,14 @@ pub const MAX_R: f64 = 1e9;
 
 /// The LQR weights of `--q`/`--r` (Quanser's where absent).
 pub fn lqr_weights(args: &ControllerArgs) -> CmdResult<LqrWeights> {
-    let mut w = LqrWeights::QUANSER;
+    lqr_weights_or(args, LqrWeights::QUANSER)
+}
+
+/// The LQR weights of `--q`/`--r` for `N` states, `default` where absent.
+fn lqr_weights_or<const N: usize>(args: &ControllerArgs, default: LqrWeights<N>) -> CmdResult<LqrWeights<N>> {
+    let mut w = default;
     if let Some(q) = &args.q {
-        w.q = parse_floats::<4>("--q", q)?;
+        w.q = parse_floats::<N>("--q", q)?;
         if w.q.iter().any(|v| *v < 0.0) {
             return Err(usage("--q: weights must be >= 0"));
         }
@@ -183,6 +188,9 @@ pub fn lqr(args: LqrArgs, out: &mut dyn Write) -> CmdResult {
 
 /// Run `sip eval`.
 pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
+    if args.double {
+        return eval_double(args, out);
+    }
     let swing = args.task == Task::SwingUp;
     let (params, _) = crate::plant_of("--plant", args.plant.as_deref(), &[])?;
     let base = EnvConfig {
@@ -298,6 +306,105 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         f.write((serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
     }
     if !all_complete {
+        return Err(crate::Failure::Interrupted);
+    }
+    Ok(())
+}
+
+/// `sip eval --double`: the double pendulum's LQR on its scenarios (table, JSON). What the
+/// double pendulum does not take yet (a policy, a plant file, the single pendulum's other
+/// controllers and scenarios, the swing-up, plots) is refused by name.
+fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
+    use sip_control::Lqr;
+    use sip_dynamics::dip_env::DipEnvConfig;
+    use sip_train::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
+    let c = &args.controller;
+    if let Some(path) = c.weights.first() {
+        let w = Network::load(path).flag("--weights")?;
+        return Err(usage(format!(
+            "--weights {path}: a single-pendulum policy (its {} inputs are \"{}\", task {}); the double pendulum's \
+             policies see 6 (x, alpha1, alpha2 and their rates) and none is trained yet: evaluate it without --double",
+            w.inputs.len(),
+            w.inputs.name(),
+            w.task.as_deref().unwrap_or("unrecorded"),
+        )));
+    }
+    if let Some(other) = c.controller.iter().find(|k| k.name() != "lqr") {
+        return Err(usage(format!(
+            "--controller {}: a single-pendulum design; --double takes --controller lqr",
+            other.name()
+        )));
+    }
+    if c.controller.is_empty() {
+        return Err(usage("--double: give --controller lqr"));
+    }
+    for (given, flag, why) in [
+        (args.plant.is_some(), "--plant", "a plant file describes a single pendulum"),
+        (c.design_plant.is_some(), "--design-plant", "a plant file describes a single pendulum"),
+        (args.task != Task::Balance, "--task", "the double pendulum's task is the balance"),
+        (args.plot.is_some(), "--plot", "the double pendulum has no figures yet"),
+    ] {
+        if given {
+            return Err(usage(format!("{flag} with --double: {why}")));
+        }
+    }
+    let mut scenarios = Vec::new();
+    for s in &args.scenarios {
+        let Some(d) = DipScenario::from_name(s.name()) else {
+            let names: Vec<&str> = DipScenario::ALL.iter().map(|s| s.name()).collect();
+            return Err(usage(format!(
+                "--scenario: {} is not a double-pendulum scenario (those are {})",
+                s.name(),
+                names.join(", ")
+            )));
+        };
+        if !scenarios.contains(&d) {
+            scenarios.push(d);
+        }
+    }
+    if scenarios.is_empty() {
+        scenarios = DipScenario::ALL.to_vec();
+    }
+    let base = DipEnvConfig { dt: period("--dt", args.dt)?, ..DipEnvConfig::default() };
+    let settings =
+        DipSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
+    settings.validate().flag("--episodes/--tap")?;
+    let weights = lqr_weights_or(c, LqrWeights::DIP)?;
+    let mut ctrl = Lqr::dip(&base.params, &weights, LqrDesign::Discrete { dt: base.dt })
+        .map_err(|e| usage(format!("--q/--r: {e}")))?;
+    let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
+    let stop = signals::stop_flag();
+    let interrupted = || stop.load(Ordering::SeqCst);
+    let started = Instant::now();
+    let mut reports = Vec::new();
+    for s in &scenarios {
+        let r = run_dip_scenario(&mut ctrl, &base, *s, &settings, &interrupted)?;
+        let complete = r.complete;
+        reports.push(r);
+        if !complete {
+            break;
+        }
+    }
+    let secs = started.elapsed().as_secs_f64();
+    let label = format!("lqr (double pendulum, Q {:?}, R {})", weights.q, weights.r);
+    let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
+    writeln!(out, "controller: {label}; seed {}; {episodes} episodes in {secs:.2} s", args.seed)?;
+    write!(out, "{}", dip_table(&reports))?;
+    let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
+    if let Some(f) = json_file {
+        let doc = json!({
+            "controller": label,
+            "plant": "double",
+            "gain": ctrl.gain(),
+            "seed": args.seed,
+            "episodes": args.episodes,
+            "scenarios": reports,
+            "complete": complete,
+            "wall_seconds": secs,
+        });
+        f.write((serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
+    }
+    if !complete {
         return Err(crate::Failure::Interrupted);
     }
     Ok(())

@@ -281,3 +281,55 @@ fn the_learned_swing_up_policy_swings_up_in_eval_and_is_refused_for_balance() {
         assert!(text(&r.stderr).contains(needle), "{args:?}: {}", text(&r.stderr));
     }
 }
+
+#[test]
+fn eval_double_runs_the_double_pendulums_lqr_and_refuses_what_it_cannot_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("double.json");
+    let out = sip(
+        &[
+            "eval",
+            "--double",
+            "--controller",
+            "lqr",
+            "--scenario",
+            "nominal",
+            "--scenario",
+            "rig",
+            "--episodes",
+            "3",
+            "--json",
+            json.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let table = text(&out.stdout);
+    assert!(table.contains("double pendulum") && table.contains("rig"), "{table}");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["plant"], "double");
+    assert_eq!(v["gain"].as_array().unwrap().len(), 6);
+    let scenarios = v["scenarios"].as_array().unwrap();
+    assert_eq!(scenarios.len(), 2);
+    for s in scenarios {
+        assert_eq!(s["survived"], 3, "{s}");
+    }
+    assert_eq!(v["complete"], true);
+
+    for (args, needle) in [
+        (vec!["--weights", "tests/fixtures/policy_h16.json"], "single-pendulum policy (its 4 inputs"),
+        (vec!["--controller", "pid"], "single-pendulum design"),
+        (vec!["--controller", "lqr", "--plant", "tests/fixtures/policy_h16.json"], "--plant with --double"),
+        (vec!["--controller", "lqr", "--scenario", "family"], "not a double-pendulum scenario"),
+        (vec!["--controller", "lqr", "--q", "1,2,3,4"], "expected 6"),
+        (vec!["--controller", "lqr", "--task", "swingup"], "--task with --double"),
+        (vec![], "give --controller lqr"),
+    ] {
+        let mut full = vec!["eval", "--double"];
+        full.extend(&args);
+        let out = sip(&full, "");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
+        assert!(out.stdout.is_empty());
+    }
+}

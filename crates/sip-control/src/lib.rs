@@ -36,25 +36,26 @@ pub use riccati::RiccatiError;
 pub use sdre::Sdre;
 pub use swingup::{SwingUp, SwingUpGains};
 
-/// A feedback controller: one voltage command per sample from the observation
-/// `[x (m), alpha (rad), x_dot (m/s), alpha_dot (rad/s)]` (the same order and units as
-/// [`sip_dynamics::State`]).
+/// A feedback controller: one voltage command per sample from the observation of `N` states,
+/// by default the single pendulum's `[x (m), alpha (rad), x_dot (m/s), alpha_dot (rad/s)]` (the
+/// order and units of [`sip_dynamics::State`]); `N = 6` is the double pendulum's
+/// `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]` ([`sip_dynamics::dip::DipState`]).
 ///
 /// Implementations are called at a fixed sample period chosen when they are built (the PID's
 /// filters and integrator depend on it); [`Controller::reset`] clears internal state before a new
 /// episode. A controller may return a non-finite number for a non-finite observation; callers
 /// (the simulator, the safety layer) treat that as a fault.
-pub trait Controller {
+pub trait Controller<const N: usize = 4> {
     /// The voltage command (V) for this sample.
-    fn control(&mut self, obs: &[f64; 4]) -> f64;
+    fn control(&mut self, obs: &[f64; N]) -> f64;
 
     /// Forget integrator and filter state (call before each episode).
     fn reset(&mut self) {}
 }
 
-/// Closures `FnMut(&[f64; 4]) -> f64` are controllers without internal state to reset.
-impl<F: FnMut(&[f64; 4]) -> f64> Controller for F {
-    fn control(&mut self, obs: &[f64; 4]) -> f64 {
+/// Closures `FnMut(&[f64; N]) -> f64` are controllers without internal state to reset.
+impl<const N: usize, F: FnMut(&[f64; N]) -> f64> Controller<N> for F {
+    fn control(&mut self, obs: &[f64; N]) -> f64 {
         self(obs)
     }
 }

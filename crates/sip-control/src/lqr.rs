@@ -2,7 +2,7 @@
 
 use crate::Controller;
 use crate::riccati::{self, RiccatiError};
-use nalgebra::{Complex, Matrix4, SMatrix, Vector4};
+use nalgebra::{Complex, SMatrix};
 use sip_dynamics::dip::DipParams;
 use sip_dynamics::{Params, SamplePeriod, linearize};
 
@@ -10,10 +10,12 @@ use sip_dynamics::{Params, SamplePeriod, linearize};
 ///
 /// Units: `q` in 1/m^2, 1/rad^2, s^2/m^2, s^2/rad^2 (cost per unit of each state squared) and `r`
 /// in 1/V^2, so the cost is `int (s^T Q s + R V^2) dt`.
+/// `N = 6`: the double pendulum's `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]`, the
+/// same units.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LqrWeights {
+pub struct LqrWeights<const N: usize = 4> {
     /// Diagonal of `Q`, each `>= 0`.
-    pub q: [f64; 4],
+    pub q: [f64; N],
     /// `R > 0`.
     pub r: f64,
 }
@@ -24,10 +26,21 @@ impl LqrWeights {
     pub const QUANSER: Self = Self { q: [0.75, 4.0, 0.0, 0.0], r: 3e-4 };
     /// Quanser's "manual" weights: `Q = diag(35, 350, 0.1, 0.1)`, `R = 0.02`.
     pub const QUANSER_MANUAL: Self = Self { q: [35.0, 350.0, 0.1, 0.1], r: 0.02 };
+}
 
+impl LqrWeights<6> {
+    /// sip's weights for the double pendulum (no published design gives them):
+    /// `Q = diag(10, 100, 100, 1, 1, 1)`, `R = 0.1`, the best of a sweep of twelve discrete
+    /// designs over the scenarios of `sip eval --double` (the largest recovered region, and
+    /// the fewest failures where a plant is drawn: none survived every scenario;
+    /// `docs/double.md`).
+    pub const DIP: Self = Self { q: [10.0, 100.0, 100.0, 1.0, 1.0, 1.0], r: 0.1 };
+}
+
+impl<const N: usize> LqrWeights<N> {
     /// `Q` as a matrix.
-    pub fn q_matrix(&self) -> Matrix4<f64> {
-        Matrix4::from_diagonal(&Vector4::from(self.q))
+    pub fn q_matrix(&self) -> SMatrix<f64, N, N> {
+        SMatrix::<f64, N, N>::from_diagonal(&nalgebra::SVector::<f64, N>::from(self.q))
     }
 }
 
@@ -90,31 +103,46 @@ pub fn design_dip(params: &DipParams, q: [f64; 6], r: f64, design: LqrDesign) ->
     Ok(LqrSolution { k, x, closed_loop_eigenvalues, design })
 }
 
-/// State feedback `u = -K s`, unsaturated (the plant clips).
+/// State feedback `u = -K s`, unsaturated (the plant clips): `N = 4` the single pendulum's
+/// state (the default), `N = 6` the double pendulum's.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Lqr {
-    k: [f64; 4],
+pub struct Lqr<const N: usize = 4> {
+    k: [f64; N],
 }
 
-impl Lqr {
+impl<const N: usize> Lqr<N> {
     /// A controller with a given gain.
-    pub fn from_gain(k: [f64; 4]) -> Self {
+    pub fn from_gain(k: [f64; N]) -> Self {
         Self { k }
     }
 
-    /// Design for `params` (see [`design`]).
-    pub fn new(params: &Params, weights: &LqrWeights, how: LqrDesign) -> Result<Self, RiccatiError> {
-        Ok(Self::from_gain(design(params, weights, how)?.k))
-    }
-
     /// The gain `K`.
-    pub fn gain(&self) -> [f64; 4] {
+    pub fn gain(&self) -> [f64; N] {
         self.k
     }
 }
 
-impl Controller for Lqr {
-    fn control(&mut self, s: &[f64; 4]) -> f64 {
-        -(self.k[0] * s[0] + self.k[1] * s[1] + self.k[2] * s[2] + self.k[3] * s[3])
+impl Lqr {
+    /// Design for `params` (see [`design`]).
+    pub fn new(params: &Params, weights: &LqrWeights, how: LqrDesign) -> Result<Self, RiccatiError> {
+        Ok(Self::from_gain(design(params, weights, how)?.k))
+    }
+}
+
+impl Lqr<6> {
+    /// The double pendulum's LQR for `params` (see [`design_dip`]).
+    pub fn dip(params: &DipParams, weights: &LqrWeights<6>, how: LqrDesign) -> Result<Self, RiccatiError> {
+        Ok(Self::from_gain(design_dip(params, weights.q, weights.r, how)?.k))
+    }
+}
+
+impl<const N: usize> Controller<N> for Lqr<N> {
+    fn control(&mut self, s: &[f64; N]) -> f64 {
+        // Summed left to right, as `-(k0 s0 + k1 s1 + ...)` is.
+        let mut acc = self.k[0] * s[0];
+        for (k, v) in self.k.iter().zip(s).skip(1) {
+            acc += k * v;
+        }
+        -acc
     }
 }

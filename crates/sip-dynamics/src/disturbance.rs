@@ -187,7 +187,25 @@ impl Default for Randomization {
     }
 }
 
+/// The parameters whose uncertainty matters on a real IP02 (besides the motor's constants,
+/// which are drawn as one): the pendulum (`lp`, `mp`, `bp`), the cart (`m`, `beq`), the motor
+/// (`rm`, `jm`). Gravity, the gearbox ratio and the pinion radius are known exactly.
+pub const UNCERTAIN_PARAMS: [&str; 7] = ["bp", "beq", "jm", "lp", "m", "mp", "rm"];
+
 impl Randomization {
+    /// Every parameter of [`UNCERTAIN_PARAMS`] and the motor's constants (`kt` and `km` as one,
+    /// [`Randomization::link_km_kt`]) within `1 +- fraction`.
+    pub fn uncertain(fraction: f64) -> Self {
+        let r = (1.0 - fraction, 1.0 + fraction);
+        let mut out = Self { link_km_kt: true, ..Self::default() };
+        for (i, name) in PARAM_NAMES.iter().enumerate() {
+            if UNCERTAIN_PARAMS.contains(name) || *name == "kt" {
+                out.factors[i] = r;
+            }
+        }
+        out
+    }
+
     /// True when nothing is randomised.
     pub fn is_off(&self) -> bool {
         self.factors.iter().all(|&(lo, hi)| lo == 1.0 && hi == 1.0) && self.play_volts.1 == 0.0

@@ -253,37 +253,23 @@ impl Lane {
     #[inline]
     pub fn advance(&mut self, cfg: &EnvConfig, rng: &mut SipRng, s: &mut State, steps: &mut u32, volts: f64) -> Step {
         let commanded = clamp_sym(volts, cfg.voltage_limit);
-        let applied = if cfg.action_delay == 0 {
-            commanded
-        } else {
-            // A ring of `action_delay` pending commands: take the oldest, queue the new one.
-            let out = self.pending[self.head];
-            self.pending[self.head] = commanded;
-            self.head = (self.head + 1) % cfg.action_delay as usize;
-            out
-        };
-        let mut v = applied;
-        let d = &cfg.disturbance;
-        if self.play != 0.0 {
-            v = dead_band(v, self.play);
+        let d = drive(
+            &cfg.disturbance,
+            cfg.dt.seconds(),
+            cfg.action_delay,
+            DelayLine { pending: &mut self.pending, head: &mut self.head },
+            self.play,
+            *steps,
+            commanded,
+            rng,
+        );
+        if let Some(jump) = d.tap_impulse {
+            s.alpha_dot += jump;
         }
-        if d.voltage_noise_std != 0.0 {
-            let z: f64 = rng.sample(StandardNormal);
-            v += d.voltage_noise_std * z;
+        if let Some(jump) = d.random_impulse {
+            s.alpha_dot += jump;
         }
-        let mut force = 0.0;
-        if let Some(tap) = d.tap {
-            s.alpha_dot += tap.impulse_at(*steps, cfg.dt.seconds());
-            force = tap.force_at(*steps, cfg.dt.seconds());
-        }
-        if let Some(taps) = d.random_taps {
-            s.alpha_dot += taps.draw(cfg.dt.seconds(), rng);
-        }
-        let h = if d.period_jitter > 0.0 {
-            cfg.dt.seconds() * (1.0 + d.period_jitter * (2.0 * rng.random::<f64>() - 1.0))
-        } else {
-            cfg.dt.seconds()
-        };
+        let (applied, v, force, h) = (d.applied, d.motor, d.force, d.h);
         *s = step(&self.coeffs, cfg.integrator, h, *s, v, force);
         *steps += 1;
         let (terminated, truncated) = outcome(cfg, s, *steps);
@@ -292,6 +278,66 @@ impl Lane {
         let reward = cfg.task.reward(&cfg.reward, s, applied, terminated, &cfg.limits());
         Step { obs, state: *s, reward, terminated, truncated, voltage: applied }
     }
+}
+
+/// The pending commands of an actuation delay: a ring of `action_delay` commands and the
+/// position of the oldest.
+pub(crate) struct DelayLine<'a> {
+    pub pending: &'a mut [f64; MAX_ACTION_DELAY as usize],
+    pub head: &'a mut usize,
+}
+
+/// What the actuator and the disturbances make of one step's command (every plant's, the single
+/// and the double pendulum's): the command applied after the delay, the voltage the motor sees
+/// after its play and noise, the taps' jumps of the (lower) link's rate (`None` without taps, so that no `+ 0.0` touches
+/// the state), the cart force, and
+/// the step's length.
+pub(crate) struct Drive {
+    pub applied: f64,
+    pub motor: f64,
+    pub tap_impulse: Option<f64>,
+    pub random_impulse: Option<f64>,
+    pub force: f64,
+    pub h: f64,
+}
+
+/// [`Drive`] for the clipped command `commanded` at step `steps` of the episode, `dt` the
+/// nominal period. The generator's draws, in order: the voltage noise, the random taps, the
+/// period's jitter (each only where it is on).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn drive(
+    d: &DisturbanceConfig,
+    dt: f64,
+    action_delay: u32,
+    line: DelayLine<'_>,
+    play: f64,
+    steps: u32,
+    commanded: f64,
+    rng: &mut SipRng,
+) -> Drive {
+    let applied = if action_delay == 0 {
+        commanded
+    } else {
+        // A ring of `action_delay` pending commands: take the oldest, queue the new one.
+        let out = line.pending[*line.head];
+        line.pending[*line.head] = commanded;
+        *line.head = (*line.head + 1) % action_delay as usize;
+        out
+    };
+    let mut v = applied;
+    if play != 0.0 {
+        v = dead_band(v, play);
+    }
+    if d.voltage_noise_std != 0.0 {
+        let z: f64 = rng.sample(StandardNormal);
+        v += d.voltage_noise_std * z;
+    }
+    let tap_impulse = d.tap.map(|tap| tap.impulse_at(steps, dt));
+    let force = d.tap.map_or(0.0, |tap| tap.force_at(steps, dt));
+    let random_impulse = d.random_taps.map(|taps| taps.draw(dt, rng));
+    let h = if d.period_jitter > 0.0 { dt * (1.0 + d.period_jitter * (2.0 * rng.random::<f64>() - 1.0)) } else { dt };
+    Drive { applied, motor: v, tap_impulse, random_impulse, force, h }
 }
 
 /// `(terminated, truncated)` after `steps` steps ending in `s`. A non-finite state terminates.

@@ -12,6 +12,8 @@
 //!   Eq. (Euler) read literally) and RK4. See the [`integrate`] module for the ambiguity.
 //! * [`Env`]: one environment with Gymnasium semantics (documented in Gymnasium's sections);
 //!   [`BatchEnv`]: N of them in structure-of-arrays layout (feature `alloc`).
+//! * [`dip`] and [`dip_env`]: the double pendulum on the IP02, its plant and its environment
+//!   ([`dip_env::DipEnv`], [`dip_env::DipBatchEnv`]).
 //! * [`Task`]: where an episode starts, when it ends, what a step earns ([`RewardWeights`]).
 //! * [`sensor`]: noise, encoder quantisation, derivative-filter velocity estimates;
 //!   [`disturbance`]: taps, motor play, voltage noise, parameter randomisation.
@@ -34,8 +36,10 @@ extern crate std;
 #[cfg(feature = "alloc")]
 mod batch;
 pub mod dip;
+pub mod dip_env;
 pub mod disturbance;
 mod env;
+mod environment;
 mod eom;
 pub mod integrate;
 pub mod math;
@@ -49,8 +53,9 @@ mod task;
 
 #[cfg(feature = "alloc")]
 pub use batch::{Autoreset, BatchEnv};
-pub use disturbance::{DisturbanceConfig, RandomTaps, Randomization, Tap};
+pub use disturbance::{DisturbanceConfig, RandomTaps, Randomization, Tap, UNCERTAIN_PARAMS};
 pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, MAX_ACTION_DELAY, Step};
+pub use environment::{Environment, Transition};
 pub use eom::{State, accel_with, accelerations, derivative, energy, linearize};
 pub use integrate::{Integrator, step, step_with};
 pub use params::{Coeffs, N_PARAMS, PARAM_NAMES, Params};

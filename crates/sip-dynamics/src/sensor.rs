@@ -102,16 +102,22 @@ impl SensorConfig {
         if !(self.pendulum_rad_per_count.is_finite() && self.pendulum_rad_per_count > 0.0) {
             return Err(crate::Error::config("sensor.pendulum_rad_per_count", "must be finite and > 0"));
         }
-        if let VelocityEstimate::Filtered { cutoff_rad_s } = self.velocity
-            && !(cutoff_rad_s.is_finite() && cutoff_rad_s > 0.0 && cutoff_rad_s < core::f64::consts::PI / dt)
-        {
-            return Err(crate::Error::config(
-                "sensor.velocity.cutoff_rad_s",
-                "must be > 0 and below the Nyquist limit pi/dt rad/s",
-            ));
-        }
-        Ok(())
+        check_velocity_estimate(self.velocity, dt)
     }
+}
+
+/// A derivative filter's corner must lie in (0, pi/dt) rad/s (above the Nyquist limit the
+/// Tustin filter rings and its estimates are meaningless); every sensor model checks it here.
+pub(crate) fn check_velocity_estimate(velocity: VelocityEstimate, dt: f64) -> crate::Result<()> {
+    if let VelocityEstimate::Filtered { cutoff_rad_s } = velocity
+        && !(cutoff_rad_s.is_finite() && cutoff_rad_s > 0.0 && cutoff_rad_s < core::f64::consts::PI / dt)
+    {
+        return Err(crate::Error::config(
+            "sensor.velocity.cutoff_rad_s",
+            "must be > 0 and below the Nyquist limit pi/dt rad/s",
+        ));
+    }
+    Ok(())
 }
 
 /// Tustin coefficients `(a, b)` of the derivative filter `wc s / (s + wc)` at step `h`.

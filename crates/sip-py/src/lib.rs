@@ -19,6 +19,7 @@ use pyo3::types::{PyList, PyTuple};
 use sip_dynamics::{Autoreset, BatchEnv, Env, EnvConfig, Integrator, SamplePeriod, State};
 
 mod control;
+mod double;
 mod policy;
 mod render;
 mod sweep;
@@ -36,7 +37,7 @@ fn env_config(json: &str) -> PyResult<EnvConfig> {
     Ok(cfg)
 }
 
-fn check_scale(action_scale: f64) -> PyResult<()> {
+pub(crate) fn check_scale(action_scale: f64) -> PyResult<()> {
     if action_scale.is_finite() && action_scale > 0.0 {
         Ok(())
     } else {
@@ -56,7 +57,7 @@ pub(crate) fn require_real(arr: &Bound<'_, PyUntypedArray>, what: &str) -> PyRes
 
 /// The one action value of a shape-(1,) action: a numpy array of a real dtype, or a list/tuple
 /// of one number. Wrong shapes are `ValueError`, wrong types `TypeError`, NaN/inf `ValueError`.
-fn action_value(a: &Bound<'_, PyAny>) -> PyResult<f64> {
+pub(crate) fn action_value(a: &Bound<'_, PyAny>) -> PyResult<f64> {
     let v = if let Ok(arr) = a.cast::<PyArray1<f64>>() {
         if arr.len() != 1 {
             return Err(PyValueError::new_err(format!("action must have shape (1,), got ({},)", arr.len())));
@@ -120,7 +121,7 @@ fn finite_state(a: &Bound<'_, PyAny>, what: &str) -> PyResult<State> {
 }
 
 /// A 1-D sequence of real numbers (numpy arrays of a real dtype, lists, tuples).
-fn real_vector(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {
+pub(crate) fn real_vector(a: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<f64>> {
     if let Ok(arr) = a.cast::<PyUntypedArray>() {
         require_real(arr, what)?;
         if arr.ndim() != 1 {
@@ -156,12 +157,12 @@ struct OwnedBlob<T> {
     env: T,
 }
 
-fn state_blob<T: serde::Serialize>(format: &str, action_scale: f64, env: &T) -> PyResult<String> {
+pub(crate) fn state_blob<T: serde::Serialize>(format: &str, action_scale: f64, env: &T) -> PyResult<String> {
     let blob = Blob { format, version: STATE_VERSION, action_scale, env };
     serde_json::to_string(&blob).map_err(|e| PyRuntimeError::new_err(format!("pickling failed: {e}")))
 }
 
-fn from_blob<T: serde::de::DeserializeOwned>(format: &str, blob: &str) -> PyResult<(T, f64)> {
+pub(crate) fn from_blob<T: serde::de::DeserializeOwned>(format: &str, blob: &str) -> PyResult<(T, f64)> {
     let bad = |why: String| PyValueError::new_err(format!("cannot unpickle {format}: {why}"));
     let h: Header = serde_json::from_str(blob).map_err(|e| bad(e.to_string()))?;
     if h.format != format {
@@ -660,94 +661,6 @@ fn simulate<'py>(
     PyArray1::from_vec(py, flat).reshape([traj.len(), 4])
 }
 
-/// The double pendulum's default parameters as JSON (the serde form of
-/// `sip_dynamics::dip::DipParams`: `ip02`, the single pendulum's table, and the joint and upper
-/// link).
-#[pyfunction]
-fn dip_default_params() -> String {
-    serde_json::to_string(&sip_dynamics::dip::DipParams::default()).unwrap_or_default()
-}
-
-fn dip_params(params_json: Option<&str>) -> PyResult<sip_dynamics::dip::DipParams> {
-    let p: sip_dynamics::dip::DipParams = match params_json {
-        Some(j) => serde_json::from_str(j).map_err(|e| ConfigError::new_err(format!("params_json: {e}")))?,
-        None => Default::default(),
-    };
-    p.validate().map_err(|e| ConfigError::new_err(format!("params_json: {e}")))?;
-    Ok(p)
-}
-
-/// A linear model `(A, B)` as numpy arrays.
-type LinearModel<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
-
-/// The double pendulum's linearisation at upright: `(A, B)`, shapes (6, 6) and (6,), state
-/// `x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot`, input in volts.
-#[pyfunction]
-#[pyo3(signature = (params_json = None))]
-fn dip_linearize<'py>(py: Python<'py>, params_json: Option<&str>) -> PyResult<LinearModel<'py>> {
-    let (a, b) = sip_dynamics::dip::dip_linearize(&dip_params(params_json)?.coefficients());
-    let rows: Vec<f64> = (0..6).flat_map(|i| (0..6).map(move |j| a[(i, j)])).collect();
-    Ok((PyArray1::from_vec(py, rows).reshape([6, 6])?, PyArray1::from_slice(py, b.as_slice())))
-}
-
-/// The double pendulum's LQR gain `K` (`u = -K s`) for `Q = diag(q)` and `R = r`: continuous
-/// when `dt` is None, else discrete at the sample period `dt` (s).
-#[pyfunction]
-#[pyo3(signature = (q, r, dt = None, params_json = None))]
-fn dip_lqr<'py>(
-    py: Python<'py>,
-    q: [f64; 6],
-    r: f64,
-    dt: Option<f64>,
-    params_json: Option<&str>,
-) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let p = dip_params(params_json)?;
-    let design = match dt {
-        None => sip_control::LqrDesign::Continuous,
-        Some(dt) => sip_control::LqrDesign::Discrete {
-            dt: SamplePeriod::from_seconds(dt).map_err(|_| ConfigError::new_err("dt must be in [1e-6, 1] s"))?,
-        },
-    };
-    let s = sip_control::lqr::design_dip(&p, q, r, design).map_err(|e| ConfigError::new_err(e.to_string()))?;
-    Ok(PyArray1::from_slice(py, &s.k))
-}
-
-/// The double pendulum's accelerations `(x_ddot, alpha1_ddot, alpha2_ddot)` at each row of
-/// `states` (shape (n, 6): `x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot`) under `volts`
-/// (shape (n,)), for the parameters `params_json` (default: the defaults); shape (n, 3).
-#[pyfunction]
-#[pyo3(signature = (states, volts, params_json = None))]
-fn dip_accelerations<'py>(
-    py: Python<'py>,
-    states: numpy::PyReadonlyArray2<'py, f64>,
-    volts: numpy::PyReadonlyArray1<'py, f64>,
-    params_json: Option<&str>,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    use sip_dynamics::mechanism::Mechanism;
-    let p = dip_params(params_json)?;
-    let (st, v) = (states.as_array(), volts.as_array());
-    let n = st.shape()[0];
-    if st.shape()[1] != 6 || v.len() != n {
-        return Err(PyValueError::new_err(format!(
-            "states must have shape (n, 6) and volts (n,), got {:?} and ({},)",
-            st.shape(),
-            v.len()
-        )));
-    }
-    if !st.iter().chain(v.iter()).all(|x| x.is_finite()) {
-        return Err(PyValueError::new_err("states and volts must be finite"));
-    }
-    let c = p.coefficients();
-    let out: Vec<f64> = (0..n)
-        .flat_map(|i| {
-            let q = [st[[i, 0]], st[[i, 1]], st[[i, 2]]];
-            let w = [st[[i, 3]], st[[i, 4]], st[[i, 5]]];
-            c.accelerations(&q, &w, v[i], 0.0)
-        })
-        .collect();
-    PyArray1::from_vec(py, out).reshape([n, 3])
-}
-
 /// The default environment configuration as JSON (the schema `NativeEnv` accepts).
 #[pyfunction]
 fn default_env_config() -> String {
@@ -785,10 +698,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(default_env_config, m)?)?;
     m.add_function(wrap_pyfunction!(default_train_config, m)?)?;
     m.add_function(wrap_pyfunction!(param_names, m)?)?;
-    m.add_function(wrap_pyfunction!(dip_default_params, m)?)?;
-    m.add_function(wrap_pyfunction!(dip_accelerations, m)?)?;
-    m.add_function(wrap_pyfunction!(dip_linearize, m)?)?;
-    m.add_function(wrap_pyfunction!(dip_lqr, m)?)?;
+    double::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

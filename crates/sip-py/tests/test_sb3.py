@@ -101,3 +101,20 @@ def test_the_sb3_example_runs(tmp_path):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "widths [4, 64, 64, 2]" in r.stdout and "| controller | nominal: success / RMS x (mm) / RMS V / saturated | rig: success" in r.stdout, r.stdout
     assert (tmp_path / "export" / "sip_policy.onnx").exists()
+
+
+def test_the_double_pendulum_passes_sb3s_checker_and_trains_with_ppo():
+    _need_sb3()
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_checker import check_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sip_py import DipEnv
+
+    check_env(DipEnv(normalized_actions=True, dtype=np.float32), warn=True)
+    vec = DummyVecEnv([lambda: DipEnv(normalized_actions=True, dtype=np.float32, max_steps=200) for _ in range(2)])
+    model = PPO("MlpPolicy", vec, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(256)
+    obs = vec.reset()
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (2, 1) and np.all(np.abs(action) <= 1.0)

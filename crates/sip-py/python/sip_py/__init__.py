@@ -2,6 +2,8 @@
 
 * `SipEnv` — a `gymnasium.Env` with the paper's plant (also `gymnasium.make("sip_py/QuanserSIP-v0")`).
 * `SipVectorEnv` — a `gymnasium.vector.VectorEnv` backed by the Rust `BatchEnv`.
+* `DipEnv`, `DipVectorEnv` — the double inverted pendulum on the IP02
+  (`gymnasium.make("sip_py/QuanserDIP-v0")`), backed by the Rust `DipEnv` and `DipBatchEnv`.
 * `simulate` — open-loop rollouts, the same numbers as `sip simulate`.
 * `Policy` — weight files (`sip-policy` JSON) with the f32 no-alloc inference.
 * `train` — the Rust trainer (VPG, PPO, ARS; the `train` binary's settings and defaults).
@@ -18,6 +20,7 @@ import gymnasium
 from . import errors
 from ._native import __version__
 from .control import Controller
+from .double import DipEnv, DipVectorEnv, dip_env_config
 from .env import PARAM_NAMES, Dynamics, SipEnv, SipVectorEnv, env_config, rig_conditions
 from .errors import ConfigError, EpisodeOverError, SipError, TrainingError, WeightFileError
 from .policy import Policy, simulate, train
@@ -26,6 +29,9 @@ from .sweep import sweep
 __all__ = [
     "SipEnv",
     "SipVectorEnv",
+    "DipEnv",
+    "DipVectorEnv",
+    "dip_env_config",
     "Policy",
     "Controller",
     "simulate",
@@ -46,6 +52,7 @@ __all__ = [
 
 ENV_ID = "sip_py/QuanserSIP-v0"
 SWING_UP_ENV_ID = "sip_py/QuanserSIPSwingUp-v0"
+DIP_ENV_ID = "sip_py/QuanserDIP-v0"
 
 if ENV_ID not in gymnasium.registry:
     gymnasium.register(
@@ -64,4 +71,12 @@ if SWING_UP_ENV_ID not in gymnasium.registry:
         vector_entry_point="sip_py.env:SipVectorEnv",
         max_episode_steps=750,
         kwargs={"task": "swingup", "max_steps": 0},
+    )
+if DIP_ENV_ID not in gymnasium.registry:
+    gymnasium.register(
+        id=DIP_ENV_ID,
+        entry_point="sip_py.double:DipEnv",
+        vector_entry_point="sip_py.double:DipVectorEnv",
+        max_episode_steps=500,
+        kwargs={"max_steps": 0},
     )

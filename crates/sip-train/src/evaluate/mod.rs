@@ -5,9 +5,11 @@
 //! * [`scenario`]: named scenarios (`sip eval`'s table: nominal, long, tap, noise, play,
 //!   mismatch, region) and [`scenario::ScenarioSpec`], the general form the post-training
 //!   balance and tap tests also take.
+//! * [`double`]: the double pendulum's scenarios and recovered region.
 //! * [`controllers`]: the controllers by name: a weight file's policy, LQR, PID, SDRE.
 
 pub mod controllers;
+pub mod double;
 pub mod runner;
 pub mod scenario;
 pub mod verdict;

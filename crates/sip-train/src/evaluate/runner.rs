@@ -1,4 +1,6 @@
-//! The one episode runner: a [`Controller`] in closed loop with an [`Env`], step by step.
+//! The one episode runner: a [`Controller`] in closed loop with an [`Environment`] (the single
+//! pendulum's [`sip_dynamics::Env`], the double pendulum's [`sip_dynamics::dip_env::DipEnv`]),
+//! step by step.
 //!
 //! Each step the controller sees the observation (through the environment's sensor model) and
 //! returns a command; the environment clips it to its voltage limit and applies it. The runner
@@ -10,17 +12,17 @@
 use crate::Error;
 use serde::Serialize;
 use sip_control::Controller;
-use sip_dynamics::{Env, State};
+use sip_dynamics::{Environment, State};
 
-/// One step, as the hook of [`run_episode`] sees it.
+/// One step, as the hook of [`run_episode`] sees it (`S` the plant's state).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepRecord {
+pub struct StepRecord<S = State> {
     /// Steps completed in the episode (1 for the first step).
     pub step: u32,
     /// Time at the end of the step, s.
     pub t: f64,
     /// The true state after the step.
-    pub state: State,
+    pub state: S,
     /// The controller's command, V (before clipping).
     pub command: f64,
     /// The voltage commanded to the motor after clipping, V.
@@ -53,28 +55,25 @@ impl EpisodeEnd {
 /// fresh draw of the environment's reset distribution). The controller is reset first. The
 /// hook sees the initial state first (`step` 0, no command), then every step, the failing one
 /// included.
-pub fn run_episode(
-    ctrl: &mut dyn Controller,
-    env: &mut Env,
-    initial: Option<State>,
+pub fn run_episode<E: Environment<N>, const N: usize>(
+    ctrl: &mut dyn Controller<N>,
+    env: &mut E,
+    initial: Option<E::State>,
     steps: u32,
     interrupted: &dyn Fn() -> bool,
-    on_step: &mut dyn FnMut(&StepRecord),
+    on_step: &mut dyn FnMut(&StepRecord<E::State>),
 ) -> Result<EpisodeEnd, Error> {
     ctrl.reset();
-    let mut obs = match initial {
-        Some(s) => env.reset_to(s)?,
-        None => env.reset(None),
-    };
-    let dt = env.config().dt;
-    on_step(&StepRecord { step: 0, t: 0.0, state: env.state(), command: 0.0, voltage: 0.0 });
+    let mut obs = env.begin(initial)?;
+    let dt = env.period();
+    on_step(&StepRecord { step: 0, t: 0.0, state: env.true_state(), command: 0.0, voltage: 0.0 });
     for k in 0..steps {
         if interrupted() {
             return Ok(EpisodeEnd::Interrupted(k));
         }
-        let command = ctrl.control(&obs.to_array());
+        let command = ctrl.control(&obs);
         // A non-finite command is the controller's failure (the environment refuses it).
-        let Ok(step) = env.step(command) else {
+        let Ok(step) = env.advance(command) else {
             return Ok(EpisodeEnd::Failed(k));
         };
         on_step(&StepRecord {

@@ -8,7 +8,7 @@
 
 use crate::Error;
 use serde::{Deserialize, Serialize};
-use sip_dynamics::{PARAM_NAMES, RandomTaps, Randomization, SensorConfig, VelocityEstimate};
+use sip_dynamics::{PARAM_NAMES, RandomTaps, Randomization, SensorConfig, UNCERTAIN_PARAMS, VelocityEstimate};
 use std::collections::BTreeMap;
 
 /// Per-episode multiplicative ranges `[lo, hi]` of the physical parameters (domain
@@ -28,13 +28,13 @@ const FIXED: [f64; 2] = [1.0, 1.0];
 pub const KM_KT: &str = "km_kt";
 
 impl RandomizeConfig {
-    /// Every parameter whose uncertainty matters on a real IP02 by `+-fraction`: the pendulum
-    /// (`lp`, `mp`, `bp`), the cart (`m`, `beq`), the motor (`km_kt`, `rm`, `jm`). Gravity, the
-    /// gearbox ratio and the pinion radius are known exactly; `ip`, `jp` are not used by the
-    /// equations of motion; dry friction is 0 on the paper's plant.
+    /// Every parameter whose uncertainty matters on a real IP02 by `+-fraction`
+    /// ([`sip_dynamics::UNCERTAIN_PARAMS`]: the pendulum, the cart, the motor's resistance and
+    /// inertia) and the motor's constants as one (`km_kt`); dry friction is 0 on the paper's
+    /// plant.
     pub fn uncertain(fraction: f64) -> Self {
         let r = [1.0 - fraction, 1.0 + fraction];
-        Self(["bp", "beq", "jm", "lp", "m", "mp", "rm", KM_KT].iter().map(|n| (n.to_string(), r)).collect())
+        Self(UNCERTAIN_PARAMS.iter().chain(&[KM_KT]).map(|n| (n.to_string(), r)).collect())
     }
 
     /// The range of `name` (`[1, 1]` when it is not randomised).
@@ -237,5 +237,17 @@ impl GateConfig {
     /// Survivors needed to pass.
     pub fn needed(&self) -> u32 {
         (self.min_survival * self.episodes as f64 - 1e-9).ceil().max(1.0) as u32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_uncertain_set_is_the_dynamics_crates_whichever_side_builds_it() {
+        for f in [0.1, 0.3] {
+            assert_eq!(RandomizeConfig::uncertain(f).randomization([0.0, 0.0]), Randomization::uncertain(f));
+        }
     }
 }

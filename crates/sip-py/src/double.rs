@@ -1,0 +1,344 @@
+//! The double pendulum in `sip_py._native`: its environment (`NativeDipEnv`, the core of
+//! `sip_py.DipEnv`) and batch (`NativeDipVectorEnv`, of `sip_py.DipVectorEnv`), and the checks'
+//! functions (its accelerations, linearisation and LQR gain).
+
+use crate::{
+    ConfigError, EpisodeOverError, MAX_VECTOR_ENVS, action_value, check_scale, from_blob, real_vector, state_blob,
+};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use sip_dynamics::SamplePeriod;
+use sip_dynamics::dip::DipState;
+use sip_dynamics::dip_env::{DipBatchEnv, DipEnv, DipEnvConfig};
+
+/// Parse and validate a double-pendulum configuration given as JSON (the serde form of
+/// [`DipEnvConfig`]; missing fields take their defaults).
+fn dip_env_config(json: &str) -> PyResult<DipEnvConfig> {
+    let cfg: DipEnvConfig =
+        serde_json::from_str(json).map_err(|e| ConfigError::new_err(format!("configuration: {e}")))?;
+    cfg.validate().map_err(|e| ConfigError::new_err(e.to_string()))?;
+    Ok(cfg)
+}
+
+fn dip_state(a: &Bound<'_, PyAny>, what: &str) -> PyResult<DipState> {
+    let v = real_vector(a, what)?;
+    let Ok(arr) = <[f64; 6]>::try_from(v.as_slice()) else {
+        return Err(PyValueError::new_err(format!("{what} must have shape (6,), got ({},)", v.len())));
+    };
+    let s = DipState::from_array(arr);
+    if !s.is_finite() {
+        return Err(PyValueError::new_err(format!("{what} must be finite")));
+    }
+    Ok(s)
+}
+
+fn step_error(e: sip_dynamics::Error) -> PyErr {
+    match e {
+        sip_dynamics::Error::EpisodeOver => EpisodeOverError::new_err(e.to_string()),
+        _ => PyValueError::new_err(e.to_string()),
+    }
+}
+
+/// `(obs, reward, terminated, truncated, volts)` of one step.
+type DipStepOut<'py> = (Bound<'py, PyArray1<f64>>, f64, bool, bool, f64);
+
+/// One double-pendulum environment (`sip_dynamics::dip_env::DipEnv`).
+#[pyclass(module = "sip_py._native")]
+pub struct NativeDipEnv {
+    env: DipEnv,
+    action_scale: f64,
+}
+
+#[pymethods]
+impl NativeDipEnv {
+    /// `NativeDipEnv(config_json, seed, action_scale=1.0)`: the action times `action_scale` is
+    /// the voltage.
+    #[new]
+    #[pyo3(signature = (config_json, seed, action_scale = 1.0))]
+    fn new(config_json: &str, seed: u64, action_scale: f64) -> PyResult<Self> {
+        check_scale(action_scale)?;
+        let env = DipEnv::new(dip_env_config(config_json)?, seed).map_err(|e| ConfigError::new_err(e.to_string()))?;
+        Ok(Self { env, action_scale })
+    }
+
+    /// Pickle support: the whole simulation, so that a restored copy continues bit for bit.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let this = slf.borrow();
+        let blob = state_blob("sip_py.NativeDipEnv", this.action_scale, &this.env)?;
+        Ok((slf.get_type().getattr("_restore")?, (blob,)))
+    }
+
+    /// Rebuild from `__reduce__`'s state (a tampered one is refused).
+    #[staticmethod]
+    fn _restore(blob: &str) -> PyResult<Self> {
+        let (env, action_scale): (DipEnv, f64) = from_blob("sip_py.NativeDipEnv", blob)?;
+        env.check_restored().map_err(|e| PyValueError::new_err(format!("cannot unpickle: {e}")))?;
+        Ok(Self { env, action_scale })
+    }
+
+    /// Reset (reseeding when `seed` is given); returns the observation.
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.env.reset(seed).to_array())
+    }
+
+    /// Start from a given true state (shape (6,)); returns the observation.
+    fn reset_to<'py>(&mut self, py: Python<'py>, state: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let s = dip_state(state, "state")?;
+        let obs = self.env.reset_to(s).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(PyArray1::from_slice(py, &obs.to_array()))
+    }
+
+    /// One step with a shape-(1,) action: `(obs, reward, terminated, truncated, volts)`.
+    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<DipStepOut<'py>> {
+        let a = action_value(action)?;
+        self.step_volts(py, a * self.action_scale)
+    }
+
+    /// One step with a plain number of volts.
+    fn step_volts<'py>(&mut self, py: Python<'py>, volts: f64) -> PyResult<DipStepOut<'py>> {
+        let s = self.env.step(volts).map_err(step_error)?;
+        Ok((PyArray1::from_slice(py, &s.obs.to_array()), s.reward, s.terminated, s.truncated, s.voltage))
+    }
+
+    /// The true state `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]`.
+    #[getter]
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.env.state().to_array())
+    }
+
+    /// Steps since reset.
+    #[getter]
+    fn steps(&self) -> u32 {
+        self.env.steps()
+    }
+
+    /// The effective configuration as JSON.
+    fn config_json(&self) -> String {
+        serde_json::to_string(self.env.config()).unwrap_or_default()
+    }
+
+    /// The parameters of the current episode as JSON (drawn per episode under randomisation).
+    fn episode_params_json(&self) -> String {
+        serde_json::to_string(self.env.params()).unwrap_or_default()
+    }
+
+    /// Whether parameters are drawn per episode.
+    #[getter]
+    fn randomized(&self) -> bool {
+        !self.env.config().randomization.is_off()
+    }
+}
+
+/// `(obs, rewards, terminated, truncated, volts, final_obs, final_states)` of a batch step.
+type DipVecStep<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+);
+
+/// `n` double-pendulum environments stepped together (`DipBatchEnv`: lane `i` seeded `seed + i`,
+/// reset in the step that ends its episode), the GIL released while they step.
+#[pyclass(module = "sip_py._native")]
+pub struct NativeDipVectorEnv {
+    env: DipBatchEnv,
+    action_scale: f64,
+    scratch: Vec<f64>,
+}
+
+#[pymethods]
+impl NativeDipVectorEnv {
+    /// `NativeDipVectorEnv(config_json, num_envs, seed, action_scale=1.0)`.
+    #[new]
+    #[pyo3(signature = (config_json, num_envs, seed, action_scale = 1.0))]
+    fn new(config_json: &str, num_envs: usize, seed: u64, action_scale: f64) -> PyResult<Self> {
+        check_scale(action_scale)?;
+        if num_envs == 0 || num_envs > MAX_VECTOR_ENVS {
+            return Err(ConfigError::new_err(format!("num_envs must be between 1 and {MAX_VECTOR_ENVS}")));
+        }
+        if seed.checked_add(num_envs as u64 - 1).is_none() {
+            return Err(ConfigError::new_err("seed + num_envs - 1 must be below 2**64"));
+        }
+        let env = DipBatchEnv::new(dip_env_config(config_json)?, num_envs, seed)
+            .map_err(|e| ConfigError::new_err(e.to_string()))?;
+        Ok(Self { env, action_scale, scratch: vec![0.0; num_envs] })
+    }
+
+    /// Number of environments.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.env.len()
+    }
+
+    /// Reset every lane (lane `i` reseeded `seed + i` when `seed` is given); observations (n, 6).
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = self.env.len();
+        if seed.is_some_and(|s| s.checked_add(n as u64 - 1).is_none()) {
+            return Err(PyValueError::new_err(format!("seed must be at most 2**64 - {n} (lane i gets seed + i)")));
+        }
+        let env = &mut self.env;
+        py.detach(|| env.reset(seed));
+        PyArray1::from_slice(py, self.env.observations()).reshape([n, 6])
+    }
+
+    /// Step every lane with actions of shape (n, 1) or (n,): `(obs, rewards, terminated,
+    /// truncated, volts, final_obs, final_states)`, the last two (n, 6) and meaningful on the
+    /// lanes that ended (their rows elsewhere are stale).
+    fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArrayDyn<'py, f64>) -> PyResult<DipVecStep<'py>> {
+        let n = self.env.len();
+        let shape = actions.shape();
+        if !(shape == [n, 1] || shape == [n]) {
+            return Err(PyValueError::new_err(format!("actions must have shape ({n}, 1) or ({n},), got {shape:?}")));
+        }
+        let scale = self.action_scale;
+        self.scratch.iter_mut().zip(actions.as_array().iter()).for_each(|(d, s)| *d = s * scale);
+        if !self.scratch.iter().all(|v| v.is_finite()) {
+            return Err(PyValueError::new_err("actions must be finite (got NaN or infinity)"));
+        }
+        let (env, scratch) = (&mut self.env, &self.scratch);
+        py.detach(|| env.step(scratch)).map_err(step_error)?;
+        let e = &self.env;
+        Ok((
+            PyArray1::from_slice(py, e.observations()).reshape([n, 6])?,
+            PyArray1::from_slice(py, e.rewards()),
+            PyArray1::from_slice(py, e.terminated()),
+            PyArray1::from_slice(py, e.truncated()),
+            PyArray1::from_slice(py, e.voltages()),
+            PyArray1::from_slice(py, e.final_observations()).reshape([n, 6])?,
+            PyArray1::from_slice(py, e.final_states()).reshape([n, 6])?,
+        ))
+    }
+
+    /// True states, shape (n, 6).
+    #[getter]
+    fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = self.env.len();
+        let v: Vec<f64> = (0..n).flat_map(|i| self.env.state(i).map(DipState::to_array).unwrap_or_default()).collect();
+        PyArray1::from_vec(py, v).reshape([n, 6])
+    }
+
+    /// The effective configuration as JSON.
+    fn config_json(&self) -> String {
+        serde_json::to_string(self.env.config()).unwrap_or_default()
+    }
+}
+
+/// The names of the joint's and upper link's parameters that the randomisation's `links` draws,
+/// in its order.
+#[pyfunction]
+fn dip_link_names() -> Vec<&'static str> {
+    sip_dynamics::dip_env::DIP_LINK_NAMES.to_vec()
+}
+
+/// The default double-pendulum environment configuration as JSON.
+#[pyfunction]
+fn default_dip_env_config() -> String {
+    serde_json::to_string(&DipEnvConfig::default()).unwrap_or_default()
+}
+
+/// The double pendulum's default parameters as JSON (the serde form of
+/// `sip_dynamics::dip::DipParams`: `ip02`, the single pendulum's table, and the joint and upper
+/// link).
+#[pyfunction]
+fn dip_default_params() -> String {
+    serde_json::to_string(&sip_dynamics::dip::DipParams::default()).unwrap_or_default()
+}
+
+fn dip_params(params_json: Option<&str>) -> PyResult<sip_dynamics::dip::DipParams> {
+    let p: sip_dynamics::dip::DipParams = match params_json {
+        Some(j) => serde_json::from_str(j).map_err(|e| ConfigError::new_err(format!("params_json: {e}")))?,
+        None => Default::default(),
+    };
+    p.validate().map_err(|e| ConfigError::new_err(format!("params_json: {e}")))?;
+    Ok(p)
+}
+
+/// A linear model `(A, B)` as numpy arrays.
+type LinearModel<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>);
+
+/// The double pendulum's linearisation at upright: `(A, B)`, shapes (6, 6) and (6,), state
+/// `x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot`, input in volts.
+#[pyfunction]
+#[pyo3(signature = (params_json = None))]
+fn dip_linearize<'py>(py: Python<'py>, params_json: Option<&str>) -> PyResult<LinearModel<'py>> {
+    let (a, b) = sip_dynamics::dip::dip_linearize(&dip_params(params_json)?.coefficients());
+    let rows: Vec<f64> = (0..6).flat_map(|i| (0..6).map(move |j| a[(i, j)])).collect();
+    Ok((PyArray1::from_vec(py, rows).reshape([6, 6])?, PyArray1::from_slice(py, b.as_slice())))
+}
+
+/// The double pendulum's LQR gain `K` (`u = -K s`) for `Q = diag(q)` and `R = r`: continuous
+/// when `dt` is None, else discrete at the sample period `dt` (s).
+#[pyfunction]
+#[pyo3(signature = (q, r, dt = None, params_json = None))]
+fn dip_lqr<'py>(
+    py: Python<'py>,
+    q: [f64; 6],
+    r: f64,
+    dt: Option<f64>,
+    params_json: Option<&str>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let p = dip_params(params_json)?;
+    let design = match dt {
+        None => sip_control::LqrDesign::Continuous,
+        Some(dt) => sip_control::LqrDesign::Discrete {
+            dt: SamplePeriod::from_seconds(dt).map_err(|_| ConfigError::new_err("dt must be in [1e-6, 1] s"))?,
+        },
+    };
+    let s = sip_control::lqr::design_dip(&p, q, r, design).map_err(|e| ConfigError::new_err(e.to_string()))?;
+    Ok(PyArray1::from_slice(py, &s.k))
+}
+
+/// The double pendulum's accelerations `(x_ddot, alpha1_ddot, alpha2_ddot)` at each row of
+/// `states` (shape (n, 6): `x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot`) under `volts`
+/// (shape (n,)), for the parameters `params_json` (default: the defaults); shape (n, 3).
+#[pyfunction]
+#[pyo3(signature = (states, volts, params_json = None))]
+fn dip_accelerations<'py>(
+    py: Python<'py>,
+    states: numpy::PyReadonlyArray2<'py, f64>,
+    volts: numpy::PyReadonlyArray1<'py, f64>,
+    params_json: Option<&str>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    use sip_dynamics::mechanism::Mechanism;
+    let p = dip_params(params_json)?;
+    let (st, v) = (states.as_array(), volts.as_array());
+    let n = st.shape()[0];
+    if st.shape()[1] != 6 || v.len() != n {
+        return Err(PyValueError::new_err(format!(
+            "states must have shape (n, 6) and volts (n,), got {:?} and ({},)",
+            st.shape(),
+            v.len()
+        )));
+    }
+    if !st.iter().chain(v.iter()).all(|x| x.is_finite()) {
+        return Err(PyValueError::new_err("states and volts must be finite"));
+    }
+    let c = p.coefficients();
+    let out: Vec<f64> = (0..n)
+        .flat_map(|i| {
+            let q = [st[[i, 0]], st[[i, 1]], st[[i, 2]]];
+            let w = [st[[i, 3]], st[[i, 4]], st[[i, 5]]];
+            c.accelerations(&q, &w, v[i], 0.0)
+        })
+        .collect();
+    PyArray1::from_vec(py, out).reshape([n, 3])
+}
+
+/// Add the double pendulum's classes and functions to the module.
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<NativeDipEnv>()?;
+    m.add_class::<NativeDipVectorEnv>()?;
+    m.add_function(wrap_pyfunction!(default_dip_env_config, m)?)?;
+    m.add_function(wrap_pyfunction!(dip_link_names, m)?)?;
+    m.add_function(wrap_pyfunction!(dip_default_params, m)?)?;
+    m.add_function(wrap_pyfunction!(dip_accelerations, m)?)?;
+    m.add_function(wrap_pyfunction!(dip_linearize, m)?)?;
+    m.add_function(wrap_pyfunction!(dip_lqr, m)?)?;
+    Ok(())
+}

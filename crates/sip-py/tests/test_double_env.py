@@ -1,0 +1,170 @@
+"""The double pendulum's Gymnasium environments: `DipEnv`, `DipVectorEnv`, `QuanserDIP-v0`."""
+
+import copy
+import json
+import pickle
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+import sip_py
+from sip_py import ConfigError, DipEnv, DipVectorEnv, EpisodeOverError, _native
+
+RIG = dict(quantize=True, velocity_filter=50.0, sensor_noise=[1e-4, 1e-3, 1e-3, 0, 0, 0], action_delay=1,
+           play=0.3, random_taps={"rate_hz": 0.5, "max_delta_alpha_dot": 0.3},
+           randomize={"lp": (0.8, 1.2), "km_kt": (0.9, 1.1), "m2": (0.8, 1.2), "l2": (0.8, 1.2)},
+           randomize_play=(0.0, 0.5))
+
+
+def test_the_environment_passes_gymnasiums_checker_and_is_registered():
+    check_env(DipEnv(), skip_render_check=True)
+    env = gymnasium.make(sip_py.DIP_ENV_ID)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (6,) and env.observation_space.contains(obs)
+    assert env.spec.max_episode_steps == 500
+    # Without a command both links fall from the reset box (terminated, not truncated).
+    for k in range(500):
+        obs, reward, terminated, truncated, _ = env.step(np.zeros(1))
+        if terminated or truncated:
+            break
+    assert terminated and not truncated and reward == 0.0 and k < 200
+    vec = gymnasium.make_vec(sip_py.DIP_ENV_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    assert isinstance(vec.unwrapped, DipVectorEnv) and vec.unwrapped.config["max_steps"] == 500
+
+
+def test_the_same_seed_gives_the_same_bits_and_a_pickled_copy_continues_them():
+    a, b = DipEnv(**RIG), DipEnv(**RIG)
+    oa, _ = a.reset(seed=5)
+    ob, _ = b.reset(seed=5)
+    assert oa.tobytes() == ob.tobytes()
+    # The discrete LQR keeps the episodes going long enough to compare many steps.
+    k = _native.dip_lqr([10, 100, 100, 1, 1, 1], 0.1, 0.02)
+    for _ in range(20):
+        ra, rb = a.step(np.array([-k @ oa])), b.step(np.array([-k @ ob]))
+        assert ra[0].tobytes() == rb[0].tobytes() and not ra[2]
+        oa, ob = ra[0], rb[0]
+    c, d = pickle.loads(pickle.dumps(a)), copy.deepcopy(a)
+    obs = [oa, oa, oa]
+    for _ in range(20):
+        r = [e.step(np.array([-k @ o])) for e, o in zip((a, c, d), obs)]
+        assert r[0][0].tobytes() == r[1][0].tobytes() == r[2][0].tobytes() and not r[0][2]
+        obs = [x[0] for x in r]
+    # A tampered pickle is refused, not run.
+    blob = a.native.__reduce__()[1][0].replace('"action_delay":1', '"action_delay":99')
+    with pytest.raises(ValueError, match="unpickle"):
+        _native.NativeDipEnv._restore(blob)
+
+
+def test_each_episode_draws_its_plant_within_the_ranges():
+    env = DipEnv(randomize={"m2": (0.5, 1.5), "lp": (0.9, 1.1)})
+    nominal = json.loads(_native.dip_default_params())
+    drawn = []
+    for seed in range(10):
+        _, info = env.reset(seed=seed)
+        p = info["params"]
+        assert 0.5 * nominal["m2"] <= p["m2"] <= 1.5 * nominal["m2"]
+        assert 0.9 * nominal["ip02"]["lp"] <= p["ip02"]["lp"] <= 1.1 * nominal["ip02"]["lp"]
+        assert p["l2"] == nominal["l2"] and p["ip02"]["m"] == nominal["ip02"]["m"]
+        drawn.append(p["m2"])
+    assert len(set(drawn)) == 10
+    assert "params" not in DipEnv().reset(seed=0)[1]
+
+
+def test_the_three_encoders_are_what_the_observation_reports():
+    env = DipEnv(quantize=True)
+    obs, info = env.reset(seed=2)
+    count = 2 * np.pi / 4096
+    s = info["state"]
+    # The joint's encoder reads alpha2 - alpha1 in whole counts.
+    assert abs((obs[2] - obs[1]) / count - round((obs[2] - obs[1]) / count)) < 1e-6
+    assert np.all(np.abs(obs[:3] - s[:3]) <= [22.7485e-6 / 2 + 1e-12, count / 2 + 1e-12, count + 1e-12])
+
+
+@pytest.mark.parametrize("rig", [False, True])
+def test_the_vector_env_is_sync_vector_env_of_single_envs_bit_for_bit(rig):
+    n, seed = 4, 11
+    kw = dict(RIG, max_steps=40) if rig else dict(max_steps=40)
+    vec = DipVectorEnv(n, **kw)
+    ref = SyncVectorEnv([lambda: DipEnv(**kw) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
+    # The drawn plants are in `DipEnv`'s reset info only (`params`), not the vector env's.
+    keys = lambda info: sorted(k for k in info if k not in ("params", "_params"))  # noqa: E731
+    o1, i1 = vec.reset(seed=seed)
+    o2, i2 = ref.reset(seed=seed)
+    assert o1.tobytes() == o2.tobytes() and keys(i1) == keys(i2)
+    rng = np.random.default_rng(3)
+    ended = 0
+    for _ in range(150):
+        a = rng.uniform(-6, 6, size=(n, 1))
+        (obs1, r1, te1, tr1, info1), (obs2, r2, te2, tr2, info2) = vec.step(a), ref.step(a)
+        for x, y in [(obs1, obs2), (r1, r2), (te1, te2), (tr1, tr2)]:
+            assert x.tobytes() == y.tobytes()
+        assert keys(info1) == keys(info2)
+        assert info1["voltage"].tobytes() == info2["voltage"].tobytes()
+        assert (info1["_voltage"] == info2["_voltage"]).all()
+        if "final_obs" in info1:
+            ended += int(info1["_final_obs"].sum())
+            for f1, f2 in zip(info1["final_obs"], info2["final_obs"]):
+                assert (f1 is None and f2 is None) or f1.tobytes() == f2.tobytes()
+            assert info1["final_info"]["voltage"].tobytes() == info2["final_info"]["voltage"].tobytes()
+            if rig:
+                assert info1["final_info"]["state"].tobytes() == info2["final_info"]["state"].tobytes()
+    assert ended > n
+
+
+def test_the_lqr_of_sip_balances_both_links_through_the_python_env():
+    # The gain of `sip eval --double --controller lqr` (Q = diag(10, 100, 100, 1, 1, 1), R = 0.1,
+    # discrete at 50 Hz) holds the nominal plant for 10 s from the reset box.
+    k = _native.dip_lqr([10, 100, 100, 1, 1, 1], 0.1, 0.02)
+    env = DipEnv()
+    for seed in range(5):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(500):
+            obs, _, terminated, truncated, _ = env.step(np.array([-k @ obs]))
+            assert not terminated
+        assert truncated
+
+
+def test_bad_input_is_refused_by_name():
+    with pytest.raises(ConfigError, match="unknown parameter `lp2`"):
+        DipEnv(params={"lp2": 1.0})
+    with pytest.raises(ConfigError, match="fc"):
+        DipEnv(params={"fc": 0.5})
+    with pytest.raises(ConfigError, match="m2"):
+        DipEnv(params={"m2": -1.0})
+    with pytest.raises(ConfigError, match="6 entries"):
+        DipEnv(reset_low=[0.0] * 4)
+    with pytest.raises(ConfigError, match="reset"):
+        DipEnv(reset_high=[0.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    with pytest.raises(ConfigError, match="randomize: unknown parameter `joint_at`"):
+        DipEnv(randomize={"joint_at": (0.9, 1.1)})
+    with pytest.raises(ConfigError, match="randomization"):
+        DipEnv(randomize={"m2": (1.2, 0.8)})
+    with pytest.raises(ConfigError, match="render"):
+        DipEnv(render_mode="human")
+    with pytest.raises(ConfigError, match="finite"):
+        DipEnv(x_limit=float("nan"))
+    env = DipEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError):
+        env.step(np.array([np.nan]))
+    with pytest.raises(ValueError, match=r"\(6,\)"):
+        env.reset(options={"state": [0.0] * 4})
+    while True:
+        *_, terminated, truncated, _ = env.step(np.array([10.0]))
+        if terminated or truncated:
+            break
+    with pytest.raises(EpisodeOverError):
+        env.step(np.zeros(1))
+    vec = DipVectorEnv(3)
+    vec.reset(seed=0)
+    for a, exc in [(np.zeros((2, 1)), ValueError), (np.full((3, 1), np.inf), ValueError),
+                   (np.array([["a"]] * 3), TypeError)]:
+        with pytest.raises(exc):
+            vec.step(a)
+    with pytest.raises(ConfigError, match="num_envs"):
+        DipVectorEnv(0)
+    with pytest.raises(ConfigError, match="between 1 and"):
+        DipVectorEnv(2**21)

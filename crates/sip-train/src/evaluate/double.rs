@@ -1,0 +1,457 @@
+//! The double pendulum's evaluation (`sip eval --double`): the single pendulum's scenarios that
+//! the double's environment models, run through the one episode runner
+//! ([`super::runner::run_episode`]), and its recovered region over both links' initial angles.
+//!
+//! | scenario | what changes from the nominal plant | episode |
+//! |---|---|---|
+//! | `nominal` | nothing; initial state from the reset box U(-0.05, 0.05)^6 | 10 s |
+//! | `tap` | a tap on the lower link (`alpha1_dot` jumps by `tap`, default 0.5 rad/s) at 10 s | 20 s |
+//! | `noise` | three quantised encoders, noise 0.5 mm / 2 mrad / 2 mrad, velocities by the 50 rad/s Tustin filter | 30 s |
+//! | `delay` | the command lands one sample late | 30 s |
+//! | `play` | motor play as a voltage dead-band of 0.5 V half-width | 30 s |
+//! | `mismatch` | the lower link's `lp` x 0.8, the cart's `M` x 0.6, the upper link's `m2` and `l2` x 0.8; designs stay nominal | 30 s |
+//! | `plants` | every uncertain parameter (the single pendulum's and the joint's and upper link's four) drawn per episode within +-30 % | 30 s |
+//! | `rig` | all at once: `noise`'s encoders and filter (no extra noise), `delay`, `plants` at +-20 %, 0.5 V play, random taps of up to 0.5 rad/s on the lower link every 4 s on average | 30 s |
+//! | `region` | both links' initial angles swept at rest over a 1 deg grid within the limit | 10 s each |
+//!
+//! The single pendulum's `full`, `family` and `long` have no double-pendulum twin yet.
+//!
+//! Statistics pool every step of every episode (the true state): survival, mean survival time,
+//! the largest |alpha1| and |alpha2|, RMS x, RMS and largest |V| applied, and the fraction of
+//! steps at the voltage limit. `region`: the grid points (alpha1_0, alpha2_0) that balance for
+//! 10 s, and their area, deg^2 (each point stands for a cell of the grid step squared).
+
+use crate::Error;
+use crate::evaluate::runner::{EpisodeEnd, StepRecord, run_episode};
+use serde::Serialize;
+use sip_control::Controller;
+use sip_dynamics::dip::DipState;
+use sip_dynamics::dip_env::{DipEnv, DipEnvConfig, DipRandomization, DipSensorConfig};
+use sip_dynamics::{RandomTaps, Tap};
+
+/// One scenario of the double pendulum (the [module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DipScenario {
+    /// 10 s from the reset distribution.
+    Nominal,
+    /// A tap on the lower link 10 s in.
+    Tap,
+    /// Three quantised, noisy encoders and filtered velocities.
+    Noise,
+    /// One sample of actuation delay.
+    Delay,
+    /// Motor play.
+    Play,
+    /// A lighter pendulum and cart than the design's.
+    Mismatch,
+    /// A plant drawn per episode.
+    Plants,
+    /// The rig's imperfections at once.
+    Rig,
+    /// The recovered region over both links' initial angles.
+    Region,
+}
+
+impl DipScenario {
+    /// Every scenario, in report order.
+    pub const ALL: [DipScenario; 9] = [
+        DipScenario::Nominal,
+        DipScenario::Tap,
+        DipScenario::Noise,
+        DipScenario::Delay,
+        DipScenario::Play,
+        DipScenario::Mismatch,
+        DipScenario::Plants,
+        DipScenario::Rig,
+        DipScenario::Region,
+    ];
+
+    /// Its name in `sip eval --scenario`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            DipScenario::Nominal => "nominal",
+            DipScenario::Tap => "tap",
+            DipScenario::Noise => "noise",
+            DipScenario::Delay => "delay",
+            DipScenario::Play => "play",
+            DipScenario::Mismatch => "mismatch",
+            DipScenario::Plants => "plants",
+            DipScenario::Rig => "rig",
+            DipScenario::Region => "region",
+        }
+    }
+
+    /// Inverse of [`DipScenario::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.name() == s)
+    }
+
+    /// Episode length, s.
+    pub const fn seconds(self) -> f64 {
+        match self {
+            DipScenario::Nominal | DipScenario::Region => 10.0,
+            DipScenario::Tap => 20.0,
+            _ => 30.0,
+        }
+    }
+}
+
+/// The magnitudes of the double pendulum's scenarios.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DipSettings {
+    /// Episodes per scenario (not `region`). Default 20.
+    pub episodes: u32,
+    /// Seed of the initial states and noise. Default 0.
+    pub seed: u64,
+    /// The `tap` scenario's jump of `alpha1_dot`, rad/s. Default 0.5.
+    pub tap_alpha_dot: f64,
+    /// Encoder noise of `noise`: x (m), alpha1 (rad), the joint (rad). Default 0.5 mm, 2 mrad,
+    /// 2 mrad.
+    pub noise_std: [f64; 3],
+    /// Play of `play` and `rig`, V. Default 0.5.
+    pub play_volts: f64,
+    /// The spread of `plants`: every uncertain parameter within `1 +-` this. Default 0.3.
+    pub plants_fraction: f64,
+    /// The spread of `rig`'s plants. Default 0.2.
+    pub rig_plants_fraction: f64,
+    /// Grid step of `region`, deg. Default 1.
+    pub region_step_deg: f64,
+}
+
+impl Default for DipSettings {
+    fn default() -> Self {
+        Self {
+            episodes: 20,
+            seed: 0,
+            tap_alpha_dot: 0.5,
+            noise_std: [0.5e-3, 2e-3, 2e-3],
+            play_volts: 0.5,
+            plants_fraction: 0.3,
+            rig_plants_fraction: 0.2,
+            region_step_deg: 1.0,
+        }
+    }
+}
+
+impl DipSettings {
+    /// Check the settings; the error names the field.
+    pub fn validate(&self) -> Result<(), Error> {
+        if self.episodes == 0 {
+            return Err(Error::config("episodes", "must be at least 1"));
+        }
+        if !self.tap_alpha_dot.is_finite() {
+            return Err(Error::config("tap", "must be finite"));
+        }
+        if !(self.play_volts.is_finite() && self.play_volts >= 0.0) {
+            return Err(Error::config("play_volts", "must be finite and >= 0"));
+        }
+        for (field, f) in [("plants_fraction", self.plants_fraction), ("rig_plants_fraction", self.rig_plants_fraction)]
+        {
+            if !(f.is_finite() && (0.0..0.9).contains(&f)) {
+                return Err(Error::config(field, "must be in [0, 0.9)"));
+            }
+        }
+        if !(self.region_step_deg.is_finite() && self.region_step_deg >= 0.1) {
+            return Err(Error::config("region_step_deg", "must be at least 0.1 deg"));
+        }
+        Ok(())
+    }
+
+    /// The environment of `scenario` from the nominal `base` (no truncation: the runner counts
+    /// the steps).
+    pub fn env_config(&self, base: &DipEnvConfig, scenario: DipScenario) -> DipEnvConfig {
+        let mut cfg = DipEnvConfig { max_steps: 0, ..*base };
+        match scenario {
+            DipScenario::Nominal | DipScenario::Region => {}
+            DipScenario::Tap => {
+                cfg.disturbance.tap = Some(Tap::Pendulum { time: 10.0, delta_alpha_dot: self.tap_alpha_dot })
+            }
+            DipScenario::Noise => cfg.sensor = DipSensorConfig::realistic(self.noise_std),
+            DipScenario::Delay => cfg.action_delay = 1,
+            DipScenario::Play => cfg.disturbance.play = self.play_volts,
+            DipScenario::Mismatch => {
+                let p = &mut cfg.params;
+                (p.ip02.lp, p.ip02.m, p.m2, p.l2) = (0.8 * p.ip02.lp, 0.6 * p.ip02.m, 0.8 * p.m2, 0.8 * p.l2);
+            }
+            DipScenario::Plants => cfg.randomization = DipRandomization::uncertain(self.plants_fraction),
+            DipScenario::Rig => {
+                cfg.randomization = DipRandomization::uncertain(self.rig_plants_fraction);
+                cfg.sensor = DipSensorConfig::realistic([0.0; 3]);
+                cfg.action_delay = 1;
+                cfg.disturbance.play = self.play_volts;
+                cfg.disturbance.random_taps = Some(RandomTaps { rate_hz: 0.25, max_delta_alpha_dot: 0.5 });
+            }
+        }
+        cfg
+    }
+}
+
+/// The recovered region of the double pendulum: which starts at rest balance.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DipRegion {
+    /// The initial angles of both links, deg (the grid's axis, the same for both).
+    pub alpha0_deg: Vec<f64>,
+    /// `recovered[i][j]`: the start `alpha1 = alpha0_deg[i]`, `alpha2 = alpha0_deg[j]`, at rest
+    /// at the centre, balanced for 10 s.
+    pub recovered: Vec<Vec<bool>>,
+    /// The grid points recovered.
+    pub points: u32,
+    /// Their area, deg^2 (points times the step squared).
+    pub area_deg2: f64,
+}
+
+/// The statistics of one scenario of the double pendulum.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DipReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Episodes run.
+    pub episodes: u32,
+    /// Episode length, s.
+    pub seconds: f64,
+    /// Episodes that balanced for the whole length.
+    pub survived: u32,
+    /// `survived / episodes`.
+    pub survival_rate: f64,
+    /// Mean time balanced, s.
+    pub mean_survival_s: f64,
+    /// Largest |alpha1| of the true state, deg.
+    pub max_abs_alpha1_deg: f64,
+    /// Largest |alpha2| of the true state, deg.
+    pub max_abs_alpha2_deg: f64,
+    /// RMS cart position, m.
+    pub rms_x_m: f64,
+    /// RMS applied voltage, V.
+    pub rms_volts: f64,
+    /// Largest |applied voltage|, V.
+    pub max_abs_volts: f64,
+    /// Fraction of steps whose command reached the voltage limit.
+    pub saturated_fraction: f64,
+    /// `region`: the recovered region.
+    pub region: Option<DipRegion>,
+    /// False when interrupted: the figures cover the episodes run so far.
+    pub complete: bool,
+}
+
+#[derive(Default)]
+struct Pool {
+    episodes: u32,
+    survived: u32,
+    survival_s: f64,
+    steps: u64,
+    saturated: u64,
+    max_a1: f64,
+    max_a2: f64,
+    sum_x2: f64,
+    sum_v2: f64,
+    max_v: f64,
+    interrupted: bool,
+}
+
+impl Pool {
+    /// One episode from `initial` (`None`: the environment's draw); `Ok(true)` when it survived.
+    fn episode(
+        &mut self,
+        ctrl: &mut dyn Controller<6>,
+        env: &mut DipEnv,
+        initial: Option<DipState>,
+        steps: u32,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<bool, Error> {
+        let limit = env.config().voltage_limit;
+        let end = run_episode(ctrl, env, initial, steps, interrupted, &mut |r: &StepRecord<DipState>| {
+            if r.step == 0 {
+                return;
+            }
+            self.steps += 1;
+            self.saturated += u64::from(r.voltage.abs() >= limit);
+            self.max_a1 = self.max_a1.max(r.state.alpha1.abs());
+            self.max_a2 = self.max_a2.max(r.state.alpha2.abs());
+            self.sum_x2 += r.state.x * r.state.x;
+            self.sum_v2 += r.voltage * r.voltage;
+            self.max_v = self.max_v.max(r.voltage.abs());
+        })?;
+        if let EpisodeEnd::Interrupted(_) = end {
+            self.interrupted = true;
+            return Ok(false);
+        }
+        let dt = env.config().dt.seconds();
+        self.episodes += 1;
+        self.survived += u32::from(end == EpisodeEnd::Survived);
+        self.survival_s += end.survived_steps(steps) as f64 * dt;
+        Ok(end == EpisodeEnd::Survived)
+    }
+
+    fn report(&self, scenario: DipScenario, region: Option<DipRegion>) -> DipReport {
+        let (n, e) = (self.steps.max(1) as f64, self.episodes.max(1) as f64);
+        DipReport {
+            scenario: scenario.name().to_string(),
+            episodes: self.episodes,
+            seconds: scenario.seconds(),
+            survived: self.survived,
+            survival_rate: self.survived as f64 / e,
+            mean_survival_s: self.survival_s / e,
+            max_abs_alpha1_deg: self.max_a1.to_degrees(),
+            max_abs_alpha2_deg: self.max_a2.to_degrees(),
+            rms_x_m: (self.sum_x2 / n).sqrt(),
+            rms_volts: (self.sum_v2 / n).sqrt(),
+            max_abs_volts: self.max_v,
+            saturated_fraction: self.saturated as f64 / n,
+            region,
+            complete: !self.interrupted,
+        }
+    }
+}
+
+/// Run `scenario` for `ctrl` on the nominal environment `base`. Episode `i` of every scenario
+/// starts from the same draw (the environment re-seeded `seed + i`), so that controllers and
+/// scenarios compare on the same starts.
+pub fn run_dip_scenario(
+    ctrl: &mut dyn Controller<6>,
+    base: &DipEnvConfig,
+    scenario: DipScenario,
+    settings: &DipSettings,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<DipReport, Error> {
+    settings.validate()?;
+    let cfg = settings.env_config(base, scenario);
+    let mut env = DipEnv::new(cfg, settings.seed)?;
+    let steps = cfg.dt.steps(scenario.seconds());
+    let mut pool = Pool::default();
+    if scenario == DipScenario::Region {
+        let region = region(ctrl, &mut env, &mut pool, steps, settings.region_step_deg, interrupted)?;
+        return Ok(pool.report(scenario, Some(region)));
+    }
+    for i in 0..settings.episodes {
+        env.reset(Some(settings.seed.wrapping_add(i as u64)));
+        let start = env.state();
+        pool.episode(ctrl, &mut env, Some(start), steps, interrupted)?;
+        if pool.interrupted {
+            break;
+        }
+    }
+    Ok(pool.report(scenario, None))
+}
+
+fn region(
+    ctrl: &mut dyn Controller<6>,
+    env: &mut DipEnv,
+    pool: &mut Pool,
+    steps: u32,
+    step_deg: f64,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<DipRegion, Error> {
+    // The grid's points strictly inside the limit, symmetric about 0.
+    let limit_deg = env.config().alpha_limit.to_degrees();
+    let half = ((limit_deg / step_deg) - 1e-9).floor() as i32;
+    let axis: Vec<f64> = (-half..=half).map(|k| k as f64 * step_deg).collect();
+    let mut recovered = vec![vec![false; axis.len()]; axis.len()];
+    'grid: for (i, a1) in axis.iter().enumerate() {
+        for (j, a2) in axis.iter().enumerate() {
+            let start = DipState { alpha1: a1.to_radians(), alpha2: a2.to_radians(), ..DipState::default() };
+            recovered[i][j] = pool.episode(ctrl, env, Some(start), steps, interrupted)?;
+            if pool.interrupted {
+                break 'grid;
+            }
+        }
+    }
+    let points = recovered.iter().flatten().filter(|r| **r).count() as u32;
+    Ok(DipRegion { alpha0_deg: axis, recovered, points, area_deg2: points as f64 * step_deg * step_deg })
+}
+
+/// The reports as a text table, one scenario a row.
+pub fn dip_table(reports: &[DipReport]) -> String {
+    let mut s = String::from(
+        "scenario   episodes  survived  mean_s  max|a1|deg  max|a2|deg  rms_x_mm  rms_V  max|V|  sat%  region_deg2\n",
+    );
+    for r in reports {
+        let region = r.region.as_ref().map_or("-".to_string(), |g| format!("{:.0}", g.area_deg2));
+        s += &format!(
+            "{:<10} {:>8}  {:>7.0}%  {:>6.2}  {:>10.2}  {:>10.2}  {:>8.1}  {:>5.2}  {:>6.2}  {:>4.1}  {:>11}{}\n",
+            r.scenario,
+            r.episodes,
+            100.0 * r.survival_rate,
+            r.mean_survival_s,
+            r.max_abs_alpha1_deg,
+            r.max_abs_alpha2_deg,
+            1e3 * r.rms_x_m,
+            r.rms_volts,
+            r.max_abs_volts,
+            100.0 * r.saturated_fraction,
+            region,
+            if r.complete { "" } else { "  (interrupted)" },
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sip_control::{Lqr, LqrDesign, LqrWeights};
+
+    fn lqr(base: &DipEnvConfig) -> Lqr<6> {
+        Lqr::dip(&base.params, &LqrWeights::DIP, LqrDesign::Discrete { dt: base.dt }).unwrap()
+    }
+
+    #[test]
+    fn the_double_pendulums_lqr_survives_every_scenario_and_its_region_is_point_symmetric() {
+        let base = DipEnvConfig::default();
+        let mut ctrl = lqr(&base);
+        let settings = DipSettings { episodes: 5, ..DipSettings::default() };
+        let mut reports = Vec::new();
+        for scenario in DipScenario::ALL.into_iter().filter(|s| *s != DipScenario::Region) {
+            let r = run_dip_scenario(&mut ctrl, &base, scenario, &settings, &|| false).unwrap();
+            assert!(r.complete && r.episodes == 5);
+            // On the design's own plant it survives everything; on drawn plants most episodes
+            // (a linear design's limit: docs/double.md).
+            let drawn = matches!(scenario, DipScenario::Plants | DipScenario::Rig);
+            assert!(r.survived == 5 || (drawn && r.survived >= 4), "{}", dip_table(&[r]));
+            reports.push(r);
+        }
+        // The drawn plants are not the nominal one: the same starts go differently than with a
+        // spread of 0 (the nominal plant), whose episodes run the nominal plant.
+        let plants = &reports[6];
+        assert_eq!(plants.scenario, "plants");
+        let none = DipSettings { plants_fraction: 0.0, ..settings };
+        let fixed = run_dip_scenario(&mut ctrl, &base, DipScenario::Plants, &none, &|| false).unwrap();
+        assert_eq!(fixed.survived, 5);
+        assert_ne!(fixed.max_abs_alpha1_deg, plants.max_abs_alpha1_deg);
+        assert_ne!(fixed.rms_volts, plants.rms_volts);
+        let coarse = DipSettings { region_step_deg: 3.0, ..settings };
+        let r = run_dip_scenario(&mut ctrl, &base, DipScenario::Region, &coarse, &|| false).unwrap();
+        let g = r.region.unwrap();
+        // 3 deg steps strictly inside 12 deg: -9..9, seven per axis.
+        assert_eq!(g.alpha0_deg, vec![-9.0, -6.0, -3.0, 0.0, 3.0, 6.0, 9.0]);
+        let n = g.alpha0_deg.len();
+        // The plant and a linear controller are odd in the state: a start and its negative
+        // share their fate, bit for bit.
+        for i in 0..n {
+            for j in 0..n {
+                assert_eq!(g.recovered[i][j], g.recovered[n - 1 - i][n - 1 - j], "({i}, {j})");
+            }
+        }
+        // Upright at rest balances; both links leaning the same way by 9 deg does not.
+        assert!(g.recovered[3][3] && !g.recovered[6][6]);
+        assert_eq!(g.points, g.recovered.iter().flatten().filter(|b| **b).count() as u32);
+        assert_eq!(g.area_deg2, 9.0 * g.points as f64);
+        assert_eq!(r.episodes, (n * n) as u32);
+    }
+
+    #[test]
+    fn an_interrupted_scenario_says_so_and_bad_settings_are_refused() {
+        let base = DipEnvConfig::default();
+        let mut ctrl = lqr(&base);
+        let r = run_dip_scenario(&mut ctrl, &base, DipScenario::Nominal, &DipSettings::default(), &|| true).unwrap();
+        assert!(!r.complete && r.episodes == 0);
+        for bad in [
+            DipSettings { episodes: 0, ..DipSettings::default() },
+            DipSettings { tap_alpha_dot: f64::NAN, ..DipSettings::default() },
+            DipSettings { region_step_deg: 0.0, ..DipSettings::default() },
+        ] {
+            assert!(run_dip_scenario(&mut ctrl, &base, DipScenario::Nominal, &bad, &|| false).is_err());
+        }
+        assert_eq!(DipScenario::from_name("rig"), Some(DipScenario::Rig));
+        assert_eq!(DipScenario::from_name("family"), None);
+    }
+}
