@@ -524,12 +524,17 @@ pub struct ExportArgs {
 /// `sip lqr`.
 #[derive(Debug, Args)]
 pub struct LqrArgs {
-    /// Diagonal of Q for `[x, alpha, x_dot, alpha_dot]` (Quanser's weights by default).
-    #[arg(long, value_name = "Q1,Q2,Q3,Q4", default_value = "0.75,4,0,0", allow_hyphen_values = true)]
-    pub q: String,
-    /// R, the weight on the voltage (1/V^2).
-    #[arg(long, value_name = "R", default_value_t = 3e-4, allow_hyphen_values = true)]
-    pub r: f64,
+    /// Diagonal of Q for `[x, alpha, x_dot, alpha_dot]` (default Quanser's weights,
+    /// `0.75,4,0,0`); with `--double` six values for `[x, alpha1, alpha2, x_dot, alpha1_dot,
+    /// alpha2_dot]` (default sip's, `10,100,100,1,1,1`).
+    #[arg(long, value_name = "Q1,Q2,...", allow_hyphen_values = true)]
+    pub q: Option<String>,
+    /// R, the weight on the voltage (1/V^2); default 3e-4 (Quanser's), with `--double` 0.1.
+    #[arg(long, value_name = "R", allow_hyphen_values = true)]
+    pub r: Option<f64>,
+    /// Design for the double pendulum (its default plant: docs/double.md).
+    #[arg(long)]
+    pub double: bool,
     /// Design for the sampled plant (DARE on the zero-order-hold model at `--dt`) instead of CARE.
     #[arg(long)]
     pub discrete: bool,

@@ -26,19 +26,24 @@ pub fn lqr_weights(args: &ControllerArgs) -> CmdResult<LqrWeights> {
     lqr_weights_or(args, LqrWeights::QUANSER)
 }
 
-/// The LQR weights of `--q`/`--r` for `N` states, `default` where absent.
+/// The LQR weights of `--q` (`N` values, each >= 0) and `--r`, `default` where absent.
 fn lqr_weights_or<const N: usize>(args: &ControllerArgs, default: LqrWeights<N>) -> CmdResult<LqrWeights<N>> {
+    weights_of(args.q.as_deref(), args.r, default)
+}
+
+fn weights_of<const N: usize>(q: Option<&str>, r: Option<f64>, default: LqrWeights<N>) -> CmdResult<LqrWeights<N>> {
     let mut w = default;
-    if let Some(q) = &args.q {
+    if let Some(q) = q {
         w.q = parse_floats::<N>("--q", q)?;
         if w.q.iter().any(|v| *v < 0.0) {
             return Err(usage("--q: weights must be >= 0"));
         }
     }
-    if let Some(r) = args.r {
+    if let Some(r) = r {
         if !(r.is_finite() && (MIN_R..=MAX_R).contains(&r)) {
             return Err(usage(format!(
-                "--r: must be in [{MIN_R:e}, {MAX_R:e}] 1/V^2 (outside it the Riccati equation is too ill-conditioned to solve)"
+                "--r: must be in [{MIN_R:e}, {MAX_R:e}] 1/V^2 (R = 0 makes the Riccati equation singular, and R \
+                 outside this range makes it too ill-conditioned to solve in double precision)"
             )));
         }
         w.r = r;
@@ -159,28 +164,27 @@ pub fn controller_from(
 
 /// Run `sip lqr`.
 pub fn lqr(args: LqrArgs, out: &mut dyn Write) -> CmdResult {
-    let q = parse_floats::<4>("--q", &args.q)?;
-    if q.iter().any(|v| *v < 0.0) {
-        return Err(usage("--q: weights must be >= 0"));
-    }
-    if !(args.r.is_finite() && (MIN_R..=MAX_R).contains(&args.r)) {
-        return Err(usage(format!(
-            "--r: must be in [{MIN_R:e}, {MAX_R:e}] 1/V^2 (R = 0 makes the Riccati equation singular, and R outside \
-             this range makes it too ill-conditioned to solve in double precision)"
-        )));
-    }
     let design =
         if args.discrete { LqrDesign::Discrete { dt: period("--dt", args.dt)? } } else { LqrDesign::Continuous };
-    let sol = lqr::design(&Params::default(), &LqrWeights { q, r: args.r }, design)
-        .map_err(|e| usage(format!("--q/--r: {e}")))?;
-    let eig: Vec<[f64; 2]> = sol.closed_loop_eigenvalues.iter().map(|l| [l.re, l.im]).collect();
+    let (k, eigenvalues, q, r) = if args.double {
+        let w = weights_of(args.q.as_deref(), args.r, LqrWeights::DIP)?;
+        let sol = lqr::design_dip(&sip_dynamics::dip::DipParams::default(), w.q, w.r, design)
+            .map_err(|e| usage(format!("--q/--r: {e}")))?;
+        (sol.k.to_vec(), sol.closed_loop_eigenvalues.to_vec(), w.q.to_vec(), w.r)
+    } else {
+        let w = weights_of(args.q.as_deref(), args.r, LqrWeights::QUANSER)?;
+        let sol = lqr::design(&Params::default(), &w, design).map_err(|e| usage(format!("--q/--r: {e}")))?;
+        (sol.k.to_vec(), sol.closed_loop_eigenvalues.to_vec(), w.q.to_vec(), w.r)
+    };
+    let eig: Vec<[f64; 2]> = eigenvalues.iter().map(|l| [l.re, l.im]).collect();
     let line = json!({
-        "K": sol.k,
+        "K": k,
         "closed_loop_eigenvalues": eig,
         "design": if args.discrete { "discrete" } else { "continuous" },
         "dt": if args.discrete { Some(args.dt) } else { None },
+        "plant": if args.double { "double" } else { "single" },
         "q": q,
-        "r": args.r,
+        "r": r,
     });
     writeln!(out, "{line}")?;
     Ok(())

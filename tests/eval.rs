@@ -333,3 +333,33 @@ fn eval_double_runs_the_double_pendulums_lqr_and_refuses_what_it_cannot_run() {
         assert!(out.stdout.is_empty());
     }
 }
+
+#[test]
+fn lqr_double_designs_the_double_pendulums_gain() {
+    use sip_control::{LqrDesign, LqrWeights, lqr};
+    let out = sip(&["lqr", "--double", "--discrete"], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(&text(&out.stdout)).unwrap();
+    assert_eq!(v["plant"], "double");
+    let w = LqrWeights::DIP;
+    let want = lqr::design_dip(
+        &sip_dynamics::dip::DipParams::default(),
+        w.q,
+        w.r,
+        LqrDesign::Discrete { dt: sip_dynamics::SamplePeriod::PAPER },
+    )
+    .unwrap();
+    let k: Vec<f64> = v["K"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert_eq!(k, want.k.to_vec());
+    assert_eq!(v["closed_loop_eigenvalues"].as_array().unwrap().len(), 6);
+    for (args, needle) in [
+        (vec!["lqr", "--double", "--q", "1,2,3,4"], "expected 6"),
+        (vec!["lqr", "--q", "1,2,3,4,5,6"], "expected 4"),
+        (vec!["lqr", "--double", "--q", "0,0,0,0,0,0"], "no stabilising solution"),
+        (vec!["lqr", "--double", "--r", "0"], "--r"),
+    ] {
+        let out = sip(&args, "");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
+    }
+}
