@@ -1,4 +1,5 @@
-//! Plant throughput: `Env::step` latency and `BatchEnv::step` env-steps/s.
+//! Plant throughput: `Env::step` latency and `BatchEnv::step` env-steps/s (the double
+//! pendulum's are `benches/double.rs`).
 //!
 //! Targets (issue 2): `Env::step` at most 30 ns; `BatchEnv::step` at least 100M env-steps/s on
 //! one core from 1024 envs up. Both run the default (nominal) configuration with episode ends and resets

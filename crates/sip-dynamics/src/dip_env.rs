@@ -536,23 +536,18 @@ impl DipEnv {
         let commanded = clamp_sym(volts, cfg.voltage_limit);
         let line = DelayLine { pending: &mut self.pending, head: &mut self.head };
         let dt = cfg.dt.seconds();
+        let mut s = self.state;
         let d = drive(
             &cfg.disturbance,
             dt,
             cfg.action_delay,
             line,
-            cfg.disturbance.play,
+            self.play,
             self.steps,
             commanded,
+            &mut s.alpha1_dot,
             &mut self.rng,
         );
-        let mut s = self.state;
-        if let Some(jump) = d.tap_impulse {
-            s.alpha1_dot += jump;
-        }
-        if let Some(jump) = d.random_impulse {
-            s.alpha1_dot += jump;
-        }
         s = dip_step(&self.coeffs, cfg.integrator, d.h, s, d.motor, d.force);
         self.steps += 1;
         let terminated = cfg.terminated(&s);
@@ -890,6 +885,16 @@ mod tests {
         let again = DipEnv::new(cfg, 9).unwrap();
         let first = DipEnv::new(cfg, 9).unwrap();
         assert_eq!(again.params(), first.params());
+        // The episode's drawn play is the one the motor sees: 3 V of play swallows a 2 V command.
+        let play = DipRandomization {
+            ip02: Randomization { play_volts: (3.0, 3.0), ..Default::default() },
+            ..Default::default()
+        };
+        let mut env = DipEnv::new(DipEnvConfig { randomization: play, ..DipEnvConfig::default() }, 1).unwrap();
+        assert_eq!(env.play(), 3.0);
+        let s = env.state();
+        let want = dip_step(&nominal.coefficients(), Integrator::SemiImplicitEuler, 0.02, s, 0.0, 0.0);
+        assert_eq!(bits(env.step(2.0).unwrap().state), bits(want));
         let bad = DipRandomization { links: [(1.0, 1.0), (0.0, 1.0), (1.0, 1.0), (1.0, 1.0)], ..Default::default() };
         assert_eq!(
             DipEnv::new(DipEnvConfig { randomization: bad, ..DipEnvConfig::default() }, 0).err(),

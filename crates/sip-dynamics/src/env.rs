@@ -253,22 +253,10 @@ impl Lane {
     #[inline]
     pub fn advance(&mut self, cfg: &EnvConfig, rng: &mut SipRng, s: &mut State, steps: &mut u32, volts: f64) -> Step {
         let commanded = clamp_sym(volts, cfg.voltage_limit);
-        let d = drive(
-            &cfg.disturbance,
-            cfg.dt.seconds(),
-            cfg.action_delay,
-            DelayLine { pending: &mut self.pending, head: &mut self.head },
-            self.play,
-            *steps,
-            commanded,
-            rng,
-        );
-        if let Some(jump) = d.tap_impulse {
-            s.alpha_dot += jump;
-        }
-        if let Some(jump) = d.random_impulse {
-            s.alpha_dot += jump;
-        }
+        let line = DelayLine { pending: &mut self.pending, head: &mut self.head };
+        let dt = cfg.dt.seconds();
+        let d =
+            drive(&cfg.disturbance, dt, cfg.action_delay, line, self.play, *steps, commanded, &mut s.alpha_dot, rng);
         let (applied, v, force, h) = (d.applied, d.motor, d.force, d.h);
         *s = step(&self.coeffs, cfg.integrator, h, *s, v, force);
         *steps += 1;
@@ -289,20 +277,17 @@ pub(crate) struct DelayLine<'a> {
 
 /// What the actuator and the disturbances make of one step's command (every plant's, the single
 /// and the double pendulum's): the command applied after the delay, the voltage the motor sees
-/// after its play and noise, the taps' jumps of the (lower) link's rate (`None` without taps, so that no `+ 0.0` touches
-/// the state), the cart force, and
-/// the step's length.
+/// after its play and noise, the cart force, and the step's length.
 pub(crate) struct Drive {
     pub applied: f64,
     pub motor: f64,
-    pub tap_impulse: Option<f64>,
-    pub random_impulse: Option<f64>,
     pub force: f64,
     pub h: f64,
 }
 
 /// [`Drive`] for the clipped command `commanded` at step `steps` of the episode, `dt` the
-/// nominal period. The generator's draws, in order: the voltage noise, the random taps, the
+/// nominal period; a pendulum tap (scheduled, then random) moves `rate`, the (lower) link's
+/// angular rate. The generator's draws, in order: the voltage noise, the random taps, the
 /// period's jitter (each only where it is on).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
@@ -314,6 +299,7 @@ pub(crate) fn drive(
     play: f64,
     steps: u32,
     commanded: f64,
+    rate: &mut f64,
     rng: &mut SipRng,
 ) -> Drive {
     let applied = if action_delay == 0 {
@@ -333,11 +319,16 @@ pub(crate) fn drive(
         let z: f64 = rng.sample(StandardNormal);
         v += d.voltage_noise_std * z;
     }
-    let tap_impulse = d.tap.map(|tap| tap.impulse_at(steps, dt));
-    let force = d.tap.map_or(0.0, |tap| tap.force_at(steps, dt));
-    let random_impulse = d.random_taps.map(|taps| taps.draw(dt, rng));
+    let mut force = 0.0;
+    if let Some(tap) = d.tap {
+        *rate += tap.impulse_at(steps, dt);
+        force = tap.force_at(steps, dt);
+    }
+    if let Some(taps) = d.random_taps {
+        *rate += taps.draw(dt, rng);
+    }
     let h = if d.period_jitter > 0.0 { dt * (1.0 + d.period_jitter * (2.0 * rng.random::<f64>() - 1.0)) } else { dt };
-    Drive { applied, motor: v, tap_impulse, random_impulse, force, h }
+    Drive { applied, motor: v, force, h }
 }
 
 /// `(terminated, truncated)` after `steps` steps ending in `s`. A non-finite state terminates.
