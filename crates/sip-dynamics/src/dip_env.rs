@@ -11,7 +11,7 @@
 
 use crate::dip::{DipCoeffs, DipParams, DipState, dip_step};
 use crate::disturbance::{DisturbanceConfig, Randomization};
-use crate::env::{ALPHA_LIMIT_12_DEG, DelayLine, MAX_ACTION_DELAY, drive};
+use crate::env::{ALPHA_LIMIT_12_DEG, DelayLine, MAX_ACTION_DELAY, check_limits, check_reset_box, drive};
 use crate::integrate::Integrator;
 use crate::math::{abs, clamp_sym};
 use crate::period::SamplePeriod;
@@ -212,7 +212,7 @@ impl DipRandomization {
 
     /// One episode's draw around `nominal`: the IP02's parameters ([`Randomization::sample`]),
     /// then the links' (one uniform draw per randomised factor, in [`DIP_LINK_NAMES`] order),
-    /// then the play (as [`Randomization::sample_episode`]).
+    /// then the play ([`Randomization::sample_play`]).
     pub fn sample_episode<R: Rng>(&self, nominal: &DipParams, nominal_play: f64, rng: &mut R) -> (DipParams, f64) {
         let mut p = *nominal;
         p.ip02 = self.ip02.sample(&nominal.ip02, rng);
@@ -222,14 +222,7 @@ impl DipRandomization {
                 *v *= lo + (hi - lo) * u;
             }
         }
-        let (lo, hi) = self.ip02.play_volts;
-        let play = if hi > 0.0 {
-            let u: f64 = rng.random();
-            lo + (hi - lo) * u
-        } else {
-            nominal_play
-        };
-        (p, play)
+        (p, self.ip02.sample_play(nominal_play, rng))
     }
 }
 
@@ -303,25 +296,8 @@ impl DipEnvConfig {
     /// Validate every field; the error names the first bad one.
     pub fn validate(&self) -> Result<()> {
         self.params.validate()?;
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        if !pos(self.x_limit) {
-            return Err(Error::config("x_limit", "must be finite and > 0 m"));
-        }
-        if !pos(self.alpha_limit) {
-            return Err(Error::config("alpha_limit", "must be finite and > 0 rad"));
-        }
-        if !pos(self.voltage_limit) {
-            return Err(Error::config("voltage_limit", "must be finite and > 0 V"));
-        }
-        if self.action_delay > MAX_ACTION_DELAY {
-            return Err(Error::config("action_delay", "must be at most 8 samples"));
-        }
-        for i in 0..6 {
-            let (lo, hi) = (self.reset_low[i], self.reset_high[i]);
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(Error::config("reset_low/reset_high", "must be finite with low <= high"));
-            }
-        }
+        check_limits(self.x_limit, self.alpha_limit, self.voltage_limit, self.action_delay)?;
+        check_reset_box(&self.reset_low, &self.reset_high)?;
         let inside = |i: usize, lim: f64| abs(self.reset_low[i]) < lim && abs(self.reset_high[i]) < lim;
         if !inside(0, self.x_limit) {
             return Err(Error::config("reset_low/reset_high", "the reset range of x must lie inside x_limit"));

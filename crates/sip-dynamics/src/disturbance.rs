@@ -260,13 +260,18 @@ impl Randomization {
     /// more uniform draw when its range is set; otherwise `nominal_play`).
     pub fn sample_episode<R: rand::Rng>(&self, nominal: &Params, nominal_play: f64, rng: &mut R) -> (Params, f64) {
         let params = self.sample(nominal, rng);
+        (params, self.sample_play(nominal_play, rng))
+    }
+
+    /// The episode's motor play, V: one uniform draw from [`Randomization::play_volts`] when
+    /// its range is set, otherwise `nominal_play` (no draw).
+    pub fn sample_play<R: rand::Rng>(&self, nominal_play: f64, rng: &mut R) -> f64 {
         let (lo, hi) = self.play_volts;
-        let play = if hi > 0.0 {
+        if hi > 0.0 {
             let u: f64 = rng.random();
             lo + (hi - lo) * u
         } else {
             nominal_play
-        };
-        (params, play)
+        }
     }
 }

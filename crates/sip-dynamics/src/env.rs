@@ -95,25 +95,8 @@ impl EnvConfig {
     /// Validate every field; the error names the first bad one.
     pub fn validate(&self) -> Result<()> {
         self.params.validate()?;
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        if !pos(self.x_limit) {
-            return Err(Error::config("x_limit", "must be finite and > 0 m"));
-        }
-        if !pos(self.alpha_limit) {
-            return Err(Error::config("alpha_limit", "must be finite and > 0 rad"));
-        }
-        if !pos(self.voltage_limit) {
-            return Err(Error::config("voltage_limit", "must be finite and > 0 V"));
-        }
-        if self.action_delay > MAX_ACTION_DELAY {
-            return Err(Error::config("action_delay", "must be at most 8 samples"));
-        }
-        for i in 0..4 {
-            let (lo, hi) = (self.reset_low[i], self.reset_high[i]);
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(Error::config("reset_low/reset_high", "must be finite with low <= high"));
-            }
-        }
+        check_limits(self.x_limit, self.alpha_limit, self.voltage_limit, self.action_delay)?;
+        check_reset_box(&self.reset_low, &self.reset_high)?;
         // The initial state must lie strictly inside the failure limits (the paper's Algorithm 1:
         // "initialize state so |x| < 0.4 and |theta| < 12 deg").
         let inside = |lo: f64, hi: f64, lim: f64| abs(lo) < lim && abs(hi) < lim;
@@ -159,6 +142,34 @@ impl EnvConfig {
             && self.action_delay == 0
             && self.task == Task::Balance
             && self.reward == RewardWeights::default()
+    }
+}
+
+/// The limits every environment's configuration shares: `x_limit` (m), `alpha_limit` (rad) and
+/// `voltage_limit` (V) finite and > 0, the actuation delay at most [`MAX_ACTION_DELAY`].
+pub(crate) fn check_limits(x_limit: f64, alpha_limit: f64, voltage_limit: f64, action_delay: u32) -> Result<()> {
+    let pos = |v: f64| v.is_finite() && v > 0.0;
+    if !pos(x_limit) {
+        return Err(Error::config("x_limit", "must be finite and > 0 m"));
+    }
+    if !pos(alpha_limit) {
+        return Err(Error::config("alpha_limit", "must be finite and > 0 rad"));
+    }
+    if !pos(voltage_limit) {
+        return Err(Error::config("voltage_limit", "must be finite and > 0 V"));
+    }
+    if action_delay > MAX_ACTION_DELAY {
+        return Err(Error::config("action_delay", "must be at most 8 samples"));
+    }
+    Ok(())
+}
+
+/// A reset box: every corner finite, `low <= high` component by component.
+pub(crate) fn check_reset_box(low: &[f64], high: &[f64]) -> Result<()> {
+    if low.iter().zip(high).all(|(lo, hi)| lo.is_finite() && hi.is_finite() && lo <= hi) {
+        Ok(())
+    } else {
+        Err(Error::config("reset_low/reset_high", "must be finite with low <= high"))
     }
 }
 

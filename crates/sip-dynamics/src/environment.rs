@@ -48,62 +48,45 @@ pub trait Environment<const N: usize> {
     fn voltage_limit(&self) -> f64;
 }
 
-impl Environment<4> for Env {
-    type State = State;
+/// Both environments' impls: the same five lines over their own state type.
+macro_rules! environment {
+    ($env:ty, $state:ty, $n:literal) => {
+        impl Environment<$n> for $env {
+            type State = $state;
 
-    fn begin(&mut self, initial: Option<State>) -> Result<[f64; 4]> {
-        Ok(match initial {
-            Some(s) => self.reset_to(s)?,
-            None => self.reset(None),
+            fn begin(&mut self, initial: Option<$state>) -> Result<[f64; $n]> {
+                Ok(match initial {
+                    Some(s) => self.reset_to(s)?,
+                    None => self.reset(None),
+                }
+                .to_array())
+            }
+
+            fn true_state(&self) -> $state {
+                self.state()
+            }
+
+            #[inline]
+            fn advance(&mut self, volts: f64) -> Result<Transition<$state, $n>> {
+                let st = self.step(volts)?;
+                Ok(Transition {
+                    obs: st.obs.to_array(),
+                    state: st.state,
+                    voltage: st.voltage,
+                    terminated: st.terminated,
+                })
+            }
+
+            fn period(&self) -> SamplePeriod {
+                self.config().dt
+            }
+
+            fn voltage_limit(&self) -> f64 {
+                self.config().voltage_limit
+            }
         }
-        .to_array())
-    }
-
-    fn true_state(&self) -> State {
-        self.state()
-    }
-
-    #[inline]
-    fn advance(&mut self, volts: f64) -> Result<Transition<State, 4>> {
-        let st = self.step(volts)?;
-        Ok(Transition { obs: st.obs.to_array(), state: st.state, voltage: st.voltage, terminated: st.terminated })
-    }
-
-    fn period(&self) -> SamplePeriod {
-        self.config().dt
-    }
-
-    fn voltage_limit(&self) -> f64 {
-        self.config().voltage_limit
-    }
+    };
 }
 
-impl Environment<6> for DipEnv {
-    type State = DipState;
-
-    fn begin(&mut self, initial: Option<DipState>) -> Result<[f64; 6]> {
-        Ok(match initial {
-            Some(s) => self.reset_to(s)?,
-            None => self.reset(None),
-        }
-        .to_array())
-    }
-
-    fn true_state(&self) -> DipState {
-        self.state()
-    }
-
-    #[inline]
-    fn advance(&mut self, volts: f64) -> Result<Transition<DipState, 6>> {
-        let st = self.step(volts)?;
-        Ok(Transition { obs: st.obs.to_array(), state: st.state, voltage: st.voltage, terminated: st.terminated })
-    }
-
-    fn period(&self) -> SamplePeriod {
-        self.config().dt
-    }
-
-    fn voltage_limit(&self) -> f64 {
-        self.config().voltage_limit
-    }
-}
+environment!(Env, State, 4);
+environment!(DipEnv, DipState, 6);

@@ -14,7 +14,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _native
-from .env import PARAM_NAMES, _check_options, _check_seed, _dtype, _finite_json, _floats
+from .env import _apply_randomize, _apply_shared, _check_options, _check_seed, _dtype, _finite_json
 from .errors import ConfigError
 
 __all__ = ["DipEnv", "DipVectorEnv", "dip_env_config", "DIP_PARAM_NAMES"]
@@ -64,58 +64,29 @@ def dip_env_config(
             cfg["params"]["ip02"][k] = float(v)
         else:
             raise ConfigError(f"unknown parameter `{k}` (known: {', '.join(DIP_PARAM_NAMES)})")
-    if integrator is not None:
-        cfg["integrator"] = str(integrator)
-    for key, number in (("dt", dt), ("x_limit", x_limit), ("alpha_limit", alpha_limit)):
-        if number is not None:
-            cfg[key] = float(number)
-    if voltage_limit is not None:
-        cfg["voltage_limit"] = float(voltage_limit)
-    if max_steps is not None:
-        if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 0:
-            raise ConfigError("`max_steps` must be a non-negative integer (0 = no time limit)")
-        cfg["max_steps"] = int(max_steps)
-    if reset_low is not None:
-        cfg["reset_low"] = _floats("reset_low", reset_low, 6)
-    if reset_high is not None:
-        cfg["reset_high"] = _floats("reset_high", reset_high, 6)
-    if sensor_noise is not None:
-        cfg["sensor"]["noise_std"] = _floats("sensor_noise", sensor_noise, 6)
-    if quantize is not None:
-        cfg["sensor"]["quantize"] = bool(quantize)
-    if velocity_filter is not None:
-        cfg["sensor"]["velocity"] = {"kind": "filtered", "cutoff_rad_s": float(velocity_filter)}
-    if tap is not None:
-        cfg["disturbance"]["tap"] = dict(tap)
-    for key, number in (("play", play), ("voltage_noise_std", voltage_noise_std), ("period_jitter", period_jitter)):
-        if number is not None:
-            cfg["disturbance"][key] = float(number)
-    if action_delay is not None:
-        if isinstance(action_delay, bool) or int(action_delay) != action_delay or action_delay < 0:
-            raise ConfigError("`action_delay` must be a whole number of samples >= 0")
-        cfg["action_delay"] = int(action_delay)
-    if random_taps is not None:
-        t = dict(random_taps)
-        unknown = set(t) - {"rate_hz", "max_delta_alpha_dot"}
-        if unknown:
-            raise ConfigError(f"random_taps: unknown key(s) {sorted(unknown)} (known: rate_hz, max_delta_alpha_dot)")
-        cfg["disturbance"]["random_taps"] = {k: float(v) for k, v in t.items()}
+    _apply_shared(
+        cfg,
+        6,
+        integrator=integrator,
+        dt=dt,
+        x_limit=x_limit,
+        alpha_limit=alpha_limit,
+        voltage_limit=voltage_limit,
+        max_steps=max_steps,
+        reset_low=reset_low,
+        reset_high=reset_high,
+        sensor_noise=sensor_noise,
+        quantize=quantize,
+        velocity_filter=velocity_filter,
+        tap=tap,
+        play=play,
+        voltage_noise_std=voltage_noise_std,
+        period_jitter=period_jitter,
+        action_delay=action_delay,
+        random_taps=random_taps,
+    )
     rnd = cfg["randomization"]
-    for k, r in dict(randomize or {}).items():
-        lo, hi = _floats(f"randomize[{k!r}]", r, 2)
-        if k == "km_kt":
-            # One draw for the motor's torque and back-EMF constants together.
-            rnd["ip02"]["factors"][PARAM_NAMES.index("kt")] = [lo, hi]
-            rnd["ip02"]["link_km_kt"] = True
-        elif k in _RANDOM_LINKS:
-            rnd["links"][_RANDOM_LINKS.index(k)] = [lo, hi]
-        elif k in PARAM_NAMES:
-            rnd["ip02"]["factors"][PARAM_NAMES.index(k)] = [lo, hi]
-        else:
-            known = ", ".join(("km_kt",) + PARAM_NAMES + _RANDOM_LINKS)
-            raise ConfigError(f"randomize: unknown parameter `{k}` (known: {known})")
-    if randomize_play is not None:
-        rnd["ip02"]["play_volts"] = _floats("randomize_play", randomize_play, 2)
+    _apply_randomize(rnd["ip02"], randomize, randomize_play, _RANDOM_LINKS, rnd["links"])
     return cfg
 
 

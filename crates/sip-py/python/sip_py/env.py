@@ -103,59 +103,97 @@ def env_config(
         if k not in PARAM_NAMES:
             raise ConfigError(f"unknown parameter `{k}` (known: {', '.join(PARAM_NAMES)})")
         cfg["params"][k] = float(v)
-    if integrator is not None:
-        cfg["integrator"] = str(integrator)
-    numbers: dict[str, Optional[float]] = {"dt": dt, "x_limit": x_limit, "alpha_limit": alpha_limit}
-    numbers["voltage_limit"] = voltage_limit
-    for key, number in numbers.items():
-        if number is not None:
-            cfg[key] = float(number)
+    _apply_shared(
+        cfg,
+        4,
+        integrator=integrator,
+        dt=dt,
+        x_limit=x_limit,
+        alpha_limit=alpha_limit,
+        voltage_limit=voltage_limit,
+        max_steps=max_steps,
+        reset_low=reset_low,
+        reset_high=reset_high,
+        sensor_noise=sensor_noise,
+        quantize=quantize,
+        velocity_filter=velocity_filter,
+        tap=tap,
+        play=play,
+        voltage_noise_std=voltage_noise_std,
+        period_jitter=period_jitter,
+        action_delay=action_delay,
+        random_taps=random_taps,
+    )
+    _apply_randomize(cfg["randomization"], randomize, randomize_play)
+    return cfg
+
+
+def _apply_shared(cfg: dict[str, Any], n: int, **kw: Any) -> None:
+    """The keywords every plant's environment takes (the double pendulum's too), into the
+    serde form `cfg` of a plant with `n` states."""
+    if kw["integrator"] is not None:
+        cfg["integrator"] = str(kw["integrator"])
+    for key in ("dt", "x_limit", "alpha_limit", "voltage_limit"):
+        if kw[key] is not None:
+            cfg[key] = float(kw[key])
+    max_steps = kw["max_steps"]
     if max_steps is not None:
         if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 0:
             raise ConfigError("`max_steps` must be a non-negative integer (0 = no time limit)")
         cfg["max_steps"] = int(max_steps)
-    if reset_low is not None:
-        cfg["reset_low"] = _floats("reset_low", reset_low, 4)
-    if reset_high is not None:
-        cfg["reset_high"] = _floats("reset_high", reset_high, 4)
-    if sensor_noise is not None:
-        cfg["sensor"]["noise_std"] = _floats("sensor_noise", sensor_noise, 4)
-    if quantize is not None:
-        cfg["sensor"]["quantize"] = bool(quantize)
-    if velocity_filter is not None:
-        cfg["sensor"]["velocity"] = {"kind": "filtered", "cutoff_rad_s": float(velocity_filter)}
-    if tap is not None:
-        cfg["disturbance"]["tap"] = dict(tap)
-    if play is not None:
-        cfg["disturbance"]["play"] = float(play)
-    if voltage_noise_std is not None:
-        cfg["disturbance"]["voltage_noise_std"] = float(voltage_noise_std)
-    if period_jitter is not None:
-        cfg["disturbance"]["period_jitter"] = float(period_jitter)
-    factors = cfg["randomization"]["factors"]
-    for k, rng in dict(randomize or {}).items():
-        lo, hi = _floats(f"randomize[{k!r}]", rng, 2)
-        if k == "km_kt":
-            # One draw for the motor's torque and back-EMF constants together.
-            factors[PARAM_NAMES.index("kt")] = [lo, hi]
-            cfg["randomization"]["link_km_kt"] = True
-            continue
-        if k not in PARAM_NAMES:
-            raise ConfigError(f"randomize: unknown parameter `{k}` (known: km_kt, {', '.join(PARAM_NAMES)})")
-        factors[PARAM_NAMES.index(k)] = [lo, hi]
-    if randomize_play is not None:
-        cfg["randomization"]["play_volts"] = _floats("randomize_play", randomize_play, 2)
+    for key in ("reset_low", "reset_high"):
+        if kw[key] is not None:
+            cfg[key] = _floats(key, kw[key], n)
+    if kw["sensor_noise"] is not None:
+        cfg["sensor"]["noise_std"] = _floats("sensor_noise", kw["sensor_noise"], n)
+    if kw["quantize"] is not None:
+        cfg["sensor"]["quantize"] = bool(kw["quantize"])
+    if kw["velocity_filter"] is not None:
+        cfg["sensor"]["velocity"] = {"kind": "filtered", "cutoff_rad_s": float(kw["velocity_filter"])}
+    if kw["tap"] is not None:
+        cfg["disturbance"]["tap"] = dict(kw["tap"])
+    for key in ("play", "voltage_noise_std", "period_jitter"):
+        if kw[key] is not None:
+            cfg["disturbance"][key] = float(kw[key])
+    action_delay = kw["action_delay"]
     if action_delay is not None:
         if isinstance(action_delay, bool) or int(action_delay) != action_delay or action_delay < 0:
             raise ConfigError("`action_delay` must be a whole number of samples >= 0")
         cfg["action_delay"] = int(action_delay)
-    if random_taps is not None:
-        t = dict(random_taps)
+    if kw["random_taps"] is not None:
+        t = dict(kw["random_taps"])
         unknown = set(t) - {"rate_hz", "max_delta_alpha_dot"}
         if unknown:
             raise ConfigError(f"random_taps: unknown key(s) {sorted(unknown)} (known: rate_hz, max_delta_alpha_dot)")
         cfg["disturbance"]["random_taps"] = {k: float(v) for k, v in t.items()}
-    return cfg
+
+
+def _apply_randomize(
+    rnd: dict[str, Any],
+    randomize: Optional[Mapping[str, Tuple[float, float]]],
+    randomize_play: Optional[Tuple[float, float]],
+    link_names: Tuple[str, ...] = (),
+    links: Optional[list[Any]] = None,
+) -> None:
+    """`randomize=` and `randomize_play=` into the serde form `rnd` of
+    `sip_dynamics::Randomization`; the double pendulum's own parameters (`link_names`) into
+    `links`, its list of factors."""
+    factors = rnd["factors"]
+    for k, r in dict(randomize or {}).items():
+        lo, hi = _floats(f"randomize[{k!r}]", r, 2)
+        if k == "km_kt":
+            # One draw for the motor's torque and back-EMF constants together.
+            factors[PARAM_NAMES.index("kt")] = [lo, hi]
+            rnd["link_km_kt"] = True
+        elif k in PARAM_NAMES:
+            factors[PARAM_NAMES.index(k)] = [lo, hi]
+        elif k in link_names and links is not None:
+            links[link_names.index(k)] = [lo, hi]
+        else:
+            known = ", ".join(("km_kt",) + PARAM_NAMES + link_names)
+            raise ConfigError(f"randomize: unknown parameter `{k}` (known: {known})")
+    if randomize_play is not None:
+        rnd["play_volts"] = _floats("randomize_play", randomize_play, 2)
 
 
 def rig_conditions(uncertainty: float = 0.3) -> Dynamics:
