@@ -594,7 +594,8 @@ pub struct PolicyArgs {
     /// Weight file (sip-policy JSON): read with `--obs`, written with `--init`.
     #[arg(long, value_name = "FILE")]
     pub weights: String,
-    /// Print `{"mean": M, "std": S}` (V) of the f32 inference path for this observation.
+    /// Print `{"mean": M, "std": S}` (V) of the f32 inference path for this observation (six
+    /// values, `X,ALPHA1,ALPHA2,XDOT,ALPHA1DOT,ALPHA2DOT`, for a double-pendulum policy).
     #[arg(long, value_name = "X,ALPHA,XDOT,ALPHADOT", allow_hyphen_values = true, conflicts_with = "init")]
     pub obs: Option<String>,
     /// Write a freshly initialised policy seeded with SEED.

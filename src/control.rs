@@ -108,6 +108,13 @@ fn trained_task(w: &Network) -> Option<Task> {
 /// Whether a policy can run `task`: a swing-up needs the full angle (the sin/cos layout of
 /// version 2), and a policy trained for one task is refused for the other.
 pub fn check_task(w: &Network, task: Task) -> Result<(), String> {
+    if w.inputs.plant() == "double" {
+        return Err(format!(
+            "a double-pendulum policy (inputs \"{}\": x, alpha1, alpha2 and their rates); this run is the single \
+             pendulum's: evaluate it with `sip eval --double`",
+            w.inputs.name()
+        ));
+    }
     let full_circle = w.inputs == sip_policy::net::InputLayout::SinCos;
     match (task, trained_task(w)) {
         (Task::SwingUp, _) if !full_circle => {
@@ -315,32 +322,26 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     Ok(())
 }
 
-/// `sip eval --double`: the double pendulum's LQR on its scenarios (table, JSON). What the
-/// double pendulum does not take yet (a policy, a plant file, the single pendulum's other
-/// controllers and scenarios, the swing-up, plots) is refused by name.
+/// A double-pendulum controller of `sip eval --double`, its label, and its gain (the LQR's).
+type DipController = (Box<dyn sip_control::Controller<6>>, String, Option<[f64; 6]>);
+
+/// `sip eval --double`: the double pendulum's LQR and policies (inputs `dip_state`) on its
+/// scenarios (a table each, JSON). What the double pendulum does not take yet (a
+/// single-pendulum policy, a plant file, the single pendulum's other controllers and
+/// scenarios, the swing-up, plots) is refused by name.
 fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     use sip_control::Lqr;
     use sip_dynamics::dip_env::DipEnvConfig;
     use sip_train::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
     let c = &args.controller;
-    if let Some(path) = c.weights.first() {
-        let w = Network::load(path).flag("--weights")?;
-        return Err(usage(format!(
-            "--weights {path}: a single-pendulum policy (its {} inputs are \"{}\", task {}); the double pendulum's \
-             policies see 6 (x, alpha1, alpha2 and their rates) and none is trained yet: evaluate it without --double",
-            w.inputs.len(),
-            w.inputs.name(),
-            w.task.as_deref().unwrap_or("unrecorded"),
-        )));
-    }
     if let Some(other) = c.controller.iter().find(|k| k.name() != "lqr") {
         return Err(usage(format!(
             "--controller {}: a single-pendulum design; --double takes --controller lqr",
             other.name()
         )));
     }
-    if c.controller.is_empty() {
-        return Err(usage("--double: give --controller lqr"));
+    if c.controller.is_empty() && c.weights.is_empty() {
+        return Err(usage("--double: give --controller lqr or --weights FILE (a double-pendulum policy)"));
     }
     for (given, flag, why) in [
         (args.plant.is_some(), "--plant", "a plant file describes a single pendulum"),
@@ -373,42 +374,78 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let settings =
         DipSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
     settings.validate().flag("--episodes/--tap")?;
-    let weights = lqr_weights_or(c, LqrWeights::DIP)?;
-    let mut ctrl = Lqr::dip(&base.params, &weights, LqrDesign::Discrete { dt: base.dt })
-        .map_err(|e| usage(format!("--q/--r: {e}")))?;
+    let mut ctrls: Vec<DipController> = Vec::new();
+    if !c.controller.is_empty() {
+        let weights = lqr_weights_or(c, LqrWeights::DIP)?;
+        let lqr = Lqr::dip(&base.params, &weights, LqrDesign::Discrete { dt: base.dt })
+            .map_err(|e| usage(format!("--q/--r: {e}")))?;
+        let label = format!("lqr (double pendulum, Q {:?}, R {})", weights.q, weights.r);
+        ctrls.push((Box::new(lqr), label, Some(lqr.gain())));
+    }
+    for path in &c.weights {
+        let w = Network::load(path).flag("--weights")?;
+        if w.inputs.plant() != "double" {
+            return Err(usage(format!(
+                "--weights {path}: a single-pendulum policy (its {} inputs are \"{}\", task {}); the double \
+                 pendulum's policies see 6 (inputs \"dip_state\": x, alpha1, alpha2 and their rates): evaluate it \
+                 without --double",
+                w.inputs.len(),
+                w.inputs.name(),
+                w.task.as_deref().unwrap_or("unrecorded"),
+            )));
+        }
+        if let Err(why) = check_rate(&w, base.dt) {
+            if !c.allow_rate_mismatch {
+                return Err(usage(format!("--weights {path}: {why}; --allow-rate-mismatch runs it anyway")));
+            }
+            crate::note!("warning: --weights {path}: {why}");
+        }
+        let f = w.to_f32();
+        f.as_ref().check().map_err(|e| usage(format!("--weights {path}: layers: {e}")))?;
+        ctrls.push((Box::new(f), path.clone(), None));
+    }
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
     let stop = signals::stop_flag();
     let interrupted = || stop.load(Ordering::SeqCst);
-    let started = Instant::now();
-    let mut reports = Vec::new();
-    for s in &scenarios {
-        let r = run_dip_scenario(&mut ctrl, &base, *s, &settings, &interrupted)?;
-        let complete = r.complete;
-        reports.push(r);
-        if !complete {
-            break;
+    let mut docs = Vec::new();
+    let mut all_complete = true;
+    for (ctrl, label, gain) in ctrls.iter_mut() {
+        let started = Instant::now();
+        let mut reports = Vec::new();
+        for s in &scenarios {
+            let r = run_dip_scenario(&mut **ctrl, &base, *s, &settings, &interrupted)?;
+            let complete = r.complete;
+            reports.push(r);
+            if !complete {
+                break;
+            }
         }
-    }
-    let secs = started.elapsed().as_secs_f64();
-    let label = format!("lqr (double pendulum, Q {:?}, R {})", weights.q, weights.r);
-    let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
-    writeln!(out, "controller: {label}; seed {}; {episodes} episodes in {secs:.2} s", args.seed)?;
-    write!(out, "{}", dip_table(&reports))?;
-    let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
-    if let Some(f) = json_file {
-        let doc = json!({
-            "controller": label,
+        let secs = started.elapsed().as_secs_f64();
+        let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
+        writeln!(out, "controller: {label}; seed {}; {episodes} episodes in {secs:.2} s", args.seed)?;
+        write!(out, "{}", dip_table(&reports))?;
+        let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
+        all_complete &= complete;
+        docs.push(json!({
+            "controller": label.clone(),
             "plant": "double",
-            "gain": ctrl.gain(),
+            "gain": gain,
             "seed": args.seed,
             "episodes": args.episodes,
             "scenarios": reports,
             "complete": complete,
             "wall_seconds": secs,
-        });
+        }));
+        if !complete {
+            break;
+        }
+    }
+    if let Some(f) = json_file {
+        // One controller: its report; several: `{"controllers": [report, ...]}`, as `sip eval`.
+        let doc = if docs.len() == 1 { docs.remove(0) } else { json!({ "controllers": docs }) };
         f.write((serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
     }
-    if !complete {
+    if !all_complete {
         return Err(crate::Failure::Interrupted);
     }
     Ok(())

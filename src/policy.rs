@@ -13,14 +13,19 @@ use std::io::Write;
 pub fn run(args: PolicyArgs, out: &mut dyn Write) -> CmdResult {
     match (&args.obs, args.init) {
         (Some(obs), None) => {
-            let obs = parse_floats::<4>("--obs", obs)?;
+            let f = Network::load(&args.weights).flag("--weights")?.to_f32();
+            f.as_ref().check().map_err(|e| usage(format!("--weights: layers: {e}")))?;
+            // Four numbers for a single-pendulum policy, six for a double-pendulum one.
+            let obs: Vec<f64> = match f.inputs.state_len() {
+                6 => parse_floats::<6>("--obs", obs)?.to_vec(),
+                _ => parse_floats::<4>("--obs", obs)?.to_vec(),
+            };
             if obs.iter().any(|v| !(*v as f32).is_finite()) {
                 return Err(usage("--obs: beyond the f32 range of the inference"));
             }
-            let f = Network::load(&args.weights).flag("--weights")?.to_f32();
-            f.as_ref().check().map_err(|e| usage(format!("--weights: layers: {e}")))?;
             // The observation rounded to f32, as the deployed loop sees it.
-            let (mean, std) = f.as_ref().distribution(&obs.map(|v| v as f32 as f64));
+            let obs: Vec<f64> = obs.iter().map(|v| *v as f32 as f64).collect();
+            let (mean, std) = f.as_ref().distribution(&obs);
             let line = serde_json::json!({"mean": mean as f64, "std": std as f64});
             writeln!(out, "{line}")?;
             Ok(())

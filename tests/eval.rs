@@ -363,3 +363,57 @@ fn lqr_double_designs_the_double_pendulums_gain() {
         assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
     }
 }
+
+#[test]
+fn a_double_pendulum_policy_file_runs_through_eval_double_as_the_lqr_it_encodes() {
+    // The discrete LQR as a 6-2-2 ReLU network, `mean = relu(-K s) - relu(K s) = -K s`: the
+    // policy path (weight file, f32 inference, the controller over six states) must give the
+    // LQR's figures; a single-pendulum run refuses the file by name.
+    use sip_control::{Lqr, LqrDesign, LqrWeights};
+    use sip_policy::file::{Dense, Network};
+    use sip_policy::net::{Activation, GaussianHead, InputLayout};
+    let lqr = Lqr::dip(
+        &sip_dynamics::dip::DipParams::default(),
+        &LqrWeights::DIP,
+        LqrDesign::Discrete { dt: sip_dynamics::SamplePeriod::PAPER },
+    )
+    .unwrap();
+    let k = lqr.gain().to_vec();
+    let net = Network {
+        inputs: InputLayout::DipState,
+        layers: vec![
+            Dense { w: vec![k.iter().map(|v| -v).collect(), k.clone()], b: vec![0.0; 2], activation: Activation::Relu },
+            Dense { w: vec![vec![1.0, -1.0], vec![0.0, 0.0]], b: vec![0.0, 0.0], activation: Activation::Identity },
+        ],
+        obs_scale: vec![1.0; 6],
+        head: GaussianHead::PAPER,
+        task: Some("balance".into()),
+        sample_period_s: Some(0.02),
+        metadata: Default::default(),
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("lqr_policy.json");
+    std::fs::write(&path, net.to_json()).unwrap();
+    let json = dir.path().join("both.json");
+    let p = path.to_str().unwrap();
+    let mut args = vec!["eval", "--double", "--controller", "lqr", "--weights", p, "--episodes", "5"];
+    args.extend(["--scenario", "nominal", "--scenario", "noise", "--scenario", "delay"]);
+    args.extend(["--json", json.to_str().unwrap()]);
+    let out = sip(&args, "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let c = v["controllers"].as_array().unwrap();
+    assert_eq!(c.len(), 2);
+    for (a, b) in c[0]["scenarios"].as_array().unwrap().iter().zip(c[1]["scenarios"].as_array().unwrap()) {
+        assert_eq!(a["survived"], 5, "{a}");
+        assert_eq!(a["survived"], b["survived"], "{a} / {b}");
+        // f32 inference against the f64 gain: the same trajectories to the float's precision,
+        // except where the encoders' counts turn a rounding into a count (noise: 2 %).
+        let (va, vb) = (a["rms_volts"].as_f64().unwrap(), b["rms_volts"].as_f64().unwrap());
+        let tol = if a["scenario"] == "noise" { 0.02 } else { 1e-3 };
+        assert!((va - vb).abs() <= tol * va, "{}: {va} against {vb}", a["scenario"]);
+    }
+    let out = sip(&["eval", "--weights", p, "--scenario", "nominal"], "");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("a double-pendulum policy (inputs \"dip_state\""), "{}", text(&out.stderr));
+}

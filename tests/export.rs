@@ -19,6 +19,100 @@ mod generated_deep {
     include!("fixtures/sip_policy_weights_deep.rs");
 }
 
+/// A hand-made 6-8-2 network on the double pendulum's layout (`dip_state`).
+const DIP: &str = "tests/fixtures/policy_dip.json";
+
+/// The generated Rust module of the double-pendulum fixture.
+mod generated_dip {
+    include!("fixtures/sip_policy_weights_dip.rs");
+}
+
+/// Double-pendulum states: `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]`.
+fn dip_observations(n: usize) -> Vec<[f32; 6]> {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+    (0..n)
+        .map(|_| {
+            [
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-0.2..0.2),
+                rng.random_range(-0.2..0.2),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+            ]
+        })
+        .collect()
+}
+
+#[test]
+fn the_double_pendulums_policy_exports_and_its_rust_and_c_are_its_inference() {
+    // Rust: the committed module is what the exporter writes, and its bits are the file's.
+    let dir = tempfile::tempdir().unwrap();
+    export(DIP, "rust", dir.path());
+    let fresh = std::fs::read_to_string(dir.path().join("sip_policy_weights.rs")).unwrap();
+    let committed = std::fs::read_to_string("tests/fixtures/sip_policy_weights_dip.rs").unwrap();
+    assert_eq!(fresh, committed, "regenerate tests/fixtures/sip_policy_weights_dip.rs with `sip export --format rust`");
+    assert_eq!(generated_dip::WIDTHS, [6, 8, 2]);
+    assert_eq!(generated_dip::POLICY.inputs, sip_policy::net::InputLayout::DipState);
+    generated_dip::POLICY.check().unwrap();
+    let f = sip_policy::file::Network::load(DIP).unwrap().to_f32();
+    let obs = dip_observations(1000);
+    for o in &obs {
+        let s = o.map(|v| v as f64);
+        let (a, b) = (generated_dip::POLICY.distribution(&s), f.as_ref().distribution(&s));
+        assert_eq!((a.0.to_bits(), a.1.to_bits()), (b.0.to_bits(), b.1.to_bits()));
+    }
+    // C: six numbers in, the Rust inference's numbers out.
+    export(DIP, "c", dir.path());
+    let header = std::fs::read_to_string(dir.path().join("sip_policy.h")).unwrap();
+    assert!(header.contains("sip_policy_mean_action(const float s[6])") && header.contains("alpha2_dot"), "{header}");
+    let harness = r#"
+#include <stdio.h>
+#include "sip_policy.h"
+int main(int argc, char **argv) {
+    FILE *f = fopen(argv[1], "r");
+    float s[6], m, sd;
+    (void)argc;
+    if (!f) return 2;
+    while (fscanf(f, "%f %f %f %f %f %f", &s[0], &s[1], &s[2], &s[3], &s[4], &s[5]) == 6) {
+        sip_policy_distribution(s, &m, &sd);
+        if (m != sip_policy_mean_action(s)) return 3;
+        printf("%.9g %.9g\n", m, sd);
+    }
+    fclose(f);
+    return 0;
+}
+"#;
+    std::fs::write(dir.path().join("main.c"), harness).unwrap();
+    let exe = dir.path().join("policy");
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let out = Command::new(&cc)
+        .args(["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-o"])
+        .arg(&exe)
+        .arg(dir.path().join("main.c"))
+        .arg(dir.path().join("sip_policy.c"))
+        .arg(format!("-I{}", dir.path().display()))
+        .arg("-lm")
+        .output()
+        .expect("a C compiler (cc) is needed for this test");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let lines: String = obs.iter().map(|o| o.iter().map(|v| format!("{v:?} ")).collect::<String>() + "\n").collect();
+    let p = dir.path().join("obs6.txt");
+    std::fs::write(&p, lines).unwrap();
+    let run = Command::new(&exe).arg(&p).output().unwrap();
+    assert!(run.status.success());
+    let got = parse_pairs(&text(&run.stdout));
+    assert_eq!(got.len(), 1000);
+    for (i, ((gm, gs), o)) in got.iter().zip(&obs).enumerate() {
+        let (wm, ws) = f.as_ref().distribution(&o.map(|v| v as f64));
+        assert!(close(*gm, wm as f64) && close(*gs, ws as f64), "obs {i}: C ({gm}, {gs}) vs Rust ({wm}, {ws})");
+    }
+    // Every other format writes.
+    for format in ["matlab", "onnx", "csv"] {
+        export(DIP, format, dir.path());
+    }
+}
+
 fn observations(n: usize) -> Vec<[f32; 4]> {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(42);
     (0..n)

@@ -86,16 +86,19 @@ impl<'a> NetController<'a> {
     }
 }
 
-impl Controller for NetController<'_> {
-    fn control(&mut self, obs: &[f64; 4]) -> f64 {
+/// A policy is a controller of the state its input layout reads: four states for the single
+/// pendulum's layouts, six for the double pendulum's; a state of the other length gives NaN
+/// (which the plant or the safety layer treats as a fault).
+impl<const N: usize> Controller<N> for NetController<'_> {
+    fn control(&mut self, obs: &[f64; N]) -> f64 {
         self.net.mean_action(obs) as f64
     }
 }
 
 /// The owned f32 weights of a policy are a controller too (its mean action).
 #[cfg(feature = "std")]
-impl Controller for sip_policy::file::NetF32 {
-    fn control(&mut self, obs: &[f64; 4]) -> f64 {
+impl<const N: usize> Controller<N> for sip_policy::file::NetF32 {
+    fn control(&mut self, obs: &[f64; N]) -> f64 {
         self.as_ref().mean_action(obs) as f64
     }
 }

@@ -24,7 +24,8 @@
 //! non-finite number, a number beyond the f32 range of the inference, wrong shapes, and a
 //! network whose outputs can overflow the f32 inference for states of the rig (bounded by
 //! interval arithmetic over `|x| <= 1 m`, any angle within two turns, `|x_dot| <= 10 m/s`,
-//! `|alpha_dot| <= 100 rad/s`). Files larger than [`MAX_FILE_BYTES`] are refused without
+//! `|alpha_dot| <= 100 rad/s`; for the double pendulum's layout both links' angles and rates
+//! within the same bounds). Files larger than [`MAX_FILE_BYTES`] are refused without
 //! being read whole. This module only produces and parses text: writing files (atomically, or
 //! to a stream) is the job of `sip_train::output`.
 
@@ -437,6 +438,11 @@ impl Network {
         let (mut lo, mut hi): (Vec<f64>, Vec<f64>) = match self.inputs {
             InputLayout::State => (s.iter().map(|v| -v).collect(), s.to_vec()),
             InputLayout::SinCos => (vec![-s[0], -1.0, -1.0, -s[2], -s[3]], vec![s[0], 1.0, 1.0, s[2], s[3]]),
+            // Both links as the pendulum: [x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot].
+            InputLayout::DipState => {
+                let d = [s[0], s[1], s[1], s[2], s[3], s[3]];
+                (d.iter().map(|v| -v).collect(), d.to_vec())
+            }
         };
         for ((l, h), k) in lo.iter_mut().zip(hi.iter_mut()).zip(&self.obs_scale) {
             let (a, b) = (*l * k, *h * k);

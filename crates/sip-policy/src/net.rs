@@ -90,24 +90,30 @@ impl Activation {
     }
 }
 
-/// What the network sees of the state `[x, alpha, x_dot, alpha_dot]`.
+/// What the network sees of the plant's state: the single pendulum's `[x, alpha, x_dot,
+/// alpha_dot]` ([`InputLayout::State`], [`InputLayout::SinCos`]) or the double pendulum's
+/// `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]` ([`InputLayout::DipState`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum InputLayout {
     /// `[x, alpha, x_dot, alpha_dot]` (m, rad, m/s, rad/s): the paper's.
     State,
     /// `[x, sin alpha, cos alpha, x_dot, alpha_dot]`: continuous over the whole circle.
     SinCos,
+    /// The double pendulum's state as it is, `[x, alpha1, alpha2, x_dot, alpha1_dot,
+    /// alpha2_dot]` (m, rad, rad, m/s, rad/s, rad/s).
+    DipState,
 }
 
 impl InputLayout {
     /// Every layout.
-    pub const ALL: [InputLayout; 2] = [InputLayout::State, InputLayout::SinCos];
+    pub const ALL: [InputLayout; 3] = [InputLayout::State, InputLayout::SinCos, InputLayout::DipState];
 
     /// `state` or `sin_cos`.
     pub const fn name(self) -> &'static str {
         match self {
             InputLayout::State => "state",
             InputLayout::SinCos => "sin_cos",
+            InputLayout::DipState => "dip_state",
         }
     }
 
@@ -121,6 +127,24 @@ impl InputLayout {
         match self {
             InputLayout::State => 4,
             InputLayout::SinCos => 5,
+            InputLayout::DipState => 6,
+        }
+    }
+
+    /// Length of the state the features are computed from: 4 for the single pendulum's
+    /// layouts, 6 for the double pendulum's.
+    pub const fn state_len(self) -> usize {
+        match self {
+            InputLayout::State | InputLayout::SinCos => 4,
+            InputLayout::DipState => 6,
+        }
+    }
+
+    /// `single` or `double`: the plant whose state the layout reads.
+    pub const fn plant(self) -> &'static str {
+        match self {
+            InputLayout::State | InputLayout::SinCos => "single",
+            InputLayout::DipState => "double",
         }
     }
 
@@ -129,12 +153,19 @@ impl InputLayout {
         false
     }
 
-    /// The features of the state `s = [x, alpha, x_dot, alpha_dot]` in f64 (the angle's sine
-    /// and cosine by `libm`, the same bits everywhere), into `out[..len()]`.
+    /// The features of the plant's state `s` in f64 (the angle's sine and cosine by `libm`, the
+    /// same bits everywhere), into `out[..len()]`. A state of another length than
+    /// [`InputLayout::state_len`] gives NaN features (no panic).
     #[inline]
-    pub fn features_f64(self, s: &[f64; 4], out: &mut [f64]) {
+    pub fn features_f64(self, s: &[f64], out: &mut [f64]) {
+        let n = self.len();
+        if s.len() != self.state_len() || out.len() < n {
+            out.iter_mut().take(n).for_each(|o| *o = f64::NAN);
+            return;
+        }
         match self {
-            InputLayout::State => out[..4].copy_from_slice(s),
+            InputLayout::State => out[..4].copy_from_slice(&s[..4]),
+            InputLayout::DipState => out[..6].copy_from_slice(&s[..6]),
             InputLayout::SinCos => {
                 out[..5].copy_from_slice(&[s[0], libm::sin(s[1]), libm::cos(s[1]), s[2], s[3]]);
             }
@@ -143,8 +174,8 @@ impl InputLayout {
 
     /// [`InputLayout::features_f64`] rounded to f32, into `out[..len()]`.
     #[inline]
-    pub fn features(self, s: &[f64; 4], out: &mut [f32]) {
-        let mut f = [0.0f64; 5];
+    pub fn features(self, s: &[f64], out: &mut [f32]) {
+        let mut f = [0.0f64; 6];
         self.features_f64(s, &mut f);
         for (o, v) in out.iter_mut().zip(&f[..self.len()]) {
             *o = *v as f32;
@@ -285,8 +316,13 @@ impl NetRef<'_> {
     }
 
     /// The last layer's two outputs for the state `s` (the network must pass [`NetRef::check`];
-    /// otherwise the result is unspecified, NaN where a slice is short, but no panic occurs).
-    pub fn raw_outputs(&self, s: &[f64; 4]) -> [f32; 2] {
+    /// otherwise the result is unspecified, NaN where a slice is short, but no panic occurs). A
+    /// state whose length is not the layout's [`InputLayout::state_len`] gives NaN.
+    pub fn raw_outputs(&self, s: &[f64]) -> [f32; 2] {
+        // A state of the other plant: NaN outputs (a ReLU would turn NaN features into zeros).
+        if s.len() != self.inputs.state_len() {
+            return [f32::NAN; 2];
+        }
         let mut a = [0.0f32; MAX_WIDTH];
         let mut b = [0.0f32; MAX_WIDTH];
         let n0 = self.inputs.len();
@@ -317,29 +353,42 @@ impl NetRef<'_> {
     /// The deterministic action for deployment: the mean, V (not clipped; the plant or the
     /// safety layer clips). A non-finite state gives NaN; [`NetRef::try_mean_action`] errs.
     #[inline]
-    pub fn mean_action(&self, s: &[f64; 4]) -> f32 {
+    pub fn mean_action(&self, s: &[f64]) -> f32 {
         self.raw_outputs(s)[0] * self.mean_scale
     }
 
     /// [`NetRef::mean_action`], rejecting a non-finite state.
-    pub fn try_mean_action(&self, s: &[f64; 4]) -> Result<f32, Error> {
-        if s.iter().all(|v| v.is_finite()) { Ok(self.mean_action(s)) } else { Err(Error::NonFiniteInput) }
+    /// A state of another length than the layout's is [`Error::HiddenSizeMismatch`].
+    pub fn try_mean_action(&self, s: &[f64]) -> Result<f32, Error> {
+        self.check_state(s)?;
+        Ok(self.mean_action(s))
+    }
+
+    fn check_state(&self, s: &[f64]) -> Result<(), Error> {
+        if s.len() != self.inputs.state_len() {
+            Err(Error::HiddenSizeMismatch)
+        } else if s.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(Error::NonFiniteInput)
+        }
     }
 
     /// `(mean, std)` of the action distribution, V.
     #[inline]
-    pub fn distribution(&self, s: &[f64; 4]) -> (f32, f32) {
+    pub fn distribution(&self, s: &[f64]) -> (f32, f32) {
         let o = self.raw_outputs(s);
         (o[0] * self.mean_scale, softplus(o[1]) * self.std_scale + self.std_floor)
     }
 
     /// [`NetRef::distribution`], rejecting a non-finite state.
-    pub fn try_distribution(&self, s: &[f64; 4]) -> Result<(f32, f32), Error> {
-        if s.iter().all(|v| v.is_finite()) { Ok(self.distribution(s)) } else { Err(Error::NonFiniteInput) }
+    pub fn try_distribution(&self, s: &[f64]) -> Result<(f32, f32), Error> {
+        self.check_state(s)?;
+        Ok(self.distribution(s))
     }
 
     /// A sample `mean + std * z`, `z ~ N(0, 1)` from `rng`, V (not clipped).
-    pub fn sample<R: rand::Rng + ?Sized>(&self, s: &[f64; 4], rng: &mut R) -> f32 {
+    pub fn sample<R: rand::Rng + ?Sized>(&self, s: &[f64], rng: &mut R) -> f32 {
         let (m, sd) = self.distribution(s);
         let z: f32 = rng.sample(rand_distr::StandardNormal);
         m + sd * z

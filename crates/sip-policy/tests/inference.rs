@@ -44,11 +44,11 @@ fn the_paper_networks_bits_are_those_of_the_earlier_inference() {
 }
 
 /// f64 reference of the formula in the module docs, from the f32 weights.
-fn reference(n: &Network, s: [f64; 4]) -> (f64, f64) {
+fn reference(n: &Network, s: &[f64]) -> (f64, f64) {
     let f = n.to_f32();
     let r = f.as_ref();
     let mut h: Vec<f64> = match n.inputs {
-        InputLayout::State => s.to_vec(),
+        InputLayout::State | InputLayout::DipState => s.to_vec(),
         InputLayout::SinCos => vec![s[0], s[1].sin(), s[1].cos(), s[2], s[3]],
     };
     for (v, k) in h.iter_mut().zip(r.obs_scale) {
@@ -84,16 +84,22 @@ fn states(n: usize) -> Vec<[f64; 4]> {
 
 /// A 4-`h`-2 ReLU network with deterministic weights.
 fn shallow(h: usize, head: GaussianHead) -> Network {
-    let w1 = (0..h).map(|j| (0..4).map(|i| ((j * 4 + i) as f64 * 0.37).sin() * 0.8).collect()).collect();
+    shallow_on(InputLayout::State, h, head)
+}
+
+/// A `layout`-`h`-2 ReLU network with deterministic weights.
+fn shallow_on(layout: InputLayout, h: usize, head: GaussianHead) -> Network {
+    let n = layout.len();
+    let w1 = (0..h).map(|j| (0..n).map(|i| ((j * n + i) as f64 * 0.37).sin() * 0.8).collect()).collect();
     let b1 = (0..h).map(|j| (j as f64 * 0.11).cos() * 0.1).collect();
     let w2 = (0..2).map(|k| (0..h).map(|j| ((j + 7 * k) as f64 * 0.23).cos() * 0.3).collect()).collect();
     Network {
-        inputs: InputLayout::State,
+        inputs: layout,
         layers: vec![
             Dense { w: w1, b: b1, activation: Activation::Relu },
             Dense { w: w2, b: vec![0.05, -0.2], activation: Activation::Identity },
         ],
-        obs_scale: vec![1.0; 4],
+        obs_scale: vec![1.0; n],
         head,
         task: None,
         sample_period_s: None,
@@ -115,13 +121,36 @@ fn f32_inference_is_deterministic_and_within_1e5_of_f64_at_any_width() {
                     (a.to_bits(), b.to_bits())
                 });
                 assert_eq!(r.mean_action(&s).to_bits(), m.to_bits());
-                let (rm, rs) = reference(&n, s);
+                let (rm, rs) = reference(&n, &s);
                 assert!((m as f64 - rm).abs() < 1e-5 * rm.abs().max(1.0), "h {h}: mean {m} vs {rm} at {s:?}");
                 assert!((sd as f64 - rs).abs() < 1e-5 * rs.max(1.0), "h {h}: std {sd} vs {rs}");
                 assert!(sd > 0.0);
             }
         }
     }
+}
+
+#[test]
+fn the_double_pendulums_layout_reads_its_six_states_and_nothing_else() {
+    let n = shallow_on(InputLayout::DipState, 16, GaussianHead::volts(10.0));
+    let f = n.to_f32();
+    let r = f.as_ref();
+    r.check().unwrap();
+    assert_eq!((InputLayout::DipState.len(), InputLayout::DipState.state_len()), (6, 6));
+    assert_eq!(InputLayout::from_name("dip_state"), Some(InputLayout::DipState));
+    for s4 in states(200) {
+        let s = [s4[0], s4[1], -0.5 * s4[1], s4[2], s4[3], 0.7 * s4[3]];
+        let (m, sd) = r.distribution(&s);
+        let (rm, rs) = reference(&n, &s);
+        assert!((m as f64 - rm).abs() < 1e-5 * rm.abs().max(1.0), "mean {m} vs {rm} at {s:?}");
+        assert!((sd as f64 - rs).abs() < 1e-5 * rs.max(1.0));
+        // A single pendulum's state is not one: NaN, and an error where it is checked.
+        assert!(r.mean_action(&s4).is_nan());
+        assert_eq!(r.try_mean_action(&s4), Err(sip_policy::Error::HiddenSizeMismatch));
+    }
+    // And the single pendulum's policy refuses a double pendulum's state the same way.
+    let single = shallow(8, GaussianHead::PAPER).to_f32();
+    assert!(single.as_ref().mean_action(&[0.0; 6]).is_nan());
 }
 
 #[test]

@@ -16,7 +16,7 @@ fn tanh_net() -> Network {
 /// The same network evaluated independently, in f64, with plain loops.
 fn reference(n: &Network, s: [f64; 4]) -> (f64, f64) {
     let mut h: Vec<f64> = match n.inputs {
-        InputLayout::State => s.to_vec(),
+        InputLayout::State | InputLayout::DipState => s.to_vec(),
         InputLayout::SinCos => vec![s[0], s[1].sin(), s[1].cos(), s[2], s[3]],
     };
     for (v, k) in h.iter_mut().zip(&n.obs_scale) {

@@ -35,8 +35,9 @@ impl Policy {
         (self.net.obs_scale.clone(), h.mean_scale, h.std_scale, h.std_floor)
     }
 
-    /// The observations as a float64 array of shape (4,) or (N, 4).
-    fn observations<'py>(py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    /// The observations as a float64 array of shape (n,) or (N, n), `n` the policy's state
+    /// length (4 for the single pendulum, 6 for the double).
+    fn observations<'py>(py: Python<'py>, obs: &Bound<'py, PyAny>, n: usize) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let arr = match obs.cast::<PyArrayDyn<f64>>() {
             Ok(a) => a.clone(),
             Err(_) => {
@@ -49,8 +50,11 @@ impl Policy {
             }
         };
         let shape = arr.shape().to_vec();
-        if !(shape == [4] || (shape.len() == 2 && shape[1] == 4)) {
-            return Err(PyValueError::new_err(format!("observation must have shape (4,) or (N, 4), got {shape:?}")));
+        if !(shape == [n] || (shape.len() == 2 && shape[1] == n)) {
+            return Err(PyValueError::new_err(format!(
+                "observation must have shape ({n},) or (N, {n}) for this policy (inputs \"{}\"), got {shape:?}",
+                if n == 6 { "dip_state" } else { "state or sin_cos" }
+            )));
         }
         Ok(arr)
     }
@@ -61,13 +65,14 @@ impl Policy {
         obs: &Bound<'py, PyAny>,
         both: bool,
     ) -> PyResult<(Py<PyAny>, Option<Py<PyAny>>)> {
-        let arr = Self::observations(py, obs)?;
+        let n = self.f32.inputs.state_len();
+        let arr = Self::observations(py, obs, n)?;
         let single = arr.ndim() == 1;
         // A documented cap instead of an allocation the interpreter cannot survive.
-        if arr.len() / 4 > MAX_ROWS {
+        if arr.len() / n > MAX_ROWS {
             return Err(PyValueError::new_err(format!(
                 "at most {MAX_ROWS} observations per call (got {}): split the batch",
-                arr.len() / 4
+                arr.len() / n
             )));
         }
         let flat: Vec<f64> = match arr.to_vec() {
@@ -86,16 +91,15 @@ impl Policy {
         }
         let net = self.f32.as_ref();
         let (means, stds): (Vec<f64>, Vec<f64>) = py.detach(|| {
-            flat.chunks_exact(4)
+            flat.chunks_exact(n)
                 .map(|c| {
                     // The observation rounded to f32, as the deployed loop sees it.
-                    let (m, s) = net.distribution(&[
-                        c[0] as f32 as f64,
-                        c[1] as f32 as f64,
-                        c[2] as f32 as f64,
-                        c[3] as f32 as f64,
-                    ]);
-                    (m as f64, s as f64)
+                    let mut s = [0.0f64; 6];
+                    for (d, v) in s.iter_mut().zip(c) {
+                        *d = *v as f32 as f64;
+                    }
+                    let (m, sd) = net.distribution(&s[..n]);
+                    (m as f64, sd as f64)
                 })
                 .unzip()
         });

@@ -2,6 +2,7 @@
 
 import copy
 import json
+import pathlib
 import pickle
 
 import gymnasium
@@ -168,3 +169,13 @@ def test_bad_input_is_refused_by_name():
         DipVectorEnv(0)
     with pytest.raises(ConfigError, match="between 1 and"):
         DipVectorEnv(2**21)
+
+
+def test_a_double_pendulum_policy_reads_six_states_and_refuses_four():
+    root = pathlib.Path(__file__).resolve().parents[3]
+    policy = sip_py.Policy.load(root / "tests" / "fixtures" / "policy_dip.json")
+    obs = np.zeros((3, 6))
+    assert policy.mean_action(obs).shape == (3,)
+    assert np.isfinite(policy.mean_action(np.zeros(6)))
+    with pytest.raises(ValueError, match=r"\(6,\)"):
+        policy.mean_action(np.zeros(4))

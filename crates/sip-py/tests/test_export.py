@@ -14,14 +14,18 @@ from conftest import ROOT
 
 FIXTURE = ROOT / "tests" / "fixtures" / "policy_h16.json"
 DEEP = ROOT / "tests" / "fixtures" / "policy_deep.json"
+#: A hand-made 6-8-2 network on the double pendulum's layout (`dip_state`).
+DIP = ROOT / "tests" / "fixtures" / "policy_dip.json"
 
 
-@pytest.fixture(scope="module", params=["fixture", "trained", "deep"])
+@pytest.fixture(scope="module", params=["fixture", "trained", "deep", "dip"])
 def weights(request, tmp_path_factory):
     if request.param == "fixture":
         return FIXTURE
     if request.param == "deep":
         return DEEP
+    if request.param == "dip":
+        return DIP
     path = tmp_path_factory.mktemp("trained") / "policy.json"
     sip_py.train(seed=0)["policy"].save(path)
     return path
@@ -76,6 +80,9 @@ def test_onnx_model_passes_the_checker_and_matches_rust(sip_cli, weights, tmp_pa
         assert ops[:4] == ["Mul", "Gemm", "Relu", "Gemm"]
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     obs = observations()
+    if weights == DIP:
+        # The double pendulum's six states: a second link's angle and rate beside the first.
+        obs = np.column_stack([obs[:, :2], -0.5 * obs[:, 1], obs[:, 2:], 0.7 * obs[:, 3]]).astype(np.float32)
     if weights == DEEP:
         obs[:, 1] *= 30.0  # the whole circle, several turns
     mean, std = sess.run(["mean", "std"], {"obs": obs})

@@ -82,7 +82,13 @@ pub(super) fn files(n: &Network, source: &str) -> Vec<ExportFile> {
     let _ = writeln!(o, "function [mu, sigma] = sip_policy(s)");
     let _ =
         writeln!(o, "%SIP_POLICY Gaussian policy for the Quanser IP02 single inverted pendulum (a deeper network).");
-    let _ = writeln!(o, "%   [MEAN, STD] = SIP_POLICY(S) for S = [x; alpha; x_dot; alpha_dot] (m, rad, m/s, rad/s)");
+    let state = match n.inputs {
+        InputLayout::State | InputLayout::SinCos => "S = [x; alpha; x_dot; alpha_dot] (m, rad, m/s, rad/s)",
+        InputLayout::DipState => {
+            "S = [x; alpha1; alpha2; x_dot; alpha1_dot; alpha2_dot] (m, rad, rad, m/s, rad/s, rad/s; the double pendulum)"
+        }
+    };
+    let _ = writeln!(o, "%   [MEAN, STD] = SIP_POLICY(S) for {state}");
     let _ = writeln!(
         o,
         "%   returns the mean and standard deviation of the motor voltage (V); inputs `{}`.",
@@ -96,7 +102,7 @@ pub(super) fn files(n: &Network, source: &str) -> Vec<ExportFile> {
     );
     let _ = writeln!(o, "s = s(:);");
     match n.inputs {
-        InputLayout::State => {
+        InputLayout::State | InputLayout::DipState => {
             let _ = writeln!(o, "h = s;");
         }
         InputLayout::SinCos => {

@@ -83,8 +83,9 @@ pub(super) fn trans_b() -> Vec<pb::AttributeProto> {
     vec![pb::AttributeProto { name: "transB".into(), i: 1, r#type: pb::ATTR_INT }]
 }
 
-/// The model: input `obs` [N, 4], outputs `mean` and `std` [N, 1], opset 13.
+/// The model: input `obs` [N, `state_len`], outputs `mean` and `std` [N, 1], opset 13.
 pub(super) fn model_bytes(
+    state_len: i64,
     nodes: Vec<pb::NodeProto>,
     initializer: Vec<pb::TensorProto>,
     doc_string: String,
@@ -103,7 +104,7 @@ pub(super) fn model_bytes(
             name: "sip_policy".into(),
             initializer,
             doc_string: String::new(),
-            input: vec![value_info("obs", 4)],
+            input: vec![value_info("obs", state_len)],
             output: vec![value_info("mean", 1), value_info("std", 1)],
         }),
         opset_import: vec![pb::OperatorSetIdProto { domain: String::new(), version: 13 }],
@@ -118,7 +119,7 @@ pub(super) fn file(n: &Network, source: &str) -> ExportFile {
     init.push(tensor_i64("four", &[4]));
     let mut nodes = Vec::new();
     match n.inputs {
-        InputLayout::State => nodes.push(node("Mul", &["obs", "obs_scale"], "h0", vec![])),
+        InputLayout::State | InputLayout::DipState => nodes.push(node("Mul", &["obs", "obs_scale"], "h0", vec![])),
         InputLayout::SinCos => {
             nodes.push(node("Slice", &["obs", "zero", "one", "one"], "f_x", vec![]));
             nodes.push(node("Slice", &["obs", "one", "two", "one"], "f_alpha", vec![]));
@@ -150,11 +151,20 @@ pub(super) fn file(n: &Network, source: &str) -> ExportFile {
     }
     nodes.extend(head_nodes());
     let widths = n.widths().iter().map(|w| w.to_string()).collect::<Vec<_>>().join("-");
-    let doc = format!(
-        "Gaussian policy for the Quanser IP02 single inverted pendulum ({widths} MLP, inputs `{}` from obs [N, 4] = x, \
-         alpha, x_dot, alpha_dot). Outputs mean and std [N, 1], V. {}",
-        n.inputs.name(),
-        header_line(source)
-    );
-    ExportFile { name: "sip_policy.onnx", bytes: model_bytes(nodes, init, doc, 2, ("widths", widths)) }
+    let obs = match n.inputs {
+        InputLayout::State | InputLayout::SinCos => {
+            "the Quanser IP02 single inverted pendulum ({widths} MLP, inputs `{inputs}` from obs [N, 4] = x, alpha, x_dot, \
+             alpha_dot)"
+        }
+        InputLayout::DipState => {
+            "the double inverted pendulum on the Quanser IP02 ({widths} MLP, inputs `{inputs}` from obs [N, 6] = x, \
+             alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot)"
+        }
+    };
+    let obs = obs.replace("{widths}", &widths).replace("{inputs}", n.inputs.name());
+    let doc = format!("Gaussian policy for {obs}. Outputs mean and std [N, 1], V. {}", header_line(source));
+    ExportFile {
+        name: "sip_policy.onnx",
+        bytes: model_bytes(n.inputs.state_len() as i64, nodes, init, doc, 2, ("widths", widths)),
+    }
 }

@@ -68,6 +68,7 @@ pub(super) fn file(n: &Network, source: &str) -> ExportFile {
     let layout = match n.inputs {
         InputLayout::State => "State",
         InputLayout::SinCos => "SinCos",
+        InputLayout::DipState => "DipState",
     };
     let _ = writeln!(
         o,
