@@ -558,10 +558,11 @@ pub struct EvalArgs {
     #[arg(long, default_value = "balance", value_parser = tasks())]
     pub task: Task,
     /// Evaluate on the double pendulum (two links on the IP02's cart; its default plant, two
-    /// of whose parameters are assumptions: docs/double.md): `--controller lqr` only (its
-    /// weights `--q` take six values, x, alpha1, alpha2 and their rates; default
-    /// `10,100,100,1,1,1` and `--r 0.1`), scenarios nominal, tap, noise, delay, play,
-    /// mismatch, plants, rig, region. A single-pendulum policy or plant file is refused.
+    /// of whose parameters are assumptions: docs/double.md): `--controller lqr` (its weights
+    /// `--q` take six values, x, alpha1, alpha2 and their rates; default `10,100,100,1,1,1` and
+    /// `--r 0.1`) and `--weights FILE` of double-pendulum policies (inputs `dip_state`),
+    /// scenarios nominal, tap, noise, delay, play, mismatch, plants, rig, region. A
+    /// single-pendulum policy or plant file is refused.
     #[arg(long)]
     pub double: bool,
     /// Scenario to run (repeatable). Default all.
