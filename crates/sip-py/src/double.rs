@@ -119,6 +119,42 @@ impl NativeDipEnv {
         serde_json::to_string(self.env.config()).unwrap_or_default()
     }
 
+    /// An RGB image (height x width x 3, uint8) of the cart and both links at the true state,
+    /// with the time, both angles and `volts` written in its top-left corner.
+    #[pyo3(signature = (width = 600, height = 400, volts = 0.0))]
+    fn render_rgb<'py>(
+        &self,
+        py: Python<'py>,
+        width: usize,
+        height: usize,
+        volts: f64,
+    ) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
+        if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
+            return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
+        }
+        let (s, cfg, p) = (self.env.state(), self.env.config(), self.env.params());
+        let t = self.env.steps() as f64 * cfg.dt.seconds();
+        let label = format!(
+            "t {t:5.2} s  a1 {:+6.2}  a2 {:+6.2} deg  V {volts:+5.2}",
+            s.alpha1.to_degrees(),
+            s.alpha2.to_degrees()
+        );
+        // The lower link to its joint, then the upper link as a uniform rod (twice its centre of
+        // mass), as the single pendulum is drawn.
+        let links = [(s.alpha1, p.joint_at), (s.alpha2, 2.0 * p.l2)];
+        let img = crate::render::draw_links(
+            s.x,
+            &links,
+            cfg.x_limit,
+            volts / cfg.voltage_limit,
+            false,
+            width,
+            height,
+            Some(&label),
+        );
+        PyArray1::from_vec(py, img).reshape([height, width, 3])
+    }
+
     /// The parameters of the current episode as JSON (drawn per episode under randomisation).
     fn episode_params_json(&self) -> String {
         serde_json::to_string(self.env.params()).unwrap_or_default()

@@ -130,25 +130,46 @@ pub fn draw(
     height: usize,
     overlay: Option<&str>,
 ) -> Vec<u8> {
+    draw_links(s.x, &[(s.alpha, 2.0 * lp)], x_limit, volts_frac, full_circle, width, height, overlay)
+}
+
+/// [`draw`] for a chain of links on the cart at `x`: each `(angle from upright, length in m)`,
+/// the first hinged on the cart, each next one at the end of the one before (the double
+/// pendulum: the lower link to its joint, then the upper link), an axle at every hinge.
+#[allow(clippy::too_many_arguments)]
+pub fn draw_links(
+    x: f64,
+    links: &[(f64, f64)],
+    x_limit: f64,
+    volts_frac: f64,
+    full_circle: bool,
+    width: usize,
+    height: usize,
+    overlay: Option<&str>,
+) -> Vec<u8> {
     let mut cv = Canvas { w: width, h: height, px: [BG].repeat(width * height).concat() };
     let (w, h) = (width as f64, height as f64);
     let (room, track_y) = if full_circle { (0.36 * h, 0.45 * h) } else { (0.6 * h, 0.75 * h) };
-    let scale = (w / (2.5 * x_limit)).min(room / (2.0 * lp));
+    let reach: f64 = links.iter().map(|l| l.1).sum();
+    let scale = (w / (2.5 * x_limit)).min(room / reach);
     let to_px = |x: f64| w / 2.0 + x * scale;
     cv.rect(0.0, track_y, w, track_y + 1.0, TRACK);
     for sign in [-1.0, 1.0] {
         let xl = to_px(sign * x_limit);
         cv.rect(xl - 1.0, track_y - 0.08 * h, xl + 1.0, track_y + 0.04 * h, LIMIT);
     }
-    let cx = if s.x.is_finite() { to_px(s.x) } else { w / 2.0 };
+    let cx = if x.is_finite() { to_px(x) } else { w / 2.0 };
     let (cw, ch) = (0.1 * w, 0.06 * h);
     cv.rect(cx - cw / 2.0, track_y - ch, cx + cw / 2.0, track_y, CART);
-    let pivot = (cx, track_y - ch);
-    let len = 2.0 * lp * scale;
-    let a = if s.alpha.is_finite() { s.alpha } else { 0.0 };
-    let tip = (pivot.0 - len * a.sin(), pivot.1 - len * a.cos());
-    cv.segment(pivot, tip, (0.012 * w).max(1.5), POLE);
-    cv.segment(pivot, pivot, (0.008 * w).max(1.5), AXLE);
+    let mut pivot = (cx, track_y - ch);
+    for &(angle, length) in links {
+        let len = length * scale;
+        let a = if angle.is_finite() { angle } else { 0.0 };
+        let tip = (pivot.0 - len * a.sin(), pivot.1 - len * a.cos());
+        cv.segment(pivot, tip, (0.012 * w).max(1.5), POLE);
+        cv.segment(pivot, pivot, (0.008 * w).max(1.5), AXLE);
+        pivot = tip;
+    }
     let f = if volts_frac.is_finite() { volts_frac.clamp(-1.0, 1.0) } else { 0.0 };
     let bar_y = 0.9 * h;
     cv.rect(w / 2.0, bar_y, w / 2.0 + f * 0.4 * w, bar_y + 0.02 * h, if f >= 0.0 { VOLT_POS } else { VOLT_NEG });

@@ -143,7 +143,7 @@ def test_bad_input_is_refused_by_name():
         DipEnv(randomize={"joint_at": (0.9, 1.1)})
     with pytest.raises(ConfigError, match="randomization"):
         DipEnv(randomize={"m2": (1.2, 0.8)})
-    with pytest.raises(ConfigError, match="render"):
+    with pytest.raises(ConfigError, match="render_mode"):
         DipEnv(render_mode="human")
     with pytest.raises(ConfigError, match="finite"):
         DipEnv(x_limit=float("nan"))
@@ -179,3 +179,21 @@ def test_a_double_pendulum_policy_reads_six_states_and_refuses_four():
     assert np.isfinite(policy.mean_action(np.zeros(6)))
     with pytest.raises(ValueError, match=r"\(6,\)"):
         policy.mean_action(np.zeros(4))
+
+
+def test_a_frame_draws_both_links_where_they_are():
+    env = DipEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    upright = env.render()
+    assert upright.shape == (400, 600, 3) and upright.dtype == np.uint8
+    # Both links leaning: the frame changes, and a pole-coloured pixel lies where the upper
+    # link's tip is drawn (left of the cart for positive angles, as the single pendulum's).
+    env.reset(options={"state": [0.0, 0.15, 0.2, 0.0, 0.0, 0.0]})
+    leaning = env.render()
+    assert not np.array_equal(upright, leaning)
+    pole = np.all(leaning == [202, 152, 101], axis=-1)
+    ys, xs = np.nonzero(pole)
+    assert xs.min() < 300 - 40, "the links lean left of the cart's centre"
+    assert DipEnv().render() is None
+    with pytest.raises(ValueError, match="render size"):
+        env.native.render_rgb(8, 8)

@@ -178,15 +178,15 @@ class DipEnv(_DipCommon, gym.Env):
     `voltage_noise_std` (V), `period_jitter`, `action_delay` (samples), `random_taps`,
     `randomize` (name -> (lo, hi) factors drawn at each reset: the IP02's names, `km_kt`, and
     `joint_mass`, `m2`, `l2`, `b2`), `randomize_play` ((lo, hi) V); `normalized_actions`;
-    `dtype` (`np.float64` or `np.float32`). No rendering yet. Under `randomize=` the reset's
-    `info["params"]` holds the episode's drawn parameters.
+    `dtype` (`np.float64` or `np.float32`); `render_mode` (`None` or `"rgb_array"`). Under
+    `randomize=` the reset's `info["params"]` holds the episode's drawn parameters.
 
     ## Seeding
     `reset(seed=s)` seeds the native generator with `s` itself: an episode equals the Rust
     `DipEnv::new(config, s)` episode bit for bit. Pickling copies the whole simulation.
     """
 
-    metadata = {"render_modes": [], "render_fps": 50}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
@@ -196,9 +196,10 @@ class DipEnv(_DipCommon, gym.Env):
         dtype: Any = np.float64,
         **dynamics: Any,
     ):
-        if render_mode is not None:
-            raise ConfigError(f"the double pendulum has no rendering yet: render_mode must be None, got {render_mode!r}")
-        self.render_mode = None
+        if render_mode is not None and render_mode != "rgb_array":
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self._volts = 0.0
         config_json, scale = self._configure(normalized_actions, dtype, dynamics)
         self._native = _native.NativeDipEnv(config_json, 0, scale)
         self.observation_space, self.action_space = _spaces(self.config, self.normalized_actions, self._dtype)
@@ -224,14 +225,26 @@ class DipEnv(_DipCommon, gym.Env):
         if self._native.randomized:
             # This episode's drawn plant (`randomize=`): the parameters it runs with.
             info["params"] = json.loads(self._native.episode_params_json())
+        self._volts = 0.0
         return self._cast(obs), info
 
     def step(self, action: Any):
         obs, reward, terminated, truncated, volts = self._native.step(action)
+        self._volts = volts
         info: dict[str, Any] = {"voltage": volts}
         if self._sensing:
             info["state"] = self._native.state
         return self._cast(obs), reward, terminated, truncated, info
+
+    def render(self) -> Optional[np.ndarray]:
+        """With `render_mode="rgb_array"`, a 400 x 600 x 3 uint8 frame drawn as `SipEnv`'s: the
+        track and its limits, the cart, both links at their true angles (the upper as a rod of
+        twice its centre-of-mass distance), an axle at the pivot and the joint, the voltage bar,
+        and the time, both angles and the voltage in the top-left corner."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; create the env with render_mode='rgb_array'")
+            return None
+        return self._native.render_rgb(600, 400, self._volts)
 
 
 class DipVectorEnv(_DipCommon, VectorEnv):
