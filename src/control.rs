@@ -326,9 +326,9 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
 type DipController = (Box<dyn sip_control::Controller<6>>, String, Option<[f64; 6]>);
 
 /// `sip eval --double`: the double pendulum's LQR and policies (inputs `dip_state`) on its
-/// scenarios (a table each, JSON). What the double pendulum does not take yet (a
-/// single-pendulum policy, a plant file, the single pendulum's other controllers and
-/// scenarios, the swing-up, plots) is refused by name.
+/// scenarios (a table each, JSON, the region's map with `--plot`). What the double pendulum
+/// does not take (a single-pendulum policy, a plant file, the single pendulum's other
+/// controllers and scenarios, the swing-up) is refused by name.
 fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     use sip_control::Lqr;
     use sip_dynamics::dip_env::DipEnvConfig;
@@ -347,7 +347,6 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         (args.plant.is_some(), "--plant", "a plant file describes a single pendulum"),
         (c.design_plant.is_some(), "--design-plant", "a plant file describes a single pendulum"),
         (args.task != Task::Balance, "--task", "the double pendulum's task is the balance"),
-        (args.plot.is_some(), "--plot", "the double pendulum has no figures yet"),
     ] {
         if given {
             return Err(usage(format!("{flag} with --double: {why}")));
@@ -405,9 +404,17 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         ctrls.push((Box::new(f), path.clone(), None));
     }
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
+    let plot_dir = match &args.plot {
+        Some(d) => {
+            std::fs::create_dir_all(d).flag(&format!("--plot {d}"))?;
+            Some(std::path::PathBuf::from(d))
+        }
+        None => None,
+    };
     let stop = signals::stop_flag();
     let interrupted = || stop.load(Ordering::SeqCst);
     let mut docs = Vec::new();
+    let mut regions = Vec::new();
     let mut all_complete = true;
     for (ctrl, label, gain) in ctrls.iter_mut() {
         let started = Instant::now();
@@ -424,6 +431,9 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
         writeln!(out, "controller: {label}; seed {}; {episodes} episodes in {secs:.2} s", args.seed)?;
         write!(out, "{}", dip_table(&reports))?;
+        if let Some(g) = reports.iter().find_map(|r| r.region.clone()) {
+            regions.push((label.clone(), g));
+        }
         let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
         all_complete &= complete;
         docs.push(json!({
@@ -438,6 +448,35 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         }));
         if !complete {
             break;
+        }
+    }
+    if let Some(dir) = &plot_dir {
+        // The recovered region over both links' initial angles, a panel per controller: rows
+        // the upper link's angle, columns the lower's.
+        let maps: Vec<(String, Vec<Vec<bool>>, &sip_train::evaluate::double::DipRegion)> = regions
+            .iter()
+            .map(|(label, g)| {
+                let n = g.alpha0_deg.len();
+                let rows = (0..n).map(|j| (0..n).map(|i| g.recovered[i][j]).collect()).collect();
+                (label.clone(), rows, g)
+            })
+            .collect();
+        let grids: Vec<(&str, sip_train::report::RegionGrid<'_>)> = maps
+            .iter()
+            .map(|(label, rows, g)| {
+                let grid = sip_train::report::RegionGrid {
+                    x: &g.alpha0_deg,
+                    y: &g.alpha0_deg,
+                    recovered: rows,
+                    x_desc: "initial alpha1 (deg)",
+                    y_desc: "initial alpha2 (deg)",
+                    y_decimals: 0,
+                };
+                (label.as_str(), grid)
+            })
+            .collect();
+        if !grids.is_empty() {
+            output::write(dir.join("region_map.svg"), sip_train::report::grid_svg(&grids)?.as_bytes())?;
         }
     }
     if let Some(f) = json_file {

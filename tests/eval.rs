@@ -316,6 +316,14 @@ fn eval_double_runs_the_double_pendulums_lqr_and_refuses_what_it_cannot_run() {
     }
     assert_eq!(v["complete"], true);
 
+    // The region's map: both links' initial angles.
+    let plots = dir.path().join("plots");
+    let args = ["eval", "--double", "--controller", "lqr", "--scenario", "region", "--plot", plots.to_str().unwrap()];
+    let out = sip(&args, "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let svg = std::fs::read_to_string(plots.join("region_map.svg")).unwrap();
+    assert!(svg.contains("initial alpha1 (deg)") && svg.contains("initial alpha2 (deg)") && svg.contains("lqr"));
+
     for (args, needle) in [
         (vec!["--weights", "tests/fixtures/policy_h16.json"], "single-pendulum policy (its 4 inputs"),
         (vec!["--controller", "pid"], "single-pendulum design"),

@@ -15,7 +15,9 @@
 
 pub mod plots;
 
-pub use plots::{identify_svg, learning_curve_svg, region_svg, return_curve_svg, rollout_svg, training_csv};
+pub use plots::{
+    RegionGrid, grid_svg, identify_svg, learning_curve_svg, region_svg, return_curve_svg, rollout_svg, training_csv,
+};
 
 use crate::Error;
 use crate::output::RunDir;

@@ -329,6 +329,44 @@ pub fn rollout_svg(rows: &[(&str, &[TracePoint])]) -> Result<String, Error> {
 /// The recovered region as maps, one panel per named row: initial angle (deg) across, initial
 /// rate (rad/s) up; green where the start balanced for the whole episode, red where it fell.
 pub fn region_svg(rows: &[(&str, &RegionMap)]) -> Result<String, Error> {
+    let grids: Vec<(&str, RegionGrid<'_>)> = rows
+        .iter()
+        .map(|(name, m)| {
+            let grid = RegionGrid {
+                x: &m.alpha0_deg,
+                y: &m.alpha_dot0_rad_s,
+                recovered: &m.recovered,
+                x_desc: "initial angle (deg)",
+                y_desc: "initial rate (rad/s)",
+                y_decimals: 1,
+            };
+            (*name, grid)
+        })
+        .collect();
+    grid_svg(&grids)
+}
+
+/// A recovered region over a grid of two initial conditions, for [`grid_svg`]:
+/// `recovered[row][col]` is the start (`x[col]`, `y[row]`).
+#[derive(Debug, Clone, Copy)]
+pub struct RegionGrid<'a> {
+    /// The columns' values.
+    pub x: &'a [f64],
+    /// The rows' values.
+    pub y: &'a [f64],
+    /// Which starts balanced for the whole episode, by row then column.
+    pub recovered: &'a [Vec<bool>],
+    /// The horizontal axis's label.
+    pub x_desc: &'a str,
+    /// The vertical axis's label.
+    pub y_desc: &'a str,
+    /// Decimals of the vertical axis's ticks.
+    pub y_decimals: usize,
+}
+
+/// Recovered regions as maps, a panel per controller (green: balanced, red: fell); the single
+/// pendulum's ([`region_svg`]) and the double pendulum's (both links' initial angles) alike.
+pub fn grid_svg(rows: &[(&str, RegionGrid<'_>)]) -> Result<String, Error> {
     let mut svg = String::new();
     {
         let n = rows.len().max(1);
@@ -340,8 +378,8 @@ pub fn region_svg(rows: &[(&str, &RegionMap)]) -> Result<String, Error> {
                 let (lo, hi) = (v.first().copied().unwrap_or(0.0), v.last().copied().unwrap_or(0.0));
                 (lo - step / 2.0, hi + step / 2.0, step / 2.0)
             };
-            let (a0, a1, ha) = half(&map.alpha0_deg);
-            let (r0, r1, hr) = half(&map.alpha_dot0_rad_s);
+            let (a0, a1, ha) = half(map.x);
+            let (r0, r1, hr) = half(map.y);
             let mut chart = ChartBuilder::on(panel)
                 .caption(format!("recovered region: {name}"), ("sans-serif", 15))
                 .margin(10)
@@ -349,21 +387,22 @@ pub fn region_svg(rows: &[(&str, &RegionMap)]) -> Result<String, Error> {
                 .y_label_area_size(45)
                 .build_cartesian_2d(a0..a1, r0..r1)
                 .map_err(plot_err)?;
+            let yd = map.y_decimals;
             chart
                 .configure_mesh()
                 .disable_mesh()
-                .x_desc("initial angle (deg)")
-                .y_desc("initial rate (rad/s)")
+                .x_desc(map.x_desc)
+                .y_desc(map.y_desc)
                 .x_labels(7)
                 .y_labels(7)
                 .x_label_formatter(&|v| tick(*v, 0))
-                .y_label_formatter(&|v| tick(*v, 1))
+                .y_label_formatter(&|v| tick(*v, yd))
                 .draw()
                 .map_err(plot_err)?;
             const KEPT: RGBColor = RGBColor(60, 170, 90);
             const FELL: RGBColor = RGBColor(210, 70, 60);
-            let cells = map.alpha_dot0_rad_s.iter().zip(&map.recovered).flat_map(|(&r, row)| {
-                map.alpha0_deg.iter().zip(row).map(move |(&a, &ok)| {
+            let cells = map.y.iter().zip(map.recovered).flat_map(|(&r, row)| {
+                map.x.iter().zip(row).map(move |(&a, &ok)| {
                     let c = if ok { KEPT } else { FELL };
                     Rectangle::new([(a - ha, r - hr), (a + ha, r + hr)], c.filled())
                 })
