@@ -108,7 +108,7 @@ impl InputLayout {
     /// Every layout.
     pub const ALL: [InputLayout; 3] = [InputLayout::State, InputLayout::SinCos, InputLayout::DipState];
 
-    /// `state` or `sin_cos`.
+    /// `state`, `sin_cos` or `dip_state`.
     pub const fn name(self) -> &'static str {
         match self {
             InputLayout::State => "state",
