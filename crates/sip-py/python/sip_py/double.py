@@ -14,7 +14,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _native
-from .env import _apply_randomize, _apply_shared, _check_options, _check_seed, _dtype, _finite_json
+from .env import _apply_randomize, _apply_shared, _check_options, _check_seed, _dtype, _finite_json, _sensing
 from .errors import ConfigError
 
 __all__ = ["DipEnv", "DipVectorEnv", "dip_env_config", "DIP_PARAM_NAMES"]
@@ -101,11 +101,6 @@ def _spaces(cfg: Mapping[str, Any], normalized: bool, dtype: Any) -> Tuple[space
     )
     lim = 1.0 if normalized else cfg["voltage_limit"]
     return obs, spaces.Box(low=-lim, high=lim, shape=(1,), dtype=dtype)
-
-
-def _sensing(cfg: Mapping[str, Any]) -> bool:
-    s = cfg["sensor"]
-    return any(v != 0.0 for v in s["noise_std"]) or s["quantize"] or s["velocity"]["kind"] != "true"
 
 
 class _DipCommon:
