@@ -33,6 +33,7 @@ the same bits (same seed, same settings). A trial whose worker died is retried u
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import signal
@@ -40,6 +41,7 @@ import statistics
 import sys
 import tempfile
 import time
+import uuid
 from typing import Any, Mapping, Optional, Sequence, Union
 
 from . import _native
@@ -116,9 +118,7 @@ def _grid_trial(config: Mapping[str, Any]) -> dict[str, Any]:
     first = int(config["chunk"]) * k
     rows = []
     for job in range(first, min(first + k, int(config["runs"]))):
-        _mark(config, "started", job, assignment)
-        rows.append(_run(config["plan"], job, assignment, bool(config["keep_policies"])))
-        _mark(config, "finished", job, assignment)
+        rows.append(_run_once(config, job, assignment))
     return {"rows_json": json.dumps(rows)}
 
 
@@ -126,12 +126,30 @@ def _sample_trial(config: Mapping[str, Any]) -> dict[str, Any]:
     assignment = _assignment(config)
     rows = []
     for job in range(int(config["runs"])):
-        _mark(config, "started", job, assignment)
-        rows.append(_run(config["plan"], job, assignment, bool(config["keep_policies"])))
-        _mark(config, "finished", job, assignment)
+        rows.append(_run_once(config, job, assignment))
     cap = int(config["cap"])
     trials = sorted(r["trials"] if r["success"] else cap for r in rows)
     return {"rows_json": json.dumps(rows), "objective": float(statistics.median(trials))}
+
+
+def _run_once(config: Mapping[str, Any], job: int, assignment: Mapping[str, Any]) -> dict[str, Any]:
+    """Run `job` with `assignment`, or return its row if it already finished: each finished
+    run's row is kept in the experiment's `finished-runs/` (written atomically before the run
+    counts as finished), so that a resumed sweep does not run again what finished before it
+    stopped, whatever Tune's own snapshot of the experiment had time to record."""
+    done = config.get("done_dir")
+    key = hashlib.sha256(json.dumps(assignment, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    path = os.path.join(done, f"{job}-{key}.json") if done else None
+    if path and os.path.exists(path):
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    _mark(config, "started", job, assignment)
+    row = _run(config["plan"], job, assignment, bool(config["keep_policies"]))
+    if path:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        _write_atomic(path, json.dumps(row))
+    _mark(config, "finished", job, assignment)
+    return row
 
 
 def _mark(config: Mapping[str, Any], event: str, job: int, assignment: Mapping[str, Any]) -> None:
@@ -251,6 +269,10 @@ def sweep(
     storage = os.path.abspath(storage or out + "-ray")
     experiment = os.path.join(storage, name)
     base = {"plan": plan_json, "keep_policies": keep_policies, "journal": journal, "runs": runs, "cap": cap}
+    # Each finished run's row, for a resumption of this very sweep (`_run_once`): the directory
+    # is this sweep's own (a new sweep of the same name reuses nothing), and a restored
+    # experiment keeps it with the rest of its configuration.
+    base["done_dir"] = os.path.join(experiment, "finished-runs", uuid.uuid4().hex)
     if search == "grid":
         chunks = list(range(-(-runs // runs_per_trial)))
         param_space = {**base, "runs_per_trial": runs_per_trial, "chunk": tune.grid_search(chunks), **_space(space, "grid", tune)}
