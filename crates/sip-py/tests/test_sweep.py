@@ -175,6 +175,10 @@ def test_an_interrupted_sweep_keeps_what_finished_and_resumes_without_rerunning_
     assert 1 <= len(first) < 6
     assert "Interrupted" in (out / "sweep.md").read_text()
     kept = {int(r["seed"]) for r in first}  # one algorithm, lr and gamma: the job is the seed
+    # A run whose row was kept as it finished (`finished-runs/`) counts as finished too, even
+    # when its result had not reached the driver's report when it stopped.
+    saved = {int(f.name.split("-")[0]) for f in (tmp_path / "i-ray").glob("sweep/finished-runs/*/*.json")}
+    assert kept <= saved, f"the report holds runs without a kept row: {sorted(kept - saved)}"
     before = len(events("started"))
     # A guard against a hang, not a timing claim: the four or five runs left, one CPU, run to their
     # trial cap one after another, and with every core busy they took more than 300 s.
@@ -183,9 +187,9 @@ def test_an_interrupted_sweep_keeps_what_finished_and_resumes_without_rerunning_
     rows = list(csv.DictReader(io.StringIO((out / "sweep.csv").read_text())))
     assert sorted(int(r["seed"]) for r in rows) == list(range(6))
     rerun = events("started")[before:]
-    assert not kept & set(rerun), f"finished runs ran again: kept {sorted(kept)}, resumed {rerun}"
-    assert set(rerun) == set(range(6)) - kept
-    # A run that was in flight when the driver stopped ran again, to the same result.
+    assert not saved & set(rerun), f"finished runs ran again: kept {sorted(saved)}, resumed {rerun}"
+    assert set(rerun) == set(range(6)) - saved
+    # The runs of the interrupted report are the same rows in the resumed one.
     by_seed = {int(r["seed"]): r for r in rows}
     timing = {"wall_seconds", "trial_seconds"}
     for r in first:
