@@ -230,13 +230,7 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let mut ctrls = controllers_from(&args.controller, &base.params, base.dt, args.task, "--weights")?;
     // Destinations are checked before the work starts.
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
-    let plot_dir = match &args.plot {
-        Some(d) => {
-            std::fs::create_dir_all(d).flag(&format!("--plot {d}"))?;
-            Some(std::path::PathBuf::from(d))
-        }
-        None => None,
-    };
+    let plot_dir = plot_dir(args.plot.as_deref())?;
     let stop = signals::stop_flag();
     let interrupted = || stop.load(Ordering::SeqCst);
     let mut docs = Vec::new();
@@ -311,8 +305,24 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
             output::write(dir.join("region_map.svg"), sip_train::report::region_svg(&maps)?.as_bytes())?;
         }
     }
+    finish_eval(json_file, docs, all_complete)
+}
+
+/// `--plot DIR` of `sip eval`, created before the work starts.
+fn plot_dir(dir: Option<&str>) -> CmdResult<Option<std::path::PathBuf>> {
+    match dir {
+        Some(d) => {
+            std::fs::create_dir_all(d).flag(&format!("--plot {d}"))?;
+            Ok(Some(std::path::PathBuf::from(d)))
+        }
+        None => Ok(None),
+    }
+}
+
+/// The end of `sip eval` (either plant): `--json`'s document (one controller: its report;
+/// several: `{"controllers": [report, ...]}`), then the interrupt's status if a report is short.
+fn finish_eval(json_file: Option<PendingFile>, mut docs: Vec<serde_json::Value>, all_complete: bool) -> CmdResult {
     if let Some(f) = json_file {
-        // One controller: its report (as before); several: `{"controllers": [report, ...]}`.
         let doc = if docs.len() == 1 { docs.remove(0) } else { json!({ "controllers": docs }) };
         f.write((serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
     }
@@ -404,13 +414,7 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         ctrls.push((Box::new(f), path.clone(), None));
     }
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
-    let plot_dir = match &args.plot {
-        Some(d) => {
-            std::fs::create_dir_all(d).flag(&format!("--plot {d}"))?;
-            Some(std::path::PathBuf::from(d))
-        }
-        None => None,
-    };
+    let plot_dir = plot_dir(args.plot.as_deref())?;
     let stop = signals::stop_flag();
     let interrupted = || stop.load(Ordering::SeqCst);
     let mut docs = Vec::new();
@@ -479,13 +483,5 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
             output::write(dir.join("region_map.svg"), sip_train::report::grid_svg(&grids)?.as_bytes())?;
         }
     }
-    if let Some(f) = json_file {
-        // One controller: its report; several: `{"controllers": [report, ...]}`, as `sip eval`.
-        let doc = if docs.len() == 1 { docs.remove(0) } else { json!({ "controllers": docs }) };
-        f.write((serde_json::to_string_pretty(&doc)? + "\n").as_bytes())?;
-    }
-    if !all_complete {
-        return Err(crate::Failure::Interrupted);
-    }
-    Ok(())
+    finish_eval(json_file, docs, all_complete)
 }
