@@ -695,6 +695,10 @@ pub struct TrainArgs {
     /// hanging; `task`).
     #[arg(long, value_parser = tasks())]
     pub task: Option<Task>,
+    /// Train the double pendulum's balance (a second link on the first; `pendulum = "double"`,
+    /// trained by ARS; evaluate it with `sip eval --double`).
+    #[arg(long)]
+    pub double: bool,
     /// TOML file with any of the settings (snake_case names and tables, as in a run's config.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<String>,

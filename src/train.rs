@@ -58,8 +58,11 @@ fn name_value<'a>(flag: &str, s: &'a str) -> CmdResult<(&'a str, &'a str)> {
 /// the file and the flags both go through [`TrainConfig::with_overrides`]. Errors name the flag
 /// (or the config-file key).
 pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
-    let default_preset =
-        if args.task == Some(Task::SwingUp) { sip_train::Preset::SwingUp } else { sip_train::Preset::Default };
+    let default_preset = match (args.task, args.double) {
+        (Some(Task::SwingUp), _) => sip_train::Preset::SwingUp,
+        (_, true) => sip_train::Preset::Double,
+        _ => sip_train::Preset::Default,
+    };
     let mut cfg = TrainConfig::preset(args.preset.unwrap_or(default_preset));
     if let Some(path) = &args.config {
         let text = read_text(path, MAX_CONFIG_BYTES).flag("--config")?;
@@ -90,6 +93,11 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
         let mut m = serde_json::Map::new();
         m.insert("algo".into(), serde_json::json!(a.name()));
         cfg = cfg.with_overrides(&m).map_err(|e| usage(format!("--algo: {e}")))?;
+    }
+    if args.double {
+        let mut m = serde_json::Map::new();
+        m.insert("pendulum".into(), serde_json::json!(sip_train::train::config::Pendulum::Double.name()));
+        cfg = cfg.with_overrides(&m).map_err(|e| usage(format!("--double: {e}")))?;
     }
     let mut f = Flags::default();
     for (s, text) in &args.settings.0 {
@@ -132,7 +140,7 @@ pub(crate) fn progress(quiet: bool, len: u64, template: &str) -> ProgressBar {
 /// and a summary marked incomplete are written in every case).
 pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     let cfg = resolve(&args.settings)?;
-    let spec = task::spec(cfg.task);
+    let spec = task::of(&cfg);
     let out_dir = args.out.clone().unwrap_or_else(|| spec.default_run_dir(cfg.seed));
     // The destination is checked (and staged) before any work is done.
     let run_dir = RunDir::create(&out_dir, RunKind::Train).flag("--out")?;
@@ -179,7 +187,11 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     writeln!(out, "wrote {}", dir.display())?;
     if !args.quiet && !stopped {
         // Where the quick start goes next: the `sip` command (on stderr: stdout stays the record).
-        let task_flag = if swing { " --task swingup" } else { "" };
+        let task_flag = match (swing, cfg.pendulum) {
+            (true, _) => " --task swingup",
+            (false, sip_train::train::config::Pendulum::Double) => " --double",
+            (false, _) => "",
+        };
         crate::note!(
             "next: sip eval{task_flag} --weights {p}   (then sip export / sip rig{task_flag} + sip deploy{task_flag}; \
              `cargo install --path .` puts `sip` on the PATH, or use `cargo run --release --bin sip -- eval{task_flag} \

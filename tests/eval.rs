@@ -343,6 +343,49 @@ fn eval_double_runs_the_double_pendulums_lqr_and_refuses_what_it_cannot_run() {
 }
 
 #[test]
+fn train_double_learns_the_double_pendulums_balance_and_sip_eval_double_takes_its_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let args = ["train", "--double", "--seed", "3", "--eval-episodes", "3", "--quiet", "--out", run.to_str().unwrap()];
+    let out = sip(&args, "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let said = text(&out.stdout);
+    assert!(said.contains("passed the gate") && said.contains("double pendulum, held-out"), "{said}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!((summary["success"].as_bool(), summary["algo"].as_str()), (Some(true), Some("ars")));
+    assert_eq!(summary["evaluation"]["nominal"]["survived"], 3, "{summary}");
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(config.contains("pendulum = \"double\""), "{config}");
+    let policy = run.join("policy.json");
+    let w: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&policy).unwrap()).unwrap();
+    assert_eq!((w["inputs"].as_str(), w["task"].as_str()), (Some("dip_state"), Some("balance")));
+
+    // `sip eval --double` runs it; the single pendulum's commands refuse it by name.
+    let p = policy.to_str().unwrap();
+    let out = sip(&["eval", "--double", "--weights", p, "--scenario", "noise", "--episodes", "2"], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("noise"), "{}", text(&out.stdout));
+    let out = sip(&["eval", "--weights", p, "--episodes", "1"], "");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("dip_state"), "{}", text(&out.stderr));
+
+    // What the double pendulum does not train, refused before any work.
+    for (extra, needle) in [
+        (vec!["--algo", "ppo"], "trained by ars"),
+        (vec!["--task", "swingup"], "balance"),
+        (vec!["--curriculum-trials", "10"], "curriculum"),
+    ] {
+        let mut full = vec!["train", "--double", "--quiet", "--out", "unused-double-run"];
+        full.extend(&extra);
+        let out = sip(&full, "");
+        assert_eq!(out.status.code(), Some(2), "{extra:?}");
+        assert!(text(&out.stderr).contains(needle), "{extra:?}: {}", text(&out.stderr));
+        assert!(!std::path::Path::new("unused-double-run").exists());
+    }
+}
+
+#[test]
 fn lqr_double_designs_the_double_pendulums_gain() {
     use sip_control::{LqrDesign, LqrWeights, lqr};
     let out = sip(&["lqr", "--double", "--discrete"], "");

@@ -186,7 +186,7 @@ impl<T: Scalar> GaussianPolicy<T> {
 
     /// [`GaussianPolicy::features`] into `out[..inputs.len()]`.
     #[inline]
-    pub fn features_into(&self, s: &[f64; 4], out: &mut [T]) {
+    pub fn features_into(&self, s: &[f64], out: &mut [T]) {
         let mut f = [0.0f64; 6];
         self.inputs.features_f64(s, &mut f);
         for ((o, v), k) in out.iter_mut().zip(&f[..self.inputs.len()]).zip(&self.obs_scale) {

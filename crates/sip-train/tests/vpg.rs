@@ -65,7 +65,7 @@ fn normalised_returns_by_hand() {
 #[test]
 fn one_update_matches_an_independent_computation() {
     let cfg = TrainConfig { hidden: 8, seed: 4, ..with_vpg(|v| v.gamma = 0.9) };
-    let mut trainer = Vpg::new(&cfg, vpg(&cfg), sip_train::task::spec(cfg.task)).unwrap();
+    let mut trainer = Vpg::new(&cfg, vpg(&cfg), sip_train::task::of(&cfg)).unwrap();
     let before = trainer.policy().clone();
     let obs = [[0.01, 0.02, -0.01, 0.05], [0.015, 0.03, 0.02, 0.2], [0.02, 0.06, 0.05, 0.6]];
     let actions = [1.5, -0.7, 4.0];

@@ -77,7 +77,7 @@ pub fn summary(cfg: &TrainConfig, outcome: &Outcome, evaluation: Option<&Evaluat
 
 /// The closing line's verdict: how training ended, in words.
 pub fn verdict(cfg: &TrainConfig, outcome: &Outcome, stopped: bool) -> String {
-    let noun = task::spec(cfg.task).trial_noun();
+    let noun = task::of(cfg).trial_noun();
     let g = &outcome.gate;
     match outcome.stop {
         _ if stopped => "interrupted".to_string(),
@@ -110,7 +110,7 @@ pub fn write_run(
     evaluation: Option<&Evaluation>,
     stopped: bool,
 ) -> Result<(), Error> {
-    let spec = task::spec(cfg.task);
+    let spec = task::of(cfg);
     dir.write("policy.json", policy.to_json().as_bytes())?;
     if let Some(value) = &outcome.value {
         dir.write("value.json", value.as_bytes())?;
@@ -119,7 +119,7 @@ pub fn write_run(
     dir.write("config.toml", toml.as_bytes())?;
     dir.write("training.csv", &training_csv(&outcome.history)?)?;
     dir.write("learning_curve.svg", spec.learning_curve_svg(cfg, &outcome.history)?.as_bytes())?;
-    if let Some(e) = evaluation {
+    if let Some(e) = evaluation.filter(|e| !e.traces.is_empty()) {
         let rows: Vec<(&str, &[crate::evaluate::TracePoint])> =
             e.traces.iter().map(|(t, tr)| (t.as_str(), tr.as_slice())).collect();
         dir.write("rollout.svg", rollout_svg(&rows)?.as_bytes())?;

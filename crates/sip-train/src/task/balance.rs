@@ -9,7 +9,7 @@
 //! | evaluation | 20 fresh five-minute balances on the nominal plant and a 0.5 rad/s tap 10 s into a 20 s run |
 //! | scenarios | every scenario of `sip eval` ([`Scenario::ALL`]) |
 
-use super::{Evaluation, NetShape, Precision, Success, TaskSpec};
+use super::{Evaluation, NetShape, PlantConfig, Precision, Success, TaskSpec};
 use crate::Error;
 use crate::evaluate::scenario::Settle;
 use crate::evaluate::{Scenario, ScenarioSpec, Start, TracePoint, policy_controller, run_spec};
@@ -53,8 +53,8 @@ impl TaskSpec for Balance {
         Precision::F64
     }
 
-    fn training_env(&self, cfg: &TrainConfig, _k: u32) -> EnvConfig {
-        cfg.env_config()
+    fn plant(&self, cfg: &TrainConfig, _k: u32) -> PlantConfig {
+        PlantConfig::Single(cfg.env_config())
     }
 
     fn start(&self, cfg: &TrainConfig, env: &mut Env, obs: State, _: &mut SipRng, trial: u32) -> Result<State, Error> {

@@ -12,13 +12,17 @@
 //! file here and a variant of [`sip_dynamics::Task`].
 
 pub mod balance;
+pub mod double;
+pub mod plant;
 pub mod swingup;
 
 use crate::Error;
 use crate::evaluate::{EpisodeEnd, Scenario, ScenarioReport, TracePoint};
+use crate::train::config::Pendulum;
 use crate::train::config::TrainConfig;
 use crate::train::record::TrialRecord;
-use sip_dynamics::{Env, EnvConfig, SipRng, State, Task};
+pub use plant::{PlantConfig, TrainEnv};
+use sip_dynamics::{Env, SipRng, State, Task};
 use sip_policy::file::Network;
 use sip_policy::net::{Activation, InputLayout};
 
@@ -134,18 +138,19 @@ pub trait TaskSpec: Sync {
     /// The scalar PPO trains in.
     fn precision(&self) -> Precision;
 
-    /// Training environment `k` (a lane of a vectorised algorithm, or an episode): the
-    /// configuration's training conditions and the task's own variants.
-    fn training_env(&self, cfg: &TrainConfig, k: u32) -> EnvConfig;
+    /// Training environment `k` (a lane of a vectorised algorithm, or an episode): the plant,
+    /// the configuration's training conditions and the task's own variants.
+    fn plant(&self, cfg: &TrainConfig, k: u32) -> PlantConfig;
 
     /// The gate's episode `k`: the training conditions (and variants), without truncation.
-    fn gate_env(&self, cfg: &TrainConfig, k: u32) -> EnvConfig {
-        EnvConfig { max_steps: 0, ..self.training_env(cfg, k) }
+    fn gate_plant(&self, cfg: &TrainConfig, k: u32) -> PlantConfig {
+        self.plant(cfg, k).untruncated()
     }
 
-    /// A training episode's start after `env`'s reset gave `obs` (training trial `trial`,
-    /// 1-based; `rng` is the caller's own stream): a curriculum or another start moves it. The
-    /// environment's parameters stay.
+    /// A training episode's start on the single pendulum after `env`'s reset gave `obs`
+    /// (training trial `trial`, 1-based; `rng` is the caller's own stream): a curriculum or
+    /// another start moves it. The environment's parameters stay. (A double-pendulum episode
+    /// starts where its reset put it.)
     fn start(&self, cfg: &TrainConfig, env: &mut Env, obs: State, rng: &mut SipRng, trial: u32)
     -> Result<State, Error>;
 
@@ -203,7 +208,16 @@ pub fn gate_needed(cfg: &TrainConfig) -> Option<u32> {
     (cfg.gate.episodes > 0).then(|| cfg.gate.needed())
 }
 
-/// The training's side of `task`.
+/// The task a run of `cfg` trains: [`spec`] of its task on its pendulum (the double
+/// pendulum's is its balance: [`TrainConfig::validate`] refuses any other).
+pub fn of(cfg: &TrainConfig) -> &'static dyn TaskSpec {
+    match cfg.pendulum {
+        Pendulum::Single => spec(cfg.task),
+        Pendulum::Double => &double::DoubleBalance,
+    }
+}
+
+/// The training's side of `task` on the single pendulum.
 pub fn spec(task: Task) -> &'static dyn TaskSpec {
     match task {
         Task::Balance => &balance::Balance,

@@ -8,7 +8,7 @@
 //! | gate | an episode succeeds when it stays on the track and within 10 deg of upright for its last 3 s |
 //! | evaluation and scenarios | `sip eval --task swingup`'s five ([`Scenario::SWING_UP`]), 50 near-hanging starts each |
 
-use super::{Evaluation, NetShape, Precision, Success, TaskSpec};
+use super::{Evaluation, NetShape, PlantConfig, Precision, Success, TaskSpec};
 use crate::Error;
 use crate::evaluate::scenario::{SWING_UP_BAND_DEG, SWING_UP_HOLD_S};
 use crate::evaluate::verdict::{swing_table, swing_verdict};
@@ -51,11 +51,11 @@ impl TaskSpec for SwingUp {
         Precision::F32
     }
 
-    fn training_env(&self, cfg: &TrainConfig, k: u32) -> EnvConfig {
+    fn plant(&self, cfg: &TrainConfig, k: u32) -> PlantConfig {
         // Under `mixed_sensing` the environments cycle through the pairings of measurement and
         // delay: the policy meets the rig's measurements and exact ones, late and on time.
         let track = EnvConfig { x_limit: cfg.swingup.track_m, ..cfg.env_config() };
-        variant(&track, cfg.swingup.mixed_sensing, k)
+        PlantConfig::Single(variant(&track, cfg.swingup.mixed_sensing, k))
     }
 
     fn start(&self, cfg: &TrainConfig, env: &mut Env, obs: State, rng: &mut SipRng, _: u32) -> Result<State, Error> {

@@ -2,7 +2,7 @@
 //! competitive approach to reinforcement learning"), a leaf of the one loop ([`super::run`]).
 //!
 //! The policy is deterministic: the mean action, either linear in the normalised state
-//! (`u = mean_scale m . (s - mu) / sigma`, no bias, as in the ARS paper), the 4-H-2 network's mean
+//! (`u = mean_scale m . (s - mu) / sigma`, no bias, as in the ARS paper), the n-H-2 network's mean
 //! output, or that network made odd (`mean(-s) = -mean(s)`, the plant's symmetry: mirrored pairs
 //! of units, [`ArsPolicy::OddMlp`], the default recipe's). Each
 //! iteration:
@@ -17,19 +17,21 @@
 //!    `center_states` (the ARS paper's choice), else the origin, the plant's symmetry point.
 //!
 //! The gate ([`super::gate`]) validates `theta` after an iteration in which at least three
-//! quarters of the episodes survived. A linear policy is saved as the 4-8-2 network that
+//! quarters of the episodes survived. A linear policy is saved as the n-8-2 network that
 //! computes it exactly (two ReLU units `relu(z)` and `relu(-z)` whose difference is `z`; six
 //! units unused), so every exporter and the deploy loop take it unchanged.
 
 use crate::Error;
 use crate::task::TaskSpec;
+use crate::task::plant::MAX_STATE;
+use crate::task::{PlantConfig, TrainEnv};
 use crate::train::common::{ObsNorm, derive_seed, stream, worth_validating};
 use crate::train::config::{ArsConfig, ArsPolicy, TrainConfig};
 use crate::train::learner::{Batch, Diverged, Episode, Learner};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
-use sip_dynamics::{Env, EnvConfig, SipRng};
+use sip_dynamics::SipRng;
 use sip_policy::GaussianHead;
 use sip_policy::file::{Dense, Network};
 use sip_policy::gaussian::GaussianPolicy;
@@ -50,26 +52,30 @@ fn inv_softplus(y: f64) -> f64 {
 /// The parameters ARS searches and how they become a policy.
 #[derive(Debug, Clone)]
 enum Params {
-    /// `u = mean_scale m . n` on the normalised state `n`.
-    Linear([f64; 4]),
+    /// `u = mean_scale m . n` on the normalised state `n` (one weight per state component).
+    Linear(Vec<f64>),
     /// The network's mean path (`W1`, `b1`, `W2` row 0, `b2[0]`) inside a [`GaussianPolicy`];
     /// with `odd`, only its first half of hidden units is searched and the second half mirrors
     /// it ([`mirror`]).
     Mlp { p: GaussianPolicy, odd: bool },
 }
 
-/// The hidden units of the 4-H-2 network.
-fn hidden(p: &GaussianPolicy) -> usize {
-    p.net.widths()[1]
+/// The inputs and hidden units of the n-H-2 network.
+fn shape(p: &GaussianPolicy) -> (usize, usize) {
+    let w = p.net.widths();
+    (w[0], w[1])
 }
 
-/// The indices of `theta` ARS searches (its layout: `W1` H x 4 row-major, `b1`, `W2` 2 x H,
+/// The indices of `theta` ARS searches (its layout: `W1` H x n row-major, `b1`, `W2` 2 x H,
 /// `b2`): the mean path (`W1`, `b1`, the mean row of `W2`, its bias), or with `odd` the first
 /// `H/2` units' rows of `W1`, biases and output weights (the rest follows by [`mirror`]).
-fn mlp_indices(h: usize, odd: bool) -> impl Iterator<Item = usize> {
+fn mlp_indices((n, h): (usize, usize), odd: bool) -> impl Iterator<Item = usize> {
     let k = h / 2;
-    let [a, b, c] =
-        if odd { [0..4 * k, 4 * h..4 * h + k, 5 * h..5 * h + k] } else { [0..5 * h, 5 * h..6 * h, 7 * h..7 * h + 1] };
+    let [a, b, c] = if odd {
+        [0..n * k, n * h..n * h + k, (n + 1) * h..(n + 1) * h + k]
+    } else {
+        [0..(n + 1) * h, (n + 1) * h..(n + 2) * h, (n + 3) * h..(n + 3) * h + 1]
+    };
     a.chain(b).chain(c)
 }
 
@@ -79,34 +85,40 @@ fn mlp_indices(h: usize, odd: bool) -> impl Iterator<Item = usize> {
 /// `mean(-s) = -mean(s)`: the plant's own symmetry (the EOM are odd in `(x, alpha, V)`), which a
 /// free network breaks with a voltage bias and a cart that sits off centre.
 fn mirror(p: &mut GaussianPolicy) {
-    let h = hidden(p);
+    let (n, h) = shape(p);
     let k = h / 2;
     let t = &mut p.net.theta;
     for j in 0..k {
-        for i in 0..4 {
-            t[4 * (k + j) + i] = -t[4 * j + i];
+        for i in 0..n {
+            t[n * (k + j) + i] = -t[n * j + i];
         }
-        t[4 * h + k + j] = t[4 * h + j];
-        t[5 * h + k + j] = -t[5 * h + j];
+        t[n * h + k + j] = t[n * h + j];
+        t[(n + 1) * h + k + j] = -t[(n + 1) * h + j];
     }
-    t[7 * h] = 0.0;
+    t[(n + 3) * h] = 0.0;
 }
 
 impl Params {
     fn len(&self) -> usize {
         match self {
-            Params::Linear(_) => 4,
-            Params::Mlp { p, odd: true } => 3 * hidden(p),
-            Params::Mlp { p, odd: false } => 6 * hidden(p) + 1,
+            Params::Linear(m) => m.len(),
+            Params::Mlp { p, odd: true } => {
+                let (n, h) = shape(p);
+                (n + 2) * (h / 2)
+            }
+            Params::Mlp { p, odd: false } => {
+                let (n, h) = shape(p);
+                (n + 2) * h + 1
+            }
         }
     }
 
     fn perturbed(&self, delta: &[f64], k: f64) -> Params {
         match self {
-            Params::Linear(m) => Params::Linear(std::array::from_fn(|i| m[i] + k * delta[i])),
+            Params::Linear(m) => Params::Linear(m.iter().zip(delta).map(|(m, d)| m + k * d).collect()),
             Params::Mlp { p, odd } => {
                 let mut q = p.clone();
-                for (d, i) in delta.iter().zip(mlp_indices(hidden(p), *odd)) {
+                for (d, i) in delta.iter().zip(mlp_indices(shape(p), *odd)) {
                     q.net.theta[i] += k * d;
                 }
                 if *odd {
@@ -121,7 +133,7 @@ impl Params {
         match self {
             Params::Linear(m) => m.iter_mut().zip(g).for_each(|(m, g)| *m += g),
             Params::Mlp { p, odd } => {
-                for (d, i) in g.iter().zip(mlp_indices(hidden(p), *odd)) {
+                for (d, i) in g.iter().zip(mlp_indices(shape(p), *odd)) {
                     p.net.theta[i] += d;
                 }
                 if *odd {
@@ -133,13 +145,15 @@ impl Params {
 
     /// The mean action (V, unclipped) for the normalised state `n`.
     #[inline]
-    fn action(&self, n: &[f64; 4], mean_scale: f64) -> f64 {
+    fn action(&self, n: &[f64], mean_scale: f64) -> f64 {
         match self {
-            Params::Linear(m) => mean_scale * (m[0] * n[0] + m[1] * n[1] + m[2] * n[2] + m[3] * n[3]),
+            // Summed in state order, left to right.
+            Params::Linear(m) => mean_scale * m.iter().zip(n).skip(1).fold(m[0] * n[0], |z, (m, n)| z + m * n),
             Params::Mlp { p, .. } => {
-                let mut f = [0.0; 4];
-                p.features_into(n, &mut f);
-                p.distribution(&f).map_or(f64::NAN, |d| d.0)
+                let mut f = [0.0; MAX_STATE];
+                let f = &mut f[..n.len()];
+                p.features_into(n, f);
+                p.distribution(f).map_or(f64::NAN, |d| d.0)
             }
         }
     }
@@ -153,13 +167,13 @@ impl Params {
 
     /// The policy of raw observations that computes this one exactly (normalisation folded);
     /// `None` when a parameter is not finite.
-    fn deployable(&self, norm: ([f64; 4], [f64; 4]), head: GaussianHead) -> Option<GaussianPolicy> {
+    fn deployable(&self, inputs: InputLayout, norm: &Norm, head: GaussianHead) -> Option<GaussianPolicy> {
         let p = match self {
             Params::Linear(m) => {
-                let h = LINEAR_HIDDEN;
-                let mut w1 = vec![vec![0.0; 4]; h];
-                w1[0] = m.to_vec();
-                w1[1] = m.map(|v| -v).to_vec();
+                let (h, n) = (LINEAR_HIDDEN, m.len());
+                let mut w1 = vec![vec![0.0; n]; h];
+                w1[0] = m.clone();
+                w1[1] = m.iter().map(|v| -v).collect();
                 let mut w2 = vec![vec![0.0; h], vec![0.0; h]];
                 w2[0][0] = 1.0;
                 w2[0][1] = -1.0;
@@ -168,7 +182,7 @@ impl Params {
                     Dense { w: w1, b: vec![0.0; h], activation: Activation::Relu },
                     Dense { w: w2, b: b2, activation: Activation::Identity },
                 ];
-                &GaussianPolicy::from_layers(InputLayout::State, &layers, vec![1.0; 4], head).ok()?
+                &GaussianPolicy::from_layers(inputs, &layers, vec![1.0; n], head).ok()?
             }
             Params::Mlp { p, .. } => p,
         };
@@ -184,34 +198,45 @@ struct Run {
     states: Vec<f64>,
 }
 
+/// The normalisation of the states: their mean and std, per component.
+type Norm = (Vec<f64>, Vec<f64>);
+
+/// No normalisation of `n` components.
+fn identity(n: usize) -> Norm {
+    (vec![0.0; n], vec![1.0; n])
+}
+
 /// One episode of `params` from the environment seeded `seed`.
 #[allow(clippy::too_many_arguments)]
 fn episode(
     cfg: &TrainConfig,
     task: &dyn TaskSpec,
-    env_cfg: &EnvConfig,
+    plant: &PlantConfig,
     seed: u64,
     trial: u32,
     params: &Params,
-    norm: ([f64; 4], [f64; 4]),
+    norm: &Norm,
     keep_states: bool,
 ) -> Option<Run> {
-    let mut env = Env::new(*env_cfg, seed).ok()?;
+    let len = plant.state_len();
+    let mut env = TrainEnv::new(plant, seed).ok()?;
     let mut rng = SipRng::seed_from_u64(seed);
-    let obs = env.observation();
-    let mut o = task.start(cfg, &mut env, obs, &mut rng, trial).ok()?.to_array();
+    let mut o = [0.0; MAX_STATE];
+    env.begin(task, cfg, &mut rng, trial, &mut o).ok()?;
     let (mut ret, mut abs_v) = (0.0, 0.0);
     let mut states = Vec::new();
+    let mut n = [0.0; MAX_STATE];
     loop {
         if keep_states {
-            states.extend_from_slice(&o);
+            states.extend_from_slice(&o[..len]);
         }
-        let n: [f64; 4] = std::array::from_fn(|i| (o[i] - norm.0[i]) / norm.1[i]);
-        let a = params.action(&n, cfg.mean_scale);
-        let step = env.step(a).ok()?;
-        ret += env_cfg.task.reward(&cfg.reward, &step.state, step.voltage, step.terminated, &env_cfg.limits());
+        for i in 0..len {
+            n[i] = (o[i] - norm.0[i]) / norm.1[i];
+        }
+        let a = params.action(&n[..len], cfg.mean_scale);
+        let step = env.step(a, cfg, &mut o).ok()?;
+        ret += step.reward;
         abs_v += step.voltage.abs();
-        o = step.obs.to_array();
         if step.terminated || step.truncated {
             let length = env.steps();
             let episode = Episode {
@@ -231,14 +256,14 @@ pub struct Ars {
     cfg: TrainConfig,
     task: &'static dyn TaskSpec,
     a: ArsConfig,
-    env_cfg: EnvConfig,
+    plant: PlantConfig,
     params: Params,
     obs_norm: ObsNorm,
     rng: SipRng,
     iteration: u64,
     // The last iteration: its directions, the normalisation it ran with, its episodes.
     deltas: Vec<Vec<f64>>,
-    norm: ([f64; 4], [f64; 4]),
+    norm: Norm,
     results: Vec<(Run, Run)>,
 }
 
@@ -247,14 +272,16 @@ impl Ars {
     pub fn new(cfg: &TrainConfig, a: ArsConfig, task: &'static dyn TaskSpec) -> Result<Self, Error> {
         cfg.validate()?;
         a.validate()?;
+        let plant = task.plant(cfg, 0);
+        let len = plant.state_len();
         let params = match a.policy {
             // ARS starts linear policies at zero.
-            ArsPolicy::Linear => Params::Linear([0.0; 4]),
+            ArsPolicy::Linear => Params::Linear(vec![0.0; len]),
             ArsPolicy::Mlp | ArsPolicy::OddMlp => {
                 let mut init = SipRng::seed_from_u64(derive_seed(cfg.seed, stream::INIT));
                 // ARS normalises the states itself: the network sees them unscaled.
                 let mut p: GaussianPolicy = crate::task::policy(task, cfg, &mut init)?;
-                p.obs_scale = vec![1.0; 4];
+                p.obs_scale = vec![1.0; len];
                 let odd = a.policy == ArsPolicy::OddMlp;
                 if odd {
                     let shape = task.policy_shape(cfg);
@@ -264,10 +291,10 @@ impl Ars {
                             "algo.policy = \"odd_mlp\" needs one hidden layer of an even width (its units come in pairs)",
                         ));
                     }
-                    if task.inputs() != InputLayout::State {
+                    if !matches!(task.inputs(), InputLayout::State | InputLayout::DipState) {
                         return Err(Error::config(
                             "algo.policy",
-                            "\"odd_mlp\" needs the state input layout (a task whose inputs are odd in the state)",
+                            "\"odd_mlp\" needs a state input layout (a task whose inputs are odd in the state)",
                         ));
                     }
                     if a.center_states {
@@ -285,31 +312,31 @@ impl Ars {
             cfg: cfg.clone(),
             task,
             a,
-            env_cfg: task.training_env(cfg, 0),
+            plant,
             params,
-            obs_norm: ObsNorm::new(4),
+            obs_norm: ObsNorm::new(len),
             rng: SipRng::seed_from_u64(derive_seed(cfg.seed, stream::DIRECTIONS)),
             iteration: 0,
             deltas: Vec::new(),
-            norm: ([0.0; 4], [1.0; 4]),
+            norm: identity(len),
             results: Vec::new(),
         })
     }
 
-    fn normalisation(&self) -> ([f64; 4], [f64; 4]) {
+    fn normalisation(&self) -> Norm {
+        let len = self.plant.state_len();
         if !self.a.normalize_states {
-            return ([0.0; 4], [1.0; 4]);
+            return identity(len);
         }
         let (mean, std) = if self.obs_norm_ready() {
-            let (m, s) = (self.obs_norm.mean(), self.obs_norm.std());
-            (std::array::from_fn(|i| m[i]), std::array::from_fn(|i| s[i]))
+            (self.obs_norm.mean().to_vec(), self.obs_norm.std().to_vec())
         } else {
             // Before any state is seen: the reset distribution's (uniform) mean and std.
-            let (lo, hi) = (self.cfg.reset_low, self.cfg.reset_high);
-            let std = core::array::from_fn(|i| if hi[i] > lo[i] { (hi[i] - lo[i]) / 12f64.sqrt() } else { 1.0 });
-            (core::array::from_fn(|i| 0.5 * (lo[i] + hi[i])), std)
+            let (lo, hi) = self.plant.reset_box();
+            let std = (0..len).map(|i| if hi[i] > lo[i] { (hi[i] - lo[i]) / 12f64.sqrt() } else { 1.0 }).collect();
+            ((0..len).map(|i| 0.5 * (lo[i] + hi[i])).collect(), std)
         };
-        (if self.a.center_states { mean } else { [0.0; 4] }, std)
+        (if self.a.center_states { mean } else { vec![0.0; len] }, std)
     }
 
     fn obs_norm_ready(&self) -> bool {
@@ -320,7 +347,7 @@ impl Ars {
 impl Learner for Ars {
     fn initial_policy(&self) -> Result<Network, Error> {
         self.params
-            .deployable(([0.0; 4], [1.0; 4]), self.cfg.head())
+            .deployable(self.task.inputs(), &identity(self.plant.state_len()), self.cfg.head())
             .map(|p| p.to_network())
             .ok_or_else(|| Error::config("ars", "the initial policy is not finite"))
     }
@@ -335,7 +362,7 @@ impl Learner for Ars {
         let seeds: Vec<u64> =
             (0..a.directions as u64).map(|k| base.wrapping_add(self.iteration * a.directions as u64 + k)).collect();
         self.iteration += 1;
-        let (cfg, task, env_cfg, params, norm) = (&self.cfg, self.task, &self.env_cfg, &self.params, self.norm);
+        let (cfg, task, plant, params, norm) = (&self.cfg, self.task, &self.plant, &self.params, &self.norm);
         let keep = a.normalize_states;
         let results: Vec<Option<(Run, Run)>> = self
             .deltas
@@ -343,7 +370,7 @@ impl Learner for Ars {
             .zip(&seeds)
             .map(|(d, &seed)| {
                 // Both signs on the same episode (common random numbers).
-                let run = |k: f64| episode(cfg, task, env_cfg, seed, trial, &params.perturbed(d, k), norm, keep);
+                let run = |k: f64| episode(cfg, task, plant, seed, trial, &params.perturbed(d, k), norm, keep);
                 Some((run(a.noise)?, run(-a.noise)?))
             })
             .collect();
@@ -355,7 +382,10 @@ impl Learner for Ars {
     fn episode_policy(&self, i: usize) -> Option<Network> {
         let sign = if i.is_multiple_of(2) { 1.0 } else { -1.0 };
         let d = self.deltas.get(i / 2)?;
-        self.params.perturbed(d, sign * self.a.noise).deployable(self.norm, self.cfg.head()).map(|p| p.to_network())
+        self.params
+            .perturbed(d, sign * self.a.noise)
+            .deployable(self.task.inputs(), &self.norm, self.cfg.head())
+            .map(|p| p.to_network())
     }
 
     fn update(&mut self, _steps: u64) -> Result<Option<f64>, Diverged> {
@@ -401,6 +431,9 @@ impl Learner for Ars {
         if !worth_validating(total - survived, total) {
             return Ok(None);
         }
-        self.params.deployable(self.normalisation(), self.cfg.head()).map(|p| Some(p.to_network())).ok_or(Diverged)
+        self.params
+            .deployable(self.task.inputs(), &self.normalisation(), self.cfg.head())
+            .map(|p| Some(p.to_network()))
+            .ok_or(Diverged)
     }
 }

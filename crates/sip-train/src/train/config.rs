@@ -48,14 +48,22 @@ pub enum Preset {
     /// cover Quanser's long and medium pendulums and the cart with and without its weight
     /// (`lp`, `mp` down to half, `m` to 0.55, `B_eq` to 0.75 of the paper's).
     Family,
+    /// The double pendulum's balance (`pendulum = "double"`): ARS on a linear policy of the six
+    /// states, against the double pendulum's `rig` scenario (parameters +-20 %, the three
+    /// encoders and the 50 rad/s filter, one sample of delay, up to 0.5 V of play, random taps
+    /// of up to 0.5 rad/s), with the robust recipe's reward, until 27 of 30 fresh 30-second
+    /// episodes survive with the cart within 80 mm RMS, in three validations in a row. Chosen by
+    /// measurement (docs/double.md).
+    Double,
 }
 
 impl Preset {
     /// Every preset.
-    pub const ALL: [Preset; 5] = [Preset::Default, Preset::Nominal, Preset::Paper, Preset::SwingUp, Preset::Family];
+    pub const ALL: [Preset; 6] =
+        [Preset::Default, Preset::Nominal, Preset::Paper, Preset::SwingUp, Preset::Family, Preset::Double];
 
-    /// The name on the command line, in files and in Python: `default`, `nominal`, `paper` or
-    /// `swingup`.
+    /// The name on the command line, in files and in Python: `default`, `nominal`, `paper`,
+    /// `swingup`, `family` or `double`.
     pub const fn name(self) -> &'static str {
         match self {
             Preset::Default => "default",
@@ -63,6 +71,7 @@ impl Preset {
             Preset::Paper => "paper",
             Preset::SwingUp => "swingup",
             Preset::Family => "family",
+            Preset::Double => "double",
         }
     }
 
@@ -97,6 +106,14 @@ impl Preset {
             }),
             (Preset::Default | Preset::Family, Algo::Ars) => AlgoConfig::Ars(ArsConfig {
                 policy: ArsPolicy::OddMlp,
+                directions: 8,
+                top: 4,
+                step: 0.02,
+                noise: 0.03,
+                ..ArsConfig::default()
+            }),
+            (Preset::Double, Algo::Ars) => AlgoConfig::Ars(ArsConfig {
+                policy: ArsPolicy::Linear,
                 directions: 8,
                 top: 4,
                 step: 0.02,
@@ -592,6 +609,28 @@ mod seed_serde {
     }
 }
 
+/// The pendulum a run trains (`pendulum` in `config.toml`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Pendulum {
+    /// The paper's single pendulum on the IP02.
+    #[default]
+    #[serde(rename = "single")]
+    Single,
+    /// The double pendulum: a second link on the first ([`sip_dynamics::dip`]).
+    #[serde(rename = "double")]
+    Double,
+}
+
+impl Pendulum {
+    /// `single` or `double`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Pendulum::Single => "single",
+            Pendulum::Double => "double",
+        }
+    }
+}
+
 /// Settings of one training run. `Default` is [`Preset::Default`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -651,6 +690,9 @@ pub struct TrainConfig {
     pub task: Task,
     /// The swing-up's network and starts (used when `task = "swingup"`).
     pub swingup: SwingUpConfig,
+    /// The pendulum trained: `single` (the paper's IP02 pendulum) or `double` (a second link on
+    /// the first, [`sip_dynamics::dip`]; the balance task, trained by ARS). Default `single`.
+    pub pendulum: Pendulum,
     /// Episodes of the post-training balance test. Default 20.
     pub eval_episodes: u32,
     /// Length of each balance-test episode, s. Default 300 (5 minutes).
@@ -752,6 +794,7 @@ impl TrainConfig {
             gate: GateConfig::default(),
             task: Task::Balance,
             swingup: SwingUpConfig::default(),
+            pendulum: Pendulum::Single,
             eval_episodes: 20,
             eval_seconds: 300.0,
             tap_alpha_dot: 0.5,
@@ -762,6 +805,7 @@ impl TrainConfig {
             Preset::Paper => Self { mean_scale: 1.0, std_scale: 1.0, ..nominal },
             Preset::Default => Self::robust(nominal),
             Preset::SwingUp => Self::swing_up(nominal),
+            Preset::Double => Self::double(nominal),
             Preset::Family => {
                 let mut cfg = Self::robust(nominal);
                 for (name, range) in FAMILY_RANGES {
@@ -779,6 +823,22 @@ impl TrainConfig {
     /// motor play; measurement and delay paired in turn with exact ones) on a 0.32 m track, the upright reward with small penalties on the cart's position and the voltage
     /// and one for leaving the track, a long horizon (gamma 0.995), 5 epochs of 32
     /// minibatches, until 100 fresh near-hanging starts under those conditions all swing up.
+    fn double(base: Self) -> Self {
+        let robust = Self::robust(base);
+        Self {
+            // The discrete LQR keeps 85-95 % of the `rig` scenario's episodes up and its cart at
+            // about 75 mm RMS: 30 of 30 is luck on this plant, 27 of 30 in three fresh
+            // validations in a row is a measure.
+            gate: GateConfig { min_survival: 0.9, confirm: 2, max_rms_x_m: 0.08, ..robust.gate },
+            pendulum: Pendulum::Double,
+            algo: robust.preset.algo(Algo::Ars),
+            randomize: RandomizeConfig::uncertain(0.2),
+            actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 0.5], ..ActuationConfig::default() },
+            taps: TapsConfig { rate_hz: 0.25, max_alpha_dot: 0.5 },
+            ..robust
+        }
+    }
+
     fn swing_up(base: Self) -> Self {
         Self {
             task: Task::SwingUp,
@@ -1083,6 +1143,24 @@ impl TrainConfig {
             return bad("tap_alpha_dot", "must be finite");
         }
         self.algo.validate()?;
+        if self.pendulum == Pendulum::Double {
+            if self.task != Task::Balance {
+                return bad(
+                    "task",
+                    "the double pendulum's task is the balance (pendulum = \"double\" needs task = \"balance\")",
+                );
+            }
+            if self.algo.algo() != Algo::Ars {
+                return bad(
+                    "algo",
+                    "the double pendulum is trained by ars for now (pendulum = \"double\" needs algo = \"ars\"); \
+                     VPG and PPO train the single pendulum",
+                );
+            }
+            if self.curriculum_trials != 0 {
+                return bad("curriculum_trials", "is not used by the double pendulum (set 0)");
+            }
+        }
         if self.task == Task::SwingUp {
             self.swingup.validate()?;
             let Some(ppo) = self.ppo() else {

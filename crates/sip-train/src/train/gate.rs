@@ -4,14 +4,17 @@
 //! algorithm and task uses this one gate.
 
 use crate::Error;
-use crate::evaluate::{EpisodeEnd, policy_controller, run_episode};
-use crate::task::{SuccessTracker, TaskSpec};
+use crate::evaluate::{EpisodeEnd, run_episode};
+use crate::task::plant::Tilt;
+use crate::task::{PlantConfig, SuccessTracker, TaskSpec};
 use crate::train::common::{derive_seed, stream};
 use crate::train::conditions::GateConfig;
 use crate::train::config::TrainConfig;
 use serde::Serialize;
-use sip_dynamics::Env;
-use sip_policy::file::Network;
+use sip_control::Controller;
+use sip_dynamics::dip_env::DipEnv;
+use sip_dynamics::{Env, Environment};
+use sip_policy::file::{NetF32, Network};
 
 /// What the gate did during a run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -133,24 +136,21 @@ impl Gate {
     /// A pass counts only when the `confirm` further validations pass as well.
     pub fn attempt(&mut self, net: &Network, trial: u32, interrupted: &dyn Fn() -> bool) -> Result<Verdict, Error> {
         self.last_trial = Some(trial);
-        let mut ctrl = policy_controller(net)?;
-        let mut verdict = self.validate(&mut *ctrl, interrupted)?;
+        let mut ctrl = net.to_f32();
+        ctrl.as_ref().check().map_err(|e| Error::config("layers", e.to_string()))?;
+        let mut verdict = self.validate(&mut ctrl, interrupted)?;
         for _ in 0..self.cfg.confirm {
             if verdict != Verdict::Passed {
                 break;
             }
-            verdict = self.validate(&mut *ctrl, interrupted)?;
+            verdict = self.validate(&mut ctrl, interrupted)?;
         }
         self.report.passed = verdict == Verdict::Passed;
         Ok(verdict)
     }
 
-    /// One validation of `ctrl` on fresh episodes.
-    fn validate(
-        &mut self,
-        ctrl: &mut dyn sip_control::Controller,
-        interrupted: &dyn Fn() -> bool,
-    ) -> Result<Verdict, Error> {
+    /// One validation of `ctrl` (a policy of either plant's state) on fresh episodes.
+    fn validate(&mut self, ctrl: &mut NetF32, interrupted: &dyn Fn() -> bool) -> Result<Verdict, Error> {
         let n = self.cfg.episodes;
         let start = self.base_seed.wrapping_add(self.report.attempts as u64 * n as u64);
         self.report.attempts += 1;
@@ -160,23 +160,32 @@ impl Gate {
         let (mut sum_x2, mut count) = (0.0, 0u64);
         for i in 0..n {
             let seed = start.wrapping_add(i as u64);
-            let env_cfg = self.task.gate_env(&self.train, i);
-            let mut env = Env::new(env_cfg, seed)?;
-            env.reset(Some(seed));
-            let initial = env.state();
+            let plant = self.task.gate_plant(&self.train, i);
             let mut judge = SuccessTracker::new(self.task.success());
-            let end = run_episode(ctrl, &mut env, Some(initial), steps, interrupted, &mut |r| {
-                if r.step > 0 {
-                    sum_x2 += r.state.x * r.state.x;
+            let mut on_step = |step: u32, t: f64, x: f64, tilt: f64| {
+                if step > 0 {
+                    sum_x2 += x * x;
                     count += 1;
-                    judge.observe(r.t, r.state.alpha);
+                    judge.observe(t, tilt);
                 }
-            })?;
+            };
+            let end = match plant {
+                PlantConfig::Single(c) => {
+                    let mut env = Env::new(c, seed)?;
+                    env.reset(Some(seed));
+                    episode(&mut *ctrl, &mut env, steps, interrupted, &mut on_step)?
+                }
+                PlantConfig::Double(c) => {
+                    let mut env = DipEnv::new(c, seed)?;
+                    env.reset(Some(seed));
+                    episode(&mut *ctrl, &mut env, steps, interrupted, &mut on_step)?
+                }
+            };
             self.report.steps += end.survived_steps(steps) as u64;
             if let EpisodeEnd::Interrupted(_) = end {
                 return Ok(Verdict::Interrupted);
             }
-            if judge.succeeded(end, steps, env_cfg.dt.seconds()) {
+            if judge.succeeded(end, steps, plant.dt().seconds()) {
                 survived += 1;
             } else {
                 failed += 1;
@@ -202,4 +211,22 @@ impl Gate {
         let regulated = self.cfg.max_rms_x_m == 0.0 || self.report.last_rms_x_m <= self.cfg.max_rms_x_m;
         if survived >= needed && regulated { Ok(Verdict::Passed) } else { Ok(Verdict::Failed { survived }) }
     }
+}
+
+/// One validation episode of `ctrl` on `env` from the state its reset drew, every step's
+/// time, cart position and judged angle (the [`Tilt`]) to `on_step`.
+fn episode<E: Environment<N>, const N: usize>(
+    ctrl: &mut dyn Controller<N>,
+    env: &mut E,
+    steps: u32,
+    interrupted: &dyn Fn() -> bool,
+    on_step: &mut dyn FnMut(u32, f64, f64, f64),
+) -> Result<EpisodeEnd, Error>
+where
+    E::State: Tilt,
+{
+    let initial = env.true_state();
+    run_episode(ctrl, env, Some(initial), steps, interrupted, &mut |r| {
+        on_step(r.step, r.t, r.state.cart(), r.state.tilt())
+    })
 }

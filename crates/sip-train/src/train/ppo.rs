@@ -126,7 +126,7 @@ impl<T: Scalar> Ppo<T> {
         let env_seed = derive_seed(cfg.seed, stream::ENVS);
         let mut lanes = Vec::with_capacity(p.n_envs as usize);
         for i in 0..p.n_envs {
-            let env_cfg = task.training_env(cfg, i);
+            let env_cfg = task.plant(cfg, i).single("ppo")?;
             let mut env = Env::new(env_cfg, env_seed.wrapping_add(i as u64))?;
             let mut rng = SipRng::seed_from_u64(derive_seed(derive_seed(cfg.seed, stream::ACTIONS), i as u64));
             let obs = env.observation();

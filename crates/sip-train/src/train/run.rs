@@ -69,7 +69,7 @@ pub struct Outcome {
 /// `stop` is set. `on_trial` sees every trial.
 pub fn train(cfg: &TrainConfig, stop: &AtomicBool, on_trial: &mut dyn FnMut(&TrialRecord)) -> Result<Outcome, Error> {
     cfg.validate()?;
-    let task = task::spec(cfg.task);
+    let task = task::of(cfg);
     match cfg.algo {
         AlgoConfig::Vpg(v) => run(cfg, task, crate::train::vpg::Vpg::new(cfg, v, task)?, stop, on_trial),
         AlgoConfig::Ars(a) => run(cfg, task, crate::train::ars::Ars::new(cfg, a, task)?, stop, on_trial),

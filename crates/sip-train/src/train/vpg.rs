@@ -101,7 +101,7 @@ impl Vpg {
         v.validate()?;
         let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, stream::INIT));
         let policy = crate::task::policy(task, cfg, &mut init_rng)?;
-        let env_cfg = task.training_env(cfg, 0);
+        let env_cfg = task.plant(cfg, 0).single("vpg")?;
         let env = Env::new(env_cfg, derive_seed(cfg.seed, stream::ENVS))?;
         let n = policy.net.num_params();
         Ok(Self {

@@ -1,0 +1,173 @@
+//! The double pendulum's balance: keep both links upright and the cart on the track
+//! (`pendulum = "double"`).
+//!
+//! | | |
+//! |---|---|
+//! | dynamics | [`sip_dynamics::dip_env::DipEnv`]: starts in the reset box around upright (the single pendulum's box, its `alpha` range for both links and its `alpha_dot` range for both rates), ends when either link is beyond `alpha_limit` (12 deg) or the cart off the track (0.4 m) |
+//! | plant | [`DipParams::default`] with the IP02 and lower link of `[params]`: the joint and the upper link at their defaults |
+//! | training conditions | the run's `[randomize]`, `[sensing]`, `[actuation]` and `[taps]` on the double pendulum ([`dip_env_config`]) |
+//! | policy | `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]` (input layout `dip_state`, unscaled: ARS normalises the states itself), `hidden` ReLU units, the Gaussian head |
+//! | training start | the reset box (no curriculum) |
+//! | gate | an episode succeeds when it survives (and the pooled RMS of `x` must stay within `gate.max_rms_x_m`) |
+//! | evaluation | `sip eval --double`'s `nominal`, `tap` and `rig` ([`DipScenario`]) on fresh seeds, `eval_episodes` each |
+//! | scenarios | `sip eval --double`'s ([`DipScenario::ALL`]); none of the single pendulum's |
+//!
+//! Trained by ARS (linear, MLP or odd MLP: the double pendulum's EOM are odd in
+//! `(x, alpha1, alpha2, V)` as the single's are); VPG and PPO take the single pendulum only.
+
+use super::{Evaluation, NetShape, PlantConfig, Precision, Success, TaskSpec};
+use crate::Error;
+use crate::evaluate::Scenario;
+use crate::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
+use crate::train::common::{derive_seed, stream, worth_validating};
+use crate::train::config::TrainConfig;
+use crate::train::record::TrialRecord;
+use serde_json::json;
+use sip_dynamics::dip::DipParams;
+use sip_dynamics::dip_env::{DipEnvConfig, DipRandomization, DipSensorConfig};
+use sip_dynamics::{Env, EnvConfig, PARAM_NAMES, SipRng, State, Task};
+use sip_policy::file::Network;
+use sip_policy::net::{Activation, InputLayout};
+
+/// The scenarios of the evaluation after training.
+pub const EVALUATION: [DipScenario; 3] = [DipScenario::Nominal, DipScenario::Tap, DipScenario::Rig];
+
+/// The double pendulum's balance task.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DoubleBalance;
+
+/// The double pendulum of the single pendulum's environment `e`: the IP02 and the lower link
+/// of `e`, the joint and the upper link at [`DipParams::default`]; the same integrator, period,
+/// limits, step limit, actuation, disturbances and reward; the reset box with `e`'s `alpha`
+/// range for both links and its `alpha_dot` range for both rates; the sensor's noise and
+/// resolution of the pivot for the joint too; the randomisation's factors of `mp` for the
+/// joint's and upper link's masses, of `lp` for `l2` and of `bp` for `b2`.
+pub fn dip_env_config(e: &EnvConfig) -> DipEnvConfig {
+    let both = |a: [f64; 4]| [a[0], a[1], a[1], a[2], a[3], a[3]];
+    let factor =
+        |name: &str| PARAM_NAMES.iter().position(|n| *n == name).map_or((1.0, 1.0), |i| e.randomization.factors[i]);
+    let s = e.sensor;
+    DipEnvConfig {
+        params: DipParams { ip02: e.params, ..DipParams::default() },
+        integrator: e.integrator,
+        dt: e.dt,
+        x_limit: e.x_limit,
+        alpha_limit: e.alpha_limit,
+        max_steps: e.max_steps,
+        reset_low: both(e.reset_low),
+        reset_high: both(e.reset_high),
+        voltage_limit: e.voltage_limit,
+        action_delay: e.action_delay,
+        sensor: DipSensorConfig {
+            noise_std: both(s.noise_std),
+            quantize: s.quantize,
+            cart_m_per_count: s.cart_m_per_count,
+            lower_rad_per_count: s.pendulum_rad_per_count,
+            joint_rad_per_count: s.pendulum_rad_per_count,
+            velocity: s.velocity,
+        },
+        disturbance: e.disturbance,
+        randomization: DipRandomization {
+            ip02: e.randomization,
+            links: [factor("mp"), factor("mp"), factor("lp"), factor("bp")],
+        },
+        reward: e.reward,
+    }
+}
+
+impl TaskSpec for DoubleBalance {
+    fn task(&self) -> Task {
+        Task::Balance
+    }
+
+    fn inputs(&self) -> InputLayout {
+        InputLayout::DipState
+    }
+
+    fn obs_scale(&self, _: &TrainConfig) -> Vec<f64> {
+        vec![1.0; 6]
+    }
+
+    fn policy_shape(&self, cfg: &TrainConfig) -> NetShape {
+        NetShape { hidden: vec![cfg.hidden], activation: Activation::Relu, output_gain: 1.0 }
+    }
+
+    fn value_shape(&self, _: &TrainConfig, value_hidden: usize) -> NetShape {
+        NetShape { hidden: vec![value_hidden], activation: Activation::Relu, output_gain: 0.0 }
+    }
+
+    fn precision(&self) -> Precision {
+        Precision::F64
+    }
+
+    fn plant(&self, cfg: &TrainConfig, _k: u32) -> PlantConfig {
+        PlantConfig::Double(dip_env_config(&cfg.env_config()))
+    }
+
+    fn start(&self, _: &TrainConfig, _: &mut Env, obs: State, _: &mut SipRng, _: u32) -> Result<State, Error> {
+        Ok(obs)
+    }
+
+    fn success(&self) -> Success {
+        Success::Survived
+    }
+
+    fn worth_validating(&self, failed: usize, total: usize) -> bool {
+        worth_validating(failed, total)
+    }
+
+    fn scenarios(&self) -> &'static [Scenario] {
+        &[]
+    }
+
+    fn default_run_dir(&self, seed: u64) -> String {
+        format!("runs/double-seed-{seed}")
+    }
+
+    fn trial_noun(&self) -> &'static str {
+        "trial"
+    }
+
+    fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error> {
+        crate::report::plots::learning_curve_svg(history, cfg.success_steps, super::gate_needed(cfg))
+    }
+
+    fn evaluate(
+        &self,
+        cfg: &TrainConfig,
+        net: &Network,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<Option<Evaluation>, Error> {
+        let mut ctrl = net.to_f32();
+        ctrl.as_ref().check().map_err(|e| Error::config("layers", e.to_string()))?;
+        let base = dip_env_config(&cfg.nominal_env());
+        let settings = DipSettings {
+            episodes: cfg.eval_episodes,
+            seed: derive_seed(cfg.seed, stream::EVALUATION),
+            tap_alpha_dot: cfg.tap_alpha_dot,
+            ..DipSettings::default()
+        };
+        let mut reports = Vec::new();
+        for s in EVALUATION {
+            let r = run_dip_scenario(&mut ctrl, &base, s, &settings, interrupted)?;
+            if !r.complete {
+                return Ok(None);
+            }
+            reports.push(r);
+        }
+        let verdict = reports
+            .iter()
+            .map(|r| format!("{} {}/{}", r.scenario, r.survived, r.episodes))
+            .collect::<Vec<_>>()
+            .join(", ");
+        Ok(Some(Evaluation {
+            json: reports.iter().map(|r| (r.scenario.clone(), json!(r))).collect::<serde_json::Map<_, _>>().into(),
+            reports: Vec::new(),
+            lines: vec![
+                dip_table(&reports).trim_end().to_string(),
+                format!("double pendulum, held-out episodes balanced: {verdict}"),
+            ],
+            traces: Vec::new(),
+        }))
+    }
+}

@@ -1,0 +1,185 @@
+//! The plant a task's environments simulate, either pendulum's, as the learners that run whole
+//! episodes (ARS) and the gate take it: [`PlantConfig`] is what a task asks for,
+//! [`TrainEnv`] the environment built from it, its observation a slice of the plant's length.
+
+use crate::Error;
+use crate::task::TaskSpec;
+use crate::train::config::TrainConfig;
+use sip_dynamics::dip::DipState;
+use sip_dynamics::dip_env::{DipEnv, DipEnvConfig};
+use sip_dynamics::{Env, EnvConfig, SamplePeriod, SipRng, State};
+
+/// The longest state of any plant (the double pendulum's six).
+pub const MAX_STATE: usize = 6;
+
+/// The environment a task trains or validates on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlantConfig {
+    /// The single pendulum.
+    Single(EnvConfig),
+    /// The double pendulum.
+    Double(DipEnvConfig),
+}
+
+impl PlantConfig {
+    /// The same environment without truncation (the gate counts its own steps).
+    pub fn untruncated(self) -> Self {
+        match self {
+            PlantConfig::Single(c) => PlantConfig::Single(EnvConfig { max_steps: 0, ..c }),
+            PlantConfig::Double(c) => PlantConfig::Double(DipEnvConfig { max_steps: 0, ..c }),
+        }
+    }
+
+    /// The single pendulum's configuration, or an error naming what `algo` does not take.
+    pub fn single(self, algo: &str) -> Result<EnvConfig, Error> {
+        match self {
+            PlantConfig::Single(c) => Ok(c),
+            PlantConfig::Double(_) => Err(Error::config(
+                "pendulum",
+                format!("{algo} trains the single pendulum; the double pendulum is trained by ars"),
+            )),
+        }
+    }
+
+    /// The length of the plant's state (and observation).
+    pub fn state_len(&self) -> usize {
+        match self {
+            PlantConfig::Single(_) => 4,
+            PlantConfig::Double(_) => 6,
+        }
+    }
+
+    /// The reset box's corners, in the plant's state order.
+    pub fn reset_box(&self) -> (Vec<f64>, Vec<f64>) {
+        match self {
+            PlantConfig::Single(c) => (c.reset_low.to_vec(), c.reset_high.to_vec()),
+            PlantConfig::Double(c) => (c.reset_low.to_vec(), c.reset_high.to_vec()),
+        }
+    }
+
+    /// The sample period.
+    pub fn dt(&self) -> SamplePeriod {
+        match self {
+            PlantConfig::Single(c) => c.dt,
+            PlantConfig::Double(c) => c.dt,
+        }
+    }
+}
+
+/// What one [`TrainEnv::step`] did (its observation is written into the caller's buffer).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stepped {
+    /// The pendulum fell or the cart left the track.
+    pub terminated: bool,
+    /// The step limit ended the episode.
+    pub truncated: bool,
+    /// The voltage applied, V.
+    pub voltage: f64,
+    /// The step's reward: the task's terms of the run's `[reward]`.
+    pub reward: f64,
+}
+
+/// An environment of either plant.
+#[derive(Debug, Clone)]
+pub enum TrainEnv {
+    /// The single pendulum.
+    Single(Env),
+    /// The double pendulum.
+    Double(DipEnv),
+}
+
+impl TrainEnv {
+    /// The environment of `cfg` seeded `seed` (reset there).
+    pub fn new(cfg: &PlantConfig, seed: u64) -> Result<Self, Error> {
+        Ok(match cfg {
+            PlantConfig::Single(c) => TrainEnv::Single(Env::new(*c, seed)?),
+            PlantConfig::Double(c) => TrainEnv::Double(DipEnv::new(*c, seed)?),
+        })
+    }
+
+    /// A training episode's start: the task's [`TaskSpec::start`] on the single pendulum (a
+    /// curriculum moves it), the reset's draw on the double. The first observation goes into
+    /// `obs[..state_len]`.
+    pub fn begin(
+        &mut self,
+        task: &dyn TaskSpec,
+        cfg: &TrainConfig,
+        rng: &mut SipRng,
+        trial: u32,
+        obs: &mut [f64; MAX_STATE],
+    ) -> Result<(), Error> {
+        match self {
+            TrainEnv::Single(env) => {
+                let first = env.observation();
+                obs[..4].copy_from_slice(&task.start(cfg, env, first, rng, trial)?.to_array());
+            }
+            TrainEnv::Double(env) => obs.copy_from_slice(&env.observation().to_array()),
+        }
+        Ok(())
+    }
+
+    /// Apply `volts` for one step; the observation after it goes into `obs[..state_len]`.
+    #[inline]
+    pub fn step(&mut self, volts: f64, cfg: &TrainConfig, obs: &mut [f64; MAX_STATE]) -> Result<Stepped, Error> {
+        match self {
+            TrainEnv::Single(env) => {
+                let step = env.step(volts)?;
+                let c = env.config();
+                let reward = c.task.reward(&cfg.reward, &step.state, step.voltage, step.terminated, &c.limits());
+                obs[..4].copy_from_slice(&step.obs.to_array());
+                Ok(Stepped { terminated: step.terminated, truncated: step.truncated, voltage: step.voltage, reward })
+            }
+            TrainEnv::Double(env) => {
+                let step = env.step(volts)?;
+                obs.copy_from_slice(&step.obs.to_array());
+                Ok(Stepped {
+                    terminated: step.terminated,
+                    truncated: step.truncated,
+                    voltage: step.voltage,
+                    reward: step.reward,
+                })
+            }
+        }
+    }
+
+    /// Steps taken in the episode.
+    pub fn steps(&self) -> u32 {
+        match self {
+            TrainEnv::Single(env) => env.steps(),
+            TrainEnv::Double(env) => env.steps(),
+        }
+    }
+}
+
+/// What the gate reads of a plant's true state: the cart's position (for its RMS) and the
+/// angle its success rule follows (the single pendulum's; the double's link farther from
+/// upright).
+pub trait Tilt: Copy {
+    /// Cart position, m.
+    fn cart(&self) -> f64;
+    /// The angle judged, rad.
+    fn tilt(&self) -> f64;
+}
+
+impl Tilt for State {
+    #[inline]
+    fn cart(&self) -> f64 {
+        self.x
+    }
+    #[inline]
+    fn tilt(&self) -> f64 {
+        self.alpha
+    }
+}
+
+impl Tilt for DipState {
+    #[inline]
+    fn cart(&self) -> f64 {
+        self.x
+    }
+    #[inline]
+    fn tilt(&self) -> f64 {
+        let wrap = sip_control::swingup::wrap_angle;
+        if wrap(self.alpha1).abs() >= wrap(self.alpha2).abs() { self.alpha1 } else { self.alpha2 }
+    }
+}

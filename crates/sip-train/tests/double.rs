@@ -1,0 +1,126 @@
+//! The double pendulum's learned balance through the one loop: ARS on the six states under the
+//! `double` preset's conditions, its gate, determinism, the saved policy's symmetry and
+//! inputs, held-out episodes of `sip eval --double`'s scenarios, and what it refuses.
+
+use sip_dynamics::dip_env::DipEnvConfig;
+use sip_policy::net::InputLayout;
+use sip_train::evaluate::double::{DipScenario, DipSettings, run_dip_scenario};
+use sip_train::task::double::dip_env_config;
+use sip_train::train::config::{AlgoConfig, ArsConfig, ArsPolicy, Pendulum, TrainConfig};
+use sip_train::{Algo, Preset, train};
+use std::sync::atomic::AtomicBool;
+
+fn on(threads: usize, cfg: &TrainConfig) -> sip_train::Outcome {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| train(cfg, &AtomicBool::new(false), &mut |_| {})).unwrap()
+}
+
+/// The mean action of `net` is odd in the six states (the plant's symmetry), and 0 V at the
+/// origin, up to the f32 rounding of the pairs' sums.
+fn assert_odd(net: &sip_policy::file::Network) {
+    let f = net.to_f32();
+    let f = f.as_ref();
+    for k in 0..200 {
+        let t = k as f64 * 0.37;
+        let s = [
+            0.1 * t.sin(),
+            0.1 * (1.3 * t).cos(),
+            0.1 * (0.9 * t).sin(),
+            0.8 * (0.7 * t).sin(),
+            2.0 * (2.1 * t).cos(),
+            2.0 * (1.7 * t).sin(),
+        ];
+        let (u, m) = (f.mean_action(&s), f.mean_action(&s.map(|v| -v)));
+        assert!(u.is_finite() && (u + m).abs() <= 1e-4 * u.abs().max(1.0), "{s:?}: {u} and {m}");
+    }
+    assert!(f.mean_action(&[0.0; 6]).abs() <= 1e-5, "a voltage at the origin");
+}
+
+#[test]
+fn the_double_pendulum_trains_through_the_one_loop_and_balances_held_out_episodes() {
+    let cfg = TrainConfig { seed: 3, ..TrainConfig::preset(Preset::Double) };
+    assert_eq!(cfg.pendulum, Pendulum::Double);
+    let out = on(1, &cfg);
+    assert!(out.success && out.gate.passed, "{:?} {:?}", out.stop, out.gate);
+    // Three validations in a row (the gate's confirmations), each of 27 of 30 or more.
+    assert!(out.gate.attempts >= 3, "{:?}", out.gate);
+    assert!(out.gate.last_survived >= 27 && out.gate.last_rms_x_m <= 0.08, "{:?}", out.gate);
+    assert_eq!(out.policy.inputs, InputLayout::DipState);
+    assert_odd(&out.policy);
+    // Held out: `sip eval --double`'s own scenarios on a seed the training never saw. Every
+    // scenario with one imperfection keeps all 20 up (as the discrete LQR does).
+    let mut c = out.policy.to_f32();
+    let settings = DipSettings { seed: 31_337, ..DipSettings::default() };
+    for s in [
+        DipScenario::Nominal,
+        DipScenario::Tap,
+        DipScenario::Noise,
+        DipScenario::Delay,
+        DipScenario::Play,
+        DipScenario::Mismatch,
+    ] {
+        let r = run_dip_scenario(&mut c, &DipEnvConfig::default(), s, &settings, &|| false).unwrap();
+        assert_eq!(r.survived, 20, "{s:?}: {r:?}");
+    }
+    // The untrained policy (0 V) keeps none of them up: what passed was learned.
+    let zero = |_: &[f64; 6]| 0.0;
+    let mut zero = zero;
+    let r = run_dip_scenario(&mut zero, &DipEnvConfig::default(), DipScenario::Nominal, &settings, &|| false).unwrap();
+    assert_eq!(r.survived, 0, "{r:?}");
+}
+
+#[test]
+fn the_double_pendulums_training_gives_the_same_bits_whatever_the_thread_count() {
+    for policy in [ArsPolicy::Linear, ArsPolicy::OddMlp] {
+        let mut cfg = TrainConfig { seed: 11, max_trials: 200, ..TrainConfig::preset(Preset::Double) };
+        cfg.hidden = 8;
+        if let AlgoConfig::Ars(a) = &mut cfg.algo {
+            a.policy = policy;
+        }
+        let (a, b) = (on(1, &cfg), on(2, &cfg));
+        assert_eq!((&a.policy, a.gate, &a.history), (&b.policy, b.gate, &b.history), "{policy:?}");
+        assert_eq!(a.policy.inputs, InputLayout::DipState);
+        // The odd network's mirrored pairs hold over six inputs as over four.
+        assert_odd(&a.policy);
+    }
+}
+
+#[test]
+fn the_double_pendulums_environment_is_the_runs_conditions_on_both_links() {
+    let cfg = TrainConfig::preset(Preset::Double);
+    let single = cfg.env_config();
+    let d = dip_env_config(&single);
+    assert_eq!(d.params.ip02, single.params);
+    assert_eq!((d.dt, d.action_delay, d.disturbance), (single.dt, 1, single.disturbance));
+    assert_eq!(d.reset_low, [-0.05; 6]);
+    let s = single.sensor;
+    assert_eq!(
+        d.sensor.noise_std,
+        [s.noise_std[0], s.noise_std[1], s.noise_std[1], s.noise_std[2], s.noise_std[3], s.noise_std[3]]
+    );
+    assert!(d.sensor.quantize && d.sensor.velocity == s.velocity);
+    // The links drawn within the lower link's ranges: masses as `mp`, `l2` as `lp`, `b2` as `bp`.
+    let f = |n: &str| single.randomization.factors[sip_dynamics::PARAM_NAMES.iter().position(|p| *p == n).unwrap()];
+    assert_eq!(d.randomization.links, [f("mp"), f("mp"), f("lp"), f("bp")]);
+    assert_eq!(f("mp"), (0.8, 1.2));
+    assert_eq!(d.randomization.ip02, single.randomization);
+    assert_eq!(d.reward, cfg.reward);
+}
+
+#[test]
+fn the_double_pendulum_refuses_what_it_does_not_train_naming_it() {
+    let double = TrainConfig::preset(Preset::Double);
+    for (cfg, field, says) in [
+        (double.with_algo(Algo::Vpg), "algo", "trained by ars"),
+        (double.with_algo(Algo::Ppo), "algo", "trained by ars"),
+        (TrainConfig { task: sip_dynamics::Task::SwingUp, ..double.clone() }, "task", "balance"),
+        (TrainConfig { curriculum_trials: 100, ..double.clone() }, "curriculum_trials", "not used"),
+    ] {
+        let e = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap_err().to_string();
+        assert!(e.contains(field) && e.contains(says), "{e}");
+    }
+    // An odd network needs a state layout; both plants' are.
+    let odd = AlgoConfig::Ars(ArsConfig { policy: ArsPolicy::OddMlp, ..ArsConfig::default() });
+    let cfg = TrainConfig { algo: odd, max_trials: 4, hidden: 8, ..double };
+    assert!(train(&cfg, &AtomicBool::new(false), &mut |_| {}).is_ok());
+}
