@@ -187,15 +187,20 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     writeln!(out, "wrote {}", dir.display())?;
     if !args.quiet && !stopped {
         // Where the quick start goes next: the `sip` command (on stderr: stdout stays the record).
-        let task_flag = match (swing, cfg.pendulum) {
+        let double = cfg.pendulum == sip_train::train::config::Pendulum::Double;
+        let task_flag = match (swing, double) {
             (true, _) => " --task swingup",
-            (false, sip_train::train::config::Pendulum::Double) => " --double",
-            (false, _) => "",
+            (false, true) => " --double",
+            (false, false) => "",
+        };
+        let then = if double {
+            "then sip export; sip rig and sip deploy take the single pendulum only".to_string()
+        } else {
+            format!("then sip export / sip rig{task_flag} + sip deploy{task_flag}")
         };
         crate::note!(
-            "next: sip eval{task_flag} --weights {p}   (then sip export / sip rig{task_flag} + sip deploy{task_flag}; \
-             `cargo install --path .` puts `sip` on the PATH, or use `cargo run --release --bin sip -- eval{task_flag} \
-             --weights {p}`)",
+            "next: sip eval{task_flag} --weights {p}   ({then}; `cargo install --path .` puts `sip` on the PATH, \
+             or use `cargo run --release --bin sip -- eval{task_flag} --weights {p}`)",
             p = dir.join("policy.json").display()
         );
     }

@@ -233,9 +233,11 @@ pub(crate) fn train_config(settings: &str) -> Result<TrainConfig, String> {
         Err(e) => return Err(format!("settings: {e}")),
     };
     let swing = obj.get("task").and_then(Value::as_str) == Some("swingup");
+    let double = obj.get("pendulum").and_then(Value::as_str) == Some("double");
     let preset = match obj.remove("preset") {
-        // As `train --task swingup`: the swing-up's own preset unless one is named.
+        // As `train --task swingup` and `train --double`: their own presets unless one is named.
         None | Some(Value::Null) if swing => Preset::SwingUp,
+        None | Some(Value::Null) if double => Preset::Double,
         None | Some(Value::Null) => Preset::Default,
         Some(Value::String(s)) => Preset::from_name(&s).ok_or_else(|| {
             let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();

@@ -197,3 +197,29 @@ def test_a_frame_draws_both_links_where_they_are():
     assert DipEnv().render() is None
     with pytest.raises(ValueError, match="render size"):
         env.native.render_rgb(8, 8)
+
+
+def test_train_the_double_pendulum_returns_a_six_state_policy_that_balances_the_python_env():
+    # `pendulum="double"` alone takes the double pendulum's preset, as `train --double` does.
+    out = sip_py.train(pendulum="double", seed=3)
+    assert out["success"] and out["algo"] == "ars" and out["config"]["pendulum"] == "double"
+    pol = out["policy"]
+    assert pol.widths[0] == 6 and pol.task == "balance"
+    # Held out: fresh episodes of the Python environment (seeds training never used), the
+    # policy's mean action by the deployed inference.
+    env = DipEnv(max_steps=500)
+    balanced = 0
+    for seed in range(1000, 1010):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(500):
+            action, _ = pol.predict(obs)
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+        balanced += truncated and not terminated
+    assert balanced == 10
+    with pytest.raises(ConfigError, match="trained by ars"):
+        sip_py.train(pendulum="double", algo="ppo")
+    # A single-pendulum observation is refused by the double pendulum's policy.
+    with pytest.raises(ValueError):
+        pol.predict(np.zeros(4))

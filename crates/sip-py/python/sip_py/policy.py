@@ -210,7 +210,8 @@ def train(**settings: Any) -> dict[str, Any]:
     and the flat VPG names `lr`, `gamma`, ...; see `default_train_settings()`), plus `preset` = "default" (the robust recipe, the default),
     "nominal" (VPG, the paper's one-trial criterion on the nominal plant), "paper" or "swingup"
     (the learned swing-up: `task="swingup"`, PPO on a full-angle version-2 network, the
-    `swingup={...}` table). Returns the summary: `task`, `algo`, `success`, `trials`, `steps`,
+    `swingup={...}` table), "family" or "double" (the double pendulum's balance,
+    `pendulum="double"`: ARS on the six states; its policy takes rows of six). Returns the summary: `task`, `algo`, `success`, `trials`, `steps`,
     `restarts`, `best_length`, `wall_seconds`, `steps_per_second`, `gate`, `config`, `history`
     (numpy arrays per trial, the episode `return` among them) and `policy` (a `Policy`).
     Ctrl-C raises `KeyboardInterrupt`.
