@@ -7,13 +7,15 @@
 //!
 //! * [`balance`]: the paper's task, keep the pendulum upright.
 //! * [`swingup`]: swing the pendulum up from hanging and balance it.
+//! * [`double`]: the double pendulum's balance.
+//! * [`env`](mod@env): the environment of either pendulum, as ARS and the gate run it.
 //!
 //! Every loop, gate, report and exporter takes a task through [`TaskSpec`]: a new task is a
 //! file here and a variant of [`sip_dynamics::Task`].
 
 pub mod balance;
 pub mod double;
-pub mod plant;
+pub mod env;
 pub mod swingup;
 
 use crate::Error;
@@ -21,7 +23,7 @@ use crate::evaluate::{EpisodeEnd, Scenario, ScenarioReport, TracePoint};
 use crate::train::config::Pendulum;
 use crate::train::config::TrainConfig;
 use crate::train::record::TrialRecord;
-pub use plant::{PlantConfig, TrainEnv};
+pub use env::{PlantConfig, TrainEnv};
 use sip_dynamics::{Env, SipRng, State, Task};
 use sip_policy::file::Network;
 use sip_policy::net::{Activation, InputLayout};

@@ -23,7 +23,7 @@
 
 use crate::Error;
 use crate::task::TaskSpec;
-use crate::task::plant::MAX_STATE;
+use crate::task::env::MAX_STATE;
 use crate::task::{PlantConfig, TrainEnv};
 use crate::train::common::{ObsNorm, derive_seed, stream, worth_validating};
 use crate::train::config::{ArsConfig, ArsPolicy, TrainConfig};
@@ -222,7 +222,7 @@ fn episode(
     let mut env = TrainEnv::new(plant, seed).ok()?;
     let mut rng = SipRng::seed_from_u64(seed);
     let mut o = [0.0; MAX_STATE];
-    env.begin(task, cfg, &mut rng, trial, &mut o).ok()?;
+    env.begin(|env, obs| task.start(cfg, env, obs, &mut rng, trial), &mut o).ok()?;
     let (mut ret, mut abs_v) = (0.0, 0.0);
     let mut states = Vec::new();
     let mut n = [0.0; MAX_STATE];
@@ -234,7 +234,7 @@ fn episode(
             n[i] = (o[i] - norm.0[i]) / norm.1[i];
         }
         let a = params.action(&n[..len], cfg.mean_scale);
-        let step = env.step(a, cfg, &mut o).ok()?;
+        let step = env.step(a, &cfg.reward, &mut o).ok()?;
         ret += step.reward;
         abs_v += step.voltage.abs();
         if step.terminated || step.truncated {

@@ -5,7 +5,7 @@
 
 use crate::Error;
 use crate::evaluate::{EpisodeEnd, run_episode};
-use crate::task::plant::Tilt;
+use crate::task::env::Tilt;
 use crate::task::{PlantConfig, SuccessTracker, TaskSpec};
 use crate::train::common::{derive_seed, stream};
 use crate::train::conditions::GateConfig;

@@ -3,11 +3,9 @@
 //! [`TrainEnv`] the environment built from it, its observation a slice of the plant's length.
 
 use crate::Error;
-use crate::task::TaskSpec;
-use crate::train::config::TrainConfig;
 use sip_dynamics::dip::DipState;
 use sip_dynamics::dip_env::{DipEnv, DipEnvConfig};
-use sip_dynamics::{Env, EnvConfig, SamplePeriod, SipRng, State};
+use sip_dynamics::{Env, EnvConfig, RewardWeights, SamplePeriod, State};
 
 /// The longest state of any plant (the double pendulum's six).
 pub const MAX_STATE: usize = 6;
@@ -75,7 +73,7 @@ pub struct Stepped {
     pub truncated: bool,
     /// The voltage applied, V.
     pub voltage: f64,
-    /// The step's reward: the task's terms of the run's `[reward]`.
+    /// The step's reward.
     pub reward: f64,
 }
 
@@ -97,21 +95,18 @@ impl TrainEnv {
         })
     }
 
-    /// A training episode's start: the task's [`TaskSpec::start`] on the single pendulum (a
-    /// curriculum moves it), the reset's draw on the double. The first observation goes into
-    /// `obs[..state_len]`.
+    /// A training episode's start: on the single pendulum, `start` moves the reset's draw (the
+    /// task's start: a curriculum), on the double the reset's draw stands. The first
+    /// observation goes into `obs[..state_len]`.
     pub fn begin(
         &mut self,
-        task: &dyn TaskSpec,
-        cfg: &TrainConfig,
-        rng: &mut SipRng,
-        trial: u32,
+        start: impl FnOnce(&mut Env, State) -> Result<State, Error>,
         obs: &mut [f64; MAX_STATE],
     ) -> Result<(), Error> {
         match self {
             TrainEnv::Single(env) => {
                 let first = env.observation();
-                obs[..4].copy_from_slice(&task.start(cfg, env, first, rng, trial)?.to_array());
+                obs[..4].copy_from_slice(&start(env, first)?.to_array());
             }
             TrainEnv::Double(env) => obs.copy_from_slice(&env.observation().to_array()),
         }
@@ -120,12 +115,14 @@ impl TrainEnv {
 
     /// Apply `volts` for one step; the observation after it goes into `obs[..state_len]`.
     #[inline]
-    pub fn step(&mut self, volts: f64, cfg: &TrainConfig, obs: &mut [f64; MAX_STATE]) -> Result<Stepped, Error> {
+    /// The single pendulum's reward is its task's terms of `reward`; the double's is its
+    /// configuration's.
+    pub fn step(&mut self, volts: f64, reward: &RewardWeights, obs: &mut [f64; MAX_STATE]) -> Result<Stepped, Error> {
         match self {
             TrainEnv::Single(env) => {
                 let step = env.step(volts)?;
                 let c = env.config();
-                let reward = c.task.reward(&cfg.reward, &step.state, step.voltage, step.terminated, &c.limits());
+                let reward = c.task.reward(reward, &step.state, step.voltage, step.terminated, &c.limits());
                 obs[..4].copy_from_slice(&step.obs.to_array());
                 Ok(Stepped { terminated: step.terminated, truncated: step.truncated, voltage: step.voltage, reward })
             }
