@@ -51,14 +51,8 @@ fn the_double_pendulum_trains_through_the_one_loop_and_balances_held_out_episode
     // scenario with one imperfection keeps all 20 up (as the discrete LQR does).
     let mut c = out.policy.to_f32();
     let settings = DipSettings { seed: 31_337, ..DipSettings::default() };
-    for s in [
-        DipScenario::Nominal,
-        DipScenario::Tap,
-        DipScenario::Noise,
-        DipScenario::Delay,
-        DipScenario::Play,
-        DipScenario::Mismatch,
-    ] {
+    let one_imperfection = |s: &DipScenario| !matches!(s, DipScenario::Plants | DipScenario::Rig | DipScenario::Region);
+    for s in DipScenario::ALL.into_iter().filter(one_imperfection) {
         let r = run_dip_scenario(&mut c, &DipEnvConfig::default(), s, &settings, &|| false).unwrap();
         assert_eq!(r.survived, 20, "{s:?}: {r:?}");
     }

@@ -4,7 +4,7 @@
 use crate::Error;
 use sip_control::{Controller, Lqr, LqrDesign, LqrWeights, Pid, PidGains, Sdre, SwingUp, SwingUpGains};
 use sip_dynamics::{Params, SamplePeriod};
-use sip_policy::file::Network;
+use sip_policy::file::{NetF32, Network};
 
 /// A boxed controller, as the runner and the real-time loop take it.
 pub type BoxedController = Box<dyn Controller + Send>;
@@ -62,7 +62,13 @@ impl Classical {
 /// The trained policy of a weight file as a controller: its mean action, by the f32 no-alloc
 /// inference that is deployed.
 pub fn policy_controller(net: &Network) -> Result<BoxedController, Error> {
+    Ok(Box::new(deployed(net)?))
+}
+
+/// The f32 no-alloc inference of a weight file, its layers checked: the policy as it is
+/// deployed, a controller of either plant's state.
+pub fn deployed(net: &Network) -> Result<NetF32, Error> {
     let f = net.to_f32();
     f.as_ref().check().map_err(|e| Error::config("layers", e.to_string()))?;
-    Ok(Box::new(f))
+    Ok(f)
 }

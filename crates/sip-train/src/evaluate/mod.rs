@@ -14,7 +14,7 @@ pub mod runner;
 pub mod scenario;
 pub mod verdict;
 
-pub use controllers::{BoxedController, Classical, policy_controller};
+pub use controllers::{BoxedController, Classical, deployed, policy_controller};
 pub use runner::{EpisodeEnd, StepRecord, TracePoint, run_episode};
 pub use scenario::{
     RegionMap, Scenario, ScenarioReport, ScenarioSettings, ScenarioSpec, Start, run_scenario, run_spec,

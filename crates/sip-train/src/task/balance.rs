@@ -9,13 +9,12 @@
 //! | evaluation | 20 fresh five-minute balances on the nominal plant and a 0.5 rad/s tap 10 s into a 20 s run |
 //! | scenarios | every scenario of `sip eval` ([`Scenario::ALL`]) |
 
-use super::{Evaluation, NetShape, PlantConfig, Precision, Success, TaskSpec};
+use super::{Evaluation, NetShape, PlantConfig, TaskSpec};
 use crate::Error;
 use crate::evaluate::scenario::Settle;
 use crate::evaluate::{Scenario, ScenarioSpec, Start, TracePoint, policy_controller, run_spec};
-use crate::train::common::{derive_seed, stream, worth_validating};
+use crate::train::common::{derive_seed, stream};
 use crate::train::config::TrainConfig;
-use crate::train::record::TrialRecord;
 use serde_json::json;
 use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, SipRng, State, Tap, Task};
 use sip_policy::file::Network;
@@ -45,14 +44,6 @@ impl TaskSpec for Balance {
         NetShape { hidden: vec![cfg.hidden], activation: Activation::Relu, output_gain: 1.0 }
     }
 
-    fn value_shape(&self, _: &TrainConfig, value_hidden: usize) -> NetShape {
-        NetShape { hidden: vec![value_hidden], activation: Activation::Relu, output_gain: 0.0 }
-    }
-
-    fn precision(&self) -> Precision {
-        Precision::F64
-    }
-
     fn plant(&self, cfg: &TrainConfig, _k: u32) -> PlantConfig {
         PlantConfig::Single(cfg.env_config())
     }
@@ -73,28 +64,12 @@ impl TaskSpec for Balance {
         Ok(env.reset_to(State::from_array(shrunk)).unwrap_or(obs))
     }
 
-    fn success(&self) -> Success {
-        Success::Survived
-    }
-
-    fn worth_validating(&self, failed: usize, total: usize) -> bool {
-        worth_validating(failed, total)
-    }
-
     fn scenarios(&self) -> &'static [Scenario] {
         &Scenario::ALL
     }
 
     fn default_run_dir(&self, seed: u64) -> String {
         format!("runs/seed-{seed}")
-    }
-
-    fn trial_noun(&self) -> &'static str {
-        "trial"
-    }
-
-    fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error> {
-        crate::report::plots::learning_curve_svg(history, cfg.success_steps, super::gate_needed(cfg))
     }
 
     fn evaluate(

@@ -15,17 +15,16 @@
 //! Trained by ARS (linear, MLP or odd MLP: the double pendulum's EOM are odd in
 //! `(x, alpha1, alpha2, V)` as the single's are); VPG and PPO take the single pendulum only.
 
-use super::{Evaluation, NetShape, PlantConfig, Precision, Success, TaskSpec};
+use super::{Evaluation, NetShape, PlantConfig, TaskSpec};
 use crate::Error;
-use crate::evaluate::Scenario;
 use crate::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
-use crate::train::common::{derive_seed, stream, worth_validating};
+use crate::evaluate::{Scenario, deployed};
+use crate::train::common::{derive_seed, stream};
 use crate::train::config::TrainConfig;
-use crate::train::record::TrialRecord;
 use serde_json::json;
 use sip_dynamics::dip::DipParams;
 use sip_dynamics::dip_env::{DipEnvConfig, DipRandomization, DipSensorConfig};
-use sip_dynamics::{Env, EnvConfig, PARAM_NAMES, SipRng, State, Task};
+use sip_dynamics::{EnvConfig, PARAM_NAMES, Task};
 use sip_policy::file::Network;
 use sip_policy::net::{Activation, InputLayout};
 
@@ -92,28 +91,8 @@ impl TaskSpec for DoubleBalance {
         NetShape { hidden: vec![cfg.hidden], activation: Activation::Relu, output_gain: 1.0 }
     }
 
-    fn value_shape(&self, _: &TrainConfig, value_hidden: usize) -> NetShape {
-        NetShape { hidden: vec![value_hidden], activation: Activation::Relu, output_gain: 0.0 }
-    }
-
-    fn precision(&self) -> Precision {
-        Precision::F64
-    }
-
     fn plant(&self, cfg: &TrainConfig, _k: u32) -> PlantConfig {
         PlantConfig::Double(dip_env_config(&cfg.env_config()))
-    }
-
-    fn start(&self, _: &TrainConfig, _: &mut Env, obs: State, _: &mut SipRng, _: u32) -> Result<State, Error> {
-        Ok(obs)
-    }
-
-    fn success(&self) -> Success {
-        Success::Survived
-    }
-
-    fn worth_validating(&self, failed: usize, total: usize) -> bool {
-        worth_validating(failed, total)
     }
 
     fn scenarios(&self) -> &'static [Scenario] {
@@ -124,22 +103,13 @@ impl TaskSpec for DoubleBalance {
         format!("runs/double-seed-{seed}")
     }
 
-    fn trial_noun(&self) -> &'static str {
-        "trial"
-    }
-
-    fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error> {
-        crate::report::plots::learning_curve_svg(history, cfg.success_steps, super::gate_needed(cfg))
-    }
-
     fn evaluate(
         &self,
         cfg: &TrainConfig,
         net: &Network,
         interrupted: &dyn Fn() -> bool,
     ) -> Result<Option<Evaluation>, Error> {
-        let mut ctrl = net.to_f32();
-        ctrl.as_ref().check().map_err(|e| Error::config("layers", e.to_string()))?;
+        let mut ctrl = deployed(net)?;
         let base = dip_env_config(&cfg.nominal_env());
         let settings = DipSettings {
             episodes: cfg.eval_episodes,

@@ -134,11 +134,16 @@ pub trait TaskSpec: Sync {
     fn policy_shape(&self, cfg: &TrainConfig) -> NetShape;
 
     /// An actor-critic algorithm's value network (one output), `value_hidden` the algorithm's
-    /// own width setting (a task may use its own layers instead).
-    fn value_shape(&self, cfg: &TrainConfig, value_hidden: usize) -> NetShape;
+    /// own width setting (a task may use its own layers instead). Default: one ReLU layer of
+    /// `value_hidden` units, starting at 0.
+    fn value_shape(&self, _cfg: &TrainConfig, value_hidden: usize) -> NetShape {
+        NetShape { hidden: vec![value_hidden], activation: Activation::Relu, output_gain: 0.0 }
+    }
 
-    /// The scalar PPO trains in.
-    fn precision(&self) -> Precision;
+    /// The scalar PPO trains in. Default f64.
+    fn precision(&self) -> Precision {
+        Precision::F64
+    }
 
     /// Training environment `k` (a lane of a vectorised algorithm, or an episode): the plant,
     /// the configuration's training conditions and the task's own variants.
@@ -152,16 +157,28 @@ pub trait TaskSpec: Sync {
     /// A training episode's start on the single pendulum after `env`'s reset gave `obs`
     /// (training trial `trial`, 1-based; `rng` is the caller's own stream): a curriculum or
     /// another start moves it. The environment's parameters stay. (A double-pendulum episode
-    /// starts where its reset put it.)
-    fn start(&self, cfg: &TrainConfig, env: &mut Env, obs: State, rng: &mut SipRng, trial: u32)
-    -> Result<State, Error>;
+    /// starts where its reset put it.) Default: the reset's draw.
+    fn start(
+        &self,
+        _cfg: &TrainConfig,
+        _env: &mut Env,
+        obs: State,
+        _rng: &mut SipRng,
+        _trial: u32,
+    ) -> Result<State, Error> {
+        Ok(obs)
+    }
 
-    /// When a validation episode succeeds.
-    fn success(&self) -> Success;
+    /// When a validation episode succeeds. Default: it survived.
+    fn success(&self) -> Success {
+        Success::Survived
+    }
 
     /// Is a validation worth running after a batch of `total` episodes of which `failed`
-    /// failed?
-    fn worth_validating(&self, failed: usize, total: usize) -> bool;
+    /// failed? Default: [`crate::train::common::worth_validating`].
+    fn worth_validating(&self, failed: usize, total: usize) -> bool {
+        crate::train::common::worth_validating(failed, total)
+    }
 
     /// The scenarios of `sip eval` for this task.
     fn scenarios(&self) -> &'static [Scenario];
@@ -169,11 +186,15 @@ pub trait TaskSpec: Sync {
     /// The run directory of a seed when `--out` is not given.
     fn default_run_dir(&self, seed: u64) -> String;
 
-    /// What a training episode is called in messages (`trial`, `episode`).
-    fn trial_noun(&self) -> &'static str;
+    /// What a training episode is called in messages (`trial`, `episode`). Default `trial`.
+    fn trial_noun(&self) -> &'static str {
+        "trial"
+    }
 
-    /// The learning curve of a run.
-    fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error>;
+    /// The learning curve of a run. Default: episode lengths against the success length.
+    fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error> {
+        crate::report::plots::learning_curve_svg(history, cfg.success_steps, gate_needed(cfg))
+    }
 
     /// The evaluation after training of the policy `net` (`None` when interrupted).
     fn evaluate(

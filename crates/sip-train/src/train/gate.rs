@@ -4,7 +4,7 @@
 //! algorithm and task uses this one gate.
 
 use crate::Error;
-use crate::evaluate::{EpisodeEnd, run_episode};
+use crate::evaluate::{EpisodeEnd, deployed, run_episode};
 use crate::task::env::Tilt;
 use crate::task::{PlantConfig, SuccessTracker, TaskSpec};
 use crate::train::common::{derive_seed, stream};
@@ -136,8 +136,7 @@ impl Gate {
     /// A pass counts only when the `confirm` further validations pass as well.
     pub fn attempt(&mut self, net: &Network, trial: u32, interrupted: &dyn Fn() -> bool) -> Result<Verdict, Error> {
         self.last_trial = Some(trial);
-        let mut ctrl = net.to_f32();
-        ctrl.as_ref().check().map_err(|e| Error::config("layers", e.to_string()))?;
+        let mut ctrl = deployed(net)?;
         let mut verdict = self.validate(&mut ctrl, interrupted)?;
         for _ in 0..self.cfg.confirm {
             if verdict != Verdict::Passed {
