@@ -696,7 +696,7 @@ pub struct TrainArgs {
     #[arg(long, value_parser = tasks())]
     pub task: Option<Task>,
     /// Train the double pendulum's balance (a second link on the first; `pendulum = "double"`,
-    /// trained by ARS; evaluate it with `sip eval --double`).
+    /// `--preset double`, ARS; evaluate it with `sip eval --double`).
     #[arg(long)]
     pub double: bool,
     /// TOML file with any of the settings (snake_case names and tables, as in a run's config.toml).

@@ -371,11 +371,7 @@ fn train_double_learns_the_double_pendulums_balance_and_sip_eval_double_takes_it
     assert!(text(&out.stderr).contains("dip_state"), "{}", text(&out.stderr));
 
     // What the double pendulum does not train, refused before any work.
-    for (extra, needle) in [
-        (vec!["--algo", "ppo"], "trained by ars"),
-        (vec!["--task", "swingup"], "balance"),
-        (vec!["--curriculum-trials", "10"], "curriculum"),
-    ] {
+    for (extra, needle) in [(vec!["--task", "swingup"], "balance"), (vec!["--curriculum-trials", "10"], "curriculum")] {
         let mut full = vec!["train", "--double", "--quiet", "--out", "unused-double-run"];
         full.extend(&extra);
         let out = sip(&full, "");

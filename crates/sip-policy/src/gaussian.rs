@@ -178,7 +178,7 @@ impl<T: Scalar> GaussianPolicy<T> {
     /// The scaled features of the state `s` (computed in f64, rounded once to `T`), appended
     /// to `out`.
     #[inline]
-    pub fn features(&self, s: &[f64; 4], out: &mut Vec<T>) {
+    pub fn features(&self, s: &[f64], out: &mut Vec<T>) {
         let mut f = [0.0f64; 6];
         self.inputs.features_f64(s, &mut f);
         out.extend(f[..self.inputs.len()].iter().zip(&self.obs_scale).map(|(v, k)| T::from_f64(v * k)));

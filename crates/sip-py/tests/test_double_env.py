@@ -218,8 +218,8 @@ def test_train_the_double_pendulum_returns_a_six_state_policy_that_balances_the_
                 break
         balanced += truncated and not terminated
     assert balanced == 10
-    with pytest.raises(ConfigError, match="trained by ars"):
-        sip_py.train(pendulum="double", algo="ppo")
+    with pytest.raises(ConfigError, match="balance"):
+        sip_py.train(pendulum="double", task="swingup")
     # A single-pendulum observation is refused by the double pendulum's policy.
     with pytest.raises(ValueError):
         pol.predict(np.zeros(4))

@@ -1,6 +1,6 @@
-//! The double pendulum's learned balance through the one loop: ARS on the six states under the
-//! `double` preset's conditions, its gate, determinism, the saved policy's symmetry and
-//! inputs, held-out episodes of `sip eval --double`'s scenarios, and what it refuses.
+//! The double pendulum's learned balance through the one loop: ARS (VPG, PPO) on the six states
+//! under the `double` preset's conditions, its gate, determinism, the saved policy's symmetry
+//! and inputs, held-out episodes of `sip eval --double`'s scenarios, and what it refuses.
 
 use sip_dynamics::dip_env::DipEnvConfig;
 use sip_policy::net::InputLayout;
@@ -80,6 +80,30 @@ fn the_double_pendulums_training_gives_the_same_bits_whatever_the_thread_count()
 }
 
 #[test]
+fn vpg_and_ppo_train_the_double_pendulum_through_the_same_loop_with_the_same_bits_whatever_the_thread_count() {
+    for algo in [Algo::Vpg, Algo::Ppo] {
+        let mut cfg = TrainConfig { seed: 5, max_trials: 40, hidden: 16, ..TrainConfig::preset(Preset::Double) };
+        cfg = cfg.with_algo(algo);
+        if let AlgoConfig::Ppo(p) = &mut cfg.algo {
+            (p.n_envs, p.rollout_steps, p.minibatches) = (4, 100, 4);
+        }
+        let (a, b) = (on(1, &cfg), on(2, &cfg));
+        assert_eq!((&a.policy, &a.history, &a.value), (&b.policy, &b.history, &b.value), "{algo:?}");
+        assert_eq!(a.trials, 40);
+        assert_eq!(a.policy.inputs, InputLayout::DipState);
+        // Its episodes are the double pendulum's: none longer than 500 steps, and (untrained)
+        // most of them fall within two seconds.
+        let lengths: Vec<u32> = a.history.iter().map(|r| r.length).collect();
+        assert!(lengths.iter().all(|l| (1..=500).contains(l)), "{algo:?} {lengths:?}");
+        assert!(lengths.iter().filter(|&&l| l < 100).count() > 20, "{algo:?} {lengths:?}");
+        if algo == Algo::Ppo {
+            let value: serde_json::Value = serde_json::from_str(a.value.as_deref().unwrap()).unwrap();
+            assert_eq!(value["inputs"], "dip_state");
+        }
+    }
+}
+
+#[test]
 fn the_double_pendulums_environment_is_the_runs_conditions_on_both_links() {
     let cfg = TrainConfig::preset(Preset::Double);
     let single = cfg.env_config();
@@ -105,8 +129,6 @@ fn the_double_pendulums_environment_is_the_runs_conditions_on_both_links() {
 fn the_double_pendulum_refuses_what_it_does_not_train_naming_it() {
     let double = TrainConfig::preset(Preset::Double);
     for (cfg, field, says) in [
-        (double.with_algo(Algo::Vpg), "algo", "trained by ars"),
-        (double.with_algo(Algo::Ppo), "algo", "trained by ars"),
         (TrainConfig { task: sip_dynamics::Task::SwingUp, ..double.clone() }, "task", "balance"),
         (TrainConfig { curriculum_trials: 100, ..double.clone() }, "curriculum_trials", "not used"),
     ] {

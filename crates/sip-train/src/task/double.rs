@@ -12,8 +12,8 @@
 //! | evaluation | `sip eval --double`'s `nominal`, `tap` and `rig` ([`DipScenario`]) on fresh seeds, `eval_episodes` each |
 //! | scenarios | `sip eval --double`'s ([`DipScenario::ALL`]); none of the single pendulum's |
 //!
-//! Trained by ARS (linear, MLP or odd MLP: the double pendulum's EOM are odd in
-//! `(x, alpha1, alpha2, V)` as the single's are); VPG and PPO take the single pendulum only.
+//! Its preset trains it by ARS (linear; MLP and odd MLP too: the double pendulum's EOM are odd in
+//! `(x, alpha1, alpha2, V)` as the single's are); VPG and PPO run on it through the same loop.
 
 use super::{Evaluation, NetShape, PlantConfig, TaskSpec};
 use crate::Error;

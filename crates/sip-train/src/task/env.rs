@@ -28,17 +28,6 @@ impl PlantConfig {
         }
     }
 
-    /// The single pendulum's configuration, or an error naming what `algo` does not take.
-    pub fn single(self, algo: &str) -> Result<EnvConfig, Error> {
-        match self {
-            PlantConfig::Single(c) => Ok(c),
-            PlantConfig::Double(_) => Err(Error::config(
-                "pendulum",
-                format!("{algo} trains the single pendulum; the double pendulum is trained by ars"),
-            )),
-        }
-    }
-
     /// The length of the plant's state (and observation).
     pub fn state_len(&self) -> usize {
         match self {
@@ -109,6 +98,23 @@ impl TrainEnv {
                 obs[..4].copy_from_slice(&start(env, first)?.to_array());
             }
             TrainEnv::Double(env) => obs.copy_from_slice(&env.observation().to_array()),
+        }
+        Ok(())
+    }
+
+    /// Start the next episode: a fresh draw of the reset distribution (the plant's too), then
+    /// as [`TrainEnv::begin`].
+    pub fn restart(
+        &mut self,
+        start: impl FnOnce(&mut Env, State) -> Result<State, Error>,
+        obs: &mut [f64; MAX_STATE],
+    ) -> Result<(), Error> {
+        match self {
+            TrainEnv::Single(env) => {
+                let first = env.reset(None);
+                obs[..4].copy_from_slice(&start(env, first)?.to_array());
+            }
+            TrainEnv::Double(env) => obs.copy_from_slice(&env.reset(None).to_array()),
         }
         Ok(())
     }

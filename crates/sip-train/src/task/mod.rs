@@ -175,7 +175,7 @@ pub trait TaskSpec: Sync {
     }
 
     /// Is a validation worth running after a batch of `total` episodes of which `failed`
-    /// failed? Default: [`crate::train::common::worth_validating`].
+    /// failed? Default: at least one ended and at most a quarter failed.
     fn worth_validating(&self, failed: usize, total: usize) -> bool {
         crate::train::common::worth_validating(failed, total)
     }

@@ -90,7 +90,7 @@ impl Preset {
     /// (docs/baselines.md); `paper` is VPG without restarts.
     pub fn algo(self, algo: Algo) -> AlgoConfig {
         match (self, algo) {
-            (Preset::Default | Preset::Family, Algo::Vpg) => AlgoConfig::Vpg(VpgConfig {
+            (Preset::Default | Preset::Family | Preset::Double, Algo::Vpg) => AlgoConfig::Vpg(VpgConfig {
                 lr: 3e-3,
                 gamma: 0.99,
                 batch_episodes: 8,
@@ -98,7 +98,7 @@ impl Preset {
                 restart_after: 10_000,
                 ..VpgConfig::default()
             }),
-            (Preset::Default | Preset::Family, Algo::Ppo) => AlgoConfig::Ppo(PpoConfig {
+            (Preset::Default | Preset::Family | Preset::Double, Algo::Ppo) => AlgoConfig::Ppo(PpoConfig {
                 entropy_coef: 0.01,
                 restart_after: 100_000,
                 validation_share: 1.0 / 3.0,
@@ -691,7 +691,7 @@ pub struct TrainConfig {
     /// The swing-up's network and starts (used when `task = "swingup"`).
     pub swingup: SwingUpConfig,
     /// The pendulum trained: `single` (the paper's IP02 pendulum) or `double` (a second link on
-    /// the first, [`sip_dynamics::dip`]; the balance task, trained by ARS). Default `single`.
+    /// the first, [`sip_dynamics::dip`]; the balance task). Default `single`.
     pub pendulum: Pendulum,
     /// Episodes of the post-training balance test. Default 20.
     pub eval_episodes: u32,
@@ -1148,13 +1148,6 @@ impl TrainConfig {
                 return bad(
                     "task",
                     "the double pendulum's task is the balance (pendulum = \"double\" needs task = \"balance\")",
-                );
-            }
-            if self.algo.algo() != Algo::Ars {
-                return bad(
-                    "algo",
-                    "the double pendulum is trained by ars for now (pendulum = \"double\" needs algo = \"ars\"); \
-                     VPG and PPO train the single pendulum",
                 );
             }
             if self.curriculum_trials != 0 {

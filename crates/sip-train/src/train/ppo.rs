@@ -28,12 +28,14 @@
 
 use crate::Error;
 use crate::task::TaskSpec;
+use crate::task::TrainEnv;
+use crate::task::env::MAX_STATE;
 use crate::train::common::{Columns, ObsNorm, Trajectory, clip_norm, derive_seed, for_each_minibatch, stream};
 use crate::train::config::{PpoConfig, TrainConfig};
 use crate::train::learner::{Batch, Diverged, Episode, Learner};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
-use sip_dynamics::{Env, EnvConfig, SipRng, State};
+use sip_dynamics::SipRng;
 use sip_policy::file::Network;
 use sip_policy::gaussian::{GaussianPolicy, gaussian_log_prob};
 use sip_policy::mlp::{Mlp, MlpWorkspace, Scalar};
@@ -42,10 +44,10 @@ use sip_policy::optim::Adam;
 
 /// One environment of the rollout and its slice of the buffers.
 struct Lane<T: Scalar> {
-    env: Env,
-    env_cfg: EnvConfig,
+    env: TrainEnv,
     rng: SipRng,
-    obs: State,
+    // The observation, `..state` of it.
+    obs: [f64; MAX_STATE],
     ep_len: u32,
     ep_ret: f64,
     ep_abs_v: f64,
@@ -126,14 +128,12 @@ impl<T: Scalar> Ppo<T> {
         let env_seed = derive_seed(cfg.seed, stream::ENVS);
         let mut lanes = Vec::with_capacity(p.n_envs as usize);
         for i in 0..p.n_envs {
-            let env_cfg = task.plant(cfg, i).single("ppo")?;
-            let mut env = Env::new(env_cfg, env_seed.wrapping_add(i as u64))?;
+            let mut env = TrainEnv::new(&task.plant(cfg, i), env_seed.wrapping_add(i as u64))?;
             let mut rng = SipRng::seed_from_u64(derive_seed(derive_seed(cfg.seed, stream::ACTIONS), i as u64));
-            let obs = env.observation();
-            let obs = task.start(cfg, &mut env, obs, &mut rng, 1)?;
+            let mut obs = [0.0; MAX_STATE];
+            env.begin(|env, first| task.start(cfg, env, first, &mut rng, 1), &mut obs)?;
             lanes.push(Lane {
                 env,
-                env_cfg,
                 rng,
                 obs,
                 ep_len: 0,
@@ -200,10 +200,10 @@ impl<T: Scalar> Ppo<T> {
 
     /// The network's input for the state `s`: the layout's features (into `raw`, for the
     /// running statistics), normalised by `norm`, scaled by the policy's feature scales.
-    fn input(&self, s: &State, norm: &Norm, raw: &mut Vec<f64>, out: &mut Vec<T>) {
+    fn input(&self, s: &[f64; MAX_STATE], norm: &Norm, raw: &mut Vec<f64>, out: &mut Vec<T>) {
         let mut f = [0.0f64; MAX_WIDTH];
         let n = self.policy.inputs.len();
-        self.policy.inputs.features_f64(&s.to_array(), &mut f);
+        self.policy.inputs.features_f64(&s[..self.policy.inputs.state_len()], &mut f);
         raw.extend_from_slice(&f[..n]);
         for (((v, m), sd), k) in f[..n].iter().zip(&norm.mean).zip(&norm.std).zip(&self.policy.obs_scale) {
             out.push(T::from_f64((v - m) / sd * k));
@@ -249,12 +249,12 @@ impl<T: Scalar> Ppo<T> {
                 }
                 lane.actions.push(a);
                 lane.logp.push(gaussian_log_prob(a, mu, sigma));
-                let Ok(step) = lane.env.step(a) else {
+                let mut next = [0.0; MAX_STATE];
+                let Ok(step) = lane.env.step(a, &self.cfg.reward, &mut next) else {
                     result = Err(Diverged);
                     break 'rollout;
                 };
-                let c = &lane.env_cfg;
-                let r = c.task.reward(&self.cfg.reward, &step.state, step.voltage, step.terminated, &c.limits());
+                let r = step.reward;
                 lane.rewards.push(r);
                 lane.ep_len += 1;
                 lane.ep_ret += r;
@@ -269,7 +269,7 @@ impl<T: Scalar> Ppo<T> {
                 if !step.terminated && (step.truncated || k + 1 == steps) {
                     let mut f = Vec::with_capacity(inputs);
                     scratch.clear();
-                    self.input(&step.obs, &norm, &mut scratch, &mut f);
+                    self.input(&next, &norm, &mut scratch, &mut f);
                     lane.boot.push((k, f));
                 }
                 if over {
@@ -283,15 +283,13 @@ impl<T: Scalar> Ppo<T> {
                     };
                     ended.push(Ended { step: k, lane: i, episode });
                     (lane.ep_len, lane.ep_ret, lane.ep_abs_v, lane.ep_std) = (0, 0.0, 0.0, 0.0);
-                    let reset = lane.env.reset(None);
-                    let started = self.task.start(&self.cfg, &mut lane.env, reset, &mut lane.rng, trial);
-                    let Ok(obs) = started else {
+                    let (task, cfg, rng) = (self.task, &self.cfg, &mut lane.rng);
+                    if lane.env.restart(|env, first| task.start(cfg, env, first, rng, trial), &mut lane.obs).is_err() {
                         result = Err(Diverged);
                         break 'rollout;
-                    };
-                    lane.obs = obs;
+                    }
                 } else {
-                    lane.obs = step.obs;
+                    lane.obs = next;
                 }
             }
         }

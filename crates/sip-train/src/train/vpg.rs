@@ -19,12 +19,14 @@
 
 use crate::Error;
 use crate::task::TaskSpec;
+use crate::task::TrainEnv;
+use crate::task::env::MAX_STATE;
 use crate::train::common::{derive_seed, discounted_returns, normalise, stream};
 use crate::train::config::{Normalize, TrainConfig, VpgConfig};
 use crate::train::learner::{Batch, Diverged, Episode, Learner};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
-use sip_dynamics::{Env, EnvConfig, RewardWeights, SipRng};
+use sip_dynamics::{RewardWeights, SipRng};
 use sip_policy::file::Network;
 use sip_policy::gaussian::GaussianPolicy;
 use sip_policy::mlp::MlpWorkspace;
@@ -75,8 +77,7 @@ pub struct Vpg {
     cfg: TrainConfig,
     v: VpgConfig,
     task: &'static dyn TaskSpec,
-    env_cfg: EnvConfig,
-    env: Env,
+    env: TrainEnv,
     policy: GaussianPolicy,
     adam: Adam,
     init_rng: SipRng,
@@ -101,14 +102,12 @@ impl Vpg {
         v.validate()?;
         let mut init_rng = SipRng::seed_from_u64(derive_seed(cfg.seed, stream::INIT));
         let policy = crate::task::policy(task, cfg, &mut init_rng)?;
-        let env_cfg = task.plant(cfg, 0).single("vpg")?;
-        let env = Env::new(env_cfg, derive_seed(cfg.seed, stream::ENVS))?;
+        let env = TrainEnv::new(&task.plant(cfg, 0), derive_seed(cfg.seed, stream::ENVS))?;
         let n = policy.net.num_params();
         Ok(Self {
             cfg: cfg.clone(),
             v,
             task,
-            env_cfg,
             env,
             adam: Adam::new(n, v.lr),
             batch_policy: policy.clone(),
@@ -134,15 +133,16 @@ impl Vpg {
 
     /// One episode into the next slot of the batch.
     fn rollout(&mut self, trial: u32) -> Result<usize, Diverged> {
-        let reset = self.env.reset(None);
-        let mut o =
-            self.task.start(&self.cfg, &mut self.env, reset, &mut self.action_rng, trial).map_err(|_| Diverged)?;
+        let mut o = [0.0; MAX_STATE];
+        let (task, cfg, rng) = (self.task, &self.cfg, &mut self.action_rng);
+        self.env.restart(|env, first| task.start(cfg, env, first, rng, trial), &mut o).map_err(|_| Diverged)?;
+        let len = self.policy.inputs.state_len();
         let slot = self.filled;
         let ep = &mut self.batch[slot];
         ep.clear();
         loop {
             let at = ep.features.len();
-            self.policy.features(&o.to_array(), &mut ep.features);
+            self.policy.features(&o[..len], &mut ep.features);
             let (mu, sigma) = self.policy.distribution(&ep.features[at..]).map_err(|_| Diverged)?;
             let z: f64 = StandardNormal.sample(&mut self.action_rng);
             let a = mu + sigma * z;
@@ -152,17 +152,9 @@ impl Vpg {
             ep.actions.push(a);
             ep.sum_std += sigma;
             // The action is finite and the episode is running: the only errors `step` has.
-            let step = self.env.step(a).map_err(|_| Diverged)?;
+            let step = self.env.step(a, &self.cfg.reward, &mut o).map_err(|_| Diverged)?;
             ep.sum_v += step.voltage.abs();
-            let cfg = &self.env_cfg;
-            ep.rewards.push(cfg.task.reward(
-                &self.cfg.reward,
-                &step.state,
-                step.voltage,
-                step.terminated,
-                &cfg.limits(),
-            ));
-            o = step.obs;
+            ep.rewards.push(step.reward);
             if step.terminated || step.truncated {
                 ep.failed = step.terminated;
                 self.filled += 1;
