@@ -230,8 +230,8 @@ fn episode(
         if keep_states {
             states.extend_from_slice(&o[..len]);
         }
-        for i in 0..len {
-            n[i] = (o[i] - norm.0[i]) / norm.1[i];
+        for ((n, o), (m, s)) in n.iter_mut().zip(&o[..len]).zip(norm.0.iter().zip(&norm.1)) {
+            *n = (o - m) / s;
         }
         let a = params.action(&n[..len], cfg.mean_scale);
         let step = env.step(a, &cfg.reward, &mut o).ok()?;

@@ -219,7 +219,7 @@ fn episode<E: Environment<N>, const N: usize>(
     env: &mut E,
     steps: u32,
     interrupted: &dyn Fn() -> bool,
-    on_step: &mut dyn FnMut(u32, f64, f64, f64),
+    on_step: &mut impl FnMut(u32, f64, f64, f64),
 ) -> Result<EpisodeEnd, Error>
 where
     E::State: Tilt,
