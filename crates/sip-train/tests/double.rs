@@ -131,6 +131,7 @@ fn the_double_pendulum_refuses_what_it_does_not_train_naming_it() {
     for (cfg, field, says) in [
         (TrainConfig { task: sip_dynamics::Task::SwingUp, ..double.clone() }, "task", "balance"),
         (TrainConfig { curriculum_trials: 100, ..double.clone() }, "curriculum_trials", "not used"),
+        (TrainConfig { obs_scale: [2.0; 4], ..double.clone() }, "obs_scale", "not used"),
     ] {
         let e = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap_err().to_string();
         assert!(e.contains(field) && e.contains(says), "{e}");

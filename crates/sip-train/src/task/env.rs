@@ -1,6 +1,7 @@
-//! The plant a task's environments simulate, either pendulum's, as the learners that run whole
-//! episodes (ARS) and the gate take it: [`PlantConfig`] is what a task asks for,
-//! [`TrainEnv`] the environment built from it, its observation a slice of the plant's length.
+//! The plant a task's environments simulate, either pendulum's, as the learners (VPG's episode,
+//! PPO's lanes, ARS's rollouts) and the gate take it: [`PlantConfig`] is what a task asks for,
+//! [`TrainEnv`] the environment built from it, its observation the first `state_len` entries of
+//! a buffer of [`MAX_STATE`].
 
 use crate::Error;
 use sip_dynamics::dip::DipState;

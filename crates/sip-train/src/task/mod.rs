@@ -8,7 +8,7 @@
 //! * [`balance`]: the paper's task, keep the pendulum upright.
 //! * [`swingup`]: swing the pendulum up from hanging and balance it.
 //! * [`double`]: the double pendulum's balance.
-//! * [`env`](mod@env): the environment of either pendulum, as ARS and the gate run it.
+//! * [`env`](mod@env): the environment of either pendulum, as the learners and the gate run it.
 //!
 //! Every loop, gate, report and exporter takes a task through [`TaskSpec`]: a new task is a
 //! file here and a variant of [`sip_dynamics::Task`].

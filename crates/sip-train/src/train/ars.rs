@@ -4,8 +4,8 @@
 //! The policy is deterministic: the mean action, either linear in the normalised state
 //! (`u = mean_scale m . (s - mu) / sigma`, no bias, as in the ARS paper), the n-H-2 network's mean
 //! output, or that network made odd (`mean(-s) = -mean(s)`, the plant's symmetry: mirrored pairs
-//! of units, [`ArsPolicy::OddMlp`], the default recipe's). Each
-//! iteration:
+//! of units, [`ArsPolicy::OddMlp`], the default recipe's); `n` is the plant's state, 4 for the
+//! single pendulum and 6 for the double. Each iteration:
 //! 1. `directions` perturbations `delta_k ~ N(0, I)` of the parameters; each direction is tried
 //!    as `theta + noise delta_k` and `theta - noise delta_k` on the same episode (the same plant
 //!    draw, initial state and disturbances: common random numbers), in parallel (rayon);

@@ -1153,6 +1153,9 @@ impl TrainConfig {
             if self.curriculum_trials != 0 {
                 return bad("curriculum_trials", "is not used by the double pendulum (set 0)");
             }
+            if self.obs_scale != [1.0; 4] {
+                return bad("obs_scale", "is not used by the double pendulum (its six states go in unscaled)");
+            }
         }
         if self.task == Task::SwingUp {
             self.swingup.validate()?;
