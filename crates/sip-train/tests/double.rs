@@ -120,7 +120,7 @@ fn the_double_pendulums_environment_is_the_runs_conditions_on_both_links() {
     // The links drawn within the lower link's ranges: masses as `mp`, `l2` as `lp`, `b2` as `bp`.
     let f = |n: &str| single.randomization.factors[sip_dynamics::PARAM_NAMES.iter().position(|p| *p == n).unwrap()];
     assert_eq!(d.randomization.links, [f("mp"), f("mp"), f("lp"), f("bp")]);
-    assert_eq!(f("mp"), (0.8, 1.2));
+    assert_eq!(f("mp"), (0.75, 1.25));
     assert_eq!(d.randomization.ip02, single.randomization);
     assert_eq!(d.reward, cfg.reward);
 }

@@ -49,11 +49,11 @@ pub enum Preset {
     /// (`lp`, `mp` down to half, `m` to 0.55, `B_eq` to 0.75 of the paper's).
     Family,
     /// The double pendulum's balance (`pendulum = "double"`): ARS on a linear policy of the six
-    /// states, against the double pendulum's `rig` scenario (parameters +-20 %, the three
-    /// encoders and the 50 rad/s filter, one sample of delay, up to 0.5 V of play, random taps
-    /// of up to 0.5 rad/s), with the robust recipe's reward, until 27 of 30 fresh 30-second
-    /// episodes survive with the cart within 80 mm RMS, in three validations in a row. Chosen by
-    /// measurement (docs/double.md).
+    /// states, against the double pendulum's `rig` scenario with its plants widened (parameters
+    /// +-25 %, the three encoders and the 50 rad/s filter, one sample of delay, up to 0.5 V of
+    /// play, random taps of up to 0.5 rad/s), with the robust recipe's reward, until 27 of 30
+    /// fresh 30-second episodes survive with the cart within 80 mm RMS, in three validations in
+    /// a row. Chosen by measurement (docs/double.md).
     Double,
 }
 
@@ -816,13 +816,8 @@ impl TrainConfig {
         }
     }
 
-    /// The learned swing-up's recipe on top of `base` (docs/baselines.md): PPO with GAE on the
-    /// 5-64-64-2 ReLU network of `[swingup]`, 32 environments of 15 s episodes from near
-    /// hanging under the rig's imperfections (plants within +-10 %, encoder counts with
-    /// position noise and the 50 rad/s velocity filter, one sample of delay, up to 0.6 V of
-    /// motor play; measurement and delay paired in turn with exact ones) on a 0.32 m track, the upright reward with small penalties on the cart's position and the voltage
-    /// and one for leaving the track, a long horizon (gamma 0.995), 5 epochs of 32
-    /// minibatches, until 100 fresh near-hanging starts under those conditions all swing up.
+    /// The double pendulum's balance on top of the robust recipe (docs/double.md): the
+    /// [`Preset::Double`] conditions, ARS on a linear policy, the gate of 27 of 30 three times.
     fn double(base: Self) -> Self {
         let robust = Self::robust(base);
         Self {
@@ -832,13 +827,22 @@ impl TrainConfig {
             gate: GateConfig { min_survival: 0.9, confirm: 2, max_rms_x_m: 0.08, ..robust.gate },
             pendulum: Pendulum::Double,
             algo: robust.preset.algo(Algo::Ars),
-            randomize: RandomizeConfig::uncertain(0.2),
+            // +-25 %: between `rig`'s +-20 % and `plants`' +-30 % (at +-20 % the policies kept
+            // fewer `rig` episodes than the LQR, at +-30 % they spent more voltage under noise).
+            randomize: RandomizeConfig::uncertain(0.25),
             actuation: ActuationConfig { delay_steps: 1, play_volts: [0.0, 0.5], ..ActuationConfig::default() },
             taps: TapsConfig { rate_hz: 0.25, max_alpha_dot: 0.5 },
             ..robust
         }
     }
 
+    /// The learned swing-up's recipe on top of `base` (docs/baselines.md): PPO with GAE on the
+    /// 5-64-64-2 ReLU network of `[swingup]`, 32 environments of 15 s episodes from near
+    /// hanging under the rig's imperfections (plants within +-10 %, encoder counts with
+    /// position noise and the 50 rad/s velocity filter, one sample of delay, up to 0.6 V of
+    /// motor play; measurement and delay paired in turn with exact ones) on a 0.32 m track, the upright reward with small penalties on the cart's position and the voltage
+    /// and one for leaving the track, a long horizon (gamma 0.995), 5 epochs of 32
+    /// minibatches, until 100 fresh near-hanging starts under those conditions all swing up.
     fn swing_up(base: Self) -> Self {
         Self {
             task: Task::SwingUp,
