@@ -110,14 +110,12 @@ impl TrainEnv {
         start: impl FnOnce(&mut Env, State) -> Result<State, Error>,
         obs: &mut [f64; MAX_STATE],
     ) -> Result<(), Error> {
+        // A reset leaves its draw as the observation `begin` reads.
         match self {
-            TrainEnv::Single(env) => {
-                let first = env.reset(None);
-                obs[..4].copy_from_slice(&start(env, first)?.to_array());
-            }
-            TrainEnv::Double(env) => obs.copy_from_slice(&env.reset(None).to_array()),
+            TrainEnv::Single(env) => _ = env.reset(None),
+            TrainEnv::Double(env) => _ = env.reset(None),
         }
-        Ok(())
+        self.begin(start, obs)
     }
 
     /// Apply `volts` for one step; the observation after it goes into `obs[..state_len]`.
