@@ -357,6 +357,12 @@ pub struct DeployArgs {
     /// `--cart-speed-limit`).
     #[arg(long, default_value = "balance", value_parser = tasks())]
     pub task: Task,
+    /// The double pendulum's balance: a device that announces the joint encoder (protocol
+    /// version 2), `--controller lqr` (its discrete LQR) or `--weights FILE` of a double-pendulum
+    /// policy (inputs `dip_state`); the pendulum limit holds for both links. A device of the
+    /// other pendulum is refused at the handshake, before the motor moves.
+    #[arg(long)]
+    pub double: bool,
     /// Swing-up: the cart's speed limit, m/s.
     #[arg(long, default_value_t = 2.0, value_name = "M_PER_S")]
     pub cart_speed_limit: f64,
@@ -426,9 +432,21 @@ pub struct RigArgs {
     #[arg(long, default_value_t = 30.0, value_name = "DEG")]
     pub device_angle_limit: f64,
     /// Initial state `X,ALPHA,XDOT,ALPHADOT` (m, rad from upright, m/s, rad/s); default
-    /// `0,0.02,0,0`, or `0,3.1216,0,0` (1 deg from hanging) for `--task swingup`.
+    /// `0,0.02,0,0`, or `0,3.1216,0,0` (1 deg from hanging) for `--task swingup`. With
+    /// `--double` six values `X,ALPHA1,ALPHA2,XDOT,ALPHA1DOT,ALPHA2DOT` (both angles from
+    /// upright); default `0,0.02,0.02,0,0,0`.
     #[arg(long, value_name = "X,ALPHA,XDOT,ALPHADOT", allow_hyphen_values = true)]
     pub initial: Option<String>,
+    /// Simulate the double pendulum (its default plant, docs/double.md) behind three encoders:
+    /// the device answers version 2's hello with its joint encoder and sends `Sensor3` samples,
+    /// in link mode only (no `--standalone`, `--plant`, `--param` or `--task swingup`).
+    #[arg(long)]
+    pub double: bool,
+    /// The newest protocol version the device speaks: 2 (the default), or 1 to stand in for a
+    /// device of before the double pendulum (it refuses version 2's hello; the host then
+    /// speaks version 1 to it).
+    #[arg(long, default_value_t = sip_hil::protocol::PROTOCOL_VERSION, value_name = "VERSION")]
+    pub protocol: u16,
     /// The task: `balance` (armed upright) or `swingup` (armed hanging: the pendulum encoder
     /// reads 0 hanging, as a real device armed there does).
     #[arg(long, default_value = "balance", value_parser = tasks())]
@@ -439,7 +457,8 @@ pub struct RigArgs {
     /// Time of the tap after arming, s.
     #[arg(long, default_value_t = 10.0, value_name = "S", allow_hyphen_values = true)]
     pub tap_time: f64,
-    /// Encoder noise before quantisation: `CART_M,PENDULUM_RAD` standard deviations.
+    /// Encoder noise before quantisation: `CART_M,PENDULUM_RAD` standard deviations; with
+    /// `--double` `CART_M,PIVOT_RAD,JOINT_RAD`.
     #[arg(long, value_name = "CART_M,PENDULUM_RAD")]
     pub noise: Option<String>,
     /// Motor play (dead-band half-width), V.

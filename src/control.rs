@@ -333,23 +333,65 @@ fn finish_eval(json_file: Option<PendingFile>, mut docs: Vec<serde_json::Value>,
 }
 
 /// A double-pendulum controller of `sip eval --double`, its label, and its gain (the LQR's).
-type DipController = (Box<dyn sip_control::Controller<6>>, String, Option<[f64; 6]>);
+pub(crate) type DipController = (Box<dyn sip_control::Controller<6>>, String, Option<[f64; 6]>);
 
-/// `sip eval --double`: the double pendulum's LQR and policies (inputs `dip_state`) on its
-/// scenarios (a table each, JSON, the region's map with `--plot`). What the double pendulum
-/// does not take (a single-pendulum policy, a plant file, the single pendulum's other
-/// controllers and scenarios, the swing-up) is refused by name.
-fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
+/// The double pendulum's controllers that `c` names: its LQR (discrete, at `dt`, on the
+/// default double pendulum) and its policies (weight files of inputs `dip_state`; a
+/// single-pendulum policy is refused by name, as is a policy of another rate unless
+/// `--allow-rate-mismatch`).
+pub(crate) fn dip_controllers(
+    c: &ControllerArgs,
+    dt: SamplePeriod,
+    weights_flag: &str,
+) -> CmdResult<Vec<DipController>> {
     use sip_control::Lqr;
-    use sip_dynamics::dip_env::DipEnvConfig;
-    use sip_train::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
-    let c = &args.controller;
     if let Some(other) = c.controller.iter().find(|k| k.name() != "lqr") {
         return Err(usage(format!(
             "--controller {}: a single-pendulum design; --double takes --controller lqr",
             other.name()
         )));
     }
+    let mut ctrls: Vec<DipController> = Vec::new();
+    if !c.controller.is_empty() {
+        let weights = lqr_weights_or(c, LqrWeights::DIP)?;
+        let lqr = Lqr::dip(&sip_dynamics::dip::DipParams::default(), &weights, LqrDesign::Discrete { dt })
+            .map_err(|e| usage(format!("--q/--r: {e}")))?;
+        let label = format!("lqr (double pendulum, Q {:?}, R {})", weights.q, weights.r);
+        ctrls.push((Box::new(lqr), label, Some(lqr.gain())));
+    }
+    for path in &c.weights {
+        let w = Network::load(path).flag(weights_flag)?;
+        if w.inputs.plant() != "double" {
+            return Err(usage(format!(
+                "{weights_flag} {path}: a single-pendulum policy (its {} inputs are \"{}\", task {}); the double \
+                 pendulum's policies see 6 (inputs \"dip_state\": x, alpha1, alpha2 and their rates): run it \
+                 without --double",
+                w.inputs.len(),
+                w.inputs.name(),
+                w.task.as_deref().unwrap_or("unrecorded"),
+            )));
+        }
+        if let Err(why) = check_rate(&w, dt) {
+            if !c.allow_rate_mismatch {
+                return Err(usage(format!("{weights_flag} {path}: {why}; --allow-rate-mismatch runs it anyway")));
+            }
+            crate::note!("warning: {weights_flag} {path}: {why}");
+        }
+        let f = w.to_f32();
+        f.as_ref().check().map_err(|e| usage(format!("{weights_flag} {path}: layers: {e}")))?;
+        ctrls.push((Box::new(f), path.clone(), None));
+    }
+    Ok(ctrls)
+}
+
+/// `sip eval --double`: the double pendulum's LQR and policies (inputs `dip_state`) on its
+/// scenarios (a table each, JSON, the region's map with `--plot`). What the double pendulum
+/// does not take (a single-pendulum policy, a plant file, the single pendulum's other
+/// controllers and scenarios, the swing-up) is refused by name.
+fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
+    use sip_dynamics::dip_env::DipEnvConfig;
+    use sip_train::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
+    let c = &args.controller;
     if c.controller.is_empty() && c.weights.is_empty() {
         return Err(usage("--double: give --controller lqr or --weights FILE (a double-pendulum policy)"));
     }
@@ -383,36 +425,7 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let settings =
         DipSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
     settings.validate().flag("--episodes/--tap")?;
-    let mut ctrls: Vec<DipController> = Vec::new();
-    if !c.controller.is_empty() {
-        let weights = lqr_weights_or(c, LqrWeights::DIP)?;
-        let lqr = Lqr::dip(&base.params, &weights, LqrDesign::Discrete { dt: base.dt })
-            .map_err(|e| usage(format!("--q/--r: {e}")))?;
-        let label = format!("lqr (double pendulum, Q {:?}, R {})", weights.q, weights.r);
-        ctrls.push((Box::new(lqr), label, Some(lqr.gain())));
-    }
-    for path in &c.weights {
-        let w = Network::load(path).flag("--weights")?;
-        if w.inputs.plant() != "double" {
-            return Err(usage(format!(
-                "--weights {path}: a single-pendulum policy (its {} inputs are \"{}\", task {}); the double \
-                 pendulum's policies see 6 (inputs \"dip_state\": x, alpha1, alpha2 and their rates): evaluate it \
-                 without --double",
-                w.inputs.len(),
-                w.inputs.name(),
-                w.task.as_deref().unwrap_or("unrecorded"),
-            )));
-        }
-        if let Err(why) = check_rate(&w, base.dt) {
-            if !c.allow_rate_mismatch {
-                return Err(usage(format!("--weights {path}: {why}; --allow-rate-mismatch runs it anyway")));
-            }
-            crate::note!("warning: --weights {path}: {why}");
-        }
-        let f = w.to_f32();
-        f.as_ref().check().map_err(|e| usage(format!("--weights {path}: layers: {e}")))?;
-        ctrls.push((Box::new(f), path.clone(), None));
-    }
+    let mut ctrls = dip_controllers(c, base.dt, "--weights")?;
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
     let plot_dir = plot_dir(args.plot.as_deref())?;
     let stop = signals::stop_flag();

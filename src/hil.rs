@@ -5,7 +5,7 @@ use crate::cli::{CheckDeviceArgs, ControllerArgs, DeployArgs, MonitorArgs, PlotA
 use crate::control::{controller, controller_from};
 use crate::{CmdResult, Failure, Flag, parse_floats, runtime, signals, usage};
 use serde_json::json;
-use sip_dynamics::{DisturbanceConfig, EnvConfig, Params, State, Tap, Task};
+use sip_dynamics::{DisturbanceConfig, EnvConfig, Params, Pendulum, State, Tap, Task};
 use sip_firmware::rig::{Faults, Pacing, RigConfig, RigLogRow, run_rig};
 use sip_firmware::sim::DeviceConfig;
 use sip_firmware::{CoreConfig, Mode};
@@ -41,6 +41,7 @@ fn flag_of(field: &str) -> &'static str {
         "max_lost_of_64" => "--loss-budget",
         "max_missed_of_64" => "--deadline-budget",
         "device.firmware.angle_limit_rad" => "--device-angle-limit",
+        "device.firmware.protocol" => "--protocol",
         "device.position_noise" => "--noise",
         "device.initial" => "--initial",
         "disturbance.tap" => "--tap/--tap-time",
@@ -52,16 +53,40 @@ fn flag_of(field: &str) -> &'static str {
     }
 }
 
-/// The encoder resolutions a device announced in its `Hello` (m and rad per count), or why they
-/// cannot be used: each must be finite and in (0, 1e-2] (a cart count of at most 1 cm, a
-/// pendulum of at least 629 counts per turn).
-fn resolution_of(h: &sip_hil::protocol::Hello) -> Result<(f64, f64), String> {
+/// The encoder resolutions a device announced in its hello (m and rad per count: the cart's, the
+/// pivot's and, from a double pendulum, the joint's), or why they cannot be used: each must be
+/// finite and in (0, 1e-2] (a cart count of at most 1 cm, a pendulum of at least 629 counts per
+/// turn).
+fn resolution_of(h: &sip_hil::protocol::Hello2) -> Result<(f64, f64, Option<f64>), String> {
     let (c, p) = (h.cart_m_per_count as f64, h.pendulum_rad_per_count as f64);
+    let j = (h.pendulum() == Pendulum::Double).then_some(h.joint_rad_per_count as f64);
     let ok = |v: f64| v.is_finite() && v > 0.0 && v <= 1e-2;
-    if ok(c) && ok(p) {
-        Ok((c, p))
+    if ok(c) && ok(p) && j.is_none_or(ok) {
+        Ok((c, p, j))
     } else {
-        Err(format!("the device announced encoder resolutions of {c} m and {p} rad per count, which no IP02 has"))
+        Err(format!(
+            "the device announced encoder resolutions of {c} m and {p} rad per count{}, which no IP02 has",
+            j.map(|j| format!(" (joint {j} rad)")).unwrap_or_default()
+        ))
+    }
+}
+
+/// Whether a device of the hello `h` carries the pendulum a run of `N` states controls; the
+/// error names both and the flag that runs the device's.
+fn check_pendulum<const N: usize>(h: &sip_hil::protocol::Hello2) -> Result<(), String> {
+    let run = if N == 6 { Pendulum::Double } else { Pendulum::Single };
+    match (h.pendulum(), run) {
+        (a, b) if a == b => Ok(()),
+        (Pendulum::Double, _) => Err(format!(
+            "the device carries the double pendulum (it announced a joint encoder of {} rad per count); this run \
+             is the single pendulum's: `sip deploy --double` runs a double-pendulum controller",
+            h.joint_rad_per_count
+        )),
+        (_, _) => Err(format!(
+            "the device carries the single pendulum (its hello, protocol version {}, announced no joint encoder); \
+             this run is the double pendulum's: run it without --double",
+            h.version
+        )),
     }
 }
 
@@ -115,6 +140,23 @@ pub(crate) fn deploy_with(
     SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() }
         .validate()
         .map_err(setting)?;
+    if args.double {
+        for (given, flag, why) in [
+            (swing, "--task swingup", "the double pendulum's task is the balance"),
+            (args.plant.is_some(), "--plant", "a plant file describes a single pendulum"),
+            (custom.is_some(), "an identification", "it excites the single pendulum"),
+        ] {
+            if given {
+                return Err(usage(format!("{flag} with --double: {why}")));
+            }
+        }
+        let c = &args.controller;
+        if c.weights.len() + c.controller.len() != 1 {
+            return Err(usage("--double: give exactly one of --weights FILE or --controller lqr"));
+        }
+        let (mut ctrl, label, _) = crate::control::dip_controllers(c, cfg.period(), "--weights")?.remove(0);
+        return drive::<6>(&args, &mut *ctrl, label, cfg, out);
+    }
     let (params, offsets) = crate::plant_of("--plant", args.plant.as_deref(), &[])?;
     let (ctrl, label) = match custom {
         Some(c) => c,
@@ -130,7 +172,7 @@ pub(crate) fn deploy_with(
         ..cfg
     };
     let mut ctrl = Unbiased { inner: ctrl, bias: offsets.volts };
-    drive(&args, &mut ctrl, label, cfg, out)
+    drive::<4>(&args, &mut ctrl, label, cfg, out)
 }
 
 /// A controller whose commands have the amplifier's bias taken off.
@@ -148,18 +190,19 @@ impl<C: sip_control::Controller> sip_control::Controller for Unbiased<C> {
     }
 }
 
-/// The real-time loop of `args` with `ctrl` over the serial port: the handshake, the loop, the
-/// safe stop, the log and the summary line.
-fn drive(
+/// The real-time loop of `args` with `ctrl` (of the single pendulum's 4 states or the double's
+/// 6) over the serial port: the handshake (a device of the other pendulum is refused), the loop,
+/// the safe stop, the log and the summary line.
+fn drive<const N: usize>(
     args: &DeployArgs,
-    ctrl: &mut dyn sip_control::Controller,
+    ctrl: &mut dyn sip_control::Controller<N>,
     label: String,
     cfg: LoopConfig,
     out: &mut dyn Write,
 ) -> CmdResult {
     let serial_cfg = SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() };
     // The log's destination is checked (and its temporary file created) before the port opens.
-    let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &LogRow::HEADER).flag("--log")).transpose()?;
+    let mut log = args.log.as_ref().map(|p| CsvLog::create(p, LogRow::<N>::header()).flag("--log")).transpose()?;
     let port = open_port(&args.port, args.baud)?;
     if let Some(cpu) = args.cpu {
         crate::rt::pin(cpu).map_err(|e| usage(format!("--cpu: {e}")))?;
@@ -190,8 +233,13 @@ fn drive(
         "cpu": args.cpu,
     });
     // The device's own encoder resolutions, as it announced them: never assumed.
-    let resolution = plant.connect(args.rate).map_err(|e| e.what.to_string()).and_then(|h| resolution_of(&h));
-    let (cart_m_per_count, pendulum_rad_per_count) = match resolution {
+    // Armed only once the device is known to carry this run's pendulum at usable resolutions.
+    let resolution = plant
+        .handshake(args.rate)
+        .map_err(|e| e.what.to_string())
+        .and_then(|h| check_pendulum::<N>(&h).and_then(|()| resolution_of(&h)))
+        .and_then(|r| plant.arm().map(|()| r).map_err(|e| e.what.to_string()));
+    let (cart_m_per_count, pendulum_rad_per_count, joint) = match resolution {
         Ok(r) => r,
         Err(what) => {
             let _ = sip_hil::Plant::safe_stop(&mut plant);
@@ -202,21 +250,25 @@ fn drive(
             return Err(runtime(format!("handshake with {} failed: {what}", args.port)));
         }
     };
-    let cfg =
-        LoopConfig { estimator: EstimatorConfig { cart_m_per_count, pendulum_rad_per_count, ..cfg.estimator }, ..cfg };
+    let joint_rad_per_count = joint.unwrap_or(cfg.estimator.joint_rad_per_count);
+    let cfg = LoopConfig {
+        estimator: EstimatorConfig { cart_m_per_count, pendulum_rad_per_count, joint_rad_per_count, ..cfg.estimator },
+        ..cfg
+    };
     let mut header = header;
-    merge(
-        &mut header,
-        &json!({"resolution": {"cart_m_per_count": cart_m_per_count, "pendulum_rad_per_count": pendulum_rad_per_count,
-            "from": "device"}}),
-    );
+    let mut resolution = json!({"cart_m_per_count": cart_m_per_count, "pendulum_rad_per_count": pendulum_rad_per_count,
+        "from": "device"});
+    if let Some(j) = joint {
+        resolution["joint_rad_per_count"] = json!(j);
+    }
+    merge(&mut header, &json!({"resolution": resolution, "pendulum": if N == 6 { "double" } else { "single" }}));
     let report = run_loop(
         &mut plant,
         ctrl,
         &cfg,
         &clock,
         || stop.load(Ordering::SeqCst),
-        |r: &LogRow| {
+        |r: &LogRow<N>| {
             if let Some(l) = log.as_mut() {
                 l.row(r.record());
             }
@@ -267,14 +319,35 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         return Err(usage("--rate: must be in 1..=20000 Hz"));
     }
     let swing = args.task == Task::SwingUp;
+    if args.double {
+        for (given, flag, why) in [
+            (swing, "--task swingup", "the double pendulum's task is the balance"),
+            (args.plant.is_some(), "--plant", "a plant file describes a single pendulum"),
+            (!args.params.is_empty(), "--param", "its names are the single pendulum's"),
+            (
+                args.standalone.is_some() || args.standalone_weights.is_some(),
+                "--standalone",
+                "the double pendulum's device runs in link mode (the host controls)",
+            ),
+        ] {
+            if given {
+                return Err(usage(format!("{flag} with --double: {why}")));
+            }
+        }
+    }
     let initial = match &args.initial {
+        Some(_) if args.double => State::default(),
         Some(s) => State::from_array(parse_floats::<4>("--initial", s)?),
         None if swing => State::new(0.0, std::f64::consts::PI - 1f64.to_radians(), 0.0, 0.0),
         None => State::new(0.0, 0.02, 0.0, 0.0),
     };
-    let noise = match &args.noise {
-        Some(s) => parse_floats::<2>("--noise", s)?,
-        None => [0.0; 2],
+    let (noise, joint_noise) = match &args.noise {
+        Some(s) if args.double => {
+            let [c, p, j] = parse_floats::<3>("--noise", s)?;
+            ([c, p], j)
+        }
+        Some(s) => (parse_floats::<2>("--noise", s)?, 0.0),
+        None => ([0.0; 2], 0.0),
     };
     let tap = match args.tap {
         Some(d) if d.is_finite() => Some(Tap::Pendulum { time: args.tap_time, delta_alpha_dot: d }),
@@ -290,12 +363,21 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         volts: args.bias.unwrap_or(offsets.volts),
     };
     offsets.validate().map_err(|e| usage(format!("--alpha-offset/--bias: {e}")))?;
-    let env = EnvConfig {
-        params,
-        dt: crate::period_of_rate("--rate", args.rate)?,
-        disturbance: DisturbanceConfig { tap, play: args.play, ..DisturbanceConfig::default() },
-        ..EnvConfig::default()
+    let disturbance = DisturbanceConfig { tap, play: args.play, ..DisturbanceConfig::default() };
+    let env =
+        EnvConfig { params, dt: crate::period_of_rate("--rate", args.rate)?, disturbance, ..EnvConfig::default() };
+    let double = match (args.double, &args.initial) {
+        (false, _) => None,
+        (true, initial) => Some(sip_firmware::sim::DoubleRig {
+            env: sip_dynamics::dip_env::DipEnvConfig { disturbance, ..Default::default() },
+            initial: match initial {
+                Some(s) => sip_dynamics::dip::DipState::from_array(parse_floats::<6>("--initial", s)?),
+                None => sip_firmware::sim::DoubleRig::default().initial,
+            },
+            joint_noise,
+        }),
     };
+    let pendulum = if args.double { Pendulum::Double } else { Pendulum::Single };
     let mut cfg = RigConfig {
         device: DeviceConfig {
             env,
@@ -313,9 +395,12 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
                 cart_limit_m: args.device_cart_limit,
                 angle_limit_rad: if swing { None } else { Some(args.device_angle_limit.to_radians()) },
                 mode: Mode::Link,
+                pendulum,
+                protocol: args.protocol,
             },
             alpha_offset_rad: offsets.alpha_rad,
             volts_bias: offsets.volts,
+            double,
         },
         pacing: if args.fast { Pacing::LockStep } else { Pacing::RealTime },
         duration_s: args.duration,
@@ -354,7 +439,8 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     };
     // Every setting and the log's destination are checked before anything is opened.
     cfg.validate().map_err(setting)?;
-    let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &RigLogRow::HEADER).flag("--log")).transpose()?;
+    let mut log =
+        args.log.as_ref().map(|p| CsvLog::create(p, RigLogRow::header(pendulum)).flag("--log")).transpose()?;
     let (mut link, _slave) = if args.pty {
         let (master, slave) = serialport::TTYPort::pair().map_err(|e| runtime(format!("--pty: {e}")))?;
         let name = serialport::SerialPort::name(&slave).unwrap_or_default();
@@ -442,7 +528,7 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
     let port = open_port(&args.port, args.baud)?;
     let stop = signals::stop_flag();
     let mut plant = SerialPlant::new(embedded_io_adapters::std::FromStd::new(port), StdClock::default(), serial_cfg);
-    let (cart_m_per_count, pendulum_rad_per_count) =
+    let (cart_m_per_count, pendulum_rad_per_count, _) =
         match plant.connect(args.rate).map_err(|e| e.what.to_string()).and_then(|h| resolution_of(&h)) {
             Ok(r) => r,
             Err(what) => {
@@ -549,7 +635,9 @@ pub fn plot(args: PlotArgs, out: &mut dyn Write) -> CmdResult {
         Some(j) => j,
         None => col("volts")?,
     };
-    let (t, x, a, xd) = (col("t_s")?, col("x")?, col("alpha")?, col("x_dot")?);
+    // A double pendulum's log: its lower link in the angle's panel.
+    let double = !header.iter().any(|h| h == "alpha") && header.iter().any(|h| h == "alpha1");
+    let (t, x, a, xd) = (col("t_s")?, col("x")?, col(if double { "alpha1" } else { "alpha" })?, col("x_dot")?);
     let mut trace = Vec::new();
     for (i, rec) in rd.records().enumerate() {
         let rec = rec.map_err(|e| usage(format!("--log {}: row {}: {e}", args.log, i + 2)))?;
@@ -572,6 +660,7 @@ pub fn plot(args: PlotArgs, out: &mut dyn Write) -> CmdResult {
         .title
         .clone()
         .unwrap_or_else(|| if deploy_log { format!("{} (the host's estimates)", args.log) } else { args.log.clone() });
+    let title = if double { format!("{title}, lower link") } else { title };
     let svg = sip_train::report::rollout_svg(&[(title.as_str(), &trace)]).flag("--out")?;
     dest.write(svg.as_bytes()).flag("--out")?;
     if args.out != "-" {

@@ -57,6 +57,7 @@ pub fn excite(args: ExciteArgs, out: &mut dyn Write) -> CmdResult {
         cart_limit: Some(args.cart_limit),
         pendulum_limit: 20.0,
         task: Task::SwingUp,
+        double: false,
         cart_speed_limit: 2.0,
         sensor_timeout_ms: args.sensor_timeout_ms,
         loss_budget: 16,

@@ -192,6 +192,19 @@ fn bad_input_to_deploy_and_rig() {
         (vec!["rig", "--pty", "--device-angle-limit", "nan"], "--device-angle-limit"),
         (vec!["rig", "--pty", "--standalone-weights", "/nonexistent"], "--standalone-weights"),
         (vec!["rig", "--pty", "--standalone", "lqr", "--standalone-weights", "x"], "cannot be used with"),
+        (vec!["rig", "--pty", "--double", "--initial", "0,0.02,0,0"], "--initial"),
+        (vec!["rig", "--pty", "--double", "--noise", "0.001,0.001"], "--noise"),
+        (vec!["rig", "--pty", "--double", "--standalone", "lqr"], "--standalone with --double"),
+        (vec!["rig", "--pty", "--double", "--task", "swingup"], "--task swingup with --double"),
+        (vec!["rig", "--pty", "--double", "--plant", "p.toml"], "--plant with --double"),
+        (vec!["rig", "--pty", "--double", "--protocol", "1"], "--protocol"),
+        (vec!["rig", "--pty", "--protocol", "3"], "--protocol"),
+        (vec!["deploy", "--port", "/dev/null", "--double", "--controller", "pid"], "a single-pendulum design"),
+        (
+            vec!["deploy", "--port", "/dev/null", "--double", "--controller", "lqr", "--task", "swingup"],
+            "--task swingup",
+        ),
+        (vec!["deploy", "--port", "/dev/null", "--double"], "--weights FILE or --controller lqr"),
         (vec!["monitor", "--port", "/nonexistent/tty"], "--port"),
         (vec!["monitor", "--port", "/dev/null", "--duration", "0"], "--duration"),
         (vec!["monitor", "--port", "/dev/null", "--sensor-timeout-ms", "0"], "--sensor-timeout-ms"),
@@ -428,4 +441,74 @@ fn check_device_on_a_silent_port_fails_every_item_and_says_why() {
     assert!(stdout.contains("| handshake | FAIL | not run: no hello within 1 s |"), "{stdout}");
     assert!(stdout.contains("| latch | FAIL | not run: no hello within 1 s |"), "{stdout}");
     assert!(stdout.contains("0 of 12 items pass; the last 0 V and Stop were NOT acknowledged"), "{stdout}");
+}
+
+/// Issue 29: the double pendulum's learned balance on the virtual rig over a real pty: the
+/// device announces its joint encoder (protocol version 2), sends three encoders, and the host
+/// runs the 6-input policy through the same loop, safety layer and log.
+#[test]
+fn a_learned_double_pendulum_policy_balances_the_virtual_double_rig() {
+    let dir = tempfile::tempdir().unwrap();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let cfg = sip_train::TrainConfig::preset(sip_train::Preset::Double);
+    let out = sip_train::train(&cfg, &stop, &mut |_| {}).unwrap();
+    assert!(out.success);
+    let policy = dir.path().join("policy.json");
+    std::fs::write(&policy, out.policy.to_json()).unwrap();
+    let log = dir.path().join("deploy.csv");
+    // The rig's encoders read with noise and the motor has play: not the training's nominal plant.
+    let r = rig(&["--double", "--fast", "--duration", "20", "--noise", "0.0001,0.001,0.001", "--play", "0.3"]);
+    let (code, s, err) = deploy(
+        &r.pty,
+        &["--double", "--weights", policy.to_str().unwrap(), "--duration", "10", "--log", log.to_str().unwrap()],
+    );
+    assert_eq!(code, Some(0), "{s} {err}");
+    assert_eq!(
+        (s["outcome"].as_str(), s["steps"].as_u64(), s["pendulum"].as_str()),
+        (Some("completed"), Some(500), Some("double"))
+    );
+    assert!(s["resolution"]["joint_rad_per_count"].as_f64().unwrap() > 0.0, "{s}");
+    assert!(s["max_abs_alpha_deg"].as_f64().unwrap() < 10.0, "{s}");
+    let rs = r.finish();
+    assert_eq!(rs["outcome"], "stopped_by_host");
+    let rows = std::fs::read_to_string(&log).unwrap();
+    assert_eq!(rows.lines().count(), 501);
+    assert!(
+        rows.starts_with("t_s,seq,device_time_us,cart_counts,pendulum_counts,joint_counts,x,alpha1,alpha2,"),
+        "{rows:.200}"
+    );
+    // The joint encoder moved: the links did not stay in line by accident of the wire.
+    let joints: std::collections::BTreeSet<&str> = rows.lines().skip(1).map(|l| l.split(',').nth(5).unwrap()).collect();
+    assert!(joints.len() > 3, "{joints:?}");
+}
+
+/// A device of the other pendulum is refused at the handshake, naming both, before the motor
+/// moves (the rig saw no command and took no sample); a device of before the double pendulum
+/// (protocol version 1) still runs.
+#[test]
+fn a_device_of_the_other_pendulum_is_refused_and_an_old_device_still_runs() {
+    for (rig_args, deploy_args, needle) in [
+        (vec!["--double"], vec![], "the device carries the double pendulum"),
+        (vec![], vec!["--double"], "the device carries the single pendulum"),
+        (vec!["--protocol", "1"], vec!["--double"], "protocol version 1, announced no joint encoder"),
+    ] {
+        let mut a = rig_args.clone();
+        a.extend(["--fast", "--connect-timeout", "1"]);
+        let r = rig(&a);
+        let mut d = deploy_args.clone();
+        d.extend(["--controller", "lqr", "--duration", "2"]);
+        let (code, s, err) = deploy(&r.pty, &d);
+        assert_eq!(code, Some(1), "{s} {err}");
+        assert_eq!(s["reason"], "handshake", "{s}");
+        assert!(s["detail"].as_str().unwrap().contains(needle), "{rig_args:?} {deploy_args:?}: {s}");
+        assert!(err.contains(needle), "{err}");
+        assert_eq!(s["stop"]["sent"], true, "{s}");
+        let rs = r.finish();
+        assert_eq!((rs["commands"].as_u64(), rs["samples"].as_u64()), (Some(0), Some(0)), "{rs}");
+    }
+    let r = rig(&["--protocol", "1", "--fast", "--duration", "5"]);
+    let (code, s, err) = deploy(&r.pty, &["--controller", "lqr", "--duration", "2"]);
+    assert_eq!(code, Some(0), "{s} {err}");
+    assert_eq!((s["outcome"].as_str(), s["steps"].as_u64()), (Some("completed"), Some(100)));
+    assert_eq!(r.finish()["outcome"], "stopped_by_host");
 }

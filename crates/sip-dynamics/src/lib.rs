@@ -63,6 +63,38 @@ pub use period::SamplePeriod;
 pub use sensor::{SensorConfig, VelocityEstimate};
 pub use task::{Limits, RewardWeights, SWING_UP_STEPS, Task};
 
+/// Which pendulum rides the cart: the one named by a training run (`pendulum` in its
+/// `config.toml`), by a weight file's task and by a device's hello.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum Pendulum {
+    /// The paper's single pendulum on the IP02 (two encoders: cart and pivot).
+    #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "single"))]
+    Single,
+    /// The double pendulum: a second link on the first ([`dip`]; a third encoder at the joint).
+    #[cfg_attr(feature = "serde", serde(rename = "double"))]
+    Double,
+}
+
+impl Pendulum {
+    /// `single` or `double`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Pendulum::Single => "single",
+            Pendulum::Double => "double",
+        }
+    }
+
+    /// The length of the state (and of a policy's input): 4 or 6.
+    pub const fn state_len(self) -> usize {
+        match self {
+            Pendulum::Single => 4,
+            Pendulum::Double => 6,
+        }
+    }
+}
+
 /// The seedable, portable generator every environment owns (PCG XSL RR 128/64).
 pub type SipRng = rand_pcg::Pcg64;
 

@@ -31,10 +31,12 @@
 
 use crate::hal::Board;
 use sip_control::Controller;
-use sip_dynamics::SamplePeriod;
+use sip_dynamics::{Pendulum, SamplePeriod};
 use sip_link::estimate::{Estimator, EstimatorConfig};
 use sip_link::plant::Sample;
-use sip_link::protocol::{Fault, FaultCode, Hello, Message, PROTOCOL_VERSION, SensorFrame, Telemetry, status};
+use sip_link::protocol::{
+    Fault, FaultCode, Hello, Hello2, Message, OLDEST_VERSION, PROTOCOL_VERSION, Telemetry, status,
+};
 use sip_link::{Safety, SafetyConfig};
 
 /// The voltage range of the IP02's motor, V.
@@ -69,6 +71,15 @@ pub struct CoreConfig {
     pub angle_limit_rad: Option<f64>,
     /// Link or standalone.
     pub mode: Mode,
+    /// The pendulum on the cart. Default single. The double pendulum's device reads the joint
+    /// encoder (`encoders.joint_rad_per_count`), sends `Sensor3` samples, holds its angle
+    /// limit on both links and runs in link mode only (a standalone controller takes the
+    /// single pendulum's four states).
+    pub pendulum: Pendulum,
+    /// The newest protocol version the device speaks (`1..=2`). Default 2. 1 is a device of
+    /// before the double pendulum: it answers version 2's hello with `Fault { Protocol }` and
+    /// version 1's with its `Hello` (a single pendulum only), as such a device's firmware does.
+    pub protocol: u16,
 }
 
 impl Default for CoreConfig {
@@ -80,6 +91,8 @@ impl Default for CoreConfig {
             cart_limit_m: 0.38,
             angle_limit_rad: Some(30f64.to_radians()),
             mode: Mode::Link,
+            pendulum: Pendulum::Single,
+            protocol: PROTOCOL_VERSION,
         }
     }
 }
@@ -105,6 +118,21 @@ impl CoreConfig {
         }
         if !res_ok(e.pendulum_rad_per_count) {
             return bad("encoders.pendulum_rad_per_count", "must be in (0, 1) rad/count");
+        }
+        if !(OLDEST_VERSION..=PROTOCOL_VERSION).contains(&self.protocol) {
+            return bad("protocol", "must be 1 or 2");
+        }
+        if self.pendulum == Pendulum::Double && self.protocol < 2 {
+            return bad("protocol", "must be 2 for the double pendulum (version 1 has no joint encoder)");
+        }
+        if self.pendulum == Pendulum::Double && !res_ok(e.joint_rad_per_count) {
+            return bad("encoders.joint_rad_per_count", "must be in (0, 1) rad/count");
+        }
+        if self.pendulum == Pendulum::Double && matches!(self.mode, Mode::Standalone(_)) {
+            return bad(
+                "mode",
+                "standalone runs the single pendulum only (the double pendulum's device is in link mode)",
+            );
         }
         if !e.pendulum_zero_rad.is_finite() {
             return bad("encoders.pendulum_zero_rad", "must be finite");
@@ -284,13 +312,40 @@ impl<C: Controller> Core<C> {
         &self.counters
     }
 
-    /// The device's hello (its rate and encoder resolutions).
-    pub fn hello(&self) -> Hello {
-        Hello {
+    /// The device's answer to a host's version-2 hello (its rate, encoder resolutions and
+    /// whether the joint encoder is fitted).
+    pub fn hello(&self) -> Hello2 {
+        let e = &self.cfg.encoders;
+        Hello2 {
             version: PROTOCOL_VERSION,
             rate_hz: self.cfg.rate_hz,
-            cart_m_per_count: self.cfg.encoders.cart_m_per_count as f32,
-            pendulum_rad_per_count: self.cfg.encoders.pendulum_rad_per_count as f32,
+            cart_m_per_count: e.cart_m_per_count as f32,
+            pendulum_rad_per_count: e.pendulum_rad_per_count as f32,
+            joint_rad_per_count: match self.cfg.pendulum {
+                Pendulum::Single => 0.0,
+                Pendulum::Double => e.joint_rad_per_count as f32,
+            },
+        }
+    }
+
+    /// The answer to a host's hello of `version`: [`Core::hello`] for version 2 (from a device
+    /// that speaks it); for version 1 (an old host) the version-1 `Hello` of a single pendulum,
+    /// or `Fault { Protocol }` from the double pendulum, which an old host cannot run;
+    /// `Fault { Protocol }` for any other.
+    pub fn answer_hello(&mut self, version: u16) -> Message {
+        let h = self.hello();
+        match (version, self.cfg.pendulum) {
+            (PROTOCOL_VERSION, _) if self.cfg.protocol >= PROTOCOL_VERSION => Message::Hello2(h),
+            (OLDEST_VERSION, Pendulum::Single) => Message::Hello(Hello {
+                version: OLDEST_VERSION,
+                rate_hz: h.rate_hz,
+                cart_m_per_count: h.cart_m_per_count,
+                pendulum_rad_per_count: h.pendulum_rad_per_count,
+            }),
+            _ => {
+                self.counters.protocol_errors += 1;
+                Message::Fault(Fault { code: FaultCode::Protocol, seq: self.seq })
+            }
         }
     }
 
@@ -326,11 +381,7 @@ impl<C: Controller> Core<C> {
     /// changes [`Core::volts`]: the board drives the motor with it (see [`Core::on_message_driving`]).
     pub fn on_message(&mut self, msg: Message) -> Option<Message> {
         match msg {
-            Message::Hello(h) if h.version == PROTOCOL_VERSION => Some(Message::Hello(self.hello())),
-            Message::Hello(_) => {
-                self.counters.protocol_errors += 1;
-                Some(Message::Fault(Fault { code: FaultCode::Protocol, seq: self.seq }))
-            }
+            Message::Hello(h) => Some(self.answer_hello(h.version)),
             Message::Arm => {
                 self.arm();
                 None
@@ -344,7 +395,11 @@ impl<C: Controller> Core<C> {
                 self.command(c.seq, c.volts);
                 None
             }
-            Message::Sensor(_) | Message::Fault(_) | Message::Telemetry(_) => {
+            Message::Sensor(_)
+            | Message::Fault(_)
+            | Message::Telemetry(_)
+            | Message::Hello2(_)
+            | Message::Sensor3(_) => {
                 self.counters.protocol_errors += 1;
                 None
             }
@@ -464,18 +519,28 @@ impl<C: Controller> Core<C> {
     }
 
     /// Take the sample: the encoders and the limit switch from `board`; the latched limits;
-    /// in standalone mode the controller; the motor driven. Returns what to send.
+    /// in standalone mode the controller; the motor driven. Returns what to send. The double
+    /// pendulum's device on a board without a joint encoder latches `Internal` (a missing
+    /// peripheral).
     pub fn take_sample(&mut self, board: &mut impl Board) -> Tick {
-        let (cart, pendulum, overflow) = board.positions();
+        let (cart, pendulum, mut overflow) = board.positions();
+        let joint = match self.cfg.pendulum {
+            Pendulum::Single => None,
+            Pendulum::Double => {
+                let (j, o) = board.joint().unwrap_or((0, true));
+                overflow |= o;
+                Some(j)
+            }
+        };
         let switch = board.limit_switch();
-        let mut tick = self.sample(cart, pendulum, switch, overflow);
+        let mut tick = self.sample3(cart, pendulum, joint, switch, overflow);
         if let Some(f) = self.drive(board) {
             tick.fault = tick.fault.or(Some(f));
             if let Message::Telemetry(t) = &mut tick.sample {
                 t.volts = 0.0;
-                t.status |= status::LATCHED;
-            } else if let Message::Sensor(s) = &mut tick.sample {
-                s.status |= status::LATCHED;
+            }
+            if let Some(s) = tick.sample.status_mut() {
+                *s |= status::LATCHED;
             }
         }
         tick
@@ -485,19 +550,31 @@ impl<C: Controller> Core<C> {
     /// `overflow`: a count beyond 32 bits): the latched limits, then in standalone mode the
     /// controller. The voltage for the next period is [`Core::volts`] afterwards.
     pub fn sample(&mut self, cart: i32, pendulum: i32, switch: bool, overflow: bool) -> Tick {
+        self.sample3(cart, pendulum, None, switch, overflow)
+    }
+
+    /// [`Core::sample`] with the double pendulum's joint encoder `joint` (counts; `None` for
+    /// the single pendulum): both links are held to the angle limit, and the sample is a
+    /// `Sensor3` frame.
+    pub fn sample3(&mut self, cart: i32, pendulum: i32, joint: Option<i32>, switch: bool, overflow: bool) -> Tick {
         let mut fault = None;
         let raw = Sample {
             seq: self.seq,
             device_time_us: libm::round(self.seq as f64 * 1e6 / self.cfg.rate_hz as f64) as u64,
             cart_counts: cart,
             pendulum_counts: pendulum,
+            joint_counts: joint,
             status: 0,
         };
         if self.armed {
             self.counters.samples += 1;
             let (x, a) = self.estimator.positions(&raw);
-            let from_upright = libm::fabs(sip_control::swingup::wrap_angle(a));
-            let angle_out = self.cfg.angle_limit_rad.is_some_and(|l| from_upright > l);
+            let from_upright = |a: f64| libm::fabs(sip_control::swingup::wrap_angle(a));
+            let tilt = match joint {
+                Some(_) => from_upright(a).max(from_upright(self.estimator.upper_angle(&raw))),
+                None => from_upright(a),
+            };
+            let angle_out = self.cfg.angle_limit_rad.is_some_and(|l| tilt > l);
             let code = if switch {
                 Some(FaultCode::LimitSwitch)
             } else if overflow {
@@ -545,7 +622,7 @@ impl<C: Controller> Core<C> {
         }
         let time_us = raw.device_time_us as u32;
         let sample = match self.cfg.mode {
-            Mode::Link => Message::Sensor(SensorFrame { seq: self.seq, time_us, cart, pendulum, status: flags }),
+            Mode::Link => Sample { status: flags, ..raw }.to_message(),
             Mode::Standalone(_) => Message::Telemetry(Telemetry {
                 seq: self.seq,
                 time_us,

@@ -247,20 +247,28 @@ impl<P: SetDutyCycle, D: OutputPin> Motor<P, D> {
 pub trait Board {
     /// Cart and pendulum positions, counts, and whether either overflowed 32 bits.
     fn positions(&mut self) -> (i32, i32, bool);
+    /// The double pendulum's joint encoder, counts, and whether it overflowed 32 bits; `None`
+    /// on a board without one (the default: a single pendulum's board).
+    fn joint(&mut self) -> Option<(i32, bool)> {
+        None
+    }
     /// An end-of-track limit switch is pressed (a pin that cannot be read counts as pressed).
     fn limit_switch(&mut self) -> bool;
     /// Drive the motor at `volts`.
     fn drive(&mut self, volts: f32) -> Result<(), MotorFault>;
 }
 
-/// A board from embedded-hal peripherals: two encoders, the motor driver and the limit-switch
-/// input.
+/// A board from embedded-hal peripherals: two encoders (three for the double pendulum), the
+/// motor driver and the limit-switch input.
 #[derive(Debug)]
 pub struct Peripherals<CE, PE, P, D, L> {
     /// Cart encoder.
     pub cart: Encoder<CE>,
-    /// Pendulum encoder.
+    /// Pendulum encoder (the double pendulum's pivot).
     pub pendulum: Encoder<PE>,
+    /// The double pendulum's joint encoder, a counter of the pendulum encoder's kind; `None`
+    /// for the single pendulum.
+    pub joint: Option<Encoder<PE>>,
     /// Motor driver.
     pub motor: Motor<P, D>,
     /// Limit switches (high when pressed).
@@ -279,6 +287,10 @@ where
         let (c, oc) = self.cart.read();
         let (p, op) = self.pendulum.read();
         (c, p, oc || op)
+    }
+
+    fn joint(&mut self) -> Option<(i32, bool)> {
+        self.joint.as_mut().map(Encoder::read)
     }
 
     fn limit_switch(&mut self) -> bool {

@@ -22,7 +22,8 @@
 use crate::core::{CommandOutcome, Tick};
 use crate::sim::{Device, DeviceConfig, sample_of};
 use sip_control::Controller;
-use sip_dynamics::State;
+use sip_dynamics::dip::DipState;
+use sip_dynamics::{Pendulum, State};
 use sip_link::InvalidSetting;
 use sip_link::plant::Sample;
 use sip_link::protocol::{
@@ -175,6 +176,8 @@ fn device_field(field: &'static str) -> &'static str {
         "watchdog_s" => "device.firmware.watchdog_s",
         "cart_limit_m" => "device.firmware.cart_limit_m",
         "angle_limit_rad" => "device.firmware.angle_limit_rad",
+        "protocol" => "device.firmware.protocol",
+        "mode" => "device.firmware.mode",
         f if f.starts_with("safety.") => f,
         _ => "device.firmware",
     }
@@ -205,34 +208,64 @@ pub struct RigLogRow {
     pub t_s: f64,
     /// Sample number.
     pub seq: u32,
-    /// True state.
+    /// True state (of the double pendulum: the cart and the lower link).
     pub state: State,
+    /// The double pendulum's true state (`None` for the single pendulum).
+    pub double: Option<DipState>,
     /// Voltage applied over the step that led here, V.
     pub volts: f64,
     /// The sample as sent (encoder counts, flags).
     pub sample: Sample,
 }
 
+/// The columns of `sip rig --log` for the single pendulum.
+const RIG_HEADER_SINGLE: [&str; 10] =
+    ["t_s", "seq", "x", "alpha", "x_dot", "alpha_dot", "volts", "cart_counts", "pendulum_counts", "status"];
+
+/// The columns of `sip rig --log` for the double pendulum.
+const RIG_HEADER_DOUBLE: [&str; 13] = [
+    "t_s",
+    "seq",
+    "x",
+    "alpha1",
+    "alpha2",
+    "x_dot",
+    "alpha1_dot",
+    "alpha2_dot",
+    "volts",
+    "cart_counts",
+    "pendulum_counts",
+    "joint_counts",
+    "status",
+];
+
 impl RigLogRow {
-    /// The CSV header of `sip rig --log`, in the order of [`RigLogRow::record`].
-    pub const HEADER: [&'static str; 10] =
-        ["t_s", "seq", "x", "alpha", "x_dot", "alpha_dot", "volts", "cart_counts", "pendulum_counts", "status"];
+    /// The CSV header of `sip rig --log` for `pendulum`, in the order of [`RigLogRow::record`].
+    pub const fn header(pendulum: Pendulum) -> &'static [&'static str] {
+        match pendulum {
+            Pendulum::Single => &RIG_HEADER_SINGLE,
+            Pendulum::Double => &RIG_HEADER_DOUBLE,
+        }
+    }
 
     /// The row's CSV fields.
-    pub fn record(&self) -> [String; 10] {
-        let s = self.state;
-        [
-            format!("{:.6}", self.t_s),
-            self.seq.to_string(),
-            s.x.to_string(),
-            s.alpha.to_string(),
-            s.x_dot.to_string(),
-            s.alpha_dot.to_string(),
+    pub fn record(&self) -> Vec<String> {
+        let state = match self.double {
+            Some(d) => d.to_array().to_vec(),
+            None => self.state.to_array().to_vec(),
+        };
+        let mut r = vec![format!("{:.6}", self.t_s), self.seq.to_string()];
+        r.extend(state.iter().map(f64::to_string));
+        r.extend([
             self.volts.to_string(),
             self.sample.cart_counts.to_string(),
             self.sample.pendulum_counts.to_string(),
-            self.sample.status.to_string(),
-        ]
+        ]);
+        if self.double.is_some() {
+            r.push(self.sample.joint_counts.unwrap_or(0).to_string());
+        }
+        r.push(self.sample.status.to_string());
+        r
     }
 }
 
@@ -375,10 +408,11 @@ fn handshake<L: Link, C: Controller>(
 /// returns whether the host can answer sample `k`.
 fn emit<L: Link>(io: &mut Io<'_, L>, tick: &Tick, k: u64, t_dev: f64, f: &Faults) -> bool {
     let mut tick = *tick;
-    if let Message::Sensor(s) = &mut tick.sample {
+    let telemetry = matches!(tick.sample, Message::Telemetry(_));
+    if let (Some(s), false) = (tick.sample.status_mut(), telemetry) {
         match f.broken {
-            Some(Break::Late) => s.status &= !status::LATE_COMMAND,
-            Some(Break::Latch) => s.status &= !(status::LATCHED | status::LIMIT_SWITCH),
+            Some(Break::Late) => *s &= !status::LATE_COMMAND,
+            Some(Break::Latch) => *s &= !(status::LATCHED | status::LIMIT_SWITCH),
             _ => {}
         }
     }
@@ -564,11 +598,13 @@ pub fn run_rig<L: Link, C: Controller>(
         }
         let tick = dev.sample();
         let sample = sample_of(&tick.sample).unwrap_or_default();
-        let st = dev.state();
+        let (st, double) = (dev.state(), dev.double_state());
         report.samples += 1;
-        report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(st.alpha.abs().to_degrees());
+        // The largest tilt of any link from upright.
+        let tilt = double.map_or(st.alpha.abs(), |d| d.alpha1.abs().max(d.alpha2.abs()));
+        report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(tilt.to_degrees());
         report.max_abs_x_m = report.max_abs_x_m.max(st.x.abs());
-        log(&RigLogRow { t_s: t_dev, seq: sample.seq, state: st, volts: dev.volts(), sample });
+        log(&RigLogRow { t_s: t_dev, seq: sample.seq, state: st, double, volts: dev.volts(), sample });
         if k >= n_max {
             break;
         }

@@ -12,7 +12,9 @@ use embedded_hal::pwm::{ErrorKind as PwmErrorKind, ErrorType as PwmErrorType, Se
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use sip_control::Controller;
-use sip_dynamics::{Env, EnvConfig, SipRng, State};
+use sip_dynamics::dip::DipState;
+use sip_dynamics::dip_env::{DipEnv, DipEnvConfig};
+use sip_dynamics::{Env, EnvConfig, Pendulum, SipRng, State};
 use sip_link::plant::{ErrorKind, ErrorType, Plant, Sample};
 use sip_link::protocol::{Fault, Message};
 
@@ -121,6 +123,39 @@ pub struct DeviceConfig {
     pub alpha_offset_rad: f64,
     /// The amplifier's bias, V: the motor sees the commanded voltage plus this. Default 0.
     pub volts_bias: f64,
+    /// The double pendulum in place of the single one (`env` and `initial` are then unused,
+    /// and the firmware reads a joint encoder). Default `None`.
+    pub double: Option<DoubleRig>,
+}
+
+/// The double pendulum of a simulated device.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DoubleRig {
+    /// The plant: parameters, integrator, disturbances, randomisation; its `dt`, limits and
+    /// sensor model are replaced as the single pendulum's are.
+    pub env: DipEnvConfig,
+    /// Initial state.
+    pub initial: DipState,
+    /// The joint encoder's noise before quantisation, rad (standard deviation; the cart's and
+    /// the pivot's are [`DeviceConfig::position_noise`]).
+    pub joint_noise: f64,
+}
+
+impl Default for DoubleRig {
+    fn default() -> Self {
+        Self {
+            env: DipEnvConfig::default(),
+            initial: DipState { alpha1: 0.02, alpha2: 0.02, ..DipState::default() },
+            joint_noise: 0.0,
+        }
+    }
+}
+
+/// The plant a simulated device carries.
+#[derive(Debug)]
+enum Model {
+    Single(Env),
+    Double(DipEnv),
 }
 
 impl Default for DeviceConfig {
@@ -134,6 +169,7 @@ impl Default for DeviceConfig {
             firmware: CoreConfig::default(),
             alpha_offset_rad: 0.0,
             volts_bias: 0.0,
+            double: None,
         }
     }
 }
@@ -176,7 +212,7 @@ impl std::error::Error for DeviceError {}
 /// The simulated rig: the plant, its peripherals, and the firmware core.
 #[derive(Debug)]
 pub struct Device<C = HostControls> {
-    env: Env,
+    plant: Model,
     cfg: DeviceConfig,
     rng: SipRng,
     core: Core<C>,
@@ -200,6 +236,8 @@ fn counts(v: f64, per_count: f64) -> u32 {
 impl<C: Controller> Device<C> {
     /// A device running `controller` when its mode is standalone, disarmed.
     pub fn with_controller(cfg: DeviceConfig, controller: C) -> Result<Self, DeviceError> {
+        let pendulum = if cfg.double.is_some() { Pendulum::Double } else { Pendulum::Single };
+        let cfg = DeviceConfig { firmware: CoreConfig { pendulum, ..cfg.firmware }, ..cfg };
         let fw = cfg.firmware;
         let core = Core::new(fw, controller).map_err(DeviceError::Firmware)?;
         cfg.pwm.validate().map_err(DeviceError::Pwm)?;
@@ -215,25 +253,50 @@ impl<C: Controller> Device<C> {
         if !(cfg.volts_bias.is_finite() && cfg.volts_bias.abs() <= 2.0) {
             return Err(DeviceError::Plant(sip_dynamics::Error::config("volts_bias", "must be within +-2 V")));
         }
-        let env_cfg = EnvConfig {
-            dt: fw.period(),
-            x_limit: TRACK_END_M,
-            alpha_limit: 1e6,
-            max_steps: 0,
-            sensor: Default::default(),
-            ..cfg.env
+        let plant = match cfg.double {
+            None => {
+                let env_cfg = EnvConfig {
+                    dt: fw.period(),
+                    x_limit: TRACK_END_M,
+                    alpha_limit: 1e6,
+                    max_steps: 0,
+                    sensor: Default::default(),
+                    ..cfg.env
+                };
+                let mut env = Env::new(env_cfg, cfg.seed).map_err(DeviceError::Plant)?;
+                env.reset_to(cfg.initial).map_err(DeviceError::Plant)?;
+                Model::Single(env)
+            }
+            Some(d) => {
+                if !(d.joint_noise.is_finite() && d.joint_noise >= 0.0) {
+                    return Err(DeviceError::Plant(sip_dynamics::Error::config(
+                        "double.joint_noise",
+                        "must be finite and >= 0",
+                    )));
+                }
+                let env_cfg = DipEnvConfig {
+                    dt: fw.period(),
+                    x_limit: TRACK_END_M,
+                    alpha_limit: 1e6,
+                    max_steps: 0,
+                    sensor: Default::default(),
+                    ..d.env
+                };
+                let mut env = DipEnv::new(env_cfg, cfg.seed).map_err(DeviceError::Plant)?;
+                env.reset_to(d.initial).map_err(DeviceError::Plant)?;
+                Model::Double(env)
+            }
         };
-        let mut env = Env::new(env_cfg, cfg.seed).map_err(DeviceError::Plant)?;
-        env.reset_to(cfg.initial).map_err(DeviceError::Plant)?;
         // The board powers up with the encoders at their zero (the counters mid-range).
         let zero = SimEncoder { raw: 0x8000 };
         let board = Peripherals {
             cart: Encoder::new(zero),
             pendulum: Encoder::new(zero),
+            joint: cfg.double.map(|_| Encoder::new(zero)),
             motor: Motor::new(SimPwm::default(), SimPin::default(), cfg.pwm),
             limit: SimPin::default(),
         };
-        Ok(Self { env, cfg, rng: SipRng::seed_from_u64(cfg.seed ^ 0x5eed), core, board, at_end_stop: false })
+        Ok(Self { plant, cfg, rng: SipRng::seed_from_u64(cfg.seed ^ 0x5eed), core, board, at_end_stop: false })
     }
 
     /// The firmware core (its counters, latches).
@@ -268,9 +331,23 @@ impl<C: Controller> Device<C> {
         self.core.seq()
     }
 
-    /// The true state.
+    /// The true state (of the double pendulum: the cart and the lower link).
     pub fn state(&self) -> State {
-        self.env.state()
+        match &self.plant {
+            Model::Single(env) => env.state(),
+            Model::Double(env) => {
+                let s = env.state();
+                State::new(s.x, s.alpha1, s.x_dot, s.alpha1_dot)
+            }
+        }
+    }
+
+    /// The double pendulum's true state (`None` for the single pendulum).
+    pub fn double_state(&self) -> Option<DipState> {
+        match &self.plant {
+            Model::Single(_) => None,
+            Model::Double(env) => Some(env.state()),
+        }
     }
 
     /// The voltage the simulated bridge puts on the motor, V.
@@ -309,11 +386,12 @@ impl<C: Controller> Device<C> {
     fn step_plant(&mut self) {
         if !self.at_end_stop {
             let v = self.volts() + self.cfg.volts_bias;
-            match self.env.step(v) {
-                Ok(s) if s.terminated => self.at_end_stop = true,
-                Ok(_) => {}
-                Err(_) => self.at_end_stop = true,
-            }
+            let stopped = match &mut self.plant {
+                Model::Single(env) => env.step(v).map(|s| s.terminated),
+                Model::Double(env) => env.step(v).map(|s| s.terminated),
+            };
+            // A step that fails (a state gone non-finite) holds the cart too.
+            self.at_end_stop = stopped.unwrap_or(true);
         }
         self.board.limit.high = self.at_end_stop;
     }
@@ -346,14 +424,25 @@ impl<C: Controller> Device<C> {
     /// Take the sample of the current state (encoder noise, quantisation, the 16-bit counters)
     /// through the firmware: what it sends.
     pub fn sample(&mut self) -> Tick {
-        let s = self.env.state();
+        // (x, the pivot's angle, the joint's relative angle)
+        let (x, a, joint) = match &self.plant {
+            Model::Single(env) => (env.state().x, env.state().alpha, None),
+            Model::Double(env) => {
+                let s = env.state();
+                (s.x, s.alpha1, Some((s.alpha2 - s.alpha1, self.cfg.double.map_or(0.0, |d| d.joint_noise))))
+            }
+        };
         let mut noise =
             |sd: f64| if sd > 0.0 { Normal::new(0.0, sd).map(|d| d.sample(&mut self.rng)).unwrap_or(0.0) } else { 0.0 };
-        let x = s.x + noise(self.cfg.position_noise[0]);
-        let a = s.alpha + self.cfg.alpha_offset_rad + noise(self.cfg.position_noise[1]);
+        let x = x + noise(self.cfg.position_noise[0]);
+        let a = a + self.cfg.alpha_offset_rad + noise(self.cfg.position_noise[1]);
+        let joint = joint.map(|(j, sd)| j + noise(sd));
         let enc = self.cfg.firmware.encoders;
         self.board.cart.hw.raw = counts(x, enc.cart_m_per_count);
         self.board.pendulum.hw.raw = counts(a - enc.pendulum_zero_rad, enc.pendulum_rad_per_count);
+        if let (Some(j), Some(e)) = (joint, self.board.joint.as_mut()) {
+            e.hw.raw = counts(j, enc.joint_rad_per_count);
+        }
         self.board.limit.high = self.at_end_stop;
         self.core.take_sample(&mut self.board)
     }
@@ -363,11 +452,13 @@ impl<C: Controller> Device<C> {
 pub fn sample_of(msg: &Message) -> Option<Sample> {
     match *msg {
         Message::Sensor(s) => Some(Sample::from(s)),
+        Message::Sensor3(s) => Some(Sample::from(s)),
         Message::Telemetry(t) => Some(Sample {
             seq: t.seq,
             device_time_us: t.time_us as u64,
             cart_counts: t.cart,
             pendulum_counts: t.pendulum,
+            joint_counts: None,
             status: t.status,
         }),
         _ => None,

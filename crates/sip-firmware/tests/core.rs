@@ -3,11 +3,16 @@
 //! checked against the host loop.
 
 use sip_control::{Lqr, LqrDesign, LqrWeights, NetController};
+use sip_dynamics::Pendulum;
+use sip_dynamics::dip::DipState;
 use sip_dynamics::{Params, SamplePeriod, State};
 use sip_firmware::core::{CommandOutcome, Core, CoreConfig, HostControls, Mode};
+use sip_firmware::hal::{Board, MotorFault};
+use sip_firmware::sim::DoubleRig;
 use sip_firmware::sim::{Device, DeviceConfig, SimPlant, sample_of};
 use sip_hil::SafetyConfig;
 use sip_hil::control_loop::{LoopConfig, run};
+use sip_hil::estimate::EstimatorConfig;
 use sip_hil::plant::Clock;
 use sip_hil::protocol::{CommandFrame, FaultCode, Frame, Hello, Message, PROTOCOL_VERSION, status};
 use std::cell::Cell;
@@ -191,7 +196,11 @@ fn the_firmware_sends_the_protocols_golden_bytes() {
         cart_m_per_count: 0.0,
         pendulum_rad_per_count: 0.0,
     });
+    // Version 2's hello is answered with `Hello2` (no joint encoder: a single pendulum), an old
+    // host's version-1 hello with the version-1 `Hello` it expects, bytes as before.
     let reply = core.on_message(hello).unwrap();
+    assert_eq!(Frame::new(&reply).as_bytes(), hex("000c07023208d4be37db0fc93a01010103e24000"));
+    let reply = core.on_message(Message::Hello(Hello { version: 1, ..v1_hello() })).unwrap();
     assert_eq!(Frame::new(&reply).as_bytes(), hex("00010d013208d4be37db0fc93a90a600"));
     core.on_message(Message::Arm);
     for k in 0..1234 {
@@ -322,6 +331,18 @@ fn every_firmware_setting_is_checked_by_name() {
         (CoreConfig { watchdog_s: f64::NAN, ..d() }, "watchdog_s"),
         (CoreConfig { cart_limit_m: 0.5, ..d() }, "cart_limit_m"),
         (CoreConfig { angle_limit_rad: Some(-1.0), ..d() }, "angle_limit_rad"),
+        (CoreConfig { protocol: 0, ..d() }, "protocol"),
+        (CoreConfig { protocol: 3, ..d() }, "protocol"),
+        (CoreConfig { pendulum: Pendulum::Double, protocol: 1, ..d() }, "protocol"),
+        (
+            CoreConfig {
+                pendulum: Pendulum::Double,
+                encoders: EstimatorConfig { joint_rad_per_count: 0.0, ..Default::default() },
+                ..d()
+            },
+            "encoders.joint_rad_per_count",
+        ),
+        (CoreConfig { pendulum: Pendulum::Double, mode: Mode::Standalone(SafetyConfig::default()), ..d() }, "mode"),
         (
             CoreConfig { mode: Mode::Standalone(SafetyConfig { max_volts: 20.0, ..Default::default() }), ..d() },
             "safety.max_volts",
@@ -341,4 +362,108 @@ fn standalone_runs_a_deeper_networks_rust_export() {
     // Random weights: it drives the pendulum over within a few samples, every one equal.
     let c = sip_control::NetController::new(deep::POLICY).unwrap();
     standalone_equals_the_host_loop(c, State::new(0.0, 0.02, 0.0, 0.0), 1.0, 5);
+}
+
+fn v1_hello() -> Hello {
+    Hello { version: 1, rate_hz: 0, cart_m_per_count: 0.0, pendulum_rad_per_count: 0.0 }
+}
+
+/// The double pendulum's device: version 2's hello says it has the joint encoder, an old host's
+/// version-1 hello is refused (it cannot run three encoders), its samples are `Sensor3` frames
+/// (bytes pinned against the independent Python of docs/protocol.md), and its angle limit holds
+/// for the upper link as for the lower.
+#[test]
+fn the_double_pendulums_device_announces_its_joint_encoder_and_sends_three() {
+    let hex =
+        |s: &str| (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect::<Vec<_>>();
+    let cfg = CoreConfig { pendulum: Pendulum::Double, ..CoreConfig::default() };
+    let mut core = Core::link(cfg).unwrap();
+    let v2 = Message::Hello(Hello { version: PROTOCOL_VERSION, ..v1_hello() });
+    let reply = core.on_message(v2).unwrap();
+    assert_eq!(Frame::new(&reply).as_bytes(), hex("001207023208d4be37db0fc93adb0fc93a1ae100"));
+    let Message::Hello2(h) = reply else { panic!("{reply:?}") };
+    assert_eq!(h.pendulum(), Pendulum::Double);
+    assert_eq!(
+        core.on_message(Message::Hello(v1_hello())),
+        Some(Message::Fault(sip_hil::protocol::Fault { code: FaultCode::Protocol, seq: 0 }))
+    );
+    assert_eq!(core.counters().protocol_errors, 1);
+    core.on_message(Message::Arm);
+    for k in 0..1234 {
+        core.command(k, 0.0);
+        core.end_period();
+    }
+    let t = core.sample3(-4396, 17, Some(-5), false, false);
+    assert_eq!(Frame::new(&t.sample).as_bytes(), hex("000f08d209c0ace20bd7442209017df800"));
+    assert_eq!(t.fault, None);
+    // The upper link 40 deg from upright while the lower one is upright: past the device's
+    // 30 deg, latched.
+    let per = cfg.encoders.joint_rad_per_count;
+    let t = core.sample3(0, 0, Some((40f64.to_radians() / per).round() as i32), false, false);
+    assert_eq!(t.fault.map(|f| f.code), Some(FaultCode::SoftLimit));
+    assert_ne!(sample_of(&t.sample).unwrap().status & status::LATCHED, 0);
+    // The lower link at +25 deg and the upper one at -25 deg relative to it (in line with the
+    // vertical): both within the limit.
+    let mut core = Core::link(cfg).unwrap();
+    core.arm();
+    let a = (25f64.to_radians() / per).round() as i32;
+    assert_eq!(core.sample3(0, a, Some(-a), false, false).fault, None);
+}
+
+/// A device of before the double pendulum (`protocol: 1`) refuses version 2's hello, which
+/// makes the host greet it again in version 1.
+#[test]
+fn an_old_device_refuses_version_2_and_answers_version_1() {
+    let mut core = Core::link(CoreConfig { protocol: 1, ..CoreConfig::default() }).unwrap();
+    let v2 = Message::Hello(Hello { version: PROTOCOL_VERSION, ..v1_hello() });
+    assert!(matches!(core.on_message(v2), Some(Message::Fault(f)) if f.code == FaultCode::Protocol));
+    assert!(matches!(core.on_message(Message::Hello(v1_hello())), Some(Message::Hello(h)) if h.version == 1));
+    core.arm();
+    assert!(matches!(core.sample(1, 2, false, false).sample, Message::Sensor(_)));
+}
+
+/// A board without a joint encoder under the double pendulum's firmware is a missing
+/// peripheral: latched `Internal`, 0 V, never a sample read as the links in line.
+#[test]
+fn the_double_pendulums_firmware_on_a_board_without_a_joint_encoder_latches() {
+    struct TwoEncoders;
+    impl Board for TwoEncoders {
+        fn positions(&mut self) -> (i32, i32, bool) {
+            (0, 0, false)
+        }
+        fn limit_switch(&mut self) -> bool {
+            false
+        }
+        fn drive(&mut self, _: f32) -> Result<(), MotorFault> {
+            Ok(())
+        }
+    }
+    let mut core = Core::link(CoreConfig { pendulum: Pendulum::Double, ..CoreConfig::default() }).unwrap();
+    core.arm();
+    let t = core.take_sample(&mut TwoEncoders);
+    assert_eq!(t.fault.map(|f| f.code), Some(FaultCode::Internal));
+    assert_eq!(core.latched(), Some(FaultCode::Internal));
+    assert_eq!(core.volts(), 0.0);
+}
+
+/// The simulated double pendulum's board: the joint encoder reads the upper link relative to
+/// the lower (quantised to its counts), the pivot the lower link, the cart the cart.
+#[test]
+fn the_simulated_double_pendulum_reads_its_three_encoders() {
+    let initial = DipState { x: 0.01, alpha1: 0.03, alpha2: -0.02, ..DipState::default() };
+    let mut d =
+        armed(DeviceConfig { double: Some(DoubleRig { initial, ..DoubleRig::default() }), ..DeviceConfig::default() });
+    assert_eq!(d.double_state(), Some(initial));
+    let enc = d.core().config().encoders;
+    let Message::Sensor3(s) = d.sample().sample else { panic!("a double pendulum's sample is Sensor3") };
+    assert_eq!(s.cart, (0.01 / enc.cart_m_per_count).round() as i32);
+    assert_eq!(s.pendulum, (0.03 / enc.pendulum_rad_per_count).round() as i32);
+    assert_eq!(s.joint, (-0.05 / enc.joint_rad_per_count).round() as i32);
+    // Unpowered, it falls and the device's own limit latches it.
+    let mut latched = false;
+    for _ in 0..200 {
+        d.advance();
+        latched |= d.sample().fault.is_some_and(|f| f.code == FaultCode::SoftLimit);
+    }
+    assert!(latched, "{:?}", d.double_state());
 }

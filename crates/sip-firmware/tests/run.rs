@@ -137,7 +137,7 @@ fn a_session_runs_on_absolute_deadlines_and_commands_drive_the_motor() {
     wire.host_sends(&host_hello());
     fw.poll();
     let sent = wire.device_sent();
-    assert!(matches!(sent[..], [Message::Hello(h)] if h.rate_hz == 50 && h.version == PROTOCOL_VERSION), "{sent:?}");
+    assert!(matches!(sent[..], [Message::Hello2(h)] if h.rate_hz == 50 && h.version == PROTOCOL_VERSION), "{sent:?}");
     wire.host_sends(&Message::Arm);
     assert!(fw.poll(), "sample 0 at arming");
     fw.board.cart = -4396;

@@ -7,7 +7,7 @@
 //!
 //! | item | what it checks |
 //! |---|---|
-//! | `handshake` | a `Hello` is answered with a `Hello` of protocol version 1 (and the expected rate) |
+//! | `handshake` | a `Hello` of version 2 is answered with a `Hello2` (or, by a version-1 device that refuses it, one of version 1 with a `Hello`), at the expected rate |
 //! | `version` | a `Hello` of another version gets `Fault { Protocol }`, no hello, no samples |
 //! | `resolution` | the announced encoder resolutions are ones the host can read (positive, at most 0.01 per count) |
 //! | `sampling` | after `Arm`: `seq` from 0 without gaps, status `ARMED` and nothing else, `time_us` consistent with `seq` |
@@ -26,7 +26,8 @@
 
 use crate::plant::Clock;
 use crate::protocol::{
-    CommandFrame, Event, Fault, FaultCode, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION, SensorFrame, status,
+    CommandFrame, Event, Fault, FaultCode, Frame, FrameReader, Hello, Hello2, Message, OLDEST_VERSION,
+    PROTOCOL_VERSION, SensorFrame, status,
 };
 use alloc::format;
 use alloc::string::String;
@@ -86,7 +87,7 @@ pub struct CheckReport {
     /// unusable) are failed with the reason.
     pub items: Vec<Item>,
     /// The device's hello, if it answered.
-    pub hello: Option<Hello>,
+    pub hello: Option<Hello2>,
     /// The last 0 V and `Stop` were acknowledged.
     pub stop_acknowledged: bool,
     /// Stopped by `interrupted()`.
@@ -139,7 +140,7 @@ struct Dev<'a, T: Read + Write, K: Clock> {
     /// Faults received (an item clears the list before it starts).
     faults: Vec<Fault>,
     /// Hellos received (likewise).
-    hellos: Vec<Hello>,
+    hellos: Vec<Hello2>,
     /// Frames whose fault code this host does not know.
     unknown_faults: u32,
     last_seq: u32,
@@ -170,6 +171,8 @@ impl<T: Read + Write, K: Clock> Dev<'_, T, K> {
                         if let Message::Fault(f) = m {
                             self.faults.push(f);
                         } else if let Message::Hello(h) = m {
+                            self.hellos.push(Hello2::from(h));
+                        } else if let Message::Hello2(h) = m {
                             self.hellos.push(h);
                         }
                         return Ok(Some(m));
@@ -207,7 +210,7 @@ impl<T: Read + Write, K: Clock> Dev<'_, T, K> {
     fn sample(&mut self, timeout_us: u64) -> Result<Option<Arrival>, Abort> {
         let deadline = self.clock.now_us().saturating_add(timeout_us);
         while let Some(m) = self.next(deadline)? {
-            if let Message::Sensor(s) = m {
+            if let Some(s) = m.sensor() {
                 self.last_seq = s.seq;
                 return Ok(Some(Arrival { s, at_us: self.clock.now_us() }));
             }
@@ -301,18 +304,32 @@ fn run_items<T: Read + Write, K: Clock>(
     let reply_us = (cfg.reply_timeout_s * 1e6) as u64;
     let now = |d: &Dev<'_, T, K>| d.clock.now_us();
 
-    // handshake
-    dev.send(&Message::Hello(Hello {
-        version: PROTOCOL_VERSION,
-        rate_hz: cfg.rate_hz,
-        cart_m_per_count: 0.0,
-        pendulum_rad_per_count: 0.0,
-    }))?;
-    let deadline = now(dev) + reply_us;
+    // handshake: version 2 first; a device that answers it with `Fault { Protocol }` is
+    // greeted again in version 1 (an old single-pendulum device, which the host still runs).
     let mut hello = None;
-    while let Some(m) = dev.next(deadline)? {
-        if let Message::Hello(h) = m {
-            hello = Some(h);
+    let mut refused_v2 = false;
+    for version in [PROTOCOL_VERSION, OLDEST_VERSION] {
+        dev.faults.clear();
+        dev.send(&Message::Hello(Hello {
+            version,
+            rate_hz: cfg.rate_hz,
+            cart_m_per_count: 0.0,
+            pendulum_rad_per_count: 0.0,
+        }))?;
+        let deadline = now(dev) + reply_us;
+        while let Some(m) = dev.next(deadline)? {
+            match m {
+                Message::Hello2(h) => hello = Some(h),
+                Message::Hello(h) => hello = Some(Hello2::from(h)),
+                Message::Fault(f) if f.code == FaultCode::Protocol => {
+                    refused_v2 = true;
+                    break;
+                }
+                _ => continue,
+            }
+            break;
+        }
+        if hello.is_some() || !refused_v2 {
             break;
         }
     }
@@ -321,18 +338,21 @@ fn run_items<T: Read + Write, K: Clock>(
     };
     report.hello = Some(h);
     let rate_ok = h.rate_hz >= 1 && h.rate_hz <= 20_000 && (cfg.rate_hz == 0 || h.rate_hz == cfg.rate_hz);
+    let version_ok = h.version == PROTOCOL_VERSION || (refused_v2 && h.version == OLDEST_VERSION);
     item(
         report,
         "handshake",
-        h.version == PROTOCOL_VERSION && rate_ok,
+        version_ok && rate_ok,
         format!(
-            "hello of version {} at {} Hz (expected version {PROTOCOL_VERSION}{})",
+            "hello of version {} at {} Hz, {} pendulum (expected version {PROTOCOL_VERSION}, or {OLDEST_VERSION} from a \
+             device that refuses {PROTOCOL_VERSION}{})",
             h.version,
             h.rate_hz,
+            h.pendulum().name(),
             if cfg.rate_hz == 0 { String::new() } else { format!(", {} Hz", cfg.rate_hz) }
         ),
     );
-    if h.version != PROTOCOL_VERSION || !rate_ok {
+    if !version_ok || !rate_ok {
         return Err(Abort::Gone("the handshake failed".into()));
     }
     let period_us = 1e6 / h.rate_hz as f64;
@@ -348,7 +368,7 @@ fn run_items<T: Read + Write, K: Clock>(
     }))?;
     let got = dev.drain(now(dev) + reply_us / 2)?;
     let protocol_fault = dev.faults.iter().any(|f| f.code == FaultCode::Protocol);
-    let samples = got.iter().filter(|m| matches!(m, Message::Sensor(_))).count();
+    let samples = got.iter().filter(|m| m.sensor().is_some()).count();
     item(
         report,
         "version",
@@ -549,7 +569,7 @@ fn run_items<T: Read + Write, K: Clock>(
         }
     }
     let after: Vec<Message> = if acked { dev.drain(now(dev) + (5.0 * period_us) as u64)? } else { Vec::new() };
-    let armed_after = after.iter().filter(|m| matches!(m, Message::Sensor(s) if s.status & status::ARMED != 0)).count();
+    let armed_after = after.iter().filter(|m| m.sensor().is_some_and(|s| s.status & status::ARMED != 0)).count();
     item(
         report,
         "stop",

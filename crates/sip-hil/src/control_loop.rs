@@ -279,15 +279,16 @@ impl Report {
     }
 }
 
-/// One logged sample.
+/// One logged sample of the pendulum whose state has `N` entries (4 or 6).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LogRow {
+pub struct LogRow<const N: usize = 4> {
     /// Host time since the loop started, s.
     pub t_s: f64,
     /// The sample.
     pub sample: Sample,
-    /// The observation `[x, alpha, x_dot, alpha_dot]`.
-    pub obs: [f64; 4],
+    /// The observation: `[x, alpha, x_dot, alpha_dot]`, or the double pendulum's
+    /// `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]`.
+    pub obs: [f64; N],
     /// The controller's command, V.
     pub requested: f64,
     /// The voltage sent, V.
@@ -298,45 +299,74 @@ pub struct LogRow {
     pub deadline_misses: u64,
 }
 
-impl LogRow {
-    /// The CSV header of `sip deploy --log`, in the order of [`LogRow::record`].
-    pub const HEADER: [&'static str; 13] = [
-        "t_s",
-        "seq",
-        "device_time_us",
-        "cart_counts",
-        "pendulum_counts",
-        "x",
-        "alpha",
-        "x_dot",
-        "alpha_dot",
-        "requested_v",
-        "command_v",
-        "status",
-        "latency_us",
-    ];
+/// The CSV header of `sip deploy --log` for the single pendulum.
+const HEADER_SINGLE: [&str; 13] = [
+    "t_s",
+    "seq",
+    "device_time_us",
+    "cart_counts",
+    "pendulum_counts",
+    "x",
+    "alpha",
+    "x_dot",
+    "alpha_dot",
+    "requested_v",
+    "command_v",
+    "status",
+    "latency_us",
+];
+
+/// The CSV header of `sip deploy --log` for the double pendulum.
+const HEADER_DOUBLE: [&str; 16] = [
+    "t_s",
+    "seq",
+    "device_time_us",
+    "cart_counts",
+    "pendulum_counts",
+    "joint_counts",
+    "x",
+    "alpha1",
+    "alpha2",
+    "x_dot",
+    "alpha1_dot",
+    "alpha2_dot",
+    "requested_v",
+    "command_v",
+    "status",
+    "latency_us",
+];
+
+impl<const N: usize> LogRow<N> {
+    /// The CSV header of `sip deploy --log`, in the order of [`LogRow::record`]: the single
+    /// pendulum's 13 columns, or the double's 16 (`joint_counts` and both links' angles).
+    pub const fn header() -> &'static [&'static str] {
+        if N == 6 { &HEADER_DOUBLE } else { &HEADER_SINGLE }
+    }
 
     /// The row's CSV fields (numbers as Rust's `Display` writes them: exact round trip).
     #[cfg(feature = "alloc")]
-    pub fn record(&self) -> [alloc::string::String; 13] {
+    pub fn record(&self) -> alloc::vec::Vec<alloc::string::String> {
         use alloc::format;
         use alloc::string::ToString;
         let s = &self.sample;
-        [
+        let mut r = alloc::vec![
             format!("{:.6}", self.t_s),
             s.seq.to_string(),
             s.device_time_us.to_string(),
             s.cart_counts.to_string(),
             s.pendulum_counts.to_string(),
-            self.obs[0].to_string(),
-            self.obs[1].to_string(),
-            self.obs[2].to_string(),
-            self.obs[3].to_string(),
+        ];
+        if N == 6 {
+            r.push(s.joint_counts.unwrap_or(0).to_string());
+        }
+        r.extend(self.obs.iter().map(f64::to_string));
+        r.extend([
             self.requested.to_string(),
             self.volts.to_string(),
             s.status.to_string(),
             self.latency_us.to_string(),
-        ]
+        ]);
+        r
     }
 }
 
@@ -376,13 +406,17 @@ struct Last {
 
 /// Run the loop until the duration ends, a limit trips, the plant fails, or `interrupted()`
 /// returns true (checked once per sample). `on_sample` sees every answered sample.
-pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
+///
+/// The pendulum is the controller's: `N = 4` inputs run the single pendulum, `N = 6` the double
+/// (its samples carry the joint encoder; the pendulum limit holds for both links, each judged
+/// from upright).
+pub fn run<P: Plant + ?Sized, C: Controller<N> + ?Sized, K: Clock + ?Sized, const N: usize>(
     plant: &mut P,
     controller: &mut C,
     cfg: &LoopConfig,
     clock: &K,
     mut interrupted: impl FnMut() -> bool,
-    mut on_sample: impl FnMut(&LogRow),
+    mut on_sample: impl FnMut(&LogRow<N>),
 ) -> Report {
     let period = cfg.period_s();
     let period_us = 1e6 * period;
@@ -481,12 +515,20 @@ pub fn run<P: Plant + ?Sized, C: Controller + ?Sized, K: Clock + ?Sized>(
         let deadline = offset + sample.device_time_us as i128 + period_us as i128;
         report.late_commands += u64::from(sample.status & status::LATE_COMMAND != 0);
         report.device_overruns += u64::from(sample.status & status::DEVICE_OVERRUN != 0);
-        let obs = est.update(&sample);
+        let obs: [f64; N] = est.observe(&sample);
+        // The positions and their rates: x and alpha (single), or x, alpha1 and alpha2 (double).
+        let (q, dq) = obs.split_at(N / 2);
+        let tilt = q[1..].iter().fold(0.0f64, |m, a| m.max(a.abs()));
         report.max_abs_x_m = report.max_abs_x_m.max(obs[0].abs());
-        report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(obs[1].abs().to_degrees());
-        let stopped = safety.check_state(obs[0], obs[1]).or_else(|| safety.check_speed(obs[2])).or_else(|| {
-            (gap_s > 0.0).then(|| safety.check_state(obs[0] + obs[2] * gap_s, obs[1] + obs[3] * gap_s)).flatten()
-        });
+        report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(tilt.to_degrees());
+        // Each link's angle is judged by the pendulum limit, the cart's position and speed by
+        // theirs; over a gap, at the rates they had.
+        let judge = |safety: &mut Safety, t: f64| {
+            (1..q.len()).find_map(|i| safety.check_state(q[0] + dq[0] * t, q[i] + dq[i] * t))
+        };
+        let stopped = judge(&mut safety, 0.0)
+            .or_else(|| safety.check_speed(dq[0]))
+            .or_else(|| (gap_s > 0.0).then(|| judge(&mut safety, gap_s)).flatten());
         let requested = if stopped.is_some() { 0.0 } else { controller.control(&obs) };
         let volts = safety.filter(requested, period);
         if safety.latched().is_some() {

@@ -187,8 +187,14 @@ pub fn run_monitor<T: Read + Write, K: Clock>(
         last_fresh_us = plant.now_us();
         let device_time_us = plant.device_time_us().unwrap_or(0);
         let t_s = device_time_us as f64 * 1e-6;
-        let sample =
-            Sample { seq: t.seq, device_time_us, cart_counts: t.cart, pendulum_counts: t.pendulum, status: t.status };
+        let sample = Sample {
+            seq: t.seq,
+            device_time_us,
+            cart_counts: t.cart,
+            pendulum_counts: t.pendulum,
+            joint_counts: None,
+            status: t.status,
+        };
         let obs = est.update(&sample);
         if !(t.volts.is_finite() && libm::fabsf(t.volts) <= 10.5) {
             (r.outcome, r.detail) =

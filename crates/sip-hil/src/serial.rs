@@ -10,7 +10,8 @@
 
 use crate::plant::{Clock, Error, ErrorKind, ErrorType, LinkStats, Plant, Sample};
 use crate::protocol::{
-    CommandFrame, DecoderStats, Event, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION, Telemetry,
+    CommandFrame, DecoderStats, Event, Frame, FrameReader, Hello, Hello2, Message, OLDEST_VERSION, PROTOCOL_VERSION,
+    Telemetry,
 };
 use crate::{InvalidSetting, check};
 use embedded_io::{Error as _, ErrorKind as IoKind, Read, Write};
@@ -95,7 +96,7 @@ pub struct SerialPlant<T: Read + Write, K: Clock> {
     clock: K,
     cfg: SerialConfig,
     rx: FrameReader,
-    device: Option<Hello>,
+    device: Option<Hello2>,
     skipped: u64,
     last_fault: Option<crate::protocol::Fault>,
     time: Option<(u32, i64)>,
@@ -148,8 +149,9 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
         self.skipped
     }
 
-    /// The device's hello, after [`SerialPlant::connect`].
-    pub fn device(&self) -> Option<&Hello> {
+    /// The device's hello, after [`SerialPlant::connect`] (a version-1 device's in version 2's
+    /// terms: no joint encoder).
+    pub fn device(&self) -> Option<&Hello2> {
         self.device.as_ref()
     }
 
@@ -205,28 +207,31 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
         t.max(0) as u64
     }
 
-    /// Handshake: send hello, wait for the device's hello (same protocol version, and the rate
-    /// `expected_rate_hz` unless it is 0), then arm.
-    pub fn connect(&mut self, expected_rate_hz: u32) -> Result<Hello, SerialError> {
-        self.send(&Message::Hello(Hello {
-            version: PROTOCOL_VERSION,
-            rate_hz: expected_rate_hz,
-            cart_m_per_count: 0.0,
-            pendulum_rad_per_count: 0.0,
-        }))?;
-        let deadline = self.clock.now_us() + self.cfg.handshake_timeout_us;
-        let hello = loop {
-            match self.next_frame(deadline, "no hello from the device")? {
-                Message::Hello(h) => break h,
-                Message::Fault(f) => {
-                    self.last_fault = Some(f);
-                    return Err(err(ErrorKind::DeviceFault, "device fault during handshake"));
-                }
-                _ => {}
-            }
+    /// Handshake: send hello, wait for the device's hello (a protocol version this side speaks,
+    /// and the rate `expected_rate_hz` unless it is 0), then arm. The host opens with version 2;
+    /// a device that answers `Fault { Protocol }` (a version-1 device) is greeted again with
+    /// version 1 and, when it answers, runs as a single pendulum. The answer, in version 2's
+    /// terms, says which pendulum the device carries ([`Hello2::pendulum`]).
+    pub fn connect(&mut self, expected_rate_hz: u32) -> Result<Hello2, SerialError> {
+        let hello = self.handshake(expected_rate_hz)?;
+        self.arm()?;
+        Ok(hello)
+    }
+
+    /// [`SerialPlant::connect`] without the arming: the device's hello, checked, for a caller
+    /// that decides from it whether to run (a host of the other pendulum refuses before the
+    /// device ever samples); then [`SerialPlant::arm`].
+    pub fn handshake(&mut self, expected_rate_hz: u32) -> Result<Hello2, SerialError> {
+        let hello = match self.greet(PROTOCOL_VERSION, expected_rate_hz)? {
+            Some(h) => h,
+            None => self
+                .greet(OLDEST_VERSION, expected_rate_hz)?
+                .ok_or(err(ErrorKind::Protocol, "the device speaks neither protocol version 2 nor 1"))?,
         };
-        if hello.version != PROTOCOL_VERSION {
-            return Err(err(ErrorKind::Protocol, "protocol version mismatch"));
+        if let Some(j) = (hello.joint_rad_per_count != 0.0).then_some(hello.joint_rad_per_count)
+            && !(j.is_finite() && j > 0.0 && j <= 1e-2)
+        {
+            return Err(err(ErrorKind::Protocol, "the device announced no usable joint encoder resolution"));
         }
         if expected_rate_hz != 0 && hello.rate_hz != expected_rate_hz {
             return Err(err(ErrorKind::Protocol, "the device's sample rate differs from the expected rate"));
@@ -238,9 +243,52 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
             return Err(err(ErrorKind::Protocol, "the device announced no usable encoder resolution"));
         }
         self.device = Some(hello);
-        self.running = true;
-        self.send(&Message::Arm)?;
         Ok(hello)
+    }
+
+    /// Arm the device after [`SerialPlant::handshake`]: it starts sampling. From here on a
+    /// plant dropped without a safe stop stops the device first.
+    pub fn arm(&mut self) -> Result<(), SerialError> {
+        if self.device.is_none() {
+            return Err(err(ErrorKind::Protocol, "arm before a handshake"));
+        }
+        self.running = true;
+        self.send(&Message::Arm)
+    }
+
+    /// One hello of `version`, and the device's answer: `Some` for a hello of that version,
+    /// `None` for `Fault { Protocol }` (the device does not speak it).
+    fn greet(&mut self, version: u16, expected_rate_hz: u32) -> Result<Option<Hello2>, SerialError> {
+        self.send(&Message::Hello(Hello {
+            version,
+            rate_hz: expected_rate_hz,
+            cart_m_per_count: 0.0,
+            pendulum_rad_per_count: 0.0,
+        }))?;
+        let deadline = self.clock.now_us() + self.cfg.handshake_timeout_us;
+        loop {
+            match self.next_frame(deadline, "no hello from the device")? {
+                Message::Hello2(h) if version == PROTOCOL_VERSION && h.version == PROTOCOL_VERSION => {
+                    return Ok(Some(h));
+                }
+                // A version-1 hello answers either greeting: the device speaks version 1.
+                Message::Hello(h) if h.version == OLDEST_VERSION => {
+                    return Ok(Some(Hello2::from(h)));
+                }
+                Message::Hello(_) | Message::Hello2(_) => {
+                    return Err(err(ErrorKind::Protocol, "protocol version mismatch"));
+                }
+                Message::Fault(f) if f.code == crate::protocol::FaultCode::Protocol => {
+                    self.last_fault = Some(f);
+                    return Ok(None);
+                }
+                Message::Fault(f) => {
+                    self.last_fault = Some(f);
+                    return Err(err(ErrorKind::DeviceFault, "device fault during handshake"));
+                }
+                _ => {}
+            }
+        }
     }
 
     /// Wait up to the acknowledgement timeout for the device's `Stop` (other frames, such as
@@ -280,7 +328,7 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
                     self.unwrap_time(t.time_us);
                     return Ok(t);
                 }
-                Message::Sensor(_) => {
+                Message::Sensor(_) | Message::Sensor3(_) => {
                     return Err(err(ErrorKind::Protocol, "the device sends sensor frames: it is in link mode"));
                 }
                 Message::Fault(f) => {
@@ -328,23 +376,34 @@ impl<T: Read + Write, K: Clock> Plant for SerialPlant<T, K> {
             } else {
                 self.next_frame(deadline, "sensor timeout")?
             };
-            match msg {
-                Message::Sensor(s) => {
-                    if got.is_some() {
-                        self.skipped += 1;
-                    }
-                    self.last_seq = Some(s.seq);
-                    let mut sample = Sample::from(s);
-                    sample.device_time_us = self.unwrap_time(s.time_us);
-                    got = Some(sample);
-                }
+            let (sample, time_us) = match msg {
+                Message::Sensor(s) => (Sample::from(s), s.time_us),
+                Message::Sensor3(s) => (Sample::from(s), s.time_us),
                 Message::Fault(f) => {
                     self.last_fault = Some(f);
                     return Err(err(ErrorKind::DeviceFault, "the device reported a fault"));
                 }
                 Message::Stop => return Err(err(ErrorKind::LinkLost, "the device stopped")),
-                _ => {}
+                _ => continue,
+            };
+            // The samples are of the pendulum the device announced: three encoders from the
+            // double pendulum, two from the single.
+            let double = self.device.is_some_and(|h| h.pendulum() == sip_dynamics::Pendulum::Double);
+            if sample.joint_counts.is_some() != double {
+                return Err(err(
+                    ErrorKind::Protocol,
+                    if double {
+                        "the device announced a joint encoder and sent a sample without it"
+                    } else {
+                        "the device announced no joint encoder and sent a sample with one"
+                    },
+                ));
             }
+            if got.is_some() {
+                self.skipped += 1;
+            }
+            self.last_seq = Some(sample.seq);
+            got = Some(Sample { device_time_us: self.unwrap_time(time_us), ..sample });
         }
         got.ok_or(err(ErrorKind::Timeout, "sensor timeout"))
     }

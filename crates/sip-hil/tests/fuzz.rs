@@ -11,7 +11,7 @@
 
 use proptest::prelude::*;
 use sip_hil::plant::{Clock, Plant};
-use sip_hil::protocol::{CommandFrame, Frame, Hello, Message, PROTOCOL_VERSION, SensorFrame};
+use sip_hil::protocol::{CommandFrame, Frame, Hello, Hello2, Message, PROTOCOL_VERSION, Sensor3Frame, SensorFrame};
 use sip_hil::{SerialConfig, SerialPlant};
 use std::cell::Cell;
 
@@ -28,6 +28,16 @@ fn stream() -> impl Strategy<Value = Vec<u8>> {
         (any::<u32>(), any::<u32>(), any::<i32>(), any::<i32>(), any::<u8>()).prop_map(|(seq, t, c, p, s)| {
             Message::Sensor(SensorFrame { seq, time_us: t, cart: c, pendulum: p, status: s })
         }),
+        (any::<u32>(), any::<u32>(), any::<i32>(), any::<i32>(), any::<i32>(), any::<u8>()).prop_map(
+            |(seq, t, c, p, j, s)| Message::Sensor3(Sensor3Frame {
+                seq,
+                time_us: t,
+                cart: c,
+                pendulum: p,
+                joint: j,
+                status: s
+            })
+        ),
     ]
     .prop_map(|m| Frame::new(&m).as_bytes().to_vec());
     let piece = prop_oneof![proptest::collection::vec(any::<u8>(), 0..40), frame];
@@ -85,14 +95,16 @@ impl Clock for Ticks {
     }
 }
 
-/// The host end: the serial plant reading samples from a device's arbitrary bytes.
-fn host_end(bytes: &[u8], chunk: usize) -> Result<(), TestCaseError> {
-    let hello = Frame::new(&Message::Hello(Hello {
-        version: PROTOCOL_VERSION,
-        rate_hz: 50,
-        cart_m_per_count: 2e-5,
-        pendulum_rad_per_count: 1e-3,
-    }));
+/// The host end: the serial plant reading samples from a device's arbitrary bytes, after the
+/// hello of a version-1 device (`device` 0), a version-2 single pendulum (1) or a double (2).
+fn host_end(bytes: &[u8], chunk: usize, device: u8) -> Result<(), TestCaseError> {
+    let v1 = Hello { version: 1, rate_hz: 50, cart_m_per_count: 2e-5, pendulum_rad_per_count: 1e-3 };
+    let v2 = |joint| Hello2 { version: PROTOCOL_VERSION, joint_rad_per_count: joint, ..Hello2::from(v1) };
+    let hello = Frame::new(&match device {
+        0 => Message::Hello(v1),
+        1 => Message::Hello2(v2(0.0)),
+        _ => Message::Hello2(v2(1e-3)),
+    });
     let mut data = hello.as_bytes().to_vec();
     data.extend_from_slice(bytes);
     let mut p = SerialPlant::new(Bytes { data, pos: 0, chunk }, Ticks(Cell::new(0)), SerialConfig::default());
@@ -113,8 +125,8 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
 
     #[test]
-    fn the_host_end_takes_any_bytes(bytes in stream(), chunk in 1usize..100) {
-        host_end(&bytes, chunk)?;
+    fn the_host_end_takes_any_bytes(bytes in stream(), chunk in 1usize..100, device in 0u8..3) {
+        host_end(&bytes, chunk, device)?;
     }
 }
 
@@ -123,7 +135,7 @@ proptest! {
 
     #[test]
     #[ignore = "long fuzz run: SIP_FUZZ_CASES=N cargo test --release -p sip-hil --test fuzz -- --ignored"]
-    fn fuzz_the_host_end(bytes in stream(), chunk in 1usize..100) {
-        host_end(&bytes, chunk)?;
+    fn fuzz_the_host_end(bytes in stream(), chunk in 1usize..100, device in 0u8..3) {
+        host_end(&bytes, chunk, device)?;
     }
 }

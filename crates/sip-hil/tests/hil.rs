@@ -2,12 +2,15 @@
 //! serial plant against a scripted device on byte buffers.
 
 use sip_control::{Lqr, LqrDesign, LqrWeights};
+use sip_dynamics::Pendulum;
 use sip_dynamics::{Params, SamplePeriod, State};
 use sip_firmware::sim::{DeviceConfig, SimPlant};
 use sip_hil::control_loop::{LoopConfig, Outcome, run};
 use sip_hil::estimate::{Estimator, EstimatorConfig};
 use sip_hil::plant::{Clock, ErrorKind, Plant, Sample};
-use sip_hil::protocol::{CommandFrame, Frame, Hello, Message, PROTOCOL_VERSION, SensorFrame};
+use sip_hil::protocol::{
+    CommandFrame, Fault, FaultCode, Frame, Hello, Hello2, Message, PROTOCOL_VERSION, Sensor3Frame, SensorFrame,
+};
 use sip_hil::{Safety, SafetyConfig, SerialConfig, SerialPlant, StopReason};
 use std::cell::Cell;
 
@@ -241,9 +244,10 @@ fn sensor(seq: u32) -> Vec<u8> {
         .to_vec()
 }
 
+/// A version-1 device's hello (what every device before the double pendulum sends).
 fn device_hello() -> Vec<u8> {
     Frame::new(&Message::Hello(Hello {
-        version: PROTOCOL_VERSION,
+        version: 1,
         rate_hz: 50,
         cart_m_per_count: 2.27485e-5,
         pendulum_rad_per_count: 1.534e-3,
@@ -502,4 +506,150 @@ fn loop_settings_are_bounded_and_named() {
     LoopConfig { rate_hz: 500, estimator: EstimatorConfig { cutoff_rad_s: 200.0, ..Default::default() }, ..d() }
         .validate()
         .unwrap();
+}
+
+fn frames(msgs: &[Message]) -> Vec<u8> {
+    msgs.iter().flat_map(|m| Frame::new(m).as_bytes().to_vec()).collect()
+}
+
+fn host_hello(version: u16) -> Message {
+    Message::Hello(Hello { version, rate_hz: 50, cart_m_per_count: 0.0, pendulum_rad_per_count: 0.0 })
+}
+
+fn sensor3(seq: u32, joint: i32) -> Message {
+    Message::Sensor3(Sensor3Frame { seq, time_us: seq * 20_000, cart: 10, pendulum: -3, joint, status: 1 })
+}
+
+/// A device of before the double pendulum answers version 2's hello with `Fault { Protocol }`:
+/// the host greets it again in version 1 and runs it as a single pendulum, bytes as before.
+#[test]
+fn serial_plant_falls_back_to_version_1_for_an_old_device() {
+    let mut rx = frames(&[Message::Fault(Fault { code: FaultCode::Protocol, seq: 0 })]);
+    rx.extend(device_hello());
+    rx.extend(sensor(0));
+    let wire = Wire { rx, pos: 0, chunk: 5, tx: Vec::new(), eof: false };
+    let mut p = SerialPlant::new(wire, VirtualClock(Cell::new(0)), SerialConfig::default());
+    let h = p.connect(50).unwrap();
+    assert_eq!((h.version, h.pendulum()), (1, Pendulum::Single));
+    let s = p.read_sample().unwrap();
+    assert_eq!((s.seq, s.joint_counts), (0, None));
+    assert_eq!(p.into_inner().tx, frames(&[host_hello(PROTOCOL_VERSION), host_hello(1), Message::Arm]));
+    // A device that refuses both versions: a protocol error naming them, never armed.
+    let rx = frames(&[Message::Fault(Fault { code: FaultCode::Protocol, seq: 0 }); 2]);
+    let wire = Wire { rx, pos: 0, chunk: 5, tx: Vec::new(), eof: false };
+    let mut p = SerialPlant::new(wire, VirtualClock(Cell::new(0)), SerialConfig::default());
+    let e = p.connect(50).unwrap_err();
+    assert_eq!(sip_hil::plant::Error::kind(&e), ErrorKind::Protocol, "{e:?}");
+    assert!(e.what.contains("neither protocol version 2 nor 1"), "{e:?}");
+    assert!(!p.into_inner().tx.ends_with(Frame::new(&Message::Arm).as_bytes()));
+}
+
+/// A version-2 device with the joint encoder: its hello says so, its samples carry the joint's
+/// counts, and a sample of the other pendulum's kind is a protocol error (the host never runs
+/// a double pendulum on two encoders, or reads a third it was not told of).
+#[test]
+fn serial_plant_reads_the_double_pendulums_third_encoder_and_refuses_the_wrong_kind() {
+    let pend = 1.534e-3;
+    let double = Hello2 {
+        version: PROTOCOL_VERSION,
+        rate_hz: 50,
+        cart_m_per_count: 2.27485e-5,
+        pendulum_rad_per_count: pend,
+        joint_rad_per_count: pend,
+    };
+    let rx = frames(&[Message::Hello2(double), sensor3(0, 7), sensor3(1, -7)]);
+    let mut rx = rx;
+    rx.extend(sensor(2));
+    let wire = Wire { rx, pos: 0, chunk: 4, tx: Vec::new(), eof: false };
+    let mut p = SerialPlant::new(wire, VirtualClock(Cell::new(0)), SerialConfig::default());
+    assert_eq!(p.connect(50).unwrap().pendulum(), Pendulum::Double);
+    assert_eq!(p.read_sample().unwrap().joint_counts, Some(7));
+    p.write_command(0, 0.5).unwrap();
+    let s = p.read_sample().unwrap();
+    assert_eq!((s.seq, s.device_time_us, s.joint_counts), (1, 20_000, Some(-7)));
+    p.write_command(1, 0.5).unwrap();
+    let e = p.read_sample().unwrap_err();
+    assert_eq!(sip_hil::plant::Error::kind(&e), ErrorKind::Protocol);
+    assert!(e.what.contains("without it"), "{e:?}");
+    // A single pendulum (no joint encoder) that sends a three-encoder sample.
+    let rx = frames(&[Message::Hello2(Hello2 { joint_rad_per_count: 0.0, ..double }), sensor3(0, 1)]);
+    let wire = Wire { rx, pos: 0, chunk: 4, tx: Vec::new(), eof: false };
+    let mut p = SerialPlant::new(wire, VirtualClock(Cell::new(0)), SerialConfig::default());
+    assert_eq!(p.connect(50).unwrap().pendulum(), Pendulum::Single);
+    assert_eq!(sip_hil::plant::Error::kind(&p.read_sample().unwrap_err()), ErrorKind::Protocol);
+    // A joint resolution no IP02 has.
+    let rx = frames(&[Message::Hello2(Hello2 { joint_rad_per_count: 0.5, ..double })]);
+    let wire = Wire { rx, pos: 0, chunk: 4, tx: Vec::new(), eof: false };
+    let mut p = SerialPlant::new(wire, VirtualClock(Cell::new(0)), SerialConfig::default());
+    assert_eq!(sip_hil::plant::Error::kind(&p.connect(50).unwrap_err()), ErrorKind::Protocol);
+}
+
+/// The estimator of the double pendulum: the upper link is the pivot's angle plus the joint's,
+/// and every velocity is the same Tustin filter as the single pendulum's (checked against the
+/// single pendulum's estimator fed the same positions).
+#[test]
+fn the_double_pendulums_estimate_adds_the_joint_to_the_pivot() {
+    let cfg = EstimatorConfig::default();
+    let mut est = Estimator::new(cfg, 0.02);
+    let mut lower = Estimator::new(cfg, 0.02);
+    // The upper link's absolute counts through a single-pendulum estimator.
+    let mut upper = Estimator::new(cfg, 0.02);
+    for k in 0..40u32 {
+        let (c, p, j) = ((k * k) as i32, (3 * k) as i32 - 50, 20 - (k as i32));
+        let s = Sample {
+            seq: k,
+            device_time_us: k as u64 * 20_000,
+            cart_counts: c,
+            pendulum_counts: p,
+            joint_counts: Some(j),
+            status: 1,
+        };
+        let o = est.update_double(&s);
+        let l = lower.update(&Sample { joint_counts: None, ..s });
+        let u = upper.update(&Sample { pendulum_counts: p + j, joint_counts: None, ..s });
+        assert_eq!([o[0], o[1], o[3], o[4]], l, "the cart and the lower link as the single pendulum's");
+        assert!((o[2] - u[1]).abs() < 1e-12 && (o[5] - u[3]).abs() < 1e-9, "{o:?} {u:?}");
+    }
+}
+
+/// The loop runs the double pendulum with its 6-state LQR through the firmware on the
+/// simulated board (three encoders, version 2); without control, the upper link's fall
+/// stops it at the pendulum limit.
+#[test]
+fn the_loop_balances_the_simulated_double_pendulum_and_judges_both_links() {
+    use sip_dynamics::dip::{DipParams, DipState};
+    use sip_firmware::sim::DoubleRig;
+    let dip = |initial| {
+        SimPlant::new(DeviceConfig {
+            double: Some(DoubleRig { initial, ..DoubleRig::default() }),
+            ..DeviceConfig::default()
+        })
+        .unwrap()
+    };
+    let mut lqr =
+        Lqr::dip(&DipParams::default(), &LqrWeights::DIP, LqrDesign::Discrete { dt: SamplePeriod::PAPER }).unwrap();
+    let mut plant = dip(DipState { alpha1: 0.02, alpha2: -0.01, ..DipState::default() });
+    let r = run(
+        &mut plant,
+        &mut lqr,
+        &LoopConfig::default(),
+        &VirtualClock(Cell::new(0)),
+        || false,
+        |row| {
+            assert!(row.sample.joint_counts.is_some());
+        },
+    );
+    assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
+    assert_eq!(r.steps, 500);
+    assert!(r.max_abs_alpha_deg < 3.0 && r.max_abs_x_m < 0.1, "{r:?}");
+    let s = plant.device().double_state().unwrap();
+    assert!(s.alpha1.abs() < 0.01 && s.alpha2.abs() < 0.01, "{s:?}");
+    // No control, the lower link upright and the upper one leaning: the upper link falls past
+    // the 20 deg limit (the lower is pushed the other way, less far).
+    let mut plant = dip(DipState { alpha2: 0.05, ..DipState::default() });
+    let r =
+        run(&mut plant, &mut |_: &[f64; 6]| 0.0, &LoopConfig::default(), &VirtualClock(Cell::new(0)), || false, |_| {});
+    assert_eq!((r.outcome, r.reason), (Outcome::Stopped, Some(StopReason::PendulumLimit)));
+    assert!(r.max_abs_alpha_deg > 20.0, "{r:?}");
+    assert!(plant.device().double_state().unwrap().alpha2.abs() > 20f64.to_radians());
 }

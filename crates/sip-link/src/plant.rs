@@ -53,6 +53,9 @@ pub struct Sample {
     pub cart_counts: i32,
     /// Pendulum encoder, counts (0 upright, counter-clockwise positive).
     pub pendulum_counts: i32,
+    /// Joint encoder of the double pendulum, counts (the upper link relative to the lower, 0
+    /// in line, counter-clockwise positive); `None` for the single pendulum.
+    pub joint_counts: Option<i32>,
     /// Status flags ([`crate::protocol::status`]).
     pub status: u8,
 }

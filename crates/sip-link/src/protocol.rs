@@ -11,12 +11,28 @@
 use crc::{CRC_16_IBM_3740, Crc};
 use serde::{Deserialize, Serialize};
 
-/// Protocol version carried in [`Hello`]; bumped on any incompatible change.
-pub const PROTOCOL_VERSION: u16 = 1;
+/// Protocol version carried in [`Hello`]; bumped on any change a peer must know of.
+///
+/// Version 2 adds the double pendulum's third encoder: the device's answer [`Hello2`] (which
+/// says whether a joint encoder is fitted) and the three-encoder sample [`Sensor3Frame`]. Every
+/// version-1 frame keeps its layout and meaning, so the two versions interoperate:
+///
+/// * a host of version 2 opens with `Hello { version: 2 }`; a version-2 device answers
+///   [`Hello2`], a version-1 device `Fault { Protocol }`, and the host then opens again with
+///   `Hello { version: 1 }`, which the old device answers with its `Hello` (a single pendulum);
+/// * a device of version 2 answers `Hello { version: 1 }` (an old host) with a version-1
+///   `Hello` when it is a single pendulum, and with `Fault { Protocol }` when it carries the
+///   double pendulum, which an old host cannot run;
+/// * a single pendulum's samples are `Sensor` frames in either version; only a device with the
+///   joint encoder sends `Sensor3`.
+pub const PROTOCOL_VERSION: u16 = 2;
 
-/// Largest payload (postcard bytes) any message encodes to (a [`Telemetry`] frame with every
+/// The oldest version this side still speaks (see [`PROTOCOL_VERSION`]).
+pub const OLDEST_VERSION: u16 = 1;
+
+/// Largest payload (postcard bytes) any message encodes to (a [`Sensor3Frame`] with every
 /// varint at its longest).
-pub const MAX_PAYLOAD: usize = 26;
+pub const MAX_PAYLOAD: usize = 27;
 /// Largest frame on the wire: two delimiters, COBS overhead and the CRC.
 pub const MAX_FRAME: usize = cobs::max_encoding_length(MAX_PAYLOAD + 2) + 2;
 
@@ -42,7 +58,8 @@ pub mod status {
     pub const LATCHED: u8 = 0x20;
 }
 
-/// Version and sampling information, exchanged first in both directions.
+/// Version and sampling information: the host's opening of the handshake (every version), and
+/// a version-1 device's answer (a version-2 device answers [`Hello2`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Hello {
     /// [`PROTOCOL_VERSION`] of the sender.
@@ -53,6 +70,43 @@ pub struct Hello {
     pub cart_m_per_count: f32,
     /// Pendulum encoder resolution, rad/count (0 from the host).
     pub pendulum_rad_per_count: f32,
+}
+
+/// A version-2 device's answer to a host's `Hello { version: 2 }`: its rate, its encoders and
+/// whether the joint encoder of the double pendulum is fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Hello2 {
+    /// The device's [`PROTOCOL_VERSION`] (2).
+    pub version: u16,
+    /// Sample rate, Hz.
+    pub rate_hz: u32,
+    /// Cart encoder resolution, m/count.
+    pub cart_m_per_count: f32,
+    /// Pivot encoder resolution (the single pendulum, or the double's lower link), rad/count.
+    pub pendulum_rad_per_count: f32,
+    /// Joint encoder resolution (the upper link relative to the lower), rad/count; 0 when no
+    /// joint encoder is fitted (a single pendulum, whose samples are `Sensor` frames).
+    pub joint_rad_per_count: f32,
+}
+
+impl Hello2 {
+    /// The pendulum the device carries: double when a joint encoder is fitted.
+    pub fn pendulum(&self) -> sip_dynamics::Pendulum {
+        if self.joint_rad_per_count == 0.0 { sip_dynamics::Pendulum::Single } else { sip_dynamics::Pendulum::Double }
+    }
+}
+
+impl From<Hello> for Hello2 {
+    /// What a version-1 device's hello says in version 2's terms (no joint encoder).
+    fn from(h: Hello) -> Self {
+        Self {
+            version: h.version,
+            rate_hz: h.rate_hz,
+            cart_m_per_count: h.cart_m_per_count,
+            pendulum_rad_per_count: h.pendulum_rad_per_count,
+            joint_rad_per_count: 0.0,
+        }
+    }
 }
 
 /// One sensor sample, device to host.
@@ -77,7 +131,58 @@ impl From<SensorFrame> for crate::plant::Sample {
             device_time_us: s.time_us as u64,
             cart_counts: s.cart,
             pendulum_counts: s.pendulum,
+            joint_counts: None,
             status: s.status,
+        }
+    }
+}
+
+/// One sample of the double pendulum's three encoders, device to host (version 2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Sensor3Frame {
+    /// Sample number since arming, from 0; wraps at 2^32.
+    pub seq: u32,
+    /// Device time of the sample, us since arming (wraps after ~71 minutes).
+    pub time_us: u32,
+    /// Cart encoder, counts (0 at the track centre).
+    pub cart: i32,
+    /// Pivot encoder: the lower link from upright, counts (counter-clockwise positive).
+    pub pendulum: i32,
+    /// Joint encoder: the upper link relative to the lower, counts (0 when in line,
+    /// counter-clockwise positive).
+    pub joint: i32,
+    /// [`status`] flags.
+    pub status: u8,
+}
+
+impl From<Sensor3Frame> for crate::plant::Sample {
+    fn from(s: Sensor3Frame) -> Self {
+        Self {
+            seq: s.seq,
+            device_time_us: s.time_us as u64,
+            cart_counts: s.cart,
+            pendulum_counts: s.pendulum,
+            joint_counts: Some(s.joint),
+            status: s.status,
+        }
+    }
+}
+
+impl crate::plant::Sample {
+    /// The wire form of a sample: `Sensor3` when it carries the joint encoder, else `Sensor`
+    /// (device time wraps at 2^32 us).
+    pub fn to_message(&self) -> Message {
+        let time_us = self.device_time_us as u32;
+        match self.joint_counts {
+            Some(joint) => Message::Sensor3(Sensor3Frame {
+                seq: self.seq,
+                time_us,
+                cart: self.cart_counts,
+                pendulum: self.pendulum_counts,
+                joint,
+                status: self.status,
+            }),
+            None => Message::Sensor(SensorFrame::from(self)),
         }
     }
 }
@@ -168,6 +273,38 @@ pub enum Message {
     Fault(Fault),
     /// 6: a standalone device's sample and its own command (device to host).
     Telemetry(Telemetry),
+    /// 7: a version-2 device's answer to a version-2 hello (device to host).
+    Hello2(Hello2),
+    /// 8: a sample of the double pendulum's three encoders (device to host; version 2).
+    Sensor3(Sensor3Frame),
+}
+
+impl Message {
+    /// The sensor sample of a `Sensor` or `Sensor3` frame, without the joint encoder: what a
+    /// check of a sample's sequence, timing and flags reads, whichever pendulum sent it.
+    pub fn sensor(&self) -> Option<SensorFrame> {
+        match *self {
+            Message::Sensor(s) => Some(s),
+            Message::Sensor3(s) => Some(SensorFrame {
+                seq: s.seq,
+                time_us: s.time_us,
+                cart: s.cart,
+                pendulum: s.pendulum,
+                status: s.status,
+            }),
+            _ => None,
+        }
+    }
+
+    /// The [`status`] flags of a sample frame (`Sensor`, `Sensor3`, `Telemetry`).
+    pub fn status_mut(&mut self) -> Option<&mut u8> {
+        match self {
+            Message::Sensor(s) => Some(&mut s.status),
+            Message::Sensor3(s) => Some(&mut s.status),
+            Message::Telemetry(t) => Some(&mut t.status),
+            _ => None,
+        }
+    }
 }
 
 /// Encoding failed: the output buffer is too small (use [`MAX_FRAME`]).

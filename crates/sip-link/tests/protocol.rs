@@ -3,9 +3,10 @@
 //! arbitrary bytes.
 
 use proptest::prelude::*;
+use sip_link::plant::Sample;
 use sip_link::protocol::{
-    CommandFrame, Decoder, Event, Fault, FaultCode, Frame, Hello, MAX_FRAME, MAX_PAYLOAD, Message, SensorFrame,
-    Telemetry, status,
+    CommandFrame, Decoder, Event, Fault, FaultCode, Frame, Hello, Hello2, MAX_FRAME, MAX_PAYLOAD, Message,
+    Sensor3Frame, SensorFrame, Telemetry, status,
 };
 
 fn hex(s: &str) -> Vec<u8> {
@@ -43,6 +44,98 @@ fn wire_bytes_are_pinned() {
 }
 
 #[test]
+fn version_2_wire_bytes_are_pinned_and_keep_version_1_frames() {
+    // Computed by the same hand-written Python as version 1's (docs/protocol.md).
+    let pend = (2.0 * std::f64::consts::PI / 4096.0) as f32;
+    let hello2 = |joint| {
+        Message::Hello2(Hello2 {
+            version: 2,
+            rate_hz: 50,
+            cart_m_per_count: 22.7485e-6,
+            pendulum_rad_per_count: pend,
+            joint_rad_per_count: joint,
+        })
+    };
+    assert_eq!(Frame::new(&hello2(0.0)).as_bytes(), hex("000c07023208d4be37db0fc93a01010103e24000"));
+    assert_eq!(Frame::new(&hello2(pend)).as_bytes(), hex("001207023208d4be37db0fc93adb0fc93a1ae100"));
+    let Message::Hello2(h) = hello2(0.0) else { unreachable!() };
+    assert_eq!(h.pendulum(), sip_dynamics::Pendulum::Single);
+    let Message::Hello2(h) = hello2(pend) else { unreachable!() };
+    assert_eq!(h.pendulum(), sip_dynamics::Pendulum::Double);
+    let host = Message::Hello(Hello { version: 2, rate_hz: 50, cart_m_per_count: 0.0, pendulum_rad_per_count: 0.0 });
+    assert_eq!(Frame::new(&host).as_bytes(), hex("00010302320101010101010103e03800"));
+    let s3 = Message::Sensor3(Sensor3Frame {
+        seq: 1234,
+        time_us: 24_680_000,
+        cart: -4396,
+        pendulum: 17,
+        joint: -5,
+        status: status::ARMED,
+    });
+    assert_eq!(Frame::new(&s3).as_bytes(), hex("000f08d209c0ace20bd7442209017df800"));
+    // A sample's wire form: `Sensor3` with the joint encoder (its version-1 part as `sensor()`
+    // reads it), the unchanged version-1 `Sensor` without.
+    let sample = Sample {
+        seq: 1234,
+        device_time_us: 24_680_000,
+        cart_counts: -4396,
+        pendulum_counts: 17,
+        joint_counts: Some(-5),
+        status: status::ARMED,
+    };
+    assert_eq!(sample.to_message(), s3);
+    assert_eq!(
+        Sample::from(match s3 {
+            Message::Sensor3(f) => f,
+            _ => unreachable!(),
+        }),
+        sample
+    );
+    let v1 = Sample { joint_counts: None, ..sample }.to_message();
+    assert_eq!(Frame::new(&v1).as_bytes(), hex("000e03d209c0ace20bd74422014f8a00"));
+    assert_eq!(s3.sensor(), v1.sensor());
+    assert_eq!(Message::Arm.sensor(), None);
+    let mut m = s3;
+    *m.status_mut().unwrap() |= status::LATCHED;
+    assert_eq!(m.sensor().unwrap().status, status::ARMED | status::LATCHED);
+    assert!(Message::Stop.status_mut().is_none());
+}
+
+#[test]
+fn a_version_1_decoder_reads_version_2_frames_as_garbage() {
+    // What a version-1 peer makes of the new variants: a decoder that knows messages 0-6 only
+    // (postcard's enum index past its last variant) skips them, never misreads them.
+    #[derive(serde::Deserialize, Debug)]
+    #[allow(dead_code)]
+    enum V1 {
+        Hello(Hello),
+        Arm,
+        Stop,
+        Sensor(SensorFrame),
+        Command(CommandFrame),
+        Fault(Fault),
+        Telemetry(Telemetry),
+    }
+    let s3 = Sensor3Frame { seq: 1, time_us: 20_000, cart: 3, pendulum: -2, joint: 7, status: 1 };
+    let h2 = Hello2 {
+        version: 2,
+        rate_hz: 50,
+        cart_m_per_count: 1e-5,
+        pendulum_rad_per_count: 1e-3,
+        joint_rad_per_count: 1e-3,
+    };
+    for m in [Message::Sensor3(s3), Message::Hello2(h2)] {
+        let payload = postcard::to_allocvec(&m).unwrap();
+        assert!(postcard::from_bytes::<V1>(&payload).is_err(), "{m:?}");
+    }
+    // And every version-1 frame means the same to it.
+    let payload =
+        postcard::to_allocvec(&Message::Sensor(SensorFrame { seq: 1, time_us: 2, cart: 3, pendulum: 4, status: 1 }))
+            .unwrap();
+    assert!(matches!(postcard::from_bytes::<V1>(&payload), Ok(V1::Sensor(SensorFrame { seq: 1, cart: 3, .. }))));
+}
+
+#[test]
 fn every_message_round_trips_within_the_size_bound() {
     let extremes = [
         Message::Hello(Hello {
@@ -69,6 +162,21 @@ fn every_message_round_trips_within_the_size_bound() {
             cart: i32::MIN,
             pendulum: i32::MIN,
             volts: f32::MIN,
+            status: 0xff,
+        }),
+        Message::Hello2(Hello2 {
+            version: u16::MAX,
+            rate_hz: u32::MAX,
+            cart_m_per_count: f32::MAX,
+            pendulum_rad_per_count: f32::MIN,
+            joint_rad_per_count: -0.0,
+        }),
+        Message::Sensor3(Sensor3Frame {
+            seq: u32::MAX,
+            time_us: u32::MAX,
+            cart: i32::MIN,
+            pendulum: i32::MIN,
+            joint: i32::MIN,
             status: 0xff,
         }),
     ];

@@ -609,27 +609,8 @@ mod seed_serde {
     }
 }
 
-/// The pendulum a run trains (`pendulum` in `config.toml`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub enum Pendulum {
-    /// The paper's single pendulum on the IP02.
-    #[default]
-    #[serde(rename = "single")]
-    Single,
-    /// The double pendulum: a second link on the first ([`sip_dynamics::dip`]).
-    #[serde(rename = "double")]
-    Double,
-}
-
-impl Pendulum {
-    /// `single` or `double`.
-    pub const fn name(self) -> &'static str {
-        match self {
-            Pendulum::Single => "single",
-            Pendulum::Double => "double",
-        }
-    }
-}
+/// The pendulum a run trains (`pendulum` in `config.toml`): the plant crate's own type.
+pub use sip_dynamics::Pendulum;
 
 /// Settings of one training run. `Default` is [`Preset::Default`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
