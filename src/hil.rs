@@ -324,11 +324,6 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             (swing, "--task swingup", "the double pendulum's task is the balance"),
             (args.plant.is_some(), "--plant", "a plant file describes a single pendulum"),
             (!args.params.is_empty(), "--param", "its names are the single pendulum's"),
-            (
-                args.standalone.is_some() || args.standalone_weights.is_some(),
-                "--standalone",
-                "the double pendulum's device runs in link mode (the host controls)",
-            ),
         ] {
             if given {
                 return Err(usage(format!("{flag} with --double: {why}")));
@@ -420,23 +415,23 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         controller: args.standalone.into_iter().collect(),
         ..ControllerArgs::default()
     };
+    // The board's own controller: the single pendulum's (any classical design or policy) or the
+    // double's (its LQR or a double-pendulum policy).
+    let dt = crate::period_of_rate("--rate", args.rate)?;
+    let single =
+        || controller_from(&standalone, &Params::default(), dt, args.task, "--standalone-weights").map(|c| c.0);
+    let double = || crate::control::dip_controllers(&standalone, dt, "--standalone-weights").map(|mut c| c.remove(0).0);
+    let on_board = !(standalone.weights.is_empty() && standalone.controller.is_empty());
     // Built once here to check the flags before anything opens; each session builds its own.
-    let ctrl = if !(standalone.weights.is_empty() && standalone.controller.is_empty()) {
+    if on_board {
         let safety = if swing { SafetyConfig::swing_up() } else { SafetyConfig::default() };
         cfg.device.firmware.mode = Mode::Standalone(safety);
-        Some(
-            controller_from(
-                &standalone,
-                &Params::default(),
-                crate::period_of_rate("--rate", args.rate)?,
-                args.task,
-                "--standalone-weights",
-            )?
-            .0,
-        )
-    } else {
-        None
-    };
+        if args.double {
+            double()?;
+        } else {
+            single()?;
+        }
+    }
     // Every setting and the log's destination are checked before anything is opened.
     cfg.validate().map_err(setting)?;
     let mut log =
@@ -462,20 +457,13 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
                 l.row(r.record());
             }
         };
-        let report = match &ctrl {
-            Some(_) => {
-                // Each session's board starts afresh: its own controller, from the same settings.
-                let c = controller_from(
-                    &standalone,
-                    &Params::default(),
-                    crate::period_of_rate("--rate", args.rate)?,
-                    args.task,
-                    "--standalone-weights",
-                )?
-                .0;
-                run_rig(&mut link, &cfg, c, &interrupted, write_log)
+        // Each session's board starts afresh: its own controller, from the same settings.
+        let report = match (on_board, args.double) {
+            (true, false) => run_rig(&mut link, &cfg, single()?, &interrupted, write_log),
+            (true, true) => run_rig(&mut link, &cfg, double()?, &interrupted, write_log),
+            (false, _) => {
+                run_rig::<_, _, 4>(&mut link, &cfg, sip_firmware::core::HostControls, &interrupted, write_log)
             }
-            None => run_rig(&mut link, &cfg, sip_firmware::core::HostControls, &interrupted, write_log),
         }
         .map_err(runtime)?;
         let mut v = serde_json::to_value(&report)?;
@@ -523,13 +511,14 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
     cfg.validate().map_err(setting)?;
     let serial_cfg = SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() };
     serial_cfg.validate().map_err(setting)?;
-    let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &MonitorRow::HEADER).flag("--log")).transpose()?;
+    // The log's and the plot's destinations are checked (their temporary files made) before the
+    // port opens; the log's columns are those of the pendulum the device announces.
+    let log = args.log.as_ref().map(|p| CsvLog::open(p).flag("--log")).transpose()?;
     let plot = args.plot.as_ref().map(|p| sip_train::output::PendingFile::new(p).flag("--plot")).transpose()?;
     let port = open_port(&args.port, args.baud)?;
-    let stop = signals::stop_flag();
     let mut plant = SerialPlant::new(embedded_io_adapters::std::FromStd::new(port), StdClock::default(), serial_cfg);
-    let (cart_m_per_count, pendulum_rad_per_count, _) =
-        match plant.connect(args.rate).map_err(|e| e.what.to_string()).and_then(|h| resolution_of(&h)) {
+    let (hello, (cart_m_per_count, pendulum_rad_per_count, joint)) =
+        match plant.connect(args.rate).map_err(|e| e.what.to_string()).and_then(|h| Ok((h, resolution_of(&h)?))) {
             Ok(r) => r,
             Err(what) => {
                 let _ = sip_hil::Plant::safe_stop(&mut plant);
@@ -537,35 +526,31 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
                 return Err(runtime(format!("handshake with {} failed: {what}", args.port)));
             }
         };
+    if hello.pendulum() == Pendulum::Double && swing {
+        let _ = sip_hil::Plant::safe_stop(&mut plant);
+        return Err(usage("--task swingup: the device carries the double pendulum, whose task is the balance"));
+    }
     // The device's own resolutions, as it announced them.
     let cfg = MonitorConfig {
-        estimator: EstimatorConfig { cart_m_per_count, pendulum_rad_per_count, ..cfg.estimator },
+        estimator: EstimatorConfig {
+            cart_m_per_count,
+            pendulum_rad_per_count,
+            joint_rad_per_count: joint.unwrap_or(cfg.estimator.joint_rad_per_count),
+            ..cfg.estimator
+        },
         ..cfg
     };
-    let mut trace = Vec::new();
-    let report = run_monitor(
-        &mut plant,
-        &cfg,
-        || stop.load(Ordering::SeqCst),
-        |r: &MonitorRow| {
-            if let Some(l) = log.as_mut() {
-                l.row(r.record());
-            }
-            if plot.is_some() {
-                let state = State::from_array(r.obs);
-                trace.push(TracePoint::new(state, r.t_s, r.telemetry.volts as f64));
-            }
-        },
-    );
-    let logged = log.map(|l| l.finish().flag("--log")).transpose();
-    let plotted = plot
-        .map(|f| {
-            let svg = sip_train::report::rollout_svg(&[("device", &trace)]).flag("--plot")?;
-            f.write(svg.as_bytes()).flag("--plot")
-        })
-        .transpose();
+    let session = MonitorSession { plant: &mut plant, cfg, log, plot, stop: signals::stop_flag() };
+    let (report, logged, plotted) = match hello.pendulum() {
+        Pendulum::Single => session.run::<4>(),
+        Pendulum::Double => session.run::<6>(),
+    };
     let mut v = serde_json::to_value(&report)?;
-    merge(&mut v, &json!({"rate_hz": args.rate, "duration_s": args.duration, "stop": plant.stop_report()}));
+    merge(
+        &mut v,
+        &json!({"rate_hz": args.rate, "duration_s": args.duration, "stop": plant.stop_report(),
+            "pendulum": hello.pendulum().name()}),
+    );
     writeln!(out, "{v}")?;
     logged?;
     plotted?;
@@ -573,6 +558,55 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
         MonitorOutcome::Completed => Ok(()),
         MonitorOutcome::Interrupted => Err(Failure::Interrupted),
         o => Err(runtime(format!("{o:?}: {}", report.detail))),
+    }
+}
+
+/// One `sip monitor` recording, for the pendulum of `N` states the device announced.
+struct MonitorSession<'a> {
+    plant: &'a mut SerialPlant<embedded_io_adapters::std::FromStd<serialport::TTYPort>, StdClock>,
+    cfg: MonitorConfig,
+    log: Option<CsvLog>,
+    plot: Option<sip_train::output::PendingFile>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl MonitorSession<'_> {
+    /// The recording, then the log and the plot written (their errors returned beside the
+    /// report, which is printed whatever they are). The plot shows the cart and the (lower) link.
+    fn run<const N: usize>(self) -> (sip_hil::monitor::MonitorReport, CmdResult, CmdResult) {
+        let mut log = self.log;
+        if let Some(l) = log.as_mut() {
+            l.header(MonitorRow::<N>::header());
+        }
+        let mut trace = Vec::new();
+        let want_plot = self.plot.is_some();
+        let stop = self.stop;
+        let report = run_monitor(
+            self.plant,
+            &self.cfg,
+            || stop.load(Ordering::SeqCst),
+            |r: &MonitorRow<N>| {
+                if let Some(l) = log.as_mut() {
+                    l.row(r.record());
+                }
+                if want_plot {
+                    // [x, alpha, x_dot, alpha_dot]: the double pendulum's lower link.
+                    let o = &r.obs;
+                    let state = State::new(o[0], o[1], o[N / 2], o[N / 2 + 1]);
+                    trace.push(TracePoint::new(state, r.t_s, r.volts as f64));
+                }
+            },
+        );
+        let logged = log.map(|l| l.finish().flag("--log")).transpose().map(|_| ());
+        let plotted = self
+            .plot
+            .map(|f| {
+                let svg = sip_train::report::rollout_svg(&[("device", &trace)]).flag("--plot")?;
+                f.write(svg.as_bytes()).flag("--plot")
+            })
+            .transpose()
+            .map(|_| ());
+        (report, logged, plotted)
     }
 }
 

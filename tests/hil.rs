@@ -194,7 +194,7 @@ fn bad_input_to_deploy_and_rig() {
         (vec!["rig", "--pty", "--standalone", "lqr", "--standalone-weights", "x"], "cannot be used with"),
         (vec!["rig", "--pty", "--double", "--initial", "0,0.02,0,0"], "--initial"),
         (vec!["rig", "--pty", "--double", "--noise", "0.001,0.001"], "--noise"),
-        (vec!["rig", "--pty", "--double", "--standalone", "lqr"], "--standalone with --double"),
+        (vec!["rig", "--pty", "--double", "--standalone", "pid"], "a single-pendulum design"),
         (vec!["rig", "--pty", "--double", "--task", "swingup"], "--task swingup with --double"),
         (vec!["rig", "--pty", "--double", "--plant", "p.toml"], "--plant with --double"),
         (vec!["rig", "--pty", "--double", "--protocol", "1"], "--protocol"),
@@ -455,6 +455,7 @@ fn a_learned_double_pendulum_policy_balances_the_virtual_double_rig() {
     assert!(out.success);
     let policy = dir.path().join("policy.json");
     std::fs::write(&policy, out.policy.to_json()).unwrap();
+    let policy_path = policy.to_str().unwrap().to_string();
     let log = dir.path().join("deploy.csv");
     // The rig's encoders read with noise and the motor has play: not the training's nominal plant.
     let r = rig(&["--double", "--fast", "--duration", "20", "--noise", "0.0001,0.001,0.001", "--play", "0.3"]);
@@ -480,6 +481,29 @@ fn a_learned_double_pendulum_policy_balances_the_virtual_double_rig() {
     // The joint encoder moved: the links did not stay in line by accident of the wire.
     let joints: std::collections::BTreeSet<&str> = rows.lines().skip(1).map(|l| l.split(',').nth(5).unwrap()).collect();
     assert!(joints.len() > 3, "{joints:?}");
+    // The same policy on the board itself (standalone): `sip monitor` reads the pendulum from
+    // the device's hello and records its three encoders (`Telemetry3`).
+    let r =
+        rig(&["--double", "--standalone-weights", &policy_path, "--duration", "20", "--noise", "0.0001,0.001,0.001"]);
+    let mlog = dir.path().join("monitor.csv");
+    let (code, s, err) = monitor(&r.pty, &["--duration", "3", "--log", mlog.to_str().unwrap()]);
+    assert_eq!(code, Some(0), "{s} {err}");
+    assert_eq!(
+        (s["outcome"].as_str(), s["pendulum"].as_str(), s["missing_samples"].as_u64()),
+        (Some("completed"), Some("double"), Some(0)),
+        "{s}"
+    );
+    assert!(s["max_abs_alpha_deg"].as_f64().unwrap() < 10.0 && s["latched"] == false, "{s}");
+    let rows = std::fs::read_to_string(&mlog).unwrap();
+    assert!(
+        rows.starts_with(
+            "t_s,seq,x,alpha1,alpha2,x_dot,alpha1_dot,alpha2_dot,volts,cart_counts,pendulum_counts,joint_counts,status"
+        ),
+        "{rows:.200}"
+    );
+    assert_eq!(rows.lines().count(), 1 + s["samples"].as_u64().unwrap() as usize);
+    let rs = r.finish();
+    assert_eq!((rs["outcome"].as_str(), rs["commands"].as_u64()), (Some("stopped_by_host"), Some(0)), "{rs}");
 }
 
 /// A device of the other pendulum is refused at the handshake, naming both, before the motor

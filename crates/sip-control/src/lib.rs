@@ -70,6 +70,16 @@ impl Controller for alloc::boxed::Box<dyn Controller + Send> {
     }
 }
 
+#[cfg(feature = "alloc")]
+impl<const N: usize> Controller<N> for alloc::boxed::Box<dyn Controller<N>> {
+    fn control(&mut self, obs: &[f64; N]) -> f64 {
+        (**self).control(obs)
+    }
+    fn reset(&mut self) {
+        (**self).reset()
+    }
+}
+
 /// A trained policy as a controller: the mean action of its Gaussian (deterministic), as the
 /// paper deploys it, by the no-alloc f32 inference over borrowed weights (a firmware's `static`
 /// arrays, [`sip_policy::net::NetRef`]).

@@ -34,9 +34,7 @@ use sip_control::Controller;
 use sip_dynamics::{Pendulum, SamplePeriod};
 use sip_link::estimate::{Estimator, EstimatorConfig};
 use sip_link::plant::Sample;
-use sip_link::protocol::{
-    Fault, FaultCode, Hello, Hello2, Message, OLDEST_VERSION, PROTOCOL_VERSION, Telemetry, status,
-};
+use sip_link::protocol::{Fault, FaultCode, Hello, Hello2, Message, OLDEST_VERSION, PROTOCOL_VERSION, status};
 use sip_link::{Safety, SafetyConfig};
 
 /// The voltage range of the IP02's motor, V.
@@ -72,9 +70,9 @@ pub struct CoreConfig {
     /// Link or standalone.
     pub mode: Mode,
     /// The pendulum on the cart. Default single. The double pendulum's device reads the joint
-    /// encoder (`encoders.joint_rad_per_count`), sends `Sensor3` samples, holds its angle
-    /// limit on both links and runs in link mode only (a standalone controller takes the
-    /// single pendulum's four states).
+    /// encoder (`encoders.joint_rad_per_count`), sends `Sensor3` samples (`Telemetry3` in
+    /// standalone mode, whose controller then takes its six states) and holds its angle limit
+    /// on both links.
     pub pendulum: Pendulum,
     /// The newest protocol version the device speaks (`1..=2`). Default 2. 1 is a device of
     /// before the double pendulum: it answers version 2's hello with `Fault { Protocol }` and
@@ -127,12 +125,6 @@ impl CoreConfig {
         }
         if self.pendulum == Pendulum::Double && !res_ok(e.joint_rad_per_count) {
             return bad("encoders.joint_rad_per_count", "must be in (0, 1) rad/count");
-        }
-        if self.pendulum == Pendulum::Double && matches!(self.mode, Mode::Standalone(_)) {
-            return bad(
-                "mode",
-                "standalone runs the single pendulum only (the double pendulum's device is in link mode)",
-            );
         }
         if !e.pendulum_zero_rad.is_finite() {
             return bad("encoders.pendulum_zero_rad", "must be finite");
@@ -209,7 +201,8 @@ pub struct Counters {
 pub struct Tick {
     /// A fault that latched on this sample.
     pub fault: Option<Fault>,
-    /// `Sensor` (link mode) or `Telemetry` (standalone).
+    /// `Sensor` (link mode) or `Telemetry` (standalone); the double pendulum's `Sensor3` or
+    /// `Telemetry3`.
     pub sample: Message,
 }
 
@@ -217,15 +210,16 @@ pub struct Tick {
 #[derive(Debug, Clone, Copy, Default)]
 pub struct HostControls;
 
-impl Controller for HostControls {
-    fn control(&mut self, _: &[f64; 4]) -> f64 {
+impl<const N: usize> Controller<N> for HostControls {
+    fn control(&mut self, _: &[f64; N]) -> f64 {
         0.0
     }
 }
 
-/// The device.
+/// The device; `N` is the length of its standalone controller's state (4: the single pendulum,
+/// 6: the double).
 #[derive(Debug, Clone)]
-pub struct Core<C = HostControls> {
+pub struct Core<C = HostControls, const N: usize = 4> {
     cfg: CoreConfig,
     controller: C,
     estimator: Estimator,
@@ -250,10 +244,17 @@ impl Core<HostControls> {
     }
 }
 
-impl<C: Controller> Core<C> {
-    /// A device, disarmed; `controller` runs in standalone mode.
+impl<C: Controller<N>, const N: usize> Core<C, N> {
+    /// A device, disarmed; `controller` runs in standalone mode (a controller of the pendulum
+    /// the settings name: 4 states for the single pendulum, 6 for the double).
     pub fn new(cfg: CoreConfig, controller: C) -> Result<Self, InvalidSetting> {
         cfg.validate()?;
+        if matches!(cfg.mode, Mode::Standalone(_)) && N != cfg.pendulum.state_len() {
+            return Err(InvalidSetting {
+                field: "pendulum",
+                problem: "is not the standalone controller's (4 states: single, 6: double)",
+            });
+        }
         let safety = match cfg.mode {
             Mode::Standalone(s) => s,
             Mode::Link => SafetyConfig::default(),
@@ -399,7 +400,8 @@ impl<C: Controller> Core<C> {
             | Message::Fault(_)
             | Message::Telemetry(_)
             | Message::Hello2(_)
-            | Message::Sensor3(_) => {
+            | Message::Sensor3(_)
+            | Message::Telemetry3(_) => {
                 self.counters.protocol_errors += 1;
                 None
             }
@@ -536,8 +538,10 @@ impl<C: Controller> Core<C> {
         let mut tick = self.sample3(cart, pendulum, joint, switch, overflow);
         if let Some(f) = self.drive(board) {
             tick.fault = tick.fault.or(Some(f));
-            if let Message::Telemetry(t) = &mut tick.sample {
-                t.volts = 0.0;
+            match &mut tick.sample {
+                Message::Telemetry(t) => t.volts = 0.0,
+                Message::Telemetry3(t) => t.volts = 0.0,
+                _ => {}
             }
             if let Some(s) = tick.sample.status_mut() {
                 *s |= status::LATCHED;
@@ -588,8 +592,11 @@ impl<C: Controller> Core<C> {
                 fault = self.latch(code);
             }
             if let Mode::Standalone(_) = self.cfg.mode {
-                let obs = self.estimator.update(&raw);
-                let stop = self.safety.check_state(obs[0], obs[1]).or(self.safety.check_speed(obs[2]));
+                let obs: [f64; N] = self.estimator.observe(&raw);
+                // The cart and each link's angle, as the host loop judges them.
+                let (q, dq) = obs.split_at(N / 2);
+                let stop =
+                    (1..q.len()).find_map(|i| self.safety.check_state(q[0], q[i])).or(self.safety.check_speed(dq[0]));
                 let cmd = self.controller.control(&obs);
                 let v = self.safety.filter(cmd, self.cfg.period_s());
                 if stop.is_some() {
@@ -620,18 +627,13 @@ impl<C: Controller> Core<C> {
         if self.latched.is_some() {
             flags |= status::LATCHED;
         }
-        let time_us = raw.device_time_us as u32;
         let sample = match self.cfg.mode {
             Mode::Link => Sample { status: flags, ..raw }.to_message(),
-            Mode::Standalone(_) => Message::Telemetry(Telemetry {
-                seq: self.seq,
-                time_us,
-                cart,
-                pendulum,
+            Mode::Standalone(_) => {
                 // The controller's answer to this sample (in force from the next).
-                volts: if self.latched.is_some() { 0.0 } else { self.held.unwrap_or(self.volts) },
-                status: flags,
-            }),
+                let volts = if self.latched.is_some() { 0.0 } else { self.held.unwrap_or(self.volts) };
+                Sample { status: flags, ..raw }.to_telemetry(volts)
+            }
         };
         Tick { fault, sample }
     }

@@ -372,9 +372,9 @@ impl<L: Link> Io<'_, L> {
 
 /// Wait for the host's hello (answered by the firmware) and its arm, until `deadline`.
 /// `Ok(false)`: the host stayed silent (or `interrupted()` became true).
-fn handshake<L: Link, C: Controller>(
+fn handshake<L: Link, C: Controller<N>, const N: usize>(
     io: &mut Io<'_, L>,
-    dev: &mut Device<C>,
+    dev: &mut Device<C, N>,
     deadline: Instant,
     interrupted: &dyn Fn() -> bool,
     broken: Option<Break>,
@@ -408,7 +408,7 @@ fn handshake<L: Link, C: Controller>(
 /// returns whether the host can answer sample `k`.
 fn emit<L: Link>(io: &mut Io<'_, L>, tick: &Tick, k: u64, t_dev: f64, f: &Faults) -> bool {
     let mut tick = *tick;
-    let telemetry = matches!(tick.sample, Message::Telemetry(_));
+    let telemetry = matches!(tick.sample, Message::Telemetry(_) | Message::Telemetry3(_));
     if let (Some(s), false) = (tick.sample.status_mut(), telemetry) {
         match f.broken {
             Some(Break::Late) => *s &= !status::LATE_COMMAND,
@@ -455,9 +455,9 @@ struct Collected {
 
 /// Receive until `until`: every frame goes to the firmware (commands, `Stop`, a repeated
 /// hello); in lock-step the answer to the current sample ends the wait.
-fn collect<L: Link, C: Controller>(
+fn collect<L: Link, C: Controller<N>, const N: usize>(
     io: &mut Io<'_, L>,
-    dev: &mut Device<C>,
+    dev: &mut Device<C, N>,
     until: Instant,
     pacing: Pacing,
     broken: Option<Break>,
@@ -514,7 +514,7 @@ fn broken_in(m: Message, broken: Option<Break>, seq: u32) -> Message {
 /// Run the rig on `link` until the duration ends, the host stops it, a hang-up is injected, or
 /// `interrupted()` returns true (checked every sample; the motor is set to 0 V). In standalone
 /// mode (`cfg.device.firmware.mode`) the firmware runs `controller`; in link mode it is unused.
-pub fn run_rig<L: Link, C: Controller>(
+pub fn run_rig<L: Link, C: Controller<N>, const N: usize>(
     link: &mut L,
     cfg: &RigConfig,
     controller: C,

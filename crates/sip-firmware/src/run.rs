@@ -25,9 +25,9 @@ pub struct LinkCounters {
 }
 
 /// The firmware: core, board, serial port, clock.
-pub struct Firmware<B, S, K, C> {
+pub struct Firmware<B, S, K, C, const N: usize = 4> {
     /// The device logic.
-    pub core: Core<C>,
+    pub core: Core<C, N>,
     /// The peripherals.
     pub board: B,
     serial: S,
@@ -38,9 +38,9 @@ pub struct Firmware<B, S, K, C> {
     link: LinkCounters,
 }
 
-impl<B: Board, S: Read + ReadReady + Write, K: Monotonic, C: Controller> Firmware<B, S, K, C> {
+impl<B: Board, S: Read + ReadReady + Write, K: Monotonic, C: Controller<N>, const N: usize> Firmware<B, S, K, C, N> {
     /// The firmware, motor at 0 V, disarmed.
-    pub fn new(core: Core<C>, mut board: B, serial: S, clock: K) -> Self {
+    pub fn new(core: Core<C, N>, mut board: B, serial: S, clock: K) -> Self {
         let _ = board.drive(0.0);
         Self {
             core,

@@ -211,11 +211,11 @@ impl std::error::Error for DeviceError {}
 
 /// The simulated rig: the plant, its peripherals, and the firmware core.
 #[derive(Debug)]
-pub struct Device<C = HostControls> {
+pub struct Device<C = HostControls, const N: usize = 4> {
     plant: Model,
     cfg: DeviceConfig,
     rng: SipRng,
-    core: Core<C>,
+    core: Core<C, N>,
     board: SimPeripherals,
     at_end_stop: bool,
 }
@@ -233,7 +233,7 @@ fn counts(v: f64, per_count: f64) -> u32 {
     (libm::round(v / per_count) as i64).wrapping_add(0x8000) as u32 & 0xffff
 }
 
-impl<C: Controller> Device<C> {
+impl<C: Controller<N>, const N: usize> Device<C, N> {
     /// A device running `controller` when its mode is standalone, disarmed.
     pub fn with_controller(cfg: DeviceConfig, controller: C) -> Result<Self, DeviceError> {
         let pendulum = if cfg.double.is_some() { Pendulum::Double } else { Pendulum::Single };
@@ -300,7 +300,7 @@ impl<C: Controller> Device<C> {
     }
 
     /// The firmware core (its counters, latches).
-    pub fn core(&self) -> &Core<C> {
+    pub fn core(&self) -> &Core<C, N> {
         &self.core
     }
 
@@ -453,15 +453,7 @@ pub fn sample_of(msg: &Message) -> Option<Sample> {
     match *msg {
         Message::Sensor(s) => Some(Sample::from(s)),
         Message::Sensor3(s) => Some(Sample::from(s)),
-        Message::Telemetry(t) => Some(Sample {
-            seq: t.seq,
-            device_time_us: t.time_us as u64,
-            cart_counts: t.cart,
-            pendulum_counts: t.pendulum,
-            joint_counts: None,
-            status: t.status,
-        }),
-        _ => None,
+        _ => Sample::from_telemetry(msg).map(|(s, _)| s),
     }
 }
 

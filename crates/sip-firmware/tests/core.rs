@@ -342,7 +342,6 @@ fn every_firmware_setting_is_checked_by_name() {
             },
             "encoders.joint_rad_per_count",
         ),
-        (CoreConfig { pendulum: Pendulum::Double, mode: Mode::Standalone(SafetyConfig::default()), ..d() }, "mode"),
         (
             CoreConfig { mode: Mode::Standalone(SafetyConfig { max_volts: 20.0, ..Default::default() }), ..d() },
             "safety.max_volts",
@@ -466,4 +465,60 @@ fn the_simulated_double_pendulum_reads_its_three_encoders() {
         latched |= d.sample().fault.is_some_and(|f| f.code == FaultCode::SoftLimit);
     }
     assert!(latched, "{:?}", d.double_state());
+}
+
+/// The double pendulum's board runs its own 6-state controller (standalone) through the same
+/// estimator and safety layer as the host loop: from the same start its `Telemetry3` frames are
+/// the host loop's log, bit for bit, and it balances. A controller of the other pendulum's
+/// state length is refused by name.
+#[test]
+fn the_double_pendulums_board_runs_its_own_controller_as_the_host_would() {
+    let lqr6 = Lqr::dip(
+        &sip_dynamics::dip::DipParams::default(),
+        &LqrWeights::DIP,
+        LqrDesign::Discrete { dt: SamplePeriod::PAPER },
+    )
+    .unwrap();
+    let safety = SafetyConfig::default();
+    let initial = DipState { alpha1: 0.03, alpha2: -0.02, ..DipState::default() };
+    let double = Some(DoubleRig { initial, ..DoubleRig::default() });
+    let fw = CoreConfig { mode: Mode::Standalone(safety), ..CoreConfig::default() };
+    let mut dev = Device::with_controller(DeviceConfig { double, firmware: fw, ..Default::default() }, lqr6).unwrap();
+    dev.arm();
+    let mut board = vec![];
+    for k in 0..500 {
+        if k > 0 {
+            dev.advance();
+        }
+        let t = dev.sample();
+        let Message::Telemetry3(tm) = t.sample else { panic!("{t:?}") };
+        board.push((tm.cart, tm.pendulum, tm.joint, tm.volts));
+    }
+    assert!(dev.core().latched().is_none());
+    let s = dev.double_state().unwrap();
+    assert!(s.alpha1.abs() < 0.01 && s.alpha2.abs() < 0.01, "{s:?}");
+    let mut plant = SimPlant::new(DeviceConfig { double, ..Default::default() }).unwrap();
+    let cfg = LoopConfig { duration_s: 10.0, safety, ..LoopConfig::default() };
+    let mut host = vec![];
+    let mut c = lqr6;
+    run(
+        &mut plant,
+        &mut c,
+        &cfg,
+        &VirtualClock(Cell::new(0)),
+        || false,
+        |r| {
+            host.push((r.sample.cart_counts, r.sample.pendulum_counts, r.sample.joint_counts.unwrap(), r.volts));
+        },
+    );
+    assert_eq!(host.len(), 500);
+    for k in 0..499 {
+        let (b, h) = (board[k], host[k]);
+        assert_eq!((b.0, b.1, b.2, b.3.to_bits()), (h.0, h.1, h.2, h.3.to_bits()), "sample {k}");
+    }
+    // A single pendulum's controller on the double pendulum's board, and back.
+    let e = Device::with_controller(DeviceConfig { double, firmware: fw, ..Default::default() }, lqr()).unwrap_err();
+    assert!(e.to_string().contains("pendulum"), "{e}");
+    assert!(Core::new(CoreConfig { pendulum: Pendulum::Double, ..fw }, lqr()).is_err());
+    assert!(Core::new(fw, lqr6).is_err());
 }

@@ -5,7 +5,7 @@
 
 use crate::estimate::{Estimator, EstimatorConfig};
 use crate::plant::{Clock, Error as _, ErrorKind, LinkStats, Plant, Sample};
-use crate::protocol::{Fault, Telemetry, status};
+use crate::protocol::{Fault, status};
 use crate::serial::SerialPlant;
 use crate::{InvalidSetting, check};
 use embedded_io::{Read, Write};
@@ -58,39 +58,61 @@ pub enum MonitorOutcome {
     Interrupted,
 }
 
-/// One row of `sip monitor --log`.
+/// One row of `sip monitor --log`, of the pendulum whose state has `N` entries (4 or 6).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MonitorRow {
+pub struct MonitorRow<const N: usize = 4> {
     /// Device time, s.
     pub t_s: f64,
-    /// The frame.
-    pub telemetry: Telemetry,
-    /// The observation `[x, alpha, x_dot, alpha_dot]` the host's estimator makes of it.
-    pub obs: [f64; 4],
+    /// The sample the frame carries (device time unwrapped; the joint's counts from a double
+    /// pendulum).
+    pub sample: Sample,
+    /// The voltage the device chose for it, V.
+    pub volts: f32,
+    /// The observation the host's estimator makes of it: `[x, alpha, x_dot, alpha_dot]`, or the
+    /// double pendulum's `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]`.
+    pub obs: [f64; N],
 }
 
-impl MonitorRow {
+/// The columns of `sip monitor --log` for the single pendulum.
+const HEADER_SINGLE: [&str; 10] =
+    ["t_s", "seq", "x", "alpha", "x_dot", "alpha_dot", "volts", "cart_counts", "pendulum_counts", "status"];
+
+/// The columns of `sip monitor --log` for the double pendulum.
+const HEADER_DOUBLE: [&str; 13] = [
+    "t_s",
+    "seq",
+    "x",
+    "alpha1",
+    "alpha2",
+    "x_dot",
+    "alpha1_dot",
+    "alpha2_dot",
+    "volts",
+    "cart_counts",
+    "pendulum_counts",
+    "joint_counts",
+    "status",
+];
+
+impl<const N: usize> MonitorRow<N> {
     /// The CSV header of `sip monitor --log`, in the order of [`MonitorRow::record`].
-    pub const HEADER: [&'static str; 10] =
-        ["t_s", "seq", "x", "alpha", "x_dot", "alpha_dot", "volts", "cart_counts", "pendulum_counts", "status"];
+    pub const fn header() -> &'static [&'static str] {
+        if N == 6 { &HEADER_DOUBLE } else { &HEADER_SINGLE }
+    }
 
     /// The row's CSV fields.
     #[cfg(feature = "std")]
-    pub fn record(&self) -> [std::string::String; 10] {
+    pub fn record(&self) -> std::vec::Vec<std::string::String> {
         use std::string::ToString;
-        let t = &self.telemetry;
-        [
-            std::format!("{:.6}", self.t_s),
-            t.seq.to_string(),
-            self.obs[0].to_string(),
-            self.obs[1].to_string(),
-            self.obs[2].to_string(),
-            self.obs[3].to_string(),
-            t.volts.to_string(),
-            t.cart.to_string(),
-            t.pendulum.to_string(),
-            t.status.to_string(),
-        ]
+        let s = &self.sample;
+        let mut r = std::vec![std::format!("{:.6}", self.t_s), s.seq.to_string()];
+        r.extend(self.obs.iter().map(f64::to_string));
+        r.extend([self.volts.to_string(), s.cart_counts.to_string(), s.pendulum_counts.to_string()]);
+        if N == 6 {
+            r.push(s.joint_counts.unwrap_or(0).to_string());
+        }
+        r.push(s.status.to_string());
+        r
     }
 }
 
@@ -125,11 +147,12 @@ pub struct MonitorReport {
 
 /// Record the device on `plant` (after [`SerialPlant::connect`]) until `cfg.duration_s` of
 /// device time, a fault, a silent device, a lost link or `interrupted()`; then send `Stop`.
-pub fn run_monitor<T: Read + Write, K: Clock>(
+/// `N` is the device's pendulum's state (4, or 6 for the double pendulum its hello announced).
+pub fn run_monitor<T: Read + Write, K: Clock, const N: usize>(
     plant: &mut SerialPlant<T, K>,
     cfg: &MonitorConfig,
     interrupted: impl Fn() -> bool,
-    mut log: impl FnMut(&MonitorRow),
+    mut log: impl FnMut(&MonitorRow<N>),
 ) -> MonitorReport {
     let mut est = Estimator::new(cfg.estimator, 1.0 / cfg.rate_hz.max(1) as f64);
     let mut r = MonitorReport {
@@ -154,7 +177,7 @@ pub fn run_monitor<T: Read + Write, K: Clock>(
             (r.outcome, r.detail) = (MonitorOutcome::Interrupted, "interrupted by a signal");
             break;
         }
-        let t = match plant.read_telemetry() {
+        let (t, volts) = match plant.read_telemetry() {
             Ok(t) => t,
             Err(e) => {
                 r.outcome = match e.kind() {
@@ -185,18 +208,9 @@ pub fn run_monitor<T: Read + Write, K: Clock>(
         }
         last_seq = Some(t.seq);
         last_fresh_us = plant.now_us();
-        let device_time_us = plant.device_time_us().unwrap_or(0);
-        let t_s = device_time_us as f64 * 1e-6;
-        let sample = Sample {
-            seq: t.seq,
-            device_time_us,
-            cart_counts: t.cart,
-            pendulum_counts: t.pendulum,
-            joint_counts: None,
-            status: t.status,
-        };
-        let obs = est.update(&sample);
-        if !(t.volts.is_finite() && libm::fabsf(t.volts) <= 10.5) {
+        let t_s = t.device_time_us as f64 * 1e-6;
+        let obs: [f64; N] = est.observe(&t);
+        if !(volts.is_finite() && libm::fabsf(volts) <= 10.5) {
             (r.outcome, r.detail) =
                 (MonitorOutcome::Implausible, "the device reported a voltage beyond +-10 V or not a number");
             break;
@@ -207,13 +221,15 @@ pub fn run_monitor<T: Read + Write, K: Clock>(
         }
         r.samples += 1;
         r.device_time_s = t_s;
-        let from_upright = libm::fabs(libm::remainder(obs[1], 2.0 * core::f64::consts::PI));
-        r.max_abs_alpha_deg = r.max_abs_alpha_deg.max(from_upright.to_degrees());
+        // The largest tilt from upright of any link.
+        let from_upright = |a: f64| libm::fabs(libm::remainder(a, 2.0 * core::f64::consts::PI));
+        let tilt = obs[1..N / 2].iter().fold(0.0f64, |m, a| m.max(from_upright(*a)));
+        r.max_abs_alpha_deg = r.max_abs_alpha_deg.max(tilt.to_degrees());
         r.max_abs_x_m = r.max_abs_x_m.max(libm::fabs(obs[0]));
-        sum_sq += (t.volts as f64) * (t.volts as f64);
-        r.saturated += u64::from(libm::fabsf(t.volts) >= 9.999);
+        sum_sq += (volts as f64) * (volts as f64);
+        r.saturated += u64::from(libm::fabsf(volts) >= 9.999);
         r.latched = t.status & status::LATCHED != 0;
-        log(&MonitorRow { t_s, telemetry: t, obs });
+        log(&MonitorRow { t_s, sample: t, volts, obs });
         if r.latched {
             (r.outcome, r.detail) = (MonitorOutcome::Latched, "the device's latched limit holds the motor at 0 V");
             break;

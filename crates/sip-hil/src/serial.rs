@@ -11,7 +11,6 @@
 use crate::plant::{Clock, Error, ErrorKind, ErrorType, LinkStats, Plant, Sample};
 use crate::protocol::{
     CommandFrame, DecoderStats, Event, Frame, FrameReader, Hello, Hello2, Message, OLDEST_VERSION, PROTOCOL_VERSION,
-    Telemetry,
 };
 use crate::{InvalidSetting, check};
 use embedded_io::{Error as _, ErrorKind as IoKind, Read, Write};
@@ -256,6 +255,23 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
         self.send(&Message::Arm)
     }
 
+    /// A sample is of the pendulum the device announced: three encoders from the double
+    /// pendulum, two from the single; a `Protocol` error otherwise.
+    fn check_kind(&self, sample: &Sample) -> Result<(), SerialError> {
+        let double = self.device.is_some_and(|h| h.pendulum() == sip_dynamics::Pendulum::Double);
+        if sample.joint_counts.is_some() == double {
+            return Ok(());
+        }
+        Err(err(
+            ErrorKind::Protocol,
+            if double {
+                "the device announced a joint encoder and sent a sample without it"
+            } else {
+                "the device announced no joint encoder and sent a sample with one"
+            },
+        ))
+    }
+
     /// One hello of `version`, and the device's answer: `Some` for a hello of that version,
     /// `None` for `Fault { Protocol }` (the device does not speak it).
     fn greet(&mut self, version: u16, expected_rate_hz: u32) -> Result<Option<Hello2>, SerialError> {
@@ -316,18 +332,21 @@ impl<T: Read + Write, K: Clock> Drop for SerialPlant<T, K> {
 
 impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
     /// The next telemetry frame of a device running its own controller (standalone mode),
-    /// waiting up to the sensor timeout. Its `time_us` is unwrapped like a sample's (the
-    /// returned frame keeps the wire's 32 bits; [`SerialPlant::device_time_us`] has the whole
-    /// count). A device in link mode (sensor frames) is a `Protocol` error.
-    pub fn read_telemetry(&mut self) -> Result<Telemetry, SerialError> {
+    /// waiting up to the sensor timeout: its sample (device time unwrapped like a sample's;
+    /// the joint's counts from a double pendulum) and the voltage the device chose. A device in
+    /// link mode (sensor frames), or a frame of the other pendulum than the hello announced, is
+    /// a `Protocol` error.
+    pub fn read_telemetry(&mut self) -> Result<(Sample, f32), SerialError> {
         let deadline = self.clock.now_us() + self.cfg.sensor_timeout_us;
         loop {
-            match self.next_frame(deadline, "no telemetry within the timeout")? {
-                Message::Telemetry(t) => {
-                    self.last_seq = Some(t.seq);
-                    self.unwrap_time(t.time_us);
-                    return Ok(t);
-                }
+            let m = self.next_frame(deadline, "no telemetry within the timeout")?;
+            if let Some((s, volts)) = Sample::from_telemetry(&m) {
+                self.check_kind(&s)?;
+                self.last_seq = Some(s.seq);
+                let device_time_us = self.unwrap_time(s.device_time_us as u32);
+                return Ok((Sample { device_time_us, ..s }, volts));
+            }
+            match m {
                 Message::Sensor(_) | Message::Sensor3(_) => {
                     return Err(err(ErrorKind::Protocol, "the device sends sensor frames: it is in link mode"));
                 }
@@ -386,19 +405,7 @@ impl<T: Read + Write, K: Clock> Plant for SerialPlant<T, K> {
                 Message::Stop => return Err(err(ErrorKind::LinkLost, "the device stopped")),
                 _ => continue,
             };
-            // The samples are of the pendulum the device announced: three encoders from the
-            // double pendulum, two from the single.
-            let double = self.device.is_some_and(|h| h.pendulum() == sip_dynamics::Pendulum::Double);
-            if sample.joint_counts.is_some() != double {
-                return Err(err(
-                    ErrorKind::Protocol,
-                    if double {
-                        "the device announced a joint encoder and sent a sample without it"
-                    } else {
-                        "the device announced no joint encoder and sent a sample with one"
-                    },
-                ));
-            }
+            self.check_kind(&sample)?;
             if got.is_some() {
                 self.skipped += 1;
             }

@@ -14,7 +14,8 @@ use serde::{Deserialize, Serialize};
 /// Protocol version carried in [`Hello`]; bumped on any change a peer must know of.
 ///
 /// Version 2 adds the double pendulum's third encoder: the device's answer [`Hello2`] (which
-/// says whether a joint encoder is fitted) and the three-encoder sample [`Sensor3Frame`]. Every
+/// says whether a joint encoder is fitted), the three-encoder sample [`Sensor3Frame`] and its
+/// standalone form [`Telemetry3`]. Every
 /// version-1 frame keeps its layout and meaning, so the two versions interoperate:
 ///
 /// * a host of version 2 opens with `Hello { version: 2 }`; a version-2 device answers
@@ -30,9 +31,9 @@ pub const PROTOCOL_VERSION: u16 = 2;
 /// The oldest version this side still speaks (see [`PROTOCOL_VERSION`]).
 pub const OLDEST_VERSION: u16 = 1;
 
-/// Largest payload (postcard bytes) any message encodes to (a [`Sensor3Frame`] with every
+/// Largest payload (postcard bytes) any message encodes to (a [`Telemetry3`] frame with every
 /// varint at its longest).
-pub const MAX_PAYLOAD: usize = 27;
+pub const MAX_PAYLOAD: usize = 31;
 /// Largest frame on the wire: two delimiters, COBS overhead and the CRC.
 pub const MAX_FRAME: usize = cobs::max_encoding_length(MAX_PAYLOAD + 2) + 2;
 
@@ -187,6 +188,37 @@ impl crate::plant::Sample {
     }
 }
 
+impl crate::plant::Sample {
+    /// The standalone form of a sample with the voltage its device chose: `Telemetry3` when it
+    /// carries the joint encoder, else `Telemetry`.
+    pub fn to_telemetry(&self, volts: f32) -> Message {
+        let (seq, time_us, cart, pendulum, status) =
+            (self.seq, self.device_time_us as u32, self.cart_counts, self.pendulum_counts, self.status);
+        match self.joint_counts {
+            Some(joint) => Message::Telemetry3(Telemetry3 { seq, time_us, cart, pendulum, joint, volts, status }),
+            None => Message::Telemetry(Telemetry { seq, time_us, cart, pendulum, volts, status }),
+        }
+    }
+
+    /// The sample a `Telemetry` or `Telemetry3` frame carries, and its voltage.
+    pub fn from_telemetry(m: &Message) -> Option<(Self, f32)> {
+        let (seq, time_us, cart, pendulum, joint, volts, status) = match *m {
+            Message::Telemetry(t) => (t.seq, t.time_us, t.cart, t.pendulum, None, t.volts, t.status),
+            Message::Telemetry3(t) => (t.seq, t.time_us, t.cart, t.pendulum, Some(t.joint), t.volts, t.status),
+            _ => return None,
+        };
+        let s = Self {
+            seq,
+            device_time_us: time_us as u64,
+            cart_counts: cart,
+            pendulum_counts: pendulum,
+            joint_counts: joint,
+            status,
+        };
+        Some((s, volts))
+    }
+}
+
 impl From<&crate::plant::Sample> for SensorFrame {
     /// The wire form of a sample (device time wraps at 2^32 us).
     fn from(s: &crate::plant::Sample) -> Self {
@@ -256,6 +288,26 @@ pub struct Telemetry {
     pub status: u8,
 }
 
+/// A standalone double pendulum's sample and its own command (version 2): [`Telemetry`] with the
+/// joint encoder.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Telemetry3 {
+    /// Sample number since arming.
+    pub seq: u32,
+    /// Device time of the sample, us since arming (wraps after ~71 minutes).
+    pub time_us: u32,
+    /// Cart encoder, counts.
+    pub cart: i32,
+    /// Pivot encoder (the lower link), counts.
+    pub pendulum: i32,
+    /// Joint encoder (the upper link relative to the lower), counts.
+    pub joint: i32,
+    /// The voltage applied from this sample on, V.
+    pub volts: f32,
+    /// [`status`] flags.
+    pub status: u8,
+}
+
 /// Every message of the protocol. The variant index is the first payload byte.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Message {
@@ -277,6 +329,8 @@ pub enum Message {
     Hello2(Hello2),
     /// 8: a sample of the double pendulum's three encoders (device to host; version 2).
     Sensor3(Sensor3Frame),
+    /// 9: a standalone double pendulum's sample and its own command (device to host; version 2).
+    Telemetry3(Telemetry3),
 }
 
 impl Message {
@@ -296,12 +350,13 @@ impl Message {
         }
     }
 
-    /// The [`status`] flags of a sample frame (`Sensor`, `Sensor3`, `Telemetry`).
+    /// The [`status`] flags of a sample frame (`Sensor`, `Sensor3`, `Telemetry`, `Telemetry3`).
     pub fn status_mut(&mut self) -> Option<&mut u8> {
         match self {
             Message::Sensor(s) => Some(&mut s.status),
             Message::Sensor3(s) => Some(&mut s.status),
             Message::Telemetry(t) => Some(&mut t.status),
+            Message::Telemetry3(t) => Some(&mut t.status),
             _ => None,
         }
     }

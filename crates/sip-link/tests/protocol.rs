@@ -6,7 +6,7 @@ use proptest::prelude::*;
 use sip_link::plant::Sample;
 use sip_link::protocol::{
     CommandFrame, Decoder, Event, Fault, FaultCode, Frame, Hello, Hello2, MAX_FRAME, MAX_PAYLOAD, Message,
-    Sensor3Frame, SensorFrame, Telemetry, status,
+    Sensor3Frame, SensorFrame, Telemetry, Telemetry3, status,
 };
 
 fn hex(s: &str) -> Vec<u8> {
@@ -73,6 +73,16 @@ fn version_2_wire_bytes_are_pinned_and_keep_version_1_frames() {
         status: status::ARMED,
     });
     assert_eq!(Frame::new(&s3).as_bytes(), hex("000f08d209c0ace20bd7442209017df800"));
+    let t3 = Message::Telemetry3(Telemetry3 {
+        seq: 1234,
+        time_us: 24_680_000,
+        cart: -4396,
+        pendulum: 17,
+        joint: -5,
+        volts: -1.25,
+        status: status::ARMED,
+    });
+    assert_eq!(Frame::new(&t3).as_bytes(), hex("000c09d209c0ace20bd74422090106a0bf012c2100"));
     // A sample's wire form: `Sensor3` with the joint encoder (its version-1 part as `sensor()`
     // reads it), the unchanged version-1 `Sensor` without.
     let sample = Sample {
@@ -84,6 +94,11 @@ fn version_2_wire_bytes_are_pinned_and_keep_version_1_frames() {
         status: status::ARMED,
     };
     assert_eq!(sample.to_message(), s3);
+    assert_eq!(sample.to_telemetry(-1.25), t3);
+    assert_eq!(Sample::from_telemetry(&t3), Some((sample, -1.25)));
+    let t1 = Sample { joint_counts: None, ..sample }.to_telemetry(-1.25);
+    assert!(matches!(t1, Message::Telemetry(t) if t.volts == -1.25 && t.cart == -4396));
+    assert_eq!(Sample::from_telemetry(&s3), None);
     assert_eq!(
         Sample::from(match s3 {
             Message::Sensor3(f) => f,
@@ -124,7 +139,8 @@ fn a_version_1_decoder_reads_version_2_frames_as_garbage() {
         pendulum_rad_per_count: 1e-3,
         joint_rad_per_count: 1e-3,
     };
-    for m in [Message::Sensor3(s3), Message::Hello2(h2)] {
+    let t3 = Telemetry3 { seq: 1, time_us: 20_000, cart: 3, pendulum: -2, joint: 7, volts: 0.5, status: 1 };
+    for m in [Message::Sensor3(s3), Message::Hello2(h2), Message::Telemetry3(t3)] {
         let payload = postcard::to_allocvec(&m).unwrap();
         assert!(postcard::from_bytes::<V1>(&payload).is_err(), "{m:?}");
     }
@@ -179,7 +195,18 @@ fn every_message_round_trips_within_the_size_bound() {
             joint: i32::MIN,
             status: 0xff,
         }),
+        Message::Telemetry3(Telemetry3 {
+            seq: u32::MAX,
+            time_us: u32::MAX,
+            cart: i32::MIN,
+            pendulum: i32::MIN,
+            joint: i32::MIN,
+            volts: f32::MIN,
+            status: 0xff,
+        }),
     ];
+    // The bound is the largest message's: a `Telemetry3` at its longest fills it exactly.
+    assert_eq!(postcard::to_allocvec(extremes.last().unwrap()).unwrap().len(), MAX_PAYLOAD);
     for m in extremes {
         let f = Frame::new(&m);
         assert!(f.as_bytes().len() <= MAX_FRAME && f.as_bytes().len() > 4, "{m:?}");

@@ -244,6 +244,14 @@ pub struct CsvLog {
 impl CsvLog {
     /// Resolve `path`, open it and write the header.
     pub fn create(path: impl AsRef<Path>, header: &[&str]) -> Result<Self, Error> {
+        let mut log = Self::open(path)?;
+        log.writer.write_record(header)?;
+        Ok(log)
+    }
+
+    /// Resolve `path` and open it, before the header is known (a log whose columns depend on
+    /// what a device announces): [`CsvLog::header`] writes it.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, Error> {
         let path = path.as_ref();
         let (sink, tmp) = match resolve(path)? {
             Target::Stdout => (Sink::Stdout(io::stdout()), None),
@@ -252,9 +260,18 @@ impl CsvLog {
                 (Sink::File(file), Some((tmp_path, p)))
             }
         };
-        let mut writer = csv::Writer::from_writer(sink);
-        writer.write_record(header)?;
+        let writer = csv::Writer::from_writer(sink);
         Ok(Self { path: path.to_path_buf(), writer, tmp, error: None, rows: 0 })
+    }
+
+    /// Write the header of a log made by [`CsvLog::open`] (an error is kept for
+    /// [`CsvLog::finish`], as a row's).
+    pub fn header(&mut self, header: &[&str]) {
+        if self.error.is_none()
+            && let Err(e) = self.writer.write_record(header)
+        {
+            self.error = Some(e);
+        }
     }
 
     /// Append one row (errors are kept for [`CsvLog::finish`]).
