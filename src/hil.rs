@@ -202,7 +202,7 @@ fn drive<const N: usize>(
 ) -> CmdResult {
     let serial_cfg = SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() };
     // The log's destination is checked (and its temporary file created) before the port opens.
-    let mut log = args.log.as_ref().map(|p| CsvLog::create(p, LogRow::<N>::header()).flag("--log")).transpose()?;
+    let mut log = args.log.as_ref().map(|p| CsvLog::create(p, &LogRow::<N>::header()).flag("--log")).transpose()?;
     let port = open_port(&args.port, args.baud)?;
     if let Some(cpu) = args.cpu {
         crate::rt::pin(cpu).map_err(|e| usage(format!("--cpu: {e}")))?;
@@ -321,7 +321,6 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     let swing = args.task == Task::SwingUp;
     if args.double {
         for (given, flag, why) in [
-            (swing, "--task swingup", "the double pendulum's task is the balance"),
             (args.plant.is_some(), "--plant", "a plant file describes a single pendulum"),
             (!args.params.is_empty(), "--param", "its names are the single pendulum's"),
         ] {
@@ -367,6 +366,12 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             env: sip_dynamics::dip_env::DipEnvConfig { disturbance, ..Default::default() },
             initial: match initial {
                 Some(s) => sip_dynamics::dip::DipState::from_array(parse_floats::<6>("--initial", s)?),
+                // Armed hanging (both links 1 deg from straight down, in line) for the swing-up
+                // board's configuration, which `sip check-device` asks for.
+                None if swing => {
+                    let a = std::f64::consts::PI - 1f64.to_radians();
+                    sip_dynamics::dip::DipState { alpha1: a, alpha2: a, ..Default::default() }
+                }
                 None => sip_firmware::sim::DoubleRig::default().initial,
             },
             joint_noise,
@@ -435,7 +440,7 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     // Every setting and the log's destination are checked before anything is opened.
     cfg.validate().map_err(setting)?;
     let mut log =
-        args.log.as_ref().map(|p| CsvLog::create(p, RigLogRow::header(pendulum)).flag("--log")).transpose()?;
+        args.log.as_ref().map(|p| CsvLog::create(p, &RigLogRow::header(pendulum)).flag("--log")).transpose()?;
     let (mut link, _slave) = if args.pty {
         let (master, slave) = serialport::TTYPort::pair().map_err(|e| runtime(format!("--pty: {e}")))?;
         let name = serialport::SerialPort::name(&slave).unwrap_or_default();
@@ -576,7 +581,7 @@ impl MonitorSession<'_> {
     fn run<const N: usize>(self) -> (sip_hil::monitor::MonitorReport, CmdResult, CmdResult) {
         let mut log = self.log;
         if let Some(l) = log.as_mut() {
-            l.header(MonitorRow::<N>::header());
+            l.header(&MonitorRow::<N>::header());
         }
         let mut trace = Vec::new();
         let want_plot = self.plot.is_some();

@@ -195,7 +195,6 @@ fn bad_input_to_deploy_and_rig() {
         (vec!["rig", "--pty", "--double", "--initial", "0,0.02,0,0"], "--initial"),
         (vec!["rig", "--pty", "--double", "--noise", "0.001,0.001"], "--noise"),
         (vec!["rig", "--pty", "--double", "--standalone", "pid"], "a single-pendulum design"),
-        (vec!["rig", "--pty", "--double", "--task", "swingup"], "--task swingup with --double"),
         (vec!["rig", "--pty", "--double", "--plant", "p.toml"], "--plant with --double"),
         (vec!["rig", "--pty", "--double", "--protocol", "1"], "--protocol"),
         (vec!["rig", "--pty", "--protocol", "3"], "--protocol"),
@@ -425,6 +424,31 @@ fn check_device_passes_the_virtual_rig_and_fails_each_broken_board_on_its_item()
                 assert!(text(&out.stderr).contains(name), "--break {name}: {}", text(&out.stderr));
             }
         }
+    }
+}
+
+/// The conformance check holds for the double pendulum's board (protocol version 2, three
+/// encoders: `Sensor3` samples) and for a board of protocol version 1 (which refuses version 2's
+/// hello and is greeted again in version 1): every item passes on both, and the handshake row
+/// says which pendulum and version it met.
+#[test]
+fn check_device_passes_the_double_pendulums_board_and_a_version_1_board() {
+    for (board, seen) in [
+        ("--double", "hello of version 2 at 50 Hz, double pendulum"),
+        ("--protocol", "hello of version 1 at 50 Hz, single pendulum"),
+    ] {
+        let mut args = vec!["--serve", "--task", "swingup", "--duration", "120", "--watchdog-ms", "400", board];
+        if board == "--protocol" {
+            args.push("1");
+        }
+        let mut r = rig(&args);
+        let out = sip(&["check-device", "--port", &r.pty, "--watchdog-ms", "400"], "");
+        let _ = r.child.kill();
+        let _ = r.child.wait();
+        let stdout = text(&out.stdout);
+        assert_eq!(out.status.code(), Some(0), "{board}: {stdout}{}", text(&out.stderr));
+        assert!(stdout.contains("12 of 12 items pass"), "{board}: {stdout}");
+        assert!(stdout.contains(seen), "{board}: {stdout}");
     }
 }
 

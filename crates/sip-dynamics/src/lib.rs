@@ -86,6 +86,23 @@ impl Pendulum {
         }
     }
 
+    /// The names of the state's entries, in order (the columns of every log of it).
+    pub const fn state_names(self) -> &'static [&'static str] {
+        match self {
+            Pendulum::Single => &["x", "alpha", "x_dot", "alpha_dot"],
+            Pendulum::Double => &["x", "alpha1", "alpha2", "x_dot", "alpha1_dot", "alpha2_dot"],
+        }
+    }
+
+    /// The pendulum whose state has `n` entries (4 or 6).
+    pub const fn of_state_len(n: usize) -> Option<Self> {
+        match n {
+            4 => Some(Pendulum::Single),
+            6 => Some(Pendulum::Double),
+            _ => None,
+        }
+    }
+
     /// The length of the state (and of a policy's input): 4 or 6.
     pub const fn state_len(self) -> usize {
         match self {

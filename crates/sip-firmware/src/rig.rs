@@ -218,34 +218,10 @@ pub struct RigLogRow {
     pub sample: Sample,
 }
 
-/// The columns of `sip rig --log` for the single pendulum.
-const RIG_HEADER_SINGLE: [&str; 10] =
-    ["t_s", "seq", "x", "alpha", "x_dot", "alpha_dot", "volts", "cart_counts", "pendulum_counts", "status"];
-
-/// The columns of `sip rig --log` for the double pendulum.
-const RIG_HEADER_DOUBLE: [&str; 13] = [
-    "t_s",
-    "seq",
-    "x",
-    "alpha1",
-    "alpha2",
-    "x_dot",
-    "alpha1_dot",
-    "alpha2_dot",
-    "volts",
-    "cart_counts",
-    "pendulum_counts",
-    "joint_counts",
-    "status",
-];
-
 impl RigLogRow {
     /// The CSV header of `sip rig --log` for `pendulum`, in the order of [`RigLogRow::record`].
-    pub const fn header(pendulum: Pendulum) -> &'static [&'static str] {
-        match pendulum {
-            Pendulum::Single => &RIG_HEADER_SINGLE,
-            Pendulum::Double => &RIG_HEADER_DOUBLE,
-        }
+    pub fn header(pendulum: Pendulum) -> Vec<&'static str> {
+        sip_link::log::state_header(pendulum)
     }
 
     /// The row's CSV fields.
@@ -254,18 +230,7 @@ impl RigLogRow {
             Some(d) => d.to_array().to_vec(),
             None => self.state.to_array().to_vec(),
         };
-        let mut r = vec![format!("{:.6}", self.t_s), self.seq.to_string()];
-        r.extend(state.iter().map(f64::to_string));
-        r.extend([
-            self.volts.to_string(),
-            self.sample.cart_counts.to_string(),
-            self.sample.pendulum_counts.to_string(),
-        ]);
-        if self.double.is_some() {
-            r.push(self.sample.joint_counts.unwrap_or(0).to_string());
-        }
-        r.push(self.sample.status.to_string());
-        r
+        sip_link::log::state_record(self.t_s, &state, &self.volts, &self.sample)
     }
 }
 

@@ -299,48 +299,20 @@ pub struct LogRow<const N: usize = 4> {
     pub deadline_misses: u64,
 }
 
-/// The CSV header of `sip deploy --log` for the single pendulum.
-const HEADER_SINGLE: [&str; 13] = [
-    "t_s",
-    "seq",
-    "device_time_us",
-    "cart_counts",
-    "pendulum_counts",
-    "x",
-    "alpha",
-    "x_dot",
-    "alpha_dot",
-    "requested_v",
-    "command_v",
-    "status",
-    "latency_us",
-];
-
-/// The CSV header of `sip deploy --log` for the double pendulum.
-const HEADER_DOUBLE: [&str; 16] = [
-    "t_s",
-    "seq",
-    "device_time_us",
-    "cart_counts",
-    "pendulum_counts",
-    "joint_counts",
-    "x",
-    "alpha1",
-    "alpha2",
-    "x_dot",
-    "alpha1_dot",
-    "alpha2_dot",
-    "requested_v",
-    "command_v",
-    "status",
-    "latency_us",
-];
-
 impl<const N: usize> LogRow<N> {
-    /// The CSV header of `sip deploy --log`, in the order of [`LogRow::record`]: the single
-    /// pendulum's 13 columns, or the double's 16 (`joint_counts` and both links' angles).
-    pub const fn header() -> &'static [&'static str] {
-        if N == 6 { &HEADER_DOUBLE } else { &HEADER_SINGLE }
+    /// The CSV header of `sip deploy --log`, in the order of [`LogRow::record`]: the sample
+    /// (`joint_counts` for the double pendulum), the state's entries
+    /// ([`sip_dynamics::Pendulum::state_names`]), the commands, the status and the latency.
+    #[cfg(feature = "alloc")]
+    pub fn header() -> alloc::vec::Vec<&'static str> {
+        let pendulum = sip_dynamics::Pendulum::of_state_len(N).unwrap_or_default();
+        let mut h = alloc::vec!["t_s", "seq", "device_time_us", "cart_counts", "pendulum_counts"];
+        if pendulum == sip_dynamics::Pendulum::Double {
+            h.push("joint_counts");
+        }
+        h.extend(pendulum.state_names());
+        h.extend(["requested_v", "command_v", "status", "latency_us"]);
+        h
     }
 
     /// The row's CSV fields (numbers as Rust's `Display` writes them: exact round trip).

@@ -73,46 +73,17 @@ pub struct MonitorRow<const N: usize = 4> {
     pub obs: [f64; N],
 }
 
-/// The columns of `sip monitor --log` for the single pendulum.
-const HEADER_SINGLE: [&str; 10] =
-    ["t_s", "seq", "x", "alpha", "x_dot", "alpha_dot", "volts", "cart_counts", "pendulum_counts", "status"];
-
-/// The columns of `sip monitor --log` for the double pendulum.
-const HEADER_DOUBLE: [&str; 13] = [
-    "t_s",
-    "seq",
-    "x",
-    "alpha1",
-    "alpha2",
-    "x_dot",
-    "alpha1_dot",
-    "alpha2_dot",
-    "volts",
-    "cart_counts",
-    "pendulum_counts",
-    "joint_counts",
-    "status",
-];
-
 impl<const N: usize> MonitorRow<N> {
     /// The CSV header of `sip monitor --log`, in the order of [`MonitorRow::record`].
-    pub const fn header() -> &'static [&'static str] {
-        if N == 6 { &HEADER_DOUBLE } else { &HEADER_SINGLE }
+    #[cfg(feature = "std")]
+    pub fn header() -> std::vec::Vec<&'static str> {
+        sip_link::log::state_header(sip_dynamics::Pendulum::of_state_len(N).unwrap_or_default())
     }
 
     /// The row's CSV fields.
     #[cfg(feature = "std")]
     pub fn record(&self) -> std::vec::Vec<std::string::String> {
-        use std::string::ToString;
-        let s = &self.sample;
-        let mut r = std::vec![std::format!("{:.6}", self.t_s), s.seq.to_string()];
-        r.extend(self.obs.iter().map(f64::to_string));
-        r.extend([self.volts.to_string(), s.cart_counts.to_string(), s.pendulum_counts.to_string()]);
-        if N == 6 {
-            r.push(s.joint_counts.unwrap_or(0).to_string());
-        }
-        r.push(s.status.to_string());
-        r
+        sip_link::log::state_record(self.t_s, &self.obs, &self.volts, &self.sample)
     }
 }
 

@@ -12,12 +12,15 @@
 //!   simulated device implements.
 //! * [`estimate`]: encoder counts to positions; the Tustin derivative filter for velocities.
 //! * [`safety`]: NaN guard, saturation, slew limit, cart and pendulum limits with latched stop.
+//! * `log` (std): the columns of a log of the state at each sample, both ends'.
 //!
 //! `no_std` and allocation free.
 #![cfg_attr(not(feature = "std"), no_std)]
 #![warn(missing_docs)]
 
 pub mod estimate;
+#[cfg(feature = "std")]
+pub mod log;
 pub mod plant;
 pub mod protocol;
 pub mod safety;
