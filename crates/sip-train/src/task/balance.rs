@@ -9,7 +9,7 @@
 //! | evaluation | 20 fresh five-minute balances on the nominal plant and a 0.5 rad/s tap 10 s into a 20 s run |
 //! | scenarios | every scenario of `sip eval` ([`Scenario::ALL`]) |
 
-use super::{Evaluation, NetShape, PlantConfig, TaskSpec};
+use super::{Evaluation, PlantConfig, TaskSpec};
 use crate::Error;
 use crate::evaluate::scenario::Settle;
 use crate::evaluate::{Scenario, ScenarioSpec, Start, TracePoint, policy_controller, run_spec};
@@ -18,7 +18,7 @@ use crate::train::config::TrainConfig;
 use serde_json::json;
 use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, SipRng, State, Tap, Task};
 use sip_policy::file::Network;
-use sip_policy::net::{Activation, InputLayout};
+use sip_policy::net::InputLayout;
 
 /// The initial state of the rollout figure: a 0.02 rad (1.1 deg) tilt at rest.
 pub const PLOT_INITIAL: State = State::new(0.0, 0.02, 0.0, 0.0);
@@ -38,10 +38,6 @@ impl TaskSpec for Balance {
 
     fn obs_scale(&self, cfg: &TrainConfig) -> Vec<f64> {
         cfg.obs_scale.to_vec()
-    }
-
-    fn policy_shape(&self, cfg: &TrainConfig) -> NetShape {
-        NetShape { hidden: vec![cfg.hidden], activation: Activation::Relu, output_gain: 1.0 }
     }
 
     fn plant(&self, cfg: &TrainConfig, _k: u32) -> PlantConfig {

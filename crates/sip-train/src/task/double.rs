@@ -15,7 +15,7 @@
 //! Its preset trains it by ARS (linear; MLP and odd MLP too: the double pendulum's EOM are odd in
 //! `(x, alpha1, alpha2, V)` as the single's are); VPG and PPO run on it through the same loop.
 
-use super::{Evaluation, NetShape, PlantConfig, TaskSpec};
+use super::{Evaluation, PlantConfig, TaskSpec};
 use crate::Error;
 use crate::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
 use crate::evaluate::{Scenario, deployed};
@@ -26,7 +26,7 @@ use sip_dynamics::dip::DipParams;
 use sip_dynamics::dip_env::{DipEnvConfig, DipRandomization, DipSensorConfig};
 use sip_dynamics::{EnvConfig, PARAM_NAMES, Task};
 use sip_policy::file::Network;
-use sip_policy::net::{Activation, InputLayout};
+use sip_policy::net::InputLayout;
 
 /// The scenarios of the evaluation after training.
 pub const EVALUATION: [DipScenario; 3] = [DipScenario::Nominal, DipScenario::Tap, DipScenario::Rig];
@@ -85,10 +85,6 @@ impl TaskSpec for DoubleBalance {
 
     fn obs_scale(&self, _: &TrainConfig) -> Vec<f64> {
         vec![1.0; 6]
-    }
-
-    fn policy_shape(&self, cfg: &TrainConfig) -> NetShape {
-        NetShape { hidden: vec![cfg.hidden], activation: Activation::Relu, output_gain: 1.0 }
     }
 
     fn plant(&self, cfg: &TrainConfig, _k: u32) -> PlantConfig {

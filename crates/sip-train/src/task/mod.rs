@@ -130,8 +130,11 @@ pub trait TaskSpec: Sync {
     /// The feature scales of its policies (one per feature of [`TaskSpec::inputs`]).
     fn obs_scale(&self, cfg: &TrainConfig) -> Vec<f64>;
 
-    /// The policy network of `cfg` (two outputs).
-    fn policy_shape(&self, cfg: &TrainConfig) -> NetShape;
+    /// The policy network of `cfg` (two outputs). Default: the paper's, one ReLU layer of
+    /// `cfg.hidden` units.
+    fn policy_shape(&self, cfg: &TrainConfig) -> NetShape {
+        NetShape { hidden: vec![cfg.hidden], activation: sip_policy::net::Activation::Relu, output_gain: 1.0 }
+    }
 
     /// An actor-critic algorithm's value network (one output), `value_hidden` the algorithm's
     /// own width setting (a task may use its own layers instead). Default: one ReLU layer of
