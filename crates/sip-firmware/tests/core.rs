@@ -467,40 +467,36 @@ fn the_simulated_double_pendulum_reads_its_three_encoders() {
     assert!(latched, "{:?}", d.double_state());
 }
 
-/// The double pendulum's board runs its own 6-state controller (standalone) through the same
-/// estimator and safety layer as the host loop: from the same start its `Telemetry3` frames are
-/// the host loop's log, bit for bit, and it balances. A controller of the other pendulum's
-/// state length is refused by name.
-#[test]
-fn the_double_pendulums_board_runs_its_own_controller_as_the_host_would() {
-    let lqr6 = Lqr::dip(
-        &sip_dynamics::dip::DipParams::default(),
-        &LqrWeights::DIP,
-        LqrDesign::Discrete { dt: SamplePeriod::PAPER },
-    )
-    .unwrap();
+/// The double pendulum's board in standalone mode from `initial` for up to `n` samples (until
+/// a latch), beside the host loop from the same start: the board's `Telemetry3` frames
+/// (counts and voltage) against the host loop's log, bit for bit. Returns the samples compared.
+fn double_standalone_equals_the_host_loop<C: sip_control::Controller<6> + Clone>(
+    ctrl: C,
+    initial: DipState,
+    n: usize,
+) -> usize {
     let safety = SafetyConfig::default();
-    let initial = DipState { alpha1: 0.03, alpha2: -0.02, ..DipState::default() };
     let double = Some(DoubleRig { initial, ..DoubleRig::default() });
     let fw = CoreConfig { mode: Mode::Standalone(safety), ..CoreConfig::default() };
-    let mut dev = Device::with_controller(DeviceConfig { double, firmware: fw, ..Default::default() }, lqr6).unwrap();
+    let mut dev =
+        Device::with_controller(DeviceConfig { double, firmware: fw, ..Default::default() }, ctrl.clone()).unwrap();
     dev.arm();
     let mut board = vec![];
-    for k in 0..500 {
+    for k in 0..n {
         if k > 0 {
             dev.advance();
         }
         let t = dev.sample();
         let Message::Telemetry3(tm) = t.sample else { panic!("{t:?}") };
         board.push((tm.cart, tm.pendulum, tm.joint, tm.volts));
+        if dev.core().latched().is_some() {
+            break;
+        }
     }
-    assert!(dev.core().latched().is_none());
-    let s = dev.double_state().unwrap();
-    assert!(s.alpha1.abs() < 0.01 && s.alpha2.abs() < 0.01, "{s:?}");
     let mut plant = SimPlant::new(DeviceConfig { double, ..Default::default() }).unwrap();
-    let cfg = LoopConfig { duration_s: 10.0, safety, ..LoopConfig::default() };
+    let cfg = LoopConfig { duration_s: n as f64 / 50.0, safety, ..LoopConfig::default() };
     let mut host = vec![];
-    let mut c = lqr6;
+    let mut c = ctrl;
     run(
         &mut plant,
         &mut c,
@@ -511,11 +507,47 @@ fn the_double_pendulums_board_runs_its_own_controller_as_the_host_would() {
             host.push((r.sample.cart_counts, r.sample.pendulum_counts, r.sample.joint_counts.unwrap(), r.volts));
         },
     );
-    assert_eq!(host.len(), 500);
-    for k in 0..499 {
+    let m = board.len().min(host.len());
+    for k in 0..m.saturating_sub(1) {
         let (b, h) = (board[k], host[k]);
         assert_eq!((b.0, b.1, b.2, b.3.to_bits()), (h.0, h.1, h.2, h.3.to_bits()), "sample {k}");
     }
+    m
+}
+
+/// The double pendulum's board runs its own 6-state controller (standalone) through the same
+/// estimator and safety layer as the host loop: from the same start its `Telemetry3` frames are
+/// the host loop's log, bit for bit, and it balances; so does the exported `const` of a
+/// double-pendulum network (`sip export --format rust`) until the limit stops it. A controller
+/// of the other pendulum's state length is refused by name.
+#[test]
+fn the_double_pendulums_board_runs_its_own_controller_as_the_host_would() {
+    let lqr6 = Lqr::dip(
+        &sip_dynamics::dip::DipParams::default(),
+        &LqrWeights::DIP,
+        LqrDesign::Discrete { dt: SamplePeriod::PAPER },
+    )
+    .unwrap();
+    let initial = DipState { alpha1: 0.03, alpha2: -0.02, ..DipState::default() };
+    assert_eq!(double_standalone_equals_the_host_loop(lqr6, initial, 500), 500);
+    let double = Some(DoubleRig { initial, ..DoubleRig::default() });
+    let fw = CoreConfig { mode: Mode::Standalone(SafetyConfig::default()), ..CoreConfig::default() };
+    let mut dev = Device::with_controller(DeviceConfig { double, firmware: fw, ..Default::default() }, lqr6).unwrap();
+    dev.arm();
+    for _ in 0..500 {
+        dev.advance();
+        let _ = dev.sample();
+    }
+    assert!(dev.core().latched().is_none());
+    let s = dev.double_state().unwrap();
+    assert!(s.alpha1.abs() < 0.01 && s.alpha2.abs() < 0.01, "{s:?}");
+    // The exported network of tests/fixtures/policy_dip.json (an untrained 6-8-2 network: it
+    // does not balance, and the comparison runs until a limit stops both).
+    mod exported {
+        include!("../../../tests/fixtures/sip_policy_weights_dip.rs");
+    }
+    let m = double_standalone_equals_the_host_loop(NetController::new(exported::POLICY).unwrap(), initial, 200);
+    assert!(m > 5, "{m} samples");
     // A single pendulum's controller on the double pendulum's board, and back.
     let e = Device::with_controller(DeviceConfig { double, firmware: fw, ..Default::default() }, lqr()).unwrap_err();
     assert!(e.to_string().contains("pendulum"), "{e}");
