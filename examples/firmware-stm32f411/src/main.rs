@@ -178,7 +178,7 @@ fn main() -> ! {
     let dir = gpiob.pb0.into_push_pull_output();
     let limit = gpiob.pb1.into_pull_down_input();
     let motor = Motor::new(pwm, dir, PwmConfig { supply_volts: 12.0, pwm_hz: 20_000, ..PwmConfig::default() });
-    let board = Peripherals { cart: Encoder::new(cart), pendulum: Encoder::new(pendulum), motor, limit };
+    let board = Peripherals { cart: Encoder::new(cart), pendulum: Encoder::new(pendulum), joint: None, motor, limit };
 
     let serial = dp.USART2.serial((gpioa.pa2, gpioa.pa3), 115_200.bps(), &clocks).unwrap();
     let uart = Uart { serial, pending: None };
@@ -186,8 +186,10 @@ fn main() -> ! {
 
     #[cfg(not(feature = "standalone"))]
     let core = Core::link(CoreConfig::default()).unwrap();
+    // The single pendulum's four states (`Core::<_, 6>` with `CoreConfig::pendulum` double and a
+    // joint encoder in `Peripherals::joint` for the double pendulum).
     #[cfg(feature = "standalone")]
-    let core = Core::new(
+    let core = Core::<_, 4>::new(
         CoreConfig { mode: Mode::Standalone(sip_link::SafetyConfig::default()), ..CoreConfig::default() },
         sip_control::NetController::new(policy::POLICY).unwrap(),
     )
