@@ -16,7 +16,8 @@ use sip_firmware::core::{Core, CoreConfig};
 use sip_firmware::hal::{Board, Counter, Motor, MotorFault, PwmConfig};
 use sip_firmware::{Firmware, Monotonic};
 use sip_hil::protocol::{
-    CommandFrame, Event, Frame, FrameReader, Hello, Message, PROTOCOL_VERSION, SensorFrame, status,
+    CommandFrame, Event, Frame, FrameReader, Hello, Hello2, Message, PROTOCOL_VERSION, Sensor3Frame, SensorFrame,
+    Telemetry3, status,
 };
 use std::cell::{Cell, RefCell};
 use std::collections::VecDeque;
@@ -97,12 +98,16 @@ impl Monotonic for Clock {
 struct FakeBoard {
     cart: i32,
     pendulum: i32,
+    joint: Option<i32>,
     switch: bool,
     driven: Vec<f32>,
 }
 impl Board for FakeBoard {
     fn positions(&mut self) -> (i32, i32, bool) {
         (self.cart, self.pendulum, false)
+    }
+    fn joint(&mut self) -> Option<(i32, bool)> {
+        self.joint.map(|j| (j, false))
     }
     fn limit_switch(&mut self) -> bool {
         self.switch
@@ -314,9 +319,24 @@ fn stream() -> impl Strategy<Value = Vec<u8>> {
         Just(Message::Arm),
         Just(Message::Stop),
         Just(host_hello()),
+        Just(Message::Hello(Hello { version: 1, rate_hz: 50, cart_m_per_count: 0.0, pendulum_rad_per_count: 0.0 })),
         (any::<u32>(), any::<u32>(), any::<i32>(), any::<i32>(), any::<u8>()).prop_map(|(seq, t, c, p, s)| {
             Message::Sensor(SensorFrame { seq, time_us: t, cart: c, pendulum: p, status: s })
         }),
+        // Version 2's device-to-host frames, sent the wrong way.
+        (any::<u32>(), any::<i32>(), any::<u8>()).prop_map(|(seq, j, s)| {
+            Message::Sensor3(Sensor3Frame { seq, time_us: seq, cart: j, pendulum: -j, joint: j, status: s })
+        }),
+        (any::<u32>(), any::<f32>()).prop_map(|(seq, volts)| {
+            Message::Telemetry3(Telemetry3 { seq, time_us: 0, cart: 1, pendulum: 2, joint: 3, volts, status: 1 })
+        }),
+        any::<f32>().prop_map(|j| Message::Hello2(Hello2 {
+            version: 2,
+            rate_hz: 50,
+            cart_m_per_count: 1e-5,
+            pendulum_rad_per_count: 1e-3,
+            joint_rad_per_count: j
+        })),
     ]
     .prop_map(|m| Frame::new(&m).as_bytes().to_vec());
     let piece = prop_oneof![proptest::collection::vec(any::<u8>(), 0..40), frame];
@@ -324,13 +344,21 @@ fn stream() -> impl Strategy<Value = Vec<u8>> {
 }
 
 /// The firmware end: arbitrary bytes from the host, arbitrary encoder counts, polled at
-/// arbitrary times. Nothing panics; the motor stays a finite voltage within +-10 V; every
-/// frame the device sends decodes cleanly; the decoder's counters add up.
-fn firmware_end(bytes: &[u8], chunk: usize, step_us: u64, counts: (i32, i32)) -> Result<(), TestCaseError> {
+/// arbitrary times, on the single pendulum's board or (`joint` counts given) the double's.
+/// Nothing panics; the motor stays a finite voltage within +-10 V; every frame the device sends
+/// decodes cleanly; the decoder's counters add up.
+fn firmware_end(
+    bytes: &[u8],
+    chunk: usize,
+    step_us: u64,
+    counts: (i32, i32),
+    joint: Option<i32>,
+) -> Result<(), TestCaseError> {
     let wire = Wire { chunk, ..Default::default() };
     let t = Rc::new(Cell::new(0));
-    let core = Core::link(CoreConfig::default()).unwrap();
-    let board = FakeBoard { cart: counts.0, pendulum: counts.1, ..Default::default() };
+    let pendulum = if joint.is_some() { sip_dynamics::Pendulum::Double } else { sip_dynamics::Pendulum::Single };
+    let core = Core::link(CoreConfig { pendulum, ..CoreConfig::default() }).unwrap();
+    let board = FakeBoard { cart: counts.0, pendulum: counts.1, joint, ..Default::default() };
     let mut fw = Firmware::new(core, board, wire.clone(), Clock(t.clone()));
     wire.to_device.borrow_mut().extend(bytes);
     let mut rounds = 0;
@@ -369,8 +397,8 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 384, ..ProptestConfig::default() })]
 
     #[test]
-    fn the_firmware_end_takes_any_bytes(bytes in stream(), chunk in 1usize..100, step in 1u64..50_000, counts in any::<(i32, i32)>()) {
-        firmware_end(&bytes, chunk, step, counts)?;
+    fn the_firmware_end_takes_any_bytes(bytes in stream(), chunk in 1usize..100, step in 1u64..50_000, counts in any::<(i32, i32)>(), joint in proptest::option::of(any::<i32>())) {
+        firmware_end(&bytes, chunk, step, counts, joint)?;
     }
 }
 
@@ -383,7 +411,7 @@ proptest! {
 
     #[test]
     #[ignore = "long fuzz run: SIP_FUZZ_CASES=N cargo test --release -p sip-firmware --test run -- --ignored"]
-    fn fuzz_the_firmware_end(bytes in stream(), chunk in 1usize..100, step in 1u64..50_000, counts in any::<(i32, i32)>()) {
-        firmware_end(&bytes, chunk, step, counts)?;
+    fn fuzz_the_firmware_end(bytes in stream(), chunk in 1usize..100, step in 1u64..50_000, counts in any::<(i32, i32)>(), joint in proptest::option::of(any::<i32>())) {
+        firmware_end(&bytes, chunk, step, counts, joint)?;
     }
 }
