@@ -111,7 +111,7 @@ pub fn check_task(w: &Network, task: Task) -> Result<(), String> {
     if w.inputs.plant() == "double" {
         return Err(format!(
             "a double-pendulum policy (inputs \"{}\": x, alpha1, alpha2 and their rates); this run is the single \
-             pendulum's: evaluate it with `sip eval --double`",
+             pendulum's: run it with --double (`sip eval --double`, `sip deploy --double`)",
             w.inputs.name()
         ));
     }

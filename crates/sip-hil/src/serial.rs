@@ -294,10 +294,8 @@ impl<T: Read + Write, K: Clock> SerialPlant<T, K> {
                 Message::Hello(_) | Message::Hello2(_) => {
                     return Err(err(ErrorKind::Protocol, "protocol version mismatch"));
                 }
-                Message::Fault(f) if f.code == crate::protocol::FaultCode::Protocol => {
-                    self.last_fault = Some(f);
-                    return Ok(None);
-                }
+                // The refusal of a version is the negotiation's, not a fault of the run.
+                Message::Fault(f) if f.code == crate::protocol::FaultCode::Protocol => return Ok(None),
                 Message::Fault(f) => {
                     self.last_fault = Some(f);
                     return Err(err(ErrorKind::DeviceFault, "device fault during handshake"));
