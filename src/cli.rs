@@ -440,8 +440,9 @@ pub struct RigArgs {
     /// Simulate the double pendulum (its default plant, docs/double.md) behind three encoders:
     /// the device answers version 2's hello with its joint encoder and sends `Sensor3` samples
     /// (`Telemetry3` with `--standalone lqr` or `--standalone-weights` of a double-pendulum
-    /// policy). No `--plant` or `--param`; `--task swingup` arms it hanging, with no angle limit
-    /// (the board `sip check-device` checks).
+    /// policy). `--plant` and `--param` set its cart and lower link (the joint and upper link
+    /// keep their defaults); `--task swingup` arms it hanging, with no angle limit (the board
+    /// `sip check-device` checks).
     #[arg(long)]
     pub double: bool,
     /// The newest protocol version the device speaks: 2 (the default), or 1 to stand in for a

@@ -319,16 +319,6 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         return Err(usage("--rate: must be in 1..=20000 Hz"));
     }
     let swing = args.task == Task::SwingUp;
-    if args.double {
-        for (given, flag, why) in [
-            (args.plant.is_some(), "--plant", "a plant file describes a single pendulum"),
-            (!args.params.is_empty(), "--param", "its names are the single pendulum's"),
-        ] {
-            if given {
-                return Err(usage(format!("{flag} with --double: {why}")));
-            }
-        }
-    }
     let initial = match &args.initial {
         Some(_) if args.double => State::default(),
         Some(s) => State::from_array(parse_floats::<4>("--initial", s)?),
@@ -363,7 +353,14 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     let double = match (args.double, &args.initial) {
         (false, _) => None,
         (true, initial) => Some(sip_firmware::sim::DoubleRig {
-            env: sip_dynamics::dip_env::DipEnvConfig { disturbance, ..Default::default() },
+            // A plant file's (or `--param`'s) IP02 and pendulum are the double pendulum's cart
+            // and lower link, as `sip train --double` carries `[params]`; the joint and the
+            // upper link keep their defaults.
+            env: sip_dynamics::dip_env::DipEnvConfig {
+                params: sip_dynamics::dip::DipParams { ip02: params, ..Default::default() },
+                disturbance,
+                ..Default::default()
+            },
             initial: match initial {
                 Some(s) => sip_dynamics::dip::DipState::from_array(parse_floats::<6>("--initial", s)?),
                 // Armed hanging (both links 1 deg from straight down, in line) for the swing-up
@@ -377,6 +374,9 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             joint_noise,
         }),
     };
+    if let Some(d) = &double {
+        d.env.params.validate().map_err(|e| usage(format!("--plant/--param with --double: {e}")))?;
+    }
     let pendulum = if args.double { Pendulum::Double } else { Pendulum::Single };
     let mut cfg = RigConfig {
         device: DeviceConfig {

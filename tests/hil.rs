@@ -195,7 +195,11 @@ fn bad_input_to_deploy_and_rig() {
         (vec!["rig", "--pty", "--double", "--initial", "0,0.02,0,0"], "--initial"),
         (vec!["rig", "--pty", "--double", "--noise", "0.001,0.001"], "--noise"),
         (vec!["rig", "--pty", "--double", "--standalone", "pid"], "a single-pendulum design"),
-        (vec!["rig", "--pty", "--double", "--plant", "p.toml"], "--plant with --double"),
+        (
+            vec!["rig", "--pty", "--double", "--plant", "examples/plants/rig-with-friction.toml"],
+            "dry friction is not modelled",
+        ),
+        (vec!["rig", "--pty", "--double", "--param", "lp=-1"], "--param"),
         (vec!["rig", "--pty", "--double", "--protocol", "1"], "--protocol"),
         (vec!["rig", "--pty", "--protocol", "3"], "--protocol"),
         (vec!["deploy", "--port", "/dev/null", "--double", "--controller", "pid"], "a single-pendulum design"),
