@@ -360,7 +360,9 @@ pub struct DeployArgs {
     /// The double pendulum's balance: a device that announces the joint encoder (protocol
     /// version 2), `--controller lqr` (its discrete LQR) or `--weights FILE` of a double-pendulum
     /// policy (inputs `dip_state`); the pendulum limit holds for both links. A device of the
-    /// other pendulum is refused at the handshake, before the motor moves.
+    /// other pendulum is refused at the handshake, before the motor moves. `--plant FILE`: the
+    /// LQR's design takes its cart and lower link, and its offsets come off as for the single
+    /// pendulum.
     #[arg(long)]
     pub double: bool,
     /// Swing-up: the cart's speed limit, m/s.

@@ -335,12 +335,13 @@ fn finish_eval(json_file: Option<PendingFile>, mut docs: Vec<serde_json::Value>,
 /// A double-pendulum controller of `sip eval --double`, its label, and its gain (the LQR's).
 pub(crate) type DipController = (Box<dyn sip_control::Controller<6>>, String, Option<[f64; 6]>);
 
-/// The double pendulum's controllers that `c` names: its LQR (discrete, at `dt`, on the
-/// default double pendulum) and its policies (weight files of inputs `dip_state`; a
+/// The double pendulum's controllers that `c` names: its LQR (discrete, at `dt`, designed on
+/// `design`) and its policies (weight files of inputs `dip_state`; a
 /// single-pendulum policy is refused by name, as is a policy of another rate unless
 /// `--allow-rate-mismatch`).
 pub(crate) fn dip_controllers(
     c: &ControllerArgs,
+    design: &sip_dynamics::dip::DipParams,
     dt: SamplePeriod,
     weights_flag: &str,
 ) -> CmdResult<Vec<DipController>> {
@@ -354,8 +355,7 @@ pub(crate) fn dip_controllers(
     let mut ctrls: Vec<DipController> = Vec::new();
     if !c.controller.is_empty() {
         let weights = lqr_weights_or(c, LqrWeights::DIP)?;
-        let lqr = Lqr::dip(&sip_dynamics::dip::DipParams::default(), &weights, LqrDesign::Discrete { dt })
-            .map_err(|e| usage(format!("--q/--r: {e}")))?;
+        let lqr = Lqr::dip(design, &weights, LqrDesign::Discrete { dt }).map_err(|e| usage(format!("--q/--r: {e}")))?;
         let label = format!("lqr (double pendulum, Q {:?}, R {})", weights.q, weights.r);
         ctrls.push((Box::new(lqr), label, Some(lqr.gain())));
     }
@@ -425,7 +425,7 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let settings =
         DipSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
     settings.validate().flag("--episodes/--tap")?;
-    let mut ctrls = dip_controllers(c, base.dt, "--weights")?;
+    let mut ctrls = dip_controllers(c, &base.params, base.dt, "--weights")?;
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
     let plot_dir = plot_dir(args.plot.as_deref())?;
     let stop = signals::stop_flag();

@@ -143,7 +143,6 @@ pub(crate) fn deploy_with(
     if args.double {
         for (given, flag, why) in [
             (swing, "--task swingup", "the double pendulum's task is the balance"),
-            (args.plant.is_some(), "--plant", "a plant file describes a single pendulum"),
             (custom.is_some(), "an identification", "it excites the single pendulum"),
         ] {
             if given {
@@ -154,22 +153,30 @@ pub(crate) fn deploy_with(
         if c.weights.len() + c.controller.len() != 1 {
             return Err(usage("--double: give exactly one of --weights FILE or --controller lqr"));
         }
-        let (mut ctrl, label, _) = crate::control::dip_controllers(c, cfg.period(), "--weights")?.remove(0);
-        return drive::<6>(&args, &mut *ctrl, label, cfg, out);
     }
     let (params, offsets) = crate::plant_of("--plant", args.plant.as_deref(), &[])?;
-    let (ctrl, label) = match custom {
-        Some(c) => c,
-        None => controller(&args.controller, &params, cfg.period(), args.task)?,
-    };
     // The rig's own offsets, when its plant file has them: the encoder's taken off every
-    // reading, the amplifier's bias off every command.
+    // reading (the pivot's, for the double pendulum), the amplifier's bias off every command.
     let cfg = LoopConfig {
         estimator: EstimatorConfig {
             pendulum_zero_rad: cfg.estimator.pendulum_zero_rad - offsets.alpha_rad,
             ..cfg.estimator
         },
         ..cfg
+    };
+    if args.double {
+        // The LQR is designed on the plant file's cart and lower link (the joint and upper link
+        // at their defaults), as the single pendulum's is on its plant.
+        let design = sip_dynamics::dip::DipParams { ip02: params, ..Default::default() };
+        design.validate().map_err(|e| usage(format!("--plant with --double: {e}")))?;
+        let (ctrl, label, _) =
+            crate::control::dip_controllers(&args.controller, &design, cfg.period(), "--weights")?.remove(0);
+        let mut ctrl = Unbiased { inner: ctrl, bias: offsets.volts };
+        return drive::<6>(&args, &mut ctrl, label, cfg, out);
+    }
+    let (ctrl, label) = match custom {
+        Some(c) => c,
+        None => controller(&args.controller, &params, cfg.period(), args.task)?,
     };
     let mut ctrl = Unbiased { inner: ctrl, bias: offsets.volts };
     drive::<4>(&args, &mut ctrl, label, cfg, out)
@@ -181,8 +188,8 @@ struct Unbiased<C> {
     bias: f64,
 }
 
-impl<C: sip_control::Controller> sip_control::Controller for Unbiased<C> {
-    fn control(&mut self, obs: &[f64; 4]) -> f64 {
+impl<C: sip_control::Controller<N>, const N: usize> sip_control::Controller<N> for Unbiased<C> {
+    fn control(&mut self, obs: &[f64; N]) -> f64 {
         self.inner.control(obs) - self.bias
     }
     fn reset(&mut self) {
@@ -425,7 +432,11 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     let dt = crate::period_of_rate("--rate", args.rate)?;
     let single =
         || controller_from(&standalone, &Params::default(), dt, args.task, "--standalone-weights").map(|c| c.0);
-    let double = || crate::control::dip_controllers(&standalone, dt, "--standalone-weights").map(|mut c| c.remove(0).0);
+    let board_design = sip_dynamics::dip::DipParams::default();
+    let double = || {
+        crate::control::dip_controllers(&standalone, &board_design, dt, "--standalone-weights")
+            .map(|mut c| c.remove(0).0)
+    };
     let on_board = !(standalone.weights.is_empty() && standalone.controller.is_empty());
     // Built once here to check the flags before anything opens; each session builds its own.
     if on_board {

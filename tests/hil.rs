@@ -564,3 +564,37 @@ fn a_device_of_the_other_pendulum_is_refused_and_an_old_device_still_runs() {
     assert_eq!((s["outcome"].as_str(), s["steps"].as_u64()), (Some("completed"), Some(100)));
     assert_eq!(r.finish()["outcome"], "stopped_by_host");
 }
+
+/// The rig's offsets reach the double pendulum's host loop too: on a virtual double rig whose
+/// pivot encoder reads 0.01 rad high and whose amplifier adds 0.4 V, the LQR without the rig's
+/// plant file holds the links up with the cart drifted far off centre; with the file (its
+/// `[offsets]`), the encoder's offset comes off every reading and the bias off every command,
+/// and the cart stays at the centre.
+#[test]
+fn the_double_pendulums_deploy_takes_the_rigs_offsets_from_its_plant_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let plant = dir.path().join("rig.toml");
+    std::fs::write(
+        &plant,
+        "format = \"sip-plant\"\nversion = 1\n\n[params]\n\n[offsets]\nalpha_rad = 0.01\nvolts = 0.4\n",
+    )
+    .unwrap();
+    let mut drift = Vec::new();
+    for with_file in [false, true] {
+        let r = rig(&["--double", "--fast", "--duration", "12", "--alpha-offset", "0.01", "--bias", "0.4"]);
+        let log = dir.path().join(format!("deploy-{with_file}.csv"));
+        let mut args = vec!["--double", "--controller", "lqr", "--duration", "10", "--log", log.to_str().unwrap()];
+        if with_file {
+            args.extend(["--plant", plant.to_str().unwrap()]);
+        }
+        let (code, s, err) = deploy(&r.pty, &args);
+        assert_eq!((code, s["outcome"].as_str()), (Some(0), Some("completed")), "{s} {err}");
+        r.finish();
+        // The cart's mean position over the last 2 s.
+        let rows = std::fs::read_to_string(&log).unwrap();
+        let xs: Vec<f64> = rows.lines().skip(1).map(|l| l.split(',').nth(6).unwrap().parse().unwrap()).collect();
+        drift.push(xs[xs.len() - 100..].iter().sum::<f64>() / 100.0);
+    }
+    assert!(drift[0].abs() > 0.05, "without the offsets the cart drifts: {drift:?}");
+    assert!(drift[1].abs() < 0.01, "with them it stays centred: {drift:?}");
+}
