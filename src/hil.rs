@@ -534,7 +534,7 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
     let port = open_port(&args.port, args.baud)?;
     let mut plant = SerialPlant::new(embedded_io_adapters::std::FromStd::new(port), StdClock::default(), serial_cfg);
     let (hello, (cart_m_per_count, pendulum_rad_per_count, joint)) =
-        match plant.connect(args.rate).map_err(|e| e.what.to_string()).and_then(|h| Ok((h, resolution_of(&h)?))) {
+        match plant.handshake(args.rate).map_err(|e| e.what.to_string()).and_then(|h| Ok((h, resolution_of(&h)?))) {
             Ok(r) => r,
             Err(what) => {
                 let _ = sip_hil::Plant::safe_stop(&mut plant);
@@ -542,9 +542,14 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
                 return Err(runtime(format!("handshake with {} failed: {what}", args.port)));
             }
         };
+    // Armed only once the device is known to carry a pendulum this recording can read.
     if hello.pendulum() == Pendulum::Double && swing {
         let _ = sip_hil::Plant::safe_stop(&mut plant);
         return Err(usage("--task swingup: the device carries the double pendulum, whose task is the balance"));
+    }
+    if let Err(e) = plant.arm() {
+        let _ = sip_hil::Plant::safe_stop(&mut plant);
+        return Err(runtime(format!("{}: {}", args.port, e.what)));
     }
     // The device's own resolutions, as it announced them.
     let cfg = MonitorConfig {

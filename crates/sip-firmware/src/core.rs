@@ -594,9 +594,7 @@ impl<C: Controller<N>, const N: usize> Core<C, N> {
             if let Mode::Standalone(_) = self.cfg.mode {
                 let obs: [f64; N] = self.estimator.observe(&raw);
                 // The cart and each link's angle, as the host loop judges them.
-                let (q, dq) = obs.split_at(N / 2);
-                let stop =
-                    (1..q.len()).find_map(|i| self.safety.check_state(q[0], q[i])).or(self.safety.check_speed(dq[0]));
+                let stop = self.safety.check_positions(&obs, 0.0).or(self.safety.check_speed(obs[N / 2]));
                 let cmd = self.controller.control(&obs);
                 let v = self.safety.filter(cmd, self.cfg.period_s());
                 if stop.is_some() {

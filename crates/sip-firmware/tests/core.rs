@@ -13,7 +13,7 @@ use sip_firmware::sim::{Device, DeviceConfig, SimPlant, sample_of};
 use sip_hil::SafetyConfig;
 use sip_hil::control_loop::{LoopConfig, run};
 use sip_hil::estimate::EstimatorConfig;
-use sip_hil::plant::Clock;
+use sip_hil::plant::{Clock, Sample};
 use sip_hil::protocol::{CommandFrame, FaultCode, Frame, Hello, Message, PROTOCOL_VERSION, status};
 use std::cell::Cell;
 
@@ -225,54 +225,64 @@ impl Clock for VirtualClock {
 }
 
 /// Standalone, the board runs the controller through the same estimator and safety layer as
-/// the host loop: from the same start, its telemetry is the host loop's log, bit for bit.
-fn standalone_equals_the_host_loop<C: sip_control::Controller + Clone>(
+/// the host loop: the device of `plant` (its firmware switched to standalone) for up to `n`
+/// samples (until a latch), beside the host loop on the same plant in link mode, its telemetry
+/// (`Telemetry` or the double pendulum's `Telemetry3`: counts and voltage) against the host
+/// loop's log, bit for bit. Returns the board's and the host's sample counts and how many were
+/// compared.
+fn standalone_matches_the_host_loop<C: sip_control::Controller<N> + Clone, const N: usize>(
     ctrl: C,
-    initial: State,
-    seconds: f64,
-    min: usize,
-) {
+    plant: DeviceConfig,
+    n: usize,
+) -> (usize, usize, usize) {
     let safety = SafetyConfig::default();
-    let fw = CoreConfig { mode: Mode::Standalone(safety), ..CoreConfig::default() };
-    let mut dev =
-        Device::with_controller(DeviceConfig { initial, firmware: fw, ..Default::default() }, ctrl.clone()).unwrap();
+    let fw = CoreConfig { mode: Mode::Standalone(safety), ..plant.firmware };
+    let mut dev = Device::with_controller(DeviceConfig { firmware: fw, ..plant }, ctrl.clone()).unwrap();
     dev.arm();
-    let n = (seconds * 50.0) as usize;
     let mut board = vec![];
     for k in 0..n {
         if k > 0 {
             dev.advance();
         }
         let t = dev.sample();
-        let Message::Telemetry(tm) = t.sample else { panic!("{t:?}") };
-        board.push((tm.cart, tm.pendulum, tm.volts, dev.state()));
+        let Some((s, volts)) = Sample::from_telemetry(&t.sample) else { panic!("{t:?}") };
+        board.push((s.cart_counts, s.pendulum_counts, s.joint_counts, volts.to_bits()));
         if dev.core().latched().is_some() {
             break;
         }
     }
-    let mut plant = SimPlant::new(DeviceConfig { initial, ..Default::default() }).unwrap();
-    let cfg = LoopConfig { duration_s: seconds, safety, ..LoopConfig::default() };
+    let mut sim = SimPlant::new(plant).unwrap();
+    let cfg = LoopConfig { duration_s: n as f64 / 50.0, safety, ..LoopConfig::default() };
     let mut host = vec![];
     let mut c = ctrl;
     run(
-        &mut plant,
+        &mut sim,
         &mut c,
         &cfg,
         &VirtualClock(Cell::new(0)),
         || false,
         |r| {
-            host.push((r.sample.cart_counts, r.sample.pendulum_counts, r.volts));
+            host.push((r.sample.cart_counts, r.sample.pendulum_counts, r.sample.joint_counts, r.volts.to_bits()));
         },
     );
     let m = board.len().min(host.len());
-    assert!(m >= n.min(board.len()) - 1 && m > min, "{} board, {} host samples", board.len(), host.len());
-    for k in 0..m - 1 {
-        assert_eq!(
-            (board[k].0, board[k].1, board[k].2.to_bits()),
-            (host[k].0, host[k].1, host[k].2.to_bits()),
-            "sample {k}"
-        );
+    for k in 0..m.saturating_sub(1) {
+        assert_eq!(board[k], host[k], "sample {k}");
     }
+    (board.len(), host.len(), m)
+}
+
+/// [`standalone_matches_the_host_loop`] on the single pendulum from `initial` for `seconds`:
+/// every sample but the last compared, more than `min` of them.
+fn standalone_equals_the_host_loop<C: sip_control::Controller + Clone>(
+    ctrl: C,
+    initial: State,
+    seconds: f64,
+    min: usize,
+) {
+    let n = (seconds * 50.0) as usize;
+    let (board, host, m) = standalone_matches_the_host_loop(ctrl, DeviceConfig { initial, ..Default::default() }, n);
+    assert!(m >= n.min(board) - 1 && m > min, "{board} board, {host} host samples");
 }
 
 #[test]
@@ -467,52 +477,15 @@ fn the_simulated_double_pendulum_reads_its_three_encoders() {
     assert!(latched, "{:?}", d.double_state());
 }
 
-/// The double pendulum's board in standalone mode from `initial` for up to `n` samples (until
-/// a latch), beside the host loop from the same start: the board's `Telemetry3` frames
-/// (counts and voltage) against the host loop's log, bit for bit. Returns the samples compared.
+/// [`standalone_matches_the_host_loop`] on the double pendulum from `initial` for up to `n`
+/// samples: how many were compared.
 fn double_standalone_equals_the_host_loop<C: sip_control::Controller<6> + Clone>(
     ctrl: C,
     initial: DipState,
     n: usize,
 ) -> usize {
-    let safety = SafetyConfig::default();
     let double = Some(DoubleRig { initial, ..DoubleRig::default() });
-    let fw = CoreConfig { mode: Mode::Standalone(safety), ..CoreConfig::default() };
-    let mut dev =
-        Device::with_controller(DeviceConfig { double, firmware: fw, ..Default::default() }, ctrl.clone()).unwrap();
-    dev.arm();
-    let mut board = vec![];
-    for k in 0..n {
-        if k > 0 {
-            dev.advance();
-        }
-        let t = dev.sample();
-        let Message::Telemetry3(tm) = t.sample else { panic!("{t:?}") };
-        board.push((tm.cart, tm.pendulum, tm.joint, tm.volts));
-        if dev.core().latched().is_some() {
-            break;
-        }
-    }
-    let mut plant = SimPlant::new(DeviceConfig { double, ..Default::default() }).unwrap();
-    let cfg = LoopConfig { duration_s: n as f64 / 50.0, safety, ..LoopConfig::default() };
-    let mut host = vec![];
-    let mut c = ctrl;
-    run(
-        &mut plant,
-        &mut c,
-        &cfg,
-        &VirtualClock(Cell::new(0)),
-        || false,
-        |r| {
-            host.push((r.sample.cart_counts, r.sample.pendulum_counts, r.sample.joint_counts.unwrap(), r.volts));
-        },
-    );
-    let m = board.len().min(host.len());
-    for k in 0..m.saturating_sub(1) {
-        let (b, h) = (board[k], host[k]);
-        assert_eq!((b.0, b.1, b.2, b.3.to_bits()), (h.0, h.1, h.2, h.3.to_bits()), "sample {k}");
-    }
-    m
+    standalone_matches_the_host_loop(ctrl, DeviceConfig { double, ..Default::default() }, n).2
 }
 
 /// The double pendulum's board runs its own 6-state controller (standalone) through the same

@@ -495,12 +495,10 @@ pub fn run<P: Plant + ?Sized, C: Controller<N> + ?Sized, K: Clock + ?Sized, cons
         report.max_abs_alpha_deg = report.max_abs_alpha_deg.max(tilt.to_degrees());
         // Each link's angle is judged by the pendulum limit, the cart's position and speed by
         // theirs; over a gap, at the rates they had.
-        let judge = |safety: &mut Safety, t: f64| {
-            (1..q.len()).find_map(|i| safety.check_state(q[0] + dq[0] * t, q[i] + dq[i] * t))
-        };
-        let stopped = judge(&mut safety, 0.0)
+        let stopped = safety
+            .check_positions(&obs, 0.0)
             .or_else(|| safety.check_speed(dq[0]))
-            .or_else(|| (gap_s > 0.0).then(|| judge(&mut safety, gap_s)).flatten());
+            .or_else(|| (gap_s > 0.0).then(|| safety.check_positions(&obs, gap_s)).flatten());
         let requested = if stopped.is_some() { 0.0 } else { controller.control(&obs) };
         let volts = safety.filter(requested, period);
         if safety.latched().is_some() {

@@ -108,11 +108,16 @@ impl Estimator {
 
     fn update_all(&mut self, s: &Sample) -> [f64; 6] {
         let (x, a) = self.positions(s);
-        let a2 = self.upper_angle(s);
         // The first sample starts the filters from rest (their output is 0 then).
         let steps = self.last_seq.map_or(1, |l| s.seq.wrapping_sub(l).max(1));
         self.last_seq = Some(s.seq);
         let (h, wc) = (self.period_s * steps as f64, self.cfg.cutoff_rad_s);
-        [x, a, a2, self.dx.update(x, wc, h), self.da.update(a, wc, h), self.da2.update(a2, wc, h)]
+        let (xd, ad) = (self.dx.update(x, wc, h), self.da.update(a, wc, h));
+        if s.joint_counts.is_none() {
+            // The single pendulum: no upper link to filter (the links read in line).
+            return [x, a, a, xd, ad, ad];
+        }
+        let a2 = self.upper_angle(s);
+        [x, a, a2, xd, ad, self.da2.update(a2, wc, h)]
     }
 }

@@ -209,6 +209,16 @@ impl Safety {
         self.latched
     }
 
+    /// Check a state `[positions, rates]` (the cart then each link, then their rates: the single
+    /// pendulum's 4 entries or the double's 6) where it will be `t` seconds on at its rates
+    /// (`t = 0`: where it is): the cart and each link's angle, each by [`Safety::check_state`],
+    /// the first stop returned. How the host loop and a standalone board both judge a sample.
+    pub fn check_positions(&mut self, state: &[f64], t: f64) -> Option<StopReason> {
+        let (q, dq) = state.split_at(state.len() / 2);
+        let at = |i: usize| if t == 0.0 { q[i] } else { q[i] + dq[i] * t };
+        (1..q.len()).find_map(|i| self.check_state(at(0), at(i)))
+    }
+
     /// In swing-up mode, check the estimated cart velocity against its limit; latches and
     /// returns a stop when it is passed (or not finite). Outside swing-up mode, the latched stop.
     pub fn check_speed(&mut self, x_dot: f64) -> Option<StopReason> {
