@@ -8,7 +8,8 @@
 #           even after a failure), plus the no_std builds; GNU Octave and Xvfb from Debian's
 #           packages (when root) so that the MATLAB export and the render window are exercised
 #   Python: a virtual environment in .venv with maturin, numpy, gymnasium, pytest (and the
-#           test-only packages in crates/sip-py/requirements-test.txt), the sip_py package built
+#           test-only packages in crates/sip-py/requirements-test.txt, Ray and
+#           Stable-Baselines3 with PyTorch among them), the sip_py package built
 #           and installed from crates/sip-py, then pytest on its suite; the documentation site.
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -96,9 +97,9 @@ python_suite() {
   env PATH=/usr/bin:/bin target/wheel-venv/bin/python -m pip install --quiet "$wheel" || return 1
   env PATH=/usr/bin:/bin target/wheel-venv/bin/python crates/sip-py/tests/smoke.py | tee -a "$log"
   [ "${PIPESTATUS[0]}" = 0 ] || echo "FAILED step: wheel smoke test" | tee -a "$log"
-  # The suite compares against the `sip` binary that `cargo test` built above; Ray is installed
-  # (requirements-test.txt), so its tests must run.
-  (cd crates/sip-py && SIP_REQUIRE_RAY=1 SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q -rs tests) 2>&1 | tee -a "$log"
+  # The suite compares against the `sip` binary that `cargo test` built above; Ray and
+  # Stable-Baselines3 are installed (requirements-test.txt), so their tests must run.
+  (cd crates/sip-py && SIP_REQUIRE_RAY=1 SIP_REQUIRE_SB3=1 SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q -rs tests) 2>&1 | tee -a "$log"
   local py_status=${PIPESTATUS[0]}
   if [ "$py_status" != 0 ] && ! grep -qE '[0-9]+ failed' "$log"; then
     echo "FAILED step: pytest (exit $py_status)" | tee -a "$log"

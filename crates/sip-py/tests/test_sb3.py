@@ -1,7 +1,7 @@
-"""`sip_py.sb3.SipVecEnv` against Stable-Baselines3 itself: the same transitions as SB3's
-`DummyVecEnv` of `SipEnv`s, bit for bit, and PPO learning on it. SB3 brings PyTorch (several GB),
-so the test command does not install it; these tests run where it is installed (set
-`SIP_REQUIRE_SB3=1` to make its absence a failure). Without it, the import explains itself."""
+"""`sip_py.sb3.SipVecEnv` and `DipVecEnv` against Stable-Baselines3 itself: the same transitions
+as SB3's `DummyVecEnv` of `SipEnv`s (`DipEnv`s), bit for bit, and PPO learning on them. The test
+command installs SB3 (it brings PyTorch) and sets `SIP_REQUIRE_SB3=1`, which makes its absence a
+failure; elsewhere these tests skip without it. Without it, the import explains itself."""
 
 import os
 import subprocess
@@ -103,16 +103,51 @@ def test_the_sb3_example_runs(tmp_path):
     assert (tmp_path / "export" / "sip_policy.onnx").exists()
 
 
+@pytest.mark.parametrize("kw", [{"max_steps": 40}, {"max_steps": 60, "quantize": True, "velocity_filter": 50.0,
+                                        "sensor_noise": [1e-4, 1e-3, 1e-3, 0.0, 0.0, 0.0]}])
+def test_dipvecenv_equals_dummyvecenv_of_dipenvs(kw):
+    _need_sb3()
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sip_py import DipEnv
+    from sip_py.sb3 import DipVecEnv
+
+    n = 5
+    fast = DipVecEnv(n, **kw)
+    ref = DummyVecEnv([lambda: DipEnv(normalized_actions=True, dtype=np.float32, **kw) for _ in range(n)])
+    assert fast.observation_space == ref.observation_space and fast.action_space == ref.action_space
+    assert fast.sensing == ("sensor_noise" in kw)
+    fast.seed(11)
+    ref.seed(11)
+    assert fast.reset().tobytes() == ref.reset().tobytes()
+    assert [set(d) for d in fast.reset_infos] == [set(d) for d in ref.reset_infos]
+    rng = np.random.default_rng(3)
+    ends = 0
+    for _ in range(300):
+        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        o1, r1, d1, i1 = fast.step(a)
+        o2, r2, d2, i2 = ref.step(a)
+        assert o1.tobytes() == o2.tobytes() and r1.tobytes() == r2.tobytes() and (d1 == d2).all()
+        ends += int(d2.sum())
+        for x, y in zip(i1, i2):
+            assert set(x) == set(y), (x, y)
+            for k in y:
+                assert np.array_equal(x[k], y[k]), k
+    # Episodes ended by a fall and by the time limit both went through the comparison.
+    assert ends > 10
+    assert fast.get_attr("render_mode") == [None] * n and fast.get_images() == [None] * n
+
+
 def test_the_double_pendulum_passes_sb3s_checker_and_trains_with_ppo():
     _need_sb3()
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_checker import check_env
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
     from sip_py import DipEnv
+    from sip_py.sb3 import DipVecEnv
 
     check_env(DipEnv(normalized_actions=True, dtype=np.float32), warn=True)
-    vec = DummyVecEnv([lambda: DipEnv(normalized_actions=True, dtype=np.float32, max_steps=200) for _ in range(2)])
+    vec = DipVecEnv(2, max_steps=200)
     model = PPO("MlpPolicy", vec, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
     model.learn(256)
     obs = vec.reset()

@@ -1,5 +1,6 @@
-"""Stable-Baselines3's `VecEnv` over the native batch: `SipVecEnv(n_envs=64)` is what
-`PPO("MlpPolicy", ...)` wants, stepping every sub-environment in one Rust call.
+"""Stable-Baselines3's `VecEnv` over the native batches: `SipVecEnv(n_envs=64)` (the single
+pendulum) and `DipVecEnv(n_envs=64)` (the double) are what `PPO("MlpPolicy", ...)` wants,
+stepping every sub-environment in one Rust call.
 
 Needs stable-baselines3 (`pip install stable-baselines3`; it is not a dependency of sip_py):
 
@@ -9,13 +10,15 @@ Needs stable-baselines3 (`pip install stable-baselines3`; it is not a dependency
     model = PPO("MlpPolicy", SipVecEnv(n_envs=64), n_steps=64, batch_size=1024)
     model.learn(200_000)
 
-Semantics are SB3's (as `DummyVecEnv` of `SipEnv`s, which the tests compare bit for bit): a
+Semantics are SB3's (as `DummyVecEnv` of `SipEnv`s or `DipEnv`s, which the tests compare bit
+for bit): a
 sub-environment that ends is reset within the same step; its last observation is
 `infos[i]["terminal_observation"]`, `infos[i]["TimeLimit.truncated"]` says whether the time limit
 ended it; every info carries the applied `voltage`. Rewards are float32 and observations float32
 by default (`dtype=np.float64` to keep double precision); actions are normalised to [-1, 1]
 (`normalized_actions=False` for volts), as SB3 recommends. `seed(s)` then `reset()` seeds
-sub-environment `i` with `s + i`. Every other keyword is `SipEnv`'s.
+sub-environment `i` with `s + i`. Every other keyword is `SipEnv`'s (`DipEnv`'s for
+`DipVecEnv`, which does not render).
 """
 
 from __future__ import annotations
@@ -25,45 +28,33 @@ from typing import Any, Iterable, Optional, Sequence
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
+from .double import DipVectorEnv
 from .env import SipVectorEnv
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv  # type: ignore[import-not-found, unused-ignore]
-except ImportError as e:  # pragma: no cover - exercised by the test without SB3
-    raise ImportError(
-        "sip_py.sb3 needs stable-baselines3: pip install stable-baselines3 (it brings PyTorch)"
-    ) from e
+except ImportError:  # pragma: no cover - exercised by the test without SB3
+    # No `as` name: it would be a module attribute to the type checker, not at run time. The
+    # original error stays attached as the context.
+    raise ImportError("sip_py.sb3 needs stable-baselines3: pip install stable-baselines3 (it brings PyTorch)")
 
-__all__ = ["SipVecEnv"]
+__all__ = ["SipVecEnv", "DipVecEnv"]
 
 # The attributes `get_attr` answers, per sub-environment (they are the same for all).
 _ATTRS = ("render_mode", "config", "normalized_actions", "observation_space", "action_space", "spec")
 
 
-class SipVecEnv(VecEnv):
-    """`n_envs` IP02 environments as a Stable-Baselines3 `VecEnv` (see the module docs)."""
+class _BatchVecEnv(VecEnv):
+    """A native vector env in Gymnasium's `SAME_STEP` autoreset mode as an SB3 `VecEnv`."""
 
-    def __init__(
-        self,
-        n_envs: int = 8,
-        *,
-        dtype: Any = np.float32,
-        normalized_actions: bool = True,
-        render_mode: Optional[str] = None,
-        **dynamics: Any,
-    ):
-        self.venv = SipVectorEnv(
-            n_envs,
-            autoreset_mode=AutoresetMode.SAME_STEP,
-            dtype=dtype,
-            normalized_actions=normalized_actions,
-            render_mode=render_mode,
-            **dynamics,
-        )
+    venv: Any
+
+    def __init__(self, venv: Any, render_mode: Optional[str]):
+        self.venv = venv
         self.render_mode = render_mode
         self.spec = None
         self._actions: Optional[np.ndarray] = None
-        super().__init__(n_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
 
     @property
     def sensing(self) -> bool:
@@ -74,9 +65,9 @@ class SipVecEnv(VecEnv):
         seeds = self._seeds
         seed = seeds[0]
         if seed is not None and any(s != seed + i for i, s in enumerate(seeds)):
-            raise ValueError("SipVecEnv seeds sub-environment i with seed + i: call seed(s), not per-env seeds")
+            raise ValueError(f"{type(self).__name__} seeds sub-environment i with seed + i: call seed(s), not per-env seeds")
         if any(self._options):
-            raise ValueError("SipVecEnv.reset takes no options")
+            raise ValueError(f"{type(self).__name__}.reset takes no options")
         obs, info = self.venv.reset(seed=seed)
         if self.sensing:
             self.reset_infos = [{"state": info["state"][i]} for i in range(self.num_envs)]
@@ -119,7 +110,7 @@ class SipVecEnv(VecEnv):
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         if attr_name not in _ATTRS:
-            raise AttributeError(f"SipVecEnv: sub-environments have no attribute {attr_name!r} (known: {_ATTRS})")
+            raise AttributeError(f"{type(self).__name__}: sub-environments have no attribute {attr_name!r} (known: {_ATTRS})")
         if attr_name == "observation_space":
             value: Any = self.venv.single_observation_space
         elif attr_name == "action_space":
@@ -129,13 +120,13 @@ class SipVecEnv(VecEnv):
         return [value for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        raise AttributeError(f"SipVecEnv: sub-environment attributes are fixed (tried to set {attr_name!r})")
+        raise AttributeError(f"{type(self).__name__}: sub-environment attributes are fixed (tried to set {attr_name!r})")
 
     def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
         if method_name == "render":
-            frames = self.venv.render() or ()
-            return [frames[i] if frames else None for i in self._get_indices(indices)]
-        raise AttributeError(f"SipVecEnv: no per-environment method {method_name!r} (the batch steps them together)")
+            frames = self.get_images()
+            return [frames[i] for i in self._get_indices(indices)]
+        raise AttributeError(f"{type(self).__name__}: no per-environment method {method_name!r} (the batch steps them together)")
 
     def env_is_wrapped(self, wrapper_class: Any, indices: Any = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
@@ -151,3 +142,34 @@ class SipVecEnv(VecEnv):
         if isinstance(indices, int):
             return [indices]
         return indices
+
+
+class SipVecEnv(_BatchVecEnv):
+    """`n_envs` IP02 environments as a Stable-Baselines3 `VecEnv` (see the module docs)."""
+
+    def __init__(
+        self,
+        n_envs: int = 8,
+        *,
+        dtype: Any = np.float32,
+        normalized_actions: bool = True,
+        render_mode: Optional[str] = None,
+        **dynamics: Any,
+    ):
+        venv = SipVectorEnv(
+            n_envs,
+            autoreset_mode=AutoresetMode.SAME_STEP,
+            dtype=dtype,
+            normalized_actions=normalized_actions,
+            render_mode=render_mode,
+            **dynamics,
+        )
+        super().__init__(venv, render_mode)
+
+
+class DipVecEnv(_BatchVecEnv):
+    """`n_envs` double-pendulum environments (`DipEnv`'s keywords) as a Stable-Baselines3
+    `VecEnv`, stepped together by the Rust `DipBatchEnv` (see the module docs)."""
+
+    def __init__(self, n_envs: int = 8, *, dtype: Any = np.float32, normalized_actions: bool = True, **dynamics: Any):
+        super().__init__(DipVectorEnv(n_envs, dtype=dtype, normalized_actions=normalized_actions, **dynamics), None)
