@@ -361,8 +361,8 @@ pub struct DeployArgs {
     /// version 2), `--controller lqr` (its discrete LQR) or `--weights FILE` of a double-pendulum
     /// policy (inputs `dip_state`); the pendulum limit holds for both links. A device of the
     /// other pendulum is refused at the handshake, before the motor moves. `--plant FILE`: the
-    /// LQR's design takes its cart and lower link, and its offsets come off as for the single
-    /// pendulum.
+    /// LQR is designed on its double pendulum (its cart and lower link, and its `[upper]` or the
+    /// defaults), and its offsets come off as for the single pendulum.
     #[arg(long)]
     pub double: bool,
     /// Swing-up: the cart's speed limit, m/s.
@@ -442,9 +442,10 @@ pub struct RigArgs {
     /// Simulate the double pendulum (its default plant, docs/double.md) behind three encoders:
     /// the device answers version 2's hello with its joint encoder and sends `Sensor3` samples
     /// (`Telemetry3` with `--standalone lqr` or `--standalone-weights` of a double-pendulum
-    /// policy). `--plant` and `--param` set its cart and lower link (the joint and upper link
-    /// keep their defaults); `--task swingup` arms it hanging, with no angle limit (the board
-    /// `sip check-device` checks).
+    /// policy). `--plant` and `--param` set its cart and lower link and, with the plant file's
+    /// `[upper]` or `--param joint_at|joint_mass|m2|l2|b2=VALUE`, its joint and upper link
+    /// (default docs/double.md's); `--task swingup` arms it hanging, with no angle limit (the
+    /// board `sip check-device` checks).
     #[arg(long)]
     pub double: bool,
     /// The newest protocol version the device speaks: 2 (the default), or 1 to stand in for a
@@ -585,8 +586,9 @@ pub struct EvalArgs {
     /// of whose parameters are assumptions: docs/double.md): `--controller lqr` (its weights
     /// `--q` take six values, x, alpha1, alpha2 and their rates; default `10,100,100,1,1,1` and
     /// `--r 0.1`) and `--weights FILE` of double-pendulum policies (inputs `dip_state`),
-    /// scenarios nominal, tap, noise, delay, play, mismatch, plants, rig, region. A
-    /// single-pendulum policy or plant file is refused.
+    /// scenarios nominal, tap, noise, delay, play, mismatch, plants, rig, region. `--plant FILE`
+    /// sets its cart and lower link and, with an `[upper]` table, its joint and upper link. A
+    /// single-pendulum policy is refused.
     #[arg(long)]
     pub double: bool,
     /// Scenario to run (repeatable). Default all.
@@ -728,7 +730,7 @@ pub struct TrainArgs {
     pub config: Option<String>,
     /// Train around a rig's plant file (`sip identify`): its parameters are the nominal plant,
     /// each fitted one drawn within +-max(3 standard errors, 5 %) (applied after `--config`,
-    /// before the other flags).
+    /// before the other flags); a double pendulum's file (with `[upper]`) needs `--double`.
     #[arg(long, value_name = "FILE")]
     pub plant: Option<String>,
     /// The algorithm: vpg, ppo or ars (`algo`).
@@ -738,7 +740,8 @@ pub struct TrainArgs {
     #[command(flatten)]
     pub settings: SettingFlags,
     /// A physical parameter of the nominal plant, `NAME=VALUE` in SI units, repeatable
-    /// (`params.NAME`; e.g. `--param m=0.57 --param beq=4.3` for the cart without its weight).
+    /// (`params.NAME`; e.g. `--param m=0.57 --param beq=4.3` for the cart without its weight;
+    /// with `--double`, `joint_at`, `joint_mass`, `m2`, `l2`, `b2` are `upper.NAME`).
     #[arg(long = "param", value_name = "NAME=VALUE")]
     pub params: Vec<String>,
     /// Per-episode range of a parameter's factor, `NAME=LO,HI`, repeatable; `km_kt` draws the

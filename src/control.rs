@@ -385,9 +385,10 @@ pub(crate) fn dip_controllers(
 }
 
 /// `sip eval --double`: the double pendulum's LQR and policies (inputs `dip_state`) on its
-/// scenarios (a table each, JSON, the region's map with `--plot`). What the double pendulum
-/// does not take (a single-pendulum policy, a plant file, the single pendulum's other
-/// controllers and scenarios, the swing-up) is refused by name.
+/// scenarios (a table each, JSON, the region's map with `--plot`), on the double pendulum of
+/// `--plant` (its cart and lower link, and its `[upper]` or the defaults), the LQR designed on
+/// it or on `--design-plant`. What the double pendulum does not take (a single-pendulum policy,
+/// the single pendulum's other controllers and scenarios, the swing-up) is refused by name.
 fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     use sip_dynamics::dip_env::DipEnvConfig;
     use sip_train::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
@@ -395,11 +396,7 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     if c.controller.is_empty() && c.weights.is_empty() {
         return Err(usage("--double: give --controller lqr or --weights FILE (a double-pendulum policy)"));
     }
-    for (given, flag, why) in [
-        (args.plant.is_some(), "--plant", "a plant file describes a single pendulum"),
-        (c.design_plant.is_some(), "--design-plant", "a plant file describes a single pendulum"),
-        (args.task != Task::Balance, "--task", "the double pendulum's task is the balance"),
-    ] {
+    for (given, flag, why) in [(args.task != Task::Balance, "--task", "the double pendulum's task is the balance")] {
         if given {
             return Err(usage(format!("{flag} with --double: {why}")));
         }
@@ -421,11 +418,16 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     if scenarios.is_empty() {
         scenarios = DipScenario::ALL.to_vec();
     }
-    let base = DipEnvConfig { dt: period("--dt", args.dt)?, ..DipEnvConfig::default() };
+    let (params, _) = crate::dip_plant_of("--plant", args.plant.as_deref(), &[])?;
+    let base = DipEnvConfig { dt: period("--dt", args.dt)?, params, ..DipEnvConfig::default() };
+    let design = match &c.design_plant {
+        Some(_) => crate::dip_plant_of("--design-plant", c.design_plant.as_deref(), &[])?.0,
+        None => params,
+    };
     let settings =
         DipSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
     settings.validate().flag("--episodes/--tap")?;
-    let mut ctrls = dip_controllers(c, &base.params, base.dt, "--weights")?;
+    let mut ctrls = dip_controllers(c, &design, base.dt, "--weights")?;
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
     let plot_dir = plot_dir(args.plot.as_deref())?;
     let stop = signals::stop_flag();

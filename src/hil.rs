@@ -154,7 +154,10 @@ pub(crate) fn deploy_with(
             return Err(usage("--double: give exactly one of --weights FILE or --controller lqr"));
         }
     }
-    let (params, offsets) = crate::plant_of("--plant", args.plant.as_deref(), &[])?;
+    let offsets = match args.double {
+        false => crate::plant_of("--plant", args.plant.as_deref(), &[])?.1,
+        true => crate::dip_plant_of("--plant", args.plant.as_deref(), &[])?.1,
+    };
     // The rig's own offsets, when its plant file has them: the encoder's taken off every
     // reading (the pivot's, for the double pendulum), the amplifier's bias off every command.
     let cfg = LoopConfig {
@@ -165,15 +168,15 @@ pub(crate) fn deploy_with(
         ..cfg
     };
     if args.double {
-        // The LQR is designed on the plant file's cart and lower link (the joint and upper link
-        // at their defaults), as the single pendulum's is on its plant.
-        let design = sip_dynamics::dip::DipParams { ip02: params, ..Default::default() };
-        design.validate().map_err(|e| usage(format!("--plant with --double: {e}")))?;
+        // The LQR is designed on the plant file's double pendulum (its cart and lower link, and
+        // its `[upper]` or the defaults), as the single pendulum's is on its plant.
+        let (design, _) = crate::dip_plant_of("--plant", args.plant.as_deref(), &[])?;
         let (ctrl, label, _) =
             crate::control::dip_controllers(&args.controller, &design, cfg.period(), "--weights")?.remove(0);
         let mut ctrl = Unbiased { inner: ctrl, bias: offsets.volts };
         return drive::<6>(&args, &mut ctrl, label, cfg, out);
     }
+    let (params, _) = crate::plant_of("--plant", args.plant.as_deref(), &[])?;
     let (ctrl, label) = match custom {
         Some(c) => c,
         None => controller(&args.controller, &params, cfg.period(), args.task)?,
@@ -348,7 +351,16 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     if !(args.tap_time.is_finite() && args.tap_time >= 0.0) {
         return Err(usage("--tap-time: must be finite and >= 0 s"));
     }
-    let (params, offsets) = crate::plant_of("--plant", args.plant.as_deref(), &args.params)?;
+    // A plant file's (or `--param`'s) IP02 and pendulum are the double pendulum's cart and
+    // lower link, its `[upper]` the joint and upper link, as `sip train --double` reads them.
+    let (dip, offsets) = match args.double {
+        true => crate::dip_plant_of("--plant", args.plant.as_deref(), &args.params)?,
+        false => {
+            let (ip02, offsets) = crate::plant_of("--plant", args.plant.as_deref(), &args.params)?;
+            (sip_dynamics::dip::DipParams { ip02, ..Default::default() }, offsets)
+        }
+    };
+    let params = dip.ip02;
     let offsets = sip_train::plant::Offsets {
         alpha_rad: args.alpha_offset.unwrap_or(offsets.alpha_rad),
         volts: args.bias.unwrap_or(offsets.volts),
@@ -360,14 +372,7 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
     let double = match (args.double, &args.initial) {
         (false, _) => None,
         (true, initial) => Some(sip_firmware::sim::DoubleRig {
-            // A plant file's (or `--param`'s) IP02 and pendulum are the double pendulum's cart
-            // and lower link, as `sip train --double` carries `[params]`; the joint and the
-            // upper link keep their defaults.
-            env: sip_dynamics::dip_env::DipEnvConfig {
-                params: sip_dynamics::dip::DipParams { ip02: params, ..Default::default() },
-                disturbance,
-                ..Default::default()
-            },
+            env: sip_dynamics::dip_env::DipEnvConfig { params: dip, disturbance, ..Default::default() },
             initial: match initial {
                 Some(s) => sip_dynamics::dip::DipState::from_array(parse_floats::<6>("--initial", s)?),
                 // Armed hanging (both links 1 deg from straight down, in line) for the swing-up
@@ -381,9 +386,6 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
             joint_noise,
         }),
     };
-    if let Some(d) = &double {
-        d.env.params.validate().map_err(|e| usage(format!("--plant/--param with --double: {e}")))?;
-    }
     let pendulum = if args.double { Pendulum::Double } else { Pendulum::Single };
     let mut cfg = RigConfig {
         device: DeviceConfig {

@@ -110,29 +110,77 @@ impl<T, E: fmt::Display> Flag<T> for Result<T, E> {
 pub type CmdResult<T = ()> = Result<T, Failure>;
 
 /// The plant of `--plant FILE` (flag `flag`; the paper's without one) with the `--param
-/// NAME=VALUE` overrides, validated, and the file's offsets.
+/// NAME=VALUE` overrides, validated, and the file's offsets. A double pendulum's file (one with
+/// `[upper]`) is refused: [`dip_plant_of`] reads it.
 pub fn plant_of(
     flag: &str,
     file: Option<&str>,
     overrides: &[String],
 ) -> CmdResult<(sip_dynamics::Params, sip_train::plant::Offsets)> {
-    let (mut params, offsets) = match file {
-        Some(path) => {
-            let p = sip_train::plant::PlantFile::load(path).map_err(|e| usage(format!("{flag}: {e}")))?;
-            (p.params, p.offsets)
+    let (mut params, offsets) = match plant_file(flag, file)? {
+        Some(p) if p.upper.is_some() => {
+            return Err(usage(format!(
+                "{flag}: {} describes a double pendulum (it has an [upper] table): give --double",
+                file.unwrap_or_default()
+            )));
         }
+        Some(p) => (p.params, p.offsets),
         None => Default::default(),
     };
-    for kv in overrides {
-        let (name, value) =
-            kv.split_once('=').ok_or_else(|| usage(format!("--param: expected NAME=VALUE, got `{kv}`")))?;
-        let v: f64 = value.trim().parse().map_err(|_| usage(format!("--param {name}: `{value}` is not a number")))?;
-        params.set(name.trim(), v).map_err(|_| {
+    for (name, v) in param_overrides(overrides)? {
+        params.set(name, v).map_err(|_| {
             usage(format!("--param: unknown parameter `{name}` (those are {})", sip_dynamics::PARAM_NAMES.join(", ")))
         })?;
     }
     params.validate().map_err(|e| usage(format!("--param: {e}")))?;
     Ok((params, offsets))
+}
+
+/// The double pendulum of `--plant FILE` (flag `flag`): the file's cart and lower link
+/// (`[params]`) and joint and upper link (`[upper]`, the defaults of
+/// [`sip_dynamics::dip::UpperLink`] where it has none, as in a single pendulum's file), with the
+/// `--param NAME=VALUE` overrides of either (the single pendulum's names and
+/// `joint_at`, `joint_mass`, `m2`, `l2`, `b2`), validated, and the file's offsets.
+pub fn dip_plant_of(
+    flag: &str,
+    file: Option<&str>,
+    overrides: &[String],
+) -> CmdResult<(sip_dynamics::dip::DipParams, sip_train::plant::Offsets)> {
+    use sip_dynamics::dip::UpperLink;
+    let (mut params, offsets) = match plant_file(flag, file)? {
+        Some(p) => (p.double(), p.offsets),
+        None => Default::default(),
+    };
+    for (name, v) in param_overrides(overrides)? {
+        if params.ip02.set(name, v).is_err() && params.upper.set(name, v).is_err() {
+            return Err(usage(format!(
+                "--param: unknown parameter `{name}` (those are {}, {})",
+                sip_dynamics::PARAM_NAMES.join(", "),
+                UpperLink::NAMES.join(", ")
+            )));
+        }
+    }
+    let what = if overrides.is_empty() { flag.to_string() } else { format!("{flag}/--param") };
+    params.validate().map_err(|e| usage(format!("{what} with --double: {e}")))?;
+    Ok((params, offsets))
+}
+
+fn plant_file(flag: &str, file: Option<&str>) -> CmdResult<Option<sip_train::plant::PlantFile>> {
+    file.map(|path| sip_train::plant::PlantFile::load(path).map_err(|e| usage(format!("{flag}: {e}")))).transpose()
+}
+
+/// `--param NAME=VALUE` pairs, parsed.
+fn param_overrides(overrides: &[String]) -> CmdResult<Vec<(&str, f64)>> {
+    overrides
+        .iter()
+        .map(|kv| {
+            let (name, value) =
+                kv.split_once('=').ok_or_else(|| usage(format!("--param: expected NAME=VALUE, got `{kv}`")))?;
+            let v: f64 =
+                value.trim().parse().map_err(|_| usage(format!("--param {name}: `{value}` is not a number")))?;
+            Ok((name.trim(), v))
+        })
+        .collect()
 }
 
 /// The sample period of `seconds` given by flag `flag`.

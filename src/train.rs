@@ -75,6 +75,11 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
     }
     if let Some(path) = &args.plant {
         let plant = sip_train::plant::PlantFile::load(path).flag("--plant")?;
+        if plant.upper.is_some() && !args.double {
+            return Err(usage(format!(
+                "--plant: {path} describes a double pendulum (it has an [upper] table): train it with --double"
+            )));
+        }
         cfg = plant.training(&cfg);
     }
     if let Some(t) = args.task {
@@ -111,7 +116,9 @@ pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
     for p in &args.params {
         let (name, value) = name_value("--param", p)?;
         let v: f64 = value.parse().map_err(|_| usage(format!("--param {name}: `{value}` is not a number")))?;
-        f.set("--param", &format!("params.{name}"), Some(v))?;
+        // The double pendulum's own names go to its `[upper]` table.
+        let table = if sip_dynamics::dip::UpperLink::NAMES.contains(&name) { "upper" } else { "params" };
+        f.set("--param", &format!("{table}.{name}"), Some(v))?;
     }
     if args.no_randomize {
         cfg.randomize = sip_train::train::conditions::RandomizeConfig::default();

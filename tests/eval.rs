@@ -327,7 +327,10 @@ fn eval_double_runs_the_double_pendulums_lqr_and_refuses_what_it_cannot_run() {
     for (args, needle) in [
         (vec!["--weights", "tests/fixtures/policy_h16.json"], "single-pendulum policy (its 4 inputs"),
         (vec!["--controller", "pid"], "single-pendulum design"),
-        (vec!["--controller", "lqr", "--plant", "tests/fixtures/policy_h16.json"], "--plant with --double"),
+        (
+            vec!["--controller", "lqr", "--plant", "tests/fixtures/policy_h16.json"],
+            "--plant: invalid setting `tests/fixtures/policy_h16.json",
+        ),
         (vec!["--controller", "lqr", "--scenario", "family"], "not a double-pendulum scenario"),
         (vec!["--controller", "lqr", "--q", "1,2,3,4"], "expected 6"),
         (vec!["--controller", "lqr", "--task", "swingup"], "--task with --double"),
@@ -378,6 +381,74 @@ fn train_double_learns_the_double_pendulums_balance_and_sip_eval_double_takes_it
         assert_eq!(out.status.code(), Some(2), "{extra:?}");
         assert!(text(&out.stderr).contains(needle), "{extra:?}: {}", text(&out.stderr));
         assert!(!std::path::Path::new("unused-double-run").exists());
+    }
+}
+
+/// A lab's double pendulum in a plant file (`[upper]`: its joint and upper link) reaches the
+/// training's plant (the same policy as `--param`), `sip eval --double`'s scenarios and the LQR's
+/// design; a single-pendulum command refuses it by name.
+#[test]
+fn a_double_pendulums_plant_file_sets_the_upper_link_for_train_and_eval() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, upper: &str| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, format!("format = \"sip-plant\"\nversion = 1\n\n[upper]\n{upper}")).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    // The LQR designed on the file's short, light upper link balances it; designed on the
+    // default upper link (a single pendulum's file: `--design-plant`), it falls at once.
+    let short = write("short.toml", "m2 = 0.05\nl2 = 0.07\n");
+    let single = dir.path().join("single.toml");
+    std::fs::write(&single, "format = \"sip-plant\"\nversion = 1\n").unwrap();
+    let json = dir.path().join("eval.json");
+    let survived = |extra: &[&str]| {
+        let mut args = vec!["eval", "--double", "--controller", "lqr", "--plant", &short, "--scenario", "nominal"];
+        args.extend(["--episodes", "20", "--json", json.to_str().unwrap()]);
+        args.extend(extra);
+        let out = sip(&args, "");
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        doc["scenarios"][0]["survived"].as_u64().unwrap()
+    };
+    assert_eq!(survived(&[]), 20);
+    assert_eq!(survived(&["--design-plant", single.to_str().unwrap()]), 0);
+
+    // Training: the file's upper link is the nominal plant, as the same `--param`s make it.
+    let mild = write("mild.toml", "m2 = 0.15\nl2 = 0.2\n");
+    let mut policies = Vec::new();
+    for (name, extra) in
+        [("file", vec!["--plant", mild.as_str()]), ("param", vec!["--param", "m2=0.15", "--param", "l2=0.2"])]
+    {
+        let run = dir.path().join(name);
+        let mut args = vec!["train", "--double", "--seed", "3", "--eval-episodes", "3", "--quiet"];
+        args.extend(["--out", run.to_str().unwrap()]);
+        args.extend(&extra);
+        let out = sip(&args, "");
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        assert!(config.contains("[upper]") && config.contains("m2 = 0.15") && config.contains("l2 = 0.2"), "{config}");
+        policies.push(std::fs::read(run.join("policy.json")).unwrap());
+    }
+    assert!(policies[0] == policies[1], "the plant file and --param train the same policy");
+
+    for (args, needle) in [
+        (
+            vec!["train", "--plant", mild.as_str()],
+            "describes a double pendulum (it has an [upper] table): train it with --double",
+        ),
+        (vec!["train", "--param", "m2=0.1"], "belongs to the double pendulum"),
+        (vec!["eval", "--controller", "lqr", "--plant", mild.as_str()], "describes a double pendulum"),
+        (vec!["train", "--double", "--param", "l2=-1"], "upper.l2"),
+    ] {
+        let mut full = args.clone();
+        full.extend(["--quiet", "--out", "unused-upper-run"]);
+        if args[0] == "eval" {
+            full.truncate(args.len());
+        }
+        let out = sip(&full, "");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
+        assert!(!std::path::Path::new("unused-upper-run").exists());
     }
 }
 

@@ -598,3 +598,29 @@ fn the_double_pendulums_deploy_takes_the_rigs_offsets_from_its_plant_file() {
     assert!(drift[0].abs() > 0.05, "without the offsets the cart drifts: {drift:?}");
     assert!(drift[1].abs() < 0.01, "with them it stays centred: {drift:?}");
 }
+
+/// A lab's own double pendulum, its joint and upper link in the plant file's `[upper]`: on a
+/// virtual rig with a short, light upper link (5 cm to its centre of mass, 50 g), the LQR
+/// designed on the default upper link loses it within seconds; designed on the file, it
+/// balances for the whole run.
+#[test]
+fn the_double_pendulums_deploy_designs_its_lqr_on_the_plant_files_upper_link() {
+    let dir = tempfile::tempdir().unwrap();
+    let plant = dir.path().join("short.toml");
+    std::fs::write(&plant, "format = \"sip-plant\"\nversion = 1\n\n[upper]\nm2 = 0.05\nl2 = 0.07\n").unwrap();
+    let plant = plant.to_str().unwrap();
+    let mut outcomes = Vec::new();
+    for with_file in [false, true] {
+        let r = rig(&["--double", "--plant", plant, "--fast", "--duration", "7"]);
+        let mut args = vec!["--double", "--controller", "lqr", "--duration", "5"];
+        if with_file {
+            args.extend(["--plant", plant]);
+        }
+        let (_, s, err) = deploy(&r.pty, &args);
+        outcomes.push((s["outcome"].as_str().map(str::to_string), s["steps"].as_u64(), err));
+        r.finish();
+    }
+    assert_ne!(outcomes[0].0.as_deref(), Some("completed"), "designed on the default upper link: {outcomes:?}");
+    assert!(outcomes[0].1.unwrap() < 200, "{outcomes:?}");
+    assert_eq!((outcomes[1].0.as_deref(), outcomes[1].1), (Some("completed"), Some(250)), "{outcomes:?}");
+}

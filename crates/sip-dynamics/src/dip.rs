@@ -41,21 +41,38 @@ use crate::mechanism::{Mechanism, step_mechanism};
 use crate::params::Params;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-/// The physical parameters of the double pendulum on the IP02 (SI units throughout).
+/// The physical parameters of the double pendulum on the IP02 (SI units throughout): the
+/// single pendulum's table for the cart and the lower link, and what the double pendulum adds
+/// ([`UpperLink`]).
 ///
-/// `Default` is the IP02 of the paper's table with its long pendulum as the lower link, and two
-/// **assumptions** (no public source gives Quanser's double-pendulum module's figures): the joint
-/// block at the long rod's end, 0.6413 m from the pivot, of 0.12 kg, and Quanser's medium
-/// pendulum (0.127 kg, 0.1778 m to its centre of gravity; its `config_sp` figures, as
-/// [`Params::ip02_family`]) as the upper link, with the lower link's pivot damping at the joint.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// `Default` is the IP02 of the paper's table with its long pendulum as the lower link, and
+/// [`UpperLink::default`]'s **assumptions** (no public source gives Quanser's double-pendulum
+/// module's figures).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct DipParams {
     /// The IP02 and the lower link, as the single pendulum's table: the cart, motor and gearbox
     /// (`m`, `jm`, `kg`, `kt`, `km`, `rm`, `r`, `beq`, `g`) and the lower link (`mp` its mass,
     /// `lp` pivot to its own centre of mass, `bp` the pivot's damping). Its dry friction
     /// (`fc`, `fs`, `tc`) must be 0.
     pub ip02: Params,
+    /// The joint and the upper link.
+    pub upper: UpperLink,
+}
+
+/// What the double pendulum adds to the single pendulum's table: the joint at the lower link's
+/// end and the upper link on it (a plant file's `[upper]`, a training config's `[upper]`).
+///
+/// `Default`: two **assumptions** (no public source gives Quanser's double-pendulum module's
+/// figures): the joint block at the long rod's end, 0.6413 m from the pivot, of 0.12 kg, and
+/// Quanser's medium pendulum (0.127 kg, 0.1778 m to its centre of gravity; its `config_sp`
+/// figures, as [`Params::ip02_family`]) as the upper link, with the lower link's pivot damping
+/// at the joint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
+pub struct UpperLink {
     /// `L_1`: pivot to the joint, m. Default 0.6413 (the long rod's end; assumption).
     pub joint_at: f64,
     /// `M_j`: the joint block at `L_1` (bearing, the third encoder), a point mass, kg.
@@ -70,29 +87,40 @@ pub struct DipParams {
     pub b2: f64,
 }
 
-impl Default for DipParams {
+impl Default for UpperLink {
     fn default() -> Self {
-        Self { ip02: Params::default(), joint_at: 0.6413, joint_mass: 0.12, m2: 0.127, l2: 0.1778, b2: 0.0024 }
+        Self { joint_at: 0.6413, joint_mass: 0.12, m2: 0.127, l2: 0.1778, b2: 0.0024 }
     }
 }
 
-impl DipParams {
-    /// The frictionless plant of the energy test: no damping anywhere and no back-EMF.
-    pub fn frictionless() -> Self {
-        Self { ip02: Params::frictionless(), b2: 0.0, ..Self::default() }
+impl UpperLink {
+    /// The names of the fields, in declaration order (what `--param NAME=VALUE` and `sip_py`'s
+    /// `params=` take beside the single pendulum's [`crate::PARAM_NAMES`]).
+    pub const NAMES: [&'static str; 5] = ["joint_at", "joint_mass", "m2", "l2", "b2"];
+
+    /// The fields in [`UpperLink::NAMES`] order.
+    pub fn as_array(&self) -> [f64; 5] {
+        [self.joint_at, self.joint_mass, self.m2, self.l2, self.b2]
     }
 
-    /// Check every parameter; the error names the first bad one.
+    /// Set a field by its name ([`UpperLink::NAMES`]); [`Error::UnknownParameter`] for another
+    /// name. The value is not validated here (call [`UpperLink::validate`]).
+    pub fn set(&mut self, name: &str, value: f64) -> Result<(), Error> {
+        let field = match name {
+            "joint_at" => &mut self.joint_at,
+            "joint_mass" => &mut self.joint_mass,
+            "m2" => &mut self.m2,
+            "l2" => &mut self.l2,
+            "b2" => &mut self.b2,
+            _ => return Err(Error::UnknownParameter),
+        };
+        *field = value;
+        Ok(())
+    }
+
+    /// Check every field (finite; `joint_at`, `m2`, `l2` positive; `joint_mass`, `b2`
+    /// non-negative); the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
-        self.ip02.validate()?;
-        for (field, v) in [("fc", self.ip02.fc), ("fs", self.ip02.fs), ("tc", self.ip02.tc)] {
-            if v != 0.0 {
-                return Err(Error::InvalidConfig {
-                    field,
-                    problem: "must be 0: dry friction is not modelled for the double pendulum yet",
-                });
-            }
-        }
         let positive = |v: f64| v.is_finite() && v > 0.0;
         let non_negative = |v: f64| v.is_finite() && v >= 0.0;
         for (field, ok) in [
@@ -108,22 +136,43 @@ impl DipParams {
         }
         Ok(())
     }
+}
+
+impl DipParams {
+    /// The frictionless plant of the energy test: no damping anywhere and no back-EMF.
+    pub fn frictionless() -> Self {
+        Self { ip02: Params::frictionless(), upper: UpperLink { b2: 0.0, ..UpperLink::default() } }
+    }
+
+    /// Check every parameter; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), Error> {
+        self.ip02.validate()?;
+        for (field, v) in [("fc", self.ip02.fc), ("fs", self.ip02.fs), ("tc", self.ip02.tc)] {
+            if v != 0.0 {
+                return Err(Error::InvalidConfig {
+                    field,
+                    problem: "must be 0: dry friction is not modelled for the double pendulum yet",
+                });
+            }
+        }
+        self.upper.validate()
+    }
 
     /// The coefficients of the equations of motion (see the [module docs](self)).
     pub fn coefficients(&self) -> DipCoeffs {
-        let p = &self.ip02;
-        let carried = self.joint_mass + self.m2;
+        let (p, u) = (&self.ip02, &self.upper);
+        let carried = u.joint_mass + u.m2;
         DipCoeffs {
             mt: p.translating_mass() + carried,
-            h1: p.mp * p.lp + carried * self.joint_at,
-            h2: self.m2 * self.l2,
-            i1: 4.0 / 3.0 * p.mp * p.lp * p.lp + carried * self.joint_at * self.joint_at,
-            i2: 4.0 / 3.0 * self.m2 * self.l2 * self.l2,
-            k12: self.m2 * self.joint_at * self.l2,
+            h1: p.mp * p.lp + carried * u.joint_at,
+            h2: u.m2 * u.l2,
+            i1: 4.0 / 3.0 * p.mp * p.lp * p.lp + carried * u.joint_at * u.joint_at,
+            i2: 4.0 / 3.0 * u.m2 * u.l2 * u.l2,
+            k12: u.m2 * u.joint_at * u.l2,
             fv: p.force_per_volt(),
             bx: p.beq + p.kg * p.kg * p.kt * p.km / (p.rm * p.r * p.r),
             b1: p.bp,
-            b2: self.b2,
+            b2: u.b2,
             g: p.g,
         }
     }
@@ -334,7 +383,10 @@ mod tests {
         // An upper link of a picogram on an undamped joint, and no joint block: the cart's and
         // the lower link's accelerations are the paper's Eq. (EOM) to the coupling's order
         // (1e-12). (The joint's damping would act on the lower link whatever the upper's mass.)
-        let p = DipParams { joint_mass: 0.0, m2: 1e-12, b2: 0.0, ..DipParams::default() };
+        let p = DipParams {
+            upper: UpperLink { joint_mass: 0.0, m2: 1e-12, b2: 0.0, ..UpperLink::default() },
+            ..DipParams::default()
+        };
         let c = p.coefficients();
         let mut seed = 7;
         for _ in 0..10_000 {
@@ -414,11 +466,26 @@ mod tests {
         let bad = |p: DipParams| p.validate().err();
         assert_eq!(DipParams::default().validate(), Ok(()));
         let named = |field| Some(Error::InvalidParameter { field });
-        assert_eq!(bad(DipParams { m2: 0.0, ..DipParams::default() }), named("m2"));
-        assert_eq!(bad(DipParams { l2: f64::NAN, ..DipParams::default() }), named("l2"));
-        assert_eq!(bad(DipParams { joint_at: -1.0, ..DipParams::default() }), named("joint_at"));
-        assert_eq!(bad(DipParams { joint_mass: -0.1, ..DipParams::default() }), named("joint_mass"));
-        assert_eq!(bad(DipParams { b2: f64::INFINITY, ..DipParams::default() }), named("b2"));
+        assert_eq!(
+            bad(DipParams { upper: UpperLink { m2: 0.0, ..UpperLink::default() }, ..DipParams::default() }),
+            named("m2")
+        );
+        assert_eq!(
+            bad(DipParams { upper: UpperLink { l2: f64::NAN, ..UpperLink::default() }, ..DipParams::default() }),
+            named("l2")
+        );
+        assert_eq!(
+            bad(DipParams { upper: UpperLink { joint_at: -1.0, ..UpperLink::default() }, ..DipParams::default() }),
+            named("joint_at")
+        );
+        assert_eq!(
+            bad(DipParams { upper: UpperLink { joint_mass: -0.1, ..UpperLink::default() }, ..DipParams::default() }),
+            named("joint_mass")
+        );
+        assert_eq!(
+            bad(DipParams { upper: UpperLink { b2: f64::INFINITY, ..UpperLink::default() }, ..DipParams::default() }),
+            named("b2")
+        );
         let dry = DipParams { ip02: Params { fc: 0.5, ..Params::default() }, ..DipParams::default() };
         assert!(matches!(bad(dry), Some(Error::InvalidConfig { field: "fc", .. })));
         assert_eq!(

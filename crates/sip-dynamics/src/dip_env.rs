@@ -216,7 +216,9 @@ impl DipRandomization {
     pub fn sample_episode<R: Rng>(&self, nominal: &DipParams, nominal_play: f64, rng: &mut R) -> (DipParams, f64) {
         let mut p = *nominal;
         p.ip02 = self.ip02.sample(&nominal.ip02, rng);
-        for (v, &(lo, hi)) in [&mut p.joint_mass, &mut p.m2, &mut p.l2, &mut p.b2].into_iter().zip(&self.links) {
+        for (v, &(lo, hi)) in
+            [&mut p.upper.joint_mass, &mut p.upper.m2, &mut p.upper.l2, &mut p.upper.b2].into_iter().zip(&self.links)
+        {
             if lo != 1.0 || hi != 1.0 {
                 let u: f64 = rng.random();
                 *v *= lo + (hi - lo) * u;
@@ -837,24 +839,28 @@ mod tests {
             env.reset(None);
             let p = *env.params();
             assert_eq!(p.validate(), Ok(()));
-            for (got, want) in
-                [(p.m2, nominal.m2), (p.l2, nominal.l2), (p.joint_mass, nominal.joint_mass), (p.b2, nominal.b2)]
-                    .into_iter()
-                    .chain([(p.ip02.lp, nominal.ip02.lp), (p.ip02.m, nominal.ip02.m)])
+            for (got, want) in [
+                (p.upper.m2, nominal.upper.m2),
+                (p.upper.l2, nominal.upper.l2),
+                (p.upper.joint_mass, nominal.upper.joint_mass),
+                (p.upper.b2, nominal.upper.b2),
+            ]
+            .into_iter()
+            .chain([(p.ip02.lp, nominal.ip02.lp), (p.ip02.m, nominal.ip02.m)])
             {
                 assert!(got >= 0.7 * want - 1e-15 && got <= 1.3 * want + 1e-15, "{got} against {want}");
             }
             // Known exactly: gravity, the gearbox, the pinion; the motor's constants move as one.
             assert_eq!(
-                (p.ip02.g, p.ip02.kg, p.ip02.r, p.joint_at),
-                (nominal.ip02.g, nominal.ip02.kg, nominal.ip02.r, nominal.joint_at)
+                (p.ip02.g, p.ip02.kg, p.ip02.r, p.upper.joint_at),
+                (nominal.ip02.g, nominal.ip02.kg, nominal.ip02.r, nominal.upper.joint_at)
             );
             assert_eq!(p.ip02.km / nominal.ip02.km, p.ip02.kt / nominal.ip02.kt);
             // The step runs the episode's plant.
             let s = env.state();
             let want = dip_step(&p.coefficients(), Integrator::SemiImplicitEuler, 0.02, s, 1.0, 0.0);
             assert_eq!(bits(env.step(1.0).unwrap().state), bits(want));
-            seen.push(p.m2);
+            seen.push(p.upper.m2);
         }
         seen.dedup();
         assert_eq!(seen.len(), 50, "every episode draws its own plant");
@@ -961,7 +967,16 @@ mod tests {
         assert_eq!(field(bad(DipEnvConfig { sensor: fast, ..d })), "sensor.velocity.cutoff_rad_s");
         let dry = DipParams { ip02: crate::Params { fc: 0.3, ..crate::Params::default() }, ..DipParams::default() };
         assert_eq!(field(bad(DipEnvConfig { params: dry, ..d })), "fc");
-        assert_eq!(field(bad(DipEnvConfig { params: DipParams { m2: -1.0, ..DipParams::default() }, ..d })), "m2");
+        assert_eq!(
+            field(bad(DipEnvConfig {
+                params: DipParams {
+                    upper: crate::dip::UpperLink { m2: -1.0, ..Default::default() },
+                    ..DipParams::default()
+                },
+                ..d
+            })),
+            "m2"
+        );
 
         let mut env = DipEnv::new(rig(), 4).unwrap();
         let before = (bits(env.state()), bits(env.observation()), env.steps());

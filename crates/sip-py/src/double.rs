@@ -141,7 +141,7 @@ impl NativeDipEnv {
         );
         // The lower link to its joint, then the upper link as a uniform rod (twice its centre of
         // mass), as the single pendulum is drawn.
-        let links = [(s.alpha1, p.joint_at), (s.alpha2, 2.0 * p.l2)];
+        let links = [(s.alpha1, p.upper.joint_at), (s.alpha2, 2.0 * p.upper.l2)];
         let img = crate::render::draw_links(
             s.x,
             &links,

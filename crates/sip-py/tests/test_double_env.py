@@ -66,10 +66,10 @@ def test_each_episode_draws_its_plant_within_the_ranges():
     for seed in range(10):
         _, info = env.reset(seed=seed)
         p = info["params"]
-        assert 0.5 * nominal["m2"] <= p["m2"] <= 1.5 * nominal["m2"]
+        assert 0.5 * nominal["upper"]["m2"] <= p["upper"]["m2"] <= 1.5 * nominal["upper"]["m2"]
         assert 0.9 * nominal["ip02"]["lp"] <= p["ip02"]["lp"] <= 1.1 * nominal["ip02"]["lp"]
-        assert p["l2"] == nominal["l2"] and p["ip02"]["m"] == nominal["ip02"]["m"]
-        drawn.append(p["m2"])
+        assert p["upper"]["l2"] == nominal["upper"]["l2"] and p["ip02"]["m"] == nominal["ip02"]["m"]
+        drawn.append(p["upper"]["m2"])
     assert len(set(drawn)) == 10
     assert "params" not in DipEnv().reset(seed=0)[1]
 

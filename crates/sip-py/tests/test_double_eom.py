@@ -62,9 +62,9 @@ def derive():
 
 def reference(states, volts, p):
     mass_f, rest_f = derive()
-    ip = p["ip02"]
+    ip, u = p["ip02"], p["upper"]
     consts = [ip["m"], ip["jm"], ip["kg"], ip["kt"], ip["km"], ip["rm"], ip["r"], ip["beq"], ip["bp"], ip["mp"],
-              ip["lp"], p["joint_at"], p["joint_mass"], p["m2"], p["l2"], p["b2"], ip["g"]]
+              ip["lp"], u["joint_at"], u["joint_mass"], u["m2"], u["l2"], u["b2"], ip["g"]]
     cols = [states[:, i] for i in range(6)]
     n = len(states)
 
@@ -85,7 +85,7 @@ def test_the_double_pendulum_matches_an_independent_lagrangian_derivation(pertur
         for k in ("m", "jm", "beq", "bp", "mp", "lp", "rm"):
             p["ip02"][k] *= rng.uniform(0.6, 1.4)
         for k in ("joint_at", "joint_mass", "m2", "l2", "b2"):
-            p[k] *= rng.uniform(0.6, 1.4)
+            p["upper"][k] *= rng.uniform(0.6, 1.4)
     n = 10_000
     states = np.column_stack([
         rng.uniform(-0.4, 0.4, n), rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n),
@@ -105,7 +105,7 @@ def test_bad_states_and_parameters_are_refused():
     with pytest.raises(ValueError, match="finite"):
         _native.dip_accelerations(np.full((2, 6), np.nan), np.zeros(2))
     p = json.loads(_native.dip_default_params())
-    p["m2"] = -1.0
+    p["upper"]["m2"] = -1.0
     with pytest.raises(ValueError, match="m2"):
         _native.dip_accelerations(good, np.zeros(2), json.dumps(p))
 

@@ -10,6 +10,10 @@
 //! m = 0.57
 //! fc = 0.8
 //!
+//! [upper]           # a double pendulum's joint and upper link: any field of
+//! m2 = 0.127        # sip_dynamics::dip::UpperLink, SI units; the rest its defaults
+//! l2 = 0.1778
+//!
 //! [offsets]
 //! alpha_rad = 0.004 # what the pendulum encoder reads beyond the true angle, rad
 //! volts = 0.12      # what the amplifier adds to every command, V
@@ -22,6 +26,7 @@ use crate::Error;
 use crate::output::read_text;
 use serde::{Deserialize, Serialize};
 use sip_dynamics::Params;
+use sip_dynamics::dip::{DipParams, UpperLink};
 use std::collections::BTreeMap;
 
 /// The format name of a plant file.
@@ -93,7 +98,11 @@ pub struct PlantFile {
     /// The parameters (a table of any of `Params`' fields; the rest the paper's).
     #[serde(default)]
     pub params: Params,
-    /// The offsets.
+    /// A double pendulum's joint and upper link (`[upper]`): the file then describes a double
+    /// pendulum, whose cart and lower link are `params`. `None` (no table): a single pendulum.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub upper: Option<UpperLink>,
+    /// The offsets (of the pivot's encoder, the double pendulum's lower link's).
     #[serde(default)]
     pub offsets: Offsets,
     /// How they were found, when identified.
@@ -104,7 +113,13 @@ pub struct PlantFile {
 impl PlantFile {
     /// A plant file of `params` and `offsets`.
     pub fn new(params: Params, offsets: Offsets) -> Self {
-        Self { format: FORMAT.into(), version: 1, params, offsets, fit: None }
+        Self { format: FORMAT.into(), version: 1, params, upper: None, offsets, fit: None }
+    }
+
+    /// The double pendulum of this file: its cart and lower link, and its `[upper]` (the
+    /// defaults of [`UpperLink`] where it has none).
+    pub fn double(&self) -> DipParams {
+        DipParams { ip02: self.params, upper: self.upper.unwrap_or_default() }
     }
 
     /// Check the format, the parameters and the offsets.
@@ -116,6 +131,14 @@ impl PlantFile {
             return Err(Error::config("version", format!("expected 1, got {}", self.version)));
         }
         self.params.validate()?;
+        if self.upper.is_some() {
+            self.double().validate().map_err(|e| match e {
+                sip_dynamics::Error::InvalidParameter { field } if UpperLink::NAMES.contains(&field) => {
+                    Error::config(format!("upper.{field}"), e.to_string())
+                }
+                _ => Error::config("params", format!("{e} (the double pendulum's cart and lower link)")),
+            })?;
+        }
         self.offsets.validate()
     }
 
@@ -150,14 +173,17 @@ pub const RANDOMIZE_FLOOR: f64 = 0.05;
 pub const RANDOMIZE_SIGMAS: f64 = 3.0;
 
 impl PlantFile {
-    /// `base` trained around this plant (`train --plant`): its parameters are the nominal
-    /// plant; each parameter the fit set is drawn per episode within `+-max(3 standard errors,
+    /// `base` trained around this plant (`train --plant`): its parameters (and a double
+    /// pendulum's `[upper]`) are the nominal plant; each parameter the fit set is drawn per episode within `+-max(3 standard errors,
     /// 5 %)` of it (the rest of `base`'s randomisation is dropped: the fitted groups already say
     /// what the dynamics are); a plant file without a fit keeps `base`'s randomisation. The
     /// rig's other imperfections (encoders, delay, play, taps) stay as `base` has them.
     pub fn training(&self, base: &crate::TrainConfig) -> crate::TrainConfig {
         let mut cfg = base.clone();
         cfg.params = self.params;
+        if let Some(u) = self.upper {
+            cfg.upper = u;
+        }
         if let Some(fit) = &self.fit {
             let mut r = BTreeMap::new();
             for (name, rel) in &fit.relative_std_error {
@@ -193,9 +219,30 @@ mod tests {
             ("format = \"sip-plant\"\nversion = 1\n[params]\nlp = -1.0\n", "lp"),
             ("format = \"sip-plant\"\nversion = 1\n[params]\nlq = 1.0\n", "lq"),
             ("format = \"sip-plant\"\nversion = 1\n[offsets]\nvolts = 5.0\n", "offsets.volts"),
+            ("format = \"sip-plant\"\nversion = 1\n[upper]\nm2 = 0.0\n", "upper.m2"),
+            ("format = \"sip-plant\"\nversion = 1\n[upper]\nlength = 0.2\n", "length"),
+            // The double pendulum has no dry friction yet: a file of one with it is refused.
+            ("format = \"sip-plant\"\nversion = 1\n[params]\nfc = 0.5\n[upper]\nm2 = 0.1\n", "fc"),
         ] {
             let e = PlantFile::from_toml(bad).unwrap_err().to_string();
             assert!(e.contains(field), "{bad}: {e}");
         }
+    }
+
+    #[test]
+    fn a_double_pendulums_file_carries_its_upper_link_into_training() {
+        let text = "format = \"sip-plant\"\nversion = 1\n[params]\nmp = 0.25\n[upper]\nm2 = 0.2\nl2 = 0.25\n";
+        let p = PlantFile::from_toml(text).unwrap();
+        let want = UpperLink { m2: 0.2, l2: 0.25, ..UpperLink::default() };
+        assert_eq!(p.upper, Some(want));
+        assert_eq!(p.double(), DipParams { ip02: Params { mp: 0.25, ..Params::default() }, upper: want });
+        assert_eq!(PlantFile::from_toml(&p.to_toml().unwrap()).unwrap(), p);
+        let cfg = p.training(&crate::TrainConfig::preset(crate::Preset::Double));
+        assert_eq!((cfg.upper, cfg.params.mp), (want, 0.25));
+        assert!(cfg.validate().is_ok());
+        // A single pendulum's file: no `[upper]` written, the double pendulum's defaults.
+        let single = PlantFile::new(Params::default(), Offsets::default());
+        assert!(!single.to_toml().unwrap().contains("upper"));
+        assert_eq!(single.double(), DipParams::default());
     }
 }

@@ -107,8 +107,8 @@ fn vpg_and_ppo_train_the_double_pendulum_through_the_same_loop_with_the_same_bit
 fn the_double_pendulums_environment_is_the_runs_conditions_on_both_links() {
     let cfg = TrainConfig::preset(Preset::Double);
     let single = cfg.env_config();
-    let d = dip_env_config(&single);
-    assert_eq!(d.params.ip02, single.params);
+    let d = dip_env_config(&single, &cfg.upper);
+    assert_eq!(d.params, sip_dynamics::dip::DipParams { ip02: single.params, upper: Default::default() });
     assert_eq!((d.dt, d.action_delay, d.disturbance), (single.dt, 1, single.disturbance));
     assert_eq!(d.reset_low, [-0.05; 6]);
     let s = single.sensor;
@@ -123,6 +123,36 @@ fn the_double_pendulums_environment_is_the_runs_conditions_on_both_links() {
     assert_eq!(f("mp"), (0.75, 1.25));
     assert_eq!(d.randomization.ip02, single.randomization);
     assert_eq!(d.reward, cfg.reward);
+}
+
+#[test]
+fn the_upper_table_is_the_double_pendulums_joint_and_upper_link_and_only_its() {
+    let over = |v: serde_json::Value| v.as_object().unwrap().clone();
+    let cfg = TrainConfig::preset(Preset::Double)
+        .with_overrides(&over(serde_json::json!({"upper": {"m2": 0.2, "joint_at": 0.5}, "params": {"mp": 0.3}})))
+        .unwrap();
+    let want = sip_dynamics::dip::UpperLink { m2: 0.2, joint_at: 0.5, ..Default::default() };
+    assert_eq!(cfg.upper, want);
+    // The training plant and the post-training evaluation's both carry it.
+    let d = dip_env_config(&cfg.env_config(), &cfg.upper);
+    assert_eq!((d.params.upper, d.params.ip02.mp), (want, 0.3));
+    // Written out (and read back) where it differs from the default; absent where it does not.
+    let text = toml::to_string(&cfg).unwrap();
+    assert!(text.contains("[upper]"), "{text}");
+    assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap().upper, want);
+    assert!(!toml::to_string(&TrainConfig::preset(Preset::Double)).unwrap().contains("[upper]"));
+    assert!(!toml::to_string(&TrainConfig::default()).unwrap().contains("upper"));
+    // The single pendulum has no upper link; a bad value and an unknown key are named.
+    let e = TrainConfig::default().with_overrides(&over(serde_json::json!({"upper": {"m2": 0.2}}))).unwrap_err();
+    assert!(e.to_string().contains("upper") && e.to_string().contains("pendulum = \"double\""), "{e}");
+    let e = TrainConfig::preset(Preset::Double)
+        .with_overrides(&over(serde_json::json!({"upper": {"l2": -0.1}})))
+        .unwrap_err();
+    assert!(e.to_string().contains("upper.l2"), "{e}");
+    let e = TrainConfig::preset(Preset::Double)
+        .with_overrides(&over(serde_json::json!({"upper": {"length": 0.1}})))
+        .unwrap_err();
+    assert!(e.to_string().contains("upper") && e.to_string().contains("length"), "{e}");
 }
 
 #[test]

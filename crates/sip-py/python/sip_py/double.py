@@ -23,7 +23,7 @@ __all__ = ["DipEnv", "DipVectorEnv", "dip_env_config", "DIP_PARAM_NAMES"]
 _DEFAULTS: dict[str, Any] = json.loads(_native.default_dip_env_config())
 #: The double pendulum's own parameters (the joint and the upper link); the IP02's and the lower
 #: link's are `sip_py.PARAM_NAMES` (dry friction excepted: it must stay 0).
-DIP_LINK_NAMES: Tuple[str, ...] = tuple(k for k in _DEFAULTS["params"] if k != "ip02")
+DIP_LINK_NAMES: Tuple[str, ...] = tuple(_DEFAULTS["params"]["upper"])
 #: Every parameter `params=` takes.
 DIP_PARAM_NAMES: Tuple[str, ...] = tuple(_DEFAULTS["params"]["ip02"]) + DIP_LINK_NAMES
 #: The joint's and upper link's parameters `randomize=` draws (with the IP02's, `PARAM_NAMES`).
@@ -59,7 +59,7 @@ def dip_env_config(
     cfg = json.loads(json.dumps(_DEFAULTS))
     for k, v in dict(params or {}).items():
         if k in DIP_LINK_NAMES:
-            cfg["params"][k] = float(v)
+            cfg["params"]["upper"][k] = float(v)
         elif k in cfg["params"]["ip02"]:
             cfg["params"]["ip02"][k] = float(v)
         else:
@@ -174,7 +174,8 @@ class DipEnv(_DipCommon, gym.Env):
     `randomize` (name -> (lo, hi) factors drawn at each reset: the IP02's names, `km_kt`, and
     `joint_mass`, `m2`, `l2`, `b2`), `randomize_play` ((lo, hi) V); `normalized_actions`;
     `dtype` (`np.float64` or `np.float32`); `render_mode` (`None` or `"rgb_array"`). Under
-    `randomize=` the reset's `info["params"]` holds the episode's drawn parameters.
+    `randomize=` the reset's `info["params"]` holds the episode's drawn parameters (`{"ip02": {...},
+    "upper": {...}}`, the serde form of `sip_dynamics::dip::DipParams`).
 
     ## Seeding
     `reset(seed=s)` seeds the native generator with `s` itself: an episode equals the Rust

@@ -171,7 +171,8 @@ impl DipSettings {
             DipScenario::Play => cfg.disturbance.play = self.play_volts,
             DipScenario::Mismatch => {
                 let p = &mut cfg.params;
-                (p.ip02.lp, p.ip02.m, p.m2, p.l2) = (0.8 * p.ip02.lp, 0.6 * p.ip02.m, 0.8 * p.m2, 0.8 * p.l2);
+                (p.ip02.lp, p.ip02.m, p.upper.m2, p.upper.l2) =
+                    (0.8 * p.ip02.lp, 0.6 * p.ip02.m, 0.8 * p.upper.m2, 0.8 * p.upper.l2);
             }
             DipScenario::Plants => cfg.randomization = DipRandomization::uncertain(self.plants_fraction),
             DipScenario::Rig => {

@@ -4,7 +4,7 @@
 //! | | |
 //! |---|---|
 //! | dynamics | [`sip_dynamics::dip_env::DipEnv`]: starts in the reset box around upright (the single pendulum's box, its `alpha` range for both links and its `alpha_dot` range for both rates), ends when either link is beyond `alpha_limit` (12 deg) or the cart off the track (0.4 m) |
-//! | plant | [`DipParams::default`] with the IP02 and lower link of `[params]`: the joint and the upper link at their defaults |
+//! | plant | the IP02 and lower link of `[params]`, the joint and upper link of `[upper]` ([`DipParams`]) |
 //! | training conditions | the run's `[randomize]`, `[sensing]`, `[actuation]` and `[taps]` on the double pendulum ([`dip_env_config`]) |
 //! | policy | `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]` (input layout `dip_state`, unscaled: ARS normalises the states itself), `hidden` ReLU units, the Gaussian head |
 //! | training start | the reset box (no curriculum) |
@@ -22,7 +22,7 @@ use crate::evaluate::{Scenario, deployed};
 use crate::train::common::{derive_seed, stream};
 use crate::train::config::TrainConfig;
 use serde_json::json;
-use sip_dynamics::dip::DipParams;
+use sip_dynamics::dip::{DipParams, UpperLink};
 use sip_dynamics::dip_env::{DipEnvConfig, DipRandomization, DipSensorConfig};
 use sip_dynamics::{EnvConfig, PARAM_NAMES, Task};
 use sip_policy::file::Network;
@@ -35,19 +35,19 @@ pub const EVALUATION: [DipScenario; 3] = [DipScenario::Nominal, DipScenario::Tap
 #[derive(Debug, Clone, Copy, Default)]
 pub struct DoubleBalance;
 
-/// The double pendulum of the single pendulum's environment `e`: the IP02 and the lower link
-/// of `e`, the joint and the upper link at [`DipParams::default`]; the same integrator, period,
+/// The double pendulum of the single pendulum's environment `e` with the joint and upper link
+/// `upper`: the IP02 and the lower link of `e`; the same integrator, period,
 /// limits, step limit, actuation, disturbances and reward; the reset box with `e`'s `alpha`
 /// range for both links and its `alpha_dot` range for both rates; the sensor's noise and
 /// resolution of the pivot for the joint too; the randomisation's factors of `mp` for the
 /// joint's and upper link's masses, of `lp` for `l2` and of `bp` for `b2`.
-pub fn dip_env_config(e: &EnvConfig) -> DipEnvConfig {
+pub fn dip_env_config(e: &EnvConfig, upper: &UpperLink) -> DipEnvConfig {
     let both = |a: [f64; 4]| [a[0], a[1], a[1], a[2], a[3], a[3]];
     let factor =
         |name: &str| PARAM_NAMES.iter().position(|n| *n == name).map_or((1.0, 1.0), |i| e.randomization.factors[i]);
     let s = e.sensor;
     DipEnvConfig {
-        params: DipParams { ip02: e.params, ..DipParams::default() },
+        params: DipParams { ip02: e.params, upper: *upper },
         integrator: e.integrator,
         dt: e.dt,
         x_limit: e.x_limit,
@@ -88,7 +88,7 @@ impl TaskSpec for DoubleBalance {
     }
 
     fn plant(&self, cfg: &TrainConfig, _k: u32) -> PlantConfig {
-        PlantConfig::Double(dip_env_config(&cfg.env_config()))
+        PlantConfig::Double(dip_env_config(&cfg.env_config(), &cfg.upper))
     }
 
     fn scenarios(&self) -> &'static [Scenario] {
@@ -106,7 +106,7 @@ impl TaskSpec for DoubleBalance {
         interrupted: &dyn Fn() -> bool,
     ) -> Result<Option<Evaluation>, Error> {
         let mut ctrl = deployed(net)?;
-        let base = dip_env_config(&cfg.nominal_env());
+        let base = dip_env_config(&cfg.nominal_env(), &cfg.upper);
         let settings = DipSettings {
             episodes: cfg.eval_episodes,
             seed: derive_seed(cfg.seed, stream::EVALUATION),

@@ -10,6 +10,8 @@
 //!   (`eval_episodes`, `eval_seconds`, `tap_alpha_dot`);
 //! * `[params]`: the nominal plant, every physical parameter (a lab with another pendulum, or the
 //!   cart without its extra weight, trains for its own rig);
+//! * `[upper]`: the double pendulum's joint and upper link (`pendulum = "double"`;
+//!   [`sip_dynamics::dip::UpperLink`]);
 //! * `[randomize]`, `[sensing]`, `[actuation]`, `[taps]`: the rig's imperfections
 //!   ([`super::conditions`]);
 //! * `[reward]`, `[gate]`: the physically based reward and the success gate;
@@ -611,6 +613,13 @@ mod seed_serde {
 
 /// The pendulum a run trains (`pendulum` in `config.toml`): the plant crate's own type.
 pub use sip_dynamics::Pendulum;
+/// The double pendulum's joint and upper link (`[upper]` in `config.toml`): the plant crate's
+/// own type.
+pub use sip_dynamics::dip::UpperLink;
+
+fn is_default_upper(u: &UpperLink) -> bool {
+    *u == UpperLink::default()
+}
 
 /// Settings of one training run. `Default` is [`Preset::Default`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -674,6 +683,11 @@ pub struct TrainConfig {
     /// The pendulum trained: `single` (the paper's IP02 pendulum) or `double` (a second link on
     /// the first, [`sip_dynamics::dip`]; the balance task). Default `single`.
     pub pendulum: Pendulum,
+    /// The double pendulum's joint and upper link (`[upper]`, with `pendulum = "double"`; the
+    /// cart and the lower link are `[params]`). Default [`UpperLink::default`]; written out only
+    /// when it differs from it.
+    #[serde(skip_serializing_if = "is_default_upper")]
+    pub upper: UpperLink,
     /// Episodes of the post-training balance test. Default 20.
     pub eval_episodes: u32,
     /// Length of each balance-test episode, s. Default 300 (5 minutes).
@@ -776,6 +790,7 @@ impl TrainConfig {
             task: Task::Balance,
             swingup: SwingUpConfig::default(),
             pendulum: Pendulum::Single,
+            upper: UpperLink::default(),
             eval_episodes: 20,
             eval_seconds: 300.0,
             tap_alpha_dot: 0.5,
@@ -992,6 +1007,11 @@ impl TrainConfig {
             return Err(Error::config("(settings)", "internal: settings are not a table"));
         };
         base.insert("algo".into(), serde_json::to_value(algo).map_err(|e| Error::config("algo", e.to_string()))?);
+        // Written out only where it is not the default, but always a setting.
+        base.insert(
+            "upper".into(),
+            serde_json::to_value(self.upper).map_err(|e| Error::config("upper", e.to_string()))?,
+        );
         let mut todo = Vec::new();
         leaves(&over, base, "", &mut todo);
         let paths: Vec<String> = todo.iter().map(|(p, _)| p.clone()).collect();
@@ -1128,6 +1148,19 @@ impl TrainConfig {
             return bad("tap_alpha_dot", "must be finite");
         }
         self.algo.validate()?;
+        if let Err(e) = self.upper.validate() {
+            let field = match e {
+                sip_dynamics::Error::InvalidParameter { field } => field,
+                _ => "",
+            };
+            return Err(Error::config(
+                format!("upper.{field}"),
+                "must be finite, joint_at, m2 and l2 positive, joint_mass and b2 >= 0",
+            ));
+        }
+        if self.pendulum == Pendulum::Single && self.upper != UpperLink::default() {
+            return bad("upper", "belongs to the double pendulum (pendulum = \"double\")");
+        }
         if self.pendulum == Pendulum::Double {
             if self.task != Task::Balance {
                 return bad(
