@@ -154,9 +154,14 @@ pub(crate) fn deploy_with(
             return Err(usage("--double: give exactly one of --weights FILE or --controller lqr"));
         }
     }
-    let offsets = match args.double {
-        false => crate::plant_of("--plant", args.plant.as_deref(), &[])?.1,
-        true => crate::dip_plant_of("--plant", args.plant.as_deref(), &[])?.1,
+    // The plant file's pendulum: the double pendulum's whole (its cart and lower link, and its
+    // `[upper]` or the defaults) with `--double`.
+    let (params, double, offsets) = if args.double {
+        let (d, offsets) = crate::dip_plant_of("--plant", args.plant.as_deref(), &[])?;
+        (d.ip02, Some(d), offsets)
+    } else {
+        let (p, offsets) = crate::plant_of("--plant", args.plant.as_deref(), &[])?;
+        (p, None, offsets)
     };
     // The rig's own offsets, when its plant file has them: the encoder's taken off every
     // reading (the pivot's, for the double pendulum), the amplifier's bias off every command.
@@ -167,16 +172,14 @@ pub(crate) fn deploy_with(
         },
         ..cfg
     };
-    if args.double {
-        // The LQR is designed on the plant file's double pendulum (its cart and lower link, and
-        // its `[upper]` or the defaults), as the single pendulum's is on its plant.
-        let (design, _) = crate::dip_plant_of("--plant", args.plant.as_deref(), &[])?;
+    if let Some(design) = double {
+        // The LQR is designed on the plant file's double pendulum, as the single pendulum's is
+        // on its plant.
         let (ctrl, label, _) =
             crate::control::dip_controllers(&args.controller, &design, cfg.period(), "--weights")?.remove(0);
         let mut ctrl = Unbiased { inner: ctrl, bias: offsets.volts };
         return drive::<6>(&args, &mut ctrl, label, cfg, out);
     }
-    let (params, _) = crate::plant_of("--plant", args.plant.as_deref(), &[])?;
     let (ctrl, label) = match custom {
         Some(c) => c,
         None => controller(&args.controller, &params, cfg.period(), args.task)?,

@@ -223,3 +223,30 @@ def test_train_the_double_pendulum_returns_a_six_state_policy_that_balances_the_
     # A single-pendulum observation is refused by the double pendulum's policy.
     with pytest.raises(ValueError):
         pol.predict(np.zeros(4))
+
+
+def test_train_takes_a_double_pendulums_plant_file_and_upper_table(tmp_path):
+    # A lab's double pendulum: `[upper]` in its plant file (as `train --double --plant`), or the
+    # `upper` setting, is the training's joint and upper link; the Python env of that plant
+    # (`params=`) is balanced by the policy on held-out seeds.
+    plant = tmp_path / "plant.toml"
+    plant.write_text('format = "sip-plant"\nversion = 1\n[upper]\nm2 = 0.15\nl2 = 0.2\n')
+    out = sip_py.train(pendulum="double", seed=3, plant=str(plant))
+    assert out["success"] and out["config"]["upper"]["m2"] == 0.15 and out["config"]["upper"]["l2"] == 0.2
+    same = sip_py.train(pendulum="double", seed=3, upper={"m2": 0.15, "l2": 0.2})
+    assert same["policy"].to_json() == out["policy"].to_json()
+    env = DipEnv(max_steps=500, params={"m2": 0.15, "l2": 0.2})
+    balanced = 0
+    for seed in range(2000, 2010):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(500):
+            action, _ = out["policy"].predict(obs)
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+        balanced += truncated and not terminated
+    assert balanced == 10
+    with pytest.raises(ConfigError, match="belongs to the double pendulum"):
+        sip_py.train(plant=str(plant), max_trials=5)
+    with pytest.raises(ConfigError, match="upper.l2"):
+        sip_py.train(pendulum="double", upper={"l2": 0.0})
