@@ -128,6 +128,9 @@ pub fn plant_of(
         None => Default::default(),
     };
     for (name, v) in param_overrides(overrides)? {
+        if sip_dynamics::dip::UpperLink::NAMES.contains(&name) {
+            return Err(usage(format!("--param: `{name}` is the double pendulum's upper link: give --double")));
+        }
         params.set(name, v).map_err(|_| {
             usage(format!("--param: unknown parameter `{name}` (those are {})", sip_dynamics::PARAM_NAMES.join(", ")))
         })?;
