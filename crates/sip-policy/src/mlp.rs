@@ -403,8 +403,9 @@ impl<T: Scalar> Mlp<T> {
             }
             return Ok(());
         }
-        let mut a = [T::ZERO; MAX_WIDTH];
-        let mut b = [T::ZERO; MAX_WIDTH];
+        // The layers write into one buffer from the other in turn (the references swap).
+        let (mut buf_a, mut buf_b) = ([T::ZERO; MAX_WIDTH], [T::ZERO; MAX_WIDTH]);
+        let (mut a, mut b) = (&mut buf_a, &mut buf_b);
         a[..x.len()].copy_from_slice(x);
         let layers = self.activations.len();
         let mut at = 0;

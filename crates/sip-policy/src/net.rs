@@ -28,6 +28,8 @@ use crate::Error;
 pub const MAX_WIDTH: usize = 256;
 /// Most layers (hidden and output) the inference runs.
 pub const MAX_LAYERS: usize = 8;
+/// The activation buffers' size for a network no wider than this (every preset's).
+const NARROW: usize = 64;
 /// Partial sums of a unit with [`LANES`] or more inputs (see the module docs).
 pub const LANES: usize = 8;
 
@@ -72,6 +74,16 @@ impl Activation {
     /// Inverse of [`Activation::name`].
     pub fn from_name(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|a| a.name() == s)
+    }
+
+    /// [`Activation::apply`] on every element, the choice made once.
+    #[inline(always)]
+    fn apply_all(self, v: &mut [f32]) {
+        match self {
+            Activation::Relu => v.iter_mut().for_each(|v| *v = Activation::Relu.apply(*v)),
+            Activation::Tanh => v.iter_mut().for_each(|v| *v = libm::tanhf(*v)),
+            Activation::Identity => {}
+        }
     }
 
     #[inline(always)]
@@ -260,6 +272,47 @@ fn tree_sum(a: &[f32; LANES]) -> f32 {
     ((a[0] + a[4]) + (a[2] + a[6])) + ((a[1] + a[5]) + (a[3] + a[7]))
 }
 
+/// A layer of `K < LANES` inputs into `out` (as many units as `out` holds): each unit's sum in
+/// [`unit`]'s order (its bias, then input after input), with `K` fixed so that the compiler
+/// computes several units at once; the same bits as [`unit`] unit by unit.
+#[inline(always)]
+fn narrow_layer<const K: usize>(w: &[f32], bias: &[f32], x: &[f32], out: &mut [f32], act: Activation) {
+    let Some(x) = x.first_chunk::<K>() else {
+        out.fill(f32::NAN);
+        return;
+    };
+    let (rows, _) = w.as_chunks::<K>();
+    for ((o, row), b0) in out.iter_mut().zip(rows).zip(bias) {
+        let mut acc = *b0;
+        for i in 0..K {
+            acc += row[i] * x[i];
+        }
+        *o = acc;
+    }
+    act.apply_all(out);
+}
+
+/// One layer, `out[j] = act(unit(bias[j], row j of w, x))`, each unit's sum in the order of the
+/// module docs.
+#[inline(always)]
+fn layer(w: &[f32], bias: &[f32], x: &[f32], out: &mut [f32], act: Activation) {
+    match x.len() {
+        1 => narrow_layer::<1>(w, bias, x, out, act),
+        2 => narrow_layer::<2>(w, bias, x, out, act),
+        3 => narrow_layer::<3>(w, bias, x, out, act),
+        4 => narrow_layer::<4>(w, bias, x, out, act),
+        5 => narrow_layer::<5>(w, bias, x, out, act),
+        6 => narrow_layer::<6>(w, bias, x, out, act),
+        7 => narrow_layer::<7>(w, bias, x, out, act),
+        n => {
+            for ((o, row), b0) in out.iter_mut().zip(w.chunks_exact(n)).zip(bias) {
+                *o = unit(*b0, row, x);
+            }
+            act.apply_all(out);
+        }
+    }
+}
+
 /// One unit's pre-activation: `b + w . x` in the order of the module docs.
 #[inline(always)]
 fn unit(b: f32, w: &[f32], x: &[f32]) -> f32 {
@@ -323,26 +376,35 @@ impl NetRef<'_> {
         if s.len() != self.inputs.state_len() {
             return [f32::NAN; 2];
         }
-        let mut a = [0.0f32; MAX_WIDTH];
-        let mut b = [0.0f32; MAX_WIDTH];
+        // Buffers of the network's own size where it is narrow (zeroing two of MAX_WIDTH for a
+        // 64-unit network cost a tenth of a validation's instructions).
+        let widest = self.widths.iter().copied().max().unwrap_or(0).max(self.inputs.len());
+        if widest <= NARROW { self.forward::<NARROW>(s) } else { self.forward::<MAX_WIDTH>(s) }
+    }
+
+    /// [`NetRef::raw_outputs`] with activation buffers of `W` units (a layer wider is NaN).
+    fn forward<const W: usize>(&self, s: &[f64]) -> [f32; 2] {
+        // Two activation buffers, the layers writing into one from the other in turn (the
+        // references swap, not the buffers' contents).
+        let (mut buf_a, mut buf_b) = ([0.0f32; W], [0.0f32; W]);
+        let (mut a, mut b) = (&mut buf_a, &mut buf_b);
         let n0 = self.inputs.len();
-        self.inputs.features(s, &mut a[..n0]);
+        let Some(first) = a.get_mut(..n0) else { return [f32::NAN; 2] };
+        self.inputs.features(s, first);
         for (v, k) in a[..n0].iter_mut().zip(self.obs_scale) {
             *v *= *k;
         }
         let (mut wi, mut bi) = (0usize, 0usize);
         for (l, act) in self.activations.iter().enumerate() {
             let (n_in, n_out) = match (self.widths.get(l), self.widths.get(l + 1)) {
-                (Some(&i), Some(&o)) if (1..=MAX_WIDTH).contains(&i) && o <= MAX_WIDTH => (i, o),
+                (Some(&i), Some(&o)) if (1..=W).contains(&i) && o <= W => (i, o),
                 _ => return [f32::NAN; 2],
             };
             let (Some(w), Some(bias)) = (self.weights.get(wi..wi + n_in * n_out), self.biases.get(bi..bi + n_out))
             else {
                 return [f32::NAN; 2];
             };
-            for ((out, row), b0) in b[..n_out].iter_mut().zip(w.chunks_exact(n_in)).zip(bias) {
-                *out = act.apply(unit(*b0, row, &a[..n_in]));
-            }
+            layer(w, bias, &a[..n_in], &mut b[..n_out], *act);
             wi += n_in * n_out;
             bi += n_out;
             core::mem::swap(&mut a, &mut b);

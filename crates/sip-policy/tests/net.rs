@@ -60,6 +60,103 @@ fn a_deeper_network_infers_as_an_independent_f64_evaluation() {
     assert!((r.mean_action(&s) - r.mean_action(&turned)).abs() < 1e-5);
 }
 
+/// The f32 inference's sums in the order its module docs fix, written out independently: a
+/// unit with fewer than 8 inputs from its bias, input after input; a wider one in 8 lanes
+/// (lane `l` takes inputs `l`, `l + 8`, ...), then `((l0 + l4) + (l2 + l6)) + ((l1 + l5) +
+/// (l3 + l7))`, then the bias.
+fn reference_f32(n: &Network, s: &[f64]) -> [f32; 2] {
+    let mut f = [0.0f32; 6];
+    n.inputs.features(s, &mut f);
+    let mut h: Vec<f32> = f[..n.inputs.len()].iter().zip(&n.obs_scale).map(|(v, k)| v * *k as f32).collect();
+    for l in &n.layers {
+        h =
+            l.w.iter()
+                .zip(&l.b)
+                .map(|(row, b)| {
+                    let row: Vec<f32> = row.iter().map(|w| *w as f32).collect();
+                    let b = *b as f32;
+                    let z = if row.len() < 8 {
+                        let mut acc = b;
+                        for (w, x) in row.iter().zip(&h) {
+                            acc += w * x;
+                        }
+                        acc
+                    } else {
+                        let mut lanes = [0.0f32; 8];
+                        for (i, (w, x)) in row.iter().zip(&h).enumerate() {
+                            lanes[i % 8] += w * x;
+                        }
+                        let t = ((lanes[0] + lanes[4]) + (lanes[2] + lanes[6]))
+                            + ((lanes[1] + lanes[5]) + (lanes[3] + lanes[7]));
+                        b + t
+                    };
+                    match l.activation {
+                        Activation::Relu => {
+                            if z > 0.0 {
+                                z
+                            } else {
+                                0.0
+                            }
+                        }
+                        Activation::Tanh => libm::tanhf(z),
+                        Activation::Identity => z,
+                    }
+                })
+                .collect();
+    }
+    [h[0], h[1]]
+}
+
+#[test]
+fn the_f32_inference_sums_in_its_documented_order_bit_for_bit() {
+    // Every layer width from 1 to 9 in and out, the narrow (< 8 inputs) and the lane-wise sums,
+    // each activation, and networks wider than the narrow buffers (up to 200 units).
+    let chains: [(&str, &[usize]); 6] = [
+        ("state", &[4, 7, 9, 3, 2]),
+        ("state", &[4, 1, 2, 5, 6, 8, 2]),
+        ("sin_cos", &[5, 64, 64, 2]),
+        ("dip_state", &[6, 16, 2]),
+        ("state", &[4, 200, 9, 2]),
+        ("dip_state", &[6, 65, 2]),
+    ];
+    let mut seed = 12345u64;
+    let mut next = move || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    for (c, (inputs, widths)) in chains.iter().enumerate() {
+        let acts = ["relu", "tanh", "relu", "tanh", "relu", "relu"];
+        let layers: Vec<String> = widths
+            .windows(2)
+            .enumerate()
+            .map(|(l, w)| {
+                let rows: Vec<String> = (0..w[1])
+                    .map(|_| format!("[{}]", (0..w[0]).map(|_| format!("{:.6}", next())).collect::<Vec<_>>().join(",")))
+                    .collect();
+                let b: Vec<String> = (0..w[1]).map(|_| format!("{:.6}", 0.3 * next())).collect();
+                let act = if l + 2 == widths.len() { "identity" } else { acts[(l + c) % acts.len()] };
+                format!(r#"{{"W": [{}], "b": [{}], "activation": "{act}"}}"#, rows.join(","), b.join(","))
+            })
+            .collect();
+        let text = format!(
+            r#"{{"format": "sip-policy", "version": 2, "inputs": "{inputs}", "layers": [{}], "obs_scale": [{}],
+              "mean_scale": 10.0, "std_scale": 1.0, "std_floor": 0.001}}"#,
+            layers.join(","),
+            (0..widths[0]).map(|i| format!("{}", 0.5 + 0.25 * i as f64)).collect::<Vec<_>>().join(",")
+        );
+        let n = Network::from_json(&text).unwrap();
+        let f = n.to_f32();
+        let r = f.as_ref();
+        r.check().unwrap();
+        for _ in 0..100 {
+            let s: Vec<f64> = (0..n.inputs.state_len()).map(|_| 2.0 * next()).collect();
+            let got = r.raw_outputs(&s);
+            let want = reference_f32(&n, &s);
+            assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "{widths:?} at {s:?}: {got:?} vs {want:?}");
+        }
+    }
+}
+
 #[test]
 fn bad_version_2_files_name_their_field() {
     let good = tanh_net().to_json();
