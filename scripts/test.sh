@@ -77,6 +77,22 @@ else
   echo "NOTE: the thumbv7em-none-eabihf target is not installed: the example board's firmware was not built"
 fi
 
+# pytest_run NAME ARGS...: pytest on the Python suite; a run that ends without its summary
+# line (a crash) or fails without naming a failed test counts as a failed step.
+pytest_run() {
+  local name=$1
+  shift
+  local out
+  out=$(mktemp)
+  (cd crates/sip-py && SIP_REQUIRE_RAY=1 SIP_REQUIRE_SB3=1 SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q -rs "$@") 2>&1 | tee "$out"
+  local status=${PIPESTATUS[0]}
+  cat "$out" >>"$log"
+  if [ "$status" != 0 ] && ! grep -qE '^[0-9]+ failed|, [0-9]+ failed' "$out"; then
+    echo "FAILED step: pytest, $name (exit $status)" | tee -a "$log"
+  fi
+  rm -f "$out"
+}
+
 python_suite() {
   local PY=${PYTHON:-python3}
   if [ ! -x .venv/bin/python ]; then
@@ -98,12 +114,11 @@ python_suite() {
   env PATH=/usr/bin:/bin target/wheel-venv/bin/python crates/sip-py/tests/smoke.py | tee -a "$log"
   [ "${PIPESTATUS[0]}" = 0 ] || echo "FAILED step: wheel smoke test" | tee -a "$log"
   # The suite compares against the `sip` binary that `cargo test` built above; Ray and
-  # Stable-Baselines3 are installed (requirements-test.txt), so their tests must run.
-  (cd crates/sip-py && SIP_REQUIRE_RAY=1 SIP_REQUIRE_SB3=1 SIP_BIN="$PWD/../../target/debug/sip" ../../.venv/bin/python -m pytest -q -rs tests) 2>&1 | tee -a "$log"
-  local py_status=${PIPESTATUS[0]}
-  if [ "$py_status" != 0 ] && ! grep -qE '[0-9]+ failed' "$log"; then
-    echo "FAILED step: pytest (exit $py_status)" | tee -a "$log"
-  fi
+  # Stable-Baselines3 are installed (requirements-test.txt), so their tests must run. The SB3
+  # tests run in a process of their own: PyTorch's triton, loaded once the render tests have
+  # opened a window under Xvfb (Mesa's LLVM in the process), crashes the interpreter.
+  pytest_run "the suite" --ignore=tests/test_sb3.py tests
+  pytest_run "the Stable-Baselines3 tests" tests/test_sb3.py
   echo "== documentation site (mkdocs --strict: a broken link or API reference fails)"
   NO_MKDOCS_2_WARNING=1 .venv/bin/mkdocs build --strict --quiet || { echo "FAILED step: mkdocs" | tee -a "$log"; }
   return 0
