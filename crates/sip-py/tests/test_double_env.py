@@ -199,6 +199,19 @@ def test_a_frame_draws_both_links_where_they_are():
         env.native.render_rgb(8, 8)
 
 
+def _balanced(policy, env, seeds):
+    """Episodes of `env` (one per seed) that `policy`'s mean action keeps up to the time limit."""
+    balanced = 0
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            action, _ = policy.predict(obs)
+            obs, _, terminated, truncated, _ = env.step(action)
+        balanced += truncated and not terminated
+    return balanced
+
+
 def test_train_the_double_pendulum_returns_a_six_state_policy_that_balances_the_python_env():
     # `pendulum="double"` alone takes the double pendulum's preset, as `train --double` does.
     out = sip_py.train(pendulum="double", seed=3)
@@ -207,17 +220,7 @@ def test_train_the_double_pendulum_returns_a_six_state_policy_that_balances_the_
     assert pol.widths[0] == 6 and pol.task == "balance"
     # Held out: fresh episodes of the Python environment (seeds training never used), the
     # policy's mean action by the deployed inference.
-    env = DipEnv(max_steps=500)
-    balanced = 0
-    for seed in range(1000, 1010):
-        obs, _ = env.reset(seed=seed)
-        for _ in range(500):
-            action, _ = pol.predict(obs)
-            obs, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                break
-        balanced += truncated and not terminated
-    assert balanced == 10
+    assert _balanced(pol, DipEnv(max_steps=500), range(1000, 1010)) == 10
     with pytest.raises(ConfigError, match="balance"):
         sip_py.train(pendulum="double", task="swingup")
     # A single-pendulum observation is refused by the double pendulum's policy.
@@ -235,17 +238,7 @@ def test_train_takes_a_double_pendulums_plant_file_and_upper_table(tmp_path):
     assert out["success"] and out["config"]["upper"]["m2"] == 0.15 and out["config"]["upper"]["l2"] == 0.2
     same = sip_py.train(pendulum="double", seed=3, upper={"m2": 0.15, "l2": 0.2})
     assert same["policy"].to_json() == out["policy"].to_json()
-    env = DipEnv(max_steps=500, params={"m2": 0.15, "l2": 0.2})
-    balanced = 0
-    for seed in range(2000, 2010):
-        obs, _ = env.reset(seed=seed)
-        for _ in range(500):
-            action, _ = out["policy"].predict(obs)
-            obs, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                break
-        balanced += truncated and not terminated
-    assert balanced == 10
+    assert _balanced(out["policy"], DipEnv(max_steps=500, params={"m2": 0.15, "l2": 0.2}), range(2000, 2010)) == 10
     with pytest.raises(ConfigError, match="belongs to the double pendulum"):
         sip_py.train(plant=str(plant), max_trials=5)
     with pytest.raises(ConfigError, match="upper.l2"):

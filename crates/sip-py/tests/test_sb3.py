@@ -24,7 +24,33 @@ def test_without_sb3_the_import_says_how_to_install_it():
     assert r.returncode != 0 and "pip install stable-baselines3" in r.stderr, r.stderr
 
 
-@pytest.mark.parametrize("kw", [{"max_steps": 40}, {"max_steps": 60, "quantize": True, "velocity_filter": 50.0}])
+def _same_transitions(fast, ref, *, seed, rng, steps=300):
+    """Step `fast` and `ref` (SB3's DummyVecEnv) with the same random actions: the same
+    observations, rewards, dones and infos, byte for byte, over episodes that ended both by a
+    fall and by the time limit."""
+    n = fast.num_envs
+    fast.seed(seed)
+    ref.seed(seed)
+    assert fast.reset().tobytes() == ref.reset().tobytes()
+    assert [set(d) for d in fast.reset_infos] == [set(d) for d in ref.reset_infos]
+    rng = np.random.default_rng(rng)
+    falls = limits = 0
+    for _ in range(steps):
+        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
+        o1, r1, d1, i1 = fast.step(a)
+        o2, r2, d2, i2 = ref.step(a)
+        assert o1.tobytes() == o2.tobytes() and r1.tobytes() == r2.tobytes() and (d1 == d2).all()
+        for x, y, d in zip(i1, i2, d2):
+            assert set(x) == set(y), (x, y)
+            for k in y:
+                assert np.array_equal(x[k], y[k]), k
+            if d:
+                limits += bool(y["TimeLimit.truncated"])
+                falls += not y["TimeLimit.truncated"]
+    assert falls > 5 and limits > 0, (falls, limits)
+
+
+@pytest.mark.parametrize("kw", [{"max_steps": 12}, {"max_steps": 20, "quantize": True, "velocity_filter": 50.0}])
 def test_sipvecenv_equals_dummyvecenv_of_sipenvs(kw):
     _need_sb3()
     from stable_baselines3.common.env_checker import check_env
@@ -38,22 +64,7 @@ def test_sipvecenv_equals_dummyvecenv_of_sipenvs(kw):
     ref = DummyVecEnv([lambda: SipEnv(normalized_actions=True, dtype=np.float32, **kw) for _ in range(n)])
     check_env(SipEnv(normalized_actions=True, dtype=np.float32), warn=True)
     assert fast.observation_space == ref.observation_space and fast.action_space == ref.action_space
-    fast.seed(7)
-    ref.seed(7)
-    assert fast.reset().tobytes() == ref.reset().tobytes()
-    rng = np.random.default_rng(0)
-    ends = 0
-    for _ in range(300):
-        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
-        o1, r1, d1, i1 = fast.step(a)
-        o2, r2, d2, i2 = ref.step(a)
-        assert o1.tobytes() == o2.tobytes() and r1.tobytes() == r2.tobytes() and (d1 == d2).all()
-        ends += int(d2.sum())
-        for x, y in zip(i1, i2):
-            assert set(x) == set(y), (x, y)
-            for k in y:
-                assert np.array_equal(x[k], y[k]), k
-    assert ends > 10
+    _same_transitions(fast, ref, seed=7, rng=0)
 
 
 def test_ppo_learns_to_balance_on_the_native_batch():
@@ -103,7 +114,7 @@ def test_the_sb3_example_runs(tmp_path):
     assert (tmp_path / "export" / "sip_policy.onnx").exists()
 
 
-@pytest.mark.parametrize("kw", [{"max_steps": 40}, {"max_steps": 60, "quantize": True, "velocity_filter": 50.0,
+@pytest.mark.parametrize("kw", [{"max_steps": 12}, {"max_steps": 20, "quantize": True, "velocity_filter": 50.0,
                                         "sensor_noise": [1e-4, 1e-3, 1e-3, 0.0, 0.0, 0.0]}])
 def test_dipvecenv_equals_dummyvecenv_of_dipenvs(kw):
     _need_sb3()
@@ -117,24 +128,7 @@ def test_dipvecenv_equals_dummyvecenv_of_dipenvs(kw):
     ref = DummyVecEnv([lambda: DipEnv(normalized_actions=True, dtype=np.float32, **kw) for _ in range(n)])
     assert fast.observation_space == ref.observation_space and fast.action_space == ref.action_space
     assert fast.sensing == ("sensor_noise" in kw)
-    fast.seed(11)
-    ref.seed(11)
-    assert fast.reset().tobytes() == ref.reset().tobytes()
-    assert [set(d) for d in fast.reset_infos] == [set(d) for d in ref.reset_infos]
-    rng = np.random.default_rng(3)
-    ends = 0
-    for _ in range(300):
-        a = rng.uniform(-1, 1, (n, 1)).astype(np.float32)
-        o1, r1, d1, i1 = fast.step(a)
-        o2, r2, d2, i2 = ref.step(a)
-        assert o1.tobytes() == o2.tobytes() and r1.tobytes() == r2.tobytes() and (d1 == d2).all()
-        ends += int(d2.sum())
-        for x, y in zip(i1, i2):
-            assert set(x) == set(y), (x, y)
-            for k in y:
-                assert np.array_equal(x[k], y[k]), k
-    # Episodes ended by a fall and by the time limit both went through the comparison.
-    assert ends > 10
+    _same_transitions(fast, ref, seed=11, rng=3)
     assert fast.get_attr("render_mode") == [None] * n and fast.get_images() == [None] * n
 
 
