@@ -98,11 +98,6 @@ impl UpperLink {
     /// `params=` take beside the single pendulum's [`crate::PARAM_NAMES`]).
     pub const NAMES: [&'static str; 5] = ["joint_at", "joint_mass", "m2", "l2", "b2"];
 
-    /// The fields in [`UpperLink::NAMES`] order.
-    pub fn as_array(&self) -> [f64; 5] {
-        [self.joint_at, self.joint_mass, self.m2, self.l2, self.b2]
-    }
-
     /// Set a field by its name ([`UpperLink::NAMES`]); [`Error::UnknownParameter`] for another
     /// name. The value is not validated here (call [`UpperLink::validate`]).
     pub fn set(&mut self, name: &str, value: f64) -> Result<(), Error> {
