@@ -253,6 +253,8 @@ pub fn exit(result: CmdResult, out: &mut term::Lenient<impl std::io::Write>) -> 
 /// A command that fails only because its output could not be written after a stop signal
 /// (a terminal that hung up) ends as stopped by the signal (exit status 130), not as a failure.
 pub fn run(cli: cli::Cli, out: &mut dyn std::io::Write) -> CmdResult {
+    // A vector unit the CPU lacks, or a misspelt one, is refused before anything runs.
+    sip_dynamics::isa::requested().map_err(usage)?;
     let result = dispatch(cli, out);
     match result {
         Err(Failure::Runtime(_)) if signals::raised() => Err(Failure::Interrupted),

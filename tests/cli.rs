@@ -144,6 +144,46 @@ fn train_writes_the_run_directory() {
     );
 }
 
+/// `SIP_ISA` limits the vector unit; a misspelt one, or one the CPU lacks, is refused before
+/// anything runs (exit status 2, nothing on stdout), and a run's summary says which it ran on.
+#[test]
+fn sip_isa_picks_the_vector_unit_and_a_bad_one_is_refused() {
+    use sip_dynamics::isa::Isa;
+    let sip_with = |isa: Option<&str>, args: &[&str]| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_sip"));
+        match isa {
+            Some(v) => cmd.env("SIP_ISA", v),
+            None => cmd.env_remove("SIP_ISA"),
+        };
+        cmd.args(args).stdin(Stdio::null()).output().unwrap()
+    };
+    let sim = ["simulate", "--initial", "0,0.05,0,0", "--voltages", "-"];
+    let mut refused = vec![("avx9", "expected scalar, avx2 or avx512"), ("sse 4", "expected scalar, avx2 or avx512")];
+    if Isa::detected() < Isa::Avx512 {
+        refused.push(("avx512", "this CPU runs"));
+    }
+    for (bad, why) in refused {
+        let out = sip_with(Some(bad), &sim);
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{bad}: {err}");
+        assert!(err.contains("SIP_ISA") && err.contains(why), "{bad}: {err}");
+        assert!(out.stdout.is_empty(), "{bad}: {}", text(&out.stdout));
+    }
+    assert!(sip_with(Some(" Scalar "), &sim).status.success(), "any case, spaces ignored");
+    let dir = tempfile::tempdir().unwrap();
+    for (isa, name) in [(Some("scalar"), "scalar"), (Some(""), Isa::detected().name()), (None, Isa::detected().name())]
+    {
+        let d = dir.path().join(format!("run-{name}-{}", isa.is_some()));
+        let args = ["train", "--seed", "0", "--eval-episodes", "1", "--eval-seconds", "1"];
+        let args = [&args[..], &["--quiet", "--out", d.to_str().unwrap()]].concat();
+        let out = sip_with(isa, &args);
+        assert!(out.status.success(), "{isa:?}: {}", text(&out.stderr));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["isa"], name, "{isa:?}");
+    }
+}
+
 #[test]
 fn train_bad_flags_and_config_files_name_the_problem() {
     let dir = tempfile::tempdir().unwrap();

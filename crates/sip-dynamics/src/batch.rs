@@ -285,20 +285,18 @@ impl BatchEnv {
         Ok(())
     }
 
-    /// The nominal step, dispatched at run time to the widest vector unit available (the same
-    /// IEEE arithmetic in every version: Rust never contracts `a * b + c` into a fused
-    /// multiply-add, so wider vectors change the speed, not the bits).
+    /// The nominal step, dispatched at run time to the widest vector unit available within
+    /// [`crate::isa`]'s limit (the same IEEE arithmetic in every version: Rust never contracts
+    /// `a * b + c` into a fused multiply-add, so wider vectors change the speed, not the bits).
     fn step_nominal<const I: u8>(&mut self, volts: &[f64]) {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        {
-            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512dq") {
-                // SAFETY: the CPU supports the features `kernel_avx512` is compiled for.
-                return unsafe { self.kernel_avx512::<I>(volts) };
-            }
-            if std::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports the features `kernel_avx2` is compiled for.
-                return unsafe { self.kernel_avx2::<I>(volts) };
-            }
+        match crate::isa::active() {
+            // SAFETY: `active` is never wider than `Isa::detected`, which checks every feature
+            // the kernel is compiled for.
+            crate::isa::Isa::Avx512 => return unsafe { self.kernel_avx512::<I>(volts) },
+            // SAFETY: as above.
+            crate::isa::Isa::Avx2 => return unsafe { self.kernel_avx2::<I>(volts) },
+            crate::isa::Isa::Scalar => {}
         }
         self.kernel::<I>(volts)
     }

@@ -42,6 +42,8 @@ mod env;
 mod environment;
 mod eom;
 pub mod integrate;
+#[cfg(feature = "std")]
+pub mod isa;
 pub mod math;
 pub mod mechanism;
 mod params;

@@ -180,6 +180,24 @@ fn batch_env_is_bit_equal_to_scalar_envs_nominal() {
     }
 }
 
+/// Every vector unit `sip_dynamics::isa` can select on this CPU gives the scalar `Env`'s bits:
+/// 37 environments (whole vectors and a remainder at every width), every integrator.
+#[test]
+fn batch_env_is_bit_equal_to_scalar_envs_on_every_vector_unit() {
+    use sip_dynamics::isa::{self, Isa};
+    let widest = Isa::detected();
+    for unit in Isa::ALL.into_iter().filter(|u| *u <= widest) {
+        assert_eq!(isa::set_limit(Some(unit)), unit);
+        assert_eq!(isa::active(), unit);
+        for integrator in Integrator::ALL {
+            check_batch_matches_scalar(EnvConfig { integrator, max_steps: 60, ..Default::default() }, 37, 200);
+        }
+    }
+    // A limit wider than the CPU runs is the CPU's widest; none is the CPU's widest.
+    assert_eq!(isa::set_limit(Some(Isa::Avx512)), widest);
+    assert_eq!(isa::set_limit(None), widest);
+}
+
 #[test]
 fn batch_env_is_bit_equal_to_scalar_envs_with_dry_friction() {
     let params = Params { fc: 0.9, fs: 1.2, tc: 0.002, ..Params::default() };

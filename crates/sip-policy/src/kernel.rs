@@ -9,15 +9,17 @@
 //!   block of 8 units keeps all its gradient accumulators in registers over every sample and is
 //!   written back in `theta`'s layout at the end.
 //!
-//! Each kernel runs compiled for the widest x86-64 vector unit the CPU has (AVX-512,
-//! AVX2, else the baseline); Rust never contracts `a * b + c` into a fused multiply-add, so the
-//! wider builds change the speed, not the bits (tested against the scalar formulas).
+//! Each kernel runs compiled for the widest x86-64 vector unit the CPU has (AVX-512, AVX2,
+//! else the baseline) within `sip_dynamics::isa`'s limit (`SIP_ISA`); Rust never contracts
+//! `a * b + c` into a fused multiply-add, so the wider builds change the speed, not the bits
+//! (tested against the scalar formulas, and whole training runs under each build).
 
 /// Samples per forward block.
 pub(crate) const LANES: usize = 32;
 
 /// Define `fn $name(args)` that runs `$body` compiled for the widest x86-64 vector unit the
-/// CPU has (the body is compiled three times: AVX-512, AVX2 and the baseline).
+/// CPU has within `sip_dynamics::isa`'s limit (the body is compiled three times: AVX-512, AVX2
+/// and the baseline).
 macro_rules! widest {
     ($(#[$m:meta])* $vis:vis fn $name:ident($($a:ident: $t:ty),* $(,)?) $body:block) => {
         $(#[$m])*
@@ -35,15 +37,13 @@ macro_rules! widest {
             #[inline(always)]
             fn base($($a: $t),*) $body
             #[cfg(target_arch = "x86_64")]
-            {
-                if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512dq") {
-                    // SAFETY: the CPU supports the features `avx512` is compiled for.
-                    return unsafe { avx512($($a),*) };
-                }
-                if std::is_x86_feature_detected!("avx2") {
-                    // SAFETY: the CPU supports the features `avx2` is compiled for.
-                    return unsafe { avx2($($a),*) };
-                }
+            match sip_dynamics::isa::active() {
+                // SAFETY: `active` is never wider than `Isa::detected`, which checks every
+                // feature the build is compiled for.
+                sip_dynamics::isa::Isa::Avx512 => return unsafe { avx512($($a),*) },
+                // SAFETY: as above.
+                sip_dynamics::isa::Isa::Avx2 => return unsafe { avx2($($a),*) },
+                sip_dynamics::isa::Isa::Scalar => {}
             }
             base($($a),*)
         }

@@ -47,6 +47,38 @@ fn ppo_and_ars_give_the_same_bits_whatever_the_thread_count() {
     assert_eq!((a.policy, a.gate), (b.policy, b.gate));
 }
 
+/// The same runs give the same bits on every vector unit the training kernels and the plant
+/// can run on this CPU (`SIP_ISA`): VPG, PPO and ARS on the nominal task, and the robust default.
+#[test]
+fn training_gives_the_same_bits_on_every_vector_unit() {
+    use sip_dynamics::isa::{self, Isa};
+    let cfgs = [
+        TrainConfig { max_trials: 300, seed: 5, ..TrainConfig::preset(Preset::Nominal) },
+        TrainConfig { max_trials: 300, seed: 5, ..TrainConfig::preset(Preset::Nominal).with_algo(Algo::Ppo) },
+        TrainConfig { max_trials: 300, seed: 5, ..TrainConfig::preset(Preset::Nominal).with_algo(Algo::Ars) },
+        TrainConfig { max_trials: 400, seed: 2, ..TrainConfig::default() },
+    ];
+    let widest = Isa::detected();
+    let runs: Vec<(Isa, Vec<sip_train::Outcome>)> = Isa::ALL
+        .into_iter()
+        .filter(|u| *u <= widest)
+        .map(|u| {
+            assert_eq!(isa::set_limit(Some(u)), u);
+            (u, cfgs.iter().map(|c| on(1, c)).collect())
+        })
+        .collect();
+    isa::set_limit(None);
+    let (first, reference) = &runs[0];
+    for (unit, outs) in &runs[1..] {
+        for ((a, b), c) in reference.iter().zip(outs).zip(&cfgs) {
+            let what = format!("{:?} on {first} and {unit}", c.algo.name());
+            assert_eq!(a.policy, b.policy, "{what}");
+            assert_eq!(a.history, b.history, "{what}");
+            assert_eq!((a.steps, a.gate), (b.steps, b.gate), "{what}");
+        }
+    }
+}
+
 #[test]
 fn ppo_learns_the_nominal_task_and_its_policy_balances_held_out_episodes() {
     // With the paper's one-trial criterion a policy may last 10 s and drift off later; a short
@@ -107,25 +139,25 @@ fn the_default_policy_survives_held_out_rig_episodes() {
     }
 }
 
-/// PPO's validations on the robust gate take at most their share of the run's env-steps (one
-/// validation and its confirmations past it at most: the share is checked before each), the
-/// candidates turned away are counted, and without a share the same run validates more.
+/// PPO's validations on the robust gate never take more than their share of the run's
+/// env-steps (a validation runs only when it fits at its longest), the candidates turned away
+/// are counted, and without a share the same run validates more.
 #[test]
 fn ppo_validations_keep_within_their_share_of_the_env_steps() {
     let run = |share: f64| {
         let mut cfg = TrainConfig { seed: 0, max_trials: 6000, ..TrainConfig::default().with_algo(Algo::Ppo) };
         let AlgoConfig::Ppo(p) = &mut cfg.algo else { unreachable!() };
         p.validation_share = share;
-        let one = cfg.gate.episodes as u64 * cfg.dt.steps(cfg.gate.seconds) as u64 * (1 + cfg.gate.confirm) as u64;
-        (train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap(), one)
+        train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap()
     };
-    let (free, _) = run(0.0);
+    let free = run(0.0);
     let free_share = free.gate.steps as f64 / (free.steps + free.gate.steps) as f64;
     assert_eq!(free.gate.skipped, 0);
     assert!(free_share > 0.2, "without a share the validations took {free_share:.3} (the test needs more)");
-    let (held, one) = run(0.1);
+    let held = run(0.1);
     let total = (held.steps + held.gate.steps) as f64;
-    assert!(held.gate.steps as f64 <= 0.1 * total + one as f64, "{} of {total}", held.gate.steps);
+    assert!(held.gate.attempts > 0, "{:?}", held.gate);
+    assert!(held.gate.steps as f64 <= 0.1 * total, "{} of {total}", held.gate.steps);
     assert!(
         held.gate.skipped > 0 && held.gate.attempts < free.gate.attempts,
         "{:?} against {:?}",

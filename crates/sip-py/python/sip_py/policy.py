@@ -212,7 +212,7 @@ def train(**settings: Any) -> dict[str, Any]:
     (the learned swing-up: `task="swingup"`, PPO on a full-angle version-2 network, the
     `swingup={...}` table), "family" or "double" (the double pendulum's balance,
     `pendulum="double"`: ARS on the six states; its policy takes rows of six). Returns the summary: `task`, `algo`, `success`, `trials`, `steps`,
-    `restarts`, `best_length`, `wall_seconds`, `steps_per_second`, `gate`, `config`, `history`
+    `restarts`, `best_length`, `wall_seconds`, `steps_per_second`, `isa`, `gate`, `config`, `history`
     (numpy arrays per trial, the episode `return` among them) and `policy` (a `Policy`).
     Ctrl-C raises `KeyboardInterrupt`.
     """

@@ -46,8 +46,9 @@ pub fn weight_file(cfg: &TrainConfig, outcome: &Outcome, tool: &str) -> Network 
 /// `summary.json`: `task`, `algo`, `seed`, `outcome` (`success`, `trial_cap`, `diverged`,
 /// `interrupted`), `success`, `complete` and `interrupted` (`stopped`: a signal ended the run
 /// or its evaluation), `trials`, `iterations`, `steps` (training's; the gate's are in
-/// `gate.steps`), `restarts`, `best_length`, `wall_seconds`, `steps_per_second`, `gate`,
-/// `diverged_at_trial` (when it diverged) and `evaluation` (when it ran).
+/// `gate.steps`), `restarts`, `best_length`, `wall_seconds`, `steps_per_second`, `isa` (the
+/// vector unit the batched kernels ran on, [`sip_dynamics::isa`]), `gate`, `diverged_at_trial`
+/// (when it diverged) and `evaluation` (when it ran).
 pub fn summary(cfg: &TrainConfig, outcome: &Outcome, evaluation: Option<&Evaluation>, stopped: bool) -> Value {
     let mut s = json!({
         "task": cfg.task.name(),
@@ -64,6 +65,7 @@ pub fn summary(cfg: &TrainConfig, outcome: &Outcome, evaluation: Option<&Evaluat
         "best_length": outcome.best_length,
         "wall_seconds": outcome.wall_seconds,
         "steps_per_second": outcome.steps as f64 / outcome.wall_seconds.max(1e-9),
+        "isa": sip_dynamics::isa::active().name(),
         "gate": outcome.gate,
     });
     if let StopCause::Diverged { trial } = outcome.stop {

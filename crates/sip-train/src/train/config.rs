@@ -312,8 +312,9 @@ pub struct PpoConfig {
     /// preset: 100 000, which frees a run whose policy collapsed into short episodes).
     pub restart_after: u32,
     /// The largest share of the run's environment steps (training and validations) that the
-    /// gate's validations may take: a rollout is not validated while they hold more, in
-    /// [0, 1), 0 = no limit. Default 0 (the robust presets: 1/3).
+    /// gate's validations may take: a rollout is not validated when its validation, at its
+    /// longest, could take them past it, in [0, 1), 0 = no limit. Default 0 (the robust
+    /// presets: 1/3).
     pub validation_share: f64,
 }
 

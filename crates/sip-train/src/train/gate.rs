@@ -41,8 +41,8 @@ pub struct GateReport {
     pub max_rms_x_m: f64,
     /// Environment steps the validations ran.
     pub steps: u64,
-    /// Candidates not validated because the validations held more than the learner's share
-    /// of the env-steps (`algo.validation_share`).
+    /// Candidates not validated because their validation could have taken the validations past
+    /// the learner's share of the env-steps (`algo.validation_share`).
     pub skipped: u32,
 }
 
@@ -111,11 +111,13 @@ impl Gate {
     }
 
     /// May a candidate be validated after `train_steps` environment steps of training, when
-    /// the validations may take at most `share` of all the run's steps (0: no limit)? Counts the
-    /// candidates it turns away. The share is checked before a validation, so one validation
-    /// (and its confirmations) may take the validations past it.
+    /// the validations may take at most `share` of all the run's steps (0: no limit)? Only when
+    /// the validations stay within the share with this one at its longest (every episode to its
+    /// end, every confirmation run), so that they never hold more. Counts the candidates it
+    /// turns away.
     pub fn within_share(&mut self, train_steps: u64, share: f64) -> bool {
-        let gate = self.report.steps as f64;
+        let longest = self.cfg.episodes as f64 * self.steps_per_episode as f64 * (1.0 + self.cfg.confirm as f64);
+        let gate = self.report.steps as f64 + longest;
         let within = share <= 0.0 || gate <= share * (gate + train_steps as f64);
         if !within {
             self.report.skipped += 1;
