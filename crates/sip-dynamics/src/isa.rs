@@ -1,7 +1,8 @@
-//! Which x86-64 vector unit sip's batched kernels run on (feature `std`): [`BatchEnv`](crate::BatchEnv)'s
-//! plant and the training network's kernels (`sip-policy`, feature `train`). Each kernel is
-//! compiled three times (AVX-512, AVX2 and the baseline x86-64 or the target's own scalar code)
-//! and runs, at every call, the widest build that the CPU has and the limit allows. Every build
+//! Which x86-64 vector unit sip's batched kernels run on (feature `std`):
+//! [`BatchEnv`](crate::BatchEnv)'s plant and the training network's kernels (`sip-policy`,
+//! feature `train`). Each kernel is compiled three times (AVX-512, AVX2 and the baseline x86-64
+//! or the target's own scalar code) and runs, at every call, the widest build that the CPU has
+//! and the limit allows. Every build
 //! computes the same IEEE operations in the same order (Rust never contracts `a * b + c` into a
 //! fused multiply-add), so the limit changes the speed, never the bits (tested: whole training
 //! runs under each unit give the same policies).
