@@ -16,7 +16,7 @@ use crate::evaluate::{Scenario, ScenarioSpec, Start, TracePoint, policy_controll
 use crate::train::common::{derive_seed, stream};
 use crate::train::config::TrainConfig;
 use serde_json::json;
-use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, SipRng, State, Tap, Task};
+use sip_dynamics::{DisturbanceConfig, Env, EnvConfig, SipRng, State, Tap};
 use sip_policy::file::Network;
 use sip_policy::net::InputLayout;
 
@@ -28,10 +28,6 @@ pub const PLOT_INITIAL: State = State::new(0.0, 0.02, 0.0, 0.0);
 pub struct Balance;
 
 impl TaskSpec for Balance {
-    fn task(&self) -> Task {
-        Task::Balance
-    }
-
     fn inputs(&self) -> InputLayout {
         InputLayout::State
     }

@@ -24,7 +24,7 @@ use crate::train::config::TrainConfig;
 use serde_json::json;
 use sip_dynamics::dip::{DipParams, UpperLink};
 use sip_dynamics::dip_env::{DipEnvConfig, DipRandomization, DipSensorConfig};
-use sip_dynamics::{EnvConfig, PARAM_NAMES, Task};
+use sip_dynamics::{EnvConfig, PARAM_NAMES};
 use sip_policy::file::Network;
 use sip_policy::net::InputLayout;
 
@@ -75,10 +75,6 @@ pub fn dip_env_config(e: &EnvConfig, upper: &UpperLink) -> DipEnvConfig {
 }
 
 impl TaskSpec for DoubleBalance {
-    fn task(&self) -> Task {
-        Task::Balance
-    }
-
     fn inputs(&self) -> InputLayout {
         InputLayout::DipState
     }

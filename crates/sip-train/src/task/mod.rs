@@ -121,9 +121,6 @@ pub struct Evaluation {
 
 /// The training's side of a task (the [module docs](self)).
 pub trait TaskSpec: Sync {
-    /// The task of the dynamics.
-    fn task(&self) -> Task;
-
     /// What its policies see of the state.
     fn inputs(&self) -> InputLayout;
 

@@ -16,7 +16,7 @@ use crate::evaluate::{Scenario, ScenarioSettings, policy_controller, run_scenari
 use crate::train::config::TrainConfig;
 use crate::train::record::TrialRecord;
 use rand::Rng;
-use sip_dynamics::{Env, EnvConfig, SipRng, State, Task};
+use sip_dynamics::{Env, EnvConfig, SipRng, State};
 use sip_policy::file::Network;
 use sip_policy::net::InputLayout;
 
@@ -25,10 +25,6 @@ use sip_policy::net::InputLayout;
 pub struct SwingUp;
 
 impl TaskSpec for SwingUp {
-    fn task(&self) -> Task {
-        Task::SwingUp
-    }
-
     fn inputs(&self) -> InputLayout {
         InputLayout::SinCos
     }
