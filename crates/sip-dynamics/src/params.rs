@@ -210,17 +210,9 @@ impl Params {
 
     // ---- Derived groups (never stored) -------------------------------------------------
 
-    /// `D(alpha) = 4 M r^2 + M_p r^2 + 4 J_m K_g^2 + 3 M_p r^2 sin^2(alpha)` (seed, after Eq. EOM),
-    /// in kg m^2, given `sin(alpha)`.
-    ///
-    /// It is the determinant of the Lagrangian mass matrix (rod inertia `4/3 M_p l_p^2` about the
-    /// pivot) scaled by `3 r^2 / (M_p l_p^2)`.
-    #[inline(always)]
-    pub fn d_of_sin(&self, sin_alpha: f64) -> f64 {
-        self.d0() + 3.0 * self.mp * self.r * self.r * sin_alpha * sin_alpha
-    }
-
-    /// `D(0) = 4 M r^2 + M_p r^2 + 4 J_m K_g^2`, kg m^2.
+    /// `D(0) = 4 M r^2 + M_p r^2 + 4 J_m K_g^2`, kg m^2: the denominator of the paper's Eq. (EOM)
+    /// at upright, `D(alpha) = D(0) + 3 M_p r^2 sin^2(alpha)` (the determinant of the Lagrangian
+    /// mass matrix, rod inertia `4/3 M_p l_p^2` about the pivot, scaled by `3 r^2 / (M_p l_p^2)`).
     #[inline(always)]
     pub fn d0(&self) -> f64 {
         let r2 = self.r * self.r;

@@ -90,12 +90,6 @@ impl Default for RewardWeights {
 }
 
 impl RewardWeights {
-    /// True when this is the paper's survival reward (1 per surviving step).
-    pub fn is_survival(&self) -> bool {
-        let p = [self.x, self.x_dot, self.alpha, self.alpha_dot, self.volts];
-        self.alive == 1.0 && p.iter().all(|w| *w == 0.0)
-    }
-
     /// Every weight finite and >= 0, `alive` > 0, `failure` finite; the error names the field.
     pub fn validate(&self) -> Result<()> {
         if !(self.alive.is_finite() && self.alive > 0.0) {

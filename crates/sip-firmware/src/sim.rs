@@ -174,18 +174,6 @@ impl Default for DeviceConfig {
     }
 }
 
-impl DeviceConfig {
-    /// The device of a balance session at `rate_hz` (the plant at that period).
-    pub fn at_rate(rate_hz: u32) -> Self {
-        let d = Self::default();
-        Self {
-            env: EnvConfig { dt: CoreConfig { rate_hz, ..d.firmware }.period(), ..d.env },
-            firmware: CoreConfig { rate_hz, ..d.firmware },
-            ..d
-        }
-    }
-}
-
 /// Why a simulated device could not be built.
 #[derive(Debug, Clone, PartialEq)]
 pub enum DeviceError {

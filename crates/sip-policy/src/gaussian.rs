@@ -202,19 +202,6 @@ impl<T: Scalar> GaussianPolicy<T> {
         Ok(self.head.distribution([o[0].to_f64(), o[1].to_f64()]))
     }
 
-    /// `(mu, sigma)` of every row of a batch of scaled features, into `out` (resized).
-    pub fn distributions(
-        &self,
-        features: &[T],
-        out: &mut Vec<(f64, f64)>,
-        ws: &mut MlpWorkspace<T>,
-    ) -> Result<(), Error> {
-        let o = self.net.forward(features, ws)?;
-        out.clear();
-        out.extend(o.chunks_exact(2).map(|o| self.head.distribution([o[0].to_f64(), o[1].to_f64()])));
-        Ok(())
-    }
-
     /// True when every parameter is representable by the f32 inference (finite after rounding
     /// to f32): what a diverging run must keep to be deployable.
     pub fn is_f32_finite(&self) -> bool {

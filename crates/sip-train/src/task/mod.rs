@@ -88,11 +88,6 @@ impl SuccessTracker {
         }
     }
 
-    /// The time after which the pendulum stayed in the band, s (0 for [`Success::Survived`]).
-    pub fn time_to_upright(&self) -> f64 {
-        self.last_outside
-    }
-
     /// The verdict on an episode of `steps` steps of `dt` that ended as `end`.
     pub fn succeeded(&self, end: EpisodeEnd, steps: u32, dt: f64) -> bool {
         if end != EpisodeEnd::Survived {
