@@ -31,9 +31,8 @@ const CANDIDATES: usize = 200;
 const ELITE: usize = 20;
 
 /// Steps survived (of the episode's 500) and the largest link angle reached, rad.
-fn episode(cfg: &DipEnvConfig, lqr: &Lqr<6>, start: DipState, knots: &[f64; KNOTS]) -> (u32, f64) {
-    let mut env = DipEnv::new(*cfg, 0).expect("the default plant is valid");
-    let mut s = env.reset_to(start).expect("grid starts are inside the limits");
+fn episode(env: &mut DipEnv, lqr: &Lqr<6>, start: DipState, knots: &[f64; KNOTS]) -> (u32, f64) {
+    let mut s = env.reset_to(start).expect("grid starts are finite");
     let mut ctrl = *lqr;
     let (mut n, mut worst) = (0u32, 0.0f64);
     loop {
@@ -53,7 +52,8 @@ fn episode(cfg: &DipEnvConfig, lqr: &Lqr<6>, start: DipState, knots: &[f64; KNOT
 }
 
 /// The search for one start: whether it found a surviving sequence, and the longest survival.
-fn search(cfg: &DipEnvConfig, lqr: &Lqr<6>, start: DipState, seed: u64) -> (bool, u32) {
+fn search(env: &mut DipEnv, lqr: &Lqr<6>, start: DipState, seed: u64) -> (bool, u32) {
+    let max_steps = env.config().max_steps;
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     let mut longest = 0;
     for m0 in [0.0, -15.0, 15.0, -30.0, 30.0] {
@@ -67,14 +67,14 @@ fn search(cfg: &DipEnvConfig, lqr: &Lqr<6>, start: DipState, seed: u64) -> (bool
                         let z: f64 = StandardNormal.sample(&mut rng);
                         *v = (mean[j] + sd[j] * z).clamp(-60.0, 60.0);
                     }
-                    let (n, worst) = episode(cfg, lqr, start, &knots);
+                    let (n, worst) = episode(env, lqr, start, &knots);
                     // Longer survival first; among equals, the smaller largest angle.
                     (knots, n as f64 - worst)
                 })
                 .collect();
             cands.sort_by(|a, b| b.1.total_cmp(&a.1));
             longest = longest.max(cands[0].1.ceil() as u32);
-            if longest >= cfg.max_steps {
+            if longest >= max_steps {
                 return (true, longest);
             }
             for j in 0..KNOTS {
@@ -103,10 +103,11 @@ fn main() {
                 alpha2: f64::from(a2).to_radians(),
                 ..DipState::default()
             };
-            if episode(&cfg, &lqr, start, &[0.0; KNOTS]).0 >= cfg.max_steps {
+            let mut env = DipEnv::new(cfg, 0).expect("the default plant is valid");
+            if episode(&mut env, &lqr, start, &[0.0; KNOTS]).0 >= cfg.max_steps {
                 return (true, true, cfg.max_steps);
             }
-            let (found, longest) = search(&cfg, &lqr, start, 0x5eed_0000 + i as u64);
+            let (found, longest) = search(&mut env, &lqr, start, 0x5eed_0000 + i as u64);
             (false, found, longest)
         })
         .collect();

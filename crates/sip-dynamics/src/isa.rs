@@ -123,16 +123,9 @@ const UNSET: u8 = u8::MAX;
 // The build in use, once decided; `UNSET` before the first call.
 static ACTIVE: AtomicU8 = AtomicU8::new(UNSET);
 
-fn code(isa: Isa) -> u8 {
-    isa as u8
-}
-
+// `Isa::ALL` is narrowest first, so a build's code is its index there.
 fn decode(c: u8) -> Isa {
-    match c {
-        2 => Isa::Avx512,
-        1 => Isa::Avx2,
-        _ => Isa::Scalar,
-    }
+    Isa::ALL.get(usize::from(c)).copied().unwrap_or(Isa::Scalar)
 }
 
 fn within(limit: Option<Isa>) -> Isa {
@@ -148,7 +141,7 @@ pub fn active() -> Isa {
         UNSET => {
             let isa = within(requested().ok().flatten());
             // A concurrent `set_limit` wins over the environment.
-            match ACTIVE.compare_exchange(UNSET, code(isa), Ordering::Relaxed, Ordering::Relaxed) {
+            match ACTIVE.compare_exchange(UNSET, isa as u8, Ordering::Relaxed, Ordering::Relaxed) {
                 Ok(_) => isa,
                 Err(now) => decode(now),
             }
@@ -162,6 +155,6 @@ pub fn active() -> Isa {
 /// benchmarks and tests: the bits do not depend on it.
 pub fn set_limit(limit: Option<Isa>) -> Isa {
     let isa = within(limit);
-    ACTIVE.store(code(isa), Ordering::Relaxed);
+    ACTIVE.store(isa as u8, Ordering::Relaxed);
     isa
 }
