@@ -44,8 +44,12 @@ fn init_schemes() -> impl TypedValueParser<Value = InitScheme> {
     named(&InitScheme::ALL, InitScheme::name)
 }
 
-fn scenarios() -> impl TypedValueParser<Value = Scenario> {
-    named(&Scenario::ALL, Scenario::name)
+/// The scenario names of either pendulum (`sip eval` takes the single pendulum's, `sip eval
+/// --double` the double's, each refusing the other's by name).
+fn scenarios() -> PossibleValuesParser {
+    let dip = sip_train::evaluate::double::DipScenario::ALL.map(|s| s.name());
+    let single = Scenario::ALL.map(Scenario::name);
+    PossibleValuesParser::new(single.into_iter().chain(dip.into_iter().filter(|d| !single.contains(d))))
 }
 
 fn classical() -> impl TypedValueParser<Value = Classical> {
@@ -586,14 +590,15 @@ pub struct EvalArgs {
     /// of whose parameters are assumptions: docs/double.md): `--controller lqr` (its weights
     /// `--q` take six values, x, alpha1, alpha2 and their rates; default `10,100,100,1,1,1` and
     /// `--r 0.1`) and `--weights FILE` of double-pendulum policies (inputs `dip_state`),
-    /// scenarios nominal, tap, noise, delay, play, mismatch, plants, rig, region. `--plant FILE`
-    /// sets its cart and lower link and, with an `[upper]` table, its joint and upper link. A
-    /// single-pendulum policy is refused.
+    /// scenarios nominal, tap, noise, delay, play, mismatch, plants, sensing, rig, region; with
+    /// `--task swingup` its swing-up policies (inputs `dip_sin_cos`) from both links hanging, on
+    /// every scenario but region. `--plant FILE` sets its cart and lower link and, with an `[upper]`
+    /// table, its joint and upper link. A single-pendulum policy is refused.
     #[arg(long)]
     pub double: bool,
     /// Scenario to run (repeatable). Default all.
     #[arg(long = "scenario", value_name = "NAME", value_parser = scenarios())]
-    pub scenarios: Vec<Scenario>,
+    pub scenarios: Vec<String>,
     /// Episodes per scenario.
     #[arg(long, default_value_t = 20, value_name = "N")]
     pub episodes: u32,
@@ -713,16 +718,19 @@ impl Args for SettingFlags {
 #[derive(Debug, Clone, Args, Default)]
 pub struct TrainArgs {
     /// Starting point: `default` (the robust recipe), `nominal` (the previous default: the
-    /// nominal plant, the one-trial criterion), `paper` (the paper's literal reading) or
-    /// `swingup` (the learned swing-up; the default with `--task swingup`).
+    /// nominal plant, the one-trial criterion), `paper` (the paper's literal reading),
+    /// `swingup` (the learned swing-up; the default with `--task swingup`), `family`, `double`
+    /// (the double pendulum's balance; the default with `--double`) or `double-swingup` (its
+    /// swing-up; the default with `--double --task swingup`).
     #[arg(long, value_parser = presets())]
     pub preset: Option<Preset>,
     /// The task: `balance` (the paper's) or `swingup` (PPO on a full-angle network, from near
     /// hanging; `task`).
     #[arg(long, value_parser = tasks())]
     pub task: Option<Task>,
-    /// Train the double pendulum's balance (a second link on the first; `pendulum = "double"`,
-    /// `--preset double`, ARS; evaluate it with `sip eval --double`).
+    /// Train the double pendulum (a second link on the first; `pendulum = "double"`): its
+    /// balance (`--preset double`, ARS), or with `--task swingup` its swing-up
+    /// (`--preset double-swingup`, PPO); evaluate it with `sip eval --double`.
     #[arg(long)]
     pub double: bool,
     /// TOML file with any of the settings (snake_case names and tables, as in a run's config.toml).

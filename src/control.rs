@@ -132,6 +132,35 @@ pub fn check_task(w: &Network, task: Task) -> Result<(), String> {
     }
 }
 
+/// Whether a double-pendulum policy can run `task`, as [`check_task`] for the single: a
+/// single-pendulum policy is refused, a swing-up needs both links' full angles (inputs
+/// `dip_sin_cos`), and a policy trained for one task is refused for the other.
+pub fn check_dip_task(w: &Network, task: Task) -> Result<(), String> {
+    if w.inputs.plant() != "double" {
+        return Err(format!(
+            "a single-pendulum policy (its {} inputs are \"{}\", task {}); the double pendulum's policies see its six \
+             states (inputs \"dip_state\" or \"dip_sin_cos\"): run it without --double",
+            w.inputs.len(),
+            w.inputs.name(),
+            w.task.as_deref().unwrap_or("unrecorded"),
+        ));
+    }
+    let full_circle = w.inputs == sip_policy::net::InputLayout::DipSinCos;
+    match (task, trained_task(w)) {
+        (Task::SwingUp, _) if !full_circle => Err("a policy that sees both links' angles as they are (inputs \
+             \"dip_state\") is a balance policy and cannot swing up; a double swing-up policy sees their sines and \
+             cosines (inputs \"dip_sin_cos\", `sip train --double --task swingup`)"
+            .into()),
+        (Task::Balance, Some(Task::SwingUp)) => Err("this policy was trained for the double pendulum's swing-up (its \
+             task is \"swingup\"): run it with --task swingup"
+            .into()),
+        (Task::SwingUp, Some(Task::Balance)) => Err("this policy was trained to balance the double pendulum (its \
+             task is \"balance\"): run it with --task balance, or train one with `sip train --double --task swingup`"
+            .into()),
+        _ => Ok(()),
+    }
+}
+
 /// Whether a policy runs at the period it was trained at (files that do not record a period,
 /// from before the field or from elsewhere, are taken at their word: any period).
 pub fn check_rate(w: &Network, dt: SamplePeriod) -> Result<(), String> {
@@ -210,8 +239,15 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         ..if swing { EnvConfig::swing_up() } else { EnvConfig::default() }
     };
     let all: &[Scenario] = sip_train::task::spec(args.task).scenarios();
+    let mut named = Vec::new();
+    for name in &args.scenarios {
+        let Some(s) = Scenario::from_name(name) else {
+            return Err(usage(format!("--scenario: {name} is a double-pendulum scenario: run it with --double")));
+        };
+        named.push(s);
+    }
     let mut scenarios: Vec<Scenario> = Vec::new();
-    for s in if args.scenarios.is_empty() { all.to_vec() } else { args.scenarios.clone() } {
+    for s in if named.is_empty() { all.to_vec() } else { named } {
         if !all.contains(&s) {
             let names: Vec<&str> = all.iter().map(|s| s.name()).collect();
             return Err(usage(format!(
@@ -335,14 +371,15 @@ fn finish_eval(json_file: Option<PendingFile>, mut docs: Vec<serde_json::Value>,
 /// A double-pendulum controller of `sip eval --double`, its label, and its gain (the LQR's).
 pub(crate) type DipController = (Box<dyn sip_control::Controller<6>>, String, Option<[f64; 6]>);
 
-/// The double pendulum's controllers that `c` names: its LQR (discrete, at `dt`, designed on
-/// `design`) and its policies (weight files of inputs `dip_state`; a
-/// single-pendulum policy is refused by name, as is a policy of another rate unless
-/// `--allow-rate-mismatch`).
+/// The double pendulum's controllers of `task` that `c` names: its LQR (discrete, at `dt`,
+/// designed on `design`; the balance only) and its policies (weight files of a double-pendulum
+/// layout; a single-pendulum policy or one of the other task is refused by name
+/// ([`check_dip_task`]), as is a policy of another rate unless `--allow-rate-mismatch`).
 pub(crate) fn dip_controllers(
     c: &ControllerArgs,
     design: &sip_dynamics::dip::DipParams,
     dt: SamplePeriod,
+    task: Task,
     weights_flag: &str,
 ) -> CmdResult<Vec<DipController>> {
     use sip_control::Lqr;
@@ -351,6 +388,12 @@ pub(crate) fn dip_controllers(
             "--controller {}: a single-pendulum design; --double takes --controller lqr",
             other.name()
         )));
+    }
+    if task == Task::SwingUp && !c.controller.is_empty() {
+        return Err(usage(
+            "--controller lqr: a balance design (it holds both links near upright); the double pendulum's swing-up \
+             takes --weights FILE of a policy trained by `sip train --double --task swingup`",
+        ));
     }
     let mut ctrls: Vec<DipController> = Vec::new();
     if !c.controller.is_empty() {
@@ -361,16 +404,7 @@ pub(crate) fn dip_controllers(
     }
     for path in &c.weights {
         let w = Network::load(path).flag(weights_flag)?;
-        if w.inputs.plant() != "double" {
-            return Err(usage(format!(
-                "{weights_flag} {path}: a single-pendulum policy (its {} inputs are \"{}\", task {}); the double \
-                 pendulum's policies see 6 (inputs \"dip_state\": x, alpha1, alpha2 and their rates): run it \
-                 without --double",
-                w.inputs.len(),
-                w.inputs.name(),
-                w.task.as_deref().unwrap_or("unrecorded"),
-            )));
-        }
+        check_dip_task(&w, task).map_err(|why| usage(format!("{weights_flag} {path}: {why}")))?;
         if let Err(why) = check_rate(&w, dt) {
             if !c.allow_rate_mismatch {
                 return Err(usage(format!("{weights_flag} {path}: {why}; --allow-rate-mismatch runs it anyway")));
@@ -387,8 +421,9 @@ pub(crate) fn dip_controllers(
 /// `sip eval --double`: the double pendulum's LQR and policies (inputs `dip_state`) on its
 /// scenarios (a table each, JSON, the region's map with `--plot`), on the double pendulum of
 /// `--plant` (its cart and lower link, and its `[upper]` or the defaults), the LQR designed on
-/// it or on `--design-plant`. What the double pendulum does not take (a single-pendulum policy,
-/// the single pendulum's other controllers and scenarios, the swing-up) is refused by name.
+/// it or on `--design-plant`; with `--task swingup` its swing-up policies on the swing-up's
+/// scenarios. What the double pendulum does not take (a single-pendulum policy, the single
+/// pendulum's other controllers and scenarios, a policy of the other task) is refused by name.
 fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     use sip_dynamics::dip_env::DipEnvConfig;
     use sip_train::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
@@ -396,30 +431,32 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     if c.controller.is_empty() && c.weights.is_empty() {
         return Err(usage("--double: give --controller lqr or --weights FILE (a double-pendulum policy)"));
     }
-    for (given, flag, why) in [(args.task != Task::Balance, "--task", "the double pendulum's task is the balance")] {
-        if given {
-            return Err(usage(format!("{flag} with --double: {why}")));
-        }
-    }
+    let swing = args.task == Task::SwingUp;
     let mut scenarios = Vec::new();
     for s in &args.scenarios {
-        let Some(d) = DipScenario::from_name(s.name()) else {
+        let Some(d) = DipScenario::from_name(s) else {
             let names: Vec<&str> = DipScenario::ALL.iter().map(|s| s.name()).collect();
             return Err(usage(format!(
-                "--scenario: {} is not a double-pendulum scenario (those are {})",
-                s.name(),
+                "--scenario: {s} is not a double-pendulum scenario (those are {})",
                 names.join(", ")
             )));
         };
+        if swing && !DipScenario::SWING_UP.contains(&d) {
+            return Err(usage(format!(
+                "--scenario {}: not a scenario of the double pendulum's swing-up (its starts are near upright)",
+                d.name()
+            )));
+        }
         if !scenarios.contains(&d) {
             scenarios.push(d);
         }
     }
     if scenarios.is_empty() {
-        scenarios = DipScenario::ALL.to_vec();
+        scenarios = if swing { DipScenario::SWING_UP.to_vec() } else { DipScenario::ALL.to_vec() };
     }
     let (params, _) = crate::dip_plant_of("--plant", args.plant.as_deref(), &[])?;
-    let base = DipEnvConfig { dt: period("--dt", args.dt)?, params, ..DipEnvConfig::default() };
+    let task = if swing { DipEnvConfig::swing_up() } else { DipEnvConfig::default() };
+    let base = DipEnvConfig { dt: period("--dt", args.dt)?, params, ..task };
     let design = match &c.design_plant {
         Some(_) => crate::dip_plant_of("--design-plant", c.design_plant.as_deref(), &[])?.0,
         None => params,
@@ -427,7 +464,7 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let settings =
         DipSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
     settings.validate().flag("--episodes/--tap")?;
-    let mut ctrls = dip_controllers(c, &design, base.dt, "--weights")?;
+    let mut ctrls = dip_controllers(c, &design, base.dt, args.task, "--weights")?;
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;
     let plot_dir = plot_dir(args.plot.as_deref())?;
     let stop = signals::stop_flag();

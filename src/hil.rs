@@ -142,7 +142,12 @@ pub(crate) fn deploy_with(
         .map_err(setting)?;
     if args.double {
         for (given, flag, why) in [
-            (swing, "--task swingup", "the double pendulum's task is the balance"),
+            (
+                swing,
+                "--task swingup",
+                "the double pendulum's swing-up runs in simulation only (sip train / sip eval --double --task swingup); \
+                 the rig runs its balance",
+            ),
             (custom.is_some(), "an identification", "it excites the single pendulum"),
         ] {
             if given {
@@ -176,7 +181,8 @@ pub(crate) fn deploy_with(
         // The LQR is designed on the plant file's double pendulum, as the single pendulum's is
         // on its plant.
         let (ctrl, label, _) =
-            crate::control::dip_controllers(&args.controller, &design, cfg.period(), "--weights")?.remove(0);
+            crate::control::dip_controllers(&args.controller, &design, cfg.period(), Task::Balance, "--weights")?
+                .remove(0);
         let mut ctrl = Unbiased { inner: ctrl, bias: offsets.volts };
         return drive::<6>(&args, &mut ctrl, label, cfg, out);
     }
@@ -439,7 +445,7 @@ pub fn rig(args: RigArgs, out: &mut dyn Write) -> CmdResult {
         || controller_from(&standalone, &Params::default(), dt, args.task, "--standalone-weights").map(|c| c.0);
     let board_design = sip_dynamics::dip::DipParams::default();
     let double = || {
-        crate::control::dip_controllers(&standalone, &board_design, dt, "--standalone-weights")
+        crate::control::dip_controllers(&standalone, &board_design, dt, Task::Balance, "--standalone-weights")
             .map(|mut c| c.remove(0).0)
     };
     let on_board = !(standalone.weights.is_empty() && standalone.controller.is_empty());
@@ -550,7 +556,10 @@ pub fn monitor(args: MonitorArgs, out: &mut dyn Write) -> CmdResult {
     // Armed only once the device is known to carry a pendulum this recording can read.
     if hello.pendulum() == Pendulum::Double && swing {
         let _ = sip_hil::Plant::safe_stop(&mut plant);
-        return Err(usage("--task swingup: the device carries the double pendulum, whose task is the balance"));
+        return Err(usage(
+            "--task swingup: the device carries the double pendulum, whose swing-up runs in simulation only; the rig \
+             runs its balance",
+        ));
     }
     if let Err(e) = plant.arm() {
         let _ = sip_hil::Plant::safe_stop(&mut plant);

@@ -59,7 +59,8 @@ fn name_value<'a>(flag: &str, s: &'a str) -> CmdResult<(&'a str, &'a str)> {
 /// (or the config-file key).
 pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
     let default_preset = match (args.task, args.double) {
-        (Some(Task::SwingUp), _) => sip_train::Preset::SwingUp,
+        (Some(Task::SwingUp), true) => sip_train::Preset::DoubleSwingUp,
+        (Some(Task::SwingUp), false) => sip_train::Preset::SwingUp,
         (_, true) => sip_train::Preset::Double,
         _ => sip_train::Preset::Default,
     };
@@ -196,7 +197,8 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
         // Where the quick start goes next: the `sip` command (on stderr: stdout stays the record).
         let double = cfg.pendulum == sip_train::train::config::Pendulum::Double;
         let task_flag = match (swing, double) {
-            (true, _) => " --task swingup",
+            (true, true) => " --double --task swingup",
+            (true, false) => " --task swingup",
             (false, true) => " --double",
             (false, false) => "",
         };

@@ -282,6 +282,35 @@ fn the_learned_swing_up_policy_swings_up_in_eval_and_is_refused_for_balance() {
     }
 }
 
+/// Issue 29: the learned double swing-up (the fixture is `sip train --double --task swingup
+/// --seed 1`'s policy.json, `--preset double-swingup`, its gate not passed at the cap):
+/// `sip eval --double --task swingup` swings both links up from held-out near-hanging starts
+/// under the rig's measurement and delay, and upright means upright.
+#[test]
+fn the_learned_double_swing_up_swings_both_links_up_under_the_rigs_measurement_and_delay() {
+    let fixture = "tests/fixtures/policy_dip_swingup_learned.json";
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("swing.json");
+    let mut args = vec!["eval", "--double", "--task", "swingup", "--weights", fixture, "--episodes", "20"];
+    for s in ["nominal", "noise", "delay", "sensing"] {
+        args.extend(["--scenario", s]);
+    }
+    args.extend(["--json", json.to_str().unwrap()]);
+    let r = sip(&args, "");
+    assert!(r.status.success(), "{}", text(&r.stderr));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let scenarios = doc["scenarios"].as_array().unwrap();
+    assert_eq!(scenarios.len(), 4);
+    // Measured 18-20 of 20 in each (docs/double.md): at least 17.
+    for s in scenarios {
+        let u = &s["swingup"];
+        assert!(u["succeeded"].as_u64().unwrap() >= 17, "{}: {u}", s["scenario"]);
+        let t = u["median_time_to_upright_s"].as_f64().unwrap();
+        assert!((2.0..12.0).contains(&t), "{}: {u}", s["scenario"]);
+        assert!(u["max_abs_x_m"].as_f64().unwrap() <= 0.4, "{}: {u}", s["scenario"]);
+    }
+}
+
 #[test]
 fn eval_double_runs_the_double_pendulums_lqr_and_refuses_what_it_cannot_run() {
     let dir = tempfile::tempdir().unwrap();
@@ -333,7 +362,13 @@ fn eval_double_runs_the_double_pendulums_lqr_and_refuses_what_it_cannot_run() {
         ),
         (vec!["--controller", "lqr", "--scenario", "family"], "not a double-pendulum scenario"),
         (vec!["--controller", "lqr", "--q", "1,2,3,4"], "expected 6"),
-        (vec!["--controller", "lqr", "--task", "swingup"], "--task with --double"),
+        (vec!["--controller", "lqr", "--task", "swingup"], "a balance design"),
+        (vec!["--weights", "tests/fixtures/policy_dip.json", "--task", "swingup"], "cannot swing up"),
+        (vec!["--weights", "tests/fixtures/policy_dip_swingup.json"], "run it with --task swingup"),
+        (
+            vec!["--weights", "tests/fixtures/policy_dip_swingup.json", "--task", "swingup", "--scenario", "region"],
+            "not a scenario of the double pendulum's swing-up",
+        ),
         (vec![], "give --controller lqr"),
     ] {
         let mut full = vec!["eval", "--double"];
@@ -374,13 +409,74 @@ fn train_double_learns_the_double_pendulums_balance_and_sip_eval_double_takes_it
     assert!(text(&out.stderr).contains("dip_state"), "{}", text(&out.stderr));
 
     // What the double pendulum does not train, refused before any work.
-    for (extra, needle) in [(vec!["--task", "swingup"], "balance"), (vec!["--curriculum-trials", "10"], "curriculum")] {
+    for (extra, needle) in [
+        (vec!["--curriculum-trials", "10"], "curriculum"),
+        (vec!["--task", "swingup", "--algo", "ars"], "trained by ppo"),
+    ] {
         let mut full = vec!["train", "--double", "--quiet", "--out", "unused-double-run"];
         full.extend(&extra);
         let out = sip(&full, "");
         assert_eq!(out.status.code(), Some(2), "{extra:?}");
         assert!(text(&out.stderr).contains(needle), "{extra:?}: {}", text(&out.stderr));
         assert!(!std::path::Path::new("unused-double-run").exists());
+    }
+}
+
+/// The double swing-up runs through the same loop, gate and evaluation: a short run (its
+/// episode cap far below what the swing-up needs) writes a policy of the sin/cos layout and
+/// task `swingup`, its evaluation reports each swing-up scenario's upright episodes, and the
+/// commands take it on `--task swingup` only.
+#[test]
+fn train_double_swingup_runs_the_loop_and_its_policy_goes_to_eval_double_swingup_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let args = [
+        "train",
+        "--double",
+        "--task",
+        "swingup",
+        "--seed",
+        "1",
+        "--max-trials",
+        "64",
+        "--eval-episodes",
+        "2",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ];
+    let out = sip(&args, "");
+    // The cap is reached without success: exit status 1, the run kept.
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    let said = text(&out.stdout);
+    assert!(said.contains("double swing-up, held-out episodes upright for the last 3 s"), "{said}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!((summary["algo"].as_str(), summary["task"].as_str()), (Some("ppo"), Some("swingup")));
+    assert_eq!(summary["success"], false);
+    let rig = &summary["evaluation"]["rig"];
+    assert_eq!((rig["episodes"].as_u64(), rig["seconds"].as_f64()), (Some(2), Some(15.0)), "{summary}");
+    assert!(rig["swingup"]["succeeded"].as_u64().unwrap() <= 2 && summary["evaluation"]["region"].is_null());
+    let policy = run.join("policy.json");
+    let w: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&policy).unwrap()).unwrap();
+    assert_eq!((w["inputs"].as_str(), w["task"].as_str()), (Some("dip_sin_cos"), Some("swingup")));
+    assert_eq!(w["layers"][0]["W"][0].as_array().unwrap().len(), 8);
+    let p = policy.to_str().unwrap();
+    let out =
+        sip(&["eval", "--double", "--task", "swingup", "--weights", p, "--scenario", "delay", "--episodes", "2"], "");
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("upright"), "{}", text(&out.stdout));
+    for (args, needle) in [
+        (vec!["eval", "--double", "--weights", p], "trained for the double pendulum's swing-up"),
+        (vec!["eval", "--task", "swingup", "--weights", p], "double-pendulum policy"),
+        (
+            vec!["eval", "--controller", "lqr", "--scenario", "sensing"],
+            "double-pendulum scenario: run it with --double",
+        ),
+    ] {
+        let out = sip(&args, "");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(text(&out.stderr).contains(needle), "{args:?}: {}", text(&out.stderr));
     }
 }
 

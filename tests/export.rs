@@ -27,15 +27,25 @@ mod generated_dip {
     include!("fixtures/sip_policy_weights_dip.rs");
 }
 
-/// Double-pendulum states: `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]`.
-fn dip_observations(n: usize) -> Vec<[f32; 6]> {
+/// A hand-made 8-12-8-2 network (tanh, relu) on the double pendulum's sin/cos layout
+/// (`dip_sin_cos`, the double swing-up's).
+const DIP_SWING: &str = "tests/fixtures/policy_dip_swingup.json";
+
+/// The generated Rust module of the double swing-up fixture.
+mod generated_dip_swing {
+    include!("fixtures/sip_policy_weights_dip_swingup.rs");
+}
+
+/// Double-pendulum states: `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]`, the angles
+/// within `+-angle` rad.
+fn dip_observations(n: usize, angle: f32) -> Vec<[f32; 6]> {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
     (0..n)
         .map(|_| {
             [
                 rng.random_range(-0.4..0.4),
-                rng.random_range(-0.2..0.2),
-                rng.random_range(-0.2..0.2),
+                rng.random_range(-angle..angle),
+                rng.random_range(-angle..angle),
                 rng.random_range(-1.0..1.0),
                 rng.random_range(-3.0..3.0),
                 rng.random_range(-3.0..3.0),
@@ -46,24 +56,44 @@ fn dip_observations(n: usize) -> Vec<[f32; 6]> {
 
 #[test]
 fn the_double_pendulums_policy_exports_and_its_rust_and_c_are_its_inference() {
-    // Rust: the committed module is what the exporter writes, and its bits are the file's.
-    let dir = tempfile::tempdir().unwrap();
-    export(DIP, "rust", dir.path());
-    let fresh = std::fs::read_to_string(dir.path().join("sip_policy_weights.rs")).unwrap();
-    let committed = std::fs::read_to_string("tests/fixtures/sip_policy_weights_dip.rs").unwrap();
-    assert_eq!(fresh, committed, "regenerate tests/fixtures/sip_policy_weights_dip.rs with `sip export --format rust`");
     assert_eq!(generated_dip::WIDTHS, [6, 8, 2]);
     assert_eq!(generated_dip::POLICY.inputs, sip_policy::net::InputLayout::DipState);
-    generated_dip::POLICY.check().unwrap();
-    let f = sip_policy::file::Network::load(DIP).unwrap().to_f32();
-    let obs = dip_observations(1000);
+    dip_export_matches(DIP, "tests/fixtures/sip_policy_weights_dip.rs", &generated_dip::POLICY, 0.2);
+}
+
+#[test]
+fn the_double_swing_ups_policy_exports_and_its_rust_and_c_are_its_inference_over_whole_turns() {
+    assert_eq!(generated_dip_swing::WIDTHS, [8, 12, 8, 2]);
+    assert_eq!(generated_dip_swing::POLICY.inputs, sip_policy::net::InputLayout::DipSinCos);
+    // Both links over several turns: the features are each angle's sine and cosine.
+    dip_export_matches(
+        DIP_SWING,
+        "tests/fixtures/sip_policy_weights_dip_swingup.rs",
+        &generated_dip_swing::POLICY,
+        10.0,
+    );
+}
+
+/// The double-pendulum weight file `path` exports to the committed Rust module `committed`
+/// (compiled in as `module`), whose bits are the file's, and to C whose numbers are the Rust
+/// inference's, on states with angles within `+-angle` rad; every other format writes.
+fn dip_export_matches(path: &str, committed: &str, module: &sip_policy::net::NetRef<'static>, angle: f32) {
+    // Rust: the committed module is what the exporter writes, and its bits are the file's.
+    let dir = tempfile::tempdir().unwrap();
+    export(path, "rust", dir.path());
+    let fresh = std::fs::read_to_string(dir.path().join("sip_policy_weights.rs")).unwrap();
+    let kept = std::fs::read_to_string(committed).unwrap();
+    assert_eq!(fresh, kept, "regenerate {committed} with `sip export --format rust`");
+    module.check().unwrap();
+    let f = sip_policy::file::Network::load(path).unwrap().to_f32();
+    let obs = dip_observations(1000, angle);
     for o in &obs {
         let s = o.map(|v| v as f64);
-        let (a, b) = (generated_dip::POLICY.distribution(&s), f.as_ref().distribution(&s));
+        let (a, b) = (module.distribution(&s), f.as_ref().distribution(&s));
         assert_eq!((a.0.to_bits(), a.1.to_bits()), (b.0.to_bits(), b.1.to_bits()));
     }
     // C: six numbers in, the Rust inference's numbers out.
-    export(DIP, "c", dir.path());
+    export(path, "c", dir.path());
     let header = std::fs::read_to_string(dir.path().join("sip_policy.h")).unwrap();
     assert!(header.contains("sip_policy_mean_action(const float s[6])") && header.contains("alpha2_dot"), "{header}");
     let harness = r#"
@@ -109,7 +139,7 @@ int main(int argc, char **argv) {
     }
     // Every other format writes.
     for format in ["matlab", "onnx", "csv"] {
-        export(DIP, format, dir.path());
+        export(path, format, dir.path());
     }
 }
 
@@ -261,6 +291,37 @@ fn matlab_export_runs_in_octave_and_the_mat_file_reads_back() {
     };
     for path in [FIXTURE, DEEP] {
         octave_matches(oct, path);
+    }
+    // The double pendulum's layouts: six states in, both links' sines and cosines over several
+    // turns for the swing-up's.
+    for (path, angle) in [(DIP, 0.2), (DIP_SWING, 10.0)] {
+        let dir = tempfile::tempdir().unwrap();
+        export(path, "matlab", dir.path());
+        let obs = dip_observations(300, angle);
+        let p = dir.path().join("obs6.txt");
+        let lines: String =
+            obs.iter().map(|o| o.iter().map(|v| format!("{v:?} ")).collect::<String>() + "\n").collect();
+        std::fs::write(&p, lines).unwrap();
+        let script = format!(
+            "S = load('{}'); for k = 1:rows(S), [m, s] = sip_policy(S(k, :)'); printf('%.12g %.12g\\n', m, s); end",
+            p.display()
+        );
+        let run = Command::new(oct)
+            .args(["--no-gui", "--quiet", "--eval", &script])
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{}\n{}", text(&run.stdout), text(&run.stderr));
+        let got = parse_pairs(&text(&run.stdout));
+        assert_eq!(got.len(), 300);
+        let f = sip_policy::file::Network::load(path).unwrap().to_f32();
+        for (i, ((gm, gs), o)) in got.iter().zip(&obs).enumerate() {
+            let (wm, ws) = f.as_ref().distribution(&o.map(|v| v as f64));
+            assert!(
+                close(*gm, wm as f64) && close(*gs, ws as f64),
+                "{path} obs {i}: Octave ({gm}, {gs}) vs Rust ({wm}, {ws})"
+            );
+        }
     }
 }
 

@@ -5,20 +5,21 @@
 //! ([`crate::mechanism::step_mechanism`]); the command goes through the same actuator as the
 //! single pendulum's (the clip, the actuation delay, the motor's play, voltage noise, taps and a
 //! jittered period: [`DisturbanceConfig`], one code path for both plants), and the sensors are
-//! the rig's three encoders ([`DipSensorConfig`]). The task is the balance of both links.
+//! the rig's three encoders ([`DipSensorConfig`]). The task ([`DipEnvConfig::task`]) is the
+//! balance of both links or their swing-up from hanging.
 //!
-//! Not yet for the double pendulum: the swing-up task, dry friction.
+//! Not yet for the double pendulum: dry friction.
 
 use crate::dip::{DipCoeffs, DipParams, DipState, dip_step};
 use crate::disturbance::{DisturbanceConfig, Randomization};
 use crate::env::{ALPHA_LIMIT_12_DEG, DelayLine, MAX_ACTION_DELAY, check_limits, check_reset_box, drive};
 use crate::integrate::Integrator;
-use crate::math::{abs, clamp_sym};
+use crate::math::{abs, clamp_sym, sin_cos};
 use crate::period::SamplePeriod;
 use crate::sensor::{
     CART_M_PER_COUNT, PENDULUM_RAD_PER_COUNT, VelocityEstimate, check_velocity_estimate, quantize, tustin_derivative,
 };
-use crate::task::RewardWeights;
+use crate::task::{RewardWeights, SWING_UP_STEPS, Task};
 use crate::{Error, Result, SipRng};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -236,6 +237,12 @@ impl DipRandomization {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct DipEnvConfig {
+    /// The task: [`Task::Balance`] (both links kept upright) or [`Task::SwingUp`] (both links
+    /// swung up from hanging: the reset box is an offset from `alpha1 = alpha2 = pi`, the
+    /// angles are free and not wrapped, the episode fails only off the track, and the alive
+    /// term of the reward is `alive ((1 + cos alpha1) / 2 + (1 + cos alpha2) / 2) / 2`).
+    /// Default [`Task::Balance`]; [`DipEnvConfig::swing_up`] is the swing-up setting.
+    pub task: Task,
     /// Physical parameters. Default [`DipParams::default`] (two of them assumptions).
     pub params: DipParams,
     /// Integration scheme. Default [`Integrator::SemiImplicitEuler`].
@@ -276,6 +283,7 @@ pub struct DipEnvConfig {
 impl Default for DipEnvConfig {
     fn default() -> Self {
         Self {
+            task: Task::Balance,
             params: DipParams::default(),
             integrator: Integrator::SemiImplicitEuler,
             dt: SamplePeriod::PAPER,
@@ -295,6 +303,12 @@ impl Default for DipEnvConfig {
 }
 
 impl DipEnvConfig {
+    /// The swing-up of both links on the default plant: [`Task::SwingUp`], 15 s episodes
+    /// ([`SWING_UP_STEPS`]), the reset box an offset of U(-0.05, 0.05) from hanging.
+    pub fn swing_up() -> Self {
+        Self { task: Task::SwingUp, max_steps: SWING_UP_STEPS, ..Self::default() }
+    }
+
     /// Validate every field; the error names the first bad one.
     pub fn validate(&self) -> Result<()> {
         self.params.validate()?;
@@ -304,11 +318,20 @@ impl DipEnvConfig {
         if !inside(0, self.x_limit) {
             return Err(Error::config("reset_low/reset_high", "the reset range of x must lie inside x_limit"));
         }
-        if !(inside(1, self.alpha_limit) && inside(2, self.alpha_limit)) {
-            return Err(Error::config(
-                "reset_low/reset_high",
-                "the reset ranges of alpha1 and alpha2 must lie inside alpha_limit",
-            ));
+        match self.task {
+            Task::Balance if !(inside(1, self.alpha_limit) && inside(2, self.alpha_limit)) => {
+                return Err(Error::config(
+                    "reset_low/reset_high",
+                    "the reset ranges of alpha1 and alpha2 must lie inside alpha_limit",
+                ));
+            }
+            Task::SwingUp if !(inside(1, core::f64::consts::FRAC_PI_2) && inside(2, core::f64::consts::FRAC_PI_2)) => {
+                return Err(Error::config(
+                    "reset_low/reset_high",
+                    "the swing-up reset ranges of alpha1 and alpha2 (offsets from hanging) must lie inside +-pi/2",
+                ));
+            }
+            _ => {}
         }
         self.sensor.validate(self.dt.seconds())?;
         self.disturbance.validate(self.dt.seconds())?;
@@ -317,19 +340,24 @@ impl DipEnvConfig {
     }
 
     /// Does the episode end at `s`: the cart beyond `x_limit`, either link beyond
-    /// `alpha_limit`, or a non-finite state?
+    /// `alpha_limit` (the balance only: the swing-up's angles are free), or a non-finite state?
     #[inline]
     pub fn terminated(&self, s: &DipState) -> bool {
+        let angles_ok = match self.task {
+            Task::Balance => abs(s.alpha1) <= self.alpha_limit && abs(s.alpha2) <= self.alpha_limit,
+            Task::SwingUp => s.alpha1.is_finite() && s.alpha2.is_finite(),
+        };
         !(abs(s.x) <= self.x_limit
-            && abs(s.alpha1) <= self.alpha_limit
-            && abs(s.alpha2) <= self.alpha_limit
+            && angles_ok
             && s.x_dot.is_finite()
             && s.alpha1_dot.is_finite()
             && s.alpha2_dot.is_finite())
     }
 
     /// The reward of a step ending in `s` with `volts` applied during it (`failed`: the step
-    /// that terminated), the terms of [`RewardWeights`] over both links.
+    /// that terminated), the terms of [`RewardWeights`] over both links; the swing-up's alive
+    /// term is `alive` times the mean of both links' `(1 + cos alpha_i) / 2` (1 with both
+    /// upright, 1/2 with one, 0 hanging).
     #[inline]
     pub fn reward(&self, s: &DipState, volts: f64, failed: bool) -> f64 {
         let w = &self.reward;
@@ -337,7 +365,11 @@ impl DipEnvConfig {
             return w.failure;
         }
         let sq = |v: f64| v * v;
-        w.alive
+        let alive = match self.task {
+            Task::Balance => w.alive,
+            Task::SwingUp => w.alive * (0.25 * ((1.0 + sin_cos(s.alpha1).1) + (1.0 + sin_cos(s.alpha2).1))),
+        };
+        alive
             - w.x * sq(s.x / self.x_limit)
             - w.x_dot * sq(s.x_dot)
             - w.alpha * (sq(s.alpha1 / self.alpha_limit) + sq(s.alpha2 / self.alpha_limit))
@@ -345,12 +377,19 @@ impl DipEnvConfig {
             - w.volts * sq(volts / self.voltage_limit)
     }
 
-    /// An initial state from the reset box (one uniform draw per component, in state order).
+    /// An initial state from the reset box (one uniform draw per component, in state order),
+    /// around the task's starting point (the swing-up's: both links hanging, `pi` added to
+    /// `alpha1` and `alpha2`).
     pub fn draw_initial(&self, rng: &mut SipRng) -> DipState {
-        DipState::from_array(core::array::from_fn(|i| {
+        let mut s = DipState::from_array(core::array::from_fn(|i| {
             let u: f64 = rng.random();
             self.reset_low[i] + (self.reset_high[i] - self.reset_low[i]) * u
-        }))
+        }));
+        if self.task == Task::SwingUp {
+            s.alpha1 += core::f64::consts::PI;
+            s.alpha2 += core::f64::consts::PI;
+        }
+        s
     }
 }
 
@@ -363,7 +402,8 @@ pub struct DipStep {
     pub state: DipState,
     /// The step's reward ([`DipEnvConfig::reward`]).
     pub reward: f64,
-    /// The cart left the track, a link passed `alpha_limit`, or the state became non-finite.
+    /// The cart left the track, a link passed `alpha_limit` (the balance), or the state became
+    /// non-finite.
     pub terminated: bool,
     /// The step limit was reached without failure.
     pub truncated: bool,
@@ -397,16 +437,18 @@ pub struct DipStep {
 /// filter give; the true state is in [`DipStep::state`].
 ///
 /// ## Rewards
-/// +1 per step after which the cart and both links are within their limits, 0 for the failing
-/// step (the single pendulum's survival reward; [`RewardWeights`] adds penalties).
+/// The balance: +1 per step after which the cart and both links are within their limits, 0 for
+/// the failing step (the single pendulum's survival reward; [`RewardWeights`] adds penalties).
+/// The swing-up: `((1 + cos alpha1) / 2 + (1 + cos alpha2) / 2) / 2` per step on the track.
 ///
 /// ## Starting State
-/// All six states uniform in `[-0.05, 0.05]`, configurable within the limits.
+/// All six states uniform in `[-0.05, 0.05]`, configurable within the limits; the swing-up's
+/// box is an offset from both links hanging (`alpha1 = alpha2 = pi`).
 ///
 /// ## Episode End
-/// * Termination: `|x| > 0.4 m`, `|alpha1| > 12 deg` or `|alpha2| > 12 deg`, or a non-finite
-///   state.
-/// * Truncation: 500 steps (10 s at 50 Hz; 0 disables).
+/// * Termination: `|x| > 0.4 m`, `|alpha1| > 12 deg` or `|alpha2| > 12 deg` (the balance; the
+///   swing-up's angles are free), or a non-finite state.
+/// * Truncation: 500 steps (10 s at 50 Hz; 0 disables); [`DipEnvConfig::swing_up`] 750 (15 s).
 ///
 /// After either, [`DipEnv::step`] returns [`Error::EpisodeOver`] until [`DipEnv::reset`].
 #[derive(Debug, Clone)]
@@ -745,6 +787,52 @@ mod tests {
     }
 
     #[test]
+    fn the_swing_up_starts_both_links_hanging_frees_the_angles_and_pays_for_height() {
+        use core::f64::consts::PI;
+        let cfg = DipEnvConfig::swing_up();
+        assert_eq!((cfg.task, cfg.max_steps), (Task::SwingUp, SWING_UP_STEPS));
+        let mut env = DipEnv::new(cfg, 5).unwrap();
+        for seed in 0..50 {
+            let s = env.reset(Some(seed));
+            for (a, i) in [(s.alpha1, 1), (s.alpha2, 2)] {
+                assert!((a - PI).abs() <= 0.05 && a >= cfg.reset_low[i] + PI, "{s:?}");
+            }
+            // The same draw as the balance's box, shifted by pi on both links.
+            let b = DipEnv::new(DipEnvConfig::default(), 5).unwrap().reset(Some(seed));
+            assert_eq!((s.x, s.x_dot, s.alpha1_dot, s.alpha2_dot), (b.x, b.x_dot, b.alpha1_dot, b.alpha2_dot));
+            assert_eq!(s.alpha1, b.alpha1 + PI);
+        }
+        // Far past the balance's limit, any turn of either link: on the track, it goes on; off
+        // the track it ends.
+        let turned = DipState { alpha1: 3.0 * PI, alpha2: -7.5, ..DipState::default() };
+        assert!(!cfg.terminated(&turned) && DipEnvConfig::default().terminated(&turned));
+        assert!(cfg.terminated(&DipState { x: 0.41, ..turned }));
+        assert!(cfg.terminated(&DipState { alpha2: f64::NAN, ..turned }));
+        // The alive term: 1 with both up (any turn), 1/2 with one up, 0 hanging; the failing
+        // step earns `failure`.
+        let r = |a1: f64, a2: f64| cfg.reward(&DipState { alpha1: a1, alpha2: a2, ..DipState::default() }, 0.0, false);
+        assert_eq!(r(0.0, 0.0), 1.0);
+        assert!((r(2.0 * PI, -2.0 * PI) - 1.0).abs() < 1e-15);
+        assert!((r(0.0, PI) - 0.5).abs() < 1e-15 && (r(PI, 0.0) - 0.5).abs() < 1e-15);
+        assert!(r(PI, PI).abs() < 1e-15);
+        assert!((r(0.5, 1.0) - 0.25 * (2.0 + 0.5f64.cos() + 1.0f64.cos())).abs() < 1e-15);
+        assert_eq!(cfg.reward(&turned, 0.0, true), cfg.reward.failure);
+        // A hanging pendulum left alone stays down for the episode, and is truncated at 15 s.
+        env.reset_to(DipState { alpha1: PI, alpha2: PI, ..DipState::default() }).unwrap();
+        let mut last = None;
+        while !env.is_done() {
+            last = Some(env.step(0.0).unwrap());
+        }
+        let last = last.unwrap();
+        assert!(last.truncated && !last.terminated && env.steps() == SWING_UP_STEPS);
+        assert!(last.reward.abs() < 1e-12 && (last.state.alpha1 - PI).abs() < 1e-9);
+        // The swing-up's box is an offset from hanging, within +-pi/2.
+        let wide = DipEnvConfig { reset_high: [0.05, 0.05, 1.6, 0.05, 0.05, 0.05], ..cfg };
+        assert!(matches!(wide.validate(), Err(Error::InvalidConfig { field: "reset_low/reset_high", .. })));
+        assert!(DipEnvConfig { reset_high: [0.05, 0.05, 1.5, 0.05, 0.05, 0.05], ..cfg }.validate().is_ok());
+    }
+
+    #[test]
     fn a_nominal_step_is_the_plants_step_of_the_clipped_command() {
         let cfg = DipEnvConfig::default();
         let c = cfg.params.coefficients();
@@ -907,7 +995,11 @@ mod tests {
     #[cfg(feature = "alloc")]
     #[test]
     fn the_batch_is_its_environments_bit_for_bit_under_the_rigs_imperfections() {
-        for cfg in [DipEnvConfig { max_steps: 40, ..DipEnvConfig::default() }, rig()] {
+        for cfg in [
+            DipEnvConfig { max_steps: 40, ..DipEnvConfig::default() },
+            rig(),
+            DipEnvConfig { task: Task::SwingUp, ..rig() },
+        ] {
             let n = 5;
             let mut batch = DipBatchEnv::new(cfg, n, 10).unwrap();
             let mut envs: alloc::vec::Vec<_> = (0..n).map(|i| DipEnv::new(cfg, 10 + i as u64).unwrap()).collect();

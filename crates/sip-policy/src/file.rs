@@ -368,7 +368,7 @@ impl Network {
         let inputs = get("inputs")?
             .as_str()
             .and_then(InputLayout::from_name)
-            .ok_or_else(|| err("inputs", "expected \"state\" or \"sin_cos\""))?;
+            .ok_or_else(|| err("inputs", "expected \"state\", \"sin_cos\", \"dip_state\" or \"dip_sin_cos\""))?;
         let layers_v = get("layers")?.as_array().ok_or_else(|| err("layers", "expected an array"))?;
         if layers_v.is_empty() || layers_v.len() > MAX_LAYERS {
             return Err(err("layers", format!("expected 1 to {MAX_LAYERS} layers, got {}", layers_v.len())));
@@ -443,6 +443,10 @@ impl Network {
                 let d = [s[0], s[1], s[1], s[2], s[3], s[3]];
                 (d.iter().map(|v| -v).collect(), d.to_vec())
             }
+            InputLayout::DipSinCos => (
+                vec![-s[0], -1.0, -1.0, -1.0, -1.0, -s[2], -s[3], -s[3]],
+                vec![s[0], 1.0, 1.0, 1.0, 1.0, s[2], s[3], s[3]],
+            ),
         };
         for ((l, h), k) in lo.iter_mut().zip(hi.iter_mut()).zip(&self.obs_scale) {
             let (a, b) = (*l * k, *h * k);

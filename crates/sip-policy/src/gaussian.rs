@@ -179,7 +179,7 @@ impl<T: Scalar> GaussianPolicy<T> {
     /// to `out`.
     #[inline]
     pub fn features(&self, s: &[f64], out: &mut Vec<T>) {
-        let mut f = [0.0f64; 6];
+        let mut f = [0.0f64; crate::net::MAX_FEATURES];
         self.inputs.features_f64(s, &mut f);
         out.extend(f[..self.inputs.len()].iter().zip(&self.obs_scale).map(|(v, k)| T::from_f64(v * k)));
     }
@@ -187,7 +187,7 @@ impl<T: Scalar> GaussianPolicy<T> {
     /// [`GaussianPolicy::features`] into `out[..inputs.len()]`.
     #[inline]
     pub fn features_into(&self, s: &[f64], out: &mut [T]) {
-        let mut f = [0.0f64; 6];
+        let mut f = [0.0f64; crate::net::MAX_FEATURES];
         self.inputs.features_f64(s, &mut f);
         for ((o, v), k) in out.iter_mut().zip(&f[..self.inputs.len()]).zip(&self.obs_scale) {
             *o = T::from_f64(v * k);

@@ -102,9 +102,13 @@ impl Activation {
     }
 }
 
+/// The most features of any [`InputLayout`] (the double pendulum's `dip_sin_cos`, 8).
+pub const MAX_FEATURES: usize = 8;
+
 /// What the network sees of the plant's state: the single pendulum's `[x, alpha, x_dot,
 /// alpha_dot]` ([`InputLayout::State`], [`InputLayout::SinCos`]) or the double pendulum's
-/// `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]` ([`InputLayout::DipState`]).
+/// `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]` ([`InputLayout::DipState`],
+/// [`InputLayout::DipSinCos`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum InputLayout {
     /// `[x, alpha, x_dot, alpha_dot]` (m, rad, m/s, rad/s): the paper's.
@@ -114,18 +118,24 @@ pub enum InputLayout {
     /// The double pendulum's state as it is, `[x, alpha1, alpha2, x_dot, alpha1_dot,
     /// alpha2_dot]` (m, rad, rad, m/s, rad/s, rad/s).
     DipState,
+    /// The double pendulum's state with each link's angle as its sine and cosine, `[x,
+    /// sin alpha1, cos alpha1, sin alpha2, cos alpha2, x_dot, alpha1_dot, alpha2_dot]`:
+    /// continuous over both links' whole circles (the double swing-up's).
+    DipSinCos,
 }
 
 impl InputLayout {
     /// Every layout.
-    pub const ALL: [InputLayout; 3] = [InputLayout::State, InputLayout::SinCos, InputLayout::DipState];
+    pub const ALL: [InputLayout; 4] =
+        [InputLayout::State, InputLayout::SinCos, InputLayout::DipState, InputLayout::DipSinCos];
 
-    /// `state`, `sin_cos` or `dip_state`.
+    /// `state`, `sin_cos`, `dip_state` or `dip_sin_cos`.
     pub const fn name(self) -> &'static str {
         match self {
             InputLayout::State => "state",
             InputLayout::SinCos => "sin_cos",
             InputLayout::DipState => "dip_state",
+            InputLayout::DipSinCos => "dip_sin_cos",
         }
     }
 
@@ -140,6 +150,7 @@ impl InputLayout {
             InputLayout::State => 4,
             InputLayout::SinCos => 5,
             InputLayout::DipState => 6,
+            InputLayout::DipSinCos => 8,
         }
     }
 
@@ -148,7 +159,7 @@ impl InputLayout {
     pub const fn state_len(self) -> usize {
         match self {
             InputLayout::State | InputLayout::SinCos => 4,
-            InputLayout::DipState => 6,
+            InputLayout::DipState | InputLayout::DipSinCos => 6,
         }
     }
 
@@ -156,7 +167,7 @@ impl InputLayout {
     pub const fn plant(self) -> &'static str {
         match self {
             InputLayout::State | InputLayout::SinCos => "single",
-            InputLayout::DipState => "double",
+            InputLayout::DipState | InputLayout::DipSinCos => "double",
         }
     }
 
@@ -181,13 +192,23 @@ impl InputLayout {
             InputLayout::SinCos => {
                 out[..5].copy_from_slice(&[s[0], libm::sin(s[1]), libm::cos(s[1]), s[2], s[3]]);
             }
+            InputLayout::DipSinCos => out[..8].copy_from_slice(&[
+                s[0],
+                libm::sin(s[1]),
+                libm::cos(s[1]),
+                libm::sin(s[2]),
+                libm::cos(s[2]),
+                s[3],
+                s[4],
+                s[5],
+            ]),
         }
     }
 
     /// [`InputLayout::features_f64`] rounded to f32, into `out[..len()]`.
     #[inline]
     pub fn features(self, s: &[f64], out: &mut [f32]) {
-        let mut f = [0.0f64; 6];
+        let mut f = [0.0f64; MAX_FEATURES];
         self.features_f64(s, &mut f);
         for (o, v) in out.iter_mut().zip(&f[..self.len()]) {
             *o = *v as f32;

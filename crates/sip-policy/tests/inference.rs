@@ -50,6 +50,7 @@ fn reference(n: &Network, s: &[f64]) -> (f64, f64) {
     let mut h: Vec<f64> = match n.inputs {
         InputLayout::State | InputLayout::DipState => s.to_vec(),
         InputLayout::SinCos => vec![s[0], s[1].sin(), s[1].cos(), s[2], s[3]],
+        InputLayout::DipSinCos => vec![s[0], s[1].sin(), s[1].cos(), s[2].sin(), s[2].cos(), s[3], s[4], s[5]],
     };
     for (v, k) in h.iter_mut().zip(r.obs_scale) {
         *v = (*v as f32 * k) as f64;
@@ -151,6 +152,36 @@ fn the_double_pendulums_layout_reads_its_six_states_and_nothing_else() {
     // And the single pendulum's policy refuses a double pendulum's state the same way.
     let single = shallow(8, GaussianHead::PAPER).to_f32();
     assert!(single.as_ref().mean_action(&[0.0; 6]).is_nan());
+}
+
+#[test]
+fn the_double_swing_ups_layout_reads_both_links_sines_and_cosines_over_whole_turns() {
+    let n = shallow_on(InputLayout::DipSinCos, 16, GaussianHead::volts(10.0));
+    let f = n.to_f32();
+    let r = f.as_ref();
+    r.check().unwrap();
+    let l = InputLayout::DipSinCos;
+    assert_eq!((l.len(), l.state_len(), l.plant()), (8, 6, "double"));
+    assert_eq!(InputLayout::from_name("dip_sin_cos"), Some(l));
+    let mut feats = [0.0; 8];
+    l.features_f64(&[0.1, 0.5, -2.0, 0.3, 4.0, -5.0], &mut feats);
+    assert_eq!(feats, [0.1, 0.5f64.sin(), 0.5f64.cos(), (-2.0f64).sin(), (-2.0f64).cos(), 0.3, 4.0, -5.0]);
+    for (k, s4) in states(200).into_iter().enumerate() {
+        // Both links anywhere on several turns.
+        let s = [s4[0], 30.0 * s4[1], -20.0 * s4[1] + k as f64, s4[2], s4[3], 0.7 * s4[3]];
+        let (m, sd) = r.distribution(&s);
+        let (rm, rs) = reference(&n, &s);
+        assert!((m as f64 - rm).abs() < 1e-5 * rm.abs().max(1.0), "mean {m} vs {rm} at {s:?}");
+        assert!((sd as f64 - rs).abs() < 1e-5 * rs.max(1.0));
+        // A whole turn of either link is the same input.
+        let turned = [s[0], s[1] + 2.0 * std::f64::consts::PI, s[2] - 2.0 * std::f64::consts::PI, s[3], s[4], s[5]];
+        assert!((r.mean_action(&turned) - m).abs() < 1e-4 * m.abs().max(1.0));
+        assert!(r.mean_action(&s4).is_nan());
+    }
+    // It saves and loads as itself.
+    let back = sip_policy::file::Network::from_json(&n.to_json()).unwrap();
+    assert_eq!(back.inputs, l);
+    assert_eq!(back, n);
 }
 
 #[test]

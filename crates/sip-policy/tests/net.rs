@@ -13,11 +13,12 @@ fn tanh_net() -> Network {
     Network::from_json(text).unwrap()
 }
 
-/// The same network evaluated independently, in f64, with plain loops.
+/// The same network of a single-pendulum layout evaluated independently, in f64, with plain
+/// loops.
 fn reference(n: &Network, s: [f64; 4]) -> (f64, f64) {
     let mut h: Vec<f64> = match n.inputs {
-        InputLayout::State | InputLayout::DipState => s.to_vec(),
         InputLayout::SinCos => vec![s[0], s[1].sin(), s[1].cos(), s[2], s[3]],
+        _ => s.to_vec(),
     };
     for (v, k) in h.iter_mut().zip(&n.obs_scale) {
         *v *= k;
@@ -65,7 +66,7 @@ fn a_deeper_network_infers_as_an_independent_f64_evaluation() {
 /// (lane `l` takes inputs `l`, `l + 8`, ...), then `((l0 + l4) + (l2 + l6)) + ((l1 + l5) +
 /// (l3 + l7))`, then the bias.
 fn reference_f32(n: &Network, s: &[f64]) -> [f32; 2] {
-    let mut f = [0.0f32; 6];
+    let mut f = [0.0f32; sip_policy::net::MAX_FEATURES];
     n.inputs.features(s, &mut f);
     let mut h: Vec<f32> = f[..n.inputs.len()].iter().zip(&n.obs_scale).map(|(v, k)| v * *k as f32).collect();
     for l in &n.layers {
@@ -111,13 +112,14 @@ fn reference_f32(n: &Network, s: &[f64]) -> [f32; 2] {
 fn the_f32_inference_sums_in_its_documented_order_bit_for_bit() {
     // Every layer width from 1 to 9 in and out, the narrow (< 8 inputs) and the lane-wise sums,
     // each activation, and networks wider than the narrow buffers (up to 200 units).
-    let chains: [(&str, &[usize]); 6] = [
+    let chains: [(&str, &[usize]); 7] = [
         ("state", &[4, 7, 9, 3, 2]),
         ("state", &[4, 1, 2, 5, 6, 8, 2]),
         ("sin_cos", &[5, 64, 64, 2]),
         ("dip_state", &[6, 16, 2]),
         ("state", &[4, 200, 9, 2]),
         ("dip_state", &[6, 65, 2]),
+        ("dip_sin_cos", &[8, 24, 9, 2]),
     ];
     let mut seed = 12345u64;
     let mut next = move || {

@@ -236,6 +236,7 @@ pub(crate) fn train_config(settings: &str) -> Result<TrainConfig, String> {
     let double = obj.get("pendulum").and_then(Value::as_str) == Some("double");
     let preset = match obj.remove("preset") {
         // As `train --task swingup` and `train --double`: their own presets unless one is named.
+        None | Some(Value::Null) if swing && double => Preset::DoubleSwingUp,
         None | Some(Value::Null) if swing => Preset::SwingUp,
         None | Some(Value::Null) if double => Preset::Double,
         None | Some(Value::Null) => Preset::Default,

@@ -36,6 +36,32 @@ def test_the_environment_passes_gymnasiums_checker_and_is_registered():
     assert isinstance(vec.unwrapped, DipVectorEnv) and vec.unwrapped.config["max_steps"] == 500
 
 
+def test_the_swing_up_starts_hanging_frees_the_angles_and_is_registered():
+    check_env(DipEnv(task="swingup"), skip_render_check=True)
+    env = gymnasium.make(sip_py.DIP_SWING_UP_ENV_ID)
+    assert env.spec.max_episode_steps == 750
+    obs, _ = env.reset(seed=3)
+    assert np.all(np.abs(obs[1:3] - np.pi) <= 0.05) and env.observation_space.contains(obs)
+    # Left alone it hangs on the track for the whole episode: truncated at 15 s, not terminated,
+    # earning about nothing (the mean of both links' (1 + cos alpha) / 2).
+    total = 0.0
+    for k in range(750):
+        obs, reward, terminated, truncated, _ = env.step(np.zeros(1))
+        total += reward
+        if terminated or truncated:
+            break
+    assert truncated and not terminated and k == 749 and total < 1.0
+    # Two whole turns of each link are still the episode (no angle limit), and the same
+    # reward as upright.
+    raw = DipEnv(task="swingup")
+    raw.reset(seed=0, options={"state": [0.0, 4 * np.pi, -4 * np.pi, 0.0, 0.0, 0.0]})
+    _, reward, terminated, _, _ = raw.step(np.zeros(1))
+    assert not terminated and reward == pytest.approx(1.0, abs=1e-6)
+    assert raw.config["task"] == "swingup" and raw.config["max_steps"] == 750
+    with pytest.raises(ConfigError, match="task"):
+        DipEnv(task="spin")
+
+
 def test_the_same_seed_gives_the_same_bits_and_a_pickled_copy_continues_them():
     a, b = DipEnv(**RIG), DipEnv(**RIG)
     oa, _ = a.reset(seed=5)
@@ -221,8 +247,13 @@ def test_train_the_double_pendulum_returns_a_six_state_policy_that_balances_the_
     # Held out: fresh episodes of the Python environment (seeds training never used), the
     # policy's mean action by the deployed inference.
     assert _balanced(pol, DipEnv(max_steps=500), range(1000, 1010)) == 10
-    with pytest.raises(ConfigError, match="balance"):
-        sip_py.train(pendulum="double", task="swingup")
+    # The double swing-up takes the swing-up's preset (PPO) and the double swing-up's layout; a
+    # short run (far below what it needs) is a run of the same loop.
+    short = sip_py.train(pendulum="double", task="swingup", max_trials=32, eval_episodes=1, seed=1)
+    assert short["algo"] == "ppo" and short["task"] == "swingup" and not short["success"]
+    assert short["policy"].widths[0] == 8 and short["policy"].task == "swingup"
+    with pytest.raises(ConfigError, match="ppo"):
+        sip_py.train(pendulum="double", task="swingup", algo="ars")
     # A single-pendulum observation is refused by the double pendulum's policy.
     with pytest.raises(ValueError):
         pol.predict(np.zeros(4))
@@ -243,3 +274,27 @@ def test_train_takes_a_double_pendulums_plant_file_and_upper_table(tmp_path):
         sip_py.train(plant=str(plant), max_trials=5)
     with pytest.raises(ConfigError, match="upper.l2"):
         sip_py.train(pendulum="double", upper={"l2": 0.0})
+
+
+def test_the_learned_double_swing_up_swings_the_python_env_up_under_the_rigs_measurement_and_delay():
+    # The committed policy of `sip train --double --task swingup --seed 1`, run by the deployed
+    # inference on the Python environment with the rig's three quantised, noisy encoders, the
+    # 50 rad/s filter and one sample of delay; success judged here, independently of `sip eval`:
+    # on the track, and both links within 10 deg of upright (wrapped) for the last 3 s.
+    pol = sip_py.Policy.load(pathlib.Path(__file__).parents[3] / "tests" / "fixtures" / "policy_dip_swingup_learned.json")
+    assert pol.widths[0] == 8 and pol.task == "swingup"
+    env = DipEnv(task="swingup", quantize=True, velocity_filter=50.0, sensor_noise=[5e-4, 2e-3, 2e-3, 0, 0, 0],
+                 action_delay=1)
+    up = 0
+    for seed in range(2000, 2010):
+        obs, _ = env.reset(seed=seed)
+        far, k, terminated, truncated = 0, 0, False, False
+        while not (terminated or truncated):
+            obs, _, terminated, truncated, info = env.step(np.array([pol.mean_action(obs)]))
+            k += 1
+            a = (np.asarray(info["state"])[1:3] + np.pi) % (2 * np.pi) - np.pi
+            if np.max(np.abs(a)) > np.radians(10.0):
+                far = k
+        up += truncated and not terminated and far <= 750 - 150
+    # `sip eval --double --task swingup --scenario sensing`: 88-92 % of 200 starts (two seeds).
+    assert up >= 8, up

@@ -16,9 +16,11 @@ FIXTURE = ROOT / "tests" / "fixtures" / "policy_h16.json"
 DEEP = ROOT / "tests" / "fixtures" / "policy_deep.json"
 #: A hand-made 6-8-2 network on the double pendulum's layout (`dip_state`).
 DIP = ROOT / "tests" / "fixtures" / "policy_dip.json"
+#: A hand-made 8-12-8-2 network (tanh, relu) on the double swing-up's layout (`dip_sin_cos`).
+DIP_SWING = ROOT / "tests" / "fixtures" / "policy_dip_swingup.json"
 
 
-@pytest.fixture(scope="module", params=["fixture", "trained", "deep", "dip"])
+@pytest.fixture(scope="module", params=["fixture", "trained", "deep", "dip", "dip_swing"])
 def weights(request, tmp_path_factory):
     if request.param == "fixture":
         return FIXTURE
@@ -26,6 +28,8 @@ def weights(request, tmp_path_factory):
         return DEEP
     if request.param == "dip":
         return DIP
+    if request.param == "dip_swing":
+        return DIP_SWING
     path = tmp_path_factory.mktemp("trained") / "policy.json"
     sip_py.train(seed=0)["policy"].save(path)
     return path
@@ -76,13 +80,18 @@ def test_onnx_model_passes_the_checker_and_matches_rust(sip_cli, weights, tmp_pa
     if weights == DEEP:
         assert ops[:7] == ["Slice", "Slice", "Slice", "Sin", "Cos", "Concat", "Mul"], ops
         assert ops.count("Tanh") == 1 and ops.count("Relu") == 1 and ops.count("Gemm") == 3
+    elif weights == DIP_SWING:
+        assert ops[:10] == ["Slice"] * 4 + ["Sin", "Cos", "Sin", "Cos", "Concat", "Mul"], ops
+        assert ops.count("Tanh") == 1 and ops.count("Relu") == 1 and ops.count("Gemm") == 3
     else:
         assert ops[:4] == ["Mul", "Gemm", "Relu", "Gemm"]
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     obs = observations()
-    if weights == DIP:
+    if weights in (DIP, DIP_SWING):
         # The double pendulum's six states: a second link's angle and rate beside the first.
         obs = np.column_stack([obs[:, :2], -0.5 * obs[:, 1], obs[:, 2:], 0.7 * obs[:, 3]]).astype(np.float32)
+    if weights == DIP_SWING:
+        obs[:, 1:3] *= 40.0  # both links over several turns
     if weights == DEEP:
         obs[:, 1] *= 30.0  # the whole circle, several turns
     mean, std = sess.run(["mean", "std"], {"obs": obs})

@@ -159,7 +159,7 @@ fn the_upper_table_is_the_double_pendulums_joint_and_upper_link_and_only_its() {
 fn the_double_pendulum_refuses_what_it_does_not_train_naming_it() {
     let double = TrainConfig::preset(Preset::Double);
     for (cfg, field, says) in [
-        (TrainConfig { task: sip_dynamics::Task::SwingUp, ..double.clone() }, "task", "balance"),
+        (TrainConfig { task: sip_dynamics::Task::SwingUp, ..double.clone() }, "algo", "trained by ppo"),
         (TrainConfig { curriculum_trials: 100, ..double.clone() }, "curriculum_trials", "not used"),
         (TrainConfig { obs_scale: [2.0; 4], ..double.clone() }, "obs_scale", "not used"),
     ] {
@@ -170,4 +170,59 @@ fn the_double_pendulum_refuses_what_it_does_not_train_naming_it() {
     let odd = AlgoConfig::Ars(ArsConfig { policy: ArsPolicy::OddMlp, ..ArsConfig::default() });
     let cfg = TrainConfig { algo: odd, max_trials: 4, hidden: 8, ..double };
     assert!(train(&cfg, &AtomicBool::new(false), &mut |_| {}).is_ok());
+}
+
+/// The double swing-up is a task of the one loop: its spec (the sin/cos layout of both links,
+/// the swing-up's scales, network and gate), its plant (hanging starts, free angles, the
+/// swing-up's track, the pairings of measurement and delay), PPO on it deterministic whatever
+/// the thread count, and what it does not take refused by name.
+#[test]
+fn the_double_swing_up_is_a_task_of_the_one_loop_and_deterministic() {
+    use sip_train::task::{PlantConfig, Success};
+    let over = |v: serde_json::Value| v.as_object().unwrap().clone();
+    let cfg = TrainConfig::preset(Preset::SwingUp)
+        .with_overrides(&over(serde_json::json!({"pendulum": "double", "max_trials": 96, "seed": 2})))
+        .unwrap();
+    // Its preset: the swing-up's recipe on the double pendulum, the validations held to a third
+    // of the env-steps, a longer cap.
+    let preset = TrainConfig::preset(Preset::DoubleSwingUp);
+    preset.validate().unwrap();
+    assert_eq!((preset.pendulum, preset.task, preset.max_trials), (Pendulum::Double, cfg.task, 450_000));
+    let (AlgoConfig::Ppo(ours), AlgoConfig::Ppo(single)) = (&preset.algo, &cfg.algo) else { panic!("ppo") };
+    assert_eq!(ours.validation_share, 1.0 / 3.0);
+    assert_eq!(sip_train::train::config::PpoConfig { validation_share: 0.0, ..*ours }, *single);
+    assert_eq!(Preset::from_name("double-swingup"), Some(Preset::DoubleSwingUp));
+    let spec = sip_train::task::of(&cfg);
+    assert_eq!(spec.inputs(), InputLayout::DipSinCos);
+    let s = cfg.swingup.obs_scale;
+    assert_eq!(spec.obs_scale(&cfg), vec![s[0], s[1], s[2], s[1], s[2], s[3], s[4], s[4]]);
+    assert_eq!(spec.policy_shape(&cfg).hidden, vec![64, 64]);
+    assert!(matches!(spec.success(), Success::HeldUpright { band_deg: 10.0, hold_s: 3.0 }));
+    assert_eq!(spec.default_run_dir(4), "runs/double-swingup-seed-4");
+    let plants: Vec<DipEnvConfig> = (0..4)
+        .map(|k| match spec.plant(&cfg, k) {
+            PlantConfig::Double(d) => d,
+            other => panic!("{other:?}"),
+        })
+        .collect();
+    for d in &plants {
+        assert_eq!((d.task, d.x_limit, d.max_steps), (sip_dynamics::Task::SwingUp, 0.32, 750));
+        assert_eq!(d.params.upper, cfg.upper);
+    }
+    // The rig's measurement on 0 and 2, exact on 1 and 3; the delay on 0 and 3.
+    assert!(!plants[0].sensor.is_identity() && plants[1].sensor.is_identity() && !plants[2].sensor.is_identity());
+    assert_eq!(plants.iter().map(|d| d.action_delay).collect::<Vec<_>>(), vec![1, 0, 0, 1]);
+    // Through the loop: the same bits on one thread and on two.
+    let (a, b) = (on(1, &cfg), on(2, &cfg));
+    assert_eq!(a.policy.to_json(), b.policy.to_json());
+    assert_eq!(a.policy.inputs, InputLayout::DipSinCos);
+    assert!(!a.success && a.trials >= 96, "{:?}", a.stop);
+    let e = TrainConfig {
+        swingup: sip_train::train::config::SwingUpConfig { spread_starts: 0.5, ..cfg.swingup.clone() },
+        ..cfg
+    }
+    .validate()
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("swingup.spread_starts") && e.contains("double"), "{e}");
 }

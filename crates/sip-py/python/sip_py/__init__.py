@@ -3,7 +3,8 @@
 * `SipEnv` — a `gymnasium.Env` with the paper's plant (also `gymnasium.make("sip_py/QuanserSIP-v0")`).
 * `SipVectorEnv` — a `gymnasium.vector.VectorEnv` backed by the Rust `BatchEnv`.
 * `DipEnv`, `DipVectorEnv` — the double inverted pendulum on the IP02
-  (`gymnasium.make("sip_py/QuanserDIP-v0")`), backed by the Rust `DipEnv` and `DipBatchEnv`.
+  (`gymnasium.make("sip_py/QuanserDIP-v0")`, its swing-up `"sip_py/QuanserDIPSwingUp-v0"`), backed
+  by the Rust `DipEnv` and `DipBatchEnv`.
 * `simulate` — open-loop rollouts, the same numbers as `sip simulate`.
 * `Policy` — weight files (`sip-policy` JSON) with the f32 no-alloc inference.
 * `train` — the Rust trainer (VPG, PPO, ARS; the `train` binary's settings and defaults).
@@ -53,30 +54,22 @@ __all__ = [
 ENV_ID = "sip_py/QuanserSIP-v0"
 SWING_UP_ENV_ID = "sip_py/QuanserSIPSwingUp-v0"
 DIP_ENV_ID = "sip_py/QuanserDIP-v0"
+DIP_SWING_UP_ENV_ID = "sip_py/QuanserDIPSwingUp-v0"
 
-if ENV_ID not in gymnasium.registry:
-    gymnasium.register(
-        id=ENV_ID,
-        entry_point="sip_py.env:SipEnv",
-        vector_entry_point="sip_py.env:SipVectorEnv",
-        max_episode_steps=500,
-        # The time limit is Gymnasium's TimeLimit (as CartPole's), so that
-        # `make(..., max_episode_steps=N)` lengthens episodes by itself.
-        kwargs={"max_steps": 0},
-    )
-if SWING_UP_ENV_ID not in gymnasium.registry:
-    gymnasium.register(
-        id=SWING_UP_ENV_ID,
-        entry_point="sip_py.env:SipEnv",
-        vector_entry_point="sip_py.env:SipVectorEnv",
-        max_episode_steps=750,
-        kwargs={"task": "swingup", "max_steps": 0},
-    )
-if DIP_ENV_ID not in gymnasium.registry:
-    gymnasium.register(
-        id=DIP_ENV_ID,
-        entry_point="sip_py.double:DipEnv",
-        vector_entry_point="sip_py.double:DipVectorEnv",
-        max_episode_steps=500,
-        kwargs={"max_steps": 0},
-    )
+# The time limits are Gymnasium's TimeLimit (as CartPole's), so that `make(..., max_episode_steps=N)`
+# lengthens episodes by itself.
+for _id, _module, _env, _steps, _task in [
+    (ENV_ID, "env", "SipEnv", 500, None),
+    (SWING_UP_ENV_ID, "env", "SipEnv", 750, "swingup"),
+    (DIP_ENV_ID, "double", "DipEnv", 500, None),
+    (DIP_SWING_UP_ENV_ID, "double", "DipEnv", 750, "swingup"),
+]:
+    if _id not in gymnasium.registry:
+        gymnasium.register(
+            id=_id,
+            entry_point=f"sip_py.{_module}:{_env}",
+            vector_entry_point=f"sip_py.{_module}:{_env.replace('Env', 'VectorEnv')}",
+            max_episode_steps=_steps,
+            kwargs={"max_steps": 0} if _task is None else {"task": _task, "max_steps": 0},
+        )
+del _id, _module, _env, _steps, _task

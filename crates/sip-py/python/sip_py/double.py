@@ -14,7 +14,16 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _native
-from .env import _apply_randomize, _apply_shared, _check_options, _check_seed, _dtype, _finite_json, _sensing
+from .env import (
+    _apply_randomize,
+    _apply_shared,
+    _apply_task,
+    _check_options,
+    _check_seed,
+    _dtype,
+    _finite_json,
+    _sensing,
+)
 from .errors import ConfigError
 
 __all__ = ["DipEnv", "DipVectorEnv", "dip_env_config", "DIP_PARAM_NAMES"]
@@ -52,11 +61,13 @@ def dip_env_config(
     random_taps: Optional[Mapping[str, float]] = None,
     randomize: Optional[Mapping[str, Tuple[float, float]]] = None,
     randomize_play: Optional[Tuple[float, float]] = None,
+    task: Optional[str] = None,
 ) -> dict[str, Any]:
     """The configuration (the serde form of `sip_dynamics::dip_env::DipEnvConfig`) for the
     keywords of `DipEnv`; a keyword left out keeps the native default. The Rust side validates
     every value and names the bad one."""
     cfg = json.loads(json.dumps(_DEFAULTS))
+    _apply_task(cfg, task)
     for k, v in dict(params or {}).items():
         if k in DIP_LINK_NAMES:
             cfg["params"]["upper"][k] = float(v)
@@ -92,7 +103,9 @@ def dip_env_config(
 
 def _spaces(cfg: Mapping[str, Any], normalized: bool, dtype: Any) -> Tuple[spaces.Box, spaces.Box]:
     big = float(np.finfo(dtype).max)
-    x2, a2 = 2.0 * cfg["x_limit"], 2.0 * cfg["alpha_limit"]
+    x2 = 2.0 * cfg["x_limit"]
+    # Swing-up: the angles are not wrapped and have no limit.
+    a2 = big if cfg.get("task") == "swingup" else min(2.0 * cfg["alpha_limit"], big)
     obs = spaces.Box(
         low=np.array([-x2, -a2, -a2, -big, -big, -big], dtype=dtype),
         high=np.array([x2, a2, a2, big, big, big], dtype=dtype),
@@ -131,7 +144,8 @@ class _DipCommon:
 
 
 class DipEnv(_DipCommon, gym.Env):
-    """The double inverted pendulum on the Quanser IP02: keep both links upright.
+    """The double inverted pendulum on the Quanser IP02: keep both links upright (or, with
+    `task="swingup"`, swing both up from hanging and keep them there).
 
     ## Description
     Two links in series on the IP02's cart: the lower is the paper's long pendulum (0.6413 m),
@@ -147,21 +161,26 @@ class DipEnv(_DipCommon, gym.Env):
     ## Observation space
     `Box(6,) float64`: `[x (m), alpha1 (rad), alpha2 (rad), x_dot (m/s), alpha1_dot (rad/s),
     alpha2_dot (rad/s)]`, each link's angle from upright (absolute, counter-clockwise positive).
-    Bounds `+-2 x_limit`, `+-2 alpha_limit` and the largest float for the rates. With sensor
+    Bounds `+-2 x_limit`, `+-2 alpha_limit` (the swing-up: the largest float, the angles not
+    wrapped) and the largest float for the rates. With sensor
     models on the observation is what the three encoders (cart, pivot, and the joint's, which
     reads `alpha2 - alpha1`) and the derivative filter report; `info["state"]` is the truth.
 
     ## Rewards
-    +1 for every step that survives, 0 on the failing step.
+    +1 for every step that survives, 0 on the failing step. The swing-up:
+    `((1 + cos alpha1) / 2 + (1 + cos alpha2) / 2) / 2` per step on the track (1 with both
+    links upright, 0 hanging).
 
     ## Starting state
-    All six states uniform in `[reset_low, reset_high]` (default U(-0.05, 0.05));
+    All six states uniform in `[reset_low, reset_high]` (default U(-0.05, 0.05)); the
+    swing-up's box is an offset from both links hanging (`alpha1 = alpha2 = pi`);
     `reset(options={"state": s})` starts from a given true state (shape (6,)).
 
     ## Episode end
     Terminated when `|x| > x_limit` (0.4 m) or either link is more than `alpha_limit` (12 deg)
-    from upright. Truncated after `max_steps` (500 = 10 s; 0 disables);
-    `gymnasium.make("sip_py/QuanserDIP-v0")` adds Gymnasium's `TimeLimit` at 500 steps.
+    from upright (the balance; the swing-up's angles are free). Truncated after `max_steps`
+    (500 = 10 s, the swing-up 750 = 15 s; 0 disables); `gymnasium.make("sip_py/QuanserDIP-v0")`
+    adds Gymnasium's `TimeLimit` at 500 steps, `"sip_py/QuanserDIPSwingUp-v0"` at 750.
 
     ## Arguments
     Dynamics keywords (all optional): `params` (overrides by name, `sip_py.double.DIP_PARAM_NAMES`:
@@ -172,7 +191,8 @@ class DipEnv(_DipCommon, gym.Env):
     `velocity_filter` (rad/s), `tap` (a pendulum tap moves `alpha1_dot`), `play` (V),
     `voltage_noise_std` (V), `period_jitter`, `action_delay` (samples), `random_taps`,
     `randomize` (name -> (lo, hi) factors drawn at each reset: the IP02's names, `km_kt`, and
-    `joint_mass`, `m2`, `l2`, `b2`), `randomize_play` ((lo, hi) V); `normalized_actions`;
+    `joint_mass`, `m2`, `l2`, `b2`), `randomize_play` ((lo, hi) V), `task` (`"balance"`, the
+    default, or `"swingup"`); `normalized_actions`;
     `dtype` (`np.float64` or `np.float32`); `render_mode` (`None` or `"rgb_array"`). Under
     `randomize=` the reset's `info["params"]` holds the episode's drawn parameters (`{"ip02": {...},
     "upper": {...}}`, the serde form of `sip_dynamics::dip::DipParams`).

@@ -63,6 +63,17 @@ def _floats(name: str, value: Any, n: int) -> list[float]:
     return out
 
 
+def _apply_task(cfg: dict[str, Any], task: Optional[str]) -> None:
+    """Set `cfg`'s task (either pendulum's): the swing-up's episodes are 15 s long."""
+    if task is None:
+        return
+    if task not in ("balance", "swingup"):
+        raise ConfigError(f"task must be 'balance' or 'swingup', got {task!r}")
+    cfg["task"] = task
+    if task == "swingup":
+        cfg["max_steps"] = SWING_UP_STEPS
+
+
 def env_config(
     *,
     params: Optional[Mapping[str, float]] = None,
@@ -93,12 +104,7 @@ def env_config(
     `velocity_filter=None` means true velocities and `tap=None` no tap. The Rust side validates
     every value and names the bad one."""
     cfg = json.loads(json.dumps(_DEFAULTS))
-    if task is not None:
-        if task not in ("balance", "swingup"):
-            raise ConfigError(f"task must be 'balance' or 'swingup', got {task!r}")
-        cfg["task"] = task
-        if task == "swingup":
-            cfg["max_steps"] = SWING_UP_STEPS
+    _apply_task(cfg, task)
     for k, v in dict(params or {}).items():
         if k not in PARAM_NAMES:
             raise ConfigError(f"unknown parameter `{k}` (known: {', '.join(PARAM_NAMES)})")

@@ -11,10 +11,16 @@
 //! | `play` | motor play as a voltage dead-band of 0.5 V half-width | 30 s |
 //! | `mismatch` | the lower link's `lp` x 0.8, the cart's `M` x 0.6, the upper link's `m2` and `l2` x 0.8; designs stay nominal | 30 s |
 //! | `plants` | every uncertain parameter (the single pendulum's and the joint's and upper link's four) drawn per episode within +-30 % | 30 s |
+//! | `sensing` | the rig's measurement and delay together: `noise`'s encoders and filter and `delay`'s late command | 30 s |
 //! | `rig` | all at once: `noise`'s encoders and filter (no extra noise), `delay`, `plants` at +-20 %, 0.5 V play, random taps of up to 0.5 rad/s on the lower link every 4 s on average | 30 s |
 //! | `region` | both links' initial angles swept at rest over a 1 deg grid within the limit | 10 s each |
 //!
 //! The single pendulum's `full`, `family` and `long` have no double-pendulum twin yet.
+//!
+//! On the swing-up (a base environment of [`sip_dynamics::Task::SwingUp`]) every scenario but
+//! `region` runs 15 s episodes from near hanging (the reset box an offset from both links
+//! down), and an episode succeeds when it stays on the track with both links within 10 deg of
+//! upright for its last 3 s ([`DipReport::swingup`]: the single swing-up's rule and report).
 //!
 //! Statistics pool every step of every episode (the true state): survival, mean survival time,
 //! the largest |alpha1| and |alpha2|, RMS x, RMS and largest |V| applied, and the fraction of
@@ -23,11 +29,14 @@
 
 use crate::Error;
 use crate::evaluate::runner::{EpisodeEnd, StepRecord, run_episode};
+use crate::evaluate::scenario::{SWING_UP_BAND_DEG, SWING_UP_HOLD_S, SwingUpReport};
+use crate::task::env::Tilt;
+use crate::task::{Success, SuccessTracker};
 use serde::Serialize;
 use sip_control::Controller;
 use sip_dynamics::dip::DipState;
 use sip_dynamics::dip_env::{DipEnv, DipEnvConfig, DipRandomization, DipSensorConfig};
-use sip_dynamics::{RandomTaps, Tap};
+use sip_dynamics::{RandomTaps, SWING_UP_STEPS, Tap, Task};
 
 /// One scenario of the double pendulum (the [module docs](self)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -46,6 +55,8 @@ pub enum DipScenario {
     Mismatch,
     /// A plant drawn per episode.
     Plants,
+    /// The rig's measurement and delay together.
+    Sensing,
     /// The rig's imperfections at once.
     Rig,
     /// The recovered region over both links' initial angles.
@@ -54,7 +65,7 @@ pub enum DipScenario {
 
 impl DipScenario {
     /// Every scenario, in report order.
-    pub const ALL: [DipScenario; 9] = [
+    pub const ALL: [DipScenario; 10] = [
         DipScenario::Nominal,
         DipScenario::Tap,
         DipScenario::Noise,
@@ -62,6 +73,7 @@ impl DipScenario {
         DipScenario::Play,
         DipScenario::Mismatch,
         DipScenario::Plants,
+        DipScenario::Sensing,
         DipScenario::Rig,
         DipScenario::Region,
     ];
@@ -76,6 +88,7 @@ impl DipScenario {
             DipScenario::Play => "play",
             DipScenario::Mismatch => "mismatch",
             DipScenario::Plants => "plants",
+            DipScenario::Sensing => "sensing",
             DipScenario::Rig => "rig",
             DipScenario::Region => "region",
         }
@@ -86,7 +99,7 @@ impl DipScenario {
         Self::ALL.into_iter().find(|c| c.name() == s)
     }
 
-    /// Episode length, s.
+    /// Episode length on the balance, s.
     pub const fn seconds(self) -> f64 {
         match self {
             DipScenario::Nominal | DipScenario::Region => 10.0,
@@ -94,6 +107,19 @@ impl DipScenario {
             _ => 30.0,
         }
     }
+
+    /// Episode length of the task `task`, s: [`DipScenario::seconds`] on the balance, 15 s
+    /// ([`SWING_UP_STEPS`] at the paper's 50 Hz) on the swing-up.
+    pub fn seconds_of(self, task: Task) -> f64 {
+        match task {
+            Task::Balance => self.seconds(),
+            Task::SwingUp => SWING_UP_STEPS as f64 / 50.0,
+        }
+    }
+
+    /// The scenarios of the swing-up: every one but `region` (whose starts are near upright),
+    /// the last of [`DipScenario::ALL`].
+    pub const SWING_UP: &'static [DipScenario] = Self::ALL.as_slice().split_at(Self::ALL.len() - 1).0;
 }
 
 /// The magnitudes of the double pendulum's scenarios.
@@ -175,6 +201,10 @@ impl DipSettings {
                     (0.8 * p.ip02.lp, 0.6 * p.ip02.m, 0.8 * p.upper.m2, 0.8 * p.upper.l2);
             }
             DipScenario::Plants => cfg.randomization = DipRandomization::uncertain(self.plants_fraction),
+            DipScenario::Sensing => {
+                cfg.sensor = DipSensorConfig::realistic(self.noise_std);
+                cfg.action_delay = 1;
+            }
             DipScenario::Rig => {
                 cfg.randomization = DipRandomization::uncertain(self.rig_plants_fraction);
                 cfg.sensor = DipSensorConfig::realistic([0.0; 3]);
@@ -210,8 +240,12 @@ pub struct DipReport {
     pub episodes: u32,
     /// Episode length, s.
     pub seconds: f64,
-    /// Episodes that balanced for the whole length.
+    /// Episodes that balanced for the whole length (the swing-up: stayed on the track).
     pub survived: u32,
+    /// The swing-up: the episodes that ended with both links within 10 deg of upright for the
+    /// last 3 s (and on the track), their times to upright, the cart's largest excursion. `None`
+    /// on the balance.
+    pub swingup: Option<SwingUpReport>,
     /// `survived / episodes`.
     pub survival_rate: f64,
     /// Mean time balanced, s.
@@ -246,6 +280,8 @@ struct Pool {
     sum_x2: f64,
     sum_v2: f64,
     max_v: f64,
+    max_x: f64,
+    upright_times: Vec<f64>,
     interrupted: bool,
 }
 
@@ -260,14 +296,18 @@ impl Pool {
         interrupted: &dyn Fn() -> bool,
     ) -> Result<bool, Error> {
         let limit = env.config().voltage_limit;
+        let mut judge =
+            SuccessTracker::new(Success::HeldUpright { band_deg: SWING_UP_BAND_DEG, hold_s: SWING_UP_HOLD_S });
         let end = run_episode(ctrl, env, initial, steps, interrupted, &mut |r: &StepRecord<DipState>| {
             if r.step == 0 {
                 return;
             }
+            judge.observe(r.t, r.state.tilt());
             self.steps += 1;
             self.saturated += u64::from(r.voltage.abs() >= limit);
             self.max_a1 = self.max_a1.max(r.state.alpha1.abs());
             self.max_a2 = self.max_a2.max(r.state.alpha2.abs());
+            self.max_x = self.max_x.max(r.state.x.abs());
             self.sum_x2 += r.state.x * r.state.x;
             self.sum_v2 += r.voltage * r.voltage;
             self.max_v = self.max_v.max(r.voltage.abs());
@@ -280,16 +320,20 @@ impl Pool {
         self.episodes += 1;
         self.survived += u32::from(end == EpisodeEnd::Survived);
         self.survival_s += end.survived_steps(steps) as f64 * dt;
+        if judge.succeeded(end, steps, dt) {
+            self.upright_times.push(judge.held_since());
+        }
         Ok(end == EpisodeEnd::Survived)
     }
 
-    fn report(&self, scenario: DipScenario, region: Option<DipRegion>) -> DipReport {
+    fn report(&self, scenario: DipScenario, task: Task, region: Option<DipRegion>) -> DipReport {
         let (n, e) = (self.steps.max(1) as f64, self.episodes.max(1) as f64);
         DipReport {
             scenario: scenario.name().to_string(),
             episodes: self.episodes,
-            seconds: scenario.seconds(),
+            seconds: scenario.seconds_of(task),
             survived: self.survived,
+            swingup: (task == Task::SwingUp).then(|| SwingUpReport::of(&self.upright_times, self.episodes, self.max_x)),
             survival_rate: self.survived as f64 / e,
             mean_survival_s: self.survival_s / e,
             max_abs_alpha1_deg: self.max_a1.to_degrees(),
@@ -304,9 +348,10 @@ impl Pool {
     }
 }
 
-/// Run `scenario` for `ctrl` on the nominal environment `base`. Episode `i` of every scenario
-/// starts from the same draw (the environment re-seeded `seed + i`), so that controllers and
-/// scenarios compare on the same starts.
+/// Run `scenario` for `ctrl` on the nominal environment `base` (its task the balance or the
+/// swing-up). Episode `i` of every scenario starts from the same draw (the environment
+/// re-seeded `seed + i`), so that controllers and scenarios compare on the same starts.
+/// `region` on the swing-up is an error.
 pub fn run_dip_scenario(
     ctrl: &mut dyn Controller<6>,
     base: &DipEnvConfig,
@@ -315,13 +360,17 @@ pub fn run_dip_scenario(
     interrupted: &dyn Fn() -> bool,
 ) -> Result<DipReport, Error> {
     settings.validate()?;
+    let task = base.task;
+    if task == Task::SwingUp && scenario == DipScenario::Region {
+        return Err(Error::config("scenario", "region has no swing-up form (its starts are near upright)"));
+    }
     let cfg = settings.env_config(base, scenario);
     let mut env = DipEnv::new(cfg, settings.seed)?;
-    let steps = cfg.dt.steps(scenario.seconds());
+    let steps = cfg.dt.steps(scenario.seconds_of(task));
     let mut pool = Pool::default();
     if scenario == DipScenario::Region {
         let region = region(ctrl, &mut env, &mut pool, steps, settings.region_step_deg, interrupted)?;
-        return Ok(pool.report(scenario, Some(region)));
+        return Ok(pool.report(scenario, task, Some(region)));
     }
     for i in 0..settings.episodes {
         env.reset(Some(settings.seed.wrapping_add(i as u64)));
@@ -331,7 +380,7 @@ pub fn run_dip_scenario(
             break;
         }
     }
-    Ok(pool.report(scenario, None))
+    Ok(pool.report(scenario, task, None))
 }
 
 fn region(
@@ -360,18 +409,25 @@ fn region(
     Ok(DipRegion { alpha0_deg: axis, recovered, points, area_deg2: points as f64 * step_deg * step_deg })
 }
 
-/// The reports as a text table, one scenario a row.
+/// The reports as a text table, one scenario a row (`upright` and `t_up_s`, the median time to
+/// upright of the episodes that held, on the swing-up).
 pub fn dip_table(reports: &[DipReport]) -> String {
     let mut s = String::from(
-        "scenario   episodes  survived  mean_s  max|a1|deg  max|a2|deg  rms_x_mm  rms_V  max|V|  sat%  region_deg2\n",
+        "scenario   episodes  survived  upright  t_up_s  mean_s  max|a1|deg  max|a2|deg  rms_x_mm  rms_V  max|V|  sat%  \
+         region_deg2\n",
     );
     for r in reports {
         let region = r.region.as_ref().map_or("-".to_string(), |g| format!("{:.0}", g.area_deg2));
+        let upright = r.swingup.map_or("-".to_string(), |u| format!("{:.0}%", 100.0 * u.success_rate));
+        // The median time to upright of the swing-ups that held.
+        let t_up = r.swingup.and_then(|u| u.median_time_to_upright_s).map_or("-".to_string(), |t| format!("{t:.2}"));
         s += &format!(
-            "{:<10} {:>8}  {:>7.0}%  {:>6.2}  {:>10.2}  {:>10.2}  {:>8.1}  {:>5.2}  {:>6.2}  {:>4.1}  {:>11}{}\n",
+            "{:<10} {:>8}  {:>7.0}%  {:>7}  {:>6}  {:>6.2}  {:>10.2}  {:>10.2}  {:>8.1}  {:>5.2}  {:>6.2}  {:>4.1}  {:>11}{}\n",
             r.scenario,
             r.episodes,
             100.0 * r.survival_rate,
+            upright,
+            t_up,
             r.mean_survival_s,
             r.max_abs_alpha1_deg,
             r.max_abs_alpha2_deg,
@@ -389,6 +445,7 @@ pub fn dip_table(reports: &[DipReport]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use core::f64::consts::PI;
     use sip_control::{Lqr, LqrDesign, LqrWeights};
 
     fn lqr(base: &DipEnvConfig) -> Lqr<6> {
@@ -440,6 +497,48 @@ mod tests {
     }
 
     #[test]
+    fn the_swing_up_runs_fifteen_seconds_from_hanging_and_counts_only_what_ends_upright() {
+        let swing = DipEnvConfig::swing_up();
+        let settings = DipSettings { episodes: 3, ..DipSettings::default() };
+        // 0 V: both links hang on the track for the whole episode, never upright.
+        let mut zero = |_: &[f64; 6]| 0.0;
+        let r = run_dip_scenario(&mut zero, &swing, DipScenario::Nominal, &settings, &|| false).unwrap();
+        assert_eq!((r.episodes, r.survived, r.seconds), (3, 3, 15.0));
+        assert_eq!(r.swingup.map(|u| u.succeeded), Some(0));
+        assert!(r.max_abs_alpha1_deg > 170.0, "{r:?}");
+        // The balance's LQR from upright (the swing-up's rule judges it: both links within
+        // 10 deg for the last 3 s) counts as upright; started hanging, it is not.
+        let base = DipEnvConfig::default();
+        let mut lqr = lqr(&base);
+        let mut env = DipEnv::new(DipEnvConfig { max_steps: 0, ..swing }, 0).unwrap();
+        let mut pool = Pool::default();
+        for (a1, a2, upright) in [(0.05, -0.03, 1), (-0.04, 0.06, 2), (PI, PI, 2)] {
+            let start = DipState { alpha1: a1, alpha2: a2, ..DipState::default() };
+            pool.episode(&mut lqr, &mut env, Some(start), 750, &|| false).unwrap();
+            assert_eq!(pool.upright_times.len(), upright, "from ({a1}, {a2})");
+        }
+        // A whole turn of both links is upright to the rule (the angle wrapped): a controller
+        // that sees the wrapped angles holds it and counts.
+        let mut wrapped = |s: &[f64; 6]| {
+            let w = sip_control::swingup::wrap_angle;
+            sip_control::Controller::control(&mut lqr, &[s[0], w(s[1]), w(s[2]), s[3], s[4], s[5]])
+        };
+        let turned = DipState { alpha1: 2.0 * PI + 0.05, alpha2: -2.0 * PI, ..DipState::default() };
+        assert!(pool.episode(&mut wrapped, &mut env, Some(turned), 750, &|| false).unwrap());
+        assert_eq!(pool.upright_times.len(), 3);
+        // Held from the start: upright at once, its time 0 (within a step of it).
+        assert!(pool.upright_times.iter().all(|t| *t <= 0.02), "{:?}", pool.upright_times);
+        let u = pool.report(DipScenario::Nominal, Task::SwingUp, None).swingup.unwrap();
+        assert_eq!((u.succeeded, u.median_time_to_upright_s.is_some()), (3, true));
+        let r = run_dip_scenario(&mut lqr, &swing, DipScenario::Nominal, &settings, &|| false).unwrap();
+        assert_eq!(r.swingup.map(|u| u.succeeded), Some(0), "{r:?}");
+        // The balance reports no upright count.
+        let r = run_dip_scenario(&mut lqr, &base, DipScenario::Nominal, &settings, &|| false).unwrap();
+        assert_eq!((r.swingup, r.seconds), (None, 10.0));
+        assert!(dip_table(&[r]).contains("upright"));
+    }
+
+    #[test]
     fn an_interrupted_scenario_says_so_and_bad_settings_are_refused() {
         let base = DipEnvConfig::default();
         let mut ctrl = lqr(&base);
@@ -453,6 +552,12 @@ mod tests {
             assert!(run_dip_scenario(&mut ctrl, &base, DipScenario::Nominal, &bad, &|| false).is_err());
         }
         assert_eq!(DipScenario::from_name("rig"), Some(DipScenario::Rig));
+        // The swing-up's scenarios: all but the region, which it refuses.
+        assert_eq!(DipScenario::SWING_UP, &DipScenario::ALL[..9]);
+        assert!(!DipScenario::SWING_UP.contains(&DipScenario::Region));
+        let swing = DipEnvConfig::swing_up();
+        let e = run_dip_scenario(&mut ctrl, &swing, DipScenario::Region, &DipSettings::default(), &|| false);
+        assert!(e.unwrap_err().to_string().contains("region"));
         assert_eq!(DipScenario::from_name("family"), None);
     }
 }

@@ -507,6 +507,22 @@ pub struct SwingUpReport {
     pub max_abs_x_m: f64,
 }
 
+impl SwingUpReport {
+    /// The report of `episodes` episodes of which those that succeeded stayed within the band
+    /// after the times `times` (s, any order), the cart within `max_abs_x_m`.
+    pub fn of(times: &[f64], episodes: u32, max_abs_x_m: f64) -> Self {
+        let mut t = times.to_vec();
+        t.sort_by(f64::total_cmp);
+        SwingUpReport {
+            succeeded: t.len() as u32,
+            success_rate: t.len() as f64 / episodes.max(1) as f64,
+            median_time_to_upright_s: (!t.is_empty()).then(|| t[t.len() / 2]),
+            max_time_to_upright_s: t.last().copied(),
+            max_abs_x_m,
+        }
+    }
+}
+
 #[derive(Default)]
 struct Pool {
     episodes: u32,
@@ -522,7 +538,6 @@ struct Pool {
     settled: u32,
     interrupted: bool,
     swing_reported: bool,
-    swing_success: u32,
     swing_times: Vec<f64>,
     max_x: f64,
 }
@@ -602,7 +617,6 @@ fn pooled_episode(
         pool.settled += 1;
     }
     if swing && survived && last_far <= steps as f64 * dt - SWING_UP_HOLD_S + 0.5 * dt {
-        pool.swing_success += 1;
         pool.swing_times.push(last_far);
     }
     Ok(survived)
@@ -625,17 +639,7 @@ fn finish(name: &str, seconds: f64, settle: bool, pool: &Pool, region: Option<Re
         settle_s: (settle && pool.settled > 0).then(|| pool.settle_sum / pool.settled as f64),
         settled: settle.then_some(pool.settled),
         region,
-        swingup: pool.swing_reported.then(|| {
-            let mut t = pool.swing_times.clone();
-            t.sort_by(f64::total_cmp);
-            SwingUpReport {
-                succeeded: pool.swing_success,
-                success_rate: pool.swing_success as f64 / pool.episodes.max(1) as f64,
-                median_time_to_upright_s: (!t.is_empty()).then(|| t[t.len() / 2]),
-                max_time_to_upright_s: t.last().copied(),
-                max_abs_x_m: pool.max_x,
-            }
-        }),
+        swingup: pool.swing_reported.then(|| SwingUpReport::of(&pool.swing_times, pool.episodes, pool.max_x)),
         complete: !pool.interrupted,
     }
 }

@@ -23,7 +23,7 @@ fn observation(inputs: InputLayout) -> (&'static str, usize) {
         InputLayout::State | InputLayout::SinCos => {
             ("the Quanser IP02 single inverted pendulum: {x (m), alpha (rad), x_dot (m/s), alpha_dot (rad/s)}", 4)
         }
-        InputLayout::DipState => (
+        InputLayout::DipState | InputLayout::DipSinCos => (
             "the double inverted pendulum on the Quanser IP02: {x (m), alpha1 (rad), alpha2 (rad), x_dot (m/s), \
              alpha1_dot (rad/s), alpha2_dot (rad/s)}",
             6,
@@ -122,6 +122,10 @@ pub(super) fn files(n: &Network, source: &str) -> Vec<ExportFile> {
             "    a[0] = s[0];\n    a[1] = sinf(s[1]);\n    a[2] = cosf(s[1]);\n    a[3] = s[2];\n    a[4] = s[3];\n"
                 .into()
         }
+        InputLayout::DipSinCos => "    a[0] = s[0];\n    a[1] = sinf(s[1]);\n    a[2] = cosf(s[1]);\n    \
+                                   a[3] = sinf(s[2]);\n    a[4] = cosf(s[2]);\n    a[5] = s[3];\n    a[6] = s[4];\n    \
+                                   a[7] = s[5];\n"
+            .into(),
     };
     let _ = write!(
         o,

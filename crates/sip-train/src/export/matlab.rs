@@ -84,7 +84,7 @@ pub(super) fn files(n: &Network, source: &str) -> Vec<ExportFile> {
         writeln!(o, "%SIP_POLICY Gaussian policy for the Quanser IP02 single inverted pendulum (a deeper network).");
     let state = match n.inputs {
         InputLayout::State | InputLayout::SinCos => "S = [x; alpha; x_dot; alpha_dot] (m, rad, m/s, rad/s)",
-        InputLayout::DipState => {
+        InputLayout::DipState | InputLayout::DipSinCos => {
             "S = [x; alpha1; alpha2; x_dot; alpha1_dot; alpha2_dot] (m, rad, rad, m/s, rad/s, rad/s; the double pendulum)"
         }
     };
@@ -107,6 +107,9 @@ pub(super) fn files(n: &Network, source: &str) -> Vec<ExportFile> {
         }
         InputLayout::SinCos => {
             let _ = writeln!(o, "h = [s(1); sin(s(2)); cos(s(2)); s(3); s(4)];");
+        }
+        InputLayout::DipSinCos => {
+            let _ = writeln!(o, "h = [s(1); sin(s(2)); cos(s(2)); sin(s(3)); cos(s(3)); s(4); s(5); s(6)];");
         }
     }
     let _ = writeln!(o, "h = h .* [{}].';", m_row_of(&n.obs_scale));

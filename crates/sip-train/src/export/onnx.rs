@@ -130,6 +130,22 @@ pub(super) fn file(n: &Network, source: &str) -> ExportFile {
             nodes.push(node("Concat", &["f_x", "f_sin", "f_cos", "f_rates"], "features", axis));
             nodes.push(node("Mul", &["features", "obs_scale"], "h0", vec![]));
         }
+        InputLayout::DipSinCos => {
+            init.push(tensor_i64("three", &[3]));
+            init.push(tensor_i64("six", &[6]));
+            nodes.push(node("Slice", &["obs", "zero", "one", "one"], "f_x", vec![]));
+            nodes.push(node("Slice", &["obs", "one", "two", "one"], "f_alpha1", vec![]));
+            nodes.push(node("Slice", &["obs", "two", "three", "one"], "f_alpha2", vec![]));
+            nodes.push(node("Slice", &["obs", "three", "six", "one"], "f_rates", vec![]));
+            for link in ["1", "2"] {
+                nodes.push(node("Sin", &[&format!("f_alpha{link}")], &format!("f_sin{link}"), vec![]));
+                nodes.push(node("Cos", &[&format!("f_alpha{link}")], &format!("f_cos{link}"), vec![]));
+            }
+            let axis = vec![pb::AttributeProto { name: "axis".into(), i: 1, r#type: pb::ATTR_INT }];
+            let parts = ["f_x", "f_sin1", "f_cos1", "f_sin2", "f_cos2", "f_rates"];
+            nodes.push(node("Concat", &parts, "features", axis));
+            nodes.push(node("Mul", &["features", "obs_scale"], "h0", vec![]));
+        }
     }
     for (l, layer) in n.layers.iter().enumerate() {
         let (rows, cols) = (layer.w.len() as i64, layer.w.first().map_or(0, |r| r.len()) as i64);
@@ -156,7 +172,7 @@ pub(super) fn file(n: &Network, source: &str) -> ExportFile {
             "the Quanser IP02 single inverted pendulum ({widths} MLP, inputs `{inputs}` from obs [N, 4] = x, alpha, x_dot, \
              alpha_dot)"
         }
-        InputLayout::DipState => {
+        InputLayout::DipState | InputLayout::DipSinCos => {
             "the double inverted pendulum on the Quanser IP02 ({widths} MLP, inputs `{inputs}` from obs [N, 6] = x, \
              alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot)"
         }

@@ -69,6 +69,7 @@ pub(super) fn file(n: &Network, source: &str) -> ExportFile {
         InputLayout::State => "State",
         InputLayout::SinCos => "SinCos",
         InputLayout::DipState => "DipState",
+        InputLayout::DipSinCos => "DipSinCos",
     };
     let _ = writeln!(
         o,

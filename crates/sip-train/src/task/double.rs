@@ -17,7 +17,7 @@
 
 use super::{Evaluation, PlantConfig, TaskSpec};
 use crate::Error;
-use crate::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
+use crate::evaluate::double::{DipReport, DipScenario, DipSettings, dip_table, run_dip_scenario};
 use crate::evaluate::{Scenario, deployed};
 use crate::train::common::{derive_seed, stream};
 use crate::train::config::TrainConfig;
@@ -36,8 +36,9 @@ pub const EVALUATION: [DipScenario; 3] = [DipScenario::Nominal, DipScenario::Tap
 pub struct DoubleBalance;
 
 /// The double pendulum of the single pendulum's environment `e` with the joint and upper link
-/// `upper`: the IP02 and the lower link of `e`; the same integrator, period,
-/// limits, step limit, actuation, disturbances and reward; the reset box with `e`'s `alpha`
+/// `upper`: `e`'s task (the balance or the swing-up), the IP02 and the lower link of `e`; the
+/// same integrator, period, limits, step limit, actuation, disturbances and reward; the reset
+/// box with `e`'s `alpha`
 /// range for both links and its `alpha_dot` range for both rates; the sensor's noise and
 /// resolution of the pivot for the joint too; the randomisation's factors of `mp` for the
 /// joint's and upper link's masses, of `lp` for `l2` and of `bp` for `b2`.
@@ -47,6 +48,7 @@ pub fn dip_env_config(e: &EnvConfig, upper: &UpperLink) -> DipEnvConfig {
         |name: &str| PARAM_NAMES.iter().position(|n| *n == name).map_or((1.0, 1.0), |i| e.randomization.factors[i]);
     let s = e.sensor;
     DipEnvConfig {
+        task: e.task,
         params: DipParams { ip02: e.params, upper: *upper },
         integrator: e.integrator,
         dt: e.dt,
@@ -101,35 +103,57 @@ impl TaskSpec for DoubleBalance {
         net: &Network,
         interrupted: &dyn Fn() -> bool,
     ) -> Result<Option<Evaluation>, Error> {
-        let mut ctrl = deployed(net)?;
-        let base = dip_env_config(&cfg.nominal_env(), &cfg.upper);
         let settings = DipSettings {
             episodes: cfg.eval_episodes,
             seed: derive_seed(cfg.seed, stream::EVALUATION),
             tap_alpha_dot: cfg.tap_alpha_dot,
             ..DipSettings::default()
         };
-        let mut reports = Vec::new();
-        for s in EVALUATION {
-            let r = run_dip_scenario(&mut ctrl, &base, s, &settings, interrupted)?;
-            if !r.complete {
-                return Ok(None);
-            }
-            reports.push(r);
+        let Some(reports) = evaluation(cfg, net, &EVALUATION, &settings, interrupted)? else {
+            return Ok(None);
+        };
+        let line = format!("double pendulum, held-out episodes balanced: {}", counts(&reports, |r| r.survived));
+        Ok(Some(dip_evaluation(Vec::new(), reports, line)))
+    }
+}
+
+/// The double-pendulum evaluation after training of `net`: each of `scenarios` on the run's
+/// nominal double pendulum (its task's), `None` when interrupted.
+pub(super) fn evaluation(
+    cfg: &TrainConfig,
+    net: &Network,
+    scenarios: &[DipScenario],
+    settings: &DipSettings,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<Option<Vec<DipReport>>, Error> {
+    let mut ctrl = deployed(net)?;
+    let base = dip_env_config(&cfg.nominal_env(), &cfg.upper);
+    let mut reports = Vec::new();
+    for s in scenarios {
+        let r = run_dip_scenario(&mut ctrl, &base, *s, settings, interrupted)?;
+        if !r.complete {
+            return Ok(None);
         }
-        let verdict = reports
-            .iter()
-            .map(|r| format!("{} {}/{}", r.scenario, r.survived, r.episodes))
-            .collect::<Vec<_>>()
-            .join(", ");
-        Ok(Some(Evaluation {
-            json: reports.iter().map(|r| (r.scenario.clone(), json!(r))).collect::<serde_json::Map<_, _>>().into(),
-            reports: Vec::new(),
-            lines: vec![
-                dip_table(&reports).trim_end().to_string(),
-                format!("double pendulum, held-out episodes balanced: {verdict}"),
-            ],
-            traces: Vec::new(),
-        }))
+        reports.push(r);
+    }
+    Ok(Some(reports))
+}
+
+/// `scenario n/episodes, ...` of the reports, `n` what `count` reads of each.
+pub(super) fn counts(reports: &[DipReport], count: fn(&DipReport) -> u32) -> String {
+    reports.iter().map(|r| format!("{} {}/{}", r.scenario, count(r), r.episodes)).collect::<Vec<_>>().join(", ")
+}
+
+/// The [`Evaluation`] of the double pendulum's `reports`: `summary.json`'s object by scenario,
+/// the lines `first`, the table and `last`.
+pub(super) fn dip_evaluation(first: Vec<String>, reports: Vec<DipReport>, last: String) -> Evaluation {
+    let mut lines = first;
+    lines.push(dip_table(&reports).trim_end().to_string());
+    lines.push(last);
+    Evaluation {
+        json: reports.iter().map(|r| (r.scenario.clone(), json!(r))).collect::<serde_json::Map<_, _>>().into(),
+        reports: Vec::new(),
+        lines,
+        traces: Vec::new(),
     }
 }

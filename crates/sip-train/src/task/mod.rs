@@ -8,6 +8,7 @@
 //! * [`balance`]: the paper's task, keep the pendulum upright.
 //! * [`swingup`]: swing the pendulum up from hanging and balance it.
 //! * [`double`]: the double pendulum's balance.
+//! * [`double_swingup`]: the double pendulum's swing-up.
 //! * [`env`](mod@env): the environment of either pendulum, as the learners and the gate run it.
 //!
 //! Every loop, gate, report and exporter takes a task through [`TaskSpec`]: a new task is a
@@ -15,6 +16,7 @@
 
 pub mod balance;
 pub mod double;
+pub mod double_swingup;
 pub mod env;
 pub mod swingup;
 
@@ -86,6 +88,12 @@ impl SuccessTracker {
         {
             self.last_outside = t;
         }
+    }
+
+    /// The last time the pendulum was outside the band (0 for none, or for [`Success::Survived`]),
+    /// s: of an episode that held it upright, its time to upright.
+    pub fn held_since(&self) -> f64 {
+        self.last_outside
     }
 
     /// The verdict on an episode of `steps` steps of `dt` that ended as `end`.
@@ -226,12 +234,12 @@ pub fn gate_needed(cfg: &TrainConfig) -> Option<u32> {
     (cfg.gate.episodes > 0).then(|| cfg.gate.needed())
 }
 
-/// The task a run of `cfg` trains: [`spec`] of its task on its pendulum (the double
-/// pendulum's is its balance: [`TrainConfig::validate`] refuses any other).
+/// The task a run of `cfg` trains: [`spec`] of its task on its pendulum.
 pub fn of(cfg: &TrainConfig) -> &'static dyn TaskSpec {
-    match cfg.pendulum {
-        Pendulum::Single => spec(cfg.task),
-        Pendulum::Double => &double::DoubleBalance,
+    match (cfg.pendulum, cfg.task) {
+        (Pendulum::Single, task) => spec(task),
+        (Pendulum::Double, Task::Balance) => &double::DoubleBalance,
+        (Pendulum::Double, Task::SwingUp) => &double_swingup::DoubleSwingUp,
     }
 }
 

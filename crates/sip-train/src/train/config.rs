@@ -57,15 +57,28 @@ pub enum Preset {
     /// fresh 30-second episodes survive with the cart within 80 mm RMS, in three validations in
     /// a row. Chosen by measurement (docs/double.md).
     Double,
+    /// The double pendulum's swing-up (`pendulum = "double"`, `task = "swingup"`): the learned
+    /// swing-up's recipe on both links (PPO on an 8-64-64-2 ReLU network of both links' sines
+    /// and cosines, 15 s episodes from both hanging under the rig's imperfections, until 100
+    /// fresh swing-ups all end upright), with the validations held to a third of the env-steps
+    /// and a cap of 450 000 episodes (about 330 M steps). Measured (docs/double.md).
+    DoubleSwingUp,
 }
 
 impl Preset {
     /// Every preset.
-    pub const ALL: [Preset; 6] =
-        [Preset::Default, Preset::Nominal, Preset::Paper, Preset::SwingUp, Preset::Family, Preset::Double];
+    pub const ALL: [Preset; 7] = [
+        Preset::Default,
+        Preset::Nominal,
+        Preset::Paper,
+        Preset::SwingUp,
+        Preset::Family,
+        Preset::Double,
+        Preset::DoubleSwingUp,
+    ];
 
     /// The name on the command line, in files and in Python: `default`, `nominal`, `paper`,
-    /// `swingup`, `family` or `double`.
+    /// `swingup`, `family`, `double` or `double-swingup`.
     pub const fn name(self) -> &'static str {
         match self {
             Preset::Default => "default",
@@ -74,6 +87,7 @@ impl Preset {
             Preset::SwingUp => "swingup",
             Preset::Family => "family",
             Preset::Double => "double",
+            Preset::DoubleSwingUp => "double-swingup",
         }
     }
 
@@ -123,6 +137,10 @@ impl Preset {
                 ..ArsConfig::default()
             }),
             (Preset::Paper, Algo::Vpg) => AlgoConfig::Vpg(VpgConfig { restart_after: 0, ..VpgConfig::default() }),
+            (Preset::DoubleSwingUp, Algo::Ppo) => match Preset::SwingUp.algo(Algo::Ppo) {
+                AlgoConfig::Ppo(p) => AlgoConfig::Ppo(PpoConfig { validation_share: 1.0 / 3.0, ..p }),
+                other => other,
+            },
             (Preset::SwingUp, Algo::Ppo) => AlgoConfig::Ppo(PpoConfig {
                 lr: 3e-4,
                 lr_schedule: LrSchedule::Constant,
@@ -803,6 +821,12 @@ impl TrainConfig {
             Preset::Default => Self::robust(nominal),
             Preset::SwingUp => Self::swing_up(nominal),
             Preset::Double => Self::double(nominal),
+            Preset::DoubleSwingUp => Self {
+                pendulum: Pendulum::Double,
+                algo: p.algo(Algo::Ppo),
+                max_trials: 450_000,
+                ..Self::swing_up(nominal)
+            },
             Preset::Family => {
                 let mut cfg = Self::robust(nominal);
                 for (name, range) in FAMILY_RANGES {
@@ -1163,10 +1187,10 @@ impl TrainConfig {
             return bad("upper", "belongs to the double pendulum (pendulum = \"double\")");
         }
         if self.pendulum == Pendulum::Double {
-            if self.task != Task::Balance {
+            if self.task == Task::SwingUp && self.swingup.spread_starts != 0.0 {
                 return bad(
-                    "task",
-                    "the double pendulum's task is the balance (pendulum = \"double\" needs task = \"balance\")",
+                    "swingup.spread_starts",
+                    "is not used by the double pendulum's swing-up (its episodes start near hanging; set 0)",
                 );
             }
             if self.curriculum_trials != 0 {

@@ -1,0 +1,108 @@
+//! The double pendulum's swing-up: swing both links up from hanging and balance them
+//! (`pendulum = "double"`, `task = "swingup"`).
+//!
+//! | | |
+//! |---|---|
+//! | dynamics | [`sip_dynamics::dip_env::DipEnv`] of [`sip_dynamics::Task::SwingUp`]: starts in the reset box around both links hanging, the angles free, ends off the track; the alive term of the reward the mean of both links' `(1 + cos alpha_i) / 2` |
+//! | plant | the IP02 and lower link of `[params]`, the joint and upper link of `[upper]` |
+//! | policy | `[x, sin alpha1, cos alpha1, sin alpha2, cos alpha2, x_dot, alpha1_dot, alpha2_dot]` (input layout `dip_sin_cos`) scaled by `swingup.obs_scale` (its sine, cosine and rate scales for both links), the hidden layers of `swingup.hidden`, the Gaussian head; trained in f32 |
+//! | training | as the single swing-up's: the track of `swingup.track_m`, the pairings of the rig's measurement and delay with exact ones under `swingup.mixed_sensing` |
+//! | gate | an episode succeeds when it stays on the track with both links within 10 deg of upright for its last 3 s |
+//! | evaluation and scenarios | `sip eval --double --task swingup`'s nine ([`DipScenario::SWING_UP`]), near-hanging starts |
+//!
+//! `swingup.spread_starts` does not apply: the double pendulum's episodes start where its reset
+//! puts them. Trained by PPO, as the single swing-up (docs/double.md reports what it reaches).
+
+use super::double::{counts, dip_env_config, dip_evaluation, evaluation};
+use super::swingup::{SwingUp, variant};
+use super::{Evaluation, NetShape, PlantConfig, Precision, Success, TaskSpec};
+use crate::Error;
+use crate::evaluate::Scenario;
+use crate::evaluate::double::{DipScenario, DipSettings};
+use crate::train::config::TrainConfig;
+use crate::train::record::TrialRecord;
+use sip_dynamics::EnvConfig;
+use sip_policy::file::Network;
+use sip_policy::net::InputLayout;
+
+/// The double pendulum's swing-up task.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DoubleSwingUp;
+
+impl DoubleSwingUp {
+    /// The feature scales of `dip_sin_cos` from the single swing-up's `[x, sin, cos, x_dot,
+    /// alpha_dot]`: each link's sine and cosine by the angle's, both links' rates by the rate's.
+    pub fn obs_scale_of(s: &[f64; 5]) -> Vec<f64> {
+        vec![s[0], s[1], s[2], s[1], s[2], s[3], s[4], s[4]]
+    }
+}
+
+impl TaskSpec for DoubleSwingUp {
+    fn inputs(&self) -> InputLayout {
+        InputLayout::DipSinCos
+    }
+
+    fn obs_scale(&self, cfg: &TrainConfig) -> Vec<f64> {
+        Self::obs_scale_of(&cfg.swingup.obs_scale)
+    }
+
+    fn policy_shape(&self, cfg: &TrainConfig) -> NetShape {
+        SwingUp.policy_shape(cfg)
+    }
+
+    fn value_shape(&self, cfg: &TrainConfig, value_hidden: usize) -> NetShape {
+        SwingUp.value_shape(cfg, value_hidden)
+    }
+
+    fn precision(&self) -> Precision {
+        Precision::F32
+    }
+
+    fn plant(&self, cfg: &TrainConfig, k: u32) -> PlantConfig {
+        let track = EnvConfig { x_limit: cfg.swingup.track_m, ..cfg.env_config() };
+        PlantConfig::Double(dip_env_config(&variant(&track, cfg.swingup.mixed_sensing, k), &cfg.upper))
+    }
+
+    fn success(&self) -> Success {
+        SwingUp.success()
+    }
+
+    fn worth_validating(&self, failed: usize, total: usize) -> bool {
+        SwingUp.worth_validating(failed, total)
+    }
+
+    fn scenarios(&self) -> &'static [Scenario] {
+        &[]
+    }
+
+    fn default_run_dir(&self, seed: u64) -> String {
+        format!("runs/double-swingup-seed-{seed}")
+    }
+
+    fn trial_noun(&self) -> &'static str {
+        "episode"
+    }
+
+    fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error> {
+        SwingUp.learning_curve_svg(cfg, history)
+    }
+
+    /// Every swing-up scenario of `sip eval --double --task swingup` on the full track, from
+    /// the same starts (`sip eval`'s seed 0).
+    fn evaluate(
+        &self,
+        cfg: &TrainConfig,
+        net: &Network,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<Option<Evaluation>, Error> {
+        let settings =
+            DipSettings { episodes: cfg.eval_episodes, tap_alpha_dot: cfg.tap_alpha_dot, ..DipSettings::default() };
+        let Some(reports) = evaluation(cfg, net, DipScenario::SWING_UP, &settings, interrupted)? else {
+            return Ok(None);
+        };
+        let first = format!("held-out evaluation ({} near-hanging starts per scenario):", cfg.eval_episodes);
+        let upright = counts(&reports, |r| r.swingup.map_or(0, |u| u.succeeded));
+        let last = format!("double swing-up, held-out episodes upright for the last 3 s: {upright}");
+        Ok(Some(dip_evaluation(vec![first], reports, last)))
+    }
+}
