@@ -61,7 +61,7 @@ pub enum Preset {
     /// swing-up's recipe on both links (PPO on an 8-64-64-2 ReLU network of both links' sines
     /// and cosines, 15 s episodes from both hanging under the rig's imperfections, until 100
     /// fresh swing-ups all end upright), with the validations held to a third of the env-steps
-    /// and a cap of 450 000 episodes (about 330 M steps). Measured (docs/double.md).
+    /// and a cap of 450 000 episodes (about 330 M training steps). Measured (docs/double.md).
     DoubleSwingUp,
 }
 
