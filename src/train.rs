@@ -5,6 +5,7 @@ use crate::{CmdResult, Failure, Flag, parse_floats, parse_list, runtime, signals
 use indicatif::{ProgressBar, ProgressStyle};
 use sip_dynamics::Task;
 use sip_train::output::{RunDir, RunKind, read_text};
+use sip_train::train::config::Pendulum;
 use sip_train::train::settings;
 use sip_train::train::sweep::{Axis, PAPER_GAMMAS, PAPER_LRS, SweepConfig, markdown, run_sweep, summarise};
 use sip_train::{Algo, StopCause, TrainConfig, report, task};
@@ -58,12 +59,8 @@ fn name_value<'a>(flag: &str, s: &'a str) -> CmdResult<(&'a str, &'a str)> {
 /// the file and the flags both go through [`TrainConfig::with_overrides`]. Errors name the flag
 /// (or the config-file key).
 pub fn resolve(args: &TrainArgs) -> CmdResult<TrainConfig> {
-    let default_preset = match (args.task, args.double) {
-        (Some(Task::SwingUp), true) => sip_train::Preset::DoubleSwingUp,
-        (Some(Task::SwingUp), false) => sip_train::Preset::SwingUp,
-        (_, true) => sip_train::Preset::Double,
-        _ => sip_train::Preset::Default,
-    };
+    let pendulum = if args.double { Pendulum::Double } else { Pendulum::Single };
+    let default_preset = sip_train::Preset::default_for(args.task.unwrap_or_default(), pendulum);
     let mut cfg = TrainConfig::preset(args.preset.unwrap_or(default_preset));
     if let Some(path) = &args.config {
         let text = read_text(path, MAX_CONFIG_BYTES).flag("--config")?;

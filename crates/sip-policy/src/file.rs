@@ -365,10 +365,10 @@ impl Network {
     fn from_v2(o: &Map<String, Value>) -> Result<Self, FileError> {
         Self::unknown_keys(o, &V2_KEYS, 2)?;
         let get = |k: &str| o.get(k).ok_or_else(|| err(k, "missing"));
-        let inputs = get("inputs")?
-            .as_str()
-            .and_then(InputLayout::from_name)
-            .ok_or_else(|| err("inputs", "expected \"state\", \"sin_cos\", \"dip_state\" or \"dip_sin_cos\""))?;
+        let inputs = get("inputs")?.as_str().and_then(InputLayout::from_name).ok_or_else(|| {
+            let names: Vec<String> = InputLayout::ALL.iter().map(|l| format!("\"{}\"", l.name())).collect();
+            err("inputs", format!("expected one of {}", names.join(", ")))
+        })?;
         let layers_v = get("layers")?.as_array().ok_or_else(|| err("layers", "expected an array"))?;
         if layers_v.is_empty() || layers_v.len() > MAX_LAYERS {
             return Err(err("layers", format!("expected 1 to {MAX_LAYERS} layers, got {}", layers_v.len())));

@@ -10,7 +10,9 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyFloat;
 use serde_json::{Value, json};
+use sip_dynamics::Task;
 use sip_policy::file::{NetF32, Network};
+use sip_train::train::config::Pendulum;
 use sip_train::{Preset, TrainConfig};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -236,10 +238,10 @@ pub(crate) fn train_config(settings: &str) -> Result<TrainConfig, String> {
     let double = obj.get("pendulum").and_then(Value::as_str) == Some("double");
     let preset = match obj.remove("preset") {
         // As `train --task swingup` and `train --double`: their own presets unless one is named.
-        None | Some(Value::Null) if swing && double => Preset::DoubleSwingUp,
-        None | Some(Value::Null) if swing => Preset::SwingUp,
-        None | Some(Value::Null) if double => Preset::Double,
-        None | Some(Value::Null) => Preset::Default,
+        None | Some(Value::Null) => Preset::default_for(
+            if swing { Task::SwingUp } else { Task::Balance },
+            if double { Pendulum::Double } else { Pendulum::Single },
+        ),
         Some(Value::String(s)) => Preset::from_name(&s).ok_or_else(|| {
             let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
             format!("unknown preset `{s}` (expected {})", names.join(" or "))

@@ -29,14 +29,14 @@
 
 use crate::Error;
 use crate::evaluate::runner::{EpisodeEnd, StepRecord, run_episode};
-use crate::evaluate::scenario::{SWING_UP_BAND_DEG, SWING_UP_HOLD_S, SwingUpReport};
+use crate::evaluate::scenario::{SWING_UP_SECONDS, SwingUpReport};
 use crate::task::env::Tilt;
 use crate::task::{Success, SuccessTracker};
 use serde::Serialize;
 use sip_control::Controller;
 use sip_dynamics::dip::DipState;
 use sip_dynamics::dip_env::{DipEnv, DipEnvConfig, DipRandomization, DipSensorConfig};
-use sip_dynamics::{RandomTaps, SWING_UP_STEPS, Tap, Task};
+use sip_dynamics::{RandomTaps, Tap, Task};
 
 /// One scenario of the double pendulum (the [module docs](self)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -108,12 +108,12 @@ impl DipScenario {
         }
     }
 
-    /// Episode length of the task `task`, s: [`DipScenario::seconds`] on the balance, 15 s
-    /// ([`SWING_UP_STEPS`] at the paper's 50 Hz) on the swing-up.
+    /// Episode length of the task `task`, s: [`DipScenario::seconds`] on the balance,
+    /// [`SWING_UP_SECONDS`] (15 s) on the swing-up.
     pub fn seconds_of(self, task: Task) -> f64 {
         match task {
             Task::Balance => self.seconds(),
-            Task::SwingUp => SWING_UP_STEPS as f64 / 50.0,
+            Task::SwingUp => SWING_UP_SECONDS,
         }
     }
 
@@ -296,13 +296,15 @@ impl Pool {
         interrupted: &dyn Fn() -> bool,
     ) -> Result<bool, Error> {
         let limit = env.config().voltage_limit;
-        let mut judge =
-            SuccessTracker::new(Success::HeldUpright { band_deg: SWING_UP_BAND_DEG, hold_s: SWING_UP_HOLD_S });
+        // The swing-up's judge (the balance's success is its survival).
+        let mut judge = (env.config().task == Task::SwingUp).then(|| SuccessTracker::new(Success::SWING_UP));
         let end = run_episode(ctrl, env, initial, steps, interrupted, &mut |r: &StepRecord<DipState>| {
             if r.step == 0 {
                 return;
             }
-            judge.observe(r.t, r.state.tilt());
+            if let Some(j) = judge.as_mut() {
+                j.observe(r.t, r.state.tilt());
+            }
             self.steps += 1;
             self.saturated += u64::from(r.voltage.abs() >= limit);
             self.max_a1 = self.max_a1.max(r.state.alpha1.abs());
@@ -320,8 +322,8 @@ impl Pool {
         self.episodes += 1;
         self.survived += u32::from(end == EpisodeEnd::Survived);
         self.survival_s += end.survived_steps(steps) as f64 * dt;
-        if judge.succeeded(end, steps, dt) {
-            self.upright_times.push(judge.held_since());
+        if let Some(j) = judge.filter(|j| j.succeeded(end, steps, dt)) {
+            self.upright_times.push(j.held_since());
         }
         Ok(end == EpisodeEnd::Survived)
     }

@@ -31,6 +31,7 @@
 
 use crate::Error;
 use crate::evaluate::runner::{EpisodeEnd, StepRecord, TracePoint, run_episode};
+use crate::task::{Success, SuccessTracker};
 use crate::train::common::derive_seed;
 use crate::train::conditions::RandomizeConfig;
 use rand::SeedableRng;
@@ -560,8 +561,7 @@ fn pooled_episode(
     let mut last_outside: Option<f64> = None;
     let swing = env.config().task == Task::SwingUp;
     pool.swing_reported |= swing;
-    // Swing-up: the last time the pendulum was further than SWING_UP_BAND_DEG from upright.
-    let mut last_far = 0.0;
+    let mut judge = swing.then(|| SuccessTracker::new(Success::SWING_UP));
     if let Some(tr) = trace.as_deref_mut() {
         tr.clear();
     }
@@ -578,8 +578,8 @@ fn pooled_episode(
         let alpha = if swing { wrap_angle(s.alpha) } else { s.alpha };
         pool.max_alpha = pool.max_alpha.max(alpha.abs());
         pool.max_x = pool.max_x.max(s.x.abs());
-        if swing && alpha.abs() > SWING_UP_BAND_DEG.to_radians() {
-            last_far = r.t;
+        if let Some(j) = judge.as_mut() {
+            j.observe(r.t, s.alpha);
         }
         pool.sum_x2 += s.x * s.x;
         pool.sum_v2 += r.voltage * r.voltage;
@@ -616,8 +616,8 @@ fn pooled_episode(
         pool.settle_sum += s;
         pool.settled += 1;
     }
-    if swing && survived && last_far <= steps as f64 * dt - SWING_UP_HOLD_S + 0.5 * dt {
-        pool.swing_times.push(last_far);
+    if let Some(j) = judge.filter(|j| j.succeeded(end, steps, dt)) {
+        pool.swing_times.push(j.held_since());
     }
     Ok(survived)
 }

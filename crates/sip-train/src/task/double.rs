@@ -38,10 +38,9 @@ pub struct DoubleBalance;
 /// The double pendulum of the single pendulum's environment `e` with the joint and upper link
 /// `upper`: `e`'s task (the balance or the swing-up), the IP02 and the lower link of `e`; the
 /// same integrator, period, limits, step limit, actuation, disturbances and reward; the reset
-/// box with `e`'s `alpha`
-/// range for both links and its `alpha_dot` range for both rates; the sensor's noise and
-/// resolution of the pivot for the joint too; the randomisation's factors of `mp` for the
-/// joint's and upper link's masses, of `lp` for `l2` and of `bp` for `b2`.
+/// box with `e`'s `alpha` range for both links and its `alpha_dot` range for both rates; the
+/// sensor's noise and resolution of the pivot for the joint too; the randomisation's factors
+/// of `mp` for the joint's and upper link's masses, of `lp` for `l2` and of `bp` for `b2`.
 pub fn dip_env_config(e: &EnvConfig, upper: &UpperLink) -> DipEnvConfig {
     let both = |a: [f64; 4]| [a[0], a[1], a[1], a[2], a[3], a[3]];
     let factor =

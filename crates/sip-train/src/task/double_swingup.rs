@@ -14,14 +14,13 @@
 //! puts them. Trained by PPO, as the single swing-up (docs/double.md reports what it reaches).
 
 use super::double::{counts, dip_env_config, dip_evaluation, evaluation};
-use super::swingup::{SwingUp, variant};
+use super::swingup::SwingUp;
 use super::{Evaluation, NetShape, PlantConfig, Precision, Success, TaskSpec};
 use crate::Error;
 use crate::evaluate::Scenario;
 use crate::evaluate::double::{DipScenario, DipSettings};
 use crate::train::config::TrainConfig;
 use crate::train::record::TrialRecord;
-use sip_dynamics::EnvConfig;
 use sip_policy::file::Network;
 use sip_policy::net::InputLayout;
 
@@ -29,21 +28,16 @@ use sip_policy::net::InputLayout;
 #[derive(Debug, Clone, Copy, Default)]
 pub struct DoubleSwingUp;
 
-impl DoubleSwingUp {
-    /// The feature scales of `dip_sin_cos` from the single swing-up's `[x, sin, cos, x_dot,
-    /// alpha_dot]`: each link's sine and cosine by the angle's, both links' rates by the rate's.
-    pub fn obs_scale_of(s: &[f64; 5]) -> Vec<f64> {
-        vec![s[0], s[1], s[2], s[1], s[2], s[3], s[4], s[4]]
-    }
-}
-
 impl TaskSpec for DoubleSwingUp {
     fn inputs(&self) -> InputLayout {
         InputLayout::DipSinCos
     }
 
+    /// The single swing-up's `[x, sin, cos, x_dot, alpha_dot]` scales: each link's sine and
+    /// cosine by the angle's, both links' rates by the rate's.
     fn obs_scale(&self, cfg: &TrainConfig) -> Vec<f64> {
-        Self::obs_scale_of(&cfg.swingup.obs_scale)
+        let s = cfg.swingup.obs_scale;
+        vec![s[0], s[1], s[2], s[1], s[2], s[3], s[4], s[4]]
     }
 
     fn policy_shape(&self, cfg: &TrainConfig) -> NetShape {
@@ -55,12 +49,16 @@ impl TaskSpec for DoubleSwingUp {
     }
 
     fn precision(&self) -> Precision {
-        Precision::F32
+        SwingUp.precision()
     }
 
+    /// The single swing-up's environment `k` (its track, its pairing of measurement and
+    /// delay) carried onto the double pendulum.
     fn plant(&self, cfg: &TrainConfig, k: u32) -> PlantConfig {
-        let track = EnvConfig { x_limit: cfg.swingup.track_m, ..cfg.env_config() };
-        PlantConfig::Double(dip_env_config(&variant(&track, cfg.swingup.mixed_sensing, k), &cfg.upper))
+        match SwingUp.plant(cfg, k) {
+            PlantConfig::Single(e) => PlantConfig::Double(dip_env_config(&e, &cfg.upper)),
+            double => double,
+        }
     }
 
     fn success(&self) -> Success {

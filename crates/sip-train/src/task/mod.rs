@@ -21,6 +21,7 @@ pub mod env;
 pub mod swingup;
 
 use crate::Error;
+use crate::evaluate::scenario::{SWING_UP_BAND_DEG, SWING_UP_HOLD_S};
 use crate::evaluate::{EpisodeEnd, Scenario, ScenarioReport, TracePoint};
 use crate::train::config::Pendulum;
 use crate::train::config::TrainConfig;
@@ -65,6 +66,12 @@ pub enum Success {
         /// How long the pendulum must stay in it at the end, s.
         hold_s: f64,
     },
+}
+
+impl Success {
+    /// The swing-up's rule, either pendulum's: within [`SWING_UP_BAND_DEG`] of upright for the
+    /// last [`SWING_UP_HOLD_S`] (the gate's, and every swing-up evaluation's).
+    pub const SWING_UP: Success = Success::HeldUpright { band_deg: SWING_UP_BAND_DEG, hold_s: SWING_UP_HOLD_S };
 }
 
 /// Follows one episode for its [`Success`]: fed every step's time and angle.

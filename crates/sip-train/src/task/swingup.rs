@@ -10,7 +10,6 @@
 
 use super::{Evaluation, NetShape, PlantConfig, Precision, Success, TaskSpec};
 use crate::Error;
-use crate::evaluate::scenario::{SWING_UP_BAND_DEG, SWING_UP_HOLD_S};
 use crate::evaluate::verdict::{swing_table, swing_verdict};
 use crate::evaluate::{Scenario, ScenarioSettings, policy_controller, run_scenario};
 use crate::train::config::TrainConfig;
@@ -65,7 +64,7 @@ impl TaskSpec for SwingUp {
     }
 
     fn success(&self) -> Success {
-        Success::HeldUpright { band_deg: SWING_UP_BAND_DEG, hold_s: SWING_UP_HOLD_S }
+        Success::SWING_UP
     }
 
     fn worth_validating(&self, _failed: usize, total: usize) -> bool {

@@ -91,6 +91,17 @@ impl Preset {
         }
     }
 
+    /// The preset a run of `task` on `pendulum` starts from when none is named (`train --task
+    /// swingup`, `--double`, both; `sip_py.train(task=..., pendulum=...)`): the task's own.
+    pub fn default_for(task: Task, pendulum: Pendulum) -> Self {
+        match (task, pendulum) {
+            (Task::SwingUp, Pendulum::Double) => Preset::DoubleSwingUp,
+            (Task::SwingUp, Pendulum::Single) => Preset::SwingUp,
+            (Task::Balance, Pendulum::Double) => Preset::Double,
+            (Task::Balance, Pendulum::Single) => Preset::Default,
+        }
+    }
+
     /// Inverse of [`Preset::name`].
     pub fn from_name(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|p| p.name() == s)
@@ -821,12 +832,10 @@ impl TrainConfig {
             Preset::Default => Self::robust(nominal),
             Preset::SwingUp => Self::swing_up(nominal),
             Preset::Double => Self::double(nominal),
-            Preset::DoubleSwingUp => Self {
-                pendulum: Pendulum::Double,
-                algo: p.algo(Algo::Ppo),
-                max_trials: 450_000,
-                ..Self::swing_up(nominal)
-            },
+            // `swing_up` takes this preset's PPO.
+            Preset::DoubleSwingUp => {
+                Self { pendulum: Pendulum::Double, max_trials: 450_000, ..Self::swing_up(nominal) }
+            }
             Preset::Family => {
                 let mut cfg = Self::robust(nominal);
                 for (name, range) in FAMILY_RANGES {
