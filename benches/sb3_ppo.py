@@ -1,7 +1,7 @@
 """Stable-Baselines3 PPO beside sip's PPO, in one run, on the same plant (issue 15).
 
     .venv/bin/python -m pip install stable-baselines3   # torch; only this script needs it
-    .venv/bin/python benches/sb3_ppo.py [--seeds 5] [--max-steps 2000000]
+    .venv/bin/python benches/sb3_ppo.py [--seeds 5] [--max-steps 2000000] [--precision f32]
 
 Both train PPO with the same hyperparameters (those of `sip train --preset nominal --algo ppo`:
 16 environments x 128 steps, 4 epochs of 4 minibatches of 512, Adam at 1e-3, gamma 0.99,
@@ -10,7 +10,9 @@ observation normalisation, a 64-unit ReLU policy and a separate 64-unit ReLU val
 the paper's plant (`sip_py/QuanserSIP-v0`: the same Rust `Env`, reached through Gymnasium for
 SB3) until the paper's criterion: the first episode that lasts 500 steps. The wall time to that
 episode is compared seed by seed; SB3 runs on one thread (`torch.set_num_threads(1)`), and sip
-trains single-threaded too (`RAYON_NUM_THREADS=1`, set before `sip_py` is imported).
+trains single-threaded too (`RAYON_NUM_THREADS=1`, set before `sip_py` is imported). sip's
+networks train in f32 as SB3's do (`--precision f64`: sip's f64 networks, the bits of its runs
+before f32 became the default).
 
 Differences that remain (neither library offers the other's choice): SB3's Gaussian has a
 state-independent log-std parameter and samples `tanh`-free unclipped actions clipped by the
@@ -112,8 +114,10 @@ def sb3_run(seed: int, max_steps: int) -> tuple[bool, int, int, float]:
     return cb.success, cb.trials, int(model.num_timesteps), wall
 
 
-def sip_run(seed: int) -> tuple[bool, int, int, float]:
-    r = sip_py.train(preset="nominal", algo="ppo", seed=seed, max_trials=200_000)
+def sip_run(seed: int, precision: str) -> tuple[bool, int, int, float]:
+    r = sip_py.train(
+        preset="nominal", algo={"name": "ppo", "precision": precision}, seed=seed, max_trials=200_000
+    )
     return bool(r["success"]), int(r["trials"]), int(r["steps"]), float(r["wall_seconds"])
 
 
@@ -121,11 +125,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--max-steps", type=int, default=2_000_000, help="SB3's step budget per seed")
+    ap.add_argument("--precision", choices=["f32", "f64"], default="f32", help="sip's networks' scalar")
     args = ap.parse_args()
     gym.make("sip_py/QuanserSIP-v0").close()  # registered by importing sip_py
     rows = []
     for seed in range(args.seeds):
-        s = sip_run(seed)
+        s = sip_run(seed, args.precision)
         b = sb3_run(seed, args.max_steps)
         rows.append((seed, s, b))
         print(f"seed {seed}: sip {s}  sb3 {b}", file=sys.stderr, flush=True)

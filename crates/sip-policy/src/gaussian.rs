@@ -22,8 +22,15 @@
 //! `L = -(1/N) sum_t min(r_t A_t, clip(r_t, 1 - clip, 1 + clip) A_t) - eps (1/N) sum_t H_t`; its
 //! gradient is `A_t r_t grad log pi` where the unclipped term is the minimum and 0 where the
 //! clipped one is. The head's terms are computed in f64 whatever the network's scalar.
+//!
+//! Both losses evaluate the head over the whole minibatch in one vectorised kernel per loss
+//! (compiled for the widest vector unit, as the network's kernels are; its `exp`, `log` and
+//! `log1p` are [`crate::math`]'s, which have `libm`'s bits), then sum the per-sample terms in
+//! sample order: the same bits as the sample-by-sample formulas, on every vector unit.
 
 use crate::file::{Dense, Network};
+use crate::kernel::widest;
+use crate::math;
 use crate::mlp::{Mlp, MlpWorkspace, Scalar};
 use crate::net::{Activation, GaussianHead, InputLayout};
 use crate::{Error, InitScheme};
@@ -32,10 +39,45 @@ use rand::Rng;
 const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 
 /// `log N(a; mu, sigma)`, the log-likelihood every training path uses.
-#[inline]
+#[inline(always)]
 pub fn gaussian_log_prob(a: f64, mu: f64, sigma: f64) -> f64 {
+    log_prob_given_ln_sigma(a, mu, sigma, libm::log(sigma))
+}
+
+/// [`gaussian_log_prob`] with `ln sigma` already at hand ([`distributions`]): the same bits.
+#[inline(always)]
+pub fn log_prob_given_ln_sigma(a: f64, mu: f64, sigma: f64, ln_sigma: f64) -> f64 {
     let z = (a - mu) / sigma;
-    -0.5 * z * z - libm::log(sigma) - HALF_LN_2PI
+    -0.5 * z * z - ln_sigma - HALF_LN_2PI
+}
+
+/// The head's distribution for a batch of outputs (`out`: `o0, o1` of each sample, one after
+/// the other): `mu`, `sigma` and `ln sigma` of sample `t` into element `t` of each (which must
+/// hold as many as there are samples). One vectorised pass; the bits of
+/// [`GaussianHead::distribution`] and of `libm::log`.
+pub fn distributions(head: &GaussianHead, out: &[f64], mu: &mut [f64], sigma: &mut [f64], ln_sigma: &mut [f64]) {
+    let (o, _) = out.as_chunks::<2>();
+    distribution_columns(*head, o, mu, sigma, ln_sigma);
+}
+
+widest! {
+    /// [`distributions`] on the widest vector unit.
+    fn distribution_columns(head: GaussianHead, o: &[[f64; 2]], mu: &mut [f64], sigma: &mut [f64], ln_sigma: &mut [f64]) {
+        for (((o, m), s), l) in o.iter().zip(mu.iter_mut()).zip(sigma.iter_mut()).zip(ln_sigma.iter_mut()) {
+            (*m, *s) = lane_distribution(&head, *o);
+            *l = math::log(*s);
+        }
+    }
+}
+
+/// [`GaussianHead::distribution`] by [`crate::math`]'s functions, for the vectorised loops
+/// (the same bits; the scalar paths keep `libm`'s calls, faster one at a time).
+#[inline(always)]
+fn lane_distribution(head: &GaussianHead, o: [f64; 2]) -> (f64, f64) {
+    let z = o[1];
+    let a = if z < 0.0 { -z } else { z };
+    let softplus = (if z > 0.0 { z } else { 0.0 }) + math::log1p(math::exp(-a));
+    (o[0] * head.mean_scale, softplus * head.std_scale + head.std_floor)
 }
 
 /// Everything of the head at one step that does not depend on the step's weight.
@@ -52,13 +94,13 @@ pub(crate) struct Head {
 }
 
 impl Head {
-    #[inline]
+    #[inline(always)]
     pub(crate) fn new(head: &GaussianHead, o: [f64; 2], action: f64) -> Self {
-        let (mu, sigma) = head.distribution(o);
+        let (mu, sigma) = lane_distribution(head, o);
         let diff = action - mu;
         let inv_s = 1.0 / sigma;
         let zsc = diff * inv_s;
-        let ln_s = libm::log(sigma);
+        let ln_s = math::log(sigma);
         Head {
             logp: -0.5 * zsc * zsc - ln_s - HALF_LN_2PI,
             entropy: ln_s + HALF_LN_2PI + 0.5,
@@ -67,7 +109,7 @@ impl Head {
             zsc,
             inv_s,
             // d softplus / dz
-            sig: 1.0 / (1.0 + libm::exp(-o[1])),
+            sig: 1.0 / (1.0 + math::exp(-o[1])),
             ms: head.mean_scale,
             ss: head.std_scale,
         }
@@ -76,7 +118,7 @@ impl Head {
     /// `dL/dO` for the loss `-w log pi - eps H`:
     /// `dlogp/dmu = diff / sigma^2`, `dlogp/dsigma = diff^2 / sigma^3 - 1 / sigma`,
     /// `dH/dsigma = 1 / sigma`.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn grad(&self, w: f64, eps: f64) -> [f64; 2] {
         let dmu = -w * self.zsc * self.inv_s;
         let dsigma = -w * (self.zsc * self.zsc - 1.0) * self.inv_s - eps * self.inv_s;
@@ -202,6 +244,14 @@ impl<T: Scalar> GaussianPolicy<T> {
         Ok(self.head.distribution([o[0].to_f64(), o[1].to_f64()]))
     }
 
+    /// The mean action for one sample's scaled features, V: the first of
+    /// [`GaussianPolicy::distribution`], without the standard deviation.
+    pub fn mean(&self, features: &[T]) -> Result<f64, Error> {
+        let mut o = [T::ZERO; 2];
+        self.net.forward_one(features, &mut o)?;
+        Ok(o[0].to_f64() * self.head.mean_scale)
+    }
+
     /// True when every parameter is representable by the f32 inference (finite after rounding
     /// to f32): what a diverging run must keep to be deployable.
     pub fn is_f32_finite(&self) -> bool {
@@ -239,17 +289,19 @@ impl<T: Scalar> GaussianPolicy<T> {
         if !(actions.iter().all(finite) && weights.iter().all(finite) && entropy_coef.is_finite()) {
             return Err(Error::NonFiniteInput);
         }
-        let mut d_out = core::mem::take(ws.d_out());
-        d_out.clear();
+        let mut cols = core::mem::take(ws.head());
         let out = self.net.forward(features, ws)?;
+        let [o0, o1, d0, d1, term, mu, sigma] = columns(&mut cols, out);
+        vpg_head(self.head, o0, o1, actions, weights, entropy_coef, [d0, d1, term, mu, sigma]);
         let (mut loss, mut sum_mu, mut sum_sigma) = (0.0, 0.0, 0.0);
-        for (t, o) in out.chunks_exact(2).enumerate() {
-            let h = Head::new(&self.head, [o[0].to_f64(), o[1].to_f64()], actions[t]);
-            loss += -weights[t] * h.logp - entropy_coef * h.entropy;
-            sum_mu += h.mu;
-            sum_sigma += h.sigma;
-            d_out.extend(h.grad(weights[t], entropy_coef).map(T::from_f64));
+        for t in 0..n {
+            loss += term[t];
+            sum_mu += mu[t];
+            sum_sigma += sigma[t];
         }
+        let mut d_out = core::mem::take(ws.d_out());
+        interleave(d0, d1, &mut d_out);
+        *ws.head() = cols;
         let result = self.net.backward(&d_out, ws, grad);
         *ws.d_out() = d_out;
         result?;
@@ -276,29 +328,116 @@ impl<T: Scalar> GaussianPolicy<T> {
         if features.len() != n * self.net.inputs() || logp_old.len() != n || advantages.len() != n {
             return Err(Error::HiddenSizeMismatch);
         }
-        let mut d_out = core::mem::take(ws.d_out());
-        d_out.clear();
+        let mut cols = core::mem::take(ws.head());
         let out = self.net.forward(features, ws)?;
         let inv_n = 1.0 / n.max(1) as f64;
         let eps = entropy_coef * inv_n;
+        let [o0, o1, d0, d1, loss, entropy, kl, clipped] = columns(&mut cols, out);
+        let k = PpoTerms { clip, inv_n, eps };
+        ppo_head(self.head, o0, o1, actions, logp_old, advantages, k, [d0, d1, loss, entropy, kl, clipped]);
         let mut stats = PpoStats::default();
-        for (t, o) in out.chunks_exact(2).enumerate() {
-            let h = Head::new(&self.head, [o[0].to_f64(), o[1].to_f64()], actions[t]);
-            let ratio = libm::exp(h.logp - logp_old[t]);
-            let a = advantages[t];
-            let clipped = ratio.clamp(1.0 - clip, 1.0 + clip);
-            let active = ratio * a <= clipped * a;
-            let w = if active { a * ratio * inv_n } else { 0.0 };
-            d_out.extend(h.grad(w, eps).map(T::from_f64));
-            stats.loss -= (ratio * a).min(clipped * a) * inv_n + eps * h.entropy;
-            stats.entropy += h.entropy * inv_n;
-            stats.approx_kl += (logp_old[t] - h.logp) * inv_n;
-            stats.clip_fraction += if active { 0.0 } else { inv_n };
+        for t in 0..n {
+            stats.loss -= loss[t];
+            stats.entropy += entropy[t];
+            stats.approx_kl += kl[t];
+            stats.clip_fraction += clipped[t];
         }
+        let mut d_out = core::mem::take(ws.d_out());
+        interleave(d0, d1, &mut d_out);
+        *ws.head() = cols;
         let result =
             if stats.loss.is_finite() { self.net.backward(&d_out, ws, grad) } else { Err(Error::NonFiniteInput) };
         *ws.d_out() = d_out;
         result.map(|()| stats)
+    }
+}
+
+/// `cols` as `K` columns of the `n` samples of `out` (two outputs per sample): the first two
+/// hold the outputs as f64, the rest are the kernel's to write.
+fn columns<'a, T: Scalar, const K: usize>(cols: &'a mut Vec<f64>, out: &[T]) -> [&'a mut [f64]; K] {
+    let n = out.len() / 2;
+    cols.clear();
+    cols.resize(K * n, 0.0);
+    let mut it = cols.chunks_exact_mut(n.max(1));
+    let c: [&mut [f64]; K] = core::array::from_fn(|_| it.next().map_or(&mut [][..], |c| &mut c[..n]));
+    for (t, o) in out.chunks_exact(2).enumerate() {
+        c[0][t] = o[0].to_f64();
+        c[1][t] = o[1].to_f64();
+    }
+    c
+}
+
+/// `dL/dO` of every sample, `[d0[t], d1[t]]` one after the other, into `d_out`.
+fn interleave<T: Scalar>(d0: &[f64], d1: &[f64], d_out: &mut Vec<T>) {
+    d_out.clear();
+    d_out.extend(d0.iter().zip(d1).flat_map(|(a, b)| [T::from_f64(*a), T::from_f64(*b)]));
+}
+
+/// PPO's settings of one minibatch's head.
+#[derive(Clone, Copy)]
+struct PpoTerms {
+    clip: f64,
+    inv_n: f64,
+    eps: f64,
+}
+
+widest! {
+    /// VPG's head per sample: `dL/dO` into `out[0..2]`, `-w log pi - eps H` into `out[2]`, the
+    /// mean and the standard deviation into `out[3..5]`.
+    fn vpg_head(head: GaussianHead, o0: &[f64], o1: &[f64], a: &[f64], w: &[f64], eps: f64, out: [&mut [f64]; 5]) {
+        let [d0, d1, term, mu, sigma] = out;
+        let n = o0.len();
+        let (o1, a, w, d0, d1, term, mu, sigma) =
+            (&o1[..n], &a[..n], &w[..n], &mut d0[..n], &mut d1[..n], &mut term[..n], &mut mu[..n], &mut sigma[..n]);
+        for t in 0..n {
+            let h = Head::new(&head, [o0[t], o1[t]], a[t]);
+            [d0[t], d1[t]] = h.grad(w[t], eps);
+            term[t] = -w[t] * h.logp - eps * h.entropy;
+            mu[t] = h.mu;
+            sigma[t] = h.sigma;
+        }
+    }
+}
+
+widest! {
+    /// PPO's head per sample (the module docs' loss): `dL/dO` into `out[0..2]`, then the terms
+    /// of the loss, the mean entropy, the approximate KL and the clip fraction.
+    fn ppo_head(
+        head: GaussianHead,
+        o0: &[f64],
+        o1: &[f64],
+        a: &[f64],
+        logp_old: &[f64],
+        adv: &[f64],
+        k: PpoTerms,
+        out: [&mut [f64]; 6],
+    ) {
+        let [d0, d1, loss, entropy, kl, clipped] = out;
+        let n = o0.len();
+        let (o1, a, logp_old, adv) = (&o1[..n], &a[..n], &logp_old[..n], &adv[..n]);
+        let (d0, d1, loss, entropy, kl, clipped) =
+            (&mut d0[..n], &mut d1[..n], &mut loss[..n], &mut entropy[..n], &mut kl[..n], &mut clipped[..n]);
+        let (lo, hi) = (1.0 - k.clip, 1.0 + k.clip);
+        for t in 0..n {
+            let h = Head::new(&head, [o0[t], o1[t]], a[t]);
+            let ratio = math::exp(h.logp - logp_old[t]);
+            let at = adv[t];
+            // `f64::clamp`'s comparisons, without its check of the bounds.
+            let c = if ratio < lo {
+                lo
+            } else if ratio > hi {
+                hi
+            } else {
+                ratio
+            };
+            let active = ratio * at <= c * at;
+            let w = if active { at * ratio * k.inv_n } else { 0.0 };
+            [d0[t], d1[t]] = h.grad(w, k.eps);
+            loss[t] = (ratio * at).min(c * at) * k.inv_n + k.eps * h.entropy;
+            entropy[t] = h.entropy * k.inv_n;
+            kl[t] = (logp_old[t] - h.logp) * k.inv_n;
+            clipped[t] = if active { 0.0 } else { k.inv_n };
+        }
     }
 }
 

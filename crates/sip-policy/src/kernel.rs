@@ -1,18 +1,22 @@
 //! Batched forward and backward kernels of the training path's 4-H-k ReLU networks (the policy,
-//! k = 2, and the value network, k = 1), shared by [`crate::train`] and [`crate::value`].
+//! k = 2, and the value network, k = 1), in f64 (`f64k`) and f32 (`f32k`): one generic body,
+//! compiled for each.
 //!
 //! Every number is computed by exactly the operations, in exactly the order, of the
 //! one-sample-at-a-time loops they replace, so training results keep their bits:
-//! - the forward pass runs [`LANES`] samples side by side; each lane sums its own sample's
-//!   outputs over the hidden units in order (vectorised across samples, never across the sum);
+//! - the forward pass runs [`LANES`] samples side by side (then 16, then 8, for a rollout's
+//!   few environments); each lane sums its own sample's outputs over the hidden units in order
+//!   (vectorised across samples, never across the sum);
 //! - the backward pass accumulates over samples in order, vectorised across hidden units: a
-//!   block of 8 units keeps all its gradient accumulators in registers over every sample and is
-//!   written back in `theta`'s layout at the end.
+//!   block of 16 units keeps all its gradient accumulators in registers over every sample and
+//!   is written back in `theta`'s layout at the end.
 //!
 //! Each kernel runs compiled for the widest x86-64 vector unit the CPU has (AVX-512, AVX2,
 //! else the baseline) within `sip_dynamics::isa`'s limit (`SIP_ISA`); Rust never contracts
 //! `a * b + c` into a fused multiply-add, so the wider builds change the speed, not the bits
 //! (tested against the scalar formulas, and whole training runs under each build).
+
+use core::ops::{Add, AddAssign, Mul};
 
 /// Samples per forward block.
 pub(crate) const LANES: usize = 32;
@@ -49,13 +53,7 @@ macro_rules! widest {
         }
     };
 }
-
-widest! {
-    /// [`Layer::forward`] of the policy (two outputs, sums from 0).
-    pub(crate) fn forward2(layer: Layer<'_>, s: &[[f64; 4]], w2: [&[f64]; 2], out: &mut [[f64; 2]]) {
-        layer.forward(s, w2, [0.0; 2], out)
-    }
-}
+pub(crate) use widest;
 
 /// Adam's decays, bias corrections, step size and epsilon for one step.
 #[derive(Clone, Copy)]
@@ -70,7 +68,7 @@ pub struct AdamStep {
 
 widest! {
     /// Adam's update of every parameter, element by element (the formula of
-    /// [`crate::train::Adam::step`]); the square root and the divisions are exactly rounded at
+    /// [`crate::optim::Adam::step`]); the square root and the divisions are exactly rounded at
     /// every vector width, so the bits do not depend on the build.
     pub(crate) fn adam_update(theta: &mut [f64], grad: &[f64], m: &mut [f64], v: &mut [f64], a: AdamStep) {
         for (((t, g), m), v) in theta.iter_mut().zip(grad).zip(m.iter_mut()).zip(v.iter_mut()) {
@@ -100,104 +98,111 @@ widest! {
     }
 }
 
-widest! {
-    /// [`Layer::forward`] of the value network (one output, sums from `b2`).
-    pub(crate) fn forward1(layer: Layer<'_>, s: &[[f64; 4]], w2: &[f64], b2: f64, out: &mut [[f64; 1]]) {
-        layer.forward(s, [w2], [b2], out)
-    }
+/// The element type of the shallow kernels: `f64` or `f32` (the same formulas; f32 fills
+/// twice the lanes of a vector).
+pub(crate) trait Num: Copy + Add<Output = Self> + Mul<Output = Self> + AddAssign + PartialOrd {
+    const ZERO: Self;
 }
 
-widest! {
-    /// [`backward`] of the policy.
-    pub(crate) fn backward2(
-        layer: Layer<'_>,
-        s: &[[f64; 4]],
-        d_out: &[[f64; 2]],
-        w2: [&[f64]; 2],
-        gw1: &mut [f64],
-        gb1: &mut [f64],
-        gw2: [&mut [f64]; 2],
-        gb2: &mut [f64; 2],
-    ) {
-        backward(layer, s, d_out, w2, gw1, gb1, gw2, gb2)
-    }
+impl Num for f64 {
+    const ZERO: f64 = 0.0;
 }
 
-widest! {
-    /// [`backward`] of the value network.
-    pub(crate) fn backward1(
-        layer: Layer<'_>,
-        s: &[[f64; 4]],
-        d_out: &[[f64; 1]],
-        w2: &[f64],
-        gw1: &mut [f64],
-        gb1: &mut [f64],
-        gw2: &mut [f64],
-        gb2: &mut [f64; 1],
-    ) {
-        backward(layer, s, d_out, [w2], gw1, gb1, [gw2], gb2)
-    }
+impl Num for f32 {
+    const ZERO: f32 = 0.0;
 }
+
+/// The shallow kernels of one element type, as a module: `forward2` and `backward2` (the
+/// policy, two outputs), `forward1` and `backward1` (the value network, one output).
+macro_rules! shallow_kernels {
+    ($module:ident, $t:ty) => {
+        pub(crate) mod $module {
+            use super::{Layer, backward};
+
+            widest! {
+                /// [`Layer::forward`] of the policy (two outputs, sums from 0).
+                pub(crate) fn forward2(layer: Layer<'_, $t>, s: &[[$t; 4]], w2: [&[$t]; 2], out: &mut [[$t; 2]]) {
+                    layer.forward(s, w2, [0.0; 2], out)
+                }
+            }
+
+            widest! {
+                /// [`Layer::forward`] of the value network (one output, sums from `b2`).
+                pub(crate) fn forward1(layer: Layer<'_, $t>, s: &[[$t; 4]], w2: &[$t], b2: $t, out: &mut [[$t; 1]]) {
+                    layer.forward(s, [w2], [b2], out)
+                }
+            }
+
+            widest! {
+                /// [`backward`] of the policy.
+                pub(crate) fn backward2(
+                    layer: Layer<'_, $t>,
+                    s: &[[$t; 4]],
+                    d_out: &[[$t; 2]],
+                    w2: [&[$t]; 2],
+                    gw1: &mut [$t],
+                    gb1: &mut [$t],
+                    gw2: [&mut [$t]; 2],
+                    gb2: &mut [$t; 2],
+                ) {
+                    backward(layer, s, d_out, w2, gw1, gb1, gw2, gb2)
+                }
+            }
+
+            widest! {
+                /// [`backward`] of the value network.
+                pub(crate) fn backward1(
+                    layer: Layer<'_, $t>,
+                    s: &[[$t; 4]],
+                    d_out: &[[$t; 1]],
+                    w2: &[$t],
+                    gw1: &mut [$t],
+                    gb1: &mut [$t],
+                    gw2: &mut [$t],
+                    gb2: &mut [$t; 1],
+                ) {
+                    backward(layer, s, d_out, [w2], gw1, gb1, [gw2], gb2)
+                }
+            }
+        }
+    };
+}
+
+shallow_kernels!(f64k, f64);
+shallow_kernels!(f32k, f32);
 
 /// One hidden layer's parameters: `W1` (H x 4, row-major) and `b1`.
 #[derive(Clone, Copy)]
-pub(crate) struct Layer<'a> {
-    pub w1: &'a [f64],
-    pub b1: &'a [f64],
+pub(crate) struct Layer<'a, T> {
+    pub w1: &'a [T],
+    pub b1: &'a [T],
 }
 
-impl Layer<'_> {
+impl<T: Num> Layer<'_, T> {
     fn hidden(&self) -> usize {
         self.b1.len()
     }
 
     /// For each of `n` samples and output `k` the sum `start_k + sum_j w2[k][j] relu(z_j)` in
     /// order of `j`, with the pre-activations `z_j = b1_j + W1_j . s` (summed left to right),
-    /// written to `out[t][k]`.
+    /// written to `out[t][k]`: in blocks of [`LANES`] samples, then one of 16 and one of 8 (a
+    /// rollout's batch of a few environments), the rest one by one.
     #[inline(always)]
-    fn forward<const K: usize>(&self, s: &[[f64; 4]], w2: [&[f64]; K], start: [f64; K], out: &mut [[f64; K]]) {
+    fn forward<const K: usize>(&self, s: &[[T; 4]], w2: [&[T]; K], start: [T; K], out: &mut [[T; K]]) {
         let h = self.hidden();
         let (w1, b1) = (&self.w1[..4 * h], &self.b1[..h]);
-        let w2: [&[f64]; K] = core::array::from_fn(|k| &w2[k][..h]);
+        let w2: [&[T]; K] = core::array::from_fn(|k| &w2[k][..h]);
         let n = s.len();
         let out = &mut out[..n];
-        let mut t0 = 0;
-        while t0 + LANES <= n {
-            let mut x = [[0.0; LANES]; 4];
-            for (l, s) in s[t0..t0 + LANES].iter().enumerate() {
-                for i in 0..4 {
-                    x[i][l] = s[i];
-                }
-            }
-            let mut acc = [[0.0; LANES]; K];
-            for (k, a) in acc.iter_mut().enumerate() {
-                *a = [start[k]; LANES];
-            }
-            for j in 0..h {
-                let w = &w1[4 * j..4 * j + 4];
-                let mut zj = [0.0; LANES];
-                for l in 0..LANES {
-                    zj[l] = b1[j] + w[0] * x[0][l] + w[1] * x[1][l] + w[2] * x[2][l] + w[3] * x[3][l];
-                }
-                for (k, a) in acc.iter_mut().enumerate() {
-                    let wk = w2[k][j];
-                    for l in 0..LANES {
-                        let r = if zj[l] > 0.0 { zj[l] } else { 0.0 };
-                        a[l] += wk * r;
-                    }
-                }
-            }
-            for l in 0..LANES {
-                out[t0 + l] = core::array::from_fn(|k| acc[k][l]);
-            }
-            t0 += LANES;
-        }
+        let t0 = self.blocks::<K, LANES>(0, s, w2, start, out);
+        let t0 = self.blocks::<K, 16>(t0, s, w2, start, out);
+        let t0 = self.blocks::<K, 8>(t0, s, w2, start, out);
         for (t, s) in s.iter().enumerate().skip(t0) {
             let mut acc = start;
             for j in 0..h {
                 let w = &w1[4 * j..4 * j + 4];
                 let zj = b1[j] + w[0] * s[0] + w[1] * s[1] + w[2] * s[2] + w[3] * s[3];
-                let r = if zj > 0.0 { zj } else { 0.0 };
+                let r = if zj > T::ZERO { zj } else { T::ZERO };
                 for k in 0..K {
                     acc[k] += w2[k][j] * r;
                 }
@@ -205,9 +210,57 @@ impl Layer<'_> {
             out[t] = acc;
         }
     }
+
+    /// [`Layer::forward`] of the samples from `t0` on in blocks of `L` (each lane one sample,
+    /// by the one-sample formula); the first sample left.
+    #[inline(always)]
+    fn blocks<const K: usize, const L: usize>(
+        &self,
+        mut t0: usize,
+        s: &[[T; 4]],
+        w2: [&[T]; K],
+        start: [T; K],
+        out: &mut [[T; K]],
+    ) -> usize {
+        let h = self.hidden();
+        let (w1, b1) = (&self.w1[..4 * h], &self.b1[..h]);
+        let n = s.len().min(out.len());
+        while t0 + L <= n {
+            let mut x = [[T::ZERO; L]; 4];
+            for (l, s) in s[t0..t0 + L].iter().enumerate() {
+                for i in 0..4 {
+                    x[i][l] = s[i];
+                }
+            }
+            let mut acc = [[T::ZERO; L]; K];
+            for (k, a) in acc.iter_mut().enumerate() {
+                *a = [start[k]; L];
+            }
+            for j in 0..h {
+                let w = &w1[4 * j..4 * j + 4];
+                let mut zj = [T::ZERO; L];
+                for l in 0..L {
+                    zj[l] = b1[j] + w[0] * x[0][l] + w[1] * x[1][l] + w[2] * x[2][l] + w[3] * x[3][l];
+                }
+                for (k, a) in acc.iter_mut().enumerate() {
+                    let wk = w2[k][j];
+                    for l in 0..L {
+                        let r = if zj[l] > T::ZERO { zj[l] } else { T::ZERO };
+                        a[l] += wk * r;
+                    }
+                }
+            }
+            for l in 0..L {
+                out[t0 + l] = core::array::from_fn(|k| acc[k][l]);
+            }
+            t0 += L;
+        }
+        t0
+    }
 }
 
 /// Hidden units per backward block (their accumulators stay in registers over all samples).
+/// 8 units (one AVX2 register of f32) and 32 (two AVX-512 registers) measured slower.
 const UNITS: usize = 16;
 
 /// The backward pass of a 4-H-k ReLU network over `n` samples: from `d_out[t]` (`dL/dO` of
@@ -217,20 +270,20 @@ const UNITS: usize = 16;
 /// `b2` (`gb2`), each from 0.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn backward<const K: usize>(
-    layer: Layer<'_>,
-    s: &[[f64; 4]],
-    d_out: &[[f64; K]],
-    w2: [&[f64]; K],
-    gw1: &mut [f64],
-    gb1: &mut [f64],
-    mut gw2: [&mut [f64]; K],
-    gb2: &mut [f64; K],
+fn backward<T: Num, const K: usize>(
+    layer: Layer<'_, T>,
+    s: &[[T; 4]],
+    d_out: &[[T; K]],
+    w2: [&[T]; K],
+    gw1: &mut [T],
+    gb1: &mut [T],
+    mut gw2: [&mut [T]; K],
+    gb2: &mut [T; K],
 ) {
     let h = gb1.len();
     let n = s.len();
     let (d_out, gw1) = (&d_out[..n], &mut gw1[..4 * h]);
-    *gb2 = [0.0; K];
+    *gb2 = [T::ZERO; K];
     for d in d_out {
         for k in 0..K {
             gb2[k] += d[k];
@@ -239,36 +292,36 @@ fn backward<const K: usize>(
     // One block of hidden units `j0..j0 + B`, accumulated over every sample in order.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn block<const K: usize, const B: usize>(
+    fn block<T: Num, const K: usize, const B: usize>(
         j0: usize,
-        layer: Layer<'_>,
-        s: &[[f64; 4]],
-        d_out: &[[f64; K]],
-        w2: &[&[f64]; K],
-        gw1: &mut [f64],
-        gb1: &mut [f64],
-        gw2: &mut [&mut [f64]; K],
+        layer: Layer<'_, T>,
+        s: &[[T; 4]],
+        d_out: &[[T; K]],
+        w2: &[&[T]; K],
+        gw1: &mut [T],
+        gb1: &mut [T],
+        gw2: &mut [&mut [T]; K],
     ) {
-        let w: [[f64; B]; K] = core::array::from_fn(|k| core::array::from_fn(|l| w2[k][j0 + l]));
-        let c: [[f64; B]; 4] = core::array::from_fn(|i| core::array::from_fn(|l| layer.w1[4 * (j0 + l) + i]));
-        let b1: [f64; B] = core::array::from_fn(|l| layer.b1[j0 + l]);
-        let (mut b, mut g) = ([0.0; B], [[0.0; B]; 4]);
-        let mut v = [[0.0; B]; K];
+        let w: [[T; B]; K] = core::array::from_fn(|k| core::array::from_fn(|l| w2[k][j0 + l]));
+        let c: [[T; B]; 4] = core::array::from_fn(|i| core::array::from_fn(|l| layer.w1[4 * (j0 + l) + i]));
+        let b1: [T; B] = core::array::from_fn(|l| layer.b1[j0 + l]);
+        let (mut b, mut g) = ([T::ZERO; B], [[T::ZERO; B]; 4]);
+        let mut v = [[T::ZERO; B]; K];
         for (d, x) in d_out.iter().zip(s) {
-            let mut zt = [0.0; B];
+            let mut zt = [T::ZERO; B];
             for l in 0..B {
                 zt[l] = b1[l] + c[0][l] * x[0] + c[1][l] * x[1] + c[2][l] * x[2] + c[3][l] * x[3];
             }
-            let (mut a, mut dz) = ([0.0; B], [0.0; B]);
+            let (mut a, mut dz) = ([T::ZERO; B], [T::ZERO; B]);
             for l in 0..B {
-                let active = zt[l] > 0.0;
-                a[l] = if active { zt[l] } else { 0.0 };
+                let active = zt[l] > T::ZERO;
+                a[l] = if active { zt[l] } else { T::ZERO };
                 // dZ1 = (dO W2) .* relu'(Z1); relu'(0) taken as 0.
                 let mut sum = d[0] * w[0][l];
                 for k in 1..K {
                     sum += d[k] * w[k][l];
                 }
-                dz[l] = if active { sum } else { 0.0 };
+                dz[l] = if active { sum } else { T::ZERO };
             }
             for k in 0..K {
                 for l in 0..B {
@@ -296,11 +349,11 @@ fn backward<const K: usize>(
     }
     let mut j0 = 0;
     while j0 + UNITS <= h {
-        block::<K, UNITS>(j0, layer, s, d_out, &w2, gw1, gb1, &mut gw2);
+        block::<T, K, UNITS>(j0, layer, s, d_out, &w2, gw1, gb1, &mut gw2);
         j0 += UNITS;
     }
     while j0 < h {
-        block::<K, 1>(j0, layer, s, d_out, &w2, gw1, gb1, &mut gw2);
+        block::<T, K, 1>(j0, layer, s, d_out, &w2, gw1, gb1, &mut gw2);
         j0 += 1;
     }
 }

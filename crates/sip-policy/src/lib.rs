@@ -36,6 +36,7 @@ pub mod gaussian;
 mod init;
 #[cfg(feature = "train")]
 mod kernel;
+pub mod math;
 #[cfg(feature = "train")]
 pub mod mlp;
 pub mod net;

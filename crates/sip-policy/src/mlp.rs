@@ -14,8 +14,8 @@
 //! weights it saves are exactly those the f32 inference runs).
 //!
 //! ## Kernels and the order of the sums
-//! * The shallow networks `4-H-k` (one ReLU hidden layer, `k` = 1 or 2 outputs) in f64 run on
-//!   dedicated register-blocked kernels (`kernel`), many samples side by side: a hidden unit's
+//! * The shallow networks `4-H-k` (one ReLU hidden layer, `k` = 1 or 2 outputs), in f64 and in
+//!   f32, run on dedicated register-blocked kernels (`kernel`), many samples side by side: a hidden unit's
 //!   pre-activation is summed from its bias, input after input; an output from 0, unit after
 //!   unit, with its bias added last; gradients accumulate sample after sample. These are the
 //!   sums of the paper's network as sip trained it from the start, so its results keep their
@@ -184,49 +184,58 @@ macro_rules! scalar {
     };
 }
 
-scalar!(f64, matrixmultiply::dgemm, libm::tanh, adam_update, shallow);
-scalar!(f32, matrixmultiply::sgemm, libm::tanhf, adam_update_f32);
+scalar!(f64, matrixmultiply::dgemm, libm::tanh, adam_update, shallow_f64);
+scalar!(f32, matrixmultiply::sgemm, libm::tanhf, adam_update_f32, shallow_f32);
 
-/// The f64 shallow kernels behind [`sealed::Sealed::shallow_forward`] and its backward.
-mod shallow {
-    use crate::kernel::{Layer, backward1, backward2, forward1, forward2};
+/// The shallow kernels of one type behind [`sealed::Sealed::shallow_forward`] and its
+/// backward, as a module.
+macro_rules! shallow {
+    ($module:ident, $t:ty, $kernels:ident) => {
+        mod $module {
+            use crate::kernel::Layer;
+            use crate::kernel::$kernels::{backward1, backward2, forward1, forward2};
 
-    pub fn forward(w1: &[f64], b1: &[f64], w2: &[f64], k: usize, x: &[f64], out: &mut [f64]) -> bool {
-        let h = b1.len();
-        let layer = Layer { w1, b1 };
-        let (s, _) = x.as_chunks::<4>();
-        match k {
-            2 => forward2(layer, s, [&w2[..h], &w2[h..2 * h]], out.as_chunks_mut::<2>().0),
-            1 => forward1(layer, s, &w2[..h], 0.0, out.as_chunks_mut::<1>().0),
-            _ => return false,
-        }
-        true
-    }
-
-    pub fn backward(w1: &[f64], b1: &[f64], w2: &[f64], k: usize, x: &[f64], d: &[f64], grad: &mut [f64]) -> bool {
-        let h = b1.len();
-        let layer = Layer { w1, b1 };
-        let (s, _) = x.as_chunks::<4>();
-        let (gw1, rest) = grad.split_at_mut(4 * h);
-        let (gb1, rest) = rest.split_at_mut(h);
-        let (gw2, gb2) = rest.split_at_mut(k * h);
-        match k {
-            2 => {
-                let (a, b) = gw2.split_at_mut(h);
-                let mut g = [0.0; 2];
-                backward2(layer, s, d.as_chunks::<2>().0, [&w2[..h], &w2[h..2 * h]], gw1, gb1, [a, b], &mut g);
-                gb2[..2].copy_from_slice(&g);
+            pub fn forward(w1: &[$t], b1: &[$t], w2: &[$t], k: usize, x: &[$t], out: &mut [$t]) -> bool {
+                let h = b1.len();
+                let layer = Layer { w1, b1 };
+                let (s, _) = x.as_chunks::<4>();
+                match k {
+                    2 => forward2(layer, s, [&w2[..h], &w2[h..2 * h]], out.as_chunks_mut::<2>().0),
+                    1 => forward1(layer, s, &w2[..h], 0.0, out.as_chunks_mut::<1>().0),
+                    _ => return false,
+                }
+                true
             }
-            1 => {
-                let mut g = [0.0; 1];
-                backward1(layer, s, d.as_chunks::<1>().0, &w2[..h], gw1, gb1, gw2, &mut g);
-                gb2[0] = g[0];
+
+            pub fn backward(w1: &[$t], b1: &[$t], w2: &[$t], k: usize, x: &[$t], d: &[$t], grad: &mut [$t]) -> bool {
+                let h = b1.len();
+                let layer = Layer { w1, b1 };
+                let (s, _) = x.as_chunks::<4>();
+                let (gw1, rest) = grad.split_at_mut(4 * h);
+                let (gb1, rest) = rest.split_at_mut(h);
+                let (gw2, gb2) = rest.split_at_mut(k * h);
+                match k {
+                    2 => {
+                        let (a, b) = gw2.split_at_mut(h);
+                        let mut g = [0.0; 2];
+                        backward2(layer, s, d.as_chunks::<2>().0, [&w2[..h], &w2[h..2 * h]], gw1, gb1, [a, b], &mut g);
+                        gb2[..2].copy_from_slice(&g);
+                    }
+                    1 => {
+                        let mut g = [0.0; 1];
+                        backward1(layer, s, d.as_chunks::<1>().0, &w2[..h], gw1, gb1, gw2, &mut g);
+                        gb2[0] = g[0];
+                    }
+                    _ => return false,
+                }
+                true
             }
-            _ => return false,
         }
-        true
-    }
+    };
 }
+
+shallow!(shallow_f64, f64, f64k);
+shallow!(shallow_f32, f32, f32k);
 
 /// A dense network in `T` (f64 by default) with its parameters in one flat vector.
 #[derive(Debug, Clone, PartialEq)]
@@ -245,6 +254,8 @@ pub struct MlpWorkspace<T: Scalar = f64> {
     delta: Vec<T>,
     prev: Vec<T>,
     d_out: Vec<T>,
+    // The Gaussian head's per-sample columns (f64 whatever `T`).
+    head: Vec<f64>,
     n: usize,
 }
 
@@ -253,11 +264,16 @@ impl<T: Scalar> MlpWorkspace<T> {
     pub(crate) fn d_out(&mut self) -> &mut Vec<T> {
         &mut self.d_out
     }
+
+    /// The buffer of the Gaussian head's columns.
+    pub(crate) fn head(&mut self) -> &mut Vec<f64> {
+        &mut self.head
+    }
 }
 
 impl<T: Scalar> Default for MlpWorkspace<T> {
     fn default() -> Self {
-        Self { acts: Vec::new(), delta: Vec::new(), prev: Vec::new(), d_out: Vec::new(), n: 0 }
+        Self { acts: Vec::new(), delta: Vec::new(), prev: Vec::new(), d_out: Vec::new(), head: Vec::new(), n: 0 }
     }
 }
 

@@ -500,3 +500,168 @@ fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
         }
     }
 }
+
+/// The head's vectorised kernels (both losses, every vector unit) give the bits of the head's
+/// formulas evaluated sample by sample with `libm`'s `exp`, `log` and `log1p`, summed in sample
+/// order: over outputs that reach the softplus' far tails and ratios clipped on either side.
+#[test]
+fn the_heads_batched_terms_have_the_bits_of_libms_sample_by_sample_formulas() {
+    use rand::Rng;
+    use sip_dynamics::isa::{self, Isa};
+    const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+    let mut p =
+        fresh(16, InitScheme::Glorot, GaussianHead { mean_scale: 4.0, std_scale: 2.0, std_floor: 1e-3 }, &mut rng);
+    // Output weights large enough that o1 spans tens: softplus far into both tails.
+    let h = 16;
+    p.net.theta[5 * h..7 * h].iter_mut().for_each(|w| *w *= 40.0);
+    let (clip, coef) = (0.2, 0.01);
+    let widest = Isa::detected();
+    for unit in Isa::ALL.into_iter().filter(|u| *u <= widest) {
+        assert_eq!(isa::set_limit(Some(unit)), unit);
+        for n in [1usize, 5, 8, 9, 31, 64, 100] {
+            let obs: Vec<[f64; 4]> = (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+            let f = feats(&p, &obs);
+            let actions: Vec<f64> = (0..n).map(|_| rng.random_range(-15.0..15.0)).collect();
+            let adv: Vec<f64> = (0..n).map(|_| rng.random_range(-2.0..2.0)).collect();
+            // The reference, one sample at a time.
+            let inv_n = 1.0 / n as f64;
+            let eps = coef * inv_n;
+            let (mut loss, mut entropy, mut kl, mut clipped_share) = (0.0, 0.0, 0.0, 0.0);
+            let (mut vpg_loss, mut sum_mu, mut sum_sigma) = (0.0, 0.0, 0.0);
+            let (mut logp_old, mut w) = (Vec::new(), Vec::new());
+            for t in 0..n {
+                let mut o = [0.0; 2];
+                p.net.forward_one(&f[4 * t..4 * t + 4], &mut o).unwrap();
+                let mu = o[0] * p.head.mean_scale;
+                let sp = o[1].max(0.0) + libm::log1p(libm::exp(-o[1].abs()));
+                let sigma = sp * p.head.std_scale + p.head.std_floor;
+                let ln_s = libm::log(sigma);
+                let z = (actions[t] - mu) * (1.0 / sigma);
+                let logp = -0.5 * z * z - ln_s - HALF_LN_2PI;
+                let ent = ln_s + HALF_LN_2PI + 0.5;
+                // Old log-likelihoods that put the ratio below, inside and above the clip range.
+                let old = logp + [-0.5, 0.0, 0.05, 0.5][t % 4];
+                logp_old.push(old);
+                let ratio = libm::exp(logp - old);
+                let c = ratio.clamp(1.0 - clip, 1.0 + clip);
+                let active = ratio * adv[t] <= c * adv[t];
+                w.push(if active { adv[t] * ratio * inv_n } else { 0.0 });
+                loss -= (ratio * adv[t]).min(c * adv[t]) * inv_n + eps * ent;
+                entropy += ent * inv_n;
+                kl += (old - logp) * inv_n;
+                clipped_share += if active { 0.0 } else { inv_n };
+                vpg_loss += -adv[t] * logp - coef * ent;
+                sum_mu += mu;
+                sum_sigma += sigma;
+            }
+            let mut g_ppo = vec![0.0; p.net.num_params()];
+            let s = p
+                .ppo_loss_and_grad(&f, &actions, &logp_old, &adv, clip, coef, &mut g_ppo, &mut Workspace::default())
+                .unwrap();
+            let what = format!("{unit}, n {n}");
+            assert_eq!(
+                [s.loss, s.entropy, s.approx_kl, s.clip_fraction].map(f64::to_bits),
+                [loss, entropy, kl, clipped_share].map(f64::to_bits),
+                "PPO's terms, {what}"
+            );
+            assert!(s.clip_fraction > 0.0 && s.clip_fraction < 1.0 || n < 4, "{what}: clipping not exercised");
+            let mut g = vec![0.0; p.net.num_params()];
+            let v = p.vpg_loss_and_grad(&f, &actions, &adv, coef, &mut g, &mut Workspace::default()).unwrap();
+            let k = n as f64;
+            assert_eq!(
+                [v.loss, v.mean_mu, v.mean_sigma].map(f64::to_bits),
+                [vpg_loss, sum_mu / k, sum_sigma / k].map(f64::to_bits),
+                "VPG's terms, {what}"
+            );
+            // PPO's gradient is VPG's with the per-sample weights `A r / n` (0 where clipped) and
+            // the entropy coefficient over n: the same dL/dO, the same bits.
+            p.vpg_loss_and_grad(&f, &actions, &w, eps, &mut g, &mut Workspace::default()).unwrap();
+            assert_eq!(
+                g_ppo.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                g.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "PPO's gradient, {what}"
+            );
+        }
+    }
+    isa::set_limit(None);
+}
+
+/// The f32 shallow kernels (the balance's PPO trains in f32) keep the one-sample formulas'
+/// order too: the batched forward pass of the 4-H-2 policy and the 4-H-1 value network equals
+/// the one-sample pass bit for bit, and the policy's gradient equals the sums over samples in
+/// order, in f32, of the reference backward pass.
+#[test]
+fn the_f32_shallow_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
+    use rand::Rng;
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(43);
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let head = GaussianHead::volts(10.0);
+    for h in [1usize, 8, 16, 17, 40, 64] {
+        let p: GaussianPolicy<f32> = GaussianPolicy::init(
+            InputLayout::State,
+            &[h],
+            Activation::Relu,
+            InitScheme::Glorot,
+            1.0,
+            vec![1.0; 4],
+            head,
+            &mut rng,
+        )
+        .unwrap();
+        let v: Mlp<f32> = Mlp::init(&[4, h, 1], Activation::Relu, InitScheme::Pytorch, 1.0, &mut rng).unwrap();
+        for n in [1usize, 7, 8, 16, 25, 31, 33, 100] {
+            let s: Vec<[f32; 4]> = (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-0.5f32..0.5))).collect();
+            let actions: Vec<f64> = (0..n).map(|_| rng.random_range(-5.0..5.0)).collect();
+            let weights: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let mut ws = MlpWorkspace::<f32>::default();
+            let outs = p.net.forward(s.as_flattened(), &mut ws).unwrap().to_vec();
+            let vals = v.forward(s.as_flattened(), &mut ws).unwrap().to_vec();
+            let (mut one, mut val) = (Vec::new(), Vec::new());
+            for x in &s {
+                let (mut o, mut y) = ([0.0f32; 2], [0.0f32]);
+                p.net.forward_one(x, &mut o).unwrap();
+                v.forward_one(x, &mut y).unwrap();
+                one.extend(o);
+                val.extend(y);
+            }
+            assert_eq!(bits(&outs), bits(&one), "policy forward, h {h}, n {n}");
+            assert_eq!(bits(&vals), bits(&val), "value forward, h {h}, n {n}");
+            // The reference backward pass of the VPG loss (eps = 0), in f32, samples in order.
+            let t = &p.net.theta;
+            let (w1, b1, w2) = (&t[..4 * h], &t[4 * h..5 * h], &t[5 * h..7 * h]);
+            let mut want = vec![0.0f32; p.net.num_params()];
+            let (gw1, rest) = want.split_at_mut(4 * h);
+            let (gb1, rest) = rest.split_at_mut(h);
+            let (gw2, gb2) = rest.split_at_mut(2 * h);
+            for (t, x) in s.iter().enumerate() {
+                let o = [one[2 * t] as f64, one[2 * t + 1] as f64];
+                let mu = o[0] * head.mean_scale;
+                let sigma = sip_policy::softplus_f64(o[1]) * head.std_scale + head.std_floor;
+                let inv_s = 1.0 / sigma;
+                let zsc = (actions[t] - mu) * inv_s;
+                let dmu = -weights[t] * zsc * inv_s;
+                let dsigma = -weights[t] * (zsc * zsc - 1.0) * inv_s - 0.0 * inv_s;
+                let sig = 1.0 / (1.0 + libm::exp(-o[1]));
+                let d = [(dmu * head.mean_scale) as f32, (dsigma * head.std_scale * sig) as f32];
+                gb2[0] += d[0];
+                gb2[1] += d[1];
+                for j in 0..h {
+                    let w = &w1[4 * j..4 * j + 4];
+                    let z = b1[j] + w[0] * x[0] + w[1] * x[1] + w[2] * x[2] + w[3] * x[3];
+                    let a = if z > 0.0 { z } else { 0.0 };
+                    gw2[j] += d[0] * a;
+                    gw2[h + j] += d[1] * a;
+                    let dz = if z > 0.0 { d[0] * w2[j] + d[1] * w2[h + j] } else { 0.0 };
+                    gb1[j] += dz;
+                    for i in 0..4 {
+                        gw1[4 * j + i] += dz * x[i];
+                    }
+                }
+            }
+            let mut got = vec![0.0f32; p.net.num_params()];
+            p.vpg_loss_and_grad(s.as_flattened(), &actions, &weights, 0.0, &mut got, &mut ws).unwrap();
+            assert_eq!(bits(&got), bits(&want), "policy gradient, h {h}, n {n}");
+        }
+    }
+}

@@ -135,8 +135,10 @@ def test_a_worker_killed_on_a_two_node_cluster_is_retried_and_every_run_is_there
 
         t = threading.Thread(target=kill_one)
         t.start()
+        # 300 000 trials (about 2 s a run): the kill, 0.2 s after the run starts, must land while
+        # it runs (30 000 trials took 0.2 s on a fast core, and the run could end first).
         r = sweep(algos="vpg", lrs=[1e-9], gammas=[0.95], seeds=4, out=str(tmp_path / "c"),
-                            settings={"vpg": {"restart_after": 0}, "max_trials": 30000},
+                            settings={"vpg": {"restart_after": 0}, "max_trials": 300_000},
                             journal=str(journal), max_failures=2)
         t.join()
         assert killed, "a worker was killed mid-run"

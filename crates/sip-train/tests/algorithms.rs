@@ -82,11 +82,13 @@ fn training_gives_the_same_bits_on_every_vector_unit() {
 #[test]
 fn ppo_learns_the_nominal_task_and_its_policy_balances_held_out_episodes() {
     // With the paper's one-trial criterion a policy may last 10 s and drift off later; a short
-    // validation (10 episodes of 30 s) makes "learned" mean something, and the held-out check
-    // below uses other episodes.
+    // validation (20 episodes of 30 s) makes "learned" mean something, and the held-out check
+    // below uses other episodes. (With 10, the f32 networks' seed 1 passed and then held 17 of
+    // the 20: over seeds 0-149, f32 and f64 pass a 10-episode validation equally often, 132
+    // times, and their policies then hold 300 s alike, 114 and 115 times in 100 of 100.)
     let mut cfg =
         TrainConfig { seed: 1, max_trials: 40_000, ..TrainConfig::preset(Preset::Nominal).with_algo(Algo::Ppo) };
-    cfg.gate.episodes = 10;
+    cfg.gate.episodes = 20;
     let out = train(&cfg, &AtomicBool::new(false), &mut |_| {}).unwrap();
     assert!(out.success && out.gate.passed, "{:?} after {} trials", out.stop, out.trials);
     let survived = held_out(&out.policy, EnvConfig::default(), 20, 30.0);

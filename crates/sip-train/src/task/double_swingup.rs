@@ -15,7 +15,7 @@
 
 use super::double::{counts, dip_env_config, dip_evaluation, evaluation};
 use super::swingup::SwingUp;
-use super::{Evaluation, NetShape, PlantConfig, Precision, Success, TaskSpec};
+use super::{Evaluation, NetShape, PlantConfig, Success, TaskSpec};
 use crate::Error;
 use crate::evaluate::Scenario;
 use crate::evaluate::double::{DipScenario, DipSettings};
@@ -46,10 +46,6 @@ impl TaskSpec for DoubleSwingUp {
 
     fn value_shape(&self, cfg: &TrainConfig, value_hidden: usize) -> NetShape {
         SwingUp.value_shape(cfg, value_hidden)
-    }
-
-    fn precision(&self) -> Precision {
-        SwingUp.precision()
     }
 
     /// The single swing-up's environment `k` (its track, its pairing of measurement and

@@ -44,15 +44,6 @@ pub struct NetShape {
     pub output_gain: f64,
 }
 
-/// The scalar PPO trains a task's networks in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Precision {
-    /// f32 (twice the vector width; the saved weights are the inference's).
-    F32,
-    /// f64.
-    F64,
-}
-
 /// When a validation episode is a success.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Success {
@@ -148,11 +139,6 @@ pub trait TaskSpec: Sync {
     /// `value_hidden` units, starting at 0.
     fn value_shape(&self, _cfg: &TrainConfig, value_hidden: usize) -> NetShape {
         NetShape { hidden: vec![value_hidden], activation: Activation::Relu, output_gain: 0.0 }
-    }
-
-    /// The scalar PPO trains in. Default f64.
-    fn precision(&self) -> Precision {
-        Precision::F64
     }
 
     /// Training environment `k` (a lane of a vectorised algorithm, or an episode): the plant,

@@ -8,7 +8,7 @@
 //! | gate | an episode succeeds when it stays on the track and within 10 deg of upright for its last 3 s |
 //! | evaluation and scenarios | `sip eval --task swingup`'s five ([`Scenario::SWING_UP`]), 50 near-hanging starts each |
 
-use super::{Evaluation, NetShape, PlantConfig, Precision, Success, TaskSpec};
+use super::{Evaluation, NetShape, PlantConfig, Success, TaskSpec};
 use crate::Error;
 use crate::evaluate::verdict::{swing_table, swing_verdict};
 use crate::evaluate::{Scenario, ScenarioSettings, policy_controller, run_scenario};
@@ -40,10 +40,6 @@ impl TaskSpec for SwingUp {
     fn value_shape(&self, cfg: &TrainConfig, _: usize) -> NetShape {
         let s = &cfg.swingup;
         NetShape { hidden: s.hidden.clone(), activation: s.activation.activation(), output_gain: 1.0 }
-    }
-
-    fn precision(&self) -> Precision {
-        Precision::F32
     }
 
     fn plant(&self, cfg: &TrainConfig, k: u32) -> PlantConfig {

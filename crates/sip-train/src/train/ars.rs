@@ -153,7 +153,7 @@ impl Params {
                 let mut f = [0.0; MAX_STATE];
                 let f = &mut f[..n.len()];
                 p.features_into(n, f);
-                p.distribution(f).map_or(f64::NAN, |d| d.0)
+                p.mean(f).unwrap_or(f64::NAN)
             }
         }
     }

@@ -345,6 +345,34 @@ pub struct PpoConfig {
     /// longest, could take them past it, in [0, 1), 0 = no limit. Default 0 (the robust
     /// presets: 1/3).
     pub validation_share: f64,
+    /// The scalar both networks train in: `f32` (the default: twice the vector width, and the
+    /// saved weights are exactly the f32 inference's) or `f64` (the bits of the balance's runs
+    /// before f32 became the default). The Gaussian head's terms are f64 either way.
+    pub precision: Precision,
+}
+
+/// The scalar PPO trains its networks in (`algo.precision`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// f32.
+    #[default]
+    F32,
+    /// f64.
+    F64,
+}
+
+impl Precision {
+    /// Both, as `algo.precision` names them.
+    pub const ALL: [Precision; 2] = [Precision::F32, Precision::F64];
+
+    /// `f32` or `f64`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        }
+    }
 }
 
 impl Default for PpoConfig {
@@ -367,6 +395,7 @@ impl Default for PpoConfig {
             value_hidden: 64,
             restart_after: 0,
             validation_share: 0.0,
+            precision: Precision::F32,
         }
     }
 }

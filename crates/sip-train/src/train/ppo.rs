@@ -1,6 +1,6 @@
 //! Proximal Policy Optimization (Schulman et al. 2017) with Generalized Advantage Estimation
 //! (Schulman et al. 2016), a leaf of the one loop ([`super::run`]), for every task: the same
-//! PPO trains the balance (f64) and the swing-up (f32, [`crate::task::Precision`]).
+//! PPO trains every task, in f32 or f64 (`algo.precision`, [`crate::train::config::Precision`]).
 //!
 //! Each iteration:
 //! 1. **Rollout**: `n_envs` environments (environment `i` is the task's training environment
@@ -37,7 +37,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use sip_dynamics::SipRng;
 use sip_policy::file::Network;
-use sip_policy::gaussian::{GaussianPolicy, gaussian_log_prob};
+use sip_policy::gaussian::{GaussianPolicy, distributions, log_prob_given_ln_sigma};
 use sip_policy::mlp::{Mlp, MlpWorkspace, Scalar};
 use sip_policy::net::MAX_WIDTH;
 use sip_policy::optim::Adam;
@@ -223,6 +223,7 @@ impl<T: Scalar> Ppo<T> {
         let mut batch: Vec<T> = Vec::with_capacity(n * inputs);
         let mut scratch = Vec::new();
         let mut ended = Vec::new();
+        let (mut out64, mut mus, mut sigmas, mut ln_sigmas) = (Vec::new(), vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         let mut lanes = std::mem::take(&mut self.lanes);
         lanes.iter_mut().for_each(Lane::clear);
         let steps = self.p.rollout_steps as usize;
@@ -238,9 +239,11 @@ impl<T: Scalar> Ppo<T> {
                 result = Err(Diverged);
                 break;
             };
-            let out: Vec<f64> = out.iter().map(|v| v.to_f64()).collect();
+            out64.clear();
+            out64.extend(out.iter().map(|v| v.to_f64()));
+            distributions(&self.policy.head, &out64, &mut mus, &mut sigmas, &mut ln_sigmas);
             for (i, lane) in lanes.iter_mut().enumerate() {
-                let (mu, sigma) = self.policy.head.distribution([out[2 * i], out[2 * i + 1]]);
+                let (mu, sigma) = (mus[i], sigmas[i]);
                 let z: f64 = StandardNormal.sample(&mut lane.rng);
                 let a = mu + sigma * z;
                 if !a.is_finite() {
@@ -248,7 +251,7 @@ impl<T: Scalar> Ppo<T> {
                     break 'rollout;
                 }
                 lane.actions.push(a);
-                lane.logp.push(gaussian_log_prob(a, mu, sigma));
+                lane.logp.push(log_prob_given_ln_sigma(a, mu, sigma, ln_sigmas[i]));
                 let mut next = [0.0; MAX_STATE];
                 let Ok(step) = lane.env.step(a, &self.cfg.reward, &mut next) else {
                     result = Err(Diverged);

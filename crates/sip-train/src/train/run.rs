@@ -20,8 +20,8 @@
 //! [`TaskSpec`].
 
 use crate::Error;
-use crate::task::{self, Precision, TaskSpec};
-use crate::train::config::{AlgoConfig, TrainConfig};
+use crate::task::{self, TaskSpec};
+use crate::train::config::{AlgoConfig, Precision, TrainConfig};
 use crate::train::gate::{Gate, GateReport, Verdict};
 use crate::train::learner::{Diverged, Learner};
 pub use crate::train::record::{StopCause, TrialRecord};
@@ -73,7 +73,7 @@ pub fn train(cfg: &TrainConfig, stop: &AtomicBool, on_trial: &mut dyn FnMut(&Tri
     match cfg.algo {
         AlgoConfig::Vpg(v) => run(cfg, task, crate::train::vpg::Vpg::new(cfg, v, task)?, stop, on_trial),
         AlgoConfig::Ars(a) => run(cfg, task, crate::train::ars::Ars::new(cfg, a, task)?, stop, on_trial),
-        AlgoConfig::Ppo(p) => match task.precision() {
+        AlgoConfig::Ppo(p) => match p.precision {
             Precision::F64 => run(cfg, task, crate::train::ppo::Ppo::<f64>::new(cfg, p, task)?, stop, on_trial),
             Precision::F32 => run(cfg, task, crate::train::ppo::Ppo::<f32>::new(cfg, p, task)?, stop, on_trial),
         },

@@ -163,6 +163,9 @@ fn ars_policy_words() -> Vec<&'static str> {
 fn init_words() -> Vec<&'static str> {
     sip_policy::InitScheme::ALL.iter().map(|i| i.name()).collect()
 }
+fn precision_words() -> Vec<&'static str> {
+    crate::train::config::Precision::ALL.iter().map(|p| p.name()).collect()
+}
 fn integrator_words() -> Vec<&'static str> {
     sip_dynamics::Integrator::ALL.iter().map(|i| i.name()).collect()
 }
@@ -251,6 +254,13 @@ pub const SETTINGS: &[Setting] = &[
         "F",
         "PPO: the largest share of the run's env-steps the gate's validations may take; 0 = no limit",
     ),
+    s(
+        "precision",
+        "algo.precision",
+        "SCALAR",
+        "PPO: the networks' scalar, f32 or f64 (f64: the balance's bits before f32)",
+    )
+    .form(Form::Word(precision_words)),
     s("ars-policy", "algo.policy", "KIND", "ARS: the policy searched, linear, mlp or odd_mlp")
         .form(Form::Word(ars_policy_words)),
     s("directions", "algo.directions", "N", "ARS: directions per iteration"),
