@@ -148,18 +148,24 @@ impl Preset {
                 ..ArsConfig::default()
             }),
             (Preset::Paper, Algo::Vpg) => AlgoConfig::Vpg(VpgConfig { restart_after: 0, ..VpgConfig::default() }),
+            // The double swing-up keeps the single's earlier rollouts and step size (32
+            // environments, 3e-4: its figures were measured with them).
             (Preset::DoubleSwingUp, Algo::Ppo) => match Preset::SwingUp.algo(Algo::Ppo) {
-                AlgoConfig::Ppo(p) => AlgoConfig::Ppo(PpoConfig { validation_share: 1.0 / 3.0, ..p }),
+                AlgoConfig::Ppo(p) => {
+                    AlgoConfig::Ppo(PpoConfig { validation_share: 1.0 / 3.0, lr: 3e-4, n_envs: 32, ..p })
+                }
                 other => other,
             },
+            // 16 environments at 6e-4: over seeds 0-19 a median 9.6 s to the gate against 32 at
+            // 3e-4's 16.9 s, the held-out swing-ups the same (docs/baselines.md).
             (Preset::SwingUp, Algo::Ppo) => AlgoConfig::Ppo(PpoConfig {
-                lr: 3e-4,
+                lr: 6e-4,
                 lr_schedule: LrSchedule::Constant,
                 gamma: 0.995,
                 gae_lambda: 0.95,
                 clip: 0.2,
                 entropy_coef: 0.0,
-                n_envs: 32,
+                n_envs: 16,
                 rollout_steps: 128,
                 epochs: 5,
                 minibatches: 32,
@@ -896,12 +902,13 @@ impl TrainConfig {
     }
 
     /// The learned swing-up's recipe on top of `base` (docs/baselines.md): PPO with GAE on the
-    /// 5-64-64-2 ReLU network of `[swingup]`, 32 environments of 15 s episodes from near
+    /// 5-64-64-2 ReLU network of `[swingup]`, 16 environments of 15 s episodes from near
     /// hanging under the rig's imperfections (plants within +-10 %, encoder counts with
     /// position noise and the 50 rad/s velocity filter, one sample of delay, up to 0.6 V of
     /// motor play; measurement and delay paired in turn with exact ones) on a 0.32 m track, the upright reward with small penalties on the cart's position and the voltage
-    /// and one for leaving the track, a long horizon (gamma 0.995), 5 epochs of 32
-    /// minibatches, until 100 fresh near-hanging starts under those conditions all swing up.
+    /// and one for leaving the track, a long horizon (gamma 0.995), 16 environments, 5 epochs of
+    /// 32 minibatches at 6e-4, until 100 fresh near-hanging starts under those conditions all
+    /// swing up.
     fn swing_up(base: Self) -> Self {
         Self {
             task: Task::SwingUp,
