@@ -184,13 +184,15 @@ fn the_double_swing_up_is_a_task_of_the_one_loop_and_deterministic() {
         .with_overrides(&over(serde_json::json!({"pendulum": "double", "max_trials": 96, "seed": 2})))
         .unwrap();
     // Its preset: the swing-up's recipe on the double pendulum, the validations held to a third
-    // of the env-steps, a longer cap.
+    // of the env-steps, a longer cap, and the single swing-up's earlier rollouts (32 environments
+    // at 3e-4, with which the double's figures were measured).
     let preset = TrainConfig::preset(Preset::DoubleSwingUp);
     preset.validate().unwrap();
     assert_eq!((preset.pendulum, preset.task, preset.max_trials), (Pendulum::Double, cfg.task, 450_000));
     let (AlgoConfig::Ppo(ours), AlgoConfig::Ppo(single)) = (&preset.algo, &cfg.algo) else { panic!("ppo") };
     assert_eq!(ours.validation_share, 1.0 / 3.0);
-    assert_eq!(sip_train::train::config::PpoConfig { validation_share: 0.0, ..*ours }, *single);
+    assert_eq!((ours.n_envs, ours.lr), (32, 3e-4));
+    assert_eq!(sip_train::train::config::PpoConfig { validation_share: 0.0, n_envs: 16, lr: 6e-4, ..*ours }, *single);
     assert_eq!(Preset::from_name("double-swingup"), Some(Preset::DoubleSwingUp));
     let spec = sip_train::task::of(&cfg);
     assert_eq!(spec.inputs(), InputLayout::DipSinCos);
