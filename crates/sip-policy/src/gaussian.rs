@@ -41,7 +41,7 @@ const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 /// `log N(a; mu, sigma)`, the log-likelihood every training path uses.
 #[inline(always)]
 pub fn gaussian_log_prob(a: f64, mu: f64, sigma: f64) -> f64 {
-    log_prob_given_ln_sigma(a, mu, sigma, libm::log(sigma))
+    log_prob_given_ln_sigma(a, mu, sigma, math::log(sigma))
 }
 
 /// [`gaussian_log_prob`] with `ln sigma` already at hand ([`distributions`]): the same bits.
@@ -54,7 +54,7 @@ pub fn log_prob_given_ln_sigma(a: f64, mu: f64, sigma: f64, ln_sigma: f64) -> f6
 /// The head's distribution for a batch of outputs (`out`: `o0, o1` of each sample, one after
 /// the other): `mu`, `sigma` and `ln sigma` of sample `t` into element `t` of each (which must
 /// hold as many as there are samples). One vectorised pass; the bits of
-/// [`GaussianHead::distribution`] and of `libm::log`.
+/// [`GaussianHead::distribution`] and of [`crate::math::log`].
 pub fn distributions(head: &GaussianHead, out: &[f64], mu: &mut [f64], sigma: &mut [f64], ln_sigma: &mut [f64]) {
     let (o, _) = out.as_chunks::<2>();
     distribution_columns(*head, o, mu, sigma, ln_sigma);
@@ -64,20 +64,10 @@ widest! {
     /// [`distributions`] on the widest vector unit.
     fn distribution_columns(head: GaussianHead, o: &[[f64; 2]], mu: &mut [f64], sigma: &mut [f64], ln_sigma: &mut [f64]) {
         for (((o, m), s), l) in o.iter().zip(mu.iter_mut()).zip(sigma.iter_mut()).zip(ln_sigma.iter_mut()) {
-            (*m, *s) = lane_distribution(&head, *o);
+            (*m, *s) = head.distribution(*o);
             *l = math::log(*s);
         }
     }
-}
-
-/// [`GaussianHead::distribution`] by [`crate::math`]'s functions, for the vectorised loops
-/// (the same bits; the scalar paths keep `libm`'s calls, faster one at a time).
-#[inline(always)]
-fn lane_distribution(head: &GaussianHead, o: [f64; 2]) -> (f64, f64) {
-    let z = o[1];
-    let a = if z < 0.0 { -z } else { z };
-    let softplus = (if z > 0.0 { z } else { 0.0 }) + math::log1p(math::exp(-a));
-    (o[0] * head.mean_scale, softplus * head.std_scale + head.std_floor)
 }
 
 /// Everything of the head at one step that does not depend on the step's weight.
@@ -96,7 +86,7 @@ pub(crate) struct Head {
 impl Head {
     #[inline(always)]
     pub(crate) fn new(head: &GaussianHead, o: [f64; 2], action: f64) -> Self {
-        let (mu, sigma) = lane_distribution(head, o);
+        let (mu, sigma) = head.distribution(o);
         let diff = action - mu;
         let inv_s = 1.0 / sigma;
         let zsc = diff * inv_s;

@@ -113,11 +113,57 @@ impl Num for f32 {
 }
 
 /// The shallow kernels of one element type, as a module: `forward2` and `backward2` (the
-/// policy, two outputs), `forward1` and `backward1` (the value network, one output).
+/// policy, two outputs), `forward1` and `backward1` (the value network, one output), and
+/// `forward` and `backward` over a network's flat parameters (what `Mlp` calls; `false` for an
+/// output count they do not take).
 macro_rules! shallow_kernels {
     ($module:ident, $t:ty) => {
         pub(crate) mod $module {
             use super::{Layer, backward};
+
+            pub(crate) fn forward(w1: &[$t], b1: &[$t], w2: &[$t], k: usize, x: &[$t], out: &mut [$t]) -> bool {
+                let h = b1.len();
+                let layer = Layer { w1, b1 };
+                let (s, _) = x.as_chunks::<4>();
+                match k {
+                    2 => forward2(layer, s, [&w2[..h], &w2[h..2 * h]], out.as_chunks_mut::<2>().0),
+                    1 => forward1(layer, s, &w2[..h], 0.0, out.as_chunks_mut::<1>().0),
+                    _ => return false,
+                }
+                true
+            }
+
+            pub(crate) fn backward_flat(
+                w1: &[$t],
+                b1: &[$t],
+                w2: &[$t],
+                k: usize,
+                x: &[$t],
+                d: &[$t],
+                grad: &mut [$t],
+            ) -> bool {
+                let h = b1.len();
+                let layer = Layer { w1, b1 };
+                let (s, _) = x.as_chunks::<4>();
+                let (gw1, rest) = grad.split_at_mut(4 * h);
+                let (gb1, rest) = rest.split_at_mut(h);
+                let (gw2, gb2) = rest.split_at_mut(k * h);
+                match k {
+                    2 => {
+                        let (a, b) = gw2.split_at_mut(h);
+                        let mut g = [0.0; 2];
+                        backward2(layer, s, d.as_chunks::<2>().0, [&w2[..h], &w2[h..2 * h]], gw1, gb1, [a, b], &mut g);
+                        gb2[..2].copy_from_slice(&g);
+                    }
+                    1 => {
+                        let mut g = [0.0; 1];
+                        backward1(layer, s, d.as_chunks::<1>().0, &w2[..h], gw1, gb1, gw2, &mut g);
+                        gb2[0] = g[0];
+                    }
+                    _ => return false,
+                }
+                true
+            }
 
             widest! {
                 /// [`Layer::forward`] of the policy (two outputs, sums from 0).

@@ -125,17 +125,17 @@ pub trait Scalar:
 }
 
 /// `Scalar` and its kernels for one type: `$gemm` is matrixmultiply's product, `$tanh` libm's,
-/// `$adam` the Adam kernel of that type.
+/// `$adam` the Adam kernel of that type, `$shallow` its module of shallow kernels in `kernel`.
 macro_rules! scalar {
     ($t:ty, $gemm:path, $tanh:path, $adam:path, $shallow:ident) => {
         scalar!($t, $gemm, $tanh, $adam;
             fn shallow_forward(w1: &[Self], b1: &[Self], w2: &[Self], k: usize, x: &[Self], out: &mut [Self]) -> bool {
-                $shallow::forward(w1, b1, w2, k, x, out)
+                crate::kernel::$shallow::forward(w1, b1, w2, k, x, out)
             }
             fn shallow_backward(
                 w1: &[Self], b1: &[Self], w2: &[Self], k: usize, x: &[Self], d: &[Self], grad: &mut [Self],
             ) -> bool {
-                $shallow::backward(w1, b1, w2, k, x, d, grad)
+                crate::kernel::$shallow::backward_flat(w1, b1, w2, k, x, d, grad)
             }
         );
     };
@@ -184,58 +184,8 @@ macro_rules! scalar {
     };
 }
 
-scalar!(f64, matrixmultiply::dgemm, libm::tanh, adam_update, shallow_f64);
-scalar!(f32, matrixmultiply::sgemm, libm::tanhf, adam_update_f32, shallow_f32);
-
-/// The shallow kernels of one type behind [`sealed::Sealed::shallow_forward`] and its
-/// backward, as a module.
-macro_rules! shallow {
-    ($module:ident, $t:ty, $kernels:ident) => {
-        mod $module {
-            use crate::kernel::Layer;
-            use crate::kernel::$kernels::{backward1, backward2, forward1, forward2};
-
-            pub fn forward(w1: &[$t], b1: &[$t], w2: &[$t], k: usize, x: &[$t], out: &mut [$t]) -> bool {
-                let h = b1.len();
-                let layer = Layer { w1, b1 };
-                let (s, _) = x.as_chunks::<4>();
-                match k {
-                    2 => forward2(layer, s, [&w2[..h], &w2[h..2 * h]], out.as_chunks_mut::<2>().0),
-                    1 => forward1(layer, s, &w2[..h], 0.0, out.as_chunks_mut::<1>().0),
-                    _ => return false,
-                }
-                true
-            }
-
-            pub fn backward(w1: &[$t], b1: &[$t], w2: &[$t], k: usize, x: &[$t], d: &[$t], grad: &mut [$t]) -> bool {
-                let h = b1.len();
-                let layer = Layer { w1, b1 };
-                let (s, _) = x.as_chunks::<4>();
-                let (gw1, rest) = grad.split_at_mut(4 * h);
-                let (gb1, rest) = rest.split_at_mut(h);
-                let (gw2, gb2) = rest.split_at_mut(k * h);
-                match k {
-                    2 => {
-                        let (a, b) = gw2.split_at_mut(h);
-                        let mut g = [0.0; 2];
-                        backward2(layer, s, d.as_chunks::<2>().0, [&w2[..h], &w2[h..2 * h]], gw1, gb1, [a, b], &mut g);
-                        gb2[..2].copy_from_slice(&g);
-                    }
-                    1 => {
-                        let mut g = [0.0; 1];
-                        backward1(layer, s, d.as_chunks::<1>().0, &w2[..h], gw1, gb1, gw2, &mut g);
-                        gb2[0] = g[0];
-                    }
-                    _ => return false,
-                }
-                true
-            }
-        }
-    };
-}
-
-shallow!(shallow_f64, f64, f64k);
-shallow!(shallow_f32, f32, f32k);
+scalar!(f64, matrixmultiply::dgemm, libm::tanh, adam_update, f64k);
+scalar!(f32, matrixmultiply::sgemm, libm::tanhf, adam_update_f32, f32k);
 
 /// A dense network in `T` (f64 by default) with its parameters in one flat vector.
 #[derive(Debug, Clone, PartialEq)]

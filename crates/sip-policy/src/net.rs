@@ -40,11 +40,12 @@ pub fn softplus(z: f32) -> f32 {
     (if z > 0.0 { z } else { 0.0 }) + libm::log1pf(libm::expf(-a))
 }
 
-/// f64 [`softplus`].
-#[inline]
+/// f64 [`softplus`] (its `exp` and `log1p` are [`crate::math`]'s: `libm`'s bits, branch-free,
+/// so that the training head's loops over samples vectorise).
+#[inline(always)]
 pub fn softplus_f64(z: f64) -> f64 {
     let a = if z < 0.0 { -z } else { z };
-    (if z > 0.0 { z } else { 0.0 }) + libm::log1p(libm::exp(-a))
+    (if z > 0.0 { z } else { 0.0 }) + crate::math::log1p(crate::math::exp(-a))
 }
 
 /// A layer's activation.
@@ -248,7 +249,7 @@ impl GaussianHead {
     }
 
     /// `(mean, std)` for the outputs `o`, V (f64).
-    #[inline]
+    #[inline(always)]
     pub fn distribution(&self, o: [f64; 2]) -> (f64, f64) {
         (o[0] * self.mean_scale, softplus_f64(o[1]) * self.std_scale + self.std_floor)
     }
