@@ -2,7 +2,8 @@
 //! issue 3), forward + backward over a 500-step episode (reported per step), and PPO's two
 //! minibatch gradients (the clipped surrogate of the policy and the value network's squared
 //! error, 512 samples); the swing-up's 5-64-64-2 network: its PPO minibatch gradient (128
-//! samples) in f64 and f32, and the product at its heart, `matrixmultiply` against plain loops.
+//! samples) in f64 and f32, and the products at its heart: sip's kernel (`gemm`) beside
+//! `matrixmultiply`, which computed them before, on the minibatch's shapes.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::SeedableRng;
@@ -72,8 +73,8 @@ fn policy(c: &mut Criterion) {
     mlp(c);
 }
 
-/// The swing-up's network: the minibatch gradient in both scalars, and the dense product by
-/// `matrixmultiply` beside the loops it replaces.
+/// The swing-up's network: the minibatch gradient in both scalars, and its dense products by
+/// `sip_policy::gemm` beside `matrixmultiply`.
 fn mlp(c: &mut Criterion) {
     fn grad<T: Scalar>(g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>, name: &str) {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
@@ -106,46 +107,54 @@ fn mlp(c: &mut Criterion) {
     let mut g = c.benchmark_group("mlp");
     grad::<f64>(&mut g, "swingup_ppo_grad_128_f64");
     grad::<f32>(&mut g, "swingup_ppo_grad_128_f32");
-    // C (128 x 64) = A (128 x 64) B^T, B 64 x 64 row-major: a hidden layer's forward product.
-    let (n, k, o) = (128usize, 64usize, 64usize);
-    let a: Vec<f64> = (0..n * k).map(|i| (i as f64 * 0.1).sin()).collect();
-    let w: Vec<f64> = (0..o * k).map(|i| (i as f64 * 0.2).cos()).collect();
-    let mut out = vec![0.0; n * o];
-    g.throughput(Throughput::Elements((n * k * o) as u64));
-    g.bench_function("gemm_128x64x64_matrixmultiply", |b| {
-        b.iter(|| {
-            // SAFETY: every operand's n x k, k x o and n x o elements lie inside its vector.
-            unsafe {
-                matrixmultiply::dgemm(
-                    n,
-                    k,
-                    o,
-                    1.0,
-                    a.as_ptr(),
-                    k as isize,
-                    1,
-                    w.as_ptr(),
-                    1,
-                    k as isize,
-                    0.0,
-                    out.as_mut_ptr(),
-                    o as isize,
-                    1,
-                );
-            }
-            black_box(out[0])
-        })
-    });
-    g.bench_function("gemm_128x64x64_loops", |b| {
-        b.iter(|| {
-            for (row, x) in out.chunks_exact_mut(o).zip(a.chunks_exact(k)) {
-                for (y, wr) in row.iter_mut().zip(w.chunks_exact(k)) {
-                    *y = wr.iter().zip(x).map(|(p, q)| p * q).sum();
+    // The f32 products of a 64-sample minibatch of the 5-64-64-2 network (the swing-up's): a
+    // hidden layer's forward pass C += H W^T, its weight gradient delta^T H and its input
+    // gradient delta W, each m x k x n with (row, column) strides.
+    use sip_policy::gemm::{Mat, Shape, gemm_f32};
+    type Strides = (usize, usize);
+    type Product = (&'static str, (usize, usize, usize), Strides, Strides, bool);
+    let shapes: [Product; 3] = [
+        ("forward", (64, 64, 64), (64, 1), (1, 64), true),
+        ("weight_grad", (64, 64, 64), (1, 64), (64, 1), false),
+        ("input_grad", (64, 64, 64), (64, 1), (64, 1), false),
+    ];
+    for (name, (m, k, n), (rsa, csa), (rsb, csb), accumulate) in shapes {
+        let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.1).sin()).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.2).cos()).collect();
+        let mut out = vec![0.0f32; m * n];
+        g.throughput(Throughput::Elements((m * k * n) as u64));
+        g.bench_function(format!("gemm_{name}_64x64x64_f32_sip"), |bench| {
+            bench.iter(|| {
+                let (x, y) = (Mat { data: &a, rs: rsa, cs: csa }, Mat { data: &b, rs: rsb, cs: csb });
+                gemm_f32(Shape { m, k, n, accumulate }, x, y, &mut out, n, 1);
+                black_box(out[0])
+            })
+        });
+        g.bench_function(format!("gemm_{name}_64x64x64_f32_matrixmultiply"), |bench| {
+            bench.iter(|| {
+                // SAFETY: every operand's m x k, k x n and m x n elements lie inside its vector.
+                unsafe {
+                    matrixmultiply::sgemm(
+                        m,
+                        k,
+                        n,
+                        1.0,
+                        a.as_ptr(),
+                        rsa as isize,
+                        csa as isize,
+                        b.as_ptr(),
+                        rsb as isize,
+                        csb as isize,
+                        if accumulate { 1.0 } else { 0.0 },
+                        out.as_mut_ptr(),
+                        n as isize,
+                        1,
+                    );
                 }
-            }
-            black_box(out[0])
-        })
-    });
+                black_box(out[0])
+            })
+        });
+    }
     g.finish();
 }
 

@@ -23,7 +23,8 @@ pub(crate) const LANES: usize = 32;
 
 /// Define `fn $name(args)` that runs `$body` compiled for the widest x86-64 vector unit the
 /// CPU has within `sip_dynamics::isa`'s limit (the body is compiled three times: AVX-512, AVX2
-/// and the baseline).
+/// and the baseline). The body may read `VECTOR_BYTES`, the width of that build's vector
+/// registers (64, 32, 16), to size its blocks.
 macro_rules! widest {
     ($(#[$m:meta])* $vis:vis fn $name:ident($($a:ident: $t:ty),* $(,)?) $body:block) => {
         $(#[$m])*
@@ -32,14 +33,26 @@ macro_rules! widest {
             #[cfg(target_arch = "x86_64")]
             #[allow(clippy::too_many_arguments)]
             #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx512cd,avx2,avx,fma,bmi1,bmi2,lzcnt,popcnt")]
-            unsafe fn avx512($($a: $t),*) $body
+            unsafe fn avx512($($a: $t),*) {
+                #[allow(dead_code)]
+                const VECTOR_BYTES: usize = 64;
+                $body
+            }
             #[cfg(target_arch = "x86_64")]
             #[allow(clippy::too_many_arguments)]
             #[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,lzcnt,popcnt")]
-            unsafe fn avx2($($a: $t),*) $body
+            unsafe fn avx2($($a: $t),*) {
+                #[allow(dead_code)]
+                const VECTOR_BYTES: usize = 32;
+                $body
+            }
             #[allow(clippy::too_many_arguments)]
             #[inline(always)]
-            fn base($($a: $t),*) $body
+            fn base($($a: $t),*) {
+                #[allow(dead_code)]
+                const VECTOR_BYTES: usize = 16;
+                $body
+            }
             #[cfg(target_arch = "x86_64")]
             match sip_dynamics::isa::active() {
                 // SAFETY: `active` is never wider than `Isa::detected`, which checks every

@@ -33,6 +33,10 @@
 pub mod file;
 #[cfg(feature = "train")]
 pub mod gaussian;
+// The deep networks' dense products (public for the benchmarks only).
+#[cfg(feature = "train")]
+#[doc(hidden)]
+pub mod gemm;
 mod init;
 #[cfg(feature = "train")]
 mod kernel;

@@ -20,8 +20,10 @@
 //!   unit, with its bias added last; gradients accumulate sample after sample. These are the
 //!   sums of the paper's network as sip trained it from the start, so its results keep their
 //!   bits.
-//! * Every other network runs its products on `matrixmultiply`'s `dgemm`/`sgemm` (packed, cache
-//!   blocked, vectorised for the CPU at run time, single-threaded here).
+//! * Every other network runs its products on `gemm`'s register-tiled kernels: each element a
+//!   chain of fused multiply-adds in order of `k`, in blocks of 256 (`matrixmultiply`'s FMA
+//!   sums, which computed them before, so on a CPU with FMA the results keep their bits; now
+//!   the same on every CPU and build).
 //! * One sample at a time ([`Mlp::forward_one`], the rollouts of VPG and ARS) sums as the
 //!   shallow kernels do, at any depth: hidden units from the bias, the outputs from 0 with the
 //!   bias last.
@@ -30,6 +32,7 @@
 //! tests).
 
 use crate::file::Dense;
+use crate::gemm::{Mat, Shape};
 use crate::kernel::{AdamStep, adam_update, adam_update_f32};
 use crate::net::{Activation, InputLayout, MAX_LAYERS, MAX_WIDTH};
 use crate::{Error, InitScheme};
@@ -40,31 +43,14 @@ use rand::Rng;
 /// The kernels behind [`Scalar`], not part of its public face (the trait cannot be named
 /// outside the crate, so [`Scalar`] cannot be implemented there).
 pub(crate) mod sealed {
+    use crate::gemm::{Mat, Shape};
     use crate::kernel::AdamStep;
 
     /// Implemented by `f32` and `f64` only.
     pub trait Sealed: Sized {
-        /// `C = alpha A B + beta C` by matrixmultiply's kernel for this type.
-        ///
-        /// # Safety
-        /// As `matrixmultiply::dgemm`: every element of the `m x k`, `k x n` and `m x n` operands
-        /// at the given strides lies inside its allocation, and `c` aliases neither.
-        #[allow(clippy::too_many_arguments)]
-        unsafe fn gemm_raw(
-            m: usize,
-            k: usize,
-            n: usize,
-            a: *const Self,
-            rsa: isize,
-            csa: isize,
-            b: *const Self,
-            rsb: isize,
-            csb: isize,
-            beta: Self,
-            c: *mut Self,
-            rsc: isize,
-            csc: isize,
-        );
+        /// `C = A B` or `C = C + A B` by this type's kernel (`crate::gemm`); every element of
+        /// the operands lies inside its slice (checked by the caller).
+        fn gemm(s: Shape, a: Mat<'_, Self>, b: Mat<'_, Self>, c: &mut [Self], rsc: usize, csc: usize);
         /// Adam's element-wise update in this type ([`crate::optim::Adam::step`]).
         fn adam(theta: &mut [Self], grad: &[Self], m: &mut [Self], v: &mut [Self], step: AdamStep);
         /// The shallow kernels' forward pass (`x`: `n` rows of 4, `out`: `n` rows of `k`, sums
@@ -124,7 +110,13 @@ pub trait Scalar:
     fn is_finite(self) -> bool;
 }
 
-/// `Scalar` and its kernels for one type: `$gemm` is matrixmultiply's product, `$tanh` libm's,
+/// Every element finite: [`Scalar::is_finite`] over the slice without an early exit, so the
+/// check runs on whole vectors (a gradient's or a batch's every element is read anyway).
+pub(crate) fn all_finite<T: Scalar>(v: &[T]) -> bool {
+    !v.iter().fold(false, |bad, x| bad | !x.is_finite())
+}
+
+/// `Scalar` and its kernels for one type: `$gemm` is its dense product, `$tanh` libm's,
 /// `$adam` the Adam kernel of that type, `$shallow` its module of shallow kernels in `kernel`.
 macro_rules! scalar {
     ($t:ty, $gemm:path, $tanh:path, $adam:path, $shallow:ident) => {
@@ -158,23 +150,8 @@ macro_rules! scalar {
         }
 
         impl sealed::Sealed for $t {
-            unsafe fn gemm_raw(
-                m: usize,
-                k: usize,
-                n: usize,
-                a: *const Self,
-                rsa: isize,
-                csa: isize,
-                b: *const Self,
-                rsb: isize,
-                csb: isize,
-                beta: Self,
-                c: *mut Self,
-                rsc: isize,
-                csc: isize,
-            ) {
-                // SAFETY: the caller's contract is the kernel's.
-                unsafe { $gemm(m, k, n, 1.0, a, rsa, csa, b, rsb, csb, beta, c, rsc, csc) }
+            fn gemm(s: Shape, a: Mat<'_, Self>, b: Mat<'_, Self>, c: &mut [Self], rsc: usize, csc: usize) {
+                $gemm(s, a, b, c, rsc, csc)
             }
             fn adam(theta: &mut [Self], grad: &[Self], m: &mut [Self], v: &mut [Self], step: AdamStep) {
                 $adam(theta, grad, m, v, step)
@@ -184,8 +161,8 @@ macro_rules! scalar {
     };
 }
 
-scalar!(f64, matrixmultiply::dgemm, libm::tanh, adam_update, f64k);
-scalar!(f32, matrixmultiply::sgemm, libm::tanhf, adam_update_f32, f32k);
+scalar!(f64, crate::gemm::gemm_f64, libm::tanh, adam_update, f64k);
+scalar!(f32, crate::gemm::gemm_f32, libm::tanhf, adam_update_f32, f32k);
 
 /// A dense network in `T` (f64 by default) with its parameters in one flat vector.
 #[derive(Debug, Clone, PartialEq)]
@@ -258,7 +235,8 @@ fn slope<T: Scalar>(a: Activation, y: T) -> T {
     }
 }
 
-/// `C (m x n) = A (m x k) B (k x n) + beta C`, each given by its row and column strides.
+/// `C (m x n) = A (m x k) B (k x n)`, or `C + A B` with `accumulate`, each operand given by
+/// its row and column strides.
 #[allow(clippy::too_many_arguments)]
 fn gemm<T: Scalar>(
     (m, k, n): (usize, usize, usize),
@@ -266,7 +244,7 @@ fn gemm<T: Scalar>(
     (rsa, csa): (usize, usize),
     b: &[T],
     (rsb, csb): (usize, usize),
-    beta: T,
+    accumulate: bool,
     c: &mut [T],
     (rsc, csc): (usize, usize),
 ) {
@@ -274,28 +252,11 @@ fn gemm<T: Scalar>(
         return;
     }
     let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
-    // Every element the kernel touches lies inside its slice (checked, not assumed).
+    // Every element the kernel touches lies inside its slice (checked here, with a message).
     assert!(k == 0 || (a.len() > last(m, k, rsa, csa) && b.len() > last(k, n, rsb, csb)), "gemm operand too short");
     assert!(c.len() > last(m, n, rsc, csc), "gemm output too short");
-    // SAFETY: the asserts above keep every access of the m x k, k x n and m x n operands, with
-    // their strides, inside the slices; `c` does not alias `a` or `b` (a unique borrow).
-    unsafe {
-        T::gemm_raw(
-            m,
-            k,
-            n,
-            a.as_ptr(),
-            rsa as isize,
-            csa as isize,
-            b.as_ptr(),
-            rsb as isize,
-            csb as isize,
-            beta,
-            c.as_mut_ptr(),
-            rsc as isize,
-            csc as isize,
-        );
-    }
+    let (a, b) = (Mat { data: a, rs: rsa, cs: csa }, Mat { data: b, rs: rsb, cs: csb });
+    T::gemm(Shape { m, k, n, accumulate }, a, b, c, rsc, csc);
 }
 
 impl<T: Scalar> Mlp<T> {
@@ -482,7 +443,7 @@ impl<T: Scalar> Mlp<T> {
         if !x.len().is_multiple_of(n_in) {
             return Err(Error::HiddenSizeMismatch);
         }
-        if !x.iter().all(|v| v.is_finite()) {
+        if !all_finite(x) {
             return Err(Error::NonFiniteInput);
         }
         let n = x.len() / n_in;
@@ -521,7 +482,7 @@ impl<T: Scalar> Mlp<T> {
                 row.copy_from_slice(b);
             }
             // out (n x o) += input (n x i) . W^T (i x o); W^T's element (k, j) is W[j i + k].
-            gemm((n, i, o), input, (i, 1), w, (1, i), T::ONE, out, (o, 1));
+            gemm((n, i, o), input, (i, 1), w, (1, i), true, out, (o, 1));
             if act != Activation::Identity {
                 out.iter_mut().for_each(|v| *v = activate(act, *v));
             }
@@ -564,7 +525,7 @@ impl<T: Scalar> Mlp<T> {
             }
             let (gw, rest) = grad[at..at + i * o + o].split_at_mut(i * o);
             // gW (o x i) = delta^T (o x n) . h_{l-1} (n x i).
-            gemm((o, n, i), &ws.delta, (1, o), &ws.acts[l], (i, 1), T::ZERO, gw, (i, 1));
+            gemm((o, n, i), &ws.delta, (1, o), &ws.acts[l], (i, 1), false, gw, (i, 1));
             rest.iter_mut().for_each(|g| *g = T::ZERO);
             for row in ws.delta.chunks_exact(o) {
                 for (g, d) in rest.iter_mut().zip(row) {
@@ -575,7 +536,7 @@ impl<T: Scalar> Mlp<T> {
                 // dL/dh_{l-1} (n x i) = delta (n x o) . W (o x i).
                 ws.prev.clear();
                 ws.prev.resize(n * i, T::ZERO);
-                gemm((n, o, i), &ws.delta, (o, 1), &self.theta[at..at + i * o], (i, 1), T::ZERO, &mut ws.prev, (i, 1));
+                gemm((n, o, i), &ws.delta, (o, 1), &self.theta[at..at + i * o], (i, 1), false, &mut ws.prev, (i, 1));
                 core::mem::swap(&mut ws.delta, &mut ws.prev);
             }
         }

@@ -2,7 +2,7 @@
 
 use crate::Error;
 use crate::kernel::AdamStep;
-use crate::mlp::Scalar;
+use crate::mlp::{Scalar, all_finite};
 
 /// Adam (Kingma & Ba), as in Keras and PyTorch:
 /// `m = b1 m + (1 - b1) g`, `v = b2 v + (1 - b2) g^2`,
@@ -47,7 +47,7 @@ impl<T: Scalar> Adam<T> {
         if theta.len() != self.m.len() || grad.len() != self.m.len() {
             return Err(Error::HiddenSizeMismatch);
         }
-        if !grad.iter().all(|g| g.is_finite()) {
+        if !all_finite(grad) {
             return Err(Error::NonFiniteInput);
         }
         self.t += 1;

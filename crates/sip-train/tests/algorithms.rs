@@ -48,7 +48,8 @@ fn ppo_and_ars_give_the_same_bits_whatever_the_thread_count() {
 }
 
 /// The same runs give the same bits on every vector unit the training kernels and the plant
-/// can run on this CPU (`SIP_ISA`): VPG, PPO and ARS on the nominal task, and the robust default.
+/// can run on this CPU (`SIP_ISA`): VPG, PPO and ARS on the nominal task, the robust default and
+/// the swing-up.
 #[test]
 fn training_gives_the_same_bits_on_every_vector_unit() {
     use sip_dynamics::isa::{self, Isa};
@@ -57,6 +58,8 @@ fn training_gives_the_same_bits_on_every_vector_unit() {
         TrainConfig { max_trials: 300, seed: 5, ..TrainConfig::preset(Preset::Nominal).with_algo(Algo::Ppo) },
         TrainConfig { max_trials: 300, seed: 5, ..TrainConfig::preset(Preset::Nominal).with_algo(Algo::Ars) },
         TrainConfig { max_trials: 400, seed: 2, ..TrainConfig::default() },
+        // The deep f32 networks (`gemm`'s products) and the swing-up's gate.
+        TrainConfig { max_trials: 40, seed: 5, ..TrainConfig::preset(Preset::SwingUp) },
     ];
     let widest = Isa::detected();
     let runs: Vec<(Isa, Vec<sip_train::Outcome>)> = Isa::ALL

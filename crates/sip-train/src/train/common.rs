@@ -219,14 +219,35 @@ fn shuffle(idx: &mut [usize], rng: &mut SipRng) {
     }
 }
 
-/// Clip `g` to global norm `max` (0: no clip; the norm summed in f64); returns the norm before.
-pub(crate) fn clip_norm<T: Scalar>(g: &mut [T], max: f64) -> f64 {
-    let norm = g.iter().map(|v| v.to_f64() * v.to_f64()).sum::<f64>().sqrt();
+/// Clip two gradients each to global norm `max` (0: no clip); returns both norms before. Each
+/// norm is summed in f64, element after element; the two sequences of dependent additions are
+/// interleaved, so each waits half as long.
+pub(crate) fn clip_norms<T: Scalar>(a: &mut [T], b: &mut [T], max: f64) -> (f64, f64) {
+    let sq = |v: &T| v.to_f64() * v.to_f64();
+    let both = a.len().min(b.len());
+    let (mut sa, mut sb) = (0.0, 0.0);
+    for (x, y) in a[..both].iter().zip(&b[..both]) {
+        sa += sq(x);
+        sb += sq(y);
+    }
+    for x in &a[both..] {
+        sa += sq(x);
+    }
+    for y in &b[both..] {
+        sb += sq(y);
+    }
+    let (na, nb) = (sa.sqrt(), sb.sqrt());
+    scale_to(a, na, max);
+    scale_to(b, nb, max);
+    (na, nb)
+}
+
+/// Scale `g`, of norm `norm`, to norm `max` where `0 < max < norm`.
+fn scale_to<T: Scalar>(g: &mut [T], norm: f64, max: f64) {
     if max > 0.0 && norm > max {
         let k = T::from_f64(max / norm);
         g.iter_mut().for_each(|v| *v *= k);
     }
-    norm
 }
 
 /// Is a validation worth running after a batch of `total` training episodes of which `failed`
@@ -238,6 +259,30 @@ pub(crate) fn worth_validating(failed: usize, total: usize) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Both norms are the element-after-element f64 sums, whichever gradient is longer, and
+    /// each gradient is scaled to `max` only where its norm exceeds it.
+    #[test]
+    fn clip_norms_sums_each_gradient_in_order_and_scales_only_the_long_ones() {
+        let grad = |n: usize, s: f32| (0..n).map(|i| s * (i as f32 * 0.37).sin()).collect::<Vec<f32>>();
+        for (na, nb) in [(7usize, 3usize), (3, 7), (5, 5), (0, 4)] {
+            let (a0, b0) = (grad(na, 0.9), grad(nb, 0.05));
+            let seq = |g: &[f32]| {
+                let mut s = 0.0f64;
+                for v in g {
+                    s += f64::from(*v) * f64::from(*v);
+                }
+                s.sqrt()
+            };
+            let (mut a, mut b) = (a0.clone(), b0.clone());
+            let (x, y) = clip_norms(&mut a, &mut b, 0.5);
+            assert_eq!((x.to_bits(), y.to_bits()), (seq(&a0).to_bits(), seq(&b0).to_bits()), "{na} {nb}");
+            let k = (0.5 / x) as f32;
+            let want: Vec<f32> = if x > 0.5 { a0.iter().map(|v| v * k).collect() } else { a0.clone() };
+            assert_eq!(a, want);
+            assert_eq!(b, b0, "a norm under max is left alone");
+        }
+    }
 
     #[test]
     fn the_running_statistics_equal_the_direct_computation_over_all_batches() {

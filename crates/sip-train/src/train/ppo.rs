@@ -30,7 +30,7 @@ use crate::Error;
 use crate::task::TaskSpec;
 use crate::task::TrainEnv;
 use crate::task::env::MAX_STATE;
-use crate::train::common::{Columns, ObsNorm, Trajectory, clip_norm, derive_seed, for_each_minibatch, stream};
+use crate::train::common::{Columns, ObsNorm, Trajectory, clip_norms, derive_seed, for_each_minibatch, stream};
 use crate::train::config::{PpoConfig, TrainConfig};
 use crate::train::learner::{Batch, Diverged, Episode, Learner};
 use rand::SeedableRng;
@@ -376,8 +376,7 @@ impl<T: Scalar> Ppo<T> {
                 )
                 .map_err(|_| ())?;
             let vl = self.value.value_loss_and_grad(&m_feats, &m.ret, &mut g_v, &mut self.ws).map_err(|_| ())?;
-            clip_norm(&mut g_pi, p.max_grad_norm);
-            clip_norm(&mut g_v, p.max_grad_norm);
+            clip_norms(&mut g_pi, &mut g_v, p.max_grad_norm);
             self.adam_pi.step(&mut self.policy.net.theta, &g_pi).map_err(|_| ())?;
             self.adam_v.step(&mut self.value.theta, &g_v).map_err(|_| ())?;
             last = s.loss + vl;
