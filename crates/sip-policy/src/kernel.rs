@@ -26,14 +26,14 @@ pub(crate) const LANES: usize = 32;
 /// and the baseline). The body may read `VECTOR_BYTES`, the width of that build's vector
 /// registers (64, 32, 16), to size its blocks.
 macro_rules! widest {
-    ($(#[$m:meta])* $vis:vis fn $name:ident($($a:ident: $t:ty),* $(,)?) $body:block) => {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($a:ident: $t:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
         $(#[$m])*
         #[allow(clippy::too_many_arguments)]
-        $vis fn $name($($a: $t),*) {
+        $vis fn $name($($a: $t),*) $(-> $ret)? {
             #[cfg(target_arch = "x86_64")]
             #[allow(clippy::too_many_arguments)]
             #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx512cd,avx2,avx,fma,bmi1,bmi2,lzcnt,popcnt")]
-            unsafe fn avx512($($a: $t),*) {
+            unsafe fn avx512($($a: $t),*) $(-> $ret)? {
                 #[allow(dead_code)]
                 const VECTOR_BYTES: usize = 64;
                 $body
@@ -41,14 +41,14 @@ macro_rules! widest {
             #[cfg(target_arch = "x86_64")]
             #[allow(clippy::too_many_arguments)]
             #[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,lzcnt,popcnt")]
-            unsafe fn avx2($($a: $t),*) {
+            unsafe fn avx2($($a: $t),*) $(-> $ret)? {
                 #[allow(dead_code)]
                 const VECTOR_BYTES: usize = 32;
                 $body
             }
             #[allow(clippy::too_many_arguments)]
             #[inline(always)]
-            fn base($($a: $t),*) {
+            fn base($($a: $t),*) $(-> $ret)? {
                 #[allow(dead_code)]
                 const VECTOR_BYTES: usize = 16;
                 $body

@@ -327,7 +327,16 @@ fn layer(w: &[f32], bias: &[f32], x: &[f32], out: &mut [f32], act: Activation) {
         6 => narrow_layer::<6>(w, bias, x, out, act),
         7 => narrow_layer::<7>(w, bias, x, out, act),
         n => {
-            for ((o, row), b0) in out.iter_mut().zip(w.chunks_exact(n)).zip(bias) {
+            // Four units at a time where there are partial sums (their chains of additions
+            // interleaved, each unit's own order unchanged), then one by one.
+            let four = if n >= LANES { out.len() / 4 * 4 } else { 0 };
+            let (out4, rest) = out.split_at_mut(four);
+            for ((o, rows), b) in
+                out4.as_chunks_mut::<4>().0.iter_mut().zip(w.chunks_exact(4 * n)).zip(bias.chunks_exact(4))
+            {
+                *o = units::<4>(b, rows, x);
+            }
+            for ((o, row), b0) in rest.iter_mut().zip(w[four * n..].chunks_exact(n)).zip(&bias[four..]) {
                 *o = unit(*b0, row, x);
             }
             act.apply_all(out);
@@ -358,6 +367,32 @@ fn unit(b: f32, w: &[f32], x: &[f32]) -> f32 {
         }
         b + tree_sum(&acc)
     }
+}
+
+/// [`unit`] of `U` consecutive units (`rows`: their `U` rows of `x.len() >= LANES` weights),
+/// their partial sums advanced side by side: each unit's bits are [`unit`]'s.
+#[inline(always)]
+fn units<const U: usize>(b: &[f32], rows: &[f32], x: &[f32]) -> [f32; U] {
+    let n = x.len();
+    let mut acc = [[0.0f32; LANES]; U];
+    let full = n / LANES * LANES;
+    for c in (0..full).step_by(LANES) {
+        let xc = &x[c..c + LANES];
+        for (u, acc) in acc.iter_mut().enumerate() {
+            let wc = &rows[u * n + c..u * n + c + LANES];
+            for l in 0..LANES {
+                acc[l] += wc[l] * xc[l];
+            }
+        }
+    }
+    let mut out = [0.0f32; U];
+    for (u, (o, a)) in out.iter_mut().zip(&mut acc).enumerate() {
+        for (l, (w, x)) in rows[u * n + full..(u + 1) * n].iter().zip(&x[full..]).enumerate() {
+            a[l] += w * x;
+        }
+        *o = b[u] + tree_sum(a);
+    }
+    out
 }
 
 impl NetRef<'_> {
@@ -394,6 +429,24 @@ impl NetRef<'_> {
     /// otherwise the result is unspecified, NaN where a slice is short, but no panic occurs). A
     /// state whose length is not the layout's [`InputLayout::state_len`] gives NaN.
     pub fn raw_outputs(&self, s: &[f64]) -> [f32; 2] {
+        // With the training kernels (feature `train`), compiled for the widest vector unit too
+        // (the same operations in the same order: the same bits).
+        #[cfg(feature = "train")]
+        {
+            crate::kernel::widest! {
+                fn outputs(net: &NetRef<'_>, s: &[f64]) -> [f32; 2] {
+                    net.outputs(s)
+                }
+            }
+            outputs(self, s)
+        }
+        #[cfg(not(feature = "train"))]
+        self.outputs(s)
+    }
+
+    /// [`NetRef::raw_outputs`] on the vector unit of the caller's build.
+    #[inline(always)]
+    fn outputs(&self, s: &[f64]) -> [f32; 2] {
         // A state of the other plant: NaN outputs (a ReLU would turn NaN features into zeros).
         if s.len() != self.inputs.state_len() {
             return [f32::NAN; 2];
@@ -405,6 +458,7 @@ impl NetRef<'_> {
     }
 
     /// [`NetRef::raw_outputs`] with activation buffers of `W` units (a layer wider is NaN).
+    #[inline(always)]
     fn forward<const W: usize>(&self, s: &[f64]) -> [f32; 2] {
         // Two activation buffers, the layers writing into one from the other in turn (the
         // references swap, not the buffers' contents).

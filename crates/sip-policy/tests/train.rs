@@ -665,3 +665,77 @@ fn the_f32_shallow_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
         }
     }
 }
+
+/// The deployed f32 inference (`NetRef::raw_outputs`) on every vector unit the training build
+/// dispatches it to has the bits of the module docs' sums, computed here unit by unit: a unit
+/// with fewer than `LANES` inputs from its bias, input after input; a wider one in `LANES`
+/// partial sums (the tail into the first lanes) added as a fixed tree, then to its bias. Deep
+/// networks whose layers take every path of the kernel (units four at a time and one by one,
+/// narrow and wide inputs).
+#[test]
+fn the_deployed_inference_has_the_documented_sums_bits_on_every_vector_unit() {
+    use sip_dynamics::isa::{self, Isa};
+    use sip_policy::file::Network;
+    use sip_policy::net::LANES;
+    fn reference(r: &sip_policy::NetRef<'_>, s: &[f64; 4]) -> [f32; 2] {
+        let mut h: Vec<f32> = s.iter().zip(r.obs_scale).map(|(v, k)| *v as f32 * k).collect();
+        let (mut wi, mut bi) = (0, 0);
+        for (l, act) in r.activations.iter().enumerate() {
+            let (i, o) = (r.widths[l], r.widths[l + 1]);
+            h = (0..o)
+                .map(|j| {
+                    let w = &r.weights[wi + j * i..wi + (j + 1) * i];
+                    let z = if i < LANES {
+                        let mut acc = r.biases[bi + j];
+                        for (w, x) in w.iter().zip(&h) {
+                            acc += w * x;
+                        }
+                        acc
+                    } else {
+                        let mut a = [0.0f32; LANES];
+                        for (k, (w, x)) in w.iter().zip(&h).enumerate() {
+                            a[k % LANES] += w * x;
+                        }
+                        r.biases[bi + j] + (((a[0] + a[4]) + (a[2] + a[6])) + ((a[1] + a[5]) + (a[3] + a[7])))
+                    };
+                    if *act == Activation::Relu { if z > 0.0 { z } else { 0.0 } } else { z }
+                })
+                .collect();
+            wi += i * o;
+            bi += o;
+        }
+        [h[0], h[1]]
+    }
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(21);
+    let widest = Isa::detected();
+    for hidden in [vec![5], vec![13, 9], vec![64, 64], vec![67, 30, 8], vec![256]] {
+        let p: GaussianPolicy = GaussianPolicy::init(
+            InputLayout::State,
+            &hidden,
+            Activation::Relu,
+            InitScheme::Pytorch,
+            1.0,
+            vec![1.3, 0.7, 0.5, 0.2],
+            GaussianHead::volts(10.0),
+            &mut rng,
+        )
+        .unwrap();
+        let net: Network = p.to_network();
+        let f = net.to_f32();
+        let r = f.as_ref();
+        r.check().unwrap();
+        let states: Vec<[f64; 4]> = (0..200)
+            .map(|i| {
+                let x = i as f64 * 0.37;
+                [0.3 * x.sin(), 0.2 * (1.3 * x).cos(), 2.0 * (0.7 * x).sin(), 4.0 * (2.3 * x).cos()]
+            })
+            .collect();
+        let want: Vec<[u32; 2]> = states.iter().map(|s| reference(&r, s).map(f32::to_bits)).collect();
+        for unit in Isa::ALL.into_iter().filter(|u| *u <= widest) {
+            assert_eq!(isa::set_limit(Some(unit)), unit);
+            let got: Vec<[u32; 2]> = states.iter().map(|s| r.raw_outputs(s).map(f32::to_bits)).collect();
+            assert_eq!(got, want, "{hidden:?} on {unit}");
+        }
+    }
+    isa::set_limit(None);
+}
