@@ -16,6 +16,7 @@
 //! `a * b + c` into a fused multiply-add, so the wider builds change the speed, not the bits
 //! (tested against the scalar formulas, and whole training runs under each build).
 
+use crate::net::Activation;
 use core::ops::{Add, AddAssign, Mul};
 
 /// Samples per forward block.
@@ -110,6 +111,42 @@ widest! {
         }
     }
 }
+
+/// The backward pass's element-wise work at one layer, in this type: `d *= slope(act, y)`
+/// element by element (`y` the layer's outputs; ReLU's slope 1 or 0, tanh's `1 - y^2`, as
+/// `mlp`'s formulas), then `g[j]` the sum over the rows of `d` (`o` columns) of column `j`,
+/// from 0, row after row (the bias gradient).
+macro_rules! backprop_kernels {
+    ($name:ident, $t:ty) => {
+        widest! {
+            pub(crate) fn $name(act: Activation, d: &mut [$t], y: &[$t], g: &mut [$t], o: usize) {
+                match act {
+                    Activation::Relu => {
+                        for (d, y) in d.iter_mut().zip(y) {
+                            *d *= if *y > 0.0 { 1.0 } else { 0.0 };
+                        }
+                    }
+                    Activation::Tanh => {
+                        for (d, y) in d.iter_mut().zip(y) {
+                            *d *= 1.0 - *y * *y;
+                        }
+                    }
+                    Activation::Identity => {}
+                }
+                let g = &mut g[..o];
+                g.fill(0.0);
+                for row in d.chunks_exact(o) {
+                    for (g, d) in g.iter_mut().zip(row) {
+                        *g += *d;
+                    }
+                }
+            }
+        }
+    };
+}
+
+backprop_kernels!(backprop_f64, f64);
+backprop_kernels!(backprop_f32, f32);
 
 /// The element type of the shallow kernels: `f64` or `f32` (the same formulas; f32 fills
 /// twice the lanes of a vector).

@@ -45,6 +45,7 @@ use rand::Rng;
 pub(crate) mod sealed {
     use crate::gemm::{Mat, Shape};
     use crate::kernel::AdamStep;
+    use crate::net::Activation;
 
     /// Implemented by `f32` and `f64` only.
     pub trait Sealed: Sized {
@@ -53,6 +54,9 @@ pub(crate) mod sealed {
         fn gemm(s: Shape, a: Mat<'_, Self>, b: Mat<'_, Self>, c: &mut [Self], rsc: usize, csc: usize);
         /// Adam's element-wise update in this type ([`crate::optim::Adam::step`]).
         fn adam(theta: &mut [Self], grad: &[Self], m: &mut [Self], v: &mut [Self], step: AdamStep);
+        /// The backward pass's element-wise work at a layer of `o` units: `d` through the
+        /// activation's slope at the outputs `y`, and the bias gradient into `g` (`kernel`).
+        fn backprop(act: Activation, d: &mut [Self], y: &[Self], g: &mut [Self], o: usize);
         /// The shallow kernels' forward pass (`x`: `n` rows of 4, `out`: `n` rows of `k`, sums
         /// from 0 without the output bias); `false` where this type has none (then gemm runs).
         fn shallow_forward(
@@ -119,8 +123,8 @@ pub(crate) fn all_finite<T: Scalar>(v: &[T]) -> bool {
 /// `Scalar` and its kernels for one type: `$gemm` is its dense product, `$tanh` libm's,
 /// `$adam` the Adam kernel of that type, `$shallow` its module of shallow kernels in `kernel`.
 macro_rules! scalar {
-    ($t:ty, $gemm:path, $tanh:path, $adam:path, $shallow:ident) => {
-        scalar!($t, $gemm, $tanh, $adam;
+    ($t:ty, $gemm:path, $tanh:path, $adam:path, $backprop:path, $shallow:ident) => {
+        scalar!($t, $gemm, $tanh, $adam, $backprop;
             fn shallow_forward(w1: &[Self], b1: &[Self], w2: &[Self], k: usize, x: &[Self], out: &mut [Self]) -> bool {
                 crate::kernel::$shallow::forward(w1, b1, w2, k, x, out)
             }
@@ -131,7 +135,7 @@ macro_rules! scalar {
             }
         );
     };
-    ($t:ty, $gemm:path, $tanh:path, $adam:path $(; $($extra:item)*)?) => {
+    ($t:ty, $gemm:path, $tanh:path, $adam:path, $backprop:path $(; $($extra:item)*)?) => {
         impl Scalar for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -156,13 +160,16 @@ macro_rules! scalar {
             fn adam(theta: &mut [Self], grad: &[Self], m: &mut [Self], v: &mut [Self], step: AdamStep) {
                 $adam(theta, grad, m, v, step)
             }
+            fn backprop(act: Activation, d: &mut [Self], y: &[Self], g: &mut [Self], o: usize) {
+                $backprop(act, d, y, g, o)
+            }
             $($($extra)*)?
         }
     };
 }
 
-scalar!(f64, crate::gemm::gemm_f64, libm::tanh, adam_update, f64k);
-scalar!(f32, crate::gemm::gemm_f32, libm::tanhf, adam_update_f32, f32k);
+scalar!(f64, crate::gemm::gemm_f64, libm::tanh, adam_update, crate::kernel::backprop_f64, f64k);
+scalar!(f32, crate::gemm::gemm_f32, libm::tanhf, adam_update_f32, crate::kernel::backprop_f32, f32k);
 
 /// A dense network in `T` (f64 by default) with its parameters in one flat vector.
 #[derive(Debug, Clone, PartialEq)]
@@ -216,22 +223,6 @@ fn activate<T: Scalar>(a: Activation, v: T) -> T {
         }
         Activation::Tanh => v.tanh(),
         Activation::Identity => v,
-    }
-}
-
-/// `d act / d z` in terms of the activation's output `y`.
-#[inline]
-fn slope<T: Scalar>(a: Activation, y: T) -> T {
-    match a {
-        Activation::Relu => {
-            if y > T::ZERO {
-                T::ONE
-            } else {
-                T::ZERO
-            }
-        }
-        Activation::Tanh => T::ONE - y * y,
-        Activation::Identity => T::ONE,
     }
 }
 
@@ -516,22 +507,12 @@ impl<T: Scalar> Mlp<T> {
         for l in (0..layers).rev() {
             let (i, o) = (self.widths[l], self.widths[l + 1]);
             let at = offsets[l];
-            // delta = dL/dz_l (n x o): the output's gradient through the activation's slope.
-            let act = self.activations[l];
-            if act != Activation::Identity {
-                for (d, y) in ws.delta.iter_mut().zip(&ws.acts[l + 1]) {
-                    *d *= slope(act, *y);
-                }
-            }
-            let (gw, rest) = grad[at..at + i * o + o].split_at_mut(i * o);
+            // delta = dL/dz_l (n x o): the output's gradient through the activation's slope;
+            // the bias gradient its column sums.
+            let (gw, gb) = grad[at..at + i * o + o].split_at_mut(i * o);
+            T::backprop(self.activations[l], &mut ws.delta, &ws.acts[l + 1], gb, o);
             // gW (o x i) = delta^T (o x n) . h_{l-1} (n x i).
             gemm((o, n, i), &ws.delta, (1, o), &ws.acts[l], (i, 1), false, gw, (i, 1));
-            rest.iter_mut().for_each(|g| *g = T::ZERO);
-            for row in ws.delta.chunks_exact(o) {
-                for (g, d) in rest.iter_mut().zip(row) {
-                    *g += *d;
-                }
-            }
             if l > 0 {
                 // dL/dh_{l-1} (n x i) = delta (n x o) . W (o x i).
                 ws.prev.clear();
