@@ -120,8 +120,8 @@ trait Lanes<T> {
     type V: Vector<T>;
 }
 
-/// The baseline's lanes: an array, each lane's fused multiply-add exactly rounded (in
-/// software where the CPU has no FMA).
+/// The baseline's lanes: an array, each lane's fused multiply-add exactly rounded by `libm`
+/// (in software).
 #[derive(Clone, Copy)]
 struct Soft<T, const N: usize>([T; N]);
 
