@@ -1,6 +1,8 @@
 //! Batched forward and backward kernels of the training path's 4-H-k ReLU networks (the policy,
 //! k = 2, and the value network, k = 1), in f64 (`f64k`) and f32 (`f32k`): one generic body,
-//! compiled for each.
+//! compiled for each. Also Adam's update, the deep networks' element-wise backward work, and
+//! [`widest`], the dispatch every vectorised kernel of the crate runs through (`gemm`'s
+//! products and the deployed inference's training-build copy too).
 //!
 //! Every number is computed by exactly the operations, in exactly the order, of the
 //! one-sample-at-a-time loops they replace, so training results keep their bits:
