@@ -227,7 +227,7 @@ fn activate<T: Scalar>(a: Activation, v: T) -> T {
 }
 
 /// `C (m x n) = A (m x k) B (k x n)`, or `C + A B` with `accumulate`, each operand given by
-/// its row and column strides.
+/// its row and column strides (the kernel checks that every operand holds its shape).
 #[allow(clippy::too_many_arguments)]
 fn gemm<T: Scalar>(
     (m, k, n): (usize, usize, usize),
@@ -239,13 +239,6 @@ fn gemm<T: Scalar>(
     c: &mut [T],
     (rsc, csc): (usize, usize),
 ) {
-    if m == 0 || n == 0 {
-        return;
-    }
-    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
-    // Every element the kernel touches lies inside its slice (checked here, with a message).
-    assert!(k == 0 || (a.len() > last(m, k, rsa, csa) && b.len() > last(k, n, rsb, csb)), "gemm operand too short");
-    assert!(c.len() > last(m, n, rsc, csc), "gemm output too short");
     let (a, b) = (Mat { data: a, rs: rsa, cs: csa }, Mat { data: b, rs: rsb, cs: csb });
     T::gemm(Shape { m, k, n, accumulate }, a, b, c, rsc, csc);
 }
