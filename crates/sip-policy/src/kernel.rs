@@ -11,7 +11,8 @@
 //!   (vectorised across samples, never across the sum);
 //! - the backward pass accumulates over samples in order, vectorised across hidden units: a
 //!   block of 16 units keeps all its gradient accumulators in registers over every sample and
-//!   is written back in `theta`'s layout at the end.
+//!   is written back in `theta`'s layout at the end (on AVX2, in two passes over each chunk of
+//!   samples, so that they fit its sixteen registers).
 //!
 //! Each kernel runs compiled for the widest x86-64 vector unit the CPU has (AVX-512, AVX2,
 //! else the baseline) within `sip_dynamics::isa`'s limit (`SIP_ISA`); Rust never contracts
@@ -243,7 +244,7 @@ macro_rules! shallow_kernels {
                     gw2: [&mut [$t]; 2],
                     gb2: &mut [$t; 2],
                 ) {
-                    backward(layer, s, d_out, w2, gw1, gb1, gw2, gb2)
+                    backward::<_, 2, { VECTOR_BYTES == 32 }>(layer, s, d_out, w2, gw1, gb1, gw2, gb2)
                 }
             }
 
@@ -259,7 +260,7 @@ macro_rules! shallow_kernels {
                     gw2: &mut [$t],
                     gb2: &mut [$t; 1],
                 ) {
-                    backward(layer, s, d_out, [w2], gw1, gb1, [gw2], gb2)
+                    backward::<_, 1, { VECTOR_BYTES == 32 }>(layer, s, d_out, [w2], gw1, gb1, [gw2], gb2)
                 }
             }
         }
@@ -361,14 +362,19 @@ impl<T: Num> Layer<'_, T> {
 /// 8 units (one AVX2 register of f32) and 32 (two AVX-512 registers) measured slower.
 const UNITS: usize = 16;
 
+/// Samples per chunk of a backward block's two passes (their `dZ1` kept on the stack).
+const CHUNK: usize = 64;
+
 /// The backward pass of a 4-H-k ReLU network over `n` samples: from `d_out[t]` (`dL/dO` of
 /// sample `t`) and the inputs `s` (the pre-activations recomputed, by the forward pass's
-/// formula, rather than stored), accumulate in order
-/// of `t` the gradients of `W1` (into `gw1`, row-major), `b1`, `W2` (row `k` into `gw2[k]`) and
-/// `b2` (`gb2`), each from 0.
+/// formula, rather than stored), accumulate in order of `t` the gradients of `W1` (into `gw1`,
+/// row-major), `b1`, `W2` (row `k` into `gw2[k]`) and `b2` (`gb2`), each from 0. `SPLIT` (the
+/// AVX2 build) takes each block of units in two passes over the samples, with the same sums:
+/// in one pass AVX2's sixteen registers spilled the accumulators (nominal PPO 1.1x slower), and
+/// two passes measured 1.06x slower on AVX-512's thirty-two.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn backward<T: Num, const K: usize>(
+fn backward<T: Num, const K: usize, const SPLIT: bool>(
     layer: Layer<'_, T>,
     s: &[[T; 4]],
     d_out: &[[T; K]],
@@ -387,10 +393,56 @@ fn backward<T: Num, const K: usize>(
             gb2[k] += d[k];
         }
     }
+    // `g[i] += dz x_i`, lane by lane: one sample's terms of `W1`'s gradient.
+    #[inline(always)]
+    fn w1_grad<T: Num, const B: usize>(g: &mut [[T; B]; 4], dz: &[T; B], x: &[T; 4]) {
+        for i in 0..4 {
+            for l in 0..B {
+                g[i][l] += dz[l] * x[i];
+            }
+        }
+    }
+    // One sample's `dZ1` at the units of `c` (`W1`'s columns), `b1` and `w` (`W2`'s), its terms
+    // of `W2`'s and `b1`'s gradients added to `v` and `b`.
+    #[inline(always)]
+    fn unit_terms<T: Num, const K: usize, const B: usize>(
+        d: &[T; K],
+        x: &[T; 4],
+        c: &[[T; B]; 4],
+        b1: &[T; B],
+        w: &[[T; B]; K],
+        v: &mut [[T; B]; K],
+        b: &mut [T; B],
+    ) -> [T; B] {
+        let mut zt = [T::ZERO; B];
+        for l in 0..B {
+            zt[l] = b1[l] + c[0][l] * x[0] + c[1][l] * x[1] + c[2][l] * x[2] + c[3][l] * x[3];
+        }
+        let (mut a, mut dz) = ([T::ZERO; B], [T::ZERO; B]);
+        for l in 0..B {
+            let active = zt[l] > T::ZERO;
+            a[l] = if active { zt[l] } else { T::ZERO };
+            // dZ1 = (dO W2) .* relu'(Z1); relu'(0) taken as 0.
+            let mut sum = d[0] * w[0][l];
+            for k in 1..K {
+                sum += d[k] * w[k][l];
+            }
+            dz[l] = if active { sum } else { T::ZERO };
+        }
+        for k in 0..K {
+            for l in 0..B {
+                v[k][l] += d[k] * a[l];
+            }
+        }
+        for l in 0..B {
+            b[l] += dz[l];
+        }
+        dz
+    }
     // One block of hidden units `j0..j0 + B`, accumulated over every sample in order.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn block<T: Num, const K: usize, const B: usize>(
+    fn block<T: Num, const K: usize, const B: usize, const SPLIT: bool>(
         j0: usize,
         layer: Layer<'_, T>,
         s: &[[T; 4]],
@@ -405,33 +457,26 @@ fn backward<T: Num, const K: usize>(
         let b1: [T; B] = core::array::from_fn(|l| layer.b1[j0 + l]);
         let (mut b, mut g) = ([T::ZERO; B], [[T::ZERO; B]; 4]);
         let mut v = [[T::ZERO; B]; K];
-        for (d, x) in d_out.iter().zip(s) {
-            let mut zt = [T::ZERO; B];
-            for l in 0..B {
-                zt[l] = b1[l] + c[0][l] * x[0] + c[1][l] * x[1] + c[2][l] * x[2] + c[3][l] * x[3];
-            }
-            let (mut a, mut dz) = ([T::ZERO; B], [T::ZERO; B]);
-            for l in 0..B {
-                let active = zt[l] > T::ZERO;
-                a[l] = if active { zt[l] } else { T::ZERO };
-                // dZ1 = (dO W2) .* relu'(Z1); relu'(0) taken as 0.
-                let mut sum = d[0] * w[0][l];
-                for k in 1..K {
-                    sum += d[k] * w[k][l];
+        // With `SPLIT`, two passes over each chunk of samples, so that fewer accumulators are
+        // live at once: the first computes `dZ1` (kept for the chunk) and accumulates `W2`'s
+        // and `b1`'s gradients, the second `W1`'s. Either way every sum keeps its order.
+        if SPLIT {
+            let mut dzs = [[T::ZERO; B]; CHUNK];
+            for (d_out, s) in d_out.chunks(CHUNK).zip(s.chunks(CHUNK)) {
+                for ((d, x), dz) in d_out.iter().zip(s).zip(dzs.iter_mut()) {
+                    *dz = unit_terms(d, x, &c, &b1, &w, &mut v, &mut b);
                 }
-                dz[l] = if active { sum } else { T::ZERO };
-            }
-            for k in 0..K {
-                for l in 0..B {
-                    v[k][l] += d[k] * a[l];
+                for (x, dz) in s.iter().zip(&dzs) {
+                    w1_grad(&mut g, dz, x);
                 }
             }
-            for l in 0..B {
-                b[l] += dz[l];
-            }
-            for i in 0..4 {
-                for l in 0..B {
-                    g[i][l] += dz[l] * x[i];
+        } else {
+            for (d, x) in d_out.iter().zip(s) {
+                let dz = unit_terms(d, x, &c, &b1, &w, &mut v, &mut b);
+                for i in 0..4 {
+                    for l in 0..B {
+                        g[i][l] += dz[l] * x[i];
+                    }
                 }
             }
         }
@@ -447,11 +492,11 @@ fn backward<T: Num, const K: usize>(
     }
     let mut j0 = 0;
     while j0 + UNITS <= h {
-        block::<T, K, UNITS>(j0, layer, s, d_out, &w2, gw1, gb1, &mut gw2);
+        block::<T, K, UNITS, SPLIT>(j0, layer, s, d_out, &w2, gw1, gb1, &mut gw2);
         j0 += UNITS;
     }
     while j0 < h {
-        block::<T, K, 1>(j0, layer, s, d_out, &w2, gw1, gb1, &mut gw2);
+        block::<T, K, 1, SPLIT>(j0, layer, s, d_out, &w2, gw1, gb1, &mut gw2);
         j0 += 1;
     }
 }

@@ -543,11 +543,13 @@ impl<T: Scalar> Mlp<T> {
         d_out.clear();
         let out = self.forward(obs, ws)?;
         let inv_n = 1.0 / n.max(1) as f64;
+        // `d_out` sized first: no call in the loop, so the loss's sum stays in a register.
+        d_out.resize(n, T::ZERO);
         let mut loss = 0.0;
-        for (v, r) in out.iter().zip(targets) {
+        for ((v, r), d) in out.iter().zip(targets).zip(d_out.iter_mut()) {
             let e = v.to_f64() - r;
             loss += 0.5 * e * e * inv_n;
-            d_out.push(T::from_f64(e * inv_n));
+            *d = T::from_f64(e * inv_n);
         }
         let result = if loss.is_finite() { self.backward(&d_out, ws, grad) } else { Err(Error::NonFiniteInput) };
         ws.d_out = d_out;

@@ -375,18 +375,24 @@ fn ppo_and_value_gradients_match_finite_differences() {
 
 /// The batched kernels (samples side by side in the forward pass, blocks of hidden units in the
 /// backward pass, compiled for the widest vector unit) keep the bits of the one-sample loops
-/// they replaced, for every batch and hidden size, tails included. The reference below is those
+/// they replaced, for every batch and hidden size, tails included, on every vector unit. The reference below is those
 /// loops, written out again: a hidden unit from its bias, an output from 0 with its bias last.
 #[test]
 fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
     use rand::Rng;
+    use sip_dynamics::isa::{self, Isa};
     let mut rng = rand_pcg::Pcg64::seed_from_u64(42);
     let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    for h in [1usize, 8, 16, 17, 40, 64] {
+    let widest = Isa::detected();
+    // Every vector unit: the narrower ones take each block of units in two passes.
+    for (unit, h) in
+        Isa::ALL.into_iter().filter(|u| *u <= widest).flat_map(|u| [1usize, 8, 16, 17, 40, 64].map(|h| (u, h)))
+    {
+        assert_eq!(isa::set_limit(Some(unit)), unit);
         let p = fresh(h, InitScheme::Glorot, GaussianHead::volts(10.0), &mut rng);
         let mut v = value_net(h, &mut rng);
         v.theta.iter_mut().for_each(|t| *t += rng.random_range(-0.3..0.3));
-        for n in [1usize, 7, 31, 32, 33, 65, 100] {
+        for n in [1usize, 7, 31, 32, 33, 64, 65, 100, 130] {
             let obs: Vec<[f64; 4]> = (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-0.3..0.3))).collect();
             let actions: Vec<f64> = (0..n).map(|_| rng.random_range(-5.0..5.0)).collect();
             let weights: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
@@ -452,7 +458,7 @@ fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
             let mut got = vec![0.0; p.net.num_params()];
             p.vpg_loss_and_grad(s.as_flattened(), &actions, &weights, 0.0, &mut got, &mut Workspace::default())
                 .unwrap();
-            assert_eq!(bits(&got), bits(&want), "policy, h {h}, n {n}");
+            assert_eq!(bits(&got), bits(&want), "policy, {unit}, h {h}, n {n}");
             // Value network: values and the squared-error gradient.
             let mut vals = Vec::new();
             v.predict(obs.as_flattened(), &mut vals, &mut Workspace::default()).unwrap();
@@ -464,7 +470,7 @@ fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
                     y[0]
                 })
                 .collect();
-            assert_eq!(bits(&vals), bits(&ones), "values, h {h}, n {n}");
+            assert_eq!(bits(&vals), bits(&ones), "values, {unit}, h {h}, n {n}");
             let targets = &weights;
             let (vw1, vb1, vw2) = (&v.theta[..4 * h], &v.theta[4 * h..5 * h], &v.theta[5 * h..6 * h]);
             let mut want = vec![0.0; v.num_params()];
@@ -495,10 +501,11 @@ fn batched_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
             }
             let mut got = vec![0.0; v.num_params()];
             let loss = v.value_loss_and_grad(obs.as_flattened(), targets, &mut got, &mut Workspace::default()).unwrap();
-            assert_eq!(loss.to_bits(), want_loss.to_bits(), "value loss, h {h}, n {n}");
-            assert_eq!(bits(&got), bits(&want), "value gradient, h {h}, n {n}");
+            assert_eq!(loss.to_bits(), want_loss.to_bits(), "value loss, {unit}, h {h}, n {n}");
+            assert_eq!(bits(&got), bits(&want), "value gradient, {unit}, h {h}, n {n}");
         }
     }
+    isa::set_limit(None);
 }
 
 /// The head's vectorised kernels (both losses, every vector unit) give the bits of the head's
@@ -597,7 +604,14 @@ fn the_f32_shallow_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(43);
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     let head = GaussianHead::volts(10.0);
-    for h in [1usize, 8, 16, 17, 40, 64] {
+    let widest = sip_dynamics::isa::Isa::detected();
+    // Every vector unit: the narrower ones take each block of units in two passes.
+    for (unit, h) in sip_dynamics::isa::Isa::ALL
+        .into_iter()
+        .filter(|u| *u <= widest)
+        .flat_map(|u| [1usize, 8, 16, 17, 40, 64].map(|h| (u, h)))
+    {
+        assert_eq!(sip_dynamics::isa::set_limit(Some(unit)), unit);
         let p: GaussianPolicy<f32> = GaussianPolicy::init(
             InputLayout::State,
             &[h],
@@ -610,7 +624,7 @@ fn the_f32_shallow_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
         )
         .unwrap();
         let v: Mlp<f32> = Mlp::init(&[4, h, 1], Activation::Relu, InitScheme::Pytorch, 1.0, &mut rng).unwrap();
-        for n in [1usize, 7, 8, 16, 25, 31, 33, 100] {
+        for n in [1usize, 7, 8, 16, 25, 31, 33, 64, 65, 100, 130] {
             let s: Vec<[f32; 4]> = (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-0.5f32..0.5))).collect();
             let actions: Vec<f64> = (0..n).map(|_| rng.random_range(-5.0..5.0)).collect();
             let weights: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
@@ -625,8 +639,8 @@ fn the_f32_shallow_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
                 one.extend(o);
                 val.extend(y);
             }
-            assert_eq!(bits(&outs), bits(&one), "policy forward, h {h}, n {n}");
-            assert_eq!(bits(&vals), bits(&val), "value forward, h {h}, n {n}");
+            assert_eq!(bits(&outs), bits(&one), "policy forward, {unit}, h {h}, n {n}");
+            assert_eq!(bits(&vals), bits(&val), "value forward, {unit}, h {h}, n {n}");
             // The reference backward pass of the VPG loss (eps = 0), in f32, samples in order.
             let t = &p.net.theta;
             let (w1, b1, w2) = (&t[..4 * h], &t[4 * h..5 * h], &t[5 * h..7 * h]);
@@ -661,9 +675,10 @@ fn the_f32_shallow_kernels_give_the_bits_of_one_sample_at_a_time_loops() {
             }
             let mut got = vec![0.0f32; p.net.num_params()];
             p.vpg_loss_and_grad(s.as_flattened(), &actions, &weights, 0.0, &mut got, &mut ws).unwrap();
-            assert_eq!(bits(&got), bits(&want), "policy gradient, h {h}, n {n}");
+            assert_eq!(bits(&got), bits(&want), "policy gradient, {unit}, h {h}, n {n}");
         }
     }
+    sip_dynamics::isa::set_limit(None);
 }
 
 /// The deployed f32 inference (`NetRef::raw_outputs`) on every vector unit the training build
