@@ -211,6 +211,29 @@ pub(crate) fn for_each_minibatch(
     Ok(())
 }
 
+/// Append the rows `idx` of `rows` (rows of `width` elements, one after the other) to `out`, in
+/// the order of `idx`. The widths of sip's input layouts (4, 5 and 8 features) copy as arrays of
+/// a known length, without a call to `memcpy` per row.
+pub(crate) fn gather_rows<T: Copy>(rows: &[T], width: usize, idx: &[usize], out: &mut Vec<T>) {
+    fn fixed<T: Copy, const N: usize>(rows: &[T], idx: &[usize], out: &mut Vec<T>) {
+        let (rows, _) = rows.as_chunks::<N>();
+        out.reserve(idx.len() * N);
+        for &i in idx {
+            out.extend_from_slice(&rows[i]);
+        }
+    }
+    match width {
+        4 => fixed::<T, 4>(rows, idx, out),
+        5 => fixed::<T, 5>(rows, idx, out),
+        8 => fixed::<T, 8>(rows, idx, out),
+        _ => {
+            for &i in idx {
+                out.extend_from_slice(&rows[i * width..(i + 1) * width]);
+            }
+        }
+    }
+}
+
 /// Shuffle `idx` in place (Fisher-Yates with the run's own generator).
 fn shuffle(idx: &mut [usize], rng: &mut SipRng) {
     for i in (1..idx.len()).rev() {
@@ -262,6 +285,21 @@ mod tests {
 
     /// Both norms are the element-after-element f64 sums, whichever gradient is longer, and
     /// each gradient is scaled to `max` only where its norm exceeds it.
+    #[test]
+    fn gather_rows_appends_the_rows_in_the_order_asked_at_every_width() {
+        for width in [1usize, 3, 4, 5, 8, 9] {
+            let rows: Vec<f32> = (0..7 * width).map(|v| v as f32).collect();
+            let idx = [6usize, 0, 3, 3, 1];
+            let mut out = vec![-1.0f32];
+            gather_rows(&rows, width, &idx, &mut out);
+            let mut want = vec![-1.0f32];
+            for &i in &idx {
+                want.extend((0..width).map(|j| (i * width + j) as f32));
+            }
+            assert_eq!(out, want, "width {width}");
+        }
+    }
+
     #[test]
     fn clip_norms_sums_each_gradient_in_order_and_scales_only_the_long_ones() {
         let grad = |n: usize, s: f32| (0..n).map(|i| s * (i as f32 * 0.37).sin()).collect::<Vec<f32>>();

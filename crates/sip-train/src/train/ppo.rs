@@ -30,7 +30,9 @@ use crate::Error;
 use crate::task::TaskSpec;
 use crate::task::TrainEnv;
 use crate::task::env::MAX_STATE;
-use crate::train::common::{Columns, ObsNorm, Trajectory, clip_norms, derive_seed, for_each_minibatch, stream};
+use crate::train::common::{
+    Columns, ObsNorm, Trajectory, clip_norms, derive_seed, for_each_minibatch, gather_rows, stream,
+};
 use crate::train::config::{PpoConfig, TrainConfig};
 use crate::train::learner::{Batch, Diverged, Episode, Learner};
 use rand::SeedableRng;
@@ -39,7 +41,7 @@ use sip_dynamics::SipRng;
 use sip_policy::file::Network;
 use sip_policy::gaussian::{GaussianPolicy, distributions, log_prob_given_ln_sigma};
 use sip_policy::mlp::{Mlp, MlpWorkspace, Scalar};
-use sip_policy::net::MAX_WIDTH;
+use sip_policy::net::MAX_FEATURES;
 use sip_policy::optim::Adam;
 
 /// One environment of the rollout and its slice of the buffers.
@@ -201,7 +203,7 @@ impl<T: Scalar> Ppo<T> {
     /// The network's input for the state `s`: the layout's features (into `raw`, for the
     /// running statistics), normalised by `norm`, scaled by the policy's feature scales.
     fn input(&self, s: &[f64; MAX_STATE], norm: &Norm, raw: &mut Vec<f64>, out: &mut Vec<T>) {
-        let mut f = [0.0f64; MAX_WIDTH];
+        let mut f = [0.0f64; MAX_FEATURES];
         let n = self.policy.inputs.len();
         self.policy.inputs.features_f64(&s[..self.policy.inputs.state_len()], &mut f);
         raw.extend_from_slice(&f[..n]);
@@ -359,9 +361,7 @@ impl<T: Scalar> Ppo<T> {
         let mut last = 0.0;
         for_each_minibatch(&all, &p, &mut self.shuffle_rng, |chunk, m| {
             m_feats.clear();
-            for &i in chunk {
-                m_feats.extend_from_slice(&feats[i * inputs..(i + 1) * inputs]);
-            }
+            gather_rows(&feats, inputs, chunk, &mut m_feats);
             let s = self
                 .policy
                 .ppo_loss_and_grad(
