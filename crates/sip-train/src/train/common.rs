@@ -212,8 +212,8 @@ pub(crate) fn for_each_minibatch(
 }
 
 /// Append the rows `idx` of `rows` (rows of `width` elements, one after the other) to `out`, in
-/// the order of `idx`. The widths of sip's input layouts (4, 5 and 8 features) copy as arrays of
-/// a known length, without a call to `memcpy` per row.
+/// the order of `idx`. The widths of sip's input layouts (4, 5, 6 and 8 features) copy as arrays
+/// of a known length, without a call to `memcpy` per row.
 pub(crate) fn gather_rows<T: Copy>(rows: &[T], width: usize, idx: &[usize], out: &mut Vec<T>) {
     fn fixed<T: Copy, const N: usize>(rows: &[T], idx: &[usize], out: &mut Vec<T>) {
         let (rows, _) = rows.as_chunks::<N>();
@@ -225,6 +225,7 @@ pub(crate) fn gather_rows<T: Copy>(rows: &[T], width: usize, idx: &[usize], out:
     match width {
         4 => fixed::<T, 4>(rows, idx, out),
         5 => fixed::<T, 5>(rows, idx, out),
+        6 => fixed::<T, 6>(rows, idx, out),
         8 => fixed::<T, 8>(rows, idx, out),
         _ => {
             for &i in idx {
@@ -283,11 +284,11 @@ pub(crate) fn worth_validating(failed: usize, total: usize) -> bool {
 mod tests {
     use super::*;
 
-    /// Both norms are the element-after-element f64 sums, whichever gradient is longer, and
-    /// each gradient is scaled to `max` only where its norm exceeds it.
+    /// Every width's rows arrive whole and in the order asked, repeats included, after what
+    /// `out` held.
     #[test]
     fn gather_rows_appends_the_rows_in_the_order_asked_at_every_width() {
-        for width in [1usize, 3, 4, 5, 8, 9] {
+        for width in [1usize, 3, 4, 5, 6, 8, 9] {
             let rows: Vec<f32> = (0..7 * width).map(|v| v as f32).collect();
             let idx = [6usize, 0, 3, 3, 1];
             let mut out = vec![-1.0f32];
@@ -300,6 +301,8 @@ mod tests {
         }
     }
 
+    /// Both norms are the element-after-element f64 sums, whichever gradient is longer, and
+    /// each gradient is scaled to `max` only where its norm exceeds it.
     #[test]
     fn clip_norms_sums_each_gradient_in_order_and_scales_only_the_long_ones() {
         let grad = |n: usize, s: f32| (0..n).map(|i| s * (i as f32 * 0.37).sin()).collect::<Vec<f32>>();
