@@ -473,11 +473,7 @@ fn backward<T: Num, const K: usize, const SPLIT: bool>(
         } else {
             for (d, x) in d_out.iter().zip(s) {
                 let dz = unit_terms(d, x, &c, &b1, &w, &mut v, &mut b);
-                for i in 0..4 {
-                    for l in 0..B {
-                        g[i][l] += dz[l] * x[i];
-                    }
-                }
+                w1_grad(&mut g, &dz, x);
             }
         }
         for l in 0..B {
