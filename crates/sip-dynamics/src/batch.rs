@@ -1,9 +1,9 @@
 //! N environments stepped by one call, in structure-of-arrays layout.
 
 use crate::env::{EnvConfig, Lane, draw_initial, outcome};
-use crate::eom::State;
-use crate::integrate::{Integrator, step_with};
-use crate::math::clamp_sym;
+use crate::eom::{State, accel_trig};
+use crate::integrate::{Integrator, euler_update, step_with};
+use crate::math::{clamp_sym, sin_cos};
 use crate::params::Coeffs;
 use crate::{Error, Result, SipRng};
 use alloc::vec;
@@ -248,7 +248,7 @@ impl BatchEnv {
         if volts.len() != self.len() {
             return Err(Error::LengthMismatch);
         }
-        if !volts.iter().all(|v| v.is_finite()) {
+        if !all_finite(volts) {
             return Err(Error::NonFiniteVoltage);
         }
         if self.autoreset == Autoreset::Disabled && self.ended.iter().any(|e| *e) {
@@ -268,12 +268,20 @@ impl BatchEnv {
         match self.autoreset {
             Autoreset::SameStep => self.autoreset(),
             Autoreset::NextStep => {
-                for i in 0..self.len() {
-                    if self.ended[i] {
-                        self.reset_one(i, None);
-                    } else {
-                        self.ended[i] = self.terminated[i] || self.truncated[i];
+                // Those that waited are reset (which clears their flags); the others wait from
+                // now on if this step ended them.
+                let mut start = 0;
+                while start < self.len() {
+                    let mut waited = flagged(&self.ended, &self.ended, start);
+                    let end = (start + 64).min(self.len());
+                    for i in start..end {
+                        self.ended[i] = self.terminated[i] | self.truncated[i];
                     }
+                    while waited != 0 {
+                        self.reset_one(start + waited.trailing_zeros() as usize, None);
+                        waited &= waited - 1;
+                    }
+                    start = end;
                 }
             }
             Autoreset::Disabled => {
@@ -315,46 +323,27 @@ impl BatchEnv {
 
     #[inline(always)]
     fn kernel<const I: u8>(&mut self, volts: &[f64]) {
-        let integrator = match I {
-            0 => Integrator::SemiImplicitEuler,
-            1 => Integrator::ExplicitEuler,
-            _ => Integrator::Rk4,
-        };
-        let cfg = &self.cfg;
-        let c = &self.coeffs;
         let n = self.x.len();
-        let (x, alpha, x_dot, alpha_dot) =
-            (&mut self.x[..n], &mut self.alpha[..n], &mut self.x_dot[..n], &mut self.alpha_dot[..n]);
-        let (steps, rewards, term, trunc, vout) = (
-            &mut self.steps[..n],
-            &mut self.rewards[..n],
-            &mut self.terminated[..n],
-            &mut self.truncated[..n],
-            &mut self.voltages[..n],
-        );
-        let volts = &volts[..n];
-        for i in 0..n {
-            let v = clamp_sym(volts[i], cfg.voltage_limit);
-            let s =
-                step_with(c, integrator, cfg.dt.seconds(), State::new(x[i], alpha[i], x_dot[i], alpha_dot[i]), v, 0.0);
-            x[i] = s.x;
-            alpha[i] = s.alpha;
-            x_dot[i] = s.x_dot;
-            alpha_dot[i] = s.alpha_dot;
-            let k = steps[i] + 1;
-            steps[i] = k;
-            let (te, tr) = outcome(cfg, &s, k);
-            term[i] = te;
-            trunc[i] = tr;
-            rewards[i] = if te { 0.0 } else { 1.0 };
-            vout[i] = v;
-        }
-        for i in 0..n {
-            let o = &mut self.obs[4 * i..4 * i + 4];
-            o[0] = x[i];
-            o[1] = alpha[i];
-            o[2] = x_dot[i];
-            o[3] = alpha_dot[i];
+        let mut start = 0;
+        while start < n {
+            let end = (start + BLOCK).min(n);
+            let r = start..end;
+            nominal_block::<I>(
+                &self.cfg,
+                &self.coeffs,
+                &volts[r.clone()],
+                &mut self.x[r.clone()],
+                &mut self.alpha[r.clone()],
+                &mut self.x_dot[r.clone()],
+                &mut self.alpha_dot[r.clone()],
+                &mut self.steps[r.clone()],
+                &mut self.rewards[r.clone()],
+                &mut self.terminated[r.clone()],
+                &mut self.truncated[r.clone()],
+                &mut self.voltages[r],
+                &mut self.obs[4 * start..4 * end],
+            );
+            start = end;
         }
     }
 
@@ -375,15 +364,22 @@ impl BatchEnv {
         }
     }
 
+    /// Gymnasium's `SAME_STEP` autoreset: keep the final observation and state of every
+    /// environment that ended, then reset it.
     fn autoreset(&mut self) {
-        for i in 0..self.len() {
-            if self.terminated[i] || self.truncated[i] {
+        let mut start = 0;
+        while start < self.len() {
+            let mut mask = flagged(&self.terminated, &self.truncated, start);
+            while mask != 0 {
+                let i = start + mask.trailing_zeros() as usize;
+                mask &= mask - 1;
                 let s = self.state(i).to_array();
                 self.final_state[4 * i..4 * i + 4].copy_from_slice(&s);
                 let (obs, fin) = (&self.obs, &mut self.final_obs);
                 fin[4 * i..4 * i + 4].copy_from_slice(&obs[4 * i..4 * i + 4]);
                 self.reset_lane(i);
             }
+            start += 64;
         }
     }
 
@@ -427,6 +423,115 @@ impl BatchEnv {
     pub fn episode_steps(&self) -> &[u32] {
         &self.steps
     }
+}
+
+/// Environments per block of the nominal kernel: small enough that the block's sines and cosines
+/// stay in L1 between the two passes.
+const BLOCK: usize = 64;
+
+/// One block of at most [`BLOCK`] nominal environments, stepped with integrator `I` (0
+/// semi-implicit Euler, 1 explicit Euler, 2 RK4), in the arithmetic of [`step_with`].
+///
+/// The block runs in passes over its environments: the sines and cosines (Euler steps only), the
+/// accelerations and the update, the limits and rewards, the observation rows. Each pass keeps
+/// fewer constants live than the whole step would, so the compiler keeps them in registers (on
+/// AVX2's 16 as well as AVX-512's 32); every value is computed by the same operations in the same
+/// order as [`crate::Env`] computes it, so the bits do not change. The slices are arguments, not
+/// fields of the batch, so that the compiler knows that they do not overlap and needs no run-time
+/// checks of their addresses.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn nominal_block<const I: u8>(
+    cfg: &EnvConfig,
+    c: &Coeffs,
+    volts: &[f64],
+    x: &mut [f64],
+    alpha: &mut [f64],
+    x_dot: &mut [f64],
+    alpha_dot: &mut [f64],
+    steps: &mut [u32],
+    rewards: &mut [f64],
+    term: &mut [bool],
+    trunc: &mut [bool],
+    vout: &mut [f64],
+    obs: &mut [f64],
+) {
+    let n = volts.len().min(BLOCK);
+    let (x, alpha, x_dot, alpha_dot) = (&mut x[..n], &mut alpha[..n], &mut x_dot[..n], &mut alpha_dot[..n]);
+    let (steps, rewards, term, trunc, vout) =
+        (&mut steps[..n], &mut rewards[..n], &mut term[..n], &mut trunc[..n], &mut vout[..n]);
+    let h = cfg.dt.seconds();
+    let mut sn = [0.0f64; BLOCK];
+    let mut cs = [0.0f64; BLOCK];
+    if I < 2 {
+        for j in 0..n {
+            (sn[j], cs[j]) = sin_cos(alpha[j]);
+        }
+    }
+    for j in 0..n {
+        let v = clamp_sym(volts[j], cfg.voltage_limit);
+        let s0 = State::new(x[j], alpha[j], x_dot[j], alpha_dot[j]);
+        let s = match I {
+            0 | 1 => {
+                let (xdd, add) = accel_trig(c, s0.x_dot, sn[j], cs[j], s0.alpha_dot, v, 0.0);
+                euler_update(I == 0, h, &s0, xdd, add)
+            }
+            _ => step_with(c, Integrator::Rk4, h, s0, v, 0.0),
+        };
+        x[j] = s.x;
+        alpha[j] = s.alpha;
+        x_dot[j] = s.x_dot;
+        alpha_dot[j] = s.alpha_dot;
+        vout[j] = v;
+    }
+    for j in 0..n {
+        let s = State::new(x[j], alpha[j], x_dot[j], alpha_dot[j]);
+        let k = steps[j] + 1;
+        steps[j] = k;
+        let (te, tr) = outcome(cfg, &s, k);
+        term[j] = te;
+        trunc[j] = tr;
+        rewards[j] = if te { 0.0 } else { 1.0 };
+    }
+    for (j, o) in obs[..4 * n].chunks_exact_mut(4).enumerate() {
+        o[0] = x[j];
+        o[1] = alpha[j];
+        o[2] = x_dot[j];
+        o[3] = alpha_dot[j];
+    }
+}
+
+/// Bit `k` set where `a[start + k] | b[start + k]`, for the (at most) 64 environments from
+/// `start`: found without a branch per environment. About one environment in twenty ends in a
+/// step, at random, so a branch per environment would be mispredicted at nearly every end; the
+/// loops over the set bits mispredict about once per 64.
+#[inline(always)]
+fn flagged(a: &[bool], b: &[bool], start: usize) -> u64 {
+    let end = (start + 64).min(a.len());
+    let (a, b) = (&a[start..end], &b[start..end]);
+    let mut mask = 0u64;
+    for (k, (a, b)) in a.chunks(8).zip(b.chunks(8)).enumerate() {
+        mask |= bits_of(a, b) << (8 * k);
+    }
+    mask
+}
+
+/// Bit `k` set where `a[k] | b[k]` (at most 8 flags each): the flags as the bytes of a word,
+/// gathered into its top byte by one multiplication (each byte's bit lands on its own bit, with no
+/// carries between them).
+#[inline(always)]
+fn bits_of(a: &[bool], b: &[bool]) -> u64 {
+    let word = |f: &[bool]| match <&[bool; 8]>::try_from(f) {
+        Ok(f) => u64::from_le_bytes(f.map(u8::from)),
+        Err(_) => f.iter().enumerate().fold(0, |w, (k, &f)| w | (u64::from(f) << (8 * k))),
+    };
+    (word(a) | word(b)).wrapping_mul(0x0102_0408_1020_4080) >> 56
+}
+
+/// Whether every value is finite, in one pass without an early exit (so that it vectorises):
+/// `x * 0` is zero for every finite `x`, NaN for an infinity or a NaN.
+fn all_finite(v: &[f64]) -> bool {
+    v.iter().fold(true, |ok, &x| ok & (x * 0.0 == 0.0))
 }
 
 /// What [`BatchEnv::step`] does with an environment whose episode ended (Gymnasium's

@@ -70,6 +70,12 @@ impl From<State> for [f64; 4] {
 #[inline(always)]
 pub fn accel_with(c: &Coeffs, x_dot: f64, alpha: f64, alpha_dot: f64, volts: f64, force: f64) -> (f64, f64) {
     let (s, co) = sin_cos(alpha);
+    accel_trig(c, x_dot, s, co, alpha_dot, volts, force)
+}
+
+/// [`accel_with`] from the angle's sine `s` and cosine `co` (as [`sin_cos`] gives them).
+#[inline(always)]
+pub fn accel_trig(c: &Coeffs, x_dot: f64, s: f64, co: f64, alpha_dot: f64, volts: f64, force: f64) -> (f64, f64) {
     let inv_d = 1.0 / (c.d0 + c.d_sin2 * (s * s));
     let ad2 = alpha_dot * alpha_dot;
     let cs = co * s;

@@ -92,22 +92,24 @@ impl core::fmt::Display for Integrator {
 #[inline(always)]
 pub fn step_with(c: &Coeffs, integrator: Integrator, h: f64, s: State, volts: f64, force: f64) -> State {
     match integrator {
-        Integrator::SemiImplicitEuler => {
+        Integrator::SemiImplicitEuler | Integrator::ExplicitEuler => {
             let (xdd, add) = accel_with(c, s.x_dot, s.alpha, s.alpha_dot, volts, force);
-            let x_dot = s.x_dot + h * xdd;
-            let alpha_dot = s.alpha_dot + h * add;
-            State { x: s.x + h * x_dot, alpha: s.alpha + h * alpha_dot, x_dot, alpha_dot }
-        }
-        Integrator::ExplicitEuler => {
-            let (xdd, add) = accel_with(c, s.x_dot, s.alpha, s.alpha_dot, volts, force);
-            State {
-                x: s.x + h * s.x_dot,
-                alpha: s.alpha + h * s.alpha_dot,
-                x_dot: s.x_dot + h * xdd,
-                alpha_dot: s.alpha_dot + h * add,
-            }
+            euler_update(integrator == Integrator::SemiImplicitEuler, h, &s, xdd, add)
         }
         Integrator::Rk4 => rk4(c, h, s, volts, force),
+    }
+}
+
+/// One Euler step of `s` over `h` (s) with the accelerations `xdd` (m/s^2) and `add` (rad/s^2):
+/// semi-implicit (the velocities first, then the positions from the new velocities) or explicit.
+#[inline(always)]
+pub fn euler_update(semi_implicit: bool, h: f64, s: &State, xdd: f64, add: f64) -> State {
+    let x_dot = s.x_dot + h * xdd;
+    let alpha_dot = s.alpha_dot + h * add;
+    if semi_implicit {
+        State { x: s.x + h * x_dot, alpha: s.alpha + h * alpha_dot, x_dot, alpha_dot }
+    } else {
+        State { x: s.x + h * s.x_dot, alpha: s.alpha + h * s.alpha_dot, x_dot, alpha_dot }
     }
 }
 

@@ -181,7 +181,8 @@ fn batch_env_is_bit_equal_to_scalar_envs_nominal() {
 }
 
 /// Every vector unit `sip_dynamics::isa` can select on this CPU gives the scalar `Env`'s bits:
-/// 37 environments (whole vectors and a remainder at every width), every integrator.
+/// 37 environments (whole vectors and a remainder at every width) and 165 (two whole blocks of
+/// the nominal kernel and a part block), every integrator.
 #[test]
 fn batch_env_is_bit_equal_to_scalar_envs_on_every_vector_unit() {
     use sip_dynamics::isa::{self, Isa};
@@ -190,7 +191,9 @@ fn batch_env_is_bit_equal_to_scalar_envs_on_every_vector_unit() {
         assert_eq!(isa::set_limit(Some(unit)), unit);
         assert_eq!(isa::active(), unit);
         for integrator in Integrator::ALL {
-            check_batch_matches_scalar(EnvConfig { integrator, max_steps: 60, ..Default::default() }, 37, 200);
+            for n in [37, 165] {
+                check_batch_matches_scalar(EnvConfig { integrator, max_steps: 60, ..Default::default() }, n, 200);
+            }
         }
     }
     // A limit wider than the CPU runs is the CPU's widest; none is the CPU's widest.
@@ -330,9 +333,14 @@ fn batch_seeding_is_reproducible_and_rejects_bad_input_without_change() {
     assert_eq!(&a.observations()[12..16], &first);
     let snapshot = a.observations().to_vec();
     assert_eq!(a.step(&[0.0; 3]), Err(Error::LengthMismatch));
-    let mut bad = vec![0.0; 16];
-    bad[5] = f64::NAN;
-    assert_eq!(a.step(&bad), Err(Error::NonFiniteVoltage));
+    // Every non-finite value at every position (the check runs over whole vectors of voltages).
+    for value in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        for k in 0..16 {
+            let mut bad = vec![1e300; 16];
+            bad[k] = value;
+            assert_eq!(a.step(&bad), Err(Error::NonFiniteVoltage), "{value} at {k}");
+        }
+    }
     assert_eq!(a.observations(), &snapshot[..]);
 }
 
@@ -531,8 +539,11 @@ fn next_step_and_disabled_autoreset_match_scalar_envs() {
     models.sensor = SensorConfig::realistic([1e-4, 2e-4]);
     models.disturbance.voltage_noise_std = 0.2;
     models.randomization = Randomization::default().with("lp", 0.9, 1.1).unwrap();
-    for cfg in [EnvConfig { max_steps: 50, ..Default::default() }, models] {
-        let n = 6;
+    // 150 environments: two whole blocks of 64 flags and a part block.
+    for (cfg, n) in [(EnvConfig { max_steps: 50, ..Default::default() }, 6), (models, 6)]
+        .into_iter()
+        .chain([(EnvConfig { max_steps: 50, ..Default::default() }, 150), (models, 150)])
+    {
         let mut batch = BatchEnv::new(cfg, n, 7).unwrap();
         batch.set_autoreset_mode(Autoreset::NextStep);
         let mut envs: Vec<Env> = (0..n).map(|i| Env::new(cfg, 7 + i as u64).unwrap()).collect();
