@@ -52,6 +52,14 @@ pub struct BatchEnv {
     final_state: Vec<f64>,
     autoreset: Autoreset,
     ended: Vec<bool>,
+    /// The nominal kernel's scratch: a block's sines, then its cosines. Not state, so not
+    /// serialised; allocated here so that no step fills a fresh buffer.
+    #[cfg_attr(feature = "serde", serde(skip, default = "trig_scratch"))]
+    trig: Vec<f64>,
+}
+
+fn trig_scratch() -> Vec<f64> {
+    vec![0.0; 2 * BLOCK]
 }
 
 impl BatchEnv {
@@ -81,6 +89,7 @@ impl BatchEnv {
             final_state: vec![0.0; 4 * n],
             autoreset: Autoreset::SameStep,
             ended: vec![false; n],
+            trig: trig_scratch(),
         };
         for i in 0..n {
             b.reset_lane(i);
@@ -328,9 +337,12 @@ impl BatchEnv {
         while start < n {
             let end = (start + BLOCK).min(n);
             let r = start..end;
+            let (sn, cs) = self.trig.split_at_mut(BLOCK);
             nominal_block::<I>(
                 &self.cfg,
                 &self.coeffs,
+                sn,
+                cs,
                 &volts[r.clone()],
                 &mut self.x[r.clone()],
                 &mut self.alpha[r.clone()],
@@ -430,7 +442,8 @@ impl BatchEnv {
 const BLOCK: usize = 64;
 
 /// One block of at most [`BLOCK`] nominal environments, stepped with integrator `I` (0
-/// semi-implicit Euler, 1 explicit Euler, 2 RK4), in the arithmetic of [`step_with`].
+/// semi-implicit Euler, 1 explicit Euler, 2 RK4), in the arithmetic of [`step_with`]; `sn` and
+/// `cs` are scratch for the block's sines and cosines.
 ///
 /// The block runs in passes over its environments: the sines and cosines (Euler steps only), the
 /// accelerations and the update, the limits and rewards, the observation rows. Each pass keeps
@@ -444,6 +457,8 @@ const BLOCK: usize = 64;
 fn nominal_block<const I: u8>(
     cfg: &EnvConfig,
     c: &Coeffs,
+    sn: &mut [f64],
+    cs: &mut [f64],
     volts: &[f64],
     x: &mut [f64],
     alpha: &mut [f64],
@@ -460,9 +475,8 @@ fn nominal_block<const I: u8>(
     let (x, alpha, x_dot, alpha_dot) = (&mut x[..n], &mut alpha[..n], &mut x_dot[..n], &mut alpha_dot[..n]);
     let (steps, rewards, term, trunc, vout) =
         (&mut steps[..n], &mut rewards[..n], &mut term[..n], &mut trunc[..n], &mut vout[..n]);
+    let (sn, cs) = (&mut sn[..n], &mut cs[..n]);
     let h = cfg.dt.seconds();
-    let mut sn = [0.0f64; BLOCK];
-    let mut cs = [0.0f64; BLOCK];
     if I < 2 {
         for j in 0..n {
             (sn[j], cs[j]) = sin_cos(alpha[j]);
