@@ -437,8 +437,8 @@ impl BatchEnv {
     }
 }
 
-/// Environments per block of the nominal kernel: small enough that the block's sines and cosines
-/// stay in L1 between the two passes.
+/// Environments per block of the nominal kernel: small enough that a block's arrays stay in L1
+/// between its passes (blocks of 32, 128 and 256 measured the same or slower).
 const BLOCK: usize = 64;
 
 /// One block of at most [`BLOCK`] nominal environments, stepped with integrator `I` (0
