@@ -279,18 +279,14 @@ impl BatchEnv {
             Autoreset::NextStep => {
                 // Those that waited are reset (which clears their flags); the others wait from
                 // now on if this step ended them.
-                let mut start = 0;
-                while start < self.len() {
-                    let mut waited = flagged(&self.ended, &self.ended, start);
-                    let end = (start + 64).min(self.len());
-                    for i in start..end {
+                for start in (0..self.len()).step_by(64) {
+                    let waited = flagged(&self.ended, &self.ended, start);
+                    for i in start..(start + 64).min(self.len()) {
                         self.ended[i] = self.terminated[i] | self.truncated[i];
                     }
-                    while waited != 0 {
-                        self.reset_one(start + waited.trailing_zeros() as usize, None);
-                        waited &= waited - 1;
+                    for i in set_lanes(waited, start) {
+                        self.reset_one(i, None);
                     }
-                    start = end;
                 }
             }
             Autoreset::Disabled => {
@@ -379,19 +375,14 @@ impl BatchEnv {
     /// Gymnasium's `SAME_STEP` autoreset: keep the final observation and state of every
     /// environment that ended, then reset it.
     fn autoreset(&mut self) {
-        let mut start = 0;
-        while start < self.len() {
-            let mut mask = flagged(&self.terminated, &self.truncated, start);
-            while mask != 0 {
-                let i = start + mask.trailing_zeros() as usize;
-                mask &= mask - 1;
+        for start in (0..self.len()).step_by(64) {
+            for i in set_lanes(flagged(&self.terminated, &self.truncated, start), start) {
                 let s = self.state(i).to_array();
                 self.final_state[4 * i..4 * i + 4].copy_from_slice(&s);
                 let (obs, fin) = (&self.obs, &mut self.final_obs);
                 fin[4 * i..4 * i + 4].copy_from_slice(&obs[4 * i..4 * i + 4]);
                 self.reset_lane(i);
             }
-            start += 64;
         }
     }
 
@@ -528,6 +519,18 @@ fn flagged(a: &[bool], b: &[bool], start: usize) -> u64 {
         mask |= bits_of(a, b) << (8 * k);
     }
     mask
+}
+
+/// The environments `start + k` for the set bits `k` of `mask` (from [`flagged`]), lowest first.
+#[inline(always)]
+fn set_lanes(mut mask: u64, start: usize) -> impl Iterator<Item = usize> {
+    core::iter::from_fn(move || {
+        (mask != 0).then(|| {
+            let k = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            start + k
+        })
+    })
 }
 
 /// Bit `k` set where `a[k] | b[k]` (at most 8 flags each): the flags as the bytes of a word,
