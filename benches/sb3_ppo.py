@@ -41,6 +41,7 @@ try:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecNormalize
 except ImportError:  # pragma: no cover - a bench script, not a test
     sys.exit(
@@ -107,6 +108,9 @@ def sb3_run(seed: int, max_steps: int) -> tuple[bool, int, int, float]:
         device="cpu",
         verbose=0,
     )
+    # No output, and no folder: without a logger of its own, every `learn` makes an empty
+    # SB3-<date> folder in the temporary directory.
+    model.set_logger(Logger(folder=None, output_formats=[]))
     cb = FirstLongEpisode()
     t = time.perf_counter()
     model.learn(total_timesteps=max_steps, callback=cb)

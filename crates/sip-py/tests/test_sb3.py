@@ -67,7 +67,7 @@ def test_sipvecenv_equals_dummyvecenv_of_sipenvs(kw):
     _same_transitions(fast, ref, seed=7, rng=0)
 
 
-def test_ppo_learns_to_balance_on_the_native_batch():
+def test_ppo_learns_to_balance_on_the_native_batch(tmp_path):
     _need_sb3()
     from stable_baselines3 import PPO
     from stable_baselines3.common.evaluation import evaluate_policy
@@ -93,7 +93,7 @@ def test_ppo_learns_to_balance_on_the_native_batch():
     assert np.allclose(ours, sb3_actions.reshape(-1), atol=1e-4), np.abs(ours - sb3_actions.reshape(-1)).max()
     sip = os.environ.get("SIP_BIN")
     if sip:
-        path = os.path.join(os.environ.get("TMPDIR", "/tmp"), "sb3_policy.json")
+        path = str(tmp_path / "sb3_policy.json")
         p.save(path)
         r = subprocess.run([sip, "eval", "--weights", path, "--scenario", "nominal", "--episodes", "10"],
                            capture_output=True, text=True, timeout=300)
