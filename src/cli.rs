@@ -774,6 +774,10 @@ pub struct TrainCommand {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Worker threads of ARS's parallel rollouts, 1 to 1024 (default: all cores; VPG and PPO
+    /// run on one). The policy does not depend on it, only the wall time.
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// The settings.
     #[command(flatten)]
     pub settings: TrainArgs,

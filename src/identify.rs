@@ -289,7 +289,7 @@ pub fn bringup(args: crate::cli::BringupArgs, out: &mut dyn Write) -> CmdResult 
                 (flag("gate-max-rms-x")?, gate.to_string()),
                 (flag("max-trials")?, cap.to_string()),
             ]);
-            let cmd = TrainCommand { out: Some(path(&name)), quiet: true, settings };
+            let cmd = TrainCommand { out: Some(path(&name)), quiet: true, threads: None, settings };
             match crate::train::run(cmd, out) {
                 Ok(()) => {}
                 Err(Failure::Interrupted) => return Err(Failure::Interrupted),

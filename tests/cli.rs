@@ -212,6 +212,8 @@ fn train_bad_flags_and_config_files_name_the_problem() {
         (vec!["--param", "colour=3"], "params.colour"),
         (vec!["--obs-scale", "1,2"], "--obs-scale"),
         (vec!["--preset", "nope"], "preset"),
+        (vec!["--threads", "0"], "--threads: must be in 1..=1024"),
+        (vec!["--threads", "1025"], "--threads: must be in 1..=1024"),
     ] {
         let out = run(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
@@ -228,6 +230,37 @@ fn train_bad_flags_and_config_files_name_the_problem() {
     std::fs::write(&bad, "algo = \"vpg\"\ngamma = 1.5\n").unwrap();
     let out = run(&["--config", bad.to_str().unwrap()]);
     assert!(text(&out.stderr).contains("gamma"), "{}", text(&out.stderr));
+}
+
+/// `--threads` sets how many workers ARS's rollouts take, and nothing else: one and two give
+/// the same run directory, byte for byte, but for the wall time in `summary.json`.
+#[test]
+fn train_threads_change_the_wall_time_and_nothing_else() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |threads: &str| {
+        let d = dir.path().join(format!("run-{threads}"));
+        let out = Command::new(env!("CARGO_BIN_EXE_train"))
+            .args(["--quiet", "--seed", "0", "--eval-episodes", "1", "--eval-seconds", "1", "--threads", threads])
+            .args(["--out", d.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "--threads {threads}: {}", text(&out.stderr));
+        d
+    };
+    let (one, two) = (run("1"), run("2"));
+    for file in ["policy.json", "training.csv", "config.toml"] {
+        let (a, b) = (std::fs::read(one.join(file)).unwrap(), std::fs::read(two.join(file)).unwrap());
+        assert!(a == b, "{file} differs between --threads 1 and 2");
+    }
+    let summary = |d: &std::path::Path| {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap();
+        let wall = v["wall_seconds"].take();
+        v["steps_per_second"].take();
+        assert!(wall.as_f64().is_some_and(|w| w > 0.0), "{wall}");
+        v
+    };
+    assert_eq!(summary(&one), summary(&two));
 }
 
 /// Issue 16: `train --task swingup` writes a version-2 run directory (a short run that stops
