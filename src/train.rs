@@ -144,7 +144,16 @@ pub(crate) fn progress(quiet: bool, len: u64, template: &str) -> ProgressBar {
 /// is reached or training diverged, 130 after SIGINT, SIGTERM or SIGHUP (the best policy so far
 /// and a summary marked incomplete are written in every case).
 pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
-    let pool = thread_pool(args.threads)?;
+    check_threads(args.threads)?;
+    // The training runs on this thread (its stack, its signals); ARS's rollouts go to the
+    // process's pool, which `--threads` sizes.
+    if let Some(n) = args.threads {
+        let sized = rayon::ThreadPoolBuilder::new().num_threads(n).build_global();
+        if sized.is_err() && rayon::current_num_threads() != n {
+            let now = rayon::current_num_threads();
+            return Err(runtime(format!("--threads: this process's pool is already set, to {now} threads")));
+        }
+    }
     let cfg = resolve(&args.settings)?;
     let spec = task::of(&cfg);
     let out_dir = args.out.clone().unwrap_or_else(|| spec.default_run_dir(cfg.seed));
@@ -161,18 +170,16 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     let (mut best, mut steps, mut gate) = (0u32, 0u64, String::new());
     let gate_n = cfg.gate.episodes;
     let swing = cfg.task == Task::SwingUp;
-    let outcome = pool.install(|| {
-        sip_train::train(&cfg, &stop, &mut |r| {
-            best = best.max(r.length);
-            steps += r.length as u64;
-            if let Some(g) = r.gate {
-                gate = format!(" | gate {g}/{gate_n}");
-            }
-            let rate = steps as f64 / start.elapsed().as_secs_f64().max(1e-9);
-            bar.set_position(r.trial as u64);
-            let what = if swing { format!("return {:.0}", r.ret) } else { format!("last {} best {}", r.length, best) };
-            bar.set_message(format!("{what}{gate} | {:.2}M steps/s", rate / 1e6));
-        })
+    let outcome = sip_train::train(&cfg, &stop, &mut |r| {
+        best = best.max(r.length);
+        steps += r.length as u64;
+        if let Some(g) = r.gate {
+            gate = format!(" | gate {g}/{gate_n}");
+        }
+        let rate = steps as f64 / start.elapsed().as_secs_f64().max(1e-9);
+        bar.set_position(r.trial as u64);
+        let what = if swing { format!("return {:.0}", r.ret) } else { format!("last {} best {}", r.length, best) };
+        bar.set_message(format!("{what}{gate} | {:.2}M steps/s", rate / 1e6));
     })?;
     bar.finish_and_clear();
 
@@ -216,12 +223,12 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     exit_status(stopped, outcome.stop, noun, &format!("{noun} cap reached without success"))
 }
 
-/// The worker threads of `--threads` (`None`: one per core), refused outside 1..=1024.
-fn thread_pool(threads: Option<usize>) -> CmdResult<rayon::ThreadPool> {
+/// `--threads` (`None`: one per core), refused outside 1..=1024.
+fn check_threads(threads: Option<usize>) -> CmdResult {
     if threads.is_some_and(|n| !(1..=1024).contains(&n)) {
         return Err(usage("--threads: must be in 1..=1024 (leave it out for all cores)"));
     }
-    rayon::ThreadPoolBuilder::new().num_threads(threads.unwrap_or(0)).build().map_err(runtime)
+    Ok(())
 }
 
 /// A training command's exit: 130 when stopped by a signal, 0 on success, 1 when training
@@ -246,7 +253,7 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
             return Err(usage(format!("{}: {why}", s.long())));
         }
     }
-    let pool = thread_pool(args.threads)?;
+    check_threads(args.threads)?;
     if t.task == Some(Task::SwingUp) || t.preset == Some(sip_train::Preset::SwingUp) {
         return Err(usage(
             "--task: a sweep studies the balance task (the swing-up trains one run at a time: sip train --task swingup)",
@@ -302,6 +309,7 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
     let stop = signals::stop_flag();
     let bar = progress(args.quiet, cfg.runs(), "{elapsed_precise} [{bar:30}] run {pos}/{len} eta {eta}");
     bar.enable_steady_tick(Duration::from_millis(500));
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads.unwrap_or(0)).build().map_err(runtime)?;
     let results = pool.install(|| run_sweep(&cfg, &stop, &|_| bar.inc(1)))?;
     bar.finish_and_clear();
     let (cells, algos) = summarise(&cfg, &results.runs);
