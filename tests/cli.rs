@@ -232,10 +232,10 @@ fn train_bad_flags_and_config_files_name_the_problem() {
     assert!(text(&out.stderr).contains("gamma"), "{}", text(&out.stderr));
 }
 
-/// `--threads` sets how many workers ARS's rollouts take, and nothing else: one and two give
-/// the same run directory, byte for byte, but for the wall time in `summary.json`.
+/// `--threads` (how many workers ARS's rollouts take) leaves the run as it is: one and two
+/// workers give the same run directory, byte for byte, but for the wall time in `summary.json`.
 #[test]
-fn train_threads_change_the_wall_time_and_nothing_else() {
+fn train_threads_leave_the_run_directory_unchanged_but_for_the_wall_time() {
     let dir = tempfile::tempdir().unwrap();
     let run = |threads: &str| {
         let d = dir.path().join(format!("run-{threads}"));

@@ -22,8 +22,8 @@ def sip_cli():
 @pytest.fixture(scope="session", autouse=True)
 def _sb3_logs_in_a_test_folder(tmp_path_factory):
     """Stable-Baselines3 makes an `SB3-<date>` folder in the system's temporary directory for
-    every `learn` without a logger of its own; the suite's (and the example's it runs) go into
-    pytest's temporary folder instead, which pytest prunes."""
+    every `learn` without a logger of its own; those of the suite (and of the example it runs)
+    go into pytest's temporary folder instead, which pytest prunes."""
     mp = pytest.MonkeyPatch()
     mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
     yield
