@@ -3,7 +3,7 @@
 use crate::env::{EnvConfig, Lane, draw_initial, outcome};
 use crate::eom::{State, accel_trig};
 use crate::integrate::{Integrator, euler_update, step_with};
-use crate::math::{clamp_sym, sin_cos};
+use crate::math::{all_finite, clamp_sym, sin_cos};
 use crate::params::Coeffs;
 use crate::{Error, Result, SipRng};
 use alloc::vec;
@@ -126,8 +126,7 @@ impl BatchEnv {
         if n == 0 || lens.iter().any(|&l| l != n) || quads.iter().any(|&l| l != 4 * n) {
             return Err(Error::config("num_envs", "the restored arrays disagree in length"));
         }
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if !(finite(&self.x) && finite(&self.alpha) && finite(&self.x_dot) && finite(&self.alpha_dot)) {
+        if !(all_finite(&self.x) && all_finite(&self.alpha) && all_finite(&self.x_dot) && all_finite(&self.alpha_dot)) {
             return Err(Error::config("state", "must be finite"));
         }
         if self.nominal != self.cfg.is_nominal() || self.coeffs != self.cfg.params.coefficients() {
@@ -279,9 +278,9 @@ impl BatchEnv {
             Autoreset::NextStep => {
                 // Those that waited are reset (which clears their flags); the others wait from
                 // now on if this step ended them.
-                for start in (0..self.len()).step_by(64) {
+                for start in (0..self.len()).step_by(FLAGS) {
                     let waited = flagged(&self.ended, &self.ended, start);
-                    for i in start..(start + 64).min(self.len()) {
+                    for i in start..(start + FLAGS).min(self.len()) {
                         self.ended[i] = self.terminated[i] | self.truncated[i];
                     }
                     for i in set_lanes(waited, start) {
@@ -375,7 +374,7 @@ impl BatchEnv {
     /// Gymnasium's `SAME_STEP` autoreset: keep the final observation and state of every
     /// environment that ended, then reset it.
     fn autoreset(&mut self) {
-        for start in (0..self.len()).step_by(64) {
+        for start in (0..self.len()).step_by(FLAGS) {
             for i in set_lanes(flagged(&self.terminated, &self.truncated, start), start) {
                 let s = self.state(i).to_array();
                 self.final_state[4 * i..4 * i + 4].copy_from_slice(&s);
@@ -506,13 +505,16 @@ fn nominal_block<const I: u8>(
     }
 }
 
-/// Bit `k` set where `a[start + k] | b[start + k]`, for the (at most) 64 environments from
+/// Environments per word of flags ([`flagged`], [`set_lanes`]).
+const FLAGS: usize = 64;
+
+/// Bit `k` set where `a[start + k] | b[start + k]`, for the (at most) [`FLAGS`] environments from
 /// `start`: found without a branch per environment. About one environment in twenty ends in a
 /// step, at random, so a branch per environment would be mispredicted at nearly every end; the
 /// loops over the set bits mispredict about once per 64.
 #[inline(always)]
 fn flagged(a: &[bool], b: &[bool], start: usize) -> u64 {
-    let end = (start + 64).min(a.len());
+    let end = (start + FLAGS).min(a.len());
     let (a, b) = (&a[start..end], &b[start..end]);
     let mut mask = 0u64;
     for (k, (a, b)) in a.chunks(8).zip(b.chunks(8)).enumerate() {
@@ -543,12 +545,6 @@ fn bits_of(a: &[bool], b: &[bool]) -> u64 {
         Err(_) => f.iter().enumerate().fold(0, |w, (k, &f)| w | (u64::from(f) << (8 * k))),
     };
     (word(a) | word(b)).wrapping_mul(0x0102_0408_1020_4080) >> 56
-}
-
-/// Whether every value is finite, in one pass without an early exit (so that it vectorises):
-/// `x * 0` is zero for every finite `x`, NaN for an infinity or a NaN.
-fn all_finite(v: &[f64]) -> bool {
-    v.iter().fold(true, |ok, &x| ok & (x * 0.0 == 0.0))
 }
 
 /// What [`BatchEnv::step`] does with an environment whose episode ended (Gymnasium's

@@ -690,7 +690,7 @@ impl DipBatchEnv {
         if volts.len() != self.len() {
             return Err(Error::LengthMismatch);
         }
-        if !volts.iter().all(|v| v.is_finite()) {
+        if !crate::math::all_finite(volts) {
             return Err(Error::NonFiniteVoltage);
         }
         for (i, env) in self.envs.iter_mut().enumerate() {

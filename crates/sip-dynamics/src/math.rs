@@ -88,6 +88,13 @@ pub fn clamp_sym(x: f64, limit: f64) -> f64 {
     if y < -limit { -limit } else { y }
 }
 
+/// Whether every value is finite, in one pass without an early exit (so that it vectorises):
+/// `x * 0` is zero for every finite `x`, NaN for an infinity or a NaN.
+#[inline]
+pub fn all_finite(v: &[f64]) -> bool {
+    v.iter().fold(true, |ok, &x| ok & (x * 0.0 == 0.0))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
