@@ -238,7 +238,7 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         params,
         ..if swing { EnvConfig::swing_up() } else { EnvConfig::default() }
     };
-    let all: &[Scenario] = sip_train::task::spec(args.task).scenarios();
+    let all: &[Scenario] = sip_train::task::spec(args.task).info().scenarios;
     let mut named = Vec::new();
     for name in &args.scenarios {
         let Some(s) = Scenario::from_name(name) else {

@@ -156,11 +156,11 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     }
     let cfg = resolve(&args.settings)?;
     let spec = task::of(&cfg);
-    let out_dir = args.out.clone().unwrap_or_else(|| spec.default_run_dir(cfg.seed));
+    let out_dir = args.out.clone().unwrap_or_else(|| spec.info().default_run_dir(cfg.seed));
     // The destination is checked (and staged) before any work is done.
     let run_dir = RunDir::create(&out_dir, RunKind::Train).flag("--out")?;
     let stop = signals::stop_flag();
-    let noun = spec.trial_noun();
+    let noun = spec.info().trial_noun;
     let bar = progress(
         args.quiet,
         cfg.max_trials as u64,

@@ -195,12 +195,12 @@ fn the_double_swing_up_is_a_task_of_the_one_loop_and_deterministic() {
     assert_eq!(sip_train::train::config::PpoConfig { validation_share: 0.0, n_envs: 16, lr: 6e-4, ..*ours }, *single);
     assert_eq!(Preset::from_name("double-swingup"), Some(Preset::DoubleSwingUp));
     let spec = sip_train::task::of(&cfg);
-    assert_eq!(spec.inputs(), InputLayout::DipSinCos);
+    assert_eq!(spec.info().inputs, InputLayout::DipSinCos);
     let s = cfg.swingup.obs_scale;
     assert_eq!(spec.obs_scale(&cfg), vec![s[0], s[1], s[2], s[1], s[2], s[3], s[4], s[4]]);
     assert_eq!(spec.policy_shape(&cfg).hidden, vec![64, 64]);
-    assert!(matches!(spec.success(), Success::HeldUpright { band_deg: 10.0, hold_s: 3.0 }));
-    assert_eq!(spec.default_run_dir(4), "runs/double-swingup-seed-4");
+    assert!(matches!(spec.info().success, Success::HeldUpright { band_deg: 10.0, hold_s: 3.0 }));
+    assert_eq!(spec.info().default_run_dir(4), "runs/double-swingup-seed-4");
     let plants: Vec<DipEnvConfig> = (0..4)
         .map(|k| match spec.plant(&cfg, k) {
             PlantConfig::Double(d) => d,

@@ -79,7 +79,7 @@ pub fn summary(cfg: &TrainConfig, outcome: &Outcome, evaluation: Option<&Evaluat
 
 /// The closing line's verdict: how training ended, in words.
 pub fn verdict(cfg: &TrainConfig, outcome: &Outcome, stopped: bool) -> String {
-    let noun = task::of(cfg).trial_noun();
+    let noun = task::of(cfg).info().trial_noun;
     let g = &outcome.gate;
     match outcome.stop {
         _ if stopped => "interrupted".to_string(),

@@ -9,7 +9,7 @@
 //! | evaluation | 20 fresh five-minute balances on the nominal plant and a 0.5 rad/s tap 10 s into a 20 s run |
 //! | scenarios | every scenario of `sip eval` ([`Scenario::ALL`]) |
 
-use super::{Evaluation, PlantConfig, TaskSpec};
+use super::{Evaluation, EvaluationResult, PlantConfig, Success, TaskInfo, TaskSpec};
 use crate::Error;
 use crate::evaluate::scenario::Settle;
 use crate::evaluate::{Scenario, ScenarioSpec, Start, TracePoint, policy_controller, run_spec};
@@ -27,9 +27,18 @@ pub const PLOT_INITIAL: State = State::new(0.0, 0.02, 0.0, 0.0);
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Balance;
 
+/// What the balance is.
+pub const INFO: TaskInfo = TaskInfo {
+    inputs: InputLayout::State,
+    success: Success::Survived,
+    scenarios: &Scenario::ALL,
+    run_dir: "runs/seed",
+    trial_noun: "trial",
+};
+
 impl TaskSpec for Balance {
-    fn inputs(&self) -> InputLayout {
-        InputLayout::State
+    fn info(&self) -> &'static TaskInfo {
+        &INFO
     }
 
     fn obs_scale(&self, cfg: &TrainConfig) -> Vec<f64> {
@@ -56,20 +65,7 @@ impl TaskSpec for Balance {
         Ok(env.reset_to(State::from_array(shrunk)).unwrap_or(obs))
     }
 
-    fn scenarios(&self) -> &'static [Scenario] {
-        &Scenario::ALL
-    }
-
-    fn default_run_dir(&self, seed: u64) -> String {
-        format!("runs/seed-{seed}")
-    }
-
-    fn evaluate(
-        &self,
-        cfg: &TrainConfig,
-        net: &Network,
-        interrupted: &dyn Fn() -> bool,
-    ) -> Result<Option<Evaluation>, Error> {
+    fn evaluate(&self, cfg: &TrainConfig, net: &Network, stop: &dyn Fn() -> bool) -> EvaluationResult {
         let mut ctrl = policy_controller(net)?;
         let env = cfg.nominal_env();
         let balance = ScenarioSpec {
@@ -93,9 +89,9 @@ impl TaskSpec for Balance {
         };
         let plain = ScenarioSpec { name: "unperturbed".into(), settle: None, env, ..tap.clone() };
         let (mut tr_plain, mut tr_tap): (Vec<TracePoint>, Vec<TracePoint>) = (Vec::new(), Vec::new());
-        let balance = run_spec(&mut *ctrl, &balance, None, interrupted)?;
-        let tap = run_spec(&mut *ctrl, &tap, Some(&mut tr_tap), interrupted)?;
-        let plain_report = run_spec(&mut *ctrl, &plain, Some(&mut tr_plain), interrupted)?;
+        let balance = run_spec(&mut *ctrl, &balance, None, stop)?;
+        let tap = run_spec(&mut *ctrl, &tap, Some(&mut tr_tap), stop)?;
+        let plain_report = run_spec(&mut *ctrl, &plain, Some(&mut tr_plain), stop)?;
         if !(balance.complete && tap.complete && plain_report.complete) {
             return Ok(None);
         }

@@ -15,10 +15,10 @@
 //! Its preset trains it by ARS (linear; MLP and odd MLP too: the double pendulum's EOM are odd in
 //! `(x, alpha1, alpha2, V)` as the single's are); VPG and PPO run on it through the same loop.
 
-use super::{Evaluation, PlantConfig, TaskSpec};
+use super::{Evaluation, EvaluationResult, PlantConfig, Success, TaskInfo, TaskSpec};
 use crate::Error;
+use crate::evaluate::deployed;
 use crate::evaluate::double::{DipReport, DipScenario, DipSettings, dip_table, run_dip_scenario};
-use crate::evaluate::{Scenario, deployed};
 use crate::train::common::{derive_seed, stream};
 use crate::train::config::TrainConfig;
 use serde_json::json;
@@ -34,6 +34,15 @@ pub const EVALUATION: [DipScenario; 3] = [DipScenario::Nominal, DipScenario::Tap
 /// The double pendulum's balance task.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct DoubleBalance;
+
+/// What the double pendulum's balance is.
+pub const INFO: TaskInfo = TaskInfo {
+    inputs: InputLayout::DipState,
+    success: Success::Survived,
+    scenarios: &[],
+    run_dir: "runs/double-seed",
+    trial_noun: "trial",
+};
 
 /// The double pendulum of the single pendulum's environment `e` with the joint and upper link
 /// `upper`: `e`'s task (the balance or the swing-up), the IP02 and the lower link of `e`; the
@@ -76,8 +85,8 @@ pub fn dip_env_config(e: &EnvConfig, upper: &UpperLink) -> DipEnvConfig {
 }
 
 impl TaskSpec for DoubleBalance {
-    fn inputs(&self) -> InputLayout {
-        InputLayout::DipState
+    fn info(&self) -> &'static TaskInfo {
+        &INFO
     }
 
     fn obs_scale(&self, _: &TrainConfig) -> Vec<f64> {
@@ -88,27 +97,14 @@ impl TaskSpec for DoubleBalance {
         PlantConfig::Double(dip_env_config(&cfg.env_config(), &cfg.upper))
     }
 
-    fn scenarios(&self) -> &'static [Scenario] {
-        &[]
-    }
-
-    fn default_run_dir(&self, seed: u64) -> String {
-        format!("runs/double-seed-{seed}")
-    }
-
-    fn evaluate(
-        &self,
-        cfg: &TrainConfig,
-        net: &Network,
-        interrupted: &dyn Fn() -> bool,
-    ) -> Result<Option<Evaluation>, Error> {
+    fn evaluate(&self, cfg: &TrainConfig, net: &Network, stop: &dyn Fn() -> bool) -> EvaluationResult {
         let settings = DipSettings {
             episodes: cfg.eval_episodes,
             seed: derive_seed(cfg.seed, stream::EVALUATION),
             tap_alpha_dot: cfg.tap_alpha_dot,
             ..DipSettings::default()
         };
-        let Some(reports) = evaluation(cfg, net, &EVALUATION, &settings, interrupted)? else {
+        let Some(reports) = evaluation(cfg, net, &EVALUATION, &settings, stop)? else {
             return Ok(None);
         };
         let line = format!("double pendulum, held-out episodes balanced: {}", counts(&reports, |r| r.survived));

@@ -15,9 +15,8 @@
 
 use super::double::{counts, dip_env_config, dip_evaluation, evaluation};
 use super::swingup::SwingUp;
-use super::{Evaluation, NetShape, PlantConfig, Success, TaskSpec};
+use super::{EvaluationResult, NetShape, PlantConfig, Success, TaskInfo, TaskSpec};
 use crate::Error;
-use crate::evaluate::Scenario;
 use crate::evaluate::double::{DipScenario, DipSettings};
 use crate::train::config::TrainConfig;
 use crate::train::record::TrialRecord;
@@ -28,9 +27,18 @@ use sip_policy::net::InputLayout;
 #[derive(Debug, Clone, Copy, Default)]
 pub struct DoubleSwingUp;
 
+/// What the double pendulum's swing-up is.
+pub const INFO: TaskInfo = TaskInfo {
+    inputs: InputLayout::DipSinCos,
+    success: Success::SWING_UP,
+    scenarios: &[],
+    run_dir: "runs/double-swingup-seed",
+    trial_noun: "episode",
+};
+
 impl TaskSpec for DoubleSwingUp {
-    fn inputs(&self) -> InputLayout {
-        InputLayout::DipSinCos
+    fn info(&self) -> &'static TaskInfo {
+        &INFO
     }
 
     /// The single swing-up's `[x, sin, cos, x_dot, alpha_dot]` scales: each link's sine and
@@ -57,24 +65,8 @@ impl TaskSpec for DoubleSwingUp {
         }
     }
 
-    fn success(&self) -> Success {
-        SwingUp.success()
-    }
-
     fn worth_validating(&self, failed: usize, total: usize) -> bool {
         SwingUp.worth_validating(failed, total)
-    }
-
-    fn scenarios(&self) -> &'static [Scenario] {
-        &[]
-    }
-
-    fn default_run_dir(&self, seed: u64) -> String {
-        format!("runs/double-swingup-seed-{seed}")
-    }
-
-    fn trial_noun(&self) -> &'static str {
-        "episode"
     }
 
     fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error> {
@@ -83,15 +75,10 @@ impl TaskSpec for DoubleSwingUp {
 
     /// Every swing-up scenario of `sip eval --double --task swingup` on the full track, from
     /// the same starts (`sip eval`'s seed 0).
-    fn evaluate(
-        &self,
-        cfg: &TrainConfig,
-        net: &Network,
-        interrupted: &dyn Fn() -> bool,
-    ) -> Result<Option<Evaluation>, Error> {
+    fn evaluate(&self, cfg: &TrainConfig, net: &Network, stop: &dyn Fn() -> bool) -> EvaluationResult {
         let settings =
             DipSettings { episodes: cfg.eval_episodes, tap_alpha_dot: cfg.tap_alpha_dot, ..DipSettings::default() };
-        let Some(reports) = evaluation(cfg, net, DipScenario::SWING_UP, &settings, interrupted)? else {
+        let Some(reports) = evaluation(cfg, net, DipScenario::SWING_UP, &settings, stop)? else {
             return Ok(None);
         };
         let first = format!("held-out evaluation ({} near-hanging starts per scenario):", cfg.eval_episodes);

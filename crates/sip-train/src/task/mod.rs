@@ -120,12 +120,38 @@ pub struct Evaluation {
     pub traces: Vec<(String, Vec<TracePoint>)>,
 }
 
+/// What a task is whatever the configuration: one table at the top of each task's file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskInfo {
+    /// What its policies see of the state.
+    pub inputs: InputLayout,
+    /// When a validation episode (the gate's) succeeds.
+    pub success: Success,
+    /// The scenarios of `sip eval` for this task (the double pendulum's are its own,
+    /// [`crate::evaluate::double::DipScenario`]).
+    pub scenarios: &'static [Scenario],
+    /// The run directory when `--out` is not given, before `-{seed}` (`runs/seed`).
+    pub run_dir: &'static str,
+    /// What a training episode is called in messages (`trial`, `episode`).
+    pub trial_noun: &'static str,
+}
+
+impl TaskInfo {
+    /// The run directory of `seed` when `--out` is not given.
+    pub fn default_run_dir(&self, seed: u64) -> String {
+        format!("{}-{seed}", self.run_dir)
+    }
+}
+
+/// The result of [`TaskSpec::evaluate`]: `None` when interrupted.
+pub type EvaluationResult = Result<Option<Evaluation>, Error>;
+
 /// The training's side of a task (the [module docs](self)).
 pub trait TaskSpec: Sync {
-    /// What its policies see of the state.
-    fn inputs(&self) -> InputLayout;
+    /// What the task is whatever the configuration.
+    fn info(&self) -> &'static TaskInfo;
 
-    /// The feature scales of its policies (one per feature of [`TaskSpec::inputs`]).
+    /// The feature scales of its policies (one per feature of its [`TaskInfo::inputs`]).
     fn obs_scale(&self, cfg: &TrainConfig) -> Vec<f64>;
 
     /// The policy network of `cfg` (two outputs). Default: the paper's, one ReLU layer of
@@ -165,26 +191,10 @@ pub trait TaskSpec: Sync {
         Ok(obs)
     }
 
-    /// When a validation episode succeeds. Default: it survived.
-    fn success(&self) -> Success {
-        Success::Survived
-    }
-
     /// Is a validation worth running after a batch of `total` episodes of which `failed`
     /// failed? Default: at least one ended and at most a quarter failed.
     fn worth_validating(&self, failed: usize, total: usize) -> bool {
         crate::train::common::worth_validating(failed, total)
-    }
-
-    /// The scenarios of `sip eval` for this task.
-    fn scenarios(&self) -> &'static [Scenario];
-
-    /// The run directory of a seed when `--out` is not given.
-    fn default_run_dir(&self, seed: u64) -> String;
-
-    /// What a training episode is called in messages (`trial`, `episode`). Default `trial`.
-    fn trial_noun(&self) -> &'static str {
-        "trial"
     }
 
     /// The learning curve of a run. Default: episode lengths against the success length.
@@ -192,13 +202,8 @@ pub trait TaskSpec: Sync {
         crate::report::plots::learning_curve_svg(history, cfg.success_steps, gate_needed(cfg))
     }
 
-    /// The evaluation after training of the policy `net` (`None` when interrupted).
-    fn evaluate(
-        &self,
-        cfg: &TrainConfig,
-        net: &Network,
-        interrupted: &dyn Fn() -> bool,
-    ) -> Result<Option<Evaluation>, Error>;
+    /// The evaluation after training of the policy `net` (`None` when `stop` says so).
+    fn evaluate(&self, cfg: &TrainConfig, net: &Network, stop: &dyn Fn() -> bool) -> EvaluationResult;
 }
 
 /// A fresh policy of `task`: its network shape, input layout and feature scales, the
@@ -210,7 +215,7 @@ pub fn policy<T: sip_policy::mlp::Scalar, R: rand::Rng + ?Sized>(
 ) -> Result<sip_policy::gaussian::GaussianPolicy<T>, Error> {
     let shape = task.policy_shape(cfg);
     sip_policy::gaussian::GaussianPolicy::init(
-        task.inputs(),
+        task.info().inputs,
         &shape.hidden,
         shape.activation,
         cfg.init,

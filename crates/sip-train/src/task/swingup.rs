@@ -8,7 +8,7 @@
 //! | gate | an episode succeeds when it stays on the track and within 10 deg of upright for its last 3 s |
 //! | evaluation and scenarios | `sip eval --task swingup`'s five ([`Scenario::SWING_UP`]), 50 near-hanging starts each |
 
-use super::{Evaluation, NetShape, PlantConfig, Success, TaskSpec};
+use super::{Evaluation, EvaluationResult, NetShape, PlantConfig, Success, TaskInfo, TaskSpec};
 use crate::Error;
 use crate::evaluate::verdict::{swing_table, swing_verdict};
 use crate::evaluate::{Scenario, ScenarioSettings, policy_controller, run_scenario};
@@ -23,9 +23,18 @@ use sip_policy::net::InputLayout;
 #[derive(Debug, Clone, Copy, Default)]
 pub struct SwingUp;
 
+/// What the swing-up is.
+pub const INFO: TaskInfo = TaskInfo {
+    inputs: InputLayout::SinCos,
+    success: Success::SWING_UP,
+    scenarios: &Scenario::SWING_UP,
+    run_dir: "runs/swingup-seed",
+    trial_noun: "episode",
+};
+
 impl TaskSpec for SwingUp {
-    fn inputs(&self) -> InputLayout {
-        InputLayout::SinCos
+    fn info(&self) -> &'static TaskInfo {
+        &INFO
     }
 
     fn obs_scale(&self, cfg: &TrainConfig) -> Vec<f64> {
@@ -59,26 +68,10 @@ impl TaskSpec for SwingUp {
         Ok(obs)
     }
 
-    fn success(&self) -> Success {
-        Success::SWING_UP
-    }
-
     fn worth_validating(&self, _failed: usize, total: usize) -> bool {
         // Training episodes leave the track while the policy learns; a validation is what says
         // whether it swings up.
         total > 0
-    }
-
-    fn scenarios(&self) -> &'static [Scenario] {
-        &Scenario::SWING_UP
-    }
-
-    fn default_run_dir(&self, seed: u64) -> String {
-        format!("runs/swingup-seed-{seed}")
-    }
-
-    fn trial_noun(&self) -> &'static str {
-        "episode"
     }
 
     fn learning_curve_svg(&self, cfg: &TrainConfig, history: &[TrialRecord]) -> Result<String, Error> {
@@ -87,12 +80,7 @@ impl TaskSpec for SwingUp {
 
     /// Every swing-up scenario of `sip eval --task swingup`, from the same starts (`sip eval`'s
     /// seed 0; training and the gate draw from streams of the run seed).
-    fn evaluate(
-        &self,
-        cfg: &TrainConfig,
-        net: &Network,
-        interrupted: &dyn Fn() -> bool,
-    ) -> Result<Option<Evaluation>, Error> {
+    fn evaluate(&self, cfg: &TrainConfig, net: &Network, stop: &dyn Fn() -> bool) -> EvaluationResult {
         let mut ctrl = policy_controller(net)?;
         let base = cfg.nominal_env();
         let settings = ScenarioSettings { episodes: cfg.eval_episodes, ..ScenarioSettings::default() };
@@ -100,7 +88,7 @@ impl TaskSpec for SwingUp {
         let mut trace = Vec::new();
         for s in Scenario::SWING_UP {
             let tr = (s == Scenario::Nominal).then_some(&mut trace);
-            let r = run_scenario(&mut *ctrl, &base, s, &settings, tr, interrupted)?;
+            let r = run_scenario(&mut *ctrl, &base, s, &settings, tr, stop)?;
             if !r.complete {
                 return Ok(None);
             }

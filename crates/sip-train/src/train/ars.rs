@@ -291,7 +291,7 @@ impl Ars {
                             "algo.policy = \"odd_mlp\" needs one hidden layer of an even width (its units come in pairs)",
                         ));
                     }
-                    if !matches!(task.inputs(), InputLayout::State | InputLayout::DipState) {
+                    if !matches!(task.info().inputs, InputLayout::State | InputLayout::DipState) {
                         return Err(Error::config(
                             "algo.policy",
                             "\"odd_mlp\" needs a state input layout (a task whose inputs are odd in the state)",
@@ -347,7 +347,7 @@ impl Ars {
 impl Learner for Ars {
     fn initial_policy(&self) -> Result<Network, Error> {
         self.params
-            .deployable(self.task.inputs(), &identity(self.plant.state_len()), self.cfg.head())
+            .deployable(self.task.info().inputs, &identity(self.plant.state_len()), self.cfg.head())
             .map(|p| p.to_network())
             .ok_or_else(|| Error::config("ars", "the initial policy is not finite"))
     }
@@ -384,7 +384,7 @@ impl Learner for Ars {
         let d = self.deltas.get(i / 2)?;
         self.params
             .perturbed(d, sign * self.a.noise)
-            .deployable(self.task.inputs(), &self.norm, self.cfg.head())
+            .deployable(self.task.info().inputs, &self.norm, self.cfg.head())
             .map(|p| p.to_network())
     }
 
@@ -432,7 +432,7 @@ impl Learner for Ars {
             return Ok(None);
         }
         self.params
-            .deployable(self.task.inputs(), &self.normalisation(), self.cfg.head())
+            .deployable(self.task.info().inputs, &self.normalisation(), self.cfg.head())
             .map(|p| Some(p.to_network()))
             .ok_or(Diverged)
     }

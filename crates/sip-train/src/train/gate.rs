@@ -162,7 +162,7 @@ impl Gate {
         for i in 0..n {
             let seed = start.wrapping_add(i as u64);
             let plant = self.task.gate_plant(&self.train, i);
-            let mut judge = SuccessTracker::new(self.task.success());
+            let mut judge = SuccessTracker::new(self.task.info().success);
             let mut on_step = |step: u32, t: f64, x: f64, tilt: f64| {
                 if step > 0 {
                     sum_x2 += x * x;

@@ -154,7 +154,7 @@ impl<T: Scalar> Ppo<T> {
                 next_value: Vec::new(),
             });
         }
-        let n = task.inputs().len();
+        let n = task.info().inputs.len();
         Ok(Self {
             p,
             adam_pi: Adam::new(policy.net.num_params(), p.lr),
@@ -183,7 +183,7 @@ impl<T: Scalar> Ppo<T> {
     ) -> Result<(GaussianPolicy<T>, Mlp<T>), Error> {
         let policy: GaussianPolicy<T> = crate::task::policy(task, cfg, rng)?;
         let v = task.value_shape(cfg, p.value_hidden);
-        let mut widths = vec![task.inputs().len()];
+        let mut widths = vec![task.info().inputs.len()];
         widths.extend_from_slice(&v.hidden);
         widths.push(1);
         let value = Mlp::init(&widths, v.activation, cfg.init, v.output_gain, rng)
@@ -192,7 +192,7 @@ impl<T: Scalar> Ppo<T> {
     }
 
     fn normalisation(&self) -> Norm {
-        let n = self.task.inputs().len();
+        let n = self.task.info().inputs.len();
         if self.p.normalize_observations && self.obs_norm.count() > 0.0 {
             Norm { mean: self.obs_norm.mean(), std: self.obs_norm.std() }
         } else {
@@ -435,7 +435,7 @@ impl<T: Scalar> Learner for Ppo<T> {
         (self.policy, self.value) = fresh;
         self.adam_pi = Adam::new(self.policy.net.num_params(), self.p.lr);
         self.adam_v = Adam::new(self.value.num_params(), self.p.lr);
-        self.obs_norm = ObsNorm::new(self.task.inputs().len());
+        self.obs_norm = ObsNorm::new(self.task.info().inputs.len());
         Ok(())
     }
 
