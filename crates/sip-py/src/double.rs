@@ -2,9 +2,8 @@
 //! `sip_py.DipEnv`) and batch (`NativeDipVectorEnv`, of `sip_py.DipVectorEnv`), and the checks'
 //! functions (its accelerations, linearisation and LQR gain).
 
-use crate::{
-    ConfigError, EpisodeOverError, MAX_VECTOR_ENVS, action_value, check_scale, from_blob, real_vector, state_blob,
-};
+use crate::native_env::{native_env, step_error};
+use crate::{ConfigError, MAX_VECTOR_ENVS, check_scale};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -21,150 +20,45 @@ fn dip_env_config(json: &str) -> PyResult<DipEnvConfig> {
     Ok(cfg)
 }
 
-fn dip_state(a: &Bound<'_, PyAny>, what: &str) -> PyResult<DipState> {
-    let v = real_vector(a, what)?;
-    let Ok(arr) = <[f64; 6]>::try_from(v.as_slice()) else {
-        return Err(PyValueError::new_err(format!("{what} must have shape (6,), got ({},)", v.len())));
-    };
-    let s = DipState::from_array(arr);
-    if !s.is_finite() {
-        return Err(PyValueError::new_err(format!("{what} must be finite")));
+/// The frame of `env` with `volts` applied (`NativeDipEnv.render_rgb`): the cart and both
+/// links at the true state, the time, both angles and `volts` in its top-left corner.
+fn dip_frame<'py>(
+    py: Python<'py>,
+    env: &DipEnv,
+    volts: f64,
+    width: usize,
+    height: usize,
+) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
+    if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
+        return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
     }
-    Ok(s)
+    let (s, cfg, p) = (env.state(), env.config(), env.params());
+    let t = env.steps() as f64 * cfg.dt.seconds();
+    let label = format!(
+        "t {t:5.2} s  a1 {:+6.2}  a2 {:+6.2} deg  V {volts:+5.2}",
+        s.alpha1.to_degrees(),
+        s.alpha2.to_degrees()
+    );
+    // The lower link to its joint, then the upper link as a uniform rod (twice its centre of
+    // mass), as the single pendulum is drawn.
+    let links = [(s.alpha1, p.upper.joint_at), (s.alpha2, 2.0 * p.upper.l2)];
+    let img = crate::render::draw_links(
+        s.x,
+        &links,
+        cfg.x_limit,
+        volts / cfg.voltage_limit,
+        false,
+        width,
+        height,
+        Some(&label),
+    );
+    PyArray1::from_vec(py, img).reshape([height, width, 3])
 }
 
-fn step_error(e: sip_dynamics::Error) -> PyErr {
-    match e {
-        sip_dynamics::Error::EpisodeOver => EpisodeOverError::new_err(e.to_string()),
-        _ => PyValueError::new_err(e.to_string()),
-    }
-}
-
-/// `(obs, reward, terminated, truncated, volts)` of one step.
-type DipStepOut<'py> = (Bound<'py, PyArray1<f64>>, f64, bool, bool, f64);
-
-/// One double-pendulum environment (`sip_dynamics::dip_env::DipEnv`).
-#[pyclass(module = "sip_py._native")]
-pub struct NativeDipEnv {
-    env: DipEnv,
-    action_scale: f64,
-}
-
-#[pymethods]
-impl NativeDipEnv {
-    /// `NativeDipEnv(config_json, seed, action_scale=1.0)`: the action times `action_scale` is
-    /// the voltage.
-    #[new]
-    #[pyo3(signature = (config_json, seed, action_scale = 1.0))]
-    fn new(config_json: &str, seed: u64, action_scale: f64) -> PyResult<Self> {
-        check_scale(action_scale)?;
-        let env = DipEnv::new(dip_env_config(config_json)?, seed).map_err(|e| ConfigError::new_err(e.to_string()))?;
-        Ok(Self { env, action_scale })
-    }
-
-    /// Pickle support: the whole simulation, so that a restored copy continues bit for bit.
-    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
-        let this = slf.borrow();
-        let blob = state_blob("sip_py.NativeDipEnv", this.action_scale, &this.env)?;
-        Ok((slf.get_type().getattr("_restore")?, (blob,)))
-    }
-
-    /// Rebuild from `__reduce__`'s state (a tampered one is refused).
-    #[staticmethod]
-    fn _restore(blob: &str) -> PyResult<Self> {
-        let (env, action_scale): (DipEnv, f64) = from_blob("sip_py.NativeDipEnv", blob)?;
-        env.check_restored().map_err(|e| PyValueError::new_err(format!("cannot unpickle: {e}")))?;
-        Ok(Self { env, action_scale })
-    }
-
-    /// Reset (reseeding when `seed` is given); returns the observation.
-    #[pyo3(signature = (seed = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.env.reset(seed).to_array())
-    }
-
-    /// Start from a given true state (shape (6,)); returns the observation.
-    fn reset_to<'py>(&mut self, py: Python<'py>, state: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let s = dip_state(state, "state")?;
-        let obs = self.env.reset_to(s).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok(PyArray1::from_slice(py, &obs.to_array()))
-    }
-
-    /// One step with a shape-(1,) action: `(obs, reward, terminated, truncated, volts)`.
-    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<DipStepOut<'py>> {
-        let a = action_value(action)?;
-        self.step_volts(py, a * self.action_scale)
-    }
-
-    /// One step with a plain number of volts.
-    fn step_volts<'py>(&mut self, py: Python<'py>, volts: f64) -> PyResult<DipStepOut<'py>> {
-        let s = self.env.step(volts).map_err(step_error)?;
-        Ok((PyArray1::from_slice(py, &s.obs.to_array()), s.reward, s.terminated, s.truncated, s.voltage))
-    }
-
-    /// The true state `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]`.
-    #[getter]
-    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.env.state().to_array())
-    }
-
-    /// Steps since reset.
-    #[getter]
-    fn steps(&self) -> u32 {
-        self.env.steps()
-    }
-
-    /// The effective configuration as JSON.
-    fn config_json(&self) -> String {
-        serde_json::to_string(self.env.config()).unwrap_or_default()
-    }
-
-    /// An RGB image (height x width x 3, uint8) of the cart and both links at the true state,
-    /// with the time, both angles and `volts` written in its top-left corner.
-    #[pyo3(signature = (width = 600, height = 400, volts = 0.0))]
-    fn render_rgb<'py>(
-        &self,
-        py: Python<'py>,
-        width: usize,
-        height: usize,
-        volts: f64,
-    ) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
-        if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
-            return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
-        }
-        let (s, cfg, p) = (self.env.state(), self.env.config(), self.env.params());
-        let t = self.env.steps() as f64 * cfg.dt.seconds();
-        let label = format!(
-            "t {t:5.2} s  a1 {:+6.2}  a2 {:+6.2} deg  V {volts:+5.2}",
-            s.alpha1.to_degrees(),
-            s.alpha2.to_degrees()
-        );
-        // The lower link to its joint, then the upper link as a uniform rod (twice its centre of
-        // mass), as the single pendulum is drawn.
-        let links = [(s.alpha1, p.upper.joint_at), (s.alpha2, 2.0 * p.upper.l2)];
-        let img = crate::render::draw_links(
-            s.x,
-            &links,
-            cfg.x_limit,
-            volts / cfg.voltage_limit,
-            false,
-            width,
-            height,
-            Some(&label),
-        );
-        PyArray1::from_vec(py, img).reshape([height, width, 3])
-    }
-
-    /// The parameters of the current episode as JSON (drawn per episode under randomisation).
-    fn episode_params_json(&self) -> String {
-        serde_json::to_string(self.env.params()).unwrap_or_default()
-    }
-
-    /// Whether parameters are drawn per episode.
-    #[getter]
-    fn randomized(&self) -> bool {
-        !self.env.config().randomization.is_off()
-    }
+native_env! {
+    /// One double-pendulum environment (`sip_dynamics::dip_env::DipEnv`), the native core of
+    /// `sip_py.DipEnv`.
+    NativeDipEnv(DipEnv, DipState, 6), dip_env_config, dip_frame
 }
 
 /// `(obs, rewards, terminated, truncated, volts, final_obs, final_states)` of a batch step.

@@ -20,6 +20,7 @@ use sip_dynamics::{Autoreset, BatchEnv, Env, EnvConfig, Integrator, SamplePeriod
 
 mod control;
 mod double;
+mod native_env;
 mod policy;
 mod render;
 mod sweep;
@@ -102,22 +103,6 @@ pub(crate) fn action_value(a: &Bound<'_, PyAny>) -> PyResult<f64> {
         return Err(PyValueError::new_err("action must be finite (got NaN or infinity)"));
     }
     Ok(v)
-}
-
-fn state_array<'py>(py: Python<'py>, s: &State) -> Bound<'py, PyArray1<f64>> {
-    PyArray1::from_slice(py, &s.to_array())
-}
-
-fn finite_state(a: &Bound<'_, PyAny>, what: &str) -> PyResult<State> {
-    let v: Vec<f64> = real_vector(a, what)?;
-    if v.len() != 4 {
-        return Err(PyValueError::new_err(format!("{what} must have shape (4,), got ({},)", v.len())));
-    }
-    let s = State::new(v[0], v[1], v[2], v[3]);
-    if !s.is_finite() {
-        return Err(PyValueError::new_err(format!("{what} must be finite")));
-    }
-    Ok(s)
 }
 
 /// A 1-D sequence of real numbers (numpy arrays of a real dtype, lists, tuples).
@@ -208,124 +193,20 @@ fn frame<'py>(
     PyArray1::from_vec(py, img).reshape([height, width, 3])
 }
 
-/// `(obs, reward, terminated, truncated, volts)` of one step.
-type EnvStep<'py> = (Bound<'py, PyArray1<f64>>, f64, bool, bool, f64);
-
-/// One environment (`sip_dynamics::Env`), the native core of `sip_py.SipEnv`.
-#[pyclass(module = "sip_py._native")]
-pub struct NativeEnv {
-    env: Env,
-    action_scale: f64,
+/// The frame of `env` with `volts` applied (`NativeEnv.render_rgb`).
+fn env_frame<'py>(
+    py: Python<'py>,
+    env: &Env,
+    volts: f64,
+    width: usize,
+    height: usize,
+) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    frame(py, env.config(), &env.state(), env.time(), volts, width, height)
 }
 
-#[pymethods]
-impl NativeEnv {
-    /// `NativeEnv(config_json, seed, action_scale=1.0)`: the action is multiplied by
-    /// `action_scale` to give volts.
-    #[new]
-    #[pyo3(signature = (config_json, seed, action_scale = 1.0))]
-    fn new(config_json: &str, seed: u64, action_scale: f64) -> PyResult<Self> {
-        check_scale(action_scale)?;
-        let cfg = env_config(config_json)?;
-        let env = Env::new(cfg, seed).map_err(|e| ConfigError::new_err(e.to_string()))?;
-        Ok(Self { env, action_scale })
-    }
-
-    /// Pickle support: the whole simulation (state, generator, step count, delay line,
-    /// drawn parameters), so that a restored copy continues bit for bit.
-    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
-        let this = slf.borrow();
-        let blob = state_blob("sip_py.NativeEnv", this.action_scale, &this.env)?;
-        Ok((slf.get_type().getattr("_restore")?, (blob,)))
-    }
-
-    /// Rebuild from `__reduce__`'s state.
-    #[staticmethod]
-    fn _restore(blob: &str) -> PyResult<Self> {
-        let (env, action_scale): (Env, f64) = from_blob("sip_py.NativeEnv", blob)?;
-        // A tampered pickle is refused here, never a panic in `step` later.
-        env.check_restored().map_err(|e| PyValueError::new_err(format!("cannot unpickle: {e}")))?;
-        if !(action_scale.is_finite() && action_scale > 0.0) {
-            return Err(PyValueError::new_err("cannot unpickle: the action scale is not finite and > 0"));
-        }
-        Ok(Self { env, action_scale })
-    }
-
-    /// Reset (reseeding the generator when `seed` is given); returns the observation.
-    #[pyo3(signature = (seed = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> Bound<'py, PyArray1<f64>> {
-        let obs = self.env.reset(seed);
-        state_array(py, &obs)
-    }
-
-    /// Start from a given true state; returns the observation.
-    fn reset_to<'py>(&mut self, py: Python<'py>, state: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let s = finite_state(state, "state")?;
-        let obs = self.env.reset_to(s).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok(state_array(py, &obs))
-    }
-
-    /// One step with a shape-(1,) action: `(obs, reward, terminated, truncated, volts)`.
-    fn step<'py>(&mut self, py: Python<'py>, action: &Bound<'py, PyAny>) -> PyResult<EnvStep<'py>> {
-        let a = action_value(action)?;
-        self.step_volts(py, a * self.action_scale)
-    }
-
-    /// One step with a plain number of volts (the raw fast path).
-    fn step_volts<'py>(&mut self, py: Python<'py>, volts: f64) -> PyResult<EnvStep<'py>> {
-        let s = self.env.step(volts).map_err(|e| match e {
-            sip_dynamics::Error::EpisodeOver => EpisodeOverError::new_err(e.to_string()),
-            _ => PyValueError::new_err(e.to_string()),
-        })?;
-        Ok((state_array(py, &s.obs), s.reward, s.terminated, s.truncated, s.voltage))
-    }
-
-    /// The true state `[x, alpha, x_dot, alpha_dot]`.
-    #[getter]
-    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        state_array(py, &self.env.state())
-    }
-
-    /// Steps since reset.
-    #[getter]
-    fn steps(&self) -> u32 {
-        self.env.steps()
-    }
-
-    /// Time since reset, s.
-    #[getter]
-    fn time(&self) -> f64 {
-        self.env.time()
-    }
-
-    /// The plant parameters of the current episode as JSON (drawn per episode under
-    /// randomisation).
-    fn episode_params_json(&self) -> String {
-        serde_json::to_string(self.env.params()).unwrap_or_default()
-    }
-
-    /// Whether parameters are drawn per episode.
-    #[getter]
-    fn randomized(&self) -> bool {
-        !self.env.config().randomization.is_off()
-    }
-
-    /// The effective configuration as JSON.
-    fn config_json(&self) -> String {
-        serde_json::to_string(self.env.config()).unwrap_or_default()
-    }
-
-    /// An RGB image (height x width x 3, uint8) of the cart and pole at the true state.
-    #[pyo3(signature = (width = 600, height = 400, volts = 0.0))]
-    fn render_rgb<'py>(
-        &self,
-        py: Python<'py>,
-        width: usize,
-        height: usize,
-        volts: f64,
-    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        frame(py, self.env.config(), &self.env.state(), self.env.time(), volts, width, height)
-    }
+native_env::native_env! {
+    /// One environment (`sip_dynamics::Env`), the native core of `sip_py.SipEnv`.
+    NativeEnv(Env, State, 4), env_config, env_frame
 }
 
 /// `n` environments stepped together (`sip_dynamics::BatchEnv`, in any of Gymnasium's autoreset
@@ -639,7 +520,7 @@ fn simulate<'py>(
     dt: f64,
     terminate: bool,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let s = finite_state(initial, "initial")?;
+    let s = State::from_array(native_env::finite_array::<4>(initial, "initial")?);
     let volts = real_vector(voltages, "voltages")?;
     if volts.len() > MAX_SIMULATE {
         return Err(PyValueError::new_err(format!(

@@ -159,6 +159,8 @@ def test_bad_input_is_refused_by_name():
         DipEnv(params={"lp2": 1.0})
     with pytest.raises(ConfigError, match="fc"):
         DipEnv(params={"fc": 0.5})
+    with pytest.raises(TypeError, match="quantise"):
+        DipEnv(quantise=True)
     with pytest.raises(ConfigError, match="m2"):
         DipEnv(params={"m2": -1.0})
     with pytest.raises(ConfigError, match="6 entries"):
@@ -170,7 +172,7 @@ def test_bad_input_is_refused_by_name():
     with pytest.raises(ConfigError, match="randomization"):
         DipEnv(randomize={"m2": (1.2, 0.8)})
     with pytest.raises(ConfigError, match="render_mode"):
-        DipEnv(render_mode="human")
+        DipEnv(render_mode="ansi")
     with pytest.raises(ConfigError, match="finite"):
         DipEnv(x_limit=float("nan"))
     env = DipEnv()

@@ -60,18 +60,21 @@ def display():
         proc.wait(timeout=10)
 
 
-def test_human_mode_opens_a_real_window_that_shows_the_pole(display):
+@pytest.mark.parametrize("env_id", ["sip_py/QuanserSIP-v0", "sip_py/QuanserDIP-v0"])
+def test_human_mode_opens_a_real_window_that_shows_the_pole(display, env_id):
     import pygame
 
-    env = gym.make("sip_py/QuanserSIP-v0", render_mode="human")
+    env = gym.make(env_id, render_mode="human")
     env.reset(seed=0)
-    lqr = sip_py.Controller("lqr")
+    # The single pendulum under LQR; the double pendulum at 0 V (ten steps from near upright).
+    lqr = sip_py.Controller("lqr") if env_id == "sip_py/QuanserSIP-v0" else None
     obs = None
     t0 = time.perf_counter()
     for _ in range(10):
-        obs, *_ = env.step(np.array([lqr(obs) if obs is not None else 0.0]))
+        obs, *_ = env.step(np.array([lqr(obs) if lqr is not None and obs is not None else 0.0]))
     elapsed = time.perf_counter() - t0
     assert pygame.display.get_driver() == "x11", pygame.display.get_driver()
+    assert pygame.display.get_caption()[0].endswith("pendulum")
     shot = pygame.surfarray.array3d(pygame.display.get_surface()).swapaxes(0, 1)
     assert shot.shape == (400, 600, 3)
     assert (shot == POLE).all(axis=-1).sum() > 200, "the pole's pixels are on the screen"

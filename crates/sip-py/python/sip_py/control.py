@@ -46,7 +46,7 @@ class Controller:
         q: Sequence[float] = QUANSER_Q,
         r: float = QUANSER_R,
     ):
-        p = env_config(params=params)["params"]
+        p = env_config(params=params or {})["params"]
         qs = [float(v) for v in q]
         if len(qs) != 4:
             from .errors import ConfigError

@@ -5,24 +5,20 @@ Rust `DipBatchEnv`)."""
 from __future__ import annotations
 
 import json
-from typing import Any, Mapping, Optional, Sequence, Tuple
+from typing import Any, Mapping, Optional, Tuple
 
-import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
+from typing_extensions import Unpack
 
 from . import _native
 from .env import (
+    Dynamics,
     _apply_randomize,
-    _apply_shared,
-    _apply_task,
+    _build,
     _check_options,
-    _check_seed,
-    _dtype,
-    _finite_json,
-    _sensing,
+    _Common,
+    _PlantEnv,
 )
 from .errors import ConfigError
 
@@ -39,111 +35,39 @@ DIP_PARAM_NAMES: Tuple[str, ...] = tuple(_DEFAULTS["params"]["ip02"]) + DIP_LINK
 _RANDOM_LINKS: Tuple[str, ...] = tuple(_native.dip_link_names())
 
 
-def dip_env_config(
-    *,
-    params: Optional[Mapping[str, float]] = None,
-    integrator: Optional[str] = None,
-    dt: Optional[float] = None,
-    x_limit: Optional[float] = None,
-    alpha_limit: Optional[float] = None,
-    max_steps: Optional[int] = None,
-    reset_low: Optional[Sequence[float]] = None,
-    reset_high: Optional[Sequence[float]] = None,
-    voltage_limit: Optional[float] = None,
-    sensor_noise: Optional[Sequence[float]] = None,
-    quantize: Optional[bool] = None,
-    velocity_filter: Optional[float] = None,
-    tap: Optional[Mapping[str, Any]] = None,
-    play: Optional[float] = None,
-    voltage_noise_std: Optional[float] = None,
-    period_jitter: Optional[float] = None,
-    action_delay: Optional[int] = None,
-    random_taps: Optional[Mapping[str, float]] = None,
-    randomize: Optional[Mapping[str, Tuple[float, float]]] = None,
-    randomize_play: Optional[Tuple[float, float]] = None,
-    task: Optional[str] = None,
-) -> dict[str, Any]:
+def dip_env_config(**dynamics: Unpack[Dynamics]) -> dict[str, Any]:
     """The configuration (the serde form of `sip_dynamics::dip_env::DipEnvConfig`) for the
-    keywords of `DipEnv`; a keyword left out keeps the native default. The Rust side validates
-    every value and names the bad one."""
-    cfg = json.loads(json.dumps(_DEFAULTS))
-    _apply_task(cfg, task)
-    for k, v in dict(params or {}).items():
+    dynamics keywords of `DipEnv` (`sip_py.Dynamics`, the single pendulum's, with six values
+    where those take four and `DIP_PARAM_NAMES` for `params=`); a keyword left out keeps the
+    native default. An unknown keyword is a `TypeError`; the Rust side validates every value
+    and names the bad one."""
+
+    def set_param(params: dict[str, Any], k: str, v: float) -> None:
         if k in DIP_LINK_NAMES:
-            cfg["params"]["upper"][k] = float(v)
-        elif k in cfg["params"]["ip02"]:
-            cfg["params"]["ip02"][k] = float(v)
+            params["upper"][k] = v
+        elif k in params["ip02"]:
+            params["ip02"][k] = v
         else:
             raise ConfigError(f"unknown parameter `{k}` (known: {', '.join(DIP_PARAM_NAMES)})")
-    _apply_shared(
-        cfg,
-        6,
-        integrator=integrator,
-        dt=dt,
-        x_limit=x_limit,
-        alpha_limit=alpha_limit,
-        voltage_limit=voltage_limit,
-        max_steps=max_steps,
-        reset_low=reset_low,
-        reset_high=reset_high,
-        sensor_noise=sensor_noise,
-        quantize=quantize,
-        velocity_filter=velocity_filter,
-        tap=tap,
-        play=play,
-        voltage_noise_std=voltage_noise_std,
-        period_jitter=period_jitter,
-        action_delay=action_delay,
-        random_taps=random_taps,
-    )
+
+    cfg = _build(_DEFAULTS, 6, dynamics, set_param)
     rnd = cfg["randomization"]
-    _apply_randomize(rnd["ip02"], randomize, randomize_play, _RANDOM_LINKS, rnd["links"])
+    _apply_randomize(
+        rnd["ip02"], dynamics.get("randomize"), dynamics.get("randomize_play"), _RANDOM_LINKS, rnd["links"]
+    )
     return cfg
 
 
-def _spaces(cfg: Mapping[str, Any], normalized: bool, dtype: Any) -> Tuple[spaces.Box, spaces.Box]:
-    big = float(np.finfo(dtype).max)
-    x2 = 2.0 * cfg["x_limit"]
-    # Swing-up: the angles are not wrapped and have no limit.
-    a2 = big if cfg.get("task") == "swingup" else min(2.0 * cfg["alpha_limit"], big)
-    obs = spaces.Box(
-        low=np.array([-x2, -a2, -a2, -big, -big, -big], dtype=dtype),
-        high=np.array([x2, a2, a2, big, big, big], dtype=dtype),
-        shape=(6,),
-        dtype=dtype,
-    )
-    lim = 1.0 if normalized else cfg["voltage_limit"]
-    return obs, spaces.Box(low=-lim, high=lim, shape=(1,), dtype=dtype)
+class _Dip:
+    """The double pendulum's side of `_Common`: its configuration and its two links."""
+
+    _links = 2
+
+    def _config_of(self, dynamics: Mapping[str, Any]) -> dict[str, Any]:
+        return dip_env_config(**dynamics)
 
 
-class _DipCommon:
-    """What `DipEnv` and `DipVectorEnv` share: the configuration, its action scale, spaces and
-    seeding."""
-
-    config: dict[str, Any]
-    normalized_actions: bool
-    _sensing: bool
-    _seeded: bool
-
-    def _configure(self, normalized_actions: bool, dtype: Any, dynamics: Mapping[str, Any]) -> Tuple[str, float]:
-        self.config = dip_env_config(**dynamics)
-        self.normalized_actions = bool(normalized_actions)
-        self._dtype = _dtype(dtype)
-        self._sensing = _sensing(self.config)
-        self._seeded = False
-        return _finite_json(self.config), (self.config["voltage_limit"] if self.normalized_actions else 1.0)
-
-    def _native_seed(self, seed: Optional[int], np_random: np.random.Generator) -> Optional[int]:
-        if seed is None and not self._seeded:
-            seed = int(np_random.integers(0, 2**63))
-        self._seeded = True
-        return seed
-
-    def _cast(self, obs: np.ndarray) -> np.ndarray:
-        return obs if self._dtype is np.float64 else obs.astype(self._dtype)
-
-
-class DipEnv(_DipCommon, gym.Env):
+class DipEnv(_Dip, _PlantEnv):
     """The double inverted pendulum on the Quanser IP02: keep both links upright (or, with
     `task="swingup"`, swing both up from hanging and keep them there).
 
@@ -193,77 +117,32 @@ class DipEnv(_DipCommon, gym.Env):
     `randomize` (name -> (lo, hi) factors drawn at each reset: the IP02's names, `km_kt`, and
     `joint_mass`, `m2`, `l2`, `b2`), `randomize_play` ((lo, hi) V), `task` (`"balance"`, the
     default, or `"swingup"`); `normalized_actions`;
-    `dtype` (`np.float64` or `np.float32`); `render_mode` (`None` or `"rgb_array"`). Under
-    `randomize=` the reset's `info["params"]` holds the episode's drawn parameters (`{"ip02": {...},
-    "upper": {...}}`, the serde form of `sip_dynamics::dip::DipParams`).
+    `dtype` (`np.float64` or `np.float32`); `render_mode` (`None`, `"human"` or `"rgb_array"`).
+    Under `randomize=` the reset's `info["params"]` holds the episode's drawn parameters
+    (`{"ip02": {...}, "upper": {...}}`, the serde form of `sip_dynamics::dip::DipParams`).
+
+    ## Rendering
+    As `SipEnv`'s: `"rgb_array"` makes `render()` return a 400 x 600 x 3 uint8 frame (the track
+    and its limits, the cart, both links at their true angles, the upper as a rod of twice its
+    centre-of-mass distance, an axle at the pivot and the joint, the voltage bar, and the time,
+    both angles and the voltage in the top-left corner); `"human"` shows each step in a pygame
+    window at the plant's real time (`pip install "sip_py[render]"`).
 
     ## Seeding
     `reset(seed=s)` seeds the native generator with `s` itself: an episode equals the Rust
     `DipEnv::new(config, s)` episode bit for bit. Pickling copies the whole simulation.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
-
-    def __init__(
-        self,
-        render_mode: Optional[str] = None,
-        *,
-        normalized_actions: bool = False,
-        dtype: Any = np.float64,
-        **dynamics: Any,
-    ):
-        if render_mode is not None and render_mode != "rgb_array":
-            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.render_mode = render_mode
-        self._volts = 0.0
-        config_json, scale = self._configure(normalized_actions, dtype, dynamics)
-        self._native = _native.NativeDipEnv(config_json, 0, scale)
-        self.observation_space, self.action_space = _spaces(self.config, self.normalized_actions, self._dtype)
+    _native_type = _native.NativeDipEnv
+    _caption = "sip: Quanser IP02 double inverted pendulum"
 
     @property
     def native(self) -> _native.NativeDipEnv:
         """The native environment."""
         return self._native
 
-    @property
-    def state(self) -> np.ndarray:
-        """The true state (6,)."""
-        return self._native.state
 
-    def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
-        seed = _check_seed(seed)
-        opts = _check_options(options, ("state",))
-        super().reset(seed=seed)
-        obs = self._native.reset(self._native_seed(seed, self.np_random))
-        if opts.get("state") is not None:
-            obs = self._native.reset_to(opts["state"])
-        info: dict[str, Any] = {"state": self._native.state} if self._sensing else {}
-        if self._native.randomized:
-            # This episode's drawn plant (`randomize=`): the parameters it runs with.
-            info["params"] = json.loads(self._native.episode_params_json())
-        self._volts = 0.0
-        return self._cast(obs), info
-
-    def step(self, action: Any):
-        obs, reward, terminated, truncated, volts = self._native.step(action)
-        self._volts = volts
-        info: dict[str, Any] = {"voltage": volts}
-        if self._sensing:
-            info["state"] = self._native.state
-        return self._cast(obs), reward, terminated, truncated, info
-
-    def render(self) -> Optional[np.ndarray]:
-        """With `render_mode="rgb_array"`, a 400 x 600 x 3 uint8 frame drawn as `SipEnv`'s: the
-        track and its limits, the cart, both links at their true angles (the upper as a rod of
-        twice its centre-of-mass distance), an axle at the pivot and the joint, the voltage bar,
-        and the time, both angles and the voltage in the top-left corner."""
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; create the env with render_mode='rgb_array'")
-            return None
-        return self._native.render_rgb(600, 400, self._volts)
-
-
-class DipVectorEnv(_DipCommon, VectorEnv):
+class DipVectorEnv(_Dip, _Common, VectorEnv):
     """`num_envs` double-pendulum environments stepped together by the Rust `DipBatchEnv` (the
     GIL released while it steps), with `DipEnv`'s keywords.
 
@@ -286,21 +165,11 @@ class DipVectorEnv(_DipCommon, VectorEnv):
         normalized_actions: bool = False,
         max_episode_steps: Optional[int] = None,
         dtype: Any = np.float64,
-        **dynamics: Any,
+        **dynamics: Unpack[Dynamics],
     ):
-        if max_episode_steps is not None:
-            dynamics["max_steps"] = max_episode_steps
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
-        self.num_envs = int(num_envs)
         self.render_mode = None
-        config_json, scale = self._configure(normalized_actions, dtype, dynamics)
+        config_json, scale = self._configure_batch(num_envs, normalized_actions, max_episode_steps, dtype, dynamics)
         self._native = _native.NativeDipVectorEnv(config_json, self.num_envs, 0, scale)
-        self.single_observation_space, self.single_action_space = _spaces(
-            self.config, self.normalized_actions, self._dtype
-        )
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
 
     @property
     def native(self) -> _native.NativeDipVectorEnv:
@@ -313,16 +182,14 @@ class DipVectorEnv(_DipCommon, VectorEnv):
         return self._native.states
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
-        if isinstance(seed, (list, tuple)):
-            raise TypeError("DipVectorEnv.reset takes one int seed (sub-environment i gets seed + i)")
-        seed = _check_seed(seed)
+        seed = self._batch_seed(seed)
         _check_options(options, ())
         super().reset(seed=seed)
         obs = self._native.reset(self._native_seed(seed, self.np_random))
         info: dict[str, Any] = {}
         if self._sensing:
             info = {"state": self._native.states, "_state": np.ones(self.num_envs, dtype=np.bool_)}
-        return self._cast(obs), info
+        return self._obs(obs), info
 
     def step(self, actions: Any):
         a = np.asarray(actions)
@@ -337,11 +204,11 @@ class DipVectorEnv(_DipCommon, VectorEnv):
         if done.any():
             finals = np.empty(self.num_envs, dtype=object)
             for i in range(self.num_envs):
-                finals[i] = self._cast(final_obs[i].copy()) if done[i] else None
+                finals[i] = self._obs(final_obs[i].copy()) if done[i] else None
             final_info: dict[str, Any] = {"voltage": np.where(done, volts, 0.0), "_voltage": done}
             if self._sensing:
                 final_info["state"] = np.where(done[:, None], final_states, 0.0)
                 final_info["_state"] = done
             info["final_obs"], info["_final_obs"] = finals, done
             info["final_info"], info["_final_info"] = final_info, done.copy()
-        return self._cast(obs), rewards, terminated, truncated, info
+        return self._obs(obs), rewards, terminated, truncated, info

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import json
-from typing import Any, Mapping, Optional, Sequence, Tuple, TypedDict
+from typing import Any, Callable, Mapping, Optional, Sequence, Tuple, TypedDict
 
 import gymnasium as gym
 import numpy as np
@@ -74,69 +74,41 @@ def _apply_task(cfg: dict[str, Any], task: Optional[str]) -> None:
         cfg["max_steps"] = SWING_UP_STEPS
 
 
-def env_config(
-    *,
-    params: Optional[Mapping[str, float]] = None,
-    integrator: Optional[str] = None,
-    dt: Optional[float] = None,
-    x_limit: Optional[float] = None,
-    alpha_limit: Optional[float] = None,
-    max_steps: Optional[int] = None,
-    reset_low: Optional[Sequence[float]] = None,
-    reset_high: Optional[Sequence[float]] = None,
-    voltage_limit: Optional[float] = None,
-    sensor_noise: Optional[Sequence[float]] = None,
-    quantize: Optional[bool] = None,
-    velocity_filter: Optional[float] = None,
-    tap: Optional[Mapping[str, Any]] = None,
-    play: Optional[float] = None,
-    voltage_noise_std: Optional[float] = None,
-    period_jitter: Optional[float] = None,
-    randomize: Optional[Mapping[str, Tuple[float, float]]] = None,
-    randomize_play: Optional[Tuple[float, float]] = None,
-    action_delay: Optional[int] = None,
-    random_taps: Optional[Mapping[str, float]] = None,
-    task: Optional[str] = None,
-) -> dict[str, Any]:
+def env_config(**dynamics: Unpack[Dynamics]) -> dict[str, Any]:
     """The environment configuration (the serde form of `sip_dynamics::EnvConfig`) for the
-    keywords of `SipEnv`. A keyword left out (or None) keeps the native default, read from the
-    Rust crate itself (`sip_py._native.default_env_config()`), so the two can never disagree;
-    `velocity_filter=None` means true velocities and `tap=None` no tap. The Rust side validates
-    every value and names the bad one."""
-    cfg = json.loads(json.dumps(_DEFAULTS))
-    _apply_task(cfg, task)
-    for k, v in dict(params or {}).items():
+    dynamics keywords of `SipEnv` (`Dynamics`). A keyword left out (or None) keeps the native
+    default, read from the Rust crate itself (`sip_py._native.default_env_config()`), so the two
+    can never disagree; `velocity_filter=None` means true velocities and `tap=None` no tap. An
+    unknown keyword is a `TypeError`; the Rust side validates every value and names the bad one."""
+
+    def set_param(params: dict[str, Any], k: str, v: float) -> None:
         if k not in PARAM_NAMES:
             raise ConfigError(f"unknown parameter `{k}` (known: {', '.join(PARAM_NAMES)})")
-        cfg["params"][k] = float(v)
-    _apply_shared(
-        cfg,
-        4,
-        integrator=integrator,
-        dt=dt,
-        x_limit=x_limit,
-        alpha_limit=alpha_limit,
-        voltage_limit=voltage_limit,
-        max_steps=max_steps,
-        reset_low=reset_low,
-        reset_high=reset_high,
-        sensor_noise=sensor_noise,
-        quantize=quantize,
-        velocity_filter=velocity_filter,
-        tap=tap,
-        play=play,
-        voltage_noise_std=voltage_noise_std,
-        period_jitter=period_jitter,
-        action_delay=action_delay,
-        random_taps=random_taps,
-    )
-    _apply_randomize(cfg["randomization"], randomize, randomize_play)
+        params[k] = v
+
+    cfg = _build(_DEFAULTS, 4, dynamics, set_param)
+    _apply_randomize(cfg["randomization"], dynamics.get("randomize"), dynamics.get("randomize_play"))
     return cfg
 
 
-def _apply_shared(cfg: dict[str, Any], n: int, **kw: Any) -> None:
-    """The keywords every plant's environment takes (the double pendulum's too), into the
-    serde form `cfg` of a plant with `n` states."""
+#: Every dynamics keyword, either pendulum's (`Dynamics`).
+_KEYWORDS: Tuple[str, ...] = tuple(Dynamics.__annotations__)
+
+
+def _build(
+    defaults: Mapping[str, Any], n: int, dynamics: Mapping[str, Any], set_param: Callable[[dict[str, Any], str, float], None]
+) -> dict[str, Any]:
+    """A copy of `defaults` (the serde form of a plant's environment with `n` states) with the
+    dynamics keywords every plant takes; `set_param(params, name, value)` sets one of `params=`
+    (the plant's own names), and `randomize=` is the caller's."""
+    unknown = [k for k in dynamics if k not in _KEYWORDS]
+    if unknown:
+        raise TypeError(f"unexpected keyword argument(s) {', '.join(map(repr, unknown))} (known: {', '.join(_KEYWORDS)})")
+    kw: dict[str, Any] = {k: dynamics.get(k) for k in _KEYWORDS}
+    cfg = json.loads(json.dumps(defaults))
+    _apply_task(cfg, kw["task"])
+    for k, v in dict(kw["params"] or {}).items():
+        set_param(cfg["params"], k, float(v))
     if kw["integrator"] is not None:
         cfg["integrator"] = str(kw["integrator"])
     for key in ("dt", "x_limit", "alpha_limit", "voltage_limit"):
@@ -168,10 +140,11 @@ def _apply_shared(cfg: dict[str, Any], n: int, **kw: Any) -> None:
         cfg["action_delay"] = int(action_delay)
     if kw["random_taps"] is not None:
         t = dict(kw["random_taps"])
-        unknown = set(t) - {"rate_hz", "max_delta_alpha_dot"}
-        if unknown:
-            raise ConfigError(f"random_taps: unknown key(s) {sorted(unknown)} (known: rate_hz, max_delta_alpha_dot)")
+        extra = set(t) - {"rate_hz", "max_delta_alpha_dot"}
+        if extra:
+            raise ConfigError(f"random_taps: unknown key(s) {sorted(extra)} (known: rate_hz, max_delta_alpha_dot)")
         cfg["disturbance"]["random_taps"] = {k: float(v) for k, v in t.items()}
+    return cfg
 
 
 def _apply_randomize(
@@ -258,21 +231,17 @@ def _dtype(dtype: Any) -> Any:
     raise ConfigError(f"dtype must be np.float64 or np.float32, got {dtype!r}")
 
 
-def _spaces(cfg: Mapping[str, Any], normalized: bool, dtype: Any = np.float64) -> Tuple[spaces.Box, spaces.Box]:
+def _spaces(cfg: Mapping[str, Any], normalized: bool, dtype: Any, links: int = 1) -> Tuple[spaces.Box, spaces.Box]:
+    """The observation and action spaces of a plant with `links` links: the cart's position,
+    the angles, then the rates."""
     big = float(np.finfo(dtype).max)
     x2 = 2.0 * cfg["x_limit"]
-    # Swing-up: the angle is not wrapped and has no limit.
-    a2 = big if cfg.get("task") == "swingup" else 2.0 * cfg["alpha_limit"]
-    a2 = min(a2, big)
-    obs = spaces.Box(
-        low=np.array([-x2, -a2, -big, -big], dtype=dtype),
-        high=np.array([x2, a2, big, big], dtype=dtype),
-        shape=(4,),
-        dtype=dtype,
-    )
+    # Swing-up: the angles are not wrapped and have no limit.
+    a2 = big if cfg.get("task") == "swingup" else min(2.0 * cfg["alpha_limit"], big)
+    high = np.array([x2] + [a2] * links + [big] * (links + 1), dtype=dtype)
+    obs = spaces.Box(low=-high, high=high, shape=high.shape, dtype=dtype)
     lim = 1.0 if normalized else cfg["voltage_limit"]
-    act = spaces.Box(low=-lim, high=lim, shape=(1,), dtype=dtype)
-    return obs, act
+    return obs, spaces.Box(low=-lim, high=lim, shape=(1,), dtype=dtype)
 
 
 def _sensing(cfg: Mapping[str, Any]) -> bool:
@@ -281,22 +250,70 @@ def _sensing(cfg: Mapping[str, Any]) -> bool:
 
 
 class _Common:
-    """What `SipEnv` and `SipVectorEnv` share: the configuration, its action scale and
-    spaces, and how a Gymnasium seed becomes the native one."""
+    """What every environment of either pendulum shares, one or a batch: the configuration
+    (`_config_of` of the dynamics keywords), its action scale and dtype, and how a Gymnasium
+    seed becomes the native one."""
 
     config: dict[str, Any]
     normalized_actions: bool
     _sensing: bool
     _seeded: bool
+    _dtype: Any
+    # A batch's (`_configure_batch`), declared as `VectorEnv` declares them.
+    num_envs: int
+    single_observation_space: gym.Space
+    single_action_space: gym.Space
+    #: The plant's links (its angles; the state has `2 (links + 1)` entries).
+    _links: int = 1
 
-    def _configure(self, normalized_actions: bool, dynamics: Mapping[str, Any]) -> Tuple[str, float]:
+    def _config_of(self, dynamics: Mapping[str, Any]) -> dict[str, Any]:
+        """The plant's configuration for the dynamics keywords."""
+        return env_config(**dynamics)
+
+    def _configure(self, normalized_actions: bool, dtype: Any, dynamics: Mapping[str, Any]) -> Tuple[str, float]:
         """Validate the keywords; returns the configuration JSON and the action scale."""
-        self.config = env_config(**dynamics)
+        self._dtype = _dtype(dtype)
+        self.config = self._config_of(dynamics)
         self.normalized_actions = bool(normalized_actions)
         self._sensing = _sensing(self.config)
         self._seeded = False
         scale = self.config["voltage_limit"] if self.normalized_actions else 1.0
         return _finite_json(self.config), scale
+
+    def _spaces(self) -> Tuple[spaces.Box, spaces.Box]:
+        return _spaces(self.config, self.normalized_actions, self._dtype, self._links)
+
+    def _configure_batch(
+        self,
+        num_envs: Any,
+        normalized_actions: bool,
+        max_episode_steps: Optional[int],
+        dtype: Any,
+        dynamics: Mapping[str, Any],
+    ) -> Tuple[str, float]:
+        """`_configure` for a batch of `num_envs`, and its spaces: `max_episode_steps` (what
+        `gymnasium.make_vec` passes, the registered time limit) is the batch's `max_steps`."""
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        if max_episode_steps is not None:
+            dynamics = {**dynamics, "max_steps": max_episode_steps}
+        out = self._configure(normalized_actions, dtype, dynamics)
+        self.single_observation_space, self.single_action_space = self._spaces()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        return out
+
+    def _batch_seed(self, seed: Any) -> Optional[int]:
+        """A batch's reset seed: one int (sub-environment `i` gets `seed + i`) or None."""
+        if isinstance(seed, (list, tuple)):
+            raise TypeError(f"{type(self).__name__}.reset takes one int seed (sub-environment i gets seed + i)")
+        seed = _check_seed(seed)
+        if seed is not None and seed + self.num_envs - 1 >= 2**64:
+            raise ValueError(
+                f"seed must be at most 2**64 - num_envs = {2**64 - self.num_envs} (sub-environment i gets seed + i)"
+            )
+        return seed
 
     def _native_seed(self, seed: Optional[int], np_random: np.random.Generator) -> Optional[int]:
         """The native seed for a reset (after `super().reset(seed=seed)`): the Gymnasium seed
@@ -306,8 +323,111 @@ class _Common:
         self._seeded = True
         return seed
 
+    def _obs(self, obs: np.ndarray) -> np.ndarray:
+        """`obs` in the environment's dtype."""
+        return obs if self._dtype is np.float64 else obs.astype(self._dtype)
 
-class SipEnv(_Common, gym.Env):
+
+class _PlantEnv(_Common, gym.Env):
+    """One environment of either pendulum (`SipEnv`, `sip_py.DipEnv`): the native one
+    (`_native_type`), its reset options, info and rendering."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    _native_type: Any = _native.NativeEnv
+    #: The human window's title.
+    _caption = "sip: Quanser IP02 single inverted pendulum"
+
+    def __init__(
+        self,
+        render_mode: Optional[str] = None,
+        *,
+        normalized_actions: bool = False,
+        dtype: Any = np.float64,
+        **dynamics: Unpack[Dynamics],
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self._window: Any = None
+        config_json, scale = self._configure(normalized_actions, dtype, dynamics)
+        self._native = self._native_type(config_json, 0, scale)
+        self.observation_space, self.action_space = self._spaces()
+        self._volts = 0.0
+
+    @property
+    def state(self) -> np.ndarray:
+        """The true state (`2 (links + 1)` values: the cart's position, the angles, the rates)."""
+        return self._native.state
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
+        seed = _check_seed(seed)
+        opts = _check_options(options, ("state",))
+        super().reset(seed=seed)
+        obs = self._native.reset(self._native_seed(seed, self.np_random))
+        if opts.get("state") is not None:
+            obs = self._native.reset_to(opts["state"])
+        self._volts = 0.0
+        info: dict[str, Any] = {"state": self._native.state} if self._sensing else {}
+        if self._native.randomized:
+            # This episode's drawn plant (`randomize=`): the physical parameters it runs with.
+            info["params"] = json.loads(self._native.episode_params_json())
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(obs), info
+
+    def step(self, action: Any):
+        obs, reward, terminated, truncated, volts = self._native.step(action)
+        self._volts = volts
+        info: dict[str, Any] = {"voltage": volts}
+        if self._sensing:
+            info["state"] = self._native.state
+        if self.render_mode == "human":
+            self.render()
+        return self._obs(obs), reward, terminated, truncated, info
+
+    def render(self) -> Optional[np.ndarray]:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; create the env with render_mode='rgb_array'")
+            return None
+        frame = self._native.render_rgb(600, 400, self._volts)
+        if self.render_mode == "rgb_array":
+            return frame
+        self._show(frame)
+        return None
+
+    def _show(self, frame: np.ndarray) -> None:
+        """Human mode: the frame in a pygame window, at `metadata["render_fps"]` (the plant's
+        real time)."""
+        try:
+            import pygame
+        except ImportError:
+            raise ImportError('render_mode="human" needs pygame: pip install "sip_py[render]"') from None
+        if self._window is None:
+            pygame.display.init()
+            pygame.display.set_caption(self._caption)
+            self._window = (pygame.display.set_mode((frame.shape[1], frame.shape[0])), pygame.time.Clock())
+        screen, clock = self._window
+        pygame.event.pump()
+        screen.blit(pygame.surfarray.make_surface(frame.swapaxes(0, 1)), (0, 0))
+        pygame.display.flip()
+        clock.tick(self.metadata["render_fps"])
+
+    def close(self) -> None:
+        if self._window is not None:
+            import pygame
+
+            pygame.display.quit()
+            self._window = None
+        super().close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # A window does not travel: a restored copy opens its own on its first render.
+        state = self.__dict__.copy()
+        state["_window"] = None
+        return state
+
+
+class SipEnv(_PlantEnv):
     """The Quanser IP02 cart with the long single pendulum, balancing task of the paper.
 
     ## Description
@@ -388,104 +508,10 @@ class SipEnv(_Common, gym.Env):
     bit. A state pickled by another `sip_py` version is refused with a clear error.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
-
-    def __init__(
-        self,
-        render_mode: Optional[str] = None,
-        *,
-        normalized_actions: bool = False,
-        dtype: Any = np.float64,
-        **dynamics: Unpack[Dynamics],
-    ):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
-        self.render_mode = render_mode
-        self._window: Any = None
-        self._dtype = _dtype(dtype)
-        config_json, scale = self._configure(normalized_actions, dynamics)
-        self._native = _native.NativeEnv(config_json, 0, scale)
-        self.observation_space, self.action_space = _spaces(self.config, self.normalized_actions, self._dtype)
-        self._volts = 0.0
-
     @property
     def native(self) -> _native.NativeEnv:
         """The native environment (the raw fast path: `native.step_volts(v)`)."""
         return self._native
-
-    @property
-    def state(self) -> np.ndarray:
-        """The true state `[x, alpha, x_dot, alpha_dot]`."""
-        return self._native.state
-
-    def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
-        seed = _check_seed(seed)
-        opts = _check_options(options, ("state",))
-        super().reset(seed=seed)
-        obs = self._native.reset(self._native_seed(seed, self.np_random))
-        if opts.get("state") is not None:
-            obs = self._native.reset_to(opts["state"])
-        self._volts = 0.0
-        info: dict[str, Any] = {"state": self._native.state} if self._sensing else {}
-        if self._native.randomized:
-            # This episode's drawn plant (`randomize=`): the physical parameters it runs with.
-            info["params"] = json.loads(self._native.episode_params_json())
-        if self.render_mode == "human":
-            self.render()
-        return (obs if self._dtype is np.float64 else obs.astype(self._dtype)), info
-
-    def step(self, action: Any):
-        obs, reward, terminated, truncated, volts = self._native.step(action)
-        self._volts = volts
-        info: dict[str, Any] = {"voltage": volts}
-        if self._sensing:
-            info["state"] = self._native.state
-        if self._dtype is not np.float64:
-            obs = obs.astype(self._dtype)
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, terminated, truncated, info
-
-    def render(self) -> Optional[np.ndarray]:
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; create the env with render_mode='rgb_array'")
-            return None
-        frame = self._native.render_rgb(600, 400, self._volts)
-        if self.render_mode == "rgb_array":
-            return frame
-        self._show(frame)
-        return None
-
-    def _show(self, frame: np.ndarray) -> None:
-        """Human mode: the frame in a pygame window, at `metadata["render_fps"]` (the plant's
-        real time)."""
-        try:
-            import pygame
-        except ImportError:
-            raise ImportError('render_mode="human" needs pygame: pip install "sip_py[render]"') from None
-        if self._window is None:
-            pygame.display.init()
-            pygame.display.set_caption("sip: Quanser IP02 single inverted pendulum")
-            self._window = (pygame.display.set_mode((frame.shape[1], frame.shape[0])), pygame.time.Clock())
-        screen, clock = self._window
-        pygame.event.pump()
-        screen.blit(pygame.surfarray.make_surface(frame.swapaxes(0, 1)), (0, 0))
-        pygame.display.flip()
-        clock.tick(self.metadata["render_fps"])
-
-    def close(self) -> None:
-        if self._window is not None:
-            import pygame
-
-            pygame.display.quit()
-            self._window = None
-        super().close()
-
-    def __getstate__(self) -> dict[str, Any]:
-        # A window does not travel: a restored copy opens its own on its first render.
-        state = self.__dict__.copy()
-        state["_window"] = None
-        return state
 
 
 _MODES = {
@@ -547,23 +573,11 @@ class SipVectorEnv(_Common, VectorEnv):
         dtype: Any = np.float64,
         **dynamics: Unpack[Dynamics],
     ):
-        if max_episode_steps is not None:
-            # `gymnasium.make_vec` passes the registered time limit: it is the vector env's own.
-            dynamics["max_steps"] = max_episode_steps
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
-        self.num_envs = int(num_envs)
         self._mode = _autoreset_mode(autoreset_mode)
         self.metadata = {**type(self).metadata, "autoreset_mode": self._mode}
-        self._dtype = _dtype(dtype)
-        config_json, scale = self._configure(normalized_actions, dynamics)
+        config_json, scale = self._configure_batch(num_envs, normalized_actions, max_episode_steps, dtype, dynamics)
         self._native = _native.NativeVectorEnv(config_json, self.num_envs, 0, scale)
         self._native.autoreset = _MODES[self._mode]
-        self.single_observation_space, self.single_action_space = _spaces(
-            self.config, self.normalized_actions, self._dtype
-        )
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
         if render_mode is not None and render_mode != "rgb_array":
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
@@ -588,17 +602,8 @@ class SipVectorEnv(_Common, VectorEnv):
             return None
         return tuple(self._native.render_rgb(i, 600, 400) for i in range(self.num_envs))
 
-    def _obs(self, obs: np.ndarray) -> np.ndarray:
-        return obs if self._dtype is np.float64 else obs.astype(self._dtype)
-
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
-        if isinstance(seed, (list, tuple)):
-            raise TypeError("SipVectorEnv.reset takes one int seed (sub-environment i gets seed + i)")
-        seed = _check_seed(seed)
-        if seed is not None and seed + self.num_envs - 1 >= 2**64:
-            raise ValueError(
-                f"seed must be at most 2**64 - num_envs = {2**64 - self.num_envs} (sub-environment i gets seed + i)"
-            )
+        seed = self._batch_seed(seed)
         opts = _check_options(options, ("reset_mask", "state"))
         mask = opts.get("reset_mask")
         if mask is not None:
