@@ -53,7 +53,11 @@ def test_a_misspelt_dynamics_keyword_is_a_type_error_for_mypy(tmp_path):
         "ok = sip_py.SipEnv(quantize=True, velocity_filter=50.0, randomize={'lp': (0.8, 1.2)})\n"
         "rig = sip_py.SipVectorEnv(8, **sip_py.rig_conditions())\n"
         "bad = sip_py.SipEnv(quantise=True)\n"
+        "dip = sip_py.DipVectorEnv(4, quantize=True, sensor_noise=[0.0] * 6)\n"
+        "bad_dip = sip_py.DipEnv(velocity_filtre=50.0)\n"
     )
     res = subprocess.run([sys.executable, "-m", "mypy", str(src)], capture_output=True, text=True, timeout=600)
     errors = [line for line in res.stdout.splitlines() if ": error:" in line]
-    assert len(errors) == 1 and "user.py:4" in errors[0] and '"quantise"' in errors[0], res.stdout
+    assert len(errors) == 2, res.stdout
+    assert "user.py:4" in errors[0] and '"quantise"' in errors[0], res.stdout
+    assert "user.py:6" in errors[1] and '"velocity_filtre"' in errors[1], res.stdout

@@ -26,9 +26,10 @@ SWING_UP_STEPS = 750
 
 
 class Dynamics(TypedDict, total=False):
-    """The dynamics keywords of `SipEnv` and `SipVectorEnv` (those of `env_config`), typed so
-    that a misspelt keyword is a type error (mypy, pyright) as well as a `TypeError` at run
-    time."""
+    """The dynamics keywords of either pendulum's environments (`SipEnv`, `SipVectorEnv`,
+    `DipEnv`, `DipVectorEnv`; those of `env_config` and `dip_env_config`), typed so that a
+    misspelt keyword is a type error (mypy, pyright) as well as a `TypeError` at run time. The
+    double pendulum's take six values where the single's take four."""
 
     params: Mapping[str, float]
     integrator: str
