@@ -753,6 +753,12 @@ impl DipBatchEnv {
     pub fn state(&self, i: usize) -> Option<DipState> {
         self.envs.get(i).map(DipEnv::state)
     }
+
+    /// Environment `i` itself, to read (`None` past the end): its parameters, configuration
+    /// and step count, as a renderer needs them.
+    pub fn env(&self, i: usize) -> Option<&DipEnv> {
+        self.envs.get(i)
+    }
 }
 
 #[cfg(test)]

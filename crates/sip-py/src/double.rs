@@ -157,6 +157,22 @@ impl NativeDipVectorEnv {
     fn config_json(&self) -> String {
         serde_json::to_string(self.env.config()).unwrap_or_default()
     }
+
+    /// An RGB frame (height, width, 3) of lane `lane`, drawn as `NativeDipEnv.render_rgb`
+    /// does, with its last voltage.
+    #[pyo3(signature = (lane, width = 600, height = 400))]
+    fn render_rgb<'py>(
+        &self,
+        py: Python<'py>,
+        lane: usize,
+        width: usize,
+        height: usize,
+    ) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
+        let Some(env) = self.env.env(lane) else {
+            return Err(PyValueError::new_err(format!("lane must be below {}", self.env.len())));
+        };
+        dip_frame(py, env, self.env.voltages()[lane], width, height)
+    }
 }
 
 /// The names of the joint's and upper link's parameters that the randomisation's `links` draws,

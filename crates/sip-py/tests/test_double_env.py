@@ -227,6 +227,32 @@ def test_a_frame_draws_both_links_where_they_are():
         env.native.render_rgb(8, 8)
 
 
+def test_the_vector_env_draws_each_lane_as_the_single_env_draws_it():
+    vec = DipVectorEnv(3, render_mode="rgb_array")
+    singles = [DipEnv(render_mode="rgb_array") for _ in range(3)]
+    vec.reset(seed=7)
+    for i, env in enumerate(singles):
+        env.reset(seed=7 + i)
+    actions = np.array([[3.0], [-2.0], [0.5]])
+    for step in range(3):
+        frames = vec.render()
+        assert len(frames) == 3
+        for i, env in enumerate(singles):
+            assert np.array_equal(frames[i], env.render()), (step, i)
+        vec.step(actions)
+        for i, env in enumerate(singles):
+            env.step(actions[i])
+    assert not np.array_equal(frames[0], frames[1]), "the lanes differ"
+    assert DipVectorEnv(2).render() is None
+    with pytest.raises(ConfigError, match="render_mode"):
+        DipVectorEnv(2, render_mode="human")
+    with pytest.raises(ValueError, match="lane"):
+        vec.native.render_rgb(3)
+    made = gymnasium.make_vec("sip_py/QuanserDIP-v0", num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array")
+    made.reset(seed=0)
+    assert made.render()[0].shape == (400, 600, 3)
+
+
 def _balanced(policy, env, seeds):
     """Episodes of `env` (one per seed) that `policy`'s mean action keeps up to the time limit."""
     balanced = 0

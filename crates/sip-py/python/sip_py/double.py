@@ -17,7 +17,7 @@ from .env import (
     _apply_randomize,
     _build,
     _check_options,
-    _Common,
+    _Batch,
     _PlantEnv,
 )
 from .errors import ConfigError
@@ -142,7 +142,7 @@ class DipEnv(_Dip, _PlantEnv):
         return self._native
 
 
-class DipVectorEnv(_Dip, _Common, VectorEnv):
+class DipVectorEnv(_Dip, _Batch, VectorEnv):
     """`num_envs` double-pendulum environments stepped together by the Rust `DipBatchEnv` (the
     GIL released while it steps), with `DipEnv`'s keywords.
 
@@ -154,21 +154,27 @@ class DipVectorEnv(_Dip, _Common, VectorEnv):
     `DipEnv`s in that mode (tested). `reset(seed=s)` seeds sub-environment `i` with `s + i`.
     `max_episode_steps` (what `gymnasium.make_vec` passes) sets the truncation horizon. Its
     `info` carries no `params` (each sub-environment's drawn plant), as `SipVectorEnv`'s.
+
+    ## Rendering
+    `render_mode="rgb_array"`: `render()` returns one frame per sub-environment, each drawn as
+    `DipEnv.render()` draws it (`gymnasium.make_vec(..., render_mode="rgb_array")` works).
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": [], "render_fps": 50}
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(
         self,
         num_envs: int,
         *,
+        render_mode: Optional[str] = None,
         normalized_actions: bool = False,
         max_episode_steps: Optional[int] = None,
         dtype: Any = np.float64,
         **dynamics: Unpack[Dynamics],
     ):
-        self.render_mode = None
-        config_json, scale = self._configure_batch(num_envs, normalized_actions, max_episode_steps, dtype, dynamics)
+        config_json, scale = self._configure_batch(
+            num_envs, render_mode, normalized_actions, max_episode_steps, dtype, dynamics
+        )
         self._native = _native.NativeDipVectorEnv(config_json, self.num_envs, 0, scale)
 
     @property

@@ -260,10 +260,6 @@ class _Common:
     _sensing: bool
     _seeded: bool
     _dtype: Any
-    # A batch's (`_configure_batch`), declared as `VectorEnv` declares them.
-    num_envs: int
-    single_observation_space: gym.Space
-    single_action_space: gym.Space
     #: The plant's links (its angles; the state has `2 (links + 1)` entries).
     _links: int = 1
 
@@ -284,22 +280,51 @@ class _Common:
     def _spaces(self) -> Tuple[spaces.Box, spaces.Box]:
         return _spaces(self.config, self.normalized_actions, self._dtype, self._links)
 
+    def _native_seed(self, seed: Optional[int], np_random: np.random.Generator) -> Optional[int]:
+        """The native seed for a reset (after `super().reset(seed=seed)`): the Gymnasium seed
+        itself; on the first unseeded reset one drawn from `np_random`; else None (continue)."""
+        if seed is None and not self._seeded:
+            seed = int(np_random.integers(0, 2**63))
+        self._seeded = True
+        return seed
+
+    def _obs(self, obs: np.ndarray) -> np.ndarray:
+        """`obs` in the environment's dtype."""
+        return obs if self._dtype is np.float64 else obs.astype(self._dtype)
+
+
+class _Batch(_Common):
+    """What the batches of either pendulum share (`SipVectorEnv`, `sip_py.DipVectorEnv`): the
+    number of environments, the spaces, the reset seed and rendering."""
+
+    # Declared as `VectorEnv` declares them.
+    num_envs: int
+    single_observation_space: gym.Space
+    single_action_space: gym.Space
+    render_mode: Optional[str]
+    _native: Any
+
     def _configure_batch(
         self,
         num_envs: Any,
+        render_mode: Optional[str],
         normalized_actions: bool,
         max_episode_steps: Optional[int],
         dtype: Any,
         dynamics: Mapping[str, Any],
     ) -> Tuple[str, float]:
-        """`_configure` for a batch of `num_envs`, and its spaces: `max_episode_steps` (what
-        `gymnasium.make_vec` passes, the registered time limit) is the batch's `max_steps`."""
+        """`_configure` for a batch of `num_envs`, its render mode (`None` or `"rgb_array"`) and
+        spaces: `max_episode_steps` (what `gymnasium.make_vec` passes, the registered time limit)
+        is the batch's `max_steps`."""
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = int(num_envs)
         if max_episode_steps is not None:
             dynamics = {**dynamics, "max_steps": max_episode_steps}
         out = self._configure(normalized_actions, dtype, dynamics)
+        if render_mode is not None and render_mode != "rgb_array":
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
         self.single_observation_space, self.single_action_space = self._spaces()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -316,17 +341,14 @@ class _Common:
             )
         return seed
 
-    def _native_seed(self, seed: Optional[int], np_random: np.random.Generator) -> Optional[int]:
-        """The native seed for a reset (after `super().reset(seed=seed)`): the Gymnasium seed
-        itself; on the first unseeded reset one drawn from `np_random`; else None (continue)."""
-        if seed is None and not self._seeded:
-            seed = int(np_random.integers(0, 2**63))
-        self._seeded = True
-        return seed
-
-    def _obs(self, obs: np.ndarray) -> np.ndarray:
-        """`obs` in the environment's dtype."""
-        return obs if self._dtype is np.float64 else obs.astype(self._dtype)
+    def render(self) -> Optional[Tuple[np.ndarray, ...]]:
+        """With `render_mode="rgb_array"`, one 400 x 600 x 3 frame per sub-environment (as
+        `SyncVectorEnv` returns them), drawn as the single environment's `render()`, with the
+        lane's last voltage."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; create the env with render_mode='rgb_array'")
+            return None
+        return tuple(self._native.render_rgb(i, 600, 400) for i in range(self.num_envs))
 
 
 class _PlantEnv(_Common, gym.Env):
@@ -535,9 +557,9 @@ def _autoreset_mode(mode: Any) -> AutoresetMode:
     return mode
 
 
-class SipVectorEnv(_Common, VectorEnv):
+class SipVectorEnv(_Batch, VectorEnv):
     """`num_envs` IP02 environments stepped together by the Rust `BatchEnv` (the GIL released
-    while it steps). Same keywords as `SipEnv` (no rendering), plus `autoreset_mode`.
+    while it steps). Same keywords as `SipEnv` (rendering `rgb_array` only), plus `autoreset_mode`.
 
     ## Autoreset
     `autoreset_mode` (declared in `metadata["autoreset_mode"]`), each mode identical to
@@ -576,12 +598,11 @@ class SipVectorEnv(_Common, VectorEnv):
     ):
         self._mode = _autoreset_mode(autoreset_mode)
         self.metadata = {**type(self).metadata, "autoreset_mode": self._mode}
-        config_json, scale = self._configure_batch(num_envs, normalized_actions, max_episode_steps, dtype, dynamics)
+        config_json, scale = self._configure_batch(
+            num_envs, render_mode, normalized_actions, max_episode_steps, dtype, dynamics
+        )
         self._native = _native.NativeVectorEnv(config_json, self.num_envs, 0, scale)
         self._native.autoreset = _MODES[self._mode]
-        if render_mode is not None and render_mode != "rgb_array":
-            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.render_mode = render_mode
         self._all = np.ones(self.num_envs, dtype=np.bool_)
         self._waiting = np.zeros(self.num_envs, dtype=np.bool_)
 
@@ -594,14 +615,6 @@ class SipVectorEnv(_Common, VectorEnv):
     def states(self) -> np.ndarray:
         """True states, shape (num_envs, 4)."""
         return self._native.states
-
-    def render(self) -> Optional[Tuple[np.ndarray, ...]]:
-        """With `render_mode="rgb_array"`, one 400 x 600 x 3 frame per sub-environment (as
-        `SyncVectorEnv` returns them), drawn like `SipEnv.render()`."""
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; create the env with render_mode='rgb_array'")
-            return None
-        return tuple(self._native.render_rgb(i, 600, 400) for i in range(self.num_envs))
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
         seed = self._batch_seed(seed)
