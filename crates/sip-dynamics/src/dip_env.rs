@@ -10,6 +10,8 @@
 //!
 //! Not yet for the double pendulum: dry friction.
 
+#[cfg(feature = "alloc")]
+use crate::batch::Autoreset;
 use crate::dip::{DipCoeffs, DipParams, DipState, dip_step};
 use crate::disturbance::{DisturbanceConfig, Randomization};
 use crate::env::{ALPHA_LIMIT_12_DEG, DelayLine, MAX_ACTION_DELAY, check_limits, check_reset_box, drive};
@@ -615,14 +617,18 @@ impl DipEnv {
 }
 
 /// N independent [`DipEnv`]s with one configuration, stepped by one call, with the seeding and
-/// the autoreset of [`crate::BatchEnv`]: environment `i` is seeded `seed + i` (wrapping), and an
-/// environment that ends in a step keeps its final observation and state
-/// ([`DipBatchEnv::final_observations`], [`DipBatchEnv::final_states`]) and is reset at once
-/// from its own generator (Gymnasium's `SAME_STEP` mode). Every environment gives the bits of
-/// a [`DipEnv`] with the same seed reset with `reset(None)` after each episode (tested).
-/// Observations are row-major, `N x 6`; nothing is allocated per step.
+/// the autoreset modes of [`crate::BatchEnv`]: environment `i` is seeded `seed + i` (wrapping);
+/// in [`Autoreset::SameStep`] (the default) an environment that ends in a step keeps its final
+/// observation and state ([`DipBatchEnv::final_observations`], [`DipBatchEnv::final_states`])
+/// and is reset at once from its own generator; in [`Autoreset::NextStep`] the next step resets
+/// it instead of stepping it; in [`Autoreset::Disabled`] it waits for
+/// [`DipBatchEnv::reset_lanes`]. Every environment gives the bits of a [`DipEnv`] with the same
+/// seed reset with `reset(None)` after each episode (tested). Observations are row-major,
+/// `N x 6`; nothing is allocated per step.
 #[cfg(feature = "alloc")]
 #[derive(Debug, Clone)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct DipBatchEnv {
     envs: alloc::vec::Vec<DipEnv>,
     obs: alloc::vec::Vec<f64>,
@@ -632,6 +638,8 @@ pub struct DipBatchEnv {
     voltages: alloc::vec::Vec<f64>,
     final_obs: alloc::vec::Vec<f64>,
     final_state: alloc::vec::Vec<f64>,
+    autoreset: Autoreset,
+    ended: alloc::vec::Vec<bool>,
 }
 
 #[cfg(feature = "alloc")]
@@ -654,6 +662,8 @@ impl DipBatchEnv {
             voltages: vec![0.0; n],
             final_obs: vec![0.0; 6 * n],
             final_state: vec![0.0; 6 * n],
+            autoreset: Autoreset::SameStep,
+            ended: vec![false; n],
         })
     }
 
@@ -664,14 +674,88 @@ impl DipBatchEnv {
 
     /// Reset every environment (`Some(seed)`: environment `i` re-seeded `seed + i` first).
     pub fn reset(&mut self, seed: Option<u64>) {
-        for (i, env) in self.envs.iter_mut().enumerate() {
-            let first = env.reset(seed.map(|s| s.wrapping_add(i as u64)));
-            self.obs[6 * i..6 * i + 6].copy_from_slice(&first.to_array());
+        for i in 0..self.len() {
+            self.reset_one(i, seed);
         }
-        self.rewards.fill(0.0);
-        self.terminated.fill(false);
-        self.truncated.fill(false);
-        self.voltages.fill(0.0);
+    }
+
+    /// Reset the environments where `mask` is true (environment `i` reseeded with `seed + i`
+    /// when `seed` is given); the others keep their episodes. Errors:
+    /// [`Error::LengthMismatch`] when `mask.len() != len()`.
+    pub fn reset_lanes(&mut self, mask: &[bool], seed: Option<u64>) -> Result<()> {
+        if mask.len() != self.len() {
+            return Err(Error::LengthMismatch);
+        }
+        for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
+            self.reset_one(i, seed);
+        }
+        Ok(())
+    }
+
+    fn reset_one(&mut self, i: usize, seed: Option<u64>) {
+        let first = self.envs[i].reset(seed.map(|s| s.wrapping_add(i as u64)));
+        self.obs[6 * i..6 * i + 6].copy_from_slice(&first.to_array());
+        self.clear(i);
+    }
+
+    fn clear(&mut self, i: usize) {
+        self.rewards[i] = 0.0;
+        self.terminated[i] = false;
+        self.truncated[i] = false;
+        self.voltages[i] = 0.0;
+        self.ended[i] = false;
+    }
+
+    /// Start environment `i`'s episode at the true state `s` instead of its drawn one (after a
+    /// reset: the episode's parameters stay), as [`DipEnv::reset_to`] does. Errors:
+    /// [`Error::LengthMismatch`] for `i >= len()`, [`Error::NonFiniteState`]; nothing changes.
+    pub fn reset_lane_to(&mut self, i: usize, s: DipState) -> Result<()> {
+        let env = self.envs.get_mut(i).ok_or(Error::LengthMismatch)?;
+        let obs = env.reset_to(s)?;
+        self.obs[6 * i..6 * i + 6].copy_from_slice(&obs.to_array());
+        self.clear(i);
+        Ok(())
+    }
+
+    /// The autoreset mode (default [`Autoreset::SameStep`]).
+    pub fn autoreset_mode(&self) -> Autoreset {
+        self.autoreset
+    }
+
+    /// Set the autoreset mode; environments that ended and wait for a reset keep waiting.
+    pub fn set_autoreset_mode(&mut self, mode: Autoreset) {
+        self.autoreset = mode;
+    }
+
+    /// The environments whose episode ended and that wait for a reset (`NextStep`: at the next
+    /// step; `Disabled`: at [`DipBatchEnv::reset_lanes`]). Always false in `SameStep`.
+    pub fn ended(&self) -> &[bool] {
+        &self.ended
+    }
+
+    /// Check a batch restored from a serialised form (as [`DipEnv::check_restored`] checks an
+    /// environment): every environment, one configuration, buffers of the batch's length.
+    pub fn check_restored(&self) -> Result<()> {
+        let n = self.envs.len();
+        if n == 0 {
+            return Err(Error::config("num_envs", "must be >= 1"));
+        }
+        for env in &self.envs {
+            env.check_restored()?;
+            if env.config() != self.envs[0].config() {
+                return Err(Error::config("envs", "the restored environments disagree on their configuration"));
+            }
+        }
+        let rows = [self.obs.len(), self.final_obs.len(), self.final_state.len()];
+        let lanes =
+            [self.rewards.len(), self.terminated.len(), self.truncated.len(), self.voltages.len(), self.ended.len()];
+        if rows.iter().any(|&r| r != 6 * n) || lanes.iter().any(|&l| l != n) {
+            return Err(Error::LengthMismatch);
+        }
+        if !(crate::math::all_finite(&self.obs) && crate::math::all_finite(&self.voltages)) {
+            return Err(Error::config("obs", "must be finite"));
+        }
+        Ok(())
     }
 
     /// The configuration.
@@ -693,21 +777,33 @@ impl DipBatchEnv {
         if !crate::math::all_finite(volts) {
             return Err(Error::NonFiniteVoltage);
         }
-        for (i, env) in self.envs.iter_mut().enumerate() {
-            // A batch's environment is never left done: it is reset in the step that ends it.
-            let Ok(st) = env.step(volts[i]) else { continue };
+        if self.autoreset == Autoreset::Disabled && self.ended.iter().any(|e| *e) {
+            return Err(Error::EpisodeOver);
+        }
+        for (i, &v) in volts.iter().enumerate() {
+            if self.ended[i] {
+                // NextStep: the step after the end resets the environment instead of stepping it.
+                self.reset_one(i, None);
+                continue;
+            }
+            let env = &mut self.envs[i];
+            // An environment here never waits done: SameStep resets it in the step that ends it,
+            // NextStep and Disabled mark it ended.
+            let Ok(st) = env.step(v) else { continue };
             self.rewards[i] = st.reward;
             self.terminated[i] = st.terminated;
             self.truncated[i] = st.truncated;
             self.voltages[i] = st.voltage;
             let row = 6 * i..6 * i + 6;
-            if st.terminated || st.truncated {
+            let done = st.terminated || st.truncated;
+            if done && self.autoreset == Autoreset::SameStep {
                 self.final_obs[row.clone()].copy_from_slice(&st.obs.to_array());
                 self.final_state[row.clone()].copy_from_slice(&st.state.to_array());
                 let first = env.reset(None);
                 self.obs[row].copy_from_slice(&first.to_array());
             } else {
                 self.obs[row].copy_from_slice(&st.obs.to_array());
+                self.ended[i] = done;
             }
         }
         Ok(())
@@ -1041,6 +1137,61 @@ mod tests {
                 assert_eq!(batch.state(i).map(bits), Some(bits(fresh.state())));
             }
         }
+    }
+
+    #[cfg(feature = "alloc")]
+    #[test]
+    fn next_step_resets_instead_of_stepping_and_disabled_waits_for_reset_lanes() {
+        let cfg = DipEnvConfig { max_steps: 30, ..rig() };
+        let n = 3;
+        let mut batch = DipBatchEnv::new(cfg, n, 4).unwrap();
+        batch.set_autoreset_mode(Autoreset::NextStep);
+        let mut envs: alloc::vec::Vec<_> = (0..n).map(|i| DipEnv::new(cfg, 4 + i as u64).unwrap()).collect();
+        let mut waiting = [false; 3];
+        let mut resets = 0;
+        for k in 0..200 {
+            let volts: alloc::vec::Vec<f64> = (0..n).map(|i| 3.0 * libm::sin(0.2 * (k + 5 * i) as f64)).collect();
+            batch.step(&volts).unwrap();
+            for (i, env) in envs.iter_mut().enumerate() {
+                let row = 6 * i..6 * i + 6;
+                let obs = if waiting[i] {
+                    // The step after the end: the reset's first observation, reward 0, no flags.
+                    waiting[i] = false;
+                    resets += 1;
+                    assert_eq!((batch.rewards()[i], batch.terminated()[i], batch.truncated()[i]), (0.0, false, false));
+                    env.reset(None)
+                } else {
+                    let st = env.step(volts[i]).unwrap();
+                    assert_eq!(batch.rewards()[i].to_bits(), st.reward.to_bits());
+                    assert_eq!((batch.terminated()[i], batch.truncated()[i]), (st.terminated, st.truncated));
+                    waiting[i] = st.terminated || st.truncated;
+                    st.obs
+                };
+                assert_eq!(batch.ended()[i], waiting[i]);
+                let got: alloc::vec::Vec<u64> = batch.observations()[row].iter().map(|v| v.to_bits()).collect();
+                assert_eq!(got, bits(obs));
+            }
+        }
+        assert!(resets > n, "episodes ended and were reset: {resets}");
+
+        let mut batch = DipBatchEnv::new(cfg, 2, 0).unwrap();
+        batch.set_autoreset_mode(Autoreset::Disabled);
+        while !batch.ended()[0] {
+            batch.step(&[10.0, 0.0]).unwrap();
+        }
+        let obs = batch.observations().to_vec();
+        assert_eq!(batch.step(&[0.0, 0.0]), Err(Error::EpisodeOver));
+        assert_eq!(batch.observations(), &obs[..], "a refused step changes nothing");
+        batch.reset_lanes(&[true, false], Some(9)).unwrap();
+        assert_eq!(batch.observations()[..6], DipEnv::new(cfg, 9).unwrap().observation().to_array());
+        assert_eq!(batch.observations()[6..], obs[6..], "the other lane keeps its episode");
+        assert!(batch.step(&[0.0, 0.0]).is_ok());
+        assert_eq!(batch.reset_lanes(&[true], None), Err(Error::LengthMismatch));
+        let s = DipState { alpha1: 0.02, ..DipState::default() };
+        batch.reset_lane_to(1, s).unwrap();
+        assert_eq!(batch.state(1).map(bits), Some(bits(s)));
+        assert_eq!(batch.reset_lane_to(2, s), Err(Error::LengthMismatch));
+        assert!(batch.check_restored().is_ok());
     }
 
     #[cfg(feature = "alloc")]

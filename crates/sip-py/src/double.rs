@@ -2,9 +2,10 @@
 //! `sip_py.DipEnv`) and batch (`NativeDipVectorEnv`, of `sip_py.DipVectorEnv`), and the checks'
 //! functions (its accelerations, linearisation and LQR gain).
 
-use crate::native_env::{native_env, step_error};
-use crate::{ConfigError, MAX_VECTOR_ENVS, check_scale};
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use crate::ConfigError;
+use crate::native_batch::native_batch;
+use crate::native_env::native_env;
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use sip_dynamics::SamplePeriod;
@@ -61,118 +62,30 @@ native_env! {
     NativeDipEnv(DipEnv, DipState, 6), dip_env_config, dip_frame
 }
 
-/// `(obs, rewards, terminated, truncated, volts, final_obs, final_states)` of a batch step.
-type DipVecStep<'py> = (
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray2<f64>>,
-);
-
-/// `n` double-pendulum environments stepped together (`DipBatchEnv`: lane `i` seeded `seed + i`,
-/// reset in the step that ends its episode), the GIL released while they step.
-#[pyclass(module = "sip_py._native")]
-pub struct NativeDipVectorEnv {
-    env: DipBatchEnv,
-    action_scale: f64,
-    scratch: Vec<f64>,
+/// Lane `lane`'s frame of `batch` with its last voltage (`NativeDipVectorEnv.render_rgb`).
+fn dip_batch_frame<'py>(
+    py: Python<'py>,
+    batch: &DipBatchEnv,
+    lane: usize,
+    width: usize,
+    height: usize,
+) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
+    let Some(env) = batch.env(lane) else {
+        return Err(PyValueError::new_err(format!("lane must be below {}", batch.len())));
+    };
+    dip_frame(py, env, batch.voltages()[lane], width, height)
 }
 
-#[pymethods]
-impl NativeDipVectorEnv {
-    /// `NativeDipVectorEnv(config_json, num_envs, seed, action_scale=1.0)`.
-    #[new]
-    #[pyo3(signature = (config_json, num_envs, seed, action_scale = 1.0))]
-    fn new(config_json: &str, num_envs: usize, seed: u64, action_scale: f64) -> PyResult<Self> {
-        check_scale(action_scale)?;
-        if num_envs == 0 || num_envs > MAX_VECTOR_ENVS {
-            return Err(ConfigError::new_err(format!("num_envs must be between 1 and {MAX_VECTOR_ENVS}")));
-        }
-        if seed.checked_add(num_envs as u64 - 1).is_none() {
-            return Err(ConfigError::new_err("seed + num_envs - 1 must be below 2**64"));
-        }
-        let env = DipBatchEnv::new(dip_env_config(config_json)?, num_envs, seed)
-            .map_err(|e| ConfigError::new_err(e.to_string()))?;
-        Ok(Self { env, action_scale, scratch: vec![0.0; num_envs] })
-    }
+/// Every lane's true state, row-major.
+fn dip_batch_states(batch: &DipBatchEnv) -> Vec<f64> {
+    (0..batch.len()).flat_map(|i| batch.state(i).map(DipState::to_array).unwrap_or_default()).collect()
+}
 
-    /// Number of environments.
-    #[getter]
-    fn num_envs(&self) -> usize {
-        self.env.len()
-    }
-
-    /// Reset every lane (lane `i` reseeded `seed + i` when `seed` is given); observations (n, 6).
-    #[pyo3(signature = (seed = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let n = self.env.len();
-        if seed.is_some_and(|s| s.checked_add(n as u64 - 1).is_none()) {
-            return Err(PyValueError::new_err(format!("seed must be at most 2**64 - {n} (lane i gets seed + i)")));
-        }
-        let env = &mut self.env;
-        py.detach(|| env.reset(seed));
-        PyArray1::from_slice(py, self.env.observations()).reshape([n, 6])
-    }
-
-    /// Step every lane with actions of shape (n, 1) or (n,): `(obs, rewards, terminated,
-    /// truncated, volts, final_obs, final_states)`, the last two (n, 6) and meaningful on the
-    /// lanes that ended (their rows elsewhere are stale).
-    fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArrayDyn<'py, f64>) -> PyResult<DipVecStep<'py>> {
-        let n = self.env.len();
-        let shape = actions.shape();
-        if !(shape == [n, 1] || shape == [n]) {
-            return Err(PyValueError::new_err(format!("actions must have shape ({n}, 1) or ({n},), got {shape:?}")));
-        }
-        let scale = self.action_scale;
-        self.scratch.iter_mut().zip(actions.as_array().iter()).for_each(|(d, s)| *d = s * scale);
-        if !self.scratch.iter().all(|v| v.is_finite()) {
-            return Err(PyValueError::new_err("actions must be finite (got NaN or infinity)"));
-        }
-        let (env, scratch) = (&mut self.env, &self.scratch);
-        py.detach(|| env.step(scratch)).map_err(step_error)?;
-        let e = &self.env;
-        Ok((
-            PyArray1::from_slice(py, e.observations()).reshape([n, 6])?,
-            PyArray1::from_slice(py, e.rewards()),
-            PyArray1::from_slice(py, e.terminated()),
-            PyArray1::from_slice(py, e.truncated()),
-            PyArray1::from_slice(py, e.voltages()),
-            PyArray1::from_slice(py, e.final_observations()).reshape([n, 6])?,
-            PyArray1::from_slice(py, e.final_states()).reshape([n, 6])?,
-        ))
-    }
-
-    /// True states, shape (n, 6).
-    #[getter]
-    fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let n = self.env.len();
-        let v: Vec<f64> = (0..n).flat_map(|i| self.env.state(i).map(DipState::to_array).unwrap_or_default()).collect();
-        PyArray1::from_vec(py, v).reshape([n, 6])
-    }
-
-    /// The effective configuration as JSON.
-    fn config_json(&self) -> String {
-        serde_json::to_string(self.env.config()).unwrap_or_default()
-    }
-
-    /// An RGB frame (height, width, 3) of lane `lane`, drawn as `NativeDipEnv.render_rgb`
-    /// does, with its last voltage.
-    #[pyo3(signature = (lane, width = 600, height = 400))]
-    fn render_rgb<'py>(
-        &self,
-        py: Python<'py>,
-        lane: usize,
-        width: usize,
-        height: usize,
-    ) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
-        let Some(env) = self.env.env(lane) else {
-            return Err(PyValueError::new_err(format!("lane must be below {}", self.env.len())));
-        };
-        dip_frame(py, env, self.env.voltages()[lane], width, height)
-    }
+native_batch! {
+    /// `n` double-pendulum environments stepped together (`sip_dynamics::dip_env::DipBatchEnv`,
+    /// in any of Gymnasium's autoreset modes, lane `i` seeded `seed + i`), the native core of
+    /// `sip_py.DipVectorEnv`.
+    NativeDipVectorEnv(DipBatchEnv, DipState, 6), "DipVectorEnv", dip_env_config, dip_batch_frame, dip_batch_states
 }
 
 /// The names of the joint's and upper link's parameters that the randomisation's `links` draws,

@@ -9,17 +9,15 @@
 //! releases the GIL. No panic reaches Python: inputs are checked before they reach the Rust
 //! crates, whose own errors are values.
 
-use numpy::{
-    PyArray1, PyArray2, PyArray3, PyArrayDescrMethods, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
-    PyUntypedArrayMethods,
-};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
-use sip_dynamics::{Autoreset, BatchEnv, Env, EnvConfig, Integrator, SamplePeriod, State};
+use sip_dynamics::{BatchEnv, Env, EnvConfig, Integrator, SamplePeriod, State};
 
 mod control;
 mod double;
+mod native_batch;
 mod native_env;
 mod policy;
 mod render;
@@ -209,300 +207,31 @@ native_env::native_env! {
     NativeEnv(Env, State, 4), env_config, env_frame
 }
 
-/// `n` environments stepped together (`sip_dynamics::BatchEnv`, in any of Gymnasium's autoreset
-/// modes, lane `i` seeded `seed + i`), the native core of `sip_py.SipVectorEnv`.
-#[pyclass(module = "sip_py._native")]
-pub struct NativeVectorEnv {
-    env: BatchEnv,
-    action_scale: f64,
-    scratch: Vec<f64>,
+/// Lane `lane`'s frame of `batch` with its last voltage (`NativeVectorEnv.render_rgb`).
+fn batch_frame<'py>(
+    py: Python<'py>,
+    batch: &BatchEnv,
+    lane: usize,
+    width: usize,
+    height: usize,
+) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    let cfg = batch.config();
+    let t = batch.episode_steps()[lane] as f64 * cfg.dt.seconds();
+    frame(py, cfg, &batch.state(lane), t, batch.voltages()[lane], width, height)
 }
 
-/// What a vector step returns where some lane ended: the pieces of Gymnasium's SAME_STEP
-/// info, built here so that Python only assembles the dict.
-type Ended<'py> = (
-    Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray1<Py<PyAny>>>,
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<f64>>,
-    Option<Bound<'py, PyArray2<f64>>>,
-);
-
-type VecStep<'py> = (
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray1<f64>>,
-    Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray1<f64>>,
-    Option<Ended<'py>>,
-);
-
-#[pymethods]
-impl NativeVectorEnv {
-    /// `NativeVectorEnv(config_json, num_envs, seed, action_scale=1.0)`.
-    #[new]
-    #[pyo3(signature = (config_json, num_envs, seed, action_scale = 1.0))]
-    fn new(config_json: &str, num_envs: usize, seed: u64, action_scale: f64) -> PyResult<Self> {
-        check_scale(action_scale)?;
-        let cfg = env_config(config_json)?;
-        // About 1 KB per environment: the cap keeps a typo from aborting the interpreter.
-        if num_envs == 0 || num_envs > MAX_VECTOR_ENVS {
-            return Err(ConfigError::new_err(format!("num_envs must be between 1 and {MAX_VECTOR_ENVS}")));
-        }
-        let env = BatchEnv::new(cfg, num_envs, seed).map_err(|e| ConfigError::new_err(e.to_string()))?;
-        Ok(Self { env, action_scale, scratch: vec![0.0; num_envs] })
-    }
-
-    /// Number of environments.
-    #[getter]
-    fn num_envs(&self) -> usize {
-        self.env.len()
-    }
-
-    /// An RGB frame (height, width, 3) of lane `lane`, drawn as `NativeEnv.render_rgb` does,
-    /// with its last voltage.
-    #[pyo3(signature = (lane, width = 600, height = 400))]
-    fn render_rgb<'py>(
-        &self,
-        py: Python<'py>,
-        lane: usize,
-        width: usize,
-        height: usize,
-    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        if lane >= self.env.len() {
-            return Err(PyValueError::new_err(format!("lane must be below {}", self.env.len())));
-        }
-        let cfg = self.env.config();
-        let t = self.env.episode_steps()[lane] as f64 * cfg.dt.seconds();
-        frame(py, cfg, &self.env.state(lane), t, self.env.voltages()[lane], width, height)
-    }
-
-    /// The autoreset mode: `"same_step"`, `"next_step"` or `"disabled"`.
-    #[getter]
-    fn autoreset(&self) -> &'static str {
-        match self.env.autoreset_mode() {
-            Autoreset::SameStep => "same_step",
-            Autoreset::NextStep => "next_step",
-            Autoreset::Disabled => "disabled",
-        }
-    }
-
-    /// Set the autoreset mode (`"same_step"`, `"next_step"`, `"disabled"`).
-    #[setter]
-    fn set_autoreset(&mut self, mode: &str) -> PyResult<()> {
-        let m = match mode {
-            "same_step" => Autoreset::SameStep,
-            "next_step" => Autoreset::NextStep,
-            "disabled" => Autoreset::Disabled,
-            _ => {
-                return Err(ConfigError::new_err(format!(
-                    "autoreset must be 'same_step', 'next_step' or 'disabled', got {mode:?}"
-                )));
-            }
-        };
-        self.env.set_autoreset_mode(m);
-        Ok(())
-    }
-
-    /// The lanes whose episode ended and that wait for a reset (next_step: at the next step;
-    /// disabled: at `reset_lanes`).
-    #[getter]
-    fn ended<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        PyArray1::from_slice(py, self.env.ended())
-    }
-
-    /// Reset the lanes where `mask` (bool array of shape (n,)) is true, lane `i` reseeded with
-    /// `seed + i` when `seed` is given; returns every lane's observation, shape (n, 4).
-    #[pyo3(signature = (mask, seed = None))]
-    fn reset_lanes<'py>(
-        slf: &Bound<'py, Self>,
-        mask: numpy::PyReadonlyArray1<'py, bool>,
-        seed: Option<u64>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let py = slf.py();
-        let mut this = exclusive(slf)?;
-        let n = this.env.len();
-        if seed.is_some_and(|s| s.checked_add(n as u64 - 1).is_none()) {
-            return Err(PyValueError::new_err(format!("seed must be at most 2**64 - {n} (lane i gets seed + i)")));
-        }
-        let m: Vec<bool> = mask.as_array().iter().copied().collect();
-        this.env
-            .reset_lanes(&m, seed)
-            .map_err(|_| PyValueError::new_err(format!("reset_mask must have shape ({n},)")))?;
-        PyArray1::from_slice(py, this.env.observations()).reshape([n, 4])
-    }
-
-    /// Start the lanes where `mask` is true at the true states `states` (shape (n, 4)); returns
-    /// every lane's observation, shape (n, 4).
-    fn set_states<'py>(
-        slf: &Bound<'py, Self>,
-        states: numpy::PyReadonlyArray2<'py, f64>,
-        mask: numpy::PyReadonlyArray1<'py, bool>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let py = slf.py();
-        let mut this = exclusive(slf)?;
-        let n = this.env.len();
-        let st = states.as_array();
-        let m = mask.as_array();
-        if st.shape() != [n, 4] || m.len() != n {
-            return Err(PyValueError::new_err(format!("options['state'] must have shape (4,) or ({n}, 4)")));
-        }
-        if !st.iter().all(|v| v.is_finite()) {
-            return Err(PyValueError::new_err("options['state'] must be finite"));
-        }
-        for i in (0..n).filter(|&i| m[i]) {
-            let s = State::new(st[[i, 0]], st[[i, 1]], st[[i, 2]], st[[i, 3]]);
-            this.env.reset_lane_to(i, s).map_err(|e| PyValueError::new_err(e.to_string()))?;
-        }
-        PyArray1::from_slice(py, this.env.observations()).reshape([n, 4])
-    }
-
-    /// Pickle support: every lane's simulation and generator.
-    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
-        let this = exclusive(slf)?;
-        let blob = state_blob("sip_py.NativeVectorEnv", this.action_scale, &this.env)?;
-        Ok((slf.get_type().getattr("_restore")?, (blob,)))
-    }
-
-    /// Rebuild from `__reduce__`'s state.
-    #[staticmethod]
-    fn _restore(blob: &str) -> PyResult<Self> {
-        let (env, action_scale): (BatchEnv, f64) = from_blob("sip_py.NativeVectorEnv", blob)?;
-        env.check_restored().map_err(|e| PyValueError::new_err(format!("cannot unpickle: {e}")))?;
-        let n = env.len();
-        Ok(Self { env, action_scale, scratch: vec![0.0; n] })
-    }
-
-    /// Reset every lane (lane `i` reseeded with `seed + i` when `seed` is given); returns the
-    /// observations, shape (n, 4).
-    #[pyo3(signature = (seed = None))]
-    fn reset<'py>(slf: &Bound<'py, Self>, seed: Option<u64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let py = slf.py();
-        let mut this = exclusive(slf)?;
-        let n = this.env.len();
-        if seed.is_some_and(|s| s.checked_add(n as u64 - 1).is_none()) {
-            return Err(PyValueError::new_err(format!("seed must be at most 2**64 - {n} (lane i gets seed + i)")));
-        }
-        let env = &mut this.env;
-        py.detach(|| env.reset(seed));
-        PyArray1::from_slice(py, this.env.observations()).reshape([n, 4])
-    }
-
-    /// Step every lane with float64 actions of shape (n, 1) or (n,). Returns `(obs, rewards,
-    /// terminated, truncated, volts, ended)`; `ended` is `None` unless a lane ended, else
-    /// `(done, alive, final_obs, volts_alive, volts_final, final_states)`: the masks, an object
-    /// array holding each ended lane's last observation (None elsewhere), the voltages split by
-    /// the masks (0 elsewhere), and the last true states (only with `with_final_states`).
-    #[pyo3(signature = (actions, with_final_states = false))]
-    fn step<'py>(
-        slf: &Bound<'py, Self>,
-        actions: PyReadonlyArrayDyn<'py, f64>,
-        with_final_states: bool,
-    ) -> PyResult<VecStep<'py>> {
-        let py = slf.py();
-        let mut this = exclusive(slf)?;
-        let this = &mut *this;
-        let n = this.env.len();
-        let shape = actions.shape();
-        if !(shape == [n, 1] || shape == [n]) {
-            return Err(PyValueError::new_err(format!("actions must have shape ({n}, 1) or ({n},), got {shape:?}")));
-        }
-        let scale = this.action_scale;
-        match actions.as_slice() {
-            Ok(a) => this.scratch.iter_mut().zip(a).for_each(|(d, s)| *d = s * scale),
-            Err(_) => this.scratch.iter_mut().zip(actions.as_array().iter()).for_each(|(d, s)| *d = s * scale),
-        }
-        if !this.scratch.iter().all(|v| v.is_finite()) {
-            return Err(PyValueError::new_err("actions must be finite (got NaN or infinity)"));
-        }
-        let (env, scratch) = (&mut this.env, &this.scratch);
-        py.detach(|| env.step(scratch)).map_err(|e| match e {
-            sip_dynamics::Error::EpisodeOver => EpisodeOverError::new_err(
-                "a sub-environment's episode has ended and autoreset is disabled: reset it first \
-                 (reset(options={\"reset_mask\": ...}))",
-            ),
-            _ => PyValueError::new_err(e.to_string()),
-        })?;
-        let e = &this.env;
-        let obs = PyArray1::from_slice(py, e.observations()).reshape([n, 4])?;
-        let volts = e.voltages();
-        // Only SAME_STEP builds the final observations (the other modes leave ended lanes be).
-        let any_done = e.terminated().iter().zip(e.truncated()).any(|(a, b)| *a || *b);
-        let ended = if e.autoreset_mode() == Autoreset::SameStep && any_done {
-            let done: Vec<bool> = e.terminated().iter().zip(e.truncated()).map(|(a, b)| *a || *b).collect();
-            let fo = e.final_observations();
-            let none = py.None();
-            let objects: Vec<Py<PyAny>> = (0..n)
-                .map(|i| {
-                    if done[i] {
-                        PyArray1::from_slice(py, &fo[4 * i..4 * i + 4]).into_any().unbind()
-                    } else {
-                        none.clone_ref(py)
-                    }
-                })
-                .collect();
-            let alive: Vec<bool> = done.iter().map(|d| !d).collect();
-            let v_alive: Vec<f64> = volts.iter().zip(&done).map(|(v, d)| if *d { 0.0 } else { *v }).collect();
-            let v_final: Vec<f64> = volts.iter().zip(&done).map(|(v, d)| if *d { *v } else { 0.0 }).collect();
-            let fs = if with_final_states {
-                let v: Vec<f64> = e
-                    .final_states()
-                    .chunks_exact(4)
-                    .zip(&done)
-                    .flat_map(|(s, d)| if *d { [s[0], s[1], s[2], s[3]] } else { [0.0; 4] })
-                    .collect();
-                Some(PyArray1::from_vec(py, v).reshape([n, 4])?)
-            } else {
-                None
-            };
-            Some((
-                PyArray1::from_vec(py, done),
-                PyArray1::from_vec(py, alive),
-                PyArray1::from_vec(py, objects),
-                PyArray1::from_vec(py, v_alive),
-                PyArray1::from_vec(py, v_final),
-                fs,
-            ))
-        } else {
-            None
-        };
-        Ok((
-            obs,
-            PyArray1::from_slice(py, e.rewards()),
-            PyArray1::from_slice(py, e.terminated()),
-            PyArray1::from_slice(py, e.truncated()),
-            PyArray1::from_slice(py, volts),
-            ended,
-        ))
-    }
-
-    /// True states, shape (n, 4).
-    #[getter]
-    fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let v: Vec<f64> = (0..self.env.len()).flat_map(|i| self.env.state(i).to_array()).collect();
-        PyArray1::from_vec(py, v).reshape([self.env.len(), 4])
-    }
-
-    /// The effective configuration as JSON.
-    fn config_json(&self) -> String {
-        serde_json::to_string(self.env.config()).unwrap_or_default()
-    }
+/// Every lane's true state, row-major.
+fn batch_states(batch: &BatchEnv) -> Vec<f64> {
+    (0..batch.len()).flat_map(|i| batch.state(i).to_array()).collect()
 }
 
-/// Exclusive use of a vector env for one call. Its calls release the GIL, so a second thread
-/// calling into the same env meanwhile would race it; PyO3's own "Already borrowed" says nothing
-/// useful, this does.
-fn exclusive<'py>(slf: &Bound<'py, NativeVectorEnv>) -> PyResult<PyRefMut<'py, NativeVectorEnv>> {
-    slf.try_borrow_mut().map_err(|_| {
-        PyRuntimeError::new_err(
-            "this SipVectorEnv is in use by another thread; a vector env is not shared between threads: \
-             give each thread its own env (or guard it with a lock)",
-        )
-    })
+native_batch::native_batch! {
+    /// `n` environments stepped together (`sip_dynamics::BatchEnv`, in any of Gymnasium's
+    /// autoreset modes, lane `i` seeded `seed + i`), the native core of `sip_py.SipVectorEnv`.
+    NativeVectorEnv(BatchEnv, State, 4), "SipVectorEnv", env_config, batch_frame, batch_states
 }
 
-/// Environments of one `SipVectorEnv`, at most (about 1 KB each).
+/// Environments of one `SipVectorEnv` or `DipVectorEnv`, at most (about 1 KB each).
 pub const MAX_VECTOR_ENVS: usize = 1 << 20;
 
 /// Voltages of one `simulate` call, at most (as `sip simulate` reads).

@@ -110,12 +110,15 @@ def test_the_three_encoders_are_what_the_observation_reports():
     assert np.all(np.abs(obs[:3] - s[:3]) <= [22.7485e-6 / 2 + 1e-12, count / 2 + 1e-12, count + 1e-12])
 
 
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED])
 @pytest.mark.parametrize("rig", [False, True])
-def test_the_vector_env_is_sync_vector_env_of_single_envs_bit_for_bit(rig):
+def test_the_vector_env_is_sync_vector_env_of_single_envs_bit_for_bit(rig, mode):
     n, seed = 4, 11
     kw = dict(RIG, max_steps=40) if rig else dict(max_steps=40)
-    vec = DipVectorEnv(n, **kw)
-    ref = SyncVectorEnv([lambda: DipEnv(**kw) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
+    vec = DipVectorEnv(n, autoreset_mode=mode, **kw)
+    ref = SyncVectorEnv([lambda: DipEnv(**kw) for _ in range(n)], autoreset_mode=mode)
+    assert vec.metadata["autoreset_mode"] == mode
+    assert DipVectorEnv(2).metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP, "Gymnasium 1.x's default"
     # The drawn plants are in `DipEnv`'s reset info only (`params`), not the vector env's.
     keys = lambda info: sorted(k for k in info if k not in ("params", "_params"))  # noqa: E731
     o1, i1 = vec.reset(seed=seed)
@@ -129,16 +132,48 @@ def test_the_vector_env_is_sync_vector_env_of_single_envs_bit_for_bit(rig):
         for x, y in [(obs1, obs2), (r1, r2), (te1, te2), (tr1, tr2)]:
             assert x.tobytes() == y.tobytes()
         assert keys(info1) == keys(info2)
-        assert info1["voltage"].tobytes() == info2["voltage"].tobytes()
         assert (info1["_voltage"] == info2["_voltage"]).all()
+        assert info1["voltage"][info1["_voltage"]].tobytes() == info2["voltage"][info2["_voltage"]].tobytes()
+        if rig:
+            assert info1["state"].tobytes() == info2["state"].tobytes()
         if "final_obs" in info1:
-            ended += int(info1["_final_obs"].sum())
             for f1, f2 in zip(info1["final_obs"], info2["final_obs"]):
                 assert (f1 is None and f2 is None) or f1.tobytes() == f2.tobytes()
             assert info1["final_info"]["voltage"].tobytes() == info2["final_info"]["voltage"].tobytes()
             if rig:
                 assert info1["final_info"]["state"].tobytes() == info2["final_info"]["state"].tobytes()
+        done = te2 | tr2
+        ended += int(done.sum())
+        if mode is AutoresetMode.DISABLED and done.any():
+            with pytest.raises(sip_py.EpisodeOverError, match="reset_mask"):
+                vec.step(a)
+            o1, i1 = vec.reset(options={"reset_mask": done})
+            o2, i2 = ref.reset(options={"reset_mask": done})
+            assert o1.tobytes() == o2.tobytes() and keys(i1) == keys(i2)
     assert ended > n
+
+
+def test_the_vector_env_starts_lanes_where_it_is_told_and_pickles_whole():
+    vec = DipVectorEnv(3, **RIG)
+    vec.reset(seed=5)
+    s = np.array([0.01, 0.02, -0.03, 0.0, 0.1, 0.0])
+    vec.reset(options={"state": s, "reset_mask": np.array([False, True, False])})
+    assert vec.states[1].tobytes() == s.tobytes()
+    single = DipEnv(**RIG)
+    single.reset(seed=6)
+    single.reset(options={"state": s})
+    assert vec.states[1].tobytes() == single.state.tobytes()
+    before = vec.states.copy()
+    with pytest.raises(ValueError, match=r"\(6,\)"):
+        vec.reset(options={"state": np.zeros(4)})
+    assert vec.states.tobytes() == before.tobytes(), "a bad option resets nothing"
+    for _ in range(5):
+        vec.step(np.full((3, 1), 1.5))
+    twin = pickle.loads(pickle.dumps(vec))
+    a = np.array([[2.0], [-1.0], [0.5]])
+    for _ in range(20):
+        r1, r2 = vec.step(a), twin.step(a)
+        assert all(x.tobytes() == y.tobytes() for x, y in zip(r1[:4], r2[:4]))
 
 
 def test_the_lqr_of_sip_balances_both_links_through_the_python_env():

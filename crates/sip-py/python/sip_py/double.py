@@ -5,10 +5,8 @@ Rust `DipBatchEnv`)."""
 from __future__ import annotations
 
 import json
-from typing import Any, Mapping, Optional, Tuple
+from typing import Any, Mapping, Tuple
 
-import numpy as np
-from gymnasium.vector import AutoresetMode, VectorEnv
 from typing_extensions import Unpack
 
 from . import _native
@@ -16,7 +14,6 @@ from .env import (
     Dynamics,
     _apply_randomize,
     _build,
-    _check_options,
     _Batch,
     _PlantEnv,
 )
@@ -142,16 +139,19 @@ class DipEnv(_Dip, _PlantEnv):
         return self._native
 
 
-class DipVectorEnv(_Dip, _Batch, VectorEnv):
+class DipVectorEnv(_Dip, _Batch):
     """`num_envs` double-pendulum environments stepped together by the Rust `DipBatchEnv` (the
-    GIL released while it steps), with `DipEnv`'s keywords.
+    GIL released while it steps), with `DipEnv`'s keywords (rendering `rgb_array` only), plus
+    `autoreset_mode`: `SipVectorEnv`'s class underneath, with the same modes and options.
 
     ## Autoreset
-    `AutoresetMode.SAME_STEP` (the batch's own, declared in `metadata["autoreset_mode"]`): a
-    sub-environment that ends is reset within the same `step`; the returned observation is the
-    new episode's first, and `info["final_obs"]` (object array, set where `info["_final_obs"]`)
-    and `info["final_info"]` hold the last ones, as `gymnasium.vector.SyncVectorEnv` of
-    `DipEnv`s in that mode (tested). `reset(seed=s)` seeds sub-environment `i` with `s + i`.
+    `autoreset_mode` (declared in `metadata["autoreset_mode"]`), each mode identical to
+    `gymnasium.vector.SyncVectorEnv` of `DipEnv`s in that mode (tested):
+    `AutoresetMode.NEXT_STEP` (the default, as Gymnasium 1.x's), `SAME_STEP` (with
+    `info["final_obs"]` and `info["final_info"]`) and `DISABLED` (with
+    `reset(options={"reset_mask": mask})`), as `SipVectorEnv` describes them.
+    `reset(options={"state": s})` starts every reset sub-environment at the true state `s`
+    (shape (6,), or (num_envs, 6)). `reset(seed=s)` seeds sub-environment `i` with `s + i`.
     `max_episode_steps` (what `gymnasium.make_vec` passes) sets the truncation horizon. Its
     `info` carries no `params` (each sub-environment's drawn plant), as `SipVectorEnv`'s.
 
@@ -160,61 +160,9 @@ class DipVectorEnv(_Dip, _Batch, VectorEnv):
     `DipEnv.render()` draws it (`gymnasium.make_vec(..., render_mode="rgb_array")` works).
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"], "render_fps": 50}
-
-    def __init__(
-        self,
-        num_envs: int,
-        *,
-        render_mode: Optional[str] = None,
-        normalized_actions: bool = False,
-        max_episode_steps: Optional[int] = None,
-        dtype: Any = np.float64,
-        **dynamics: Unpack[Dynamics],
-    ):
-        config_json, scale = self._configure_batch(
-            num_envs, render_mode, normalized_actions, max_episode_steps, dtype, dynamics
-        )
-        self._native = _native.NativeDipVectorEnv(config_json, self.num_envs, 0, scale)
+    _native_type = _native.NativeDipVectorEnv
 
     @property
     def native(self) -> _native.NativeDipVectorEnv:
         """The native batch."""
         return self._native
-
-    @property
-    def states(self) -> np.ndarray:
-        """True states, shape (num_envs, 6)."""
-        return self._native.states
-
-    def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
-        seed = self._batch_seed(seed)
-        _check_options(options, ())
-        super().reset(seed=seed)
-        obs = self._native.reset(self._native_seed(seed, self.np_random))
-        info: dict[str, Any] = {}
-        if self._sensing:
-            info = {"state": self._native.states, "_state": np.ones(self.num_envs, dtype=np.bool_)}
-        return self._obs(obs), info
-
-    def step(self, actions: Any):
-        a = np.asarray(actions)
-        if a.dtype.kind not in "fiu":
-            raise TypeError(f"actions dtype must be real, got {a.dtype}")
-        obs, rewards, terminated, truncated, volts, final_obs, final_states = self._native.step(a.astype(np.float64))
-        done = terminated | truncated
-        # As SyncVectorEnv in SAME_STEP mode: an ended lane's info is its reset info (no voltage).
-        info: dict[str, Any] = {"voltage": np.where(done, 0.0, volts), "_voltage": ~done}
-        if self._sensing:
-            info["state"], info["_state"] = self._native.states, np.ones(self.num_envs, dtype=np.bool_)
-        if done.any():
-            finals = np.empty(self.num_envs, dtype=object)
-            for i in range(self.num_envs):
-                finals[i] = self._obs(final_obs[i].copy()) if done[i] else None
-            final_info: dict[str, Any] = {"voltage": np.where(done, volts, 0.0), "_voltage": done}
-            if self._sensing:
-                final_info["state"] = np.where(done[:, None], final_states, 0.0)
-                final_info["_state"] = done
-            info["final_obs"], info["_final_obs"] = finals, done
-            info["final_info"], info["_final_info"] = final_info, done.copy()
-        return self._obs(obs), rewards, terminated, truncated, info

@@ -293,16 +293,39 @@ class _Common:
         return obs if self._dtype is np.float64 else obs.astype(self._dtype)
 
 
-class _Batch(_Common):
-    """What the batches of either pendulum share (`SipVectorEnv`, `sip_py.DipVectorEnv`): the
-    number of environments, the spaces, the reset seed and rendering."""
+class _Batch(_Common, VectorEnv):
+    """A batch of either pendulum (`SipVectorEnv`, `sip_py.DipVectorEnv`) around its native one
+    (`_native_type`): the keywords, the autoreset modes, the reset options, the info of a step
+    as `SyncVectorEnv` builds it, and rendering."""
 
-    # Declared as `VectorEnv` declares them.
-    num_envs: int
-    single_observation_space: gym.Space
-    single_action_space: gym.Space
-    render_mode: Optional[str]
-    _native: Any
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 50}
+    _native_type: Any = _native.NativeVectorEnv
+
+    def __init__(
+        self,
+        num_envs: int,
+        *,
+        render_mode: Optional[str] = None,
+        normalized_actions: bool = False,
+        max_episode_steps: Optional[int] = None,
+        autoreset_mode: Any = AutoresetMode.NEXT_STEP,
+        dtype: Any = np.float64,
+        **dynamics: Unpack[Dynamics],
+    ):
+        self._mode = _autoreset_mode(autoreset_mode)
+        self.metadata = {**type(self).metadata, "autoreset_mode": self._mode}
+        config_json, scale = self._configure_batch(
+            num_envs, render_mode, normalized_actions, max_episode_steps, dtype, dynamics
+        )
+        self._native = self._native_type(config_json, self.num_envs, 0, scale)
+        self._native.autoreset = _MODES[self._mode]
+        self._all = np.ones(self.num_envs, dtype=np.bool_)
+        self._waiting = np.zeros(self.num_envs, dtype=np.bool_)
+
+    @property
+    def states(self) -> np.ndarray:
+        """True states, shape (num_envs, states)."""
+        return self._native.states
 
     def _configure_batch(
         self,
@@ -349,6 +372,84 @@ class _Batch(_Common):
             gym.logger.warn("render() called without a render_mode; create the env with render_mode='rgb_array'")
             return None
         return tuple(self._native.render_rgb(i, 600, 400) for i in range(self.num_envs))
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
+        seed = self._batch_seed(seed)
+        opts = _check_options(options, ("reset_mask", "state"))
+        mask = opts.get("reset_mask")
+        if mask is not None:
+            if not isinstance(mask, np.ndarray):
+                raise TypeError(f"options['reset_mask'] must be a numpy array, got {type(mask).__name__}")
+            if mask.shape != (self.num_envs,):
+                raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},), got {mask.shape}")
+            if mask.dtype != np.bool_:
+                raise TypeError(f"options['reset_mask'] must have dtype bool, got {mask.dtype}")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] must be true somewhere")
+        states = None
+        if opts.get("state") is not None:
+            # Checked before anything is reset: a bad option loses no episode.
+            states = np.asarray(opts["state"], dtype=np.float64)
+            width = 2 * (self._links + 1)
+            if states.shape == (width,):
+                states = np.broadcast_to(states, (self.num_envs, width))
+            if states.shape != (self.num_envs, width):
+                raise ValueError(
+                    f"options['state'] must have shape ({width},) or ({self.num_envs}, {width}), got {states.shape}"
+                )
+            states = np.ascontiguousarray(states)
+        super().reset(seed=seed)
+        native_seed = self._native_seed(seed, self.np_random)
+        if mask is None:
+            obs = self._native.reset(native_seed)
+            self._waiting[:] = False
+            done = self._all
+        else:
+            obs = self._native.reset_lanes(mask, native_seed)
+            self._waiting[mask] = False
+            done = mask.copy()
+        if states is not None:
+            obs = self._native.set_states(states, np.ascontiguousarray(done))
+        info: dict[str, Any] = {}
+        if self._sensing:
+            # As SyncVectorEnv: the info of the sub-environments reset now, zeros elsewhere.
+            now = self._native.states
+            info = {"state": np.where(done[:, None], now, 0.0), "_state": done.copy()}
+        return self._obs(obs), info
+
+    def step(self, actions: Any):
+        a = np.asarray(actions)
+        if a.dtype.kind not in "fiu":
+            raise TypeError(f"actions dtype must be real, got {a.dtype}")
+        if a.dtype != np.float64:
+            a = a.astype(np.float64)
+        obs, rewards, terminated, truncated, volts, ended = self._native.step(a, self._sensing)
+        info: dict[str, Any]
+        if self._mode is AutoresetMode.NEXT_STEP:
+            # A lane reset by this step has its reset info (no voltage), as in SyncVectorEnv.
+            info = {"voltage": volts, "_voltage": ~self._waiting}
+            self._waiting = terminated | truncated
+        elif ended is None:
+            info = {"voltage": volts, "_voltage": self._all.copy()}
+        else:
+            # As SyncVectorEnv in SAME_STEP mode: an ended lane's info is its reset info (no voltage).
+            info = {"voltage": ended[3], "_voltage": ended[1]}
+        if self._sensing:
+            info["state"], info["_state"] = self._native.states, self._all.copy()
+        if ended is None:
+            return self._obs(obs), rewards, terminated, truncated, info
+        done, _, final_obs, _, volts_final, final_states = ended
+        final_info: dict[str, Any] = {"voltage": volts_final, "_voltage": done}
+        if self._sensing:
+            final_info["state"], final_info["_state"] = final_states, done
+        if self._dtype is not np.float64:
+            cast = np.empty(self.num_envs, dtype=object)
+            for i, o in enumerate(final_obs):
+                cast[i] = None if o is None else o.astype(self._dtype)
+            final_obs = cast
+        info["final_obs"], info["_final_obs"] = final_obs, done
+        info["final_info"], info["_final_info"] = final_info, done.copy()
+        return self._obs(obs), rewards, terminated, truncated, info
 
 
 class _PlantEnv(_Common, gym.Env):
@@ -557,7 +658,7 @@ def _autoreset_mode(mode: Any) -> AutoresetMode:
     return mode
 
 
-class SipVectorEnv(_Batch, VectorEnv):
+class SipVectorEnv(_Batch):
     """`num_envs` IP02 environments stepped together by the Rust `BatchEnv` (the GIL released
     while it steps). Same keywords as `SipEnv` (rendering `rgb_array` only), plus `autoreset_mode`.
 
@@ -583,104 +684,9 @@ class SipVectorEnv(_Batch, VectorEnv):
     `np.float64` (default) or `np.float32` for the spaces and observations.
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 50}
-
-    def __init__(
-        self,
-        num_envs: int,
-        *,
-        render_mode: Optional[str] = None,
-        normalized_actions: bool = False,
-        max_episode_steps: Optional[int] = None,
-        autoreset_mode: Any = AutoresetMode.NEXT_STEP,
-        dtype: Any = np.float64,
-        **dynamics: Unpack[Dynamics],
-    ):
-        self._mode = _autoreset_mode(autoreset_mode)
-        self.metadata = {**type(self).metadata, "autoreset_mode": self._mode}
-        config_json, scale = self._configure_batch(
-            num_envs, render_mode, normalized_actions, max_episode_steps, dtype, dynamics
-        )
-        self._native = _native.NativeVectorEnv(config_json, self.num_envs, 0, scale)
-        self._native.autoreset = _MODES[self._mode]
-        self._all = np.ones(self.num_envs, dtype=np.bool_)
-        self._waiting = np.zeros(self.num_envs, dtype=np.bool_)
+    _native_type = _native.NativeVectorEnv
 
     @property
     def native(self) -> _native.NativeVectorEnv:
         """The native batch (its `step` takes a float64 array and returns tuples)."""
         return self._native
-
-    @property
-    def states(self) -> np.ndarray:
-        """True states, shape (num_envs, 4)."""
-        return self._native.states
-
-    def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None):
-        seed = self._batch_seed(seed)
-        opts = _check_options(options, ("reset_mask", "state"))
-        mask = opts.get("reset_mask")
-        if mask is not None:
-            if not isinstance(mask, np.ndarray):
-                raise TypeError(f"options['reset_mask'] must be a numpy array, got {type(mask).__name__}")
-            if mask.shape != (self.num_envs,):
-                raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},), got {mask.shape}")
-            if mask.dtype != np.bool_:
-                raise TypeError(f"options['reset_mask'] must have dtype bool, got {mask.dtype}")
-            if not mask.any():
-                raise ValueError("options['reset_mask'] must be true somewhere")
-        super().reset(seed=seed)
-        native_seed = self._native_seed(seed, self.np_random)
-        if mask is None:
-            obs = self._native.reset(native_seed)
-            self._waiting[:] = False
-            done = self._all
-        else:
-            obs = self._native.reset_lanes(mask, native_seed)
-            self._waiting[mask] = False
-            done = mask.copy()
-        if opts.get("state") is not None:
-            states = np.asarray(opts["state"], dtype=np.float64)
-            if states.shape == (4,):
-                states = np.broadcast_to(states, (self.num_envs, 4))
-            obs = self._native.set_states(np.ascontiguousarray(states), np.ascontiguousarray(done))
-        info: dict[str, Any] = {}
-        if self._sensing:
-            # As SyncVectorEnv: the info of the sub-environments reset now, zeros elsewhere.
-            states = self._native.states
-            info = {"state": np.where(done[:, None], states, 0.0), "_state": done.copy()}
-        return self._obs(obs), info
-
-    def step(self, actions: Any):
-        a = np.asarray(actions)
-        if a.dtype.kind not in "fiu":
-            raise TypeError(f"actions dtype must be real, got {a.dtype}")
-        if a.dtype != np.float64:
-            a = a.astype(np.float64)
-        obs, rewards, terminated, truncated, volts, ended = self._native.step(a, self._sensing)
-        info: dict[str, Any]
-        if self._mode is AutoresetMode.NEXT_STEP:
-            # A lane reset by this step has its reset info (no voltage), as in SyncVectorEnv.
-            info = {"voltage": volts, "_voltage": ~self._waiting}
-            self._waiting = terminated | truncated
-        elif ended is None:
-            info = {"voltage": volts, "_voltage": self._all.copy()}
-        else:
-            # As SyncVectorEnv in SAME_STEP mode: an ended lane's info is its reset info (no voltage).
-            info = {"voltage": ended[3], "_voltage": ended[1]}
-        if self._sensing:
-            info["state"], info["_state"] = self._native.states, self._all.copy()
-        if ended is None:
-            return self._obs(obs), rewards, terminated, truncated, info
-        done, _, final_obs, _, volts_final, final_states = ended
-        final_info: dict[str, Any] = {"voltage": volts_final, "_voltage": done}
-        if self._sensing:
-            final_info["state"], final_info["_state"] = final_states, done
-        if self._dtype is not np.float64:
-            cast = np.empty(self.num_envs, dtype=object)
-            for i, o in enumerate(final_obs):
-                cast[i] = None if o is None else o.astype(self._dtype)
-            final_obs = cast
-        info["final_obs"], info["_final_obs"] = final_obs, done
-        info["final_info"], info["_final_info"] = final_info, done.copy()
-        return self._obs(obs), rewards, terminated, truncated, info

@@ -45,11 +45,29 @@ _ATTRS = ("render_mode", "config", "normalized_actions", "observation_space", "a
 
 
 class _BatchVecEnv(VecEnv):
-    """A native vector env in Gymnasium's `SAME_STEP` autoreset mode as an SB3 `VecEnv`."""
+    """A native vector env (`_vector`, either pendulum's) in Gymnasium's `SAME_STEP` autoreset
+    mode as an SB3 `VecEnv`."""
 
     venv: Any
+    _vector: Any = SipVectorEnv
 
-    def __init__(self, venv: Any, render_mode: Optional[str]):
+    def __init__(
+        self,
+        n_envs: int = 8,
+        *,
+        dtype: Any = np.float32,
+        normalized_actions: bool = True,
+        render_mode: Optional[str] = None,
+        **dynamics: Any,
+    ):
+        venv = self._vector(
+            n_envs,
+            autoreset_mode=AutoresetMode.SAME_STEP,
+            dtype=dtype,
+            normalized_actions=normalized_actions,
+            render_mode=render_mode,
+            **dynamics,
+        )
         self.venv = venv
         self.render_mode = render_mode
         self.spec = None
@@ -147,29 +165,11 @@ class _BatchVecEnv(VecEnv):
 class SipVecEnv(_BatchVecEnv):
     """`n_envs` IP02 environments as a Stable-Baselines3 `VecEnv` (see the module docs)."""
 
-    def __init__(
-        self,
-        n_envs: int = 8,
-        *,
-        dtype: Any = np.float32,
-        normalized_actions: bool = True,
-        render_mode: Optional[str] = None,
-        **dynamics: Any,
-    ):
-        venv = SipVectorEnv(
-            n_envs,
-            autoreset_mode=AutoresetMode.SAME_STEP,
-            dtype=dtype,
-            normalized_actions=normalized_actions,
-            render_mode=render_mode,
-            **dynamics,
-        )
-        super().__init__(venv, render_mode)
+    _vector = SipVectorEnv
 
 
 class DipVecEnv(_BatchVecEnv):
     """`n_envs` double-pendulum environments (`DipEnv`'s keywords) as a Stable-Baselines3
     `VecEnv`, stepped together by the Rust `DipBatchEnv` (see the module docs)."""
 
-    def __init__(self, n_envs: int = 8, *, dtype: Any = np.float32, normalized_actions: bool = True, **dynamics: Any):
-        super().__init__(DipVectorEnv(n_envs, dtype=dtype, normalized_actions=normalized_actions, **dynamics), None)
+    _vector = DipVectorEnv
