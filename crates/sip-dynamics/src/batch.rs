@@ -148,36 +148,13 @@ impl BatchEnv {
         &self.cfg
     }
 
-    /// Reset every environment. `Some(seed)` re-seeds environment `i` with `seed + i` first.
-    pub fn reset(&mut self, seed: Option<u64>) {
-        for i in 0..self.len() {
-            self.reset_one(i, seed);
-        }
-    }
-
-    /// Reset the environments where `mask` is true (environment `i` reseeded with `seed + i`
-    /// when `seed` is given); the others keep their episodes. Errors:
-    /// [`Error::LengthMismatch`] when `mask.len() != len()`.
-    pub fn reset_lanes(&mut self, mask: &[bool], seed: Option<u64>) -> Result<()> {
-        if mask.len() != self.len() {
-            return Err(Error::LengthMismatch);
-        }
-        for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
-            self.reset_one(i, seed);
-        }
-        Ok(())
-    }
-
+    /// Reset environment `i` (reseeded `seed + i` first when `seed` is given).
     fn reset_one(&mut self, i: usize, seed: Option<u64>) {
         if let Some(seed) = seed {
             self.rngs[i] = SipRng::seed_from_u64(seed.wrapping_add(i as u64));
         }
         self.reset_lane(i);
-        self.rewards[i] = 0.0;
-        self.terminated[i] = false;
-        self.truncated[i] = false;
-        self.voltages[i] = 0.0;
-        self.ended[i] = false;
+        self.clear(i);
     }
 
     /// Start environment `i`'s episode at the true state `s` instead of its drawn one (after a
@@ -194,28 +171,8 @@ impl BatchEnv {
         self.set_state(i, s);
         self.obs[4 * i..4 * i + 4].copy_from_slice(&obs.to_array());
         self.steps[i] = 0;
-        self.rewards[i] = 0.0;
-        self.terminated[i] = false;
-        self.truncated[i] = false;
-        self.voltages[i] = 0.0;
-        self.ended[i] = false;
+        self.clear(i);
         Ok(())
-    }
-
-    /// The autoreset mode (default [`Autoreset::SameStep`]).
-    pub fn autoreset_mode(&self) -> Autoreset {
-        self.autoreset
-    }
-
-    /// Set the autoreset mode; environments that ended and wait for a reset keep waiting.
-    pub fn set_autoreset_mode(&mut self, mode: Autoreset) {
-        self.autoreset = mode;
-    }
-
-    /// The environments whose episode ended and that wait for a reset (`NextStep`: at the next
-    /// step; `Disabled`: at [`BatchEnv::reset_lanes`]). Always false in `SameStep`.
-    pub fn ended(&self) -> &[bool] {
-        &self.ended
     }
 
     fn reset_lane(&mut self, i: usize) {
@@ -385,47 +342,108 @@ impl BatchEnv {
         }
     }
 
-    /// Observations, row-major `N x 4` (`[x, alpha, x_dot, alpha_dot]` per row).
-    pub fn observations(&self) -> &[f64] {
-        &self.obs
-    }
-
-    /// Rewards of the last step.
-    pub fn rewards(&self) -> &[f64] {
-        &self.rewards
-    }
-
-    /// Which environments terminated in the last step.
-    pub fn terminated(&self) -> &[bool] {
-        &self.terminated
-    }
-
-    /// Which environments were truncated in the last step.
-    pub fn truncated(&self) -> &[bool] {
-        &self.truncated
-    }
-
-    /// The clipped voltages applied in the last step, V.
-    pub fn voltages(&self) -> &[f64] {
-        &self.voltages
-    }
-
-    /// Final observations (row-major `N x 4`) of the environments that ended in the last step;
-    /// rows of the others are stale.
-    pub fn final_observations(&self) -> &[f64] {
-        &self.final_obs
-    }
-
-    /// Final true states (row-major `N x 4`) of the environments that ended in the last step.
-    pub fn final_states(&self) -> &[f64] {
-        &self.final_state
-    }
-
     /// Steps taken so far in each environment's current episode.
     pub fn episode_steps(&self) -> &[u32] {
         &self.steps
     }
 }
+
+/// The accessors every batch of environments has ([`BatchEnv`], `DipBatchEnv`), over fields of
+/// the same names: its autoreset mode and the outputs of its last step, rows of `$row` states
+/// (`$layout` names them).
+macro_rules! lane_outputs {
+    ($batch:ident, $row:literal, $layout:literal) => {
+        impl $batch {
+            /// Reset every environment. `Some(seed)` re-seeds environment `i` with `seed + i`
+            /// first.
+            pub fn reset(&mut self, seed: Option<u64>) {
+                for i in 0..self.len() {
+                    self.reset_one(i, seed);
+                }
+            }
+
+            /// Reset the environments where `mask` is true (environment `i` reseeded with
+            /// `seed + i` when `seed` is given); the others keep their episodes. Errors:
+            /// [`Error::LengthMismatch`] when `mask.len() != len()`.
+            pub fn reset_lanes(&mut self, mask: &[bool], seed: Option<u64>) -> Result<()> {
+                if mask.len() != self.len() {
+                    return Err(Error::LengthMismatch);
+                }
+                for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
+                    self.reset_one(i, seed);
+                }
+                Ok(())
+            }
+
+            /// Environment `i`'s outputs as a reset leaves them: no reward, neither flag, no
+            /// voltage, not waiting.
+            fn clear(&mut self, i: usize) {
+                self.rewards[i] = 0.0;
+                self.terminated[i] = false;
+                self.truncated[i] = false;
+                self.voltages[i] = 0.0;
+                self.ended[i] = false;
+            }
+
+            /// The autoreset mode (default [`Autoreset::SameStep`]).
+            pub fn autoreset_mode(&self) -> Autoreset {
+                self.autoreset
+            }
+
+            /// Set the autoreset mode; environments that ended and wait for a reset keep waiting.
+            pub fn set_autoreset_mode(&mut self, mode: Autoreset) {
+                self.autoreset = mode;
+            }
+
+            /// The environments whose episode ended and that wait for a reset (`NextStep`: at the
+            /// next step; `Disabled`: at `reset_lanes`). Always false in `SameStep`.
+            pub fn ended(&self) -> &[bool] {
+                &self.ended
+            }
+
+            #[doc = concat!("Observations, row-major `N x ", $row, "` (`", $layout, "` per row).")]
+            pub fn observations(&self) -> &[f64] {
+                &self.obs
+            }
+
+            /// Rewards of the last step.
+            pub fn rewards(&self) -> &[f64] {
+                &self.rewards
+            }
+
+            /// Which environments terminated in the last step.
+            pub fn terminated(&self) -> &[bool] {
+                &self.terminated
+            }
+
+            /// Which environments were truncated in the last step.
+            pub fn truncated(&self) -> &[bool] {
+                &self.truncated
+            }
+
+            /// The clipped voltages applied in the last step, V.
+            pub fn voltages(&self) -> &[f64] {
+                &self.voltages
+            }
+
+            #[doc = concat!("Final observations (row-major `N x ", $row, "`) of the environments that ended in the")]
+            /// last step (`SameStep`); rows of the others are stale.
+            pub fn final_observations(&self) -> &[f64] {
+                &self.final_obs
+            }
+
+            #[doc = concat!("Final true states (row-major `N x ", $row, "`) of the environments that ended in the")]
+            /// last step (`SameStep`); rows of the others are stale.
+            pub fn final_states(&self) -> &[f64] {
+                &self.final_state
+            }
+        }
+    };
+}
+
+pub(crate) use lane_outputs;
+
+lane_outputs!(BatchEnv, 4, "[x, alpha, x_dot, alpha_dot]");
 
 /// Environments per block of the nominal kernel: small enough that a block's arrays stay in L1
 /// between its passes (blocks of 32, 128 and 256 measured the same or slower).

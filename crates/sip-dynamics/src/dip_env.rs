@@ -672,38 +672,11 @@ impl DipBatchEnv {
         self.envs.len()
     }
 
-    /// Reset every environment (`Some(seed)`: environment `i` re-seeded `seed + i` first).
-    pub fn reset(&mut self, seed: Option<u64>) {
-        for i in 0..self.len() {
-            self.reset_one(i, seed);
-        }
-    }
-
-    /// Reset the environments where `mask` is true (environment `i` reseeded with `seed + i`
-    /// when `seed` is given); the others keep their episodes. Errors:
-    /// [`Error::LengthMismatch`] when `mask.len() != len()`.
-    pub fn reset_lanes(&mut self, mask: &[bool], seed: Option<u64>) -> Result<()> {
-        if mask.len() != self.len() {
-            return Err(Error::LengthMismatch);
-        }
-        for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
-            self.reset_one(i, seed);
-        }
-        Ok(())
-    }
-
+    /// Reset environment `i` (reseeded `seed + i` first when `seed` is given).
     fn reset_one(&mut self, i: usize, seed: Option<u64>) {
         let first = self.envs[i].reset(seed.map(|s| s.wrapping_add(i as u64)));
         self.obs[6 * i..6 * i + 6].copy_from_slice(&first.to_array());
         self.clear(i);
-    }
-
-    fn clear(&mut self, i: usize) {
-        self.rewards[i] = 0.0;
-        self.terminated[i] = false;
-        self.truncated[i] = false;
-        self.voltages[i] = 0.0;
-        self.ended[i] = false;
     }
 
     /// Start environment `i`'s episode at the true state `s` instead of its drawn one (after a
@@ -715,22 +688,6 @@ impl DipBatchEnv {
         self.obs[6 * i..6 * i + 6].copy_from_slice(&obs.to_array());
         self.clear(i);
         Ok(())
-    }
-
-    /// The autoreset mode (default [`Autoreset::SameStep`]).
-    pub fn autoreset_mode(&self) -> Autoreset {
-        self.autoreset
-    }
-
-    /// Set the autoreset mode; environments that ended and wait for a reset keep waiting.
-    pub fn set_autoreset_mode(&mut self, mode: Autoreset) {
-        self.autoreset = mode;
-    }
-
-    /// The environments whose episode ended and that wait for a reset (`NextStep`: at the next
-    /// step; `Disabled`: at [`DipBatchEnv::reset_lanes`]). Always false in `SameStep`.
-    pub fn ended(&self) -> &[bool] {
-        &self.ended
     }
 
     /// Check a batch restored from a serialised form (as [`DipEnv::check_restored`] checks an
@@ -809,42 +766,6 @@ impl DipBatchEnv {
         Ok(())
     }
 
-    /// The observations, `N x 6` row-major.
-    pub fn observations(&self) -> &[f64] {
-        &self.obs
-    }
-
-    /// The last step's rewards.
-    pub fn rewards(&self) -> &[f64] {
-        &self.rewards
-    }
-
-    /// Which environments terminated in the last step.
-    pub fn terminated(&self) -> &[bool] {
-        &self.terminated
-    }
-
-    /// Which environments were truncated in the last step.
-    pub fn truncated(&self) -> &[bool] {
-        &self.truncated
-    }
-
-    /// The commands applied in the last step, V.
-    pub fn voltages(&self) -> &[f64] {
-        &self.voltages
-    }
-
-    /// The final observations of the environments that ended in the last step (`N x 6`; rows
-    /// of the others are stale).
-    pub fn final_observations(&self) -> &[f64] {
-        &self.final_obs
-    }
-
-    /// The final true states of the environments that ended in the last step (`N x 6`).
-    pub fn final_states(&self) -> &[f64] {
-        &self.final_state
-    }
-
     /// The true state of environment `i` (`None` past the end).
     pub fn state(&self, i: usize) -> Option<DipState> {
         self.envs.get(i).map(DipEnv::state)
@@ -856,6 +777,9 @@ impl DipBatchEnv {
         self.envs.get(i)
     }
 }
+
+#[cfg(feature = "alloc")]
+crate::batch::lane_outputs!(DipBatchEnv, 6, "[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]");
 
 #[cfg(test)]
 mod tests {
