@@ -348,9 +348,9 @@ impl BatchEnv {
     }
 }
 
-/// The accessors every batch of environments has ([`BatchEnv`], `DipBatchEnv`), over fields of
-/// the same names: its autoreset mode and the outputs of its last step, rows of `$row` states
-/// (`$layout` names them).
+/// What every batch of environments has the same ([`BatchEnv`], `DipBatchEnv`), over fields of
+/// the same names and its own `reset_one(i, seed)`: the resets, the autoreset mode and the
+/// outputs of the last step, rows of `$row` states (`$layout` names them).
 macro_rules! lane_outputs {
     ($batch:ident, $row:literal, $layout:literal) => {
         impl $batch {

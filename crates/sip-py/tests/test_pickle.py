@@ -110,6 +110,19 @@ def test_a_tampered_pickle_is_refused_when_loaded_never_a_panic_in_step():
     vdoc["env"]["lanes"][1]["head"] = 7
     with pytest.raises(ValueError, match="delay line"):
         vfn(json.dumps(vdoc))
+    # The double pendulum's batch: a lane's delay line, a buffer of another length, a lane of
+    # another configuration.
+    dfn, (dblob,) = sip_py.DipVectorEnv(2, action_delay=2).native.__reduce__()
+    for tamper, needle in [
+        (lambda d: d["env"]["envs"][1].__setitem__("head", 7), "delay line"),
+        (lambda d: d["env"]["rewards"].append(0.0), "length"),
+        (lambda d: d["env"]["envs"][1]["cfg"].__setitem__("x_limit", 0.3), "configuration"),
+    ]:
+        ddoc = json.loads(dblob)
+        tamper(ddoc)
+        with pytest.raises(ValueError, match=needle):
+            dfn(json.dumps(ddoc))
+    assert dfn(dblob).num_envs == 2
 
 
 def test_float32_spaces_and_observations():
