@@ -30,9 +30,6 @@ fn dip_frame<'py>(
     width: usize,
     height: usize,
 ) -> PyResult<Bound<'py, numpy::PyArray3<u8>>> {
-    if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
-        return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
-    }
     let (s, cfg, p) = (env.state(), env.config(), env.params());
     let t = env.steps() as f64 * cfg.dt.seconds();
     let label = format!(

@@ -163,7 +163,8 @@ pub(crate) fn from_blob<T: serde::de::DeserializeOwned>(format: &str, blob: &str
 }
 
 /// An RGB frame (height, width, 3) of the plant at `s`, `t` seconds into its episode with
-/// `volts` applied, overlaid with the time, angle and voltage (`render_mode="rgb_array"`).
+/// `volts` applied, overlaid with the time, angle and voltage (`render_mode="rgb_array"`); the
+/// size is the caller's to check (`native_env::check_frame_size`).
 fn frame<'py>(
     py: Python<'py>,
     cfg: &EnvConfig,
@@ -173,9 +174,6 @@ fn frame<'py>(
     width: usize,
     height: usize,
 ) -> PyResult<Bound<'py, PyArray3<u8>>> {
-    if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
-        return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
-    }
     let label = format!("t {t:6.2} s   alpha {:+7.2} deg   V {volts:+6.2}", s.alpha.to_degrees());
     let full_circle = cfg.task == sip_dynamics::Task::SwingUp;
     let img = render::draw(

@@ -241,6 +241,7 @@ macro_rules! native_batch {
                         self.env.len()
                     )));
                 }
+                $crate::native_env::check_frame_size(width, height)?;
                 $frame(py, &self.env, lane, width, height)
             }
 
@@ -298,9 +299,8 @@ macro_rules! native_batch {
                 let (st, m) = (states.as_array(), mask.as_array());
                 if st.shape() != [n, $n] || m.len() != n {
                     return Err(pyo3::exceptions::PyValueError::new_err(format!(
-                        "options['state'] must have shape ({}) or ({n}, {})",
-                        concat!($n, ","),
-                        $n
+                        "options['state'] must have shape ({s},) or ({n}, {s})",
+                        s = $n
                     )));
                 }
                 if !st.iter().all(|v| v.is_finite()) {

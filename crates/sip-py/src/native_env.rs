@@ -28,6 +28,14 @@ pub(crate) fn step_error(e: sip_dynamics::Error) -> PyErr {
     }
 }
 
+/// A frame's size in pixels, checked (each side 32 to 4096), before any class draws one.
+pub(crate) fn check_frame_size(width: usize, height: usize) -> PyResult<()> {
+    if !(32..=4096).contains(&width) || !(32..=4096).contains(&height) {
+        return Err(PyValueError::new_err("render size must be between 32 and 4096 pixels"));
+    }
+    Ok(())
+}
+
 /// `(obs, reward, terminated, truncated, volts)` of one step.
 pub(crate) type EnvStep<'py> = (Bound<'py, numpy::PyArray1<f64>>, f64, bool, bool, f64);
 
@@ -160,6 +168,7 @@ macro_rules! native_env {
                 height: usize,
                 volts: f64,
             ) -> pyo3::PyResult<pyo3::Bound<'py, numpy::PyArray3<u8>>> {
+                $crate::native_env::check_frame_size(width, height)?;
                 $frame(py, &self.env, volts, width, height)
             }
         }

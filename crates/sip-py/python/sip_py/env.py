@@ -312,11 +312,21 @@ class _Batch(_Common, VectorEnv):
         dtype: Any = np.float64,
         **dynamics: Unpack[Dynamics],
     ):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.num_envs = int(num_envs)
         self._mode = _autoreset_mode(autoreset_mode)
         self.metadata = {**type(self).metadata, "autoreset_mode": self._mode}
-        config_json, scale = self._configure_batch(
-            num_envs, render_mode, normalized_actions, max_episode_steps, dtype, dynamics
-        )
+        if max_episode_steps is not None:
+            # What `gymnasium.make_vec` passes (the registered time limit): the batch's own.
+            dynamics = {**dynamics, "max_steps": max_episode_steps}
+        config_json, scale = self._configure(normalized_actions, dtype, dynamics)
+        if render_mode is not None and render_mode != "rgb_array":
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.single_observation_space, self.single_action_space = self._spaces()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._native = self._native_type(config_json, self.num_envs, 0, scale)
         self._native.autoreset = _MODES[self._mode]
         self._all = np.ones(self.num_envs, dtype=np.bool_)
@@ -326,32 +336,6 @@ class _Batch(_Common, VectorEnv):
     def states(self) -> np.ndarray:
         """True states, shape (num_envs, states)."""
         return self._native.states
-
-    def _configure_batch(
-        self,
-        num_envs: Any,
-        render_mode: Optional[str],
-        normalized_actions: bool,
-        max_episode_steps: Optional[int],
-        dtype: Any,
-        dynamics: Mapping[str, Any],
-    ) -> Tuple[str, float]:
-        """`_configure` for a batch of `num_envs`, its render mode (`None` or `"rgb_array"`) and
-        spaces: `max_episode_steps` (what `gymnasium.make_vec` passes, the registered time limit)
-        is the batch's `max_steps`."""
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
-        self.num_envs = int(num_envs)
-        if max_episode_steps is not None:
-            dynamics = {**dynamics, "max_steps": max_episode_steps}
-        out = self._configure(normalized_actions, dtype, dynamics)
-        if render_mode is not None and render_mode != "rgb_array":
-            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.render_mode = render_mode
-        self.single_observation_space, self.single_action_space = self._spaces()
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        return out
 
     def _batch_seed(self, seed: Any) -> Optional[int]:
         """A batch's reset seed: one int (sub-environment `i` gets `seed + i`) or None."""
