@@ -44,12 +44,9 @@ fn init_schemes() -> impl TypedValueParser<Value = InitScheme> {
     named(&InitScheme::ALL, InitScheme::name)
 }
 
-/// The scenario names of either pendulum (`sip eval` takes the single pendulum's, `sip eval
-/// --double` the double's, each refusing the other's by name).
+/// The scenario names (each task takes those of its own, refusing the others by name).
 fn scenarios() -> PossibleValuesParser {
-    let dip = sip_train::evaluate::double::DipScenario::ALL.map(|s| s.name());
-    let single = Scenario::ALL.map(Scenario::name);
-    PossibleValuesParser::new(single.into_iter().chain(dip.into_iter().filter(|d| !single.contains(d))))
+    PossibleValuesParser::new(Scenario::ALL.map(Scenario::name))
 }
 
 fn classical() -> impl TypedValueParser<Value = Classical> {
@@ -596,7 +593,10 @@ pub struct EvalArgs {
     /// table, its joint and upper link. A single-pendulum policy is refused.
     #[arg(long)]
     pub double: bool,
-    /// Scenario to run (repeatable). Default all.
+    /// Scenario to run (repeatable). Default all of the task's: those of the balance of the single
+    /// pendulum are nominal, long, tap, noise, delay, play, play-1v, mismatch, plants, sensing, rig,
+    /// full, family and region; the other tasks take a subset (see `--task` and `--double`), and
+    /// refuse the rest by name.
     #[arg(long = "scenario", value_name = "NAME", value_parser = scenarios())]
     pub scenarios: Vec<String>,
     /// Episodes per scenario.

@@ -4,7 +4,7 @@ use crate::cli::{ControllerArgs, EvalArgs, LqrArgs};
 use crate::{CmdResult, Flag, parse_floats, period, signals, usage};
 use serde_json::json;
 use sip_control::{LqrDesign, LqrWeights, lqr};
-use sip_dynamics::{EnvConfig, Params, SamplePeriod, Task};
+use sip_dynamics::{EnvConfig, Params, Pendulum, SamplePeriod, Task};
 use sip_policy::file::Network;
 use sip_train::evaluate::verdict::{comparison, swing_table, swing_verdict, table, verdict};
 use sip_train::evaluate::{
@@ -226,6 +226,29 @@ pub fn lqr(args: LqrArgs, out: &mut dyn Write) -> CmdResult {
     Ok(())
 }
 
+/// The scenarios `names` (`--scenario`, each once, in the order given; none: all of the task's),
+/// each of which must be one of the task's, else refused naming those it takes.
+fn scenarios_of(names: &[String], pendulum: Pendulum, task: Task) -> CmdResult<Vec<Scenario>> {
+    let all = sip_train::task::on(pendulum, task).info().scenarios;
+    let mut scenarios: Vec<Scenario> = Vec::new();
+    for name in names {
+        let s = Scenario::from_name(name).filter(|s| all.contains(s));
+        let Some(s) = s else {
+            let names: Vec<&str> = all.iter().map(|s| s.name()).collect();
+            let task = if task == Task::SwingUp { "swing-up" } else { "balance" };
+            return Err(usage(format!(
+                "--scenario: {name} is not a scenario of the {} pendulum's {task} (those are {})",
+                pendulum.name(),
+                names.join(", ")
+            )));
+        };
+        if !scenarios.contains(&s) {
+            scenarios.push(s);
+        }
+    }
+    Ok(if scenarios.is_empty() { all.to_vec() } else { scenarios })
+}
+
 /// Run `sip eval`.
 pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     if args.double {
@@ -238,28 +261,7 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         params,
         ..if swing { EnvConfig::swing_up() } else { EnvConfig::default() }
     };
-    let all: &[Scenario] = sip_train::task::spec(args.task).info().scenarios;
-    let mut named = Vec::new();
-    for name in &args.scenarios {
-        let Some(s) = Scenario::from_name(name) else {
-            return Err(usage(format!("--scenario: {name} is a double-pendulum scenario: run it with --double")));
-        };
-        named.push(s);
-    }
-    let mut scenarios: Vec<Scenario> = Vec::new();
-    for s in if named.is_empty() { all.to_vec() } else { named } {
-        if !all.contains(&s) {
-            let names: Vec<&str> = all.iter().map(|s| s.name()).collect();
-            return Err(usage(format!(
-                "--scenario: {} is not a swing-up scenario (those are {})",
-                s.name(),
-                names.join(", ")
-            )));
-        }
-        if !scenarios.contains(&s) {
-            scenarios.push(s);
-        }
-    }
+    let scenarios = scenarios_of(&args.scenarios, Pendulum::Single, args.task)?;
     let settings =
         ScenarioSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
     settings.validate().flag("--episodes/--tap")?;
@@ -426,34 +428,13 @@ pub(crate) fn dip_controllers(
 /// pendulum's other controllers and scenarios, a policy of the other task) is refused by name.
 fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     use sip_dynamics::dip_env::DipEnvConfig;
-    use sip_train::evaluate::double::{DipScenario, DipSettings, dip_table, run_dip_scenario};
+    use sip_train::evaluate::double::{DipSettings, dip_table, run_dip_scenario};
     let c = &args.controller;
     if c.controller.is_empty() && c.weights.is_empty() {
         return Err(usage("--double: give --controller lqr or --weights FILE (a double-pendulum policy)"));
     }
     let swing = args.task == Task::SwingUp;
-    let mut scenarios = Vec::new();
-    for s in &args.scenarios {
-        let Some(d) = DipScenario::from_name(s) else {
-            let names: Vec<&str> = DipScenario::ALL.iter().map(|s| s.name()).collect();
-            return Err(usage(format!(
-                "--scenario: {s} is not a double-pendulum scenario (those are {})",
-                names.join(", ")
-            )));
-        };
-        if swing && !DipScenario::SWING_UP.contains(&d) {
-            return Err(usage(format!(
-                "--scenario {}: not a scenario of the double pendulum's swing-up (its starts are near upright)",
-                d.name()
-            )));
-        }
-        if !scenarios.contains(&d) {
-            scenarios.push(d);
-        }
-    }
-    if scenarios.is_empty() {
-        scenarios = if swing { DipScenario::SWING_UP.to_vec() } else { DipScenario::ALL.to_vec() };
-    }
+    let scenarios = scenarios_of(&args.scenarios, Pendulum::Double, args.task)?;
     let (params, _) = crate::dip_plant_of("--plant", args.plant.as_deref(), &[])?;
     let task = if swing { DipEnvConfig::swing_up() } else { DipEnvConfig::default() };
     let base = DipEnvConfig { dt: period("--dt", args.dt)?, params, ..task };

@@ -147,7 +147,10 @@ fn swing_up_evaluation_reports_success_time_to_upright_and_cart_excursion() {
     assert!(text(&r.stdout).contains("| nominal | 3 | 0 % |"), "{}", text(&r.stdout));
     for (args, needle) in [
         (vec!["eval", "--task", "swingup", "--weights", "tests/fixtures/policy_h16.json"], "balance policy"),
-        (vec!["eval", "--task", "swingup", "--controller", "swingup", "--scenario", "tap"], "not a swing-up scenario"),
+        (
+            vec!["eval", "--task", "swingup", "--controller", "swingup", "--scenario", "tap"],
+            "tap is not a scenario of the single pendulum's swing-up",
+        ),
         (vec!["eval", "--task", "cartwheel", "--controller", "lqr"], "invalid value 'cartwheel'"),
     ] {
         let r = sip(&args, "");
@@ -360,7 +363,10 @@ fn eval_double_runs_the_double_pendulums_lqr_and_refuses_what_it_cannot_run() {
             vec!["--controller", "lqr", "--plant", "tests/fixtures/policy_h16.json"],
             "--plant: invalid setting `tests/fixtures/policy_h16.json",
         ),
-        (vec!["--controller", "lqr", "--scenario", "family"], "not a double-pendulum scenario"),
+        (
+            vec!["--controller", "lqr", "--scenario", "family"],
+            "family is not a scenario of the double pendulum's balance",
+        ),
         (vec!["--controller", "lqr", "--q", "1,2,3,4"], "expected 6"),
         (vec!["--controller", "lqr", "--task", "swingup"], "a balance design"),
         (vec!["--weights", "tests/fixtures/policy_dip.json", "--task", "swingup"], "cannot swing up"),
@@ -470,8 +476,8 @@ fn train_double_swingup_runs_the_loop_and_its_policy_goes_to_eval_double_swingup
         (vec!["eval", "--double", "--weights", p], "trained for the double pendulum's swing-up"),
         (vec!["eval", "--task", "swingup", "--weights", p], "double-pendulum policy"),
         (
-            vec!["eval", "--controller", "lqr", "--scenario", "sensing"],
-            "double-pendulum scenario: run it with --double",
+            vec!["eval", "--task", "swingup", "--controller", "swingup", "--scenario", "sensing"],
+            "sensing is not a scenario of the single pendulum's swing-up (those are nominal, noise, delay, plants, play)",
         ),
     ] {
         let out = sip(&args, "");

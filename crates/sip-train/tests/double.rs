@@ -4,7 +4,8 @@
 
 use sip_dynamics::dip_env::DipEnvConfig;
 use sip_policy::net::InputLayout;
-use sip_train::evaluate::double::{DipScenario, DipSettings, run_dip_scenario};
+use sip_train::evaluate::Scenario;
+use sip_train::evaluate::double::{DipSettings, run_dip_scenario};
 use sip_train::task::double::dip_env_config;
 use sip_train::train::config::{AlgoConfig, ArsConfig, ArsPolicy, Pendulum, TrainConfig};
 use sip_train::{Algo, Preset, train};
@@ -51,15 +52,15 @@ fn the_double_pendulum_trains_through_the_one_loop_and_balances_held_out_episode
     // scenario with one imperfection keeps all 20 up (as the discrete LQR does).
     let mut c = out.policy.to_f32();
     let settings = DipSettings { seed: 31_337, ..DipSettings::default() };
-    let one_imperfection = |s: &DipScenario| !matches!(s, DipScenario::Plants | DipScenario::Rig | DipScenario::Region);
-    for s in DipScenario::ALL.into_iter().filter(one_imperfection) {
+    let one_imperfection = |s: &Scenario| !matches!(s, Scenario::Plants | Scenario::Rig | Scenario::Region);
+    for s in Scenario::DOUBLE.into_iter().filter(one_imperfection) {
         let r = run_dip_scenario(&mut c, &DipEnvConfig::default(), s, &settings, &|| false).unwrap();
         assert_eq!(r.survived, 20, "{s:?}: {r:?}");
     }
     // The untrained policy (0 V) keeps none of them up: what passed was learned.
     let zero = |_: &[f64; 6]| 0.0;
     let mut zero = zero;
-    let r = run_dip_scenario(&mut zero, &DipEnvConfig::default(), DipScenario::Nominal, &settings, &|| false).unwrap();
+    let r = run_dip_scenario(&mut zero, &DipEnvConfig::default(), Scenario::Nominal, &settings, &|| false).unwrap();
     assert_eq!(r.survived, 0, "{r:?}");
 }
 

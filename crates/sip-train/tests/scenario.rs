@@ -102,6 +102,25 @@ fn sensor_noise_reaches_the_controller_but_not_the_statistics() {
 }
 
 #[test]
+fn sensing_is_the_noise_scenarios_encoders_with_the_delay_scenarios_late_command() {
+    let set = ScenarioSettings::default();
+    let base = EnvConfig::default();
+    let of = |s| set.env_config(&base, s);
+    let (noise, delay, sensing) = (of(Scenario::Noise), of(Scenario::Delay), of(Scenario::Sensing));
+    assert_eq!(sensing, EnvConfig { action_delay: delay.action_delay, ..noise });
+    assert!(sensing.action_delay == 1 && !sensing.sensor.is_identity() && noise.action_delay == 0);
+    // The LQR balances through both, its commands busier than under either alone.
+    let r = run(&mut lqr(), Scenario::Sensing, &set);
+    assert_eq!((r.scenario.as_str(), r.survived, r.seconds), ("sensing", 20, 30.0));
+    for s in [Scenario::Noise, Scenario::Delay] {
+        let one = run(&mut lqr(), s, &set);
+        assert!(r.rms_volts > one.rms_volts, "{s:?}: {} vs {}", r.rms_volts, one.rms_volts);
+    }
+    // It is reported beside the verdict, which judges noise and delay one by one and in `rig`.
+    assert!(!Scenario::Sensing.in_verdict() && Scenario::Noise.in_verdict() && Scenario::Delay.in_verdict());
+}
+
+#[test]
 fn region_of_attraction() {
     let set = ScenarioSettings::default();
     let r = run(&mut lqr(), Scenario::Region, &set).region.unwrap();

@@ -1,6 +1,7 @@
 //! The double pendulum's evaluation (`sip eval --double`): the single pendulum's scenarios that
-//! the double's environment models, run through the one episode runner
-//! ([`super::runner::run_episode`]), and its recovered region over both links' initial angles.
+//! the double's environment models ([`Scenario::DOUBLE`]), by the same names, run through the
+//! one episode runner ([`super::runner::run_episode`]), and its recovered region over both
+//! links' initial angles.
 //!
 //! | scenario | what changes from the nominal plant | episode |
 //! |---|---|---|
@@ -15,7 +16,8 @@
 //! | `rig` | all at once: `noise`'s encoders and filter (no extra noise), `delay`, `plants` at +-20 %, 0.5 V play, random taps of up to 0.5 rad/s on the lower link every 4 s on average | 30 s |
 //! | `region` | both links' initial angles swept at rest over a 1 deg grid within the limit | 10 s each |
 //!
-//! The single pendulum's `full`, `family` and `long` have no double-pendulum twin yet.
+//! The single pendulum's `long`, `play-1v`, `full` and `family` have no double-pendulum twin
+//! yet: they are refused by name.
 //!
 //! On the swing-up (a base environment of [`sip_dynamics::Task::SwingUp`]) every scenario but
 //! `region` runs 15 s episodes from near hanging (the reset box an offset from both links
@@ -29,7 +31,7 @@
 
 use crate::Error;
 use crate::evaluate::runner::{EpisodeEnd, StepRecord, run_episode};
-use crate::evaluate::scenario::{SWING_UP_SECONDS, SwingUpReport};
+use crate::evaluate::scenario::{Scenario, SwingUpReport};
 use crate::task::env::Tilt;
 use crate::task::{Success, SuccessTracker};
 use serde::Serialize;
@@ -37,90 +39,6 @@ use sip_control::Controller;
 use sip_dynamics::dip::DipState;
 use sip_dynamics::dip_env::{DipEnv, DipEnvConfig, DipRandomization, DipSensorConfig};
 use sip_dynamics::{RandomTaps, Tap, Task};
-
-/// One scenario of the double pendulum (the [module docs](self)).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum DipScenario {
-    /// 10 s from the reset distribution.
-    Nominal,
-    /// A tap on the lower link 10 s in.
-    Tap,
-    /// Three quantised, noisy encoders and filtered velocities.
-    Noise,
-    /// One sample of actuation delay.
-    Delay,
-    /// Motor play.
-    Play,
-    /// A lighter pendulum and cart than the design's.
-    Mismatch,
-    /// A plant drawn per episode.
-    Plants,
-    /// The rig's measurement and delay together.
-    Sensing,
-    /// The rig's imperfections at once.
-    Rig,
-    /// The recovered region over both links' initial angles.
-    Region,
-}
-
-impl DipScenario {
-    /// Every scenario, in report order.
-    pub const ALL: [DipScenario; 10] = [
-        DipScenario::Nominal,
-        DipScenario::Tap,
-        DipScenario::Noise,
-        DipScenario::Delay,
-        DipScenario::Play,
-        DipScenario::Mismatch,
-        DipScenario::Plants,
-        DipScenario::Sensing,
-        DipScenario::Rig,
-        DipScenario::Region,
-    ];
-
-    /// Its name in `sip eval --scenario`.
-    pub const fn name(self) -> &'static str {
-        match self {
-            DipScenario::Nominal => "nominal",
-            DipScenario::Tap => "tap",
-            DipScenario::Noise => "noise",
-            DipScenario::Delay => "delay",
-            DipScenario::Play => "play",
-            DipScenario::Mismatch => "mismatch",
-            DipScenario::Plants => "plants",
-            DipScenario::Sensing => "sensing",
-            DipScenario::Rig => "rig",
-            DipScenario::Region => "region",
-        }
-    }
-
-    /// Inverse of [`DipScenario::name`].
-    pub fn from_name(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|c| c.name() == s)
-    }
-
-    /// Episode length on the balance, s.
-    pub const fn seconds(self) -> f64 {
-        match self {
-            DipScenario::Nominal | DipScenario::Region => 10.0,
-            DipScenario::Tap => 20.0,
-            _ => 30.0,
-        }
-    }
-
-    /// Episode length of the task `task`, s: [`DipScenario::seconds`] on the balance,
-    /// [`SWING_UP_SECONDS`] (15 s) on the swing-up.
-    pub fn seconds_of(self, task: Task) -> f64 {
-        match task {
-            Task::Balance => self.seconds(),
-            Task::SwingUp => SWING_UP_SECONDS,
-        }
-    }
-
-    /// The scenarios of the swing-up: every one but `region` (whose starts are near upright),
-    /// the last of [`DipScenario::ALL`].
-    pub const SWING_UP: &'static [DipScenario] = Self::ALL.as_slice().split_at(Self::ALL.len() - 1).0;
-}
 
 /// The magnitudes of the double pendulum's scenarios.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -184,28 +102,38 @@ impl DipSettings {
     }
 
     /// The environment of `scenario` from the nominal `base` (no truncation: the runner counts
-    /// the steps).
-    pub fn env_config(&self, base: &DipEnvConfig, scenario: DipScenario) -> DipEnvConfig {
+    /// the steps). A scenario that is not one of [`Scenario::DOUBLE`], or `region` on the
+    /// swing-up, is refused by name.
+    pub fn env_config(&self, base: &DipEnvConfig, scenario: Scenario) -> Result<DipEnvConfig, Error> {
         let mut cfg = DipEnvConfig { max_steps: 0, ..*base };
         match scenario {
-            DipScenario::Nominal | DipScenario::Region => {}
-            DipScenario::Tap => {
+            Scenario::Region if base.task == Task::SwingUp => {
+                return Err(Error::config("scenario", "region has no swing-up form (its starts are near upright)"));
+            }
+            Scenario::Long | Scenario::Play1V | Scenario::Full | Scenario::Family => {
+                let names: Vec<&str> = Scenario::DOUBLE.iter().map(|s| s.name()).collect();
+                let problem =
+                    format!("{} is not a double-pendulum scenario (those are {})", scenario.name(), names.join(", "));
+                return Err(Error::config("scenario", problem));
+            }
+            Scenario::Nominal | Scenario::Region => {}
+            Scenario::Tap => {
                 cfg.disturbance.tap = Some(Tap::Pendulum { time: 10.0, delta_alpha_dot: self.tap_alpha_dot })
             }
-            DipScenario::Noise => cfg.sensor = DipSensorConfig::realistic(self.noise_std),
-            DipScenario::Delay => cfg.action_delay = 1,
-            DipScenario::Play => cfg.disturbance.play = self.play_volts,
-            DipScenario::Mismatch => {
+            Scenario::Noise => cfg.sensor = DipSensorConfig::realistic(self.noise_std),
+            Scenario::Delay => cfg.action_delay = 1,
+            Scenario::Play => cfg.disturbance.play = self.play_volts,
+            Scenario::Mismatch => {
                 let p = &mut cfg.params;
                 (p.ip02.lp, p.ip02.m, p.upper.m2, p.upper.l2) =
                     (0.8 * p.ip02.lp, 0.6 * p.ip02.m, 0.8 * p.upper.m2, 0.8 * p.upper.l2);
             }
-            DipScenario::Plants => cfg.randomization = DipRandomization::uncertain(self.plants_fraction),
-            DipScenario::Sensing => {
+            Scenario::Plants => cfg.randomization = DipRandomization::uncertain(self.plants_fraction),
+            Scenario::Sensing => {
                 cfg.sensor = DipSensorConfig::realistic(self.noise_std);
                 cfg.action_delay = 1;
             }
-            DipScenario::Rig => {
+            Scenario::Rig => {
                 cfg.randomization = DipRandomization::uncertain(self.rig_plants_fraction);
                 cfg.sensor = DipSensorConfig::realistic([0.0; 3]);
                 cfg.action_delay = 1;
@@ -213,7 +141,7 @@ impl DipSettings {
                 cfg.disturbance.random_taps = Some(RandomTaps { rate_hz: 0.25, max_delta_alpha_dot: 0.5 });
             }
         }
-        cfg
+        Ok(cfg)
     }
 }
 
@@ -328,7 +256,7 @@ impl Pool {
         Ok(end == EpisodeEnd::Survived)
     }
 
-    fn report(&self, scenario: DipScenario, task: Task, region: Option<DipRegion>) -> DipReport {
+    fn report(&self, scenario: Scenario, task: Task, region: Option<DipRegion>) -> DipReport {
         let (n, e) = (self.steps.max(1) as f64, self.episodes.max(1) as f64);
         DipReport {
             scenario: scenario.name().to_string(),
@@ -353,24 +281,21 @@ impl Pool {
 /// Run `scenario` for `ctrl` on the nominal environment `base` (its task the balance or the
 /// swing-up). Episode `i` of every scenario starts from the same draw (the environment
 /// re-seeded `seed + i`), so that controllers and scenarios compare on the same starts.
-/// `region` on the swing-up is an error.
+/// A scenario the double pendulum does not take ([`DipSettings::env_config`]) is an error.
 pub fn run_dip_scenario(
     ctrl: &mut dyn Controller<6>,
     base: &DipEnvConfig,
-    scenario: DipScenario,
+    scenario: Scenario,
     settings: &DipSettings,
     interrupted: &dyn Fn() -> bool,
 ) -> Result<DipReport, Error> {
     settings.validate()?;
     let task = base.task;
-    if task == Task::SwingUp && scenario == DipScenario::Region {
-        return Err(Error::config("scenario", "region has no swing-up form (its starts are near upright)"));
-    }
-    let cfg = settings.env_config(base, scenario);
+    let cfg = settings.env_config(base, scenario)?;
     let mut env = DipEnv::new(cfg, settings.seed)?;
     let steps = cfg.dt.steps(scenario.seconds_of(task));
     let mut pool = Pool::default();
-    if scenario == DipScenario::Region {
+    if scenario == Scenario::Region {
         let region = region(ctrl, &mut env, &mut pool, steps, settings.region_step_deg, interrupted)?;
         return Ok(pool.report(scenario, task, Some(region)));
     }
@@ -460,12 +385,12 @@ mod tests {
         let mut ctrl = lqr(&base);
         let settings = DipSettings { episodes: 5, ..DipSettings::default() };
         let mut reports = Vec::new();
-        for scenario in DipScenario::ALL.into_iter().filter(|s| *s != DipScenario::Region) {
+        for scenario in Scenario::DOUBLE.into_iter().filter(|s| *s != Scenario::Region) {
             let r = run_dip_scenario(&mut ctrl, &base, scenario, &settings, &|| false).unwrap();
             assert!(r.complete && r.episodes == 5);
             // On the design's own plant it survives everything; on drawn plants most episodes
             // (a linear design's limit: docs/double.md).
-            let drawn = matches!(scenario, DipScenario::Plants | DipScenario::Rig);
+            let drawn = matches!(scenario, Scenario::Plants | Scenario::Rig);
             assert!(r.survived == 5 || (drawn && r.survived >= 4), "{}", dip_table(&[r]));
             reports.push(r);
         }
@@ -474,12 +399,12 @@ mod tests {
         let plants = &reports[6];
         assert_eq!(plants.scenario, "plants");
         let none = DipSettings { plants_fraction: 0.0, ..settings };
-        let fixed = run_dip_scenario(&mut ctrl, &base, DipScenario::Plants, &none, &|| false).unwrap();
+        let fixed = run_dip_scenario(&mut ctrl, &base, Scenario::Plants, &none, &|| false).unwrap();
         assert_eq!(fixed.survived, 5);
         assert_ne!(fixed.max_abs_alpha1_deg, plants.max_abs_alpha1_deg);
         assert_ne!(fixed.rms_volts, plants.rms_volts);
         let coarse = DipSettings { region_step_deg: 3.0, ..settings };
-        let r = run_dip_scenario(&mut ctrl, &base, DipScenario::Region, &coarse, &|| false).unwrap();
+        let r = run_dip_scenario(&mut ctrl, &base, Scenario::Region, &coarse, &|| false).unwrap();
         let g = r.region.unwrap();
         // 3 deg steps strictly inside 12 deg: -9..9, seven per axis.
         assert_eq!(g.alpha0_deg, vec![-9.0, -6.0, -3.0, 0.0, 3.0, 6.0, 9.0]);
@@ -504,7 +429,7 @@ mod tests {
         let settings = DipSettings { episodes: 3, ..DipSettings::default() };
         // 0 V: both links hang on the track for the whole episode, never upright.
         let mut zero = |_: &[f64; 6]| 0.0;
-        let r = run_dip_scenario(&mut zero, &swing, DipScenario::Nominal, &settings, &|| false).unwrap();
+        let r = run_dip_scenario(&mut zero, &swing, Scenario::Nominal, &settings, &|| false).unwrap();
         assert_eq!((r.episodes, r.survived, r.seconds), (3, 3, 15.0));
         assert_eq!(r.swingup.map(|u| u.succeeded), Some(0));
         assert!(r.max_abs_alpha1_deg > 170.0, "{r:?}");
@@ -530,12 +455,12 @@ mod tests {
         assert_eq!(pool.upright_times.len(), 3);
         // Held from the start: upright at once, its time 0 (within a step of it).
         assert!(pool.upright_times.iter().all(|t| *t <= 0.02), "{:?}", pool.upright_times);
-        let u = pool.report(DipScenario::Nominal, Task::SwingUp, None).swingup.unwrap();
+        let u = pool.report(Scenario::Nominal, Task::SwingUp, None).swingup.unwrap();
         assert_eq!((u.succeeded, u.median_time_to_upright_s.is_some()), (3, true));
-        let r = run_dip_scenario(&mut lqr, &swing, DipScenario::Nominal, &settings, &|| false).unwrap();
+        let r = run_dip_scenario(&mut lqr, &swing, Scenario::Nominal, &settings, &|| false).unwrap();
         assert_eq!(r.swingup.map(|u| u.succeeded), Some(0), "{r:?}");
         // The balance reports no upright count.
-        let r = run_dip_scenario(&mut lqr, &base, DipScenario::Nominal, &settings, &|| false).unwrap();
+        let r = run_dip_scenario(&mut lqr, &base, Scenario::Nominal, &settings, &|| false).unwrap();
         assert_eq!((r.swingup, r.seconds), (None, 10.0));
         assert!(dip_table(&[r]).contains("upright"));
     }
@@ -544,22 +469,31 @@ mod tests {
     fn an_interrupted_scenario_says_so_and_bad_settings_are_refused() {
         let base = DipEnvConfig::default();
         let mut ctrl = lqr(&base);
-        let r = run_dip_scenario(&mut ctrl, &base, DipScenario::Nominal, &DipSettings::default(), &|| true).unwrap();
+        let r = run_dip_scenario(&mut ctrl, &base, Scenario::Nominal, &DipSettings::default(), &|| true).unwrap();
         assert!(!r.complete && r.episodes == 0);
         for bad in [
             DipSettings { episodes: 0, ..DipSettings::default() },
             DipSettings { tap_alpha_dot: f64::NAN, ..DipSettings::default() },
             DipSettings { region_step_deg: 0.0, ..DipSettings::default() },
         ] {
-            assert!(run_dip_scenario(&mut ctrl, &base, DipScenario::Nominal, &bad, &|| false).is_err());
+            assert!(run_dip_scenario(&mut ctrl, &base, Scenario::Nominal, &bad, &|| false).is_err());
         }
-        assert_eq!(DipScenario::from_name("rig"), Some(DipScenario::Rig));
         // The swing-up's scenarios: all but the region, which it refuses.
-        assert_eq!(DipScenario::SWING_UP, &DipScenario::ALL[..9]);
-        assert!(!DipScenario::SWING_UP.contains(&DipScenario::Region));
+        assert_eq!(Scenario::DOUBLE_SWING_UP, &Scenario::DOUBLE[..9]);
+        assert!(!Scenario::DOUBLE_SWING_UP.contains(&Scenario::Region));
         let swing = DipEnvConfig::swing_up();
-        let e = run_dip_scenario(&mut ctrl, &swing, DipScenario::Region, &DipSettings::default(), &|| false);
-        assert!(e.unwrap_err().to_string().contains("region"));
-        assert_eq!(DipScenario::from_name("family"), None);
+        let e = run_dip_scenario(&mut ctrl, &swing, Scenario::Region, &DipSettings::default(), &|| false);
+        assert!(e.unwrap_err().to_string().contains("region has no swing-up form"));
+        // The single pendulum's scenarios that the double does not model are refused by name,
+        // on either task, and nothing else is.
+        for (s, base) in Scenario::ALL.into_iter().flat_map(|s| [(s, base), (s, swing)]) {
+            let r = DipSettings::default().env_config(&base, s);
+            let double = if base.task == Task::SwingUp { Scenario::DOUBLE_SWING_UP } else { &Scenario::DOUBLE };
+            assert_eq!(r.is_ok(), double.contains(&s), "{}", s.name());
+            if !Scenario::DOUBLE.contains(&s) {
+                let e = r.unwrap_err().to_string();
+                assert!(e.contains(&format!("{} is not a double-pendulum scenario", s.name())), "{e}");
+            }
+        }
     }
 }

@@ -12,10 +12,15 @@
 //! | `play-1v` | motor play of 1 V | 30 s |
 //! | `mismatch` | pole length `lp` x 0.8, cart mass `M` x 0.6 (no extra weight); designs stay nominal | 30 s |
 //! | `plants` | every uncertain parameter drawn per episode within +-30 % (their own seed stream) | 30 s |
+//! | `sensing` | the rig's measurement and delay together: `noise`'s encoders and filter and `delay`'s late command | 30 s |
 //! | `rig` | all at once: `noise`'s encoders and filter (no extra noise), `delay`, `plants` at +-20 %, 0.5 V play, random taps of up to 0.5 rad/s every 4 s on average | 30 s |
 //! | `full` | every imperfection at the default training's full magnitude at once: the encoders and filter, one sample of delay, `plants` at +-30 %, 1 V of play in every episode, random taps of up to 0.8 rad/s every 4 s on average, and a sample period jittered by +-10 % | 30 s |
 //! | `family` | Quanser's four IP02 configurations (the long and the medium pendulum, the cart with and without its weight), episode `i` on member `i mod 4`, under the encoders, the filter and one sample of delay; the nominal plant ignored | 30 s |
 //! | `region` | initial angle swept at rest, then initial angular rate swept at upright (both signs) | 10 s each |
+//!
+//! The double pendulum takes the same scenarios by the same names, those its environment
+//! models ([`Scenario::DOUBLE`]; [`super::double`] runs them), and each task lists its own
+//! ([`crate::task::TaskInfo::scenarios`]).
 //!
 //! Every episode scenario is a [`ScenarioSpec`] (an environment, a number of episodes, their
 //! length and where they start), run by [`run_spec`] through the one episode runner
@@ -66,6 +71,8 @@ pub enum Scenario {
     Mismatch,
     /// A distribution of plants.
     Plants,
+    /// The rig's measurement and delay together.
+    Sensing,
     /// The rig's imperfections together.
     Rig,
     /// Every imperfection at the training's full magnitude.
@@ -77,8 +84,8 @@ pub enum Scenario {
 }
 
 impl Scenario {
-    /// Every scenario, in table order.
-    pub const ALL: [Scenario; 13] = [
+    /// Every scenario, in table order: the single pendulum's balance takes them all.
+    pub const ALL: [Scenario; 14] = [
         Scenario::Nominal,
         Scenario::Long,
         Scenario::Tap,
@@ -88,6 +95,7 @@ impl Scenario {
         Scenario::Play1V,
         Scenario::Mismatch,
         Scenario::Plants,
+        Scenario::Sensing,
         Scenario::Rig,
         Scenario::Full,
         Scenario::Family,
@@ -95,10 +103,30 @@ impl Scenario {
     ];
 
     /// The scenarios the verdict "fit for the rig" judges (`full` and `family` are reported
-    /// beside it: harder than the rig a policy is deployed on, or another plant).
+    /// beside it: harder than the rig a policy is deployed on, or another plant; `sensing` too,
+    /// its two imperfections being judged one by one and within `rig`).
     pub const fn in_verdict(self) -> bool {
-        !matches!(self, Scenario::Full | Scenario::Family | Scenario::Region)
+        !matches!(self, Scenario::Full | Scenario::Family | Scenario::Region | Scenario::Sensing)
     }
+
+    /// The double pendulum's scenarios, in table order: those its environment models (not
+    /// `long`, `play-1v`, `full` or `family`).
+    pub const DOUBLE: [Scenario; 10] = [
+        Scenario::Nominal,
+        Scenario::Tap,
+        Scenario::Noise,
+        Scenario::Delay,
+        Scenario::Play,
+        Scenario::Mismatch,
+        Scenario::Plants,
+        Scenario::Sensing,
+        Scenario::Rig,
+        Scenario::Region,
+    ];
+
+    /// The scenarios of the double pendulum's swing-up: every one of [`Scenario::DOUBLE`] but
+    /// `region` (whose starts are near upright), its last.
+    pub const DOUBLE_SWING_UP: &'static [Scenario] = Self::DOUBLE.as_slice().split_at(Self::DOUBLE.len() - 1).0;
 
     /// The scenarios of the swing-up task (15 s episodes from near hanging; `plants` within
     /// [`SWING_UP_PLANTS_FRACTION`]).
@@ -117,6 +145,7 @@ impl Scenario {
             Scenario::Play1V => "play-1v",
             Scenario::Mismatch => "mismatch",
             Scenario::Plants => "plants",
+            Scenario::Sensing => "sensing",
             Scenario::Rig => "rig",
             Scenario::Full => "full",
             Scenario::Family => "family",
@@ -129,8 +158,8 @@ impl Scenario {
         Self::ALL.into_iter().find(|s| s.name() == name)
     }
 
-    /// Episode length, s.
-    pub fn seconds(self) -> f64 {
+    /// Episode length on the balance, s.
+    pub const fn seconds(self) -> f64 {
         match self {
             Scenario::Nominal | Scenario::Region => 10.0,
             Scenario::Long => 300.0,
@@ -141,9 +170,19 @@ impl Scenario {
             | Scenario::Play1V
             | Scenario::Mismatch
             | Scenario::Plants
+            | Scenario::Sensing
             | Scenario::Rig
             | Scenario::Full
             | Scenario::Family => 30.0,
+        }
+    }
+
+    /// Episode length of the task `task`, s: [`Scenario::seconds`] on the balance,
+    /// [`SWING_UP_SECONDS`] (15 s) on the swing-up.
+    pub const fn seconds_of(self, task: Task) -> f64 {
+        match task {
+            Task::Balance => self.seconds(),
+            Task::SwingUp => SWING_UP_SECONDS,
         }
     }
 }
@@ -265,6 +304,10 @@ impl ScenarioSettings {
             }
             Scenario::Noise => cfg.sensor = SensorConfig::realistic(self.noise_std),
             Scenario::Delay => cfg.action_delay = self.delay_steps,
+            Scenario::Sensing => {
+                cfg.sensor = SensorConfig::realistic(self.noise_std);
+                cfg.action_delay = self.delay_steps;
+            }
             Scenario::Play => cfg.disturbance.play = self.play_volts,
             Scenario::Play1V => cfg.disturbance.play = self.play_strong_volts,
             Scenario::Mismatch => {
@@ -325,7 +368,7 @@ impl ScenarioSettings {
             name: scenario.name().to_string(),
             env: self.env_config(base, scenario),
             episodes: self.episodes,
-            seconds: if base.task == Task::SwingUp { SWING_UP_SECONDS } else { scenario.seconds() },
+            seconds: scenario.seconds_of(base.task),
             start: Start::Draw { seed: self.seed },
             settle,
             plants,

@@ -9,16 +9,17 @@
 //! | policy | `[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]` (input layout `dip_state`, unscaled: ARS normalises the states itself), `hidden` ReLU units, the Gaussian head |
 //! | training start | the reset box (no curriculum) |
 //! | gate | an episode succeeds when it survives (and the pooled RMS of `x` must stay within `gate.max_rms_x_m`) |
-//! | evaluation | `sip eval --double`'s `nominal`, `tap` and `rig` ([`DipScenario`]) on fresh seeds, `eval_episodes` each |
-//! | scenarios | `sip eval --double`'s ([`DipScenario::ALL`]); none of the single pendulum's |
+//! | evaluation | `sip eval --double`'s `nominal`, `tap` and `rig` on fresh seeds, `eval_episodes` each |
+//! | scenarios | `sip eval --double`'s ([`Scenario::DOUBLE`]): the single pendulum's that the double's environment models |
 //!
 //! Its preset trains it by ARS (linear; MLP and odd MLP too: the double pendulum's EOM are odd in
 //! `(x, alpha1, alpha2, V)` as the single's are); VPG and PPO run on it through the same loop.
 
 use super::{Evaluation, EvaluationResult, PlantConfig, Success, TaskInfo, TaskSpec};
 use crate::Error;
+use crate::evaluate::Scenario;
 use crate::evaluate::deployed;
-use crate::evaluate::double::{DipReport, DipScenario, DipSettings, dip_table, run_dip_scenario};
+use crate::evaluate::double::{DipReport, DipSettings, dip_table, run_dip_scenario};
 use crate::train::common::{derive_seed, stream};
 use crate::train::config::TrainConfig;
 use serde_json::json;
@@ -29,7 +30,7 @@ use sip_policy::file::Network;
 use sip_policy::net::InputLayout;
 
 /// The scenarios of the evaluation after training.
-pub const EVALUATION: [DipScenario; 3] = [DipScenario::Nominal, DipScenario::Tap, DipScenario::Rig];
+pub const EVALUATION: [Scenario; 3] = [Scenario::Nominal, Scenario::Tap, Scenario::Rig];
 
 /// The double pendulum's balance task.
 #[derive(Debug, Clone, Copy, Default)]
@@ -39,7 +40,7 @@ pub struct DoubleBalance;
 pub const INFO: TaskInfo = TaskInfo {
     inputs: InputLayout::DipState,
     success: Success::Survived,
-    scenarios: &[],
+    scenarios: &Scenario::DOUBLE,
     run_dir: "runs/double-seed",
     trial_noun: "trial",
 };
@@ -117,7 +118,7 @@ impl TaskSpec for DoubleBalance {
 pub(super) fn evaluation(
     cfg: &TrainConfig,
     net: &Network,
-    scenarios: &[DipScenario],
+    scenarios: &[Scenario],
     settings: &DipSettings,
     interrupted: &dyn Fn() -> bool,
 ) -> Result<Option<Vec<DipReport>>, Error> {

@@ -8,7 +8,7 @@
 //! | policy | `[x, sin alpha1, cos alpha1, sin alpha2, cos alpha2, x_dot, alpha1_dot, alpha2_dot]` (input layout `dip_sin_cos`) scaled by `swingup.obs_scale` (its sine, cosine and rate scales for both links), the hidden layers of `swingup.hidden`, the Gaussian head; trained in f32 |
 //! | training | as the single swing-up's: the track of `swingup.track_m`, the pairings of the rig's measurement and delay with exact ones under `swingup.mixed_sensing` |
 //! | gate | an episode succeeds when it stays on the track with both links within 10 deg of upright for its last 3 s |
-//! | evaluation and scenarios | `sip eval --double --task swingup`'s nine ([`DipScenario::SWING_UP`]), near-hanging starts |
+//! | evaluation and scenarios | `sip eval --double --task swingup`'s nine ([`Scenario::DOUBLE_SWING_UP`]), near-hanging starts |
 //!
 //! `swingup.spread_starts` does not apply: the double pendulum's episodes start where its reset
 //! puts them. Trained by PPO, as the single swing-up (docs/double.md reports what it reaches).
@@ -17,7 +17,8 @@ use super::double::{counts, dip_env_config, dip_evaluation, evaluation};
 use super::swingup::SwingUp;
 use super::{EvaluationResult, NetShape, PlantConfig, Success, TaskInfo, TaskSpec};
 use crate::Error;
-use crate::evaluate::double::{DipScenario, DipSettings};
+use crate::evaluate::Scenario;
+use crate::evaluate::double::DipSettings;
 use crate::train::config::TrainConfig;
 use crate::train::record::TrialRecord;
 use sip_policy::file::Network;
@@ -31,7 +32,7 @@ pub struct DoubleSwingUp;
 pub const INFO: TaskInfo = TaskInfo {
     inputs: InputLayout::DipSinCos,
     success: Success::SWING_UP,
-    scenarios: &[],
+    scenarios: Scenario::DOUBLE_SWING_UP,
     run_dir: "runs/double-swingup-seed",
     trial_noun: "episode",
 };
@@ -78,7 +79,7 @@ impl TaskSpec for DoubleSwingUp {
     fn evaluate(&self, cfg: &TrainConfig, net: &Network, stop: &dyn Fn() -> bool) -> EvaluationResult {
         let settings =
             DipSettings { episodes: cfg.eval_episodes, tap_alpha_dot: cfg.tap_alpha_dot, ..DipSettings::default() };
-        let Some(reports) = evaluation(cfg, net, DipScenario::SWING_UP, &settings, stop)? else {
+        let Some(reports) = evaluation(cfg, net, Scenario::DOUBLE_SWING_UP, &settings, stop)? else {
             return Ok(None);
         };
         let first = format!("held-out evaluation ({} near-hanging starts per scenario):", cfg.eval_episodes);

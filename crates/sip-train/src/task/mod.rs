@@ -127,8 +127,8 @@ pub struct TaskInfo {
     pub inputs: InputLayout,
     /// When a validation episode (the gate's) succeeds.
     pub success: Success,
-    /// The scenarios of `sip eval` for this task (the double pendulum's are its own,
-    /// [`crate::evaluate::double::DipScenario`]).
+    /// The scenarios of `sip eval` for this task, in table order (the double pendulum's are
+    /// those its environment models, [`Scenario::DOUBLE`]).
     pub scenarios: &'static [Scenario],
     /// The run directory when `--out` is not given, before `-{seed}` (`runs/seed`).
     pub run_dir: &'static str,
@@ -232,19 +232,22 @@ pub fn gate_needed(cfg: &TrainConfig) -> Option<u32> {
     (cfg.gate.episodes > 0).then(|| cfg.gate.needed())
 }
 
-/// The task a run of `cfg` trains: [`spec`] of its task on its pendulum.
+/// The task a run of `cfg` trains: [`on`] its pendulum, its task.
 pub fn of(cfg: &TrainConfig) -> &'static dyn TaskSpec {
-    match (cfg.pendulum, cfg.task) {
-        (Pendulum::Single, task) => spec(task),
+    on(cfg.pendulum, cfg.task)
+}
+
+/// The task `task` of the pendulum `pendulum`.
+pub fn on(pendulum: Pendulum, task: Task) -> &'static dyn TaskSpec {
+    match (pendulum, task) {
+        (Pendulum::Single, Task::Balance) => &balance::Balance,
+        (Pendulum::Single, Task::SwingUp) => &swingup::SwingUp,
         (Pendulum::Double, Task::Balance) => &double::DoubleBalance,
         (Pendulum::Double, Task::SwingUp) => &double_swingup::DoubleSwingUp,
     }
 }
 
-/// The training's side of `task` on the single pendulum.
+/// The training's side of `task` on the single pendulum ([`on`] it).
 pub fn spec(task: Task) -> &'static dyn TaskSpec {
-    match task {
-        Task::Balance => &balance::Balance,
-        Task::SwingUp => &swingup::SwingUp,
-    }
+    on(Pendulum::Single, task)
 }
