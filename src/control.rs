@@ -428,7 +428,7 @@ pub(crate) fn dip_controllers(
 /// pendulum's other controllers and scenarios, a policy of the other task) is refused by name.
 fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     use sip_dynamics::dip_env::DipEnvConfig;
-    use sip_train::evaluate::double::{DipSettings, dip_table, run_dip_scenario};
+    use sip_train::evaluate::double::{dip_table, run_dip_scenario};
     let c = &args.controller;
     if c.controller.is_empty() && c.weights.is_empty() {
         return Err(usage("--double: give --controller lqr or --weights FILE (a double-pendulum policy)"));
@@ -443,7 +443,7 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         None => params,
     };
     let settings =
-        DipSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
+        ScenarioSettings { episodes: args.episodes, seed: args.seed, tap_alpha_dot: args.tap, ..Default::default() };
     settings.validate().flag("--episodes/--tap")?;
     let mut ctrls = dip_controllers(c, &design, base.dt, args.task, "--weights")?;
     let json_file = args.json.as_ref().map(|p| PendingFile::new(p).flag("--json")).transpose()?;

@@ -5,7 +5,8 @@
 use sip_dynamics::dip_env::DipEnvConfig;
 use sip_policy::net::InputLayout;
 use sip_train::evaluate::Scenario;
-use sip_train::evaluate::double::{DipSettings, run_dip_scenario};
+use sip_train::evaluate::ScenarioSettings;
+use sip_train::evaluate::double::run_dip_scenario;
 use sip_train::task::double::dip_env_config;
 use sip_train::train::config::{AlgoConfig, ArsConfig, ArsPolicy, Pendulum, TrainConfig};
 use sip_train::{Algo, Preset, train};
@@ -51,7 +52,7 @@ fn the_double_pendulum_trains_through_the_one_loop_and_balances_held_out_episode
     // Held out: `sip eval --double`'s own scenarios on a seed the training never saw. Every
     // scenario with one imperfection keeps all 20 up (as the discrete LQR does).
     let mut c = out.policy.to_f32();
-    let settings = DipSettings { seed: 31_337, ..DipSettings::default() };
+    let settings = ScenarioSettings { seed: 31_337, ..ScenarioSettings::default() };
     let one_imperfection = |s: &Scenario| !matches!(s, Scenario::Plants | Scenario::Rig | Scenario::Region);
     for s in Scenario::DOUBLE.into_iter().filter(one_imperfection) {
         let r = run_dip_scenario(&mut c, &DipEnvConfig::default(), s, &settings, &|| false).unwrap();

@@ -140,6 +140,8 @@ fn bad_settings_are_named() {
         (ScenarioSettings { tap_alpha_dot: f64::NAN, ..Default::default() }, "tap"),
         (ScenarioSettings { play_volts: -1.0, ..Default::default() }, "play"),
         (ScenarioSettings { mismatch_lp: 0.0, ..Default::default() }, "mismatch_lp"),
+        (ScenarioSettings { mismatch_upper: f64::INFINITY, ..Default::default() }, "mismatch_upper"),
+        (ScenarioSettings { region_step_deg: 0.05, ..Default::default() }, "region_step_deg"),
     ] {
         let e = run_scenario(c, &EnvConfig::default(), Scenario::Nominal, &set, None, &|| false).unwrap_err();
         assert!(e.to_string().contains(field), "{e}");

@@ -31,7 +31,7 @@
 
 use crate::Error;
 use crate::evaluate::runner::{EpisodeEnd, StepRecord, run_episode};
-use crate::evaluate::scenario::{Scenario, SwingUpReport};
+use crate::evaluate::scenario::{Scenario, ScenarioSettings, SwingUpReport};
 use crate::task::env::Tilt;
 use crate::task::{Success, SuccessTracker};
 use serde::Serialize;
@@ -40,72 +40,15 @@ use sip_dynamics::dip::DipState;
 use sip_dynamics::dip_env::{DipEnv, DipEnvConfig, DipRandomization, DipSensorConfig};
 use sip_dynamics::{RandomTaps, Tap, Task};
 
-/// The magnitudes of the double pendulum's scenarios.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DipSettings {
-    /// Episodes per scenario (not `region`). Default 20.
-    pub episodes: u32,
-    /// Seed of the initial states and noise. Default 0.
-    pub seed: u64,
-    /// The `tap` scenario's jump of `alpha1_dot`, rad/s. Default 0.5.
-    pub tap_alpha_dot: f64,
-    /// Encoder noise of `noise`: x (m), alpha1 (rad), the joint (rad). Default 0.5 mm, 2 mrad,
-    /// 2 mrad.
-    pub noise_std: [f64; 3],
-    /// Play of `play` and `rig`, V. Default 0.5.
-    pub play_volts: f64,
-    /// The spread of `plants`: every uncertain parameter within `1 +-` this. Default 0.3.
-    pub plants_fraction: f64,
-    /// The spread of `rig`'s plants. Default 0.2.
-    pub rig_plants_fraction: f64,
-    /// Grid step of `region`, deg. Default 1.
-    pub region_step_deg: f64,
-}
-
-impl Default for DipSettings {
-    fn default() -> Self {
-        Self {
-            episodes: 20,
-            seed: 0,
-            tap_alpha_dot: 0.5,
-            noise_std: [0.5e-3, 2e-3, 2e-3],
-            play_volts: 0.5,
-            plants_fraction: 0.3,
-            rig_plants_fraction: 0.2,
-            region_step_deg: 1.0,
-        }
-    }
-}
-
-impl DipSettings {
-    /// Check the settings; the error names the field.
-    pub fn validate(&self) -> Result<(), Error> {
-        if self.episodes == 0 {
-            return Err(Error::config("episodes", "must be at least 1"));
-        }
-        if !self.tap_alpha_dot.is_finite() {
-            return Err(Error::config("tap", "must be finite"));
-        }
-        if !(self.play_volts.is_finite() && self.play_volts >= 0.0) {
-            return Err(Error::config("play_volts", "must be finite and >= 0"));
-        }
-        for (field, f) in [("plants_fraction", self.plants_fraction), ("rig_plants_fraction", self.rig_plants_fraction)]
-        {
-            if !(f.is_finite() && (0.0..0.9).contains(&f)) {
-                return Err(Error::config(field, "must be in [0, 0.9)"));
-            }
-        }
-        if !(self.region_step_deg.is_finite() && self.region_step_deg >= 0.1) {
-            return Err(Error::config("region_step_deg", "must be at least 0.1 deg"));
-        }
-        Ok(())
-    }
-
+/// The double pendulum's scenarios, of the single pendulum's settings.
+impl ScenarioSettings {
     /// The environment of `scenario` from the nominal `base` (no truncation: the runner counts
     /// the steps). A scenario that is not one of [`Scenario::DOUBLE`], or `region` on the
     /// swing-up, is refused by name.
-    pub fn env_config(&self, base: &DipEnvConfig, scenario: Scenario) -> Result<DipEnvConfig, Error> {
+    pub fn dip_env_config(&self, base: &DipEnvConfig, scenario: Scenario) -> Result<DipEnvConfig, Error> {
         let mut cfg = DipEnvConfig { max_steps: 0, ..*base };
+        // The joint's encoder has the pivot's noise.
+        let noise = [self.noise_std[0], self.noise_std[1], self.noise_std[1]];
         match scenario {
             Scenario::Region if base.task == Task::SwingUp => {
                 return Err(Error::config("scenario", "region has no swing-up form (its starts are near upright)"));
@@ -118,27 +61,30 @@ impl DipSettings {
             }
             Scenario::Nominal | Scenario::Region => {}
             Scenario::Tap => {
-                cfg.disturbance.tap = Some(Tap::Pendulum { time: 10.0, delta_alpha_dot: self.tap_alpha_dot })
+                cfg.disturbance.tap = Some(Tap::Pendulum { time: self.tap_time, delta_alpha_dot: self.tap_alpha_dot })
             }
-            Scenario::Noise => cfg.sensor = DipSensorConfig::realistic(self.noise_std),
-            Scenario::Delay => cfg.action_delay = 1,
+            Scenario::Noise => cfg.sensor = DipSensorConfig::realistic(noise),
+            Scenario::Delay => cfg.action_delay = self.delay_steps,
             Scenario::Play => cfg.disturbance.play = self.play_volts,
             Scenario::Mismatch => {
                 let p = &mut cfg.params;
-                (p.ip02.lp, p.ip02.m, p.upper.m2, p.upper.l2) =
-                    (0.8 * p.ip02.lp, 0.6 * p.ip02.m, 0.8 * p.upper.m2, 0.8 * p.upper.l2);
+                p.ip02.lp *= self.mismatch_lp;
+                p.ip02.m *= self.mismatch_m;
+                p.upper.m2 *= self.mismatch_upper;
+                p.upper.l2 *= self.mismatch_upper;
             }
             Scenario::Plants => cfg.randomization = DipRandomization::uncertain(self.plants_fraction),
             Scenario::Sensing => {
-                cfg.sensor = DipSensorConfig::realistic(self.noise_std);
-                cfg.action_delay = 1;
+                cfg.sensor = DipSensorConfig::realistic(noise);
+                cfg.action_delay = self.delay_steps;
             }
             Scenario::Rig => {
                 cfg.randomization = DipRandomization::uncertain(self.rig_plants_fraction);
                 cfg.sensor = DipSensorConfig::realistic([0.0; 3]);
-                cfg.action_delay = 1;
+                cfg.action_delay = self.delay_steps;
                 cfg.disturbance.play = self.play_volts;
-                cfg.disturbance.random_taps = Some(RandomTaps { rate_hz: 0.25, max_delta_alpha_dot: 0.5 });
+                cfg.disturbance.random_taps =
+                    Some(RandomTaps { rate_hz: self.rig_tap_rate_hz, max_delta_alpha_dot: self.rig_tap_max });
             }
         }
         Ok(cfg)
@@ -281,17 +227,18 @@ impl Pool {
 /// Run `scenario` for `ctrl` on the nominal environment `base` (its task the balance or the
 /// swing-up). Episode `i` of every scenario starts from the same draw (the environment
 /// re-seeded `seed + i`), so that controllers and scenarios compare on the same starts.
-/// A scenario the double pendulum does not take ([`DipSettings::env_config`]) is an error.
+/// A scenario the double pendulum does not take ([`ScenarioSettings::dip_env_config`]) is an
+/// error.
 pub fn run_dip_scenario(
     ctrl: &mut dyn Controller<6>,
     base: &DipEnvConfig,
     scenario: Scenario,
-    settings: &DipSettings,
+    settings: &ScenarioSettings,
     interrupted: &dyn Fn() -> bool,
 ) -> Result<DipReport, Error> {
     settings.validate()?;
     let task = base.task;
-    let cfg = settings.env_config(base, scenario)?;
+    let cfg = settings.dip_env_config(base, scenario)?;
     let mut env = DipEnv::new(cfg, settings.seed)?;
     let steps = cfg.dt.steps(scenario.seconds_of(task));
     let mut pool = Pool::default();
@@ -383,7 +330,7 @@ mod tests {
     fn the_double_pendulums_lqr_survives_every_scenario_and_its_region_is_point_symmetric() {
         let base = DipEnvConfig::default();
         let mut ctrl = lqr(&base);
-        let settings = DipSettings { episodes: 5, ..DipSettings::default() };
+        let settings = ScenarioSettings { episodes: 5, ..ScenarioSettings::default() };
         let mut reports = Vec::new();
         for scenario in Scenario::DOUBLE.into_iter().filter(|s| *s != Scenario::Region) {
             let r = run_dip_scenario(&mut ctrl, &base, scenario, &settings, &|| false).unwrap();
@@ -398,12 +345,12 @@ mod tests {
         // spread of 0 (the nominal plant), whose episodes run the nominal plant.
         let plants = &reports[6];
         assert_eq!(plants.scenario, "plants");
-        let none = DipSettings { plants_fraction: 0.0, ..settings };
+        let none = ScenarioSettings { plants_fraction: 0.0, ..settings };
         let fixed = run_dip_scenario(&mut ctrl, &base, Scenario::Plants, &none, &|| false).unwrap();
         assert_eq!(fixed.survived, 5);
         assert_ne!(fixed.max_abs_alpha1_deg, plants.max_abs_alpha1_deg);
         assert_ne!(fixed.rms_volts, plants.rms_volts);
-        let coarse = DipSettings { region_step_deg: 3.0, ..settings };
+        let coarse = ScenarioSettings { region_step_deg: 3.0, ..settings };
         let r = run_dip_scenario(&mut ctrl, &base, Scenario::Region, &coarse, &|| false).unwrap();
         let g = r.region.unwrap();
         // 3 deg steps strictly inside 12 deg: -9..9, seven per axis.
@@ -426,7 +373,7 @@ mod tests {
     #[test]
     fn the_swing_up_runs_fifteen_seconds_from_hanging_and_counts_only_what_ends_upright() {
         let swing = DipEnvConfig::swing_up();
-        let settings = DipSettings { episodes: 3, ..DipSettings::default() };
+        let settings = ScenarioSettings { episodes: 3, ..ScenarioSettings::default() };
         // 0 V: both links hang on the track for the whole episode, never upright.
         let mut zero = |_: &[f64; 6]| 0.0;
         let r = run_dip_scenario(&mut zero, &swing, Scenario::Nominal, &settings, &|| false).unwrap();
@@ -469,12 +416,12 @@ mod tests {
     fn an_interrupted_scenario_says_so_and_bad_settings_are_refused() {
         let base = DipEnvConfig::default();
         let mut ctrl = lqr(&base);
-        let r = run_dip_scenario(&mut ctrl, &base, Scenario::Nominal, &DipSettings::default(), &|| true).unwrap();
+        let r = run_dip_scenario(&mut ctrl, &base, Scenario::Nominal, &ScenarioSettings::default(), &|| true).unwrap();
         assert!(!r.complete && r.episodes == 0);
         for bad in [
-            DipSettings { episodes: 0, ..DipSettings::default() },
-            DipSettings { tap_alpha_dot: f64::NAN, ..DipSettings::default() },
-            DipSettings { region_step_deg: 0.0, ..DipSettings::default() },
+            ScenarioSettings { episodes: 0, ..ScenarioSettings::default() },
+            ScenarioSettings { tap_alpha_dot: f64::NAN, ..ScenarioSettings::default() },
+            ScenarioSettings { region_step_deg: 0.0, ..ScenarioSettings::default() },
         ] {
             assert!(run_dip_scenario(&mut ctrl, &base, Scenario::Nominal, &bad, &|| false).is_err());
         }
@@ -482,12 +429,33 @@ mod tests {
         assert_eq!(Scenario::DOUBLE_SWING_UP, &Scenario::DOUBLE[..9]);
         assert!(!Scenario::DOUBLE_SWING_UP.contains(&Scenario::Region));
         let swing = DipEnvConfig::swing_up();
-        let e = run_dip_scenario(&mut ctrl, &swing, Scenario::Region, &DipSettings::default(), &|| false);
+        let e = run_dip_scenario(&mut ctrl, &swing, Scenario::Region, &ScenarioSettings::default(), &|| false);
         assert!(e.unwrap_err().to_string().contains("region has no swing-up form"));
+        // The double's magnitudes are the single pendulum's settings, the joint's encoder taking
+        // the pivot's noise, the upper link its own mismatch factor.
+        let set = ScenarioSettings {
+            noise_std: [1e-3, 3e-3],
+            delay_steps: 2,
+            mismatch_lp: 0.9,
+            mismatch_m: 0.7,
+            mismatch_upper: 0.5,
+            tap_time: 4.0,
+            ..ScenarioSettings::default()
+        };
+        let of = |s| set.dip_env_config(&base, s).unwrap();
+        assert_eq!(of(Scenario::Noise).sensor, DipSensorConfig::realistic([1e-3, 3e-3, 3e-3]));
+        assert_eq!((of(Scenario::Sensing).sensor, of(Scenario::Sensing).action_delay), (of(Scenario::Noise).sensor, 2));
+        assert_eq!((of(Scenario::Delay).action_delay, of(Scenario::Rig).action_delay), (2, 2));
+        let (p, q) = (base.params, of(Scenario::Mismatch).params);
+        assert_eq!(
+            [q.ip02.lp, q.ip02.m, q.upper.m2, q.upper.l2],
+            [p.ip02.lp * 0.9, p.ip02.m * 0.7, p.upper.m2 * 0.5, p.upper.l2 * 0.5]
+        );
+        assert_eq!(of(Scenario::Tap).disturbance.tap, Some(Tap::Pendulum { time: 4.0, delta_alpha_dot: 0.5 }));
         // The single pendulum's scenarios that the double does not model are refused by name,
         // on either task, and nothing else is.
         for (s, base) in Scenario::ALL.into_iter().flat_map(|s| [(s, base), (s, swing)]) {
-            let r = DipSettings::default().env_config(&base, s);
+            let r = ScenarioSettings::default().dip_env_config(&base, s);
             let double = if base.task == Task::SwingUp { Scenario::DOUBLE_SWING_UP } else { &Scenario::DOUBLE };
             assert_eq!(r.is_ok(), double.contains(&s), "{}", s.name());
             if !Scenario::DOUBLE.contains(&s) {

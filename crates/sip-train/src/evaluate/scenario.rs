@@ -187,7 +187,8 @@ impl Scenario {
     }
 }
 
-/// Scenario settings. `Default` gives the values in the [module docs](self).
+/// Scenario settings, of both pendulums (the double takes the single's, its joint encoder the
+/// pivot's noise). `Default` gives the values in the [module docs](self).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ScenarioSettings {
     /// Episodes per scenario (not used by `region`, which runs its grid). Default 20.
@@ -208,6 +209,9 @@ pub struct ScenarioSettings {
     pub mismatch_lp: f64,
     /// Factor on the cart mass `M` in `mismatch`. Default 0.6.
     pub mismatch_m: f64,
+    /// The double pendulum's `mismatch`: factor on the upper link's mass `m2` and length `l2`.
+    /// Default 0.8.
+    pub mismatch_upper: f64,
     /// Actuation delay of `delay` and `rig`, samples. Default 1.
     pub delay_steps: u32,
     /// Motor play of `play-1v`, V. Default 1.
@@ -221,6 +225,9 @@ pub struct ScenarioSettings {
     pub rig_tap_rate_hz: f64,
     /// Random taps of `rig`: largest jump of `alpha_dot`, rad/s. Default 0.5.
     pub rig_tap_max: f64,
+    /// The double pendulum's `region`: the step of its grid of both links' initial angles, deg.
+    /// Default 1.
+    pub region_step_deg: f64,
 }
 
 impl Default for ScenarioSettings {
@@ -235,12 +242,14 @@ impl Default for ScenarioSettings {
             play_volts: 0.5,
             mismatch_lp: 0.8,
             mismatch_m: 0.6,
+            mismatch_upper: 0.8,
             delay_steps: 1,
             play_strong_volts: 1.0,
             plants_fraction: 0.3,
             rig_plants_fraction: 0.2,
             rig_tap_rate_hz: 0.25,
             rig_tap_max: 0.5,
+            region_step_deg: 1.0,
         }
     }
 }
@@ -267,7 +276,11 @@ impl ScenarioSettings {
         if !(self.play_volts.is_finite() && self.play_volts >= 0.0) {
             return bad("play", "must be finite and >= 0");
         }
-        for (f, v) in [("mismatch_lp", self.mismatch_lp), ("mismatch_m", self.mismatch_m)] {
+        for (f, v) in [
+            ("mismatch_lp", self.mismatch_lp),
+            ("mismatch_m", self.mismatch_m),
+            ("mismatch_upper", self.mismatch_upper),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(f, "must be finite and > 0");
             }
@@ -288,6 +301,9 @@ impl ScenarioSettings {
         }
         if !(self.rig_tap_max.is_finite() && self.rig_tap_max >= 0.0 && self.rig_tap_max <= 100.0) {
             return bad("rig_tap_max", "must be in [0, 100] rad/s");
+        }
+        if !(self.region_step_deg.is_finite() && self.region_step_deg >= 0.1) {
+            return bad("region_step_deg", "must be at least 0.1 deg");
         }
         Ok(())
     }

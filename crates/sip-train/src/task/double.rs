@@ -18,8 +18,9 @@
 use super::{Evaluation, EvaluationResult, PlantConfig, Success, TaskInfo, TaskSpec};
 use crate::Error;
 use crate::evaluate::Scenario;
+use crate::evaluate::ScenarioSettings;
 use crate::evaluate::deployed;
-use crate::evaluate::double::{DipReport, DipSettings, dip_table, run_dip_scenario};
+use crate::evaluate::double::{DipReport, dip_table, run_dip_scenario};
 use crate::train::common::{derive_seed, stream};
 use crate::train::config::TrainConfig;
 use serde_json::json;
@@ -99,11 +100,11 @@ impl TaskSpec for DoubleBalance {
     }
 
     fn evaluate(&self, cfg: &TrainConfig, net: &Network, stop: &dyn Fn() -> bool) -> EvaluationResult {
-        let settings = DipSettings {
+        let settings = ScenarioSettings {
             episodes: cfg.eval_episodes,
             seed: derive_seed(cfg.seed, stream::EVALUATION),
             tap_alpha_dot: cfg.tap_alpha_dot,
-            ..DipSettings::default()
+            ..ScenarioSettings::default()
         };
         let Some(reports) = evaluation(cfg, net, &EVALUATION, &settings, stop)? else {
             return Ok(None);
@@ -119,7 +120,7 @@ pub(super) fn evaluation(
     cfg: &TrainConfig,
     net: &Network,
     scenarios: &[Scenario],
-    settings: &DipSettings,
+    settings: &ScenarioSettings,
     interrupted: &dyn Fn() -> bool,
 ) -> Result<Option<Vec<DipReport>>, Error> {
     let mut ctrl = deployed(net)?;

@@ -18,7 +18,7 @@ use super::swingup::SwingUp;
 use super::{EvaluationResult, NetShape, PlantConfig, Success, TaskInfo, TaskSpec};
 use crate::Error;
 use crate::evaluate::Scenario;
-use crate::evaluate::double::DipSettings;
+use crate::evaluate::ScenarioSettings;
 use crate::train::config::TrainConfig;
 use crate::train::record::TrialRecord;
 use sip_policy::file::Network;
@@ -77,8 +77,11 @@ impl TaskSpec for DoubleSwingUp {
     /// Every swing-up scenario of `sip eval --double --task swingup` on the full track, from
     /// the same starts (`sip eval`'s seed 0).
     fn evaluate(&self, cfg: &TrainConfig, net: &Network, stop: &dyn Fn() -> bool) -> EvaluationResult {
-        let settings =
-            DipSettings { episodes: cfg.eval_episodes, tap_alpha_dot: cfg.tap_alpha_dot, ..DipSettings::default() };
+        let settings = ScenarioSettings {
+            episodes: cfg.eval_episodes,
+            tap_alpha_dot: cfg.tap_alpha_dot,
+            ..ScenarioSettings::default()
+        };
         let Some(reports) = evaluation(cfg, net, Scenario::DOUBLE_SWING_UP, &settings, stop)? else {
             return Ok(None);
         };
