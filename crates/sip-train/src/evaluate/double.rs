@@ -24,16 +24,17 @@
 //! down), and an episode succeeds when it stays on the track with both links within 10 deg of
 //! upright for its last 3 s ([`DipReport::swingup`]: the single swing-up's rule and report).
 //!
-//! Statistics pool every step of every episode (the true state): survival, mean survival time,
-//! the largest |alpha1| and |alpha2|, RMS x, RMS and largest |V| applied, and the fraction of
-//! steps at the voltage limit. `region`: the grid points (alpha1_0, alpha2_0) that balance for
-//! 10 s, and their area, deg^2 (each point stands for a cell of the grid step squared).
+//! Statistics pool every step of every episode (the true state) in the single pendulum's pool,
+//! by its rules: survival, mean survival time, the largest |alpha1| and |alpha2| (wrapped to
+//! (-180, 180] deg on the swing-up), RMS x, RMS and largest |V| applied, the fraction of steps
+//! whose command reached the voltage limit, and for `tap` the settling time: from the tap until
+//! the link farther from upright last leaves a band of `settle_band_deg` (1 deg). `region`: the
+//! grid points (alpha1_0, alpha2_0) that balance for 10 s, and their area, deg^2 (each point
+//! stands for a cell of the grid step squared).
 
 use crate::Error;
-use crate::evaluate::runner::{EpisodeEnd, StepRecord, run_episode};
-use crate::evaluate::scenario::{Scenario, ScenarioSettings, SwingUpReport};
-use crate::task::env::Tilt;
-use crate::task::{Success, SuccessTracker};
+use crate::evaluate::pool::Pool;
+use crate::evaluate::scenario::{Scenario, ScenarioSettings, Settle, SwingUpReport};
 use serde::Serialize;
 use sip_control::Controller;
 use sip_dynamics::dip::DipState;
@@ -136,91 +137,51 @@ pub struct DipReport {
     pub max_abs_volts: f64,
     /// Fraction of steps whose command reached the voltage limit.
     pub saturated_fraction: f64,
+    /// `tap`: mean settling time after the tap over the episodes that settled (both links back
+    /// within `settle_band_deg` of upright for good), s.
+    pub settle_s: Option<f64>,
+    /// `tap`: episodes that settled back into the band.
+    pub settled: Option<u32>,
     /// `region`: the recovered region.
     pub region: Option<DipRegion>,
     /// False when interrupted: the figures cover the episodes run so far.
     pub complete: bool,
 }
 
-#[derive(Default)]
-struct Pool {
-    episodes: u32,
-    survived: u32,
-    survival_s: f64,
-    steps: u64,
-    saturated: u64,
-    max_a1: f64,
-    max_a2: f64,
-    sum_x2: f64,
-    sum_v2: f64,
-    max_v: f64,
-    max_x: f64,
-    upright_times: Vec<f64>,
-    interrupted: bool,
+/// One episode of `ctrl` on `env` from `initial` into `pool`; `Ok(true)` when it survived.
+fn episode(
+    pool: &mut Pool<2>,
+    ctrl: &mut dyn Controller<6>,
+    env: &mut DipEnv,
+    initial: Option<DipState>,
+    steps: u32,
+    settle: Option<Settle>,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<bool, Error> {
+    let swing = env.config().task == Task::SwingUp;
+    pool.episode(ctrl, env, initial, steps, swing, settle, &mut |_| {}, interrupted)
 }
 
-impl Pool {
-    /// One episode from `initial` (`None`: the environment's draw); `Ok(true)` when it survived.
-    fn episode(
-        &mut self,
-        ctrl: &mut dyn Controller<6>,
-        env: &mut DipEnv,
-        initial: Option<DipState>,
-        steps: u32,
-        interrupted: &dyn Fn() -> bool,
-    ) -> Result<bool, Error> {
-        let limit = env.config().voltage_limit;
-        // The swing-up's judge (the balance's success is its survival).
-        let mut judge = (env.config().task == Task::SwingUp).then(|| SuccessTracker::new(Success::SWING_UP));
-        let end = run_episode(ctrl, env, initial, steps, interrupted, &mut |r: &StepRecord<DipState>| {
-            if r.step == 0 {
-                return;
-            }
-            if let Some(j) = judge.as_mut() {
-                j.observe(r.t, r.state.tilt());
-            }
-            self.steps += 1;
-            self.saturated += u64::from(r.voltage.abs() >= limit);
-            self.max_a1 = self.max_a1.max(r.state.alpha1.abs());
-            self.max_a2 = self.max_a2.max(r.state.alpha2.abs());
-            self.max_x = self.max_x.max(r.state.x.abs());
-            self.sum_x2 += r.state.x * r.state.x;
-            self.sum_v2 += r.voltage * r.voltage;
-            self.max_v = self.max_v.max(r.voltage.abs());
-        })?;
-        if let EpisodeEnd::Interrupted(_) = end {
-            self.interrupted = true;
-            return Ok(false);
-        }
-        let dt = env.config().dt.seconds();
-        self.episodes += 1;
-        self.survived += u32::from(end == EpisodeEnd::Survived);
-        self.survival_s += end.survived_steps(steps) as f64 * dt;
-        if let Some(j) = judge.filter(|j| j.succeeded(end, steps, dt)) {
-            self.upright_times.push(j.held_since());
-        }
-        Ok(end == EpisodeEnd::Survived)
-    }
-
-    fn report(&self, scenario: Scenario, task: Task, region: Option<DipRegion>) -> DipReport {
-        let (n, e) = (self.steps.max(1) as f64, self.episodes.max(1) as f64);
-        DipReport {
-            scenario: scenario.name().to_string(),
-            episodes: self.episodes,
-            seconds: scenario.seconds_of(task),
-            survived: self.survived,
-            swingup: (task == Task::SwingUp).then(|| SwingUpReport::of(&self.upright_times, self.episodes, self.max_x)),
-            survival_rate: self.survived as f64 / e,
-            mean_survival_s: self.survival_s / e,
-            max_abs_alpha1_deg: self.max_a1.to_degrees(),
-            max_abs_alpha2_deg: self.max_a2.to_degrees(),
-            rms_x_m: (self.sum_x2 / n).sqrt(),
-            rms_volts: (self.sum_v2 / n).sqrt(),
-            max_abs_volts: self.max_v,
-            saturated_fraction: self.saturated as f64 / n,
-            region,
-            complete: !self.interrupted,
-        }
+fn report(pool: &Pool<2>, scenario: Scenario, task: Task, settle: bool, region: Option<DipRegion>) -> DipReport {
+    let (settle_s, settled) = pool.settling(settle);
+    DipReport {
+        scenario: scenario.name().to_string(),
+        episodes: pool.episodes,
+        seconds: scenario.seconds_of(task),
+        survived: pool.survived,
+        swingup: pool.swingup(),
+        survival_rate: pool.survival_rate(),
+        mean_survival_s: pool.mean_survival_s(),
+        max_abs_alpha1_deg: pool.max_link[0].to_degrees(),
+        max_abs_alpha2_deg: pool.max_link[1].to_degrees(),
+        rms_x_m: pool.rms_x_m(),
+        rms_volts: pool.rms_volts(),
+        max_abs_volts: pool.max_abs_volts(),
+        saturated_fraction: pool.saturated_fraction(),
+        settle_s,
+        settled,
+        region,
+        complete: !pool.interrupted,
     }
 }
 
@@ -244,23 +205,25 @@ pub fn run_dip_scenario(
     let mut pool = Pool::default();
     if scenario == Scenario::Region {
         let region = region(ctrl, &mut env, &mut pool, steps, settings.region_step_deg, interrupted)?;
-        return Ok(pool.report(scenario, task, Some(region)));
+        return Ok(report(&pool, scenario, task, false, Some(region)));
     }
+    let settle =
+        (scenario == Scenario::Tap).then_some(Settle { time: settings.tap_time, band_deg: settings.settle_band_deg });
     for i in 0..settings.episodes {
         env.reset(Some(settings.seed.wrapping_add(i as u64)));
         let start = env.state();
-        pool.episode(ctrl, &mut env, Some(start), steps, interrupted)?;
+        episode(&mut pool, ctrl, &mut env, Some(start), steps, settle, interrupted)?;
         if pool.interrupted {
             break;
         }
     }
-    Ok(pool.report(scenario, task, None))
+    Ok(report(&pool, scenario, task, settle.is_some(), None))
 }
 
 fn region(
     ctrl: &mut dyn Controller<6>,
     env: &mut DipEnv,
-    pool: &mut Pool,
+    pool: &mut Pool<2>,
     steps: u32,
     step_deg: f64,
     interrupted: &dyn Fn() -> bool,
@@ -273,7 +236,7 @@ fn region(
     'grid: for (i, a1) in axis.iter().enumerate() {
         for (j, a2) in axis.iter().enumerate() {
             let start = DipState { alpha1: a1.to_radians(), alpha2: a2.to_radians(), ..DipState::default() };
-            recovered[i][j] = pool.episode(ctrl, env, Some(start), steps, interrupted)?;
+            recovered[i][j] = episode(pool, ctrl, env, Some(start), steps, None, interrupted)?;
             if pool.interrupted {
                 break 'grid;
             }
@@ -288,15 +251,17 @@ fn region(
 pub fn dip_table(reports: &[DipReport]) -> String {
     let mut s = String::from(
         "scenario   episodes  survived  upright  t_up_s  mean_s  max|a1|deg  max|a2|deg  rms_x_mm  rms_V  max|V|  sat%  \
-         region_deg2\n",
+         settle_s  region_deg2\n",
     );
     for r in reports {
         let region = r.region.as_ref().map_or("-".to_string(), |g| format!("{:.0}", g.area_deg2));
         let upright = r.swingup.map_or("-".to_string(), |u| format!("{:.0}%", 100.0 * u.success_rate));
         // The median time to upright of the swing-ups that held.
         let t_up = r.swingup.and_then(|u| u.median_time_to_upright_s).map_or("-".to_string(), |t| format!("{t:.2}"));
+        // The mean settling time after the tap of the episodes that settled.
+        let settle = r.settle_s.map_or("-".to_string(), |t| format!("{t:.2}"));
         s += &format!(
-            "{:<10} {:>8}  {:>7.0}%  {:>7}  {:>6}  {:>6.2}  {:>10.2}  {:>10.2}  {:>8.1}  {:>5.2}  {:>6.2}  {:>4.1}  {:>11}{}\n",
+            "{:<10} {:>8}  {:>7.0}%  {:>7}  {:>6}  {:>6.2}  {:>10.2}  {:>10.2}  {:>8.1}  {:>5.2}  {:>6.2}  {:>4.1}  {:>8}  {:>11}{}\n",
             r.scenario,
             r.episodes,
             100.0 * r.survival_rate,
@@ -309,6 +274,7 @@ pub fn dip_table(reports: &[DipReport]) -> String {
             r.rms_volts,
             r.max_abs_volts,
             100.0 * r.saturated_fraction,
+            settle,
             region,
             if r.complete { "" } else { "  (interrupted)" },
         );
@@ -341,6 +307,13 @@ mod tests {
             assert!(r.survived == 5 || (drawn && r.survived >= 4), "{}", dip_table(&[r]));
             reports.push(r);
         }
+        // The tap's settling time: both links back within 1 deg of upright for good, some time
+        // after the tap at 10 s and before the episode's end at 20 s; no other scenario has one.
+        let tap = &reports[1];
+        assert_eq!((tap.scenario.as_str(), tap.settled), ("tap", Some(5)));
+        assert!(tap.settle_s.is_some_and(|t| t > 0.1 && t < 10.0), "{tap:?}");
+        assert!(reports.iter().filter(|r| r.scenario != "tap").all(|r| (r.settle_s, r.settled) == (None, None)));
+        assert!(dip_table(&reports[1..2]).contains(&format!("{:.2}", tap.settle_s.unwrap())));
         // The drawn plants are not the nominal one: the same starts go differently than with a
         // spread of 0 (the nominal plant), whose episodes run the nominal plant.
         let plants = &reports[6];
@@ -388,8 +361,8 @@ mod tests {
         let mut pool = Pool::default();
         for (a1, a2, upright) in [(0.05, -0.03, 1), (-0.04, 0.06, 2), (PI, PI, 2)] {
             let start = DipState { alpha1: a1, alpha2: a2, ..DipState::default() };
-            pool.episode(&mut lqr, &mut env, Some(start), 750, &|| false).unwrap();
-            assert_eq!(pool.upright_times.len(), upright, "from ({a1}, {a2})");
+            episode(&mut pool, &mut lqr, &mut env, Some(start), 750, None, &|| false).unwrap();
+            assert_eq!(pool.swing_times.len(), upright, "from ({a1}, {a2})");
         }
         // A whole turn of both links is upright to the rule (the angle wrapped): a controller
         // that sees the wrapped angles holds it and counts.
@@ -398,11 +371,11 @@ mod tests {
             sip_control::Controller::control(&mut lqr, &[s[0], w(s[1]), w(s[2]), s[3], s[4], s[5]])
         };
         let turned = DipState { alpha1: 2.0 * PI + 0.05, alpha2: -2.0 * PI, ..DipState::default() };
-        assert!(pool.episode(&mut wrapped, &mut env, Some(turned), 750, &|| false).unwrap());
-        assert_eq!(pool.upright_times.len(), 3);
+        assert!(episode(&mut pool, &mut wrapped, &mut env, Some(turned), 750, None, &|| false).unwrap());
+        assert_eq!(pool.swing_times.len(), 3);
         // Held from the start: upright at once, its time 0 (within a step of it).
-        assert!(pool.upright_times.iter().all(|t| *t <= 0.02), "{:?}", pool.upright_times);
-        let u = pool.report(Scenario::Nominal, Task::SwingUp, None).swingup.unwrap();
+        assert!(pool.swing_times.iter().all(|t| *t <= 0.02), "{:?}", pool.swing_times);
+        let u = report(&pool, Scenario::Nominal, Task::SwingUp, false, None).swingup.unwrap();
         assert_eq!((u.succeeded, u.median_time_to_upright_s.is_some()), (3, true));
         let r = run_dip_scenario(&mut lqr, &swing, Scenario::Nominal, &settings, &|| false).unwrap();
         assert_eq!(r.swingup.map(|u| u.succeeded), Some(0), "{r:?}");

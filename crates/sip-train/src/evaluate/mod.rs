@@ -6,10 +6,12 @@
 //!   mismatch, region) and [`scenario::ScenarioSpec`], the general form the post-training
 //!   balance and tap tests also take.
 //! * [`double`]: the double pendulum's scenarios and recovered region.
+//! * `pool`: the statistics of a scenario's episodes, one pool for both pendulums.
 //! * [`controllers`]: the controllers by name: a weight file's policy, LQR, PID, SDRE.
 
 pub mod controllers;
 pub mod double;
+mod pool;
 pub mod runner;
 pub mod scenario;
 pub mod verdict;

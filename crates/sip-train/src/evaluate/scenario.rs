@@ -35,14 +35,13 @@
 //! that every grid point up to it balances for 10 s.
 
 use crate::Error;
-use crate::evaluate::runner::{EpisodeEnd, StepRecord, TracePoint, run_episode};
-use crate::task::{Success, SuccessTracker};
+use crate::evaluate::pool::Pool;
+use crate::evaluate::runner::{StepRecord, TracePoint};
 use crate::train::common::derive_seed;
 use crate::train::conditions::RandomizeConfig;
 use rand::SeedableRng;
 use serde::Serialize;
 use sip_control::Controller;
-use sip_control::swingup::wrap_angle;
 use sip_dynamics::{
     DisturbanceConfig, Env, EnvConfig, RandomTaps, Randomization, SensorConfig, SipRng, State, Tap, Task,
 };
@@ -583,26 +582,8 @@ impl SwingUpReport {
     }
 }
 
-#[derive(Default)]
-struct Pool {
-    episodes: u32,
-    survived: u32,
-    survival_s: f64,
-    steps: u64,
-    saturated: u64,
-    max_alpha: f64,
-    sum_x2: f64,
-    sum_v2: f64,
-    max_v: f64,
-    settle_sum: f64,
-    settled: u32,
-    interrupted: bool,
-    swing_reported: bool,
-    swing_times: Vec<f64>,
-    max_x: f64,
-}
-
-/// Run one episode through the runner, pooling its statistics; `Ok(true)` when it survived.
+/// One episode through the runner, pooling its statistics (the trace, if any, cleared and
+/// recorded); `Ok(true)` when it survived.
 #[allow(clippy::too_many_arguments)]
 fn pooled_episode(
     ctrl: &mut dyn Controller,
@@ -610,95 +591,40 @@ fn pooled_episode(
     initial: State,
     steps: u32,
     settle: Option<Settle>,
-    pool: &mut Pool,
+    pool: &mut Pool<1>,
     mut trace: Option<&mut Vec<TracePoint>>,
     interrupted: &dyn Fn() -> bool,
 ) -> Result<bool, Error> {
-    let limit = env.config().voltage_limit;
-    let dt = env.config().dt.seconds();
-    let band = settle.map(|s| (s.time, s.band_deg.to_radians()));
-    let mut last_outside: Option<f64> = None;
     let swing = env.config().task == Task::SwingUp;
-    pool.swing_reported |= swing;
-    let mut judge = swing.then(|| SuccessTracker::new(Success::SWING_UP));
     if let Some(tr) = trace.as_deref_mut() {
         tr.clear();
     }
-    let end = run_episode(ctrl, env, Some(initial), steps, interrupted, &mut |r: &StepRecord| {
+    let mut record = |r: &StepRecord| {
         if let Some(tr) = trace.as_deref_mut() {
             tr.push(TracePoint::new(r.state, r.t, r.voltage));
         }
-        if r.step == 0 {
-            return;
-        }
-        let s = r.state;
-        pool.steps += 1;
-        pool.saturated += u64::from(r.command.abs() >= limit);
-        let alpha = if swing { wrap_angle(s.alpha) } else { s.alpha };
-        pool.max_alpha = pool.max_alpha.max(alpha.abs());
-        pool.max_x = pool.max_x.max(s.x.abs());
-        if let Some(j) = judge.as_mut() {
-            j.observe(r.t, s.alpha);
-        }
-        pool.sum_x2 += s.x * s.x;
-        pool.sum_v2 += r.voltage * r.voltage;
-        pool.max_v = pool.max_v.max(r.voltage.abs());
-        if let Some((tap_t, band)) = band
-            && r.t >= tap_t
-            && s.alpha.abs() > band
-        {
-            last_outside = Some(r.t);
-        }
-    })?;
-    if let EpisodeEnd::Interrupted(_) = end {
-        pool.interrupted = true;
-        return Ok(false);
-    }
-    let survived_steps = end.survived_steps(steps);
-    let survived = end == EpisodeEnd::Survived;
-    pool.episodes += 1;
-    pool.survived += u32::from(survived);
-    pool.survival_s += survived_steps as f64 * dt;
-    let settle_s = match (band, survived) {
-        (Some((tap_t, _)), true) => {
-            let end = steps as f64 * dt;
-            match last_outside {
-                // Still outside the band at the end: not settled.
-                Some(t) if t >= end - 0.5 * dt => None,
-                Some(t) => Some(t - tap_t),
-                None => Some(0.0),
-            }
-        }
-        _ => None,
     };
-    if let Some(s) = settle_s {
-        pool.settle_sum += s;
-        pool.settled += 1;
-    }
-    if let Some(j) = judge.filter(|j| j.succeeded(end, steps, dt)) {
-        pool.swing_times.push(j.held_since());
-    }
-    Ok(survived)
+    pool.episode(ctrl, env, Some(initial), steps, swing, settle, &mut record, interrupted)
 }
 
-fn finish(name: &str, seconds: f64, settle: bool, pool: &Pool, region: Option<RegionReport>) -> ScenarioReport {
-    let n = pool.steps.max(1) as f64;
+fn finish(name: &str, seconds: f64, settle: bool, pool: &Pool<1>, region: Option<RegionReport>) -> ScenarioReport {
+    let (settle_s, settled) = pool.settling(settle);
     ScenarioReport {
         scenario: name.to_string(),
         episodes: pool.episodes,
         seconds,
         survived: pool.survived,
-        survival_rate: pool.survived as f64 / pool.episodes.max(1) as f64,
-        mean_survival_s: pool.survival_s / pool.episodes.max(1) as f64,
-        max_abs_alpha_deg: pool.max_alpha.to_degrees(),
-        rms_x_m: (pool.sum_x2 / n).sqrt(),
-        rms_volts: (pool.sum_v2 / n).sqrt(),
-        max_abs_volts: pool.max_v,
-        saturated_fraction: pool.saturated as f64 / n,
-        settle_s: (settle && pool.settled > 0).then(|| pool.settle_sum / pool.settled as f64),
-        settled: settle.then_some(pool.settled),
+        survival_rate: pool.survival_rate(),
+        mean_survival_s: pool.mean_survival_s(),
+        max_abs_alpha_deg: pool.max_link[0].to_degrees(),
+        rms_x_m: pool.rms_x_m(),
+        rms_volts: pool.rms_volts(),
+        max_abs_volts: pool.max_abs_volts(),
+        saturated_fraction: pool.saturated_fraction(),
+        settle_s,
+        settled,
         region,
-        swingup: pool.swing_reported.then(|| SwingUpReport::of(&pool.swing_times, pool.episodes, pool.max_x)),
+        swingup: pool.swingup(),
         complete: !pool.interrupted,
     }
 }
@@ -765,7 +691,7 @@ fn run_region(
     let steps = cfg.dt.steps(Scenario::Region.seconds());
     let mut pool = Pool::default();
     let limit_deg = cfg.alpha_limit.to_degrees();
-    let mut sweep = |make: &dyn Fn(f64) -> State, step: f64, max: f64, pool: &mut Pool| -> Result<f64, Error> {
+    let mut sweep = |make: &dyn Fn(f64) -> State, step: f64, max: f64, pool: &mut Pool<1>| -> Result<f64, Error> {
         let mut best = 0.0;
         let mut k = 1;
         while k as f64 * step <= max + 1e-9 {
