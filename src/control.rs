@@ -78,24 +78,38 @@ pub fn controllers_from(
         out.push((c.build(params, dt, &weights)?, label));
     }
     for path in &args.weights {
-        let w = Network::load(path).flag(weights_flag)?;
-        check_task(&w, task).map_err(|why| usage(format!("{weights_flag} {path}: {why}")))?;
-        if let Err(why) = check_rate(&w, dt) {
-            if !args.allow_rate_mismatch {
-                return Err(usage(format!("{weights_flag} {path}: {why}; --allow-rate-mismatch runs it anyway")));
-            }
-            crate::note!("warning: {weights_flag} {path}: {why}");
-        }
-        // A policy whose training stopped before its gate passed says so in every report.
-        let failed = w.metadata.get("training").and_then(|t| t.get("success")).and_then(|s| s.as_bool()) == Some(false);
-        let label = if failed {
-            format!("policy {path} (its training did not pass its gate)")
-        } else {
-            format!("policy {path}")
-        };
+        let (w, label) = load_policy(path, weights_flag, Pendulum::Single, task, dt, args.allow_rate_mismatch)?;
         out.push((policy_controller(&w).flag(weights_flag)?, label));
     }
     Ok(out)
+}
+
+/// The policy of the weight file `path` (given as `weights_flag`) for `task` on `pendulum` at
+/// the period `dt`, and its label for reports. A policy of the other pendulum or task is refused
+/// ([`check_task`], [`check_dip_task`]), as is one trained at another period unless
+/// `allow_rate_mismatch` (then a warning). A policy whose training stopped before its gate
+/// passed says so in its label, so in every report.
+fn load_policy(
+    path: &str,
+    weights_flag: &str,
+    pendulum: Pendulum,
+    task: Task,
+    dt: SamplePeriod,
+    allow_rate_mismatch: bool,
+) -> CmdResult<(Network, String)> {
+    let w = Network::load(path).flag(weights_flag)?;
+    let check = if pendulum == Pendulum::Double { check_dip_task } else { check_task };
+    check(&w, task).map_err(|why| usage(format!("{weights_flag} {path}: {why}")))?;
+    if let Err(why) = check_rate(&w, dt) {
+        if !allow_rate_mismatch {
+            return Err(usage(format!("{weights_flag} {path}: {why}; --allow-rate-mismatch runs it anyway")));
+        }
+        crate::note!("warning: {weights_flag} {path}: {why}");
+    }
+    let failed = w.metadata.get("training").and_then(|t| t.get("success")).and_then(|s| s.as_bool()) == Some(false);
+    let label =
+        if failed { format!("policy {path} (its training did not pass its gate)") } else { format!("policy {path}") };
+    Ok((w, label))
 }
 
 /// The task a weight file was trained for (its `task`, or the `"task"` of the metadata that
@@ -405,17 +419,10 @@ pub(crate) fn dip_controllers(
         ctrls.push((Box::new(lqr), label, Some(lqr.gain())));
     }
     for path in &c.weights {
-        let w = Network::load(path).flag(weights_flag)?;
-        check_dip_task(&w, task).map_err(|why| usage(format!("{weights_flag} {path}: {why}")))?;
-        if let Err(why) = check_rate(&w, dt) {
-            if !c.allow_rate_mismatch {
-                return Err(usage(format!("{weights_flag} {path}: {why}; --allow-rate-mismatch runs it anyway")));
-            }
-            crate::note!("warning: {weights_flag} {path}: {why}");
-        }
+        let (w, label) = load_policy(path, weights_flag, Pendulum::Double, task, dt, c.allow_rate_mismatch)?;
         let f = w.to_f32();
         f.as_ref().check().map_err(|e| usage(format!("{weights_flag} {path}: layers: {e}")))?;
-        ctrls.push((Box::new(f), path.clone(), None));
+        ctrls.push((Box::new(f), label, None));
     }
     Ok(ctrls)
 }

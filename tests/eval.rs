@@ -304,6 +304,11 @@ fn the_learned_double_swing_up_swings_both_links_up_under_the_rigs_measurement_a
     let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let scenarios = doc["scenarios"].as_array().unwrap();
     assert_eq!(scenarios.len(), 4);
+    // Its training ended at the cap without passing its gate, and its label says so, as a
+    // single-pendulum policy's does.
+    let label = format!("policy {fixture} (its training did not pass its gate)");
+    assert_eq!(doc["controller"].as_str(), Some(label.as_str()));
+    assert!(text(&r.stdout).contains(&format!("controller: {label}")), "{}", text(&r.stdout));
     // Measured 18-20 of 20 in each (docs/double.md): at least 17.
     for s in scenarios {
         let u = &s["swingup"];
