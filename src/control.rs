@@ -484,6 +484,8 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
             "controller": label.clone(),
             "plant": "double",
             "gain": gain,
+            "settings": settings,
+            "task": args.task.name(),
             "seed": args.seed,
             "episodes": args.episodes,
             "scenarios": reports,

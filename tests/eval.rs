@@ -308,6 +308,8 @@ fn the_learned_double_swing_up_swings_both_links_up_under_the_rigs_measurement_a
     // single-pendulum policy's does.
     let label = format!("policy {fixture} (its training did not pass its gate)");
     assert_eq!(doc["controller"].as_str(), Some(label.as_str()));
+    // The report says what ran, as the single pendulum's does: the task and the settings.
+    assert_eq!((doc["task"].as_str(), doc["settings"]["episodes"].as_u64()), (Some("swingup"), Some(20)));
     assert!(text(&r.stdout).contains(&format!("controller: {label}")), "{}", text(&r.stdout));
     // Measured 18-20 of 20 in each (docs/double.md): at least 17.
     for s in scenarios {
