@@ -203,24 +203,29 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     if !args.quiet && !stopped {
         // Where the quick start goes next: the `sip` command (on stderr: stdout stays the record).
         let double = cfg.pendulum == sip_train::train::config::Pendulum::Double;
-        let task_flag = match (swing, double) {
-            (true, true) => " --double --task swingup",
-            (true, false) => " --task swingup",
-            (false, true) => " --double",
-            (false, false) => "",
-        };
-        let then = if double {
-            "then sip export; sip rig and sip deploy take the single pendulum only".to_string()
-        } else {
-            format!("then sip export / sip rig{task_flag} + sip deploy{task_flag}")
-        };
-        crate::note!(
-            "next: sip eval{task_flag} --weights {p}   ({then}; `cargo install --path .` puts `sip` on the PATH, \
-             or use `cargo run --release --bin sip -- eval{task_flag} --weights {p}`)",
-            p = dir.join("policy.json").display()
-        );
+        crate::note!("{}", next_steps(double, swing, &dir.join("policy.json").display().to_string()));
     }
     exit_status(stopped, outcome.stop, noun, &format!("{noun} cap reached without success"))
+}
+
+/// What a run's policy `policy` goes on to: the `sip` commands that take it (the double
+/// pendulum's swing-up runs in simulation only: no rig or deploy for it).
+fn next_steps(double: bool, swing: bool, policy: &str) -> String {
+    let task_flag = match (swing, double) {
+        (true, true) => " --double --task swingup",
+        (true, false) => " --task swingup",
+        (false, true) => " --double",
+        (false, false) => "",
+    };
+    let then = if double && swing {
+        "then sip export; the double pendulum's swing-up runs in simulation only".to_string()
+    } else {
+        format!("then sip export / sip rig{task_flag} + sip deploy{task_flag}")
+    };
+    format!(
+        "next: sip eval{task_flag} --weights {policy}   ({then}; `cargo install --path .` puts `sip` on the PATH, \
+         or use `cargo run --release --bin sip -- eval{task_flag} --weights {policy}`)"
+    )
 }
 
 /// `--threads` (`None`: one per core), refused outside 1..=1024.
@@ -324,4 +329,28 @@ pub fn sweep(args: SweepArgs, out: &mut dyn Write) -> CmdResult {
         return Err(Failure::Interrupted);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::next_steps;
+
+    #[test]
+    fn the_next_steps_name_the_commands_that_take_the_policy() {
+        let p = "runs/x/policy.json";
+        let single = next_steps(false, false, p);
+        assert!(
+            single.starts_with("next: sip eval --weights runs/x/policy.json ")
+                && single.contains("sip rig + sip deploy")
+        );
+        assert!(next_steps(false, true, p).contains("sip rig --task swingup + sip deploy --task swingup"));
+        // The double pendulum's balance goes to its rig and device; its swing-up stays in simulation.
+        let double = next_steps(true, false, p);
+        assert!(
+            double.contains("sip eval --double --weights") && double.contains("sip rig --double + sip deploy --double")
+        );
+        let swing = next_steps(true, true, p);
+        assert!(swing.contains("sip eval --double --task swingup --weights"), "{swing}");
+        assert!(swing.contains("swing-up runs in simulation only") && !swing.contains("sip deploy"), "{swing}");
+    }
 }
