@@ -207,8 +207,7 @@ pub fn run_dip_scenario(
         let region = region(ctrl, &mut env, &mut pool, steps, settings.region_step_deg, interrupted)?;
         return Ok(report(&pool, scenario, task, false, Some(region)));
     }
-    let settle =
-        (scenario == Scenario::Tap).then_some(Settle { time: settings.tap_time, band_deg: settings.settle_band_deg });
+    let settle = settings.settle(scenario);
     for i in 0..settings.episodes {
         env.reset(Some(settings.seed.wrapping_add(i as u64)));
         let start = env.state();

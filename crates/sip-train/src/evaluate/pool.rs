@@ -129,12 +129,13 @@ impl<const L: usize> Pool<L> {
             self.sum_x2 += x * x;
             self.sum_v2 += r.voltage * r.voltage;
             self.max_v = self.max_v.max(r.voltage.abs());
-            let tilt = if swing { wrap_angle(s.tilt()) } else { s.tilt() };
             if let Some((tap_t, band)) = band
                 && r.t >= tap_t
-                && tilt.abs() > band
             {
-                last_outside = Some(r.t);
+                let tilt = if swing { wrap_angle(s.tilt()) } else { s.tilt() };
+                if tilt.abs() > band {
+                    last_outside = Some(r.t);
+                }
             }
         })?;
         if let EpisodeEnd::Interrupted(_) = end {

@@ -354,13 +354,18 @@ impl ScenarioSettings {
         cfg
     }
 
+    /// The settling statistic of `scenario`: `tap`'s, from the tap until the judged angle last
+    /// leaves `settle_band_deg`; `None` for every other scenario.
+    pub fn settle(&self, scenario: Scenario) -> Option<Settle> {
+        (scenario == Scenario::Tap).then_some(Settle { time: self.tap_time, band_deg: self.settle_band_deg })
+    }
+
     /// The episode scenario `scenario` as a spec (`None` for `region`, which is a grid).
     pub fn spec(&self, base: &EnvConfig, scenario: Scenario) -> Option<ScenarioSpec> {
         if scenario == Scenario::Region {
             return None;
         }
-        let settle =
-            (scenario == Scenario::Tap).then_some(Settle { time: self.tap_time, band_deg: self.settle_band_deg });
+        let settle = self.settle(scenario);
         let plants = match scenario {
             Scenario::Plants if base.task == Task::SwingUp => Some(SWING_UP_PLANTS_FRACTION),
             Scenario::Plants | Scenario::Full => Some(self.plants_fraction),
