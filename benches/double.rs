@@ -1,10 +1,13 @@
 //! The double pendulum's plant throughput: `DipEnv::step` latency and `DipBatchEnv::step`
 //! env-steps/s at 1024 environments, on the nominal plant and under the rig's imperfections
-//! (three quantised encoders and the filter, a sample of delay, plants within +-20 %), episode
-//! ends and resets included. A bench of its own: in `benches/dynamics.rs` its code moved the
+//! (three quantised encoders and the filter, a sample of delay, plants within +-20 %) and with
+//! dry friction on all three bearings (the friction solver of `sip_dynamics::mechanism` every
+//! step), episode ends and resets included. A bench of its own: in `benches/dynamics.rs` its code moved the
 //! single pendulum's `Env::step` figure by 8 % (code layout, not the library).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use sip_dynamics::Params;
+use sip_dynamics::dip::{DipParams, UpperLink};
 use sip_dynamics::dip_env::{DipBatchEnv, DipEnv, DipEnvConfig, DipRandomization, DipSensorConfig};
 use std::hint::black_box;
 
@@ -16,8 +19,11 @@ fn dip_step(c: &mut Criterion) {
         randomization: DipRandomization::uncertain(0.2),
         ..DipEnvConfig::default()
     };
+    let d = DipParams::default();
+    let dry = DipParams { ip02: Params { fc: 0.6, tc: 0.001, ..d.ip02 }, upper: UpperLink { tc2: 0.001, ..d.upper } };
+    let friction = DipEnvConfig { params: dry, ..DipEnvConfig::default() };
     let mut k = 0u32;
-    for (name, cfg) in [("nominal", DipEnvConfig::default()), ("rig", rig)] {
+    for (name, cfg) in [("nominal", DipEnvConfig::default()), ("rig", rig), ("friction", friction)] {
         let mut env = DipEnv::new(cfg, 0).unwrap();
         g.throughput(Throughput::Elements(1));
         g.bench_function(format!("env_{name}"), |b| {

@@ -195,10 +195,7 @@ fn bad_input_to_deploy_and_rig() {
         (vec!["rig", "--pty", "--double", "--initial", "0,0.02,0,0"], "--initial"),
         (vec!["rig", "--pty", "--double", "--noise", "0.001,0.001"], "--noise"),
         (vec!["rig", "--pty", "--double", "--standalone", "pid"], "a single-pendulum design"),
-        (
-            vec!["rig", "--pty", "--double", "--plant", "examples/plants/rig-with-friction.toml"],
-            "dry friction is not modelled",
-        ),
+        (vec!["rig", "--pty", "--double", "--param", "tc2=-1"], "invalid parameter `tc2`"),
         (vec!["rig", "--pty", "--double", "--param", "lp=-1"], "--param"),
         (vec!["rig", "--pty", "--double", "--param", "l2=0"], "--plant/--param with --double: invalid parameter `l2`"),
         (vec!["rig", "--pty", "--double", "--param", "l3=0.1"], "unknown parameter `l3`"),

@@ -31,13 +31,16 @@
 //! Without the upper link and the joint block (`M_2, M_j -> 0`) the first two rows are the
 //! paper's Eq. (EOM) (tested against [`crate::accelerations`]).
 //!
-//! Dry friction (the single pendulum's `fc`, `fs`, `tc`) is not modelled for the double
-//! pendulum yet: [`DipParams::validate`] refuses it.
+//! Dry friction acts on the three bearings as on the single pendulum's two, by the same scheme
+//! ([`crate::mechanism`]'s notes): the cart's Coulomb force `fc` and stiction `fs` on its
+//! velocity, the pivot's Coulomb torque `tc` on `a1_dot`, and the joint's `tc2`
+//! ([`UpperLink::tc2`]) on the relative rate `a2_dot - a1_dot`, a force `tau` on which enters
+//! the equations as `-tau` on the lower link's row and `+tau` on the upper link's.
 
 use crate::Error;
 use crate::integrate::Integrator;
 use crate::math::sin_cos;
-use crate::mechanism::{Mechanism, step_mechanism};
+use crate::mechanism::{DryFriction, Mechanism, step_mechanism};
 use crate::params::Params;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
@@ -54,8 +57,8 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 pub struct DipParams {
     /// The IP02 and the lower link, as the single pendulum's table: the cart, motor and gearbox
     /// (`m`, `jm`, `kg`, `kt`, `km`, `rm`, `r`, `beq`, `g`) and the lower link (`mp` its mass,
-    /// `lp` pivot to its own centre of mass, `bp` the pivot's damping). Its dry friction
-    /// (`fc`, `fs`, `tc`) must be 0.
+    /// `lp` pivot to its own centre of mass, `bp` the pivot's damping), with the cart's dry
+    /// friction (`fc`, `fs`) and the pivot's (`tc`).
     pub ip02: Params,
     /// The joint and the upper link.
     pub upper: UpperLink,
@@ -85,18 +88,22 @@ pub struct UpperLink {
     /// `B_2`: viscous damping at the joint, on the relative rate `a2_dot - a1_dot`,
     /// N m s/rad. Default 0.0024 (the pivot's; assumption). Must be >= 0.
     pub b2: f64,
+    /// `tau_c2`: Coulomb friction torque at the joint, on the relative rate
+    /// `a2_dot - a1_dot`, N m, opposing it. Default 0 (as the paper's plant has no dry friction).
+    /// Must be >= 0.
+    pub tc2: f64,
 }
 
 impl Default for UpperLink {
     fn default() -> Self {
-        Self { joint_at: 0.6413, joint_mass: 0.12, m2: 0.127, l2: 0.1778, b2: 0.0024 }
+        Self { joint_at: 0.6413, joint_mass: 0.12, m2: 0.127, l2: 0.1778, b2: 0.0024, tc2: 0.0 }
     }
 }
 
 impl UpperLink {
     /// The names of the fields, in declaration order (what `--param NAME=VALUE` and `sip_py`'s
     /// `params=` take beside the single pendulum's [`crate::PARAM_NAMES`]).
-    pub const NAMES: [&'static str; 5] = ["joint_at", "joint_mass", "m2", "l2", "b2"];
+    pub const NAMES: [&'static str; 6] = ["joint_at", "joint_mass", "m2", "l2", "b2", "tc2"];
 
     /// Set a field by its name ([`UpperLink::NAMES`]); [`Error::UnknownParameter`] for another
     /// name. The value is not validated here (call [`UpperLink::validate`]).
@@ -107,13 +114,14 @@ impl UpperLink {
             "m2" => &mut self.m2,
             "l2" => &mut self.l2,
             "b2" => &mut self.b2,
+            "tc2" => &mut self.tc2,
             _ => return Err(Error::UnknownParameter),
         };
         *field = value;
         Ok(())
     }
 
-    /// Check every field (finite; `joint_at`, `m2`, `l2` positive; `joint_mass`, `b2`
+    /// Check every field (finite; `joint_at`, `m2`, `l2` positive; `joint_mass`, `b2`, `tc2`
     /// non-negative); the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
         let positive = |v: f64| v.is_finite() && v > 0.0;
@@ -124,6 +132,7 @@ impl UpperLink {
             ("m2", positive(self.m2)),
             ("l2", positive(self.l2)),
             ("b2", non_negative(self.b2)),
+            ("tc2", non_negative(self.tc2)),
         ] {
             if !ok {
                 return Err(Error::InvalidParameter { field });
@@ -142,14 +151,6 @@ impl DipParams {
     /// Check every parameter; the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
         self.ip02.validate()?;
-        for (field, v) in [("fc", self.ip02.fc), ("fs", self.ip02.fs), ("tc", self.ip02.tc)] {
-            if v != 0.0 {
-                return Err(Error::InvalidConfig {
-                    field,
-                    problem: "must be 0: dry friction is not modelled for the double pendulum yet",
-                });
-            }
-        }
         self.upper.validate()
     }
 
@@ -169,6 +170,10 @@ impl DipParams {
             b1: p.bp,
             b2: u.b2,
             g: p.g,
+            fc: p.fc,
+            fs: p.fs.max(p.fc),
+            tc: p.tc,
+            tc2: u.tc2,
         }
     }
 }
@@ -200,20 +205,46 @@ pub struct DipCoeffs {
     pub b2: f64,
     /// `g`, m/s^2.
     pub g: f64,
+    /// The cart's Coulomb friction force, N (`Params::fc`).
+    pub fc: f64,
+    /// The cart's friction at rest, N: `max(Params::fs, Params::fc)`.
+    pub fs: f64,
+    /// The pivot's Coulomb friction torque, N m (`Params::tc`).
+    pub tc: f64,
+    /// The joint's Coulomb friction torque, N m ([`UpperLink::tc2`]).
+    pub tc2: f64,
+}
+
+/// The adjugate of the symmetric 3x3 `M = [[a, b, c], [b, d, e], [c, e, f]]` (its upper
+/// triangle, row by row) and `1 / det M`.
+#[inline(always)]
+fn adjugate_sym3(m: [f64; 6]) -> ([f64; 6], f64) {
+    let [a, b, c, d, e, f] = m;
+    let (c00, c01, c02) = (d * f - e * e, c * e - b * f, b * e - c * d);
+    let (c11, c12, c22) = (a * f - c * c, b * c - a * e, a * d - b * b);
+    ([c00, c01, c02, c11, c12, c22], 1.0 / (a * c00 + b * c01 + c * c02))
 }
 
 /// `M^-1 f` for the symmetric 3x3 `M = [[a, b, c], [b, d, e], [c, e, f]]`, by its adjugate.
 #[inline(always)]
 fn solve_sym3(m: [f64; 6], r: [f64; 3]) -> [f64; 3] {
-    let [a, b, c, d, e, f] = m;
-    let (c00, c01, c02) = (d * f - e * e, c * e - b * f, b * e - c * d);
-    let (c11, c12, c22) = (a * f - c * c, b * c - a * e, a * d - b * b);
-    let inv_det = 1.0 / (a * c00 + b * c01 + c * c02);
+    let ([c00, c01, c02, c11, c12, c22], inv_det) = adjugate_sym3(m);
     [
         (c00 * r[0] + c01 * r[1] + c02 * r[2]) * inv_det,
         (c01 * r[0] + c11 * r[1] + c12 * r[2]) * inv_det,
         (c02 * r[0] + c12 * r[1] + c22 * r[2]) * inv_det,
     ]
+}
+
+impl DipCoeffs {
+    /// The mass matrix `M(q)` at the link angles `a1`, `a2` (its upper triangle, row by row).
+    #[inline(always)]
+    fn mass_matrix(&self, a1: f64, a2: f64) -> [f64; 6] {
+        let (s1, c1) = sin_cos(a1);
+        let (s2, c2) = sin_cos(a2);
+        let c12 = c1 * c2 + s1 * s2;
+        [self.mt, -self.h1 * c1, -self.h2 * c2, self.i1, self.k12 * c12, self.i2]
+    }
 }
 
 impl Mechanism<3> for DipCoeffs {
@@ -231,6 +262,36 @@ impl Mechanism<3> for DipCoeffs {
             self.h2 * self.g * s2 + self.k12 * s12 * w1 + self.b2 * rel,
         ];
         solve_sym3(m, f)
+    }
+
+    /// The cart's Coulomb force `fc` and stiction `fs`, the pivot's torque `tc` and the
+    /// joint's `tc2`.
+    #[inline(always)]
+    fn dry_friction(&self) -> Option<DryFriction<3>> {
+        if self.fc == 0.0 && self.fs == 0.0 && self.tc == 0.0 && self.tc2 == 0.0 {
+            return None;
+        }
+        Some(DryFriction { kinetic: [self.fc, self.tc, self.tc2], at_rest: [self.fs, self.tc, self.tc2] })
+    }
+
+    /// `W = T^-1 M^-1 T^-T` for the bearings' rates `u = T^-1 v = (x_dot, a1_dot, a2_dot -
+    /// a1_dot)`.
+    fn bearing_inverse_mass(&self, q: &[f64; 3]) -> [[f64; 3]; 3] {
+        let ([b00, b01, b02, b11, b12, b22], inv_det) = adjugate_sym3(self.mass_matrix(q[1], q[2]));
+        let (b00, b01, b02, b11, b12, b22) =
+            (b00 * inv_det, b01 * inv_det, b02 * inv_det, b11 * inv_det, b12 * inv_det, b22 * inv_det);
+        let (w02, w12) = (b02 - b01, b12 - b11);
+        [[b00, b01, w02], [b01, b11, w12], [w02, w12, (b22 - b12) - w12]]
+    }
+
+    #[inline(always)]
+    fn bearings_of(&self, a: [f64; 3]) -> [f64; 3] {
+        [a[0], a[1], a[2] - a[1]]
+    }
+
+    #[inline(always)]
+    fn coordinates_of(&self, u: [f64; 3]) -> [f64; 3] {
+        [u[0], u[1], u[1] + u[2]]
     }
 }
 
@@ -359,6 +420,7 @@ pub fn dip_linearize(c: &DipCoeffs) -> (SMatrix<f64, 6, 6>, SVector<f64, 6>) {
 mod tests {
     use super::*;
     use crate::{State, accelerations};
+    use core::f64::consts::PI;
 
     /// A deterministic uniform draw in [-1, 1).
     fn uniform(seed: &mut u64) -> f64 {
@@ -393,6 +455,148 @@ mod tests {
             assert!((xdd - want_x).abs() <= 1e-9 * (1.0 + want_x.abs()), "{s:?}: {xdd} against {want_x}");
             assert!((a1dd - want_a).abs() <= 1e-9 * (1.0 + want_a.abs()), "{s:?}: {a1dd} against {want_a}");
         }
+    }
+
+    /// The plant with dry friction on all three bearings (N, N, N m, N m).
+    fn dry(fc: f64, fs: f64, tc: f64, tc2: f64) -> DipParams {
+        let p = DipParams::default();
+        DipParams { ip02: Params { fc, fs, tc, ..p.ip02 }, upper: UpperLink { tc2, ..p.upper } }
+    }
+
+    #[test]
+    fn every_step_keeps_the_friction_law_on_all_three_bearings() {
+        // Independent of the solver's bearing coordinates and inverse: the generalised impulse
+        // of a step is M(q) (v' - v_free) by a mass matrix built here (nalgebra), resolved onto
+        // the bearings (cart, pivot, joint on the relative rate); each bearing must either be
+        // exactly at rest with its force within its bound, or slide against its force.
+        let mut seed = 11;
+        let (mut stuck, mut slid) = (0, 0);
+        for k in 0..20_000 {
+            let p = dry(0.5 + uniform(&mut seed).abs(), 2.5, 0.01 + 0.02 * uniform(&mut seed).abs(), 0.01);
+            let c = p.coefficients();
+            let smooth = DipCoeffs { fc: 0.0, fs: 0.0, tc: 0.0, tc2: 0.0, ..c };
+            let mut s = random_state(&mut seed);
+            // A third of the states start with a bearing at rest, and small pushes.
+            for i in 3..6 {
+                if uniform(&mut seed) < -0.3 {
+                    s = DipState::from_array(core::array::from_fn(|j| if j == i { 0.0 } else { s.to_array()[j] }));
+                }
+            }
+            if s.alpha2_dot == 0.0 {
+                s.alpha2_dot = s.alpha1_dot;
+            }
+            let (volts, h) = (2.0 * uniform(&mut seed), [0.02, 0.002][k % 2]);
+            let free = dip_step(&smooth, Integrator::SemiImplicitEuler, h, s, volts, 0.0);
+            let next = dip_step(&c, Integrator::SemiImplicitEuler, h, s, volts, 0.0);
+            let (c1, c2, c12) = (s.alpha1.cos(), s.alpha2.cos(), (s.alpha1 - s.alpha2).cos());
+            #[rustfmt::skip]
+            let m = Matrix3::new(
+                c.mt,         -c.h1 * c1,    -c.h2 * c2,
+                -c.h1 * c1,   c.i1,          c.k12 * c12,
+                -c.h2 * c2,   c.k12 * c12,   c.i2,
+            );
+            let dv = Vector3::new(
+                next.x_dot - free.x_dot,
+                next.alpha1_dot - free.alpha1_dot,
+                next.alpha2_dot - free.alpha2_dot,
+            );
+            let g = m * dv / h;
+            // g = J^T f with the bearings' rates u = J v = (x_dot, a1_dot, a2_dot - a1_dot).
+            let f = [g[0], g[1] + g[2], g[2]];
+            let u0 = [s.x_dot, s.alpha1_dot, s.alpha2_dot - s.alpha1_dot];
+            let u = [next.x_dot, next.alpha1_dot, next.alpha2_dot - next.alpha1_dot];
+            let kinetic = [c.fc, c.tc, c.tc2];
+            let at_rest = [c.fs, c.tc, c.tc2];
+            for i in 0..3 {
+                let scale = 1e-6 * (1.0 + f[i].abs() + at_rest[i]);
+                if u[i] == 0.0 {
+                    let bound = if u0[i] == 0.0 { at_rest[i] } else { kinetic[i] };
+                    assert!(f[i].abs() <= bound + scale, "bearing {i} stuck with {} > {bound}: {s:?}", f[i]);
+                    stuck += 1;
+                } else {
+                    assert!(
+                        (f[i] + kinetic[i] * u[i].signum()).abs() <= scale,
+                        "bearing {i} slides with {}: {s:?}",
+                        f[i]
+                    );
+                    slid += 1;
+                }
+            }
+            // Semi-implicit Euler moves the positions with the new rates.
+            assert_eq!(next.x, s.x + h * next.x_dot);
+            assert_eq!(next.alpha2, s.alpha2 + h * next.alpha2_dot);
+        }
+        assert!(stuck > 2_000 && slid > 20_000, "both cases met: {stuck} stuck, {slid} sliding");
+    }
+
+    #[test]
+    fn a_joint_held_by_its_friction_turns_both_links_as_one_body() {
+        // Both links hanging, the upper bent 0.3 rad at the joint, the cart driven back and
+        // forth: a joint friction of 1 N m holds the bend exactly, with every scheme; one of
+        // 1e-4 N m lets the links swing apart.
+        let s0 = DipState::from_array([0.0, PI, PI + 0.3, 0.0, 0.0, 0.0]);
+        let drive = |k: usize| 6.0 * (k as f64 * 0.1).sin();
+        for integ in Integrator::ALL {
+            for (tc2, held) in [(1.0, true), (1e-4, false)] {
+                let c = dry(0.0, 0.0, 0.0, tc2).coefficients();
+                let mut s = s0;
+                let mut moved = 0.0f64;
+                for k in 0..300 {
+                    s = dip_step(&c, integ, 0.02, s, drive(k), 0.0);
+                    moved = moved.max((s.alpha1 - PI).abs());
+                    let bend = s.alpha2 - s.alpha1;
+                    if held {
+                        assert!((bend - 0.3).abs() < 1e-12, "{integ}: the joint slipped to {bend} at step {k}");
+                    }
+                }
+                assert!(moved > 0.05, "{integ}: the links swing ({moved} rad)");
+                if !held {
+                    assert!((s.alpha2 - s.alpha1 - 0.3).abs() > 0.01, "{integ}: a weak joint friction lets them bend");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_cart_pushed_below_its_stiction_stays_exactly_at_rest() {
+        // 1 V pushes with 1.72 N; a stiction of 2 N holds the cart, whatever the links do.
+        let c = dry(1.0, 2.0, 0.0, 0.0).coefficients();
+        for integ in Integrator::ALL {
+            let mut s = DipState::from_array([0.0, PI, PI, 0.0, 0.0, 0.0]);
+            for _ in 0..500 {
+                s = dip_step(&c, integ, 0.02, s, 1.0, 0.0);
+                assert!(s.x == 0.0 && s.x_dot == 0.0, "{integ}: {s:?}");
+            }
+            let mut s = DipState::from_array([0.0, PI, PI, 0.0, 0.0, 0.0]);
+            for _ in 0..50 {
+                s = dip_step(&c, integ, 0.02, s, 1.5, 0.0);
+            }
+            assert!(s.x > 1e-3, "{integ}: 2.6 N breaks a 2 N stiction: {s:?}");
+        }
+    }
+
+    #[test]
+    fn dry_friction_dissipates_exactly_the_work_it_does() {
+        // Independent check: with only dry friction (no viscous terms, no back-EMF, no voltage),
+        // the energy lost equals fc |dx| + tc |d alpha1| + tc2 |d (alpha2 - alpha1)|, summed
+        // along a fine RK4 trajectory.
+        let f = DipParams::frictionless();
+        let p = DipParams { ip02: Params { fc: 0.4, tc: 0.002, ..f.ip02 }, upper: UpperLink { tc2: 0.003, ..f.upper } };
+        let c = p.coefficients();
+        let h = 1e-4;
+        let mut s = DipState::from_array([0.0, 2.5, 1.0, 0.4, 1.0, -2.0]);
+        let e0 = dip_energy(&c, &s);
+        let mut work = 0.0;
+        for _ in 0..30_000 {
+            let n = dip_step(&c, Integrator::Rk4, h, s, 0.0, 0.0);
+            work += p.ip02.fc * (n.x - s.x).abs()
+                + p.ip02.tc * (n.alpha1 - s.alpha1).abs()
+                + p.upper.tc2 * ((n.alpha2 - n.alpha1) - (s.alpha2 - s.alpha1)).abs();
+            s = n;
+        }
+        let lost = e0 - dip_energy(&c, &s);
+        assert!(lost > 0.05, "it dissipates: {lost} J");
+        assert!((lost - work).abs() <= 0.02 * work, "energy lost {lost} J against the friction's work {work} J");
     }
 
     #[test]
@@ -481,8 +685,16 @@ mod tests {
             bad(DipParams { upper: UpperLink { b2: f64::INFINITY, ..UpperLink::default() }, ..DipParams::default() }),
             named("b2")
         );
-        let dry = DipParams { ip02: Params { fc: 0.5, ..Params::default() }, ..DipParams::default() };
-        assert!(matches!(bad(dry), Some(Error::InvalidConfig { field: "fc", .. })));
+        assert_eq!(
+            bad(DipParams { upper: UpperLink { tc2: -0.01, ..UpperLink::default() }, ..DipParams::default() }),
+            named("tc2")
+        );
+        assert_eq!(
+            bad(DipParams { ip02: Params { fc: 1.0, fs: 0.5, ..Params::default() }, ..DipParams::default() }),
+            named("fs")
+        );
+        let dry = DipParams { ip02: Params { fc: 0.5, tc: 0.01, ..Params::default() }, ..DipParams::default() };
+        assert_eq!(bad(DipParams { upper: UpperLink { tc2: 0.01, ..UpperLink::default() }, ..dry }), None);
         assert_eq!(
             bad(DipParams { ip02: Params { mp: -1.0, ..Params::default() }, ..DipParams::default() }),
             named("mp")

@@ -7,8 +7,6 @@
 //! jittered period: [`DisturbanceConfig`], one code path for both plants), and the sensors are
 //! the rig's three encoders ([`DipSensorConfig`]). The task ([`DipEnvConfig::task`]) is the
 //! balance of both links or their swing-up from hanging.
-//!
-//! Not yet for the double pendulum: dry friction.
 
 #[cfg(feature = "alloc")]
 use crate::batch::Autoreset;
@@ -1138,8 +1136,9 @@ mod tests {
         let fast =
             DipSensorConfig { velocity: VelocityEstimate::Filtered { cutoff_rad_s: 200.0 }, ..Default::default() };
         assert_eq!(field(bad(DipEnvConfig { sensor: fast, ..d })), "sensor.velocity.cutoff_rad_s");
-        let dry = DipParams { ip02: crate::Params { fc: 0.3, ..crate::Params::default() }, ..DipParams::default() };
-        assert_eq!(field(bad(DipEnvConfig { params: dry, ..d })), "fc");
+        let dry =
+            DipParams { ip02: crate::Params { fc: 0.3, fs: 0.2, ..crate::Params::default() }, ..DipParams::default() };
+        assert_eq!(field(bad(DipEnvConfig { params: dry, ..d })), "fs");
         assert_eq!(
             field(bad(DipEnvConfig {
                 params: DipParams {

@@ -23,25 +23,12 @@
 //!
 //! ## Dry friction
 //! Coulomb friction at the cart (`fc`) and the pivot (`tc`) and stiction at the cart (`fs`)
-//! are set-valued: at zero velocity the friction force is whatever holds the body still, up to
-//! its bound. [`step`] resolves them per step, as event-free time-stepping schemes for
-//! rigid bodies with friction do (Stewart and Trinkle 1996; Acary and Brogliato 2008): the
-//! velocities after the step are `v' = v_free + h M^-1 f` where `v_free` is the step without dry
-//! friction, and the friction impulse `h f` is chosen so that each body either ends the step at
-//! rest with its friction within the bound (it sticks), or slides with the kinetic force against
-//! its new velocity. The two bodies are coupled through the symmetric inverse mass matrix, so the
-//! nine combinations of (stick, slide right, slide left) for the cart and the pendulum are tried
-//! in a fixed order and the first consistent one is taken. The result never chatters at zero
-//! velocity, however long the step: a cart pushed below its friction stays exactly at rest. The
-//! cart's bound at rest is `fs` when it starts the step at rest, `fc` when it comes to rest
-//! during it. Semi-implicit Euler then moves the positions with the new velocities (friction is
-//! part of the scheme); explicit Euler keeps its old-velocity positions, and RK4 takes its
-//! smooth step and the friction impulse after it, the positions corrected by half the impulse's
-//! velocity change times the step (the friction force acts over the whole step), a body that
-//! was at rest and sticks staying put.
-//! Without dry friction (the paper's plant) [`step`] is [`step_with`], bit for bit.
+//! are set-valued at zero velocity; [`step`] resolves them per step by the scheme every plant
+//! shares ([`crate::mechanism`]'s notes). Without dry friction (the paper's plant) [`step`] is
+//! [`step_with`], bit for bit.
 
 use crate::eom::{State, accel_with};
+use crate::mechanism::step_mechanism;
 use crate::params::Coeffs;
 
 /// Integration scheme for one step of length `h`.
@@ -114,108 +101,15 @@ pub fn euler_update(semi_implicit: bool, h: f64, s: &State, xdd: f64, add: f64) 
 }
 
 /// Advance `s` by one step as [`step_with`] does, with the plant's dry friction (`c.fc`, `c.fs`,
-/// `c.tc`; see the module's notes). Without dry friction it is [`step_with`].
+/// `c.tc`), resolved as [`crate::mechanism`]'s notes say. Without dry friction it is
+/// [`step_with`].
 #[inline(always)]
 pub fn step(c: &Coeffs, integrator: Integrator, h: f64, s: State, volts: f64, force: f64) -> State {
     if c.fc == 0.0 && c.fs == 0.0 && c.tc == 0.0 {
         return step_with(c, integrator, h, s, volts, force);
     }
-    match integrator {
-        Integrator::SemiImplicitEuler => {
-            let (xdd, add) = accel_with(c, s.x_dot, s.alpha, s.alpha_dot, volts, force);
-            let (x_dot, alpha_dot) = dry_friction(c, h, &s, s.x_dot + h * xdd, s.alpha_dot + h * add);
-            State { x: s.x + h * x_dot, alpha: s.alpha + h * alpha_dot, x_dot, alpha_dot }
-        }
-        Integrator::ExplicitEuler => {
-            let (xdd, add) = accel_with(c, s.x_dot, s.alpha, s.alpha_dot, volts, force);
-            let (x_dot, alpha_dot) = dry_friction(c, h, &s, s.x_dot + h * xdd, s.alpha_dot + h * add);
-            State { x: s.x + h * s.x_dot, alpha: s.alpha + h * s.alpha_dot, x_dot, alpha_dot }
-        }
-        Integrator::Rk4 => {
-            let n = rk4(c, h, s, volts, force);
-            let (x_dot, alpha_dot) = dry_friction(c, h, &s, n.x_dot, n.alpha_dot);
-            // The friction force acts over the whole step: the positions move by half its
-            // velocity change times the step; a body that was at rest and stays stuck stays put.
-            let moved = |p0: f64, p: f64, v0: f64, v_free: f64, v: f64| {
-                if v0 == 0.0 && v == 0.0 { p0 } else { p + 0.5 * h * (v - v_free) }
-            };
-            State {
-                x: moved(s.x, n.x, s.x_dot, n.x_dot, x_dot),
-                alpha: moved(s.alpha, n.alpha, s.alpha_dot, n.alpha_dot, alpha_dot),
-                x_dot,
-                alpha_dot,
-            }
-        }
-    }
-}
-
-/// How a body ends a step under dry friction.
-#[derive(Clone, Copy, PartialEq)]
-enum Mode {
-    /// No dry friction on it.
-    Free,
-    /// At rest, held by a friction force within its bound.
-    Stick,
-    /// Sliding in the direction of the sign (+1 or -1), against the kinetic force.
-    Slide(f64),
-}
-
-/// The velocities `(x_dot, alpha_dot)` at the end of a step from `s` whose velocities without
-/// dry friction would be `(vx, va)`: the friction impulse resolved as the module's notes say.
-fn dry_friction(c: &Coeffs, h: f64, s: &State, vx: f64, va: f64) -> (f64, f64) {
-    let (sn, co) = crate::math::sin_cos(s.alpha);
-    let inv_d = 1.0 / (c.d0 + c.d_sin2 * (sn * sn));
-    // The inverse mass matrix in (cart force, pivot torque), symmetric.
-    let (b00, b01, b11) = (c.x_f * inv_d, c.a_f * co * inv_d, c.a_t * inv_d);
-    let cart_hold = if s.x_dot == 0.0 { c.fs } else { c.fc };
-    let modes = |bound: f64, kinetic: f64| -> [Option<Mode>; 3] {
-        if bound == 0.0 && kinetic == 0.0 {
-            [Some(Mode::Free), None, None]
-        } else {
-            [Some(Mode::Stick), Some(Mode::Slide(1.0)), Some(Mode::Slide(-1.0))]
-        }
-    };
-    // The impulse per unit step that stops a body: `r = -v_free / h`.
-    let (r0, r1) = (-vx / h, -va / h);
-    let tol = |bound: f64| bound * (1.0 + 1e-12);
-    for mx in modes(cart_hold, c.fc).into_iter().flatten() {
-        for ma in modes(c.tc, c.tc).into_iter().flatten() {
-            let known = |m: Mode, kinetic: f64| match m {
-                Mode::Slide(sign) => -sign * kinetic,
-                _ => 0.0,
-            };
-            let (f, t) = match (mx, ma) {
-                (Mode::Stick, Mode::Stick) => {
-                    let det = b00 * b11 - b01 * b01;
-                    ((b11 * r0 - b01 * r1) / det, (b00 * r1 - b01 * r0) / det)
-                }
-                (Mode::Stick, _) => {
-                    let t = known(ma, c.tc);
-                    ((r0 - b01 * t) / b00, t)
-                }
-                (_, Mode::Stick) => {
-                    let f = known(mx, c.fc);
-                    (f, (r1 - b01 * f) / b11)
-                }
-                _ => (known(mx, c.fc), known(ma, c.tc)),
-            };
-            let nx = if mx == Mode::Stick { 0.0 } else { vx + h * (b00 * f + b01 * t) };
-            let na = if ma == Mode::Stick { 0.0 } else { va + h * (b01 * f + b11 * t) };
-            let ok = |m: Mode, force: f64, v: f64, bound: f64| match m {
-                Mode::Free => true,
-                Mode::Stick => force.abs() <= tol(bound),
-                Mode::Slide(sign) => v * sign > 0.0,
-            };
-            if ok(mx, f, nx, cart_hold) && ok(ma, t, na, c.tc) {
-                return (nx, na);
-            }
-        }
-    }
-    // No combination is consistent only through rounding at a boundary: slide both against
-    // their free velocities.
-    let f = -c.fc * vx.signum();
-    let t = -c.tc * va.signum();
-    (vx + h * (b00 * f + b01 * t), va + h * (b01 * f + b11 * t))
+    let (q, v) = step_mechanism(c, integrator, h, [s.x, s.alpha], [s.x_dot, s.alpha_dot], volts, force);
+    State { x: q[0], alpha: q[1], x_dot: v[0], alpha_dot: v[1] }
 }
 
 #[inline(always)]

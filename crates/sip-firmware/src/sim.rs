@@ -152,6 +152,10 @@ impl Default for DoubleRig {
 }
 
 /// The plant a simulated device carries.
+#[expect(
+    clippy::large_enum_variant,
+    reason = "both plants take over a kilobyte; a box would add an indirection to every step for a fifth of it"
+)]
 #[derive(Debug)]
 enum Model {
     Single(Env),

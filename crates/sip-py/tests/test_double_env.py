@@ -13,6 +13,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import sip_py
 from sip_py import ConfigError, DipEnv, DipVectorEnv, EpisodeOverError, _native
+from sip_py.double import DIP_PARAM_NAMES
 
 RIG = dict(quantize=True, velocity_filter=50.0, sensor_noise=[1e-4, 1e-3, 1e-3, 0, 0, 0], action_delay=1,
            play=0.3, random_taps={"rate_hz": 0.5, "max_delta_alpha_dot": 0.3},
@@ -189,11 +190,31 @@ def test_the_lqr_of_sip_balances_both_links_through_the_python_env():
         assert truncated
 
 
+def test_a_joint_held_by_its_coulomb_friction_keeps_its_bend():
+    # Dry friction on all three bearings through the binding: a joint friction of 1 N m stops
+    # the reset's small relative rate within a step and then holds the bend exactly while the
+    # cart drives the links; without it the links swing apart.
+    assert "tc2" in DIP_PARAM_NAMES
+    for tc2, held in ((1.0, True), (0.0, False)):
+        env = DipEnv(params={"tc2": tc2, "fc": 0.3, "tc": 0.001})
+        obs, _ = env.reset(seed=3)
+        bends = []
+        for k in range(200):
+            obs, _, terminated, _, _ = env.step(np.array([2.0 * np.sin(0.3 * k)]))
+            bends.append(obs[2] - obs[1])
+            if terminated:
+                break
+        spread = max(bends[1:]) - min(bends[1:])
+        assert (spread < 1e-12) == held, (tc2, spread)
+
+
 def test_bad_input_is_refused_by_name():
     with pytest.raises(ConfigError, match="unknown parameter `lp2`"):
         DipEnv(params={"lp2": 1.0})
-    with pytest.raises(ConfigError, match="fc"):
-        DipEnv(params={"fc": 0.5})
+    with pytest.raises(ConfigError, match="tc2"):
+        DipEnv(params={"tc2": -0.5})
+    with pytest.raises(ConfigError, match="fs"):
+        DipEnv(params={"fc": 1.0, "fs": 0.5})
     with pytest.raises(TypeError, match="quantise"):
         DipEnv(quantise=True)
     with pytest.raises(ConfigError, match="m2"):

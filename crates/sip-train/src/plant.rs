@@ -221,8 +221,9 @@ mod tests {
             ("format = \"sip-plant\"\nversion = 1\n[offsets]\nvolts = 5.0\n", "offsets.volts"),
             ("format = \"sip-plant\"\nversion = 1\n[upper]\nm2 = 0.0\n", "upper.m2"),
             ("format = \"sip-plant\"\nversion = 1\n[upper]\nlength = 0.2\n", "length"),
-            // The double pendulum has no dry friction yet: a file of one with it is refused.
-            ("format = \"sip-plant\"\nversion = 1\n[params]\nfc = 0.5\n[upper]\nm2 = 0.1\n", "fc"),
+            ("format = \"sip-plant\"\nversion = 1\n[upper]\ntc2 = -0.1\n", "upper.tc2"),
+            // The cart's friction of a double pendulum's file is checked as a single's.
+            ("format = \"sip-plant\"\nversion = 1\n[params]\nfc = 0.5\nfs = 0.2\n[upper]\nm2 = 0.1\n", "fs"),
         ] {
             let e = PlantFile::from_toml(bad).unwrap_err().to_string();
             assert!(e.contains(field), "{bad}: {e}");
@@ -232,6 +233,10 @@ mod tests {
     #[test]
     fn a_double_pendulums_file_carries_its_upper_link_into_training() {
         let text = "format = \"sip-plant\"\nversion = 1\n[params]\nmp = 0.25\n[upper]\nm2 = 0.2\nl2 = 0.25\n";
+        // Dry friction on all three bearings, as `sip identify` fits the cart's and the pivot's.
+        let dry = "format = \"sip-plant\"\nversion = 1\n[params]\nfc = 0.5\ntc = 0.001\n[upper]\ntc2 = 0.002\n";
+        let d = PlantFile::from_toml(dry).unwrap().double();
+        assert_eq!((d.ip02.fc, d.ip02.tc, d.upper.tc2), (0.5, 0.001, 0.002));
         let p = PlantFile::from_toml(text).unwrap();
         let want = UpperLink { m2: 0.2, l2: 0.25, ..UpperLink::default() };
         assert_eq!(p.upper, Some(want));

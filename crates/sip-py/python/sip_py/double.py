@@ -24,7 +24,7 @@ __all__ = ["DipEnv", "DipVectorEnv", "dip_env_config", "DIP_PARAM_NAMES"]
 # The native defaults, the one source of every default below.
 _DEFAULTS: dict[str, Any] = json.loads(_native.default_dip_env_config())
 #: The double pendulum's own parameters (the joint and the upper link); the IP02's and the lower
-#: link's are `sip_py.PARAM_NAMES` (dry friction excepted: it must stay 0).
+#: link's are `sip_py.PARAM_NAMES`.
 DIP_LINK_NAMES: Tuple[str, ...] = tuple(_DEFAULTS["params"]["upper"])
 #: Every parameter `params=` takes.
 DIP_PARAM_NAMES: Tuple[str, ...] = tuple(_DEFAULTS["params"]["ip02"]) + DIP_LINK_NAMES
@@ -106,7 +106,7 @@ class DipEnv(_Dip, _PlantEnv):
     ## Arguments
     Dynamics keywords (all optional): `params` (overrides by name, `sip_py.double.DIP_PARAM_NAMES`:
     the IP02's and the lower link's as the single pendulum's, and `joint_at`, `joint_mass`,
-    `m2`, `l2`, `b2`), `integrator`, `dt` (s), `x_limit` (m), `alpha_limit` (rad), `max_steps`,
+    `m2`, `l2`, `b2`, `tc2`), `integrator`, `dt` (s), `x_limit` (m), `alpha_limit` (rad), `max_steps`,
     `reset_low`/`reset_high` (6 values), `voltage_limit` (V), `sensor_noise` (6 standard
     deviations: the three encoders' readings, then the three rates), `quantize`,
     `velocity_filter` (rad/s), `tap` (a pendulum tap moves `alpha1_dot`), `play` (V),

@@ -68,6 +68,10 @@ pub struct Stepped {
 }
 
 /// An environment of either plant.
+#[expect(
+    clippy::large_enum_variant,
+    reason = "both plants take over a kilobyte; a box would add an indirection to every step for a fifth of it"
+)]
 #[derive(Debug, Clone)]
 pub enum TrainEnv {
     /// The single pendulum.
