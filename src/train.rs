@@ -203,19 +203,26 @@ pub fn run(args: TrainCommand, out: &mut dyn Write) -> CmdResult {
     if !args.quiet && !stopped {
         // Where the quick start goes next: the `sip` command (on stderr: stdout stays the record).
         let double = cfg.pendulum == sip_train::train::config::Pendulum::Double;
-        crate::note!("{}", next_steps(double, swing, &dir.join("policy.json").display().to_string()));
+        let policy = dir.join("policy.json").display().to_string();
+        crate::note!("{}", next_steps(double, swing, &policy, args.settings.plant.as_deref()));
     }
     exit_status(stopped, outcome.stop, noun, &format!("{noun} cap reached without success"))
 }
 
 /// What a run's policy `policy` goes on to: the `sip` commands that take it (the double
-/// pendulum's swing-up runs in simulation only: no rig or deploy for it).
-fn next_steps(double: bool, swing: bool, policy: &str) -> String {
+/// pendulum's swing-up runs in simulation only: no rig or deploy for it), on the plant file the
+/// run trained for (`plant`) where it had one.
+fn next_steps(double: bool, swing: bool, policy: &str, plant: Option<&str>) -> String {
     let task_flag = match (swing, double) {
         (true, true) => " --double --task swingup",
         (true, false) => " --task swingup",
         (false, true) => " --double",
         (false, false) => "",
+    };
+    // A policy trained for a rig's plant file is judged, and run, on that plant.
+    let task_flag = match plant {
+        Some(file) => format!("{task_flag} --plant {file}"),
+        None => task_flag.to_string(),
     };
     let then = if double && swing {
         "then sip export; the double pendulum's swing-up runs in simulation only".to_string()
@@ -338,19 +345,26 @@ mod tests {
     #[test]
     fn the_next_steps_name_the_commands_that_take_the_policy() {
         let p = "runs/x/policy.json";
-        let single = next_steps(false, false, p);
+        let single = next_steps(false, false, p, None);
         assert!(
             single.starts_with("next: sip eval --weights runs/x/policy.json ")
                 && single.contains("sip rig + sip deploy")
         );
-        assert!(next_steps(false, true, p).contains("sip rig --task swingup + sip deploy --task swingup"));
+        assert!(next_steps(false, true, p, None).contains("sip rig --task swingup + sip deploy --task swingup"));
         // The double pendulum's balance goes to its rig and device; its swing-up stays in simulation.
-        let double = next_steps(true, false, p);
+        let double = next_steps(true, false, p, None);
         assert!(
             double.contains("sip eval --double --weights") && double.contains("sip rig --double + sip deploy --double")
         );
-        let swing = next_steps(true, true, p);
+        let swing = next_steps(true, true, p, None);
         assert!(swing.contains("sip eval --double --task swingup --weights"), "{swing}");
         assert!(swing.contains("swing-up runs in simulation only") && !swing.contains("sip deploy"), "{swing}");
+        // Trained for a rig's plant file: judged and run on it.
+        let rig = next_steps(true, false, p, Some("lab.toml"));
+        assert!(
+            rig.contains("sip eval --double --plant lab.toml --weights")
+                && rig.contains("sip rig --double --plant lab.toml + sip deploy --double --plant lab.toml"),
+            "{rig}"
+        );
     }
 }
