@@ -6,9 +6,11 @@ use serde_json::json;
 use sip_control::{LqrDesign, LqrWeights, lqr};
 use sip_dynamics::{EnvConfig, Params, Pendulum, SamplePeriod, Task};
 use sip_policy::file::Network;
+use sip_train::evaluate::controllers::{check_policy, check_rate, policy_label};
 use sip_train::evaluate::verdict::{comparison, swing_table, swing_verdict, table, verdict};
 use sip_train::evaluate::{
-    BoxedController, Scenario, ScenarioReport, ScenarioSettings, policy_controller, run_scenario,
+    BoxedController, EvalDocument, Scenario, ScenarioReport, ScenarioSettings, evaluate_double, evaluate_single,
+    policy_controller,
 };
 use sip_train::output::{self, PendingFile};
 use sip_train::report::rollout_svg;
@@ -86,7 +88,7 @@ pub fn controllers_from(
 
 /// The policy of the weight file `path` (given as `weights_flag`) for `task` on `pendulum` at
 /// the period `dt`, and its label for reports. A policy of the other pendulum or task is refused
-/// ([`check_task`], [`check_dip_task`]), as is one trained at another period unless
+/// ([`check_policy`]), as is one trained at another period unless
 /// `allow_rate_mismatch` (then a warning). A policy whose training stopped before its gate
 /// passed says so in its label, so in every report.
 fn load_policy(
@@ -98,93 +100,15 @@ fn load_policy(
     allow_rate_mismatch: bool,
 ) -> CmdResult<(Network, String)> {
     let w = Network::load(path).flag(weights_flag)?;
-    let check = if pendulum == Pendulum::Double { check_dip_task } else { check_task };
-    check(&w, task).map_err(|why| usage(format!("{weights_flag} {path}: {why}")))?;
+    check_policy(&w, pendulum, task).map_err(|why| usage(format!("{weights_flag} {path}: {why}")))?;
     if let Err(why) = check_rate(&w, dt) {
         if !allow_rate_mismatch {
             return Err(usage(format!("{weights_flag} {path}: {why}; --allow-rate-mismatch runs it anyway")));
         }
         crate::note!("warning: {weights_flag} {path}: {why}");
     }
-    let failed = w.metadata.get("training").and_then(|t| t.get("success")).and_then(|s| s.as_bool()) == Some(false);
-    let label =
-        if failed { format!("policy {path} (its training did not pass its gate)") } else { format!("policy {path}") };
+    let label = policy_label(path, &w);
     Ok((w, label))
-}
-
-/// The task a weight file was trained for (its `task`, or the `"task"` of the metadata that
-/// files from before the field carry): `None` when the file does not say (files from
-/// elsewhere, or from before the swing-up).
-fn trained_task(w: &Network) -> Option<Task> {
-    w.task.as_deref().or_else(|| w.metadata.get("task").and_then(|t| t.as_str())).and_then(Task::from_name)
-}
-
-/// Whether a policy can run `task`: a swing-up needs the full angle (the sin/cos layout of
-/// version 2), and a policy trained for one task is refused for the other.
-pub fn check_task(w: &Network, task: Task) -> Result<(), String> {
-    if w.inputs.plant() == "double" {
-        return Err(format!(
-            "a double-pendulum policy (inputs \"{}\": x, alpha1, alpha2 and their rates); this run is the single \
-             pendulum's: run it with --double (`sip eval --double`, `sip deploy --double`)",
-            w.inputs.name()
-        ));
-    }
-    let full_circle = w.inputs == sip_policy::net::InputLayout::SinCos;
-    match (task, trained_task(w)) {
-        (Task::SwingUp, _) if !full_circle => {
-            Err("a policy that sees [x, alpha, x_dot, alpha_dot] (inputs \"state\") is a balance policy and \
-             cannot swing up; a swing-up policy sees the sin/cos layout (inputs \"sin_cos\"), or use --controller swingup"
-                .into())
-        }
-        (Task::Balance, Some(Task::SwingUp)) => Err("this policy was trained for the swing-up (its metadata says \
-             task \"swingup\"): run it with --task swingup, or train a balance policy"
-            .into()),
-        (Task::SwingUp, Some(Task::Balance)) => Err("this policy was trained to balance (its metadata says task \
-             \"balance\"): run it with --task balance, or train one with `sip train --task swingup`"
-            .into()),
-        _ => Ok(()),
-    }
-}
-
-/// Whether a double-pendulum policy can run `task`, as [`check_task`] for the single: a
-/// single-pendulum policy is refused, a swing-up needs both links' full angles (inputs
-/// `dip_sin_cos`), and a policy trained for one task is refused for the other.
-pub fn check_dip_task(w: &Network, task: Task) -> Result<(), String> {
-    if w.inputs.plant() != "double" {
-        return Err(format!(
-            "a single-pendulum policy (its {} inputs are \"{}\", task {}); the double pendulum's policies see its six \
-             states (inputs \"dip_state\" or \"dip_sin_cos\"): run it without --double",
-            w.inputs.len(),
-            w.inputs.name(),
-            w.task.as_deref().unwrap_or("unrecorded"),
-        ));
-    }
-    let full_circle = w.inputs == sip_policy::net::InputLayout::DipSinCos;
-    match (task, trained_task(w)) {
-        (Task::SwingUp, _) if !full_circle => Err("a policy that sees both links' angles as they are (inputs \
-             \"dip_state\") is a balance policy and cannot swing up; a double swing-up policy sees their sines and \
-             cosines (inputs \"dip_sin_cos\", `sip train --double --task swingup`)"
-            .into()),
-        (Task::Balance, Some(Task::SwingUp)) => Err("this policy was trained for the double pendulum's swing-up (its \
-             task is \"swingup\"): run it with --task swingup"
-            .into()),
-        (Task::SwingUp, Some(Task::Balance)) => Err("this policy was trained to balance the double pendulum (its \
-             task is \"balance\"): run it with --task balance, or train one with `sip train --double --task swingup`"
-            .into()),
-        _ => Ok(()),
-    }
-}
-
-/// Whether a policy runs at the period it was trained at (files that do not record a period,
-/// from before the field or from elsewhere, are taken at their word: any period).
-pub fn check_rate(w: &Network, dt: SamplePeriod) -> Result<(), String> {
-    match w.sample_period_s.map(SamplePeriod::from_seconds) {
-        Some(Ok(trained)) if !trained.agrees(dt) => {
-            Err(format!("the policy was trained at a sample period of {trained}, this run's is {dt}"))
-        }
-        Some(Err(_)) => Err(format!("its sample_period_s {:?} is not a period in [1e-6, 1] s", w.sample_period_s)),
-        _ => Ok(()),
-    }
 }
 
 /// The one controller of `--weights FILE` or `--controller NAME` for `task`, sampled every `dt`
@@ -243,24 +167,7 @@ pub fn lqr(args: LqrArgs, out: &mut dyn Write) -> CmdResult {
 /// The scenarios `names` (`--scenario`, each once, in the order given; none: all of the task's),
 /// each of which must be one of the task's, else refused naming those it takes.
 fn scenarios_of(names: &[String], pendulum: Pendulum, task: Task) -> CmdResult<Vec<Scenario>> {
-    let all = sip_train::task::on(pendulum, task).info().scenarios;
-    let mut scenarios: Vec<Scenario> = Vec::new();
-    for name in names {
-        let s = Scenario::from_name(name).filter(|s| all.contains(s));
-        let Some(s) = s else {
-            let names: Vec<&str> = all.iter().map(|s| s.name()).collect();
-            let task = if task == Task::SwingUp { "swing-up" } else { "balance" };
-            return Err(usage(format!(
-                "--scenario: {name} is not a scenario of the {} pendulum's {task} (those are {})",
-                pendulum.name(),
-                names.join(", ")
-            )));
-        };
-        if !scenarios.contains(&s) {
-            scenarios.push(s);
-        }
-    }
-    Ok(if scenarios.is_empty() { all.to_vec() } else { scenarios })
+    Scenario::select(names, pendulum, task).map_err(|e| usage(format!("--scenario: {e}")))
 }
 
 /// Run `sip eval`.
@@ -291,17 +198,10 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let mut summary: Vec<(String, Vec<ScenarioReport>)> = Vec::new();
     for (ctrl, label) in ctrls.iter_mut() {
         let started = Instant::now();
-        let mut reports = Vec::new();
-        for (k, s) in scenarios.iter().enumerate() {
-            let mut trace = Vec::new();
-            let tr = plot_dir.as_ref().map(|_| &mut trace);
-            let r = run_scenario(&mut **ctrl, &base, *s, &settings, tr, &interrupted)?;
-            traces[k].push(trace);
-            let complete = r.complete;
-            reports.push(r);
-            if !complete {
-                break;
-            }
+        let (reports, scenario_traces) =
+            evaluate_single(&mut **ctrl, &base, &scenarios, &settings, plot_dir.is_some(), &interrupted)?;
+        for (k, t) in scenario_traces.into_iter().enumerate() {
+            traces[k].push(t);
         }
         let secs = started.elapsed().as_secs_f64();
         let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
@@ -320,15 +220,22 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         writeln!(out, "{verdict}")?;
         let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
         all_complete &= complete;
-        docs.push(json!({
-            "controller": label.clone(),
-            "settings": settings,
-            "task": args.task.name(),
-            "scenarios": reports,
-            "complete": complete,
-            "wall_seconds": secs,
-            "verdict": verdict,
-        }));
+        docs.push(
+            EvalDocument {
+                controller: label,
+                plant: Pendulum::Single.name(),
+                gain: None,
+                task: args.task.name(),
+                seed: args.seed,
+                episodes: args.episodes,
+                settings: &settings,
+                scenarios: &reports,
+                complete,
+                wall_seconds: secs,
+                verdict: Some(&verdict),
+            }
+            .to_json(),
+        );
         summary.push((label.clone(), reports));
         if !complete {
             break;
@@ -390,7 +297,7 @@ pub(crate) type DipController = (Box<dyn sip_control::Controller<6>>, String, Op
 /// The double pendulum's controllers of `task` that `c` names: its LQR (discrete, at `dt`,
 /// designed on `design`; the balance only) and its policies (weight files of a double-pendulum
 /// layout; a single-pendulum policy or one of the other task is refused by name
-/// ([`check_dip_task`]), as is a policy of another rate unless `--allow-rate-mismatch`).
+/// ([`check_policy`]), as is a policy of another rate unless `--allow-rate-mismatch`).
 pub(crate) fn dip_controllers(
     c: &ControllerArgs,
     design: &sip_dynamics::dip::DipParams,
@@ -435,7 +342,7 @@ pub(crate) fn dip_controllers(
 /// pendulum's other controllers and scenarios, a policy of the other task) is refused by name.
 fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     use sip_dynamics::dip_env::DipEnvConfig;
-    use sip_train::evaluate::double::{dip_table, run_dip_scenario};
+    use sip_train::evaluate::double::dip_table;
     let c = &args.controller;
     if c.controller.is_empty() && c.weights.is_empty() {
         return Err(usage("--double: give --controller lqr or --weights FILE (a double-pendulum policy)"));
@@ -462,15 +369,7 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
     let mut all_complete = true;
     for (ctrl, label, gain) in ctrls.iter_mut() {
         let started = Instant::now();
-        let mut reports = Vec::new();
-        for s in &scenarios {
-            let r = run_dip_scenario(&mut **ctrl, &base, *s, &settings, &interrupted)?;
-            let complete = r.complete;
-            reports.push(r);
-            if !complete {
-                break;
-            }
-        }
+        let reports = evaluate_double(&mut **ctrl, &base, &scenarios, &settings, &interrupted)?;
         let secs = started.elapsed().as_secs_f64();
         let episodes: u32 = reports.iter().map(|r| r.episodes).sum();
         writeln!(out, "controller: {label}; seed {}; {episodes} episodes in {secs:.2} s", args.seed)?;
@@ -480,18 +379,22 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         }
         let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
         all_complete &= complete;
-        docs.push(json!({
-            "controller": label.clone(),
-            "plant": "double",
-            "gain": gain,
-            "settings": settings,
-            "task": args.task.name(),
-            "seed": args.seed,
-            "episodes": args.episodes,
-            "scenarios": reports,
-            "complete": complete,
-            "wall_seconds": secs,
-        }));
+        docs.push(
+            EvalDocument {
+                controller: label,
+                plant: Pendulum::Double.name(),
+                gain: gain.as_ref().map(|g| g.as_slice()),
+                task: args.task.name(),
+                seed: args.seed,
+                episodes: args.episodes,
+                settings: &settings,
+                scenarios: &reports,
+                complete,
+                wall_seconds: secs,
+                verdict: None,
+            }
+            .to_json(),
+        );
         if !complete {
             break;
         }

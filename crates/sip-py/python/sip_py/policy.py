@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Optional, Union
+from typing import Any, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -170,6 +170,48 @@ class Policy:
         g = rng if rng is not None else np.random.default_rng()
         z = g.standard_normal(np.shape(mean))
         return float(mean + std * z) if np.ndim(mean) == 0 else np.asarray(mean) + np.asarray(std) * z
+
+    def evaluate(
+        self,
+        *,
+        task: Optional[str] = None,
+        scenarios: Optional[Sequence[str]] = None,
+        episodes: int = 20,
+        seed: int = 0,
+        tap: float = 0.5,
+        params: Optional[Mapping[str, float]] = None,
+        label: str = "policy",
+    ) -> dict[str, Any]:
+        """The held-out scenarios of `sip eval` on this policy (its mean action, by the f32
+        inference that is deployed), the GIL released: the same episodes, statistics and report
+        as `sip eval --weights FILE --json` (or `sip eval --double` for a policy of the double
+        pendulum's inputs), on the nominal plant with `params` overrides by name, at the
+        period the policy was trained at.
+
+        `task` is `"balance"` or `"swingup"` (default: the task the weight file records,
+        else the balance); `scenarios` names some of the task's (default all of them);
+        `episodes` per scenario (20), `seed` of the initial states and noise (0), `tap` the
+        `tap` scenario's pendulum tap in rad/s (0.5). Returns the report: `controller` (`label`),
+        `plant` (`"single"` or `"double"`), `task`, `seed`, `episodes`, `settings`,
+        `scenarios` (one dict per scenario: `survival_rate`, `rms_volts`, ... as in
+        `sip eval --json`), `complete`, `wall_seconds`, `verdict` (the single pendulum's
+        verdict line; None for the double) and `gain` (None). Raises `ConfigError` naming a bad
+        setting or a scenario the policy's task does not have; Ctrl-C raises `KeyboardInterrupt`.
+        A Stable-Baselines3 policy goes through `Policy.from_sb3` first."""
+        settings = {
+            "task": task,
+            "scenarios": list(scenarios) if scenarios is not None else [],
+            "episodes": episodes,
+            "seed": seed,
+            "tap": tap,
+            "params": dict(params) if params is not None else {},
+            "label": label,
+        }
+        try:
+            text = json.dumps(settings, allow_nan=False)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"evaluate: every setting must be a finite number, name or list of names ({e})") from None
+        return json.loads(self._p.evaluate(text))
 
     def predict(
         self,

@@ -43,7 +43,7 @@ use rand::SeedableRng;
 use serde::Serialize;
 use sip_control::Controller;
 use sip_dynamics::{
-    DisturbanceConfig, Env, EnvConfig, RandomTaps, Randomization, SensorConfig, SipRng, State, Tap, Task,
+    DisturbanceConfig, Env, EnvConfig, Pendulum, RandomTaps, Randomization, SensorConfig, SipRng, State, Tap, Task,
 };
 
 /// The stream tag of the `plants` and `rig` scenarios' parameter draws.
@@ -131,6 +131,41 @@ impl Scenario {
     /// [`SWING_UP_PLANTS_FRACTION`]).
     pub const SWING_UP: [Scenario; 5] =
         [Scenario::Nominal, Scenario::Noise, Scenario::Delay, Scenario::Plants, Scenario::Play];
+
+    /// The scenarios of `pendulum`'s `task`, in table order (each task's `TaskInfo` lists the
+    /// same).
+    pub const fn of(pendulum: Pendulum, task: Task) -> &'static [Scenario] {
+        match (pendulum, task) {
+            (Pendulum::Single, Task::Balance) => &Self::ALL,
+            (Pendulum::Single, Task::SwingUp) => &Self::SWING_UP,
+            (Pendulum::Double, Task::Balance) => &Self::DOUBLE,
+            (Pendulum::Double, Task::SwingUp) => Self::DOUBLE_SWING_UP,
+        }
+    }
+
+    /// The scenarios of `names` for `pendulum`'s `task`, in the order given, each once; all of
+    /// the task's ([`Scenario::of`]) when `names` is empty. A name that is not one of them is
+    /// refused: "`X` is not a scenario of the single pendulum's balance (those are ...)".
+    pub fn select<S: AsRef<str>>(names: &[S], pendulum: Pendulum, task: Task) -> Result<Vec<Scenario>, String> {
+        let all = Self::of(pendulum, task);
+        let mut scenarios: Vec<Scenario> = Vec::new();
+        for name in names {
+            let name = name.as_ref();
+            let Some(s) = Scenario::from_name(name).filter(|s| all.contains(s)) else {
+                let names: Vec<&str> = all.iter().map(|s| s.name()).collect();
+                let task = if task == Task::SwingUp { "swing-up" } else { "balance" };
+                return Err(format!(
+                    "{name} is not a scenario of the {} pendulum's {task} (those are {})",
+                    pendulum.name(),
+                    names.join(", ")
+                ));
+            };
+            if !scenarios.contains(&s) {
+                scenarios.push(s);
+            }
+        }
+        Ok(if scenarios.is_empty() { all.to_vec() } else { scenarios })
+    }
 
     /// The name used on the command line and in reports.
     pub const fn name(self) -> &'static str {
