@@ -220,22 +220,8 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         writeln!(out, "{verdict}")?;
         let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
         all_complete &= complete;
-        docs.push(
-            EvalDocument {
-                controller: label,
-                plant: Pendulum::Single.name(),
-                gain: None,
-                task: args.task.name(),
-                seed: args.seed,
-                episodes: args.episodes,
-                settings: &settings,
-                scenarios: &reports,
-                complete,
-                wall_seconds: secs,
-                verdict: Some(&verdict),
-            }
-            .to_json(),
-        );
+        let doc = EvalDocument::new(label, Pendulum::Single, args.task, &settings, &reports, complete, secs);
+        docs.push(EvalDocument { verdict: Some(&verdict), ..doc }.to_json());
         summary.push((label.clone(), reports));
         if !complete {
             break;
@@ -379,22 +365,8 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         }
         let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
         all_complete &= complete;
-        docs.push(
-            EvalDocument {
-                controller: label,
-                plant: Pendulum::Double.name(),
-                gain: gain.as_ref().map(|g| g.as_slice()),
-                task: args.task.name(),
-                seed: args.seed,
-                episodes: args.episodes,
-                settings: &settings,
-                scenarios: &reports,
-                complete,
-                wall_seconds: secs,
-                verdict: None,
-            }
-            .to_json(),
-        );
+        let doc = EvalDocument::new(label, Pendulum::Double, args.task, &settings, &reports, complete, secs);
+        docs.push(EvalDocument { gain: gain.as_ref().map(|g| g.as_slice()), ..doc }.to_json());
         if !complete {
             break;
         }

@@ -143,7 +143,7 @@ pub fn plant_of(
 /// (`[params]`) and joint and upper link (`[upper]`, the defaults of
 /// [`sip_dynamics::dip::UpperLink`] where it has none, as in a single pendulum's file), with the
 /// `--param NAME=VALUE` overrides of either (the single pendulum's names and
-/// `joint_at`, `joint_mass`, `m2`, `l2`, `b2`), validated, and the file's offsets.
+/// `joint_at`, `joint_mass`, `m2`, `l2`, `b2`, `tc2`), validated, and the file's offsets.
 pub fn dip_plant_of(
     flag: &str,
     file: Option<&str>,
@@ -155,7 +155,7 @@ pub fn dip_plant_of(
         None => Default::default(),
     };
     for (name, v) in param_overrides(overrides)? {
-        if params.ip02.set(name, v).is_err() && params.upper.set(name, v).is_err() {
+        if params.set(name, v).is_err() {
             return Err(usage(format!(
                 "--param: unknown parameter `{name}` (those are {}, {})",
                 sip_dynamics::PARAM_NAMES.join(", "),

@@ -148,6 +148,13 @@ impl DipParams {
         Self { ip02: Params::frictionless(), upper: UpperLink { b2: 0.0, ..UpperLink::default() } }
     }
 
+    /// Set a parameter by its name: the single pendulum's ([`crate::PARAM_NAMES`], the IP02
+    /// and the lower link) or the joint's and upper link's ([`UpperLink::NAMES`]);
+    /// [`Error::UnknownParameter`] for another name. Not validated here.
+    pub fn set(&mut self, name: &str, value: f64) -> Result<(), Error> {
+        if UpperLink::NAMES.contains(&name) { self.upper.set(name, value) } else { self.ip02.set(name, value) }
+    }
+
     /// Check every parameter; the error names the first bad one.
     pub fn validate(&self) -> Result<(), Error> {
         self.ip02.validate()?;
@@ -693,6 +700,13 @@ mod tests {
             bad(DipParams { ip02: Params { fc: 1.0, fs: 0.5, ..Params::default() }, ..DipParams::default() }),
             named("fs")
         );
+        // Set by name: the single pendulum's names on the IP02 and lower link, the joint's and
+        // upper link's on them.
+        let mut p = DipParams::default();
+        p.set("tc2", 0.02).unwrap();
+        p.set("mp", 0.3).unwrap();
+        assert_eq!((p.upper.tc2, p.ip02.mp, p.upper.m2), (0.02, 0.3, UpperLink::default().m2));
+        assert_eq!(p.set("l3", 1.0), Err(Error::UnknownParameter));
         let dry = DipParams { ip02: Params { fc: 0.5, tc: 0.01, ..Params::default() }, ..DipParams::default() };
         assert_eq!(bad(DipParams { upper: UpperLink { tc2: 0.01, ..UpperLink::default() }, ..dry }), None);
         assert_eq!(

@@ -442,31 +442,16 @@ fn evaluate_policy(py: Python<'_>, net: &Network, s: &EvalSettings) -> PyResult<
                 } else {
                     sip_train::evaluate::verdict::verdict(&reports)
                 };
-                Ok(EvalDocument {
-                    controller: &s.label,
-                    plant: pendulum.name(),
-                    gain: None,
-                    task: task.name(),
-                    seed: s.seed,
-                    episodes: s.episodes,
-                    settings: &settings,
-                    complete: reports.iter().all(|r| r.complete) && reports.len() == scenarios.len(),
-                    scenarios: &reports,
-                    wall_seconds: started.elapsed().as_secs_f64(),
-                    verdict: Some(&verdict),
-                }
-                .to_json())
+                let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
+                let secs = started.elapsed().as_secs_f64();
+                let doc = EvalDocument::new(&s.label, pendulum, task, &settings, &reports, complete, secs);
+                Ok(EvalDocument { verdict: Some(&verdict), ..doc }.to_json())
             })?
         }
         Pendulum::Double => {
             let mut params = sip_dynamics::dip::DipParams::default();
             for (name, v) in &s.params {
-                let known = if sip_dynamics::dip::UpperLink::NAMES.contains(&name.as_str()) {
-                    params.upper.set(name, *v)
-                } else {
-                    params.ip02.set(name, *v)
-                };
-                known.map_err(|_| {
+                params.set(name, *v).map_err(|_| {
                     config(format!(
                         "params: unknown parameter `{name}` (those are {}, and {})",
                         sip_dynamics::PARAM_NAMES.join(", "),
@@ -480,20 +465,9 @@ fn evaluate_policy(py: Python<'_>, net: &Network, s: &EvalSettings) -> PyResult<
             let base = DipEnvConfig { dt, params, ..task_env };
             run(&mut || {
                 let reports = evaluate_double(&mut f32, &base, &scenarios, &settings, &interrupted)?;
-                Ok(EvalDocument {
-                    controller: &s.label,
-                    plant: pendulum.name(),
-                    gain: None,
-                    task: task.name(),
-                    seed: s.seed,
-                    episodes: s.episodes,
-                    settings: &settings,
-                    complete: reports.iter().all(|r| r.complete) && reports.len() == scenarios.len(),
-                    scenarios: &reports,
-                    wall_seconds: started.elapsed().as_secs_f64(),
-                    verdict: None,
-                }
-                .to_json())
+                let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
+                let secs = started.elapsed().as_secs_f64();
+                Ok(EvalDocument::new(&s.label, pendulum, task, &settings, &reports, complete, secs).to_json())
             })?
         }
     };

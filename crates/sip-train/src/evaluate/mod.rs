@@ -53,7 +53,34 @@ pub struct EvalDocument<'a, R: Serialize> {
     pub verdict: Option<&'a str>,
 }
 
-impl<R: Serialize> EvalDocument<'_, R> {
+impl<'a, R: Serialize> EvalDocument<'a, R> {
+    /// The report of `controller` on `pendulum`'s `task` under `settings`: its `reports`,
+    /// whether every scenario asked for ran to its end, and the wall time; no gain or verdict
+    /// (set them by struct update).
+    pub fn new(
+        controller: &'a str,
+        pendulum: sip_dynamics::Pendulum,
+        task: sip_dynamics::Task,
+        settings: &'a ScenarioSettings,
+        reports: &'a [R],
+        complete: bool,
+        wall_seconds: f64,
+    ) -> Self {
+        Self {
+            controller,
+            plant: pendulum.name(),
+            gain: None,
+            task: task.name(),
+            seed: settings.seed,
+            episodes: settings.episodes,
+            settings,
+            scenarios: reports,
+            complete,
+            wall_seconds,
+            verdict: None,
+        }
+    }
+
     /// The document as JSON, its keys sorted.
     pub fn to_json(&self) -> serde_json::Value {
         serde_json::to_value(self).unwrap_or(serde_json::Value::Null)
