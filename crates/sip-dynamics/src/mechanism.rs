@@ -6,8 +6,8 @@
 //! accelerations at a state under a voltage and an external cart force; [`step_smooth`]
 //! advances it by one step of the smooth schemes of [`Integrator`] (voltage and force held over
 //! the step), and [`step_mechanism`] adds its dry friction. The single pendulum's [`Coeffs`] is
-//! one (`Q = 2`): [`step_smooth`] on it is [`crate::step_with`] bit for bit, and
-//! [`step_mechanism`] is [`crate::step`] (tested); the double pendulum's
+//! one (`Q = 2`): [`step_smooth`] on it is [`crate::step_with`] bit for bit (tested), and
+//! [`crate::step`] with dry friction is [`step_mechanism`] on it; the double pendulum's
 //! [`DipCoeffs`](crate::dip::DipCoeffs) is another (`Q = 3`).
 //!
 //! ## Dry friction
