@@ -444,7 +444,7 @@ pub struct RigArgs {
     /// the device answers version 2's hello with its joint encoder and sends `Sensor3` samples
     /// (`Telemetry3` with `--standalone lqr` or `--standalone-weights` of a double-pendulum
     /// policy). `--plant` and `--param` set its cart and lower link and, with the plant file's
-    /// `[upper]` or `--param joint_at|joint_mass|m2|l2|b2=VALUE`, its joint and upper link
+    /// `[upper]` or `--param joint_at|joint_mass|m2|l2|b2|tc2=VALUE`, its joint and upper link
     /// (default docs/double.md's); `--task swingup` arms it hanging, with no angle limit (the
     /// board `sip check-device` checks).
     #[arg(long)]
@@ -749,7 +749,7 @@ pub struct TrainArgs {
     pub settings: SettingFlags,
     /// A physical parameter of the nominal plant, `NAME=VALUE` in SI units, repeatable
     /// (`params.NAME`; e.g. `--param m=0.57 --param beq=4.3` for the cart without its weight;
-    /// with `--double`, `joint_at`, `joint_mass`, `m2`, `l2`, `b2` are `upper.NAME`).
+    /// with `--double`, `joint_at`, `joint_mass`, `m2`, `l2`, `b2`, `tc2` are `upper.NAME`).
     #[arg(long = "param", value_name = "NAME=VALUE")]
     pub params: Vec<String>,
     /// Per-episode range of a parameter's factor, `NAME=LO,HI`, repeatable; `km_kt` draws the
