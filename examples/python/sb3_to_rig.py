@@ -1,6 +1,6 @@
 """Stable-Baselines3's PPO on the native batch, then to the rig: the trained policy converted to
-a sip weight file (version 2), checked against SB3's own actions, evaluated by `sip eval` and
-exported for firmware.
+a sip weight file (version 2), checked against SB3's own actions, judged on sip eval's held-out
+scenarios (`Policy.evaluate`, then `sip eval` beside the LQR) and exported for firmware.
 
     pip install stable-baselines3           # brings PyTorch
     python examples/python/sb3_to_rig.py    # `sip` on the PATH (cargo install --path .)
@@ -30,6 +30,8 @@ obs = np.random.default_rng(0).normal(0, 0.05, (100, 4)).astype(np.float32)
 sb3, _ = model.predict(obs, deterministic=True)
 ours = np.clip(policy.mean_action(obs.astype(np.float64)) / 10.0, -1, 1)
 print(f"converted: widths {policy.widths}; largest difference from SB3's actions {np.abs(ours - sb3.ravel()).max():.1e}")
+report = policy.evaluate(scenarios=["nominal", "rig"], episodes=10)   # sip eval's scenarios, in Python
+print("held out:", {r["scenario"]: r["survival_rate"] for r in report["scenarios"]}, report["verdict"])
 path = os.path.join(out, "sb3_policy.json")
 policy.save(path)
 subprocess.run([sip, "eval", "--weights", path, "--controller", "lqr", "--scenario", "nominal", "--scenario", "rig",

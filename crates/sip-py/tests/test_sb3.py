@@ -98,6 +98,15 @@ def test_ppo_learns_to_balance_on_the_native_batch(tmp_path):
         r = subprocess.run([sip, "eval", "--weights", path, "--scenario", "nominal", "--episodes", "10"],
                            capture_output=True, text=True, timeout=300)
         assert r.returncode == 0 and "| nominal | 10 | 100 %" in r.stdout, r.stdout + r.stderr
+        # The same judgement from Python: `Policy.evaluate` runs sip eval's episodes.
+        import json
+        r = subprocess.run([sip, "eval", "--weights", path, "--scenario", "nominal", "--scenario", "rig",
+                            "--episodes", "10", "--json", "-"], capture_output=True, text=True, timeout=300)
+        cli = json.loads(r.stdout[r.stdout.index("{"):])
+        ours = p.evaluate(scenarios=["nominal", "rig"], episodes=10)
+        assert len(cli["scenarios"]) == len(ours["scenarios"]) == 2
+        for a, b in zip(cli["scenarios"], ours["scenarios"]):
+            assert (a["scenario"], a["survived"], a["rms_volts"]) == (b["scenario"], b["survived"], b["rms_volts"])
 
 
 def test_the_sb3_example_runs(tmp_path):
@@ -110,6 +119,7 @@ def test_the_sb3_example_runs(tmp_path):
     r = subprocess.run([sys.executable, os.path.join(root, "examples", "python", "sb3_to_rig.py")],
                        capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "held out: {'nominal'" in r.stdout, r.stdout
     assert "widths [4, 64, 64, 2]" in r.stdout and "| controller | nominal: success / RMS x (mm) / RMS V / saturated | rig: success" in r.stdout, r.stdout
     assert (tmp_path / "export" / "sip_policy.onnx").exists()
 
