@@ -218,9 +218,9 @@ pub fn eval(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         }
         let verdict = if swing { swing_verdict(&reports) } else { verdict(&reports) };
         writeln!(out, "{verdict}")?;
-        let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
+        let doc = EvalDocument::new(label, Pendulum::Single, args.task, &settings, &reports, scenarios.len(), secs);
+        let complete = doc.complete;
         all_complete &= complete;
-        let doc = EvalDocument::new(label, Pendulum::Single, args.task, &settings, &reports, complete, secs);
         docs.push(EvalDocument { verdict: Some(&verdict), ..doc }.to_json());
         summary.push((label.clone(), reports));
         if !complete {
@@ -363,9 +363,9 @@ fn eval_double(args: EvalArgs, out: &mut dyn Write) -> CmdResult {
         if let Some(g) = reports.iter().find_map(|r| r.region.clone()) {
             regions.push((label.clone(), g));
         }
-        let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
+        let doc = EvalDocument::new(label, Pendulum::Double, args.task, &settings, &reports, scenarios.len(), secs);
+        let complete = doc.complete;
         all_complete &= complete;
-        let doc = EvalDocument::new(label, Pendulum::Double, args.task, &settings, &reports, complete, secs);
         docs.push(EvalDocument { gain: gain.as_ref().map(|g| g.as_slice()), ..doc }.to_json());
         if !complete {
             break;

@@ -178,7 +178,7 @@ impl DipParams {
             b2: u.b2,
             g: p.g,
             fc: p.fc,
-            fs: p.fs.max(p.fc),
+            fs: p.cart_friction_at_rest(),
             tc: p.tc,
             tc2: u.tc2,
         }
@@ -244,12 +244,10 @@ fn solve_sym3(m: [f64; 6], r: [f64; 3]) -> [f64; 3] {
 }
 
 impl DipCoeffs {
-    /// The mass matrix `M(q)` at the link angles `a1`, `a2` (its upper triangle, row by row).
+    /// The mass matrix `M(q)` (its upper triangle, row by row) from `cos a1`, `cos a2` and
+    /// `cos(a1 - a2)`.
     #[inline(always)]
-    fn mass_matrix(&self, a1: f64, a2: f64) -> [f64; 6] {
-        let (s1, c1) = sin_cos(a1);
-        let (s2, c2) = sin_cos(a2);
-        let c12 = c1 * c2 + s1 * s2;
+    fn mass_matrix(&self, c1: f64, c2: f64, c12: f64) -> [f64; 6] {
         [self.mt, -self.h1 * c1, -self.h2 * c2, self.i1, self.k12 * c12, self.i2]
     }
 }
@@ -262,7 +260,7 @@ impl Mechanism<3> for DipCoeffs {
         let (s12, c12) = (s1 * c2 - c1 * s2, c1 * c2 + s1 * s2);
         let (w1, w2) = (v[1] * v[1], v[2] * v[2]);
         let rel = v[1] - v[2];
-        let m = [self.mt, -self.h1 * c1, -self.h2 * c2, self.i1, self.k12 * c12, self.i2];
+        let m = self.mass_matrix(c1, c2, c12);
         let f = [
             self.fv * volts - self.bx * v[0] - self.h1 * s1 * w1 - self.h2 * s2 * w2 + force,
             self.h1 * self.g * s1 - self.k12 * s12 * w2 - self.b1 * v[1] - self.b2 * rel,
@@ -284,7 +282,9 @@ impl Mechanism<3> for DipCoeffs {
     /// `W = T^-1 M^-1 T^-T` for the bearings' rates `u = T^-1 v = (x_dot, a1_dot, a2_dot -
     /// a1_dot)`.
     fn bearing_inverse_mass(&self, q: &[f64; 3]) -> [[f64; 3]; 3] {
-        let ([b00, b01, b02, b11, b12, b22], inv_det) = adjugate_sym3(self.mass_matrix(q[1], q[2]));
+        let (s1, c1) = sin_cos(q[1]);
+        let (s2, c2) = sin_cos(q[2]);
+        let ([b00, b01, b02, b11, b12, b22], inv_det) = adjugate_sym3(self.mass_matrix(c1, c2, c1 * c2 + s1 * s2));
         let (b00, b01, b02, b11, b12, b22) =
             (b00 * inv_det, b01 * inv_det, b02 * inv_det, b11 * inv_det, b12 * inv_det, b22 * inv_det);
         let (w02, w12) = (b02 - b01, b12 - b11);

@@ -28,7 +28,7 @@
 //! [`step_with`], bit for bit.
 
 use crate::eom::{State, accel_with};
-use crate::mechanism::step_mechanism;
+use crate::mechanism::{Mechanism, step_mechanism};
 use crate::params::Coeffs;
 
 /// Integration scheme for one step of length `h`.
@@ -105,7 +105,7 @@ pub fn euler_update(semi_implicit: bool, h: f64, s: &State, xdd: f64, add: f64) 
 /// [`step_with`].
 #[inline(always)]
 pub fn step(c: &Coeffs, integrator: Integrator, h: f64, s: State, volts: f64, force: f64) -> State {
-    if c.fc == 0.0 && c.fs == 0.0 && c.tc == 0.0 {
+    if c.dry_friction().is_none() {
         return step_with(c, integrator, h, s, volts, force);
     }
     let (q, v) = step_mechanism(c, integrator, h, [s.x, s.alpha], [s.x_dot, s.alpha_dot], volts, force);

@@ -239,6 +239,13 @@ impl Params {
         self.kg * self.kt / (self.rm * self.r)
     }
 
+    /// The cart's friction bound at rest, N: `fs`, or `fc` where `fs` is 0 (no stiction beyond
+    /// the Coulomb level).
+    #[inline(always)]
+    pub fn cart_friction_at_rest(&self) -> f64 {
+        self.fs.max(self.fc)
+    }
+
     /// Whether any dry friction (Coulomb or stiction) is modelled.
     #[inline(always)]
     pub fn has_dry_friction(&self) -> bool {
@@ -277,7 +284,7 @@ impl Params {
             a_f: 3.0 * r2 / lp,
             a_t: 3.0 * ig / (self.mp * lp * lp),
             fc: self.fc,
-            fs: self.fs.max(self.fc),
+            fs: self.cart_friction_at_rest(),
             tc: self.tc,
         }
     }

@@ -442,9 +442,8 @@ fn evaluate_policy(py: Python<'_>, net: &Network, s: &EvalSettings) -> PyResult<
                 } else {
                     sip_train::evaluate::verdict::verdict(&reports)
                 };
-                let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
                 let secs = started.elapsed().as_secs_f64();
-                let doc = EvalDocument::new(&s.label, pendulum, task, &settings, &reports, complete, secs);
+                let doc = EvalDocument::new(&s.label, pendulum, task, &settings, &reports, scenarios.len(), secs);
                 Ok(EvalDocument { verdict: Some(&verdict), ..doc }.to_json())
             })?
         }
@@ -465,9 +464,8 @@ fn evaluate_policy(py: Python<'_>, net: &Network, s: &EvalSettings) -> PyResult<
             let base = DipEnvConfig { dt, params, ..task_env };
             run(&mut || {
                 let reports = evaluate_double(&mut f32, &base, &scenarios, &settings, &interrupted)?;
-                let complete = reports.iter().all(|r| r.complete) && reports.len() == scenarios.len();
                 let secs = started.elapsed().as_secs_f64();
-                Ok(EvalDocument::new(&s.label, pendulum, task, &settings, &reports, complete, secs).to_json())
+                Ok(EvalDocument::new(&s.label, pendulum, task, &settings, &reports, scenarios.len(), secs).to_json())
             })?
         }
     };

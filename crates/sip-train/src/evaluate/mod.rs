@@ -53,19 +53,38 @@ pub struct EvalDocument<'a, R: Serialize> {
     pub verdict: Option<&'a str>,
 }
 
-impl<'a, R: Serialize> EvalDocument<'a, R> {
-    /// The report of `controller` on `pendulum`'s `task` under `settings`: its `reports`,
-    /// whether every scenario asked for ran to its end, and the wall time; no gain or verdict
-    /// (set them by struct update).
+/// A scenario's report that says whether it ran to its end.
+pub trait Completed {
+    /// The scenario ran to its end (not interrupted).
+    fn completed(&self) -> bool;
+}
+
+impl Completed for ScenarioReport {
+    fn completed(&self) -> bool {
+        self.complete
+    }
+}
+
+impl Completed for double::DipReport {
+    fn completed(&self) -> bool {
+        self.complete
+    }
+}
+
+impl<'a, R: Serialize + Completed> EvalDocument<'a, R> {
+    /// The report of `controller` on `pendulum`'s `task` under `settings`: its `reports` of
+    /// the `asked` scenarios (complete when all of them ran to their end) and the wall time;
+    /// no gain or verdict (set them by struct update).
     pub fn new(
         controller: &'a str,
         pendulum: sip_dynamics::Pendulum,
         task: sip_dynamics::Task,
         settings: &'a ScenarioSettings,
         reports: &'a [R],
-        complete: bool,
+        asked: usize,
         wall_seconds: f64,
     ) -> Self {
+        let complete = reports.len() == asked && reports.iter().all(Completed::completed);
         Self {
             controller,
             plant: pendulum.name(),

@@ -132,8 +132,7 @@ impl Scenario {
     pub const SWING_UP: [Scenario; 5] =
         [Scenario::Nominal, Scenario::Noise, Scenario::Delay, Scenario::Plants, Scenario::Play];
 
-    /// The scenarios of `pendulum`'s `task`, in table order (each task's `TaskInfo` lists the
-    /// same).
+    /// The scenarios of `pendulum`'s `task`, in table order (what each task's `TaskInfo` lists).
     pub const fn of(pendulum: Pendulum, task: Task) -> &'static [Scenario] {
         match (pendulum, task) {
             (Pendulum::Single, Task::Balance) => &Self::ALL,

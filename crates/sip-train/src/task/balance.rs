@@ -31,7 +31,7 @@ pub struct Balance;
 pub const INFO: TaskInfo = TaskInfo {
     inputs: InputLayout::State,
     success: Success::Survived,
-    scenarios: &Scenario::ALL,
+    scenarios: Scenario::of(sip_dynamics::Pendulum::Single, sip_dynamics::Task::Balance),
     run_dir: "runs/seed",
     trial_noun: "trial",
 };

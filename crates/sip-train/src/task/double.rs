@@ -41,7 +41,7 @@ pub struct DoubleBalance;
 pub const INFO: TaskInfo = TaskInfo {
     inputs: InputLayout::DipState,
     success: Success::Survived,
-    scenarios: &Scenario::DOUBLE,
+    scenarios: Scenario::of(sip_dynamics::Pendulum::Double, sip_dynamics::Task::Balance),
     run_dir: "runs/double-seed",
     trial_noun: "trial",
 };

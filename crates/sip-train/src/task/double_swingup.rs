@@ -32,7 +32,7 @@ pub struct DoubleSwingUp;
 pub const INFO: TaskInfo = TaskInfo {
     inputs: InputLayout::DipSinCos,
     success: Success::SWING_UP,
-    scenarios: Scenario::DOUBLE_SWING_UP,
+    scenarios: Scenario::of(sip_dynamics::Pendulum::Double, sip_dynamics::Task::SwingUp),
     run_dir: "runs/double-swingup-seed",
     trial_noun: "episode",
 };

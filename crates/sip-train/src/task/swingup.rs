@@ -27,7 +27,7 @@ pub struct SwingUp;
 pub const INFO: TaskInfo = TaskInfo {
     inputs: InputLayout::SinCos,
     success: Success::SWING_UP,
-    scenarios: &Scenario::SWING_UP,
+    scenarios: Scenario::of(sip_dynamics::Pendulum::Single, sip_dynamics::Task::SwingUp),
     run_dir: "runs/swingup-seed",
     trial_noun: "episode",
 };
