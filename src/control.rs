@@ -72,12 +72,9 @@ pub fn controllers_from(
         None => *params,
     };
     let params = &design;
-    let custom = args.q.is_some() || args.r.is_some();
     let mut out = Vec::new();
     for c in &args.controller {
-        let label =
-            if custom { format!("{} (Q {:?}, R {})", c.name(), weights.q, weights.r) } else { c.name().to_string() };
-        out.push((c.build(params, dt, &weights)?, label));
+        out.push((c.build(params, dt, &weights)?, c.label(&weights)));
     }
     for path in &args.weights {
         let (w, label) = load_policy(path, weights_flag, Pendulum::Single, task, dt, args.allow_rate_mismatch)?;
@@ -308,7 +305,7 @@ pub(crate) fn dip_controllers(
     if !c.controller.is_empty() {
         let weights = lqr_weights_or(c, LqrWeights::DIP)?;
         let lqr = Lqr::dip(design, &weights, LqrDesign::Discrete { dt }).map_err(|e| usage(format!("--q/--r: {e}")))?;
-        let label = format!("lqr (double pendulum, Q {:?}, R {})", weights.q, weights.r);
+        let label = sip_train::evaluate::controllers::dip_lqr_label(&weights);
         ctrls.push((Box::new(lqr), label, Some(lqr.gain())));
     }
     for path in &c.weights {

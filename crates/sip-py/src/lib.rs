@@ -17,6 +17,7 @@ use sip_dynamics::{BatchEnv, Env, EnvConfig, Integrator, SamplePeriod, State};
 
 mod control;
 mod double;
+mod evaluate;
 mod native_batch;
 mod native_env;
 mod policy;
@@ -297,6 +298,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<NativeVectorEnv>()?;
     m.add_class::<policy::Policy>()?;
     m.add_class::<control::NativeController>()?;
+    m.add_function(wrap_pyfunction!(control::default_lqr_weights, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(policy::train, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::sweep_runs, m)?)?;

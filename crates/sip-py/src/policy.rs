@@ -4,6 +4,7 @@
 /// 320 MB of input and output together).
 pub const MAX_ROWS: usize = 10_000_000;
 
+use crate::evaluate::{EvalSettings, Subject};
 use crate::{ConfigError, TrainingError, WeightFileError};
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -195,9 +196,7 @@ impl Policy {
     /// [`EvalSettings`] for `settings_json`): the JSON of `sip eval --json`'s report for it.
     /// Ctrl-C stops the evaluation and raises `KeyboardInterrupt`.
     fn evaluate(&self, py: Python<'_>, settings_json: &str) -> PyResult<String> {
-        let settings: EvalSettings =
-            serde_json::from_str(settings_json).map_err(|e| ConfigError::new_err(format!("evaluate: {e}")))?;
-        evaluate_policy(py, &self.net, &settings)
+        evaluate_policy(py, &self.net, &EvalSettings::parse(settings_json)?)
     }
 
     /// Output and input scaling as a dict (`obs_scale`, `mean_scale`, `std_scale`, `std_floor`).
@@ -349,125 +348,24 @@ pub(crate) fn trained_weights(cfg: &TrainConfig, out: &sip_train::Outcome) -> Ne
     sip_train::report::weight_file(cfg, out, concat!("sip_py ", env!("CARGO_PKG_VERSION")))
 }
 
-/// What `Policy.evaluate` takes (the flags of `sip eval`).
-#[derive(Debug, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct EvalSettings {
-    /// `balance` or `swingup`; default the task the policy was trained for (`balance` where its
-    /// file does not say).
-    #[serde(default)]
-    task: Option<String>,
-    /// Scenario names; default every one of the policy's pendulum and task.
-    #[serde(default)]
-    scenarios: Vec<String>,
-    /// Episodes per scenario.
-    episodes: u32,
-    /// The seed of the initial states and noise.
-    seed: u64,
-    /// The `tap` scenario's pendulum tap, rad/s.
-    tap: f64,
-    /// Parameter overrides by name on the nominal plant (the double pendulum's `[upper]`
-    /// names too).
-    #[serde(default)]
-    params: std::collections::BTreeMap<String, f64>,
-    /// The policy's label in the report.
-    label: String,
-}
-
 /// [`Policy::evaluate`]: the scenarios of the policy's pendulum (by its input layout) and task
-/// on the nominal plant with `params` applied, at the period the policy was trained at, through
-/// the one evaluation of `sip eval` ([`sip_train::evaluate::evaluate_single`],
-/// [`sip_train::evaluate::evaluate_double`]) and its report ([`sip_train::evaluate::EvalDocument`]).
+/// (default the one its file records, else the balance; the other pendulum's or task's policy
+/// refused by [`check_policy`]) on the paper's plant with `params` applied, at the period the
+/// policy was trained at, by the f32 inference that is deployed.
 fn evaluate_policy(py: Python<'_>, net: &Network, s: &EvalSettings) -> PyResult<String> {
     use sip_train::evaluate::controllers::{check_policy, trained_task};
-    use sip_train::evaluate::{EvalDocument, Scenario, ScenarioSettings, deployed, evaluate_double, evaluate_single};
     let config = |e: String| ConfigError::new_err(format!("evaluate: {e}"));
     let pendulum = if net.inputs.plant() == "double" { Pendulum::Double } else { Pendulum::Single };
-    let task = match &s.task {
-        Some(name) => Task::from_name(name).ok_or_else(|| config(format!("task {name:?}: balance or swingup")))?,
-        None => trained_task(net).unwrap_or(Task::Balance),
-    };
+    let task = s.task_or(trained_task(net).unwrap_or(Task::Balance))?;
     check_policy(net, pendulum, task).map_err(config)?;
-    let scenarios = Scenario::select(&s.scenarios, pendulum, task).map_err(|e| config(format!("scenarios: {e}")))?;
-    let settings =
-        ScenarioSettings { episodes: s.episodes, seed: s.seed, tap_alpha_dot: s.tap, ..ScenarioSettings::default() };
-    settings.validate().map_err(|e| config(e.to_string()))?;
     let dt = match net.sample_period_s {
         Some(h) => sip_dynamics::SamplePeriod::from_seconds(h).map_err(|e| config(format!("sample_period_s: {e}")))?,
         None => sip_dynamics::SamplePeriod::PAPER,
     };
-    let mut f32 = deployed(net).map_err(|e| WeightFileError::new_err(e.to_string()))?;
-    // Ctrl-C is checked every 1024 steps from the evaluation's own thread (Python runs its
-    // signal handlers in the main thread only), the GIL taken for the check alone.
-    let stop = AtomicBool::new(false);
-    let steps = std::sync::atomic::AtomicU32::new(0);
-    let signal: std::sync::Mutex<Option<PyErr>> = std::sync::Mutex::new(None);
-    let interrupted = || {
-        if steps.fetch_add(1, Ordering::Relaxed) % 1024 == 1023
-            && let Err(e) = Python::attach(|py| py.check_signals())
-        {
-            stop.store(true, Ordering::Relaxed);
-            if let Ok(mut slot) = signal.lock() {
-                *slot = Some(e);
-            }
-        }
-        stop.load(Ordering::Relaxed)
+    let mut f32 = sip_train::evaluate::deployed(net).map_err(|e| WeightFileError::new_err(e.to_string()))?;
+    let subject = match pendulum {
+        Pendulum::Single => Subject::Single(&mut f32, Default::default()),
+        Pendulum::Double => Subject::Double(&mut f32, Default::default(), None),
     };
-    let started = std::time::Instant::now();
-    let run = |work: &mut (dyn FnMut() -> Result<serde_json::Value, sip_train::Error> + Send)| {
-        let out = py.detach(work);
-        if let Some(e) = signal.lock().ok().and_then(|mut s| s.take()) {
-            return Err(e);
-        }
-        out.map_err(|e| config(e.to_string()))
-    };
-    let doc = match pendulum {
-        Pendulum::Single => {
-            let mut params = sip_dynamics::Params::default();
-            for (name, v) in &s.params {
-                params.set(name, *v).map_err(|_| {
-                    config(format!(
-                        "params: unknown parameter `{name}` (those are {})",
-                        sip_dynamics::PARAM_NAMES.join(", ")
-                    ))
-                })?;
-            }
-            params.validate().map_err(|e| config(format!("params: {e}")))?;
-            let task_env = if task == Task::SwingUp { sip_dynamics::EnvConfig::swing_up() } else { Default::default() };
-            let base = sip_dynamics::EnvConfig { dt, params, ..task_env };
-            run(&mut || {
-                let (reports, _) = evaluate_single(&mut f32, &base, &scenarios, &settings, false, &interrupted)?;
-                let verdict = if task == Task::SwingUp {
-                    sip_train::evaluate::verdict::swing_verdict(&reports)
-                } else {
-                    sip_train::evaluate::verdict::verdict(&reports)
-                };
-                let secs = started.elapsed().as_secs_f64();
-                let doc = EvalDocument::new(&s.label, pendulum, task, &settings, &reports, scenarios.len(), secs);
-                Ok(EvalDocument { verdict: Some(&verdict), ..doc }.to_json())
-            })?
-        }
-        Pendulum::Double => {
-            let mut params = sip_dynamics::dip::DipParams::default();
-            for (name, v) in &s.params {
-                params.set(name, *v).map_err(|_| {
-                    config(format!(
-                        "params: unknown parameter `{name}` (those are {}, and {})",
-                        sip_dynamics::PARAM_NAMES.join(", "),
-                        sip_dynamics::dip::UpperLink::NAMES.join(", ")
-                    ))
-                })?;
-            }
-            params.validate().map_err(|e| config(format!("params: {e}")))?;
-            use sip_dynamics::dip_env::DipEnvConfig;
-            let task_env = if task == Task::SwingUp { DipEnvConfig::swing_up() } else { DipEnvConfig::default() };
-            let base = DipEnvConfig { dt, params, ..task_env };
-            run(&mut || {
-                let reports = evaluate_double(&mut f32, &base, &scenarios, &settings, &interrupted)?;
-                let secs = started.elapsed().as_secs_f64();
-                Ok(EvalDocument::new(&s.label, pendulum, task, &settings, &reports, scenarios.len(), secs).to_json())
-            })?
-        }
-    };
-    Ok(doc.to_string())
+    crate::evaluate::evaluate(py, subject, task, dt, "policy", s)
 }

@@ -1,13 +1,15 @@
-"""`Policy.evaluate`: the held-out scenarios of `sip eval` from Python."""
+"""`Policy.evaluate` and `Controller.evaluate`: the held-out scenarios of `sip eval` from Python."""
 
 import json
+import os
 import pathlib
+import subprocess
 
 import numpy as np
 import pytest
 
 import sip_py
-from sip_py import ConfigError
+from sip_py import ConfigError, Controller
 
 FIXTURES = pathlib.Path(__file__).resolve().parents[3] / "tests" / "fixtures"
 KEYS = {"controller", "plant", "gain", "task", "seed", "episodes", "settings", "scenarios", "complete",
@@ -84,3 +86,91 @@ def test_bad_settings_are_refused_by_name():
         double.evaluate(params={"tc2": -1.0})
     with pytest.raises(ConfigError, match="finite"):
         swing.evaluate(tap=float("nan"))
+
+
+def sip_eval(*args):
+    """`sip eval ... --json -`'s report (the `SIP_BIN` the test command builds), wall time aside."""
+    sip = os.environ.get("SIP_BIN")
+    if not sip:
+        pytest.skip("SIP_BIN not set (the test command sets it)")
+    out = subprocess.run([sip, "eval", *args, "--json", "-"], capture_output=True, text=True, check=True).stdout
+    doc = json.loads(out[out.index("{"):])
+    doc.pop("wall_seconds")
+    return doc
+
+
+@pytest.mark.parametrize(
+    "make, flags",
+    [
+        (lambda: Controller("lqr"), ["--controller", "lqr"]),
+        (lambda: Controller("pid"), ["--controller", "pid"]),
+        (lambda: Controller("lqr", q=(10, 40, 0, 0), r=1e-3), ["--controller", "lqr", "--q", "10,40,0,0", "--r", "1e-3"]),
+        (lambda: Controller("swingup"), ["--controller", "swingup", "--task", "swingup"]),
+        (lambda: Controller("lqr", pendulum="double"), ["--double", "--controller", "lqr"]),
+    ],
+)
+def test_a_controllers_evaluation_is_sip_evals(make, flags):
+    # The same episodes, figures, label and verdict (or, for the double pendulum's LQR, gain)
+    # as `sip eval --controller NAME --json`.
+    r = make().evaluate(episodes=4, seed=3)
+    r.pop("wall_seconds")
+    assert r == sip_eval(*flags, "--episodes", "4", "--seed", "3")
+
+
+def test_a_controller_is_evaluated_on_its_design_plant_or_the_plant_given(tmp_path):
+    plant = tmp_path / "plant.toml"
+    plant.write_text('format = "sip-plant"\nversion = 1\n[params]\nlp = 0.36\nfc = 0.4\n')
+    on_its_plant = Controller("lqr", params={"lp": 0.36, "fc": 0.4}).evaluate(scenarios=["nominal", "rig"], episodes=4)
+    on_its_plant.pop("wall_seconds")
+    assert on_its_plant == sip_eval("--controller", "lqr", "--plant", str(plant), "--scenario", "nominal",
+                                    "--scenario", "rig", "--episodes", "4")
+    # Designed for the paper's plant, run on the file's: `--design-plant` of the paper's plant.
+    paper = tmp_path / "paper.toml"
+    paper.write_text('format = "sip-plant"\nversion = 1\n[params]\n')
+    mismatch = Controller("lqr").evaluate(scenarios=["nominal", "rig"], episodes=4, params={"lp": 0.36, "fc": 0.4})
+    mismatch.pop("wall_seconds")
+    assert mismatch == sip_eval("--controller", "lqr", "--plant", str(plant), "--design-plant", str(paper),
+                                "--scenario", "nominal", "--scenario", "rig", "--episodes", "4")
+    assert mismatch["scenarios"] != on_its_plant["scenarios"]
+
+
+def test_a_controllers_evaluation_judges_it_and_leaves_the_object_as_it_was():
+    lqr = Controller("lqr").evaluate(scenarios=["nominal", "tap"], episodes=5)
+    assert [s["survival_rate"] for s in lqr["scenarios"]] == [1.0, 1.0]
+    assert lqr["verdict"].startswith("verdict: ") and lqr["controller"] == "lqr"
+    # The swing-up's scenarios from hanging: the energy law swings up, the LQR cannot.
+    up = Controller("swingup").evaluate(scenarios=["nominal"], episodes=5)
+    assert up["task"] == "swingup" and up["scenarios"][0]["swingup"]["succeeded"] == 5
+    down = Controller("lqr").evaluate(task="swingup", scenarios=["nominal"], episodes=5)
+    assert down["scenarios"][0]["swingup"]["succeeded"] == 0
+    # The PID integrates: an evaluation between two calls does not move its state.
+    a, b = Controller("pid"), Controller("pid")
+    obs = [0.01, 0.02, 0.0, 0.0]
+    a(obs), b(obs)
+    a.evaluate(scenarios=["nominal"], episodes=2)
+    assert a(obs) == b(obs)
+    dip = Controller("lqr", pendulum="double", params={"tc2": 0.001}).evaluate(scenarios=["nominal"], episodes=3)
+    assert dip["plant"] == "double" and len(dip["gain"]) == 6
+    assert dip["gain"] == Controller("lqr", pendulum="double", params={"tc2": 0.001}).gain.tolist()
+
+
+def test_bad_controller_settings_are_refused_by_name():
+    with pytest.raises(ConfigError, match="'lqr'.*single-pendulum designs"):
+        Controller("pid", pendulum="double")
+    with pytest.raises(ConfigError, match="pendulum must be 'single' or 'double'"):
+        Controller("lqr", pendulum="triple")
+    with pytest.raises(ConfigError, match="q must have 6 entries"):
+        Controller("lqr", pendulum="double", q=(1, 1, 0, 0))
+    with pytest.raises(ConfigError, match="unknown parameter `m2`"):
+        Controller("lqr", params={"m2": 0.1})
+    with pytest.raises(ValueError, match=r"shape \(6,\)"):
+        Controller("lqr", pendulum="double")([0.0, 0.0, 0.0, 0.0])
+    lqr = Controller("lqr")
+    with pytest.raises(ConfigError, match="region is not a scenario of the single pendulum's swing-up"):
+        lqr.evaluate(task="swingup", scenarios=["region"])
+    with pytest.raises(ConfigError, match="hover is not a scenario of the single pendulum's balance"):
+        lqr.evaluate(scenarios=["hover"])
+    with pytest.raises(ConfigError, match="unknown parameter `lp2`"):
+        lqr.evaluate(params={"lp2": 1.0})
+    with pytest.raises(ConfigError, match="episodes"):
+        lqr.evaluate(episodes=0)

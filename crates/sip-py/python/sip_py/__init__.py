@@ -8,7 +8,8 @@
 * `simulate` — open-loop rollouts, the same numbers as `sip simulate`.
 * `Policy` — weight files (`sip-policy` JSON) with the f32 no-alloc inference.
 * `train` — the Rust trainer (VPG, PPO, ARS; the `train` binary's settings and defaults).
-* `Controller` — LQR, PID, SDRE and the energy swing-up (the Rust `sip-control`).
+* `Controller` — LQR, PID, SDRE and the energy swing-up, the double pendulum's LQR (the Rust
+  `sip-control`), and `sip eval`'s scenarios on them (`Controller.evaluate`).
 * `sip_py.sb3.SipVecEnv` — Stable-Baselines3's `VecEnv` over the native batch (needs SB3).
 * `sweep` — `sip sweep`'s study on Ray Tune, locally or on a cluster (the `ray` extra).
 * `errors` — `SipError` and its subclasses.

@@ -180,7 +180,7 @@ class Policy:
         seed: int = 0,
         tap: float = 0.5,
         params: Optional[Mapping[str, float]] = None,
-        label: str = "policy",
+        label: Optional[str] = None,
     ) -> dict[str, Any]:
         """The held-out scenarios of `sip eval` on this policy (its mean action, by the f32
         inference that is deployed), the GIL released: the same episodes, statistics and report
@@ -191,8 +191,8 @@ class Policy:
         `task` is `"balance"` or `"swingup"` (default: the task the weight file records,
         else the balance); `scenarios` names some of the task's (default all of them);
         `episodes` per scenario (20), `seed` of the initial states and noise (0), `tap` the
-        `tap` scenario's pendulum tap in rad/s (0.5). Returns the report: `controller` (`label`),
-        `plant` (`"single"` or `"double"`), `task`, `seed`, `episodes`, `settings`,
+        `tap` scenario's pendulum tap in rad/s (0.5). Returns the report: `controller`
+        (`label`, default `"policy"`), `plant` (`"single"` or `"double"`), `task`, `seed`, `episodes`, `settings`,
         `scenarios` (one dict per scenario: `survival_rate`, `rms_volts`, ... as in
         `sip eval --json`), `complete`, `wall_seconds`, `verdict` (the single pendulum's
         verdict line; None for the double) and `gain` (None). Raises `ConfigError` naming a bad

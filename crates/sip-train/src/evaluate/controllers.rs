@@ -41,6 +41,16 @@ impl Classical {
         Self::ALL.into_iter().find(|c| c.name() == s)
     }
 
+    /// The controller's label in reports: its name, with the LQR weights where they are not
+    /// Quanser's (every baseline but the PID designs with them).
+    pub fn label(self, weights: &LqrWeights) -> String {
+        if *weights == LqrWeights::QUANSER || self == Classical::Pid {
+            self.name().to_string()
+        } else {
+            format!("{} (Q {:?}, R {})", self.name(), weights.q, weights.r)
+        }
+    }
+
     /// The controller for `params` sampled every `dt` seconds; LQR and SDRE use `weights`
     /// (Quanser's by default).
     pub fn build(self, params: &Params, dt: SamplePeriod, weights: &LqrWeights) -> Result<BoxedController, Error> {
@@ -57,6 +67,11 @@ impl Classical {
             }
         })
     }
+}
+
+/// The double pendulum's discrete LQR's label in reports, its weights named.
+pub fn dip_lqr_label(weights: &LqrWeights<6>) -> String {
+    format!("lqr (double pendulum, Q {:?}, R {})", weights.q, weights.r)
 }
 
 /// The trained policy of a weight file as a controller: its mean action, by the f32 no-alloc
