@@ -5,7 +5,8 @@
 # only when nothing failed.
 #
 #   Rust:   cargo test --workspace (all crates except the Python binding, every test binary
-#           even after a failure), plus the no_std builds; GNU Octave and Xvfb from Debian's
+#           even after a failure), plus the no_std builds and the check that no file of a crate
+#           is in an import circle (scripts/import_cycles.py); GNU Octave and Xvfb from Debian's
 #           packages (when root) so that the MATLAB export and the render window are exercised
 #   Python: a virtual environment in .venv with maturin, numpy, gymnasium, pytest (and the
 #           test-only packages in crates/sip-py/requirements-test.txt, Ray and
@@ -68,6 +69,9 @@ echo "== no_std builds"
 for crate in $(scripts/no-std-crates.sh); do
   step "no_std build of $crate" cargo build --locked -p "$crate" --no-default-features
 done
+echo "== import circles between the files of each crate"
+step "the import-circle check's self-test" "${PYTHON:-python3}" scripts/import_cycles.py --self-test
+step "no import circle between files" "${PYTHON:-python3}" scripts/import_cycles.py
 # The example board (outside the workspace) needs the Cortex-M4F target; build it where that is
 # installed (`rustup target add thumbv7em-none-eabihf`).
 if rustup target list --installed 2>/dev/null | grep -qx thumbv7em-none-eabihf; then

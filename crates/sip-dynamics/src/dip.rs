@@ -38,8 +38,8 @@
 //! the equations as `-tau` on the lower link's row and `+tau` on the upper link's.
 
 use crate::Error;
-use crate::integrate::Integrator;
 use crate::math::sin_cos;
+use crate::mechanism::Integrator;
 use crate::mechanism::{DryFriction, Mechanism, step_mechanism};
 use crate::params::Params;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};

@@ -13,8 +13,8 @@ use crate::batch::Autoreset;
 use crate::dip::{DipCoeffs, DipParams, DipState, dip_step};
 use crate::disturbance::{DisturbanceConfig, Randomization};
 use crate::env::{ALPHA_LIMIT_12_DEG, DelayLine, MAX_ACTION_DELAY, check_limits, check_reset_box, drive};
-use crate::integrate::Integrator;
 use crate::math::{abs, clamp_sym, sin_cos};
+use crate::mechanism::Integrator;
 use crate::period::SamplePeriod;
 use crate::sensor::{
     CART_M_PER_COUNT, PENDULUM_RAD_PER_COUNT, VelocityEstimate, check_velocity_estimate, quantize, tustin_derivative,

@@ -59,7 +59,8 @@ pub use disturbance::{DisturbanceConfig, RandomTaps, Randomization, Tap, UNCERTA
 pub use env::{ALPHA_LIMIT_12_DEG, Env, EnvConfig, MAX_ACTION_DELAY, Step};
 pub use environment::{Environment, Transition};
 pub use eom::{State, accel_with, accelerations, derivative, energy, linearize};
-pub use integrate::{Integrator, step, step_with};
+pub use integrate::{step, step_with};
+pub use mechanism::Integrator;
 pub use params::{Coeffs, N_PARAMS, PARAM_NAMES, Params};
 pub use period::SamplePeriod;
 pub use sensor::{SensorConfig, VelocityEstimate};

@@ -34,9 +34,51 @@
 //! [`step_mechanism`] is [`step_smooth`], bit for bit.
 
 use crate::eom::accel_with;
-use crate::integrate::Integrator;
 use crate::math::sin_cos;
 use crate::params::Coeffs;
+
+/// Integration scheme for one step of length `h`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum Integrator {
+    /// Symplectic (semi-implicit) Euler, the default: `v' = v + h a(s)`, then `p' = p + h v'`.
+    #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "semi-implicit", alias = "semi-implicit-euler"))]
+    SemiImplicitEuler,
+    /// The paper's Eq. (Euler) read literally: `v' = v + h a(s)`, `p' = p + h v`.
+    #[cfg_attr(feature = "serde", serde(rename = "explicit", alias = "explicit-euler"))]
+    ExplicitEuler,
+    /// Classical fourth-order Runge-Kutta (voltage and force held over the step).
+    #[cfg_attr(feature = "serde", serde(rename = "rk4"))]
+    Rk4,
+}
+
+impl Integrator {
+    /// All schemes, in declaration order.
+    pub const ALL: [Integrator; 3] = [Self::SemiImplicitEuler, Self::ExplicitEuler, Self::Rk4];
+
+    /// The one name of the scheme on the command line, in files (TOML, JSON) and in Python:
+    /// `semi-implicit`, `explicit` or `rk4`. (Files written before this spelling, with
+    /// `semi-implicit-euler` or `explicit-euler`, still read.)
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::SemiImplicitEuler => "semi-implicit",
+            Self::ExplicitEuler => "explicit",
+            Self::Rk4 => "rk4",
+        }
+    }
+
+    /// Inverse of [`Integrator::name`].
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|i| i.name() == s)
+    }
+}
+
+impl core::fmt::Display for Integrator {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// The dry friction of a mechanism's `Q` bearings, in its friction coordinates (the cart's in
 /// N, a joint's in N m).

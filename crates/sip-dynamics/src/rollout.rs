@@ -2,7 +2,7 @@
 
 use crate::env::{Env, EnvConfig};
 use crate::eom::State;
-use crate::integrate::Integrator;
+use crate::mechanism::Integrator;
 use crate::period::SamplePeriod;
 use crate::{Error, Result};
 use alloc::vec::Vec;

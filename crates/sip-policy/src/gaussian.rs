@@ -28,8 +28,8 @@
 //! `log1p` are [`crate::math`]'s, which have `libm`'s bits), then sum the per-sample terms in
 //! sample order: the same bits as the sample-by-sample formulas, on every vector unit.
 
+use crate::dispatch::widest;
 use crate::file::{Dense, Network};
-use crate::kernel::widest;
 use crate::math;
 use crate::mlp::{Mlp, MlpWorkspace, Scalar};
 use crate::net::{Activation, GaussianHead, InputLayout};

@@ -25,7 +25,7 @@
 //! intrinsics; the baseline build's lanes call `libm`'s `fma`/`fmaf` (exact, and many times
 //! slower: a CPU without FMA, or `SIP_ISA=scalar`).
 
-use crate::kernel::widest;
+use crate::dispatch::widest;
 use core::mem::MaybeUninit;
 
 /// Terms summed per block before the block is added to `C` (`matrixmultiply`'s `KC`).

@@ -1,8 +1,8 @@
 //! Batched forward and backward kernels of the training path's 4-H-k ReLU networks (the policy,
 //! k = 2, and the value network, k = 1), in f64 (`f64k`) and f32 (`f32k`): one generic body,
-//! compiled for each. Also Adam's update, the deep networks' element-wise backward work, and
-//! [`widest`], the dispatch every vectorised kernel of the crate runs through (`gemm`'s
-//! products and the deployed inference's training-build copy too).
+//! compiled for each. Also Adam's update and the deep networks' element-wise backward work, each
+//! through [`widest`](crate::dispatch::widest), the dispatch every vectorised kernel of the
+//! crate runs through.
 //!
 //! Every number is computed by exactly the operations, in exactly the order, of the
 //! one-sample-at-a-time loops they replace, so training results keep their bits:
@@ -19,58 +19,12 @@
 //! `a * b + c` into a fused multiply-add, so the wider builds change the speed, not the bits
 //! (tested against the scalar formulas, and whole training runs under each build).
 
+use crate::dispatch::widest;
 use crate::net::Activation;
 use core::ops::{Add, AddAssign, Mul};
 
 /// Samples per forward block.
 pub(crate) const LANES: usize = 32;
-
-/// Define `fn $name(args)` that runs `$body` compiled for the widest x86-64 vector unit the
-/// CPU has within `sip_dynamics::isa`'s limit (the body is compiled three times: AVX-512, AVX2
-/// and the baseline). The body may read `VECTOR_BYTES`, the width of that build's vector
-/// registers (64, 32, 16), to size its blocks.
-macro_rules! widest {
-    ($(#[$m:meta])* $vis:vis fn $name:ident($($a:ident: $t:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
-        $(#[$m])*
-        #[allow(clippy::too_many_arguments)]
-        $vis fn $name($($a: $t),*) $(-> $ret)? {
-            #[cfg(target_arch = "x86_64")]
-            #[allow(clippy::too_many_arguments)]
-            #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx512cd,avx2,avx,fma,bmi1,bmi2,lzcnt,popcnt")]
-            unsafe fn avx512($($a: $t),*) $(-> $ret)? {
-                #[allow(dead_code)]
-                const VECTOR_BYTES: usize = 64;
-                $body
-            }
-            #[cfg(target_arch = "x86_64")]
-            #[allow(clippy::too_many_arguments)]
-            #[target_feature(enable = "avx2,avx,fma,bmi1,bmi2,lzcnt,popcnt")]
-            unsafe fn avx2($($a: $t),*) $(-> $ret)? {
-                #[allow(dead_code)]
-                const VECTOR_BYTES: usize = 32;
-                $body
-            }
-            #[allow(clippy::too_many_arguments)]
-            #[inline(always)]
-            fn base($($a: $t),*) $(-> $ret)? {
-                #[allow(dead_code)]
-                const VECTOR_BYTES: usize = 16;
-                $body
-            }
-            #[cfg(target_arch = "x86_64")]
-            match sip_dynamics::isa::active() {
-                // SAFETY: `active` is never wider than `Isa::detected`, which checks every
-                // feature the build is compiled for.
-                sip_dynamics::isa::Isa::Avx512 => return unsafe { avx512($($a),*) },
-                // SAFETY: as above.
-                sip_dynamics::isa::Isa::Avx2 => return unsafe { avx2($($a),*) },
-                sip_dynamics::isa::Isa::Scalar => {}
-            }
-            base($($a),*)
-        }
-    };
-}
-pub(crate) use widest;
 
 /// Adam's decays, bias corrections, step size and epsilon for one step.
 #[derive(Clone, Copy)]
@@ -121,7 +75,7 @@ widest! {
 /// from 0, row after row (the bias gradient).
 macro_rules! backprop_kernels {
     ($name:ident, $t:ty) => {
-        widest! {
+        crate::dispatch::widest! {
             pub(crate) fn $name(act: Activation, d: &mut [$t], y: &[$t], g: &mut [$t], o: usize) {
                 match act {
                     Activation::Relu => {
@@ -218,21 +172,21 @@ macro_rules! shallow_kernels {
                 true
             }
 
-            widest! {
+            crate::dispatch::widest! {
                 /// [`Layer::forward`] of the policy (two outputs, sums from 0).
                 pub(crate) fn forward2(layer: Layer<'_, $t>, s: &[[$t; 4]], w2: [&[$t]; 2], out: &mut [[$t; 2]]) {
                     layer.forward(s, w2, [0.0; 2], out)
                 }
             }
 
-            widest! {
+            crate::dispatch::widest! {
                 /// [`Layer::forward`] of the value network (one output, sums from `b2`).
                 pub(crate) fn forward1(layer: Layer<'_, $t>, s: &[[$t; 4]], w2: &[$t], b2: $t, out: &mut [[$t; 1]]) {
                     layer.forward(s, [w2], [b2], out)
                 }
             }
 
-            widest! {
+            crate::dispatch::widest! {
                 /// [`backward`] of the policy.
                 pub(crate) fn backward2(
                     layer: Layer<'_, $t>,
@@ -248,7 +202,7 @@ macro_rules! shallow_kernels {
                 }
             }
 
-            widest! {
+            crate::dispatch::widest! {
                 /// [`backward`] of the value network.
                 pub(crate) fn backward1(
                     layer: Layer<'_, $t>,

@@ -35,6 +35,8 @@ pub mod file;
 pub mod gaussian;
 // The deep networks' dense products (public for the benchmarks only).
 #[cfg(feature = "train")]
+mod dispatch;
+#[cfg(feature = "train")]
 #[doc(hidden)]
 pub mod gemm;
 mod init;

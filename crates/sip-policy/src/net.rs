@@ -433,7 +433,7 @@ impl NetRef<'_> {
         // (the same operations in the same order: the same bits).
         #[cfg(feature = "train")]
         {
-            crate::kernel::widest! {
+            crate::dispatch::widest! {
                 fn outputs(net: &NetRef<'_>, s: &[f64]) -> [f32; 2] {
                     net.outputs(s)
                 }

@@ -10,14 +10,56 @@
 //! from which it stayed upright when it ended upright ([`Success::SWING_UP`]).
 
 use super::runner::{EpisodeEnd, StepRecord, run_episode};
-use super::scenario::{Settle, SwingUpReport};
 use crate::Error;
 use crate::task::env::Tilt;
-use crate::task::{Success, SuccessTracker};
+use crate::task::success::{Success, SuccessTracker};
+use serde::Serialize;
 use sip_control::Controller;
 use sip_control::swingup::wrap_angle;
 use sip_dynamics::dip::DipState;
 use sip_dynamics::{Environment, State};
+
+/// The settling-time statistic after a tap.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Settle {
+    /// Time of the tap, s.
+    pub time: f64,
+    /// The band |alpha| must stay inside, deg.
+    pub band_deg: f64,
+}
+
+/// Swing-up statistics of a scenario (the angle wrapped to (-pi, pi]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SwingUpReport {
+    /// Episodes that ended within [`SWING_UP_BAND_DEG`](crate::task::success::SWING_UP_BAND_DEG) of upright for the last
+    /// [`SWING_UP_HOLD_S`](crate::task::success::SWING_UP_HOLD_S) s, on the track.
+    pub succeeded: u32,
+    /// `succeeded / episodes`.
+    pub success_rate: f64,
+    /// Median over the successful episodes of the time after which the pendulum stayed within
+    /// the band, s.
+    pub median_time_to_upright_s: Option<f64>,
+    /// The longest such time, s.
+    pub max_time_to_upright_s: Option<f64>,
+    /// Largest |x| over every step of every episode, m.
+    pub max_abs_x_m: f64,
+}
+
+impl SwingUpReport {
+    /// The report of `episodes` episodes of which those that succeeded stayed within the band
+    /// after the times `times` (s, any order), the cart within `max_abs_x_m`.
+    pub fn of(times: &[f64], episodes: u32, max_abs_x_m: f64) -> Self {
+        let mut t = times.to_vec();
+        t.sort_by(f64::total_cmp);
+        SwingUpReport {
+            succeeded: t.len() as u32,
+            success_rate: t.len() as f64 / episodes.max(1) as f64,
+            median_time_to_upright_s: (!t.is_empty()).then(|| t[t.len() / 2]),
+            max_time_to_upright_s: t.last().copied(),
+            max_abs_x_m,
+        }
+    }
+}
 
 /// A plant's state as the pool reads it: its `L` link angles from upright, rad.
 pub(crate) trait Links<const L: usize>: Tilt {

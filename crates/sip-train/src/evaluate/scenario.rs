@@ -36,6 +36,7 @@
 
 use crate::Error;
 use crate::evaluate::pool::Pool;
+pub use crate::evaluate::pool::{Settle, SwingUpReport};
 use crate::evaluate::runner::{StepRecord, TracePoint};
 use crate::train::common::derive_seed;
 use crate::train::conditions::RandomizeConfig;
@@ -483,15 +484,6 @@ pub enum Start {
     },
 }
 
-/// The settling-time statistic after a tap.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Settle {
-    /// Time of the tap, s.
-    pub time: f64,
-    /// The band |alpha| must stay inside, deg.
-    pub band_deg: f64,
-}
-
 /// An episode scenario in general form: what `sip eval`'s named scenarios and `train`'s
 /// post-training tests are.
 #[derive(Debug, Clone, PartialEq)]
@@ -583,43 +575,7 @@ pub const SWING_UP_PLANTS_FRACTION: f64 = 0.1;
 
 /// The episode length of every swing-up scenario, s.
 pub const SWING_UP_SECONDS: f64 = 15.0;
-/// A swing-up succeeds when the pendulum stays within this angle of upright, deg, ...
-pub const SWING_UP_BAND_DEG: f64 = 10.0;
-/// ... for the last this many seconds of the episode, without leaving the track.
-pub const SWING_UP_HOLD_S: f64 = 3.0;
-
-/// Swing-up statistics of a scenario (the angle wrapped to (-pi, pi]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct SwingUpReport {
-    /// Episodes that ended within [`SWING_UP_BAND_DEG`] of upright for the last
-    /// [`SWING_UP_HOLD_S`] s, on the track.
-    pub succeeded: u32,
-    /// `succeeded / episodes`.
-    pub success_rate: f64,
-    /// Median over the successful episodes of the time after which the pendulum stayed within
-    /// the band, s.
-    pub median_time_to_upright_s: Option<f64>,
-    /// The longest such time, s.
-    pub max_time_to_upright_s: Option<f64>,
-    /// Largest |x| over every step of every episode, m.
-    pub max_abs_x_m: f64,
-}
-
-impl SwingUpReport {
-    /// The report of `episodes` episodes of which those that succeeded stayed within the band
-    /// after the times `times` (s, any order), the cart within `max_abs_x_m`.
-    pub fn of(times: &[f64], episodes: u32, max_abs_x_m: f64) -> Self {
-        let mut t = times.to_vec();
-        t.sort_by(f64::total_cmp);
-        SwingUpReport {
-            succeeded: t.len() as u32,
-            success_rate: t.len() as f64 / episodes.max(1) as f64,
-            median_time_to_upright_s: (!t.is_empty()).then(|| t[t.len() / 2]),
-            max_time_to_upright_s: t.last().copied(),
-            max_abs_x_m,
-        }
-    }
-}
+pub use crate::task::success::{SWING_UP_BAND_DEG, SWING_UP_HOLD_S};
 
 /// One episode through the runner, pooling its statistics (the trace, if any, cleared and
 /// recorded); `Ok(true)` when it survived.

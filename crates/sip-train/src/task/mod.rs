@@ -10,6 +10,7 @@
 //! * [`double`]: the double pendulum's balance.
 //! * [`double_swingup`]: the double pendulum's swing-up.
 //! * [`env`](mod@env): the environment of either pendulum, as the learners and the gate run it.
+//! * [`success`]: when an episode is a success (the gate's and the evaluation's rule).
 //!
 //! Every loop, gate, report and exporter takes a task through [`TaskSpec`]: a new task is a
 //! file here and a variant of [`sip_dynamics::Task`].
@@ -18,11 +19,11 @@ pub mod balance;
 pub mod double;
 pub mod double_swingup;
 pub mod env;
+pub mod success;
 pub mod swingup;
 
 use crate::Error;
-use crate::evaluate::scenario::{SWING_UP_BAND_DEG, SWING_UP_HOLD_S};
-use crate::evaluate::{EpisodeEnd, Scenario, ScenarioReport, TracePoint};
+use crate::evaluate::{Scenario, ScenarioReport, TracePoint};
 use crate::train::config::Pendulum;
 use crate::train::config::TrainConfig;
 use crate::train::record::TrialRecord;
@@ -30,6 +31,7 @@ pub use env::{PlantConfig, TrainEnv};
 use sip_dynamics::{Env, SipRng, State, Task};
 use sip_policy::file::Network;
 use sip_policy::net::{Activation, InputLayout};
+pub use success::{Success, SuccessTracker};
 
 /// The shape of a network a task trains: its hidden layers, their activation, the gain on the
 /// output layer's initial weights (1: as drawn; 0.01: first actions near 0 V; 0: a value
@@ -42,68 +44,6 @@ pub struct NetShape {
     pub activation: Activation,
     /// Multiplies the output layer's initial weights.
     pub output_gain: f64,
-}
-
-/// When a validation episode is a success.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Success {
-    /// It survived its whole length.
-    Survived,
-    /// It survived, and the pendulum stayed within `band_deg` of upright (the angle wrapped to
-    /// (-pi, pi]) for the last `hold_s` seconds.
-    HeldUpright {
-        /// The band around upright, deg.
-        band_deg: f64,
-        /// How long the pendulum must stay in it at the end, s.
-        hold_s: f64,
-    },
-}
-
-impl Success {
-    /// The swing-up's rule, either pendulum's: within [`SWING_UP_BAND_DEG`] of upright for the
-    /// last [`SWING_UP_HOLD_S`] (the gate's, and every swing-up evaluation's).
-    pub const SWING_UP: Success = Success::HeldUpright { band_deg: SWING_UP_BAND_DEG, hold_s: SWING_UP_HOLD_S };
-}
-
-/// Follows one episode for its [`Success`]: fed every step's time and angle.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SuccessTracker {
-    rule: Success,
-    last_outside: f64,
-}
-
-impl SuccessTracker {
-    /// A tracker of `rule` for an episode starting now.
-    pub fn new(rule: Success) -> Self {
-        Self { rule, last_outside: 0.0 }
-    }
-
-    /// The state at time `t` (s) after the start.
-    #[inline]
-    pub fn observe(&mut self, t: f64, alpha: f64) {
-        if let Success::HeldUpright { band_deg, .. } = self.rule
-            && sip_control::swingup::wrap_angle(alpha).abs() > band_deg.to_radians()
-        {
-            self.last_outside = t;
-        }
-    }
-
-    /// The last time the pendulum was outside the band (0 for none, or for [`Success::Survived`]),
-    /// s: of an episode that held it upright, its time to upright.
-    pub fn held_since(&self) -> f64 {
-        self.last_outside
-    }
-
-    /// The verdict on an episode of `steps` steps of `dt` that ended as `end`.
-    pub fn succeeded(&self, end: EpisodeEnd, steps: u32, dt: f64) -> bool {
-        if end != EpisodeEnd::Survived {
-            return false;
-        }
-        match self.rule {
-            Success::Survived => true,
-            Success::HeldUpright { hold_s, .. } => self.last_outside <= steps as f64 * dt - hold_s + 0.5 * dt,
-        }
-    }
 }
 
 /// The evaluation after training: the reports (as JSON for `summary.json`), the lines that
