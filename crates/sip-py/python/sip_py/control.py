@@ -22,6 +22,7 @@ from . import _native
 from .double import dip_env_config
 from .env import env_config
 from .errors import ConfigError
+from .policy import _evaluate
 
 __all__ = ["Controller", "CONTROLLERS"]
 
@@ -120,20 +121,7 @@ class Controller:
         (20), `seed` (0), `tap` (0.5 rad/s), `label` (default `sip eval`'s: the name, with
         the weights where they are not the defaults). Returns the report as a dict, with
         `verdict` (the single pendulum's) and `gain` (the double pendulum's LQR's)."""
-        settings = {
-            "task": task,
-            "scenarios": list(scenarios) if scenarios is not None else [],
-            "episodes": episodes,
-            "seed": seed,
-            "tap": tap,
-            "params": dict(params) if params is not None else None,
-            "label": label,
-        }
-        try:
-            text = json.dumps(settings, allow_nan=False)
-        except (TypeError, ValueError) as e:
-            raise ConfigError(f"evaluate: every setting must be a finite number, name or list of names ({e})") from None
-        return json.loads(self._c.evaluate(text))
+        return _evaluate(self._c.evaluate, task, scenarios, episodes, seed, tap, params, label)
 
     def __repr__(self) -> str:
         return f"Controller({self.name!r})"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Mapping, Optional, Sequence, Union
+from typing import Any, Callable, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
@@ -192,26 +192,13 @@ class Policy:
         else the balance); `scenarios` names some of the task's (default all of them);
         `episodes` per scenario (20), `seed` of the initial states and noise (0), `tap` the
         `tap` scenario's pendulum tap in rad/s (0.5). Returns the report: `controller`
-        (`label`, default `"policy"`), `plant` (`"single"` or `"double"`), `task`, `seed`, `episodes`, `settings`,
-        `scenarios` (one dict per scenario: `survival_rate`, `rms_volts`, ... as in
-        `sip eval --json`), `complete`, `wall_seconds`, `verdict` (the single pendulum's
+        (`label`, default `"policy"`), `plant` (`"single"` or `"double"`), `task`, `seed`,
+        `episodes`, `settings`, `scenarios` (one dict per scenario: `survival_rate`,
+        `rms_volts`, ... as in `sip eval --json`), `complete`, `wall_seconds`, `verdict` (the single pendulum's
         verdict line; None for the double) and `gain` (None). Raises `ConfigError` naming a bad
         setting or a scenario the policy's task does not have; Ctrl-C raises `KeyboardInterrupt`.
         A Stable-Baselines3 policy goes through `Policy.from_sb3` first."""
-        settings = {
-            "task": task,
-            "scenarios": list(scenarios) if scenarios is not None else [],
-            "episodes": episodes,
-            "seed": seed,
-            "tap": tap,
-            "params": dict(params) if params is not None else {},
-            "label": label,
-        }
-        try:
-            text = json.dumps(settings, allow_nan=False)
-        except (TypeError, ValueError) as e:
-            raise ConfigError(f"evaluate: every setting must be a finite number, name or list of names ({e})") from None
-        return json.loads(self._p.evaluate(text))
+        return _evaluate(self._p.evaluate, task, scenarios, episodes, seed, tap, params, label)
 
     def predict(
         self,
@@ -272,3 +259,31 @@ def train(**settings: Any) -> dict[str, Any]:
 def default_train_settings() -> dict[str, Any]:
     """The default training settings (the `train` binary's defaults)."""
     return json.loads(_native.default_train_config())
+
+
+def _evaluate(
+    native: Callable[[str], str],
+    task: Optional[str],
+    scenarios: Optional[Sequence[str]],
+    episodes: int,
+    seed: int,
+    tap: float,
+    params: Optional[Mapping[str, float]],
+    label: Optional[str],
+) -> dict[str, Any]:
+    """`Policy.evaluate` and `Controller.evaluate`: the settings to the native evaluation as
+    JSON, its report back as a dict."""
+    settings = {
+        "task": task,
+        "scenarios": list(scenarios) if scenarios is not None else [],
+        "episodes": episodes,
+        "seed": seed,
+        "tap": tap,
+        "params": dict(params) if params is not None else None,
+        "label": label,
+    }
+    try:
+        text = json.dumps(settings, allow_nan=False)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"evaluate: every setting must be a finite number, name or list of names ({e})") from None
+    return json.loads(native(text))
