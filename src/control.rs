@@ -295,11 +295,9 @@ pub(crate) fn dip_controllers(
             other.name()
         )));
     }
-    if task == Task::SwingUp && !c.controller.is_empty() {
-        return Err(usage(
-            "--controller lqr: a balance design (it holds both links near upright); the double pendulum's swing-up \
-             takes --weights FILE of a policy trained by `sip train --double --task swingup`",
-        ));
+    if !c.controller.is_empty() {
+        sip_train::evaluate::controllers::check_dip_lqr(task)
+            .map_err(|why| usage(format!("--controller lqr: {why} (--weights FILE)")))?;
     }
     let mut ctrls: Vec<DipController> = Vec::new();
     if !c.controller.is_empty() {

@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use sip_control::{Controller, Lqr, LqrDesign, LqrWeights};
 use sip_dynamics::dip::DipParams;
 use sip_dynamics::{Params, SamplePeriod, Task};
-use sip_train::evaluate::controllers::dip_lqr_label;
+use sip_train::evaluate::controllers::{check_dip_lqr, dip_lqr_label};
 use sip_train::evaluate::{BoxedController, Classical};
 
 /// How a controller is built: again for each evaluation, so that an evaluation never moves the
@@ -181,6 +181,9 @@ impl NativeController {
     fn evaluate(&self, py: Python<'_>, settings_json: &str) -> PyResult<String> {
         let s = EvalSettings::parse(settings_json)?;
         let task = s.task_or(self.design.task())?;
+        if let Design::Double { .. } = self.design {
+            check_dip_lqr(task).map_err(|why| ConfigError::new_err(format!("evaluate: {why}")))?;
+        }
         let label = self.design.label();
         let fail = |e: String| ConfigError::new_err(format!("evaluate: {e}"));
         match self.design {

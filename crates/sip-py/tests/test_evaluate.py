@@ -165,6 +165,8 @@ def test_bad_controller_settings_are_refused_by_name():
         Controller("lqr", params={"m2": 0.1})
     with pytest.raises(ValueError, match=r"shape \(6,\)"):
         Controller("lqr", pendulum="double")([0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(ConfigError, match="LQR is a balance design"):
+        Controller("lqr", pendulum="double").evaluate(task="swingup")
     lqr = Controller("lqr")
     with pytest.raises(ConfigError, match="region is not a scenario of the single pendulum's swing-up"):
         lqr.evaluate(task="swingup", scenarios=["region"])

@@ -69,6 +69,17 @@ impl Classical {
     }
 }
 
+/// Whether the double pendulum's LQR can run `task`: it is a balance design, so its swing-up is
+/// refused, saying what runs it.
+pub fn check_dip_lqr(task: Task) -> Result<(), String> {
+    match task {
+        Task::Balance => Ok(()),
+        Task::SwingUp => Err("the double pendulum's LQR is a balance design (it holds both links near upright); the \
+             double pendulum's swing-up takes a policy trained by `sip train --double --task swingup`"
+            .into()),
+    }
+}
+
 /// The double pendulum's discrete LQR's label in reports, its weights named.
 pub fn dip_lqr_label(weights: &LqrWeights<6>) -> String {
     format!("lqr (double pendulum, Q {:?}, R {})", weights.q, weights.r)
