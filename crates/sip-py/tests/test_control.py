@@ -93,3 +93,21 @@ def test_make_max_episode_steps_lengthens_episodes_as_for_cartpole():
             break
     assert (n, trunc) == (800, True)
     assert gym.make("sip_py/QuanserSIP-v0").spec.max_episode_steps == 500
+
+
+def test_the_double_pendulums_lqr_balances_dip_env_and_its_gain_is_dip_lqrs():
+    from sip_py import DipEnv, _native
+
+    c = Controller("lqr", pendulum="double")
+    assert c.pendulum == "double" and c.gain.shape == (6,)
+    np.testing.assert_array_equal(c.gain, _native.dip_lqr(list(sip_py.control.DIP_Q), sip_py.control.DIP_R, 0.02))
+    env = DipEnv()
+    for seed in range(100, 105):
+        obs, _ = env.reset(seed=seed)
+        for n in range(500):
+            obs, _, term, trunc, _ = env.step(np.array([c(obs)]))
+            assert not term, (seed, n)
+            if trunc:
+                break
+    # A design for a heavier upper link is another gain.
+    assert not np.allclose(Controller("lqr", pendulum="double", params={"m2": 0.2}).gain, c.gain)
