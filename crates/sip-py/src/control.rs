@@ -185,18 +185,15 @@ impl NativeController {
             check_dip_lqr(task).map_err(|why| ConfigError::new_err(format!("evaluate: {why}")))?;
         }
         let label = self.design.label();
-        let fail = |e: String| ConfigError::new_err(format!("evaluate: {e}"));
-        match self.design {
-            Design::Single { kind, params, weights } => {
-                let mut c = kind.build(&params, self.dt, &weights).map_err(|e| fail(e.to_string()))?;
-                crate::evaluate::evaluate(py, Subject::Single(&mut *c, params), task, self.dt, &label, &s)
+        let built = self.design.build(self.dt).map_err(|e| ConfigError::new_err(format!("evaluate: {e}")))?;
+        let run = |subject| crate::evaluate::evaluate(py, subject, task, self.dt, &label, &s);
+        match (self.design, built) {
+            (Design::Single { params, .. }, Built::Single(mut c)) => run(Subject::Single(&mut *c, params)),
+            (Design::Double { params, .. }, Built::Double(mut c)) => {
+                let gain = self.gain.as_deref().and_then(|g| <[f64; 6]>::try_from(g).ok());
+                run(Subject::Double(&mut *c, params, gain))
             }
-            Design::Double { params, weights } => {
-                let mut c = Lqr::dip(&params, &weights, LqrDesign::Discrete { dt: self.dt })
-                    .map_err(|e| fail(format!("q/r: {e}")))?;
-                let gain = Some(c.gain());
-                crate::evaluate::evaluate(py, Subject::Double(&mut c, params, gain), task, self.dt, &label, &s)
-            }
+            _ => Err(ConfigError::new_err("evaluate: the controller built does not match its design")),
         }
     }
 }

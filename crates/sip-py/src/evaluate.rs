@@ -20,7 +20,7 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 pub(crate) struct EvalSettings {
     /// `balance` or `swingup`; default the subject's own task.
     #[serde(default)]
-    pub task: Option<String>,
+    task: Option<String>,
     /// Scenario names; default every one of the pendulum's task.
     #[serde(default)]
     scenarios: Vec<String>,
