@@ -98,6 +98,9 @@ def test_make_max_episode_steps_lengthens_episodes_as_for_cartpole():
 def test_the_double_pendulums_lqr_balances_dip_env_and_its_gain_is_dip_lqrs():
     from sip_py import DipEnv, _native
 
+    # The defaults the docs state (Quanser's for the single pendulum, sip's for the double).
+    assert (sip_py.control.QUANSER_Q, sip_py.control.QUANSER_R) == ((0.75, 4.0, 0.0, 0.0), 3e-4)
+    assert (sip_py.control.DIP_Q, sip_py.control.DIP_R) == ((10.0, 100.0, 100.0, 1.0, 1.0, 1.0), 0.1)
     c = Controller("lqr", pendulum="double")
     assert c.pendulum == "double" and c.gain.shape == (6,)
     np.testing.assert_array_equal(c.gain, _native.dip_lqr(list(sip_py.control.DIP_Q), sip_py.control.DIP_R, 0.02))

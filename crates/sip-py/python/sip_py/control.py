@@ -14,7 +14,7 @@ scenarios on them.
 from __future__ import annotations
 
 import json
-from typing import Any, Mapping, Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -30,9 +30,14 @@ __all__ = ["Controller", "CONTROLLERS"]
 CONTROLLERS = ("lqr", "pid", "sdre", "swingup")
 
 #: Quanser's LQR weights (Q diagonal on x, alpha, x_dot, alpha_dot; R on the voltage).
-QUANSER_Q, QUANSER_R = _native.default_lqr_weights("single")
+def _weights(pendulum: str) -> Tuple[Tuple[float, ...], float]:
+    q, r = _native.default_lqr_weights(pendulum)
+    return tuple(q), r
+
+
+QUANSER_Q, QUANSER_R = _weights("single")
 #: sip's LQR weights for the double pendulum (Q diagonal on x, alpha1, alpha2 and their rates).
-DIP_Q, DIP_R = _native.default_lqr_weights("double")
+DIP_Q, DIP_R = _weights("double")
 
 
 class Controller:
