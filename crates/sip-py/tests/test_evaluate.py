@@ -104,6 +104,7 @@ def sip_eval(*args):
     [
         (lambda: Controller("lqr"), ["--controller", "lqr"]),
         (lambda: Controller("pid"), ["--controller", "pid"]),
+        (lambda: Controller("sdre"), ["--controller", "sdre"]),
         (lambda: Controller("lqr", q=(10, 40, 0, 0), r=1e-3), ["--controller", "lqr", "--q", "10,40,0,0", "--r", "1e-3"]),
         (lambda: Controller("swingup"), ["--controller", "swingup", "--task", "swingup"]),
         (lambda: Controller("lqr", pendulum="double"), ["--double", "--controller", "lqr"]),
