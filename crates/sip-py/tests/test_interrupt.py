@@ -22,7 +22,13 @@ CALLS = {
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child process is POSIX")
 @pytest.mark.parametrize("what", sorted(CALLS))
 def test_ctrl_c_stops_a_long_native_call_with_keyboard_interrupt(what):
-    code = f"import sys, sip_py\nprint('started', flush=True)\n{CALLS[what]}\nprint('finished')\n"
+    # Ctrl-C's handler as an interactive Python has it: a process started in the background
+    # (`nohup`, `&` in a script, some CI runners) inherits SIGINT ignored, and Python then
+    # installs no handler of its own.
+    code = (
+        "import signal, sys, sip_py\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
+        f"print('started', flush=True)\n{CALLS[what]}\nprint('finished')\n"
+    )
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert p.stdout.readline().strip() == "started"
