@@ -403,6 +403,7 @@ pub fn run<P: Plant + ?Sized, C: Controller<N> + ?Sized, K: Clock + ?Sized, cons
     let mut latencies = LatencyHistogram::new();
     let mut report = Report::new();
     let mut first: Option<(u64, i128)> = None; // (device time of the first sample, host - device offset)
+    let mut skipped_before = 0;
     let mut last: Option<Last> = None;
     let mut last_fresh_us = start;
     let mut sum_v2 = 0.0;
@@ -482,6 +483,11 @@ pub fn run<P: Plant + ?Sized, C: Controller<N> + ?Sized, K: Clock + ?Sized, cons
         };
         last = Some(Last { seq: sample.seq, time_us: sample.device_time_us });
         last_fresh_us = arrival;
+        if first.is_none() {
+            // Samples the plant passed over before the run's first one (waiting since the
+            // device started) are outside the run: not its stale samples.
+            skipped_before = plant.link_stats().skipped_samples;
+        }
         let (t0, offset) =
             *first.get_or_insert((sample.device_time_us, arrival as i128 - sample.device_time_us as i128));
         let deadline = offset + sample.device_time_us as i128 + period_us as i128;
@@ -549,9 +555,11 @@ pub fn run<P: Plant + ?Sized, C: Controller<N> + ?Sized, K: Clock + ?Sized, cons
     let link: LinkStats = plant.link_stats();
     report.crc_errors = link.crc_errors;
     report.resyncs = link.resyncs;
-    // Samples the plant skipped on purpose show as gaps to the loop: they are stale, not lost.
-    report.stale_frames += link.skipped_samples;
-    report.dropped_frames = report.dropped_frames.saturating_sub(link.skipped_samples);
+    // Samples the plant skipped on purpose within the run show as gaps to the loop: they are
+    // stale, not lost.
+    let skipped = link.skipped_samples.saturating_sub(skipped_before);
+    report.stale_frames += skipped;
+    report.dropped_frames = report.dropped_frames.saturating_sub(skipped);
     report.non_finite_commands = safety.non_finite();
     report.saturated_commands = safety.saturated();
     report.slew_limited_commands = safety.slew_limited();

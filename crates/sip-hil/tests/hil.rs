@@ -45,6 +45,49 @@ fn lqr_balances_the_simulated_plant_through_the_loop() {
     assert_eq!(plant.device().watchdog_trips(), 0);
 }
 
+/// A plant whose link had `waiting` samples queued before the run: its first read passes over
+/// them for the newest, as `SerialPlant` does, and counts them skipped.
+struct Waiting {
+    inner: SimPlant,
+    waiting: u64,
+    skipped: u64,
+}
+
+impl sip_hil::plant::ErrorType for Waiting {
+    type Error = <SimPlant as sip_hil::plant::ErrorType>::Error;
+}
+
+impl Plant for Waiting {
+    fn read_sample(&mut self) -> Result<Sample, Self::Error> {
+        while self.waiting > 0 {
+            self.inner.read_sample()?;
+            self.waiting -= 1;
+            self.skipped += 1;
+        }
+        self.inner.read_sample()
+    }
+    fn write_command(&mut self, seq: u32, volts: f32) -> Result<(), Self::Error> {
+        self.inner.write_command(seq, volts)
+    }
+    fn safe_stop(&mut self) -> Result<(), Self::Error> {
+        self.inner.safe_stop()
+    }
+    fn link_stats(&self) -> sip_hil::plant::LinkStats {
+        sip_hil::plant::LinkStats { skipped_samples: self.skipped, ..self.inner.link_stats() }
+    }
+}
+
+#[test]
+fn samples_waiting_before_the_run_are_not_its_stale_samples() {
+    // Three samples queued before the first read (a host that started late): the run's 500
+    // samples start at the fourth, and each of them is accounted for once.
+    let mut plant = Waiting { inner: sim(State::new(0.0, 0.03, 0.0, 0.0)), waiting: 3, skipped: 0 };
+    let r = run(&mut plant, &mut lqr(), &LoopConfig::default(), &VirtualClock(Cell::new(0)), || false, |_| {});
+    assert_eq!(r.outcome, Outcome::Completed, "{r:?}");
+    assert_eq!((r.steps, r.stale_frames, r.dropped_frames), (500, 0, 0), "{r:?}");
+    assert_eq!(plant.link_stats().skipped_samples, 3);
+}
+
 #[test]
 fn limits_latch_a_safe_stop() {
     // No control: the pendulum falls past 20 deg.
