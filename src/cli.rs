@@ -172,6 +172,10 @@ pub struct ExciteArgs {
     /// Safe stop when no fresh sensor sample arrives for this long, ms.
     #[arg(long, default_value_t = 100, value_name = "MS")]
     pub sensor_timeout_ms: u64,
+    /// The double pendulum (the rig's three encoders; both links hanging at rest): the same
+    /// experiments, read from the cart and the lower link, for `sip identify --double`.
+    #[arg(long)]
+    pub double: bool,
     /// Baud rate (ignored by ptys and USB CDC devices).
     #[arg(long, default_value_t = 115_200)]
     pub baud: u32,
@@ -192,6 +196,12 @@ pub struct IdentifyArgs {
     /// Samples per window of output error (1 s at 50 Hz).
     #[arg(long, default_value_t = 50, value_name = "N")]
     pub window: usize,
+    /// Fit the double pendulum's joint and upper link (`[upper]`) to logs of `sip excite
+    /// --double`, the cart and the lower link held at `--prior`'s (a plant file of the rig
+    /// with its upper link removed, as `sip identify` writes it), which is then required; the
+    /// file written is the prior's with `[upper]`.
+    #[arg(long)]
+    pub double: bool,
     /// Measured against simulated, as SVG.
     #[arg(long, value_name = "FILE")]
     pub plot: Option<String>,

@@ -112,7 +112,7 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
 /// [`deploy`], with `custom` (a controller and its label) in place of the one the flags name.
 pub(crate) fn deploy_with(
     args: DeployArgs,
-    custom: Option<(sip_train::evaluate::BoxedController, String)>,
+    excite: Option<sip_train::identify::excite::Excite>,
     out: &mut dyn Write,
 ) -> CmdResult {
     let swing = args.task == Task::SwingUp;
@@ -140,19 +140,14 @@ pub(crate) fn deploy_with(
     SerialConfig { sensor_timeout_us: args.sensor_timeout_ms * 1000, ..SerialConfig::default() }
         .validate()
         .map_err(setting)?;
-    if args.double {
-        for (given, flag, why) in [
-            (
-                swing,
-                "--task swingup",
-                "the double pendulum's swing-up runs in simulation only (sip train / sip eval --double --task swingup); \
-                 the rig runs its balance",
-            ),
-            (custom.is_some(), "an identification", "it excites the single pendulum"),
-        ] {
-            if given {
-                return Err(usage(format!("{flag} with --double: {why}")));
-            }
+    // The double pendulum hangs only for its identification's experiments (`sip excite
+    // --double`), which take no controller of the user's.
+    if args.double && excite.is_none() {
+        if swing {
+            return Err(usage(
+                "--task swingup with --double: the double pendulum's swing-up runs in simulation only (sip train / sip \
+                 eval --double --task swingup); the rig runs its balance",
+            ));
         }
         let c = &args.controller;
         if c.weights.len() + c.controller.len() != 1 {
@@ -177,6 +172,13 @@ pub(crate) fn deploy_with(
         },
         ..cfg
     };
+    if let Some(ex) = excite {
+        let mut ctrl = Unbiased { inner: ex, bias: offsets.volts };
+        return match double {
+            Some(_) => drive::<6>(&args, &mut ctrl, "excite".into(), cfg, out),
+            None => drive::<4>(&args, &mut ctrl, "excite".into(), cfg, out),
+        };
+    }
     if let Some(design) = double {
         // The LQR is designed on the plant file's double pendulum, as the single pendulum's is
         // on its plant.
@@ -186,10 +188,7 @@ pub(crate) fn deploy_with(
         let mut ctrl = Unbiased { inner: ctrl, bias: offsets.volts };
         return drive::<6>(&args, &mut ctrl, label, cfg, out);
     }
-    let (ctrl, label) = match custom {
-        Some(c) => c,
-        None => controller(&args.controller, &params, cfg.period(), args.task)?,
-    };
+    let (ctrl, label) = controller(&args.controller, &params, cfg.period(), args.task)?;
     let mut ctrl = Unbiased { inner: ctrl, bias: offsets.volts };
     drive::<4>(&args, &mut ctrl, label, cfg, out)
 }

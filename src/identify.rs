@@ -6,6 +6,7 @@ use crate::{CmdResult, Failure, Flag, parse_floats, runtime, usage};
 use serde_json::json;
 use sip_dynamics::{Params, Task};
 use sip_train::identify::excite::{Excite, ExciteConfig};
+use sip_train::identify::upper::{UPPER_GROUPS, fit_upper};
 use sip_train::identify::{FitConfig, GROUPS, RigLog, compare, fit};
 use sip_train::output::PendingFile;
 use sip_train::plant::PlantFile;
@@ -57,7 +58,7 @@ pub fn excite(args: ExciteArgs, out: &mut dyn Write) -> CmdResult {
         cart_limit: Some(args.cart_limit),
         pendulum_limit: 20.0,
         task: Task::SwingUp,
-        double: false,
+        double: args.double,
         cart_speed_limit: 2.0,
         sensor_timeout_ms: args.sensor_timeout_ms,
         loss_budget: 16,
@@ -69,13 +70,16 @@ pub fn excite(args: ExciteArgs, out: &mut dyn Write) -> CmdResult {
         baud: args.baud,
         plant: None,
     };
-    crate::hil::deploy_with(deploy, Some((Box::new(Excite::new(cfg)), "excite".into())), out)
+    crate::hil::deploy_with(deploy, Some(Excite::new(cfg)), out)
 }
 
 /// Run `sip identify`: read the logs, fit, print the estimates, write the plant file (and the
 /// figure). Exit status 0 with a plant file; 1 when the logs do not determine the plant (no
 /// file, saying what is missing and which experiment supplies it); 2 for bad logs or flags.
 pub fn identify(args: IdentifyArgs, out: &mut dyn Write) -> CmdResult {
+    if args.double {
+        return identify_upper(args, out);
+    }
     let prior = match &args.prior {
         Some(p) => PlantFile::load(p).flag("--prior")?.params,
         None => Params::default(),
@@ -121,6 +125,59 @@ pub fn identify(args: IdentifyArgs, out: &mut dyn Write) -> CmdResult {
         json!({"written": args.out, "params": {"lp": p.lp, "mp": p.mp, "m": p.m, "rm": p.rm, "beq": p.beq, "bp": p.bp,
             "fc": p.fc, "tc": p.tc}, "offsets": {"alpha_rad": result.offsets.alpha_rad, "volts": result.offsets.volts},
             "undetermined": result.undetermined})
+    )?;
+    Ok(())
+}
+
+/// `sip identify --double`: the joint and the upper link fitted to double-pendulum logs, the
+/// cart and the lower link held at `--prior`'s; the file written is the prior's with `[upper]`.
+fn identify_upper(args: IdentifyArgs, out: &mut dyn Write) -> CmdResult {
+    let Some(prior_path) = &args.prior else {
+        return Err(usage(
+            "--double needs --prior FILE: the cart and the lower link (sip identify on logs of sip excite with the \
+             upper link removed)",
+        ));
+    };
+    if args.plot.is_some() {
+        return Err(usage("--plot with --double: the figure is the single pendulum's (its two encoders) only"));
+    }
+    let prior = PlantFile::load(prior_path).flag("--prior")?;
+    let plant_out = PendingFile::new(&args.out).flag("--out")?;
+    let logs = args.logs.iter().map(|p| RigLog::load(p).flag("--log")).collect::<CmdResult<Vec<_>>>()?;
+    let cfg = FitConfig { window: args.window, ..FitConfig::default() };
+    let result = fit_upper(&logs, &prior.double(), &prior.offsets, &cfg).flag("--log")?;
+    writeln!(out, "| quantity | estimate | standard error | determined |")?;
+    writeln!(out, "|---|---:|---:|---|")?;
+    for (name, e) in &result.estimates {
+        let unit = UPPER_GROUPS.iter().find(|(n, _)| n == name).map_or("kg: M_j, the joint's own mass", |(_, u)| *u);
+        let ok = if result.undetermined.contains(name) { "no" } else { "yes" };
+        writeln!(out, "| `{name}` ({unit}) | {:.6} | {:.2e} | {ok} |", e.value, e.std_error)?;
+    }
+    let [rx, r1, r2] = result.residual_rms;
+    writeln!(
+        out,
+        "residual RMS: cart {:.1} um, pivot {:.3} deg, joint {:.3} deg over {} samples of {} log(s)",
+        rx * 1e6,
+        r1.to_degrees(),
+        r2.to_degrees(),
+        result.samples,
+        logs.len()
+    )?;
+    let file = match result.plant_file(&prior, &args.logs) {
+        Ok(f) => f,
+        Err(sip_train::Error::Undetermined(why)) => {
+            writeln!(out, "{}", json!({"written": false, "why": why}))?;
+            return Err(runtime(format!("no plant file written: {why}")));
+        }
+        Err(e) => return Err(e.into()),
+    };
+    plant_out.write(file.to_toml()?.as_bytes()).flag("--out")?;
+    let u = &result.params.upper;
+    writeln!(
+        out,
+        "{}",
+        json!({"written": args.out, "upper": {"joint_at": u.joint_at, "joint_mass": u.joint_mass, "m2": u.m2,
+            "l2": u.l2, "b2": u.b2, "tc2": u.tc2}, "undetermined": result.undetermined})
     )?;
     Ok(())
 }
@@ -219,6 +276,7 @@ pub fn bringup(args: crate::cli::BringupArgs, out: &mut dyn Write) -> CmdResult 
             swing_deg: 25.0,
             cart_limit: 0.3,
             sensor_timeout_ms: 100,
+            double: false,
             baud: args.baud,
         };
         let r = excite(ex, out);
@@ -241,6 +299,7 @@ pub fn bringup(args: crate::cli::BringupArgs, out: &mut dyn Write) -> CmdResult 
                 prior: None,
                 window: FitConfig::default().window,
                 plot: Some(path("identify.svg")),
+                double: false,
             },
             out,
         )?;

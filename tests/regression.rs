@@ -435,3 +435,71 @@ fn issue_27_identify_refuses_bad_logs_and_writes_no_plant_from_data_that_do_not_
     assert!(text(&r.stderr).contains("cart excitation"), "{}", text(&r.stderr));
     assert!(!out.exists(), "no plant file from data that do not determine it");
 }
+
+/// Issue 29 (the double pendulum's downstream) and issue 27 (a rig's own plant): a lab's double
+/// pendulum whose upper link is not sip's default (longer, heavier, more damped, a lighter
+/// joint) on a cart with friction, an encoder offset and an amplifier bias. With the cart and
+/// the lower link known (the file a single pendulum's fit writes with the upper link removed),
+/// `sip excite --double` on the virtual rig and `sip identify --double` find the upper link;
+/// the file written is the prior's with `[upper]`. Logs and devices of the other pendulum are
+/// refused, naming what to run instead. Lock-step (`--fast`): the test is about the fit.
+#[cfg(unix)]
+#[test]
+fn issue_29_identify_double_finds_a_rigs_upper_link_from_its_experiments() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let head = "format = \"sip-plant\"\nversion = 1\n[params]\nfc = 0.3\nlp = 0.31\n";
+    let offsets = "[offsets]\nalpha_rad = 0.01\nvolts = 0.1\n";
+    let lower = format!("{head}{offsets}");
+    let truth = format!("{head}[upper]\njoint_mass = 0.08\nm2 = 0.2\nl2 = 0.25\nb2 = 0.004\n{offsets}");
+    let (base, rig_plant) = (d.join("lower.toml"), d.join("truth.toml"));
+    std::fs::write(&base, lower).unwrap();
+    std::fs::write(&rig_plant, &truth).unwrap();
+    let p = |x: &Path| x.to_str().unwrap().to_string();
+    let r = rig(&["--fast", "--double", "--task", "swingup", "--plant", &p(&rig_plant), "--duration", "60"]);
+    let log = d.join("excite.csv");
+    let run = sip(
+        &["excite", "--double", "--port", &r.pty, "--log", &p(&log), "--cart-seconds", "15", "--swing-seconds", "15"],
+        "",
+    );
+    assert_eq!(run.status.code(), Some(0), "{}{}", text(&run.stdout), text(&run.stderr));
+    assert_eq!(summary(&run.stdout)["pendulum"], "double");
+    let mut child = r.child;
+    let _ = child.kill();
+    let _ = child.wait();
+    let out = d.join("plant.toml");
+    let fit = sip(&["identify", "--double", "--prior", &p(&base), "--log", &p(&log), "--out", &p(&out)], "");
+    assert_eq!(fit.status.code(), Some(0), "{}{}", text(&fit.stdout), text(&fit.stderr));
+    let got = sip_train::plant::PlantFile::load(&p(&out)).unwrap();
+    let want = sip_train::plant::PlantFile::load(&p(&rig_plant)).unwrap();
+    let (g, w) = (got.upper.unwrap(), want.upper.unwrap());
+    for (name, a, b) in
+        [("joint_mass", g.joint_mass, w.joint_mass), ("m2", g.m2, w.m2), ("l2", g.l2, w.l2), ("b2", g.b2, w.b2)]
+    {
+        assert!((a - b).abs() <= 0.02 * b, "{name}: {a} against {b}");
+    }
+    assert!(g.tc2 <= 2e-4, "{g:?}");
+    // The cart, the lower link and the offsets are the prior's, as are the joint's position.
+    let prior = sip_train::plant::PlantFile::load(&p(&base)).unwrap();
+    assert_eq!((got.params, got.offsets, g.joint_at), (prior.params, prior.offsets, w.joint_at));
+    assert!(got.upper_fit.is_some());
+    // The wrong pendulum's log, a missing prior: refused by name, no file written.
+    let none = d.join("none.toml");
+    for (args, says) in [
+        (vec!["identify", "--log", &p(&log), "--out", &p(&none)], "sip identify --double"),
+        (vec!["identify", "--double", "--log", &p(&log), "--out", &p(&none)], "--prior"),
+    ] {
+        let r = sip(&args, "");
+        assert_eq!(r.status.code(), Some(2), "{args:?}");
+        assert!(text(&r.stderr).contains(says), "{args:?}: {}", text(&r.stderr));
+    }
+    assert!(!none.exists());
+    // A single pendulum's device for the double pendulum's experiments: refused at the handshake.
+    let r = rig(&["--fast", "--task", "swingup", "--duration", "5"]);
+    let run = sip(&["excite", "--double", "--port", &r.pty, "--log", &p(&d.join("x.csv"))], "");
+    assert_ne!(run.status.code(), Some(0));
+    assert!(text(&run.stderr).contains("double"), "{}", text(&run.stderr));
+    let mut child = r.child;
+    let _ = child.kill();
+    let _ = child.wait();
+}

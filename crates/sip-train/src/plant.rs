@@ -20,6 +20,9 @@
 //!
 //! [fit]             # written by `sip identify`: how the numbers were found
 //! ...
+//!
+//! [upper_fit]       # written by `sip identify --double`: how `[upper]` was found
+//! ...
 //! ```
 
 use crate::Error;
@@ -108,12 +111,17 @@ pub struct PlantFile {
     /// How they were found, when identified.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fit: Option<Fit>,
+    /// How `[upper]` was found, when identified (`sip identify --double`; its residuals the
+    /// cart's and the joint encoder's). Its standard errors are a record: `train --double
+    /// --plant` draws the upper link within the lower link's ranges, as without a fit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub upper_fit: Option<Fit>,
 }
 
 impl PlantFile {
     /// A plant file of `params` and `offsets`.
     pub fn new(params: Params, offsets: Offsets) -> Self {
-        Self { format: FORMAT.into(), version: 1, params, upper: None, offsets, fit: None }
+        Self { format: FORMAT.into(), version: 1, params, upper: None, offsets, fit: None, upper_fit: None }
     }
 
     /// The double pendulum of this file: its cart and lower link, and its `[upper]` (the

@@ -14,6 +14,9 @@
 //!    its frequency gives the pendulum's length, its decay the pivot's damping and friction.
 //!
 //! Then 0 V. Every voltage passes the host's safety layer (saturation, slew, the cart limit).
+//!
+//! On the double pendulum (`sip excite --double`) the same experiments read the cart and the
+//! lower link; the upper link follows (see `Controller<6>` for [`Excite`]).
 
 use sip_control::Controller;
 
@@ -194,6 +197,21 @@ impl Controller for Excite {
         self.pumped = false;
         self.hold_at = 0.0;
         self.last_alpha_dot = 0.0;
+    }
+}
+
+/// The double pendulum's experiments (`sip excite --double`): the same three, read from the
+/// cart and the lower link (`[x, alpha1, alpha2, x_dot, alpha1_dot, alpha2_dot]`): the multisine
+/// moves both links through the cart, the pump swings the lower link (and the upper with it),
+/// and in the hold both swing freely, their two modes beating.
+impl Controller<6> for Excite {
+    fn control(&mut self, obs: &[f64; 6]) -> f64 {
+        let [x, alpha1, _, x_dot, alpha1_dot, _] = *obs;
+        Controller::<4>::control(self, &[x, alpha1, x_dot, alpha1_dot])
+    }
+
+    fn reset(&mut self) {
+        Controller::<4>::reset(self)
     }
 }
 

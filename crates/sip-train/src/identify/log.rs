@@ -1,6 +1,7 @@
 //! Reading a rig's log (`sip deploy --log`, `sip excite`) for identification: the positions the
-//! host read (`x`, `alpha`, from the raw counts at the device's resolutions), the voltage it
-//! sent (`command_v`) and the device's clock (`seq`, `device_time_us`).
+//! host read (`x`, `alpha`, from the raw counts at the device's resolutions; a double
+//! pendulum's log has `alpha1` and `alpha2` in place of `alpha`), the voltage it sent
+//! (`command_v`) and the device's clock (`seq`, `device_time_us`).
 
 use crate::Error;
 use crate::output::read_text;
@@ -9,8 +10,13 @@ use sip_dynamics::SamplePeriod;
 /// Largest log read, bytes (a 50 Hz log of several hours).
 pub const MAX_LOG_BYTES: u64 = 256 << 20;
 
-/// The columns identification needs.
+/// The columns identification needs (a double pendulum's log: `alpha1` for `alpha`, and
+/// [`UPPER_COLUMN`]).
 pub const COLUMNS: [&str; 5] = ["seq", "device_time_us", "x", "alpha", "command_v"];
+
+/// The double pendulum's upper link's angle from upright (`sip deploy --double --log`,
+/// `sip excite --double`).
+pub const UPPER_COLUMN: &str = "alpha2";
 
 /// One log, as identification reads it.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,8 +27,12 @@ pub struct RigLog {
     pub period: SamplePeriod,
     /// Cart position per sample, m.
     pub x: Vec<f64>,
-    /// Pendulum angle from upright per sample, rad (about pi while it hangs).
+    /// Pendulum angle from upright per sample, rad (about pi while it hangs); the double
+    /// pendulum's lower link's.
     pub alpha: Vec<f64>,
+    /// The double pendulum's upper link's angle from upright per sample, rad (the lower link's
+    /// plus the joint encoder's); `None` in a single pendulum's log.
+    pub alpha2: Option<Vec<f64>>,
     /// The voltage sent in answer to each sample, V.
     pub volts: Vec<f64>,
 }
@@ -32,7 +42,8 @@ fn bad(path: &str, line: usize, problem: impl Into<String>) -> Error {
 }
 
 impl RigLog {
-    /// Read and check the log at `path`: a header with the [`COLUMNS`] (others are ignored),
+    /// Read and check the log at `path`: a header with the [`COLUMNS`] (others are ignored; a
+    /// double pendulum's `alpha1` stands for `alpha`, and its `alpha2` is read too),
     /// at least 100 rows of finite numbers, consecutive `seq` (a gap is an error naming its
     /// line), evenly spaced device time (within 1 %), and a voltage that is not saturated
     /// throughout.
@@ -46,7 +57,10 @@ impl RigLog {
         let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_reader(text.as_bytes());
         let header = rdr.headers().map_err(|e| bad(path, 1, format!("not a CSV log: {e}")))?.clone();
         let mut idx = [0usize; 5];
+        // A double pendulum's log names its lower link `alpha1`.
+        let double = !header.iter().any(|h| h == "alpha") && header.iter().any(|h| h == "alpha1");
         for (i, name) in COLUMNS.iter().enumerate() {
+            let name = if double && *name == "alpha" { &"alpha1" } else { name };
             idx[i] = header.iter().position(|h| h == *name).ok_or_else(|| {
                 bad(
                     path,
@@ -58,19 +72,28 @@ impl RigLog {
                 )
             })?;
         }
+        let upper = if double {
+            Some(header.iter().position(|h| h == UPPER_COLUMN).ok_or_else(|| {
+                bad(path, 1, format!("an `alpha1` column but no `{UPPER_COLUMN}` (a double pendulum's log has both)"))
+            })?)
+        } else {
+            None
+        };
         let (mut seq, mut time) = (Vec::new(), Vec::new());
         let (mut x, mut alpha, mut volts) = (Vec::new(), Vec::new(), Vec::new());
+        let mut alpha2 = Vec::new();
         for (row, rec) in rdr.records().enumerate() {
             let line = row + 2;
             let rec = rec.map_err(|e| bad(path, line, e.to_string()))?;
-            let num = |i: usize, what: &str| -> Result<f64, Error> {
-                let s = rec.get(idx[i]).unwrap_or("");
+            let column = |i: usize, what: &str| -> Result<f64, Error> {
+                let s = rec.get(i).unwrap_or("");
                 s.trim()
                     .parse::<f64>()
                     .ok()
                     .filter(|v| v.is_finite())
                     .ok_or_else(|| bad(path, line, format!("`{what}` is `{s}`, not a finite number")))
             };
+            let num = |i: usize, what: &str| column(idx[i], what);
             let s = num(0, "seq")?;
             if let Some(&prev) = seq.last()
                 && s != prev + 1.0
@@ -84,7 +107,10 @@ impl RigLog {
             seq.push(s);
             time.push(num(1, "device_time_us")?);
             x.push(num(2, "x")?);
-            alpha.push(num(3, "alpha")?);
+            alpha.push(num(3, if double { "alpha1" } else { "alpha" })?);
+            if let Some(i) = upper {
+                alpha2.push(column(i, UPPER_COLUMN)?);
+            }
             volts.push(num(4, "command_v")?);
         }
         let n = seq.len();
@@ -113,7 +139,7 @@ impl RigLog {
                 "the voltage is saturated in 90 % of the samples or more: it tells nothing of the plant",
             ));
         }
-        Ok(Self { path: path.to_string(), period, x, alpha, volts })
+        Ok(Self { path: path.to_string(), period, x, alpha, alpha2: upper.map(|_| alpha2), volts })
     }
 
     /// Samples.

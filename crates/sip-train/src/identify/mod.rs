@@ -2,6 +2,8 @@
 //!
 //! * [`excite`]: the experiments (`sip excite`), a controller the host's loop runs.
 //! * [`log`]: reading the logs.
+//! * [`upper`]: the double pendulum's joint and upper link (`sip identify --double`), the cart
+//!   and the lower link held at a fit of this module's.
 //! * [`fit`] (this module): the parameters the data determine, by nonlinear least squares over
 //!   simulated trajectories (output error over short windows, each window's initial velocities
 //!   estimated with the rest), with the Levenberg-Marquardt solver of the `levenberg-marquardt`
@@ -25,6 +27,7 @@
 
 pub mod excite;
 pub mod log;
+pub mod upper;
 
 pub use log::RigLog;
 
@@ -333,8 +336,14 @@ fn split<'b>(buf: &'b mut [f64], offs: &[usize], windows: &[Window]) -> Vec<&'b 
 fn correlation_inflation(problem: &Problem<'_>, r: &DVector<f64>) -> f64 {
     let rows: Vec<&[f64]> =
         problem.windows.iter().zip(problem.offsets()).map(|(w, o)| &r.as_slice()[o..o + 2 * (w.len - 1)]).collect();
+    inflation(&rows, 2)
+}
+
+/// [`correlation_inflation`] of windows' residuals `rows`, each `channels` interleaved
+/// channels per sample (the single pendulum's 2; the double pendulum's 3).
+fn inflation(rows: &[&[f64]], channels: usize) -> f64 {
     let lagged = |k: usize| -> f64 {
-        rows.iter().map(|w| w.iter().zip(w.iter().skip(2 * k)).map(|(a, b)| a * b).sum::<f64>()).sum()
+        rows.iter().map(|w| w.iter().zip(w.iter().skip(channels * k)).map(|(a, b)| a * b).sum::<f64>()).sum()
     };
     let zero = lagged(0);
     if !(zero.is_finite() && zero > 0.0) {
@@ -567,6 +576,13 @@ pub const ESSENTIAL: [&str; 4] = ["lp", "rho", "accel_per_volt", "damping"];
 pub fn fit(logs: &[RigLog], prior: &Params, cfg: &FitConfig) -> Result<Identified, Error> {
     if logs.is_empty() {
         return Err(Error::config("--log", "give at least one log"));
+    }
+    if let Some(l) = logs.iter().find(|l| l.alpha2.is_some()) {
+        return Err(Error::config(
+            l.path.clone(),
+            "a double pendulum's log (alpha1 and alpha2): fit the cart and the lower link from a log with the upper \
+             link removed, then the upper link with sip identify --double",
+        ));
     }
     if !(4..=500).contains(&cfg.window) {
         return Err(Error::config("window", "must be 4 to 500 samples"));
@@ -843,7 +859,14 @@ mod tests {
             s = step(&c, Integrator::SemiImplicitEuler, h, s, (applied + o.volts).clamp(-10.0, 10.0), 0.0);
             applied = cmd;
         }
-        RigLog { path: "simulated".into(), period: sip_dynamics::SamplePeriod::PAPER, x: xs, alpha: als, volts: vs }
+        RigLog {
+            path: "simulated".into(),
+            period: sip_dynamics::SamplePeriod::PAPER,
+            x: xs,
+            alpha: als,
+            alpha2: None,
+            volts: vs,
+        }
     }
 
     #[test]
