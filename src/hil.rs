@@ -109,7 +109,8 @@ pub fn deploy(args: DeployArgs, out: &mut dyn Write) -> CmdResult {
     deploy_with(args, None, out)
 }
 
-/// [`deploy`], with `custom` (a controller and its label) in place of the one the flags name.
+/// [`deploy`], or with `excite` the identification's experiments (`sip excite`, either
+/// pendulum's) in place of the controller the flags name.
 pub(crate) fn deploy_with(
     args: DeployArgs,
     excite: Option<sip_train::identify::excite::Excite>,

@@ -109,15 +109,7 @@ pub fn identify(args: IdentifyArgs, out: &mut dyn Write) -> CmdResult {
         let svg = sip_train::report::identify_svg(&rows).flag("--plot")?;
         f.write(svg.as_bytes()).flag("--plot")?;
     }
-    let file = match result.plant_file(&args.logs) {
-        Ok(f) => f,
-        Err(sip_train::Error::Undetermined(why)) => {
-            writeln!(out, "{}", json!({"written": false, "why": why}))?;
-            return Err(runtime(format!("no plant file written: {why}")));
-        }
-        Err(e) => return Err(e.into()),
-    };
-    plant_out.write(file.to_toml()?.as_bytes()).flag("--out")?;
+    write_plant(result.plant_file(&args.logs), plant_out, out)?;
     let p = &result.params;
     writeln!(
         out,
@@ -127,6 +119,20 @@ pub fn identify(args: IdentifyArgs, out: &mut dyn Write) -> CmdResult {
             "undetermined": result.undetermined})
     )?;
     Ok(())
+}
+
+/// The fit's plant file written to `dest`; where the logs did not determine it, the JSON line
+/// that says why, and exit status 1.
+fn write_plant(file: Result<PlantFile, sip_train::Error>, dest: PendingFile, out: &mut dyn Write) -> CmdResult {
+    let file = match file {
+        Ok(f) => f,
+        Err(sip_train::Error::Undetermined(why)) => {
+            writeln!(out, "{}", json!({"written": false, "why": why}))?;
+            return Err(runtime(format!("no plant file written: {why}")));
+        }
+        Err(e) => return Err(e.into()),
+    };
+    dest.write(file.to_toml()?.as_bytes()).flag("--out")
 }
 
 /// `sip identify --double`: the joint and the upper link fitted to double-pendulum logs, the
@@ -163,21 +169,14 @@ fn identify_upper(args: IdentifyArgs, out: &mut dyn Write) -> CmdResult {
         result.samples,
         logs.len()
     )?;
-    let file = match result.plant_file(&prior, &args.logs) {
-        Ok(f) => f,
-        Err(sip_train::Error::Undetermined(why)) => {
-            writeln!(out, "{}", json!({"written": false, "why": why}))?;
-            return Err(runtime(format!("no plant file written: {why}")));
-        }
-        Err(e) => return Err(e.into()),
-    };
-    plant_out.write(file.to_toml()?.as_bytes()).flag("--out")?;
-    let u = &result.params.upper;
+    write_plant(result.plant_file(&prior, &args.logs), plant_out, out)?;
+    let (u, p) = (&result.params.upper, &result.params.ip02);
     writeln!(
         out,
         "{}",
         json!({"written": args.out, "upper": {"joint_at": u.joint_at, "joint_mass": u.joint_mass, "m2": u.m2,
-            "l2": u.l2, "b2": u.b2, "tc2": u.tc2}, "undetermined": result.undetermined})
+            "l2": u.l2, "b2": u.b2, "tc2": u.tc2}, "pivot_refit": result.pivot_refit, "params": {"bp": p.bp, "tc": p.tc},
+            "undetermined": result.undetermined})
     )?;
     Ok(())
 }

@@ -483,51 +483,68 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
-        // Forward differences; a window's velocities move only its own rows.
-        let x = &self.x;
-        let base = self.residuals_at(x)?;
-        let (m, n) = (base.len(), x.len());
-        let mut j = DMatrix::zeros(m, n);
-        let step_of = |v: f64| 1e-6 * v.abs().max(1e-3);
-        let cols: Vec<Option<DVector<f64>>> = (0..NG)
-            .into_par_iter()
-            .map(|i| {
-                let mut xp = x.clone();
-                let hstep = step_of(x[i]);
-                xp[i] += hstep;
-                self.residuals_at(&xp).map(|r| (r - &base) / hstep)
-            })
-            .collect();
-        for (i, c) in cols.into_iter().enumerate() {
-            j.set_column(i, &c?);
-        }
-        let plant = self.plant(x)?;
-        let offs = self.offsets();
-        let blocks: Vec<(usize, usize, Vec<f64>)> = (0..self.windows.len())
-            .into_par_iter()
-            .flat_map_iter(|w| {
-                let rows = 2 * (self.windows[w].len - 1);
-                (0..2).map(move |v| (w, v, rows))
-            })
-            .map(|(w, v, rows)| {
-                let col = NG + 2 * w + v;
-                let mut xp = x.clone();
-                let hstep = step_of(x[col]);
-                xp[col] += hstep;
-                let mut out = vec![0.0; rows];
-                self.window_residuals(&xp, &plant, w, &mut out);
-                let o = offs[w];
-                let d: Vec<f64> = out.iter().zip(base.rows(o, rows).iter()).map(|(a, b)| (a - b) / hstep).collect();
-                (col, o, d)
-            })
-            .collect();
-        for (col, o, d) in blocks {
-            for (r, v) in d.into_iter().enumerate() {
-                j[(o + r, col)] = v;
-            }
-        }
-        Some(j)
+        let plant = self.plant(&self.x)?;
+        let spans: Vec<(usize, usize)> =
+            self.offsets().into_iter().zip(&self.windows).map(|(o, w)| (o, 2 * (w.len - 1))).collect();
+        windowed_jacobian(
+            &self.x,
+            NG,
+            2,
+            &spans,
+            |x| self.residuals_at(x),
+            |x, w, out| self.window_residuals(x, &plant, w, out),
+        )
     }
+}
+
+/// The forward-difference Jacobian at `x` of an output-error problem over windows: `ng` global
+/// parameters, which move every row (`all`: every residual), then `per_window` of each window's
+/// own (its initial velocities), which move only its rows, `spans[w]` = (first row, rows)
+/// (`window`: window `w`'s residuals into a slice). The single pendulum's fit and the upper
+/// link's ([`upper`]).
+fn windowed_jacobian(
+    x: &DVector<f64>,
+    ng: usize,
+    per_window: usize,
+    spans: &[(usize, usize)],
+    all: impl Fn(&DVector<f64>) -> Option<DVector<f64>> + Sync,
+    window: impl Fn(&DVector<f64>, usize, &mut [f64]) + Sync,
+) -> Option<DMatrix<f64>> {
+    let base = all(x)?;
+    let mut j = DMatrix::zeros(base.len(), x.len());
+    let step_of = |v: f64| 1e-6 * v.abs().max(1e-3);
+    let cols: Vec<Option<DVector<f64>>> = (0..ng)
+        .into_par_iter()
+        .map(|i| {
+            let mut xp = x.clone();
+            let hstep = step_of(x[i]);
+            xp[i] += hstep;
+            all(&xp).map(|r| (r - &base) / hstep)
+        })
+        .collect();
+    for (i, c) in cols.into_iter().enumerate() {
+        j.set_column(i, &c?);
+    }
+    let blocks: Vec<(usize, usize, Vec<f64>)> = (0..spans.len() * per_window)
+        .into_par_iter()
+        .map(|wv| {
+            let (w, col) = (wv / per_window, ng + wv);
+            let (o, rows) = spans[w];
+            let mut xp = x.clone();
+            let hstep = step_of(x[col]);
+            xp[col] += hstep;
+            let mut out = vec![0.0; rows];
+            window(&xp, w, &mut out);
+            let d: Vec<f64> = out.iter().zip(base.rows(o, rows).iter()).map(|(a, b)| (a - b) / hstep).collect();
+            (col, o, d)
+        })
+        .collect();
+    for (col, o, d) in blocks {
+        for (r, v) in d.into_iter().enumerate() {
+            j[(o + r, col)] = v;
+        }
+    }
+    Some(j)
 }
 
 /// The initial velocities of a window from the measured positions (a central difference over

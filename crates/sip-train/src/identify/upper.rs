@@ -2,8 +2,9 @@
 //!
 //! The cart, the motor and the lower link come from a plant file the single pendulum's fit
 //! wrote with the upper link removed ([`super::fit`]); with the upper link mounted, logs of
-//! `sip excite --double` (or `sip deploy --double --log`) then determine what the upper link
-//! adds. In the double pendulum's equations of motion (docs/double.md) the joint and the upper
+//! `sip excite --double` then determine what the upper link adds (a balance's log, `sip deploy
+//! --double --log`, reads as well but does not: near upright the links barely move, and what
+//! they do an unstable simulation over a window cannot follow). In the double pendulum's equations of motion (docs/double.md) the joint and the upper
 //! link enter through the mass carried at the joint `M_j + M_2` (in `m_t`, `h_1` and `I_1`), the
 //! upper link's first moment `M_2 l_2` (`h_2`, `k_12`), its inertia `4/3 M_2 l_2^2` about the
 //! joint, and the joint's viscous and Coulomb friction `B_2`, `tau_c2`: with the lower link and
@@ -26,6 +27,7 @@
 
 use super::{
     FitConfig, GOOD_FIT, PIVOT_FRICTION_CHI2, RigLog, START_LP_FACTORS, START_PATIENCE, inflation, velocity_guess,
+    windowed_jacobian,
 };
 use crate::Error;
 use crate::plant::{Estimate, Fit, Offsets, PlantFile};
@@ -210,54 +212,24 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
-        // Forward differences; a window's velocities move only its own rows.
-        let x = &self.x;
-        let base = self.residuals_at(x);
-        let mut j = DMatrix::zeros(base.len(), x.len());
-        let step_of = |v: f64| 1e-6 * v.abs().max(1e-3);
-        let cols: Vec<DVector<f64>> = (0..NG)
-            .into_par_iter()
-            .map(|i| {
-                let mut xp = x.clone();
-                let h = step_of(x[i]);
-                xp[i] += h;
-                (self.residuals_at(&xp) - &base) / h
-            })
-            .collect();
-        for (i, c) in cols.into_iter().enumerate() {
-            j.set_column(i, &c);
-        }
-        let plant = self.plant(x)?;
+        let plant = self.plant(&self.x)?;
         let mut at = 0;
-        let starts: Vec<usize> = self
+        let spans: Vec<(usize, usize)> = self
             .windows
             .iter()
             .map(|w| {
                 at += CHANNELS * (w.len - 1);
-                at - CHANNELS * (w.len - 1)
+                (at - CHANNELS * (w.len - 1), CHANNELS * (w.len - 1))
             })
             .collect();
-        let blocks: Vec<(usize, usize, Vec<f64>)> = (0..self.windows.len() * CHANNELS)
-            .into_par_iter()
-            .map(|wv| {
-                let w = wv / CHANNELS;
-                let col = NG + wv;
-                let rows = CHANNELS * (self.windows[w].len - 1);
-                let mut xp = x.clone();
-                let h = step_of(x[col]);
-                xp[col] += h;
-                let mut out = vec![0.0; rows];
-                self.window_residuals(&xp, &plant, w, &mut out);
-                let o = starts[w];
-                (col, o, out.iter().zip(base.rows(o, rows).iter()).map(|(a, b)| (a - b) / h).collect())
-            })
-            .collect();
-        for (col, o, d) in blocks {
-            for (r, v) in d.into_iter().enumerate() {
-                j[(o + r, col)] = v;
-            }
-        }
-        Some(j)
+        windowed_jacobian(
+            &self.x,
+            NG,
+            CHANNELS,
+            &spans,
+            |x| Some(self.residuals_at(x)),
+            |x, w, out| self.window_residuals(x, &plant, w, out),
+        )
     }
 }
 
