@@ -192,13 +192,13 @@ mod tests {
         // `sip deploy --double --log`'s columns: the lower link's `alpha1`, the upper's `alpha2`.
         let head = "t_s,seq,device_time_us,x,alpha1,alpha2,command_v\n";
         let rows: String =
-            (0..200).map(|k| format!("0,{k},{},0.001,3.14,{},0.5\n", k * 20_000, 3.1 + k as f64 * 1e-3)).collect();
+            (0..200).map(|k| format!("0,{k},{},0.001,3.25,{},0.5\n", k * 20_000, 3.1 + k as f64 * 1e-3)).collect();
         let l = RigLog::parse("d.csv", &format!("{head}{rows}")).unwrap();
-        assert_eq!((l.len(), l.alpha[7]), (200, 3.14));
+        assert_eq!((l.len(), l.alpha[7]), (200, 3.25));
         assert_eq!(l.alpha2.as_ref().map(|a| (a.len(), a[100])), Some((200, 3.2)));
         let e = RigLog::parse("d.csv", &format!("{}{rows}", head.replace(",alpha2", ""))).unwrap_err();
         assert!(e.to_string().contains("no `alpha2`"), "{e}");
-        let bad = format!("{head}{rows}").replace("3.14,3.15", "3.14,inf");
+        let bad = format!("{head}{rows}").replace("3.25,3.15", "3.25,inf");
         let e = RigLog::parse("d.csv", &bad).unwrap_err().to_string();
         assert!(e.contains("line 52") && e.contains("`alpha2` is `inf`"), "{e}");
     }
