@@ -19,7 +19,7 @@ and `tc2` (0 or 0.5-3 mN m), a pivot encoder offset and an amplifier bias. Then,
   block is in its lower link), so the fit is judged on what the motions depend on: every
   coefficient of the double pendulum's equations of motion over its translating mass.
 
-Usage: python3 benches/identify_double.py [--path known|whole] [--plants 12] [--seed 2]
+Usage: python3 benches/identify_double.py [--path known|whole] [--plants 12] [--seed 2] [--only N]
 (after `cargo build --release`). Prints one row per plant (each quantity's relative error) and
 the worst of each.
 """
@@ -92,6 +92,7 @@ def main():
     ap.add_argument("--plants", type=int, default=12)
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--out", default=os.path.join(ROOT, "target", "identify_double"))
+    ap.add_argument("--only", type=int, action="append", help="run only plant N of the draw (repeatable)")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     f = lambda name: os.path.join(a.out, name)
@@ -104,6 +105,8 @@ def main():
                   l2=rng.uniform(0.08, 0.35), b2=rng.uniform(0.0005, 0.005),
                   tc2=rng.choice([0.0, rng.uniform(0.0005, 0.003)]))
         offsets = "[offsets]\n" + toml(dict(alpha_rad=rng.uniform(-0.02, 0.02), volts=rng.uniform(-0.2, 0.2)))
+        if a.only and i not in a.only:
+            continue
         with open(f("truth.toml"), "w") as fh:
             fh.write(HEAD + "[params]\n" + toml(lower) + "[upper]\n" + toml(up) + offsets)
         if a.path == "known":

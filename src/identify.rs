@@ -155,7 +155,7 @@ fn identify_upper(args: IdentifyArgs, out: &mut dyn Write) -> CmdResult {
     writeln!(out, "| quantity | estimate | standard error | determined |")?;
     writeln!(out, "|---|---:|---:|---|")?;
     for (name, e) in &result.estimates {
-        let unit = UPPER_GROUPS.iter().find(|(n, _)| n == name).map_or("kg: M_j, the joint's own mass", |(_, u)| *u);
+        let unit = UPPER_GROUPS.iter().find(|(n, _)| n == name).map_or("", |(_, u)| *u);
         let ok = if result.undetermined.contains(name) { "no" } else { "yes" };
         writeln!(out, "| `{name}` ({unit}) | {:.6} | {:.2e} | {ok} |", e.value, e.std_error)?;
     }

@@ -4,12 +4,15 @@
 //! wrote with the upper link removed ([`super::fit`]); with the upper link mounted, logs of
 //! `sip excite --double` then determine what the upper link adds (a balance's log, `sip deploy
 //! --double --log`, reads as well but does not: near upright the links barely move, and what
-//! they do an unstable simulation over a window cannot follow). In the double pendulum's equations of motion (docs/double.md) the joint and the upper
-//! link enter through the mass carried at the joint `M_j + M_2` (in `m_t`, `h_1` and `I_1`), the
+//! they do an unstable simulation over a window cannot follow).
+//!
+//! In the double pendulum's equations of motion (docs/double.md) the joint and the upper link
+//! enter through the mass carried at the joint `M_j + M_2` (in `m_t`, `h_1` and `I_1`), the
 //! upper link's first moment `M_2 l_2` (`h_2`, `k_12`), its inertia `4/3 M_2 l_2^2` about the
 //! joint, and the joint's viscous and Coulomb friction `B_2`, `tau_c2`: with the lower link and
-//! the joint's position `L_1` known, these five are fitted (`M_j`, `M_2`, `l_2` follow from the
-//! first three). Masses come out in the scale of the lower link's file (the single pendulum's
+//! the joint's position `L_1` known, `M_j`, `M_2`, `l_2`, `B_2` and `tau_c2` are fitted (`M_j`
+//! and the frictions as squares, each free to be 0 with no bound for the solver to stop
+//! against). Masses come out in the scale of the lower link's file (the single pendulum's
 //! fit fixes it by the paper's translating mass). Where the joint block stayed on the lower
 //! link when the upper link came off, the single pendulum's fit has it in its lower link
 //! already, and `M_j` comes out near 0: either way the plant's motions are the rig's.
@@ -26,12 +29,12 @@
 //! one count. All of it is in [`UPPER_GROUPS`].
 
 use super::{
-    FitConfig, GOOD_FIT, PIVOT_FRICTION_CHI2, RigLog, START_LP_FACTORS, START_PATIENCE, inflation, velocity_guess,
+    FitConfig, GOOD_FIT, PIVOT_FRICTION_CHI2, RigLog, START_LP_FACTORS, inflation, solver, velocity_guess,
     windowed_jacobian,
 };
 use crate::Error;
 use crate::plant::{Estimate, Fit, Offsets, PlantFile};
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
+use levenberg_marquardt::LeastSquaresProblem;
 use nalgebra::{DMatrix, DVector, Dyn, Owned};
 use rayon::prelude::*;
 use sip_dynamics::Integrator;
@@ -40,7 +43,7 @@ use std::collections::BTreeMap;
 
 /// The fitted quantities of the joint and the upper link, in the fit's order, with their units.
 pub const UPPER_GROUPS: [(&str, &str); 7] = [
-    ("carried", "kg: M_j + M_2, the mass at the joint"),
+    ("joint_mass", "kg: M_j, the joint's own mass at L_1"),
     ("m2", "kg: M_2, the upper link's mass"),
     ("l2", "m: l_2, joint to the upper link's centre of mass"),
     ("b2", "N m s/rad: B_2, the joint's viscous damping"),
@@ -50,9 +53,9 @@ pub const UPPER_GROUPS: [(&str, &str); 7] = [
 ];
 
 /// The quantities a plant file of the upper link must have determined to be written.
-pub const UPPER_ESSENTIAL: [&str; 3] = ["carried", "m2", "l2"];
+pub const UPPER_ESSENTIAL: [&str; 3] = ["joint_mass", "m2", "l2"];
 
-/// Globals in the parameter vector: ln carried, ln M_2, ln l_2, ln B_2, `u` with
+/// Globals in the parameter vector: `u` with `M_j = u^2`, ln M_2, ln l_2, ln B_2, `u` with
 /// `tau_c2 = u^2`, ln B_p, and `u` with `tau_c = u^2`.
 const NG: usize = 7;
 
@@ -62,6 +65,9 @@ const PIVOT_REFIT_CHI2: f64 = 13.82;
 
 /// The Coulomb frictions' places in the parameter vector: the joint's, the pivot's.
 const FRICTION: [usize; 2] = [4, 6];
+
+/// The parameters fitted as squares (each may be 0): the joint's mass and the frictions.
+const SQUARES: [usize; 3] = [0, 4, 6];
 
 /// Residuals per sample: the cart, the pivot, the joint.
 const CHANNELS: usize = 3;
@@ -94,12 +100,11 @@ struct Problem<'a> {
 }
 
 impl Problem<'_> {
-    /// The double pendulum at `x`; `None` where none realises it (a carried mass below the
-    /// link's own).
+    /// The double pendulum at `x`; `None` where none realises it.
     fn plant(&self, x: &DVector<f64>) -> Option<DipParams> {
-        let (carried, m2) = (x[0].exp(), x[1].exp());
+        let m2 = x[1].exp();
         let u = UpperLink {
-            joint_mass: carried - m2,
+            joint_mass: x[0] * x[0],
             m2,
             l2: x[2].exp(),
             b2: x[3].exp(),
@@ -239,7 +244,7 @@ pub struct UpperIdentified {
     /// The double pendulum: the prior's cart and lower link, the fitted joint and upper link.
     pub params: DipParams,
     /// Each of [`UPPER_GROUPS`] with its standard error (the pivot's two only where they were
-    /// refitted), then `joint_mass` (`M_j`, kg).
+    /// refitted).
     pub estimates: Vec<(&'static str, Estimate)>,
     /// RMS residual: cart (m), pivot (rad), joint (rad).
     pub residual_rms: [f64; 3],
@@ -307,12 +312,11 @@ pub fn fit_upper(
     // At the three encoders' resolution, as the single pendulum's fit reads it.
     let good_enough = GOOD_FIT * rows as f64 / 24.0;
     let u0 = prior.upper;
-    let solver = || LevenbergMarquardt::new().with_patience(START_PATIENCE).with_ftol(1e-14).with_xtol(1e-14);
     let mut best: Option<(f64, Problem<'_>)> = None;
     let mut evaluations = 0;
     for factor in START_LP_FACTORS {
         let mut x = vec![
-            (u0.joint_mass + u0.m2).ln(),
+            u0.joint_mass.max(1e-3).sqrt(),
             u0.m2.ln(),
             (u0.l2 * factor).ln(),
             u0.b2.max(1e-5).ln(),
@@ -344,51 +348,72 @@ pub fn fit_upper(
             break;
         }
     }
-    let Some((objective, mut problem)) = best else {
+    let Some((objective, problem)) = best else {
         return Err(Error::config("--log", "the fit diverged from every start"));
     };
+    // The joint's Coulomb friction only where the data ask for it, as the single pendulum's
+    // pivot's (`super::fit`): it trades off against the viscous damping over a swing's decay.
+    let (problem, objective) = without_friction_if_by_chance(problem, objective, 0, rows, &mut evaluations);
     // Then the pivot's damping and friction, from the upper link's fit: the lower link's file
     // holds the single pendulum's, which the swing of both links may correct (that fit trades
-    // the pivot's friction off against its damping). Kept where it lowers the sum of squares by
-    // more than two parameters would by chance (chi-square of two degrees of freedom at 0.1 %,
-    // in units of the residual variance times the residuals' correlation time).
-    let mut objective = objective;
-    {
-        let r = problem.residuals_at(&problem.x);
-        let tau = problem.inflation(&r);
-        let freed = Problem { pivot: true, ..problem.clone() };
-        let (solved, report) = solver().minimize(freed);
-        evaluations += report.number_of_evaluations;
-        let dof = rows.saturating_sub(problem.x.len()).max(1) as f64;
-        let variance = 2.0 * objective / dof;
-        let gain = 2.0 * (objective - report.objective_function) / variance / tau;
-        if report.objective_function.is_finite() && gain > PIVOT_REFIT_CHI2 {
-            objective = report.objective_function;
-            problem = solved;
+    // the pivot's friction off against its damping: on a heavy lower link it found a friction
+    // the rig did not have). Kept where it lowers the sum of squares by more than two
+    // parameters would by chance (chi-square of two degrees of freedom at 0.1 %, in units of
+    // the residual variance times the residuals' correlation time), then its friction tested
+    // as the joint's, and kept only where the refit pins both (else the prior's pivot stays).
+    let r = problem.residuals_at(&problem.x);
+    let tau = problem.inflation(&r);
+    let (freed, report) = solver().minimize(Problem { pivot: true, ..problem.clone() });
+    evaluations += report.number_of_evaluations;
+    let dof = rows.saturating_sub(problem.x.len()).max(1) as f64;
+    let gain = 2.0 * (objective - report.objective_function) / (2.0 * objective / dof) / tau;
+    if report.objective_function.is_finite() && gain > PIVOT_REFIT_CHI2 {
+        let (freed, _) = without_friction_if_by_chance(freed, report.objective_function, 1, rows, &mut evaluations);
+        let refit = summarise(&freed, prior, cfg, evaluations)?;
+        if !refit.undetermined.iter().any(|n| matches!(*n, "bp" | "tc")) {
+            return Ok(refit);
         }
     }
-    // Each Coulomb friction only where the data ask for it, as the single pendulum's pivot's
-    // (`super::fit`): it trades off against the viscous damping over a swing's decay (the
-    // single pendulum's fit of a heavy lower link found a pivot friction it did not have).
-    for (k, &at) in FRICTION.iter().enumerate() {
-        if k == 1 && !problem.pivot {
-            break;
-        }
-        let r = problem.residuals_at(&problem.x);
-        let tau = problem.inflation(&r);
-        let mut without = problem.clone();
-        without.friction[k] = false;
-        without.x[at] = 0.0;
-        let (solved, report) = solver().minimize(without);
-        evaluations += report.number_of_evaluations;
-        let dof = rows.saturating_sub(problem.x.len()).max(1) as f64;
-        let variance = 2.0 * objective / dof;
-        let gain = 2.0 * (report.objective_function - objective) / variance / tau;
-        if report.objective_function.is_finite() && gain <= PIVOT_FRICTION_CHI2 {
-            objective = report.objective_function;
-            problem = solved;
-        }
+    summarise(&problem, prior, cfg, evaluations)
+}
+
+/// `problem` without Coulomb friction `k` (the joint's 0, the pivot's 1) unless that friction
+/// lowers the sum of squares (`objective` with it) by more than a likelihood-ratio test at 0.1 %
+/// allows one parameter by chance (chi-square 10.83 in units of the residual variance times the
+/// residuals' correlation time); with the objective of the one kept.
+fn without_friction_if_by_chance<'a>(
+    problem: Problem<'a>,
+    objective: f64,
+    k: usize,
+    rows: usize,
+    evaluations: &mut usize,
+) -> (Problem<'a>, f64) {
+    let r = problem.residuals_at(&problem.x);
+    let tau = problem.inflation(&r);
+    let mut without = problem.clone();
+    without.friction[k] = false;
+    without.x[FRICTION[k]] = 0.0;
+    let (solved, report) = solver().minimize(without);
+    *evaluations += report.number_of_evaluations;
+    let dof = rows.saturating_sub(problem.x.len()).max(1) as f64;
+    let variance = 2.0 * objective / dof;
+    let gain = 2.0 * (report.objective_function - objective) / variance / tau;
+    if report.objective_function.is_finite() && gain <= PIVOT_FRICTION_CHI2 {
+        (solved, report.objective_function)
+    } else {
+        (problem, objective)
     }
+}
+
+/// The fit at `problem`'s optimum: the plant, each quantity's standard error, what is not
+/// determined (kept at `prior`'s), the residuals.
+fn summarise(
+    problem: &Problem<'_>,
+    prior: &DipParams,
+    cfg: &FitConfig,
+    evaluations: usize,
+) -> Result<UpperIdentified, Error> {
+    let u0 = prior.upper;
     let fitted = problem.plant(&problem.x).ok_or_else(|| Error::config("--log", "the fit diverged"))?;
     let upper = fitted.upper;
     let r = problem.residuals_at(&problem.x);
@@ -398,12 +423,11 @@ pub fn fit_upper(
     // it at none).
     let mut j = problem.jacobian().ok_or_else(|| Error::config("--log", "the fit diverged"))?;
     let full = Problem { friction: [true; 2], pivot: true, ..problem.clone() };
-    let natural =
-        [upper.joint_mass + upper.m2, upper.m2, upper.l2, upper.b2, upper.tc2, fitted.ip02.bp, fitted.ip02.tc];
+    let natural = [upper.joint_mass, upper.m2, upper.l2, upper.b2, upper.tc2, fitted.ip02.bp, fitted.ip02.tc];
     for (i, &g) in natural.iter().enumerate() {
         let d = (1e-4 * g).max(1e-7);
         let mut xp = problem.x.clone();
-        xp[i] = if FRICTION.contains(&i) { (g + d).sqrt() } else { (g + d).ln() };
+        xp[i] = if SQUARES.contains(&i) { (g + d).sqrt() } else { (g + d).ln() };
         let rp = full.residuals_at(&xp);
         j.set_column(i, &((rp - &r) / d));
     }
@@ -431,6 +455,8 @@ pub fn fit_upper(
     for (i, (name, _)) in UPPER_GROUPS.iter().enumerate().take(reported) {
         let e = Estimate { value: natural[i], std_error: se(i) };
         let determined = match i {
+            // The joint's mass (which may be none): to 10 % of the mass at the joint.
+            0 => e.std_error <= cfg.max_relative_error * (e.value + upper.m2),
             // A Coulomb friction: to 0.2 mN m, or 10 %.
             4 | 6 => e.std_error <= 2e-4 + cfg.max_relative_error * e.value,
             _ => e.std_error <= cfg.max_relative_error * e.value.abs(),
@@ -440,10 +466,6 @@ pub fn fit_upper(
         }
         estimates.push((*name, e));
     }
-    // M_j = carried - M_2, its variance from both and their covariance.
-    let mj_var = cov[(0, 0)] + cov[(1, 1)] - 2.0 * cov[(0, 1)];
-    let mj_se = if mj_var.is_finite() { mj_var.max(0.0).sqrt() } else { f64::INFINITY };
-    estimates.push(("joint_mass", Estimate { value: upper.joint_mass, std_error: mj_se }));
     let mut fitted = fitted;
     for name in &undetermined {
         match *name {
@@ -494,7 +516,7 @@ impl UpperIdentified {
         let relative_std_error: BTreeMap<String, f64> = self
             .estimates
             .iter()
-            .filter(|(n, _)| *n != "carried" && *n != "tc2")
+            .filter(|(n, _)| *n != "tc2" && *n != "tc")
             .map(|(n, e)| {
                 let r =
                     if self.undetermined.contains(n) { f64::INFINITY } else { e.std_error / e.value.abs().max(1e-12) };
@@ -588,7 +610,7 @@ mod tests {
         assert_eq!((u.joint_at, fit.params.ip02), (UpperLink::default().joint_at, ip02));
         assert!(fit.undetermined.is_empty(), "{:?}", fit.undetermined);
         // The standard errors cover the truth (three of them) and are small.
-        for (name, want) in [("m2", 0.2), ("l2", 0.25), ("carried", 0.28)] {
+        for (name, want) in [("m2", 0.2), ("l2", 0.25), ("joint_mass", 0.08)] {
             let e = estimate(&fit, name);
             assert!(
                 e.std_error < 0.02 * want && (e.value - want).abs() <= 3.0 * e.std_error + 1e-3 * want,
