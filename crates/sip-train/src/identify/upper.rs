@@ -251,7 +251,7 @@ pub struct UpperIdentified {
     /// What the data did not determine (kept at the prior's value).
     pub undetermined: Vec<&'static str>,
     /// Whether the pivot's damping and friction were refitted (else the prior's are kept: the
-    /// refit did not lower the sum of squares by more than chance).
+    /// refit did not lower the sum of squares by more than chance, or did not pin both).
     pub pivot_refit: bool,
     /// Samples fitted.
     pub samples: u64,
@@ -471,8 +471,6 @@ fn summarise(
         match *name {
             "b2" => fitted.upper.b2 = u0.b2,
             "tc2" => fitted.upper.tc2 = u0.tc2,
-            "bp" => fitted.ip02.bp = prior.ip02.bp,
-            "tc" => fitted.ip02.tc = prior.ip02.tc,
             _ => {}
         }
     }
