@@ -29,7 +29,7 @@
 //! one count. All of it is in [`UPPER_GROUPS`].
 
 use super::{
-    FitConfig, GOOD_FIT, PIVOT_FRICTION_CHI2, RigLog, START_LP_FACTORS, inflation, solver, velocity_guess,
+    FitConfig, GOOD_FIT, PIVOT_FRICTION_CHI2, RigLog, START_LP_FACTORS, Window, inflation, solver, velocity_guess,
     windowed_jacobian,
 };
 use crate::Error;
@@ -74,14 +74,6 @@ const CHANNELS: usize = 3;
 
 /// The residual of a sample that cannot be simulated (in sigmas).
 const FAR: f64 = 1e8;
-
-/// One window of a log.
-#[derive(Debug, Clone, Copy)]
-struct Window {
-    log: usize,
-    start: usize,
-    len: usize,
-}
 
 #[derive(Clone)]
 struct Problem<'a> {
