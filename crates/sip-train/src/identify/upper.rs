@@ -177,17 +177,20 @@ impl Problem<'_> {
 
     /// The residuals' serial correlation time (see [`inflation`]).
     fn inflation(&self, r: &DVector<f64>) -> f64 {
+        let rows: Vec<&[f64]> = self.spans().into_iter().map(|(o, n)| &r.as_slice()[o..o + n]).collect();
+        inflation(&rows, CHANNELS)
+    }
+
+    /// Each window's rows of the residuals: (first row, rows).
+    fn spans(&self) -> Vec<(usize, usize)> {
         let mut at = 0;
-        let rows: Vec<&[f64]> = self
-            .windows
+        self.windows
             .iter()
             .map(|w| {
-                let n = CHANNELS * (w.len - 1);
-                at += n;
-                &r.as_slice()[at - n..at]
+                at += CHANNELS * (w.len - 1);
+                (at - CHANNELS * (w.len - 1), CHANNELS * (w.len - 1))
             })
-            .collect();
-        inflation(&rows, CHANNELS)
+            .collect()
     }
 }
 
@@ -210,20 +213,11 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
         let plant = self.plant(&self.x)?;
-        let mut at = 0;
-        let spans: Vec<(usize, usize)> = self
-            .windows
-            .iter()
-            .map(|w| {
-                at += CHANNELS * (w.len - 1);
-                (at - CHANNELS * (w.len - 1), CHANNELS * (w.len - 1))
-            })
-            .collect();
         windowed_jacobian(
             &self.x,
             NG,
             CHANNELS,
-            &spans,
+            &self.spans(),
             |x| Some(self.residuals_at(x)),
             |x, w, out| self.window_residuals(x, &plant, w, out),
         )
