@@ -191,6 +191,9 @@ fn the_double_swing_up_is_a_task_of_the_one_loop_and_deterministic() {
     let preset = TrainConfig::preset(Preset::DoubleSwingUp);
     preset.validate().unwrap();
     assert_eq!((preset.pendulum, preset.task, preset.max_trials), (Pendulum::Double, cfg.task, 450_000));
+    // Whole 15 s training episodes and one confirmation, where the single's are 8 s and two.
+    assert_eq!((preset.success_steps, preset.gate.confirm), (sip_dynamics::SWING_UP_STEPS, 1));
+    assert_eq!((cfg.success_steps, cfg.gate.confirm), (400, 2));
     let (AlgoConfig::Ppo(ours), AlgoConfig::Ppo(single)) = (&preset.algo, &cfg.algo) else { panic!("ppo") };
     assert_eq!(ours.validation_share, 1.0 / 3.0);
     assert_eq!((ours.n_envs, ours.lr), (32, 3e-4));
@@ -210,7 +213,7 @@ fn the_double_swing_up_is_a_task_of_the_one_loop_and_deterministic() {
         })
         .collect();
     for d in &plants {
-        assert_eq!((d.task, d.x_limit, d.max_steps), (sip_dynamics::Task::SwingUp, 0.32, 750));
+        assert_eq!((d.task, d.x_limit, d.max_steps), (sip_dynamics::Task::SwingUp, 0.32, cfg.success_steps));
         assert_eq!(d.params.upper, cfg.upper);
     }
     // The rig's measurement on 0 and 2, exact on 1 and 3; the delay on 0 and 3.

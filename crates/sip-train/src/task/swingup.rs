@@ -4,8 +4,8 @@
 //! |---|---|
 //! | dynamics | [`sip_dynamics::Task::SwingUp`]: starts in the reset box around hanging, the angle free, ends off the track; the alive term of the reward `(1 + cos alpha) / 2` |
 //! | policy | `[x, sin alpha, cos alpha, x_dot, alpha_dot]` scaled by `swingup.obs_scale`, the hidden layers of `swingup.hidden` (64, 64 ReLU), the Gaussian head; trained in f32 |
-//! | training | on the track of `swingup.track_m` (0.32 m); with `swingup.mixed_sensing` the environments cycle through the pairings of the rig's measurement and delay with exact ones; `swingup.spread_starts` of the episodes start anywhere on the circle |
-//! | gate | an episode succeeds when it stays on the track and within 10 deg of upright for its last 3 s |
+//! | training | episodes of `success_steps` (8 s; the gate's and the evaluations' are 15 s) on the track of `swingup.track_m` (0.32 m); with `swingup.mixed_sensing` the environments cycle through the pairings of the rig's measurement and delay with exact ones; `swingup.spread_starts` of the episodes start anywhere on the circle |
+//! | gate | an episode (15 s) succeeds when it stays on the track and within 10 deg of upright for its last 3 s |
 //! | evaluation and scenarios | `sip eval --task swingup`'s five ([`Scenario::SWING_UP`]), 50 near-hanging starts each |
 
 use super::{Evaluation, EvaluationResult, NetShape, PlantConfig, Success, TaskInfo, TaskSpec};

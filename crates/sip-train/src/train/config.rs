@@ -43,8 +43,8 @@ pub enum Preset {
     /// survival reward, the one-trial criterion.
     Paper,
     /// The learned swing-up (`task = "swingup"`): PPO on a 5-64-64-2 ReLU network of the full
-    /// angle, 15 s episodes from near hanging under the rig's imperfections, until 100 fresh
-    /// swing-ups all succeed. Chosen by measurement (docs/baselines.md).
+    /// angle, 8 s episodes from near hanging under the rig's imperfections, until 100 fresh
+    /// 15 s swing-ups all succeed three times in a row. Chosen by measurement (docs/baselines.md).
     SwingUp,
     /// One policy for the IP02 family: the robust recipe with the randomisation widened to
     /// cover Quanser's long and medium pendulums and the cart with and without its weight
@@ -646,6 +646,11 @@ impl AlgoConfig {
 pub const FAMILY_RANGES: [(&str, [f64; 2]); 4] =
     [("lp", [0.5, 1.1]), ("mp", [0.5, 1.1]), ("m", [0.55, 1.1]), ("beq", [0.75, 1.1])];
 
+/// The length of the learned swing-up's training episodes, steps (8 s at 50 Hz; the gate and
+/// the evaluations run whole 15 s episodes, [`sip_dynamics::SWING_UP_STEPS`]): a swing takes
+/// about 3 s, and the rest of a 15 s episode is balance the value network bootstraps.
+pub const SWING_UP_TRAINING_STEPS: u32 = 400;
+
 /// The run seed in files: TOML integers are signed 64-bit, so a seed of 2^63 or more is written
 /// as a string of digits (and read back from either form), keeping every `config.toml` rerunnable.
 mod seed_serde {
@@ -867,9 +872,18 @@ impl TrainConfig {
             Preset::Default => Self::robust(nominal),
             Preset::SwingUp => Self::swing_up(nominal),
             Preset::Double => Self::double(nominal),
-            // `swing_up` takes this preset's PPO.
+            // `swing_up` takes this preset's PPO. The double pendulum keeps whole 15 s episodes
+            // and one confirmation (its figures were measured with them).
             Preset::DoubleSwingUp => {
-                Self { pendulum: Pendulum::Double, max_trials: 450_000, ..Self::swing_up(nominal) }
+                let single = Self::swing_up(nominal);
+                let gate = GateConfig { confirm: 1, ..single.gate };
+                Self {
+                    pendulum: Pendulum::Double,
+                    max_trials: 450_000,
+                    success_steps: sip_dynamics::SWING_UP_STEPS,
+                    gate,
+                    ..single
+                }
             }
             Preset::Family => {
                 let mut cfg = Self::robust(nominal);
@@ -902,18 +916,21 @@ impl TrainConfig {
     }
 
     /// The learned swing-up's recipe on top of `base` (docs/baselines.md): PPO with GAE on the
-    /// 5-64-64-2 ReLU network of `[swingup]`, 16 environments of 15 s episodes from near
-    /// hanging under the rig's imperfections (plants within +-10 %, encoder counts with
-    /// position noise and the 50 rad/s velocity filter, one sample of delay, up to 0.6 V of
-    /// motor play; measurement and delay paired in turn with exact ones) on a 0.32 m track, the upright reward with small penalties on the cart's position and the voltage
-    /// and one for leaving the track, a long horizon (gamma 0.995), 16 environments, 5 epochs of
-    /// 32 minibatches at 6e-4, until 100 fresh near-hanging starts under those conditions all
-    /// swing up.
+    /// 5-64-64-2 ReLU network of `[swingup]`, 16 environments of 8 s episodes from near
+    /// hanging (truncated there, the value bootstrapped) under the rig's imperfections (plants
+    /// within +-10 %, encoder counts with position noise and the 50 rad/s velocity filter, one
+    /// sample of delay, up to 0.6 V of motor play; measurement and delay paired in turn with
+    /// exact ones) on a 0.32 m track, the upright reward with small penalties on the cart's
+    /// position and the voltage and one for leaving the track, a long horizon (gamma 0.995), 5
+    /// epochs of 32 minibatches at 6e-4, until 100 fresh 15 s near-hanging starts under those
+    /// conditions all swing up, three validations in a row. (The 8 s episodes: over seeds 0-19
+    /// 1.17 M training steps to the gate at the median against 2.0 M with 15 s ones; the third
+    /// validation keeps the held-out swing-ups where the 15 s episodes had them.)
     fn swing_up(base: Self) -> Self {
         Self {
             task: Task::SwingUp,
             algo: base.preset.algo(Algo::Ppo),
-            success_steps: sip_dynamics::SWING_UP_STEPS,
+            success_steps: SWING_UP_TRAINING_STEPS,
             max_trials: 40_000,
             mean_scale: 10.0,
             std_scale: 3.0,
@@ -928,7 +945,7 @@ impl TrainConfig {
                 min_survival: 1.0,
                 every: 1,
                 max_rms_x_m: 0.0,
-                confirm: 1,
+                confirm: 2,
             },
             eval_episodes: 50,
             ..base
