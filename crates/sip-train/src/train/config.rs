@@ -924,7 +924,7 @@ impl TrainConfig {
     /// position and the voltage and one for leaving the track, a long horizon (gamma 0.995), 5
     /// epochs of 32 minibatches at 6e-4, until 100 fresh 15 s near-hanging starts under those
     /// conditions all swing up, three validations in a row. (The 8 s episodes: over seeds 0-19
-    /// 1.17 M training steps to the gate at the median against 2.0 M with 15 s ones; the third
+    /// 1.17 M training steps to the gate at the median against 2.08 M with 15 s ones; the third
     /// validation keeps the held-out swing-ups where the 15 s episodes had them.)
     fn swing_up(base: Self) -> Self {
         Self {
