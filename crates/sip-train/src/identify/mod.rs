@@ -208,6 +208,41 @@ const NG: usize = 9;
 /// The residual of a sample that cannot be simulated (in sigmas).
 const FAR: f64 = 1e8;
 
+/// Bound the residuals `r`: one that is not finite, or beyond [`FAR`], becomes [`FAR`].
+fn bound_far(r: &mut [f64]) {
+    for v in r {
+        if !v.is_finite() || v.abs() > FAR {
+            *v = FAR;
+        }
+    }
+}
+
+/// Each window's rows of the residuals, `channels` per sample after the window's first:
+/// (first row, rows), the windows in order and end to end.
+fn window_spans(windows: &[Window], channels: usize) -> Vec<(usize, usize)> {
+    let mut at = 0;
+    windows
+        .iter()
+        .map(|w| {
+            let o = at;
+            at += channels * (w.len - 1);
+            (o, at - o)
+        })
+        .collect()
+}
+
+/// `buf` cut into the rows of each of `spans` (end to end from row 0, as [`window_spans`]).
+fn split_rows<'b>(buf: &'b mut [f64], spans: &[(usize, usize)]) -> Vec<&'b mut [f64]> {
+    let mut out = Vec::with_capacity(spans.len());
+    let mut rest = buf;
+    for &(_, n) in spans {
+        let (mine, tail) = rest.split_at_mut(n);
+        out.push(mine);
+        rest = tail;
+    }
+    out
+}
+
 /// The fit's starts: the prior's pendulum length times these.
 const START_LP_FACTORS: [f64; 3] = [1.0, 0.6, 1.5];
 
@@ -279,16 +314,9 @@ impl Problem<'_> {
         self.windows.iter().map(|w| 2 * (w.len - 1)).sum()
     }
 
-    fn offsets(&self) -> Vec<usize> {
-        let mut at = 0;
-        self.windows
-            .iter()
-            .map(|w| {
-                let o = at;
-                at += 2 * (w.len - 1);
-                o
-            })
-            .collect()
+    /// Each window's rows of the residuals (two per sample: the cart, the pendulum).
+    fn spans(&self) -> Vec<(usize, usize)> {
+        window_spans(&self.windows, 2)
     }
 
     /// The residuals at `x`; a point no plant realises, or where a simulation overflows, has
@@ -298,31 +326,11 @@ impl Problem<'_> {
             return Some(DVector::from_element(self.rows(), FAR));
         };
         let mut r = vec![0.0; self.rows()];
-        let offs = self.offsets();
-        let chunks = split(&mut r, &offs, &self.windows);
+        let chunks = split_rows(&mut r, &self.spans());
         chunks.into_par_iter().enumerate().for_each(|(w, out)| self.window_residuals(x, &plant, w, out));
-        for v in &mut r {
-            if !v.is_finite() || v.abs() > FAR {
-                *v = FAR;
-            }
-        }
+        bound_far(&mut r);
         Some(DVector::from_vec(r))
     }
-}
-
-/// `buf` cut into each window's rows.
-fn split<'b>(buf: &'b mut [f64], offs: &[usize], windows: &[Window]) -> Vec<&'b mut [f64]> {
-    let mut out = Vec::with_capacity(windows.len());
-    let mut rest = buf;
-    let mut at = 0;
-    for (w, &o) in windows.iter().zip(offs) {
-        let (_, tail) = rest.split_at_mut(o - at);
-        let (mine, tail) = tail.split_at_mut(2 * (w.len - 1));
-        out.push(mine);
-        rest = tail;
-        at = o + 2 * (w.len - 1);
-    }
-    out
 }
 
 /// How much the residuals' serial correlation inflates the variance of what they estimate: the
@@ -334,8 +342,7 @@ fn split<'b>(buf: &'b mut [f64], offs: &[usize], windows: &[Window]) -> Vec<&'b 
 /// are strongly correlated (a reading stays on one count for several samples), which a
 /// likelihood-ratio test that counts them as independent takes for evidence. At least 1.
 fn correlation_inflation(problem: &Problem<'_>, r: &DVector<f64>) -> f64 {
-    let rows: Vec<&[f64]> =
-        problem.windows.iter().zip(problem.offsets()).map(|(w, o)| &r.as_slice()[o..o + 2 * (w.len - 1)]).collect();
+    let rows: Vec<&[f64]> = problem.spans().into_iter().map(|(o, n)| &r.as_slice()[o..o + n]).collect();
     inflation(&rows, 2)
 }
 
@@ -378,11 +385,7 @@ impl WindowProblem<'_, '_> {
         x[NG + 2 * self.w + 1] = v[1];
         let mut out = vec![0.0; 2 * (self.problem.windows[self.w].len - 1)];
         self.problem.window_residuals(&x, self.plant, self.w, &mut out);
-        for r in &mut out {
-            if !r.is_finite() || r.abs() > FAR {
-                *r = FAR;
-            }
-        }
+        bound_far(&mut out);
         DVector::from_vec(out)
     }
 }
@@ -484,13 +487,11 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
         let plant = self.plant(&self.x)?;
-        let spans: Vec<(usize, usize)> =
-            self.offsets().into_iter().zip(&self.windows).map(|(o, w)| (o, 2 * (w.len - 1))).collect();
         windowed_jacobian(
             &self.x,
             NG,
             2,
-            &spans,
+            &self.spans(),
             |x| self.residuals_at(x),
             |x, w, out| self.window_residuals(x, &plant, w, out),
         )

@@ -29,8 +29,8 @@
 //! one count. All of it is in [`UPPER_GROUPS`].
 
 use super::{
-    FitConfig, GOOD_FIT, PIVOT_FRICTION_CHI2, RigLog, START_LP_FACTORS, Window, inflation, solver, velocity_guess,
-    windowed_jacobian,
+    FAR, FitConfig, GOOD_FIT, PIVOT_FRICTION_CHI2, RigLog, START_LP_FACTORS, Window, bound_far, inflation, solver,
+    split_rows, velocity_guess, window_spans, windowed_jacobian,
 };
 use crate::Error;
 use crate::plant::{Estimate, Fit, Offsets, PlantFile};
@@ -71,9 +71,6 @@ const SQUARES: [usize; 3] = [0, 4, 6];
 
 /// Residuals per sample: the cart, the pivot, the joint.
 const CHANNELS: usize = 3;
-
-/// The residual of a sample that cannot be simulated (in sigmas).
-const FAR: f64 = 1e8;
 
 #[derive(Clone)]
 struct Problem<'a> {
@@ -147,23 +144,7 @@ impl Problem<'_> {
             r[1] = (s.alpha1 + o.alpha_rad - log.alpha[k + 1]) / sa;
             r[2] = ((s.alpha2 - s.alpha1) - (a2[k + 1] - log.alpha[k + 1])) / sa;
         }
-        for r in out.iter_mut() {
-            if !r.is_finite() || r.abs() > FAR {
-                *r = FAR;
-            }
-        }
-    }
-
-    /// Each window's rows of `buf`.
-    fn chunks<'b>(&self, buf: &'b mut [f64]) -> Vec<&'b mut [f64]> {
-        let mut out = Vec::with_capacity(self.windows.len());
-        let mut rest = buf;
-        for w in &self.windows {
-            let (mine, tail) = rest.split_at_mut(CHANNELS * (w.len - 1));
-            out.push(mine);
-            rest = tail;
-        }
-        out
+        bound_far(out);
     }
 
     fn residuals_at(&self, x: &DVector<f64>) -> DVector<f64> {
@@ -171,7 +152,10 @@ impl Problem<'_> {
             return DVector::from_element(self.rows(), FAR);
         };
         let mut r = vec![0.0; self.rows()];
-        self.chunks(&mut r).into_par_iter().enumerate().for_each(|(w, out)| self.window_residuals(x, &plant, w, out));
+        split_rows(&mut r, &self.spans())
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(w, out)| self.window_residuals(x, &plant, w, out));
         DVector::from_vec(r)
     }
 
@@ -183,14 +167,7 @@ impl Problem<'_> {
 
     /// Each window's rows of the residuals: (first row, rows).
     fn spans(&self) -> Vec<(usize, usize)> {
-        let mut at = 0;
-        self.windows
-            .iter()
-            .map(|w| {
-                at += CHANNELS * (w.len - 1);
-                (at - CHANNELS * (w.len - 1), CHANNELS * (w.len - 1))
-            })
-            .collect()
+        window_spans(&self.windows, CHANNELS)
     }
 }
 
